@@ -1,0 +1,80 @@
+"""Argument checks shared by the scene objects and the method launchers.
+
+Every check raises ``TypeError`` (wrong kind of thing) or ``ValueError`` (right kind, wrong value)
+and names the argument and what is allowed, so a script never reaches a crash inside Warp.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+
+def real_number(name, value, *, low=None, high=None, low_open=False, high_open=False):
+    """Return ``value`` as a finite float, checking an optional interval.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the error message.
+    value : object
+        The value to check; bool is rejected.
+    low, high : float, optional
+        Interval bounds; ``low_open`` / ``high_open`` exclude them.
+    """
+    if isinstance(value, bool) or not isinstance(value, (numbers.Real, np.floating, np.integer)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    v = float(value)
+    if not np.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v}")
+    if low is not None and (v < low or (low_open and v == low)):
+        raise ValueError(f"{name} must be {'>' if low_open else '>='} {low}, got {v}")
+    if high is not None and (v > high or (high_open and v == high)):
+        raise ValueError(f"{name} must be {'<' if high_open else '<='} {high}, got {v}")
+    return v
+
+
+def integer(name, value, *, low=None, high=None):
+    """Return ``value`` as an int within ``[low, high]``; floats and bools are rejected."""
+    if isinstance(value, bool) or not isinstance(value, (numbers.Integral, np.integer)):
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__}")
+    v = int(value)
+    if low is not None and v < low:
+        raise ValueError(f"{name} must be >= {low}, got {v}")
+    if high is not None and v > high:
+        raise ValueError(f"{name} must be <= {high}, got {v}")
+    return v
+
+
+def vector3(name, value, *, positive=False, nonzero=False):
+    """Return ``value`` as a float64 array of shape (3,), finite, optionally > 0 or non-zero."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a sequence of 3 real numbers, got {value!r}") from None
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must have 3 components (x, y, z), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {tuple(arr)}")
+    if positive and np.any(arr <= 0):
+        raise ValueError(f"{name} must be > 0 in every component, got {tuple(arr)}")
+    if nonzero and not np.any(arr):
+        raise ValueError(f"{name} must not be the zero vector")
+    return arr
+
+
+def choice(name, value, allowed):
+    """Return ``value`` if it is one of the strings ``allowed``, else raise listing them."""
+    if not isinstance(value, str):
+        raise TypeError(f"{name} must be a string, one of {sorted(allowed)}, got {type(value).__name__}")
+    if value not in allowed:
+        raise ValueError(f"unknown {name} {value!r}; valid: {', '.join(sorted(allowed))}")
+    return value
+
+
+def boolean(name, value):
+    """Return ``value`` if it is a bool (numpy bools included)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be True or False, got {type(value).__name__}")
+    return bool(value)

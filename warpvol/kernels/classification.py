@@ -1,0 +1,152 @@
+"""Transfer-function classification, written once for every method.
+
+The TF is evaluated *exactly* as the piecewise-linear curve of its control points (no resampling
+error at kinks): a uniform bucket table gives the first candidate segment, and a short forward scan
+finds the segment holding the scalar. Opacity becomes extinction
+``kappa = -ln(1 - a) / unit_distance`` (``a >= 1``: ``OPAQUE_OPTICAL_DEPTH / unit_distance``) and a
+step of length ``l`` has opacity ``1 - exp(-kappa l)`` (DESIGN.md, "Transfer function and units").
+
+Pre-integration follows Engel, Kraus & Ertl, "High-quality pre-integrated volume rendering using
+hardware-accelerated pixel shading", Graphics Hardware 2001: the colour and opacity of a ray segment
+of length ``h`` whose scalar varies linearly from ``s_f`` to ``s_b`` are tabulated once per TF and step.
+"""
+
+import warp as wp
+
+from .compositing import composite_front_to_back
+from .constants import OPAQUE_OPTICAL_DEPTH
+
+
+@wp.struct
+class TFParams:
+    """Control points and their bucket index (see ``warpvol.methods._scene.tf_params``)."""
+
+    scalars: wp.array(dtype=float)  # sorted control-point scalars, at least 2
+    rgba: wp.array(dtype=wp.vec4)  # linear r, g, b and opacity a per control point
+    bucket_first: wp.array(dtype=int)  # per bucket: index of the segment holding its start
+    count: int
+    buckets: int
+    lo: float
+    hi: float
+    inv_bucket_width: float
+    inv_unit_distance: float
+
+
+@wp.func
+def tf_eval(tf: TFParams, s: float) -> wp.vec4:
+    """Linear RGB and opacity ``a`` at scalar ``s``: linear between control points, clamped outside."""
+    if s <= tf.lo:
+        return tf.rgba[0]
+    if s >= tf.hi:
+        return tf.rgba[tf.count - 1]
+    b = wp.min(int((s - tf.lo) * tf.inv_bucket_width), tf.buckets - 1)
+    i = tf.bucket_first[b]
+    # Scan to the segment [s_i, s_{i+1}) that holds s
+    while i < tf.count - 2 and s >= tf.scalars[i + 1]:
+        i += 1
+    s0 = tf.scalars[i]
+    s1 = tf.scalars[i + 1]
+    f = float(0.0)
+    if s1 > s0:
+        f = wp.clamp((s - s0) / (s1 - s0), 0.0, 1.0)
+    return wp.lerp(tf.rgba[i], tf.rgba[i + 1], f)
+
+
+@wp.func
+def extinction(a: float, inv_unit_distance: float) -> float:
+    """``kappa = -ln(1 - a) / u``; a short series keeps float32 precision for small ``a``."""
+    if a >= 1.0:
+        return OPAQUE_OPTICAL_DEPTH * inv_unit_distance
+    if a < 0.01:
+        return a * (1.0 + a * (0.5 + a * (1.0 / 3.0 + a * 0.25))) * inv_unit_distance
+    return -wp.log(1.0 - a) * inv_unit_distance
+
+
+@wp.func
+def opacity(tau: float) -> float:
+    """Opacity ``1 - exp(-tau)`` of optical depth ``tau >= 0`` (series for small tau)."""
+    if tau < 0.01:
+        return tau * (1.0 - tau * (0.5 - tau * (1.0 / 6.0 - tau * (1.0 / 24.0))))
+    return 1.0 - wp.exp(-tau)
+
+
+@wp.func
+def optical_depth(alpha: float) -> float:
+    """Inverse of ``opacity``: ``-ln(1 - alpha)``, finite for alpha = 1."""
+    if alpha < 0.01:
+        return alpha * (1.0 + alpha * (0.5 + alpha * (1.0 / 3.0 + alpha * 0.25)))
+    return -wp.log(wp.max(1.0 - alpha, 1.0e-30))
+
+
+@wp.kernel
+def classify_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float), has_invalid: int,
+                    tf: TFParams, k_offset: int, out: wp.array3d(dtype=wp.vec4)):
+    """Pre-classification: every voxel to premultiplied ``(r a, g a, b a, a)`` (0 where invalid).
+
+    Interpolating opacity-weighted colour avoids colour bleeding (Wittenbrink, Malzbender &
+    Goss, "Opacity-weighted color interpolation for volume sampling", VolVis 1998).
+    """
+    k, j, i = wp.tid()
+    k = k + k_offset
+    c = tf_eval(tf, field[k, j, i])
+    a = c[3]
+    if has_invalid != 0:
+        a = a * valid[k, j, i]
+    out[k, j, i] = wp.vec4(c[0] * a, c[1] * a, c[2] * a, a)
+
+
+@wp.struct
+class PreintParams:
+    """A pre-integration table over ``[lo, lo + (size-1)/inv_delta]`` for segments of length ``step``."""
+
+    table: wp.array2d(dtype=wp.vec4)  # [front, back] -> premultiplied (r, g, b, alpha)
+    lo: float
+    inv_delta: float
+    size: int
+    step: float
+
+
+@wp.kernel
+def preintegration_kernel(tf: TFParams, lo: float, delta: float, step: float, row_offset: int,
+                          table: wp.array2d(dtype=wp.vec4)):
+    """Integrate one table entry: a segment of length ``step``, scalar linear from ``s_f`` to ``s_b``.
+
+    The segment is split into sub-steps fine enough to follow the TF between the two scalars
+    (16 + 2 per table cell crossed), composited front to back with exact per-sub-step opacity.
+    """
+    r, k = wp.tid()
+    i = r + row_offset
+    s_front = lo + float(i) * delta
+    s_back = lo + float(k) * delta
+    substeps = wp.min(16 + 2 * wp.abs(k - i), 1024)
+    dt = step / float(substeps)
+    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    for q in range(substeps):
+        s = s_front + (s_back - s_front) * ((float(q) + 0.5) / float(substeps))
+        c = tf_eval(tf, s)
+        alpha = opacity(extinction(c[3], tf.inv_unit_distance) * dt)
+        acc = composite_front_to_back(acc, wp.vec3(c[0], c[1], c[2]), alpha)
+    table[i, k] = acc
+
+
+@wp.func
+def preint_lookup(pre: PreintParams, s_front: float, s_back: float, length: float, material: float) -> wp.vec4:
+    """Segment colour and opacity from the table, corrected to its length and material fraction.
+
+    ``alpha' = 1 - (1 - alpha)^(l m / h)``, ``C' = C alpha' / alpha``: exact for homogeneous segments.
+    """
+    x = wp.clamp((s_front - pre.lo) * pre.inv_delta, 0.0, float(pre.size - 1))
+    y = wp.clamp((s_back - pre.lo) * pre.inv_delta, 0.0, float(pre.size - 1))
+    i = wp.min(int(x), pre.size - 2)
+    k = wp.min(int(y), pre.size - 2)
+    fx = x - float(i)
+    fy = y - float(k)
+    t = pre.table
+    v = wp.lerp(wp.lerp(t[i, k], t[i + 1, k], fx), wp.lerp(t[i, k + 1], t[i + 1, k + 1], fx), fy)
+    scale = length * material / pre.step
+    alpha = v[3]
+    if alpha <= 0.0:
+        return wp.vec4(v[0] * scale, v[1] * scale, v[2] * scale, 0.0)
+    alpha_new = opacity(optical_depth(alpha) * scale)
+    ratio = alpha_new / alpha
+    return wp.vec4(v[0] * ratio, v[1] * ratio, v[2] * ratio, alpha_new)

@@ -1,0 +1,38 @@
+"""The "over" operator in both visiting orders (Porter & Duff 1984; Levoy 1988).
+
+Front to back (lecture 11.2): ``C' = C + (1 - A) c alpha``, ``A' = A + (1 - A) alpha``.
+Back to front: ``C' = c alpha + (1 - alpha) C``, ``A' = alpha + (1 - alpha) A``.
+Colours ``c`` are straight (not premultiplied); ``alpha`` is the opacity of the step.
+"""
+
+import warp as wp
+
+
+@wp.func
+def composite_front_to_back(acc: wp.vec4, color: wp.vec3, alpha: float) -> wp.vec4:
+    """Add a sample behind the accumulated premultiplied ``acc``."""
+    w = (1.0 - acc[3]) * alpha
+    return wp.vec4(acc[0] + w * color[0], acc[1] + w * color[1], acc[2] + w * color[2], acc[3] + w)
+
+
+@wp.func
+def composite_back_to_front(acc: wp.vec4, color: wp.vec3, alpha: float) -> wp.vec4:
+    """Put a sample in front of the accumulated premultiplied ``acc``."""
+    keep = 1.0 - alpha
+    return wp.vec4(color[0] * alpha + keep * acc[0], color[1] * alpha + keep * acc[1],
+                   color[2] * alpha + keep * acc[2], alpha + keep * acc[3])
+
+
+@wp.func
+def composite_premultiplied_front_to_back(acc: wp.vec4, sample: wp.vec4) -> wp.vec4:
+    """Front-to-back with a premultiplied sample ``(C, alpha)`` (pre-integrated segments)."""
+    w = 1.0 - acc[3]
+    return wp.vec4(acc[0] + w * sample[0], acc[1] + w * sample[1], acc[2] + w * sample[2], acc[3] + w * sample[3])
+
+
+@wp.func
+def composite_premultiplied_back_to_front(acc: wp.vec4, sample: wp.vec4) -> wp.vec4:
+    """Back-to-front with a premultiplied sample ``(C, alpha)``."""
+    keep = 1.0 - sample[3]
+    return wp.vec4(sample[0] + keep * acc[0], sample[1] + keep * acc[1], sample[2] + keep * acc[2],
+                   sample[3] + keep * acc[3])

@@ -1,0 +1,52 @@
+"""Camera rays and ray / box intersection (``Camera.rays`` is the numpy twin)."""
+
+import warp as wp
+
+
+@wp.struct
+class CameraParams:
+    """Camera frame for ray generation; see ``warpvol.camera`` for the formulas."""
+
+    position: wp.vec3
+    right: wp.vec3
+    up: wp.vec3
+    forward: wp.vec3
+    half_width: float  # tan(angle/2) * aspect (perspective) or parallel_scale * aspect
+    half_height: float  # tan(angle/2) or parallel_scale
+    parallel: int
+    width: int
+    height: int
+
+
+@wp.func
+def camera_ray(cam: CameraParams, row: int, col: int):
+    """Origin and unit direction of the ray through the centre of pixel (row, col)."""
+    u = 2.0 * (float(col) + 0.5) / float(cam.width) - 1.0
+    v = 1.0 - 2.0 * (float(row) + 0.5) / float(cam.height)
+    origin = cam.position
+    direction = cam.forward
+    if cam.parallel != 0:
+        origin = cam.position + (u * cam.half_width) * cam.right + (v * cam.half_height) * cam.up
+    else:
+        direction = wp.normalize(cam.forward + (u * cam.half_width) * cam.right + (v * cam.half_height) * cam.up)
+    return origin, direction
+
+
+@wp.func
+def ray_box(origin: wp.vec3, direction: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2:
+    """Slab test (Kay & Kajiya 1986): ``(t_enter, t_exit)``; empty when ``t_exit <= t_enter``."""
+    t0 = float(-1.0e30)
+    t1 = float(1.0e30)
+    for a in range(3):
+        if wp.abs(direction[a]) < 1.0e-30:
+            # Parallel to this slab: inside it or a miss
+            if origin[a] < lo[a] or origin[a] > hi[a]:
+                t0 = float(1.0e30)
+                t1 = float(-1.0e30)
+        else:
+            inv = 1.0 / direction[a]
+            ta = (lo[a] - origin[a]) * inv
+            tb = (hi[a] - origin[a]) * inv
+            t0 = wp.max(t0, wp.min(ta, tb))
+            t1 = wp.min(t1, wp.max(ta, tb))
+    return wp.vec2(t0, t1)

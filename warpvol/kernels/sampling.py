@@ -1,0 +1,147 @@
+"""Reconstruction of the scalar field between voxels, with NaN voxels as "no material".
+
+With validity ``v_i`` (1 for a finite voxel, 0 for NaN / Inf) and filter weights ``w_i``, a sample
+carries the material fraction ``m = sum w_i v_i`` and the value ``s = sum w_i v_i s_i / m``
+(``docs/integrator.md``). Extinction is later scaled by ``m``, so NaN regions fade out smoothly and
+never produce a NaN pixel. Positions are continuous voxel indices ``p = (i, j, k)`` clamped to
+``[0, n-1]``; arrays are indexed ``[k, j, i]`` (DESIGN.md axis order).
+"""
+
+import warp as wp
+
+from .constants import GRADIENT_CENTRAL, INTERP_NEAREST
+
+
+@wp.struct
+class VolumeParams:
+    """The field on the device plus its placement in the world."""
+
+    field: wp.array3d(dtype=float)  # (nz, ny, nx) float32, invalid voxels stored as 0
+    valid: wp.array3d(dtype=float)  # (nz, ny, nx) 1/0 validity, or a 1x1x1 dummy when all valid
+    classified: wp.array3d(dtype=wp.vec4)  # pre-classified (r a, g a, b a, a), or a 1x1x1 dummy
+    has_invalid: int
+    origin: wp.vec3
+    spacing: wp.vec3
+    inv_spacing: wp.vec3
+    max_index: wp.vec3  # (nx-1, ny-1, nz-1)
+    box_lo: wp.vec3
+    box_hi: wp.vec3
+
+
+@wp.func
+def world_to_index(vol: VolumeParams, x: wp.vec3) -> wp.vec3:
+    """Continuous voxel index of world point ``x``, clamped to the grid."""
+    p = wp.cw_mul(x - vol.origin, vol.inv_spacing)
+    return wp.vec3(wp.clamp(p[0], 0.0, vol.max_index[0]),
+                   wp.clamp(p[1], 0.0, vol.max_index[1]),
+                   wp.clamp(p[2], 0.0, vol.max_index[2]))
+
+
+@wp.func
+def lower_corner(p: float, max_index: float) -> int:
+    """Index of the lower voxel of the trilinear cell holding ``p`` (last cell for p = n-1)."""
+    return wp.min(int(wp.floor(p)), int(max_index) - 1)
+
+
+@wp.func
+def sample_scalar(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec2:
+    """``(s, m)``: reconstructed scalar and material fraction at voxel index ``p``."""
+    if interpolation == INTERP_NEAREST:
+        i = wp.min(int(wp.floor(p[0] + 0.5)), int(vol.max_index[0]))
+        j = wp.min(int(wp.floor(p[1] + 0.5)), int(vol.max_index[1]))
+        k = wp.min(int(wp.floor(p[2] + 0.5)), int(vol.max_index[2]))
+        m = float(1.0)
+        if vol.has_invalid != 0:
+            m = vol.valid[k, j, i]
+        return wp.vec2(vol.field[k, j, i], m)
+
+    i0 = lower_corner(p[0], vol.max_index[0])
+    j0 = lower_corner(p[1], vol.max_index[1])
+    k0 = lower_corner(p[2], vol.max_index[2])
+    fx = p[0] - float(i0)
+    fy = p[1] - float(j0)
+    fz = p[2] - float(k0)
+    gx = 1.0 - fx
+    gy = 1.0 - fy
+    gz = 1.0 - fz
+    w000 = gx * gy * gz
+    w100 = fx * gy * gz
+    w010 = gx * fy * gz
+    w110 = fx * fy * gz
+    w001 = gx * gy * fz
+    w101 = fx * gy * fz
+    w011 = gx * fy * fz
+    w111 = fx * fy * fz
+    f = vol.field
+    if vol.has_invalid != 0:
+        # Drop invalid voxels and renormalise by the material fraction
+        v = vol.valid
+        w000 = w000 * v[k0, j0, i0]
+        w100 = w100 * v[k0, j0, i0 + 1]
+        w010 = w010 * v[k0, j0 + 1, i0]
+        w110 = w110 * v[k0, j0 + 1, i0 + 1]
+        w001 = w001 * v[k0 + 1, j0, i0]
+        w101 = w101 * v[k0 + 1, j0, i0 + 1]
+        w011 = w011 * v[k0 + 1, j0 + 1, i0]
+        w111 = w111 * v[k0 + 1, j0 + 1, i0 + 1]
+    s = (w000 * f[k0, j0, i0] + w100 * f[k0, j0, i0 + 1] + w010 * f[k0, j0 + 1, i0]
+         + w110 * f[k0, j0 + 1, i0 + 1] + w001 * f[k0 + 1, j0, i0] + w101 * f[k0 + 1, j0, i0 + 1]
+         + w011 * f[k0 + 1, j0 + 1, i0] + w111 * f[k0 + 1, j0 + 1, i0 + 1])
+    if vol.has_invalid != 0:
+        m = w000 + w100 + w010 + w110 + w001 + w101 + w011 + w111
+        if m > 0.0:
+            return wp.vec2(s / m, m)
+        return wp.vec2(0.0, 0.0)
+    return wp.vec2(s, 1.0)
+
+
+@wp.func
+def sample_classified(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec4:
+    """Pre-classified premultiplied ``(r a, g a, b a, a)`` interpolated at voxel index ``p``."""
+    c = vol.classified
+    if interpolation == INTERP_NEAREST:
+        i = wp.min(int(wp.floor(p[0] + 0.5)), int(vol.max_index[0]))
+        j = wp.min(int(wp.floor(p[1] + 0.5)), int(vol.max_index[1]))
+        k = wp.min(int(wp.floor(p[2] + 0.5)), int(vol.max_index[2]))
+        return c[k, j, i]
+    i0 = lower_corner(p[0], vol.max_index[0])
+    j0 = lower_corner(p[1], vol.max_index[1])
+    k0 = lower_corner(p[2], vol.max_index[2])
+    fx = p[0] - float(i0)
+    fy = p[1] - float(j0)
+    fz = p[2] - float(k0)
+    c00 = wp.lerp(c[k0, j0, i0], c[k0, j0, i0 + 1], fx)
+    c10 = wp.lerp(c[k0, j0 + 1, i0], c[k0, j0 + 1, i0 + 1], fx)
+    c01 = wp.lerp(c[k0 + 1, j0, i0], c[k0 + 1, j0, i0 + 1], fx)
+    c11 = wp.lerp(c[k0 + 1, j0 + 1, i0], c[k0 + 1, j0 + 1, i0 + 1], fx)
+    return wp.lerp(wp.lerp(c00, c10, fy), wp.lerp(c01, c11, fy), fz)
+
+
+@wp.func
+def sample_world(vol: VolumeParams, x: wp.vec3, interpolation: int) -> wp.vec2:
+    """``sample_scalar`` at world point ``x``."""
+    return sample_scalar(vol, world_to_index(vol, x), interpolation)
+
+
+@wp.func
+def gradient(vol: VolumeParams, x: wp.vec3, interpolation: int, scheme: int) -> wp.vec3:
+    """World-space gradient of the reconstructed field by finite differences of one voxel.
+
+    central: ``(f(x + d e_a) - f(x - d e_a)) / (2 d)``; forward: ``(f(x + d e_a) - f(x)) / d``,
+    with ``d`` the spacing along axis ``a``. Offsets are clamped to the box, as the lecture's
+    voxel-difference formulas are at the border.
+    """
+    g = wp.vec3(0.0, 0.0, 0.0)
+    f0 = float(0.0)
+    if scheme != GRADIENT_CENTRAL:
+        f0 = sample_world(vol, x, interpolation)[0]
+    for a in range(3):
+        e = wp.vec3(0.0, 0.0, 0.0)
+        e[a] = vol.spacing[a]
+        fp = sample_world(vol, x + e, interpolation)[0]
+        if scheme == GRADIENT_CENTRAL:
+            fm = sample_world(vol, x - e, interpolation)[0]
+            g[a] = (fp - fm) / (2.0 * vol.spacing[a])
+        else:
+            g[a] = (fp - f0) / vol.spacing[a]
+    return g

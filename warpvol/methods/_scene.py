@@ -1,0 +1,263 @@
+"""Turn the scene objects into the Warp structs every method reads, with caching.
+
+Derived arrays are built once and reused: the float32 field and validity mask and macro-cell
+min / max grids per volume and device; control-point tables per transfer function; pre-integration
+tables per (TF, step, domain, size); the pre-classified volume per (volume, TF).
+
+All coordinates handed to kernels are *volume-local*: the volume origin is subtracted in float64
+here, so float32 kernels keep their precision for volumes far from the world origin.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+
+import numpy as np
+
+from .. import _parallel
+from ..kernels import classification, constants, geometry, macrocells, sampling, shading
+
+_lock = threading.RLock()
+_TF_CACHE: OrderedDict = OrderedDict()
+_PREINT_CACHE: OrderedDict = OrderedDict()
+_CACHE_SIZE = 16
+_TF_BUCKETS = 1024
+
+
+def _cache_get(cache, key, build):
+    with _lock:
+        if key in cache:
+            cache.move_to_end(key)
+            return cache[key]
+        value = build()
+        cache[key] = value
+        while len(cache) > _CACHE_SIZE:
+            cache.popitem(last=False)
+        return value
+
+
+def _vec3(wp, v):
+    return wp.vec3(float(v[0]), float(v[1]), float(v[2]))
+
+
+def _dummy3d(wp, dtype, device):
+    return wp.zeros((1, 1, 1), dtype=dtype, device=device)
+
+
+def _volume_arrays(wp, vol, device):
+    """Field, validity mask and a classification dummy for ``vol`` on ``device`` (cached)."""
+    key = ("warp", device)
+    with _lock:
+        if key not in vol._derived:
+            field = wp.array(vol.as_float32(), dtype=float, device=device)
+            if vol.has_invalid:
+                valid = wp.array(vol.finite_mask.astype(np.float32), dtype=float, device=device)
+            else:
+                valid = _dummy3d(wp, float, device)
+            vol._derived[key] = {"field": field, "valid": valid,
+                                 "classified_dummy": _dummy3d(wp, wp.vec4, device)}
+        return vol._derived[key]
+
+
+def volume_params(wp, vol, device, classified=None):
+    """``VolumeParams`` in volume-local coordinates (origin at 0)."""
+    arrays = _volume_arrays(wp, vol, device)
+    p = sampling.VolumeParams()
+    p.field = arrays["field"]
+    p.valid = arrays["valid"]
+    p.classified = classified if classified is not None else arrays["classified_dummy"]
+    p.has_invalid = int(vol.has_invalid)
+    extent = vol.bounds[1] - vol.bounds[0]
+    p.origin = wp.vec3(0.0, 0.0, 0.0)
+    p.spacing = _vec3(wp, vol.spacing)
+    p.inv_spacing = _vec3(wp, 1.0 / vol.spacing)
+    p.max_index = _vec3(wp, np.array(vol.dimensions, dtype=np.float64) - 1.0)
+    p.box_lo = wp.vec3(0.0, 0.0, 0.0)
+    p.box_hi = _vec3(wp, extent)
+    return p
+
+
+def tf_points(tf):
+    """Control points as (scalars, rgba) float64, padded to at least two points."""
+    pts = np.asarray(tf.points, dtype=np.float64)
+    if len(pts) == 1:
+        pts = np.vstack([pts, pts])
+        pts[1, 0] += 1.0
+    return pts[:, 0], pts[:, 1:]
+
+
+def tf_params(wp, tf, device):
+    """``TFParams``: the exact control points plus a uniform bucket index into them (cached)."""
+
+    def build():
+        xs, rgba = tf_points(tf)
+        lo, hi = float(xs[0]), float(xs[-1])
+        width = (hi - lo) / _TF_BUCKETS if hi > lo else 1.0
+        starts = lo + width * np.arange(_TF_BUCKETS)
+        first = np.clip(np.searchsorted(xs, starts, side="right") - 1, 0, len(xs) - 2).astype(np.int32)
+        return {"scalars": wp.array(xs.astype(np.float32), dtype=float, device=device),
+                "rgba": wp.array(rgba.astype(np.float32), dtype=wp.vec4, device=device),
+                "bucket_first": wp.array(first, dtype=int, device=device),
+                "count": len(xs), "lo": lo, "hi": hi, "inv_width": 1.0 / width}
+
+    arrays = _cache_get(_TF_CACHE, (tf.key, device), build)
+    p = classification.TFParams()
+    p.scalars = arrays["scalars"]
+    p.rgba = arrays["rgba"]
+    p.bucket_first = arrays["bucket_first"]
+    p.count = arrays["count"]
+    p.buckets = _TF_BUCKETS
+    p.lo = arrays["lo"]
+    p.hi = arrays["hi"]
+    p.inv_bucket_width = arrays["inv_width"]
+    p.inv_unit_distance = 1.0 / tf.unit_distance
+    return p
+
+
+def preintegration_domain(vol, tf):
+    """Scalar interval of the pre-integration table: the volume's values and the TF's points."""
+    vlo, vhi = vol.scalar_range
+    tlo, thi = tf.scalar_range
+    lo, hi = min(vlo, tlo), max(vhi, thi)
+    if hi <= lo:
+        hi = lo + 1.0
+    return lo, hi
+
+
+def preint_params(wp, vol, tf, step, size, device, threads):
+    """``PreintParams`` for segments of length ``step`` (table built by a Warp kernel, cached)."""
+    lo, hi = preintegration_domain(vol, tf)
+    delta = (hi - lo) / (size - 1)
+
+    def build():
+        table = wp.zeros((size, size), dtype=wp.vec4, device=device)
+        tfp = tf_params(wp, tf, device)
+        _parallel.launch_tiles(
+            wp, classification.preintegration_kernel, (size, size),
+            lambda off: [tfp, lo, delta, float(step), off, table],
+            device=device, threads=threads, tile=max(1, size // (4 * max(threads, 1))))
+        return table
+
+    table = _cache_get(_PREINT_CACHE, (tf.key, float(step), lo, hi, size, device), build)
+    p = classification.PreintParams()
+    p.table = table
+    p.lo = lo
+    p.inv_delta = 1.0 / delta
+    p.size = size
+    p.step = float(step)
+    return p
+
+
+def dummy_preint_params(wp, device):
+    p = classification.PreintParams()
+    p.table = wp.zeros((2, 2), dtype=wp.vec4, device=device)
+    p.lo = 0.0
+    p.inv_delta = 1.0
+    p.size = 2
+    p.step = 1.0
+    return p
+
+
+def classified_volume(wp, vol, tf, device, threads):
+    """Pre-classified premultiplied RGBA volume (cached for the most recent TF per volume)."""
+    key = ("classified", device)
+    with _lock:
+        cached = vol._derived.get(key)
+        if cached is not None and cached[0] == tf.key:
+            return cached[1]
+        arrays = _volume_arrays(wp, vol, device)
+        out = wp.empty(vol.shape, dtype=wp.vec4, device=device)
+        tfp = tf_params(wp, tf, device)
+        _parallel.launch_tiles(
+            wp, classification.classify_kernel, vol.shape,
+            lambda off: [arrays["field"], arrays["valid"], int(vol.has_invalid), tfp, off, out],
+            device=device, threads=threads, tile=max(1, vol.shape[0] // (2 * max(threads, 1))))
+        vol._derived[key] = (tf.key, out)
+        return out
+
+
+def minmax_grid(wp, vol, size, device, threads):
+    """Per-macro-cell (min, max) as a Warp array and its numpy copy (cached per volume)."""
+    key = ("minmax", size, device)
+    with _lock:
+        if key not in vol._derived:
+            arrays = _volume_arrays(wp, vol, device)
+            cells = tuple(max(1, -(-(n - 1) // size)) for n in vol.shape)
+            grid = wp.empty(cells, dtype=wp.vec2, device=device)
+            _parallel.launch_tiles(
+                wp, macrocells.minmax_kernel, cells,
+                lambda off: [arrays["field"], arrays["valid"], int(vol.has_invalid), size, off, grid],
+                device=device, threads=threads, tile=max(1, cells[0] // (2 * max(threads, 1))))
+            vol._derived[key] = (grid, grid.numpy())
+        return vol._derived[key]
+
+
+def tf_max_opacity_on(tf, lo, hi):
+    """Max TF opacity over each scalar interval ``[lo, hi]`` (arrays), exact for the linear curve."""
+    xs, rgba = tf_points(tf)
+    a = rgba[:, 3]
+    best = np.maximum(np.interp(lo, xs, a), np.interp(hi, xs, a))
+    # Interior control points: a running max over points inside [lo, hi]
+    for x, ax in zip(xs, a):
+        if ax > 0:
+            inside = (lo <= x) & (x <= hi)
+            best = np.where(inside, np.maximum(best, ax), best)
+    return best
+
+
+def macrocell_params(wp, vol, tf, *, mode, size, device, threads, iso_value=None):
+    """``MacroCellParams`` with the empty flags for this TF (or iso level) and skip ``mode``."""
+    grid, mm = minmax_grid(wp, vol, size, device, threads)
+    lo, hi = mm[..., 0], mm[..., 1]
+    no_material = lo > hi
+    if mode == constants.SKIP_EMPTY_FLAGS and iso_value is not None:
+        empty = no_material | (hi < iso_value) | (lo > iso_value)
+    elif mode == constants.SKIP_EMPTY_FLAGS:
+        safe_lo, safe_hi = np.where(no_material, 0.0, lo), np.where(no_material, 0.0, hi)
+        empty = no_material | (tf_max_opacity_on(tf, safe_lo, safe_hi) <= 0.0)
+    else:
+        empty = no_material
+    p = macrocells.MacroCellParams()
+    p.empty = wp.array(empty.astype(np.uint8), dtype=wp.uint8, device=device)
+    p.minmax = grid
+    p.size = int(size)
+    p.mode = int(mode)
+    return p, float(empty.mean())
+
+
+def camera_params(wp, cam, vol):
+    """``CameraParams`` in volume-local coordinates."""
+    right, up, forward = cam.basis
+    p = geometry.CameraParams()
+    p.position = _vec3(wp, cam.position - vol.origin)
+    p.right = _vec3(wp, right)
+    p.up = _vec3(wp, up)
+    p.forward = _vec3(wp, forward)
+    if cam.parallel_projection:
+        p.half_height = float(cam.parallel_scale)
+    else:
+        p.half_height = cam.tan_half_angle
+    p.half_width = p.half_height * cam.aspect
+    p.parallel = int(cam.parallel_projection)
+    p.width = cam.width
+    p.height = cam.height
+    return p
+
+
+def shading_params(wp, phong, cam, vol):
+    """``ShadingParams`` (disabled when ``phong`` is None)."""
+    p = shading.ShadingParams()
+    p.enabled = int(phong is not None)
+    if phong is None:
+        p.ambient, p.diffuse, p.specular, p.shininess = 1.0, 0.0, 0.0, 1.0
+        p.light = wp.vec3(0.0, 0.0, 1.0)
+        p.headlight = 1
+    else:
+        p.ambient, p.diffuse, p.specular = phong.ambient, phong.diffuse, phong.specular
+        p.shininess = phong.shininess
+        p.headlight = int(phong.light_direction is None)
+        p.light = _vec3(wp, phong.light_vector(cam))
+    lo, hi = vol.scalar_range
+    p.flat_threshold = float(1e-12 * max(hi - lo, 1e-30) / float(np.min(vol.spacing)))
+    return p

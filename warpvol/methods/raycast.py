@@ -1,0 +1,225 @@
+"""``method="raycast"``: image-order ray casting of the volume rendering integral.
+
+For every pixel a ray from the eye (perspective) or the image plane (orthographic) is clipped to
+the box of voxel centres and marched on a global grid of segments of length ``step``; the partial
+first and last segments keep their true length, so opacity correction is exact for any step
+(``docs/integrator.md``). Each segment is reconstructed (trilinear / nearest), classified (post-,
+pre- or pre-integrated), optionally shaded, and composited front to back (with early ray
+termination) or back to front.
+
+Notes
+-----
+The discrete sum is the Riemann sum of the lecture (Kapitel 11.2) with exact per-segment opacity,
+
+.. math:: C \\approx \\sum_j c_j \\alpha_j \\prod_{i<j} (1 - \\alpha_i), \\qquad \\alpha_j = 1 - e^{-\\kappa_j l_j},
+
+Levoy, "Display of surfaces from volume data", IEEE CG&A 1988; Max, "Optical models for direct
+volume rendering", IEEE TVCG 1995; Engel, Kraus & Ertl, Graphics Hardware 2001 (pre-integration).
+
+Work is limited to what the scene needs: the gradient is only evaluated when ``shading`` is set and
+the sample is visible, absorption carries no colour, MIP / MinIP classify only the final scalar,
+macro cells that cannot change the result are skipped, and front-to-back rays stop at
+``early_termination``.
+
+Options
+-------
+model : str
+    ``emission_absorption`` (default), ``absorption``, ``emission``, ``scattering``, ``mip``,
+    ``minip``, ``average``, ``isosurface``.
+step : float
+    World distance between samples; default half the smallest spacing.
+interpolation : {"trilinear", "nearest"}
+classification : {"post", "pre", "preintegrated"}
+    ``pre`` and ``preintegrated`` apply to emission-absorption and absorption (``pre`` also to
+    emission); the projection models and isosurfaces classify only their result.
+compositing : {"front_to_back", "back_to_front"}
+    For the integrating models (emission_absorption, absorption, emission, scattering).
+early_termination : float or None
+    Stop a front-to-back ray once its opacity reaches this. Default 0.99 for front to back (error
+    bound ``1 - 0.99`` in alpha, reported in ``info``), off for back to front.
+shading : warpvol.Phong or None
+    Blinn-Phong with gradient normals. The isosurface model is always shaded (default ``Phong()``).
+gradient : {"central", "forward"}
+    Finite differences for the normals (with ``shading`` or ``isosurface``).
+iso_value : float
+    Required for ``isosurface``.
+light_direction, ambient, shadow_step
+    ``scattering`` only: world direction toward the light (default upper left behind the viewer),
+    unshadowed fraction, step of the shadow rays (default ``step``).
+preintegration_table_size : int
+    Nodes per axis of the pre-integration table (default 256).
+empty_space_skipping : bool
+    Skip macro cells that cannot contribute (default True; results are identical either way).
+macrocell_size : int
+    Voxels per macro cell edge (default 8).
+threads : int
+    CPU threads (default: all cores). The image is bit-identical for any count.
+device : str
+    ``"cpu"`` (default) or a CUDA device; the same kernel runs on both.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .. import _device, _parallel
+from ..image import Image
+from ..kernels import constants
+from ..lighting import Phong, default_light_direction
+from . import _options, _scene, register
+from . import raycast_kernel as _kernel_module
+
+OPTIONS = ("model", "step", "interpolation", "classification", "compositing", "early_termination",
+           "shading", "gradient", "iso_value", "light_direction", "ambient", "shadow_step",
+           "preintegration_table_size", "empty_space_skipping", "macrocell_size", "threads", "device")
+
+_INTEGRATING = ("emission_absorption", "absorption", "emission", "scattering")
+_PROJECTIONS = ("mip", "minip", "average")
+_TERMINATING = ("emission_absorption", "absorption", "scattering")
+_SKIP_MODE = {"mip": constants.SKIP_MIP, "minip": constants.SKIP_MINIP, "average": constants.SKIP_NONE}
+
+
+def resolve_options(vol, options):
+    """Validate and complete the raycast options (also used by ``info``)."""
+    opt, explicit = _options.resolve("raycast", OPTIONS, options, vol=vol, models=constants.MODELS)
+    model = opt["model"]
+
+    def only(name, allowed, what):
+        if name in explicit and model not in allowed:
+            raise ValueError(f"option {name!r} applies to {what}, not to model {model!r}")
+
+    only("compositing", _INTEGRATING, "models " + ", ".join(_INTEGRATING))
+    only("iso_value", ("isosurface",), "model 'isosurface'")
+    for name in ("light_direction", "ambient", "shadow_step"):
+        only(name, ("scattering",), "model 'scattering'")
+    only("shading", ("emission_absorption", "emission", "scattering", "isosurface"),
+         "models emission_absorption, emission, scattering, isosurface")
+    if "early_termination" in explicit and opt["early_termination"] is not None:
+        only("early_termination", _TERMINATING, "models " + ", ".join(_TERMINATING))
+        if opt["compositing"] == "back_to_front":
+            raise ValueError("early_termination needs compositing='front_to_back' (a back-to-front ray "
+                             "cannot know what lies in front); pass early_termination=None")
+    if opt["early_termination"] is _options.AUTO:
+        terminate = opt["compositing"] == "front_to_back" and model in _TERMINATING
+        opt["early_termination"] = _options.DEFAULT_TERMINATION if terminate else None
+
+    cls = opt["classification"]
+    allowed_cls = {"emission_absorption": ("post", "pre", "preintegrated"),
+                   "absorption": ("post", "pre", "preintegrated"),
+                   "emission": ("post", "pre")}.get(model, ("post",))
+    if cls not in allowed_cls:
+        raise ValueError(f"classification {cls!r} is not available for model {model!r}; "
+                         f"valid: {', '.join(allowed_cls)}")
+    if "preintegration_table_size" in explicit and cls != "preintegrated":
+        raise ValueError("option 'preintegration_table_size' applies to classification='preintegrated'")
+
+    if model == "isosurface":
+        if opt["iso_value"] is None:
+            raise ValueError("model 'isosurface' needs iso_value=<scalar level>")
+        if opt["shading"] is None:
+            opt["shading"] = Phong()
+    if "gradient" in explicit and opt["shading"] is None:
+        raise ValueError("option 'gradient' only matters with shading=wv.Phong(...) or model='isosurface'")
+    if model == "scattering":
+        if opt["shadow_step"] is None:
+            opt["shadow_step"] = opt["step"]
+    return opt
+
+
+def _plain(value):
+    if isinstance(value, Phong):
+        return {k: getattr(value, k) for k in ("ambient", "diffuse", "specular", "shininess", "light_direction")}
+    return value
+
+
+@register("raycast")
+def render_raycast(vol, tf, cam, **options):
+    """Ray-cast ``vol`` (see the module docstring for the options)."""
+    t_start = time.perf_counter()
+    opt = resolve_options(vol, options)
+    wp = _device.warp()
+    device, threads = opt["device"], opt["threads"]
+    model = opt["model"]
+
+    # Scene structs (cached derived arrays)
+    cls = opt["classification"]
+    classified = _scene.classified_volume(wp, vol, tf, device, threads) if cls == "pre" else None
+    vp = _scene.volume_params(wp, vol, device, classified)
+    tfp = _scene.tf_params(wp, tf, device)
+    if cls == "preintegrated":
+        pre = _scene.preint_params(wp, vol, tf, opt["step"], opt["preintegration_table_size"], device, threads)
+    else:
+        pre = _scene.dummy_preint_params(wp, device)
+    if opt["empty_space_skipping"]:
+        mode = _SKIP_MODE.get(model, constants.SKIP_EMPTY_FLAGS)
+    else:
+        mode = constants.SKIP_NONE
+    mc, empty_fraction = _scene.macrocell_params(
+        wp, vol, tf, mode=mode, size=opt["macrocell_size"], device=device, threads=threads,
+        iso_value=opt["iso_value"] if model == "isosurface" else None)
+    cp = _scene.camera_params(wp, cam, vol)
+    sp = _scene.shading_params(wp, opt["shading"], cam, vol)
+
+    rp = _kernel_module.RayParams()
+    rp.model = constants.MODELS[model]
+    rp.interpolation = constants.INTERPOLATIONS[opt["interpolation"]]
+    rp.classification = constants.CLASSIFICATIONS[cls]
+    rp.compositing = constants.COMPOSITINGS[opt["compositing"]]
+    rp.gradient = constants.GRADIENTS[opt["gradient"]]
+    rp.step = float(opt["step"])
+    rp.termination = 2.0 if opt["early_termination"] is None else float(opt["early_termination"])
+    rp.iso_value = 0.0 if opt["iso_value"] is None else float(opt["iso_value"])
+    light = opt["light_direction"]
+    if model == "scattering" and light is None:
+        light = default_light_direction(cam)
+        opt["light_direction"] = tuple(float(v) for v in light)
+    rp.light = wp.vec3(*(float(v) for v in (light if light is not None else (0.0, 0.0, 1.0))))
+    rp.ambient = float(opt["ambient"])
+    rp.shadow_step = float(opt["shadow_step"] or opt["step"])
+
+    # Launch pixel tiles on every core
+    n = cam.width * cam.height
+    rgba = wp.empty(n, dtype=wp.vec4, device=device)
+    scalar = wp.empty(n, dtype=float, device=device)
+    depth = wp.empty(n, dtype=float, device=device)
+    samples = wp.empty(n, dtype=int, device=device)
+    t_kernel = time.perf_counter()
+    tiles = _parallel.launch_tiles(
+        wp, _kernel_module.raycast_kernel, n,
+        lambda off: [cp, vp, tfp, pre, mc, sp, rp, off, rgba, scalar, depth, samples],
+        device=device, threads=threads, tile=_tile_size(cam, threads))
+    wp.synchronize_device(device)
+    kernel_seconds = time.perf_counter() - t_kernel
+
+    shape = (cam.height, cam.width)
+    out_rgba = rgba.numpy().reshape(shape + (4,))
+    total_samples = int(samples.numpy().astype(np.int64).sum())
+    info = {
+        "method": "raycast",
+        "model": model,
+        "options": {k: _plain(v) for k, v in opt.items()},
+        "seconds": time.perf_counter() - t_start,
+        "kernel_seconds": kernel_seconds,
+        "samples": total_samples,
+        "samples_per_second": total_samples / kernel_seconds if kernel_seconds > 0 else float("nan"),
+        "threads": threads if device == "cpu" else 1,
+        "tiles": tiles,
+        "device": device,
+        "empty_cell_fraction": empty_fraction,
+    }
+    if opt["early_termination"] is not None:
+        info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
+    return Image(
+        out_rgba,
+        scalar=scalar.numpy().reshape(shape) if model in _PROJECTIONS else None,
+        depth=depth.numpy().reshape(shape) if model == "isosurface" else None,
+        info=info,
+    )
+
+
+def _tile_size(cam, threads):
+    """Pixels per tile: whole rows, about 8 tiles per thread for load balance."""
+    rows = max(1, cam.height // max(1, 8 * threads))
+    return rows * cam.width

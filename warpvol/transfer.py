@@ -1,0 +1,263 @@
+"""Transfer functions: scalar -> colour and opacity (the "optical model" of a voxel).
+
+A transfer function is a piecewise-linear RGBA curve over the scalar axis, given by control points
+``(s, r, g, b, a)`` sorted by ``s``, clamped outside them. Colours are *linear* RGB in [0, 1].
+
+Opacity ``a`` is what ``unit_distance`` world units of homogeneous material of that scalar
+accumulate (VTK's ScalarOpacityUnitDistance), so the extinction coefficient is
+
+.. math:: \\kappa(s) = -\\ln(1 - a(s)) / u
+
+and a step of length :math:`\\Delta t` has opacity :math:`1 - e^{-\\kappa \\Delta t}`.
+``a = 1`` means opaque and maps to the large finite extinction ``OPAQUE_OPTICAL_DEPTH / u``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from . import _validate
+
+__all__ = ["TransferFunction", "OPAQUE_OPTICAL_DEPTH", "srgb_to_linear", "linear_to_srgb"]
+
+#: Optical depth per unit distance used for ``a = 1`` (finite, so no inf/NaN ever reaches a kernel).
+OPAQUE_OPTICAL_DEPTH = 1.0e6
+
+#: Default number of entries of the baked lookup table read by the kernels.
+TABLE_SIZE = 4096
+
+
+def srgb_to_linear(c):
+    """Decode sRGB-encoded values in [0, 1] to linear RGB (IEC 61966-2-1)."""
+    c = np.asarray(c, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def linear_to_srgb(c):
+    """Encode linear RGB in [0, 1] to sRGB (IEC 61966-2-1)."""
+    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
+    return np.where(c <= 0.0031308, c * 12.92, 1.055 * c ** (1.0 / 2.4) - 0.055)
+
+
+def extinction_from_opacity(a, unit_distance):
+    """Extinction ``kappa = -ln(1 - a) / unit_distance`` (float64), with ``a >= 1`` -> opaque."""
+    a = np.asarray(a, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        kappa = np.where(a >= 1.0, OPAQUE_OPTICAL_DEPTH, -np.log1p(-np.minimum(a, 1.0)))
+    return kappa / unit_distance
+
+
+def _assets_dir():
+    env = os.environ.get("WARPVOL_ASSETS")
+    return Path(env) if env else Path(__file__).resolve().parent.parent / "assets"
+
+
+def _preset_dir():
+    return _assets_dir() / "transfer_functions"
+
+
+_OPACITY_SHAPES = {
+    "linear": lambda x: x,
+    "linear_r": lambda x: 1.0 - x,
+    "sigmoid": lambda x: 1.0 / (1.0 + np.exp(-12.0 * (x - 0.5))),
+    "flat": lambda x: np.full_like(x, 0.5),
+}
+
+
+class TransferFunction:
+    """Piecewise-linear RGBA transfer function.
+
+    Parameters
+    ----------
+    points : array_like, shape (n, 5)
+        Control points ``(scalar, r, g, b, a)`` with non-decreasing scalars (a repeated scalar makes
+        a step). ``r, g, b, a`` lie in [0, 1]; colours are linear RGB.
+    unit_distance : float, optional
+        World distance over which opacity ``a`` accumulates. Default 1.
+
+    Examples
+    --------
+    >>> tf = TransferFunction([(0, 0, 0, 0, 0), (100, 1, 0.5, 0.2, 0.8)], unit_distance=2.0)
+    >>> tf(50.0)[3]
+    0.4
+    """
+
+    def __init__(self, points, unit_distance=1.0):
+        try:
+            pts = np.array(points, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise TypeError("points must be a sequence of (scalar, r, g, b, a) tuples of real numbers") from None
+        if pts.ndim != 2 or pts.shape[1] != 5 or pts.shape[0] < 1:
+            raise ValueError(f"points must have shape (n, 5) with n >= 1: (scalar, r, g, b, a); got shape {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("points must be finite (no NaN or Inf)")
+        if np.any(np.diff(pts[:, 0]) < 0):
+            raise ValueError("points must be sorted by scalar (non-decreasing first column)")
+        rgba = pts[:, 1:]
+        if np.any(rgba < 0) or np.any(rgba > 1):
+            raise ValueError("r, g, b, a of every point must lie in [0, 1]")
+        pts.setflags(write=False)
+        self.points = pts
+        self.unit_distance = _validate.real_number("unit_distance", unit_distance, low=0.0, low_open=True)
+
+    # --- evaluation (float64 numpy; the reference the kernels are tested against) ----------
+    def __call__(self, s):
+        """RGBA at scalars ``s`` (any shape) -> array (..., 4); NaN scalars give 0 (no material)."""
+        s = np.asarray(s, dtype=np.float64)
+        out = np.empty(s.shape + (4,), dtype=np.float64)
+        xs = self.points[:, 0]
+        safe = np.where(np.isfinite(s), s, xs[0])
+        for c in range(4):
+            out[..., c] = np.interp(safe, xs, self.points[:, 1 + c])
+        out[~np.isfinite(s)] = 0.0
+        return out
+
+    def color(self, s):
+        """Linear RGB at ``s`` -> (..., 3)."""
+        return self(s)[..., :3]
+
+    def opacity(self, s):
+        """Opacity per ``unit_distance`` at ``s``."""
+        return self(s)[..., 3]
+
+    def extinction(self, s):
+        """Extinction coefficient ``kappa(s)`` in 1 / world units (float64)."""
+        return extinction_from_opacity(self.opacity(s), self.unit_distance)
+
+    @property
+    def scalar_range(self):
+        """``(first, last)`` control-point scalar."""
+        return float(self.points[0, 0]), float(self.points[-1, 0])
+
+    @property
+    def max_opacity(self):
+        return float(self.points[:, 4].max())
+
+    @property
+    def key(self):
+        """A hash of the points and unit distance, for caching derived tables."""
+        h = hashlib.sha1(self.points.tobytes())
+        h.update(np.float64(self.unit_distance).tobytes())
+        return h.hexdigest()
+
+    def table(self, domain=None, size=TABLE_SIZE):
+        """Bake the RGBA curve into a uniform table for the kernels.
+
+        Parameters
+        ----------
+        domain : (float, float), optional
+            Scalar interval the table spans (default the control-point range, widened by one
+            unit if it is a single point). Lookups clamp to it, which is exact outside the
+            control points because the curve is constant there.
+        size : int
+            Number of entries (>= 2).
+
+        Returns
+        -------
+        table : ndarray, shape (size, 4), float32
+        lo, hi : float
+            The domain.
+        """
+        lo, hi = self.scalar_range if domain is None else map(float, domain)
+        if hi <= lo:
+            hi = lo + 1.0
+        s = np.linspace(lo, hi, size)
+        return self(s).astype(np.float32), lo, hi
+
+    # --- construction ---------------------------------------------------------------------
+    @classmethod
+    def from_colormap(cls, cmap, opacity="linear", range=(0.0, 1.0), *, unit_distance=1.0, samples=64):
+        """Colours from a matplotlib colormap, opacity from points or a named shape.
+
+        Parameters
+        ----------
+        cmap : str or matplotlib.colors.Colormap
+            Any matplotlib colormap (``"viridis"``, ``"gray"``, ``"magma_r"`` ...). Its sRGB colours
+            are decoded to linear RGB.
+        opacity : sequence of (scalar, a) or str
+            Opacity control points in scalar units, or one of ``"linear"``, ``"linear_r"``,
+            ``"sigmoid"``, ``"flat"`` spread over ``range``.
+        range : (float, float)
+            Scalar interval that the colormap spans.
+        samples : int
+            Number of colormap samples (control points) across ``range``.
+        """
+        import matplotlib
+
+        lo, hi = (_validate.real_number("range[0]", range[0]), _validate.real_number("range[1]", range[1]))
+        if hi <= lo:
+            raise ValueError(f"range must have range[0] < range[1], got {tuple(range)}")
+        samples = _validate.integer("samples", samples, low=2)
+        if isinstance(cmap, str):
+            try:
+                cmap = matplotlib.colormaps[cmap]
+            except KeyError:
+                raise ValueError(f"unknown colormap {cmap!r}; see matplotlib.colormaps for valid names") from None
+        xs = np.linspace(lo, hi, samples)
+        if isinstance(opacity, str):
+            shape = _validate.choice("opacity", opacity, _OPACITY_SHAPES)
+            a = _OPACITY_SHAPES[shape]((xs - lo) / (hi - lo))
+        else:
+            op = np.asarray(opacity, dtype=np.float64)
+            if op.ndim != 2 or op.shape[1] != 2 or len(op) < 1:
+                raise ValueError("opacity must be a sequence of (scalar, a) pairs or a shape name")
+            if np.any(np.diff(op[:, 0]) < 0):
+                raise ValueError("opacity points must be sorted by scalar")
+            xs = np.union1d(xs, op[:, 0])
+            a = np.interp(xs, op[:, 0], op[:, 1])
+        rgb = srgb_to_linear(np.asarray(cmap(np.clip((xs - lo) / (hi - lo), 0.0, 1.0)))[:, :3])
+        pts = np.column_stack([xs, rgb, a])
+        return cls(pts, unit_distance=unit_distance)
+
+    @classmethod
+    def presets(cls):
+        """Names of the bundled presets (``assets/transfer_functions/*.json``)."""
+        return sorted(p.stem for p in _preset_dir().glob("*.json"))
+
+    @classmethod
+    def preset(cls, name, range=(0.0, 1.0), *, unit_distance=None):
+        """A bundled preset stretched over the scalar interval ``range``.
+
+        Presets store their control points over [0, 1]; ``range`` maps that to scalar units
+        (e.g. ``vol.scalar_range``). ``unit_distance`` (world units) defaults to the value stored
+        in the preset file. ``TransferFunction.presets()`` lists the names.
+        """
+        names = cls.presets()
+        _validate.choice("preset", name, names)
+        spec = json.loads((_preset_dir() / f"{name}.json").read_text())
+        lo, hi = float(range[0]), float(range[1])
+        if not (np.isfinite(lo) and np.isfinite(hi)) or hi <= lo:
+            raise ValueError(f"range must be finite with range[0] < range[1], got {tuple(range)}")
+        pts = np.array(spec["points"], dtype=np.float64)
+        pts[:, 0] = lo + pts[:, 0] * (hi - lo)
+        ud = spec.get("unit_distance", 1.0) if unit_distance is None else unit_distance
+        return cls(pts, unit_distance=ud)
+
+    # --- display --------------------------------------------------------------------------
+    def plot(self, ax=None, samples=512):
+        """Draw opacity with the colour as a strip beneath it (matplotlib, imported lazily)."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(6, 2.5))
+        lo, hi = self.scalar_range
+        if hi <= lo:
+            hi = lo + 1.0
+        s = np.linspace(lo, hi, samples)
+        rgba = self(s)
+        ax.plot(s, rgba[:, 3], color="k", lw=1.5, label="opacity a")
+        ax.imshow(linear_to_srgb(rgba[None, :, :3]), extent=(lo, hi, -0.12, -0.02), aspect="auto")
+        ax.set_ylim(-0.14, 1.05)
+        ax.set_xlim(lo, hi)
+        ax.set_xlabel("scalar")
+        ax.set_ylabel(f"opacity per {self.unit_distance:g} units")
+        return ax
+
+    def __repr__(self):
+        lo, hi = self.scalar_range
+        return f"TransferFunction({len(self.points)} points over [{lo:g}, {hi:g}], unit_distance={self.unit_distance:g})"
