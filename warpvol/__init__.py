@@ -6,6 +6,7 @@ Importing does no work: Warp is initialised, and kernels compiled, on the first 
 from .camera import Camera
 from .image import Image
 from .lighting import Phong
+from .rendering import methods, render
 from .transfer import TransferFunction
 from .volume import Volume
 
@@ -20,9 +21,6 @@ def __getattr__(name):
     if name == "load":
         from .io import load
         return load
-    if name in ("render", "methods"):
-        from . import rendering as _render
-        return getattr(_render, name)
     if name in ("reference", "scenes", "metrics", "bench", "io"):
         import importlib
         return importlib.import_module(f".{name}", __name__)

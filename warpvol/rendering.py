@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from . import methods as _methods
+from . import renderers as _methods
 from .camera import Camera
 from .transfer import TransferFunction
 from .volume import Volume

@@ -19,7 +19,7 @@ from .constants import OPAQUE_OPTICAL_DEPTH
 
 @wp.struct
 class TFParams:
-    """Control points and their bucket index (see ``warpvol.methods._scene.tf_params``)."""
+    """Control points and their bucket index (see ``warpvol.renderers._scene.tf_params``)."""
 
     scalars: wp.array(dtype=float)  # sorted control-point scalars, at least 2
     rgba: wp.array(dtype=wp.vec4)  # linear r, g, b and opacity a per control point

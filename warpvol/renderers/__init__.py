@@ -9,7 +9,7 @@ import importlib
 
 _REGISTRY = {}
 # Built-in methods, imported on first use so that importing warpvol stays cheap
-_BUILTIN = {"raycast": "warpvol.methods.raycast"}
+_BUILTIN = {"raycast": "warpvol.renderers.raycast"}
 
 
 def register(name, fn=None):

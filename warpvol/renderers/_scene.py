@@ -258,6 +258,7 @@ def shading_params(wp, phong, cam, vol):
         p.shininess = phong.shininess
         p.headlight = int(phong.light_direction is None)
         p.light = _vec3(wp, phong.light_vector(cam))
+    # Below this |gradient| the field is flat up to float32 rounding of the reconstruction
     lo, hi = vol.scalar_range
-    p.flat_threshold = float(1e-12 * max(hi - lo, 1e-30) / float(np.min(vol.spacing)))
+    p.flat_threshold = float(1e-5 * max(abs(lo), abs(hi), hi - lo, 1e-30) / float(np.min(vol.spacing)))
     return p
