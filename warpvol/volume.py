@@ -155,7 +155,8 @@ class Volume:
         float32 covers every supported input dtype with at most 2^-24 relative rounding.
         """
         if "float32" not in self._derived:
-            vals = self.data.astype(np.float32)
+            with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported just below
+                vals = self.data.astype(np.float32)
             if self.has_invalid:
                 vals[~self.finite_mask] = 0.0
             if not np.all(np.isfinite(vals)):
