@@ -1,0 +1,63 @@
+"""The command line: help texts, a render of the bundled volume, and clear errors."""
+
+import json
+import subprocess
+import sys
+
+import matplotlib.image
+import numpy as np
+import pytest
+
+from warpvol import cli
+
+
+def test_help_explains_commands(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for word in ("render", "bench", "presets", "methods"):
+        assert word in out
+    with pytest.raises(SystemExit):
+        cli.main(["render", "--help"])
+    out = capsys.readouterr().out
+    for flag in ("--method", "--model", "--tf", "--azimuth", "--elevation", "--size", "--output"):
+        assert flag in out
+
+
+def test_render_bundled_volume(tmp_path, capsys):
+    out = tmp_path / "head.png"
+    assert cli.main(["render", "--size", "48", "-o", str(out)]) == 0
+    img = matplotlib.image.imread(out)
+    assert img.shape[:2] == (48, 48)
+    # the head covers the middle of the picture: not all background (white) there
+    assert np.mean(img[16:32, 16:32, :3]) < 0.97
+    assert "ct_head_headsq" in capsys.readouterr().out
+
+
+def test_render_file_mip_json(tmp_path, capsys):
+    data = np.zeros((8, 8, 8), np.float32)
+    data[3:5, 3:5, 3:5] = 1.0
+    src = tmp_path / "cube.npy"
+    np.save(src, data)
+    out = tmp_path / "mip.png"
+    assert cli.main(["render", str(src), "--model", "mip", "--size", "16", "--json", "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    info = json.loads(text[text.index("{"):])
+    assert info["model"] == "mip" and info["method"] == "raycast"
+    img = matplotlib.image.imread(out)
+    assert img[8, 8, :3].max() > 0.9 and img[0, 0, :3].max() < 0.05  # bright cube on black
+
+
+def test_bad_arguments_are_reported(tmp_path, capsys):
+    assert cli.main(["render", str(tmp_path / "missing.nrrd"), "-o", str(tmp_path / "x.png")]) == 2
+    assert "missing.nrrd" in capsys.readouterr().err
+    assert cli.main(["render", "--tf", "nosuchpreset", "--size", "8", "-o", str(tmp_path / "x.png")]) == 2
+    assert "valid:" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["render", "--model", "xray"])
+
+
+def test_console_script_lists_presets():
+    res = subprocess.run([sys.executable, "-m", "warpvol.cli", "presets"], capture_output=True, text=True)
+    assert res.returncode == 0 and "ct_skin" in res.stdout.split()

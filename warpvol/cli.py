@@ -1,0 +1,204 @@
+"""The ``warpvol`` command line: render a volume file, benchmark, list presets and methods.
+
+Examples
+--------
+``warpvol render``                       the bundled CT head, ray cast, to warpvol.png
+``warpvol render head.nrrd --model mip --tf grayscale -o mip.png``
+``warpvol render --model isosurface --iso 1200 --azimuth 90``
+``warpvol bench --quick``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+DEFAULT_ASSET = "ct_head_headsq.nrrd"
+DEFAULT_PRESET = "ct_skin"
+DEFAULT_ASSET_VIEW_UP = (0.0, 0.0, -1.0)  # headsq slices run from the crown down (as in VTK's Medical examples)
+
+
+def _add_render(sub):
+    from .kernels.constants import CLASSIFICATIONS, COMPOSITINGS, INTERPOLATIONS, MODELS
+
+    p = sub.add_parser(
+        "render", help="render a volume file to a PNG",
+        description="Render a volume with a direct volume rendering method and save a PNG. With no FILE "
+                    f"the bundled CT head ({DEFAULT_ASSET}) is used.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("file", nargs="?", help="volume file: .npy .nrrd .nhdr .nii .nii.gz .vti .vtk .mha .mhd .tif")
+    p.add_argument("-o", "--output", default="warpvol.png", help="output PNG path")
+    p.add_argument("--method", default="raycast", help="rendering method (see `warpvol methods`)")
+    p.add_argument("--model", default="emission_absorption", choices=sorted(MODELS), help="optical model")
+    p.add_argument("--tf", default=None,
+                   help=f"transfer-function preset stretched over the data range (see `warpvol presets`); "
+                        f"default {DEFAULT_PRESET} for the bundled CT, grayscale otherwise")
+    p.add_argument("--unit-distance", type=float, default=None,
+                   help="world distance over which the TF opacities accumulate (default: the preset's)")
+    p.add_argument("--azimuth", type=float, default=30.0, help="degrees around world z; 0 looks along +y")
+    p.add_argument("--elevation", type=float, default=20.0, help="degrees above the xy plane")
+    p.add_argument("--zoom", type=float, default=1.0, help="> 1 moves the camera closer")
+    p.add_argument("--size", type=int, default=512, help="image width and height in pixels")
+    p.add_argument("--parallel", action="store_true", help="orthographic instead of perspective projection")
+    p.add_argument("--view-angle", type=float, default=30.0, help="vertical field of view in degrees")
+    p.add_argument("--step", type=float, default=None, help="sample distance in world units (default: half a voxel)")
+    p.add_argument("--interpolation", default="trilinear", choices=sorted(INTERPOLATIONS))
+    p.add_argument("--classification", default="post", choices=sorted(CLASSIFICATIONS))
+    p.add_argument("--compositing", default="front_to_back", choices=sorted(COMPOSITINGS))
+    p.add_argument("--shading", action=argparse.BooleanOptionalAction, default=None,
+                   help="Blinn-Phong shading with gradient normals (default on for emission_absorption)")
+    p.add_argument("--view-up", default=None,
+                   help="camera up vector x,y,z (default: world +z; -z for the bundled CT, stored head-down)")
+    p.add_argument("--iso", type=float, default=None, help="iso value for --model isosurface")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
+    p.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:N")
+    p.add_argument("--background", default=None,
+                   help="background colour r,g,b in [0, 1] (default black for mip/minip/average/emission, else white)")
+    p.add_argument("--json", action="store_true", help="print img.info as JSON")
+    p.set_defaults(func=_run_render)
+
+
+def _run_render(args):
+    import numpy as np
+
+    import warpvol as wv
+
+    from . import assets
+
+    view_up = _triple("--view-up", args.view_up) if args.view_up else None
+    if args.file is None:
+        vol = assets.load_asset(DEFAULT_ASSET)
+        preset = args.tf or DEFAULT_PRESET
+        view_up = view_up if view_up is not None else DEFAULT_ASSET_VIEW_UP
+    else:
+        vol = wv.load(args.file)
+        preset = args.tf or "grayscale"
+    tf = wv.TransferFunction.preset(preset, range=_data_range(vol), unit_distance=args.unit_distance)
+    camera_kw = {"parallel_projection": args.parallel, "view_angle": args.view_angle}
+    if view_up is not None:
+        camera_kw["view_up"] = view_up
+    cam = wv.Camera.orbit(vol, args.azimuth, args.elevation, args.size, args.size, zoom=args.zoom, **camera_kw)
+    options = {"model": args.model, "step": args.step, "threads": args.threads, "device": args.device}
+    if args.interpolation != "trilinear":
+        options["interpolation"] = args.interpolation
+    if args.classification != "post":
+        options["classification"] = args.classification
+    if args.compositing != "front_to_back":
+        options["compositing"] = args.compositing
+    shading = args.shading if args.shading is not None else args.model == "emission_absorption"
+    if shading:
+        options["shading"] = wv.Phong()
+    if args.model == "isosurface":
+        lo, hi = vol.scalar_range
+        options["iso_value"] = args.iso if args.iso is not None else 0.5 * (lo + hi)
+    elif args.iso is not None:
+        raise SystemExit("--iso only applies to --model isosurface")
+    img = wv.render(vol, tf, cam, method=args.method, **options)
+    dark = args.model in ("mip", "minip", "average", "emission")
+    background = _triple("--background", args.background) if args.background else ((0.0,) * 3 if dark else (1.0,) * 3)
+    img.save(args.output, background=background)
+    msg = (f"{args.output}: {vol.name or 'volume'} {vol.shape[::-1]} voxels, {args.method}/{args.model}, "
+           f"{img.info.get('seconds', float('nan')):.3f} s, {img.info.get('samples', 0):,} samples")
+    print(msg)
+    if args.json:
+        print(json.dumps(img.info, indent=2, default=_jsonable))
+    return 0 if np.all(np.isfinite(img.rgba)) else 1
+
+
+def _triple(flag, text):
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise ValueError(f"{flag} needs three comma-separated numbers, got {text!r}")
+    return values
+
+
+def _data_range(vol):
+    lo, hi = vol.scalar_range
+    return (lo, hi) if hi > lo else (lo, lo + 1.0)
+
+
+def _jsonable(value):
+    try:
+        import numpy as np
+
+        if isinstance(value, np.generic):
+            return value.item()
+        if isinstance(value, np.ndarray):
+            return value.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    return str(value)
+
+
+def _add_bench(sub):
+    p = sub.add_parser(
+        "bench", help="time methods against VTK on a standard scene",
+        description="Time warpvol against pyvista/VTK's fixed_point mapper on the same scene, transfer "
+                    "function, camera and sample distance (median of warm runs; compile time separate).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    from . import bench
+
+    bench.add_arguments(p)
+    p.set_defaults(func=lambda args: bench.run_from_args(args))
+
+
+def _add_lists(sub):
+    p = sub.add_parser("presets", help="list the bundled transfer-function presets")
+    p.set_defaults(func=_run_presets)
+    p = sub.add_parser("methods", help="list the rendering methods")
+    p.set_defaults(func=_run_methods)
+
+
+def _run_presets(args):
+    import warpvol as wv
+
+    for name in wv.TransferFunction.presets():
+        print(name)
+    return 0
+
+
+def _run_methods(args):
+    import warpvol as wv
+
+    for name in wv.methods():
+        print(name)
+    return 0
+
+
+def build_parser():
+    """The argument parser of the ``warpvol`` command."""
+    parser = argparse.ArgumentParser(
+        prog="warpvol",
+        description="Direct volume visualization with NVIDIA Warp kernels: ray casting with every optical "
+                    "model of the volume rendering integral, scored against exact references.",
+        epilog="Run `warpvol COMMAND --help` for the options of each command.")
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"warpvol {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    _add_render(sub)
+    _add_bench(sub)
+    _add_lists(sub)
+    return parser
+
+
+def main(argv=None):
+    """Entry point of the ``warpvol`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    try:
+        return args.func(args)
+    except (ValueError, TypeError, FileNotFoundError) as exc:
+        print(f"warpvol {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
