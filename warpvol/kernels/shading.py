@@ -10,8 +10,7 @@ class ShadingParams:
     diffuse: float
     specular: float
     shininess: float
-    light: wp.vec3  # unit vector toward the light; headlight when `headlight` != 0
-    headlight: int
+    light: wp.vec3  # unit vector toward the light (a headlight is -view direction, see Phong.light_vector)
     flat_threshold: float  # |g| at or below this is "flat": no normal
 
 
@@ -19,8 +18,6 @@ class ShadingParams:
 def shade(sh: ShadingParams, color: wp.vec3, g: wp.vec3, to_eye: wp.vec3) -> wp.vec3:
     """``c (k_a + k_d |n.l|) + k_s |n.h|^p`` (two-sided); flat regions get ``c (k_a + k_d)``."""
     light = sh.light
-    if sh.headlight != 0:
-        light = to_eye
     glen = wp.length(g)
     if glen <= sh.flat_threshold:
         return color * (sh.ambient + sh.diffuse)

@@ -252,11 +252,9 @@ def shading_params(wp, phong, cam, vol):
     if phong is None:
         p.ambient, p.diffuse, p.specular, p.shininess = 1.0, 0.0, 0.0, 1.0
         p.light = wp.vec3(0.0, 0.0, 1.0)
-        p.headlight = 1
     else:
         p.ambient, p.diffuse, p.specular = phong.ambient, phong.diffuse, phong.specular
         p.shininess = phong.shininess
-        p.headlight = int(phong.light_direction is None)
         p.light = _vec3(wp, phong.light_vector(cam))
     # Below this |gradient| the field is flat up to float32 rounding of the reconstruction
     lo, hi = vol.scalar_range
