@@ -8,7 +8,9 @@ import matplotlib.image
 import numpy as np
 import pytest
 
+import warpvol as wv
 from warpvol import cli
+from warpvol.transfer import linear_to_srgb
 
 
 def test_help_explains_commands(capsys):
@@ -46,7 +48,11 @@ def test_render_file_mip_json(tmp_path, capsys):
     info = json.loads(text[text.index("{"):])
     assert info["model"] == "mip" and info["method"] == "raycast"
     img = matplotlib.image.imread(out)
-    assert img[8, 8, :3].max() > 0.9 and img[0, 0, :3].max() < 0.05  # bright cube on black
+    # centre ray: max = 1 (the cube), shown as TF colour * opacity at 1, sRGB-encoded, over black
+    c = wv.TransferFunction.preset("grayscale", range=(0.0, 1.0))(1.0)
+    expected = linear_to_srgb(c[:3] * c[3])
+    np.testing.assert_allclose(img[8, 8, :3], expected, atol=1 / 255 + 1e-6)  # 8-bit rounding
+    assert img[0, 0, :3].max() == 0.0  # missing rays show the black background
 
 
 def test_bad_arguments_are_reported(tmp_path, capsys):

@@ -171,7 +171,7 @@ def test_preintegration_beats_post_classification_on_sharp_tf():
     ref = wv.render(vol, tf, cam, step=1 / 128, early_termination=None).rgba
     post = wv.render(vol, tf, cam, step=1.5, early_termination=None).rgba
     pre = wv.render(vol, tf, cam, step=1.5, early_termination=None, classification="preintegrated",
-                    preintegration_table_size=1024).rgba
+                    preintegration_table_size=512).rgba
     e_post, e_pre = np.sqrt(np.mean((post - ref) ** 2)), np.sqrt(np.mean((pre - ref) ** 2))
     assert e_pre < 0.5 * e_post, (e_pre, e_post)  # pre-integration at least halves the RMSE here
     assert e_pre < 0.02  # and is close to converged

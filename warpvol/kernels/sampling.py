@@ -145,3 +145,47 @@ def gradient(vol: VolumeParams, x: wp.vec3, interpolation: int, scheme: int) -> 
         else:
             g[a] = (fp - f0) / vol.spacing[a]
     return g
+
+
+@wp.func
+def sample_bilinear(tex: wp.array3d(dtype=float), valid: wp.array3d(dtype=float), has_invalid: int,
+                    s: int, pu: float, pv: float, max_u: float, max_v: float, interpolation: int) -> wp.vec2:
+    """``(s, m)`` on slice ``s`` of a 2-D texture stack ``tex[s, v, u]`` at in-slice index ``(pu, pv)``.
+
+    Bilinear (``interpolation`` trilinear: only the two in-plane axes) or nearest, with the same
+    material-fraction rule and clamping as ``sample_scalar``; on a voxel plane it returns exactly
+    what ``sample_scalar`` returns there (the third weight is 1). ``valid`` is the matching 0/1
+    stack (read only when ``has_invalid``). Used by 2-D texture slicing (lecture 11.3).
+    """
+    u = wp.clamp(pu, 0.0, max_u)
+    v = wp.clamp(pv, 0.0, max_v)
+    if interpolation == INTERP_NEAREST:
+        i = wp.min(int(wp.floor(u + 0.5)), int(max_u))
+        j = wp.min(int(wp.floor(v + 0.5)), int(max_v))
+        m = float(1.0)
+        if has_invalid != 0:
+            m = valid[s, j, i]
+        return wp.vec2(tex[s, j, i], m)
+    i0 = lower_corner(u, max_u)
+    j0 = lower_corner(v, max_v)
+    fx = u - float(i0)
+    fy = v - float(j0)
+    gx = 1.0 - fx
+    gy = 1.0 - fy
+    w00 = gx * gy
+    w10 = fx * gy
+    w01 = gx * fy
+    w11 = fx * fy
+    if has_invalid != 0:
+        w00 = w00 * valid[s, j0, i0]
+        w10 = w10 * valid[s, j0, i0 + 1]
+        w01 = w01 * valid[s, j0 + 1, i0]
+        w11 = w11 * valid[s, j0 + 1, i0 + 1]
+    val = (w00 * tex[s, j0, i0] + w10 * tex[s, j0, i0 + 1] + w01 * tex[s, j0 + 1, i0]
+           + w11 * tex[s, j0 + 1, i0 + 1])
+    if has_invalid != 0:
+        m = w00 + w10 + w01 + w11
+        if m > 0.0:
+            return wp.vec2(val / m, m)
+        return wp.vec2(0.0, 0.0)
+    return wp.vec2(val, 1.0)

@@ -1,0 +1,376 @@
+"""``method="shearwarp"``: the shear-warp factorization (Lacroute & Levoy, SIGGRAPH 1994).
+
+The viewing transformation is factored into a *shear* of the volume slices, which makes every
+viewing ray perpendicular to the slices, and a 2-D *warp* of the resulting intermediate image onto
+the final image (lecture, Kapitel 11.4):
+
+1. **Principal axis.** ``k'`` is the axis with the largest ``|d_a / spacing_a|`` (the view direction
+   in voxel-index space); ``i' = k' + 1``, ``j' = k' + 2`` (mod 3). The volume is used in a
+   permuted copy ``[k', j', i']`` (one per principal axis, cached on the volume, as in the paper).
+2. **Shear (orthographic).** With ``s = -(d_i'/d_k', d_j'/d_k')`` slice ``k'`` is translated by
+   ``(s_i k', s_j k')`` base-plane pixels; the base plane (intermediate image) has voxel resolution,
+   ``ni' + |s_i| (nk' - 1)`` by ``nj' + |s_j| (nk' - 1)``. Each slice is resampled *bilinearly in its
+   own plane* (or nearest), and because the translation is the same for all its voxels, so are the
+   two weights: they are computed once per slice.
+   **Perspective:** slice ``k'`` is scaled about the eye's projection by
+   ``lambda = (k' - e_k) / (k_base - e_k)`` (the base plane is the front slice), so weights vary per
+   pixel; each ray's slice-to-slice length is computed per pixel.
+3. **Composite** front to back into the base plane (one thread per base-plane row, looping over the
+   slices) with early termination (pixels with ``alpha >= early_termination`` are skipped, and a row
+   whose pixels are all opaque stops) and **transparent-run skipping**: per (slice, cell row) the
+   first and last 2x2 voxel cell whose scalar range can have non-zero TF opacity is computed once
+   per (volume, TF, principal axis) in numpy (exactly, from the piecewise-linear TF), and only that
+   column range is visited; rows without such a cell are skipped. MIP / MinIP use the same runs
+   built from voxel validity only. Opacity is corrected to the sheared path: each slice stands for
+   the world length between two slice planes, ``l = spacing_k' / |cos theta|`` (``theta`` the
+   angle between the ray and the principal axis), half of it for the first and last slice, whose
+   planes are the faces of the box of voxel centres; ``alpha = 1 - exp(-kappa m l)``.
+4. **Warp.** Each final pixel is mapped to base-plane coordinates by a 3x3 matrix (affine for an
+   orthographic camera, a homography for perspective) and the intermediate image is sampled
+   bilinearly (zero outside). MIP / MinIP warp the projected scalar (validity-weighted) and classify
+   it afterwards.
+
+The known weakness: resampling twice (2-D in each slice, then the warp) blurs, and the error grows
+as the view leaves the principal axis toward 45 degrees, where the shear is largest and the
+principal axis flips.
+
+Options
+-------
+model : {"emission_absorption", "absorption", "mip", "minip"}
+interpolation : {"trilinear", "nearest"}
+    ``"trilinear"`` means bilinear in the slice plane (the slice lies on a voxel plane).
+early_termination : float or None
+    Default 0.99 for emission_absorption / absorption (alpha error bound ``1 - 0.99``); None = off.
+threads : int
+    CPU threads (default: all cores); bit-identical for any count.
+device : str
+    ``"cpu"`` (default) or a CUDA device.
+
+``img.info`` holds ``intermediate`` (the base-plane premultiplied RGBA, numpy (Hb, Wb, 4), row ``v``
+along ``j'``, column ``u`` along ``i'``), ``warp_matrix`` (3x3, final pixel ``(col + 0.5, row + 0.5, 1)``
+to homogeneous base-plane pixel ``(u, v, 1)``), ``principal_axis`` (0, 1, 2 for x, y, z), ``shear``,
+``slice_length``, ``voxels`` (slice samples taken) and the timings.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+from .. import _device, _parallel
+from ..image import Image
+from ..kernels import constants
+from . import _options, _scene, register
+from . import shearwarp_kernel as _kernel_module
+
+OPTIONS = ("model", "interpolation", "early_termination", "threads", "device")
+MODELS = {name: constants.MODELS[name] for name in ("emission_absorption", "absorption", "mip", "minip")}
+_PROJECTIONS = ("mip", "minip")
+_EPS = 1e-9
+_lock = threading.RLock()
+
+
+def resolve_options(vol, options):
+    """Validate and complete the shear-warp options."""
+    opt, explicit = _options.resolve("shearwarp", OPTIONS, options, vol=vol, models=MODELS)
+    model = opt["model"]
+    if model in _PROJECTIONS:
+        if "early_termination" in explicit and opt["early_termination"] is not None:
+            raise ValueError(f"option 'early_termination' applies to models emission_absorption, absorption, "
+                             f"not to model {model!r}")
+        opt["early_termination"] = None
+    elif opt["early_termination"] is _options.AUTO:
+        opt["early_termination"] = _options.DEFAULT_TERMINATION
+    return opt
+
+
+# --- geometry -------------------------------------------------------------------------------------
+
+def _permutation(c):
+    """World axes ``(i', j', k')`` for principal axis ``c`` and the numpy transpose to ``[k', j', i']``."""
+    ia, ja = (c + 1) % 3, (c + 2) % 3
+    # data axes are (z, y, x) = world 2, 1, 0
+    return ia, ja, (2 - c, 2 - ja, 2 - ia)
+
+
+def principal_axis(vol, cam):
+    """Principal axis: largest ``|d / spacing|`` of the view direction (ties: the lowest axis)."""
+    dv = cam.direction / vol.spacing
+    return int(np.argmax(np.abs(dv)))
+
+
+def _perspective_axis(vol, cam):
+    """Principal axis for perspective: by the central direction, the eye must lie outside its slab."""
+    dv = cam.direction / vol.spacing
+    eye = vol.world_to_index(cam.position)
+    n = np.array(vol.dimensions, dtype=np.float64)
+    for c in np.argsort(-np.abs(dv), kind="stable"):
+        if eye[c] < -_EPS or eye[c] > n[c] - 1 + _EPS:
+            return int(c)
+    raise ValueError("perspective shear-warp needs the eye outside the volume's box of voxel centres "
+                     "(every slice must lie in front of it); move the camera back or use method='raycast'")
+
+
+def _orthographic_setup(vol, cam, c):
+    sp = vol.spacing
+    d = cam.direction
+    dv = d / sp
+    ia, ja, _ = _permutation(c)
+    dims = vol.dimensions
+    ni, nj, nk = dims[ia], dims[ja], dims[c]
+    s_i, s_j = -dv[ia] / dv[c], -dv[ja] / dv[c]
+    off_u, off_v = max(0.0, -s_i * (nk - 1)), max(0.0, -s_j * (nk - 1))
+    width = int(np.floor(ni - 1 + abs(s_i) * (nk - 1) + _EPS)) + 1
+    height = int(np.floor(nj - 1 + abs(s_j) * (nk - 1) + _EPS)) + 1
+    k = np.arange(nk, dtype=np.float64)
+    # Slice k: voxel i' = u - A_u[k] (A = translation in base-plane pixels)
+    trans = np.stack([off_u + s_i * k, off_v + s_j * k], axis=1)
+    lengths = np.array([ni, nj], dtype=np.float64)
+    lo = np.ceil(trans - _EPS)
+    hi = np.floor(trans + lengths - 1 + _EPS)
+    rng_u = np.stack([np.maximum(lo[:, 0], 0), np.minimum(hi[:, 0], width - 1)], axis=1)
+    rng_v = np.stack([np.maximum(lo[:, 1], 0), np.minimum(hi[:, 1], height - 1)], axis=1)
+    # Per-slice integer shift and bilinear weight: i0 = u + shift, fx (same for every voxel of the slice)
+    fl = np.floor(trans)
+    t = trans - fl
+    on_grid_lo = t <= _EPS
+    on_grid_hi = t >= 1.0 - _EPS
+    shift = np.where(on_grid_lo, -fl, -fl - 1.0)
+    frac = np.where(on_grid_lo | on_grid_hi, 0.0, 1.0 - t)
+    nearest_shift = np.floor(0.5 - trans)
+    # Warp: final pixel (x, y) -> ray origin -> base plane k' = 0 (affine)
+    right, up, fwd = cam.basis
+    hh = cam.parallel_scale
+    hw = hh * cam.aspect
+    W, H = cam.width, cam.height
+    pos = cam.position - vol.origin
+    G = np.column_stack([2.0 * hw / W * right, -2.0 * hh / H * up, pos - hw * right + hh * up]) / sp[:, None]
+    M = np.array([G[ia] - dv[ia] / dv[c] * G[c] + np.array([0.0, 0.0, off_u]),
+                  G[ja] - dv[ja] / dv[c] * G[c] + np.array([0.0, 0.0, off_v]),
+                  [0.0, 0.0, 1.0]])
+    length = float(sp[c] / abs(d[c]))
+    return dict(c=c, ni=ni, nj=nj, nk=nk, width=width, height=height, shear=(float(s_i), float(s_j)),
+                urange=rng_u, vrange=rng_v, shift=shift, frac=frac, nearest_shift=nearest_shift, warp=M,
+                length=length, k_first=0 if dv[c] > 0 else nk - 1, eye=np.zeros(3), k_base=0.0,
+                base0=(0.0, 0.0))
+
+
+def _perspective_setup(vol, cam, c):
+    sp = vol.spacing
+    ia, ja, _ = _permutation(c)
+    dims = vol.dimensions
+    ni, nj, nk = dims[ia], dims[ja], dims[c]
+    e_world = vol.world_to_index(cam.position)
+    eye = np.array([e_world[ia], e_world[ja], e_world[c]])
+    k_base = 0.0 if eye[2] < 0 else float(nk - 1)
+    k = np.arange(nk, dtype=np.float64)
+    lam = (k - eye[2]) / (k_base - eye[2])  # >= 1 behind the base plane
+    # Slice k covers i' in [0, ni-1]: base coordinate U = (i' - (1 - lam) e_i) / lam
+    ext = np.array([ni - 1.0, nj - 1.0])
+    lo_b = (0.0 - (1.0 - lam)[:, None] * eye[None, :2]) / lam[:, None]
+    hi_b = (ext[None, :] - (1.0 - lam)[:, None] * eye[None, :2]) / lam[:, None]
+    base0 = np.floor(lo_b.min(axis=0) + _EPS)
+    size = np.floor(hi_b.max(axis=0) - base0 + _EPS).astype(int) + 1
+    width, height = int(size[0]), int(size[1])
+    if width * height > 64 * ni * nj + 4096:
+        raise ValueError("perspective shear-warp: the eye is so far off the principal axis that the base "
+                         "plane would be huge; use method='raycast' for this view")
+    lo = np.ceil(lo_b - base0 - _EPS)
+    hi = np.floor(hi_b - base0 + _EPS)
+    rng_u = np.stack([np.maximum(lo[:, 0], 0), np.minimum(hi[:, 0], width - 1)], axis=1)
+    rng_v = np.stack([np.maximum(lo[:, 1], 0), np.minimum(hi[:, 1], height - 1)], axis=1)
+    # Warp: ray from the eye through final pixel (x, y) meets the base plane: a homography
+    right, up, fwd = cam.basis
+    th = cam.tan_half_angle
+    tw = th * cam.aspect
+    W, H = cam.width, cam.height
+    G = np.column_stack([2.0 * tw / W * right, -2.0 * th / H * up, fwd - tw * right + th * up]) / sp[:, None]
+    Gi, Gj, Gk = G[ia], G[ja], G[c]
+    dk = k_base - eye[2]
+    M = np.array([Gi + (eye[0] - base0[0]) / dk * Gk, Gj + (eye[1] - base0[1]) / dk * Gk, Gk / dk])
+    zeros = np.zeros((nk, 2))
+    return dict(c=c, ni=ni, nj=nj, nk=nk, width=width, height=height, shear=(float("nan"), float("nan")),
+                urange=rng_u, vrange=rng_v, shift=zeros, frac=zeros, nearest_shift=zeros, warp=M,
+                length=float("nan"), k_first=0 if k_base == 0.0 else nk - 1, eye=eye, k_base=k_base,
+                base0=(float(base0[0]), float(base0[1])))
+
+
+# --- derived arrays (cached on the volume) --------------------------------------------------------
+
+def _permuted_arrays(wp, vol, c, device):
+    """The field and validity in ``[k', j', i']`` order on ``device`` (one copy per principal axis)."""
+    key = ("shearwarp_volume", c, device)
+    with _lock:
+        if key not in vol._derived:
+            _, _, order = _permutation(c)
+            field = np.ascontiguousarray(vol.as_float32().transpose(order))
+            if vol.has_invalid:
+                valid = np.ascontiguousarray(vol.finite_mask.transpose(order).astype(np.float32))
+            else:
+                valid = np.ones((1, 1, 1), np.float32)
+            vol._derived[key] = (wp.array(field, dtype=float, device=device),
+                                 wp.array(valid, dtype=float, device=device))
+        return vol._derived[key]
+
+
+def tf_nonzero_on(tf, lo, hi):
+    """Whether the piecewise-linear TF opacity is > 0 somewhere on each ``[lo, hi]`` (exact, vectorised)."""
+    xs, rgba = _scene.tf_points(tf)
+    a = rgba[:, 3]
+    ends = (np.interp(lo, xs, a) > 0) | (np.interp(hi, xs, a) > 0)
+    positive = np.concatenate([[0], np.cumsum(a > 0)])
+    inside = positive[np.searchsorted(xs, hi, side="right")] - positive[np.searchsorted(xs, lo, side="left")]
+    return ends | (inside > 0)
+
+
+def transparent_runs(vol, tf, c, use_tf):
+    """``runs[k', q]``: first and last 2x2 cell column of cell row ``q`` of slice ``k'`` that may be
+    visible (non-zero TF opacity when ``use_tf``, else any valid voxel); ``(ni', -1)`` when none.
+
+    Cell ``(q, p)`` covers voxels ``j' = q, q+1`` and ``i' = p, p+1``; every bilinear or nearest sample
+    reads only the voxels of one cell, and its value lies in that cell's range.
+    """
+    key = ("shearwarp_runs", c, tf.key if use_tf else None)
+    with _lock:
+        if key in vol._derived:
+            return vol._derived[key]
+    _, _, order = _permutation(c)
+    nk, nj, ni = (vol.shape[a] for a in order)
+    runs = np.empty((nk, nj - 1, 2), np.int32)
+    if not use_tf and not vol.has_invalid:
+        runs[..., 0], runs[..., 1] = 0, ni - 2
+    else:
+        field = vol.as_float32().transpose(order)
+        valid = vol.finite_mask.transpose(order)
+        chunk = max(1, 2_000_000 // max(1, ni * nj))
+        for k0 in range(0, nk, chunk):
+            f = field[k0:k0 + chunk]
+            ok = valid[k0:k0 + chunk]
+            lo_v = np.where(ok, f, np.inf)
+            hi_v = np.where(ok, f, -np.inf)
+            lo = np.minimum(np.minimum(lo_v[:, :-1, :-1], lo_v[:, 1:, :-1]), np.minimum(lo_v[:, :-1, 1:], lo_v[:, 1:, 1:]))
+            hi = np.maximum(np.maximum(hi_v[:, :-1, :-1], hi_v[:, 1:, :-1]), np.maximum(hi_v[:, :-1, 1:], hi_v[:, 1:, 1:]))
+            has = lo <= hi
+            if use_tf:
+                visible = has & tf_nonzero_on(tf, np.where(has, lo, 0.0), np.where(has, hi, 0.0))
+            else:
+                visible = has
+            any_ = visible.any(axis=2)
+            first = np.argmax(visible, axis=2)
+            last = ni - 2 - np.argmax(visible[:, :, ::-1], axis=2)
+            runs[k0:k0 + chunk, :, 0] = np.where(any_, first, ni)
+            runs[k0:k0 + chunk, :, 1] = np.where(any_, last, -1)
+    with _lock:
+        vol._derived[key] = runs
+        # keep at most a few TFs per volume
+        keys = [kk for kk in vol._derived if isinstance(kk, tuple) and kk and kk[0] == "shearwarp_runs"]
+        for kk in keys[:-6]:
+            del vol._derived[kk]
+    return runs
+
+
+# --- the method ------------------------------------------------------------------------------------
+
+@register("shearwarp")
+def render_shearwarp(vol, tf, cam, **options):
+    """Shear-warp rendering of ``vol`` (see the module docstring for the options)."""
+    t_start = time.perf_counter()
+    opt = resolve_options(vol, options)
+    wp = _device.warp()
+    device, threads = opt["device"], opt["threads"]
+    model = opt["model"]
+    projection = model in _PROJECTIONS
+
+    if cam.parallel_projection:
+        g = _orthographic_setup(vol, cam, principal_axis(vol, cam))
+    else:
+        g = _perspective_setup(vol, cam, _perspective_axis(vol, cam))
+    c = g["c"]
+    field, valid = _permuted_arrays(wp, vol, c, device)
+    runs = transparent_runs(vol, tf, c, use_tf=not projection)
+    tfp = _scene.tf_params(wp, tf, device)
+
+    sp = _kernel_module.ShearWarpParams()
+    sp.model = constants.MODELS[model]
+    sp.ni, sp.nj, sp.nk = int(g["ni"]), int(g["nj"]), int(g["nk"])
+    sp.k_first = int(g["k_first"])
+    sp.k_step = 1 if g["k_first"] == 0 else -1
+    sp.width, sp.height = int(g["width"]), int(g["height"])
+    sp.has_invalid = int(vol.has_invalid)
+    sp.termination = 2.0 if opt["early_termination"] is None else float(opt["early_termination"])
+    sp.perspective = int(not cam.parallel_projection)
+    sp.length = 0.0 if np.isnan(g["length"]) else g["length"]
+    sp.eye = wp.vec3(*(float(v) for v in g["eye"]))
+    sp.k_base = float(g["k_base"])
+    sp.base_u0, sp.base_v0 = g["base0"]
+    sp.spacing = wp.vec3(*(float(vol.spacing[a]) for a in ((c + 1) % 3, (c + 2) % 3, c)))
+    nearest = opt["interpolation"] == "nearest"
+    shift = g["nearest_shift"] if nearest else g["shift"]
+    frac = np.zeros_like(g["frac"]) if nearest else g["frac"]
+
+    def arr(x, dtype):
+        return wp.array(np.ascontiguousarray(x, dtype=np.int32 if dtype is int else np.float32),
+                        dtype=dtype, device=device)
+
+    w_shift, w_frac = arr(shift, int), arr(frac, float)
+    w_urange, w_vrange = arr(g["urange"], int), arr(g["vrange"], int)
+    w_runs = arr(runs, int)
+    Hb, Wb = sp.height, sp.width
+    inter = wp.empty((Hb, Wb), dtype=wp.vec4, device=device)
+    inter_s = wp.empty((Hb, Wb), dtype=float, device=device)
+    inter_m = wp.empty((Hb, Wb), dtype=float, device=device)
+    samples = wp.empty(Hb, dtype=int, device=device)
+
+    t_kernel = time.perf_counter()
+    tiles = _parallel.launch_tiles(
+        wp, _kernel_module.composite_kernel, Hb,
+        lambda off: [field, valid, tfp, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, off,
+                     inter, inter_s, inter_m, samples],
+        device=device, threads=threads, tile=max(1, Hb // max(1, 4 * threads)))
+    wp.synchronize_device(device)
+    t_warp = time.perf_counter()
+
+    n = cam.width * cam.height
+    rgba = wp.empty(n, dtype=wp.vec4, device=device)
+    scalar = wp.empty(n, dtype=float, device=device)
+    M = g["warp"]
+    wm = wp.mat33(*(float(v) for v in M.ravel()))
+    rows = max(1, cam.height // max(1, 8 * threads))
+    tiles += _parallel.launch_tiles(
+        wp, _kernel_module.warp_kernel, n,
+        lambda off: [inter, inter_s, inter_m, tfp, wm, int(projection), cam.width, off, rgba, scalar],
+        device=device, threads=threads, tile=rows * cam.width)
+    wp.synchronize_device(device)
+    t_end = time.perf_counter()
+
+    shape = (cam.height, cam.width)
+    voxels = int(samples.numpy().astype(np.int64).sum())
+    info = {
+        "method": "shearwarp",
+        "model": model,
+        "options": dict(opt),
+        "seconds": t_end - t_start,
+        "kernel_seconds": t_end - t_kernel,
+        "composite_seconds": t_warp - t_kernel,
+        "warp_seconds": t_end - t_warp,
+        "samples": voxels,
+        "voxels": voxels,
+        "threads": threads if device == "cpu" else 1,
+        "tiles": tiles,
+        "device": device,
+        "principal_axis": c,
+        "principal_axis_name": "xyz"[c],
+        "shear": g["shear"],
+        "slice_length": g["length"],
+        "intermediate": inter.numpy(),
+        "warp_matrix": M.copy(),
+        "visible_run_fraction": float((runs[..., 0] <= runs[..., 1]).mean()) if runs.size else 0.0,
+    }
+    if projection:
+        info["intermediate_scalar"] = np.where(inter_m.numpy() > 0, inter_s.numpy(), np.nan).astype(np.float32)
+    if opt["early_termination"] is not None:
+        info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
+    return Image(rgba.numpy().reshape(shape + (4,)),
+                 scalar=scalar.numpy().reshape(shape) if projection else None, info=info)

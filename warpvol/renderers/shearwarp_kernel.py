@@ -1,0 +1,256 @@
+"""Shear-warp kernels (Lacroute & Levoy, SIGGRAPH 1994): slice compositing and the 2-D warp.
+
+The volume is handed over *permuted* so that the principal axis is the slowest one: ``field[k', j', i']``
+(one copy per principal axis, as in the paper). Slice ``k'`` is resampled bilinearly in its own plane
+into the base-plane (intermediate) image; orthographic slices are only translated, so the two
+bilinear weights ``(fx, fy)`` and the integer shift are the same for every voxel of a slice and are
+precomputed per slice. Perspective slices are also scaled about the eye's projection, so the weights
+are computed per pixel.
+
+``composite_kernel``: one thread per base-plane row, looping over the slices front to back.
+``warp_kernel``: one thread per final pixel, mapping it to the base plane with a 3x3 matrix (affine
+for orthographic, a homography for perspective) and sampling the intermediate image bilinearly.
+The shared ``@wp.func``s of ``warpvol.kernels`` do the classification and compositing.
+"""
+
+import warp as wp
+
+from ..kernels.classification import TFParams, extinction, opacity, tf_eval
+from ..kernels.compositing import composite_front_to_back
+from ..kernels.constants import MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
+
+
+@wp.struct
+class ShearWarpParams:
+    """Per-render settings of the compositing pass (see ``shearwarp.py`` for the geometry)."""
+
+    model: int
+    ni: int  # voxels along i' (fastest in-slice axis)
+    nj: int  # voxels along j'
+    nk: int  # slices along the principal axis k'
+    k_first: int  # front slice
+    k_step: int  # +1 or -1: front to back
+    width: int  # base-plane pixels along u (i')
+    height: int  # base-plane pixels along v (j')
+    has_invalid: int
+    termination: float  # skip pixels whose alpha >= this; > 1 disables
+    perspective: int
+    # Orthographic: world path length between two slice planes (end slices get half)
+    length: float
+    # Perspective: eye in permuted voxel index space, base plane k' = k_base, spacing (i', j', k')
+    eye: wp.vec3
+    k_base: float
+    base_u0: float  # base-plane coordinate (voxel index i' at k_base) of pixel u = 0
+    base_v0: float
+    spacing: wp.vec3
+
+
+@wp.func
+def slice_sample(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float), has_invalid: int,
+                 k: int, i0: int, j0: int, i1: int, j1: int, fx: float, fy: float) -> wp.vec2:
+    """``(s, m)``: bilinear sample inside slice ``k`` (``docs/integrator.md`` rules for invalid voxels)."""
+    gx = 1.0 - fx
+    gy = 1.0 - fy
+    w00 = gx * gy
+    w10 = fx * gy
+    w01 = gx * fy
+    w11 = fx * fy
+    if has_invalid != 0:
+        w00 = w00 * valid[k, j0, i0]
+        w10 = w10 * valid[k, j0, i1]
+        w01 = w01 * valid[k, j1, i0]
+        w11 = w11 * valid[k, j1, i1]
+    s = w00 * field[k, j0, i0] + w10 * field[k, j0, i1] + w01 * field[k, j1, i0] + w11 * field[k, j1, i1]
+    if has_invalid != 0:
+        m = w00 + w10 + w01 + w11
+        if m > 0.0:
+            return wp.vec2(s / m, m)
+        return wp.vec2(0.0, 0.0)
+    return wp.vec2(s, 1.0)
+
+
+@wp.func
+def run_bounds(runs: wp.array3d(dtype=int), k: int, j0: int, fy: float, nj: int) -> wp.vec2i:
+    """Columns ``[first, last]`` of the 2x2 voxel cells that may be non-transparent for this sample row.
+
+    ``runs[k, q]`` holds the run of cell row ``q`` (voxel rows ``q, q+1``). A sample row with
+    ``fy = 0`` reads voxel row ``j0`` only, which belongs to cell rows ``j0 - 1`` and ``j0``.
+    """
+    q0 = wp.min(j0, nj - 2)
+    q1 = q0
+    if fy == 0.0:
+        q0 = wp.max(j0 - 1, 0)
+    first = wp.min(runs[k, q0, 0], runs[k, q1, 0])
+    last = wp.max(runs[k, q0, 1], runs[k, q1, 1])
+    return wp.vec2i(first, last)
+
+
+@wp.func
+def accumulate(sp: ShearWarpParams, tf: TFParams, acc: wp.vec4, s: float, m: float, length: float) -> wp.vec4:
+    """Front-to-back ``over`` of one post-classified slice sample of path length ``length``."""
+    rgba = tf_eval(tf, s)
+    if rgba[3] <= 0.0:
+        return acc
+    alpha = opacity(m * extinction(rgba[3], tf.inv_unit_distance) * length)
+    if sp.model == MODEL_ABSORPTION:
+        return wp.vec4(0.0, 0.0, 0.0, acc[3] + (1.0 - acc[3]) * alpha)
+    return composite_front_to_back(acc, wp.vec3(rgba[0], rgba[1], rgba[2]), alpha)
+
+
+@wp.kernel
+def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float), tf: TFParams,
+                     sp: ShearWarpParams, shift: wp.array2d(dtype=int), frac: wp.array2d(dtype=float),
+                     urange: wp.array2d(dtype=int), vrange: wp.array2d(dtype=int),
+                     runs: wp.array3d(dtype=int), row_offset: int,
+                     inter: wp.array2d(dtype=wp.vec4), inter_s: wp.array2d(dtype=float),
+                     inter_m: wp.array2d(dtype=float), samples: wp.array(dtype=int)):
+    """One thread per base-plane row ``v``: composite every slice front to back into it."""
+    v = wp.tid() + row_offset
+    for u in range(sp.width):
+        inter[v, u] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        inter_s[v, u] = 0.0
+        inter_m[v, u] = 0.0
+    projection = sp.model == MODEL_MIP or sp.model == MODEL_MINIP
+    count = int(0)
+    opaque = int(0)  # pixels of this row that reached the termination threshold
+    for n in range(sp.nk):
+        if opaque >= sp.width:
+            break  # the whole row is opaque: nothing behind it can show
+        k = sp.k_first + n * sp.k_step
+        if v < vrange[k, 0] or v > vrange[k, 1]:
+            continue
+        length = sp.length
+        if k == 0 or k == sp.nk - 1:
+            length = 0.5 * sp.length  # the box ends at the end slices
+        if sp.perspective == 0:
+            # Orthographic: one shift and one pair of weights for the whole slice
+            j0 = v + shift[k, 1]
+            fy = frac[k, 1]
+            j1 = wp.min(j0 + 1, sp.nj - 1)
+            run = run_bounds(runs, k, j0, fy, sp.nj)
+            if run[0] > run[1]:
+                continue  # transparent (or empty) voxel rows: skip the run
+            fx = frac[k, 0]
+            u_lo = wp.max(urange[k, 0], run[0] - shift[k, 0])
+            u_hi = wp.min(urange[k, 1], run[1] + 1 - shift[k, 0])
+            for u in range(u_lo, u_hi + 1):
+                acc = inter[v, u]
+                if acc[3] >= sp.termination:
+                    continue
+                i0 = u + shift[k, 0]
+                i1 = wp.min(i0 + 1, sp.ni - 1)
+                sm = slice_sample(field, valid, sp.has_invalid, k, i0, j0, i1, j1, fx, fy)
+                count += 1
+                if sm[1] <= 0.0:
+                    continue
+                if projection:
+                    if inter_m[v, u] == 0.0:
+                        inter_s[v, u] = sm[0]
+                        inter_m[v, u] = 1.0
+                    elif sp.model == MODEL_MIP:
+                        inter_s[v, u] = wp.max(inter_s[v, u], sm[0])
+                    else:
+                        inter_s[v, u] = wp.min(inter_s[v, u], sm[0])
+                else:
+                    acc = accumulate(sp, tf, acc, sm[0], sm[1], length)
+                    inter[v, u] = acc
+                    if acc[3] >= sp.termination:
+                        opaque += 1
+        else:
+            # Perspective: slice k is scaled by lam about the eye's projection onto the base plane
+            lam = (float(k) - sp.eye[2]) / (sp.k_base - sp.eye[2])
+            pj = lam * (float(v) + sp.base_v0) + (1.0 - lam) * sp.eye[1]
+            j0 = wp.clamp(int(wp.floor(pj)), 0, sp.nj - 2)
+            fy = wp.clamp(pj - float(j0), 0.0, 1.0)
+            j1 = j0 + 1
+            run = run_bounds(runs, k, j0, 1.0, sp.nj)
+            if run[0] > run[1]:
+                continue
+            dk = (float(k) - sp.eye[2]) * sp.spacing[2]
+            dj = (pj - sp.eye[1]) * sp.spacing[1]
+            for u in range(urange[k, 0], urange[k, 1] + 1):
+                acc = inter[v, u]
+                if acc[3] >= sp.termination:
+                    continue
+                pi = lam * (float(u) + sp.base_u0) + (1.0 - lam) * sp.eye[0]
+                i0 = wp.clamp(int(wp.floor(pi)), 0, sp.ni - 2)
+                if i0 < run[0] or i0 > run[1]:
+                    continue
+                fx = wp.clamp(pi - float(i0), 0.0, 1.0)
+                sm = slice_sample(field, valid, sp.has_invalid, k, i0, j0, i0 + 1, j1, fx, fy)
+                count += 1
+                if sm[1] <= 0.0:
+                    continue
+                if projection:
+                    if inter_m[v, u] == 0.0:
+                        inter_s[v, u] = sm[0]
+                        inter_m[v, u] = 1.0
+                    elif sp.model == MODEL_MIP:
+                        inter_s[v, u] = wp.max(inter_s[v, u], sm[0])
+                    else:
+                        inter_s[v, u] = wp.min(inter_s[v, u], sm[0])
+                else:
+                    # World length of this ray between two slice planes: spacing_k / |cos|
+                    di = (pi - sp.eye[0]) * sp.spacing[0]
+                    seg = wp.sqrt(di * di + dj * dj + dk * dk) / wp.abs(dk) * sp.spacing[2]
+                    if k == 0 or k == sp.nk - 1:
+                        seg = 0.5 * seg
+                    acc = accumulate(sp, tf, acc, sm[0], sm[1], seg)
+                    inter[v, u] = acc
+                    if acc[3] >= sp.termination:
+                        opaque += 1
+    if projection:
+        for u in range(sp.width):
+            if inter_m[v, u] > 0.0:
+                c = tf_eval(tf, inter_s[v, u])
+                inter[v, u] = wp.vec4(c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3])
+    samples[v] = count
+
+
+@wp.kernel
+def warp_kernel(inter: wp.array2d(dtype=wp.vec4), inter_s: wp.array2d(dtype=float),
+                inter_m: wp.array2d(dtype=float), tf: TFParams, warp: wp.mat33, projection: int,
+                width: int, pixel_offset: int, out_rgba: wp.array(dtype=wp.vec4),
+                out_scalar: wp.array(dtype=float)):
+    """Final pixel -> base plane by the 3x3 warp matrix, bilinear in the intermediate image (0 outside)."""
+    tid = wp.tid() + pixel_offset
+    row = tid // width
+    col = tid - row * width
+    h = warp * wp.vec3(float(col) + 0.5, float(row) + 0.5, 1.0)
+    out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    out_scalar[tid] = wp.nan
+    if h[2] <= 0.0:
+        return
+    u = h[0] / h[2]
+    v = h[1] / h[2]
+    hb = inter.shape[0]
+    wb = inter.shape[1]
+    if not (u > -1.0 and v > -1.0 and u < float(wb) and v < float(hb)):
+        return
+    u0 = int(wp.floor(u))
+    v0 = int(wp.floor(v))
+    fx = u - float(u0)
+    fy = v - float(v0)
+    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    s_sum = float(0.0)
+    m_sum = float(0.0)
+    for dv in range(2):
+        for du in range(2):
+            uu = u0 + du
+            vv = v0 + dv
+            if uu >= 0 and vv >= 0 and uu < wb and vv < hb:
+                w = wp.where(du == 1, fx, 1.0 - fx) * wp.where(dv == 1, fy, 1.0 - fy)
+                if projection != 0:
+                    wm = w * inter_m[vv, uu]
+                    s_sum += wm * inter_s[vv, uu]
+                    m_sum += wm
+                else:
+                    acc = acc + w * inter[vv, uu]
+    if projection != 0:
+        if m_sum > 0.0:
+            s = s_sum / m_sum
+            c = tf_eval(tf, s)
+            out_rgba[tid] = wp.vec4(c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3])
+            out_scalar[tid] = s
+    else:
+        out_rgba[tid] = acc

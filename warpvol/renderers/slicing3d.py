@@ -1,0 +1,199 @@
+"""``method="slicing3d"``: 3-D texture slicing with view-aligned proxy polygons (lecture 11.3).
+
+The volume is one 3-D texture, sampled *trilinearly*. Planes perpendicular to the view direction
+(the camera's forward axis) are placed ``step`` apart over the depth range of the box; each plane is
+cut with the box into its proxy polygon (3 to 6 vertices, computed here in numpy and sorted by
+angle around their centroid), and the polygons are drawn from the last to the first, every covered
+pixel sampling the texture where its ray crosses the plane, classifying it and blending it into the
+framebuffer. The planes turn with the camera, so there is no stack switch and no angle artefact of
+2-D slicing ("keine Artefakte, unabhängig vom Blickwinkel"), at the price of recomputing the
+polygons for every view.
+
+Slabs and opacity
+-----------------
+Plane ``k`` sits in the middle of the slab ``[a_k, e_k]`` of depths (``a_k = a_0 + k h``, the last one
+cut at the back of the box) and stands for it, so a homogeneous slab seen along an axis integrates
+exactly. Perspective planes are at depths ``z_k`` from the eye along the forward axis (clipped at the
+eye); a pixel ray at angle ``phi`` to that axis crosses the slab over ``l_k / cos phi``, and the slice
+opacity is ``1 - exp(-kappa l_k / cos phi)``: exact opacity correction in both projections.
+
+Options
+-------
+model : {"emission_absorption", "absorption", "mip", "minip"}
+step : float
+    Distance between the planes. Default: the voxel resolution along the view, i.e. the box
+    extent along the view direction divided by the number of voxels along its dominant axis
+    ("gängigerweise Voxelauflösung").
+interpolation : {"trilinear", "nearest"}
+compositing : {"back_to_front", "front_to_back"}
+    Default back to front, as the lecture draws the polygons.
+early_termination : float or None
+    Front to back only (default None: off).
+trace : bool
+    Put the world vertices of every polygon in ``img.info["polygons"]`` (drawing order).
+threads, device
+    As for ``raycast``; the image is bit-identical for any thread count.
+
+``img.info`` always reports ``slices`` (the number of planes), ``step``, ``samples`` and the timings.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .. import _device, _parallel, _validate
+from ..kernels import constants
+from . import _scene, register
+from . import slicing3d_kernel as _kernel_module
+from .slicing2d import output_image, resolve_slicing_options, tile_size
+
+OPTIONS = ("model", "step", "interpolation", "compositing", "early_termination", "threads", "device")
+EXTRA = {"trace": (False, lambda v: _validate.boolean("trace", v))}
+MAX_SLICES = 1 << 16
+_MAX_VERTS = 6
+
+# The 12 box edges as pairs of corner indices (corner bit a set = upper end along axis a)
+_EDGES = [(c, c | (1 << a)) for a in range(3) for c in range(8) if not c & (1 << a)]
+
+
+def default_step(vol, forward):
+    """Box extent along ``forward`` divided by the voxel count along its dominant axis."""
+    extent = vol.bounds[1] - vol.bounds[0]
+    return float(np.abs(forward) @ extent) / vol.dimensions[int(np.argmax(np.abs(forward)))]
+
+
+def box_corners(vol):
+    """The 8 box corners in volume-local coordinates, corner ``c`` having bit ``a`` for the upper end."""
+    extent = vol.bounds[1] - vol.bounds[0]
+    return np.array([[extent[a] if c & (1 << a) else 0.0 for a in range(3)] for c in range(8)])
+
+
+def plane_polygon(corners, eye, forward, right, up, z, tol):
+    """Intersection of the plane ``forward . (x - eye) = z`` with the box: vertices (m, 3), counter-
+    clockwise seen along ``forward`` in the ``(right, up)`` frame, and their plane coordinates (m, 2)."""
+    depth = (corners - eye) @ forward - z
+    pts = []
+    for ca, cb in _EDGES:
+        fa, fb = depth[ca], depth[cb]
+        if fa == 0.0:
+            pts.append(corners[ca])
+        if fb == 0.0:
+            pts.append(corners[cb])
+        if fa * fb < 0.0:
+            pts.append(corners[ca] + (corners[cb] - corners[ca]) * (fa / (fa - fb)))
+    unique = []
+    for p in pts:
+        if all(np.max(np.abs(p - q)) > tol for q in unique):
+            unique.append(p)
+    if len(unique) < 3:
+        return np.zeros((0, 3)), np.zeros((0, 2))
+    verts = np.array(unique)
+    uv = np.stack([(verts - eye) @ right, (verts - eye) @ up], axis=-1)
+    centre = uv.mean(axis=0)
+    order = np.argsort(np.arctan2(uv[:, 1] - centre[1], uv[:, 0] - centre[0]))
+    return verts[order], uv[order]
+
+
+def view_slices(vol, cam, step):
+    """Slab boundaries, plane depths and proxy polygons for ``cam`` (volume-local coordinates).
+
+    Returns a dict with ``first`` (a_0), ``depth`` (K,), ``thickness`` (K,), ``polygons`` (list of
+    (m, 3)) and ``uv`` (list of (m, 2)).
+    """
+    right, up, forward = cam.basis
+    eye = cam.position - vol.origin
+    corners = box_corners(vol)
+    z_corner = (corners - eye) @ forward
+    z_min, z_max = float(z_corner.min()), float(z_corner.max())
+    first = z_min
+    if not cam.parallel_projection:
+        first = max(z_min, 1e-6 * max(vol.diagonal, 1e-300))  # planes behind the eye are not drawn
+    empty = dict(first=first, depth=np.zeros(0), thickness=np.zeros(0), polygons=[], uv=[])
+    if z_max <= first:
+        return empty
+    ratio = (z_max - first) / step
+    count = max(1, int(math.ceil(ratio - 1e-9 * max(ratio, 1.0))))
+    if count > MAX_SLICES:
+        raise ValueError(f"step {step:g} gives {count} slices; at most {MAX_SLICES} are supported "
+                         f"(use step >= {(z_max - first) / MAX_SLICES:g})")
+    a = first + step * np.arange(count)
+    e = np.minimum(a + step, z_max)
+    depth = 0.5 * (a + e)
+    tol = 1e-9 * max(vol.diagonal, 1e-300)
+    polys, uvs = [], []
+    for z in depth:
+        verts, uv = plane_polygon(corners, eye, forward, right, up, float(z), tol)
+        polys.append(verts)
+        uvs.append(uv)
+    return dict(first=first, depth=depth, thickness=e - a, polygons=polys, uv=uvs)
+
+
+@register("slicing3d")
+def render_slicing3d(vol, tf, cam, **options):
+    """Render ``vol`` by 3-D texture slicing (see the module docstring for the options)."""
+    t_start = time.perf_counter()
+    opt, explicit = resolve_slicing_options("slicing3d", vol, options, OPTIONS, EXTRA)
+    if "step" not in explicit or options.get("step") is None:
+        opt["step"] = default_step(vol, cam.direction)
+    wp = _device.warp()
+    device, threads = opt["device"], opt["threads"]
+
+    sl = view_slices(vol, cam, opt["step"])
+    count = len(sl["depth"])
+    verts = np.zeros((max(count, 1), _MAX_VERTS, 2), dtype=np.float32)
+    nverts = np.zeros(max(count, 1), dtype=np.int32)
+    for k, uv in enumerate(sl["uv"]):
+        verts[k, :len(uv)] = uv
+        nverts[k] = len(uv)
+    vs = _kernel_module.ViewSlices()
+    vs.depth = wp.array(np.resize(sl["depth"], max(count, 1)).astype(np.float32), dtype=float, device=device)
+    vs.thickness = wp.array(np.resize(sl["thickness"], max(count, 1)).astype(np.float32), dtype=float,
+                            device=device)
+    vs.verts = wp.array(verts, dtype=wp.vec2, device=device)
+    vs.nverts = wp.array(nverts, dtype=int, device=device)
+    vs.count = count
+    vs.first_depth = float(sl["first"])
+    vs.step = float(opt["step"])
+    vs.edge_eps = float(1e-5 * vol.diagonal)
+
+    sp = _kernel_module.Slice3DParams()
+    sp.model = constants.MODELS[opt["model"]]
+    sp.interpolation = constants.INTERPOLATIONS[opt["interpolation"]]
+    sp.compositing = constants.COMPOSITINGS[opt["compositing"]]
+    sp.termination = 2.0 if opt["early_termination"] is None else float(opt["early_termination"])
+    cp = _scene.camera_params(wp, cam, vol)
+    vp = _scene.volume_params(wp, vol, device)
+    tfp = _scene.tf_params(wp, tf, device)
+
+    n = cam.width * cam.height
+    rgba = wp.empty(n, dtype=wp.vec4, device=device)
+    scalar = wp.empty(n, dtype=float, device=device)
+    samples = wp.empty(n, dtype=int, device=device)
+    t_kernel = time.perf_counter()
+    tiles = _parallel.launch_tiles(
+        wp, _kernel_module.slicing3d_kernel, n,
+        lambda off: [cp, vp, tfp, vs, sp, off, rgba, scalar, samples],
+        device=device, threads=threads, tile=tile_size(cam, threads))
+    wp.synchronize_device(device)
+    kernel_seconds = time.perf_counter() - t_kernel
+
+    info = {
+        "options": dict(opt),
+        "slices": count,
+        "step": float(opt["step"]),
+        "threads": threads if device == "cpu" else 1,
+        "tiles": tiles,
+        "device": device,
+        "kernel_seconds": kernel_seconds,
+    }
+    if opt["trace"]:
+        order = list(range(count - 1, -1, -1)) if opt["compositing"] == "back_to_front" else list(range(count))
+        info["slice_order"] = order
+        info["polygons"] = [sl["polygons"][k] + vol.origin for k in order]
+        info["slice_depths"] = [float(sl["depth"][k]) for k in order]
+    img = output_image("slicing3d", opt, cam, rgba, scalar, samples, info)
+    img.info["seconds"] = time.perf_counter() - t_start
+    return img

@@ -1,0 +1,155 @@
+"""The 3-D texture-slicing kernel (lecture 11.3; Cabral, Cam & Foran 1994; Wilson et al. 1994).
+
+The volume is one 3-D texture (``VolumeParams``). Proxy polygons, the intersections of view-aligned
+planes with the box, are cut in the launcher (numpy) and handed over in plane coordinates; every
+pixel a polygon covers receives the trilinearly filtered, classified texture value where its ray
+crosses the plane, blended back to front. Each thread owns a tile of pixels and loops over the
+polygons in blending order: per pixel this is what rasterising each polygon into the framebuffer
+does, so the result is bit-identical for any thread count.
+
+Plane ``k`` lies at depth ``z_k`` along the camera's forward axis (measured from the camera position)
+in the middle of its slab ``[a_k, e_k]`` of thickness ``l_k``; a pixel ray at angle ``phi`` to the
+forward axis crosses that slab over ``l_k / cos phi`` (exact for orthographic views, where
+``phi = 0``), which gives the slice opacity ``1 - exp(-kappa l_k / cos phi)``.
+"""
+
+import warp as wp
+
+from ..kernels.classification import TFParams, extinction, opacity, tf_eval
+from ..kernels.compositing import composite_back_to_front, composite_front_to_back
+from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
+from ..kernels.geometry import CameraParams, camera_ray, ray_box
+from ..kernels.sampling import VolumeParams, sample_world
+
+MAX_VERTS = wp.constant(6)  # a plane cuts a box in at most a hexagon
+
+
+@wp.struct
+class ViewSlices:
+    """The proxy polygons, back plane last (index grows with depth)."""
+
+    depth: wp.array(dtype=float)  # z_k: plane depth along forward from the camera position
+    thickness: wp.array(dtype=float)  # l_k: slab thickness of plane k
+    verts: wp.array2d(dtype=wp.vec2)  # (K, 6) polygon vertices (along right, along up), counter-clockwise
+    nverts: wp.array(dtype=int)  # vertices per polygon (3 ... 6; 0 = degenerate, skipped)
+    count: int
+    first_depth: float  # a_0: front of the first slab
+    step: float  # slab spacing h (a_k = first_depth + k h)
+    edge_eps: float  # coverage tolerance of a polygon edge, world units
+
+
+@wp.struct
+class Slice3DParams:
+    model: int
+    interpolation: int
+    compositing: int
+    termination: float  # front to back: stop at alpha >= this; > 1 disables
+
+
+@wp.func
+def polygon_covers(vs: ViewSlices, k: int, p: wp.vec2) -> bool:
+    """Point ``p`` (plane coordinates) inside the convex counter-clockwise polygon ``k`` (edges included)."""
+    n = vs.nverts[k]
+    if n < 3:
+        return False
+    inside = True
+    for q in range(MAX_VERTS):
+        if q < n and inside:
+            a = vs.verts[k, q]
+            b = vs.verts[k, 0]
+            if q + 1 < n:
+                b = vs.verts[k, q + 1]
+            e = b - a
+            r = p - a
+            cross = e[0] * r[1] - e[1] * r[0]
+            if cross < -vs.edge_eps * wp.length(e):
+                inside = False
+    return inside
+
+
+@wp.kernel
+def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, vs: ViewSlices, sp: Slice3DParams,
+                     pixel_offset: int, out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float),
+                     out_samples: wp.array(dtype=int)):
+    tid = wp.tid() + pixel_offset
+    row = tid // cam.width
+    col = tid - row * cam.width
+    o, d = camera_ray(cam, row, col)
+    out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    out_scalar[tid] = wp.nan
+    out_samples[tid] = 0
+    if vs.count <= 0:
+        return
+
+    cos_phi = wp.dot(d, cam.forward)  # > 0 for every pixel ray
+    rel = o - cam.position
+    z_origin = wp.dot(rel, cam.forward)  # 0 for both projections, kept for generality
+
+    # Polygons that can cover this pixel: the planes crossed inside the box, plus one either side
+    span = ray_box(o, d, vol.box_lo, vol.box_hi)
+    t_in = wp.max(span[0], 0.0)
+    t_out = span[1]
+    if t_out < t_in:
+        return
+    z_in = z_origin + t_in * cos_phi
+    z_out = z_origin + t_out * cos_phi
+    k_lo = wp.max(int(wp.floor((z_in - vs.first_depth) / vs.step)) - 1, 0)
+    k_hi = wp.min(int(wp.floor((z_out - vs.first_depth) / vs.step)) + 1, vs.count - 1)
+    if k_hi < k_lo:
+        return
+
+    front_to_back = sp.compositing == COMPOSITE_FRONT_TO_BACK
+    k = k_hi
+    inc = int(-1)
+    if front_to_back:
+        k = k_lo
+        inc = 1
+    inv_cos = 1.0 / cos_phi
+    model = sp.model
+    projection = model == MODEL_MIP or model == MODEL_MINIP
+
+    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    best = float(0.0)
+    found = int(0)
+    samples = int(0)
+    while k >= k_lo and k <= k_hi:
+        t = (vs.depth[k] - z_origin) * inv_cos
+        if t >= 0.0:
+            x = o + t * d
+            q = x - cam.position
+            if polygon_covers(vs, k, wp.vec2(wp.dot(q, cam.right), wp.dot(q, cam.up))):
+                sm = sample_world(vol, x, sp.interpolation)
+                samples += 1
+                m = sm[1]
+                if projection:
+                    if m > 0.0:
+                        if found == 0:
+                            best = sm[0]
+                            found = 1
+                        elif model == MODEL_MIP:
+                            best = wp.max(best, sm[0])
+                        else:
+                            best = wp.min(best, sm[0])
+                elif m > 0.0:
+                    rgba = tf_eval(tf, sm[0])
+                    if rgba[3] > 0.0:
+                        alpha = opacity(m * extinction(rgba[3], tf.inv_unit_distance) * (vs.thickness[k] * inv_cos))
+                        color = wp.vec3(rgba[0], rgba[1], rgba[2])
+                        if model == MODEL_ABSORPTION:
+                            color = wp.vec3(0.0, 0.0, 0.0)
+                        if front_to_back:
+                            acc = composite_front_to_back(acc, color, alpha)
+                        else:
+                            acc = composite_back_to_front(acc, color, alpha)
+                        if acc[3] >= sp.termination:
+                            break
+        k += inc
+
+    if projection:
+        if found != 0:
+            c4 = tf_eval(tf, best)
+            out_rgba[tid] = wp.vec4(c4[0] * c4[3], c4[1] * c4[3], c4[2] * c4[3], c4[3])
+            out_scalar[tid] = best
+    else:
+        out_rgba[tid] = acc
+    out_samples[tid] = samples
