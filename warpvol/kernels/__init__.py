@@ -9,6 +9,7 @@ module              contents
 ``classification``  transfer-function evaluation, extinction, opacity, pre-integration tables
 ``compositing``     the front-to-back and back-to-front "over" rules
 ``shading``         Blinn-Phong shading of a sample
+``optical_models``  what one visited sample does to a pixel, per optical model
 ``macrocells``      min / max grid for empty-space skipping
 ==================  ==========================================================================
 

@@ -10,13 +10,12 @@ shading.
 import warp as wp
 
 from ..kernels.classification import PreintParams, TFParams, extinction, opacity, preint_lookup, tf_eval
-from ..kernels.compositing import (composite_back_to_front, composite_front_to_back,
-                                   composite_premultiplied_back_to_front,
-                                   composite_premultiplied_front_to_back)
+from ..kernels.compositing import composite_premultiplied_back_to_front, composite_premultiplied_front_to_back
 from ..kernels.constants import (CLASS_PRE, CLASS_PREINTEGRATED, COMPOSITE_BACK_TO_FRONT, MODEL_ABSORPTION,
                                  MODEL_AVERAGE, MODEL_EMISSION, MODEL_ISOSURFACE, MODEL_MINIP, MODEL_MIP,
                                  MODEL_SCATTERING, SKIP_EMPTY_FLAGS, SKIP_MINIP, SKIP_MIP, SKIP_NONE)
 from ..kernels.geometry import CameraParams, camera_ray, ray_box
+from ..kernels.optical_models import composite_model, projection_rgba
 from ..kernels.macrocells import MacroCellParams, cell_of, cell_span
 from ..kernels.sampling import VolumeParams, gradient, sample_classified, sample_world, world_to_index
 from ..kernels.shading import ShadingParams, shade
@@ -239,10 +238,8 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
                         color = shade(sh, color, gradient(vol, x, rp.interpolation, rp.gradient), to_eye)
                     if model == MODEL_EMISSION:
                         emitted = emitted + color * (kappa * length)
-                    elif forward != 0:
-                        acc = composite_front_to_back(acc, color, alpha)
                     else:
-                        acc = composite_back_to_front(acc, color, alpha)
+                        acc = composite_model(acc, color, alpha, model, forward)
             else:
                 sm = sample_world(vol, x, rp.interpolation)
                 samples += 1
@@ -296,23 +293,16 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
                     if rgba[3] > 0.0:
                         kappa = m * extinction(rgba[3], tf.inv_unit_distance)
                         alpha = opacity(kappa * length)
-                        if model == MODEL_ABSORPTION:
-                            if forward != 0:
-                                acc = wp.vec4(0.0, 0.0, 0.0, acc[3] + (1.0 - acc[3]) * alpha)
-                            else:
-                                acc = wp.vec4(0.0, 0.0, 0.0, alpha + (1.0 - alpha) * acc[3])
-                        else:
-                            color = wp.vec3(rgba[0], rgba[1], rgba[2])
+                        color = wp.vec3(rgba[0], rgba[1], rgba[2])
+                        if model != MODEL_ABSORPTION:
                             if sh.enabled != 0:
                                 color = shade(sh, color, gradient(vol, x, rp.interpolation, rp.gradient), to_eye)
                             if model == MODEL_SCATTERING:
                                 color = color * (rp.ambient + shadow_transmittance(vol, tf, rp, x))
-                            if model == MODEL_EMISSION:
-                                emitted = emitted + color * (kappa * length)
-                            elif forward != 0:
-                                acc = composite_front_to_back(acc, color, alpha)
-                            else:
-                                acc = composite_back_to_front(acc, color, alpha)
+                        if model == MODEL_EMISSION:
+                            emitted = emitted + color * (kappa * length)
+                        else:
+                            acc = composite_model(acc, color, alpha, model, forward)
 
         # Early ray termination (front to back only)
         if acc[3] >= rp.termination:
@@ -338,8 +328,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
             best = avg_sum / avg_weight
             found = 1
         if found != 0:
-            c4 = tf_eval(tf, best)
-            out_rgba[tid] = wp.vec4(c4[0] * c4[3], c4[1] * c4[3], c4[2] * c4[3], c4[3])
+            out_rgba[tid] = projection_rgba(tf, best)
             out_scalar[tid] = best
     elif model == MODEL_ISOSURFACE:
         if hit != 0:

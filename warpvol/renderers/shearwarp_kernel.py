@@ -15,9 +15,9 @@ The shared ``@wp.func``s of ``warpvol.kernels`` do the classification and compos
 
 import warp as wp
 
-from ..kernels.classification import TFParams, extinction, opacity, tf_eval
-from ..kernels.compositing import composite_front_to_back
-from ..kernels.constants import MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
+from ..kernels.classification import TFParams, tf_eval
+from ..kernels.optical_models import composite_classified, projection_rgba
+from ..kernels.constants import MODEL_MINIP, MODEL_MIP
 
 
 @wp.struct
@@ -91,10 +91,7 @@ def accumulate(sp: ShearWarpParams, tf: TFParams, acc: wp.vec4, s: float, m: flo
     rgba = tf_eval(tf, s)
     if rgba[3] <= 0.0:
         return acc
-    alpha = opacity(m * extinction(rgba[3], tf.inv_unit_distance) * length)
-    if sp.model == MODEL_ABSORPTION:
-        return wp.vec4(0.0, 0.0, 0.0, acc[3] + (1.0 - acc[3]) * alpha)
-    return composite_front_to_back(acc, wp.vec3(rgba[0], rgba[1], rgba[2]), alpha)
+    return composite_classified(acc, rgba, m, length, tf.inv_unit_distance, sp.model, 1)
 
 
 @wp.kernel
@@ -202,8 +199,7 @@ def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=flo
     if projection:
         for u in range(sp.width):
             if inter_m[v, u] > 0.0:
-                c = tf_eval(tf, inter_s[v, u])
-                inter[v, u] = wp.vec4(c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3])
+                inter[v, u] = projection_rgba(tf, inter_s[v, u])
     samples[v] = count
 
 
@@ -249,8 +245,7 @@ def warp_kernel(inter: wp.array2d(dtype=wp.vec4), inter_s: wp.array2d(dtype=floa
     if projection != 0:
         if m_sum > 0.0:
             s = s_sum / m_sum
-            c = tf_eval(tf, s)
-            out_rgba[tid] = wp.vec4(c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3])
+            out_rgba[tid] = projection_rgba(tf, s)
             out_scalar[tid] = s
     else:
         out_rgba[tid] = acc

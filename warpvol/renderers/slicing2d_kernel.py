@@ -16,9 +16,9 @@ pixel ray and the stack axis) or the classic uncorrected ``l = w_s``.
 
 import warp as wp
 
-from ..kernels.classification import TFParams, extinction, opacity, tf_eval
-from ..kernels.compositing import composite_back_to_front, composite_front_to_back
-from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
+from ..kernels.classification import TFParams, tf_eval
+from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_MINIP, MODEL_MIP
+from ..kernels.optical_models import composite_classified, projection_rgba
 from ..kernels.geometry import CameraParams, camera_ray, ray_box
 from ..kernels.sampling import sample_bilinear
 
@@ -134,22 +134,15 @@ def slicing2d_kernel(cam: CameraParams, st: SliceStack, tf: TFParams, sp: Slice2
                         length = w
                         if sp.correction != 0:
                             length = w * inv_cos
-                        alpha = opacity(m * extinction(rgba[3], tf.inv_unit_distance) * length)
-                        color = wp.vec3(rgba[0], rgba[1], rgba[2])
-                        if model == MODEL_ABSORPTION:
-                            color = wp.vec3(0.0, 0.0, 0.0)
-                        if front_to_back:
-                            acc = composite_front_to_back(acc, color, alpha)
-                        else:
-                            acc = composite_back_to_front(acc, color, alpha)
+                        acc = composite_classified(acc, rgba, m, length, tf.inv_unit_distance, model,
+                                                   int(front_to_back))
                         if acc[3] >= sp.termination:
                             break
         s += inc
 
     if projection:
         if found != 0:
-            c4 = tf_eval(tf, best)
-            out_rgba[tid] = wp.vec4(c4[0] * c4[3], c4[1] * c4[3], c4[2] * c4[3], c4[3])
+            out_rgba[tid] = projection_rgba(tf, best)
             out_scalar[tid] = best
     else:
         out_rgba[tid] = acc

@@ -15,9 +15,9 @@ forward axis crosses that slab over ``l_k / cos phi`` (exact for orthographic vi
 
 import warp as wp
 
-from ..kernels.classification import TFParams, extinction, opacity, tf_eval
-from ..kernels.compositing import composite_back_to_front, composite_front_to_back
-from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
+from ..kernels.classification import TFParams, tf_eval
+from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_MINIP, MODEL_MIP
+from ..kernels.optical_models import composite_classified, projection_rgba
 from ..kernels.geometry import CameraParams, camera_ray, ray_box
 from ..kernels.sampling import VolumeParams, sample_world
 
@@ -133,22 +133,15 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, vs: Vie
                 elif m > 0.0:
                     rgba = tf_eval(tf, sm[0])
                     if rgba[3] > 0.0:
-                        alpha = opacity(m * extinction(rgba[3], tf.inv_unit_distance) * (vs.thickness[k] * inv_cos))
-                        color = wp.vec3(rgba[0], rgba[1], rgba[2])
-                        if model == MODEL_ABSORPTION:
-                            color = wp.vec3(0.0, 0.0, 0.0)
-                        if front_to_back:
-                            acc = composite_front_to_back(acc, color, alpha)
-                        else:
-                            acc = composite_back_to_front(acc, color, alpha)
+                        acc = composite_classified(acc, rgba, m, vs.thickness[k] * inv_cos, tf.inv_unit_distance, model,
+                                                   int(front_to_back))
                         if acc[3] >= sp.termination:
                             break
         k += inc
 
     if projection:
         if found != 0:
-            c4 = tf_eval(tf, best)
-            out_rgba[tid] = wp.vec4(c4[0] * c4[3], c4[1] * c4[3], c4[2] * c4[3], c4[3])
+            out_rgba[tid] = projection_rgba(tf, best)
             out_scalar[tid] = best
     else:
         out_rgba[tid] = acc

@@ -1,0 +1,43 @@
+"""One accumulation rule per optical model, shared by every method (vispy's "snippet per mode").
+
+Methods differ only in the order they visit samples; what a visited sample does to the pixel is
+decided here:
+
+- integrating models: ``alpha = 1 - exp(-m kappa(a) l)`` and the "over" operator in the method's
+  visiting order; ``absorption`` carries no colour (DESIGN.md, optical models);
+- projections (MIP / MinIP / average): the pixel shows the TF colour of the projected scalar,
+  premultiplied by its opacity ``a``.
+"""
+
+import warp as wp
+
+from .classification import TFParams, extinction, opacity, tf_eval
+from .compositing import composite_back_to_front, composite_front_to_back
+from .constants import MODEL_ABSORPTION
+
+
+@wp.func
+def composite_model(acc: wp.vec4, color: wp.vec3, alpha: float, model: int, front_to_back: int) -> wp.vec4:
+    """Composite one sample of straight colour ``color`` and opacity ``alpha`` for ``model``."""
+    c = color
+    if model == MODEL_ABSORPTION:
+        c = wp.vec3(0.0, 0.0, 0.0)
+    if front_to_back != 0:
+        return composite_front_to_back(acc, c, alpha)
+    return composite_back_to_front(acc, c, alpha)
+
+
+@wp.func
+def composite_classified(acc: wp.vec4, rgba: wp.vec4, material: float, length: float, inv_unit_distance: float,
+                         model: int, front_to_back: int) -> wp.vec4:
+    """Composite a post-classified sample ``rgba`` (TF colour, opacity per unit distance) of path
+    ``length`` and material fraction ``material``."""
+    alpha = opacity(material * extinction(rgba[3], inv_unit_distance) * length)
+    return composite_model(acc, wp.vec3(rgba[0], rgba[1], rgba[2]), alpha, model, front_to_back)
+
+
+@wp.func
+def projection_rgba(tf: TFParams, s: float) -> wp.vec4:
+    """Pixel of a projection model: ``(c(s) a(s), a(s))``."""
+    c = tf_eval(tf, s)
+    return wp.vec4(c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3])
