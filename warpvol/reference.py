@@ -35,11 +35,12 @@ Choices where ``docs/integrator.md`` is silent
    (``alpha = C = 0``). The table lookup clamps ``s_f, s_b`` to the table domain ``D``; when
    ``D`` is a single point it is widened to ``[D_lo, D_lo + 1]``. ``C' = 0`` where the table
    ``alpha = 0`` (there ``C = 0`` as well, since ``C <= max(c) alpha``).
-3. **Pre-integration table**: ``alpha`` is exact (closed-form antiderivative of ``kappa`` over the
-   piecewise-linear TF); the colour integral cuts each entry at ``substeps`` (default 128) uniform
-   points and at the TF control scalars, with exact transmittance and opacity per part (see
-   :func:`preintegration_table`). The entry index is ``[front, back]`` and holds
-   ``(C_r, C_g, C_b, alpha)``.
+3. **Pre-integration table**: ``dD = (D_hi - D_lo) / (N - 1)`` (nodes at both ends of ``D``) and
+   the lookup interpolates the four entries ``(C_r, C_g, C_b, alpha)`` bilinearly, index
+   ``[front, back]``. ``alpha`` is exact (closed-form antiderivative of ``kappa`` over the
+   piecewise-linear TF); the colour integral cuts each entry at ``substeps`` (default 32) uniform
+   points and at the TF control scalars (each TF piece cut 8 more times), integrating each part
+   with exact transmittance (see :func:`preintegration_table`; entries good to ~1e-6).
 4. **Isosurface**: the bracket ``[t_lo, t_hi]`` found on the chain is bisected 12 times, keeping the
    half whose ends differ in ``(s >= iso)``; a bisection sample without material counts as
    "below" (``s >= iso`` is False). ``t* = (t_lo + t_hi) / 2`` of the final bracket.
@@ -102,6 +103,9 @@ GRADIENTS = ("central", "forward")
 BISECTION_STEPS = 12
 #: Rays per vectorised chunk (bounds the memory to a few arrays of this length).
 CHUNK = 16384
+#: Rays per chunk for scattering, and shadow rays traced together.
+SCATTERING_CHUNK = 1024
+SHADOW_BATCH = 65536
 #: Most segments one ray may be cut into (guards against a step that would never finish).
 MAX_SEGMENTS = 1 << 24
 
@@ -479,19 +483,27 @@ def preintegration_table(tf, step, domain, size=256, *, substeps=32, piece_subst
     :func:`extinction_integral` (``h kappa(s_f)`` on the diagonal, where the entry is the exact
     homogeneous ``alpha = 1 - e^{-h kappa}``, ``C = c alpha``).
 
-    *Colour*: the segment is cut at ``M = substeps`` uniform points and, for TFs with at most
-    ``KINK_LIMIT`` control points, also at every control scalar it crosses, so each part lies on one
-    linear TF piece. A part from ``s_A`` to ``s_B`` has exact optical depth
-    ``tau_p = h (K(s_B) - K(s_A)) / (s_b - s_f)`` and transmittance ``T_p`` before it; modelling its
-    extinction as constant and its colour as linear (``c_A -> c_B``, on that piece) gives
+    *Colour*: the segment is cut at ``M = substeps`` uniform points and at the TF control scalars it
+    crosses (each TF piece also cut into ``piece_substeps`` equal parts while that keeps at most
+    ``KINK_LIMIT`` extra cuts), so each part lies on one linear TF piece, where ``c`` is linear and
+    ``kappa`` smooth; kinks, colour steps and ``a = 1`` onsets fall on part boundaries. On a part
+    ``[A, B]``, integration by parts with ``kappa T = -dT/dt`` and ``c' = (c_B - c_A) / delta`` gives
+    exactly
 
-    .. math:: C = \\sum_p T_p \\bigl[c_A (1 - e^{-\\tau_p}) + (c_B - c_A)\\,\\varphi(\\tau_p)\\bigr],
-              \\qquad \\varphi(\\tau) = \\frac{1 - e^{-\\tau}(1 + \\tau)}{\\tau},
+    .. math:: \\int_A^B c\\,\\kappa\\,T\\,dt = c_A T_A - c_B T_B + (c_B - c_A)\\,\\bar T,
+              \\qquad \\bar T = \\frac{1}{\\delta}\\int_A^B T\\,dt,
 
-    exact for a constant colour and otherwise second order in ``1/M`` (the variation of ``kappa``
-    inside a part); colour and opacity kinks and steps (including ``a = 1`` onsets) fall on part
-    boundaries.
-    """
+    with ``T_A, T_B`` exact (from ``K``). ``T = T_A e^{-tau_p x} R(x)`` (``x`` in [0, 1], ``tau_p`` the
+    part's exact optical depth) and ``R`` is modelled as the quadratic through ``R(0) = R(1) = 1`` and
+    the exact ``R(1/2)`` (``K`` at the part midpoint):
+
+    .. math:: \\bar T = T_A\\Bigl[\\int_0^1 e^{-\\tau_p x}dx
+              + 4 (R_{1/2} - 1) \\int_0^1 x (1 - x) e^{-\\tau_p x} dx\\Bigr],
+
+    exact for constant ``kappa`` and fourth order in the part length for smooth ``kappa``. Measured
+    against brute-force integration the entries are good to ~1e-7 for smooth TFs, ~1e-6 for
+    narrow spikes, and ~3e-5 next to an ``a = 1`` onset (the logarithmic singularity of ``kappa``).
+        """
     if not isinstance(tf, TransferFunction):
         raise TypeError(f"tf must be a warpvol.TransferFunction, got {type(tf).__name__}")
     h = _validate.real_number("step", step, low=0.0, low_open=True)
@@ -666,6 +678,15 @@ def _resolve(vol, tf, model, step, interpolation, classification, compositing, e
                 shadow_step=shadow_step, preintegration_table_size=preintegration_table_size)
 
 
+OPTIONS = ("model", "step", "interpolation", "classification", "compositing", "early_termination", "shading",
+           "gradient", "iso_value", "light_direction", "ambient", "shadow_step", "preintegration_table_size")
+
+
+def _reject_unknown(unknown):
+    if unknown:
+        raise TypeError(f"unknown option(s) {', '.join(map(repr, sorted(unknown)))}; valid: {', '.join(OPTIONS)}")
+
+
 def _plain_options(opt):
     out = {}
     for k, v in opt.items():
@@ -757,10 +778,28 @@ class _Integrator:
             self.samples += len(idx)
         return np.exp(-tau)
 
-    def _segment(self, o, d, a, e):
+    def _shadows(self, o, d, t_in, t_out, j0, count):
+        """``T_L`` at every segment midpoint of the chunk, batched: per segment index ``q`` the
+        (sorted) ray indices and their transmittances."""
+        per_q, points = [], []
+        for q in range(int(count.max(initial=0))):
+            idx, a, e = self._segment_bounds(q, np.flatnonzero(count > q), j0, t_in, t_out)
+            per_q.append(idx)
+            points.append(o[idx] + (0.5 * (a + e))[:, None] * d[idx])
+        if not per_q:
+            return []
+        x = np.concatenate(points)
+        T = np.empty(len(x))
+        for start in range(0, len(x), SHADOW_BATCH):
+            T[start:start + SHADOW_BATCH] = self._shadow_transmittance(x[start:start + SHADOW_BATCH])
+        bounds = np.cumsum([0] + [len(i) for i in per_q])
+        return [(idx, T[b0:b1]) for idx, b0, b1 in zip(per_q, bounds[:-1], bounds[1:])]
+
+    def _segment(self, o, d, a, e, shadow=None):
         """Premultiplied colour (N, 3) and opacity (N,) of segments ``[a, e]``.
 
         For ``model="emission"`` the colour is the emitted ``c kappa l`` and the opacity is None.
+        ``shadow`` is the precomputed light transmittance ``T_L`` at the midpoints (scattering).
         """
         l = e - a
         model = self.model
@@ -777,7 +816,8 @@ class _Integrator:
             return c * (kappa * l)[:, None], None
         alpha = -np.expm1(-kappa * l)
         if model == "scattering":
-            c = c * (self.opt["ambient"] + self._shadow_transmittance(x))[:, None]
+            T_L = self._shadow_transmittance(x) if shadow is None else shadow
+            c = c * (self.opt["ambient"] + T_L)[:, None]
         return c * alpha[:, None], alpha
 
     def _segment_preintegrated(self, o, d, a, e):
@@ -837,6 +877,7 @@ class _Integrator:
         threshold = self.opt["early_termination"]
         emission = self.model == "emission"
         cmax = int(count.max(initial=0))
+        shadows = self._shadows(o, d, t_in, t_out, j0, count) if self.model == "scattering" else None
         order = range(cmax) if f2b else range(cmax - 1, -1, -1)
         for q in order:
             idx = np.flatnonzero((count > q) & ~done)
@@ -847,7 +888,11 @@ class _Integrator:
             idx, a, e = self._segment_bounds(q, idx, j0, t_in, t_out)
             if idx.size == 0:
                 continue
-            Cj, aj = self._segment(o[idx], d[idx], a, e)
+            shadow = None
+            if shadows:
+                all_idx, all_T = shadows[q]
+                shadow = all_T[np.searchsorted(all_idx, idx)]
+            Cj, aj = self._segment(o[idx], d[idx], a, e, shadow)
             if emission:
                 C[idx] += Cj
             elif f2b:
@@ -953,6 +998,8 @@ class _Integrator:
 
 def _trace_all(integ, origins, directions, chunk=CHUNK):
     n = len(origins)
+    if integ.model == "scattering":
+        chunk = min(chunk, SCATTERING_CHUNK)  # every midpoint of the chunk is held for its shadow ray
     rgba = np.zeros((n, 4))
     scalar = np.full(n, np.nan) if integ.model in _PROJECTIONS else None
     depth = np.full(n, np.inf) if integ.model == "isosurface" else None
@@ -971,9 +1018,10 @@ def _trace_all(integ, origins, directions, chunk=CHUNK):
 def render_arrays(vol, tf, cam, *, model="emission_absorption", step=None, interpolation="trilinear",
                   classification="post", compositing="front_to_back", early_termination=None, shading=None,
                   gradient="central", iso_value=None, light_direction=None, ambient=0.0, shadow_step=None,
-                  preintegration_table_size=256):
+                  preintegration_table_size=256, **unknown):
     """:func:`render` without the float32 rounding: a :class:`ReferenceResult` of float64 arrays."""
     t0 = time.perf_counter()
+    _reject_unknown(unknown)
     if not isinstance(cam, Camera):
         raise TypeError(f"cam must be a warpvol.Camera, got {type(cam).__name__}")
     opt = _resolve(vol, tf, model, step, interpolation, classification, compositing, early_termination,
@@ -994,7 +1042,7 @@ def render_arrays(vol, tf, cam, *, model="emission_absorption", step=None, inter
 def render(vol, tf, cam, *, model="emission_absorption", step=None, interpolation="trilinear",
            classification="post", compositing="front_to_back", early_termination=None, shading=None,
            gradient="central", iso_value=None, light_direction=None, ambient=0.0, shadow_step=None,
-           preintegration_table_size=256):
+           preintegration_table_size=256, **unknown):
     """Render ``vol`` with the float64 reference integrator of ``docs/integrator.md``.
 
     Parameters
@@ -1040,6 +1088,7 @@ def render(vol, tf, cam, *, model="emission_absorption", step=None, interpolatio
     -----
     See the module docstring for the discretisation and the choices made where the spec is silent.
     """
+    _reject_unknown(unknown)
     res = render_arrays(vol, tf, cam, model=model, step=step, interpolation=interpolation,
                         classification=classification, compositing=compositing,
                         early_termination=early_termination, shading=shading, gradient=gradient,
