@@ -377,15 +377,15 @@ def format_table(result):
     lines.append(f"samples per image {rc['threads_all']['samples']:,}; "
                  f"raycast first call {rc['first_seconds']:.3f} s (kernel cache: {rc['kernel_cache']})")
     lines.append(f"speed-up 1 -> {n_all} threads: {result['ratios']['speedup_all_threads']:.2f}x")
-    load = env.get("loadavg_1min_before")
-    if load is not None and load > 0.5:
-        lines.append(f"note: the 1-minute load average was {load:.2f} before the run; timings are pessimistic "
-                     f"if other processes were using the {env['cpu_count']} cores")
     for key, entry in result["peers"].items():
         if "seconds" in entry:
             ratio = result["ratios"][f"raycast_all_threads / {key}"]
             lines.append(f"time ratio raycast_all_threads / {key}: {ratio:.3f} "
                          f"({'warpvol' if ratio < 1 else 'VTK'} faster by {max(ratio, 1 / ratio):.2f}x)")
+    load, cores = env.get("loadavg_1min_before"), env.get("cpu_count") or 1
+    if load is not None and load > 0.5 * cores:
+        lines.append(f"note: the 1-minute load average was {load:.2f} on {cores} cores before the run; the "
+                     "timings are pessimistic if other processes were using them")
     return "\n".join(lines)
 
 

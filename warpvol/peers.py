@@ -11,9 +11,12 @@ Parameter mapping
 warpvol                    VTK
 =========================  ==================================================================
 ``vol``                    ``vol.to_pyvista()`` (``vtkImageData``: same dimensions, spacing,
-                           origin, point scalars ``data.ravel("C")``). Bool data goes as uint8;
-                           NaN / Inf voxels (warpvol: "no material") are replaced by a scalar
-                           whose TF opacity is 0 (the first such control point, else 0).
+                           origin, point scalars ``data.ravel("C")``). Bool and integer data go
+                           as float32: for integer scalars the fixed-point mapper indexes its
+                           tables by the interpolated value's integer part, which quantises a
+                           small range coarsely (a 0/1 mask: RMSE 0.09 against warpvol, 0.02 as
+                           float32). NaN / Inf voxels (warpvol: "no material") are replaced by a
+                           scalar whose TF opacity is 0 (the first such control point, else 0).
 ``tf.points`` colour       ``vtkColorTransferFunction`` in RGB space (``SetColorSpaceToRGB``, no
                            HSV / Lab interpolation, ``ClampingOn``), one ``AddRGBPoint`` per
                            control point, linear RGB as given. The render window keeps
@@ -162,10 +165,10 @@ def _default_threads():
 
 
 def _vtk_scalars(vol, tf):
-    """Point scalars for VTK: bool -> uint8, invalid voxels -> a scalar the TF makes transparent."""
+    """Point scalars for VTK: bool / integers -> float32, invalid voxels -> a transparent scalar."""
     data = vol.data
-    if data.dtype == np.bool_:
-        data = data.astype(np.uint8)
+    if not np.issubdtype(data.dtype, np.floating):
+        data = data.astype(np.float32)
     if vol.has_invalid:
         clear = np.flatnonzero(tf.points[:, 4] == 0.0)
         fill = float(tf.points[clear[0], 0]) if clear.size else 0.0
@@ -449,10 +452,16 @@ def offscreen_available(mapper="fixed_point", *, subprocess=True, timeout=120.0)
         import subprocess as sp
         import sys
 
+        import os
+        from pathlib import Path
+
         code = ("import sys; from warpvol.peers import _probe; "
                 f"ok, why = _probe({mapper!r}); print(why); sys.exit(0 if ok else 3)")
+        env = dict(os.environ)  # the child must import this very warpvol
+        root = str(Path(__file__).resolve().parent.parent)
+        env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         try:
-            done = sp.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout)
+            done = sp.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env)
             lines = done.stdout.strip().splitlines()
             why = lines[-1] if lines else (done.stderr.strip().splitlines() or ["no output"])[-1]
             result = (done.returncode == 0, why if done.returncode in (0, 3) else
