@@ -11,7 +11,7 @@ import pytest
 
 import warpvol as wv
 
-F32 = 2e-4  # float32 against float64 over ~50 segments with kinked TFs
+F32 = 2e-5  # float32 against float64 over ~50 segments (measured: <= 2e-6)
 
 
 @pytest.fixture(scope="module")
@@ -36,12 +36,12 @@ CASES = [
     ({"interpolation": "nearest"}, F32),
     ({"step": 1.3}, F32),
     ({"model": "absorption", "early_termination": None}, F32),
-    ({"model": "emission"}, 1e-3),  # unbounded sum (up to ~3): relative 3e-4
+    ({"model": "emission"}, 2e-5),  # unbounded sum (up to ~3), measured 2.3e-6
     ({"classification": "pre", "early_termination": None}, F32),
-    ({"classification": "preintegrated", "early_termination": None}, 3e-3),  # two numerical tables
-    ({"shading": wv.Phong(), "early_termination": None}, 5e-4),  # normals from float32 differences
-    ({"shading": wv.Phong(light_direction=(1, 0.5, 0)), "gradient": "forward", "early_termination": None}, 5e-4),
-    ({"model": "scattering", "early_termination": None}, 5e-4),
+    ({"classification": "preintegrated", "early_termination": None}, 5e-5),  # two independent tables: 1.8e-6
+    ({"shading": wv.Phong(), "early_termination": None}, 5e-5),  # normals from float32 differences
+    ({"shading": wv.Phong(light_direction=(1, 0.5, 0)), "gradient": "forward", "early_termination": None}, 5e-5),
+    ({"model": "scattering", "early_termination": None}, 5e-5),
     ({"model": "mip"}, F32),
     ({"model": "minip"}, F32),
     ({"model": "average"}, F32),
