@@ -112,6 +112,7 @@ import numpy as np
 from . import _validate
 from .camera import Camera
 from .image import Image
+from .rendering import check_scene
 from .transfer import TransferFunction
 from .volume import Volume
 
@@ -285,12 +286,7 @@ def render_vtk(vol, tf, cam, *, mapper="fixed_point", sample_distance=None, inte
     RuntimeError
         When off-screen VTK rendering is unavailable or the mapper cannot render in this context.
     """
-    if not isinstance(vol, Volume):
-        raise TypeError(f"vol must be a warpvol.Volume, got {type(vol).__name__}")
-    if not isinstance(tf, TransferFunction):
-        raise TypeError(f"tf must be a warpvol.TransferFunction, got {type(tf).__name__}")
-    if not isinstance(cam, Camera):
-        raise TypeError(f"cam must be a warpvol.Camera, got {type(cam).__name__}")
+    check_scene(vol, tf, cam)
     _validate.choice("mapper", mapper, MAPPERS)
     _validate.choice("interpolation", interpolation, _INTERPOLATIONS)
     _validate.choice("alpha", alpha, _ALPHA_METHODS)

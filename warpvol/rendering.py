@@ -34,10 +34,15 @@ def render(vol, tf, cam, method="raycast", **options):
     -------
     Image
     """
+    check_scene(vol, tf, cam)
+    return _methods.get(method)(vol, tf, cam, **options)
+
+
+def check_scene(vol, tf, cam):
+    """``TypeError`` unless the three scene arguments are a Volume, a TransferFunction and a Camera."""
     if not isinstance(vol, Volume):
         raise TypeError(f"vol must be a warpvol.Volume, got {type(vol).__name__}")
     if not isinstance(tf, TransferFunction):
         raise TypeError(f"tf must be a warpvol.TransferFunction, got {type(tf).__name__}")
     if not isinstance(cam, Camera):
         raise TypeError(f"cam must be a warpvol.Camera, got {type(cam).__name__}")
-    return _methods.get(method)(vol, tf, cam, **options)

@@ -13,7 +13,7 @@ import warp as wp
 
 from .classification import TFParams, extinction, opacity, tf_eval
 from .compositing import composite_back_to_front, composite_front_to_back
-from .constants import MODEL_ABSORPTION
+from .constants import MODEL_ABSORPTION, MODEL_MIP
 
 
 @wp.func
@@ -41,3 +41,13 @@ def projection_rgba(tf: TFParams, s: float) -> wp.vec4:
     """Pixel of a projection model: ``(c(s) a(s), a(s))``."""
     c = tf_eval(tf, s)
     return wp.vec4(c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3])
+
+
+@wp.func
+def fold_extreme(best: float, found: int, s: float, model: int):
+    """Running max (``mip``) or min (``minip``) of the scalars seen so far: ``(best, found = 1)``."""
+    if found == 0:
+        return s, 1
+    if model == MODEL_MIP:
+        return wp.max(best, s), 1
+    return wp.min(best, s), 1

@@ -168,8 +168,15 @@ def sample_bilinear(tex: wp.array3d(dtype=float), valid: wp.array3d(dtype=float)
         return wp.vec2(tex[s, j, i], m)
     i0 = lower_corner(u, max_u)
     j0 = lower_corner(v, max_v)
-    fx = u - float(i0)
-    fy = v - float(j0)
+    return bilinear_weighted(tex, valid, has_invalid, s, i0, j0, i0 + 1, j0 + 1, u - float(i0), v - float(j0))
+
+
+@wp.func
+def bilinear_weighted(tex: wp.array3d(dtype=float), valid: wp.array3d(dtype=float), has_invalid: int,
+                      s: int, i0: int, j0: int, i1: int, j1: int, fx: float, fy: float) -> wp.vec2:
+    """``(s, m)``: bilinear blend of ``tex[s, j, i]`` over texels ``i0, i1`` x ``j0, j1`` with weights
+    ``fx, fy``, dropping invalid texels and renormalising (``docs/integrator.md``). Shear-warp calls
+    it with weights computed once per slice."""
     gx = 1.0 - fx
     gy = 1.0 - fy
     w00 = gx * gy
@@ -178,11 +185,10 @@ def sample_bilinear(tex: wp.array3d(dtype=float), valid: wp.array3d(dtype=float)
     w11 = fx * fy
     if has_invalid != 0:
         w00 = w00 * valid[s, j0, i0]
-        w10 = w10 * valid[s, j0, i0 + 1]
-        w01 = w01 * valid[s, j0 + 1, i0]
-        w11 = w11 * valid[s, j0 + 1, i0 + 1]
-    val = (w00 * tex[s, j0, i0] + w10 * tex[s, j0, i0 + 1] + w01 * tex[s, j0 + 1, i0]
-           + w11 * tex[s, j0 + 1, i0 + 1])
+        w10 = w10 * valid[s, j0, i1]
+        w01 = w01 * valid[s, j1, i0]
+        w11 = w11 * valid[s, j1, i1]
+    val = w00 * tex[s, j0, i0] + w10 * tex[s, j0, i1] + w01 * tex[s, j1, i0] + w11 * tex[s, j1, i1]
     if has_invalid != 0:
         m = w00 + w10 + w01 + w11
         if m > 0.0:

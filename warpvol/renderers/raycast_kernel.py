@@ -15,7 +15,7 @@ from ..kernels.constants import (CLASS_PRE, CLASS_PREINTEGRATED, COMPOSITE_BACK_
                                  MODEL_AVERAGE, MODEL_EMISSION, MODEL_ISOSURFACE, MODEL_MINIP, MODEL_MIP,
                                  MODEL_SCATTERING, SKIP_EMPTY_FLAGS, SKIP_MINIP, SKIP_MIP, SKIP_NONE)
 from ..kernels.geometry import CameraParams, camera_ray, ray_box
-from ..kernels.optical_models import composite_model, projection_rgba
+from ..kernels.optical_models import composite_model, fold_extreme, projection_rgba
 from ..kernels.macrocells import MacroCellParams, cell_of, cell_span
 from ..kernels.sampling import VolumeParams, gradient, sample_classified, sample_world, world_to_index
 from ..kernels.shading import ShadingParams, shade
@@ -247,13 +247,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
                 m = sm[1]
                 if model == MODEL_MIP or model == MODEL_MINIP:
                     if m > 0.0:
-                        if found == 0:
-                            best = s
-                            found = 1
-                        elif model == MODEL_MIP:
-                            best = wp.max(best, s)
-                        else:
-                            best = wp.min(best, s)
+                        best, found = fold_extreme(best, found, s, model)
                 elif model == MODEL_AVERAGE:
                     avg_sum += m * length * s
                     avg_weight += m * length

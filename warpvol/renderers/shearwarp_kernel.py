@@ -16,7 +16,8 @@ The shared ``@wp.func``s of ``warpvol.kernels`` do the classification and compos
 import warp as wp
 
 from ..kernels.classification import TFParams, tf_eval
-from ..kernels.optical_models import composite_classified, projection_rgba
+from ..kernels.sampling import bilinear_weighted
+from ..kernels.optical_models import composite_classified, fold_extreme, projection_rgba
 from ..kernels.constants import MODEL_MINIP, MODEL_MIP
 
 
@@ -43,30 +44,6 @@ class ShearWarpParams:
     base_u0: float  # base-plane coordinate (voxel index i' at k_base) of pixel u = 0
     base_v0: float
     spacing: wp.vec3
-
-
-@wp.func
-def slice_sample(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float), has_invalid: int,
-                 k: int, i0: int, j0: int, i1: int, j1: int, fx: float, fy: float) -> wp.vec2:
-    """``(s, m)``: bilinear sample inside slice ``k`` (``docs/integrator.md`` rules for invalid voxels)."""
-    gx = 1.0 - fx
-    gy = 1.0 - fy
-    w00 = gx * gy
-    w10 = fx * gy
-    w01 = gx * fy
-    w11 = fx * fy
-    if has_invalid != 0:
-        w00 = w00 * valid[k, j0, i0]
-        w10 = w10 * valid[k, j0, i1]
-        w01 = w01 * valid[k, j1, i0]
-        w11 = w11 * valid[k, j1, i1]
-    s = w00 * field[k, j0, i0] + w10 * field[k, j0, i1] + w01 * field[k, j1, i0] + w11 * field[k, j1, i1]
-    if has_invalid != 0:
-        m = w00 + w10 + w01 + w11
-        if m > 0.0:
-            return wp.vec2(s / m, m)
-        return wp.vec2(0.0, 0.0)
-    return wp.vec2(s, 1.0)
 
 
 @wp.func
@@ -136,18 +113,14 @@ def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=flo
                     continue
                 i0 = u + shift[k, 0]
                 i1 = wp.min(i0 + 1, sp.ni - 1)
-                sm = slice_sample(field, valid, sp.has_invalid, k, i0, j0, i1, j1, fx, fy)
+                sm = bilinear_weighted(field, valid, sp.has_invalid, k, i0, j0, i1, j1, fx, fy)
                 count += 1
                 if sm[1] <= 0.0:
                     continue
                 if projection:
-                    if inter_m[v, u] == 0.0:
-                        inter_s[v, u] = sm[0]
-                        inter_m[v, u] = 1.0
-                    elif sp.model == MODEL_MIP:
-                        inter_s[v, u] = wp.max(inter_s[v, u], sm[0])
-                    else:
-                        inter_s[v, u] = wp.min(inter_s[v, u], sm[0])
+                    best, found = fold_extreme(inter_s[v, u], int(inter_m[v, u]), sm[0], sp.model)
+                    inter_s[v, u] = best
+                    inter_m[v, u] = float(found)
                 else:
                     acc = accumulate(sp, tf, acc, sm[0], sm[1], length)
                     inter[v, u] = acc
@@ -174,18 +147,14 @@ def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=flo
                 if i0 < run[0] or i0 > run[1]:
                     continue
                 fx = wp.clamp(pi - float(i0), 0.0, 1.0)
-                sm = slice_sample(field, valid, sp.has_invalid, k, i0, j0, i0 + 1, j1, fx, fy)
+                sm = bilinear_weighted(field, valid, sp.has_invalid, k, i0, j0, i0 + 1, j1, fx, fy)
                 count += 1
                 if sm[1] <= 0.0:
                     continue
                 if projection:
-                    if inter_m[v, u] == 0.0:
-                        inter_s[v, u] = sm[0]
-                        inter_m[v, u] = 1.0
-                    elif sp.model == MODEL_MIP:
-                        inter_s[v, u] = wp.max(inter_s[v, u], sm[0])
-                    else:
-                        inter_s[v, u] = wp.min(inter_s[v, u], sm[0])
+                    best, found = fold_extreme(inter_s[v, u], int(inter_m[v, u]), sm[0], sp.model)
+                    inter_s[v, u] = best
+                    inter_m[v, u] = float(found)
                 else:
                     # World length of this ray between two slice planes: spacing_k / |cos|
                     di = (pi - sp.eye[0]) * sp.spacing[0]

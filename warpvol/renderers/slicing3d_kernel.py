@@ -17,7 +17,7 @@ import warp as wp
 
 from ..kernels.classification import TFParams, tf_eval
 from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_MINIP, MODEL_MIP
-from ..kernels.optical_models import composite_classified, projection_rgba
+from ..kernels.optical_models import composite_classified, fold_extreme, projection_rgba
 from ..kernels.geometry import CameraParams, camera_ray, ray_box
 from ..kernels.sampling import VolumeParams, sample_world
 
@@ -123,13 +123,7 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, vs: Vie
                 m = sm[1]
                 if projection:
                     if m > 0.0:
-                        if found == 0:
-                            best = sm[0]
-                            found = 1
-                        elif model == MODEL_MIP:
-                            best = wp.max(best, sm[0])
-                        else:
-                            best = wp.min(best, sm[0])
+                        best, found = fold_extreme(best, found, sm[0], model)
                 elif m > 0.0:
                     rgba = tf_eval(tf, sm[0])
                     if rgba[3] > 0.0:
