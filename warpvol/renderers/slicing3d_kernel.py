@@ -127,7 +127,8 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, vs: Vie
                 elif m > 0.0:
                     rgba = tf_eval(tf, sm[0])
                     if rgba[3] > 0.0:
-                        acc = composite_classified(acc, rgba, m, vs.thickness[k] * inv_cos, tf.inv_unit_distance, model,
+                        length = vs.thickness[k] * inv_cos
+                        acc = composite_classified(acc, rgba, m, length, tf.inv_unit_distance, model,
                                                    int(front_to_back))
                         if acc[3] >= sp.termination:
                             break
