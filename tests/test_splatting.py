@@ -1,0 +1,315 @@
+"""Splatting (Westover 1990, EWA footprints) against closed forms, numpy quadrature and the ray caster.
+
+Each test names its reference and tolerance. Sizes are tiny (volumes <= 16^3, images <= 24^2).
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import integrate
+
+import warpvol as wv
+from warpvol import metrics, scenes
+from warpvol.renderers import splatting
+
+COLOR = np.array([1.0, 0.5, 0.25])
+
+
+def flat_tf(a=0.3, unit_distance=1.0):
+    return wv.TransferFunction([(0.0, *COLOR, a), (2.0, *COLOR, a)], unit_distance=unit_distance)
+
+
+def blob(shape=(16, 16, 16), **kw):
+    sc = scenes.gaussian_blob(shape=shape, tf_points=257, **kw)
+    return sc.volume, sc.tf
+
+
+def chords(vol, cam):
+    _, _, t_in, t_out, hit = scenes.clip_rays(vol, cam)
+    return np.where(hit, t_out - t_in, 0.0)
+
+
+def interior(vol, cam, radius=2.0):
+    """Pixels whose ray stays farther than the kernel radius (``radius`` voxels along each axis)
+    from the box's side faces."""
+    margin = radius * vol.spacing
+    o, d = cam.rays()
+    lo, hi = vol.bounds
+    fwd = np.abs(cam.direction)
+    side = fwd < 0.5  # axes across the view
+    inside = np.ones(o.shape[:2], bool)
+    for a in np.nonzero(side)[0]:
+        inside &= (o[..., a] > lo[a] + margin[a]) & (o[..., a] < hi[a] - margin[a])
+    return inside
+
+
+def test_registered():
+    assert "splatting" in wv.methods()
+
+
+# --- the footprint table --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("radius", [1.0, 2.0, 3.0])
+def test_kernel_normalisation_and_footprint_table(radius):
+    """References: scipy quadrature of the truncated Gaussian (unit volume, rel 1e-9) and of its line
+    integral at three offsets (abs 2e-4 of the peak: 256-node midpoint rule in float32); the table
+    integrates to 1 over the kernel plane (bilinear cells, within 1 %)."""
+    sigma = radius / 3.0
+    norm = splatting.kernel_normalisation(radius, sigma)
+    floor_value = math.exp(-radius ** 2 / (2 * sigma ** 2))
+
+    def h(r):
+        return norm * (math.exp(-r * r / (2 * sigma ** 2)) - floor_value) if r < radius else 0.0
+
+    volume, _ = integrate.quad(lambda r: 4 * math.pi * r * r * h(r), 0.0, radius, epsabs=1e-13)
+    assert abs(volume - 1.0) < 1e-9
+
+    size = 65
+    img = wv.render(wv.Volume(np.ones((4, 4, 4), np.float32)), flat_tf(),
+                    wv.Camera((1.5, 1.5, 20.0), (1.5, 1.5, 1.5), view_up=(0, 1, 0), parallel_projection=True,
+                              width=4, height=4), method="splatting", kernel_radius=radius,
+                    footprint_table_size=size)
+    table = img.info["footprint_table"]
+    assert table.shape == (size, size)
+    step = 2 * radius / (size - 1)
+    peak = table[size // 2, size // 2]
+    for i, j in [(32, 32), (32, 40), (20, 50)]:
+        a, b = -radius + j * step, -radius + i * step
+        rho = math.hypot(a, b)
+        half = math.sqrt(max(radius ** 2 - rho ** 2, 0.0))
+        exact, _ = integrate.quad(lambda z: h(math.sqrt(rho * rho + z * z)), -half, half, epsabs=1e-12)
+        assert abs(table[i, j] - exact) < 2e-4 * peak
+    assert abs(table.sum() * step * step - 1.0) < 0.01
+
+
+# --- homogeneous slab ---------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("axis", ["x", "y", "z"])
+@pytest.mark.parametrize("model", ["emission_absorption", "absorption"])
+def test_slab_axis_view_matches_closed_form(axis, model):
+    """Reference 1 - exp(-kappa L) with L the chord through the box of voxel centres; tolerance 2 %
+    relative on pixels farther than the kernel radius from the side faces (observed ~5e-4: the
+    face voxels' half weights make the lattice of kernels end at the box)."""
+    vol = wv.Volume(np.ones((12, 14, 16), np.float32), spacing=(0.8, 0.8, 0.8))
+    cam = scenes.orthographic_axis_camera(vol, axis, width=20, height=20)
+    img = wv.render(vol, flat_tf(), cam, method="splatting", model=model)
+    alpha = 1 - np.exp(np.log(0.7) * chords(vol, cam))
+    inner = interior(vol, cam)
+    assert inner.sum() > 40
+    np.testing.assert_allclose(img.alpha[inner], alpha[inner], rtol=0.02)
+    expect_color = COLOR * alpha[inner][:, None] if model == "emission_absorption" else 0.0
+    np.testing.assert_allclose(img.color[inner], np.broadcast_to(expect_color, img.color[inner].shape),
+                               rtol=0.02, atol=1e-7)
+    assert img.info["principal_axis"] == "xyz".index(axis)
+
+
+def test_slab_anisotropic_spacing_and_unit_distance():
+    """EWA ellipsoids: spacing (0.5, 0.5, 2.0) seen along z and along x, unit_distance 2.5; reference
+    the closed form, 2 % relative on interior pixels."""
+    vol = wv.Volume(np.ones((8, 10, 10), np.float32), spacing=(0.5, 0.5, 2.0))
+    tf = flat_tf(0.6, unit_distance=2.5)
+    for view, up in (((0.0, 0.0, 1.0), (0, 1, 0)), ((1.0, 0.0, 0.0), (0, 0, 1))):
+        cam = wv.Camera(vol.center + 40.0 * np.array(view), vol.center, view_up=up, parallel_projection=True,
+                        parallel_scale=0.6 * vol.diagonal, width=24, height=24)
+        img = wv.render(vol, tf, cam, method="splatting", model="absorption")
+        alpha = 1 - np.exp(np.log(1 - 0.6) / 2.5 * chords(vol, cam))
+        inner = interior(vol, cam)
+        assert inner.sum() > 10
+        np.testing.assert_allclose(img.alpha[inner], alpha[inner], rtol=0.02)
+
+
+def test_perspective_slab():
+    """Perspective: every pixel integrates along its own ray; reference 1 - exp(-kappa L) from the exact
+    chords, 2 % relative on interior pixels."""
+    vol = wv.Volume(np.ones((12, 12, 12), np.float32))
+    cam = wv.Camera(vol.center + np.array([0.0, 0.0, 40.0]), vol.center, view_up=(0, 1, 0), view_angle=20.0,
+                    width=24, height=24)
+    img = wv.render(vol, flat_tf(0.1), cam, method="splatting")
+    L = chords(vol, cam)
+    alpha = 1 - np.exp(np.log(0.9) * L)
+    o, d = cam.rays()
+    # rays that enter and leave through the z faces, away from the side faces
+    t_front = (vol.bounds[1][2] - o[..., 2]) / d[..., 2]
+    t_back = (vol.bounds[0][2] - o[..., 2]) / d[..., 2]
+    ok = np.ones(L.shape, bool)
+    for t in (t_front, t_back):
+        x = o + t[..., None] * d
+        ok &= np.all((x[..., :2] > vol.bounds[0][:2] + 2.5) & (x[..., :2] < vol.bounds[1][:2] - 2.5), axis=-1)
+    assert ok.sum() > 20
+    np.testing.assert_allclose(img.alpha[ok], alpha[ok], rtol=0.02)
+    too_close = wv.Camera(vol.center + np.array([0.0, 0.0, 7.0]), vol.center, view_up=(0, 1, 0), width=8, height=8)
+    with pytest.raises(ValueError, match="kernel radii"):
+        wv.render(vol, flat_tf(), too_close, method="splatting")
+
+
+# --- against the ray caster ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("az, el, parallel, tol", [(0.0, 0.0, True, 0.03), (30.0, 20.0, True, 0.05),
+                                                   (30.0, 20.0, False, 0.05)])
+@pytest.mark.parametrize("mode", splatting.SPLAT_MODES)
+def test_blob_vs_raycast(az, el, parallel, tol, mode):
+    """Reference: raycast step 0.1 voxel on a smooth Gaussian blob; RMSE of premultiplied RGBA < 0.03
+    on axis and < 0.05 at 30 deg (observed ~0.002 for both splat modes)."""
+    vol, tf = blob()
+    cam = wv.Camera.orbit(vol, az, el, 24, 24, parallel_projection=parallel, view_angle=40.0)
+    sp = wv.render(vol, tf, cam, method="splatting", splat_mode=mode)
+    rc = wv.render(vol, tf, cam, method="raycast", step=0.1)
+    assert rc.alpha.max() > 0.5
+    assert metrics.rmse(sp.rgba, rc.rgba) < tol
+
+
+@pytest.mark.parametrize("model", ["mip", "minip"])
+def test_projections_vs_raycast(model):
+    """Reference: raycast MIP / MinIP, step 0.1; RMSE of RGBA < 0.03 (the sheet's Gaussian
+    reconstruction lowers the blob's peak by a few per cent); NaN scalar exactly where rays miss."""
+    vol, tf = blob()
+    cam = wv.Camera.orbit(vol, 30.0, 20.0, 24, 24, parallel_projection=True, zoom=0.7)
+    sp = wv.render(vol, tf, cam, method="splatting", model=model)
+    rc = wv.render(vol, tf, cam, method="raycast", model=model, step=0.1)
+    assert metrics.rmse(sp.rgba, rc.rgba) < 0.03
+    both = np.isfinite(sp.scalar) & np.isfinite(rc.scalar)
+    assert np.nanmax(np.abs(sp.scalar[both] - rc.scalar[both])) < 0.1
+    assert np.isnan(sp.scalar[0, 0]) and np.isnan(rc.scalar[0, 0])
+    assert np.all(sp.alpha[np.isnan(sp.scalar)] == 0)
+
+
+# --- the known failure: a kernel too small to sum to one --------------------------------------------
+
+def lattice_sum(radius, offsets):
+    """Numpy reference: sum over the integer lattice of the footprint (line integral of the truncated
+    Gaussian) at the given in-plane offsets, by scipy quadrature."""
+    sigma = radius / 3.0
+    norm = splatting.kernel_normalisation(radius, sigma)
+    floor_value = math.exp(-radius ** 2 / (2 * sigma ** 2))
+
+    def foot(rho):
+        if rho >= radius:
+            return 0.0
+        half = math.sqrt(radius ** 2 - rho ** 2)
+        return 2 * integrate.quad(lambda z: norm * (math.exp(-(rho * rho + z * z) / (2 * sigma ** 2)) - floor_value),
+                                  0.0, half)[0]
+
+    n = int(math.ceil(radius)) + 1
+    out = []
+    for du, dv in offsets:
+        out.append(sum(foot(math.hypot(du - i, dv - j)) for i in range(-n, n + 1) for j in range(-n, n + 1)))
+    return np.array(out)
+
+
+def test_known_failure_small_kernel_ripple():
+    """A kernel of radius 1 voxel (sigma 1/3) no longer forms a partition of unity: a homogeneous slab
+    seen along z shows optical depth rippling with the voxel lattice. Reference: the numpy lattice sum
+    of the footprint at each pixel's offset from the voxel lattice, which predicts the ratio
+    tau / (kappa L) per pixel; matched within 2 %. The default radius 2 stays within 0.5 % of 1."""
+    vol = wv.Volume(np.ones((6, 12, 12), np.float32))
+    cam = wv.Camera((5.5, 5.5, 30.0), (5.5, 5.5, 2.5), view_up=(0, 1, 0), parallel_projection=True,
+                    parallel_scale=1.5, width=9, height=9)  # 1/3-voxel pixels over the centre
+    tau_exact = -np.log(1 - 0.1) * 5.0
+    o, _ = cam.rays()
+    offsets = [(x % 1.0, y % 1.0) for x, y in zip(o[..., 0].ravel(), o[..., 1].ravel())]
+    for radius, spread_bound in [(1.0, None), (2.0, 0.005)]:
+        img = wv.render(vol, flat_tf(0.1), cam, method="splatting", model="absorption", kernel_radius=radius,
+                        footprint_table_size=129)
+        ratio = -np.log(1 - img.alpha) / tau_exact
+        predicted = lattice_sum(radius, offsets).reshape(ratio.shape)
+        np.testing.assert_allclose(ratio, predicted, rtol=0.02)
+        if spread_bound is None:
+            assert ratio.max() - ratio.min() > 0.2  # the failure is large: > 20 % ripple
+        else:
+            assert np.abs(ratio - 1).max() < spread_bound
+
+
+# --- compositing variants, bounds, threads, NaN -------------------------------------------------------
+
+def test_per_splat_equals_sheet_buffer_for_absorption():
+    """Derivation: absorption multiplies transmittances, prod exp(-tau_v) = exp(-sum tau_v), so
+    compositing every splat equals summing the sheet (float32 rounding, 1e-5); with colour the two
+    differ (colour is blended in voxel order) but both track the ray caster (previous test)."""
+    vol, tf = blob((12, 12, 12))
+    cam = wv.Camera.orbit(vol, 25.0, 15.0, 20, 20, parallel_projection=True)
+    a = wv.render(vol, tf, cam, method="splatting", model="absorption", splat_mode="sheet_buffer")
+    b = wv.render(vol, tf, cam, method="splatting", model="absorption", splat_mode="per_splat")
+    assert metrics.max_abs(a.rgba, b.rgba) < 1e-5
+    assert a.alpha.max() > 0.3
+
+
+def test_front_to_back_equals_back_to_front_and_termination_bound():
+    """Reference: back to front. Front to back is the same "over" in the other order (1e-5); early
+    termination at 0.9 leaves an alpha error of at most 1 - 0.9 and skips work."""
+    vol, tf = blob((12, 12, 12), k=3.0)
+    cam = wv.Camera.orbit(vol, 10.0, 10.0, 20, 20, parallel_projection=True)
+    b2f = wv.render(vol, tf, cam, method="splatting")
+    f2b = wv.render(vol, tf, cam, method="splatting", compositing="front_to_back")
+    assert metrics.max_abs(b2f.rgba, f2b.rgba) < 1e-5
+    et = wv.render(vol, tf, cam, method="splatting", compositing="front_to_back", early_termination=0.9)
+    assert b2f.alpha.max() > 0.95
+    assert np.all(b2f.alpha - et.alpha <= 0.1 + 1e-6)
+    assert et.info["samples"] < f2b.info["samples"]
+    assert et.info["early_termination_alpha_bound"] == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="front_to_back"):
+        wv.render(vol, tf, cam, method="splatting", early_termination=0.9)
+
+
+@pytest.mark.parametrize("parallel", [True, False])
+@pytest.mark.parametrize("model", ["emission_absorption", "mip"])
+def test_thread_count_bit_identical(parallel, model):
+    """Reference: the 1-thread image; 2 and 3 threads must be bit-identical (bands own their rows)."""
+    vol, tf = blob((12, 14, 10))
+    cam = wv.Camera.orbit(vol, 35.0, 25.0, 22, 18, parallel_projection=parallel)
+    one = wv.render(vol, tf, cam, method="splatting", model=model, threads=1)
+    for t in (2, 3):
+        other = wv.render(vol, tf, cam, method="splatting", model=model, threads=t)
+        assert np.array_equal(one.rgba, other.rgba)
+
+
+@pytest.mark.parametrize("model", ["emission_absorption", "mip", "minip"])
+def test_nan_voxels_are_no_material(model):
+    """NaN voxels throw nothing. Reference for emission-absorption: the same volume with those voxels
+    replaced by a value of zero TF opacity (bit-identical: the same splats are thrown). All models:
+    finite output, alpha in [0, 1]."""
+    vol, tf = blob((10, 10, 10))
+    data = vol.data.copy()
+    data[:, :, :4] = np.nan
+    nan_vol = wv.Volume(data, spacing=vol.spacing, origin=vol.origin)
+    cam = wv.Camera.orbit(vol, 20.0, 10.0, 16, 16, parallel_projection=True)
+    img = wv.render(nan_vol, tf, cam, method="splatting", model=model)
+    assert np.all(np.isfinite(img.rgba)) and img.alpha.min() >= 0 and img.alpha.max() <= 1
+    if model == "emission_absorption":
+        lowest = tf.points[0, 0]
+        assert tf(lowest)[3] == 0
+        filled = wv.Volume(np.where(np.isnan(data), lowest, data), spacing=vol.spacing, origin=vol.origin)
+        ref = wv.render(filled, tf, cam, method="splatting", model=model)
+        assert np.array_equal(img.rgba, ref.rgba)
+
+
+def test_trace_and_info():
+    """Reference: an orthographic view along -z with pixel size 1 voxel: voxel (i, j) projects to
+    pixel centre (i + 0.5, H - j - 0.5) offset by the framing; splat_centers lists one centre per voxel
+    with material (exact, 1e-4)."""
+    vol = wv.Volume(np.ones((3, 4, 5), np.float32))
+    cam = wv.Camera((2.0, 1.5, 20.0), (2.0, 1.5, 1.0), view_up=(0, 1, 0), parallel_projection=True,
+                    parallel_scale=4.0, width=8, height=8)
+    img = wv.render(vol, flat_tf(), cam, method="splatting", trace=True)
+    centers = img.info["splat_centers"]
+    assert centers.shape == (60, 2)
+    # voxel (0, 0, 0) at world (0, 0): 2 voxels left of and 1.5 below the image centre (4, 4)
+    np.testing.assert_allclose(centers[0], [2.0, 5.5], atol=1e-4)
+    assert img.info["sheets"] == 3 and img.info["principal_axis_name"] == "z"
+    assert img.info["splats"] > 0 and img.info["samples"] > img.info["splats"]
+    assert img.info["footprint_ellipse"].shape == (2, 2)
+
+
+def test_bad_options():
+    vol, tf = blob((6, 6, 6))
+    cam = wv.Camera.orbit(vol, 0.0, 0.0, 8, 8)
+    with pytest.raises(TypeError, match="valid:.*kernel_radius"):
+        wv.render(vol, tf, cam, method="splatting", step=0.5)
+    with pytest.raises(ValueError, match="kernel_radius"):
+        wv.render(vol, tf, cam, method="splatting", kernel_radius=0.1)
+    with pytest.raises(ValueError, match="per_splat"):
+        wv.render(vol, tf, cam, method="splatting", splat_mode="sorted")
+    with pytest.raises(TypeError, match="footprint_table_size"):
+        wv.render(vol, tf, cam, method="splatting", footprint_table_size=32.5)
+    with pytest.raises(ValueError, match="not available"):
+        wv.render(vol, tf, cam, method="splatting", model="emission")

@@ -1,0 +1,387 @@
+"""``method="splatting"``: object-order splatting of voxel footprints (Westover, "Footprint evaluation
+for volume rendering", SIGGRAPH 1990; sheet buffers: Westover 1991; elliptical footprints:
+Zwicker, Pfister, van Baar & Gross, "EWA volume splatting", IEEE Visualization 2001).
+
+Instead of sampling along rays, every voxel is *thrown* onto the image (lecture, Kapitel 11.5): its
+reconstruction kernel, integrated along the viewing direction, leaves a 2-D footprint that is
+weighted with the voxel's transfer-function colour and opacity and composited.
+
+1. **Kernel and footprint table.** An isotropic Gaussian in voxel-index space, truncated at
+   ``kernel_radius`` ``R`` voxels with ``sigma = R / 3`` and shifted to reach 0 there,
+   ``h(r) ~ exp(-r^2 / 2 sigma^2) - exp(-R^2 / 2 sigma^2)``, normalised to unit volume (so the kernels
+   of a lattice sum to about 1). Its line integral ``T(a, b) = int h dz`` is pre-integrated once into a
+   ``footprint_table_size`` x ``footprint_table_size`` table over ``[-R, R]^2`` (a Warp kernel; in
+   ``img.info["footprint_table"]``) and looked up bilinearly.
+2. **Elliptical footprints (EWA).** In the world the kernel is an ellipsoid with semi-axes
+   ``R * spacing``; seen by the camera its footprint is an ellipse. A pixel's offset ``(a, b)`` in the
+   kernel plane is the index-space offset of the voxel from the pixel ray, so anisotropic spacing and
+   perspective (each pixel its own ray) are handled exactly; the line integral in world units is
+   ``T(a, b) / |q|`` with ``q = d / spacing``.
+3. **Classification per voxel** (splatting is pre-classifying by nature): colour ``c_v`` and
+   extinction ``kappa_v`` from the TF at the voxel's value; NaN voxels throw nothing.
+4. **Compositing** sheet by sheet along the principal axis (largest ``|d / spacing|``), back to front by
+   default. ``splat_mode="sheet_buffer"`` sums a sheet's footprints into optical depth before the
+   sheet is blended, ``1 - exp(-sum kappa F)``; ``"per_splat"`` blends every footprint by itself in
+   back-to-front voxel order. Voxels on a box face carry weight 1/2 so the material ends at the box
+   of voxel centres and a homogeneous slab integrates to ``1 - exp(-kappa L)``.
+
+Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
+between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two
+sheets are composited with the sheet they belong to (the sheet approximation), and ``per_splat``
+blends overlapping footprints in voxel order, not in depth order along the ray.
+
+Options
+-------
+model : {"emission_absorption", "absorption", "mip", "minip"}
+    MIP / MinIP fold the sheet's normalised reconstruction ``sum w F s / sum w F`` where its coverage
+    is at least 1/2.
+kernel_radius : float
+    Support radius in voxels (default 2.0, ``sigma = R / 3``), from 0.5 to 8.
+footprint_table_size : int
+    Nodes per axis of the footprint table (default 64), 8 to 1024.
+splat_mode : {"sheet_buffer", "per_splat"}
+compositing : {"back_to_front", "front_to_back"}
+    Default back to front.
+early_termination : float or None
+    Front to back only (default None: off). Pixels past the threshold take no more footprints and a
+    band whose pixels are all opaque stops.
+trace : bool
+    Put the projected centres of the splatted voxels in ``img.info["splat_centers"]`` (pixels).
+threads, device
+    As for ``raycast``; one thread owns a band of image rows, so the image is bit-identical for any
+    thread count.
+
+``img.info`` also reports ``principal_axis``, ``sheets``, ``kernel_sigma``, ``footprint_table``,
+``footprint_extent`` (half extent in pixels of the largest footprint's bounding box), ``splats``
+(voxel footprints thrown, counted per row band), ``samples`` (footprint evaluations) and timings.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+
+from .. import _device, _parallel, _validate
+from ..image import Image
+from ..kernels import constants
+from . import _scene, register
+from . import splatting_kernel as _kernel_module
+from .slicing2d import resolve_slicing_options
+
+OPTIONS = ("model", "compositing", "early_termination", "threads", "device")
+SPLAT_MODES = ("sheet_buffer", "per_splat")
+EXTRA = {
+    "kernel_radius": (2.0, lambda v: _validate.real_number("kernel_radius", v, low=0.5, high=8.0)),
+    "footprint_table_size": (64, lambda v: _validate.integer("footprint_table_size", v, low=8, high=1024)),
+    "splat_mode": ("sheet_buffer", lambda v: _validate.choice("splat_mode", v, SPLAT_MODES)),
+    "trace": (False, lambda v: _validate.boolean("trace", v)),
+}
+_PROJECTIONS = ("mip", "minip")
+BAND_ROWS = 4  # image rows per thread (fixed, so the result does not depend on the thread count)
+_lock = threading.RLock()
+_TABLES = {}
+
+
+# --- the footprint table ------------------------------------------------------------------------------
+
+def kernel_normalisation(radius, sigma):
+    """``1 / int h d^3p`` for ``h(r) = exp(-r^2/2s^2) - exp(-R^2/2s^2)`` on ``r < R`` (closed form)."""
+    g = math.exp(-radius * radius / (2.0 * sigma * sigma))
+    radial = sigma ** 3 * (math.sqrt(math.pi / 2.0) * math.erf(radius / (sigma * math.sqrt(2.0)))
+                           - radius / sigma * g)
+    return 1.0 / (4.0 * math.pi * (radial - g * radius ** 3 / 3.0))
+
+
+def footprint_table(wp, radius, size, device, threads=1):
+    """The pre-integrated footprint ``T`` on a ``size`` x ``size`` grid over ``[-R, R]^2`` (cached)."""
+    key = (float(radius), int(size), device)
+    with _lock:
+        if key not in _TABLES:
+            sigma = radius / 3.0
+            table = wp.empty((size, size), dtype=float, device=device)
+            _parallel.launch_tiles(
+                wp, _kernel_module.footprint_table_kernel, (size, size),
+                lambda off: [float(radius), float(sigma), float(kernel_normalisation(radius, sigma)), size, off, table],
+                device=device, threads=threads, tile=max(1, size // max(1, 2 * threads)))
+            _TABLES[key] = table
+            while len(_TABLES) > 8:
+                _TABLES.pop(next(iter(_TABLES)))
+        return _TABLES[key]
+
+
+# --- geometry -----------------------------------------------------------------------------------------
+
+def principal_axis(vol, cam):
+    """Sheet axis: largest ``|d / spacing|`` (perspective: of the central direction, with the eye
+    outside the slab of that axis so that every sheet lies on one side of it)."""
+    dv = cam.direction / vol.spacing
+    if cam.parallel_projection:
+        return int(np.argmax(np.abs(dv)))
+    eye = vol.world_to_index(cam.position)
+    n = np.array(vol.dimensions, dtype=np.float64)
+    for c in np.argsort(-np.abs(dv), kind="stable"):
+        if eye[c] < 0.0 or eye[c] > n[c] - 1.0:
+            return int(c)
+    raise ValueError("perspective splatting needs the eye outside the volume's box of voxel centres; "
+                     "move the camera back or use method='raycast'")
+
+
+def _projection(vol, cam):
+    """Rows of the homogeneous map index ``p`` -> ``(x_h, y_h, w)`` (pixels = ``x_h / w``)."""
+    sp = vol.spacing
+    right, up, fwd = cam.basis
+    pos = cam.position - vol.origin
+    W, H = cam.width, cam.height
+    if cam.parallel_projection:
+        pix = 2.0 * cam.parallel_scale / H
+        px = np.append(right * sp / pix, W / 2.0 - right @ pos / pix)
+        py = np.append(-up * sp / pix, H / 2.0 + up @ pos / pix)
+        pw = np.array([0.0, 0.0, 0.0, 1.0])
+        focal = float("nan")
+    else:
+        focal = (H / 2.0) / cam.tan_half_angle
+        ax, ay = W / 2.0 * fwd + focal * right, H / 2.0 * fwd - focal * up
+        px = np.append(ax * sp, -ax @ pos)
+        py = np.append(ay * sp, -ay @ pos)
+        pw = np.append(fwd * sp, -fwd @ pos)
+    return px, py, pw, focal
+
+
+def _frame(q):
+    """Orthonormal ``e1, e2`` perpendicular to the unit index-space direction ``q`` and the helper
+    axis used for them (the one least aligned with ``q``; the kernel builds the same per pixel)."""
+    helper = np.zeros(3)
+    helper[int(np.argmin(np.abs(q)))] = 1.0
+    e1 = np.cross(q, helper)
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(q, e1), helper
+
+
+def _orthographic_extent(vol, cam, radius):
+    """Half extents (pixels) of the footprint ellipse ``|J x| <= R`` and ``J`` (pixel offset -> kernel plane)."""
+    right, up, fwd = cam.basis
+    q = fwd / vol.spacing
+    q /= np.linalg.norm(q)
+    e1, e2, _ = _frame(q)
+    pix = 2.0 * cam.parallel_scale / cam.height
+    U, V = right * pix / vol.spacing, -up * pix / vol.spacing
+    J = np.array([[U @ e1, V @ e1], [U @ e2, V @ e2]])
+    Jinv = np.linalg.inv(J)
+    extent = radius * np.linalg.norm(Jinv, axis=1) * (1.0 + 1e-4) + 1e-4
+    return extent, J
+
+
+def _perspective_extent(vol, cam, radius):
+    """World radius ``rho`` bounding the kernel ellipsoid and the largest footprint half extent (pixels).
+
+    A sphere of radius ``rho`` at depth ``z`` whose centre projects ``x_c`` pixels from the principal
+    point stays within ``rho (f + |x_c|) / (z - rho)`` pixels of its projected centre; a footprint that
+    meets the image has ``|x_c| <= W/2 + extent``, which bounds it by ``rho (f + W/2) / (z_min - 2 rho)``.
+    """
+    rho = radius * float(np.max(vol.spacing))
+    _, _, fwd = cam.basis
+    extent_box = vol.bounds[1] - vol.bounds[0]
+    corners = np.array([[extent_box[a] if c & (1 << a) else 0.0 for a in range(3)] for c in range(8)])
+    z_min = float(np.min((corners - (cam.position - vol.origin)) @ fwd))
+    if z_min <= 2.0 * rho:
+        raise ValueError(f"perspective splatting needs the whole volume at least two kernel radii "
+                         f"({2 * rho:g} world units) in front of the eye (nearest depth {z_min:g}); move the "
+                         f"camera back, lower kernel_radius, or use method='raycast'")
+    focal = (cam.height / 2.0) / cam.tan_half_angle
+    half = max(cam.width, cam.height) / 2.0
+    ext = rho * (focal + half) / (z_min - 2.0 * rho)
+    return rho, np.array([ext, ext])
+
+
+# --- derived arrays (cached on the volume) ----------------------------------------------------------
+
+def classified_voxels(wp, vol, tf, device, threads):
+    """Per voxel ``(r, g, b, kappa)`` for ``tf`` (cached for the most recent TF per volume)."""
+    key = ("splat_classified", device)
+    with _lock:
+        cached = vol._derived.get(key)
+        if cached is not None and cached[0] == tf.key:
+            return cached[1]
+    arrays = _scene._volume_arrays(wp, vol, device)
+    out = wp.empty(vol.shape, dtype=wp.vec4, device=device)
+    tfp = _scene.tf_params(wp, tf, device)
+    _parallel.launch_tiles(
+        wp, _kernel_module.splat_classify_kernel, vol.shape,
+        lambda off: [arrays["field"], arrays["valid"], int(vol.has_invalid), tfp, off, out],
+        device=device, threads=threads, tile=max(1, vol.shape[0] // max(1, 2 * threads)))
+    with _lock:
+        vol._derived[key] = (tf.key, out)
+    return out
+
+
+def visible_runs(wp, vol, tf, params, classified, device, threads):
+    """``runs[s, r]`` of ``runs_kernel`` for these axes and this TF (or validity), cached per volume."""
+    projection = params.model in (constants.MODELS["mip"], constants.MODELS["minip"])
+    key = ("splat_runs", params.axis_sheet, params.axis_row, tf.key if not projection else None, device)
+    with _lock:
+        if key in vol._derived:
+            return vol._derived[key]
+    arrays = _scene._volume_arrays(wp, vol, device)
+    runs = wp.empty((params.n_sheet, params.n_row), dtype=wp.vec2i, device=device)
+    _parallel.launch_tiles(
+        wp, _kernel_module.runs_kernel, (params.n_sheet, params.n_row),
+        lambda off: [params, classified, arrays["field"], arrays["valid"], off, runs],
+        device=device, threads=threads, tile=max(1, params.n_sheet // max(1, 2 * threads)))
+    with _lock:
+        vol._derived[key] = runs
+        stale = [k for k in vol._derived if isinstance(k, tuple) and k and k[0] == "splat_runs"]
+        for k in stale[:-6]:
+            del vol._derived[k]
+    return runs
+
+
+def _traversal(n, toward_back, back_to_front):
+    """First index and step visiting ``0 .. n-1`` back to front (or front to back); ``toward_back``
+    says whether larger indices lie farther from the eye."""
+    ascending = toward_back != back_to_front
+    return (0, 1) if ascending else (n - 1, -1)
+
+
+# --- the method ---------------------------------------------------------------------------------------
+
+@register("splatting")
+def render_splatting(vol, tf, cam, **options):
+    """Render ``vol`` by splatting voxel footprints (see the module docstring for the options)."""
+    t_start = time.perf_counter()
+    opt, _ = resolve_slicing_options("splatting", vol, options, OPTIONS, EXTRA)
+    wp = _device.warp()
+    device, threads = opt["device"], opt["threads"]
+    model = opt["model"]
+    projection = model in _PROJECTIONS
+    radius = opt["kernel_radius"]
+    back_to_front = opt["compositing"] == "back_to_front"
+
+    c = principal_axis(vol, cam)
+    col_axis, row_axis = [a for a in range(3) if a != c]  # columns along the faster memory axis
+    dims = vol.dimensions
+    view = cam.direction if cam.parallel_projection else vol.center - cam.position
+    view_index = view / vol.spacing
+    px, py, pw, focal = _projection(vol, cam)
+
+    sp = _kernel_module.SplatParams()
+    sp.model = constants.MODELS[model]
+    sp.front_to_back = int(not back_to_front)
+    sp.sheet_buffer = int(opt["splat_mode"] == "sheet_buffer")
+    sp.termination = 2.0 if opt["early_termination"] is None else float(opt["early_termination"])
+    sp.has_invalid = int(vol.has_invalid)
+    sp.axis_sheet, sp.axis_row, sp.axis_col = c, row_axis, col_axis
+    sp.n_sheet, sp.n_row, sp.n_col = dims[c], dims[row_axis], dims[col_axis]
+    if cam.parallel_projection:
+        sheet_toward_back = view_index[c] > 0
+    else:
+        sheet_toward_back = vol.world_to_index(cam.position)[c] < 0
+    sp.sheet_first, sp.sheet_step = _traversal(dims[c], sheet_toward_back, back_to_front)
+    sp.row_first, sp.row_step = _traversal(dims[row_axis], view_index[row_axis] > 0, back_to_front)
+    sp.col_step = _traversal(dims[col_axis], view_index[col_axis] > 0, back_to_front)[1]
+    sp.dims = wp.vec3i(*(int(n) for n in dims))
+    sp.proj_x, sp.proj_y, sp.proj_w = (wp.vec4(*(float(v) for v in row)) for row in (px, py, pw))
+    sp.perspective = int(not cam.parallel_projection)
+    ellipse = None
+    if cam.parallel_projection:
+        extent, ellipse = _orthographic_extent(vol, cam, radius)
+        sp.rho, sp.focal = 0.0, 1.0
+    else:
+        rho, extent = _perspective_extent(vol, cam, radius)
+        sp.rho, sp.focal = float(rho), float(focal)
+    sp.extent = wp.vec2(float(extent[0]), float(extent[1]))
+    sp.center = wp.vec2(cam.width / 2.0, cam.height / 2.0)
+    sp.radius = float(radius)
+    size = opt["footprint_table_size"]
+    sp.table_scale = float((size - 1) / (2.0 * radius))
+    sp.table_n = size
+    sp.width, sp.height = cam.width, cam.height
+    sp.band = BAND_ROWS
+
+    table = footprint_table(wp, radius, size, device, threads)
+    arrays = _scene._volume_arrays(wp, vol, device)
+    if projection:
+        classified = arrays["classified_dummy"]
+    else:
+        classified = classified_voxels(wp, vol, tf, device, threads)
+    runs = visible_runs(wp, vol, tf, sp, classified, device, threads)
+    tfp = _scene.tf_params(wp, tf, device)
+
+    # Per-pixel footprint frames
+    n = cam.width * cam.height
+    cp = _scene.camera_params(wp, cam, vol)
+    q = cam.direction / vol.spacing
+    _, _, helper = _frame(q / np.linalg.norm(q))
+    e1 = wp.empty(n, dtype=wp.vec3, device=device)
+    e2 = wp.empty(n, dtype=wp.vec3, device=device)
+    misc = wp.empty(n, dtype=wp.vec4, device=device)
+    rows_per_tile = max(1, cam.height // max(1, 8 * threads))
+    inv_spacing = wp.vec3(*(float(v) for v in 1.0 / vol.spacing))
+    _parallel.launch_tiles(
+        wp, _kernel_module.pixel_rays_kernel, n,
+        lambda off: [cp, inv_spacing, wp.vec3(*(float(v) for v in helper)), c, cam.width, off, e1, e2, misc],
+        device=device, threads=threads, tile=rows_per_tile * cam.width)
+
+    bands = -(-cam.height // BAND_ROWS)
+    sheet = wp.empty(n, dtype=wp.vec4, device=device)
+    rgba = wp.empty(n, dtype=wp.vec4, device=device)
+    scalar = wp.empty(n, dtype=float, device=device)
+    best = wp.empty(n, dtype=float, device=device)
+    splats = wp.empty(bands, dtype=int, device=device)
+    evaluations = wp.empty(bands, dtype=int, device=device)
+    t_kernel = time.perf_counter()
+    tiles = _parallel.launch_tiles(
+        wp, _kernel_module.splat_kernel, bands,
+        lambda off: [sp, tfp, classified, arrays["field"], arrays["valid"], table, runs, e1, e2, misc, off,
+                     sheet, rgba, scalar, best, splats, evaluations],
+        device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
+    wp.synchronize_device(device)
+    t_end = time.perf_counter()
+
+    samples = int(evaluations.numpy().astype(np.int64).sum())
+    kernel_seconds = t_end - t_kernel
+    info = {
+        "method": "splatting",
+        "model": model,
+        "options": dict(opt),
+        "seconds": t_end - t_start,
+        "kernel_seconds": kernel_seconds,
+        "samples": samples,
+        "samples_per_second": samples / kernel_seconds if kernel_seconds > 0 else float("nan"),
+        "splats": int(splats.numpy().astype(np.int64).sum()),
+        "threads": threads if device == "cpu" else 1,
+        "tiles": tiles,
+        "device": device,
+        "principal_axis": c,
+        "principal_axis_name": "xyz"[c],
+        "sheets": int(dims[c]),
+        "splat_mode": opt["splat_mode"],
+        "kernel_radius": radius,
+        "kernel_sigma": radius / 3.0,
+        "footprint_table": table.numpy(),
+        "footprint_extent": tuple(float(e) for e in extent),
+    }
+    if ellipse is not None:
+        info["footprint_ellipse"] = ellipse  # (a, b) = -J (du, dv): pixel offset -> kernel plane
+    if opt["early_termination"] is not None:
+        info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
+    if opt["trace"]:
+        info["splat_centers"] = splat_centers(vol, tf, cam, projection)
+    shape = (cam.height, cam.width)
+    return Image(rgba.numpy().reshape(shape + (4,)),
+                 scalar=scalar.numpy().reshape(shape) if projection else None, info=info)
+
+
+def splat_centers(vol, tf, cam, projection):
+    """Projected centres ``(x, y)`` in pixels of the voxels that throw a footprint (for teaching)."""
+    data = vol.as_float32()
+    ok = vol.finite_mask
+    if not projection:
+        ok = ok & (tf(data)[..., 3] > 0)
+    k, j, i = np.nonzero(ok)
+    p = np.stack([i, j, k, np.ones_like(i)], axis=1).astype(np.float64)
+    px, py, pw, _ = _projection(vol, cam)
+    w = p @ pw
+    return np.stack([p @ px / w, p @ py / w], axis=1).astype(np.float32)

@@ -1,0 +1,371 @@
+"""Splatting kernels (Westover 1990; EWA footprints after Zwicker, Pfister, van Baar & Gross 2001).
+
+Object order: every non-transparent voxel is *thrown* onto the image as the footprint of its 3-D
+reconstruction kernel, the line integral of the kernel along each pixel ray, read from a 2-D table.
+
+Index space and footprints
+--------------------------
+The kernel is an isotropic truncated Gaussian ``h`` in continuous voxel-index space ``p`` (so in the
+world it is an ellipsoid with semi-axes ``R * spacing``: anisotropic spacing is the ellipsoid of EWA).
+A pixel ray ``x(t) = o + t d`` runs through index space as ``p(t) = o/spacing + t q`` with
+``q = d / spacing``; its line integral of the kernel centred on voxel ``v`` is
+
+    ``F_v = (1 / |q|) T(a, b)``,  ``(a, b) = ((p_v - o) . e1, (p_v - o) . e2)``,
+
+with ``e1, e2`` an orthonormal basis perpendicular to ``q / |q|`` (per pixel, ``pixel_rays_kernel``)
+and ``T`` the footprint table ``T(a, b) = int h(sqrt(a^2 + b^2 + z^2)) dz`` (``footprint_table_kernel``).
+For an orthographic camera ``(a, b)`` is a fixed linear map of the pixel offset: its level sets are
+the EWA screen-space ellipses. For perspective every pixel uses its own ray, so the footprint is the
+exact line integral rather than EWA's local affine approximation; the ellipse only bounds the pixel loop.
+
+Compositing
+-----------
+Voxels are visited sheet by sheet (slices perpendicular to the principal axis), back to front (or
+front to back with early termination). With sheet buffers (Westover 1991) a sheet's footprints are
+*summed* into optical depth ``tau = sum w_v kappa_v F_v`` and colour ``sum w_v kappa_v F_v c_v`` before
+the sheet is composited (``alpha = 1 - exp(-tau)``, colour = the kappa-weighted mean); per splat, each
+footprint is composited by itself as ``alpha_v = 1 - exp(-w_v kappa_v F_v)``. ``w_v`` is the trapezoid
+weight (1/2 per box face the voxel lies on), so the reconstructed material ends at the box of voxel
+centres (DESIGN.md). MIP / MinIP fold the sheet's normalised reconstruction
+``sum w F s / sum w F`` where its in-plane coverage ``|q_c| sum w F >= 1/2``.
+
+Parallel and deterministic: one thread owns a band of image rows and splats every voxel whose
+footprint meets the band, so no two threads write one pixel and the voxel order per pixel is fixed.
+"""
+
+import warp as wp
+
+from ..kernels.classification import TFParams, extinction, opacity, tf_eval
+from ..kernels.constants import MODEL_MINIP, MODEL_MIP
+from ..kernels.geometry import CameraParams, camera_ray
+from ..kernels.optical_models import composite_model, fold_extreme, projection_rgba
+
+
+@wp.struct
+class SplatParams:
+    """Per-render settings (see ``splatting.py`` for the geometry)."""
+
+    model: int
+    front_to_back: int
+    sheet_buffer: int  # 1: sum each sheet before compositing; 0: composite every splat
+    termination: float  # front to back: skip pixels whose alpha >= this; > 1 disables
+    has_invalid: int
+    # Index-space axes (0 = x, 1 = y, 2 = z) of sheets, rows within a sheet and columns within a row
+    axis_sheet: int
+    axis_row: int
+    axis_col: int
+    n_sheet: int
+    n_row: int
+    n_col: int
+    sheet_first: int  # first sheet visited and the direction of the visit
+    sheet_step: int
+    row_first: int
+    row_step: int
+    col_step: int  # +1: columns ascending, -1: descending (per-splat visibility order in a sheet)
+    dims: wp.vec3i  # (nx, ny, nz)
+    # Homogeneous projection of index point p: (x_h, y_h, w) = rows . (p, 1); pixel = (x_h, y_h) / w
+    proj_x: wp.vec4
+    proj_y: wp.vec4
+    proj_w: wp.vec4
+    perspective: int
+    extent: wp.vec2  # orthographic footprint half extents in pixels; perspective: the largest possible
+    rho: float  # perspective: world radius bounding the kernel ellipsoid
+    focal: float  # perspective: focal length in pixels
+    center: wp.vec2  # principal point in pixels
+    radius: float  # kernel radius in index units
+    table_scale: float  # (table_n - 1) / (2 radius)
+    table_n: int
+    width: int
+    height: int
+    band: int  # image rows per thread
+
+
+@wp.kernel
+def footprint_table_kernel(radius: float, sigma: float, norm: float, n: int, row_offset: int,
+                           table: wp.array2d(dtype=float)):
+    """``T[i, j] = int h(sqrt(a^2 + b^2 + z^2)) dz`` at ``(a, b)`` on the ``n x n`` grid over ``[-R, R]^2``.
+
+    ``h(r) = norm (exp(-r^2 / 2 sigma^2) - exp(-R^2 / 2 sigma^2))`` for ``r < R`` (continuous at the
+    truncation radius, unit integral); midpoint rule with 256 nodes on the chord ``|z| < sqrt(R^2 - rho^2)``.
+    """
+    i, j = wp.tid()
+    i = i + row_offset
+    step = 2.0 * radius / float(n - 1)
+    a = -radius + float(j) * step
+    b = -radius + float(i) * step
+    rho2 = a * a + b * b
+    r2 = radius * radius
+    if rho2 >= r2:
+        table[i, j] = 0.0
+        return
+    half = wp.sqrt(r2 - rho2)
+    nodes = 256
+    dz = 2.0 * half / float(nodes)
+    inv2s2 = 1.0 / (2.0 * sigma * sigma)
+    floor_value = wp.exp(-r2 * inv2s2)
+    total = float(0.0)
+    for m in range(nodes):
+        z = -half + (float(m) + 0.5) * dz
+        total += wp.exp(-(rho2 + z * z) * inv2s2) - floor_value
+    table[i, j] = norm * total * dz
+
+
+@wp.kernel
+def splat_classify_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float), has_invalid: int,
+                          tf: TFParams, k_offset: int, out: wp.array3d(dtype=wp.vec4)):
+    """Voxel classification: straight colour and extinction ``(r, g, b, kappa)``; 0 where invalid."""
+    k, j, i = wp.tid()
+    k = k + k_offset
+    if has_invalid != 0:
+        if valid[k, j, i] <= 0.0:
+            out[k, j, i] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+            return
+    c = tf_eval(tf, field[k, j, i])
+    out[k, j, i] = wp.vec4(c[0], c[1], c[2], extinction(c[3], tf.inv_unit_distance))
+
+
+@wp.func
+def voxel_index(sp: SplatParams, s: int, r: int, q: int) -> wp.vec3i:
+    """(i, j, k) of the voxel at sheet ``s``, row ``r``, column ``q``."""
+    idx = wp.vec3i(0, 0, 0)
+    idx[sp.axis_sheet] = s
+    idx[sp.axis_row] = r
+    idx[sp.axis_col] = q
+    return idx
+
+
+@wp.func
+def voxel_material(sp: SplatParams, classified: wp.array3d(dtype=wp.vec4), field: wp.array3d(dtype=float),
+                   valid: wp.array3d(dtype=float), idx: wp.vec3i) -> wp.vec4:
+    """Integrating models: ``(r, g, b, kappa)``; projections: ``(s, 0, 0, 1)`` if valid else all 0."""
+    if sp.model == MODEL_MIP or sp.model == MODEL_MINIP:
+        if sp.has_invalid != 0:
+            if valid[idx[2], idx[1], idx[0]] <= 0.0:
+                return wp.vec4(0.0, 0.0, 0.0, 0.0)
+        return wp.vec4(field[idx[2], idx[1], idx[0]], 0.0, 0.0, 1.0)
+    return classified[idx[2], idx[1], idx[0]]
+
+
+@wp.kernel
+def runs_kernel(sp: SplatParams, classified: wp.array3d(dtype=wp.vec4), field: wp.array3d(dtype=float),
+                valid: wp.array3d(dtype=float), s_offset: int, runs: wp.array2d(dtype=wp.vec2i)):
+    """``runs[s, r]``: first and last column of row ``r`` of sheet ``s`` that can leave a footprint
+    (``kappa > 0``, or a valid voxel for MIP / MinIP); ``(n_col, -1)`` when none: empty space skipped."""
+    s, r = wp.tid()
+    s = s + s_offset
+    first = sp.n_col
+    last = int(-1)
+    for q in range(sp.n_col):
+        if voxel_material(sp, classified, field, valid, voxel_index(sp, s, r, q))[3] > 0.0:
+            if first == sp.n_col:
+                first = q
+            last = q
+    runs[s, r] = wp.vec2i(first, last)
+
+
+@wp.kernel
+def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, axis_sheet: int,
+                      width: int, pixel_offset: int, e1_out: wp.array(dtype=wp.vec3),
+                      e2_out: wp.array(dtype=wp.vec3), misc_out: wp.array(dtype=wp.vec4)):
+    """Per pixel: the index-space footprint frame ``e1, e2`` perpendicular to the ray and
+    ``misc = (o . e1, o . e2, 1 / |q|, |q_c| / |q|)`` (``o`` the index-space ray origin, ``q`` the
+    index-space direction, ``q_c`` its sheet-axis component)."""
+    tid = wp.tid() + pixel_offset
+    row = tid // width
+    col = tid - row * width
+    o, d = camera_ray(cam, row, col)
+    oi = wp.cw_mul(o, inv_spacing)
+    q = wp.cw_mul(d, inv_spacing)
+    speed = wp.length(q)
+    qh = q / speed
+    e1 = wp.normalize(wp.cross(qh, helper))
+    e2 = wp.cross(qh, e1)
+    e1_out[tid] = e1
+    e2_out[tid] = e2
+    misc_out[tid] = wp.vec4(wp.dot(oi, e1), wp.dot(oi, e2), 1.0 / speed, wp.abs(qh[axis_sheet]))
+
+
+@wp.func
+def footprint(sp: SplatParams, table: wp.array2d(dtype=float), a: float, b: float) -> float:
+    """Bilinear lookup of the footprint table at kernel-plane offset ``(a, b)`` (0 outside the radius)."""
+    if a * a + b * b >= sp.radius * sp.radius:
+        return 0.0
+    x = (a + sp.radius) * sp.table_scale
+    y = (b + sp.radius) * sp.table_scale
+    i0 = wp.clamp(int(x), 0, sp.table_n - 2)
+    j0 = wp.clamp(int(y), 0, sp.table_n - 2)
+    fx = wp.clamp(x - float(i0), 0.0, 1.0)
+    fy = wp.clamp(y - float(j0), 0.0, 1.0)
+    t0 = wp.lerp(table[j0, i0], table[j0, i0 + 1], fx)
+    t1 = wp.lerp(table[j0 + 1, i0], table[j0 + 1, i0 + 1], fx)
+    return wp.lerp(t0, t1, fy)
+
+
+@wp.func
+def face_weight(index: int, n: int) -> float:
+    """Trapezoid weight: 1/2 on the first and last voxel plane of an axis."""
+    if index == 0 or index == n - 1:
+        return 0.5
+    return 1.0
+
+
+@wp.func
+def column_range(sp: SplatParams, base: wp.vec3, lo: float, hi: float) -> wp.vec2i:
+    """Columns ``q`` of the voxel row ``p = base + q e_col`` whose projected row coordinate lies in
+    ``[lo, hi]``: two linear inequalities in homogeneous coordinates (``w > 0``), widened by one voxel."""
+    ay = sp.proj_y[0] * base[0] + sp.proj_y[1] * base[1] + sp.proj_y[2] * base[2] + sp.proj_y[3]
+    aw = sp.proj_w[0] * base[0] + sp.proj_w[1] * base[1] + sp.proj_w[2] * base[2] + sp.proj_w[3]
+    by = sp.proj_y[sp.axis_col]
+    bw = sp.proj_w[sp.axis_col]
+    q_lo = float(0.0)
+    q_hi = float(sp.n_col - 1)
+    # y_h - lo w >= 0  and  hi w - y_h >= 0, each c0 + q c1 >= 0
+    for side in range(2):
+        c0 = ay - lo * aw
+        c1 = by - lo * bw
+        if side == 1:
+            c0 = hi * aw - ay
+            c1 = hi * bw - by
+        if wp.abs(c1) < 1.0e-12:
+            if c0 < 0.0:
+                return wp.vec2i(1, 0)
+        elif c1 > 0.0:
+            q_lo = wp.max(q_lo, -c0 / c1 - 1.0)
+        else:
+            q_hi = wp.min(q_hi, -c0 / c1 + 1.0)
+    if q_hi < q_lo:
+        return wp.vec2i(1, 0)
+    return wp.vec2i(int(wp.ceil(q_lo)), int(wp.floor(q_hi)))
+
+
+@wp.kernel
+def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.vec4),
+                 field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
+                 table: wp.array2d(dtype=float), runs: wp.array2d(dtype=wp.vec2i),
+                 e1: wp.array(dtype=wp.vec3), e2: wp.array(dtype=wp.vec3), misc: wp.array(dtype=wp.vec4),
+                 band_offset: int, sheet: wp.array(dtype=wp.vec4), out_rgba: wp.array(dtype=wp.vec4),
+                 out_scalar: wp.array(dtype=float), best: wp.array(dtype=float),
+                 splats: wp.array(dtype=int), evaluations: wp.array(dtype=int)):
+    """One thread per band of image rows: every sheet's voxels are splatted onto the band's pixels."""
+    band = wp.tid() + band_offset
+    r0 = band * sp.band
+    r1 = wp.min(r0 + sp.band, sp.height) - 1
+    projection = sp.model == MODEL_MIP or sp.model == MODEL_MINIP
+    use_sheet = sp.sheet_buffer != 0 or projection
+    W = sp.width
+    for pix in range(r0 * W, (r1 + 1) * W):
+        out_rgba[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        out_scalar[pix] = wp.nan
+        sheet[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        best[pix] = 0.0
+    band_pixels = (r1 - r0 + 1) * W
+    opaque = int(0)
+    count = int(0)
+    evals = int(0)
+    r2 = sp.radius * sp.radius
+    for n in range(sp.n_sheet):
+        if opaque >= band_pixels:
+            break  # every pixel of the band is opaque: nothing behind can show
+        s = sp.sheet_first + n * sp.sheet_step
+        w_sheet = face_weight(s, sp.n_sheet)
+        touched_lo = W
+        touched_hi = int(-1)
+        for rr in range(sp.n_row):
+            r = sp.row_first + rr * sp.row_step
+            run = runs[s, r]
+            if run[0] > run[1]:
+                continue  # transparent row: skipped
+            base_i = voxel_index(sp, s, r, 0)
+            base = wp.vec3(float(base_i[0]), float(base_i[1]), float(base_i[2]))
+            cols = column_range(sp, base, float(r0) + 0.5 - sp.extent[1], float(r1) + 0.5 + sp.extent[1])
+            q_lo = wp.max(cols[0], run[0])
+            q_hi = wp.min(cols[1], run[1])
+            if q_lo > q_hi:
+                continue
+            w_row = face_weight(r, sp.n_row)
+            for t in range(q_hi - q_lo + 1):
+                q = q_lo + t
+                if sp.col_step < 0:
+                    q = q_hi - t
+                idx = voxel_index(sp, s, r, q)
+                mat = voxel_material(sp, classified, field, valid, idx)
+                if mat[3] <= 0.0:
+                    continue
+                p = wp.vec3(float(idx[0]), float(idx[1]), float(idx[2]))
+                xh = wp.dot(wp.vec3(sp.proj_x[0], sp.proj_x[1], sp.proj_x[2]), p) + sp.proj_x[3]
+                yh = wp.dot(wp.vec3(sp.proj_y[0], sp.proj_y[1], sp.proj_y[2]), p) + sp.proj_y[3]
+                wh = wp.dot(wp.vec3(sp.proj_w[0], sp.proj_w[1], sp.proj_w[2]), p) + sp.proj_w[3]
+                px = xh / wh
+                py = yh / wh
+                ex = sp.extent[0]
+                ey = sp.extent[1]
+                if sp.perspective != 0:
+                    # Bound of the projected kernel sphere (radius rho at depth wh)
+                    ex = sp.rho * (sp.focal + wp.abs(px - sp.center[0])) / (wh - sp.rho)
+                    ey = sp.rho * (sp.focal + wp.abs(py - sp.center[1])) / (wh - sp.rho)
+                ra = wp.max(r0, int(wp.ceil(py - ey - 0.5)))
+                rb = wp.min(r1, int(wp.floor(py + ey - 0.5)))
+                ca = wp.max(0, int(wp.ceil(px - ex - 0.5)))
+                cb = wp.min(W - 1, int(wp.floor(px + ex - 0.5)))
+                if ra > rb or ca > cb:
+                    continue
+                weight = w_sheet * w_row * face_weight(q, sp.n_col)
+                if projection:
+                    weight = w_row * face_weight(q, sp.n_col)  # in-plane coverage only
+                color = wp.vec3(mat[0], mat[1], mat[2])
+                count += 1
+                for row in range(ra, rb + 1):
+                    for col in range(ca, cb + 1):
+                        pix = row * W + col
+                        acc = out_rgba[pix]
+                        if acc[3] >= sp.termination:
+                            continue
+                        m = misc[pix]
+                        evals += 1
+                        a = wp.dot(p, e1[pix]) - m[0]
+                        b = wp.dot(p, e2[pix]) - m[1]
+                        if a * a + b * b >= r2:
+                            continue
+                        f = weight * footprint(sp, table, a, b)
+                        if projection:
+                            sheet[pix] = sheet[pix] + wp.vec4(f * mat[0], f, 0.0, 0.0)
+                        else:
+                            tau = mat[3] * f * m[2]
+                            if use_sheet:
+                                sheet[pix] = sheet[pix] + wp.vec4(tau * color[0], tau * color[1], tau * color[2], tau)
+                            else:
+                                out_rgba[pix] = composite_model(acc, color, opacity(tau), sp.model, sp.front_to_back)
+                                if out_rgba[pix][3] >= sp.termination:
+                                    opaque += 1
+                        touched_lo = wp.min(touched_lo, pix - row * W)
+                        touched_hi = wp.max(touched_hi, pix - row * W)
+        if not use_sheet or touched_hi < 0:
+            continue
+        # Composite the sheet buffer of this band (projections: fold its normalised value)
+        for row in range(r0, r1 + 1):
+            for col in range(touched_lo, touched_hi + 1):
+                pix = row * W + col
+                buf = sheet[pix]
+                if projection:
+                    if buf[1] * misc[pix][3] >= 0.5:
+                        found = int(0)
+                        if out_rgba[pix][3] > 0.0:
+                            found = 1
+                        value, found = fold_extreme(best[pix], found, buf[0] / buf[1], sp.model)
+                        best[pix] = value
+                        out_rgba[pix] = wp.vec4(0.0, 0.0, 0.0, 1.0)  # marks "found" until classified
+                elif buf[3] > 0.0:
+                    acc = out_rgba[pix]
+                    color = wp.vec3(buf[0], buf[1], buf[2]) / buf[3]
+                    acc = composite_model(acc, color, opacity(buf[3]), sp.model, sp.front_to_back)
+                    if acc[3] >= sp.termination and out_rgba[pix][3] < sp.termination:
+                        opaque += 1
+                    out_rgba[pix] = acc
+                sheet[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    if projection:
+        for pix in range(r0 * W, (r1 + 1) * W):
+            if out_rgba[pix][3] > 0.0:
+                out_rgba[pix] = projection_rgba(tf, best[pix])
+                out_scalar[pix] = best[pix]
+    splats[band] = count
+    evaluations[band] = evals
