@@ -9,8 +9,8 @@ import importlib
 
 _REGISTRY = {}
 # Built-in methods, imported on first use so that importing warpvol stays cheap
-_BUILTIN = {"raycast": "warpvol.renderers.raycast", "slicing2d": "warpvol.renderers.slicing2d", "slicing3d": "warpvol.renderers.slicing3d", "shearwarp": "warpvol.renderers.shearwarp",
-            "splatting": "warpvol.renderers.splatting"}
+_BUILTIN = {name: f"warpvol.renderers.{name}"
+            for name in ("raycast", "slicing2d", "slicing3d", "shearwarp", "splatting")}
 
 
 def register(name, fn=None):
