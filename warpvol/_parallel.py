@@ -55,9 +55,21 @@ def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096):
 
     if threads <= 1 or len(offsets) == 1:
         for off in offsets:
-            run(off)
-    else:
-        with ThreadPoolExecutor(max_workers=min(threads, len(offsets))) as pool:
-            for future in [pool.submit(run, off) for off in offsets]:
-                future.result()
+            run(off)  # Ctrl-C is seen between tiles
+        return len(offsets)
+    pool = ThreadPoolExecutor(max_workers=min(threads, len(offsets)))
+    futures = []
+    try:
+        futures = [pool.submit(run, off) for off in offsets]
+        for future in futures:
+            future.result()
+    except BaseException:
+        # Ctrl-C (or a failed tile): drop the tiles not started, let running ones finish, re-raise.
+        # Outputs are fresh arrays and caches are filled only after their launches return, so an
+        # interrupted render leaves no half-built state behind.
+        for future in futures:
+            future.cancel()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
     return len(offsets)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import numpy as np
+
+from . import _memory
 from . import renderers as _methods
 from .camera import Camera
 from .transfer import TransferFunction
@@ -35,7 +38,11 @@ def render(vol, tf, cam, method="raycast", **options):
     Image
     """
     check_scene(vol, tf, cam)
-    return _methods.get(method)(vol, tf, cam, **options)
+    check_geometry(vol, cam)
+    fn = _methods.get(method)
+    _memory.require(_memory.estimate_render_bytes(method, vol, cam, options),
+                    f"render(method={method!r}) of a {cam.width}x{cam.height} image of a {vol.shape} volume")
+    return fn(vol, tf, cam, **options)
 
 
 def check_scene(vol, tf, cam):
@@ -46,3 +53,22 @@ def check_scene(vol, tf, cam):
         raise TypeError(f"tf must be a warpvol.TransferFunction, got {type(tf).__name__}")
     if not isinstance(cam, Camera):
         raise TypeError(f"cam must be a warpvol.Camera, got {type(cam).__name__}")
+
+
+#: Farthest box corner from the eye, in voxels of the finest spacing, that float32 kernels resolve to
+#: about 1/100 voxel (24-bit mantissa: 2^17 * 2^-24 = 1/128)
+MAX_EYE_DISTANCE_IN_VOXELS = 2**17
+
+
+def check_geometry(vol, cam):
+    """``ValueError`` when the camera is so far from the volume that float32 positions along its rays
+    could no longer resolve a voxel (the image would be silently wrong)."""
+    lo, hi = vol.bounds
+    corners = np.array([[hi[a] if c & (1 << a) else lo[a] for a in range(3)] for c in range(8)])
+    far = float(np.max(np.linalg.norm(corners - cam.position, axis=1)))
+    limit = MAX_EYE_DISTANCE_IN_VOXELS * float(np.min(vol.spacing))
+    if far > limit:
+        raise ValueError(f"camera position is {far:g} world units from the far corner of the volume, more than "
+                         f"{MAX_EYE_DISTANCE_IN_VOXELS} voxels ({limit:g}); float32 ray positions would be "
+                         f"coarser than 1/100 voxel. Move the camera closer (an orthographic image does "
+                         f"not depend on the distance)")

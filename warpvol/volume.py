@@ -19,11 +19,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _validate
+from . import _memory, _validate
 
 __all__ = ["Volume"]
 
 _MAX_VOXELS = 2**31 - 1  # Warp indexes arrays with int32
+#: Spacing range (world units) and anisotropy the float32 kernels are tested for
+MIN_SPACING, MAX_SPACING, MAX_ANISOTROPY = 1e-10, 1e10, 1e6
+MAX_ORIGIN_IN_VOXELS = 2.0**40
 
 
 class Volume:
@@ -68,11 +71,23 @@ class Volume:
             raise ValueError(f"data needs at least 2 samples along every axis, got shape {arr.shape}")
         if arr.size > _MAX_VOXELS:
             raise ValueError(f"data has {arr.size} voxels; at most {_MAX_VOXELS} are supported")
+        _memory.require(arr.size * arr.dtype.itemsize, f"copying volume data of shape {arr.shape} ({arr.dtype})")
         arr = np.array(arr, copy=True, order="C")
         arr.setflags(write=False)
         self.data = arr
         self.spacing = _validate.vector3("spacing", spacing, positive=True)
         self.origin = _validate.vector3("origin", origin)
+        # float32 kernels work in volume-local coordinates: keep spacings in a range they resolve
+        lo, hi = float(self.spacing.min()), float(self.spacing.max())
+        if lo < MIN_SPACING or hi > MAX_SPACING:
+            raise ValueError(f"spacing must lie in [{MIN_SPACING:g}, {MAX_SPACING:g}] world units, got "
+                             f"{tuple(float(v) for v in self.spacing)}; rescale the world units")
+        if hi / lo > MAX_ANISOTROPY:
+            raise ValueError(f"spacing components differ by a factor {hi / lo:g} > {MAX_ANISOTROPY:g}, "
+                             f"got {tuple(float(v) for v in self.spacing)}")
+        if float(np.abs(self.origin).max()) > MAX_ORIGIN_IN_VOXELS * lo:
+            raise ValueError(f"origin {tuple(float(v) for v in self.origin)} is more than 2^40 voxels from the "
+                             f"world origin; float64 set-up would lose sub-voxel precision")
         if name is not None and not isinstance(name, str):
             raise TypeError(f"name must be a string or None, got {type(name).__name__}")
         self.name = name

@@ -1,0 +1,214 @@
+"""Bad geometry, extreme numerics, memory refusal, Ctrl-C and concurrency, for every method.
+
+Each test names its reference and tolerance. Sizes are tiny except the interrupted render, which
+runs in a subprocess and is cut short by SIGINT.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+
+import numpy as np
+import pytest
+
+import warpvol as wv
+from warpvol import _memory, scenes
+from warpvol.volume import MAX_SPACING, MIN_SPACING
+
+METHODS = ("raycast", "slicing2d", "slicing3d", "shearwarp", "splatting")
+MODELS = ("emission_absorption", "absorption", "mip", "minip")
+COLOR = np.array([1.0, 0.5, 0.25])
+
+
+def flat_tf(a=0.3, unit_distance=1.0):
+    return wv.TransferFunction([(0.0, *COLOR, a), (2.0, *COLOR, a)], unit_distance=unit_distance)
+
+
+def blob(shape=(10, 10, 10)):
+    sc = scenes.gaussian_blob(shape=shape, tf_points=65)
+    return sc.volume, sc.tf
+
+
+def central_alpha(img, half=2):
+    h, w = img.alpha.shape
+    return img.alpha[h // 2 - half:h // 2 + half, w // 2 - half:w // 2 + half]
+
+
+# --- geometry the float32 kernels cannot resolve is refused ----------------------------------------
+
+def test_spacing_range_and_anisotropy_are_validated():
+    data = np.ones((4, 4, 4), np.float32)
+    for bad in [(MIN_SPACING / 10, 1, 1), (1, MAX_SPACING * 10, 1)]:
+        with pytest.raises(ValueError, match=r"spacing must lie in"):
+            wv.Volume(data, spacing=bad)
+    with pytest.raises(ValueError, match="differ by a factor"):
+        wv.Volume(data, spacing=(1e-4, 1.0, 1e3))
+    with pytest.raises(ValueError, match="origin"):
+        wv.Volume(data, origin=(1e13, 0, 0))
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("scale", [1e-9, 1e9])
+def test_tiny_and_huge_spacing_match_closed_form(method, scale):
+    """Reference: the slab's 1 - exp(-kappa L) with kappa L = 7 ln(1/0.7) (unit_distance = spacing, so
+    the image is scale-free); 2 % relative on the central pixels of an axis view, every method."""
+    vol = wv.Volume(np.ones((8, 8, 8), np.float32), spacing=(scale,) * 3)
+    tf = flat_tf(0.3, unit_distance=scale)
+    cam = scenes.orthographic_axis_camera(vol, "z", width=16, height=16)
+    img = wv.render(vol, tf, cam, method=method)
+    expect = 1 - 0.7 ** 7
+    np.testing.assert_allclose(central_alpha(img), expect, rtol=0.02)
+    assert np.all(np.isfinite(img.rgba))
+
+
+def test_far_camera_is_refused_near_camera_is_not():
+    """Reference: the limit of 2^17 voxels from the eye to the far box corner; beyond it rays would
+    be resolved more coarsely than 1/100 voxel, so render refuses instead of returning a wrong image."""
+    vol, tf = blob()
+    far = wv.Camera(vol.center + np.array([0.0, 0.0, 2.0**18]), vol.center, view_up=(0, 1, 0),
+                    parallel_projection=True, parallel_scale=6.0, width=8, height=8)
+    for method in METHODS:
+        with pytest.raises(ValueError, match="voxels"):
+            wv.render(vol, tf, far, method=method)
+    near = far.replace(position=vol.center + np.array([0.0, 0.0, 2.0**15]))
+    img = wv.render(vol, tf, near, method="raycast")
+    ref = wv.render(vol, tf, far.replace(position=vol.center + np.array([0.0, 0.0, 30.0])), method="raycast")
+    # orthographic: the distance changes only the phase of the step grid (RMSE < 0.01)
+    assert np.sqrt(np.mean((img.rgba - ref.rgba) ** 2)) < 0.01
+
+
+# --- extreme opacity and invalid voxels --------------------------------------------------------------
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("model", ["emission_absorption", "absorption"])
+def test_opaque_material_is_finite_and_opaque(method, model):
+    """a = 1 with a tiny unit distance (kappa = 1e6 / 1e-30): every ray through the slab is opaque.
+    Reference: alpha = 1 and colour = c for EA (float32, 1e-5); output finite everywhere."""
+    vol = wv.Volume(np.ones((6, 6, 6), np.float32))
+    tf = flat_tf(1.0, unit_distance=1e-30)
+    cam = scenes.orthographic_axis_camera(vol, "x", width=12, height=12)
+    img = wv.render(vol, tf, cam, method=method, model=model)
+    assert np.all(np.isfinite(img.rgba)) and img.alpha.max() <= 1.0
+    np.testing.assert_allclose(central_alpha(img), 1.0, atol=1e-5)
+    if model == "emission_absorption":
+        np.testing.assert_allclose(img.color[6, 6], COLOR, atol=1e-5)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("model", MODELS)
+def test_inf_voxels_are_no_material_like_nan(method, model):
+    """Reference: the same volume with NaN in place of the +-Inf voxels (both mean "no material"):
+    bit-identical; output finite with alpha in [0, 1]."""
+    vol, tf = blob()
+    data = vol.data.astype(np.float32)
+    inf_data, nan_data = data.copy(), data.copy()
+    inf_data[:3] = np.inf
+    inf_data[:, :2] = -np.inf
+    nan_data[:3] = np.nan
+    nan_data[:, :2] = np.nan
+    cam = wv.Camera.orbit(vol, 25.0, 15.0, 12, 12, parallel_projection=True)
+    a = wv.render(wv.Volume(inf_data, spacing=vol.spacing), tf, cam, method=method, model=model)
+    b = wv.render(wv.Volume(nan_data, spacing=vol.spacing), tf, cam, method=method, model=model)
+    assert np.array_equal(a.rgba, b.rgba)
+    assert np.all(np.isfinite(a.rgba)) and 0.0 <= a.alpha.min() and a.alpha.max() <= 1.0
+
+
+# --- memory ------------------------------------------------------------------------------------------
+
+def test_available_memory_is_plausible():
+    avail = _memory.available_bytes()
+    assert avail is not None and 0 < avail <= os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def test_requests_beyond_memory_are_refused_before_allocation(monkeypatch):
+    """With 1 MiB "available", a 64^3 volume copy and a 256^2 render are refused with an error that is
+    both a MemoryError and a ValueError, names the request, and leaves nothing cached."""
+    vol, tf = blob((12, 12, 12))
+    monkeypatch.setattr(_memory, "available_bytes", lambda: 1 << 20)
+    with pytest.raises(_memory.InsufficientMemoryError, match="copying volume data"):
+        wv.Volume(np.zeros((64, 64, 64)))
+    cam = wv.Camera.orbit(vol, 0.0, 0.0, 256, 256)
+    for method in METHODS:
+        with pytest.raises(MemoryError, match=r"render\(method=.*needs about .* only 1.0 MiB"):
+            wv.render(vol, tf, cam, method=method)
+        with pytest.raises(ValueError):
+            wv.render(vol, tf, cam, method=method)
+    assert not any(isinstance(k, tuple) for k in vol._derived)
+    monkeypatch.undo()
+    assert wv.render(vol, tf, cam.replace(width=8, height=8)).alpha.max() > 0
+
+
+# --- Ctrl-C ------------------------------------------------------------------------------------------
+
+_INTERRUPT_SCRIPT = textwrap.dedent("""
+    import sys
+    import numpy as np
+    import warpvol as wv
+    from warpvol import scenes
+
+    sc = scenes.gaussian_blob(shape=(48, 48, 48), tf_points=65)
+    vol, tf = sc.volume, sc.tf
+    small = wv.Camera.orbit(vol, 20.0, 10.0, 16, 16)
+    method = sys.argv[1]
+    ref = wv.render(vol, tf, small, method=method)
+    print("ready", flush=True)
+    big = wv.Camera.orbit(vol, 20.0, 10.0, 2048, 2048)
+    try:
+        wv.render(vol, tf, big, method=method, threads=2)  # minutes of work
+        print("finished", flush=True)
+    except KeyboardInterrupt:
+        again = wv.render(vol, tf, small, method=method)
+        print("interrupted", bool(np.array_equal(again.rgba, ref.rgba)), flush=True)
+""")
+
+
+@pytest.mark.parametrize("method", ["raycast", "splatting"])
+def test_ctrl_c_interrupts_a_long_render_and_leaves_no_broken_state(tmp_path, method):
+    """SIGINT half a second into a render of minutes: the render raises KeyboardInterrupt once the
+    running tiles finish (the child must exit within the 60 s hang guard), and the next render of the
+    same volume is bit-identical to the one before (reference: the first small render)."""
+    script = tmp_path / "interrupt.py"
+    script.write_text(_INTERRUPT_SCRIPT)
+    proc = subprocess.Popen([sys.executable, str(script), method], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        threading.Event().wait(0.5)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert out.strip() == "interrupted True", err[-2000:]
+
+
+# --- concurrency and determinism ----------------------------------------------------------------------
+
+@pytest.mark.parametrize("method", METHODS)
+def test_two_threads_at_once_equal_one_after_the_other(method):
+    """Reference: the same two renders run sequentially. Two Python threads share one volume (and its
+    caches) with two different transfer functions and start together: bit-identical results."""
+    vol, tf = blob((12, 12, 12))
+    tf2 = wv.TransferFunction.from_colormap("viridis", opacity=[(0.0, 0.0), (1.0, 0.4)], range=(0.0, 1.0))
+    cam = wv.Camera.orbit(vol, 30.0, 20.0, 16, 16)
+    options = [dict(method=method), dict(method=method, model="mip")]
+    seq = [wv.render(vol, t, cam, **o) for t, o in zip((tf, tf2), options)]
+    fresh = wv.Volume(vol.data, spacing=vol.spacing, origin=vol.origin)  # empty caches
+    barrier = threading.Barrier(2)
+    results = [None, None]
+
+    def work(i, t, o):
+        barrier.wait()
+        results[i] = wv.render(fresh, t, cam, **o)
+
+    threads = [threading.Thread(target=work, args=(i, t, o)) for i, (t, o) in enumerate(zip((tf, tf2), options))]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    for a, b in zip(seq, results):
+        assert np.array_equal(a.rgba, b.rgba)
+    assert np.array_equal(wv.render(fresh, tf, cam, **options[0]).rgba, seq[0].rgba)

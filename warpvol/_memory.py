@@ -1,0 +1,90 @@
+"""Refuse requests that cannot fit in memory, before anything is allocated.
+
+A render needs its images (a few arrays per pixel) and, per method, derived copies of the volume
+(float32 field, validity mask, classified or permuted copies). ``estimate_render_bytes`` adds them
+up conservatively; ``require`` compares a byte count with what the machine (or its cgroup) still has
+and raises ``InsufficientMemoryError`` naming the request, so a script gets a clear error instead
+of an out-of-memory kill half-way through.
+"""
+
+from __future__ import annotations
+
+import os
+
+__all__ = ["InsufficientMemoryError", "available_bytes", "require", "estimate_render_bytes"]
+
+# Bytes per pixel that any method may hold at once (RGBA, scalar, counters, sheet / frame buffers)
+_BYTES_PER_PIXEL = 96
+# Extra bytes per voxel a method derives from the volume, on top of the float32 field
+_METHOD_BYTES_PER_VOXEL = {"raycast": 1, "slicing2d": 12, "slicing3d": 0, "shearwarp": 4, "splatting": 16}
+_CLASSIFIED_BYTES_PER_VOXEL = 16  # pre-classified RGBA (raycast classification="pre")
+
+
+class InsufficientMemoryError(MemoryError, ValueError):
+    """A request needs more memory than is available (also a ``ValueError``: the input is too big)."""
+
+
+def _read_int(path):
+    try:
+        with open(path) as f:
+            text = f.read().strip()
+    except OSError:
+        return None
+    return int(text) if text.isdigit() else None
+
+
+def available_bytes():
+    """Memory this process can still allocate: ``MemAvailable``, capped by a cgroup v2/v1 limit."""
+    avail = None
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+                    break
+    except OSError:
+        pass
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            return None
+    for limit_path, usage_path in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
+                                    "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+        limit, usage = _read_int(limit_path), _read_int(usage_path)
+        if limit is not None and usage is not None and limit < 1 << 60:
+            avail = min(avail, max(0, limit - usage))
+    return avail
+
+
+def _fmt(n):
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
+        if n < 1024 or unit == "TiB":
+            return f"{n:.1f} {unit}" if unit != "B" else f"{int(n)} B"
+        n /= 1024.0
+    return f"{n:.1f} TiB"
+
+
+def require(nbytes, what):
+    """Raise ``InsufficientMemoryError`` if ``nbytes`` exceed the available memory."""
+    avail = available_bytes()
+    if avail is not None and nbytes > avail:
+        raise InsufficientMemoryError(f"{what} needs about {_fmt(nbytes)} but only {_fmt(avail)} of memory is "
+                                      f"available; use a smaller image or volume (or fewer bricks per worker)")
+
+
+def estimate_render_bytes(method, vol, cam, options):
+    """Conservative bytes a render will allocate that are not cached on ``vol`` yet."""
+    pixels = int(cam.width) * int(cam.height)
+    total = pixels * _BYTES_PER_PIXEL
+    voxels = int(vol.data.size)
+    per_voxel = 0
+    if not any(isinstance(k, tuple) and k and k[0] == "warp" for k in vol._derived):
+        per_voxel += 4 + 4 + 1  # float32 field (numpy + device copy) and the finite mask
+        if vol.data.dtype.kind == "f":
+            per_voxel += 4  # a validity mask if some voxel is NaN / Inf (assumed, not scanned)
+    per_voxel += _METHOD_BYTES_PER_VOXEL.get(method, 0)
+    if options.get("classification") == "pre":
+        per_voxel += _CLASSIFIED_BYTES_PER_VOXEL
+    return total + voxels * per_voxel
