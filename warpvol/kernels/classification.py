@@ -16,6 +16,9 @@ import warp as wp
 from .compositing import composite_front_to_back
 from .constants import OPAQUE_OPTICAL_DEPTH
 
+# Rendering needs no adjoints: skip generating them (halves the compile time)
+wp.set_module_options({"enable_backward": False})
+
 
 @wp.struct
 class TFParams:

@@ -12,6 +12,9 @@ import warp as wp
 from .geometry import ray_box
 from .sampling import VolumeParams
 
+# Rendering needs no adjoints: skip generating them (halves the compile time)
+wp.set_module_options({"enable_backward": False})
+
 
 @wp.struct
 class MacroCellParams:

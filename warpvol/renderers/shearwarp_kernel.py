@@ -20,6 +20,9 @@ from ..kernels.sampling import bilinear_weighted
 from ..kernels.optical_models import composite_classified, fold_extreme, projection_rgba
 from ..kernels.constants import MODEL_MINIP, MODEL_MIP
 
+# Rendering needs no adjoints: skip generating them (halves the compile time)
+wp.set_module_options({"enable_backward": False})
+
 
 @wp.struct
 class ShearWarpParams:

@@ -22,6 +22,9 @@ from ..kernels.optical_models import composite_classified, fold_extreme, project
 from ..kernels.geometry import CameraParams, camera_ray, ray_box
 from ..kernels.sampling import sample_bilinear
 
+# Rendering needs no adjoints: skip generating them (halves the compile time)
+wp.set_module_options({"enable_backward": False})
+
 # Coverage tolerance of a slice rectangle, in voxel units (pixels on the box faces are covered)
 COVER_EPS = wp.constant(1.0e-5)
 

@@ -21,6 +21,9 @@ from ..kernels.optical_models import composite_classified, fold_extreme, project
 from ..kernels.geometry import CameraParams, camera_ray, ray_box
 from ..kernels.sampling import VolumeParams, sample_world
 
+# Rendering needs no adjoints: skip generating them (halves the compile time)
+wp.set_module_options({"enable_backward": False})
+
 MAX_VERTS = wp.constant(6)  # a plane cuts a box in at most a hexagon
 
 

@@ -40,6 +40,9 @@ from ..kernels.constants import MODEL_MINIP, MODEL_MIP
 from ..kernels.geometry import CameraParams, camera_ray
 from ..kernels.optical_models import composite_model, fold_extreme, projection_rgba
 
+# Rendering needs no adjoints: skip generating them (halves the compile time)
+wp.set_module_options({"enable_backward": False})
+
 
 @wp.struct
 class SplatParams:
