@@ -13,7 +13,13 @@ from .volume import Volume
 __version__ = "0.1.0"
 
 __all__ = ["Volume", "TransferFunction", "Camera", "Image", "Phong", "load", "render", "methods",
-           "__version__"]
+           "isosurface", "surface_area", "surface_distance", "render_mesh", "compare", "render_distributed",
+           "render_series", "__version__"]
+
+# Lazy functions: name -> defining module (imported on first access; pyvista / VTK only then)
+_LAZY = {"isosurface": "indirect", "surface_area": "indirect", "surface_distance": "indirect",
+         "render_mesh": "mesh_render", "compare": "comparison",
+         "render_distributed": "distributed", "render_series": "distributed"}  # distributed: Dask only then
 
 
 def __getattr__(name):
@@ -21,7 +27,10 @@ def __getattr__(name):
     if name == "load":
         from .io import load
         return load
-    if name in ("reference", "scenes", "metrics", "bench", "io"):
+    if name in _LAZY:
+        import importlib
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    if name in ("reference", "scenes", "metrics", "bench", "io", "stability", "auto"):
         import importlib
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'warpvol' has no attribute {name!r}")

@@ -5,7 +5,9 @@ Examples
 ``warpvol render``                       the bundled CT head, ray cast, to warpvol.png
 ``warpvol render head.nrrd --model mip --tf grayscale -o mip.png``
 ``warpvol render --model isosurface --iso 1200 --azimuth 90``
-``warpvol bench --quick``
+``warpvol bench --quick``                 speed against accuracy sweep (``--targets``: raycast vs VTK)
+``warpvol stability --quick``             error against view angle, zoom, step, classification
+``warpvol compare -o compare.png --json numbers.json``   every method against a fine ray cast, plus the isosurface mesh
 """
 
 from __future__ import annotations
@@ -136,14 +138,110 @@ def _jsonable(value):
 
 def _add_bench(sub):
     p = sub.add_parser(
-        "bench", help="time methods against VTK on a standard scene",
-        description="Time warpvol against pyvista/VTK's fixed_point mapper on the same scene, transfer "
-                    "function, camera and sample distance (median of warm runs; compile time separate).",
+        "bench", help="speed against accuracy of every method (or --targets: raycast against VTK)",
+        description="Sweep every method's quality knobs on analytic and real scenes, scored against exact or "
+                    "converged references, with VTK's mappers as points: sweep.csv, sweep.json and a log-log "
+                    "chart of time against error with each method's Pareto front. With --targets: time the ray "
+                    "caster on 1 and all threads against pyvista/VTK's fixed_point mapper on the same scene, "
+                    "transfer function, camera and sample distance (median of warm runs; compile time separate).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     from . import bench
 
     bench.add_arguments(p)
     p.set_defaults(func=lambda args: bench.run_from_args(args))
+
+
+def _add_stability(sub):
+    p = sub.add_parser(
+        "stability", help="error of every method against view angle, zoom, step and classification",
+        description="Measure how each method's error against the float64 reference changes with the view angle "
+                    "(0-90 degrees), across the principal-axis switch, with zoom, with the step (observed "
+                    "convergence order) and with the classification, and check flat-region shading, early "
+                    "termination against its bound and front-to-back against back-to-front. Writes "
+                    "stability.json and PNG charts.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    from . import stability
+
+    stability.add_arguments(p)
+    p.set_defaults(func=lambda args: stability.run_from_args(args))
+
+
+def _add_compare(sub):
+    p = sub.add_parser(
+        "compare", help="every method and the isosurface mesh side by side, with error maps and times",
+        description="Render one scene with every direct volume rendering method and with an extracted "
+                    "isosurface mesh (drawn by pyvista/VTK), score each against a reference, and save a "
+                    "figure of images, error maps, times and RMSE, plus the numbers as JSON. With no FILE "
+                    f"the bundled CT head ({DEFAULT_ASSET}, preset {DEFAULT_PRESET}) is used.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("file", nargs="?", help="volume file: .npy .nrrd .nhdr .nii .nii.gz .vti .vtk .mha .mhd .tif")
+    p.add_argument("-o", "--output", default="compare.png", help="output figure (PNG)")
+    p.add_argument("--json", default=None, metavar="PATH", help="also write the numbers to this JSON file")
+    p.add_argument("--size", type=int, default=256, help="image width and height in pixels")
+    p.add_argument("--methods", nargs="+", default=None, metavar="METHOD",
+                   help="methods to compare (None: all of `warpvol methods`)")
+    p.add_argument("--iso", type=float, default=None,
+                   help="iso level of the mesh (None: where the TF opacity first rises to half its first peak)")
+    p.add_argument("--no-iso", action="store_true", help="leave the isosurface columns out")
+    p.add_argument("--backend", default="pyvista", choices=["pyvista", "skimage"],
+                   help="isosurface extraction backend")
+    p.add_argument("--reference", default="raycast", choices=["raycast", "numpy"],
+                   help="raycast: a quarter of the step, no early termination; numpy: the float64 integrator (slow)")
+    p.add_argument("--tf", default=None,
+                   help=f"transfer-function preset over the data range; default {DEFAULT_PRESET} for the bundled "
+                        "CT, grayscale otherwise")
+    p.add_argument("--azimuth", type=float, default=30.0, help="degrees around world z; 0 looks along +y")
+    p.add_argument("--elevation", type=float, default=20.0, help="degrees above the xy plane")
+    p.add_argument("--view-up", default=None,
+                   help="camera up vector x,y,z (default: world +z; -z for the bundled CT, stored head-down)")
+    p.add_argument("--dpi", type=int, default=100, help="figure resolution")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run_compare)
+
+
+def _run_compare(args):
+    import warpvol as wv
+
+    from . import assets
+
+    if args.iso is not None and args.no_iso:
+        raise ValueError("--iso and --no-iso exclude each other")
+    if args.dpi < 10:
+        raise ValueError(f"--dpi must be >= 10, got {args.dpi}")
+    view_up = _triple("--view-up", args.view_up) if args.view_up else None
+    if args.file is None:
+        vol = assets.load_asset(DEFAULT_ASSET)
+        preset = args.tf or DEFAULT_PRESET
+        view_up = view_up if view_up is not None else DEFAULT_ASSET_VIEW_UP
+    else:
+        vol = wv.load(args.file)
+        preset = args.tf or "grayscale"
+    tf = wv.TransferFunction.preset(preset, range=_data_range(vol))
+    camera_kw = {} if view_up is None else {"view_up": view_up}
+    cam = wv.Camera.orbit(vol, args.azimuth, args.elevation, args.size, args.size, **camera_kw)
+    iso = False if args.no_iso else args.iso
+    fig, numbers = wv.compare(vol, tf, cam, methods=args.methods, iso=iso, reference=args.reference,
+                              backend=args.backend, progress=not args.quiet)
+    from pathlib import Path
+
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=args.dpi)
+    if args.json:
+        jpath = Path(args.json)
+        jpath.parent.mkdir(parents=True, exist_ok=True)
+        jpath.write_text(json.dumps(numbers, indent=2) + "\n")
+    for name, n in numbers["methods"].items():
+        print(f"{name:>12}: " + (f"{n['seconds']:.3f} s, RMSE {n['rmse']:.4f}" if n["ok"] else f"failed: {n['error']}"))
+    iso_n = numbers["isosurface"]
+    if iso_n is not None:
+        iou = "n/a" if iso_n["silhouette_iou"] is None else f"{iso_n['silhouette_iou']:.4f}"
+        rmse = "n/a" if iso_n["rmse"] is None else f"{iso_n['rmse']:.4f}"
+        print(f"{'mesh':>12}: level {iso_n['level']:.4g}, {iso_n['n_faces']:,} triangles, "
+              f"{iso_n['extract_seconds']:.3f} + {iso_n['render_seconds']:.3f} s, RMSE {rmse} and "
+              f"silhouette IoU {iou} against the ray-cast isosurface")
+    print(f"{out}" + (f", {args.json}" if args.json else ""))
+    return 0  # a method that cannot render the scene is reported above, not an error of the command
 
 
 def _add_lists(sub):
@@ -182,6 +280,8 @@ def build_parser():
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     _add_render(sub)
     _add_bench(sub)
+    _add_stability(sub)
+    _add_compare(sub)
     _add_lists(sub)
     return parser
 
