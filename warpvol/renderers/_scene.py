@@ -159,9 +159,14 @@ def dummy_preint_params(wp, device):
     return p
 
 
-def classified_volume(wp, vol, tf, device, threads):
-    """Pre-classified premultiplied RGBA volume (cached for the most recent TF per volume)."""
-    key = ("classified", device)
+def classified_volume(wp, vol, tf, device, threads, kernel=None, name="classified"):
+    """Per-voxel ``vec4`` classification by ``kernel`` (default: premultiplied RGBA,
+    ``classification.classify_kernel``), cached under ``name`` for the most recent TF per volume.
+
+    ``kernel(field, valid, has_invalid, tf, k_offset, out)`` writes one voxel per thread.
+    """
+    kernel = classification.classify_kernel if kernel is None else kernel
+    key = (name, device)
     with _lock:
         cached = vol._derived.get(key)
         if cached is not None and cached[0] == tf.key:
@@ -170,7 +175,7 @@ def classified_volume(wp, vol, tf, device, threads):
         out = wp.empty(vol.shape, dtype=wp.vec4, device=device)
         tfp = tf_params(wp, tf, device)
         _parallel.launch_tiles(
-            wp, classification.classify_kernel, vol.shape,
+            wp, kernel, vol.shape,
             lambda off: [arrays["field"], arrays["valid"], int(vol.has_invalid), tfp, off, out],
             device=device, threads=threads, tile=max(1, vol.shape[0] // (2 * max(threads, 1))))
         vol._derived[key] = (tf.key, out)

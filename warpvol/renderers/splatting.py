@@ -200,21 +200,8 @@ def _perspective_extent(vol, cam, radius):
 
 def classified_voxels(wp, vol, tf, device, threads):
     """Per voxel ``(r, g, b, kappa)`` for ``tf`` (cached for the most recent TF per volume)."""
-    key = ("splat_classified", device)
-    with _lock:
-        cached = vol._derived.get(key)
-        if cached is not None and cached[0] == tf.key:
-            return cached[1]
-    arrays = _scene._volume_arrays(wp, vol, device)
-    out = wp.empty(vol.shape, dtype=wp.vec4, device=device)
-    tfp = _scene.tf_params(wp, tf, device)
-    _parallel.launch_tiles(
-        wp, _kernel_module.splat_classify_kernel, vol.shape,
-        lambda off: [arrays["field"], arrays["valid"], int(vol.has_invalid), tfp, off, out],
-        device=device, threads=threads, tile=max(1, vol.shape[0] // max(1, 2 * threads)))
-    with _lock:
-        vol._derived[key] = (tf.key, out)
-    return out
+    return _scene.classified_volume(wp, vol, tf, device, threads, kernel=_kernel_module.splat_classify_kernel,
+                                    name="splat_classified")
 
 
 def visible_runs(wp, vol, tf, params, classified, device, threads):
