@@ -1,5 +1,12 @@
-"""The benchmark runs end to end at a tiny size and reports complete, positive, finite numbers."""
+"""The benchmark runs end to end at a tiny size and reports complete, positive, finite numbers.
 
+``run_bench`` / ``--targets`` is the perf-target table; ``run_sweep`` (the default of ``warpvol bench``)
+the speed-against-accuracy sweep: its CSV / JSON columns, the Pareto fronts (checked against a
+hand-made set and a brute-force dominance test) and the chart file are tested at a tiny size.
+Speed itself is never asserted.
+"""
+
+import csv
 import json
 import math
 
@@ -48,8 +55,8 @@ def test_bench_volume_is_deterministic_and_smooth():
 
 def test_main_writes_json(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    assert bench.main(["--size", "24", "--image", "24", "--repeats", "1", "--no-peers", "--no-progress",
-                       "-o", str(out)]) == 0
+    assert bench.main(["--targets", "--size", "24", "--image", "24", "--repeats", "1", "--no-peers",
+                       "--no-progress", "-o", str(out)]) == 0
     data = json.loads(out.read_text())
     assert data["scene"]["shape"] == [24, 24, 24]
     assert data["summary"]["samples"] > 0
@@ -72,3 +79,142 @@ def test_peer_fixed_point_tiny():
 def test_bad_peer():
     with pytest.raises(ValueError, match="fixed_point"):
         bench.run_bench(size=8, image=8, repeats=1, peers=("optix",), progress=False)
+
+
+# --- sweeps ---------------------------------------------------------------------------------------------
+def _dominated(i, t, e):
+    return any(t[j] <= t[i] and e[j] <= e[i] and (t[j], e[j]) != (t[i], e[i]) for j in range(len(t)))
+
+
+def test_pareto_front_hand_made():
+    """Minimise (time, error): (0.5, 10), (1, 5), (2, 3), (4, 1) are optimal; (3, 4) and (5, 1) are
+    dominated, the duplicate (2, 3) is kept once, NaN points never qualify."""
+    t = [1.0, 2.0, 3.0, 4.0, 2.0, 5.0, 0.5, float("nan"), 6.0]
+    e = [5.0, 3.0, 4.0, 1.0, 3.0, 1.0, 10.0, 0.0, float("nan")]
+    assert bench.pareto_front(t, e) == [6, 0, 1, 3]
+    assert bench.pareto_front([], []) == []
+    with pytest.raises(ValueError, match="same length"):
+        bench.pareto_front([1.0, 2.0], [1.0])
+
+
+def test_pareto_front_matches_brute_force():
+    rng = np.random.default_rng(5)
+    t, e = rng.random(60).round(2), rng.random(60).round(2)  # rounding makes ties
+    front = bench.pareto_front(t, e)
+    assert list(np.argsort(t[front], kind="stable")) == list(range(len(front)))  # by time
+    expect = {(t[i], e[i]) for i in range(60) if not _dominated(i, t, e)}
+    assert {(t[i], e[i]) for i in front} == expect and len(front) == len(expect)
+
+
+def test_peak_memory_counts_numpy_and_warp():
+    from warpvol import _device
+
+    wp = _device.warp()
+
+    def work():
+        a = np.ones(1_000_000)  # 8 MB numpy
+        b = wp.zeros(1_000_000, dtype=wp.float32, device="cpu")  # 4 MB Warp
+        return float(a[0]) + float(b.numpy()[0])
+
+    value, py_bytes, warp_bytes = bench.peak_memory(work)
+    assert value == 1.0
+    assert py_bytes >= 8_000_000
+    assert warp_bytes is None or warp_bytes >= 4_000_000
+
+
+def test_sweep_points_product_and_dropped_knobs(monkeypatch):
+    pts, dropped = bench.sweep_points("raycast", quick=True)
+    q = {k: v[1] for k, v in bench.SWEEP_KNOBS["raycast"].items()}
+    assert len(pts) == math.prod(len(v) for v in q.values()) and not dropped
+    assert {tuple(sorted(p)) for p in pts} == {tuple(sorted(q))}
+    knobs = dict(bench.SWEEP_KNOBS)
+    knobs["shearwarp"] = dict(knobs["shearwarp"], step_voxels=((1.0, 0.5), (1.0,)))  # shear-warp has no step
+    monkeypatch.setattr(bench, "SWEEP_KNOBS", knobs)
+    pts, dropped = bench.sweep_points("shearwarp", quick=True)
+    assert dropped == ["step_voxels"] and all("step_voxels" not in p for p in pts)
+
+
+@pytest.fixture(scope="module")
+def tiny_sweep(tmp_path_factory):
+    """The sphere at 12^3, 16^2 images, quick knobs, every registered method, a fake 'gone' method and
+    VTK mappers (gpu reported unavailable by a stubbed probe)."""
+    out = tmp_path_factory.mktemp("sweep")
+    mp = pytest.MonkeyPatch()
+    knobs = dict(bench.SWEEP_KNOBS, gone={"image_scale": ((1.0,), (1.0,))})
+    mp.setattr(bench, "SWEEP_KNOBS", knobs)
+    real = peers.offscreen_available
+    mp.setattr(peers, "offscreen_available",
+               lambda mapper, **kw: (False, "stubbed: no GL here") if mapper == "gpu" else real(mapper, **kw))
+    try:
+        res = bench.run_sweep(out, quick=True, scenes=["sphere"], size=12, image=16, peers=("fixed_point", "gpu"),
+                              progress=False, print_table=False)
+    finally:
+        mp.undo()
+    return out, res
+
+
+def test_sweep_outputs(tiny_sweep):
+    out, res = tiny_sweep
+    for key in ("config", "environment", "scenes", "compile", "skipped", "peers", "points", "pareto",
+                "memory_note", "files"):
+        assert key in res
+    assert res["skipped"]["methods"] == {"gone": "not registered"}
+    # CSV: the fixed columns, one row per point
+    with open(out / "sweep.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0]) == list(bench.CSV_COLUMNS)
+    assert len(rows) == len(res["points"])
+    # JSON: the same points; every warpvol point complete and positive
+    data = json.loads((out / "sweep.json").read_text())
+    assert len(data["points"]) == len(res["points"])
+    methods = {p["method"] for p in data["points"]}
+    assert set(res["config"]["methods"]) <= methods
+    for p in data["points"]:
+        if p["method"].startswith("vtk_"):
+            continue
+        assert "error" not in p, p
+        for key in ("rmse", "max_abs", "seconds", "kernel_seconds", "first_seconds", "peak_bytes",
+                    "peak_python_bytes", "samples", "samples_per_second"):
+            assert _positive_finite(p[key]), (p["label"], key, p[key])
+        assert -1.0 <= p["ssim"] <= 1.0 and p["repeats"] >= 3 and p["reference"] == "exact"
+        assert p["seconds_min"] <= p["seconds"] <= p["seconds_max"]
+    # image_scale 0.5 renders a smaller image (scored after resizing to 16 x 16)
+    assert {p["image"] for p in data["points"] if p.get("image_scale") == 0.5} == {8}
+    # Pareto fronts agree with the definition
+    for m, idx in res["pareto"]["sphere"].items():
+        mine = [i for i, p in enumerate(res["points"]) if p["method"] == m and "rmse" in p]
+        t = [res["points"][i]["seconds"] for i in mine]
+        e = [res["points"][i]["rmse"] for i in mine]
+        expect = {(t[k], e[k]) for k in range(len(mine)) if not _dominated(k, t, e)}
+        assert {(res["points"][i]["seconds"], res["points"][i]["rmse"]) for i in idx} == expect
+        assert all(res["points"][i]["pareto"] for i in idx)
+    # chart written
+    assert (out / "sweep.png").stat().st_size > 5000
+    assert res["files"]["chart"].endswith("sweep.png")
+
+
+def test_sweep_peers(tiny_sweep):
+    _, res = tiny_sweep
+    avail = res["peers"]["available"]["sphere"]
+    assert avail["gpu"] == {"available": False, "detail": "stubbed: no GL here"}
+    assert "step" in res["peers"]["parameter_mapping"]
+    vtk = [p for p in res["points"] if p["method"] == "vtk_fixed_point"]
+    if avail["fixed_point"]["available"]:
+        steps = bench.SWEEP_KNOBS["raycast"]["step_voxels"][1]
+        assert [p["step_voxels"] for p in vtk] == list(steps)
+        assert all(_positive_finite(p["rmse"]) and _positive_finite(p["seconds"]) for p in vtk)
+    assert "vtk_gpu: unavailable" in bench.format_sweep(res)
+
+
+def test_sweep_cli_and_bad_arguments(tmp_path, capsys):
+    out = tmp_path / "cli"
+    assert bench.main(["--quick", "--scenes", "sphere", "--size", "10", "--image", "12", "--methods", "slicing2d",
+                       "--no-peers", "--no-progress", "-o", str(out)]) == 0
+    assert (out / "sweep.csv").exists() and (out / "sweep.json").exists() and (out / "sweep.png").exists()
+    assert "slicing2d" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="repeats"):
+        bench.run_sweep(tmp_path, repeats=2, progress=False)
+    with pytest.raises(ValueError, match="scene"):
+        bench.run_sweep(tmp_path, scenes=["moon"], methods=["slicing2d"], peers=(), progress=False)
+    with pytest.raises(ValueError, match="method"):
+        bench.run_sweep(tmp_path, methods=["raytrace"], progress=False)

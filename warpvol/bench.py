@@ -26,11 +26,27 @@ camera is ``Camera.orbit(vol, 30, 20, image, image)`` (perspective, 30 degrees).
 distance is ``step_voxels`` voxel spacings for both renderers, and warpvol's early termination is
 set to VTK's fixed-point threshold (``peers.FIXED_POINT_TERMINATION``) so both stop rays at the
 same opacity.
+
+Sweeps: speed against accuracy
+------------------------------
+``warpvol bench`` (or :func:`run_sweep`) renders every registered method over its quality knobs,
+declared in one place, :data:`SWEEP_KNOBS` (step or slice spacing, image size, classification,
+interpolation, opacity correction, splat radius), on analytic scenes with exact answers
+(:func:`warpvol.scenes.gaussian_blob`, :func:`warpvol.scenes.sphere`) and on real volumes from
+``assets/`` scored against the converged float64 reference (:func:`warpvol.reference.converged`).
+Per point it records RMSE, max-abs and SSIM (:mod:`warpvol.metrics`), the median of ``repeats``
+(>= 3) warm renders with the first call (compilation, kernel-cache load, per-volume set-up)
+reported apart, peak memory and samples per second, and marks each method's Pareto front. VTK's
+``fixed_point`` and ``gpu`` mappers join as points (same volume, TF, camera, sample distance).
+Output: ``sweep.csv``, ``sweep.json`` and ``sweep.png`` (log-log time against RMSE). The
+perf-target table above is ``warpvol bench --targets``.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import itertools
 import json
 import math
 import os
@@ -38,12 +54,15 @@ import platform
 import statistics
 import sys
 import time
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
 
 __all__ = ["run_bench", "bench_volume", "bench_transfer_function", "main", "add_arguments", "run_from_args",
-           "QUICK_SIZE", "QUICK_IMAGE"]
+           "QUICK_SIZE", "QUICK_IMAGE", "run_sweep", "sweep_points", "sweep_scenes", "pareto_front",
+           "write_csv", "plot_sweep", "peak_memory", "SWEEP_KNOBS", "SWEEP_SCENES", "CSV_COLUMNS",
+           "VTK_PARAMETER_MAPPING"]
 
 DEFAULT_SIZE, DEFAULT_IMAGE = 256, 512
 QUICK_SIZE, QUICK_IMAGE = 64, 128
@@ -389,49 +408,714 @@ def format_table(result):
     return "\n".join(lines)
 
 
+# --- sweeps: speed against accuracy ------------------------------------------------------------------
+#: Each method's quality knobs: knob -> (values of the full run, values of ``--quick``). The knob
+#: ``step_voxels`` sets ``step`` in units of the smallest voxel spacing, ``image_scale`` renders at
+#: that fraction of the base image size (then resized up for scoring); every other knob is the
+#: render option of that name. A method that is not registered is skipped; a knob the method does
+#: not accept is dropped (both reported under ``skipped``).
+SWEEP_KNOBS = {
+    "raycast": {"step_voxels": ((2.0, 1.0, 0.5, 0.25, 0.125), (2.0, 1.0, 0.5)),
+                "image_scale": ((1.0, 0.5, 0.25), (1.0, 0.5)),
+                "classification": (("post", "pre", "preintegrated"), ("post", "preintegrated")),
+                "interpolation": (("trilinear", "nearest"), ("trilinear", "nearest")),
+                "early_termination": ((0.99, None), (0.99,))},
+    "slicing2d": {"image_scale": ((1.0, 0.5, 0.25), (1.0, 0.5)),
+                  "interpolation": (("trilinear", "nearest"), ("trilinear", "nearest")),
+                  "opacity_correction": ((True, False), (True, False))},
+    "slicing3d": {"step_voxels": ((2.0, 1.0, 0.5, 0.25), (2.0, 1.0, 0.5)),
+                  "image_scale": ((1.0, 0.5, 0.25), (1.0, 0.5)),
+                  "interpolation": (("trilinear", "nearest"), ("trilinear", "nearest"))},
+    "shearwarp": {"image_scale": ((1.0, 0.5, 0.25), (1.0, 0.5)),
+                  "interpolation": (("trilinear", "nearest"), ("trilinear", "nearest"))},
+    "splatting": {"kernel_radius": ((1.0, 1.5, 2.0, 3.0), (1.5, 2.0, 3.0)),
+                  "image_scale": ((1.0, 0.5, 0.25), (1.0, 0.5))},
+}
+#: The knobs as CSV columns (a method without the knob leaves the cell empty).
+_KNOB_COLUMNS = ("step_voxels", "image_scale", "classification", "interpolation", "early_termination",
+                 "opacity_correction", "kernel_radius")
+
+#: name -> (kind, what, quick). Analytic scenes are scored against their closed form, assets
+#: against :func:`warpvol.reference.converged`.
+SWEEP_SCENES = {
+    "gaussian_blob": ("analytic", "Gaussian density, kappa = k rho: erf optical depth (scenes.gaussian_blob)", True),
+    "sphere": ("analytic", "sphere distance field with a TF step: exact chords (scenes.sphere)", True),
+    "neghip": ("asset", "sim_neghip_64x64x64_uint8, TF preset 'grayscale'", True),
+    "ct_head": ("asset", "ct_head_headsq (64 x 64 x 93), TF preset 'ct_skin'", False),
+}
+
+CSV_COLUMNS = ("scene", "reference", "method", "label") + _KNOB_COLUMNS + (
+    "step", "image", "rmse", "max_abs", "ssim", "seconds", "seconds_min", "seconds_max", "kernel_seconds",
+    "first_seconds", "repeats", "peak_bytes", "peak_python_bytes", "peak_warp_bytes", "samples",
+    "samples_per_second", "pareto", "error")
+
+#: How the VTK points are made comparable (``sweep.json["peers"]["parameter_mapping"]``).
+VTK_PARAMETER_MAPPING = {
+    "volume": "vol.to_pyvista(): same dimensions, spacing, origin and point scalars",
+    "transfer_function": "same control points: vtkColorTransferFunction (RGB, linear) and vtkPiecewiseFunction; "
+                         "ScalarOpacityUnitDistance = tf.unit_distance",
+    "camera": "cam.to_pyvista(): position, focal point, view up, view angle; window = the base image size",
+    "step": "SetSampleDistance(step) in world units with the raycast step values (step_voxels x min spacing); "
+            "auto-adjust off, image sample distance 1",
+    "interpolation": "trilinear -> SetInterpolationTypeToLinear",
+    "classification": "post (VTK's mappers classify interpolated scalars)",
+    "shading": "off on both sides",
+    "early_termination": "fixed_point stops at opacity 1 - 255/32767 (not configurable); gpu: the mapper's own",
+    "threads": "fixed_point: SetNumberOfThreads(all); gpu: the OpenGL driver (llvmpipe on a machine without a GPU)",
+    "memory": "not measured for VTK (its buffers live in C++ / the GL driver)",
+}
+
+MEMORY_NOTE = ("peak_bytes = peak_python_bytes + peak_warp_bytes of one extra render on a fresh copy of the "
+               "volume (so the per-volume set-up is included: float32 copy, textures, slice stacks, macro "
+               "cells, pre-integration tables), measured after the timed runs. peak_python_bytes: "
+               "tracemalloc's peak of Python and numpy allocations during that render; peak_warp_bytes: "
+               "the peak of Warp's native allocation tracker (wp.ScopedMemoryTracker) during it. The input "
+               "volume itself (scenes[...]['volume_bytes']) is not counted.")
+
+
+def pareto_front(times, errors):
+    """Indices of the Pareto-optimal points of ``(time, error)``, both to be minimised, by time.
+
+    Point ``i`` dominates ``j`` when ``t_i <= t_j`` and ``e_i <= e_j`` with at least one strict; the
+    front is the set of points no other point dominates,
+
+    .. math:: F = \\{\\, i : \\nexists\\, j \\;\\; t_j \\le t_i,\\; e_j \\le e_i,\\; (t_j, e_j) \\ne (t_i, e_i) \\,\\}.
+
+    Sorted by time (then error), a point is on the front exactly when its error is below every
+    error seen before it, so one pass finds it. Of identical points only the first is kept; points
+    with a NaN or infinite time or error are never on the front.
+
+    Parameters
+    ----------
+    times, errors : sequence of float
+        Same length.
+
+    Returns
+    -------
+    list of int
+        Indices into the inputs, in increasing time (decreasing error).
+    """
+    t = np.asarray(times, dtype=np.float64).ravel()
+    e = np.asarray(errors, dtype=np.float64).ravel()
+    if t.shape != e.shape:
+        raise ValueError(f"times and errors must have the same length, got {t.size} and {e.size}")
+    ok = np.flatnonzero(np.isfinite(t) & np.isfinite(e))
+    order = ok[np.lexsort((e[ok], t[ok]))]
+    front, best = [], math.inf
+    for i in order:
+        if e[i] < best:
+            front.append(int(i))
+            best = e[i]
+    return front
+
+
+def _warp_peak_start(wp):
+    """Start Warp's allocation tracker; returns a callable giving the peak bytes since (or None)."""
+    try:
+        tracker = wp.ScopedMemoryTracker("warpvol.bench", print=False)
+        tracker.__enter__()
+        tracker.clear()
+        from warp._src.context import runtime  # the tracker's peak counter (no public getter in 1.x)
+
+        def stop():
+            try:
+                return int(runtime.core.wp_alloc_tracker_get_peak_bytes())
+            finally:
+                tracker.__exit__(None, None, None)
+        return stop
+    except Exception:  # noqa: BLE001 - an older Warp without the tracker: report None
+        return None
+
+
+def peak_memory(fn):
+    """Run ``fn()`` and measure its peak allocations: ``(result, python_bytes, warp_bytes)``.
+
+    ``python_bytes`` is tracemalloc's peak (Python objects and numpy buffers) during the call,
+    ``warp_bytes`` the peak of Warp's native allocation tracker (``None`` where it is unavailable).
+    """
+    from . import _device
+
+    wp = _device.warp()
+    was_tracing = tracemalloc.is_tracing()
+    if not was_tracing:
+        tracemalloc.start()
+    tracemalloc.reset_peak()
+    base = tracemalloc.get_traced_memory()[0]
+    stop = _warp_peak_start(wp)
+    try:
+        result = fn()
+    finally:
+        warp_bytes = stop() if stop is not None else None
+        py_peak = tracemalloc.get_traced_memory()[1] - base
+        if not was_tracing:
+            tracemalloc.stop()
+    return result, int(max(py_peak, 0)), warp_bytes
+
+
+def _accepted_options(method):
+    """Option names ``method`` accepts (its module's ``OPTIONS`` and ``EXTRA``), or None if unknown."""
+    import inspect
+
+    from . import renderers
+
+    try:
+        mod = inspect.getmodule(renderers.get(method))
+    except (ValueError, TypeError):
+        return None
+    names = set(getattr(mod, "OPTIONS", ()) or ()) | set(getattr(mod, "EXTRA", {}) or {})
+    return names or None
+
+
+def sweep_points(method, quick=False):
+    """The knob settings swept for ``method``: ``(points, dropped)``.
+
+    ``points`` is the Cartesian product of the method's :data:`SWEEP_KNOBS` values, as dicts;
+    ``dropped`` the knobs the registered method does not accept.
+    """
+    knobs = SWEEP_KNOBS.get(method, {})
+    accepted = _accepted_options(method)
+    use, dropped = {}, []
+    for knob, (full, fast) in knobs.items():
+        option = "step" if knob == "step_voxels" else knob
+        if knob != "image_scale" and accepted is not None and option not in accepted:
+            dropped.append(knob)
+            continue
+        use[knob] = fast if quick else full
+    names = list(use)
+    return [dict(zip(names, combo)) for combo in itertools.product(*(use[n] for n in names))], dropped
+
+
+def _label(method, knobs):
+    short = {"step_voxels": "step", "image_scale": "scale", "classification": "cls", "interpolation": "interp",
+             "early_termination": "et", "opacity_correction": "corr", "kernel_radius": "radius"}
+    return method + "".join(f" {short.get(k, k)}={v}" for k, v in knobs.items())
+
+
+def sweep_scenes(names=None, quick=False, size=None):
+    """Build the sweep scenes: name -> dict(volume, tf, kind, exact (callable or None), description).
+
+    Parameters
+    ----------
+    names : sequence of str, optional
+        Keys of :data:`SWEEP_SCENES`; default those marked for ``quick`` (all for the full run).
+    size : int, optional
+        Voxels per axis of the analytic scenes (default 32 quick, 64 full).
+    """
+    import warpvol as wv
+
+    from . import assets, scenes
+
+    if names is None:
+        names = [k for k, v in SWEEP_SCENES.items() if v[2] or not quick]
+    n = (32 if quick else 64) if size is None else _validate_int("size", size, 8)
+    out = {}
+    for name in names:
+        if name not in SWEEP_SCENES:
+            raise ValueError(f"unknown scene {name!r}; valid: {', '.join(SWEEP_SCENES)}")
+        kind, what, _ = SWEEP_SCENES[name]
+        if name in ("gaussian_blob", "sphere"):
+            sc = getattr(scenes, name)(shape=(n, n, n))
+            vol, tf, exact = sc.volume, sc.tf, sc.exact
+        elif name == "neghip":
+            vol = assets.load_asset("sim_neghip_64x64x64_uint8")
+            tf, exact = wv.TransferFunction.preset("grayscale", range=vol.scalar_range), None
+        else:
+            vol = assets.load_asset("ct_head_headsq")
+            tf, exact = wv.TransferFunction.preset("ct_skin", range=vol.scalar_range), None
+        out[name] = dict(volume=vol, tf=tf, kind=kind, exact=exact, description=what)
+    return out
+
+
+def _validate_int(name, value, low):
+    from . import _validate
+
+    return _validate.integer(name, value, low=low)
+
+
+def _resize(rgba, shape):
+    """Bilinear resize of an (h, w, 4) image to ``shape`` (skimage, pixel areas aligned)."""
+    if rgba.shape[:2] == tuple(shape):
+        return rgba
+    from skimage.transform import resize
+
+    return resize(rgba, tuple(shape) + (rgba.shape[2],), order=1, mode="edge", anti_aliasing=False,
+                  preserve_range=True)
+
+
+def _scores(rgba, ref):
+    from . import metrics
+
+    rgba = _resize(np.asarray(rgba, dtype=np.float64), ref.shape[:2])
+    return {"rmse": metrics.rmse(rgba, ref), "max_abs": metrics.max_abs(rgba, ref),
+            "ssim": metrics.ssim(rgba, ref, data_range=1.0)}
+
+
+def _time_renders(render, repeats):
+    """First call, then ``repeats`` warm calls: (first seconds, warm seconds list, kernel list, image)."""
+    t0 = time.perf_counter()
+    img = render()
+    first = time.perf_counter() - t0
+    secs, ksecs = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        img = render()
+        secs.append(time.perf_counter() - t0)
+        ksecs.append(float(img.info.get("kernel_seconds", math.nan)))
+    return first, secs, ksecs, img
+
+
+def _measure(vol, tf, cam, method, knobs, repeats, ref, fixed):
+    """One sweep point: time, memory, error. Returns the CSV row as a dict."""
+    import warpvol as wv
+
+    options = dict(fixed)
+    for k, v in knobs.items():
+        if k == "step_voxels":
+            options["step"] = float(v) * float(np.min(vol.spacing))
+        elif k != "image_scale":
+            options[k] = v
+    scale = float(knobs.get("image_scale", 1.0))
+    size = max(8, int(round(cam.width * scale)))
+    rcam = cam if size == cam.width else cam.replace(width=size, height=max(8, int(round(cam.height * scale))))
+    row = {"method": method, "label": _label(method, knobs), "image": rcam.width, "step": options.get("step"),
+           "repeats": repeats, **{k: knobs.get(k) for k in _KNOB_COLUMNS}}
+    try:
+        first, secs, ksecs, img = _time_renders(lambda: wv.render(vol, tf, rcam, method=method, **options),
+                                                repeats)
+        fresh = wv.Volume(vol.data, spacing=vol.spacing, origin=vol.origin, name=vol.name)
+        _, py_bytes, warp_bytes = peak_memory(lambda: wv.render(fresh, tf, rcam, method=method, **options))
+    except (TypeError, ValueError, RuntimeError) as exc:
+        row["error"] = f"{type(exc).__name__}: {exc}"
+        return row
+    med = statistics.median(secs)
+    samples = int(img.info.get("samples", img.info.get("voxels", 0)) or 0)
+    if row["step"] is None:
+        step = img.info.get("step", (img.info.get("options") or {}).get("step"))
+        row["step"] = float(step) if isinstance(step, (int, float)) else None
+    row.update(_scores(img.rgba, ref))
+    row.update(seconds=med, seconds_min=min(secs), seconds_max=max(secs),
+               kernel_seconds=statistics.median(ksecs), first_seconds=first,
+               peak_python_bytes=py_bytes, peak_warp_bytes=warp_bytes,
+               peak_bytes=py_bytes + (warp_bytes or 0), samples=samples,
+               samples_per_second=samples / med if med > 0 else math.nan)
+    return row
+
+
+def _peer_points(vol, tf, cam, ref, steps, repeats, mappers, threads):
+    """VTK rows for each available mapper and sample distance, and the availability notes."""
+    from . import peers as _peers
+
+    rows, available = [], {}
+    for mapper in mappers:
+        ok, why = _peers.offscreen_available(mapper)
+        available[mapper] = {"available": bool(ok), "detail": why}
+        if not ok:
+            continue
+        for sv in steps:
+            step = float(sv) * float(np.min(vol.spacing))
+            row = {"method": f"vtk_{mapper}", "label": f"vtk_{mapper} step={sv}", "step_voxels": sv, "step": step,
+                   "image": cam.width, "interpolation": "trilinear", "classification": "post", "repeats": repeats}
+            try:
+                img = _peers.render_vtk(vol, tf, cam, mapper=mapper, sample_distance=step, n_repeats=repeats,
+                                        threads=threads)
+            except RuntimeError as exc:
+                row["error"] = str(exc)
+                available[mapper] = {"available": False, "detail": str(exc)}
+                rows.append(row)
+                break
+            row.update(_scores(img.rgba, ref))
+            row.update(seconds=img.info["seconds"], seconds_min=min(img.info["repeat_seconds"]),
+                       seconds_max=max(img.info["repeat_seconds"]), first_seconds=img.info["first_seconds"])
+            rows.append(row)
+    return rows, available
+
+
+def _reference(entry, cam, quick):
+    """The scene's reference rgba (float64) and a description of it."""
+    if entry["exact"] is not None:
+        return np.asarray(entry["exact"](cam), dtype=np.float64), {"kind": "exact", "what": entry["description"]}
+    from . import reference
+
+    t0 = time.perf_counter()
+    img = reference.converged(entry["volume"], entry["tf"], cam, tol=3e-4 if quick else 1e-4, max_levels=7)
+    info = {k: img.info[k] for k in ("steps", "changes", "order", "error_estimate", "converged")}
+    info.update(kind="converged", what="warpvol.reference.converged (float64, post, trilinear, no early termination)",
+                seconds=time.perf_counter() - t0)
+    return img.rgba.astype(np.float64), info
+
+
+def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None, image=None, size=None,
+              repeats=3, threads=None, peers=("fixed_point", "gpu"), progress=True, print_table=True,
+              chart=True, calibrate=None):
+    """Speed-against-accuracy sweeps of every method's knobs; writes ``sweep.csv``, ``sweep.json``, ``sweep.png``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Output directory (created).
+    quick : bool
+        The ``--quick`` knob values and scenes (blob, sphere, neghip), 48^2 images.
+    scenes : sequence of str, optional
+        Keys of :data:`SWEEP_SCENES`.
+    methods : sequence of str, optional
+        Methods to sweep (default every registered method that has a :data:`SWEEP_KNOBS` entry).
+    image : int, optional
+        Base image width and height (default 48 quick, 128 full); the reference is rendered at it.
+    size : int, optional
+        Voxels per axis of the analytic scenes.
+    repeats : int
+        Warm renders per point (>= 3); the median is the point's time.
+    threads : int, optional
+        CPU threads for every render (default all cores).
+    peers : sequence of str
+        VTK mappers drawn as points (``"fixed_point"``, ``"gpu"``); unavailable ones are reported.
+    chart : bool
+        Write ``sweep.png``.
+    calibrate : str or Path, optional
+        Also fit and write the cost table of ``method="auto"`` there (see :mod:`warpvol.auto`).
+
+    Returns
+    -------
+    dict
+        The JSON content: ``config``, ``environment``, ``scenes``, ``compile``, ``skipped``, ``peers``,
+        ``points`` (one dict per row of the CSV), ``pareto`` (scene -> method -> point indices),
+        ``memory_note``, ``files``.
+    """
+    import warpvol as wv
+    from tqdm.auto import tqdm
+
+    from . import _device, _parallel, _validate
+    from . import peers as _peers
+
+    quick = _validate.boolean("quick", quick)
+    repeats = _validate.integer("repeats", repeats, low=3)
+    image = (48 if quick else 128) if image is None else _validate.integer("image", image, low=8, high=4096)
+    threads = _parallel.default_threads() if threads is None else _validate.integer("threads", threads, low=1)
+    peers = (peers,) if isinstance(peers, str) else tuple(peers)
+    for p in peers:
+        _validate.choice("peer", p, _peers.MAPPERS)
+    registered = wv.methods()
+    if methods is None:
+        methods = [m for m in SWEEP_KNOBS if m in registered]
+        skipped_methods = {m: "not registered" for m in SWEEP_KNOBS if m not in registered}
+    else:
+        methods = list(methods)
+        for m in methods:
+            _validate.choice("method", m, registered)
+        skipped_methods = {}
+    skipped_methods.update({m: "no sweep knobs declared in bench.SWEEP_KNOBS" for m in registered
+                            if m not in SWEEP_KNOBS and m not in methods})
+    plan, dropped = {}, {}
+    for m in methods:
+        plan[m], d = sweep_points(m, quick)
+        if d:
+            dropped[m] = d
+    built = sweep_scenes(scenes, quick, size)
+    raycast_steps = SWEEP_KNOBS["raycast"]["step_voxels"][1 if quick else 0]
+    n_vtk = len(peers) * len(raycast_steps)
+    total = len(built) * (sum(len(v) for v in plan.values()) + n_vtk)
+
+    wp = _device.warp()
+    cache_before = _cache_entries(wp)
+    load_before = _loadavg()
+    t_start = time.perf_counter()
+    rows, scene_info, peer_info, first_of = [], {}, {}, {}
+    bar = tqdm(total=total, desc="warpvol bench sweep", unit="point", disable=not progress, leave=False,
+               file=sys.stderr)
+    try:
+        for sname, entry in built.items():
+            vol, tf = entry["volume"], entry["tf"]
+            cam = wv.Camera.orbit(vol, 30.0, 20.0, image, image)
+            bar.set_postfix_str(f"{sname}: reference")
+            ref, rinfo = _reference(entry, cam, quick)
+            scene_info[sname] = {"kind": entry["kind"], "description": entry["description"],
+                                 "shape": list(vol.shape), "spacing": [float(s) for s in vol.spacing],
+                                 "volume_bytes": int(vol.data.nbytes), "camera": repr(cam), "reference": rinfo}
+            for m in methods:
+                fixed = {"threads": threads}
+                for knobs in plan[m]:
+                    bar.set_postfix_str(f"{sname}: {_label(m, knobs)}")
+                    row = _measure(vol, tf, cam, m, knobs, repeats, ref, fixed)
+                    row.update(scene=sname, reference=rinfo["kind"])
+                    if m not in first_of and "seconds" in row:
+                        first_of[m] = row
+                    rows.append(row)
+                    bar.update()
+            bar.set_postfix_str(f"{sname}: VTK")
+            prow, avail = _peer_points(vol, tf, cam, ref, raycast_steps, repeats, peers, threads)
+            for r in prow:
+                r.update(scene=sname, reference=rinfo["kind"])
+            rows.extend(prow)
+            peer_info[sname] = avail
+            bar.update(n_vtk)
+    finally:
+        bar.close()
+    cache_after = _cache_entries(wp)
+
+    # Pareto fronts per scene and method (warpvol methods; VTK rows are points only)
+    pareto = {}
+    for sname in built:
+        pareto[sname] = {}
+        for m in methods:
+            idx = [i for i, r in enumerate(rows) if r["scene"] == sname and r["method"] == m and "rmse" in r]
+            front = pareto_front([rows[i]["seconds"] for i in idx], [rows[i]["rmse"] for i in idx])
+            pareto[sname][m] = [idx[j] for j in front]
+            for j in front:
+                rows[idx[j]]["pareto"] = True
+    for r in rows:
+        r.setdefault("pareto", False)
+
+    if cache_before is None or cache_after is None:
+        cache = "unknown"
+    else:
+        cache = "cold" if cache_after - cache_before else "warm"
+    compile_info = {m: {"first_call_seconds": r["first_seconds"], "warm_seconds": r["seconds"],
+                        "compile_and_setup_seconds": max(r["first_seconds"] - r["seconds"], 0.0),
+                        "point": r["label"], "scene": r["scene"]} for m, r in first_of.items()}
+    compile_info["kernel_cache"] = cache
+    result = {
+        "kind": "sweep",
+        "config": {"quick": quick, "image": image, "repeats": repeats, "threads": threads, "peers": list(peers),
+                   "methods": methods, "knobs": {m: {k: list(v[1 if quick else 0]) for k, v in SWEEP_KNOBS[m].items()
+                                                      if k not in dropped.get(m, ())} for m in methods},
+                   "camera": "Camera.orbit(vol, 30, 20, image, image), perspective 30 deg",
+                   "image_scale": "rendered at round(scale * image) and resized bilinearly to image x image"},
+        "environment": _environment(wp, threads, load_before),
+        "scenes": scene_info,
+        "compile": compile_info,
+        "skipped": {"methods": skipped_methods, "knobs": dropped},
+        "peers": {"parameter_mapping": VTK_PARAMETER_MAPPING, "available": peer_info},
+        "memory_note": MEMORY_NOTE,
+        "points": rows,
+        "pareto": pareto,
+        "seconds": time.perf_counter() - t_start,
+    }
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {"csv": str(out / "sweep.csv"), "json": str(out / "sweep.json")}
+    write_csv(rows, out / "sweep.csv")
+    if chart:
+        plot_sweep(result, out / "sweep.png")
+        files["chart"] = str(out / "sweep.png")
+    if calibrate is not None:
+        from . import auto
+
+        auto.write_calibration(result, calibrate)
+        files["calibration"] = str(calibrate)
+    result["files"] = files
+    (out / "sweep.json").write_text(json.dumps(result, indent=2, default=_jsonable) + "\n")
+    if print_table:
+        print(format_sweep(result))
+    return result
+
+
+def _environment(wp, threads, load_before):
+    try:
+        import pyvista
+        from vtkmodules.vtkCommonCore import vtkVersion
+
+        vtk_version, pyvista_version = vtkVersion.GetVTKVersion(), pyvista.__version__
+    except ImportError:  # pragma: no cover
+        vtk_version = pyvista_version = None
+    import warpvol as wv
+
+    return {"threads": threads, "cpu_count": os.cpu_count(), "python": platform.python_version(),
+            "platform": platform.platform(), "machine": platform.machine(),
+            "warp": getattr(wp, "__version__", None), "vtk": vtk_version, "pyvista": pyvista_version,
+            "warpvol": wv.__version__, "loadavg_1min_before": load_before, "loadavg_1min_after": _loadavg()}
+
+
+def write_csv(rows, path):
+    """Write sweep rows with the fixed :data:`CSV_COLUMNS` (missing values as empty cells)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(CSV_COLUMNS), extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in CSV_COLUMNS})
+    return path
+
+
+_ERROR_FLOOR = 1e-7  # RMSE drawn at least this on the log axis (an exact render would be at 0)
+
+
+def plot_sweep(result, path):
+    """Log-log chart of median warm time against RMSE, one panel per scene, Pareto fronts drawn.
+
+    Every method's points are drawn faintly, its front as a line; VTK mappers are black / red
+    markers; an unavailable mapper is named in the panel. RMSE below 1e-7 is drawn at 1e-7.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    rows = result["points"]
+    scenes = list(result["scenes"])
+    ncol = min(2, max(1, len(scenes)))
+    nrow = math.ceil(len(scenes) / ncol) if scenes else 1
+    fig, axes = plt.subplots(nrow, ncol, figsize=(6.2 * ncol, 4.6 * nrow), squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    vtk_style = {"vtk_fixed_point": dict(marker="X", color="k", s=60), "vtk_gpu": dict(marker="D", color="tab:red", s=40),
+                 "vtk_smart": dict(marker="P", color="tab:gray", s=50)}
+    for ax, sname in zip(axes.ravel(), scenes):
+        for ci, m in enumerate(result["config"]["methods"]):
+            pts = [r for r in rows if r["scene"] == sname and r["method"] == m and "rmse" in r]
+            if not pts:
+                continue
+            col = colours[ci % len(colours)]
+            ax.scatter([r["seconds"] for r in pts], [max(r["rmse"], _ERROR_FLOOR) for r in pts], s=12, alpha=0.35,
+                       color=col)
+            front = [rows[i] for i in result["pareto"][sname].get(m, [])]
+            ax.plot([r["seconds"] for r in front], [max(r["rmse"], _ERROR_FLOOR) for r in front], "-o", ms=4,
+                    color=col, label=f"{m} (Pareto front)")
+        notes = []
+        for mapper, av in result["peers"]["available"].get(sname, {}).items():
+            key = f"vtk_{mapper}"
+            pts = [r for r in rows if r["scene"] == sname and r["method"] == key and "rmse" in r]
+            if pts:
+                ax.scatter([r["seconds"] for r in pts], [max(r["rmse"], _ERROR_FLOOR) for r in pts],
+                           label=key, zorder=5, **vtk_style.get(key, {}))
+            elif not av["available"]:
+                notes.append(f"{key}: unavailable")
+        if notes:
+            ax.text(0.02, 0.02, "\n".join(notes), transform=ax.transAxes, fontsize=7, va="bottom")
+        sc = result["scenes"][sname]
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_title(f"{sname} ({'x'.join(str(n) for n in sc['shape'][::-1])}), vs {sc['reference']['kind']}",
+                     fontsize=10)
+        ax.set_xlabel("median warm time per image [s]")
+        ax.set_ylabel("RMSE (premultiplied RGBA)")
+        ax.grid(True, which="both", alpha=0.2)
+        ax.legend(fontsize=7)
+    for ax in axes.ravel()[len(scenes):]:
+        ax.set_visible(False)
+    fig.suptitle(f"warpvol: time against error, {result['config']['image']}^2 images, "
+                 f"{result['config']['threads']} threads")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def format_sweep(result):
+    """Readable summary of a :func:`run_sweep` result: each method's Pareto front per scene."""
+    rows = result["points"]
+    lines = [f"warpvol bench sweep: {len(rows)} points, {len(result['scenes'])} scenes, "
+             f"{result['config']['image']}^2 images, {result['seconds']:.1f} s; kernel cache "
+             f"{result['compile']['kernel_cache']}"]
+    for sname, fronts in result["pareto"].items():
+        lines.append(f"{sname} (vs {result['scenes'][sname]['reference']['kind']}):")
+        for m, idx in fronts.items():
+            front = " | ".join(f"{rows[i]['seconds'] * 1e3:.1f} ms, {rows[i]['rmse']:.1e}" for i in idx)
+            lines.append(f"  {m:10} {front}")
+        for r in rows:
+            if r["scene"] == sname and r["method"].startswith("vtk_") and "rmse" in r:
+                lines.append(f"  {r['label']:22} {r['seconds'] * 1e3:.1f} ms, {r['rmse']:.1e}")
+        for mapper, av in result["peers"]["available"].get(sname, {}).items():
+            if not av["available"]:
+                lines.append(f"  vtk_{mapper}: unavailable ({av['detail']})")
+    for m, reason in result["skipped"]["methods"].items():
+        lines.append(f"skipped {m}: {reason}")
+    for m, knobs in result["skipped"]["knobs"].items():
+        lines.append(f"{m}: knobs not accepted, dropped: {', '.join(knobs)}")
+    for m, c in result["compile"].items():
+        if isinstance(c, dict):
+            lines.append(f"first call {m}: {c['first_call_seconds']:.2f} s (compile + set-up "
+                         f"{c['compile_and_setup_seconds']:.2f} s)")
+    load, cores = result["environment"].get("loadavg_1min_before"), result["environment"].get("cpu_count") or 1
+    if load is not None and load > 0.5 * cores:
+        lines.append(f"note: 1-minute load average {load:.2f} on {cores} cores before the run: timings are noisy")
+    return "\n".join(lines)
+
+
 def add_arguments(parser):
-    """Add the bench options to an ``argparse`` parser (used by ``warpvol bench``)."""
-    # No argparse defaults where the default depends on --quick or the machine (SUPPRESS keeps
-    # "(default: None)" out of help texts formatted with ArgumentDefaultsHelpFormatter)
+    """Add the bench options to an ``argparse`` parser (used by ``warpvol bench``).
+
+    Without ``--targets`` the command runs the speed-against-accuracy sweep (:func:`run_sweep`);
+    with it, the perf-target table (:func:`run_bench`).
+    """
+    # No argparse defaults where the default depends on the mode, --quick or the machine (SUPPRESS
+    # keeps "(default: None)" out of help texts formatted with ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--targets", action="store_true",
+                        help="the perf-target table instead of the sweep: raycast on 1 and all threads, cold and "
+                             "warm start, time ratio to VTK's fixed_point mapper")
     parser.add_argument("--size", type=int, default=argparse.SUPPRESS,
-                        help=f"voxels per axis (default {DEFAULT_SIZE}; {QUICK_SIZE} with --quick)")
+                        help=f"voxels per axis: targets' bench volume (default {DEFAULT_SIZE}; {QUICK_SIZE} with "
+                             "--quick); sweep: the analytic scenes (default 64; 32 with --quick)")
     parser.add_argument("--image", type=int, default=argparse.SUPPRESS,
-                        help=f"image width and height (default {DEFAULT_IMAGE}; {QUICK_IMAGE} with --quick)")
-    parser.add_argument("--step-voxels", type=float, default=1.0, help="sample distance in voxel spacings")
-    parser.add_argument("--repeats", type=int, default=3, help="warm renders per configuration (median)")
+                        help=f"image width and height (targets: default {DEFAULT_IMAGE}, {QUICK_IMAGE} with --quick; "
+                             "sweep: 128, 48 with --quick)")
+    parser.add_argument("--step-voxels", type=float, default=1.0,
+                        help="targets: sample distance in voxel spacings")
+    parser.add_argument("--repeats", type=int, default=3, help="warm renders per configuration (median; sweep: >= 3)")
     parser.add_argument("--threads", type=int, default=argparse.SUPPRESS,
-                        help="'all threads' count (default: all cores)")
-    parser.add_argument("--peers", default="fixed_point",
-                        help="comma-separated VTK mappers: fixed_point, gpu, smart")
-    parser.add_argument("--no-peers", action="store_true", help="time warpvol only (no VTK)")
+                        help="threads for the renders ('all threads' of the targets; default: all cores)")
+    parser.add_argument("--peers", default=argparse.SUPPRESS,
+                        help="comma-separated VTK mappers: fixed_point, gpu, smart (default: fixed_point for "
+                             "the targets, fixed_point,gpu for the sweep)")
+    parser.add_argument("--no-peers", action="store_true", help="warpvol only (no VTK)")
+    parser.add_argument("--scenes", default=argparse.SUPPRESS,
+                        help=f"sweep: comma-separated scenes from {', '.join(SWEEP_SCENES)} (default: all; "
+                             "gaussian_blob,sphere,neghip with --quick)")
+    parser.add_argument("--methods", default=argparse.SUPPRESS,
+                        help="sweep: comma-separated methods (default: every registered method with sweep knobs)")
+    parser.add_argument("--calibrate", default=argparse.SUPPRESS, metavar="PATH",
+                        help="sweep: also write the cost table of method='auto' to PATH "
+                             "(the shipped one is warpvol/auto_calibration.json)")
     parser.add_argument("--quick", action="store_true",
-                        help=f"small scene: {QUICK_SIZE}^3 voxels, {QUICK_IMAGE}^2 pixels")
+                        help=f"small and fast: targets {QUICK_SIZE}^3 voxels, {QUICK_IMAGE}^2 pixels; sweep the "
+                             "--quick knob values on 3 scenes at 48^2 (under 2 minutes on 2 cores)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("-o", "--out", default=argparse.SUPPRESS, help="write the result as JSON to this file")
+    parser.add_argument("-o", "--out", default=argparse.SUPPRESS,
+                        help="targets: write the result as JSON to this file; sweep: output directory for "
+                             "sweep.csv, sweep.json, sweep.png (default warpvol-bench)")
     return parser
+
+
+def _split(text):
+    return tuple(p.strip() for p in text.split(",") if p.strip())
 
 
 def run_from_args(args):
     """Run the benchmark from parsed :func:`add_arguments` options; returns the exit status 0."""
     quick = getattr(args, "quick", False)
+    targets = getattr(args, "targets", False)
     size, image = getattr(args, "size", None), getattr(args, "image", None)
+    no_peers = getattr(args, "no_peers", False)
+    default_peers = "fixed_point" if targets else "fixed_point,gpu"
+    peers = () if no_peers else _split(getattr(args, "peers", default_peers))
+    progress = not getattr(args, "no_progress", False)
+    if not targets:
+        scenes = getattr(args, "scenes", None)
+        methods = getattr(args, "methods", None)
+        run_sweep(getattr(args, "out", "warpvol-bench"), quick=quick, scenes=_split(scenes) if scenes else None,
+                  methods=_split(methods) if methods else None, image=image, size=size, repeats=args.repeats,
+                  threads=getattr(args, "threads", None), peers=peers, progress=progress,
+                  calibrate=getattr(args, "calibrate", None))
+        return 0
     if size is None:
         size = QUICK_SIZE if quick else DEFAULT_SIZE
     if image is None:
         image = QUICK_IMAGE if quick else DEFAULT_IMAGE
-    peers = () if getattr(args, "no_peers", False) else tuple(p.strip() for p in args.peers.split(",") if p.strip())
     run_bench(size=size, image=image, step_voxels=args.step_voxels, repeats=args.repeats,
               threads=getattr(args, "threads", None), peers=peers, out=getattr(args, "out", None),
-              progress=not getattr(args, "no_progress", False))
+              progress=progress)
     return 0
 
 
 def main(argv=None):
-    """``python -m warpvol.bench [--size N] [--image N] [--repeats N] [--quick] [--no-peers] [-o out.json]``."""
+    """``python -m warpvol.bench [--quick] [-o DIR]`` (sweep) or ``... --targets [-o out.json]`` (perf targets)."""
     parser = argparse.ArgumentParser(
         prog="python -m warpvol.bench",
-        description="Time warpvol's ray caster on 1 and all threads against VTK's fixed_point mapper on the "
-                    "same scene, transfer function, camera and sample distance.")
+        description="Speed against accuracy: every method's quality knobs on analytic and real scenes, "
+                    "scored against exact or converged references, with VTK's mappers as points "
+                    "(default), or with --targets the perf-target table: raycast on 1 and all threads "
+                    "against VTK's fixed_point mapper on the same scene.")
     add_arguments(parser)
     args = parser.parse_args(argv)
     try:

@@ -27,7 +27,9 @@ def render(vol, tf, cam, method="raycast", **options):
     tf : TransferFunction
     cam : Camera
     method : str
-        One of ``wv.methods()``.
+        One of ``wv.methods()``, or ``"auto"``: the cheapest method and parameters expected to stay
+        within ``tolerance`` (RMSE against the converged reference; default 0.01), chosen by
+        :mod:`warpvol.auto` and reported in ``img.info["auto"]``.
     **options
         Method options (``model``, ``step``, ``interpolation``, ``classification``, ``compositing``,
         ``early_termination``, ``shading``, ``gradient``, ``threads``, ...). Each method documents
@@ -39,6 +41,10 @@ def render(vol, tf, cam, method="raycast", **options):
     """
     check_scene(vol, tf, cam)
     check_geometry(vol, cam)
+    if method == "auto":  # chooses a method, then comes back here with it
+        from . import auto
+
+        return auto.render_auto(vol, tf, cam, **options)
     fn = _methods.get(method)
     _memory.require(_memory.estimate_render_bytes(method, vol, cam, options),
                     f"render(method={method!r}) of a {cam.width}x{cam.height} image of a {vol.shape} volume")

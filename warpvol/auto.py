@@ -1,0 +1,383 @@
+"""``wv.render(..., method="auto", tolerance=...)``: the cheapest method expected to meet an error tolerance.
+
+The choice
+----------
+``tolerance`` is an RMSE of the premultiplied RGBA image against the converged float64 reference
+(:func:`warpvol.reference.converged`: post-classified, trilinear, no early termination, step -> 0).
+:func:`render_auto`
+
+1. renders a low-resolution **probe** of the same view (the camera with the longer side
+   ``PROBE_SIZE`` pixels, same framing);
+2. builds a **step-doubling reference** on the probe: ray casting at ``h, h/2, h/4``
+   (``h = LADDER_STEP`` voxels), the observed order ``p`` from two successive differences and the
+   Richardson extrapolation
+
+   .. math:: D_1 = \\lVert I_h - I_{h/2} \\rVert,\\quad D_2 = \\lVert I_{h/2} - I_{h/4} \\rVert,\\quad
+             p = \\log_2 (D_1 / D_2),\\quad
+             I^* = I_{h/4} + \\frac{I_{h/4} - I_{h/2}}{2^p - 1},
+
+   (with ``E(h) ~ K h^p`` the leading error term cancels in ``I*``; ``p`` is clamped to [0.5, 3]);
+   its own uncertainty is ``u = RMSE(I*, I_{h/4})``;
+3. renders every **candidate** of :data:`CANDIDATES` (method and options) on the probe and estimates
+   its error as ``e = RMSE(I_candidate, I*) + u``;
+4. estimates each candidate's **time** at the requested size from the calibrated cost table
+   ``auto_calibration.json`` (``seconds = overhead + seconds_per_sample * samples``, the probe's
+   sample count scaled by the pixel ratio);
+5. picks the cheapest candidate with ``SAFETY * e <= tolerance``. When none qualifies, ray casting
+   at the step the observed order predicts, ``h_c (tolerance / (SAFETY e_c))^{1/p}`` from the finest
+   ray-cast candidate ``h_c`` (not below ``h/4``), is chosen.
+
+Early termination of every candidate is set to ``1 - tolerance / 4`` (bound on the alpha error it
+adds, ``docs/integrator.md``), clipped to [0.9, 1 - 1e-7].
+
+Calibration
+-----------
+``auto_calibration.json`` (next to this module) holds per method (and ray-casting classification)
+the least-squares fit of median warm seconds against samples over the points of a benchmark sweep,
+on the sweep's scenes (Gaussian blob, sphere, neghip; the CT head in the full run). Regenerate it on the
+target machine with::
+
+    warpvol bench --quick --calibrate warpvol/auto_calibration.json
+
+Without the file every method costs ``samples / 1e7`` seconds. The tolerance check itself needs
+no calibration: the error estimates are measured on the probe for every call.
+
+``img.info["auto"]`` reports the tolerance, the choice, its estimated error and time, every
+candidate considered (estimated error, estimated seconds, whether it qualified), the probe size,
+the observed order, the reference uncertainty and the seconds the choice took.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import _validate
+
+__all__ = ["render_auto", "choose", "CANDIDATES", "DEFAULT_TOLERANCE", "MIN_TOLERANCE", "SAFETY",
+           "PROBE_SIZE", "LADDER_STEP", "calibration", "fit_calibration", "write_calibration",
+           "CALIBRATION_FILE"]
+
+#: Tolerance used when ``tolerance`` is not given (RMSE of premultiplied RGBA).
+DEFAULT_TOLERANCE = 0.01
+#: Smallest accepted tolerance: below it float32 rounding of the renders dominates.
+MIN_TOLERANCE = 1e-5
+#: An estimated error must stay below ``tolerance / SAFETY``.
+SAFETY = 2.0
+#: Longer side of the probe image in pixels.
+PROBE_SIZE = 48
+#: Coarsest step of the step-doubling reference ladder, in voxel spacings.
+LADDER_STEP = 0.25
+#: (method, options) tried, steps in voxel spacings (``step_voxels``); unregistered methods are skipped.
+CANDIDATES = (
+    ("raycast", {"step_voxels": 2.0}),
+    ("raycast", {"step_voxels": 1.0}),
+    ("raycast", {"step_voxels": 0.5}),
+    ("raycast", {"step_voxels": 0.25}),
+    ("raycast", {"step_voxels": 0.125}),
+    ("raycast", {"step_voxels": 2.0, "classification": "preintegrated"}),
+    ("raycast", {"step_voxels": 1.0, "classification": "preintegrated"}),
+    ("raycast", {"step_voxels": 0.5, "classification": "preintegrated"}),
+    ("slicing3d", {"step_voxels": 1.0}),
+    ("slicing3d", {"step_voxels": 0.5}),
+    ("slicing2d", {}),
+    ("shearwarp", {}),
+    ("splatting", {}),
+)
+#: Options ``method="auto"`` takes besides ``tolerance``.
+OPTIONS = ("tolerance", "model", "methods", "threads", "device")
+MODELS = ("emission_absorption", "absorption")
+CALIBRATION_FILE = Path(__file__).with_name("auto_calibration.json")
+_DEFAULT_COST = {"overhead_seconds": 0.0, "seconds_per_sample": 1e-7}
+_TERMINATING = ("raycast", "slicing2d", "slicing3d", "shearwarp", "splatting")
+_FRONT_TO_BACK = ("slicing2d", "slicing3d", "splatting")  # their default compositing is back to front
+
+
+def _tolerance(value):
+    if value is None:
+        return DEFAULT_TOLERANCE
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"tolerance must be a positive finite float (RMSE), got {type(value).__name__}")
+    v = float(value)
+    if not math.isfinite(v) or v <= 0.0:
+        raise ValueError(f"tolerance must be a positive finite float (RMSE of premultiplied RGBA), got {v!r}")
+    if v < MIN_TOLERANCE:
+        raise ValueError(f"tolerance {v:g} is below {MIN_TOLERANCE:g}, where float32 rounding of the renders "
+                         "dominates; use tolerance >= 1e-5")
+    return v
+
+
+def _check_options(options):
+    import warpvol as wv
+
+    unknown = sorted(set(options) - set(OPTIONS))
+    if unknown:
+        raise TypeError(f"method 'auto' got unknown option(s) {', '.join(map(repr, unknown))}; valid: "
+                        f"{', '.join(OPTIONS)} (auto chooses method, step and classification itself)")
+    tol = _tolerance(options.get("tolerance"))
+    model = _validate.choice("model", options.get("model", "emission_absorption"), MODELS)
+    registered = wv.methods()
+    methods = options.get("methods")
+    if methods is None:
+        methods = tuple(m for m in dict.fromkeys(c[0] for c in CANDIDATES) if m in registered)
+    else:
+        if isinstance(methods, str):
+            methods = (methods,)
+        methods = tuple(methods)
+        known = sorted({c[0] for c in CANDIDATES} & set(registered))
+        if not methods:
+            raise ValueError(f"methods must name at least one of {', '.join(known)}")
+        for m in methods:
+            _validate.choice("methods[i]", m, known)
+    extra = {k: options[k] for k in ("threads", "device") if k in options}
+    return tol, model, methods, extra
+
+
+# --- calibration ------------------------------------------------------------------------------------
+_CAL_CACHE = {}
+
+
+def calibration(path=None):
+    """The cost table ``{key: {"overhead_seconds", "seconds_per_sample"}}`` (``{}`` if the file is missing)."""
+    path = Path(CALIBRATION_FILE if path is None else path)
+    key = str(path)
+    if key not in _CAL_CACHE:
+        try:
+            data = json.loads(path.read_text())
+            _CAL_CACHE[key] = data.get("costs", {})
+        except (OSError, ValueError):
+            _CAL_CACHE[key] = {}
+    return _CAL_CACHE[key]
+
+
+def _cost_key(method, options):
+    cls = options.get("classification", "post")
+    return f"{method}/{cls}" if method == "raycast" else method
+
+
+def fit_calibration(points):
+    """Fit ``seconds = overhead + seconds_per_sample * samples`` per cost key by least squares.
+
+    Parameters
+    ----------
+    points : sequence of dict
+        Benchmark sweep rows (``method``, ``classification``, ``seconds``, ``samples``).
+
+    Returns
+    -------
+    dict
+        key -> ``{"overhead_seconds", "seconds_per_sample", "points"}``. A fit with a negative slope
+        or intercept falls back to the median of ``seconds / samples`` with zero overhead.
+    """
+    groups = {}
+    for r in points:
+        if "seconds" not in r or not r.get("samples") or r["method"].startswith("vtk_"):
+            continue
+        cls = r.get("classification") or "post"
+        key = f"raycast/{cls}" if r["method"] == "raycast" else r["method"]
+        groups.setdefault(key, []).append((float(r["samples"]), float(r["seconds"])))
+    out = {}
+    for key, xy in groups.items():
+        x, y = np.array(xy).T
+        a, b = math.nan, math.nan
+        if len(xy) >= 3 and np.ptp(x) > 0:
+            b, a = np.polyfit(x, y, 1)
+        if not (a >= 0.0 and b > 0.0):
+            a, b = 0.0, float(np.median(y / x))
+        out[key] = {"overhead_seconds": float(a), "seconds_per_sample": float(b), "points": len(xy)}
+    return out
+
+
+def write_calibration(sweep, path=None):
+    """Write the cost table fitted to a :func:`warpvol.bench.run_sweep` result as JSON; returns the path."""
+    path = Path(CALIBRATION_FILE if path is None else path)
+    data = {
+        "description": "Cost table of method='auto' (warpvol.auto): seconds = overhead_seconds + "
+                       "seconds_per_sample * samples, fitted to a benchmark sweep. Regenerate with "
+                       "`warpvol bench --quick --calibrate warpvol/auto_calibration.json`.",
+        "calibrated_on": sorted(sweep.get("scenes", {})),
+        "image": sweep.get("config", {}).get("image"),
+        "threads": sweep.get("config", {}).get("threads"),
+        "machine": {k: sweep.get("environment", {}).get(k) for k in ("platform", "machine", "cpu_count", "warp")},
+        "costs": fit_calibration(sweep.get("points", [])),
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2) + "\n")
+    _CAL_CACHE.pop(str(path), None)
+    return path
+
+
+# --- the choice -------------------------------------------------------------------------------------
+def _probe_camera(cam):
+    side = max(cam.width, cam.height)
+    if side <= PROBE_SIZE:
+        return cam
+    f = PROBE_SIZE / side
+    return cam.replace(width=max(8, int(round(cam.width * f))), height=max(8, int(round(cam.height * f))))
+
+
+def _options_for(vol, method, spec, model, termination, extra):
+    opts = dict(extra)
+    opts["model"] = model
+    for k, v in spec.items():
+        if k == "step_voxels":
+            opts["step"] = float(v) * float(np.min(vol.spacing))
+        else:
+            opts[k] = v
+    if method in _TERMINATING:
+        if method in _FRONT_TO_BACK:
+            opts["compositing"] = "front_to_back"
+        opts["early_termination"] = termination
+    return opts
+
+
+def _rmse(a, b):
+    return float(np.sqrt(np.mean((np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2)))
+
+
+def choose(vol, tf, cam, tolerance=DEFAULT_TOLERANCE, *, model="emission_absorption", methods=None, **extra):
+    """Pick the cheapest candidate expected to meet ``tolerance`` (see the module docstring).
+
+    Parameters
+    ----------
+    vol, tf, cam : Volume, TransferFunction, Camera
+    tolerance : float
+        RMSE of premultiplied RGBA against the converged reference, > 0.
+    model : {"emission_absorption", "absorption"}
+    methods : sequence of str, optional
+        Restrict the candidates to these methods.
+    **extra
+        ``threads``, ``device``: passed to every render.
+
+    Returns
+    -------
+    method : str
+    options : dict
+        Render options of the choice.
+    report : dict
+        What ``img.info["auto"]`` holds.
+    """
+    import warpvol as wv
+
+    from .rendering import check_scene
+
+    check_scene(vol, tf, cam)
+    opts = dict(extra, tolerance=tolerance, model=model)
+    if methods is not None:
+        opts["methods"] = methods
+    tol, model, methods, extra = _check_options(opts)
+    t0 = time.perf_counter()
+    probe = _probe_camera(cam)
+    pixel_ratio = (cam.width * cam.height) / (probe.width * probe.height)
+    h0 = float(np.min(vol.spacing))
+
+    # Step-doubling reference on the probe (Richardson)
+    ladder = [wv.render(vol, tf, probe, method="raycast", model=model, step=LADDER_STEP * h0 / 2 ** k,
+                        early_termination=None, **extra).rgba.astype(np.float64) for k in range(3)]
+    d1, d2 = _rmse(ladder[0], ladder[1]), _rmse(ladder[1], ladder[2])
+    p = float(np.clip(math.log2(d1 / d2), 0.5, 3.0)) if d1 > 0 and d2 > 0 else 2.0
+    ref = ladder[2] + (ladder[2] - ladder[1]) / (2.0 ** p - 1.0)
+    unc = _rmse(ref, ladder[2])
+
+    termination = float(np.clip(1.0 - tol / 4.0, 0.9, 1.0 - 1e-7))
+    costs = calibration()
+    candidates = []
+    for method, spec in CANDIDATES:
+        if method not in methods:
+            continue
+        o = _options_for(vol, method, spec, model, termination, extra)
+        entry = {"method": method, "options": _plain(o), "spec": dict(spec)}
+        try:
+            img = wv.render(vol, tf, probe, method=method, **o)
+        except (TypeError, ValueError) as exc:
+            entry.update(skipped=f"{type(exc).__name__}: {exc}", feasible=False)
+            candidates.append(entry)
+            continue
+        err = _rmse(img.rgba, ref) + unc
+        samples = float(img.info.get("samples", 0) or 0) * pixel_ratio
+        cost = costs.get(_cost_key(method, o), _DEFAULT_COST)
+        secs = cost["overhead_seconds"] + cost["seconds_per_sample"] * samples
+        entry.update(estimated_error=err, estimated_seconds=secs, estimated_samples=samples,
+                     feasible=bool(SAFETY * err <= tol), _options=o)
+        candidates.append(entry)
+
+    feasible = [c for c in candidates if c.get("feasible")]
+    if feasible:
+        best = min(feasible, key=lambda c: (c["estimated_seconds"], c["estimated_error"]))
+        within = True
+    else:
+        # Ray casting at the step the observed order predicts (not finer than the ladder's finest)
+        rc = [c for c in candidates if c["method"] == "raycast" and "estimated_error" in c
+              and c["spec"].get("classification", "post") == "post"]
+        if rc:
+            fin = min(rc, key=lambda c: c["spec"]["step_voxels"])
+            h_c = fin["spec"]["step_voxels"]
+            h_new = max(h_c * (tol / (SAFETY * fin["estimated_error"])) ** (1.0 / p), LADDER_STEP / 4.0)
+            o = _options_for(vol, "raycast", {"step_voxels": h_new}, model, termination, extra)
+            est = fin["estimated_error"] * (h_new / h_c) ** p + unc
+            factor = h_c / h_new
+            best = {"method": "raycast", "options": _plain(o), "spec": {"step_voxels": h_new},
+                    "estimated_error": est, "estimated_seconds": fin["estimated_seconds"] * factor,
+                    "feasible": bool(SAFETY * est <= tol), "extrapolated": True, "_options": o}
+            candidates.append(best)
+            within = best["feasible"]
+        else:
+            best = min((c for c in candidates if "estimated_error" in c), key=lambda c: c["estimated_error"])
+            within = False
+    report = {
+        "tolerance": tol,
+        "choice": {"method": best["method"], "options": best["options"]},
+        "estimated_error": best["estimated_error"],
+        "estimated_seconds": best["estimated_seconds"],
+        "expected_within_tolerance": within,
+        "candidates": [{k: v for k, v in c.items() if not k.startswith("_")} for c in candidates],
+        "probe": [probe.width, probe.height],
+        "ladder_steps": [LADDER_STEP * h0 / 2 ** k for k in range(3)],
+        "order": p,
+        "reference_uncertainty": unc,
+        "safety": SAFETY,
+        "early_termination": termination,
+        "calibration": str(CALIBRATION_FILE) if costs else "none (default cost 1e-7 s per sample)",
+        "seconds": time.perf_counter() - t0,
+    }
+    return best["method"], best["_options"], report
+
+
+def _plain(options):
+    return {k: v for k, v in options.items()}
+
+
+def render_auto(vol, tf, cam, **options):
+    """``wv.render(vol, tf, cam, method="auto", tolerance=..., ...)``.
+
+    Parameters
+    ----------
+    vol, tf, cam : Volume, TransferFunction, Camera
+    tolerance : float, optional
+        RMSE of premultiplied RGBA against the converged float64 reference; positive, finite and at
+        least ``MIN_TOLERANCE`` (1e-5). Default :data:`DEFAULT_TOLERANCE` (0.01).
+    model : {"emission_absorption", "absorption"}
+    methods : sequence of str, optional
+        Only consider these methods.
+    threads, device
+        Passed to every render.
+
+    Returns
+    -------
+    Image
+        The chosen method's image; ``info["auto"]`` holds the report of :func:`choose` and
+        ``info["seconds"]`` includes the time of the choice.
+    """
+    import warpvol as wv
+
+    tol, model, methods, extra = _check_options(options)
+    method, opts, report = choose(vol, tf, cam, tol, model=model, methods=methods, **extra)
+    img = wv.render(vol, tf, cam, method=method, **opts)
+    img.info["auto"] = report
+    img.info["requested_method"] = "auto"
+    img.info["seconds"] = float(img.info.get("seconds", 0.0)) + report["seconds"]
+    return img
