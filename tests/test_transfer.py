@@ -222,3 +222,23 @@ def test_bad_preset_and_colormap_arguments():
         wv.TransferFunction.from_colormap("gray", range=(1.0, 0.0))
     with pytest.raises(ValueError, match="samples"):
         wv.TransferFunction.from_colormap("gray", samples=1)
+
+
+def test_max_opacity_on_intervals_matches_brute_force():
+    """Empty-space skipping asks for the TF's max opacity on each macro cell's [lo, hi]. Reference:
+    the max over the interval ends and every control point inside, by brute force; exact."""
+    from warpvol.renderers import _scene
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 7, 300):
+        xs = np.sort(rng.uniform(0.0, 1.0, n))
+        alpha = rng.random(n) * (rng.random(n) < 0.5)
+        tf = wv.TransferFunction(np.column_stack([xs, rng.random((n, 3)), alpha]))
+        lo = rng.uniform(-0.2, 1.2, 500)
+        hi = lo + rng.uniform(0.0, 0.3, 500)
+        x, rgba = _scene.tf_points(tf)
+        a = rgba[:, 3]
+        expect = np.maximum(np.interp(lo, x, a), np.interp(hi, x, a))
+        for xi, ai in zip(x, a):
+            expect = np.where((lo <= xi) & (xi <= hi), np.maximum(expect, ai), expect)
+        assert np.array_equal(_scene.tf_max_opacity_on(tf, lo, hi), expect)

@@ -202,13 +202,25 @@ def tf_max_opacity_on(tf, lo, hi):
     """Max TF opacity over each scalar interval ``[lo, hi]`` (arrays), exact for the linear curve."""
     xs, rgba = tf_points(tf)
     a = rgba[:, 3]
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
     best = np.maximum(np.interp(lo, xs, a), np.interp(hi, xs, a))
-    # Interior control points: a running max over points inside [lo, hi]
-    for x, ax in zip(xs, a):
-        if ax > 0:
-            inside = (lo <= x) & (x <= hi)
-            best = np.where(inside, np.maximum(best, ax), best)
-    return best
+    # Interior control points x_i in [lo, hi]: a range-max query on a sparse table (O(1) per cell)
+    first = np.searchsorted(xs, lo, side="left")
+    stop = np.searchsorted(xs, hi, side="right")
+    count = stop - first
+    levels = [a]
+    while 2 ** len(levels) <= len(a):
+        prev, w = levels[-1], 2 ** (len(levels) - 1)
+        levels.append(np.maximum(prev[:-w], prev[w:]))
+    has = count > 0
+    k = np.zeros(count.shape, dtype=np.int64)
+    k[has] = np.floor(np.log2(count[has])).astype(np.int64)
+    inner = np.zeros(count.shape)
+    for level in np.unique(k[has]):
+        sel = has & (k == level)
+        table = levels[level]
+        inner[sel] = np.maximum(table[first[sel]], table[stop[sel] - 2 ** level])
+    return np.maximum(best, inner)
 
 
 def macrocell_params(wp, vol, tf, *, mode, size, device, threads, iso_value=None):
