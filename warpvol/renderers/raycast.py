@@ -61,6 +61,7 @@ device : str
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -134,11 +135,46 @@ def _plain(value):
     return value
 
 
+class Brick(NamedTuple):
+    """Internal (``warpvol.distributed``): render ``vol`` as one brick of a larger volume.
+
+    Attributes
+    ----------
+    frame_origin : ndarray, shape (3,)
+        World origin of the whole volume; kernel coordinates are relative to it, so ``t`` (the
+        distance from the eye) is the same in every brick and in a single render.
+    frame_extent : ndarray, shape (3,)
+        ``(n - 1) * spacing`` of the whole volume: rays are clipped to this box, not the brick's.
+    seg_range : ndarray, shape (height * width, 2), int32
+        Per pixel the global segment indices ``[lo, hi)`` this brick owns.
+    rows : tuple of int
+        Pixel rows ``[r0, r1)`` to launch; the returned image holds only these rows.
+    """
+
+    frame_origin: np.ndarray
+    frame_extent: np.ndarray
+    seg_range: np.ndarray
+    rows: tuple
+
+
+#: Models whose pixel is a fold of independent per-segment terms, so bricks can be composited.
+BRICK_MODELS = ("emission_absorption", "absorption", "mip", "minip")
+
+
 @register("raycast")
 def render_raycast(vol, tf, cam, **options):
     """Ray-cast ``vol`` (see the module docstring for the options)."""
+    return _render(vol, tf, cam, options)
+
+
+def _render(vol, tf, cam, options, brick=None):
+    """``render_raycast``; with a ``Brick`` only its owned segments and rows (sort-last)."""
     t_start = time.perf_counter()
     opt = resolve_options(vol, options)
+    if brick is not None and (opt["model"] not in BRICK_MODELS or opt["classification"] == "preintegrated"
+                              or opt["shading"] is not None or opt["early_termination"] is not None):
+        raise ValueError(f"a brick renders models {', '.join(BRICK_MODELS)} with post/pre classification, "
+                         "unshaded, without early termination")
     wp = _device.warp()
     device, threads = opt["device"], opt["threads"]
     model = opt["model"]
@@ -160,6 +196,11 @@ def render_raycast(vol, tf, cam, **options):
         wp, vol, tf, mode=mode, size=opt["macrocell_size"], device=device, threads=threads,
         iso_value=opt["iso_value"] if model == "isosurface" else None)
     cp = _scene.camera_params(wp, cam, vol)
+    if brick is not None:
+        # Kernel frame of the whole volume: same rays, same clip box, same segment grid
+        vp.origin = wp.vec3(*(float(v) for v in vol.origin - brick.frame_origin))
+        vp.box_hi = wp.vec3(*(float(v) for v in brick.frame_extent))
+        cp.position = wp.vec3(*(float(v) for v in cam.position - brick.frame_origin))
     sp = _scene.shading_params(wp, opt["shading"], cam, vol)
 
     rp = _kernel_module.RayParams()
@@ -178,24 +219,33 @@ def render_raycast(vol, tf, cam, **options):
     rp.light = wp.vec3(*(float(v) for v in (light if light is not None else (0.0, 0.0, 1.0))))
     rp.ambient = float(opt["ambient"])
     rp.shadow_step = float(opt["shadow_step"] or opt["step"])
+    rp.segment_range = int(brick is not None)
+    if brick is None:
+        seg_range = _no_segment_range(wp, device)
+        rows = (0, cam.height)
+    else:
+        seg_range = wp.array(np.ascontiguousarray(brick.seg_range, dtype=np.int32), dtype=wp.vec2i, device=device)
+        rows = (int(brick.rows[0]), int(brick.rows[1]))
 
     # Launch pixel tiles on every core
     n = cam.width * cam.height
+    first, count = rows[0] * cam.width, (rows[1] - rows[0]) * cam.width
     rgba = wp.empty(n, dtype=wp.vec4, device=device)
     scalar = wp.empty(n, dtype=float, device=device)
     depth = wp.empty(n, dtype=float, device=device)
     samples = wp.empty(n, dtype=int, device=device)
     t_kernel = time.perf_counter()
     tiles = _parallel.launch_tiles(
-        wp, _kernel_module.raycast_kernel, n,
-        lambda off: [cp, vp, tfp, pre, mc, sp, rp, off, rgba, scalar, depth, samples],
+        wp, _kernel_module.raycast_kernel, count,
+        lambda off: [cp, vp, tfp, pre, mc, sp, rp, seg_range, first + off, rgba, scalar, depth, samples],
         device=device, threads=threads, tile=_tile_size(cam, threads))
     wp.synchronize_device(device)
     kernel_seconds = time.perf_counter() - t_kernel
 
-    shape = (cam.height, cam.width)
-    out_rgba = rgba.numpy().reshape(shape + (4,))
-    total_samples = int(samples.numpy().astype(np.int64).sum())
+    shape = (rows[1] - rows[0], cam.width)
+    band = slice(first, first + count)
+    out_rgba = rgba.numpy()[band].reshape(shape + (4,))
+    total_samples = int(samples.numpy()[band].astype(np.int64).sum())
     info = {
         "method": "raycast",
         "model": model,
@@ -213,10 +263,20 @@ def render_raycast(vol, tf, cam, **options):
         info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
     return Image(
         out_rgba,
-        scalar=scalar.numpy().reshape(shape) if model in _PROJECTIONS else None,
-        depth=depth.numpy().reshape(shape) if model == "isosurface" else None,
+        scalar=scalar.numpy()[band].reshape(shape) if model in _PROJECTIONS else None,
+        depth=depth.numpy()[band].reshape(shape) if model == "isosurface" else None,
         info=info,
     )
+
+
+_NO_RANGE = {}
+
+
+def _no_segment_range(wp, device):
+    """The 1-element stand-in for ``seg_range`` when no brick is rendered (cached per device)."""
+    if device not in _NO_RANGE:
+        _NO_RANGE[device] = wp.zeros(1, dtype=wp.vec2i, device=device)
+    return _NO_RANGE[device]
 
 
 def _tile_size(cam, threads):

@@ -5,6 +5,11 @@ One thread per pixel marches its ray through the box on the global segment grid 
 exact opacity ``1 - exp(-kappa l)`` per segment. The optical model decides what is accumulated;
 the shared ``@wp.func``s of ``warpvol.kernels`` do the sampling, classification, compositing and
 shading.
+
+With ``RayParams.segment_range`` set, a ray marches only the global segment indices
+``[lo, hi)`` given per pixel in ``seg_range`` (one brick of a sort-last render,
+``warpvol.distributed``); the ray is still clipped to the box ``vol.box_lo ... vol.box_hi`` of the
+whole volume, so every brick cuts the same segments as a single render.
 """
 
 import warp as wp
@@ -19,6 +24,9 @@ from ..kernels.optical_models import composite_model, fold_extreme, projection_r
 from ..kernels.macrocells import MacroCellParams, cell_of, cell_span
 from ..kernels.sampling import VolumeParams, gradient, sample_classified, sample_world, world_to_index
 from ..kernels.shading import ShadingParams, shade
+
+# Rendering needs no adjoints: skip generating them (halves the compile time)
+wp.set_module_options({"enable_backward": False})
 
 
 @wp.struct
@@ -36,6 +44,7 @@ class RayParams:
     light: wp.vec3  # scattering: unit vector toward the light
     ambient: float  # scattering: light reaching every sample regardless of shadow
     shadow_step: float
+    segment_range: int  # 1: march only the segment indices seg_range[pixel] (sort-last bricks)
 
 
 @wp.func
@@ -74,8 +83,8 @@ def skip_target(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, o: wp.vec3,
 
 @wp.kernel
 def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: PreintParams,
-                   mc: MacroCellParams, sh: ShadingParams, rp: RayParams, pixel_offset: int,
-                   out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float),
+                   mc: MacroCellParams, sh: ShadingParams, rp: RayParams, seg_range: wp.array(dtype=wp.vec2i),
+                   pixel_offset: int, out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float),
                    out_depth: wp.array(dtype=float), out_samples: wp.array(dtype=int)):
     tid = wp.tid() + pixel_offset
     row = tid // cam.width
@@ -97,6 +106,11 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
     h = rp.step
     j_first = int(wp.floor(t_in / h))
     j_last = int(wp.ceil(t_out / h)) - 1
+    if rp.segment_range != 0:
+        # One brick of a sort-last render: the global segments [lo, hi) whose midpoints it owns
+        owned = seg_range[tid]
+        j_first = wp.max(j_first, owned[0])
+        j_last = wp.min(j_last, owned[1] - 1)
     model = rp.model
     forward = int(1)
     if rp.compositing == COMPOSITE_BACK_TO_FRONT:
