@@ -356,3 +356,13 @@ def test_vector_nrrd_is_refused_with_its_shape(tmp_path):
     nrrd.write(str(tmp_path / "vec.nrrd"), np.zeros((3, 2, 3, 4), np.float32), header)  # x fastest: F order
     with pytest.raises(ValueError, match=r"vec\.nrrd.*\(4, 3, 2, 3\).*multi-component"):
         wv.load(tmp_path / "vec.nrrd")
+
+
+def test_lazy_submodules_are_attributes_of_the_package():
+    """``wv.<name>`` after a bare ``import warpvol as wv`` for every documented submodule
+    (``wv.assets.load_asset`` is what assets/README.md shows)."""
+    import importlib
+
+    for name in ("assets", "io", "reference", "scenes", "metrics", "bench", "stability", "auto"):
+        assert getattr(wv, name) is importlib.import_module(f"warpvol.{name}")
+    assert wv.assets.load_asset(wv.assets.DEFAULT).shape == wv.load(assets.path(assets.DEFAULT)).shape

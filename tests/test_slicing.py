@@ -220,9 +220,8 @@ def test_slicing3d_polygons(parallel):
         cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
         assert np.all(cross > 0)  # convex, counter-clockwise
     assert max(counts) >= 5  # an oblique view cuts pentagons / hexagons
-    # Default step: box extent along the view / voxels along its dominant axis
-    extent = np.abs(cam.direction) @ (hi - lo)
-    assert np.isclose(img.info["step"], extent / vol.dimensions[int(np.argmax(np.abs(cam.direction)))])
+    # Default step: one voxel-index unit along the view
+    assert np.isclose(img.info["step"], 1.0 / np.linalg.norm(cam.direction / vol.spacing))
 
 
 # --- options ------------------------------------------------------------------------------------------
@@ -281,3 +280,22 @@ def test_nan_voxels_give_finite_output(method, model):
         assert img.alpha.max() > 0
         if model in ("mip", "minip"):
             assert np.all(np.isfinite(img.scalar) | (img.alpha == 0))
+
+
+def test_slicing3d_default_step_is_continuous_in_the_view_direction():
+    """Reference: h = 1 / |d / spacing| (one voxel-index unit along the view). Axis views give the
+    axis spacing exactly; on an anisotropic volume the slice spacing is continuous across the 45 deg
+    where the dominant axis changes (relative change < 2e-3 for 0.1 deg; the rule "box depth / voxel
+    count of the dominant axis" jumps by a factor 2 there)."""
+    from warpvol.renderers.slicing3d import default_step
+
+    vol = wv.Volume(np.ones((10, 12, 20), np.float32), spacing=(1.0, 1.0, 2.0))
+    assert default_step(vol, (1.0, 0.0, 0.0)) == pytest.approx(1.0)
+    assert default_step(vol, (0.0, 0.0, -1.0)) == pytest.approx(2.0)
+    d = [np.array([np.cos(np.radians(a)), 0.0, np.sin(np.radians(a))]) for a in (44.95, 45.05)]
+    a, b = (default_step(vol, v) for v in d)
+    assert abs(a - b) / a < 2e-3
+    cam = wv.Camera(vol.center + 30 * d[0], vol.center, view_up=(0, 1, 0), parallel_projection=True,
+                    parallel_scale=12.0, width=8, height=8)
+    img = wv.render(vol, flat_tf(), cam, method="slicing3d")
+    assert img.info["step"] == pytest.approx(default_step(vol, -d[0]))

@@ -296,7 +296,9 @@ def test_trace_and_info():
     # voxel (0, 0, 0) at world (0, 0): 2 voxels left of and 1.5 below the image centre (4, 4)
     np.testing.assert_allclose(centers[0], [2.0, 5.5], atol=1e-4)
     assert img.info["sheets"] == 3 and img.info["principal_axis_name"] == "z"
-    assert img.info["splats"] > 0 and img.info["samples"] > img.info["splats"]
+    # every voxel of the 5x4x3 block has material and projects inside the image: 60 splats
+    assert img.info["splats"] == 60
+    assert img.info["footprints"] >= 60 and img.info["samples"] > img.info["footprints"]
     assert img.info["footprint_ellipse"].shape == (2, 2)
 
 

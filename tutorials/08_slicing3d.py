@@ -5,8 +5,8 @@
 # volume, so the slices no longer have to lie on voxel planes (lecture 11.3, "3D Texture Slicing"):
 #
 # 1. planes **perpendicular to the view direction** are placed `Δ` apart over the depth of the box
-#    (by default "gängigerweise Voxelauflösung": the box depth divided by the voxel count along the
-#    dominant view axis);
+#    (by default "gängigerweise Voxelauflösung": one voxel of index space along the view,
+#    `Δ = 1 / |d / spacing|`);
 # 2. each plane is cut with the box into a **proxy polygon** of 3 to 6 vertices;
 # 3. the polygons are drawn from the last to the first, every covered pixel sampling the texture
 #    where its ray crosses the plane, blended with the over operator.
@@ -113,10 +113,10 @@ for k, e in err.items():
           f"({slices[k][i0]} -> {slices[k][i1]} slices)")
 
 # %% [markdown]
-# The view-aligned geometry has no switch; the *default spacing* has one: it is the depth of the box
-# divided by the voxel count along the dominant view axis, and that axis changes at 45° (64 voxels
-# along x, 93 along z here), so the default number of slices jumps with it. At a fixed spacing the
-# error is smooth across 45°.
+# The view-aligned geometry has no switch, and neither has the default spacing: it is one voxel of
+# index space along the view, Δ = 1 / |d / spacing|, which changes smoothly with the view direction
+# even though this CT's voxels are anisotropic. Both 3-D slicing settings are smooth across 45°,
+# while 2-D slicing jumps when it changes stacks.
 #
 # ## Slice spacing
 #
@@ -140,7 +140,7 @@ a0.axvline(45, color="k", ls=":", lw=1)
 a0.set_xlabel("elevation (degrees), azimuth 90°")
 a0.set_ylabel("RMSE against ray casting")
 a0.legend(fontsize=8)
-a0.set_title("view-aligned planes at a fixed Δ: no jump at 45°", fontsize=9)
+a0.set_title("view-aligned planes: no jump at 45°", fontsize=9)
 a1.loglog([s[0] for s in sweep], [s[1] for s in sweep], "o-", color="C1")
 for f, s in zip(factors, sweep):
     a1.annotate(f"Δ = {f:g}×", (s[0], s[1]), fontsize=7, textcoords="offset points", xytext=(4, 4))

@@ -30,7 +30,7 @@ def __getattr__(name):
     if name in _LAZY:
         import importlib
         return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-    if name in ("reference", "scenes", "metrics", "bench", "io", "stability", "auto"):
+    if name in ("reference", "scenes", "metrics", "bench", "io", "stability", "auto", "assets"):
         import importlib
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'warpvol' has no attribute {name!r}")

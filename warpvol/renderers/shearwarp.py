@@ -30,9 +30,13 @@ the final image (lecture, Kapitel 11.4):
    bilinearly (zero outside). MIP / MinIP warp the projected scalar (validity-weighted) and classify
    it afterwards.
 
-The known weakness: resampling twice (2-D in each slice, then the warp) blurs, and the error grows
-as the view leaves the principal axis toward 45 degrees, where the shear is largest and the
-principal axis flips.
+The known weaknesses: resampling twice (2-D in each slice, then the warp) blurs at every angle,
+and the slices are sampled once each, so the sample distance along a ray is ``spacing / cos theta``:
+the part of the error that comes from sampling along the ray grows toward 45 degrees, where the
+principal axis flips and the image jumps. Which part dominates depends on the data: on a layered
+test volume the error grows toward 45 degrees (``tests/test_shearwarp.py``); on the CT head with a
+sharp TF the warp's resampling dominates and the error is as large on axis as at 45 degrees
+(``warpvol stability``, tutorial 09).
 
 Options
 -------

@@ -21,9 +21,8 @@ Options
 -------
 model : {"emission_absorption", "absorption", "mip", "minip"}
 step : float
-    Distance between the planes. Default: the voxel resolution along the view, i.e. the box
-    extent along the view direction divided by the number of voxels along its dominant axis
-    ("gängigerweise Voxelauflösung").
+    Distance between the planes. Default: the voxel resolution along the view ("gängigerweise
+    Voxelauflösung"), one voxel-index unit along the view direction, ``1 / |d / spacing|``.
 interpolation : {"trilinear", "nearest"}
 compositing : {"back_to_front", "front_to_back"}
     Default back to front, as the lecture draws the polygons.
@@ -60,9 +59,10 @@ _EDGES = [(c, c | (1 << a)) for a in range(3) for c in range(8) if not c & (1 <<
 
 
 def default_step(vol, forward):
-    """Box extent along ``forward`` divided by the voxel count along its dominant axis."""
-    extent = vol.bounds[1] - vol.bounds[0]
-    return float(np.abs(forward) @ extent) / vol.dimensions[int(np.argmax(np.abs(forward)))]
+    """The voxel resolution along ``forward``: the world length of one voxel-index unit along the
+    view, ``h = 1 / |forward / spacing|`` (``spacing`` for an axis view, continuous in the direction,
+    so the slice count does not jump where the dominant axis of an anisotropic volume changes)."""
+    return float(1.0 / np.linalg.norm(np.asarray(forward, dtype=np.float64) / vol.spacing))
 
 
 def box_corners(vol):

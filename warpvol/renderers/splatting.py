@@ -53,7 +53,8 @@ threads, device
 
 ``img.info`` also reports ``principal_axis``, ``sheets``, ``kernel_sigma``, ``footprint_table``,
 ``footprint_extent`` (half extent in pixels of the largest footprint's bounding box), ``splats``
-(voxel footprints thrown, counted per row band), ``samples`` (footprint evaluations) and timings.
+(voxels thrown onto the image), ``footprints`` (footprint pieces, one per voxel and row band it
+meets), ``samples`` (footprint evaluations at pixels) and timings.
 """
 
 from __future__ import annotations
@@ -317,12 +318,13 @@ def render_splatting(vol, tf, cam, **options):
     scalar = wp.empty(n, dtype=float, device=device)
     best = wp.empty(n, dtype=float, device=device)
     splats = wp.empty(bands, dtype=int, device=device)
+    footprints = wp.empty(bands, dtype=int, device=device)
     evaluations = wp.empty(bands, dtype=int, device=device)
     t_kernel = time.perf_counter()
     tiles = _parallel.launch_tiles(
         wp, _kernel_module.splat_kernel, bands,
         lambda off: [sp, tfp, classified, arrays["field"], arrays["valid"], table, runs, e1, e2, misc, off,
-                     sheet, rgba, scalar, best, splats, evaluations],
+                     sheet, rgba, scalar, best, splats, footprints, evaluations],
         device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     wp.synchronize_device(device)
     t_end = time.perf_counter()
@@ -338,6 +340,7 @@ def render_splatting(vol, tf, cam, **options):
         "samples": samples,
         "samples_per_second": samples / kernel_seconds if kernel_seconds > 0 else float("nan"),
         "splats": int(splats.numpy().astype(np.int64).sum()),
+        "footprints": int(footprints.numpy().astype(np.int64).sum()),
         "threads": threads if device == "cpu" else 1,
         "tiles": tiles,
         "device": device,

@@ -248,7 +248,7 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
                  e1: wp.array(dtype=wp.vec3), e2: wp.array(dtype=wp.vec3), misc: wp.array(dtype=wp.vec4),
                  band_offset: int, sheet: wp.array(dtype=wp.vec4), out_rgba: wp.array(dtype=wp.vec4),
                  out_scalar: wp.array(dtype=float), best: wp.array(dtype=float),
-                 splats: wp.array(dtype=int), evaluations: wp.array(dtype=int)):
+                 splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int)):
     """One thread per band of image rows: every sheet's voxels are splatted onto the band's pixels."""
     band = wp.tid() + band_offset
     r0 = band * sp.band
@@ -263,7 +263,8 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
         best[pix] = 0.0
     band_pixels = (r1 - r0 + 1) * W
     opaque = int(0)
-    count = int(0)
+    count = int(0)  # footprints thrown onto this band
+    thrown = int(0)  # voxels, each counted in one band only
     evals = int(0)
     r2 = sp.radius * sp.radius
     for n in range(sp.n_sheet):
@@ -312,6 +313,10 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
                 cb = wp.min(W - 1, int(wp.floor(px + ex - 0.5)))
                 if ra > rb or ca > cb:
                     continue
+                # Count each voxel once: in the band holding its (clamped) centre row
+                centre_row = wp.clamp(int(wp.floor(py)), 0, sp.height - 1)
+                if centre_row >= r0 and centre_row <= r1:
+                    thrown += 1
                 weight = w_sheet * w_row * face_weight(q, sp.n_col)
                 if projection:
                     weight = w_row * face_weight(q, sp.n_col)  # in-plane coverage only
@@ -370,5 +375,6 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
             if out_rgba[pix][3] > 0.0:
                 out_rgba[pix] = projection_rgba(tf, best[pix])
                 out_scalar[pix] = best[pix]
-    splats[band] = count
+    splats[band] = thrown
+    footprints[band] = count
     evaluations[band] = evals
