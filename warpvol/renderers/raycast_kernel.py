@@ -143,8 +143,10 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
             prev_ok = 1
 
     j = j_first
+    known_until = j_first  # forward: segments < known_until lie in a cell known to be non-empty
     if forward == 0:
         j = j_last
+        known_until = j_last + 1  # backward: segments >= known_until do
     while j >= j_first and j <= j_last:
         a = wp.max(float(j) * h, t_in)
         e = wp.min(float(j + 1) * h, t_out)
@@ -157,8 +159,10 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
             continue
         tm = 0.5 * (a + e)
 
-        # Empty-space skipping: jump over macro cells that cannot change the result
-        if mc.mode != SKIP_NONE and model != MODEL_ISOSURFACE:
+        # Empty-space skipping: jump over macro cells that cannot change the result. With fixed
+        # empty flags a cell found non-empty is not looked up again until the ray leaves it.
+        in_known_cell = (forward != 0 and j < known_until) or (forward == 0 and j >= known_until)
+        if mc.mode != SKIP_NONE and model != MODEL_ISOSURFACE and not in_known_cell:
             t_test = tm
             if preintegrated:
                 t_test = a
@@ -172,6 +176,8 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
                 skip = found != 0 and mc.minmax[c[2], c[1], c[0]][1] <= best
             elif mc.mode == SKIP_MINIP:
                 skip = found != 0 and mc.minmax[c[2], c[1], c[0]][0] >= best
+            if mc.mode == SKIP_EMPTY_FLAGS and not skip:
+                known_until = skip_target(vol, mc, c, o, d, h, forward)
             if skip:
                 target = skip_target(vol, mc, c, o, d, h, forward)
                 if forward != 0:
