@@ -238,3 +238,26 @@ def test_bad_options():
         wv.render(vol, tf, cam, method="shearwarp", early_termination=1.5)
     with pytest.raises((TypeError, ValueError)):
         wv.render(vol, tf, cam, method="shearwarp", threads=0)
+
+
+def test_pre_classification_default_and_post():
+    """Pre-classified shear-warp (the default, resampling (kappa c, kappa)) and post-classified both
+    track the ray caster on the smooth blob (reference: raycast step 0.1; RMSE < 0.03) and differ from
+    each other by less than that; a homogeneous slab stays exact for both (2 %)."""
+    vol, tf = blob()
+    cam = wv.Camera.orbit(vol, 25.0, 15.0, 24, 24, parallel_projection=True)
+    rc = wv.render(vol, tf, cam, method="raycast", step=0.1)
+    pre = wv.render(vol, tf, cam, method="shearwarp")
+    post = wv.render(vol, tf, cam, method="shearwarp", classification="post")
+    assert pre.info["options"]["classification"] == "pre"
+    assert metrics.rmse(pre.rgba, rc.rgba) < 0.03 and metrics.rmse(post.rgba, rc.rgba) < 0.03
+    assert 0 < metrics.rmse(pre.rgba, post.rgba) < 0.03
+    slab = wv.Volume(np.ones((8, 8, 8), np.float32))
+    img = wv.render(slab, flat_tf(0.2), scenes.orthographic_axis_camera(slab, "z"), method="shearwarp",
+                    early_termination=None)
+    np.testing.assert_allclose(img.alpha[2:-2, 2:-2], 1 - 0.8 ** 7, rtol=0.02)
+    with pytest.raises(ValueError, match="valid: post, pre"):
+        wv.render(vol, tf, cam, method="shearwarp", classification="preintegrated")
+    with pytest.raises(ValueError, match="classification"):
+        wv.render(vol, tf, cam, method="shearwarp", model="mip", classification="pre")
+    assert wv.render(vol, tf, cam, method="shearwarp", model="mip").info["options"]["classification"] == "post"

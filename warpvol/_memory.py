@@ -16,7 +16,7 @@ __all__ = ["InsufficientMemoryError", "available_bytes", "require", "estimate_re
 # Bytes per pixel that any method may hold at once (RGBA, scalar, counters, sheet / frame buffers)
 _BYTES_PER_PIXEL = 96
 # Extra bytes per voxel a method derives from the volume, on top of the float32 field
-_METHOD_BYTES_PER_VOXEL = {"raycast": 1, "slicing2d": 12, "slicing3d": 0, "shearwarp": 4, "splatting": 16}
+_METHOD_BYTES_PER_VOXEL = {"raycast": 1, "slicing2d": 12, "slicing3d": 0, "shearwarp": 36, "splatting": 16}
 _CLASSIFIED_BYTES_PER_VOXEL = 16  # pre-classified RGBA (raycast classification="pre")
 
 

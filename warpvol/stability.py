@@ -79,7 +79,10 @@ _VARIANTS = (
     ("slicing2d", "slicing2d", {}),
     ("slicing2d_uncorrected", "slicing2d", {"opacity_correction": False}),
     ("slicing3d", "slicing3d", {}),
-    ("shearwarp", "shearwarp", {"early_termination": None}),
+    # post-classified, so that the angle dependence is the factorisation's own; the default
+    # (pre-classified, Lacroute & Levoy) adds the classification error of "shearwarp_pre"
+    ("shearwarp", "shearwarp", {"early_termination": None, "classification": "post"}),
+    ("shearwarp_pre", "shearwarp", {"early_termination": None}),
     ("splatting", "splatting", {}),
 )
 # Methods with a step option (convergence study)

@@ -98,6 +98,23 @@ def classify_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=floa
     out[k, j, i] = wp.vec4(c[0] * a, c[1] * a, c[2] * a, a)
 
 
+@wp.kernel
+def classify_extinction_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float), has_invalid: int,
+                               tf: TFParams, k_offset: int, out: wp.array3d(dtype=wp.vec4)):
+    """Voxel classification into extinction and extinction-weighted colour ``(kappa r, kappa g,
+    kappa b, kappa)`` (0 where invalid). Extinction is additive in the density, so these four
+    interpolate (or sum, for splat footprints) linearly; a sample's colour is their ratio."""
+    k, j, i = wp.tid()
+    k = k + k_offset
+    if has_invalid != 0:
+        if valid[k, j, i] <= 0.0:
+            out[k, j, i] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+            return
+    c = tf_eval(tf, field[k, j, i])
+    kappa = extinction(c[3], tf.inv_unit_distance)
+    out[k, j, i] = wp.vec4(c[0] * kappa, c[1] * kappa, c[2] * kappa, kappa)
+
+
 @wp.struct
 class PreintParams:
     """A pre-integration table over ``[lo, lo + (size-1)/inv_delta]`` for segments of length ``step``."""

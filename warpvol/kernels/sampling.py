@@ -195,3 +195,13 @@ def bilinear_weighted(tex: wp.array3d(dtype=float), valid: wp.array3d(dtype=floa
             return wp.vec2(val / m, m)
         return wp.vec2(0.0, 0.0)
     return wp.vec2(val, 1.0)
+
+
+@wp.func
+def bilinear_vec4(tex: wp.array3d(dtype=wp.vec4), s: int, i0: int, j0: int, i1: int, j1: int, fx: float,
+                  fy: float) -> wp.vec4:
+    """Bilinear blend of the pre-classified texels ``tex[s, j, i]`` (no renormalisation: invalid
+    texels are 0 and mean "no material")."""
+    c0 = wp.lerp(tex[s, j0, i0], tex[s, j0, i1], fx)
+    c1 = wp.lerp(tex[s, j1, i0], tex[s, j1, i1], fx)
+    return wp.lerp(c0, c1, fy)

@@ -41,6 +41,12 @@ sharp TF the warp's resampling dominates and the error is as large on axis as at
 Options
 -------
 model : {"emission_absorption", "absorption", "mip", "minip"}
+classification : {"pre", "post"}
+    ``"pre"`` (default for the integrating models, as in Lacroute & Levoy): voxels are classified
+    once into extinction and extinction-weighted colour ``(kappa c, kappa)`` (a permuted copy per
+    principal axis, 16 bytes per voxel), which are resampled bilinearly, so a sample costs no TF
+    evaluation and no logarithm; ``"post"``: the scalar is resampled and classified per sample
+    (exact TF, about twice the time).
 interpolation : {"trilinear", "nearest"}
     ``"trilinear"`` means bilinear in the slice plane (the slice lies on a voxel plane).
 early_termination : float or None
@@ -65,11 +71,12 @@ import numpy as np
 
 from .. import _device, _parallel
 from ..image import Image
-from ..kernels import constants
+from ..kernels import classification, constants
 from . import _options, _scene, register
 from . import shearwarp_kernel as _kernel_module
 
-OPTIONS = ("model", "interpolation", "early_termination", "threads", "device")
+OPTIONS = ("model", "interpolation", "classification", "early_termination", "threads", "device")
+CLASSIFICATIONS = ("post", "pre")
 MODELS = {name: constants.MODELS[name] for name in ("emission_absorption", "absorption", "mip", "minip")}
 _PROJECTIONS = ("mip", "minip")
 _EPS = 1e-9
@@ -78,7 +85,12 @@ _lock = threading.RLock()
 
 def resolve_options(vol, options):
     """Validate and complete the shear-warp options."""
-    opt, explicit = _options.resolve("shearwarp", OPTIONS, options, vol=vol, models=MODELS)
+    given = dict(options)
+    model = given.get("model", "emission_absorption")
+    if "classification" not in given and model not in _PROJECTIONS:
+        given["classification"] = "pre"  # Lacroute & Levoy resample the classified volume
+    opt, explicit = _options.resolve("shearwarp", OPTIONS, given, vol=vol, models=MODELS)
+    explicit = set(options)
     model = opt["model"]
     if model in _PROJECTIONS:
         if "early_termination" in explicit and opt["early_termination"] is not None:
@@ -87,6 +99,12 @@ def resolve_options(vol, options):
         opt["early_termination"] = None
     elif opt["early_termination"] is _options.AUTO:
         opt["early_termination"] = _options.DEFAULT_TERMINATION
+    if opt["classification"] not in CLASSIFICATIONS:
+        raise ValueError(f"classification {opt['classification']!r} is not available for method 'shearwarp'; "
+                         f"valid: {', '.join(CLASSIFICATIONS)}")
+    if opt["classification"] == "pre" and model in _PROJECTIONS:
+        raise ValueError(f"option 'classification' applies to models emission_absorption, absorption, "
+                         f"not to model {model!r}")
     return opt
 
 
@@ -219,6 +237,23 @@ def _permuted_arrays(wp, vol, c, device):
         return vol._derived[key]
 
 
+def _permuted_classified(wp, vol, tf, c, device, threads):
+    """Pre-classified ``(kappa c, kappa)`` voxels in ``[k', j', i']`` order (most recent TF per axis)."""
+    key = ("shearwarp_classified", c, device)
+    with _lock:
+        cached = vol._derived.get(key)
+        if cached is not None and cached[0] == tf.key:
+            return cached[1]
+    classified = _scene.classified_volume(wp, vol, tf, device, threads,
+                                          kernel=classification.classify_extinction_kernel, name="extinction")
+    _, _, order = _permutation(c)
+    permuted = np.ascontiguousarray(classified.numpy().transpose(order + (3,)))
+    out = wp.array(permuted, dtype=wp.vec4, device=device)
+    with _lock:
+        vol._derived[key] = (tf.key, out)
+    return out
+
+
 def tf_nonzero_on(tf, lo, hi):
     """Whether the piecewise-linear TF opacity is > 0 somewhere on each ``[lo, hi]`` (exact, vectorised)."""
     xs, rgba = _scene.tf_points(tf)
@@ -294,6 +329,11 @@ def render_shearwarp(vol, tf, cam, **options):
     c = g["c"]
     field, valid = _permuted_arrays(wp, vol, c, device)
     runs = transparent_runs(vol, tf, c, use_tf=not projection)
+    pre = opt["classification"] == "pre"
+    if pre:
+        classified = _permuted_classified(wp, vol, tf, c, device, threads)
+    else:
+        classified = wp.zeros((1, 1, 1), dtype=wp.vec4, device=device)
     tfp = _scene.tf_params(wp, tf, device)
 
     sp = _kernel_module.ShearWarpParams()
@@ -303,6 +343,7 @@ def render_shearwarp(vol, tf, cam, **options):
     sp.k_step = 1 if g["k_first"] == 0 else -1
     sp.width, sp.height = int(g["width"]), int(g["height"])
     sp.has_invalid = int(vol.has_invalid)
+    sp.pre = int(pre)
     sp.termination = 2.0 if opt["early_termination"] is None else float(opt["early_termination"])
     sp.perspective = int(not cam.parallel_projection)
     sp.length = 0.0 if np.isnan(g["length"]) else g["length"]
@@ -330,7 +371,7 @@ def render_shearwarp(vol, tf, cam, **options):
     t_kernel = time.perf_counter()
     tiles = _parallel.launch_tiles(
         wp, _kernel_module.composite_kernel, Hb,
-        lambda off: [field, valid, tfp, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, off,
+        lambda off: [field, valid, classified, tfp, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, off,
                      inter, inter_s, inter_m, samples],
         device=device, threads=threads, tile=max(1, Hb // max(1, 4 * threads)))
     wp.synchronize_device(device)

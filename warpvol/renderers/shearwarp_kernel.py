@@ -15,9 +15,9 @@ The shared ``@wp.func``s of ``warpvol.kernels`` do the classification and compos
 
 import warp as wp
 
-from ..kernels.classification import TFParams, tf_eval
-from ..kernels.sampling import bilinear_weighted
-from ..kernels.optical_models import composite_classified, fold_extreme, projection_rgba
+from ..kernels.classification import TFParams, opacity, tf_eval
+from ..kernels.sampling import bilinear_vec4, bilinear_weighted
+from ..kernels.optical_models import composite_classified, composite_model, fold_extreme, projection_rgba
 from ..kernels.constants import MODEL_MINIP, MODEL_MIP
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -37,6 +37,7 @@ class ShearWarpParams:
     width: int  # base-plane pixels along u (i')
     height: int  # base-plane pixels along v (j')
     has_invalid: int
+    pre: int  # 1: resample pre-classified (kappa c, kappa) voxels (Lacroute & Levoy), 0: the scalar
     termination: float  # skip pixels whose alpha >= this; > 1 disables
     perspective: int
     # Orthographic: world path length between two slice planes (end slices get half)
@@ -74,8 +75,18 @@ def accumulate(sp: ShearWarpParams, tf: TFParams, acc: wp.vec4, s: float, m: flo
     return composite_classified(acc, rgba, m, length, tf.inv_unit_distance, sp.model, 1)
 
 
+@wp.func
+def accumulate_pre(sp: ShearWarpParams, acc: wp.vec4, cls: wp.vec4, length: float) -> wp.vec4:
+    """Front-to-back ``over`` of a pre-classified sample ``(kappa c, kappa)`` of path ``length``."""
+    if cls[3] <= 0.0:
+        return acc
+    color = wp.vec3(cls[0], cls[1], cls[2]) / cls[3]
+    return composite_model(acc, color, opacity(cls[3] * length), sp.model, 1)
+
+
 @wp.kernel
-def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float), tf: TFParams,
+def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
+                     classified: wp.array3d(dtype=wp.vec4), tf: TFParams,
                      sp: ShearWarpParams, shift: wp.array2d(dtype=int), frac: wp.array2d(dtype=float),
                      urange: wp.array2d(dtype=int), vrange: wp.array2d(dtype=int),
                      runs: wp.array3d(dtype=int), row_offset: int,
@@ -116,8 +127,14 @@ def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=flo
                     continue
                 i0 = u + shift[k, 0]
                 i1 = wp.min(i0 + 1, sp.ni - 1)
-                sm = bilinear_weighted(field, valid, sp.has_invalid, k, i0, j0, i1, j1, fx, fy)
                 count += 1
+                if sp.pre != 0:
+                    acc = accumulate_pre(sp, acc, bilinear_vec4(classified, k, i0, j0, i1, j1, fx, fy), length)
+                    inter[v, u] = acc
+                    if acc[3] >= sp.termination:
+                        opaque += 1
+                    continue
+                sm = bilinear_weighted(field, valid, sp.has_invalid, k, i0, j0, i1, j1, fx, fy)
                 if sm[1] <= 0.0:
                     continue
                 if projection:
@@ -150,10 +167,12 @@ def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=flo
                 if i0 < run[0] or i0 > run[1]:
                     continue
                 fx = wp.clamp(pi - float(i0), 0.0, 1.0)
-                sm = bilinear_weighted(field, valid, sp.has_invalid, k, i0, j0, i0 + 1, j1, fx, fy)
                 count += 1
-                if sm[1] <= 0.0:
-                    continue
+                sm = wp.vec2(0.0, 1.0)
+                if sp.pre == 0:
+                    sm = bilinear_weighted(field, valid, sp.has_invalid, k, i0, j0, i0 + 1, j1, fx, fy)
+                    if sm[1] <= 0.0:
+                        continue
                 if projection:
                     best, found = fold_extreme(inter_s[v, u], int(inter_m[v, u]), sm[0], sp.model)
                     inter_s[v, u] = best
@@ -164,7 +183,10 @@ def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=flo
                     seg = wp.sqrt(di * di + dj * dj + dk * dk) / wp.abs(dk) * sp.spacing[2]
                     if k == 0 or k == sp.nk - 1:
                         seg = 0.5 * seg
-                    acc = accumulate(sp, tf, acc, sm[0], sm[1], seg)
+                    if sp.pre != 0:
+                        acc = accumulate_pre(sp, acc, bilinear_vec4(classified, k, i0, j0, i0 + 1, j1, fx, fy), seg)
+                    else:
+                        acc = accumulate(sp, tf, acc, sm[0], sm[1], seg)
                     inter[v, u] = acc
                     if acc[3] >= sp.termination:
                         opaque += 1

@@ -67,7 +67,7 @@ import numpy as np
 
 from .. import _device, _parallel, _validate
 from ..image import Image
-from ..kernels import constants
+from ..kernels import classification, constants
 from . import _scene, register
 from . import splatting_kernel as _kernel_module
 from .slicing2d import resolve_slicing_options
@@ -200,9 +200,9 @@ def _perspective_extent(vol, cam, radius):
 # --- derived arrays (cached on the volume) ----------------------------------------------------------
 
 def classified_voxels(wp, vol, tf, device, threads):
-    """Per voxel ``(r, g, b, kappa)`` for ``tf`` (cached for the most recent TF per volume)."""
-    return _scene.classified_volume(wp, vol, tf, device, threads, kernel=_kernel_module.splat_classify_kernel,
-                                    name="splat_classified")
+    """Per voxel ``(kappa r, kappa g, kappa b, kappa)`` for ``tf`` (cached for the most recent TF)."""
+    return _scene.classified_volume(wp, vol, tf, device, threads,
+                                    kernel=classification.classify_extinction_kernel, name="extinction")
 
 
 def visible_runs(wp, vol, tf, params, classified, device, threads):

@@ -35,7 +35,7 @@ footprint meets the band, so no two threads write one pixel and the voxel order 
 
 import warp as wp
 
-from ..kernels.classification import TFParams, extinction, opacity, tf_eval
+from ..kernels.classification import TFParams, opacity
 from ..kernels.constants import MODEL_MINIP, MODEL_MIP
 from ..kernels.geometry import CameraParams, camera_ray
 from ..kernels.optical_models import composite_model, fold_extreme, projection_rgba
@@ -113,20 +113,6 @@ def footprint_table_kernel(radius: float, sigma: float, norm: float, n: int, row
     table[i, j] = norm * total * dz
 
 
-@wp.kernel
-def splat_classify_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float), has_invalid: int,
-                          tf: TFParams, k_offset: int, out: wp.array3d(dtype=wp.vec4)):
-    """Voxel classification: straight colour and extinction ``(r, g, b, kappa)``; 0 where invalid."""
-    k, j, i = wp.tid()
-    k = k + k_offset
-    if has_invalid != 0:
-        if valid[k, j, i] <= 0.0:
-            out[k, j, i] = wp.vec4(0.0, 0.0, 0.0, 0.0)
-            return
-    c = tf_eval(tf, field[k, j, i])
-    out[k, j, i] = wp.vec4(c[0], c[1], c[2], extinction(c[3], tf.inv_unit_distance))
-
-
 @wp.func
 def voxel_index(sp: SplatParams, s: int, r: int, q: int) -> wp.vec3i:
     """(i, j, k) of the voxel at sheet ``s``, row ``r``, column ``q``."""
@@ -140,7 +126,8 @@ def voxel_index(sp: SplatParams, s: int, r: int, q: int) -> wp.vec3i:
 @wp.func
 def voxel_material(sp: SplatParams, classified: wp.array3d(dtype=wp.vec4), field: wp.array3d(dtype=float),
                    valid: wp.array3d(dtype=float), idx: wp.vec3i) -> wp.vec4:
-    """Integrating models: ``(r, g, b, kappa)``; projections: ``(s, 0, 0, 1)`` if valid else all 0."""
+    """Integrating models: ``(kappa r, kappa g, kappa b, kappa)``; projections: ``(s, 0, 0, 1)`` if
+    valid else all 0."""
     if sp.model == MODEL_MIP or sp.model == MODEL_MINIP:
         if sp.has_invalid != 0:
             if valid[idx[2], idx[1], idx[0]] <= 0.0:
@@ -320,7 +307,7 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
                 weight = w_sheet * w_row * face_weight(q, sp.n_col)
                 if projection:
                     weight = w_row * face_weight(q, sp.n_col)  # in-plane coverage only
-                color = wp.vec3(mat[0], mat[1], mat[2])
+                kappa_color = wp.vec3(mat[0], mat[1], mat[2])
                 count += 1
                 for row in range(ra, rb + 1):
                     for col in range(ca, cb + 1):
@@ -338,11 +325,12 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
                         if projection:
                             sheet[pix] = sheet[pix] + wp.vec4(f * mat[0], f, 0.0, 0.0)
                         else:
-                            tau = mat[3] * f * m[2]
+                            length = f * m[2]  # the footprint's line integral in world units
                             if use_sheet:
-                                sheet[pix] = sheet[pix] + wp.vec4(tau * color[0], tau * color[1], tau * color[2], tau)
+                                sheet[pix] = sheet[pix] + length * mat
                             else:
-                                out_rgba[pix] = composite_model(acc, color, opacity(tau), sp.model, sp.front_to_back)
+                                out_rgba[pix] = composite_model(acc, kappa_color / mat[3], opacity(mat[3] * length),
+                                                                sp.model, sp.front_to_back)
                                 if out_rgba[pix][3] >= sp.termination:
                                     opaque += 1
                         touched_lo = wp.min(touched_lo, pix - row * W)

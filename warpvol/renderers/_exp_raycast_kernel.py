@@ -1,0 +1,369 @@
+"""The ray-casting kernel (Levoy 1988; Drebin, Carpenter & Hanrahan 1988; Max 1995).
+
+One thread per pixel marches its ray through the box on the global segment grid of
+``docs/integrator.md``: boundaries at ``j * step`` along the ray, partial first and last segments,
+exact opacity ``1 - exp(-kappa l)`` per segment. The optical model decides what is accumulated;
+the shared ``@wp.func``s of ``warpvol.kernels`` do the sampling, classification, compositing and
+shading.
+
+With ``RayParams.segment_range`` set, a ray marches only the global segment indices
+``[lo, hi)`` given per pixel in ``seg_range`` (one brick of a sort-last render,
+``warpvol.distributed``); the ray is still clipped to the box ``vol.box_lo ... vol.box_hi`` of the
+whole volume, so every brick cuts the same segments as a single render.
+"""
+
+import warp as wp
+
+from ..kernels.classification import PreintParams, TFParams, extinction, opacity, preint_lookup, tf_eval
+from ..kernels.compositing import composite_premultiplied_back_to_front, composite_premultiplied_front_to_back
+from ..kernels.constants import (CLASS_PRE, CLASS_PREINTEGRATED, COMPOSITE_BACK_TO_FRONT, MODEL_ABSORPTION,
+                                 MODEL_AVERAGE, MODEL_EMISSION, MODEL_ISOSURFACE, MODEL_MINIP, MODEL_MIP,
+                                 MODEL_SCATTERING, SKIP_EMPTY_FLAGS, SKIP_MINIP, SKIP_MIP, SKIP_NONE)
+from ..kernels.geometry import CameraParams, camera_ray, ray_box
+from ..kernels.optical_models import composite_model, fold_extreme, projection_rgba
+from ..kernels.macrocells import MacroCellParams, cell_of, cell_span
+from ..kernels.sampling import VolumeParams, gradient, sample_classified, sample_world, world_to_index
+from ..kernels.shading import ShadingParams, shade
+
+# Rendering needs no adjoints: skip generating them (halves the compile time)
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.struct
+class RayParams:
+    """Per-render settings of the ray caster (``*_`` mode ints from ``kernels.constants``)."""
+
+    model: int
+    interpolation: int
+    classification: int
+    compositing: int
+    gradient: int
+    step: float
+    termination: float  # stop once alpha >= this; > 1 disables
+    iso_value: float
+    light: wp.vec3  # scattering: unit vector toward the light
+    ambient: float  # scattering: light reaching every sample regardless of shadow
+    shadow_step: float
+    segment_range: int  # 1: march only the segment indices seg_range[pixel] (sort-last bricks)
+
+
+@wp.func
+def shadow_transmittance(vol: VolumeParams, tf: TFParams, rp: RayParams, x: wp.vec3) -> float:
+    """``T_L = exp(-int kappa)`` from ``x`` toward the light to the box exit (midpoint rule)."""
+    span = ray_box(x, rp.light, vol.box_lo, vol.box_hi)
+    t_end = span[1]
+    tau = float(0.0)
+    i = int(0)
+    while float(i) * rp.shadow_step < t_end and tau < 30.0:
+        a = float(i) * rp.shadow_step
+        e = wp.min(a + rp.shadow_step, t_end)
+        sm = sample_world(vol, x + (0.5 * (a + e)) * rp.light, rp.interpolation)
+        if sm[1] > 0.0:
+            tau += sm[1] * extinction(tf_eval(tf, sm[0])[3], tf.inv_unit_distance) * (e - a)
+        i += 1
+    return wp.exp(-tau)
+
+
+@wp.func
+def skip_target(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, o: wp.vec3, d: wp.vec3,
+                h: float, forward: int) -> int:
+    """Segment index bounding the run of segments inside cell ``c``.
+
+    Forward: ``floor(t_exit / h)``, the first segment that may leave the cell. Backward:
+    ``ceil(t_enter / h)``, the lowest segment whose start lies in the cell. A small margin keeps
+    rounding on the safe (non-skipping) side.
+    """
+    span = cell_span(vol, mc, c, o, d)
+    if forward != 0:
+        t_exit = span[1] - 1.0e-5 * (wp.abs(span[1]) + h)
+        return int(wp.floor(t_exit / h))
+    t_enter = span[0] + 1.0e-5 * (wp.abs(span[0]) + h)
+    return int(wp.ceil(t_enter / h))
+
+
+@wp.kernel
+def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: PreintParams,
+                   mc: MacroCellParams, sh: ShadingParams, rp: RayParams, seg_range: wp.array(dtype=wp.vec2i),
+                   pixel_offset: int, out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float),
+                   out_depth: wp.array(dtype=float), out_samples: wp.array(dtype=int)):
+    tid = wp.tid() + pixel_offset
+    row = tid // cam.width
+    col = tid - row * cam.width
+    o, d = camera_ray(cam, row, col)
+    to_eye = -d
+
+    # Clip the ray to the box of voxel centres
+    span = ray_box(o, d, vol.box_lo, vol.box_hi)
+    t_in = wp.max(span[0], 0.0)
+    t_out = span[1]
+    out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    out_scalar[tid] = wp.nan
+    out_depth[tid] = wp.inf
+    out_samples[tid] = 0
+    if t_out <= t_in:
+        return
+
+    h = rp.step
+    j_first = int(wp.floor(t_in / h))
+    j_last = int(wp.ceil(t_out / h)) - 1
+    if rp.segment_range != 0:
+        # One brick of a sort-last render: the global segments [lo, hi) whose midpoints it owns
+        owned = seg_range[tid]
+        j_first = wp.max(j_first, owned[0])
+        j_last = wp.min(j_last, owned[1] - 1)
+    model = rp.model
+    forward = int(1)
+    if rp.compositing == COMPOSITE_BACK_TO_FRONT:
+        forward = 0
+    preintegrated = rp.classification == CLASS_PREINTEGRATED
+
+    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)  # premultiplied colour and alpha
+    emitted = wp.vec3(0.0, 0.0, 0.0)  # emission-only sum
+    best = float(0.0)  # mip / minip running extreme
+    found = int(0)
+    avg_sum = float(0.0)
+    avg_weight = float(0.0)
+    samples = int(0)
+    # Carried end-point sample for pre-integration (shared by neighbouring segments)
+    carry_s = float(0.0)
+    carry_m = float(0.0)
+    carry_ok = int(0)
+    # Isosurface chain: previous sample
+    prev_t = t_in
+    prev_s = float(0.0)
+    prev_ok = int(0)
+    hit = int(0)
+    hit_t = float(0.0)
+
+    if model == MODEL_ISOSURFACE:
+        sm0 = sample_world(vol, o + t_in * d, rp.interpolation)
+        samples += 1
+        if sm0[1] > 0.0:
+            prev_s = sm0[0]
+            prev_ok = 1
+
+    j = j_first
+    known_until = j_first  # forward: segments < known_until lie in a cell known to be non-empty
+    if forward == 0:
+        j = j_last
+        known_until = j_last + 1  # backward: segments >= known_until
+    while j >= j_first and j <= j_last:
+        a = wp.max(float(j) * h, t_in)
+        e = wp.min(float(j + 1) * h, t_out)
+        length = e - a
+        if length <= 0.0:
+            if forward != 0:
+                j += 1
+            else:
+                j -= 1
+            continue
+        tm = 0.5 * (a + e)
+
+        # Empty-space skipping: jump over macro cells that cannot change the result. With fixed
+        # empty flags a cell found non-empty is not looked up again until the ray leaves it.
+        in_known_cell = (forward != 0 and j < known_until) or (forward == 0 and j >= known_until)
+        if mc.mode != SKIP_NONE and model != MODEL_ISOSURFACE and not in_known_cell:
+            t_test = tm
+            if preintegrated:
+                t_test = a
+                if forward == 0:
+                    t_test = e
+            c = cell_of(mc, world_to_index(vol, o + t_test * d))
+            skip = False
+            if mc.mode == SKIP_EMPTY_FLAGS:
+                skip = mc.empty[c[2], c[1], c[0]] != wp.uint8(0)
+            elif mc.mode == SKIP_MIP:
+                skip = found != 0 and mc.minmax[c[2], c[1], c[0]][1] <= best
+            elif mc.mode == SKIP_MINIP:
+                skip = found != 0 and mc.minmax[c[2], c[1], c[0]][0] >= best
+            if mc.mode == SKIP_EMPTY_FLAGS and not skip:
+                known_until = skip_target(vol, mc, c, o, d, h, forward)
+            if skip:
+                target = skip_target(vol, mc, c, o, d, h, forward)
+                if forward != 0:
+                    if preintegrated:
+                        if target > j:
+                            j = target
+                            carry_ok = 0
+                            continue
+                    else:
+                        j = wp.max(j + 1, target)
+                        continue
+                else:
+                    if preintegrated:
+                        if target <= j:
+                            j = target - 1
+                            carry_ok = 0
+                            continue
+                    else:
+                        j = wp.min(j - 1, target - 1)
+                        continue
+
+        if preintegrated:
+            # Segment from its front scalar to its back scalar, looked up in the table
+            t_near = a
+            t_far = e
+            if forward == 0:
+                t_near = e
+                t_far = a
+            if carry_ok == 0:
+                smn = sample_world(vol, o + t_near * d, rp.interpolation)
+                samples += 1
+                carry_s = smn[0]
+                carry_m = smn[1]
+            smf = sample_world(vol, o + t_far * d, rp.interpolation)
+            samples += 1
+            s_near = carry_s
+            m_near = carry_m
+            carry_s = smf[0]
+            carry_m = smf[1]
+            carry_ok = 1
+            s_front = s_near
+            s_back = smf[0]
+            m_front = m_near
+            m_back = smf[1]
+            if forward == 0:
+                s_front = smf[0]
+                s_back = s_near
+                m_front = smf[1]
+                m_back = m_near
+            if m_front <= 0.0:
+                s_front = s_back
+            if m_back <= 0.0:
+                s_back = s_front
+            material = 0.5 * (m_front + m_back)
+            if material > 0.0:
+                seg = preint_lookup(pre, s_front, s_back, length, material)
+                if model == MODEL_ABSORPTION:
+                    seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
+                elif sh.enabled != 0 and seg[3] > 0.0:
+                    g = gradient(vol, o + tm * d, rp.interpolation, rp.gradient)
+                    lit = shade(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3], g, to_eye) * seg[3]
+                    seg = wp.vec4(lit[0], lit[1], lit[2], seg[3])
+                if forward != 0:
+                    acc = composite_premultiplied_front_to_back(acc, seg)
+                else:
+                    acc = composite_premultiplied_back_to_front(acc, seg)
+        else:
+            x = o + tm * d
+            if rp.classification == CLASS_PRE:
+                cls = sample_classified(vol, world_to_index(vol, x), rp.interpolation)
+                samples += 1
+                alpha_unit = cls[3]
+                if alpha_unit > 0.0:
+                    kappa = extinction(alpha_unit, tf.inv_unit_distance)
+                    alpha = opacity(kappa * length)
+                    color = wp.vec3(cls[0], cls[1], cls[2]) / alpha_unit
+                    if sh.enabled != 0:
+                        color = shade(sh, color, gradient(vol, x, rp.interpolation, rp.gradient), to_eye)
+                    if model == MODEL_EMISSION:
+                        emitted = emitted + color * (kappa * length)
+                    else:
+                        acc = composite_model(acc, color, alpha, model, forward)
+            else:
+                sm = sample_world(vol, x, rp.interpolation)
+                samples += 1
+                s = sm[0]
+                m = sm[1]
+                if model == MODEL_MIP or model == MODEL_MINIP:
+                    if m > 0.0:
+                        best, found = fold_extreme(best, found, s, model)
+                elif model == MODEL_AVERAGE:
+                    avg_sum += m * length * s
+                    avg_weight += m * length
+                elif model == MODEL_ISOSURFACE:
+                    if m > 0.0:
+                        if prev_ok != 0 and (s >= rp.iso_value) != (prev_s >= rp.iso_value):
+                            hit = 1
+                            hit_t = tm
+                        else:
+                            prev_t = tm
+                            prev_s = s
+                            prev_ok = 1
+                    else:
+                        prev_ok = 0
+                    if hit != 0:
+                        break
+                    # Skip cells that cannot hold the level; keep the chain exact
+                    if mc.mode == SKIP_EMPTY_FLAGS:
+                        c = cell_of(mc, world_to_index(vol, x))
+                        if mc.empty[c[2], c[1], c[0]] != wp.uint8(0):
+                            target = skip_target(vol, mc, c, o, d, h, 1)
+                            if target - 1 > j:
+                                j_prev = target - 1
+                                ap = wp.max(float(j_prev) * h, t_in)
+                                ep = wp.min(float(j_prev + 1) * h, t_out)
+                                if ep > ap:
+                                    tp = 0.5 * (ap + ep)
+                                    smp = sample_world(vol, o + tp * d, rp.interpolation)
+                                    samples += 1
+                                    prev_t = tp
+                                    prev_s = smp[0]
+                                    prev_ok = int(smp[1] > 0.0)
+                                j = target
+                                continue
+                elif m > 0.0:
+                    rgba = tf_eval(tf, s)
+                    if rgba[3] > 0.0:
+                        kappa = m * extinction(rgba[3], tf.inv_unit_distance)
+                        alpha = opacity(kappa * length)
+                        color = wp.vec3(rgba[0], rgba[1], rgba[2])
+                        if model != MODEL_ABSORPTION:
+                            if sh.enabled != 0:
+                                color = shade(sh, color, gradient(vol, x, rp.interpolation, rp.gradient), to_eye)
+                            if model == MODEL_SCATTERING:
+                                color = color * (rp.ambient + shadow_transmittance(vol, tf, rp, x))
+                        if model == MODEL_EMISSION:
+                            emitted = emitted + color * (kappa * length)
+                        else:
+                            acc = composite_model(acc, color, alpha, model, forward)
+
+        # Early ray termination (front to back only)
+        if acc[3] >= rp.termination:
+            break
+        if forward != 0:
+            j += 1
+        else:
+            j -= 1
+
+    # Isosurface: the chain ends at the exit point
+    if model == MODEL_ISOSURFACE and hit == 0 and prev_ok != 0:
+        sme = sample_world(vol, o + t_out * d, rp.interpolation)
+        samples += 1
+        if sme[1] > 0.0 and (sme[0] >= rp.iso_value) != (prev_s >= rp.iso_value):
+            hit = 1
+            hit_t = t_out
+
+    # Write the pixel for the model
+    if model == MODEL_EMISSION:
+        out_rgba[tid] = wp.vec4(emitted[0], emitted[1], emitted[2], 0.0)
+    elif model == MODEL_MIP or model == MODEL_MINIP or model == MODEL_AVERAGE:
+        if model == MODEL_AVERAGE and avg_weight > 0.0:
+            best = avg_sum / avg_weight
+            found = 1
+        if found != 0:
+            out_rgba[tid] = projection_rgba(tf, best)
+            out_scalar[tid] = best
+    elif model == MODEL_ISOSURFACE:
+        if hit != 0:
+            # Refine the crossing by bisection on [prev_t, hit_t]
+            lo_t = prev_t
+            hi_t = hit_t
+            lo_above = prev_s >= rp.iso_value
+            for _ in range(12):
+                mid = 0.5 * (lo_t + hi_t)
+                smm = sample_world(vol, o + mid * d, rp.interpolation)
+                samples += 1
+                if (smm[0] >= rp.iso_value) == lo_above:
+                    lo_t = mid
+                else:
+                    hi_t = mid
+            t_hit = 0.5 * (lo_t + hi_t)
+            xh = o + t_hit * d
+            c4 = tf_eval(tf, rp.iso_value)
+            lit = shade(sh, wp.vec3(c4[0], c4[1], c4[2]), gradient(vol, xh, rp.interpolation, rp.gradient), to_eye)
+            out_rgba[tid] = wp.vec4(lit[0], lit[1], lit[2], 1.0)
+            out_depth[tid] = t_hit
+    else:
+        out_rgba[tid] = acc
+    out_samples[tid] = samples
