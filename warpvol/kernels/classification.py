@@ -26,6 +26,7 @@ class TFParams:
 
     scalars: wp.array(dtype=float)  # sorted control-point scalars, at least 2
     rgba: wp.array(dtype=wp.vec4)  # linear r, g, b and opacity a per control point
+    slopes: wp.array(dtype=wp.vec4)  # per segment (rgba[i+1] - rgba[i]) / (s[i+1] - s[i]); 0 if zero width
     bucket_first: wp.array(dtype=int)  # per bucket: index of the segment holding its start
     count: int
     buckets: int
@@ -47,12 +48,8 @@ def tf_eval(tf: TFParams, s: float) -> wp.vec4:
     # Scan to the segment [s_i, s_{i+1}) that holds s
     while i < tf.count - 2 and s >= tf.scalars[i + 1]:
         i += 1
-    s0 = tf.scalars[i]
-    s1 = tf.scalars[i + 1]
-    f = float(0.0)
-    if s1 > s0:
-        f = wp.clamp((s - s0) / (s1 - s0), 0.0, 1.0)
-    return wp.lerp(tf.rgba[i], tf.rgba[i + 1], f)
+    # s_i <= s < s_{i+1} here: the slope form needs no division
+    return tf.rgba[i] + (s - tf.scalars[i]) * tf.slopes[i]
 
 
 @wp.func

@@ -96,8 +96,13 @@ def tf_params(wp, tf, device):
         width = (hi - lo) / _TF_BUCKETS if hi > lo else 1.0
         starts = lo + width * np.arange(_TF_BUCKETS)
         first = np.clip(np.searchsorted(xs, starts, side="right") - 1, 0, len(xs) - 2).astype(np.int32)
+        widths = np.diff(xs)
+        slopes = np.zeros((len(xs), 4))
+        wide = widths > 0
+        slopes[:-1][wide] = np.diff(rgba, axis=0)[wide] / widths[wide, None]
         return {"scalars": wp.array(xs.astype(np.float32), dtype=float, device=device),
                 "rgba": wp.array(rgba.astype(np.float32), dtype=wp.vec4, device=device),
+                "slopes": wp.array(slopes.astype(np.float32), dtype=wp.vec4, device=device),
                 "bucket_first": wp.array(first, dtype=int, device=device),
                 "count": len(xs), "lo": lo, "hi": hi, "inv_width": 1.0 / width}
 
@@ -105,6 +110,7 @@ def tf_params(wp, tf, device):
     p = classification.TFParams()
     p.scalars = arrays["scalars"]
     p.rgba = arrays["rgba"]
+    p.slopes = arrays["slopes"]
     p.bucket_first = arrays["bucket_first"]
     p.count = arrays["count"]
     p.buckets = _TF_BUCKETS
