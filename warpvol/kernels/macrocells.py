@@ -9,7 +9,6 @@ out; an all-invalid cell is ``(+inf, -inf)`` and always empty.
 
 import warp as wp
 
-from .geometry import ray_box
 from .sampling import VolumeParams
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -59,12 +58,34 @@ def cell_of(mc: MacroCellParams, p: wp.vec3) -> wp.vec3i:
 
 
 @wp.func
-def cell_span(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, origin: wp.vec3, direction: wp.vec3) -> wp.vec2:
-    """``(t_enter, t_exit)`` of the ray through the world box of cell ``c``."""
+def inverse_direction(direction: wp.vec3) -> wp.vec3:
+    """``1 / d`` per axis for the slab tests of ``cell_bound``, 0 on axes the ray runs parallel to."""
+    inv = wp.vec3(0.0, 0.0, 0.0)
+    for a in range(3):
+        if wp.abs(direction[a]) >= 1.0e-30:
+            inv[a] = 1.0 / direction[a]
+    return inv
+
+
+@wp.func
+def cell_bound(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, origin: wp.vec3, inv_direction: wp.vec3,
+               forward: int) -> float:
+    """Forward: the ``t`` at which the ray leaves the world box of cell ``c``; backward: the ``t`` at
+    which it enters it. A slab test (Kay & Kajiya 1986) with the ray's precomputed inverse direction,
+    so crossing a cell costs no division; axes the ray runs parallel to bound nothing."""
     s = float(mc.size)
-    lo = vol.origin + wp.cw_mul(wp.vec3(float(c[0]) * s, float(c[1]) * s, float(c[2]) * s), vol.spacing)
-    hi_index = wp.vec3(wp.min(float(c[0] + 1) * s, vol.max_index[0]),
-                       wp.min(float(c[1] + 1) * s, vol.max_index[1]),
-                       wp.min(float(c[2] + 1) * s, vol.max_index[2]))
-    hi = vol.origin + wp.cw_mul(hi_index, vol.spacing)
-    return ray_box(origin, direction, lo, hi)
+    t = float(1.0e30)
+    if forward == 0:
+        t = float(-1.0e30)
+    for a in range(3):
+        ia = inv_direction[a]
+        if ia != 0.0:
+            lo = vol.origin[a] + float(c[a]) * s * vol.spacing[a]
+            hi = vol.origin[a] + wp.min(float(c[a] + 1) * s, vol.max_index[a]) * vol.spacing[a]
+            t0 = (lo - origin[a]) * ia
+            t1 = (hi - origin[a]) * ia
+            if forward != 0:
+                t = wp.min(t, wp.max(t0, t1))
+            else:
+                t = wp.max(t, wp.min(t0, t1))
+    return t

@@ -21,7 +21,7 @@ from ..kernels.constants import (CLASS_PRE, CLASS_PREINTEGRATED, COMPOSITE_BACK_
                                  MODEL_SCATTERING, SKIP_EMPTY_FLAGS, SKIP_MINIP, SKIP_MIP, SKIP_NONE)
 from ..kernels.geometry import CameraParams, camera_ray, ray_box
 from ..kernels.optical_models import composite_model, fold_extreme, projection_rgba
-from ..kernels.macrocells import MacroCellParams, cell_of, cell_span
+from ..kernels.macrocells import MacroCellParams, cell_bound, cell_of, inverse_direction
 from ..kernels.sampling import VolumeParams, gradient, sample_classified, sample_world, world_to_index
 from ..kernels.shading import ShadingParams, shade
 
@@ -65,7 +65,7 @@ def shadow_transmittance(vol: VolumeParams, tf: TFParams, rp: RayParams, x: wp.v
 
 
 @wp.func
-def skip_target(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, o: wp.vec3, d: wp.vec3,
+def skip_target(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, o: wp.vec3, inv_d: wp.vec3,
                 h: float, forward: int) -> int:
     """Segment index bounding the run of segments inside cell ``c``.
 
@@ -73,11 +73,11 @@ def skip_target(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, o: wp.vec3,
     ``ceil(t_enter / h)``, the lowest segment whose start lies in the cell. A small margin keeps
     rounding on the safe (non-skipping) side.
     """
-    span = cell_span(vol, mc, c, o, d)
+    t = cell_bound(vol, mc, c, o, inv_d, forward)
     if forward != 0:
-        t_exit = span[1] - 1.0e-5 * (wp.abs(span[1]) + h)
+        t_exit = t - 1.0e-5 * (wp.abs(t) + h)
         return int(wp.floor(t_exit / h))
-    t_enter = span[0] + 1.0e-5 * (wp.abs(span[0]) + h)
+    t_enter = t + 1.0e-5 * (wp.abs(t) + h)
     return int(wp.ceil(t_enter / h))
 
 
@@ -91,6 +91,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
     col = tid - row * cam.width
     o, d = camera_ray(cam, row, col)
     to_eye = -d
+    inv_d = inverse_direction(d)  # macro-cell slab tests without divisions
 
     # Clip the ray to the box of voxel centres
     span = ray_box(o, d, vol.box_lo, vol.box_hi)
@@ -177,9 +178,9 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
             elif mc.mode == SKIP_MINIP:
                 skip = found != 0 and mc.minmax[c[2], c[1], c[0]][0] >= best
             if mc.mode == SKIP_EMPTY_FLAGS and not skip:
-                known_until = skip_target(vol, mc, c, o, d, h, forward)
+                known_until = skip_target(vol, mc, c, o, inv_d, h, forward)
             if skip:
-                target = skip_target(vol, mc, c, o, d, h, forward)
+                target = skip_target(vol, mc, c, o, inv_d, h, forward)
                 if forward != 0:
                     if preintegrated:
                         if target > j:
@@ -288,7 +289,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
                     if mc.mode == SKIP_EMPTY_FLAGS:
                         c = cell_of(mc, world_to_index(vol, x))
                         if mc.empty[c[2], c[1], c[0]] != wp.uint8(0):
-                            target = skip_target(vol, mc, c, o, d, h, 1)
+                            target = skip_target(vol, mc, c, o, inv_d, h, 1)
                             if target - 1 > j:
                                 j_prev = target - 1
                                 ap = wp.max(float(j_prev) * h, t_in)
