@@ -126,9 +126,9 @@ def test_cli_compare_writes_png_and_json(tmp_path, capsys):
 def test_cli_compare_file_and_errors(tmp_path, capsys):
     src = tmp_path / "blob.npy"
     np.save(src, scenes.gaussian_blob(shape=(12, 12, 12)).volume.data)
-    png, js = tmp_path / "c.png", tmp_path / "c.json"
+    png, js = tmp_path / "c.png", tmp_path / "c.json"  # the JSON goes next to the figure by default
     assert cli.main(["compare", str(src), "--size", "16", "--no-iso", "--methods", "raycast", "--quiet",
-                     "-o", str(png), "--json", str(js)]) == 0
+                     "-o", str(png)]) == 0
     numbers = json.loads(js.read_text())
     assert numbers["isosurface"] is None and numbers["methods"]["raycast"]["ok"]
     assert cli.main(["compare", str(src), "--iso", "0.5", "--no-iso", "-o", str(png)]) == 2

@@ -176,7 +176,8 @@ def _add_compare(sub):
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("file", nargs="?", help="volume file: .npy .nrrd .nhdr .nii .nii.gz .vti .vtk .mha .mhd .tif")
     p.add_argument("-o", "--output", default="compare.png", help="output figure (PNG)")
-    p.add_argument("--json", default=None, metavar="PATH", help="also write the numbers to this JSON file")
+    p.add_argument("--json", default=None, metavar="PATH",
+                   help="where the numbers go as JSON (default: next to the figure, OUTPUT with .json)")
     p.add_argument("--size", type=int, default=256, help="image width and height in pixels")
     p.add_argument("--methods", nargs="+", default=None, metavar="METHOD",
                    help="methods to compare (None: all of `warpvol methods`)")
@@ -227,10 +228,9 @@ def _run_compare(args):
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=args.dpi)
-    if args.json:
-        jpath = Path(args.json)
-        jpath.parent.mkdir(parents=True, exist_ok=True)
-        jpath.write_text(json.dumps(numbers, indent=2) + "\n")
+    jpath = Path(args.json) if args.json else out.with_suffix(".json")
+    jpath.parent.mkdir(parents=True, exist_ok=True)
+    jpath.write_text(json.dumps(numbers, indent=2) + "\n")
     for name, n in numbers["methods"].items():
         print(f"{name:>12}: " + (f"{n['seconds']:.3f} s, RMSE {n['rmse']:.4f}" if n["ok"] else f"failed: {n['error']}"))
     iso_n = numbers["isosurface"]
@@ -240,7 +240,7 @@ def _run_compare(args):
         print(f"{'mesh':>12}: level {iso_n['level']:.4g}, {iso_n['n_faces']:,} triangles, "
               f"{iso_n['extract_seconds']:.3f} + {iso_n['render_seconds']:.3f} s, RMSE {rmse} and "
               f"silhouette IoU {iou} against the ray-cast isosurface")
-    print(f"{out}" + (f", {args.json}" if args.json else ""))
+    print(f"{out}, {jpath}")
     return 0  # a method that cannot render the scene is reported above, not an error of the command
 
 
