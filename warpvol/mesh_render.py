@@ -110,24 +110,13 @@ def render_mesh(mesh, cam, color=(0.9, 0.9, 0.9), shading=_DEFAULT, background=(
     from vtkmodules.vtkCommonCore import vtkFloatArray, vtkVersion
     from vtkmodules.vtkRenderingCore import vtkActor, vtkLight, vtkPolyDataMapper
 
-    from .peers import _prefer_headless_window, _read_rgba
+    from .peers import _read_rgba, offscreen_plotter
 
     W, H = cam.width, cam.height
-    _prefer_headless_window()
-    try:
-        plotter = pv.Plotter(off_screen=True, window_size=(W, H), lighting="none")
-    except Exception as exc:
-        raise RuntimeError(f"cannot open an off-screen VTK render window: {exc}") from exc
+    plotter = offscreen_plotter(W, H, lighting="none")  # one sample per pixel, linear colour
     try:
         rw, ren = plotter.render_window, plotter.renderer
-        # One ray per pixel, linear colour, clear to the background with alpha 0
-        plotter.disable_anti_aliasing()
-        rw.SetMultiSamples(0)
-        rw.SetUseSRGBColorSpace(False)
-        ren.SetUseFXAA(False)
-        ren.GradientBackgroundOff()
         ren.SetBackground(*bg)
-        ren.SetBackgroundAlpha(0.0)
 
         surf = mesh
         normals = mesh.point_data.active_normals_name or ("Normals" if "Normals" in mesh.point_data else None)

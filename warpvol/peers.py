@@ -144,6 +144,26 @@ class _ErrorLog:
             obj.AddObserver(vtkCommand.ErrorEvent, self)
 
 
+def offscreen_plotter(width, height, **plotter_kw):
+    """An off-screen ``pyvista.Plotter`` with a plain framebuffer: one sample per pixel (no
+    multisampling or FXAA), linear colour (no sRGB), a flat background of alpha 0. ``RuntimeError``
+    when no off-screen window can be opened."""
+    import pyvista as pv
+
+    _prefer_headless_window()
+    try:
+        plotter = pv.Plotter(off_screen=True, window_size=(width, height), **plotter_kw)
+    except Exception as exc:
+        raise RuntimeError(f"cannot open an off-screen VTK render window: {exc}") from exc
+    plotter.disable_anti_aliasing()
+    plotter.render_window.SetMultiSamples(0)
+    plotter.render_window.SetUseSRGBColorSpace(False)
+    plotter.renderer.SetUseFXAA(False)
+    plotter.renderer.GradientBackgroundOff()
+    plotter.renderer.SetBackgroundAlpha(0.0)
+    return plotter
+
+
 def _prefer_headless_window():
     """Without a display, ask VTK for its EGL window directly.
 
@@ -301,7 +321,7 @@ def render_vtk(vol, tf, cam, *, mapper="fixed_point", sample_distance=None, inte
     n_repeats = _validate.integer("n_repeats", n_repeats, low=1)
 
     try:
-        import pyvista as pv
+        import pyvista  # noqa: F401  (the dependency check; offscreen_plotter uses it)
         from vtkmodules.vtkCommonCore import vtkVersion
         from vtkmodules.vtkRenderingCore import vtkVolume, vtkVolumeProperty
     except ImportError as exc:  # pragma: no cover - pyvista is a dependency
@@ -309,22 +329,11 @@ def render_vtk(vol, tf, cam, *, mapper="fixed_point", sample_distance=None, inte
 
     width, height = cam.width, cam.height
     errors = _ErrorLog()
-    _prefer_headless_window()
-    try:
-        plotter = pv.Plotter(off_screen=True, window_size=(width, height))
-    except Exception as exc:
-        raise RuntimeError(f"cannot open an off-screen VTK render window: {exc}") from exc
+    plotter = offscreen_plotter(width, height)
     try:
         rw, ren = plotter.render_window, plotter.renderer
-        # A plain framebuffer: no multisampling or FXAA, linear colour, alpha planes if possible
-        plotter.disable_anti_aliasing()
-        rw.SetMultiSamples(0)
         if not rw.GetAlphaBitPlanes():
             rw.SetAlphaBitPlanes(8)
-        rw.SetUseSRGBColorSpace(False)
-        ren.SetUseFXAA(False)
-        ren.GradientBackgroundOff()
-        ren.SetBackgroundAlpha(0.0)
 
         # Volume, transfer functions, property, mapper
         grid = vol.to_pyvista()
