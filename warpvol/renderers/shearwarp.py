@@ -373,7 +373,7 @@ def render_shearwarp(vol, tf, cam, **options):
         wp, _kernel_module.composite_kernel, Hb,
         lambda off: [field, valid, classified, tfp, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, off,
                      inter, inter_s, inter_m, samples],
-        device=device, threads=threads, tile=max(1, Hb // max(1, 4 * threads)))
+        device=device, threads=threads, tile=max(1, Hb // max(1, 16 * threads)))  # rows differ in cost: fine tiles balance
     wp.synchronize_device(device)
     t_warp = time.perf_counter()
 
