@@ -170,7 +170,8 @@ def _median_runs(render, repeats):
 
 def run_bench(size=DEFAULT_SIZE, image=DEFAULT_IMAGE, step_voxels=1.0, repeats=3, threads=None,
               peers=("fixed_point",), out=None, *, quick=False, progress=True, print_table=True):
-    """Time ``method="raycast"`` on 1 and all threads and VTK's mappers on the benchmark scene.
+    """Time ``method="raycast"`` on 1 and all threads, every other method at its defaults on 1 and
+    all threads, and VTK's mappers, on the benchmark scene.
 
     Parameters
     ----------
@@ -226,8 +227,9 @@ def run_bench(size=DEFAULT_SIZE, image=DEFAULT_IMAGE, step_voxels=1.0, repeats=3
 
     from tqdm.auto import tqdm
 
-    steps = ["volume", "raycast first call", f"raycast 1 thread x{repeats}",
-             f"raycast {n_all} threads x{repeats}"] + [f"vtk_{p} x{repeats}" for p in peers]
+    others = [m for m in wv.methods() if m != "raycast"]
+    steps = (["volume", "raycast first call", f"raycast 1 thread x{repeats}", f"raycast {n_all} threads x{repeats}"]
+             + [f"{m} 1 and {n_all} threads x{repeats}" for m in others] + [f"vtk_{p} x{repeats}" for p in peers])
     bar = tqdm(total=len(steps), desc="warpvol bench", unit="step", disable=not progress, leave=False,
                file=sys.stderr)
 
@@ -271,10 +273,22 @@ def run_bench(size=DEFAULT_SIZE, image=DEFAULT_IMAGE, step_voxels=1.0, repeats=3
                                  repeats)
         bar.update()
 
+        # The other methods at their defaults (slicing3d at the same plane spacing), 1 and all threads
+        method_results = {}
+        for i, m in enumerate(others):
+            advance(4 + i)
+            mopts = {"step": step} if m == "slicing3d" else {}
+            wv.render(vol, tf, cam, method=m, threads=n_all, **mopts)  # compile and set up
+            m1, _ = _median_runs(lambda: wv.render(vol, tf, cam, method=m, threads=1, **mopts), repeats)
+            mall, _ = _median_runs(lambda: wv.render(vol, tf, cam, method=m, threads=n_all, **mopts), repeats)
+            method_results[m] = {"options": {k: v for k, v in mopts.items()}, "threads_1": m1, "threads_all": mall,
+                                 "all_over_1_thread": mall["seconds"] / m1["seconds"] if m1["seconds"] > 0 else math.nan}
+            bar.update()
+
         # VTK on the same scene
         peer_results = {}
         for i, p in enumerate(peers):
-            advance(4 + i)
+            advance(4 + len(others) + i)
             key = f"vtk_{p}"
             try:
                 vimg = _peers.render_vtk(vol, tf, cam, mapper=p, sample_distance=step, threads=n_all,
@@ -300,6 +314,8 @@ def run_bench(size=DEFAULT_SIZE, image=DEFAULT_IMAGE, step_voxels=1.0, repeats=3
     for key, entry in peer_results.items():
         if "seconds" in entry:
             ratios[f"raycast_all_threads / {key}"] = allt["seconds"] / entry["seconds"]
+            for m, r in method_results.items():
+                r[f"all_threads / {key}"] = r["threads_all"]["seconds"] / entry["seconds"]
 
     try:
         import pyvista
@@ -334,6 +350,7 @@ def run_bench(size=DEFAULT_SIZE, image=DEFAULT_IMAGE, step_voxels=1.0, repeats=3
             "threads_all": allt,
             "empty_cell_fraction": first.info.get("empty_cell_fraction"),
         },
+        "methods": method_results,
         "peers": peer_results,
         "ratios": ratios,
     }
@@ -396,6 +413,10 @@ def format_table(result):
     lines.append(f"samples per image {rc['threads_all']['samples']:,}; "
                  f"raycast first call {rc['first_seconds']:.3f} s (kernel cache: {rc['kernel_cache']})")
     lines.append(f"speed-up 1 -> {n_all} threads: {result['ratios']['speedup_all_threads']:.2f}x")
+    for m, r in result.get("methods", {}).items():
+        vtk = "".join(f", {r[k]:.3f} x {k[len('all_threads / '):]}" for k in r if k.startswith("all_threads / "))
+        lines.append(f"{m:12} 1 thread {r['threads_1']['seconds']:.3f} s, {n_all} threads "
+                     f"{r['threads_all']['seconds']:.3f} s (ratio {r['all_over_1_thread']:.2f}){vtk}")
     for key, entry in result["peers"].items():
         if "seconds" in entry:
             ratio = result["ratios"][f"raycast_all_threads / {key}"]
@@ -427,6 +448,7 @@ SWEEP_KNOBS = {
                   "image_scale": ((1.0, 0.5, 0.25), (1.0, 0.5)),
                   "interpolation": (("trilinear", "nearest"), ("trilinear", "nearest"))},
     "shearwarp": {"image_scale": ((1.0, 0.5, 0.25), (1.0, 0.5)),
+                  "classification": (("pre", "post"), ("pre", "post")),
                   "interpolation": (("trilinear", "nearest"), ("trilinear", "nearest"))},
     "splatting": {"kernel_radius": ((1.0, 1.5, 2.0, 3.0), (1.5, 2.0, 3.0)),
                   "image_scale": ((1.0, 0.5, 0.25), (1.0, 0.5))},
