@@ -13,7 +13,7 @@ import warp as wp
 
 from .classification import TFParams, extinction, opacity, tf_eval
 from .compositing import composite_back_to_front, composite_front_to_back
-from .constants import MODEL_ABSORPTION, MODEL_MIP
+from .constants import MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
 
 
 @wp.func
@@ -51,3 +51,33 @@ def fold_extreme(best: float, found: int, s: float, model: int):
     if model == MODEL_MIP:
         return wp.max(best, s), 1
     return wp.min(best, s), 1
+
+
+@wp.func
+def visit_sample(tf: TFParams, acc: wp.vec4, best: float, found: int, s: float, m: float, length: float,
+                 model: int, front_to_back: int):
+    """What one post-classified sample ``(s, m)`` standing for path ``length`` does to a pixel:
+    projections fold ``s`` into the running extreme, integrating models classify and composite it.
+    Returns ``(acc, best, found)``; samples without material change nothing."""
+    if m <= 0.0:
+        return acc, best, found
+    if model == MODEL_MIP or model == MODEL_MINIP:
+        b, f = fold_extreme(best, found, s, model)
+        return acc, b, f
+    rgba = tf_eval(tf, s)
+    if rgba[3] <= 0.0:
+        return acc, best, found
+    return composite_classified(acc, rgba, m, length, tf.inv_unit_distance, model, front_to_back), best, found
+
+
+@wp.func
+def write_pixel(tf: TFParams, acc: wp.vec4, best: float, found: int, model: int, tid: int,
+                out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float)):
+    """The pixel of ``model``: the composited ``acc``, or the projection's colour and scalar (left at
+    0 / NaN when no sample had material)."""
+    if model == MODEL_MIP or model == MODEL_MINIP:
+        if found != 0:
+            out_rgba[tid] = projection_rgba(tf, best)
+            out_scalar[tid] = best
+    else:
+        out_rgba[tid] = acc

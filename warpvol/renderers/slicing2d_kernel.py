@@ -16,9 +16,9 @@ pixel ray and the stack axis) or the classic uncorrected ``l = w_s``.
 
 import warp as wp
 
-from ..kernels.classification import TFParams, tf_eval
-from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_MINIP, MODEL_MIP
-from ..kernels.optical_models import composite_classified, fold_extreme, projection_rgba
+from ..kernels.classification import TFParams
+from ..kernels.constants import COMPOSITE_FRONT_TO_BACK
+from ..kernels.optical_models import visit_sample, write_pixel
 from ..kernels.geometry import CameraParams, camera_ray, ray_box
 from ..kernels.sampling import sample_bilinear
 
@@ -99,7 +99,6 @@ def slicing2d_kernel(cam: CameraParams, st: SliceStack, tf: TFParams, sp: Slice2
         inc = 1
     inv_cos = 1.0 / wp.abs(da)
     model = sp.model
-    projection = model == MODEL_MIP or model == MODEL_MINIP
 
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
     best = float(0.0)
@@ -117,30 +116,17 @@ def slicing2d_kernel(cam: CameraParams, st: SliceStack, tf: TFParams, sp: Slice2
                 sm = sample_bilinear(st.tex, st.valid, st.has_invalid, s, pu, pv, st.max_u, st.max_v,
                                      sp.interpolation)
                 samples += 1
-                m = sm[1]
-                if projection:
-                    if m > 0.0:
-                        best, found = fold_extreme(best, found, sm[0], model)
-                elif m > 0.0:
-                    rgba = tf_eval(tf, sm[0])
-                    if rgba[3] > 0.0:
-                        # Slab of the slice: a full spacing inside, half at the two end slices
-                        w = st.spacing
-                        if s == 0 or s == st.count - 1:
-                            w = 0.5 * st.spacing
-                        length = w
-                        if sp.correction != 0:
-                            length = w * inv_cos
-                        acc = composite_classified(acc, rgba, m, length, tf.inv_unit_distance, model,
-                                                   int(front_to_back))
-                        if acc[3] >= sp.termination:
-                            break
+                # Slab of the slice: a full spacing inside, half at the two end slices
+                length = st.spacing
+                if s == 0 or s == st.count - 1:
+                    length = 0.5 * st.spacing
+                if sp.correction != 0:
+                    length = length * inv_cos
+                acc, best, found = visit_sample(tf, acc, best, found, sm[0], sm[1], length, model,
+                                                int(front_to_back))
+                if acc[3] >= sp.termination:
+                    break
         s += inc
 
-    if projection:
-        if found != 0:
-            out_rgba[tid] = projection_rgba(tf, best)
-            out_scalar[tid] = best
-    else:
-        out_rgba[tid] = acc
+    write_pixel(tf, acc, best, found, model, tid, out_rgba, out_scalar)
     out_samples[tid] = samples

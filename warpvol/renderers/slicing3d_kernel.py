@@ -15,9 +15,9 @@ forward axis crosses that slab over ``l_k / cos phi`` (exact for orthographic vi
 
 import warp as wp
 
-from ..kernels.classification import TFParams, tf_eval
-from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_MINIP, MODEL_MIP
-from ..kernels.optical_models import composite_classified, fold_extreme, projection_rgba
+from ..kernels.classification import TFParams
+from ..kernels.constants import COMPOSITE_FRONT_TO_BACK
+from ..kernels.optical_models import visit_sample, write_pixel
 from ..kernels.geometry import CameraParams, camera_ray, ray_box
 from ..kernels.sampling import VolumeParams, sample_world
 
@@ -109,7 +109,6 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, vs: Vie
         inc = 1
     inv_cos = 1.0 / cos_phi
     model = sp.model
-    projection = model == MODEL_MIP or model == MODEL_MINIP
 
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
     best = float(0.0)
@@ -123,24 +122,11 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, vs: Vie
             if polygon_covers(vs, k, wp.vec2(wp.dot(q, cam.right), wp.dot(q, cam.up))):
                 sm = sample_world(vol, x, sp.interpolation)
                 samples += 1
-                m = sm[1]
-                if projection:
-                    if m > 0.0:
-                        best, found = fold_extreme(best, found, sm[0], model)
-                elif m > 0.0:
-                    rgba = tf_eval(tf, sm[0])
-                    if rgba[3] > 0.0:
-                        length = vs.thickness[k] * inv_cos
-                        acc = composite_classified(acc, rgba, m, length, tf.inv_unit_distance, model,
-                                                   int(front_to_back))
-                        if acc[3] >= sp.termination:
-                            break
+                acc, best, found = visit_sample(tf, acc, best, found, sm[0], sm[1], vs.thickness[k] * inv_cos,
+                                                model, int(front_to_back))
+                if acc[3] >= sp.termination:
+                    break
         k += inc
 
-    if projection:
-        if found != 0:
-            out_rgba[tid] = projection_rgba(tf, best)
-            out_scalar[tid] = best
-    else:
-        out_rgba[tid] = acc
+    write_pixel(tf, acc, best, found, model, tid, out_rgba, out_scalar)
     out_samples[tid] = samples
