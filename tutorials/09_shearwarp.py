@@ -9,7 +9,10 @@
 #    viewing ray is *perpendicular* to the slices, so each slice is resampled with one bilinear weight
 #    pair for all its voxels;
 # 3. **composite** the slices front to back into the *intermediate image* on the base plane (a
-#    slice-parallel plane, distorted: "Projiziertes Bild auf die Basisebene ist verzerrt");
+#    slice-parallel plane, distorted: "Projiziertes Bild auf die Basisebene ist verzerrt"). As in
+#    Lacroute & Levoy the voxels are classified once, so each slice sample resamples extinction and
+#    extinction-weighted colour `(κc, κ)` (`classification="pre"`, the default; `"post"` resamples
+#    the scalar and classifies every sample, exact but about twice the time);
 # 4. **warp** the intermediate image onto the final image with a 2-D affine map (a homography under
 #    perspective, where slice `k'` is also scaled by `(k' − e_k)/(k_base − e_k)` about the eye).
 #
