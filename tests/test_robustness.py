@@ -128,7 +128,8 @@ def test_requests_beyond_memory_are_refused_before_allocation(monkeypatch):
     both a MemoryError and a ValueError, names the request, and leaves nothing cached."""
     vol, tf = blob((12, 12, 12))
     monkeypatch.setattr(_memory, "available_bytes", lambda: 1 << 20)
-    with pytest.raises(_memory.InsufficientMemoryError, match="copying volume data"):
+    assert wv.InsufficientMemoryError is _memory.InsufficientMemoryError
+    with pytest.raises(wv.InsufficientMemoryError, match="copying volume data"):
         wv.Volume(np.zeros((64, 64, 64)))
     cam = wv.Camera.orbit(vol, 0.0, 0.0, 256, 256)
     for method in METHODS:

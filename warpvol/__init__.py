@@ -3,6 +3,7 @@
 Importing does no work: Warp is initialised, and kernels compiled, on the first render.
 """
 
+from ._memory import InsufficientMemoryError
 from .camera import Camera
 from .image import Image
 from .lighting import Phong
@@ -13,6 +14,7 @@ from .volume import Volume
 __version__ = "0.1.0"
 
 __all__ = ["Volume", "TransferFunction", "Camera", "Image", "Phong", "load", "render", "methods",
+           "InsufficientMemoryError",
            "isosurface", "surface_area", "surface_distance", "render_mesh", "compare", "render_distributed",
            "render_series", "__version__"]
 
