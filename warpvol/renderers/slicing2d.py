@@ -129,6 +129,21 @@ def output_image(method, opt, cam, rgba, scalar, samples, info):
                  scalar=scalar.numpy().reshape(shape) if opt["model"] in _PROJECTIONS else None, info=info)
 
 
+def launch_pixels(wp, kernel, cam, inputs, *, device, threads):
+    """Allocate the per-pixel outputs and launch ``kernel(*inputs, pixel_offset, rgba, scalar,
+    samples)`` over the image in row tiles on every core; returns the outputs, the tile count and
+    the kernel seconds (shared by both slicing methods)."""
+    n = cam.width * cam.height
+    rgba = wp.empty(n, dtype=wp.vec4, device=device)
+    scalar = wp.empty(n, dtype=float, device=device)
+    samples = wp.empty(n, dtype=int, device=device)
+    t_kernel = time.perf_counter()
+    tiles = _parallel.launch_tiles(wp, kernel, n, lambda off: list(inputs) + [off, rgba, scalar, samples],
+                                   device=device, threads=threads, tile=tile_size(cam, threads))
+    wp.synchronize_device(device)
+    return rgba, scalar, samples, tiles, time.perf_counter() - t_kernel
+
+
 def tile_size(cam, threads):
     """Pixels per tile: whole rows, about 8 tiles per thread for load balance."""
     rows = max(1, cam.height // max(1, 8 * threads))
@@ -223,17 +238,8 @@ def render_slicing2d(vol, tf, cam, **options):
     cp = _scene.camera_params(wp, cam, vol)
     tfp = _scene.tf_params(wp, tf, device)
 
-    n = cam.width * cam.height
-    rgba = wp.empty(n, dtype=wp.vec4, device=device)
-    scalar = wp.empty(n, dtype=float, device=device)
-    samples = wp.empty(n, dtype=int, device=device)
-    t_kernel = time.perf_counter()
-    tiles = _parallel.launch_tiles(
-        wp, _kernel_module.slicing2d_kernel, n,
-        lambda off: [cp, st, tfp, sp, off, rgba, scalar, samples],
-        device=device, threads=threads, tile=tile_size(cam, threads))
-    wp.synchronize_device(device)
-    kernel_seconds = time.perf_counter() - t_kernel
+    rgba, scalar, samples, tiles, kernel_seconds = launch_pixels(
+        wp, _kernel_module.slicing2d_kernel, cam, [cp, st, tfp, sp], device=device, threads=threads)
 
     count = dims[axis]
     back_to_front = list(range(count - 1, -1, -1)) if view[axis] > 0 else list(range(count))

@@ -43,11 +43,11 @@ import time
 
 import numpy as np
 
-from .. import _device, _parallel, _validate
+from .. import _device, _validate
 from ..kernels import constants
 from . import _scene, register
 from . import slicing3d_kernel as _kernel_module
-from .slicing2d import output_image, resolve_slicing_options, tile_size
+from .slicing2d import launch_pixels, output_image, resolve_slicing_options
 
 OPTIONS = ("model", "step", "interpolation", "compositing", "early_termination", "threads", "device")
 EXTRA = {"trace": (False, lambda v: _validate.boolean("trace", v))}
@@ -168,17 +168,8 @@ def render_slicing3d(vol, tf, cam, **options):
     vp = _scene.volume_params(wp, vol, device)
     tfp = _scene.tf_params(wp, tf, device)
 
-    n = cam.width * cam.height
-    rgba = wp.empty(n, dtype=wp.vec4, device=device)
-    scalar = wp.empty(n, dtype=float, device=device)
-    samples = wp.empty(n, dtype=int, device=device)
-    t_kernel = time.perf_counter()
-    tiles = _parallel.launch_tiles(
-        wp, _kernel_module.slicing3d_kernel, n,
-        lambda off: [cp, vp, tfp, vs, sp, off, rgba, scalar, samples],
-        device=device, threads=threads, tile=tile_size(cam, threads))
-    wp.synchronize_device(device)
-    kernel_seconds = time.perf_counter() - t_kernel
+    rgba, scalar, samples, tiles, kernel_seconds = launch_pixels(
+        wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, tfp, vs, sp], device=device, threads=threads)
 
     info = {
         "options": dict(opt),
