@@ -33,6 +33,26 @@ def camera_ray(cam: CameraParams, row: int, col: int):
 
 
 @wp.func
+def pixel_in_blocks(q: int, row_first: int, row_count: int, width: int, block: int) -> wp.vec2i:
+    """``(row, col)`` of the ``q``-th pixel when rows ``[row_first, row_first + row_count)`` are
+    visited in ``block`` x ``block`` squares, left to right within bands of ``block`` rows.
+
+    A bijection of ``[0, row_count * width)`` onto the pixels (partial squares at the right and
+    bottom edges). Consecutive rays of a square are close in the volume, so the voxels one ray
+    loads are still cached for its neighbours, unlike in scanline order.
+    """
+    band = q // (block * width)
+    band_row = band * block
+    band_height = wp.min(block, row_count - band_row)
+    r = q - band * block * width
+    square = r // (band_height * block)
+    inside = r - square * band_height * block
+    square_width = wp.min(block, width - square * block)
+    row_in = inside // square_width
+    return wp.vec2i(row_first + band_row + row_in, square * block + inside - row_in * square_width)
+
+
+@wp.func
 def ray_box(origin: wp.vec3, direction: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2:
     """Slab test (Kay & Kajiya 1986): ``(t_enter, t_exit)``; empty when ``t_exit <= t_enter``."""
     t0 = float(-1.0e30)

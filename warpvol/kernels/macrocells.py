@@ -22,6 +22,7 @@ class MacroCellParams:
     empty: wp.array3d(dtype=wp.uint8)  # 1 where the cell is transparent (or lacks the iso level)
     minmax: wp.array3d(dtype=wp.vec2)  # per cell (min, max) of valid voxels
     size: int
+    inv_size: float  # 1 / size
     mode: int
 
 
@@ -50,11 +51,24 @@ def minmax_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float)
 
 
 @wp.func
+def cell_coordinate(mc: MacroCellParams, p: float, cells: int) -> int:
+    """``floor(p) // size`` clamped to ``cells - 1``, by a float multiply and an exact integer
+    correction (an integer division by a run-time size costs tens of cycles)."""
+    v = int(p)
+    c = int(float(v) * mc.inv_size)
+    if c * mc.size > v:
+        c -= 1
+    elif (c + 1) * mc.size <= v:
+        c += 1
+    return wp.min(c, cells - 1)
+
+
+@wp.func
 def cell_of(mc: MacroCellParams, p: wp.vec3) -> wp.vec3i:
-    """Macro cell holding voxel index ``p``."""
-    return wp.vec3i(wp.min(int(p[0]) // mc.size, mc.empty.shape[2] - 1),
-                    wp.min(int(p[1]) // mc.size, mc.empty.shape[1] - 1),
-                    wp.min(int(p[2]) // mc.size, mc.empty.shape[0] - 1))
+    """Macro cell holding voxel index ``p`` (clamped to the grid, so ``p >= 0``)."""
+    return wp.vec3i(cell_coordinate(mc, p[0], mc.empty.shape[2]),
+                    cell_coordinate(mc, p[1], mc.empty.shape[1]),
+                    cell_coordinate(mc, p[2], mc.empty.shape[0]))
 
 
 @wp.func
@@ -68,11 +82,12 @@ def inverse_direction(direction: wp.vec3) -> wp.vec3:
 
 
 @wp.func
-def cell_bound(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, origin: wp.vec3, inv_direction: wp.vec3,
+def cell_bound(mc: MacroCellParams, c: wp.vec3i, max_index: wp.vec3, origin: wp.vec3, inv_direction: wp.vec3,
                forward: int) -> float:
-    """Forward: the ``t`` at which the ray leaves the world box of cell ``c``; backward: the ``t`` at
-    which it enters it. A slab test (Kay & Kajiya 1986) with the ray's precomputed inverse direction,
-    so crossing a cell costs no division; axes the ray runs parallel to bound nothing."""
+    """Forward: the ``t`` at which the ray ``p(t) = origin + t d`` (in voxel-index space) leaves the
+    box of cell ``c``; backward: the ``t`` at which it enters it. A slab test (Kay & Kajiya 1986)
+    with the precomputed ``1 / d``: per axis only the face the ray crosses, so a cell costs no
+    division; axes the ray runs parallel to bound nothing."""
     s = float(mc.size)
     t = float(1.0e30)
     if forward == 0:
@@ -80,12 +95,14 @@ def cell_bound(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, origin: wp.v
     for a in range(3):
         ia = inv_direction[a]
         if ia != 0.0:
-            lo = vol.origin[a] + float(c[a]) * s * vol.spacing[a]
-            hi = vol.origin[a] + wp.min(float(c[a] + 1) * s, vol.max_index[a]) * vol.spacing[a]
-            t0 = (lo - origin[a]) * ia
-            t1 = (hi - origin[a]) * ia
+            # The face crossed: the far face in the marching direction, the near one backward
+            upper = (ia > 0.0) == (forward != 0)
+            face = float(c[a]) * s
+            if upper:
+                face = wp.min(float(c[a] + 1) * s, max_index[a])
+            ta = (face - origin[a]) * ia
             if forward != 0:
-                t = wp.min(t, wp.max(t0, t1))
+                t = wp.min(t, ta)
             else:
-                t = wp.max(t, wp.min(t0, t1))
+                t = wp.max(t, ta)
     return t

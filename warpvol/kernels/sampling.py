@@ -18,6 +18,10 @@ class VolumeParams:
 
     field: wp.array3d(dtype=float)  # (nz, ny, nx) float32, invalid voxels stored as 0
     valid: wp.array3d(dtype=float)  # (nz, ny, nx) 1/0 validity, or a 1x1x1 dummy when all valid
+    field_flat: wp.array(dtype=float)  # the same memory as ``field``, C order (one index per voxel)
+    valid_flat: wp.array(dtype=float)  # the same memory as ``valid``
+    row_stride: int  # nx: flat-index step of +1 in j
+    slice_stride: int  # nx * ny: flat-index step of +1 in k
     classified: wp.array3d(dtype=wp.vec4)  # pre-classified (r a, g a, b a, a), or a 1x1x1 dummy
     has_invalid: int
     origin: wp.vec3
@@ -32,6 +36,17 @@ class VolumeParams:
 def world_to_index(vol: VolumeParams, x: wp.vec3) -> wp.vec3:
     """Continuous voxel index of world point ``x``, clamped to the grid."""
     p = wp.cw_mul(x - vol.origin, vol.inv_spacing)
+    return wp.vec3(wp.clamp(p[0], 0.0, vol.max_index[0]),
+                   wp.clamp(p[1], 0.0, vol.max_index[1]),
+                   wp.clamp(p[2], 0.0, vol.max_index[2]))
+
+
+@wp.func
+def index_on_ray(vol: VolumeParams, index_origin: wp.vec3, index_direction: wp.vec3, t: float) -> wp.vec3:
+    """Continuous voxel index of the ray point at ``t``, clamped to the grid: ``p0 + t dp`` with the
+    ray's origin and direction already in index space (``world_to_index`` without the per-sample
+    subtraction and scaling)."""
+    p = index_origin + t * index_direction
     return wp.vec3(wp.clamp(p[0], 0.0, vol.max_index[0]),
                    wp.clamp(p[1], 0.0, vol.max_index[1]),
                    wp.clamp(p[2], 0.0, vol.max_index[2]))
@@ -61,38 +76,37 @@ def sample_scalar(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec2:
     fx = p[0] - float(i0)
     fy = p[1] - float(j0)
     fz = p[2] - float(k0)
+    # One flat index for the cell's lower corner, the other seven at fixed offsets; clamping it to
+    # >= 0 (a no-op for clamped p) lets the compiler drop Warp's negative-index wrap on every load.
+    dj = vol.row_stride
+    dk = vol.slice_stride
+    b = wp.max(k0 * dk + j0 * dj + i0, 0)
+    f = vol.field_flat
+    if vol.has_invalid == 0:
+        c00 = wp.lerp(f[b], f[b + 1], fx)
+        c10 = wp.lerp(f[b + dj], f[b + dj + 1], fx)
+        c01 = wp.lerp(f[b + dk], f[b + dk + 1], fx)
+        c11 = wp.lerp(f[b + dk + dj], f[b + dk + dj + 1], fx)
+        return wp.vec2(wp.lerp(wp.lerp(c00, c10, fy), wp.lerp(c01, c11, fy), fz), 1.0)
+    # Drop invalid voxels and renormalise by the material fraction
+    v = vol.valid_flat
     gx = 1.0 - fx
     gy = 1.0 - fy
     gz = 1.0 - fz
-    w000 = gx * gy * gz
-    w100 = fx * gy * gz
-    w010 = gx * fy * gz
-    w110 = fx * fy * gz
-    w001 = gx * gy * fz
-    w101 = fx * gy * fz
-    w011 = gx * fy * fz
-    w111 = fx * fy * fz
-    f = vol.field
-    if vol.has_invalid != 0:
-        # Drop invalid voxels and renormalise by the material fraction
-        v = vol.valid
-        w000 = w000 * v[k0, j0, i0]
-        w100 = w100 * v[k0, j0, i0 + 1]
-        w010 = w010 * v[k0, j0 + 1, i0]
-        w110 = w110 * v[k0, j0 + 1, i0 + 1]
-        w001 = w001 * v[k0 + 1, j0, i0]
-        w101 = w101 * v[k0 + 1, j0, i0 + 1]
-        w011 = w011 * v[k0 + 1, j0 + 1, i0]
-        w111 = w111 * v[k0 + 1, j0 + 1, i0 + 1]
-    s = (w000 * f[k0, j0, i0] + w100 * f[k0, j0, i0 + 1] + w010 * f[k0, j0 + 1, i0]
-         + w110 * f[k0, j0 + 1, i0 + 1] + w001 * f[k0 + 1, j0, i0] + w101 * f[k0 + 1, j0, i0 + 1]
-         + w011 * f[k0 + 1, j0 + 1, i0] + w111 * f[k0 + 1, j0 + 1, i0 + 1])
-    if vol.has_invalid != 0:
-        m = w000 + w100 + w010 + w110 + w001 + w101 + w011 + w111
-        if m > 0.0:
-            return wp.vec2(s / m, m)
-        return wp.vec2(0.0, 0.0)
-    return wp.vec2(s, 1.0)
+    w000 = gx * gy * gz * v[b]
+    w100 = fx * gy * gz * v[b + 1]
+    w010 = gx * fy * gz * v[b + dj]
+    w110 = fx * fy * gz * v[b + dj + 1]
+    w001 = gx * gy * fz * v[b + dk]
+    w101 = fx * gy * fz * v[b + dk + 1]
+    w011 = gx * fy * fz * v[b + dk + dj]
+    w111 = fx * fy * fz * v[b + dk + dj + 1]
+    s = (w000 * f[b] + w100 * f[b + 1] + w010 * f[b + dj] + w110 * f[b + dj + 1] + w001 * f[b + dk]
+         + w101 * f[b + dk + 1] + w011 * f[b + dk + dj] + w111 * f[b + dk + dj + 1])
+    m = w000 + w100 + w010 + w110 + w001 + w101 + w011 + w111
+    if m > 0.0:
+        return wp.vec2(s / m, m)
+    return wp.vec2(0.0, 0.0)
 
 
 @wp.func

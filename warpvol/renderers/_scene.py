@@ -56,6 +56,7 @@ def _volume_arrays(wp, vol, device):
             else:
                 valid = _dummy3d(wp, float, device)
             vol._derived[key] = {"field": field, "valid": valid,
+                                 "field_flat": field.reshape((-1,)), "valid_flat": valid.reshape((-1,)),
                                  "classified_dummy": _dummy3d(wp, wp.vec4, device)}
         return vol._derived[key]
 
@@ -66,6 +67,11 @@ def volume_params(wp, vol, device, classified=None):
     p = sampling.VolumeParams()
     p.field = arrays["field"]
     p.valid = arrays["valid"]
+    p.field_flat = arrays["field_flat"]
+    p.valid_flat = arrays["valid_flat"]
+    nz, ny, nx = arrays["field"].shape
+    p.row_stride = int(nx)
+    p.slice_stride = int(nx * ny)
     p.classified = classified if classified is not None else arrays["classified_dummy"]
     p.has_invalid = int(vol.has_invalid)
     extent = vol.bounds[1] - vol.bounds[0]
@@ -245,6 +251,7 @@ def macrocell_params(wp, vol, tf, *, mode, size, device, threads, iso_value=None
     p.empty = wp.array(empty.astype(np.uint8), dtype=wp.uint8, device=device)
     p.minmax = grid
     p.size = int(size)
+    p.inv_size = 1.0 / float(size)
     p.mode = int(mode)
     return p, float(empty.mean())
 

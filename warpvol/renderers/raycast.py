@@ -237,7 +237,8 @@ def _render(vol, tf, cam, options, brick=None):
     t_kernel = time.perf_counter()
     tiles = _parallel.launch_tiles(
         wp, _kernel_module.raycast_kernel, count,
-        lambda off: [cp, vp, tfp, pre, mc, sp, rp, seg_range, first + off, rgba, scalar, depth, samples],
+        lambda off: [cp, vp, tfp, pre, mc, sp, rp, seg_range, off, rows[0], rows[1] - rows[0], RAY_BLOCK,
+                     rgba, scalar, depth, samples],
         device=device, threads=threads, tile=_tile_size(cam, threads))
     wp.synchronize_device(device)
     kernel_seconds = time.perf_counter() - t_kernel
@@ -279,7 +280,11 @@ def _no_segment_range(wp, device):
     return _NO_RANGE[device]
 
 
+#: Rays are cast in squares of this many pixels a side (``geometry.pixel_in_blocks``).
+RAY_BLOCK = 8
+
+
 def _tile_size(cam, threads):
-    """Pixels per tile: whole rows, about 8 tiles per thread for load balance."""
-    rows = max(1, cam.height // max(1, 8 * threads))
-    return rows * cam.width
+    """Rays per tile: whole bands of ``RAY_BLOCK`` rows, about 8 tiles per thread for load balance."""
+    bands = max(1, cam.height // max(1, 8 * threads * RAY_BLOCK))
+    return bands * RAY_BLOCK * cam.width

@@ -19,10 +19,11 @@ from ..kernels.compositing import composite_premultiplied_back_to_front, composi
 from ..kernels.constants import (CLASS_PRE, CLASS_PREINTEGRATED, COMPOSITE_BACK_TO_FRONT, MODEL_ABSORPTION,
                                  MODEL_AVERAGE, MODEL_EMISSION, MODEL_ISOSURFACE, MODEL_MINIP, MODEL_MIP,
                                  MODEL_SCATTERING, SKIP_EMPTY_FLAGS, SKIP_MINIP, SKIP_MIP, SKIP_NONE)
-from ..kernels.geometry import CameraParams, camera_ray, ray_box
+from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks, ray_box
 from ..kernels.optical_models import composite_model, fold_extreme, projection_rgba
 from ..kernels.macrocells import MacroCellParams, cell_bound, cell_of, inverse_direction
-from ..kernels.sampling import VolumeParams, gradient, sample_classified, sample_world, world_to_index
+from ..kernels.sampling import (VolumeParams, gradient, index_on_ray, sample_classified, sample_scalar,
+                                sample_world)
 from ..kernels.shading import ShadingParams, shade
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -65,33 +66,38 @@ def shadow_transmittance(vol: VolumeParams, tf: TFParams, rp: RayParams, x: wp.v
 
 
 @wp.func
-def skip_target(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, o: wp.vec3, inv_d: wp.vec3,
-                h: float, forward: int) -> int:
-    """Segment index bounding the run of segments inside cell ``c``.
+def skip_target(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, p0: wp.vec3, inv_dp: wp.vec3,
+                h: float, inv_h: float, forward: int) -> int:
+    """Segment index bounding the run of segments inside cell ``c`` (ray ``p0 + t dp`` in index space).
 
     Forward: ``floor(t_exit / h)``, the first segment that may leave the cell. Backward:
     ``ceil(t_enter / h)``, the lowest segment whose start lies in the cell. A small margin keeps
     rounding on the safe (non-skipping) side.
     """
-    t = cell_bound(vol, mc, c, o, inv_d, forward)
+    t = cell_bound(mc, c, vol.max_index, p0, inv_dp, forward)
     if forward != 0:
         t_exit = t - 1.0e-5 * (wp.abs(t) + h)
-        return int(wp.floor(t_exit / h))
+        return int(wp.floor(t_exit * inv_h))
     t_enter = t + 1.0e-5 * (wp.abs(t) + h)
-    return int(wp.ceil(t_enter / h))
+    return int(wp.ceil(t_enter * inv_h))
 
 
 @wp.kernel
 def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: PreintParams,
                    mc: MacroCellParams, sh: ShadingParams, rp: RayParams, seg_range: wp.array(dtype=wp.vec2i),
-                   pixel_offset: int, out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float),
+                   ray_offset: int, row_first: int, row_count: int, block: int, out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float),
                    out_depth: wp.array(dtype=float), out_samples: wp.array(dtype=int)):
-    tid = wp.tid() + pixel_offset
-    row = tid // cam.width
-    col = tid - row * cam.width
+    # Rays in squares of pixels (cache reuse); every output is indexed by the pixel
+    pixel = pixel_in_blocks(wp.tid() + ray_offset, row_first, row_count, cam.width, block)
+    row = pixel[0]
+    col = pixel[1]
+    tid = row * cam.width + col
     o, d = camera_ray(cam, row, col)
     to_eye = -d
-    inv_d = inverse_direction(d)  # macro-cell slab tests without divisions
+    # The ray in voxel-index space: samples and macro-cell tests need no per-sample conversion
+    p0 = wp.cw_mul(o - vol.origin, vol.inv_spacing)
+    dp = wp.cw_mul(d, vol.inv_spacing)
+    inv_dp = inverse_direction(dp)  # macro-cell slab tests without divisions
 
     # Clip the ray to the box of voxel centres
     span = ray_box(o, d, vol.box_lo, vol.box_hi)
@@ -105,6 +111,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
         return
 
     h = rp.step
+    inv_h = 1.0 / h
     j_first = int(wp.floor(t_in / h))
     j_last = int(wp.ceil(t_out / h)) - 1
     if rp.segment_range != 0:
@@ -137,7 +144,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
     hit_t = float(0.0)
 
     if model == MODEL_ISOSURFACE:
-        sm0 = sample_world(vol, o + t_in * d, rp.interpolation)
+        sm0 = sample_scalar(vol, index_on_ray(vol, p0, dp, t_in), rp.interpolation)
         samples += 1
         if sm0[1] > 0.0:
             prev_s = sm0[0]
@@ -169,7 +176,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
                 t_test = a
                 if forward == 0:
                     t_test = e
-            c = cell_of(mc, world_to_index(vol, o + t_test * d))
+            c = cell_of(mc, index_on_ray(vol, p0, dp, t_test))
             skip = False
             if mc.mode == SKIP_EMPTY_FLAGS:
                 skip = mc.empty[c[2], c[1], c[0]] != wp.uint8(0)
@@ -178,9 +185,9 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
             elif mc.mode == SKIP_MINIP:
                 skip = found != 0 and mc.minmax[c[2], c[1], c[0]][0] >= best
             if mc.mode == SKIP_EMPTY_FLAGS and not skip:
-                known_until = skip_target(vol, mc, c, o, inv_d, h, forward)
+                known_until = skip_target(vol, mc, c, p0, inv_dp, h, inv_h, forward)
             if skip:
-                target = skip_target(vol, mc, c, o, inv_d, h, forward)
+                target = skip_target(vol, mc, c, p0, inv_dp, h, inv_h, forward)
                 if forward != 0:
                     if preintegrated:
                         if target > j:
@@ -208,11 +215,11 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
                 t_near = e
                 t_far = a
             if carry_ok == 0:
-                smn = sample_world(vol, o + t_near * d, rp.interpolation)
+                smn = sample_scalar(vol, index_on_ray(vol, p0, dp, t_near), rp.interpolation)
                 samples += 1
                 carry_s = smn[0]
                 carry_m = smn[1]
-            smf = sample_world(vol, o + t_far * d, rp.interpolation)
+            smf = sample_scalar(vol, index_on_ray(vol, p0, dp, t_far), rp.interpolation)
             samples += 1
             s_near = carry_s
             m_near = carry_m
@@ -246,9 +253,10 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
                 else:
                     acc = composite_premultiplied_back_to_front(acc, seg)
         else:
-            x = o + tm * d
+            x = o + tm * d  # world point: shading and shadow rays only
+            p = index_on_ray(vol, p0, dp, tm)
             if rp.classification == CLASS_PRE:
-                cls = sample_classified(vol, world_to_index(vol, x), rp.interpolation)
+                cls = sample_classified(vol, p, rp.interpolation)
                 samples += 1
                 alpha_unit = cls[3]
                 if alpha_unit > 0.0:
@@ -262,7 +270,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
                     else:
                         acc = composite_model(acc, color, alpha, model, forward)
             else:
-                sm = sample_world(vol, x, rp.interpolation)
+                sm = sample_scalar(vol, p, rp.interpolation)
                 samples += 1
                 s = sm[0]
                 m = sm[1]
@@ -287,16 +295,16 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
                         break
                     # Skip cells that cannot hold the level; keep the chain exact
                     if mc.mode == SKIP_EMPTY_FLAGS:
-                        c = cell_of(mc, world_to_index(vol, x))
+                        c = cell_of(mc, p)
                         if mc.empty[c[2], c[1], c[0]] != wp.uint8(0):
-                            target = skip_target(vol, mc, c, o, inv_d, h, 1)
+                            target = skip_target(vol, mc, c, p0, inv_dp, h, inv_h, 1)
                             if target - 1 > j:
                                 j_prev = target - 1
                                 ap = wp.max(float(j_prev) * h, t_in)
                                 ep = wp.min(float(j_prev + 1) * h, t_out)
                                 if ep > ap:
                                     tp = 0.5 * (ap + ep)
-                                    smp = sample_world(vol, o + tp * d, rp.interpolation)
+                                    smp = sample_scalar(vol, index_on_ray(vol, p0, dp, tp), rp.interpolation)
                                     samples += 1
                                     prev_t = tp
                                     prev_s = smp[0]
@@ -329,7 +337,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
 
     # Isosurface: the chain ends at the exit point
     if model == MODEL_ISOSURFACE and hit == 0 and prev_ok != 0:
-        sme = sample_world(vol, o + t_out * d, rp.interpolation)
+        sme = sample_scalar(vol, index_on_ray(vol, p0, dp, t_out), rp.interpolation)
         samples += 1
         if sme[1] > 0.0 and (sme[0] >= rp.iso_value) != (prev_s >= rp.iso_value):
             hit = 1
@@ -353,7 +361,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
             lo_above = prev_s >= rp.iso_value
             for _ in range(12):
                 mid = 0.5 * (lo_t + hi_t)
-                smm = sample_world(vol, o + mid * d, rp.interpolation)
+                smm = sample_scalar(vol, index_on_ray(vol, p0, dp, mid), rp.interpolation)
                 samples += 1
                 if (smm[0] >= rp.iso_value) == lo_above:
                     lo_t = mid
