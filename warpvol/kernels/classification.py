@@ -113,6 +113,30 @@ def classify_extinction_kernel(field: wp.array3d(dtype=float), valid: wp.array3d
 
 
 @wp.struct
+class StepTableParams:
+    """The classification of a full segment of length ``step``, tabulated over the scalar.
+
+    ``table[i]`` is the premultiplied ``(r alpha, g alpha, b alpha, alpha)`` with
+    ``alpha = 1 - exp(-kappa(s_i) step)`` at ``s_i = lo + i / inv_delta``, computed in float64 from
+    the exact TF (``warpvol.renderers._scene.step_table_params``). ``size == 0``: no table.
+    """
+
+    table: wp.array(dtype=wp.vec4)
+    lo: float
+    inv_delta: float
+    size: int
+
+
+@wp.func
+def step_table_lookup(st: StepTableParams, s: float) -> wp.vec4:
+    """Premultiplied colour and opacity of a full segment at scalar ``s``: linear between table
+    nodes, clamped outside (where the TF is constant)."""
+    x = wp.clamp((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
+    i = wp.max(wp.min(int(x), st.size - 2), 0)  # max: no negative-index wrap on the loads
+    return wp.lerp(st.table[i], st.table[i + 1], x - float(i))
+
+
+@wp.struct
 class PreintParams:
     """A pre-integration table over ``[lo, lo + (size-1)/inv_delta]`` for segments of length ``step``."""
 

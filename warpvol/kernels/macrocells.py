@@ -20,6 +20,7 @@ class MacroCellParams:
     """The grid and which skip test the kernel applies (``SKIP_*``)."""
 
     empty: wp.array3d(dtype=wp.uint8)  # 1 where the cell is transparent (or lacks the iso level)
+    empty_flat: wp.array(dtype=wp.uint8)  # the same flags, one index per cell (``cell_index``)
     minmax: wp.array3d(dtype=wp.vec2)  # per cell (min, max) of valid voxels
     size: int
     inv_size: float  # 1 / size
@@ -69,6 +70,12 @@ def cell_of(mc: MacroCellParams, p: wp.vec3) -> wp.vec3i:
     return wp.vec3i(cell_coordinate(mc, p[0], mc.empty.shape[2]),
                     cell_coordinate(mc, p[1], mc.empty.shape[1]),
                     cell_coordinate(mc, p[2], mc.empty.shape[0]))
+
+
+@wp.func
+def cell_index(mc: MacroCellParams, c: wp.vec3i) -> int:
+    """Flat index of cell ``c`` into ``empty_flat`` (C order; max: no negative-index wrap)."""
+    return wp.max((c[2] * mc.empty.shape[1] + c[1]) * mc.empty.shape[2] + c[0], 0)
 
 
 @wp.func

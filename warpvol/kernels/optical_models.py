@@ -11,8 +11,9 @@ decided here:
 
 import warp as wp
 
-from .classification import TFParams, extinction, opacity, tf_eval
-from .compositing import composite_back_to_front, composite_front_to_back
+from .classification import StepTableParams, TFParams, extinction, opacity, step_table_lookup, tf_eval
+from .compositing import (composite_back_to_front, composite_front_to_back, composite_premultiplied_back_to_front,
+                          composite_premultiplied_front_to_back)
 from .constants import MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
 
 
@@ -34,6 +35,32 @@ def composite_classified(acc: wp.vec4, rgba: wp.vec4, material: float, length: f
     ``length`` and material fraction ``material``."""
     alpha = opacity(material * extinction(rgba[3], inv_unit_distance) * length)
     return composite_model(acc, wp.vec3(rgba[0], rgba[1], rgba[2]), alpha, model, front_to_back)
+
+
+@wp.func
+def composite_post_sample(acc: wp.vec4, tf: TFParams, st: StepTableParams, s: float, m: float, length: float,
+                          full: int, model: int, front_to_back: int) -> wp.vec4:
+    """Composite one post-classified, unshaded sample ``(s, m)`` of an emission-absorption or
+    absorption ray, standing for a segment of ``length``.
+
+    A full segment (``full``: length exactly the step) of solid material (``m == 1``) takes its
+    premultiplied colour and opacity from the step table when there is one; every other sample
+    classifies exactly (``composite_classified``)."""
+    if m == 1.0 and st.size > 0 and full != 0:
+        seg = step_table_lookup(st, s)
+        if seg[3] <= 0.0:
+            return acc
+        if model == MODEL_ABSORPTION:
+            seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
+        if front_to_back != 0:
+            return composite_premultiplied_front_to_back(acc, seg)
+        return composite_premultiplied_back_to_front(acc, seg)
+    if m <= 0.0:
+        return acc
+    rgba = tf_eval(tf, s)
+    if rgba[3] <= 0.0:
+        return acc
+    return composite_classified(acc, rgba, m, length, tf.inv_unit_distance, model, front_to_back)
 
 
 @wp.func

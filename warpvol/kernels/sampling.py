@@ -59,27 +59,37 @@ def lower_corner(p: float, max_index: float) -> int:
 
 
 @wp.func
-def sample_scalar(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec2:
-    """``(s, m)``: reconstructed scalar and material fraction at voxel index ``p``."""
+def sample_corner(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec3i:
+    """The voxel a sample at index ``p`` is anchored to: the nearest voxel, or the lower corner of
+    its trilinear cell (the sample reads that voxel and, for trilinear, the next one per axis)."""
     if interpolation == INTERP_NEAREST:
-        i = wp.min(int(wp.floor(p[0] + 0.5)), int(vol.max_index[0]))
-        j = wp.min(int(wp.floor(p[1] + 0.5)), int(vol.max_index[1]))
-        k = wp.min(int(wp.floor(p[2] + 0.5)), int(vol.max_index[2]))
+        return wp.vec3i(wp.min(int(wp.floor(p[0] + 0.5)), int(vol.max_index[0])),
+                        wp.min(int(wp.floor(p[1] + 0.5)), int(vol.max_index[1])),
+                        wp.min(int(wp.floor(p[2] + 0.5)), int(vol.max_index[2])))
+    return wp.vec3i(lower_corner(p[0], vol.max_index[0]), lower_corner(p[1], vol.max_index[1]),
+                    lower_corner(p[2], vol.max_index[2]))
+
+
+@wp.func
+def sample_scalar_at(vol: VolumeParams, p: wp.vec3, corner: wp.vec3i, interpolation: int) -> wp.vec2:
+    """``sample_scalar`` with the sample's ``corner`` (``sample_corner``) already known."""
+    i0 = corner[0]
+    j0 = corner[1]
+    k0 = corner[2]
+    if interpolation == INTERP_NEAREST:
         m = float(1.0)
         if vol.has_invalid != 0:
-            m = vol.valid[k, j, i]
-        return wp.vec2(vol.field[k, j, i], m)
+            m = vol.valid[k0, j0, i0]
+        return wp.vec2(vol.field[k0, j0, i0], m)
 
-    i0 = lower_corner(p[0], vol.max_index[0])
-    j0 = lower_corner(p[1], vol.max_index[1])
-    k0 = lower_corner(p[2], vol.max_index[2])
     fx = p[0] - float(i0)
     fy = p[1] - float(j0)
     fz = p[2] - float(k0)
-    # One flat index for the cell's lower corner, the other seven at fixed offsets; clamping it to
-    # >= 0 (a no-op for clamped p) lets the compiler drop Warp's negative-index wrap on every load.
-    dj = vol.row_stride
-    dk = vol.slice_stride
+    # One flat index for the cell's lower corner, the other seven at positive offsets. The max()es
+    # are no-ops, but tell the compiler every index is >= 0, so it drops Warp's negative-index
+    # wrap from each of the eight loads.
+    dj = wp.max(vol.row_stride, 1)
+    dk = wp.max(vol.slice_stride, 1)
     b = wp.max(k0 * dk + j0 * dj + i0, 0)
     f = vol.field_flat
     if vol.has_invalid == 0:
@@ -110,17 +120,21 @@ def sample_scalar(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec2:
 
 
 @wp.func
+def sample_scalar(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec2:
+    """``(s, m)``: reconstructed scalar and material fraction at voxel index ``p``."""
+    return sample_scalar_at(vol, p, sample_corner(vol, p, interpolation), interpolation)
+
+
+@wp.func
 def sample_classified(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec4:
     """Pre-classified premultiplied ``(r a, g a, b a, a)`` interpolated at voxel index ``p``."""
     c = vol.classified
+    corner = sample_corner(vol, p, interpolation)
+    i0 = corner[0]
+    j0 = corner[1]
+    k0 = corner[2]
     if interpolation == INTERP_NEAREST:
-        i = wp.min(int(wp.floor(p[0] + 0.5)), int(vol.max_index[0]))
-        j = wp.min(int(wp.floor(p[1] + 0.5)), int(vol.max_index[1]))
-        k = wp.min(int(wp.floor(p[2] + 0.5)), int(vol.max_index[2]))
-        return c[k, j, i]
-    i0 = lower_corner(p[0], vol.max_index[0])
-    j0 = lower_corner(p[1], vol.max_index[1])
-    k0 = lower_corner(p[2], vol.max_index[2])
+        return c[k0, j0, i0]
     fx = p[0] - float(i0)
     fy = p[1] - float(j0)
     fz = p[2] - float(k0)

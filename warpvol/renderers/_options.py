@@ -100,11 +100,20 @@ def _shadow_step(value, ctx):
     return _validate.real_number("shadow_step", value, low=0.0, low_open=True)
 
 
+def _tf_table_tolerance(value, ctx):
+    if value is None:
+        return None
+    return _validate.real_number("tf_table_tolerance", value, low=0.0, low_open=True, high=1.0)
+
+
 def _device(value, ctx):
     from .. import _device as dev
 
     return dev.resolve(value)
 
+
+#: Largest error of a tabulated full-segment classification (alpha and premultiplied colour).
+DEFAULT_TF_TABLE_TOLERANCE = 1.0e-5
 
 #: name -> (default, checker). Methods pick the subset they support.
 SHARED = {
@@ -125,6 +134,7 @@ SHARED = {
     "ambient": (0.0, _ambient),
     "shadow_step": (None, _shadow_step),
     "preintegration_table_size": (256, _int_range("preintegration_table_size", 16, 2048)),
+    "tf_table_tolerance": (DEFAULT_TF_TABLE_TOLERANCE, _tf_table_tolerance),
 }
 
 #: Early-termination threshold used when the option is left at "auto" and compositing is front to back.

@@ -127,6 +127,74 @@ def tf_params(wp, tf, device):
     return p
 
 
+#: Sizes tried for the step table, smallest first (16 B per entry: 16 KiB ... 1 MiB).
+STEP_TABLE_SIZES = (1024, 4096, 16384, 65536)
+_STEP_TABLE_CACHE: OrderedDict = OrderedDict()
+
+
+def step_table_values(tf, step, scalars):
+    """Exact float64 premultiplied ``(r alpha, g alpha, b alpha, alpha)`` of a segment of length
+    ``step`` at ``scalars``: ``alpha = 1 - exp(-kappa(s) step)`` (DESIGN.md opacity correction)."""
+    from ..transfer import extinction_from_opacity
+
+    rgba = tf(scalars)
+    alpha = -np.expm1(-extinction_from_opacity(rgba[..., 3], tf.unit_distance) * step)
+    return np.concatenate([rgba[..., :3] * alpha[..., None], alpha[..., None]], axis=-1)
+
+
+def step_table_error(tf, step, lo, hi, size):
+    """Largest deviation of the linearly interpolated ``size``-node table on ``[lo, hi]`` from the
+    exact segment classification, over all four channels: checked at 7 interior points of every
+    table cell and at every TF control point (where the kinks of the piecewise-linear TF put the
+    interpolation error's maxima)."""
+    delta = (hi - lo) / (size - 1)
+    nodes = lo + delta * np.arange(size)
+    table = step_table_values(tf, step, nodes).astype(np.float32).astype(np.float64)
+    xs = np.asarray(tf.points, dtype=np.float64)[:, 0]
+    probes = np.concatenate([(nodes[:-1, None] + delta * np.arange(1, 8) / 8.0).ravel(), xs[(xs > lo) & (xs < hi)]])
+    x = (probes - lo) / delta
+    i = np.minimum(x.astype(np.int64), size - 2)
+    f = (x - i)[:, None]
+    approx = table[i] * (1.0 - f) + table[i + 1] * f
+    return table, float(np.max(np.abs(approx - step_table_values(tf, step, probes))))
+
+
+def step_table_params(wp, tf, step, tolerance, device):
+    """``StepTableParams`` of the smallest table in ``STEP_TABLE_SIZES`` whose error
+    (:func:`step_table_error`) is at most ``tolerance``, and a dict for ``info`` (cached).
+
+    No table (``size`` 0, exact TF evaluation at every sample) when ``tolerance`` is None, the TF is
+    constant, or no size meets the tolerance (a TF with a jump, say).
+    """
+    p = classification.StepTableParams()
+    xs = np.asarray(tf.points, dtype=np.float64)[:, 0]
+    lo, hi = float(xs[0]), float(xs[-1])
+
+    def build():
+        if tolerance is None or not hi > lo:
+            return None, {"size": 0, "reason": "off" if tolerance is None else "constant transfer function"}
+        worst = None
+        for size in STEP_TABLE_SIZES:
+            table, err = step_table_error(tf, step, lo, hi, size)
+            worst = err
+            if err <= tolerance:
+                return (wp.array(table.astype(np.float32), dtype=wp.vec4, device=device),
+                        {"size": size, "max_error": err, "tolerance": float(tolerance)})
+        return None, {"size": 0, "max_error_at_largest_size": worst, "tolerance": float(tolerance),
+                      "reason": "no table size meets the tolerance; the TF is evaluated exactly"}
+
+    table, info = _cache_get(_STEP_TABLE_CACHE, (tf.key, float(step), tolerance, device), build)
+    if table is None:
+        p.table = wp.zeros(2, dtype=wp.vec4, device=device)
+        p.lo, p.inv_delta, p.size = 0.0, 1.0, 0
+    else:
+        p.table = table
+        p.lo = lo
+        p.inv_delta = (info["size"] - 1) / (hi - lo)
+        p.size = info["size"]
+    return p, dict(info)
+
+
 def preintegration_domain(vol, tf):
     """Scalar interval of the pre-integration table: the volume's values and the TF's points."""
     vlo, vhi = vol.scalar_range
@@ -235,20 +303,28 @@ def tf_max_opacity_on(tf, lo, hi):
     return np.maximum(best, inner)
 
 
-def macrocell_params(wp, vol, tf, *, mode, size, device, threads, iso_value=None):
-    """``MacroCellParams`` with the empty flags for this TF (or iso level) and skip ``mode``."""
+def macrocell_params(wp, vol, tf, *, mode, size, device, threads, iso_value=None, widen=0.0):
+    """``MacroCellParams`` with the empty flags for this TF (or iso level) and skip ``mode``.
+
+    A cell is transparent when the TF's opacity is 0 on its ``[min, max]`` widened by ``widen``
+    (the spacing of a step table, whose interpolation reaches one node beyond) plus float32
+    rounding of the trilinear blend (1e-6 relative), so every sample a skip drops would have
+    added exactly nothing.
+    """
     grid, mm = minmax_grid(wp, vol, size, device, threads)
-    lo, hi = mm[..., 0], mm[..., 1]
+    lo, hi = mm[..., 0].astype(np.float64), mm[..., 1].astype(np.float64)
     no_material = lo > hi
     if mode == constants.SKIP_EMPTY_FLAGS and iso_value is not None:
         empty = no_material | (hi < iso_value) | (lo > iso_value)
     elif mode == constants.SKIP_EMPTY_FLAGS:
         safe_lo, safe_hi = np.where(no_material, 0.0, lo), np.where(no_material, 0.0, hi)
-        empty = no_material | (tf_max_opacity_on(tf, safe_lo, safe_hi) <= 0.0)
+        margin = float(widen) + 1.0e-6 * np.maximum(np.abs(safe_lo), np.abs(safe_hi))
+        empty = no_material | (tf_max_opacity_on(tf, safe_lo - margin, safe_hi + margin) <= 0.0)
     else:
         empty = no_material
     p = macrocells.MacroCellParams()
     p.empty = wp.array(empty.astype(np.uint8), dtype=wp.uint8, device=device)
+    p.empty_flat = p.empty.reshape((-1,))
     p.minmax = grid
     p.size = int(size)
     p.inv_size = 1.0 / float(size)

@@ -74,7 +74,7 @@ from . import raycast_kernel as _kernel_module
 
 OPTIONS = ("model", "step", "interpolation", "classification", "compositing", "early_termination",
            "shading", "gradient", "iso_value", "light_direction", "ambient", "shadow_step",
-           "preintegration_table_size", "empty_space_skipping", "macrocell_size", "threads", "device")
+           "preintegration_table_size", "tf_table_tolerance", "empty_space_skipping", "macrocell_size", "threads", "device")
 
 _INTEGRATING = ("emission_absorption", "absorption", "emission", "scattering")
 _PROJECTIONS = ("mip", "minip", "average")
@@ -188,13 +188,22 @@ def _render(vol, tf, cam, options, brick=None):
         pre = _scene.preint_params(wp, vol, tf, opt["step"], opt["preintegration_table_size"], device, threads)
     else:
         pre = _scene.dummy_preint_params(wp, device)
+    # Full segments of unshaded emission-absorption / absorption: classification from a step table
+    tabulate = (cls == "post" and model in ("emission_absorption", "absorption") and opt["shading"] is None
+)
+    st, table_info = _scene.step_table_params(wp, tf, opt["step"], opt["tf_table_tolerance"] if tabulate else None,
+                                              device)
+    if not tabulate:
+        table_info = {"size": 0, "reason": "not used: tabulated only for post-classified, unshaded "
+                                           "emission_absorption and absorption"}
     if opt["empty_space_skipping"]:
         mode = _SKIP_MODE.get(model, constants.SKIP_EMPTY_FLAGS)
     else:
         mode = constants.SKIP_NONE
     mc, empty_fraction = _scene.macrocell_params(
         wp, vol, tf, mode=mode, size=opt["macrocell_size"], device=device, threads=threads,
-        iso_value=opt["iso_value"] if model == "isosurface" else None)
+        iso_value=opt["iso_value"] if model == "isosurface" else None,
+        widen=1.0 / st.inv_delta if st.size > 0 else 0.0)
     cp = _scene.camera_params(wp, cam, vol)
     if brick is not None:
         # Kernel frame of the whole volume: same rays, same clip box, same segment grid
@@ -235,11 +244,15 @@ def _render(vol, tf, cam, options, brick=None):
     depth = wp.empty(n, dtype=float, device=device)
     samples = wp.empty(n, dtype=int, device=device)
     t_kernel = time.perf_counter()
-    tiles = _parallel.launch_tiles(
-        wp, _kernel_module.raycast_kernel, count,
-        lambda off: [cp, vp, tfp, pre, mc, sp, rp, seg_range, off, rows[0], rows[1] - rows[0], RAY_BLOCK,
-                     rgba, scalar, depth, samples],
-        device=device, threads=threads, tile=_tile_size(cam, threads))
+    if _composite_only(opt, brick):
+        kernel = _kernel_module.raycast_composite_kernel
+        inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, rgba, samples]
+    else:
+        kernel = _kernel_module.raycast_kernel
+        inputs = lambda off: [cp, vp, tfp, st, pre, mc, sp, rp, seg_range, off, rows[0], rows[1] - rows[0],
+                              RAY_BLOCK, rgba, scalar, depth, samples]
+    tiles = _parallel.launch_tiles(wp, kernel, count, inputs, device=device, threads=threads,
+                                   tile=_tile_size(cam, threads))
     wp.synchronize_device(device)
     kernel_seconds = time.perf_counter() - t_kernel
 
@@ -259,6 +272,7 @@ def _render(vol, tf, cam, options, brick=None):
         "tiles": tiles,
         "device": device,
         "empty_cell_fraction": empty_fraction,
+        "tf_table": table_info,
     }
     if opt["early_termination"] is not None:
         info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
@@ -268,6 +282,17 @@ def _render(vol, tf, cam, options, brick=None):
         depth=depth.numpy()[band].reshape(shape) if model == "isosurface" else None,
         info=info,
     )
+
+
+#: Use ``raycast_composite_kernel`` where it applies (tests switch it off to compare the two kernels).
+COMPOSITE_FAST_PATH = True
+
+
+def _composite_only(opt, brick):
+    """Whether the specialised kernel renders this scene (the same image as the general one)."""
+    return (COMPOSITE_FAST_PATH and brick is None and opt["model"] in ("emission_absorption", "absorption")
+            and opt["classification"] == "post" and opt["compositing"] == "front_to_back"
+            and opt["shading"] is None)
 
 
 _NO_RANGE = {}

@@ -14,16 +14,16 @@ whole volume, so every brick cuts the same segments as a single render.
 
 import warp as wp
 
-from ..kernels.classification import PreintParams, TFParams, extinction, opacity, preint_lookup, tf_eval
+from ..kernels.classification import (PreintParams, StepTableParams, TFParams, extinction, opacity, preint_lookup,
+                                      tf_eval)
 from ..kernels.compositing import composite_premultiplied_back_to_front, composite_premultiplied_front_to_back
 from ..kernels.constants import (CLASS_PRE, CLASS_PREINTEGRATED, COMPOSITE_BACK_TO_FRONT, MODEL_ABSORPTION,
-                                 MODEL_AVERAGE, MODEL_EMISSION, MODEL_ISOSURFACE, MODEL_MINIP, MODEL_MIP,
+                                 MODEL_AVERAGE, MODEL_EMISSION, MODEL_EMISSION_ABSORPTION, MODEL_ISOSURFACE, MODEL_MINIP, MODEL_MIP,
                                  MODEL_SCATTERING, SKIP_EMPTY_FLAGS, SKIP_MINIP, SKIP_MIP, SKIP_NONE)
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks, ray_box
-from ..kernels.optical_models import composite_model, fold_extreme, projection_rgba
-from ..kernels.macrocells import MacroCellParams, cell_bound, cell_of, inverse_direction
-from ..kernels.sampling import (VolumeParams, gradient, index_on_ray, sample_classified, sample_scalar,
-                                sample_world)
+from ..kernels.optical_models import composite_model, composite_post_sample, fold_extreme, projection_rgba
+from ..kernels.macrocells import MacroCellParams, cell_bound, cell_index, cell_of, inverse_direction
+from ..kernels.sampling import VolumeParams, gradient, index_on_ray, sample_classified, sample_scalar, sample_world
 from ..kernels.shading import ShadingParams, shade
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -83,7 +83,7 @@ def skip_target(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, p0: wp.vec3
 
 
 @wp.kernel
-def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: PreintParams,
+def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams, pre: PreintParams,
                    mc: MacroCellParams, sh: ShadingParams, rp: RayParams, seg_range: wp.array(dtype=wp.vec2i),
                    ray_offset: int, row_first: int, row_count: int, block: int, out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float),
                    out_depth: wp.array(dtype=float), out_samples: wp.array(dtype=int)):
@@ -311,6 +311,9 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
                                     prev_ok = int(smp[1] > 0.0)
                                 j = target
                                 continue
+                elif (model == MODEL_EMISSION_ABSORPTION or model == MODEL_ABSORPTION) and sh.enabled == 0:
+                    full = int(float(j) * h >= t_in and float(j + 1) * h <= t_out)
+                    acc = composite_post_sample(acc, tf, st, s, m, length, full, model, forward)
                 elif m > 0.0:
                     rgba = tf_eval(tf, s)
                     if rgba[3] > 0.0:
@@ -375,4 +378,65 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, pre: Prei
             out_depth[tid] = t_hit
     else:
         out_rgba[tid] = acc
+    out_samples[tid] = samples
+
+
+@wp.kernel
+def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
+                             mc: MacroCellParams, rp: RayParams, ray_offset: int, row_first: int, row_count: int,
+                             block: int, out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
+    """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
+    absorption, post-classified, front to back, empty cells flagged (or no skipping).
+
+    The same ``@wp.func``s in the same order, so the image is bit-identical to the general kernel's;
+    without the other models' state and branches the loop is shorter and keeps its values in
+    registers.
+    """
+    pixel = pixel_in_blocks(wp.tid() + ray_offset, row_first, row_count, cam.width, block)
+    tid = pixel[0] * cam.width + pixel[1]
+    o, d = camera_ray(cam, pixel[0], pixel[1])
+    p0 = wp.cw_mul(o - vol.origin, vol.inv_spacing)
+    dp = wp.cw_mul(d, vol.inv_spacing)
+    inv_dp = inverse_direction(dp)
+    span = ray_box(o, d, vol.box_lo, vol.box_hi)
+    t_in = wp.max(span[0], 0.0)
+    t_out = span[1]
+    out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    out_samples[tid] = 0
+    if t_out <= t_in:
+        return
+
+    h = rp.step
+    inv_h = 1.0 / h
+    j = int(wp.floor(t_in / h))
+    j_last = int(wp.ceil(t_out / h)) - 1
+    model = rp.model
+    skipping = mc.mode == SKIP_EMPTY_FLAGS
+    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    samples = int(0)
+    known_until = j  # segments < known_until lie in a cell known to be non-empty
+    while j <= j_last:
+        a = wp.max(float(j) * h, t_in)
+        e = wp.min(float(j + 1) * h, t_out)
+        length = e - a
+        if length <= 0.0:
+            j += 1
+            continue
+        p = index_on_ray(vol, p0, dp, 0.5 * (a + e))
+        if skipping and j >= known_until:
+            # Entering a macro cell: jump over it when empty, else remember where it ends
+            c = cell_of(mc, p)
+            target = skip_target(vol, mc, c, p0, inv_dp, h, inv_h, 1)
+            if mc.empty_flat[cell_index(mc, c)] != wp.uint8(0):
+                j = wp.max(j + 1, target)
+                continue
+            known_until = target
+        sm = sample_scalar(vol, p, rp.interpolation)
+        samples += 1
+        full = int(float(j) * h >= t_in and float(j + 1) * h <= t_out)
+        acc = composite_post_sample(acc, tf, st, sm[0], sm[1], length, full, model, 1)
+        if acc[3] >= rp.termination:
+            break
+        j += 1
+    out_rgba[tid] = acc
     out_samples[tid] = samples
