@@ -2,9 +2,15 @@
 volume data"; the min-max octree leaf level).
 
 Cell ``(I, J, K)`` covers continuous voxel indices ``[I B, (I+1) B]`` along each axis; its min / max
-are taken over voxels ``I B ... (I+1) B + 1`` (one voxel of apron, so every trilinear or nearest
-sample inside the cell, rounding included, reads only voxels it has seen). Invalid voxels are left
-out; an all-invalid cell is ``(+inf, -inf)`` and always empty.
+are taken over voxels ``I B - 1 ... (I+1) B + 1`` (one voxel of apron on each side), so every
+trilinear or nearest sample within one voxel of the cell reads only voxels the cell has seen: a
+sample assigned to the cell by a ray walk (``cell_walk_*``), whose rounding is far below a voxel,
+is covered exactly. Invalid voxels are left out; an all-invalid cell is ``(+inf, -inf)`` and always
+empty.
+
+The walk visits the cells a ray crosses in order (Amanatides & Woo, "A fast voxel traversal
+algorithm for ray tracing", Eurographics 1987): per axis the ``t`` of the next face, and crossing a
+cell costs a comparison, an increment and one face time.
 """
 
 import warp as wp
@@ -38,9 +44,9 @@ def minmax_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float)
     nx = field.shape[2]
     lo = float(1.0e38)
     hi = float(-1.0e38)
-    for k in range(K * size, wp.min((K + 1) * size + 2, nz)):
-        for j in range(J * size, wp.min((J + 1) * size + 2, ny)):
-            for i in range(I * size, wp.min((I + 1) * size + 2, nx)):
+    for k in range(wp.max(K * size - 1, 0), wp.min((K + 1) * size + 2, nz)):
+        for j in range(wp.max(J * size - 1, 0), wp.min((J + 1) * size + 2, ny)):
+            for i in range(wp.max(I * size - 1, 0), wp.min((I + 1) * size + 2, nx)):
                 ok = True
                 if has_invalid != 0:
                     ok = valid[k, j, i] > 0.0
@@ -113,3 +119,63 @@ def cell_bound(mc: MacroCellParams, c: wp.vec3i, max_index: wp.vec3, origin: wp.
             else:
                 t = wp.max(t, ta)
     return t
+
+
+@wp.func
+def cell_face_t(mc: MacroCellParams, c: int, axis_max_index: float, origin: float, inv_direction: float) -> float:
+    """``t`` at which the ray ``origin + t d`` (index space, one axis) leaves cell ``c`` forward:
+    through its upper face when ``d > 0`` (the last cell's clamped to the grid), its lower face when
+    ``d < 0``; never (1e30) when the ray runs parallel to the axis."""
+    if inv_direction == 0.0:
+        return 1.0e30
+    face = float(c) * float(mc.size)
+    if inv_direction > 0.0:
+        face = wp.min(float(c + 1) * float(mc.size), axis_max_index)
+    return (face - origin) * inv_direction
+
+
+@wp.func
+def cell_walk_exits(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, origin: wp.vec3,
+                    inv_direction: wp.vec3) -> wp.vec3:
+    """Per axis the ``t`` of the face through which the ray leaves cell ``c`` (``cell_face_t``)."""
+    return wp.vec3(cell_face_t(mc, c[0], vol.max_index[0], origin[0], inv_direction[0]),
+                   cell_face_t(mc, c[1], vol.max_index[1], origin[1], inv_direction[1]),
+                   cell_face_t(mc, c[2], vol.max_index[2], origin[2], inv_direction[2]))
+
+
+@wp.func
+def cell_inside(mc: MacroCellParams, c: wp.vec3i) -> bool:
+    """Whether ``c`` is a cell of the grid (a walk past the last one has left the volume)."""
+    return (c[0] >= 0 and c[1] >= 0 and c[2] >= 0 and c[0] < mc.empty.shape[2] and c[1] < mc.empty.shape[1]
+            and c[2] < mc.empty.shape[0])
+
+
+@wp.func
+def cell_walk_direction(inv_direction: wp.vec3) -> wp.vec3i:
+    """Per axis the cell step of a forward walk: +1, -1, or 0 where the ray runs parallel."""
+    step = wp.vec3i(0, 0, 0)
+    for axis in range(3):
+        if inv_direction[axis] > 0.0:
+            step[axis] = 1
+        elif inv_direction[axis] < 0.0:
+            step[axis] = -1
+    return step
+
+
+@wp.func
+def cell_walk_step(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, exits: wp.vec3, step: wp.vec3i,
+                   origin: wp.vec3, inv_direction: wp.vec3):
+    """Cross the nearest face of cell ``c``: ``(next cell, its exits, its exit t, empty?)``.
+
+    The axis is chosen with selects, not branches (it is unpredictable). Past the grid (rounding at
+    the ray's exit) the walk ends: exit ``1e30``, not empty, so the rest of the ray is sampled."""
+    x_first = exits[0] <= exits[1] and exits[0] <= exits[2]
+    y_first = (not x_first) and exits[1] <= exits[2]
+    z_first = (not x_first) and (not y_first)
+    n = c + wp.vec3i(wp.where(x_first, step[0], 0), wp.where(y_first, step[1], 0), wp.where(z_first, step[2], 0))
+    if not cell_inside(mc, n):
+        return n, exits, float(1.0e30), False
+    moved = cell_walk_exits(mc, vol, n, origin, inv_direction)
+    e = wp.vec3(wp.where(x_first, moved[0], exits[0]), wp.where(y_first, moved[1], exits[1]),
+                wp.where(z_first, moved[2], exits[2]))
+    return n, e, wp.min(e[0], wp.min(e[1], e[2])), mc.empty_flat[cell_index(mc, n)] != wp.uint8(0)

@@ -47,9 +47,9 @@ def composite_post_sample(acc: wp.vec4, tf: TFParams, st: StepTableParams, s: fl
     premultiplied colour and opacity from the step table when there is one; every other sample
     classifies exactly (``composite_classified``)."""
     if m == 1.0 and st.size > 0 and full != 0:
+        # No test for a transparent entry: compositing zeros leaves acc exactly as it is, and the
+        # branch would be mispredicted at every material boundary
         seg = step_table_lookup(st, s)
-        if seg[3] <= 0.0:
-            return acc
         if model == MODEL_ABSORPTION:
             seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
         if front_to_back != 0:

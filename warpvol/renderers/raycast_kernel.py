@@ -22,7 +22,9 @@ from ..kernels.constants import (CLASS_PRE, CLASS_PREINTEGRATED, COMPOSITE_BACK_
                                  MODEL_SCATTERING, SKIP_EMPTY_FLAGS, SKIP_MINIP, SKIP_MIP, SKIP_NONE)
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks, ray_box
 from ..kernels.optical_models import composite_model, composite_post_sample, fold_extreme, projection_rgba
-from ..kernels.macrocells import MacroCellParams, cell_bound, cell_index, cell_of, inverse_direction
+from ..kernels.macrocells import (MacroCellParams, cell_bound, cell_face_t, cell_index, cell_inside, cell_of,
+                                  cell_walk_direction, cell_walk_exits, cell_walk_step,
+                                  inverse_direction)
 from ..kernels.sampling import VolumeParams, gradient, index_on_ray, sample_classified, sample_scalar, sample_world
 from ..kernels.shading import ShadingParams, shade
 
@@ -388,9 +390,13 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
 
-    The same ``@wp.func``s in the same order, so the image is bit-identical to the general kernel's;
-    without the other models' state and branches the loop is shorter and keeps its values in
-    registers.
+    The same sampling, classification and compositing ``@wp.func``s in the same order, so the image
+    is bit-identical to the general kernel's; without the other models' state and branches the loop
+    is shorter and keeps its values in registers. Empty space is found by walking the macro cells
+    the ray crosses (``macrocells.cell_walk_step``, Amanatides & Woo 1987) instead of locating each
+    new cell from scratch: a crossing costs a few selects and one face time. A segment is skipped
+    when its midpoint lies in an empty cell; the cells' two-sided apron makes that exact even for
+    midpoints a rounding error past a face.
     """
     pixel = pixel_in_blocks(wp.tid() + ray_offset, row_first, row_count, cam.width, block)
     tid = pixel[0] * cam.width + pixel[1]
@@ -414,7 +420,16 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     skipping = mc.mode == SKIP_EMPTY_FLAGS
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
     samples = int(0)
-    known_until = j  # segments < known_until lie in a cell known to be non-empty
+    # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint
+    t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
+    c = cell_of(mc, index_on_ray(vol, p0, dp, t_first))
+    exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
+    t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
+    cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
+    step_cell = cell_walk_direction(inv_dp)
+    if not skipping:
+        t_exit = float(1.0e30)
+        cell_empty = False
     while j <= j_last:
         a = wp.max(float(j) * h, t_in)
         e = wp.min(float(j + 1) * h, t_out)
@@ -422,16 +437,15 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         if length <= 0.0:
             j += 1
             continue
-        p = index_on_ray(vol, p0, dp, 0.5 * (a + e))
-        if skipping and j >= known_until:
-            # Entering a macro cell: jump over it when empty, else remember where it ends
-            c = cell_of(mc, p)
-            target = skip_target(vol, mc, c, p0, inv_dp, h, inv_h, 1)
-            if mc.empty_flat[cell_index(mc, c)] != wp.uint8(0):
-                j = wp.max(j + 1, target)
-                continue
-            known_until = target
-        sm = sample_scalar(vol, p, rp.interpolation)
+        tm = 0.5 * (a + e)
+        # Walk on to the cell holding this midpoint; an empty cell is jumped over whole
+        while tm >= t_exit:
+            c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+        if cell_empty:
+            # On to the first segment whose midpoint may lie past the exit
+            j = wp.max(j + 1, int(wp.floor(t_exit * inv_h - 0.5)) + 1)
+            continue
+        sm = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
         samples += 1
         full = int(float(j) * h >= t_in and float(j + 1) * h <= t_out)
         acc = composite_post_sample(acc, tf, st, sm[0], sm[1], length, full, model, 1)
