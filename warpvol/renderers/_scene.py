@@ -312,24 +312,35 @@ def macrocell_params(wp, vol, tf, *, mode, size, device, threads, iso_value=None
     added exactly nothing.
     """
     grid, mm = minmax_grid(wp, vol, size, device, threads)
-    lo, hi = mm[..., 0].astype(np.float64), mm[..., 1].astype(np.float64)
-    no_material = lo > hi
-    if mode == constants.SKIP_EMPTY_FLAGS and iso_value is not None:
-        empty = no_material | (hi < iso_value) | (lo > iso_value)
-    elif mode == constants.SKIP_EMPTY_FLAGS:
-        safe_lo, safe_hi = np.where(no_material, 0.0, lo), np.where(no_material, 0.0, hi)
-        margin = float(widen) + 1.0e-6 * np.maximum(np.abs(safe_lo), np.abs(safe_hi))
-        empty = no_material | (tf_max_opacity_on(tf, safe_lo - margin, safe_hi + margin) <= 0.0)
-    else:
-        empty = no_material
+
+    def build():
+        lo, hi = mm[..., 0].astype(np.float64), mm[..., 1].astype(np.float64)
+        no_material = lo > hi
+        if mode == constants.SKIP_EMPTY_FLAGS and iso_value is not None:
+            empty = no_material | (hi < iso_value) | (lo > iso_value)
+        elif mode == constants.SKIP_EMPTY_FLAGS:
+            safe_lo, safe_hi = np.where(no_material, 0.0, lo), np.where(no_material, 0.0, hi)
+            margin = float(widen) + 1.0e-6 * np.maximum(np.abs(safe_lo), np.abs(safe_hi))
+            empty = no_material | (tf_max_opacity_on(tf, safe_lo - margin, safe_hi + margin) <= 0.0)
+        else:
+            empty = no_material
+        flags = wp.array(empty.astype(np.uint8), dtype=wp.uint8, device=device)
+        return flags, flags.reshape((-1,)), float(empty.mean())
+
+    # Flags per (TF, skip rule), a few per volume
+    with _lock:
+        cache = vol._derived.setdefault(("empty_flags", device), OrderedDict())
+    key = (tf.key if mode == constants.SKIP_EMPTY_FLAGS and iso_value is None else None, size, mode,
+           None if iso_value is None else float(iso_value), float(widen))
+    flags, flags_flat, fraction = _cache_get(cache, key, build)
     p = macrocells.MacroCellParams()
-    p.empty = wp.array(empty.astype(np.uint8), dtype=wp.uint8, device=device)
-    p.empty_flat = p.empty.reshape((-1,))
+    p.empty = flags
+    p.empty_flat = flags_flat
     p.minmax = grid
     p.size = int(size)
     p.inv_size = 1.0 / float(size)
     p.mode = int(mode)
-    return p, float(empty.mean())
+    return p, fraction
 
 
 def camera_params(wp, cam, vol):

@@ -1,0 +1,173 @@
+"""The ray caster's fast paths against the general kernel and against float64 numpy.
+
+- ``raycast_composite_kernel`` (unshaded emission-absorption / absorption, post, front to back) must
+  give the general ``raycast_kernel``'s image bit for bit: same ``@wp.func``s in the same order.
+- The step table (``tf_table_tolerance``) must meet its stated error bound, checked against an
+  independent float64 evaluation of the DESIGN.md opacity correction.
+- Casting rays in pixel squares (``RAY_BLOCK``) only reorders work: bit-identical images.
+- The macro-cell walk skips only samples that add exactly nothing: bit-identical images.
+"""
+
+import numpy as np
+import pytest
+
+import warpvol as wv
+from warpvol.renderers import _scene, raycast
+
+
+def blob_scene(n=40):
+    g = np.arange(n, dtype=np.float64)
+    z, y, x = np.meshgrid(g, g, g, indexing="ij")
+    c = (n - 1) / 2
+    field = np.exp(-((x - c) ** 2 + (y - 0.8 * c) ** 2 + (z - 1.1 * c) ** 2) / (2 * (n / 6) ** 2))
+    field += 0.6 * np.exp(-((x - 0.4 * c) ** 2 + (y - 1.3 * c) ** 2 + (z - 0.7 * c) ** 2) / (2 * (n / 10) ** 2))
+    vol = wv.Volume(field.astype(np.float32), spacing=(1.0, 1.1, 0.9))
+    # transparent below 0.2, so the macro cells skip a good part of every ray
+    tf = wv.TransferFunction.from_colormap("viridis", opacity=[(0.0, 0.0), (0.2, 0.0), (0.6, 0.3), (1.6, 0.9)],
+                                           range=(0.0, 1.6), unit_distance=4.0)
+    return vol, tf
+
+
+def render_both(vol, tf, cam, **kw):
+    raycast.COMPOSITE_FAST_PATH = True
+    try:
+        fast = wv.render(vol, tf, cam, method="raycast", **kw)
+        raycast.COMPOSITE_FAST_PATH = False
+        general = wv.render(vol, tf, cam, method="raycast", **kw)
+    finally:
+        raycast.COMPOSITE_FAST_PATH = True
+    return fast, general
+
+
+@pytest.mark.parametrize("kw", [{}, {"model": "absorption"}, {"interpolation": "nearest"},
+                                {"empty_space_skipping": False}, {"tf_table_tolerance": None},
+                                {"early_termination": None}, {"macrocell_size": 5}, {"step": 0.37},
+                                {"early_termination": 0.5}])
+def test_composite_kernel_matches_general_kernel_bit_for_bit(kw):
+    vol, tf = blob_scene()
+    for cam in (wv.Camera.orbit(vol, 35, 20, 29, 23), wv.Camera.orbit(vol, 0, 0, 24, 24, parallel_projection=True)):
+        fast, general = render_both(vol, tf, cam, **kw)
+        assert np.array_equal(fast.rgba, general.rgba), kw  # tolerance 0: same arithmetic, same order
+        assert fast.info["samples"] == general.info["samples"], kw  # the same segments are skipped
+
+
+def test_composite_kernel_matches_general_kernel_with_nan_voxels():
+    vol, tf = blob_scene()
+    data = vol.data.astype(np.float32).copy()
+    data[10:18, 5:30, 12:20] = np.nan
+    holed = wv.Volume(data, spacing=vol.spacing)
+    fast, general = render_both(holed, tf, wv.Camera.orbit(holed, 50, -10, 26, 26))
+    assert np.array_equal(fast.rgba, general.rgba)  # tolerance 0
+    assert np.isfinite(fast.rgba).all()
+
+
+def test_step_table_meets_its_bound_against_independent_float64():
+    vol, tf = blob_scene()
+    for tolerance in (1e-4, 1e-5, 1e-6):
+        st, info = _scene.step_table_params(_device_warp(), tf, 0.5, tolerance, "cpu")
+        assert 0 < info["size"] and info["max_error"] <= tolerance, info
+        table = st.table.numpy().astype(np.float64)
+        lo, hi = tf.scalar_range
+        # independent check: random scalars, the DESIGN.md formula alpha = 1 - (1 - a)^(h / u)
+        s = np.random.default_rng(1).uniform(lo, hi, 20000)
+        rgba = tf(s)
+        alpha = 1.0 - (1.0 - rgba[:, 3]) ** (0.5 / tf.unit_distance)
+        exact = np.concatenate([rgba[:, :3] * alpha[:, None], alpha[:, None]], axis=1)
+        x = (s - lo) * (info["size"] - 1) / (hi - lo)
+        i = np.minimum(x.astype(int), info["size"] - 2)
+        f = (x - i)[:, None]
+        approx = table[i] * (1 - f) + table[i + 1] * f
+        # the bound is measured on 7 points per table cell and every control point; random points
+        # may land nearer a maximum: allow 10 % over it plus float32 rounding of the table (1e-7)
+        assert np.abs(approx - exact).max() <= 1.1 * info["max_error"] + 1e-7
+
+
+def _device_warp():
+    from warpvol import _device
+
+    return _device.warp()
+
+
+def test_step_table_error_in_the_image_within_its_bound():
+    vol, tf = blob_scene()
+    cam = wv.Camera.orbit(vol, 35, 20, 32, 32)
+    tabulated = wv.render(vol, tf, cam, early_termination=None, tf_table_tolerance=1e-4)
+    exact = wv.render(vol, tf, cam, early_termination=None, tf_table_tolerance=None)
+    bound = tabulated.info["tf_table"]["max_error"]
+    assert tabulated.info["tf_table"]["size"] > 0 and exact.info["tf_table"]["size"] == 0
+    # Each segment's premultiplied (colour, alpha) is off by <= bound; "over" moves the pixel by at
+    # most twice that per segment (its own term and the transmittance it leaves): 2 n bound
+    n_max = int(np.ceil(np.linalg.norm(vol.bounds[1] - vol.bounds[0]) / tabulated.info["options"]["step"])) + 2
+    diff = np.abs(tabulated.rgba.astype(np.float64) - exact.rgba)
+    assert diff.max() <= 2 * n_max * bound
+    assert diff.max() > 0  # the table really was used
+
+
+def test_step_table_refused_for_a_tf_with_a_jump():
+    vol, _ = blob_scene()
+    jump = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.5, 1, 1, 1, 0.0), (0.5, 1, 1, 1, 0.6), (1.6, 1, 1, 1, 0.6)])
+    img = wv.render(vol, jump, wv.Camera.orbit(vol, 10, 10, 16, 16))
+    info = img.info["tf_table"]
+    # a linear table cannot follow a jump of 0.6 within 1e-5: the TF is evaluated exactly instead
+    assert info["size"] == 0 and "exactly" in info["reason"]
+    assert info["max_error_at_largest_size"] > 1e-5
+
+
+def test_step_table_not_used_where_it_does_not_apply():
+    vol, tf = blob_scene()
+    cam = wv.Camera.orbit(vol, 10, 10, 12, 12)
+    for kw in ({"shading": wv.Phong()}, {"model": "emission"}, {"classification": "pre"}, {"model": "mip"}):
+        assert wv.render(vol, tf, cam, **kw).info["tf_table"]["size"] == 0, kw
+
+
+@pytest.mark.parametrize("value, exc", [(0.0, ValueError), (-1e-3, ValueError), (2.0, ValueError),
+                                        ("small", TypeError), (float("nan"), ValueError)])
+def test_tf_table_tolerance_validated(value, exc):
+    vol, tf = blob_scene(8)
+    with pytest.raises(exc, match="tf_table_tolerance"):
+        wv.render(vol, tf, wv.Camera.orbit(vol, 0, 0, 4, 4), tf_table_tolerance=value)
+
+
+@pytest.mark.parametrize("block", [1, 3, 16])
+def test_ray_order_in_pixel_squares_changes_nothing(block, monkeypatch):
+    vol, tf = blob_scene(24)
+    cam = wv.Camera.orbit(vol, 20, 30, 37, 23)  # leaves partial squares at the right and bottom
+    for kw in ({}, {"model": "mip"}, {"shading": wv.Phong()}):
+        reference = wv.render(vol, tf, cam, **kw)  # RAY_BLOCK = 8
+        monkeypatch.setattr(raycast, "RAY_BLOCK", block)
+        img = wv.render(vol, tf, cam, **kw)
+        monkeypatch.setattr(raycast, "RAY_BLOCK", 8)
+        # tolerance 0: each pixel is computed exactly once, with the same arithmetic
+        assert np.array_equal(img.rgba, reference.rgba), kw
+        assert np.isfinite(img.rgba).all(), kw
+
+
+def test_cell_walk_is_exact_for_rays_along_cell_faces():
+    # Orthographic rays down z through pixel centres on voxel columns that are multiples of the
+    # cell size: midpoints sit on cell faces, where a walk's rounding could pick either cell.
+    n = 33
+    field = np.zeros((n, n, n), np.float32)
+    field[:, :, 16] = 1.0  # an opaque sheet exactly on the face x = 16 between two cells
+    field[:, 8, :] = 0.7
+    vol = wv.Volume(field)
+    tf = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.3, 1, 1, 1, 0.0), (1.0, 1, 0.5, 0.2, 0.8)])
+    cam = wv.Camera([16.0, 16.0, 60.0], [16.0, 16.0, 16.0], view_up=(0, 1, 0), parallel_projection=True,
+                    parallel_scale=16.5, width=33, height=33)
+    for kw in ({}, {"macrocell_size": 4}, {"interpolation": "nearest"}):
+        on = wv.render(vol, tf, cam, **kw)
+        off = wv.render(vol, tf, cam, empty_space_skipping=False, **kw)
+        assert np.array_equal(on.rgba, off.rgba), kw  # tolerance 0: skipped samples add exactly nothing
+        assert on.info["samples"] < off.info["samples"], kw
+        assert on.alpha.max() > 0.5, kw  # the sheets are seen
+
+
+def test_macro_cells_see_one_voxel_beyond_each_face():
+    # The walk's exactness rests on this: a cell's min / max cover voxels I B - 1 ... (I+1) B + 1
+    field = np.zeros((20, 20, 40), np.float32)
+    field[5, 5, 15] = 1.0  # last voxel before cell 2 (x in [16, 24]) along x
+    field[5, 5, 33] = 2.0  # first voxel past cell 3 (x in [24, 32]) along x, its upper apron
+    vol = wv.Volume(field)
+    grid, mm = _scene.minmax_grid(_device_warp(), vol, 8, "cpu", 1)
+    assert mm[0, 0, 1, 1] == 1.0 and mm[0, 0, 2, 1] == 1.0  # cells 1 and 2 both see x = 15
+    assert mm[0, 0, 3, 1] == 2.0 and mm[0, 0, 4, 1] == 2.0  # cells 3 and 4 both see x = 33
+    assert mm[0, 0, 0, 1] == 0.0 and mm[0, 0, 2, 0] == 0.0  # cell 0 sees neither; minima stay 0
