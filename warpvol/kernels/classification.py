@@ -6,6 +6,12 @@ finds the segment holding the scalar. Opacity becomes extinction
 ``kappa = -ln(1 - a) / unit_distance`` (``a >= 1``: ``OPAQUE_OPTICAL_DEPTH / unit_distance``) and a
 step of length ``l`` has opacity ``1 - exp(-kappa l)`` (DESIGN.md, "Transfer function and units").
 
+The ray caster may instead look up full-length segments in a *step table*: premultiplied colour
+and opacity ``1 - exp(-kappa(s) h)`` computed in float64 from the exact TF at uniform scalar nodes
+and interpolated linearly, used only when its measured error (``_scene.step_table_error``) is
+within ``tf_table_tolerance`` (VTK's mappers always resample their TFs into tables, with no stated
+error).
+
 Pre-integration follows Engel, Kraus & Ertl, "High-quality pre-integrated volume rendering using
 hardware-accelerated pixel shading", Graphics Hardware 2001: the colour and opacity of a ray segment
 of length ``h`` whose scalar varies linearly from ``s_f`` to ``s_b`` are tabulated once per TF and step.

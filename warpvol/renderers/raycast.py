@@ -19,7 +19,10 @@ volume rendering", IEEE TVCG 1995; Engel, Kraus & Ertl, Graphics Hardware 2001 (
 Work is limited to what the scene needs: the gradient is only evaluated when ``shading`` is set and
 the sample is visible, absorption carries no colour, MIP / MinIP classify only the final scalar,
 macro cells that cannot change the result are skipped, and front-to-back rays stop at
-``early_termination``.
+``early_termination``. The most common scene (unshaded emission-absorption or absorption,
+post-classified, front to back) runs a specialised kernel, ``raycast_composite_kernel``, that walks
+the macro cells along each ray and gives the general kernel's image bit for bit; rays are cast in
+8 x 8 pixel squares, so neighbouring rays find their voxels in cache.
 
 Options
 -------
@@ -48,6 +51,13 @@ light_direction, ambient, shadow_step
     unshadowed fraction, step of the shadow rays (default ``step``).
 preintegration_table_size : int
     Nodes per axis of the pre-integration table (default 256).
+tf_table_tolerance : float or None
+    Post-classified, unshaded emission-absorption and absorption: full-length segments of solid
+    material take their premultiplied colour and opacity from a step table (the exact TF and the
+    exact opacity correction for the step, in float64, interpolated linearly between 1024 to 65536
+    scalar nodes), when the table's measured largest error over all four channels is at most this
+    (default 1e-5; ``info["tf_table"]`` reports the size and error). ``None`` evaluates the TF at
+    every sample. A TF the table cannot follow (a jump) is always evaluated exactly.
 empty_space_skipping : bool
     Skip macro cells that cannot contribute (default True; results are identical either way).
 macrocell_size : int
