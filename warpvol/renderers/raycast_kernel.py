@@ -431,8 +431,10 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         t_exit = float(1.0e30)
         cell_empty = False
     while j <= j_last:
-        a = wp.max(float(j) * h, t_in)
-        e = wp.min(float(j + 1) * h, t_out)
+        start = float(j) * h
+        end = float(j + 1) * h
+        a = wp.max(start, t_in)
+        e = wp.min(end, t_out)
         length = e - a
         if length <= 0.0:
             j += 1
@@ -447,7 +449,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
             continue
         sm = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
         samples += 1
-        full = int(float(j) * h >= t_in and float(j + 1) * h <= t_out)
+        full = int(start >= t_in and end <= t_out)
         acc = composite_post_sample(acc, tf, st, sm[0], sm[1], length, full, model, 1)
         if acc[3] >= rp.termination:
             break
