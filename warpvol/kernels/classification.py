@@ -21,6 +21,7 @@ import warp as wp
 
 from .compositing import composite_front_to_back
 from .constants import OPAQUE_OPTICAL_DEPTH
+from .finite_math import clamp_finite
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -137,7 +138,7 @@ class StepTableParams:
 def step_table_lookup(st: StepTableParams, s: float) -> wp.vec4:
     """Premultiplied colour and opacity of a full segment at scalar ``s``: linear between table
     nodes, clamped outside (where the TF is constant)."""
-    x = wp.clamp((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
+    x = clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
     i = wp.max(wp.min(int(x), st.size - 2), 0)  # max: no negative-index wrap on the loads
     return wp.lerp(st.table[i], st.table[i + 1], x - float(i))
 

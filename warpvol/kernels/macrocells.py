@@ -15,6 +15,7 @@ cell costs a comparison, an increment and one face time.
 
 import warp as wp
 
+from .finite_math import min_finite
 from .sampling import VolumeParams
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -130,7 +131,7 @@ def cell_face_t(mc: MacroCellParams, c: int, axis_max_index: float, origin: floa
         return 1.0e30
     face = float(c) * float(mc.size)
     if inv_direction > 0.0:
-        face = wp.min(float(c + 1) * float(mc.size), axis_max_index)
+        face = min_finite(float(c + 1) * float(mc.size), axis_max_index)
     return (face - origin) * inv_direction
 
 
@@ -178,4 +179,4 @@ def cell_walk_step(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, exits: w
     moved = cell_walk_exits(mc, vol, n, origin, inv_direction)
     e = wp.vec3(wp.where(x_first, moved[0], exits[0]), wp.where(y_first, moved[1], exits[1]),
                 wp.where(z_first, moved[2], exits[2]))
-    return n, e, wp.min(e[0], wp.min(e[1], e[2])), mc.empty_flat[cell_index(mc, n)] != wp.uint8(0)
+    return n, e, min_finite(e[0], min_finite(e[1], e[2])), mc.empty_flat[cell_index(mc, n)] != wp.uint8(0)

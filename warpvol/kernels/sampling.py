@@ -10,6 +10,7 @@ never produce a NaN pixel. Positions are continuous voxel indices ``p = (i, j, k
 import warp as wp
 
 from .constants import GRADIENT_CENTRAL, INTERP_NEAREST
+from .finite_math import clamp_finite
 
 
 @wp.struct
@@ -47,15 +48,18 @@ def index_on_ray(vol: VolumeParams, index_origin: wp.vec3, index_direction: wp.v
     ray's origin and direction already in index space (``world_to_index`` without the per-sample
     subtraction and scaling)."""
     p = index_origin + t * index_direction
-    return wp.vec3(wp.clamp(p[0], 0.0, vol.max_index[0]),
-                   wp.clamp(p[1], 0.0, vol.max_index[1]),
-                   wp.clamp(p[2], 0.0, vol.max_index[2]))
+    return wp.vec3(clamp_finite(p[0], 0.0, vol.max_index[0]),
+                   clamp_finite(p[1], 0.0, vol.max_index[1]),
+                   clamp_finite(p[2], 0.0, vol.max_index[2]))
 
 
 @wp.func
 def lower_corner(p: float, max_index: float) -> int:
-    """Index of the lower voxel of the trilinear cell holding ``p`` (last cell for p = n-1)."""
-    return wp.min(int(wp.floor(p)), int(max_index) - 1)
+    """Index of the lower voxel of the trilinear cell holding ``p >= 0`` (last cell for p = n-1).
+
+    ``int()`` truncates, which is ``floor`` for the clamped ``p >= 0`` every caller passes (and
+    would round a stray negative toward voxel 0, never out of the grid)."""
+    return wp.min(int(p), int(max_index) - 1)
 
 
 @wp.func
@@ -63,9 +67,9 @@ def sample_corner(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec3i
     """The voxel a sample at index ``p`` is anchored to: the nearest voxel, or the lower corner of
     its trilinear cell (the sample reads that voxel and, for trilinear, the next one per axis)."""
     if interpolation == INTERP_NEAREST:
-        return wp.vec3i(wp.min(int(wp.floor(p[0] + 0.5)), int(vol.max_index[0])),
-                        wp.min(int(wp.floor(p[1] + 0.5)), int(vol.max_index[1])),
-                        wp.min(int(wp.floor(p[2] + 0.5)), int(vol.max_index[2])))
+        return wp.vec3i(wp.min(int(p[0] + 0.5), int(vol.max_index[0])),
+                        wp.min(int(p[1] + 0.5), int(vol.max_index[1])),
+                        wp.min(int(p[2] + 0.5), int(vol.max_index[2])))
     return wp.vec3i(lower_corner(p[0], vol.max_index[0]), lower_corner(p[1], vol.max_index[1]),
                     lower_corner(p[2], vol.max_index[2]))
 

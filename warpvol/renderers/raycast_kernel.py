@@ -20,6 +20,7 @@ from ..kernels.compositing import composite_premultiplied_back_to_front, composi
 from ..kernels.constants import (CLASS_PRE, CLASS_PREINTEGRATED, COMPOSITE_BACK_TO_FRONT, MODEL_ABSORPTION,
                                  MODEL_AVERAGE, MODEL_EMISSION, MODEL_EMISSION_ABSORPTION, MODEL_ISOSURFACE, MODEL_MINIP, MODEL_MIP,
                                  MODEL_SCATTERING, SKIP_EMPTY_FLAGS, SKIP_MINIP, SKIP_MIP, SKIP_NONE)
+from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks, ray_box
 from ..kernels.optical_models import composite_model, composite_post_sample, fold_extreme, projection_rgba
 from ..kernels.macrocells import (MacroCellParams, cell_bound, cell_face_t, cell_index, cell_inside, cell_of,
@@ -433,8 +434,8 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     while j <= j_last:
         start = float(j) * h
         end = float(j + 1) * h
-        a = wp.max(start, t_in)
-        e = wp.min(end, t_out)
+        a = max_finite(start, t_in)
+        e = min_finite(end, t_out)
         length = e - a
         if length <= 0.0:
             j += 1
