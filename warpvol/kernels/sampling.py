@@ -54,6 +54,12 @@ def index_on_ray(vol: VolumeParams, index_origin: wp.vec3, index_direction: wp.v
 
 
 @wp.func
+def blend(a: float, b: float, t: float) -> float:
+    """``a + t (b - a)``: linear interpolation in two operations (``wp.lerp`` takes three)."""
+    return a + t * (b - a)
+
+
+@wp.func
 def lower_corner(p: float, max_index: float) -> int:
     """Index of the lower voxel of the trilinear cell holding ``p >= 0`` (last cell for p = n-1).
 
@@ -97,11 +103,11 @@ def sample_scalar_at(vol: VolumeParams, p: wp.vec3, corner: wp.vec3i, interpolat
     b = wp.max(k0 * dk + j0 * dj + i0, 0)
     f = vol.field_flat
     if vol.has_invalid == 0:
-        c00 = wp.lerp(f[b], f[b + 1], fx)
-        c10 = wp.lerp(f[b + dj], f[b + dj + 1], fx)
-        c01 = wp.lerp(f[b + dk], f[b + dk + 1], fx)
-        c11 = wp.lerp(f[b + dk + dj], f[b + dk + dj + 1], fx)
-        return wp.vec2(wp.lerp(wp.lerp(c00, c10, fy), wp.lerp(c01, c11, fy), fz), 1.0)
+        c00 = blend(f[b], f[b + 1], fx)
+        c10 = blend(f[b + dj], f[b + dj + 1], fx)
+        c01 = blend(f[b + dk], f[b + dk + 1], fx)
+        c11 = blend(f[b + dk + dj], f[b + dk + dj + 1], fx)
+        return wp.vec2(blend(blend(c00, c10, fy), blend(c01, c11, fy), fz), 1.0)
     # Drop invalid voxels and renormalise by the material fraction
     v = vol.valid_flat
     gx = 1.0 - fx
