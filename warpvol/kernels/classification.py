@@ -140,7 +140,8 @@ def step_table_lookup(st: StepTableParams, s: float) -> wp.vec4:
     nodes, clamped outside (where the TF is constant)."""
     x = clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
     i = wp.max(wp.min(int(x), st.size - 2), 0)  # max: no negative-index wrap on the loads
-    return wp.lerp(st.table[i], st.table[i + 1], x - float(i))
+    lo = st.table[i]
+    return lo + (x - float(i)) * (st.table[i + 1] - lo)
 
 
 @wp.struct
