@@ -448,6 +448,24 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
             # On to the first segment whose midpoint may lie past the exit
             j = wp.max(j + 1, int(wp.floor(t_exit * inv_h - 0.5)) + 1)
             continue
+        # Two full segments in this cell: sample both before compositing either, so their
+        # independent sampling and classification chains overlap
+        start2 = end
+        end2 = float(j + 2) * h
+        tm2 = 0.5 * (start2 + end2)
+        if start >= t_in and end2 <= t_out and tm2 < t_exit:
+            sm1 = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+            sm2 = sample_scalar(vol, index_on_ray(vol, p0, dp, tm2), rp.interpolation)
+            samples += 1
+            acc = composite_post_sample(acc, tf, st, sm1[0], sm1[1], length, 1, model, 1)
+            if acc[3] >= rp.termination:
+                break
+            samples += 1
+            acc = composite_post_sample(acc, tf, st, sm2[0], sm2[1], end2 - start2, 1, model, 1)
+            if acc[3] >= rp.termination:
+                break
+            j += 2
+            continue
         sm = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
         samples += 1
         full = int(start >= t_in and end <= t_out)
