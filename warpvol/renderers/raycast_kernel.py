@@ -397,7 +397,9 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     the ray crosses (``macrocells.cell_walk_step``, Amanatides & Woo 1987) instead of locating each
     new cell from scratch: a crossing costs a few selects and one face time. A segment is skipped
     when its midpoint lies in an empty cell; the cells' two-sided apron makes that exact even for
-    midpoints a rounding error past a face.
+    midpoints a rounding error past a face. Two full segments in the same cell are sampled and
+    classified before either is composited, so the two dependent chains (eight loads, blends, table
+    lookup) overlap in the CPU instead of running one after the other.
     """
     pixel = pixel_in_blocks(wp.tid() + ray_offset, row_first, row_count, cam.width, block)
     tid = pixel[0] * cam.width + pixel[1]
