@@ -84,7 +84,8 @@ from . import raycast_kernel as _kernel_module
 
 OPTIONS = ("model", "step", "interpolation", "classification", "compositing", "early_termination",
            "shading", "gradient", "iso_value", "light_direction", "ambient", "shadow_step",
-           "preintegration_table_size", "tf_table_tolerance", "empty_space_skipping", "macrocell_size", "threads", "device")
+           "preintegration_table_size", "tf_table_tolerance", "empty_space_skipping", "macrocell_size", "threads",
+           "device")
 
 _INTEGRATING = ("emission_absorption", "absorption", "emission", "scattering")
 _PROJECTIONS = ("mip", "minip", "average")

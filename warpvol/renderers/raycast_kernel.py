@@ -18,14 +18,14 @@ from ..kernels.classification import (PreintParams, StepTableParams, TFParams, e
                                       tf_eval)
 from ..kernels.compositing import composite_premultiplied_back_to_front, composite_premultiplied_front_to_back
 from ..kernels.constants import (CLASS_PRE, CLASS_PREINTEGRATED, COMPOSITE_BACK_TO_FRONT, MODEL_ABSORPTION,
-                                 MODEL_AVERAGE, MODEL_EMISSION, MODEL_EMISSION_ABSORPTION, MODEL_ISOSURFACE, MODEL_MINIP, MODEL_MIP,
-                                 MODEL_SCATTERING, SKIP_EMPTY_FLAGS, SKIP_MINIP, SKIP_MIP, SKIP_NONE)
+                                 MODEL_AVERAGE, MODEL_EMISSION, MODEL_EMISSION_ABSORPTION, MODEL_ISOSURFACE,
+                                 MODEL_MINIP, MODEL_MIP, MODEL_SCATTERING, SKIP_EMPTY_FLAGS, SKIP_MINIP, SKIP_MIP,
+                                 SKIP_NONE)
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks, ray_box
 from ..kernels.optical_models import composite_model, composite_post_sample, fold_extreme, projection_rgba
-from ..kernels.macrocells import (MacroCellParams, cell_bound, cell_face_t, cell_index, cell_inside, cell_of,
-                                  cell_walk_direction, cell_walk_exits, cell_walk_step,
-                                  inverse_direction)
+from ..kernels.macrocells import (MacroCellParams, cell_bound, cell_index, cell_of, cell_walk_direction,
+                                  cell_walk_exits, cell_walk_step, inverse_direction)
 from ..kernels.sampling import VolumeParams, gradient, index_on_ray, sample_classified, sample_scalar, sample_world
 from ..kernels.shading import ShadingParams, shade
 
@@ -69,6 +69,17 @@ def shadow_transmittance(vol: VolumeParams, tf: TFParams, rp: RayParams, x: wp.v
 
 
 @wp.func
+def ray_in_volume(vol: VolumeParams, o: wp.vec3, d: wp.vec3):
+    """The ray ``o + t d`` in voxel-index space, ``p0 + t dp`` (samples and macro-cell tests need
+    no per-sample conversion), ``1 / dp`` for division-free slab tests, and its clip ``[t_in,
+    t_out]`` to the box of voxel centres (empty when ``t_out <= t_in``)."""
+    p0 = wp.cw_mul(o - vol.origin, vol.inv_spacing)
+    dp = wp.cw_mul(d, vol.inv_spacing)
+    span = ray_box(o, d, vol.box_lo, vol.box_hi)
+    return p0, dp, inverse_direction(dp), wp.max(span[0], 0.0), span[1]
+
+
+@wp.func
 def skip_target(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, p0: wp.vec3, inv_dp: wp.vec3,
                 h: float, inv_h: float, forward: int) -> int:
     """Segment index bounding the run of segments inside cell ``c`` (ray ``p0 + t dp`` in index space).
@@ -88,8 +99,9 @@ def skip_target(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, p0: wp.vec3
 @wp.kernel
 def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams, pre: PreintParams,
                    mc: MacroCellParams, sh: ShadingParams, rp: RayParams, seg_range: wp.array(dtype=wp.vec2i),
-                   ray_offset: int, row_first: int, row_count: int, block: int, out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float),
-                   out_depth: wp.array(dtype=float), out_samples: wp.array(dtype=int)):
+                   ray_offset: int, row_first: int, row_count: int, block: int, out_rgba: wp.array(dtype=wp.vec4),
+                   out_scalar: wp.array(dtype=float), out_depth: wp.array(dtype=float),
+                   out_samples: wp.array(dtype=int)):
     # Rays in squares of pixels (cache reuse); every output is indexed by the pixel
     pixel = pixel_in_blocks(wp.tid() + ray_offset, row_first, row_count, cam.width, block)
     row = pixel[0]
@@ -97,15 +109,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
     tid = row * cam.width + col
     o, d = camera_ray(cam, row, col)
     to_eye = -d
-    # The ray in voxel-index space: samples and macro-cell tests need no per-sample conversion
-    p0 = wp.cw_mul(o - vol.origin, vol.inv_spacing)
-    dp = wp.cw_mul(d, vol.inv_spacing)
-    inv_dp = inverse_direction(dp)  # macro-cell slab tests without divisions
-
-    # Clip the ray to the box of voxel centres
-    span = ray_box(o, d, vol.box_lo, vol.box_hi)
-    t_in = wp.max(span[0], 0.0)
-    t_out = span[1]
+    p0, dp, inv_dp, t_in, t_out = ray_in_volume(vol, o, d)
     out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
     out_scalar[tid] = wp.nan
     out_depth[tid] = wp.inf
@@ -404,12 +408,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     pixel = pixel_in_blocks(wp.tid() + ray_offset, row_first, row_count, cam.width, block)
     tid = pixel[0] * cam.width + pixel[1]
     o, d = camera_ray(cam, pixel[0], pixel[1])
-    p0 = wp.cw_mul(o - vol.origin, vol.inv_spacing)
-    dp = wp.cw_mul(d, vol.inv_spacing)
-    inv_dp = inverse_direction(dp)
-    span = ray_box(o, d, vol.box_lo, vol.box_hi)
-    t_in = wp.max(span[0], 0.0)
-    t_out = span[1]
+    p0, dp, inv_dp, t_in, t_out = ray_in_volume(vol, o, d)
     out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
     out_samples[tid] = 0
     if t_out <= t_in:
