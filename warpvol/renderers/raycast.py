@@ -200,8 +200,7 @@ def _render(vol, tf, cam, options, brick=None):
     else:
         pre = _scene.dummy_preint_params(wp, device)
     # Full segments of unshaded emission-absorption / absorption: classification from a step table
-    tabulate = (cls == "post" and model in ("emission_absorption", "absorption") and opt["shading"] is None
-)
+    tabulate = cls == "post" and model in ("emission_absorption", "absorption") and opt["shading"] is None
     st, table_info = _scene.step_table_params(wp, tf, opt["step"], opt["tf_table_tolerance"] if tabulate else None,
                                               device)
     if not tabulate:
