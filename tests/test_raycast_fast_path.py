@@ -3,7 +3,8 @@
 - ``raycast_composite_kernel`` (unshaded emission-absorption / absorption, post, front to back) must
   give the general ``raycast_kernel``'s image bit for bit: same ``@wp.func``s in the same order.
 - The step table (``tf_table_tolerance``) must meet its stated error bound, checked against an
-  independent float64 evaluation of the DESIGN.md opacity correction.
+  independent float64 evaluation of the DESIGN.md opacity correction, and carry it into the image
+  (unshaded and shaded).
 - Casting rays in pixel squares (``RAY_BLOCK``) only reorders work: bit-identical images.
 - The macro-cell walk skips only samples that add exactly nothing: bit-identical images.
 """
@@ -88,18 +89,22 @@ def _device_warp():
     return _device.warp()
 
 
-def test_step_table_error_in_the_image_within_its_bound():
+@pytest.mark.parametrize("shading", [None, wv.Phong()])
+def test_step_table_error_in_the_image_within_its_bound(shading):
     vol, tf = blob_scene()
     cam = wv.Camera.orbit(vol, 35, 20, 32, 32)
-    tabulated = wv.render(vol, tf, cam, early_termination=None, tf_table_tolerance=1e-4)
-    exact = wv.render(vol, tf, cam, early_termination=None, tf_table_tolerance=None)
+    kw = {"early_termination": None, "shading": shading}
+    tabulated = wv.render(vol, tf, cam, tf_table_tolerance=1e-4, **kw)
+    exact = wv.render(vol, tf, cam, tf_table_tolerance=None, **kw)
     bound = tabulated.info["tf_table"]["max_error"]
     assert tabulated.info["tf_table"]["size"] > 0 and exact.info["tf_table"]["size"] == 0
-    # Each segment's premultiplied (colour, alpha) is off by <= bound; "over" moves the pixel by at
-    # most twice that per segment (its own term and the transmittance it leaves): 2 n bound
+    # Each segment's premultiplied (colour, alpha) is off by <= bound; Phong is linear in the colour
+    # plus k_s alpha, so a shaded segment is off by <= (k_a + k_d + k_s) bound. "Over" moves the
+    # pixel by at most twice a segment's error (its own term and the transmittance it leaves).
+    gain = 1.0 if shading is None else shading.ambient + shading.diffuse + shading.specular
     n_max = int(np.ceil(np.linalg.norm(vol.bounds[1] - vol.bounds[0]) / tabulated.info["options"]["step"])) + 2
     diff = np.abs(tabulated.rgba.astype(np.float64) - exact.rgba)
-    assert diff.max() <= 2 * n_max * bound
+    assert diff.max() <= 2 * n_max * gain * bound
     assert diff.max() > 0  # the table really was used
 
 
@@ -116,7 +121,8 @@ def test_step_table_refused_for_a_tf_with_a_jump():
 def test_step_table_not_used_where_it_does_not_apply():
     vol, tf = blob_scene()
     cam = wv.Camera.orbit(vol, 10, 10, 12, 12)
-    for kw in ({"shading": wv.Phong()}, {"model": "emission"}, {"classification": "pre"}, {"model": "mip"}):
+    for kw in ({"model": "emission"}, {"classification": "pre"}, {"model": "mip"},
+               {"model": "scattering"}, {"classification": "preintegrated"}):
         assert wv.render(vol, tf, cam, **kw).info["tf_table"]["size"] == 0, kw
 
 

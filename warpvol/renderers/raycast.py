@@ -52,7 +52,7 @@ light_direction, ambient, shadow_step
 preintegration_table_size : int
     Nodes per axis of the pre-integration table (default 256).
 tf_table_tolerance : float or None
-    Post-classified, unshaded emission-absorption and absorption: full-length segments of solid
+    Post-classified emission-absorption (shaded or not) and absorption: full-length segments of solid
     material take their premultiplied colour and opacity from a step table (the exact TF and the
     exact opacity correction for the step, in float64, interpolated linearly between 1024 to 65536
     scalar nodes), when the table's measured largest error over all four channels is at most this
@@ -199,12 +199,12 @@ def _render(vol, tf, cam, options, brick=None):
         pre = _scene.preint_params(wp, vol, tf, opt["step"], opt["preintegration_table_size"], device, threads)
     else:
         pre = _scene.dummy_preint_params(wp, device)
-    # Full segments of unshaded emission-absorption / absorption: classification from a step table
-    tabulate = cls == "post" and model in ("emission_absorption", "absorption") and opt["shading"] is None
+    # Full segments of emission-absorption (shaded or not) and absorption: classification from a step table
+    tabulate = cls == "post" and model in ("emission_absorption", "absorption")
     st, table_info = _scene.step_table_params(wp, tf, opt["step"], opt["tf_table_tolerance"] if tabulate else None,
                                               device)
     if not tabulate:
-        table_info = {"size": 0, "reason": "not used: tabulated only for post-classified, unshaded "
+        table_info = {"size": 0, "reason": "not used: tabulated only for post-classified "
                                            "emission_absorption and absorption"}
     if opt["empty_space_skipping"]:
         mode = _SKIP_MODE.get(model, constants.SKIP_EMPTY_FLAGS)

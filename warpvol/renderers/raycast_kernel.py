@@ -15,7 +15,7 @@ whole volume, so every brick cuts the same segments as a single render.
 import warp as wp
 
 from ..kernels.classification import (PreintParams, StepTableParams, TFParams, extinction, opacity, preint_lookup,
-                                      tf_eval)
+                                      step_table_lookup, tf_eval)
 from ..kernels.compositing import composite_premultiplied_back_to_front, composite_premultiplied_front_to_back
 from ..kernels.constants import (CLASS_PRE, CLASS_PREINTEGRATED, COMPOSITE_BACK_TO_FRONT, MODEL_ABSORPTION,
                                  MODEL_AVERAGE, MODEL_EMISSION, MODEL_EMISSION_ABSORPTION, MODEL_ISOSURFACE,
@@ -321,6 +321,19 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
                 elif (model == MODEL_EMISSION_ABSORPTION or model == MODEL_ABSORPTION) and sh.enabled == 0:
                     full = int(float(j) * h >= t_in and float(j + 1) * h <= t_out)
                     acc = composite_post_sample(acc, tf, st, s, m, length, full, model, forward)
+                elif (model == MODEL_EMISSION_ABSORPTION and m == 1.0 and st.size > 0 and float(j) * h >= t_in
+                      and float(j + 1) * h <= t_out):
+                    # Shaded full segment from the step table: Phong is linear in the colour, so
+                    # shading c = (c alpha) / alpha and scaling back by alpha keeps the table's bound
+                    seg = step_table_lookup(st, s)
+                    if seg[3] > 0.0:
+                        lit = shade(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3],
+                                    gradient(vol, x, rp.interpolation, rp.gradient), to_eye) * seg[3]
+                        seg = wp.vec4(lit[0], lit[1], lit[2], seg[3])
+                        if forward != 0:
+                            acc = composite_premultiplied_front_to_back(acc, seg)
+                        else:
+                            acc = composite_premultiplied_back_to_front(acc, seg)
                 elif m > 0.0:
                     rgba = tf_eval(tf, s)
                     if rgba[3] > 0.0:
