@@ -108,14 +108,37 @@ def test_step_table_error_in_the_image_within_its_bound(shading):
     assert diff.max() > 0  # the table really was used
 
 
-def test_step_table_refused_for_a_tf_with_a_jump():
+JUMP_TF = [(0.0, 1, 1, 1, 0.0), (0.5, 1, 1, 1, 0.0), (0.5, 1, 0.5, 0.2, 0.6), (1.6, 1, 0.5, 0.2, 0.6)]
+OPAQUE_TF = [(0.0, 1, 1, 1, 0.0), (0.3, 1, 1, 1, 0.0), (0.9, 1, 0.6, 0.3, 1.0), (1.6, 1, 0.6, 0.3, 1.0)]
+
+
+@pytest.mark.parametrize("points", [JUMP_TF, OPAQUE_TF], ids=["jump", "opacity_reaches_1"])
+def test_step_table_classifies_unfit_cells_exactly(points):
+    # A jump, or the infinite slope of 1 - (1 - a)^(h/u) where a reaches 1, cannot be followed by a
+    # linear table within 1e-5: those few cells are marked and classified exactly, the rest tabulated
     vol, _ = blob_scene()
-    jump = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.5, 1, 1, 1, 0.0), (0.5, 1, 1, 1, 0.6), (1.6, 1, 1, 1, 0.6)])
-    img = wv.render(vol, jump, wv.Camera.orbit(vol, 10, 10, 16, 16))
+    tf = wv.TransferFunction(points, unit_distance=4.0)
+    cam = wv.Camera.orbit(vol, 35, 20, 32, 32)
+    tabulated = wv.render(vol, tf, cam, early_termination=None)
+    exact = wv.render(vol, tf, cam, early_termination=None, tf_table_tolerance=None)
+    info = tabulated.info["tf_table"]
+    assert info["size"] > 0 and 1 <= info["exact_cells"] <= info["size"] / 64, info
+    assert info["max_error"] <= 1e-5
+    n_max = int(np.ceil(np.linalg.norm(vol.bounds[1] - vol.bounds[0]) / tabulated.info["options"]["step"])) + 2
+    # plus 1e-5 for float32 rounding of the two paths (the exact one computes each segment's length
+    # as a difference of ray parameters ~100 steps long; observed up to 7e-7)
+    diff = np.abs(tabulated.rgba.astype(np.float64) - exact.rgba).max()
+    assert diff <= 2 * n_max * info["max_error"] + 1e-5
+
+
+def test_step_table_refused_when_too_many_cells_are_unfit():
+    # 1500 jumps: over 1/64 of the cells need exact classification at every size, so no table
+    vol, _ = blob_scene()
+    stairs = [(x, 1, 1, 1, (k % 2) * 0.5) for k in range(1500) for x in (k / 1500 * 1.6, (k + 1) / 1500 * 1.6)]
+    img = wv.render(vol, wv.TransferFunction(stairs), wv.Camera.orbit(vol, 10, 10, 16, 16))
     info = img.info["tf_table"]
-    # a linear table cannot follow a jump of 0.6 within 1e-5: the TF is evaluated exactly instead
-    assert info["size"] == 0 and "exactly" in info["reason"]
-    assert info["max_error_at_largest_size"] > 1e-5
+    assert info["size"] == 0 and "exactly" in info["reason"], info
+    assert info["exact_cells_at_largest_size"] > 65535 / 64
 
 
 def test_step_table_not_used_where_it_does_not_apply():

@@ -8,9 +8,9 @@ step of length ``l`` has opacity ``1 - exp(-kappa l)`` (DESIGN.md, "Transfer fun
 
 The ray caster may instead look up full-length segments in a *step table*: premultiplied colour
 and opacity ``1 - exp(-kappa(s) h)`` computed in float64 from the exact TF at uniform scalar nodes
-and interpolated linearly, used only when its measured error (``_scene.step_table_error``) is
-within ``tf_table_tolerance`` (VTK's mappers always resample their TFs into tables, with no stated
-error).
+and interpolated linearly, used only where its measured error (``_scene.step_table_error``) is
+within ``tf_table_tolerance``; the few cells that miss it are classified exactly (VTK's mappers
+always resample their TFs into tables, with no stated error).
 
 Pre-integration follows Engel, Kraus & Ertl, "High-quality pre-integrated volume rendering using
 hardware-accelerated pixel shading", Graphics Hardware 2001: the colour and opacity of a ray segment
@@ -125,10 +125,14 @@ class StepTableParams:
 
     ``table[i]`` is the premultiplied ``(r alpha, g alpha, b alpha, alpha)`` with
     ``alpha = 1 - exp(-kappa(s_i) step)`` at ``s_i = lo + i / inv_delta``, computed in float64 from
-    the exact TF (``warpvol.renderers._scene.step_table_params``). ``size == 0``: no table.
+    the exact TF (``warpvol.renderers._scene.step_table_params``). ``exact_cell[i] = 1`` marks the
+    cells ``[s_i, s_{i+1}]`` where interpolation would miss the tolerance (a jump in the TF, or the
+    infinite slope of ``alpha`` where the opacity reaches 1): samples there are classified exactly.
+    ``size == 0``: no table.
     """
 
     table: wp.array(dtype=wp.vec4)
+    exact_cell: wp.array(dtype=wp.uint8)
     lo: float
     inv_delta: float
     size: int
@@ -137,9 +141,12 @@ class StepTableParams:
 @wp.func
 def step_table_lookup(st: StepTableParams, s: float) -> wp.vec4:
     """Premultiplied colour and opacity of a full segment at scalar ``s``: linear between table
-    nodes, clamped outside (where the TF is constant)."""
+    nodes, clamped outside (where the TF is constant); ``alpha = -1`` in a cell marked for exact
+    classification."""
     x = clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
     i = wp.max(wp.min(int(x), st.size - 2), 0)  # max: no negative-index wrap on the loads
+    if st.exact_cell[i] != wp.uint8(0):
+        return wp.vec4(0.0, 0.0, 0.0, -1.0)
     lo = st.table[i]
     return lo + (x - float(i)) * (st.table[i + 1] - lo)
 

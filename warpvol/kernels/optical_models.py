@@ -44,17 +44,18 @@ def composite_post_sample(acc: wp.vec4, tf: TFParams, st: StepTableParams, s: fl
     absorption ray, standing for a segment of ``length``.
 
     A full segment (``full``: length exactly the step) of solid material (``m == 1``) takes its
-    premultiplied colour and opacity from the step table when there is one; every other sample
-    classifies exactly (``composite_classified``)."""
+    premultiplied colour and opacity from the step table when there is one and its cell is not
+    marked exact; every other sample classifies exactly (``composite_classified``)."""
     if m == 1.0 and st.size > 0 and full != 0:
         # No test for a transparent entry: compositing zeros leaves acc exactly as it is, and the
         # branch would be mispredicted at every material boundary
         seg = step_table_lookup(st, s)
-        if model == MODEL_ABSORPTION:
-            seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
-        if front_to_back != 0:
-            return composite_premultiplied_front_to_back(acc, seg)
-        return composite_premultiplied_back_to_front(acc, seg)
+        if seg[3] >= 0.0:  # else a cell marked for exact classification
+            if model == MODEL_ABSORPTION:
+                seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
+            if front_to_back != 0:
+                return composite_premultiplied_front_to_back(acc, seg)
+            return composite_premultiplied_back_to_front(acc, seg)
     if m <= 0.0:
         return acc
     rgba = tf_eval(tf, s)

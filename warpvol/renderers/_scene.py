@@ -143,10 +143,10 @@ def step_table_values(tf, step, scalars):
 
 
 def step_table_error(tf, step, lo, hi, size):
-    """Largest deviation of the linearly interpolated ``size``-node table on ``[lo, hi]`` from the
-    exact segment classification, over all four channels: checked at 7 interior points of every
-    table cell and at every TF control point (where the kinks of the piecewise-linear TF put the
-    interpolation error's maxima)."""
+    """The ``size``-node table on ``[lo, hi]`` (float32) and, per table cell, the largest deviation
+    of its linear interpolation from the exact segment classification over all four channels:
+    checked at 7 interior points of every cell and at every TF control point (where the kinks of the
+    piecewise-linear TF put the interpolation error's maxima)."""
     delta = (hi - lo) / (size - 1)
     nodes = lo + delta * np.arange(size)
     table = step_table_values(tf, step, nodes).astype(np.float32).astype(np.float64)
@@ -156,15 +156,25 @@ def step_table_error(tf, step, lo, hi, size):
     i = np.minimum(x.astype(np.int64), size - 2)
     f = (x - i)[:, None]
     approx = table[i] * (1.0 - f) + table[i + 1] * f
-    return table, float(np.max(np.abs(approx - step_table_values(tf, step, probes))))
+    err = np.max(np.abs(approx - step_table_values(tf, step, probes)), axis=1)
+    cell_error = np.zeros(size - 1)
+    np.maximum.at(cell_error, i, err)
+    return table, cell_error
+
+
+#: A table is used when at most this fraction of its cells need exact classification.
+STEP_TABLE_MAX_EXACT_FRACTION = 1.0 / 64.0
 
 
 def step_table_params(wp, tf, step, tolerance, device):
-    """``StepTableParams`` of the smallest table in ``STEP_TABLE_SIZES`` whose error
-    (:func:`step_table_error`) is at most ``tolerance``, and a dict for ``info`` (cached).
+    """``StepTableParams`` and a dict for ``info`` (cached): the smallest table in
+    ``STEP_TABLE_SIZES`` whose interpolation error (:func:`step_table_error`) is at most
+    ``tolerance`` in every cell; failing that, the smallest where it is so in all but at most
+    ``STEP_TABLE_MAX_EXACT_FRACTION`` of the cells, which are marked for exact classification (a
+    jump in the TF, the steep ``alpha`` where the opacity nears 1).
 
     No table (``size`` 0, exact TF evaluation at every sample) when ``tolerance`` is None, the TF is
-    constant, or no size meets the tolerance (a TF with a jump, say).
+    constant, or no size qualifies.
     """
     p = classification.StepTableParams()
     xs = np.asarray(tf.points, dtype=np.float64)[:, 0]
@@ -172,23 +182,34 @@ def step_table_params(wp, tf, step, tolerance, device):
 
     def build():
         if tolerance is None or not hi > lo:
-            return None, {"size": 0, "reason": "off" if tolerance is None else "constant transfer function"}
-        worst = None
+            return None, None, {"size": 0, "reason": "off" if tolerance is None else "constant transfer function"}
+        chosen = None
         for size in STEP_TABLE_SIZES:
-            table, err = step_table_error(tf, step, lo, hi, size)
-            worst = err
-            if err <= tolerance:
-                return (wp.array(table.astype(np.float32), dtype=wp.vec4, device=device),
-                        {"size": size, "max_error": err, "tolerance": float(tolerance)})
-        return None, {"size": 0, "max_error_at_largest_size": worst, "tolerance": float(tolerance),
-                      "reason": "no table size meets the tolerance; the TF is evaluated exactly"}
+            table, cell_error = step_table_error(tf, step, lo, hi, size)
+            exact = cell_error > tolerance
+            if exact.mean() <= STEP_TABLE_MAX_EXACT_FRACTION and chosen is None:
+                chosen = (size, table, cell_error, exact)
+            if not exact.any():
+                chosen = (size, table, cell_error, exact)
+                break  # the smallest table with no exact cells
+        if chosen is None:
+            return None, None, {"size": 0, "tolerance": float(tolerance),
+                                "exact_cells_at_largest_size": int(exact.sum()),
+                                "reason": "no table size meets the tolerance; the TF is evaluated exactly"}
+        size, table, cell_error, exact = chosen
+        info = {"size": size, "max_error": float(cell_error[~exact].max(initial=0.0)),
+                "exact_cells": int(exact.sum()), "tolerance": float(tolerance)}
+        return (wp.array(table.astype(np.float32), dtype=wp.vec4, device=device),
+                wp.array(exact.astype(np.uint8), dtype=wp.uint8, device=device), info)
 
-    table, info = _cache_get(_STEP_TABLE_CACHE, (tf.key, float(step), tolerance, device), build)
+    table, exact_cell, info = _cache_get(_STEP_TABLE_CACHE, (tf.key, float(step), tolerance, device), build)
     if table is None:
         p.table = wp.zeros(2, dtype=wp.vec4, device=device)
+        p.exact_cell = wp.zeros(1, dtype=wp.uint8, device=device)
         p.lo, p.inv_delta, p.size = 0.0, 1.0, 0
     else:
         p.table = table
+        p.exact_cell = exact_cell
         p.lo = lo
         p.inv_delta = (info["size"] - 1) / (hi - lo)
         p.size = info["size"]

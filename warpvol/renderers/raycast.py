@@ -55,9 +55,11 @@ tf_table_tolerance : float or None
     Post-classified emission-absorption (shaded or not) and absorption: full-length segments of solid
     material take their premultiplied colour and opacity from a step table (the exact TF and the
     exact opacity correction for the step, in float64, interpolated linearly between 1024 to 65536
-    scalar nodes), when the table's measured largest error over all four channels is at most this
-    (default 1e-5; ``info["tf_table"]`` reports the size and error). ``None`` evaluates the TF at
-    every sample. A TF the table cannot follow (a jump) is always evaluated exactly.
+    scalar nodes) wherever the table's measured largest error over all four channels is at most
+    this (default 1e-5). Table cells that cannot meet it (a jump in the TF, the steep opacity
+    correction where the opacity nears 1) are classified exactly, and no table is used if more
+    than 1/64 of them would be. ``info["tf_table"]`` reports the size, the error and the exact
+    cells; ``None`` evaluates the TF at every sample.
 empty_space_skipping : bool
     Skip macro cells that cannot contribute (default True; results are identical either way).
 macrocell_size : int

@@ -321,11 +321,14 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
                 elif (model == MODEL_EMISSION_ABSORPTION or model == MODEL_ABSORPTION) and sh.enabled == 0:
                     full = int(float(j) * h >= t_in and float(j + 1) * h <= t_out)
                     acc = composite_post_sample(acc, tf, st, s, m, length, full, model, forward)
-                elif (model == MODEL_EMISSION_ABSORPTION and m == 1.0 and st.size > 0 and float(j) * h >= t_in
-                      and float(j + 1) * h <= t_out):
-                    # Shaded full segment from the step table: Phong is linear in the colour, so
-                    # shading c = (c alpha) / alpha and scaling back by alpha keeps the table's bound
-                    seg = step_table_lookup(st, s)
+                else:
+                    # A shaded full segment of emission-absorption comes from the step table (unless
+                    # its cell is marked exact): Phong is linear in the colour, so shading
+                    # c = (c alpha) / alpha and scaling back by alpha keeps the table's bound
+                    seg = wp.vec4(0.0, 0.0, 0.0, -1.0)
+                    if (model == MODEL_EMISSION_ABSORPTION and m == 1.0 and st.size > 0 and float(j) * h >= t_in
+                            and float(j + 1) * h <= t_out):
+                        seg = step_table_lookup(st, s)
                     if seg[3] > 0.0:
                         lit = shade(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3],
                                     gradient(vol, x, rp.interpolation, rp.gradient), to_eye) * seg[3]
@@ -334,21 +337,21 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
                             acc = composite_premultiplied_front_to_back(acc, seg)
                         else:
                             acc = composite_premultiplied_back_to_front(acc, seg)
-                elif m > 0.0:
-                    rgba = tf_eval(tf, s)
-                    if rgba[3] > 0.0:
-                        kappa = m * extinction(rgba[3], tf.inv_unit_distance)
-                        alpha = opacity(kappa * length)
-                        color = wp.vec3(rgba[0], rgba[1], rgba[2])
-                        if model != MODEL_ABSORPTION:
-                            if sh.enabled != 0:
-                                color = shade(sh, color, gradient(vol, x, rp.interpolation, rp.gradient), to_eye)
-                            if model == MODEL_SCATTERING:
-                                color = color * (rp.ambient + shadow_transmittance(vol, tf, rp, x))
-                        if model == MODEL_EMISSION:
-                            emitted = emitted + color * (kappa * length)
-                        else:
-                            acc = composite_model(acc, color, alpha, model, forward)
+                    elif seg[3] < 0.0 and m > 0.0:
+                        rgba = tf_eval(tf, s)
+                        if rgba[3] > 0.0:
+                            kappa = m * extinction(rgba[3], tf.inv_unit_distance)
+                            alpha = opacity(kappa * length)
+                            color = wp.vec3(rgba[0], rgba[1], rgba[2])
+                            if model != MODEL_ABSORPTION:
+                                if sh.enabled != 0:
+                                    color = shade(sh, color, gradient(vol, x, rp.interpolation, rp.gradient), to_eye)
+                                if model == MODEL_SCATTERING:
+                                    color = color * (rp.ambient + shadow_transmittance(vol, tf, rp, x))
+                            if model == MODEL_EMISSION:
+                                emitted = emitted + color * (kappa * length)
+                            else:
+                                acc = composite_model(acc, color, alpha, model, forward)
 
         # Early ray termination (front to back only)
         if acc[3] >= rp.termination:
