@@ -67,7 +67,7 @@ def test_step_table_meets_its_bound_against_independent_float64():
     for tolerance in (1e-4, 1e-5, 1e-6):
         st, info = _scene.step_table_params(_device_warp(), tf, 0.5, tolerance, "cpu")
         assert 0 < info["size"] and info["max_error"] <= tolerance, info
-        table = st.table.numpy().astype(np.float64)
+        cells = st.cells.numpy().astype(np.float64).reshape(-1, 2, 4)  # per cell: node, step to the next
         lo, hi = tf.scalar_range
         # independent check: random scalars, the DESIGN.md formula alpha = 1 - (1 - a)^(h / u)
         s = np.random.default_rng(1).uniform(lo, hi, 20000)
@@ -77,10 +77,12 @@ def test_step_table_meets_its_bound_against_independent_float64():
         x = (s - lo) * (info["size"] - 1) / (hi - lo)
         i = np.minimum(x.astype(int), info["size"] - 2)
         f = (x - i)[:, None]
-        approx = table[i] * (1 - f) + table[i + 1] * f
+        approx = cells[i, 0] + f * cells[i, 1]
+        tabulated = cells[i, 0, 3] >= 0  # cells marked for exact classification are not interpolated
+        assert tabulated.mean() > 0.98
         # the bound is measured on 7 points per table cell and every control point; random points
         # may land nearer a maximum: allow 10 % over it plus float32 rounding of the table (1e-7)
-        assert np.abs(approx - exact).max() <= 1.1 * info["max_error"] + 1e-7
+        assert np.abs(approx - exact)[tabulated].max() <= 1.1 * info["max_error"] + 1e-7
 
 
 def _device_warp():

@@ -123,32 +123,33 @@ def classify_extinction_kernel(field: wp.array3d(dtype=float), valid: wp.array3d
 class StepTableParams:
     """The classification of a full segment of length ``step``, tabulated over the scalar.
 
-    ``table[i]`` is the premultiplied ``(r alpha, g alpha, b alpha, alpha)`` with
-    ``alpha = 1 - exp(-kappa(s_i) step)`` at ``s_i = lo + i / inv_delta``, computed in float64 from
-    the exact TF (``warpvol.renderers._scene.step_table_params``). ``exact_cell[i] = 1`` marks the
-    cells ``[s_i, s_{i+1}]`` where interpolation would miss the tolerance (a jump in the TF, or the
-    infinite slope of ``alpha`` where the opacity reaches 1): samples there are classified exactly.
-    ``size == 0``: no table.
+    Node ``i`` at ``s_i = lo + i / inv_delta`` holds the premultiplied ``(r alpha, g alpha,
+    b alpha, alpha)`` with ``alpha = 1 - exp(-kappa(s_i) step)``, computed in float64 from the exact
+    TF (``warpvol.renderers._scene.step_table_params``). Stored per cell ``[s_i, s_{i+1}]``:
+    ``cells[2 i]`` is node ``i`` and ``cells[2 i + 1]`` the step to node ``i + 1``, so a lookup is
+    one fused multiply-add. A cell whose interpolation would miss the tolerance (a jump in the TF,
+    or the infinite slope of ``alpha`` where the opacity reaches 1) has ``alpha = -1`` at its node:
+    samples there are classified exactly. ``size`` (nodes) ``== 0``: no table.
     """
 
-    table: wp.array(dtype=wp.vec4)
-    exact_cell: wp.array(dtype=wp.uint8)
+    cells: wp.array(dtype=wp.vec4)
     lo: float
     inv_delta: float
     size: int
+    has_exact: int  # 1 when some cell is marked for exact classification
 
 
 @wp.func
 def step_table_lookup(st: StepTableParams, s: float) -> wp.vec4:
     """Premultiplied colour and opacity of a full segment at scalar ``s``: linear between table
-    nodes, clamped outside (where the TF is constant); ``alpha = -1`` in a cell marked for exact
+    nodes, clamped outside (where the TF is constant); ``alpha < 0`` in a cell marked for exact
     classification."""
     x = clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
     i = wp.max(wp.min(int(x), st.size - 2), 0)  # max: no negative-index wrap on the loads
-    if st.exact_cell[i] != wp.uint8(0):
-        return wp.vec4(0.0, 0.0, 0.0, -1.0)
-    lo = st.table[i]
-    return lo + (x - float(i)) * (st.table[i + 1] - lo)
+    node = st.cells[2 * i]
+    if st.has_exact != 0 and node[3] < 0.0:
+        return node
+    return node + (x - float(i)) * st.cells[2 * i + 1]
 
 
 @wp.struct

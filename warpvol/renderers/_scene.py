@@ -127,7 +127,7 @@ def tf_params(wp, tf, device):
     return p
 
 
-#: Sizes tried for the step table, smallest first (16 B per entry: 16 KiB ... 1 MiB).
+#: Node counts tried for the step table, smallest first (32 B per cell: 32 KiB ... 2 MiB).
 STEP_TABLE_SIZES = (1024, 4096, 16384, 65536)
 _STEP_TABLE_CACHE: OrderedDict = OrderedDict()
 
@@ -143,23 +143,24 @@ def step_table_values(tf, step, scalars):
 
 
 def step_table_error(tf, step, lo, hi, size):
-    """The ``size``-node table on ``[lo, hi]`` (float32) and, per table cell, the largest deviation
-    of its linear interpolation from the exact segment classification over all four channels:
-    checked at 7 interior points of every cell and at every TF control point (where the kinks of the
-    piecewise-linear TF put the interpolation error's maxima)."""
+    """The ``size``-node table on ``[lo, hi]`` as float32 cells (``(size - 1, 2, 4)``: node value
+    and step to the next node, as ``StepTableParams`` stores them) and, per cell, the largest
+    deviation of its interpolation from the exact segment classification over all four channels:
+    checked at 7 interior points of every cell and at every TF control point (where the kinks of
+    the piecewise-linear TF put the interpolation error's maxima)."""
     delta = (hi - lo) / (size - 1)
     nodes = lo + delta * np.arange(size)
-    table = step_table_values(tf, step, nodes).astype(np.float32).astype(np.float64)
+    values = step_table_values(tf, step, nodes)
+    cells = np.stack([values[:-1], values[1:] - values[:-1]], axis=1).astype(np.float32)
     xs = np.asarray(tf.points, dtype=np.float64)[:, 0]
     probes = np.concatenate([(nodes[:-1, None] + delta * np.arange(1, 8) / 8.0).ravel(), xs[(xs > lo) & (xs < hi)]])
     x = (probes - lo) / delta
     i = np.minimum(x.astype(np.int64), size - 2)
-    f = (x - i)[:, None]
-    approx = table[i] * (1.0 - f) + table[i + 1] * f
+    approx = cells[i, 0].astype(np.float64) + (x - i)[:, None] * cells[i, 1]
     err = np.max(np.abs(approx - step_table_values(tf, step, probes)), axis=1)
     cell_error = np.zeros(size - 1)
     np.maximum.at(cell_error, i, err)
-    return table, cell_error
+    return cells, cell_error
 
 
 #: A table is used when at most this fraction of its cells need exact classification.
@@ -182,34 +183,34 @@ def step_table_params(wp, tf, step, tolerance, device):
 
     def build():
         if tolerance is None or not hi > lo:
-            return None, None, {"size": 0, "reason": "off" if tolerance is None else "constant transfer function"}
+            return None, {"size": 0, "reason": "off" if tolerance is None else "constant transfer function"}
         chosen = None
         for size in STEP_TABLE_SIZES:
-            table, cell_error = step_table_error(tf, step, lo, hi, size)
+            cells, cell_error = step_table_error(tf, step, lo, hi, size)
             exact = cell_error > tolerance
             if exact.mean() <= STEP_TABLE_MAX_EXACT_FRACTION and chosen is None:
-                chosen = (size, table, cell_error, exact)
+                chosen = (size, cells, cell_error, exact)
             if not exact.any():
-                chosen = (size, table, cell_error, exact)
+                chosen = (size, cells, cell_error, exact)
                 break  # the smallest table with no exact cells
         if chosen is None:
-            return None, None, {"size": 0, "tolerance": float(tolerance),
+            return None, {"size": 0, "tolerance": float(tolerance),
                                 "exact_cells_at_largest_size": int(exact.sum()),
                                 "reason": "no table size meets the tolerance; the TF is evaluated exactly"}
-        size, table, cell_error, exact = chosen
+        size, cells, cell_error, exact = chosen
+        cells = cells.copy()
+        cells[exact, 0, 3] = -1.0  # classify these cells exactly
         info = {"size": size, "max_error": float(cell_error[~exact].max(initial=0.0)),
                 "exact_cells": int(exact.sum()), "tolerance": float(tolerance)}
-        return (wp.array(table.astype(np.float32), dtype=wp.vec4, device=device),
-                wp.array(exact.astype(np.uint8), dtype=wp.uint8, device=device), info)
+        return wp.array(cells.reshape(-1, 4), dtype=wp.vec4, device=device), info
 
-    table, exact_cell, info = _cache_get(_STEP_TABLE_CACHE, (tf.key, float(step), tolerance, device), build)
-    if table is None:
-        p.table = wp.zeros(2, dtype=wp.vec4, device=device)
-        p.exact_cell = wp.zeros(1, dtype=wp.uint8, device=device)
-        p.lo, p.inv_delta, p.size = 0.0, 1.0, 0
+    cells, info = _cache_get(_STEP_TABLE_CACHE, (tf.key, float(step), tolerance, device), build)
+    if cells is None:
+        p.cells = wp.zeros(2, dtype=wp.vec4, device=device)
+        p.lo, p.inv_delta, p.size, p.has_exact = 0.0, 1.0, 0, 0
     else:
-        p.table = table
-        p.exact_cell = exact_cell
+        p.cells = cells
+        p.has_exact = int(info["exact_cells"] > 0)
         p.lo = lo
         p.inv_delta = (info["size"] - 1) / (hi - lo)
         p.size = info["size"]
