@@ -36,7 +36,8 @@ vol, tf = ml.volume, ml.tf
 h_v = float(vol.spacing[0])
 cam = wv.Camera.orbit(vol, azimuth=30, elevation=40, width=N, height=N, zoom=1.3)
 light = dict(shading=wv.Phong(), early_termination=None)
-reference = wv.render(vol, tf, cam, step=h_v / 32, **light)
+# tf_table_tolerance=None: the TF evaluated exactly at every sample (see the last section)
+reference = wv.render(vol, tf, cam, step=h_v / 32, tf_table_tolerance=None, **light)
 print(f"reference: post-classified, step h_v/32, {reference.info['samples']:,d} samples, "
       f"{reference.info['seconds']:.2f} s")
 
@@ -116,6 +117,33 @@ for cls in classifications:
 target = rmse["post", 0.5]
 print(f"post-classification needs step h_v/2 for RMSE {target:.4f}; pre-integration reaches "
       f"{rmse['preintegrated', 1.0]:.4f} at step h_v and {rmse['preintegrated', 2.0]:.4f} at 2 h_v")
+
+# %% [markdown]
+# ## Post-classification from a table, with a stated error
+#
+# VTK's mappers resample every TF into a lookup table and say nothing of its error. warpvol does the
+# same for post-classified emission-absorption, but only where it can state a bound: for each scalar
+# node it computes the premultiplied colour and the exact opacity correction of one full step,
+# `1 − exp(−κ(s) Δt)`, in float64, interpolates linearly between nodes, *measures* the largest
+# deviation from the exact classification, and uses the table only where that stays within
+# `tf_table_tolerance` (default `1e-5`). Cells it cannot fit — a jump in the TF, or the infinite
+# slope of the opacity correction where the opacity reaches 1 — are classified exactly.
+# `img.info["tf_table"]` says what was used.
+
+# %%
+for label, tolerance in (("tabulated", 1e-5), ("exact", None)):
+    img = wv.render(vol, tf, cam, step=h_v, tf_table_tolerance=tolerance, **light)
+    again = wv.render(vol, tf, cam, step=h_v, tf_table_tolerance=tolerance, **light)
+    print(f"{label:9s} RMSE {np.sqrt(np.mean((img.rgba - reference.rgba) ** 2)):.6f}, "
+          f"{again.info['seconds']:.3f} s, table {img.info['tf_table']}")
+    if tolerance is not None:
+        tabulated = img
+diff = np.abs(tabulated.rgba - img.rgba).max()
+bound = tabulated.info["tf_table"]["max_error"]
+steps = int(np.ceil(np.linalg.norm(vol.bounds[1] - vol.bounds[0]) / h_v))
+print(f"largest pixel difference between the two: {diff:.2e}; the table is off by at most {bound:.1e} per "
+      f"step, which over a ray of {steps} steps adds up to at most 2 x {steps} x {bound:.1e} = "
+      f"{2 * steps * bound:.1e} (plus float32 rounding)")
 
 # %%
 run.done()
