@@ -80,13 +80,6 @@ def ray_in_volume(vol: VolumeParams, o: wp.vec3, d: wp.vec3):
 
 
 @wp.func
-def segment_grid(t_in: float, t_out: float, h: float):
-    """First and last index ``j`` of the global segments ``[j h, (j + 1) h]`` that meet
-    ``[t_in, t_out]`` (``docs/integrator.md``)."""
-    return int(wp.floor(t_in / h)), int(wp.ceil(t_out / h)) - 1
-
-
-@wp.func
 def skip_target(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, p0: wp.vec3, inv_dp: wp.vec3,
                 h: float, inv_h: float, forward: int) -> int:
     """Segment index bounding the run of segments inside cell ``c`` (ray ``p0 + t dp`` in index space).
@@ -126,7 +119,8 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
 
     h = rp.step
     inv_h = 1.0 / h
-    j_first, j_last = segment_grid(t_in, t_out, h)
+    j_first = int(wp.floor(t_in / h))
+    j_last = int(wp.ceil(t_out / h)) - 1
     if rp.segment_range != 0:
         # One brick of a sort-last render: the global segments [lo, hi) whose midpoints it owns
         owned = seg_range[tid]
@@ -438,7 +432,8 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
 
     h = rp.step
     inv_h = 1.0 / h
-    j, j_last = segment_grid(t_in, t_out, h)
+    j = int(wp.floor(t_in / h))
+    j_last = int(wp.ceil(t_out / h)) - 1
     model = rp.model
     skipping = mc.mode == SKIP_EMPTY_FLAGS
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
