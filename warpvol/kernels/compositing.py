@@ -36,3 +36,11 @@ def composite_premultiplied_back_to_front(acc: wp.vec4, sample: wp.vec4) -> wp.v
     keep = 1.0 - sample[3]
     return wp.vec4(sample[0] + keep * acc[0], sample[1] + keep * acc[1], sample[2] + keep * acc[2],
                    sample[3] + keep * acc[3])
+
+
+@wp.func
+def composite_premultiplied(acc: wp.vec4, sample: wp.vec4, front_to_back: int) -> wp.vec4:
+    """A premultiplied sample ``(C, alpha)`` behind (``front_to_back``) or in front of ``acc``."""
+    if front_to_back != 0:
+        return composite_premultiplied_front_to_back(acc, sample)
+    return composite_premultiplied_back_to_front(acc, sample)

@@ -15,7 +15,7 @@ cell costs a comparison, an increment and one face time.
 
 import warp as wp
 
-from .finite_math import min_finite
+from .finite_math import max_finite, min_finite
 from .sampling import VolumeParams
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -87,7 +87,7 @@ def cell_index(mc: MacroCellParams, c: wp.vec3i) -> int:
 
 @wp.func
 def inverse_direction(direction: wp.vec3) -> wp.vec3:
-    """``1 / d`` per axis for the slab tests of ``cell_bound``, 0 on axes the ray runs parallel to."""
+    """``1 / d`` per axis for the slab tests of ``cell_face_t``, 0 on axes the ray runs parallel to."""
     inv = wp.vec3(0.0, 0.0, 0.0)
     for a in range(3):
         if wp.abs(direction[a]) >= 1.0e-30:
@@ -96,41 +96,18 @@ def inverse_direction(direction: wp.vec3) -> wp.vec3:
 
 
 @wp.func
-def cell_bound(mc: MacroCellParams, c: wp.vec3i, max_index: wp.vec3, origin: wp.vec3, inv_direction: wp.vec3,
-               forward: int) -> float:
-    """Forward: the ``t`` at which the ray ``p(t) = origin + t d`` (in voxel-index space) leaves the
-    box of cell ``c``; backward: the ``t`` at which it enters it. A slab test (Kay & Kajiya 1986)
-    with the precomputed ``1 / d``: per axis only the face the ray crosses, so a cell costs no
-    division; axes the ray runs parallel to bound nothing."""
-    s = float(mc.size)
-    t = float(1.0e30)
-    if forward == 0:
-        t = float(-1.0e30)
-    for a in range(3):
-        ia = inv_direction[a]
-        if ia != 0.0:
-            # The face crossed: the far face in the marching direction, the near one backward
-            upper = (ia > 0.0) == (forward != 0)
-            face = float(c[a]) * s
-            if upper:
-                face = wp.min(float(c[a] + 1) * s, max_index[a])
-            ta = (face - origin[a]) * ia
-            if forward != 0:
-                t = wp.min(t, ta)
-            else:
-                t = wp.max(t, ta)
-    return t
-
-
-@wp.func
-def cell_face_t(mc: MacroCellParams, c: int, axis_max_index: float, origin: float, inv_direction: float) -> float:
-    """``t`` at which the ray ``origin + t d`` (index space, one axis) leaves cell ``c`` forward:
-    through its upper face when ``d > 0`` (the last cell's clamped to the grid), its lower face when
-    ``d < 0``; never (1e30) when the ray runs parallel to the axis."""
+def cell_face_t(mc: MacroCellParams, c: int, axis_max_index: float, origin: float, inv_direction: float,
+                forward: int) -> float:
+    """One axis of a slab test (Kay & Kajiya 1986) with the precomputed ``1 / d``: forward, the
+    ``t`` at which the ray ``origin + t d`` (index space) leaves cell ``c`` (its upper face when
+    ``d > 0``, the last cell's clamped to the grid; its lower face when ``d < 0``); backward, the
+    ``t`` at which it enters it. An axis the ray runs parallel to bounds nothing (``+-1e30``)."""
     if inv_direction == 0.0:
-        return 1.0e30
+        if forward != 0:
+            return 1.0e30
+        return -1.0e30
     face = float(c) * float(mc.size)
-    if inv_direction > 0.0:
+    if (inv_direction > 0.0) == (forward != 0):
         face = min_finite(float(c + 1) * float(mc.size), axis_max_index)
     return (face - origin) * inv_direction
 
@@ -139,9 +116,23 @@ def cell_face_t(mc: MacroCellParams, c: int, axis_max_index: float, origin: floa
 def cell_walk_exits(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, origin: wp.vec3,
                     inv_direction: wp.vec3) -> wp.vec3:
     """Per axis the ``t`` of the face through which the ray leaves cell ``c`` (``cell_face_t``)."""
-    return wp.vec3(cell_face_t(mc, c[0], vol.max_index[0], origin[0], inv_direction[0]),
-                   cell_face_t(mc, c[1], vol.max_index[1], origin[1], inv_direction[1]),
-                   cell_face_t(mc, c[2], vol.max_index[2], origin[2], inv_direction[2]))
+    return wp.vec3(cell_face_t(mc, c[0], vol.max_index[0], origin[0], inv_direction[0], 1),
+                   cell_face_t(mc, c[1], vol.max_index[1], origin[1], inv_direction[1], 1),
+                   cell_face_t(mc, c[2], vol.max_index[2], origin[2], inv_direction[2], 1))
+
+
+@wp.func
+def cell_bound(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, origin: wp.vec3, inv_direction: wp.vec3,
+               forward: int) -> float:
+    """Forward: the ``t`` at which the ray leaves cell ``c``, the nearest of its three exit faces;
+    backward: the ``t`` at which it enters it, the farthest of its entry faces. No division."""
+    if forward != 0:
+        e = cell_walk_exits(mc, vol, c, origin, inv_direction)
+        return min_finite(e[0], min_finite(e[1], e[2]))
+    t = float(-1.0e30)
+    for a in range(3):
+        t = max_finite(t, cell_face_t(mc, c[a], vol.max_index[a], origin[a], inv_direction[a], 0))
+    return t
 
 
 @wp.func
@@ -176,7 +167,5 @@ def cell_walk_step(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, exits: w
     n = c + wp.vec3i(wp.where(x_first, step[0], 0), wp.where(y_first, step[1], 0), wp.where(z_first, step[2], 0))
     if not cell_inside(mc, n):
         return n, exits, float(1.0e30), False
-    moved = cell_walk_exits(mc, vol, n, origin, inv_direction)
-    e = wp.vec3(wp.where(x_first, moved[0], exits[0]), wp.where(y_first, moved[1], exits[1]),
-                wp.where(z_first, moved[2], exits[2]))
+    e = cell_walk_exits(mc, vol, n, origin, inv_direction)  # unchanged on the axes not crossed
     return n, e, min_finite(e[0], min_finite(e[1], e[2])), mc.empty_flat[cell_index(mc, n)] != wp.uint8(0)

@@ -12,8 +12,7 @@ decided here:
 import warp as wp
 
 from .classification import StepTableParams, TFParams, extinction, opacity, step_table_lookup, tf_eval
-from .compositing import (composite_back_to_front, composite_front_to_back, composite_premultiplied_back_to_front,
-                          composite_premultiplied_front_to_back)
+from .compositing import composite_back_to_front, composite_front_to_back, composite_premultiplied
 from .constants import MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
 
 
@@ -53,9 +52,7 @@ def composite_post_sample(acc: wp.vec4, tf: TFParams, st: StepTableParams, s: fl
         if seg[3] >= 0.0:  # else a cell marked for exact classification
             if model == MODEL_ABSORPTION:
                 seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
-            if front_to_back != 0:
-                return composite_premultiplied_front_to_back(acc, seg)
-            return composite_premultiplied_back_to_front(acc, seg)
+            return composite_premultiplied(acc, seg, front_to_back)
     if m <= 0.0:
         return acc
     rgba = tf_eval(tf, s)

@@ -81,8 +81,9 @@ def sample_corner(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec3i
 
 
 @wp.func
-def sample_scalar_at(vol: VolumeParams, p: wp.vec3, corner: wp.vec3i, interpolation: int) -> wp.vec2:
-    """``sample_scalar`` with the sample's ``corner`` (``sample_corner``) already known."""
+def sample_scalar(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec2:
+    """``(s, m)``: reconstructed scalar and material fraction at voxel index ``p``."""
+    corner = sample_corner(vol, p, interpolation)
     i0 = corner[0]
     j0 = corner[1]
     k0 = corner[2]
@@ -127,12 +128,6 @@ def sample_scalar_at(vol: VolumeParams, p: wp.vec3, corner: wp.vec3i, interpolat
     if m > 0.0:
         return wp.vec2(s / m, m)
     return wp.vec2(0.0, 0.0)
-
-
-@wp.func
-def sample_scalar(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec2:
-    """``(s, m)``: reconstructed scalar and material fraction at voxel index ``p``."""
-    return sample_scalar_at(vol, p, sample_corner(vol, p, interpolation), interpolation)
 
 
 @wp.func

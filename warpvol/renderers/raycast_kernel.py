@@ -16,7 +16,7 @@ import warp as wp
 
 from ..kernels.classification import (PreintParams, StepTableParams, TFParams, extinction, opacity, preint_lookup,
                                       step_table_lookup, tf_eval)
-from ..kernels.compositing import composite_premultiplied_back_to_front, composite_premultiplied_front_to_back
+from ..kernels.compositing import composite_premultiplied
 from ..kernels.constants import (CLASS_PRE, CLASS_PREINTEGRATED, COMPOSITE_BACK_TO_FRONT, MODEL_ABSORPTION,
                                  MODEL_AVERAGE, MODEL_EMISSION, MODEL_EMISSION_ABSORPTION, MODEL_ISOSURFACE,
                                  MODEL_MINIP, MODEL_MIP, MODEL_SCATTERING, SKIP_EMPTY_FLAGS, SKIP_MINIP, SKIP_MIP,
@@ -88,7 +88,7 @@ def skip_target(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, p0: wp.vec3
     ``ceil(t_enter / h)``, the lowest segment whose start lies in the cell. A small margin keeps
     rounding on the safe (non-skipping) side.
     """
-    t = cell_bound(mc, c, vol.max_index, p0, inv_dp, forward)
+    t = cell_bound(mc, vol, c, p0, inv_dp, forward)
     if forward != 0:
         t_exit = t - 1.0e-5 * (wp.abs(t) + h)
         return int(wp.floor(t_exit * inv_h))
@@ -255,13 +255,11 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
                     g = gradient(vol, o + tm * d, rp.interpolation, rp.gradient)
                     lit = shade(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3], g, to_eye) * seg[3]
                     seg = wp.vec4(lit[0], lit[1], lit[2], seg[3])
-                if forward != 0:
-                    acc = composite_premultiplied_front_to_back(acc, seg)
-                else:
-                    acc = composite_premultiplied_back_to_front(acc, seg)
+                acc = composite_premultiplied(acc, seg, forward)
         else:
             x = o + tm * d  # world point: shading and shadow rays only
             p = index_on_ray(vol, p0, dp, tm)
+            full = int(float(j) * h >= t_in and float(j + 1) * h <= t_out)  # length exactly the step
             if rp.classification == CLASS_PRE:
                 cls = sample_classified(vol, p, rp.interpolation)
                 samples += 1
@@ -319,24 +317,19 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
                                 j = target
                                 continue
                 elif (model == MODEL_EMISSION_ABSORPTION or model == MODEL_ABSORPTION) and sh.enabled == 0:
-                    full = int(float(j) * h >= t_in and float(j + 1) * h <= t_out)
                     acc = composite_post_sample(acc, tf, st, s, m, length, full, model, forward)
                 else:
                     # A shaded full segment of emission-absorption comes from the step table (unless
                     # its cell is marked exact): Phong is linear in the colour, so shading
                     # c = (c alpha) / alpha and scaling back by alpha keeps the table's bound
                     seg = wp.vec4(0.0, 0.0, 0.0, -1.0)
-                    if (model == MODEL_EMISSION_ABSORPTION and m == 1.0 and st.size > 0 and float(j) * h >= t_in
-                            and float(j + 1) * h <= t_out):
+                    if model == MODEL_EMISSION_ABSORPTION and m == 1.0 and st.size > 0 and full != 0:
                         seg = step_table_lookup(st, s)
                     if seg[3] > 0.0:
                         lit = shade(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3],
                                     gradient(vol, x, rp.interpolation, rp.gradient), to_eye) * seg[3]
                         seg = wp.vec4(lit[0], lit[1], lit[2], seg[3])
-                        if forward != 0:
-                            acc = composite_premultiplied_front_to_back(acc, seg)
-                        else:
-                            acc = composite_premultiplied_back_to_front(acc, seg)
+                        acc = composite_premultiplied(acc, seg, forward)
                     elif seg[3] < 0.0 and m > 0.0:
                         rgba = tf_eval(tf, s)
                         if rgba[3] > 0.0:
