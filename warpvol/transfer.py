@@ -58,7 +58,8 @@ def _assets_dir():
 
 
 def _preset_dir():
-    return _assets_dir() / "transfer_functions"
+    """The bundled presets: package data, so a wheel install finds them from any directory."""
+    return Path(__file__).resolve().parent / "presets"
 
 
 _OPACITY_SHAPES = {
@@ -216,7 +217,7 @@ class TransferFunction:
 
     @classmethod
     def presets(cls):
-        """Names of the bundled presets (``assets/transfer_functions/*.json``)."""
+        """Names of the bundled presets (``warpvol/presets/*.json``, package data)."""
         return sorted(p.stem for p in _preset_dir().glob("*.json"))
 
     @classmethod
