@@ -1,7 +1,7 @@
 """VTK (pyvista, off screen) on the same scene as warpvol: units, colour handling and image agreement.
 
 Order of evidence: a homogeneous slab against its closed form (checks that ``unit_distance``,
-the sample distance and linear colour map correctly), then VTK's fixed-point image against
+the sample distance and colour map correctly), then VTK's fixed-point image against
 ``method="raycast"`` on a Gaussian blob with a measured tolerance. No timings are tested.
 """
 
@@ -43,8 +43,8 @@ def rmse(a, b):
 # footprint (3 % here; undoing that stretch leaves about 0.004); the rest is 15-bit fixed point,
 # VTK's ray start / whole-step sampling and the 8-bit read-back (see warpvol.peers). The tolerances
 # are 1.5x the worst case. For scale: the same TF with unit_distance 0.8 or 2 instead of 1 gives an
-# alpha RMSE of 0.041 / 0.069, and sRGB-encoded instead of linear colours a colour RMSE of 0.049, so
-# the bounds still catch a wrong opacity unit or a gamma error (the slab test pins both down exactly).
+# alpha RMSE of 0.041 / 0.069, and sRGB-decoded TF colours a colour RMSE of 0.049, so the bounds
+# still catch a wrong opacity unit or a gamma error (the slab test pins both down exactly).
 ALPHA_RMSE_TOL = 0.035
 COLOR_RMSE_TOL = 0.02
 
@@ -69,7 +69,7 @@ def test_fixed_point_slab_matches_closed_form(vtk_offscreen, step, unit_distance
     A = img.alpha
     assert np.all(A >= opacity(L - step) - q), (A.min(), opacity(L))
     assert np.all(A <= opacity(L + step) + q), (A.max(), opacity(L))
-    # Colour stays linear: C = c A (no gamma anywhere between TF and framebuffer)
+    # Colours composite as given: C = c A (no gamma anywhere between TF and framebuffer)
     np.testing.assert_allclose(img.color, color * A[..., None], atol=2.0 / 255.0)
     assert img.info["method"] == "vtk_fixed_point"
     assert img.info["seconds"] > 0 and img.info["first_seconds"] > 0
@@ -77,7 +77,7 @@ def test_fixed_point_slab_matches_closed_form(vtk_offscreen, step, unit_distance
 
 def test_fixed_point_agrees_with_raycast(vtk_offscreen):
     vol, tf = blob_scene()
-    cam = wv.Camera.orbit(vol, 30, 20, 32, 32)
+    cam = wv.Camera.orbit(vol, azimuth=30, elevation=20, width=32, height=32)
     ref = wv.render(vol, tf, cam, method="raycast", step=0.5, early_termination=peers.FIXED_POINT_TERMINATION)
     img = peers.render_vtk(vol, tf, cam, mapper="fixed_point", sample_distance=0.5, n_repeats=1)
     assert img.rgba.shape == (32, 32, 4) and img.rgba.dtype == np.float32
@@ -88,9 +88,47 @@ def test_fixed_point_agrees_with_raycast(vtk_offscreen):
     assert rmse(img.alpha, ref.alpha) < 0.5 * min(rmse(img.alpha, ref.alpha[::-1]), rmse(img.alpha, ref.alpha[:, ::-1]))
 
 
+# The display images themselves (``to_uint8`` over white, 8 bit): a semi-transparent cloud (alpha up to
+# 0.68) on the blob, 32 x 32. Measured mean abs difference 0.0024 (orthographic and perspective); with
+# warpvol's image sRGB-encoded as before the colour contract changed it was 0.019, and compositing in
+# linear light (color_space="linear") gives 0.016. The bound 0.006 separates them by 3x on either side.
+DISPLAY_MEAN_ABS_TOL = 0.006
+
+
+@pytest.mark.parametrize("parallel", [True, False])
+def test_fixed_point_display_image_matches_raycast(vtk_offscreen, parallel):
+    vol, _ = blob_scene()
+    tf = wv.TransferFunction([(0.0, 0.0, 0.0, 0.0, 0.0), (0.2, 0.2, 0.4, 1.0, 0.02), (1.0, 1.0, 0.8, 0.2, 0.08)])
+    cam = wv.Camera.orbit(vol, azimuth=30, elevation=20, width=32, height=32, parallel_projection=parallel)
+    ref = wv.render(vol, tf, cam, method="raycast", step=0.5, early_termination=peers.FIXED_POINT_TERMINATION)
+    img = peers.render_vtk(vol, tf, cam, mapper="fixed_point", sample_distance=0.5, n_repeats=1)
+    assert 0.5 < ref.alpha.max() < 0.8  # semi-transparent: the blend, not just the colour, is compared
+
+    def mean_abs(a, b):
+        return float(np.abs(a.astype(np.float64) - b.astype(np.float64)).mean() / 255.0)
+
+    assert mean_abs(ref.to_uint8(), img.to_uint8()) < DISPLAY_MEAN_ABS_TOL
+    lin = wv.render(vol, tf, cam, method="raycast", step=0.5, early_termination=peers.FIXED_POINT_TERMINATION,
+                    color_space="linear")
+    assert mean_abs(lin.to_uint8(), img.to_uint8()) > DISPLAY_MEAN_ABS_TOL  # the bound tells the spaces apart
+
+
+def test_fixed_point_opaque_slab_shows_the_typed_colour(vtk_offscreen):
+    # VTK and warpvol both show an opaque TF colour (0.8, 0.4, 0.2) as (204, 102, 51)
+    n = 32
+    vol = wv.Volume(np.linspace(0, 1, n ** 3, dtype=np.float32).reshape(n, n, n))
+    tf = wv.TransferFunction([(0.0, 0.8, 0.4, 0.2, 1.0), (1.0, 0.8, 0.4, 0.2, 1.0)])
+    c = (n - 1) / 2.0
+    cam = wv.Camera((c, c, -50.0), (c, c, c), view_up=(0, 1, 0), parallel_projection=True,
+                    parallel_scale=8.0, width=8, height=8)
+    for img in (peers.render_vtk(vol, tf, cam, sample_distance=0.5, n_repeats=1), wv.render(vol, tf, cam)):
+        assert np.abs(img.to_uint8().astype(int) - [204, 102, 51]).max() <= 1  # one 8-bit level
+
+
 def test_alpha_recovery_and_background(vtk_offscreen):
     vol, tf = blob_scene(16)
-    cam = wv.Camera.orbit(vol, 40, 10, 24, 20)  # not square: width and height must not swap
+    # not square: width and height must not swap
+    cam = wv.Camera.orbit(vol, azimuth=40, elevation=10, width=24, height=20)
     auto = peers.render_vtk(vol, tf, cam, sample_distance=0.5, n_repeats=1)
     two = peers.render_vtk(vol, tf, cam, sample_distance=0.5, n_repeats=1, alpha="two_backgrounds")
     coloured = peers.render_vtk(vol, tf, cam, sample_distance=0.5, n_repeats=1, background=(0.3, 0.6, 1.0))
@@ -107,7 +145,7 @@ def test_gpu_mapper_close_to_raycast(vtk_offscreen):
     if not ok:
         pytest.skip(f"vtkGPUVolumeRayCastMapper cannot render here: {why}")
     vol, tf = blob_scene()
-    cam = wv.Camera.orbit(vol, 30, 20, 32, 32)
+    cam = wv.Camera.orbit(vol, azimuth=30, elevation=20, width=32, height=32)
     ref = wv.render(vol, tf, cam, method="raycast", step=0.5, early_termination=None)
     img = peers.render_vtk(vol, tf, cam, mapper="gpu", sample_distance=0.5, n_repeats=1)
     # The GPU mapper renders straight into the framebuffer (no stretched intermediate image):
@@ -119,7 +157,7 @@ def test_gpu_mapper_close_to_raycast(vtk_offscreen):
 
 def test_bad_arguments():
     vol, tf = blob_scene(8)
-    cam = wv.Camera.orbit(vol, 30, 20, 8, 8)
+    cam = wv.Camera.orbit(vol, azimuth=30, elevation=20, width=8, height=8)
     with pytest.raises(ValueError, match="fixed_point"):
         peers.render_vtk(vol, tf, cam, mapper="cuda")
     with pytest.raises(ValueError, match="trilinear"):

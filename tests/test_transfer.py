@@ -91,13 +91,13 @@ def test_srgb_linear_conversions():
 
 
 @pytest.mark.parametrize("cmap", ["viridis", "gray", "magma_r"])
-def test_from_colormap_colours_are_linearised_cmap_colours(cmap):
+def test_from_colormap_colours_are_the_cmap_colours(cmap):
     lo, hi, n = 10.0, 30.0, 9
     tf = wv.TransferFunction.from_colormap(cmap, opacity="linear", range=(lo, hi), samples=n)
     xs = np.linspace(lo, hi, n)
     np.testing.assert_allclose(tf.points[:, 0], xs, rtol=0, atol=1e-12)  # control points at the samples
-    ref = srgb_to_linear(np.asarray(matplotlib.colormaps[cmap](np.linspace(0, 1, n)))[:, :3])
-    np.testing.assert_allclose(tf.color(xs), ref, rtol=0, atol=1e-12)  # same float64 maths
+    ref = np.asarray(matplotlib.colormaps[cmap](np.linspace(0, 1, n)))[:, :3]
+    np.testing.assert_allclose(tf.color(xs), ref, rtol=0, atol=1e-12)  # unchanged: shown as matplotlib shows it
     np.testing.assert_allclose(tf.opacity(xs), (xs - lo) / (hi - lo), atol=1e-12)  # "linear" shape
 
 

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .transfer import linear_to_srgb
+from . import _validate
+from .color import DEFAULT_COLOR_SPACE, from_display, to_display
 
 __all__ = ["Image"]
 
@@ -17,13 +19,14 @@ class Image:
     Attributes
     ----------
     rgba : ndarray, shape (H, W, 4), float32
-        Premultiplied linear colour and accumulated opacity; row 0 is the top.
+        Premultiplied colour and accumulated opacity; row 0 is the top. The colour is in the image's
+        :attr:`color_space`: display values by default, linear light with ``color_space="linear"``.
     scalar : ndarray, shape (H, W), float32, or None
         The projected scalar for ``mip`` / ``minip`` / ``average`` (NaN where the ray misses).
     depth : ndarray, shape (H, W), float32, or None
         Distance from the ray origin to the first hit for ``model="isosurface"`` (inf = miss).
     info : dict
-        Method, options actually used, seconds, samples taken, threads, ...
+        Method, options actually used, ``color_space``, seconds, samples taken, threads, ...
     """
 
     def __init__(self, rgba, scalar=None, depth=None, info=None):
@@ -50,44 +53,79 @@ class Image:
         """Accumulated opacity, (H, W)."""
         return self.rgba[..., 3]
 
+    @property
+    def color_space(self):
+        """``"display"`` or ``"linear"``: the values ``rgba`` holds (``info["color_space"]``)."""
+        return self.info.get("color_space", DEFAULT_COLOR_SPACE)
+
     def over(self, background=(1.0, 1.0, 1.0)):
-        """Linear RGB composited over a constant background: ``C + (1 - A) * bg`` (float64)."""
-        bg = np.asarray(background, dtype=np.float64).reshape(1, 1, 3)
+        """The colour composited over a constant background, ``C + (1 - A) * bg`` (float64, H x W x 3).
+
+        ``background`` is a display colour; for a ``linear`` image it is decoded first, so the result
+        stays in the image's colour space (:attr:`color_space`).
+        """
+        return self._over(background, self.color_space)
+
+    def _over(self, background, space):
+        bg = from_display(np.asarray(background, dtype=np.float64).reshape(1, 1, 3), space)
         return self.rgba[..., :3].astype(np.float64) + (1.0 - self.rgba[..., 3:4].astype(np.float64)) * bg
 
-    def to_uint8(self, background=(1.0, 1.0, 1.0), srgb=True):
+    def to_uint8(self, background=(1.0, 1.0, 1.0), srgb=None):
         """8-bit image for display.
+
+        A ``display`` image (the default, see ``docs/conventions.md``) is blended over the background
+        and quantized; a ``linear`` one is blended in linear light and encoded to sRGB.
 
         Parameters
         ----------
         background : sequence of 3 float or None
-            Linear RGB to composite over, giving (H, W, 3). ``None`` keeps alpha and returns
+            Display RGB to composite over, giving (H, W, 3). ``None`` keeps alpha and returns
             straight (un-premultiplied) RGBA, (H, W, 4).
-        srgb : bool
-            Encode linear colour to sRGB (default), as displays expect.
+        srgb : bool, optional
+            Deprecated: the encoding follows ``info["color_space"]``. ``True`` / ``False`` still force
+            the sRGB encoding on / off for this release, with a ``DeprecationWarning``.
+
+        Returns
+        -------
+        ndarray of uint8, shape (H, W, 3) or (H, W, 4)
         """
+        return self._to_uint8(background, self._output_space(srgb))
+
+    def _to_uint8(self, background, space):
         if background is None:
             a = self.rgba[..., 3:4].astype(np.float64)
             with np.errstate(divide="ignore", invalid="ignore"):
                 rgb = np.where(a > 0, self.rgba[..., :3] / np.maximum(a, 1e-12), 0.0)
-            rgb = linear_to_srgb(rgb) if srgb else np.clip(rgb, 0, 1)
-            out = np.concatenate([rgb, np.clip(a, 0, 1)], axis=-1)
+            out = np.concatenate([to_display(rgb, space), np.clip(a, 0, 1)], axis=-1)
         else:
-            rgb = self.over(background)
-            out = linear_to_srgb(rgb) if srgb else np.clip(rgb, 0, 1)
+            out = to_display(self._over(background, space), space)
         return np.round(out * 255.0).astype(np.uint8)
 
-    def save(self, path, background=(1.0, 1.0, 1.0), srgb=True):
-        """Write a PNG (or any format matplotlib's ``imsave`` knows) of ``to_uint8``."""
+    def save(self, path, background=(1.0, 1.0, 1.0), srgb=None):
+        """Write a PNG (or any format matplotlib's ``imsave`` knows) of :meth:`to_uint8`.
+
+        ``srgb`` is deprecated as in :meth:`to_uint8`. Returns the ``Path`` written.
+        """
         import matplotlib.image
 
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        matplotlib.image.imsave(path, self.to_uint8(background=background, srgb=srgb))
+        matplotlib.image.imsave(path, self._to_uint8(background, self._output_space(srgb)))
         return path
+
+    def _output_space(self, srgb):
+        """The space ``to_uint8`` / ``save`` encode from: :attr:`color_space`, or the deprecated
+        ``srgb`` flag's choice (warning at the caller of the public method)."""
+        if srgb is None:
+            return self.color_space
+        warnings.warn("to_uint8(srgb=...) and save(srgb=...) are deprecated: the encoding follows "
+                      "img.info['color_space'] (render with color_space='linear' to encode to sRGB)",
+                      DeprecationWarning, stacklevel=3)
+        return "linear" if _validate.boolean("srgb", srgb) else "display"
 
     def __repr__(self):
         h, w = self.shape
         extra = [n for n in ("scalar", "depth") if getattr(self, n) is not None]
         return (f"Image({w}x{h}, method={self.info.get('method')!r}, model={self.info.get('model')!r}"
                 + (f", with {'+'.join(extra)}" if extra else "") + ")")
+

@@ -1,7 +1,9 @@
 """Transfer functions: scalar -> colour and opacity (the "optical model" of a voxel).
 
 A transfer function is a piecewise-linear RGBA curve over the scalar axis, given by control points
-``(s, r, g, b, a)`` sorted by ``s``, clamped outside them. Colours are *linear* RGB in [0, 1].
+``(s, r, g, b, a)`` sorted by ``s``, clamped outside them. Colours are RGB in [0, 1] *as displayed*
+(the convention of VTK and matplotlib); ``color_space="linear"`` decodes them for compositing in
+linear light (:mod:`warpvol.color`, ``docs/conventions.md``).
 
 Opacity ``a`` is what ``unit_distance`` world units of homogeneous material of that scalar
 accumulate (VTK's ScalarOpacityUnitDistance), so the extinction coefficient is
@@ -22,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from . import _validate
+from .color import linear_to_srgb, srgb_to_linear  # re-exported: warpvol.transfer kept them before
 
 __all__ = ["TransferFunction", "OPAQUE_OPTICAL_DEPTH", "srgb_to_linear", "linear_to_srgb"]
 
@@ -30,18 +33,6 @@ OPAQUE_OPTICAL_DEPTH = 1.0e6
 
 #: Default number of entries of the baked lookup table read by the kernels.
 TABLE_SIZE = 4096
-
-
-def srgb_to_linear(c):
-    """Decode sRGB-encoded values in [0, 1] to linear RGB (IEC 61966-2-1)."""
-    c = np.asarray(c, dtype=np.float64)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
-
-def linear_to_srgb(c):
-    """Encode linear RGB in [0, 1] to sRGB (IEC 61966-2-1)."""
-    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
-    return np.where(c <= 0.0031308, c * 12.92, 1.055 * c ** (1.0 / 2.4) - 0.055)
 
 
 def extinction_from_opacity(a, unit_distance):
@@ -77,7 +68,7 @@ class TransferFunction:
     ----------
     points : array_like, shape (n, 5)
         Control points ``(scalar, r, g, b, a)`` with non-decreasing scalars (a repeated scalar makes
-        a step). ``r, g, b, a`` lie in [0, 1]; colours are linear RGB.
+        a step). ``r, g, b, a`` lie in [0, 1]; colours are RGB as displayed.
     unit_distance : float, optional
         World distance over which opacity ``a`` accumulates. Default 1.
 
@@ -119,7 +110,7 @@ class TransferFunction:
         return out
 
     def color(self, s):
-        """Linear RGB at ``s`` -> (..., 3)."""
+        """RGB at ``s`` -> (..., 3), as displayed."""
         return self(s)[..., :3]
 
     def opacity(self, s):
@@ -178,8 +169,8 @@ class TransferFunction:
         Parameters
         ----------
         cmap : str or matplotlib.colors.Colormap
-            Any matplotlib colormap (``"viridis"``, ``"gray"``, ``"magma_r"`` ...). Its sRGB colours
-            are decoded to linear RGB.
+            Any matplotlib colormap (``"viridis"``, ``"gray"``, ``"magma_r"`` ...). Its colours are
+            used unchanged, so an opaque region shows the colour matplotlib shows.
         opacity : sequence of (scalar, a) or str
             Opacity control points in scalar units, or one of ``"linear"``, ``"linear_r"``,
             ``"sigmoid"``, ``"flat"`` spread over ``range``.
@@ -211,7 +202,7 @@ class TransferFunction:
                 raise ValueError("opacity points must be sorted by scalar")
             xs = np.union1d(xs, op[:, 0])
             a = np.interp(xs, op[:, 0], op[:, 1])
-        rgb = srgb_to_linear(np.asarray(cmap(np.clip((xs - lo) / (hi - lo), 0.0, 1.0)))[:, :3])
+        rgb = np.asarray(cmap(np.clip((xs - lo) / (hi - lo), 0.0, 1.0)), dtype=np.float64)[:, :3]
         pts = np.column_stack([xs, rgb, a])
         return cls(pts, unit_distance=unit_distance)
 
@@ -252,7 +243,7 @@ class TransferFunction:
         s = np.linspace(lo, hi, samples)
         rgba = self(s)
         ax.plot(s, rgba[:, 3], color="k", lw=1.5, label="opacity a")
-        ax.imshow(linear_to_srgb(rgba[None, :, :3]), extent=(lo, hi, -0.12, -0.02), aspect="auto")
+        ax.imshow(rgba[None, :, :3], extent=(lo, hi, -0.12, -0.02), aspect="auto")
         ax.set_ylim(-0.14, 1.05)
         ax.set_xlim(lo, hi)
         ax.set_xlabel("scalar")
