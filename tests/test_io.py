@@ -2,6 +2,7 @@
 
 import re
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -61,12 +62,35 @@ def test_asset_module_names_path_and_default():
         assets.path("nope")
 
 
+def test_default_volume_is_package_data_and_examples_are_in_the_checkout():
+    """The default volume ships inside the package (with its licence), the examples stay in assets/."""
+    pkg = assets.package_directory()
+    assert assets.path() == pkg / assets.DEFAULT and pkg.parent == Path(wv.__file__).resolve().parent
+    assert (pkg / "LICENSE").is_file() and "Ken Martin" in (pkg / "README.md").read_text()
+    assert assets.directories() == [assets.directory(), pkg]
+    assert not (assets.directory() / assets.DEFAULT).exists()  # one copy only
+    assert assets.path("mra_carotid").parent == assets.directory()
+
+
 def test_asset_dir_follows_env_var(tmp_path, monkeypatch):
     shutil.copy(assets.path("mri_head_small_vtk.nrrd"), tmp_path / "tiny.nrrd")
     monkeypatch.setenv("WARPVOL_ASSETS", str(tmp_path))
     assert assets.directory() == tmp_path
-    assert assets.names() == ["tiny.nrrd"]
+    assert assets.names() == [assets.DEFAULT, "tiny.nrrd"]  # the package's volume is always there
     assert assets.load_asset("tiny").shape == (42, 62, 48)
+    shutil.copy(assets.path(), tmp_path / assets.DEFAULT)
+    assert assets.path() == tmp_path / assets.DEFAULT  # the example directory comes first
+
+
+def test_unknown_asset_names_every_directory_searched(tmp_path, monkeypatch):
+    missing = tmp_path / "nowhere"
+    monkeypatch.setenv("WARPVOL_ASSETS", str(missing))
+    with pytest.raises(ValueError) as info:
+        assets.path("mra_carotid")
+    msg = str(info.value)
+    assert f"{missing} ($WARPVOL_ASSETS, does not exist)" in msg
+    assert f"{assets.package_directory()} (package data)" in msg
+    assert msg.endswith(f"available: {assets.DEFAULT}")
 
 
 def test_carotid_scalars_and_vectors():
