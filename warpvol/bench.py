@@ -22,10 +22,10 @@ height 0.35) around the centre. It is smooth (well sampled from 64^3 up), has em
 function is matplotlib's viridis over [0, 1] with opacity 0 up to scalar 0.05, then ramping through
 0.08 (at 0.2) and 0.25 (at 0.5) to 0.6 at 1, per ``unit_distance`` 0.05 (one twentieth of the box):
 the median covered pixel reaches alpha 0.8 and under 1 % of them reach early termination. The
-camera is ``Camera.orbit(vol, 30, 20, image, image)`` (perspective, 30 degrees). The sample
-distance is ``step_voxels`` voxel spacings for both renderers, and warpvol's early termination is
-set to VTK's fixed-point threshold (``peers.FIXED_POINT_TERMINATION``) so both stop rays at the
-same opacity.
+camera is ``Camera.orbit(vol, azimuth=30, elevation=20, width=image, height=image)`` (perspective,
+30 degrees). The sample distance is ``step_voxels`` voxel spacings for both renderers, and warpvol's
+early termination is set to VTK's fixed-point threshold (``peers.FIXED_POINT_TERMINATION``) so both
+stop rays at the same opacity.
 
 Sweeps: speed against accuracy
 ------------------------------
@@ -243,7 +243,7 @@ def run_bench(size=DEFAULT_SIZE, image=DEFAULT_IMAGE, step_voxels=1.0, repeats=3
         t0 = time.perf_counter()
         vol = bench_volume(size)
         tf = bench_transfer_function()
-        cam = wv.Camera.orbit(vol, 30.0, 20.0, image, image)
+        cam = wv.Camera.orbit(vol, azimuth=30.0, elevation=20.0, width=image, height=image)
         step = step_voxels * float(np.min(vol.spacing))
         volume_seconds = time.perf_counter() - t0
         options = dict(step=step, early_termination=_peers.FIXED_POINT_TERMINATION)
@@ -759,7 +759,7 @@ def _reference(entry, cam, quick):
     from . import reference
 
     t0 = time.perf_counter()
-    img = reference.converged(entry["volume"], entry["tf"], cam, tol=3e-4 if quick else 1e-4, max_levels=7)
+    img = reference.converged(entry["volume"], entry["tf"], cam, tolerance=3e-4 if quick else 1e-4, max_levels=7)
     info = {k: img.info[k] for k in ("steps", "changes", "order", "error_estimate", "converged")}
     info.update(kind="converged", what="warpvol.reference.converged (float64, post, trilinear, no early termination)",
                 seconds=time.perf_counter() - t0)
@@ -847,7 +847,7 @@ def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None
     try:
         for sname, entry in built.items():
             vol, tf = entry["volume"], entry["tf"]
-            cam = wv.Camera.orbit(vol, 30.0, 20.0, image, image)
+            cam = wv.Camera.orbit(vol, azimuth=30.0, elevation=20.0, width=image, height=image)
             bar.set_postfix_str(f"{sname}: reference")
             ref, rinfo = _reference(entry, cam, quick)
             scene_info[sname] = {"kind": entry["kind"], "description": entry["description"],
@@ -900,7 +900,8 @@ def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None
         "config": {"quick": quick, "image": image, "repeats": repeats, "threads": threads, "peers": list(peers),
                    "methods": methods, "knobs": {m: {k: list(v[1 if quick else 0]) for k, v in SWEEP_KNOBS[m].items()
                                                       if k not in dropped.get(m, ())} for m in methods},
-                   "camera": "Camera.orbit(vol, 30, 20, image, image), perspective 30 deg",
+                   "camera": "Camera.orbit(vol, azimuth=30, elevation=20, width=image, height=image), "
+                             "perspective 30 deg",
                    "image_scale": "rendered at round(scale * image) and resized bilinearly to image x image"},
         "environment": _environment(wp, threads, load_before),
         "scenes": scene_info,

@@ -1,7 +1,7 @@
 """The camera: VTK / pyvista names and meanings, so conversion both ways is exact.
 
-Conventions (``DESIGN.md``)
----------------------------
+Conventions (``docs/conventions.md``)
+-------------------------------------
 - ``view_angle`` is the full *vertical* field of view in degrees (perspective).
 - ``parallel_scale`` is *half* the image height in world units (orthographic).
 - Pixel ``(row, col)`` is sampled by the ray through its centre; row 0 is the top.
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _validate
+from . import _deprecate, _validate
 
 __all__ = ["Camera"]
 
@@ -149,7 +149,8 @@ class Camera:
 
     # --- construction ---------------------------------------------------------------------
     @classmethod
-    def orbit(cls, vol, azimuth=30.0, elevation=20.0, width=256, height=256, *, zoom=1.0, **camera_kw):
+    @_deprecate.keyword_only(positional=("azimuth", "elevation", "width", "height"))
+    def orbit(cls, vol, *, azimuth=30.0, elevation=20.0, width=256, height=256, zoom=1.0, **camera_kw):
         """A camera on a sphere around the volume, framing the whole box.
 
         Parameters
@@ -160,6 +161,8 @@ class Camera:
             Degrees around the world z axis. 0 puts the eye on the -y side looking toward +y.
         elevation : float
             Degrees above the xy plane, in [-90, 90].
+        width, height : int
+            Image size in pixels.
         zoom : float
             > 1 moves closer (perspective) or narrows ``parallel_scale`` (orthographic).
         **camera_kw

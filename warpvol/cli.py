@@ -4,7 +4,7 @@ Examples
 --------
 ``warpvol render``                       the bundled CT head, ray cast, to warpvol.png
 ``warpvol render head.nrrd --model mip --tf grayscale -o mip.png``
-``warpvol render --model isosurface --iso 1200 --azimuth 90``
+``warpvol render --model isosurface --level 1200 --azimuth 90``
 ``warpvol bench --quick``                 speed against accuracy sweep (``--targets``: raycast vs VTK)
 ``warpvol stability --quick``             error against view angle, zoom, step, classification
 ``warpvol compare -o compare.png --json numbers.json``   every method against a fine ray cast, plus the isosurface mesh
@@ -15,6 +15,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+
+from . import _deprecate
 
 DEFAULT_ASSET = "ct_head_headsq.nrrd"
 DEFAULT_PRESET = "ct_skin"
@@ -52,7 +54,9 @@ def _add_render(sub):
                    help="Blinn-Phong shading with gradient normals (default on for emission_absorption)")
     p.add_argument("--view-up", default=None,
                    help="camera up vector x,y,z (default: world +z; -z for the bundled CT, stored head-down)")
-    p.add_argument("--iso", type=float, default=None, help="iso value for --model isosurface")
+    p.add_argument("--level", type=float, default=None,
+                   help="iso level for --model isosurface (default: the middle of the data range)")
+    p.add_argument("--iso", type=float, default=None, help="deprecated alias of --level")
     p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
     p.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:N")
     p.add_argument("--background", default=None,
@@ -80,7 +84,8 @@ def _run_render(args):
     camera_kw = {"parallel_projection": args.parallel, "view_angle": args.view_angle}
     if view_up is not None:
         camera_kw["view_up"] = view_up
-    cam = wv.Camera.orbit(vol, args.azimuth, args.elevation, args.size, args.size, zoom=args.zoom, **camera_kw)
+    cam = wv.Camera.orbit(vol, azimuth=args.azimuth, elevation=args.elevation, width=args.size, height=args.size,
+                          zoom=args.zoom, **camera_kw)
     options = {"model": args.model, "step": args.step, "threads": args.threads, "device": args.device}
     if args.interpolation != "trilinear":
         options["interpolation"] = args.interpolation
@@ -91,11 +96,12 @@ def _run_render(args):
     shading = args.shading if args.shading is not None else args.model == "emission_absorption"
     if shading:
         options["shading"] = wv.Phong()
+    level = _level(args)
     if args.model == "isosurface":
         lo, hi = vol.scalar_range
-        options["iso_value"] = args.iso if args.iso is not None else 0.5 * (lo + hi)
-    elif args.iso is not None:
-        raise SystemExit("--iso only applies to --model isosurface")
+        options["level"] = level if level is not None else 0.5 * (lo + hi)
+    elif level is not None:
+        raise SystemExit("--level only applies to --model isosurface")
     img = wv.render(vol, tf, cam, method=args.method, **options)
     dark = args.model in ("mip", "minip", "average", "emission")
     background = _triple("--background", args.background) if args.background else ((0.0,) * 3 if dark else (1.0,) * 3)
@@ -106,6 +112,17 @@ def _run_render(args):
     if args.json:
         print(json.dumps(img.info, indent=2, default=_jsonable))
     return 0 if np.all(np.isfinite(img.rgba)) else 1
+
+
+def _level(args):
+    """``--level``, or its deprecated alias ``--iso`` (with a ``DeprecationWarning`` and a note)."""
+    if args.iso is None:
+        return args.level
+    if args.level is not None:
+        raise ValueError("--level and its deprecated alias --iso exclude each other; pass --level")
+    print(f"warpvol {args.command}: --iso is deprecated, use --level", file=sys.stderr)
+    _deprecate.warn("the --iso option of the warpvol command is deprecated, use --level")
+    return args.iso
 
 
 def _triple(flag, text):
@@ -181,8 +198,9 @@ def _add_compare(sub):
     p.add_argument("--size", type=int, default=256, help="image width and height in pixels")
     p.add_argument("--methods", nargs="+", default=None, metavar="METHOD",
                    help="methods to compare (None: all of `warpvol methods`)")
-    p.add_argument("--iso", type=float, default=None,
+    p.add_argument("--level", type=float, default=None,
                    help="iso level of the mesh (None: where the TF opacity first rises to half its first peak)")
+    p.add_argument("--iso", type=float, default=None, help="deprecated alias of --level")
     p.add_argument("--no-iso", action="store_true", help="leave the isosurface columns out")
     p.add_argument("--backend", default="pyvista", choices=["pyvista", "skimage"],
                    help="isosurface extraction backend")
@@ -205,8 +223,9 @@ def _run_compare(args):
 
     from . import assets
 
-    if args.iso is not None and args.no_iso:
-        raise ValueError("--iso and --no-iso exclude each other")
+    level = _level(args)
+    if level is not None and args.no_iso:
+        raise ValueError("--level and --no-iso exclude each other")
     if args.dpi < 10:
         raise ValueError(f"--dpi must be >= 10, got {args.dpi}")
     view_up = _triple("--view-up", args.view_up) if args.view_up else None
@@ -219,10 +238,10 @@ def _run_compare(args):
         preset = args.tf or "grayscale"
     tf = wv.TransferFunction.preset(preset, range=_data_range(vol))
     camera_kw = {} if view_up is None else {"view_up": view_up}
-    cam = wv.Camera.orbit(vol, args.azimuth, args.elevation, args.size, args.size, **camera_kw)
-    iso = False if args.no_iso else args.iso
-    fig, numbers = wv.compare(vol, tf, cam, methods=args.methods, iso=iso, reference=args.reference,
-                              backend=args.backend, progress=not args.quiet)
+    cam = wv.Camera.orbit(vol, azimuth=args.azimuth, elevation=args.elevation, width=args.size, height=args.size,
+                          **camera_kw)
+    fig, numbers = wv.compare(vol, tf, cam, methods=args.methods, level=False if args.no_iso else level,
+                              reference=args.reference, backend=args.backend, progress=not args.quiet)
     from pathlib import Path
 
     out = Path(args.output)

@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from . import _validate
+from . import _deprecate, _validate
 from .image import Image
 from .lighting import Phong
 from .rendering import check_scene, methods as _all_methods, render
@@ -66,7 +66,8 @@ def default_iso_level(vol, tf):
     return 0.5 * (lo + hi)
 
 
-def compare(vol, tf, cam, methods=None, iso=None, reference="raycast", *, options=None, backend="pyvista",
+@_deprecate.keyword_only(positional=("methods", "level", "reference"), renamed={"iso": "level"})
+def compare(vol, tf, cam, *, methods=None, level=None, reference="raycast", options=None, backend="pyvista",
             background=(1.0, 1.0, 1.0), progress=True, panel_size=2.0):
     """Render a scene with every method and with an isosurface mesh; figure of images, errors, times.
 
@@ -79,9 +80,10 @@ def compare(vol, tf, cam, methods=None, iso=None, reference="raycast", *, option
         Direct methods to run; default all of ``wv.methods()``. A method that cannot render the
         scene (it rejects an option or model, or fails) is reported in the numbers and its panel,
         not raised.
-    iso : float, None or False
+    level : float, None or False
         Iso level of the mesh and the ray-cast isosurface, strictly inside the data range; ``None``
-        picks :func:`default_iso_level`; ``False`` leaves the isosurface columns out.
+        picks :func:`default_iso_level`; ``False`` leaves the isosurface columns out. ``iso`` is its
+        deprecated alias.
     reference : {"raycast", "numpy"} or Image
         ``"raycast"``: ``method="raycast"`` with a quarter of the step and no early termination;
         ``"numpy"``: :func:`warpvol.reference.render` (float64; slow beyond about 64 x 64); or an
@@ -115,7 +117,7 @@ def compare(vol, tf, cam, methods=None, iso=None, reference="raycast", *, option
     ------
     TypeError, ValueError
         Bad arguments, naming the argument and its valid values (unknown methods, reference or
-        backend; ``iso`` outside the open data range; a reference image of another size).
+        backend; ``level`` outside the open data range; a reference image of another size).
     """
     from tqdm.auto import tqdm
 
@@ -131,8 +133,8 @@ def compare(vol, tf, cam, methods=None, iso=None, reference="raycast", *, option
     unknown = [m for m in methods if m not in valid]
     if unknown:
         raise ValueError(f"unknown method(s) {unknown} in methods; valid: {', '.join(valid)}")
-    if not methods and iso is False:
-        raise ValueError("methods is empty and iso=False: nothing to compare")
+    if not methods and level is False:
+        raise ValueError("methods is empty and level=False: nothing to compare")
     if options is not None and not isinstance(options, dict):
         raise TypeError(f"options must be a dict of method options, got {type(options).__name__}")
     options = {} if options is None else dict(options)
@@ -144,18 +146,19 @@ def compare(vol, tf, cam, methods=None, iso=None, reference="raycast", *, option
     elif reference.shape != (cam.height, cam.width):
         raise ValueError(f"reference image is {reference.shape[1]}x{reference.shape[0]}, "
                          f"the camera {cam.width}x{cam.height}")
-    if iso is None:
-        iso = default_iso_level(vol, tf)
-    elif iso is not False:
-        iso = _validate.real_number("iso", iso)
+    if level is None:
+        level = default_iso_level(vol, tf)
+    elif level is not False:
+        level = _validate.real_number("level", level)
         lo, hi = vol.scalar_range
-        if not lo < iso < hi:
-            raise ValueError(f"iso must lie strictly inside the data range ({lo:g}, {hi:g}) of vol, got {iso:g}")
+        if not lo < level < hi:
+            raise ValueError(f"level must lie strictly inside the data range ({lo:g}, {hi:g}) of vol, "
+                             f"got {level:g}")
     bg = _validate.vector3("background", background)
     panel_size = _validate.real_number("panel_size", panel_size, low=0.0, low_open=True)
     progress = _validate.boolean("progress", progress)
 
-    bar = tqdm(total=1 + len(methods) + (2 if iso is not False else 0), desc="compare", unit="image",
+    bar = tqdm(total=1 + len(methods) + (2 if level is not False else 0), desc="compare", unit="image",
                disable=not progress, leave=False)
     try:
         # Reference
@@ -172,9 +175,9 @@ def compare(vol, tf, cam, methods=None, iso=None, reference="raycast", *, option
 
         # Indirect: the mesh, and the ray-cast isosurface it is scored against
         iso_out = None
-        if iso is not False:
+        if level is not False:
             bar.set_postfix_str("isosurface")
-            iso_out = _run_isosurface(vol, tf, cam, iso, backend, metrics, bar)
+            iso_out = _run_isosurface(vol, tf, cam, level, backend, metrics, bar)
     finally:
         bar.close()
 
@@ -240,9 +243,9 @@ def _run_isosurface(vol, tf, cam, level, backend, metrics, bar):
 
     colour = tuple(float(c) for c in np.clip(tf.color(level), 0.0, 1.0))
     shading = Phong()
-    _warm(vol, tf, cam, "raycast", {"model": "isosurface", "iso_value": level, "shading": shading})
+    _warm(vol, tf, cam, "raycast", {"model": "isosurface", "level": level, "shading": shading})
     t0 = time.perf_counter()
-    ray = render(vol, tf, cam, method="raycast", model="isosurface", iso_value=level, shading=shading)
+    ray = render(vol, tf, cam, method="raycast", model="isosurface", level=level, shading=shading)
     ray_seconds = time.perf_counter() - t0
     bar.update()
 

@@ -28,7 +28,7 @@ triangulated.
 Conventions of the returned mesh
 --------------------------------
 - Points are world ``(x, y, z)``: ``origin + (i dx, j dy, k dz)`` at voxel ``(i, j, k)``, as in
-  :class:`~warpvol.Volume` (``DESIGN.md``), float64.
+  :class:`~warpvol.Volume` (``docs/conventions.md``), float64.
 - Point array ``"Normals"`` (the active normals): the unit vector ``-grad f / |grad f|``, pointing
   toward *decreasing* scalar (out of the region above the level, e.g. out of bone in CT). The
   gradient is the same as the ray caster's ``gradient="central"``: central differences of the
@@ -53,7 +53,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import _validate
+from . import _deprecate, _validate
 from .volume import Volume
 
 __all__ = ["isosurface", "surface_area", "surface_distance", "SurfaceDistance", "BACKENDS", "INVALID_MODES"]
@@ -76,7 +76,8 @@ class SurfaceDistance(NamedTuple):
     b_to_a_mean: float
 
 
-def isosurface(vol, level, backend="pyvista", *, invalid="open"):
+@_deprecate.keyword_only(positional=("backend",))
+def isosurface(vol, level, *, backend="pyvista", invalid="open"):
     """Extract the isosurface ``f = level`` of ``vol`` as a triangle mesh in world coordinates.
 
     Parameters

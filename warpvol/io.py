@@ -1,6 +1,6 @@
 """Reading and writing volumes: one ``load`` for the common medical / scientific formats.
 
-Every reader returns a :class:`~warpvol.Volume` in the package convention (``DESIGN.md``):
+Every reader returns a :class:`~warpvol.Volume` in the package convention (``docs/conventions.md``):
 ``data`` has shape ``(nz, ny, nx)`` and ``data[k, j, i]`` sits at world point
 ``origin + (i*dx, j*dy, k*dz)``; ``spacing`` and ``origin`` are world ``(x, y, z)``.
 

@@ -9,7 +9,7 @@ surface, ``inf`` where nothing is hit.
 Camera
 ------
 ``cam.to_pyvista()`` is the renderer's active camera (position, focal point, orthogonalised view
-up, vertical ``view_angle``, ``parallel_scale``: VTK's meanings, ``DESIGN.md``) and the window is
+up, vertical ``view_angle``, ``parallel_scale``: VTK's meanings, ``docs/conventions.md``) and the window is
 ``(cam.width, cam.height)``. OpenGL rasterises at pixel centres, the points warpvol's rays pass
 through, so a pixel is covered exactly when its centre ray hits a triangle (no anti-aliasing).
 
@@ -46,7 +46,7 @@ import time
 
 import numpy as np
 
-from . import _validate
+from . import _deprecate, _validate
 from .camera import Camera
 from .image import Image
 from .lighting import Phong
@@ -56,7 +56,8 @@ __all__ = ["render_mesh"]
 _DEFAULT = object()
 
 
-def render_mesh(mesh, cam, color=(0.9, 0.9, 0.9), shading=_DEFAULT, background=(0.0, 0.0, 0.0)):
+@_deprecate.keyword_only(positional=("color", "shading", "background"))
+def render_mesh(mesh, cam, *, color=(0.9, 0.9, 0.9), shading=_DEFAULT, background=(0.0, 0.0, 0.0)):
     """Render ``mesh`` seen by ``cam`` off screen with pyvista; returns a pixel-aligned Image.
 
     Parameters

@@ -25,7 +25,7 @@ warpvol                    VTK
 ``tf.points`` opacity      ``vtkPiecewiseFunction`` (``ClampingOn``), one ``AddPoint`` each. Both
                            functions ``AllowDuplicateScalarsOn`` so repeated scalars stay steps.
 ``tf.unit_distance``       ``vtkVolumeProperty.SetScalarOpacityUnitDistance``: both mean "the
-                           opacity that this many world units accumulate" (``DESIGN.md``).
+                           opacity that this many world units accumulate" (``docs/conventions.md``).
 ``step`` (world units)     ``sample_distance``: ``SetSampleDistance`` (world units along the
                            ray), ``SetAutoAdjustSampleDistances(0)``, ``SetImageSampleDistance(1)``
                            (one ray per pixel); GPU: also ``LockSampleDistanceToInputSpacing``
@@ -486,7 +486,8 @@ def _probe(mapper="fixed_point"):
         data[1:3, 1:3, 1:3] = 1.0
         vol = Volume(data)
         tf = TransferFunction([(0.0, 1.0, 1.0, 1.0, 0.0), (1.0, 1.0, 1.0, 1.0, 0.9)])
-        img = render_vtk(vol, tf, Camera.orbit(vol, 30, 20, 8, 8), mapper=mapper, n_repeats=1)
+        img = render_vtk(vol, tf, Camera.orbit(vol, azimuth=30, elevation=20, width=8, height=8), mapper=mapper,
+                         n_repeats=1)
     except Exception as exc:  # noqa: BLE001 - any failure means "unavailable", with its reason
         return False, f"{type(exc).__name__}: {exc}"
     if not np.all(np.isfinite(img.rgba)) or img.alpha.max() <= 0.0:

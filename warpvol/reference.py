@@ -57,7 +57,7 @@ Choices where ``docs/integrator.md`` is silent
    same slab test (``t_in = 0`` for a point inside) and use the shadow step ``h_s`` (default ``h``)
    and the render's interpolation; extinction is post-classified ``m kappa(a(s))`` whatever the
    primary classification. ``light_direction=None`` means :func:`default_light_direction`.
-8. **Option checks**: options that have no effect for a model (``iso_value``, ``light_direction``,
+8. **Option checks**: options that have no effect for a model (``level``, ``light_direction``,
    ``ambient != 0``, ``shadow_step``, ``shading``, ``early_termination``) raise ``ValueError``;
    classification must be ``"post"`` for mip / minip / average / isosurface, and pre-integration
    is available for emission-absorption and absorption only; early termination needs front-to-back
@@ -80,7 +80,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import _validate
+from . import _deprecate, _validate
 from .camera import Camera
 from .image import Image
 from .lighting import Phong
@@ -609,7 +609,7 @@ def _table_lookup(table, lo, hi, s_f, s_b):
 
 # --- options --------------------------------------------------------------------------------------
 def _resolve(vol, tf, model, step, interpolation, classification, compositing, early_termination,
-             shading, gradient, iso_value, light_direction, ambient, shadow_step,
+             shading, gradient, level, light_direction, ambient, shadow_step,
              preintegration_table_size):
     if not isinstance(vol, Volume):
         raise TypeError(f"vol must be a warpvol.Volume, got {type(vol).__name__}")
@@ -651,11 +651,11 @@ def _resolve(vol, tf, model, step, interpolation, classification, compositing, e
         shading = Phong()
 
     if model == "isosurface":
-        if iso_value is None:
-            raise ValueError("model 'isosurface' needs iso_value=<scalar level>")
-        iso_value = _validate.real_number("iso_value", iso_value)
-    elif iso_value is not None:
-        raise ValueError(f"iso_value applies to model 'isosurface', not to {model!r}")
+        if level is None:
+            raise ValueError("model 'isosurface' needs level=<scalar level>")
+        level = _validate.real_number("level", level)
+    elif level is not None:
+        raise ValueError(f"level applies to model 'isosurface', not to {model!r}")
 
     ambient = _validate.real_number("ambient", ambient, low=0.0)
     if model == "scattering":
@@ -674,12 +674,12 @@ def _resolve(vol, tf, model, step, interpolation, classification, compositing, e
                 raise ValueError(f"{name} applies to model 'scattering', not to {model!r}")
     return dict(model=model, step=step, interpolation=interpolation, classification=classification,
                 compositing=compositing, early_termination=early_termination, shading=shading,
-                gradient=gradient, iso_value=iso_value, light_direction=light_direction, ambient=ambient,
+                gradient=gradient, level=level, light_direction=light_direction, ambient=ambient,
                 shadow_step=shadow_step, preintegration_table_size=preintegration_table_size)
 
 
 OPTIONS = ("model", "step", "interpolation", "classification", "compositing", "early_termination", "shading",
-           "gradient", "iso_value", "light_direction", "ambient", "shadow_step", "preintegration_table_size")
+           "gradient", "level", "light_direction", "ambient", "shadow_step", "preintegration_table_size")
 
 
 def _reject_unknown(unknown):
@@ -937,7 +937,7 @@ class _Integrator:
 
     def _trace_isosurface(self, o, d, t_in, t_out, hit, j0, count):
         n = len(o)
-        iso = self.opt["iso_value"]
+        iso = self.opt["level"]
         prev_s = np.full(n, np.nan)
         prev_t = np.zeros(n)
         found = np.zeros(n, dtype=bool)
@@ -1015,9 +1015,10 @@ def _trace_all(integ, origins, directions, chunk=CHUNK):
 
 
 # --- public entry points --------------------------------------------------------------------------
+@_deprecate.keyword_only(renamed={"iso_value": "level"})
 def render_arrays(vol, tf, cam, *, model="emission_absorption", step=None, interpolation="trilinear",
                   classification="post", compositing="front_to_back", early_termination=None, shading=None,
-                  gradient="central", iso_value=None, light_direction=None, ambient=0.0, shadow_step=None,
+                  gradient="central", level=None, light_direction=None, ambient=0.0, shadow_step=None,
                   preintegration_table_size=256, **unknown):
     """:func:`render` without the float32 rounding: a :class:`ReferenceResult` of float64 arrays."""
     t0 = time.perf_counter()
@@ -1025,7 +1026,7 @@ def render_arrays(vol, tf, cam, *, model="emission_absorption", step=None, inter
     if not isinstance(cam, Camera):
         raise TypeError(f"cam must be a warpvol.Camera, got {type(cam).__name__}")
     opt = _resolve(vol, tf, model, step, interpolation, classification, compositing, early_termination,
-                   shading, gradient, iso_value, light_direction, ambient, shadow_step,
+                   shading, gradient, level, light_direction, ambient, shadow_step,
                    preintegration_table_size)
     integ = _Integrator(vol, tf, opt, cam)
     origins, directions = cam.rays()
@@ -1039,9 +1040,10 @@ def render_arrays(vol, tf, cam, *, model="emission_absorption", step=None, inter
                            None if depth is None else depth.reshape(H, W), info)
 
 
+@_deprecate.keyword_only(renamed={"iso_value": "level"})
 def render(vol, tf, cam, *, model="emission_absorption", step=None, interpolation="trilinear",
            classification="post", compositing="front_to_back", early_termination=None, shading=None,
-           gradient="central", iso_value=None, light_direction=None, ambient=0.0, shadow_step=None,
+           gradient="central", level=None, light_direction=None, ambient=0.0, shadow_step=None,
            preintegration_table_size=256, **unknown):
     """Render ``vol`` with the float64 reference integrator of ``docs/integrator.md``.
 
@@ -1066,8 +1068,8 @@ def render(vol, tf, cam, *, model="emission_absorption", step=None, interpolatio
         Blinn-Phong of the sample colour (isosurfaces default to ``Phong()``).
     gradient : {"central", "forward"}
         Finite differences of the reconstructed field (one voxel spacing per axis).
-    iso_value : float
-        Required for ``model="isosurface"``.
+    level : float
+        The iso level, required for ``model="isosurface"`` (``iso_value`` is its deprecated alias).
     light_direction : sequence of 3 float, optional
         Scattering: world direction *toward* the light; default :func:`default_light_direction`.
     ambient : float
@@ -1092,7 +1094,7 @@ def render(vol, tf, cam, *, model="emission_absorption", step=None, interpolatio
     res = render_arrays(vol, tf, cam, model=model, step=step, interpolation=interpolation,
                         classification=classification, compositing=compositing,
                         early_termination=early_termination, shading=shading, gradient=gradient,
-                        iso_value=iso_value, light_direction=light_direction, ambient=ambient,
+                        level=level, light_direction=light_direction, ambient=ambient,
                         shadow_step=shadow_step, preintegration_table_size=preintegration_table_size)
     return Image(res.rgba, scalar=res.scalar, depth=res.depth, info=res.info)
 
@@ -1129,8 +1131,9 @@ def integrate_ray(vol, tf, origin, direction, *, cam=None, **options):
         raise TypeError(f"cam must be a warpvol.Camera or None, got {type(cam).__name__}")
     defaults = dict(model="emission_absorption", step=None, interpolation="trilinear", classification="post",
                     compositing="front_to_back", early_termination=None, shading=None, gradient="central",
-                    iso_value=None, light_direction=None, ambient=0.0, shadow_step=None,
+                    level=None, light_direction=None, ambient=0.0, shadow_step=None,
                     preintegration_table_size=256)
+    options = _deprecate.rename(options, {"iso_value": "level"}, "integrate_ray()")
     unknown = sorted(set(options) - set(defaults))
     if unknown:
         raise TypeError(f"unknown option(s) {', '.join(map(repr, unknown))}; valid: {', '.join(sorted(defaults))}")
@@ -1163,13 +1166,14 @@ def _max_change(a, b):
     return out
 
 
-def converged(vol, tf, cam, model="emission_absorption", *, step=None, tol=1e-4, min_step=None,
+@_deprecate.keyword_only(renamed={"tol": "tolerance", "iso_value": "level"})
+def converged(vol, tf, cam, model="emission_absorption", *, step=None, tolerance=1e-4, min_step=None,
               max_levels=8, **options):
-    """Render with halving steps until successive images agree to ``tol``.
+    """Render with halving steps until successive images agree to ``tolerance``.
 
     Renders at ``h, h/2, h/4, ...`` (``h`` = ``step`` or the default ``0.5 min(spacing)``) and stops
     when the largest absolute change of ``rgba`` (and ``scalar`` / ``depth``) between successive
-    levels is below ``tol``, or the next step would fall below ``min_step`` (default ``h / 64``), or
+    levels is below ``tolerance``, or the next step would fall below ``min_step`` (default ``h / 64``), or
     after ``max_levels`` renders.
 
     Parameters
@@ -1178,8 +1182,8 @@ def converged(vol, tf, cam, model="emission_absorption", *, step=None, tol=1e-4,
         As for :func:`render`.
     step : float, optional
         The coarsest step.
-    tol : float
-        Stopping threshold on the max abs change (default 1e-4).
+    tolerance : float
+        Stopping threshold on the max abs change (default 1e-4; ``tol`` is its deprecated alias).
     min_step : float, optional
         Smallest step to try.
     max_levels : int
@@ -1194,7 +1198,7 @@ def converged(vol, tf, cam, model="emission_absorption", *, step=None, tol=1e-4,
         between successive levels), ``order`` (observed convergence order ``p``, from the last three
         levels, clamped to [0.5, 4]; 1 when fewer than three levels), ``error_estimate`` (the
         Richardson estimate ``change_last / (2^p - 1)`` of the finest image's remaining error) and
-        ``converged`` (``change_last < tol``).
+        ``converged`` (``change_last < tolerance``).
 
     Notes
     -----
@@ -1207,7 +1211,7 @@ def converged(vol, tf, cam, model="emission_absorption", *, step=None, tol=1e-4,
         raise TypeError(f"vol must be a warpvol.Volume, got {type(vol).__name__}")
     h = 0.5 * float(np.min(vol.spacing)) if step is None else _validate.real_number(
         "step", step, low=0.0, low_open=True)
-    tol = _validate.real_number("tol", tol, low=0.0, low_open=True)
+    tolerance = _validate.real_number("tolerance", tolerance, low=0.0, low_open=True)
     min_step = h / 64.0 if min_step is None else _validate.real_number("min_step", min_step, low=0.0,
                                                                         low_open=True)
     max_levels = _validate.integer("max_levels", max_levels, low=2, high=30)
@@ -1220,7 +1224,7 @@ def converged(vol, tf, cam, model="emission_absorption", *, step=None, tol=1e-4,
         steps.append(h)
         changes.append(_max_change(prev, cur))
         prev = cur
-        if changes[-1] < tol:
+        if changes[-1] < tolerance:
             break
     order = 1.0
     if len(changes) >= 2 and changes[-1] > 0 and changes[-2] > 0:
@@ -1228,5 +1232,5 @@ def converged(vol, tf, cam, model="emission_absorption", *, step=None, tol=1e-4,
     last = changes[-1] if changes else float("inf")
     info = dict(prev.info)
     info.update(steps=steps, changes=changes, order=order, error_estimate=last / (2.0 ** order - 1.0),
-                converged=bool(last < tol), seconds=time.perf_counter() - t0)
+                converged=bool(last < tolerance), seconds=time.perf_counter() - t0)
     return Image(prev.rgba, scalar=prev.scalar, depth=prev.depth, info=info)

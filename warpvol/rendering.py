@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import _deprecate
 from . import _memory
 from . import renderers as _methods
 from .camera import Camera
@@ -18,7 +19,8 @@ def methods():
     return _methods.names()
 
 
-def render(vol, tf, cam, method="raycast", **options):
+@_deprecate.keyword_only(positional=("method",))
+def render(vol, tf, cam, *, method="raycast", **options):
     """Render ``vol`` through ``tf`` seen by ``cam`` with a direct volume rendering method.
 
     Parameters

@@ -2,7 +2,7 @@
 
 Each scene function returns a :class:`Scene` with ``.volume`` (a :class:`~warpvol.Volume`), ``.tf`` (a
 :class:`~warpvol.TransferFunction`) and ``.exact(cam, model=...)``, the analytic image (premultiplied
-rgba, float64, (H, W, 4)) of the *continuous* optical model of ``DESIGN.md`` on the scene's ideal
+rgba, float64, (H, W, 4)) of the *continuous* optical model of ``docs/conventions.md`` on the scene's ideal
 field, for the models listed in ``scene.models``:
 
 =====================  ==================================================  ========================
@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _validate
+from . import _deprecate, _validate
 from .camera import Camera
 from .lighting import Phong
 from .transfer import TransferFunction
@@ -509,7 +509,7 @@ def sphere(shape=(32, 32, 32), spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0), 
     Returns
     -------
     SphereScene
-        ``params``: radius, center, kappa, color. ``iso_value = 0`` gives the surface.
+        ``params``: radius, center, kappa, color. ``level=0`` gives the surface.
 
     Notes
     -----
@@ -619,7 +619,8 @@ def marschner_lobb_field(x, y, z, f_m=6.0, alpha=0.25):
     return (1.0 - np.sin(np.pi * z / 2.0) + alpha * (1.0 + rho_r)) / (2.0 * (1.0 + alpha))
 
 
-def marschner_lobb(n=41, *, f_m=6.0, alpha=0.25, iso_value=0.5, width=0.05, opacity=0.9,
+@_deprecate.keyword_only(renamed={"iso_value": "level"})
+def marschner_lobb(n=41, *, f_m=6.0, alpha=0.25, level=0.5, width=0.05, opacity=0.9,
                    color=(0.9, 0.8, 0.6), unit_distance=None):
     """The Marschner-Lobb signal sampled at ``n^3`` points on ``[-1, 1]^3``.
 
@@ -629,9 +630,10 @@ def marschner_lobb(n=41, *, f_m=6.0, alpha=0.25, iso_value=0.5, width=0.05, opac
         Samples per axis (41 in the original paper; spacing ``2 / (n - 1)``).
     f_m, alpha : float
         Signal frequency and modulation (6 and 0.25 in the paper).
-    iso_value, width, opacity : float
-        The TF is a tent of opacity ``opacity`` at ``iso_value`` of half-width ``width`` (the classic
-        iso-surface look); use ``iso_value`` with ``model="isosurface"``.
+    level, width, opacity : float
+        The TF is a tent of opacity ``opacity`` at ``level`` of half-width ``width`` (the classic
+        iso-surface look); use ``level`` with ``model="isosurface"``. ``iso_value`` is the deprecated
+        alias of ``level``.
     unit_distance : float, optional
         Default the grid spacing.
 
@@ -647,11 +649,11 @@ def marschner_lobb(n=41, *, f_m=6.0, alpha=0.25, iso_value=0.5, width=0.05, opac
     z, y, x = np.meshgrid(g, g, g, indexing="ij")
     data = marschner_lobb_field(x, y, z, f_m=f_m, alpha=alpha)
     color = _color(color)
-    lo, hi = iso_value - width, iso_value + width
-    tf = TransferFunction([(min(lo, 0.0) - 1e-9, *color, 0.0), (lo, *color, 0.0), (iso_value, *color, opacity),
+    lo, hi = level - width, level + width
+    tf = TransferFunction([(min(lo, 0.0) - 1e-9, *color, 0.0), (lo, *color, 0.0), (level, *color, opacity),
                            (hi, *color, 0.0), (max(hi, 1.0) + 1e-9, *color, 0.0)],
                           unit_distance=h if unit_distance is None else unit_distance)
     vol = Volume(data, spacing=(h, h, h), origin=(-1.0, -1.0, -1.0), name="marschner_lobb")
-    params = dict(f_m=f_m, alpha=alpha, iso_value=iso_value,
+    params = dict(f_m=f_m, alpha=alpha, level=level,
                   field=lambda x, y, z: marschner_lobb_field(x, y, z, f_m=f_m, alpha=alpha))
     return MarschnerLobbScene("marschner_lobb", vol, tf, params)

@@ -221,7 +221,8 @@ def spread(values):
 def _orbit(vol, azimuth, elevation, image, zoom=1.0):
     import warpvol as wv
 
-    return wv.Camera.orbit(vol, azimuth, elevation, image, image, parallel_projection=True, zoom=zoom)
+    return wv.Camera.orbit(vol, azimuth=azimuth, elevation=elevation, width=image, height=image,
+                           parallel_projection=True, zoom=zoom)
 
 
 # --- studies -----------------------------------------------------------------------------------------

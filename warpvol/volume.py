@@ -1,7 +1,7 @@
 """The scalar volume: a regular grid of samples with spacing and origin in world units.
 
-Axis convention (``DESIGN.md``)
--------------------------------
+Axis convention (``docs/conventions.md``)
+-----------------------------------------
 ============  =====================  ==========================================
 quantity      order                  meaning
 ============  =====================  ==========================================

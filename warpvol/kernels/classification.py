@@ -4,7 +4,7 @@ The TF is evaluated *exactly* as the piecewise-linear curve of its control point
 error at kinks): a uniform bucket table gives the first candidate segment, and a short forward scan
 finds the segment holding the scalar. Opacity becomes extinction
 ``kappa = -ln(1 - a) / unit_distance`` (``a >= 1``: ``OPAQUE_OPTICAL_DEPTH / unit_distance``) and a
-step of length ``l`` has opacity ``1 - exp(-kappa l)`` (DESIGN.md, "Transfer function and units").
+step of length ``l`` has opacity ``1 - exp(-kappa l)`` (docs/conventions.md, "Transfer function and units").
 
 The ray caster may instead look up full-length segments in a *step table*: premultiplied colour
 and opacity ``1 - exp(-kappa(s) h)`` computed in float64 from the exact TF at uniform scalar nodes

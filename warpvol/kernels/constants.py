@@ -2,7 +2,7 @@
 
 import warp as wp
 
-# Optical models (DESIGN.md table)
+# Optical models (docs/conventions.md table)
 MODEL_EMISSION_ABSORPTION = wp.constant(0)
 MODEL_ABSORPTION = wp.constant(1)
 MODEL_EMISSION = wp.constant(2)

@@ -4,7 +4,7 @@ Methods differ only in the order they visit samples; what a visited sample does 
 decided here:
 
 - integrating models: ``alpha = 1 - exp(-m kappa(a) l)`` and the "over" operator in the method's
-  visiting order; ``absorption`` carries no colour (DESIGN.md, optical models);
+  visiting order; ``absorption`` carries no colour (docs/conventions.md, "Optical models");
 - projections (MIP / MinIP / average): the pixel shows the TF colour of the projected scalar,
   premultiplied by its opacity ``a``.
 """

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import _validate
+from .. import _deprecate, _validate
 from ..kernels import constants
 from ..lighting import Phong
 
@@ -61,10 +61,10 @@ def _gradient(value, ctx):
     return _validate.choice("gradient", value, constants.GRADIENTS)
 
 
-def _iso_value(value, ctx):
+def _level(value, ctx):
     if value is None:
         return None
-    return _validate.real_number("iso_value", value)
+    return _validate.real_number("level", value)
 
 
 def _threads(value, ctx):
@@ -125,7 +125,7 @@ SHARED = {
     "early_termination": (AUTO, _early_termination),
     "shading": (None, _shading),
     "gradient": ("central", _gradient),
-    "iso_value": (None, _iso_value),
+    "level": (None, _level),
     "threads": (None, _threads),
     "device": ("cpu", _device),
     "empty_space_skipping": (True, _bool("empty_space_skipping")),
@@ -136,6 +136,9 @@ SHARED = {
     "preintegration_table_size": (256, _int_range("preintegration_table_size", 16, 2048)),
     "tf_table_tolerance": (DEFAULT_TF_TABLE_TOLERANCE, _tf_table_tolerance),
 }
+
+#: Deprecated option names -> their names now (accepted for one release, with a DeprecationWarning).
+RENAMED = {"iso_value": "level"}
 
 #: Early-termination threshold used when the option is left at "auto" and compositing is front to back.
 DEFAULT_TERMINATION = 0.99
@@ -151,6 +154,7 @@ def resolve(method, names, given, *, vol, models):
     explicit : set
         The names the caller passed.
     """
+    given = _deprecate.rename(given, RENAMED, f"render(method={method!r})")
     unknown = sorted(set(given) - set(names))
     if unknown:
         raise TypeError(f"method {method!r} got unknown option(s) {', '.join(map(repr, unknown))}; "

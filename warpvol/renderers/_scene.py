@@ -134,7 +134,7 @@ _STEP_TABLE_CACHE: OrderedDict = OrderedDict()
 
 def step_table_values(tf, step, scalars):
     """Exact float64 premultiplied ``(r alpha, g alpha, b alpha, alpha)`` of a segment of length
-    ``step`` at ``scalars``: ``alpha = 1 - exp(-kappa(s) step)`` (DESIGN.md opacity correction)."""
+    ``step`` at ``scalars``: ``alpha = 1 - exp(-kappa(s) step)`` (docs/conventions.md opacity correction)."""
     from ..transfer import extinction_from_opacity
 
     rgba = tf(scalars)
@@ -325,7 +325,7 @@ def tf_max_opacity_on(tf, lo, hi):
     return np.maximum(best, inner)
 
 
-def macrocell_params(wp, vol, tf, *, mode, size, device, threads, iso_value=None, widen=0.0):
+def macrocell_params(wp, vol, tf, *, mode, size, device, threads, level=None, widen=0.0):
     """``MacroCellParams`` with the empty flags for this TF (or iso level) and skip ``mode``.
 
     A cell is transparent when the TF's opacity is 0 on its ``[min, max]`` widened by ``widen``
@@ -338,8 +338,8 @@ def macrocell_params(wp, vol, tf, *, mode, size, device, threads, iso_value=None
     def build():
         lo, hi = mm[..., 0].astype(np.float64), mm[..., 1].astype(np.float64)
         no_material = lo > hi
-        if mode == constants.SKIP_EMPTY_FLAGS and iso_value is not None:
-            empty = no_material | (hi < iso_value) | (lo > iso_value)
+        if mode == constants.SKIP_EMPTY_FLAGS and level is not None:
+            empty = no_material | (hi < level) | (lo > level)
         elif mode == constants.SKIP_EMPTY_FLAGS:
             safe_lo, safe_hi = np.where(no_material, 0.0, lo), np.where(no_material, 0.0, hi)
             margin = float(widen) + 1.0e-6 * np.maximum(np.abs(safe_lo), np.abs(safe_hi))
@@ -352,8 +352,8 @@ def macrocell_params(wp, vol, tf, *, mode, size, device, threads, iso_value=None
     # Flags per (TF, skip rule), a few per volume
     with _lock:
         cache = vol._derived.setdefault(("empty_flags", device), OrderedDict())
-    key = (tf.key if mode == constants.SKIP_EMPTY_FLAGS and iso_value is None else None, size, mode,
-           None if iso_value is None else float(iso_value), float(widen))
+    key = (tf.key if mode == constants.SKIP_EMPTY_FLAGS and level is None else None, size, mode,
+           None if level is None else float(level), float(widen))
     flags, flags_flat, fraction = _cache_get(cache, key, build)
     p = macrocells.MacroCellParams()
     p.empty = flags

@@ -44,8 +44,8 @@ shading : warpvol.Phong or None
     Blinn-Phong with gradient normals. The isosurface model is always shaded (default ``Phong()``).
 gradient : {"central", "forward"}
     Finite differences for the normals (with ``shading`` or ``isosurface``).
-iso_value : float
-    Required for ``isosurface``.
+level : float
+    The iso level, required for ``isosurface`` (``iso_value`` is its deprecated alias).
 light_direction, ambient, shadow_step
     ``scattering`` only: world direction toward the light (default upper left behind the viewer),
     unshadowed fraction, step of the shadow rays (default ``step``).
@@ -85,7 +85,7 @@ from . import _options, _scene, register
 from . import raycast_kernel as _kernel_module
 
 OPTIONS = ("model", "step", "interpolation", "classification", "compositing", "early_termination",
-           "shading", "gradient", "iso_value", "light_direction", "ambient", "shadow_step",
+           "shading", "gradient", "level", "light_direction", "ambient", "shadow_step",
            "preintegration_table_size", "tf_table_tolerance", "empty_space_skipping", "macrocell_size", "threads",
            "device")
 
@@ -105,7 +105,7 @@ def resolve_options(vol, options):
             raise ValueError(f"option {name!r} applies to {what}, not to model {model!r}")
 
     only("compositing", _INTEGRATING, "models " + ", ".join(_INTEGRATING))
-    only("iso_value", ("isosurface",), "model 'isosurface'")
+    only("level", ("isosurface",), "model 'isosurface'")
     for name in ("light_direction", "ambient", "shadow_step"):
         only(name, ("scattering",), "model 'scattering'")
     only("shading", ("emission_absorption", "emission", "scattering", "isosurface"),
@@ -130,8 +130,8 @@ def resolve_options(vol, options):
         raise ValueError("option 'preintegration_table_size' applies to classification='preintegrated'")
 
     if model == "isosurface":
-        if opt["iso_value"] is None:
-            raise ValueError("model 'isosurface' needs iso_value=<scalar level>")
+        if opt["level"] is None:
+            raise ValueError("model 'isosurface' needs level=<scalar level>")
         if opt["shading"] is None:
             opt["shading"] = Phong()
     if "gradient" in explicit and opt["shading"] is None:
@@ -214,7 +214,7 @@ def _render(vol, tf, cam, options, brick=None):
         mode = constants.SKIP_NONE
     mc, empty_fraction = _scene.macrocell_params(
         wp, vol, tf, mode=mode, size=opt["macrocell_size"], device=device, threads=threads,
-        iso_value=opt["iso_value"] if model == "isosurface" else None,
+        level=opt["level"] if model == "isosurface" else None,
         widen=1.0 / st.inv_delta if st.size > 0 else 0.0)
     cp = _scene.camera_params(wp, cam, vol)
     if brick is not None:
@@ -232,7 +232,7 @@ def _render(vol, tf, cam, options, brick=None):
     rp.gradient = constants.GRADIENTS[opt["gradient"]]
     rp.step = float(opt["step"])
     rp.termination = 2.0 if opt["early_termination"] is None else float(opt["early_termination"])
-    rp.iso_value = 0.0 if opt["iso_value"] is None else float(opt["iso_value"])
+    rp.iso_value = 0.0 if opt["level"] is None else float(opt["level"])
     light = opt["light_direction"]
     if model == "scattering" and light is None:
         light = default_light_direction(cam)

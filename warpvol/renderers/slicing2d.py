@@ -16,7 +16,7 @@ the stack axis; ``d / 2`` for the two end slices, so the slabs tile the box exac
 that slab at angle ``theta`` to the stack axis travels ``d / |cos theta|`` through it:
 
 - ``opacity_correction=True`` (default): ``alpha_s = 1 - exp(-kappa w_s / |cos theta|)`` per pixel,
-  the exact correction for the tilted path (DESIGN.md, "Transfer function and units");
+  the exact correction for the tilted path (docs/conventions.md, "Transfer function and units");
 - ``opacity_correction=False``: ``alpha_s = 1 - exp(-kappa w_s)``, the classic fixed-distance
   blending. The optical depth then comes out ``cos theta`` times too small, so oblique views and
   the off-axis parts of a perspective view look too thin / too bright (the lecture's "Volumen wird
@@ -33,7 +33,7 @@ the volume holds NaN voxels: three times the memory of one float32 volume (the l
 Options
 -------
 model : {"emission_absorption", "absorption", "mip", "minip"}
-    MIP / MinIP take the max / min of the slice samples, then the TF colour (DESIGN.md).
+    MIP / MinIP take the max / min of the slice samples, then the TF colour (docs/conventions.md).
 interpolation : {"trilinear", "nearest"}
     ``trilinear`` means bilinear inside the slice (the slice lies on a voxel plane).
 opacity_correction : bool

@@ -26,7 +26,7 @@ front to back with early termination). With sheet buffers (Westover 1991) a shee
 the sheet is composited (``alpha = 1 - exp(-tau)``, colour = the kappa-weighted mean); per splat, each
 footprint is composited by itself as ``alpha_v = 1 - exp(-w_v kappa_v F_v)``. ``w_v`` is the trapezoid
 weight (1/2 per box face the voxel lies on), so the reconstructed material ends at the box of voxel
-centres (DESIGN.md). MIP / MinIP fold the sheet's normalised reconstruction
+centres (docs/conventions.md). MIP / MinIP fold the sheet's normalised reconstruction
 ``sum w F s / sum w F`` where its in-plane coverage ``|q_c| sum w F >= 1/2``.
 
 Parallel and deterministic: one thread owns a band of image rows and splats every voxel whose

@@ -1,0 +1,86 @@
+"""Deprecated spellings that keep working for one release, with a ``DeprecationWarning``.
+
+``keyword_only`` is the one helper the public functions use: it maps options passed positionally
+(the old signatures) and renamed keywords (``iso_value`` -> ``level``, ``tol`` -> ``tolerance``) onto
+the new keyword-only names, warns, and calls the function. The new signature is the one that
+``help()`` and ``inspect.signature`` show. ``rename`` does the same for an options dict.
+
+Warnings point at the first caller outside the package, however deep inside it the old name is met.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import os
+import sys
+import warnings
+
+_PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__)) + os.sep
+
+
+def warn(message):
+    """Issue a ``DeprecationWarning`` attributed to the first frame outside ``warpvol``."""
+    level, frame = 1, sys._getframe(0)
+    while frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(_PACKAGE_DIR):
+        frame = frame.f_back
+        level += 1
+    warnings.warn(message + " (the old spelling will be removed in the next release)", DeprecationWarning,
+                  stacklevel=level)
+
+
+def rename(options, renamed, where):
+    """Return a copy of the dict ``options`` with deprecated keys replaced by their new names.
+
+    ``TypeError`` when both the old and the new name are given.
+    """
+    out = dict(options)
+    for old, new in renamed.items():
+        if old in out:
+            if new in out:
+                raise TypeError(f"{where} got both {new}= and its deprecated alias {old}=; pass only {new}=")
+            warn(f"{where}: {old}= is deprecated, use {new}=")
+            out[new] = out.pop(old)
+    return out
+
+
+def keyword_only(positional=(), renamed=None):
+    """Decorator: the options of the wrapped function are keyword-only; old calls still work.
+
+    Parameters
+    ----------
+    positional : sequence of str
+        The (new) names of the options that the old signature took positionally, in order, after
+        the data arguments; extra positional arguments are passed as these keywords, with a warning.
+    renamed : dict, optional
+        ``{old: new}`` keyword names.
+    """
+    positional = tuple(positional)
+    renamed = dict(renamed or {})
+
+    def deco(fn):
+        params = inspect.signature(fn).parameters.values()
+        n_data = sum(p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) for p in params)
+        name = fn.__qualname__
+
+        @functools.wraps(fn)
+        def wrapper(*args, **kwargs):
+            if renamed:
+                kwargs = rename(kwargs, renamed, f"{name}()")
+            if len(args) > n_data:
+                if len(args) > n_data + len(positional):
+                    raise TypeError(f"{name}() takes {n_data} positional arguments but {len(args)} were given; "
+                                    "pass the options by keyword")
+                names = positional[:len(args) - n_data]
+                for key, value in zip(names, args[n_data:]):
+                    if key in kwargs:
+                        raise TypeError(f"{name}() got multiple values for argument {key!r}")
+                    kwargs[key] = value
+                warn(f"{name}(): passing {', '.join(names)} positionally is deprecated; pass "
+                     + ", ".join(f"{k}=..." for k in names))
+                args = args[:n_data]
+            return fn(*args, **kwargs)
+
+        return wrapper
+
+    return deco
