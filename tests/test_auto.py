@@ -23,8 +23,8 @@ def scenes_not_calibrated():
     mri = assets.load_asset("mri_head_small_vtk")
     out = {"bench_blobs_shell": (bench.bench_volume(32), bench.bench_transfer_function()),
            "mri_head_small": (mri, wv.TransferFunction.preset("mri", range=mri.scalar_range))}
-    cams = {k: wv.Camera.orbit(v[0], 35.0, 25.0, IMAGE, IMAGE) for k, v in out.items()}
-    refs = {k: reference.converged(*out[k], cams[k], tol=2e-5, max_levels=8) for k in out}
+    cams = {k: wv.Camera.orbit(v[0], azimuth=35.0, elevation=25.0, width=IMAGE, height=IMAGE) for k, v in out.items()}
+    refs = {k: reference.converged(*out[k], cams[k], tolerance=2e-5, max_levels=8) for k in out}
     return out, cams, refs
 
 
@@ -89,7 +89,7 @@ def test_methods_restricts_candidates(scenes_not_calibrated):
 def test_bad_tolerance(bad, exc):
     vol = wv.Volume(np.ones((4, 4, 4), np.float32))
     tf = wv.TransferFunction([(0, 1, 1, 1, 0.1), (2, 1, 1, 1, 0.1)])
-    cam = wv.Camera.orbit(vol, 30, 20, 8, 8)
+    cam = wv.Camera.orbit(vol, azimuth=30, elevation=20, width=8, height=8)
     with pytest.raises(exc, match="tolerance"):
         wv.render(vol, tf, cam, method="auto", tolerance=bad)
 
@@ -97,7 +97,7 @@ def test_bad_tolerance(bad, exc):
 def test_bad_options():
     vol = wv.Volume(np.ones((4, 4, 4), np.float32))
     tf = wv.TransferFunction([(0, 1, 1, 1, 0.1), (2, 1, 1, 1, 0.1)])
-    cam = wv.Camera.orbit(vol, 30, 20, 8, 8)
+    cam = wv.Camera.orbit(vol, azimuth=30, elevation=20, width=8, height=8)
     with pytest.raises(TypeError, match="tolerance, model, methods"):
         wv.render(vol, tf, cam, method="auto", step=0.5)
     with pytest.raises(ValueError, match="emission_absorption"):

@@ -19,13 +19,13 @@ ISO_KEYS = {"level", "backend", "n_points", "n_faces", "area", "extract_seconds"
 @pytest.fixture(scope="module")
 def scene():
     sc = scenes.sphere(shape=(20, 20, 20), origin=(1.0, -3.0, 2.0), density=0.3)
-    cam = wv.Camera.orbit(sc.volume, 30, 20, 32, 32, zoom=1.4)
+    cam = wv.Camera.orbit(sc.volume, azimuth=30, elevation=20, width=32, height=32, zoom=1.4)
     return sc, cam
 
 
 def test_compare_numbers_and_figure(scene, tmp_path):
     sc, cam = scene
-    fig, numbers = wv.compare(sc.volume, sc.tf, cam, methods=["raycast", "shearwarp"], iso=0.0, progress=False)
+    fig, numbers = wv.compare(sc.volume, sc.tf, cam, methods=["raycast", "shearwarp"], level=0.0, progress=False)
     assert set(numbers) == {"scene", "reference", "methods", "isosurface"}
     assert numbers["reference"]["kind"] == "raycast"
     assert numbers["reference"]["step"] == pytest.approx(0.125)  # a quarter of half a voxel
@@ -56,7 +56,7 @@ def test_compare_numbers_and_figure(scene, tmp_path):
 
 def test_method_that_cannot_render_is_reported(scene):
     sc, cam = scene
-    fig, numbers = wv.compare(sc.volume, sc.tf, cam, methods=["raycast", "slicing2d"], iso=False,
+    fig, numbers = wv.compare(sc.volume, sc.tf, cam, methods=["raycast", "slicing2d"], level=False,
                               options={"shading": wv.Phong()}, progress=False)
     assert numbers["methods"]["raycast"]["ok"]
     bad = numbers["methods"]["slicing2d"]
@@ -68,7 +68,7 @@ def test_method_that_cannot_render_is_reported(scene):
 def test_numpy_reference(scene):
     sc, cam = scene
     small = cam.replace(width=12, height=12)
-    _, numbers = wv.compare(sc.volume, sc.tf, small, methods=["raycast"], iso=False, reference="numpy",
+    _, numbers = wv.compare(sc.volume, sc.tf, small, methods=["raycast"], level=False, reference="numpy",
                             options={"early_termination": None}, progress=False)
     assert numbers["reference"]["kind"] == "numpy"
     # same discretisation in float64: only float32 rounding is left (measured 4e-8)
@@ -97,12 +97,12 @@ def test_bad_arguments(scene):
     with pytest.raises(ValueError, match="reference image is 8x8"):
         ref = wv.render(sc.volume, sc.tf, cam.replace(width=8, height=8))
         wv.compare(sc.volume, sc.tf, cam, reference=ref, progress=False)
-    with pytest.raises(ValueError, match="iso must lie strictly inside the data range"):
-        wv.compare(sc.volume, sc.tf, cam, iso=1e6, progress=False)
+    with pytest.raises(ValueError, match="level must lie strictly inside the data range"):
+        wv.compare(sc.volume, sc.tf, cam, level=1e6, progress=False)
     with pytest.raises(ValueError, match="unknown backend 'vtk'; valid: pyvista, skimage"):
         wv.compare(sc.volume, sc.tf, cam, backend="vtk", progress=False)
-    with pytest.raises(TypeError, match="iso must be a real number"):
-        wv.compare(sc.volume, sc.tf, cam, iso="skin", progress=False)
+    with pytest.raises(TypeError, match="level must be a real number"):
+        wv.compare(sc.volume, sc.tf, cam, level="skin", progress=False)
     with pytest.raises(TypeError, match="vol must be a warpvol.Volume"):
         wv.compare(np.zeros((4, 4, 4)), sc.tf, cam)
 
@@ -131,7 +131,7 @@ def test_cli_compare_file_and_errors(tmp_path, capsys):
                      "-o", str(png)]) == 0
     numbers = json.loads(js.read_text())
     assert numbers["isosurface"] is None and numbers["methods"]["raycast"]["ok"]
-    assert cli.main(["compare", str(src), "--iso", "0.5", "--no-iso", "-o", str(png)]) == 2
+    assert cli.main(["compare", str(src), "--level", "0.5", "--no-iso", "-o", str(png)]) == 2
     assert "--no-iso" in capsys.readouterr().err
     assert cli.main(["compare", "--methods", "nope", "--size", "8", "-o", str(png), "--quiet"]) == 2
     assert "valid:" in capsys.readouterr().err

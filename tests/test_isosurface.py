@@ -191,9 +191,10 @@ def test_bad_input_is_named():
 @pytest.mark.parametrize("parallel", [False, True])
 def test_mesh_render_matches_raycast_isosurface(torus, parallel):
     vol, tf, mesh = torus
-    cam = wv.Camera.orbit(vol, 35, 40, 96, 80, zoom=1.6, parallel_projection=parallel)  # non-square
+    cam = wv.Camera.orbit(vol, azimuth=35, elevation=40, width=96, height=80, zoom=1.6,  # non-square
+                          parallel_projection=parallel)
     img = wv.render_mesh(mesh, cam, color=tuple(tf.color(0.0)))
-    ray = wv.render(vol, tf, cam, model="isosurface", iso_value=0.0)
+    ray = wv.render(vol, tf, cam, model="isosurface", level=0.0)
     assert img.rgba.shape == (80, 96, 4) and img.depth.shape == (80, 96)
 
     a, b = img.alpha > 0.5, ray.alpha > 0.5
@@ -224,7 +225,7 @@ def test_mesh_depth_is_the_exact_ray_mesh_distance(torus):
     import vtk
 
     vol, _, mesh = torus
-    cam = wv.Camera.orbit(vol, -50, 30, 48, 40, zoom=1.6)
+    cam = wv.Camera.orbit(vol, azimuth=-50, elevation=30, width=48, height=40, zoom=1.6)
     img = wv.render_mesh(mesh, cam, shading=None)
     obb = vtk.vtkOBBTree()
     obb.SetDataSet(mesh)

@@ -45,8 +45,8 @@ def scenes(draw):
     if draw(st.booleans()):
         rgba[rng.random(n) < 0.3, 3] = 1.0  # opaque points
     tf = wv.TransferFunction(np.column_stack([xs, rgba]), unit_distance=draw(st.floats(0.05, 20.0)))
-    cam = wv.Camera.orbit(vol, draw(st.floats(0.0, 360.0)), draw(st.floats(-85.0, 85.0)),
-                          draw(st.integers(3, 10)), draw(st.integers(3, 10)),
+    cam = wv.Camera.orbit(vol, azimuth=draw(st.floats(0.0, 360.0)), elevation=draw(st.floats(-85.0, 85.0)),
+                          width=draw(st.integers(3, 10)), height=draw(st.integers(3, 10)),
                           parallel_projection=draw(st.booleans()), zoom=draw(st.floats(0.5, 4.0)),
                           view_angle=draw(st.floats(10.0, 90.0)))
     return vol, tf, cam, float(rng.uniform(-1.0, 2.0))
@@ -81,7 +81,7 @@ def test_random_scenes_give_valid_images(method, scene, model_index):
     model = models[model_index % len(models)]
     options = {"model": model}
     if model == "isosurface":
-        options["iso_value"] = level
+        options["level"] = level
     img = render_or_documented(vol, tf, cam, method, **options)
     if img is None:
         return

@@ -68,7 +68,7 @@ def test_slab_exact_any_step_axis(step, axis):
 def test_slab_exact_oblique_view_and_unit_distance(parallel):
     vol = homogeneous(shape=(10, 12, 9), spacing=(1.5, 0.8, 1.1), origin=(-3.0, 40.0, 7.0))
     tf = flat_tf(a=0.6, unit_distance=2.5)
-    cam = wv.Camera.orbit(vol, 37.0, 23.0, 24, 20, parallel_projection=parallel)
+    cam = wv.Camera.orbit(vol, azimuth=37.0, elevation=23.0, width=24, height=20, parallel_projection=parallel)
     img = wv.render(vol, tf, cam, step=0.29, early_termination=None)
     kappa = -np.log(1 - 0.6) / 2.5
     alpha = 1 - np.exp(-kappa * chord_lengths(vol, cam))
@@ -142,7 +142,7 @@ def test_orthographic_mip_equals_data_max():
 
 def test_front_to_back_equals_back_to_front():
     vol, tf = blob_volume(), blob_tf()
-    cam = wv.Camera.orbit(vol, 20, 30, 24, 24)
+    cam = wv.Camera.orbit(vol, azimuth=20, elevation=30, width=24, height=24)
     for kw in ({}, {"classification": "pre"}, {"classification": "preintegrated"},
                {"shading": wv.Phong()}, {"model": "absorption"}, {"model": "emission"}):
         f = wv.render(vol, tf, cam, early_termination=None, **kw)
@@ -153,7 +153,7 @@ def test_front_to_back_equals_back_to_front():
 
 def test_convergence_order_at_least_one():
     vol, tf = blob_volume(), blob_tf()
-    cam = wv.Camera.orbit(vol, 25, 15, 24, 24)
+    cam = wv.Camera.orbit(vol, azimuth=25, elevation=15, width=24, height=24)
     fine = wv.render(vol, tf, cam, step=1 / 64, early_termination=None).rgba
     steps = np.array([1.0, 0.5, 0.25, 0.125])
     errors = np.array([np.abs(wv.render(vol, tf, cam, step=h, early_termination=None).rgba - fine).max()
@@ -167,7 +167,7 @@ def test_preintegration_beats_post_classification_on_sharp_tf():
     # a thin shell: opacity only for 0.48 < s < 0.52
     tf = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.48, 1, 0.8, 0.2, 0.0), (0.5, 1, 0.8, 0.2, 0.9),
                               (0.52, 1, 0.8, 0.2, 0.0), (1.0, 1, 1, 1, 0.0)], unit_distance=1.0)
-    cam = wv.Camera.orbit(vol, 10, 10, 24, 24)
+    cam = wv.Camera.orbit(vol, azimuth=10, elevation=10, width=24, height=24)
     ref = wv.render(vol, tf, cam, step=1 / 128, early_termination=None).rgba
     post = wv.render(vol, tf, cam, step=1.5, early_termination=None).rgba
     pre = wv.render(vol, tf, cam, step=1.5, early_termination=None, classification="preintegrated",
@@ -197,7 +197,7 @@ def test_pre_classification_exact_on_homogeneous_slab():
 @pytest.mark.parametrize("threshold", [0.9, 0.99])
 def test_early_termination_error_within_bound(threshold):
     vol, tf = blob_volume(), blob_tf(unit_distance=1.0)
-    cam = wv.Camera.orbit(vol, 0, 0, 24, 24)
+    cam = wv.Camera.orbit(vol, azimuth=0, elevation=0, width=24, height=24)
     full = wv.render(vol, tf, cam, early_termination=None)
     term = wv.render(vol, tf, cam, early_termination=threshold)
     bound = 1 - threshold
@@ -210,8 +210,8 @@ def test_early_termination_error_within_bound(threshold):
 
 def test_thread_count_leaves_output_bit_identical():
     vol, tf = blob_volume(), blob_tf()
-    cam = wv.Camera.orbit(vol, 40, 10, 31, 17)
-    for kw in ({}, {"model": "mip"}, {"model": "isosurface", "iso_value": 0.5}, {"shading": wv.Phong()}):
+    cam = wv.Camera.orbit(vol, azimuth=40, elevation=10, width=31, height=17)
+    for kw in ({}, {"model": "mip"}, {"model": "isosurface", "level": 0.5}, {"shading": wv.Phong()}):
         images = [wv.render(vol, tf, cam, threads=t, **kw).rgba for t in (1, 2, 3)]
         assert all(np.array_equal(images[0], im) for im in images[1:]), kw
 
@@ -219,9 +219,9 @@ def test_thread_count_leaves_output_bit_identical():
 def test_empty_space_skipping_changes_nothing_but_work():
     vol = blob_volume(n=40, sigma=4.0)
     tf = wv.TransferFunction([(0.0, 0, 0, 0, 0), (0.3, 0, 0, 0, 0), (1.0, 1, 0.5, 0.2, 0.8)])
-    cam = wv.Camera.orbit(vol, 30, 20, 24, 24)
+    cam = wv.Camera.orbit(vol, azimuth=30, elevation=20, width=24, height=24)
     for kw in ({}, {"classification": "pre"}, {"classification": "preintegrated"}, {"model": "mip"},
-               {"model": "isosurface", "iso_value": 0.6}, {"compositing": "back_to_front"}):
+               {"model": "isosurface", "level": 0.6}, {"compositing": "back_to_front"}):
         on = wv.render(vol, tf, cam, **kw)
         off = wv.render(vol, tf, cam, empty_space_skipping=False, **kw)
         assert np.array_equal(on.rgba, off.rgba), kw  # bit-identical
@@ -239,8 +239,8 @@ def sphere_distance_volume(n=33, radius=9.0, spacing=1.0):
 def test_isosurface_depth_on_sphere():
     vol, c, R = sphere_distance_volume()
     tf = wv.TransferFunction([(-20, 0.9, 0.8, 0.7, 1.0), (20, 0.9, 0.8, 0.7, 1.0)])
-    cam = wv.Camera.orbit(vol, 15, 25, 32, 32)
-    img = wv.render(vol, tf, cam, model="isosurface", iso_value=0.0, step=0.5)
+    cam = wv.Camera.orbit(vol, azimuth=15, elevation=25, width=32, height=32)
+    img = wv.render(vol, tf, cam, model="isosurface", level=0.0, step=0.5)
     o, d = cam.rays()
     oc = o - c
     b = np.sum(oc * d, axis=-1)
@@ -274,7 +274,7 @@ def test_forward_and_central_gradients_agree_on_linear_field():
     z, y, x = np.mgrid[0:16, 0:16, 0:16].astype(np.float32)
     vol = wv.Volume((0.02 * x + 0.03 * y + 0.05 * z) / 1.5)
     tf = wv.TransferFunction([(0, 1, 1, 1, 0.2), (1, 1, 1, 1, 0.2)])
-    cam = wv.Camera.orbit(vol, 30, 20, 16, 16)
+    cam = wv.Camera.orbit(vol, azimuth=30, elevation=20, width=16, height=16)
     ph = wv.Phong(light_direction=(1, 0, 0))
     central = wv.render(vol, tf, cam, shading=ph, gradient="central")
     forward = wv.render(vol, tf, cam, shading=ph, gradient="forward")
@@ -344,8 +344,8 @@ def test_info_reports_work():
     ({"compositing": "sideways"}, ValueError, "back_to_front"),
     ({"early_termination": 1.5}, ValueError, "early_termination"),
     ({"early_termination": 0.9, "compositing": "back_to_front"}, ValueError, "front_to_back"),
-    ({"model": "isosurface"}, ValueError, "iso_value"),
-    ({"iso_value": 0.5}, ValueError, "isosurface"),
+    ({"model": "isosurface"}, ValueError, "level"),
+    ({"level": 0.5}, ValueError, "isosurface"),
     ({"model": "mip", "shading": wv.Phong()}, ValueError, "shading"),
     ({"model": "mip", "classification": "pre"}, ValueError, "classification"),
     ({"model": "mip", "compositing": "back_to_front"}, ValueError, "compositing"),

@@ -3,7 +3,7 @@
 - ``raycast_composite_kernel`` (unshaded emission-absorption / absorption, post, front to back) must
   give the general ``raycast_kernel``'s image bit for bit: same ``@wp.func``s in the same order.
 - The step table (``tf_table_tolerance``) must meet its stated error bound, checked against an
-  independent float64 evaluation of the DESIGN.md opacity correction, and carry it into the image
+  independent float64 evaluation of the docs/conventions.md opacity correction, and carry it into the image
   (unshaded and shaded).
 - Casting rays in pixel squares (``RAY_BLOCK``) only reorders work: bit-identical images.
 - The macro-cell walk skips only samples that add exactly nothing: bit-identical images.
@@ -46,7 +46,8 @@ def render_both(vol, tf, cam, **kw):
                                 {"early_termination": 0.5}])
 def test_composite_kernel_matches_general_kernel_bit_for_bit(kw):
     vol, tf = blob_scene()
-    for cam in (wv.Camera.orbit(vol, 35, 20, 29, 23), wv.Camera.orbit(vol, 0, 0, 24, 24, parallel_projection=True)):
+    for cam in (wv.Camera.orbit(vol, azimuth=35, elevation=20, width=29, height=23),
+                wv.Camera.orbit(vol, azimuth=0, elevation=0, width=24, height=24, parallel_projection=True)):
         fast, general = render_both(vol, tf, cam, **kw)
         assert np.array_equal(fast.rgba, general.rgba), kw  # tolerance 0: same arithmetic, same order
         assert fast.info["samples"] == general.info["samples"], kw  # the same segments are skipped
@@ -57,7 +58,7 @@ def test_composite_kernel_matches_general_kernel_with_nan_voxels():
     data = vol.data.astype(np.float32).copy()
     data[10:18, 5:30, 12:20] = np.nan
     holed = wv.Volume(data, spacing=vol.spacing)
-    fast, general = render_both(holed, tf, wv.Camera.orbit(holed, 50, -10, 26, 26))
+    fast, general = render_both(holed, tf, wv.Camera.orbit(holed, azimuth=50, elevation=-10, width=26, height=26))
     assert np.array_equal(fast.rgba, general.rgba)  # tolerance 0
     assert np.isfinite(fast.rgba).all()
 
@@ -69,7 +70,7 @@ def test_step_table_meets_its_bound_against_independent_float64():
         assert 0 < info["size"] and info["max_error"] <= tolerance, info
         cells = st.cells.numpy().astype(np.float64).reshape(-1, 2, 4)  # per cell: node, step to the next
         lo, hi = tf.scalar_range
-        # independent check: random scalars, the DESIGN.md formula alpha = 1 - (1 - a)^(h / u)
+        # independent check: random scalars, the docs/conventions.md formula alpha = 1 - (1 - a)^(h / u)
         s = np.random.default_rng(1).uniform(lo, hi, 20000)
         rgba = tf(s)
         alpha = 1.0 - (1.0 - rgba[:, 3]) ** (0.5 / tf.unit_distance)
@@ -94,7 +95,7 @@ def _device_warp():
 @pytest.mark.parametrize("shading", [None, wv.Phong()])
 def test_step_table_error_in_the_image_within_its_bound(shading):
     vol, tf = blob_scene()
-    cam = wv.Camera.orbit(vol, 35, 20, 32, 32)
+    cam = wv.Camera.orbit(vol, azimuth=35, elevation=20, width=32, height=32)
     kw = {"early_termination": None, "shading": shading}
     tabulated = wv.render(vol, tf, cam, tf_table_tolerance=1e-4, **kw)
     exact = wv.render(vol, tf, cam, tf_table_tolerance=None, **kw)
@@ -120,7 +121,7 @@ def test_step_table_classifies_unfit_cells_exactly(points):
     # linear table within 1e-5: those few cells are marked and classified exactly, the rest tabulated
     vol, _ = blob_scene()
     tf = wv.TransferFunction(points, unit_distance=4.0)
-    cam = wv.Camera.orbit(vol, 35, 20, 32, 32)
+    cam = wv.Camera.orbit(vol, azimuth=35, elevation=20, width=32, height=32)
     tabulated = wv.render(vol, tf, cam, early_termination=None)
     exact = wv.render(vol, tf, cam, early_termination=None, tf_table_tolerance=None)
     info = tabulated.info["tf_table"]
@@ -137,7 +138,8 @@ def test_step_table_refused_when_too_many_cells_are_unfit():
     # 1500 jumps: over 1/64 of the cells need exact classification at every size, so no table
     vol, _ = blob_scene()
     stairs = [(x, 1, 1, 1, (k % 2) * 0.5) for k in range(1500) for x in (k / 1500 * 1.6, (k + 1) / 1500 * 1.6)]
-    img = wv.render(vol, wv.TransferFunction(stairs), wv.Camera.orbit(vol, 10, 10, 16, 16))
+    img = wv.render(vol, wv.TransferFunction(stairs),
+                    wv.Camera.orbit(vol, azimuth=10, elevation=10, width=16, height=16))
     info = img.info["tf_table"]
     assert info["size"] == 0 and "exactly" in info["reason"], info
     assert info["exact_cells_at_largest_size"] > 65535 / 64
@@ -145,7 +147,7 @@ def test_step_table_refused_when_too_many_cells_are_unfit():
 
 def test_step_table_not_used_where_it_does_not_apply():
     vol, tf = blob_scene()
-    cam = wv.Camera.orbit(vol, 10, 10, 12, 12)
+    cam = wv.Camera.orbit(vol, azimuth=10, elevation=10, width=12, height=12)
     for kw in ({"model": "emission"}, {"classification": "pre"}, {"model": "mip"},
                {"model": "scattering"}, {"classification": "preintegrated"}):
         assert wv.render(vol, tf, cam, **kw).info["tf_table"]["size"] == 0, kw
@@ -156,13 +158,14 @@ def test_step_table_not_used_where_it_does_not_apply():
 def test_tf_table_tolerance_validated(value, exc):
     vol, tf = blob_scene(8)
     with pytest.raises(exc, match="tf_table_tolerance"):
-        wv.render(vol, tf, wv.Camera.orbit(vol, 0, 0, 4, 4), tf_table_tolerance=value)
+        wv.render(vol, tf, wv.Camera.orbit(vol, azimuth=0, elevation=0, width=4, height=4), tf_table_tolerance=value)
 
 
 @pytest.mark.parametrize("block", [1, 3, 16])
 def test_ray_order_in_pixel_squares_changes_nothing(block, monkeypatch):
     vol, tf = blob_scene(24)
-    cam = wv.Camera.orbit(vol, 20, 30, 37, 23)  # leaves partial squares at the right and bottom
+    # leaves partial squares at the right and bottom
+    cam = wv.Camera.orbit(vol, azimuth=20, elevation=30, width=37, height=23)
     for kw in ({}, {"model": "mip"}, {"shading": wv.Phong()}):
         reference = wv.render(vol, tf, cam, **kw)  # RAY_BLOCK = 8
         monkeypatch.setattr(raycast, "RAY_BLOCK", block)

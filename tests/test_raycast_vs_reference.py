@@ -24,7 +24,7 @@ def scene():
     vol = wv.Volume(data.astype(np.float32), spacing=(1.0, 0.8, 1.25), origin=(5.0, -3.0, 2.0))
     tf = wv.TransferFunction([(0.0, 0, 0, 0, 0.0), (0.15, 0.2, 0.3, 1.0, 0.0), (0.45, 1.0, 0.6, 0.1, 0.35),
                               (0.7, 0.9, 0.2, 0.2, 0.1), (1.1, 1.0, 1.0, 1.0, 0.8)], unit_distance=2.0)
-    cam = wv.Camera.orbit(vol, 35, 25, 16, 14)
+    cam = wv.Camera.orbit(vol, azimuth=35, elevation=25, width=16, height=14)
     return vol, tf, cam
 
 
@@ -64,8 +64,8 @@ def test_kernel_matches_reference(scene, options, tol):
 
 def test_isosurface_matches_reference(scene):
     vol, tf, cam = scene
-    img = wv.render(vol, tf, cam, model="isosurface", iso_value=0.3)
-    ref = wv.reference.render(vol, tf, cam, model="isosurface", iso_value=0.3)
+    img = wv.render(vol, tf, cam, model="isosurface", level=0.3)
+    ref = wv.reference.render(vol, tf, cam, model="isosurface", level=0.3)
     hit = np.isfinite(ref.depth)
     # float32 sign tests may flip a grazing pixel; all others agree
     assert np.mean(hit == np.isfinite(img.depth)) >= 0.99

@@ -69,7 +69,7 @@ def test_emission_model_is_c_kappa_L():
 
 def test_slab_projections_constant():
     sc = scenes.slab(shape=(16, 16, 16), value=2.5)
-    cam = wv.Camera.orbit(sc.volume, 20.0, 10.0, width=16, height=16)
+    cam = wv.Camera.orbit(sc.volume, azimuth=20.0, elevation=10.0, width=16, height=16)
     for model in ("mip", "minip", "average"):
         res = reference.render_arrays(sc.volume, sc.tf, cam, model=model)
         hit = np.isfinite(res.scalar)
@@ -132,7 +132,7 @@ def test_convergence_order_gaussian_ea():
 @pytest.mark.parametrize("classification", ["post", "pre", "preintegrated"])
 def test_front_to_back_equals_back_to_front(classification):
     sc = scenes.gaussian_blob(shape=(16, 16, 16), sigma=3.0, color=(0.2, 0.9, 0.5))
-    cam = wv.Camera.orbit(sc.volume, 40.0, 15.0, width=16, height=16)
+    cam = wv.Camera.orbit(sc.volume, azimuth=40.0, elevation=15.0, width=16, height=16)
     kw = dict(step=0.8, classification=classification, preintegration_table_size=32)
     f2b = reference.render_arrays(sc.volume, sc.tf, cam, compositing="front_to_back", **kw)
     b2f = reference.render_arrays(sc.volume, sc.tf, cam, compositing="back_to_front", **kw)
@@ -144,7 +144,7 @@ def test_front_to_back_equals_back_to_front(classification):
 @pytest.mark.parametrize("threshold", [0.5, 0.9, 0.99])
 def test_early_termination_error_bound(threshold):
     sc = scenes.gaussian_blob(shape=(16, 16, 16), sigma=3.0, k=1.5)
-    cam = wv.Camera.orbit(sc.volume, 25.0, 30.0, width=16, height=16)
+    cam = wv.Camera.orbit(sc.volume, azimuth=25.0, elevation=30.0, width=16, height=16)
     full = reference.render_arrays(sc.volume, sc.tf, cam, step=0.5)
     cut = reference.render_arrays(sc.volume, sc.tf, cam, step=0.5, early_termination=threshold)
     A_cut = cut.rgba[..., 3]
@@ -198,7 +198,7 @@ _NAN_CASES = [
     dict(model=EA, classification="preintegrated", preintegration_table_size=32),
     dict(model=EA, shading=wv.Phong()), dict(model="absorption"), dict(model="emission"),
     dict(model="mip"), dict(model="minip"), dict(model="average"),
-    dict(model="isosurface", iso_value=0.3), dict(model="scattering", ambient=0.2),
+    dict(model="isosurface", level=0.3), dict(model="scattering", ambient=0.2),
 ]
 
 
@@ -211,7 +211,7 @@ def test_nan_voxels_never_give_nan(kw):
     data[rng.random(data.shape) < 0.03] = np.inf
     data[6:, 6:, 6:] = np.nan  # a whole NaN region
     vol = wv.Volume(data)
-    cam = wv.Camera.orbit(vol, 30.0, 20.0, width=16, height=16)
+    cam = wv.Camera.orbit(vol, azimuth=30.0, elevation=20.0, width=16, height=16)
     res = reference.render_arrays(vol, sc.tf, cam, step=0.7, **kw)
     assert np.all(np.isfinite(res.rgba))  # never NaN / inf in the colour
     if res.scalar is not None:
@@ -232,7 +232,7 @@ def test_all_nan_volume_is_empty():
 # --- pre-integration -------------------------------------------------------------------------------
 def test_preintegrated_exact_on_slab():
     sc = scenes.slab(shape=(16, 16, 16), spacing=(1.0, 0.8, 1.2), density=0.15)
-    cam = wv.Camera.orbit(sc.volume, 37.0, 23.0, width=16, height=16)
+    cam = wv.Camera.orbit(sc.volume, azimuth=37.0, elevation=23.0, width=16, height=16)
     for step in (0.5, 1.3):
         res = reference.render_arrays(sc.volume, sc.tf, cam, step=step, classification="preintegrated",
                                       preintegration_table_size=32)
@@ -247,13 +247,13 @@ def _sharp_scene():
     vol = wv.Volume(z)
     tf = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.46, 1, 0.5, 0.2, 0.0), (0.5, 1, 0.5, 0.2, 0.9),
                               (0.54, 0.2, 0.5, 1, 0.0), (1.0, 1, 1, 1, 0.0)])
-    cam = wv.Camera.orbit(vol, 20.0, 35.0, width=16, height=16)
+    cam = wv.Camera.orbit(vol, azimuth=20.0, elevation=35.0, width=16, height=16)
     return vol, tf, cam
 
 
 def test_preintegrated_beats_post_on_sharp_tf():
     vol, tf, cam = _sharp_scene()
-    ref = reference.converged(vol, tf, cam, step=0.25, tol=1e-5, min_step=1 / 256)
+    ref = reference.converged(vol, tf, cam, step=0.25, tolerance=1e-5, min_step=1 / 256)
     assert ref.info["error_estimate"] < 1e-4  # the reference itself is good to ~1e-4
     for step in (2.0, 1.0):
         post = reference.render(vol, tf, cam, step=step)
@@ -308,8 +308,8 @@ def test_extinction_integral_matches_quadrature():
 # --- isosurface ------------------------------------------------------------------------------------
 def test_isosurface_depth_on_sphere():
     sc = scenes.sphere(shape=(24, 24, 24), radius=7.0)
-    cam = wv.Camera.orbit(sc.volume, 30.0, 20.0, width=24, height=24, zoom=1.5)
-    res = reference.render_arrays(sc.volume, sc.tf, cam, model="isosurface", iso_value=0.0)
+    cam = wv.Camera.orbit(sc.volume, azimuth=30.0, elevation=20.0, width=24, height=24, zoom=1.5)
+    res = reference.render_arrays(sc.volume, sc.tf, cam, model="isosurface", level=0.0)
     exact = sc.first_hit(cam)
     got, want = np.isfinite(res.depth), np.isfinite(exact)
     assert want.sum() > 50
@@ -324,7 +324,7 @@ def test_isosurface_depth_on_sphere():
 
 def test_sphere_ea_converges_to_chord():
     sc = scenes.sphere(shape=(24, 24, 24), radius=7.0, density=0.3)
-    cam = wv.Camera.orbit(sc.volume, 30.0, 20.0, width=16, height=16, zoom=1.5)
+    cam = wv.Camera.orbit(sc.volume, azimuth=30.0, elevation=20.0, width=16, height=16, zoom=1.5)
     exact = sc.exact(cam)
     err = [metrics.rmse(reference.render_arrays(sc.volume, sc.tf, cam, step=h).rgba, exact)
            for h in (1.0, 0.25)]
@@ -371,7 +371,7 @@ def test_scattering_slab_light_along_view():
 
 def test_scattering_default_light_and_shadow():
     sc = scenes.gaussian_blob(shape=(16, 16, 16), sigma=3.0, k=1.0)
-    cam = wv.Camera.orbit(sc.volume, 30.0, 20.0, width=12, height=12)
+    cam = wv.Camera.orbit(sc.volume, azimuth=30.0, elevation=20.0, width=12, height=12)
     right, up, forward = cam.basis
     light = reference.default_light_direction(cam)
     assert np.allclose(light, (up - right - forward) / math.sqrt(3.0), atol=1e-15)  # unit, by definition
@@ -388,7 +388,7 @@ def test_scattering_default_light_and_shadow():
 # --- shading ---------------------------------------------------------------------------------------
 def test_phong_flat_field_gets_ambient_plus_diffuse():
     sc = scenes.slab(shape=(12, 12, 12), density=0.2)
-    cam = wv.Camera.orbit(sc.volume, 10.0, 10.0, width=12, height=12)
+    cam = wv.Camera.orbit(sc.volume, azimuth=10.0, elevation=10.0, width=12, height=12)
     phong = wv.Phong(ambient=0.25, diffuse=0.5, specular=0.8)
     plain = reference.render_arrays(sc.volume, sc.tf, cam)
     lit = reference.render_arrays(sc.volume, sc.tf, cam, shading=phong)
@@ -416,7 +416,7 @@ def test_phong_gradient_schemes_on_linear_field():
 # --- helpers and API -------------------------------------------------------------------------------
 def test_integrate_ray_matches_render_pixel():
     sc = _blob()
-    cam = wv.Camera.orbit(sc.volume, 30.0, 20.0, width=8, height=8)
+    cam = wv.Camera.orbit(sc.volume, azimuth=30.0, elevation=20.0, width=8, height=8)
     img = reference.render_arrays(sc.volume, sc.tf, cam, step=0.6)
     o, d = cam.rays()
     rgba, extra = reference.integrate_ray(sc.volume, sc.tf, o[3, 5], d[3, 5], step=0.6)
@@ -431,14 +431,14 @@ def test_render_returns_image():
     assert isinstance(img, wv.Image) and img.rgba.dtype == np.float32 and img.rgba.shape == (6, 8, 4)
     assert img.scalar.shape == (6, 8) and img.depth is None
     assert img.info["method"] == "reference" and img.info["options"]["step"] == 0.5
-    iso = reference.render(sc.volume, sc.tf, cam, model="isosurface", iso_value=0.5)
+    iso = reference.render(sc.volume, sc.tf, cam, model="isosurface", level=0.5)
     assert iso.depth.shape == (6, 8) and iso.scalar is None
 
 
 def test_converged_reports_error_estimate():
     sc = _blob()
-    cam = wv.Camera.orbit(sc.volume, 30.0, 20.0, width=8, height=8)
-    img = reference.converged(sc.volume, sc.tf, cam, step=2.0, tol=1e-4)
+    cam = wv.Camera.orbit(sc.volume, azimuth=30.0, elevation=20.0, width=8, height=8)
+    img = reference.converged(sc.volume, sc.tf, cam, step=2.0, tolerance=1e-4)
     info = img.info
     assert info["converged"] and info["changes"][-1] < 1e-4
     assert info["steps"] == [2.0 / 2 ** k for k in range(len(info["steps"]))]
@@ -463,8 +463,8 @@ def test_ray_box_parallel_rays_on_faces_hit():
 @pytest.mark.parametrize("kw, exc", [
     (dict(model="xray"), ValueError), (dict(step=0.0), ValueError), (dict(step="1"), TypeError),
     (dict(interpolation="cubic"), ValueError), (dict(classification="preintegrated", model="mip"), ValueError),
-    (dict(classification="pre", model="isosurface", iso_value=0.1), ValueError),
-    (dict(model="isosurface"), ValueError), (dict(iso_value=0.3), ValueError),
+    (dict(classification="pre", model="isosurface", level=0.1), ValueError),
+    (dict(model="isosurface"), ValueError), (dict(level=0.3), ValueError),
     (dict(early_termination=0.0), ValueError), (dict(early_termination=1.5), ValueError),
     (dict(early_termination=0.9, compositing="back_to_front"), ValueError),
     (dict(early_termination=0.9, model="mip"), ValueError), (dict(shading="phong"), TypeError),

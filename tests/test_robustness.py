@@ -109,7 +109,7 @@ def test_inf_voxels_are_no_material_like_nan(method, model):
     inf_data[:, :2] = -np.inf
     nan_data[:3] = np.nan
     nan_data[:, :2] = np.nan
-    cam = wv.Camera.orbit(vol, 25.0, 15.0, 12, 12, parallel_projection=True)
+    cam = wv.Camera.orbit(vol, azimuth=25.0, elevation=15.0, width=12, height=12, parallel_projection=True)
     a = wv.render(wv.Volume(inf_data, spacing=vol.spacing), tf, cam, method=method, model=model)
     b = wv.render(wv.Volume(nan_data, spacing=vol.spacing), tf, cam, method=method, model=model)
     assert np.array_equal(a.rgba, b.rgba)
@@ -131,7 +131,7 @@ def test_requests_beyond_memory_are_refused_before_allocation(monkeypatch):
     assert wv.InsufficientMemoryError is _memory.InsufficientMemoryError
     with pytest.raises(wv.InsufficientMemoryError, match="copying volume data"):
         wv.Volume(np.zeros((64, 64, 64)))
-    cam = wv.Camera.orbit(vol, 0.0, 0.0, 256, 256)
+    cam = wv.Camera.orbit(vol, azimuth=0.0, elevation=0.0, width=256, height=256)
     for method in METHODS:
         with pytest.raises(MemoryError, match=r"render\(method=.*needs about .* only 1.0 MiB"):
             wv.render(vol, tf, cam, method=method)
@@ -194,7 +194,7 @@ def test_two_threads_at_once_equal_one_after_the_other(method):
     caches) with two different transfer functions and start together: bit-identical results."""
     vol, tf = blob((12, 12, 12))
     tf2 = wv.TransferFunction.from_colormap("viridis", opacity=[(0.0, 0.0), (1.0, 0.4)], range=(0.0, 1.0))
-    cam = wv.Camera.orbit(vol, 30.0, 20.0, 16, 16)
+    cam = wv.Camera.orbit(vol, azimuth=30.0, elevation=20.0, width=16, height=16)
     options = [dict(method=method), dict(method=method, model="mip")]
     seq = [wv.render(vol, t, cam, **o) for t, o in zip((tf, tf2), options)]
     fresh = wv.Volume(vol.data, spacing=vol.spacing, origin=vol.origin)  # empty caches

@@ -57,7 +57,7 @@ def test_homogeneous_slab_anisotropic_unit_distance():
 def test_blob_vs_raycast(az, el, tol):
     """Reference: raycast step 0.1 voxel; RMSE of premultiplied RGBA < 0.03 on axis, < 0.05 at 30 deg."""
     vol, tf = blob()
-    cam = wv.Camera.orbit(vol, az, el, 24, 24, parallel_projection=True)
+    cam = wv.Camera.orbit(vol, azimuth=az, elevation=el, width=24, height=24, parallel_projection=True)
     sw = wv.render(vol, tf, cam, method="shearwarp")
     rc = wv.render(vol, tf, cam, method="raycast", step=0.1)
     assert metrics.rmse(sw.rgba, rc.rgba) < tol
@@ -68,7 +68,7 @@ def test_perspective_blob_vs_raycast():
     """Reference: raycast step 0.1 with the same perspective camera; RMSE < 0.05 (per-slice scaling
     and homography warp); the eye inside the box is rejected."""
     vol, tf = blob()
-    cam = wv.Camera.orbit(vol, 30.0, 20.0, 24, 24, view_angle=40.0)
+    cam = wv.Camera.orbit(vol, azimuth=30.0, elevation=20.0, width=24, height=24, view_angle=40.0)
     sw = wv.render(vol, tf, cam, method="shearwarp")
     rc = wv.render(vol, tf, cam, method="raycast", step=0.1)
     assert metrics.rmse(sw.rgba, rc.rgba) < 0.05
@@ -97,7 +97,7 @@ def test_known_failure_error_grows_toward_45_degrees():
     vol, tf = layered_volume()
 
     def err(az):
-        cam = wv.Camera.orbit(vol, az, 0.0, 24, 24, parallel_projection=True, zoom=1.5)
+        cam = wv.Camera.orbit(vol, azimuth=az, elevation=0.0, width=24, height=24, parallel_projection=True, zoom=1.5)
         sw = wv.render(vol, tf, cam, method="shearwarp", early_termination=None)
         rc = wv.render(vol, tf, cam, method="raycast", step=0.05, early_termination=None)
         assert sw.info["principal_axis"] == 1
@@ -112,8 +112,8 @@ def test_known_failure_error_grows_toward_45_degrees():
 def test_principal_axis_switches_at_45_degrees():
     """Reference: argmax |d / spacing|; a cube seen at azimuth 44 deg is sheared along y, at 46 deg along x."""
     vol, tf = blob((12, 12, 12))
-    cam44 = wv.Camera.orbit(vol, 44.0, 0.0, 16, 16, parallel_projection=True)
-    cam46 = wv.Camera.orbit(vol, 46.0, 0.0, 16, 16, parallel_projection=True)
+    cam44 = wv.Camera.orbit(vol, azimuth=44.0, elevation=0.0, width=16, height=16, parallel_projection=True)
+    cam46 = wv.Camera.orbit(vol, azimuth=46.0, elevation=0.0, width=16, height=16, parallel_projection=True)
     a = wv.render(vol, tf, cam44, method="shearwarp")
     b = wv.render(vol, tf, cam46, method="shearwarp")
     assert a.info["principal_axis"] == 1 and b.info["principal_axis"] == 0
@@ -121,7 +121,7 @@ def test_principal_axis_switches_at_45_degrees():
     assert metrics.rmse(a.rgba, b.rgba) < 0.02
     # Anisotropic spacing moves the switch: voxel-index direction decides
     vol2 = wv.Volume(vol.data, spacing=(1.0, 2.0, 1.0))
-    cam = wv.Camera.orbit(vol2, 40.0, 0.0, 16, 16, parallel_projection=True)
+    cam = wv.Camera.orbit(vol2, azimuth=40.0, elevation=0.0, width=16, height=16, parallel_projection=True)
     assert wv.render(vol2, tf, cam, method="shearwarp").info["principal_axis"] == 0
 
 
@@ -144,7 +144,7 @@ def test_early_termination_bound():
     """Reference: the same render without termination; |alpha difference| <= 1 - threshold and colour
     difference <= (1 - threshold) max c."""
     vol, tf = blob(k=2.0)
-    cam = wv.Camera.orbit(vol, 20.0, 10.0, 20, 20, parallel_projection=True)
+    cam = wv.Camera.orbit(vol, azimuth=20.0, elevation=10.0, width=20, height=20, parallel_projection=True)
     full = wv.render(vol, tf, cam, method="shearwarp", early_termination=None)
     assert full.alpha.max() > 0.95
     for thr in (0.9, 0.99):
@@ -160,7 +160,7 @@ def test_early_termination_bound():
 def test_thread_count_bit_identical(parallel, model):
     """Reference: threads=1; every other count gives the identical image and intermediate image."""
     vol, tf = blob((12, 14, 10))
-    cam = wv.Camera.orbit(vol, 33.0, 25.0, 20, 18, parallel_projection=parallel)
+    cam = wv.Camera.orbit(vol, azimuth=33.0, elevation=25.0, width=20, height=18, parallel_projection=parallel)
     ref = wv.render(vol, tf, cam, method="shearwarp", model=model, threads=1)
     for t in (2, 3):
         img = wv.render(vol, tf, cam, method="shearwarp", model=model, threads=t)
@@ -170,12 +170,13 @@ def test_thread_count_bit_identical(parallel, model):
 
 @pytest.mark.parametrize("model", ["emission_absorption", "absorption", "mip", "minip"])
 def test_nan_voxels_give_finite_output(model):
-    """Reference: DESIGN (NaN = no material); every output value is finite, and a fully NaN volume is blank."""
+    """Reference: docs/conventions.md (NaN = no material); every output value is finite, and a fully NaN
+    volume is blank."""
     vol, tf = blob((10, 10, 10))
     data = np.array(vol.data)
     data[3:6, 2:7, 4:9] = np.nan
     vnan = wv.Volume(data)
-    cam = wv.Camera.orbit(vnan, 25.0, 15.0, 16, 16, parallel_projection=True)
+    cam = wv.Camera.orbit(vnan, azimuth=25.0, elevation=15.0, width=16, height=16, parallel_projection=True)
     img = wv.render(vnan, tf, cam, method="shearwarp", model=model)
     assert np.all(np.isfinite(img.rgba))
     assert np.all(np.isfinite(img.info["intermediate"]))
@@ -189,7 +190,7 @@ def test_info_and_nearest():
     """``info`` exposes the intermediate image, the warp matrix and the principal axis; nearest
     interpolation runs and stays close to bilinear on a smooth blob (RMSE < 0.05)."""
     vol, tf = blob((12, 12, 12))
-    cam = wv.Camera.orbit(vol, 20.0, 10.0, 16, 16, parallel_projection=True)
+    cam = wv.Camera.orbit(vol, azimuth=20.0, elevation=10.0, width=16, height=16, parallel_projection=True)
     img = wv.render(vol, tf, cam, method="shearwarp")
     inter = img.info["intermediate"]
     assert inter.ndim == 3 and inter.shape[2] == 4 and inter.dtype == np.float32
@@ -208,7 +209,7 @@ def test_transparent_run_skipping_is_exact(monkeypatch, interpolation):
 
     vol, _ = blob((14, 12, 10))
     tf = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.3, 1, 1, 1, 0.0), (0.6, 1, 0.5, 0, 0.4), (1.0, 1, 0, 0, 0.8)])
-    cam = wv.Camera.orbit(vol, 28.0, 17.0, 20, 20, parallel_projection=True)
+    cam = wv.Camera.orbit(vol, azimuth=28.0, elevation=17.0, width=20, height=20, parallel_projection=True)
     fast = wv.render(vol, tf, cam, method="shearwarp", interpolation=interpolation)
     real = sw.transparent_runs
 
@@ -225,7 +226,7 @@ def test_transparent_run_skipping_is_exact(monkeypatch, interpolation):
 
 def test_bad_options():
     vol, tf = blob((6, 6, 6))
-    cam = wv.Camera.orbit(vol, 10.0, 10.0, 8, 8, parallel_projection=True)
+    cam = wv.Camera.orbit(vol, azimuth=10.0, elevation=10.0, width=8, height=8, parallel_projection=True)
     with pytest.raises(TypeError, match="valid:.*early_termination"):
         wv.render(vol, tf, cam, method="shearwarp", step=0.5)
     with pytest.raises(ValueError, match="valid:.*emission_absorption"):
@@ -245,7 +246,7 @@ def test_pre_classification_default_and_post():
     track the ray caster on the smooth blob (reference: raycast step 0.1; RMSE < 0.03) and differ from
     each other by less than that; a homogeneous slab stays exact for both (2 %)."""
     vol, tf = blob()
-    cam = wv.Camera.orbit(vol, 25.0, 15.0, 24, 24, parallel_projection=True)
+    cam = wv.Camera.orbit(vol, azimuth=25.0, elevation=15.0, width=24, height=24, parallel_projection=True)
     rc = wv.render(vol, tf, cam, method="raycast", step=0.1)
     pre = wv.render(vol, tf, cam, method="shearwarp")
     post = wv.render(vol, tf, cam, method="shearwarp", classification="post")

@@ -106,10 +106,10 @@ def test_slicing2d_stack_switches_at_45_degrees(parallel):
     tf = flat_tf()
     stacks = []
     for az in (44.0, 46.0):
-        cam = wv.Camera.orbit(vol, az, 0.0, 8, 8, parallel_projection=parallel)
+        cam = wv.Camera.orbit(vol, azimuth=az, elevation=0.0, width=8, height=8, parallel_projection=parallel)
         stacks.append(wv.render(vol, tf, cam, method="slicing2d").info["stack"])
     assert stacks == ["y", "x"]
-    cam = wv.Camera.orbit(vol, 10.0, 70.0, 8, 8, parallel_projection=parallel)
+    cam = wv.Camera.orbit(vol, azimuth=10.0, elevation=70.0, width=8, height=8, parallel_projection=parallel)
     assert wv.render(vol, tf, cam, method="slicing2d").info["stack"] == "z"
 
 
@@ -127,7 +127,7 @@ def test_blob_matches_raycast(blob, method, view, parallel, tol):
     """Reference raycast(step=0.1); tolerance RMSE < 0.03 along an axis, < 0.05 at 30 deg
     (observed below 1e-3)."""
     vol, tf = blob.volume, blob.tf
-    cam = wv.Camera.orbit(vol, view[0], view[1], 20, 20, parallel_projection=parallel)
+    cam = wv.Camera.orbit(vol, azimuth=view[0], elevation=view[1], width=20, height=20, parallel_projection=parallel)
     ref = wv.render(vol, tf, cam, step=0.1, early_termination=None)
     img = wv.render(vol, tf, cam, method=method)
     assert metrics.rmse(img.rgba, ref.rgba) < tol
@@ -138,7 +138,7 @@ def test_blob_matches_raycast(blob, method, view, parallel, tol):
 def test_front_to_back_equals_back_to_front(blob, method):
     """Reference: the same slices blended the other way; tolerance 1e-5 (float32 reassociation)."""
     vol, tf = blob.volume, blob.tf
-    cam = wv.Camera.orbit(vol, 25.0, 15.0, 16, 16)
+    cam = wv.Camera.orbit(vol, azimuth=25.0, elevation=15.0, width=16, height=16)
     b2f = wv.render(vol, tf, cam, method=method)
     f2b = wv.render(vol, tf, cam, method=method, compositing="front_to_back")
     np.testing.assert_allclose(f2b.rgba, b2f.rgba, atol=1e-5)
@@ -171,7 +171,7 @@ def test_mip_matches_raycast_on_blob(blob, method):
     once per voxel (slicing3d default step ~1.3 here), so the nearest sample can sit h/2 from the
     ray's maximum, 1 - exp(-(h/2)^2 / (2 sigma^2)) ~ 2.6 % below it."""
     vol, tf = blob.volume, blob.tf
-    cam = wv.Camera.orbit(vol, 30.0, 20.0, 16, 16)
+    cam = wv.Camera.orbit(vol, azimuth=30.0, elevation=20.0, width=16, height=16)
     ref = wv.render(vol, tf, cam, model="mip", step=0.1)
     img = wv.render(vol, tf, cam, method=method, model="mip")
     hit = np.isfinite(ref.scalar) & np.isfinite(img.scalar)
@@ -202,7 +202,7 @@ def test_slicing2d_memory_and_trace():
 def test_slicing3d_polygons(parallel):
     """Every proxy polygon has 3-6 vertices on its plane, inside the box, in convex angular order."""
     vol = wv.Volume(np.ones((8, 10, 12)), spacing=(1.0, 0.7, 1.3), origin=(5.0, -2.0, 1.0))
-    cam = wv.Camera.orbit(vol, 37.0, 23.0, 8, 8, parallel_projection=parallel)
+    cam = wv.Camera.orbit(vol, azimuth=37.0, elevation=23.0, width=8, height=8, parallel_projection=parallel)
     img = wv.render(vol, flat_tf(), cam, method="slicing3d", trace=True)
     polys, depths = img.info["polygons"], img.info["slice_depths"]
     assert len(polys) == img.info["slices"] > 5
@@ -235,7 +235,7 @@ def test_slicing3d_polygons(parallel):
 ])
 def test_bad_options_raise(method, options, error):
     vol = homogeneous(shape=(4, 4, 4))
-    cam = wv.Camera.orbit(vol, 10, 10, 4, 4)
+    cam = wv.Camera.orbit(vol, azimuth=10, elevation=10, width=4, height=4)
     with pytest.raises(error) as info:
         wv.render(vol, flat_tf(), cam, method=method, **options)
     if "model" in options and options["model"] != "mip":
@@ -244,7 +244,7 @@ def test_bad_options_raise(method, options, error):
 
 def test_method_specific_options_raise():
     vol = homogeneous(shape=(4, 4, 4))
-    cam = wv.Camera.orbit(vol, 10, 10, 4, 4)
+    cam = wv.Camera.orbit(vol, azimuth=10, elevation=10, width=4, height=4)
     with pytest.raises(TypeError, match="opacity_correction"):
         wv.render(vol, flat_tf(), cam, method="slicing2d", step=0.5)  # slices are the voxel planes
     with pytest.raises(TypeError, match="step"):
@@ -258,7 +258,7 @@ def test_method_specific_options_raise():
 @pytest.mark.parametrize("method", METHODS)
 def test_thread_count_bit_identical(blob, method):
     vol, tf = blob.volume, blob.tf
-    cam = wv.Camera.orbit(vol, 33.0, 21.0, 18, 17)
+    cam = wv.Camera.orbit(vol, azimuth=33.0, elevation=21.0, width=18, height=17)
     one = wv.render(vol, tf, cam, method=method, threads=1)
     many = wv.render(vol, tf, cam, method=method, threads=3)
     assert many.info["tiles"] > 1
@@ -274,7 +274,7 @@ def test_nan_voxels_give_finite_output(method, model):
     vol = wv.Volume(data)
     tf = scenes.gaussian_blob(shape=(12, 12, 12)).tf
     for parallel in (True, False):
-        cam = wv.Camera.orbit(vol, 30.0, 20.0, 12, 12, parallel_projection=parallel)
+        cam = wv.Camera.orbit(vol, azimuth=30.0, elevation=20.0, width=12, height=12, parallel_projection=parallel)
         img = wv.render(vol, tf, cam, method=method, model=model)
         assert np.all(np.isfinite(img.rgba))
         assert img.alpha.max() > 0

@@ -152,7 +152,8 @@ def test_blob_vs_raycast(az, el, parallel, tol, mode):
     """Reference: raycast step 0.1 voxel on a smooth Gaussian blob; RMSE of premultiplied RGBA < 0.03
     on axis and < 0.05 at 30 deg (observed ~0.002 for both splat modes)."""
     vol, tf = blob()
-    cam = wv.Camera.orbit(vol, az, el, 24, 24, parallel_projection=parallel, view_angle=40.0)
+    cam = wv.Camera.orbit(vol, azimuth=az, elevation=el, width=24, height=24, parallel_projection=parallel,
+                          view_angle=40.0)
     sp = wv.render(vol, tf, cam, method="splatting", splat_mode=mode)
     rc = wv.render(vol, tf, cam, method="raycast", step=0.1)
     assert rc.alpha.max() > 0.5
@@ -164,7 +165,7 @@ def test_projections_vs_raycast(model):
     """Reference: raycast MIP / MinIP, step 0.1; RMSE of RGBA < 0.03 (the sheet's Gaussian
     reconstruction lowers the blob's peak by a few per cent); NaN scalar exactly where rays miss."""
     vol, tf = blob()
-    cam = wv.Camera.orbit(vol, 30.0, 20.0, 24, 24, parallel_projection=True, zoom=0.7)
+    cam = wv.Camera.orbit(vol, azimuth=30.0, elevation=20.0, width=24, height=24, parallel_projection=True, zoom=0.7)
     sp = wv.render(vol, tf, cam, method="splatting", model=model)
     rc = wv.render(vol, tf, cam, method="raycast", model=model, step=0.1)
     assert metrics.rmse(sp.rgba, rc.rgba) < 0.03
@@ -227,7 +228,7 @@ def test_per_splat_equals_sheet_buffer_for_absorption():
     compositing every splat equals summing the sheet (float32 rounding, 1e-5); with colour the two
     differ (colour is blended in voxel order) but both track the ray caster (previous test)."""
     vol, tf = blob((12, 12, 12))
-    cam = wv.Camera.orbit(vol, 25.0, 15.0, 20, 20, parallel_projection=True)
+    cam = wv.Camera.orbit(vol, azimuth=25.0, elevation=15.0, width=20, height=20, parallel_projection=True)
     a = wv.render(vol, tf, cam, method="splatting", model="absorption", splat_mode="sheet_buffer")
     b = wv.render(vol, tf, cam, method="splatting", model="absorption", splat_mode="per_splat")
     assert metrics.max_abs(a.rgba, b.rgba) < 1e-5
@@ -238,7 +239,7 @@ def test_front_to_back_equals_back_to_front_and_termination_bound():
     """Reference: back to front. Front to back is the same "over" in the other order (1e-5); early
     termination at 0.9 leaves an alpha error of at most 1 - 0.9 and skips work."""
     vol, tf = blob((12, 12, 12), k=3.0)
-    cam = wv.Camera.orbit(vol, 10.0, 10.0, 20, 20, parallel_projection=True)
+    cam = wv.Camera.orbit(vol, azimuth=10.0, elevation=10.0, width=20, height=20, parallel_projection=True)
     b2f = wv.render(vol, tf, cam, method="splatting")
     f2b = wv.render(vol, tf, cam, method="splatting", compositing="front_to_back")
     assert metrics.max_abs(b2f.rgba, f2b.rgba) < 1e-5
@@ -256,7 +257,7 @@ def test_front_to_back_equals_back_to_front_and_termination_bound():
 def test_thread_count_bit_identical(parallel, model):
     """Reference: the 1-thread image; 2 and 3 threads must be bit-identical (bands own their rows)."""
     vol, tf = blob((12, 14, 10))
-    cam = wv.Camera.orbit(vol, 35.0, 25.0, 22, 18, parallel_projection=parallel)
+    cam = wv.Camera.orbit(vol, azimuth=35.0, elevation=25.0, width=22, height=18, parallel_projection=parallel)
     one = wv.render(vol, tf, cam, method="splatting", model=model, threads=1)
     for t in (2, 3):
         other = wv.render(vol, tf, cam, method="splatting", model=model, threads=t)
@@ -272,7 +273,7 @@ def test_nan_voxels_are_no_material(model):
     data = vol.data.copy()
     data[:, :, :4] = np.nan
     nan_vol = wv.Volume(data, spacing=vol.spacing, origin=vol.origin)
-    cam = wv.Camera.orbit(vol, 20.0, 10.0, 16, 16, parallel_projection=True)
+    cam = wv.Camera.orbit(vol, azimuth=20.0, elevation=10.0, width=16, height=16, parallel_projection=True)
     img = wv.render(nan_vol, tf, cam, method="splatting", model=model)
     assert np.all(np.isfinite(img.rgba)) and img.alpha.min() >= 0 and img.alpha.max() <= 1
     if model == "emission_absorption":
@@ -304,7 +305,7 @@ def test_trace_and_info():
 
 def test_bad_options():
     vol, tf = blob((6, 6, 6))
-    cam = wv.Camera.orbit(vol, 0.0, 0.0, 8, 8)
+    cam = wv.Camera.orbit(vol, azimuth=0.0, elevation=0.0, width=8, height=8)
     with pytest.raises(TypeError, match="valid:.*kernel_radius"):
         wv.render(vol, tf, cam, method="splatting", step=0.5)
     with pytest.raises(ValueError, match="kernel_radius"):

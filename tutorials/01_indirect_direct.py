@@ -46,7 +46,7 @@ mesh = wv.isosurface(vol, BONE, backend="pyvista")
 t_extract = float(mesh.field_data["seconds"][0])
 img_mesh = wv.render_mesh(mesh, cam, color=bone_color)
 tf_iso = wv.TransferFunction([(vol.scalar_range[0], *bone_color, 1.0), (vol.scalar_range[1], *bone_color, 1.0)])
-img_iso = wv.render(vol, tf_iso, cam, model="isosurface", iso_value=BONE)
+img_iso = wv.render(vol, tf_iso, cam, model="isosurface", level=BONE)
 img_dvr = wv.render(vol, tf_bone, cam, shading=wv.Phong())
 hit_m, hit_r = img_mesh.alpha > 0.5, img_iso.alpha > 0.5
 iou = float((hit_m & hit_r).sum() / max(1, (hit_m | hit_r).sum()))

@@ -31,7 +31,7 @@ from warpvol import scenes
 run = setup("05", "Pre-, post-classification and pre-integration", default_size=160, small_size=32)
 N = run.size
 
-ml = scenes.marschner_lobb(41, iso_value=0.5, width=0.03, opacity=0.9)
+ml = scenes.marschner_lobb(41, level=0.5, width=0.03, opacity=0.9)
 vol, tf = ml.volume, ml.tf
 h_v = float(vol.spacing[0])
 cam = wv.Camera.orbit(vol, azimuth=30, elevation=40, width=N, height=N, zoom=1.3)

@@ -82,7 +82,7 @@ for n in grids:
                             parallel_projection=True)
     exact = sph.exact(cam_s, model="isosurface", shading=diffuse)
     for g in angle_err:
-        img = wv.render(sph.volume, sph.tf, cam_s, model="isosurface", iso_value=0.0, shading=diffuse, gradient=g)
+        img = wv.render(sph.volume, sph.tf, cam_s, model="isosurface", level=0.0, shading=diffuse, gradient=g)
         both = (img.alpha > 0) & (exact[..., 3] > 0)
         err = np.abs(np.degrees(np.arccos(np.clip(img.rgba[..., 0], 0, 1)))
                      - np.degrees(np.arccos(np.clip(exact[..., 0], 0, 1))))

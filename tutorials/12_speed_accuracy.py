@@ -106,7 +106,7 @@ from warpvol import assets
 
 vol = assets.load_asset("ct_head_headsq")
 tf = wv.TransferFunction.preset("ct_skin", range=vol.scalar_range)
-cam = wv.Camera.orbit(vol, 30.0, 20.0, N, N, view_up=(0, 0, -1))
+cam = wv.Camera.orbit(vol, azimuth=30.0, elevation=20.0, width=N, height=N, view_up=(0, 0, -1))
 h = float(np.min(vol.spacing))
 converged = wv.render(vol, tf, cam, step=h / 32, early_termination=None)
 best = lambda f: min((f() for _ in range(3)), key=lambda im: im.info["seconds"])  # fastest of 3 warm runs
