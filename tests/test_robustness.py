@@ -145,44 +145,76 @@ def test_requests_beyond_memory_are_refused_before_allocation(monkeypatch):
 # --- Ctrl-C ------------------------------------------------------------------------------------------
 
 _INTERRUPT_SCRIPT = textwrap.dedent("""
+    import signal
     import sys
+    import threading
+
     import numpy as np
+    import warp
+
     import warpvol as wv
     from warpvol import scenes
 
-    sc = scenes.gaussian_blob(shape=(48, 48, 48), tf_points=65)
+    method, gated = sys.argv[1], set(sys.argv[2].split(","))
+    sc = scenes.gaussian_blob(shape=(24, 24, 24), tf_points=65)
     vol, tf = sc.volume, sc.tf
-    small = wv.Camera.orbit(vol, 20.0, 10.0, 16, 16)
-    method = sys.argv[1]
-    ref = wv.render(vol, tf, small, method=method)
-    print("ready", flush=True)
-    big = wv.Camera.orbit(vol, 20.0, 10.0, 2048, 2048)
+    small = wv.Camera.orbit(vol, azimuth=20.0, elevation=10.0, width=16, height=16)  # one tile: main thread
+    ref = wv.render(vol, tf, small, method=method)  # compiles the kernels, however long that takes
+
+    # Every worker-thread launch of the method's main kernel waits at this gate, which only SIGINT
+    # opens: the render is provably running its tiles when interrupted and cannot finish first,
+    # however fast or slow the machine.
+    gate, lock, told = threading.Event(), threading.Lock(), []
+    real_launch = warp.launch
+
+    def gated_launch(kernel, *args, **kwargs):
+        if threading.current_thread() is not threading.main_thread() and kernel.key in gated:
+            with lock:
+                if not told:
+                    told.append(True)
+                    print("started", flush=True)
+            gate.wait(timeout=300)  # hang guard only: the parent signals as soon as it reads "started"
+        return real_launch(kernel, *args, **kwargs)
+
+    def on_sigint(signum, frame):
+        gate.set()
+        signal.default_int_handler(signum, frame)  # KeyboardInterrupt, as Ctrl-C raises it
+
+    signal.signal(signal.SIGINT, on_sigint)
+    big = wv.Camera.orbit(vol, azimuth=20.0, elevation=10.0, width=256, height=256)  # 8-16 tiles
+    warp.launch = gated_launch
     try:
-        wv.render(vol, tf, big, method=method, threads=2)  # minutes of work
+        wv.render(vol, tf, big, method=method, threads=2)
         print("finished", flush=True)
     except KeyboardInterrupt:
+        warp.launch = real_launch
         again = wv.render(vol, tf, small, method=method)
         print("interrupted", bool(np.array_equal(again.rgba, ref.rgba)), flush=True)
 """)
 
 
-@pytest.mark.parametrize("method", ["raycast", "splatting"])
-def test_ctrl_c_interrupts_a_long_render_and_leaves_no_broken_state(tmp_path, method):
-    """SIGINT half a second into a render of minutes: the render raises KeyboardInterrupt once the
-    running tiles finish (the child must exit within the 60 s hang guard), and the next render of the
-    same volume is bit-identical to the one before (reference: the first small render)."""
+@pytest.mark.parametrize("method, kernels", [("raycast", "raycast_kernel,raycast_composite_kernel"),
+                                             ("splatting", "splat_kernel")])
+def test_ctrl_c_interrupts_a_long_render_and_leaves_no_broken_state(tmp_path, method, kernels):
+    """SIGINT while the render's tiles run (the child reports "started" from a tile of the method's
+    main kernel, which then waits for the signal, so no sleep and no race with the machine's speed):
+    the render raises KeyboardInterrupt once the running tiles finish, and the next render of the
+    same volume is bit-identical to the one before (reference: the first small render). The only
+    timeout is a hang guard on the child's exit after the signal (it needs about a second)."""
     script = tmp_path / "interrupt.py"
     script.write_text(_INTERRUPT_SCRIPT)
-    proc = subprocess.Popen([sys.executable, str(script), method], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, str(script), method, kernels], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
+    out = err = ""
     try:
-        assert proc.stdout.readline().strip() == "ready"
-        threading.Event().wait(0.5)
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=60)
+        first = proc.stdout.readline().strip()  # blocks until a tile waits at the gate (or the child ends)
+        if first == "started":
+            proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
+    assert first == "started", f"no tile of {kernels} ran in a worker thread; child said {first!r} {out!r}\n{err[-2000:]}"
     assert out.strip() == "interrupted True", err[-2000:]
 
 

@@ -8,7 +8,12 @@ tiling, so the image is bit-identical for any thread count.
 from __future__ import annotations
 
 import os
-from concurrent.futures import ThreadPoolExecutor
+import signal
+import threading
+from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
+
+#: seconds between looks at a deferred Ctrl-C while the main thread waits for tiles
+_SIGNAL_POLL = 0.05
 
 
 def default_threads():
@@ -57,19 +62,49 @@ def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096):
         for off in offsets:
             run(off)  # Ctrl-C is seen between tiles
         return len(offsets)
-    pool = ThreadPoolExecutor(max_workers=min(threads, len(offsets)))
+    _run_on_pool(run, offsets, min(threads, len(offsets)))
+    return len(offsets)
+
+
+def _run_on_pool(run, offsets, workers):
+    """``run(offset)`` for every offset on a thread pool; Ctrl-C drops the tiles not yet started.
+
+    A ``KeyboardInterrupt`` raised inside the pool's own locking (``submit``, or a future's
+    condition) can leave one of its locks held and hang every later tile. So on the main thread the
+    SIGINT handler is swapped, for the length of the call, for one that only records the signal; the
+    waiting loop below then runs the original handler at a safe point (the default raises
+    ``KeyboardInterrupt``), drops the tiles not started, lets the running ones finish and re-raises.
+    Outputs are fresh arrays and caches are filled only after their launches return, so an
+    interrupted render leaves no half-built state behind.
+    """
+    caught = []
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.getsignal(signal.SIGINT)
+        if callable(previous):
+            signal.signal(signal.SIGINT, lambda signum, frame: caught.append((signum, frame)))
+        else:
+            previous = None  # SIG_DFL / SIG_IGN / not set from Python: nothing to defer
+    pool = ThreadPoolExecutor(max_workers=workers)
     futures = []
     try:
         futures = [pool.submit(run, off) for off in offsets]
-        for future in futures:
-            future.result()
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=_SIGNAL_POLL if previous else None,
+                                 return_when=FIRST_EXCEPTION)
+            for future in done:
+                future.result()  # a failed tile raises here
+            if caught:
+                previous(*caught.pop(0))  # what Ctrl-C would have run: KeyboardInterrupt by default
     except BaseException:
         # Ctrl-C (or a failed tile): drop the tiles not started, let running ones finish, re-raise.
-        # Outputs are fresh arrays and caches are filled only after their launches return, so an
-        # interrupted render leaves no half-built state behind.
         for future in futures:
             future.cancel()
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
-    return len(offsets)
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    if caught:  # Ctrl-C after the last tile: still honoured
+        previous(*caught.pop(0))
