@@ -218,6 +218,40 @@ def test_ctrl_c_interrupts_a_long_render_and_leaves_no_broken_state(tmp_path, me
     assert out.strip() == "interrupted True", err[-2000:]
 
 
+@pytest.mark.parametrize("raises", [True, False])
+def test_sigint_during_pooled_tiles_runs_the_handler_once_on_the_main_thread(raises):
+    """A tile raises SIGINT while the main thread may still be handing out tiles: the SIGINT handler
+    in force runs once, on the main thread, at a safe point (not inside the pool's locking), and is
+    in force again afterwards. A handler that raises stops the launch with its exception; one that
+    does not lets every tile run."""
+    from warpvol import _parallel
+
+    seen, ran = [], []
+
+    def handler(signum, frame):
+        seen.append(threading.current_thread() is threading.main_thread())
+        if raises:
+            raise KeyboardInterrupt
+
+    def tile(offset):
+        if offset == 0:
+            signal.raise_signal(signal.SIGINT)
+        ran.append(offset)
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        if raises:
+            with pytest.raises(KeyboardInterrupt):
+                _parallel._run_on_pool(tile, list(range(64)), 2)
+        else:
+            _parallel._run_on_pool(tile, list(range(64)), 2)
+            assert sorted(ran) == list(range(64))
+        assert signal.getsignal(signal.SIGINT) is handler
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert seen == [True]
+
+
 # --- concurrency and determinism ----------------------------------------------------------------------
 
 @pytest.mark.parametrize("method", METHODS)
