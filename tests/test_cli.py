@@ -10,7 +10,6 @@ import pytest
 
 import warpvol as wv
 from warpvol import cli
-from warpvol.transfer import linear_to_srgb
 
 
 def test_help_explains_commands(capsys):
@@ -48,9 +47,9 @@ def test_render_file_mip_json(tmp_path, capsys):
     info = json.loads(text[text.index("{"):])
     assert info["model"] == "mip" and info["method"] == "raycast"
     img = matplotlib.image.imread(out)
-    # centre ray: max = 1 (the cube), shown as TF colour * opacity at 1, sRGB-encoded, over black
+    # centre ray: max = 1 (the cube), shown as TF colour * opacity at 1 over black (display values)
     c = wv.TransferFunction.preset("grayscale", range=(0.0, 1.0))(1.0)
-    expected = linear_to_srgb(c[:3] * c[3])
+    expected = c[:3] * c[3]
     np.testing.assert_allclose(img[8, 8, :3], expected, atol=1 / 255 + 1e-6)  # 8-bit rounding
     assert img[0, 0, :3].max() == 0.0  # missing rays show the black background
 

@@ -135,3 +135,31 @@ def test_cli_compare_file_and_errors(tmp_path, capsys):
     assert "--no-iso" in capsys.readouterr().err
     assert cli.main(["compare", "--methods", "nope", "--size", "8", "-o", str(png), "--quiet"]) == 2
     assert "valid:" in capsys.readouterr().err
+
+
+def luminance(rgb_uint8):
+    """Rec. 709 luma of display values in [0, 1]."""
+    return (np.asarray(rgb_uint8, np.float64)[..., :3] / 255.0) @ np.array([0.2126, 0.7152, 0.0722])
+
+
+def test_default_compare_figure_shows_the_anatomy_in_every_direct_panel():
+    # The figure `warpvol compare` draws by default (bundled CT, ct_skin, its camera), at 64 x 64.
+    # Legible means: inside the head's footprint (reference alpha > 0.1) each panel differs from the
+    # background by at least 0.3 in luma on average and varies by at least 0.1 (the skull and
+    # features, not a flat blob). Measured over black: 0.75-0.77 and 0.26-0.30 for every method;
+    # the same panels over white (the old default) give 0.06-0.08 and 0.03-0.05, and fail both.
+    from warpvol import assets, comparison
+
+    vol = assets.load_asset(cli.DEFAULT_ASSET)
+    tf = wv.TransferFunction.preset(cli.DEFAULT_PRESET, range=vol.scalar_range)
+    cam = wv.Camera.orbit(vol, azimuth=30, elevation=20, width=64, height=64, view_up=cli.DEFAULT_ASSET_VIEW_UP)
+    fig, numbers = wv.compare(vol, tf, cam, level=False, progress=False)
+    footprint = wv.render(vol, tf, cam).alpha > 0.1
+    bg_luma = float(np.dot(comparison.DEFAULT_BACKGROUND, [0.2126, 0.7152, 0.0722]))
+    panels = fig.axes[:1 + len(numbers["methods"])]  # the reference and every direct method, top row
+    assert len(panels) == 1 + len([m for m in wv.methods() if m != "auto"])
+    for ax in panels:
+        luma = luminance(ax.images[0].get_array())[footprint]
+        title = ax.get_title().splitlines()[0]
+        assert np.abs(luma - bg_luma).mean() >= 0.3, title
+        assert luma.std() >= 0.1, title

@@ -251,7 +251,7 @@ def test_mesh_render_bad_input(torus):
         wv.render_mesh(np.zeros((3, 3)), cam)
     with pytest.raises(TypeError, match="cam must be a warpvol.Camera"):
         wv.render_mesh(mesh, "camera")
-    with pytest.raises(ValueError, match=r"color must be linear RGB in \[0, 1\]"):
+    with pytest.raises(ValueError, match=r"color must be RGB in \[0, 1\]"):
         wv.render_mesh(mesh, cam, color=(2.0, 0.0, 0.0))
     with pytest.raises(ValueError, match="background"):
         wv.render_mesh(mesh, cam, background=(0.0, -1.0, 0.0))

@@ -91,7 +91,7 @@ def setup(number, title=None, *, default_size=256, small_size=48):
 
 
 def show(ax, img, title=None, background=(1.0, 1.0, 1.0)):
-    """Draw a ``wv.Image`` (over ``background``, sRGB) into ``ax`` without axes."""
+    """Draw a ``wv.Image`` (over ``background``, as displayed) into ``ax`` without axes."""
     ax.imshow(img.to_uint8(background=background), interpolation="nearest")
     ax.set_xticks([])
     ax.set_yticks([])

@@ -213,6 +213,8 @@ def _add_compare(sub):
     p.add_argument("--elevation", type=float, default=20.0, help="degrees above the xy plane")
     p.add_argument("--view-up", default=None,
                    help="camera up vector x,y,z (default: world +z; -z for the bundled CT, stored head-down)")
+    p.add_argument("--background", default=None,
+                   help="background colour r,g,b in [0, 1] behind the image panels (default black)")
     p.add_argument("--dpi", type=int, default=100, help="figure resolution")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_compare)
@@ -240,8 +242,9 @@ def _run_compare(args):
     camera_kw = {} if view_up is None else {"view_up": view_up}
     cam = wv.Camera.orbit(vol, azimuth=args.azimuth, elevation=args.elevation, width=args.size, height=args.size,
                           **camera_kw)
+    extra = {"background": _triple("--background", args.background)} if args.background else {}
     fig, numbers = wv.compare(vol, tf, cam, methods=args.methods, level=False if args.no_iso else level,
-                              reference=args.reference, backend=args.backend, progress=not args.quiet)
+                              reference=args.reference, backend=args.backend, progress=not args.quiet, **extra)
     from pathlib import Path
 
     out = Path(args.output)

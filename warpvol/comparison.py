@@ -14,7 +14,7 @@ isosurface (ray)      ``model="isosurface"`` by ray casting          depth of th
 isosurface (mesh)     the mesh rendered by VTK                       ``max_c |mesh - ray|`` per pixel
 ====================  =============================================  ==================================
 
-Errors are over premultiplied linear RGBA (``warpvol.metrics``), on one shared colour scale. The
+Errors are over premultiplied RGBA (``warpvol.metrics``), on one shared colour scale. The
 mesh is scored against the ray-cast isosurface, its direct counterpart (a DVR image and a surface
 image are different pictures): RMSE, silhouette IoU (pixels with alpha > 1/2) and the depth
 difference where both hit.
@@ -66,9 +66,14 @@ def default_iso_level(vol, tf):
     return 0.5 * (lo + hi)
 
 
+#: Behind the image panels: black, VTK's default. Unshaded light TF colours (skin, bone) over white
+#: differ from the page by a few percent and the anatomy fades; over black every panel keeps it.
+DEFAULT_BACKGROUND = (0.0, 0.0, 0.0)
+
+
 @_deprecate.keyword_only(positional=("methods", "level", "reference"), renamed={"iso": "level"})
 def compare(vol, tf, cam, *, methods=None, level=None, reference="raycast", options=None, backend="pyvista",
-            background=(1.0, 1.0, 1.0), progress=True, panel_size=2.0):
+            background=DEFAULT_BACKGROUND, progress=True, panel_size=2.0):
     """Render a scene with every method and with an isosurface mesh; figure of images, errors, times.
 
     Parameters
@@ -93,7 +98,7 @@ def compare(vol, tf, cam, *, methods=None, level=None, reference="raycast", opti
     backend : {"pyvista", "skimage"}
         Isosurface extraction backend.
     background : sequence of 3 float
-        Display background of the image panels (linear RGB).
+        Display RGB behind the image panels; default :data:`DEFAULT_BACKGROUND` (black).
     progress : bool
         A tqdm progress bar on stderr.
     panel_size : float
@@ -376,7 +381,7 @@ def _figure(vol, tf, cam, ref, ref_info, methods, results, iso_out, bg, panel_si
         cb.set_label("max over RGBA of |error|", fontsize=6)
     nz, ny, nx = vol.shape
     fig.suptitle(f"{vol.name or 'volume'}: {nx} x {ny} x {nz} voxels, {cam.width} x {cam.height} pixels; "
-                 "times warm, errors over premultiplied linear RGBA", fontsize=8)
+                 "times warm, errors over premultiplied RGBA", fontsize=8)
     return fig
 
 

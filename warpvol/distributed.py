@@ -53,6 +53,7 @@ import numpy as np
 
 from . import _validate
 from .camera import Camera
+from .color import DEFAULT_COLOR_SPACE, check_color_space, linear_transfer_function
 from .image import Image
 from .transfer import TransferFunction
 
@@ -437,7 +438,7 @@ def _composite_task(parts, tf, cam, model, device):
 
 # --- public API -------------------------------------------------------------------------------
 def render_distributed(source, tf, cam, spacing=None, origin=None, client=None, method="raycast", *,
-                       retries=2, **options):
+                       retries=2, color_space=DEFAULT_COLOR_SPACE, **options):
     r"""Render a bricked volume on a Dask cluster, sort-last (one partial image per brick).
 
     Parameters
@@ -459,6 +460,8 @@ def render_distributed(source, tf, cam, spacing=None, origin=None, client=None, 
     retries : int
         Automatic retries of a failing task (Dask's ``retries``); a dead worker's tasks are rerun
         by the scheduler anyway.
+    color_space : {"display", "linear"}
+        As for ``wv.render``: ``"linear"`` decodes the TF colours and composites in linear light.
     **options
         ``model`` (``emission_absorption``, ``absorption``, ``mip``, ``minip``), ``step``,
         ``interpolation``, ``classification`` (``post``, ``pre``), ``compositing``,
@@ -490,6 +493,9 @@ def render_distributed(source, tf, cam, spacing=None, origin=None, client=None, 
     _check_scene(tf, cam)
     _check_method(method)
     retries = _validate.integer("retries", retries, low=0, high=100)
+    space = check_color_space(color_space)
+    if space == "linear":  # as wv.render: the bricks composite decoded colours
+        tf = linear_transfer_function(tf)
     arr, attrs = _as_dask(source)
     spacing, origin = _geometry(spacing, origin, attrs)
     dims = np.array(arr.shape[::-1], dtype=np.float64)  # (nx, ny, nz)
@@ -538,6 +544,7 @@ def render_distributed(source, tf, cam, spacing=None, origin=None, client=None, 
         "seconds": seconds,
         "samples": info["samples"],
         "device": opt["device"],
+        "color_space": space,
         "distributed": {"bricks": len(parts), "bricks_drawn": info["bricks_drawn"],
                         "grid": tuple(int(n) for n in arr.numblocks), "chunks": arr.chunks,
                         "workers": workers, "brick_seconds": info["brick_seconds"], "retries": retries},
@@ -575,7 +582,7 @@ def render_series(frames, tf, cam, spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.
     fps : float
         Frames per second of the video.
     background : sequence of 3 float
-        Linear RGB the frames are composited over when written (``Image.to_uint8``).
+        Display RGB the frames are composited over when written (``Image.to_uint8``).
     progress : bool
         Show a tqdm progress bar.
     retries : int

@@ -2,7 +2,7 @@
 
 :func:`render_mesh` draws a ``pyvista.PolyData`` (e.g. from :func:`warpvol.isosurface`) seen by a
 :class:`~warpvol.Camera` and returns a :class:`~warpvol.Image` of the same size and layout as
-``wv.render``: row 0 at the top, premultiplied linear colour, alpha, and ``depth`` as the distance
+``wv.render``: row 0 at the top, premultiplied display colour, alpha, and ``depth`` as the distance
 from the ray origin of each pixel (the eye, or the eye plane for orthographic cameras) to the
 surface, ``inf`` where nothing is hit.
 
@@ -18,7 +18,7 @@ Colour and alpha
 The mesh is opaque, so alpha is the coverage read from the z-buffer (1 where a fragment was
 written, 0 elsewhere) and the premultiplied colour is the framebuffer colour there (0 elsewhere):
 ``C = F - (1 - A) b`` for the clear colour ``b``. sRGB conversion is off in the window, so colours
-stay linear from material to framebuffer (as in :mod:`warpvol.peers`); they are read back as 8-bit.
+reach the framebuffer as given (display values, as in :mod:`warpvol.peers`); they are read back as 8-bit.
 
 Shading
 -------
@@ -68,18 +68,18 @@ def render_mesh(mesh, cam, *, color=(0.9, 0.9, 0.9), shading=_DEFAULT, backgroun
     cam : Camera
         The warpvol camera, converted exactly (``cam.to_pyvista()``); sets the image size.
     color : sequence of 3 float
-        Linear RGB of the surface material, in [0, 1].
+        RGB of the surface material as displayed, in [0, 1].
     shading : Phong or None
         Lighting (module docstring); default ``wv.Phong()`` with a headlight, as ``model="isosurface"``.
     background : sequence of 3 float
-        Linear RGB the frame is cleared to before drawing. It is removed again from the returned
+        RGB the frame is cleared to before drawing. It is removed again from the returned
         premultiplied colour (``C = F - (1 - A) b``); choose the display background with
         ``img.save(background=...)`` / ``img.to_uint8(background=...)``.
 
     Returns
     -------
     Image
-        ``rgba`` (H, W, 4) float32 premultiplied linear colour and coverage alpha, row 0 at the top;
+        ``rgba`` (H, W, 4) float32 premultiplied display colour and coverage alpha, row 0 at the top;
         ``depth`` (H, W) float32 distance from the ray origin to the surface (``inf`` = miss);
         ``info`` with ``method`` ("mesh"), ``seconds`` (the render), ``n_points``, ``n_faces``,
         ``clipping_range``, ``render_window``, ``vtk_version``.
@@ -114,7 +114,7 @@ def render_mesh(mesh, cam, *, color=(0.9, 0.9, 0.9), shading=_DEFAULT, backgroun
     from .peers import _read_rgba, offscreen_plotter
 
     W, H = cam.width, cam.height
-    plotter = offscreen_plotter(W, H, lighting="none")  # one sample per pixel, linear colour
+    plotter = offscreen_plotter(W, H, lighting="none")  # one sample per pixel, colours as given
     try:
         rw, ren = plotter.render_window, plotter.renderer
         ren.SetBackground(*bg)
@@ -215,5 +215,5 @@ def _eye_distance(cam, z, near, far):
 def _unit_rgb(name, value):
     rgb = _validate.vector3(name, value)
     if np.any(rgb < 0) or np.any(rgb > 1):
-        raise ValueError(f"{name} must be linear RGB in [0, 1], got {tuple(rgb)}")
+        raise ValueError(f"{name} must be RGB in [0, 1], got {tuple(rgb)}")
     return rgb

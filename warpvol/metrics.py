@@ -82,7 +82,7 @@ def psnr(a, b, data_range=1.0):
     ----------
     a, b : Image or array_like
     data_range : float
-        The peak value (1 for linear colour in [0, 1]).
+        The peak value (1 for colours in [0, 1]).
 
     Returns
     -------

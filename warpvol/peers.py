@@ -2,7 +2,7 @@
 
 :func:`render_vtk` takes a warpvol :class:`~warpvol.Volume`, :class:`~warpvol.TransferFunction` and
 :class:`~warpvol.Camera`, builds the equivalent VTK pipeline in an off-screen ``pyvista.Plotter``, and
-returns a :class:`~warpvol.Image` (premultiplied linear colour and alpha, row 0 at the top) whose
+returns a :class:`~warpvol.Image` (premultiplied display colour and alpha, row 0 at the top) whose
 ``info`` holds the median render time, so that ``wv.render`` and VTK can be compared on one scene.
 
 Parameter mapping
@@ -19,9 +19,10 @@ warpvol                    VTK
                            scalar whose TF opacity is 0 (the first such control point, else 0).
 ``tf.points`` colour       ``vtkColorTransferFunction`` in RGB space (``SetColorSpaceToRGB``, no
                            HSV / Lab interpolation, ``ClampingOn``), one ``AddRGBPoint`` per
-                           control point, linear RGB as given. The render window keeps
+                           control point, RGB as given. The render window keeps
                            ``UseSRGBColorSpace`` off and nothing else applies gamma, so colours
-                           stay linear from TF to framebuffer, as in warpvol.
+                           composite as given from TF to framebuffer, as warpvol's default
+                           ``color_space="display"`` does (``docs/conventions.md``).
 ``tf.points`` opacity      ``vtkPiecewiseFunction`` (``ClampingOn``), one ``AddPoint`` each. Both
                            functions ``AllowDuplicateScalarsOn`` so repeated scalars stay steps.
 ``tf.unit_distance``       ``vtkVolumeProperty.SetScalarOpacityUnitDistance``: both mean "the
@@ -146,7 +147,7 @@ class _ErrorLog:
 
 def offscreen_plotter(width, height, **plotter_kw):
     """An off-screen ``pyvista.Plotter`` with a plain framebuffer: one sample per pixel (no
-    multisampling or FXAA), linear colour (no sRGB), a flat background of alpha 0. ``RuntimeError``
+    multisampling or FXAA), colours as given (no sRGB), a flat background of alpha 0. ``RuntimeError``
     when no off-screen window can be opened."""
     import pyvista as pv
 
@@ -283,7 +284,7 @@ def render_vtk(vol, tf, cam, *, mapper="fixed_point", sample_distance=None, inte
     shade : bool
         VTK's own gradient shading (not equivalent to ``wv.Phong``).
     background : sequence of 3 float
-        Linear RGB the timed renders are drawn over; removed again from the returned image.
+        Display RGB the timed renders are drawn over; removed again from the returned image.
     threads : int, optional
         Fixed-point mapper threads; default all cores.
     n_repeats : int
@@ -296,7 +297,7 @@ def render_vtk(vol, tf, cam, *, mapper="fixed_point", sample_distance=None, inte
     Returns
     -------
     Image
-        ``rgba`` premultiplied linear colour and alpha, row 0 at the top; ``info`` with ``method``
+        ``rgba`` premultiplied display colour and alpha, row 0 at the top; ``info`` with ``method``
         (``"vtk_<mapper>"``), ``seconds`` (median of the timed renders), ``first_seconds``,
         ``repeat_seconds``, ``sample_distance``, ``threads``, ``alpha_method``, ``vtk_version``,
         ``gl_renderer`` and, for the fixed-point mapper, ``early_termination``.

@@ -82,6 +82,7 @@ import numpy as np
 
 from . import _deprecate, _validate
 from .camera import Camera
+from .color import DEFAULT_COLOR_SPACE, check_color_space, linear_transfer_function
 from .image import Image
 from .lighting import Phong
 from .transfer import TransferFunction, extinction_from_opacity
@@ -1019,12 +1020,15 @@ def _trace_all(integ, origins, directions, chunk=CHUNK):
 def render_arrays(vol, tf, cam, *, model="emission_absorption", step=None, interpolation="trilinear",
                   classification="post", compositing="front_to_back", early_termination=None, shading=None,
                   gradient="central", level=None, light_direction=None, ambient=0.0, shadow_step=None,
-                  preintegration_table_size=256, **unknown):
+                  preintegration_table_size=256, color_space=DEFAULT_COLOR_SPACE, **unknown):
     """:func:`render` without the float32 rounding: a :class:`ReferenceResult` of float64 arrays."""
     t0 = time.perf_counter()
     _reject_unknown(unknown)
     if not isinstance(cam, Camera):
         raise TypeError(f"cam must be a warpvol.Camera, got {type(cam).__name__}")
+    space = check_color_space(color_space)
+    if space == "linear":  # composite in linear light, as wv.render(color_space="linear") does
+        tf = linear_transfer_function(tf)
     opt = _resolve(vol, tf, model, step, interpolation, classification, compositing, early_termination,
                    shading, gradient, level, light_direction, ambient, shadow_step,
                    preintegration_table_size)
@@ -1034,7 +1038,7 @@ def render_arrays(vol, tf, cam, *, model="emission_absorption", step=None, inter
     rgba, scalar, depth = _trace_all(integ, origins.reshape(-1, 3), directions.reshape(-1, 3))
     info = {"method": "reference", "model": opt["model"], "options": _plain_options(opt),
             "seconds": time.perf_counter() - t0, "samples": int(integ.samples), "rays": H * W,
-            "dtype": "float64"}
+            "dtype": "float64", "color_space": space}
     return ReferenceResult(rgba.reshape(H, W, 4),
                            None if scalar is None else scalar.reshape(H, W),
                            None if depth is None else depth.reshape(H, W), info)
@@ -1044,7 +1048,7 @@ def render_arrays(vol, tf, cam, *, model="emission_absorption", step=None, inter
 def render(vol, tf, cam, *, model="emission_absorption", step=None, interpolation="trilinear",
            classification="post", compositing="front_to_back", early_termination=None, shading=None,
            gradient="central", level=None, light_direction=None, ambient=0.0, shadow_step=None,
-           preintegration_table_size=256, **unknown):
+           preintegration_table_size=256, color_space=DEFAULT_COLOR_SPACE, **unknown):
     """Render ``vol`` with the float64 reference integrator of ``docs/integrator.md``.
 
     Parameters
@@ -1078,6 +1082,9 @@ def render(vol, tf, cam, *, model="emission_absorption", step=None, interpolatio
         Scattering: step of the shadow rays, default ``step``.
     preintegration_table_size : int
         Nodes per axis of the pre-integration table.
+    color_space : {"display", "linear"}
+        ``"linear"`` decodes the TF colours from sRGB and composites in linear light, as
+        ``wv.render(..., color_space="linear")``; recorded in ``info["color_space"]``.
 
     Returns
     -------
@@ -1095,7 +1102,8 @@ def render(vol, tf, cam, *, model="emission_absorption", step=None, interpolatio
                         classification=classification, compositing=compositing,
                         early_termination=early_termination, shading=shading, gradient=gradient,
                         level=level, light_direction=light_direction, ambient=ambient,
-                        shadow_step=shadow_step, preintegration_table_size=preintegration_table_size)
+                        shadow_step=shadow_step, preintegration_table_size=preintegration_table_size,
+                        color_space=color_space)
     return Image(res.rgba, scalar=res.scalar, depth=res.depth, info=res.info)
 
 
@@ -1132,12 +1140,14 @@ def integrate_ray(vol, tf, origin, direction, *, cam=None, **options):
     defaults = dict(model="emission_absorption", step=None, interpolation="trilinear", classification="post",
                     compositing="front_to_back", early_termination=None, shading=None, gradient="central",
                     level=None, light_direction=None, ambient=0.0, shadow_step=None,
-                    preintegration_table_size=256)
+                    preintegration_table_size=256, color_space=DEFAULT_COLOR_SPACE)
     options = _deprecate.rename(options, {"iso_value": "level"}, "integrate_ray()")
     unknown = sorted(set(options) - set(defaults))
     if unknown:
         raise TypeError(f"unknown option(s) {', '.join(map(repr, unknown))}; valid: {', '.join(sorted(defaults))}")
     defaults.update(options)
+    if check_color_space(defaults.pop("color_space")) == "linear":
+        tf = linear_transfer_function(tf)
     opt = _resolve(vol, tf, **defaults)
     integ = _Integrator(vol, tf, opt, cam)
     rgba, scalar, depth = _trace_all(integ, o[None], d[None])

@@ -8,6 +8,7 @@ from . import _deprecate
 from . import _memory
 from . import renderers as _methods
 from .camera import Camera
+from .color import DEFAULT_COLOR_SPACE, check_color_space, linear_transfer_function
 from .transfer import TransferFunction
 from .volume import Volume
 
@@ -20,7 +21,7 @@ def methods():
 
 
 @_deprecate.keyword_only(positional=("method",))
-def render(vol, tf, cam, *, method="raycast", **options):
+def render(vol, tf, cam, *, method="raycast", color_space=DEFAULT_COLOR_SPACE, **options):
     """Render ``vol`` through ``tf`` seen by ``cam`` with a direct volume rendering method.
 
     Parameters
@@ -32,6 +33,12 @@ def render(vol, tf, cam, *, method="raycast", **options):
         One of ``wv.methods()``, or ``"auto"``: the cheapest method and parameters expected to stay
         within ``tolerance`` (RMSE against the converged reference; default 0.01), chosen by
         :mod:`warpvol.auto` and reported in ``img.info["auto"]``.
+    color_space : {"display", "linear"}
+        ``"display"`` (default) composites the TF colours as given, as VTK and matplotlib do;
+        ``"linear"`` decodes them from sRGB and composites in linear light, and ``Image.to_uint8``
+        encodes back (:mod:`warpvol.color`). Applied here for every method, an outside one too: the
+        method receives the decoded TF and never sees this option. Recorded in
+        ``img.info["color_space"]``.
     **options
         Method options (``model``, ``step``, ``interpolation``, ``classification``, ``compositing``,
         ``early_termination``, ``shading``, ``gradient``, ``threads``, ...). Each method documents
@@ -43,14 +50,20 @@ def render(vol, tf, cam, *, method="raycast", **options):
     """
     check_scene(vol, tf, cam)
     check_geometry(vol, cam)
+    space = check_color_space(color_space)
+    if space == "linear":  # the method composites decoded colours and never sees the option
+        tf = linear_transfer_function(tf)
     if method == "auto":  # chooses a method, then comes back here with it
         from . import auto
 
-        return auto.render_auto(vol, tf, cam, **options)
-    fn = _methods.get(method)
-    _memory.require(_memory.estimate_render_bytes(method, vol, cam, options),
-                    f"render(method={method!r}) of a {cam.width}x{cam.height} image of a {vol.shape} volume")
-    return fn(vol, tf, cam, **options)
+        img = auto.render_auto(vol, tf, cam, **options)
+    else:
+        fn = _methods.get(method)
+        _memory.require(_memory.estimate_render_bytes(method, vol, cam, options),
+                        f"render(method={method!r}) of a {cam.width}x{cam.height} image of a {vol.shape} volume")
+        img = fn(vol, tf, cam, **options)
+    img.info["color_space"] = space
+    return img
 
 
 def check_scene(vol, tf, cam):

@@ -451,7 +451,7 @@ def slab(shape=(32, 32, 32), spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0), ax
     density : float
         Extinction ``kappa`` (1 / world unit), > 0.
     color : sequence of 3 float
-        Linear RGB of the material.
+        RGB of the material (as displayed).
     value : float
         The constant scalar (TF range ``[value - 1, value + 1]``).
     unit_distance : float

@@ -32,7 +32,7 @@ class TFParams:
     """Control points and their bucket index (see ``warpvol.renderers._scene.tf_params``)."""
 
     scalars: wp.array(dtype=float)  # sorted control-point scalars, at least 2
-    rgba: wp.array(dtype=wp.vec4)  # linear r, g, b and opacity a per control point
+    rgba: wp.array(dtype=wp.vec4)  # r, g, b (as the method was given them) and opacity a per control point
     slopes: wp.array(dtype=wp.vec4)  # per segment (rgba[i+1] - rgba[i]) / (s[i+1] - s[i]); 0 if zero width
     bucket_first: wp.array(dtype=int)  # per bucket: index of the segment holding its start
     count: int
@@ -45,7 +45,7 @@ class TFParams:
 
 @wp.func
 def tf_eval(tf: TFParams, s: float) -> wp.vec4:
-    """Linear RGB and opacity ``a`` at scalar ``s``: linear between control points, clamped outside."""
+    """RGB (as the TF gives it) and opacity ``a`` at scalar ``s``: linear between control points, clamped outside."""
     if s <= tf.lo:
         return tf.rgba[0]
     if s >= tf.hi:
