@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -41,11 +40,6 @@ def extinction_from_opacity(a, unit_distance):
     with np.errstate(divide="ignore"):
         kappa = np.where(a >= 1.0, OPAQUE_OPTICAL_DEPTH, -np.log1p(-np.minimum(a, 1.0)))
     return kappa / unit_distance
-
-
-def _assets_dir():
-    env = os.environ.get("WARPVOL_ASSETS")
-    return Path(env) if env else Path(__file__).resolve().parent.parent / "assets"
 
 
 def _preset_dir():
