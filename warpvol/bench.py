@@ -33,7 +33,8 @@ Sweeps: speed against accuracy
 declared in one place, :data:`SWEEP_KNOBS` (step or slice spacing, image size, classification,
 interpolation, opacity correction, splat radius), on analytic scenes with exact answers
 (:func:`warpvol.scenes.gaussian_blob`, :func:`warpvol.scenes.sphere`) and on real volumes from
-``assets/`` scored against the converged float64 reference (:func:`warpvol.reference.converged`).
+:mod:`warpvol.assets` (neghip from the checkout's ``assets/``, the CT head from package data)
+scored against the converged float64 reference (:func:`warpvol.reference.converged`).
 Per point it records RMSE, max-abs and SSIM (:mod:`warpvol.metrics`), the median of ``repeats``
 (>= 3) warm renders with the first call (compilation, kernel-cache load, per-volume set-up)
 reported apart, peak memory and samples per second, and marks each method's Pareto front. VTK's
