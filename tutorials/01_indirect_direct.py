@@ -72,10 +72,10 @@ fig.suptitle("One CT volume: a surface extracted first, or every voxel integrate
 run.save(fig, "isosurface_vs_dvr")
 
 # %% [markdown]
-# Where the data *has* a sharp surface at a known level, the indirect route is compact (a mesh of a
-# few 10⁵ triangles), measurable (the surface area above) and, once extracted, cheap to redraw on
-# any graphics card. The two surface pictures agree to a fraction of a voxel: both find the same
-# crossing of the trilinear field.
+# Where the data *has* a sharp surface at a known level, the indirect route is compact (a mesh of
+# some 75 000 triangles here), measurable (the surface area above) and, once extracted, cheap to
+# redraw on any graphics card. The two surface pictures agree to a fraction of a voxel: both find the
+# same crossing of the trilinear field.
 #
 # ## Where the indirect way loses
 #
@@ -116,7 +116,7 @@ for lv, m in blob_meshes.items():
           f"area {wv.surface_area(m):.0f} vs 4 pi r^2 = {4 * np.pi * radii[lv] ** 2:.0f}")
 
 skin_mesh = wv.isosurface(vol, SKIN)
-img_skin_mesh = wv.render_mesh(skin_mesh, cam, color=(0.91, 0.6, 0.43))
+img_skin_mesh = wv.render_mesh(skin_mesh, cam, color=(0.96, 0.8, 0.69))  # ct_skin's skin colour
 img_skin_dvr = wv.render(vol, tf_skin, cam, shading=wv.Phong())
 # the skin layer alone: the ct_skin TF with its bone part (above 30 % of the range) made transparent
 cut = vol.scalar_range[0] + 0.3 * (vol.scalar_range[1] - vol.scalar_range[0])

@@ -121,7 +121,8 @@ for k, e in err.items():
 # ## Slice spacing
 #
 # More planes, smaller error: the default spacing is the voxel resolution along the view; halving it
-# roughly halves the remaining error at twice the samples.
+# cuts the remaining error two- to threefold at twice the samples, until it nears the floor set by
+# the ray-cast reference's own sampling (about 4·10⁻³ here).
 
 # %%
 factors = [2.0, 1.0, 0.5] if run.small else [4.0, 2.0, 1.0, 0.5, 0.25]

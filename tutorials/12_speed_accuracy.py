@@ -85,12 +85,13 @@ run.save(fig, "pareto")
 
 # %% [markdown]
 # Reading the chart (the printed fronts give this run's numbers; the times move with the machine's
-# load, the errors do not): on the smooth blob every method reaches the same floor, about 4·10⁻⁴ —
-# the error of the 32³ grid, not of any method (tutorial 03) — so the cheap methods, 2-D slicing
-# and coarse ray casting, share the overall front. On the sphere, whose TF is a step, the
-# one-sample-per-slice methods (2-D slicing, shear-warp) and splatting stall at 1–3·10⁻², and only
-# ray casting (and 3-D slicing at fine spacing) get below 5·10⁻³. Which method is "fastest" depends on
-# the accuracy asked for and on the data — the question `method="auto"` answers per call.
+# load, the errors do not): on the smooth blob every method but shear-warp (1·10⁻³) reaches the same
+# floor, about 4–5·10⁻⁴ — the error of the 32³ grid, not of any method (tutorial 03) — so the cheap
+# methods, 2-D slicing and coarse ray casting, share the overall front. On the sphere, whose TF is a
+# step, shear-warp and splatting stall at 2–3·10⁻², 2-D slicing (trilinear, corrected) at 5·10⁻³, and
+# only ray casting (and 3-D slicing at fine spacing) get below that, to 2·10⁻³. Which method is
+# "fastest" depends on the accuracy asked for and on the data — the question `method="auto"` answers
+# per call.
 #
 # ## What `method="auto"` chooses
 #
