@@ -1,0 +1,130 @@
+"""Options of the reference integrator: the valid values, and the checks that turn a render's
+keyword options into one resolved dict (choice 8 of :mod:`warpvol.reference`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import _validate
+from ..lighting import Phong
+from ..transfer import TransferFunction
+from ..volume import Volume
+
+__all__ = ["MODELS", "INTERPOLATIONS", "CLASSIFICATIONS", "COMPOSITINGS", "GRADIENTS", "PROJECTIONS",
+           "MAX_SEGMENTS", "OPTIONS", "resolve", "reject_unknown", "plain_options"]
+
+MODELS = ("emission_absorption", "absorption", "emission", "mip", "minip", "average", "isosurface",
+          "scattering")
+INTERPOLATIONS = ("trilinear", "nearest")
+CLASSIFICATIONS = ("post", "pre", "preintegrated")
+COMPOSITINGS = ("front_to_back", "back_to_front")
+GRADIENTS = ("central", "forward")
+#: Most segments one ray may be cut into (guards against a step that would never finish).
+MAX_SEGMENTS = 1 << 24
+
+#: Models that project the scalar along the ray instead of compositing.
+PROJECTIONS = ("mip", "minip", "average")
+_TERMINATING = ("emission_absorption", "absorption", "scattering")
+_SHADED = ("emission_absorption", "emission", "scattering", "isosurface")
+_CLASSIFICATIONS_FOR = {"emission_absorption": CLASSIFICATIONS, "absorption": CLASSIFICATIONS,
+                        "emission": ("post", "pre"), "scattering": ("post", "pre")}
+
+
+def resolve(vol, tf, model, step, interpolation, classification, compositing, early_termination,
+            shading, gradient, level, light_direction, ambient, shadow_step,
+            preintegration_table_size):
+    """Check a render's options and fill in the defaults: the dict the integrator runs on.
+
+    ``step=None`` becomes ``0.5 min(spacing)``, ``shading=None`` becomes ``Phong()`` for isosurfaces,
+    ``shadow_step=None`` the step (scattering); ``light_direction`` is normalised. ``TypeError`` /
+    ``ValueError`` name the option and its valid values (module docstring of
+    :mod:`warpvol.reference`, choice 8).
+    """
+    if not isinstance(vol, Volume):
+        raise TypeError(f"vol must be a warpvol.Volume, got {type(vol).__name__}")
+    if not isinstance(tf, TransferFunction):
+        raise TypeError(f"tf must be a warpvol.TransferFunction, got {type(tf).__name__}")
+    model = _validate.choice("model", model, MODELS)
+    if step is None:
+        step = 0.5 * float(np.min(vol.spacing))
+    else:
+        step = _validate.real_number("step", step, low=0.0, low_open=True)
+    if vol.diagonal / step > MAX_SEGMENTS:
+        raise ValueError(f"step {step:g} would cut a ray into more than {MAX_SEGMENTS} segments")
+    interpolation = _validate.choice("interpolation", interpolation, INTERPOLATIONS)
+    classification = _validate.choice("classification", classification, CLASSIFICATIONS)
+    compositing = _validate.choice("compositing", compositing, COMPOSITINGS)
+    gradient = _validate.choice("gradient", gradient, GRADIENTS)
+    preintegration_table_size = _validate.integer("preintegration_table_size", preintegration_table_size,
+                                                  low=2, high=4096)
+
+    allowed = _CLASSIFICATIONS_FOR.get(model, ("post",))
+    if classification not in allowed:
+        raise ValueError(f"classification {classification!r} is not available for model {model!r}; "
+                         f"valid: {', '.join(allowed)}")
+
+    if early_termination is not None:
+        early_termination = _validate.real_number("early_termination", early_termination,
+                                                  low=0.0, high=1.0, low_open=True)
+        if model not in _TERMINATING:
+            raise ValueError(f"early_termination applies to models {', '.join(_TERMINATING)}, "
+                             f"not to {model!r}; pass early_termination=None")
+        if compositing != "front_to_back":
+            raise ValueError("early_termination needs compositing='front_to_back'; pass early_termination=None")
+
+    if shading is not None and not isinstance(shading, Phong):
+        raise TypeError(f"shading must be None or a warpvol.Phong(...), got {type(shading).__name__}")
+    if shading is not None and model not in _SHADED:
+        raise ValueError(f"shading applies to models {', '.join(_SHADED)}, not to {model!r}")
+    if model == "isosurface" and shading is None:
+        shading = Phong()
+
+    if model == "isosurface":
+        if level is None:
+            raise ValueError("model 'isosurface' needs level=<scalar level>")
+        level = _validate.real_number("level", level)
+    elif level is not None:
+        raise ValueError(f"level applies to model 'isosurface', not to {model!r}")
+
+    ambient = _validate.real_number("ambient", ambient, low=0.0)
+    if model == "scattering":
+        if light_direction is not None:
+            d = _validate.vector3("light_direction", light_direction, nonzero=True)
+            light_direction = d / np.linalg.norm(d)
+        shadow_step = step if shadow_step is None else _validate.real_number(
+            "shadow_step", shadow_step, low=0.0, low_open=True)
+        if vol.diagonal / shadow_step > MAX_SEGMENTS:
+            raise ValueError(f"shadow_step {shadow_step:g} would cut a ray into more than {MAX_SEGMENTS} segments")
+    else:
+        given = {"light_direction": light_direction is not None, "ambient": ambient != 0.0,
+                 "shadow_step": shadow_step is not None}
+        for name, is_set in given.items():
+            if is_set:
+                raise ValueError(f"{name} applies to model 'scattering', not to {model!r}")
+    return dict(model=model, step=step, interpolation=interpolation, classification=classification,
+                compositing=compositing, early_termination=early_termination, shading=shading,
+                gradient=gradient, level=level, light_direction=light_direction, ambient=ambient,
+                shadow_step=shadow_step, preintegration_table_size=preintegration_table_size)
+
+
+OPTIONS = ("model", "step", "interpolation", "classification", "compositing", "early_termination", "shading",
+           "gradient", "level", "light_direction", "ambient", "shadow_step", "preintegration_table_size")
+
+
+def reject_unknown(unknown):
+    """``TypeError`` naming the unknown option(s) and the valid ones, if there are any."""
+    if unknown:
+        raise TypeError(f"unknown option(s) {', '.join(map(repr, sorted(unknown)))}; valid: {', '.join(OPTIONS)}")
+
+
+def plain_options(opt):
+    """The resolved options as plain values for ``info["options"]`` (Phong as a dict, arrays as tuples)."""
+    out = {}
+    for k, v in opt.items():
+        if isinstance(v, Phong):
+            v = {f: getattr(v, f) for f in ("ambient", "diffuse", "specular", "shininess", "light_direction")}
+        elif isinstance(v, np.ndarray):
+            v = tuple(float(c) for c in v)
+        out[k] = v
+    return out
+
