@@ -13,7 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from warpvol import bench, peers
+from warpvol import bench
+from warpvol.indirect import peers
 
 
 def _positive_finite(x):

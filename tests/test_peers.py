@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol import peers
+from warpvol.indirect import peers
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +41,7 @@ def rmse(a, b):
 # alpha RMSE 0.015 ... 0.023 (median 0.017), colour RMSE 0.009 ... 0.013. Almost all of it is the
 # fixed-point mapper's intermediate image, drawn magnified by about N / (N - 1) over an N-pixel
 # footprint (3 % here; undoing that stretch leaves about 0.004); the rest is 15-bit fixed point,
-# VTK's ray start / whole-step sampling and the 8-bit read-back (see warpvol.peers). The tolerances
+# VTK's ray start / whole-step sampling and the 8-bit read-back (see warpvol.indirect.peers). The tolerances
 # are 1.5x the worst case. For scale: the same TF with unit_distance 0.8 or 2 instead of 1 gives an
 # alpha RMSE of 0.041 / 0.069, and sRGB-decoded TF colours a colour RMSE of 0.049, so the bounds
 # still catch a wrong opacity unit or a gamma error (the slab test pins both down exactly).

@@ -20,7 +20,7 @@ __all__ = ["Volume", "TransferFunction", "Camera", "Image", "Phong", "load", "re
 
 # Lazy functions: name -> defining module (imported on first access; pyvista / VTK only then)
 _LAZY = {"isosurface": "indirect", "surface_area": "indirect", "surface_distance": "indirect",
-         "render_mesh": "mesh_render", "compare": "comparison",
+         "render_mesh": "indirect", "compare": "comparison",
          "render_distributed": "distributed", "render_series": "distributed"}  # distributed: Dask only then
 
 

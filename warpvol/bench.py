@@ -210,7 +210,7 @@ def run_bench(size=DEFAULT_SIZE, image=DEFAULT_IMAGE, step_voxels=1.0, repeats=3
     import warpvol as wv
 
     from . import _device, _parallel
-    from . import peers as _peers
+    from .indirect import peers as _peers
     from . import _validate
 
     if quick:
@@ -726,7 +726,7 @@ def _measure(vol, tf, cam, method, knobs, repeats, ref, fixed):
 
 def _peer_points(vol, tf, cam, ref, steps, repeats, mappers, threads):
     """VTK rows for each available mapper and sample distance, and the availability notes."""
-    from . import peers as _peers
+    from .indirect import peers as _peers
 
     rows, available = [], {}
     for mapper in mappers:
@@ -808,7 +808,7 @@ def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None
     from tqdm.auto import tqdm
 
     from . import _device, _parallel, _validate
-    from . import peers as _peers
+    from .indirect import peers as _peers
 
     quick = _validate.boolean("quick", quick)
     repeats = _validate.integer("repeats", repeats, low=3)

@@ -243,8 +243,7 @@ def _run_method(vol, tf, cam, name, options, ref, metrics):
 
 
 def _run_isosurface(vol, tf, cam, level, backend, metrics, bar):
-    from .indirect import isosurface, surface_area
-    from .mesh_render import render_mesh
+    from .indirect import isosurface, render_mesh, surface_area
 
     colour = tuple(float(c) for c in np.clip(tf.color(level), 0.0, 1.0))
     shading = Phong()

@@ -18,7 +18,7 @@ Colour and alpha
 The mesh is opaque, so alpha is the coverage read from the z-buffer (1 where a fragment was
 written, 0 elsewhere) and the premultiplied colour is the framebuffer colour there (0 elsewhere):
 ``C = F - (1 - A) b`` for the clear colour ``b``. sRGB conversion is off in the window, so colours
-reach the framebuffer as given (display values, as in :mod:`warpvol.peers`); they are read back as 8-bit.
+reach the framebuffer as given (display values, as in :mod:`warpvol.indirect.peers`); they are read back as 8-bit.
 
 Shading
 -------
@@ -46,10 +46,11 @@ import time
 
 import numpy as np
 
-from . import _deprecate, _validate
-from .camera import Camera
-from .image import Image
-from .lighting import Phong
+from .. import _deprecate
+from ..camera import Camera
+from ..image import Image
+from ..lighting import Phong
+from .offscreen import offscreen_plotter, read_rgba, unit_rgb
 
 __all__ = ["render_mesh"]
 
@@ -101,8 +102,8 @@ def render_mesh(mesh, cam, *, color=(0.9, 0.9, 0.9), shading=_DEFAULT, backgroun
         raise ValueError("mesh is empty; nothing to render")
     if not isinstance(cam, Camera):
         raise TypeError(f"cam must be a warpvol.Camera, got {type(cam).__name__}")
-    color = _unit_rgb("color", color)
-    bg = _unit_rgb("background", background)
+    color = unit_rgb("color", color)
+    bg = unit_rgb("background", background)
     if shading is _DEFAULT:
         shading = Phong()
     if shading is not None and not isinstance(shading, Phong):
@@ -110,8 +111,6 @@ def render_mesh(mesh, cam, *, color=(0.9, 0.9, 0.9), shading=_DEFAULT, backgroun
 
     from vtkmodules.vtkCommonCore import vtkFloatArray, vtkVersion
     from vtkmodules.vtkRenderingCore import vtkActor, vtkLight, vtkPolyDataMapper
-
-    from .peers import _read_rgba, offscreen_plotter
 
     W, H = cam.width, cam.height
     plotter = offscreen_plotter(W, H, lighting="none")  # one sample per pixel, colours as given
@@ -177,7 +176,7 @@ def render_mesh(mesh, cam, *, color=(0.9, 0.9, 0.9), shading=_DEFAULT, backgroun
         if size != (W, H):
             raise RuntimeError(f"VTK opened a {size[0]}x{size[1]} window instead of {W}x{H}")
 
-        frame = _read_rgba(rw, W, H)
+        frame = read_rgba(rw, W, H)
         zarr = vtkFloatArray()
         rw.GetZbufferData(0, 0, W - 1, H - 1, zarr)
         from vtkmodules.util.numpy_support import vtk_to_numpy
@@ -211,9 +210,3 @@ def _eye_distance(cam, z, near, far):
     cos = directions @ cam.direction  # d . f_view for the unit ray of each pixel centre
     return z_eye / cos
 
-
-def _unit_rgb(name, value):
-    rgb = _validate.vector3(name, value)
-    if np.any(rgb < 0) or np.any(rgb > 1):
-        raise ValueError(f"{name} must be RGB in [0, 1], got {tuple(rgb)}")
-    return rgb

@@ -46,8 +46,9 @@ warpvol                    VTK
 
 Off-screen window
 -----------------
-``pyvista.Plotter(off_screen=True)``; VTK's wheels pick EGL (or OSMesa) without a display, no X
-server or ``start_xvfb`` needed. On Linux without ``DISPLAY`` / ``WAYLAND_DISPLAY`` this module sets
+``pyvista.Plotter(off_screen=True)`` (:func:`warpvol.indirect.offscreen.offscreen_plotter`, shared
+with :func:`warpvol.render_mesh`); VTK's wheels pick EGL (or OSMesa) without a display, no X
+server or ``start_xvfb`` needed. On Linux without ``DISPLAY`` / ``WAYLAND_DISPLAY`` it sets
 ``VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow`` (unless already set), which skips VTK's failing X
 attempt and its "bad X server connection" message; VTK still falls back to OSMesa. Anti-aliasing
 (MSAA, FXAA) is off so that every pixel is one ray. :func:`offscreen_available` probes all this
@@ -110,12 +111,14 @@ import time
 
 import numpy as np
 
-from . import _validate
-from .camera import Camera
-from .image import Image
-from .rendering import check_scene
-from .transfer import TransferFunction
-from .volume import Volume
+from .. import _validate
+from .._parallel import default_threads
+from ..camera import Camera
+from ..image import Image
+from ..rendering import check_scene
+from ..transfer import TransferFunction
+from ..volume import Volume
+from .offscreen import offscreen_plotter, read_rgba, unit_rgb
 
 __all__ = ["render_vtk", "offscreen_available", "MAPPERS", "FIXED_POINT_TERMINATION"]
 
@@ -143,47 +146,6 @@ class _ErrorLog:
 
         for obj in objects:
             obj.AddObserver(vtkCommand.ErrorEvent, self)
-
-
-def offscreen_plotter(width, height, **plotter_kw):
-    """An off-screen ``pyvista.Plotter`` with a plain framebuffer: one sample per pixel (no
-    multisampling or FXAA), colours as given (no sRGB), a flat background of alpha 0. ``RuntimeError``
-    when no off-screen window can be opened."""
-    import pyvista as pv
-
-    _prefer_headless_window()
-    try:
-        plotter = pv.Plotter(off_screen=True, window_size=(width, height), **plotter_kw)
-    except Exception as exc:
-        raise RuntimeError(f"cannot open an off-screen VTK render window: {exc}") from exc
-    plotter.disable_anti_aliasing()
-    plotter.render_window.SetMultiSamples(0)
-    plotter.render_window.SetUseSRGBColorSpace(False)
-    plotter.renderer.SetUseFXAA(False)
-    plotter.renderer.GradientBackgroundOff()
-    plotter.renderer.SetBackgroundAlpha(0.0)
-    return plotter
-
-
-def _prefer_headless_window():
-    """Without a display, ask VTK for its EGL window directly.
-
-    VTK's Linux wheels try X first and print "bad X server connection" before falling back to
-    EGL (then OSMesa); naming EGL skips the failed attempt and the message. Only set when Linux has
-    no ``DISPLAY`` / ``WAYLAND_DISPLAY`` and ``VTK_DEFAULT_OPENGL_WINDOW`` is not set already.
-    """
-    import os
-    import sys
-
-    if (sys.platform.startswith("linux") and not os.environ.get("DISPLAY")
-            and not os.environ.get("WAYLAND_DISPLAY")):
-        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-
-
-def _default_threads():
-    from ._parallel import default_threads
-
-    return default_threads()
 
 
 def _vtk_scalars(vol, tf):
@@ -254,16 +216,6 @@ def _gl_renderer(render_window):
     return None
 
 
-def _read_rgba(render_window, width, height):
-    from vtkmodules.util.numpy_support import vtk_to_numpy
-    from vtkmodules.vtkCommonCore import vtkFloatArray
-
-    arr = vtkFloatArray()
-    render_window.GetRGBAPixelData(0, 0, width - 1, height - 1, 0, arr, 0)
-    out = vtk_to_numpy(arr).reshape(height, width, 4)
-    return out[::-1].astype(np.float64)  # VTK's row 0 is the bottom
-
-
 def render_vtk(vol, tf, cam, *, mapper="fixed_point", sample_distance=None, interpolation="trilinear",
                shade=False, background=(0.0, 0.0, 0.0), threads=None, n_repeats=3, alpha="auto"):
     """Render ``vol`` through ``tf`` seen by ``cam`` with a VTK volume mapper, off screen.
@@ -315,10 +267,8 @@ def render_vtk(vol, tf, cam, *, mapper="fixed_point", sample_distance=None, inte
     if sample_distance is None:
         sample_distance = 0.5 * float(np.min(vol.spacing))
     sample_distance = _validate.real_number("sample_distance", sample_distance, low=0.0, low_open=True)
-    bg = np.asarray(_validate.vector3("background", background), dtype=np.float64)
-    if np.any(bg < 0) or np.any(bg > 1):
-        raise ValueError(f"background must lie in [0, 1], got {tuple(bg)}")
-    threads = _default_threads() if threads is None else _validate.integer("threads", threads, low=1, high=1024)
+    bg = unit_rgb("background", background)
+    threads = default_threads() if threads is None else _validate.integer("threads", threads, low=1, high=1024)
     n_repeats = _validate.integer("n_repeats", n_repeats, low=1)
 
     try:
@@ -384,7 +334,7 @@ def render_vtk(vol, tf, cam, *, mapper="fixed_point", sample_distance=None, inte
         if size != (width, height):
             raise RuntimeError(f"VTK opened a {size[0]}x{size[1]} window instead of {width}x{height}")
         times = [draw(bg) for _ in range(n_repeats)]
-        frame = _read_rgba(rw, width, height)
+        frame = read_rgba(rw, width, height)
 
         # Recover premultiplied colour and alpha
         info_alpha = {}
@@ -393,7 +343,7 @@ def render_vtk(vol, tf, cam, *, mapper="fixed_point", sample_distance=None, inte
         else:
             other = np.where(bg < 0.5, 1.0, 0.0)
             draw(other)
-            frame2 = _read_rgba(rw, width, height)
+            frame2 = read_rgba(rw, width, height)
             a2 = 1.0 - np.mean((frame2[..., :3] - frame[..., :3]) / (other - bg), axis=-1)
             # The alpha planes are trusted only where they reproduce the second background exactly
             gap = float(np.max(np.abs(a2 - frame[..., 3])))
@@ -461,10 +411,10 @@ def offscreen_available(mapper="fixed_point", *, subprocess=True, timeout=120.0)
         import os
         from pathlib import Path
 
-        code = ("import sys; from warpvol.peers import _probe; "
+        code = ("import sys; from warpvol.indirect.peers import _probe; "
                 f"ok, why = _probe({mapper!r}); print(why); sys.exit(0 if ok else 3)")
         env = dict(os.environ)  # the child must import this very warpvol
-        root = str(Path(__file__).resolve().parent.parent)
+        root = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         try:
             done = sp.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env)

@@ -1,7 +1,8 @@
 """Indirect visualization: isosurface extraction, surface area and surface distance.
 
-``wv.isosurface``, ``wv.surface_area`` and ``wv.surface_distance`` live here (the module is not
-called ``isosurface`` so that it never shadows the function as an attribute of the package).
+``wv.isosurface``, ``wv.surface_area`` and ``wv.surface_distance`` live here and are re-exported by
+:mod:`warpvol.indirect` (the module is not called ``isosurface`` so that it never shadows the
+function as an attribute of that package).
 
 An isosurface ``{x : f(x) = level}`` of the trilinearly reconstructed field is approximated by a
 triangle mesh with *marching cubes* (Lorensen & Cline 1987): every cell of 2 x 2 x 2 voxels is
@@ -53,8 +54,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import _deprecate, _validate
-from .volume import Volume
+from .. import _deprecate, _validate
+from ..volume import Volume
 
 __all__ = ["isosurface", "surface_area", "surface_distance", "SurfaceDistance", "BACKENDS", "INVALID_MODES"]
 
