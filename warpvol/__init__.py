@@ -3,6 +3,7 @@
 Importing does no work: Warp is initialised, and kernels compiled, on the first render.
 """
 
+from . import _compat
 from ._memory import InsufficientMemoryError
 from .camera import Camera
 from .image import Image
@@ -12,6 +13,8 @@ from .transfer import TransferFunction
 from .volume import Volume
 
 __version__ = "0.1.0"
+
+_compat.install()  # old import paths of moved modules keep working for one release (warpvol/_compat.py)
 
 __all__ = ["Volume", "TransferFunction", "Camera", "Image", "Phong", "load", "render", "methods",
            "InsufficientMemoryError",
@@ -32,7 +35,9 @@ def __getattr__(name):
     if name in _LAZY:
         import importlib
         return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-    if name in ("reference", "scenes", "metrics", "bench", "io", "stability", "auto", "assets"):
+    if name in ("reference", "indirect", "scenes", "metrics", "bench", "io", "stability", "auto", "assets"):
         import importlib
         return importlib.import_module(f".{name}", __name__)
+    if f"{__name__}.{name}" in _compat.MOVED:  # an old module path (wv.peers): warns, gives the moved module
+        return _compat.load(f"{__name__}.{name}")
     raise AttributeError(f"module 'warpvol' has no attribute {name!r}")

@@ -5,27 +5,45 @@
 the new keyword-only names, warns, and calls the function. The new signature is the one that
 ``help()`` and ``inspect.signature`` show. ``rename`` does the same for an options dict.
 
-Warnings point at the first caller outside the package, however deep inside it the old name is met.
+Warnings point at the first caller outside the package, however deep inside it the old name is met
+(for an old import path, :mod:`warpvol._compat`, the line that imports it).
 """
 
 from __future__ import annotations
 
 import functools
+import importlib
 import inspect
 import os
 import sys
 import warnings
 
 _PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__)) + os.sep
+_IMPORTLIB_DIR = os.path.dirname(os.path.abspath(importlib.__file__)) + os.sep
 
 
-def warn(message):
-    """Issue a ``DeprecationWarning`` attributed to the first frame outside ``warpvol``."""
+def _passed_over(frame):
+    """Frames a warning looks past: warpvol's own and the import system's (an old import path)."""
+    name = frame.f_code.co_filename
+    return name.startswith("<frozen importlib") or os.path.abspath(name).startswith((_PACKAGE_DIR, _IMPORTLIB_DIR))
+
+
+def _uncounted(frame):
+    """The import system's bootstrap frames, which ``warnings.warn`` skips when it counts ``stacklevel``."""
+    name = frame.f_code.co_filename
+    return "importlib" in name and "_bootstrap" in name
+
+
+def warn(message, old="spelling"):
+    """Issue a ``DeprecationWarning`` attributed to the first frame outside ``warpvol`` (and outside
+    the import system, for an old import path)."""
     level, frame = 1, sys._getframe(0)
-    while frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(_PACKAGE_DIR):
+    while frame is not None and _passed_over(frame):
         frame = frame.f_back
+        while frame is not None and _uncounted(frame):
+            frame = frame.f_back
         level += 1
-    warnings.warn(message + " (the old spelling will be removed in the next release)", DeprecationWarning,
+    warnings.warn(f"{message} (the old {old} will be removed in the next release)", DeprecationWarning,
                   stacklevel=level)
 
 

@@ -1,0 +1,326 @@
+"""The package layout (issue 14): moved modules, their old import paths, and rules over every module.
+
+- Every old path in ``warpvol._compat.MOVED`` imports, in each way a caller may spell it, to the very
+  module object of its new path, with a ``DeprecationWarning`` that names the new path and points at
+  the importing line; the public names work through it.
+- The modules that became packages (``warpvol.reference``, ``warpvol.indirect``) keep every public
+  name of the old module.
+- warpvol itself never imports an old path.
+- No module is over ``MAX_LINES`` lines, and none has a function-local ``import warpvol`` (outside
+  the explicit allow-lists below, which only shrink).
+"""
+
+import ast
+import importlib
+import importlib.util
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import warpvol as wv
+from warpvol import _compat
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "warpvol"
+MAX_LINES = 800
+
+# Known offenders outside the moves done so far. Remove a row once its module is fixed
+# (test_allow_lists_are_current names the rows that are no longer needed).
+# Modules over MAX_LINES lines that are not split yet: being moved in issue 14.
+LONG_MODULES = {
+    "warpvol/bench.py": "being moved in issue 14",
+}
+
+# Modules with a function-local `import warpvol ...`: being moved in issue 14.
+LOCAL_WARPVOL_IMPORTS = {
+    "warpvol/auto.py": "being moved in issue 14",
+    "warpvol/bench.py": "being moved in issue 14",
+    "warpvol/cli.py": "being moved in issue 14",
+    "warpvol/distributed_bench.py": "being moved in issue 14",
+    "warpvol/stability.py": "being moved in issue 14",
+}
+
+# Every public name of the former modules warpvol/reference.py and warpvol/indirect.py
+REFERENCE_NAMES = ["render", "render_arrays", "integrate_ray", "converged", "preintegration_table",
+                   "extinction_integral", "default_light_direction", "ray_box", "segments", "ReferenceResult",
+                   "MODELS", "BISECTION_STEPS", "INTERPOLATIONS", "CLASSIFICATIONS", "COMPOSITINGS",
+                   "GRADIENTS", "CHUNK", "SCATTERING_CHUNK", "SHADOW_BATCH", "MAX_SEGMENTS", "KINK_LIMIT",
+                   "OPTIONS"]
+INDIRECT_NAMES = ["isosurface", "surface_area", "surface_distance", "SurfaceDistance", "BACKENDS", "INVALID_MODES"]
+# Public names of the moved modules that callers use
+MOVED_NAMES = {"warpvol.peers": ["render_vtk", "offscreen_available", "offscreen_plotter", "MAPPERS",
+                                 "FIXED_POINT_TERMINATION"],
+               "warpvol.mesh_render": ["render_mesh"]}
+
+
+def _modules():
+    """``(relative path, dotted name)`` of every module of the package."""
+    out = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(ROOT)
+        parts = list(rel.with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out.append((rel.as_posix(), ".".join(parts)))
+    return out
+
+
+@pytest.fixture
+def forget():
+    """Forget the old paths (sys.modules and the parent's attribute) before and after a test, so that
+    the first import of each happens inside the test."""
+    def clear():
+        for old in _compat.MOVED:
+            sys.modules.pop(old, None)
+            parent, _, child = old.rpartition(".")
+            if child in vars(sys.modules[parent]):
+                delattr(sys.modules[parent], child)
+    clear()
+    yield
+    clear()
+
+
+def _one_warning(record, new):
+    dep = [w for w in record if issubclass(w.category, DeprecationWarning)]
+    assert len(dep) == 1, [str(w.message) for w in record]
+    message = str(dep[0].message)
+    assert new in message and "removed in the next release" in message, message
+    assert Path(dep[0].filename).resolve() == Path(__file__).resolve(), dep[0].filename  # the importing line
+    return message
+
+
+# --- old import paths -----------------------------------------------------------------------------
+def test_moved_table_points_at_real_modules():
+    assert _compat.MOVED
+    for old, new in _compat.MOVED.items():
+        assert old.startswith("warpvol.") and new.startswith("warpvol.") and old != new
+        assert new not in _compat.MOVED  # no chains: a later move rewrites the row
+        assert importlib.util.find_spec(new) is not None, new
+        assert not (ROOT / (old.replace(".", "/") + ".py")).exists(), f"{old} was moved but its file is back"
+
+
+@pytest.mark.parametrize("old", sorted(_compat.MOVED))
+def test_old_path_import_module(forget, old):
+    new = _compat.MOVED[old]
+    with pytest.warns(DeprecationWarning) as record:
+        mod = importlib.import_module(old)
+    assert _one_warning(record, new).startswith(f"{old} has moved to {new}")
+    assert mod is importlib.import_module(new)
+    assert sys.modules[old] is sys.modules[new]
+    assert mod.__name__ == new and mod.__spec__.name == new  # the moved module is untouched
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert importlib.import_module(old) is mod  # once imported, the old path is quiet
+
+
+@pytest.mark.parametrize("old", sorted(_compat.MOVED))
+def test_old_path_import_statement(forget, old):
+    new = _compat.MOVED[old]
+    ns = {}
+    with pytest.warns(DeprecationWarning) as record:
+        exec(compile(f"import {old} as mod", __file__, "exec"), ns)
+    _one_warning(record, new)
+    assert ns["mod"] is importlib.import_module(new)
+
+
+@pytest.mark.parametrize("old", sorted(_compat.MOVED))
+def test_old_path_from_package_import(forget, old):
+    parent, _, child = old.rpartition(".")
+    new = _compat.MOVED[old]
+    ns = {}
+    with pytest.warns(DeprecationWarning) as record:
+        exec(compile(f"from {parent} import {child} as mod", __file__, "exec"), ns)
+    _one_warning(record, new)
+    assert ns["mod"] is importlib.import_module(new)
+
+
+@pytest.mark.parametrize("old", sorted(_compat.MOVED))
+def test_old_path_attribute(forget, old):
+    parent, _, child = old.rpartition(".")
+    new = _compat.MOVED[old]
+    with pytest.warns(DeprecationWarning) as record:
+        mod = getattr(sys.modules[parent], child)  # wv.peers
+    _one_warning(record, new)
+    assert mod is importlib.import_module(new)
+    assert getattr(sys.modules[parent], child) is mod
+
+
+@pytest.mark.parametrize("old", sorted(_compat.MOVED))
+def test_old_path_from_module_import_names(forget, old):
+    new = _compat.MOVED[old]
+    names = MOVED_NAMES[old]
+    ns = {}
+    with pytest.warns(DeprecationWarning) as record:
+        exec(compile(f"from {old} import {', '.join(names)}", __file__, "exec"), ns)
+    _one_warning(record, new)
+    mod = importlib.import_module(new)
+    for name in names:
+        assert ns[name] is getattr(mod, name), name
+
+
+def test_old_path_with_warnings_as_errors_leaves_nothing_behind(forget):
+    old = "warpvol.peers"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        with pytest.raises(DeprecationWarning, match="warpvol.indirect.peers"):
+            importlib.import_module(old)
+    assert old not in sys.modules and "peers" not in vars(wv)
+
+
+def test_peers_through_the_old_path_render(forget):
+    """The old spelling of the VTK peer still works end to end (its public names, not only the import)."""
+    with pytest.warns(DeprecationWarning):
+        from warpvol import peers
+    from warpvol.indirect import peers as new
+
+    assert peers is new
+    assert peers.FIXED_POINT_TERMINATION == pytest.approx(1.0 - 255.0 / 32767.0)
+    assert peers.MAPPERS == ("fixed_point", "gpu", "smart")
+    with pytest.raises(ValueError, match="fixed_point"):
+        vol = wv.Volume(np.zeros((4, 4, 4), np.float32))
+        tf = wv.TransferFunction([(0.0, 1.0, 1.0, 1.0, 0.0), (1.0, 1.0, 1.0, 1.0, 0.9)])
+        peers.render_vtk(vol, tf, wv.Camera.orbit(vol, width=4, height=4), mapper="cuda")
+
+
+def test_unknown_attribute_still_raises():
+    with pytest.raises(AttributeError, match="no attribute 'not_a_module'"):
+        wv.not_a_module  # noqa: B018
+    with pytest.raises(ModuleNotFoundError):
+        importlib.import_module("warpvol.not_a_module")
+
+
+# --- packages that replaced modules --------------------------------------------------------------
+def test_reference_package_keeps_every_public_name():
+    from warpvol import reference
+    from warpvol.reference import field, integrator, options, preintegration
+
+    assert reference.__file__.endswith("__init__.py")
+    for name in REFERENCE_NAMES:
+        assert hasattr(reference, name), name
+    assert set(reference.__all__) <= set(REFERENCE_NAMES)
+    assert wv.reference is reference
+    assert reference.render is integrator.render and reference.MODELS is options.MODELS
+    assert reference.preintegration_table is preintegration.preintegration_table
+    assert field.Field.__module__ == "warpvol.reference.field"
+    assert "Choices where ``docs/integrator.md`` is silent" in reference.__doc__  # the notes stay with the package
+
+
+def test_indirect_package_keeps_every_public_name():
+    import warpvol.indirect as indirect
+    from warpvol.indirect import mesh_render, surfaces
+
+    for name in INDIRECT_NAMES:
+        assert getattr(indirect, name) is getattr(surfaces, name), name
+    for name in ("isosurface", "surface_area", "surface_distance"):
+        assert getattr(wv, name) is getattr(surfaces, name)
+        assert callable(getattr(indirect, name))  # the function, not a submodule of that name
+    assert wv.render_mesh is mesh_render.render_mesh is indirect.render_mesh
+
+
+def test_mesh_render_and_peers_share_one_offscreen_window():
+    from warpvol.indirect import mesh_render, offscreen, peers
+
+    assert peers.offscreen_plotter is offscreen.offscreen_plotter
+    for mod in (mesh_render, peers):
+        assert mod.read_rgba is offscreen.read_rgba and mod.unit_rgb is offscreen.unit_rgb
+        assert not hasattr(mod, "_read_rgba") and not hasattr(mod, "_unit_rgb")
+
+
+# --- warpvol never uses an old path --------------------------------------------------------------
+def _imported_names(path, dotted):
+    """Absolute dotted names a module imports (``from a import b`` gives ``a`` and ``a.b``)."""
+    tree = ast.parse(path.read_text())
+    package = dotted if path.name == "__init__.py" else dotted.rpartition(".")[0]
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")
+                anchor = anchor[:len(anchor) - (node.level - 1)]
+                base = ".".join(anchor + ([base] if base else []))
+            out.append((node.lineno, base))
+            out += [(node.lineno, f"{base}.{a.name}") for a in node.names]
+    return out
+
+
+def test_package_imports_no_old_path():
+    bad = [f"{rel}:{line}: {name}" for rel, dotted in _modules()
+           for line, name in _imported_names(ROOT / rel, dotted) if name in _compat.MOVED]
+    assert not bad, "warpvol imports old paths (use the new ones):\n" + "\n".join(bad)
+
+
+def test_importing_every_module_goes_nowhere_near_the_hook():
+    code = ("import importlib, sys, warnings\n"
+            "from warpvol import _compat\n"
+            "with warnings.catch_warnings(record=True) as record:\n"
+            "    warnings.simplefilter('always')\n"
+            f"    for name in {[d for _, d in _modules()]!r}:\n"
+            "        importlib.import_module(name)\n"
+            "moved = [str(w.message) for w in record if 'has moved to' in str(w.message)]\n"
+            "assert not moved, moved\n"
+            "old = sorted(set(_compat.MOVED) & set(sys.modules))\n"
+            "assert not old, old\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-3000:]
+
+
+def test_import_warpvol_installs_the_hook_and_nothing_heavy():
+    code = ("import sys, warpvol\n"
+            "from warpvol import _compat\n"
+            "assert sum(isinstance(f, _compat._Finder) for f in sys.meta_path) == 1\n"
+            "_compat.install()\n"
+            "assert sum(isinstance(f, _compat._Finder) for f in sys.meta_path) == 1\n"
+            "loaded = {'pyvista', 'vtkmodules', 'warp', 'warpvol.indirect', 'warpvol.reference'} & set(sys.modules)\n"
+            "assert not loaded, sorted(loaded)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-3000:]
+
+
+# --- rules over every module ---------------------------------------------------------------------
+def test_no_module_over_max_lines():
+    lines = {rel: len((ROOT / rel).read_text().splitlines()) for rel, _ in _modules()}
+    long = {rel: n for rel, n in lines.items() if n > MAX_LINES and rel not in LONG_MODULES}
+    assert not long, f"modules over {MAX_LINES} lines (split them along their concepts): {long}"
+
+
+def _local_warpvol_imports(path):
+    tree = ast.parse(path.read_text())
+    hits = set()
+    for fn in ast.walk(tree):
+        if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            for node in ast.walk(fn):
+                if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "warpvol" for a in node.names):
+                    hits.add(f"{fn.name}:{node.lineno}")
+    return sorted(hits)
+
+
+def test_no_function_local_import_warpvol():
+    found = {rel: _local_warpvol_imports(ROOT / rel) for rel, _ in _modules()}
+    found = {rel: hits for rel, hits in found.items() if hits}
+    new = {rel: hits for rel, hits in found.items() if rel not in LOCAL_WARPVOL_IMPORTS}
+    assert not new, f"function-local `import warpvol` (use the package's relative imports): {new}"
+
+
+def test_allow_lists_are_current():
+    """Rows of the allow-lists that are no longer needed are reported (as a skip: a module fixed by
+    work in progress must not fail this file), so that the lists only shrink."""
+    stale = [f"LONG_MODULES[{rel!r}]" for rel in LONG_MODULES
+             if not (ROOT / rel).exists() or len((ROOT / rel).read_text().splitlines()) <= MAX_LINES]
+    stale += [f"LOCAL_WARPVOL_IMPORTS[{rel!r}]" for rel in LOCAL_WARPVOL_IMPORTS
+              if not (ROOT / rel).exists() or not _local_warpvol_imports(ROOT / rel)]
+    if stale:
+        pytest.skip("allow-list rows no longer needed, remove them: " + ", ".join(stale))
+
+
+def test_allow_lists_do_not_cover_the_moved_modules():
+    mine = ("warpvol/reference/", "warpvol/indirect/", "warpvol/_compat.py", "warpvol/__init__.py")
+    for table in (LONG_MODULES, LOCAL_WARPVOL_IMPORTS):
+        assert not [rel for rel in table if rel.startswith(mine)]
+        assert set(table.values()) == {"being moved in issue 14"}

@@ -1,0 +1,72 @@
+"""Old import paths of moved modules, kept working for one release.
+
+``MOVED`` maps each old dotted module name to its new one; later moves add rows. A package whose
+name did not change (``warpvol.indirect``, ``warpvol.reference``: the old modules became packages
+that re-export their public names) needs no row.
+
+:func:`install` (called by ``warpvol/__init__``; it imports nothing and does nothing else) puts a
+finder on ``sys.meta_path`` that answers only for the names in ``MOVED``, after every other finder
+has declined them. Importing an old path then issues a ``DeprecationWarning`` naming the new path
+(attributed to the importing line), imports the new module, and binds that very module object under
+the old name in ``sys.modules`` and as an attribute of the parent package, so ``import
+warpvol.peers``, ``from warpvol.peers import render_vtk``, ``from warpvol import peers`` and
+``wv.peers`` (``warpvol.__getattr__`` calls :func:`load`) all give ``warpvol.indirect.peers``
+itself. The warning comes with the first use of an old path in a process; later imports find the
+module in ``sys.modules``.
+
+warpvol itself never imports an old path (``tests/test_layout.py`` checks).
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.abc
+import importlib.util
+import sys
+
+from ._deprecate import warn
+
+#: Old dotted module name -> new dotted module name.
+MOVED = {
+    "warpvol.mesh_render": "warpvol.indirect.mesh_render",
+    "warpvol.peers": "warpvol.indirect.peers",
+}
+
+
+def load(old):
+    """Warn that ``old`` moved, import its new module and bind it under ``old``; return the module."""
+    new = MOVED[old]
+    warn(f"{old} has moved to {new}; import {new} instead", old="import path")
+    module = importlib.import_module(new)
+    sys.modules[old] = module
+    parent, _, child = old.rpartition(".")
+    if parent in sys.modules:
+        setattr(sys.modules[parent], child, module)
+    return module
+
+
+class _Loader(importlib.abc.Loader):
+    def create_module(self, spec):
+        return None  # a throw-away module: exec_module puts the moved module in its place
+
+    def exec_module(self, module):
+        # The import system returns whatever sys.modules holds under the name once this returns.
+        load(module.__name__)
+
+
+class _Finder(importlib.abc.MetaPathFinder):
+    """Finds the names in ``MOVED`` (and nothing else)."""
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname not in MOVED:
+            return None
+        return importlib.util.spec_from_loader(fullname, _LOADER)
+
+
+_LOADER = _Loader()
+
+
+def install():
+    """Append the finder of old paths to ``sys.meta_path`` (once)."""
+    if not any(isinstance(f, _Finder) for f in sys.meta_path):
+        sys.meta_path.append(_Finder())
