@@ -51,7 +51,8 @@ REFERENCE_NAMES = ["render", "render_arrays", "integrate_ray", "converged", "pre
                    "GRADIENTS", "CHUNK", "SCATTERING_CHUNK", "SHADOW_BATCH", "MAX_SEGMENTS", "KINK_LIMIT",
                    "OPTIONS"]
 INDIRECT_NAMES = ["isosurface", "surface_area", "surface_distance", "SurfaceDistance", "BACKENDS", "INVALID_MODES"]
-# Public names of the moved modules that callers use
+# Public names of moved modules that callers use (other rows of MOVED: the new module's __all__,
+# else the functions and classes it defines)
 MOVED_NAMES = {"warpvol.peers": ["render_vtk", "offscreen_available", "offscreen_plotter", "MAPPERS",
                                  "FIXED_POINT_TERMINATION"],
                "warpvol.mesh_render": ["render_mesh"]}
@@ -77,7 +78,7 @@ def forget():
         for old in _compat.MOVED:
             sys.modules.pop(old, None)
             parent, _, child = old.rpartition(".")
-            if child in vars(sys.modules[parent]):
+            if child in vars(sys.modules.get(parent, object)):
                 delattr(sys.modules[parent], child)
     clear()
     yield
@@ -138,8 +139,9 @@ def test_old_path_from_package_import(forget, old):
     assert ns["mod"] is importlib.import_module(new)
 
 
-@pytest.mark.parametrize("old", sorted(_compat.MOVED))
+@pytest.mark.parametrize("old", sorted(o for o in _compat.MOVED if o.rpartition(".")[0] == "warpvol"))
 def test_old_path_attribute(forget, old):
+    """``wv.peers``: warpvol.__getattr__ serves the old names of modules that were directly in warpvol/."""
     parent, _, child = old.rpartition(".")
     new = _compat.MOVED[old]
     with pytest.warns(DeprecationWarning) as record:
@@ -152,12 +154,15 @@ def test_old_path_attribute(forget, old):
 @pytest.mark.parametrize("old", sorted(_compat.MOVED))
 def test_old_path_from_module_import_names(forget, old):
     new = _compat.MOVED[old]
-    names = MOVED_NAMES[old]
+    mod = importlib.import_module(new)
+    names = MOVED_NAMES.get(old) or list(getattr(mod, "__all__", ())) or sorted(
+        n for n, v in vars(mod).items() if not n.startswith("_") and getattr(v, "__module__", None) == new)
+    if not names:
+        pytest.skip(f"{new} defines no public names; list the ones callers use in MOVED_NAMES")
     ns = {}
     with pytest.warns(DeprecationWarning) as record:
         exec(compile(f"from {old} import {', '.join(names)}", __file__, "exec"), ns)
     _one_warning(record, new)
-    mod = importlib.import_module(new)
     for name in names:
         assert ns[name] is getattr(mod, name), name
 
