@@ -98,8 +98,11 @@ def test_bad_options():
     vol = wv.Volume(np.ones((4, 4, 4), np.float32))
     tf = wv.TransferFunction([(0, 1, 1, 1, 0.1), (2, 1, 1, 1, 0.1)])
     cam = wv.Camera.orbit(vol, azimuth=30, elevation=20, width=8, height=8)
-    with pytest.raises(TypeError, match="tolerance, model, methods"):
+    # step is a contract option auto lacks (it chooses the step): ValueError naming who has it
+    with pytest.raises(ValueError, match="'auto' does not support option 'step'; methods that do: raycast, slicing3d"):
         wv.render(vol, tf, cam, method="auto", step=0.5)
+    with pytest.raises(TypeError, match="valid: model, device, methods, threads, tolerance"):
+        wv.render(vol, tf, cam, method="auto", radius=0.5)
     with pytest.raises(ValueError, match="emission_absorption"):
         wv.render(vol, tf, cam, method="auto", model="mip")
     with pytest.raises(ValueError, match="raycast"):

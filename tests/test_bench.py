@@ -13,7 +13,9 @@ import math
 import numpy as np
 import pytest
 
+import warpvol as wv
 from warpvol import bench
+from warpvol.renderers import registry
 from warpvol.indirect import peers
 
 
@@ -123,16 +125,16 @@ def test_peak_memory_counts_numpy_and_warp():
     assert warp_bytes is None or warp_bytes >= 4_000_000
 
 
-def test_sweep_points_product_and_dropped_knobs(monkeypatch):
+def test_sweep_points_are_the_product_of_the_specs_knobs():
     pts, dropped = bench.sweep_points("raycast", quick=True)
-    q = {k: v[1] for k, v in bench.SWEEP_KNOBS["raycast"].items()}
+    q = registry.get("raycast").sweep_quick
     assert len(pts) == math.prod(len(v) for v in q.values()) and not dropped
     assert {tuple(sorted(p)) for p in pts} == {tuple(sorted(q))}
-    knobs = dict(bench.SWEEP_KNOBS)
-    knobs["shearwarp"] = dict(knobs["shearwarp"], step_voxels=((1.0, 0.5), (1.0,)))  # shear-warp has no step
-    monkeypatch.setattr(bench, "SWEEP_KNOBS", knobs)
-    pts, dropped = bench.sweep_points("shearwarp", quick=True)
-    assert dropped == ["step_voxels"] and all("step_voxels" not in p for p in pts)
+    full, _ = bench.sweep_points("raycast", quick=False)
+    assert len(full) == math.prod(len(v) for v in registry.get("raycast").sweep.values())
+    # A spec cannot declare a knob that is not an option (shear-warp has no step)
+    with pytest.raises(ValueError, match="'step_voxels' needs method 'sw' to have a 'step' option"):
+        wv.MethodSpec("sw", lambda *a, **k: None, sweep={"step_voxels": (1.0, 0.5)})
 
 
 @pytest.fixture(scope="module")
@@ -141,8 +143,6 @@ def tiny_sweep(tmp_path_factory):
     VTK mappers (gpu reported unavailable by a stubbed probe)."""
     out = tmp_path_factory.mktemp("sweep")
     mp = pytest.MonkeyPatch()
-    knobs = dict(bench.SWEEP_KNOBS, gone={"image_scale": ((1.0,), (1.0,))})
-    mp.setattr(bench, "SWEEP_KNOBS", knobs)
     real = peers.offscreen_available
     mp.setattr(peers, "offscreen_available",
                lambda mapper, **kw: (False, "stubbed: no GL here") if mapper == "gpu" else real(mapper, **kw))
@@ -159,11 +159,11 @@ def test_sweep_outputs(tiny_sweep):
     for key in ("config", "environment", "scenes", "compile", "skipped", "peers", "points", "pareto",
                 "memory_note", "files"):
         assert key in res
-    assert res["skipped"]["methods"] == {"gone": "not registered"}
+    assert res["skipped"]["methods"] == {"auto": "no sweep knobs in its MethodSpec"}
     # CSV: the fixed columns, one row per point
     with open(out / "sweep.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert list(rows[0]) == list(bench.CSV_COLUMNS)
+    assert list(rows[0]) == list(bench.csv_columns(res["config"]["methods"]))
     assert len(rows) == len(res["points"])
     # JSON: the same points; every warpvol point complete and positive
     data = json.loads((out / "sweep.json").read_text())
@@ -201,7 +201,7 @@ def test_sweep_peers(tiny_sweep):
     assert "step" in res["peers"]["parameter_mapping"]
     vtk = [p for p in res["points"] if p["method"] == "vtk_fixed_point"]
     if avail["fixed_point"]["available"]:
-        steps = bench.SWEEP_KNOBS["raycast"]["step_voxels"][1]
+        steps = bench.sweep_knobs("raycast", quick=True)["step_voxels"]
         assert [p["step_voxels"] for p in vtk] == list(steps)
         assert all(_positive_finite(p["rmse"]) and _positive_finite(p["seconds"]) for p in vtk)
     assert "vtk_gpu: unavailable" in bench.format_sweep(res)

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol import renderers
 from warpvol.color import COLOR_SPACES, linear_to_srgb, linear_transfer_function, srgb_to_linear
 
 METHODS = ["raycast", "slicing2d", "slicing3d", "shearwarp", "splatting"]
@@ -142,16 +141,16 @@ def test_outside_method_gets_the_decoded_tf_and_never_the_option():
         rgba[...] = [*tf.color(0.5), 1.0]
         return wv.Image(rgba, info={"method": "toy_colour", "seconds": 0.0})
 
-    renderers.register("toy_colour", toy)
+    wv.register_method(wv.MethodSpec("toy_colour", toy, options={"step": 2.0}))
     try:
         vol, tf, cam = slab_scene((0.8, 0.4, 0.2), 1.0)
         img = wv.render(vol, tf, cam, method="toy_colour", color_space="linear", step=1.0)
-        assert seen["options"] == {"step": 1.0}
+        assert seen["options"] == {"model": "emission_absorption", "step": 1.0}
         np.testing.assert_allclose(seen["colour"], srgb_to_linear([0.8, 0.4, 0.2]), atol=1e-12)
         assert img.info["color_space"] == "linear"
         assert tuple(img.to_uint8()[0, 0]) == (204, 102, 51)
     finally:
-        renderers._REGISTRY.pop("toy_colour", None)
+        wv.unregister_method("toy_colour")
 
 
 def test_linear_transfer_function_decodes_only_colours():

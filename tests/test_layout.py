@@ -37,11 +37,9 @@ LONG_MODULES = {
 
 # Modules with a function-local `import warpvol ...`: being moved in issue 14.
 LOCAL_WARPVOL_IMPORTS = {
-    "warpvol/auto.py": "being moved in issue 14",
     "warpvol/bench.py": "being moved in issue 14",
     "warpvol/cli.py": "being moved in issue 14",
     "warpvol/distributed_bench.py": "being moved in issue 14",
-    "warpvol/stability.py": "being moved in issue 14",
 }
 
 # Every public name of the former modules warpvol/reference.py and warpvol/indirect.py

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol.renderers import _scene, raycast
+from warpvol.renderers import raycast, scene_params as _scene
 
 
 def blob_scene(n=40):
@@ -37,6 +37,9 @@ def render_both(vol, tf, cam, **kw):
         general = wv.render(vol, tf, cam, method="raycast", **kw)
     finally:
         raycast.COMPOSITE_FAST_PATH = True
+    # Each image names the kernel that ran, so the equality below cannot pass on a silent fallback
+    assert fast.info["kernel"] == "raycast_composite_kernel", kw
+    assert general.info["kernel"] == "raycast_kernel", kw
     return fast, general
 
 
@@ -51,6 +54,24 @@ def test_composite_kernel_matches_general_kernel_bit_for_bit(kw):
         fast, general = render_both(vol, tf, cam, **kw)
         assert np.array_equal(fast.rgba, general.rgba), kw  # tolerance 0: same arithmetic, same order
         assert fast.info["samples"] == general.info["samples"], kw  # the same segments are skipped
+
+
+@pytest.mark.parametrize("tf_kind", ["jump", "ct_skin"])
+def test_composite_kernel_matches_general_kernel_where_cells_are_classified_exactly(tf_kind):
+    # Step-table cells that cannot meet the tolerance (a jump in the TF; the steep opacity correction of
+    # ct_skin where a nears 1) take the exact path inside both kernels: still the same image bit for bit
+    vol, _ = blob_scene()
+    if tf_kind == "jump":
+        tf = wv.TransferFunction([(0.0, 0.1, 0.2, 0.9, 0.0), (0.5, 0.1, 0.2, 0.9, 0.05), (0.5, 1.0, 0.5, 0.1, 0.6),
+                                  (1.6, 1.0, 0.9, 0.1, 0.8)], unit_distance=2.0)
+    else:
+        tf = wv.TransferFunction.preset("ct_skin", range=(0.0, 1.6))
+    cam = wv.Camera.orbit(vol, azimuth=25, elevation=30, width=27, height=25)
+    fast, general = render_both(vol, tf, cam)
+    table = fast.info["tf_table"]
+    assert table["size"] > 0 and table["exact_cells"] > 0, table  # a table, with exactly classified cells
+    assert np.array_equal(fast.rgba, general.rgba), tf_kind  # tolerance 0
+    assert fast.info["samples"] == general.info["samples"]
 
 
 def test_composite_kernel_matches_general_kernel_with_nan_voxels():

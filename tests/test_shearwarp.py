@@ -227,8 +227,10 @@ def test_transparent_run_skipping_is_exact(monkeypatch, interpolation):
 def test_bad_options():
     vol, tf = blob((6, 6, 6))
     cam = wv.Camera.orbit(vol, azimuth=10.0, elevation=10.0, width=8, height=8, parallel_projection=True)
-    with pytest.raises(TypeError, match="valid:.*early_termination"):
+    with pytest.raises(ValueError, match="'shearwarp' does not support option 'step'; methods that do: raycast"):
         wv.render(vol, tf, cam, method="shearwarp", step=0.5)
+    with pytest.raises(TypeError, match="valid:.*early_termination"):
+        wv.render(vol, tf, cam, method="shearwarp", radius=0.5)
     with pytest.raises(ValueError, match="valid:.*emission_absorption"):
         wv.render(vol, tf, cam, method="shearwarp", model="emission")
     with pytest.raises(ValueError, match="valid"):

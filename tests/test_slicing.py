@@ -229,8 +229,8 @@ def test_slicing3d_polygons(parallel):
 @pytest.mark.parametrize("options,error", [
     ({"model": "emission"}, ValueError), ({"model": "isosurface"}, ValueError), ({"model": "xray"}, ValueError),
     ({"interpolation": "cubic"}, ValueError), ({"compositing": "sideways"}, ValueError),
-    ({"early_termination": 0.9}, ValueError), ({"classification": "pre"}, TypeError),
-    ({"shading": None}, TypeError), ({"trace": "yes"}, TypeError), ({"threads": 0}, ValueError),
+    ({"early_termination": 0.9}, ValueError), ({"classification": "pre"}, ValueError),
+    ({"shading": None}, ValueError), ({"trace": "yes"}, TypeError), ({"threads": 0}, ValueError),
     ({"model": "mip", "compositing": "front_to_back"}, ValueError),
 ])
 def test_bad_options_raise(method, options, error):
@@ -240,13 +240,17 @@ def test_bad_options_raise(method, options, error):
         wv.render(vol, flat_tf(), cam, method=method, **options)
     if "model" in options and options["model"] != "mip":
         assert "emission_absorption" in str(info.value)  # lists the valid models
+    if set(options) & {"classification", "shading"}:
+        assert "methods that do: raycast" in str(info.value)  # contract options name who has them
 
 
 def test_method_specific_options_raise():
     vol = homogeneous(shape=(4, 4, 4))
     cam = wv.Camera.orbit(vol, azimuth=10, elevation=10, width=4, height=4)
-    with pytest.raises(TypeError, match="opacity_correction"):
+    with pytest.raises(ValueError, match="methods that do: raycast, slicing3d"):
         wv.render(vol, flat_tf(), cam, method="slicing2d", step=0.5)  # slices are the voxel planes
+    with pytest.raises(TypeError, match="opacity_correction"):
+        wv.render(vol, flat_tf(), cam, method="slicing2d", radius=0.5)
     with pytest.raises(TypeError, match="step"):
         wv.render(vol, flat_tf(), cam, method="slicing3d", opacity_correction=False)  # always exact
     with pytest.raises(ValueError):

@@ -306,8 +306,10 @@ def test_trace_and_info():
 def test_bad_options():
     vol, tf = blob((6, 6, 6))
     cam = wv.Camera.orbit(vol, azimuth=0.0, elevation=0.0, width=8, height=8)
-    with pytest.raises(TypeError, match="valid:.*kernel_radius"):
+    with pytest.raises(ValueError, match="'splatting' does not support option 'step'; methods that do"):
         wv.render(vol, tf, cam, method="splatting", step=0.5)
+    with pytest.raises(TypeError, match="valid:.*kernel_radius"):
+        wv.render(vol, tf, cam, method="splatting", radius=0.5)
     with pytest.raises(ValueError, match="kernel_radius"):
         wv.render(vol, tf, cam, method="splatting", kernel_radius=0.1)
     with pytest.raises(ValueError, match="per_splat"):

@@ -227,7 +227,7 @@ def test_bad_preset_and_colormap_arguments():
 def test_max_opacity_on_intervals_matches_brute_force():
     """Empty-space skipping asks for the TF's max opacity on each macro cell's [lo, hi]. Reference:
     the max over the interval ends and every control point inside, by brute force; exact."""
-    from warpvol.renderers import _scene
+    from warpvol.renderers import scene_params as _scene
 
     rng = np.random.default_rng(3)
     for n in (1, 2, 7, 300):

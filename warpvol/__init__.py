@@ -8,7 +8,8 @@ from ._memory import InsufficientMemoryError
 from .camera import Camera
 from .image import Image
 from .lighting import Phong
-from .rendering import methods, render
+from .renderers import MethodSpec, Option, register_method, unregister_method
+from .rendering import methods
 from .transfer import TransferFunction
 from .volume import Volume
 
@@ -17,6 +18,7 @@ __version__ = "0.1.0"
 _compat.install()  # old import paths of moved modules keep working for one release (warpvol/_compat.py)
 
 __all__ = ["Volume", "TransferFunction", "Camera", "Image", "Phong", "load", "render", "methods",
+           "MethodSpec", "Option", "register_method", "unregister_method",
            "InsufficientMemoryError",
            "isosurface", "surface_area", "surface_distance", "render_mesh", "compare", "render_distributed",
            "render_series", "__version__"]
@@ -29,6 +31,14 @@ _LAZY = {"isosurface": "indirect", "surface_area": "indirect", "surface_distance
 
 def __getattr__(name):
     # Lazy entry points: keep `import warpvol` light (no Warp, pyvista or file readers loaded).
+    if name == "render":
+        # The first access loads the built-in method specs, so help(wv.render) lists every method's options
+        from .renderers import registry as _methods
+        from .rendering import render
+
+        _methods.specs()
+        globals()["render"] = render
+        return render
     if name == "load":
         from .io import load
         return load

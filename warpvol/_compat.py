@@ -5,8 +5,8 @@ name did not change (``warpvol.indirect``, ``warpvol.reference``: the old module
 that re-export their public names) needs no row.
 
 :func:`install` (called by ``warpvol/__init__``; it imports nothing and does nothing else) puts a
-finder on ``sys.meta_path`` that answers only for the names in ``MOVED``, after every other finder
-has declined them. Importing an old path then issues a ``DeprecationWarning`` naming the new path
+finder first on ``sys.meta_path`` that answers only for the names in ``MOVED`` (first, so that the
+path finder cannot load a second copy of a moved submodule under its old name). Importing an old path then issues a ``DeprecationWarning`` naming the new path
 (attributed to the importing line), imports the new module, and binds that very module object under
 the old name in ``sys.modules`` and as an attribute of the parent package, so ``import
 warpvol.peers``, ``from warpvol.peers import render_vtk``, ``from warpvol import peers`` and
@@ -30,6 +30,9 @@ from ._deprecate import warn
 MOVED = {
     "warpvol.mesh_render": "warpvol.indirect.mesh_render",
     "warpvol.peers": "warpvol.indirect.peers",
+    # the methods' shared option table and scene set-up became public modules of warpvol.renderers
+    "warpvol.renderers._options": "warpvol.renderers.options",
+    "warpvol.renderers._scene": "warpvol.renderers.scene_params",
 }
 
 
@@ -67,6 +70,8 @@ _LOADER = _Loader()
 
 
 def install():
-    """Append the finder of old paths to ``sys.meta_path`` (once)."""
+    """Put the finder of old paths first on ``sys.meta_path`` (once). It answers only for the names in
+    ``MOVED``, so it must come before the path finder, which would otherwise load a second copy of a
+    moved submodule under its old name."""
     if not any(isinstance(f, _Finder) for f in sys.meta_path):
-        sys.meta_path.append(_Finder())
+        sys.meta_path.insert(0, _Finder())

@@ -15,8 +15,6 @@ __all__ = ["InsufficientMemoryError", "available_bytes", "require", "estimate_re
 
 # Bytes per pixel that any method may hold at once (RGBA, scalar, counters, sheet / frame buffers)
 _BYTES_PER_PIXEL = 96
-# Extra bytes per voxel a method derives from the volume, on top of the float32 field
-_METHOD_BYTES_PER_VOXEL = {"raycast": 1, "slicing2d": 12, "slicing3d": 0, "shearwarp": 36, "splatting": 16}
 _CLASSIFIED_BYTES_PER_VOXEL = 16  # pre-classified RGBA (raycast classification="pre")
 
 
@@ -74,8 +72,12 @@ def require(nbytes, what):
                                       f"available; use a smaller image or volume (or fewer bricks per worker)")
 
 
-def estimate_render_bytes(method, vol, cam, options):
-    """Conservative bytes a render will allocate that are not cached on ``vol`` yet."""
+def estimate_render_bytes(spec, vol, cam, options):
+    """Conservative bytes a render will allocate that are not cached on ``vol`` yet.
+
+    ``spec`` is the method's ``MethodSpec``: its ``bytes_per_voxel`` are the copies it derives from
+    the volume on top of the float32 field; ``options`` are the options the caller passed.
+    """
     pixels = int(cam.width) * int(cam.height)
     total = pixels * _BYTES_PER_PIXEL
     voxels = int(vol.data.size)
@@ -84,7 +86,7 @@ def estimate_render_bytes(method, vol, cam, options):
         per_voxel += 4 + 4 + 1  # float32 field (numpy + device copy) and the finite mask
         if vol.data.dtype.kind == "f":
             per_voxel += 4  # a validity mask if some voxel is NaN / Inf (assumed, not scanned)
-    per_voxel += _METHOD_BYTES_PER_VOXEL.get(method, 0)
+    per_voxel += spec.bytes_per_voxel
     if options.get("classification") == "pre":
         per_voxel += _CLASSIFIED_BYTES_PER_VOXEL
-    return total + voxels * per_voxel
+    return int(total + voxels * per_voxel)

@@ -18,7 +18,8 @@ The choice
 
    (with ``E(h) ~ K h^p`` the leading error term cancels in ``I*``; ``p`` is clamped to [0.5, 3]);
    its own uncertainty is ``u = RMSE(I*, I_{h/4})``;
-3. renders every **candidate** of :data:`CANDIDATES` (method and options) on the probe and estimates
+3. renders every **candidate** of :func:`candidate_settings` (each registered method with a ``cost``, in each
+   of its ``MethodSpec.auto`` settings) on the probe and estimates
    its error as ``e = RMSE(I_candidate, I*) + u``;
 4. estimates each candidate's **time** at the requested size from the calibrated cost table
    ``auto_calibration.json`` (``seconds = overhead + seconds_per_sample * samples``, the probe's
@@ -39,7 +40,8 @@ target machine with::
 
     warpvol bench --quick --calibrate warpvol/auto_calibration.json
 
-Without the file every method costs ``samples / 1e7`` seconds. The tolerance check itself needs
+A method the file does not cover costs what its ``MethodSpec.cost`` says (nanoseconds per sample,
+or its own callable). The tolerance check itself needs
 no calibration: the error estimates are measured on the probe for every call.
 
 ``img.info["auto"]`` reports the tolerance, the choice, its estimated error and time, every
@@ -57,8 +59,11 @@ from pathlib import Path
 import numpy as np
 
 from . import _validate
+from .renderers import registry as _methods
+from .renderers.registry import MethodSpec, Option, register_method
+from .rendering import check_scene, render
 
-__all__ = ["render_auto", "choose", "CANDIDATES", "DEFAULT_TOLERANCE", "MIN_TOLERANCE", "SAFETY",
+__all__ = ["render_auto", "choose", "candidate_settings", "estimate_seconds", "DEFAULT_TOLERANCE", "MIN_TOLERANCE", "SAFETY",
            "PROBE_SIZE", "LADDER_STEP", "calibration", "fit_calibration", "write_calibration",
            "CALIBRATION_FILE"]
 
@@ -72,29 +77,21 @@ SAFETY = 2.0
 PROBE_SIZE = 48
 #: Coarsest step of the step-doubling reference ladder, in voxel spacings.
 LADDER_STEP = 0.25
-#: (method, options) tried, steps in voxel spacings (``step_voxels``); unregistered methods are skipped.
-CANDIDATES = (
-    ("raycast", {"step_voxels": 2.0}),
-    ("raycast", {"step_voxels": 1.0}),
-    ("raycast", {"step_voxels": 0.5}),
-    ("raycast", {"step_voxels": 0.25}),
-    ("raycast", {"step_voxels": 0.125}),
-    ("raycast", {"step_voxels": 2.0, "classification": "preintegrated"}),
-    ("raycast", {"step_voxels": 1.0, "classification": "preintegrated"}),
-    ("raycast", {"step_voxels": 0.5, "classification": "preintegrated"}),
-    ("slicing3d", {"step_voxels": 1.0}),
-    ("slicing3d", {"step_voxels": 0.5}),
-    ("slicing2d", {}),
-    ("shearwarp", {}),
-    ("splatting", {}),
-)
-#: Options ``method="auto"`` takes besides ``tolerance``.
-OPTIONS = ("tolerance", "model", "methods", "threads", "device")
+#: Options ``method="auto"`` takes besides ``model``.
+OPTIONS = ("tolerance", "methods", "threads", "device")
 MODELS = ("emission_absorption", "absorption")
 CALIBRATION_FILE = Path(__file__).with_name("auto_calibration.json")
-_DEFAULT_COST = {"overhead_seconds": 0.0, "seconds_per_sample": 1e-7}
-_TERMINATING = ("raycast", "slicing2d", "slicing3d", "shearwarp", "splatting")
-_FRONT_TO_BACK = ("slicing2d", "slicing3d", "splatting")  # their default compositing is back to front
+
+
+def candidate_settings(methods=None):
+    """``(method, setting)`` pairs ``method="auto"`` tries: every registered method with a ``cost``,
+    each of its ``MethodSpec.auto`` settings (steps as ``step_voxels``), optionally only ``methods``."""
+    out = []
+    for spec in _methods.specs():
+        if spec.cost is None or (methods is not None and spec.name not in methods):
+            continue
+        out += [(spec.name, dict(setting)) for setting in spec.auto]
+    return out
 
 
 def _tolerance(value):
@@ -111,30 +108,17 @@ def _tolerance(value):
     return v
 
 
-def _check_options(options):
-    import warpvol as wv
-
-    unknown = sorted(set(options) - set(OPTIONS))
-    if unknown:
-        raise TypeError(f"method 'auto' got unknown option(s) {', '.join(map(repr, unknown))}; valid: "
-                        f"{', '.join(OPTIONS)} (auto chooses method, step and classification itself)")
-    tol = _tolerance(options.get("tolerance"))
-    model = _validate.choice("model", options.get("model", "emission_absorption"), MODELS)
-    registered = wv.methods()
-    methods = options.get("methods")
-    if methods is None:
-        methods = tuple(m for m in dict.fromkeys(c[0] for c in CANDIDATES) if m in registered)
-    else:
-        if isinstance(methods, str):
-            methods = (methods,)
-        methods = tuple(methods)
-        known = sorted({c[0] for c in CANDIDATES} & set(registered))
-        if not methods:
-            raise ValueError(f"methods must name at least one of {', '.join(known)}")
-        for m in methods:
-            _validate.choice("methods[i]", m, known)
-    extra = {k: options[k] for k in ("threads", "device") if k in options}
-    return tol, model, methods, extra
+def _check_methods(value, context=None):
+    known = [n for n, _ in candidate_settings()]
+    known = list(dict.fromkeys(known))
+    if value is None:
+        return tuple(known)
+    methods = (value,) if isinstance(value, str) else tuple(value)
+    if not methods:
+        raise ValueError(f"methods must name at least one of {', '.join(known)}")
+    for m in methods:
+        _validate.choice("methods[i]", m, known)
+    return methods
 
 
 # --- calibration ------------------------------------------------------------------------------------
@@ -157,6 +141,18 @@ def calibration(path=None):
 def _cost_key(method, options):
     cls = options.get("classification", "post")
     return f"{method}/{cls}" if method == "raycast" else method
+
+
+def estimate_seconds(spec, vol, cam, options, samples, costs):
+    """Seconds of a render with ``samples`` samples: the calibrated fit where the cost table has the
+    method (``overhead + seconds_per_sample * samples``), else the spec's ``cost`` (ns per sample, or
+    its callable)."""
+    fit = costs.get(_cost_key(spec.name, options))
+    if fit is not None:
+        return fit["overhead_seconds"] + fit["seconds_per_sample"] * samples
+    if callable(spec.cost):
+        return float(spec.cost(vol, cam, options))
+    return spec.cost * 1e-9 * samples
 
 
 def fit_calibration(points):
@@ -221,16 +217,16 @@ def _probe_camera(cam):
 
 
 def _options_for(vol, method, spec, model, termination, extra):
-    opts = dict(extra)
+    mspec = _methods.get(method)
+    opts = {k: v for k, v in extra.items() if k in mspec.options}  # threads, device where it has them
     opts["model"] = model
     for k, v in spec.items():
         if k == "step_voxels":
             opts["step"] = float(v) * float(np.min(vol.spacing))
         else:
             opts[k] = v
-    if method in _TERMINATING:
-        if method in _FRONT_TO_BACK:
-            opts["compositing"] = "front_to_back"
+    if mspec.terminates_early:
+        opts.update(mspec.front_to_back_options())
         opts["early_termination"] = termination
     return opts
 
@@ -261,22 +257,20 @@ def choose(vol, tf, cam, tolerance=DEFAULT_TOLERANCE, *, model="emission_absorpt
     report : dict
         What ``img.info["auto"]`` holds.
     """
-    import warpvol as wv
-
-    from .rendering import check_scene
-
     check_scene(vol, tf, cam)
-    opts = dict(extra, tolerance=tolerance, model=model)
-    if methods is not None:
-        opts["methods"] = methods
-    tol, model, methods, extra = _check_options(opts)
+    unknown = sorted(set(extra) - {"threads", "device"})
+    if unknown:
+        raise TypeError(f"choose() got unknown option(s) {', '.join(map(repr, unknown))}; valid: threads, device")
+    tol = _tolerance(tolerance)
+    model = _validate.choice("model", model, MODELS)
+    methods = _check_methods(methods)
     t0 = time.perf_counter()
     probe = _probe_camera(cam)
     pixel_ratio = (cam.width * cam.height) / (probe.width * probe.height)
     h0 = float(np.min(vol.spacing))
 
     # Step-doubling reference on the probe (Richardson)
-    ladder = [wv.render(vol, tf, probe, method="raycast", model=model, step=LADDER_STEP * h0 / 2 ** k,
+    ladder = [render(vol, tf, probe, method="raycast", model=model, step=LADDER_STEP * h0 / 2 ** k,
                         early_termination=None, **extra).rgba.astype(np.float64) for k in range(3)]
     d1, d2 = _rmse(ladder[0], ladder[1]), _rmse(ladder[1], ladder[2])
     p = float(np.clip(math.log2(d1 / d2), 0.5, 3.0)) if d1 > 0 and d2 > 0 else 2.0
@@ -286,21 +280,18 @@ def choose(vol, tf, cam, tolerance=DEFAULT_TOLERANCE, *, model="emission_absorpt
     termination = float(np.clip(1.0 - tol / 4.0, 0.9, 1.0 - 1e-7))
     costs = calibration()
     candidates = []
-    for method, spec in CANDIDATES:
-        if method not in methods:
-            continue
+    for method, spec in candidate_settings(methods):
         o = _options_for(vol, method, spec, model, termination, extra)
         entry = {"method": method, "options": _plain(o), "spec": dict(spec)}
         try:
-            img = wv.render(vol, tf, probe, method=method, **o)
+            img = render(vol, tf, probe, method=method, **o)
         except (TypeError, ValueError) as exc:
             entry.update(skipped=f"{type(exc).__name__}: {exc}", feasible=False)
             candidates.append(entry)
             continue
         err = _rmse(img.rgba, ref) + unc
         samples = float(img.info.get("samples", 0) or 0) * pixel_ratio
-        cost = costs.get(_cost_key(method, o), _DEFAULT_COST)
-        secs = cost["overhead_seconds"] + cost["seconds_per_sample"] * samples
+        secs = estimate_seconds(_methods.get(method), vol, cam, o, samples, costs)
         entry.update(estimated_error=err, estimated_seconds=secs, estimated_samples=samples,
                      feasible=bool(SAFETY * err <= tol), _options=o)
         candidates.append(entry)
@@ -341,7 +332,7 @@ def choose(vol, tf, cam, tolerance=DEFAULT_TOLERANCE, *, model="emission_absorpt
         "reference_uncertainty": unc,
         "safety": SAFETY,
         "early_termination": termination,
-        "calibration": str(CALIBRATION_FILE) if costs else "none (default cost 1e-7 s per sample)",
+        "calibration": str(CALIBRATION_FILE) if costs else "none (each method's MethodSpec.cost)",
         "seconds": time.perf_counter() - t0,
     }
     return best["method"], best["_options"], report
@@ -351,18 +342,19 @@ def _plain(options):
     return {k: v for k, v in options.items()}
 
 
-def render_auto(vol, tf, cam, **options):
+def render_auto(vol, tf, cam, *, model="emission_absorption", tolerance=None, methods=None, threads=None,
+                device="cpu"):
     """``wv.render(vol, tf, cam, method="auto", tolerance=..., ...)``.
 
     Parameters
     ----------
     vol, tf, cam : Volume, TransferFunction, Camera
+    model : {"emission_absorption", "absorption"}
     tolerance : float, optional
         RMSE of premultiplied RGBA against the converged float64 reference; positive, finite and at
         least ``MIN_TOLERANCE`` (1e-5). Default :data:`DEFAULT_TOLERANCE` (0.01).
-    model : {"emission_absorption", "absorption"}
     methods : sequence of str, optional
-        Only consider these methods.
+        Only consider these methods (default every registered method with a ``cost``).
     threads, device
         Passed to every render.
 
@@ -372,12 +364,21 @@ def render_auto(vol, tf, cam, **options):
         The chosen method's image; ``info["auto"]`` holds the report of :func:`choose` and
         ``info["seconds"]`` includes the time of the choice.
     """
-    import warpvol as wv
-
-    tol, model, methods, extra = _check_options(options)
-    method, opts, report = choose(vol, tf, cam, tol, model=model, methods=methods, **extra)
-    img = wv.render(vol, tf, cam, method=method, **opts)
+    extra = {"device": device} if threads is None else {"threads": threads, "device": device}
+    method, opts, report = choose(vol, tf, cam, tolerance, model=model, methods=methods, **extra)
+    img = render(vol, tf, cam, method=method, **opts)
     img.info["auto"] = report
     img.info["requested_method"] = "auto"
     img.info["seconds"] = float(img.info.get("seconds", 0.0)) + report["seconds"]
     return img
+
+
+register_method(MethodSpec(
+    "auto", render_auto, MODELS,
+    {"tolerance": Option(None, check=lambda v, ctx: _tolerance(v),
+                         doc=f"RMSE against the converged reference to stay within; None: {DEFAULT_TOLERANCE}"),
+     "methods": Option(None, check=lambda v, ctx: _check_methods(v),
+                       doc="only consider these methods; None: every method with a cost"),
+     "threads": Option(None, doc="CPU threads of every render"),
+     "device": Option("cpu", doc="device of every render")},
+    variants={}, doc="the cheapest method and settings expected to meet a tolerance"))

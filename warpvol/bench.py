@@ -30,8 +30,8 @@ stop rays at the same opacity.
 Sweeps: speed against accuracy
 ------------------------------
 ``warpvol bench`` (or :func:`run_sweep`) renders every registered method over its quality knobs,
-declared in one place, :data:`SWEEP_KNOBS` (step or slice spacing, image size, classification,
-interpolation, opacity correction, splat radius), on analytic scenes with exact answers
+declared by each method's :class:`~warpvol.MethodSpec` (``sweep``: step or slice spacing, image size,
+classification, interpolation, opacity correction, splat radius), on analytic scenes with exact answers
 (:func:`warpvol.scenes.gaussian_blob`, :func:`warpvol.scenes.sphere`) and on real volumes from
 :mod:`warpvol.assets` (neghip from the checkout's ``assets/``, the CT head from package data)
 scored against the converged float64 reference (:func:`warpvol.reference.converged`).
@@ -60,9 +60,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .renderers import registry as _registry
+
 __all__ = ["run_bench", "bench_volume", "bench_transfer_function", "main", "add_arguments", "run_from_args",
            "QUICK_SIZE", "QUICK_IMAGE", "run_sweep", "sweep_points", "sweep_scenes", "pareto_front",
-           "write_csv", "plot_sweep", "peak_memory", "SWEEP_KNOBS", "SWEEP_SCENES", "CSV_COLUMNS",
+           "write_csv", "plot_sweep", "peak_memory", "sweep_knobs", "knob_columns", "csv_columns", "SWEEP_SCENES",
            "VTK_PARAMETER_MAPPING"]
 
 DEFAULT_SIZE, DEFAULT_IMAGE = 256, 512
@@ -431,32 +433,30 @@ def format_table(result):
 
 
 # --- sweeps: speed against accuracy ------------------------------------------------------------------
-#: Each method's quality knobs: knob -> (values of the full run, values of ``--quick``). The knob
-#: ``step_voxels`` sets ``step`` in units of the smallest voxel spacing, ``image_scale`` renders at
-#: that fraction of the base image size (then resized up for scoring); every other knob is the
-#: render option of that name. A method that is not registered is skipped; a knob the method does
-#: not accept is dropped (both reported under ``skipped``).
-SWEEP_KNOBS = {
-    "raycast": {"step_voxels": ((2.0, 1.0, 0.5, 0.25, 0.125), (2.0, 1.0, 0.5)),
-                "image_scale": ((1.0, 0.5, 0.25), (1.0, 0.5)),
-                "classification": (("post", "pre", "preintegrated"), ("post", "preintegrated")),
-                "interpolation": (("trilinear", "nearest"), ("trilinear", "nearest")),
-                "early_termination": ((0.99, None), (0.99,))},
-    "slicing2d": {"image_scale": ((1.0, 0.5, 0.25), (1.0, 0.5)),
-                  "interpolation": (("trilinear", "nearest"), ("trilinear", "nearest")),
-                  "opacity_correction": ((True, False), (True, False))},
-    "slicing3d": {"step_voxels": ((2.0, 1.0, 0.5, 0.25), (2.0, 1.0, 0.5)),
-                  "image_scale": ((1.0, 0.5, 0.25), (1.0, 0.5)),
-                  "interpolation": (("trilinear", "nearest"), ("trilinear", "nearest"))},
-    "shearwarp": {"image_scale": ((1.0, 0.5, 0.25), (1.0, 0.5)),
-                  "classification": (("pre", "post"), ("pre", "post")),
-                  "interpolation": (("trilinear", "nearest"), ("trilinear", "nearest"))},
-    "splatting": {"kernel_radius": ((1.0, 1.5, 2.0, 3.0), (1.5, 2.0, 3.0)),
-                  "image_scale": ((1.0, 0.5, 0.25), (1.0, 0.5))},
-}
-#: The knobs as CSV columns (a method without the knob leaves the cell empty).
-_KNOB_COLUMNS = ("step_voxels", "image_scale", "classification", "interpolation", "early_termination",
-                 "opacity_correction", "kernel_radius")
+def sweep_knobs(method, quick=False):
+    """The quality knobs of ``method`` from its :class:`~warpvol.MethodSpec`: knob -> values.
+
+    ``MethodSpec.sweep`` (the full run) or ``sweep_quick`` (``--quick``). The knob ``step_voxels``
+    sets ``step`` in units of the smallest voxel spacing, ``image_scale`` renders at that fraction of
+    the base image size (then resized up for scoring); every other knob is the option of that name.
+    """
+    spec = _registry.get(method)
+    return dict(spec.sweep_quick if quick else spec.sweep)
+
+
+#: Knob columns every CSV starts with; the knobs of other methods follow in the order they appear.
+_BASE_KNOB_COLUMNS = ("step_voxels", "image_scale", "classification", "interpolation", "early_termination",
+                      "opacity_correction", "kernel_radius")
+
+
+def knob_columns(methods=None):
+    """The knobs as CSV columns: the built-ins' first, then any other method's (empty where a method
+    has no such knob)."""
+    cols = list(_BASE_KNOB_COLUMNS)
+    for spec in (_registry.specs() if methods is None else [_registry.get(m) for m in methods]):
+        cols += [k for k in list(spec.sweep) + list(spec.sweep_quick) if k not in cols]
+    return tuple(cols)
+
 
 #: name -> (kind, what, quick). Analytic scenes are scored against their closed form, assets
 #: against :func:`warpvol.reference.converged`.
@@ -467,10 +467,16 @@ SWEEP_SCENES = {
     "ct_head": ("asset", "ct_head_headsq (64 x 64 x 93), TF preset 'ct_skin'", False),
 }
 
-CSV_COLUMNS = ("scene", "reference", "method", "label") + _KNOB_COLUMNS + (
+#: The CSV columns after the knobs (:func:`csv_columns`).
+_RESULT_COLUMNS = (
     "step", "image", "rmse", "max_abs", "ssim", "seconds", "seconds_min", "seconds_max", "kernel_seconds",
     "first_seconds", "repeats", "peak_bytes", "peak_python_bytes", "peak_warp_bytes", "samples",
     "samples_per_second", "pareto", "error")
+
+
+def csv_columns(methods=None):
+    """The columns of ``sweep.csv``: scene, reference, method, label, the knobs, the results."""
+    return ("scene", "reference", "method", "label") + knob_columns(methods) + _RESULT_COLUMNS
 
 #: How the VTK points are made comparable (``sweep.json["peers"]["parameter_mapping"]``).
 VTK_PARAMETER_MAPPING = {
@@ -575,35 +581,20 @@ def peak_memory(fn):
     return result, int(max(py_peak, 0)), warp_bytes
 
 
-def _accepted_options(method):
-    """Option names ``method`` accepts (its module's ``OPTIONS`` and ``EXTRA``), or None if unknown."""
-    import inspect
-
-    from . import renderers
-
-    try:
-        mod = inspect.getmodule(renderers.get(method))
-    except (ValueError, TypeError):
-        return None
-    names = set(getattr(mod, "OPTIONS", ()) or ()) | set(getattr(mod, "EXTRA", {}) or {})
-    return names or None
-
-
 def sweep_points(method, quick=False):
     """The knob settings swept for ``method``: ``(points, dropped)``.
 
-    ``points`` is the Cartesian product of the method's :data:`SWEEP_KNOBS` values, as dicts;
-    ``dropped`` the knobs the registered method does not accept.
+    ``points`` is the Cartesian product of the values of :func:`sweep_knobs`, as dicts; ``dropped``
+    the knobs the method does not accept (none for a spec: ``MethodSpec`` checks its knobs).
     """
-    knobs = SWEEP_KNOBS.get(method, {})
-    accepted = _accepted_options(method)
+    spec = _registry.get(method)
     use, dropped = {}, []
-    for knob, (full, fast) in knobs.items():
+    for knob, values in sweep_knobs(method, quick).items():
         option = "step" if knob == "step_voxels" else knob
-        if knob != "image_scale" and accepted is not None and option not in accepted:
+        if knob != "image_scale" and option not in spec.options:
             dropped.append(knob)
             continue
-        use[knob] = fast if quick else full
+        use[knob] = values
     names = list(use)
     return [dict(zip(names, combo)) for combo in itertools.product(*(use[n] for n in names))], dropped
 
@@ -701,7 +692,7 @@ def _measure(vol, tf, cam, method, knobs, repeats, ref, fixed):
     size = max(8, int(round(cam.width * scale)))
     rcam = cam if size == cam.width else cam.replace(width=size, height=max(8, int(round(cam.height * scale))))
     row = {"method": method, "label": _label(method, knobs), "image": rcam.width, "step": options.get("step"),
-           "repeats": repeats, **{k: knobs.get(k) for k in _KNOB_COLUMNS}}
+           "repeats": repeats, **knobs}
     try:
         first, secs, ksecs, img = _time_renders(lambda: wv.render(vol, tf, rcam, method=method, **options),
                                                 repeats)
@@ -781,7 +772,7 @@ def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None
     scenes : sequence of str, optional
         Keys of :data:`SWEEP_SCENES`.
     methods : sequence of str, optional
-        Methods to sweep (default every registered method that has a :data:`SWEEP_KNOBS` entry).
+        Methods to sweep (default every registered method whose spec declares a ``sweep``).
     image : int, optional
         Base image width and height (default 48 quick, 128 full); the reference is rendered at it.
     size : int, optional
@@ -817,24 +808,22 @@ def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None
     peers = (peers,) if isinstance(peers, str) else tuple(peers)
     for p in peers:
         _validate.choice("peer", p, _peers.MAPPERS)
-    registered = wv.methods()
+    registered = _registry.names()
     if methods is None:
-        methods = [m for m in SWEEP_KNOBS if m in registered]
-        skipped_methods = {m: "not registered" for m in SWEEP_KNOBS if m not in registered}
+        methods = [spec.name for spec in _registry.specs() if spec.sweep]
     else:
         methods = list(methods)
         for m in methods:
             _validate.choice("method", m, registered)
-        skipped_methods = {}
-    skipped_methods.update({m: "no sweep knobs declared in bench.SWEEP_KNOBS" for m in registered
-                            if m not in SWEEP_KNOBS and m not in methods})
+    skipped_methods = {spec.name: "no sweep knobs in its MethodSpec" for spec in _registry.specs()
+                       if not spec.sweep and spec.name not in methods}
     plan, dropped = {}, {}
     for m in methods:
         plan[m], d = sweep_points(m, quick)
         if d:
             dropped[m] = d
     built = sweep_scenes(scenes, quick, size)
-    raycast_steps = SWEEP_KNOBS["raycast"]["step_voxels"][1 if quick else 0]
+    raycast_steps = sweep_knobs("raycast", quick)["step_voxels"]
     n_vtk = len(peers) * len(raycast_steps)
     total = len(built) * (sum(len(v) for v in plan.values()) + n_vtk)
 
@@ -855,7 +844,7 @@ def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None
                                  "shape": list(vol.shape), "spacing": [float(s) for s in vol.spacing],
                                  "volume_bytes": int(vol.data.nbytes), "camera": repr(cam), "reference": rinfo}
             for m in methods:
-                fixed = {"threads": threads}
+                fixed = {"threads": threads} if "threads" in _registry.get(m).options else {}
                 for knobs in plan[m]:
                     bar.set_postfix_str(f"{sname}: {_label(m, knobs)}")
                     row = _measure(vol, tf, cam, m, knobs, repeats, ref, fixed)
@@ -899,7 +888,7 @@ def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None
     result = {
         "kind": "sweep",
         "config": {"quick": quick, "image": image, "repeats": repeats, "threads": threads, "peers": list(peers),
-                   "methods": methods, "knobs": {m: {k: list(v[1 if quick else 0]) for k, v in SWEEP_KNOBS[m].items()
+                   "methods": methods, "knobs": {m: {k: list(v) for k, v in sweep_knobs(m, quick).items()
                                                       if k not in dropped.get(m, ())} for m in methods},
                    "camera": "Camera.orbit(vol, azimuth=30, elevation=20, width=image, height=image), "
                              "perspective 30 deg",
@@ -950,14 +939,17 @@ def _environment(wp, threads, load_before):
 
 
 def write_csv(rows, path):
-    """Write sweep rows with the fixed :data:`CSV_COLUMNS` (missing values as empty cells)."""
+    """Write sweep rows with the columns of :func:`csv_columns` for the rows' methods (missing values as
+    empty cells)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    methods = [m for m in dict.fromkeys(r.get("method") for r in rows) if m in _registry.names()]
+    columns = csv_columns(methods)
     with path.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(CSV_COLUMNS), extrasaction="ignore")
+        w = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore")
         w.writeheader()
         for r in rows:
-            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in CSV_COLUMNS})
+            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in columns})
     return path
 
 

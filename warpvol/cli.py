@@ -24,7 +24,8 @@ DEFAULT_ASSET_VIEW_UP = (0.0, 0.0, -1.0)  # headsq slices run from the crown dow
 
 
 def _add_render(sub):
-    from .kernels.constants import CLASSIFICATIONS, COMPOSITINGS, INTERPOLATIONS, MODELS
+    from . import models
+    from .kernels.constants import CLASSIFICATIONS, COMPOSITINGS, INTERPOLATIONS
 
     p = sub.add_parser(
         "render", help="render a volume file to a PNG",
@@ -34,7 +35,7 @@ def _add_render(sub):
     p.add_argument("file", nargs="?", help="volume file: .npy .nrrd .nhdr .nii .nii.gz .vti .vtk .mha .mhd .tif")
     p.add_argument("-o", "--output", default="warpvol.png", help="output PNG path")
     p.add_argument("--method", default="raycast", help="rendering method (see `warpvol methods`)")
-    p.add_argument("--model", default="emission_absorption", choices=sorted(MODELS), help="optical model")
+    p.add_argument("--model", default="emission_absorption", choices=models.names(), help="optical model")
     p.add_argument("--tf", default=None,
                    help=f"transfer-function preset stretched over the data range (see `warpvol presets`); "
                         f"default {DEFAULT_PRESET} for the bundled CT, grayscale otherwise")

@@ -32,6 +32,7 @@ import numpy as np
 from . import _deprecate, _validate
 from .image import Image
 from .lighting import Phong
+from .renderers import registry as _registry
 from .rendering import check_scene, methods as _all_methods, render
 
 __all__ = ["compare", "default_iso_level", "REFERENCES"]
@@ -82,7 +83,8 @@ def compare(vol, tf, cam, *, methods=None, level=None, reference="raycast", opti
     tf : TransferFunction
     cam : Camera
     methods : sequence of str, optional
-        Direct methods to run; default all of ``wv.methods()``. A method that cannot render the
+        Direct methods to run; default every registered method the studies compare (those whose
+        ``MethodSpec.variants`` is not empty: all but ``auto``). A method that cannot render the
         scene (it rejects an option or model, or fails) is reported in the numbers and its panel,
         not raised.
     level : float, None or False
@@ -130,8 +132,8 @@ def compare(vol, tf, cam, *, methods=None, level=None, reference="raycast", opti
 
     check_scene(vol, tf, cam)
     valid = _all_methods()
-    if methods is None:
-        methods = valid
+    if methods is None:  # every method the studies compare (auto, which picks one of them, is not)
+        methods = [spec.name for spec in _registry.specs() if spec.variants]
     elif isinstance(methods, str) or not all(isinstance(m, str) for m in methods):
         raise TypeError(f"methods must be a sequence of method names from {valid}")
     methods = list(methods)

@@ -52,18 +52,19 @@ from pathlib import Path
 import numpy as np
 
 from . import _validate
+from .renderers import registry as _methods
+from . import models as _models
 from .camera import Camera
 from .color import DEFAULT_COLOR_SPACE, check_color_space, linear_transfer_function
 from .image import Image
 from .transfer import TransferFunction
 
-__all__ = ["render_distributed", "render_series", "SUPPORTED_MODELS", "SUPPORTED_METHODS"]
+__all__ = ["render_distributed", "render_series", "supported_methods"]
 
-#: Methods ``render_distributed`` can split into bricks.
-SUPPORTED_METHODS = ("raycast",)
-#: Optical models whose pixel is a fold of per-segment terms (keep equal to ``raycast.BRICK_MODELS``).
-SUPPORTED_MODELS = ("emission_absorption", "absorption", "mip", "minip")
-_PROJECTIONS = ("mip", "minip")
+
+def supported_methods():
+    """The registered methods ``render_distributed`` can split into bricks (their spec has ``render_brick``)."""
+    return [spec.name for spec in _methods.specs() if spec.distributable]
 #: Options ``render_distributed`` passes to every brick.
 OPTIONS = ("model", "step", "interpolation", "classification", "compositing", "early_termination",
            "empty_space_skipping", "macrocell_size", "threads", "device")
@@ -123,14 +124,15 @@ def _geometry(spacing, origin, attrs):
 
 
 def _check_method(method):
-    if not isinstance(method, str):
-        raise TypeError(f"method must be a string, one of {list(SUPPORTED_METHODS)}, got {type(method).__name__}")
-    if method not in SUPPORTED_METHODS:
-        raise ValueError(f"render_distributed supports method(s) {', '.join(SUPPORTED_METHODS)}, got {method!r} "
+    """The spec of ``method``; ``ValueError`` unless it can be bricked (``MethodSpec.render_brick``)."""
+    spec = _methods.get(method)
+    if not spec.distributable:
+        raise ValueError(f"render_distributed supports method(s) {', '.join(supported_methods())}, got {method!r} "
                          "(the other methods composite whole slices, which bricks cannot split)")
+    return spec
 
 
-def _resolve_options(options, spacing, diagonal):
+def _resolve_options(spec, options, spacing, diagonal):
     """Check the brick options on the client; every brick gets the same resolved values."""
     unknown = sorted(set(options) - set(OPTIONS))
     if unknown:
@@ -139,22 +141,22 @@ def _resolve_options(options, spacing, diagonal):
     opt = dict(options)
     model = opt.get("model", "emission_absorption")
     if not isinstance(model, str):
-        raise TypeError(f"model must be a string, one of {list(SUPPORTED_MODELS)}, got {type(model).__name__}")
-    if model not in SUPPORTED_MODELS:
-        raise ValueError(f"render_distributed composites models {', '.join(SUPPORTED_MODELS)}, got model "
+        raise TypeError(f"model must be a string, one of {list(spec.brick_models)}, got {type(model).__name__}")
+    if model not in spec.brick_models:
+        raise ValueError(f"render_distributed composites models {', '.join(spec.brick_models)}, got model "
                          f"{model!r}")
     opt["model"] = model
     cls = _validate.choice("classification", opt.get("classification", "post"), ("post", "pre", "preintegrated"))
     if cls == "preintegrated":
         raise ValueError("classification 'preintegrated' is not available in render_distributed (a segment's "
                          "table domain would differ per brick); valid: post, pre")
-    if cls != "post" and model in _PROJECTIONS:
+    if cls != "post" and model in _models.projections():
         raise ValueError(f"classification {cls!r} is not available for model {model!r}; valid: post")
     opt["classification"] = cls
     opt["interpolation"] = _validate.choice("interpolation", opt.get("interpolation", "trilinear"),
                                             ("trilinear", "nearest"))
     if "compositing" in opt:
-        if model in _PROJECTIONS:
+        if model in _models.projections():
             raise ValueError(f"option 'compositing' applies to models emission_absorption, absorption, "
                              f"not to model {model!r}")
         _validate.choice("compositing", opt["compositing"], ("front_to_back", "back_to_front"))
@@ -353,6 +355,7 @@ def _render_brick(block, spec, tf, cam, options):
     from .renderers import raycast
     from .volume import Volume
 
+    method = _methods.get(spec["method"])
     t0 = time.perf_counter()
     block = np.asarray(block)
     if block.shape != spec["shape"]:
@@ -384,7 +387,7 @@ def _render_brick(block, spec, tf, cam, options):
     r0, r1, c0, c1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
     vol = Volume(block, spacing=spec["spacing"], origin=spec["brick_origin"])
     brick = raycast.Brick(spec["frame_origin"], spec["extent"], ranges, (r0, r1))
-    img = raycast._render(vol, tf, cam, options, brick=brick)
+    img = method.render_brick(vol, tf, cam, method.resolve_options(vol, cam, options), brick)
     part.update(rgba=np.ascontiguousarray(img.rgba[:, c0:c1]), rows=(r0, r1), cols=(c0, c1),
                 samples=img.info["samples"], seconds=time.perf_counter() - t0)
     if img.scalar is not None:
@@ -396,22 +399,21 @@ def _composite_task(parts, tf, cam, model, device):
     """Fold the partial images: "over" in visibility order, or max / min of the scalars."""
     from . import _device
     from . import distributed_kernel as k
-    from .kernels import constants
-    from .renderers import _scene
+    from .renderers import scene_params
 
     wp = _device.warp()
     device = _device.resolve(device)
     H, W = cam.height, cam.width
     parts = [p for p in parts if p["rgba"] is not None]
     scalar = None
-    if model in _PROJECTIONS:
+    if model in _models.projections():
         best = wp.full((H, W), float("nan"), dtype=float, device=device)
         for p in parts:
             part = wp.array(p["scalar"], dtype=float, device=device)
-            wp.launch(k.fold_kernel, dim=part.shape, inputs=[best, part, constants.MODELS[model], p["rows"][0],
+            wp.launch(k.fold_kernel, dim=part.shape, inputs=[best, part, _models.code(model), p["rows"][0],
                                                              p["cols"][0]], device=device)
         rgba = wp.empty((H, W), dtype=wp.vec4, device=device)
-        wp.launch(k.projection_kernel, dim=(H, W), inputs=[_scene.tf_params(wp, tf, device), best, rgba],
+        wp.launch(k.projection_kernel, dim=(H, W), inputs=[scene_params.tf_params(wp, tf, device), best, rgba],
                   device=device)
         scalar = best.numpy()
     else:
@@ -491,7 +493,7 @@ def render_distributed(source, tf, cam, spacing=None, origin=None, client=None, 
 
     t_start = time.perf_counter()
     _check_scene(tf, cam)
-    _check_method(method)
+    method_spec = _check_method(method)
     retries = _validate.integer("retries", retries, low=0, high=100)
     space = check_color_space(color_space)
     if space == "linear":  # as wv.render: the bricks composite decoded colours
@@ -501,7 +503,7 @@ def render_distributed(source, tf, cam, spacing=None, origin=None, client=None, 
     dims = np.array(arr.shape[::-1], dtype=np.float64)  # (nx, ny, nz)
     # The box of voxel centres exactly as Volume.bounds computes it, relative to the origin
     extent = (origin + (dims - 1.0) * spacing) - origin
-    opt = _resolve_options(options, spacing, float(np.linalg.norm(extent)))
+    opt = _resolve_options(method_spec, options, spacing, float(np.linalg.norm(extent)))
 
     # A last chunk one voxel thick gets no ghost layer: merge it into its neighbour
     merged = tuple(c[:-2] + (c[-2] + 1,) if len(c) > 1 and c[-1] == 1 else c for c in arr.chunks)
@@ -523,7 +525,7 @@ def render_distributed(source, tf, cam, spacing=None, origin=None, client=None, 
             face_hi[a] = np.inf if last else s[k + 1] * spacing[a]
             lo_ix[a] = s[k]
             shape.append(int(s[k + 1] - s[k]) + int(not last))
-        spec = {"index": tuple(int(i) for i in index), "shape": tuple(shape), "spacing": spacing,
+        spec = {"method": method, "index": tuple(int(i) for i in index), "shape": tuple(shape), "spacing": spacing,
                 "brick_origin": origin + lo_ix * spacing, "frame_origin": origin, "extent": extent,
                 "face_lo": face_lo, "face_hi": face_hi}
         parts.append(dask.delayed(_brick_task, pure=False)(blocks[index], spec, tf, cam, opt))

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from . import _deprecate
 from . import _memory
-from . import renderers as _methods
+from .renderers import registry as _methods
 from .camera import Camera
+from .image import Image
 from .color import DEFAULT_COLOR_SPACE, check_color_space, linear_transfer_function
 from .transfer import TransferFunction
 from .volume import Volume
@@ -16,7 +19,7 @@ __all__ = ["render", "methods"]
 
 
 def methods():
-    """Names of the registered rendering methods."""
+    """Names of the registered rendering methods, ``"auto"`` included."""
     return _methods.names()
 
 
@@ -30,9 +33,9 @@ def render(vol, tf, cam, *, method="raycast", color_space=DEFAULT_COLOR_SPACE, *
     tf : TransferFunction
     cam : Camera
     method : str
-        One of ``wv.methods()``, or ``"auto"``: the cheapest method and parameters expected to stay
-        within ``tolerance`` (RMSE against the converged reference; default 0.01), chosen by
-        :mod:`warpvol.auto` and reported in ``img.info["auto"]``.
+        One of ``wv.methods()`` (see "Methods and their options" below), ``"auto"`` included: the
+        cheapest method and parameters expected to stay within ``tolerance`` (RMSE against the
+        converged reference; default 0.01), reported in ``img.info["auto"]``.
     color_space : {"display", "linear"}
         ``"display"`` (default) composites the TF colours as given, as VTK and matplotlib do;
         ``"linear"`` decodes them from sRGB and composites in linear light, and ``Image.to_uint8``
@@ -41,8 +44,10 @@ def render(vol, tf, cam, *, method="raycast", color_space=DEFAULT_COLOR_SPACE, *
         ``img.info["color_space"]``.
     **options
         Method options (``model``, ``step``, ``interpolation``, ``classification``, ``compositing``,
-        ``early_termination``, ``shading``, ``gradient``, ``threads``, ...). Each method documents
-        what it supports and rejects the rest with a ``TypeError`` listing the valid names.
+        ``early_termination``, ``shading``, ``gradient``, ``threads``, ...), as the method's
+        :class:`~warpvol.MethodSpec` declares them. A contract option the method lacks is a
+        ``ValueError`` naming the methods that have it; any other unknown name a ``TypeError``
+        listing the method's options; a model it does not render a ``ValueError`` listing them.
 
     Returns
     -------
@@ -51,19 +56,33 @@ def render(vol, tf, cam, *, method="raycast", color_space=DEFAULT_COLOR_SPACE, *
     check_scene(vol, tf, cam)
     check_geometry(vol, cam)
     space = check_color_space(color_space)
+    spec = _methods.get(method)
+    options = _deprecate.rename(options, _methods.RENAMED, f"render(method={method!r})")
+    resolved = spec.resolve_options(vol, cam, options)  # one rejection rule for every method
+    _memory.require(_memory.estimate_render_bytes(spec, vol, cam, options),
+                    f"render(method={method!r}) of a {cam.width}x{cam.height} image of a {vol.shape} volume")
     if space == "linear":  # the method composites decoded colours and never sees the option
         tf = linear_transfer_function(tf)
-    if method == "auto":  # chooses a method, then comes back here with it
-        from . import auto
-
-        img = auto.render_auto(vol, tf, cam, **options)
-    else:
-        fn = _methods.get(method)
-        _memory.require(_memory.estimate_render_bytes(method, vol, cam, options),
-                        f"render(method={method!r}) of a {cam.width}x{cam.height} image of a {vol.shape} volume")
-        img = fn(vol, tf, cam, **options)
+    t0 = time.perf_counter()
+    img = spec.render(vol, tf, cam, **resolved)
+    if not isinstance(img, Image):
+        raise TypeError(f"method {method!r} returned {type(img).__name__}, not a warpvol.Image")
+    img.info.setdefault("method", spec.name)
+    img.info.setdefault("seconds", time.perf_counter() - t0)
     img.info["color_space"] = space
     return img
+
+
+_RENDER_DOC = render.__doc__
+
+
+def refresh_doc(specs):
+    """``render.__doc__`` with the models and options of ``specs`` (the registered methods) appended."""
+    lines = []
+    for spec in specs:
+        lines += spec.describe()
+    render.__doc__ = _RENDER_DOC.rstrip() + "\n\n    Methods and their options\n    -------------------------\n" + \
+        "\n".join("    " + line for line in lines) + "\n"
 
 
 def check_scene(vol, tf, cam):
@@ -93,3 +112,6 @@ def check_geometry(vol, cam):
                          f"{MAX_EYE_DISTANCE_IN_VOXELS} voxels ({limit:g}); float32 ray positions would be "
                          f"coarser than 1/100 voxel. Move the camera closer (an orthographic image does "
                          f"not depend on the distance)")
+
+
+refresh_doc(_methods.registered())

@@ -62,6 +62,12 @@ from pathlib import Path
 import numpy as np
 
 from . import _validate
+from .camera import Camera
+from .lighting import Phong
+from .renderers import registry as _registry
+from .rendering import render
+from .transfer import TransferFunction
+from .volume import Volume
 
 __all__ = ["STUDIES", "angle_scene", "thin_shell", "high_frequency_tf", "flat_blocks", "reference_image",
            "method_variants", "angle_sweep", "axis_switch_jump", "zoom_sweep", "convergence",
@@ -72,26 +78,15 @@ __all__ = ["STUDIES", "angle_scene", "thin_shell", "high_frequency_tf", "flat_bl
 STUDIES = ("angle", "jump", "zoom", "convergence", "classification", "shading", "early_termination",
            "compositing")
 
-#: (label, method, options) of the variants the angle, jump and zoom studies compare. Methods that
-#: are not registered are left out; a registered "splatting" joins with its defaults.
-_VARIANTS = (
-    ("raycast", "raycast", {"early_termination": None}),
-    ("slicing2d", "slicing2d", {}),
-    ("slicing2d_uncorrected", "slicing2d", {"opacity_correction": False}),
-    ("slicing3d", "slicing3d", {}),
-    # post-classified, so that the angle dependence is the factorisation's own; the default
-    # (pre-classified, Lacroute & Levoy) adds the classification error of "shearwarp_pre"
-    ("shearwarp", "shearwarp", {"early_termination": None, "classification": "post"}),
-    ("shearwarp_pre", "shearwarp", {"early_termination": None}),
-    ("splatting", "splatting", {}),
-)
-# Methods with a step option (convergence study)
-_STEPPED = ("raycast", "slicing3d")
-_COMPOSITING_METHODS = ("raycast", "slicing2d", "slicing3d", "splatting")
-# Methods with early termination and the options that enable it
-_TERMINATING = {"raycast": {}, "slicing2d": {"compositing": "front_to_back"},
-                "slicing3d": {"compositing": "front_to_back"}, "shearwarp": {},
-                "splatting": {"compositing": "front_to_back"}}
+def _variants():
+    """(label, method, options) of the method variants the angle, jump and zoom studies compare: every
+    registered method's ``MethodSpec.variants``."""
+    return [(label, spec.name, dict(opts)) for spec in _registry.specs() for label, opts in spec.variants.items()]
+
+
+def _stepped():
+    """Methods with a step option (convergence study)."""
+    return tuple(spec.name for spec in _registry.specs() if spec.stepped)
 
 
 # --- scenes ------------------------------------------------------------------------------------------
@@ -100,16 +95,14 @@ def angle_scene(n=32):
 
     Real data with voxel-scale detail (skin, bone), anisotropic spacing. Deterministic.
     """
-    import warpvol as wv
-
     from . import assets
 
     n = _validate.integer("n", n, low=4, high=512)
     ct = assets.load_asset("ct_head_headsq")
     stride = [max(1, math.ceil(s / n)) for s in ct.shape]  # (z, y, x)
     data = ct.data[::stride[0], ::stride[1], ::stride[2]]
-    vol = wv.Volume(data, spacing=ct.spacing * np.array(stride[::-1], dtype=np.float64), name=f"ct_head_{n}")
-    tf = wv.TransferFunction.preset("ct_skin", range=ct.scalar_range)
+    vol = Volume(data, spacing=ct.spacing * np.array(stride[::-1], dtype=np.float64), name=f"ct_head_{n}")
+    tf = TransferFunction.preset("ct_skin", range=ct.scalar_range)
     return vol, tf
 
 
@@ -119,16 +112,14 @@ def thin_shell(n=24, width=0.8):
     The TF ramps opacity from 0 at scalar 0.2 to 0.9 (per voxel) at 1, so the visible layer is
     about one voxel thin: the case where post-classification between coarse samples misses material.
     """
-    import warpvol as wv
-
     n = _validate.integer("n", n, low=8, high=512)
     width = _validate.real_number("width", width, low=0.0, low_open=True)
     g = np.arange(n) - (n - 1) / 2.0
     r = np.sqrt(g[:, None, None] ** 2 + g[None, :, None] ** 2 + g[None, None, :] ** 2)
     data = np.exp(-((r - 0.35 * n) ** 2) / (2.0 * width * width))
-    tf = wv.TransferFunction.from_colormap("plasma", opacity=[(0.0, 0.0), (0.2, 0.0), (1.0, 0.9)],
+    tf = TransferFunction.from_colormap("plasma", opacity=[(0.0, 0.0), (0.2, 0.0), (1.0, 0.9)],
                                            range=(0.0, 1.0), unit_distance=1.0)
-    return wv.Volume(data, name=f"thin_shell_{n}"), tf
+    return Volume(data, name=f"thin_shell_{n}"), tf
 
 
 def high_frequency_tf(n=24, peaks=6):
@@ -137,8 +128,6 @@ def high_frequency_tf(n=24, peaks=6):
     The field changes slowly, the TF fast: a sample spacing that resolves the field skips whole
     tents of the TF. This is the case pre-integration (Engel, Kraus & Ertl 2001) was made for.
     """
-    import warpvol as wv
-
     from . import scenes
 
     n = _validate.integer("n", n, low=8, high=512)
@@ -151,20 +140,18 @@ def high_frequency_tf(n=24, peaks=6):
         rgb = (0.9, 0.4 + 0.5 * i / max(peaks - 1, 1), 0.2)
         pts += [(c - half, *rgb, 0.0), (c, *rgb, 0.6), (c + half, *rgb, 0.0)]
     pts.append((1.0, 0.0, 0.0, 0.0, 0.0))
-    return sc.volume, wv.TransferFunction(pts, unit_distance=1.0)
+    return sc.volume, TransferFunction(pts, unit_distance=1.0)
 
 
 def flat_blocks(n=16):
     """Piecewise-constant blocks (values 0, 0.5, 1): zero gradient almost everywhere, for shading."""
-    import warpvol as wv
-
     n = _validate.integer("n", n, low=8, high=512)
     data = np.zeros((n, n, n), np.float32)
     q = n // 4
     data[q:3 * q, q:3 * q, q:3 * q] = 0.5
     data[q + 1:2 * q, q + 1:2 * q, q + 1:3 * q] = 1.0
-    tf = wv.TransferFunction([(0.0, 0.2, 0.2, 0.8, 0.0), (0.5, 0.9, 0.5, 0.2, 0.3), (1.0, 1.0, 1.0, 1.0, 0.8)])
-    return wv.Volume(data, name=f"flat_blocks_{n}"), tf
+    tf = TransferFunction([(0.0, 0.2, 0.2, 0.8, 0.0), (0.5, 0.9, 0.5, 0.2, 0.3), (1.0, 1.0, 1.0, 1.0, 0.8)])
+    return Volume(data, name=f"flat_blocks_{n}"), tf
 
 
 # --- helpers -----------------------------------------------------------------------------------------
@@ -188,26 +175,21 @@ def reference_image(vol, tf, cam, *, ref_divisor=16, **options):
 
 def method_variants(names=None):
     """The (label, method, options) variants whose method is registered (optionally only ``names``)."""
-    import warpvol as wv
-
-    registered = set(wv.methods())
-    out = [v for v in _VARIANTS if v[1] in registered]
+    out = _variants()
     if names is not None:
         names = tuple(names)
-        labels = {v[0] for v in out}
+        labels = [v[0] for v in out]
         for name in names:
-            if name not in labels and name not in {v[0] for v in _VARIANTS}:
-                raise ValueError(f"unknown method variant {name!r}; valid: {', '.join(v[0] for v in _VARIANTS)}")
+            if name not in labels:
+                raise ValueError(f"unknown method variant {name!r}; valid: {', '.join(labels)}")
         out = [v for v in out if v[0] in names]
     return out
 
 
 def _render(vol, tf, cam, method, options):
     """A method's rgba in float64, or the error message when the method cannot render this."""
-    import warpvol as wv
-
     try:
-        return wv.render(vol, tf, cam, method=method, **options).rgba.astype(np.float64), None
+        return render(vol, tf, cam, method=method, **options).rgba.astype(np.float64), None
     except (TypeError, ValueError) as exc:
         return None, f"{type(exc).__name__}: {exc}"
 
@@ -219,9 +201,7 @@ def spread(values):
 
 
 def _orbit(vol, azimuth, elevation, image, zoom=1.0):
-    import warpvol as wv
-
-    return wv.Camera.orbit(vol, azimuth=azimuth, elevation=elevation, width=image, height=image,
+    return Camera.orbit(vol, azimuth=azimuth, elevation=elevation, width=image, height=image,
                            parallel_projection=True, zoom=zoom)
 
 
@@ -335,7 +315,7 @@ def zoom_sweep(vol, tf, zooms=(0.5, 1.0, 2.0, 4.0), *, azimuth=30.0, elevation=1
 
 
 def convergence(vol, tf, steps_voxels=(2.0, 1.0, 0.5, 0.25), *, azimuth=30.0, elevation=20.0, image=32,
-                methods=_STEPPED, exact=None, ref_divisor=32):
+                methods=None, exact=None, ref_divisor=32):
     """Error against step for the stepped methods and the observed convergence order.
 
     Parameters
@@ -355,8 +335,6 @@ def convergence(vol, tf, steps_voxels=(2.0, 1.0, 0.5, 0.25), *, azimuth=30.0, el
     The order is the slope ``p`` of the least-squares line ``log E = log K + p log h`` through the
     points; a first-order scheme halves its error per halving of ``h``, a second-order one quarters it.
     """
-    import warpvol as wv
-
     from . import metrics
 
     cam = _orbit(vol, azimuth, elevation, image)
@@ -364,12 +342,12 @@ def convergence(vol, tf, steps_voxels=(2.0, 1.0, 0.5, 0.25), *, azimuth=30.0, el
     h0 = float(np.min(vol.spacing))
     steps = [float(s) * h0 for s in steps_voxels]
     errors, order = {}, {}
-    registered = set(wv.methods())
-    for m in methods:
+    registered = set(_registry.names())
+    for m in (_stepped() if methods is None else methods):
         if m not in registered:
             continue
-        opts = {"early_termination": None} if m == "raycast" else {}
-        errs = [metrics.rmse(wv.render(vol, tf, cam, method=m, step=h, **opts).rgba, ref) for h in steps]
+        opts = {"early_termination": None} if _registry.get(m).terminates_early else {}
+        errs = [metrics.rmse(render(vol, tf, cam, method=m, step=h, **opts).rgba, ref) for h in steps]
         errors[m] = [float(e) for e in errs]
         order[m] = metrics.convergence_order(steps, errs) if min(errs) > 0 else math.nan
     return {"steps": steps, "steps_voxels": [float(s) for s in steps_voxels], "errors": errors, "order": order}
@@ -388,8 +366,6 @@ def classification_study(vol, tf, steps_voxels=(2.0, 1.0, 0.5, 0.25), *, azimuth
     dict
         ``steps``, ``errors`` (classification -> list), ``order`` (classification -> slope).
     """
-    import warpvol as wv
-
     from . import metrics
 
     cam = _orbit(vol, azimuth, elevation, image)
@@ -398,7 +374,7 @@ def classification_study(vol, tf, steps_voxels=(2.0, 1.0, 0.5, 0.25), *, azimuth
     steps = [float(s) * h0 for s in steps_voxels]
     errors, order = {}, {}
     for cls in ("post", "pre", "preintegrated"):
-        errs = [metrics.rmse(wv.render(vol, tf, cam, step=h, classification=cls, early_termination=None).rgba,
+        errs = [metrics.rmse(render(vol, tf, cam, step=h, classification=cls, early_termination=None).rgba,
                              ref) for h in steps]
         errors[cls] = [float(e) for e in errs]
         order[cls] = metrics.convergence_order(steps, errs) if min(errs) > 0 else math.nan
@@ -418,13 +394,11 @@ def flat_shading(vol, tf, *, azimuth=30.0, elevation=20.0, image=32):
         ``nan_count``, ``finite`` (all values finite), ``max_abs_vs_reference``, ``alpha_max``,
         ``flat_fraction`` (fraction of voxels whose central difference is exactly 0).
     """
-    import warpvol as wv
-
     from . import metrics, reference
 
     cam = _orbit(vol, azimuth, elevation, image)
-    phong = wv.Phong()
-    img = wv.render(vol, tf, cam, shading=phong, early_termination=None)
+    phong = Phong()
+    img = render(vol, tf, cam, shading=phong, early_termination=None)
     ref = reference.render_arrays(vol, tf, cam, shading=phong).rgba
     d = np.asarray(vol.data, dtype=np.float64)
     g = np.zeros_like(d)
@@ -447,20 +421,18 @@ def early_termination_study(vol, tf, thresholds=(0.5, 0.9, 0.99), *, azimuth=30.
         ``thresholds``, ``color_max`` and per method ``alpha_error``, ``color_error``, ``bound``,
         ``color_bound``, ``samples`` (with termination) and ``samples_full``.
     """
-    import warpvol as wv
-
     cam = _orbit(vol, azimuth, elevation, image)
     cmax = float(tf.points[:, 1:4].max())
     out = {"thresholds": [float(t) for t in thresholds], "color_max": cmax, "methods": {}}
-    registered = set(wv.methods())
-    for m, opts in _TERMINATING.items():
-        if m not in registered:
+    for spec in _registry.specs():
+        if not spec.terminates_early:
             continue
-        full = wv.render(vol, tf, cam, method=m, early_termination=None, **opts)
+        m, opts = spec.name, spec.front_to_back_options()
+        full = render(vol, tf, cam, method=m, early_termination=None, **opts)
         entry = {"alpha_error": [], "color_error": [], "bound": [], "color_bound": [], "samples": [],
                  "samples_full": int(full.info["samples"])}
         for t in thresholds:
-            cut = wv.render(vol, tf, cam, method=m, early_termination=float(t), **opts)
+            cut = render(vol, tf, cam, method=m, early_termination=float(t), **opts)
             entry["alpha_error"].append(float(np.abs(cut.alpha.astype(np.float64) - full.alpha).max()))
             entry["color_error"].append(float(np.abs(cut.color.astype(np.float64) - full.color).max()))
             entry["bound"].append(1.0 - float(t))
@@ -475,16 +447,11 @@ def compositing_study(vol, tf, *, azimuth=30.0, elevation=20.0, image=32):
 
     Both orders evaluate the same over-operator sum, reassociated: they agree to float32 rounding.
     """
-    import warpvol as wv
-
     cam = _orbit(vol, azimuth, elevation, image)
     out = {}
-    registered = set(wv.methods())
-    for m in _COMPOSITING_METHODS:
-        if m not in registered:
-            continue
-        f2b = wv.render(vol, tf, cam, method=m, compositing="front_to_back", early_termination=None)
-        b2f = wv.render(vol, tf, cam, method=m, compositing="back_to_front")
+    for m in [spec.name for spec in _registry.specs() if len(spec.compositing) > 1]:
+        f2b = render(vol, tf, cam, method=m, compositing="front_to_back", early_termination=None)
+        b2f = render(vol, tf, cam, method=m, compositing="back_to_front")
         out[m] = float(np.abs(f2b.rgba.astype(np.float64) - b2f.rgba).max())
     return {"max_abs_difference": out}
 
@@ -682,11 +649,9 @@ def run_stability(out_dir="warpvol-stability", *, quick=False, studies=STUDIES, 
 
 def _opaque_tf(tf, scale=6.0):
     """``tf`` with every opacity raised to ``1 - (1 - a)^scale`` (so rays become nearly opaque)."""
-    import warpvol as wv
-
     pts = np.array(tf.points, dtype=np.float64)
     pts[:, 4] = 1.0 - (1.0 - pts[:, 4]) ** scale
-    return wv.TransferFunction(pts, unit_distance=tf.unit_distance)
+    return TransferFunction(pts, unit_distance=tf.unit_distance)
 
 
 def _jsonable(value):

@@ -29,7 +29,7 @@ wp.set_module_options({"enable_backward": False})
 
 @wp.struct
 class TFParams:
-    """Control points and their bucket index (see ``warpvol.renderers._scene.tf_params``)."""
+    """Control points and their bucket index (see ``warpvol.renderers.scene_params.tf_params``)."""
 
     scalars: wp.array(dtype=float)  # sorted control-point scalars, at least 2
     rgba: wp.array(dtype=wp.vec4)  # r, g, b (as the method was given them) and opacity a per control point
@@ -125,7 +125,7 @@ class StepTableParams:
 
     Node ``i`` at ``s_i = lo + i / inv_delta`` holds the premultiplied ``(r alpha, g alpha,
     b alpha, alpha)`` with ``alpha = 1 - exp(-kappa(s_i) step)``, computed in float64 from the exact
-    TF (``warpvol.renderers._scene.step_table_params``). Stored per cell ``[s_i, s_{i+1}]``:
+    TF (``warpvol.renderers.scene_params.step_table_params``). Stored per cell ``[s_i, s_{i+1}]``:
     ``cells[2 i]`` is node ``i`` and ``cells[2 i + 1]`` the step to node ``i + 1``, so a lookup is
     one fused multiply-add. A cell whose interpolation would miss the tolerance (a jump in the TF,
     or the infinite slope of ``alpha`` where the opacity reaches 1) has ``alpha = -1`` at its node:

@@ -2,6 +2,8 @@
 
 import warp as wp
 
+from .constants import INFINITE_DISTANCE
+
 
 @wp.struct
 class CameraParams:
@@ -55,14 +57,14 @@ def pixel_in_blocks(q: int, row_first: int, row_count: int, width: int, block: i
 @wp.func
 def ray_box(origin: wp.vec3, direction: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2:
     """Slab test (Kay & Kajiya 1986): ``(t_enter, t_exit)``; empty when ``t_exit <= t_enter``."""
-    t0 = float(-1.0e30)
-    t1 = float(1.0e30)
+    t0 = float(-INFINITE_DISTANCE)
+    t1 = float(INFINITE_DISTANCE)
     for a in range(3):
         if wp.abs(direction[a]) < 1.0e-30:
             # Parallel to this slab: inside it or a miss
             if origin[a] < lo[a] or origin[a] > hi[a]:
-                t0 = float(1.0e30)
-                t1 = float(-1.0e30)
+                t0 = float(INFINITE_DISTANCE)
+                t1 = float(-INFINITE_DISTANCE)
         else:
             inv = 1.0 / direction[a]
             ta = (lo[a] - origin[a]) * inv

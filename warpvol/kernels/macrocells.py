@@ -15,6 +15,7 @@ cell costs a comparison, an increment and one face time.
 
 import warp as wp
 
+from .constants import INFINITE_DISTANCE
 from .finite_math import max_finite, min_finite
 from .sampling import VolumeParams
 
@@ -104,8 +105,8 @@ def cell_face_t(mc: MacroCellParams, c: int, axis_max_index: float, origin: floa
     ``t`` at which it enters it. An axis the ray runs parallel to bounds nothing (``+-1e30``)."""
     if inv_direction == 0.0:
         if forward != 0:
-            return 1.0e30
-        return -1.0e30
+            return INFINITE_DISTANCE
+        return -INFINITE_DISTANCE
     face = float(c) * float(mc.size)
     if (inv_direction > 0.0) == (forward != 0):
         face = min_finite(float(c + 1) * float(mc.size), axis_max_index)
@@ -129,7 +130,7 @@ def cell_bound(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, origin: wp.v
     if forward != 0:
         e = cell_walk_exits(mc, vol, c, origin, inv_direction)
         return min_finite(e[0], min_finite(e[1], e[2]))
-    t = float(-1.0e30)
+    t = float(-INFINITE_DISTANCE)
     for a in range(3):
         t = max_finite(t, cell_face_t(mc, c[a], vol.max_index[a], origin[a], inv_direction[a], 0))
     return t
@@ -166,6 +167,6 @@ def cell_walk_step(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, exits: w
     z_first = (not x_first) and (not y_first)
     n = c + wp.vec3i(wp.where(x_first, step[0], 0), wp.where(y_first, step[1], 0), wp.where(z_first, step[2], 0))
     if not cell_inside(mc, n):
-        return n, exits, float(1.0e30), False
+        return n, exits, INFINITE_DISTANCE, False
     e = cell_walk_exits(mc, vol, n, origin, inv_direction)  # unchanged on the axes not crossed
     return n, e, min_finite(e[0], min_finite(e[1], e[2])), mc.empty_flat[cell_index(mc, n)] != wp.uint8(0)

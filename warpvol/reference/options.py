@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _validate
+from .. import models as _models
 from ..lighting import Phong
 from ..transfer import TransferFunction
 from ..volume import Volume
@@ -13,8 +14,8 @@ from ..volume import Volume
 __all__ = ["MODELS", "INTERPOLATIONS", "CLASSIFICATIONS", "COMPOSITINGS", "GRADIENTS", "PROJECTIONS",
            "MAX_SEGMENTS", "OPTIONS", "resolve", "reject_unknown", "plain_options"]
 
-MODELS = ("emission_absorption", "absorption", "emission", "mip", "minip", "average", "isosurface",
-          "scattering")
+#: Every optical model (the rows of :mod:`warpvol.models`, the single source of what each model allows).
+MODELS = _models.names()
 INTERPOLATIONS = ("trilinear", "nearest")
 CLASSIFICATIONS = ("post", "pre", "preintegrated")
 COMPOSITINGS = ("front_to_back", "back_to_front")
@@ -23,11 +24,9 @@ GRADIENTS = ("central", "forward")
 MAX_SEGMENTS = 1 << 24
 
 #: Models that project the scalar along the ray instead of compositing.
-PROJECTIONS = ("mip", "minip", "average")
-_TERMINATING = ("emission_absorption", "absorption", "scattering")
-_SHADED = ("emission_absorption", "emission", "scattering", "isosurface")
-_CLASSIFICATIONS_FOR = {"emission_absorption": CLASSIFICATIONS, "absorption": CLASSIFICATIONS,
-                        "emission": ("post", "pre"), "scattering": ("post", "pre")}
+PROJECTIONS = _models.projections()
+_TERMINATING = _models.terminating()
+_SHADED = _models.shaded()
 
 
 def resolve(vol, tf, model, step, interpolation, classification, compositing, early_termination,
@@ -58,7 +57,7 @@ def resolve(vol, tf, model, step, interpolation, classification, compositing, ea
     preintegration_table_size = _validate.integer("preintegration_table_size", preintegration_table_size,
                                                   low=2, high=4096)
 
-    allowed = _CLASSIFICATIONS_FOR.get(model, ("post",))
+    allowed = _models.classifications(model)
     if classification not in allowed:
         raise ValueError(f"classification {classification!r} is not available for model {model!r}; "
                          f"valid: {', '.join(allowed)}")

@@ -81,23 +81,27 @@ from .. import _device, _parallel
 from ..image import Image
 from ..kernels import constants
 from ..lighting import Phong, default_light_direction
-from . import _options, _scene, register
+from .. import models as _models
+from . import scene_params
+from .registry import MethodSpec, register_method
+from . import options as _options
 from . import raycast_kernel as _kernel_module
 
-OPTIONS = ("model", "step", "interpolation", "classification", "compositing", "early_termination",
-           "shading", "gradient", "level", "light_direction", "ambient", "shadow_step",
-           "preintegration_table_size", "tf_table_tolerance", "empty_space_skipping", "macrocell_size", "threads",
-           "device")
+#: Every optical model of :mod:`warpvol.models`.
+MODELS = _models.names()
+OPTIONS = _options.table("step", "interpolation", "classification", "compositing", "early_termination",
+                         "shading", "gradient", "level", "light_direction", "ambient", "shadow_step",
+                         "preintegration_table_size", "tf_table_tolerance", "empty_space_skipping",
+                         "macrocell_size", "threads", "device")
 
-_INTEGRATING = ("emission_absorption", "absorption", "emission", "scattering")
-_PROJECTIONS = ("mip", "minip", "average")
-_TERMINATING = ("emission_absorption", "absorption", "scattering")
+_INTEGRATING = _models.integrating()
+_TERMINATING = _models.terminating()
 _SKIP_MODE = {"mip": constants.SKIP_MIP, "minip": constants.SKIP_MINIP, "average": constants.SKIP_NONE}
 
 
-def resolve_options(vol, options):
+def resolve_options(vol, cam, options):
     """Validate and complete the raycast options (also used by ``info``)."""
-    opt, explicit = _options.resolve("raycast", OPTIONS, options, vol=vol, models=constants.MODELS)
+    opt, explicit = _options.resolve("raycast", OPTIONS, options, vol=vol, models=MODELS)
     model = opt["model"]
 
     def only(name, allowed, what):
@@ -108,8 +112,7 @@ def resolve_options(vol, options):
     only("level", ("isosurface",), "model 'isosurface'")
     for name in ("light_direction", "ambient", "shadow_step"):
         only(name, ("scattering",), "model 'scattering'")
-    only("shading", ("emission_absorption", "emission", "scattering", "isosurface"),
-         "models emission_absorption, emission, scattering, isosurface")
+    only("shading", _models.shaded(), "models " + ", ".join(_models.shaded()))
     if "early_termination" in explicit and opt["early_termination"] is not None:
         only("early_termination", _TERMINATING, "models " + ", ".join(_TERMINATING))
         if opt["compositing"] == "back_to_front":
@@ -120,9 +123,7 @@ def resolve_options(vol, options):
         opt["early_termination"] = _options.DEFAULT_TERMINATION if terminate else None
 
     cls = opt["classification"]
-    allowed_cls = {"emission_absorption": ("post", "pre", "preintegrated"),
-                   "absorption": ("post", "pre", "preintegrated"),
-                   "emission": ("post", "pre")}.get(model, ("post",))
+    allowed_cls = _models.classifications(model)
     if cls not in allowed_cls:
         raise ValueError(f"classification {cls!r} is not available for model {model!r}; "
                          f"valid: {', '.join(allowed_cls)}")
@@ -174,16 +175,16 @@ class Brick(NamedTuple):
 BRICK_MODELS = ("emission_absorption", "absorption", "mip", "minip")
 
 
-@register("raycast")
-def render_raycast(vol, tf, cam, **options):
-    """Ray-cast ``vol`` (see the module docstring for the options)."""
-    return _render(vol, tf, cam, options)
+def render_raycast(vol, tf, cam, **opt):
+    """Ray-cast ``vol`` with options resolved by :func:`resolve_options` (the module docstring lists them)."""
+    return render_brick(vol, tf, cam, opt, None)
 
 
-def _render(vol, tf, cam, options, brick=None):
-    """``render_raycast``; with a ``Brick`` only its owned segments and rows (sort-last)."""
+def render_brick(vol, tf, cam, opt, brick):
+    """:func:`render_raycast`; with a :class:`Brick` only its owned segments and rows (sort-last,
+    ``warpvol.distributed``). ``opt`` are resolved options (:func:`resolve_options`)."""
     t_start = time.perf_counter()
-    opt = resolve_options(vol, options)
+    opt = dict(opt)
     if brick is not None and (opt["model"] not in BRICK_MODELS or opt["classification"] == "preintegrated"
                               or opt["shading"] is not None or opt["early_termination"] is not None):
         raise ValueError(f"a brick renders models {', '.join(BRICK_MODELS)} with post/pre classification, "
@@ -194,16 +195,16 @@ def _render(vol, tf, cam, options, brick=None):
 
     # Scene structs (cached derived arrays)
     cls = opt["classification"]
-    classified = _scene.classified_volume(wp, vol, tf, device, threads) if cls == "pre" else None
-    vp = _scene.volume_params(wp, vol, device, classified)
-    tfp = _scene.tf_params(wp, tf, device)
+    classified = scene_params.classified_volume(wp, vol, tf, device, threads) if cls == "pre" else None
+    vp = scene_params.volume_params(wp, vol, device, classified)
+    tfp = scene_params.tf_params(wp, tf, device)
     if cls == "preintegrated":
-        pre = _scene.preint_params(wp, vol, tf, opt["step"], opt["preintegration_table_size"], device, threads)
+        pre = scene_params.preint_params(wp, vol, tf, opt["step"], opt["preintegration_table_size"], device, threads)
     else:
-        pre = _scene.dummy_preint_params(wp, device)
+        pre = scene_params.dummy_preint_params(wp, device)
     # Full segments of emission-absorption (shaded or not) and absorption: classification from a step table
     tabulate = cls == "post" and model in ("emission_absorption", "absorption")
-    st, table_info = _scene.step_table_params(wp, tf, opt["step"], opt["tf_table_tolerance"] if tabulate else None,
+    st, table_info = scene_params.step_table_params(wp, tf, opt["step"], opt["tf_table_tolerance"] if tabulate else None,
                                               device)
     if not tabulate:
         table_info = {"size": 0, "reason": "not used: tabulated only for post-classified "
@@ -212,26 +213,26 @@ def _render(vol, tf, cam, options, brick=None):
         mode = _SKIP_MODE.get(model, constants.SKIP_EMPTY_FLAGS)
     else:
         mode = constants.SKIP_NONE
-    mc, empty_fraction = _scene.macrocell_params(
+    mc, empty_fraction = scene_params.macrocell_params(
         wp, vol, tf, mode=mode, size=opt["macrocell_size"], device=device, threads=threads,
         level=opt["level"] if model == "isosurface" else None,
         widen=1.0 / st.inv_delta if st.size > 0 else 0.0)
-    cp = _scene.camera_params(wp, cam, vol)
+    cp = scene_params.camera_params(wp, cam, vol)
     if brick is not None:
         # Kernel frame of the whole volume: same rays, same clip box, same segment grid
         vp.origin = wp.vec3(*(float(v) for v in vol.origin - brick.frame_origin))
         vp.box_hi = wp.vec3(*(float(v) for v in brick.frame_extent))
         cp.position = wp.vec3(*(float(v) for v in cam.position - brick.frame_origin))
-    sp = _scene.shading_params(wp, opt["shading"], cam, vol)
+    sp = scene_params.shading_params(wp, opt["shading"], cam, vol)
 
     rp = _kernel_module.RayParams()
-    rp.model = constants.MODELS[model]
+    rp.model = _models.code(model)
     rp.interpolation = constants.INTERPOLATIONS[opt["interpolation"]]
     rp.classification = constants.CLASSIFICATIONS[cls]
     rp.compositing = constants.COMPOSITINGS[opt["compositing"]]
     rp.gradient = constants.GRADIENTS[opt["gradient"]]
     rp.step = float(opt["step"])
-    rp.termination = 2.0 if opt["early_termination"] is None else float(opt["early_termination"])
+    rp.termination = _options.kernel_termination(opt["early_termination"])
     rp.iso_value = 0.0 if opt["level"] is None else float(opt["level"])
     light = opt["light_direction"]
     if model == "scattering" and light is None:
@@ -283,6 +284,7 @@ def _render(vol, tf, cam, options, brick=None):
         "threads": threads if device == "cpu" else 1,
         "tiles": tiles,
         "device": device,
+        "kernel": kernel.key,
         "empty_cell_fraction": empty_fraction,
         "tf_table": table_info,
     }
@@ -290,7 +292,7 @@ def _render(vol, tf, cam, options, brick=None):
         info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
     return Image(
         out_rgba,
-        scalar=scalar.numpy()[band].reshape(shape) if model in _PROJECTIONS else None,
+        scalar=scalar.numpy()[band].reshape(shape) if model in _models.projections() else None,
         depth=depth.numpy()[band].reshape(shape) if model == "isosurface" else None,
         info=info,
     )
@@ -325,3 +327,22 @@ def _tile_size(cam, threads):
     """Rays per tile: whole bands of ``RAY_BLOCK`` rows, about 8 tiles per thread for load balance."""
     bands = max(1, cam.height // max(1, 8 * threads * RAY_BLOCK))
     return bands * RAY_BLOCK * cam.width
+
+
+register_method(MethodSpec(
+    "raycast", render_raycast, MODELS, OPTIONS, resolve=resolve_options,
+    bytes_per_voxel=1,  # the macro-cell grid
+    sweep={"step_voxels": (2.0, 1.0, 0.5, 0.25, 0.125), "image_scale": (1.0, 0.5, 0.25),
+           "classification": ("post", "pre", "preintegrated"), "interpolation": ("trilinear", "nearest"),
+           "early_termination": (0.99, None)},
+    sweep_quick={"step_voxels": (2.0, 1.0, 0.5), "image_scale": (1.0, 0.5),
+                 "classification": ("post", "preintegrated"), "interpolation": ("trilinear", "nearest"),
+                 "early_termination": (0.99,)},
+    cost=12.0,  # ns per sample and thread, post-classified (auto_calibration.json refines it)
+    auto=[{"step_voxels": h} for h in (2.0, 1.0, 0.5, 0.25, 0.125)]
+         + [{"step_voxels": h, "classification": "preintegrated"} for h in (2.0, 1.0, 0.5)],
+    variants={"raycast": {"early_termination": None}},
+    render_brick=render_brick, brick_models=BRICK_MODELS,
+    preclassification="premultiplied colour c*alpha and opacity, interpolated (classified voxels, then "
+                      "trilinear)",
+    doc="image-order ray casting of every optical model"))

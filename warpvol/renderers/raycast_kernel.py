@@ -20,7 +20,7 @@ from ..kernels.compositing import composite_premultiplied
 from ..kernels.constants import (CLASS_PRE, CLASS_PREINTEGRATED, COMPOSITE_BACK_TO_FRONT, MODEL_ABSORPTION,
                                  MODEL_AVERAGE, MODEL_EMISSION, MODEL_EMISSION_ABSORPTION, MODEL_ISOSURFACE,
                                  MODEL_MINIP, MODEL_MIP, MODEL_SCATTERING, SKIP_EMPTY_FLAGS, SKIP_MINIP, SKIP_MIP,
-                                 SKIP_NONE)
+                                 SKIP_NONE, BISECTION_STEPS, INFINITE_DISTANCE, SHADOW_DEPTH_CUTOFF, SKIP_MARGIN)
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks, ray_box
 from ..kernels.optical_models import composite_model, composite_post_sample, fold_extreme, projection_rgba
@@ -58,7 +58,7 @@ def shadow_transmittance(vol: VolumeParams, tf: TFParams, rp: RayParams, x: wp.v
     t_end = span[1]
     tau = float(0.0)
     i = int(0)
-    while float(i) * rp.shadow_step < t_end and tau < 30.0:
+    while float(i) * rp.shadow_step < t_end and tau < SHADOW_DEPTH_CUTOFF:
         a = float(i) * rp.shadow_step
         e = wp.min(a + rp.shadow_step, t_end)
         sm = sample_world(vol, x + (0.5 * (a + e)) * rp.light, rp.interpolation)
@@ -90,9 +90,9 @@ def skip_target(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, p0: wp.vec3
     """
     t = cell_bound(mc, vol, c, p0, inv_dp, forward)
     if forward != 0:
-        t_exit = t - 1.0e-5 * (wp.abs(t) + h)
+        t_exit = t - SKIP_MARGIN * (wp.abs(t) + h)
         return int(wp.floor(t_exit * inv_h))
-    t_enter = t + 1.0e-5 * (wp.abs(t) + h)
+    t_enter = t + SKIP_MARGIN * (wp.abs(t) + h)
     return int(wp.ceil(t_enter * inv_h))
 
 
@@ -378,7 +378,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
             lo_t = prev_t
             hi_t = hit_t
             lo_above = prev_s >= rp.iso_value
-            for _ in range(12):
+            for _ in range(BISECTION_STEPS):
                 mid = 0.5 * (lo_t + hi_t)
                 smm = sample_scalar(vol, index_on_ray(vol, p0, dp, mid), rp.interpolation)
                 samples += 1
@@ -439,7 +439,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
     step_cell = cell_walk_direction(inv_dp)
     if not skipping:
-        t_exit = float(1.0e30)
+        t_exit = float(INFINITE_DISTANCE)
         cell_empty = False
     while j <= j_last:
         start = float(j) * h

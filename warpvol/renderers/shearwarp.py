@@ -72,23 +72,31 @@ import numpy as np
 from .. import _device, _parallel
 from ..image import Image
 from ..kernels import classification, constants
-from . import _options, _scene, register
+from .. import models as _models
+from . import scene_params
+from .registry import MethodSpec, register_method
+from . import options as _options
 from . import shearwarp_kernel as _kernel_module
 
-OPTIONS = ("model", "interpolation", "classification", "early_termination", "threads", "device")
+MODELS = ("emission_absorption", "absorption", "mip", "minip")
 CLASSIFICATIONS = ("post", "pre")
-MODELS = {name: constants.MODELS[name] for name in ("emission_absorption", "absorption", "mip", "minip")}
-_PROJECTIONS = ("mip", "minip")
+OPTIONS = _options.table(
+    "interpolation", "early_termination", "threads", "device",
+    classification={"default": _options.AUTO, "choices": CLASSIFICATIONS,
+                    "doc": "'pre' (the default, as Lacroute & Levoy resample the classified volume) or 'post'; "
+                           "projections classify their result"})
+_PROJECTIONS = _models.projections(MODELS)
 _EPS = 1e-9
 _lock = threading.RLock()
 
 
-def resolve_options(vol, options):
+def resolve_options(vol, cam, options):
     """Validate and complete the shear-warp options."""
     given = dict(options)
     model = given.get("model", "emission_absorption")
-    if "classification" not in given and model not in _PROJECTIONS:
-        given["classification"] = "pre"  # Lacroute & Levoy resample the classified volume
+    if given.get("classification", _options.AUTO) is _options.AUTO:
+        # Lacroute & Levoy resample the classified volume; projections classify their result
+        given["classification"] = "post" if model in _PROJECTIONS else "pre"
     opt, explicit = _options.resolve("shearwarp", OPTIONS, given, vol=vol, models=MODELS)
     explicit = set(options)
     model = opt["model"]
@@ -244,7 +252,7 @@ def _permuted_classified(wp, vol, tf, c, device, threads):
         cached = vol._derived.get(key)
         if cached is not None and cached[0] == tf.key:
             return cached[1]
-    classified = _scene.classified_volume(wp, vol, tf, device, threads,
+    classified = scene_params.classified_volume(wp, vol, tf, device, threads,
                                           kernel=classification.classify_extinction_kernel, name="extinction")
     _, _, order = _permutation(c)
     permuted = np.ascontiguousarray(classified.numpy().transpose(order + (3,)))
@@ -256,7 +264,7 @@ def _permuted_classified(wp, vol, tf, c, device, threads):
 
 def tf_nonzero_on(tf, lo, hi):
     """Whether the piecewise-linear TF opacity is > 0 somewhere on each ``[lo, hi]`` (exact, vectorised)."""
-    xs, rgba = _scene.tf_points(tf)
+    xs, rgba = scene_params.tf_points(tf)
     a = rgba[:, 3]
     ends = (np.interp(lo, xs, a) > 0) | (np.interp(hi, xs, a) > 0)
     positive = np.concatenate([[0], np.cumsum(a > 0)])
@@ -312,11 +320,9 @@ def transparent_runs(vol, tf, c, use_tf):
 
 # --- the method ------------------------------------------------------------------------------------
 
-@register("shearwarp")
-def render_shearwarp(vol, tf, cam, **options):
-    """Shear-warp rendering of ``vol`` (see the module docstring for the options)."""
+def render_shearwarp(vol, tf, cam, **opt):
+    """Shear-warp rendering of ``vol`` (options resolved by :func:`resolve_options`)."""
     t_start = time.perf_counter()
-    opt = resolve_options(vol, options)
     wp = _device.warp()
     device, threads = opt["device"], opt["threads"]
     model = opt["model"]
@@ -334,17 +340,17 @@ def render_shearwarp(vol, tf, cam, **options):
         classified = _permuted_classified(wp, vol, tf, c, device, threads)
     else:
         classified = wp.zeros((1, 1, 1), dtype=wp.vec4, device=device)
-    tfp = _scene.tf_params(wp, tf, device)
+    tfp = scene_params.tf_params(wp, tf, device)
 
     sp = _kernel_module.ShearWarpParams()
-    sp.model = constants.MODELS[model]
+    sp.model = _models.code(model)
     sp.ni, sp.nj, sp.nk = int(g["ni"]), int(g["nj"]), int(g["nk"])
     sp.k_first = int(g["k_first"])
     sp.k_step = 1 if g["k_first"] == 0 else -1
     sp.width, sp.height = int(g["width"]), int(g["height"])
     sp.has_invalid = int(vol.has_invalid)
     sp.pre = int(pre)
-    sp.termination = 2.0 if opt["early_termination"] is None else float(opt["early_termination"])
+    sp.termination = _options.kernel_termination(opt["early_termination"])
     sp.perspective = int(not cam.parallel_projection)
     sp.length = 0.0 if np.isnan(g["length"]) else g["length"]
     sp.eye = wp.vec3(*(float(v) for v in g["eye"]))
@@ -419,3 +425,19 @@ def render_shearwarp(vol, tf, cam, **options):
         info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
     return Image(rgba.numpy().reshape(shape + (4,)),
                  scalar=scalar.numpy().reshape(shape) if projection else None, info=info)
+
+
+register_method(MethodSpec(
+    "shearwarp", render_shearwarp, MODELS, OPTIONS, resolve=resolve_options,
+    bytes_per_voxel=36,  # permuted field, mask and classified stacks of the principal axis
+    sweep={"image_scale": (1.0, 0.5, 0.25), "classification": ("pre", "post"),
+           "interpolation": ("trilinear", "nearest")},
+    sweep_quick={"image_scale": (1.0, 0.5), "classification": ("pre", "post"),
+                 "interpolation": ("trilinear", "nearest")},
+    cost=17.0,
+    # post-classified, so that the angle dependence is the factorisation's own; the default
+    # (pre-classified, Lacroute & Levoy) adds the classification error of "shearwarp_pre"
+    variants={"shearwarp": {"early_termination": None, "classification": "post"},
+              "shearwarp_pre": {"early_termination": None}},
+    preclassification="extinction-weighted colour (kappa c, kappa) per voxel, interpolated bilinearly in the slice",
+    doc="Lacroute & Levoy's shear-warp: sheared slices composited in a base plane, then one 2-D warp"))

@@ -62,92 +62,27 @@ import numpy as np
 from .. import _device, _parallel, _validate
 from ..image import Image
 from ..kernels import constants
-from . import _options, _scene, register
+from .. import models as _models
+from . import launch, scene_params
+from .registry import MethodSpec, Option, register_method
+from . import options as _options
 from . import slicing2d_kernel as _kernel_module
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
-_PROJECTIONS = ("mip", "minip")
-_COMPOSITINGS = ("back_to_front", "front_to_back")
 _AXIS_NAMES = "xyz"
 # Stack axis -> (u, v) in-plane axes and the transpose of data (nz, ny, nx) giving (n_a, n_v, n_u)
 _IN_PLANE = {0: (1, 2), 1: (0, 2), 2: (0, 1)}
 _TRANSPOSE = {0: (2, 0, 1), 1: (1, 0, 2), 2: (0, 1, 2)}
 
-OPTIONS = ("model", "interpolation", "compositing", "early_termination", "threads", "device")
-EXTRA = {"opacity_correction": (True, lambda v: _validate.boolean("opacity_correction", v)),
-         "trace": (False, lambda v: _validate.boolean("trace", v))}
-
-
-# --- option handling shared with slicing3d ----------------------------------------------------------
-def resolve_slicing_options(method, vol, options, shared, extra):
-    """Check ``options`` against the ``shared`` names of ``_options`` plus ``extra`` (name -> (default,
-    check)); models are ``MODELS``, compositing defaults to back to front, early termination to off."""
-    valid = set(shared) | set(extra)
-    unknown = sorted(set(options) - valid)
-    if unknown:
-        raise TypeError(f"method {method!r} got unknown option(s) {', '.join(map(repr, unknown))}; "
-                        f"valid: {', '.join(sorted(valid))}")
-    given = {k: v for k, v in options.items() if k in shared}
-    given.setdefault("compositing", "back_to_front")
-    model = given.get("model", "emission_absorption")
-    if isinstance(model, str) and model in constants.MODELS and model not in MODELS:
-        raise ValueError(f"model {model!r} is not available for method {method!r}; valid: {', '.join(MODELS)}")
-    opt, explicit = _options.resolve(method, shared, given, vol=vol, models=MODELS)
-    explicit = set(options)
-    for name, (default, check) in extra.items():
-        opt[name] = check(options.get(name, default))
-    if opt["compositing"] not in _COMPOSITINGS:
-        raise ValueError(f"compositing {opt['compositing']!r}; valid: {', '.join(_COMPOSITINGS)}")
-    if "compositing" in explicit and opt["model"] in _PROJECTIONS:
-        raise ValueError(f"option 'compositing' applies to models emission_absorption, absorption, "
-                         f"not to model {opt['model']!r}")
-    et = opt["early_termination"]
-    if et is _options.AUTO:
-        et = None
-    if et is not None:
-        if opt["compositing"] != "front_to_back":
-            raise ValueError("early_termination needs compositing='front_to_back' (slices blended back to "
-                             "front cannot know what lies in front); pass early_termination=None")
-        if opt["model"] in _PROJECTIONS:
-            raise ValueError(f"early_termination applies to models emission_absorption, absorption, "
-                             f"not to model {opt['model']!r}")
-    opt["early_termination"] = et
-    return opt, explicit
-
-
-def output_image(method, opt, cam, rgba, scalar, samples, info):
-    """Wrap the kernel outputs into an ``Image`` with the common report entries."""
-    shape = (cam.height, cam.width)
-    total = int(samples.numpy().astype(np.int64).sum())
-    info = dict(info)
-    info.update({"method": method, "model": opt["model"], "samples": total})
-    k = info.get("kernel_seconds", 0.0)
-    info["samples_per_second"] = total / k if k > 0 else float("nan")
-    if opt["early_termination"] is not None:
-        info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
-    return Image(rgba.numpy().reshape(shape + (4,)),
-                 scalar=scalar.numpy().reshape(shape) if opt["model"] in _PROJECTIONS else None, info=info)
-
-
-def launch_pixels(wp, kernel, cam, inputs, *, device, threads):
-    """Allocate the per-pixel outputs and launch ``kernel(*inputs, pixel_offset, rgba, scalar,
-    samples)`` over the image in row tiles on every core; returns the outputs, the tile count and
-    the kernel seconds (shared by both slicing methods)."""
-    n = cam.width * cam.height
-    rgba = wp.empty(n, dtype=wp.vec4, device=device)
-    scalar = wp.empty(n, dtype=float, device=device)
-    samples = wp.empty(n, dtype=int, device=device)
-    t_kernel = time.perf_counter()
-    tiles = _parallel.launch_tiles(wp, kernel, n, lambda off: list(inputs) + [off, rgba, scalar, samples],
-                                   device=device, threads=threads, tile=tile_size(cam, threads))
-    wp.synchronize_device(device)
-    return rgba, scalar, samples, tiles, time.perf_counter() - t_kernel
-
-
-def tile_size(cam, threads):
-    """Pixels per tile: whole rows, about 8 tiles per thread for load balance."""
-    rows = max(1, cam.height // max(1, 8 * threads))
-    return rows * cam.width
+OPTIONS = _options.table(
+    "interpolation", "early_termination", "threads", "device",
+    compositing={"default": "back_to_front", "doc": "blending order of the slices (back to front, as the lecture "
+                                                    "draws them)"},
+    opacity_correction=Option(True, check=lambda v, ctx: _validate.boolean("opacity_correction", v),
+                              doc="per-pixel path length through each slab; False: the classic too-bright "
+                                  "off-axis artefact"),
+    trace=Option(False, check=lambda v, ctx: _validate.boolean("trace", v),
+                 doc="the drawn slice polygons in img.info['polygons']"))
 
 
 # --- the three stacks ---------------------------------------------------------------------------------
@@ -157,7 +92,7 @@ def slice_stacks(wp, vol, device):
     Returns ``{axis: (tex, valid)}`` and the bytes they occupy.
     """
     key = ("slicing2d_stacks", device)
-    with _scene._lock:
+    with scene_params._lock:
         if key not in vol._derived:
             field = vol.as_float32()
             mask = vol.finite_mask.astype(np.float32) if vol.has_invalid else None
@@ -201,11 +136,14 @@ def slice_polygons(vol, axis, order):
     return polys
 
 
-@register("slicing2d")
-def render_slicing2d(vol, tf, cam, **options):
-    """Render ``vol`` by 2-D texture slicing (see the module docstring for the options)."""
+def resolve_options(vol, cam, given):
+    """Validate and complete the slicing2d options."""
+    return launch.resolve_object_order_options("slicing2d", vol, given, OPTIONS, MODELS)
+
+
+def render_slicing2d(vol, tf, cam, **opt):
+    """Render ``vol`` by 2-D texture slicing (options resolved by :func:`resolve_options`)."""
     t_start = time.perf_counter()
-    opt, _ = resolve_slicing_options("slicing2d", vol, options, OPTIONS, EXTRA)
     wp = _device.warp()
     device, threads = opt["device"], opt["threads"]
 
@@ -230,15 +168,15 @@ def render_slicing2d(vol, tf, cam, **options):
     st.box_hi = wp.vec3(*(float(e) for e in extent))
 
     sp = _kernel_module.Slice2DParams()
-    sp.model = constants.MODELS[opt["model"]]
+    sp.model = _models.code(opt["model"])
     sp.interpolation = constants.INTERPOLATIONS[opt["interpolation"]]
     sp.compositing = constants.COMPOSITINGS[opt["compositing"]]
     sp.correction = int(opt["opacity_correction"])
-    sp.termination = 2.0 if opt["early_termination"] is None else float(opt["early_termination"])
-    cp = _scene.camera_params(wp, cam, vol)
-    tfp = _scene.tf_params(wp, tf, device)
+    sp.termination = _options.kernel_termination(opt["early_termination"])
+    cp = scene_params.camera_params(wp, cam, vol)
+    tfp = scene_params.tf_params(wp, tf, device)
 
-    rgba, scalar, samples, tiles, kernel_seconds = launch_pixels(
+    rgba, scalar, samples, tiles, kernel_seconds = launch.launch_pixels(
         wp, _kernel_module.slicing2d_kernel, cam, [cp, st, tfp, sp], device=device, threads=threads)
 
     count = dims[axis]
@@ -259,6 +197,18 @@ def render_slicing2d(vol, tf, cam, **options):
         order = back_to_front if opt["compositing"] == "back_to_front" else back_to_front[::-1]
         info["slice_order"] = order
         info["polygons"] = slice_polygons(vol, axis, order)
-    img = output_image("slicing2d", opt, cam, rgba, scalar, samples, info)
+    img = launch.output_image("slicing2d", opt, cam, rgba, scalar, samples, info)
     img.info["seconds"] = time.perf_counter() - t_start
     return img
+
+
+register_method(MethodSpec(
+    "slicing2d", render_slicing2d, MODELS, OPTIONS, resolve=resolve_options,
+    bytes_per_voxel=12,  # three slice-contiguous float32 stacks
+    sweep={"image_scale": (1.0, 0.5, 0.25), "interpolation": ("trilinear", "nearest"),
+           "opacity_correction": (True, False)},
+    sweep_quick={"image_scale": (1.0, 0.5), "interpolation": ("trilinear", "nearest"),
+                 "opacity_correction": (True, False)},
+    cost=10.0,
+    variants={"slicing2d": {}, "slicing2d_uncorrected": {"opacity_correction": False}},
+    doc="2-D texture slicing: the axis-aligned stack closest to the view, blended slice by slice"))

@@ -45,12 +45,19 @@ import numpy as np
 
 from .. import _device, _validate
 from ..kernels import constants
-from . import _scene, register
+from .. import models as _models
+from . import launch, scene_params
+from .registry import MethodSpec, Option, register_method
+from . import options as _options
 from . import slicing3d_kernel as _kernel_module
-from .slicing2d import launch_pixels, output_image, resolve_slicing_options
 
-OPTIONS = ("model", "step", "interpolation", "compositing", "early_termination", "threads", "device")
-EXTRA = {"trace": (False, lambda v: _validate.boolean("trace", v))}
+MODELS = ("emission_absorption", "absorption", "mip", "minip")
+OPTIONS = _options.table(
+    "interpolation", "early_termination", "threads", "device",
+    step={"doc": "distance between the view-aligned planes; None: one voxel along the view, 1 / |d / spacing|"},
+    compositing={"default": "back_to_front", "doc": "drawing order of the proxy polygons"},
+    trace=Option(False, check=lambda v, ctx: _validate.boolean("trace", v),
+                 doc="the proxy polygons and their depths in img.info"))
 MAX_SLICES = 1 << 16
 _MAX_VERTS = 6
 
@@ -131,13 +138,17 @@ def view_slices(vol, cam, step):
     return dict(first=first, depth=depth, thickness=e - a, polygons=polys, uv=uvs)
 
 
-@register("slicing3d")
-def render_slicing3d(vol, tf, cam, **options):
-    """Render ``vol`` by 3-D texture slicing (see the module docstring for the options)."""
-    t_start = time.perf_counter()
-    opt, explicit = resolve_slicing_options("slicing3d", vol, options, OPTIONS, EXTRA)
-    if "step" not in explicit or options.get("step") is None:
+def resolve_options(vol, cam, given):
+    """Validate and complete the slicing3d options (the default step is one voxel along the view)."""
+    opt = launch.resolve_object_order_options("slicing3d", vol, given, OPTIONS, MODELS)
+    if given.get("step") is None:
         opt["step"] = default_step(vol, cam.direction)
+    return opt
+
+
+def render_slicing3d(vol, tf, cam, **opt):
+    """Render ``vol`` by 3-D texture slicing (options resolved by :func:`resolve_options`)."""
+    t_start = time.perf_counter()
     wp = _device.warp()
     device, threads = opt["device"], opt["threads"]
 
@@ -160,15 +171,15 @@ def render_slicing3d(vol, tf, cam, **options):
     vs.edge_eps = float(1e-5 * vol.diagonal)
 
     sp = _kernel_module.Slice3DParams()
-    sp.model = constants.MODELS[opt["model"]]
+    sp.model = _models.code(opt["model"])
     sp.interpolation = constants.INTERPOLATIONS[opt["interpolation"]]
     sp.compositing = constants.COMPOSITINGS[opt["compositing"]]
-    sp.termination = 2.0 if opt["early_termination"] is None else float(opt["early_termination"])
-    cp = _scene.camera_params(wp, cam, vol)
-    vp = _scene.volume_params(wp, vol, device)
-    tfp = _scene.tf_params(wp, tf, device)
+    sp.termination = _options.kernel_termination(opt["early_termination"])
+    cp = scene_params.camera_params(wp, cam, vol)
+    vp = scene_params.volume_params(wp, vol, device)
+    tfp = scene_params.tf_params(wp, tf, device)
 
-    rgba, scalar, samples, tiles, kernel_seconds = launch_pixels(
+    rgba, scalar, samples, tiles, kernel_seconds = launch.launch_pixels(
         wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, tfp, vs, sp], device=device, threads=threads)
 
     info = {
@@ -185,6 +196,18 @@ def render_slicing3d(vol, tf, cam, **options):
         info["slice_order"] = order
         info["polygons"] = [sl["polygons"][k] + vol.origin for k in order]
         info["slice_depths"] = [float(sl["depth"][k]) for k in order]
-    img = output_image("slicing3d", opt, cam, rgba, scalar, samples, info)
+    img = launch.output_image("slicing3d", opt, cam, rgba, scalar, samples, info)
     img.info["seconds"] = time.perf_counter() - t_start
     return img
+
+
+register_method(MethodSpec(
+    "slicing3d", render_slicing3d, MODELS, OPTIONS, resolve=resolve_options,
+    bytes_per_voxel=0,  # samples the one float32 field
+    sweep={"step_voxels": (2.0, 1.0, 0.5, 0.25), "image_scale": (1.0, 0.5, 0.25),
+           "interpolation": ("trilinear", "nearest")},
+    sweep_quick={"step_voxels": (2.0, 1.0, 0.5), "image_scale": (1.0, 0.5),
+                 "interpolation": ("trilinear", "nearest")},
+    cost=85.0,
+    auto=[{"step_voxels": 1.0}, {"step_voxels": 0.5}],
+    doc="3-D texture slicing: view-aligned proxy polygons through one 3-D texture"))

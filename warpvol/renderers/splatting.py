@@ -68,19 +68,25 @@ import numpy as np
 from .. import _device, _parallel, _validate
 from ..image import Image
 from ..kernels import classification, constants
-from . import _scene, register
+from .. import models as _models
+from . import launch, scene_params
+from .registry import MethodSpec, Option, register_method
+from . import options as _options
 from . import splatting_kernel as _kernel_module
-from .slicing2d import resolve_slicing_options
 
-OPTIONS = ("model", "compositing", "early_termination", "threads", "device")
+MODELS = ("emission_absorption", "absorption", "mip", "minip")
 SPLAT_MODES = ("sheet_buffer", "per_splat")
-EXTRA = {
-    "kernel_radius": (2.0, lambda v: _validate.real_number("kernel_radius", v, low=0.5, high=8.0)),
-    "footprint_table_size": (64, lambda v: _validate.integer("footprint_table_size", v, low=8, high=1024)),
-    "splat_mode": ("sheet_buffer", lambda v: _validate.choice("splat_mode", v, SPLAT_MODES)),
-    "trace": (False, lambda v: _validate.boolean("trace", v)),
-}
-_PROJECTIONS = ("mip", "minip")
+OPTIONS = _options.table(
+    "early_termination", "threads", "device",
+    compositing={"default": "back_to_front", "doc": "order of the sheets along the principal axis"},
+    kernel_radius=Option(2.0, range=(0.5, 8.0), doc="radius R of the truncated Gaussian kernel, in voxels",
+                         check=lambda v, ctx: _validate.real_number("kernel_radius", v, low=0.5, high=8.0)),
+    footprint_table_size=Option(64, range=(8, 1024), doc="entries per axis of the pre-integrated footprint",
+                                check=lambda v, ctx: _validate.integer("footprint_table_size", v, low=8,
+                                                                       high=1024)),
+    splat_mode=Option("sheet_buffer", choices=SPLAT_MODES, doc="sum a sheet's footprints, or composite each",
+                      check=lambda v, ctx: _validate.choice("splat_mode", v, SPLAT_MODES)),
+    trace=Option(False, check=lambda v, ctx: _validate.boolean("trace", v), doc="splat centres in img.info"))
 BAND_ROWS = 4  # image rows per thread (fixed, so the result does not depend on the thread count)
 _lock = threading.RLock()
 _TABLES = {}
@@ -201,18 +207,18 @@ def _perspective_extent(vol, cam, radius):
 
 def classified_voxels(wp, vol, tf, device, threads):
     """Per voxel ``(kappa r, kappa g, kappa b, kappa)`` for ``tf`` (cached for the most recent TF)."""
-    return _scene.classified_volume(wp, vol, tf, device, threads,
+    return scene_params.classified_volume(wp, vol, tf, device, threads,
                                     kernel=classification.classify_extinction_kernel, name="extinction")
 
 
 def visible_runs(wp, vol, tf, params, classified, device, threads):
     """``runs[s, r]`` of ``runs_kernel`` for these axes and this TF (or validity), cached per volume."""
-    projection = params.model in (constants.MODELS["mip"], constants.MODELS["minip"])
+    projection = params.model in (_models.code("mip"), _models.code("minip"))
     key = ("splat_runs", params.axis_sheet, params.axis_row, tf.key if not projection else None, device)
     with _lock:
         if key in vol._derived:
             return vol._derived[key]
-    arrays = _scene._volume_arrays(wp, vol, device)
+    arrays = scene_params._volume_arrays(wp, vol, device)
     runs = wp.empty((params.n_sheet, params.n_row), dtype=wp.vec2i, device=device)
     _parallel.launch_tiles(
         wp, _kernel_module.runs_kernel, (params.n_sheet, params.n_row),
@@ -235,15 +241,18 @@ def _traversal(n, toward_back, back_to_front):
 
 # --- the method ---------------------------------------------------------------------------------------
 
-@register("splatting")
-def render_splatting(vol, tf, cam, **options):
-    """Render ``vol`` by splatting voxel footprints (see the module docstring for the options)."""
+def resolve_options(vol, cam, given):
+    """Validate and complete the splatting options."""
+    return launch.resolve_object_order_options("splatting", vol, given, OPTIONS, MODELS)
+
+
+def render_splatting(vol, tf, cam, **opt):
+    """Render ``vol`` by splatting voxel footprints (options resolved by :func:`resolve_options`)."""
     t_start = time.perf_counter()
-    opt, _ = resolve_slicing_options("splatting", vol, options, OPTIONS, EXTRA)
     wp = _device.warp()
     device, threads = opt["device"], opt["threads"]
     model = opt["model"]
-    projection = model in _PROJECTIONS
+    projection = model in _models.projections()
     radius = opt["kernel_radius"]
     back_to_front = opt["compositing"] == "back_to_front"
 
@@ -255,10 +264,10 @@ def render_splatting(vol, tf, cam, **options):
     px, py, pw, focal = _projection(vol, cam)
 
     sp = _kernel_module.SplatParams()
-    sp.model = constants.MODELS[model]
+    sp.model = _models.code(model)
     sp.front_to_back = int(not back_to_front)
     sp.sheet_buffer = int(opt["splat_mode"] == "sheet_buffer")
-    sp.termination = 2.0 if opt["early_termination"] is None else float(opt["early_termination"])
+    sp.termination = _options.kernel_termination(opt["early_termination"])
     sp.has_invalid = int(vol.has_invalid)
     sp.axis_sheet, sp.axis_row, sp.axis_col = c, row_axis, col_axis
     sp.n_sheet, sp.n_row, sp.n_col = dims[c], dims[row_axis], dims[col_axis]
@@ -289,17 +298,17 @@ def render_splatting(vol, tf, cam, **options):
     sp.band = BAND_ROWS
 
     table = footprint_table(wp, radius, size, device, threads)
-    arrays = _scene._volume_arrays(wp, vol, device)
+    arrays = scene_params._volume_arrays(wp, vol, device)
     if projection:
         classified = arrays["classified_dummy"]
     else:
         classified = classified_voxels(wp, vol, tf, device, threads)
     runs = visible_runs(wp, vol, tf, sp, classified, device, threads)
-    tfp = _scene.tf_params(wp, tf, device)
+    tfp = scene_params.tf_params(wp, tf, device)
 
     # Per-pixel footprint frames
     n = cam.width * cam.height
-    cp = _scene.camera_params(wp, cam, vol)
+    cp = scene_params.camera_params(wp, cam, vol)
     q = cam.direction / vol.spacing
     _, _, helper = _frame(q / np.linalg.norm(q))
     e1 = wp.empty(n, dtype=wp.vec3, device=device)
@@ -375,3 +384,13 @@ def splat_centers(vol, tf, cam, projection):
     px, py, pw, _ = _projection(vol, cam)
     w = p @ pw
     return np.stack([p @ px / w, p @ py / w], axis=1).astype(np.float32)
+
+
+register_method(MethodSpec(
+    "splatting", render_splatting, MODELS, OPTIONS, resolve=resolve_options,
+    bytes_per_voxel=16,  # sorted voxel records of the sheets
+    sweep={"kernel_radius": (1.0, 1.5, 2.0, 3.0), "image_scale": (1.0, 0.5, 0.25)},
+    sweep_quick={"kernel_radius": (1.5, 2.0, 3.0), "image_scale": (1.0, 0.5)},
+    cost=9.0, classifications=("pre",),  # each voxel is classified, then splatted
+    preclassification="extinction-weighted colour (kappa c, kappa) per voxel, splatted",
+    doc="Westover's splatting: pre-integrated Gaussian footprints, sheet by sheet"))

@@ -1,0 +1,81 @@
+"""Launch helpers shared by the object-order and slice-based methods (slicing2d, slicing3d, splatting).
+
+Their options follow one rule set (:func:`resolve_object_order_options`): compositing back to front by
+default, early termination off unless asked for (and then only front to back), no compositing order
+for the projection models. :func:`launch_pixels` allocates the per-pixel outputs and launches a kernel
+over row tiles on every core; :func:`output_image` wraps the outputs into an :class:`~warpvol.Image`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .. import _parallel
+from .. import models as _models
+from ..image import Image
+from . import options as _options
+
+__all__ = ["resolve_object_order_options", "launch_pixels", "output_image", "tile_size"]
+
+
+def resolve_object_order_options(method, vol, given, table, models):
+    """Resolve ``given`` against the option ``table`` of ``method`` (rendering ``models``).
+
+    Returns the resolved options (``model`` included). Early termination left at ``"auto"`` is off;
+    given, it needs front-to-back compositing and an integrating model.
+    """
+    opt, explicit = _options.resolve(method, table, given, vol=vol, models=models)
+    projections = _models.projections(models)
+    if "compositing" in explicit and opt["model"] in projections:
+        raise ValueError(f"option 'compositing' applies to models {', '.join(_models.integrating(models))}, "
+                         f"not to model {opt['model']!r}")
+    et = opt["early_termination"]
+    if et is _options.AUTO:
+        et = None
+    if et is not None:
+        if opt["compositing"] != "front_to_back":
+            raise ValueError("early_termination needs compositing='front_to_back' (slices blended back to "
+                             "front cannot know what lies in front); pass early_termination=None")
+        if opt["model"] in projections:
+            raise ValueError(f"early_termination applies to models {', '.join(_models.terminating(models))}, "
+                             f"not to model {opt['model']!r}")
+    opt["early_termination"] = et
+    return opt
+
+
+def output_image(method, opt, cam, rgba, scalar, samples, info):
+    """Wrap the kernel outputs into an ``Image`` with the common report entries."""
+    shape = (cam.height, cam.width)
+    total = int(samples.numpy().astype(np.int64).sum())
+    info = dict(info)
+    info.update({"method": method, "model": opt["model"], "samples": total})
+    k = info.get("kernel_seconds", 0.0)
+    info["samples_per_second"] = total / k if k > 0 else float("nan")
+    if opt["early_termination"] is not None:
+        info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
+    projection = opt["model"] in _models.projections()
+    return Image(rgba.numpy().reshape(shape + (4,)),
+                 scalar=scalar.numpy().reshape(shape) if projection else None, info=info)
+
+
+def launch_pixels(wp, kernel, cam, inputs, *, device, threads):
+    """Allocate the per-pixel outputs and launch ``kernel(*inputs, pixel_offset, rgba, scalar,
+    samples)`` over the image in row tiles on every core; returns the outputs, the tile count and
+    the kernel seconds."""
+    n = cam.width * cam.height
+    rgba = wp.empty(n, dtype=wp.vec4, device=device)
+    scalar = wp.empty(n, dtype=float, device=device)
+    samples = wp.empty(n, dtype=int, device=device)
+    t_kernel = time.perf_counter()
+    tiles = _parallel.launch_tiles(wp, kernel, n, lambda off: list(inputs) + [off, rgba, scalar, samples],
+                                   device=device, threads=threads, tile=tile_size(cam, threads))
+    wp.synchronize_device(device)
+    return rgba, scalar, samples, tiles, time.perf_counter() - t_kernel
+
+
+def tile_size(cam, threads):
+    """Pixels per tile: whole rows, about 8 tiles per thread for load balance."""
+    rows = max(1, cam.height // max(1, 8 * threads))
+    return rows * cam.width

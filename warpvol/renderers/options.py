@@ -1,0 +1,189 @@
+"""Option names shared by every method, their defaults and their checks.
+
+A method declares its options as a table of :class:`~warpvol.Option` (:func:`table` picks shared ones);
+``MethodSpec.check_given`` rejects unknown names before the render, and :func:`resolve` rejects bad
+values with a ``ValueError`` / ``TypeError`` naming the option, then returns every option with its
+effective value (recorded in ``img.info``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import _validate
+from ..kernels import constants
+from ..lighting import Phong
+from .registry import Option
+
+AUTO = "auto"  # sentinel default: resolved from the other options
+
+
+def _model(value, ctx):
+    return _validate.choice("model", value, ctx["models"])
+
+
+def _step(value, ctx):
+    vol = ctx["vol"]
+    if value is None:
+        return 0.5 * float(np.min(vol.spacing))
+    step = _validate.real_number("step", value, low=0.0, low_open=True)
+    limit = vol.diagonal / 2**22
+    if step < limit:
+        raise ValueError(f"step {step:g} would take more than 2^22 samples across the volume; use step >= {limit:g}")
+    return step
+
+
+def _interpolation(value, ctx):
+    return _validate.choice("interpolation", value, constants.INTERPOLATIONS)
+
+
+def _classification(value, ctx):
+    return _validate.choice("classification", value, constants.CLASSIFICATIONS)
+
+
+def _compositing(value, ctx):
+    return _validate.choice("compositing", value, constants.COMPOSITINGS)
+
+
+def _early_termination(value, ctx):
+    if value is AUTO:
+        return AUTO
+    if value is None:
+        return None
+    return _validate.real_number("early_termination", value, low=0.0, high=1.0, low_open=True)
+
+
+def _shading(value, ctx):
+    if value is None or isinstance(value, Phong):
+        return value
+    raise TypeError(f"shading must be None or a warpvol.Phong(...), got {type(value).__name__}")
+
+
+def _gradient(value, ctx):
+    return _validate.choice("gradient", value, constants.GRADIENTS)
+
+
+def _level(value, ctx):
+    if value is None:
+        return None
+    return _validate.real_number("level", value)
+
+
+def _threads(value, ctx):
+    from .._parallel import default_threads
+
+    if value is None:
+        return default_threads()
+    return _validate.integer("threads", value, low=1, high=1024)
+
+
+def _bool(name):
+    return lambda value, ctx: _validate.boolean(name, value)
+
+
+def _int_range(name, low, high):
+    return lambda value, ctx: _validate.integer(name, value, low=low, high=high)
+
+
+def _light_direction(value, ctx):
+    if value is None:
+        return None
+    d = _validate.vector3("light_direction", value, nonzero=True)
+    return tuple(d / np.linalg.norm(d))
+
+
+def _ambient(value, ctx):
+    return _validate.real_number("ambient", value, low=0.0)
+
+
+def _shadow_step(value, ctx):
+    if value is None:
+        return None
+    return _validate.real_number("shadow_step", value, low=0.0, low_open=True)
+
+
+def _tf_table_tolerance(value, ctx):
+    if value is None:
+        return None
+    return _validate.real_number("tf_table_tolerance", value, low=0.0, low_open=True, high=1.0)
+
+
+def _device(value, ctx):
+    from .. import _device as dev
+
+    return dev.resolve(value)
+
+
+#: Largest error of a tabulated full-segment classification (alpha and premultiplied colour).
+DEFAULT_TF_TABLE_TOLERANCE = 1.0e-5
+
+#: Early-termination threshold used when the option is left at "auto" and compositing is front to back.
+DEFAULT_TERMINATION = 0.99
+
+
+def _opt(default, check, doc, choices=None):
+    return Option(default, choices=choices, doc=doc, check=check)
+
+
+#: name -> Option with its default, its check and one line of doc. Methods take the subset they support
+#: (:func:`table`), overriding a default where theirs differs.
+SHARED = {
+    "step": _opt(None, _step, "world units between samples; None: half the smallest spacing"),
+    "interpolation": _opt("trilinear", _interpolation, "reconstruction filter", tuple(constants.INTERPOLATIONS)),
+    "classification": _opt("post", _classification, "where the TF is applied (post-, pre-classification, "
+                           "pre-integration)", tuple(constants.CLASSIFICATIONS)),
+    "compositing": _opt("front_to_back", _compositing, "compositing order", tuple(constants.COMPOSITINGS)),
+    "early_termination": _opt(AUTO, _early_termination, "stop a front-to-back ray at this opacity; None: off; "
+                              f"'auto': {DEFAULT_TERMINATION} front to back, off otherwise"),
+    "shading": _opt(None, _shading, "None or wv.Phong(...): Blinn-Phong with gradient normals"),
+    "gradient": _opt("central", _gradient, "finite differences for the normals", tuple(constants.GRADIENTS)),
+    "level": _opt(None, _level, "iso level of model='isosurface'"),
+    "threads": _opt(None, _threads, "CPU threads; None: every core (images are bit-identical for any count)"),
+    "device": _opt("cpu", _device, "'cpu' or a CUDA device"),
+    "empty_space_skipping": _opt(True, _bool("empty_space_skipping"), "skip macro cells that cannot contribute "
+                                 "(the image is the same either way)"),
+    "macrocell_size": _opt(8, _int_range("macrocell_size", 2, 128), "voxels per macro cell edge"),
+    "light_direction": _opt(None, _light_direction, "scattering: world direction toward the light"),
+    "ambient": _opt(0.0, _ambient, "scattering: unshadowed fraction of the light"),
+    "shadow_step": _opt(None, _shadow_step, "scattering: step of the shadow rays; None: step"),
+    "preintegration_table_size": _opt(256, _int_range("preintegration_table_size", 16, 2048),
+                                      "nodes per axis of the pre-integration table"),
+    "tf_table_tolerance": _opt(DEFAULT_TF_TABLE_TOLERANCE, _tf_table_tolerance,
+                               "largest error of the step table; None: exact TF at every sample"),
+}
+
+
+def table(*names, **own):
+    """The :class:`~warpvol.Option` table of a method: the shared ``names`` plus its ``own`` options
+    (an ``Option``, or a dict of fields that override the shared option's, e.g. a default)."""
+    out = {name: SHARED[name] for name in names}
+    for name, value in own.items():
+        out[name] = value if isinstance(value, Option) else SHARED[name].replace(**value)
+    return out
+
+
+
+
+def resolve(method, options, given, *, vol, models):
+    """Check ``given`` against a method's option table (name -> :class:`~warpvol.Option`).
+
+    Unknown names and models are rejected before this by ``MethodSpec.check_given``.
+
+    Returns
+    -------
+    resolved : dict
+        ``model`` and every option of the table with its effective value.
+    explicit : set
+        The names the caller passed.
+    """
+    ctx = {"vol": vol, "models": models}
+    resolved = {"model": _model(given.get("model", models[0]), ctx)}
+    for name, option in options.items():
+        resolved[name] = option.check(given.get(name, option.default), ctx)
+    return resolved, set(given)
+
+
+def kernel_termination(early_termination):
+    """The kernels' threshold for a resolved ``early_termination``: ``NO_TERMINATION`` (2, which no
+    opacity reaches) for ``None``."""
+    return constants.NO_TERMINATION if early_termination is None else float(early_termination)
