@@ -8,7 +8,7 @@ step of length ``l`` has opacity ``1 - exp(-kappa l)`` (docs/conventions.md, "Tr
 
 The ray caster may instead look up full-length segments in a *step table*: premultiplied colour
 and opacity ``1 - exp(-kappa(s) h)`` computed in float64 from the exact TF at uniform scalar nodes
-and interpolated linearly, used only where its measured error (``_scene.step_table_error``) is
+and interpolated linearly, used only where its measured error (``scene_params.step_table_error``) is
 within ``tf_table_tolerance``; the few cells that miss it are classified exactly (VTK's mappers
 always resample their TFs into tables, with no stated error).
 
@@ -45,7 +45,20 @@ class TFParams:
 
 @wp.func
 def tf_eval(tf: TFParams, s: float) -> wp.vec4:
-    """RGB (as the TF gives it) and opacity ``a`` at scalar ``s``: linear between control points, clamped outside."""
+    """RGB (as the TF gives it) and opacity ``a`` at scalar ``s``: linear between control points, clamped outside.
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function's control points (``warpvol.renderers.scene_params.tf_params``).
+    s : float
+        The scalar (not NaN).
+
+    Returns
+    -------
+    wp.vec4
+        ``(r, g, b, a)``, straight colour and opacity per unit distance.
+    """
     if s <= tf.lo:
         return tf.rgba[0]
     if s >= tf.hi:
@@ -61,7 +74,20 @@ def tf_eval(tf: TFParams, s: float) -> wp.vec4:
 
 @wp.func
 def extinction(a: float, inv_unit_distance: float) -> float:
-    """``kappa = -ln(1 - a) / u``; a short series keeps float32 precision for small ``a``."""
+    """``kappa = -ln(1 - a) / u``; a short series keeps float32 precision for small ``a``.
+
+    Parameters
+    ----------
+    a : float
+        The TF opacity per unit distance, in [0, 1]; ``a >= 1`` gives ``OPAQUE_OPTICAL_DEPTH / u``.
+    inv_unit_distance : float
+        ``1 / u``, with ``u`` the TF's ``unit_distance`` in world units.
+
+    Returns
+    -------
+    float
+        The extinction coefficient per world unit.
+    """
     if a >= 1.0:
         return OPAQUE_OPTICAL_DEPTH * inv_unit_distance
     if a < 0.01:
@@ -71,7 +97,13 @@ def extinction(a: float, inv_unit_distance: float) -> float:
 
 @wp.func
 def opacity(tau: float) -> float:
-    """Opacity ``1 - exp(-tau)`` of optical depth ``tau >= 0`` (series for small tau)."""
+    """Opacity ``1 - exp(-tau)`` of optical depth ``tau >= 0`` (series for small tau).
+
+    Parameters
+    ----------
+    tau : float
+        The optical depth (dimensionless), ``>= 0``.
+    """
     if tau < 0.01:
         return tau * (1.0 - tau * (0.5 - tau * (1.0 / 6.0 - tau * (1.0 / 24.0))))
     return 1.0 - wp.exp(-tau)
@@ -79,7 +111,13 @@ def opacity(tau: float) -> float:
 
 @wp.func
 def optical_depth(alpha: float) -> float:
-    """Inverse of ``opacity``: ``-ln(1 - alpha)``, finite for alpha = 1."""
+    """Inverse of ``opacity``: ``-ln(1 - alpha)``, finite for alpha = 1.
+
+    Parameters
+    ----------
+    alpha : float
+        An opacity in [0, 1]; ``alpha = 1`` gives ``-ln(1e-30)``, about 69.
+    """
     if alpha < 0.01:
         return alpha * (1.0 + alpha * (0.5 + alpha * (1.0 / 3.0 + alpha * 0.25)))
     return -wp.log(wp.max(1.0 - alpha, 1.0e-30))
@@ -92,6 +130,22 @@ def classify_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=floa
 
     Interpolating opacity-weighted colour avoids colour bleeding (Wittenbrink, Malzbender &
     Goss, "Opacity-weighted color interpolation for volume sampling", VolVis 1998).
+
+    Parameters
+    ----------
+    field : wp.array3d(dtype=float)
+        The scalar field, ``(nz, ny, nx)``, invalid voxels stored as 0.
+    valid : wp.array3d(dtype=float)
+        Its 0/1 validity, same shape (a dummy, read only when ``has_invalid``).
+    has_invalid : int
+        Nonzero when the field has invalid (NaN / Inf) voxels.
+    tf : TFParams
+        The transfer function's control points (``warpvol.renderers.scene_params.tf_params``).
+    k_offset : int
+        The first slice ``k`` of this launch (the launch covers slices ``k_offset`` onward, one
+        thread per voxel).
+    out : wp.array3d(dtype=wp.vec4)
+        The classified voxels, ``(nz, ny, nx)``, written at the launched slices.
     """
     k, j, i = wp.tid()
     k = k + k_offset
@@ -107,7 +161,25 @@ def classify_extinction_kernel(field: wp.array3d(dtype=float), valid: wp.array3d
                                tf: TFParams, k_offset: int, out: wp.array3d(dtype=wp.vec4)):
     """Voxel classification into extinction and extinction-weighted colour ``(kappa r, kappa g,
     kappa b, kappa)`` (0 where invalid). Extinction is additive in the density, so these four
-    interpolate (or sum, for splat footprints) linearly; a sample's colour is their ratio."""
+    interpolate (or sum, for splat footprints) linearly; a sample's colour is their ratio.
+
+    Parameters
+    ----------
+    field : wp.array3d(dtype=float)
+        The scalar field, ``(nz, ny, nx)``, invalid voxels stored as 0.
+    valid : wp.array3d(dtype=float)
+        Its 0/1 validity, same shape (a dummy, read only when ``has_invalid``).
+    has_invalid : int
+        Nonzero when the field has invalid (NaN / Inf) voxels.
+    tf : TFParams
+        The transfer function's control points (``warpvol.renderers.scene_params.tf_params``).
+    k_offset : int
+        The first slice ``k`` of this launch (the launch covers slices ``k_offset`` onward, one
+        thread per voxel).
+    out : wp.array3d(dtype=wp.vec4)
+        The classified voxels, ``(nz, ny, nx)``, written at the launched slices.
+        Extinction is per world unit.
+    """
     k, j, i = wp.tid()
     k = k + k_offset
     if has_invalid != 0:
@@ -143,7 +215,21 @@ class StepTableParams:
 def step_table_lookup(st: StepTableParams, s: float) -> wp.vec4:
     """Premultiplied colour and opacity of a full segment at scalar ``s``: linear between table
     nodes, clamped outside (where the TF is constant); ``alpha < 0`` in a cell marked for exact
-    classification."""
+    classification.
+
+    Parameters
+    ----------
+    st : StepTableParams
+        The step table (``size >= 2``).
+    s : float
+        The scalar (not NaN).
+
+    Returns
+    -------
+    wp.vec4
+        ``(r alpha, g alpha, b alpha, alpha)`` of a full step, or the node with ``alpha = -1`` of a
+        cell marked for exact classification.
+    """
     x = clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
     i = wp.max(wp.min(int(x), st.size - 2), 0)  # max: no negative-index wrap on the loads
     node = st.cells[2 * i]
@@ -169,7 +255,24 @@ def preintegration_kernel(tf: TFParams, lo: float, delta: float, step: float, ro
     """Integrate one table entry: a segment of length ``step``, scalar linear from ``s_f`` to ``s_b``.
 
     The segment is split into sub-steps fine enough to follow the TF between the two scalars
-    (16 + 2 per table cell crossed), composited front to back with exact per-sub-step opacity.
+    (16 + 2 per table cell crossed, at most 1024), composited front to back with exact per-sub-step opacity.
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function's control points (``warpvol.renderers.scene_params.tf_params``).
+    lo : float
+        The scalar of table index 0.
+    delta : float
+        The scalar spacing of the table's nodes.
+    step : float
+        The segment length in world units.
+    row_offset : int
+        The first front index ``i`` of this launch (a launch of ``(rows, size)`` threads fills rows
+        ``row_offset`` to ``row_offset + rows - 1``).
+    table : wp.array2d(dtype=wp.vec4)
+        ``(size, size)``: ``table[i, k]`` gets the premultiplied ``(r, g, b, alpha)`` of the segment
+        from ``s_f = lo + i delta`` to ``s_b = lo + k delta``.
     """
     r, k = wp.tid()
     i = r + row_offset
@@ -191,6 +294,23 @@ def preint_lookup(pre: PreintParams, s_front: float, s_back: float, length: floa
     """Segment colour and opacity from the table, corrected to its length and material fraction.
 
     ``alpha' = 1 - (1 - alpha)^(l m / h)``, ``C' = C alpha' / alpha``: exact for homogeneous segments.
+
+    Parameters
+    ----------
+    pre : PreintParams
+        The table, for segments of length ``h = pre.step``.
+    s_front, s_back : float
+        The scalars at the segment's front and back (clamped to the table's range; bilinear between
+        its nodes).
+    length : float
+        The segment's length ``l`` in world units.
+    material : float
+        Its material fraction ``m`` in [0, 1].
+
+    Returns
+    -------
+    wp.vec4
+        The premultiplied ``(r, g, b, alpha')``.
     """
     x = wp.clamp((s_front - pre.lo) * pre.inv_delta, 0.0, float(pre.size - 1))
     y = wp.clamp((s_back - pre.lo) * pre.inv_delta, 0.0, float(pre.size - 1))

@@ -10,14 +10,44 @@ import warp as wp
 
 @wp.func
 def composite_front_to_back(acc: wp.vec4, color: wp.vec3, alpha: float) -> wp.vec4:
-    """Add a sample behind the accumulated premultiplied ``acc``."""
+    """Add a sample behind the accumulated premultiplied ``acc``.
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The premultiplied colour and opacity accumulated so far (in front of the sample).
+    color : wp.vec3
+        The sample's straight colour ``c``.
+    alpha : float
+        The sample's opacity for this step, in [0, 1].
+
+    Returns
+    -------
+    wp.vec4
+        The new premultiplied accumulation.
+    """
     w = (1.0 - acc[3]) * alpha
     return wp.vec4(acc[0] + w * color[0], acc[1] + w * color[1], acc[2] + w * color[2], acc[3] + w)
 
 
 @wp.func
 def composite_back_to_front(acc: wp.vec4, color: wp.vec3, alpha: float) -> wp.vec4:
-    """Put a sample in front of the accumulated premultiplied ``acc``."""
+    """Put a sample in front of the accumulated premultiplied ``acc``.
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The premultiplied colour and opacity accumulated so far (behind the sample).
+    color : wp.vec3
+        The sample's straight colour ``c``.
+    alpha : float
+        The sample's opacity for this step, in [0, 1].
+
+    Returns
+    -------
+    wp.vec4
+        The new premultiplied accumulation.
+    """
     keep = 1.0 - alpha
     return wp.vec4(color[0] * alpha + keep * acc[0], color[1] * alpha + keep * acc[1],
                    color[2] * alpha + keep * acc[2], alpha + keep * acc[3])
@@ -25,14 +55,40 @@ def composite_back_to_front(acc: wp.vec4, color: wp.vec3, alpha: float) -> wp.ve
 
 @wp.func
 def composite_premultiplied_front_to_back(acc: wp.vec4, sample: wp.vec4) -> wp.vec4:
-    """Front-to-back with a premultiplied sample ``(C, alpha)`` (pre-integrated segments)."""
+    """Front-to-back with a premultiplied sample ``(C, alpha)`` (pre-integrated segments).
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The premultiplied accumulation so far (in front of the sample).
+    sample : wp.vec4
+        The sample's premultiplied colour and opacity ``(C, alpha)``.
+
+    Returns
+    -------
+    wp.vec4
+        The new premultiplied accumulation.
+    """
     w = 1.0 - acc[3]
     return wp.vec4(acc[0] + w * sample[0], acc[1] + w * sample[1], acc[2] + w * sample[2], acc[3] + w * sample[3])
 
 
 @wp.func
 def composite_premultiplied_back_to_front(acc: wp.vec4, sample: wp.vec4) -> wp.vec4:
-    """Back-to-front with a premultiplied sample ``(C, alpha)``."""
+    """Back-to-front with a premultiplied sample ``(C, alpha)``.
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The premultiplied accumulation so far (behind the sample).
+    sample : wp.vec4
+        The sample's premultiplied colour and opacity ``(C, alpha)``.
+
+    Returns
+    -------
+    wp.vec4
+        The new premultiplied accumulation.
+    """
     keep = 1.0 - sample[3]
     return wp.vec4(sample[0] + keep * acc[0], sample[1] + keep * acc[1], sample[2] + keep * acc[2],
                    sample[3] + keep * acc[3])
@@ -40,7 +96,22 @@ def composite_premultiplied_back_to_front(acc: wp.vec4, sample: wp.vec4) -> wp.v
 
 @wp.func
 def composite_premultiplied(acc: wp.vec4, sample: wp.vec4, front_to_back: int) -> wp.vec4:
-    """A premultiplied sample ``(C, alpha)`` behind (``front_to_back``) or in front of ``acc``."""
+    """A premultiplied sample ``(C, alpha)`` behind (``front_to_back``) or in front of ``acc``.
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The premultiplied accumulation so far.
+    sample : wp.vec4
+        The sample's premultiplied colour and opacity ``(C, alpha)``.
+    front_to_back : int
+        Nonzero: the sample lies behind ``acc``; 0: in front of it.
+
+    Returns
+    -------
+    wp.vec4
+        The new premultiplied accumulation.
+    """
     if front_to_back != 0:
         return composite_premultiplied_front_to_back(acc, sample)
     return composite_premultiplied_back_to_front(acc, sample)

@@ -15,17 +15,37 @@ wp.set_module_options({"enable_backward": False})
 
 @wp.func
 def min_finite(a: float, b: float) -> float:
-    """``min(a, b)`` for operands that are not NaN (one ``minss``)."""
+    """``min(a, b)`` for operands that are not NaN (one ``minss``).
+
+    Parameters
+    ----------
+    a, b : float
+        The operands; neither may be NaN (with a NaN the result is ``b``, not the other operand).
+    """
     return wp.where(a < b, a, b)
 
 
 @wp.func
 def max_finite(a: float, b: float) -> float:
-    """``max(a, b)`` for operands that are not NaN (one ``maxss``)."""
+    """``max(a, b)`` for operands that are not NaN (one ``maxss``).
+
+    Parameters
+    ----------
+    a, b : float
+        The operands; neither may be NaN (with a NaN the result is ``b``, not the other operand).
+    """
     return wp.where(a > b, a, b)
 
 
 @wp.func
 def clamp_finite(x: float, lo: float, hi: float) -> float:
-    """``x`` clamped to ``[lo, hi]`` for operands that are not NaN."""
+    """``x`` clamped to ``[lo, hi]`` for operands that are not NaN.
+
+    Parameters
+    ----------
+    x : float
+        The value to clamp.
+    lo, hi : float
+        The bounds, ``lo <= hi``.
+    """
     return min_finite(max_finite(x, lo), hi)

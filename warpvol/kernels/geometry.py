@@ -22,7 +22,21 @@ class CameraParams:
 
 @wp.func
 def camera_ray(cam: CameraParams, row: int, col: int):
-    """Origin and unit direction of the ray through the centre of pixel (row, col)."""
+    """Origin and unit direction of the ray through the centre of pixel (row, col).
+
+    Parameters
+    ----------
+    cam : CameraParams
+        The camera frame (``warpvol.renderers.scene_params.camera_params``).
+    row, col : int
+        The pixel; row 0 is the top of the image.
+
+    Returns
+    -------
+    origin, direction : wp.vec3
+        The eye (perspective) or the pixel's point on the image plane (orthographic), and the unit
+        direction, in world coordinates.
+    """
     u = 2.0 * (float(col) + 0.5) / float(cam.width) - 1.0
     v = 1.0 - 2.0 * (float(row) + 0.5) / float(cam.height)
     origin = cam.position
@@ -42,6 +56,22 @@ def pixel_in_blocks(q: int, row_first: int, row_count: int, width: int, block: i
     A bijection of ``[0, row_count * width)`` onto the pixels (partial squares at the right and
     bottom edges). Consecutive rays of a square are close in the volume, so the voxels one ray
     loads are still cached for its neighbours, unlike in scanline order.
+
+    Parameters
+    ----------
+    q : int
+        The pixel's position in visiting order, ``0 <= q < row_count * width``.
+    row_first, row_count : int
+        The first image row and the number of rows visited.
+    width : int
+        The image width in pixels.
+    block : int
+        The side of the squares in pixels (>= 1).
+
+    Returns
+    -------
+    wp.vec2i
+        ``(row, col)`` in the whole image.
     """
     band = q // (block * width)
     band_row = band * block
@@ -56,7 +86,22 @@ def pixel_in_blocks(q: int, row_first: int, row_count: int, width: int, block: i
 
 @wp.func
 def ray_box(origin: wp.vec3, direction: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2:
-    """Slab test (Kay & Kajiya 1986): ``(t_enter, t_exit)``; empty when ``t_exit <= t_enter``."""
+    """Slab test (Kay & Kajiya 1986): ``(t_enter, t_exit)``; empty when ``t_exit <= t_enter``.
+
+    Parameters
+    ----------
+    origin, direction : wp.vec3
+        The ray ``origin + t direction`` (``t`` in units of ``|direction|``; world units for a unit
+        direction).
+    lo, hi : wp.vec3
+        Opposite corners of the axis-aligned box, ``lo <= hi``.
+
+    Returns
+    -------
+    wp.vec2
+        ``(t_enter, t_exit)`` along the whole line (``t_enter`` may be negative); a ray parallel to
+        a slab and outside it gives ``(INFINITE_DISTANCE, -INFINITE_DISTANCE)``.
+    """
     t0 = float(-INFINITE_DISTANCE)
     t1 = float(INFINITE_DISTANCE)
     for a in range(3):

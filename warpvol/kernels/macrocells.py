@@ -38,7 +38,23 @@ class MacroCellParams:
 @wp.kernel
 def minmax_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float), has_invalid: int,
                   size: int, k_offset: int, out: wp.array3d(dtype=wp.vec2)):
-    """One thread per macro cell: min and max over its voxels and apron."""
+    """One thread per macro cell: min and max over its voxels and apron.
+
+    Parameters
+    ----------
+    field : wp.array3d(dtype=float)
+        The scalar field, ``(nz, ny, nx)``.
+    valid : wp.array3d(dtype=float)
+        Its 0/1 validity, same shape (read only when ``has_invalid``).
+    has_invalid : int
+        Nonzero when the field has invalid voxels; they are left out.
+    size : int
+        The cell size ``B`` in voxels per axis.
+    k_offset : int
+        The first cell layer ``K`` of this launch (one thread per cell from there on).
+    out : wp.array3d(dtype=wp.vec2)
+        ``(min, max)`` per cell, indexed ``[K, J, I]``; ``(1e38, -1e38)`` for a cell with no valid voxel.
+    """
     K, J, I = wp.tid()
     K = K + k_offset
     nz = field.shape[0]
@@ -62,7 +78,17 @@ def minmax_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float)
 @wp.func
 def cell_coordinate(mc: MacroCellParams, p: float, cells: int) -> int:
     """``floor(p) // size`` clamped to ``cells - 1``, by a float multiply and an exact integer
-    correction (an integer division by a run-time size costs tens of cycles)."""
+    correction (an integer division by a run-time size costs tens of cycles).
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid (``warpvol.renderers.scene_params.macrocell_params``).
+    p : float
+        A continuous voxel index along one axis, ``p >= 0``.
+    cells : int
+        The number of cells along that axis.
+    """
     v = int(p)
     c = int(float(v) * mc.inv_size)
     if c * mc.size > v:
@@ -74,7 +100,20 @@ def cell_coordinate(mc: MacroCellParams, p: float, cells: int) -> int:
 
 @wp.func
 def cell_of(mc: MacroCellParams, p: wp.vec3) -> wp.vec3i:
-    """Macro cell holding voxel index ``p`` (clamped to the grid, so ``p >= 0``)."""
+    """Macro cell holding voxel index ``p`` (clamped to the grid, so ``p >= 0``).
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid (``warpvol.renderers.scene_params.macrocell_params``).
+    p : wp.vec3
+        Continuous voxel index ``(i, j, k)``.
+
+    Returns
+    -------
+    wp.vec3i
+        The cell ``(I, J, K)``.
+    """
     return wp.vec3i(cell_coordinate(mc, p[0], mc.empty.shape[2]),
                     cell_coordinate(mc, p[1], mc.empty.shape[1]),
                     cell_coordinate(mc, p[2], mc.empty.shape[0]))
@@ -82,13 +121,27 @@ def cell_of(mc: MacroCellParams, p: wp.vec3) -> wp.vec3i:
 
 @wp.func
 def cell_index(mc: MacroCellParams, c: wp.vec3i) -> int:
-    """Flat index of cell ``c`` into ``empty_flat`` (C order; max: no negative-index wrap)."""
+    """Flat index of cell ``c`` into ``empty_flat`` (C order; max: no negative-index wrap).
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid (``warpvol.renderers.scene_params.macrocell_params``).
+    c : wp.vec3i
+        The cell ``(I, J, K)``.
+    """
     return wp.max((c[2] * mc.empty.shape[1] + c[1]) * mc.empty.shape[2] + c[0], 0)
 
 
 @wp.func
 def inverse_direction(direction: wp.vec3) -> wp.vec3:
-    """``1 / d`` per axis for the slab tests of ``cell_face_t``, 0 on axes the ray runs parallel to."""
+    """``1 / d`` per axis for the slab tests of ``cell_face_t``, 0 on axes the ray runs parallel to.
+
+    Parameters
+    ----------
+    direction : wp.vec3
+        The ray direction ``d``; ``|d_a| < 1e-30`` counts as parallel to axis ``a``.
+    """
     inv = wp.vec3(0.0, 0.0, 0.0)
     for a in range(3):
         if wp.abs(direction[a]) >= 1.0e-30:
@@ -102,7 +155,23 @@ def cell_face_t(mc: MacroCellParams, c: int, axis_max_index: float, origin: floa
     """One axis of a slab test (Kay & Kajiya 1986) with the precomputed ``1 / d``: forward, the
     ``t`` at which the ray ``origin + t d`` (index space) leaves cell ``c`` (its upper face when
     ``d > 0``, the last cell's clamped to the grid; its lower face when ``d < 0``); backward, the
-    ``t`` at which it enters it. An axis the ray runs parallel to bounds nothing (``+-1e30``)."""
+    ``t`` at which it enters it. An axis the ray runs parallel to bounds nothing (``+-1e30``).
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid (``warpvol.renderers.scene_params.macrocell_params``).
+    c : int
+        The cell's coordinate along this axis.
+    axis_max_index : float
+        The last voxel index along this axis (``n - 1``).
+    origin : float
+        The ray origin's index along this axis.
+    inv_direction : float
+        ``1 / d`` along this axis, 0 when the ray runs parallel to it.
+    forward : int
+        Nonzero: the exit ``t``; 0: the entry ``t``.
+    """
     if inv_direction == 0.0:
         if forward != 0:
             return INFINITE_DISTANCE
@@ -116,7 +185,21 @@ def cell_face_t(mc: MacroCellParams, c: int, axis_max_index: float, origin: floa
 @wp.func
 def cell_walk_exits(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, origin: wp.vec3,
                     inv_direction: wp.vec3) -> wp.vec3:
-    """Per axis the ``t`` of the face through which the ray leaves cell ``c`` (``cell_face_t``)."""
+    """Per axis the ``t`` of the face through which the ray leaves cell ``c`` (``cell_face_t``).
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid (``warpvol.renderers.scene_params.macrocell_params``).
+    vol : VolumeParams
+        The volume (for ``vol.max_index``, the last voxel index per axis).
+    c : wp.vec3i
+        The cell ``(I, J, K)``.
+    origin : wp.vec3
+        The ray's origin in voxel-index space.
+    inv_direction : wp.vec3
+        ``inverse_direction`` of its index-space direction.
+    """
     return wp.vec3(cell_face_t(mc, c[0], vol.max_index[0], origin[0], inv_direction[0], 1),
                    cell_face_t(mc, c[1], vol.max_index[1], origin[1], inv_direction[1], 1),
                    cell_face_t(mc, c[2], vol.max_index[2], origin[2], inv_direction[2], 1))
@@ -126,7 +209,23 @@ def cell_walk_exits(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, origin:
 def cell_bound(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, origin: wp.vec3, inv_direction: wp.vec3,
                forward: int) -> float:
     """Forward: the ``t`` at which the ray leaves cell ``c``, the nearest of its three exit faces;
-    backward: the ``t`` at which it enters it, the farthest of its entry faces. No division."""
+    backward: the ``t`` at which it enters it, the farthest of its entry faces. No division.
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid (``warpvol.renderers.scene_params.macrocell_params``).
+    vol : VolumeParams
+        The volume (for ``vol.max_index``, the last voxel index per axis).
+    c : wp.vec3i
+        The cell ``(I, J, K)``.
+    origin : wp.vec3
+        The ray's origin in voxel-index space.
+    inv_direction : wp.vec3
+        ``inverse_direction`` of its index-space direction.
+    forward : int
+        Nonzero: the exit ``t``; 0: the entry ``t``.
+    """
     if forward != 0:
         e = cell_walk_exits(mc, vol, c, origin, inv_direction)
         return min_finite(e[0], min_finite(e[1], e[2]))
@@ -138,14 +237,28 @@ def cell_bound(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, origin: wp.v
 
 @wp.func
 def cell_inside(mc: MacroCellParams, c: wp.vec3i) -> bool:
-    """Whether ``c`` is a cell of the grid (a walk past the last one has left the volume)."""
+    """Whether ``c`` is a cell of the grid (a walk past the last one has left the volume).
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid (``warpvol.renderers.scene_params.macrocell_params``).
+    c : wp.vec3i
+        The cell ``(I, J, K)``, possibly outside the grid.
+    """
     return (c[0] >= 0 and c[1] >= 0 and c[2] >= 0 and c[0] < mc.empty.shape[2] and c[1] < mc.empty.shape[1]
             and c[2] < mc.empty.shape[0])
 
 
 @wp.func
 def cell_walk_direction(inv_direction: wp.vec3) -> wp.vec3i:
-    """Per axis the cell step of a forward walk: +1, -1, or 0 where the ray runs parallel."""
+    """Per axis the cell step of a forward walk: +1, -1, or 0 where the ray runs parallel.
+
+    Parameters
+    ----------
+    inv_direction : wp.vec3
+        ``inverse_direction`` of the ray's direction (0 on parallel axes).
+    """
     step = wp.vec3i(0, 0, 0)
     for axis in range(3):
         if inv_direction[axis] > 0.0:
@@ -161,7 +274,31 @@ def cell_walk_step(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, exits: w
     """Cross the nearest face of cell ``c``: ``(next cell, its exits, its exit t, empty?)``.
 
     The axis is chosen with selects, not branches (it is unpredictable). Past the grid (rounding at
-    the ray's exit) the walk ends: exit ``1e30``, not empty, so the rest of the ray is sampled."""
+    the ray's exit) the walk ends: exit ``1e30``, not empty, so the rest of the ray is sampled.
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid (``warpvol.renderers.scene_params.macrocell_params``).
+    vol : VolumeParams
+        The volume (for ``vol.max_index``, the last voxel index per axis).
+    c : wp.vec3i
+        The current cell.
+    exits : wp.vec3
+        Its per-axis exit ``t`` (``cell_walk_exits``).
+    step : wp.vec3i
+        ``cell_walk_direction`` of the ray.
+    origin : wp.vec3
+        The ray's origin in voxel-index space.
+    inv_direction : wp.vec3
+        ``inverse_direction`` of its index-space direction.
+
+    Returns
+    -------
+    tuple
+        The next cell (``wp.vec3i``), its per-axis exits (``wp.vec3``; the old ones past the grid),
+        its exit ``t`` (float) and whether it is flagged empty (bool).
+    """
     x_first = exits[0] <= exits[1] and exits[0] <= exits[2]
     y_first = (not x_first) and exits[1] <= exits[2]
     z_first = (not x_first) and (not y_first)

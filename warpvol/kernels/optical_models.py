@@ -18,7 +18,21 @@ from .constants import MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
 
 @wp.func
 def composite_model(acc: wp.vec4, color: wp.vec3, alpha: float, model: int, front_to_back: int) -> wp.vec4:
-    """Composite one sample of straight colour ``color`` and opacity ``alpha`` for ``model``."""
+    """Composite one sample of straight colour ``color`` and opacity ``alpha`` for ``model``.
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The pixel's premultiplied colour and opacity so far.
+    color : wp.vec3
+        The sample's straight colour.
+    alpha : float
+        The sample's opacity for its step, in [0, 1].
+    model : int
+        A ``MODEL_*`` constant; ``MODEL_ABSORPTION`` composites black, every other model the colour.
+    front_to_back : int
+        Nonzero: samples arrive front to back (behind ``acc``); 0: back to front.
+    """
     c = color
     if model == MODEL_ABSORPTION:
         c = wp.vec3(0.0, 0.0, 0.0)
@@ -31,7 +45,25 @@ def composite_model(acc: wp.vec4, color: wp.vec3, alpha: float, model: int, fron
 def composite_classified(acc: wp.vec4, rgba: wp.vec4, material: float, length: float, inv_unit_distance: float,
                          model: int, front_to_back: int) -> wp.vec4:
     """Composite a post-classified sample ``rgba`` (TF colour, opacity per unit distance) of path
-    ``length`` and material fraction ``material``."""
+    ``length`` and material fraction ``material``.
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The pixel's premultiplied colour and opacity so far.
+    rgba : wp.vec4
+        ``tf_eval`` at the sample: straight colour and opacity per unit distance.
+    material : float
+        The sample's material fraction, in [0, 1]; it scales the extinction.
+    length : float
+        The path length the sample stands for, in world units.
+    inv_unit_distance : float
+        ``1 / unit_distance`` of the TF.
+    model : int
+        A ``MODEL_*`` constant (see ``composite_model``).
+    front_to_back : int
+        Nonzero: samples arrive front to back (behind ``acc``); 0: back to front.
+    """
     alpha = opacity(material * extinction(rgba[3], inv_unit_distance) * length)
     return composite_model(acc, wp.vec3(rgba[0], rgba[1], rgba[2]), alpha, model, front_to_back)
 
@@ -44,7 +76,29 @@ def composite_post_sample(acc: wp.vec4, tf: TFParams, st: StepTableParams, s: fl
 
     A full segment (``full``: length exactly the step) of solid material (``m == 1``) takes its
     premultiplied colour and opacity from the step table when there is one and its cell is not
-    marked exact; every other sample classifies exactly (``composite_classified``)."""
+    marked exact; every other sample classifies exactly (``composite_classified``).
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The pixel's premultiplied colour and opacity so far.
+    tf : TFParams
+        The transfer function (``warpvol.renderers.scene_params.tf_params``).
+    st : StepTableParams
+        The step table for the method's step (``size == 0``: none).
+    s : float
+        The reconstructed scalar.
+    m : float
+        The material fraction, in [0, 1]; ``m <= 0`` leaves ``acc`` unchanged.
+    length : float
+        The path length the sample stands for, in world units.
+    full : int
+        Nonzero when ``length`` is exactly the step the table was built for.
+    model : int
+        ``MODEL_EMISSION_ABSORPTION`` or ``MODEL_ABSORPTION``.
+    front_to_back : int
+        Nonzero: samples arrive front to back (behind ``acc``); 0: back to front.
+    """
     if m == 1.0 and st.size > 0 and full != 0:
         # No test for a transparent entry: compositing zeros leaves acc exactly as it is, and the
         # branch would be mispredicted at every material boundary
@@ -63,14 +117,34 @@ def composite_post_sample(acc: wp.vec4, tf: TFParams, st: StepTableParams, s: fl
 
 @wp.func
 def projection_rgba(tf: TFParams, s: float) -> wp.vec4:
-    """Pixel of a projection model: ``(c(s) a(s), a(s))``."""
+    """Pixel of a projection model: ``(c(s) a(s), a(s))``.
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function (``warpvol.renderers.scene_params.tf_params``).
+    s : float
+        The projected scalar.
+    """
     c = tf_eval(tf, s)
     return wp.vec4(c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3])
 
 
 @wp.func
 def fold_extreme(best: float, found: int, s: float, model: int):
-    """Running max (``mip``) or min (``minip``) of the scalars seen so far: ``(best, found = 1)``."""
+    """Running max (``mip``) or min (``minip``) of the scalars seen so far: ``(best, found = 1)``.
+
+    Parameters
+    ----------
+    best : float
+        The extreme so far (ignored while ``found`` is 0).
+    found : int
+        Nonzero once a sample has been folded in.
+    s : float
+        The new scalar.
+    model : int
+        ``MODEL_MIP`` for the maximum; any other value takes the minimum.
+    """
     if found == 0:
         return s, 1
     if model == MODEL_MIP:
@@ -83,7 +157,29 @@ def visit_sample(tf: TFParams, acc: wp.vec4, best: float, found: int, s: float, 
                  model: int, front_to_back: int):
     """What one post-classified sample ``(s, m)`` standing for path ``length`` does to a pixel:
     projections fold ``s`` into the running extreme, integrating models classify and composite it.
-    Returns ``(acc, best, found)``; samples without material change nothing."""
+    Returns ``(acc, best, found)``; samples without material change nothing.
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function (``warpvol.renderers.scene_params.tf_params``).
+    acc : wp.vec4
+        The pixel's premultiplied colour and opacity so far.
+    best : float
+        The running extreme of a projection.
+    found : int
+        Nonzero once the projection has seen a sample with material.
+    s : float
+        The reconstructed scalar.
+    m : float
+        The material fraction, in [0, 1].
+    length : float
+        The path length the sample stands for, in world units.
+    model : int
+        ``MODEL_MIP`` or ``MODEL_MINIP`` (projections), or an integrating model (``composite_model``).
+    front_to_back : int
+        Nonzero: samples arrive front to back (behind ``acc``); 0: back to front.
+    """
     if m <= 0.0:
         return acc, best, found
     if model == MODEL_MIP or model == MODEL_MINIP:
@@ -99,7 +195,28 @@ def visit_sample(tf: TFParams, acc: wp.vec4, best: float, found: int, s: float, 
 def write_pixel(tf: TFParams, acc: wp.vec4, best: float, found: int, model: int, tid: int,
                 out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float)):
     """The pixel of ``model``: the composited ``acc``, or the projection's colour and scalar (left at
-    0 / NaN when no sample had material)."""
+    0 / NaN when no sample had material).
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function (``warpvol.renderers.scene_params.tf_params``).
+    acc : wp.vec4
+        The pixel's premultiplied colour and opacity so far.
+    best : float
+        The projection's extreme scalar.
+    found : int
+        Nonzero when the projection saw a sample with material.
+    model : int
+        A ``MODEL_*`` constant; ``MODEL_MIP`` and ``MODEL_MINIP`` write the projection.
+    tid : int
+        The pixel's flat index into the outputs.
+    out_rgba : wp.array(dtype=wp.vec4)
+        Premultiplied pixels, one per ray.
+    out_scalar : wp.array(dtype=float)
+        The projected scalar per ray (written for projections only; its initial value stays
+        where nothing was found).
+    """
     if model == MODEL_MIP or model == MODEL_MINIP:
         if found != 0:
             out_rgba[tid] = projection_rgba(tf, best)

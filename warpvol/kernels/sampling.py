@@ -35,7 +35,20 @@ class VolumeParams:
 
 @wp.func
 def world_to_index(vol: VolumeParams, x: wp.vec3) -> wp.vec3:
-    """Continuous voxel index of world point ``x``, clamped to the grid."""
+    """Continuous voxel index of world point ``x``, clamped to the grid.
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field and its placement (``warpvol.renderers.scene_params.volume_params``).
+    x : wp.vec3
+        A world point.
+
+    Returns
+    -------
+    wp.vec3
+        ``(i, j, k)`` clamped to ``[0, n - 1]`` per axis.
+    """
     p = wp.cw_mul(x - vol.origin, vol.inv_spacing)
     return wp.vec3(wp.clamp(p[0], 0.0, vol.max_index[0]),
                    wp.clamp(p[1], 0.0, vol.max_index[1]),
@@ -46,7 +59,22 @@ def world_to_index(vol: VolumeParams, x: wp.vec3) -> wp.vec3:
 def index_on_ray(vol: VolumeParams, index_origin: wp.vec3, index_direction: wp.vec3, t: float) -> wp.vec3:
     """Continuous voxel index of the ray point at ``t``, clamped to the grid: ``p0 + t dp`` with the
     ray's origin and direction already in index space (``world_to_index`` without the per-sample
-    subtraction and scaling)."""
+    subtraction and scaling).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field and its placement (``warpvol.renderers.scene_params.volume_params``).
+    index_origin, index_direction : wp.vec3
+        The ray's origin and direction in voxel-index space.
+    t : float
+        The ray parameter (world units along a unit world direction).
+
+    Returns
+    -------
+    wp.vec3
+        ``(i, j, k)`` clamped to ``[0, n - 1]`` per axis.
+    """
     p = index_origin + t * index_direction
     return wp.vec3(clamp_finite(p[0], 0.0, vol.max_index[0]),
                    clamp_finite(p[1], 0.0, vol.max_index[1]),
@@ -55,7 +83,15 @@ def index_on_ray(vol: VolumeParams, index_origin: wp.vec3, index_direction: wp.v
 
 @wp.func
 def blend(a: float, b: float, t: float) -> float:
-    """``a + t (b - a)``: linear interpolation in two operations (``wp.lerp`` takes three)."""
+    """``a + t (b - a)``: linear interpolation in two operations (``wp.lerp`` takes three).
+
+    Parameters
+    ----------
+    a, b : float
+        The values at ``t = 0`` and ``t = 1``.
+    t : float
+        The weight of ``b``.
+    """
     return a + t * (b - a)
 
 
@@ -64,14 +100,37 @@ def lower_corner(p: float, max_index: float) -> int:
     """Index of the lower voxel of the trilinear cell holding ``p >= 0`` (last cell for p = n-1).
 
     ``int()`` truncates, which is ``floor`` for the clamped ``p >= 0`` every caller passes (and
-    would round a stray negative toward voxel 0, never out of the grid)."""
+    would round a stray negative toward voxel 0, never out of the grid).
+
+    Parameters
+    ----------
+    p : float
+        Continuous index along one axis, ``0 <= p <= max_index``.
+    max_index : float
+        ``n - 1`` along that axis (``n >= 2``).
+    """
     return wp.min(int(p), int(max_index) - 1)
 
 
 @wp.func
 def sample_corner(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec3i:
     """The voxel a sample at index ``p`` is anchored to: the nearest voxel, or the lower corner of
-    its trilinear cell (the sample reads that voxel and, for trilinear, the next one per axis)."""
+    its trilinear cell (the sample reads that voxel and, for trilinear, the next one per axis).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field and its placement (``warpvol.renderers.scene_params.volume_params``).
+    p : wp.vec3
+        Continuous voxel index ``(i, j, k)``, clamped to the grid.
+    interpolation : int
+        ``INTERP_TRILINEAR`` or ``INTERP_NEAREST`` (``warpvol.kernels.constants``).
+
+    Returns
+    -------
+    wp.vec3i
+        The voxel ``(i, j, k)``.
+    """
     if interpolation == INTERP_NEAREST:
         return wp.vec3i(wp.min(int(p[0] + 0.5), int(vol.max_index[0])),
                         wp.min(int(p[1] + 0.5), int(vol.max_index[1])),
@@ -82,7 +141,22 @@ def sample_corner(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec3i
 
 @wp.func
 def sample_scalar(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec2:
-    """``(s, m)``: reconstructed scalar and material fraction at voxel index ``p``."""
+    """``(s, m)``: reconstructed scalar and material fraction at voxel index ``p``.
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field and its placement (``warpvol.renderers.scene_params.volume_params``).
+    p : wp.vec3
+        Continuous voxel index ``(i, j, k)``, clamped to the grid (``world_to_index``).
+    interpolation : int
+        ``INTERP_TRILINEAR`` or ``INTERP_NEAREST`` (``warpvol.kernels.constants``).
+
+    Returns
+    -------
+    wp.vec2
+        ``(s, m)``; ``(0, 0)`` where every voxel of the cell is invalid.
+    """
     corner = sample_corner(vol, p, interpolation)
     i0 = corner[0]
     j0 = corner[1]
@@ -132,7 +206,18 @@ def sample_scalar(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec2:
 
 @wp.func
 def sample_classified(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec4:
-    """Pre-classified premultiplied ``(r a, g a, b a, a)`` interpolated at voxel index ``p``."""
+    """Pre-classified premultiplied ``(r a, g a, b a, a)`` interpolated at voxel index ``p``.
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field and its placement (``warpvol.renderers.scene_params.volume_params``).
+        ``vol.classified`` holds the classified voxels.
+    p : wp.vec3
+        Continuous voxel index ``(i, j, k)``, clamped to the grid.
+    interpolation : int
+        ``INTERP_TRILINEAR`` or ``INTERP_NEAREST`` (``warpvol.kernels.constants``).
+    """
     c = vol.classified
     corner = sample_corner(vol, p, interpolation)
     i0 = corner[0]
@@ -152,7 +237,22 @@ def sample_classified(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.v
 
 @wp.func
 def sample_world(vol: VolumeParams, x: wp.vec3, interpolation: int) -> wp.vec2:
-    """``sample_scalar`` at world point ``x``."""
+    """``sample_scalar`` at world point ``x``.
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field and its placement (``warpvol.renderers.scene_params.volume_params``).
+    x : wp.vec3
+        A world point (clamped to the box).
+    interpolation : int
+        ``INTERP_TRILINEAR`` or ``INTERP_NEAREST`` (``warpvol.kernels.constants``).
+
+    Returns
+    -------
+    wp.vec2
+        ``(s, m)`` as ``sample_scalar``.
+    """
     return sample_scalar(vol, world_to_index(vol, x), interpolation)
 
 
@@ -163,6 +263,22 @@ def gradient(vol: VolumeParams, x: wp.vec3, interpolation: int, scheme: int) -> 
     central: ``(f(x + d e_a) - f(x - d e_a)) / (2 d)``; forward: ``(f(x + d e_a) - f(x)) / d``,
     with ``d`` the spacing along axis ``a``. Offsets are clamped to the box, as the lecture's
     voxel-difference formulas are at the border.
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field and its placement (``warpvol.renderers.scene_params.volume_params``).
+    x : wp.vec3
+        The world point.
+    interpolation : int
+        ``INTERP_TRILINEAR`` or ``INTERP_NEAREST`` (``warpvol.kernels.constants``).
+    scheme : int
+        ``GRADIENT_CENTRAL`` or ``GRADIENT_FORWARD`` (``warpvol.kernels.constants``).
+
+    Returns
+    -------
+    wp.vec3
+        The gradient in scalar units per world unit, world ``(x, y, z)`` order.
     """
     g = wp.vec3(0.0, 0.0, 0.0)
     f0 = float(0.0)
@@ -189,6 +305,28 @@ def sample_bilinear(tex: wp.array3d(dtype=float), valid: wp.array3d(dtype=float)
     material-fraction rule and clamping as ``sample_scalar``; on a voxel plane it returns exactly
     what ``sample_scalar`` returns there (the third weight is 1). ``valid`` is the matching 0/1
     stack (read only when ``has_invalid``). Used by 2-D texture slicing (lecture 11.3).
+
+    Parameters
+    ----------
+    tex : wp.array3d(dtype=float)
+        The slice stack, indexed ``[s, v, u]``.
+    valid : wp.array3d(dtype=float)
+        Its 0/1 validity, same shape (a dummy when ``has_invalid`` is 0).
+    has_invalid : int
+        Nonzero when ``tex`` has invalid texels.
+    s : int
+        The slice.
+    pu, pv : float
+        Continuous in-slice index (clamped here to ``[0, max_u]`` x ``[0, max_v]``).
+    max_u, max_v : float
+        The last texel index along ``u`` and ``v``.
+    interpolation : int
+        ``INTERP_TRILINEAR`` or ``INTERP_NEAREST`` (``warpvol.kernels.constants``).
+
+    Returns
+    -------
+    wp.vec2
+        ``(s, m)``: the value and the material fraction.
     """
     u = wp.clamp(pu, 0.0, max_u)
     v = wp.clamp(pv, 0.0, max_v)
@@ -209,7 +347,28 @@ def bilinear_weighted(tex: wp.array3d(dtype=float), valid: wp.array3d(dtype=floa
                       s: int, i0: int, j0: int, i1: int, j1: int, fx: float, fy: float) -> wp.vec2:
     """``(s, m)``: bilinear blend of ``tex[s, j, i]`` over texels ``i0, i1`` x ``j0, j1`` with weights
     ``fx, fy``, dropping invalid texels and renormalising (``docs/integrator.md``). Shear-warp calls
-    it with weights computed once per slice."""
+    it with weights computed once per slice.
+
+    Parameters
+    ----------
+    tex : wp.array3d(dtype=float)
+        The slice stack, indexed ``[s, j, i]``.
+    valid : wp.array3d(dtype=float)
+        Its 0/1 validity, same shape (read only when ``has_invalid``).
+    has_invalid : int
+        Nonzero when ``tex`` has invalid texels.
+    s : int
+        The slice.
+    i0, j0, i1, j1 : int
+        The texel columns and rows blended.
+    fx, fy : float
+        The weights of ``i1`` and ``j1``, in [0, 1].
+
+    Returns
+    -------
+    wp.vec2
+        ``(s, m)``: the value and the material fraction; ``(0, 0)`` where all four texels are invalid.
+    """
     gx = 1.0 - fx
     gy = 1.0 - fy
     w00 = gx * gy
@@ -234,7 +393,19 @@ def bilinear_weighted(tex: wp.array3d(dtype=float), valid: wp.array3d(dtype=floa
 def bilinear_vec4(tex: wp.array3d(dtype=wp.vec4), s: int, i0: int, j0: int, i1: int, j1: int, fx: float,
                   fy: float) -> wp.vec4:
     """Bilinear blend of the pre-classified texels ``tex[s, j, i]`` (no renormalisation: invalid
-    texels are 0 and mean "no material")."""
+    texels are 0 and mean "no material").
+
+    Parameters
+    ----------
+    tex : wp.array3d(dtype=wp.vec4)
+        The premultiplied ``(r a, g a, b a, a)`` slice stack, indexed ``[s, j, i]``.
+    s : int
+        The slice.
+    i0, j0, i1, j1 : int
+        The texel columns and rows blended.
+    fx, fy : float
+        The weights of ``i1`` and ``j1``, in [0, 1].
+    """
     c0 = wp.lerp(tex[s, j0, i0], tex[s, j0, i1], fx)
     c1 = wp.lerp(tex[s, j1, i0], tex[s, j1, i1], fx)
     return wp.lerp(c0, c1, fy)

@@ -16,7 +16,25 @@ class ShadingParams:
 
 @wp.func
 def shade(sh: ShadingParams, color: wp.vec3, g: wp.vec3, to_eye: wp.vec3) -> wp.vec3:
-    """``c (k_a + k_d |n.l|) + k_s |n.h|^p`` (two-sided); flat regions get ``c (k_a + k_d)``."""
+    """``c (k_a + k_d |n.l|) + k_s |n.h|^p`` (two-sided); flat regions get ``c (k_a + k_d)``.
+
+    Parameters
+    ----------
+    sh : ShadingParams
+        The Phong coefficients, the unit vector ``l`` toward the light and the flatness threshold
+        (``sh.enabled`` is not read here: callers test it).
+    color : wp.vec3
+        The sample's TF colour ``c`` (straight, not premultiplied).
+    g : wp.vec3
+        The field's gradient at the sample; ``n = g / |g|``. ``|g| <= sh.flat_threshold`` is flat.
+    to_eye : wp.vec3
+        Unit vector from the sample toward the eye; the half vector is ``h = (l + to_eye) / |l + to_eye|``.
+
+    Returns
+    -------
+    wp.vec3
+        The shaded colour (straight; the specular term is white and not scaled by ``c``).
+    """
     light = sh.light
     glen = wp.length(g)
     if glen <= sh.flat_threshold:
