@@ -66,3 +66,17 @@ def test_bad_arguments_are_reported(tmp_path, capsys):
 def test_console_script_lists_presets():
     res = subprocess.run([sys.executable, "-m", "warpvol.cli", "presets"], capture_output=True, text=True)
     assert res.returncode == 0 and "ct_skin" in res.stdout.split()
+
+
+def test_methods_lists_every_spec_with_models_and_options(capsys):
+    from warpvol.renderers import registry
+
+    assert cli.main(["methods"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == wv.methods()  # one line per registered method, in order
+    assert "(models: emission_absorption, absorption, mip, minip)" in lines[wv.methods().index("splatting")]
+    assert cli.main(["methods", "--options"]) == 0
+    out = capsys.readouterr().out
+    for spec in registry.specs():
+        assert f"method={spec.name!r}" in out
+        assert all(f"    {name}: default" in out for name in spec.options), spec.name

@@ -16,7 +16,7 @@ import argparse
 import json
 import sys
 
-from . import _deprecate
+from . import _deprecate, _validate
 
 DEFAULT_ASSET = "ct_head_headsq.nrrd"
 DEFAULT_PRESET = "ct_skin"
@@ -111,7 +111,7 @@ def _run_render(args):
            f"{img.info.get('seconds', float('nan')):.3f} s, {img.info.get('samples', 0):,} samples")
     print(msg)
     if args.json:
-        print(json.dumps(img.info, indent=2, default=_jsonable))
+        print(json.dumps(img.info, indent=2, default=_validate.jsonable))
     return 0 if np.all(np.isfinite(img.rgba)) else 1
 
 
@@ -139,19 +139,6 @@ def _triple(flag, text):
 def _data_range(vol):
     lo, hi = vol.scalar_range
     return (lo, hi) if hi > lo else (lo, lo + 1.0)
-
-
-def _jsonable(value):
-    try:
-        import numpy as np
-
-        if isinstance(value, np.generic):
-            return value.item()
-        if isinstance(value, np.ndarray):
-            return value.tolist()
-    except ImportError:  # pragma: no cover
-        pass
-    return str(value)
 
 
 def _add_bench(sub):
@@ -270,7 +257,11 @@ def _run_compare(args):
 def _add_lists(sub):
     p = sub.add_parser("presets", help="list the bundled transfer-function presets")
     p.set_defaults(func=_run_presets)
-    p = sub.add_parser("methods", help="list the rendering methods")
+    p = sub.add_parser("methods", help="list the rendering methods, their models and (with --options) options",
+                       description="List every registered rendering method (built-in or registered from outside) "
+                                   "with the optical models it renders; --options adds each option with its "
+                                   "default, allowed values and meaning, as help(wv.render) shows them.")
+    p.add_argument("--options", action="store_true", help="also list each method's options")
     p.set_defaults(func=_run_methods)
 
 
@@ -283,10 +274,13 @@ def _run_presets(args):
 
 
 def _run_methods(args):
-    import warpvol as wv
+    from .renderers import registry
 
-    for name in wv.methods():
-        print(name)
+    for spec in registry.specs():
+        if args.options:
+            print("\n".join(spec.describe()))
+        else:
+            print(f"{spec.name:<10} {spec.doc} (models: {', '.join(spec.models)})")
     return 0
 
 
