@@ -45,3 +45,46 @@ def load_module(module, device):
     wp = warp()
     with _lock:
         wp.load_module(module, device=device)
+
+
+def module_loaded(kernel):
+    """Whether this process has already loaded the module of a Warp kernel on some device.
+
+    Then a launch needs no compilation and no kernel-cache load (the benchmark's ``kernel_cache:
+    in_process``). Reads Warp's per-module table of loaded binaries, which Warp 1.x has no public
+    getter for; ``False`` where it is missing.
+
+    Parameters
+    ----------
+    kernel : warp.Kernel
+        A ``@wp.kernel`` function.
+    """
+    return bool(getattr(getattr(kernel, "module", None), "execs", None))
+
+
+def peak_tracker(label="warpvol"):
+    """Start Warp's native allocation tracker; returns ``stop() -> peak bytes since the start``, or None.
+
+    ``stop`` ends the tracking. ``None`` where this Warp has no tracker (``wp.ScopedMemoryTracker``)
+    or no readable peak counter (Warp 1.x has no public getter: the runtime's own is used).
+
+    Parameters
+    ----------
+    label : str
+        Name of the tracking scope (Warp's reports show it).
+    """
+    wp = warp()
+    try:
+        tracker = wp.ScopedMemoryTracker(label, print=False)
+        tracker.__enter__()
+        tracker.clear()
+        from warp._src.context import runtime  # the tracker's peak counter (no public getter in 1.x)
+
+        def stop():
+            try:
+                return int(runtime.core.wp_alloc_tracker_get_peak_bytes())
+            finally:
+                tracker.__exit__(None, None, None)
+        return stop
+    except Exception:  # noqa: BLE001 - an older Warp without the tracker: report None
+        return None

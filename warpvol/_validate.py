@@ -1,11 +1,14 @@
-"""Argument checks shared by the scene objects and the method launchers.
+"""Argument checks shared by the scene objects and the method launchers; plain values for reports.
 
 Every check raises ``TypeError`` (wrong kind of thing) or ``ValueError`` (right kind, wrong value)
 and names the argument and what is allowed, so a script never reaches a crash inside Warp.
+:func:`plain` and :func:`jsonable` turn option values and results into plain Python for
+``img.info`` and the JSON files of the studies.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import numbers
 
 import numpy as np
@@ -78,3 +81,42 @@ def boolean(name, value):
     if not isinstance(value, (bool, np.bool_)):
         raise TypeError(f"{name} must be True or False, got {type(value).__name__}")
     return bool(value)
+
+
+def plain(value):
+    """A plain copy of an option value for a report (``img.info["options"]``, ``compare``'s numbers).
+
+    A dataclass instance (``Phong``) becomes a dict of its fields, a numpy scalar a Python number;
+    dicts, lists and tuples are copied item by item (tuples stay tuples); anything else is returned
+    as it is.
+
+    Parameters
+    ----------
+    value : object
+        An option value, or a dict of them.
+    """
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    if type(value) in (list, tuple):  # a named tuple stays as it is
+        return type(value)(plain(v) for v in value)
+    return value
+
+
+def jsonable(value):
+    """``json.dumps(..., default=jsonable)``: numpy scalars and arrays as Python numbers and lists,
+    anything else JSON cannot write as its ``str``.
+
+    Parameters
+    ----------
+    value : object
+        What ``json`` could not encode.
+    """
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)

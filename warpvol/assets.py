@@ -46,7 +46,7 @@ def directories():
 
 def _found():
     """``{file name: Path}`` of every loadable volume, the first directory holding a name winning."""
-    from .io import LOAD_EXTENSIONS, _split_ext
+    from .io import LOAD_EXTENSIONS, split_ext
 
     out = {}
     for root in directories():
@@ -54,7 +54,7 @@ def _found():
             continue
         for p in sorted(root.iterdir()):
             if (p.is_file() and p.suffix.lower() not in _SKIP_SUFFIXES
-                    and _split_ext(p)[1] in LOAD_EXTENSIONS and p.name not in out):
+                    and split_ext(p)[1] in LOAD_EXTENSIONS and p.name not in out):
                 out[p.name] = p
     return out
 
@@ -82,14 +82,14 @@ def path(name=DEFAULT):
         ``name`` is not a bundled volume; the message names every directory searched and lists the
         available names.
     """
-    from .io import _split_ext
+    from .io import split_ext
 
     if not isinstance(name, str):
         raise TypeError(f"name must be a string, got {type(name).__name__}")
     found = _found()
     if name in found:
         return found[name]
-    by_stem = [n for n in found if _split_ext(Path(n))[0] == name]
+    by_stem = [n for n in found if split_ext(Path(n))[0] == name]
     if len(by_stem) == 1:
         return found[by_stem[0]]
     raise ValueError(f"unknown asset {name!r}; looked in {_searched()}; "

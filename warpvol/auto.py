@@ -282,7 +282,7 @@ def choose(vol, tf, cam, tolerance=DEFAULT_TOLERANCE, *, model="emission_absorpt
     candidates = []
     for method, spec in candidate_settings(methods):
         o = _options_for(vol, method, spec, model, termination, extra)
-        entry = {"method": method, "options": _plain(o), "spec": dict(spec)}
+        entry = {"method": method, "options": _validate.plain(o), "spec": dict(spec)}
         try:
             img = render(vol, tf, probe, method=method, **o)
         except (TypeError, ValueError) as exc:
@@ -311,7 +311,7 @@ def choose(vol, tf, cam, tolerance=DEFAULT_TOLERANCE, *, model="emission_absorpt
             o = _options_for(vol, "raycast", {"step_voxels": h_new}, model, termination, extra)
             est = fin["estimated_error"] * (h_new / h_c) ** p + unc
             factor = h_c / h_new
-            best = {"method": "raycast", "options": _plain(o), "spec": {"step_voxels": h_new},
+            best = {"method": "raycast", "options": _validate.plain(o), "spec": {"step_voxels": h_new},
                     "estimated_error": est, "estimated_seconds": fin["estimated_seconds"] * factor,
                     "feasible": bool(SAFETY * est <= tol), "extrapolated": True, "_options": o}
             candidates.append(best)
@@ -336,10 +336,6 @@ def choose(vol, tf, cam, tolerance=DEFAULT_TOLERANCE, *, model="emission_absorpt
         "seconds": time.perf_counter() - t0,
     }
     return best["method"], best["_options"], report
-
-
-def _plain(options):
-    return {k: v for k, v in options.items()}
 
 
 def render_auto(vol, tf, cam, *, model="emission_absorption", tolerance=None, methods=None, threads=None,

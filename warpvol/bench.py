@@ -143,12 +143,10 @@ def _loadavg():
 
 def _raycast_loaded():
     """Whether this process has already loaded the ray-cast kernel module (then no compile or cache load)."""
-    try:
-        from .renderers import raycast_kernel
+    from . import _device
+    from .renderers import raycast_kernel
 
-        return bool(getattr(raycast_kernel.raycast_kernel.module, "execs", None))
-    except (ImportError, AttributeError):
-        return False
+    return _device.module_loaded(raycast_kernel.raycast_kernel)
 
 
 def _median_runs(render, repeats):
@@ -378,16 +376,8 @@ def run_bench(size=DEFAULT_SIZE, image=DEFAULT_IMAGE, step_voxels=1.0, repeats=3
     if out is not None:
         path = Path(out)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(result, indent=2, default=_jsonable) + "\n")
+        path.write_text(json.dumps(result, indent=2, default=_validate.jsonable) + "\n")
     return result
-
-
-def _jsonable(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return str(value)
 
 
 def format_table(result):
@@ -538,24 +528,6 @@ def pareto_front(times, errors):
     return front
 
 
-def _warp_peak_start(wp):
-    """Start Warp's allocation tracker; returns a callable giving the peak bytes since (or None)."""
-    try:
-        tracker = wp.ScopedMemoryTracker("warpvol.bench", print=False)
-        tracker.__enter__()
-        tracker.clear()
-        from warp._src.context import runtime  # the tracker's peak counter (no public getter in 1.x)
-
-        def stop():
-            try:
-                return int(runtime.core.wp_alloc_tracker_get_peak_bytes())
-            finally:
-                tracker.__exit__(None, None, None)
-        return stop
-    except Exception:  # noqa: BLE001 - an older Warp without the tracker: report None
-        return None
-
-
 def peak_memory(fn):
     """Run ``fn()`` and measure its peak allocations: ``(result, python_bytes, warp_bytes)``.
 
@@ -564,13 +536,12 @@ def peak_memory(fn):
     """
     from . import _device
 
-    wp = _device.warp()
     was_tracing = tracemalloc.is_tracing()
     if not was_tracing:
         tracemalloc.start()
     tracemalloc.reset_peak()
     base = tracemalloc.get_traced_memory()[0]
-    stop = _warp_peak_start(wp)
+    stop = _device.peak_tracker("warpvol.bench")
     try:
         result = fn()
     finally:
@@ -916,7 +887,7 @@ def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None
         auto.write_calibration(result, calibrate)
         files["calibration"] = str(calibrate)
     result["files"] = files
-    (out / "sweep.json").write_text(json.dumps(result, indent=2, default=_jsonable) + "\n")
+    (out / "sweep.json").write_text(json.dumps(result, indent=2, default=_validate.jsonable) + "\n")
     if print_table:
         print(format_sweep(result))
     return result

@@ -192,7 +192,7 @@ def compare(vol, tf, cam, *, methods=None, level=None, reference="raycast", opti
     numbers = {
         "scene": {"volume": vol.name, "shape": list(vol.shape), "spacing": vol.spacing.tolist(),
                   "origin": vol.origin.tolist(), "image_size": [cam.width, cam.height],
-                  "options": {k: _plain(v) for k, v in options.items()}},
+                  "options": _validate.plain(options)},
         "reference": ref_info,
         "methods": {name: r["numbers"] for name, r in results.items()},
         "isosurface": None if iso_out is None else iso_out["numbers"],
@@ -390,14 +390,6 @@ def _wrap(text, width):
     import textwrap
 
     return "\n".join(textwrap.wrap(str(text), width)[:8])
-
-
-def _plain(value):
-    if isinstance(value, (bool, int, float, str)) or value is None:
-        return value
-    if isinstance(value, np.generic):
-        return value.item()
-    return repr(value)
 
 
 def _json_safe(value):

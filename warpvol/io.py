@@ -27,7 +27,7 @@ import numpy as np
 
 from .volume import Volume
 
-__all__ = ["load", "save", "LOAD_EXTENSIONS", "SAVE_EXTENSIONS"]
+__all__ = ["load", "save", "split_ext", "LOAD_EXTENSIONS", "SAVE_EXTENSIONS"]
 
 #: Extensions :func:`load` understands, mapped to their reader.
 LOAD_EXTENSIONS = {
@@ -44,8 +44,14 @@ SAVE_EXTENSIONS = (".npy", ".nrrd", ".vti")
 _SIDECAR_FORMAT = "warpvol-volume"
 
 
-def _split_ext(path):
-    """``(stem, ext)`` with the extension lower-cased; ``.nii.gz`` counts as one extension."""
+def split_ext(path):
+    """``(stem, ext)`` of a file name with the extension lower-cased; ``.nii.gz`` counts as one extension.
+
+    Parameters
+    ----------
+    path : Path
+        The file (only its name is used).
+    """
     name = path.name
     low = name.lower()
     if low.endswith(".nii.gz"):
@@ -117,7 +123,7 @@ def load(path, *, scalars=None, spacing=None, origin=None, name=None):
         path = Path(os.fspath(path))
     except TypeError:
         raise TypeError(f"path must be a str or os.PathLike, got {type(raw).__name__}") from None
-    stem, ext = _split_ext(path)
+    stem, ext = split_ext(path)
     kind = LOAD_EXTENSIONS.get(ext)
     if kind is None:
         raise ValueError(f"{path}: unsupported file extension {ext or '(none)'!r}; "
@@ -428,7 +434,7 @@ def save(vol, path):
     if not isinstance(vol, Volume):
         raise TypeError(f"vol must be a Volume, got {type(vol).__name__}")
     path = Path(os.fspath(path))
-    _, ext = _split_ext(path)
+    _, ext = split_ext(path)
     if ext not in SAVE_EXTENSIONS:
         raise ValueError(f"{path}: cannot save extension {ext or '(none)'!r}; supported: "
                          f"{_supported_list(SAVE_EXTENSIONS)}")

@@ -640,7 +640,7 @@ def run_stability(out_dir="warpvol-stability", *, quick=False, studies=STUDIES, 
         result[study] = res
     bar.close()
     result["seconds"] = time.perf_counter() - t0
-    (out / "stability.json").write_text(json.dumps(result, indent=2, default=_jsonable) + "\n")
+    (out / "stability.json").write_text(json.dumps(result, indent=2, default=_validate.jsonable) + "\n")
     result["files"].append("stability.json")
     if print_summary:
         print(format_summary(result, out))
@@ -652,14 +652,6 @@ def _opaque_tf(tf, scale=6.0):
     pts = np.array(tf.points, dtype=np.float64)
     pts[:, 4] = 1.0 - (1.0 - pts[:, 4]) ** scale
     return TransferFunction(pts, unit_distance=tf.unit_distance)
-
-
-def _jsonable(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return str(value)
 
 
 def format_summary(result, out=None):

@@ -77,7 +77,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import _device, _parallel
+from .. import _device, _parallel, _validate
 from ..image import Image
 from ..kernels import constants
 from ..lighting import Phong, default_light_direction
@@ -141,12 +141,6 @@ def resolve_options(vol, cam, options):
         if opt["shadow_step"] is None:
             opt["shadow_step"] = opt["step"]
     return opt
-
-
-def _plain(value):
-    if isinstance(value, Phong):
-        return {k: getattr(value, k) for k in ("ambient", "diffuse", "specular", "shininess", "light_direction")}
-    return value
 
 
 class Brick(NamedTuple):
@@ -276,7 +270,7 @@ def render_brick(vol, tf, cam, opt, brick):
     info = {
         "method": "raycast",
         "model": model,
-        "options": {k: _plain(v) for k, v in opt.items()},
+        "options": {k: _validate.plain(v) for k, v in opt.items()},
         "seconds": time.perf_counter() - t_start,
         "kernel_seconds": kernel_seconds,
         "samples": total_samples,
