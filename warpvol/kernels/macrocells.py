@@ -5,7 +5,7 @@ Cell ``(I, J, K)`` covers continuous voxel indices ``[I B, (I+1) B]`` along each
 are taken over voxels ``I B - 1 ... (I+1) B + 1`` (one voxel of apron on each side), so every
 trilinear or nearest sample within one voxel of the cell reads only voxels the cell has seen: a
 sample assigned to the cell by a ray walk (``cell_walk_*``), whose rounding is far below a voxel,
-is covered exactly. Invalid voxels are left out; an all-invalid cell is ``(+inf, -inf)`` and always
+is covered exactly. Invalid voxels are left out; an all-invalid cell is ``(1e38, -1e38)`` and always
 empty.
 
 The walk visits the cells a ray crosses in order (Amanatides & Woo, "A fast voxel traversal

@@ -25,6 +25,25 @@ def resolve_object_order_options(method, vol, given, table, models):
 
     Returns the resolved options (``model`` included). Early termination left at ``"auto"`` is off;
     given, it needs front-to-back compositing and an integrating model.
+
+    Parameters
+    ----------
+    method : str
+        The method's name (for messages).
+    vol : Volume
+        The volume (the default ``step`` and its lower limit come from it).
+    given : dict
+        The options the caller passed.
+    table : dict
+        The method's option table, name -> :class:`~warpvol.Option` (:func:`.options.table`).
+    models : sequence of str
+        The models the method renders; the first is the default.
+
+    Returns
+    -------
+    dict
+        ``model`` and every option of ``table`` with its value; ``early_termination`` is ``None``
+        (off) or a threshold in (0, 1].
     """
     opt, explicit = _options.resolve(method, table, given, vol=vol, models=models)
     projections = _models.projections(models)
@@ -46,7 +65,30 @@ def resolve_object_order_options(method, vol, given, table, models):
 
 
 def output_image(method, opt, cam, rgba, scalar, samples, info):
-    """Wrap the kernel outputs into an ``Image`` with the common report entries."""
+    """Wrap the kernel outputs into an ``Image`` with the common report entries.
+
+    Parameters
+    ----------
+    method : str
+        The method's name (``info["method"]``).
+    opt : dict
+        The resolved options (``model`` and ``early_termination`` are read).
+    cam : Camera
+        The camera; its ``height`` and ``width`` shape the image.
+    rgba : warp.array
+        ``H * W`` premultiplied ``vec4`` pixels, row 0 first.
+    scalar : warp.array
+        ``H * W`` float32 projected scalars (kept for projection models only).
+    samples : warp.array
+        ``H * W`` int32 sample counts per pixel (summed into ``info["samples"]``).
+    info : dict
+        The method's own report entries (``kernel_seconds`` gives ``samples_per_second``).
+
+    Returns
+    -------
+    Image
+        ``rgba`` of shape ``(H, W, 4)``, ``scalar`` of shape ``(H, W)`` or ``None``, and ``info``.
+    """
     shape = (cam.height, cam.width)
     total = int(samples.numpy().astype(np.int64).sum())
     info = dict(info)
@@ -63,7 +105,29 @@ def output_image(method, opt, cam, rgba, scalar, samples, info):
 def launch_pixels(wp, kernel, cam, inputs, *, device, threads):
     """Allocate the per-pixel outputs and launch ``kernel(*inputs, pixel_offset, rgba, scalar,
     samples)`` over the image in row tiles on every core; returns the outputs, the tile count and
-    the kernel seconds."""
+    the kernel seconds.
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    kernel : warp.Kernel
+        One thread per pixel; its last four inputs are the pixel offset of the tile and the outputs.
+    cam : Camera
+        The camera (image size and tiling).
+    inputs : sequence
+        The kernel's other inputs, in order.
+    device : str
+        The Warp device, e.g. ``"cpu"`` or ``"cuda:0"``.
+    threads : int
+        CPU threads launching tiles.
+
+    Returns
+    -------
+    tuple
+        ``(rgba, scalar, samples, tiles, kernel_seconds)``: the ``H * W`` output arrays, the number
+        of tiles launched and the wall-clock seconds of the launches.
+    """
     n = cam.width * cam.height
     rgba = wp.empty(n, dtype=wp.vec4, device=device)
     scalar = wp.empty(n, dtype=float, device=device)
@@ -76,6 +140,19 @@ def launch_pixels(wp, kernel, cam, inputs, *, device, threads):
 
 
 def tile_size(cam, threads):
-    """Pixels per tile: whole rows, about 8 tiles per thread for load balance."""
+    """Pixels per tile: whole rows, about 8 tiles per thread for load balance.
+
+    Parameters
+    ----------
+    cam : Camera
+        The camera (image ``width`` and ``height`` in pixels).
+    threads : int
+        The CPU threads sharing the tiles.
+
+    Returns
+    -------
+    int
+        A multiple of ``cam.width``, at least one row.
+    """
     rows = max(1, cam.height // max(1, 8 * threads))
     return rows * cam.width

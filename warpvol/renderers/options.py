@@ -155,7 +155,21 @@ SHARED = {
 
 def table(*names, **own):
     """The :class:`~warpvol.Option` table of a method: the shared ``names`` plus its ``own`` options
-    (an ``Option``, or a dict of fields that override the shared option's, e.g. a default)."""
+    (an ``Option``, or a dict of fields that override the shared option's, e.g. a default).
+
+    Parameters
+    ----------
+    *names : str
+        Names of :data:`SHARED` options taken as they are.
+    **own
+        Option name -> :class:`~warpvol.Option`, or a dict of ``Option`` fields replacing those of
+        the shared option of that name.
+
+    Returns
+    -------
+    dict
+        Option name -> :class:`~warpvol.Option`.
+    """
     out = {name: SHARED[name] for name in names}
     for name, value in own.items():
         out[name] = value if isinstance(value, Option) else SHARED[name].replace(**value)
@@ -168,6 +182,20 @@ def resolve(method, options, given, *, vol, models):
     """Check ``given`` against a method's option table (name -> :class:`~warpvol.Option`).
 
     Unknown names and models are rejected before this by ``MethodSpec.check_given``.
+
+    Parameters
+    ----------
+    method : str
+        The method's name (not read by the checks).
+    options : dict
+        Its option table, name -> :class:`~warpvol.Option`; each option's ``check`` gets the value
+        and a context dict with ``vol`` and ``models``.
+    given : dict
+        The options the caller passed (names outside the table are ignored here).
+    vol : Volume
+        The volume (the default ``step`` and its lower limit come from it).
+    models : sequence of str
+        The models the method renders; the first is the default.
 
     Returns
     -------
@@ -185,5 +213,16 @@ def resolve(method, options, given, *, vol, models):
 
 def kernel_termination(early_termination):
     """The kernels' threshold for a resolved ``early_termination``: ``NO_TERMINATION`` (2, which no
-    opacity reaches) for ``None``."""
+    opacity reaches) for ``None``.
+
+    Parameters
+    ----------
+    early_termination : float or None
+        The resolved option: an opacity in (0, 1], or ``None`` for off.
+
+    Returns
+    -------
+    float
+        The opacity at which a ray stops.
+    """
     return constants.NO_TERMINATION if early_termination is None else float(early_termination)

@@ -100,7 +100,24 @@ _SKIP_MODE = {"mip": constants.SKIP_MIP, "minip": constants.SKIP_MINIP, "average
 
 
 def resolve_options(vol, cam, options):
-    """Validate and complete the raycast options (also used by ``info``)."""
+    """Validate and complete the raycast options (also used by ``info``).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume (default and smallest ``step``).
+    cam : Camera
+        The camera (not read; the ``MethodSpec.resolve`` signature).
+    options : dict
+        The options the caller passed, ``model`` included if given.
+
+    Returns
+    -------
+    dict
+        ``model`` and every option with its value: ``early_termination`` resolved from ``"auto"``,
+        ``shading`` defaulting to ``Phong()`` for isosurfaces, ``shadow_step`` to ``step`` for
+        scattering.
+    """
     opt, explicit = _options.resolve("raycast", OPTIONS, options, vol=vol, models=MODELS)
     model = opt["model"]
 
@@ -170,13 +187,51 @@ BRICK_MODELS = ("emission_absorption", "absorption", "mip", "minip")
 
 
 def render_raycast(vol, tf, cam, **opt):
-    """Ray-cast ``vol`` with options resolved by :func:`resolve_options` (the module docstring lists them)."""
+    """Ray-cast ``vol`` with options resolved by :func:`resolve_options` (the module docstring lists them).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    tf : TransferFunction
+        The transfer function.
+    cam : Camera
+        The camera.
+    **opt
+        Every option, resolved (``model`` included).
+
+    Returns
+    -------
+    Image
+        ``rgba`` ``(H, W, 4)``; ``scalar`` ``(H, W)`` for the projections, ``depth`` for isosurfaces;
+        ``info`` with the options, timings, samples and ``tf_table``.
+    """
     return render_brick(vol, tf, cam, opt, None)
 
 
 def render_brick(vol, tf, cam, opt, brick):
     """:func:`render_raycast`; with a :class:`Brick` only its owned segments and rows (sort-last,
-    ``warpvol.distributed``). ``opt`` are resolved options (:func:`resolve_options`)."""
+    ``warpvol.distributed``). ``opt`` are resolved options (:func:`resolve_options`).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume, or one brick of a larger one.
+    tf : TransferFunction
+        The transfer function.
+    cam : Camera
+        The camera.
+    opt : dict
+        Resolved options; a brick needs a model of :data:`BRICK_MODELS`, post or pre classification,
+        no shading and no early termination (else ``ValueError``).
+    brick : Brick or None
+        The brick's frame, segments and rows; ``None`` renders the whole image.
+
+    Returns
+    -------
+    Image
+        As :func:`render_raycast`; for a brick only the rows ``brick.rows``.
+    """
     t_start = time.perf_counter()
     opt = dict(opt)
     if brick is not None and (opt["model"] not in BRICK_MODELS or opt["classification"] == "preintegrated"

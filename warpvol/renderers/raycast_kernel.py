@@ -53,7 +53,25 @@ class RayParams:
 
 @wp.func
 def shadow_transmittance(vol: VolumeParams, tf: TFParams, rp: RayParams, x: wp.vec3) -> float:
-    """``T_L = exp(-int kappa)`` from ``x`` toward the light to the box exit (midpoint rule)."""
+    """``T_L = exp(-int kappa)`` from ``x`` toward the light to the box exit (midpoint rule).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The volume in the kernel frame (``box_lo ... box_hi`` is the clip box).
+    tf : TFParams
+        The transfer function.
+    rp : RayParams
+        ``rp.light`` (unit, toward the light), ``rp.shadow_step`` (world units) and ``rp.interpolation``.
+    x : wp.vec3
+        The sample point in the kernel frame.
+
+    Returns
+    -------
+    float
+        The transmittance in [0, 1]; the march stops once the optical depth passes
+        ``SHADOW_DEPTH_CUTOFF``.
+    """
     span = ray_box(x, rp.light, vol.box_lo, vol.box_hi)
     t_end = span[1]
     tau = float(0.0)
@@ -72,7 +90,22 @@ def shadow_transmittance(vol: VolumeParams, tf: TFParams, rp: RayParams, x: wp.v
 def ray_in_volume(vol: VolumeParams, o: wp.vec3, d: wp.vec3):
     """The ray ``o + t d`` in voxel-index space, ``p0 + t dp`` (samples and macro-cell tests need
     no per-sample conversion), ``1 / dp`` for division-free slab tests, and its clip ``[t_in,
-    t_out]`` to the box of voxel centres (empty when ``t_out <= t_in``)."""
+    t_out]`` to the box of voxel centres (empty when ``t_out <= t_in``).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The volume in the kernel frame (``box_lo ... box_hi`` is the clip box).
+    o : wp.vec3
+        The ray origin in the kernel frame.
+    d : wp.vec3
+        The unit ray direction (so ``t`` is in world units).
+
+    Returns
+    -------
+    tuple
+        ``(p0, dp, inv_dp, t_in, t_out)``: three ``wp.vec3`` and two floats, ``t_in >= 0``.
+    """
     p0 = wp.cw_mul(o - vol.origin, vol.inv_spacing)
     dp = wp.cw_mul(d, vol.inv_spacing)
     span = ray_box(o, d, vol.box_lo, vol.box_hi)
@@ -87,6 +120,25 @@ def skip_target(vol: VolumeParams, mc: MacroCellParams, c: wp.vec3i, p0: wp.vec3
     Forward: ``floor(t_exit / h)``, the first segment that may leave the cell. Backward:
     ``ceil(t_enter / h)``, the lowest segment whose start lies in the cell. A small margin keeps
     rounding on the safe (non-skipping) side.
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The volume (its last voxel index per axis).
+    mc : MacroCellParams
+        The macro-cell grid.
+    c : wp.vec3i
+        The cell.
+    p0 : wp.vec3
+        The ray origin in voxel-index space.
+    inv_dp : wp.vec3
+        ``1 / dp`` of the index-space direction (0 on parallel axes).
+    h : float
+        The segment length (``step``), world units.
+    inv_h : float
+        ``1 / h``.
+    forward : int
+        Nonzero for a front-to-back march, 0 for back to front.
     """
     t = cell_bound(mc, vol, c, p0, inv_dp, forward)
     if forward != 0:
@@ -102,6 +154,49 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
                    ray_offset: int, row_first: int, row_count: int, block: int, out_rgba: wp.array(dtype=wp.vec4),
                    out_scalar: wp.array(dtype=float), out_depth: wp.array(dtype=float),
                    out_samples: wp.array(dtype=int)):
+    """One ray per thread: every optical model, classification, compositing order and shading.
+
+    Parameters
+    ----------
+    cam : CameraParams
+        The camera in the kernel frame (``scene_params.camera_params``).
+    vol : VolumeParams
+        The volume (``scene_params.volume_params``); rays are clipped to ``vol.box_lo ... vol.box_hi``.
+    tf : TFParams
+        The transfer function.
+    st : StepTableParams
+        The step table of post-classified emission-absorption and absorption (``size == 0``: none).
+    pre : PreintParams
+        The pre-integration table (a dummy unless ``classification="preintegrated"``).
+    mc : MacroCellParams
+        The macro-cell grid and skip mode.
+    sh : ShadingParams
+        Blinn-Phong shading (``sh.enabled``; always set for the isosurface model).
+    rp : RayParams
+        The per-render settings.
+    seg_range : wp.array(dtype=wp.vec2i)
+        Per pixel the global segments ``[lo, hi)`` to march when ``rp.segment_range`` is set (a brick);
+        else a 1-element dummy.
+    ray_offset : int
+        The tile's first ray: thread ``q`` casts ray ``q + ray_offset`` of the visiting order.
+    row_first, row_count : int
+        The image rows cast (all of them, or a brick's rows).
+    block : int
+        Rays are cast in ``block`` x ``block`` squares of pixels (``geometry.pixel_in_blocks``).
+    out_rgba : wp.array(dtype=wp.vec4)
+        ``H * W`` premultiplied pixels, indexed ``row * W + col``.
+    out_scalar : wp.array(dtype=float)
+        The projected scalar per pixel (``mip``, ``minip``, ``average``); NaN where none.
+    out_depth : wp.array(dtype=float)
+        The distance along the ray to the isosurface hit; ``inf`` for a miss.
+    out_samples : wp.array(dtype=int)
+        Samples counted per pixel: the view ray's reconstructions of the field (isosurface
+        bisection included; the lookups of gradients and shadow rays are not counted).
+
+    Notes
+    -----
+    Only the pixels of the launched rows are written.
+    """
     # Rays in squares of pixels (cache reuse); every output is indexed by the pixel
     pixel = pixel_in_blocks(wp.tid() + ray_offset, row_first, row_count, cam.width, block)
     row = pixel[0]
@@ -413,6 +508,31 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     midpoints a rounding error past a face. Two full segments in the same cell are sampled and
     classified before either is composited, so the two dependent chains (eight loads, blends, table
     lookup) overlap in the CPU instead of running one after the other.
+
+    Parameters
+    ----------
+    cam : CameraParams
+        The camera in the kernel frame (``scene_params.camera_params``).
+    vol : VolumeParams
+        The volume (``scene_params.volume_params``); rays are clipped to ``vol.box_lo ... vol.box_hi``.
+    tf : TFParams
+        The transfer function.
+    st : StepTableParams
+        The step table of post-classified emission-absorption and absorption (``size == 0``: none).
+    mc : MacroCellParams
+        The macro-cell grid (``SKIP_EMPTY_FLAGS``, or any other mode for no skipping).
+    rp : RayParams
+        The per-render settings (``model``, ``interpolation``, ``step``, ``termination``).
+    ray_offset : int
+        The tile's first ray: thread ``q`` casts ray ``q + ray_offset`` of the visiting order.
+    row_first, row_count : int
+        The image rows cast (all of them, or a brick's rows).
+    block : int
+        Rays are cast in ``block`` x ``block`` squares of pixels (``geometry.pixel_in_blocks``).
+    out_rgba : wp.array(dtype=wp.vec4)
+        ``H * W`` premultiplied pixels, indexed ``row * W + col``.
+    out_samples : wp.array(dtype=int)
+        Samples taken per pixel.
     """
     pixel = pixel_in_blocks(wp.tid() + ray_offset, row_first, row_count, cam.width, block)
     tid = pixel[0] * cam.width + pixel[1]

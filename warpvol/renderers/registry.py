@@ -68,7 +68,7 @@ class Option:
 
     Notes
     -----
-    A method given as a plain value in ``MethodSpec(options=...)`` becomes ``Option(value)``.
+    An option given as a plain value in ``MethodSpec(options=...)`` becomes ``Option(value)``.
     """
 
     __slots__ = ("default", "choices", "range", "doc", "check")
@@ -97,7 +97,22 @@ class Option:
         self.default, self.choices, self.range, self.doc, self.check = default, choices, range, doc, check
 
     def validate(self, name, value, context):
-        """``value`` checked (and normalised by ``check``); ``ValueError`` / ``TypeError`` naming ``name``."""
+        """``value`` checked (and normalised by ``check``); ``ValueError`` / ``TypeError`` naming ``name``.
+
+        Parameters
+        ----------
+        name : str
+            The option's name, for the error messages.
+        value : object
+            The value the caller passed (``None`` passes a ``range`` check).
+        context : dict
+            Passed to ``check``: ``vol``, ``cam``, ``model`` and ``method`` (see ``MethodSpec.resolve_options``).
+
+        Returns
+        -------
+        object
+            ``check``'s answer, else ``value`` (a real number as ``float`` when there is a ``range``).
+        """
         if self.check is not None:
             return self.check(value, context)
         if self.choices is not None:
@@ -109,7 +124,18 @@ class Option:
         return value
 
     def replace(self, **changes):
-        """A copy with some fields changed (``default``, ``choices``, ``range``, ``doc``, ``check``)."""
+        """A copy with some fields changed (``default``, ``choices``, ``range``, ``doc``, ``check``).
+
+        Parameters
+        ----------
+        **changes
+            Field name -> new value; another name is a ``TypeError``.
+
+        Returns
+        -------
+        Option
+            The new option (checked as by the constructor).
+        """
         fields = {k: getattr(self, k) for k in self.__slots__}
         unknown = sorted(set(changes) - set(fields))
         if unknown:
@@ -244,7 +270,15 @@ class MethodSpec:
         return self.render_brick is not None
 
     def default(self, option, fallback=None):
-        """The default of ``option`` (``fallback`` when the method has no such option)."""
+        """The default of ``option`` (``fallback`` when the method has no such option).
+
+        Parameters
+        ----------
+        option : str
+            An option name.
+        fallback : object, optional
+            Returned when the method has no option of that name (default ``None``).
+        """
         o = self.options.get(option)
         return fallback if o is None else o.default
 
@@ -260,6 +294,16 @@ class MethodSpec:
         A contract option (:data:`SHARED_OPTIONS`) this method lacks is a ``ValueError`` naming the
         methods that have it; any other unknown name a ``TypeError`` listing this method's options;
         a model outside :attr:`models` a ``ValueError`` listing them. Returns the model.
+
+        Parameters
+        ----------
+        given : dict
+            The options the caller passed, ``model`` included if given.
+
+        Returns
+        -------
+        str
+            The model: ``given["model"]``, else ``models[0]``.
         """
         unknown = sorted(set(given) - set(self.options) - {"model"})
         shared = [n for n in unknown if n in SHARED_OPTIONS]
@@ -282,7 +326,22 @@ class MethodSpec:
 
     def resolve_options(self, vol, cam, given):
         """Every option the render callable receives: ``resolve``'s answer, else the given values
-        (checked by their :class:`Option`) over the defaults, plus ``model``."""
+        (checked by their :class:`Option`) over the defaults, plus ``model``.
+
+        Parameters
+        ----------
+        vol : Volume
+            The volume to render (passed to ``resolve`` and to each option's check).
+        cam : Camera
+            The camera (likewise).
+        given : dict
+            The options the caller passed; checked first with :meth:`check_given`.
+
+        Returns
+        -------
+        dict
+            ``model`` and every option of the method with its value.
+        """
         model = self.check_given(given)
         if self.resolve is not None:
             return self.resolve(vol, cam, dict(given))
@@ -335,8 +394,9 @@ def register_method(spec, *, override=False):
     Parameters
     ----------
     spec : MethodSpec
-    override : bool
-        Replace a method of the same name; otherwise that is a ``ValueError``.
+        The method to register, under ``spec.name``.
+    override : bool, optional
+        Replace a method of the same name (default ``False``: that is a ``ValueError``).
 
     Returns
     -------
@@ -357,7 +417,13 @@ def register_method(spec, *, override=False):
 
 
 def unregister_method(name):
-    """Remove the method ``name`` (a built-in comes back on its next use); ``ValueError`` if unknown."""
+    """Remove the method ``name`` (a built-in comes back on its next use); ``ValueError`` if unknown.
+
+    Parameters
+    ----------
+    name : str
+        A registered method name.
+    """
     with _lock:
         if name not in _REGISTRY:
             raise ValueError(f"method {name!r} is not registered; registered: {', '.join(sorted(_REGISTRY))}")
@@ -376,7 +442,13 @@ def names():
 
 
 def get(name):
-    """The :class:`MethodSpec` registered as ``name``; ``ValueError`` listing the valid names otherwise."""
+    """The :class:`MethodSpec` registered as ``name``; ``ValueError`` listing the valid names otherwise.
+
+    Parameters
+    ----------
+    name : str
+        A method name; a built-in one is imported (and so registered) on first use.
+    """
     if not isinstance(name, str):
         raise TypeError(f"method must be a string, one of {', '.join(names())}, got {type(name).__name__}")
     with _lock:

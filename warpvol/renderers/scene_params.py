@@ -62,7 +62,24 @@ def _volume_arrays(wp, vol, device):
 
 
 def volume_params(wp, vol, device, classified=None):
-    """``VolumeParams`` in volume-local coordinates (origin at 0)."""
+    """``VolumeParams`` in volume-local coordinates (origin at 0).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    vol : Volume
+        The volume.
+    device : str
+        The Warp device, e.g. ``"cpu"`` or ``"cuda:0"``.
+    classified : warp.array, optional
+        A pre-classified ``(nz, ny, nx)`` ``vec4`` volume (:func:`classified_volume`); default a
+        1x1x1 dummy.
+
+    Returns
+    -------
+    VolumeParams
+    """
     arrays = _volume_arrays(wp, vol, device)
     p = sampling.VolumeParams()
     p.field = arrays["field"]
@@ -85,7 +102,20 @@ def volume_params(wp, vol, device, classified=None):
 
 
 def tf_points(tf):
-    """Control points as (scalars, rgba) float64, padded to at least two points."""
+    """Control points as (scalars, rgba) float64, padded to at least two points.
+
+    Parameters
+    ----------
+    tf : TransferFunction
+        The transfer function. A single point is repeated at its scalar + 1.
+
+    Returns
+    -------
+    scalars : numpy.ndarray
+        ``(n,)`` control-point scalars, ``n >= 2``.
+    rgba : numpy.ndarray
+        ``(n, 4)`` colours and opacities per unit distance.
+    """
     pts = np.asarray(tf.points, dtype=np.float64)
     if len(pts) == 1:
         pts = np.vstack([pts, pts])
@@ -94,7 +124,21 @@ def tf_points(tf):
 
 
 def tf_params(wp, tf, device):
-    """``TFParams``: the exact control points plus a uniform bucket index into them (cached)."""
+    """``TFParams``: the exact control points plus a uniform bucket index into them (cached).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    tf : TransferFunction
+        The transfer function.
+    device : str
+        The Warp device, e.g. ``"cpu"`` or ``"cuda:0"``.
+
+    Returns
+    -------
+    TFParams
+    """
 
     def build():
         xs, rgba = tf_points(tf)
@@ -134,7 +178,22 @@ _STEP_TABLE_CACHE: OrderedDict = OrderedDict()
 
 def step_table_values(tf, step, scalars):
     """Exact float64 premultiplied ``(r alpha, g alpha, b alpha, alpha)`` of a segment of length
-    ``step`` at ``scalars``: ``alpha = 1 - exp(-kappa(s) step)`` (docs/conventions.md opacity correction)."""
+    ``step`` at ``scalars``: ``alpha = 1 - exp(-kappa(s) step)`` (docs/conventions.md opacity correction).
+
+    Parameters
+    ----------
+    tf : TransferFunction
+        The transfer function.
+    step : float
+        The segment length in world units.
+    scalars : numpy.ndarray
+        The scalars, any shape.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``scalars.shape + (4,)``.
+    """
     from ..transfer import extinction_from_opacity
 
     rgba = tf(scalars)
@@ -147,7 +206,26 @@ def step_table_error(tf, step, lo, hi, size):
     and step to the next node, as ``StepTableParams`` stores them) and, per cell, the largest
     deviation of its interpolation from the exact segment classification over all four channels:
     checked at 7 interior points of every cell and at every TF control point (where the kinks of
-    the piecewise-linear TF put the interpolation error's maxima)."""
+    the piecewise-linear TF put the interpolation error's maxima).
+
+    Parameters
+    ----------
+    tf : TransferFunction
+        The transfer function.
+    step : float
+        The segment length in world units.
+    lo, hi : float
+        The scalar range of the table, ``lo < hi``.
+    size : int
+        The number of nodes (>= 2).
+
+    Returns
+    -------
+    cells : numpy.ndarray
+        float32 ``(size - 1, 2, 4)``.
+    cell_error : numpy.ndarray
+        float64 ``(size - 1,)``.
+    """
     delta = (hi - lo) / (size - 1)
     nodes = lo + delta * np.arange(size)
     values = step_table_values(tf, step, nodes)
@@ -176,6 +254,26 @@ def step_table_params(wp, tf, step, tolerance, device):
 
     No table (``size`` 0, exact TF evaluation at every sample) when ``tolerance`` is None, the TF is
     constant, or no size qualifies.
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    tf : TransferFunction
+        The transfer function.
+    step : float
+        The segment length in world units.
+    tolerance : float or None
+        The largest error allowed per cell (the ``tf_table_tolerance`` option); ``None``: no table.
+    device : str
+        The Warp device, e.g. ``"cpu"`` or ``"cuda:0"``.
+
+    Returns
+    -------
+    params : StepTableParams
+    info : dict
+        ``size`` (0: no table) and, as they apply, ``max_error``, ``exact_cells``, ``tolerance`` and
+        ``reason``; a copy, for ``img.info``.
     """
     p = classification.StepTableParams()
     xs = np.asarray(tf.points, dtype=np.float64)[:, 0]
@@ -218,7 +316,20 @@ def step_table_params(wp, tf, step, tolerance, device):
 
 
 def preintegration_domain(vol, tf):
-    """Scalar interval of the pre-integration table: the volume's values and the TF's points."""
+    """Scalar interval of the pre-integration table: the volume's values and the TF's points.
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    tf : TransferFunction
+        The transfer function.
+
+    Returns
+    -------
+    lo, hi : float
+        The smallest interval holding both ranges (``hi = lo + 1`` when it would be empty).
+    """
     vlo, vhi = vol.scalar_range
     tlo, thi = tf.scalar_range
     lo, hi = min(vlo, tlo), max(vhi, thi)
@@ -228,7 +339,29 @@ def preintegration_domain(vol, tf):
 
 
 def preint_params(wp, vol, tf, step, size, device, threads):
-    """``PreintParams`` for segments of length ``step`` (table built by a Warp kernel, cached)."""
+    """``PreintParams`` for segments of length ``step`` (table built by a Warp kernel, cached).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    vol : Volume
+        The volume. Its scalar range and the TF's set the table's domain (:func:`preintegration_domain`).
+    tf : TransferFunction
+        The transfer function.
+    step : float
+        The segment length in world units.
+    size : int
+        Nodes per axis of the ``(size, size)`` table.
+    device : str
+        The Warp device, e.g. ``"cpu"`` or ``"cuda:0"``.
+    threads : int
+        CPU threads launching the building kernel.
+
+    Returns
+    -------
+    PreintParams
+    """
     lo, hi = preintegration_domain(vol, tf)
     delta = (hi - lo) / (size - 1)
 
@@ -252,6 +385,15 @@ def preint_params(wp, vol, tf, step, size, device, threads):
 
 
 def dummy_preint_params(wp, device):
+    """A 2 x 2 zero ``PreintParams`` for kernels launched without pre-integration.
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    device : str
+        The Warp device, e.g. ``"cpu"`` or ``"cuda:0"``.
+    """
     p = classification.PreintParams()
     p.table = wp.zeros((2, 2), dtype=wp.vec4, device=device)
     p.lo = 0.0
@@ -266,6 +408,28 @@ def classified_volume(wp, vol, tf, device, threads, kernel=None, name="classifie
     ``classification.classify_kernel``), cached under ``name`` for the most recent TF per volume.
 
     ``kernel(field, valid, has_invalid, tf, k_offset, out)`` writes one voxel per thread.
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    vol : Volume
+        The volume.
+    tf : TransferFunction
+        The transfer function.
+    device : str
+        The Warp device, e.g. ``"cpu"`` or ``"cuda:0"``.
+    threads : int
+        CPU threads launching the building kernel.
+    kernel : warp.Kernel, optional
+        The classification kernel (default ``classification.classify_kernel``).
+    name : str, optional
+        The cache key in ``vol``'s derived data (default ``"classified"``); one TF per name is kept.
+
+    Returns
+    -------
+    warp.array
+        ``(nz, ny, nx)`` ``vec4`` voxels.
     """
     kernel = classification.classify_kernel if kernel is None else kernel
     key = (name, device)
@@ -285,7 +449,28 @@ def classified_volume(wp, vol, tf, device, threads, kernel=None, name="classifie
 
 
 def minmax_grid(wp, vol, size, device, threads):
-    """Per-macro-cell (min, max) as a Warp array and its numpy copy (cached per volume)."""
+    """Per-macro-cell (min, max) as a Warp array and its numpy copy (cached per volume).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    vol : Volume
+        The volume.
+    size : int
+        Voxels per macro-cell edge.
+    device : str
+        The Warp device, e.g. ``"cpu"`` or ``"cuda:0"``.
+    threads : int
+        CPU threads launching the building kernel.
+
+    Returns
+    -------
+    grid : warp.array
+        ``vec2`` per cell, shape ``ceil((n - 1) / size)`` per axis in ``(z, y, x)`` order.
+    minmax : numpy.ndarray
+        The same as float32 ``cells + (2,)``; ``min > max`` for a cell without valid voxels.
+    """
     key = ("minmax", size, device)
     with _lock:
         if key not in vol._derived:
@@ -301,7 +486,20 @@ def minmax_grid(wp, vol, size, device, threads):
 
 
 def tf_max_opacity_on(tf, lo, hi):
-    """Max TF opacity over each scalar interval ``[lo, hi]`` (arrays), exact for the linear curve."""
+    """Max TF opacity over each scalar interval ``[lo, hi]`` (arrays), exact for the linear curve.
+
+    Parameters
+    ----------
+    tf : TransferFunction
+        The transfer function.
+    lo, hi : array_like
+        The intervals' ends, broadcast together, ``lo <= hi``.
+
+    Returns
+    -------
+    numpy.ndarray
+        The largest opacity per unit distance ``a`` on each interval.
+    """
     xs, rgba = tf_points(tf)
     a = rgba[:, 3]
     lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
@@ -332,6 +530,35 @@ def macrocell_params(wp, vol, tf, *, mode, size, device, threads, level=None, wi
     (the spacing of a step table, whose interpolation reaches one node beyond) plus float32
     rounding of the trilinear blend (1e-6 relative), so every sample a skip drops would have
     added exactly nothing.
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    vol : Volume
+        The volume.
+    tf : TransferFunction
+        The transfer function.
+    mode : int
+        A ``SKIP_*`` constant of ``warpvol.kernels.constants``. ``SKIP_EMPTY_FLAGS`` flags cells
+        transparent under the TF (or, with ``level``, cells whose range misses it); any other mode
+        flags only cells without valid voxels.
+    size : int
+        Voxels per macro-cell edge.
+    device : str
+        The Warp device, e.g. ``"cpu"`` or ``"cuda:0"``.
+    threads : int
+        CPU threads launching the building kernel.
+    level : float, optional
+        The iso level of ``model="isosurface"`` (default ``None``: use the TF).
+    widen : float, optional
+        Scalar margin added to each cell's range (default 0).
+
+    Returns
+    -------
+    params : MacroCellParams
+    fraction : float
+        The fraction of cells flagged empty.
     """
     grid, mm = minmax_grid(wp, vol, size, device, threads)
 
@@ -366,7 +593,21 @@ def macrocell_params(wp, vol, tf, *, mode, size, device, threads, level=None, wi
 
 
 def camera_params(wp, cam, vol):
-    """``CameraParams`` in volume-local coordinates."""
+    """``CameraParams`` in volume-local coordinates.
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    cam : Camera
+        The camera.
+    vol : Volume
+        The volume whose origin is subtracted from the eye position.
+
+    Returns
+    -------
+    CameraParams
+    """
     right, up, forward = cam.basis
     p = geometry.CameraParams()
     p.position = _vec3(wp, cam.position - vol.origin)
@@ -385,7 +626,23 @@ def camera_params(wp, cam, vol):
 
 
 def shading_params(wp, phong, cam, vol):
-    """``ShadingParams`` (disabled when ``phong`` is None)."""
+    """``ShadingParams`` (disabled when ``phong`` is None).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    phong : Phong or None
+        The ``shading`` option.
+    cam : Camera
+        The camera (a headlight follows its view direction).
+    vol : Volume
+        The volume (its scalar range and spacing set the flatness threshold of the gradient).
+
+    Returns
+    -------
+    ShadingParams
+    """
     p = shading.ShadingParams()
     p.enabled = int(phong is not None)
     if phong is None:

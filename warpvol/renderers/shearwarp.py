@@ -91,7 +91,24 @@ _lock = threading.RLock()
 
 
 def resolve_options(vol, cam, options):
-    """Validate and complete the shear-warp options."""
+    """Validate and complete the shear-warp options.
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    cam : Camera
+        The camera (not read; the ``MethodSpec.resolve`` signature).
+    options : dict
+        The options the caller passed, ``model`` included if given.
+
+    Returns
+    -------
+    dict
+        ``model`` and every option: ``classification`` ``"pre"`` for the integrating models unless
+        given, ``"post"`` for the projections; ``early_termination`` 0.99 for the integrating models
+        unless given, ``None`` for the projections.
+    """
     given = dict(options)
     model = given.get("model", "emission_absorption")
     if given.get("classification", _options.AUTO) is _options.AUTO:
@@ -126,7 +143,20 @@ def _permutation(c):
 
 
 def principal_axis(vol, cam):
-    """Principal axis: largest ``|d / spacing|`` of the view direction (ties: the lowest axis)."""
+    """Principal axis: largest ``|d / spacing|`` of the view direction (ties: the lowest axis).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume (its spacing).
+    cam : Camera
+        The camera (its view direction ``d``).
+
+    Returns
+    -------
+    int
+        0, 1 or 2 for world x, y, z.
+    """
     dv = cam.direction / vol.spacing
     return int(np.argmax(np.abs(dv)))
 
@@ -263,7 +293,20 @@ def _permuted_classified(wp, vol, tf, c, device, threads):
 
 
 def tf_nonzero_on(tf, lo, hi):
-    """Whether the piecewise-linear TF opacity is > 0 somewhere on each ``[lo, hi]`` (exact, vectorised)."""
+    """Whether the piecewise-linear TF opacity is > 0 somewhere on each ``[lo, hi]`` (exact, vectorised).
+
+    Parameters
+    ----------
+    tf : TransferFunction
+        The transfer function.
+    lo, hi : numpy.ndarray
+        The intervals' ends, same shape, ``lo <= hi``.
+
+    Returns
+    -------
+    numpy.ndarray
+        bool, the shape of ``lo``.
+    """
     xs, rgba = scene_params.tf_points(tf)
     a = rgba[:, 3]
     ends = (np.interp(lo, xs, a) > 0) | (np.interp(hi, xs, a) > 0)
@@ -278,6 +321,22 @@ def transparent_runs(vol, tf, c, use_tf):
 
     Cell ``(q, p)`` covers voxels ``j' = q, q+1`` and ``i' = p, p+1``; every bilinear or nearest sample
     reads only the voxels of one cell, and its value lies in that cell's range.
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume (the runs are cached on it, a few TFs per volume).
+    tf : TransferFunction
+        The transfer function (read only when ``use_tf``).
+    c : int
+        The principal axis, 0, 1 or 2 for world x, y, z.
+    use_tf : bool
+        True: cells with non-zero TF opacity are visible; False: cells with a valid voxel.
+
+    Returns
+    -------
+    numpy.ndarray
+        int32 ``(nk', nj' - 1, 2)``.
     """
     key = ("shearwarp_runs", c, tf.key if use_tf else None)
     with _lock:
@@ -321,7 +380,26 @@ def transparent_runs(vol, tf, c, use_tf):
 # --- the method ------------------------------------------------------------------------------------
 
 def render_shearwarp(vol, tf, cam, **opt):
-    """Shear-warp rendering of ``vol`` (options resolved by :func:`resolve_options`)."""
+    """Shear-warp rendering of ``vol`` (options resolved by :func:`resolve_options`).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume. A perspective camera's eye must lie outside its box of voxel centres along
+        some axis (else ``ValueError``).
+    tf : TransferFunction
+        The transfer function.
+    cam : Camera
+        The camera, orthographic or perspective.
+    **opt
+        Every option, resolved (``model`` included).
+
+    Returns
+    -------
+    Image
+        ``rgba`` ``(H, W, 4)``, ``scalar`` for ``mip`` / ``minip``, and ``info`` with the entries the
+        module docstring lists.
+    """
     t_start = time.perf_counter()
     wp = _device.warp()
     device, threads = opt["device"], opt["threads"]

@@ -56,6 +56,25 @@ def run_bounds(runs: wp.array3d(dtype=int), k: int, j0: int, fy: float, nj: int)
 
     ``runs[k, q]`` holds the run of cell row ``q`` (voxel rows ``q, q+1``). A sample row with
     ``fy = 0`` reads voxel row ``j0`` only, which belongs to cell rows ``j0 - 1`` and ``j0``.
+
+    Parameters
+    ----------
+    runs : wp.array3d(dtype=int)
+        ``(nk, nj - 1, 2)``: per slice and cell row the first and last cell column that may be
+        visible (``shearwarp.transparent_runs``; ``first > last`` when none).
+    k : int
+        The slice.
+    j0 : int
+        The lower voxel row the sample row reads.
+    fy : float
+        Its bilinear weight of row ``j0 + 1``.
+    nj : int
+        Voxel rows per slice.
+
+    Returns
+    -------
+    wp.vec2i
+        ``(first, last)``; empty when ``first > last``.
     """
     q0 = wp.min(j0, nj - 2)
     q1 = q0
@@ -68,7 +87,23 @@ def run_bounds(runs: wp.array3d(dtype=int), k: int, j0: int, fy: float, nj: int)
 
 @wp.func
 def accumulate(sp: ShearWarpParams, tf: TFParams, acc: wp.vec4, s: float, m: float, length: float) -> wp.vec4:
-    """Front-to-back ``over`` of one post-classified slice sample of path length ``length``."""
+    """Front-to-back ``over`` of one post-classified slice sample of path length ``length``.
+
+    Parameters
+    ----------
+    sp : ShearWarpParams
+        The per-render settings (``sp.model`` is read).
+    tf : TFParams
+        The transfer function.
+    acc : wp.vec4
+        The base-plane pixel's premultiplied colour and opacity so far.
+    s : float
+        The resampled scalar.
+    m : float
+        Its material fraction, in [0, 1].
+    length : float
+        The world path length the sample stands for.
+    """
     rgba = tf_eval(tf, s)
     if rgba[3] <= 0.0:
         return acc
@@ -77,7 +112,19 @@ def accumulate(sp: ShearWarpParams, tf: TFParams, acc: wp.vec4, s: float, m: flo
 
 @wp.func
 def accumulate_pre(sp: ShearWarpParams, acc: wp.vec4, cls: wp.vec4, length: float) -> wp.vec4:
-    """Front-to-back ``over`` of a pre-classified sample ``(kappa c, kappa)`` of path ``length``."""
+    """Front-to-back ``over`` of a pre-classified sample ``(kappa c, kappa)`` of path ``length``.
+
+    Parameters
+    ----------
+    sp : ShearWarpParams
+        The per-render settings (``sp.model`` is read).
+    acc : wp.vec4
+        The base-plane pixel's premultiplied colour and opacity so far.
+    cls : wp.vec4
+        The resampled ``(kappa r, kappa g, kappa b, kappa)``, extinction per world unit.
+    length : float
+        The world path length the sample stands for.
+    """
     if cls[3] <= 0.0:
         return acc
     color = wp.vec3(cls[0], cls[1], cls[2]) / cls[3]
@@ -92,7 +139,39 @@ def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=flo
                      runs: wp.array3d(dtype=int), row_offset: int,
                      inter: wp.array2d(dtype=wp.vec4), inter_s: wp.array2d(dtype=float),
                      inter_m: wp.array2d(dtype=float), samples: wp.array(dtype=int)):
-    """One thread per base-plane row ``v``: composite every slice front to back into it."""
+    """One thread per base-plane row ``v``: composite every slice front to back into it.
+
+    Parameters
+    ----------
+    field : wp.array3d(dtype=float)
+        The scalar field permuted to ``[k', j', i']``.
+    valid : wp.array3d(dtype=float)
+        Its 0/1 validity, same order (a dummy without invalid voxels).
+    classified : wp.array3d(dtype=wp.vec4)
+        The permuted ``(kappa c, kappa)`` voxels when ``sp.pre``, else a dummy.
+    tf : TFParams
+        The transfer function.
+    sp : ShearWarpParams
+        The per-render settings and geometry.
+    shift : wp.array2d(dtype=int)
+        ``(nk, 2)`` orthographic per-slice shift from base-plane pixel to voxel index, ``(i', j')``.
+    frac : wp.array2d(dtype=float)
+        ``(nk, 2)`` orthographic per-slice bilinear weights ``(fx, fy)``.
+    urange, vrange : wp.array2d(dtype=int)
+        ``(nk, 2)`` per slice the inclusive base-plane column and row range it covers.
+    runs : wp.array3d(dtype=int)
+        The visible runs (``run_bounds``).
+    row_offset : int
+        The tile's first base-plane row.
+    inter : wp.array2d(dtype=wp.vec4)
+        ``(Hb, Wb)`` base-plane premultiplied pixels (written; projections: the classified extreme).
+    inter_s : wp.array2d(dtype=float)
+        ``(Hb, Wb)`` running extreme scalar of the projections.
+    inter_m : wp.array2d(dtype=float)
+        ``(Hb, Wb)`` 1 where a projection found material, else 0.
+    samples : wp.array(dtype=int)
+        ``(Hb,)`` slice samples taken per row.
+    """
     v = wp.tid() + row_offset
     for u in range(sp.width):
         inter[v, u] = wp.vec4(0.0, 0.0, 0.0, 0.0)
@@ -202,7 +281,29 @@ def warp_kernel(inter: wp.array2d(dtype=wp.vec4), inter_s: wp.array2d(dtype=floa
                 inter_m: wp.array2d(dtype=float), tf: TFParams, warp: wp.mat33, projection: int,
                 width: int, pixel_offset: int, out_rgba: wp.array(dtype=wp.vec4),
                 out_scalar: wp.array(dtype=float)):
-    """Final pixel -> base plane by the 3x3 warp matrix, bilinear in the intermediate image (0 outside)."""
+    """Final pixel -> base plane by the 3x3 warp matrix, bilinear in the intermediate image (0 outside).
+
+    Parameters
+    ----------
+    inter : wp.array2d(dtype=wp.vec4)
+        ``(Hb, Wb)`` base-plane premultiplied pixels.
+    inter_s, inter_m : wp.array2d(dtype=float)
+        The projections' base-plane scalar and its 0/1 weight (warped validity-weighted, then classified).
+    tf : TFParams
+        The transfer function.
+    warp : wp.mat33
+        Final pixel ``(col + 0.5, row + 0.5, 1)`` -> homogeneous base-plane pixel ``(u, v, w)``.
+    projection : int
+        Nonzero for ``mip`` / ``minip``.
+    width : int
+        Final image width in pixels.
+    pixel_offset : int
+        The tile's first pixel (flat index ``row * width + col``).
+    out_rgba : wp.array(dtype=wp.vec4)
+        ``H * W`` premultiplied pixels.
+    out_scalar : wp.array(dtype=float)
+        ``H * W`` projected scalars, NaN where none.
+    """
     tid = wp.tid() + pixel_offset
     row = tid // width
     col = tid - row * width

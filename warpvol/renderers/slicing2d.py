@@ -90,6 +90,23 @@ def slice_stacks(wp, vol, device):
     """The three slice-contiguous float32 stacks (and validity stacks) of ``vol`` on ``device`` (cached).
 
     Returns ``{axis: (tex, valid)}`` and the bytes they occupy.
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    vol : Volume
+        The volume (the stacks are cached on it).
+    device : str
+        The Warp device.
+
+    Returns
+    -------
+    stacks : dict
+        Stack axis (0, 1, 2 for x, y, z) -> ``(tex, valid)``: the float32 stack ``(n_axis, n_v, n_u)``
+        and its 0/1 validity (a 1x1x1 dummy without invalid voxels).
+    nbytes : int
+        Their size in bytes (dummies not counted).
     """
     key = ("slicing2d_stacks", device)
     with scene_params._lock:
@@ -113,7 +130,22 @@ def slice_stacks(wp, vol, device):
 
 def stack_axis(vol, cam):
     """Axis of the drawn stack and the view vector that chose it (orthographic: the view direction;
-    perspective: eye to box centre)."""
+    perspective: eye to box centre).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume (its centre, for perspective).
+    cam : Camera
+        The camera.
+
+    Returns
+    -------
+    axis : int
+        0, 1 or 2 for x, y, z: the largest component of ``view`` in magnitude.
+    view : numpy.ndarray
+        The unit view vector, shape (3,), world ``(x, y, z)``.
+    """
     view = cam.direction
     if not cam.parallel_projection:
         to_center = vol.center - cam.position
@@ -123,7 +155,22 @@ def stack_axis(vol, cam):
 
 
 def slice_polygons(vol, axis, order):
-    """World corners (4, 3) of the slice rectangles of stack ``axis``, in the order ``order``."""
+    """World corners (4, 3) of the slice rectangles of stack ``axis``, in the order ``order``.
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    axis : int
+        The stack axis, 0, 1 or 2 for x, y, z.
+    order : iterable of int
+        Slice indices along ``axis``.
+
+    Returns
+    -------
+    list of numpy.ndarray
+        One (4, 3) array of world ``(x, y, z)`` corners per slice.
+    """
     lo, hi = vol.bounds
     ua, va = _IN_PLANE[axis]
     polys = []
@@ -137,12 +184,45 @@ def slice_polygons(vol, axis, order):
 
 
 def resolve_options(vol, cam, given):
-    """Validate and complete the slicing2d options."""
+    """Validate and complete the slicing2d options.
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    cam : Camera
+        The camera (not read; the ``MethodSpec.resolve`` signature).
+    given : dict
+        The options the caller passed, ``model`` included if given.
+
+    Returns
+    -------
+    dict
+        ``model`` and every option (:func:`.launch.resolve_object_order_options`).
+    """
     return launch.resolve_object_order_options("slicing2d", vol, given, OPTIONS, MODELS)
 
 
 def render_slicing2d(vol, tf, cam, **opt):
-    """Render ``vol`` by 2-D texture slicing (options resolved by :func:`resolve_options`)."""
+    """Render ``vol`` by 2-D texture slicing (options resolved by :func:`resolve_options`).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    tf : TransferFunction
+        The transfer function.
+    cam : Camera
+        The camera, orthographic or perspective.
+    **opt
+        Every option, resolved (``model`` included).
+
+    Returns
+    -------
+    Image
+        ``rgba`` ``(H, W, 4)``, ``scalar`` for ``mip`` / ``minip``, and ``info`` with the entries the
+        module docstring lists.
+    """
     t_start = time.perf_counter()
     wp = _device.warp()
     device, threads = opt["device"], opt["threads"]

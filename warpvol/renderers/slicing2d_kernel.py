@@ -62,6 +62,27 @@ class Slice2DParams:
 def slicing2d_kernel(cam: CameraParams, st: SliceStack, tf: TFParams, sp: Slice2DParams, pixel_offset: int,
                      out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float),
                      out_samples: wp.array(dtype=int)):
+    """One thread per pixel: blend the slices of the drawn stack that cover it, in compositing order.
+
+    Parameters
+    ----------
+    cam : CameraParams
+        The camera in volume-local coordinates.
+    st : SliceStack
+        The drawn stack.
+    tf : TFParams
+        The transfer function.
+    sp : Slice2DParams
+        Model, interpolation, compositing order, opacity correction and termination threshold.
+    pixel_offset : int
+        The tile's first pixel (flat index ``row * W + col``; one thread per pixel).
+    out_rgba : wp.array(dtype=wp.vec4)
+        ``H * W`` premultiplied pixels.
+    out_scalar : wp.array(dtype=float)
+        ``H * W`` projected scalars (``mip`` / ``minip``), NaN where none.
+    out_samples : wp.array(dtype=int)
+        ``H * W`` slice samples taken per pixel.
+    """
     tid = wp.tid() + pixel_offset
     row = tid // cam.width
     col = tid - row * cam.width

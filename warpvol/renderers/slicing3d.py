@@ -68,19 +68,64 @@ _EDGES = [(c, c | (1 << a)) for a in range(3) for c in range(8) if not c & (1 <<
 def default_step(vol, forward):
     """The voxel resolution along ``forward``: the world length of one voxel-index unit along the
     view, ``h = 1 / |forward / spacing|`` (``spacing`` for an axis view, continuous in the direction,
-    so the slice count does not jump where the dominant axis of an anisotropic volume changes)."""
+    so the slice count does not jump where the dominant axis of an anisotropic volume changes).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume (its spacing).
+    forward : array_like
+        The unit view direction, world ``(x, y, z)``.
+
+    Returns
+    -------
+    float
+        The step in world units.
+    """
     return float(1.0 / np.linalg.norm(np.asarray(forward, dtype=np.float64) / vol.spacing))
 
 
 def box_corners(vol):
-    """The 8 box corners in volume-local coordinates, corner ``c`` having bit ``a`` for the upper end."""
+    """The 8 box corners in volume-local coordinates, corner ``c`` having bit ``a`` for the upper end.
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume; its box of voxel centres.
+
+    Returns
+    -------
+    numpy.ndarray
+        (8, 3), world ``(x, y, z)`` relative to ``vol.origin``.
+    """
     extent = vol.bounds[1] - vol.bounds[0]
     return np.array([[extent[a] if c & (1 << a) else 0.0 for a in range(3)] for c in range(8)])
 
 
 def plane_polygon(corners, eye, forward, right, up, z, tol):
     """Intersection of the plane ``forward . (x - eye) = z`` with the box: vertices (m, 3), counter-
-    clockwise seen along ``forward`` in the ``(right, up)`` frame, and their plane coordinates (m, 2)."""
+    clockwise seen along ``forward`` in the ``(right, up)`` frame, and their plane coordinates (m, 2).
+
+    Parameters
+    ----------
+    corners : numpy.ndarray
+        (8, 3) box corners (:func:`box_corners`).
+    eye : numpy.ndarray
+        (3,) the camera position, same frame.
+    forward, right, up : numpy.ndarray
+        (3,) the camera's unit basis.
+    z : float
+        The plane's depth along ``forward`` from ``eye``, world units.
+    tol : float
+        Vertices closer than this (max norm, world units) are merged.
+
+    Returns
+    -------
+    verts : numpy.ndarray
+        (m, 3), ``m`` 3 to 6; (0, 3) when the plane misses the box or touches it in fewer than 3 points.
+    uv : numpy.ndarray
+        (m, 2) coordinates along ``right`` and ``up`` relative to ``eye``.
+    """
     depth = (corners - eye) @ forward - z
     pts = []
     for ca, cb in _EDGES:
@@ -109,6 +154,21 @@ def view_slices(vol, cam, step):
 
     Returns a dict with ``first`` (a_0), ``depth`` (K,), ``thickness`` (K,), ``polygons`` (list of
     (m, 3)) and ``uv`` (list of (m, 2)).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    cam : Camera
+        The camera; perspective planes start just in front of the eye.
+    step : float
+        Slab spacing in world units; more than ``MAX_SLICES`` slabs is a ``ValueError``.
+
+    Returns
+    -------
+    dict
+        As above; the slabs ``[first + k step, min(first + (k + 1) step, z_max)]`` tile the box's depth
+        range, and ``depth`` holds their midpoints.
     """
     right, up, forward = cam.basis
     eye = cam.position - vol.origin
@@ -139,7 +199,22 @@ def view_slices(vol, cam, step):
 
 
 def resolve_options(vol, cam, given):
-    """Validate and complete the slicing3d options (the default step is one voxel along the view)."""
+    """Validate and complete the slicing3d options (the default step is one voxel along the view).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    cam : Camera
+        The camera (its view direction sets the default ``step``, :func:`default_step`).
+    given : dict
+        The options the caller passed, ``model`` included if given.
+
+    Returns
+    -------
+    dict
+        ``model`` and every option (:func:`.launch.resolve_object_order_options`), ``step`` filled in.
+    """
     opt = launch.resolve_object_order_options("slicing3d", vol, given, OPTIONS, MODELS)
     if given.get("step") is None:
         opt["step"] = default_step(vol, cam.direction)
@@ -147,7 +222,25 @@ def resolve_options(vol, cam, given):
 
 
 def render_slicing3d(vol, tf, cam, **opt):
-    """Render ``vol`` by 3-D texture slicing (options resolved by :func:`resolve_options`)."""
+    """Render ``vol`` by 3-D texture slicing (options resolved by :func:`resolve_options`).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    tf : TransferFunction
+        The transfer function.
+    cam : Camera
+        The camera, orthographic or perspective.
+    **opt
+        Every option, resolved (``model`` included).
+
+    Returns
+    -------
+    Image
+        ``rgba`` ``(H, W, 4)``, ``scalar`` for ``mip`` / ``minip``, and ``info`` with the entries the
+        module docstring lists.
+    """
     t_start = time.perf_counter()
     wp = _device.warp()
     device, threads = opt["device"], opt["threads"]

@@ -51,7 +51,17 @@ class Slice3DParams:
 
 @wp.func
 def polygon_covers(vs: ViewSlices, k: int, p: wp.vec2) -> bool:
-    """Point ``p`` (plane coordinates) inside the convex counter-clockwise polygon ``k`` (edges included)."""
+    """Point ``p`` (plane coordinates) inside the convex counter-clockwise polygon ``k`` (edges included).
+
+    Parameters
+    ----------
+    vs : ViewSlices
+        The proxy polygons; an edge counts within ``vs.edge_eps`` world units.
+    k : int
+        The polygon.
+    p : wp.vec2
+        The point, along ``right`` and ``up``.
+    """
     n = vs.nverts[k]
     if n < 3:
         return False
@@ -74,6 +84,29 @@ def polygon_covers(vs: ViewSlices, k: int, p: wp.vec2) -> bool:
 def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, vs: ViewSlices, sp: Slice3DParams,
                      pixel_offset: int, out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float),
                      out_samples: wp.array(dtype=int)):
+    """One thread per pixel: blend the proxy polygons that cover it, in compositing order.
+
+    Parameters
+    ----------
+    cam : CameraParams
+        The camera in volume-local coordinates.
+    vol : VolumeParams
+        The volume (one 3-D texture).
+    tf : TFParams
+        The transfer function.
+    vs : ViewSlices
+        The proxy polygons.
+    sp : Slice3DParams
+        Model, interpolation, compositing order and termination threshold.
+    pixel_offset : int
+        The tile's first pixel (flat index ``row * W + col``; one thread per pixel).
+    out_rgba : wp.array(dtype=wp.vec4)
+        ``H * W`` premultiplied pixels.
+    out_scalar : wp.array(dtype=float)
+        ``H * W`` projected scalars (``mip`` / ``minip``), NaN where none.
+    out_samples : wp.array(dtype=int)
+        ``H * W`` slice samples taken per pixel.
+    """
     tid = wp.tid() + pixel_offset
     row = tid // cam.width
     col = tid - row * cam.width

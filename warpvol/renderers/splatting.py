@@ -95,7 +95,15 @@ _TABLES = {}
 # --- the footprint table ------------------------------------------------------------------------------
 
 def kernel_normalisation(radius, sigma):
-    """``1 / int h d^3p`` for ``h(r) = exp(-r^2/2s^2) - exp(-R^2/2s^2)`` on ``r < R`` (closed form)."""
+    """``1 / int h d^3p`` for ``h(r) = exp(-r^2/2s^2) - exp(-R^2/2s^2)`` on ``r < R`` (closed form).
+
+    Parameters
+    ----------
+    radius : float
+        The truncation radius ``R`` in voxels.
+    sigma : float
+        The Gaussian's ``s`` in voxels (``R / 3`` in this method).
+    """
     g = math.exp(-radius * radius / (2.0 * sigma * sigma))
     radial = sigma ** 3 * (math.sqrt(math.pi / 2.0) * math.erf(radius / (sigma * math.sqrt(2.0)))
                            - radius / sigma * g)
@@ -103,7 +111,26 @@ def kernel_normalisation(radius, sigma):
 
 
 def footprint_table(wp, radius, size, device, threads=1):
-    """The pre-integrated footprint ``T`` on a ``size`` x ``size`` grid over ``[-R, R]^2`` (cached)."""
+    """The pre-integrated footprint ``T`` on a ``size`` x ``size`` grid over ``[-R, R]^2`` (cached).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    radius : float
+        The kernel radius ``R`` in voxels (``sigma = R / 3``).
+    size : int
+        Nodes per axis.
+    device : str
+        The Warp device.
+    threads : int, optional
+        CPU threads building it (default 1).
+
+    Returns
+    -------
+    warp.array
+        float32 ``(size, size)``, indexed ``[b, a]``.
+    """
     key = (float(radius), int(size), device)
     with _lock:
         if key not in _TABLES:
@@ -123,7 +150,20 @@ def footprint_table(wp, radius, size, device, threads=1):
 
 def principal_axis(vol, cam):
     """Sheet axis: largest ``|d / spacing|`` (perspective: of the central direction, with the eye
-    outside the slab of that axis so that every sheet lies on one side of it)."""
+    outside the slab of that axis so that every sheet lies on one side of it).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    cam : Camera
+        The camera; a perspective eye inside the box of voxel centres is a ``ValueError``.
+
+    Returns
+    -------
+    int
+        0, 1 or 2 for x, y, z.
+    """
     dv = cam.direction / vol.spacing
     if cam.parallel_projection:
         return int(np.argmax(np.abs(dv)))
@@ -206,13 +246,55 @@ def _perspective_extent(vol, cam, radius):
 # --- derived arrays (cached on the volume) ----------------------------------------------------------
 
 def classified_voxels(wp, vol, tf, device, threads):
-    """Per voxel ``(kappa r, kappa g, kappa b, kappa)`` for ``tf`` (cached for the most recent TF)."""
+    """Per voxel ``(kappa r, kappa g, kappa b, kappa)`` for ``tf`` (cached for the most recent TF).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    vol : Volume
+        The volume.
+    tf : TransferFunction
+        The transfer function.
+    device : str
+        The Warp device.
+    threads : int
+        CPU threads classifying.
+
+    Returns
+    -------
+    warp.array
+        ``(nz, ny, nx)`` ``vec4``, extinction per world unit; 0 for invalid voxels.
+    """
     return scene_params.classified_volume(wp, vol, tf, device, threads,
                                     kernel=classification.classify_extinction_kernel, name="extinction")
 
 
 def visible_runs(wp, vol, tf, params, classified, device, threads):
-    """``runs[s, r]`` of ``runs_kernel`` for these axes and this TF (or validity), cached per volume."""
+    """``runs[s, r]`` of ``runs_kernel`` for these axes and this TF (or validity), cached per volume.
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    vol : Volume
+        The volume (the runs are cached on it, a few per volume).
+    tf : TransferFunction
+        The transfer function (the cache key for the integrating models).
+    params : SplatParams
+        The render's settings: model, sheet / row / column axes and their sizes.
+    classified : warp.array
+        :func:`classified_voxels`, or a dummy for projections.
+    device : str
+        The Warp device.
+    threads : int
+        CPU threads.
+
+    Returns
+    -------
+    warp.array
+        ``(n_sheet, n_row)`` ``vec2i``.
+    """
     projection = params.model in (_models.code("mip"), _models.code("minip"))
     key = ("splat_runs", params.axis_sheet, params.axis_row, tf.key if not projection else None, device)
     with _lock:
@@ -242,12 +324,46 @@ def _traversal(n, toward_back, back_to_front):
 # --- the method ---------------------------------------------------------------------------------------
 
 def resolve_options(vol, cam, given):
-    """Validate and complete the splatting options."""
+    """Validate and complete the splatting options.
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    cam : Camera
+        The camera (not read; the ``MethodSpec.resolve`` signature).
+    given : dict
+        The options the caller passed, ``model`` included if given.
+
+    Returns
+    -------
+    dict
+        ``model`` and every option (:func:`.launch.resolve_object_order_options`).
+    """
     return launch.resolve_object_order_options("splatting", vol, given, OPTIONS, MODELS)
 
 
 def render_splatting(vol, tf, cam, **opt):
-    """Render ``vol`` by splatting voxel footprints (options resolved by :func:`resolve_options`)."""
+    """Render ``vol`` by splatting voxel footprints (options resolved by :func:`resolve_options`).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume. With a perspective camera the eye must lie outside its box of voxel centres and
+        the whole box at least two kernel radii in front of it (else ``ValueError``).
+    tf : TransferFunction
+        The transfer function.
+    cam : Camera
+        The camera, orthographic or perspective.
+    **opt
+        Every option, resolved (``model`` included).
+
+    Returns
+    -------
+    Image
+        ``rgba`` ``(H, W, 4)``, ``scalar`` for ``mip`` / ``minip``, and ``info`` with the entries the
+        module docstring lists.
+    """
     t_start = time.perf_counter()
     wp = _device.warp()
     device, threads = opt["device"], opt["threads"]
@@ -374,7 +490,24 @@ def render_splatting(vol, tf, cam, **opt):
 
 
 def splat_centers(vol, tf, cam, projection):
-    """Projected centres ``(x, y)`` in pixels of the voxels that throw a footprint (for teaching)."""
+    """Projected centres ``(x, y)`` in pixels of the voxels that throw a footprint (for teaching).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    tf : TransferFunction
+        The transfer function (voxels with TF opacity 0 throw nothing).
+    cam : Camera
+        The camera.
+    projection : bool
+        True for ``mip`` / ``minip``: every valid voxel throws a footprint.
+
+    Returns
+    -------
+    numpy.ndarray
+        float32 ``(n, 2)``, pixel coordinates (column, row; pixel centres at ``+ 0.5``).
+    """
     data = vol.as_float32()
     ok = vol.finite_mask
     if not projection:

@@ -90,6 +90,21 @@ def footprint_table_kernel(radius: float, sigma: float, norm: float, n: int, row
 
     ``h(r) = norm (exp(-r^2 / 2 sigma^2) - exp(-R^2 / 2 sigma^2))`` for ``r < R`` (continuous at the
     truncation radius, unit integral); midpoint rule with 256 nodes on the chord ``|z| < sqrt(R^2 - rho^2)``.
+
+    Parameters
+    ----------
+    radius : float
+        ``R``, in voxels.
+    sigma : float
+        The Gaussian's sigma, in voxels.
+    norm : float
+        The normalisation (``splatting.kernel_normalisation``).
+    n : int
+        Nodes per axis; node ``j`` lies at ``-R + j 2R / (n - 1)``.
+    row_offset : int
+        The tile's first row ``i`` (``b``).
+    table : wp.array2d(dtype=float)
+        ``(n, n)``, written ``[i, j]`` for ``(a, b)`` = node ``(j, i)``.
     """
     i, j = wp.tid()
     i = i + row_offset
@@ -115,7 +130,15 @@ def footprint_table_kernel(radius: float, sigma: float, norm: float, n: int, row
 
 @wp.func
 def voxel_index(sp: SplatParams, s: int, r: int, q: int) -> wp.vec3i:
-    """(i, j, k) of the voxel at sheet ``s``, row ``r``, column ``q``."""
+    """(i, j, k) of the voxel at sheet ``s``, row ``r``, column ``q``.
+
+    Parameters
+    ----------
+    sp : SplatParams
+        The sheet, row and column axes.
+    s, r, q : int
+        Indices along the sheet, row and column axes.
+    """
     idx = wp.vec3i(0, 0, 0)
     idx[sp.axis_sheet] = s
     idx[sp.axis_row] = r
@@ -127,7 +150,21 @@ def voxel_index(sp: SplatParams, s: int, r: int, q: int) -> wp.vec3i:
 def voxel_material(sp: SplatParams, classified: wp.array3d(dtype=wp.vec4), field: wp.array3d(dtype=float),
                    valid: wp.array3d(dtype=float), idx: wp.vec3i) -> wp.vec4:
     """Integrating models: ``(kappa r, kappa g, kappa b, kappa)``; projections: ``(s, 0, 0, 1)`` if
-    valid else all 0."""
+    valid else all 0.
+
+    Parameters
+    ----------
+    sp : SplatParams
+        The per-render settings and geometry.
+    classified : wp.array3d(dtype=wp.vec4)
+        ``(nz, ny, nx)`` ``(kappa c, kappa)`` voxels of the integrating models (a dummy for projections).
+    field : wp.array3d(dtype=float)
+        ``(nz, ny, nx)`` scalars (read by the projections).
+    valid : wp.array3d(dtype=float)
+        Their 0/1 validity (read only when ``sp.has_invalid``).
+    idx : wp.vec3i
+        The voxel ``(i, j, k)``.
+    """
     if sp.model == MODEL_MIP or sp.model == MODEL_MINIP:
         if sp.has_invalid != 0:
             if valid[idx[2], idx[1], idx[0]] <= 0.0:
@@ -140,7 +177,23 @@ def voxel_material(sp: SplatParams, classified: wp.array3d(dtype=wp.vec4), field
 def runs_kernel(sp: SplatParams, classified: wp.array3d(dtype=wp.vec4), field: wp.array3d(dtype=float),
                 valid: wp.array3d(dtype=float), s_offset: int, runs: wp.array2d(dtype=wp.vec2i)):
     """``runs[s, r]``: first and last column of row ``r`` of sheet ``s`` that can leave a footprint
-    (``kappa > 0``, or a valid voxel for MIP / MinIP); ``(n_col, -1)`` when none: empty space skipped."""
+    (``kappa > 0``, or a valid voxel for MIP / MinIP); ``(n_col, -1)`` when none: empty space skipped.
+
+    Parameters
+    ----------
+    sp : SplatParams
+        The per-render settings and geometry.
+    classified : wp.array3d(dtype=wp.vec4)
+        ``(nz, ny, nx)`` ``(kappa c, kappa)`` voxels of the integrating models (a dummy for projections).
+    field : wp.array3d(dtype=float)
+        ``(nz, ny, nx)`` scalars (read by the projections).
+    valid : wp.array3d(dtype=float)
+        Their 0/1 validity (read only when ``sp.has_invalid``).
+    s_offset : int
+        The tile's first sheet (one thread per sheet row).
+    runs : wp.array2d(dtype=wp.vec2i)
+        ``(n_sheet, n_row)``, written.
+    """
     s, r = wp.tid()
     s = s + s_offset
     first = sp.n_col
@@ -159,7 +212,28 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
                       e2_out: wp.array(dtype=wp.vec3), misc_out: wp.array(dtype=wp.vec4)):
     """Per pixel: the index-space footprint frame ``e1, e2`` perpendicular to the ray and
     ``misc = (o . e1, o . e2, 1 / |q|, |q_c| / |q|)`` (``o`` the index-space ray origin, ``q`` the
-    index-space direction, ``q_c`` its sheet-axis component)."""
+    index-space direction, ``q_c`` its sheet-axis component).
+
+    Parameters
+    ----------
+    cam : CameraParams
+        The camera in volume-local coordinates.
+    inv_spacing : wp.vec3
+        ``1 / spacing`` per axis.
+    helper : wp.vec3
+        The unit axis least aligned with the central direction (the same ``e1, e2`` construction for
+        every pixel).
+    axis_sheet : int
+        The sheet axis, 0, 1 or 2.
+    width : int
+        Image width in pixels.
+    pixel_offset : int
+        The tile's first pixel (flat index ``row * width + col``).
+    e1_out, e2_out : wp.array(dtype=wp.vec3)
+        ``H * W`` frames, written.
+    misc_out : wp.array(dtype=wp.vec4)
+        ``H * W`` values of ``misc``, written.
+    """
     tid = wp.tid() + pixel_offset
     row = tid // width
     col = tid - row * width
@@ -177,7 +251,17 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
 
 @wp.func
 def footprint(sp: SplatParams, table: wp.array2d(dtype=float), a: float, b: float) -> float:
-    """Bilinear lookup of the footprint table at kernel-plane offset ``(a, b)`` (0 outside the radius)."""
+    """Bilinear lookup of the footprint table at kernel-plane offset ``(a, b)`` (0 outside the radius).
+
+    Parameters
+    ----------
+    sp : SplatParams
+        ``radius``, ``table_scale`` and ``table_n``.
+    table : wp.array2d(dtype=float)
+        The footprint table, indexed ``[b, a]``.
+    a, b : float
+        The offset in voxel-index units.
+    """
     if a * a + b * b >= sp.radius * sp.radius:
         return 0.0
     x = (a + sp.radius) * sp.table_scale
@@ -193,7 +277,15 @@ def footprint(sp: SplatParams, table: wp.array2d(dtype=float), a: float, b: floa
 
 @wp.func
 def face_weight(index: int, n: int) -> float:
-    """Trapezoid weight: 1/2 on the first and last voxel plane of an axis."""
+    """Trapezoid weight: 1/2 on the first and last voxel plane of an axis.
+
+    Parameters
+    ----------
+    index : int
+        The voxel's index along the axis.
+    n : int
+        Voxels along the axis.
+    """
     if index == 0 or index == n - 1:
         return 0.5
     return 1.0
@@ -202,7 +294,22 @@ def face_weight(index: int, n: int) -> float:
 @wp.func
 def column_range(sp: SplatParams, base: wp.vec3, lo: float, hi: float) -> wp.vec2i:
     """Columns ``q`` of the voxel row ``p = base + q e_col`` whose projected row coordinate lies in
-    ``[lo, hi]``: two linear inequalities in homogeneous coordinates (``w > 0``), widened by one voxel."""
+    ``[lo, hi]``: two linear inequalities in homogeneous coordinates (``w > 0``), widened by one voxel.
+
+    Parameters
+    ----------
+    sp : SplatParams
+        The projection rows ``proj_y``, ``proj_w`` and the column axis.
+    base : wp.vec3
+        The index of the row's column 0.
+    lo, hi : float
+        The range of projected row coordinates, in pixels.
+
+    Returns
+    -------
+    wp.vec2i
+        ``(first, last)`` clamped to ``[0, n_col - 1]``; ``(1, 0)`` when empty.
+    """
     ay = sp.proj_y[0] * base[0] + sp.proj_y[1] * base[1] + sp.proj_y[2] * base[2] + sp.proj_y[3]
     aw = sp.proj_w[0] * base[0] + sp.proj_w[1] * base[1] + sp.proj_w[2] * base[2] + sp.proj_w[3]
     by = sp.proj_y[sp.axis_col]
@@ -236,7 +343,42 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
                  band_offset: int, sheet: wp.array(dtype=wp.vec4), out_rgba: wp.array(dtype=wp.vec4),
                  out_scalar: wp.array(dtype=float), best: wp.array(dtype=float),
                  splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int)):
-    """One thread per band of image rows: every sheet's voxels are splatted onto the band's pixels."""
+    """One thread per band of image rows: every sheet's voxels are splatted onto the band's pixels.
+
+    Parameters
+    ----------
+    sp : SplatParams
+        The per-render settings and geometry.
+    tf : TFParams
+        The transfer function (classifies the projections' result).
+    classified : wp.array3d(dtype=wp.vec4)
+        ``(nz, ny, nx)`` ``(kappa c, kappa)`` voxels of the integrating models (a dummy for projections).
+    field : wp.array3d(dtype=float)
+        ``(nz, ny, nx)`` scalars (read by the projections).
+    valid : wp.array3d(dtype=float)
+        Their 0/1 validity (read only when ``sp.has_invalid``).
+    table : wp.array2d(dtype=float)
+        The footprint table.
+    runs : wp.array2d(dtype=wp.vec2i)
+        Visible column runs per sheet row (``runs_kernel``).
+    e1, e2 : wp.array(dtype=wp.vec3)
+        Per pixel the footprint frame (``pixel_rays_kernel``).
+    misc : wp.array(dtype=wp.vec4)
+        Per pixel ``(o . e1, o . e2, 1 / |q|, |q_c| / |q|)``.
+    band_offset : int
+        The tile's first band (``sp.band`` rows each).
+    sheet : wp.array(dtype=wp.vec4)
+        ``H * W`` sheet-buffer scratch.
+    out_rgba : wp.array(dtype=wp.vec4)
+        ``H * W`` premultiplied pixels.
+    out_scalar : wp.array(dtype=float)
+        ``H * W`` projected scalars, NaN where none.
+    best : wp.array(dtype=float)
+        ``H * W`` running extreme of the projections (scratch).
+    splats, footprints, evaluations : wp.array(dtype=int)
+        Per band: voxels thrown (each counted in the band of its centre row), footprint pieces, and
+        footprint evaluations at pixels.
+    """
     band = wp.tid() + band_offset
     r0 = band * sp.band
     r1 = wp.min(r0 + sp.band, sp.height) - 1
