@@ -12,7 +12,20 @@ _CORNERS = [(cx, cy, cz) for cz in (0, 1) for cy in (0, 1) for cx in (0, 1)]
 
 
 class Field:
-    """Reconstruction of ``vol`` at world points with the material-fraction rule."""
+    """Reconstruction of ``vol`` at world points with the material-fraction rule.
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume; its samples are held as float64, invalid voxels as 0 with validity 0.
+    interpolation : {"trilinear", "nearest"}
+        The reconstruction filter.
+    tf : TransferFunction, optional
+        Needed with ``pre``: the TF that classifies every voxel.
+    pre : bool, optional
+        Pre-classify every voxel into premultiplied ``(r a, g a, b a, a)`` for
+        :meth:`sample_premultiplied` (default ``False``).
+    """
 
     def __init__(self, vol, interpolation, tf=None, pre=False):
         nz, ny, nx = vol.shape
@@ -36,7 +49,18 @@ class Field:
             self.premult = q
 
     def weights(self, x):
-        """Flat voxel indices and filter weights at world points ``x`` (N, 3)."""
+        """Flat voxel indices and filter weights at world points ``x`` (N, 3).
+
+        Parameters
+        ----------
+        x : ndarray, shape (N, 3)
+            World points (clamped to the box through the voxel index).
+
+        Returns
+        -------
+        list of (ndarray, ndarray)
+            One ``(flat index, weight)`` pair of (N,) arrays per filter tap: 1 for nearest, 8 for trilinear.
+        """
         p = np.clip((x - self.origin) / self.spacing, 0.0, self.max_index)
         if not self.trilinear:
             i = np.minimum(np.floor(p + 0.5), self.max_index).astype(np.int64)
@@ -52,7 +76,17 @@ class Field:
         return out
 
     def sample(self, x):
-        """``(s, m)``: scalar (NaN where ``m = 0``) and material fraction at world points ``x``."""
+        """``(s, m)``: scalar (NaN where ``m = 0``) and material fraction at world points ``x``.
+
+        Parameters
+        ----------
+        x : ndarray, shape (N, 3)
+            World points (clamped to the box through the voxel index).
+
+        Returns
+        -------
+        s, m : ndarray, shape (N,)
+        """
         num = np.zeros(len(x))
         m = np.zeros(len(x))
         for idx, w in self.weights(x):
@@ -63,19 +97,39 @@ class Field:
         return s, m
 
     def value(self, x):
-        """The reconstructed field for finite differences: ``s`` with 0 where there is no material."""
+        """The reconstructed field for finite differences: ``s`` with 0 where there is no material.
+
+        Parameters
+        ----------
+        x : ndarray, shape (N, 3)
+            World points (clamped to the box through the voxel index).
+        """
         s, m = self.sample(x)
         return np.where(m > 0.0, s, 0.0)
 
     def sample_premultiplied(self, x):
-        """Pre-classified ``(r a, g a, b a, a)`` interpolated with the filter weights, (N, 4)."""
+        """Pre-classified ``(r a, g a, b a, a)`` interpolated with the filter weights, (N, 4).
+
+        Parameters
+        ----------
+        x : ndarray, shape (N, 3)
+            World points (clamped to the box through the voxel index). Needs a field built with ``pre=True``.
+        """
         out = np.zeros((len(x), 4))
         for idx, w in self.weights(x):
             out += w[:, None] * self.premult[idx]
         return out
 
     def gradient(self, x, scheme):
-        """World-space finite-difference gradient of :meth:`value` at ``x`` (N, 3)."""
+        """World-space finite-difference gradient of :meth:`value` at ``x`` (N, 3).
+
+        Parameters
+        ----------
+        x : ndarray, shape (N, 3)
+            World points (clamped to the box through the voxel index).
+        scheme : {"central", "forward"}
+            Differences over one voxel spacing per axis.
+        """
         g = np.empty((len(x), 3))
         f0 = self.value(x) if scheme == "forward" else None
         for a in range(3):
@@ -93,6 +147,25 @@ def phong(color, g, light, to_eye, phong, flat_threshold):
     """Blinn-Phong ``c (k_a + k_d |n.l|) + k_s |n.h|^p``; ``c (k_a + k_d)`` where ``|g| <= threshold``.
 
     ``light`` is (3,) or (N, 3); ``to_eye`` is (N, 3).
+
+    Parameters
+    ----------
+    color : ndarray, shape (N, 3)
+        The straight colours ``c``.
+    g : ndarray, shape (N, 3)
+        The gradients; ``n = g / |g|``.
+    light : ndarray, shape (3,) or (N, 3)
+        Unit vector(s) toward the light, ``l``.
+    to_eye : ndarray, shape (N, 3)
+        Unit vectors toward the eye; ``h`` is the normalised ``l + to_eye`` (no highlight where it is 0).
+    phong : Phong
+        ``ambient``, ``diffuse``, ``specular`` and ``shininess``.
+    flat_threshold : float
+        ``|g|`` at or below this is flat.
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
     """
     light = np.broadcast_to(light, to_eye.shape)
     glen = np.linalg.norm(g, axis=1)

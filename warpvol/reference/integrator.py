@@ -62,6 +62,7 @@ def default_light_direction(cam):
     Parameters
     ----------
     cam : Camera
+        The camera whose basis orients the light.
 
     Returns
     -------
@@ -459,7 +460,23 @@ def render_arrays(vol, tf, cam, *, model="emission_absorption", step=None, inter
                   classification="post", compositing="front_to_back", early_termination=None, shading=None,
                   gradient="central", level=None, light_direction=None, ambient=0.0, shadow_step=None,
                   preintegration_table_size=256, color_space=DEFAULT_COLOR_SPACE, **unknown):
-    """:func:`render` without the float32 rounding: a :class:`ReferenceResult` of float64 arrays."""
+    """:func:`render` without the float32 rounding: a :class:`ReferenceResult` of float64 arrays.
+
+    Parameters
+    ----------
+    vol, tf, cam : Volume, TransferFunction, Camera
+        As for :func:`render`.
+    model, step, interpolation, classification, compositing, early_termination
+        As for :func:`render`.
+    shading, gradient, level, light_direction, ambient, shadow_step
+        As for :func:`render`.
+    preintegration_table_size, color_space, **unknown
+        As for :func:`render`.
+
+    Returns
+    -------
+    ReferenceResult
+    """
     t0 = time.perf_counter()
     reject_unknown(unknown)
     if not isinstance(cam, Camera):
@@ -492,8 +509,11 @@ def render(vol, tf, cam, *, model="emission_absorption", step=None, interpolatio
     Parameters
     ----------
     vol : Volume
+        The volume.
     tf : TransferFunction
+        The transfer function.
     cam : Camera
+        The camera; one ray through each pixel centre.
     model : str
         ``"emission_absorption"`` (default), ``"absorption"``, ``"emission"``, ``"mip"``, ``"minip"``,
         ``"average"``, ``"isosurface"``, ``"scattering"``.
@@ -523,6 +543,8 @@ def render(vol, tf, cam, *, model="emission_absorption", step=None, interpolatio
     color_space : {"display", "linear"}
         ``"linear"`` decodes the TF colours from sRGB and composites in linear light, as
         ``wv.render(..., color_space="linear")``; recorded in ``info["color_space"]``.
+    **unknown
+        Any other keyword is a ``TypeError`` listing the valid options.
 
     Returns
     -------
@@ -551,7 +573,9 @@ def integrate_ray(vol, tf, origin, direction, *, cam=None, **options):
     Parameters
     ----------
     vol : Volume
+        The volume.
     tf : TransferFunction
+        The transfer function.
     origin, direction : sequence of 3 float
         The ray; ``direction`` is normalised (unless it already is, to 1e-14, so a ray from
         ``Camera.rays`` is traced bit for bit as in :func:`render`), and ``t`` is a world distance.

@@ -38,6 +38,22 @@ def resolve(vol, tf, model, step, interpolation, classification, compositing, ea
     ``shadow_step=None`` the step (scattering); ``light_direction`` is normalised. ``TypeError`` /
     ``ValueError`` name the option and its valid values (module docstring of
     :mod:`warpvol.reference`, choice 8).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume (default step, and the step's lower bound: at most ``MAX_SEGMENTS`` per diagonal).
+    tf : TransferFunction
+        The transfer function (type-checked only).
+    model, step, interpolation, classification, compositing, early_termination
+        The options of :func:`warpvol.reference.render`, as given (``None`` where it allows it).
+    shading, gradient, level, light_direction, ambient, shadow_step, preintegration_table_size
+        Likewise.
+
+    Returns
+    -------
+    dict
+        Every option name of ``OPTIONS`` -> its checked value.
     """
     if not isinstance(vol, Volume):
         raise TypeError(f"vol must be a warpvol.Volume, got {type(vol).__name__}")
@@ -111,13 +127,29 @@ OPTIONS = ("model", "step", "interpolation", "classification", "compositing", "e
 
 
 def reject_unknown(unknown):
-    """``TypeError`` naming the unknown option(s) and the valid ones, if there are any."""
+    """``TypeError`` naming the unknown option(s) and the valid ones, if there are any.
+
+    Parameters
+    ----------
+    unknown : collection of str
+        The names outside ``OPTIONS`` that a caller passed (``**unknown`` of ``render``).
+    """
     if unknown:
         raise TypeError(f"unknown option(s) {', '.join(map(repr, sorted(unknown)))}; valid: {', '.join(OPTIONS)}")
 
 
 def plain_options(opt):
-    """The resolved options as plain values for ``info["options"]`` (Phong as a dict, arrays as tuples)."""
+    """The resolved options as plain values for ``info["options"]`` (Phong as a dict, arrays as tuples).
+
+    Parameters
+    ----------
+    opt : dict
+        The options :func:`resolve` returned.
+
+    Returns
+    -------
+    dict
+    """
     out = {}
     for k, v in opt.items():
         if isinstance(v, Phong):

@@ -260,7 +260,24 @@ _TABLE_CACHE: OrderedDict = OrderedDict()
 
 
 def cached_table(tf, step, domain, size):
-    """:func:`preintegration_table` of the default sub-steps, from a cache of the last 8 tables."""
+    """:func:`preintegration_table` of the default sub-steps, from a cache of the last 8 tables.
+
+    Parameters
+    ----------
+    tf : TransferFunction
+        The transfer function (cached by ``tf.key``).
+    step : float
+        Segment length in world units.
+    domain : (float, float)
+        ``(D_lo, D_hi)``, ``D_lo < D_hi`` (:func:`preintegration_domain`).
+    size : int
+        Nodes per axis.
+
+    Returns
+    -------
+    ndarray, shape (size, size, 4)
+        The table (shared with the cache: do not modify it).
+    """
     key = (tf.key, float(step), float(domain[0]), float(domain[1]), int(size))
     if key in _TABLE_CACHE:
         _TABLE_CACHE.move_to_end(key)
@@ -273,7 +290,19 @@ def cached_table(tf, step, domain, size):
 
 
 def preintegration_domain(vol, tf):
-    """``D = [min(vol_min, tf_lo), max(vol_max, tf_hi)]``, widened to length 1 if degenerate."""
+    """``D = [min(vol_min, tf_lo), max(vol_max, tf_hi)]``, widened to length 1 if degenerate.
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume (its scalar range).
+    tf : TransferFunction
+        The transfer function (the range of its control points).
+
+    Returns
+    -------
+    lo, hi : float
+    """
     vlo, vhi = vol.scalar_range
     tlo, thi = tf.scalar_range
     lo, hi = min(vlo, tlo), max(vhi, thi)
@@ -283,7 +312,22 @@ def preintegration_domain(vol, tf):
 
 
 def table_lookup(table, lo, hi, s_f, s_b):
-    """Bilinear lookup of the table at ``(s_f, s_b)`` (clamped to the domain) -> (N, 4)."""
+    """Bilinear lookup of the table at ``(s_f, s_b)`` (clamped to the domain) -> (N, 4).
+
+    Parameters
+    ----------
+    table : ndarray, shape (n, n, 4)
+        A pre-integration table, indexed ``[front, back]``.
+    lo, hi : float
+        Its domain, ``lo < hi``.
+    s_f, s_b : ndarray, shape (N,)
+        Front and back scalars of the segments.
+
+    Returns
+    -------
+    ndarray, shape (N, 4)
+        Premultiplied ``(C_r, C_g, C_b, alpha)`` for the table's step.
+    """
     n = table.shape[0]
     scale = (n - 1) / (hi - lo)
     x = np.clip((s_f - lo) * scale, 0.0, n - 1.0)
