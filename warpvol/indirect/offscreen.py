@@ -21,7 +21,19 @@ __all__ = ["offscreen_plotter", "prefer_headless_window", "read_rgba", "unit_rgb
 def offscreen_plotter(width, height, **plotter_kw):
     """An off-screen ``pyvista.Plotter`` with a plain framebuffer: one sample per pixel (no
     multisampling or FXAA), colours as given (no sRGB), a flat background of alpha 0. ``RuntimeError``
-    when no off-screen window can be opened."""
+    when no off-screen window can be opened.
+
+    Parameters
+    ----------
+    width, height : int
+        The window size in pixels.
+    **plotter_kw
+        Passed on to ``pyvista.Plotter``.
+
+    Returns
+    -------
+    pyvista.Plotter
+    """
     import pyvista as pv
 
     prefer_headless_window()
@@ -51,7 +63,20 @@ def prefer_headless_window():
 
 
 def read_rgba(render_window, width, height):
-    """The 8-bit RGBA framebuffer of ``render_window`` as float64 (H, W, 4) in [0, 1], row 0 at the top."""
+    """The 8-bit RGBA framebuffer of ``render_window`` as float64 (H, W, 4) in [0, 1], row 0 at the top.
+
+    Parameters
+    ----------
+    render_window : vtkRenderWindow
+        A window that has rendered its frame.
+    width, height : int
+        Its size in pixels.
+
+    Returns
+    -------
+    numpy.ndarray
+        (height, width, 4), as VTK stores it (not premultiplied by warpvol).
+    """
     from vtkmodules.util.numpy_support import vtk_to_numpy
     from vtkmodules.vtkCommonCore import vtkFloatArray
 
@@ -62,7 +87,20 @@ def read_rgba(render_window, width, height):
 
 
 def unit_rgb(name, value):
-    """``value`` as a float64 RGB triple in [0, 1]; ``TypeError`` / ``ValueError`` naming ``name``."""
+    """``value`` as a float64 RGB triple in [0, 1]; ``TypeError`` / ``ValueError`` naming ``name``.
+
+    Parameters
+    ----------
+    name : str
+        Argument name for the error messages.
+    value : sequence of 3 float
+        The RGB colour, each component in [0, 1].
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (3,).
+    """
     rgb = _validate.vector3(name, value)
     if np.any(rgb < 0) or np.any(rgb > 1):
         raise ValueError(f"{name} must be RGB in [0, 1], got {tuple(rgb)}")

@@ -223,8 +223,11 @@ def render_vtk(vol, tf, cam, *, mapper="fixed_point", sample_distance=None, inte
     Parameters
     ----------
     vol : Volume
+        The volume.
     tf : TransferFunction
+        The transfer function (turned into VTK's colour and opacity functions).
     cam : Camera
+        The camera (VTK's camera, same names and meanings).
     mapper : {"fixed_point", "gpu", "smart"}
         ``vtkFixedPointVolumeRayCastMapper`` (CPU, threaded), ``vtkGPUVolumeRayCastMapper`` (OpenGL;
         raises ``RuntimeError`` when the context cannot run it) or ``vtkSmartVolumeMapper`` (VTK's
@@ -399,6 +402,21 @@ def offscreen_available(mapper="fixed_point", *, subprocess=True, timeout=120.0)
     With ``subprocess=True`` (default) a tiny render runs in a child process, so that a broken
     OpenGL stack that crashes instead of raising cannot take the caller down. The answer is cached
     per mapper.
+
+    Parameters
+    ----------
+    mapper : {"fixed_point", "gpu", "smart"}
+        The VTK volume mapper to try (default ``"fixed_point"``).
+    subprocess : bool, optional
+        Probe in a child process (default True); False renders in this process.
+    timeout : float, optional
+        Seconds the child may take (default 120); past it the answer is ``(False, reason)``.
+
+    Returns
+    -------
+    ok : bool
+    reason : str
+        The render window and OpenGL renderer when ``ok``, else why not.
     """
     _validate.choice("mapper", mapper, MAPPERS)
     key = (mapper, subprocess)
