@@ -37,7 +37,18 @@ MOVED = {
 
 
 def load(old):
-    """Warn that ``old`` moved, import its new module and bind it under ``old``; return the module."""
+    """Warn that ``old`` moved, import its new module and bind it under ``old``; return the module.
+
+    Parameters
+    ----------
+    old : str
+        An old dotted module name, a key of ``MOVED``.
+
+    Returns
+    -------
+    module
+        The new module, now also ``sys.modules[old]`` and an attribute of the old parent package.
+    """
     new = MOVED[old]
     warn(f"{old} has moved to {new}; import {new} instead", old="import path")
     module = importlib.import_module(new)

@@ -36,7 +36,16 @@ def _uncounted(frame):
 
 def warn(message, old="spelling"):
     """Issue a ``DeprecationWarning`` attributed to the first frame outside ``warpvol`` (and outside
-    the import system, for an old import path)."""
+    the import system, for an old import path).
+
+    Parameters
+    ----------
+    message : str
+        What is deprecated and what to use instead.
+    old : str, optional
+        What kind of thing is old, for the suffix "(the old ... will be removed in the next
+        release)" (default ``"spelling"``).
+    """
     level, frame = 1, sys._getframe(0)
     while frame is not None and _passed_over(frame):
         frame = frame.f_back
@@ -51,6 +60,15 @@ def rename(options, renamed, where):
     """Return a copy of the dict ``options`` with deprecated keys replaced by their new names.
 
     ``TypeError`` when both the old and the new name are given.
+
+    Parameters
+    ----------
+    options : dict
+        Keyword options as the caller passed them.
+    renamed : dict
+        ``{old: new}`` names; each old one found warns.
+    where : str
+        The function named in the warning and the error, e.g. ``"render(method='raycast')"``.
     """
     out = dict(options)
     for old, new in renamed.items():

@@ -27,7 +27,17 @@ def warp():
 
 
 def resolve(device):
-    """Validate a device name ("cpu", "cuda", "cuda:N") and return Warp's canonical alias."""
+    """Validate a device name ("cpu", "cuda", "cuda:N") and return Warp's canonical alias.
+
+    Parameters
+    ----------
+    device : str
+        ``"cpu"``, ``"cuda"`` (``"cuda:0"``) or ``"cuda:N"``; it must be available here.
+
+    Returns
+    -------
+    str
+    """
     wp = warp()
     if not isinstance(device, str):
         raise TypeError(f"device must be a string such as 'cpu' or 'cuda:0', got {type(device).__name__}")
@@ -41,7 +51,15 @@ def resolve(device):
 
 
 def load_module(module, device):
-    """Compile (or fetch from the kernel cache) a kernel module before tiles launch in parallel."""
+    """Compile (or fetch from the kernel cache) a kernel module before tiles launch in parallel.
+
+    Parameters
+    ----------
+    module : warp Module
+        A kernel's ``.module``.
+    device : str
+        The Warp device to load it for.
+    """
     wp = warp()
     with _lock:
         wp.load_module(module, device=device)

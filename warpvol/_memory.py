@@ -65,7 +65,19 @@ def _fmt(n):
 
 
 def require(nbytes, what):
-    """Raise ``InsufficientMemoryError`` if ``nbytes`` exceed the available memory."""
+    """Raise ``InsufficientMemoryError`` if ``nbytes`` exceed the available memory.
+
+    Parameters
+    ----------
+    nbytes : int
+        Bytes the request needs.
+    what : str
+        The request, for the message.
+
+    Notes
+    -----
+    Nothing is checked where :func:`available_bytes` cannot tell (``None``).
+    """
     avail = available_bytes()
     if avail is not None and nbytes > avail:
         raise InsufficientMemoryError(f"{what} needs about {_fmt(nbytes)} but only {_fmt(avail)} of memory is "
@@ -77,6 +89,21 @@ def estimate_render_bytes(spec, vol, cam, options):
 
     ``spec`` is the method's ``MethodSpec``: its ``bytes_per_voxel`` are the copies it derives from
     the volume on top of the float32 field; ``options`` are the options the caller passed.
+
+    Parameters
+    ----------
+    spec : MethodSpec
+        The method.
+    vol : Volume
+        The volume (its size, and whether its float32 field is cached already).
+    cam : Camera
+        The camera (image size).
+    options : dict
+        The options as passed (``classification="pre"`` adds a classified copy).
+
+    Returns
+    -------
+    int
     """
     pixels = int(cam.width) * int(cam.height)
     total = pixels * _BYTES_PER_PIXEL

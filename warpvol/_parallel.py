@@ -29,13 +29,21 @@ def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096):
 
     Parameters
     ----------
+    wp : module
+        The ``warp`` module.
+    kernel : warp.Kernel
+        The kernel; compiled once before the tiles launch.
     shape : int or tuple of int
         Launch dimensions; only the first axis is split.
     make_inputs : callable
         ``make_inputs(offset) -> list`` of kernel inputs for the tile starting at index ``offset``
         of the first axis (the kernel adds it to ``wp.tid()``).
+    device : str
+        The Warp device; anything but ``"cpu"`` takes one launch of the whole grid.
     threads : int
         Worker threads for CPU devices; CUDA devices take one launch.
+    tile : int, optional
+        Length of a tile along the first axis (default 4096).
 
     Returns
     -------

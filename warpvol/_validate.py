@@ -24,7 +24,13 @@ def real_number(name, value, *, low=None, high=None, low_open=False, high_open=F
     value : object
         The value to check; bool is rejected.
     low, high : float, optional
-        Interval bounds; ``low_open`` / ``high_open`` exclude them.
+        Interval bounds (default ``None``: unbounded on that side).
+    low_open, high_open : bool, optional
+        Exclude the bound itself (default ``False``: the interval is closed).
+
+    Returns
+    -------
+    float
     """
     if isinstance(value, bool) or not isinstance(value, (numbers.Real, np.floating, np.integer)):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
@@ -39,7 +45,17 @@ def real_number(name, value, *, low=None, high=None, low_open=False, high_open=F
 
 
 def integer(name, value, *, low=None, high=None):
-    """Return ``value`` as an int within ``[low, high]``; floats and bools are rejected."""
+    """Return ``value`` as an int within ``[low, high]``; floats and bools are rejected.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the error message.
+    value : object
+        The value to check: a Python or numpy integer.
+    low, high : int, optional
+        Inclusive bounds (default ``None``: unbounded on that side).
+    """
     if isinstance(value, bool) or not isinstance(value, (numbers.Integral, np.integer)):
         raise TypeError(f"{name} must be an integer, got {type(value).__name__}")
     v = int(value)
@@ -51,7 +67,19 @@ def integer(name, value, *, low=None, high=None):
 
 
 def vector3(name, value, *, positive=False, nonzero=False):
-    """Return ``value`` as a float64 array of shape (3,), finite, optionally > 0 or non-zero."""
+    """Return ``value`` as a float64 array of shape (3,), finite, optionally > 0 or non-zero.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the error message.
+    value : array_like
+        Three real numbers, ``(x, y, z)``.
+    positive : bool, optional
+        Require every component > 0 (default ``False``).
+    nonzero : bool, optional
+        Reject the zero vector (default ``False``).
+    """
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -68,7 +96,17 @@ def vector3(name, value, *, positive=False, nonzero=False):
 
 
 def choice(name, value, allowed):
-    """Return ``value`` if it is one of the strings ``allowed``, else raise listing them."""
+    """Return ``value`` if it is one of the strings ``allowed``, else raise listing them.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the error message.
+    value : object
+        The value to check; a non-string is a ``TypeError``.
+    allowed : collection of str
+        The valid strings (a dict's keys count).
+    """
     if not isinstance(value, str):
         raise TypeError(f"{name} must be a string, one of {sorted(allowed)}, got {type(value).__name__}")
     if value not in allowed:
@@ -77,7 +115,15 @@ def choice(name, value, allowed):
 
 
 def boolean(name, value):
-    """Return ``value`` if it is a bool (numpy bools included)."""
+    """Return ``value`` if it is a bool (numpy bools included), as a Python bool.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the error message.
+    value : object
+        The value to check; ints (0 / 1 included) are a ``TypeError``.
+    """
     if not isinstance(value, (bool, np.bool_)):
         raise TypeError(f"{name} must be True or False, got {type(value).__name__}")
     return bool(value)

@@ -76,6 +76,16 @@ def names():
 def path(name=DEFAULT):
     """The ``Path`` of the bundled volume ``name`` (a file name from :func:`names`, or its stem).
 
+    Parameters
+    ----------
+    name : str, optional
+        A file name such as ``"ct_head_headsq.nrrd"`` or its stem (default :data:`DEFAULT`); a stem
+        that several files share is an error.
+
+    Returns
+    -------
+    pathlib.Path
+
     Raises
     ------
     ValueError
@@ -99,7 +109,18 @@ def path(name=DEFAULT):
 def load_asset(name=DEFAULT, **load_kw):
     """Load the bundled volume ``name`` (default :data:`DEFAULT`) as a :class:`~warpvol.Volume`.
 
-    ``load_kw`` (``scalars``, ``spacing``, ``origin``, ``name``) go to :func:`warpvol.io.load`.
+    Parameters
+    ----------
+    name : str, optional
+        The bundled volume, as for :func:`path` (default :data:`DEFAULT`).
+    **load_kw
+        ``scalars``, ``spacing``, ``origin``: passed to :func:`warpvol.io.load`. (Its ``name``
+        cannot be passed through: ``name`` here is the asset; the volume is labelled with its file name
+        without the extension.)
+
+    Returns
+    -------
+    Volume
     """
     from .io import load
 

@@ -304,7 +304,19 @@ def build_parser():
 
 
 def main(argv=None):
-    """Entry point of the ``warpvol`` console script."""
+    """Entry point of the ``warpvol`` console script.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program name (default ``None``: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0 on success, 2 for a ``ValueError`` / ``TypeError`` / ``FileNotFoundError``
+        (printed as one error line), else the command's own status.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:

@@ -64,7 +64,17 @@ def names():
 
 
 def row(name):
-    """The row of model ``name``; ``ValueError`` listing the models otherwise."""
+    """The row of model ``name``; ``ValueError`` listing the models otherwise.
+
+    Parameters
+    ----------
+    name : str
+        A model name (:func:`names`).
+
+    Returns
+    -------
+    ModelRow
+    """
     if not isinstance(name, str):
         raise TypeError(f"model must be a string, one of {', '.join(MODELS)}, got {type(name).__name__}")
     try:
@@ -78,33 +88,75 @@ def _select(among, test):
 
 
 def integrating(among=None):
-    """The integrating models (of ``among``, default all), in table order."""
+    """The integrating models (of ``among``, default all), in table order.
+
+    Parameters
+    ----------
+    among : sequence of str, optional
+        Model names to choose from (default ``None``: every model).
+    """
     return _select(among, lambda r: r.kind == "integrating")
 
 
 def projections(among=None):
-    """The projection models (mip, minip, average) of ``among``."""
+    """The projection models (mip, minip, average) of ``among``.
+
+    Parameters
+    ----------
+    among : sequence of str, optional
+        Model names to choose from (default ``None``: every model).
+    """
     return _select(among, lambda r: r.kind == "projection")
 
 
 def terminating(among=None):
-    """The models of ``among`` whose rays may stop early."""
+    """The models of ``among`` whose rays may stop early.
+
+    Parameters
+    ----------
+    among : sequence of str, optional
+        Model names to choose from (default ``None``: every model).
+    """
     return _select(among, lambda r: r.terminates_early)
 
 
 def shaded(among=None):
-    """The models of ``among`` that ``shading`` applies to."""
+    """The models of ``among`` that ``shading`` applies to.
+
+    Parameters
+    ----------
+    among : sequence of str, optional
+        Model names to choose from (default ``None``: every model).
+    """
     return _select(among, lambda r: r.shaded != "no")
 
 
 def classifications(model, allowed=None):
-    """Classifications of ``model``, restricted to a method's ``allowed`` ones (table order)."""
+    """Classifications of ``model``, restricted to a method's ``allowed`` ones (table order).
+
+    Parameters
+    ----------
+    model : str
+        A model name.
+    allowed : sequence of str, optional
+        The classifications a method offers (default ``None``: no restriction).
+
+    Returns
+    -------
+    tuple of str
+    """
     own = row(model).classifications
     return own if allowed is None else tuple(c for c in own if c in allowed)
 
 
 def code(name):
-    """The kernels' integer for model ``name`` (its ``wp.constant``; imports Warp)."""
+    """The kernels' integer for model ``name`` (its ``wp.constant``; imports Warp).
+
+    Parameters
+    ----------
+    name : str
+        A model name.
+    """
     from .kernels import constants
 
     return getattr(constants, row(name).constant)

@@ -30,8 +30,11 @@ def render(vol, tf, cam, *, method="raycast", color_space=DEFAULT_COLOR_SPACE, *
     Parameters
     ----------
     vol : Volume
+        The scalar field, ``data`` of shape ``(nz, ny, nx)``.
     tf : TransferFunction
+        Colour and opacity per unit distance of each scalar.
     cam : Camera
+        The view; its ``width`` and ``height`` set the image size.
     method : str
         One of ``wv.methods()`` (see "Methods and their options" below), ``"auto"`` included: the
         cheapest method and parameters expected to stay within ``tolerance`` (RMSE against the
@@ -52,6 +55,9 @@ def render(vol, tf, cam, *, method="raycast", color_space=DEFAULT_COLOR_SPACE, *
     Returns
     -------
     Image
+        ``rgba`` float32 ``(H, W, 4)`` premultiplied, row 0 at the top; ``scalar`` / ``depth`` for
+        the models that have them; ``info`` with the method, the options used, ``color_space`` and
+        ``seconds``.
     """
     check_scene(vol, tf, cam)
     check_geometry(vol, cam)
@@ -77,7 +83,13 @@ _RENDER_DOC = render.__doc__
 
 
 def refresh_doc(specs):
-    """``render.__doc__`` with the models and options of ``specs`` (the registered methods) appended."""
+    """``render.__doc__`` with the models and options of ``specs`` (the registered methods) appended.
+
+    Parameters
+    ----------
+    specs : iterable of MethodSpec
+        The methods to list, in order (each one's :meth:`~warpvol.MethodSpec.describe`).
+    """
     lines = []
     for spec in specs:
         lines += spec.describe()
@@ -86,7 +98,13 @@ def refresh_doc(specs):
 
 
 def check_scene(vol, tf, cam):
-    """``TypeError`` unless the three scene arguments are a Volume, a TransferFunction and a Camera."""
+    """``TypeError`` unless the three scene arguments are a Volume, a TransferFunction and a Camera.
+
+    Parameters
+    ----------
+    vol, tf, cam : object
+        The arguments to check.
+    """
     if not isinstance(vol, Volume):
         raise TypeError(f"vol must be a warpvol.Volume, got {type(vol).__name__}")
     if not isinstance(tf, TransferFunction):
@@ -102,7 +120,16 @@ MAX_EYE_DISTANCE_IN_VOXELS = 2**17
 
 def check_geometry(vol, cam):
     """``ValueError`` when the camera is so far from the volume that float32 positions along its rays
-    could no longer resolve a voxel (the image would be silently wrong)."""
+    could no longer resolve a voxel (the image would be silently wrong).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume; the limit is ``MAX_EYE_DISTANCE_IN_VOXELS`` of its smallest spacing from the eye
+        to its farthest box corner.
+    cam : Camera
+        The camera (its ``position``).
+    """
     lo, hi = vol.bounds
     corners = np.array([[hi[a] if c & (1 << a) else lo[a] for a in range(3)] for c in range(8)])
     far = float(np.max(np.linalg.norm(corners - cam.position, axis=1)))
