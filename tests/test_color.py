@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol.color import COLOR_SPACES, linear_to_srgb, linear_transfer_function, srgb_to_linear
+from warpvol.scene.color import COLOR_SPACES, linear_to_srgb, linear_transfer_function, srgb_to_linear
 
 METHODS = ["raycast", "slicing2d", "slicing3d", "shearwarp", "splatting"]
 N = 32                 # slab of N^3 voxels seen straight down z: every ray crosses L = N - 1

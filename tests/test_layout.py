@@ -53,7 +53,12 @@ INDIRECT_NAMES = ["isosurface", "surface_area", "surface_distance", "SurfaceDist
 # else the functions and classes it defines)
 MOVED_NAMES = {"warpvol.peers": ["render_vtk", "offscreen_available", "offscreen_plotter", "MAPPERS",
                                  "FIXED_POINT_TERMINATION"],
-               "warpvol.mesh_render": ["render_mesh"]}
+               "warpvol.mesh_render": ["render_mesh"],
+               # __all__ incomplete: the names outside scripts (and the tests) import besides it
+               "warpvol.volume": ["Volume", "MIN_SPACING", "MAX_SPACING", "MAX_ANISOTROPY", "MAX_ORIGIN_IN_VOXELS"],
+               "warpvol.transfer": ["TransferFunction", "OPAQUE_OPTICAL_DEPTH", "TABLE_SIZE", "extinction_from_opacity",
+                                    "srgb_to_linear", "linear_to_srgb"],
+               "warpvol.lighting": ["Phong", "default_light_direction"]}
 
 
 def _modules():

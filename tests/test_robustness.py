@@ -16,7 +16,7 @@ import pytest
 
 import warpvol as wv
 from warpvol import _memory, scenes
-from warpvol.volume import MAX_SPACING, MIN_SPACING
+from warpvol.scene.volume import MAX_SPACING, MIN_SPACING
 
 METHODS = ("raycast", "slicing2d", "slicing3d", "shearwarp", "splatting")
 MODELS = ("emission_absorption", "absorption", "mip", "minip")

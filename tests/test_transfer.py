@@ -8,7 +8,7 @@ import pytest
 
 import warpvol as wv
 from warpvol import assets
-from warpvol.transfer import (OPAQUE_OPTICAL_DEPTH, _preset_dir, extinction_from_opacity,
+from warpvol.scene.transfer import (OPAQUE_OPTICAL_DEPTH, _preset_dir, extinction_from_opacity,
                               linear_to_srgb, srgb_to_linear)
 
 PTS = [(0.0, 0.0, 0.0, 0.0, 0.0),

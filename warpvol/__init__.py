@@ -5,13 +5,13 @@ Importing does no work: Warp is initialised, and kernels compiled, on the first 
 
 from . import _compat
 from ._memory import InsufficientMemoryError
-from .camera import Camera
-from .image import Image
-from .lighting import Phong
+from .scene.camera import Camera
+from .scene.image import Image
+from .scene.lighting import Phong
 from .renderers import MethodSpec, Option, register_method, unregister_method
 from .rendering import methods
-from .transfer import TransferFunction
-from .volume import Volume
+from .scene.transfer import TransferFunction
+from .scene.volume import Volume
 
 __version__ = "0.1.0"
 

@@ -33,6 +33,13 @@ MOVED = {
     # the methods' shared option table and scene set-up became public modules of warpvol.renderers
     "warpvol.renderers._options": "warpvol.renderers.options",
     "warpvol.renderers._scene": "warpvol.renderers.scene_params",
+    # the scene objects: warpvol.scene
+    "warpvol.volume": "warpvol.scene.volume",
+    "warpvol.camera": "warpvol.scene.camera",
+    "warpvol.transfer": "warpvol.scene.transfer",
+    "warpvol.image": "warpvol.scene.image",
+    "warpvol.lighting": "warpvol.scene.lighting",
+    "warpvol.color": "warpvol.scene.color",
 }
 
 

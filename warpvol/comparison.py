@@ -30,8 +30,8 @@ import time
 import numpy as np
 
 from . import _deprecate, _validate
-from .image import Image
-from .lighting import Phong
+from .scene.image import Image
+from .scene.lighting import Phong
 from .renderers import registry as _registry
 from .rendering import check_scene, methods as _all_methods, render
 

@@ -54,10 +54,10 @@ import numpy as np
 from . import _validate
 from .renderers import registry as _methods
 from . import models as _models
-from .camera import Camera
-from .color import DEFAULT_COLOR_SPACE, check_color_space, linear_transfer_function
-from .image import Image
-from .transfer import TransferFunction
+from .scene.camera import Camera
+from .scene.color import DEFAULT_COLOR_SPACE, check_color_space, linear_transfer_function
+from .scene.image import Image
+from .scene.transfer import TransferFunction
 
 __all__ = ["render_distributed", "render_series", "supported_methods"]
 
@@ -353,7 +353,7 @@ def _brick_task(block, spec, tf, cam, options):
 
 def _render_brick(block, spec, tf, cam, options):
     from .renderers import raycast
-    from .volume import Volume
+    from .scene.volume import Volume
 
     method = _methods.get(spec["method"])
     t0 = time.perf_counter()
@@ -556,7 +556,7 @@ def render_distributed(source, tf, cam, spacing=None, origin=None, client=None, 
 
 def _render_frame(data, index, tf, cam, spacing, origin, method, options):
     from .rendering import render
-    from .volume import Volume
+    from .scene.volume import Volume
 
     img = render(Volume(np.asarray(data), spacing=spacing, origin=origin), tf, cam, method=method, **options)
     img.info["frame"] = index

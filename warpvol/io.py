@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .volume import Volume
+from .scene.volume import Volume
 
 __all__ = ["load", "save", "split_ext", "LOAD_EXTENSIONS", "SAVE_EXTENSIONS"]
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _validate
-from .image import Image
+from .scene.image import Image
 
 __all__ = ["rmse", "psnr", "ssim", "max_abs", "error_map", "convergence_order", "difference"]
 

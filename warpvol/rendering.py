@@ -9,11 +9,11 @@ import numpy as np
 from . import _deprecate
 from . import _memory
 from .renderers import registry as _methods
-from .camera import Camera
-from .image import Image
-from .color import DEFAULT_COLOR_SPACE, check_color_space, linear_transfer_function
-from .transfer import TransferFunction
-from .volume import Volume
+from .scene.camera import Camera
+from .scene.image import Image
+from .scene.color import DEFAULT_COLOR_SPACE, check_color_space, linear_transfer_function
+from .scene.transfer import TransferFunction
+from .scene.volume import Volume
 
 __all__ = ["render", "methods"]
 
@@ -42,7 +42,7 @@ def render(vol, tf, cam, *, method="raycast", color_space=DEFAULT_COLOR_SPACE, *
     color_space : {"display", "linear"}
         ``"display"`` (default) composites the TF colours as given, as VTK and matplotlib do;
         ``"linear"`` decodes them from sRGB and composites in linear light, and ``Image.to_uint8``
-        encodes back (:mod:`warpvol.color`). Applied here for every method, an outside one too: the
+        encodes back (:mod:`warpvol.scene.color`). Applied here for every method, an outside one too: the
         method receives the decoded TF and never sees this option. Recorded in
         ``img.info["color_space"]``.
     **options

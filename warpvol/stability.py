@@ -62,12 +62,12 @@ from pathlib import Path
 import numpy as np
 
 from . import _validate
-from .camera import Camera
-from .lighting import Phong
+from .scene.camera import Camera
+from .scene.lighting import Phong
 from .renderers import registry as _registry
 from .rendering import render
-from .transfer import TransferFunction
-from .volume import Volume
+from .scene.transfer import TransferFunction
+from .scene.volume import Volume
 
 __all__ = ["STUDIES", "angle_scene", "thin_shell", "high_frequency_tf", "flat_blocks", "reference_image",
            "method_variants", "angle_sweep", "axis_switch_jump", "zoom_sweep", "convergence",

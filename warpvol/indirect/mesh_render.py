@@ -47,9 +47,9 @@ import time
 import numpy as np
 
 from .. import _deprecate
-from ..camera import Camera
-from ..image import Image
-from ..lighting import Phong
+from ..scene.camera import Camera
+from ..scene.image import Image
+from ..scene.lighting import Phong
 from .offscreen import offscreen_plotter, read_rgba, unit_rgb
 
 __all__ = ["render_mesh"]

@@ -113,11 +113,11 @@ import numpy as np
 
 from .. import _validate
 from .._parallel import default_threads
-from ..camera import Camera
-from ..image import Image
+from ..scene.camera import Camera
+from ..scene.image import Image
 from ..rendering import check_scene
-from ..transfer import TransferFunction
-from ..volume import Volume
+from ..scene.transfer import TransferFunction
+from ..scene.volume import Volume
 from .offscreen import offscreen_plotter, read_rgba, unit_rgb
 
 __all__ = ["render_vtk", "offscreen_available", "MAPPERS", "FIXED_POINT_TERMINATION"]

@@ -55,7 +55,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import _deprecate, _validate
-from ..volume import Volume
+from ..scene.volume import Volume
 
 __all__ = ["isosurface", "surface_area", "surface_distance", "SurfaceDistance", "BACKENDS", "INVALID_MODES"]
 

@@ -7,7 +7,7 @@ from .constants import INFINITE_DISTANCE
 
 @wp.struct
 class CameraParams:
-    """Camera frame for ray generation; see ``warpvol.camera`` for the formulas."""
+    """Camera frame for ray generation; see ``warpvol.scene.camera`` for the formulas."""
 
     position: wp.vec3
     right: wp.vec3

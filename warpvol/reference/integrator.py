@@ -11,11 +11,11 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import _deprecate, _validate
-from ..camera import Camera
-from ..color import DEFAULT_COLOR_SPACE, check_color_space, linear_transfer_function
-from ..image import Image
-from ..transfer import extinction_from_opacity
-from ..volume import Volume
+from ..scene.camera import Camera
+from ..scene.color import DEFAULT_COLOR_SPACE, check_color_space, linear_transfer_function
+from ..scene.image import Image
+from ..scene.transfer import extinction_from_opacity
+from ..scene.volume import Volume
 from .field import Field, phong
 from .options import PROJECTIONS, plain_options, reject_unknown, resolve
 from .preintegration import cached_table, preintegration_domain, table_lookup

@@ -7,9 +7,9 @@ import numpy as np
 
 from .. import _validate
 from .. import models as _models
-from ..lighting import Phong
-from ..transfer import TransferFunction
-from ..volume import Volume
+from ..scene.lighting import Phong
+from ..scene.transfer import TransferFunction
+from ..scene.volume import Volume
 
 __all__ = ["MODELS", "INTERPOLATIONS", "CLASSIFICATIONS", "COMPOSITINGS", "GRADIENTS", "PROJECTIONS",
            "MAX_SEGMENTS", "OPTIONS", "resolve", "reject_unknown", "plain_options"]

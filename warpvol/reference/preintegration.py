@@ -9,7 +9,7 @@ from collections import OrderedDict
 import numpy as np
 
 from .. import _validate
-from ..transfer import OPAQUE_OPTICAL_DEPTH, TransferFunction, extinction_from_opacity
+from ..scene.transfer import OPAQUE_OPTICAL_DEPTH, TransferFunction, extinction_from_opacity
 
 __all__ = ["extinction_integral", "preintegration_table", "cached_table", "preintegration_domain", "table_lookup",
            "KINK_LIMIT"]

@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import _parallel
 from .. import models as _models
-from ..image import Image
+from ..scene.image import Image
 from . import options as _options
 
 __all__ = ["resolve_object_order_options", "launch_pixels", "output_image", "tile_size"]

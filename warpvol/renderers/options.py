@@ -12,7 +12,7 @@ import numpy as np
 
 from .. import _validate
 from ..kernels import constants
-from ..lighting import Phong
+from ..scene.lighting import Phong
 from .registry import Option
 
 AUTO = "auto"  # sentinel default: resolved from the other options

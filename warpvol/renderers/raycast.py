@@ -78,9 +78,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import _device, _parallel, _validate
-from ..image import Image
+from ..scene.image import Image
 from ..kernels import constants
-from ..lighting import Phong, default_light_direction
+from ..scene.lighting import Phong, default_light_direction
 from .. import models as _models
 from . import scene_params
 from .registry import MethodSpec, register_method

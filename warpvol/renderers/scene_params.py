@@ -194,7 +194,7 @@ def step_table_values(tf, step, scalars):
     numpy.ndarray
         ``scalars.shape + (4,)``.
     """
-    from ..transfer import extinction_from_opacity
+    from ..scene.transfer import extinction_from_opacity
 
     rgba = tf(scalars)
     alpha = -np.expm1(-extinction_from_opacity(rgba[..., 3], tf.unit_distance) * step)

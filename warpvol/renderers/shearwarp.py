@@ -70,7 +70,7 @@ import time
 import numpy as np
 
 from .. import _device, _parallel
-from ..image import Image
+from ..scene.image import Image
 from ..kernels import classification, constants
 from .. import models as _models
 from . import scene_params

@@ -60,7 +60,7 @@ import time
 import numpy as np
 
 from .. import _device, _parallel, _validate
-from ..image import Image
+from ..scene.image import Image
 from ..kernels import constants
 from .. import models as _models
 from . import launch, scene_params

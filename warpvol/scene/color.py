@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _validate
+from .. import _validate
 
 __all__ = ["COLOR_SPACES", "DEFAULT_COLOR_SPACE", "check_color_space", "srgb_to_linear", "linear_to_srgb",
            "linear_transfer_function", "to_display", "from_display"]

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _validate
+from .. import _validate
 
 __all__ = ["Phong"]
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _validate
+from .. import _validate
 from .color import DEFAULT_COLOR_SPACE, from_display, to_display
 
 __all__ = ["Image"]

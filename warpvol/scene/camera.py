@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _deprecate, _validate
+from .. import _deprecate, _validate
 
 __all__ = ["Camera"]
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _memory, _validate
+from .. import _memory, _validate
 
 __all__ = ["Volume"]
 

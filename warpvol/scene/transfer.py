@@ -3,7 +3,7 @@
 A transfer function is a piecewise-linear RGBA curve over the scalar axis, given by control points
 ``(s, r, g, b, a)`` sorted by ``s``, clamped outside them. Colours are RGB in [0, 1] *as displayed*
 (the convention of VTK and matplotlib); ``color_space="linear"`` decodes them for compositing in
-linear light (:mod:`warpvol.color`, ``docs/conventions.md``).
+linear light (:mod:`warpvol.scene.color`, ``docs/conventions.md``).
 
 Opacity ``a`` is what ``unit_distance`` world units of homogeneous material of that scalar
 accumulate (VTK's ScalarOpacityUnitDistance), so the extinction coefficient is
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _validate
+from .. import _validate
 from .color import linear_to_srgb, srgb_to_linear  # re-exported: warpvol.transfer kept them before
 
 __all__ = ["TransferFunction", "OPAQUE_OPTICAL_DEPTH", "srgb_to_linear", "linear_to_srgb"]
@@ -202,7 +202,7 @@ class TransferFunction:
 
     @classmethod
     def presets(cls):
-        """Names of the bundled presets (``warpvol/presets/*.json``, package data)."""
+        """Names of the bundled presets (``warpvol/scene/presets/*.json``, package data)."""
         return sorted(p.stem for p in _preset_dir().glob("*.json"))
 
     @classmethod
