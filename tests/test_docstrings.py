@@ -24,12 +24,6 @@ from warpvol import _compat
 # rows that are no longer needed). A row follows its module when it moves (warpvol._compat.MOVED).
 NOT_YET = {
     # being moved into subpackages (issue 14); documented once they sit in their new packages
-    "warpvol.volume": "being moved in issue 14",
-    "warpvol.camera": "being moved in issue 14",
-    "warpvol.transfer": "being moved in issue 14",
-    "warpvol.image": "being moved in issue 14",
-    "warpvol.lighting": "being moved in issue 14",
-    "warpvol.color": "being moved in issue 14",
     "warpvol.scenes": "being moved in issue 14",
     "warpvol.metrics": "being moved in issue 14",
     "warpvol.auto": "being moved in issue 14",

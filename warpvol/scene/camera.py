@@ -99,7 +99,19 @@ class Camera:
         return float(np.tan(np.radians(self.view_angle) / 2.0))
 
     def replace(self, **changes):
-        """A copy with some constructor arguments changed (e.g. ``width=64, height=64``)."""
+        """A copy with some constructor arguments changed (e.g. ``width=64, height=64``).
+
+        Parameters
+        ----------
+        **changes
+            Constructor argument -> new value (``position``, ``focal_point``, ``view_up``,
+            ``view_angle``, ``parallel_projection``, ``parallel_scale``, ``width``, ``height``);
+            another name is a ``TypeError``.
+
+        Returns
+        -------
+        Camera
+        """
         kw = dict(position=self.position, focal_point=self.focal_point, view_up=self.view_up,
                   view_angle=self.view_angle, parallel_projection=self.parallel_projection,
                   parallel_scale=self.parallel_scale, width=self.width, height=self.height)
@@ -133,7 +145,21 @@ class Camera:
 
     def project(self, points):
         """Pixel coordinates ``(col, row)`` (continuous, pixel centres at +0.5) and depth along the
-        view direction of world points, shape (..., 3) -> ((..., 2), (...))."""
+        view direction of world points, shape (..., 3) -> ((..., 2), (...)).
+
+        Parameters
+        ----------
+        points : array_like, shape (..., 3)
+            World ``(x, y, z)`` points.
+
+        Returns
+        -------
+        pixels : ndarray, shape (..., 2)
+            ``(col, row)``, row 0 at the top; points at or behind the eye of a perspective camera
+            give inf / NaN or mirrored coordinates.
+        depth : ndarray, shape (...)
+            Distance from the camera position along the view direction, world units.
+        """
         p = np.asarray(points, dtype=np.float64) - self.position
         x, y, z = p @ self._right, p @ self._up, p @ self._forward
         if self.parallel_projection:
@@ -201,7 +227,19 @@ class Camera:
 
     @classmethod
     def from_pyvista(cls, camera, width=256, height=256):
-        """Convert a ``pyvista.Camera`` (or a plotter's ``.camera``); exact, same names."""
+        """Convert a ``pyvista.Camera`` (or a plotter's ``.camera``); exact, same names.
+
+        Parameters
+        ----------
+        camera : pyvista.Camera
+            Its position, focal point, up, view angle, projection and parallel scale are taken.
+        width, height : int, optional
+            The image size in pixels (default 256 x 256; a pyvista camera has none).
+
+        Returns
+        -------
+        Camera
+        """
         return cls(camera.position, camera.focal_point, view_up=camera.up, view_angle=camera.view_angle,
                    parallel_projection=bool(camera.parallel_projection),
                    parallel_scale=camera.parallel_scale, width=width, height=height)

@@ -34,18 +34,41 @@ DEFAULT_COLOR_SPACE = "display"
 
 
 def check_color_space(value):
-    """The validated ``color_space`` option; ``ValueError`` listing :data:`COLOR_SPACES` otherwise."""
+    """The validated ``color_space`` option; ``ValueError`` listing :data:`COLOR_SPACES` otherwise.
+
+    Parameters
+    ----------
+    value : object
+        The option as passed; a non-string is a ``TypeError``.
+
+    Returns
+    -------
+    str
+        ``"display"`` or ``"linear"``.
+    """
     return _validate.choice("color_space", value, COLOR_SPACES)
 
 
 def srgb_to_linear(c):
-    """Decode sRGB-encoded values in [0, 1] to linear RGB (IEC 61966-2-1), float64."""
+    """Decode sRGB-encoded values in [0, 1] to linear RGB (IEC 61966-2-1), float64.
+
+    Parameters
+    ----------
+    c : array_like
+        Encoded values, any shape (not clipped).
+    """
     c = np.asarray(c, dtype=np.float64)
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
 def linear_to_srgb(c):
-    """Encode linear RGB in [0, 1] to sRGB (IEC 61966-2-1), float64; values are clipped to [0, 1]."""
+    """Encode linear RGB in [0, 1] to sRGB (IEC 61966-2-1), float64; values are clipped to [0, 1].
+
+    Parameters
+    ----------
+    c : array_like
+        Linear values, any shape.
+    """
     c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
     return np.where(c <= 0.0031308, c * 12.92, 1.055 * c ** (1.0 / 2.4) - 0.055)
 
@@ -55,6 +78,16 @@ def linear_transfer_function(tf):
 
     This is what ``color_space="linear"`` hands to a method, so every method (an outside one too)
     composites in linear light without knowing about colour spaces.
+
+    Parameters
+    ----------
+    tf : TransferFunction
+        The transfer function with display (sRGB-encoded) colours.
+
+    Returns
+    -------
+    TransferFunction
+        A new one, same ``unit_distance``.
     """
     from .transfer import TransferFunction
 
@@ -66,14 +99,30 @@ def linear_transfer_function(tf):
 
 
 def to_display(rgb, color_space):
-    """Values of ``color_space`` as display values in [0, 1] (sRGB-encoded when ``linear``), float64."""
+    """Values of ``color_space`` as display values in [0, 1] (sRGB-encoded when ``linear``), float64.
+
+    Parameters
+    ----------
+    rgb : array_like
+        Colour values, any shape (clipped to [0, 1]).
+    color_space : {"display", "linear"}
+        The colour space of the image.
+    """
     if check_color_space(color_space) == "linear":
         return linear_to_srgb(rgb)
     return np.clip(np.asarray(rgb, dtype=np.float64), 0.0, 1.0)
 
 
 def from_display(rgb, color_space):
-    """Display values (a background colour, say) in ``color_space``: decoded when ``linear``, float64."""
+    """Display values (a background colour, say) in ``color_space``: decoded when ``linear``, float64.
+
+    Parameters
+    ----------
+    rgb : array_like
+        Display colour values in [0, 1], any shape.
+    color_space : {"display", "linear"}
+        The colour space of the image.
+    """
     if check_color_space(color_space) == "linear":
         return srgb_to_linear(rgb)
     return np.asarray(rgb, dtype=np.float64)

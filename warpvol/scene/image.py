@@ -16,13 +16,25 @@ __all__ = ["Image"]
 class Image:
     """Result of a render.
 
+    Parameters
+    ----------
+    rgba : array_like, shape (H, W, 4)
+        Premultiplied colour and opacity, row 0 at the top (stored as float32).
+    scalar : array_like, shape (H, W), optional
+        The projected scalar of a projection model (stored as float32); default ``None``.
+    depth : array_like, shape (H, W), optional
+        The hit distance of an isosurface or mesh render (stored as float32); default ``None``.
+    info : dict, optional
+        The render's report (copied); default empty.
+
     Attributes
     ----------
     rgba : ndarray, shape (H, W, 4), float32
         Premultiplied colour and accumulated opacity; row 0 is the top. The colour is in the image's
         :attr:`color_space`: display values by default, linear light with ``color_space="linear"``.
     scalar : ndarray, shape (H, W), float32, or None
-        The projected scalar for ``mip`` / ``minip`` / ``average`` (NaN where the ray misses).
+        The projected scalar for ``mip`` / ``minip`` / ``average`` (NaN where the ray misses the
+        volume or finds no material).
     depth : ndarray, shape (H, W), float32, or None
         Distance from the ray origin to the first hit for ``model="isosurface"`` (inf = miss).
     info : dict
@@ -63,6 +75,15 @@ class Image:
 
         ``background`` is a display colour; for a ``linear`` image it is decoded first, so the result
         stays in the image's colour space (:attr:`color_space`).
+
+        Parameters
+        ----------
+        background : sequence of 3 float, optional
+            Display RGB in [0, 1] (default white).
+
+        Returns
+        -------
+        ndarray, shape (H, W, 3), float64
         """
         return self._over(background, self.color_space)
 
@@ -105,6 +126,19 @@ class Image:
         """Write a PNG (or any format matplotlib's ``imsave`` knows) of :meth:`to_uint8`.
 
         ``srgb`` is deprecated as in :meth:`to_uint8`. Returns the ``Path`` written.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file; its extension picks the format, and missing parent directories are created.
+        background : sequence of 3 float or None, optional
+            As for :meth:`to_uint8` (default white; ``None`` writes RGBA with straight alpha).
+        srgb : bool, optional
+            Deprecated, as for :meth:`to_uint8`.
+
+        Returns
+        -------
+        pathlib.Path
         """
         import matplotlib.image
 

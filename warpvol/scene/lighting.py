@@ -46,7 +46,17 @@ class Phong:
             object.__setattr__(self, "light_direction", tuple(d / np.linalg.norm(d)))
 
     def light_vector(self, camera):
-        """Unit world vector toward the light for ``camera`` (headlight when unset)."""
+        """Unit world vector toward the light for ``camera`` (headlight when unset).
+
+        Parameters
+        ----------
+        camera : Camera
+            The view; a headlight is ``-camera.direction``.
+
+        Returns
+        -------
+        ndarray, shape (3,)
+        """
         if self.light_direction is None:
             return -camera.direction
         return np.asarray(self.light_direction, dtype=np.float64)
@@ -56,6 +66,16 @@ def default_light_direction(camera):
     """Scattering's default light: from the upper left, behind the viewer, ``normalize(up - right - forward)``.
 
     Camera-relative, so shadows fall down and to the right of objects in every view.
+
+    Parameters
+    ----------
+    camera : Camera
+        The view whose ``basis`` orients the light.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        Unit world vector toward the light.
     """
     right, up, forward = camera.basis
     d = up - right - forward

@@ -35,7 +35,20 @@ TABLE_SIZE = 4096
 
 
 def extinction_from_opacity(a, unit_distance):
-    """Extinction ``kappa = -ln(1 - a) / unit_distance`` (float64), with ``a >= 1`` -> opaque."""
+    """Extinction ``kappa = -ln(1 - a) / unit_distance`` (float64), with ``a >= 1`` -> opaque.
+
+    Parameters
+    ----------
+    a : float or array_like
+        Opacity per ``unit_distance``, in [0, 1]; ``a >= 1`` gives ``OPAQUE_OPTICAL_DEPTH / unit_distance``.
+    unit_distance : float
+        The TF's unit distance in world units, > 0.
+
+    Returns
+    -------
+    ndarray
+        ``kappa`` in 1 / world units, the shape of ``a``.
+    """
     a = np.asarray(a, dtype=np.float64)
     with np.errstate(divide="ignore"):
         kappa = np.where(a >= 1.0, OPAQUE_OPTICAL_DEPTH, -np.log1p(-np.minimum(a, 1.0)))
@@ -104,15 +117,33 @@ class TransferFunction:
         return out
 
     def color(self, s):
-        """RGB at ``s`` -> (..., 3), as displayed."""
+        """RGB at ``s`` -> (..., 3), as displayed.
+
+        Parameters
+        ----------
+        s : float or array_like
+            Scalar(s), any shape; NaN / Inf scalars give 0.
+        """
         return self(s)[..., :3]
 
     def opacity(self, s):
-        """Opacity per ``unit_distance`` at ``s``."""
+        """Opacity per ``unit_distance`` at ``s``.
+
+        Parameters
+        ----------
+        s : float or array_like
+            Scalar(s), any shape; NaN / Inf scalars give 0.
+        """
         return self(s)[..., 3]
 
     def extinction(self, s):
-        """Extinction coefficient ``kappa(s)`` in 1 / world units (float64)."""
+        """Extinction coefficient ``kappa(s)`` in 1 / world units (float64).
+
+        Parameters
+        ----------
+        s : float or array_like
+            Scalar(s), any shape; NaN / Inf scalars give 0.
+        """
         return extinction_from_opacity(self.opacity(s), self.unit_distance)
 
     @property
@@ -132,7 +163,8 @@ class TransferFunction:
         return h.hexdigest()
 
     def table(self, domain=None, size=TABLE_SIZE):
-        """Bake the RGBA curve into a uniform table for the kernels.
+        """Bake the RGBA curve into a uniform float32 table (warpvol's own kernels evaluate the control
+        points exactly instead: ``warpvol.renderers.scene_params.tf_params``).
 
         Parameters
         ----------
@@ -170,8 +202,14 @@ class TransferFunction:
             ``"sigmoid"``, ``"flat"`` spread over ``range``.
         range : (float, float)
             Scalar interval that the colormap spans.
+        unit_distance : float, optional
+            World distance over which opacity ``a`` accumulates (default 1).
         samples : int
-            Number of colormap samples (control points) across ``range``.
+            Number of colormap samples (control points) across ``range``, >= 2 (default 64).
+
+        Returns
+        -------
+        TransferFunction
         """
         import matplotlib
 
@@ -212,6 +250,19 @@ class TransferFunction:
         Presets store their control points over [0, 1]; ``range`` maps that to scalar units
         (e.g. ``vol.scalar_range``). ``unit_distance`` (world units) defaults to the value stored
         in the preset file. ``TransferFunction.presets()`` lists the names.
+
+        Parameters
+        ----------
+        name : str
+            A preset name, one of :meth:`presets`.
+        range : (float, float), optional
+            Finite scalar interval with ``range[0] < range[1]`` (default ``(0, 1)``).
+        unit_distance : float, optional
+            World units; default the preset's own (1 where the file has none).
+
+        Returns
+        -------
+        TransferFunction
         """
         names = cls.presets()
         _validate.choice("preset", name, names)
@@ -226,7 +277,19 @@ class TransferFunction:
 
     # --- display --------------------------------------------------------------------------
     def plot(self, ax=None, samples=512):
-        """Draw opacity with the colour as a strip beneath it (matplotlib, imported lazily)."""
+        """Draw opacity with the colour as a strip beneath it (matplotlib, imported lazily).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw (default a new 6 x 2.5 inch figure).
+        samples : int, optional
+            Scalars sampled across the control-point range (default 512).
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+        """
         import matplotlib.pyplot as plt
 
         if ax is None:

@@ -124,11 +124,32 @@ class Volume:
         return float(np.linalg.norm(hi - lo))
 
     def world_to_index(self, points):
-        """Continuous voxel index ``(i, j, k)`` of world points, shape (..., 3)."""
+        """Continuous voxel index ``(i, j, k)`` of world points, shape (..., 3).
+
+        Parameters
+        ----------
+        points : array_like, shape (..., 3)
+            World ``(x, y, z)`` points (not clamped to the grid).
+
+        Returns
+        -------
+        ndarray, shape (..., 3), float64
+        """
         return (np.asarray(points, dtype=np.float64) - self.origin) / self.spacing
 
     def index_to_world(self, ijk):
-        """World points of continuous voxel indices ``(i, j, k)``, shape (..., 3)."""
+        """World points of continuous voxel indices ``(i, j, k)``, shape (..., 3).
+
+        Parameters
+        ----------
+        ijk : array_like, shape (..., 3)
+            Continuous voxel indices, ``i`` along x (not clamped to the grid).
+
+        Returns
+        -------
+        ndarray, shape (..., 3), float64
+            World ``(x, y, z)``.
+        """
         return self.origin + np.asarray(ijk, dtype=np.float64) * self.spacing
 
     # --- values ---------------------------------------------------------------------------
@@ -191,6 +212,14 @@ class Volume:
             The grid; its direction matrix must be the identity.
         scalars : str, optional
             Name of the point-data array; default the active scalars, else the first array.
+        name : str, optional
+            Label of the volume; default the array's name.
+
+        Returns
+        -------
+        Volume
+            ``data`` of shape ``(nz, ny, nx)`` from ``dimensions=(nx, ny, nz)``, with the grid's
+            spacing and origin.
         """
         import pyvista as pv
 
@@ -212,7 +241,18 @@ class Volume:
         return cls(data, spacing=image_data.spacing, origin=image_data.origin, name=name or scalars)
 
     def to_pyvista(self, name="scalars"):
-        """Return a ``pyvista.ImageData`` holding the samples as point data ``name``."""
+        """Return a ``pyvista.ImageData`` holding the samples as point data ``name``.
+
+        Parameters
+        ----------
+        name : str, optional
+            Name of the point-data array, made the active scalars (default ``"scalars"``).
+
+        Returns
+        -------
+        pyvista.ImageData
+            ``dimensions=(nx, ny, nz)``, the volume's spacing and origin, the samples in C order.
+        """
         import pyvista as pv
 
         grid = pv.ImageData(dimensions=self.dimensions, spacing=tuple(self.spacing), origin=tuple(self.origin))
