@@ -18,7 +18,7 @@ import sys
 import numpy as np
 
 import warpvol as wv
-from warpvol import scenes
+from warpvol.analysis import scenes
 
 
 def _scenes():

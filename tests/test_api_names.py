@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol import cli, reference, scenes
+from warpvol import cli, reference
+from warpvol.analysis import scenes
 
 ROOT = Path(__file__).resolve().parents[1]
 OURS = "(the old spelling will be removed in the next release)"  # the end of warpvol's own warnings

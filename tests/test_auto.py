@@ -1,4 +1,4 @@
-"""``wv.render(..., method="auto", tolerance=...)`` (warpvol.auto): validation, report, achieved error.
+"""``wv.render(..., method="auto", tolerance=...)`` (warpvol.analysis.auto): validation, report, achieved error.
 
 The achieved-error test uses scenes that are *not* in the calibration (auto_calibration.json lists
 the sweep scenes it was fitted on): the bench volume (blobs and a thin shell) and the bundled MRI
@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol import assets, auto, bench, metrics, reference
+from warpvol import assets, bench, reference
+from warpvol.analysis import auto, metrics
 
 IMAGE = 40
 

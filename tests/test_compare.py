@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol import cli, scenes
-from warpvol.comparison import default_iso_level
+from warpvol import cli
+from warpvol.analysis import scenes
+from warpvol.analysis.comparison import default_iso_level
 
 METHOD_KEYS = {"ok", "seconds", "rmse", "psnr", "max_abs", "error"}
 ISO_KEYS = {"level", "backend", "n_points", "n_faces", "area", "extract_seconds", "render_seconds",
@@ -148,7 +149,8 @@ def test_default_compare_figure_shows_the_anatomy_in_every_direct_panel():
     # background by at least 0.3 in luma on average and varies by at least 0.1 (the skull and
     # features, not a flat blob). Measured over black: 0.75-0.77 and 0.26-0.30 for every method;
     # the same panels over white (the old default) give 0.06-0.08 and 0.03-0.05, and fail both.
-    from warpvol import assets, comparison
+    from warpvol import assets
+    from warpvol.analysis import comparison
 
     vol = assets.load_asset(cli.DEFAULT_ASSET)
     tf = wv.TransferFunction.preset(cli.DEFAULT_PRESET, range=vol.scalar_range)

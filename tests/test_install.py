@@ -74,7 +74,7 @@ def test_wheel_contains_the_run_time_data(installed):
     names = set(zipfile.ZipFile(whl).namelist())
     presets = {f"warpvol/scene/presets/{p.name}" for p in (ROOT / "warpvol" / "scene" / "presets").glob("*.json")}
     assert presets and presets <= names
-    for need in ("warpvol/scene/presets/README.md", "warpvol/auto_calibration.json", f"warpvol/data/{wv.assets.DEFAULT}",
+    for need in ("warpvol/scene/presets/README.md", "warpvol/analysis/auto_calibration.json", f"warpvol/data/{wv.assets.DEFAULT}",
                  "warpvol/data/LICENSE", "warpvol/data/README.md"):
         assert need in names, need
     assert not any(n.startswith(("assets/", "tests/", "tutorials/")) for n in names)

@@ -7,7 +7,7 @@ import pyvista as pv
 from scipy import integrate, special
 
 import warpvol as wv
-from warpvol import scenes
+from warpvol.analysis import scenes
 
 BACKENDS = ("pyvista", "skimage")
 

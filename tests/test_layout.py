@@ -58,7 +58,11 @@ MOVED_NAMES = {"warpvol.peers": ["render_vtk", "offscreen_available", "offscreen
                "warpvol.volume": ["Volume", "MIN_SPACING", "MAX_SPACING", "MAX_ANISOTROPY", "MAX_ORIGIN_IN_VOXELS"],
                "warpvol.transfer": ["TransferFunction", "OPAQUE_OPTICAL_DEPTH", "TABLE_SIZE", "extinction_from_opacity",
                                     "srgb_to_linear", "linear_to_srgb"],
-               "warpvol.lighting": ["Phong", "default_light_direction"]}
+               "warpvol.lighting": ["Phong", "default_light_direction"],
+               "warpvol.comparison": ["compare", "default_iso_level", "REFERENCES", "DEFAULT_BACKGROUND"]}
+# Old module paths whose short name stays public (wv.scenes, `from warpvol import scenes`): only the
+# dotted import (import warpvol.scenes) is deprecated
+PUBLIC_SHORT = sorted(o for o in _compat.MOVED if o.rpartition(".")[0] == "warpvol" and o.rpartition(".")[2] in wv._MODULES)
 
 
 def _modules():
@@ -131,7 +135,7 @@ def test_old_path_import_statement(forget, old):
     assert ns["mod"] is importlib.import_module(new)
 
 
-@pytest.mark.parametrize("old", sorted(_compat.MOVED))
+@pytest.mark.parametrize("old", sorted(set(_compat.MOVED) - set(PUBLIC_SHORT)))
 def test_old_path_from_package_import(forget, old):
     parent, _, child = old.rpartition(".")
     new = _compat.MOVED[old]
@@ -142,7 +146,8 @@ def test_old_path_from_package_import(forget, old):
     assert ns["mod"] is importlib.import_module(new)
 
 
-@pytest.mark.parametrize("old", sorted(o for o in _compat.MOVED if o.rpartition(".")[0] == "warpvol"))
+@pytest.mark.parametrize("old", sorted(o for o in _compat.MOVED if o.rpartition(".")[0] == "warpvol"
+                                        and o not in PUBLIC_SHORT))
 def test_old_path_attribute(forget, old):
     """``wv.peers``: warpvol.__getattr__ serves the old names of modules that were directly in warpvol/."""
     parent, _, child = old.rpartition(".")
@@ -152,6 +157,28 @@ def test_old_path_attribute(forget, old):
     _one_warning(record, new)
     assert mod is importlib.import_module(new)
     assert getattr(sys.modules[parent], child) is mod
+
+
+@pytest.mark.parametrize("name", sorted(wv._MODULES))
+def test_public_short_names_are_quiet(forget, name):
+    """``wv.scenes`` and ``from warpvol import scenes`` stay public names of the moved modules: no warning,
+    the new module itself; ``import warpvol.scenes`` (the old dotted path) still warns."""
+    new = importlib.import_module(f"warpvol.{wv._MODULES[name]}")
+    ns = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert getattr(wv, name) is new
+        exec(compile(f"from warpvol import {name} as mod", __file__, "exec"), ns)
+    assert ns["mod"] is new
+    old = f"warpvol.{name}"
+    if old in _compat.MOVED:
+        assert _compat.MOVED[old] == new.__name__
+        with pytest.warns(DeprecationWarning) as record:
+            exec(compile(f"import {old}", __file__, "exec"), ns)
+        _one_warning(record, new.__name__)
+        assert sys.modules[old] is new and getattr(wv, name) is new
+    else:
+        assert new.__name__ == old  # a module that did not move
 
 
 @pytest.mark.parametrize("old", sorted(_compat.MOVED))

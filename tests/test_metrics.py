@@ -1,4 +1,4 @@
-"""warpvol.metrics against hand-computed values (tolerances in the comments)."""
+"""warpvol.analysis.metrics against hand-computed values (tolerances in the comments)."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol import metrics
+from warpvol.analysis import metrics
 
 
 def test_rmse_max_abs_hand_values():

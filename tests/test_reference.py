@@ -1,4 +1,4 @@
-"""The float64 reference integrator against closed forms (warpvol.scenes) and its own invariants.
+"""The float64 reference integrator against closed forms (warpvol.analysis.scenes) and its own invariants.
 
 Every assertion states its tolerance and why in a comment beside it. Sizes are small (16-32^3
 volumes, 16-32^2 images) so the whole file runs in a few seconds.
@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol import metrics, reference, scenes
+from warpvol import reference
+from warpvol.analysis import metrics, scenes
 
 EA = "emission_absorption"
 

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol import _memory, scenes
+from warpvol import _memory
+from warpvol.analysis import scenes
 from warpvol.scene.volume import MAX_SPACING, MIN_SPACING
 
 METHODS = ("raycast", "slicing2d", "slicing3d", "shearwarp", "splatting")
@@ -153,7 +154,7 @@ _INTERRUPT_SCRIPT = textwrap.dedent("""
     import warp
 
     import warpvol as wv
-    from warpvol import scenes
+    from warpvol.analysis import scenes
 
     method, gated = sys.argv[1], set(sys.argv[2].split(","))
     sc = scenes.gaussian_blob(shape=(24, 24, 24), tf_points=65)

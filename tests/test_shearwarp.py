@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol import metrics, scenes
+from warpvol.analysis import metrics, scenes
 
 COLOR = np.array([1.0, 0.5, 0.25])
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol import metrics, scenes
+from warpvol.analysis import metrics, scenes
 
 METHODS = ("slicing2d", "slicing3d")
 COLOR = np.array([1.0, 0.5, 0.25])

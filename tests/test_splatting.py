@@ -10,7 +10,7 @@ import pytest
 from scipy import integrate
 
 import warpvol as wv
-from warpvol import metrics, scenes
+from warpvol.analysis import metrics, scenes
 from warpvol.renderers import splatting
 
 COLOR = np.array([1.0, 0.5, 0.25])

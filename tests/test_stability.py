@@ -11,7 +11,8 @@ import json
 import numpy as np
 import pytest
 
-from warpvol import cli, scenes, stability
+from warpvol import cli, stability
+from warpvol.analysis import scenes
 
 ANGLES = (0, 15, 30, 45, 60, 75, 90)
 IMAGE = 32

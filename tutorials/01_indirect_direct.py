@@ -21,7 +21,8 @@ import numpy as np
 
 from _tutorial import note, plt, setup, show
 import warpvol as wv
-from warpvol import assets, scenes
+from warpvol import assets
+from warpvol.analysis import scenes
 
 run = setup("01", "Indirect against direct visualization", default_size=256, small_size=40)
 N = run.size

@@ -25,7 +25,8 @@ import numpy as np
 
 from _tutorial import note, plt, setup, show
 import warpvol as wv
-from warpvol import assets, scenes
+from warpvol import assets
+from warpvol.analysis import scenes
 
 run = setup("02", "Optical models", default_size=256, small_size=40)
 N = run.size
@@ -81,7 +82,7 @@ run.save(fig, "ct_head_models")
 #
 # ## Every model against its closed form
 #
-# A slab of constant material (`warpvol.scenes.slab`) seen along its normal with an orthographic
+# A slab of constant material (`warpvol.analysis.scenes.slab`) seen along its normal with an orthographic
 # camera: every pixel ray has the same length `L`. We sweep `L` and compare the centre pixel with the
 # formulas above (red channel, `c_r = 1`). For a homogeneous slab the discrete integrator is exact
 # for any step, so the agreement is to float32 rounding — except scattering, whose shadow rays are a

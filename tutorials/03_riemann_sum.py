@@ -11,7 +11,7 @@
 # transparencies, `e^{−Σ κ_i Δt} = Π (1 − A_i)` with `A_i = 1 − e^{−κ_i Δt}`. We measure the error
 # of that sum against **closed forms**: first on one ray (left points as in the lecture against
 # midpoints as in warpvol), then on whole images of a Gaussian blob whose exact image is an `erf`
-# (`warpvol.scenes.gaussian_blob`). Two discretisations meet there: the **step** along the ray and
+# (`warpvol.analysis.scenes.gaussian_blob`). Two discretisations meet there: the **step** along the ray and
 # the **voxel grid** the field is stored on.
 #
 # Run: `python tutorials/03_riemann_sum.py [--output DIR] [--size N] [--small]`.
@@ -23,7 +23,7 @@ import numpy as np
 
 from _tutorial import note, plt, setup, show
 import warpvol as wv
-from warpvol import scenes
+from warpvol.analysis import scenes
 
 run = setup("03", "The volume rendering integral and its Riemann sum", default_size=96, small_size=24)
 N = run.size

@@ -22,7 +22,8 @@ import numpy as np
 
 from _tutorial import note, plt, setup, show
 import warpvol as wv
-from warpvol import assets, scenes
+from warpvol import assets
+from warpvol.analysis import scenes
 
 run = setup("04", "Compositing and early ray termination", default_size=192, small_size=32)
 N = run.size

@@ -15,7 +15,7 @@
 # they part: post-classified samples can step over the tent (holes and ring artefacts), pre-classified
 # colours are blurred (the TF is no longer evaluated at the interpolated scalar), pre-integration
 # roughly halves the post-classified error at every step. The volume is
-# the Marschner–Lobb test signal (`warpvol.scenes.marschner_lobb`, 41³ samples), the reference a
+# the Marschner–Lobb test signal (`warpvol.analysis.scenes.marschner_lobb`, 41³ samples), the reference a
 # post-classified render at 1/32 voxel steps (post- and pre-integration converge to the same image;
 # pre-classification converges to a different one).
 #
@@ -26,7 +26,7 @@ import numpy as np
 
 from _tutorial import note, plt, setup, show
 import warpvol as wv
-from warpvol import scenes
+from warpvol.analysis import scenes
 
 run = setup("05", "Pre-, post-classification and pre-integration", default_size=160, small_size=32)
 N = run.size

@@ -14,7 +14,7 @@
 # * **central**: `∂f/∂x ≈ (f(x + d) − f(x − d)) / 2d` — error `O(d²)`, one more sample per axis.
 #
 # We light the CT head three ways, then measure both differences on a sphere, whose exact normals
-# give an exact image (`warpvol.scenes.sphere(...).exact(cam, model="isosurface")`).
+# give an exact image (`warpvol.analysis.scenes.sphere(...).exact(cam, model="isosurface")`).
 #
 # Run: `python tutorials/06_lighting.py [--output DIR] [--size N] [--small]`.
 
@@ -23,7 +23,8 @@ import numpy as np
 
 from _tutorial import note, plt, setup, show
 import warpvol as wv
-from warpvol import assets, scenes
+from warpvol import assets
+from warpvol.analysis import scenes
 
 run = setup("06", "Lighting and gradients", default_size=256, small_size=40)
 N = run.size

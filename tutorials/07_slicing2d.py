@@ -24,7 +24,8 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from _tutorial import note, plt, setup, show
 import warpvol as wv
-from warpvol import assets, scenes
+from warpvol import assets
+from warpvol.analysis import scenes
 
 run = setup("07", "2-D texture slicing", default_size=192, small_size=32)
 N = run.size

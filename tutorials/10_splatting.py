@@ -23,7 +23,8 @@ import numpy as np
 
 from _tutorial import note, plt, setup, show
 import warpvol as wv
-from warpvol import assets, scenes
+from warpvol import assets
+from warpvol.analysis import scenes
 
 run = setup("10", "Splatting", default_size=160, small_size=32)
 N = run.size

@@ -25,8 +25,15 @@ __all__ = ["Volume", "TransferFunction", "Camera", "Image", "Phong", "load", "re
 
 # Lazy functions: name -> defining module (imported on first access; pyvista / VTK only then)
 _LAZY = {"isosurface": "indirect", "surface_area": "indirect", "surface_distance": "indirect",
-         "render_mesh": "indirect", "compare": "comparison",
+         "render_mesh": "indirect", "compare": "analysis.comparison",
          "render_distributed": "distributed", "render_series": "distributed"}  # distributed: Dask only then
+# Public modules and subpackages by their short names (imported on first access): wv.scenes is
+# warpvol.analysis.scenes. These names stay; the old dotted paths (import warpvol.scenes) are the
+# deprecated ones (warpvol/_compat.py).
+_MODULES = {"reference": "reference", "indirect": "indirect", "io": "io", "assets": "assets",
+            "scenes": "analysis.scenes", "metrics": "analysis.metrics", "auto": "analysis.auto",
+            "bench": "bench", "stability": "stability",
+            "analysis": "analysis"}
 
 
 def __getattr__(name):
@@ -45,9 +52,9 @@ def __getattr__(name):
     if name in _LAZY:
         import importlib
         return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-    if name in ("reference", "indirect", "scenes", "metrics", "bench", "io", "stability", "auto", "assets"):
+    if name in _MODULES:
         import importlib
-        return importlib.import_module(f".{name}", __name__)
+        return importlib.import_module(f".{_MODULES[name]}", __name__)
     if f"{__name__}.{name}" in _compat.MOVED:  # an old module path (wv.peers): warns, gives the moved module
         return _compat.load(f"{__name__}.{name}")
     raise AttributeError(f"module 'warpvol' has no attribute {name!r}")

@@ -40,6 +40,11 @@ MOVED = {
     "warpvol.image": "warpvol.scene.image",
     "warpvol.lighting": "warpvol.scene.lighting",
     "warpvol.color": "warpvol.scene.color",
+    # scoring renders: warpvol.analysis
+    "warpvol.scenes": "warpvol.analysis.scenes",
+    "warpvol.metrics": "warpvol.analysis.metrics",
+    "warpvol.auto": "warpvol.analysis.auto",
+    "warpvol.comparison": "warpvol.analysis.comparison",
 }
 
 

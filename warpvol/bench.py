@@ -32,10 +32,10 @@ Sweeps: speed against accuracy
 ``warpvol bench`` (or :func:`run_sweep`) renders every registered method over its quality knobs,
 declared by each method's :class:`~warpvol.MethodSpec` (``sweep``: step or slice spacing, image size,
 classification, interpolation, opacity correction, splat radius), on analytic scenes with exact answers
-(:func:`warpvol.scenes.gaussian_blob`, :func:`warpvol.scenes.sphere`) and on real volumes from
+(:func:`warpvol.analysis.scenes.gaussian_blob`, :func:`warpvol.analysis.scenes.sphere`) and on real volumes from
 :mod:`warpvol.assets` (neghip from the checkout's ``assets/``, the CT head from package data)
 scored against the converged float64 reference (:func:`warpvol.reference.converged`).
-Per point it records RMSE, max-abs and SSIM (:mod:`warpvol.metrics`), the median of ``repeats``
+Per point it records RMSE, max-abs and SSIM (:mod:`warpvol.analysis.metrics`), the median of ``repeats``
 (>= 3) warm renders with the first call (compilation, kernel-cache load, per-volume set-up)
 reported apart, peak memory and samples per second, and marks each method's Pareto front. VTK's
 ``fixed_point`` and ``gpu`` mappers join as points (same volume, TF, camera, sample distance).
@@ -118,7 +118,7 @@ def bench_transfer_function():
 
 def _rmse(a, b):
     try:
-        from .metrics import rmse
+        from .analysis.metrics import rmse
     except ImportError:  # metrics module not there: same definition locally
         rmse = None
     if rmse is not None:
@@ -588,7 +588,8 @@ def sweep_scenes(names=None, quick=False, size=None):
     """
     import warpvol as wv
 
-    from . import assets, scenes
+    from . import assets
+    from .analysis import scenes
 
     if names is None:
         names = [k for k, v in SWEEP_SCENES.items() if v[2] or not quick]
@@ -628,7 +629,7 @@ def _resize(rgba, shape):
 
 
 def _scores(rgba, ref):
-    from . import metrics
+    from .analysis import metrics
 
     rgba = _resize(np.asarray(rgba, dtype=np.float64), ref.shape[:2])
     return {"rmse": metrics.rmse(rgba, ref), "max_abs": metrics.max_abs(rgba, ref),
@@ -757,7 +758,7 @@ def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None
     chart : bool
         Write ``sweep.png``.
     calibrate : str or Path, optional
-        Also fit and write the cost table of ``method="auto"`` there (see :mod:`warpvol.auto`).
+        Also fit and write the cost table of ``method="auto"`` there (see :mod:`warpvol.analysis.auto`).
 
     Returns
     -------
@@ -882,7 +883,7 @@ def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None
         plot_sweep(result, out / "sweep.png")
         files["chart"] = str(out / "sweep.png")
     if calibrate is not None:
-        from . import auto
+        from .analysis import auto
 
         auto.write_calibration(result, calibrate)
         files["calibration"] = str(calibrate)
@@ -1053,7 +1054,7 @@ def add_arguments(parser):
                         help="sweep: comma-separated methods (default: every registered method with sweep knobs)")
     parser.add_argument("--calibrate", default=argparse.SUPPRESS, metavar="PATH",
                         help="sweep: also write the cost table of method='auto' to PATH "
-                             "(the shipped one is warpvol/auto_calibration.json)")
+                             "(the shipped one is warpvol/analysis/auto_calibration.json)")
     parser.add_argument("--quick", action="store_true",
                         help=f"small and fast: targets {QUICK_SIZE}^3 voxels, {QUICK_IMAGE}^2 pixels; sweep the "
                              "--quick knob values on 3 scenes at 48^2 (under 2 minutes on 2 cores)")

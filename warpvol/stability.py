@@ -25,7 +25,7 @@ Studies
     Relative error ``RMSE / RMS(reference)`` against the camera zoom (in and out).
 ``convergence``
     Error against step ``h`` for the stepped methods; the observed order is the least-squares
-    slope ``p`` of ``log E = log K + p log h`` (:func:`warpvol.metrics.convergence_order`).
+    slope ``p`` of ``log E = log K + p log h`` (:func:`warpvol.analysis.metrics.convergence_order`).
 ``classification``
     Post-, pre- and pre-integrated classification against step on a thin shell and on a
     high-frequency transfer function.
@@ -128,7 +128,7 @@ def high_frequency_tf(n=24, peaks=6):
     The field changes slowly, the TF fast: a sample spacing that resolves the field skips whole
     tents of the TF. This is the case pre-integration (Engel, Kraus & Ertl 2001) was made for.
     """
-    from . import scenes
+    from .analysis import scenes
 
     n = _validate.integer("n", n, low=8, high=512)
     peaks = _validate.integer("peaks", peaks, low=1, high=64)
@@ -165,7 +165,8 @@ def reference_image(vol, tf, cam, *, ref_divisor=16, **options):
         Richardson estimate ``RMSE(I(2 h_ref), I(h_ref)) / (2^1 - 1)`` (order 1 assumed: an upper
         bound for any order >= 1).
     """
-    from . import metrics, reference
+    from . import reference
+    from .analysis import metrics
 
     h = float(np.min(vol.spacing)) / ref_divisor
     fine = reference.render_arrays(vol, tf, cam, step=h, **options).rgba
@@ -335,7 +336,7 @@ def convergence(vol, tf, steps_voxels=(2.0, 1.0, 0.5, 0.25), *, azimuth=30.0, el
     The order is the slope ``p`` of the least-squares line ``log E = log K + p log h`` through the
     points; a first-order scheme halves its error per halving of ``h``, a second-order one quarters it.
     """
-    from . import metrics
+    from .analysis import metrics
 
     cam = _orbit(vol, azimuth, elevation, image)
     ref = exact(cam) if exact is not None else reference_image(vol, tf, cam, ref_divisor=ref_divisor)[0]
@@ -366,7 +367,7 @@ def classification_study(vol, tf, steps_voxels=(2.0, 1.0, 0.5, 0.25), *, azimuth
     dict
         ``steps``, ``errors`` (classification -> list), ``order`` (classification -> slope).
     """
-    from . import metrics
+    from .analysis import metrics
 
     cam = _orbit(vol, azimuth, elevation, image)
     ref, ref_err = reference_image(vol, tf, cam, ref_divisor=ref_divisor)
@@ -394,7 +395,8 @@ def flat_shading(vol, tf, *, azimuth=30.0, elevation=20.0, image=32):
         ``nan_count``, ``finite`` (all values finite), ``max_abs_vs_reference``, ``alpha_max``,
         ``flat_fraction`` (fraction of voxels whose central difference is exactly 0).
     """
-    from . import metrics, reference
+    from . import reference
+    from .analysis import metrics
 
     cam = _orbit(vol, azimuth, elevation, image)
     phong = Phong()
@@ -580,7 +582,7 @@ def run_stability(out_dir="warpvol-stability", *, quick=False, studies=STUDIES, 
     """
     from tqdm.auto import tqdm
 
-    from . import scenes
+    from .analysis import scenes
 
     studies = tuple(studies)
     for s in studies:

@@ -3,7 +3,7 @@
 This package implements ``docs/integrator.md`` literally, in float64, vectorised over rays (a Python
 loop over the segment index, numpy arrays over a chunk of rays). It is slow and exact to the spec:
 every Warp method is tested against it, and it is tested against the closed forms of
-``warpvol.scenes``.
+``warpvol.analysis.scenes``.
 
 The discretisation (summary of ``docs/integrator.md``)
 ------------------------------------------------------
@@ -29,7 +29,7 @@ Choices where ``docs/integrator.md`` is silent
 ----------------------------------------------
 1. **Rays parallel to a box face** (a direction component exactly 0): the ray is inside that slab
    when ``lo <= o <= hi`` (inclusive), else it misses. Rays along the boundary planes of the box
-   (e.g. the outermost pixel columns of :func:`warpvol.scenes.orthographic_axis_camera`) hit.
+   (e.g. the outermost pixel columns of :func:`warpvol.analysis.scenes.orthographic_axis_camera`) hit.
 2. **Pre-integration, end without material**: a segment end with material fraction 0 takes the
    scalar of the other end; when both ends have none the segment has no material
    (``alpha = C = 0``). The table lookup clamps ``s_f, s_b`` to the table domain ``D``; when

@@ -385,7 +385,7 @@ _lock = threading.RLock()
 #: Built-in methods in their documented order, imported on first use (each registers itself).
 _BUILTIN = {name: f"warpvol.renderers.{name}" for name in ("raycast", "slicing2d", "slicing3d", "shearwarp",
                                                           "splatting")}
-_BUILTIN["auto"] = "warpvol.auto"
+_BUILTIN["auto"] = "warpvol.analysis.auto"
 
 
 def register_method(spec, *, override=False):

@@ -38,7 +38,7 @@ the least-squares fit of median warm seconds against samples over the points of 
 on the sweep's scenes (Gaussian blob, sphere, neghip; the CT head in the full run). Regenerate it on the
 target machine with::
 
-    warpvol bench --quick --calibrate warpvol/auto_calibration.json
+    warpvol bench --quick --calibrate warpvol/analysis/auto_calibration.json
 
 A method the file does not cover costs what its ``MethodSpec.cost`` says (nanoseconds per sample,
 or its own callable). The tolerance check itself needs
@@ -58,10 +58,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _validate
-from .renderers import registry as _methods
-from .renderers.registry import MethodSpec, Option, register_method
-from .rendering import check_scene, render
+from .. import _validate
+from ..renderers import registry as _methods
+from ..renderers.registry import MethodSpec, Option, register_method
+from ..rendering import check_scene, render
 
 __all__ = ["render_auto", "choose", "candidate_settings", "estimate_seconds", "DEFAULT_TOLERANCE", "MIN_TOLERANCE", "SAFETY",
            "PROBE_SIZE", "LADDER_STEP", "calibration", "fit_calibration", "write_calibration",
@@ -192,9 +192,9 @@ def write_calibration(sweep, path=None):
     """Write the cost table fitted to a :func:`warpvol.bench.run_sweep` result as JSON; returns the path."""
     path = Path(CALIBRATION_FILE if path is None else path)
     data = {
-        "description": "Cost table of method='auto' (warpvol.auto): seconds = overhead_seconds + "
+        "description": "Cost table of method='auto' (warpvol.analysis.auto): seconds = overhead_seconds + "
                        "seconds_per_sample * samples, fitted to a benchmark sweep. Regenerate with "
-                       "`warpvol bench --quick --calibrate warpvol/auto_calibration.json`.",
+                       "`warpvol bench --quick --calibrate warpvol/analysis/auto_calibration.json`.",
         "calibrated_on": sorted(sweep.get("scenes", {})),
         "image": sweep.get("config", {}).get("image"),
         "threads": sweep.get("config", {}).get("threads"),

@@ -14,7 +14,7 @@ isosurface (ray)      ``model="isosurface"`` by ray casting          depth of th
 isosurface (mesh)     the mesh rendered by VTK                       ``max_c |mesh - ray|`` per pixel
 ====================  =============================================  ==================================
 
-Errors are over premultiplied RGBA (``warpvol.metrics``), on one shared colour scale. The
+Errors are over premultiplied RGBA (``warpvol.analysis.metrics``), on one shared colour scale. The
 mesh is scored against the ray-cast isosurface, its direct counterpart (a DVR image and a surface
 image are different pictures): RMSE, silhouette IoU (pixels with alpha > 1/2) and the depth
 difference where both hit.
@@ -29,11 +29,11 @@ import time
 
 import numpy as np
 
-from . import _deprecate, _validate
-from .scene.image import Image
-from .scene.lighting import Phong
-from .renderers import registry as _registry
-from .rendering import check_scene, methods as _all_methods, render
+from .. import _deprecate, _validate
+from ..scene.image import Image
+from ..scene.lighting import Phong
+from ..renderers import registry as _registry
+from ..rendering import check_scene, methods as _all_methods, render
 
 __all__ = ["compare", "default_iso_level", "REFERENCES"]
 
@@ -145,7 +145,7 @@ def compare(vol, tf, cam, *, methods=None, level=None, reference="raycast", opti
     if options is not None and not isinstance(options, dict):
         raise TypeError(f"options must be a dict of method options, got {type(options).__name__}")
     options = {} if options is None else dict(options)
-    from .indirect import BACKENDS
+    from ..indirect import BACKENDS
 
     _validate.choice("backend", backend, BACKENDS)
     if not isinstance(reference, Image):
@@ -211,7 +211,7 @@ def _reference(vol, tf, cam, reference, options):
         return reference, {"kind": "image", "seconds": reference.info.get("seconds"),
                            "method": reference.info.get("method")}
     if reference == "numpy":
-        from . import reference as numpy_reference
+        from .. import reference as numpy_reference
 
         opts = {k: v for k, v in options.items() if k not in ("threads", "device")}  # not its options
         t0 = time.perf_counter()
@@ -245,7 +245,7 @@ def _run_method(vol, tf, cam, name, options, ref, metrics):
 
 
 def _run_isosurface(vol, tf, cam, level, backend, metrics, bar):
-    from .indirect import isosurface, render_mesh, surface_area
+    from ..indirect import isosurface, render_mesh, surface_area
 
     colour = tuple(float(c) for c in np.clip(tf.color(level), 0.0, 1.0))
     shading = Phong()

@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _validate
-from .scene.image import Image
+from .. import _validate
+from ..scene.image import Image
 
 __all__ = ["rmse", "psnr", "ssim", "max_abs", "error_map", "convergence_order", "difference"]
 

@@ -25,11 +25,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _deprecate, _validate
-from .scene.camera import Camera
-from .scene.lighting import Phong
-from .scene.transfer import TransferFunction
-from .scene.volume import Volume
+from .. import _deprecate, _validate
+from ..scene.camera import Camera
+from ..scene.lighting import Phong
+from ..scene.transfer import TransferFunction
+from ..scene.volume import Volume
 
 __all__ = ["Scene", "SlabScene", "SphereScene", "GaussianBlobScene", "MarschnerLobbScene",
            "slab", "sphere", "gaussian_blob", "marschner_lobb", "marschner_lobb_field",
