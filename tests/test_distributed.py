@@ -105,7 +105,7 @@ def test_zarr_store_with_attrs(client, tmp_path):
 
 def _install_killer(marker):
     """On every worker: the first brick task anywhere (marked by creating ``marker``) kills its process."""
-    import warpvol.distributed as dist
+    from warpvol.distributed import dask_render as dist
 
     real = getattr(dist, "_real_render_brick", dist._render_brick)
 
@@ -121,7 +121,7 @@ def _install_killer(marker):
 
 
 def _remove_killer():
-    import warpvol.distributed as dist
+    from warpvol.distributed import dask_render as dist
 
     if hasattr(dist, "_real_render_brick"):
         dist._render_brick = dist._real_render_brick

@@ -49,6 +49,8 @@ REFERENCE_NAMES = ["render", "render_arrays", "integrate_ray", "converged", "pre
                    "GRADIENTS", "CHUNK", "SCATTERING_CHUNK", "SHADOW_BATCH", "MAX_SEGMENTS", "KINK_LIMIT",
                    "OPTIONS"]
 INDIRECT_NAMES = ["isosurface", "surface_area", "surface_distance", "SurfaceDistance", "BACKENDS", "INVALID_MODES"]
+# ... and of the former module warpvol/distributed.py
+DISTRIBUTED_NAMES = ["render_distributed", "render_series", "supported_methods", "OPTIONS", "segment_ranges"]
 # Public names of moved modules that callers use (other rows of MOVED: the new module's __all__,
 # else the functions and classes it defines)
 MOVED_NAMES = {"warpvol.peers": ["render_vtk", "offscreen_available", "offscreen_plotter", "MAPPERS",
@@ -59,7 +61,8 @@ MOVED_NAMES = {"warpvol.peers": ["render_vtk", "offscreen_available", "offscreen
                "warpvol.transfer": ["TransferFunction", "OPAQUE_OPTICAL_DEPTH", "TABLE_SIZE", "extinction_from_opacity",
                                     "srgb_to_linear", "linear_to_srgb"],
                "warpvol.lighting": ["Phong", "default_light_direction"],
-               "warpvol.comparison": ["compare", "default_iso_level", "REFERENCES", "DEFAULT_BACKGROUND"]}
+               "warpvol.comparison": ["compare", "default_iso_level", "REFERENCES", "DEFAULT_BACKGROUND"],
+               "warpvol.distributed_kernel": ["over_kernel", "fold_kernel", "projection_kernel"]}
 # Old module paths whose short name stays public (wv.scenes, `from warpvol import scenes`): only the
 # dotted import (import warpvol.scenes) is deprecated
 PUBLIC_SHORT = sorted(o for o in _compat.MOVED if o.rpartition(".")[0] == "warpvol" and o.rpartition(".")[2] in wv._MODULES)
@@ -254,6 +257,19 @@ def test_indirect_package_keeps_every_public_name():
         assert getattr(wv, name) is getattr(surfaces, name)
         assert callable(getattr(indirect, name))  # the function, not a submodule of that name
     assert wv.render_mesh is mesh_render.render_mesh is indirect.render_mesh
+
+
+def test_distributed_package_keeps_every_public_name():
+    import warpvol.distributed as distributed
+    from warpvol.distributed import composite_kernel, dask_render
+
+    assert distributed.__file__.endswith("__init__.py")
+    for name in DISTRIBUTED_NAMES:
+        assert getattr(distributed, name) is getattr(dask_render, name), name
+    assert set(distributed.__all__) <= set(DISTRIBUTED_NAMES)
+    assert wv.render_distributed is dask_render.render_distributed and wv.render_series is dask_render.render_series
+    assert wv.distributed is distributed
+    assert composite_kernel.over_kernel.key  # a Warp kernel, found by its new module
 
 
 def test_mesh_render_and_peers_share_one_offscreen_window():

@@ -33,7 +33,7 @@ _LAZY = {"isosurface": "indirect", "surface_area": "indirect", "surface_distance
 _MODULES = {"reference": "reference", "indirect": "indirect", "io": "io", "assets": "assets",
             "scenes": "analysis.scenes", "metrics": "analysis.metrics", "auto": "analysis.auto",
             "bench": "bench", "stability": "stability",
-            "analysis": "analysis"}
+            "analysis": "analysis", "distributed": "distributed"}
 
 
 def __getattr__(name):

@@ -45,6 +45,8 @@ MOVED = {
     "warpvol.metrics": "warpvol.analysis.metrics",
     "warpvol.auto": "warpvol.analysis.auto",
     "warpvol.comparison": "warpvol.analysis.comparison",
+    # warpvol.distributed became a package (its names stay); its kernels moved into it
+    "warpvol.distributed_kernel": "warpvol.distributed.composite_kernel",
 }
 
 

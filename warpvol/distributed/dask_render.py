@@ -51,13 +51,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _validate
-from .renderers import registry as _methods
-from . import models as _models
-from .scene.camera import Camera
-from .scene.color import DEFAULT_COLOR_SPACE, check_color_space, linear_transfer_function
-from .scene.image import Image
-from .scene.transfer import TransferFunction
+from .. import _validate
+from ..renderers import registry as _methods
+from .. import models as _models
+from ..scene.camera import Camera
+from ..scene.color import DEFAULT_COLOR_SPACE, check_color_space, linear_transfer_function
+from ..scene.image import Image
+from ..scene.transfer import TransferFunction
 
 __all__ = ["render_distributed", "render_series", "supported_methods"]
 
@@ -352,8 +352,8 @@ def _brick_task(block, spec, tf, cam, options):
 
 
 def _render_brick(block, spec, tf, cam, options):
-    from .renderers import raycast
-    from .scene.volume import Volume
+    from ..renderers import raycast
+    from ..scene.volume import Volume
 
     method = _methods.get(spec["method"])
     t0 = time.perf_counter()
@@ -397,9 +397,9 @@ def _render_brick(block, spec, tf, cam, options):
 
 def _composite_task(parts, tf, cam, model, device):
     """Fold the partial images: "over" in visibility order, or max / min of the scalars."""
-    from . import _device
-    from . import distributed_kernel as k
-    from .renderers import scene_params
+    from .. import _device
+    from . import composite_kernel as k
+    from ..renderers import scene_params
 
     wp = _device.warp()
     device = _device.resolve(device)
@@ -555,8 +555,8 @@ def render_distributed(source, tf, cam, spacing=None, origin=None, client=None, 
 
 
 def _render_frame(data, index, tf, cam, spacing, origin, method, options):
-    from .rendering import render
-    from .scene.volume import Volume
+    from ..rendering import render
+    from ..scene.volume import Volume
 
     img = render(Volume(np.asarray(data), spacing=spacing, origin=origin), tf, cam, method=method, **options)
     img.info["frame"] = index
@@ -597,7 +597,7 @@ def render_series(frames, tf, cam, spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.
     """
     from tqdm.auto import tqdm
 
-    from .rendering import methods
+    from ..rendering import methods
 
     _check_scene(tf, cam)
     if not isinstance(method, str) or method not in methods():

@@ -12,9 +12,9 @@ fold one partial into the full-image accumulator:
 
 import warp as wp
 
-from .kernels.classification import TFParams
-from .kernels.compositing import composite_premultiplied_front_to_back
-from .kernels.optical_models import fold_extreme, projection_rgba
+from ..kernels.classification import TFParams
+from ..kernels.compositing import composite_premultiplied_front_to_back
+from ..kernels.optical_models import fold_extreme, projection_rgba
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
