@@ -24,14 +24,9 @@ from warpvol import _compat
 # rows that are no longer needed). A row follows its module when it moves (warpvol._compat.MOVED).
 NOT_YET = {
     # being moved into subpackages (issue 14); documented once they sit in their new packages
-    "warpvol.scenes": "being moved in issue 14",
-    "warpvol.metrics": "being moved in issue 14",
-    "warpvol.auto": "being moved in issue 14",
-    "warpvol.comparison": "being moved in issue 14",
     "warpvol.bench": "being moved in issue 14",
     "warpvol.stability": "being moved in issue 14",
     "warpvol.distributed_bench": "being moved in issue 14",
-    "warpvol.distributed_kernel": "being moved in issue 14",
 }
 
 _HEADER = re.compile(r"^-{3,}\s*$")

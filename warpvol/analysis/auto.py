@@ -85,7 +85,17 @@ CALIBRATION_FILE = Path(__file__).with_name("auto_calibration.json")
 
 def candidate_settings(methods=None):
     """``(method, setting)`` pairs ``method="auto"`` tries: every registered method with a ``cost``,
-    each of its ``MethodSpec.auto`` settings (steps as ``step_voxels``), optionally only ``methods``."""
+    each of its ``MethodSpec.auto`` settings (steps as ``step_voxels``), optionally only ``methods``.
+
+    Parameters
+    ----------
+    methods : collection of str, optional
+        Method names to keep (default ``None``: every method with a cost).
+
+    Returns
+    -------
+    list of (str, dict)
+    """
     out = []
     for spec in _methods.specs():
         if spec.cost is None or (methods is not None and spec.name not in methods):
@@ -126,7 +136,19 @@ _CAL_CACHE = {}
 
 
 def calibration(path=None):
-    """The cost table ``{key: {"overhead_seconds", "seconds_per_sample"}}`` (``{}`` if the file is missing)."""
+    """The cost table ``{key: {"overhead_seconds", "seconds_per_sample"}}`` (``{}`` if the file is missing).
+
+    Parameters
+    ----------
+    path : str or os.PathLike, optional
+        The JSON file (default ``CALIBRATION_FILE``); read once per path and cached (an unreadable
+        or invalid file counts as missing).
+
+    Returns
+    -------
+    dict
+        Cost key (``"raycast/post"``, ``"shearwarp"`` ...) -> fit.
+    """
     path = Path(CALIBRATION_FILE if path is None else path)
     key = str(path)
     if key not in _CAL_CACHE:
@@ -146,7 +168,27 @@ def _cost_key(method, options):
 def estimate_seconds(spec, vol, cam, options, samples, costs):
     """Seconds of a render with ``samples`` samples: the calibrated fit where the cost table has the
     method (``overhead + seconds_per_sample * samples``), else the spec's ``cost`` (ns per sample, or
-    its callable)."""
+    its callable).
+
+    Parameters
+    ----------
+    spec : MethodSpec
+        The method.
+    vol : Volume
+        The volume (passed to a callable ``cost``).
+    cam : Camera
+        The camera (likewise).
+    options : dict
+        The setting's options (``classification`` picks the raycast cost key).
+    samples : int or float
+        The samples the render is expected to take.
+    costs : dict
+        The cost table (:func:`calibration`).
+
+    Returns
+    -------
+    float
+    """
     fit = costs.get(_cost_key(spec.name, options))
     if fit is not None:
         return fit["overhead_seconds"] + fit["seconds_per_sample"] * samples
@@ -189,7 +231,19 @@ def fit_calibration(points):
 
 
 def write_calibration(sweep, path=None):
-    """Write the cost table fitted to a :func:`warpvol.bench.run_sweep` result as JSON; returns the path."""
+    """Write the cost table fitted to a :func:`warpvol.bench.run_sweep` result as JSON; returns the path.
+
+    Parameters
+    ----------
+    sweep : dict
+        The sweep result (``points``, ``scenes``, ``config``, ``environment``).
+    path : str or os.PathLike, optional
+        Where to write (default ``CALIBRATION_FILE``); parent directories are created.
+
+    Returns
+    -------
+    pathlib.Path
+    """
     path = Path(CALIBRATION_FILE if path is None else path)
     data = {
         "description": "Cost table of method='auto' (warpvol.analysis.auto): seconds = overhead_seconds + "

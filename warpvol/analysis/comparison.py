@@ -50,6 +50,18 @@ def default_iso_level(vol, tf):
     first local maximum ``a_peak > 0`` is found and the level is the smallest ``s`` with
     ``a(s) >= a_peak / 2`` (for ``ct_skin`` on the bundled CT: the skin). Falls back to the middle
     of the data range when the TF shows nothing inside it.
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume; a constant one is a ``ValueError``.
+    tf : TransferFunction
+        The transfer function.
+
+    Returns
+    -------
+    float
+        A level strictly inside ``vol.scalar_range``.
     """
     lo, hi = vol.scalar_range
     if not hi > lo:

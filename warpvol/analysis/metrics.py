@@ -64,12 +64,24 @@ def difference(a, b):
 
 
 def max_abs(a, b):
-    """Largest absolute difference ``max |a - b|`` (float)."""
+    """Largest absolute difference ``max |a - b|`` (float).
+
+    Parameters
+    ----------
+    a, b : Image or array_like, same shape
+        The two results (an ``Image`` counts by its ``rgba``); equal non-finite values agree.
+    """
     return float(difference(a, b).max())
 
 
 def rmse(a, b):
-    """Root-mean-square error ``sqrt(mean((a - b)^2))`` over every element (float)."""
+    """Root-mean-square error ``sqrt(mean((a - b)^2))`` over every element (float).
+
+    Parameters
+    ----------
+    a, b : Image or array_like, same shape
+        The two results (an ``Image`` counts by its ``rgba``); equal non-finite values agree.
+    """
     d = difference(a, b)
     with np.errstate(over="ignore"):
         return float(np.sqrt(np.mean(d * d)))

@@ -42,6 +42,13 @@ _AXES = {"x": 0, "y": 1, "z": 2}
 def clip_rays(vol, cam):
     """Camera rays clipped to ``vol.bounds`` (same slab rule as ``docs/integrator.md``).
 
+    Parameters
+    ----------
+    vol : Volume
+        The volume; rays are clipped to its box of voxel centres.
+    cam : Camera
+        The camera; one ray per pixel centre.
+
     Returns
     -------
     origins, directions : ndarray, shape (H, W, 3)
@@ -163,15 +170,22 @@ def _homogeneous(model, color, kappa, L, a_unit=None):
 class Scene:
     """A volume, a transfer function and (where it exists) the closed-form image.
 
-    Attributes
+    Parameters
     ----------
     name : str
+        The scene's name (``"slab"``, ``"sphere"`` ...).
     volume : Volume
+        The sampled field.
     tf : TransferFunction
+        Its transfer function.
     params : dict
         The parameters the scene was built with (radius, kappa, sigma ...).
     models : tuple of str
         Models :meth:`exact` supports.
+
+    Notes
+    -----
+    A frozen dataclass: the parameters are also its attributes.
     """
 
     name: str
@@ -181,7 +195,22 @@ class Scene:
     models: tuple = ()
 
     def exact(self, cam, model="emission_absorption", **kw):
-        """Analytic premultiplied rgba (H, W, 4), float64, of ``model`` seen by ``cam``."""
+        """Analytic premultiplied rgba (H, W, 4), float64, of ``model`` seen by ``cam``.
+
+        Parameters
+        ----------
+        cam : Camera
+            The view.
+        model : str
+            One of :attr:`models`.
+        **kw
+            Options of the subclass's closed form.
+
+        Raises
+        ------
+        NotImplementedError
+            For a scene without a closed-form image (this base class).
+        """
         raise NotImplementedError(f"scene {self.name!r} has no closed-form image")
 
     def _check(self, cam, model):
@@ -194,12 +223,24 @@ class Scene:
 
 @dataclass(frozen=True)
 class SlabScene(Scene):
-    """Homogeneous material filling the whole box (see :func:`slab`)."""
+    """Homogeneous material filling the whole box (see :func:`slab`).
+
+    Parameters
+    ----------
+    name, volume, tf, params, models
+        As for :class:`Scene`; ``models`` defaults to the models :meth:`exact` has a closed form for.
+    """
 
     models: tuple = ("emission_absorption", "absorption", "emission", "mip", "minip", "average", "scattering")
 
     def chord(self, cam):
-        """Chord length ``L = t_out - t_in`` through the box per pixel (0 on a miss), (H, W)."""
+        """Chord length ``L = t_out - t_in`` through the box per pixel (0 on a miss), (H, W).
+
+        Parameters
+        ----------
+        cam : Camera
+            The view.
+        """
         _, _, t_in, t_out, hit = clip_rays(self.volume, cam)
         return np.where(hit, t_out - t_in, 0.0)
 
@@ -209,13 +250,18 @@ class SlabScene(Scene):
         Parameters
         ----------
         cam : Camera
+            The view (orthographic for ``scattering``).
         model : str
             One of :attr:`models`.
         light_direction : sequence of 3 float, optional
             ``scattering`` only: must be ``-cam.direction`` (light along the view, from behind the
             viewer; the default) and ``cam`` orthographic.
         ambient : float
-            ``scattering`` only.
+            ``scattering`` only: the unshadowed fraction of the light (default 0).
+
+        Returns
+        -------
+        ndarray, shape (H, W, 4), float64
 
         Notes
         -----
@@ -251,12 +297,24 @@ class SlabScene(Scene):
 
 @dataclass(frozen=True)
 class SphereScene(Scene):
-    """Distance field of a sphere with a TF step at 0 (see :func:`sphere`)."""
+    """Distance field of a sphere with a TF step at 0 (see :func:`sphere`).
+
+    Parameters
+    ----------
+    name, volume, tf, params, models
+        As for :class:`Scene`; ``models`` defaults to the models :meth:`exact` has a closed form for.
+    """
 
     models: tuple = ("emission_absorption", "absorption", "emission", "mip", "minip", "isosurface")
 
     def intervals(self, cam):
-        """``(t0, t1)``: the ideal sphere's chord clipped to the box, (H, W) each; ``t1 <= t0`` = empty."""
+        """``(t0, t1)``: the ideal sphere's chord clipped to the box, (H, W) each; ``t1 <= t0`` = empty.
+
+        Parameters
+        ----------
+        cam : Camera
+            The view.
+        """
         o, d, t_in, t_out, hit = clip_rays(self.volume, cam)
         s0, s1 = _sphere_interval(o, d, self.params["center"], self.params["radius"])
         t0 = np.where(hit & np.isfinite(s0), np.maximum(t_in, s0), 0.0)
@@ -264,7 +322,13 @@ class SphereScene(Scene):
         return t0, t1
 
     def chord(self, cam):
-        """Length of the ray inside the ideal sphere and the box, (H, W)."""
+        """Length of the ray inside the ideal sphere and the box, (H, W).
+
+        Parameters
+        ----------
+        cam : Camera
+            The view.
+        """
         t0, t1 = self.intervals(cam)
         return np.maximum(t1 - t0, 0.0)
 
@@ -273,6 +337,11 @@ class SphereScene(Scene):
 
         The entry ``t_s0`` when it lies in ``[t_in, t_out)``; the exit ``t_s1`` when the ray starts
         inside the sphere (``t_s0 < t_in < t_s1 < t_out``), as the integrator's first sign change.
+
+        Parameters
+        ----------
+        cam : Camera
+            The view.
         """
         o, d, t_in, t_out, hit = clip_rays(self.volume, cam)
         s0, s1 = _sphere_interval(o, d, self.params["center"], self.params["radius"])
@@ -288,6 +357,19 @@ class SphereScene(Scene):
         of ``R - (min / max distance of the clipped chord to the centre)``; isosurface
         ``Phong(tf_rgb(0))`` with the exact radial normal at :meth:`first_hit` (alpha 1), with
         ``shading`` (default ``Phong()``) and the headlight ``-cam.direction``.
+
+        Parameters
+        ----------
+        cam : Camera
+            The view.
+        model : str
+            One of :attr:`models`.
+        shading : Phong, optional
+            ``isosurface`` only; its ``light_vector(cam)`` is used (default ``Phong()``, a headlight).
+
+        Returns
+        -------
+        ndarray, shape (H, W, 4), float64
 
         Notes
         -----
@@ -348,7 +430,13 @@ def _erf(x):
 
 @dataclass(frozen=True)
 class GaussianBlobScene(Scene):
-    """Gaussian density with a TF whose extinction is ``k s`` (see :func:`gaussian_blob`)."""
+    """Gaussian density with a TF whose extinction is ``k s`` (see :func:`gaussian_blob`).
+
+    Parameters
+    ----------
+    name, volume, tf, params, models
+        As for :class:`Scene`; ``models`` defaults to the models :meth:`exact` has a closed form for.
+    """
 
     models: tuple = ("emission_absorption", "absorption", "emission", "mip")
 
@@ -360,6 +448,11 @@ class GaussianBlobScene(Scene):
                   - \\mathrm{erf}\\frac{t_{in} - t_c}{\\sigma\\sqrt 2}\\Bigr]
 
         with ``t_c = (c - o) . d`` the closest approach and ``d_perp`` the ray's distance to ``c``.
+
+        Parameters
+        ----------
+        cam : Camera
+            The view.
         """
         p = self.params
         o, d, t_in, t_out, hit = clip_rays(self.volume, cam)
@@ -376,6 +469,17 @@ class GaussianBlobScene(Scene):
         """Closed-form rgba: absorption ``A = 1 - e^{-tau}``; emission-absorption ``C = c A`` (constant
         colour); emission ``C = c tau``, ``A = 0``; mip the TF of the largest density on the clipped
         chord ``A exp(-d_min^2 / 2 sigma^2)``.
+
+        Parameters
+        ----------
+        cam : Camera
+            The view.
+        model : str
+            One of :attr:`models`.
+
+        Returns
+        -------
+        ndarray, shape (H, W, 4), float64
 
         Notes
         -----
@@ -406,7 +510,13 @@ class GaussianBlobScene(Scene):
 
 @dataclass(frozen=True)
 class MarschnerLobbScene(Scene):
-    """The Marschner-Lobb signal (no closed-form image; see :func:`marschner_lobb`)."""
+    """The Marschner-Lobb signal (no closed-form image; see :func:`marschner_lobb`).
+
+    Parameters
+    ----------
+    name, volume, tf, params, models
+        As for :class:`Scene`; ``models`` defaults to none.
+    """
 
     models: tuple = ()
 
@@ -460,7 +570,7 @@ def slab(shape=(32, 32, 32), spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0), ax
     Returns
     -------
     SlabScene
-        ``params``: kappa, color, value, thickness, axis.
+        ``params``: kappa, color, value, thickness, axis, density.
 
     Notes
     -----
@@ -505,6 +615,8 @@ def sphere(shape=(32, 32, 32), spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0), 
         Extinction ``kappa`` inside (``f > 0``).
     color : sequence of 3 float
         The material colour (the TF colour everywhere).
+    unit_distance : float
+        TF unit distance; inside, ``a = 1 - exp(-kappa u)``.
 
     Returns
     -------
@@ -557,6 +669,8 @@ def gaussian_blob(shape=(32, 32, 32), spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0,
         line) is 2: ``k = 2 / (A sigma sqrt(2 pi))``.
     color : sequence of 3 float
         Constant colour, so the emission-absorption colour is ``c (1 - e^{-tau})``.
+    unit_distance : float
+        TF unit distance ``u`` (default 1).
     tf_points : int
         Control points of the TF over ``[0, A]``.
 
@@ -612,6 +726,20 @@ def marschner_lobb_field(x, y, z, f_m=6.0, alpha=0.25):
 
     Values lie in [0, 1]. Marschner & Lobb, "An evaluation of reconstruction filters for volume
     rendering", IEEE Visualization 1994.
+
+    Parameters
+    ----------
+    x, y, z : array_like
+        Coordinates in ``[-1, 1]``, broadcast together.
+    f_m : float
+        The signal frequency ``f_M`` (default 6).
+    alpha : float
+        The modulation ``alpha`` (default 0.25).
+
+    Returns
+    -------
+    ndarray
+        float64, the broadcast shape.
     """
     x, y, z = (np.asarray(v, dtype=np.float64) for v in (x, y, z))
     r = np.sqrt(x * x + y * y)
@@ -634,6 +762,8 @@ def marschner_lobb(n=41, *, f_m=6.0, alpha=0.25, level=0.5, width=0.05, opacity=
         The TF is a tent of opacity ``opacity`` at ``level`` of half-width ``width`` (the classic
         iso-surface look); use ``level`` with ``model="isosurface"``. ``iso_value`` is the deprecated
         alias of ``level``.
+    color : sequence of 3 float
+        The TF colour (constant).
     unit_distance : float, optional
         Default the grid spacing.
 

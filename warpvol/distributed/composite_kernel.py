@@ -23,6 +23,21 @@ wp.set_module_options({"enable_backward": False})
 @wp.kernel
 def over_kernel(acc: wp.array2d(dtype=wp.vec4), part: wp.array2d(dtype=wp.vec4), group: wp.array2d(dtype=int),
                 g: int, r0: int, c0: int):
+    """``acc = acc over part`` on the pixels of visibility group ``g`` (the partial lies behind).
+
+    Parameters
+    ----------
+    acc : wp.array2d(dtype=wp.vec4)
+        ``(H, W)`` premultiplied accumulator of the full image.
+    part : wp.array2d(dtype=wp.vec4)
+        One brick's premultiplied partial image over its pixel rectangle.
+    group : wp.array2d(dtype=int)
+        ``(H, W)`` visibility group of each pixel.
+    g : int
+        The group this launch composites; other pixels are left alone.
+    r0, c0 : int
+        The image row and column of the partial's top-left pixel (one thread per partial pixel).
+    """
     i, j = wp.tid()
     r = r0 + i
     c = c0 + j
@@ -32,6 +47,19 @@ def over_kernel(acc: wp.array2d(dtype=wp.vec4), part: wp.array2d(dtype=wp.vec4),
 
 @wp.kernel
 def fold_kernel(best: wp.array2d(dtype=float), part: wp.array2d(dtype=float), model: int, r0: int, c0: int):
+    """Fold a brick's projected scalars into the running extreme (NaN: no material yet / here).
+
+    Parameters
+    ----------
+    best : wp.array2d(dtype=float)
+        ``(H, W)`` running max (``mip``) or min (``minip``) of the full image, NaN where none.
+    part : wp.array2d(dtype=float)
+        One brick's scalars over its pixel rectangle, NaN where it found no material.
+    model : int
+        ``MODEL_MIP`` for the maximum, else the minimum.
+    r0, c0 : int
+        The image row and column of the partial's top-left pixel (one thread per partial pixel).
+    """
     i, j = wp.tid()
     s = part[i, j]
     if not wp.isnan(s):
@@ -47,6 +75,17 @@ def fold_kernel(best: wp.array2d(dtype=float), part: wp.array2d(dtype=float), mo
 
 @wp.kernel
 def projection_kernel(tf: TFParams, best: wp.array2d(dtype=float), out: wp.array2d(dtype=wp.vec4)):
+    """Classify the folded scalar of every pixel: ``(c(s) a(s), a(s))``, 0 where it is NaN.
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function.
+    best : wp.array2d(dtype=float)
+        ``(H, W)`` folded scalars.
+    out : wp.array2d(dtype=wp.vec4)
+        ``(H, W)`` premultiplied pixels, written.
+    """
     r, c = wp.tid()
     s = best[r, c]
     out[r, c] = wp.vec4(0.0, 0.0, 0.0, 0.0)
