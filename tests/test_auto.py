@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol import assets, bench, reference
+from warpvol import assets, reference
+from warpvol.studies import bench
 from warpvol.analysis import auto, metrics
 
 IMAGE = 40

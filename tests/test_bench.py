@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol import bench
+from warpvol.studies import bench
 from warpvol.renderers import registry
 from warpvol.indirect import peers
 

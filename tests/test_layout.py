@@ -32,14 +32,13 @@ MAX_LINES = 800
 # (test_allow_lists_are_current names the rows that are no longer needed).
 # Modules over MAX_LINES lines that are not split yet: being moved in issue 14.
 LONG_MODULES = {
-    "warpvol/bench.py": "being moved in issue 14",
+    "warpvol/studies/bench.py": "being moved in issue 14",
 }
 
 # Modules with a function-local `import warpvol ...`: being moved in issue 14.
 LOCAL_WARPVOL_IMPORTS = {
-    "warpvol/bench.py": "being moved in issue 14",
-    "warpvol/cli.py": "being moved in issue 14",
-    "warpvol/distributed_bench.py": "being moved in issue 14",
+    "warpvol/studies/bench.py": "being moved in issue 14",
+    "warpvol/studies/distributed_bench.py": "being moved in issue 14",
 }
 
 # Every public name of the former modules warpvol/reference.py and warpvol/indirect.py

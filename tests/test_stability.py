@@ -1,4 +1,4 @@
-"""Stability of every method (warpvol.stability): each behaviour's expected shape, at tiny sizes.
+"""Stability of every method (warpvol.studies.stability): each behaviour's expected shape, at tiny sizes.
 
 Every assertion states its tolerance and, in the comment beside it, what was measured on a 2-core
 machine (the numbers depend only on the scene, not on the machine). References: the float64
@@ -11,7 +11,8 @@ import json
 import numpy as np
 import pytest
 
-from warpvol import cli, stability
+from warpvol import cli
+from warpvol.studies import stability
 from warpvol.analysis import scenes
 
 ANGLES = (0, 15, 30, 45, 60, 75, 90)

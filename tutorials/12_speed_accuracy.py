@@ -24,7 +24,7 @@ from matplotlib.ticker import NullFormatter
 
 from _tutorial import plt, setup
 import warpvol as wv
-from warpvol import bench
+from warpvol.studies import bench
 
 run = setup("12", "Speed against accuracy", default_size=64, small_size=24)
 N = run.size

@@ -32,8 +32,8 @@ _LAZY = {"isosurface": "indirect", "surface_area": "indirect", "surface_distance
 # deprecated ones (warpvol/_compat.py).
 _MODULES = {"reference": "reference", "indirect": "indirect", "io": "io", "assets": "assets",
             "scenes": "analysis.scenes", "metrics": "analysis.metrics", "auto": "analysis.auto",
-            "bench": "bench", "stability": "stability",
-            "analysis": "analysis", "distributed": "distributed"}
+            "bench": "studies.bench", "stability": "studies.stability",
+            "analysis": "analysis", "distributed": "distributed", "studies": "studies"}
 
 
 def __getattr__(name):

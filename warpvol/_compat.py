@@ -47,6 +47,10 @@ MOVED = {
     "warpvol.comparison": "warpvol.analysis.comparison",
     # warpvol.distributed became a package (its names stay); its kernels moved into it
     "warpvol.distributed_kernel": "warpvol.distributed.composite_kernel",
+    # measurements over many renders: warpvol.studies
+    "warpvol.bench": "warpvol.studies.bench",
+    "warpvol.stability": "warpvol.studies.stability",
+    "warpvol.distributed_bench": "warpvol.studies.distributed_bench",
 }
 
 

@@ -16,7 +16,13 @@ import argparse
 import json
 import sys
 
-from . import _deprecate, _validate
+from . import _deprecate, _validate, assets
+from .analysis.comparison import compare
+from .io import load
+from .rendering import render
+from .scene.camera import Camera
+from .scene.lighting import Phong
+from .scene.transfer import TransferFunction
 
 DEFAULT_ASSET = "ct_head_headsq.nrrd"
 DEFAULT_PRESET = "ct_skin"
@@ -69,23 +75,19 @@ def _add_render(sub):
 def _run_render(args):
     import numpy as np
 
-    import warpvol as wv
-
-    from . import assets
-
     view_up = _triple("--view-up", args.view_up) if args.view_up else None
     if args.file is None:
         vol = assets.load_asset(DEFAULT_ASSET)
         preset = args.tf or DEFAULT_PRESET
         view_up = view_up if view_up is not None else DEFAULT_ASSET_VIEW_UP
     else:
-        vol = wv.load(args.file)
+        vol = load(args.file)
         preset = args.tf or "grayscale"
-    tf = wv.TransferFunction.preset(preset, range=_data_range(vol), unit_distance=args.unit_distance)
+    tf = TransferFunction.preset(preset, range=_data_range(vol), unit_distance=args.unit_distance)
     camera_kw = {"parallel_projection": args.parallel, "view_angle": args.view_angle}
     if view_up is not None:
         camera_kw["view_up"] = view_up
-    cam = wv.Camera.orbit(vol, azimuth=args.azimuth, elevation=args.elevation, width=args.size, height=args.size,
+    cam = Camera.orbit(vol, azimuth=args.azimuth, elevation=args.elevation, width=args.size, height=args.size,
                           zoom=args.zoom, **camera_kw)
     options = {"model": args.model, "step": args.step, "threads": args.threads, "device": args.device}
     if args.interpolation != "trilinear":
@@ -96,14 +98,14 @@ def _run_render(args):
         options["compositing"] = args.compositing
     shading = args.shading if args.shading is not None else args.model == "emission_absorption"
     if shading:
-        options["shading"] = wv.Phong()
+        options["shading"] = Phong()
     level = _level(args)
     if args.model == "isosurface":
         lo, hi = vol.scalar_range
         options["level"] = level if level is not None else 0.5 * (lo + hi)
     elif level is not None:
         raise SystemExit("--level only applies to --model isosurface")
-    img = wv.render(vol, tf, cam, method=args.method, **options)
+    img = render(vol, tf, cam, method=args.method, **options)
     dark = args.model in ("mip", "minip", "average", "emission")
     background = _triple("--background", args.background) if args.background else ((0.0,) * 3 if dark else (1.0,) * 3)
     img.save(args.output, background=background)
@@ -150,7 +152,7 @@ def _add_bench(sub):
                     "caster on 1 and all threads against pyvista/VTK's fixed_point mapper on the same scene, "
                     "transfer function, camera and sample distance (median of warm runs; compile time separate).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    from . import bench
+    from .studies import bench
 
     bench.add_arguments(p)
     p.set_defaults(func=lambda args: bench.run_from_args(args))
@@ -165,7 +167,7 @@ def _add_stability(sub):
                     "termination against its bound and front-to-back against back-to-front. Writes "
                     "stability.json and PNG charts.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    from . import stability
+    from .studies import stability
 
     stability.add_arguments(p)
     p.set_defaults(func=lambda args: stability.run_from_args(args))
@@ -209,10 +211,6 @@ def _add_compare(sub):
 
 
 def _run_compare(args):
-    import warpvol as wv
-
-    from . import assets
-
     level = _level(args)
     if level is not None and args.no_iso:
         raise ValueError("--level and --no-iso exclude each other")
@@ -224,14 +222,14 @@ def _run_compare(args):
         preset = args.tf or DEFAULT_PRESET
         view_up = view_up if view_up is not None else DEFAULT_ASSET_VIEW_UP
     else:
-        vol = wv.load(args.file)
+        vol = load(args.file)
         preset = args.tf or "grayscale"
-    tf = wv.TransferFunction.preset(preset, range=_data_range(vol))
+    tf = TransferFunction.preset(preset, range=_data_range(vol))
     camera_kw = {} if view_up is None else {"view_up": view_up}
-    cam = wv.Camera.orbit(vol, azimuth=args.azimuth, elevation=args.elevation, width=args.size, height=args.size,
+    cam = Camera.orbit(vol, azimuth=args.azimuth, elevation=args.elevation, width=args.size, height=args.size,
                           **camera_kw)
     extra = {"background": _triple("--background", args.background)} if args.background else {}
-    fig, numbers = wv.compare(vol, tf, cam, methods=args.methods, level=False if args.no_iso else level,
+    fig, numbers = compare(vol, tf, cam, methods=args.methods, level=False if args.no_iso else level,
                               reference=args.reference, backend=args.backend, progress=not args.quiet, **extra)
     from pathlib import Path
 
@@ -266,9 +264,7 @@ def _add_lists(sub):
 
 
 def _run_presets(args):
-    import warpvol as wv
-
-    for name in wv.TransferFunction.presets():
+    for name in TransferFunction.presets():
         print(name)
     return 0
 

@@ -231,7 +231,7 @@ def fit_calibration(points):
 
 
 def write_calibration(sweep, path=None):
-    """Write the cost table fitted to a :func:`warpvol.bench.run_sweep` result as JSON; returns the path.
+    """Write the cost table fitted to a :func:`warpvol.studies.bench.run_sweep` result as JSON; returns the path.
 
     Parameters
     ----------

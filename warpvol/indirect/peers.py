@@ -95,7 +95,7 @@ Known sources of difference (fixed-point mapper vs ``method="raycast"``)
   about ``N / (N - 1)`` about its centre for a footprint ``N`` pixels wide (3 % for 32 pixels,
   0.4 % for 256): the dominant difference at tiny image sizes (alpha RMSE 0.016 at 32 x 32 on a
   Gaussian blob, 0.004 after undoing the stretch), small at 512 x 512 (RMSE 0.003 on the
-  :mod:`warpvol.bench` scene). The GPU mapper draws straight into the framebuffer and has no such
+  :mod:`warpvol.studies.bench` scene). The GPU mapper draws straight into the framebuffer and has no such
   stretch (alpha RMSE 0.0015 on the same 32 x 32 blob with Mesa llvmpipe).
 - **8-bit read-back.** Colour and alpha are quantised to 1/255 (RMSE contribution about 0.001).
 - **Threads.** VTK's fixed-point mapper interleaves scan lines over threads and documents that the
