@@ -1,6 +1,6 @@
 """Benchmark: warpvol's ray caster on 1 and all threads against VTK's mappers, on one fixed scene.
 
-``python -m warpvol.bench`` (or ``warpvol bench``) renders the :func:`bench_volume` scene with
+``python -m warpvol.studies.bench`` (or ``warpvol bench``) renders the :func:`bench_volume` scene with
 ``method="raycast"`` and with each requested VTK mapper (:func:`warpvol.peers.render_vtk`) on the
 same volume, transfer function, camera and sample distance, and prints:
 
@@ -60,7 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .renderers import registry as _registry
+from ..renderers import registry as _registry
 
 __all__ = ["run_bench", "bench_volume", "bench_transfer_function", "main", "add_arguments", "run_from_args",
            "QUICK_SIZE", "QUICK_IMAGE", "run_sweep", "sweep_points", "sweep_scenes", "pareto_front",
@@ -118,7 +118,7 @@ def bench_transfer_function():
 
 def _rmse(a, b):
     try:
-        from .analysis.metrics import rmse
+        from ..analysis.metrics import rmse
     except ImportError:  # metrics module not there: same definition locally
         rmse = None
     if rmse is not None:
@@ -143,8 +143,8 @@ def _loadavg():
 
 def _raycast_loaded():
     """Whether this process has already loaded the ray-cast kernel module (then no compile or cache load)."""
-    from . import _device
-    from .renderers import raycast_kernel
+    from .. import _device
+    from ..renderers import raycast_kernel
 
     return _device.module_loaded(raycast_kernel.raycast_kernel)
 
@@ -209,9 +209,9 @@ def run_bench(size=DEFAULT_SIZE, image=DEFAULT_IMAGE, step_voxels=1.0, repeats=3
     """
     import warpvol as wv
 
-    from . import _device, _parallel
-    from .indirect import peers as _peers
-    from . import _validate
+    from .. import _device, _parallel
+    from ..indirect import peers as _peers
+    from .. import _validate
 
     if quick:
         size, image = QUICK_SIZE, QUICK_IMAGE
@@ -534,14 +534,14 @@ def peak_memory(fn):
     ``python_bytes`` is tracemalloc's peak (Python objects and numpy buffers) during the call,
     ``warp_bytes`` the peak of Warp's native allocation tracker (``None`` where it is unavailable).
     """
-    from . import _device
+    from .. import _device
 
     was_tracing = tracemalloc.is_tracing()
     if not was_tracing:
         tracemalloc.start()
     tracemalloc.reset_peak()
     base = tracemalloc.get_traced_memory()[0]
-    stop = _device.peak_tracker("warpvol.bench")
+    stop = _device.peak_tracker("warpvol.studies.bench")
     try:
         result = fn()
     finally:
@@ -588,8 +588,8 @@ def sweep_scenes(names=None, quick=False, size=None):
     """
     import warpvol as wv
 
-    from . import assets
-    from .analysis import scenes
+    from .. import assets
+    from ..analysis import scenes
 
     if names is None:
         names = [k for k, v in SWEEP_SCENES.items() if v[2] or not quick]
@@ -613,7 +613,7 @@ def sweep_scenes(names=None, quick=False, size=None):
 
 
 def _validate_int(name, value, low):
-    from . import _validate
+    from .. import _validate
 
     return _validate.integer(name, value, low=low)
 
@@ -629,7 +629,7 @@ def _resize(rgba, shape):
 
 
 def _scores(rgba, ref):
-    from .analysis import metrics
+    from ..analysis import metrics
 
     rgba = _resize(np.asarray(rgba, dtype=np.float64), ref.shape[:2])
     return {"rmse": metrics.rmse(rgba, ref), "max_abs": metrics.max_abs(rgba, ref),
@@ -689,7 +689,7 @@ def _measure(vol, tf, cam, method, knobs, repeats, ref, fixed):
 
 def _peer_points(vol, tf, cam, ref, steps, repeats, mappers, threads):
     """VTK rows for each available mapper and sample distance, and the availability notes."""
-    from .indirect import peers as _peers
+    from ..indirect import peers as _peers
 
     rows, available = [], {}
     for mapper in mappers:
@@ -720,7 +720,7 @@ def _reference(entry, cam, quick):
     """The scene's reference rgba (float64) and a description of it."""
     if entry["exact"] is not None:
         return np.asarray(entry["exact"](cam), dtype=np.float64), {"kind": "exact", "what": entry["description"]}
-    from . import reference
+    from .. import reference
 
     t0 = time.perf_counter()
     img = reference.converged(entry["volume"], entry["tf"], cam, tolerance=3e-4 if quick else 1e-4, max_levels=7)
@@ -770,8 +770,8 @@ def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None
     import warpvol as wv
     from tqdm.auto import tqdm
 
-    from . import _device, _parallel, _validate
-    from .indirect import peers as _peers
+    from .. import _device, _parallel, _validate
+    from ..indirect import peers as _peers
 
     quick = _validate.boolean("quick", quick)
     repeats = _validate.integer("repeats", repeats, low=3)
@@ -883,7 +883,7 @@ def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None
         plot_sweep(result, out / "sweep.png")
         files["chart"] = str(out / "sweep.png")
     if calibrate is not None:
-        from .analysis import auto
+        from ..analysis import auto
 
         auto.write_calibration(result, calibrate)
         files["calibration"] = str(calibrate)
@@ -1097,9 +1097,9 @@ def run_from_args(args):
 
 
 def main(argv=None):
-    """``python -m warpvol.bench [--quick] [-o DIR]`` (sweep) or ``... --targets [-o out.json]`` (perf targets)."""
+    """``python -m warpvol.studies.bench [--quick] [-o DIR]`` (sweep) or ``... --targets [-o out.json]`` (perf targets)."""
     parser = argparse.ArgumentParser(
-        prog="python -m warpvol.bench",
+        prog="python -m warpvol.studies.bench",
         description="Speed against accuracy: every method's quality knobs on analytic and real scenes, "
                     "scored against exact or converged references, with VTK's mappers as points "
                     "(default), or with --targets the perf-target table: raycast on 1 and all threads "

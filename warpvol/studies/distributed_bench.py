@@ -1,6 +1,6 @@
 """Benchmark of ``render_distributed``: worker scaling and out-of-core rendering.
 
-Run ``python -m warpvol.distributed_bench`` (``--help`` for the options). Two experiments on a
+Run ``python -m warpvol.studies.distributed_bench`` (``--help`` for the options). Two experiments on a
 ``distributed.LocalCluster`` of worker processes with one thread each:
 
 1. **Scaling.** A synthetic volume held in the cluster's memory (``client.persist``), rendered
@@ -219,7 +219,7 @@ def out_of_core(gib=2.0, chunk=164, memory_limit="1GiB", size=256, workers=2, wo
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="python -m warpvol.distributed_bench", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m warpvol.studies.distributed_bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--size", type=int, default=512, help="image width and height (default 512)")
     p.add_argument("--repeat", type=int, default=2, help="timed renders per worker count (default 2)")
     p.add_argument("--scaling-size", type=int, default=256, help="edge of the scaling volume (default 256)")
@@ -264,6 +264,6 @@ def main(argv=None):
 
 if __name__ == "__main__":
     # Run the importable module's main, so that workers unpickle its functions by reference
-    from warpvol import distributed_bench
+    from warpvol.studies import distributed_bench
 
     raise SystemExit(distributed_bench.main())

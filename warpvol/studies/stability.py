@@ -61,13 +61,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _validate
-from .scene.camera import Camera
-from .scene.lighting import Phong
-from .renderers import registry as _registry
-from .rendering import render
-from .scene.transfer import TransferFunction
-from .scene.volume import Volume
+from .. import _validate
+from ..scene.camera import Camera
+from ..scene.lighting import Phong
+from ..renderers import registry as _registry
+from ..rendering import render
+from ..scene.transfer import TransferFunction
+from ..scene.volume import Volume
 
 __all__ = ["STUDIES", "angle_scene", "thin_shell", "high_frequency_tf", "flat_blocks", "reference_image",
            "method_variants", "angle_sweep", "axis_switch_jump", "zoom_sweep", "convergence",
@@ -95,7 +95,7 @@ def angle_scene(n=32):
 
     Real data with voxel-scale detail (skin, bone), anisotropic spacing. Deterministic.
     """
-    from . import assets
+    from .. import assets
 
     n = _validate.integer("n", n, low=4, high=512)
     ct = assets.load_asset("ct_head_headsq")
@@ -128,7 +128,7 @@ def high_frequency_tf(n=24, peaks=6):
     The field changes slowly, the TF fast: a sample spacing that resolves the field skips whole
     tents of the TF. This is the case pre-integration (Engel, Kraus & Ertl 2001) was made for.
     """
-    from .analysis import scenes
+    from ..analysis import scenes
 
     n = _validate.integer("n", n, low=8, high=512)
     peaks = _validate.integer("peaks", peaks, low=1, high=64)
@@ -165,8 +165,8 @@ def reference_image(vol, tf, cam, *, ref_divisor=16, **options):
         Richardson estimate ``RMSE(I(2 h_ref), I(h_ref)) / (2^1 - 1)`` (order 1 assumed: an upper
         bound for any order >= 1).
     """
-    from . import reference
-    from .analysis import metrics
+    from .. import reference
+    from ..analysis import metrics
 
     h = float(np.min(vol.spacing)) / ref_divisor
     fine = reference.render_arrays(vol, tf, cam, step=h, **options).rgba
@@ -336,7 +336,7 @@ def convergence(vol, tf, steps_voxels=(2.0, 1.0, 0.5, 0.25), *, azimuth=30.0, el
     The order is the slope ``p`` of the least-squares line ``log E = log K + p log h`` through the
     points; a first-order scheme halves its error per halving of ``h``, a second-order one quarters it.
     """
-    from .analysis import metrics
+    from ..analysis import metrics
 
     cam = _orbit(vol, azimuth, elevation, image)
     ref = exact(cam) if exact is not None else reference_image(vol, tf, cam, ref_divisor=ref_divisor)[0]
@@ -367,7 +367,7 @@ def classification_study(vol, tf, steps_voxels=(2.0, 1.0, 0.5, 0.25), *, azimuth
     dict
         ``steps``, ``errors`` (classification -> list), ``order`` (classification -> slope).
     """
-    from .analysis import metrics
+    from ..analysis import metrics
 
     cam = _orbit(vol, azimuth, elevation, image)
     ref, ref_err = reference_image(vol, tf, cam, ref_divisor=ref_divisor)
@@ -395,8 +395,8 @@ def flat_shading(vol, tf, *, azimuth=30.0, elevation=20.0, image=32):
         ``nan_count``, ``finite`` (all values finite), ``max_abs_vs_reference``, ``alpha_max``,
         ``flat_fraction`` (fraction of voxels whose central difference is exactly 0).
     """
-    from . import reference
-    from .analysis import metrics
+    from .. import reference
+    from ..analysis import metrics
 
     cam = _orbit(vol, azimuth, elevation, image)
     phong = Phong()
@@ -582,7 +582,7 @@ def run_stability(out_dir="warpvol-stability", *, quick=False, studies=STUDIES, 
     """
     from tqdm.auto import tqdm
 
-    from .analysis import scenes
+    from ..analysis import scenes
 
     studies = tuple(studies)
     for s in studies:
@@ -715,8 +715,8 @@ def run_from_args(args):
 
 
 def main(argv=None):
-    """``python -m warpvol.stability [--quick] [-o DIR] [--study NAME ...]``."""
-    parser = argparse.ArgumentParser(prog="python -m warpvol.stability",
+    """``python -m warpvol.studies.stability [--quick] [-o DIR] [--study NAME ...]``."""
+    parser = argparse.ArgumentParser(prog="python -m warpvol.studies.stability",
                                      description="Error of every method against view angle, zoom, step, "
                                                  "classification and shortcuts; JSON and PNG charts.")
     add_arguments(parser)
