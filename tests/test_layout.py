@@ -28,17 +28,14 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "warpvol"
 MAX_LINES = 800
 
-# Known offenders outside the moves done so far. Remove a row once its module is fixed
-# (test_allow_lists_are_current names the rows that are no longer needed).
-# Modules over MAX_LINES lines that are not split yet: being moved in issue 14.
+# Known offenders (path -> why): empty since the layout of issue 14 is done, and they stay empty
+# (test_allow_lists_are_empty); test_allow_lists_are_current names rows that are no longer needed.
+# Modules over MAX_LINES lines
 LONG_MODULES = {
-    "warpvol/studies/bench.py": "being moved in issue 14",
 }
 
-# Modules with a function-local `import warpvol ...`: being moved in issue 14.
+# Modules with a function-local `import warpvol ...`
 LOCAL_WARPVOL_IMPORTS = {
-    "warpvol/studies/bench.py": "being moved in issue 14",
-    "warpvol/studies/distributed_bench.py": "being moved in issue 14",
 }
 
 # Every public name of the former modules warpvol/reference.py and warpvol/indirect.py
@@ -369,8 +366,6 @@ def test_allow_lists_are_current():
         pytest.skip("allow-list rows no longer needed, remove them: " + ", ".join(stale))
 
 
-def test_allow_lists_do_not_cover_the_moved_modules():
-    mine = ("warpvol/reference/", "warpvol/indirect/", "warpvol/_compat.py", "warpvol/__init__.py")
-    for table in (LONG_MODULES, LOCAL_WARPVOL_IMPORTS):
-        assert not [rel for rel in table if rel.startswith(mine)]
-        assert set(table.values()) == {"being moved in issue 14"}
+def test_allow_lists_are_empty():
+    """Issue 14 is done: every module is under MAX_LINES lines and none imports warpvol inside a function."""
+    assert LONG_MODULES == {} and LOCAL_WARPVOL_IMPORTS == {}

@@ -28,6 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..distributed import render_distributed
+from ..rendering import render
+from ..scene.camera import Camera
+from ..scene.transfer import TransferFunction
+from ..scene.volume import Volume
+
 
 def _synthetic_block(block, block_info=None, shape=None, seed=0):
     """Smooth blobs plus a little noise on the global grid (so every brick is different)."""
@@ -49,12 +55,10 @@ def synthetic(shape, chunks):
 
 
 def _scene(shape, size):
-    import warpvol as wv
-
-    tf = wv.TransferFunction.from_colormap("viridis", opacity=[(-0.2, 0.0), (0.4, 0.05), (1.2, 0.6)],
-                                           range=(-1.0, 1.5))
-    proxy = wv.Volume(np.zeros((2, 2, 2), np.float32), spacing=np.asarray(shape[::-1], float) - 1.0)
-    cam = wv.Camera.orbit(proxy, azimuth=30, elevation=20, width=size, height=size)
+    tf = TransferFunction.from_colormap("viridis", opacity=[(-0.2, 0.0), (0.4, 0.05), (1.2, 0.6)],
+                                        range=(-1.0, 1.5))
+    proxy = Volume(np.zeros((2, 2, 2), np.float32), spacing=np.asarray(shape[::-1], float) - 1.0)
+    cam = Camera.orbit(proxy, azimuth=30, elevation=20, width=size, height=size)
     return tf, cam
 
 
@@ -125,8 +129,6 @@ def _cluster(workers, memory_limit):
 
 def scaling(shape=(256, 256, 256), chunks=64, size=512, repeat=2, workers=(1, 2)):
     """Best warm render time for each worker count on a persisted synthetic volume."""
-    import warpvol as wv
-
     tf, cam = _scene(shape, size)
     times = {}
     for n in workers:
@@ -137,11 +139,11 @@ def scaling(shape=(256, 256, 256), chunks=64, size=512, repeat=2, workers=(1, 2)
             from distributed import wait
 
             wait(src)
-            wv.render_distributed(src, tf, cam, client=client)  # warm: Warp kernels loaded on every worker
+            render_distributed(src, tf, cam, client=client)  # warm: Warp kernels loaded on every worker
             best = math.inf
             for _ in range(repeat):
                 t = time.perf_counter()
-                img = wv.render_distributed(src, tf, cam, client=client)
+                img = render_distributed(src, tf, cam, client=client)
                 best = min(best, time.perf_counter() - t)
             times[n] = {"seconds": best, "samples": img.info["samples"], "bricks": img.info["distributed"]["bricks"]}
         finally:
@@ -151,14 +153,14 @@ def scaling(shape=(256, 256, 256), chunks=64, size=512, repeat=2, workers=(1, 2)
     if 1 in times and 2 in times:
         out["ratio_1_over_2"] = times[1]["seconds"] / times[2]["seconds"]
     # Baseline on this machine now: one process, wv.render on 1 and 2 threads
-    vol = wv.Volume(synthetic(shape, chunks).compute(scheduler="threads"))
-    wv.render(vol, tf, cam.replace(width=32, height=32), early_termination=None)
+    vol = Volume(synthetic(shape, chunks).compute(scheduler="threads"))
+    render(vol, tf, cam.replace(width=32, height=32), early_termination=None)
     single = {}
     for threads in (1, 2):
         best = math.inf
         for _ in range(repeat):
             t = time.perf_counter()
-            wv.render(vol, tf, cam, early_termination=None, threads=threads)
+            render(vol, tf, cam, early_termination=None, threads=threads)
             best = min(best, time.perf_counter() - t)
         single[threads] = best
     out["single_machine_threads"] = single
@@ -169,8 +171,6 @@ def scaling(shape=(256, 256, 256), chunks=64, size=512, repeat=2, workers=(1, 2)
 def out_of_core(gib=2.0, chunk=164, memory_limit="1GiB", size=256, workers=2, workdir=None, keep=False,
                 image_path=None):
     """Write ``gib`` GiB of float32 to a zarr store and render it with ``memory_limit`` workers."""
-    import warpvol as wv
-
     n = int(round((gib * 2**30 / 4) ** (1.0 / 3.0)))
     n = max(chunk, int(math.ceil(n / chunk)) * chunk)
     shape = (n, n, n)
@@ -191,7 +191,7 @@ def out_of_core(gib=2.0, chunk=164, memory_limit="1GiB", size=256, workers=2, wo
         with _MemoryWatch(client) as watch:
             before = set(client.scheduler_info()["workers"])
             t = time.perf_counter()
-            img = wv.render_distributed(str(path), tf, cam, client=client)
+            img = render_distributed(str(path), tf, cam, client=client)
             result["render_seconds"] = time.perf_counter() - t
             after = set(client.scheduler_info()["workers"])
         sampled = client.run(_stop_rss_sampler) if before == after else {}
