@@ -2,12 +2,13 @@
 
 - Every old path in ``warpvol._compat.MOVED`` imports, in each way a caller may spell it, to the very
   module object of its new path, with a ``DeprecationWarning`` that names the new path and points at
-  the importing line; the public names work through it.
-- The modules that became packages (``warpvol.reference``, ``warpvol.indirect``) keep every public
-  name of the old module.
+  the importing line; the public names work through it. The short names of moved modules
+  (``wv.scenes``, ``from warpvol import bench``: ``warpvol._MODULES``) stay public and quiet.
+- The modules that became packages (``warpvol.reference``, ``warpvol.indirect``,
+  ``warpvol.distributed``) keep every public name of the old module.
 - warpvol itself never imports an old path.
-- No module is over ``MAX_LINES`` lines, and none has a function-local ``import warpvol`` (outside
-  the explicit allow-lists below, which only shrink).
+- No module is over ``MAX_LINES`` lines, and none has a function-local ``import warpvol`` (the
+  allow-lists below are empty).
 """
 
 import ast

@@ -1,8 +1,10 @@
 """Old import paths of moved modules, kept working for one release.
 
 ``MOVED`` maps each old dotted module name to its new one; later moves add rows. A package whose
-name did not change (``warpvol.indirect``, ``warpvol.reference``: the old modules became packages
-that re-export their public names) needs no row.
+name did not change (``warpvol.indirect``, ``warpvol.reference``, ``warpvol.distributed``: the old
+modules became packages that re-export their public names) needs no row. The short names
+``wv.scenes``, ``wv.bench``, ... of moved modules stay public (``warpvol._MODULES``): only the old
+dotted paths (``import warpvol.scenes``) warn.
 
 :func:`install` (called by ``warpvol/__init__``; it imports nothing and does nothing else) puts a
 finder first on ``sys.meta_path`` that answers only for the names in ``MOVED`` (first, so that the
