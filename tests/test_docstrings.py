@@ -24,8 +24,6 @@ from warpvol import _compat
 # rows that are no longer needed). A row follows its module when it moves (warpvol._compat.MOVED).
 NOT_YET = {
     # being moved into subpackages (issue 14); documented once they sit in their new packages
-    "warpvol.bench": "being moved in issue 14",
-    "warpvol.stability": "being moved in issue 14",
     "warpvol.distributed_bench": "being moved in issue 14",
 }
 
