@@ -23,8 +23,7 @@ from warpvol import _compat
 # Modules not covered yet, each with why. Only ever remove rows (test_allow_list_is_current names the
 # rows that are no longer needed). A row follows its module when it moves (warpvol._compat.MOVED).
 NOT_YET = {
-    # being moved into subpackages (issue 14); documented once they sit in their new packages
-    "warpvol.distributed_bench": "being moved in issue 14",
+    # empty since issue 14: every module is covered (a new row needs a reason, e.g. a module in the middle of a move)
 }
 
 _HEADER = re.compile(r"^-{3,}\s*$")

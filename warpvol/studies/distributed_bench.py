@@ -47,7 +47,20 @@ def _synthetic_block(block, block_info=None, shape=None, seed=0):
 
 
 def synthetic(shape, chunks):
-    """A lazy dask array (nz, ny, nx) of the synthetic field."""
+    """A lazy dask array (nz, ny, nx) of the synthetic field.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        ``(nz, ny, nx)``.
+    chunks : int or tuple
+        Dask chunks (the bricks of ``render_distributed``).
+
+    Returns
+    -------
+    dask.array.Array
+        float32; every block is computed on the global grid, so bricks differ.
+    """
     import dask.array as da
 
     return da.zeros(shape, chunks=chunks, dtype=np.float32).map_blocks(_synthetic_block, shape=shape,
@@ -128,7 +141,27 @@ def _cluster(workers, memory_limit):
 
 
 def scaling(shape=(256, 256, 256), chunks=64, size=512, repeat=2, workers=(1, 2)):
-    """Best warm render time for each worker count on a persisted synthetic volume."""
+    """Best warm render time for each worker count on a persisted synthetic volume.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        ``(nz, ny, nx)`` of the synthetic volume.
+    chunks : int
+        Brick edge in voxels.
+    size : int
+        Image width and height in pixels.
+    repeat : int
+        Timed renders per worker count (after one warm-up); the best counts.
+    workers : sequence of int
+        Worker counts to try, one ``LocalCluster`` each.
+
+    Returns
+    -------
+    dict
+        ``workers`` (count -> seconds, samples, bricks), ``ratio_1_over_2`` when both ran, and the
+        one-process baseline ``single_machine_threads`` / ``thread_ratio_1_over_2``.
+    """
     tf, cam = _scene(shape, size)
     times = {}
     for n in workers:
@@ -170,7 +203,33 @@ def scaling(shape=(256, 256, 256), chunks=64, size=512, repeat=2, workers=(1, 2)
 
 def out_of_core(gib=2.0, chunk=164, memory_limit="1GiB", size=256, workers=2, workdir=None, keep=False,
                 image_path=None):
-    """Write ``gib`` GiB of float32 to a zarr store and render it with ``memory_limit`` workers."""
+    """Write ``gib`` GiB of float32 to a zarr store and render it with ``memory_limit`` workers.
+
+    Parameters
+    ----------
+    gib : float
+        Data size in GiB, about: the cube's edge is rounded up to a multiple of ``chunk``.
+    chunk : int
+        Brick edge in voxels.
+    memory_limit : str or int
+        Dask ``memory_limit`` of each worker.
+    size : int
+        Image width and height in pixels.
+    workers : int
+        Worker processes.
+    workdir : str, optional
+        Folder for the zarr store (default the system temp folder).
+    keep : bool
+        Keep the store (default False: it is deleted).
+    image_path : str, optional
+        Save the render there as PNG.
+
+    Returns
+    -------
+    dict
+        Shape, sizes, timings, ``ok``, ``peak_worker_memory_gib``, ``peak_fraction_of_limit``,
+        ``spilled_gib``, ``worker_restarts``, ``bricks`` and ``samples``.
+    """
     n = int(round((gib * 2**30 / 4) ** (1.0 / 3.0)))
     n = max(chunk, int(math.ceil(n / chunk)) * chunk)
     shape = (n, n, n)
@@ -219,6 +278,18 @@ def out_of_core(gib=2.0, chunk=164, memory_limit="1GiB", size=256, workers=2, wo
 
 
 def main(argv=None):
+    """``python -m warpvol.studies.distributed_bench`` (``--help`` for the options).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0.
+    """
     p = argparse.ArgumentParser(prog="python -m warpvol.studies.distributed_bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--size", type=int, default=512, help="image width and height (default 512)")
     p.add_argument("--repeat", type=int, default=2, help="timed renders per worker count (default 2)")
