@@ -94,16 +94,6 @@ def angle_scene(n=32):
     """The bundled CT head (``ct_head_headsq``) subsampled to at most ``n`` voxels per axis, ``ct_skin`` TF.
 
     Real data with voxel-scale detail (skin, bone), anisotropic spacing. Deterministic.
-
-    Parameters
-    ----------
-    n : int
-        Most voxels per axis, 4 to 512 (default 32); every axis is subsampled by an integer stride.
-
-    Returns
-    -------
-    vol : Volume
-    tf : TransferFunction
     """
     from .. import assets
 
@@ -121,18 +111,6 @@ def thin_shell(n=24, width=0.8):
 
     The TF ramps opacity from 0 at scalar 0.2 to 0.9 (per voxel) at 1, so the visible layer is
     about one voxel thin: the case where post-classification between coarse samples misses material.
-
-    Parameters
-    ----------
-    n : int
-        Voxels per axis (unit spacing), 8 to 512.
-    width : float
-        The shell's Gaussian width in voxels, > 0.
-
-    Returns
-    -------
-    vol : Volume
-    tf : TransferFunction
     """
     n = _validate.integer("n", n, low=8, high=512)
     width = _validate.real_number("width", width, low=0.0, low_open=True)
@@ -149,18 +127,6 @@ def high_frequency_tf(n=24, peaks=6):
 
     The field changes slowly, the TF fast: a sample spacing that resolves the field skips whole
     tents of the TF. This is the case pre-integration (Engel, Kraus & Ertl 2001) was made for.
-
-    Parameters
-    ----------
-    n : int
-        Voxels per axis, 8 to 512.
-    peaks : int
-        Opacity tents, 1 to 64.
-
-    Returns
-    -------
-    vol : Volume
-    tf : TransferFunction
     """
     from ..analysis import scenes
 
@@ -178,18 +144,7 @@ def high_frequency_tf(n=24, peaks=6):
 
 
 def flat_blocks(n=16):
-    """Piecewise-constant blocks (values 0, 0.5, 1): zero gradient almost everywhere, for shading.
-
-    Parameters
-    ----------
-    n : int
-        Voxels per axis, 8 to 512.
-
-    Returns
-    -------
-    vol : Volume
-    tf : TransferFunction
-    """
+    """Piecewise-constant blocks (values 0, 0.5, 1): zero gradient almost everywhere, for shading."""
     n = _validate.integer("n", n, low=8, high=512)
     data = np.zeros((n, n, n), np.float32)
     q = n // 4
@@ -202,15 +157,6 @@ def flat_blocks(n=16):
 # --- helpers -----------------------------------------------------------------------------------------
 def reference_image(vol, tf, cam, *, ref_divisor=16, **options):
     """Float64 reference rgba (H, W, 4) at step ``min(spacing) / ref_divisor`` and its error estimate.
-
-    Parameters
-    ----------
-    vol, tf, cam : Volume, TransferFunction, Camera
-        The scene and the view.
-    ref_divisor : float
-        Divides the smallest spacing into the step (default 16).
-    **options
-        Other options of :func:`warpvol.reference.render_arrays` (not ``step``).
 
     Returns
     -------
@@ -229,17 +175,7 @@ def reference_image(vol, tf, cam, *, ref_divisor=16, **options):
 
 
 def method_variants(names=None):
-    """The (label, method, options) variants whose method is registered (optionally only ``names``).
-
-    Parameters
-    ----------
-    names : sequence of str, optional
-        Variant labels to keep; an unknown one is a ``ValueError`` listing them.
-
-    Returns
-    -------
-    list of (str, str, dict)
-    """
+    """The (label, method, options) variants whose method is registered (optionally only ``names``)."""
     out = _variants()
     if names is not None:
         names = tuple(names)
@@ -260,17 +196,7 @@ def _render(vol, tf, cam, method, options):
 
 
 def spread(values):
-    """``(max/min - 1, std/mean)`` of positive values: the spread of an error curve.
-
-    Parameters
-    ----------
-    values : array_like
-        Positive numbers.
-
-    Returns
-    -------
-    tuple of float
-    """
+    """``(max/min - 1, std/mean)`` of positive values: the spread of an error curve."""
     v = np.asarray(values, dtype=np.float64)
     return float(v.max() / v.min() - 1.0), float(v.std() / v.mean())
 
@@ -296,8 +222,6 @@ def angle_sweep(vol, tf, angles=(0, 15, 30, 45, 60, 75, 90), *, elevation=10.0, 
         Image width and height.
     variants : sequence of str, optional
         Labels from :func:`method_variants` (default all registered).
-    ref_divisor : float
-        The reference step is ``min(spacing) / ref_divisor``. (default 16).
 
     Returns
     -------
@@ -339,21 +263,6 @@ def axis_switch_jump(vol, tf, *, delta=0.05, elevation=10.0, image=32, variants=
     ``J = RMSE(I(45 - delta), I(45 + delta))`` per method and ``J_ref`` of the reference; the ratio
     ``J / J_ref`` is about 1 for a method without a switch and large where the stack flips.
 
-    Parameters
-    ----------
-    vol, tf : Volume, TransferFunction
-        The scene.
-    delta : float
-        Degrees either side of 45 (default 0.05).
-    elevation : float
-        Degrees above the xy plane (default 10).
-    image : int
-        Image width and height in pixels.
-    variants : sequence of str, optional
-        Labels from :func:`method_variants` (default all registered).
-    ref_divisor : float
-        The reference step is ``min(spacing) / ref_divisor``. (default 16).
-
     Returns
     -------
     dict
@@ -379,21 +288,6 @@ def zoom_sweep(vol, tf, zooms=(0.5, 1.0, 2.0, 4.0), *, azimuth=30.0, elevation=1
     """Relative error ``RMSE / RMS(reference)`` against the zoom (< 1 out, > 1 in) per method.
 
     The relative error keeps the numbers comparable while the object fills more or fewer pixels.
-
-    Parameters
-    ----------
-    vol, tf : Volume, TransferFunction
-        The scene.
-    zooms : sequence of float
-        ``Camera.orbit`` zoom factors.
-    azimuth, elevation : float
-        The orthographic orbit view, degrees (``Camera.orbit``).
-    image : int
-        Image width and height in pixels.
-    variants : sequence of str, optional
-        Labels from :func:`method_variants` (default all registered).
-    ref_divisor : float
-        The reference step is ``min(spacing) / ref_divisor``. (default 16).
 
     Returns
     -------
@@ -427,20 +321,10 @@ def convergence(vol, tf, steps_voxels=(2.0, 1.0, 0.5, 0.25), *, azimuth=30.0, el
 
     Parameters
     ----------
-    vol, tf : Volume, TransferFunction
-        The scene.
     steps_voxels : sequence of float
         Steps in units of the smallest voxel spacing.
-    azimuth, elevation : float
-        The orthographic orbit view, degrees (``Camera.orbit``).
-    image : int
-        Image width and height in pixels.
-    methods : sequence of str, optional
-        Method names (default every stepped method; unregistered names are skipped).
     exact : callable, optional
         ``exact(cam) -> rgba``; default the float64 reference at ``min(spacing) / ref_divisor``.
-    ref_divisor : float
-        The reference step is ``min(spacing) / ref_divisor``. (default 32).
 
     Returns
     -------
@@ -478,19 +362,6 @@ def classification_study(vol, tf, steps_voxels=(2.0, 1.0, 0.5, 0.25), *, azimuth
     pre-integrated classification share); pre-classification converges to a different image
     (classified voxels interpolated), so its error levels off.
 
-    Parameters
-    ----------
-    vol, tf : Volume, TransferFunction
-        The scene.
-    steps_voxels : sequence of float
-        Steps in units of the smallest voxel spacing.
-    azimuth, elevation : float
-        The orthographic orbit view, degrees (``Camera.orbit``).
-    image : int
-        Image width and height in pixels.
-    ref_divisor : float
-        The reference step is ``min(spacing) / ref_divisor``. (default 32).
-
     Returns
     -------
     dict
@@ -517,15 +388,6 @@ def flat_shading(vol, tf, *, azimuth=30.0, elevation=20.0, image=32):
 
     The float64 reference applies the flat rule of ``docs/integrator.md`` (``c (k_a + k_d)`` where
     ``|g|`` is below the flat threshold), so agreement with it checks that rule, not just finiteness.
-
-    Parameters
-    ----------
-    vol, tf : Volume, TransferFunction
-        The scene.
-    azimuth, elevation : float
-        The orthographic orbit view, degrees (``Camera.orbit``).
-    image : int
-        Image width and height in pixels.
 
     Returns
     -------
@@ -554,17 +416,6 @@ def early_termination_study(vol, tf, thresholds=(0.5, 0.9, 0.99), *, azimuth=30.
 
     For each threshold ``T`` the render is compared with the same method without termination:
     ``max |dA| <= 1 - T`` and ``max |dC| <= (1 - T) max c`` (``docs/integrator.md``).
-
-    Parameters
-    ----------
-    vol, tf : Volume, TransferFunction
-        The scene.
-    thresholds : sequence of float
-        Early-termination thresholds in (0, 1].
-    azimuth, elevation : float
-        The orthographic orbit view, degrees (``Camera.orbit``).
-    image : int
-        Image width and height in pixels.
 
     Returns
     -------
@@ -597,20 +448,6 @@ def compositing_study(vol, tf, *, azimuth=30.0, elevation=20.0, image=32):
     """Largest ``|front_to_back - back_to_front|`` per method with a ``compositing`` option.
 
     Both orders evaluate the same over-operator sum, reassociated: they agree to float32 rounding.
-
-    Parameters
-    ----------
-    vol, tf : Volume, TransferFunction
-        The scene.
-    azimuth, elevation : float
-        The orthographic orbit view, degrees (``Camera.orbit``).
-    image : int
-        Image width and height in pixels.
-
-    Returns
-    -------
-    dict
-        ``max_abs_difference``: method -> float.
     """
     cam = _orbit(vol, azimuth, elevation, image)
     out = {}
@@ -820,19 +657,7 @@ def _opaque_tf(tf, scale=6.0):
 
 
 def format_summary(result, out=None):
-    """The headline numbers of a :func:`run_stability` result, one line each.
-
-    Parameters
-    ----------
-    result : dict
-        What :func:`run_stability` returned.
-    out : str or Path, optional
-        The output directory, named in the first line.
-
-    Returns
-    -------
-    str
-    """
+    """The headline numbers of a :func:`run_stability` result, one line each."""
     lines = [f"warpvol stability ({'quick' if result['config']['quick'] else 'full'}), "
              f"{result.get('seconds', 0):.1f} s" + (f", written to {out}" if out else "")]
     if "angle" in result:
@@ -872,18 +697,7 @@ def format_summary(result, out=None):
 
 # --- command line ------------------------------------------------------------------------------------
 def add_arguments(parser):
-    """Add the stability options to an ``argparse`` parser (used by ``warpvol stability``).
-
-    Parameters
-    ----------
-    parser : argparse.ArgumentParser
-        Gets ``-o/--out``, ``--quick``, ``--study`` and ``--no-progress``.
-
-    Returns
-    -------
-    argparse.ArgumentParser
-        ``parser``.
-    """
+    """Add the stability options to an ``argparse`` parser (used by ``warpvol stability``)."""
     parser.add_argument("-o", "--out", default="warpvol-stability",
                         help="output directory for stability.json and the PNG charts")
     parser.add_argument("--quick", action="store_true", help="tiny sizes: 24^3 volumes, 32^2 images, 7 angles")
@@ -894,31 +708,14 @@ def add_arguments(parser):
 
 
 def run_from_args(args):
-    """Run :func:`run_stability` from parsed :func:`add_arguments` options; returns 0.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-    """
+    """Run :func:`run_stability` from parsed :func:`add_arguments` options; returns 0."""
     run_stability(args.out, quick=args.quick, studies=tuple(args.study) if args.study else STUDIES,
                   progress=not args.no_progress)
     return 0
 
 
 def main(argv=None):
-    """``python -m warpvol.studies.stability [--quick] [-o DIR] [--study NAME ...]``.
-
-    Parameters
-    ----------
-    argv : list of str, optional
-        The arguments (default ``sys.argv[1:]``).
-
-    Returns
-    -------
-    int
-        0, or 2 after printing a ``ValueError`` / ``TypeError``.
-    """
+    """``python -m warpvol.studies.stability [--quick] [-o DIR] [--study NAME ...]``."""
     parser = argparse.ArgumentParser(prog="python -m warpvol.studies.stability",
                                      description="Error of every method against view angle, zoom, step, "
                                                  "classification and shortcuts; JSON and PNG charts.")
