@@ -276,13 +276,14 @@ def test_conventions_page_covers_every_topic():
     text = (ROOT / "docs" / "conventions.md").read_text(encoding="utf-8")
     headings = re.findall(r"^## (.+)$", text, flags=re.M)
     assert headings == ["Axes", "Camera", "Transfer function and units", "Colour", "Optical models",
-                        "The Image", "Names and calling style"]
+                        "Methods and their registration", "The Image", "Names and calling style"]
     for fact in ("(nz, ny, nx)", "data[k, j, i]", "origin + (i*dx, j*dy, k*dz)",  # axes
                  "view_angle", "parallel_scale", "row 0 is the top",  # camera
                  "unit_distance", "kappa(s) = -ln(1 - a(s)) / unit_distance",  # TF units
                  'color_space="display"', 'color_space="linear"', 'img.info["color_space"]',  # colour
                  "img.rgba", "img.scalar", "img.depth", "img.info",  # Image fields
-                 "level", "tolerance", "DeprecationWarning", "(integrator.md)"):
+                 "level", "tolerance", "DeprecationWarning", "(integrator.md)",
+                 "wv.register_method(wv.MethodSpec(", "Pre-classification does not mean the same thing"):
         assert fact in text, fact
     models = re.findall(r'^\| `"(\w+)"`(?: / `"(\w+)"` / `"(\w+)"`)?', text, flags=re.M)
     assert sorted(m for row in models for m in row if m) == sorted(

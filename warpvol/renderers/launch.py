@@ -20,7 +20,7 @@ from . import options as _options
 __all__ = ["resolve_object_order_options", "launch_pixels", "output_image", "tile_size"]
 
 
-def resolve_object_order_options(method, vol, given, table, models):
+def resolve_object_order_options(method, vol, cam, given, table, models):
     """Resolve ``given`` against the option ``table`` of ``method`` (rendering ``models``).
 
     Returns the resolved options (``model`` included). Early termination left at ``"auto"`` is off;
@@ -32,6 +32,8 @@ def resolve_object_order_options(method, vol, given, table, models):
         The method's name (for messages).
     vol : Volume
         The volume (the default ``step`` and its lower limit come from it).
+    cam : Camera
+        The camera of the render (in the options' check context).
     given : dict
         The options the caller passed.
     table : dict
@@ -45,7 +47,7 @@ def resolve_object_order_options(method, vol, given, table, models):
         ``model`` and every option of ``table`` with its value; ``early_termination`` is ``None``
         (off) or a threshold in (0, 1].
     """
-    opt, explicit = _options.resolve(method, table, given, vol=vol, models=models)
+    opt, explicit = _options.resolve(method, table, given, vol=vol, models=models, cam=cam)
     projections = _models.projections(models)
     if "compositing" in explicit and opt["model"] in projections:
         raise ValueError(f"option 'compositing' applies to models {', '.join(_models.integrating(models))}, "

@@ -178,7 +178,7 @@ def table(*names, **own):
 
 
 
-def resolve(method, options, given, *, vol, models):
+def resolve(method, options, given, *, vol, models, cam=None):
     """Check ``given`` against a method's option table (name -> :class:`~warpvol.Option`).
 
     Unknown names and models are rejected before this by ``MethodSpec.check_given``.
@@ -186,16 +186,19 @@ def resolve(method, options, given, *, vol, models):
     Parameters
     ----------
     method : str
-        The method's name (not read by the checks).
+        The method's name (passed on to the checks in their context).
     options : dict
         Its option table, name -> :class:`~warpvol.Option`; each option's ``check`` gets the value
-        and a context dict with ``vol`` and ``models``.
+        and the context dict ``MethodSpec.resolve_options`` gives too: ``vol``, ``cam``, ``model``,
+        ``method`` and ``models``.
     given : dict
         The options the caller passed (names outside the table are ignored here).
     vol : Volume
         The volume (the default ``step`` and its lower limit come from it).
     models : sequence of str
         The models the method renders; the first is the default.
+    cam : Camera, optional
+        The camera of the render.
 
     Returns
     -------
@@ -204,8 +207,9 @@ def resolve(method, options, given, *, vol, models):
     explicit : set
         The names the caller passed.
     """
-    ctx = {"vol": vol, "models": models}
+    ctx = {"vol": vol, "cam": cam, "models": models, "method": method}
     resolved = {"model": _model(given.get("model", models[0]), ctx)}
+    ctx["model"] = resolved["model"]
     for name, option in options.items():
         resolved[name] = option.check(given.get(name, option.default), ctx)
     return resolved, set(given)

@@ -118,7 +118,7 @@ def resolve_options(vol, cam, options):
         ``shading`` defaulting to ``Phong()`` for isosurfaces, ``shadow_step`` to ``step`` for
         scattering.
     """
-    opt, explicit = _options.resolve("raycast", OPTIONS, options, vol=vol, models=MODELS)
+    opt, explicit = _options.resolve("raycast", OPTIONS, options, vol=vol, models=MODELS, cam=cam)
     model = opt["model"]
 
     def only(name, allowed, what):

@@ -64,7 +64,7 @@ class Option:
         One line for ``help(wv.render)``, the benchmark and the explorer.
     check : callable, optional
         ``check(value, context) -> value`` for richer rules (it replaces ``choices`` / ``range``
-        checking); ``context`` is a dict with ``vol``, ``cam``, ``model`` and ``method``.
+        checking); ``context`` is a dict with ``vol``, ``cam``, ``model``, ``method`` and ``models``.
 
     Notes
     -----
@@ -345,7 +345,7 @@ class MethodSpec:
         model = self.check_given(given)
         if self.resolve is not None:
             return self.resolve(vol, cam, dict(given))
-        context = {"vol": vol, "cam": cam, "model": model, "method": self.name}
+        context = {"vol": vol, "cam": cam, "model": model, "method": self.name, "models": self.models}
         out = {"model": model}
         for key, option in self.options.items():
             out[key] = option.validate(key, given[key], context) if key in given else option.default

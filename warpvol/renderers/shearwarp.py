@@ -114,7 +114,7 @@ def resolve_options(vol, cam, options):
     if given.get("classification", _options.AUTO) is _options.AUTO:
         # Lacroute & Levoy resample the classified volume; projections classify their result
         given["classification"] = "post" if model in _PROJECTIONS else "pre"
-    opt, explicit = _options.resolve("shearwarp", OPTIONS, given, vol=vol, models=MODELS)
+    opt, explicit = _options.resolve("shearwarp", OPTIONS, given, vol=vol, models=MODELS, cam=cam)
     explicit = set(options)
     model = opt["model"]
     if model in _PROJECTIONS:

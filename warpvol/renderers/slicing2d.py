@@ -200,7 +200,7 @@ def resolve_options(vol, cam, given):
     dict
         ``model`` and every option (:func:`.launch.resolve_object_order_options`).
     """
-    return launch.resolve_object_order_options("slicing2d", vol, given, OPTIONS, MODELS)
+    return launch.resolve_object_order_options("slicing2d", vol, cam, given, OPTIONS, MODELS)
 
 
 def render_slicing2d(vol, tf, cam, **opt):

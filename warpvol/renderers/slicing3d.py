@@ -215,7 +215,7 @@ def resolve_options(vol, cam, given):
     dict
         ``model`` and every option (:func:`.launch.resolve_object_order_options`), ``step`` filled in.
     """
-    opt = launch.resolve_object_order_options("slicing3d", vol, given, OPTIONS, MODELS)
+    opt = launch.resolve_object_order_options("slicing3d", vol, cam, given, OPTIONS, MODELS)
     if given.get("step") is None:
         opt["step"] = default_step(vol, cam.direction)
     return opt

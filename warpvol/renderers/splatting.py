@@ -340,7 +340,7 @@ def resolve_options(vol, cam, given):
     dict
         ``model`` and every option (:func:`.launch.resolve_object_order_options`).
     """
-    return launch.resolve_object_order_options("splatting", vol, given, OPTIONS, MODELS)
+    return launch.resolve_object_order_options("splatting", vol, cam, given, OPTIONS, MODELS)
 
 
 def render_splatting(vol, tf, cam, **opt):
@@ -521,7 +521,7 @@ def splat_centers(vol, tf, cam, projection):
 
 register_method(MethodSpec(
     "splatting", render_splatting, MODELS, OPTIONS, resolve=resolve_options,
-    bytes_per_voxel=16,  # sorted voxel records of the sheets
+    bytes_per_voxel=16,  # the classified (kappa c, kappa) copy of the volume
     sweep={"kernel_radius": (1.0, 1.5, 2.0, 3.0), "image_scale": (1.0, 0.5, 0.25)},
     sweep_quick={"kernel_radius": (1.5, 2.0, 3.0), "image_scale": (1.0, 0.5)},
     cost=9.0, classifications=("pre",),  # each voxel is classified, then splatted
