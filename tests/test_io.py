@@ -387,6 +387,8 @@ def test_lazy_submodules_are_attributes_of_the_package():
     (``wv.assets.load_asset`` is what assets/README.md shows)."""
     import importlib
 
+    new = {"scenes": "analysis.scenes", "metrics": "analysis.metrics", "auto": "analysis.auto",
+           "bench": "studies.bench", "stability": "studies.stability"}  # their modules since issue 14
     for name in ("assets", "io", "reference", "scenes", "metrics", "bench", "stability", "auto"):
-        assert getattr(wv, name) is importlib.import_module(f"warpvol.{name}")
+        assert getattr(wv, name) is importlib.import_module(f"warpvol.{new.get(name, name)}")
     assert wv.assets.load_asset(wv.assets.DEFAULT).shape == wv.load(assets.path(assets.DEFAULT)).shape

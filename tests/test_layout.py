@@ -59,7 +59,12 @@ MOVED_NAMES = {"warpvol.peers": ["render_vtk", "offscreen_available", "offscreen
                                     "srgb_to_linear", "linear_to_srgb"],
                "warpvol.lighting": ["Phong", "default_light_direction"],
                "warpvol.comparison": ["compare", "default_iso_level", "REFERENCES", "DEFAULT_BACKGROUND"],
-               "warpvol.distributed_kernel": ["over_kernel", "fold_kernel", "projection_kernel"]}
+               "warpvol.distributed_kernel": ["over_kernel", "fold_kernel", "projection_kernel"],
+               "warpvol.auto": [*importlib.import_module("warpvol.analysis.auto").__all__, "OPTIONS", "MODELS"],
+               "warpvol.bench": [*importlib.import_module("warpvol.studies.bench").__all__, "format_table",
+                                 "format_sweep", "MEMORY_NOTE", "DEFAULT_SIZE", "DEFAULT_IMAGE"],
+               "warpvol.stability": [*importlib.import_module("warpvol.studies.stability").__all__,
+                                     "format_summary"]}
 # Old module paths whose short name stays public (wv.scenes, `from warpvol import scenes`): only the
 # dotted import (import warpvol.scenes) is deprecated
 PUBLIC_SHORT = sorted(o for o in _compat.MOVED if o.rpartition(".")[0] == "warpvol" and o.rpartition(".")[2] in wv._MODULES)
