@@ -226,6 +226,20 @@ def test_peers_through_the_old_path_render(forget):
         peers.render_vtk(vol, tf, wv.Camera.orbit(vol, width=4, height=4), mapper="cuda")
 
 
+@pytest.mark.parametrize("old", ["warpvol.bench", "warpvol.stability", "warpvol.distributed_bench"])
+def test_old_path_runs_with_python_m(old, tmp_path):
+    """``python -m warpvol.bench`` runs the moved command (its own ``sys.argv``), with a
+    DeprecationWarning shown by default that names the new ``python -m`` line."""
+    new = _compat.MOVED[old]
+    res = subprocess.run([sys.executable, "-m", old, "--help"], capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert f"usage: python -m {new}" in res.stdout
+    assert "DeprecationWarning" in res.stderr and f"run python -m {new} instead" in res.stderr
+    res = subprocess.run([sys.executable, "-m", old, "--no-such-option"], capture_output=True, text=True,
+                         cwd=tmp_path)
+    assert res.returncode == 2 and "unrecognized arguments: --no-such-option" in res.stderr
+
+
 def test_unknown_attribute_still_raises():
     with pytest.raises(AttributeError, match="no attribute 'not_a_module'"):
         wv.not_a_module  # noqa: B018

@@ -14,7 +14,8 @@ the old name in ``sys.modules`` and as an attribute of the parent package, so ``
 warpvol.peers``, ``from warpvol.peers import render_vtk``, ``from warpvol import peers`` and
 ``wv.peers`` (``warpvol.__getattr__`` calls :func:`load`) all give ``warpvol.indirect.peers``
 itself. The warning comes with the first use of an old path in a process; later imports find the
-module in ``sys.modules``.
+module in ``sys.modules``. ``python -m warpvol.bench`` (an old path run as a command) warns and runs
+the new module as ``__main__``.
 
 warpvol itself never imports an old path (``tests/test_layout.py`` checks).
 """
@@ -86,6 +87,15 @@ class _Loader(importlib.abc.Loader):
     def exec_module(self, module):
         # The import system returns whatever sys.modules holds under the name once this returns.
         load(module.__name__)
+
+    def get_code(self, fullname):
+        # `python -m warpvol.bench`: runpy runs this code as __main__. It warns (attributed to this
+        # code, so shown by default) and runs the new module as __main__, with the same sys.argv.
+        new = MOVED[fullname]
+        source = (f"import runpy\nfrom warpvol._deprecate import warn\n"
+                  f"warn('python -m {fullname} has moved: run python -m {new} instead', old='module path')\n"
+                  f"runpy.run_module({new!r}, run_name='__main__', alter_sys=True)\n")
+        return compile(source, f"<python -m {fullname}>", "exec")
 
 
 class _Finder(importlib.abc.MetaPathFinder):
