@@ -17,7 +17,7 @@ from .. import models as _models
 from ..scene.image import Image
 from . import options as _options
 
-__all__ = ["resolve_object_order_options", "launch_pixels", "output_image", "tile_size"]
+__all__ = ["resolve_object_order_options", "object_order_resolver", "launch_pixels", "output_image", "tile_size"]
 
 
 def resolve_object_order_options(method, vol, cam, given, table, models):
@@ -64,6 +64,30 @@ def resolve_object_order_options(method, vol, cam, given, table, models):
                              f"not to model {opt['model']!r}")
     opt["early_termination"] = et
     return opt
+
+
+def object_order_resolver(method, table, models):
+    """The ``MethodSpec.resolve`` callable ``(vol, cam, given) -> options`` of an object-order method.
+
+    Parameters
+    ----------
+    method : str
+        The method's name.
+    table : dict
+        Its option table, name -> :class:`~warpvol.Option`.
+    models : sequence of str
+        The models it renders.
+
+    Returns
+    -------
+    callable
+        ``resolve(vol, cam, given)``: :func:`resolve_object_order_options` for this method.
+    """
+    def resolve(vol, cam, given):
+        return resolve_object_order_options(method, vol, cam, given, table, models)
+
+    resolve.__doc__ = f"Validate and complete the {method} options (:func:`resolve_object_order_options`)."
+    return resolve
 
 
 def output_image(method, opt, cam, rgba, scalar, samples, info):

@@ -183,25 +183,8 @@ def slice_polygons(vol, axis, order):
     return polys
 
 
-def resolve_options(vol, cam, given):
-    """Validate and complete the slicing2d options.
-
-    Parameters
-    ----------
-    vol : Volume
-        The volume.
-    cam : Camera
-        The camera (not read; the ``MethodSpec.resolve`` signature).
-    given : dict
-        The options the caller passed, ``model`` included if given.
-
-    Returns
-    -------
-    dict
-        ``model`` and every option (:func:`.launch.resolve_object_order_options`).
-    """
-    return launch.resolve_object_order_options("slicing2d", vol, cam, given, OPTIONS, MODELS)
-
+#: ``MethodSpec.resolve``: the object-order rules of :func:`.launch.resolve_object_order_options`
+resolve_options = launch.object_order_resolver("slicing2d", OPTIONS, MODELS)
 
 def render_slicing2d(vol, tf, cam, **opt):
     """Render ``vol`` by 2-D texture slicing (options resolved by :func:`resolve_options`).

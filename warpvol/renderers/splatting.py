@@ -323,25 +323,8 @@ def _traversal(n, toward_back, back_to_front):
 
 # --- the method ---------------------------------------------------------------------------------------
 
-def resolve_options(vol, cam, given):
-    """Validate and complete the splatting options.
-
-    Parameters
-    ----------
-    vol : Volume
-        The volume.
-    cam : Camera
-        The camera (not read; the ``MethodSpec.resolve`` signature).
-    given : dict
-        The options the caller passed, ``model`` included if given.
-
-    Returns
-    -------
-    dict
-        ``model`` and every option (:func:`.launch.resolve_object_order_options`).
-    """
-    return launch.resolve_object_order_options("splatting", vol, cam, given, OPTIONS, MODELS)
-
+#: ``MethodSpec.resolve``: the object-order rules of :func:`.launch.resolve_object_order_options`
+resolve_options = launch.object_order_resolver("splatting", OPTIONS, MODELS)
 
 def render_splatting(vol, tf, cam, **opt):
     """Render ``vol`` by splatting voxel footprints (options resolved by :func:`resolve_options`).
