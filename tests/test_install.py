@@ -75,7 +75,8 @@ def test_wheel_contains_the_run_time_data(installed):
     presets = {f"warpvol/scene/presets/{p.name}" for p in (ROOT / "warpvol" / "scene" / "presets").glob("*.json")}
     assert presets and presets <= names
     for need in ("warpvol/scene/presets/README.md", "warpvol/analysis/auto_calibration.json", f"warpvol/data/{wv.assets.DEFAULT}",
-                 "warpvol/data/LICENSE", "warpvol/data/README.md"):
+                 "warpvol/data/LICENSE", "warpvol/data/README.md",
+                 "warpvol/data/sim_neghip_64x64x64_uint8.nhdr", "warpvol/data/sim_neghip_64x64x64_uint8.raw"):
         assert need in names, need
     assert not any(n.startswith(("assets/", "tests/", "tutorials/")) for n in names)
 
@@ -86,6 +87,7 @@ def test_installed_package_finds_presets_and_default_volume_anywhere(installed, 
         import json, warpvol as wv
         tf = wv.TransferFunction.preset("ct_skin", range=(0.0, 3926.0))
         vol = wv.assets.load_asset()
+        neghip = wv.assets.load_asset("sim_neghip_64x64x64_uint8")  # the benchmark's --quick scene
         try:
             wv.assets.path("mra_carotid")  # an example volume: only in a checkout's assets/
             missing = None
@@ -94,7 +96,8 @@ def test_installed_package_finds_presets_and_default_volume_anywhere(installed, 
         print(json.dumps({"file": wv.__file__, "presets": wv.TransferFunction.presets(),
                           "default": str(wv.assets.path()), "shape": list(vol.shape),
                           "calibration": str(wv.auto.CALIBRATION_FILE), "calibrated": bool(wv.auto.calibration()),
-                          "tf_points": len(tf.points), "missing": missing}))
+                          "tf_points": len(tf.points), "missing": missing, "neghip": list(neghip.shape),
+                          "neghip_path": str(wv.assets.path("sim_neghip_64x64x64_uint8"))}))
     """
     out = json.loads(_run([py, "-c", code], tmp_path, env).strip().splitlines()[-1])
     venv = py.parent.parent
@@ -104,6 +107,8 @@ def test_installed_package_finds_presets_and_default_volume_anywhere(installed, 
     assert out["tf_points"] > 0
     assert Path(out["default"]).is_relative_to(venv) and out["shape"] == [93, 64, 64]
     assert Path(out["calibration"]).is_relative_to(venv) and out["calibrated"]
+    # the benchmark's neghip ships too (warpvol bench --quick after a plain install)
+    assert Path(out["neghip_path"]).is_relative_to(venv) and out["neghip"] == [64, 64, 64]
     # the error names every directory it looked in
     assert "unknown asset 'mra_carotid'" in out["missing"] and "does not exist" in out["missing"]
     assert str(file.parent / "data") in out["missing"]

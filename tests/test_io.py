@@ -76,7 +76,8 @@ def test_asset_dir_follows_env_var(tmp_path, monkeypatch):
     shutil.copy(assets.path("mri_head_small_vtk.nrrd"), tmp_path / "tiny.nrrd")
     monkeypatch.setenv("WARPVOL_ASSETS", str(tmp_path))
     assert assets.directory() == tmp_path
-    assert assets.names() == [assets.DEFAULT, "tiny.nrrd"]  # the package's volume is always there
+    # the package's volumes are always there (the default CT head and the benchmark's neghip)
+    assert assets.names() == [assets.DEFAULT, "sim_neghip_64x64x64_uint8.nhdr", "tiny.nrrd"]
     assert assets.load_asset("tiny").shape == (42, 62, 48)
     shutil.copy(assets.path(), tmp_path / assets.DEFAULT)
     assert assets.path() == tmp_path / assets.DEFAULT  # the example directory comes first
@@ -90,7 +91,7 @@ def test_unknown_asset_names_every_directory_searched(tmp_path, monkeypatch):
     msg = str(info.value)
     assert f"{missing} ($WARPVOL_ASSETS, does not exist)" in msg
     assert f"{assets.package_directory()} (package data)" in msg
-    assert msg.endswith(f"available: {assets.DEFAULT}")
+    assert msg.endswith(f"available: {assets.DEFAULT}, sim_neghip_64x64x64_uint8.nhdr")
 
 
 def test_carotid_scalars_and_vectors():

@@ -4,7 +4,7 @@
 declared by each method's :class:`~warpvol.MethodSpec` (``sweep``: step or slice spacing, image size,
 classification, interpolation, opacity correction, splat radius), on analytic scenes with exact answers
 (:func:`warpvol.analysis.scenes.gaussian_blob`, :func:`warpvol.analysis.scenes.sphere`) and on real volumes from
-:mod:`warpvol.assets` (neghip from the checkout's ``assets/``, the CT head from package data)
+:mod:`warpvol.assets` (neghip and the CT head, both package data)
 scored against the converged float64 reference (:func:`warpvol.reference.converged`).
 Per point it records RMSE, max-abs and SSIM (:mod:`warpvol.analysis.metrics`), the median of ``repeats``
 (>= 3) warm renders with the first call (compilation, kernel-cache load, per-volume set-up)
