@@ -49,7 +49,8 @@ def test_ctrl_c_keeps_the_best(monkeypatch):
         return real(*args, **kw)
 
     monkeypatch.setattr(warpvol.rendering, "render", render)
-    res = wv.inverse.fit_transfer_function(vol, targets, cams, flat, max_iterations=40, progress=False)
+    res = wv.inverse.fit_transfer_function(vol, targets, cams, flat, max_iterations=40, progress=False,
+                                           precondition=False)  # 12 renders = 6 evaluations of 2 views
     assert res.interrupted and res.loss == min(res.loss_history) and len(res.loss_history) == 6
     assert res.loss < res.loss_history[0]
 

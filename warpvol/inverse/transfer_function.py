@@ -152,7 +152,12 @@ def fit_transfer_function(vol, targets, cams, init_tf, *, fit_positions=False, p
     if fit_positions:
         x0 = np.concatenate([x0, pos.start])
         bounds += pos.bounds
-    scale = _diag_scale(gradient, x0, [a.shape for a in arrays]) if precondition else np.ones(x0.size)
+    scale = np.ones(x0.size)
+    if precondition:
+        try:
+            scale = _diag_scale(gradient, x0, [a.shape for a in arrays])
+        except KeyboardInterrupt:  # Ctrl-C before the first evaluation: the start, unevaluated
+            return InverseResult(tf=make_tf(x0), interrupted=True)
     y, loss, history, iterations, interrupted, seconds = minimize(
         lambda y: _scaled(fun, y, scale), x0 / scale, [(lo / c, hi / c) for (lo, hi), c in zip(bounds, scale)],
         max_iterations=max_iterations, tolerance=tolerance, progress=progress, desc="fit_transfer_function")
