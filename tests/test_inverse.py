@@ -32,7 +32,7 @@ def test_fit_transfer_function_recovers_the_views():
                              - t.rgba) ** 2)) for c, t in zip(cams, targets)]
     start = np.sqrt(res.loss_history[0])
     # The flat start is ~0.1 RMSE off; L-BFGS-B on the exact gradient gets within 2e-3 in 40 iterations
-    # (measured 7.7e-4 after 40)
+    # (measured 1.1e-5 after 40 with the default precondition=True, 7.7e-4 without)
     assert start > 0.05 and max(rmse) < 2e-3, (start, rmse)
     assert np.array_equal(res.tf.points[:, 0], flat.points[:, 0])  # positions kept
 

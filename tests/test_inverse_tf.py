@@ -91,10 +91,11 @@ def test_ctrl_c_in_the_preconditioning_keeps_the_start(monkeypatch):
 def test_ct_head_recovery_small():
     # The CT head at every 2nd voxel (32 x 32 x 47), 2 views of 16^2, 25 L-BFGS-B iterations: the
     # full-size run (README) reaches image RMSE < 2e-3 and TF RMSE < 0.03; here the flat start's
-    # 0.27 image RMSE and 0.33 TF RMSE must fall 20 and 4 times (measured 1.0e-2 and 0.070)
+    # 0.27 image RMSE and 0.33 TF RMSE must fall 20 and 4 times (measured 9.4e-3 and 0.060: 28 and 5.5 times)
     rec = tf_recovery.ct_head_tf_recovery(views=2, size=16, stride=2, max_iterations=25)
     assert rec.vol.shape == (47, 32, 32) and len(rec.cams) == 2
     assert rec.start_image_rmse > 0.2 and rec.start_tf_rmse > 0.3, (rec.start_image_rmse, rec.start_tf_rmse)
     assert rec.image_rmse < rec.start_image_rmse / 20, rec.summary()
     assert rec.tf_rmse < rec.start_tf_rmse / 4, rec.summary()
-    assert rec.iterations <= 25 and rec.seconds > 0 and np.array_equal(rec.result.tf.points[:, 0], rec.hidden.points[:, 0])
+    assert rec.iterations <= 25 and rec.seconds > 0
+    assert np.array_equal(rec.result.tf.points[:, 0], rec.hidden.points[:, 0])  # positions kept

@@ -156,7 +156,7 @@ def fit_transfer_function(vol, targets, cams, init_tf, *, fit_positions=False, p
     scale = np.ones(x0.size)
     if precondition:  # the colours and opacities
         try:
-            scale[:4 * n] = _diag_scale(gradient, x0, [a.shape for a in arrays])[:4 * n]
+            scale[:4 * n] = _diag_scale(gradient, x0, [a.shape for a in arrays], 4 * n)
         except KeyboardInterrupt:  # Ctrl-C before the first evaluation: the start, unevaluated
             return InverseResult(tf=make_tf(x0), interrupted=True)
     y, loss, history, iterations, interrupted, seconds = minimize(
@@ -171,15 +171,16 @@ def _scaled(fun, y, scale):
     return loss, grad * scale
 
 
-def _diag_scale(gradient, x0, shapes):
-    """``c_k = 1 / sqrt(max(d_k, PRECONDITION_FLOOR max d))``, ``min c = 1``, from the Hutchinson
-    estimate ``d ~ diag(J^T J)`` at ``x0`` (``PROBES`` Rademacher probes per view)."""
+def _diag_scale(gradient, x0, shapes, count):
+    """``c_k = 1 / sqrt(max(d_k, PRECONDITION_FLOOR max d))``, ``min c = 1``, for the first ``count``
+    parameters, from the Hutchinson estimate ``d ~ diag(J^T J)`` at ``x0`` (``PROBES`` Rademacher
+    probes per view)."""
     rng = np.random.default_rng(0)
-    d = np.zeros(x0.size)
+    d = np.zeros(count)
     for _ in range(PROBES):
-        d += gradient(x0, lambda v, rgba: rng.choice((-1.0, 1.0), size=shapes[v])) ** 2 / PROBES
+        d += gradient(x0, lambda v, rgba: rng.choice((-1.0, 1.0), size=shapes[v]))[:count] ** 2 / PROBES
     if not np.all(np.isfinite(d)) or d.max() <= 0.0:
-        return np.ones(x0.size)
+        return np.ones(count)
     c = 1.0 / np.sqrt(np.maximum(d, PRECONDITION_FLOOR * d.max()))
     return c / c.min()
 
