@@ -5,7 +5,9 @@
 - :mod:`~warpvol.studies.stability`: ``warpvol stability`` (``wv.stability``): error against view
   angle, zoom, step and classification;
 - :mod:`~warpvol.studies.distributed_bench`: worker scaling and out-of-core rendering of
-  ``render_distributed`` (``python -m warpvol.studies.distributed_bench``).
+  ``render_distributed`` (``python -m warpvol.studies.distributed_bench``);
+- :mod:`~warpvol.studies.tf_recovery`: the CT-head TF-recovery experiment of ``wv.inverse``
+  (tutorial 14).
 
 Nothing is imported with the package: each module loads on first use.
 """
