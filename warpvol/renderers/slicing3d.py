@@ -70,13 +70,18 @@ from . import slicing3d_kernel as _kernel_module
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
 OPTIONS = _options.table(
-    "interpolation", "early_termination", "clip_planes", "crop", "threads", "device",
+    "interpolation", "early_termination", "clip_planes", "crop", "empty_space_skipping", "macrocell_size",
+    "threads", "device",
     step={"doc": "distance between the view-aligned planes; None: one voxel along the view, 1 / |d / spacing|"},
     compositing={"default": "back_to_front", "doc": "drawing order of the proxy polygons"},
     trace=Option(False, check=lambda v, ctx: _validate.boolean("trace", v),
                  doc="the proxy polygons and their depths in img.info"))
 MAX_SLICES = 1 << 16
 _MAX_VERTS = 6
+#: The coverage shortcut (:func:`coverage_margin`): the box shrunk by this times ``D``, polygons with
+#: no edge shorter than ``SHORT_EDGE`` of their diameter
+COVERAGE_MARGIN = 3.0e-4
+SHORT_EDGE = 0.02
 
 # The 12 box edges as pairs of corner indices (corner bit a set = upper end along axis a)
 _EDGES = [(c, c | (1 << a)) for a in range(3) for c in range(8) if not c & (1 << a)]
@@ -123,6 +128,9 @@ def plane_polygon(corners, eye, forward, right, up, z, tol):
     """Intersection of the plane ``forward . (x - eye) = z`` with the box: vertices (m, 3), counter-
     clockwise seen along ``forward`` in the ``(right, up)`` frame, and their plane coordinates (m, 2).
 
+    One plane at a time: the reference of :func:`view_slices`, which cuts every plane at once with
+    the same arithmetic (the same vertices, bit for bit).
+
     Parameters
     ----------
     corners : numpy.ndarray
@@ -159,11 +167,106 @@ def plane_polygon(corners, eye, forward, right, up, z, tol):
             unique.append(p)
     if len(unique) < 3:
         return np.zeros((0, 3)), np.zeros((0, 2))
-    verts = np.array(unique)
+    return _angular_order(np.array(unique), eye, right, up)
+
+
+def _angular_order(verts, eye, right, up):
+    """``(verts, uv)`` of a convex polygon sorted by angle around the centroid of its plane coordinates."""
     uv = np.stack([(verts - eye) @ right, (verts - eye) @ up], axis=-1)
     centre = uv.mean(axis=0)
     order = np.argsort(np.arctan2(uv[:, 1] - centre[1], uv[:, 0] - centre[0]))
     return verts[order], uv[order]
+
+
+def _cut_planes(corners, eye, forward, right, up, depth, tol):
+    """:func:`plane_polygon` for every depth at once: the edge crossings and the merging of close
+    points vectorised over the planes (elementwise the same float64 operations, in the same order),
+    the angular sort per plane. Returns the lists of ``verts`` and ``uv``."""
+    edges = np.array(_EDGES)
+    ca, cb = edges[:, 0], edges[:, 1]
+    f = ((corners - eye) @ forward)[None, :] - depth[:, None]  # (K, 8): plane_polygon's `depth`
+    fa, fb = f[:, ca], f[:, cb]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = corners[ca][None] + (corners[cb] - corners[ca])[None] * (fa / (fa - fb))[..., None]
+    k = len(depth)
+    # Candidates in plane_polygon's order: per edge its lower corner, its upper corner, the crossing
+    cand = np.stack([np.broadcast_to(corners[ca], (k, 12, 3)), np.broadcast_to(corners[cb], (k, 12, 3)), cross],
+                    axis=2).reshape(k, 36, 3)
+    valid = np.stack([fa == 0.0, fb == 0.0, fa * fb < 0.0], axis=2).reshape(k, 36)
+    keep = np.zeros_like(valid)
+    slots = np.flatnonzero(valid.any(axis=0))
+    for n, i in enumerate(slots):
+        ok = valid[:, i].copy()
+        for j in slots[:n]:  # a point within tol of an earlier kept one is merged into it
+            ok &= ~(keep[:, j] & ~(np.max(np.abs(cand[:, i] - cand[:, j]), axis=-1) > tol))
+        keep[:, i] = ok
+    polys, uvs = [], []
+    counts = keep.sum(axis=1)
+    for plane in range(k):
+        if counts[plane] < 3:
+            polys.append(np.zeros((0, 3)))
+            uvs.append(np.zeros((0, 2)))
+            continue
+        verts, uv = _angular_order(cand[plane][keep[plane]], eye, right, up)
+        polys.append(verts)
+        uvs.append(uv)
+    return polys, uvs
+
+
+def robust_polygons(uvs):
+    """Per polygon whether every edge is at least :data:`SHORT_EDGE` of its diameter (the polygons
+    whose interior samples skip the edge tests, see :func:`coverage_margin`).
+
+    Parameters
+    ----------
+    uvs : list of numpy.ndarray
+        The polygons' plane coordinates, (m, 2) each, in order.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``int32`` per polygon, 1 for robust, 0 otherwise (also for fewer than 3 vertices).
+    """
+    out = np.zeros(len(uvs), dtype=np.int32)
+    for k, uv in enumerate(uvs):
+        if len(uv) >= 3:
+            edge = np.linalg.norm(np.roll(uv, -1, axis=0) - uv, axis=1)
+            diameter = np.max(np.linalg.norm(uv[:, None] - uv[None], axis=-1))
+            out[k] = int(edge.min() >= SHORT_EDGE * diameter)
+    return out
+
+
+def coverage_margin(vol, cam):
+    """The margin ``m`` by which the box is shrunk for the coverage shortcut: a sample inside the
+    shrunk box on a :func:`robust_polygons` polygon is covered without the edge tests.
+
+    ``m = COVERAGE_MARGIN * D``, with ``D`` the largest distance from the eye to a box corner plus
+    the box diagonal, which bounds every coordinate the kernel rounds (sample, ray origin, plane
+    coordinates, polygon vertices). A sample ``x`` inside the shrunk box lies, moved along the view
+    onto its plane (its float32 depth is off by a few ulps of ``D``), inside the box by nearly
+    ``m``, so the exact polygon contains the in-plane disc of radius ``~m`` around it and every
+    edge's cross product is at least ``|e| m``. The float32 rounding of the plane coordinates, the
+    vertices and the cross product moves that by at most a few ulps of ``D`` times ``|e| + |r|``
+    (``r`` the vector from the edge's first vertex, at most the diameter, so at most
+    ``|e| / SHORT_EDGE``): below ``3e-6 D |e| / SHORT_EDGE = 1.5e-4 D |e|`` for 8 ulps, under
+    ``m |e| = 3e-4 D |e|``. ``polygon_covers`` therefore accepts every such sample, and the
+    shortcut changes no pixel.
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    cam : Camera
+        The camera.
+
+    Returns
+    -------
+    float
+        ``m`` in world units.
+    """
+    eye = cam.position - vol.origin
+    far = float(np.max(np.linalg.norm(box_corners(vol) - eye, axis=1)))
+    return COVERAGE_MARGIN * (far + float(vol.diagonal))
 
 
 def view_slices(vol, cam, step):
@@ -207,11 +310,7 @@ def view_slices(vol, cam, step):
     e = np.minimum(a + step, z_max)
     depth = 0.5 * (a + e)
     tol = 1e-9 * max(vol.diagonal, 1e-300)
-    polys, uvs = [], []
-    for z in depth:
-        verts, uv = plane_polygon(corners, eye, forward, right, up, float(z), tol)
-        polys.append(verts)
-        uvs.append(uv)
+    polys, uvs = _cut_planes(corners, eye, forward, right, up, depth, tol)
     return dict(first=first, depth=depth, thickness=e - a, polygons=polys, uv=uvs)
 
 
@@ -266,6 +365,60 @@ def resolve_options(vol, cam, given):
     return opt
 
 
+def empty_cells(wp, vol, tf, opt, device, threads):
+    """The macro cells whose samples the kernel may leave out, and the fraction flagged.
+
+    Emission-absorption and absorption: cells where the TF's opacity is exactly 0 on the cell's
+    range (``scene_params.macrocell_params`` with ``SKIP_EMPTY_FLAGS``: the range test, and for a
+    TF without gradient terms the single-value test of ``empty_flags.tf_zero_at``); a gradient
+    factor is at most 1 and a 2-D TF is tested by its largest opacity over ``g``. ``mip`` /
+    ``minip``: only cells without a valid voxel. Either way a sample in a flagged cell would leave
+    the pixel exactly as it is. ``empty_space_skipping=False``: nothing (fraction 0).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    vol : Volume
+        The volume.
+    tf : TransferFunction
+        The transfer function.
+    opt : dict
+        The resolved options (``model``, ``empty_space_skipping``, ``macrocell_size``).
+    device : str
+        The Warp device.
+    threads : int
+        CPU threads building the min / max grid.
+
+    Returns
+    -------
+    params : MacroCellParams
+    fraction : float
+        The fraction of cells flagged empty; 0 turns the lookups off.
+    """
+    if not opt["empty_space_skipping"]:
+        return _no_cells(wp, device), 0.0
+    integrating = opt["model"] in ("emission_absorption", "absorption")
+    mode = constants.SKIP_EMPTY_FLAGS if integrating else constants.SKIP_NONE
+    return scene_params.macrocell_params(
+        wp, vol, tf, mode=mode, size=opt["macrocell_size"], device=device, threads=threads,
+        exact_points=integrating and not gradient_tf.needs_gradient(tf) and vol.kind != "labels")
+
+
+def _no_cells(wp, device):
+    """A one-cell ``MacroCellParams`` that flags nothing (the kernel does not read it then)."""
+    from ..kernels import macrocells
+
+    p = macrocells.MacroCellParams()
+    p.empty = wp.zeros((1, 1, 1), dtype=wp.uint8, device=device)
+    p.empty_flat = p.empty.reshape((-1,))
+    p.minmax = wp.zeros((1, 1, 1), dtype=wp.vec2, device=device)
+    p.size = 1
+    p.inv_size = 1.0
+    p.mode = int(constants.SKIP_NONE)
+    return p
+
+
 def render_slicing3d(vol, tf, cam, **opt):
     """Render ``vol`` by 3-D texture slicing (options resolved by :func:`resolve_options`).
 
@@ -307,6 +460,12 @@ def render_slicing3d(vol, tf, cam, **opt):
     vs.first_depth = float(sl["first"])
     vs.step = float(opt["step"])
     vs.edge_eps = float(1e-5 * vol.diagonal)
+    vs.robust = wp.array(np.resize(robust_polygons(sl["uv"]), max(count, 1)).astype(np.int32), dtype=int,
+                         device=device)
+    margin = coverage_margin(vol, cam)
+    extent = vol.bounds[1] - vol.bounds[0]
+    vs.inner_lo = wp.vec3(*(float(margin) for _ in range(3)))
+    vs.inner_hi = wp.vec3(*(float(v - margin) for v in extent))
 
     sp = _kernel_module.Slice3DParams()
     sp.model = _models.code(opt["model"])
@@ -319,9 +478,13 @@ def render_slicing3d(vol, tf, cam, **opt):
     # The |grad f| texture only for a TF with gradient terms (the kernel reads it only then)
     gp = gradient_texture(wp, vol, device, threads) if gradient_tf.needs_gradient(tf) else vp
     tfp = scene_params.tf_params(wp, tf, device)
+    mc, empty_fraction = empty_cells(wp, vol, tf, opt, device, threads)
+    sp.skip = int(empty_fraction > 0.0)
+    skipped = wp.empty(cam.width * cam.height, dtype=int, device=device)
 
     rgba, scalar, samples, tiles, kernel_seconds = launch.launch_pixels(
-        wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, gp, tfp, vs, sp], device=device, threads=threads)
+        wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, gp, tfp, vs, sp, mc, skipped], device=device,
+        threads=threads)
 
     info = {
         "options": dict(opt),
@@ -331,6 +494,8 @@ def render_slicing3d(vol, tf, cam, **opt):
         "tiles": tiles,
         "device": device,
         "kernel_seconds": kernel_seconds,
+        "empty_cell_fraction": empty_fraction,
+        "skipped_samples": int(skipped.numpy().astype(np.int64).sum()),
     }
     if opt["trace"]:
         order = list(range(count - 1, -1, -1)) if opt["compositing"] == "back_to_front" else list(range(count))

@@ -16,6 +16,17 @@ the crop box act at the sample positions: a sample outside the kept region contr
 A TF with gradient terms samples a second 3-D texture, the per-voxel ``|grad f|`` (``grad``, the
 gradient-magnitude texture of GPU slicers), with the sample's trilinear weights, and classifies
 ``(s, |grad f|)`` by ``tf_eval_gradient``.
+
+Two shortcuts leave every pixel bit for bit as the plain loop computes it:
+
+- *Coverage.* A sample inside the box shrunk by ``vs.inner_margin`` on a polygon flagged
+  ``vs.robust`` is covered without the edge tests (``polygon_covers`` would accept it: see
+  ``slicing3d.coverage_margin``); the other samples take the edge tests.
+- *Empty space.* A covered sample whose macro cell (``mc``, at the sample's own voxel index, the
+  cell's one-voxel apron covering its trilinear or nearest read) is flagged empty is not
+  reconstructed: the flags promise that ``visit_sample`` / ``visit_graded_sample`` would return the
+  pixel unchanged (opacity 0 or no material). It still counts in ``out_samples``; ``out_skipped``
+  counts it again.
 """
 
 import warp as wp
@@ -24,7 +35,8 @@ from ..kernels.classification import TFParams
 from ..kernels.constants import COMPOSITE_FRONT_TO_BACK
 from ..kernels.optical_models import visit_graded_sample, visit_sample, write_pixel
 from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps, ray_box
-from ..kernels.sampling import VolumeParams, sample_world
+from ..kernels.macrocells import MacroCellParams, cell_index, cell_of
+from ..kernels.sampling import VolumeParams, sample_scalar, sample_world, world_to_index
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -44,6 +56,9 @@ class ViewSlices:
     first_depth: float  # a_0: front of the first slab
     step: float  # slab spacing h (a_k = first_depth + k h)
     edge_eps: float  # coverage tolerance of a polygon edge, world units
+    robust: wp.array(dtype=int)  # 1: no edge shorter than slicing3d.SHORT_EDGE of the polygon's diameter
+    inner_lo: wp.vec3  # the box shrunk by the coverage margin: a sample inside it on a robust polygon
+    inner_hi: wp.vec3  # is covered (polygon_covers would accept it)
 
 
 @wp.struct
@@ -52,6 +67,7 @@ class Slice3DParams:
     interpolation: int
     compositing: int
     termination: float  # front to back: stop at alpha >= this; > 1 disables
+    skip: int  # nonzero: samples in macro cells flagged empty are not reconstructed
     clip: ClipParams  # clipping planes and crop box: a slice sample outside them contributes nothing
 
 
@@ -86,9 +102,25 @@ def polygon_covers(vs: ViewSlices, k: int, p: wp.vec2) -> bool:
     return inside
 
 
+@wp.func
+def inside_inner_box(vs: ViewSlices, x: wp.vec3) -> bool:
+    """Whether ``x`` lies in the box shrunk by the coverage margin (``vs.inner_lo ... vs.inner_hi``).
+
+    Parameters
+    ----------
+    vs : ViewSlices
+        The proxy polygons and the shrunk box.
+    x : wp.vec3
+        The sample, volume-local world coordinates.
+    """
+    return (x[0] >= vs.inner_lo[0] and x[0] <= vs.inner_hi[0] and x[1] >= vs.inner_lo[1] and x[1] <= vs.inner_hi[1]
+            and x[2] >= vs.inner_lo[2] and x[2] <= vs.inner_hi[2])
+
+
 @wp.kernel
 def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, tf: TFParams, vs: ViewSlices,
-                     sp: Slice3DParams, pixel_offset: int, out_rgba: wp.array(dtype=wp.vec4),
+                     sp: Slice3DParams, mc: MacroCellParams, out_skipped: wp.array(dtype=int), pixel_offset: int,
+                     out_rgba: wp.array(dtype=wp.vec4),
                      out_scalar: wp.array(dtype=float), out_samples: wp.array(dtype=int)):
     """One thread per pixel: blend the proxy polygons that cover it, in compositing order.
 
@@ -106,7 +138,11 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
     vs : ViewSlices
         The proxy polygons.
     sp : Slice3DParams
-        Model, interpolation, compositing order and termination threshold.
+        Model, interpolation, compositing order, termination threshold and whether to skip.
+    mc : MacroCellParams
+        The macro cells and their empty flags (read only when ``sp.skip``).
+    out_skipped : wp.array(dtype=int)
+        ``H * W`` covered samples left out as empty (``sp.skip``).
     pixel_offset : int
         The tile's first pixel (flat index ``row * W + col``; one thread per pixel).
     out_rgba : wp.array(dtype=wp.vec4)
@@ -123,6 +159,7 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
     out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
     out_scalar[tid] = wp.nan
     out_samples[tid] = 0
+    out_skipped[tid] = 0
     if vs.count <= 0:
         return
 
@@ -156,27 +193,38 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
     best = float(0.0)
     found = int(0)
     samples = int(0)
+    skipped = int(0)
     while k >= k_lo and k <= k_hi:
         t = (vs.depth[k] - z_origin) * inv_cos
         if t >= 0.0:
             x = o + t * d
-            q = x - cam.position
-            covered = polygon_covers(vs, k, wp.vec2(wp.dot(q, cam.right), wp.dot(q, cam.up)))
+            covered = vs.robust[k] != 0 and inside_inner_box(vs, x)
+            if not covered:
+                q = x - cam.position
+                covered = polygon_covers(vs, k, wp.vec2(wp.dot(q, cam.right), wp.dot(q, cam.up)))
             if covered and (sp.clip.count > 0 or sp.clip.cropped != 0):
                 covered = clip_keeps(sp.clip, x)
             if covered:
-                sm = sample_world(vol, x, sp.interpolation)
                 samples += 1
-                if tf.gradient_mode != 0:
-                    gm = sample_world(grad, x, sp.interpolation)  # the scalar's trilinear weights
-                    acc = visit_graded_sample(tf, acc, sm[0], gm[0], sm[1], vs.thickness[k] * inv_cos, model,
-                                              int(front_to_back))
-                else:
-                    acc, best, found = visit_sample(tf, acc, best, found, sm[0], sm[1],
-                                                    vs.thickness[k] * inv_cos, model, int(front_to_back))
-                if acc[3] >= sp.termination:
-                    break
+                p = world_to_index(vol, x)
+                live = True
+                if sp.skip != 0:
+                    if mc.empty_flat[cell_index(mc, cell_of(mc, p))] != wp.uint8(0):
+                        live = False
+                        skipped += 1
+                if live:
+                    sm = sample_scalar(vol, p, sp.interpolation)  # sample_world(vol, x, ...)
+                    if tf.gradient_mode != 0:
+                        gm = sample_world(grad, x, sp.interpolation)  # the scalar's trilinear weights
+                        acc = visit_graded_sample(tf, acc, sm[0], gm[0], sm[1], vs.thickness[k] * inv_cos, model,
+                                                  int(front_to_back))
+                    else:
+                        acc, best, found = visit_sample(tf, acc, best, found, sm[0], sm[1],
+                                                        vs.thickness[k] * inv_cos, model, int(front_to_back))
+                    if acc[3] >= sp.termination:
+                        break
         k += inc
 
     write_pixel(tf, acc, best, found, model, tid, out_rgba, out_scalar)
     out_samples[tid] = samples
+    out_skipped[tid] = skipped
