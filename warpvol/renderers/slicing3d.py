@@ -174,14 +174,15 @@ def _angular_order(verts, eye, right, up):
     """``(verts, uv)`` of a convex polygon sorted by angle around the centroid of its plane coordinates."""
     uv = np.stack([(verts - eye) @ right, (verts - eye) @ up], axis=-1)
     centre = uv.mean(axis=0)
-    order = np.argsort(np.arctan2(uv[:, 1] - centre[1], uv[:, 0] - centre[0]))
+    order = np.argsort(np.arctan2(uv[:, 1] - centre[1], uv[:, 0] - centre[0]), kind="stable")
     return verts[order], uv[order]
 
 
 def _cut_planes(corners, eye, forward, right, up, depth, tol):
-    """:func:`plane_polygon` for every depth at once: the edge crossings and the merging of close
-    points vectorised over the planes (elementwise the same float64 operations, in the same order),
-    the angular sort per plane. Returns the lists of ``verts`` and ``uv``."""
+    """:func:`plane_polygon` for every depth at once, vectorised over the planes with elementwise the
+    same float64 operations in the same order (``tests/test_slicing.py`` checks the vertices bit for
+    bit). Returns ``verts`` (K, 6, 3), ``uv`` (K, 6, 2), zero-padded, and the vertex counts (K,)
+    (0 where the plane touches the box in fewer than 3 points)."""
     edges = np.array(_EDGES)
     ca, cb = edges[:, 0], edges[:, 1]
     f = ((corners - eye) @ forward)[None, :] - depth[:, None]  # (K, 8): plane_polygon's `depth`
@@ -200,40 +201,50 @@ def _cut_planes(corners, eye, forward, right, up, depth, tol):
         for j in slots[:n]:  # a point within tol of an earlier kept one is merged into it
             ok &= ~(keep[:, j] & ~(np.max(np.abs(cand[:, i] - cand[:, j]), axis=-1) > tol))
         keep[:, i] = ok
-    polys, uvs = [], []
     counts = keep.sum(axis=1)
-    for plane in range(k):
-        if counts[plane] < 3:
-            polys.append(np.zeros((0, 3)))
-            uvs.append(np.zeros((0, 2)))
-            continue
-        verts, uv = _angular_order(cand[plane][keep[plane]], eye, right, up)
-        polys.append(verts)
-        uvs.append(uv)
-    return polys, uvs
+    counts[counts < 3] = 0
+    # The kept points to the front, in order; at most 6 (a plane cuts a box in at most a hexagon)
+    first = np.argsort(~keep, axis=1, kind="stable")[:, :_MAX_VERTS]
+    slot = np.arange(_MAX_VERTS)[None, :] < counts[:, None]
+    verts = np.where(slot[..., None], np.take_along_axis(cand, first[..., None], axis=1), 0.0)
+    rel = verts.reshape(-1, 3) - eye
+    uv = np.stack([rel @ right, rel @ up], axis=-1).reshape(k, _MAX_VERTS, 2)  # the (m, 3) @ (3,) per row
+    # uv.mean(axis=0) of each polygon: the rows summed in order, then divided by the count
+    total = uv[:, 0].copy()
+    for i in range(1, _MAX_VERTS):
+        total = np.where(slot[:, i, None], total + uv[:, i], total)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        centre = total / counts[:, None]
+        angle = np.where(slot, np.arctan2(uv[..., 1] - centre[:, None, 1], uv[..., 0] - centre[:, None, 0]), np.inf)
+    order = np.argsort(angle, axis=1, kind="stable")
+    return (np.where(slot[..., None], np.take_along_axis(verts, order[..., None], axis=1), 0.0),
+            np.where(slot[..., None], np.take_along_axis(uv, order[..., None], axis=1), 0.0), counts)
 
 
-def robust_polygons(uvs):
+def robust_polygons(uv, counts):
     """Per polygon whether every edge is at least :data:`SHORT_EDGE` of its diameter (the polygons
     whose interior samples skip the edge tests, see :func:`coverage_margin`).
 
     Parameters
     ----------
-    uvs : list of numpy.ndarray
-        The polygons' plane coordinates, (m, 2) each, in order.
+    uv : numpy.ndarray
+        (K, 6, 2) the polygons' plane coordinates in order, zero-padded.
+    counts : numpy.ndarray
+        (K,) vertices per polygon (0 for none).
 
     Returns
     -------
     numpy.ndarray
         ``int32`` per polygon, 1 for robust, 0 otherwise (also for fewer than 3 vertices).
     """
-    out = np.zeros(len(uvs), dtype=np.int32)
-    for k, uv in enumerate(uvs):
-        if len(uv) >= 3:
-            edge = np.linalg.norm(np.roll(uv, -1, axis=0) - uv, axis=1)
-            diameter = np.max(np.linalg.norm(uv[:, None] - uv[None], axis=-1))
-            out[k] = int(edge.min() >= SHORT_EDGE * diameter)
-    return out
+    idx = np.arange(uv.shape[1])[None, :]
+    slot = idx < counts[:, None]
+    nxt = np.where(idx + 1 < counts[:, None], idx + 1, 0)  # the next vertex, the first after the last
+    edge = np.linalg.norm(np.take_along_axis(uv, nxt[..., None], axis=1) - uv, axis=-1)
+    shortest = np.where(slot, edge, np.inf).min(axis=1)
+    pair = slot[:, :, None] & slot[:, None, :]
+    diameter = np.where(pair, np.linalg.norm(uv[:, :, None] - uv[:, None, :], axis=-1), 0.0).max(axis=(1, 2))
+    return ((counts >= 3) & (shortest >= SHORT_EDGE * diameter)).astype(np.int32)
 
 
 def coverage_margin(vol, cam):
@@ -273,7 +284,8 @@ def view_slices(vol, cam, step):
     """Slab boundaries, plane depths and proxy polygons for ``cam`` (volume-local coordinates).
 
     Returns a dict with ``first`` (a_0), ``depth`` (K,), ``thickness`` (K,), ``polygons`` (list of
-    (m, 3)) and ``uv`` (list of (m, 2)).
+    (m, 3)), ``uv`` (list of (m, 2)), and ``uv_padded`` (K, 6, 2) with ``counts`` (K,) the same
+    plane coordinates as one zero-padded array.
 
     Parameters
     ----------
@@ -298,7 +310,8 @@ def view_slices(vol, cam, step):
     first = z_min
     if not cam.parallel_projection:
         first = max(z_min, 1e-6 * max(vol.diagonal, 1e-300))  # planes behind the eye are not drawn
-    empty = dict(first=first, depth=np.zeros(0), thickness=np.zeros(0), polygons=[], uv=[])
+    empty = dict(first=first, depth=np.zeros(0), thickness=np.zeros(0), polygons=[], uv=[],
+                 uv_padded=np.zeros((0, _MAX_VERTS, 2)), counts=np.zeros(0, dtype=np.int64))
     if z_max <= first:
         return empty
     ratio = (z_max - first) / step
@@ -310,8 +323,9 @@ def view_slices(vol, cam, step):
     e = np.minimum(a + step, z_max)
     depth = 0.5 * (a + e)
     tol = 1e-9 * max(vol.diagonal, 1e-300)
-    polys, uvs = _cut_planes(corners, eye, forward, right, up, depth, tol)
-    return dict(first=first, depth=depth, thickness=e - a, polygons=polys, uv=uvs)
+    verts, uv, counts = _cut_planes(corners, eye, forward, right, up, depth, tol)
+    return dict(first=first, depth=depth, thickness=e - a, polygons=[v[:n] for v, n in zip(verts, counts)],
+                uv=[w[:n] for w, n in zip(uv, counts)], uv_padded=uv, counts=counts)
 
 
 def gradient_texture(wp, vol, device, threads):
@@ -447,9 +461,8 @@ def render_slicing3d(vol, tf, cam, **opt):
     count = len(sl["depth"])
     verts = np.zeros((max(count, 1), _MAX_VERTS, 2), dtype=np.float32)
     nverts = np.zeros(max(count, 1), dtype=np.int32)
-    for k, uv in enumerate(sl["uv"]):
-        verts[k, :len(uv)] = uv
-        nverts[k] = len(uv)
+    verts[:count] = sl["uv_padded"]
+    nverts[:count] = sl["counts"]
     vs = _kernel_module.ViewSlices()
     vs.depth = wp.array(np.resize(sl["depth"], max(count, 1)).astype(np.float32), dtype=float, device=device)
     vs.thickness = wp.array(np.resize(sl["thickness"], max(count, 1)).astype(np.float32), dtype=float,
@@ -460,8 +473,9 @@ def render_slicing3d(vol, tf, cam, **opt):
     vs.first_depth = float(sl["first"])
     vs.step = float(opt["step"])
     vs.edge_eps = float(1e-5 * vol.diagonal)
-    vs.robust = wp.array(np.resize(robust_polygons(sl["uv"]), max(count, 1)).astype(np.int32), dtype=int,
-                         device=device)
+    robust = np.zeros(max(count, 1), dtype=np.int32)
+    robust[:count] = robust_polygons(sl["uv_padded"], sl["counts"])
+    vs.robust = wp.array(robust, dtype=int, device=device)
     margin = coverage_margin(vol, cam)
     extent = vol.bounds[1] - vol.bounds[0]
     vs.inner_lo = wp.vec3(*(float(margin) for _ in range(3)))
