@@ -45,12 +45,32 @@ clip_planes : sequence of (point, normal) or None
     ``step`` (ray casting cuts exactly; ``tests/test_clip.py`` compares the two).
 crop : (lo, hi) or None
     Keep the world box ``lo <= x <= hi``, at the sample positions as ``clip_planes``.
+empty_space_skipping : bool
+    Default True: a slice sample in a macro cell flagged empty is not reconstructed (see "Speed");
+    the image is the same either way.
+macrocell_size : int
+    Voxels per macro-cell edge (default 8), as for ``raycast``.
 trace : bool
     Put the world vertices of every polygon in ``img.info["polygons"]`` (drawing order).
 threads, device
     As for ``raycast``; the image is bit-identical for any thread count.
 
-``img.info`` always reports ``slices`` (the number of planes), ``step``, ``samples`` and the timings.
+``img.info`` always reports ``slices`` (the number of planes), ``step``, ``samples`` (the slice samples
+covering the pixels, skipped ones included), ``skipped_samples``, ``empty_cell_fraction`` and the
+timings.
+
+Speed
+-----
+Three shortcuts, none of which changes a bit of the image (``tests/test_slicing3d_shortcuts.py``):
+the planes are cut in one vectorised numpy pass (:func:`view_slices`, the same vertices as
+:func:`plane_polygon` bit for bit); a sample inside the box shrunk by :func:`coverage_margin` on a
+polygon without short edges (:func:`robust_polygons`) is covered without the edge tests, which would
+accept it; and a sample in a macro cell whose flags (``scene_params.macrocell_params``, the exact tests
+of ``empty_flags``: opacity 0 on the cell's range, or one value where it is 0) promise it adds nothing
+is not reconstructed (:func:`empty_cells`; ``mip`` / ``minip``: cells without a valid voxel). Every
+pixel marches its own slices in one kernel thread and composites in registers, so there is no
+per-slice launch or framebuffer pass. Back to front (the default) has no early termination: it is
+front to back only, as documented above.
 """
 
 from __future__ import annotations
