@@ -277,11 +277,12 @@ def coverage_margin(vol, cam):
     onto its plane (its float32 depth is off by a few ulps of ``D``), inside the box by nearly
     ``m``, so the exact polygon contains the in-plane disc of radius ``~m`` around it and every
     edge's cross product is at least ``|e| m``. The float32 rounding of the plane coordinates, the
-    vertices and the cross product moves that by at most a few ulps of ``D`` times ``|e| + |r|``
-    (``r`` the vector from the edge's first vertex, at most the diameter, so at most
-    ``|e| / SHORT_EDGE``): below ``3e-6 D |e| / SHORT_EDGE = 1.5e-4 D |e|`` for 8 ulps, under
-    ``m |e| = 3e-4 D |e|``. ``polygon_covers`` therefore accepts every such sample, and the
-    shortcut changes no pixel.
+    vertices and the cross product moves that by at most a few ulps of ``D`` (say 8, ``8 * 2^-24 D
+    = 4.8e-7 D``) times ``|e| + |r|``, with ``r`` the vector from the edge's first vertex, at most
+    the diameter, so at most ``|e| / SHORT_EDGE``: below ``4.8e-7 D |e| (1 + 1 / SHORT_EDGE) =
+    2.5e-5 D |e|``, a twelfth of ``m |e| = 3e-4 D |e|``. ``polygon_covers`` therefore accepts every
+    such sample (its own tolerance ``edge_eps`` only widens the polygon), and the shortcut changes
+    no pixel.
 
     Parameters
     ----------

@@ -19,8 +19,8 @@ gradient-magnitude texture of GPU slicers), with the sample's trilinear weights,
 
 Two shortcuts leave every pixel bit for bit as the plain loop computes it:
 
-- *Coverage.* A sample inside the box shrunk by ``vs.inner_margin`` on a polygon flagged
-  ``vs.robust`` is covered without the edge tests (``polygon_covers`` would accept it: see
+- *Coverage.* A sample inside the box shrunk by the coverage margin (``vs.inner_lo ... vs.inner_hi``)
+  on a polygon flagged ``vs.robust`` is covered without the edge tests (``polygon_covers`` would accept it: see
   ``slicing3d.coverage_margin``); the other samples take the edge tests.
 - *Empty space.* A covered sample whose macro cell (``mc``, at the sample's own voxel index, the
   cell's one-voxel apron covering its trilinear or nearest read) is flagged empty is not
