@@ -45,12 +45,32 @@ clip_planes : sequence of (point, normal) or None
     ``step`` (ray casting cuts exactly; ``tests/test_clip.py`` compares the two).
 crop : (lo, hi) or None
     Keep the world box ``lo <= x <= hi``, at the sample positions as ``clip_planes``.
+empty_space_skipping : bool
+    Default True: a slice sample in a macro cell flagged empty is not reconstructed (see "Speed");
+    the image is the same either way.
+macrocell_size : int
+    Voxels per macro-cell edge (default 8), as for ``raycast``.
 trace : bool
     Put the world vertices of every polygon in ``img.info["polygons"]`` (drawing order).
 threads, device
     As for ``raycast``; the image is bit-identical for any thread count.
 
-``img.info`` always reports ``slices`` (the number of planes), ``step``, ``samples`` and the timings.
+``img.info`` always reports ``slices`` (the number of planes), ``step``, ``samples`` (the slice samples
+covering the pixels, skipped ones included), ``skipped_samples``, ``empty_cell_fraction`` and the
+timings.
+
+Speed
+-----
+Three shortcuts, none of which changes a bit of the image (``tests/test_slicing3d_shortcuts.py``):
+the planes are cut in one vectorised numpy pass (:func:`view_slices`, the same vertices as
+:func:`plane_polygon` bit for bit); a sample inside the box shrunk by :func:`coverage_margin` on a
+polygon without short edges (:func:`robust_polygons`) is covered without the edge tests, which would
+accept it; and a sample in a macro cell whose flags (``scene_params.macrocell_params``, the exact tests
+of ``empty_flags``: opacity 0 on the cell's range, or one value where it is 0) promise it adds nothing
+is not reconstructed (:func:`empty_cells`; ``mip`` / ``minip``: cells without a valid voxel). Every
+pixel marches its own slices in one kernel thread and composites in registers, so there is no
+per-slice launch or framebuffer pass. Back to front (the default) has no early termination: it is
+front to back only, as documented above.
 """
 
 from __future__ import annotations
@@ -70,13 +90,18 @@ from . import slicing3d_kernel as _kernel_module
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
 OPTIONS = _options.table(
-    "interpolation", "early_termination", "clip_planes", "crop", "threads", "device",
+    "interpolation", "early_termination", "clip_planes", "crop", "empty_space_skipping", "macrocell_size",
+    "threads", "device",
     step={"doc": "distance between the view-aligned planes; None: one voxel along the view, 1 / |d / spacing|"},
     compositing={"default": "back_to_front", "doc": "drawing order of the proxy polygons"},
     trace=Option(False, check=lambda v, ctx: _validate.boolean("trace", v),
                  doc="the proxy polygons and their depths in img.info"))
 MAX_SLICES = 1 << 16
 _MAX_VERTS = 6
+#: The coverage shortcut (:func:`coverage_margin`): the box shrunk by this times ``D``, polygons with
+#: no edge shorter than ``SHORT_EDGE`` of their diameter
+COVERAGE_MARGIN = 3.0e-4
+SHORT_EDGE = 0.02
 
 # The 12 box edges as pairs of corner indices (corner bit a set = upper end along axis a)
 _EDGES = [(c, c | (1 << a)) for a in range(3) for c in range(8) if not c & (1 << a)]
@@ -123,6 +148,9 @@ def plane_polygon(corners, eye, forward, right, up, z, tol):
     """Intersection of the plane ``forward . (x - eye) = z`` with the box: vertices (m, 3), counter-
     clockwise seen along ``forward`` in the ``(right, up)`` frame, and their plane coordinates (m, 2).
 
+    One plane at a time: the reference of :func:`view_slices`, which cuts every plane at once with
+    the same arithmetic (the same vertices, bit for bit).
+
     Parameters
     ----------
     corners : numpy.ndarray
@@ -159,18 +187,126 @@ def plane_polygon(corners, eye, forward, right, up, z, tol):
             unique.append(p)
     if len(unique) < 3:
         return np.zeros((0, 3)), np.zeros((0, 2))
-    verts = np.array(unique)
+    return _angular_order(np.array(unique), eye, right, up)
+
+
+def _angular_order(verts, eye, right, up):
+    """``(verts, uv)`` of a convex polygon sorted by angle around the centroid of its plane coordinates."""
     uv = np.stack([(verts - eye) @ right, (verts - eye) @ up], axis=-1)
     centre = uv.mean(axis=0)
-    order = np.argsort(np.arctan2(uv[:, 1] - centre[1], uv[:, 0] - centre[0]))
+    order = np.argsort(np.arctan2(uv[:, 1] - centre[1], uv[:, 0] - centre[0]), kind="stable")
     return verts[order], uv[order]
+
+
+def _cut_planes(corners, eye, forward, right, up, depth, tol):
+    """:func:`plane_polygon` for every depth at once, vectorised over the planes with elementwise the
+    same float64 operations in the same order (``tests/test_slicing.py`` checks the vertices bit for
+    bit). Returns ``verts`` (K, 6, 3), ``uv`` (K, 6, 2), zero-padded, and the vertex counts (K,)
+    (0 where the plane touches the box in fewer than 3 points)."""
+    edges = np.array(_EDGES)
+    ca, cb = edges[:, 0], edges[:, 1]
+    f = ((corners - eye) @ forward)[None, :] - depth[:, None]  # (K, 8): plane_polygon's `depth`
+    fa, fb = f[:, ca], f[:, cb]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = corners[ca][None] + (corners[cb] - corners[ca])[None] * (fa / (fa - fb))[..., None]
+    k = len(depth)
+    # Candidates in plane_polygon's order: per edge its lower corner, its upper corner, the crossing
+    cand = np.stack([np.broadcast_to(corners[ca], (k, 12, 3)), np.broadcast_to(corners[cb], (k, 12, 3)), cross],
+                    axis=2).reshape(k, 36, 3)
+    valid = np.stack([fa == 0.0, fb == 0.0, fa * fb < 0.0], axis=2).reshape(k, 36)
+    keep = np.zeros_like(valid)
+    slots = np.flatnonzero(valid.any(axis=0))
+    for n, i in enumerate(slots):
+        ok = valid[:, i].copy()
+        for j in slots[:n]:  # a point within tol of an earlier kept one is merged into it
+            ok &= ~(keep[:, j] & ~(np.max(np.abs(cand[:, i] - cand[:, j]), axis=-1) > tol))
+        keep[:, i] = ok
+    counts = keep.sum(axis=1)
+    counts[counts < 3] = 0
+    # The kept points to the front, in order; at most 6 (a plane cuts a box in at most a hexagon)
+    first = np.argsort(~keep, axis=1, kind="stable")[:, :_MAX_VERTS]
+    slot = np.arange(_MAX_VERTS)[None, :] < counts[:, None]
+    verts = np.where(slot[..., None], np.take_along_axis(cand, first[..., None], axis=1), 0.0)
+    rel = verts.reshape(-1, 3) - eye
+    uv = np.stack([rel @ right, rel @ up], axis=-1).reshape(k, _MAX_VERTS, 2)  # the (m, 3) @ (3,) per row
+    # uv.mean(axis=0) of each polygon: the rows summed in order, then divided by the count
+    total = uv[:, 0].copy()
+    for i in range(1, _MAX_VERTS):
+        total = np.where(slot[:, i, None], total + uv[:, i], total)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        centre = total / counts[:, None]
+        angle = np.where(slot, np.arctan2(uv[..., 1] - centre[:, None, 1], uv[..., 0] - centre[:, None, 0]), np.inf)
+    order = np.argsort(angle, axis=1, kind="stable")
+    return (np.where(slot[..., None], np.take_along_axis(verts, order[..., None], axis=1), 0.0),
+            np.where(slot[..., None], np.take_along_axis(uv, order[..., None], axis=1), 0.0), counts)
+
+
+def robust_polygons(uv, counts):
+    """Per polygon whether every edge is at least :data:`SHORT_EDGE` of its diameter (the polygons
+    whose interior samples skip the edge tests, see :func:`coverage_margin`).
+
+    Parameters
+    ----------
+    uv : numpy.ndarray
+        (K, 6, 2) the polygons' plane coordinates in order, zero-padded.
+    counts : numpy.ndarray
+        (K,) vertices per polygon (0 for none).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``int32`` per polygon, 1 for robust, 0 otherwise (also for fewer than 3 vertices).
+    """
+    idx = np.arange(uv.shape[1])[None, :]
+    slot = idx < counts[:, None]
+    nxt = np.where(idx + 1 < counts[:, None], idx + 1, 0)  # the next vertex, the first after the last
+    edge = np.linalg.norm(np.take_along_axis(uv, nxt[..., None], axis=1) - uv, axis=-1)
+    shortest = np.where(slot, edge, np.inf).min(axis=1)
+    pair = slot[:, :, None] & slot[:, None, :]
+    diameter = np.where(pair, np.linalg.norm(uv[:, :, None] - uv[:, None, :], axis=-1), 0.0).max(axis=(1, 2))
+    return ((counts >= 3) & (shortest >= SHORT_EDGE * diameter)).astype(np.int32)
+
+
+def coverage_margin(vol, cam):
+    """The margin ``m`` by which the box is shrunk for the coverage shortcut: a sample inside the
+    shrunk box on a :func:`robust_polygons` polygon is covered without the edge tests.
+
+    ``m = COVERAGE_MARGIN * D``, with ``D`` the largest distance from the eye to a box corner plus
+    the box diagonal, which bounds every coordinate the kernel rounds (sample, ray origin, plane
+    coordinates, polygon vertices). A sample ``x`` inside the shrunk box lies, moved along the view
+    onto its plane (its float32 depth is off by a few ulps of ``D``), inside the box by nearly
+    ``m``, so the exact polygon contains the in-plane disc of radius ``~m`` around it and every
+    edge's cross product is at least ``|e| m``. The float32 rounding of the plane coordinates, the
+    vertices and the cross product moves that by at most a few ulps of ``D`` (say 8, ``8 * 2^-24 D
+    = 4.8e-7 D``) times ``|e| + |r|``, with ``r`` the vector from the edge's first vertex, at most
+    the diameter, so at most ``|e| / SHORT_EDGE``: below ``4.8e-7 D |e| (1 + 1 / SHORT_EDGE) =
+    2.5e-5 D |e|``, a twelfth of ``m |e| = 3e-4 D |e|``. ``polygon_covers`` therefore accepts every
+    such sample (its own tolerance ``edge_eps`` only widens the polygon), and the shortcut changes
+    no pixel.
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    cam : Camera
+        The camera.
+
+    Returns
+    -------
+    float
+        ``m`` in world units.
+    """
+    eye = cam.position - vol.origin
+    far = float(np.max(np.linalg.norm(box_corners(vol) - eye, axis=1)))
+    return COVERAGE_MARGIN * (far + float(vol.diagonal))
 
 
 def view_slices(vol, cam, step):
     """Slab boundaries, plane depths and proxy polygons for ``cam`` (volume-local coordinates).
 
     Returns a dict with ``first`` (a_0), ``depth`` (K,), ``thickness`` (K,), ``polygons`` (list of
-    (m, 3)) and ``uv`` (list of (m, 2)).
+    (m, 3)), ``uv`` (list of (m, 2)), and ``uv_padded`` (K, 6, 2) with ``counts`` (K,) the same
+    plane coordinates as one zero-padded array.
 
     Parameters
     ----------
@@ -195,7 +331,8 @@ def view_slices(vol, cam, step):
     first = z_min
     if not cam.parallel_projection:
         first = max(z_min, 1e-6 * max(vol.diagonal, 1e-300))  # planes behind the eye are not drawn
-    empty = dict(first=first, depth=np.zeros(0), thickness=np.zeros(0), polygons=[], uv=[])
+    empty = dict(first=first, depth=np.zeros(0), thickness=np.zeros(0), polygons=[], uv=[],
+                 uv_padded=np.zeros((0, _MAX_VERTS, 2)), counts=np.zeros(0, dtype=np.int64))
     if z_max <= first:
         return empty
     ratio = (z_max - first) / step
@@ -207,12 +344,9 @@ def view_slices(vol, cam, step):
     e = np.minimum(a + step, z_max)
     depth = 0.5 * (a + e)
     tol = 1e-9 * max(vol.diagonal, 1e-300)
-    polys, uvs = [], []
-    for z in depth:
-        verts, uv = plane_polygon(corners, eye, forward, right, up, float(z), tol)
-        polys.append(verts)
-        uvs.append(uv)
-    return dict(first=first, depth=depth, thickness=e - a, polygons=polys, uv=uvs)
+    verts, uv, counts = _cut_planes(corners, eye, forward, right, up, depth, tol)
+    return dict(first=first, depth=depth, thickness=e - a, polygons=[v[:n] for v, n in zip(verts, counts)],
+                uv=[w[:n] for w, n in zip(uv, counts)], uv_padded=uv, counts=counts)
 
 
 def gradient_texture(wp, vol, device, threads):
@@ -266,6 +400,60 @@ def resolve_options(vol, cam, given):
     return opt
 
 
+def empty_cells(wp, vol, tf, opt, device, threads):
+    """The macro cells whose samples the kernel may leave out, and the fraction flagged.
+
+    Emission-absorption and absorption: cells where the TF's opacity is exactly 0 on the cell's
+    range (``scene_params.macrocell_params`` with ``SKIP_EMPTY_FLAGS``: the range test, and for a
+    TF without gradient terms the single-value test of ``empty_flags.tf_zero_at``); a gradient
+    factor is at most 1 and a 2-D TF is tested by its largest opacity over ``g``. ``mip`` /
+    ``minip``: only cells without a valid voxel. Either way a sample in a flagged cell would leave
+    the pixel exactly as it is. ``empty_space_skipping=False``: nothing (fraction 0).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    vol : Volume
+        The volume.
+    tf : TransferFunction
+        The transfer function.
+    opt : dict
+        The resolved options (``model``, ``empty_space_skipping``, ``macrocell_size``).
+    device : str
+        The Warp device.
+    threads : int
+        CPU threads building the min / max grid.
+
+    Returns
+    -------
+    params : MacroCellParams
+    fraction : float
+        The fraction of cells flagged empty; 0 turns the lookups off.
+    """
+    if not opt["empty_space_skipping"]:
+        return _no_cells(wp, device), 0.0
+    integrating = opt["model"] in ("emission_absorption", "absorption")
+    mode = constants.SKIP_EMPTY_FLAGS if integrating else constants.SKIP_NONE
+    return scene_params.macrocell_params(
+        wp, vol, tf, mode=mode, size=opt["macrocell_size"], device=device, threads=threads,
+        exact_points=integrating and not gradient_tf.needs_gradient(tf) and vol.kind != "labels")
+
+
+def _no_cells(wp, device):
+    """A one-cell ``MacroCellParams`` that flags nothing (the kernel does not read it then)."""
+    from ..kernels import macrocells
+
+    p = macrocells.MacroCellParams()
+    p.empty = wp.zeros((1, 1, 1), dtype=wp.uint8, device=device)
+    p.empty_flat = p.empty.reshape((-1,))
+    p.minmax = wp.zeros((1, 1, 1), dtype=wp.vec2, device=device)
+    p.size = 1
+    p.inv_size = 1.0
+    p.mode = int(constants.SKIP_NONE)
+    return p
+
+
 def render_slicing3d(vol, tf, cam, **opt):
     """Render ``vol`` by 3-D texture slicing (options resolved by :func:`resolve_options`).
 
@@ -294,9 +482,8 @@ def render_slicing3d(vol, tf, cam, **opt):
     count = len(sl["depth"])
     verts = np.zeros((max(count, 1), _MAX_VERTS, 2), dtype=np.float32)
     nverts = np.zeros(max(count, 1), dtype=np.int32)
-    for k, uv in enumerate(sl["uv"]):
-        verts[k, :len(uv)] = uv
-        nverts[k] = len(uv)
+    verts[:count] = sl["uv_padded"]
+    nverts[:count] = sl["counts"]
     vs = _kernel_module.ViewSlices()
     vs.depth = wp.array(np.resize(sl["depth"], max(count, 1)).astype(np.float32), dtype=float, device=device)
     vs.thickness = wp.array(np.resize(sl["thickness"], max(count, 1)).astype(np.float32), dtype=float,
@@ -307,6 +494,13 @@ def render_slicing3d(vol, tf, cam, **opt):
     vs.first_depth = float(sl["first"])
     vs.step = float(opt["step"])
     vs.edge_eps = float(1e-5 * vol.diagonal)
+    robust = np.zeros(max(count, 1), dtype=np.int32)
+    robust[:count] = robust_polygons(sl["uv_padded"], sl["counts"])
+    vs.robust = wp.array(robust, dtype=int, device=device)
+    margin = coverage_margin(vol, cam)
+    extent = vol.bounds[1] - vol.bounds[0]
+    vs.inner_lo = wp.vec3(*(float(margin) for _ in range(3)))
+    vs.inner_hi = wp.vec3(*(float(v - margin) for v in extent))
 
     sp = _kernel_module.Slice3DParams()
     sp.model = _models.code(opt["model"])
@@ -319,9 +513,13 @@ def render_slicing3d(vol, tf, cam, **opt):
     # The |grad f| texture only for a TF with gradient terms (the kernel reads it only then)
     gp = gradient_texture(wp, vol, device, threads) if gradient_tf.needs_gradient(tf) else vp
     tfp = scene_params.tf_params(wp, tf, device)
+    mc, empty_fraction = empty_cells(wp, vol, tf, opt, device, threads)
+    sp.skip = int(empty_fraction > 0.0)
+    skipped = wp.empty(cam.width * cam.height, dtype=int, device=device)
 
     rgba, scalar, samples, tiles, kernel_seconds = launch.launch_pixels(
-        wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, gp, tfp, vs, sp], device=device, threads=threads)
+        wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, gp, tfp, vs, sp, mc, skipped], device=device,
+        threads=threads)
 
     info = {
         "options": dict(opt),
@@ -331,6 +529,8 @@ def render_slicing3d(vol, tf, cam, **opt):
         "tiles": tiles,
         "device": device,
         "kernel_seconds": kernel_seconds,
+        "empty_cell_fraction": empty_fraction,
+        "skipped_samples": int(skipped.numpy().astype(np.int64).sum()),
     }
     if opt["trace"]:
         order = list(range(count - 1, -1, -1)) if opt["compositing"] == "back_to_front" else list(range(count))
