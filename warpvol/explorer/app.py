@@ -10,22 +10,34 @@ Options
 The controls are generated: the method select lists ``registry.names()``, the model select the
 method's ``MethodSpec.models`` and the options panel one control per option of the chosen
 method's spec (:func:`~warpvol.explorer.controller.option_fields`); a method without an option
-has no control for it. Azimuth, elevation and zoom render at the drag size while a slider moves
-and at the full size when it is released.
+has no control for it. Dragging the image orbits (half a degree of azimuth and elevation per pixel,
+:mod:`~warpvol.explorer.orbitview`) and the wheel zooms (a factor 1.1 per notch); the azimuth,
+elevation and zoom sliders do the same. A drag renders at the drag size (half the full size) and
+the full size when it is released. A volume is loaded from a path on the server or uploaded
+(``FileInput``: written to a temporary file with the upload's suffix and read by
+:func:`warpvol.load`); the loader's message appears on the page.
+
+All widget changes of one frame are sent to the browser as one message (``pn.io.hold``), and the
+image goes as a PNG ``data:`` URL set on one ``<img>`` attribute, not as a re-rendered HTML pane.
 """
 
 from __future__ import annotations
 
+import base64
 import io
+import os
+import tempfile
 import time
 
 import numpy as np
 
-__all__ = ["build", "png_bytes"]
+__all__ = ["build", "png_bytes", "data_url"]
 
 #: One colour per method in the scatter (cycled).
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
 SIZES = (128, 192, 256, 384, 512)
+#: File types offered by the upload (those :func:`warpvol.load` reads from one file).
+UPLOAD_SUFFIXES = (".npy", ".nrrd", ".nii", ".nii.gz", ".vti", ".vtk", ".mha", ".tif", ".tiff")
 NONE = "(none)"
 
 
@@ -42,6 +54,17 @@ def png_bytes(rgb):
     buf = io.BytesIO()
     PILImage.fromarray(np.ascontiguousarray(rgb)).save(buf, format="PNG", compress_level=1)
     return buf.getvalue()
+
+
+def data_url(rgb):
+    """The ``data:image/png;base64,...`` URL of a uint8 (H, W, 3) array (the page's image source).
+
+    Parameters
+    ----------
+    rgb : ndarray, shape (H, W, 3), uint8
+        The pixels, row 0 at the top.
+    """
+    return "data:image/png;base64," + base64.b64encode(png_bytes(rgb)).decode("ascii")
 
 
 def _fmt(frame, overhead_ms=None):
@@ -87,7 +110,8 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
 
     from ..io import load
     from ..renderers import registry
-    from .controller import Controller, Request, option_fields, overlay, parse_literal
+    from .controller import WORK_MAP_METHODS, Controller, Request, option_fields, overlay, parse_literal
+    from .orbitview import OrbitView
     from .tfedit import COLORMAPS, TFEditor, histogram
 
     from ..scene.transfer import TransferFunction
@@ -100,7 +124,7 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
     if tf is not None:
         editor.set_points(tf.points[:, 0], tf.points[:, 4])
     submitted = {}  # ticket -> submit time (for the overhead readout)
-    state = {"frame": None, "frame2": None}
+    state = {"frame": None, "frame2": None, "quiet": False, "drag0": None, "wheel": 0, "ov": None}
     opt_fields = []  # (Field, widget) of the chosen method
 
     def on_loop(fn):
@@ -114,6 +138,7 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
     w_path = pn.widgets.TextInput(name="Volume file (a path on the server)", placeholder="/path/to/volume.nrrd",
                                   css_classes=["wv-path"], width=260)
     w_load = pn.widgets.Button(name="Load", button_type="primary", css_classes=["wv-load"], width=80)
+    w_upload = pn.widgets.FileInput(accept=",".join(UPLOAD_SUFFIXES), css_classes=["wv-upload"], width=340)
     w_msg = pn.pane.HTML("", css_classes=["wv-message"], width=340)
     w_method = pn.widgets.Select(name="Method", options=names, value=method, css_classes=["wv-method"], width=160)
     w_model = pn.widgets.Select(name="Model", options=list(registry.get(method).models), width=160,
@@ -130,14 +155,16 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
     w_preset = pn.widgets.Select(name="Preset", options=TransferFunction.presets(), value=preset, width=150)
     w_cmap = pn.widgets.Select(name="Colormap", options=["(preset's)"] + list(COLORMAPS), width=150)
     w_remove = pn.widgets.Button(name="Remove selected point", width=180)
+    w_workmap = pn.widgets.Checkbox(name="work map: samples per pixel (raycast, slicing2d, slicing3d)", value=True,
+                                    css_classes=["wv-workmap"], width=340)
     display = w_size.value
-    w_image = pn.pane.PNG(None, width=display, height=display, css_classes=["wv-image"])
+    w_image = OrbitView(width=display, height=display, css_classes=["wv-image"])
     w_image2 = pn.pane.PNG(None, width=display // 2, height=display // 2, visible=False, css_classes=["wv-image2"])
     w_diff = pn.pane.PNG(None, width=display // 2, height=display // 2, visible=False, css_classes=["wv-diff"])
     w_ro = pn.pane.HTML("rendering ...", css_classes=["wv-readouts"], width=display + 40)
     w_ro2 = pn.pane.HTML("", width=display + 40, visible=False)
     w_ov = pn.pane.HTML("", css_classes=["wv-overlay"], width=display + 40)
-    w_ov_img = pn.pane.PNG(None, width=160, visible=False)
+    w_ov_img = pn.pane.PNG(None, width=160, visible=False, css_classes=["wv-overlay-image"])
 
     # --- speed against accuracy scatter ----------------------------------------------------------------
     scatter_src = ColumnDataSource({"seconds": [], "rmse": [], "method": [], "color": []})
@@ -203,12 +230,16 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
         kw = dict(model=w_model.value, azimuth=w_az.value, elevation=w_el.value, zoom=w_zoom.value, size=n,
                   draft=draft)
         tf = editor.transfer_function()
-        t = ctrl.submit(Request(w_method.value, tf, options=opts, **kw))
+        work = {"trace": True} if w_workmap.value else {}
+        t = ctrl.submit(Request(w_method.value, tf, options=dict(opts, **work) if w_method.value in WORK_MAP_METHODS
+                                else opts, **kw))
         submitted[t] = time.perf_counter()
         if w_compare.value != NONE:
             other = w_compare.value
             spec = registry.get(other)
             mine = {k: v for k, v in opts.items() if k in spec.options}
+            if other in WORK_MAP_METHODS:
+                mine.update(work)
             model = w_model.value if w_model.value in spec.models else spec.models[0]
             ctrl2.submit(Request(other, tf, options=mine, **dict(kw, model=model)))
 
@@ -252,27 +283,42 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
 
     # --- frames back from the workers ----------------------------------------------------------------
     def on_frame(frame):
+        # encoded on the worker thread: the event loop only sets the widgets
+        url = None if frame.image is None else data_url(frame.rgb())
+        text, picture = ("", None) if frame.image is None else overlay(frame.image.info)
+        ov_png = None if picture is None else png_bytes(picture)
+
         def show():
-            if frame.ticket != ctrl.latest:
+            if not ctrl.showable(frame) or (state["frame"] is not None and frame.ticket < state["frame"].ticket):
                 return  # stale by the time the loop got to it
-            if frame.error is not None:
-                show_error(frame.error)
-                return
-            w_msg.object = ""
-            state["frame"] = frame
-            w_image.object = png_bytes(frame.rgb())
-            over = (time.perf_counter() - submitted.pop(frame.ticket, time.perf_counter())
-                    - (frame.seconds or 0.0)) * 1e3
-            frame.overhead_ms = over
-            w_ro.object = _fmt(frame, over)
-            text, picture = overlay(frame.image.info)
-            w_ov.object = f"<div class='wv-ov' style='color:#555'>{text}</div>" if text else ""
-            if picture is not None:
-                w_ov_img.object = png_bytes(picture)
-            w_ov_img.visible = picture is not None
-            update_diff()
+            with pn.io.hold(doc):  # one message for all the changes of this frame
+                if frame.error is not None:
+                    show_error(frame.error)
+                    return
+                if w_msg.object:
+                    w_msg.object = ""
+                state["frame"] = frame
+                w_image.src = url
+                over = (time.perf_counter() - submitted.pop(frame.ticket, time.perf_counter())
+                        - (frame.seconds or 0.0)) * 1e3
+                for t in [t for t in submitted if t < frame.ticket]:
+                    del submitted[t]  # requests dropped unseen
+                frame.overhead_ms = over
+                w_ro.object = _fmt(frame, over)
+                ov = f"<div class='wv-ov' style='color:#555'>{text}</div>" if text else ""
+                if ov != w_ov.object:
+                    w_ov.object = ov
+                if ov_png is not None and ov_png != state["ov"]:
+                    w_ov_img.object = state["ov"] = ov_png
+                    w_ov_img.width = min(display_size(), max(160, picture.shape[1]))
+                if w_ov_img.visible != (picture is not None):
+                    w_ov_img.visible = picture is not None
+                update_diff()
 
         on_loop(show)
+
+    def display_size():
+        return w_size.value
 
     def on_rmse(frame):
         def show():
@@ -378,12 +424,31 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
         except Exception as exc:  # noqa: BLE001 - the loader's message goes on the page
             show_error(f"could not load {path}: {type(exc).__name__}: {exc}")
             return
+        use_volume(new, path)
+
+    def on_upload(_):
+        name, data = w_upload.filename, w_upload.value
+        if not name or data is None:
+            return
+        base = os.path.basename(name.replace("\\", "/")) or "upload"
+        try:
+            with tempfile.TemporaryDirectory(prefix="warpvol-upload-") as tmp:
+                path = os.path.join(tmp, base)  # the upload's own name: the loader reads its suffix
+                with open(path, "wb") as fh:
+                    fh.write(data)
+                new = load(path)  # read into memory (warpvol.io maps no file), so the file may go
+        except Exception as exc:  # noqa: BLE001 - the loader's message goes on the page
+            show_error(f"could not load the upload {base}: {type(exc).__name__}: {exc}")
+            return
+        use_volume(new, f"the upload {base}")
+
+    def use_volume(new, where):
         nonlocal editor
         ctrl.set_volume(new)
         ctrl2.set_volume(new)
         ctrl.view_up = ctrl2.view_up = None
         editor = TFEditor(new, w_preset.value)
-        w_msg.object = f"<div class='wv-ok'>loaded {path}: {new.shape[::-1]} voxels</div>"
+        w_msg.object = f"<div class='wv-ok'>loaded {where}: {new.shape[::-1]} voxels</div>"
         scatter_src.data = {"seconds": [], "rmse": [], "method": [], "color": []}
         refresh_editor()
         request()
@@ -396,7 +461,7 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
             request()
 
     def on_size(e):
-        w_image.width = w_image.height = e.new
+        w_image.param.update(width=e.new, height=e.new)
         w_image2.width = w_image2.height = w_diff.width = w_diff.height = e.new // 2
         request()
 
@@ -404,11 +469,53 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
         rebuild_options()
         request()
 
+    def on_press(e):
+        if e.new:
+            state["drag0"] = (w_az.value, w_el.value)
+        elif state["drag0"] is not None:
+            state["drag0"] = None
+            request()  # full size on release
+
+    def on_drag(e):
+        if state["drag0"] is None:
+            return
+        az0, el0 = state["drag0"]
+        dx, dy = (float(v) for v in e.new[:2])
+        # half a degree per pixel: drag right turns the volume right, drag down tilts it toward the viewer
+        az = (az0 - 0.5 * dx + 180.0) % 360.0 - 180.0
+        el = min(max(el0 + 0.5 * dy, w_el.start), w_el.end)
+        quietly(lambda: w_az.param.update(value=round(az, 1)) or w_el.param.update(value=round(el, 1)))
+        request(draft=True)
+
+    def on_wheel(e):
+        notches, state["wheel"] = e.new - state["wheel"], e.new
+        zoom = min(max(w_zoom.value * 1.1 ** (-notches), w_zoom.start), w_zoom.end)
+        quietly(lambda: w_zoom.param.update(value=round(zoom, 3)))
+        request()
+
+    def quietly(fn):
+        state["quiet"] = True
+        try:
+            fn()
+        finally:
+            state["quiet"] = False
+
+    def on_slider(draft):
+        def watcher(e):
+            if not state["quiet"]:
+                request(draft=draft)
+        return watcher
+
     w_method.param.watch(on_method, "value")
     w_model.param.watch(lambda e: request(), "value")
     for w in (w_az, w_el, w_zoom):
-        w.param.watch(lambda e: request(draft=True), "value")
-        w.param.watch(lambda e: request(), "value_throttled")
+        w.param.watch(on_slider(True), "value")
+        w.param.watch(on_slider(False), "value_throttled")
+    w_image.param.watch(on_press, "pressed")
+    w_image.param.watch(on_drag, "drag")
+    w_image.param.watch(on_wheel, "wheel")
+    w_upload.param.watch(on_upload, "value")
+    w_workmap.param.watch(lambda e: request(), "value")
     w_size.param.watch(on_size, "value")
     w_compare.param.watch(on_compare, "value")
     w_preset.param.watch(on_preset, "value")
@@ -422,8 +529,9 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
         pn.state.on_session_destroyed(lambda ctx: (ctrl.close(), ctrl2.close()))
     request()
 
-    controls = pn.Column(pn.pane.Markdown("### warpvol explore"), pn.Row(w_path, w_load), w_msg,
-                         pn.Row(w_method, w_model), pn.Row(w_compare, w_size), w_az, w_el, w_zoom,
+    controls = pn.Column(pn.pane.Markdown("### warpvol explore"), pn.Row(w_path, w_load),
+                         pn.pane.Markdown("or upload a volume file:", margin=(0, 10)), w_upload, w_msg,
+                         pn.Row(w_method, w_model), pn.Row(w_compare, w_size), w_az, w_el, w_zoom, w_workmap,
                          pn.pane.Markdown("**options of the method**"), w_opts, width=360)
     view = pn.Column(w_image, w_ro, w_ov, w_ov_img, pn.Row(w_image2, w_diff), w_ro2)
     side = pn.Column(w_tf, pn.Row(w_preset, w_cmap), w_remove, pn.pane.Bokeh(sc))

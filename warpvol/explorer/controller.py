@@ -10,7 +10,11 @@ Frames
 request: a request that arrives while another waits replaces it, and one that arrives while a
 render runs makes that render's frame stale, so it is dropped (a Warp launch in flight cannot be
 interrupted; its result is discarded, and the newest request starts next). The page therefore
-never shows a frame older than the last control change.
+never shows a frame older than the last control change. One exception keeps a drag moving: a
+draft frame (``Request.draft``, rendered while the pointer drags) superseded only by later draft
+requests is still shown, as long as it is newer than the frame on the page
+(:meth:`Controller.showable`); otherwise a drag whose events come faster than the renders would
+show nothing until it stops.
 
 Readouts
 --------
@@ -26,7 +30,10 @@ its own options, so the RMSE compares two images of the same camera and size:
 
 over the premultiplied RGBA (:func:`warpvol.analysis.metrics.rmse`). The RMSE is ``None``
 ("pending") until that job is done. The background worker waits while frames are requested
-(dragging), and a new view supersedes a reference job not yet finished.
+(dragging), and a new view supersedes a reference job not yet finished: between the reference
+render and the re-render of the frame's method it waits again while frames are requested and
+gives the job up when a newer request arrived, so a drag that starts while a reference runs
+shares the cores with it for at most one render.
 """
 
 from __future__ import annotations
@@ -39,10 +46,14 @@ import traceback
 import numpy as np
 
 __all__ = ["Field", "Request", "Frame", "Controller", "option_fields", "parse_literal", "reference_options",
-           "overlay"]
+           "overlay", "work_map", "WORK_MAP_METHODS"]
 
 #: Options the page never shows: machine settings, objects that need Python, debugging output.
 HIDDEN_OPTIONS = ("threads", "device", "geometry", "requires_grad", "trace")
+
+#: Methods whose ``trace=True`` adds ``img.info["samples_per_pixel"]``, the early-termination work map
+#: (the page asks for it; splatting's trace lists every splat instead, too much for every frame).
+WORK_MAP_METHODS = ("raycast", "slicing2d", "slicing3d")
 
 #: Scene options the converged reference shares with the frame (the rest are quality knobs).
 SCENE_OPTIONS = ("level", "shading", "attenuation", "gamma", "light_direction", "ambient", "color_space")
@@ -243,8 +254,9 @@ def overlay(info):
         The slice stack in use (``slicing2d``: the stack switches where the view direction crosses 45°
         between two axes), the principal axis (``shearwarp``, ``splatting``), the slice count, or ``""``.
     picture : ndarray, shape (h, w, 3), uint8, or None
-        Shear-warp's intermediate image (``info["intermediate"]``, over black) or splatting's
-        pre-integrated footprint table (``info["footprint_table"]``, scaled to its maximum).
+        Shear-warp's intermediate image (``info["intermediate"]``, over black), splatting's
+        pre-integrated footprint table (``info["footprint_table"]``, scaled to its maximum), or the
+        work map of a render with ``trace=True`` (``info["samples_per_pixel"]``, :func:`work_map`).
     """
     parts = []
     if "stack" in info:
@@ -264,7 +276,34 @@ def overlay(info):
         t = np.nan_to_num(table.astype(np.float64))
         t = t / t.max() if t.max() > 0 else t
         picture = np.repeat((t * 255.0 + 0.5).astype(np.uint8)[..., None], 3, axis=2)
+    counts = info.get("samples_per_pixel")
+    if picture is None and isinstance(counts, np.ndarray) and counts.ndim == 2:
+        bound = info.get("early_termination_alpha_bound")
+        stop = "off" if bound is None else f"at alpha >= {1.0 - bound:.3g}"
+        parts.append(f"work map (below): samples per pixel, 0 (black) to {int(counts.max())} (yellow); "
+                     f"early termination {stop}")
+        picture = work_map(counts)
     return "; ".join(parts), picture
+
+
+def work_map(counts):
+    """The per-pixel work map: sample counts over the ``inferno`` colormap, 0 black, the maximum yellow.
+
+    Parameters
+    ----------
+    counts : ndarray, shape (H, W), int
+        Samples per pixel (``img.info["samples_per_pixel"]``).
+
+    Returns
+    -------
+    ndarray, shape (H, W, 3), uint8
+    """
+    import matplotlib
+
+    c = np.asarray(counts, dtype=np.float64)
+    top = float(c.max()) if c.size else 0.0
+    t = c / top if top > 0 else np.zeros_like(c)
+    return (np.asarray(matplotlib.colormaps["inferno"](t))[..., :3] * 255.0 + 0.5).astype(np.uint8)
 
 
 def default_step(vol):
@@ -355,6 +394,8 @@ class Controller:
         self.reference_size, self.threads = int(reference_size), threads
         self.history = []  # (method, seconds, rmse) of scored full-size frames, for the scatter
         self._ticket = 0
+        self._shown = 0  # the newest ticket handed to on_frame
+        self._latest_draft = False  # whether the newest request is a draft (a drag in progress)
         self._lock = threading.Lock()
         self._busy = False  # a frame is waiting or rendering: the reference worker waits
         self._frames, self._refs = _Slot(), _Slot()
@@ -428,18 +469,21 @@ class Controller:
         except Exception as exc:  # noqa: BLE001 - shown on the page, the server keeps running
             return Frame(ticket, request, error=f"{type(exc).__name__}: {exc}")
 
-    def score(self, frame):
+    def score(self, frame, give_up=None):
         """The RMSE of ``frame``'s method against the converged reference, both at ``reference_size``.
 
         Parameters
         ----------
         frame : Frame
             A frame with an image.
+        give_up : callable, optional
+            Called between the reference render and the re-render of the frame's method; when it
+            returns True the job stops there (the background worker's pause; default never).
 
         Returns
         -------
-        float
-            The RMSE over the premultiplied RGBA (also stored in ``frame.rmse``).
+        float or None
+            The RMSE over the premultiplied RGBA (also stored in ``frame.rmse``); None when given up.
         """
         from ..analysis.metrics import rmse
         from ..rendering import render
@@ -457,6 +501,8 @@ class Controller:
             ref = render(self.vol, req.tf, cam, method="raycast", **ref_opts)
             self._ref_cache.clear()  # one view at a time: the cache holds the latest reference
             self._ref_cache[key] = ref
+        if give_up is not None and give_up():
+            return None
         small = render(self.vol, req.tf, cam, method=req.method, **opts)
         frame.rmse = rmse(small, ref)
         return frame.rmse
@@ -479,8 +525,27 @@ class Controller:
             self._ticket += 1
             ticket = self._ticket
             self._busy = True
+            self._latest_draft = request.draft
         self._frames.put((ticket, request))
         return ticket
+
+    def showable(self, frame):
+        """Whether ``frame`` may still go on the page.
+
+        Parameters
+        ----------
+        frame : Frame
+            A finished frame.
+
+        Returns
+        -------
+        bool
+            True for the newest request's frame, and for a draft frame newer than the last one shown
+            while the newest request is a draft too (a drag in progress keeps moving).
+        """
+        if frame.ticket == self._ticket:
+            return True
+        return frame.request.draft and self._latest_draft and frame.ticket > self._shown
 
     @property
     def latest(self):
@@ -497,6 +562,7 @@ class Controller:
         """
         with self._lock:
             self._ticket += 1
+            self._latest_draft = False  # a draft of the old volume is not shown
             self.vol = vol
             self._ref_cache.clear()
             self.history.clear()
@@ -517,9 +583,14 @@ class Controller:
                 current = ticket == self._ticket
                 if current:
                     self._busy = False
-            if not current:
+                show = self.showable(frame)
+                if show:
+                    self._shown = ticket
+            if not show:
                 continue  # stale: a newer request is waiting (or rendering next)
             self._call(self.on_frame, frame)
+            if not current:
+                continue  # a draft shown during a drag: no reference job
             if frame.image is not None and not request.draft:
                 self._refs.put(frame)
 
@@ -531,13 +602,20 @@ class Controller:
             if frame.ticket != self._ticket:
                 continue  # superseded before it started
             try:
-                self.score(frame)
+                if self.score(frame, give_up=lambda f=frame: self._pause(f)) is None:
+                    continue  # a newer request came while the reference rendered
             except Exception as exc:  # noqa: BLE001 - a reference that fails leaves the RMSE unknown
                 frame.error = f"reference failed: {type(exc).__name__}: {exc}"
                 continue
             self.history.append((frame.request.method, frame.seconds, frame.rmse))
             if frame.ticket == self._ticket:
                 self._call(self.on_rmse, frame)
+
+    def _pause(self, frame):
+        """The reference worker's pause: wait while frames are requested; True if ``frame`` is superseded."""
+        while self._busy and not self._refs.closed:
+            time.sleep(0.01)
+        return frame.ticket != self._ticket or self._refs.closed
 
     @staticmethod
     def _call(callback, frame):

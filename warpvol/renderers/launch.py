@@ -123,6 +123,8 @@ def output_image(method, opt, cam, rgba, scalar, samples, info):
     info["samples_per_second"] = total / k if k > 0 else float("nan")
     if opt["early_termination"] is not None:
         info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
+    if opt.get("trace"):
+        info["samples_per_pixel"] = samples.numpy().reshape(shape).copy()  # the work map
     projection = opt["model"] in _models.projections()
     return Image(rgba.numpy().reshape(shape + (4,)),
                  scalar=scalar.numpy().reshape(shape) if projection else None, info=info)

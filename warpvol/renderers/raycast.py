@@ -124,6 +124,10 @@ requires_grad : bool
     of ``sum(weights * img.rgba)`` with respect to the TF points, the voxels and the camera
     position (:mod:`warpvol.renderers.raycast_adjoint`: what is supported, and the adjoint kernel);
     the forward pass then classifies every sample exactly (``tf_table_tolerance=None``).
+trace : bool
+    Default ``False``. ``True``: ``info["samples_per_pixel"]`` holds the samples each ray took,
+    int32 ``(H, W)`` (the kernels count them anyway for ``info["samples"]``, its sum): the work map
+    of early termination and empty-space skipping. The image does not change.
 threads : int
     CPU threads (default: all cores). The image is bit-identical for any count.
 device : str
@@ -156,7 +160,9 @@ OPTIONS = _options.table("step", "interpolation", "classification", "compositing
                          "shading", "gradient", "level", "light_direction", "ambient", "shadow_step",
                          "preintegration_table_size", "tf_table_tolerance", "attenuation", "gamma",
                          "geometry", "empty_space_skipping", "macrocell_size", "clip_planes", "crop", "jitter",
-                         "requires_grad", "threads", "device")
+                         "requires_grad", "threads", "device",
+                         trace=_options.Option(False, check=lambda v, ctx: _validate.boolean("trace", v),
+                                               doc="the per-pixel sample counts in img.info['samples_per_pixel']"))
 
 #: Models that render a labels volume with interpolation="trilinear" (the label indicator sample)
 LABEL_TRILINEAR_MODELS = ("emission_absorption", "absorption", "emission", "mip", "minip")
@@ -484,6 +490,8 @@ def render_brick(vol, tf, cam, opt, brick):
         info["geometry"] = geometry_info
     if opt.get("jitter") is not None:
         info["jitter_seed"] = int(opt["jitter"])
+    if opt.get("trace"):
+        info["samples_per_pixel"] = samples.numpy()[band].reshape(shape).copy()
     if opt["early_termination"] is not None:
         info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
     if per_voxel:

@@ -62,6 +62,7 @@ crop : (lo, hi) or None
     Keep the world box ``lo <= x <= hi``, at the sample positions as ``clip_planes``.
 trace : bool
     Put the world corners of every drawn slice polygon in ``img.info["polygons"]`` (drawing order).
+    Also the samples each pixel took, int32 ``(H, W)``, in ``img.info["samples_per_pixel"]``.
 threads : int
     CPU threads (default all cores); the image is bit-identical for any count.
 device : str

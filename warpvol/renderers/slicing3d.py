@@ -47,6 +47,7 @@ crop : (lo, hi) or None
     Keep the world box ``lo <= x <= hi``, at the sample positions as ``clip_planes``.
 trace : bool
     Put the world vertices of every polygon in ``img.info["polygons"]`` (drawing order).
+    Also the samples each pixel took, int32 ``(H, W)``, in ``img.info["samples_per_pixel"]``.
 threads, device
     As for ``raycast``; the image is bit-identical for any thread count.
 
