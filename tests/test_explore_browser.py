@@ -1,14 +1,19 @@
 """`warpvol explore` in a real browser: Debian's chromium and chromedriver, headless, through selenium.
 
-The test starts `warpvol explore --no-browser` on a free port, waits for the first frame, changes the
-method (image and readouts change, the option controls follow the method), opens a second tab (its own
-session), adds a TF point by a click and drags it (the image changes each time), loads a bad file (the loader's message on the page, the server still serving), and stops
-the server. Every step waits for a condition with a generous timeout; nothing races a fixed sleep.
+The test starts `warpvol explore --no-browser` on a free port, waits for the first frame (and its
+work-map overlay), changes the method (image and readouts change, the option controls follow the
+method), opens a second tab (its own session), adds a TF point by a click and drags it (the image
+changes each time), orbits by dragging the image (draft frames while the pointer moves, the full size on
+release) and zooms with the wheel, uploads a bad file and a good one and loads a bad path (the
+loader's message on the page, the server still serving), and stops the server. Every step waits for a
+condition with a generous timeout; nothing races a fixed sleep. The latency and drag frame rate are
+printed (run with -s), not asserted.
 Skips, saying why, without chromium, chromedriver or selenium. With WARPVOL_EXPLORE_SCREENSHOT=PATH
 it shows the bundled CT head at 256 pixels and saves a screenshot there (docs/explore.png).
 """
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -43,16 +48,25 @@ const what = arguments[1];  // null: the elements; "text": their text; else that
 return what ? hosts.map(e => what === "text" ? e.innerText : e.getAttribute(what)) : hosts;
 """
 
-# Change a <select> (arguments[0]) to arguments[1] and resolve with the milliseconds until the image's
-# src differs from arguments[2] (polled every 2 ms in the page, so selenium's own round trips are out)
+# Change a <select> (arguments[0]) to arguments[1] and resolve with the milliseconds until the image
+# (arguments[2], the one <img> the page keeps) gets a new src: a MutationObserver in the page, so
+# selenium's own round trips are out and no polling loads the browser
 LATENCY = """
-const [sel, value, old, done] = arguments;
-const img = () => { const r = window._wvFind(".wv-image img"); return r.length ? r[0].getAttribute("src") : null; };
+const [sel, value, img, done] = arguments;
 const t0 = performance.now();
+const obs = new MutationObserver(() => { obs.disconnect(); done(performance.now() - t0); });
+obs.observe(img, {attributes: true, attributeFilter: ["src"]});
 sel.value = value;
 sel.dispatchEvent(new Event("change", {bubbles: true}));
-const timer = setInterval(() => { const s = img();
-  if (s && s !== old) { clearInterval(timer); done(performance.now() - t0); } }, 2);
+"""
+
+# Count the image's src changes from now on (window._wvFrames), for the frame rate of a drag
+COUNT_FRAMES = """
+const img = arguments[0];
+window._wvFrames = [];
+if (window._wvObs) window._wvObs.disconnect();
+window._wvObs = new MutationObserver(() => window._wvFrames.push(performance.now()));
+window._wvObs.observe(img, {attributes: true, attributeFilter: ["src"]});
 """
 
 
@@ -154,10 +168,8 @@ def test_explore_page(server, browser):
 
     def latency(css, value):
         # browser-side: select change -> new image src; minus the frame's render seconds
-        d.execute_script("window._wvFind = function () {" + DEEP + "};")
-        old = image_src()
         ms = d.execute_async_script("const f = () => {" + LATENCY + "}; f.apply(null, arguments);",
-                                    one(f"{css} select"), value, old)
+                                    one(f"{css} select"), value, one(".wv-image img"))
         _wait("the new readouts", lambda: f"/ {value}" in readout() or readout().startswith(value))
         secs = float(readout().split(" s ")[0].split()[-1])
         return ms, secs * 1e3
@@ -171,6 +183,9 @@ def test_explore_page(server, browser):
     rmse0 = float(ro0.split("RMSE ")[1].split()[0])
     assert 0.0 <= rmse0 < 0.05  # raycast against its own step/4 refinement: small (0.003 on the CT)
     assert find(".wv-opt-shading") and not find(".wv-opt-opacity_correction")
+    # the early-termination work map of the ray caster (trace=True), beside the image
+    _wait("the work map", lambda: "work map" in " ".join(find(".wv-ov", "text"))
+          and (find(".wv-overlay-image img", "src") or [""])[0].startswith("data:image/png"))
 
     # 2. another method: the image and readouts change, and so do the option controls
     t_change = time.monotonic()
@@ -212,11 +227,54 @@ def test_explore_page(server, browser):
     _wait("a frame of the dragged TF point", lambda: image_src() not in (src2, None))
     src2 = image_src()
 
+    # 4. orbit by dragging the image: draft frames while it moves (smaller), the full size on release
+    def view():
+        return [float(v) for v in find(".wv-view", "text")[0].replace("az", "").replace("el", "")
+                .replace("zoom", "").split()]
+
+    img = one(".wv-image img")
+    az0, el0, zoom0 = view()
+    size_full = re.search(r"(\d+)\u00d7\1", readout()).group(0)  # "48x48": the full size
+    d.execute_script(COUNT_FRAMES, img)
+    chain = ActionChains(d).move_to_element(img).click_and_hold()
+    for _ in range(20):
+        chain = chain.move_by_offset(3, 1).pause(0.05)
+    t_drag = time.monotonic()
+    chain.perform()
+    drag_s = time.monotonic() - t_drag
+    _wait("a draft frame of the drag", lambda: "(dragging)" in readout())
+    assert size_full not in readout()  # drafts are smaller
+    frames = d.execute_script("return window._wvFrames.length")
+    ActionChains(d).release().perform()
+    _wait("the full-size frame on release", lambda: "(dragging)" not in readout() and view()[0] != az0)
+    az1, el1, _ = view()
+    # 20 moves of (3, 1) px: azimuth -0.5 deg/px * 60 px = -30, elevation +0.5 * 20 = +10; tolerance: the
+    # press point (the element's centre) may round by a pixel each way (0.5 deg), plus the readout's 0.05
+    assert abs((az1 - az0) - (-30.0)) <= 0.55 and abs((el1 - el0) - 10.0) <= 0.55, (az0, az1, el0, el1)
+    print(f"drag: {frames} frames in {drag_s:.2f} s of pointer moves ({frames / drag_s:.1f} fps at the drag size)")
+    # the wheel zooms: one notch away from the user zooms out by 1.1
+    from selenium.webdriver.common.actions.wheel_input import ScrollOrigin
+
+    ActionChains(d).scroll_from_origin(ScrollOrigin.from_element(img), 0, 100).perform()
+    _wait("the zoomed frame", lambda: abs(view()[2] - zoom0 / 1.1) < 0.006)  # readout rounds to 0.01
+    assert size_full in readout()
+
     if shot:
         Path(shot).parent.mkdir(parents=True, exist_ok=True)
         d.save_screenshot(shot)
 
-    # 4. a bad file: the loader's message on the page, and the server still renders
+    # 5. an upload that does not load: the loader's message on the page; then one that does
+    bad_up = tmp_path / "broken_upload.npy"
+    bad_up.write_bytes(b"not numpy either")
+    one(".wv-upload input").send_keys(str(bad_up))
+    err = _wait("the upload's error", lambda: (find(".wv-error", "text") or [None])[0])
+    assert "could not load the upload broken_upload.npy" in err
+    assert proc.poll() is None
+    if not shot:
+        one(".wv-upload input").send_keys(str(tmp_path / "ball.npy"))
+        _wait("the uploaded volume", lambda: "loaded the upload ball.npy" in " ".join(find(".wv-ok", "text")))
+
+    # 6. a bad path: the loader's message on the page, and the server still renders
     bad = tmp_path / "broken.npy"
     bad.write_bytes(b"this is not a numpy file")
     box = one(".wv-path input")

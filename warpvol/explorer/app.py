@@ -17,6 +17,9 @@ the full size when it is released. A volume is loaded from a path on the server 
 (``FileInput``: written to a temporary file with the upload's suffix and read by
 :func:`warpvol.load`); the loader's message appears on the page.
 
+Panel holds each change that comes from the browser for 50 ms (``Syncable._debounce``) to merge
+it with the next; the page's own controls take it at once (:func:`prompt`), since a request
+replaces the one still waiting anyway: that was most of the latency beyond the render.
 All widget changes of one frame are sent to the browser as one message (``pn.io.hold``), and the
 image goes as a PNG ``data:`` URL set on one ``<img>`` attribute, not as a re-rendered HTML pane.
 """
@@ -27,6 +30,7 @@ import base64
 import io
 import os
 import tempfile
+import threading
 import time
 
 import numpy as np
@@ -56,15 +60,38 @@ def png_bytes(rgb):
     return buf.getvalue()
 
 
-def data_url(rgb):
-    """The ``data:image/png;base64,...`` URL of a uint8 (H, W, 3) array (the page's image source).
+def data_url(rgb, draft=False):
+    """The ``data:`` URL of a uint8 (H, W, 3) array (the page's image source).
 
     Parameters
     ----------
     rgb : ndarray, shape (H, W, 3), uint8
         The pixels, row 0 at the top.
+    draft : bool, optional
+        A frame while dragging: JPEG (quality 90, about 20 times faster to encode than the PNG and
+        a quarter of its size; its artefacts only while the pointer moves). Default False: a
+        lossless PNG, the pixels exactly.
     """
-    return "data:image/png;base64," + base64.b64encode(png_bytes(rgb)).decode("ascii")
+    if not draft:
+        return "data:image/png;base64," + base64.b64encode(png_bytes(rgb)).decode("ascii")
+    from PIL import Image as PILImage
+
+    buf = io.BytesIO()
+    PILImage.fromarray(np.ascontiguousarray(rgb)).save(buf, format="JPEG", quality=90)
+    return "data:image/jpeg;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def prompt(*widgets):
+    """Process the widgets' browser changes at once, not after panel's 50 ms merge window.
+
+    Parameters
+    ----------
+    *widgets : panel.reactive.Syncable
+        The widgets; returned as a tuple.
+    """
+    for w in widgets:
+        w._debounce = 0  # panel's per-class merge window (ms), read from the instance
+    return widgets
 
 
 def _fmt(frame, overhead_ms=None):
@@ -74,8 +101,10 @@ def _fmt(frame, overhead_ms=None):
         rmse = "(dragging)"
     samples = "n/a" if r["samples"] is None else f"{int(r['samples']):,}"
     over = "" if overhead_ms is None else f" &middot; overhead <span class='wv-overhead'>{overhead_ms:.0f}</span> ms"
+    az, el, zoom = frame.request.view()
     return (f"<div class='wv-ro' data-ticket='{frame.ticket}'><b class='wv-ro-method'>{r['method']}</b> / "
             f"{r['model']} &middot; {r['size']}&times;{r['size']} &middot; "
+            f"<span class='wv-view'>az {az:.1f} el {el:.1f} zoom {zoom:.2f}</span> &middot; "
             f"<span class='wv-seconds'>{r['seconds']:.3f}</span> s &middot; "
             f"<span class='wv-samples'>{samples}</span> samples &middot; RMSE <span class='wv-rmse'>{rmse}</span>"
             f"{over}</div>")
@@ -124,7 +153,8 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
     if tf is not None:
         editor.set_points(tf.points[:, 0], tf.points[:, 4])
     submitted = {}  # ticket -> submit time (for the overhead readout)
-    state = {"frame": None, "frame2": None, "quiet": False, "drag0": None, "wheel": 0, "ov": None}
+    state = {"frame": None, "frame2": None, "quiet": False, "drag0": None, "wheel": 0, "ov": None,
+             "render_error": False}
     opt_fields = []  # (Field, widget) of the chosen method
 
     def on_loop(fn):
@@ -246,6 +276,7 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
     def show_error(text):
         import html
 
+        state["render_error"] = False
         w_msg.object = f"<div class='wv-error' style='color:#b00020'>{html.escape(text)}</div>"
 
     def rebuild_options(*_):
@@ -272,6 +303,7 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
                 wdg = pn.widgets.TextInput(name=f.name, value=repr(f.default) if not isinstance(f.default, str)
                                            else f.default)
             wdg.description = f.doc
+            prompt(wdg)
             wdg.width = 300
             wdg.css_classes = [f"wv-opt-{f.name}"]
             param = "value_throttled" if isinstance(wdg, pn.widgets.FloatSlider) else "value"
@@ -283,28 +315,46 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
 
     # --- frames back from the workers ----------------------------------------------------------------
     def on_frame(frame):
-        # encoded on the worker thread: the event loop only sets the widgets
-        url = None if frame.image is None else data_url(frame.rgb())
-        text, picture = ("", None) if frame.image is None else overlay(frame.image.info)
-        ov_png = None if picture is None else png_bytes(picture)
+        # Worker thread: encode the image, hand it to the event loop, and only once it is on its way
+        # build the overlay (a second, later message): the image does not wait for the teaching extras
+        url = None if frame.image is None else data_url(frame.rgb(), draft=frame.request.draft)
+        sent = threading.Event()
 
         def show():
-            if not ctrl.showable(frame) or (state["frame"] is not None and frame.ticket < state["frame"].ticket):
-                return  # stale by the time the loop got to it
-            with pn.io.hold(doc):  # one message for all the changes of this frame
-                if frame.error is not None:
-                    show_error(frame.error)
-                    return
-                if w_msg.object:
-                    w_msg.object = ""
-                state["frame"] = frame
-                w_image.src = url
-                over = (time.perf_counter() - submitted.pop(frame.ticket, time.perf_counter())
-                        - (frame.seconds or 0.0)) * 1e3
-                for t in [t for t in submitted if t < frame.ticket]:
-                    del submitted[t]  # requests dropped unseen
-                frame.overhead_ms = over
-                w_ro.object = _fmt(frame, over)
+            try:
+                if not ctrl.showable(frame) or (state["frame"] is not None and frame.ticket < state["frame"].ticket):
+                    return  # stale by the time the loop got to it
+                with pn.io.hold(doc):  # one message for all the changes of this frame
+                    if frame.error is not None:
+                        show_error(frame.error)
+                        state["render_error"] = True
+                        return
+                    if state["render_error"]:  # a good frame clears a render's error, not a load's message
+                        w_msg.object = ""
+                        state["render_error"] = False
+                    state["frame"] = frame
+                    w_image.src = url
+                    over = (time.perf_counter() - submitted.pop(frame.ticket, time.perf_counter())
+                            - (frame.seconds or 0.0)) * 1e3
+                    for t in [t for t in submitted if t < frame.ticket]:
+                        del submitted[t]  # requests dropped unseen
+                    frame.overhead_ms = over
+                    w_ro.object = _fmt(frame, over)
+                    update_diff()
+            finally:
+                sent.set()
+
+        on_loop(show)
+        if frame.image is None or frame.request.draft:
+            return  # a drag keeps the last overlay: the next frame starts sooner
+        sent.wait(5.0)
+        text, picture = overlay(frame.image.info)
+        ov_png = None if picture is None else png_bytes(picture)
+
+        def show_overlay():
+            if state["frame"] is not frame:
+                return
+            with pn.io.hold(doc):
                 ov = f"<div class='wv-ov' style='color:#555'>{text}</div>" if text else ""
                 if ov != w_ov.object:
                     w_ov.object = ov
@@ -313,9 +363,8 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
                     w_ov_img.width = min(display_size(), max(160, picture.shape[1]))
                 if w_ov_img.visible != (picture is not None):
                     w_ov_img.visible = picture is not None
-                update_diff()
 
-        on_loop(show)
+        on_loop(show_overlay)
 
     def display_size():
         return w_size.value
@@ -430,7 +479,7 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
         name, data = w_upload.filename, w_upload.value
         if not name or data is None:
             return
-        base = os.path.basename(name.replace("\\", "/")) or "upload"
+        base = path = os.path.basename(name.replace("\\", "/")) or "upload"
         try:
             with tempfile.TemporaryDirectory(prefix="warpvol-upload-") as tmp:
                 path = os.path.join(tmp, base)  # the upload's own name: the loader reads its suffix
@@ -438,7 +487,8 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
                     fh.write(data)
                 new = load(path)  # read into memory (warpvol.io maps no file), so the file may go
         except Exception as exc:  # noqa: BLE001 - the loader's message goes on the page
-            show_error(f"could not load the upload {base}: {type(exc).__name__}: {exc}")
+            text = str(exc).replace(path, base)  # the temporary file's path means nothing to the user
+            show_error(f"could not load the upload {base}: {type(exc).__name__}: {text}")
             return
         use_volume(new, f"the upload {base}")
 
@@ -484,7 +534,7 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
         # half a degree per pixel: drag right turns the volume right, drag down tilts it toward the viewer
         az = (az0 - 0.5 * dx + 180.0) % 360.0 - 180.0
         el = min(max(el0 + 0.5 * dy, w_el.start), w_el.end)
-        quietly(lambda: w_az.param.update(value=round(az, 1)) or w_el.param.update(value=round(el, 1)))
+        quietly(lambda: (w_az.param.update(value=round(az, 1)), w_el.param.update(value=round(el, 1))))
         request(draft=True)
 
     def on_wheel(e):
@@ -506,6 +556,8 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
                 request(draft=draft)
         return watcher
 
+    prompt(w_method, w_model, w_az, w_el, w_zoom, w_size, w_compare, w_preset, w_cmap, w_workmap, w_load, w_remove,
+           w_upload)
     w_method.param.watch(on_method, "value")
     w_model.param.watch(lambda e: request(), "value")
     for w in (w_az, w_el, w_zoom):
@@ -537,4 +589,7 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
     side = pn.Column(w_tf, pn.Row(w_preset, w_cmap), w_remove, pn.pane.Bokeh(sc))
     page = pn.Row(controls, view, side)
     page.controllers = (ctrl, ctrl2)  # for tests and notebooks: page.controllers[0].history
+    page.widgets = {"upload": w_upload, "path": w_path, "load": w_load, "message": w_msg, "image": w_image,
+                    "readouts": w_ro, "overlay": w_ov, "overlay_image": w_ov_img, "method": w_method,
+                    "azimuth": w_az, "elevation": w_el, "zoom": w_zoom}
     return page

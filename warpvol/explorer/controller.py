@@ -303,7 +303,10 @@ def work_map(counts):
     c = np.asarray(counts, dtype=np.float64)
     top = float(c.max()) if c.size else 0.0
     t = c / top if top > 0 else np.zeros_like(c)
-    return (np.asarray(matplotlib.colormaps["inferno"](t))[..., :3] * 255.0 + 0.5).astype(np.uint8)
+    cmap = matplotlib.colormaps["inferno"]
+    lut = (np.asarray(cmap(np.arange(cmap.N) / (cmap.N - 1.0)))[:, :3] * 255.0 + 0.5).astype(np.uint8)
+    # the colormap's own bin of t (matplotlib: floor(t N), clipped), through a table: fast per frame
+    return lut[np.minimum((t * cmap.N).astype(np.int64), cmap.N - 1)]
 
 
 def default_step(vol):

@@ -27,6 +27,8 @@ class OrbitView(ReactiveHTML):
         Panel layout parameters (``width``, ``height``, ``css_classes``).
     """
 
+    _debounce = 0  # panel waits 50 ms for more browser changes by default: none here (see app.prompt)
+
     src = param.String(default="", doc="the frame as a data: URL")
     pressed = param.Boolean(default=False, doc="a pointer is down on the image")
     drag = param.List(default=[0, 0], doc="[dx, dy] CSS pixels since the pointer went down")

@@ -162,11 +162,19 @@ class TFEditor:
         Returns
         -------
         TransferFunction
+            The same object while the points, colour source and unit distance stay (a drag's
+            requests build no new one).
         """
         from ..scene.transfer import TransferFunction
 
+        state = (tuple(self.points), self.source, self.unit_distance)
+        cached = getattr(self, "_built", None)
+        if cached is not None and cached[0] == state:
+            return cached[1]
         ps = np.array([p[0] for p in self.points])
         pa = np.array([p[1] for p in self.points])
         xs = np.union1d(np.linspace(*self.range, COLOR_SAMPLES), ps)
         a = np.interp(xs, ps, pa)
-        return TransferFunction(np.column_stack([xs, self.colors(xs), a]), unit_distance=self.unit_distance)
+        tf = TransferFunction(np.column_stack([xs, self.colors(xs), a]), unit_distance=self.unit_distance)
+        self._built = (state, tf)
+        return tf
