@@ -3,6 +3,7 @@
 editor model. The page itself is driven in tests/test_explore_browser.py."""
 
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ import pytest
 import warpvol as wv
 from warpvol.analysis.metrics import rmse
 from warpvol.explorer.controller import (HIDDEN_OPTIONS, Controller, Request, default_step, option_fields,
-                                         overlay, parse_literal, reference_options)
+                                         overlay, parse_literal, reference_options, work_map)
 from warpvol.explorer.tfedit import TFEditor, histogram
 from warpvol.renderers import registry
 
@@ -194,3 +195,135 @@ def test_explore_command_line(tmp_path, capsys):
     assert "broken.npy" in capsys.readouterr().err
     assert cli.main(["explore", "--no-browser", "--tf", "no_such_preset"]) == 2
     assert "grayscale" in capsys.readouterr().err  # the valid presets are listed
+
+
+def test_trace_gives_the_work_map(vol, tf):
+    # raycast trace=True: the per-pixel sample counts the kernel keeps anyway; they sum to info["samples"]
+    # (an identity, tolerance 0), the image is the same to the bit, and any thread count gives the same map
+    cam = wv.Camera.orbit(vol, azimuth=30, elevation=20, width=N, height=N)
+    opaque = wv.TransferFunction([(0, 1, 1, 1, 0), (0.05, 1, 1, 1, 1), (1, 1, 1, 1, 1)], unit_distance=0.5)
+    for t in (tf, opaque):
+        plain = wv.render(vol, t, cam, method="raycast", threads=1)
+        traced = wv.render(vol, t, cam, method="raycast", threads=1, trace=True)
+        m = traced.info["samples_per_pixel"]
+        assert "samples_per_pixel" not in plain.info and m.shape == (N, N) and m.dtype == np.int32
+        np.testing.assert_array_equal(traced.rgba, plain.rgba)
+        assert int(m.sum()) == plain.info["samples"] > 0
+        np.testing.assert_array_equal(wv.render(vol, t, cam, method="raycast", threads=2, trace=True)
+                                      .info["samples_per_pixel"], m)
+    # early termination only shortens rays: pixel for pixel no more samples than without it, and on the
+    # opaque TF far fewer (the rays stop a few samples into the ball)
+    full = wv.render(vol, opaque, cam, method="raycast", threads=1, trace=True, early_termination=None)
+    assert np.all(m <= full.info["samples_per_pixel"]) and m.sum() < 0.5 * full.info["samples_per_pixel"].sum()
+    # slicing2d and slicing3d keep theirs through the shared launcher
+    for method in ("slicing2d", "slicing3d"):
+        img = wv.render(vol, tf, cam, method=method, threads=1, trace=True)
+        assert int(img.info["samples_per_pixel"].sum()) == img.info["samples"] > 0
+    with pytest.raises(TypeError, match="trace must be True or False"):  # as the other methods' trace
+        wv.render(vol, tf, cam, method="raycast", trace="yes")
+
+
+def test_work_map_overlay():
+    import matplotlib
+
+    counts = np.arange(24, dtype=np.int32).reshape(4, 6) * 7
+    # the table lookup is matplotlib's inferno of counts / max, exactly (the same bins, tolerance 0)
+    expect = (np.asarray(matplotlib.colormaps["inferno"](counts / counts.max()))[..., :3] * 255 + 0.5).astype(np.uint8)
+    np.testing.assert_array_equal(work_map(counts), expect)
+    assert np.all(work_map(np.zeros((2, 3), np.int32)) == expect[0, 0])  # nothing sampled: the colormap's 0
+    text, picture = overlay({"samples_per_pixel": counts, "early_termination_alpha_bound": 0.01})
+    assert "work map" in text and "161" in text and "0.99" in text
+    np.testing.assert_array_equal(picture, expect)
+
+
+def test_draft_frames_keep_a_drag_moving(vol, tf):
+    # A drag sends draft requests faster than they render: a draft superseded only by drafts is still
+    # shown (1 while 2 and 3 wait; 2 was replaced before it started), never one older than the frame on
+    # the page; a draft superseded by a full-size request is dropped (4 under 5). Drafts start no
+    # reference job: only 5 is scored.
+    gate = {1: threading.Event(), 4: threading.Event()}
+    started = {1: threading.Event(), 4: threading.Event()}
+    got, scored = [], threading.Event()
+    ctrl = Controller(vol, reference_size=N, threads=1, on_frame=got.append, on_rmse=lambda f: scored.set())
+    plain = ctrl.render
+
+    def held(request, ticket=0):
+        if ticket in gate:
+            started[ticket].set()
+            assert gate[ticket].wait(WAIT)
+        return plain(request, ticket)
+
+    ctrl.render = held
+    try:
+        ctrl.submit(Request("shearwarp", tf, azimuth=30, size=N, draft=True))
+        assert started[1].wait(WAIT)
+        ctrl.submit(Request("shearwarp", tf, azimuth=31, size=N, draft=True))
+        ctrl.submit(Request("shearwarp", tf, azimuth=32, size=N, draft=True))
+        gate[1].set()
+        t0 = time.monotonic()
+        while len(got) < 2 and time.monotonic() - t0 < WAIT:
+            time.sleep(0.01)
+        assert [f.ticket for f in got] == [1, 3] and [f.request.azimuth for f in got] == [30.0, 32.0]
+        ctrl.submit(Request("shearwarp", tf, azimuth=33, size=N, draft=True))
+        assert started[4].wait(WAIT)
+        t5 = ctrl.submit(Request("shearwarp", tf, azimuth=33, size=N))
+        gate[4].set()
+        assert scored.wait(WAIT)
+        assert [f.ticket for f in got] == [1, 3, t5] == [1, 3, 5] and not got[-1].request.draft
+        assert ctrl.history == [("shearwarp", got[-1].seconds, got[-1].rmse)]
+    finally:
+        for g in gate.values():
+            g.set()
+        ctrl.close()
+
+
+def test_reference_job_gives_up_between_its_renders(ctrl, tf):
+    # give_up is asked after the reference render: True leaves the RMSE pending and keeps the reference
+    frame = ctrl.render(Request("slicing2d", tf, size=N))
+    assert ctrl.score(frame, give_up=lambda: True) is None and frame.rmse is None
+    assert len(ctrl._ref_cache) == 1
+    assert ctrl.score(frame, give_up=lambda: False) == frame.rmse > 0.0
+
+
+def test_page_upload_and_image(vol):
+    # The page without a server (as in a notebook): the upload's volume replaces the shown one, a bad upload
+    # puts the loader's message (with the upload's name, not the temporary path) on the page
+    pytest.importorskip("panel")
+    import io
+
+    from PIL import Image as PILImage
+
+    from warpvol.explorer.app import build, data_url
+
+    rgb = (np.arange(5 * 7 * 3) % 256).astype(np.uint8).reshape(5, 7, 3)
+    url = data_url(rgb)
+    assert url.startswith("data:image/png;base64,")
+    import base64
+
+    back = np.asarray(PILImage.open(io.BytesIO(base64.b64decode(url.split(",", 1)[1]))))
+    np.testing.assert_array_equal(back, rgb)  # lossless: the PNG's pixels are the frame's
+    assert data_url(rgb, draft=True).startswith("data:image/jpeg;base64,")
+    page = build(vol, size=N)
+    try:
+        w = page.widgets
+        buf = io.BytesIO()
+        np.save(buf, np.ones((5, 6, 7)))
+        w["upload"].param.update(filename="box.npy", value=buf.getvalue())
+        assert "loaded the upload box.npy" in w["message"].object
+        assert all(c.vol.shape == (5, 6, 7) for c in page.controllers)
+        w["upload"].param.update(filename="broken.npy", value=b"not numpy")
+        msg = w["message"].object
+        assert "could not load the upload broken.npy" in msg and "not a readable .npy" in msg
+        assert "warpvol-upload-" not in msg
+        assert page.controllers[0].vol.shape == (5, 6, 7)  # the shown volume stays
+    finally:
+        for c in page.controllers:
+            c.close()
+
+
+def test_tf_editor_reuses_its_tf(vol):
+    ed = TFEditor(vol, "grayscale")
+    tf = ed.transfer_function()
+    assert ed.transfer_function() is tf  # a drag's requests share one TF (and its caches)
+    ed.set_points([0.2, 0.9], [0.1, 0.7])
+    assert ed.transfer_function() is not tf
