@@ -243,8 +243,13 @@ def test_draft_frames_keep_a_drag_moving(vol, tf):
     # reference job: only 5 is scored.
     gate = {1: threading.Event(), 4: threading.Event()}
     started = {1: threading.Event(), 4: threading.Event()}
-    got, scored = [], threading.Event()
-    ctrl = Controller(vol, reference_size=N, threads=1, on_frame=got.append, on_rmse=lambda f: scored.set())
+    got, asked, scored = [], [], threading.Event()
+
+    def on_frame(f):
+        asked.append(ctrl.showable(f))  # the page asks again before it shows the frame: still yes
+        got.append(f)
+
+    ctrl = Controller(vol, reference_size=N, threads=1, on_frame=on_frame, on_rmse=lambda f: scored.set())
     plain = ctrl.render
 
     def held(request, ticket=0):
@@ -270,6 +275,7 @@ def test_draft_frames_keep_a_drag_moving(vol, tf):
         gate[4].set()
         assert scored.wait(WAIT)
         assert [f.ticket for f in got] == [1, 3, t5] == [1, 3, 5] and not got[-1].request.draft
+        assert asked == [True, True, True]
         assert ctrl.history == [("shearwarp", got[-1].seconds, got[-1].rmse)]
     finally:
         for g in gate.values():

@@ -543,12 +543,13 @@ class Controller:
         Returns
         -------
         bool
-            True for the newest request's frame, and for a draft frame newer than the last one shown
-            while the newest request is a draft too (a drag in progress keeps moving).
+            True for the newest request's frame, and for a draft frame no older than the last one
+            handed to ``on_frame`` while the newest request is a draft too (a drag in progress keeps
+            moving; the page asks again when its event loop gets to the frame).
         """
         if frame.ticket == self._ticket:
             return True
-        return frame.request.draft and self._latest_draft and frame.ticket > self._shown
+        return frame.request.draft and self._latest_draft and frame.ticket >= self._shown
 
     @property
     def latest(self):

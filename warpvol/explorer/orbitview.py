@@ -43,7 +43,7 @@ class OrbitView(ReactiveHTML):
 state.down = null;
 img.addEventListener("pointerdown", (e) => {
   state.down = [e.clientX, e.clientY];
-  img.setPointerCapture(e.pointerId);
+  try { img.setPointerCapture(e.pointerId); } catch (err) { /* a synthetic event has no pointer */ }
   data.pressed = true;
   e.preventDefault();
 });
