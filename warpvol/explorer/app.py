@@ -521,15 +521,17 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
 
     def on_press(e):
         if e.new:
-            state["drag0"] = (w_az.value, w_el.value)
+            state["drag0"], state["moved"] = (w_az.value, w_el.value), False
         elif state["drag0"] is not None:
             state["drag0"] = None
-            request()  # full size on release
+            if state["moved"]:
+                request()  # full size on release (a click without a drag changes nothing)
 
     def on_drag(e):
         if state["drag0"] is None:
             return
         az0, el0 = state["drag0"]
+        state["moved"] = True
         dx, dy = (float(v) for v in e.new[:2])
         # half a degree per pixel: drag right turns the volume right, drag down tilts it toward the viewer
         az = (az0 - 0.5 * dx + 180.0) % 360.0 - 180.0
