@@ -581,7 +581,11 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
     refresh_editor()
     if doc is not None and doc.session_context is not None:
         pn.state.on_session_destroyed(lambda ctx: (ctrl.close(), ctrl2.close()))
-    request()
+        # the first frame once the browser shows the page: a frame handed over while the session is
+        # still being set up could miss it (seen: a page that never got its first image)
+        pn.state.onload(request)
+    else:
+        request()
 
     controls = pn.Column(pn.pane.Markdown("### warpvol explore"), pn.Row(w_path, w_load),
                          pn.pane.Markdown("or upload a volume file:", margin=(0, 10)), w_upload, w_msg,
