@@ -52,6 +52,7 @@ macrocell_size : int
     Voxels per macro-cell edge (default 8), as for ``raycast``.
 trace : bool
     Put the world vertices of every polygon in ``img.info["polygons"]`` (drawing order).
+    Also the samples each pixel took, int32 ``(H, W)``, in ``img.info["samples_per_pixel"]``.
 threads, device
     As for ``raycast``; the image is bit-identical for any thread count.
 
