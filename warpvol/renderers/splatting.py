@@ -99,7 +99,10 @@ OPTIONS = _options.table(
     splat_mode=Option("sheet_buffer", choices=SPLAT_MODES, doc="sum a sheet's footprints, or composite each",
                       check=lambda v, ctx: _validate.choice("splat_mode", v, SPLAT_MODES)),
     trace=Option(False, check=lambda v, ctx: _validate.boolean("trace", v), doc="splat centres in img.info"))
-BAND_ROWS = 4  # image rows per thread (fixed, so the result does not depend on the thread count)
+BAND_ROWS = 16  # image rows per thread (any fixed band gives the same image: the voxel order per pixel is fixed)
+EXACT_SPANS = True  # evaluate each footprint row on its span of the conic (False: its bounding box; tests)
+SPAN_WIDENING = 2.0 ** -7  # relative widening of the kernel sphere that bounds the spans
+SPAN_ROUNDING = 4.0e-6  # and its absolute widening per index unit of the scene's extent (float32 rounding)
 _lock = threading.RLock()
 _TABLES = {}
 
@@ -257,46 +260,19 @@ def _perspective_extent(vol, cam, radius):
 
 # --- derived arrays (cached on the volume) ----------------------------------------------------------
 
-def classified_voxels(wp, vol, tf, device, threads):
-    """Per voxel ``(kappa r, kappa g, kappa b, kappa)`` for ``tf`` (cached for the most recent TF).
+def classified_runs(wp, vol, tf, params, device, threads):
+    """The visible runs of every sheet row and their classified voxels, packed (cached per volume).
 
     Parameters
     ----------
     wp : module
         The ``warp`` module.
     vol : Volume
-        The volume.
-    tf : TransferFunction
-        The transfer function.
-    device : str
-        The Warp device.
-    threads : int
-        CPU threads classifying.
-
-    Returns
-    -------
-    warp.array
-        ``(nz, ny, nx)`` ``vec4``, extinction per world unit; 0 for invalid voxels.
-    """
-    return scene_params.classified_volume(wp, vol, tf, device, threads,
-                                    kernel=classification.classify_extinction_kernel, name="extinction")
-
-
-def visible_runs(wp, vol, tf, params, classified, device, threads):
-    """``runs[s, r]`` of ``runs_kernel`` for these axes and this TF (or validity), cached per volume.
-
-    Parameters
-    ----------
-    wp : module
-        The ``warp`` module.
-    vol : Volume
-        The volume (the runs are cached on it, a few per volume).
+        The volume (a few run sets are cached on it).
     tf : TransferFunction
         The transfer function (the cache key for the integrating models).
     params : SplatParams
         The render's settings: model, sheet / row / column axes and their sizes.
-    classified : warp.array
-        :func:`classified_voxels`, or a dummy for projections.
     device : str
         The Warp device.
     threads : int
@@ -304,26 +280,74 @@ def visible_runs(wp, vol, tf, params, classified, device, threads):
 
     Returns
     -------
-    warp.array
-        ``(n_sheet, n_row)`` ``vec2i``.
+    runs : warp.array
+        ``(n_sheet, n_row)`` ``vec2i`` of ``runs_kernel``: first and last column that throws a footprint.
+    run_start : warp.array
+        ``(n_sheet, n_row)`` int offsets of the runs in ``packed`` (a dummy for projections).
+    packed : warp.array
+        ``vec4`` ``(kappa r, kappa g, kappa b, kappa)`` per world unit of each run's voxels, the
+        transparent ones inside a run included (``pack_kernel``; a dummy for projections): the same
+        values as ``classification.classify_extinction_kernel``, stored for the runs only.
     """
     projection = params.model in (_models.code("mip"), _models.code("minip"))
+    graded = not projection and bool(getattr(tf, "needs_gradient", False))
     key = ("splat_runs", params.axis_sheet, params.axis_row, tf.key if not projection else None, device)
     with _lock:
         if key in vol._derived:
             return vol._derived[key]
     arrays = scene_params._volume_arrays(wp, vol, device)
-    runs = wp.empty((params.n_sheet, params.n_row), dtype=wp.vec2i, device=device)
+    gmag = scene_params.voxel_gradient(wp, vol, "central", device, threads) if graded else arrays["valid"]
+    tfp = scene_params.tf_params(wp, tf, device)
+    shape = (params.n_sheet, params.n_row)
+    tile = max(1, params.n_sheet // max(1, 2 * threads))
+    runs = wp.empty(shape, dtype=wp.vec2i, device=device)
     _parallel.launch_tiles(
-        wp, _kernel_module.runs_kernel, (params.n_sheet, params.n_row),
-        lambda off: [params, classified, arrays["field"], arrays["valid"], off, runs],
-        device=device, threads=threads, tile=max(1, params.n_sheet // max(1, 2 * threads)))
+        wp, _kernel_module.runs_kernel, shape,
+        lambda off: [params, tfp, arrays["field"], arrays["valid"], gmag, off, runs],
+        device=device, threads=threads, tile=tile)
+    if projection:
+        run_start = wp.zeros((1, 1), dtype=int, device=device)
+        packed = wp.zeros(1, dtype=wp.vec4, device=device)
+    else:
+        ends = runs.numpy()
+        lengths = np.maximum(ends[..., 1] - ends[..., 0] + 1, 0).astype(np.int64).ravel()
+        offsets = np.zeros(lengths.size, np.int64)
+        np.cumsum(lengths[:-1], out=offsets[1:])
+        total = int(offsets[-1] + lengths[-1]) if lengths.size else 0
+        if total >= 2 ** 31:
+            raise ValueError(f"splatting packs at most 2^31 - 1 visible voxels, this volume and TF give {total}")
+        run_start = wp.array(offsets.astype(np.int32).reshape(shape), dtype=int, device=device)
+        packed = wp.empty(max(total, 1), dtype=wp.vec4, device=device)
+        _parallel.launch_tiles(
+            wp, _kernel_module.pack_kernel, shape,
+            lambda off: [params, tfp, arrays["field"], arrays["valid"], gmag, runs, run_start, off, packed],
+            device=device, threads=threads, tile=tile)
+    result = (runs, run_start, packed)
     with _lock:
-        vol._derived[key] = runs
+        vol._derived[key] = result
         stale = [k for k in vol._derived if isinstance(k, tuple) and k and k[0] == "splat_runs"]
-        for k in stale[:-6]:
+        for k in stale[:-2]:
             del vol._derived[k]
-    return runs
+    return result
+
+
+def _pixel_rays(vol, cam):
+    """Index-space pixel rays, linear in the continuous pixel coordinates ``(x, y)`` (pixel centres
+    at ``(col, row) + 1/2``, as ``geometry.camera_ray``): ``(o, a, b, c)`` with the direction
+    ``a x + b y + c`` from the eye ``o`` (perspective), or the origin ``o + a x + b y`` and the unit
+    direction ``c`` (orthographic)."""
+    right, up, fwd = cam.basis
+    sp = vol.spacing
+    half_h = float(cam.parallel_scale) if cam.parallel_projection else float(cam.tan_half_angle)
+    half_w = half_h * cam.aspect
+    step_x = 2.0 * half_w / cam.width * right
+    step_y = -2.0 * half_h / cam.height * up
+    corner = -half_w * right + half_h * up
+    pos = cam.position - vol.origin
+    if cam.parallel_projection:
+        q = fwd / sp
+        return (pos + corner) / sp, step_x / sp, step_y / sp, q / np.linalg.norm(q)
+    return pos / sp, step_x / sp, step_y / sp, (fwd + corner) / sp
 
 
 def _traversal(n, toward_back, back_to_front):
@@ -409,13 +433,15 @@ def render_splatting(vol, tf, cam, **opt):
     sp.band = BAND_ROWS
     sp.clip = scene_params.clip_params(wp, opt["clip_planes"], opt["crop"], vol.origin, device, scale=vol.spacing)
 
+    o, ray_a, ray_b, ray_c = _pixel_rays(vol, cam)
+    sp.ray_o, sp.ray_a, sp.ray_b, sp.ray_c = (wp.vec3(*(float(v) for v in x)) for x in (o, ray_a, ray_b, ray_c))
+    reach = float(np.linalg.norm(o) + np.linalg.norm(np.array(dims, dtype=np.float64)))
+    sp.span_r2 = float((radius * (1.0 + SPAN_WIDENING) + SPAN_ROUNDING * reach) ** 2)
+    sp.spans = int(EXACT_SPANS)
+
     table = footprint_table(wp, radius, size, device, threads)
     arrays = scene_params._volume_arrays(wp, vol, device)
-    if projection:
-        classified = arrays["classified_dummy"]
-    else:
-        classified = classified_voxels(wp, vol, tf, device, threads)
-    runs = visible_runs(wp, vol, tf, sp, classified, device, threads)
+    runs, run_start, packed = classified_runs(wp, vol, tf, sp, device, threads)
     tfp = scene_params.tf_params(wp, tf, device)
 
     # Per-pixel footprint frames
@@ -435,17 +461,18 @@ def render_splatting(vol, tf, cam, **opt):
 
     bands = -(-cam.height // BAND_ROWS)
     sheet = wp.empty(n, dtype=wp.vec4, device=device)
+    touched = wp.empty(cam.height, dtype=wp.vec2i, device=device)
     rgba = wp.empty(n, dtype=wp.vec4, device=device)
-    scalar = wp.empty(n, dtype=float, device=device)
-    best = wp.empty(n, dtype=float, device=device)
+    scalar = wp.empty(n if projection else 1, dtype=float, device=device)
+    best = wp.empty(n if projection else 1, dtype=float, device=device)
     splats = wp.empty(bands, dtype=int, device=device)
     footprints = wp.empty(bands, dtype=int, device=device)
     evaluations = wp.empty(bands, dtype=int, device=device)
     t_kernel = time.perf_counter()
     tiles = _parallel.launch_tiles(
         wp, _kernel_module.splat_kernel, bands,
-        lambda off: [sp, tfp, classified, arrays["field"], arrays["valid"], table, runs, e1, e2, misc, off,
-                     sheet, rgba, scalar, best, splats, footprints, evaluations],
+        lambda off: [sp, tfp, packed, run_start, arrays["field"], arrays["valid"], table, runs, e1, e2, misc, off,
+                     sheet, touched, rgba, scalar, best, splats, footprints, evaluations],
         device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     wp.synchronize_device(device)
     t_end = time.perf_counter()

@@ -38,13 +38,16 @@ footprint meets the band, so no two threads write one pixel and the voxel order 
 
 import warp as wp
 
-from ..kernels.classification import TFParams, opacity
+from ..kernels.classification import TFParams, classify_extinction_voxel, opacity
 from ..kernels.constants import MODEL_MINIP, MODEL_MIP
 from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps
 from ..kernels.optical_models import composite_model, fold_extreme, projection_rgba
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
+
+#: pixels added on each side of a footprint row's span (beyond the widened radius ``span_r2``)
+SPAN_SLACK = wp.constant(1.0e-3)
 
 
 @wp.struct
@@ -85,6 +88,15 @@ class SplatParams:
     height: int
     band: int  # image rows per thread
     clip: ClipParams  # in voxel-index space: a voxel whose centre is outside throws no splat
+    # Pixel rays in index space, linear in the continuous pixel coordinates (x, y) = (col, row) + 1/2:
+    # perspective from the eye ``ray_o`` along ``ray_a x + ray_b y + ray_c``; orthographic from
+    # ``ray_o + ray_a x + ray_b y`` along the unit ``ray_c`` (``footprint_span``)
+    ray_o: wp.vec3
+    ray_a: wp.vec3
+    ray_b: wp.vec3
+    ray_c: wp.vec3
+    span_r2: float  # squared radius of the widened kernel sphere bounding the row spans
+    spans: int  # 1: evaluate each footprint row on its span only; 0: on the whole bounding box
 
 
 @wp.kernel
@@ -151,48 +163,75 @@ def voxel_index(sp: SplatParams, s: int, r: int, q: int) -> wp.vec3i:
 
 
 @wp.func
-def voxel_material(sp: SplatParams, classified: wp.array3d(dtype=wp.vec4), field: wp.array3d(dtype=float),
-                   valid: wp.array3d(dtype=float), idx: wp.vec3i) -> wp.vec4:
-    """Integrating models: ``(kappa r, kappa g, kappa b, kappa)``; projections: ``(s, 0, 0, 1)`` if
-    valid else all 0.
+def voxel_material(sp: SplatParams, field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
+                   idx: wp.vec3i) -> wp.vec4:
+    """Projections (MIP / MinIP): ``(s, 0, 0, 1)`` for a valid voxel, else all 0.
 
     Parameters
     ----------
     sp : SplatParams
-        The per-render settings and geometry.
-    classified : wp.array3d(dtype=wp.vec4)
-        ``(nz, ny, nx)`` ``(kappa c, kappa)`` voxels of the integrating models (a dummy for projections).
+        ``has_invalid``.
     field : wp.array3d(dtype=float)
-        ``(nz, ny, nx)`` scalars (read by the projections).
+        ``(nz, ny, nx)`` scalars.
     valid : wp.array3d(dtype=float)
         Their 0/1 validity (read only when ``sp.has_invalid``).
     idx : wp.vec3i
         The voxel ``(i, j, k)``.
     """
+    if sp.has_invalid != 0:
+        if valid[idx[2], idx[1], idx[0]] <= 0.0:
+            return wp.vec4(0.0, 0.0, 0.0, 0.0)
+    return wp.vec4(field[idx[2], idx[1], idx[0]], 0.0, 0.0, 1.0)
+
+
+@wp.func
+def voxel_classified(sp: SplatParams, tf: TFParams, field: wp.array3d(dtype=float),
+                     valid: wp.array3d(dtype=float), gmag: wp.array3d(dtype=float), idx: wp.vec3i) -> wp.vec4:
+    """What voxel ``idx`` throws: integrating models ``(kappa r, kappa g, kappa b, kappa)`` of
+    ``classify_extinction_voxel`` (0 where invalid, as ``classify_extinction_kernel``); projections
+    :func:`voxel_material`.
+
+    Parameters
+    ----------
+    sp : SplatParams
+        ``model`` and ``has_invalid``.
+    tf : TFParams
+        The transfer function.
+    field : wp.array3d(dtype=float)
+        ``(nz, ny, nx)`` scalars.
+    valid : wp.array3d(dtype=float)
+        Their 0/1 validity (read only when ``sp.has_invalid``).
+    gmag : wp.array3d(dtype=float)
+        Per-voxel ``|grad f|`` (read only for a TF with gradient terms).
+    idx : wp.vec3i
+        The voxel ``(i, j, k)``.
+    """
     if sp.model == MODEL_MIP or sp.model == MODEL_MINIP:
-        if sp.has_invalid != 0:
-            if valid[idx[2], idx[1], idx[0]] <= 0.0:
-                return wp.vec4(0.0, 0.0, 0.0, 0.0)
-        return wp.vec4(field[idx[2], idx[1], idx[0]], 0.0, 0.0, 1.0)
-    return classified[idx[2], idx[1], idx[0]]
+        return voxel_material(sp, field, valid, idx)
+    if sp.has_invalid != 0:
+        if valid[idx[2], idx[1], idx[0]] <= 0.0:
+            return wp.vec4(0.0, 0.0, 0.0, 0.0)
+    return classify_extinction_voxel(tf, field[idx[2], idx[1], idx[0]], gmag, idx[2], idx[1], idx[0])
 
 
 @wp.kernel
-def runs_kernel(sp: SplatParams, classified: wp.array3d(dtype=wp.vec4), field: wp.array3d(dtype=float),
-                valid: wp.array3d(dtype=float), s_offset: int, runs: wp.array2d(dtype=wp.vec2i)):
+def runs_kernel(sp: SplatParams, tf: TFParams, field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
+                gmag: wp.array3d(dtype=float), s_offset: int, runs: wp.array2d(dtype=wp.vec2i)):
     """``runs[s, r]``: first and last column of row ``r`` of sheet ``s`` that can leave a footprint
     (``kappa > 0``, or a valid voxel for MIP / MinIP); ``(n_col, -1)`` when none: empty space skipped.
 
     Parameters
     ----------
     sp : SplatParams
-        The per-render settings and geometry.
-    classified : wp.array3d(dtype=wp.vec4)
-        ``(nz, ny, nx)`` ``(kappa c, kappa)`` voxels of the integrating models (a dummy for projections).
+        The model and the sheet / row / column axes.
+    tf : TFParams
+        The transfer function.
     field : wp.array3d(dtype=float)
-        ``(nz, ny, nx)`` scalars (read by the projections).
+        ``(nz, ny, nx)`` scalars.
     valid : wp.array3d(dtype=float)
         Their 0/1 validity (read only when ``sp.has_invalid``).
+    gmag : wp.array3d(dtype=float)
+        Per-voxel ``|grad f|`` (read only for a TF with gradient terms).
     s_offset : int
         The tile's first sheet (one thread per sheet row).
     runs : wp.array2d(dtype=wp.vec2i)
@@ -203,11 +242,47 @@ def runs_kernel(sp: SplatParams, classified: wp.array3d(dtype=wp.vec4), field: w
     first = sp.n_col
     last = int(-1)
     for q in range(sp.n_col):
-        if voxel_material(sp, classified, field, valid, voxel_index(sp, s, r, q))[3] > 0.0:
+        if voxel_classified(sp, tf, field, valid, gmag, voxel_index(sp, s, r, q))[3] > 0.0:
             if first == sp.n_col:
                 first = q
             last = q
     runs[s, r] = wp.vec2i(first, last)
+
+
+@wp.kernel
+def pack_kernel(sp: SplatParams, tf: TFParams, field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
+                gmag: wp.array3d(dtype=float), runs: wp.array2d(dtype=wp.vec2i), run_start: wp.array2d(dtype=int),
+                s_offset: int, packed: wp.array(dtype=wp.vec4)):
+    """The classified voxels of every run, packed: ``packed[run_start[s, r] + q - first]`` is column ``q``
+    of row ``r`` of sheet ``s`` for ``first <= q <= last`` (the transparent voxels inside a run too).
+
+    Parameters
+    ----------
+    sp : SplatParams
+        The model and the sheet / row / column axes.
+    tf : TFParams
+        The transfer function.
+    field : wp.array3d(dtype=float)
+        ``(nz, ny, nx)`` scalars.
+    valid : wp.array3d(dtype=float)
+        Their 0/1 validity (read only when ``sp.has_invalid``).
+    gmag : wp.array3d(dtype=float)
+        Per-voxel ``|grad f|`` (read only for a TF with gradient terms).
+    runs : wp.array2d(dtype=wp.vec2i)
+        ``runs_kernel``'s runs.
+    run_start : wp.array2d(dtype=int)
+        ``(n_sheet, n_row)`` offsets of the runs in ``packed`` (the exclusive prefix sum of their lengths).
+    s_offset : int
+        The tile's first sheet (one thread per sheet row).
+    packed : wp.array(dtype=wp.vec4)
+        The sum of the run lengths, written.
+    """
+    s, r = wp.tid()
+    s = s + s_offset
+    run = runs[s, r]
+    start = run_start[s, r]
+    for t in range(run[1] - run[0] + 1):
+        packed[start + t] = voxel_classified(sp, tf, field, valid, gmag, voxel_index(sp, s, r, run[0] + t))
 
 
 @wp.kernel
@@ -268,6 +343,22 @@ def footprint(sp: SplatParams, table: wp.array2d(dtype=float), a: float, b: floa
     """
     if a * a + b * b >= sp.radius * sp.radius:
         return 0.0
+    return table_lookup(sp, table, a, b)
+
+
+@wp.func
+def table_lookup(sp: SplatParams, table: wp.array2d(dtype=float), a: float, b: float) -> float:
+    """The bilinear lookup of :func:`footprint` for an offset already inside the radius.
+
+    Parameters
+    ----------
+    sp : SplatParams
+        ``radius``, ``table_scale`` and ``table_n``.
+    table : wp.array2d(dtype=float)
+        The footprint table, indexed ``[b, a]``.
+    a, b : float
+        The offset in voxel-index units, ``a^2 + b^2 < radius^2``.
+    """
     x = (a + sp.radius) * sp.table_scale
     y = (b + sp.radius) * sp.table_scale
     i0 = wp.clamp(int(x), 0, sp.table_n - 2)
@@ -339,13 +430,89 @@ def column_range(sp: SplatParams, base: wp.vec3, lo: float, hi: float) -> wp.vec
     return wp.vec2i(int(wp.ceil(q_lo)), int(wp.floor(q_hi)))
 
 
+@wp.func
+def span_setup(sp: SplatParams, p: wp.vec3, px: float, py: float):
+    """The footprint's bounding conic about its projected centre ``(px, py)``.
+
+    A pixel at ``(px + dx, py + dy)`` (continuous pixel coordinates) sees voxel ``p`` within the
+    widened radius ``R'`` (``R'^2 = sp.span_r2``) iff ``|m0 + ap dx + bp dy|^2 < R'^2 |n0 + A dx + B dy|^2``:
+    perspective, ``w x q`` with ``w = p - eye`` and ``q`` the pixel's index-space ray direction
+    (``|w x q| / |q|`` is the distance of ``p`` from the ray), ``A = ray_a``, ``B = ray_b``;
+    orthographic, ``(p - o) x q`` with ``o`` the pixel's ray origin and ``A = B = 0``, ``n0 = q``. Both
+    sides are quadratic in ``(dx, dy)`` and, being centred, of the size of the footprint (no cancellation).
+
+    Parameters
+    ----------
+    sp : SplatParams
+        The pixel rays ``ray_o``, ``ray_a``, ``ray_b``, ``ray_c`` and ``perspective``.
+    p : wp.vec3
+        The voxel's index.
+    px, py : float
+        Its projected centre in pixels.
+
+    Returns
+    -------
+    ap, bp, m0, n0 : wp.vec3
+        The vectors above.
+    alpha : float
+        The ``dx^2`` coefficient ``|ap|^2 - R'^2 |A|^2`` (``> 0``: the region is bounded in ``dx``).
+    """
+    if sp.perspective != 0:
+        w = p - sp.ray_o
+        n0 = sp.ray_a * px + sp.ray_b * py + sp.ray_c
+        ap = wp.cross(w, sp.ray_a)
+        return ap, wp.cross(w, sp.ray_b), wp.cross(w, n0), n0, wp.dot(ap, ap) - sp.span_r2 * wp.dot(sp.ray_a, sp.ray_a)
+    ap = wp.cross(sp.ray_c, sp.ray_a)
+    m0 = wp.cross(p - sp.ray_o - sp.ray_a * px - sp.ray_b * py, sp.ray_c)
+    return ap, wp.cross(sp.ray_c, sp.ray_b), m0, sp.ray_c, wp.dot(ap, ap)
+
+
+@wp.func
+def span_columns(sp: SplatParams, ap: wp.vec3, bp: wp.vec3, m0: wp.vec3, n0: wp.vec3, alpha: float,
+                 px: float, py: float, row: int, ca: int, cb: int) -> wp.vec2i:
+    """Columns of image row ``row`` within ``[ca, cb]`` whose pixel centres lie in the conic of
+    :func:`span_setup` (a superset of the pixels that pass ``a^2 + b^2 < R^2``; ``(1, 0)`` when none).
+
+    Parameters
+    ----------
+    sp : SplatParams
+        ``span_r2`` and ``perspective``.
+    ap, bp, m0, n0 : wp.vec3
+        :func:`span_setup`'s vectors.
+    alpha : float
+        Its ``dx^2`` coefficient, ``> 0``.
+    px, py : float
+        The projected centre in pixels.
+    row : int
+        The image row.
+    ca, cb : int
+        The footprint's bounding box columns.
+    """
+    dy = float(row) + 0.5 - py
+    m = m0 + bp * dy
+    n = n0
+    if sp.perspective != 0:
+        n = n0 + sp.ray_b * dy
+    # alpha dx^2 + beta dx + gamma < 0
+    beta = 2.0 * (wp.dot(ap, m) - sp.span_r2 * wp.dot(sp.ray_a, n) * float(sp.perspective))
+    gamma = wp.dot(m, m) - sp.span_r2 * wp.dot(n, n)
+    disc = beta * beta - 4.0 * alpha * gamma
+    if disc < 0.0:
+        return wp.vec2i(1, 0)
+    root = wp.sqrt(disc)
+    inv = 0.5 / alpha
+    lo = px + (-beta - root) * inv - 0.5 - SPAN_SLACK
+    hi = px + (-beta + root) * inv - 0.5 + SPAN_SLACK
+    return wp.vec2i(wp.max(ca, int(wp.ceil(wp.max(lo, -1.0)))), wp.min(cb, int(wp.floor(wp.min(hi, float(sp.width))))))
+
+
 @wp.kernel
-def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.vec4),
-                 field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
+def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
+                 run_start: wp.array2d(dtype=int), field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
                  table: wp.array2d(dtype=float), runs: wp.array2d(dtype=wp.vec2i),
                  e1: wp.array(dtype=wp.vec3), e2: wp.array(dtype=wp.vec3), misc: wp.array(dtype=wp.vec4),
-                 band_offset: int, sheet: wp.array(dtype=wp.vec4), out_rgba: wp.array(dtype=wp.vec4),
-                 out_scalar: wp.array(dtype=float), best: wp.array(dtype=float),
+                 band_offset: int, sheet: wp.array(dtype=wp.vec4), touched: wp.array(dtype=wp.vec2i),
+                 out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float), best: wp.array(dtype=float),
                  splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int)):
     """One thread per band of image rows: every sheet's voxels are splatted onto the band's pixels.
 
@@ -355,8 +522,10 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
         The per-render settings and geometry.
     tf : TFParams
         The transfer function (classifies the projections' result).
-    classified : wp.array3d(dtype=wp.vec4)
-        ``(nz, ny, nx)`` ``(kappa c, kappa)`` voxels of the integrating models (a dummy for projections).
+    packed : wp.array(dtype=wp.vec4)
+        The integrating models' classified runs (``pack_kernel``; a dummy for projections).
+    run_start : wp.array2d(dtype=int)
+        Their offsets per sheet row (a dummy for projections).
     field : wp.array3d(dtype=float)
         ``(nz, ny, nx)`` scalars (read by the projections).
     valid : wp.array3d(dtype=float)
@@ -373,12 +542,14 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
         The tile's first band (``sp.band`` rows each).
     sheet : wp.array(dtype=wp.vec4)
         ``H * W`` sheet-buffer scratch.
+    touched : wp.array(dtype=wp.vec2i)
+        ``H`` scratch: per image row the columns the current sheet's footprints reached.
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels.
     out_scalar : wp.array(dtype=float)
-        ``H * W`` projected scalars, NaN where none.
+        ``H * W`` projected scalars, NaN where none (projections only; else a dummy).
     best : wp.array(dtype=float)
-        ``H * W`` running extreme of the projections (scratch).
+        ``H * W`` running extreme of the projections (scratch; else a dummy).
     splats, footprints, evaluations : wp.array(dtype=int)
         Per band: voxels thrown (each counted in the band of its centre row), footprint pieces, and
         footprint evaluations at pixels.
@@ -388,12 +559,17 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
     r1 = wp.min(r0 + sp.band, sp.height) - 1
     projection = sp.model == MODEL_MIP or sp.model == MODEL_MINIP
     use_sheet = sp.sheet_buffer != 0 or projection
+    terminating = sp.termination <= 1.0
+    read_acc = terminating or not use_sheet  # per splat, or early termination: each pixel reads its colour
     W = sp.width
     for pix in range(r0 * W, (r1 + 1) * W):
         out_rgba[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
-        out_scalar[pix] = wp.nan
         sheet[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
-        best[pix] = 0.0
+        if projection:
+            out_scalar[pix] = wp.nan
+            best[pix] = 0.0
+    for row in range(r0, r1 + 1):
+        touched[row] = wp.vec2i(W, -1)
     band_pixels = (r1 - r0 + 1) * W
     opaque = int(0)
     count = int(0)  # footprints thrown onto this band
@@ -406,8 +582,6 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
             break  # every pixel of the band is opaque: nothing behind can show
         s = sp.sheet_first + n * sp.sheet_step
         w_sheet = face_weight(s, sp.n_sheet)
-        touched_lo = W
-        touched_hi = int(-1)
         for rr in range(sp.n_row):
             r = sp.row_first + rr * sp.row_step
             run = runs[s, r]
@@ -420,18 +594,26 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
             q_hi = wp.min(cols[1], run[1])
             if q_lo > q_hi:
                 continue
+            start = int(0)
+            if not projection:
+                start = run_start[s, r] - run[0]
             w_row = face_weight(r, sp.n_row)
             for t in range(q_hi - q_lo + 1):
                 q = q_lo + t
                 if sp.col_step < 0:
                     q = q_hi - t
                 idx = voxel_index(sp, s, r, q)
-                mat = voxel_material(sp, classified, field, valid, idx)
+                mat = wp.vec4(0.0, 0.0, 0.0, 0.0)
+                if projection:
+                    mat = voxel_material(sp, field, valid, idx)
+                else:
+                    mat = packed[start + q]
                 if mat[3] <= 0.0:
                     continue
                 p = wp.vec3(float(idx[0]), float(idx[1]), float(idx[2]))
-                if clipping and not clip_keeps(sp.clip, p):
-                    continue
+                if clipping:
+                    if not clip_keeps(sp.clip, p):
+                        continue
                 xh = wp.dot(wp.vec3(sp.proj_x[0], sp.proj_x[1], sp.proj_x[2]), p) + sp.proj_x[3]
                 yh = wp.dot(wp.vec3(sp.proj_y[0], sp.proj_y[1], sp.proj_y[2]), p) + sp.proj_y[3]
                 wh = wp.dot(wp.vec3(sp.proj_w[0], sp.proj_w[1], sp.proj_w[2]), p) + sp.proj_w[3]
@@ -456,21 +638,41 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
                 weight = w_sheet * w_row * face_weight(q, sp.n_col)
                 if projection:
                     weight = w_row * face_weight(q, sp.n_col)  # in-plane coverage only
-                kappa_color = wp.vec3(mat[0], mat[1], mat[2])
+                color = wp.vec3(0.0, 0.0, 0.0)
+                if not use_sheet:
+                    color = wp.vec3(mat[0], mat[1], mat[2]) / mat[3]  # per splat: the voxel's colour
                 count += 1
+                ap, bp, m0, n0, alpha = span_setup(sp, p, px, py)
+                whole = sp.spans == 0 or not (alpha > 0.0)
                 for row in range(ra, rb + 1):
-                    for col in range(ca, cb + 1):
+                    c_lo = ca
+                    c_hi = cb
+                    if not whole:
+                        span = span_columns(sp, ap, bp, m0, n0, alpha, px, py, row, ca, cb)
+                        c_lo = span[0]
+                        c_hi = span[1]
+                    if c_lo > c_hi:
+                        continue
+                    if not terminating:
+                        evals += c_hi - c_lo + 1
+                    if use_sheet:
+                        reach = touched[row]
+                        touched[row] = wp.vec2i(wp.min(reach[0], c_lo), wp.max(reach[1], c_hi))
+                    for col in range(c_lo, c_hi + 1):
                         pix = row * W + col
-                        acc = out_rgba[pix]
-                        if acc[3] >= sp.termination:
-                            continue
+                        acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
+                        if read_acc:
+                            acc = out_rgba[pix]
+                            if acc[3] >= sp.termination:
+                                continue
+                            if terminating:
+                                evals += 1
                         m = misc[pix]
-                        evals += 1
                         a = wp.dot(p, e1[pix]) - m[0]
                         b = wp.dot(p, e2[pix]) - m[1]
                         if a * a + b * b >= r2:
                             continue
-                        f = weight * footprint(sp, table, a, b)
+                        f = weight * table_lookup(sp, table, a, b)
                         if projection:
                             sheet[pix] = sheet[pix] + wp.vec4(f * mat[0], f, 0.0, 0.0)
                         else:
@@ -478,17 +680,19 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
                             if use_sheet:
                                 sheet[pix] = sheet[pix] + length * mat
                             else:
-                                out_rgba[pix] = composite_model(acc, kappa_color / mat[3], opacity(mat[3] * length),
+                                out_rgba[pix] = composite_model(acc, color, opacity(mat[3] * length),
                                                                 sp.model, sp.front_to_back)
                                 if out_rgba[pix][3] >= sp.termination:
                                     opaque += 1
-                        touched_lo = wp.min(touched_lo, pix - row * W)
-                        touched_hi = wp.max(touched_hi, pix - row * W)
-        if not use_sheet or touched_hi < 0:
+        if not use_sheet:
             continue
         # Composite the sheet buffer of this band (projections: fold its normalised value)
         for row in range(r0, r1 + 1):
-            for col in range(touched_lo, touched_hi + 1):
+            reach = touched[row]
+            if reach[0] > reach[1]:
+                continue
+            touched[row] = wp.vec2i(W, -1)
+            for col in range(reach[0], reach[1] + 1):
                 pix = row * W + col
                 buf = sheet[pix]
                 if projection:
