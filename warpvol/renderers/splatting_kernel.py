@@ -287,11 +287,11 @@ def pack_kernel(sp: SplatParams, tf: TFParams, field: wp.array3d(dtype=float), v
 
 @wp.kernel
 def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, axis_sheet: int,
-                      width: int, pixel_offset: int, e1_out: wp.array(dtype=wp.vec3),
-                      e2_out: wp.array(dtype=wp.vec3), misc_out: wp.array(dtype=wp.vec4)):
-    """Per pixel: the index-space footprint frame ``e1, e2`` perpendicular to the ray and
-    ``misc = (o . e1, o . e2, 1 / |q|, |q_c| / |q|)`` (``o`` the index-space ray origin, ``q`` the
-    index-space direction, ``q_c`` its sheet-axis component).
+                      width: int, pixel_offset: int, frame1: wp.array(dtype=wp.vec4),
+                      frame2: wp.array(dtype=wp.vec4), scales: wp.array(dtype=wp.vec2)):
+    """Per pixel: the index-space footprint frame ``e1, e2`` perpendicular to the ray, as
+    ``frame1 = (e1, o . e1)``, ``frame2 = (e2, o . e2)``, and ``scales = (1 / |q|, |q_c| / |q|)`` (``o``
+    the index-space ray origin, ``q`` the index-space direction, ``q_c`` its sheet-axis component).
 
     Parameters
     ----------
@@ -308,10 +308,10 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
         Image width in pixels.
     pixel_offset : int
         The tile's first pixel (flat index ``row * width + col``).
-    e1_out, e2_out : wp.array(dtype=wp.vec3)
+    frame1, frame2 : wp.array(dtype=wp.vec4)
         ``H * W`` frames, written.
-    misc_out : wp.array(dtype=wp.vec4)
-        ``H * W`` values of ``misc``, written.
+    scales : wp.array(dtype=wp.vec2)
+        ``H * W`` values of ``scales``, written.
     """
     tid = wp.tid() + pixel_offset
     row = tid // width
@@ -323,9 +323,9 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
     qh = q / speed
     e1 = wp.normalize(wp.cross(qh, helper))
     e2 = wp.cross(qh, e1)
-    e1_out[tid] = e1
-    e2_out[tid] = e2
-    misc_out[tid] = wp.vec4(wp.dot(oi, e1), wp.dot(oi, e2), 1.0 / speed, wp.abs(qh[axis_sheet]))
+    frame1[tid] = wp.vec4(e1[0], e1[1], e1[2], wp.dot(oi, e1))
+    frame2[tid] = wp.vec4(e2[0], e2[1], e2[2], wp.dot(oi, e2))
+    scales[tid] = wp.vec2(1.0 / speed, wp.abs(qh[axis_sheet]))
 
 
 @wp.func
@@ -343,26 +343,30 @@ def footprint(sp: SplatParams, table: wp.array2d(dtype=float), a: float, b: floa
     """
     if a * a + b * b >= sp.radius * sp.radius:
         return 0.0
-    return table_lookup(sp, table, a, b)
+    return table_lookup(table, sp.radius, sp.table_scale, sp.table_n - 2, a, b)
 
 
 @wp.func
-def table_lookup(sp: SplatParams, table: wp.array2d(dtype=float), a: float, b: float) -> float:
+def table_lookup(table: wp.array2d(dtype=float), radius: float, scale: float, last: int, a: float, b: float) -> float:
     """The bilinear lookup of :func:`footprint` for an offset already inside the radius.
 
     Parameters
     ----------
-    sp : SplatParams
-        ``radius``, ``table_scale`` and ``table_n``.
     table : wp.array2d(dtype=float)
         The footprint table, indexed ``[b, a]``.
+    radius : float
+        The kernel radius.
+    scale : float
+        ``sp.table_scale``, table cells per index unit.
+    last : int
+        ``table_n - 2``, the last cell.
     a, b : float
         The offset in voxel-index units, ``a^2 + b^2 < radius^2``.
     """
-    x = (a + sp.radius) * sp.table_scale
-    y = (b + sp.radius) * sp.table_scale
-    i0 = wp.clamp(int(x), 0, sp.table_n - 2)
-    j0 = wp.clamp(int(y), 0, sp.table_n - 2)
+    x = (a + radius) * scale
+    y = (b + radius) * scale
+    i0 = wp.clamp(int(x), 0, last)
+    j0 = wp.clamp(int(y), 0, last)
     fx = wp.clamp(x - float(i0), 0.0, 1.0)
     fy = wp.clamp(y - float(j0), 0.0, 1.0)
     t0 = wp.lerp(table[j0, i0], table[j0, i0 + 1], fx)
@@ -431,20 +435,21 @@ def column_range(sp: SplatParams, base: wp.vec3, lo: float, hi: float) -> wp.vec
 
 
 @wp.func
-def span_setup(sp: SplatParams, p: wp.vec3, px: float, py: float):
-    """The footprint's bounding conic about its projected centre ``(px, py)``.
+def span_conic(sp: SplatParams, p: wp.vec3, px: float, py: float):
+    """The conic bounding the footprint of voxel ``p`` about its projected centre ``(px, py)``.
 
-    A pixel at ``(px + dx, py + dy)`` (continuous pixel coordinates) sees voxel ``p`` within the
-    widened radius ``R'`` (``R'^2 = sp.span_r2``) iff ``|m0 + ap dx + bp dy|^2 < R'^2 |n0 + A dx + B dy|^2``:
+    A pixel at ``(px + dx, py + dy)`` (continuous pixel coordinates) sees ``p`` within the widened
+    radius ``R'`` (``R'^2 = sp.span_r2``) iff ``|m0 + ap dx + bp dy|^2 < R'^2 |n0 + A dx + B dy|^2``:
     perspective, ``w x q`` with ``w = p - eye`` and ``q`` the pixel's index-space ray direction
     (``|w x q| / |q|`` is the distance of ``p`` from the ray), ``A = ray_a``, ``B = ray_b``;
-    orthographic, ``(p - o) x q`` with ``o`` the pixel's ray origin and ``A = B = 0``, ``n0 = q``. Both
-    sides are quadratic in ``(dx, dy)`` and, being centred, of the size of the footprint (no cancellation).
+    orthographic, ``(p - o) x q`` with ``o`` the pixel's ray origin, ``A = B = 0`` and ``n0 = q``.
+    Centred, every term is of the footprint's size (no cancellation). Expanded, the pixel is inside
+    iff ``alpha dx^2 + beta dx + gamma < 0`` with ``beta = b0 + b1 dy``, ``gamma = g0 + g1 dy + g2 dy^2``.
 
     Parameters
     ----------
     sp : SplatParams
-        The pixel rays ``ray_o``, ``ray_a``, ``ray_b``, ``ray_c`` and ``perspective``.
+        The pixel rays ``ray_o``, ``ray_a``, ``ray_b``, ``ray_c``, ``perspective`` and ``span_r2``.
     p : wp.vec3
         The voxel's index.
     px, py : float
@@ -452,50 +457,85 @@ def span_setup(sp: SplatParams, p: wp.vec3, px: float, py: float):
 
     Returns
     -------
-    ap, bp, m0, n0 : wp.vec3
-        The vectors above.
-    alpha : float
-        The ``dx^2`` coefficient ``|ap|^2 - R'^2 |A|^2`` (``> 0``: the region is bounded in ``dx``).
+    wp.vec3
+        ``(alpha, b0, b1)``.
+    wp.vec3
+        ``(g0, g1, g2)``.
     """
+    r2 = sp.span_r2
     if sp.perspective != 0:
         w = p - sp.ray_o
         n0 = sp.ray_a * px + sp.ray_b * py + sp.ray_c
         ap = wp.cross(w, sp.ray_a)
-        return ap, wp.cross(w, sp.ray_b), wp.cross(w, n0), n0, wp.dot(ap, ap) - sp.span_r2 * wp.dot(sp.ray_a, sp.ray_a)
+        bp = wp.cross(w, sp.ray_b)
+        m0 = wp.cross(w, n0)
+        A = sp.ray_a
+        B = sp.ray_b
+        return (wp.vec3(wp.dot(ap, ap) - r2 * wp.dot(A, A), 2.0 * (wp.dot(ap, m0) - r2 * wp.dot(A, n0)),
+                        2.0 * (wp.dot(ap, bp) - r2 * wp.dot(A, B))),
+                wp.vec3(wp.dot(m0, m0) - r2 * wp.dot(n0, n0), 2.0 * (wp.dot(bp, m0) - r2 * wp.dot(B, n0)),
+                        wp.dot(bp, bp) - r2 * wp.dot(B, B)))
     ap = wp.cross(sp.ray_c, sp.ray_a)
+    bp = wp.cross(sp.ray_c, sp.ray_b)
     m0 = wp.cross(p - sp.ray_o - sp.ray_a * px - sp.ray_b * py, sp.ray_c)
-    return ap, wp.cross(sp.ray_c, sp.ray_b), m0, sp.ray_c, wp.dot(ap, ap)
+    return (wp.vec3(wp.dot(ap, ap), 2.0 * wp.dot(ap, m0), 2.0 * wp.dot(ap, bp)),
+            wp.vec3(wp.dot(m0, m0) - r2, 2.0 * wp.dot(bp, m0), wp.dot(bp, bp)))
 
 
 @wp.func
-def span_columns(sp: SplatParams, ap: wp.vec3, bp: wp.vec3, m0: wp.vec3, n0: wp.vec3, alpha: float,
-                 px: float, py: float, row: int, ca: int, cb: int) -> wp.vec2i:
-    """Columns of image row ``row`` within ``[ca, cb]`` whose pixel centres lie in the conic of
-    :func:`span_setup` (a superset of the pixels that pass ``a^2 + b^2 < R^2``; ``(1, 0)`` when none).
+def span_rows(c1: wp.vec3, c2: wp.vec3, py: float, ra: int, rb: int) -> wp.vec2i:
+    """Rows within ``[ra, rb]`` that can meet the conic of :func:`span_conic`: those where the
+    discriminant ``beta^2 - 4 alpha gamma`` (quadratic in ``dy``) can be ``>= 0``; ``[ra, rb]``
+    unchanged unless the conic is an ellipse, ``(1, 0)`` when none.
 
     Parameters
     ----------
-    sp : SplatParams
-        ``span_r2`` and ``perspective``.
-    ap, bp, m0, n0 : wp.vec3
-        :func:`span_setup`'s vectors.
-    alpha : float
-        Its ``dx^2`` coefficient, ``> 0``.
-    px, py : float
-        The projected centre in pixels.
-    row : int
-        The image row.
+    c1, c2 : wp.vec3
+        :func:`span_conic`'s coefficients.
+    py : float
+        The projected centre's row coordinate.
+    ra, rb : int
+        The footprint's bounding box rows.
+    """
+    alpha = c1[0]
+    d2 = c1[2] * c1[2] - 4.0 * alpha * c2[2]
+    d1 = 2.0 * c1[1] * c1[2] - 4.0 * alpha * c2[1]
+    d0 = c1[1] * c1[1] - 4.0 * alpha * c2[0]
+    if not (alpha > 0.0 and d2 < 0.0):
+        return wp.vec2i(ra, rb)
+    disc = d1 * d1 - 4.0 * d2 * d0
+    if disc < 0.0:
+        return wp.vec2i(1, 0)
+    root = wp.sqrt(disc)
+    inv = 0.5 / d2  # < 0
+    lo = py + (-d1 + root) * inv - 0.5 - SPAN_SLACK
+    hi = py + (-d1 - root) * inv - 0.5 + SPAN_SLACK
+    return wp.vec2i(wp.max(ra, int(wp.ceil(wp.max(lo, float(ra) - 1.0)))),
+                    wp.min(rb, int(wp.floor(wp.min(hi, float(rb) + 1.0)))))
+
+
+@wp.func
+def span_columns(c1: wp.vec3, c2: wp.vec3, px: float, dy: float, ca: int, cb: int) -> wp.vec2i:
+    """Columns within ``[ca, cb]`` whose pixel centres lie in the conic of :func:`span_conic` on the
+    row ``dy`` below the projected centre (a superset of those that pass ``a^2 + b^2 < R^2``);
+    ``[ca, cb]`` unchanged unless ``alpha > 0``, ``(1, 0)`` when none.
+
+    Parameters
+    ----------
+    c1, c2 : wp.vec3
+        :func:`span_conic`'s coefficients.
+    px : float
+        The projected centre's column coordinate.
+    dy : float
+        The row's pixel-centre coordinate minus the centre's.
     ca, cb : int
         The footprint's bounding box columns.
     """
-    dy = float(row) + 0.5 - py
-    m = m0 + bp * dy
-    n = n0
-    if sp.perspective != 0:
-        n = n0 + sp.ray_b * dy
-    # alpha dx^2 + beta dx + gamma < 0
-    beta = 2.0 * (wp.dot(ap, m) - sp.span_r2 * wp.dot(sp.ray_a, n) * float(sp.perspective))
-    gamma = wp.dot(m, m) - sp.span_r2 * wp.dot(n, n)
+    alpha = c1[0]
+    if not (alpha > 0.0):
+        return wp.vec2i(ca, cb)
+    beta = c1[1] + c1[2] * dy
+    gamma = c2[0] + dy * (c2[1] + c2[2] * dy)
     disc = beta * beta - 4.0 * alpha * gamma
     if disc < 0.0:
         return wp.vec2i(1, 0)
@@ -503,14 +543,15 @@ def span_columns(sp: SplatParams, ap: wp.vec3, bp: wp.vec3, m0: wp.vec3, n0: wp.
     inv = 0.5 / alpha
     lo = px + (-beta - root) * inv - 0.5 - SPAN_SLACK
     hi = px + (-beta + root) * inv - 0.5 + SPAN_SLACK
-    return wp.vec2i(wp.max(ca, int(wp.ceil(wp.max(lo, -1.0)))), wp.min(cb, int(wp.floor(wp.min(hi, float(sp.width))))))
+    return wp.vec2i(wp.max(ca, int(wp.ceil(wp.max(lo, float(ca) - 1.0)))),
+                    wp.min(cb, int(wp.floor(wp.min(hi, float(cb) + 1.0)))))
 
 
 @wp.kernel
 def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                  run_start: wp.array2d(dtype=int), field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
                  table: wp.array2d(dtype=float), runs: wp.array2d(dtype=wp.vec2i),
-                 e1: wp.array(dtype=wp.vec3), e2: wp.array(dtype=wp.vec3), misc: wp.array(dtype=wp.vec4),
+                 frame1: wp.array(dtype=wp.vec4), frame2: wp.array(dtype=wp.vec4), scales: wp.array(dtype=wp.vec2),
                  band_offset: int, sheet: wp.array(dtype=wp.vec4), touched: wp.array(dtype=wp.vec2i),
                  out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float), best: wp.array(dtype=float),
                  splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int)):
@@ -534,10 +575,10 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
         The footprint table.
     runs : wp.array2d(dtype=wp.vec2i)
         Visible column runs per sheet row (``runs_kernel``).
-    e1, e2 : wp.array(dtype=wp.vec3)
-        Per pixel the footprint frame (``pixel_rays_kernel``).
-    misc : wp.array(dtype=wp.vec4)
-        Per pixel ``(o . e1, o . e2, 1 / |q|, |q_c| / |q|)``.
+    frame1, frame2 : wp.array(dtype=wp.vec4)
+        Per pixel the footprint frame ``(e1, o . e1)``, ``(e2, o . e2)`` (``pixel_rays_kernel``).
+    scales : wp.array(dtype=wp.vec2)
+        Per pixel ``(1 / |q|, |q_c| / |q|)``.
     band_offset : int
         The tile's first band (``sp.band`` rows each).
     sheet : wp.array(dtype=wp.vec4)
@@ -560,7 +601,7 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
     projection = sp.model == MODEL_MIP or sp.model == MODEL_MINIP
     use_sheet = sp.sheet_buffer != 0 or projection
     terminating = sp.termination <= 1.0
-    read_acc = terminating or not use_sheet  # per splat, or early termination: each pixel reads its colour
+    summing = use_sheet and not projection and not terminating  # the plain sheet sum: the lean loop
     W = sp.width
     for pix in range(r0 * W, (r1 + 1) * W):
         out_rgba[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
@@ -576,7 +617,14 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
     thrown = int(0)  # voxels, each counted in one band only
     clipping = sp.clip.count > 0 or sp.clip.cropped != 0
     evals = int(0)
-    r2 = sp.radius * sp.radius
+    radius = sp.radius
+    r2 = radius * radius
+    table_scale = sp.table_scale
+    table_last = sp.table_n - 2
+    termination = sp.termination
+    proj_x = wp.vec3(sp.proj_x[0], sp.proj_x[1], sp.proj_x[2])
+    proj_y = wp.vec3(sp.proj_y[0], sp.proj_y[1], sp.proj_y[2])
+    proj_w = wp.vec3(sp.proj_w[0], sp.proj_w[1], sp.proj_w[2])
     for n in range(sp.n_sheet):
         if opaque >= band_pixels:
             break  # every pixel of the band is opaque: nothing behind can show
@@ -614,9 +662,9 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                 if clipping:
                     if not clip_keeps(sp.clip, p):
                         continue
-                xh = wp.dot(wp.vec3(sp.proj_x[0], sp.proj_x[1], sp.proj_x[2]), p) + sp.proj_x[3]
-                yh = wp.dot(wp.vec3(sp.proj_y[0], sp.proj_y[1], sp.proj_y[2]), p) + sp.proj_y[3]
-                wh = wp.dot(wp.vec3(sp.proj_w[0], sp.proj_w[1], sp.proj_w[2]), p) + sp.proj_w[3]
+                xh = wp.dot(proj_x, p) + sp.proj_x[3]
+                yh = wp.dot(proj_y, p) + sp.proj_y[3]
+                wh = wp.dot(proj_w, p) + sp.proj_w[3]
                 px = xh / wh
                 py = yh / wh
                 ex = sp.extent[0]
@@ -638,51 +686,67 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                 weight = w_sheet * w_row * face_weight(q, sp.n_col)
                 if projection:
                     weight = w_row * face_weight(q, sp.n_col)  # in-plane coverage only
+                count += 1
+                c1 = wp.vec3(0.0, 0.0, 0.0)
+                c2 = wp.vec3(0.0, 0.0, 0.0)
+                if sp.spans != 0:
+                    c1, c2 = span_conic(sp, p, px, py)
+                    rows = span_rows(c1, c2, py, ra, rb)
+                    ra = rows[0]
+                    rb = rows[1]
                 color = wp.vec3(0.0, 0.0, 0.0)
                 if not use_sheet:
                     color = wp.vec3(mat[0], mat[1], mat[2]) / mat[3]  # per splat: the voxel's colour
-                count += 1
-                ap, bp, m0, n0, alpha = span_setup(sp, p, px, py)
-                whole = sp.spans == 0 or not (alpha > 0.0)
                 for row in range(ra, rb + 1):
                     c_lo = ca
                     c_hi = cb
-                    if not whole:
-                        span = span_columns(sp, ap, bp, m0, n0, alpha, px, py, row, ca, cb)
+                    if sp.spans != 0:
+                        span = span_columns(c1, c2, px, float(row) + 0.5 - py, ca, cb)
                         c_lo = span[0]
                         c_hi = span[1]
                     if c_lo > c_hi:
                         continue
-                    if not terminating:
-                        evals += c_hi - c_lo + 1
                     if use_sheet:
                         reach = touched[row]
                         touched[row] = wp.vec2i(wp.min(reach[0], c_lo), wp.max(reach[1], c_hi))
+                    row_pix = row * W
+                    if summing:
+                        evals += c_hi - c_lo + 1
+                        for col in range(c_lo, c_hi + 1):
+                            pix = row_pix + col
+                            f1 = frame1[pix]
+                            f2 = frame2[pix]
+                            a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
+                            b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
+                            if a * a + b * b < r2:
+                                f = weight * table_lookup(table, radius, table_scale, table_last, a, b)
+                                length = f * scales[pix][0]  # the footprint's line integral in world units
+                                sheet[pix] = sheet[pix] + length * mat
+                        continue
                     for col in range(c_lo, c_hi + 1):
-                        pix = row * W + col
-                        acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
-                        if read_acc:
-                            acc = out_rgba[pix]
-                            if acc[3] >= sp.termination:
-                                continue
-                            if terminating:
-                                evals += 1
-                        m = misc[pix]
-                        a = wp.dot(p, e1[pix]) - m[0]
-                        b = wp.dot(p, e2[pix]) - m[1]
+                        pix = row_pix + col
+                        acc = out_rgba[pix]
+                        if acc[3] >= termination:
+                            continue
+                        evals += 1
+                        f1 = frame1[pix]
+                        f2 = frame2[pix]
+                        a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
+                        b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
                         if a * a + b * b >= r2:
                             continue
-                        f = weight * table_lookup(sp, table, a, b)
+                        f = weight * table_lookup(table, radius, table_scale, table_last, a, b)
                         if projection:
                             sheet[pix] = sheet[pix] + wp.vec4(f * mat[0], f, 0.0, 0.0)
                         else:
-                            length = f * m[2]  # the footprint's line integral in world units
+                            length = f * scales[pix][0]  # the footprint's line integral in world units
                             if use_sheet:
                                 sheet[pix] = sheet[pix] + length * mat
                             else:
-                                out_rgba[pix] = composite_model(acc, color, opacity(mat[3] * length),
-                                                                sp.model, sp.front_to_back)
-                                if out_rgba[pix][3] >= sp.termination:
+                                acc = composite_model(acc, color, opacity(mat[3] * length), sp.model,
+                                                      sp.front_to_back)
+                                out_rgba[pix] = acc
+                                if acc[3] >= termination:
                                     opaque += 1
         if not use_sheet:
             continue
@@ -696,7 +760,7 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                 pix = row * W + col
                 buf = sheet[pix]
                 if projection:
-                    if buf[1] * misc[pix][3] >= 0.5:
+                    if buf[1] * scales[pix][1] >= 0.5:
                         found = int(0)
                         if out_rgba[pix][3] > 0.0:
                             found = 1
@@ -707,7 +771,7 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                     acc = out_rgba[pix]
                     color = wp.vec3(buf[0], buf[1], buf[2]) / buf[3]
                     acc = composite_model(acc, color, opacity(buf[3]), sp.model, sp.front_to_back)
-                    if acc[3] >= sp.termination and out_rgba[pix][3] < sp.termination:
+                    if acc[3] >= termination and out_rgba[pix][3] < termination:
                         opaque += 1
                     out_rgba[pix] = acc
                 sheet[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
