@@ -535,16 +535,14 @@ def span_columns(c1: wp.vec3, c2: wp.vec3, px: float, dy: float, ca: int, cb: in
     if not (alpha > 0.0):
         return wp.vec2i(ca, cb)
     beta = c1[1] + c1[2] * dy
-    gamma = c2[0] + dy * (c2[1] + c2[2] * dy)
-    disc = beta * beta - 4.0 * alpha * gamma
+    disc = beta * beta - 4.0 * alpha * (c2[0] + dy * (c2[1] + c2[2] * dy))
     if disc < 0.0:
         return wp.vec2i(1, 0)
-    root = wp.sqrt(disc)
     inv = 0.5 / alpha
-    lo = px + (-beta - root) * inv - 0.5 - SPAN_SLACK
-    hi = px + (-beta + root) * inv - 0.5 + SPAN_SLACK
-    return wp.vec2i(wp.max(ca, int(wp.ceil(wp.max(lo, float(ca) - 1.0)))),
-                    wp.min(cb, int(wp.floor(wp.min(hi, float(cb) + 1.0)))))
+    mid = px - beta * inv - 0.5
+    half = wp.sqrt(disc) * inv + SPAN_SLACK
+    return wp.vec2i(wp.max(ca, int(wp.ceil(wp.max(mid - half, float(ca) - 1.0)))),
+                    wp.min(cb, int(wp.floor(wp.min(mid + half, float(cb) + 1.0)))))
 
 
 @wp.kernel
