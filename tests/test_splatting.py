@@ -318,3 +318,95 @@ def test_bad_options():
         wv.render(vol, tf, cam, method="splatting", footprint_table_size=32.5)
     with pytest.raises(ValueError, match="not available"):
         wv.render(vol, tf, cam, method="splatting", model="emission")
+
+
+def _anisotropic_blob():
+    vol, tf = blob((14, 12, 10))
+    return wv.Volume(vol.data, spacing=(1.0, 1.3, 0.8), origin=(0.5, -2.0, 1.0)), tf
+
+
+@pytest.mark.parametrize("parallel, view_angle, zoom, radius, opts", [
+    (True, 30.0, 1.0, 2.0, {}),
+    (False, 30.0, 1.0, 2.0, {}),
+    (False, 70.0, 1.0, 1.5, {"splat_mode": "per_splat"}),  # wide angle: strongly perspective footprints
+    (True, 30.0, 1.3, 3.0, {"model": "mip"}),
+    (False, 30.0, 1.0, 2.0, {"compositing": "front_to_back", "early_termination": 0.5}),
+])
+def test_footprint_spans_bit_identical_to_bounding_boxes(monkeypatch, parallel, view_angle, zoom, radius, opts):
+    """Reference: every footprint evaluated on its whole bounding box (``EXACT_SPANS = False``, the
+    previous loop). The row spans of the widened bounding conic hold every pixel that passes the
+    kernel's own ``a^2 + b^2 < R^2`` test, so the image must be bit-identical (tolerance 0), and they
+    must evaluate fewer pixels (the box of an ellipse holds 4/pi times its area)."""
+    vol, tf = _anisotropic_blob()
+    kw = {} if parallel else {"view_angle": view_angle}
+    cam = wv.Camera.orbit(vol, azimuth=37.0, elevation=23.0, width=24, height=21, zoom=zoom,
+                          parallel_projection=parallel, **kw)
+    spans = wv.render(vol, tf, cam, method="splatting", kernel_radius=radius, **opts)
+    monkeypatch.setattr(splatting, "EXACT_SPANS", False)
+    boxes = wv.render(vol, tf, cam, method="splatting", kernel_radius=radius, **opts)
+    assert boxes.alpha.max() > 0.2
+    assert np.array_equal(spans.rgba, boxes.rgba)
+    if spans.scalar is not None:
+        assert np.array_equal(spans.scalar, boxes.scalar, equal_nan=True)
+    assert spans.info["samples"] < boxes.info["samples"]
+
+
+@pytest.mark.parametrize("band", [1, 3, 40])
+def test_band_height_does_not_change_the_image(monkeypatch, band):
+    """Reference: the default 16-row bands. Each pixel takes the footprints of a sheet in the fixed
+    voxel order whatever band holds it, so any band height is bit-identical (tolerance 0)."""
+    vol, tf = _anisotropic_blob()
+    cam = wv.Camera.orbit(vol, azimuth=-50.0, elevation=30.0, width=22, height=23)
+    ref = wv.render(vol, tf, cam, method="splatting")
+    monkeypatch.setattr(splatting, "BAND_ROWS", band)
+    other = wv.render(vol, tf, cam, method="splatting")
+    assert np.array_equal(ref.rgba, other.rgba)
+    assert other.info["splats"] == ref.info["splats"]
+
+
+@pytest.mark.parametrize("gradient_tf", [False, True])
+def test_packed_runs_equal_the_dense_classification(gradient_tf):
+    """Reference: ``classification.classify_extinction_kernel`` over the whole volume (the dense
+    16 B/voxel copy splatting used before). The packed runs must hold exactly its values (tolerance
+    0) from each sheet row's first to last non-transparent voxel, every voxel outside the runs must
+    be transparent there, and the packed store must be smaller than the dense one."""
+    import warp as wp
+
+    from warpvol import models
+    from warpvol.kernels import classification
+    from warpvol.renderers import scene_params
+
+    vol, tf = blob((12, 11, 10))
+    data = vol.data.copy()
+    data[:, :2, :] = np.nan  # invalid voxels: no material
+    vol = wv.Volume(data, spacing=vol.spacing)
+    if gradient_tf:
+        tf = wv.TransferFunction(tf.points, unit_distance=tf.unit_distance, gradient_opacity=[(0.0, 0.2), (0.05, 1.0)])
+    cam = wv.Camera.orbit(vol, azimuth=70.0, elevation=10.0, width=12, height=12)
+    img = wv.render(vol, tf, cam, method="splatting", threads=1)
+    c = img.info["principal_axis"]
+    col_axis, row_axis = [a for a in range(3) if a != c]
+    sp = splatting._kernel_module.SplatParams()
+    sp.model = models.code("emission_absorption")
+    sp.axis_sheet, sp.axis_row, sp.axis_col = c, row_axis, col_axis
+    sp.n_sheet, sp.n_row, sp.n_col = (vol.dimensions[a] for a in (c, row_axis, col_axis))
+    runs, start, packed = splatting.classified_runs(wp, vol, tf, sp, "cpu", 1)  # the render's cached runs
+    dense = scene_params.classified_volume(wp, vol, tf, "cpu", 1, kernel=classification.classify_extinction_kernel,
+                                           name="test_dense").numpy()
+    # dense[k, j, i] -> [sheet, row, col]
+    order = [2 - c, 2 - row_axis, 2 - col_axis]
+    dense = np.transpose(dense, order + [3])
+    runs, start, packed = runs.numpy(), start.numpy(), packed.numpy()
+    visible = 0
+    for s in range(dense.shape[0]):
+        for r in range(dense.shape[1]):
+            first, last = runs[s, r]
+            row = dense[s, r]
+            if first > last:
+                assert np.all(row[:, 3] <= 0)
+                continue
+            assert np.all(row[:first, 3] <= 0) and np.all(row[last + 1:, 3] <= 0)
+            assert row[first, 3] > 0 and row[last, 3] > 0
+            np.testing.assert_array_equal(packed[start[s, r]:start[s, r] + last - first + 1], row[first:last + 1])
+            visible += last - first + 1
+    assert visible == len(packed) < dense.shape[0] * dense.shape[1] * dense.shape[2]
