@@ -18,12 +18,21 @@ weighted with the voxel's transfer-function colour and opacity and composited.
    perspective (each pixel its own ray) are handled exactly; the line integral in world units is
    ``T(a, b) / |q|`` with ``q = d / spacing``.
 3. **Classification per voxel** (splatting is pre-classifying by nature): colour ``c_v`` and
-   extinction ``kappa_v`` from the TF at the voxel's value; NaN voxels throw nothing.
+   extinction ``kappa_v`` from the TF at the voxel's value; NaN voxels throw nothing. Only the runs
+   of each sheet row from its first to its last non-transparent voxel are kept, packed
+   (:func:`classified_runs`, cached per volume, axes and TF): memory follows the visible material,
+   not the volume (about 2.8 x the float32 volume's bytes at peak on the bench scene, was 4.65).
 4. **Compositing** sheet by sheet along the principal axis (largest ``|d / spacing|``), back to front by
    default. ``splat_mode="sheet_buffer"`` sums a sheet's footprints into optical depth before the
    sheet is blended, ``1 - exp(-sum kappa F)``; ``"per_splat"`` blends every footprint by itself in
    back-to-front voxel order. Voxels on a box face carry weight 1/2 so the material ends at the box
    of voxel centres and a homogeneous slab integrates to ``1 - exp(-kappa L)``.
+
+Speed without approximation: a footprint row is evaluated only on its span of a bounding conic
+(the pixels whose ray passes within a widened radius ``R (1 + 2^-7) + 4e-6 L`` of the voxel, ``L``
+the scene's extent in voxels; ``splatting_kernel.span_conic``), a superset of the pixels that pass the
+kernel's own test, so images are bit-identical to evaluating the whole bounding box (about 30 % fewer
+evaluations); one thread owns a band of 16 image rows, and any band height gives the same image.
 
 Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
 between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two
@@ -66,7 +75,8 @@ threads, device
 ``img.info`` also reports ``principal_axis``, ``sheets``, ``kernel_sigma``, ``footprint_table``,
 ``footprint_extent`` (half extent in pixels of the largest footprint's bounding box), ``splats``
 (voxels thrown onto the image), ``footprints`` (footprint pieces, one per voxel and row band it
-meets), ``samples`` (footprint evaluations at pixels) and timings.
+meets), ``samples`` (footprint evaluations at pixels: the pixels of the footprints' row spans) and
+timings.
 """
 
 from __future__ import annotations
@@ -554,7 +564,7 @@ def splat_centers(vol, tf, cam, projection, clip_planes=None, crop=None):
 
 register_method(MethodSpec(
     "splatting", render_splatting, MODELS, OPTIONS, resolve=resolve_options,
-    bytes_per_voxel=16,  # the classified (kappa c, kappa) copy of the volume
+    bytes_per_voxel=16,  # at most: the packed (kappa c, kappa) runs, the whole volume when nothing is transparent
     sweep={"kernel_radius": (1.0, 1.5, 2.0, 3.0), "image_scale": (1.0, 0.5, 0.25)},
     sweep_quick={"kernel_radius": (1.5, 2.0, 3.0), "image_scale": (1.0, 0.5)},
     cost=9.0, classifications=("pre",),  # each voxel is classified, then splatted

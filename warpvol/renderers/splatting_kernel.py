@@ -34,6 +34,16 @@ kept region throws no footprint (the footprints of kept voxels still reach ``R``
 
 Parallel and deterministic: one thread owns a band of image rows and splats every voxel whose
 footprint meets the band, so no two threads write one pixel and the voxel order per pixel is fixed.
+
+Footprint spans
+---------------
+Inside its bounding box a footprint row is evaluated only on the span of a conic
+(``span_conic``): the pixels whose index-space ray passes within a widened radius ``R'`` of the
+voxel, ``|w x q|^2 < R'^2 |q|^2`` (perspective) or ``|(p - o) x q|^2 < R'^2`` (orthographic), a
+quadratic in the pixel offset from the projected centre. ``R'`` exceeds ``R`` by far more than the
+float32 rounding of ``a`` and ``b``, so every pixel that passes ``a^2 + b^2 < R^2`` lies in a span and
+the image is the same as with the whole box (``SplatParams.spans = 0``). The classified voxels
+come packed per sheet row (``runs_kernel``, ``pack_kernel``).
 """
 
 import warp as wp
@@ -42,12 +52,10 @@ from ..kernels.classification import TFParams, classify_extinction_voxel, opacit
 from ..kernels.constants import MODEL_MINIP, MODEL_MIP
 from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps
 from ..kernels.optical_models import composite_model, fold_extreme, projection_rgba
+from .splatting_spans import span_columns, span_conic, span_rows
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
-
-#: pixels added on each side of a footprint row's span (beyond the widened radius ``span_r2``)
-SPAN_SLACK = wp.constant(1.0e-3)
 
 
 @wp.struct
@@ -90,7 +98,7 @@ class SplatParams:
     clip: ClipParams  # in voxel-index space: a voxel whose centre is outside throws no splat
     # Pixel rays in index space, linear in the continuous pixel coordinates (x, y) = (col, row) + 1/2:
     # perspective from the eye ``ray_o`` along ``ray_a x + ray_b y + ray_c``; orthographic from
-    # ``ray_o + ray_a x + ray_b y`` along the unit ``ray_c`` (``footprint_span``)
+    # ``ray_o + ray_a x + ray_b y`` along the unit ``ray_c`` (``splatting_spans.span_conic``)
     ray_o: wp.vec3
     ray_a: wp.vec3
     ray_b: wp.vec3
@@ -434,117 +442,6 @@ def column_range(sp: SplatParams, base: wp.vec3, lo: float, hi: float) -> wp.vec
     return wp.vec2i(int(wp.ceil(q_lo)), int(wp.floor(q_hi)))
 
 
-@wp.func
-def span_conic(sp: SplatParams, p: wp.vec3, px: float, py: float):
-    """The conic bounding the footprint of voxel ``p`` about its projected centre ``(px, py)``.
-
-    A pixel at ``(px + dx, py + dy)`` (continuous pixel coordinates) sees ``p`` within the widened
-    radius ``R'`` (``R'^2 = sp.span_r2``) iff ``|m0 + ap dx + bp dy|^2 < R'^2 |n0 + A dx + B dy|^2``:
-    perspective, ``w x q`` with ``w = p - eye`` and ``q`` the pixel's index-space ray direction
-    (``|w x q| / |q|`` is the distance of ``p`` from the ray), ``A = ray_a``, ``B = ray_b``;
-    orthographic, ``(p - o) x q`` with ``o`` the pixel's ray origin, ``A = B = 0`` and ``n0 = q``.
-    Centred, every term is of the footprint's size (no cancellation). Expanded, the pixel is inside
-    iff ``alpha dx^2 + beta dx + gamma < 0`` with ``beta = b0 + b1 dy``, ``gamma = g0 + g1 dy + g2 dy^2``.
-
-    Parameters
-    ----------
-    sp : SplatParams
-        The pixel rays ``ray_o``, ``ray_a``, ``ray_b``, ``ray_c``, ``perspective`` and ``span_r2``.
-    p : wp.vec3
-        The voxel's index.
-    px, py : float
-        Its projected centre in pixels.
-
-    Returns
-    -------
-    wp.vec3
-        ``(alpha, b0, b1)``.
-    wp.vec3
-        ``(g0, g1, g2)``.
-    """
-    r2 = sp.span_r2
-    if sp.perspective != 0:
-        w = p - sp.ray_o
-        n0 = sp.ray_a * px + sp.ray_b * py + sp.ray_c
-        ap = wp.cross(w, sp.ray_a)
-        bp = wp.cross(w, sp.ray_b)
-        m0 = wp.cross(w, n0)
-        A = sp.ray_a
-        B = sp.ray_b
-        return (wp.vec3(wp.dot(ap, ap) - r2 * wp.dot(A, A), 2.0 * (wp.dot(ap, m0) - r2 * wp.dot(A, n0)),
-                        2.0 * (wp.dot(ap, bp) - r2 * wp.dot(A, B))),
-                wp.vec3(wp.dot(m0, m0) - r2 * wp.dot(n0, n0), 2.0 * (wp.dot(bp, m0) - r2 * wp.dot(B, n0)),
-                        wp.dot(bp, bp) - r2 * wp.dot(B, B)))
-    ap = wp.cross(sp.ray_c, sp.ray_a)
-    bp = wp.cross(sp.ray_c, sp.ray_b)
-    m0 = wp.cross(p - sp.ray_o - sp.ray_a * px - sp.ray_b * py, sp.ray_c)
-    return (wp.vec3(wp.dot(ap, ap), 2.0 * wp.dot(ap, m0), 2.0 * wp.dot(ap, bp)),
-            wp.vec3(wp.dot(m0, m0) - r2, 2.0 * wp.dot(bp, m0), wp.dot(bp, bp)))
-
-
-@wp.func
-def span_rows(c1: wp.vec3, c2: wp.vec3, py: float, ra: int, rb: int) -> wp.vec2i:
-    """Rows within ``[ra, rb]`` that can meet the conic of :func:`span_conic`: those where the
-    discriminant ``beta^2 - 4 alpha gamma`` (quadratic in ``dy``) can be ``>= 0``; ``[ra, rb]``
-    unchanged unless the conic is an ellipse, ``(1, 0)`` when none.
-
-    Parameters
-    ----------
-    c1, c2 : wp.vec3
-        :func:`span_conic`'s coefficients.
-    py : float
-        The projected centre's row coordinate.
-    ra, rb : int
-        The footprint's bounding box rows.
-    """
-    alpha = c1[0]
-    d2 = c1[2] * c1[2] - 4.0 * alpha * c2[2]
-    d1 = 2.0 * c1[1] * c1[2] - 4.0 * alpha * c2[1]
-    d0 = c1[1] * c1[1] - 4.0 * alpha * c2[0]
-    if not (alpha > 0.0 and d2 < 0.0):
-        return wp.vec2i(ra, rb)
-    disc = d1 * d1 - 4.0 * d2 * d0
-    if disc < 0.0:
-        return wp.vec2i(1, 0)
-    root = wp.sqrt(disc)
-    inv = 0.5 / d2  # < 0
-    lo = py + (-d1 + root) * inv - 0.5 - SPAN_SLACK
-    hi = py + (-d1 - root) * inv - 0.5 + SPAN_SLACK
-    return wp.vec2i(wp.max(ra, int(wp.ceil(wp.max(lo, float(ra) - 1.0)))),
-                    wp.min(rb, int(wp.floor(wp.min(hi, float(rb) + 1.0)))))
-
-
-@wp.func
-def span_columns(c1: wp.vec3, c2: wp.vec3, px: float, dy: float, ca: int, cb: int) -> wp.vec2i:
-    """Columns within ``[ca, cb]`` whose pixel centres lie in the conic of :func:`span_conic` on the
-    row ``dy`` below the projected centre (a superset of those that pass ``a^2 + b^2 < R^2``);
-    ``[ca, cb]`` unchanged unless ``alpha > 0``, ``(1, 0)`` when none.
-
-    Parameters
-    ----------
-    c1, c2 : wp.vec3
-        :func:`span_conic`'s coefficients.
-    px : float
-        The projected centre's column coordinate.
-    dy : float
-        The row's pixel-centre coordinate minus the centre's.
-    ca, cb : int
-        The footprint's bounding box columns.
-    """
-    alpha = c1[0]
-    if not (alpha > 0.0):
-        return wp.vec2i(ca, cb)
-    beta = c1[1] + c1[2] * dy
-    disc = beta * beta - 4.0 * alpha * (c2[0] + dy * (c2[1] + c2[2] * dy))
-    if disc < 0.0:
-        return wp.vec2i(1, 0)
-    inv = 0.5 / alpha
-    mid = px - beta * inv - 0.5
-    half = wp.sqrt(disc) * inv + SPAN_SLACK
-    return wp.vec2i(wp.max(ca, int(wp.ceil(wp.max(mid - half, float(ca) - 1.0)))),
-                    wp.min(cb, int(wp.floor(wp.min(mid + half, float(cb) + 1.0)))))
-
-
 @wp.kernel
 def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                  run_start: wp.array2d(dtype=int), field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
@@ -688,7 +585,7 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                 c1 = wp.vec3(0.0, 0.0, 0.0)
                 c2 = wp.vec3(0.0, 0.0, 0.0)
                 if sp.spans != 0:
-                    c1, c2 = span_conic(sp, p, px, py)
+                    c1, c2 = span_conic(sp.perspective, sp.ray_o, sp.ray_a, sp.ray_b, sp.ray_c, sp.span_r2, p, px, py)
                     rows = span_rows(c1, c2, py, ra, rb)
                     ra = rows[0]
                     rb = rows[1]
