@@ -334,9 +334,11 @@ def _anisotropic_blob():
 ])
 def test_footprint_spans_bit_identical_to_bounding_boxes(monkeypatch, parallel, view_angle, zoom, radius, opts):
     """Reference: every footprint evaluated on its whole bounding box (``EXACT_SPANS = False``, the
-    previous loop). The row spans of the widened bounding conic hold every pixel that passes the
-    kernel's own ``a^2 + b^2 < R^2`` test, so the image must be bit-identical (tolerance 0), and they
-    must evaluate fewer pixels (the box of an ellipse holds 4/pi times its area)."""
+    previous loop). The row spans of the widened bounding conic (here for every footprint,
+    ``SPAN_MIN_WIDTH = 0``) hold every pixel that passes the kernel's own ``a^2 + b^2 < R^2`` test,
+    so the image must be bit-identical (tolerance 0), and they must evaluate fewer pixels (the box
+    of an ellipse holds 4/pi times its area)."""
+    monkeypatch.setattr(splatting, "SPAN_MIN_WIDTH", 0)
     vol, tf = _anisotropic_blob()
     kw = {} if parallel else {"view_angle": view_angle}
     cam = wv.Camera.orbit(vol, azimuth=37.0, elevation=23.0, width=24, height=21, zoom=zoom,
@@ -349,6 +351,19 @@ def test_footprint_spans_bit_identical_to_bounding_boxes(monkeypatch, parallel, 
     if spans.scalar is not None:
         assert np.array_equal(spans.scalar, boxes.scalar, equal_nan=True)
     assert spans.info["samples"] < boxes.info["samples"]
+
+
+def test_wide_footprints_take_spans_by_default(monkeypatch):
+    """Reference: the bounding boxes. Footprints at least ``SPAN_MIN_WIDTH`` pixels wide (a kernel
+    radius of 6 voxels on a 12^3 blob seen by 36 pixels) use spans by default: bit-identical
+    (tolerance 0) with fewer evaluations."""
+    vol, tf = blob((12, 12, 12))
+    cam = wv.Camera.orbit(vol, azimuth=20.0, elevation=35.0, width=36, height=36)
+    spans = wv.render(vol, tf, cam, method="splatting", kernel_radius=6.0)
+    monkeypatch.setattr(splatting, "EXACT_SPANS", False)
+    boxes = wv.render(vol, tf, cam, method="splatting", kernel_radius=6.0)
+    assert np.array_equal(spans.rgba, boxes.rgba)
+    assert spans.info["samples"] < 0.9 * boxes.info["samples"]
 
 
 @pytest.mark.parametrize("band", [1, 3, 40])

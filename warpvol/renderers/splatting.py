@@ -111,6 +111,7 @@ OPTIONS = _options.table(
     trace=Option(False, check=lambda v, ctx: _validate.boolean("trace", v), doc="splat centres in img.info"))
 BAND_ROWS = 16  # image rows per thread (any fixed band gives the same image: the voxel order per pixel is fixed)
 EXACT_SPANS = True  # evaluate each footprint row on its span of the conic (False: its bounding box; tests)
+SPAN_MIN_WIDTH = 16  # ... for footprints at least this wide (pixels): a narrower one costs more in spans than it saves
 SPAN_WIDENING = 2.0 ** -7  # relative widening of the kernel sphere that bounds the spans
 SPAN_ROUNDING = 4.0e-6  # and its absolute widening per index unit of the scene's extent (float32 rounding)
 _lock = threading.RLock()
@@ -448,6 +449,7 @@ def render_splatting(vol, tf, cam, **opt):
     reach = float(np.linalg.norm(o) + np.linalg.norm(np.array(dims, dtype=np.float64)))
     sp.span_r2 = float((radius * (1.0 + SPAN_WIDENING) + SPAN_ROUNDING * reach) ** 2)
     sp.spans = int(EXACT_SPANS)
+    sp.span_min_width = int(SPAN_MIN_WIDTH)
 
     table = footprint_table(wp, radius, size, device, threads)
     arrays = scene_params._volume_arrays(wp, vol, device)

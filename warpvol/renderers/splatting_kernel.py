@@ -105,6 +105,7 @@ class SplatParams:
     ray_c: wp.vec3
     span_r2: float  # squared radius of the widened kernel sphere bounding the row spans
     spans: int  # 1: evaluate each footprint row on its span only; 0: on the whole bounding box
+    span_min_width: int  # footprints narrower than this (bounding box, pixels) take the whole box
 
 
 @wp.kernel
@@ -584,7 +585,8 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                 count += 1
                 c1 = wp.vec3(0.0, 0.0, 0.0)
                 c2 = wp.vec3(0.0, 0.0, 0.0)
-                if sp.spans != 0:
+                spans = sp.spans != 0 and cb - ca + 1 >= sp.span_min_width
+                if spans:
                     c1, c2 = span_conic(sp.perspective, sp.ray_o, sp.ray_a, sp.ray_b, sp.ray_c, sp.span_r2, p, px, py)
                     rows = span_rows(c1, c2, py, ra, rb)
                     ra = rows[0]
@@ -595,7 +597,7 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                 for row in range(ra, rb + 1):
                     c_lo = ca
                     c_hi = cb
-                    if sp.spans != 0:
+                    if spans:
                         span = span_columns(c1, c2, px, float(row) + 0.5 - py, ca, cb)
                         c_lo = span[0]
                         c_hi = span[1]
