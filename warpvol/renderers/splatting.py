@@ -21,18 +21,21 @@ weighted with the voxel's transfer-function colour and opacity and composited.
    extinction ``kappa_v`` from the TF at the voxel's value; NaN voxels throw nothing. Only the runs
    of each sheet row from its first to its last non-transparent voxel are kept, packed
    (:func:`classified_runs`, cached per volume, axes and TF): memory follows the visible material,
-   not the volume (about 2.8 x the float32 volume's bytes at peak on the bench scene, was 4.65).
+   not the volume (peak 2.8 x the float32 volume's bytes on the 128^3 bench scene, was 4.65 with a
+   dense classified copy).
 4. **Compositing** sheet by sheet along the principal axis (largest ``|d / spacing|``), back to front by
    default. ``splat_mode="sheet_buffer"`` sums a sheet's footprints into optical depth before the
    sheet is blended, ``1 - exp(-sum kappa F)``; ``"per_splat"`` blends every footprint by itself in
    back-to-front voxel order. Voxels on a box face carry weight 1/2 so the material ends at the box
    of voxel centres and a homogeneous slab integrates to ``1 - exp(-kappa L)``.
 
-Speed without approximation: a footprint row is evaluated only on its span of a bounding conic
-(the pixels whose ray passes within a widened radius ``R (1 + 2^-7) + 4e-6 L`` of the voxel, ``L``
-the scene's extent in voxels; ``splatting_kernel.span_conic``), a superset of the pixels that pass the
-kernel's own test, so images are bit-identical to evaluating the whole bounding box (about 30 % fewer
-evaluations); one thread owns a band of 16 image rows, and any band height gives the same image.
+Speed without approximation: a footprint at least ``SPAN_MIN_WIDTH`` (16) pixels wide is evaluated
+row by row only on the spans of a bounding conic (the pixels whose ray passes within a widened
+radius ``R (1 + 2^-7) + 4e-6 L`` of the voxel, ``L`` the scene's extent in voxels;
+``splatting_spans.span_conic``), a superset of the pixels that pass the kernel's own test, so images
+are bit-identical to evaluating the whole bounding box (a quarter fewer evaluations; narrower
+footprints keep the box, where the span set-up would cost more than it saves); one thread owns a
+band of 16 image rows, and any band height gives the same image.
 
 Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
 between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two
