@@ -1,6 +1,6 @@
 """Splatting (Westover 1990, EWA footprints) against closed forms, numpy quadrature and the ray caster.
 
-Each test names its reference and tolerance. Sizes are tiny (volumes <= 16^3, images <= 24^2).
+Each test names its reference and tolerance. Sizes are tiny (volumes <= 16^3, images <= 36^2).
 """
 
 import math

@@ -33,7 +33,7 @@ Speed without approximation: a footprint at least ``SPAN_MIN_WIDTH`` (16) pixels
 row by row only on the spans of a bounding conic (the pixels whose ray passes within a widened
 radius ``R (1 + 2^-7) + 4e-6 L`` of the voxel, ``L`` the scene's extent in voxels;
 ``splatting_spans.span_conic``), a superset of the pixels that pass the kernel's own test, so images
-are bit-identical to evaluating the whole bounding box (a quarter fewer evaluations; narrower
+are bit-identical to evaluating the whole bounding box (a fifth to a third fewer evaluations; narrower
 footprints keep the box, where the span set-up would cost more than it saves); one thread owns a
 band of 16 image rows, and any band height gives the same image.
 
