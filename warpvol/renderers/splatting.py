@@ -18,12 +18,24 @@ weighted with the voxel's transfer-function colour and opacity and composited.
    perspective (each pixel its own ray) are handled exactly; the line integral in world units is
    ``T(a, b) / |q|`` with ``q = d / spacing``.
 3. **Classification per voxel** (splatting is pre-classifying by nature): colour ``c_v`` and
-   extinction ``kappa_v`` from the TF at the voxel's value; NaN voxels throw nothing.
+   extinction ``kappa_v`` from the TF at the voxel's value; NaN voxels throw nothing. Only the runs
+   of each sheet row from its first to its last non-transparent voxel are kept, packed
+   (:func:`classified_runs`, cached per volume, axes and TF): memory follows the visible material,
+   not the volume (peak 2.8 x the float32 volume's bytes on the 128^3 bench scene, was 4.65 with a
+   dense classified copy).
 4. **Compositing** sheet by sheet along the principal axis (largest ``|d / spacing|``), back to front by
    default. ``splat_mode="sheet_buffer"`` sums a sheet's footprints into optical depth before the
    sheet is blended, ``1 - exp(-sum kappa F)``; ``"per_splat"`` blends every footprint by itself in
    back-to-front voxel order. Voxels on a box face carry weight 1/2 so the material ends at the box
    of voxel centres and a homogeneous slab integrates to ``1 - exp(-kappa L)``.
+
+Speed without approximation: a footprint at least ``SPAN_MIN_WIDTH`` (16) pixels wide is evaluated
+row by row only on the spans of a bounding conic (the pixels whose ray passes within a widened
+radius ``R (1 + 2^-7) + 4e-6 L`` of the voxel, ``L`` the scene's extent in voxels;
+``splatting_spans.span_conic``), a superset of the pixels that pass the kernel's own test, so images
+are bit-identical to evaluating the whole bounding box (a fifth to a third fewer evaluations; narrower
+footprints keep the box, where the span set-up would cost more than it saves); one thread owns a
+band of 16 image rows, and any band height gives the same image.
 
 Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
 between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two
@@ -66,7 +78,8 @@ threads, device
 ``img.info`` also reports ``principal_axis``, ``sheets``, ``kernel_sigma``, ``footprint_table``,
 ``footprint_extent`` (half extent in pixels of the largest footprint's bounding box), ``splats``
 (voxels thrown onto the image), ``footprints`` (footprint pieces, one per voxel and row band it
-meets), ``samples`` (footprint evaluations at pixels) and timings.
+meets), ``samples`` (footprint evaluations at pixels: the pixels of the footprints' row spans) and
+timings.
 """
 
 from __future__ import annotations
@@ -99,7 +112,11 @@ OPTIONS = _options.table(
     splat_mode=Option("sheet_buffer", choices=SPLAT_MODES, doc="sum a sheet's footprints, or composite each",
                       check=lambda v, ctx: _validate.choice("splat_mode", v, SPLAT_MODES)),
     trace=Option(False, check=lambda v, ctx: _validate.boolean("trace", v), doc="splat centres in img.info"))
-BAND_ROWS = 4  # image rows per thread (fixed, so the result does not depend on the thread count)
+BAND_ROWS = 16  # image rows per thread (any fixed band gives the same image: the voxel order per pixel is fixed)
+EXACT_SPANS = True  # evaluate each footprint row on its span of the conic (False: its bounding box; tests)
+SPAN_MIN_WIDTH = 16  # ... for footprints at least this wide (pixels): a narrower one costs more in spans than it saves
+SPAN_WIDENING = 2.0 ** -7  # relative widening of the kernel sphere that bounds the spans
+SPAN_ROUNDING = 4.0e-6  # and its absolute widening per index unit of the scene's extent (float32 rounding)
 _lock = threading.RLock()
 _TABLES = {}
 
@@ -257,46 +274,19 @@ def _perspective_extent(vol, cam, radius):
 
 # --- derived arrays (cached on the volume) ----------------------------------------------------------
 
-def classified_voxels(wp, vol, tf, device, threads):
-    """Per voxel ``(kappa r, kappa g, kappa b, kappa)`` for ``tf`` (cached for the most recent TF).
+def classified_runs(wp, vol, tf, params, device, threads):
+    """The visible runs of every sheet row and their classified voxels, packed (cached per volume).
 
     Parameters
     ----------
     wp : module
         The ``warp`` module.
     vol : Volume
-        The volume.
-    tf : TransferFunction
-        The transfer function.
-    device : str
-        The Warp device.
-    threads : int
-        CPU threads classifying.
-
-    Returns
-    -------
-    warp.array
-        ``(nz, ny, nx)`` ``vec4``, extinction per world unit; 0 for invalid voxels.
-    """
-    return scene_params.classified_volume(wp, vol, tf, device, threads,
-                                    kernel=classification.classify_extinction_kernel, name="extinction")
-
-
-def visible_runs(wp, vol, tf, params, classified, device, threads):
-    """``runs[s, r]`` of ``runs_kernel`` for these axes and this TF (or validity), cached per volume.
-
-    Parameters
-    ----------
-    wp : module
-        The ``warp`` module.
-    vol : Volume
-        The volume (the runs are cached on it, a few per volume).
+        The volume (a few run sets are cached on it).
     tf : TransferFunction
         The transfer function (the cache key for the integrating models).
     params : SplatParams
         The render's settings: model, sheet / row / column axes and their sizes.
-    classified : warp.array
-        :func:`classified_voxels`, or a dummy for projections.
     device : str
         The Warp device.
     threads : int
@@ -304,26 +294,74 @@ def visible_runs(wp, vol, tf, params, classified, device, threads):
 
     Returns
     -------
-    warp.array
-        ``(n_sheet, n_row)`` ``vec2i``.
+    runs : warp.array
+        ``(n_sheet, n_row)`` ``vec2i`` of ``runs_kernel``: first and last column that throws a footprint.
+    run_start : warp.array
+        ``(n_sheet, n_row)`` int offsets of the runs in ``packed`` (a dummy for projections).
+    packed : warp.array
+        ``vec4`` ``(kappa r, kappa g, kappa b, kappa)`` per world unit of each run's voxels, the
+        transparent ones inside a run included (``pack_kernel``; a dummy for projections): the same
+        values as ``classification.classify_extinction_kernel``, stored for the runs only.
     """
     projection = params.model in (_models.code("mip"), _models.code("minip"))
+    graded = not projection and bool(getattr(tf, "needs_gradient", False))
     key = ("splat_runs", params.axis_sheet, params.axis_row, tf.key if not projection else None, device)
     with _lock:
         if key in vol._derived:
             return vol._derived[key]
     arrays = scene_params._volume_arrays(wp, vol, device)
-    runs = wp.empty((params.n_sheet, params.n_row), dtype=wp.vec2i, device=device)
+    gmag = scene_params.voxel_gradient(wp, vol, "central", device, threads) if graded else arrays["valid"]
+    tfp = scene_params.tf_params(wp, tf, device)
+    shape = (params.n_sheet, params.n_row)
+    tile = max(1, params.n_sheet // max(1, 2 * threads))
+    runs = wp.empty(shape, dtype=wp.vec2i, device=device)
     _parallel.launch_tiles(
-        wp, _kernel_module.runs_kernel, (params.n_sheet, params.n_row),
-        lambda off: [params, classified, arrays["field"], arrays["valid"], off, runs],
-        device=device, threads=threads, tile=max(1, params.n_sheet // max(1, 2 * threads)))
+        wp, _kernel_module.runs_kernel, shape,
+        lambda off: [params, tfp, arrays["field"], arrays["valid"], gmag, off, runs],
+        device=device, threads=threads, tile=tile)
+    if projection:
+        run_start = wp.zeros((1, 1), dtype=int, device=device)
+        packed = wp.zeros(1, dtype=wp.vec4, device=device)
+    else:
+        ends = runs.numpy()
+        lengths = np.maximum(ends[..., 1] - ends[..., 0] + 1, 0).astype(np.int64).ravel()
+        offsets = np.zeros(lengths.size, np.int64)
+        np.cumsum(lengths[:-1], out=offsets[1:])
+        total = int(offsets[-1] + lengths[-1]) if lengths.size else 0
+        if total >= 2 ** 31:
+            raise ValueError(f"splatting packs at most 2^31 - 1 visible voxels, this volume and TF give {total}")
+        run_start = wp.array(offsets.astype(np.int32).reshape(shape), dtype=int, device=device)
+        packed = wp.empty(max(total, 1), dtype=wp.vec4, device=device)
+        _parallel.launch_tiles(
+            wp, _kernel_module.pack_kernel, shape,
+            lambda off: [params, tfp, arrays["field"], arrays["valid"], gmag, runs, run_start, off, packed],
+            device=device, threads=threads, tile=tile)
+    result = (runs, run_start, packed)
     with _lock:
-        vol._derived[key] = runs
+        vol._derived[key] = result
         stale = [k for k in vol._derived if isinstance(k, tuple) and k and k[0] == "splat_runs"]
-        for k in stale[:-6]:
+        for k in stale[:-2]:
             del vol._derived[k]
-    return runs
+    return result
+
+
+def _pixel_rays(vol, cam):
+    """Index-space pixel rays, linear in the continuous pixel coordinates ``(x, y)`` (pixel centres
+    at ``(col, row) + 1/2``, as ``geometry.camera_ray``): ``(o, a, b, c)`` with the direction
+    ``a x + b y + c`` from the eye ``o`` (perspective), or the origin ``o + a x + b y`` and the unit
+    direction ``c`` (orthographic)."""
+    right, up, fwd = cam.basis
+    sp = vol.spacing
+    half_h = float(cam.parallel_scale) if cam.parallel_projection else float(cam.tan_half_angle)
+    half_w = half_h * cam.aspect
+    step_x = 2.0 * half_w / cam.width * right
+    step_y = -2.0 * half_h / cam.height * up
+    corner = -half_w * right + half_h * up
+    pos = cam.position - vol.origin
+    if cam.parallel_projection:
+        q = fwd / sp
+        return (pos + corner) / sp, step_x / sp, step_y / sp, q / np.linalg.norm(q)
+    return pos / sp, step_x / sp, step_y / sp, (fwd + corner) / sp
 
 
 def _traversal(n, toward_back, back_to_front):
@@ -409,13 +447,16 @@ def render_splatting(vol, tf, cam, **opt):
     sp.band = BAND_ROWS
     sp.clip = scene_params.clip_params(wp, opt["clip_planes"], opt["crop"], vol.origin, device, scale=vol.spacing)
 
+    o, ray_a, ray_b, ray_c = _pixel_rays(vol, cam)
+    sp.ray_o, sp.ray_a, sp.ray_b, sp.ray_c = (wp.vec3(*(float(v) for v in x)) for x in (o, ray_a, ray_b, ray_c))
+    reach = float(np.linalg.norm(o) + np.linalg.norm(np.array(dims, dtype=np.float64)))
+    sp.span_r2 = float((radius * (1.0 + SPAN_WIDENING) + SPAN_ROUNDING * reach) ** 2)
+    sp.spans = int(EXACT_SPANS)
+    sp.span_min_width = int(SPAN_MIN_WIDTH)
+
     table = footprint_table(wp, radius, size, device, threads)
     arrays = scene_params._volume_arrays(wp, vol, device)
-    if projection:
-        classified = arrays["classified_dummy"]
-    else:
-        classified = classified_voxels(wp, vol, tf, device, threads)
-    runs = visible_runs(wp, vol, tf, sp, classified, device, threads)
+    runs, run_start, packed = classified_runs(wp, vol, tf, sp, device, threads)
     tfp = scene_params.tf_params(wp, tf, device)
 
     # Per-pixel footprint frames
@@ -423,29 +464,30 @@ def render_splatting(vol, tf, cam, **opt):
     cp = scene_params.camera_params(wp, cam, vol)
     q = cam.direction / vol.spacing
     _, _, helper = _frame(q / np.linalg.norm(q))
-    e1 = wp.empty(n, dtype=wp.vec3, device=device)
-    e2 = wp.empty(n, dtype=wp.vec3, device=device)
-    misc = wp.empty(n, dtype=wp.vec4, device=device)
+    frame1 = wp.empty(n, dtype=wp.vec4, device=device)
+    frame2 = wp.empty(n, dtype=wp.vec4, device=device)
+    scales = wp.empty(n, dtype=wp.vec2, device=device)
     rows_per_tile = max(1, cam.height // max(1, 8 * threads))
     inv_spacing = wp.vec3(*(float(v) for v in 1.0 / vol.spacing))
     _parallel.launch_tiles(
         wp, _kernel_module.pixel_rays_kernel, n,
-        lambda off: [cp, inv_spacing, wp.vec3(*(float(v) for v in helper)), c, cam.width, off, e1, e2, misc],
+        lambda off: [cp, inv_spacing, wp.vec3(*(float(v) for v in helper)), c, cam.width, off, frame1, frame2, scales],
         device=device, threads=threads, tile=rows_per_tile * cam.width)
 
     bands = -(-cam.height // BAND_ROWS)
     sheet = wp.empty(n, dtype=wp.vec4, device=device)
+    touched = wp.empty(cam.height, dtype=wp.vec2i, device=device)
     rgba = wp.empty(n, dtype=wp.vec4, device=device)
-    scalar = wp.empty(n, dtype=float, device=device)
-    best = wp.empty(n, dtype=float, device=device)
+    scalar = wp.empty(n if projection else 1, dtype=float, device=device)
+    best = wp.empty(n if projection else 1, dtype=float, device=device)
     splats = wp.empty(bands, dtype=int, device=device)
     footprints = wp.empty(bands, dtype=int, device=device)
     evaluations = wp.empty(bands, dtype=int, device=device)
     t_kernel = time.perf_counter()
     tiles = _parallel.launch_tiles(
         wp, _kernel_module.splat_kernel, bands,
-        lambda off: [sp, tfp, classified, arrays["field"], arrays["valid"], table, runs, e1, e2, misc, off,
-                     sheet, rgba, scalar, best, splats, footprints, evaluations],
+        lambda off: [sp, tfp, packed, run_start, arrays["field"], arrays["valid"], table, runs, frame1, frame2, scales, off,
+                     sheet, touched, rgba, scalar, best, splats, footprints, evaluations],
         device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     wp.synchronize_device(device)
     t_end = time.perf_counter()
@@ -527,7 +569,7 @@ def splat_centers(vol, tf, cam, projection, clip_planes=None, crop=None):
 
 register_method(MethodSpec(
     "splatting", render_splatting, MODELS, OPTIONS, resolve=resolve_options,
-    bytes_per_voxel=16,  # the classified (kappa c, kappa) copy of the volume
+    bytes_per_voxel=16,  # at most: the packed (kappa c, kappa) runs, the whole volume when nothing is transparent
     sweep={"kernel_radius": (1.0, 1.5, 2.0, 3.0), "image_scale": (1.0, 0.5, 0.25)},
     sweep_quick={"kernel_radius": (1.5, 2.0, 3.0), "image_scale": (1.0, 0.5)},
     cost=9.0, classifications=("pre",),  # each voxel is classified, then splatted

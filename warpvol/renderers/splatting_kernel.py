@@ -34,14 +34,25 @@ kept region throws no footprint (the footprints of kept voxels still reach ``R``
 
 Parallel and deterministic: one thread owns a band of image rows and splats every voxel whose
 footprint meets the band, so no two threads write one pixel and the voxel order per pixel is fixed.
+
+Footprint spans
+---------------
+Inside its bounding box a footprint row is evaluated only on the span of a conic
+(``span_conic``): the pixels whose index-space ray passes within a widened radius ``R'`` of the
+voxel, ``|w x q|^2 < R'^2 |q|^2`` (perspective) or ``|(p - o) x q|^2 < R'^2`` (orthographic), a
+quadratic in the pixel offset from the projected centre. ``R'`` exceeds ``R`` by far more than the
+float32 rounding of ``a`` and ``b``, so every pixel that passes ``a^2 + b^2 < R^2`` lies in a span and
+the image is the same as with the whole box (``SplatParams.spans = 0``). The classified voxels
+come packed per sheet row (``runs_kernel``, ``pack_kernel``).
 """
 
 import warp as wp
 
-from ..kernels.classification import TFParams, opacity
+from ..kernels.classification import TFParams, classify_extinction_voxel, opacity
 from ..kernels.constants import MODEL_MINIP, MODEL_MIP
 from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps
 from ..kernels.optical_models import composite_model, fold_extreme, projection_rgba
+from .splatting_spans import span_columns, span_conic, span_rows
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -85,6 +96,16 @@ class SplatParams:
     height: int
     band: int  # image rows per thread
     clip: ClipParams  # in voxel-index space: a voxel whose centre is outside throws no splat
+    # Pixel rays in index space, linear in the continuous pixel coordinates (x, y) = (col, row) + 1/2:
+    # perspective from the eye ``ray_o`` along ``ray_a x + ray_b y + ray_c``; orthographic from
+    # ``ray_o + ray_a x + ray_b y`` along the unit ``ray_c`` (``splatting_spans.span_conic``)
+    ray_o: wp.vec3
+    ray_a: wp.vec3
+    ray_b: wp.vec3
+    ray_c: wp.vec3
+    span_r2: float  # squared radius of the widened kernel sphere bounding the row spans
+    spans: int  # 1: evaluate each footprint row on its span only; 0: on the whole bounding box
+    span_min_width: int  # footprints narrower than this (bounding box, pixels) take the whole box
 
 
 @wp.kernel
@@ -151,48 +172,75 @@ def voxel_index(sp: SplatParams, s: int, r: int, q: int) -> wp.vec3i:
 
 
 @wp.func
-def voxel_material(sp: SplatParams, classified: wp.array3d(dtype=wp.vec4), field: wp.array3d(dtype=float),
-                   valid: wp.array3d(dtype=float), idx: wp.vec3i) -> wp.vec4:
-    """Integrating models: ``(kappa r, kappa g, kappa b, kappa)``; projections: ``(s, 0, 0, 1)`` if
-    valid else all 0.
+def voxel_material(sp: SplatParams, field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
+                   idx: wp.vec3i) -> wp.vec4:
+    """Projections (MIP / MinIP): ``(s, 0, 0, 1)`` for a valid voxel, else all 0.
 
     Parameters
     ----------
     sp : SplatParams
-        The per-render settings and geometry.
-    classified : wp.array3d(dtype=wp.vec4)
-        ``(nz, ny, nx)`` ``(kappa c, kappa)`` voxels of the integrating models (a dummy for projections).
+        ``has_invalid``.
     field : wp.array3d(dtype=float)
-        ``(nz, ny, nx)`` scalars (read by the projections).
+        ``(nz, ny, nx)`` scalars.
     valid : wp.array3d(dtype=float)
         Their 0/1 validity (read only when ``sp.has_invalid``).
     idx : wp.vec3i
         The voxel ``(i, j, k)``.
     """
+    if sp.has_invalid != 0:
+        if valid[idx[2], idx[1], idx[0]] <= 0.0:
+            return wp.vec4(0.0, 0.0, 0.0, 0.0)
+    return wp.vec4(field[idx[2], idx[1], idx[0]], 0.0, 0.0, 1.0)
+
+
+@wp.func
+def voxel_classified(sp: SplatParams, tf: TFParams, field: wp.array3d(dtype=float),
+                     valid: wp.array3d(dtype=float), gmag: wp.array3d(dtype=float), idx: wp.vec3i) -> wp.vec4:
+    """What voxel ``idx`` throws: integrating models ``(kappa r, kappa g, kappa b, kappa)`` of
+    ``classify_extinction_voxel`` (0 where invalid, as ``classify_extinction_kernel``); projections
+    :func:`voxel_material`.
+
+    Parameters
+    ----------
+    sp : SplatParams
+        ``model`` and ``has_invalid``.
+    tf : TFParams
+        The transfer function.
+    field : wp.array3d(dtype=float)
+        ``(nz, ny, nx)`` scalars.
+    valid : wp.array3d(dtype=float)
+        Their 0/1 validity (read only when ``sp.has_invalid``).
+    gmag : wp.array3d(dtype=float)
+        Per-voxel ``|grad f|`` (read only for a TF with gradient terms).
+    idx : wp.vec3i
+        The voxel ``(i, j, k)``.
+    """
     if sp.model == MODEL_MIP or sp.model == MODEL_MINIP:
-        if sp.has_invalid != 0:
-            if valid[idx[2], idx[1], idx[0]] <= 0.0:
-                return wp.vec4(0.0, 0.0, 0.0, 0.0)
-        return wp.vec4(field[idx[2], idx[1], idx[0]], 0.0, 0.0, 1.0)
-    return classified[idx[2], idx[1], idx[0]]
+        return voxel_material(sp, field, valid, idx)
+    if sp.has_invalid != 0:
+        if valid[idx[2], idx[1], idx[0]] <= 0.0:
+            return wp.vec4(0.0, 0.0, 0.0, 0.0)
+    return classify_extinction_voxel(tf, field[idx[2], idx[1], idx[0]], gmag, idx[2], idx[1], idx[0])
 
 
 @wp.kernel
-def runs_kernel(sp: SplatParams, classified: wp.array3d(dtype=wp.vec4), field: wp.array3d(dtype=float),
-                valid: wp.array3d(dtype=float), s_offset: int, runs: wp.array2d(dtype=wp.vec2i)):
+def runs_kernel(sp: SplatParams, tf: TFParams, field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
+                gmag: wp.array3d(dtype=float), s_offset: int, runs: wp.array2d(dtype=wp.vec2i)):
     """``runs[s, r]``: first and last column of row ``r`` of sheet ``s`` that can leave a footprint
     (``kappa > 0``, or a valid voxel for MIP / MinIP); ``(n_col, -1)`` when none: empty space skipped.
 
     Parameters
     ----------
     sp : SplatParams
-        The per-render settings and geometry.
-    classified : wp.array3d(dtype=wp.vec4)
-        ``(nz, ny, nx)`` ``(kappa c, kappa)`` voxels of the integrating models (a dummy for projections).
+        The model and the sheet / row / column axes.
+    tf : TFParams
+        The transfer function.
     field : wp.array3d(dtype=float)
-        ``(nz, ny, nx)`` scalars (read by the projections).
+        ``(nz, ny, nx)`` scalars.
     valid : wp.array3d(dtype=float)
         Their 0/1 validity (read only when ``sp.has_invalid``).
+    gmag : wp.array3d(dtype=float)
+        Per-voxel ``|grad f|`` (read only for a TF with gradient terms).
     s_offset : int
         The tile's first sheet (one thread per sheet row).
     runs : wp.array2d(dtype=wp.vec2i)
@@ -203,7 +251,7 @@ def runs_kernel(sp: SplatParams, classified: wp.array3d(dtype=wp.vec4), field: w
     first = sp.n_col
     last = int(-1)
     for q in range(sp.n_col):
-        if voxel_material(sp, classified, field, valid, voxel_index(sp, s, r, q))[3] > 0.0:
+        if voxel_classified(sp, tf, field, valid, gmag, voxel_index(sp, s, r, q))[3] > 0.0:
             if first == sp.n_col:
                 first = q
             last = q
@@ -211,12 +259,48 @@ def runs_kernel(sp: SplatParams, classified: wp.array3d(dtype=wp.vec4), field: w
 
 
 @wp.kernel
+def pack_kernel(sp: SplatParams, tf: TFParams, field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
+                gmag: wp.array3d(dtype=float), runs: wp.array2d(dtype=wp.vec2i), run_start: wp.array2d(dtype=int),
+                s_offset: int, packed: wp.array(dtype=wp.vec4)):
+    """The classified voxels of every run, packed: ``packed[run_start[s, r] + q - first]`` is column ``q``
+    of row ``r`` of sheet ``s`` for ``first <= q <= last`` (the transparent voxels inside a run too).
+
+    Parameters
+    ----------
+    sp : SplatParams
+        The model and the sheet / row / column axes.
+    tf : TFParams
+        The transfer function.
+    field : wp.array3d(dtype=float)
+        ``(nz, ny, nx)`` scalars.
+    valid : wp.array3d(dtype=float)
+        Their 0/1 validity (read only when ``sp.has_invalid``).
+    gmag : wp.array3d(dtype=float)
+        Per-voxel ``|grad f|`` (read only for a TF with gradient terms).
+    runs : wp.array2d(dtype=wp.vec2i)
+        ``runs_kernel``'s runs.
+    run_start : wp.array2d(dtype=int)
+        ``(n_sheet, n_row)`` offsets of the runs in ``packed`` (the exclusive prefix sum of their lengths).
+    s_offset : int
+        The tile's first sheet (one thread per sheet row).
+    packed : wp.array(dtype=wp.vec4)
+        The sum of the run lengths, written.
+    """
+    s, r = wp.tid()
+    s = s + s_offset
+    run = runs[s, r]
+    start = run_start[s, r]
+    for t in range(run[1] - run[0] + 1):
+        packed[start + t] = voxel_classified(sp, tf, field, valid, gmag, voxel_index(sp, s, r, run[0] + t))
+
+
+@wp.kernel
 def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, axis_sheet: int,
-                      width: int, pixel_offset: int, e1_out: wp.array(dtype=wp.vec3),
-                      e2_out: wp.array(dtype=wp.vec3), misc_out: wp.array(dtype=wp.vec4)):
-    """Per pixel: the index-space footprint frame ``e1, e2`` perpendicular to the ray and
-    ``misc = (o . e1, o . e2, 1 / |q|, |q_c| / |q|)`` (``o`` the index-space ray origin, ``q`` the
-    index-space direction, ``q_c`` its sheet-axis component).
+                      width: int, pixel_offset: int, frame1: wp.array(dtype=wp.vec4),
+                      frame2: wp.array(dtype=wp.vec4), scales: wp.array(dtype=wp.vec2)):
+    """Per pixel: the index-space footprint frame ``e1, e2`` perpendicular to the ray, as
+    ``frame1 = (e1, o . e1)``, ``frame2 = (e2, o . e2)``, and ``scales = (1 / |q|, |q_c| / |q|)`` (``o``
+    the index-space ray origin, ``q`` the index-space direction, ``q_c`` its sheet-axis component).
 
     Parameters
     ----------
@@ -233,10 +317,10 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
         Image width in pixels.
     pixel_offset : int
         The tile's first pixel (flat index ``row * width + col``).
-    e1_out, e2_out : wp.array(dtype=wp.vec3)
+    frame1, frame2 : wp.array(dtype=wp.vec4)
         ``H * W`` frames, written.
-    misc_out : wp.array(dtype=wp.vec4)
-        ``H * W`` values of ``misc``, written.
+    scales : wp.array(dtype=wp.vec2)
+        ``H * W`` values of ``scales``, written.
     """
     tid = wp.tid() + pixel_offset
     row = tid // width
@@ -248,9 +332,9 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
     qh = q / speed
     e1 = wp.normalize(wp.cross(qh, helper))
     e2 = wp.cross(qh, e1)
-    e1_out[tid] = e1
-    e2_out[tid] = e2
-    misc_out[tid] = wp.vec4(wp.dot(oi, e1), wp.dot(oi, e2), 1.0 / speed, wp.abs(qh[axis_sheet]))
+    frame1[tid] = wp.vec4(e1[0], e1[1], e1[2], wp.dot(oi, e1))
+    frame2[tid] = wp.vec4(e2[0], e2[1], e2[2], wp.dot(oi, e2))
+    scales[tid] = wp.vec2(1.0 / speed, wp.abs(qh[axis_sheet]))
 
 
 @wp.func
@@ -268,10 +352,30 @@ def footprint(sp: SplatParams, table: wp.array2d(dtype=float), a: float, b: floa
     """
     if a * a + b * b >= sp.radius * sp.radius:
         return 0.0
-    x = (a + sp.radius) * sp.table_scale
-    y = (b + sp.radius) * sp.table_scale
-    i0 = wp.clamp(int(x), 0, sp.table_n - 2)
-    j0 = wp.clamp(int(y), 0, sp.table_n - 2)
+    return table_lookup(table, sp.radius, sp.table_scale, sp.table_n - 2, a, b)
+
+
+@wp.func
+def table_lookup(table: wp.array2d(dtype=float), radius: float, scale: float, last: int, a: float, b: float) -> float:
+    """The bilinear lookup of :func:`footprint` for an offset already inside the radius.
+
+    Parameters
+    ----------
+    table : wp.array2d(dtype=float)
+        The footprint table, indexed ``[b, a]``.
+    radius : float
+        The kernel radius.
+    scale : float
+        ``sp.table_scale``, table cells per index unit.
+    last : int
+        ``table_n - 2``, the last cell.
+    a, b : float
+        The offset in voxel-index units, ``a^2 + b^2 < radius^2``.
+    """
+    x = (a + radius) * scale
+    y = (b + radius) * scale
+    i0 = wp.clamp(int(x), 0, last)
+    j0 = wp.clamp(int(y), 0, last)
     fx = wp.clamp(x - float(i0), 0.0, 1.0)
     fy = wp.clamp(y - float(j0), 0.0, 1.0)
     t0 = wp.lerp(table[j0, i0], table[j0, i0 + 1], fx)
@@ -340,12 +444,12 @@ def column_range(sp: SplatParams, base: wp.vec3, lo: float, hi: float) -> wp.vec
 
 
 @wp.kernel
-def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.vec4),
-                 field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
+def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
+                 run_start: wp.array2d(dtype=int), field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
                  table: wp.array2d(dtype=float), runs: wp.array2d(dtype=wp.vec2i),
-                 e1: wp.array(dtype=wp.vec3), e2: wp.array(dtype=wp.vec3), misc: wp.array(dtype=wp.vec4),
-                 band_offset: int, sheet: wp.array(dtype=wp.vec4), out_rgba: wp.array(dtype=wp.vec4),
-                 out_scalar: wp.array(dtype=float), best: wp.array(dtype=float),
+                 frame1: wp.array(dtype=wp.vec4), frame2: wp.array(dtype=wp.vec4), scales: wp.array(dtype=wp.vec2),
+                 band_offset: int, sheet: wp.array(dtype=wp.vec4), touched: wp.array(dtype=wp.vec2i),
+                 out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float), best: wp.array(dtype=float),
                  splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int)):
     """One thread per band of image rows: every sheet's voxels are splatted onto the band's pixels.
 
@@ -355,8 +459,10 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
         The per-render settings and geometry.
     tf : TFParams
         The transfer function (classifies the projections' result).
-    classified : wp.array3d(dtype=wp.vec4)
-        ``(nz, ny, nx)`` ``(kappa c, kappa)`` voxels of the integrating models (a dummy for projections).
+    packed : wp.array(dtype=wp.vec4)
+        The integrating models' classified runs (``pack_kernel``; a dummy for projections).
+    run_start : wp.array2d(dtype=int)
+        Their offsets per sheet row (a dummy for projections).
     field : wp.array3d(dtype=float)
         ``(nz, ny, nx)`` scalars (read by the projections).
     valid : wp.array3d(dtype=float)
@@ -365,20 +471,22 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
         The footprint table.
     runs : wp.array2d(dtype=wp.vec2i)
         Visible column runs per sheet row (``runs_kernel``).
-    e1, e2 : wp.array(dtype=wp.vec3)
-        Per pixel the footprint frame (``pixel_rays_kernel``).
-    misc : wp.array(dtype=wp.vec4)
-        Per pixel ``(o . e1, o . e2, 1 / |q|, |q_c| / |q|)``.
+    frame1, frame2 : wp.array(dtype=wp.vec4)
+        Per pixel the footprint frame ``(e1, o . e1)``, ``(e2, o . e2)`` (``pixel_rays_kernel``).
+    scales : wp.array(dtype=wp.vec2)
+        Per pixel ``(1 / |q|, |q_c| / |q|)``.
     band_offset : int
         The tile's first band (``sp.band`` rows each).
     sheet : wp.array(dtype=wp.vec4)
         ``H * W`` sheet-buffer scratch.
+    touched : wp.array(dtype=wp.vec2i)
+        ``H`` scratch: per image row the columns the current sheet's footprints reached.
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels.
     out_scalar : wp.array(dtype=float)
-        ``H * W`` projected scalars, NaN where none.
+        ``H * W`` projected scalars, NaN where none (projections only; else a dummy).
     best : wp.array(dtype=float)
-        ``H * W`` running extreme of the projections (scratch).
+        ``H * W`` running extreme of the projections (scratch; else a dummy).
     splats, footprints, evaluations : wp.array(dtype=int)
         Per band: voxels thrown (each counted in the band of its centre row), footprint pieces, and
         footprint evaluations at pixels.
@@ -388,26 +496,36 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
     r1 = wp.min(r0 + sp.band, sp.height) - 1
     projection = sp.model == MODEL_MIP or sp.model == MODEL_MINIP
     use_sheet = sp.sheet_buffer != 0 or projection
+    terminating = sp.termination <= 1.0
+    summing = use_sheet and not projection and not terminating  # the plain sheet sum: the lean loop
     W = sp.width
     for pix in range(r0 * W, (r1 + 1) * W):
         out_rgba[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
-        out_scalar[pix] = wp.nan
         sheet[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
-        best[pix] = 0.0
+        if projection:
+            out_scalar[pix] = wp.nan
+            best[pix] = 0.0
+    for row in range(r0, r1 + 1):
+        touched[row] = wp.vec2i(W, -1)
     band_pixels = (r1 - r0 + 1) * W
     opaque = int(0)
     count = int(0)  # footprints thrown onto this band
     thrown = int(0)  # voxels, each counted in one band only
     clipping = sp.clip.count > 0 or sp.clip.cropped != 0
     evals = int(0)
-    r2 = sp.radius * sp.radius
+    radius = sp.radius
+    r2 = radius * radius
+    table_scale = sp.table_scale
+    table_last = sp.table_n - 2
+    termination = sp.termination
+    proj_x = wp.vec3(sp.proj_x[0], sp.proj_x[1], sp.proj_x[2])
+    proj_y = wp.vec3(sp.proj_y[0], sp.proj_y[1], sp.proj_y[2])
+    proj_w = wp.vec3(sp.proj_w[0], sp.proj_w[1], sp.proj_w[2])
     for n in range(sp.n_sheet):
         if opaque >= band_pixels:
             break  # every pixel of the band is opaque: nothing behind can show
         s = sp.sheet_first + n * sp.sheet_step
         w_sheet = face_weight(s, sp.n_sheet)
-        touched_lo = W
-        touched_hi = int(-1)
         for rr in range(sp.n_row):
             r = sp.row_first + rr * sp.row_step
             run = runs[s, r]
@@ -420,21 +538,29 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
             q_hi = wp.min(cols[1], run[1])
             if q_lo > q_hi:
                 continue
+            start = int(0)
+            if not projection:
+                start = run_start[s, r] - run[0]
             w_row = face_weight(r, sp.n_row)
             for t in range(q_hi - q_lo + 1):
                 q = q_lo + t
                 if sp.col_step < 0:
                     q = q_hi - t
                 idx = voxel_index(sp, s, r, q)
-                mat = voxel_material(sp, classified, field, valid, idx)
+                mat = wp.vec4(0.0, 0.0, 0.0, 0.0)
+                if projection:
+                    mat = voxel_material(sp, field, valid, idx)
+                else:
+                    mat = packed[start + q]
                 if mat[3] <= 0.0:
                     continue
                 p = wp.vec3(float(idx[0]), float(idx[1]), float(idx[2]))
-                if clipping and not clip_keeps(sp.clip, p):
-                    continue
-                xh = wp.dot(wp.vec3(sp.proj_x[0], sp.proj_x[1], sp.proj_x[2]), p) + sp.proj_x[3]
-                yh = wp.dot(wp.vec3(sp.proj_y[0], sp.proj_y[1], sp.proj_y[2]), p) + sp.proj_y[3]
-                wh = wp.dot(wp.vec3(sp.proj_w[0], sp.proj_w[1], sp.proj_w[2]), p) + sp.proj_w[3]
+                if clipping:
+                    if not clip_keeps(sp.clip, p):
+                        continue
+                xh = wp.dot(proj_x, p) + sp.proj_x[3]
+                yh = wp.dot(proj_y, p) + sp.proj_y[3]
+                wh = wp.dot(proj_w, p) + sp.proj_w[3]
                 px = xh / wh
                 py = yh / wh
                 ex = sp.extent[0]
@@ -456,43 +582,82 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
                 weight = w_sheet * w_row * face_weight(q, sp.n_col)
                 if projection:
                     weight = w_row * face_weight(q, sp.n_col)  # in-plane coverage only
-                kappa_color = wp.vec3(mat[0], mat[1], mat[2])
                 count += 1
+                c1 = wp.vec3(0.0, 0.0, 0.0)
+                c2 = wp.vec3(0.0, 0.0, 0.0)
+                spans = sp.spans != 0 and cb - ca + 1 >= sp.span_min_width
+                if spans:
+                    c1, c2 = span_conic(sp.perspective, sp.ray_o, sp.ray_a, sp.ray_b, sp.ray_c, sp.span_r2, p, px, py)
+                    rows = span_rows(c1, c2, py, ra, rb)
+                    ra = rows[0]
+                    rb = rows[1]
+                color = wp.vec3(0.0, 0.0, 0.0)
+                if not use_sheet:
+                    color = wp.vec3(mat[0], mat[1], mat[2]) / mat[3]  # per splat: the voxel's colour
                 for row in range(ra, rb + 1):
-                    for col in range(ca, cb + 1):
-                        pix = row * W + col
+                    c_lo = ca
+                    c_hi = cb
+                    if spans:
+                        span = span_columns(c1, c2, px, float(row) + 0.5 - py, ca, cb)
+                        c_lo = span[0]
+                        c_hi = span[1]
+                    if c_lo > c_hi:
+                        continue
+                    if use_sheet:
+                        reach = touched[row]
+                        touched[row] = wp.vec2i(wp.min(reach[0], c_lo), wp.max(reach[1], c_hi))
+                    row_pix = row * W
+                    if summing:
+                        evals += c_hi - c_lo + 1
+                        for col in range(c_lo, c_hi + 1):
+                            pix = row_pix + col
+                            f1 = frame1[pix]
+                            f2 = frame2[pix]
+                            a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
+                            b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
+                            if a * a + b * b < r2:
+                                f = weight * table_lookup(table, radius, table_scale, table_last, a, b)
+                                length = f * scales[pix][0]  # the footprint's line integral in world units
+                                sheet[pix] = sheet[pix] + length * mat
+                        continue
+                    for col in range(c_lo, c_hi + 1):
+                        pix = row_pix + col
                         acc = out_rgba[pix]
-                        if acc[3] >= sp.termination:
+                        if acc[3] >= termination:
                             continue
-                        m = misc[pix]
                         evals += 1
-                        a = wp.dot(p, e1[pix]) - m[0]
-                        b = wp.dot(p, e2[pix]) - m[1]
+                        f1 = frame1[pix]
+                        f2 = frame2[pix]
+                        a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
+                        b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
                         if a * a + b * b >= r2:
                             continue
-                        f = weight * footprint(sp, table, a, b)
+                        f = weight * table_lookup(table, radius, table_scale, table_last, a, b)
                         if projection:
                             sheet[pix] = sheet[pix] + wp.vec4(f * mat[0], f, 0.0, 0.0)
                         else:
-                            length = f * m[2]  # the footprint's line integral in world units
+                            length = f * scales[pix][0]  # the footprint's line integral in world units
                             if use_sheet:
                                 sheet[pix] = sheet[pix] + length * mat
                             else:
-                                out_rgba[pix] = composite_model(acc, kappa_color / mat[3], opacity(mat[3] * length),
-                                                                sp.model, sp.front_to_back)
-                                if out_rgba[pix][3] >= sp.termination:
+                                acc = composite_model(acc, color, opacity(mat[3] * length), sp.model,
+                                                      sp.front_to_back)
+                                out_rgba[pix] = acc
+                                if acc[3] >= termination:
                                     opaque += 1
-                        touched_lo = wp.min(touched_lo, pix - row * W)
-                        touched_hi = wp.max(touched_hi, pix - row * W)
-        if not use_sheet or touched_hi < 0:
+        if not use_sheet:
             continue
         # Composite the sheet buffer of this band (projections: fold its normalised value)
         for row in range(r0, r1 + 1):
-            for col in range(touched_lo, touched_hi + 1):
+            reach = touched[row]
+            if reach[0] > reach[1]:
+                continue
+            touched[row] = wp.vec2i(W, -1)
+            for col in range(reach[0], reach[1] + 1):
                 pix = row * W + col
                 buf = sheet[pix]
                 if projection:
-                    if buf[1] * misc[pix][3] >= 0.5:
+                    if buf[1] * scales[pix][1] >= 0.5:
                         found = int(0)
                         if out_rgba[pix][3] > 0.0:
                             found = 1
@@ -503,7 +668,7 @@ def splat_kernel(sp: SplatParams, tf: TFParams, classified: wp.array3d(dtype=wp.
                     acc = out_rgba[pix]
                     color = wp.vec3(buf[0], buf[1], buf[2]) / buf[3]
                     acc = composite_model(acc, color, opacity(buf[3]), sp.model, sp.front_to_back)
-                    if acc[3] >= sp.termination and out_rgba[pix][3] < sp.termination:
+                    if acc[3] >= termination and out_rgba[pix][3] < termination:
                         opaque += 1
                     out_rgba[pix] = acc
                 sheet[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
