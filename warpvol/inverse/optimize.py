@@ -14,8 +14,8 @@ class InverseResult:
     ----------
     tf : TransferFunction or None
         The fitted transfer function (``fit_transfer_function``).
-    volume : ndarray or None
-        The reconstructed volume, where that is what is fitted.
+    volume : Volume or None
+        The reconstructed volume (``reconstruct_volume``).
     camera : Camera or None
         The found camera, where that is what is fitted.
     loss_history : list of float

@@ -149,13 +149,16 @@ class Backward:
     def __init__(self, vol, tf, cam, opt, ray_params, block, rgba):
         self._scene = (vol, tf, cam, dict(opt), ray_params, block, rgba)
 
-    def __call__(self, weights):
+    def __call__(self, weights, camera=True):
         """The gradients of ``sum(weights * img.rgba)`` (see :class:`Gradients`).
 
         Parameters
         ----------
         weights : array_like, shape (H, W, 4)
             ``dL/d img.rgba``, finite.
+        camera : bool
+            Also ``g.camera`` (default); ``False`` skips its per-sample work (``g.camera`` is ``None``,
+            the other gradients are bit-identical).
         """
         if self._scene is None:
             raise RuntimeError("img.backward may be called once per image (its state is freed); render again")
@@ -166,11 +169,13 @@ class Backward:
                              f"(dL/d img.rgba), got {np.shape(weights)}")
         if not np.all(np.isfinite(w)):
             raise ValueError("weights must be finite (dL/d img.rgba)")
+        if not isinstance(camera, (bool, np.bool_)):
+            raise TypeError(f"camera must be True or False, got {camera!r}")
         self._scene = None
-        return backward(vol, tf, cam, opt, rp, block, rgba, w)
+        return backward(vol, tf, cam, opt, rp, block, rgba, w, camera=bool(camera))
 
 
-def backward(vol, tf, cam, opt, rp, block, rgba, weights):
+def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True):
     """Launch the adjoint kernel and reduce its partials (``Backward.__call__`` checks the input).
 
     Parameters
@@ -187,6 +192,8 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights):
         Its image.
     weights : ndarray, shape (H, W, 4), float32
         ``dL/d rgba``.
+    camera : bool
+        Compute ``dL/d`` camera position (trilinear only).
 
     Returns
     -------
@@ -202,7 +209,7 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights):
     sp = scene_params.shading_params(wp, opt["shading"], cam, vol)
     H, W = cam.height, cam.width
     n_tf = tfp.count
-    camera_grad = int(opt["interpolation"] == "trilinear")
+    camera_grad = int(camera and opt["interpolation"] == "trilinear")
     w = wp.array(np.ascontiguousarray(weights.reshape(-1, 4)), dtype=wp.vec4, device=device)
     image = wp.array(np.ascontiguousarray(rgba.reshape(-1, 4), dtype=np.float32), dtype=wp.vec4, device=device)
     g_origin = wp.zeros(H * W, dtype=wp.vec3, device=device)

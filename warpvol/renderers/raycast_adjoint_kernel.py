@@ -78,7 +78,8 @@ def tf_scatter(tf: TFParams, s: float, g: wp.vec4, g_tf: wp.array(dtype=wp.vec4)
     Inside ``[s_i, s_{i+1})`` (found as ``tf_eval`` finds it) the value is ``(1 - f) P_i + f P_{i+1}``
     with ``f = (s - s_i) / (s_{i+1} - s_i)``: ``dP_i = 1 - f``, ``dP_{i+1} = f``, ``d/ds = slope``,
     ``d/ds_i = slope (f - 1)``, ``d/ds_{i+1} = -slope f``. Outside the TF's range the end point's value
-    is taken whole.
+    is taken whole; at the range's ends ``s = s_0`` and ``s = s_{n-1}`` the inward one-sided
+    derivative (so a scalar held at a bound of ``reconstruct_volume``'s box can move inward).
 
     Parameters
     ----------
@@ -93,10 +94,10 @@ def tf_scatter(tf: TFParams, s: float, g: wp.vec4, g_tf: wp.array(dtype=wp.vec4)
     g_pos : wp.array(dtype=float)
         Per control point ``dL/d position`` (added to).
     """
-    if s <= tf.lo:
+    if s < tf.lo:
         g_tf[0] = g_tf[0] + g
         return 0.0
-    if s >= tf.hi:
+    if s > tf.hi:
         g_tf[tf.count - 1] = g_tf[tf.count - 1] + g
         return 0.0
     b = wp.min(int((s - tf.lo) * tf.inv_bucket_width), tf.buckets - 1)

@@ -50,7 +50,7 @@ class Image:
         self.depth = None if depth is None else np.asarray(depth, dtype=np.float32)
         self.info = dict(info or {})
 
-    def backward(self, weights):
+    def backward(self, weights, *, camera=True):
         """Gradients of ``L = sum(weights * self.rgba)`` for an image rendered with
         ``wv.render(..., method="raycast", requires_grad=True)``.
 
@@ -63,6 +63,9 @@ class Image:
         ----------
         weights : array_like, shape (H, W, 4)
             ``dL / d rgba``, finite; another shape is a ``ValueError``.
+        camera : bool, optional
+            Also compute ``.camera`` (default ``True``); ``False`` skips its per-sample work
+            (``.camera`` is then ``None``; the other gradients are bit-identical).
 
         Returns
         -------
@@ -83,7 +86,7 @@ class Image:
         if fn is None:
             raise ValueError("img.backward needs an image rendered with wv.render(..., method='raycast', "
                              "requires_grad=True)")
-        return fn(weights)
+        return fn(weights, camera=camera)
 
     @property
     def shape(self):
