@@ -32,6 +32,7 @@ FIGURES = {
     "11_mip": ["dvr_mip_minip", "front_back_mirror", "depth_cue", "rotation"],
     "12_speed_accuracy": ["pareto", "auto_choice"],
     "13_cutting": ["clip_and_crop", "exact_cut", "gradient_opacity", "labels", "mesh_inside"],
+    "15_reconstruction": ["phantom_and_sinogram", "error_vs_views", "reconstructions"],
 }
 
 SCRIPTS = sorted(TUTORIALS.glob("[0-9][0-9]_*.py"))

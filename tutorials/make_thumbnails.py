@@ -17,6 +17,7 @@ THUMBNAIL_OF = {
     "05": "classifications", "06": "lighting_abc", "07": "stack_switch", "08": "proxy_polygons",
     "09": "intermediate_and_warp", "10": "kernel_radius", "11": "dvr_mip_minip", "12": "pareto",
     "13": "clip_and_crop",
+    "15": "reconstructions",
 }
 WIDTH = 360
 LIMIT = 60_000

@@ -42,7 +42,7 @@ class InverseResult:
                 f"seconds={self.seconds:.2f}, interrupted={self.interrupted})")
 
 
-def minimize(fun, x0, bounds, *, max_iterations, tolerance, progress, desc):
+def minimize(fun, x0, bounds, *, max_iterations, tolerance, progress, desc, callback=None):
     """Minimise ``fun(x) -> (loss, gradient)`` with L-BFGS-B from ``x0`` within ``bounds``.
 
     Parameters
@@ -61,6 +61,8 @@ def minimize(fun, x0, bounds, *, max_iterations, tolerance, progress, desc):
         Show a tqdm progress bar with the loss.
     desc : str
         The bar's label.
+    callback : callable, optional
+        Called with the current ``x`` after every iteration.
 
     Returns
     -------
@@ -87,6 +89,8 @@ def minimize(fun, x0, bounds, *, max_iterations, tolerance, progress, desc):
     def step(_x):
         iterations[0] += 1
         bar.update(1)
+        if callback is not None:
+            callback(_x)
 
     interrupted = False
     try:

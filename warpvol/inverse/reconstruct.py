@@ -90,7 +90,7 @@ def _projection(target, cam, i):
 
 
 def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0.0), init=None,
-                       max_iterations=100, tolerance=1e-12, progress=True, **render_options):
+                       max_iterations=100, tolerance=1e-12, progress=True, callback=None, **render_options):
     """Reconstruct an absorption-only volume from projections (X-ray CT) by L-BFGS-B on the ray caster's gradients.
 
     Minimises ``L = mean_rays (tau - p)^2`` over the voxel scalars, ``tau = -ln(1 - A)`` the optical
@@ -124,6 +124,8 @@ def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0
         scipy's ``ftol``: stop when an iteration lowers the loss by less than this relatively.
     progress : bool
         Show a tqdm progress bar with the loss (default True).
+    callback : callable, optional
+        Called with the current ``wv.Volume`` after every iteration (e.g. to record an error curve).
     **render_options
         Options of ``wv.render(method="raycast", model="absorption", requires_grad=True)`` (``step``,
         ``interpolation``, ``threads``, ...); ``early_termination`` is None (the optical depth of a
@@ -189,6 +191,6 @@ def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0
 
     x, loss, history, iterations, interrupted, seconds = minimize(
         fun, x0, [(lo, hi)] * x0.size, max_iterations=max_iterations, tolerance=tolerance, progress=progress,
-        desc="reconstruct_volume")
+        desc="reconstruct_volume", callback=None if callback is None else (lambda x: callback(make_volume(x))))
     return InverseResult(volume=make_volume(x), loss_history=history, seconds=seconds, iterations=iterations,
                          interrupted=interrupted, loss=loss)

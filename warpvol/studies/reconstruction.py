@@ -134,6 +134,7 @@ def phantom_volume(shape, spacing=1.0, kappa=None, supersample=3):
                 d = np.stack([X - c[0], Y - c[1], np.full_like(X, zz - c[2])], axis=-1) @ rot
                 acc += value * (np.sum((d / axes) ** 2, axis=-1) <= 1.0)
         out[iz] = acc.reshape(n, k, n, k).mean(axis=(1, 3)) / k
+    np.maximum(out, 0.0, out=out)  # -1e-17 where the values cancel (1 - 0.8 - 0.2)
     return out
 
 
@@ -267,7 +268,7 @@ def relative_error(kappa, reference):
 
 
 def compare(n=64, views=(32, 64, 128), sart_iterations=(1, 2, 5), max_iterations=60, step=None, progress=False,
-            threads=None, log=None):
+            threads=None, log=None, keep=False):
     """The table: warpvol, SART (1, 2, 5 passes) and FBP on the phantom at ``n^3`` for each view count.
 
     Parameters
@@ -288,11 +289,14 @@ def compare(n=64, views=(32, 64, 128), sart_iterations=(1, 2, 5), max_iterations
         Render threads.
     log : callable, optional
         Called with each row as it is measured.
+    keep : bool
+        Also keep each row's reconstructed extinction (``kappa``) and the reference (``reference``).
 
     Returns
     -------
     list of dict
-        ``method``, ``views``, ``iterations``, ``error`` (relative L2 of κ), ``seconds``.
+        ``method``, ``views``, ``iterations``, ``error`` (relative L2 of κ), ``seconds``; the warpvol
+        rows also ``curve``, the error after every L-BFGS-B iteration.
     """
     from ..inverse.reconstruct import extinction_tf, reconstruct_volume
 
@@ -301,10 +305,12 @@ def compare(n=64, views=(32, 64, 128), sart_iterations=(1, 2, 5), max_iterations
     tf = extinction_tf(1.5 * float(reference.max()))
     rows = []
 
-    def add(**row):
+    def add(kappa, **row):
+        if keep:
+            row.update(kappa=kappa, reference=reference)
         rows.append(row)
         if log is not None:
-            log(row)
+            log({k: v for k, v in row.items() if k not in ("kappa", "reference")})
 
     for v in views:
         angles = np.linspace(0.0, 180.0, int(v), endpoint=False)
@@ -312,17 +318,19 @@ def compare(n=64, views=(32, 64, 128), sart_iterations=(1, 2, 5), max_iterations
         proj = phantom_projections(cams, shape)
         sino = sinogram(proj, n)
         rec, seconds = fbp(sino, angles)
-        add(method="fbp", views=int(v), iterations=0, error=relative_error(rec, reference), seconds=seconds)
+        add(rec, method="fbp", views=int(v), iterations=0, error=relative_error(rec, reference), seconds=seconds)
         for it, (rec, seconds) in sart(sino, angles, iterations=sart_iterations).items():
-            add(method="sart", views=int(v), iterations=it, error=relative_error(rec, reference), seconds=seconds)
+            add(rec, method="sart", views=int(v), iterations=it, error=relative_error(rec, reference), seconds=seconds)
         opts = {} if step is None else {"step": step}
         if threads is not None:
             opts["threads"] = threads
+        curve = []
         res = reconstruct_volume(proj, cams, shape, (1.0, 1.0, 1.0), tf, max_iterations=max_iterations,
-                                 progress=progress, **opts)
+                                 progress=progress, callback=lambda vol: curve.append(
+                                     relative_error(tf.extinction(vol.data), reference)), **opts)
         kappa = tf.extinction(res.volume.data)
-        add(method="warpvol", views=int(v), iterations=res.iterations, error=relative_error(kappa, reference),
-            seconds=res.seconds)
+        add(kappa, method="warpvol", views=int(v), iterations=res.iterations, error=relative_error(kappa, reference),
+            seconds=res.seconds, curve=curve)
     return rows
 
 
