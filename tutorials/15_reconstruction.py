@@ -35,7 +35,7 @@ run = setup("15", "Reconstruction from projections", default_size=24, small_size
 N = run.size
 shape = (N, N, N)
 VIEWS = (4, 8) if run.small else (6, 12, 24)
-ITERATIONS = 4 if run.small else 15
+ITERATIONS = 4 if run.small else 6
 reference = rs.phantom_volume(shape)  # extinction per voxel (cell average), 1 / voxel
 print(f"phantom {shape}, kappa in [{reference.min():.3f}, {reference.max():.3f}] per voxel; views {VIEWS}")
 
@@ -77,6 +77,12 @@ run.save(fig, "phantom_and_sinogram")
 # `rs.compare` runs all three on the same projections for every view count: FBP, SART for 1, 2 and 5
 # passes (each started from the previous), and warpvol for a fixed number of L-BFGS-B iterations
 # (one iteration renders and differentiates every view about once).
+#
+# Watch the error per iteration (right): it falls, then rises again. The projections are exact line
+# integrals of ellipsoids, and the phantom's skull is thinner than a voxel at these sizes: no voxel
+# grid has projections equal to them. Fitting them ever more closely pushes that misfit into the
+# voxels as streaks (*semi-convergence*, the same reason SART's error grows after one or two passes).
+# The iteration count is the regulariser of all these iterative methods.
 
 # %%
 rows = rs.compare(n=N, views=VIEWS, max_iterations=ITERATIONS, step=1.0, keep=True)
@@ -86,7 +92,7 @@ for r in rows:
     key = (r["method"], r["iterations"]) if r["method"] == "sart" else (r["method"], 0)
     best.setdefault(key, []).append(r)
 
-fig, axs = plt.subplots(1, 2, figsize=(10, 3.8), layout="constrained")
+fig, axs = plt.subplots(1, 3, figsize=(13.5, 3.8), layout="constrained")
 for (method, it), rs_ in sorted(best.items()):
     label = {"fbp": "FBP (iradon)", "warpvol": f"warpvol, {ITERATIONS} L-BFGS-B iterations"}.get(
         method, f"SART, {it} pass{'es' if it > 1 else ''}")
@@ -95,10 +101,17 @@ for (method, it), rs_ in sorted(best.items()):
     v = [r["views"] for r in rs_]
     axs[0].plot(v, [r["error"] for r in rs_], style, alpha=alpha, label=label)
     axs[1].plot(v, [r["seconds"] for r in rs_], style, alpha=alpha, label=label)
+for r in rows:
+    if r["method"] == "warpvol":
+        axs[2].plot(np.arange(1, len(r["curve"]) + 1), r["curve"], "o-", ms=3, label=f"{r['views']} views")
+axs[2].set_xlabel("L-BFGS-B iteration")
+axs[2].set_ylabel("relative L2 error of κ")
+axs[2].set_title("warpvol: error after every iteration", fontsize=9)
+axs[2].legend(fontsize=7)
 axs[0].set_ylabel("relative L2 error of κ")
 axs[1].set_ylabel("seconds")
 axs[1].set_yscale("log")
-for ax in axs:
+for ax in axs[:2]:
     ax.set_xlabel("views over 180°")
     ax.set_xscale("log", base=2)
     ax.set_xticks(VIEWS, [str(v) for v in VIEWS])

@@ -42,7 +42,7 @@ class InverseResult:
                 f"seconds={self.seconds:.2f}, interrupted={self.interrupted})")
 
 
-def minimize(fun, x0, bounds, *, max_iterations, tolerance, progress, desc, callback=None):
+def minimize(fun, x0, bounds, *, max_iterations, tolerance, progress, desc, callback=None, gtol=1e-5):
     """Minimise ``fun(x) -> (loss, gradient)`` with L-BFGS-B from ``x0`` within ``bounds``.
 
     Parameters
@@ -63,6 +63,9 @@ def minimize(fun, x0, bounds, *, max_iterations, tolerance, progress, desc, call
         The bar's label.
     callback : callable, optional
         Called with the current ``x`` after every iteration.
+    gtol : float
+        scipy's ``gtol``: stop when the largest projected gradient component is below it (default
+        scipy's 1e-5; 0 where the loss's scale makes every gradient component small).
 
     Returns
     -------
@@ -95,7 +98,8 @@ def minimize(fun, x0, bounds, *, max_iterations, tolerance, progress, desc, call
     interrupted = False
     try:
         optimize.minimize(wrapped, np.asarray(x0, dtype=np.float64), jac=True, method="L-BFGS-B", bounds=bounds,
-                          callback=step, options={"maxiter": int(max_iterations), "ftol": float(tolerance)})
+                          callback=step, options={"maxiter": int(max_iterations), "ftol": float(tolerance),
+                                   "gtol": float(gtol)})
     except KeyboardInterrupt:
         interrupted = True
     finally:

@@ -121,7 +121,8 @@ def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0
     max_iterations : int
         At most this many L-BFGS-B iterations (default 100).
     tolerance : float
-        scipy's ``ftol``: stop when an iteration lowers the loss by less than this relatively.
+        scipy's ``ftol``: stop when an iteration lowers the loss by less than this relatively (the
+        projected-gradient test is off: a mean over rays makes every voxel's gradient small).
     progress : bool
         Show a tqdm progress bar with the loss (default True).
     callback : callable, optional
@@ -189,8 +190,9 @@ def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0
             grad += img.backward(weights, camera=False).volume
         return loss, grad.ravel()
 
+    step = None if callback is None else (lambda x: callback(make_volume(x)))
     x, loss, history, iterations, interrupted, seconds = minimize(
         fun, x0, [(lo, hi)] * x0.size, max_iterations=max_iterations, tolerance=tolerance, progress=progress,
-        desc="reconstruct_volume", callback=None if callback is None else (lambda x: callback(make_volume(x))))
+        desc="reconstruct_volume", gtol=0.0, callback=step)
     return InverseResult(volume=make_volume(x), loss_history=history, seconds=seconds, iterations=iterations,
                          interrupted=interrupted, loss=loss)
