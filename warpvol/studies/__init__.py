@@ -6,6 +6,8 @@
   angle, zoom, step and classification;
 - :mod:`~warpvol.studies.distributed_bench`: worker scaling and out-of-core rendering of
   ``render_distributed`` (``python -m warpvol.studies.distributed_bench``).
+- :mod:`~warpvol.studies.reconstruction`: ``wv.inverse.reconstruct_volume`` against scikit-image's
+  SART and FBP on a 3-D Shepp–Logan phantom's exact projections (tutorial 15).
 
 Nothing is imported with the package: each module loads on first use.
 """
