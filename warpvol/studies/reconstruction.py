@@ -296,7 +296,8 @@ def compare(n=64, views=(32, 64, 128), sart_iterations=(1, 2, 5), max_iterations
     -------
     list of dict
         ``method``, ``views``, ``iterations``, ``error`` (relative L2 of κ), ``seconds``; the warpvol
-        rows also ``curve``, the error after every L-BFGS-B iteration.
+        rows also ``curve`` and ``curve_seconds``, the error and the elapsed seconds after every
+        L-BFGS-B iteration.
     """
     from ..inverse.reconstruct import extinction_tf, reconstruct_volume
 
@@ -324,13 +325,17 @@ def compare(n=64, views=(32, 64, 128), sart_iterations=(1, 2, 5), max_iterations
         opts = {} if step is None else {"step": step}
         if threads is not None:
             opts["threads"] = threads
-        curve = []
+        curve, curve_seconds, t0 = [], [], time.perf_counter()
+
+        def record(vol):
+            curve_seconds.append(time.perf_counter() - t0)
+            curve.append(relative_error(tf.extinction(vol.data), reference))
+
         res = reconstruct_volume(proj, cams, shape, (1.0, 1.0, 1.0), tf, max_iterations=max_iterations,
-                                 progress=progress, callback=lambda vol: curve.append(
-                                     relative_error(tf.extinction(vol.data), reference)), **opts)
+                                 progress=progress, callback=record, **opts)
         kappa = tf.extinction(res.volume.data)
         add(kappa, method="warpvol", views=int(v), iterations=res.iterations, error=relative_error(kappa, reference),
-            seconds=res.seconds, curve=curve)
+            seconds=res.seconds, curve=curve, curve_seconds=curve_seconds)
     return rows
 
 
