@@ -130,7 +130,9 @@ run.save(fig, "error_vs_views")
 
 # %%
 last = [r for r in rows if r["views"] == VIEWS[-1]]
-fig, axs = plt.subplots(1, len(last) + 1, figsize=(2.3 * (len(last) + 1), 2.8), layout="constrained")
+cols = (len(last) + 2) // 2
+fig, axs = plt.subplots(2, cols, figsize=(2.5 * cols, 5.4), layout="constrained")
+axs = axs.ravel()
 vmax = float(reference.max())
 axs[0].imshow(reference[N // 2], cmap="gray", vmin=0, vmax=vmax)
 axs[0].set_title("phantom", fontsize=8)
@@ -142,6 +144,8 @@ for ax, r in zip(axs[1:], last):
 for ax in axs:
     ax.set_xticks([])
     ax.set_yticks([])
+for ax in axs[len(last) + 1:]:
+    ax.set_axis_off()
 run.save(fig, "reconstructions")
 warp = [r for r in rows if r["method"] == "warpvol"]
 for r in warp:
