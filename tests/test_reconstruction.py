@@ -110,6 +110,42 @@ def test_reconstruct_volume_gradient_is_the_loss_derivative(monkeypatch):
     assert np.isclose(float(grad @ d), fd, rtol=2e-3), (float(grad @ d), fd)
 
 
+def test_gradient_at_the_lower_bound_is_one_sided(monkeypatch):
+    # At x = lo (no material) the TF's derivative is the inward one: dL/dx . d for d >= 0 equals the
+    # one-sided difference (4 L(h d) - L(2 h d) - 3 L(0)) / (2 h), exact for a quadratic up to float32
+    # rounding of the renders (~1e-7 of tau over h = 1e-3: ~1e-4 relative); a zero gradient (the
+    # clamped end's derivative) would stick every voxel at the bound
+    kappa, tf, cams, targets = _scene(n=8, views=2)
+    seen = {}
+    real = warpvol.inverse.reconstruct.minimize
+
+    def capture(fun, x0, bounds, **kw):
+        seen["fun"] = fun
+        return real(fun, x0, bounds, **{**kw, "max_iterations": 1})
+
+    monkeypatch.setattr(warpvol.inverse.reconstruct, "minimize", capture)
+    wv.inverse.reconstruct_volume(targets, cams, kappa.shape, (1.0, 1.0, 1.0), tf, progress=False, threads=1)
+    fun = seen["fun"]
+    x = np.zeros(kappa.size)
+    d = np.random.default_rng(2).uniform(0.0, 1.0, x.size)
+    h = 1e-3
+    _, grad = fun(x)
+    fd = (4 * fun(x + h * d)[0] - fun(x + 2 * h * d)[0] - 3 * fun(x)[0]) / (2 * h)
+    assert fd < 0 and np.isclose(float(grad @ d), fd, rtol=2e-3), (float(grad @ d), fd)
+
+
+def test_backward_without_camera_is_bit_identical():
+    kappa, tf, cams, targets = _scene(n=8, views=1)
+    vol = wv.Volume(kappa.astype(np.float32))
+    w = np.random.default_rng(3).standard_normal((cams[0].height, cams[0].width, 4)).astype(np.float32)
+    grads = [wv.render(vol, tf, cams[0], model="absorption", requires_grad=True, early_termination=None,
+                       threads=t).backward(w, camera=c) for t, c in ((1, True), (2, False))]
+    assert grads[1].camera is None and grads[0].camera.shape == (3,)
+    assert np.array_equal(grads[0].volume, grads[1].volume) and np.array_equal(grads[0].tf, grads[1].tf)
+    with pytest.raises(TypeError, match="camera must be True or False"):
+        wv.render(vol, tf, cams[0], requires_grad=True).backward(w, camera=1)
+
+
 def test_reconstruct_ctrl_c_keeps_the_best(monkeypatch):
     kappa, tf, cams, targets = _scene(n=8, views=2)
     real = warpvol.rendering.render
