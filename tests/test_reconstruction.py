@@ -82,9 +82,9 @@ def test_reconstruct_volume_recovers_the_phantom():
     assert res.volume.data.min() >= lo and res.volume.data.max() <= hi  # the L-BFGS-B box: kappa >= 0
     err = rs.relative_error(tf.extinction(res.volume.data), kappa)
     # The targets are this forward model's (the phantom is a minimiser with loss 0); 8 views of a
-    # smooth 16^3 phantom leave the high frequencies between the views undetermined: measured 0.041
-    # after 40 iterations (from 1.0 at the start, no material)
-    assert err < 0.08, err
+    # smooth 16^3 phantom leave the high frequencies between the views undetermined: measured 0.0148
+    # after 40 iterations (from 1.0 at the start, no material; loss down by 1.8e-8)
+    assert err < 0.03, err
 
 
 def test_reconstruct_volume_gradient_is_the_loss_derivative(monkeypatch):
@@ -106,8 +106,8 @@ def test_reconstruct_volume_gradient_is_the_loss_derivative(monkeypatch):
     h = 1e-3
     fd = (seen["fun"](x + h * d)[0] - seen["fun"](x - h * d)[0]) / (2 * h)
     # The loss is quadratic in x (kappa linear in s): central differences are exact up to float32
-    # rounding of the renders (~1e-7 of tau over h = 1e-3: ~1e-4 relative); 2e-3 allows it
-    assert np.isclose(float(grad @ d), fd, rtol=2e-3), (float(grad @ d), fd)
+    # rounding of the renders (~1e-7 of tau over h = 1e-3: ~1e-4 relative); measured 2.8e-6
+    assert np.isclose(float(grad @ d), fd, rtol=1e-4), (float(grad @ d), fd)
 
 
 def test_gradient_at_the_lower_bound_is_one_sided(monkeypatch):
@@ -131,7 +131,7 @@ def test_gradient_at_the_lower_bound_is_one_sided(monkeypatch):
     h = 1e-3
     _, grad = fun(x)
     fd = (4 * fun(x + h * d)[0] - fun(x + 2 * h * d)[0] - 3 * fun(x)[0]) / (2 * h)
-    assert fd < 0 and np.isclose(float(grad @ d), fd, rtol=2e-3), (float(grad @ d), fd)
+    assert fd < 0 and np.isclose(float(grad @ d), fd, rtol=1e-4), (float(grad @ d), fd)  # measured 1.3e-8
 
 
 def test_backward_without_camera_is_bit_identical():
