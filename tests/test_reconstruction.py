@@ -198,6 +198,9 @@ def test_compare_table_plumbing():
     assert np.isclose(rows[0]["error"], rs.relative_error(rs.fbp(sino, angles)[0], reference), rtol=1e-12)
     assert all(np.isfinite(r["error"]) and r["error"] > 0 and r["seconds"] >= 0 for r in rows)
     assert "| 6 | sart | 2 |" in rs.format_table(rows)
+    w = rows[3]
+    assert len(w["curve"]) == len(w["curve_seconds"]) == w["iterations"]  # one entry per iteration
+    assert all(0 < e < 2 for e in w["curve"]) and np.all(np.diff(w["curve_seconds"]) > 0)
 
 
 def test_phantom_projections_against_a_numerical_chord(monkeypatch):

@@ -339,15 +339,22 @@ def compare(n=64, views=(32, 64, 128), sart_iterations=(1, 2, 5), max_iterations
     return rows
 
 
-def format_table(rows):
+def format_table(rows, checkpoints=()):
     """The rows of :func:`compare` as a markdown table.
 
     Parameters
     ----------
     rows : list of dict
         From :func:`compare`.
+    checkpoints : sequence of int
+        Also list each warpvol run after these iterations (from its ``curve``), as SART's passes.
     """
     lines = ["| views | method | iterations | relative L2 error of κ | seconds |", "|---|---|---|---|---|"]
     for r in rows:
+        if r["method"] == "warpvol" and "curve_seconds" in r:
+            for k in checkpoints:
+                if k < len(r["curve"]):
+                    lines.append(f"| {r['views']} | warpvol | {k} | {r['curve'][k - 1]:.4f} | "
+                                 f"{r['curve_seconds'][k - 1]:.1f} |")
         lines.append(f"| {r['views']} | {r['method']} | {r['iterations']} | {r['error']:.4f} | {r['seconds']:.1f} |")
     return "\n".join(lines)
