@@ -17,6 +17,12 @@ interpolation, ``tau`` is linear in the voxel values: ``L`` is a convex quadrati
 the bounds ``[lo, hi]`` of the TF's scalar range (non-negative extinction) converges to its
 constrained minimiser. Any other TF is allowed (the problem is then only as well posed as ``kappa(s)``
 is monotone and smooth).
+
+Measured projections are never exactly a voxel grid's: the minimiser fits their misfit too, and the
+error against the true extinction is smallest after a few iterations (semi-convergence, as SART's
+after one or two passes): on the 64^3 Shepp-Logan phantom's exact projections (32 or 64 views,
+``warpvol.studies.reconstruction``) after about 10 L-BFGS-B iterations, 0.19 / 0.18 relative L2,
+rising to 0.28 / 0.35 after 20 / 30. ``max_iterations`` is then the regulariser.
 """
 
 from __future__ import annotations

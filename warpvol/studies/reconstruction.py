@@ -267,7 +267,7 @@ def relative_error(kappa, reference):
     return float(np.linalg.norm(np.ravel(kappa) - np.ravel(reference)) / np.linalg.norm(reference))
 
 
-def compare(n=64, views=(32, 64, 128), sart_iterations=(1, 2, 5), max_iterations=60, step=None, progress=False,
+def compare(n=64, views=(32, 64, 128), sart_iterations=(1, 2, 5), max_iterations=30, step=None, progress=False,
             threads=None, log=None, keep=False):
     """The table: warpvol, SART (1, 2, 5 passes) and FBP on the phantom at ``n^3`` for each view count.
 
