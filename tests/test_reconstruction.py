@@ -73,17 +73,17 @@ def _scene(n=16, views=8):
 
 def test_reconstruct_volume_recovers_the_phantom():
     kappa, tf, cams, targets = _scene()
-    res = wv.inverse.reconstruct_volume(targets, cams, kappa.shape, (1.0, 1.0, 1.0), tf, max_iterations=40,
+    res = wv.inverse.reconstruct_volume(targets, cams, kappa.shape, (1.0, 1.0, 1.0), tf, max_iterations=15,
                                         progress=False, threads=1)
-    assert not res.interrupted and 1 <= res.iterations <= 40 and res.seconds > 0
+    assert not res.interrupted and 1 <= res.iterations <= 15 and res.seconds > 0
     assert res.loss == min(res.loss_history) and res.loss < 1e-3 * res.loss_history[0]
     assert isinstance(res.volume, wv.Volume) and res.volume.shape == kappa.shape
     lo, hi = tf.scalar_range
     assert res.volume.data.min() >= lo and res.volume.data.max() <= hi  # the L-BFGS-B box: kappa >= 0
     err = rs.relative_error(tf.extinction(res.volume.data), kappa)
     # The targets are this forward model's (the phantom is a minimiser with loss 0); 8 views of a
-    # smooth 16^3 phantom leave the high frequencies between the views undetermined: measured 0.0148
-    # after 40 iterations (from 1.0 at the start, no material; loss down by 1.8e-8)
+    # smooth 16^3 phantom leave the high frequencies between the views undetermined: measured 0.0162
+    # after 15 iterations (0.0148 after 40; from 1.0 at the start, no material)
     assert err < 0.03, err
 
 
