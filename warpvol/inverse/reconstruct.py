@@ -39,6 +39,9 @@ from .optimize import InverseResult, minimize
 #: Opacity of :func:`extinction_tf` at the top of its range: small enough that ``kappa = -ln(1 - a) / u``
 #: is linear in ``a`` to ``a / 2 = 5e-7`` relative (below float32 rounding of a sum of samples).
 LINEAR_OPACITY = 1.0e-6
+#: The smallest transmittance ``1 - A`` a float32 alpha below 1 holds (2^-24): optical depths saturate
+#: at ``-ln(2^-24) = 16.6`` (and an opaque pixel's weight stays finite).
+MIN_TRANSMITTANCE = 2.0 ** -24
 
 
 def extinction_tf(kappa_max, range=None):
@@ -70,7 +73,8 @@ def extinction_tf(kappa_max, range=None):
 
 
 def optical_depth(img):
-    """The optical depth ``-ln(1 - A)`` of an absorption image's alpha, float64 ``(H, W)``.
+    """The optical depth ``-ln(1 - A)`` of an absorption image's alpha, float64 ``(H, W)`` (at most 16.6:
+    ``1 - A >= 2^-24``).
 
     Parameters
     ----------
@@ -78,7 +82,7 @@ def optical_depth(img):
         An image of ``model="absorption"``.
     """
     alpha = np.asarray(img.rgba[..., 3], dtype=np.float64)
-    return -np.log(np.maximum(1.0 - alpha, np.finfo(np.float32).tiny))
+    return -np.log(np.maximum(1.0 - alpha, MIN_TRANSMITTANCE))
 
 
 def _projection(target, cam, i):
@@ -188,7 +192,7 @@ def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0
         loss, grad = 0.0, np.zeros(shape, np.float64)
         for cam, p in zip(cams, depths):
             img = render(vol, tf, cam, method="raycast", model="absorption", requires_grad=True, **render_options)
-            transmittance = np.maximum(1.0 - img.rgba[..., 3].astype(np.float64), np.finfo(np.float32).tiny)
+            transmittance = np.maximum(1.0 - img.rgba[..., 3].astype(np.float64), MIN_TRANSMITTANCE)
             r = -np.log(transmittance) - p
             loss += float(np.sum(r * r)) / rays
             weights = np.zeros(img.rgba.shape, np.float32)
