@@ -33,6 +33,7 @@ FIGURES = {
     "12_speed_accuracy": ["pareto", "auto_choice"],
     "13_cutting": ["clip_and_crop", "exact_cut", "gradient_opacity", "labels", "mesh_inside"],
     "14_inverse_rendering": ["views", "loss_curve", "recovered_tf", "gradient_check"],
+    "15_reconstruction": ["phantom_and_sinogram", "error_vs_views", "reconstructions"],
 }
 
 SCRIPTS = sorted(TUTORIALS.glob("[0-9][0-9]_*.py"))

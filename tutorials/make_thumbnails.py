@@ -18,6 +18,7 @@ THUMBNAIL_OF = {
     "09": "intermediate_and_warp", "10": "kernel_radius", "11": "dvr_mip_minip", "12": "pareto",
     "13": "clip_and_crop",
     "14": "views",
+    "15": "reconstructions",
 }
 WIDTH = 360
 LIMIT = 60_000

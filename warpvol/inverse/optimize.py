@@ -14,8 +14,8 @@ class InverseResult:
     ----------
     tf : TransferFunction or None
         The fitted transfer function (``fit_transfer_function``).
-    volume : ndarray or None
-        The reconstructed volume, where that is what is fitted.
+    volume : Volume or None
+        The reconstructed volume (``reconstruct_volume``).
     camera : Camera or None
         The found camera, where that is what is fitted.
     loss_history : list of float
@@ -42,7 +42,7 @@ class InverseResult:
                 f"seconds={self.seconds:.2f}, interrupted={self.interrupted})")
 
 
-def minimize(fun, x0, bounds, *, max_iterations, tolerance, progress, desc):
+def minimize(fun, x0, bounds, *, max_iterations, tolerance, progress, desc, callback=None, gtol=1e-5):
     """Minimise ``fun(x) -> (loss, gradient)`` with L-BFGS-B from ``x0`` within ``bounds``.
 
     Parameters
@@ -61,6 +61,11 @@ def minimize(fun, x0, bounds, *, max_iterations, tolerance, progress, desc):
         Show a tqdm progress bar with the loss.
     desc : str
         The bar's label.
+    callback : callable, optional
+        Called with the current ``x`` after every iteration.
+    gtol : float
+        scipy's ``gtol``: stop when the largest projected gradient component is below it (default
+        scipy's 1e-5; 0 where the loss's scale makes every gradient component small).
 
     Returns
     -------
@@ -87,11 +92,14 @@ def minimize(fun, x0, bounds, *, max_iterations, tolerance, progress, desc):
     def step(_x):
         iterations[0] += 1
         bar.update(1)
+        if callback is not None:
+            callback(_x)
 
     interrupted = False
     try:
         optimize.minimize(wrapped, np.asarray(x0, dtype=np.float64), jac=True, method="L-BFGS-B", bounds=bounds,
-                          callback=step, options={"maxiter": int(max_iterations), "ftol": float(tolerance)})
+                          callback=step, options={"maxiter": int(max_iterations), "ftol": float(tolerance),
+                                   "gtol": float(gtol)})
     except KeyboardInterrupt:
         interrupted = True
     finally:
