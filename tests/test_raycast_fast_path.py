@@ -249,3 +249,62 @@ def test_macro_cells_see_one_voxel_beyond_each_face():
     assert mm[0, 0, 1, 1] == 1.0 and mm[0, 0, 2, 1] == 1.0  # cells 1 and 2 both see x = 15
     assert mm[0, 0, 3, 1] == 2.0 and mm[0, 0, 4, 1] == 2.0  # cells 3 and 4 both see x = 33
     assert mm[0, 0, 0, 1] == 0.0 and mm[0, 0, 2, 0] == 0.0  # cell 0 sees neither; minima stay 0
+
+
+# Coarse steps: the composite kernel looks each midpoint's macro cell up instead of walking
+# (raycast.cell_lookup); the same segments and samples, so the same image bit for bit.
+@pytest.mark.parametrize("kw", [{}, {"model": "absorption"}, {"interpolation": "nearest"},
+                                {"empty_space_skipping": False}, {"tf_table_tolerance": None},
+                                {"macrocell_size": 5}, {"early_termination": 0.5}])
+def test_cell_lookup_matches_general_kernel_bit_for_bit(kw):
+    vol, tf = blob_scene(32)
+    cam = wv.Camera.orbit(vol, azimuth=35, elevation=20, width=23, height=21)
+    for voxels in (1.0, 2.5, 4.0):
+        fast, general = render_both(vol, tf, cam, step=voxels * min(vol.spacing), **kw)
+        assert fast.info["cell_march"] == "lookup" and general.info["cell_march"] is None, kw
+        assert np.array_equal(fast.rgba, general.rgba), (kw, voxels)  # tolerance 0: same arithmetic, order
+        # A midpoint within rounding of a face may find the neighbouring cell (exact by the apron):
+        # the sample counts may differ by such segments only, here none or a handful of 1e4
+        assert abs(fast.info["samples"] - general.info["samples"]) <= 4, (kw, voxels)
+
+
+def test_cell_lookup_and_walk_give_the_same_image(monkeypatch):
+    vol, tf = blob_scene(32)
+    data = vol.data.astype(np.float32).copy()
+    data[8:14, 5:25, 10:16] = np.nan  # NaN voxels: material fraction below 1 near the hole
+    holed = wv.Volume(data, spacing=vol.spacing)
+    cam = wv.Camera.orbit(holed, azimuth=-40, elevation=25, width=22, height=20)
+    for voxels in (0.5, 1.0, 3.0):
+        kw = dict(step=voxels * min(vol.spacing))
+        monkeypatch.setattr(raycast, "COARSE_STEP_CELLS", 0.0)  # always look up
+        looked = wv.render(holed, tf, cam, **kw)
+        monkeypatch.setattr(raycast, "COARSE_STEP_CELLS", 1e9)  # always walk
+        walked = wv.render(holed, tf, cam, **kw)
+        assert (looked.info["cell_march"], walked.info["cell_march"]) == ("lookup", "walk")
+        assert np.array_equal(looked.rgba, walked.rgba), voxels  # tolerance 0
+        assert np.isfinite(looked.rgba).all() and looked.alpha.max() > 0.3, voxels  # the blobs are seen
+        threads = wv.render(holed, tf, cam, threads=1, **kw)  # COARSE_STEP_CELLS still 1e9: the walk
+        monkeypatch.setattr(raycast, "COARSE_STEP_CELLS", 0.0)
+        one = wv.render(holed, tf, cam, threads=1, **kw)
+        two = wv.render(holed, tf, cam, threads=2, **kw)
+        assert np.array_equal(one.rgba, two.rgba) and np.array_equal(one.rgba, threads.rgba), voxels
+
+
+def test_cell_lookup_is_exact_for_rays_along_cell_faces():
+    # As test_cell_walk_is_exact_for_rays_along_cell_faces, at steps that take the lookup: midpoints on
+    # the face x = 16 may find either cell; skipping must still drop only samples adding exactly nothing
+    n = 33
+    field = np.zeros((n, n, n), np.float32)
+    field[:, :, 16] = 1.0
+    field[:, 8, :] = 0.7
+    vol = wv.Volume(field)
+    tf = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.3, 1, 1, 1, 0.0), (1.0, 1, 0.5, 0.2, 0.8)])
+    cam = wv.Camera([16.0, 16.0, 60.0], [16.0, 16.0, 16.0], view_up=(0, 1, 0), parallel_projection=True,
+                    parallel_scale=16.5, width=33, height=33)
+    for kw in ({"step": 1.0}, {"step": 2.0, "macrocell_size": 4}, {"step": 3.0, "interpolation": "nearest"}):
+        on = wv.render(vol, tf, cam, **kw)
+        off = wv.render(vol, tf, cam, empty_space_skipping=False, **kw)
+        assert on.info["cell_march"] == "lookup", kw
+        assert np.array_equal(on.rgba, off.rgba), kw  # tolerance 0: skipped samples add exactly nothing
+        assert on.info["samples"] < off.info["samples"], kw
+        assert on.alpha.max() > 0.5, kw  # the sheets are seen

@@ -120,6 +120,32 @@ def cell_of(mc: MacroCellParams, p: wp.vec3) -> wp.vec3i:
 
 
 @wp.func
+def cell_containing(mc: MacroCellParams, p: wp.vec3) -> wp.vec3i:
+    """Macro cell of voxel index ``p >= 0`` by one multiply per axis: ``int(p / size)``, clamped.
+
+    Cheaper than ``cell_of`` (no integer correction), for a per-sample empty test. Within a
+    rounding error of a face the product may land in the neighbouring cell; that cell's one-voxel
+    apron still holds both voxels the sample reads along the axis (cell ``I`` covers voxels
+    ``I B - 1 ... (I+1) B + 1``), so an empty flag tested there stays exact.
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid (``warpvol.renderers.scene_params.macrocell_params``).
+    p : wp.vec3
+        Continuous voxel index ``(i, j, k)``, clamped to the grid.
+
+    Returns
+    -------
+    wp.vec3i
+        The cell ``(I, J, K)``.
+    """
+    return wp.vec3i(wp.min(int(p[0] * mc.inv_size), mc.empty.shape[2] - 1),
+                    wp.min(int(p[1] * mc.inv_size), mc.empty.shape[1] - 1),
+                    wp.min(int(p[2] * mc.inv_size), mc.empty.shape[0] - 1))
+
+
+@wp.func
 def cell_index(mc: MacroCellParams, c: wp.vec3i) -> int:
     """Flat index of cell ``c`` into ``empty_flat`` (C order; max: no negative-index wrap).
 

@@ -31,8 +31,8 @@ from ..kernels.geometry import (CameraParams, ClipParams, camera_ray, clip_span,
                                 ray_box)
 from ..kernels.optical_models import (composite_mida, composite_model, composite_post_sample, fold_extreme,
                                      mida_beta, normalized_scalar, projection_rgba)
-from ..kernels.macrocells import (MacroCellParams, cell_bound, cell_index, cell_of, cell_walk_direction,
-                                  cell_walk_exits, cell_walk_step, inverse_direction)
+from ..kernels.macrocells import (MacroCellParams, cell_bound, cell_containing, cell_index, cell_of,
+                                  cell_walk_direction, cell_walk_exits, cell_walk_step, inverse_direction)
 from ..kernels.sampling import (VolumeParams, gradient, index_on_ray, sample_classified, sample_field, sample_scalar,
                                 sample_world)
 from ..kernels.shading import ShadingParams, shade
@@ -615,10 +615,102 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
     out_samples[tid] = samples
 
 
+@wp.func
+def composite_looked_up(vol: VolumeParams, tf: TFParams, st: StepTableParams, mc: MacroCellParams, rp: RayParams,
+                        p0: wp.vec3, dp: wp.vec3, inv_dp: wp.vec3, t_in: float, t_out: float):
+    """The march of ``raycast_composite_kernel`` at coarse steps: each segment's midpoint looks its
+    macro cell up (``cell_containing``, a multiply per axis) instead of walking the cells between.
+
+    At a step of a voxel or more most segments cross a cell face, and the walk's data-dependent
+    crossing loop costs more than a lookup; an empty cell is jumped over whole (its exit by
+    ``cell_bound``). The segments, samples and compositing order are the walk's, so the image is
+    bit for bit the same; only a midpoint within a rounding error of a face may be assigned to the
+    neighbouring cell, which the one-voxel apron makes exact (``macrocells``).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The volume.
+    tf : TFParams
+        The transfer function.
+    st : StepTableParams
+        The step table (``size == 0``: none).
+    mc : MacroCellParams
+        The macro-cell grid (``SKIP_EMPTY_FLAGS``, or any other mode for no skipping).
+    rp : RayParams
+        ``model``, ``interpolation``, ``step`` and ``termination``.
+    p0, dp, inv_dp : wp.vec3
+        The ray in voxel-index space (``ray_interval``).
+    t_in, t_out : float
+        The ray's interval, ``t_in < t_out``.
+
+    Returns
+    -------
+    tuple
+        ``(acc, samples)``: the premultiplied pixel and the samples taken.
+    """
+    h = rp.step
+    inv_h = 1.0 / h
+    j = int(wp.floor(t_in / h))
+    j_last = int(wp.ceil(t_out / h)) - 1
+    model = rp.model
+    skipping = mc.mode == SKIP_EMPTY_FLAGS
+    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    samples = int(0)
+    while j <= j_last:
+        start = float(j) * h
+        end = float(j + 1) * h
+        a = max_finite(start, t_in)
+        e = min_finite(end, t_out)
+        length = e - a
+        if length <= 0.0:
+            j += 1
+            continue
+        tm = 0.5 * (a + e)
+        p = index_on_ray(vol, p0, dp, tm)
+        if skipping:
+            c = cell_containing(mc, p)
+            if mc.empty_flat[cell_index(mc, c)] != wp.uint8(0):
+                # On to the first segment whose midpoint may lie past the cell's exit
+                t_exit = cell_bound(mc, vol, c, p0, inv_dp, 1)
+                j = wp.max(j + 1, int(wp.floor(t_exit * inv_h - 0.5)) + 1)
+                continue
+        # Two full segments in non-empty cells: both sampled before either is composited
+        start2 = end
+        end2 = float(j + 2) * h
+        if start >= t_in and end2 <= t_out:
+            p2 = index_on_ray(vol, p0, dp, 0.5 * (start2 + end2))
+            occupied = True
+            if skipping:
+                occupied = mc.empty_flat[cell_index(mc, cell_containing(mc, p2))] == wp.uint8(0)
+            if occupied:
+                sm1 = sample_scalar(vol, p, rp.interpolation)
+                sm2 = sample_scalar(vol, p2, rp.interpolation)
+                samples += 1
+                acc = composite_post_sample(acc, tf, st, sm1[0], sm1[1], length, 1, model, 1)
+                if acc[3] >= rp.termination:
+                    break
+                samples += 1
+                acc = composite_post_sample(acc, tf, st, sm2[0], sm2[1], end2 - start2, 1, model, 1)
+                if acc[3] >= rp.termination:
+                    break
+                j += 2
+                continue
+        sm = sample_scalar(vol, p, rp.interpolation)
+        samples += 1
+        full = int(start >= t_in and end <= t_out)
+        acc = composite_post_sample(acc, tf, st, sm[0], sm[1], length, full, model, 1)
+        if acc[3] >= rp.termination:
+            break
+        j += 1
+    return acc, samples
+
+
 @wp.kernel
 def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, row_first: int, row_count: int,
-                             block: int, out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
+                             block: int, lookup: int, out_rgba: wp.array(dtype=wp.vec4),
+                             out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
 
@@ -632,7 +724,9 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     classified before either is composited, so the two dependent chains (eight loads, blends, table
     lookup) overlap in the CPU instead of running one after the other; the walk looks ahead to the
     second one's cell (at coarse steps it is often the next), as the next iteration would, and a
-    crossing recomputes only the crossed axis' face.
+    crossing recomputes only the crossed axis' face. With ``lookup`` (the launcher sets it for steps
+    of at least ``COARSE_STEP_CELLS`` of a macro cell) each midpoint looks its cell up instead
+    (``composite_looked_up``): the same segments, samples and image.
 
     Parameters
     ----------
@@ -654,6 +748,8 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         The image rows cast (all of them, or a brick's rows).
     block : int
         Rays are cast in ``block`` x ``block`` squares of pixels (``geometry.pixel_in_blocks``).
+    lookup : int
+        Nonzero: each segment looks its macro cell up (``composite_looked_up``); 0: the walk.
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
@@ -666,6 +762,12 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
     out_samples[tid] = 0
     if t_out <= t_in:
+        return
+    if lookup != 0:
+        # Coarse steps: each midpoint looks its cell up instead of walking (the same image)
+        acc_c, samples_c = composite_looked_up(vol, tf, st, mc, rp, p0, dp, inv_dp, t_in, t_out)
+        out_rgba[tid] = acc_c
+        out_samples[tid] = samples_c
         return
 
     h = rp.step
