@@ -134,3 +134,20 @@ def test_numpy_minmax_grid_equals_the_kernel(shape, size):
                       0, size, 0, grid])
     _, mm = _scene.minmax_grid(wp, wv.Volume(field), size, "cpu", 3)
     assert np.array_equal(mm, grid.numpy())  # tolerance 0: min and max are exact in any order
+
+
+def test_table_zero_cells_kept_per_table():
+    # The zero cells are kept per step-table array (a render needs them for its flag cache key);
+    # each table's kept answer must be its own: checked against the direct definition
+    tf = wv.TransferFunction.from_colormap("viridis", opacity=[(0.0, 0.0), (0.3, 0.0), (1.0, 0.6)],
+                                           range=(0.0, 1.0), unit_distance=4.0)
+    wp = _device.warp()
+    for step in (0.5, 0.7):
+        st, _ = _scene.step_table_params(wp, tf, step, 1e-5, "cpu")
+        first = empty_flags.table_zero_cells(st)
+        again = empty_flags.table_zero_cells(st)
+        assert again[0] is first[0] and not first[0].flags.writeable  # kept, read-only
+        cells = st.cells.numpy().reshape(-1, 2, 4)
+        direct = np.all(cells == 0.0, axis=(1, 2)) | (cells[:, 0, 3] < 0.0)  # node and slope 0, or exact
+        assert np.array_equal(first[0], direct), step
+        assert 0 < first[0].sum() < len(direct), step  # the zero run below 0.3 and the rest

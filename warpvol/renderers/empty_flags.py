@@ -13,9 +13,18 @@ each exact (no margin beyond float32 rounding):
   point only (a ramp that rises from 0 at the scalar minimum).
 """
 
+import threading
+from collections import OrderedDict
+
 import numpy as np
 
 from ..kernels import classification
+
+# table_zero_cells per step-table array: the tables are cached and never written after their build,
+# and every render's empty-flag cache key needs the result (4 ms a frame at 64k nodes, recomputed)
+_ZERO_CELLS: OrderedDict = OrderedDict()
+_ZERO_CELLS_SIZE = 16
+_lock = threading.Lock()
 
 
 def tf_max_opacity_on(tf, lo, hi):
@@ -70,14 +79,27 @@ def table_zero_cells(st):
     Returns
     -------
     zero : numpy.ndarray of bool
-        ``(size - 1,)``.
+        ``(size - 1,)``; kept per table array (the same arrays for the table's next render: do not
+        write to them).
     cells : numpy.ndarray
         The table's ``(size - 1, 2, 4)`` float32 cells (node, slope).
     """
+    key = (id(st.cells), int(st.has_exact))
+    with _lock:
+        hit = _ZERO_CELLS.get(key)
+        if hit is not None and hit[0] is st.cells:  # the same array (the id of a dropped one may recur)
+            _ZERO_CELLS.move_to_end(key)
+            return hit[1]
     cells = st.cells.numpy().reshape(-1, 2, 4)
     zero = np.all(cells[:, 0] == 0.0, axis=1) & np.all(cells[:, 1] == 0.0, axis=1)
     if st.has_exact:
         zero |= cells[:, 0, 3] < 0.0
+    cells = cells.view()
+    zero.flags.writeable = cells.flags.writeable = False  # shared by later renders
+    with _lock:
+        _ZERO_CELLS[key] = (st.cells, (zero, cells))
+        while len(_ZERO_CELLS) > _ZERO_CELLS_SIZE:
+            _ZERO_CELLS.popitem(last=False)
     return zero, cells
 
 
