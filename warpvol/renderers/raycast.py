@@ -21,8 +21,9 @@ the sample is visible, absorption carries no colour, MIP / MinIP classify only t
 macro cells that cannot change the result are skipped, and front-to-back rays stop at
 ``early_termination``. The most common scene (unshaded emission-absorption or absorption,
 post-classified, front to back) runs a specialised kernel, ``raycast_composite_kernel``, that walks
-the macro cells along each ray and gives the general kernel's image bit for bit; rays are cast in
-8 x 8 pixel squares, so neighbouring rays find their voxels in cache.
+the macro cells along each ray (at steps of a voxel or more it looks each segment's cell up instead:
+``cell_lookup``, ``info["cell_march"]``) and gives the general kernel's image bit for bit; rays are
+cast in 8 x 8 pixel squares, so neighbouring rays find their voxels in cache.
 
 Options
 -------
@@ -357,7 +358,7 @@ def render_brick(vol, tf, cam, opt, brick):
     if cls == "preintegrated":
         pre = scene_params.preint_params(wp, vol, tf, opt["step"], opt["preintegration_table_size"], device, threads)
     else:
-        pre = scene_params.dummy_preint_params(wp, device)
+        pre = None  # the general kernel's dummy, built only where that kernel runs
     # Full segments of emission-absorption (shaded or not) and absorption: classification from a step
     # table (by the scalar alone: not for a TF with gradient terms)
     graded = gradient_tf.needs_gradient(tf)
@@ -453,6 +454,7 @@ def render_brick(vol, tf, cam, opt, brick):
                               samples]
     else:
         kernel = _kernel_module.raycast_kernel
+        pre = pre if pre is not None else scene_params.dummy_preint_params(wp, device)
         inputs = lambda off: [cp, vp, tfp, st, pre, mc, sp, rp, seg_range, t_stop, off, rows[0], rows[1] - rows[0],
                               RAY_BLOCK, rgba, scalar, depth, samples]
     tiles = _parallel.launch_tiles(wp, kernel, count, inputs, device=device, threads=threads,

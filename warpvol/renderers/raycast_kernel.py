@@ -615,97 +615,6 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
     out_samples[tid] = samples
 
 
-@wp.func
-def composite_looked_up(vol: VolumeParams, tf: TFParams, st: StepTableParams, mc: MacroCellParams, rp: RayParams,
-                        p0: wp.vec3, dp: wp.vec3, inv_dp: wp.vec3, t_in: float, t_out: float):
-    """The march of ``raycast_composite_kernel`` at coarse steps: each segment's midpoint looks its
-    macro cell up (``cell_containing``, a multiply per axis) instead of walking the cells between.
-
-    At a step of a voxel or more most segments cross a cell face, and the walk's data-dependent
-    crossing loop costs more than a lookup; an empty cell is jumped over whole (its exit by
-    ``cell_bound``). The segments, samples and compositing order are the walk's, so the image is
-    bit for bit the same; only a midpoint within a rounding error of a face may be assigned to the
-    neighbouring cell, which the one-voxel apron makes exact (``macrocells``).
-
-    Parameters
-    ----------
-    vol : VolumeParams
-        The volume.
-    tf : TFParams
-        The transfer function.
-    st : StepTableParams
-        The step table (``size == 0``: none).
-    mc : MacroCellParams
-        The macro-cell grid (``SKIP_EMPTY_FLAGS``, or any other mode for no skipping).
-    rp : RayParams
-        ``model``, ``interpolation``, ``step`` and ``termination``.
-    p0, dp, inv_dp : wp.vec3
-        The ray in voxel-index space (``ray_interval``).
-    t_in, t_out : float
-        The ray's interval, ``t_in < t_out``.
-
-    Returns
-    -------
-    tuple
-        ``(acc, samples)``: the premultiplied pixel and the samples taken.
-    """
-    h = rp.step
-    inv_h = 1.0 / h
-    j = int(wp.floor(t_in / h))
-    j_last = int(wp.ceil(t_out / h)) - 1
-    model = rp.model
-    skipping = mc.mode == SKIP_EMPTY_FLAGS
-    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    samples = int(0)
-    while j <= j_last:
-        start = float(j) * h
-        end = float(j + 1) * h
-        a = max_finite(start, t_in)
-        e = min_finite(end, t_out)
-        length = e - a
-        if length <= 0.0:
-            j += 1
-            continue
-        tm = 0.5 * (a + e)
-        p = index_on_ray(vol, p0, dp, tm)
-        if skipping:
-            c = cell_containing(mc, p)
-            if mc.empty_flat[cell_index(mc, c)] != wp.uint8(0):
-                # On to the first segment whose midpoint may lie past the cell's exit
-                t_exit = cell_bound(mc, vol, c, p0, inv_dp, 1)
-                j = wp.max(j + 1, int(wp.floor(t_exit * inv_h - 0.5)) + 1)
-                continue
-        # Two full segments in non-empty cells: both sampled before either is composited
-        start2 = end
-        end2 = float(j + 2) * h
-        if start >= t_in and end2 <= t_out:
-            p2 = index_on_ray(vol, p0, dp, 0.5 * (start2 + end2))
-            occupied = True
-            if skipping:
-                occupied = mc.empty_flat[cell_index(mc, cell_containing(mc, p2))] == wp.uint8(0)
-            if occupied:
-                sm1 = sample_scalar(vol, p, rp.interpolation)
-                sm2 = sample_scalar(vol, p2, rp.interpolation)
-                samples += 1
-                acc = composite_post_sample(acc, tf, st, sm1[0], sm1[1], length, 1, model, 1)
-                if acc[3] >= rp.termination:
-                    break
-                samples += 1
-                acc = composite_post_sample(acc, tf, st, sm2[0], sm2[1], end2 - start2, 1, model, 1)
-                if acc[3] >= rp.termination:
-                    break
-                j += 2
-                continue
-        sm = sample_scalar(vol, p, rp.interpolation)
-        samples += 1
-        full = int(start >= t_in and end <= t_out)
-        acc = composite_post_sample(acc, tf, st, sm[0], sm[1], length, full, model, 1)
-        if acc[3] >= rp.termination:
-            break
-        j += 1
-    return acc, samples
-
-
 @wp.kernel
 def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, row_first: int, row_count: int,
@@ -725,8 +634,10 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     lookup) overlap in the CPU instead of running one after the other; the walk looks ahead to the
     second one's cell (at coarse steps it is often the next), as the next iteration would, and a
     crossing recomputes only the crossed axis' face. With ``lookup`` (the launcher sets it for steps
-    of at least ``COARSE_STEP_CELLS`` of a macro cell) each midpoint looks its cell up instead
-    (``composite_looked_up``): the same segments, samples and image.
+    of at least ``raycast.COARSE_STEP_CELLS`` of a cell edge, where most segments cross a face and
+    the walk's data-dependent crossing loop costs more) each midpoint looks its cell up instead
+    (``macrocells.cell_containing``, a multiply per axis; an empty cell's exit by ``cell_bound``):
+    the same segments, samples and image, the apron making a face's rounding exact either way.
 
     Parameters
     ----------
@@ -749,7 +660,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     block : int
         Rays are cast in ``block`` x ``block`` squares of pixels (``geometry.pixel_in_blocks``).
     lookup : int
-        Nonzero: each segment looks its macro cell up (``composite_looked_up``); 0: the walk.
+        Nonzero: each segment looks its macro cell up (``cell_containing``); 0: the walk.
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
@@ -762,12 +673,6 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
     out_samples[tid] = 0
     if t_out <= t_in:
-        return
-    if lookup != 0:
-        # Coarse steps: each midpoint looks its cell up instead of walking (the same image)
-        acc_c, samples_c = composite_looked_up(vol, tf, st, mc, rp, p0, dp, inv_dp, t_in, t_out)
-        out_rgba[tid] = acc_c
-        out_samples[tid] = samples_c
         return
 
     h = rp.step
@@ -785,7 +690,8 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
     cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
     step_cell = cell_walk_direction(inv_dp)
-    if not skipping:
+    looking = skipping and lookup != 0  # coarse steps: each midpoint looks its cell up, no walk
+    if not skipping or looking:
         t_exit = float(INFINITE_DISTANCE)
         cell_empty = False
     while j <= j_last:
@@ -798,12 +704,19 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
             j += 1
             continue
         tm = 0.5 * (a + e)
-        # Walk on to the cell holding this midpoint; an empty cell is jumped over whole
+        p = index_on_ray(vol, p0, dp, tm)
+        # Walk on to the cell holding this midpoint (or look it up); an empty cell is jumped over whole
         while tm >= t_exit:
             c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+        t_skip = t_exit
+        if looking:
+            c = cell_containing(mc, p)
+            cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
+            if cell_empty:
+                t_skip = cell_bound(mc, vol, c, p0, inv_dp, 1)
         if cell_empty:
             # On to the first segment whose midpoint may lie past the exit
-            j = wp.max(j + 1, int(wp.floor(t_exit * inv_h - 0.5)) + 1)
+            j = wp.max(j + 1, int(wp.floor(t_skip * inv_h - 0.5)) + 1)
             continue
         # Two full segments in non-empty cells: sample both before compositing either, so their
         # independent sampling and classification chains overlap. The second one's midpoint may lie
@@ -818,13 +731,16 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
             empty2 = cell_empty
             while tm2 >= t_exit2:
                 c2, exits2, t_exit2, empty2 = cell_walk_step(mc, vol, c2, exits2, step_cell, p0, inv_dp)
+            p2 = index_on_ray(vol, p0, dp, tm2)
+            if looking:
+                empty2 = mc.empty_flat[cell_index(mc, cell_containing(mc, p2))] != wp.uint8(0)
             if not empty2:
                 c = c2
                 exits = exits2
                 t_exit = t_exit2
                 cell_empty = empty2
-                sm1 = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
-                sm2 = sample_scalar(vol, index_on_ray(vol, p0, dp, tm2), rp.interpolation)
+                sm1 = sample_scalar(vol, p, rp.interpolation)
+                sm2 = sample_scalar(vol, p2, rp.interpolation)
                 samples += 1
                 acc = composite_post_sample(acc, tf, st, sm1[0], sm1[1], length, 1, model, 1)
                 if acc[3] >= rp.termination:
@@ -835,7 +751,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                     break
                 j += 2
                 continue
-        sm = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+        sm = sample_scalar(vol, p, rp.interpolation)
         samples += 1
         full = int(start >= t_in and end <= t_out)
         acc = composite_post_sample(acc, tf, st, sm[0], sm[1], length, full, model, 1)
