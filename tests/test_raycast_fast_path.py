@@ -259,9 +259,10 @@ def test_macro_cells_see_one_voxel_beyond_each_face():
 def test_cell_lookup_matches_general_kernel_bit_for_bit(kw):
     vol, tf = blob_scene(32)
     cam = wv.Camera.orbit(vol, azimuth=35, elevation=20, width=23, height=21)
-    for voxels in (1.0, 2.5, 4.0):
+    for voxels in (1.5, 2.5, 4.0):
         fast, general = render_both(vol, tf, cam, step=voxels * min(vol.spacing), **kw)
-        assert fast.info["cell_march"] == "lookup" and general.info["cell_march"] is None, kw
+        march = "none" if kw.get("empty_space_skipping") is False else "lookup"
+        assert fast.info["cell_march"] == march and general.info["cell_march"] is None, kw
         assert np.array_equal(fast.rgba, general.rgba), (kw, voxels)  # tolerance 0: same arithmetic, order
         # A midpoint within rounding of a face may find the neighbouring cell (exact by the apron):
         # the sample counts may differ by such segments only, here none or a handful of 1e4
@@ -301,10 +302,11 @@ def test_cell_lookup_is_exact_for_rays_along_cell_faces():
     tf = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.3, 1, 1, 1, 0.0), (1.0, 1, 0.5, 0.2, 0.8)])
     cam = wv.Camera([16.0, 16.0, 60.0], [16.0, 16.0, 16.0], view_up=(0, 1, 0), parallel_projection=True,
                     parallel_scale=16.5, width=33, height=33)
-    for kw in ({"step": 1.0}, {"step": 2.0, "macrocell_size": 4}, {"step": 3.0, "interpolation": "nearest"}):
+    for kw in ({"step": 1.25}, {"step": 2.0, "macrocell_size": 4}, {"step": 3.0, "interpolation": "nearest"}):
         on = wv.render(vol, tf, cam, **kw)
         off = wv.render(vol, tf, cam, empty_space_skipping=False, **kw)
         assert on.info["cell_march"] == "lookup", kw
+        assert off.info["cell_march"] == "none", kw  # without skipping no cell is read
         assert np.array_equal(on.rgba, off.rgba), kw  # tolerance 0: skipped samples add exactly nothing
         assert on.info["samples"] < off.info["samples"], kw
         assert on.alpha.max() > 0.5, kw  # the sheets are seen

@@ -21,7 +21,7 @@ the sample is visible, absorption carries no colour, MIP / MinIP classify only t
 macro cells that cannot change the result are skipped, and front-to-back rays stop at
 ``early_termination``. The most common scene (unshaded emission-absorption or absorption,
 post-classified, front to back) runs a specialised kernel, ``raycast_composite_kernel``, that walks
-the macro cells along each ray (at steps of a voxel or more it looks each segment's cell up instead:
+the macro cells along each ray (at steps over a voxel it looks each segment's cell up instead:
 ``cell_lookup``, ``info["cell_march"]``) and gives the general kernel's image bit for bit; rays are
 cast in 8 x 8 pixel squares, so neighbouring rays find their voxels in cache.
 
@@ -449,7 +449,7 @@ def render_brick(vol, tf, cam, opt, brick):
     if _composite_only(opt, brick, vol) and not graded:
         kernel = _kernel_module.raycast_composite_kernel
         lookup = cell_lookup(vol, float(opt["step"]), int(opt["macrocell_size"]))
-        march = "lookup" if lookup else "walk"
+        march = ("lookup" if lookup else "walk") if mode == constants.SKIP_EMPTY_FLAGS else "none"
         inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, lookup, rgba,
                               samples]
     else:
@@ -594,7 +594,7 @@ def jitter_offsets(seed, height, width):
 COMPOSITE_FAST_PATH = True
 
 #: ``raycast_composite_kernel`` looks each segment's macro cell up, instead of walking the cells,
-#: for steps of at least this fraction of a cell edge (in the smallest spacing); tests move it.
+#: for steps over this fraction of a cell edge (in the smallest spacing); tests move it.
 COARSE_STEP_CELLS = 0.125
 
 
@@ -602,8 +602,9 @@ def cell_lookup(vol, step, macrocell_size):
     """Whether the composite kernel looks the cells up (1) or walks them (0); the image is the same.
 
     Walking costs a comparison per segment and a data-dependent crossing loop per face; a lookup a
-    multiply per axis. Measured on the bench scene (128^3, threads=1, min of 10): the lookup is as
-    fast at 0.5 to 1 voxel, 6 % faster at 2 and 14 % at 4 voxels, 4 % slower at 0.25.
+    multiply per axis. Measured on the bench scene (128^3 to 256^2, threads=1, thread CPU time, min
+    of 10 to 15 interleaved, a loaded machine): the lookup is 6 % faster at 2 voxels and 7 to 14 %
+    at 4; at 0.25 to 1 voxel it is no faster (0 to 5 % slower), so those steps walk.
 
     Parameters
     ----------
@@ -614,7 +615,7 @@ def cell_lookup(vol, step, macrocell_size):
     macrocell_size : int
         Voxels per macro-cell edge.
     """
-    return int(step >= COARSE_STEP_CELLS * macrocell_size * float(np.min(vol.spacing)))
+    return int(step > COARSE_STEP_CELLS * macrocell_size * float(np.min(vol.spacing)))
 
 
 def interpolation_code(vol, interpolation):

@@ -634,7 +634,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     lookup) overlap in the CPU instead of running one after the other; the walk looks ahead to the
     second one's cell (at coarse steps it is often the next), as the next iteration would, and a
     crossing recomputes only the crossed axis' face. With ``lookup`` (the launcher sets it for steps
-    of at least ``raycast.COARSE_STEP_CELLS`` of a cell edge, where most segments cross a face and
+    over ``raycast.COARSE_STEP_CELLS`` of a cell edge, where most segments cross a face and
     the walk's data-dependent crossing loop costs more) each midpoint looks its cell up instead
     (``macrocells.cell_containing``, a multiply per axis; an empty cell's exit by ``cell_bound``):
     the same segments, samples and image, the apron making a face's rounding exact either way.
@@ -683,17 +683,19 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     skipping = mc.mode == SKIP_EMPTY_FLAGS
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
     samples = int(0)
-    # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint
-    t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
-    c = cell_of(mc, index_on_ray(vol, p0, dp, t_first))
-    exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
-    t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
-    cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
-    step_cell = cell_walk_direction(inv_dp)
     looking = skipping and lookup != 0  # coarse steps: each midpoint looks its cell up, no walk
-    if not skipping or looking:
-        t_exit = float(INFINITE_DISTANCE)
-        cell_empty = False
+    c = wp.vec3i(0, 0, 0)
+    exits = wp.vec3(INFINITE_DISTANCE, INFINITE_DISTANCE, INFINITE_DISTANCE)
+    t_exit = float(INFINITE_DISTANCE)
+    cell_empty = False
+    step_cell = cell_walk_direction(inv_dp)
+    if skipping and not looking:
+        # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint
+        t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
+        c = cell_of(mc, index_on_ray(vol, p0, dp, t_first))
+        exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
+        t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
+        cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
     while j <= j_last:
         start = float(j) * h
         end = float(j + 1) * h
