@@ -637,7 +637,9 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     over ``raycast.COARSE_STEP_CELLS`` of a cell edge, where most segments cross a face and
     the walk's data-dependent crossing loop costs more) each midpoint looks its cell up instead
     (``macrocells.cell_containing``, a multiply per axis; an empty cell's exit by ``cell_bound``):
-    the same segments, samples and image, the apron making a face's rounding exact either way.
+    the same image bit for bit, the apron making a face's rounding exact either way (a midpoint
+    within a rounding error of a face may be sampled or skipped differently: 5 of 3.4e6 samples of
+    the 256^3 bench render at 4 voxels, each adding exactly nothing).
 
     Parameters
     ----------
