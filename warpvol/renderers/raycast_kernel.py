@@ -31,8 +31,8 @@ from ..kernels.geometry import (CameraParams, ClipParams, camera_ray, clip_span,
                                 ray_box)
 from ..kernels.optical_models import (composite_mida, composite_model, composite_post_sample, fold_extreme,
                                      mida_beta, normalized_scalar, projection_rgba)
-from ..kernels.macrocells import (MacroCellParams, cell_bound, cell_index, cell_of, cell_walk_direction,
-                                  cell_walk_exits, cell_walk_step, inverse_direction)
+from ..kernels.macrocells import (MacroCellParams, cell_bound, cell_containing, cell_index, cell_of,
+                                  cell_walk_direction, cell_walk_exits, cell_walk_step, inverse_direction)
 from ..kernels.sampling import (VolumeParams, gradient, index_on_ray, sample_classified, sample_field, sample_scalar,
                                 sample_world)
 from ..kernels.shading import ShadingParams, shade
@@ -618,7 +618,8 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
 @wp.kernel
 def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, row_first: int, row_count: int,
-                             block: int, out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
+                             block: int, lookup: int, out_rgba: wp.array(dtype=wp.vec4),
+                             out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
 
@@ -632,7 +633,13 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     classified before either is composited, so the two dependent chains (eight loads, blends, table
     lookup) overlap in the CPU instead of running one after the other; the walk looks ahead to the
     second one's cell (at coarse steps it is often the next), as the next iteration would, and a
-    crossing recomputes only the crossed axis' face.
+    crossing recomputes only the crossed axis' face. With ``lookup`` (the launcher sets it for steps
+    over ``raycast.COARSE_STEP_CELLS`` of a cell edge, where most segments cross a face and
+    the walk's data-dependent crossing loop costs more) each midpoint looks its cell up instead
+    (``macrocells.cell_containing``, a multiply per axis; an empty cell's exit by ``cell_bound``):
+    the same image bit for bit, the apron making a face's rounding exact either way (a midpoint
+    within a rounding error of a face may be sampled or skipped differently: 5 of 3.4e6 samples of
+    the 256^3 bench render at 4 voxels, each adding exactly nothing).
 
     Parameters
     ----------
@@ -654,6 +661,8 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         The image rows cast (all of them, or a brick's rows).
     block : int
         Rays are cast in ``block`` x ``block`` squares of pixels (``geometry.pixel_in_blocks``).
+    lookup : int
+        Nonzero: each segment looks its macro cell up (``cell_containing``); 0: the walk.
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
@@ -676,16 +685,19 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     skipping = mc.mode == SKIP_EMPTY_FLAGS
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
     samples = int(0)
-    # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint
-    t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
-    c = cell_of(mc, index_on_ray(vol, p0, dp, t_first))
-    exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
-    t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
-    cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
+    looking = skipping and lookup != 0  # coarse steps: each midpoint looks its cell up, no walk
+    c = wp.vec3i(0, 0, 0)
+    exits = wp.vec3(INFINITE_DISTANCE, INFINITE_DISTANCE, INFINITE_DISTANCE)
+    t_exit = float(INFINITE_DISTANCE)
+    cell_empty = False
     step_cell = cell_walk_direction(inv_dp)
-    if not skipping:
-        t_exit = float(INFINITE_DISTANCE)
-        cell_empty = False
+    if skipping and not looking:
+        # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint
+        t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
+        c = cell_of(mc, index_on_ray(vol, p0, dp, t_first))
+        exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
+        t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
+        cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
     while j <= j_last:
         start = float(j) * h
         end = float(j + 1) * h
@@ -696,12 +708,19 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
             j += 1
             continue
         tm = 0.5 * (a + e)
-        # Walk on to the cell holding this midpoint; an empty cell is jumped over whole
+        p = index_on_ray(vol, p0, dp, tm)
+        # Walk on to the cell holding this midpoint (or look it up); an empty cell is jumped over whole
         while tm >= t_exit:
             c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+        t_skip = t_exit
+        if looking:
+            c = cell_containing(mc, p)
+            cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
+            if cell_empty:
+                t_skip = cell_bound(mc, vol, c, p0, inv_dp, 1)
         if cell_empty:
             # On to the first segment whose midpoint may lie past the exit
-            j = wp.max(j + 1, int(wp.floor(t_exit * inv_h - 0.5)) + 1)
+            j = wp.max(j + 1, int(wp.floor(t_skip * inv_h - 0.5)) + 1)
             continue
         # Two full segments in non-empty cells: sample both before compositing either, so their
         # independent sampling and classification chains overlap. The second one's midpoint may lie
@@ -716,13 +735,16 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
             empty2 = cell_empty
             while tm2 >= t_exit2:
                 c2, exits2, t_exit2, empty2 = cell_walk_step(mc, vol, c2, exits2, step_cell, p0, inv_dp)
+            p2 = index_on_ray(vol, p0, dp, tm2)
+            if looking:
+                empty2 = mc.empty_flat[cell_index(mc, cell_containing(mc, p2))] != wp.uint8(0)
             if not empty2:
                 c = c2
                 exits = exits2
                 t_exit = t_exit2
                 cell_empty = empty2
-                sm1 = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
-                sm2 = sample_scalar(vol, index_on_ray(vol, p0, dp, tm2), rp.interpolation)
+                sm1 = sample_scalar(vol, p, rp.interpolation)
+                sm2 = sample_scalar(vol, p2, rp.interpolation)
                 samples += 1
                 acc = composite_post_sample(acc, tf, st, sm1[0], sm1[1], length, 1, model, 1)
                 if acc[3] >= rp.termination:
@@ -733,7 +755,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                     break
                 j += 2
                 continue
-        sm = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+        sm = sample_scalar(vol, p, rp.interpolation)
         samples += 1
         full = int(start >= t_in and end <= t_out)
         acc = composite_post_sample(acc, tf, st, sm[0], sm[1], length, full, model, 1)
