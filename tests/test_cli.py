@@ -36,6 +36,15 @@ def test_render_bundled_volume(tmp_path, capsys):
     assert "ct_head_headsq" in capsys.readouterr().out
 
 
+def test_default_size_is_two_pixels_per_voxel_of_the_longest_axis_clamped():
+    """``render --size`` default: 2 * max(shape) clamped to [256, 512] (exact integers)."""
+    assert cli.DEFAULT_SIZE_RANGE == (256, 512)
+    head = wv.assets.load_asset(cli.DEFAULT_ASSET)
+    assert head.shape == (93, 64, 64) and cli.default_size(head) == 256  # 2 * 93 = 186 -> 256
+    for shape, size in (((8, 8, 8), 256), ((150, 20, 20), 300), ((20, 256, 20), 512), ((600, 4, 4), 512)):
+        assert cli.default_size(wv.Volume(np.zeros(shape, np.float32))) == size, shape
+
+
 def test_render_file_mip_json(tmp_path, capsys):
     data = np.zeros((8, 8, 8), np.float32)
     data[3:5, 3:5, 3:5] = 1.0

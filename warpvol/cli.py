@@ -27,6 +27,7 @@ from .scene.transfer import TransferFunction
 DEFAULT_ASSET = "ct_head_headsq.nrrd"
 DEFAULT_PRESET = "ct_skin"
 DEFAULT_ASSET_VIEW_UP = (0.0, 0.0, -1.0)  # headsq slices run from the crown down (as in VTK's Medical examples)
+DEFAULT_SIZE_RANGE = (256, 512)  # `render --size` default: 2 pixels per voxel of the longest axis, clamped
 
 
 class _LazyChoices:
@@ -100,7 +101,10 @@ def _add_render(sub):
     p.add_argument("--azimuth", type=float, default=30.0, help="degrees around world z; 0 looks along +y")
     p.add_argument("--elevation", type=float, default=20.0, help="degrees above the xy plane")
     p.add_argument("--zoom", type=float, default=1.0, help="> 1 moves the camera closer")
-    p.add_argument("--size", type=int, default=512, help="image width and height in pixels")
+    p.add_argument("--size", type=int, default=None,
+                   help="image width and height in pixels (default: two pixels per voxel along the volume's "
+                        f"longest axis, {DEFAULT_SIZE_RANGE[0]} to {DEFAULT_SIZE_RANGE[1]}; the bundled CT head: "
+                        f"{DEFAULT_SIZE_RANGE[0]})")
     p.add_argument("--parallel", action="store_true", help="orthographic instead of perspective projection")
     p.add_argument("--view-angle", type=float, default=30.0, help="vertical field of view in degrees")
     p.add_argument("--step", type=float, default=None, help="sample distance in world units (default: half a voxel)")
@@ -144,7 +148,8 @@ def _run_render(args):
     camera_kw = {"parallel_projection": args.parallel, "view_angle": args.view_angle}
     if view_up is not None:
         camera_kw["view_up"] = view_up
-    cam = Camera.orbit(vol, azimuth=args.azimuth, elevation=args.elevation, width=args.size, height=args.size,
+    size = default_size(vol) if args.size is None else args.size
+    cam = Camera.orbit(vol, azimuth=args.azimuth, elevation=args.elevation, width=size, height=size,
                           zoom=args.zoom, **camera_kw)
     options = {"model": args.model, "step": args.step, "threads": args.threads, "device": args.device}
     if args.interpolation != "trilinear":
@@ -172,6 +177,25 @@ def _run_render(args):
     if args.json:
         print(json.dumps(img.info, indent=2, default=_validate.jsonable))
     return 0 if np.all(np.isfinite(img.rgba)) else 1
+
+
+def default_size(vol):
+    """The ``warpvol render`` image size when ``--size`` is not given: two pixels per voxel along the
+    volume's longest axis, clamped to :data:`DEFAULT_SIZE_RANGE` (256 for the bundled 64 x 64 x 93 CT
+    head, whose 512^2 image spent 8.8 M samples on about six pixels per voxel; 512 from 256 voxels on).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume to render.
+
+    Returns
+    -------
+    int
+        Image width and height in pixels.
+    """
+    lo, hi = DEFAULT_SIZE_RANGE
+    return int(min(hi, max(lo, 2 * max(vol.shape))))
 
 
 def _level(args):
