@@ -121,7 +121,7 @@ def _ratio_row(runs, num, den):
             "spread": [min(per_round), max(per_round)], "numerator": _stats(a), "denominator": _stats(b)}
 
 
-def cli_render_seconds(repeats, *, args=(), env=None):
+def cli_render_seconds(repeats, *, args=(), env=None, variants=None):
     """Wall seconds of ``python -m warpvol.cli render`` in subprocesses: ``{"cold": runs, "warm": runs}``.
 
     Cold and warm runs alternate; a cold run gets a fresh, empty ``WARP_CACHE_PATH``, a warm one a
@@ -135,15 +135,26 @@ def cli_render_seconds(repeats, *, args=(), env=None):
         Extra ``warpvol render`` arguments.
     env : dict, optional
         The environment (default this process's; ``PYTHONPATH`` is passed on).
+    variants : dict, optional
+        ``{label: {"env": dict, "args": sequence}}`` (each key optional, defaulting to ``env`` and
+        ``args``): time every variant, interleaved (each round runs every variant cold, then warm,
+        in reversed order every other round), for a before / after comparison in one run (e.g. two
+        ``PYTHONPATH`` checkouts). Then the result is ``{label: {"cold": runs, "warm": runs}}``.
     """
     env = dict(os.environ if env is None else env)
-    out = {"cold": [], "warm": []}
+    single = variants is None
+    variants = {"": {}} if single else dict(variants)
+    out = {label: {"cold": [], "warm": []} for label in variants}
     with tempfile.TemporaryDirectory(prefix="warpvol-cli-") as tmp:
         png = os.path.join(tmp, "render.png")
-        warm_env = dict(env, WARP_CACHE_PATH=os.path.join(tmp, "warm-cache"))
-        cmd = [sys.executable, "-m", "warpvol.cli", "render", "-o", png, *args]
 
-        def run(e):
+        def spec(k, label):
+            v = variants[label]
+            e = dict(v.get("env", env))
+            cmd = [sys.executable, "-m", "warpvol.cli", "render", "-o", png, *v.get("args", args)]
+            return cmd, dict(e, WARP_CACHE_PATH=os.path.join(tmp, f"{k}-cache"))
+
+        def run(cmd, e):
             t0 = time.perf_counter()
             res = subprocess.run(cmd, env=e, capture_output=True, text=True)
             dt = time.perf_counter() - t0
@@ -151,12 +162,15 @@ def cli_render_seconds(repeats, *, args=(), env=None):
                 raise RuntimeError(f"warpvol render failed ({res.returncode}): {res.stderr.strip()[-400:]}")
             return dt
 
-        run(warm_env)  # fills the warm cache
+        labels = list(variants)
+        for n, label in enumerate(labels):
+            run(*spec(f"warm-{n}", label))  # fills the warm cache
         for i in range(repeats):
-            cold_env = dict(env, WARP_CACHE_PATH=os.path.join(tmp, f"cold-cache-{i}"))
-            out["cold"].append(run(cold_env))
-            out["warm"].append(run(warm_env))
-    return out
+            for label in (labels if i % 2 == 0 else labels[::-1]):
+                n = labels.index(label)
+                out[label]["cold"].append(run(*spec(f"cold-{n}-{i}", label)))
+                out[label]["warm"].append(run(*spec(f"warm-{n}", label)))
+    return out[""] if single else out
 
 
 def _first_frame(vol, tf, cam, method, repeats, options):
