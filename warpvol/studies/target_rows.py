@@ -125,7 +125,10 @@ def cli_render_seconds(repeats, *, args=(), env=None, variants=None):
     """Wall seconds of ``python -m warpvol.cli render`` in subprocesses: ``{"cold": runs, "warm": runs}``.
 
     Cold and warm runs alternate; a cold run gets a fresh, empty ``WARP_CACHE_PATH``, a warm one a
-    cache filled by a run before the timed ones.
+    cache filled by a run before the timed ones. Python's bytecode cache is warm for both, as after
+    ``pip install`` (which compiles it): every run writes and reads it under one
+    ``PYTHONPYCACHEPREFIX`` in the temporary directory (``PYTHONDONTWRITEBYTECODE`` is dropped), so
+    a source checkout or an environment that disables bytecode files is timed as an installed package.
 
     Parameters
     ----------
@@ -150,7 +153,8 @@ def cli_render_seconds(repeats, *, args=(), env=None, variants=None):
 
         def spec(k, label):
             v = variants[label]
-            e = dict(v.get("env", env))
+            e = {k: x for k, x in v.get("env", env).items() if k != "PYTHONDONTWRITEBYTECODE"}
+            e["PYTHONPYCACHEPREFIX"] = os.path.join(tmp, "pycache")
             cmd = [sys.executable, "-m", "warpvol.cli", "render", "-o", png, *v.get("args", args)]
             return cmd, dict(e, WARP_CACHE_PATH=os.path.join(tmp, f"{k}-cache"))
 
