@@ -9,7 +9,7 @@ never produce a NaN pixel. Positions are continuous voxel indices ``p = (i, j, k
 
 import warp as wp
 
-from .constants import GRADIENT_CACHED, GRADIENT_FORWARD, GRADIENT_INTERPOLATED, INTERP_LABELS, INTERP_NEAREST, INTERP_TRILINEAR
+from .constants import GRADIENT_CACHED, GRADIENT_CENTRAL, GRADIENT_FORWARD, GRADIENT_INTERPOLATED, INTERP_LABELS, INTERP_NEAREST, INTERP_TRILINEAR
 from .finite_math import clamp_finite
 
 
@@ -513,6 +513,81 @@ def gradient(vol: VolumeParams, x: wp.vec3, interpolation: int, scheme: int) -> 
         else:
             g[a] = (fp - f0) / vol.spacing[a]
     return g
+
+
+@wp.func
+def axis_index(vol: VolumeParams, v: float, axis: int) -> float:
+    """One component of :func:`world_to_index`: ``clamp((v - origin[a]) / d_a, 0, n_a - 1)``.
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field and its placement.
+    v : float
+        The world coordinate along ``axis``.
+    axis : int
+        0, 1 or 2 (world x, y, z).
+    """
+    return wp.clamp((v - vol.origin[axis]) * vol.inv_spacing[axis], 0.0, vol.max_index[axis])
+
+
+@wp.func
+def gradient_central(vol: VolumeParams, x: wp.vec3, interpolation: int) -> wp.vec3:
+    """``gradient(vol, x, interpolation, GRADIENT_CENTRAL)`` bit for bit, with 12 index conversions
+    instead of 18 and no branches on the scheme.
+
+    The six samples ``x +- d_a e_a`` move one coordinate each; the other two are those of ``x``, as
+    ``x[c] + 0.0`` for the ``+`` samples and ``x[c] - 0.0`` for the ``-`` ones (the operations of
+    ``x +- e``, so even a ``-0.0`` maps as there), converted once per sign instead of once per sample.
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field and its placement.
+    x : wp.vec3
+        The world point.
+    interpolation : int
+        ``INTERP_TRILINEAR``, ``INTERP_NEAREST`` (or ``INTERP_LABELS``, as ``gradient`` reads it).
+
+    Returns
+    -------
+    wp.vec3
+        The gradient in scalar units per world unit, world ``(x, y, z)`` order.
+    """
+    d = vol.spacing
+    px = axis_index(vol, x[0] + 0.0, 0)
+    py = axis_index(vol, x[1] + 0.0, 1)
+    pz = axis_index(vol, x[2] + 0.0, 2)
+    mx = axis_index(vol, x[0] - 0.0, 0)
+    my = axis_index(vol, x[1] - 0.0, 1)
+    mz = axis_index(vol, x[2] - 0.0, 2)
+    fxp = sample_scalar(vol, wp.vec3(axis_index(vol, x[0] + d[0], 0), py, pz), interpolation)[0]
+    fxm = sample_scalar(vol, wp.vec3(axis_index(vol, x[0] - d[0], 0), my, mz), interpolation)[0]
+    fyp = sample_scalar(vol, wp.vec3(px, axis_index(vol, x[1] + d[1], 1), pz), interpolation)[0]
+    fym = sample_scalar(vol, wp.vec3(mx, axis_index(vol, x[1] - d[1], 1), mz), interpolation)[0]
+    fzp = sample_scalar(vol, wp.vec3(px, py, axis_index(vol, x[2] + d[2], 2)), interpolation)[0]
+    fzm = sample_scalar(vol, wp.vec3(mx, my, axis_index(vol, x[2] - d[2], 2)), interpolation)[0]
+    return wp.vec3((fxp - fxm) / (2.0 * d[0]), (fyp - fym) / (2.0 * d[1]), (fzp - fzm) / (2.0 * d[2]))
+
+
+@wp.func
+def shading_gradient(vol: VolumeParams, x: wp.vec3, interpolation: int, scheme: int) -> wp.vec3:
+    """:func:`gradient`, with ``GRADIENT_CENTRAL`` through :func:`gradient_central` (the same bits).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field and its placement.
+    x : wp.vec3
+        The world point.
+    interpolation : int
+        ``INTERP_TRILINEAR`` or ``INTERP_NEAREST``.
+    scheme : int
+        A ``GRADIENT_*`` constant.
+    """
+    if scheme == GRADIENT_CENTRAL:
+        return gradient_central(vol, x, interpolation)
+    return gradient(vol, x, interpolation, scheme)
 
 
 @wp.func

@@ -148,6 +148,7 @@ from .registry import MethodSpec, register_method
 from . import gradient_tf
 from . import options as _options
 from . import raycast_kernel as _kernel_module
+from . import raycast_shaded_kernel as _shaded_kernel_module
 from . import raycast_adjoint as _adjoint
 
 #: Every optical model of :mod:`warpvol.models`.
@@ -447,6 +448,9 @@ def render_brick(vol, tf, cam, opt, brick):
     if _composite_only(opt, brick, vol) and not graded:
         kernel = _kernel_module.raycast_composite_kernel
         inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, rgba, samples]
+    elif _shaded_only(opt, brick, vol) and not graded:
+        kernel = _shaded_kernel_module.raycast_shaded_kernel
+        inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, rgba, samples]
     else:
         kernel = _kernel_module.raycast_kernel
         inputs = lambda off: [cp, vp, tfp, st, pre, mc, sp, rp, seg_range, t_stop, off, rows[0], rows[1] - rows[0],
@@ -583,8 +587,11 @@ def jitter_offsets(seed, height, width):
     return out.numpy().reshape(height, width)
 
 
-#: Use ``raycast_composite_kernel`` where it applies (tests switch it off to compare the two kernels).
+#: Use ``raycast_composite_kernel`` (and ``raycast_shaded_kernel``) where it applies (tests switch it
+#: off to compare them with the general kernel).
 COMPOSITE_FAST_PATH = True
+#: Use ``raycast_shaded_kernel`` for shaded emission-absorption (with ``COMPOSITE_FAST_PATH``).
+SHADED_FAST_PATH = True
 
 
 def interpolation_code(vol, interpolation):
@@ -609,6 +616,16 @@ def _composite_only(opt, brick, vol=None):
     return (COMPOSITE_FAST_PATH and brick is None and opt["model"] in ("emission_absorption", "absorption")
             and opt["classification"] == "post" and opt["compositing"] == "front_to_back"
             and opt["shading"] is None and opt.get("geometry") is None)
+
+
+def _shaded_only(opt, brick, vol):
+    """Whether ``raycast_shaded_kernel`` renders this scene (the same image as the general kernel):
+    Phong-shaded emission-absorption, post-classified, front to back, a whole image without geometry."""
+    if interpolation_code(vol, opt["interpolation"]) == constants.INTERP_LABELS:
+        return False
+    return (COMPOSITE_FAST_PATH and SHADED_FAST_PATH and brick is None and opt["model"] == "emission_absorption"
+            and opt["classification"] == "post" and opt["compositing"] == "front_to_back"
+            and opt["shading"] is not None and opt.get("geometry") is None and not opt.get("requires_grad"))
 
 
 def _geometry(geometry, cam):

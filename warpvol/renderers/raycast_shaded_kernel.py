@@ -1,0 +1,173 @@
+"""The ray caster's kernel for shaded emission-absorption (``shading=wv.Phong(...)``, post, front to back).
+
+``raycast_shaded_kernel`` renders the general ``raycast_kernel``'s image bit for bit: the same
+sampling, classification (step table or exact), gradient, Blinn-Phong and compositing arithmetic in
+the same order; what changes is the work around it. Empty space is found by walking the macro cells
+along the ray (``macrocells.cell_walk_step``), as the unshaded ``raycast_composite_kernel`` does;
+the loop carries only this scene's state, so its values stay in registers; the half vector of the
+highlight is normalised once per ray (``shading.half_vector``: ``to_eye`` is the same along a ray);
+the gradient is taken only where the sample's opacity is above 0 (a sample of zero opacity adds
+exactly nothing), and central differences convert each coordinate once per sign
+(``sampling.gradient_central``: 12 index conversions instead of 18, no branches on the scheme).
+"""
+
+import warp as wp
+
+from ..kernels.classification import StepTableParams, TFParams, extinction, opacity, step_table_lookup, tf_eval
+from ..kernels.compositing import composite_premultiplied_front_to_back
+from ..kernels.constants import INFINITE_DISTANCE, SKIP_EMPTY_FLAGS
+from ..kernels.finite_math import max_finite, min_finite
+from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
+from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
+                                  cell_walk_step)
+from ..kernels.optical_models import composite_model
+from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar, shading_gradient
+from ..kernels.shading import ShadingParams, half_vector, shade_half
+from ..kernels.constants import MODEL_EMISSION_ABSORPTION
+from .raycast_kernel import RayParams, ray_interval
+
+# Rendering needs no adjoints: skip generating them (halves the compile time)
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def composite_shaded_sample(acc: wp.vec4, vol: VolumeParams, tf: TFParams, st: StepTableParams, sh: ShadingParams,
+                            rp: RayParams, s: float, m: float, length: float, full: int, x: wp.vec3,
+                            half: wp.vec4) -> wp.vec4:
+    """Composite one shaded, post-classified emission-absorption sample behind ``acc``.
+
+    As the general kernel: a full segment of solid material takes ``(c alpha, alpha)`` from the step
+    table (unless its cell is marked exact) and is shaded as ``shade(c alpha / alpha) alpha`` (Phong
+    is linear in the colour); every other sample is classified exactly. Only a sample of opacity
+    above 0 takes the gradient (``shading_gradient`` at the world point ``x``).
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The premultiplied colour and opacity in front of the sample.
+    vol : VolumeParams
+        The field (the gradient).
+    tf : TFParams
+        The transfer function.
+    st : StepTableParams
+        The step table (``size == 0``: none).
+    sh : ShadingParams
+        Blinn-Phong.
+    rp : RayParams
+        ``rp.interpolation`` and ``rp.gradient``.
+    s, m : float
+        The reconstructed scalar and material fraction.
+    length : float
+        The segment's length.
+    full : int
+        Nonzero when ``length`` is exactly the step.
+    x : wp.vec3
+        The sample's world point (kernel frame).
+    half : wp.vec4
+        The ray's ``half_vector``.
+    """
+    seg = wp.vec4(0.0, 0.0, 0.0, -1.0)
+    if m == 1.0 and st.size > 0 and full != 0:
+        seg = step_table_lookup(st, s)
+    if seg[3] > 0.0:
+        lit = shade_half(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3],
+                         shading_gradient(vol, x, rp.interpolation, rp.gradient), half) * seg[3]
+        return composite_premultiplied_front_to_back(acc, wp.vec4(lit[0], lit[1], lit[2], seg[3]))
+    if seg[3] < 0.0 and m > 0.0:
+        rgba = tf_eval(tf, s)
+        if rgba[3] > 0.0:
+            alpha = opacity(m * extinction(rgba[3], tf.inv_unit_distance) * length)
+            color = shade_half(sh, wp.vec3(rgba[0], rgba[1], rgba[2]),
+                               shading_gradient(vol, x, rp.interpolation, rp.gradient), half)
+            return composite_model(acc, color, alpha, MODEL_EMISSION_ABSORPTION, 1)
+    return acc
+
+
+@wp.kernel
+def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
+                          mc: MacroCellParams, sh: ShadingParams, rp: RayParams, ray_offset: int, row_first: int,
+                          row_count: int, block: int, out_rgba: wp.array(dtype=wp.vec4),
+                          out_samples: wp.array(dtype=int)):
+    """``raycast_kernel`` specialised to shaded emission-absorption: post-classified, front to back,
+    empty cells flagged (or no skipping), a volume or a labels volume sampled nearest.
+
+    Parameters
+    ----------
+    cam : CameraParams
+        The camera in the kernel frame (``scene_params.camera_params``).
+    vol : VolumeParams
+        The volume (``scene_params.volume_params``); rays are clipped to ``vol.box_lo ... vol.box_hi``.
+    tf : TFParams
+        The transfer function (no gradient terms).
+    st : StepTableParams
+        The step table (``size == 0``: none).
+    mc : MacroCellParams
+        The macro-cell grid (``SKIP_EMPTY_FLAGS``, or any other mode for no skipping).
+    sh : ShadingParams
+        Blinn-Phong (``sh.enabled`` is not read: this kernel always shades).
+    rp : RayParams
+        The per-render settings (``interpolation``, ``gradient``, ``step``, ``termination``, clipping,
+        jitter).
+    ray_offset : int
+        The tile's first ray: thread ``q`` casts ray ``q + ray_offset`` of the visiting order.
+    row_first, row_count : int
+        The image rows cast.
+    block : int
+        Rays are cast in ``block`` x ``block`` squares of pixels (``geometry.pixel_in_blocks``).
+    out_rgba : wp.array(dtype=wp.vec4)
+        ``H * W`` premultiplied pixels, indexed ``row * W + col``.
+    out_samples : wp.array(dtype=int)
+        Samples taken per pixel (gradient lookups not counted).
+    """
+    pixel = pixel_in_blocks(wp.tid() + ray_offset, row_first, row_count, cam.width, block)
+    tid = pixel[0] * cam.width + pixel[1]
+    o0, d = camera_ray(cam, pixel[0], pixel[1])
+    o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, pixel[0], pixel[1])
+    out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    out_samples[tid] = 0
+    if t_out <= t_in:
+        return
+
+    h = rp.step
+    inv_h = 1.0 / h
+    j = int(wp.floor(t_in / h))
+    j_last = int(wp.ceil(t_out / h)) - 1
+    half = half_vector(sh, -d)
+    skipping = mc.mode == SKIP_EMPTY_FLAGS
+    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    samples = int(0)
+    # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint
+    t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
+    c = cell_of(mc, index_on_ray(vol, p0, dp, t_first))
+    exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
+    t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
+    cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
+    step_cell = cell_walk_direction(inv_dp)
+    if not skipping:
+        t_exit = float(INFINITE_DISTANCE)
+        cell_empty = False
+    while j <= j_last:
+        start = float(j) * h
+        end = float(j + 1) * h
+        a = max_finite(start, t_in)
+        e = min_finite(end, t_out)
+        length = e - a
+        if length <= 0.0:
+            j += 1
+            continue
+        tm = 0.5 * (a + e)
+        # Walk on to the cell holding this midpoint; an empty cell is jumped over whole
+        while tm >= t_exit:
+            c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+        if cell_empty:
+            j = wp.max(j + 1, int(wp.floor(t_exit * inv_h - 0.5)) + 1)
+            continue
+        sm = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+        samples += 1
+        full = int(start >= t_in and end <= t_out)
+        acc = composite_shaded_sample(acc, vol, tf, st, sh, rp, sm[0], sm[1], length, full, o + tm * d, half)
+        if acc[3] >= rp.termination:
+            break
+        j += 1
+    out_rgba[tid] = acc
+    out_samples[tid] = samples
