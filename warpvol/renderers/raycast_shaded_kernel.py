@@ -67,8 +67,49 @@ def composite_shaded_sample(acc: wp.vec4, vol: VolumeParams, tf: TFParams, st: S
         The ray's ``half_vector``.
     """
     seg = wp.vec4(0.0, 0.0, 0.0, -1.0)
-    if m == 1.0 and st.size > 0 and full != 0:
-        seg = step_table_lookup(st, s)
+    if full != 0:
+        seg = table_segment(st, s, m)
+    return composite_shaded_segment(acc, vol, tf, sh, rp, seg, s, m, length, x, half)
+
+
+@wp.func
+def table_segment(st: StepTableParams, s: float, m: float) -> wp.vec4:
+    """A full segment's ``(c alpha, alpha)`` from the step table; alpha ``-1``: classify exactly
+    (no table, a cell marked exact, or ``m < 1``).
+
+    Parameters
+    ----------
+    st : StepTableParams
+        The step table (``size == 0``: none).
+    s, m : float
+        The scalar and material fraction.
+    """
+    if m == 1.0 and st.size > 0:
+        return step_table_lookup(st, s)
+    return wp.vec4(0.0, 0.0, 0.0, -1.0)
+
+
+@wp.func
+def composite_shaded_segment(acc: wp.vec4, vol: VolumeParams, tf: TFParams, sh: ShadingParams, rp: RayParams,
+                             seg: wp.vec4, s: float, m: float, length: float, x: wp.vec3, half: wp.vec4) -> wp.vec4:
+    """:func:`composite_shaded_sample` once the table is read: ``seg`` the table's entry, or alpha
+    ``-1`` to classify exactly.
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The premultiplied colour and opacity in front of the sample.
+    vol, tf, sh, rp
+        As :func:`composite_shaded_sample`.
+    seg : wp.vec4
+        ``table_segment`` (or alpha ``-1``).
+    s, m, length : float
+        The scalar, the material fraction and the segment's length.
+    x : wp.vec3
+        The sample's world point.
+    half : wp.vec4
+        The ray's ``half_vector``.
+    """
     if seg[3] > 0.0:
         lit = shade_half(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3],
                          shading_gradient(vol, x, rp.interpolation, rp.gradient), half) * seg[3]
@@ -162,6 +203,50 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
         if cell_empty:
             j = wp.max(j + 1, int(wp.floor(t_exit * inv_h - 0.5)) + 1)
             continue
+        # Two full segments in non-empty cells, both visible: their gradients and shading are
+        # computed side by side (two independent chains the CPU overlaps), then composited in order
+        start2 = end
+        end2 = float(j + 2) * h
+        tm2 = 0.5 * (start2 + end2)
+        if start >= t_in and end2 <= t_out:
+            c2 = c
+            exits2 = exits
+            t_exit2 = t_exit
+            empty2 = cell_empty
+            while tm2 >= t_exit2:
+                c2, exits2, t_exit2, empty2 = cell_walk_step(mc, vol, c2, exits2, step_cell, p0, inv_dp)
+            if not empty2:
+                c = c2
+                exits = exits2
+                t_exit = t_exit2
+                cell_empty = empty2
+                sm1 = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+                sm2 = sample_scalar(vol, index_on_ray(vol, p0, dp, tm2), rp.interpolation)
+                seg1 = table_segment(st, sm1[0], sm1[1])
+                seg2 = table_segment(st, sm2[0], sm2[1])
+                samples += 1
+                if seg1[3] > 0.0 and seg2[3] > 0.0:
+                    g1 = shading_gradient(vol, o + tm * d, rp.interpolation, rp.gradient)
+                    g2 = shading_gradient(vol, o + tm2 * d, rp.interpolation, rp.gradient)
+                    lit1 = shade_half(sh, wp.vec3(seg1[0], seg1[1], seg1[2]) / seg1[3], g1, half) * seg1[3]
+                    lit2 = shade_half(sh, wp.vec3(seg2[0], seg2[1], seg2[2]) / seg2[3], g2, half) * seg2[3]
+                    acc = composite_premultiplied_front_to_back(acc, wp.vec4(lit1[0], lit1[1], lit1[2], seg1[3]))
+                    if acc[3] >= rp.termination:
+                        break
+                    samples += 1
+                    acc = composite_premultiplied_front_to_back(acc, wp.vec4(lit2[0], lit2[1], lit2[2], seg2[3]))
+                else:
+                    acc = composite_shaded_segment(acc, vol, tf, sh, rp, seg1, sm1[0], sm1[1], length,
+                                                   o + tm * d, half)
+                    if acc[3] >= rp.termination:
+                        break
+                    samples += 1
+                    acc = composite_shaded_segment(acc, vol, tf, sh, rp, seg2, sm2[0], sm2[1], end2 - start2,
+                                                   o + tm2 * d, half)
+                if acc[3] >= rp.termination:
+                    break
+                j += 2
+                continue
         sm = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
         samples += 1
         full = int(start >= t_in and end <= t_out)
