@@ -22,7 +22,10 @@ macro cells that cannot change the result are skipped, and front-to-back rays st
 ``early_termination``. The most common scene (unshaded emission-absorption or absorption,
 post-classified, front to back) runs a specialised kernel, ``raycast_composite_kernel``, that walks
 the macro cells along each ray and gives the general kernel's image bit for bit; rays are cast in
-8 x 8 pixel squares, so neighbouring rays find their voxels in cache.
+8 x 8 pixel squares, so neighbouring rays find their voxels in cache. The same scene shaded
+(``shading=wv.Phong(...)``, emission-absorption) runs ``raycast_shaded_kernel``, also bit for bit
+(:mod:`warpvol.renderers.raycast_shaded_kernel`: gradients only where the opacity is above 0, two
+segments' gradients side by side, the highlight's ``pow`` skipped where it rounds away).
 
 Options
 -------

@@ -15,7 +15,7 @@ import warp as wp
 
 from ..kernels.classification import StepTableParams, TFParams, extinction, opacity, step_table_lookup, tf_eval
 from ..kernels.compositing import composite_premultiplied_front_to_back
-from ..kernels.constants import INFINITE_DISTANCE, SKIP_EMPTY_FLAGS
+from ..kernels.constants import INFINITE_DISTANCE, MODEL_EMISSION_ABSORPTION, SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
@@ -23,7 +23,6 @@ from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_wal
 from ..kernels.optical_models import composite_model
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar, shading_gradient
 from ..kernels.shading import ShadingParams, half_vector, shade_half
-from ..kernels.constants import MODEL_EMISSION_ABSORPTION
 from .raycast_kernel import RayParams, ray_interval
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -99,8 +98,14 @@ def composite_shaded_segment(acc: wp.vec4, vol: VolumeParams, tf: TFParams, sh: 
     ----------
     acc : wp.vec4
         The premultiplied colour and opacity in front of the sample.
-    vol, tf, sh, rp
-        As :func:`composite_shaded_sample`.
+    vol : VolumeParams
+        The field (the gradient).
+    tf : TFParams
+        The transfer function.
+    sh : ShadingParams
+        Blinn-Phong.
+    rp : RayParams
+        ``rp.interpolation`` and ``rp.gradient``.
     seg : wp.vec4
         ``table_segment`` (or alpha ``-1``).
     s, m, length : float
