@@ -58,7 +58,7 @@ CAMERAS = (dict(azimuth=35, elevation=20, width=29, height=23),
                                 {"interpolation": "nearest"}, {"empty_space_skipping": False},
                                 {"tf_table_tolerance": None}, {"early_termination": 0.5}, {"step": 0.37},
                                 {"shading": wv.Phong(light_direction=(1, 2, 3), specular=0.0)},
-                                {"shading": wv.Phong(specular=0.9, shininess=3.0)}])
+                                {"step": 3.1}, {"shading": wv.Phong(specular=0.9, shininess=3.0)}])
 def test_shaded_kernel_matches_general_kernel_bit_for_bit(kw):
     vol, tf = blob_scene()
     for c in CAMERAS:
