@@ -34,8 +34,8 @@ from ..kernels.optical_models import (composite_mida, composite_model, composite
 from ..kernels.macrocells import (MacroCellParams, cell_bound, cell_index, cell_of, cell_walk_direction,
                                   cell_walk_exits, cell_walk_step, inverse_direction)
 from ..kernels.sampling import (VolumeParams, gradient, index_on_ray, sample_classified, sample_field, sample_scalar,
-                                sample_world)
-from ..kernels.shading import ShadingParams, shade
+                                sample_world, shading_gradient)
+from ..kernels.shading import ShadingParams, half_vector, shade_half
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -275,7 +275,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
     col = pixel[1]
     tid = row * cam.width + col
     o0, d = camera_ray(cam, row, col)
-    to_eye = -d
+    half = half_vector(sh, -d)  # the highlight's half vector, once per ray
     o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, row, col)
     if rp.geometry != 0:
         t_out = wp.min(t_out, t_stop[tid] - shift)  # an opaque mesh ends the ray (exact cut)
@@ -423,8 +423,8 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
                 if model == MODEL_ABSORPTION:
                     seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
                 elif sh.enabled != 0 and seg[3] > 0.0:
-                    g = gradient(vol, o + tm * d, rp.interpolation, rp.gradient)
-                    lit = shade(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3], g, to_eye) * seg[3]
+                    g = shading_gradient(vol, o + tm * d, rp.interpolation, rp.gradient)
+                    lit = shade_half(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3], g, half) * seg[3]
                     seg = wp.vec4(lit[0], lit[1], lit[2], seg[3])
                 acc = composite_premultiplied(acc, seg, forward)
         else:
@@ -440,7 +440,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
                     alpha = opacity(kappa * length)
                     color = wp.vec3(cls[0], cls[1], cls[2]) / alpha_unit
                     if sh.enabled != 0:
-                        color = shade(sh, color, gradient(vol, x, rp.interpolation, rp.gradient), to_eye)
+                        color = shade_half(sh, color, shading_gradient(vol, x, rp.interpolation, rp.gradient), half)
                     if model == MODEL_EMISSION:
                         emitted = emitted + color * (kappa * length)
                     else:
@@ -523,8 +523,8 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
                     if model == MODEL_EMISSION_ABSORPTION and m == 1.0 and st.size > 0 and full != 0:
                         seg = step_table_lookup(st, s)
                     if seg[3] > 0.0:
-                        lit = shade(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3],
-                                    gradient(vol, x, rp.interpolation, rp.gradient), to_eye) * seg[3]
+                        lit = shade_half(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3],
+                                         shading_gradient(vol, x, rp.interpolation, rp.gradient), half) * seg[3]
                         seg = wp.vec4(lit[0], lit[1], lit[2], seg[3])
                         acc = composite_premultiplied(acc, seg, forward)
                     elif seg[3] < 0.0 and m > 0.0:
@@ -532,7 +532,7 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
                         gx = wp.vec3(0.0, 0.0, 0.0)
                         if tf.gradient_mode != 0:
                             # Gradient terms: |grad f| at the sample, the finite differences of shading
-                            gx = gradient(vol, x, rp.interpolation, rp.gradient)
+                            gx = shading_gradient(vol, x, rp.interpolation, rp.gradient)
                             rgba = tf_eval_gradient(tf, s, wp.length(gx))
                         else:
                             rgba = tf_eval(tf, s)
@@ -543,8 +543,8 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
                             if model != MODEL_ABSORPTION:
                                 if sh.enabled != 0:
                                     if tf.gradient_mode == 0:
-                                        gx = gradient(vol, x, rp.interpolation, rp.gradient)
-                                    color = shade(sh, color, gx, to_eye)  # the gradient is computed once
+                                        gx = shading_gradient(vol, x, rp.interpolation, rp.gradient)
+                                    color = shade_half(sh, color, gx, half)  # the gradient is computed once
                                 if model == MODEL_SCATTERING:
                                     color = color * (rp.ambient + shadow_transmittance(vol, tf, rp, x))
                             if model == MODEL_EMISSION:
@@ -607,7 +607,8 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
             t_hit = 0.5 * (lo_t + hi_t)
             xh = o + t_hit * d
             c4 = tf_eval(tf, rp.iso_value)
-            lit = shade(sh, wp.vec3(c4[0], c4[1], c4[2]), gradient(vol, xh, rp.interpolation, rp.gradient), to_eye)
+            lit = shade_half(sh, wp.vec3(c4[0], c4[1], c4[2]),
+                             shading_gradient(vol, xh, rp.interpolation, rp.gradient), half)
             out_rgba[tid] = wp.vec4(lit[0], lit[1], lit[2], 1.0)
             out_depth[tid] = t_hit + shift
     else:
