@@ -84,8 +84,8 @@ def test_shaded_kernel_matches_general_kernel_with_nan_voxels_exact_cells_clip_c
     fast, general = render_both(holed, tf, cam, clip_planes=[((lo + hi) / 2, (1.0, 0.3, 0.0))],
                                 crop=(lo + 3.0, hi - 2.0), jitter=5)
     assert np.array_equal(fast.rgba, general.rgba)  # tolerance 0
-    # (sample counts: with jitter the walk may count a segment of zero material the general kernel
-    # skips, as in raycast_composite_kernel; the pixels are the same)
+    # (sample counts: with jitter the walk may skip one segment the general kernel samples to no
+    # effect, as raycast_composite_kernel does (7869 against 7870 there); the pixels are the same)
 
 
 def test_shaded_kernel_same_image_for_any_thread_count():
