@@ -23,7 +23,10 @@ macro cells that cannot change the result are skipped, and front-to-back rays st
 post-classified, front to back) runs a specialised kernel, ``raycast_composite_kernel``, that walks
 the macro cells along each ray (at steps over a voxel it looks each segment's cell up instead:
 ``cell_lookup``, ``info["cell_march"]``) and gives the general kernel's image bit for bit; rays are
-cast in 8 x 8 pixel squares, so neighbouring rays find their voxels in cache.
+cast in 8 x 8 pixel squares, so neighbouring rays find their voxels in cache. The same scene shaded
+(``shading=wv.Phong(...)``, emission-absorption) runs ``raycast_shaded_kernel``, also bit for bit
+(:mod:`warpvol.renderers.raycast_shaded_kernel`: gradients only where the opacity is above 0, two
+segments' gradients side by side, the highlight's ``pow`` skipped where it rounds away).
 
 Options
 -------
@@ -153,6 +156,7 @@ from .registry import MethodSpec, register_method
 from . import gradient_tf
 from . import options as _options
 from . import raycast_kernel as _kernel_module
+from . import raycast_shaded_kernel as _shaded_kernel_module
 from . import raycast_adjoint as _adjoint
 
 #: Every optical model of :mod:`warpvol.models`.
@@ -458,6 +462,9 @@ def render_brick(vol, tf, cam, opt, brick):
         march = ("lookup" if lookup else "walk") if mode == constants.SKIP_EMPTY_FLAGS else "none"
         inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, lookup, rgba,
                               samples]
+    elif _shaded_only(opt, brick, vol) and not graded:
+        kernel = _shaded_kernel_module.raycast_shaded_kernel
+        inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, rgba, samples]
     else:
         kernel = _kernel_module.raycast_kernel
         pre = pre if pre is not None else scene_params.dummy_preint_params(wp, device)
@@ -598,8 +605,11 @@ def jitter_offsets(seed, height, width):
     return out.numpy().reshape(height, width)
 
 
-#: Use ``raycast_composite_kernel`` where it applies (tests switch it off to compare the two kernels).
+#: Use ``raycast_composite_kernel`` (and ``raycast_shaded_kernel``) where it applies (tests switch it
+#: off to compare them with the general kernel).
 COMPOSITE_FAST_PATH = True
+#: Use ``raycast_shaded_kernel`` for shaded emission-absorption (with ``COMPOSITE_FAST_PATH``).
+SHADED_FAST_PATH = True
 
 #: ``raycast_composite_kernel`` looks each segment's macro cell up, instead of walking the cells,
 #: for steps over this fraction of a cell edge (in the smallest spacing); tests move it.
@@ -648,6 +658,16 @@ def _composite_only(opt, brick, vol=None):
     return (COMPOSITE_FAST_PATH and brick is None and opt["model"] in ("emission_absorption", "absorption")
             and opt["classification"] == "post" and opt["compositing"] == "front_to_back"
             and opt["shading"] is None and opt.get("geometry") is None)
+
+
+def _shaded_only(opt, brick, vol):
+    """Whether ``raycast_shaded_kernel`` renders this scene (the same image as the general kernel):
+    Phong-shaded emission-absorption, post-classified, front to back, a whole image without geometry."""
+    if interpolation_code(vol, opt["interpolation"]) == constants.INTERP_LABELS:
+        return False
+    return (COMPOSITE_FAST_PATH and SHADED_FAST_PATH and brick is None and opt["model"] == "emission_absorption"
+            and opt["classification"] == "post" and opt["compositing"] == "front_to_back"
+            and opt["shading"] is not None and opt.get("geometry") is None and not opt.get("requires_grad"))
 
 
 def _geometry(geometry, cam):
