@@ -156,6 +156,7 @@ from .registry import MethodSpec, register_method
 from . import gradient_tf
 from . import options as _options
 from . import raycast_kernel as _kernel_module
+from . import raycast_composite_kernel as _composite_module
 from . import raycast_shaded_kernel as _shaded_kernel_module
 from . import raycast_adjoint as _adjoint
 
@@ -457,7 +458,7 @@ def render_brick(vol, tf, cam, opt, brick):
     t_kernel = time.perf_counter()
     march = None  # the composite kernel's way through the macro cells
     if _composite_only(opt, brick, vol) and not graded:
-        kernel = _kernel_module.raycast_composite_kernel
+        kernel = _composite_module.raycast_composite_kernel
         lookup = cell_lookup(vol, float(opt["step"]), int(opt["macrocell_size"]))
         march = ("lookup" if lookup else "walk") if mode == constants.SKIP_EMPTY_FLAGS else "none"
         inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, lookup, rgba,

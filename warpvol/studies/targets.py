@@ -129,10 +129,11 @@ def plateau_scene(size=DEFAULT_SIZE):
 
 
 def _raycast_loaded():
-    """Whether this process has already loaded the ray-cast kernel module (then no compile or cache load)."""
-    from ..renderers import raycast_kernel  # imports Warp
+    """Whether this process has already loaded the module of the kernel the bench's unshaded ray cast
+    launches, ``raycast_composite_kernel`` (then no compile or cache load)."""
+    from ..renderers import raycast_composite_kernel  # imports Warp
 
-    return _device.module_loaded(raycast_kernel.raycast_kernel)
+    return _device.module_loaded(raycast_composite_kernel.raycast_composite_kernel)
 
 
 def _median_runs(render, repeats):

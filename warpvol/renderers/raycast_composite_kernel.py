@@ -1,0 +1,174 @@
+"""The ray caster's specialised kernel for the most common scene (``raycast_composite_kernel``).
+
+Unshaded emission-absorption or absorption, post-classified, front to back: the general
+``raycast_kernel`` (``renderers.raycast_kernel``) gives the same image bit for bit. The kernel is a
+Warp module of its own so that a render compiles only the kernel it launches: Warp compiles a
+module's kernels together on its first launch, and with an empty kernel cache the general kernel,
+with every model, classification and shading branch, takes most of the ray caster's compile time.
+"""
+
+import warp as wp
+
+from ..kernels.classification import StepTableParams, TFParams
+from ..kernels.constants import INFINITE_DISTANCE, SKIP_EMPTY_FLAGS
+from ..kernels.finite_math import max_finite, min_finite
+from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
+from ..kernels.macrocells import (MacroCellParams, cell_bound, cell_containing, cell_index, cell_of,
+                                  cell_walk_direction, cell_walk_exits, cell_walk_step)
+from ..kernels.optical_models import composite_post_sample
+from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar
+from .raycast_kernel import RayParams, ray_interval
+
+# Rendering needs no adjoints: skip generating them (halves the compile time)
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
+                             mc: MacroCellParams, rp: RayParams, ray_offset: int, row_first: int, row_count: int,
+                             block: int, lookup: int, out_rgba: wp.array(dtype=wp.vec4),
+                             out_samples: wp.array(dtype=int)):
+    """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
+    absorption, post-classified, front to back, empty cells flagged (or no skipping).
+
+    The same sampling, classification and compositing ``@wp.func``s in the same order, so the image
+    is bit-identical to the general kernel's; without the other models' state and branches the loop
+    is shorter and keeps its values in registers. Empty space is found by walking the macro cells
+    the ray crosses (``macrocells.cell_walk_step``, Amanatides & Woo 1987) instead of locating each
+    new cell from scratch: a crossing costs a few selects and one face time. A segment is skipped
+    when its midpoint lies in an empty cell; the cells' two-sided apron makes that exact even for
+    midpoints a rounding error past a face. Two full segments in non-empty cells are sampled and
+    classified before either is composited, so the two dependent chains (eight loads, blends, table
+    lookup) overlap in the CPU instead of running one after the other; the walk looks ahead to the
+    second one's cell (at coarse steps it is often the next), as the next iteration would, and a
+    crossing recomputes only the crossed axis' face. With ``lookup`` (the launcher sets it for steps
+    over ``raycast.COARSE_STEP_CELLS`` of a cell edge, where most segments cross a face and
+    the walk's data-dependent crossing loop costs more) each midpoint looks its cell up instead
+    (``macrocells.cell_containing``, a multiply per axis; an empty cell's exit by ``cell_bound``):
+    the same image bit for bit, the apron making a face's rounding exact either way (a midpoint
+    within a rounding error of a face may be sampled or skipped differently: 5 of 3.4e6 samples of
+    the 256^3 bench render at 4 voxels, each adding exactly nothing).
+
+    Parameters
+    ----------
+    cam : CameraParams
+        The camera in the kernel frame (``scene_params.camera_params``).
+    vol : VolumeParams
+        The volume (``scene_params.volume_params``); rays are clipped to ``vol.box_lo ... vol.box_hi``.
+    tf : TFParams
+        The transfer function.
+    st : StepTableParams
+        The step table of post-classified emission-absorption and absorption (``size == 0``: none).
+    mc : MacroCellParams
+        The macro-cell grid (``SKIP_EMPTY_FLAGS``, or any other mode for no skipping).
+    rp : RayParams
+        The per-render settings (``model``, ``interpolation``, ``step``, ``termination``).
+    ray_offset : int
+        The tile's first ray: thread ``q`` casts ray ``q + ray_offset`` of the visiting order.
+    row_first, row_count : int
+        The image rows cast (all of them, or a brick's rows).
+    block : int
+        Rays are cast in ``block`` x ``block`` squares of pixels (``geometry.pixel_in_blocks``).
+    lookup : int
+        Nonzero: each segment looks its macro cell up (``cell_containing``); 0: the walk.
+    out_rgba : wp.array(dtype=wp.vec4)
+        ``H * W`` premultiplied pixels, indexed ``row * W + col``.
+    out_samples : wp.array(dtype=int)
+        Samples taken per pixel.
+    """
+    pixel = pixel_in_blocks(wp.tid() + ray_offset, row_first, row_count, cam.width, block)
+    tid = pixel[0] * cam.width + pixel[1]
+    o0, d = camera_ray(cam, pixel[0], pixel[1])
+    o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, pixel[0], pixel[1])
+    out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    out_samples[tid] = 0
+    if t_out <= t_in:
+        return
+
+    h = rp.step
+    inv_h = 1.0 / h
+    j = int(wp.floor(t_in / h))
+    j_last = int(wp.ceil(t_out / h)) - 1
+    model = rp.model
+    skipping = mc.mode == SKIP_EMPTY_FLAGS
+    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    samples = int(0)
+    looking = skipping and lookup != 0  # coarse steps: each midpoint looks its cell up, no walk
+    c = wp.vec3i(0, 0, 0)
+    exits = wp.vec3(INFINITE_DISTANCE, INFINITE_DISTANCE, INFINITE_DISTANCE)
+    t_exit = float(INFINITE_DISTANCE)
+    cell_empty = False
+    step_cell = cell_walk_direction(inv_dp)
+    if skipping and not looking:
+        # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint
+        t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
+        c = cell_of(mc, index_on_ray(vol, p0, dp, t_first))
+        exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
+        t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
+        cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
+    while j <= j_last:
+        start = float(j) * h
+        end = float(j + 1) * h
+        a = max_finite(start, t_in)
+        e = min_finite(end, t_out)
+        length = e - a
+        if length <= 0.0:
+            j += 1
+            continue
+        tm = 0.5 * (a + e)
+        p = index_on_ray(vol, p0, dp, tm)
+        # Walk on to the cell holding this midpoint (or look it up); an empty cell is jumped over whole
+        while tm >= t_exit:
+            c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+        t_skip = t_exit
+        if looking:
+            c = cell_containing(mc, p)
+            cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
+            if cell_empty:
+                t_skip = cell_bound(mc, vol, c, p0, inv_dp, 1)
+        if cell_empty:
+            # On to the first segment whose midpoint may lie past the exit
+            j = wp.max(j + 1, int(wp.floor(t_skip * inv_h - 0.5)) + 1)
+            continue
+        # Two full segments in non-empty cells: sample both before compositing either, so their
+        # independent sampling and classification chains overlap. The second one's midpoint may lie
+        # in a later cell (coarse steps): walk on to it first, as the next iteration would.
+        start2 = end
+        end2 = float(j + 2) * h
+        tm2 = 0.5 * (start2 + end2)
+        if start >= t_in and end2 <= t_out:
+            c2 = c
+            exits2 = exits
+            t_exit2 = t_exit
+            empty2 = cell_empty
+            while tm2 >= t_exit2:
+                c2, exits2, t_exit2, empty2 = cell_walk_step(mc, vol, c2, exits2, step_cell, p0, inv_dp)
+            p2 = index_on_ray(vol, p0, dp, tm2)
+            if looking:
+                empty2 = mc.empty_flat[cell_index(mc, cell_containing(mc, p2))] != wp.uint8(0)
+            if not empty2:
+                c = c2
+                exits = exits2
+                t_exit = t_exit2
+                cell_empty = empty2
+                sm1 = sample_scalar(vol, p, rp.interpolation)
+                sm2 = sample_scalar(vol, p2, rp.interpolation)
+                samples += 1
+                acc = composite_post_sample(acc, tf, st, sm1[0], sm1[1], length, 1, model, 1)
+                if acc[3] >= rp.termination:
+                    break
+                samples += 1
+                acc = composite_post_sample(acc, tf, st, sm2[0], sm2[1], end2 - start2, 1, model, 1)
+                if acc[3] >= rp.termination:
+                    break
+                j += 2
+                continue
+        sm = sample_scalar(vol, p, rp.interpolation)
+        samples += 1
+        full = int(start >= t_in and end <= t_out)
+        acc = composite_post_sample(acc, tf, st, sm[0], sm[1], length, full, model, 1)
+        if acc[3] >= rp.termination:
+            break
+        j += 1
+    out_rgba[tid] = acc
+    out_samples[tid] = samples
