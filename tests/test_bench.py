@@ -66,6 +66,13 @@ def test_main_writes_json(tmp_path, capsys):
     assert "raycast, 1 thread" in capsys.readouterr().out
 
 
+def test_targets_json_path_takes_a_directory(tmp_path):
+    """``--targets -o DIR`` (the sweep's habit) writes ``DIR/targets.json``; a file path stays as given."""
+    assert bench.targets_json_path(None) is None
+    assert bench.targets_json_path(tmp_path) == tmp_path / "targets.json"
+    assert bench.targets_json_path(tmp_path / "t.json") == tmp_path / "t.json"
+
+
 def test_peer_fixed_point_tiny():
     ok, why = peers.offscreen_available("fixed_point")
     if not ok:

@@ -21,6 +21,7 @@ work as before:
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import sys
 
 from .charts import plot_sweep
@@ -99,6 +100,21 @@ def add_arguments(parser):
 DEFAULT_FIRST_SIZE, QUICK_FIRST_SIZE = 512, 128  # the target rows' first-frame volume
 
 
+def targets_json_path(out):
+    """Where ``--targets -o OUT`` writes its JSON: ``OUT`` itself, or ``OUT/targets.json`` when ``OUT`` is an
+    existing directory (as the sweep's ``-o`` is), so a directory given by habit does not lose the run.
+
+    Parameters
+    ----------
+    out : str or Path or None
+        The ``-o`` value (None: write nothing).
+    """
+    if out is None:
+        return None
+    out = Path(out)
+    return out / "targets.json" if out.is_dir() else out
+
+
 def _split(text):
     return tuple(p.strip() for p in text.split(",") if p.strip())
 
@@ -126,6 +142,7 @@ def run_from_args(args):
                   threads=getattr(args, "threads", None), peers=peers, progress=progress,
                   calibrate=getattr(args, "calibrate", None))
         return 0
+    out = targets_json_path(getattr(args, "out", None))  # before the run, so a bad path fails at once
     if size is None:
         size = QUICK_SIZE if quick else DEFAULT_SIZE
     if image is None:
@@ -141,8 +158,8 @@ def run_from_args(args):
                                      cli_repeats=cli_repeats, threads=getattr(args, "threads", None),
                                      step_voxels=args.step_voxels, progress=progress)
         print(format_targets(res["targets"]))
-    if getattr(args, "out", None) is not None:
-        write_json(res, args.out)
+    if out is not None:
+        print(f"wrote {write_json(res, out)}")
     return 0
 
 
