@@ -174,6 +174,35 @@ def test_threads_give_bit_identical_gradients():
         assert np.array_equal(a, b)
 
 
+@pytest.mark.parametrize("options", [dict(), dict(shading=wv.Phong(), gradient="central"),
+                                     dict(interpolation="nearest")])
+def test_backward_without_volume_or_camera_is_bit_identical(options):
+    """``backward(volume=False)`` skips the voxel scatter (and ``camera=False`` the camera's work):
+    ``g.tf`` / ``g.tf_positions`` (and the other kept gradient) equal the full backward bit for bit
+    (tolerance 0: the TF sums never read the skipped buffers), threads 1 against 2; shaded covers the
+    gradient's scatter, nearest the one-voxel one."""
+    data, points, spacing, origin = _scene(nan=True)
+    vol = wv.Volume(data, spacing=spacing, origin=origin)
+    tf = wv.TransferFunction(points)
+    cam = wv.Camera.orbit(vol, azimuth=20, elevation=40, width=24, height=20)
+    weights = np.random.default_rng(5).standard_normal((20, 24, 4))
+
+    def grads(threads, **flags):
+        return wv.render(vol, tf, cam, requires_grad=True, threads=threads, **options).backward(weights, **flags)
+
+    full = grads(1)
+    no_volume = grads(2, volume=False)
+    neither = grads(2, volume=False, camera=False)
+    assert no_volume.volume is None and neither.volume is None and neither.camera is None
+    for g in (no_volume, neither):
+        assert np.array_equal(g.tf, full.tf) and np.array_equal(g.tf_positions, full.tf_positions)
+    if full.camera is not None:
+        assert np.array_equal(no_volume.camera, full.camera)
+    assert np.abs(full.volume).max() > 0  # the skipped gradient is not trivially zero
+    with pytest.raises(TypeError, match="volume must be True or False"):
+        wv.render(vol, tf, cam, requires_grad=True).backward(weights, volume="no")
+
+
 def test_requires_grad_changes_nothing_else():
     data, points, spacing, origin = _scene()
     vol = wv.Volume(data, spacing=spacing, origin=origin)

@@ -132,7 +132,7 @@ def fit_transfer_function(vol, targets, cams, init_tf, *, fit_positions=False, p
         grad = np.zeros(x.size)
         for v, cam in enumerate(cams):
             img = render(vol, tf, cam, method="raycast", requires_grad=True, **render_options)
-            g = img.backward(weights_of(v, img.rgba.astype(np.float64)))
+            g = img.backward(weights_of(v, img.rgba.astype(np.float64)), camera=False, volume=False)
             grad[:4 * n] += g.tf.ravel()
             if fit_positions:
                 grad[4 * n:] += pos.chain(g.tf_positions)

@@ -135,7 +135,7 @@ def viewpoint_entropy(vol, tf, azimuth, elevation, *, objective="entropy", orbit
     cam = Camera.orbit(vol, azimuth=azimuth, elevation=elevation, **orbit)
     img = render(vol, tf, cam, method="raycast", requires_grad=True, **render_options)
     h, dh = image_entropy(img.rgba, objective, gradient=True)
-    g = img.backward(dh).camera
+    g = img.backward(dh, volume=False).camera
     if g is None:
         raise ValueError("best_viewpoint needs camera gradients: interpolation='trilinear' (not 'nearest')")
     return h, g @ orbit_jacobian(vol, azimuth, elevation, **orbit)

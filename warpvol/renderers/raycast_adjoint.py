@@ -66,15 +66,15 @@ class Gradients(NamedTuple):
         ``dL/d (r, g, b, a)`` of every TF control point.
     tf_positions : ndarray, shape (n_points,), float64
         ``dL/d`` scalar position of every control point.
-    volume : ndarray, shape (nz, ny, nx), float32
-        ``dL/d`` voxel value.
+    volume : ndarray, shape (nz, ny, nx), float32, or None
+        ``dL/d`` voxel value; ``None`` for ``img.backward(..., volume=False)``.
     camera : ndarray, shape (3,), float64, or None
         ``dL/d`` camera position (focal point fixed); ``None`` for ``interpolation="nearest"``.
     """
 
     tf: np.ndarray
     tf_positions: np.ndarray
-    volume: np.ndarray
+    volume: np.ndarray | None
     camera: np.ndarray | None
 
 
@@ -149,7 +149,7 @@ class Backward:
     def __init__(self, vol, tf, cam, opt, ray_params, block, rgba):
         self._scene = (vol, tf, cam, dict(opt), ray_params, block, rgba)
 
-    def __call__(self, weights, camera=True):
+    def __call__(self, weights, camera=True, volume=True):
         """The gradients of ``sum(weights * img.rgba)`` (see :class:`Gradients`).
 
         Parameters
@@ -159,6 +159,10 @@ class Backward:
         camera : bool
             Also ``g.camera`` (default); ``False`` skips its per-sample work (``g.camera`` is ``None``,
             the other gradients are bit-identical).
+        volume : bool
+            Also ``g.volume`` (default); ``False`` skips the scatter to the voxels and its partial
+            buffers (``g.volume`` is ``None``, the other gradients are bit-identical): a TF fit needs
+            neither.
         """
         if self._scene is None:
             raise RuntimeError("img.backward may be called once per image (its state is freed); render again")
@@ -169,13 +173,14 @@ class Backward:
                              f"(dL/d img.rgba), got {np.shape(weights)}")
         if not np.all(np.isfinite(w)):
             raise ValueError("weights must be finite (dL/d img.rgba)")
-        if not isinstance(camera, (bool, np.bool_)):
-            raise TypeError(f"camera must be True or False, got {camera!r}")
+        for name, flag in (("camera", camera), ("volume", volume)):
+            if not isinstance(flag, (bool, np.bool_)):
+                raise TypeError(f"{name} must be True or False, got {flag!r}")
         self._scene = None
-        return backward(vol, tf, cam, opt, rp, block, rgba, w, camera=bool(camera))
+        return backward(vol, tf, cam, opt, rp, block, rgba, w, camera=bool(camera), volume=bool(volume))
 
 
-def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True):
+def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=True):
     """Launch the adjoint kernel and reduce its partials (``Backward.__call__`` checks the input).
 
     Parameters
@@ -194,6 +199,8 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True):
         ``dL/d rgba``.
     camera : bool
         Compute ``dL/d`` camera position (trilinear only).
+    volume : bool
+        Compute ``dL/d`` voxel value (else ``Gradients.volume`` is None and no volume-sized partials).
 
     Returns
     -------
@@ -219,15 +226,15 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True):
     offsets = list(range(0, H * W, tile))
     count = min(partial_count(vol.data.size), len(offsets))
     parts = [(wp.zeros(n_tf, dtype=wp.vec4, device=device), wp.zeros(n_tf, dtype=float, device=device),
-              wp.zeros(vol.data.size, dtype=float, device=device)) for _ in range(count)]
+              wp.zeros(vol.data.size if volume else 1, dtype=float, device=device)) for _ in range(count)]
     _device.load_module(_k.raycast_adjoint_kernel.module, device)
 
     def run(b):
         g_tf, g_pos, g_vol = parts[b]
         for off in offsets[b::count]:
             wp.launch(_k.raycast_adjoint_kernel, dim=min(tile, H * W - off),
-                      inputs=[cp, vp, tfp, sp, rp, off, H, block, image, w, camera_grad, g_tf, g_pos, g_vol,
-                              g_origin, g_dir, g_light], device=device)
+                      inputs=[cp, vp, tfp, sp, rp, off, H, block, image, w, camera_grad, int(volume), g_tf, g_pos,
+                              g_vol, g_origin, g_dir, g_light], device=device)
 
     if threads <= 1 or count == 1:
         for b in range(count):
@@ -251,7 +258,7 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True):
     if camera_grad:
         camera = _camera_gradient(cam, g_origin.numpy().astype(np.float64), g_dir.numpy().astype(np.float64),
                                   g_light.numpy().astype(np.float64).sum(axis=0), opt["shading"])
-    return Gradients(g_tf, g_pos, g_vol.reshape(vol.data.shape), camera)
+    return Gradients(g_tf, g_pos, g_vol.reshape(vol.data.shape) if volume else None, camera)
 
 
 def partial_count(voxels):

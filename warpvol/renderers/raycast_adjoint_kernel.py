@@ -118,7 +118,7 @@ def tf_scatter(tf: TFParams, s: float, g: wp.vec4, g_tf: wp.array(dtype=wp.vec4)
 
 @wp.func
 def voxel_adjoint(vol: VolumeParams, p: wp.vec3, interpolation: int, g_s: float, s: float, m: float,
-                  derivative: int, g_vol: wp.array(dtype=float)):
+                  derivative: int, scatter: int, g_vol: wp.array(dtype=float)):
     """Add ``dL/ds`` of a sample at index ``p`` to its voxels and, for trilinear with ``derivative``,
     return ``(ds/dp, dm/dp)``.
 
@@ -140,6 +140,8 @@ def voxel_adjoint(vol: VolumeParams, p: wp.vec3, interpolation: int, g_s: float,
         The sample (``sample_scalar``), ``m > 0``.
     derivative : int
         Nonzero: compute the derivatives (else two zero vectors).
+    scatter : int
+        Nonzero: add to ``g_vol`` (zero: ``img.backward(volume=False)``, ``g_vol`` unused).
     g_vol : wp.array(dtype=float)
         The flat (C order) volume gradient (added to).
 
@@ -148,14 +150,17 @@ def voxel_adjoint(vol: VolumeParams, p: wp.vec3, interpolation: int, g_s: float,
     tuple
         Two ``wp.vec3``.
     """
+    dn = wp.vec3(0.0, 0.0, 0.0)
+    dm = wp.vec3(0.0, 0.0, 0.0)
+    if scatter == 0 and derivative == 0:
+        return dn, dm
     corner = sample_corner(vol, p, interpolation)
     dj = vol.row_stride
     dk = vol.slice_stride
     b = corner[2] * dk + corner[1] * dj + corner[0]
-    dn = wp.vec3(0.0, 0.0, 0.0)
-    dm = wp.vec3(0.0, 0.0, 0.0)
     if interpolation == INTERP_NEAREST:
-        g_vol[b] = g_vol[b] + g_s
+        if scatter != 0:
+            g_vol[b] = g_vol[b] + g_s
         return dn, dm
     fx = p[0] - float(corner[0])
     fy = p[1] - float(corner[1])
@@ -184,7 +189,8 @@ def voxel_adjoint(vol: VolumeParams, p: wp.vec3, interpolation: int, g_s: float,
         v = float(1.0)
         if vol.has_invalid != 0:
             v = vol.valid_flat[q]
-        g_vol[q] = g_vol[q] + scale * (wx * wy * wz * v)
+        if scatter != 0:
+            g_vol[q] = g_vol[q] + scale * (wx * wy * wz * v)
         if derivative != 0:
             dw = wp.vec3(sx * wy * wz, wx * sy * wz, wx * wy * sz) * v
             dn = dn + dw * vol.field_flat[q]
@@ -251,7 +257,7 @@ def shade_adjoint(sh: ShadingParams, color: wp.vec3, g: wp.vec3, to_eye: wp.vec3
 
 @wp.func
 def offset_scatter(vol: VolumeParams, x: wp.vec3, interpolation: int, g_s: float, camera_grad: int,
-                   g_vol: wp.array(dtype=float)) -> wp.vec3:
+                   volume_grad: int, g_vol: wp.array(dtype=float)) -> wp.vec3:
     """Add ``dL/ds`` of ``sample_world(vol, x)`` (one term of ``sampling.gradient``) to its voxels;
     return its ``dL/dx`` (zero for nearest, for a clamped coordinate, or without ``camera_grad``).
 
@@ -267,6 +273,8 @@ def offset_scatter(vol: VolumeParams, x: wp.vec3, interpolation: int, g_s: float
         ``dL/ds`` of the sample.
     camera_grad : int
         Nonzero: compute ``dL/dx``.
+    volume_grad : int
+        Nonzero: add to ``g_vol``.
     g_vol : wp.array(dtype=float)
         The flat volume gradient (added to).
     """
@@ -275,7 +283,7 @@ def offset_scatter(vol: VolumeParams, x: wp.vec3, interpolation: int, g_s: float
     g_x = wp.vec3(0.0, 0.0, 0.0)
     if sm[1] <= 0.0:
         return g_x
-    dsm = voxel_adjoint(vol, p, interpolation, g_s, sm[0], sm[1], camera_grad, g_vol)
+    dsm = voxel_adjoint(vol, p, interpolation, g_s, sm[0], sm[1], camera_grad, volume_grad, g_vol)
     if camera_grad != 0:
         g_p = dsm[0] * g_s
         q = wp.cw_mul(x - vol.origin, vol.inv_spacing)
@@ -288,7 +296,7 @@ def offset_scatter(vol: VolumeParams, x: wp.vec3, interpolation: int, g_s: float
 
 @wp.func
 def gradient_scatter(vol: VolumeParams, x: wp.vec3, interpolation: int, scheme: int, g_g: wp.vec3,
-                     camera_grad: int, g_vol: wp.array(dtype=float)) -> wp.vec3:
+                     camera_grad: int, volume_grad: int, g_vol: wp.array(dtype=float)) -> wp.vec3:
     """The adjoint of ``sampling.gradient`` (central or forward differences of one spacing): add
     ``dL/d grad`` to the voxels of its samples; return ``dL/dx``.
 
@@ -304,24 +312,28 @@ def gradient_scatter(vol: VolumeParams, x: wp.vec3, interpolation: int, scheme: 
         ``dL/d`` gradient.
     camera_grad : int
         Nonzero: compute ``dL/dx``.
+    volume_grad : int
+        Nonzero: add to ``g_vol`` (with neither flag there is nothing to do).
     g_vol : wp.array(dtype=float)
         The flat volume gradient (added to).
     """
     g_x = wp.vec3(0.0, 0.0, 0.0)
+    if camera_grad == 0 and volume_grad == 0:
+        return g_x
     g_0 = float(0.0)
     for a in range(3):
         e = wp.vec3(0.0, 0.0, 0.0)
         e[a] = vol.spacing[a]
         if scheme == GRADIENT_CENTRAL:
             c = g_g[a] / (2.0 * vol.spacing[a])
-            g_x = g_x + offset_scatter(vol, x + e, interpolation, c, camera_grad, g_vol)
-            g_x = g_x + offset_scatter(vol, x - e, interpolation, -c, camera_grad, g_vol)
+            g_x = g_x + offset_scatter(vol, x + e, interpolation, c, camera_grad, volume_grad, g_vol)
+            g_x = g_x + offset_scatter(vol, x - e, interpolation, -c, camera_grad, volume_grad, g_vol)
         else:
             c = g_g[a] / vol.spacing[a]
-            g_x = g_x + offset_scatter(vol, x + e, interpolation, c, camera_grad, g_vol)
+            g_x = g_x + offset_scatter(vol, x + e, interpolation, c, camera_grad, volume_grad, g_vol)
             g_0 -= c
     if scheme != GRADIENT_CENTRAL:
-        g_x = g_x + offset_scatter(vol, x, interpolation, g_0, camera_grad, g_vol)
+        g_x = g_x + offset_scatter(vol, x, interpolation, g_0, camera_grad, volume_grad, g_vol)
     return g_x
 
 
@@ -358,7 +370,7 @@ def box_face_axes(o: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2i:
 @wp.kernel
 def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, sh: ShadingParams, rp: RayParams, ray_offset: int, row_count: int, block: int,
                            image: wp.array(dtype=wp.vec4), weights: wp.array(dtype=wp.vec4), camera_grad: int,
-                           g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float),
+                           volume_grad: int, g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float),
                            g_vol: wp.array(dtype=float), g_origin: wp.array(dtype=wp.vec3),
                            g_dir: wp.array(dtype=wp.vec3), g_light: wp.array(dtype=wp.vec3)):
     """One ray per thread: re-march it and add its share of ``dL/d`` parameters.
@@ -387,6 +399,8 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
         ``dL/d rgba`` per pixel.
     camera_grad : int
         Nonzero: write ``g_origin`` and ``g_dir`` (trilinear only).
+    volume_grad : int
+        Nonzero: add to ``g_vol`` (zero: ``img.backward(volume=False)``; ``g_vol`` is then a dummy).
     g_tf, g_pos : wp.array
         This tile's partial TF gradients (added to).
     g_vol : wp.array(dtype=float)
@@ -475,11 +489,12 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
                 if shaded:
                     adj = shade_adjoint(sh, tf_color, gx, -d, g_c)
                     g_c = adj[0]
-                    g_shading_x = gradient_scatter(vol, x, rp.interpolation, rp.gradient, adj[1], camera_grad, g_vol)
+                    g_shading_x = gradient_scatter(vol, x, rp.interpolation, rp.gradient, adj[1], camera_grad,
+                                                   volume_grad, g_vol)
                     g_d = g_d - adj[2]  # to_eye = -d
                     g_l_light = g_l_light + adj[3]
                 g_s = tf_scatter(tf, s, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), g_tf, g_pos)
-                dsm = voxel_adjoint(vol, p, rp.interpolation, g_s, s, m, camera_grad, g_vol)
+                dsm = voxel_adjoint(vol, p, rp.interpolation, g_s, s, m, camera_grad, volume_grad, g_vol)
                 if camera_grad != 0:
                     g_p = dsm[0] * g_s + dsm[1] * (g_tau * kappa * length)
                     # A coordinate clamped to the grid does not move with the ray

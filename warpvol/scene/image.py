@@ -50,7 +50,7 @@ class Image:
         self.depth = None if depth is None else np.asarray(depth, dtype=np.float32)
         self.info = dict(info or {})
 
-    def backward(self, weights, *, camera=True):
+    def backward(self, weights, *, camera=True, volume=True):
         """Gradients of ``L = sum(weights * self.rgba)`` for an image rendered with
         ``wv.render(..., method="raycast", requires_grad=True)``.
 
@@ -66,6 +66,10 @@ class Image:
         camera : bool, optional
             Also compute ``.camera`` (default ``True``); ``False`` skips its per-sample work
             (``.camera`` is then ``None``; the other gradients are bit-identical).
+        volume : bool, optional
+            Also compute ``.volume`` (default ``True``); ``False`` skips the scatter to the voxels and
+            its volume-sized buffers (``.volume`` is then ``None``; the other gradients are
+            bit-identical): a TF fit needs neither this nor ``camera``.
 
         Returns
         -------
@@ -86,7 +90,7 @@ class Image:
         if fn is None:
             raise ValueError("img.backward needs an image rendered with wv.render(..., method='raycast', "
                              "requires_grad=True)")
-        return fn(weights, camera=camera)
+        return fn(weights, camera=camera, volume=volume)
 
     @property
     def shape(self):

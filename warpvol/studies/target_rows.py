@@ -75,6 +75,8 @@ TARGETS = {
                                    "<=", 1.5),
     "raycast fwd+bwd / fwd": ("requires_grad raycast: forward + img.backward / forward, bench at (size/2)^3 -> "
                               "(image/2)^2", "<=", 3.0),
+    "raycast fwd+bwd / fwd, tf only": ("the same with img.backward(w, camera=False, volume=False), the gradients a "
+                                       "TF fit uses", "<=", 3.0),
     "raycast backward peak (MiB)": ("extra peak memory of img.backward, bench at size^3 -> image^2, MiB", "<=", 300.0),
     "warpvol render cold (s)": ("`warpvol render` with an empty kernel cache, seconds", "<", 5.0),
     "warpvol render warm (s)": ("`warpvol render` warm, seconds", "<", 1.0),
@@ -198,8 +200,9 @@ def _peak_ratio(vol, tf, cam, method, options):
 
 
 def _backward_rows(size, image, repeats, ray):
-    """The two ``requires_grad`` rows: median (forward + backward) / median forward seconds at
-    ``(size / 2)^3 -> (image / 2)^2``; the peak allocations of one ``img.backward`` at ``size^3 -> image^2``."""
+    """The ``requires_grad`` rows: median (forward + backward) / median forward seconds at
+    ``(size / 2)^3 -> (image / 2)^2``, every gradient and the TF's alone (interleaved); the peak
+    allocations of one full ``img.backward`` at ``size^3 -> image^2``."""
     def scene(n, px):
         v = bench_volume(n)
         return v, Camera.orbit(v, azimuth=30.0, elevation=20.0, width=px, height=px)
@@ -208,21 +211,21 @@ def _backward_rows(size, image, repeats, ray):
     v, cam = scene(max(2, size // 2), max(1, image // 2))
     opt = dict(ray, step=ray["step"] * float(np.min(v.spacing)), requires_grad=True)
     w = np.ones((cam.height, cam.width, 4), np.float32)
-    fwd, bwd = [], []
-    for _ in range(repeats + 1):  # the first pair warms up
-        img = render(v, tf, cam, method="raycast", **opt)
-        t0 = time.perf_counter()
-        img.backward(w)
-        fwd.append(float(img.info["seconds"]))
-        bwd.append(time.perf_counter() - t0)
-    both = [f + b for f, b in zip(fwd[1:], bwd[1:])]
-    ratio = _ratio_row({"both": both, "forward": fwd[1:]}, "both", "forward")
+    fwd, both = {"all": [], "tf": []}, {"all": [], "tf": []}
+    for _ in range(repeats + 1):  # the first round warms up
+        for key, flags in (("all", {}), ("tf", {"camera": False, "volume": False})):
+            img = render(v, tf, cam, method="raycast", **opt)
+            t0 = time.perf_counter()
+            img.backward(w, **flags)
+            both[key].append(float(img.info["seconds"]) + time.perf_counter() - t0)
+            fwd[key].append(float(img.info["seconds"]))
+    ratios = [_ratio_row({"both": both[key][1:], "forward": fwd[key][1:]}, "both", "forward") for key in ("all", "tf")]
     v, cam = scene(size, image)
     img = render(v, tf, cam, method="raycast", **dict(opt, step=ray["step"] * float(np.min(v.spacing))))
     w = np.ones((cam.height, cam.width, 4), np.float32)
     _, py_bytes, warp_bytes = peak_memory(lambda: img.backward(w))
     total = py_bytes + (warp_bytes or 0)
-    return ratio, {"value": total / 2**20, "peak_python_bytes": py_bytes, "peak_warp_bytes": warp_bytes}
+    return (*ratios, {"value": total / 2**20, "peak_python_bytes": py_bytes, "peak_warp_bytes": warp_bytes})
 
 
 def _finish(key, row):
@@ -362,7 +365,8 @@ def run_targets(size=256, image=512, first_size=512, repeats=5, cli_repeats=5, t
     del big
 
     say("requires_grad forward + backward")
-    rows["raycast fwd+bwd / fwd"], rows["raycast backward peak (MiB)"] = _backward_rows(
+    (rows["raycast fwd+bwd / fwd"], rows["raycast fwd+bwd / fwd, tf only"],
+     rows["raycast backward peak (MiB)"]) = _backward_rows(
         size, image, repeats, dict(ray, step=step_voxels))
 
     # The command line in subprocesses
