@@ -100,7 +100,7 @@ def _projection(target, cam, i):
 
 
 def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0.0), init=None,
-                       max_iterations=100, tolerance=1e-12, progress=True, callback=None, **render_options):
+                       max_iterations=10, tolerance=1e-12, progress=True, callback=None, **render_options):
     """Reconstruct an absorption-only volume from projections (X-ray CT) by L-BFGS-B on the ray caster's gradients.
 
     Minimises ``L = mean_rays (tau - p)^2`` over the voxel scalars, ``tau = -ln(1 - A)`` the optical
@@ -129,7 +129,11 @@ def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0
     init : array_like (nz, ny, nx), optional
         The start (clipped into the TF's range); default ``lo`` everywhere (no material).
     max_iterations : int
-        At most this many L-BFGS-B iterations (default 100).
+        At most this many L-BFGS-B iterations (default 10). Real projections are inconsistent with any
+        voxel grid, so the error against the truth falls and then rises again (semi-convergence, as
+        SART's passes): on the 64³ Shepp–Logan study it is lowest near 10 iterations (module
+        docstring), which is why the default stops there; raise it for projections the grid can hold
+        exactly (rendered ones).
     tolerance : float
         scipy's ``ftol``: stop when an iteration lowers the loss by less than this relatively (the
         projected-gradient test is off: a mean over rays makes every voxel's gradient small).
