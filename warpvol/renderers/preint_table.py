@@ -2,9 +2,9 @@
 
 Nodes (:func:`preint_nodes`): a uniform grid of ``size`` nodes over the table's domain plus every TF
 control scalar inside it, and each TF piece narrower than ``PIECE_PARTS`` uniform cells cut into
-``PIECE_PARTS`` equal parts. A table over uniform nodes only has TF kinks (and narrow spikes) inside
-its cells, where the bilinear lookup cuts their corners; that error does not shrink with the step
-(it is a property of the table), so it was a floor under the image error. With the control scalars
+``PIECE_PARTS`` equal parts (``reference.preintegration.table_nodes``, rounded to float32). A table
+over uniform nodes only has TF kinks (and narrow spikes) inside its cells, where the bilinear lookup
+cuts their corners; that error does not shrink with the step (it is a property of the table), so it was a floor under the image error. With the control scalars
 as nodes the table is smooth inside every cell. At most ``MAX_EXTRA_NODES`` nodes are added: a TF
 with more pieces keeps only its control scalars, one with more than that many control scalars the
 uniform grid alone. Memory ``16 n^2`` bytes for ``n <= size + MAX_EXTRA_NODES`` nodes.
@@ -16,34 +16,6 @@ import numpy as np
 
 from .. import _parallel
 from ..kernels import classification
-
-#: Equal parts each narrow TF piece (narrower than this many uniform cells) is cut into.
-PIECE_PARTS = 8
-#: Most nodes added to the uniform grid (control scalars and piece cuts).
-MAX_EXTRA_NODES = 256
-
-
-def preintegration_domain(vol, tf):
-    """Scalar interval of the pre-integration table: the volume's values and the TF's points.
-
-    Parameters
-    ----------
-    vol : Volume
-        The volume.
-    tf : TransferFunction
-        The transfer function.
-
-    Returns
-    -------
-    lo, hi : float
-        The smallest interval holding both ranges (``hi = lo + 1`` when it would be empty).
-    """
-    vlo, vhi = vol.scalar_range
-    tlo, thi = tf.scalar_range
-    lo, hi = min(vlo, tlo), max(vhi, thi)
-    if hi <= lo:
-        hi = lo + 1.0
-    return lo, hi
 
 
 def preint_nodes(tf, lo, hi, size):
@@ -63,16 +35,11 @@ def preint_nodes(tf, lo, hi, size):
     ndarray, float32
         The nodes, first ``lo`` and last ``hi``, strictly increasing.
     """
-    uniform = lo + (hi - lo) * (np.arange(size, dtype=np.float64) / (size - 1))
-    xs = np.unique(tf.points[:, 0])
-    inside = xs[(xs > lo) & (xs < hi)]
-    width = np.diff(xs)
-    narrow = (width > 0) & (width < PIECE_PARTS * (hi - lo) / (size - 1))
-    cuts = (xs[:-1][narrow, None] + width[narrow, None] * (np.arange(1, PIECE_PARTS) / PIECE_PARTS)).ravel()
-    extra = np.concatenate([inside, cuts[(cuts > lo) & (cuts < hi)]])
-    if len(extra) > MAX_EXTRA_NODES:
-        extra = inside if len(inside) <= MAX_EXTRA_NODES else np.zeros(0)
-    return np.unique(np.concatenate([uniform, extra]).astype(np.float32))
+    # The reference's float64 nodes (one definition for both; imported here, off the render path's
+    # start-up), rounded to the kernels' float32
+    from ..reference.preintegration import table_nodes
+
+    return np.unique(table_nodes(tf, (lo, hi), size).astype(np.float32))
 
 
 def preint_params(wp, vol, tf, step, size, device, threads):
@@ -83,7 +50,8 @@ def preint_params(wp, vol, tf, step, size, device, threads):
     wp : module
         The ``warp`` module (imported by the caller).
     vol : Volume
-        The volume. Its scalar range and the TF's set the table's domain (:func:`preintegration_domain`).
+        The volume. Its scalar range and the TF's set the table's domain
+        (``reference.preintegration.preintegration_domain``).
     tf : TransferFunction
         The transfer function.
     step : float
@@ -99,6 +67,7 @@ def preint_params(wp, vol, tf, step, size, device, threads):
     -------
     PreintParams
     """
+    from ..reference.preintegration import preintegration_domain  # the reference's table domain
     from .scene_params import _PREINT_CACHE, _cache_get, tf_params
 
     lo, hi = preintegration_domain(vol, tf)

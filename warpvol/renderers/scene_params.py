@@ -19,7 +19,7 @@ from .. import _parallel
 from ..kernels import classification, constants, geometry, macrocells, sampling, shading
 from . import cell_grid, empty_flags
 from .empty_flags import tf_max_opacity_on  # noqa: F401  (its old home)
-from .preint_table import dummy_preint_params, preint_params, preintegration_domain  # noqa: F401 (re-exported)
+from .preint_table import dummy_preint_params, preint_params  # noqa: F401 (re-exported)
 
 _lock = threading.RLock()
 _TF_CACHE: OrderedDict = OrderedDict()
