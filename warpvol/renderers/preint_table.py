@@ -4,8 +4,9 @@ Nodes (:func:`preint_nodes`): a uniform grid of ``size`` nodes over the table's 
 control scalar inside it, and each TF piece narrower than ``PIECE_PARTS`` uniform cells cut into
 ``PIECE_PARTS`` equal parts (``reference.preintegration.table_nodes``, rounded to float32). A table
 over uniform nodes only has TF kinks (and narrow spikes) inside its cells, where the bilinear lookup
-cuts their corners; that error does not shrink with the step (it is a property of the table), so it was a floor under the image error. With the control scalars
-as nodes the table is smooth inside every cell. At most ``MAX_EXTRA_NODES`` nodes are added: a TF
+cuts their corners; that error does not shrink with the step (it is a property of the table), so
+it was a floor under the image error. With the control scalars as nodes the table is smooth inside
+every cell. At most ``MAX_EXTRA_NODES`` nodes are added: a TF
 with more pieces keeps only its control scalars, one with more than that many control scalars the
 uniform grid alone. Memory ``16 n^2`` bytes for ``n <= size + MAX_EXTRA_NODES`` nodes.
 """
