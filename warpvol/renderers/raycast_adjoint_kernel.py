@@ -18,7 +18,11 @@ the ray once, front to back as the forward kernel did (the same sampling, classi
 compositing ``@wp.func``s in the same order, so it stops at the same segment under early termination),
 with ``T_{j+1} B_j = (C, A) - acc_{j+1}``, the forward image less what lies in front, and
 ``T_j = exp(-sum tau)`` from float64 sums of the optical depths: no division by ``1 - alpha``
-(which an opaque segment would make 0/0). Memory is O(pixels + parameters).
+(which an opaque segment would make 0/0). Memory is O(pixels + parameters). A transparent sample
+(``tau = 0``) leaves ``T`` as it is (no ``exp``), and where ``dL/ds`` and ``dL/dm`` are 0 (the TF's opacity
+and its slope both 0 there) the scatters to the voxels and the sample point, which would add only
+zeros, are skipped: the same gradients, cheaper in empty space (the TF's own gradient still visits
+every sample: raising a transparent piece's opacity changes the image).
 
 With ``shading`` the composited colour is ``shade(c, grad f, -d)`` (Blinn-Phong): its adjoint
 (``shade_adjoint``) chains to the TF colour, to the light vector and the view direction, and to the
@@ -475,9 +479,10 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
                     g_tau = wp.dot(w_rgb, color)
                 else:
                     t_before = t_front
-                    tau_front += wp.float64(tau)
-                    t_after = float(wp.exp(-tau_front))
-                    t_front = t_after
+                    if tau != 0.0:  # else exp(-tau_front) is unchanged: no exp in transparent space
+                        tau_front += wp.float64(tau)
+                        t_front = float(wp.exp(-tau_front))
+                    t_after = t_front
                     if rgba[3] > 0.0:
                         acc = composite_model(acc, color, alpha, model, 1)  # the forward pass's arithmetic
                     if model != MODEL_ABSORPTION:
@@ -489,14 +494,21 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
                 if shaded:
                     adj = shade_adjoint(sh, tf_color, gx, -d, g_c)
                     g_c = adj[0]
-                    g_shading_x = gradient_scatter(vol, x, rp.interpolation, rp.gradient, adj[1], camera_grad,
-                                                   volume_grad, g_vol)
+                    g_g = adj[1]
+                    # A zero dL/d gradient (a transparent sample: g_c = 0) scatters zeros: skipped
+                    if g_g[0] != 0.0 or g_g[1] != 0.0 or g_g[2] != 0.0:
+                        g_shading_x = gradient_scatter(vol, x, rp.interpolation, rp.gradient, g_g, camera_grad,
+                                                       volume_grad, g_vol)
                     g_d = g_d - adj[2]  # to_eye = -d
                     g_l_light = g_l_light + adj[3]
                 g_s = tf_scatter(tf, s, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), g_tf, g_pos)
-                dsm = voxel_adjoint(vol, p, rp.interpolation, g_s, s, m, camera_grad, volume_grad, g_vol)
+                # The voxels and the sample point get dL/ds = g_s and dL/dm = g_tau kappa length: where
+                # both are 0 (a sample where the TF's opacity and its slope are 0) that adds only zeros
+                g_m = g_tau * kappa * length
+                dsm = voxel_adjoint(vol, p, rp.interpolation, g_s, s, m, camera_grad * int(g_s != 0.0 or g_m != 0.0),
+                                    volume_grad * int(g_s != 0.0), g_vol)
                 if camera_grad != 0:
-                    g_p = dsm[0] * g_s + dsm[1] * (g_tau * kappa * length)
+                    g_p = dsm[0] * g_s + dsm[1] * g_m
                     # A coordinate clamped to the grid does not move with the ray
                     q = p0 + tm * dp
                     for k in range(3):
