@@ -43,7 +43,7 @@ thread count.
 
 import warp as wp
 
-from ..kernels.classification import TFParams, extinction, opacity, tf_eval
+from ..kernels.classification import TFParams, extinction, opacity
 from ..kernels.constants import GRADIENT_CENTRAL, INFINITE_DISTANCE, INTERP_NEAREST, MODEL_ABSORPTION, MODEL_EMISSION
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.optical_models import composite_model
@@ -75,11 +75,52 @@ def extinction_derivative(a: float, inv_unit_distance: float) -> float:
 
 
 @wp.func
-def tf_scatter(tf: TFParams, s: float, g: wp.vec4, g_tf: wp.array(dtype=wp.vec4),
+def tf_segment(tf: TFParams, s: float) -> int:
+    """The segment ``i`` with ``s_i <= s < s_{i+1}`` (the last one for ``s = s_{n-1}``), found as
+    ``classification.tf_eval`` finds it: searched once per sample for both ``tf_value`` and
+    ``tf_scatter``.
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function.
+    s : float
+        The sample's scalar, in ``[tf.lo, tf.hi]``.
+    """
+    b = wp.min(int((s - tf.lo) * tf.inv_bucket_width), tf.buckets - 1)
+    i = tf.bucket_first[b]
+    while i < tf.count - 2 and s >= tf.scalars[i + 1]:
+        i += 1
+    return i
+
+
+@wp.func
+def tf_value(tf: TFParams, s: float, i: int) -> wp.vec4:
+    """``classification.tf_eval(tf, s)`` bit for bit, given ``i = tf_segment(tf, s)`` where
+    ``tf.lo <= s <= tf.hi`` (``i`` is unused outside).
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function.
+    s : float
+        The scalar (not NaN).
+    i : int
+        Its segment.
+    """
+    if s <= tf.lo:
+        return tf.rgba[0]
+    if s >= tf.hi:
+        return tf.rgba[tf.count - 1]
+    return tf.rgba[i] + (s - tf.scalars[i]) * tf.slopes[i]
+
+
+@wp.func
+def tf_scatter(tf: TFParams, s: float, i: int, g: wp.vec4, g_tf: wp.array(dtype=wp.vec4),
                g_pos: wp.array(dtype=float)) -> float:
     """Add ``g = dL/d(r, g, b, a)`` at scalar ``s`` to the control points; return ``dL/ds``.
 
-    Inside ``[s_i, s_{i+1})`` (found as ``tf_eval`` finds it) the value is ``(1 - f) P_i + f P_{i+1}``
+    Inside ``[s_i, s_{i+1})`` (``i = tf_segment(tf, s)``) the value is ``(1 - f) P_i + f P_{i+1}``
     with ``f = (s - s_i) / (s_{i+1} - s_i)``: ``dP_i = 1 - f``, ``dP_{i+1} = f``, ``d/ds = slope``,
     ``d/ds_i = slope (f - 1)``, ``d/ds_{i+1} = -slope f``. Outside the TF's range the end point's value
     is taken whole; at the range's ends ``s = s_0`` and ``s = s_{n-1}`` the inward one-sided
@@ -91,6 +132,8 @@ def tf_scatter(tf: TFParams, s: float, g: wp.vec4, g_tf: wp.array(dtype=wp.vec4)
         The transfer function.
     s : float
         The sample's scalar.
+    i : int
+        Its segment where ``tf.lo <= s <= tf.hi`` (unused outside).
     g : wp.vec4
         ``dL/d(r, g, b, a)`` of the sample.
     g_tf : wp.array(dtype=wp.vec4)
@@ -104,10 +147,6 @@ def tf_scatter(tf: TFParams, s: float, g: wp.vec4, g_tf: wp.array(dtype=wp.vec4)
     if s > tf.hi:
         g_tf[tf.count - 1] = g_tf[tf.count - 1] + g
         return 0.0
-    b = wp.min(int((s - tf.lo) * tf.inv_bucket_width), tf.buckets - 1)
-    i = tf.bucket_first[b]
-    while i < tf.count - 2 and s >= tf.scalars[i + 1]:
-        i += 1
     width = tf.scalars[i + 1] - tf.scalars[i]
     f = float(0.0)
     if width > 0.0:
@@ -459,7 +498,10 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
             s = sm[0]
             m = sm[1]
             if m > 0.0:
-                rgba = tf_eval(tf, s)
+                seg = int(0)
+                if s >= tf.lo and s <= tf.hi:
+                    seg = tf_segment(tf, s)
+                rgba = tf_value(tf, s, seg)
                 color = wp.vec3(rgba[0], rgba[1], rgba[2])
                 if model == MODEL_ABSORPTION:
                     color = wp.vec3(0.0, 0.0, 0.0)
@@ -501,7 +543,7 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
                                                        volume_grad, g_vol)
                     g_d = g_d - adj[2]  # to_eye = -d
                     g_l_light = g_l_light + adj[3]
-                g_s = tf_scatter(tf, s, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), g_tf, g_pos)
+                g_s = tf_scatter(tf, s, seg, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), g_tf, g_pos)
                 # The voxels and the sample point get dL/ds = g_s and dL/dm = g_tau kappa length: where
                 # both are 0 (a sample where the TF's opacity and its slope are 0) that adds only zeros
                 g_m = g_tau * kappa * length
