@@ -23,7 +23,7 @@ measured value and ``passed``. How each kind of row is measured:
   shaded) in a subprocess, ``cli_repeats`` runs of each, cold (a fresh, empty ``WARP_CACHE_PATH``) and
   warm alternating; seconds, median, min and max.
 - **Pareto headline** (``result["pareto"]``): the time at equal error on the bench scene: each candidate
-  (ray casting at 1 to 4 voxels, shear-warp, 2-D and 3-D slicing, splatting) is scored by its RMSE
+  (ray casting at 1 to 16 voxels, shear-warp, 2-D and 3-D slicing, splatting) is scored by its RMSE
   against a converged ray cast (1/8 of the step, exact TF at every sample, the same early
   termination), and the cheapest one whose RMSE is no worse than VTK ``fixed_point`` at one voxel is
   reported as a ratio of median times to VTK's (aim <= 0.25).
@@ -82,7 +82,10 @@ TARGETS = {
     "warpvol render warm (s)": ("`warpvol render` warm, seconds", "<", 1.0),
 }
 PARETO_AIM = 0.25
-PARETO_STEPS = (1.0, 1.5, 2.0, 3.0, 4.0)
+#: Ray-casting sample distances (voxels) of the Pareto candidates: the cheapest setting within VTK's
+#: error is searched up to 16 voxels, where the bench scene's RMSE (1.8e-3 at 256^3 -> 256^2) nears
+#: VTK fixed_point's at one voxel (3e-3 to 5e-3)
+PARETO_STEPS = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0)
 
 
 def zero_min_scene(vol):
