@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _validate
+from . import regularize
 from ..scene.camera import Camera
 from ..scene.image import Image
 from ..scene.transfer import TransferFunction
@@ -100,13 +101,16 @@ def _projection(target, cam, i):
 
 
 def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0.0), init=None,
-                       max_iterations=10, tolerance=1e-12, progress=True, callback=None, **render_options):
+                       max_iterations=10, tolerance=1e-12, regularization=0.0, regularizer="tv",
+                       tv_epsilon=1e-3, progress=True, callback=None, **render_options):
     """Reconstruct an absorption-only volume from projections (X-ray CT) by L-BFGS-B on the ray caster's gradients.
 
     Minimises ``L = mean_rays (tau - p)^2`` over the voxel scalars, ``tau = -ln(1 - A)`` the optical
     depth of ``wv.render(vol, tf, cam, method="raycast", model="absorption", requires_grad=True)``
     (the forward pass's line integral of ``kappa = tf.extinction(s)``, exactly) and ``p`` the target's,
-    within the TF's scalar range (``[lo, hi]`` per voxel: the extinction stays non-negative). With
+    within the TF's scalar range (``[lo, hi]`` per voxel: the extinction stays non-negative), plus
+    ``regularization * R(u)`` with ``R`` a smoothed total variation or Tikhonov term of the scalars
+    normalised to that range (:mod:`warpvol.inverse.regularize`). With
     :func:`extinction_tf` (extinction linear in the scalar) the loss is a convex quadratic of the voxels
     (module docstring); the reconstructed extinction is ``tf.extinction(result.volume.data)``.
 
@@ -137,6 +141,13 @@ def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0
     tolerance : float
         scipy's ``ftol``: stop when an iteration lowers the loss by less than this relatively (the
         projected-gradient test is off: a mean over rays makes every voxel's gradient small).
+    regularization : float
+        The weight of the regulariser (>= 0; default 0, none). With a weight the minimiser is the
+        regularised solution, so iterating to convergence is well defined (module docstring).
+    regularizer : {"tv", "tikhonov"}
+        Smoothed total variation (edges kept) or first-order Tikhonov (everything smoothed).
+    tv_epsilon : float
+        The total variation's smoothing, in units of the TF's scalar range (> 0).
     progress : bool
         Show a tqdm progress bar with the loss (default True).
     callback : callable, optional
@@ -153,8 +164,6 @@ def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0
         ``.loss``, ``.loss_history``, ``.seconds``, ``.iterations``, ``.interrupted`` (Ctrl-C keeps
         the best evaluation so far).
     """
-    from ..rendering import render
-
     if not isinstance(tf, TransferFunction) or type(tf) is not TransferFunction or tf.needs_gradient:
         raise TypeError(f"tf must be a warpvol.TransferFunction without gradient opacity, got {type(tf).__name__}")
     cams, targets = list(cams), list(targets)
@@ -169,6 +178,9 @@ def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0
     if len(shape) != 3 or min(shape) < 2:
         raise ValueError(f"shape must be (nz, ny, nx) with at least 2 voxels per axis, got {shape}")
     max_iterations = _validate.integer("max_iterations", max_iterations, low=1)
+    regularization = _validate.real_number("regularization", regularization, low=0.0)
+    regularizer = _validate.choice("regularizer", regularizer, regularize.REGULARIZERS)
+    tv_epsilon = _validate.real_number("tv_epsilon", tv_epsilon, low=0.0, low_open=True)
     tolerance = _validate.real_number("tolerance", tolerance, low=0.0)
     for name in ("requires_grad", "method", "model"):
         if name in render_options:
@@ -185,6 +197,24 @@ def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0
         if x0.shape != shape or not np.all(np.isfinite(x0)):
             raise ValueError(f"init must be a finite array of shape {shape}, got shape {x0.shape}")
         x0 = np.clip(x0, lo, hi).ravel()
+
+    fun, make_volume = _objective(depths, cams, template, tf, regularization, regularizer, tv_epsilon,
+                                  render_options)
+    step = None if callback is None else (lambda x: callback(make_volume(x)))
+    x, loss, history, iterations, interrupted, seconds = minimize(
+        fun, x0, [(lo, hi)] * x0.size, max_iterations=max_iterations, tolerance=tolerance, progress=progress,
+        desc="reconstruct_volume", gtol=0.0, callback=step)
+    return InverseResult(volume=make_volume(x), loss_history=history, seconds=seconds, iterations=iterations,
+                         interrupted=interrupted, loss=loss)
+
+
+def _objective(depths, cams, template, tf, regularization, regularizer, tv_epsilon, render_options):
+    """``reconstruct_volume``'s loss and gradient in the flat scalars ``x`` (``fun(x) -> (L, dL/dx)``),
+    and ``make_volume(x)``, the ``wv.Volume`` of ``x`` clipped into the TF's range."""
+    from ..rendering import render
+
+    lo, hi = (float(v) for v in tf.scalar_range)
+    shape = template.data.shape
     rays = sum(d.size for d in depths)
 
     def make_volume(x):
@@ -202,11 +232,11 @@ def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0
             weights = np.zeros(img.rgba.shape, np.float32)
             weights[..., 3] = 2.0 * r / (rays * transmittance)  # dL/dA, A = 1 - exp(-tau)
             grad += img.backward(weights, camera=False).volume
+        if regularization > 0.0:
+            value, g_u = regularize.penalty((np.clip(x, lo, hi).reshape(shape) - lo) / (hi - lo), regularizer,
+                                            tv_epsilon)
+            loss += regularization * value
+            grad += (regularization / (hi - lo)) * g_u
         return loss, grad.ravel()
 
-    step = None if callback is None else (lambda x: callback(make_volume(x)))
-    x, loss, history, iterations, interrupted, seconds = minimize(
-        fun, x0, [(lo, hi)] * x0.size, max_iterations=max_iterations, tolerance=tolerance, progress=progress,
-        desc="reconstruct_volume", gtol=0.0, callback=step)
-    return InverseResult(volume=make_volume(x), loss_history=history, seconds=seconds, iterations=iterations,
-                         interrupted=interrupted, loss=loss)
+    return fun, make_volume
