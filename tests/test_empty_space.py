@@ -4,7 +4,10 @@
   ramp that rises from 0 there) is flagged empty; skipping it changes no bit of the image.
 - ``tf_zero_at`` claims "adds nothing" only where a constant volume of that value renders exactly 0,
   and the step-table cell test replaces the old one-table-spacing margin without losing exactness.
-- The separable numpy min/max reduction equals ``macrocells.minmax_kernel`` bit for bit.
+- The separable numpy min/max reduction equals ``macrocells.minmax_kernel`` bit for bit, also in its
+  one-read form (``cell_grid.block_minmax``, any band and thread count), and on a new float32
+  volume it is the scan for invalid voxels: ``has_invalid`` and ``scalar_range`` as ``Volume``
+  finds them, the masked kernel's grid with NaN / Inf voxels, the same images.
 """
 
 import numpy as np
@@ -13,7 +16,7 @@ import pytest
 import warpvol as wv
 from warpvol import _device
 from warpvol.kernels import macrocells
-from warpvol.renderers import empty_flags, raycast, scene_params as _scene
+from warpvol.renderers import cell_grid, empty_flags, raycast, scene_params as _scene
 
 RAMP = wv.TransferFunction.from_colormap("viridis", opacity=[(0.25, 0.0), (1.25, 0.8)], range=(0.25, 1.25),
                                          unit_distance=4.0)  # opacity 0 only at the minimum 0.25
@@ -134,6 +137,60 @@ def test_numpy_minmax_grid_equals_the_kernel(shape, size):
                       0, size, 0, grid])
     _, mm = _scene.minmax_grid(wp, wv.Volume(field), size, "cpu", 3)
     assert np.array_equal(mm, grid.numpy())  # tolerance 0: min and max are exact in any order
+
+
+@pytest.mark.parametrize("shape, size", [((17, 9, 33), 8), ((16, 24, 8), 3), ((41, 2, 3), 16), ((10, 11, 12), 4)])
+def test_one_read_minmax_equals_the_two_reductions(shape, size):
+    """Reference: ``block_reduce`` with ``np.minimum`` and with ``np.maximum`` (the earlier path, equal to
+    the kernel above); bands of one row, of two and of whole slices, on 1 to 3 threads: exact."""
+    field = np.random.default_rng(3).standard_normal(shape).astype(np.float32)
+    cells = tuple(max(1, -(-(n - 1) // size)) for n in shape)
+    ref = np.stack([cell_grid.block_reduce(field, size, cells, fn, 1) for fn in (np.minimum, np.maximum)], axis=-1)
+    row = field.itemsize * (size + 3) * shape[2]  # the bytes of one band row
+    for band in (1, 2 * row, 1 << 20):
+        for threads in (1, 2, 3):
+            mm = cell_grid.block_minmax(field, size, cells, threads, band_bytes=band)
+            assert mm.flags.c_contiguous and np.array_equal(mm, ref)  # tolerance 0: min / max are exact
+
+
+@pytest.mark.parametrize("where, value", [(None, 0.0), ((0, 0, 0), np.nan), ((16, 8, 32), np.nan),
+                                          ((5, 3, 17), np.inf), ((9, 0, 8), -np.inf)])
+def test_grid_of_a_new_volume_is_its_invalid_scan(where, value):
+    """References: a second, untouched ``Volume`` of the same samples (``has_invalid`` by np.min / np.max,
+    ``scalar_range`` over ``np.isfinite``) and ``minmax_kernel`` on the zero-filled field with its mask.
+    Building the grid first (what a first ray-cast frame does) records the same ``has_invalid`` and
+    range, and the grid is the masked kernel's; invalid voxels at a corner, the last voxel, inside."""
+    wp = _device.warp()
+    field = np.random.default_rng(5).standard_normal((17, 9, 33)).astype(np.float32)
+    if where is not None:
+        field[where] = value
+    ref = wv.Volume(field)
+    vol = wv.Volume(field)
+    _, mm = _scene.minmax_grid(wp, vol, 8, "cpu", 2)
+    assert vol._derived["has_invalid"] is (where is not None) and ref.has_invalid is (where is not None)
+    assert vol.scalar_range == ref.scalar_range  # exact: the same float32 extremes
+    cells = mm.shape[:3]
+    grid = wp.empty(cells, dtype=wp.vec2, device="cpu")
+    wp.launch(macrocells.minmax_kernel, dim=cells, device="cpu",
+              inputs=[wp.array(ref.as_float32(), dtype=float, device="cpu"),
+                      wp.array(ref.finite_mask.astype(np.float32), dtype=float, device="cpu"), int(ref.has_invalid),
+                      8, 0, grid])
+    assert np.array_equal(mm, grid.numpy())  # tolerance 0
+
+
+@pytest.mark.parametrize("invalid", [False, True])
+def test_first_frame_scan_keeps_the_image(invalid):
+    """Reference: a render of a volume whose ``has_invalid`` was found first (by ``Volume``, as before the
+    grid scanned for it), threads=1. A new volume rendered first (its grid is the scan) on 1 and 2
+    threads gives the identical image."""
+    cam = wv.Camera.orbit(plateau_scene(), azimuth=25, elevation=15, width=20, height=20)
+    known = plateau_scene(invalid=invalid)
+    assert known.has_invalid is invalid
+    ref = wv.render(known, RAMP, cam, step=0.5, threads=1)
+    assert ref.alpha.max() > 0.1
+    for threads in (1, 2):
+        img = wv.render(plateau_scene(invalid=invalid), RAMP, cam, step=0.5, threads=threads)
+        assert np.array_equal(img.rgba, ref.rgba)  # tolerance 0
 
 
 def test_table_zero_cells_kept_per_table():

@@ -4,12 +4,14 @@ Cell ``K`` along an axis covers voxels ``K B - 1 ... (K+1) B + 1`` (``macrocells
 apron). The reduction runs along z on slabs of cells on a thread pool (numpy releases the GIL), then
 along y and x on the 1/B and 1/B^2 smaller results; min and max are exact in any order, so the grid
 equals the kernel's bit for bit, several times faster (vectorised, no per-voxel index arithmetic).
+``block_minmax`` (what the renderers use) takes min and max from one read of the samples, a cell
+layer at a time in cache-sized bands; ``block_reduce`` is the plain one-function form.
 """
 
 import numpy as np
 
 
-def reduce_axis0(a, size, k0, k1, fn):
+def reduce_axis0(a, size, k0, k1, fn, out=None):
     """``fn``-reduction of ``a`` along axis 0 over the voxels ``K B - 1 ... (K+1) B + 1`` of cells
     ``K = k0 ... k1 - 1`` (the apron of ``macrocells.minmax_kernel``).
 
@@ -23,9 +25,12 @@ def reduce_axis0(a, size, k0, k1, fn):
         The cells ``[k0, k1)`` to compute (every cell has at least one voxel of its own).
     fn : numpy.ufunc
         ``np.minimum`` or ``np.maximum``.
+    out : numpy.ndarray, optional
+        Where to write the ``(k1 - k0,) + a.shape[1:]`` result (default a new array).
     """
     n = a.shape[0]
-    out = np.empty((k1 - k0,) + a.shape[1:], dtype=a.dtype)
+    if out is None:
+        out = np.empty((k1 - k0,) + a.shape[1:], dtype=a.dtype)
     full = max(k0, min(k1, n // size))  # cells before it have a complete core of B voxels
     if full > k0:
         fn.reduce(a[k0 * size:full * size].reshape((full - k0, size) + a.shape[1:]), axis=1, out=out[:full - k0])
@@ -37,6 +42,36 @@ def reduce_axis0(a, size, k0, k1, fn):
     for d in (0, 1):  # apron after: voxels (K+1) B and (K+1) B + 1
         nxt = a[(k0 + 1) * size + d::size][:k1 - k0]
         fn(out[:len(nxt)], nxt, out=out[:len(nxt)])
+    return out
+
+
+def reduce_last(a, size, cells, fn):
+    """``reduce_axis0`` of all ``cells`` along the last axis, where the samples are contiguous.
+
+    Parameters
+    ----------
+    a : numpy.ndarray
+        The values, reduced along their last axis (C-contiguous).
+    size : int
+        The cell size ``B``.
+    cells : int
+        The cells to compute (every cell has at least one voxel of its own).
+    fn : numpy.ufunc
+        ``np.minimum`` or ``np.maximum``.
+    """
+    n = a.shape[-1]
+    lead = a.shape[:-1]
+    out = np.empty(lead + (cells,), dtype=a.dtype)
+    full = min(cells, n // size)
+    if full:
+        fn.reduce(a[..., :full * size].reshape(lead + (full, size)), axis=-1, out=out[..., :full])
+    for k in range(full, cells):
+        fn.reduce(a[..., k * size:(k + 1) * size], axis=-1, out=out[..., k])
+    if cells > 1:  # apron before: voxel K B - 1
+        fn(out[..., 1:], a[..., size - 1:(cells - 1) * size:size], out=out[..., 1:])
+    for d in (0, 1):  # apron after: voxels (K+1) B and (K+1) B + 1
+        nxt = a[..., size + d::size][..., :cells]
+        fn(out[..., :nxt.shape[-1]], nxt, out=out[..., :nxt.shape[-1]])
     return out
 
 
@@ -75,3 +110,59 @@ def block_reduce(vals, size, cells, fn, threads):
                                              range(chunks))), axis=0)
     y = np.moveaxis(reduce_axis0(np.moveaxis(z, 1, 0), size, 0, cells[1], fn), 0, 1)
     return np.moveaxis(reduce_axis0(np.moveaxis(y, 2, 0), size, 0, cells[2], fn), 0, 2)
+
+
+def block_minmax(vals, size, cells, threads, band_bytes=1 << 20):
+    """``(min, max)`` per macro cell (``block_reduce`` of both) reading the samples once from memory.
+
+    The z pass takes one cell layer at a time on bands of rows of about ``band_bytes`` (its
+    ``size + 3`` slices), the minimum and then the maximum, so the second reduction reads the band
+    from cache; layers are split over ``threads`` threads. NaN propagates through ``np.minimum`` and
+    ``np.maximum`` and an infinity reaches its cell's max or min, so the grid is all finite exactly
+    when the samples are (every voxel lies in some cell): the caller's scan for invalid voxels.
+
+    Parameters
+    ----------
+    vals : numpy.ndarray
+        ``(nz, ny, nx)`` float32 samples.
+    size : int
+        The cell size ``B``.
+    cells : tuple of int
+        Cells per axis, ``ceil((n - 1) / B)`` (at least 1).
+    threads : int
+        Threads for the z pass.
+    band_bytes : int, optional
+        The size of a band of one cell layer (default 1 MiB, a core's L2 cache).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``cells + (2,)`` float32, C-contiguous: ``[..., 0]`` the min, ``[..., 1]`` the max.
+    """
+    kc = cells[0]
+    ny, nx = vals.shape[1:]
+    rows = max(1, int(band_bytes) // (vals.itemsize * (size + 3) * nx))
+    fns = (np.minimum, np.maximum)
+    z = np.empty((2, kc, ny, nx), dtype=vals.dtype)
+
+    def layers(k0, k1):
+        for k in range(k0, k1):
+            for y0 in range(0, ny, rows):
+                band = vals[:, y0:y0 + rows]
+                for f, fn in enumerate(fns):
+                    reduce_axis0(band, size, k, k + 1, fn, out=z[f, k:k + 1, y0:y0 + rows])
+
+    chunks = max(1, min(int(threads), kc))
+    bounds = np.linspace(0, kc, chunks + 1).astype(int)
+    if chunks == 1:
+        layers(0, kc)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=chunks) as pool:
+            list(pool.map(lambda c: layers(bounds[c], bounds[c + 1]), range(chunks)))
+    out = np.empty(tuple(cells) + (2,), dtype=vals.dtype)
+    for f, fn in enumerate(fns):
+        y = np.moveaxis(reduce_axis0(np.moveaxis(z[f], 1, 0), size, 0, cells[1], fn), 0, 1)
+        out[..., f] = reduce_last(np.ascontiguousarray(y), size, cells[2], fn)
+    return out

@@ -355,7 +355,9 @@ def render_brick(vol, tf, cam, opt, brick):
     device, threads = opt["device"], opt["threads"]
     model = opt["model"]
 
-    # Scene structs (cached derived arrays)
+    # Scene structs (cached derived arrays). The macro-cell grid first: for a new float32 volume its
+    # reduction is also the scan for invalid voxels (scene_params.minmax_grid), one read for both
+    scene_params.minmax_grid(wp, vol, opt["macrocell_size"], device, threads)
     cls = opt["classification"]
     # At the voxel centres interpolated differences are the central ones (pre-classification by |grad f|)
     per_voxel = opt["gradient"] in PER_VOXEL_GRADIENTS

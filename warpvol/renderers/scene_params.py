@@ -441,12 +441,27 @@ def classified_volume(wp, vol, tf, device, threads, kernel=None, name="classifie
         return out
 
 
+def _record_scan(vol, mm):
+    """Record ``vol.has_invalid`` (and, when finite, ``vol.scalar_range``) from the min / max grid of
+    its raw float32 samples: NaN propagates through the grid's min and max and an infinity reaches
+    one of them, and every voxel lies in a cell, so the grid is finite exactly when the volume is and
+    then its extreme cells give the range, exactly as ``Volume.has_invalid`` would find them."""
+    finite = bool(np.isfinite(mm).all())
+    vol._derived["has_invalid"] = not finite
+    if finite:
+        vol._derived.setdefault("scalar_range", (float(mm[..., 0].min()), float(mm[..., 1].max())))
+
+
 def minmax_grid(wp, vol, size, device, threads):
     """Per-macro-cell (min, max) as a Warp array and its numpy copy (cached per volume).
 
-    Without invalid voxels a separable numpy block reduction (z slabs on ``threads`` threads, then y
-    and x) builds it, several times faster than ``macrocells.minmax_kernel`` at 512^3 and equal to
-    it bit for bit (min and max are exact); with invalid voxels the kernel leaves them out.
+    Without invalid voxels a separable numpy block reduction (``cell_grid.block_minmax``: z layers on
+    ``threads`` threads, both min and max from one read, then y and x) builds it, several times faster
+    than ``macrocells.minmax_kernel`` at 512^3 and equal to it bit for bit (min and max are exact);
+    with invalid voxels the kernel leaves them out. For float32 samples whose ``has_invalid`` is not
+    yet known the reduction runs on the raw samples first and is that scan as well (``_record_scan``),
+    so a new volume is read once for both; only a volume that turns out to hold invalid voxels pays
+    the kernel after it.
 
     Parameters
     ----------
@@ -472,6 +487,13 @@ def minmax_grid(wp, vol, size, device, threads):
     with _lock:
         if key not in vol._derived:
             cells = tuple(max(1, -(-(n - 1) // size)) for n in vol.shape)
+            # float32 samples not yet scanned for invalid voxels: the grid of the raw samples is that
+            # scan (one read of the volume for both, see cell_grid.block_minmax)
+            raw = vol.data.dtype == np.float32 and "has_invalid" not in vol._derived
+            if raw or not vol.has_invalid:
+                mm = cell_grid.block_minmax(vol.data if raw else vol.as_float32(), size, cells, threads)
+                if raw:
+                    _record_scan(vol, mm)
             if vol.has_invalid:
                 arrays = _volume_arrays(wp, vol, device)
                 grid = wp.empty(cells, dtype=wp.vec2, device=device)
@@ -481,10 +503,8 @@ def minmax_grid(wp, vol, size, device, threads):
                     device=device, threads=threads, tile=max(1, cells[0] // (2 * max(threads, 1))))
                 mm = grid.numpy()
             else:
-                # Separable block reduction in numpy (vectorised, threads over slabs): min and max are
+                # Separable block reduction in numpy (vectorised, threads over layers): min and max are
                 # exact, so the grid equals the kernel's
-                mm = np.ascontiguousarray(np.stack([cell_grid.block_reduce(vol.as_float32(), size, cells, fn, threads)
-                                                    for fn in (np.minimum, np.maximum)], axis=-1))
                 grid = wp.array(mm, dtype=wp.vec2, device=device)
             vol._derived[key] = (grid, mm)
         return vol._derived[key]
