@@ -117,9 +117,11 @@ def block_minmax(vals, size, cells, threads, band_bytes=1 << 20):
 
     The z pass takes one cell layer at a time on bands of rows of about ``band_bytes`` (its
     ``size + 3`` slices), the minimum and then the maximum, so the second reduction reads the band
-    from cache; layers are split over ``threads`` threads. NaN propagates through ``np.minimum`` and
-    ``np.maximum`` and an infinity reaches its cell's max or min, so the grid is all finite exactly
-    when the samples are (every voxel lies in some cell): the caller's scan for invalid voxels.
+    from cache, and the layer's y and x passes follow while its z result is in cache; layers are
+    split over ``threads`` threads, so every pass runs on all of them. NaN propagates through
+    ``np.minimum`` and ``np.maximum`` and an infinity reaches its cell's max or min, so the grid is
+    all finite exactly when the samples are (every voxel lies in some cell): the caller's scan for
+    invalid voxels.
 
     Parameters
     ----------
@@ -130,7 +132,7 @@ def block_minmax(vals, size, cells, threads, band_bytes=1 << 20):
     cells : tuple of int
         Cells per axis, ``ceil((n - 1) / B)`` (at least 1).
     threads : int
-        Threads for the z pass.
+        Threads, each reducing a run of cell layers.
     band_bytes : int, optional
         The size of a band of one cell layer (default 1 MiB, a core's L2 cache).
 
@@ -143,14 +145,17 @@ def block_minmax(vals, size, cells, threads, band_bytes=1 << 20):
     ny, nx = vals.shape[1:]
     rows = max(1, int(band_bytes) // (vals.itemsize * (size + 3) * nx))
     fns = (np.minimum, np.maximum)
-    z = np.empty((2, kc, ny, nx), dtype=vals.dtype)
+    out = np.empty(tuple(cells) + (2,), dtype=vals.dtype)
 
     def layers(k0, k1):
+        z = np.empty((2, 1, ny, nx), dtype=vals.dtype)  # one cell layer's z pass, still in cache for y and x
         for k in range(k0, k1):
             for y0 in range(0, ny, rows):
                 band = vals[:, y0:y0 + rows]
                 for f, fn in enumerate(fns):
-                    reduce_axis0(band, size, k, k + 1, fn, out=z[f, k:k + 1, y0:y0 + rows])
+                    reduce_axis0(band, size, k, k + 1, fn, out=z[f, :, y0:y0 + rows])
+            for f, fn in enumerate(fns):
+                out[k, :, :, f] = reduce_last(reduce_axis0(z[f, 0], size, 0, cells[1], fn), size, cells[2], fn)
 
     chunks = max(1, min(int(threads), kc))
     bounds = np.linspace(0, kc, chunks + 1).astype(int)
@@ -161,8 +166,4 @@ def block_minmax(vals, size, cells, threads, band_bytes=1 << 20):
 
         with ThreadPoolExecutor(max_workers=chunks) as pool:
             list(pool.map(lambda c: layers(bounds[c], bounds[c + 1]), range(chunks)))
-    out = np.empty(tuple(cells) + (2,), dtype=vals.dtype)
-    for f, fn in enumerate(fns):
-        y = np.moveaxis(reduce_axis0(np.moveaxis(z[f], 1, 0), size, 0, cells[1], fn), 0, 1)
-        out[..., f] = reduce_last(np.ascontiguousarray(y), size, cells[2], fn)
     return out
