@@ -505,6 +505,12 @@ def transparent_runs(wp, vol, tf, c, use_tf, device, threads):
 
 # --- the method ------------------------------------------------------------------------------------
 
+def _pre_composite(sp, pre, projection):
+    """Whether ``composite_pre_kernel`` composites this frame: pre-classified, an integrating model
+    and no clipping (else the general ``composite_kernel``; both give the same pixels)."""
+    return pre and not projection and sp.clip.count == 0 and sp.clip.cropped == 0
+
+
 def render_shearwarp(vol, tf, cam, **opt):
     """Shear-warp rendering of ``vol`` (options resolved by :func:`resolve_options`).
 
@@ -578,16 +584,29 @@ def render_shearwarp(vol, tf, cam, **opt):
     w_runs = arr(runs, int)
     Hb, Wb = sp.height, sp.width
     inter = wp.empty((Hb, Wb), dtype=wp.vec4, device=device)
-    inter_s = wp.empty((Hb, Wb), dtype=float, device=device)
-    inter_m = wp.empty((Hb, Wb), dtype=float, device=device)
+    fast = _pre_composite(sp, pre, projection)
+    flat = (1, 1) if fast else (Hb, Wb)  # the pre-classified kernel writes no scalar planes
+    inter_s = wp.empty(flat, dtype=float, device=device)
+    inter_m = wp.empty(flat, dtype=float, device=device)
     samples = wp.empty(Hb, dtype=int, device=device)
 
     t_kernel = time.perf_counter()
-    tiles = _parallel.launch_tiles(
-        wp, _kernel_module.composite_kernel, Hb,
-        lambda off: [field, valid, classified, tfp, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, off,
-                     inter, inter_s, inter_m, samples],
-        device=device, threads=threads, tile=max(1, Hb // max(1, 16 * threads)))  # rows differ in cost: fine tiles balance
+    if fast:
+        # Bands of rows v = b, b + bands, ...: neighbouring rows cost about the same, so a few
+        # interleaved bands balance the threads with a few launches (CUDA: one thread per row)
+        bands = Hb if device != "cpu" else (1 if threads <= 1 else min(Hb, 2 * threads))
+        kernel = _kernel_module.composite_pre_kernel
+        tiles = _parallel.launch_tiles(
+            wp, kernel, bands,
+            lambda off: [classified, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, bands, off, inter, samples],
+            device=device, threads=threads, tile=1)
+    else:
+        kernel = _kernel_module.composite_kernel
+        tiles = _parallel.launch_tiles(
+            wp, kernel, Hb,
+            lambda off: [field, valid, classified, tfp, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, off,
+                         inter, inter_s, inter_m, samples],
+            device=device, threads=threads, tile=max(1, Hb // max(1, 16 * threads)))  # rows differ in cost: fine tiles balance
     wp.synchronize_device(device)
     t_warp = time.perf_counter()
 
@@ -619,6 +638,7 @@ def render_shearwarp(vol, tf, cam, **opt):
         "voxels": voxels,
         "threads": threads if device == "cpu" else 1,
         "tiles": tiles,
+        "kernel": kernel.key,
         "device": device,
         "principal_axis": c,
         "principal_axis_name": "xyz"[c],

@@ -352,3 +352,228 @@ def warp_kernel(inter: wp.array2d(dtype=wp.vec4), inter_s: wp.array2d(dtype=floa
             out_scalar[tid] = s
     else:
         out_rgba[tid] = acc
+
+
+@wp.func
+def perspective_column(lam: float, u: int, base_u0: float, offset: float, ni: int) -> int:
+    """Cell column ``i0`` that base-plane pixel ``u`` reads in a perspective slice of scale ``lam``.
+
+    ``p_i = lam (u + base_u0) + (1 - lam) e_i`` with ``offset = (1 - lam) e_i``, the arithmetic of
+    ``composite_kernel``; every step rounds monotonically and ``lam > 0``, so ``i0`` is
+    non-decreasing in ``u``.
+
+    Parameters
+    ----------
+    lam : float
+        The slice's scale about the eye's projection (``> 0``).
+    u : int
+        The base-plane column.
+    base_u0 : float
+        Base-plane coordinate of column 0.
+    offset : float
+        ``(1 - lam) e_i``.
+    ni : int
+        Voxels along ``i'``.
+    """
+    return wp.clamp(int(wp.floor(lam * (float(u) + base_u0) + offset)), 0, ni - 2)
+
+
+@wp.func
+def perspective_pixels(lam: float, base_u0: float, offset: float, ni: int, u_first: int, u_last: int,
+                       run: wp.vec2i) -> wp.vec2i:
+    """The base-plane columns ``[first, last]`` of ``[u_first, u_last]`` whose cell column lies in ``run``.
+
+    Two bisections on the non-decreasing ``perspective_column`` (exactly the pixels that
+    ``composite_kernel`` tests one by one).
+
+    Parameters
+    ----------
+    lam, base_u0, offset, ni
+        As for ``perspective_column``.
+    u_first, u_last : int
+        The slice's base-plane column range.
+    run : wp.vec2i
+        The visible cell columns ``[first, last]`` (``run_bounds``).
+    """
+    lo = u_first
+    hi = u_last + 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if perspective_column(lam, mid, base_u0, offset, ni) < run[0]:
+            lo = mid + 1
+        else:
+            hi = mid
+    first = lo
+    hi = u_last + 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if perspective_column(lam, mid, base_u0, offset, ni) <= run[1]:
+            lo = mid + 1
+        else:
+            hi = mid
+    return wp.vec2i(first, lo - 1)
+
+
+@wp.func
+def pre_row_orthographic(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpParams, shift: wp.array2d(dtype=int),
+                         frac: wp.array2d(dtype=float), urange: wp.array2d(dtype=int),
+                         vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), v: int,
+                         inter: wp.array2d(dtype=wp.vec4)) -> int:
+    """Base-plane row ``v`` of an orthographic pre-classified composite; returns the samples taken.
+
+    The arithmetic and the visited pixels of ``composite_kernel`` (``sp.pre``, no clipping), with
+    the per-slice shift, weights and path length hoisted out of the pixel loop.
+
+    Parameters
+    ----------
+    classified, sp, shift, frac, urange, vrange, runs, inter
+        As for ``composite_kernel``.
+    v : int
+        The base-plane row.
+    """
+    term = sp.termination
+    model = sp.model
+    ni1 = sp.ni - 1
+    count = int(0)
+    opaque = int(0)
+    for n in range(sp.nk):
+        if opaque >= sp.width:
+            break  # the whole row is opaque
+        k = sp.k_first + n * sp.k_step
+        if v < vrange[k, 0] or v > vrange[k, 1]:
+            continue
+        length = sp.length
+        if k == 0 or k == sp.nk - 1:
+            length = 0.5 * sp.length
+        j0 = v + shift[k, 1]
+        fy = frac[k, 1]
+        j1 = wp.min(j0 + 1, sp.nj - 1)
+        run = run_bounds(runs, k, j0, fy, sp.nj)
+        if run[0] > run[1]:
+            continue
+        fx = frac[k, 0]
+        sh = shift[k, 0]
+        for u in range(wp.max(urange[k, 0], run[0] - sh), wp.min(urange[k, 1], run[1] + 1 - sh) + 1):
+            acc = inter[v, u]
+            if acc[3] >= term:
+                continue
+            i0 = u + sh
+            count += 1
+            cls = bilinear_vec4(classified, k, i0, j0, wp.min(i0 + 1, ni1), j1, fx, fy)
+            if cls[3] <= 0.0:
+                continue
+            acc = composite_model(acc, wp.vec3(cls[0], cls[1], cls[2]) / cls[3], opacity(cls[3] * length), model, 1)
+            inter[v, u] = acc
+            if acc[3] >= term:
+                opaque += 1
+    return count
+
+
+@wp.func
+def pre_row_perspective(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpParams, urange: wp.array2d(dtype=int),
+                        vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), v: int,
+                        inter: wp.array2d(dtype=wp.vec4)) -> int:
+    """Base-plane row ``v`` of a perspective pre-classified composite; returns the samples taken.
+
+    The arithmetic and the visited pixels of ``composite_kernel`` (``sp.pre``, no clipping): per
+    slice the scale, the row's weight and its part of the ray length are computed once, the pixels
+    whose cell column lies in the visible run are found by bisection (``perspective_pixels``), and
+    the ray length is computed only for a sample with ``kappa > 0``.
+
+    Parameters
+    ----------
+    classified, sp, urange, vrange, runs, inter
+        As for ``composite_kernel``.
+    v : int
+        The base-plane row.
+    """
+    term = sp.termination
+    model = sp.model
+    ni = sp.ni
+    e0 = sp.eye[0]
+    e1 = sp.eye[1]
+    e2 = sp.eye[2]
+    s0 = sp.spacing[0]
+    s2 = sp.spacing[2]
+    bu0 = sp.base_u0
+    count = int(0)
+    opaque = int(0)
+    for n in range(sp.nk):
+        if opaque >= sp.width:
+            break
+        k = sp.k_first + n * sp.k_step
+        if v < vrange[k, 0] or v > vrange[k, 1]:
+            continue
+        lam = (float(k) - e2) / (sp.k_base - e2)
+        pj = lam * (float(v) + sp.base_v0) + (1.0 - lam) * e1
+        j0 = wp.clamp(int(wp.floor(pj)), 0, sp.nj - 2)
+        fy = wp.clamp(pj - float(j0), 0.0, 1.0)
+        j1 = j0 + 1
+        run = run_bounds(runs, k, j0, 1.0, sp.nj)
+        if run[0] > run[1]:
+            continue
+        dk = (float(k) - e2) * s2
+        dj = (pj - e1) * sp.spacing[1]
+        djj = dj * dj
+        dkk = dk * dk
+        adk = wp.abs(dk)
+        half = k == 0 or k == sp.nk - 1
+        off = (1.0 - lam) * e0
+        cols = perspective_pixels(lam, bu0, off, ni, urange[k, 0], urange[k, 1], run)
+        for u in range(cols[0], cols[1] + 1):
+            acc = inter[v, u]
+            if acc[3] >= term:
+                continue
+            pi = lam * (float(u) + bu0) + off
+            i0 = wp.clamp(int(wp.floor(pi)), 0, ni - 2)
+            fx = wp.clamp(pi - float(i0), 0.0, 1.0)
+            count += 1
+            cls = bilinear_vec4(classified, k, i0, j0, i0 + 1, j1, fx, fy)
+            if cls[3] <= 0.0:
+                continue
+            # World length of this ray between two slice planes: spacing_k / |cos|
+            di = (pi - e0) * s0
+            seg = wp.sqrt(di * di + djj + dkk) / adk * s2
+            if half:
+                seg = 0.5 * seg
+            acc = composite_model(acc, wp.vec3(cls[0], cls[1], cls[2]) / cls[3], opacity(cls[3] * seg), model, 1)
+            inter[v, u] = acc
+            if acc[3] >= term:
+                opaque += 1
+    return count
+
+
+@wp.kernel
+def composite_pre_kernel(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpParams, shift: wp.array2d(dtype=int),
+                         frac: wp.array2d(dtype=float), urange: wp.array2d(dtype=int), vrange: wp.array2d(dtype=int),
+                         runs: wp.array3d(dtype=int), bands: int, band_offset: int,
+                         inter: wp.array2d(dtype=wp.vec4), samples: wp.array(dtype=int)):
+    """The pre-classified composite (``emission_absorption`` / ``absorption``, no clipping): one
+    thread per band of base-plane rows ``v = band, band + bands, ...``, each composited over every
+    slice as ``composite_kernel`` does, bit for bit.
+
+    Parameters
+    ----------
+    classified : wp.array3d(dtype=wp.vec4)
+        The permuted ``(kappa c, kappa)`` voxels.
+    sp : ShearWarpParams
+        The per-render settings and geometry.
+    shift, frac, urange, vrange, runs
+        As for ``composite_kernel``.
+    bands : int
+        The number of bands (rows ``v`` with ``v % bands == band`` form a band).
+    band_offset : int
+        The launch's first band.
+    inter : wp.array2d(dtype=wp.vec4)
+        ``(Hb, Wb)`` base-plane premultiplied pixels (written).
+    samples : wp.array(dtype=int)
+        ``(Hb,)`` slice samples taken per row.
+    """
+    band = wp.tid() + band_offset
+    for v in range(band, sp.height, bands):
+        for u in range(sp.width):
+            inter[v, u] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        if sp.perspective == 0:
+            samples[v] = pre_row_orthographic(classified, sp, shift, frac, urange, vrange, runs, v, inter)
+        else:
+            samples[v] = pre_row_perspective(classified, sp, urange, vrange, runs, v, inter)
