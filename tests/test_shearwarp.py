@@ -276,3 +276,32 @@ def test_pre_classification_default_and_post():
     with pytest.raises(ValueError, match="classification"):
         wv.render(vol, tf, cam, method="shearwarp", model="mip", classification="pre")
     assert wv.render(vol, tf, cam, method="shearwarp", model="mip").info["options"]["classification"] == "post"
+
+
+@pytest.mark.parametrize("parallel", [True, False])
+def test_pre_kernel_matches_general_kernel_bit_for_bit(monkeypatch, parallel):
+    """Reference: the general ``composite_kernel`` (the dispatch ``_pre_composite`` patched off). The
+    pre-classified ``composite_pre_kernel`` gives the identical image, intermediate image and sample
+    count (tolerance 0: the same float32 operations on the same pixels) for both integrating models,
+    both interpolations, NaN voxels, early termination off, and 1 or 3 threads (interleaved row
+    bands); clipping, post-classification and the projections keep the general kernel."""
+    from warpvol.renderers import shearwarp as sw
+
+    vol, tf = blob((14, 12, 10))
+    data = np.array(vol.data)
+    data[3:6, 2:7, 4:9] = np.nan
+    vol = wv.Volume(data)
+    cam = wv.Camera.orbit(vol, azimuth=33.0, elevation=-25.0, width=20, height=18, parallel_projection=parallel)
+    cases = [dict(model="emission_absorption", threads=1), dict(model="absorption", threads=3),
+             dict(interpolation="nearest", threads=3), dict(early_termination=None, threads=1)]
+    for kw in cases:
+        fast = wv.render(vol, tf, cam, method="shearwarp", **kw)
+        with monkeypatch.context() as m:
+            m.setattr(sw, "_pre_composite", lambda *args: False)
+            general = wv.render(vol, tf, cam, method="shearwarp", **kw)
+        assert fast.info["kernel"] == "composite_pre_kernel" and general.info["kernel"] == "composite_kernel"
+        assert np.array_equal(fast.rgba, general.rgba), kw
+        assert np.array_equal(fast.info["intermediate"], general.info["intermediate"]), kw
+        assert fast.info["samples"] == general.info["samples"] > 0, kw
+    for kw in (dict(classification="post"), dict(model="mip"), dict(clip_planes=[((0.0, 0.0, 4.0), (0.0, 0.0, 1.0))])):
+        assert wv.render(vol, tf, cam, method="shearwarp", **kw).info["kernel"] == "composite_kernel", kw
