@@ -615,7 +615,8 @@ def render_shearwarp(vol, tf, cam, **opt):
     scalar = wp.empty(n, dtype=float, device=device)
     M = g["warp"]
     wm = wp.mat33(*(float(v) for v in M.ravel()))
-    rows = max(1, cam.height // max(1, 8 * threads))
+    # pixels cost about the same: a few tiles per thread (each launch packs the arguments anew)
+    rows = cam.height if threads <= 1 else -(-cam.height // (4 * threads))
     tiles += _parallel.launch_tiles(
         wp, _kernel_module.warp_kernel, n,
         lambda off: [inter, inter_s, inter_m, tfp, wm, int(projection), cam.width, off, rgba, scalar],
