@@ -21,7 +21,11 @@ the final image (lecture, Kapitel 11.4):
    first and last 2x2 voxel cell whose scalar range can have non-zero TF opacity is computed once
    per (volume, TF, principal axis) by a Warp kernel (see *Set-up*), and only that column range is
    visited; rows without such a cell are skipped. MIP / MinIP use the same runs built from voxel
-   validity only. Opacity is corrected to the sheared path: each slice stands for
+   validity only. The common frame (pre-classified, an integrating model, no clipping) runs a
+   specialised kernel, ``composite_pre_kernel``: the same arithmetic on the same pixels (bit-identical,
+   ``info["kernel"]`` names the kernel), with the per-slice terms hoisted, a perspective slice's
+   visible pixels found by bisection and one launch per band of interleaved rows (2 per thread).
+   Opacity is corrected to the sheared path: each slice stands for
    the world length between two slice planes, ``l = spacing_k' / |cos theta|`` (``theta`` the
    angle between the ray and the principal axis), half of it for the first and last slice, whose
    planes are the faces of the box of voxel centres; ``alpha = 1 - exp(-kappa m l)``.
@@ -83,7 +87,7 @@ device : str
 ``img.info`` holds ``intermediate`` (the base-plane premultiplied RGBA, numpy (Hb, Wb, 4), row ``v``
 along ``j'``, column ``u`` along ``i'``), ``warp_matrix`` (3x3, final pixel ``(col + 0.5, row + 0.5, 1)``
 to homogeneous base-plane pixel ``(u, v, 1)``), ``principal_axis`` (0, 1, 2 for x, y, z), ``shear``,
-``slice_length``, ``voxels`` (slice samples taken) and the timings (``setup_seconds``: from the call
+``slice_length``, ``voxels`` (slice samples taken), ``kernel`` (the compositing kernel) and the timings (``setup_seconds``: from the call
 to the compositing launch, the per-TF set-up included when it ran).
 """
 

@@ -8,6 +8,14 @@ precomputed per slice. Perspective slices are also scaled about the eye's projec
 are computed per pixel.
 
 ``composite_kernel``: one thread per base-plane row, looping over the slices front to back.
+``composite_pre_kernel``: the same for pre-classified ``emission_absorption`` / ``absorption``
+without clipping, bit for bit, one thread per band of interleaved rows (``v % bands``): the
+per-slice shift, weights, scale and ray-length terms are hoisted out of the pixel loop, a
+perspective slice's pixels whose cell column lies in the visible run are found by bisection
+(``perspective_pixels``; the column is non-decreasing in ``u``) instead of tested one by one, and
+the perspective ray length is computed only where ``kappa > 0``. The per-sample work left is the
+exact arithmetic of the images: four ``vec4`` loads and three lerps, the ray length (a square root
+and a division), ``kappa c / kappa`` and ``exp`` (about a third of a sample's time).
 ``warp_kernel``: one thread per final pixel, mapping it to the base plane with a 3x3 matrix (affine
 for orthographic, a homography for perspective) and sampling the intermediate image bilinearly.
 The shared ``@wp.func``s of ``warpvol.kernels`` do the classification and compositing. Clipping
