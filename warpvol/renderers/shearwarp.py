@@ -87,8 +87,9 @@ device : str
 ``img.info`` holds ``intermediate`` (the base-plane premultiplied RGBA, numpy (Hb, Wb, 4), row ``v``
 along ``j'``, column ``u`` along ``i'``), ``warp_matrix`` (3x3, final pixel ``(col + 0.5, row + 0.5, 1)``
 to homogeneous base-plane pixel ``(u, v, 1)``), ``principal_axis`` (0, 1, 2 for x, y, z), ``shear``,
-``slice_length``, ``voxels`` (slice samples taken), ``kernel`` (the compositing kernel) and the timings (``setup_seconds``: from the call
-to the compositing launch, the per-TF set-up included when it ran).
+``slice_length``, ``voxels`` (slice samples taken), ``kernel`` (the compositing kernel) and the
+timings (``setup_seconds``: from the call to the compositing launch, the per-TF set-up included when
+it ran).
 """
 
 from __future__ import annotations
@@ -606,11 +607,11 @@ def render_shearwarp(vol, tf, cam, **opt):
             device=device, threads=threads, tile=1)
     else:
         kernel = _kernel_module.composite_kernel
-        tiles = _parallel.launch_tiles(
+        tiles = _parallel.launch_tiles(  # rows differ in cost: fine tiles balance
             wp, kernel, Hb,
             lambda off: [field, valid, classified, tfp, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, off,
                          inter, inter_s, inter_m, samples],
-            device=device, threads=threads, tile=max(1, Hb // max(1, 16 * threads)))  # rows differ in cost: fine tiles balance
+            device=device, threads=threads, tile=max(1, Hb // max(1, 16 * threads)))
     wp.synchronize_device(device)
     t_warp = time.perf_counter()
 
