@@ -21,7 +21,11 @@ the final image (lecture, Kapitel 11.4):
    first and last 2x2 voxel cell whose scalar range can have non-zero TF opacity is computed once
    per (volume, TF, principal axis) by a Warp kernel (see *Set-up*), and only that column range is
    visited; rows without such a cell are skipped. MIP / MinIP use the same runs built from voxel
-   validity only. Opacity is corrected to the sheared path: each slice stands for
+   validity only. The common frame (pre-classified, an integrating model, no clipping) runs a
+   specialised kernel, ``composite_pre_kernel``: the same arithmetic on the same pixels (bit-identical,
+   ``info["kernel"]`` names the kernel), with the per-slice terms hoisted, a perspective slice's
+   visible pixels found by bisection and one launch per band of interleaved rows (2 per thread).
+   Opacity is corrected to the sheared path: each slice stands for
    the world length between two slice planes, ``l = spacing_k' / |cos theta|`` (``theta`` the
    angle between the ray and the principal axis), half of it for the first and last slice, whose
    planes are the faces of the box of voxel centres; ``alpha = 1 - exp(-kappa m l)``.
@@ -83,8 +87,9 @@ device : str
 ``img.info`` holds ``intermediate`` (the base-plane premultiplied RGBA, numpy (Hb, Wb, 4), row ``v``
 along ``j'``, column ``u`` along ``i'``), ``warp_matrix`` (3x3, final pixel ``(col + 0.5, row + 0.5, 1)``
 to homogeneous base-plane pixel ``(u, v, 1)``), ``principal_axis`` (0, 1, 2 for x, y, z), ``shear``,
-``slice_length``, ``voxels`` (slice samples taken) and the timings (``setup_seconds``: from the call
-to the compositing launch, the per-TF set-up included when it ran).
+``slice_length``, ``voxels`` (slice samples taken), ``kernel`` (the compositing kernel) and the
+timings (``setup_seconds``: from the call to the compositing launch, the per-TF set-up included when
+it ran).
 """
 
 from __future__ import annotations
@@ -505,6 +510,12 @@ def transparent_runs(wp, vol, tf, c, use_tf, device, threads):
 
 # --- the method ------------------------------------------------------------------------------------
 
+def _pre_composite(sp, pre, projection):
+    """Whether ``composite_pre_kernel`` composites this frame: pre-classified, an integrating model
+    and no clipping (else the general ``composite_kernel``; both give the same pixels)."""
+    return pre and not projection and sp.clip.count == 0 and sp.clip.cropped == 0
+
+
 def render_shearwarp(vol, tf, cam, **opt):
     """Shear-warp rendering of ``vol`` (options resolved by :func:`resolve_options`).
 
@@ -578,16 +589,29 @@ def render_shearwarp(vol, tf, cam, **opt):
     w_runs = arr(runs, int)
     Hb, Wb = sp.height, sp.width
     inter = wp.empty((Hb, Wb), dtype=wp.vec4, device=device)
-    inter_s = wp.empty((Hb, Wb), dtype=float, device=device)
-    inter_m = wp.empty((Hb, Wb), dtype=float, device=device)
+    fast = _pre_composite(sp, pre, projection)
+    flat = (1, 1) if fast else (Hb, Wb)  # the pre-classified kernel writes no scalar planes
+    inter_s = wp.empty(flat, dtype=float, device=device)
+    inter_m = wp.empty(flat, dtype=float, device=device)
     samples = wp.empty(Hb, dtype=int, device=device)
 
     t_kernel = time.perf_counter()
-    tiles = _parallel.launch_tiles(
-        wp, _kernel_module.composite_kernel, Hb,
-        lambda off: [field, valid, classified, tfp, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, off,
-                     inter, inter_s, inter_m, samples],
-        device=device, threads=threads, tile=max(1, Hb // max(1, 16 * threads)))  # rows differ in cost: fine tiles balance
+    if fast:
+        # Bands of rows v = b, b + bands, ...: neighbouring rows cost about the same, so a few
+        # interleaved bands balance the threads with a few launches (CUDA: one thread per row)
+        bands = Hb if device != "cpu" else (1 if threads <= 1 else min(Hb, 2 * threads))
+        kernel = _kernel_module.composite_pre_kernel
+        tiles = _parallel.launch_tiles(
+            wp, kernel, bands,
+            lambda off: [classified, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, bands, off, inter, samples],
+            device=device, threads=threads, tile=1)
+    else:
+        kernel = _kernel_module.composite_kernel
+        tiles = _parallel.launch_tiles(  # rows differ in cost: fine tiles balance
+            wp, kernel, Hb,
+            lambda off: [field, valid, classified, tfp, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, off,
+                         inter, inter_s, inter_m, samples],
+            device=device, threads=threads, tile=max(1, Hb // max(1, 16 * threads)))
     wp.synchronize_device(device)
     t_warp = time.perf_counter()
 
@@ -596,7 +620,8 @@ def render_shearwarp(vol, tf, cam, **opt):
     scalar = wp.empty(n, dtype=float, device=device)
     M = g["warp"]
     wm = wp.mat33(*(float(v) for v in M.ravel()))
-    rows = max(1, cam.height // max(1, 8 * threads))
+    # pixels cost about the same: a few tiles per thread (each launch packs the arguments anew)
+    rows = cam.height if threads <= 1 else -(-cam.height // (4 * threads))
     tiles += _parallel.launch_tiles(
         wp, _kernel_module.warp_kernel, n,
         lambda off: [inter, inter_s, inter_m, tfp, wm, int(projection), cam.width, off, rgba, scalar],
@@ -619,6 +644,7 @@ def render_shearwarp(vol, tf, cam, **opt):
         "voxels": voxels,
         "threads": threads if device == "cpu" else 1,
         "tiles": tiles,
+        "kernel": kernel.key,
         "device": device,
         "principal_axis": c,
         "principal_axis_name": "xyz"[c],
