@@ -360,6 +360,8 @@ class StepTableParams:
     inv_delta: float
     size: int
     has_exact: int  # 1 when some cell is marked for exact classification
+    lengths: int  # length nodes per cell (step_table_lookup_stretched); 0 or 1: the one length ``step``
+    length_scale: float  # (lengths - 1) / (stretch - 1): node index per unit of ``length / step - 1``
 
 
 @wp.func
@@ -387,6 +389,41 @@ def step_table_lookup(st: StepTableParams, s: float) -> wp.vec4:
     if st.has_exact != 0 and node[3] < 0.0:
         return node
     return node + (x - float(i)) * st.cells[2 * i + 1]
+
+
+@wp.func
+def step_table_lookup_stretched(st: StepTableParams, s: float, j: int, fr: float) -> wp.vec4:
+    """``step_table_lookup`` of a table over lengths (``st.lengths >= 2``): the segment of length
+    ``step (1 + (j + fr) / st.length_scale)``, linear in the scalar between scalar nodes and in the
+    length between length nodes ``j`` and ``j + 1`` (cell ``i``, length node ``j`` at
+    ``cells[2 (i lengths + j)]``); ``alpha < 0`` in a cell marked for exact classification.
+
+    Parameters
+    ----------
+    st : StepTableParams
+        The step table (``size >= 2``, ``lengths >= 2``).
+    s : float
+        The scalar (not NaN).
+    j : int
+        The length node below the segment's length, ``0 <= j <= lengths - 2``.
+    fr : float
+        The fraction between length nodes ``j`` and ``j + 1``, in [0, 1].
+
+    Returns
+    -------
+    wp.vec4
+        ``(r alpha, g alpha, b alpha, alpha)``, or a node with ``alpha = -1``.
+    """
+    x = clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
+    i = wp.max(wp.min(int(x), st.size - 2), 0)
+    base = 2 * (i * st.lengths + j)
+    node = st.cells[base]
+    if st.has_exact != 0 and node[3] < 0.0:
+        return node
+    f = x - float(i)
+    a = node + f * st.cells[base + 1]
+    b = st.cells[base + 2] + f * st.cells[base + 3]
+    return a + fr * (b - a)
 
 
 @wp.func

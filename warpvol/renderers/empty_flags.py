@@ -82,7 +82,8 @@ def table_zero_cells(st):
         ``(size - 1,)``; kept per table array (the same arrays for the table's next render: do not
         write to them).
     cells : numpy.ndarray
-        The table's ``(size - 1, 2, 4)`` float32 cells (node, slope).
+        The table's ``(size - 1, 2, 4)`` float32 cells (node, slope); of a table over lengths the
+        largest magnitudes over its length nodes (exact cells keep ``alpha = -1``).
     """
     key = (id(st.cells), int(st.has_exact))
     with _lock:
@@ -91,6 +92,12 @@ def table_zero_cells(st):
             _ZERO_CELLS.move_to_end(key)
             return hit[1]
     cells = st.cells.numpy().reshape(-1, 2, 4)
+    if st.lengths > 1:
+        # A table over lengths: a cell is zero at every length node; its largest magnitudes stand for it
+        cells = cells.reshape(-1, int(st.lengths), 2, 4)
+        exact = cells[:, 0, 0, 3] < 0.0
+        cells = np.abs(cells).max(axis=1)
+        cells[exact, 0, 3] = -1.0
     zero = np.all(cells[:, 0] == 0.0, axis=1) & np.all(cells[:, 1] == 0.0, axis=1)
     if st.has_exact:
         zero |= cells[:, 0, 3] < 0.0

@@ -92,7 +92,7 @@ from . import slicing3d_kernel as _kernel_module
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
 OPTIONS = _options.table(
     "interpolation", "early_termination", "clip_planes", "crop", "empty_space_skipping", "macrocell_size",
-    "threads", "device",
+    "tf_table_tolerance", "threads", "device",
     step={"doc": "distance between the view-aligned planes; None: one voxel along the view, 1 / |d / spacing|"},
     compositing={"default": "back_to_front", "doc": "drawing order of the proxy polygons"},
     trace=Option(False, check=lambda v, ctx: _validate.boolean("trace", v),
@@ -305,7 +305,8 @@ def coverage_margin(vol, cam):
 def view_slices(vol, cam, step):
     """Slab boundaries, plane depths and proxy polygons for ``cam`` (volume-local coordinates).
 
-    Returns a dict with ``first`` (a_0), ``depth`` (K,), ``thickness`` (K,), ``polygons`` (list of
+    Returns a dict with ``first`` (a_0), ``full`` (the slabs ``0 ... full - 1`` have the whole thickness
+    ``step``: all but a last one cut at the back), ``depth`` (K,), ``thickness`` (K,), ``polygons`` (list of
     (m, 3)), ``uv`` (list of (m, 2)), and ``uv_padded`` (K, 6, 2) with ``counts`` (K,) the same
     plane coordinates as one zero-padded array.
 
@@ -332,7 +333,7 @@ def view_slices(vol, cam, step):
     first = z_min
     if not cam.parallel_projection:
         first = max(z_min, 1e-6 * max(vol.diagonal, 1e-300))  # planes behind the eye are not drawn
-    empty = dict(first=first, depth=np.zeros(0), thickness=np.zeros(0), polygons=[], uv=[],
+    empty = dict(first=first, full=0, depth=np.zeros(0), thickness=np.zeros(0), polygons=[], uv=[],
                  uv_padded=np.zeros((0, _MAX_VERTS, 2)), counts=np.zeros(0, dtype=np.int64))
     if z_max <= first:
         return empty
@@ -346,7 +347,7 @@ def view_slices(vol, cam, step):
     depth = 0.5 * (a + e)
     tol = 1e-9 * max(vol.diagonal, 1e-300)
     verts, uv, counts = _cut_planes(corners, eye, forward, right, up, depth, tol)
-    return dict(first=first, depth=depth, thickness=e - a, polygons=[v[:n] for v, n in zip(verts, counts)],
+    return dict(first=first, full=int(np.count_nonzero(a + step <= z_max)), depth=depth, thickness=e - a, polygons=[v[:n] for v, n in zip(verts, counts)],
                 uv=[w[:n] for w, n in zip(uv, counts)], uv_padded=uv, counts=counts)
 
 
@@ -401,7 +402,61 @@ def resolve_options(vol, cam, given):
     return opt
 
 
-def empty_cells(wp, vol, tf, opt, device, threads):
+def table_stretch(cp):
+    """The longest full-slab segment over ``step``: ``1 / cos phi`` of the pixel centre farthest from
+    the view axis (a corner), ``sqrt(1 + (u w)^2 + (v h)^2)`` with ``u = 1 - 1 / W``, ``v = 1 - 1 / H``
+    and ``w, h`` the half extents of the image plane at distance 1; widened by 1e-6 for the kernel's
+    float32 ``1 / cos phi``. 1 for a parallel projection (every ray crosses a slab over ``step``).
+
+    Parameters
+    ----------
+    cp : CameraParams
+        The camera (``scene_params.camera_params``).
+
+    Returns
+    -------
+    float
+    """
+    if cp.parallel != 0:
+        return 1.0
+    u = (1.0 - 1.0 / cp.width) * float(cp.half_width)
+    v = (1.0 - 1.0 / cp.height) * float(cp.half_height)
+    return math.sqrt(1.0 + u * u + v * v) * (1.0 + 1.0e-6)
+
+
+def step_table(wp, tf, opt, cp, device):
+    """The step table of the full slabs (``scene_params.step_table_params`` over the view's lengths
+    ``[step, step * table_stretch(cp)]``) and its ``img.info["tf_table"]``; none (``size`` 0) for
+    ``tf_table_tolerance=None``, the projection models and a TF with gradient terms.
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    tf : TransferFunction
+        The transfer function.
+    opt : dict
+        The resolved options (``model``, ``step``, ``tf_table_tolerance``).
+    cp : CameraParams
+        The camera.
+    device : str
+        The Warp device.
+
+    Returns
+    -------
+    params : StepTableParams
+    info : dict
+    """
+    tabulate = opt["model"] in ("emission_absorption", "absorption") and not gradient_tf.needs_gradient(tf)
+    st, info = scene_params.step_table_params(wp, tf, float(opt["step"]), opt["tf_table_tolerance"] if tabulate
+                                              else None, device, stretch=table_stretch(cp))
+    if not tabulate:
+        info = {"size": 0, "reason": "not used: tabulated only for emission_absorption and absorption by the "
+                                     "scalar alone"}
+    return st, info
+
+
+def empty_cells(wp, vol, tf, opt, device, threads, st=None):
     """The macro cells whose samples the kernel may leave out, and the fraction flagged.
 
     Emission-absorption and absorption: cells where the TF's opacity is exactly 0 on the cell's
@@ -425,6 +480,8 @@ def empty_cells(wp, vol, tf, opt, device, threads):
         The Warp device.
     threads : int
         CPU threads building the min / max grid.
+    st : StepTableParams, optional
+        The step table (:func:`step_table`): a cell is empty only where its cells are 0 too.
 
     Returns
     -------
@@ -437,7 +494,7 @@ def empty_cells(wp, vol, tf, opt, device, threads):
     integrating = opt["model"] in ("emission_absorption", "absorption")
     mode = constants.SKIP_EMPTY_FLAGS if integrating else constants.SKIP_NONE
     return scene_params.macrocell_params(
-        wp, vol, tf, mode=mode, size=opt["macrocell_size"], device=device, threads=threads,
+        wp, vol, tf, mode=mode, size=opt["macrocell_size"], device=device, threads=threads, step_table=st,
         exact_points=integrating and not gradient_tf.needs_gradient(tf) and vol.kind != "labels")
 
 
@@ -502,6 +559,7 @@ def render_slicing3d(vol, tf, cam, **opt):
     extent = vol.bounds[1] - vol.bounds[0]
     vs.inner_lo = wp.vec3(*(float(margin) for _ in range(3)))
     vs.inner_hi = wp.vec3(*(float(v - margin) for v in extent))
+    vs.full_count = sl["full"]
 
     sp = _kernel_module.Slice3DParams()
     sp.model = _models.code(opt["model"])
@@ -514,12 +572,13 @@ def render_slicing3d(vol, tf, cam, **opt):
     # The |grad f| texture only for a TF with gradient terms (the kernel reads it only then)
     gp = gradient_texture(wp, vol, device, threads) if gradient_tf.needs_gradient(tf) else vp
     tfp = scene_params.tf_params(wp, tf, device)
-    mc, empty_fraction = empty_cells(wp, vol, tf, opt, device, threads)
+    st, table_info = step_table(wp, tf, opt, cp, device)
+    mc, empty_fraction = empty_cells(wp, vol, tf, opt, device, threads, st)
     sp.skip = int(empty_fraction > 0.0)
     skipped = wp.empty(cam.width * cam.height, dtype=int, device=device)
 
     rgba, scalar, samples, tiles, kernel_seconds = launch.launch_pixels(
-        wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, gp, tfp, vs, sp, mc, skipped], device=device,
+        wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, gp, tfp, st, vs, sp, mc, skipped], device=device,
         threads=threads)
 
     info = {
@@ -532,6 +591,7 @@ def render_slicing3d(vol, tf, cam, **opt):
         "kernel_seconds": kernel_seconds,
         "empty_cell_fraction": empty_fraction,
         "skipped_samples": int(skipped.numpy().astype(np.int64).sum()),
+        "tf_table": table_info,
     }
     if opt["trace"]:
         order = list(range(count - 1, -1, -1)) if opt["compositing"] == "back_to_front" else list(range(count))

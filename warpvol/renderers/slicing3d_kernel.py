@@ -27,12 +27,19 @@ Two shortcuts leave every pixel bit for bit as the plain loop computes it:
   reconstructed: the flags promise that ``visit_sample`` / ``visit_graded_sample`` would return the
   pixel unchanged (opacity 0 or no material). It still counts in ``out_samples``; ``out_skipped``
   counts it again.
+
+*Step table* (``st.size > 0``: emission-absorption or absorption, a TF without gradient terms): a
+sample of solid material (``m == 1``) on a full slab takes its premultiplied colour and opacity from
+the table (``scene_params.step_table_params``) for its length ``step / cos phi``, unless its cell is
+marked for exact classification; a perspective view's table spans the lengths of all its pixels
+(``st.lengths`` nodes, ``step_table_lookup_stretched``), a parallel one has the one length ``step``.
 """
 
 import warp as wp
 
-from ..kernels.classification import TFParams
-from ..kernels.constants import COMPOSITE_FRONT_TO_BACK
+from ..kernels.classification import StepTableParams, TFParams, step_table_lookup, step_table_lookup_stretched
+from ..kernels.compositing import composite_premultiplied
+from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_ABSORPTION
 from ..kernels.optical_models import visit_graded_sample, visit_sample, write_pixel
 from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps, ray_box
 from ..kernels.macrocells import MacroCellParams, cell_index, cell_of
@@ -59,6 +66,7 @@ class ViewSlices:
     robust: wp.array(dtype=int)  # 1: no edge shorter than slicing3d.SHORT_EDGE of the polygon's diameter
     inner_lo: wp.vec3  # the box shrunk by the coverage margin: a sample inside it on a robust polygon
     inner_hi: wp.vec3  # is covered (polygon_covers would accept it)
+    full_count: int  # planes 0 ... full_count - 1 stand for slabs of the full thickness ``step``
 
 
 @wp.struct
@@ -118,8 +126,8 @@ def inside_inner_box(vs: ViewSlices, x: wp.vec3) -> bool:
 
 
 @wp.kernel
-def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, tf: TFParams, vs: ViewSlices,
-                     sp: Slice3DParams, mc: MacroCellParams, out_skipped: wp.array(dtype=int), pixel_offset: int,
+def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, tf: TFParams, st: StepTableParams,
+                     vs: ViewSlices, sp: Slice3DParams, mc: MacroCellParams, out_skipped: wp.array(dtype=int), pixel_offset: int,
                      out_rgba: wp.array(dtype=wp.vec4),
                      out_scalar: wp.array(dtype=float), out_samples: wp.array(dtype=int)):
     """One thread per pixel: blend the proxy polygons that cover it, in compositing order.
@@ -135,6 +143,8 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
         ``tf.gradient_mode != 0``; else any ``VolumeParams``).
     tf : TFParams
         The transfer function.
+    st : StepTableParams
+        The step table of the full slabs (``size == 0``: none, every sample is classified exactly).
     vs : ViewSlices
         The proxy polygons.
     sp : Slice3DParams
@@ -188,6 +198,13 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
         inc = 1
     inv_cos = 1.0 / cos_phi
     model = sp.model
+    # The pixel's place between the table's length nodes (one per pixel: every full slab is as long)
+    tj = int(0)
+    tfr = float(0.0)
+    if st.lengths > 1:
+        xr = wp.min(wp.max((inv_cos - 1.0) * st.length_scale, 0.0), float(st.lengths - 1))
+        tj = wp.min(int(xr), st.lengths - 2)
+        tfr = xr - float(tj)
 
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
     best = float(0.0)
@@ -219,8 +236,21 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
                         acc = visit_graded_sample(tf, acc, sm[0], gm[0], sm[1], vs.thickness[k] * inv_cos, model,
                                                   int(front_to_back))
                     else:
-                        acc, best, found = visit_sample(tf, acc, best, found, sm[0], sm[1],
-                                                        vs.thickness[k] * inv_cos, model, int(front_to_back))
+                        tabled = False
+                        if st.size > 0 and sm[1] == 1.0 and k < vs.full_count:
+                            seg = wp.vec4(0.0, 0.0, 0.0, 0.0)
+                            if st.lengths > 1:
+                                seg = step_table_lookup_stretched(st, sm[0], tj, tfr)
+                            else:
+                                seg = step_table_lookup(st, sm[0])
+                            if seg[3] >= 0.0:  # else a cell marked for exact classification
+                                if model == MODEL_ABSORPTION:
+                                    seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
+                                acc = composite_premultiplied(acc, seg, int(front_to_back))
+                                tabled = True
+                        if not tabled:
+                            acc, best, found = visit_sample(tf, acc, best, found, sm[0], sm[1],
+                                                            vs.thickness[k] * inv_cos, model, int(front_to_back))
                     if acc[3] >= sp.termination:
                         break
         k += inc
