@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol.renderers import scene_params, slicing3d
+from warpvol.renderers import scene_params, slicing3d, stretched_table
 from test_slicing3d_shortcuts import RAMP, blob
 
 TF = wv.TransferFunction([(0.0, 0.1, 0.2, 0.9, 0.0), (0.25, 0.2, 0.4, 1.0, 0.05), (0.6, 1.0, 0.6, 0.1, 0.7),
@@ -36,7 +36,7 @@ def cameras(vol):
 
 def test_table_over_lengths_meets_its_measured_error():
     step, stretch, size = 0.9, 1.3, 1024
-    lengths = scene_params.stretch_lengths(TF, step, stretch, 1e-4)
+    lengths = stretched_table.stretch_lengths(TF, step, stretch, 1e-4)
     assert lengths >= 3  # opacity 0.95 per 1.5: the length needs interior nodes at 1e-4
     cells, cell_error = scene_params.step_table_error(TF, step, 0.0, 1.0, size, lengths, stretch)
     assert cells.shape == (size - 1, lengths, 2, 4)

@@ -10,7 +10,9 @@ The ray caster may instead look up full-length segments in a *step table*: premu
 and opacity ``1 - exp(-kappa(s) h)`` computed in float64 from the exact TF at uniform scalar nodes
 and interpolated linearly, used only where its measured error (``scene_params.step_table_error``) is
 within ``tf_table_tolerance``; the few cells that miss it are classified exactly (VTK's mappers
-always resample their TFs into tables, with no stated error).
+always resample their TFs into tables, with no stated error). 3-D slicing's perspective slabs have
+per-pixel lengths ``step / cos phi``: their table is also linear in the length between a few length
+nodes (``step_table_lookup_stretched``).
 
 Pre-integration follows Engel, Kraus & Ertl, "High-quality pre-integrated volume rendering using
 hardware-accelerated pixel shading", Graphics Hardware 2001: the colour of a ray segment of length

@@ -10,7 +10,6 @@ here, so float32 kernels keep their precision for volumes far from the world ori
 
 from __future__ import annotations
 
-import math
 import threading
 from collections import OrderedDict
 
@@ -248,7 +247,7 @@ def step_table_error(tf, step, lo, hi, size, lengths=1, stretch=1.0):
     With ``lengths >= 2`` the table also spans segment lengths ``step r``, ``r`` in ``[1, stretch]``
     at ``lengths`` uniform nodes, linear in ``r`` between them (cells ``(size - 1, lengths, 2, 4)``);
     the error is the one measured at those scalar probes at every length node plus a bound on the
-    interpolation in ``r`` (``_stretched_table_error``).
+    interpolation in ``r`` (``stretched_table.stretched_table_error``).
 
     Parameters
     ----------
@@ -273,7 +272,9 @@ def step_table_error(tf, step, lo, hi, size, lengths=1, stretch=1.0):
         float64 ``(size - 1,)``.
     """
     if lengths > 1:
-        return _stretched_table_error(tf, step, lo, hi, size, lengths, stretch)
+        from .stretched_table import stretched_table_error
+
+        return stretched_table_error(tf, step, lo, hi, size, lengths, stretch)
     delta = (hi - lo) / (size - 1)
     nodes = lo + delta * np.arange(size)
     values = step_table_values(tf, step, nodes)
@@ -289,87 +290,6 @@ def step_table_error(tf, step, lo, hi, size, lengths=1, stretch=1.0):
     return cells, cell_error
 
 
-def _stretched_table_error(tf, step, lo, hi, size, lengths, stretch):
-    """:func:`step_table_error` over lengths ``step r``, ``r`` in ``[1, stretch]`` (``lengths >= 2``).
-
-    The lookup ``B = L_r L_s f`` (linear in ``s``, then in ``r``) differs from ``f`` by
-    ``L_r (L_s f - f) + (L_r f - f)``: at most the scalar interpolation's error measured at the
-    length nodes (``L_r`` of a function never exceeds its node values) plus ``dr^2 / 8`` times
-    ``max |d^2 f / d r^2| <= c x^2 e^-x`` (``x = kappa step r``, ``c`` the largest colour magnitude
-    or 1), taken at the cell's largest opacity (``x^2 e^-x`` grows up to ``x = 2``, then stays below
-    ``4 e^-2``)."""
-    from ..scene.transfer import extinction_from_opacity
-
-    delta = (hi - lo) / (size - 1)
-    nodes = lo + delta * np.arange(size)
-    r_nodes = 1.0 + (stretch - 1.0) * np.arange(lengths) / (lengths - 1)
-    values = step_table_values(tf, step * r_nodes[None, :], nodes[:, None])  # (size, lengths, 4)
-    cells = np.stack([values[:-1], values[1:] - values[:-1]], axis=2).astype(np.float32)
-    # The probes of step_table_error: 7 interior points of each cell (as one (size - 1, 7) block, no
-    # gathers) and the TF's control points
-    frac = np.arange(1, 8) / 8.0
-    inner = tf(nodes[:-1, None] + delta * frac)  # (size - 1, 7, 4)
-    kappa_inner = extinction_from_opacity(inner[..., 3], tf.unit_distance)
-    xs = np.asarray(tf.points, dtype=np.float64)[:, 0]
-    xs = xs[(xs > lo) & (xs < hi)]
-    x = (xs - lo) / delta
-    i = np.minimum(x.astype(np.int64), size - 2)
-    at_points = tf(xs)
-    kappa_points = extinction_from_opacity(at_points[..., 3], tf.unit_distance)
-    cell_error = np.zeros(size - 1)
-    for j, r in enumerate(r_nodes):
-        alpha = -np.expm1(-kappa_inner * step * r)
-        d = cells[:, j, None, 0].astype(np.float64) + frac[None, :, None] * cells[:, j, None, 1]
-        d[..., :3] -= inner[..., :3] * alpha[..., None]
-        d[..., 3] -= alpha
-        np.maximum(cell_error, np.abs(d, out=d).reshape(size - 1, -1).max(axis=1), out=cell_error)
-        alpha = -np.expm1(-kappa_points * step * r)
-        d = cells[i, j, 0].astype(np.float64) + (x - i)[:, None] * cells[i, j, 1]
-        d -= np.concatenate([at_points[:, :3] * alpha[:, None], alpha[:, None]], axis=-1)
-        np.maximum.at(cell_error, i, np.max(np.abs(d), axis=1, initial=0.0))
-    peak = extinction_from_opacity(tf_max_opacity_on(tf, nodes[:-1], nodes[1:]), tf.unit_distance) * step * stretch
-    curve = np.where(peak < 2.0, peak * peak * np.exp(-np.minimum(peak, 2.0)), 4.0 * math.exp(-2.0))
-    colour = max(1.0, float(np.max(np.abs(np.asarray(tf.points, dtype=np.float64)[:, 1:4]))))
-    dr = (stretch - 1.0) / (lengths - 1)
-    return cells, cell_error + dr * dr / 8.0 * colour * curve
-
-
-def stretch_lengths(tf, step, stretch, tolerance):
-    """Length nodes for a step table over ``[step, stretch step]``: enough that linear interpolation
-    in the length alone stays within half the ``tolerance`` (its error is at most ``dr^2 / 8`` times
-    the largest ``|d^2 (c alpha) / d r^2| = c (kappa step)^2 exp(-kappa step r) <= c x^2 e^-x``,
-    ``x = kappa step r``, at most ``4 e^-2`` at ``x = 2``), at most 16; 1 for ``stretch == 1``. A
-    choice only: the table's measured error (:func:`step_table_error`) decides.
-
-    Parameters
-    ----------
-    tf : TransferFunction
-        The transfer function.
-    step : float
-        The shortest segment, world units.
-    stretch : float
-        The longest segment over ``step`` (>= 1).
-    tolerance : float
-        The table's tolerance.
-
-    Returns
-    -------
-    int
-    """
-    from ..scene.transfer import extinction_from_opacity
-
-    if not stretch > 1.0:
-        return 1
-    rgba = np.asarray(tf.points, dtype=np.float64)[:, 1:]
-    x = float(np.max(extinction_from_opacity(rgba[:, 3], tf.unit_distance))) * step * stretch
-    curve = 4.0 * math.exp(-2.0) if x >= 2.0 else x * x * math.exp(-x)
-    curve *= max(1.0, float(np.max(np.abs(rgba[:, :3]))))
-    if curve <= 0.0:
-        return 2
-    dr = math.sqrt(8.0 * 0.5 * tolerance / curve)
-    return int(min(max(math.ceil((stretch - 1.0) / dr), 1), 15)) + 1
-
-
 #: A table is used when at most this fraction of its cells need exact classification.
 STEP_TABLE_MAX_EXACT_FRACTION = 1.0 / 64.0
 
@@ -383,7 +303,7 @@ def step_table_params(wp, tf, step, tolerance, device, stretch=1.0):
 
     No table (``size`` 0, exact TF evaluation at every sample) when ``tolerance`` is None, the TF is
     constant, or no size qualifies. ``stretch > 1`` spans the segment lengths ``[step, stretch step]``
-    (slicing3d's perspective rays, ``step / cos phi``) with :func:`stretch_lengths` length nodes,
+    (slicing3d's perspective rays, ``step / cos phi``) with ``stretched_table.stretch_lengths`` length nodes,
     looked up by ``step_table_lookup_stretched``.
 
     Parameters
@@ -409,6 +329,8 @@ def step_table_params(wp, tf, step, tolerance, device, stretch=1.0):
         ``reason`` and (``stretch > 1``) ``lengths`` and ``stretch``; a copy, for ``img.info``.
     """
     p = classification.StepTableParams()
+    from .stretched_table import stretch_lengths
+
     stretch = float(stretch)
     lengths = stretch_lengths(tf, step, stretch, tolerance) if tolerance is not None else 1
     xs = np.asarray(tf.points, dtype=np.float64)[:, 0]

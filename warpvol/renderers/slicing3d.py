@@ -50,6 +50,20 @@ empty_space_skipping : bool
     the image is the same either way.
 macrocell_size : int
     Voxels per macro-cell edge (default 8), as for ``raycast``.
+tf_table_tolerance : float or None
+    As for ``raycast`` (default 1e-5): emission-absorption and absorption samples of solid material
+    on a full slab (all but a last one cut at the back) take their premultiplied colour and opacity
+    from a step table (the exact TF and opacity correction in float64 at 1024 to 65536 scalar nodes,
+    interpolated linearly) wherever its measured error over all four channels is at most this; the
+    cells that cannot meet it are classified exactly, no table if more than 1/64 would be. A
+    perspective ray crosses its slabs over ``step / cos phi``, from ``step`` to ``step * stretch``
+    over the image (:func:`table_stretch`), so its table also spans those lengths, linear between
+    up to 16 length nodes (``stretched_table.stretch_lengths``), its error the one measured at the
+    length nodes plus a bound on the length interpolation (``scene_params.step_table_error``).
+    ``info["tf_table"]`` reports ``size``, ``max_error``, ``exact_cells``, ``tolerance`` (and
+    ``lengths``, ``stretch``); ``None`` classifies every sample exactly, the image of the method
+    before the table bit for bit. A pixel of ``N`` samples is within ``2 N max_error`` (plus float32
+    rounding) of it. Not for ``mip`` / ``minip`` or a TF with gradient terms.
 trace : bool
     Put the world vertices of every polygon in ``img.info["polygons"]`` (drawing order).
     Also the samples each pixel took, int32 ``(H, W)``, in ``img.info["samples_per_pixel"]``.
@@ -57,18 +71,20 @@ threads, device
     As for ``raycast``; the image is bit-identical for any thread count.
 
 ``img.info`` always reports ``slices`` (the number of planes), ``step``, ``samples`` (the slice samples
-covering the pixels, skipped ones included), ``skipped_samples``, ``empty_cell_fraction`` and the
-timings.
+covering the pixels, skipped ones included), ``skipped_samples``, ``empty_cell_fraction``, ``tf_table``
+and the timings.
 
 Speed
 -----
-Three shortcuts, none of which changes a bit of the image (``tests/test_slicing3d_shortcuts.py``):
+The step table (``tf_table_tolerance``, within its stated bound, ``tests/test_slicing3d_table.py``)
+and three shortcuts, none of which changes a bit of the image (``tests/test_slicing3d_shortcuts.py``):
 the planes are cut in one vectorised numpy pass (:func:`view_slices`, the same vertices as
 :func:`plane_polygon` bit for bit); a sample inside the box shrunk by :func:`coverage_margin` on a
 polygon without short edges (:func:`robust_polygons`) is covered without the edge tests, which would
 accept it; and a sample in a macro cell whose flags (``scene_params.macrocell_params``, the exact tests
 of ``empty_flags``: opacity 0 on the cell's range, or one value where it is 0) promise it adds nothing
-is not reconstructed (:func:`empty_cells`; ``mip`` / ``minip``: cells without a valid voxel). Every
+is not reconstructed (:func:`empty_cells`, with the step table's own cells tested as for ``raycast``;
+``mip`` / ``minip``: cells without a valid voxel). Every
 pixel marches its own slices in one kernel thread and composites in registers, so there is no
 per-slice launch or framebuffer pass. Back to front (the default) has no early termination: it is
 front to back only, as documented above.
