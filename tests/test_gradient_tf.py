@@ -289,11 +289,13 @@ def test_slicing_classifies_samples_by_the_filtered_gradient(method):
     img = wv.render(holed, go, cam, method=method, threads=1)
     assert np.isfinite(img.rgba).all()
     np.testing.assert_array_equal(img.rgba, wv.render(holed, go, cam, method=method, threads=2).rgba)
-    # A 2-D TF constant in g is the 1-D TF, to float32 rounding of the bilinear lookup (1 ulp of 1)
+    # A 2-D TF constant in g is the 1-D TF, to float32 rounding of the bilinear lookup (1 ulp of 1);
+    # the 1-D TF classified exactly (slicing3d's step table would add its own 1e-5 bound)
     s = np.linspace(0.0, 1.0, 6)
     tf2 = wv.TransferFunction2D(np.repeat(plain_tf(s)[:, None, :], 3, axis=1), (0.0, 1.0), (0.0, 0.3))
+    exact = {"tf_table_tolerance": None} if method == "slicing3d" else {}
     np.testing.assert_allclose(wv.render(vol, tf2, cam, method=method).rgba,
-                               wv.render(vol, plain_tf, cam, method=method).rgba, atol=1e-6)
+                               wv.render(vol, plain_tf, cam, method=method, **exact).rgba, atol=1e-6)
 
 
 @pytest.mark.parametrize("go, match", [([(0.0, 0.5), (0.0, 1.0)], "strictly increasing"),
