@@ -39,15 +39,15 @@ def test_table_over_lengths_meets_its_measured_error():
     lengths = stretched_table.stretch_lengths(TF, step, stretch, 1e-4)
     assert lengths >= 3  # opacity 0.95 per 1.5: the length needs interior nodes at 1e-4
     cells, cell_error = scene_params.step_table_error(TF, step, 0.0, 1.0, size, lengths, stretch)
-    assert cells.shape == (size - 1, lengths, 2, 4)
+    assert cells.shape == (size, lengths, 4)  # node values
     rng = np.random.default_rng(3)
     s, r = rng.uniform(0.0, 1.0, 20000), rng.uniform(1.0, stretch, 20000)
     exact = scene_params.step_table_values(TF, step * r, s)
     x, y = s * (size - 1), (r - 1.0) * (lengths - 1) / (stretch - 1.0)
     i, j = np.minimum(x.astype(int), size - 2), np.minimum(y.astype(int), lengths - 2)
     fx, fy = (x - i)[:, None], (y - j)[:, None]
-    a = cells[i, j, 0] + fx * cells[i, j, 1]
-    b = cells[i, j + 1, 0] + fx * cells[i, j + 1, 1]
+    a = cells[i, j] + fx * (cells[i + 1, j] - cells[i, j])
+    b = cells[i, j + 1] + fx * (cells[i + 1, j + 1] - cells[i, j + 1])
     err = np.abs(a + fy * (b - a) - exact).max(axis=1)
     # Measured at 7 points per scalar cell and 3 per length interval; random points may land nearer a
     # maximum: 10 % over the cell's measured error, plus the float32 rounding of the cells (1e-7)
@@ -73,6 +73,21 @@ def test_image_within_the_bound_of_exact_classification(view, kw):
     diff = np.abs(tabulated.rgba.astype(np.float64) - exact.rgba)
     assert np.all(diff <= 2.0 * n * (1.1 * info["max_error"] + 1e-6))
     assert diff.max() > 0  # the table really was used
+
+
+def test_jump_cells_are_classified_exactly_within_the_bound():
+    vol = scene()
+    cam = cameras(vol)["persp"]
+    jump = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.5, 1, 1, 1, 0.0), (0.5, 1, 0.5, 0.2, 0.6),
+                                (1.0, 1, 0.5, 0.2, 0.6)], unit_distance=1.5)
+    tabulated = wv.render(vol, jump, cam, method="slicing3d", trace=True)
+    exact = wv.render(vol, jump, cam, method="slicing3d", tf_table_tolerance=None)
+    info = tabulated.info["tf_table"]
+    assert info["size"] > 0 and info["exact_cells"] >= 1 and info["lengths"] >= 2  # the jump's cell
+    # The bound of test_image_within_the_bound_of_exact_classification
+    n = tabulated.info["samples_per_pixel"].astype(np.float64)[..., None]
+    diff = np.abs(tabulated.rgba.astype(np.float64) - exact.rgba)
+    assert np.all(diff <= 2.0 * n * (1.1 * info["max_error"] + 1e-6)) and diff.max() > 0
 
 
 def test_exact_cells_and_untabulated_models_give_the_exact_image(monkeypatch):

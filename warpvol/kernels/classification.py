@@ -397,8 +397,9 @@ def step_table_lookup(st: StepTableParams, s: float) -> wp.vec4:
 def step_table_lookup_stretched(st: StepTableParams, s: float, j: int, fr: float) -> wp.vec4:
     """``step_table_lookup`` of a table over lengths (``st.lengths >= 2``): the segment of length
     ``step (1 + (j + fr) / st.length_scale)``, linear in the scalar between scalar nodes and in the
-    length between length nodes ``j`` and ``j + 1`` (cell ``i``, length node ``j`` at
-    ``cells[2 (i lengths + j)]``); ``alpha < 0`` in a cell marked for exact classification.
+    length between length nodes ``j`` and ``j + 1``. The table holds node values only
+    (``stretched_table.pack``): row ``i`` (``lengths`` entries, one more with ``has_exact``, whose
+    ``alpha < 0`` marks cell ``i`` for exact classification) for scalar node ``i``.
 
     Parameters
     ----------
@@ -414,17 +415,21 @@ def step_table_lookup_stretched(st: StepTableParams, s: float, j: int, fr: float
     Returns
     -------
     wp.vec4
-        ``(r alpha, g alpha, b alpha, alpha)``, or a node with ``alpha = -1``.
+        ``(r alpha, g alpha, b alpha, alpha)``, or the marker with ``alpha = -1``.
     """
     x = clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
     i = wp.max(wp.min(int(x), st.size - 2), 0)
-    base = 2 * (i * st.lengths + j)
-    node = st.cells[base]
-    if st.has_exact != 0 and node[3] < 0.0:
-        return node
+    row = st.lengths + st.has_exact
+    base = i * row
+    if st.has_exact != 0:
+        marker = st.cells[base + st.lengths]
+        if marker[3] < 0.0:
+            return marker
     f = x - float(i)
-    a = node + f * st.cells[base + 1]
-    b = st.cells[base + 2] + f * st.cells[base + 3]
+    n0 = st.cells[base + j]
+    n1 = st.cells[base + j + 1]
+    a = n0 + f * (st.cells[base + row + j] - n0)
+    b = n1 + f * (st.cells[base + row + j + 1] - n1)
     return a + fr * (b - a)
 
 

@@ -91,13 +91,17 @@ def table_zero_cells(st):
         if hit is not None and hit[0] is st.cells:  # the same array (the id of a dropped one may recur)
             _ZERO_CELLS.move_to_end(key)
             return hit[1]
-    cells = st.cells.numpy().reshape(-1, 2, 4)
     if st.lengths > 1:
-        # A table over lengths: a cell is zero at every length node; its largest magnitudes stand for it
-        cells = cells.reshape(-1, int(st.lengths), 2, 4)
-        exact = cells[:, 0, 0, 3] < 0.0
-        cells = np.abs(cells).max(axis=1)
-        cells[exact, 0, 3] = -1.0
+        # A table over lengths (node rows, stretched_table.pack): per cell the largest magnitudes over
+        # its length nodes stand for its node and slope, zero only where every lookup is 0
+        rows = st.cells.numpy().reshape(int(st.size), int(st.lengths + st.has_exact), 4)
+        nodes = np.abs(rows[:, :int(st.lengths)]).max(axis=1)
+        cells = np.stack([nodes[:-1], np.abs(rows[1:, :int(st.lengths)] - rows[:-1, :int(st.lengths)]).max(axis=1)],
+                         axis=1)
+        if st.has_exact:
+            cells[rows[:-1, -1, 3] < 0.0, 0, 3] = -1.0
+    else:
+        cells = st.cells.numpy().reshape(-1, 2, 4)
     zero = np.all(cells[:, 0] == 0.0, axis=1) & np.all(cells[:, 1] == 0.0, axis=1)
     if st.has_exact:
         zero |= cells[:, 0, 3] < 0.0

@@ -245,7 +245,7 @@ def step_table_error(tf, step, lo, hi, size, lengths=1, stretch=1.0):
     the piecewise-linear TF put the interpolation error's maxima).
 
     With ``lengths >= 2`` the table also spans segment lengths ``step r``, ``r`` in ``[1, stretch]``
-    at ``lengths`` uniform nodes, linear in ``r`` between them (cells ``(size - 1, lengths, 2, 4)``);
+    at ``lengths`` uniform nodes, linear in ``r`` between them (node values ``(size, lengths, 4)``);
     the error is the one measured at those scalar probes at every length node plus a bound on the
     interpolation in ``r`` (``stretched_table.stretched_table_error``).
 
@@ -267,7 +267,7 @@ def step_table_error(tf, step, lo, hi, size, lengths=1, stretch=1.0):
     Returns
     -------
     cells : numpy.ndarray
-        float32 ``(size - 1, 2, 4)``, or ``(size - 1, lengths, 2, 4)``.
+        float32 ``(size - 1, 2, 4)``, or the node values ``(size, lengths, 4)``.
     cell_error : numpy.ndarray
         float64 ``(size - 1,)``.
     """
@@ -358,12 +358,15 @@ def step_table_params(wp, tf, step, tolerance, device, stretch=1.0):
                                 "exact_cells_at_largest_size": int(exact.sum()),
                                 "reason": "no table size meets the tolerance; the TF is evaluated exactly"}
         size, cells, cell_error, exact = chosen
-        cells = cells.copy()
-        cells[exact, ..., 0, 3] = -1.0  # classify these cells exactly (at every length node)
         info = {"size": size, "max_error": float(cell_error[~exact].max(initial=0.0)),
                 "exact_cells": int(exact.sum()), "tolerance": float(tolerance)}
         if lengths > 1:
+            from .stretched_table import pack
+
             info.update(lengths=lengths, stretch=stretch)
+            return wp.array(pack(cells, exact), dtype=wp.vec4, device=device), info
+        cells = cells.copy()
+        cells[exact, 0, 3] = -1.0  # classify these cells exactly
         return wp.array(cells.reshape(-1, 4), dtype=wp.vec4, device=device), info
 
     key = (tf.key, float(step), tolerance, device) + ((stretch,) if lengths > 1 else ())

@@ -17,7 +17,7 @@ from .empty_flags import tf_max_opacity_on
 def stretched_table_error(tf, step, lo, hi, size, lengths, stretch):
     """``scene_params.step_table_error`` over lengths ``step r``, ``r`` in ``[1, stretch]`` (``lengths >= 2``).
 
-    The lookup ``B = L_r L_s f`` (linear in ``s``, then in ``r``) differs from ``f`` by
+    The lookup ``B = L_r L_s f`` (linear in ``s`` between nodes ``i`` and ``i + 1``, then in ``r``) differs from ``f`` by
     ``L_r (L_s f - f) + (L_r f - f)``: at most the scalar interpolation's error measured at the
     length nodes (``L_r`` of a function never exceeds its node values) plus ``dr^2 / 8`` times
     ``max |d^2 f / d r^2| <= c x^2 e^-x`` (``x = kappa step r``, ``c`` the largest colour magnitude
@@ -41,9 +41,8 @@ def stretched_table_error(tf, step, lo, hi, size, lengths, stretch):
 
     Returns
     -------
-    cells : numpy.ndarray
-        float32 ``(size - 1, lengths, 2, 4)``: per scalar cell and length node the node value and the
-        step to the next scalar node.
+    table : numpy.ndarray
+        float32 ``(size, lengths, 4)``: the node values per scalar node and length node.
     cell_error : numpy.ndarray
         float64 ``(size - 1,)``.
     """
@@ -53,8 +52,9 @@ def stretched_table_error(tf, step, lo, hi, size, lengths, stretch):
     delta = (hi - lo) / (size - 1)
     nodes = lo + delta * np.arange(size)
     r_nodes = 1.0 + (stretch - 1.0) * np.arange(lengths) / (lengths - 1)
-    values = step_table_values(tf, step * r_nodes[None, :], nodes[:, None])  # (size, lengths, 4)
-    cells = np.stack([values[:-1], values[1:] - values[:-1]], axis=2).astype(np.float32)
+    table = step_table_values(tf, step * r_nodes[None, :], nodes[:, None]).astype(np.float32)  # (size, lengths, 4)
+    lower = table[:-1].astype(np.float64)
+    rise = table[1:].astype(np.float64) - lower  # the kernel's n[i + 1] - n[i] (float32 there)
     # The probes of step_table_error: 7 interior points of each cell (as one (size - 1, 7) block, no
     # gathers) and the TF's control points
     frac = np.arange(1, 8) / 8.0
@@ -69,19 +69,44 @@ def stretched_table_error(tf, step, lo, hi, size, lengths, stretch):
     cell_error = np.zeros(size - 1)
     for j, r in enumerate(r_nodes):
         alpha = -np.expm1(-kappa_inner * step * r)
-        d = cells[:, j, None, 0].astype(np.float64) + frac[None, :, None] * cells[:, j, None, 1]
+        d = lower[:, j, None] + frac[None, :, None] * rise[:, j, None]
         d[..., :3] -= inner[..., :3] * alpha[..., None]
         d[..., 3] -= alpha
         np.maximum(cell_error, np.abs(d, out=d).reshape(size - 1, -1).max(axis=1), out=cell_error)
         alpha = -np.expm1(-kappa_points * step * r)
-        d = cells[i, j, 0].astype(np.float64) + (x - i)[:, None] * cells[i, j, 1]
+        d = lower[i, j] + (x - i)[:, None] * rise[i, j]
         d -= np.concatenate([at_points[:, :3] * alpha[:, None], alpha[:, None]], axis=-1)
         np.maximum.at(cell_error, i, np.max(np.abs(d), axis=1, initial=0.0))
     peak = extinction_from_opacity(tf_max_opacity_on(tf, nodes[:-1], nodes[1:]), tf.unit_distance) * step * stretch
     curve = np.where(peak < 2.0, peak * peak * np.exp(-np.minimum(peak, 2.0)), 4.0 * math.exp(-2.0))
     colour = max(1.0, float(np.max(np.abs(np.asarray(tf.points, dtype=np.float64)[:, 1:4]))))
     dr = (stretch - 1.0) / (lengths - 1)
-    return cells, cell_error + dr * dr / 8.0 * colour * curve
+    return table, cell_error + dr * dr / 8.0 * colour * curve
+
+
+def pack(table, exact):
+    """The ``StepTableParams.cells`` of a table over lengths: per scalar node ``i`` a row of its
+    ``lengths`` node values (16 bytes each, half the node-and-slope cells of a one-length table: the
+    lookup reads nodes ``i`` and ``i + 1``), and, where some cell is ``exact``, one more entry per row
+    whose ``alpha`` is -1 for an exact cell ``i`` (else 0).
+
+    Parameters
+    ----------
+    table : numpy.ndarray
+        float32 ``(size, lengths, 4)`` node values (:func:`stretched_table_error`).
+    exact : numpy.ndarray of bool
+        ``(size - 1,)`` the cells classified exactly.
+
+    Returns
+    -------
+    numpy.ndarray
+        float32 ``(size * row, 4)``, ``row = lengths + (1 if exact.any() else 0)``.
+    """
+    if not exact.any():
+        return np.ascontiguousarray(table.reshape(-1, 4))
+    marker = np.zeros((table.shape[0], 1, 4), dtype=np.float32)
+    marker[:-1][exact, 0, 3] = -1.0
+    return np.ascontiguousarray(np.concatenate([table, marker], axis=1).reshape(-1, 4))
 
 
 def stretch_lengths(tf, step, stretch, tolerance):
