@@ -10,7 +10,9 @@ The ray caster may instead look up full-length segments in a *step table*: premu
 and opacity ``1 - exp(-kappa(s) h)`` computed in float64 from the exact TF at uniform scalar nodes
 and interpolated linearly, used only where its measured error (``scene_params.step_table_error``) is
 within ``tf_table_tolerance``; the few cells that miss it are classified exactly (VTK's mappers
-always resample their TFs into tables, with no stated error).
+always resample their TFs into tables, with no stated error). 3-D slicing's perspective slabs have
+per-pixel lengths ``step / cos phi``: their table is also linear in the length between a few length
+nodes (``step_table_lookup_stretched``).
 
 Pre-integration follows Engel, Kraus & Ertl, "High-quality pre-integrated volume rendering using
 hardware-accelerated pixel shading", Graphics Hardware 2001: the colour of a ray segment of length
@@ -360,6 +362,8 @@ class StepTableParams:
     inv_delta: float
     size: int
     has_exact: int  # 1 when some cell is marked for exact classification
+    lengths: int  # length nodes per cell (step_table_lookup_stretched); 0 or 1: the one length ``step``
+    length_scale: float  # (lengths - 1) / (stretch - 1): node index per unit of ``length / step - 1``
 
 
 @wp.func
@@ -387,6 +391,46 @@ def step_table_lookup(st: StepTableParams, s: float) -> wp.vec4:
     if st.has_exact != 0 and node[3] < 0.0:
         return node
     return node + (x - float(i)) * st.cells[2 * i + 1]
+
+
+@wp.func
+def step_table_lookup_stretched(st: StepTableParams, s: float, j: int, fr: float) -> wp.vec4:
+    """``step_table_lookup`` of a table over lengths (``st.lengths >= 2``): the segment of length
+    ``step (1 + (j + fr) / st.length_scale)``, linear in the scalar between scalar nodes and in the
+    length between length nodes ``j`` and ``j + 1``. The table holds node values only
+    (``stretched_table.pack``): row ``i`` (``lengths`` entries, one more with ``has_exact``, whose
+    ``alpha < 0`` marks cell ``i`` for exact classification) for scalar node ``i``.
+
+    Parameters
+    ----------
+    st : StepTableParams
+        The step table (``size >= 2``, ``lengths >= 2``).
+    s : float
+        The scalar (not NaN).
+    j : int
+        The length node below the segment's length, ``0 <= j <= lengths - 2``.
+    fr : float
+        The fraction between length nodes ``j`` and ``j + 1``, in [0, 1].
+
+    Returns
+    -------
+    wp.vec4
+        ``(r alpha, g alpha, b alpha, alpha)``, or the marker with ``alpha = -1``.
+    """
+    x = clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
+    i = wp.max(wp.min(int(x), st.size - 2), 0)
+    row = st.lengths + st.has_exact
+    base = i * row
+    if st.has_exact != 0:
+        marker = st.cells[base + st.lengths]
+        if marker[3] < 0.0:
+            return marker
+    f = x - float(i)
+    n0 = st.cells[base + j]
+    n1 = st.cells[base + j + 1]
+    a = n0 + f * (st.cells[base + row + j] - n0)
+    b = n1 + f * (st.cells[base + row + j + 1] - n1)
+    return a + fr * (b - a)
 
 
 @wp.func

@@ -237,12 +237,17 @@ def step_table_values(tf, step, scalars):
     return np.concatenate([rgba[..., :3] * alpha[..., None], alpha[..., None]], axis=-1)
 
 
-def step_table_error(tf, step, lo, hi, size):
+def step_table_error(tf, step, lo, hi, size, lengths=1, stretch=1.0):
     """The ``size``-node table on ``[lo, hi]`` as float32 cells (``(size - 1, 2, 4)``: node value
     and step to the next node, as ``StepTableParams`` stores them) and, per cell, the largest
     deviation of its interpolation from the exact segment classification over all four channels:
     checked at 7 interior points of every cell and at every TF control point (where the kinks of
     the piecewise-linear TF put the interpolation error's maxima).
+
+    With ``lengths >= 2`` the table also spans segment lengths ``step r``, ``r`` in ``[1, stretch]``
+    at ``lengths`` uniform nodes, linear in ``r`` between them (node values ``(size, lengths, 4)``);
+    the error is the one measured at those scalar probes at every length node plus a bound on the
+    interpolation in ``r`` (``stretched_table.stretched_table_error``).
 
     Parameters
     ----------
@@ -254,14 +259,22 @@ def step_table_error(tf, step, lo, hi, size):
         The scalar range of the table, ``lo < hi``.
     size : int
         The number of nodes (>= 2).
+    lengths : int, optional
+        Length nodes (default 1: the one length ``step``).
+    stretch : float, optional
+        The longest segment over ``step`` (``lengths >= 2``; default 1).
 
     Returns
     -------
     cells : numpy.ndarray
-        float32 ``(size - 1, 2, 4)``.
+        float32 ``(size - 1, 2, 4)``, or the node values ``(size, lengths, 4)``.
     cell_error : numpy.ndarray
         float64 ``(size - 1,)``.
     """
+    if lengths > 1:
+        from .stretched_table import stretched_table_error
+
+        return stretched_table_error(tf, step, lo, hi, size, lengths, stretch)
     delta = (hi - lo) / (size - 1)
     nodes = lo + delta * np.arange(size)
     values = step_table_values(tf, step, nodes)
@@ -281,7 +294,7 @@ def step_table_error(tf, step, lo, hi, size):
 STEP_TABLE_MAX_EXACT_FRACTION = 1.0 / 64.0
 
 
-def step_table_params(wp, tf, step, tolerance, device):
+def step_table_params(wp, tf, step, tolerance, device, stretch=1.0):
     """``StepTableParams`` and a dict for ``info`` (cached): the smallest table in
     ``STEP_TABLE_SIZES`` whose interpolation error (:func:`step_table_error`) is at most
     ``tolerance`` in every cell; failing that, the smallest where it is so in all but at most
@@ -289,7 +302,9 @@ def step_table_params(wp, tf, step, tolerance, device):
     jump in the TF, the steep ``alpha`` where the opacity nears 1).
 
     No table (``size`` 0, exact TF evaluation at every sample) when ``tolerance`` is None, the TF is
-    constant, or no size qualifies.
+    constant, or no size qualifies. ``stretch > 1`` spans the segment lengths ``[step, stretch step]``
+    (slicing3d's perspective rays, ``step / cos phi``) with ``stretched_table.stretch_lengths`` length nodes,
+    looked up by ``step_table_lookup_stretched``.
 
     Parameters
     ----------
@@ -303,15 +318,21 @@ def step_table_params(wp, tf, step, tolerance, device):
         The largest error allowed per cell (the ``tf_table_tolerance`` option); ``None``: no table.
     device : str
         The Warp device, e.g. ``"cpu"`` or ``"cuda:0"``.
+    stretch : float, optional
+        The longest segment over ``step`` (default 1: every segment has length ``step``).
 
     Returns
     -------
     params : StepTableParams
     info : dict
-        ``size`` (0: no table) and, as they apply, ``max_error``, ``exact_cells``, ``tolerance`` and
-        ``reason``; a copy, for ``img.info``.
+        ``size`` (0: no table) and, as they apply, ``max_error``, ``exact_cells``, ``tolerance``,
+        ``reason`` and (``stretch > 1``) ``lengths`` and ``stretch``; a copy, for ``img.info``.
     """
     p = classification.StepTableParams()
+    from .stretched_table import stretch_lengths
+
+    stretch = float(stretch)
+    lengths = stretch_lengths(tf, step, stretch, tolerance) if tolerance is not None else 1
     xs = np.asarray(tf.points, dtype=np.float64)[:, 0]
     lo, hi = float(xs[0]), float(xs[-1])
     if len(xs) > 2 and hi > lo and (xs[0] == xs[1] or xs[-1] == xs[-2]):
@@ -325,7 +346,7 @@ def step_table_params(wp, tf, step, tolerance, device):
             return None, {"size": 0, "reason": "off" if tolerance is None else "constant transfer function"}
         chosen = None
         for size in STEP_TABLE_SIZES:
-            cells, cell_error = step_table_error(tf, step, lo, hi, size)
+            cells, cell_error = step_table_error(tf, step, lo, hi, size, lengths, stretch)
             exact = cell_error > tolerance
             if exact.mean() <= STEP_TABLE_MAX_EXACT_FRACTION and chosen is None:
                 chosen = (size, cells, cell_error, exact)
@@ -337,17 +358,26 @@ def step_table_params(wp, tf, step, tolerance, device):
                                 "exact_cells_at_largest_size": int(exact.sum()),
                                 "reason": "no table size meets the tolerance; the TF is evaluated exactly"}
         size, cells, cell_error, exact = chosen
-        cells = cells.copy()
-        cells[exact, 0, 3] = -1.0  # classify these cells exactly
         info = {"size": size, "max_error": float(cell_error[~exact].max(initial=0.0)),
                 "exact_cells": int(exact.sum()), "tolerance": float(tolerance)}
+        if lengths > 1:
+            from .stretched_table import pack
+
+            info.update(lengths=lengths, stretch=stretch)
+            return wp.array(pack(cells, exact), dtype=wp.vec4, device=device), info
+        cells = cells.copy()
+        cells[exact, 0, 3] = -1.0  # classify these cells exactly
         return wp.array(cells.reshape(-1, 4), dtype=wp.vec4, device=device), info
 
-    cells, info = _cache_get(_STEP_TABLE_CACHE, (tf.key, float(step), tolerance, device), build)
+    key = (tf.key, float(step), tolerance, device) + ((stretch,) if lengths > 1 else ())
+    cells, info = _cache_get(_STEP_TABLE_CACHE, key, build)
+    p.lengths, p.length_scale = 1, 0.0
     if cells is None:
         p.cells = wp.zeros(2, dtype=wp.vec4, device=device)
         p.lo, p.inv_delta, p.size, p.has_exact = 0.0, 1.0, 0, 0
     else:
+        if lengths > 1:
+            p.lengths, p.length_scale = lengths, (lengths - 1) / (stretch - 1.0)
         p.cells = cells
         p.has_exact = int(info["exact_cells"] > 0)
         p.lo = lo
