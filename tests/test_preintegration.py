@@ -117,6 +117,31 @@ def test_smooth_tf_within_factor_of_post():
         assert p < 2.5 * q
 
 
+def test_colormap_tf_within_factor_of_post():
+    """The benchmark's viridis TF (67 control points, opacity ramp) on its blobs-and-shell field.
+
+    The chord between a segment's two end samples misses a curved field by ``s'' l^2 / 8``; with the
+    ends alone this scene's pre-integration error was 4-5x post's at every step (the table's colour
+    is not the cause: the exact per-segment colour integral gives the same RMSE). The midpoint sample
+    (two pre-integrated halves) cuts the chord error by 4.
+    """
+    from warpvol.studies.targets import bench_transfer_function, bench_volume
+
+    vol, tf = bench_volume(32), bench_transfer_function()
+    cam = wv.Camera.orbit(vol, azimuth=30.0, elevation=20.0, width=32, height=32)
+    vox = vol.spacing[0]
+    ref = wv.render(vol, tf, cam, step=vox / 8, early_termination=None, tf_table_tolerance=None).rgba
+    ref = ref.astype(np.float64)
+    for h in (1.0, 4.0):
+        post = metrics.rmse(wv.render(vol, tf, cam, step=h * vox, early_termination=None,
+                                      tf_table_tolerance=None).rgba, ref)
+        pre = metrics.rmse(wv.render(vol, tf, cam, step=h * vox, early_termination=None,
+                                     classification="preintegrated").rgba, ref)
+        # Aim: within 2.5x of post at the same step (issue 16). The reference (1/8 voxel) is good
+        # to post(1 voxel) / 64 for its h^2 convergence, far below both.
+        assert pre < 2.5 * post, (h, pre, post)
+
+
 def test_kernel_matches_reference():
     vol, tf = _blob(16), _spikes()
     cam = _cam(vol, 16)

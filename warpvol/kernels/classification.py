@@ -625,3 +625,60 @@ def preint_lookup(pre: PreintParams, tf: TFParams, s_front: float, s_back: float
         c = tf_eval(tf, 0.5 * (sf + sb))
         color = wp.vec3(c[0], c[1], c[2])
     return wp.vec4(color[0] * alpha, color[1] * alpha, color[2] * alpha, alpha)
+
+
+@wp.func
+def preint_segment(pre: PreintParams, tf: TFParams, s_front: float, m_front: float, s_mid: float, m_mid: float,
+                   s_back: float, m_back: float, length: float) -> wp.vec4:
+    """A segment as two pre-integrated halves through its midpoint sample, composited front to back.
+
+    Pre-integration takes the scalar linear between the samples it is given. Along a ray through a
+    curved field the chord between a segment's ends misses the field by ``s'' l^2 / 8`` at the
+    middle, an optical-depth error ``kappa' s'' l^3 / 12`` per segment, twice the midpoint rule's
+    ``kappa' s'' l^3 / 24`` and of the opposite sign; the midpoint sample cuts it by 4 (each half
+    ``l / 2``), so pre-integration keeps its exactness for sharp TFs (no ``kappa''`` term) and is no
+    worse than the midpoint rule on smooth ones. The table is built for half segments,
+    ``pre.step = h / 2``. Each half is a segment of its own: material fraction the mean of its two
+    samples', and an end without material takes the other end's scalar.
+
+    Parameters
+    ----------
+    pre : PreintParams
+        The table, for half segments.
+    tf : TFParams
+        The transfer function the table was built from.
+    s_front, m_front : float
+        Scalar and material fraction at the segment's front.
+    s_mid, m_mid : float
+        At its midpoint.
+    s_back, m_back : float
+        At its back.
+    length : float
+        The segment's length ``l`` in world units.
+
+    Returns
+    -------
+    wp.vec4
+        The premultiplied ``(r, g, b, alpha)`` of the whole segment.
+    """
+    half = 0.5 * length
+    out = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    m1 = 0.5 * (m_front + m_mid)
+    if m1 > 0.0:
+        a = s_front
+        b = s_mid
+        if m_front <= 0.0:
+            a = b
+        if m_mid <= 0.0:
+            b = a
+        out = preint_lookup(pre, tf, a, b, half, m1)
+    m2 = 0.5 * (m_mid + m_back)
+    if m2 > 0.0:
+        a = s_mid
+        b = s_back
+        if m_mid <= 0.0:
+            a = b
+        if m_back <= 0.0:
+            b = a
+        out = out + (1.0 - out[3]) * preint_lookup(pre, tf, a, b, half, m2)
+    return out

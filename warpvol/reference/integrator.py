@@ -158,7 +158,8 @@ class _Integrator:
         self.table = None
         if cls == "preintegrated":
             self.domain = preintegration_domain(vol, tf)
-            self.nodes, self.table = cached_table(tf, self.h, self.domain, opt["preintegration_table_size"])
+            self.nodes, self.table = cached_table(tf, 0.5 * self.h, self.domain,  # half segments
+                                                 opt["preintegration_table_size"])
         # Shading: light vector and the flat-gradient threshold
         self.shading = opt["shading"]
         self.phong_light = None
@@ -270,19 +271,26 @@ class _Integrator:
         return c * alpha[:, None], alpha
 
     def _segment_preintegrated(self, o, d, a, e):
-        l = e - a
+        """Two pre-integrated halves ``[a, m]``, ``[m, e]`` through the midpoint sample, front to back
+        (the table is for half segments, ``h / 2``; ``docs/integrator.md``)."""
+        l = 0.5 * (e - a)
+        mid = 0.5 * (a + e)
         s_f, m_f = self.field.sample(o + a[:, None] * d)
+        s_m, m_m = self.field.sample(o + mid[:, None] * d)
         s_b, m_b = self.field.sample(o + e[:, None] * d)
-        self.samples += 2 * len(a)
-        # An end without material takes the other end's scalar
-        s_f, s_b = np.where(m_f > 0, s_f, s_b), np.where(m_b > 0, s_b, s_f)
-        material = 0.5 * (m_f + m_b)
-        has = material > 0.0
-        # Exact opacity over the length and material fraction: alpha = 1 - exp(-m l mean kappa)
-        v = preintegrated_lookup(self.tf, self.nodes, self.table, np.where(has, s_f, self.domain[0]),
-                                 np.where(has, s_b, self.domain[0]), np.where(has, material * l, 0.0))
-        alpha2 = np.where(has, v[:, 3], 0.0)
-        C = np.where(has[:, None], v[:, :3], 0.0)
+        self.samples += 3 * len(a)
+        C = np.zeros((len(a), 3))
+        alpha2 = np.zeros(len(a))
+        for (s0, m0), (s1, m1) in (((s_f, m_f), (s_m, m_m)), ((s_m, m_m), (s_b, m_b))):
+            # An end without material takes the other end's scalar
+            s0, s1 = np.where(m0 > 0, s0, s1), np.where(m1 > 0, s1, s0)
+            material = 0.5 * (m0 + m1)
+            has = material > 0.0
+            # Exact opacity over the length and material fraction: alpha = 1 - exp(-m l mean kappa)
+            v = preintegrated_lookup(self.tf, self.nodes, self.table, np.where(has, s0, self.domain[0]),
+                                     np.where(has, s1, self.domain[0]), np.where(has, material * l, 0.0))
+            C += (1.0 - alpha2)[:, None] * np.where(has[:, None], v[:, :3], 0.0)
+            alpha2 += (1.0 - alpha2) * np.where(has, v[:, 3], 0.0)
         if self.model == "absorption":
             return None, alpha2
         if self.shading is not None:

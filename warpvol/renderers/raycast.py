@@ -89,7 +89,8 @@ light_direction, ambient, shadow_step
 preintegration_table_size : int
     Uniform nodes per axis of the pre-integration table (default 256); the TF's control scalars
     (and cuts of its narrow pieces, at most 256 nodes more) are added. The table gives only the
-    segment's colour: its opacity is integrated exactly over the TF (``docs/integrator.md``).
+    segment's colour: its opacity is integrated exactly over the TF (``docs/integrator.md``). Each
+    segment is two pre-integrated halves through its midpoint sample (the table is for ``step / 2``).
 tf_table_tolerance : float or None
     Post-classified emission-absorption (shaded or not) and absorption: full-length segments of solid
     material take their premultiplied colour and opacity from a step table (the exact TF and the
@@ -367,7 +368,8 @@ def render_brick(vol, tf, cam, opt, brick):
     vp = scene_params.volume_params(wp, vol, device, classified, gradients)
     tfp = scene_params.tf_params(wp, tf, device)
     if cls == "preintegrated":
-        pre = scene_params.preint_params(wp, vol, tf, opt["step"], opt["preintegration_table_size"], device, threads)
+        pre = scene_params.preint_params(wp, vol, tf, 0.5 * opt["step"], opt["preintegration_table_size"], device,
+                                        threads)  # half segments (preint_segment)
     else:
         pre = None  # the general kernel's dummy, built only where that kernel runs
     # Full segments of emission-absorption (shaded or not) and absorption: classification from a step

@@ -19,7 +19,7 @@ composites the mesh behind what the ray gathered.
 
 import warp as wp
 
-from ..kernels.classification import (PreintParams, StepTableParams, TFParams, extinction, opacity, preint_lookup,
+from ..kernels.classification import (PreintParams, StepTableParams, TFParams, extinction, opacity, preint_segment,
                                       step_table_lookup, tf_eval, tf_eval_gradient)
 from ..kernels.compositing import composite_premultiplied
 from ..kernels.constants import (CLASS_PRE, CLASS_PREINTEGRATED, COMPOSITE_BACK_TO_FRONT, MODEL_ABSORPTION,
@@ -411,13 +411,11 @@ def raycast_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepT
                 s_back = s_near
                 m_front = smf[1]
                 m_back = m_near
-            if m_front <= 0.0:
-                s_front = s_back
-            if m_back <= 0.0:
-                s_back = s_front
-            material = 0.5 * (m_front + m_back)
-            if material > 0.0:
-                seg = preint_lookup(pre, tf, s_front, s_back, length, material)
+            smm = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+            samples += 1
+            # Two pre-integrated halves through the midpoint sample (the chord's error, preint_segment)
+            seg = preint_segment(pre, tf, s_front, m_front, smm[0], smm[1], s_back, m_back, length)
+            if seg[3] > 0.0:
                 if model == MODEL_ABSORPTION:
                     seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
                 elif sh.enabled != 0 and seg[3] > 0.0:
