@@ -3,8 +3,8 @@
 The table over uniform scalar nodes had a floor under its error that did not shrink with the step
 (issue 16): its bilinear lookup cut the corners of TF kinks and spikes inside table cells, an error
 per segment proportional to the step. Now the opacity is integrated exactly per segment and only
-the colour ``C / alpha`` comes from a table whose nodes hold the TF's control scalars
-(``docs/integrator.md``). Scenes are 24^3 with 24^2 images; errors are RMSE against a converged
+the colour ``C / alpha`` comes from a table whose nodes hold the TF's control scalars, and each
+segment is two such halves through its midpoint sample (``docs/integrator.md``). Scenes are 24^3 with 24^2 images; errors are RMSE against a converged
 post-classified render (1/32 voxel, early termination off).
 """
 
@@ -101,8 +101,9 @@ def test_linear_field_has_no_floor():
 def test_sharp_tf_aims():
     e = _errors("blob_sharp")
     post, pre = dict(zip(STEPS, e["post"])), dict(zip(STEPS, e["preintegrated"]))
-    # Aims: pre at 1 voxel at least 3x better than post at 1 voxel (measured 9.9e-3 against 0.111);
-    # pre at 4 voxels no worse than post at 1 voxel (measured 4.1e-2); the
+    # Aims: pre at 1 voxel at least 3x better than post at 1 voxel (measured 2.8e-3 against 0.111;
+    # 9.9e-3 from the ends alone); pre at 4 voxels no worse than post at 1 voxel (measured 3.2e-2,
+    # 4.1e-2 from the ends alone); the
     # reference itself is good to ~6e-4 here (1/16 vs 1/32 voxel).
     assert pre[1.0] < post[1.0] / 3.0
     assert pre[4.0] <= post[1.0]
@@ -111,8 +112,8 @@ def test_sharp_tf_aims():
 def test_smooth_tf_within_factor_of_post():
     e = _errors("blob_smooth")
     # Aim: within 2.5x of post at the same step (the midpoint rule is ~2x the more accurate by
-    # construction on a curved field). Measured pre/post 1.73, 0.80, 0.97, 1.24 at
-    # steps 4, 1, 0.5, 0.25 (1.73, 0.80, 0.95, 1.16 with the uniform table on this scene).
+    # construction on a curved field, without the midpoint sample). Measured pre/post 0.45, 0.20,
+    # 0.24, 0.33 at steps 4, 1, 0.5, 0.25 (1.73, 0.80, 0.97, 1.24 from the segment ends alone).
     for p, q in zip(e["preintegrated"], e["post"]):
         assert p < 2.5 * q
 
@@ -137,8 +138,9 @@ def test_colormap_tf_within_factor_of_post():
                                       tf_table_tolerance=None).rgba, ref)
         pre = metrics.rmse(wv.render(vol, tf, cam, step=h * vox, early_termination=None,
                                      classification="preintegrated").rgba, ref)
-        # Aim: within 2.5x of post at the same step (issue 16). The reference (1/8 voxel) is good
-        # to post(1 voxel) / 64 for its h^2 convergence, far below both.
+        # Aim: within 2.5x of post at the same step (issue 16). Measured pre/post 0.71 and 0.52 at 1
+        # and 4 voxels (2.78 and 1.46 from the segment ends alone). The reference (1/8 voxel) is
+        # good to 7.8e-6 (against 1/16 voxel), far below both errors (>= 3e-4).
         assert pre < 2.5 * post, (h, pre, post)
 
 
@@ -151,8 +153,8 @@ def test_kernel_matches_reference():
         ref = reference.render(vol, tf, cam, step=step, classification="preintegrated", early_termination=None,
                                preintegration_table_size=32)
         # Two independent tables (Warp midpoint sub-steps in float32 vs float64 closed forms) and
-        # two exact opacities (float32 vs float64): measured 1.3e-5 (9.6e-3
-        # before, when the Warp table took uniform sub-steps across the spikes).
+        # two exact opacities (float32 vs float64): measured 2.0e-5 (1.3e-5 with one lookup per
+        # segment; 9.6e-3 when the Warp table took uniform sub-steps across the spikes).
         assert np.abs(img.rgba.astype(np.float64) - ref.rgba).max() < 5e-5
 
 
