@@ -4,8 +4,9 @@ The table over uniform scalar nodes had a floor under its error that did not shr
 (issue 16): its bilinear lookup cut the corners of TF kinks and spikes inside table cells, an error
 per segment proportional to the step. Now the opacity is integrated exactly per segment and only
 the colour ``C / alpha`` comes from a table whose nodes hold the TF's control scalars, and each
-segment is two such halves through its midpoint sample (``docs/integrator.md``). Scenes are 24^3 with 24^2 images; errors are RMSE against a converged
-post-classified render (1/32 voxel, early termination off).
+segment is two such halves through its midpoint sample (``docs/integrator.md``). Scenes are 24^3
+with 24^2 images; errors are RMSE against a converged post-classified render (1/32 voxel, early
+termination off).
 """
 
 import functools
