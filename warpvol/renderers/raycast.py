@@ -457,12 +457,12 @@ def render_brick(vol, tf, cam, opt, brick):
     samples = wp.empty(n, dtype=int, device=device)
     t_kernel = time.perf_counter()
     march = None  # the composite kernel's way through the macro cells
-    if _composite_only(opt, brick, vol) and not graded:
+    if _composite_only(opt, brick, vol, cam) and not graded:
         kernel = _composite_module.raycast_composite_kernel
         lookup = cell_lookup(vol, float(opt["step"]), int(opt["macrocell_size"]))
         march = ("lookup" if lookup else "walk") if mode == constants.SKIP_EMPTY_FLAGS else "none"
-        inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, lookup, rgba,
-                              samples]
+        pixels = pixel_order(wp, cam.width, rows, device)
+        inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, rgba, samples]
     elif _shaded_only(opt, brick, vol) and not graded:
         kernel = _shaded_kernel_module.raycast_shaded_kernel
         inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, rgba, samples]
@@ -652,10 +652,12 @@ def interpolation_code(vol, interpolation):
     return constants.INTERPOLATIONS[interpolation]
 
 
-def _composite_only(opt, brick, vol=None):
+def _composite_only(opt, brick, vol=None, cam=None):
     """Whether the specialised kernel renders this scene (the same image as the general one)."""
     if vol is not None and interpolation_code(vol, opt["interpolation"]) == constants.INTERP_LABELS:
         return False  # the label-indicator sample is the general kernel's
+    if cam is not None and max(cam.width, cam.height) > PIXEL_ORDER_MAX:
+        return False  # beyond the packed visiting order (pixel_order)
     return (COMPOSITE_FAST_PATH and brick is None and opt["model"] in ("emission_absorption", "absorption")
             and opt["classification"] == "post" and opt["compositing"] == "front_to_back"
             and opt["shading"] is None and opt.get("geometry") is None)
@@ -717,6 +719,47 @@ def _no_segment_range(wp, device):
 
 #: Rays are cast in squares of this many pixels a side (``geometry.pixel_in_blocks``).
 RAY_BLOCK = 8
+
+
+#: ``raycast_composite_kernel`` packs a pixel as ``row * 65536 + col``: wider or taller images take
+#: the general kernel (the same image).
+PIXEL_ORDER_MAX = 65535
+_PIXEL_ORDER = {}
+
+
+def pixel_order(wp, width, rows, device):
+    """The visiting order of ``raycast_composite_kernel``, ``row * 65536 + col`` per ray
+    (``geometry.pixel_in_blocks`` squares of :data:`RAY_BLOCK`), built by ``pixel_order_kernel`` once per
+    image width, rows and device (the last four kept: 4 bytes per pixel). Computing it per ray took
+    four integer divisions, a tenth of the kernel's ray set-up.
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    width : int
+        The image width (at most :data:`PIXEL_ORDER_MAX`).
+    rows : tuple of int
+        The rows ``[r0, r1)`` cast.
+    device : str
+        The Warp device.
+
+    Returns
+    -------
+    warp.array(dtype=int)
+        ``(r1 - r0) * width`` packed pixels.
+    """
+    key = (device, int(width), int(rows[0]), int(rows[1]))
+    order = _PIXEL_ORDER.get(key)
+    if order is None:
+        count = (key[3] - key[2]) * key[1]
+        order = wp.empty(count, dtype=int, device=device)
+        wp.launch(_composite_module.pixel_order_kernel, dim=count, inputs=[key[2], key[3] - key[2], key[1], RAY_BLOCK,
+                                                                          order], device=device)
+        while len(_PIXEL_ORDER) >= 4:
+            _PIXEL_ORDER.pop(next(iter(_PIXEL_ORDER)))
+        _PIXEL_ORDER[key] = order
+    return order
 
 
 def _tile_size(cam, threads):

@@ -13,7 +13,7 @@ from ..kernels.classification import StepTableParams, TFParams
 from ..kernels.constants import INFINITE_DISTANCE, SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
-from ..kernels.macrocells import (MacroCellParams, cell_bound, cell_containing, cell_index, cell_of,
+from ..kernels.macrocells import (MacroCellParams, cell_containing, cell_index, cell_of,
                                   cell_walk_direction, cell_walk_exits, cell_walk_step)
 from ..kernels.optical_models import composite_post_sample
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar
@@ -25,9 +25,8 @@ wp.set_module_options({"enable_backward": False})
 
 @wp.kernel
 def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
-                             mc: MacroCellParams, rp: RayParams, ray_offset: int, row_first: int, row_count: int,
-                             block: int, lookup: int, out_rgba: wp.array(dtype=wp.vec4),
-                             out_samples: wp.array(dtype=int)):
+                             mc: MacroCellParams, rp: RayParams, ray_offset: int, pixels: wp.array(dtype=int),
+                             lookup: int, out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
 
@@ -65,10 +64,10 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         The per-render settings (``model``, ``interpolation``, ``step``, ``termination``).
     ray_offset : int
         The tile's first ray: thread ``q`` casts ray ``q + ray_offset`` of the visiting order.
-    row_first, row_count : int
-        The image rows cast (all of them, or a brick's rows).
-    block : int
-        Rays are cast in ``block`` x ``block`` squares of pixels (``geometry.pixel_in_blocks``).
+    pixels : wp.array(dtype=int)
+        The visiting order, ``row * 65536 + col`` per ray (``pixel_order_kernel``: squares of
+        ``geometry.pixel_in_blocks``), built once per image size: its integer divisions cost a
+        tenth of the unshaded kernel's ray set-up.
     lookup : int
         Nonzero: each segment looks its macro cell up (``cell_containing``); 0: the walk.
     out_rgba : wp.array(dtype=wp.vec4)
@@ -76,10 +75,12 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     out_samples : wp.array(dtype=int)
         Samples taken per pixel.
     """
-    pixel = pixel_in_blocks(wp.tid() + ray_offset, row_first, row_count, cam.width, block)
-    tid = pixel[0] * cam.width + pixel[1]
-    o0, d = camera_ray(cam, pixel[0], pixel[1])
-    o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, pixel[0], pixel[1])
+    packed = pixels[wp.tid() + ray_offset]
+    row = packed >> 16
+    col = packed & 65535
+    tid = row * cam.width + col
+    o0, d = camera_ray(cam, row, col)
+    o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, row, col)
     out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
     out_samples[tid] = 0
     if t_out <= t_in:
@@ -99,6 +100,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     t_exit = float(INFINITE_DISTANCE)
     cell_empty = False
     step_cell = cell_walk_direction(inv_dp)
+    t_last = 0.5 * (wp.max(float(j_last) * h, t_in) + t_out)  # a run of empty cells past it skips nothing
     if skipping and not looking:
         # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint
         t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
@@ -120,14 +122,32 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         # Walk on to the cell holding this midpoint (or look it up); an empty cell is jumped over whole
         while tm >= t_exit:
             c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
-        t_skip = t_exit
         if looking:
             c = cell_containing(mc, p)
             cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
-            if cell_empty:
-                t_skip = cell_bound(mc, vol, c, p0, inv_dp, 1)
         if cell_empty:
-            # On to the first segment whose midpoint may lie past the exit
+            # Cross the run of empty cells ahead one face at a time (cell_walk_step) up to the first
+            # cell that is not empty (or past the last segment's midpoint), then on to the first
+            # segment whose midpoint may lie past the run. The walk stays in the run's last empty cell
+            # (the next segment steps on from there as before)
+            run_c = c
+            run_exits = exits
+            t_skip = t_exit
+            if looking:
+                run_exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
+                t_skip = min_finite(run_exits[0], min_finite(run_exits[1], run_exits[2]))  # cell_bound
+            while t_skip < t_last:
+                next_c, next_exits, next_t, next_empty = cell_walk_step(mc, vol, run_c, run_exits, step_cell, p0,
+                                                                        inv_dp)
+                if not next_empty:
+                    break
+                run_c = next_c
+                run_exits = next_exits
+                t_skip = next_t
+            if not looking:
+                c = run_c
+                exits = run_exits
+                t_exit = t_skip
             j = wp.max(j + 1, int(wp.floor(t_skip * inv_h - 0.5)) + 1)
             continue
         # Two full segments in non-empty cells: sample both before compositing either, so their
@@ -172,3 +192,24 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         j += 1
     out_rgba[tid] = acc
     out_samples[tid] = samples
+
+
+@wp.kernel
+def pixel_order_kernel(row_first: int, row_count: int, width: int, block: int, out: wp.array(dtype=int)):
+    """The visiting order of ``raycast_composite_kernel``: ray ``q`` casts pixel
+    ``geometry.pixel_in_blocks(q, ...)``, stored as ``row * 65536 + col`` (rows and columns below 65536).
+
+    Parameters
+    ----------
+    row_first, row_count : int
+        The image rows cast.
+    width : int
+        The image width in pixels.
+    block : int
+        Rays are cast in ``block`` x ``block`` squares of pixels.
+    out : wp.array(dtype=int)
+        ``row_count * width`` packed pixels.
+    """
+    q = wp.tid()
+    pixel = pixel_in_blocks(q, row_first, row_count, width, block)
+    out[q] = (pixel[0] << 16) | pixel[1]
