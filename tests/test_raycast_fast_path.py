@@ -5,7 +5,8 @@
 - The step table (``tf_table_tolerance``) must meet its stated error bound, checked against an
   independent float64 evaluation of the docs/conventions.md opacity correction, and carry it into the image
   (unshaded and shaded).
-- Casting rays in pixel squares (``RAY_BLOCK``) only reorders work: bit-identical images.
+- Casting rays in pixel squares (``RAY_BLOCK``, the composite kernel's cached ``pixel_order``) only
+  reorders work: bit-identical images.
 - The macro-cell walk skips only samples that add exactly nothing: bit-identical images.
 """
 
@@ -218,6 +219,53 @@ def test_ray_order_in_pixel_squares_changes_nothing(block, monkeypatch):
         # tolerance 0: each pixel is computed exactly once, with the same arithmetic
         assert np.array_equal(img.rgba, reference.rgba), kw
         assert np.isfinite(img.rgba).all(), kw
+
+
+@pytest.mark.parametrize("width, height, block", [(37, 23, 8), (5, 3, 16), (9, 17, 3)])
+def test_pixel_order_visits_each_pixel_once_in_squares(width, height, block, monkeypatch):
+    # The composite kernel's cached visiting order (raycast.pixel_order, row * 65536 + col): a
+    # bijection onto the pixels, square by square (closed form of geometry.pixel_in_blocks)
+    monkeypatch.setattr(raycast, "RAY_BLOCK", block)
+    from warpvol import _device
+    packed = raycast.pixel_order(_device.warp(), width, (0, height), "cpu").numpy()
+    rows, cols = packed >> 16, packed & 65535
+    assert np.array_equal(np.sort(rows * width + cols), np.arange(width * height))  # each pixel once
+    b = min(block, height)
+    first = min(block, width)  # the first square: rows 0 .. b-1, columns 0 .. first-1, row by row
+    assert np.array_equal(rows[:b * first], np.repeat(np.arange(b), first))
+    assert np.array_equal(cols[:b * first], np.tile(np.arange(first), b))
+    assert np.all(rows[:b * width] < b)  # the first band holds the first block rows
+
+
+@pytest.mark.parametrize("voxels", [0.5, 1.0, 2.0, 3.0, 6.0])
+def test_runs_of_empty_cells_are_crossed_exactly(voxels, monkeypatch):
+    # Small blobs far apart in 4-voxel cells: rays cross long runs of empty cells (crossed face by
+    # face, cell_walk_step) between material, at steps that walk and that look cells up
+    n = 40
+    g = np.arange(n, dtype=np.float64)
+    z, y, x = np.meshgrid(g, g, g, indexing="ij")
+    field = np.zeros((n, n, n))
+    for c in (6.0, 20.0, 33.0):
+        field += np.exp(-((x - c) ** 2 + (y - c) ** 2 + (z - 0.9 * c) ** 2) / (2 * 2.0 ** 2))
+    vol = wv.Volume(field.astype(np.float32))
+    tf = wv.TransferFunction.from_colormap("viridis", opacity=[(0.0, 0.0), (0.1, 0.0), (1.0, 0.7)],
+                                           range=(0.0, 1.0), unit_distance=3.0)
+    cam = wv.Camera.orbit(vol, azimuth=40, elevation=30, width=29, height=27)
+    kw = dict(step=voxels, macrocell_size=4)
+    fast, general = render_both(vol, tf, cam, **kw)
+    march = "walk" if voxels <= 0.5 else "lookup"  # COARSE_STEP_CELLS 1/8 of a 4-voxel cell
+    assert fast.info["cell_march"] == march and fast.info["empty_cell_fraction"] > 0.8, voxels
+    assert np.array_equal(fast.rgba, general.rgba), voxels  # tolerance 0: skipped samples add nothing
+    assert fast.alpha.max() > 0.3, voxels  # the blobs are seen
+    if march == "walk":
+        assert fast.info["samples"] == general.info["samples"], voxels  # the same segments are skipped
+    else:  # a midpoint within rounding of a face may be sampled or skipped (exact by the apron)
+        assert abs(fast.info["samples"] - general.info["samples"]) <= 4, voxels
+    monkeypatch.setattr(raycast, "COARSE_STEP_CELLS", 1e9 if march == "lookup" else 0.0)  # the other march
+    other = wv.render(vol, tf, cam, threads=1, **kw)
+    two = wv.render(vol, tf, cam, threads=2, **kw)
+    assert other.info["cell_march"] != march, voxels
+    assert np.array_equal(other.rgba, fast.rgba) and np.array_equal(two.rgba, fast.rgba), voxels
 
 
 def test_cell_walk_is_exact_for_rays_along_cell_faces():

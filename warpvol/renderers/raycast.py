@@ -730,7 +730,7 @@ _PIXEL_ORDER = {}
 def pixel_order(wp, width, rows, device):
     """The visiting order of ``raycast_composite_kernel``, ``row * 65536 + col`` per ray
     (``geometry.pixel_in_blocks`` squares of :data:`RAY_BLOCK`), built by ``pixel_order_kernel`` once per
-    image width, rows and device (the last four kept: 4 bytes per pixel). Computing it per ray took
+    image width, rows, block and device (the last four kept: 4 bytes per pixel). Computing it per ray took
     four integer divisions, a tenth of the kernel's ray set-up.
 
     Parameters
@@ -749,12 +749,12 @@ def pixel_order(wp, width, rows, device):
     warp.array(dtype=int)
         ``(r1 - r0) * width`` packed pixels.
     """
-    key = (device, int(width), int(rows[0]), int(rows[1]))
+    key = (device, int(width), int(rows[0]), int(rows[1]), int(RAY_BLOCK))
     order = _PIXEL_ORDER.get(key)
     if order is None:
         count = (key[3] - key[2]) * key[1]
         order = wp.empty(count, dtype=int, device=device)
-        wp.launch(_composite_module.pixel_order_kernel, dim=count, inputs=[key[2], key[3] - key[2], key[1], RAY_BLOCK,
+        wp.launch(_composite_module.pixel_order_kernel, dim=count, inputs=[key[2], key[3] - key[2], key[1], key[4],
                                                                           order], device=device)
         while len(_PIXEL_ORDER) >= 4:
             _PIXEL_ORDER.pop(next(iter(_PIXEL_ORDER)))
