@@ -43,10 +43,16 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     crossing recomputes only the crossed axis' face. With ``lookup`` (the launcher sets it for steps
     over ``raycast.COARSE_STEP_CELLS`` of a cell edge, where most segments cross a face and
     the walk's data-dependent crossing loop costs more) each midpoint looks its cell up instead
-    (``macrocells.cell_containing``, a multiply per axis; an empty cell's exit by ``cell_bound``):
-    the same image bit for bit, the apron making a face's rounding exact either way (a midpoint
-    within a rounding error of a face may be sampled or skipped differently: 5 of 3.4e6 samples of
-    the 256^3 bench render at 4 voxels, each adding exactly nothing).
+    (``macrocells.cell_containing``, a multiply per axis): the same image bit for bit, the apron
+    making a face's rounding exact either way (a midpoint within a rounding error of a face may be
+    sampled or skipped differently: 5 of 3.4e6 samples of the 256^3 bench render at 4 voxels, each
+    adding exactly nothing). In both modes a segment in an empty cell crosses the whole run of
+    empty cells ahead face by face (``cell_walk_step``: one face time and one flag per cell, up to
+    the last segment's midpoint) and skips to the first segment past the run, instead of one
+    segment iteration (and, looking up, one lookup and three faces) per empty cell; the walk
+    stays in the run's last empty cell, so walking skips the same segments as before. Rays take
+    their pixel from a table built once per image size (``pixel_order_kernel``) instead of four
+    integer divisions each (ray set-up, pixel to clipped ray, 111 -> 60 ns a ray on one thread).
 
     Parameters
     ----------
@@ -66,8 +72,8 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         The tile's first ray: thread ``q`` casts ray ``q + ray_offset`` of the visiting order.
     pixels : wp.array(dtype=int)
         The visiting order, ``row * 65536 + col`` per ray (``pixel_order_kernel``: squares of
-        ``geometry.pixel_in_blocks``), built once per image size: its integer divisions cost a
-        tenth of the unshaded kernel's ray set-up.
+        ``geometry.pixel_in_blocks``), built once per image size (computed per ray, its four
+        integer divisions took half of the ray set-up).
     lookup : int
         Nonzero: each segment looks its macro cell up (``cell_containing``); 0: the walk.
     out_rgba : wp.array(dtype=wp.vec4)
