@@ -45,7 +45,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     the walk's data-dependent crossing loop costs more) each midpoint looks its cell up instead
     (``macrocells.cell_containing``, a multiply per axis): the same image bit for bit, the apron
     making a face's rounding exact either way (a midpoint within a rounding error of a face may be
-    sampled or skipped differently: 5 of 3.4e6 samples of the 256^3 bench render at 4 voxels, each
+    sampled or skipped differently: 3 of 3.4e6 samples of the 256^3 bench render at 4 voxels, each
     adding exactly nothing). In both modes a segment in an empty cell crosses the whole run of
     empty cells ahead face by face (``cell_walk_step``: one face time and one flag per cell, up to
     the last segment's midpoint) and skips to the first segment past the run, instead of one
