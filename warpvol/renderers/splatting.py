@@ -97,10 +97,13 @@ from .. import models as _models
 from . import launch, scene_params
 from .registry import MethodSpec, Option, register_method
 from . import options as _options
+from . import splatting_footprint as _footprint
 from . import splatting_kernel as _kernel_module
+from .splatting_footprint import kernel_normalisation  # noqa: F401  (public here since the 2-D table)
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
 SPLAT_MODES = ("sheet_buffer", "per_splat")
+FOOTPRINTS = tuple(_footprint.FOOTPRINTS)
 OPTIONS = _options.table(
     "early_termination", "clip_planes", "crop", "threads", "device",
     compositing={"default": "back_to_front", "doc": "order of the sheets along the principal axis"},
@@ -109,6 +112,9 @@ OPTIONS = _options.table(
     footprint_table_size=Option(64, range=(8, 1024), doc="entries per axis of the pre-integrated footprint",
                                 check=lambda v, ctx: _validate.integer("footprint_table_size", v, low=8,
                                                                        high=1024)),
+    footprint=Option("table", choices=FOOTPRINTS, doc="footprint evaluation: radial table (bound in img.info), "
+                     "closed form, or the 2-D table",
+                     check=lambda v, ctx: _validate.choice("footprint", v, FOOTPRINTS)),
     splat_mode=Option("sheet_buffer", choices=SPLAT_MODES, doc="sum a sheet's footprints, or composite each",
                       check=lambda v, ctx: _validate.choice("splat_mode", v, SPLAT_MODES)),
     trace=Option(False, check=lambda v, ctx: _validate.boolean("trace", v), doc="splat centres in img.info"))
@@ -119,25 +125,10 @@ SPAN_WIDENING = 2.0 ** -7  # relative widening of the kernel sphere that bounds 
 SPAN_ROUNDING = 4.0e-6  # and its absolute widening per index unit of the scene's extent (float32 rounding)
 _lock = threading.RLock()
 _TABLES = {}
+_BOUNDS = {}
 
 
 # --- the footprint table ------------------------------------------------------------------------------
-
-def kernel_normalisation(radius, sigma):
-    """``1 / int h d^3p`` for ``h(r) = exp(-r^2/2s^2) - exp(-R^2/2s^2)`` on ``r < R`` (closed form).
-
-    Parameters
-    ----------
-    radius : float
-        The truncation radius ``R`` in voxels.
-    sigma : float
-        The Gaussian's ``s`` in voxels (``R / 3`` in this method).
-    """
-    g = math.exp(-radius * radius / (2.0 * sigma * sigma))
-    radial = sigma ** 3 * (math.sqrt(math.pi / 2.0) * math.erf(radius / (sigma * math.sqrt(2.0)))
-                           - radius / sigma * g)
-    return 1.0 / (4.0 * math.pi * (radial - g * radius ** 3 / 3.0))
-
 
 def footprint_table(wp, radius, size, device, threads=1):
     """The pre-integrated footprint ``T`` on a ``size`` x ``size`` grid over ``[-R, R]^2`` (cached).
@@ -173,6 +164,29 @@ def footprint_table(wp, radius, size, device, threads=1):
             while len(_TABLES) > 8:
                 _TABLES.pop(next(iter(_TABLES)))
         return _TABLES[key]
+
+
+def footprint_error_bound(radius, footprint):
+    """Largest error of one footprint evaluation relative to the footprint's peak ``T(0)``, against
+    the exact line integral (``img.info["footprint_error_bound"]``).
+
+    Parameters
+    ----------
+    radius : float
+        The kernel radius ``R`` in voxels.
+    footprint : str
+        ``"table"``: the radial table's interpolation bound (:func:`.splatting_footprint.table_error_bound`)
+        plus float32 rounding; ``"exact"``: float32 rounding only; ``"bilinear"``: None (not derived;
+        about 2.3e-3 at 64 nodes, measured).
+    """
+    if footprint == "exact":
+        return _footprint.ROUNDING_ALLOWANCE
+    if footprint == "table":
+        with _lock:
+            if radius not in _BOUNDS:
+                _BOUNDS[float(radius)] = _footprint.table_error_bound(radius, _footprint.RADIAL_TABLE_SIZE)
+            return _BOUNDS[float(radius)] + _footprint.ROUNDING_ALLOWANCE
+    return None
 
 
 # --- geometry -----------------------------------------------------------------------------------------
@@ -443,6 +457,9 @@ def render_splatting(vol, tf, cam, **opt):
     size = opt["footprint_table_size"]
     sp.table_scale = float((size - 1) / (2.0 * radius))
     sp.table_n = size
+    sp.footprint = _footprint.FOOTPRINTS[opt["footprint"]]
+    sp.radial_scale = float((_footprint.RADIAL_TABLE_SIZE - 1) / (radius * radius))
+    sp.kernel_k, sp.kernel_norm, sp.kernel_floor = (float(v) for v in _footprint.constants(radius))
     sp.width, sp.height = cam.width, cam.height
     sp.band = BAND_ROWS
     sp.clip = scene_params.clip_params(wp, opt["clip_planes"], opt["crop"], vol.origin, device, scale=vol.spacing)
@@ -455,6 +472,7 @@ def render_splatting(vol, tf, cam, **opt):
     sp.span_min_width = int(SPAN_MIN_WIDTH)
 
     table = footprint_table(wp, radius, size, device, threads)
+    radial = _footprint.radial_table(wp, radius, device)
     arrays = scene_params._volume_arrays(wp, vol, device)
     runs, run_start, packed = classified_runs(wp, vol, tf, sp, device, threads)
     tfp = scene_params.tf_params(wp, tf, device)
@@ -486,7 +504,7 @@ def render_splatting(vol, tf, cam, **opt):
     t_kernel = time.perf_counter()
     tiles = _parallel.launch_tiles(
         wp, _kernel_module.splat_kernel, bands,
-        lambda off: [sp, tfp, packed, run_start, arrays["field"], arrays["valid"], table, runs, frame1, frame2, scales, off,
+        lambda off: [sp, tfp, packed, run_start, arrays["field"], arrays["valid"], table, radial, runs, frame1, frame2, scales, off,
                      sheet, touched, rgba, scalar, best, splats, footprints, evaluations],
         device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     wp.synchronize_device(device)
@@ -513,7 +531,10 @@ def render_splatting(vol, tf, cam, **opt):
         "splat_mode": opt["splat_mode"],
         "kernel_radius": radius,
         "kernel_sigma": radius / 3.0,
+        "footprint": opt["footprint"],
+        "footprint_error_bound": footprint_error_bound(radius, opt["footprint"]),
         "footprint_table": table.numpy(),
+        "footprint_radial": radial.numpy(),
         "footprint_extent": tuple(float(e) for e in extent),
     }
     if ellipse is not None:

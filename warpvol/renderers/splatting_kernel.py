@@ -52,6 +52,7 @@ from ..kernels.classification import TFParams, classify_extinction_voxel, opacit
 from ..kernels.constants import MODEL_MINIP, MODEL_MIP
 from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps
 from ..kernels.optical_models import composite_model, fold_extreme, projection_rgba
+from .splatting_footprint import footprint_exact, footprint_radial
 from .splatting_spans import span_columns, span_conic, span_rows
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -92,6 +93,11 @@ class SplatParams:
     radius: float  # kernel radius in index units
     table_scale: float  # (table_n - 1) / (2 radius)
     table_n: int
+    footprint: int  # 0: radial table, 1: closed form, 2: the 2-D table (splatting_footprint.FOOTPRINTS)
+    radial_scale: float  # (n - 1) / radius^2 of the radial table
+    kernel_k: float  # 1 / (2 sigma^2)
+    kernel_norm: float  # unit-volume normalisation
+    kernel_floor: float  # exp(-k radius^2)
     width: int
     height: int
     band: int  # image rows per thread
@@ -384,6 +390,36 @@ def table_lookup(table: wp.array2d(dtype=float), radius: float, scale: float, la
 
 
 @wp.func
+def footprint_value(mode: int, table: wp.array2d(dtype=float), radial: wp.array(dtype=float), lookup: wp.vec4,
+                    closed: wp.vec4, a: float, b: float, u: float) -> float:
+    """The footprint ``T`` at kernel-plane offset ``(a, b)``, ``u = a^2 + b^2 < R^2``: the radial
+    table (``mode`` 0), the closed form (1, ``splatting_footprint``) or the 2-D table (2).
+
+    Parameters
+    ----------
+    mode : int
+        ``SplatParams.footprint``.
+    table : wp.array2d(dtype=float)
+        The 2-D footprint table, indexed ``[b, a]``.
+    radial : wp.array(dtype=float)
+        The radial table over ``u``.
+    lookup : wp.vec4
+        ``(R, table_scale, radial_scale, 0)``.
+    closed : wp.vec4
+        ``(R^2, k, N, E)`` of the closed form.
+    a, b : float
+        The offset in voxel-index units.
+    u : float
+        ``a^2 + b^2``.
+    """
+    if mode == 0:
+        return footprint_radial(radial, lookup[2], radial.shape[0] - 2, u)
+    if mode == 1:
+        return footprint_exact(closed[0], closed[1], closed[2], closed[3], u)
+    return table_lookup(table, lookup[0], lookup[1], table.shape[0] - 2, a, b)
+
+
+@wp.func
 def face_weight(index: int, n: int) -> float:
     """Trapezoid weight: 1/2 on the first and last voxel plane of an axis.
 
@@ -446,7 +482,7 @@ def column_range(sp: SplatParams, base: wp.vec3, lo: float, hi: float) -> wp.vec
 @wp.kernel
 def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                  run_start: wp.array2d(dtype=int), field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
-                 table: wp.array2d(dtype=float), runs: wp.array2d(dtype=wp.vec2i),
+                 table: wp.array2d(dtype=float), radial: wp.array(dtype=float), runs: wp.array2d(dtype=wp.vec2i),
                  frame1: wp.array(dtype=wp.vec4), frame2: wp.array(dtype=wp.vec4), scales: wp.array(dtype=wp.vec2),
                  band_offset: int, sheet: wp.array(dtype=wp.vec4), touched: wp.array(dtype=wp.vec2i),
                  out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float), best: wp.array(dtype=float),
@@ -468,7 +504,9 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
     valid : wp.array3d(dtype=float)
         Their 0/1 validity (read only when ``sp.has_invalid``).
     table : wp.array2d(dtype=float)
-        The footprint table.
+        The 2-D footprint table (``footprint="bilinear"``).
+    radial : wp.array(dtype=float)
+        The radial footprint table (``footprint="table"``).
     runs : wp.array2d(dtype=wp.vec2i)
         Visible column runs per sheet row (``runs_kernel``).
     frame1, frame2 : wp.array(dtype=wp.vec4)
@@ -515,8 +553,9 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
     evals = int(0)
     radius = sp.radius
     r2 = radius * radius
-    table_scale = sp.table_scale
-    table_last = sp.table_n - 2
+    mode = sp.footprint
+    lookup = wp.vec4(radius, sp.table_scale, sp.radial_scale, 0.0)
+    closed = wp.vec4(r2, sp.kernel_k, sp.kernel_norm, sp.kernel_floor)
     termination = sp.termination
     proj_x = wp.vec3(sp.proj_x[0], sp.proj_x[1], sp.proj_x[2])
     proj_y = wp.vec3(sp.proj_y[0], sp.proj_y[1], sp.proj_y[2])
@@ -615,8 +654,9 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                             f2 = frame2[pix]
                             a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
                             b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
-                            if a * a + b * b < r2:
-                                f = weight * table_lookup(table, radius, table_scale, table_last, a, b)
+                            u = a * a + b * b
+                            if u < r2:
+                                f = weight * footprint_value(mode, table, radial, lookup, closed, a, b, u)
                                 length = f * scales[pix][0]  # the footprint's line integral in world units
                                 sheet[pix] = sheet[pix] + length * mat
                         continue
@@ -630,9 +670,10 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                         f2 = frame2[pix]
                         a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
                         b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
-                        if a * a + b * b >= r2:
+                        u = a * a + b * b
+                        if u >= r2:
                             continue
-                        f = weight * table_lookup(table, radius, table_scale, table_last, a, b)
+                        f = weight * footprint_value(mode, table, radial, lookup, closed, a, b, u)
                         if projection:
                             sheet[pix] = sheet[pix] + wp.vec4(f * mat[0], f, 0.0, 0.0)
                         else:
