@@ -196,3 +196,32 @@ def footprint_exact(r2: float, k: float, norm: float, floor_value: float, u: flo
     sk = wp.sqrt(k)
     value = norm * (1.7724538509055159 / sk * wp.exp(-k * u) * wp.erf(c * sk) - 2.0 * c * floor_value)
     return wp.max(value, 0.0)
+
+
+@wp.func
+def footprint_vectors(perspective: int, ray_o: wp.vec3, ray_a: wp.vec3, ray_b: wp.vec3, ray_c: wp.vec3,
+                      p: wp.vec3, px: float, py: float):
+    """``m0, ap, bp`` with ``u = |m0 + ap dx + bp dy|^2 / |n|^2`` for the pixel ``(px + dx, py + dy)``.
+
+    ``u`` is the squared distance (index space) of voxel ``p`` from the pixel's ray, ``|w x n|^2 / |n|^2``
+    with ``w = p - eye`` and ``n = ray_a x + ray_b y + ray_c`` its direction (perspective), or
+    ``|(p - o) x c|^2`` with ``o = ray_o + ray_a x + ray_b y`` (orthographic, ``|c| = 1``); the cross
+    product is affine in the pixel offset from the projected centre ``(px, py)`` (the vectors of
+    ``splatting_spans.span_conic``), so a row costs 3 multiply-adds per pixel and no loads.
+
+    Parameters
+    ----------
+    perspective : int
+        Nonzero for a perspective camera.
+    ray_o, ray_a, ray_b, ray_c : wp.vec3
+        The index-space pixel rays of ``SplatParams``.
+    p : wp.vec3
+        The voxel's index.
+    px, py : float
+        Its projected centre in pixels.
+    """
+    if perspective != 0:
+        w = p - ray_o
+        return wp.cross(w, ray_a * px + ray_b * py + ray_c), wp.cross(w, ray_a), wp.cross(w, ray_b)
+    return (wp.cross(p - ray_o - ray_a * px - ray_b * py, ray_c), wp.cross(ray_c, ray_a),
+            wp.cross(ray_c, ray_b))

@@ -52,7 +52,7 @@ from ..kernels.classification import TFParams, classify_extinction_voxel, opacit
 from ..kernels.constants import MODEL_MINIP, MODEL_MIP
 from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps
 from ..kernels.optical_models import composite_model, fold_extreme, projection_rgba
-from .splatting_footprint import footprint_exact, footprint_radial
+from .splatting_footprint import footprint_exact, footprint_radial, footprint_vectors
 from .splatting_spans import span_columns, span_conic, span_rows
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -302,8 +302,9 @@ def pack_kernel(sp: SplatParams, tf: TFParams, field: wp.array3d(dtype=float), v
 
 @wp.kernel
 def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, axis_sheet: int,
-                      width: int, pixel_offset: int, frame1: wp.array(dtype=wp.vec4),
-                      frame2: wp.array(dtype=wp.vec4), scales: wp.array(dtype=wp.vec2)):
+                      width: int, perspective: int, ray_a: wp.vec3, ray_b: wp.vec3, ray_c: wp.vec3,
+                      pixel_offset: int, frame1: wp.array(dtype=wp.vec4), frame2: wp.array(dtype=wp.vec4),
+                      scales: wp.array(dtype=wp.vec2), inv_n2: wp.array(dtype=float)):
     """Per pixel: the index-space footprint frame ``e1, e2`` perpendicular to the ray, as
     ``frame1 = (e1, o . e1)``, ``frame2 = (e2, o . e2)``, and ``scales = (1 / |q|, |q_c| / |q|)`` (``o``
     the index-space ray origin, ``q`` the index-space direction, ``q_c`` its sheet-axis component).
@@ -321,12 +322,18 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
         The sheet axis, 0, 1 or 2.
     width : int
         Image width in pixels.
+    perspective : int
+        Nonzero for a perspective camera.
+    ray_a, ray_b, ray_c : wp.vec3
+        The index-space pixel rays of ``SplatParams``.
     pixel_offset : int
         The tile's first pixel (flat index ``row * width + col``).
     frame1, frame2 : wp.array(dtype=wp.vec4)
         ``H * W`` frames, written.
     scales : wp.array(dtype=wp.vec2)
         ``H * W`` values of ``scales``, written.
+    inv_n2 : wp.array(dtype=float)
+        ``H * W`` values of ``1 / |n|^2``, ``n`` the ray direction of ``footprint_vectors``, written.
     """
     tid = wp.tid() + pixel_offset
     row = tid // width
@@ -341,6 +348,10 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
     frame1[tid] = wp.vec4(e1[0], e1[1], e1[2], wp.dot(oi, e1))
     frame2[tid] = wp.vec4(e2[0], e2[1], e2[2], wp.dot(oi, e2))
     scales[tid] = wp.vec2(1.0 / speed, wp.abs(qh[axis_sheet]))
+    n = ray_c
+    if perspective != 0:
+        n = ray_a * (float(col) + 0.5) + ray_b * (float(row) + 0.5) + ray_c
+    inv_n2[tid] = 1.0 / wp.dot(n, n)
 
 
 @wp.func
@@ -484,7 +495,7 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                  run_start: wp.array2d(dtype=int), field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
                  table: wp.array2d(dtype=float), radial: wp.array(dtype=float), runs: wp.array2d(dtype=wp.vec2i),
                  frame1: wp.array(dtype=wp.vec4), frame2: wp.array(dtype=wp.vec4), scales: wp.array(dtype=wp.vec2),
-                 band_offset: int, sheet: wp.array(dtype=wp.vec4), touched: wp.array(dtype=wp.vec2i),
+                 inv_n2: wp.array(dtype=float), band_offset: int, sheet: wp.array(dtype=wp.vec4), touched: wp.array(dtype=wp.vec2i),
                  out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float), best: wp.array(dtype=float),
                  splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int)):
     """One thread per band of image rows: every sheet's voxels are splatted onto the band's pixels.
@@ -513,6 +524,8 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
         Per pixel the footprint frame ``(e1, o . e1)``, ``(e2, o . e2)`` (``pixel_rays_kernel``).
     scales : wp.array(dtype=wp.vec2)
         Per pixel ``(1 / |q|, |q_c| / |q|)``.
+    inv_n2 : wp.array(dtype=float)
+        Per pixel ``1 / |n|^2`` (``footprint_vectors``; the radial footprints).
     band_offset : int
         The tile's first band (``sp.band`` rows each).
     sheet : wp.array(dtype=wp.vec4)
@@ -554,6 +567,7 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
     radius = sp.radius
     r2 = radius * radius
     mode = sp.footprint
+    radial_u = mode != 2  # u from footprint_vectors; the 2-D table needs a and b from the pixel frames
     lookup = wp.vec4(radius, sp.table_scale, sp.radial_scale, 0.0)
     closed = wp.vec4(r2, sp.kernel_k, sp.kernel_norm, sp.kernel_floor)
     termination = sp.termination
@@ -630,6 +644,11 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                     rows = span_rows(c1, c2, py, ra, rb)
                     ra = rows[0]
                     rb = rows[1]
+                m0 = wp.vec3(0.0, 0.0, 0.0)
+                ap = wp.vec3(0.0, 0.0, 0.0)
+                bp = wp.vec3(0.0, 0.0, 0.0)
+                if radial_u:
+                    m0, ap, bp = footprint_vectors(sp.perspective, sp.ray_o, sp.ray_a, sp.ray_b, sp.ray_c, p, px, py)
                 color = wp.vec3(0.0, 0.0, 0.0)
                 if not use_sheet:
                     color = wp.vec3(mat[0], mat[1], mat[2]) / mat[3]  # per splat: the voxel's colour
@@ -646,15 +665,24 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                         reach = touched[row]
                         touched[row] = wp.vec2i(wp.min(reach[0], c_lo), wp.max(reach[1], c_hi))
                     row_pix = row * W
+                    v_row = m0 + bp * (float(row) + 0.5 - py)
+                    x0 = 0.5 - px
                     if summing:
                         evals += c_hi - c_lo + 1
                         for col in range(c_lo, c_hi + 1):
                             pix = row_pix + col
-                            f1 = frame1[pix]
-                            f2 = frame2[pix]
-                            a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
-                            b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
-                            u = a * a + b * b
+                            a = float(0.0)
+                            b = float(0.0)
+                            u = float(0.0)
+                            if radial_u:
+                                v = v_row + ap * (float(col) + x0)
+                                u = wp.dot(v, v) * inv_n2[pix]
+                            else:
+                                f1 = frame1[pix]
+                                f2 = frame2[pix]
+                                a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
+                                b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
+                                u = a * a + b * b
                             if u < r2:
                                 f = weight * footprint_value(mode, table, radial, lookup, closed, a, b, u)
                                 length = f * scales[pix][0]  # the footprint's line integral in world units
@@ -666,11 +694,18 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                         if acc[3] >= termination:
                             continue
                         evals += 1
-                        f1 = frame1[pix]
-                        f2 = frame2[pix]
-                        a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
-                        b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
-                        u = a * a + b * b
+                        a = float(0.0)
+                        b = float(0.0)
+                        u = float(0.0)
+                        if radial_u:
+                            v = v_row + ap * (float(col) + x0)
+                            u = wp.dot(v, v) * inv_n2[pix]
+                        else:
+                            f1 = frame1[pix]
+                            f2 = frame2[pix]
+                            a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
+                            b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
+                            u = a * a + b * b
                         if u >= r2:
                             continue
                         f = weight * footprint_value(mode, table, radial, lookup, closed, a, b, u)
