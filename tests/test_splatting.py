@@ -83,6 +83,107 @@ def test_kernel_normalisation_and_footprint_table(radius):
     assert abs(table.sum() * step * step - 1.0) < 0.01
 
 
+@pytest.mark.parametrize("radius", [1.0, 2.0, 3.5])
+def test_radial_footprint_closed_form_table_and_bound(radius):
+    """References: scipy quadrature of h along the chord (the closed form g(u), abs 1e-10 of the
+    peak); the radial table's nodes are g in float32 (rel 1.2e-7 of the peak: one rounding); the
+    derived interpolation bound holds and is tight on 2e5 points (measured <= bound <= 1.05 x
+    measured) at 64 and 1024 nodes; it does not depend on R (sigma = R / 3; rel 1e-9); the
+    footprint integrates to 1 over the kernel plane (pi int g du, trapezoid on 4001 nodes, 1e-5)."""
+    from warpvol.renderers import splatting_footprint as fp
+    sigma = radius / 3.0
+    norm = fp.kernel_normalisation(radius, sigma)
+    floor_value = math.exp(-radius ** 2 / (2 * sigma ** 2))
+    peak = float(fp.line_integral(0.0, radius))
+    for u in (0.0, 0.3 * radius ** 2, 0.9 * radius ** 2, 0.999 * radius ** 2):
+        half = math.sqrt(radius ** 2 - u)
+        exact, _ = integrate.quad(lambda z: norm * (math.exp(-(u + z * z) / (2 * sigma ** 2)) - floor_value),
+                                  -half, half, epsabs=1e-14, epsrel=1e-13)
+        assert abs(float(fp.line_integral(u, radius)) - exact) < 1e-10 * peak
+    assert fp.line_integral(radius ** 2, radius) == 0.0
+
+    img = wv.render(wv.Volume(np.ones((4, 4, 4), np.float32)), flat_tf(),
+                    wv.Camera((1.5, 1.5, 20.0), (1.5, 1.5, 1.5), view_up=(0, 1, 0), parallel_projection=True,
+                              width=4, height=4), method="splatting", kernel_radius=radius)
+    n = fp.RADIAL_TABLE_SIZE
+    nodes = fp.line_integral(np.arange(n) * radius ** 2 / (n - 1), radius)
+    assert img.info["footprint"] == "table" and img.info["footprint_radial"].shape == (n,)
+    assert np.abs(img.info["footprint_radial"] - nodes).max() < 1.2e-7 * peak
+    bound = fp.table_error_bound(radius, n)
+    assert img.info["footprint_error_bound"] == pytest.approx(bound + fp.ROUNDING_ALLOWANCE, rel=1e-12)
+    assert img.info["footprint_error_bound"] < 1e-5
+    u = np.random.default_rng(1).uniform(0.0, radius ** 2, 200000)
+    u[:200] = np.linspace(0.0, radius ** 2 / (n - 1), 200)  # the first cell, where the bound is set
+    for size in (64, n):
+        h = radius ** 2 / (size - 1)
+        table = fp.line_integral(np.arange(size) * h, radius)
+        x = u / h
+        i = np.minimum(x.astype(int), size - 2)
+        lin = table[i] + (x - i) * (table[i + 1] - table[i])
+        measured = np.abs(lin - fp.line_integral(u, radius)).max() / peak
+        b = fp.table_error_bound(radius, size)
+        assert measured <= b <= 1.05 * measured
+        assert b == pytest.approx(fp.table_error_bound(2.0, size), rel=1e-9)
+    uu = np.linspace(0.0, radius ** 2, 4001)
+    g = fp.line_integral(uu, radius)
+    assert abs(math.pi * np.sum((g[1:] + g[:-1]) / 2) * (uu[1] - uu[0]) - 1.0) < 1e-5
+
+
+def _ray_coverage(vol, cam, radius):
+    """Per pixel ``sum_v w_v / |q|`` over the voxels within ``R (1 + 1e-3)`` (index space) of the pixel
+    ray (a superset of those whose footprint the pixel takes), ``w_v`` the face weights, ``q`` the
+    index-space direction of the unit world ray, and NaN voxels left out (float64)."""
+    o, d = cam.rays()
+    o, q = o / vol.spacing, d / vol.spacing
+    qn = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    ok = np.isfinite(vol.data)
+    k, j, i = np.nonzero(ok)
+    p = np.stack([i, j, k], axis=1).astype(np.float64) + vol.origin / vol.spacing
+    w = np.ones(len(i))
+    for idx, n in zip((i, j, k), vol.dimensions):
+        w *= np.where((idx == 0) | (idx == n - 1), 0.5, 1.0)
+    out = np.zeros(o.shape[:2])
+    for r in range(o.shape[0]):
+        rel = p[None, :, :] - o[r][:, None, :]
+        dist2 = np.sum(np.cross(rel, qn[r][:, None, :]) ** 2, axis=-1)
+        out[r] = (dist2 < (radius * (1 + 1e-3)) ** 2) @ w / np.linalg.norm(q[r], axis=-1)
+    return out
+
+
+@pytest.mark.parametrize("parallel, mode", [(True, "sheet_buffer"), (False, "sheet_buffer"), (False, "per_splat")])
+def test_table_footprint_within_its_bound_of_the_exact_one(parallel, mode):
+    """Reference: footprint="exact" (the closed form per pixel) of the same scene. Every footprint
+    differs by at most delta g(0) (delta = img.info["footprint_error_bound"]) at the same float32 u,
+    so with one extinction kappa and one colour the optical depth of a pixel, and so its alpha and
+    premultiplied colour (1 - exp is 1-Lipschitz; colour = c alpha), differ by at most
+    delta g(0) kappa sum_v w_v / |q| over the voxels near the ray (_ray_coverage), plus 2e-6 of
+    float32 rounding in the two renders. NaN voxels and anisotropic spacing make the coverage vary."""
+    from warpvol.renderers import splatting_footprint as fp
+    data = np.random.default_rng(3).uniform(0.0, 2.0, (10, 12, 11)).astype(np.float32)
+    data[:, :4, :3] = np.nan
+    vol = wv.Volume(data, spacing=(1.0, 1.3, 0.8), origin=(0.5, -2.0, 1.0))
+    tf = flat_tf(0.3)
+    kappa = -math.log(0.7)  # flat_tf: opacity 0.3 per unit distance 1
+    cam = wv.Camera.orbit(vol, azimuth=35.0, elevation=25.0, width=20, height=18, parallel_projection=parallel)
+    table = wv.render(vol, tf, cam, method="splatting", splat_mode=mode, threads=2)
+    exact = wv.render(vol, tf, cam, method="splatting", splat_mode=mode, footprint="exact", threads=2)
+    assert exact.info["footprint"] == "exact" and exact.alpha.max() > 0.5
+    delta = table.info["footprint_error_bound"]
+    bound = delta * float(fp.line_integral(0.0, 2.0)) * kappa * _ray_coverage(vol, cam, 2.0) + 2e-6
+    diff = np.abs(table.rgba.astype(np.float64) - exact.rgba)
+    assert np.all(diff <= bound[..., None])
+    assert diff.max() > 0  # the two evaluations are different code paths
+
+
+@pytest.mark.parametrize("footprint", ["exact", "bilinear"])
+def test_thread_count_bit_identical_other_footprints(footprint):
+    """Reference: the 1-thread image of footprint="exact" / "bilinear"; 2 threads bit-identical."""
+    vol, tf = blob((12, 14, 10))
+    cam = wv.Camera.orbit(vol, azimuth=35.0, elevation=25.0, width=22, height=18)
+    one = wv.render(vol, tf, cam, method="splatting", footprint=footprint, threads=1)
+    assert np.array_equal(one.rgba, wv.render(vol, tf, cam, method="splatting", footprint=footprint, threads=2).rgba)
+
+
 # --- homogeneous slab ---------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("axis", ["x", "y", "z"])
@@ -314,6 +415,10 @@ def test_bad_options():
         wv.render(vol, tf, cam, method="splatting", kernel_radius=0.1)
     with pytest.raises(ValueError, match="per_splat"):
         wv.render(vol, tf, cam, method="splatting", splat_mode="sorted")
+    with pytest.raises(ValueError, match="unknown footprint 'gauss'; valid: bilinear, exact, table"):
+        wv.render(vol, tf, cam, method="splatting", footprint="gauss")
+    with pytest.raises(TypeError, match="footprint must be a string"):
+        wv.render(vol, tf, cam, method="splatting", footprint=1)
     with pytest.raises(TypeError, match="footprint_table_size"):
         wv.render(vol, tf, cam, method="splatting", footprint_table_size=32.5)
     with pytest.raises(ValueError, match="not available"):

@@ -485,13 +485,13 @@ def render_splatting(vol, tf, cam, **opt):
     frame1 = wp.empty(n, dtype=wp.vec4, device=device)
     frame2 = wp.empty(n, dtype=wp.vec4, device=device)
     scales = wp.empty(n, dtype=wp.vec2, device=device)
-    inv_n2 = wp.empty(n, dtype=float, device=device)
+    ray_scales = wp.empty(n, dtype=wp.vec2, device=device)
     rows_per_tile = max(1, cam.height // max(1, 8 * threads))
     inv_spacing = wp.vec3(*(float(v) for v in 1.0 / vol.spacing))
     _parallel.launch_tiles(
         wp, _kernel_module.pixel_rays_kernel, n,
         lambda off: [cp, inv_spacing, wp.vec3(*(float(v) for v in helper)), c, cam.width, sp.perspective, sp.ray_a, sp.ray_b,
-                     sp.ray_c, off, frame1, frame2, scales, inv_n2],
+                     sp.ray_c, off, frame1, frame2, scales, ray_scales],
         device=device, threads=threads, tile=rows_per_tile * cam.width)
 
     bands = -(-cam.height // BAND_ROWS)
@@ -506,7 +506,7 @@ def render_splatting(vol, tf, cam, **opt):
     t_kernel = time.perf_counter()
     tiles = _parallel.launch_tiles(
         wp, _kernel_module.splat_kernel, bands,
-        lambda off: [sp, tfp, packed, run_start, arrays["field"], arrays["valid"], table, radial, runs, frame1, frame2, scales, inv_n2, off,
+        lambda off: [sp, tfp, packed, run_start, arrays["field"], arrays["valid"], table, radial, runs, frame1, frame2, scales, ray_scales, off,
                      sheet, touched, rgba, scalar, best, splats, footprints, evaluations],
         device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     wp.synchronize_device(device)

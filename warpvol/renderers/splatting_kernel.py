@@ -304,7 +304,7 @@ def pack_kernel(sp: SplatParams, tf: TFParams, field: wp.array3d(dtype=float), v
 def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, axis_sheet: int,
                       width: int, perspective: int, ray_a: wp.vec3, ray_b: wp.vec3, ray_c: wp.vec3,
                       pixel_offset: int, frame1: wp.array(dtype=wp.vec4), frame2: wp.array(dtype=wp.vec4),
-                      scales: wp.array(dtype=wp.vec2), inv_n2: wp.array(dtype=float)):
+                      scales: wp.array(dtype=wp.vec2), ray_scales: wp.array(dtype=wp.vec2)):
     """Per pixel: the index-space footprint frame ``e1, e2`` perpendicular to the ray, as
     ``frame1 = (e1, o . e1)``, ``frame2 = (e2, o . e2)``, and ``scales = (1 / |q|, |q_c| / |q|)`` (``o``
     the index-space ray origin, ``q`` the index-space direction, ``q_c`` its sheet-axis component).
@@ -332,8 +332,9 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
         ``H * W`` frames, written.
     scales : wp.array(dtype=wp.vec2)
         ``H * W`` values of ``scales``, written.
-    inv_n2 : wp.array(dtype=float)
-        ``H * W`` values of ``1 / |n|^2``, ``n`` the ray direction of ``footprint_vectors``, written.
+    ray_scales : wp.array(dtype=wp.vec2)
+        ``H * W`` values of ``(1 / |n|^2, 1 / |q|)``, ``n`` the ray direction of ``footprint_vectors``,
+        written (one load per pixel for the radial footprints).
     """
     tid = wp.tid() + pixel_offset
     row = tid // width
@@ -351,7 +352,7 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
     n = ray_c
     if perspective != 0:
         n = ray_a * (float(col) + 0.5) + ray_b * (float(row) + 0.5) + ray_c
-    inv_n2[tid] = 1.0 / wp.dot(n, n)
+    ray_scales[tid] = wp.vec2(1.0 / wp.dot(n, n), 1.0 / speed)
 
 
 @wp.func
@@ -495,7 +496,7 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                  run_start: wp.array2d(dtype=int), field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
                  table: wp.array2d(dtype=float), radial: wp.array(dtype=float), runs: wp.array2d(dtype=wp.vec2i),
                  frame1: wp.array(dtype=wp.vec4), frame2: wp.array(dtype=wp.vec4), scales: wp.array(dtype=wp.vec2),
-                 inv_n2: wp.array(dtype=float), band_offset: int, sheet: wp.array(dtype=wp.vec4), touched: wp.array(dtype=wp.vec2i),
+                 ray_scales: wp.array(dtype=wp.vec2), band_offset: int, sheet: wp.array(dtype=wp.vec4), touched: wp.array(dtype=wp.vec2i),
                  out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float), best: wp.array(dtype=float),
                  splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int)):
     """One thread per band of image rows: every sheet's voxels are splatted onto the band's pixels.
@@ -524,8 +525,8 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
         Per pixel the footprint frame ``(e1, o . e1)``, ``(e2, o . e2)`` (``pixel_rays_kernel``).
     scales : wp.array(dtype=wp.vec2)
         Per pixel ``(1 / |q|, |q_c| / |q|)``.
-    inv_n2 : wp.array(dtype=float)
-        Per pixel ``1 / |n|^2`` (``footprint_vectors``; the radial footprints).
+    ray_scales : wp.array(dtype=wp.vec2)
+        Per pixel ``(1 / |n|^2, 1 / |q|)`` (``footprint_vectors``; the radial footprints).
     band_offset : int
         The tile's first band (``sp.band`` rows each).
     sheet : wp.array(dtype=wp.vec4)
@@ -674,18 +675,22 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                             a = float(0.0)
                             b = float(0.0)
                             u = float(0.0)
+                            inv_speed = float(0.0)
                             if radial_u:
                                 v = v_row + ap * (float(col) + x0)
-                                u = wp.dot(v, v) * inv_n2[pix]
+                                rs = ray_scales[pix]
+                                u = wp.dot(v, v) * rs[0]
+                                inv_speed = rs[1]
                             else:
                                 f1 = frame1[pix]
                                 f2 = frame2[pix]
                                 a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
                                 b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
                                 u = a * a + b * b
+                                inv_speed = scales[pix][0]
                             if u < r2:
                                 f = weight * footprint_value(mode, table, radial, lookup, closed, a, b, u)
-                                length = f * scales[pix][0]  # the footprint's line integral in world units
+                                length = f * inv_speed  # the footprint's line integral in world units
                                 sheet[pix] = sheet[pix] + length * mat
                         continue
                     for col in range(c_lo, c_hi + 1):
@@ -699,7 +704,7 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                         u = float(0.0)
                         if radial_u:
                             v = v_row + ap * (float(col) + x0)
-                            u = wp.dot(v, v) * inv_n2[pix]
+                            u = wp.dot(v, v) * ray_scales[pix][0]
                         else:
                             f1 = frame1[pix]
                             f2 = frame2[pix]
