@@ -9,9 +9,15 @@ weighted with the voxel's transfer-function colour and opacity and composited.
 1. **Kernel and footprint table.** An isotropic Gaussian in voxel-index space, truncated at
    ``kernel_radius`` ``R`` voxels with ``sigma = R / 3`` and shifted to reach 0 there,
    ``h(r) ~ exp(-r^2 / 2 sigma^2) - exp(-R^2 / 2 sigma^2)``, normalised to unit volume (so the kernels
-   of a lattice sum to about 1). Its line integral ``T(a, b) = int h dz`` is pre-integrated once into a
-   ``footprint_table_size`` x ``footprint_table_size`` table over ``[-R, R]^2`` (a Warp kernel; in
-   ``img.info["footprint_table"]``) and looked up bilinearly.
+   of a lattice sum to about 1). Its line integral depends only on the squared distance
+   ``u = a^2 + b^2`` of the ray from the voxel and has a closed form ``g(u)`` (erf and exp,
+   :mod:`.splatting_footprint`). By default (``footprint="table"``, Westover's footprint table) it is
+   tabulated once per radius at 1024 nodes over ``u`` in ``[0, R^2]`` and interpolated linearly:
+   at most ``h^2 / 8 max |g''|`` per cell (``g`` is convex, ``g''`` has an integrable ``1 / sqrt``
+   singularity at ``u = R^2`` whose last cell errs by ``(16/81) k N E h^{3/2}``), 2.5e-6 of the peak
+   ``g(0)`` for any ``R``; with float32 rounding ``img.info["footprint_error_bound"]`` = 6.5e-6 of the
+   peak. A pixel's ``u`` comes from three cross products per voxel (affine in the pixel offset) and
+   one per-pixel ``1 / |n|^2``.
 2. **Elliptical footprints (EWA).** In the world the kernel is an ellipsoid with semi-axes
    ``R * spacing``; seen by the camera its footprint is an ellipse. A pixel's offset ``(a, b)`` in the
    kernel plane is the index-space offset of the voxel from the pixel ray, so anisotropic spacing and
@@ -52,8 +58,18 @@ model : {"emission_absorption", "absorption", "mip", "minip"}
     is at least 1/2.
 kernel_radius : float
     Support radius in voxels (default 2.0, ``sigma = R / 3``), from 0.5 to 8.
+footprint : {"table", "exact", "bilinear"}
+    How a footprint is evaluated (default ``"table"``, 0.8 x the time of ``"bilinear"`` at 128^3):
+    the radial table, within ``img.info["footprint_error_bound"]`` x ``g(0)`` of the closed form at
+    every pixel, so with one extinction ``kappa`` a pixel's alpha moves by at most that times
+    ``kappa sum_v w_v / |q|`` over the voxels near its ray (``tests/test_splatting.py``; measured 9e-7,
+    float32 rounding); ``"exact"``: the closed form per pixel (about 2 x the time; bound: rounding only);
+    ``"bilinear"``: the 2-D table of ``T(a, b)`` on ``footprint_table_size``^2 nodes over ``[-R, R]^2``
+    looked up bilinearly, the evaluation before (the same images; error 2.3e-3 of the peak at 64 nodes,
+    measured, no derived bound: ``footprint_error_bound`` None).
 footprint_table_size : int
-    Nodes per axis of the footprint table (default 64), 8 to 1024.
+    Nodes per axis of the 2-D table (default 64), 8 to 1024: ``footprint="bilinear"`` and
+    ``img.info["footprint_table"]`` (kept for display).
 splat_mode : {"sheet_buffer", "per_splat"}
 compositing : {"back_to_front", "front_to_back"}
     Default back to front.
@@ -75,7 +91,8 @@ threads, device
     As for ``raycast``; one thread owns a band of image rows, so the image is bit-identical for any
     thread count.
 
-``img.info`` also reports ``principal_axis``, ``sheets``, ``kernel_sigma``, ``footprint_table``,
+``img.info`` also reports ``principal_axis``, ``sheets``, ``kernel_sigma``, ``footprint``,
+``footprint_error_bound`` (relative to ``g(0)``), ``footprint_radial`` (the radial table), ``footprint_table``,
 ``footprint_extent`` (half extent in pixels of the largest footprint's bounding box), ``splats``
 (voxels thrown onto the image), ``footprints`` (footprint pieces, one per voxel and row band it
 meets), ``samples`` (footprint evaluations at pixels: the pixels of the footprints' row spans) and
@@ -109,7 +126,7 @@ OPTIONS = _options.table(
     compositing={"default": "back_to_front", "doc": "order of the sheets along the principal axis"},
     kernel_radius=Option(2.0, range=(0.5, 8.0), doc="radius R of the truncated Gaussian kernel, in voxels",
                          check=lambda v, ctx: _validate.real_number("kernel_radius", v, low=0.5, high=8.0)),
-    footprint_table_size=Option(64, range=(8, 1024), doc="entries per axis of the pre-integrated footprint",
+    footprint_table_size=Option(64, range=(8, 1024), doc="nodes per axis of the 2-D footprint table (footprint='bilinear')",
                                 check=lambda v, ctx: _validate.integer("footprint_table_size", v, low=8,
                                                                        high=1024)),
     footprint=Option("table", choices=FOOTPRINTS, doc="footprint evaluation: radial table (bound in img.info), "

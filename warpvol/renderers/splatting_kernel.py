@@ -1,7 +1,9 @@
 """Splatting kernels (Westover 1990; EWA footprints after Zwicker, Pfister, van Baar & Gross 2001).
 
 Object order: every non-transparent voxel is *thrown* onto the image as the footprint of its 3-D
-reconstruction kernel, the line integral of the kernel along each pixel ray, read from a 2-D table.
+reconstruction kernel, the line integral of the kernel along each pixel ray: by default read from a
+radial table over the squared distance ``u`` of the ray from the voxel (``splatting_footprint``; ``u``
+from ``footprint_vectors``), or the closed form, or the 2-D table below (``SplatParams.footprint``).
 
 Index space and footprints
 --------------------------
@@ -568,6 +570,8 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
     radius = sp.radius
     r2 = radius * radius
     mode = sp.footprint
+    radial_scale = sp.radial_scale
+    radial_last = radial.shape[0] - 2
     radial_u = mode != 2  # u from footprint_vectors; the 2-D table needs a and b from the pixel frames
     lookup = wp.vec4(radius, sp.table_scale, sp.radial_scale, 0.0)
     closed = wp.vec4(r2, sp.kernel_k, sp.kernel_norm, sp.kernel_floor)
@@ -650,6 +654,7 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                 bp = wp.vec3(0.0, 0.0, 0.0)
                 if radial_u:
                     m0, ap, bp = footprint_vectors(sp.perspective, sp.ray_o, sp.ray_a, sp.ray_b, sp.ray_c, p, px, py)
+                weighted = weight * mat  # (w kappa c, w kappa) of the fast sheet sum
                 color = wp.vec3(0.0, 0.0, 0.0)
                 if not use_sheet:
                     color = wp.vec3(mat[0], mat[1], mat[2]) / mat[3]  # per splat: the voxel's colour
@@ -668,6 +673,17 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                     row_pix = row * W
                     v_row = m0 + bp * (float(row) + 0.5 - py)
                     x0 = 0.5 - px
+                    if summing and mode == 0:  # the default: radial table, no pixel frames, no dispatch
+                        evals += c_hi - c_lo + 1
+                        for col in range(c_lo, c_hi + 1):
+                            pix = row_pix + col
+                            v = v_row + ap * (float(col) + x0)
+                            rs = ray_scales[pix]
+                            u = wp.dot(v, v) * rs[0]
+                            if u < r2:
+                                length = footprint_radial(radial, radial_scale, radial_last, u) * rs[1]
+                                sheet[pix] = sheet[pix] + length * weighted
+                        continue
                     if summing:
                         evals += c_hi - c_lo + 1
                         for col in range(c_lo, c_hi + 1):
