@@ -7,11 +7,13 @@ import math
 
 import numpy as np
 import pytest
+import warp as wp
 from scipy import integrate
 
 import warpvol as wv
 from warpvol.analysis import metrics, scenes
 from warpvol.renderers import splatting
+from warpvol.renderers import splatting_footprint as fp
 
 COLOR = np.array([1.0, 0.5, 0.25])
 
@@ -83,14 +85,27 @@ def test_kernel_normalisation_and_footprint_table(radius):
     assert abs(table.sum() * step * step - 1.0) < 0.01
 
 
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def _footprint_probe(radial: wp.array(dtype=float), scale: float, r2: float, k: float, norm: float,
+                     floor_value: float, u: wp.array(dtype=float), table: wp.array(dtype=float),
+                     exact: wp.array(dtype=float)):
+    i = wp.tid()
+    table[i] = fp.footprint_radial(radial, scale, radial.shape[0] - 2, u[i])
+    exact[i] = fp.footprint_exact(r2, k, norm, floor_value, u[i])
+
+
 @pytest.mark.parametrize("radius", [1.0, 2.0, 3.5])
 def test_radial_footprint_closed_form_table_and_bound(radius):
     """References: scipy quadrature of h along the chord (the closed form g(u), abs 1e-10 of the
     peak); the radial table's nodes are g in float32 (rel 1.2e-7 of the peak: one rounding); the
     derived interpolation bound holds and is tight on 2e5 points (measured <= bound <= 1.05 x
-    measured) at 64 and 1024 nodes; it does not depend on R (sigma = R / 3; rel 1e-9); the
-    footprint integrates to 1 over the kernel plane (pi int g du, trapezoid on 4001 nodes, 1e-5)."""
-    from warpvol.renderers import splatting_footprint as fp
+    measured) at 64 and 1024 nodes; it does not depend on R (sigma = R / 3; rel 1e-9); the kernel's
+    float32 lookup is within img.info["footprint_error_bound"] of g (float64, at the same u) and its
+    float32 closed form within ROUNDING_ALLOWANCE; the footprint integrates to 1 over the kernel
+    plane (pi int g du, trapezoid on 4001 nodes, 1e-5)."""
     sigma = radius / 3.0
     norm = fp.kernel_normalisation(radius, sigma)
     floor_value = math.exp(-radius ** 2 / (2 * sigma ** 2))
@@ -124,6 +139,17 @@ def test_radial_footprint_closed_form_table_and_bound(radius):
         b = fp.table_error_bound(radius, size)
         assert measured <= b <= 1.05 * measured
         assert b == pytest.approx(fp.table_error_bound(2.0, size), rel=1e-9)
+    # The Warp functions at float32 u: the table within its bound, the closed form within the rounding allowance
+    u32 = np.concatenate([u, np.linspace(0.0, radius ** 2, 20001)[:-1]]).astype(np.float32)
+    out = [wp.empty(len(u32), dtype=float, device="cpu") for _ in range(2)]
+    k, norm_k, floor_k = fp.constants(radius)
+    wp.launch(_footprint_probe, dim=len(u32), device="cpu",
+              inputs=[wp.array(img.info["footprint_radial"], dtype=float, device="cpu"),
+                      float((n - 1) / radius ** 2), float(radius ** 2), k, norm_k, floor_k,
+                      wp.array(u32, dtype=float, device="cpu"), out[0], out[1]])
+    ref = fp.line_integral(u32.astype(np.float64), radius)
+    assert np.abs(out[0].numpy() - ref).max() <= img.info["footprint_error_bound"] * peak
+    assert np.abs(out[1].numpy() - ref).max() <= fp.ROUNDING_ALLOWANCE * peak
     uu = np.linspace(0.0, radius ** 2, 4001)
     g = fp.line_integral(uu, radius)
     assert abs(math.pi * np.sum((g[1:] + g[:-1]) / 2) * (uu[1] - uu[0]) - 1.0) < 1e-5
@@ -158,7 +184,6 @@ def test_table_footprint_within_its_bound_of_the_exact_one(parallel, mode):
     premultiplied colour (1 - exp is 1-Lipschitz; colour = c alpha), differ by at most
     delta g(0) kappa sum_v w_v / |q| over the voxels near the ray (_ray_coverage), plus 2e-6 of
     float32 rounding in the two renders. NaN voxels and anisotropic spacing make the coverage vary."""
-    from warpvol.renderers import splatting_footprint as fp
     data = np.random.default_rng(3).uniform(0.0, 2.0, (10, 12, 11)).astype(np.float32)
     data[:, :4, :3] = np.nan
     vol = wv.Volume(data, spacing=(1.0, 1.3, 0.8), origin=(0.5, -2.0, 1.0))

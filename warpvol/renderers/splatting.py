@@ -101,7 +101,6 @@ timings.
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 
@@ -116,7 +115,7 @@ from .registry import MethodSpec, Option, register_method
 from . import options as _options
 from . import splatting_footprint as _footprint
 from . import splatting_kernel as _kernel_module
-from .splatting_footprint import kernel_normalisation  # noqa: F401  (public here since the 2-D table)
+from .splatting_footprint import kernel_normalisation  # noqa: F401  (splatting.kernel_normalisation, as before)
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
 SPLAT_MODES = ("sheet_buffer", "per_splat")
@@ -126,7 +125,8 @@ OPTIONS = _options.table(
     compositing={"default": "back_to_front", "doc": "order of the sheets along the principal axis"},
     kernel_radius=Option(2.0, range=(0.5, 8.0), doc="radius R of the truncated Gaussian kernel, in voxels",
                          check=lambda v, ctx: _validate.real_number("kernel_radius", v, low=0.5, high=8.0)),
-    footprint_table_size=Option(64, range=(8, 1024), doc="nodes per axis of the 2-D footprint table (footprint='bilinear')",
+    footprint_table_size=Option(64, range=(8, 1024),
+                                doc="nodes per axis of the 2-D footprint table (footprint='bilinear')",
                                 check=lambda v, ctx: _validate.integer("footprint_table_size", v, low=8,
                                                                        high=1024)),
     footprint=Option("table", choices=FOOTPRINTS, doc="footprint evaluation: radial table (bound in img.info), "
@@ -507,8 +507,8 @@ def render_splatting(vol, tf, cam, **opt):
     inv_spacing = wp.vec3(*(float(v) for v in 1.0 / vol.spacing))
     _parallel.launch_tiles(
         wp, _kernel_module.pixel_rays_kernel, n,
-        lambda off: [cp, inv_spacing, wp.vec3(*(float(v) for v in helper)), c, cam.width, sp.perspective, sp.ray_a, sp.ray_b,
-                     sp.ray_c, off, frame1, frame2, scales, ray_scales],
+        lambda off: [cp, inv_spacing, wp.vec3(*(float(v) for v in helper)), c, cam.width, sp.perspective,
+                     sp.ray_a, sp.ray_b, sp.ray_c, off, frame1, frame2, scales, ray_scales],
         device=device, threads=threads, tile=rows_per_tile * cam.width)
 
     bands = -(-cam.height // BAND_ROWS)
@@ -523,7 +523,8 @@ def render_splatting(vol, tf, cam, **opt):
     t_kernel = time.perf_counter()
     tiles = _parallel.launch_tiles(
         wp, _kernel_module.splat_kernel, bands,
-        lambda off: [sp, tfp, packed, run_start, arrays["field"], arrays["valid"], table, radial, runs, frame1, frame2, scales, ray_scales, off,
+        lambda off: [sp, tfp, packed, run_start, arrays["field"], arrays["valid"], table, radial, runs, frame1, frame2,
+                     scales, ray_scales, off,
                      sheet, touched, rgba, scalar, best, splats, footprints, evaluations],
         device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     wp.synchronize_device(device)

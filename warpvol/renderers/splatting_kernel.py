@@ -498,7 +498,8 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                  run_start: wp.array2d(dtype=int), field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
                  table: wp.array2d(dtype=float), radial: wp.array(dtype=float), runs: wp.array2d(dtype=wp.vec2i),
                  frame1: wp.array(dtype=wp.vec4), frame2: wp.array(dtype=wp.vec4), scales: wp.array(dtype=wp.vec2),
-                 ray_scales: wp.array(dtype=wp.vec2), band_offset: int, sheet: wp.array(dtype=wp.vec4), touched: wp.array(dtype=wp.vec2i),
+                 ray_scales: wp.array(dtype=wp.vec2), band_offset: int, sheet: wp.array(dtype=wp.vec4),
+                 touched: wp.array(dtype=wp.vec2i),
                  out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float), best: wp.array(dtype=float),
                  splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int)):
     """One thread per band of image rows: every sheet's voxels are splatted onto the band's pixels.
