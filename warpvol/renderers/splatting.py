@@ -59,11 +59,12 @@ model : {"emission_absorption", "absorption", "mip", "minip"}
 kernel_radius : float
     Support radius in voxels (default 2.0, ``sigma = R / 3``), from 0.5 to 8.
 footprint : {"table", "exact", "bilinear"}
-    How a footprint is evaluated (default ``"table"``, 0.8 x the time of ``"bilinear"`` at 128^3):
+    How a footprint is evaluated (default ``"table"``: 0.72 x the kernel time of ``"bilinear"`` on
+    the 128^3 bench scene at 256^2, median of 7 interleaved, spread 0.62-0.84):
     the radial table, within ``img.info["footprint_error_bound"]`` x ``g(0)`` of the closed form at
     every pixel, so with one extinction ``kappa`` a pixel's alpha moves by at most that times
     ``kappa sum_v w_v / |q|`` over the voxels near its ray (``tests/test_splatting.py``; measured 9e-7,
-    float32 rounding); ``"exact"``: the closed form per pixel (about 2 x the time; bound: rounding only);
+    float32 rounding); ``"exact"``: the closed form per pixel (1.9 x ``"bilinear"``; bound: rounding only);
     ``"bilinear"``: the 2-D table of ``T(a, b)`` on ``footprint_table_size``^2 nodes over ``[-R, R]^2``
     looked up bilinearly, the evaluation before (the same images; error 2.3e-3 of the peak at 64 nodes,
     measured, no derived bound: ``footprint_error_bound`` None).
