@@ -9,9 +9,15 @@ weighted with the voxel's transfer-function colour and opacity and composited.
 1. **Kernel and footprint table.** An isotropic Gaussian in voxel-index space, truncated at
    ``kernel_radius`` ``R`` voxels with ``sigma = R / 3`` and shifted to reach 0 there,
    ``h(r) ~ exp(-r^2 / 2 sigma^2) - exp(-R^2 / 2 sigma^2)``, normalised to unit volume (so the kernels
-   of a lattice sum to about 1). Its line integral ``T(a, b) = int h dz`` is pre-integrated once into a
-   ``footprint_table_size`` x ``footprint_table_size`` table over ``[-R, R]^2`` (a Warp kernel; in
-   ``img.info["footprint_table"]``) and looked up bilinearly.
+   of a lattice sum to about 1). Its line integral depends only on the squared distance
+   ``u = a^2 + b^2`` of the ray from the voxel and has a closed form ``g(u)`` (erf and exp,
+   :mod:`.splatting_footprint`). By default (``footprint="table"``, Westover's footprint table) it is
+   tabulated once per radius at 1024 nodes over ``u`` in ``[0, R^2]`` and interpolated linearly:
+   at most ``h^2 / 8 max |g''|`` per cell (``g`` is convex, ``g''`` has an integrable ``1 / sqrt``
+   singularity at ``u = R^2`` whose last cell errs by ``(16/81) k N E h^{3/2}``), 2.5e-6 of the peak
+   ``g(0)`` for any ``R``; with float32 rounding ``img.info["footprint_error_bound"]`` = 6.5e-6 of the
+   peak. A pixel's ``u`` comes from three cross products per voxel (affine in the pixel offset) and
+   one per-pixel ``1 / |n|^2``.
 2. **Elliptical footprints (EWA).** In the world the kernel is an ellipsoid with semi-axes
    ``R * spacing``; seen by the camera its footprint is an ellipse. A pixel's offset ``(a, b)`` in the
    kernel plane is the index-space offset of the voxel from the pixel ray, so anisotropic spacing and
@@ -52,8 +58,19 @@ model : {"emission_absorption", "absorption", "mip", "minip"}
     is at least 1/2.
 kernel_radius : float
     Support radius in voxels (default 2.0, ``sigma = R / 3``), from 0.5 to 8.
+footprint : {"table", "exact", "bilinear"}
+    How a footprint is evaluated (default ``"table"``: 0.72 x the kernel time of ``"bilinear"`` on
+    the 128^3 bench scene at 256^2, median of 7 interleaved, spread 0.62-0.84):
+    the radial table, within ``img.info["footprint_error_bound"]`` x ``g(0)`` of the closed form at
+    every pixel, so with one extinction ``kappa`` a pixel's alpha moves by at most that times
+    ``kappa sum_v w_v / |q|`` over the voxels near its ray (``tests/test_splatting.py``; measured 9e-7,
+    float32 rounding); ``"exact"``: the closed form per pixel (1.9 x ``"bilinear"``; bound: rounding only);
+    ``"bilinear"``: the 2-D table of ``T(a, b)`` on ``footprint_table_size``^2 nodes over ``[-R, R]^2``
+    looked up bilinearly, the evaluation before (the same images; error 2.3e-3 of the peak at 64 nodes,
+    measured, no derived bound: ``footprint_error_bound`` None).
 footprint_table_size : int
-    Nodes per axis of the footprint table (default 64), 8 to 1024.
+    Nodes per axis of the 2-D table (default 64), 8 to 1024: ``footprint="bilinear"`` and
+    ``img.info["footprint_table"]`` (kept for display).
 splat_mode : {"sheet_buffer", "per_splat"}
 compositing : {"back_to_front", "front_to_back"}
     Default back to front.
@@ -75,7 +92,8 @@ threads, device
     As for ``raycast``; one thread owns a band of image rows, so the image is bit-identical for any
     thread count.
 
-``img.info`` also reports ``principal_axis``, ``sheets``, ``kernel_sigma``, ``footprint_table``,
+``img.info`` also reports ``principal_axis``, ``sheets``, ``kernel_sigma``, ``footprint``,
+``footprint_error_bound`` (relative to ``g(0)``), ``footprint_radial`` (the radial table), ``footprint_table``,
 ``footprint_extent`` (half extent in pixels of the largest footprint's bounding box), ``splats``
 (voxels thrown onto the image), ``footprints`` (footprint pieces, one per voxel and row band it
 meets), ``samples`` (footprint evaluations at pixels: the pixels of the footprints' row spans) and
@@ -84,7 +102,6 @@ timings.
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 
@@ -97,18 +114,25 @@ from .. import models as _models
 from . import launch, scene_params
 from .registry import MethodSpec, Option, register_method
 from . import options as _options
+from . import splatting_footprint as _footprint
 from . import splatting_kernel as _kernel_module
+from .splatting_footprint import kernel_normalisation  # noqa: F401  (splatting.kernel_normalisation, as before)
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
 SPLAT_MODES = ("sheet_buffer", "per_splat")
+FOOTPRINTS = tuple(_footprint.FOOTPRINTS)
 OPTIONS = _options.table(
     "early_termination", "clip_planes", "crop", "threads", "device",
     compositing={"default": "back_to_front", "doc": "order of the sheets along the principal axis"},
     kernel_radius=Option(2.0, range=(0.5, 8.0), doc="radius R of the truncated Gaussian kernel, in voxels",
                          check=lambda v, ctx: _validate.real_number("kernel_radius", v, low=0.5, high=8.0)),
-    footprint_table_size=Option(64, range=(8, 1024), doc="entries per axis of the pre-integrated footprint",
+    footprint_table_size=Option(64, range=(8, 1024),
+                                doc="nodes per axis of the 2-D footprint table (footprint='bilinear')",
                                 check=lambda v, ctx: _validate.integer("footprint_table_size", v, low=8,
                                                                        high=1024)),
+    footprint=Option("table", choices=FOOTPRINTS, doc="footprint evaluation: radial table (bound in img.info), "
+                     "closed form, or the 2-D table",
+                     check=lambda v, ctx: _validate.choice("footprint", v, FOOTPRINTS)),
     splat_mode=Option("sheet_buffer", choices=SPLAT_MODES, doc="sum a sheet's footprints, or composite each",
                       check=lambda v, ctx: _validate.choice("splat_mode", v, SPLAT_MODES)),
     trace=Option(False, check=lambda v, ctx: _validate.boolean("trace", v), doc="splat centres in img.info"))
@@ -119,25 +143,10 @@ SPAN_WIDENING = 2.0 ** -7  # relative widening of the kernel sphere that bounds 
 SPAN_ROUNDING = 4.0e-6  # and its absolute widening per index unit of the scene's extent (float32 rounding)
 _lock = threading.RLock()
 _TABLES = {}
+_BOUNDS = {}
 
 
 # --- the footprint table ------------------------------------------------------------------------------
-
-def kernel_normalisation(radius, sigma):
-    """``1 / int h d^3p`` for ``h(r) = exp(-r^2/2s^2) - exp(-R^2/2s^2)`` on ``r < R`` (closed form).
-
-    Parameters
-    ----------
-    radius : float
-        The truncation radius ``R`` in voxels.
-    sigma : float
-        The Gaussian's ``s`` in voxels (``R / 3`` in this method).
-    """
-    g = math.exp(-radius * radius / (2.0 * sigma * sigma))
-    radial = sigma ** 3 * (math.sqrt(math.pi / 2.0) * math.erf(radius / (sigma * math.sqrt(2.0)))
-                           - radius / sigma * g)
-    return 1.0 / (4.0 * math.pi * (radial - g * radius ** 3 / 3.0))
-
 
 def footprint_table(wp, radius, size, device, threads=1):
     """The pre-integrated footprint ``T`` on a ``size`` x ``size`` grid over ``[-R, R]^2`` (cached).
@@ -173,6 +182,29 @@ def footprint_table(wp, radius, size, device, threads=1):
             while len(_TABLES) > 8:
                 _TABLES.pop(next(iter(_TABLES)))
         return _TABLES[key]
+
+
+def footprint_error_bound(radius, footprint):
+    """Largest error of one footprint evaluation relative to the footprint's peak ``T(0)``, against
+    the exact line integral (``img.info["footprint_error_bound"]``).
+
+    Parameters
+    ----------
+    radius : float
+        The kernel radius ``R`` in voxels.
+    footprint : str
+        ``"table"``: the radial table's interpolation bound (:func:`.splatting_footprint.table_error_bound`)
+        plus float32 rounding; ``"exact"``: float32 rounding only; ``"bilinear"``: None (not derived;
+        about 2.3e-3 at 64 nodes, measured).
+    """
+    if footprint == "exact":
+        return _footprint.ROUNDING_ALLOWANCE
+    if footprint == "table":
+        with _lock:
+            if radius not in _BOUNDS:
+                _BOUNDS[float(radius)] = _footprint.table_error_bound(radius, _footprint.RADIAL_TABLE_SIZE)
+            return _BOUNDS[float(radius)] + _footprint.ROUNDING_ALLOWANCE
+    return None
 
 
 # --- geometry -----------------------------------------------------------------------------------------
@@ -443,6 +475,9 @@ def render_splatting(vol, tf, cam, **opt):
     size = opt["footprint_table_size"]
     sp.table_scale = float((size - 1) / (2.0 * radius))
     sp.table_n = size
+    sp.footprint = _footprint.FOOTPRINTS[opt["footprint"]]
+    sp.radial_scale = float((_footprint.RADIAL_TABLE_SIZE - 1) / (radius * radius))
+    sp.kernel_k, sp.kernel_norm, sp.kernel_floor = (float(v) for v in _footprint.constants(radius))
     sp.width, sp.height = cam.width, cam.height
     sp.band = BAND_ROWS
     sp.clip = scene_params.clip_params(wp, opt["clip_planes"], opt["crop"], vol.origin, device, scale=vol.spacing)
@@ -455,6 +490,7 @@ def render_splatting(vol, tf, cam, **opt):
     sp.span_min_width = int(SPAN_MIN_WIDTH)
 
     table = footprint_table(wp, radius, size, device, threads)
+    radial = _footprint.radial_table(wp, radius, device)
     arrays = scene_params._volume_arrays(wp, vol, device)
     runs, run_start, packed = classified_runs(wp, vol, tf, sp, device, threads)
     tfp = scene_params.tf_params(wp, tf, device)
@@ -467,11 +503,13 @@ def render_splatting(vol, tf, cam, **opt):
     frame1 = wp.empty(n, dtype=wp.vec4, device=device)
     frame2 = wp.empty(n, dtype=wp.vec4, device=device)
     scales = wp.empty(n, dtype=wp.vec2, device=device)
+    ray_scales = wp.empty(n, dtype=wp.vec2, device=device)
     rows_per_tile = max(1, cam.height // max(1, 8 * threads))
     inv_spacing = wp.vec3(*(float(v) for v in 1.0 / vol.spacing))
     _parallel.launch_tiles(
         wp, _kernel_module.pixel_rays_kernel, n,
-        lambda off: [cp, inv_spacing, wp.vec3(*(float(v) for v in helper)), c, cam.width, off, frame1, frame2, scales],
+        lambda off: [cp, inv_spacing, wp.vec3(*(float(v) for v in helper)), c, cam.width, sp.perspective,
+                     sp.ray_a, sp.ray_b, sp.ray_c, off, frame1, frame2, scales, ray_scales],
         device=device, threads=threads, tile=rows_per_tile * cam.width)
 
     bands = -(-cam.height // BAND_ROWS)
@@ -486,7 +524,8 @@ def render_splatting(vol, tf, cam, **opt):
     t_kernel = time.perf_counter()
     tiles = _parallel.launch_tiles(
         wp, _kernel_module.splat_kernel, bands,
-        lambda off: [sp, tfp, packed, run_start, arrays["field"], arrays["valid"], table, runs, frame1, frame2, scales, off,
+        lambda off: [sp, tfp, packed, run_start, arrays["field"], arrays["valid"], table, radial, runs, frame1, frame2,
+                     scales, ray_scales, off,
                      sheet, touched, rgba, scalar, best, splats, footprints, evaluations],
         device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     wp.synchronize_device(device)
@@ -513,7 +552,10 @@ def render_splatting(vol, tf, cam, **opt):
         "splat_mode": opt["splat_mode"],
         "kernel_radius": radius,
         "kernel_sigma": radius / 3.0,
+        "footprint": opt["footprint"],
+        "footprint_error_bound": footprint_error_bound(radius, opt["footprint"]),
         "footprint_table": table.numpy(),
+        "footprint_radial": radial.numpy(),
         "footprint_extent": tuple(float(e) for e in extent),
     }
     if ellipse is not None:

@@ -1,7 +1,9 @@
 """Splatting kernels (Westover 1990; EWA footprints after Zwicker, Pfister, van Baar & Gross 2001).
 
 Object order: every non-transparent voxel is *thrown* onto the image as the footprint of its 3-D
-reconstruction kernel, the line integral of the kernel along each pixel ray, read from a 2-D table.
+reconstruction kernel, the line integral of the kernel along each pixel ray: by default read from a
+radial table over the squared distance ``u`` of the ray from the voxel (``splatting_footprint``; ``u``
+from ``footprint_vectors``), or the closed form, or the 2-D table below (``SplatParams.footprint``).
 
 Index space and footprints
 --------------------------
@@ -52,6 +54,7 @@ from ..kernels.classification import TFParams, classify_extinction_voxel, opacit
 from ..kernels.constants import MODEL_MINIP, MODEL_MIP
 from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps
 from ..kernels.optical_models import composite_model, fold_extreme, projection_rgba
+from .splatting_footprint import footprint_exact, footprint_radial, footprint_vectors
 from .splatting_spans import span_columns, span_conic, span_rows
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -92,6 +95,11 @@ class SplatParams:
     radius: float  # kernel radius in index units
     table_scale: float  # (table_n - 1) / (2 radius)
     table_n: int
+    footprint: int  # 0: radial table, 1: closed form, 2: the 2-D table (splatting_footprint.FOOTPRINTS)
+    radial_scale: float  # (n - 1) / radius^2 of the radial table
+    kernel_k: float  # 1 / (2 sigma^2)
+    kernel_norm: float  # unit-volume normalisation
+    kernel_floor: float  # exp(-k radius^2)
     width: int
     height: int
     band: int  # image rows per thread
@@ -296,8 +304,9 @@ def pack_kernel(sp: SplatParams, tf: TFParams, field: wp.array3d(dtype=float), v
 
 @wp.kernel
 def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, axis_sheet: int,
-                      width: int, pixel_offset: int, frame1: wp.array(dtype=wp.vec4),
-                      frame2: wp.array(dtype=wp.vec4), scales: wp.array(dtype=wp.vec2)):
+                      width: int, perspective: int, ray_a: wp.vec3, ray_b: wp.vec3, ray_c: wp.vec3,
+                      pixel_offset: int, frame1: wp.array(dtype=wp.vec4), frame2: wp.array(dtype=wp.vec4),
+                      scales: wp.array(dtype=wp.vec2), ray_scales: wp.array(dtype=wp.vec2)):
     """Per pixel: the index-space footprint frame ``e1, e2`` perpendicular to the ray, as
     ``frame1 = (e1, o . e1)``, ``frame2 = (e2, o . e2)``, and ``scales = (1 / |q|, |q_c| / |q|)`` (``o``
     the index-space ray origin, ``q`` the index-space direction, ``q_c`` its sheet-axis component).
@@ -315,12 +324,19 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
         The sheet axis, 0, 1 or 2.
     width : int
         Image width in pixels.
+    perspective : int
+        Nonzero for a perspective camera.
+    ray_a, ray_b, ray_c : wp.vec3
+        The index-space pixel rays of ``SplatParams``.
     pixel_offset : int
         The tile's first pixel (flat index ``row * width + col``).
     frame1, frame2 : wp.array(dtype=wp.vec4)
         ``H * W`` frames, written.
     scales : wp.array(dtype=wp.vec2)
         ``H * W`` values of ``scales``, written.
+    ray_scales : wp.array(dtype=wp.vec2)
+        ``H * W`` values of ``(1 / |n|^2, 1 / |q|)``, ``n`` the ray direction of ``footprint_vectors``,
+        written (one load per pixel for the radial footprints).
     """
     tid = wp.tid() + pixel_offset
     row = tid // width
@@ -335,6 +351,10 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
     frame1[tid] = wp.vec4(e1[0], e1[1], e1[2], wp.dot(oi, e1))
     frame2[tid] = wp.vec4(e2[0], e2[1], e2[2], wp.dot(oi, e2))
     scales[tid] = wp.vec2(1.0 / speed, wp.abs(qh[axis_sheet]))
+    n = ray_c
+    if perspective != 0:
+        n = ray_a * (float(col) + 0.5) + ray_b * (float(row) + 0.5) + ray_c
+    ray_scales[tid] = wp.vec2(1.0 / wp.dot(n, n), 1.0 / speed)
 
 
 @wp.func
@@ -381,6 +401,36 @@ def table_lookup(table: wp.array2d(dtype=float), radius: float, scale: float, la
     t0 = wp.lerp(table[j0, i0], table[j0, i0 + 1], fx)
     t1 = wp.lerp(table[j0 + 1, i0], table[j0 + 1, i0 + 1], fx)
     return wp.lerp(t0, t1, fy)
+
+
+@wp.func
+def footprint_value(mode: int, table: wp.array2d(dtype=float), radial: wp.array(dtype=float), lookup: wp.vec4,
+                    closed: wp.vec4, a: float, b: float, u: float) -> float:
+    """The footprint ``T`` at kernel-plane offset ``(a, b)``, ``u = a^2 + b^2 < R^2``: the radial
+    table (``mode`` 0), the closed form (1, ``splatting_footprint``) or the 2-D table (2).
+
+    Parameters
+    ----------
+    mode : int
+        ``SplatParams.footprint``.
+    table : wp.array2d(dtype=float)
+        The 2-D footprint table, indexed ``[b, a]``.
+    radial : wp.array(dtype=float)
+        The radial table over ``u``.
+    lookup : wp.vec4
+        ``(R, table_scale, radial_scale, 0)``.
+    closed : wp.vec4
+        ``(R^2, k, N, E)`` of the closed form.
+    a, b : float
+        The offset in voxel-index units.
+    u : float
+        ``a^2 + b^2``.
+    """
+    if mode == 0:
+        return footprint_radial(radial, lookup[2], radial.shape[0] - 2, u)
+    if mode == 1:
+        return footprint_exact(closed[0], closed[1], closed[2], closed[3], u)
+    return table_lookup(table, lookup[0], lookup[1], table.shape[0] - 2, a, b)
 
 
 @wp.func
@@ -446,9 +496,10 @@ def column_range(sp: SplatParams, base: wp.vec3, lo: float, hi: float) -> wp.vec
 @wp.kernel
 def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                  run_start: wp.array2d(dtype=int), field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
-                 table: wp.array2d(dtype=float), runs: wp.array2d(dtype=wp.vec2i),
+                 table: wp.array2d(dtype=float), radial: wp.array(dtype=float), runs: wp.array2d(dtype=wp.vec2i),
                  frame1: wp.array(dtype=wp.vec4), frame2: wp.array(dtype=wp.vec4), scales: wp.array(dtype=wp.vec2),
-                 band_offset: int, sheet: wp.array(dtype=wp.vec4), touched: wp.array(dtype=wp.vec2i),
+                 ray_scales: wp.array(dtype=wp.vec2), band_offset: int, sheet: wp.array(dtype=wp.vec4),
+                 touched: wp.array(dtype=wp.vec2i),
                  out_rgba: wp.array(dtype=wp.vec4), out_scalar: wp.array(dtype=float), best: wp.array(dtype=float),
                  splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int)):
     """One thread per band of image rows: every sheet's voxels are splatted onto the band's pixels.
@@ -468,13 +519,17 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
     valid : wp.array3d(dtype=float)
         Their 0/1 validity (read only when ``sp.has_invalid``).
     table : wp.array2d(dtype=float)
-        The footprint table.
+        The 2-D footprint table (``footprint="bilinear"``).
+    radial : wp.array(dtype=float)
+        The radial footprint table (``footprint="table"``).
     runs : wp.array2d(dtype=wp.vec2i)
         Visible column runs per sheet row (``runs_kernel``).
     frame1, frame2 : wp.array(dtype=wp.vec4)
         Per pixel the footprint frame ``(e1, o . e1)``, ``(e2, o . e2)`` (``pixel_rays_kernel``).
     scales : wp.array(dtype=wp.vec2)
         Per pixel ``(1 / |q|, |q_c| / |q|)``.
+    ray_scales : wp.array(dtype=wp.vec2)
+        Per pixel ``(1 / |n|^2, 1 / |q|)`` (``footprint_vectors``; the radial footprints).
     band_offset : int
         The tile's first band (``sp.band`` rows each).
     sheet : wp.array(dtype=wp.vec4)
@@ -515,8 +570,12 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
     evals = int(0)
     radius = sp.radius
     r2 = radius * radius
-    table_scale = sp.table_scale
-    table_last = sp.table_n - 2
+    mode = sp.footprint
+    radial_scale = sp.radial_scale
+    radial_last = radial.shape[0] - 2
+    radial_u = mode != 2  # u from footprint_vectors; the 2-D table needs a and b from the pixel frames
+    lookup = wp.vec4(radius, sp.table_scale, sp.radial_scale, 0.0)
+    closed = wp.vec4(r2, sp.kernel_k, sp.kernel_norm, sp.kernel_floor)
     termination = sp.termination
     proj_x = wp.vec3(sp.proj_x[0], sp.proj_x[1], sp.proj_x[2])
     proj_y = wp.vec3(sp.proj_y[0], sp.proj_y[1], sp.proj_y[2])
@@ -591,6 +650,12 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                     rows = span_rows(c1, c2, py, ra, rb)
                     ra = rows[0]
                     rb = rows[1]
+                m0 = wp.vec3(0.0, 0.0, 0.0)
+                ap = wp.vec3(0.0, 0.0, 0.0)
+                bp = wp.vec3(0.0, 0.0, 0.0)
+                if radial_u:
+                    m0, ap, bp = footprint_vectors(sp.perspective, sp.ray_o, sp.ray_a, sp.ray_b, sp.ray_c, p, px, py)
+                weighted = weight * mat  # (w kappa c, w kappa) of the fast sheet sum
                 color = wp.vec3(0.0, 0.0, 0.0)
                 if not use_sheet:
                     color = wp.vec3(mat[0], mat[1], mat[2]) / mat[3]  # per splat: the voxel's colour
@@ -607,17 +672,42 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                         reach = touched[row]
                         touched[row] = wp.vec2i(wp.min(reach[0], c_lo), wp.max(reach[1], c_hi))
                     row_pix = row * W
+                    v_row = m0 + bp * (float(row) + 0.5 - py)
+                    x0 = 0.5 - px
+                    if summing and mode == 0:  # the default: radial table, no pixel frames, no dispatch
+                        evals += c_hi - c_lo + 1
+                        for col in range(c_lo, c_hi + 1):
+                            pix = row_pix + col
+                            v = v_row + ap * (float(col) + x0)
+                            rs = ray_scales[pix]
+                            u = wp.dot(v, v) * rs[0]
+                            if u < r2:
+                                length = footprint_radial(radial, radial_scale, radial_last, u) * rs[1]
+                                sheet[pix] = sheet[pix] + length * weighted
+                        continue
                     if summing:
                         evals += c_hi - c_lo + 1
                         for col in range(c_lo, c_hi + 1):
                             pix = row_pix + col
-                            f1 = frame1[pix]
-                            f2 = frame2[pix]
-                            a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
-                            b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
-                            if a * a + b * b < r2:
-                                f = weight * table_lookup(table, radius, table_scale, table_last, a, b)
-                                length = f * scales[pix][0]  # the footprint's line integral in world units
+                            a = float(0.0)
+                            b = float(0.0)
+                            u = float(0.0)
+                            inv_speed = float(0.0)
+                            if radial_u:
+                                v = v_row + ap * (float(col) + x0)
+                                rs = ray_scales[pix]
+                                u = wp.dot(v, v) * rs[0]
+                                inv_speed = rs[1]
+                            else:
+                                f1 = frame1[pix]
+                                f2 = frame2[pix]
+                                a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
+                                b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
+                                u = a * a + b * b
+                                inv_speed = scales[pix][0]
+                            if u < r2:
+                                f = weight * footprint_value(mode, table, radial, lookup, closed, a, b, u)
+                                length = f * inv_speed  # the footprint's line integral in world units
                                 sheet[pix] = sheet[pix] + length * mat
                         continue
                     for col in range(c_lo, c_hi + 1):
@@ -626,13 +716,21 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                         if acc[3] >= termination:
                             continue
                         evals += 1
-                        f1 = frame1[pix]
-                        f2 = frame2[pix]
-                        a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
-                        b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
-                        if a * a + b * b >= r2:
+                        a = float(0.0)
+                        b = float(0.0)
+                        u = float(0.0)
+                        if radial_u:
+                            v = v_row + ap * (float(col) + x0)
+                            u = wp.dot(v, v) * ray_scales[pix][0]
+                        else:
+                            f1 = frame1[pix]
+                            f2 = frame2[pix]
+                            a = wp.dot(p, wp.vec3(f1[0], f1[1], f1[2])) - f1[3]
+                            b = wp.dot(p, wp.vec3(f2[0], f2[1], f2[2])) - f2[3]
+                            u = a * a + b * b
+                        if u >= r2:
                             continue
-                        f = weight * table_lookup(table, radius, table_scale, table_last, a, b)
+                        f = weight * footprint_value(mode, table, radial, lookup, closed, a, b, u)
                         if projection:
                             sheet[pix] = sheet[pix] + wp.vec4(f * mat[0], f, 0.0, 0.0)
                         else:
