@@ -358,26 +358,8 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
 
 
 @wp.func
-def footprint(sp: SplatParams, table: wp.array2d(dtype=float), a: float, b: float) -> float:
-    """Bilinear lookup of the footprint table at kernel-plane offset ``(a, b)`` (0 outside the radius).
-
-    Parameters
-    ----------
-    sp : SplatParams
-        ``radius``, ``table_scale`` and ``table_n``.
-    table : wp.array2d(dtype=float)
-        The footprint table, indexed ``[b, a]``.
-    a, b : float
-        The offset in voxel-index units.
-    """
-    if a * a + b * b >= sp.radius * sp.radius:
-        return 0.0
-    return table_lookup(table, sp.radius, sp.table_scale, sp.table_n - 2, a, b)
-
-
-@wp.func
 def table_lookup(table: wp.array2d(dtype=float), radius: float, scale: float, last: int, a: float, b: float) -> float:
-    """The bilinear lookup of :func:`footprint` for an offset already inside the radius.
+    """The bilinear lookup of the 2-D footprint table (``footprint="bilinear"``) for an offset inside the radius.
 
     Parameters
     ----------
