@@ -101,21 +101,30 @@ def drag_fps(vol, tf, *, method="shearwarp", size=128, seconds=4.0, rate=60.0, v
     Returns
     -------
     dict
-        ``fps`` (frames shown / seconds), ``frames``, ``requests``, ``render_ms`` (median) and
-        ``render_ms_all`` (every shown frame's render).
+        ``fps`` (frames shown / seconds), ``frames``, ``requests``, ``render_ms`` (median),
+        ``render_ms_all`` (every shown frame's render) and ``errors`` (the ``Frame.error`` of each
+        frame that stopped with an error instead of an image).
     """
     from .app import data_url
     from .controller import Controller, Request
 
-    shown = []
-    ctrl = Controller(vol, view_up=view_up, on_frame=lambda f: (data_url(f.rgb()), shown.append(f.seconds)))
+    shown, errors = [], []
+
+    def show(f):
+        if f.image is None:  # the render stopped with an error: counted, not shown
+            errors.append(f.error)
+        else:
+            data_url(f.rgb())
+            shown.append(f.seconds)
+
+    ctrl = Controller(vol, view_up=view_up, on_frame=show)
     first = threading.Event()
     try:
         ctrl.on_frame = lambda f: first.set()
         ctrl.submit(Request(method, tf, size=size, draft=True))  # compile and build the set-up first
         first.wait(600)
         time.sleep(0.2)
-        ctrl.on_frame = lambda f: (data_url(f.rgb()), shown.append(f.seconds))
+        ctrl.on_frame = show
         n, t0 = 0, time.perf_counter()
         while time.perf_counter() - t0 < seconds:
             ctrl.submit(Request(method, tf, azimuth=30.0 + 0.5 * n, elevation=20.0, size=size, draft=True))
@@ -127,7 +136,7 @@ def drag_fps(vol, tf, *, method="shearwarp", size=128, seconds=4.0, rate=60.0, v
         ctrl.close()
     ms = [s * 1e3 for s in shown[:frames]]
     return {"fps": frames / elapsed, "frames": frames, "requests": n,
-            "render_ms": float(np.median(ms)) if ms else float("nan"), "render_ms_all": ms}
+            "render_ms": float(np.median(ms)) if ms else float("nan"), "render_ms_all": ms, "errors": errors}
 
 
 def main(argv=None):
