@@ -237,12 +237,15 @@ def step_table_values(tf, step, scalars):
     return np.concatenate([rgba[..., :3] * alpha[..., None], alpha[..., None]], axis=-1)
 
 
-def step_table_error(tf, step, lo, hi, size):
+def step_table_error(tf, step, lo, hi, size, only=None):
     """The ``size``-node table on ``[lo, hi]`` as float32 cells (``(size - 1, 2, 4)``: node value
     and step to the next node, as ``StepTableParams`` stores them) and, per cell, the largest
     deviation of its interpolation from the exact segment classification over all four channels:
     checked at 7 interior points of every cell and at every TF control point (where the kinks of
     the piecewise-linear TF put the interpolation error's maxima).
+
+    Every number is elementwise, so a cell's entries and error do not depend on which other cells
+    are computed with it: ``only`` gives those of some cells alone, bit for bit the full table's.
 
     Parameters
     ----------
@@ -254,27 +257,51 @@ def step_table_error(tf, step, lo, hi, size):
         The scalar range of the table, ``lo < hi``.
     size : int
         The number of nodes (>= 2).
+    only : numpy.ndarray, optional
+        Sorted, distinct cell indices in ``[0, size - 2]``: just these cells (default all).
 
     Returns
     -------
     cells : numpy.ndarray
-        float32 ``(size - 1, 2, 4)``.
+        float32 ``(size - 1, 2, 4)`` (with ``only``: ``(len(only), 2, 4)``).
     cell_error : numpy.ndarray
-        float64 ``(size - 1,)``.
+        float64 ``(size - 1,)`` (with ``only``: ``(len(only),)``).
     """
     delta = (hi - lo) / (size - 1)
-    nodes = lo + delta * np.arange(size)
-    values = step_table_values(tf, step, nodes)
-    cells = np.stack([values[:-1], values[1:] - values[:-1]], axis=1).astype(np.float32)
+    idx = np.arange(size - 1) if only is None else np.asarray(only, dtype=np.int64)
+    ends = step_table_values(tf, step, lo + delta * np.concatenate([idx, idx + 1]))
+    v0, v1 = ends[: len(idx)], ends[len(idx):]
+    cells = np.stack([v0, v1 - v0], axis=1).astype(np.float32)
+    lower, slope = cells[:, 0].astype(np.float64), cells[:, 1].astype(np.float64)
+    # 7 interior probes per cell, row by row; then the control points inside the range
+    interior = ((lo + delta * idx)[:, None] + delta * np.arange(1, 8) / 8.0).ravel()
     xs = np.asarray(tf.points, dtype=np.float64)[:, 0]
-    probes = np.concatenate([(nodes[:-1, None] + delta * np.arange(1, 8) / 8.0).ravel(), xs[(xs > lo) & (xs < hi)]])
+    probes = np.concatenate([interior, xs[(xs > lo) & (xs < hi)]])
     x = (probes - lo) / delta
     i = np.minimum(x.astype(np.int64), size - 2)
-    approx = cells[i, 0].astype(np.float64) + (x - i)[:, None] * cells[i, 1]
-    err = np.max(np.abs(approx - step_table_values(tf, step, probes)), axis=1)
-    cell_error = np.zeros(size - 1)
-    np.maximum.at(cell_error, i, err)
+    if only is not None and not np.array_equal(i[: interior.size], np.repeat(idx, 7)):
+        # A probe rounded into a neighbouring cell (scalars far from 0 against the range): all cells
+        cells, cell_error = step_table_error(tf, step, lo, hi, size)
+        return cells[idx], cell_error[idx]
+    row = np.minimum(np.searchsorted(idx, i), len(idx) - 1)  # the probe's cell among ``idx``
+    kept = idx[row] == i
+    row, x, i, probes = row[kept], x[kept], i[kept], probes[kept]
+    d = np.abs(lower[row] + (x - i)[:, None] * slope[row] - step_table_values(tf, step, probes))
+    cell_error = np.zeros(len(idx))
+    np.maximum.at(cell_error, row, np.maximum(np.maximum(d[:, 0], d[:, 1]), np.maximum(d[:, 2], d[:, 3])))
     return cells, cell_error
+
+
+def _unfit_somewhere(tf, step, lo, hi, size, tolerance, suspects):
+    """Whether a cell of the ``size``-node table is over ``tolerance``, tried on the cells that hold
+    the scalars ``suspects`` (the control points, the last size's unfit cells) before all of them;
+    ``(found, unfit)``: the unfit cells' ``(start, end)`` scalars among those tried."""
+    delta = (hi - lo) / (size - 1)
+    c = np.clip(((np.asarray(suspects, dtype=np.float64) - lo) / delta).astype(np.int64), 0, size - 2)
+    tried = np.unique(np.clip(np.concatenate([c - 1, c, c + 1]), 0, size - 2))
+    _, err = step_table_error(tf, step, lo, hi, size, only=tried)
+    bad = tried[err > tolerance]
+    return bad.size > 0, np.concatenate([lo + delta * bad, lo + delta * (bad + 1)])
 
 
 #: A table is used when at most this fraction of its cells need exact classification.
@@ -324,7 +351,15 @@ def step_table_params(wp, tf, step, tolerance, device):
         if tolerance is None or not hi > lo:
             return None, {"size": 0, "reason": "off" if tolerance is None else "constant transfer function"}
         chosen = None
+        suspects = np.concatenate([[lo, hi], xs])
         for size in STEP_TABLE_SIZES:
+            if chosen is not None:
+                # Only a size with no unfit cell can replace the chosen one: one unfit cell among the
+                # likely ones (control points, last size's unfit scalars) rules it out unbuilt
+                found, unfit = _unfit_somewhere(tf, step, lo, hi, size, tolerance, suspects)
+                if found:
+                    suspects = np.concatenate([xs, unfit])
+                    continue
             cells, cell_error = step_table_error(tf, step, lo, hi, size)
             exact = cell_error > tolerance
             if exact.mean() <= STEP_TABLE_MAX_EXACT_FRACTION and chosen is None:
@@ -332,6 +367,8 @@ def step_table_params(wp, tf, step, tolerance, device):
             if not exact.any():
                 chosen = (size, cells, cell_error, exact)
                 break  # the smallest table with no exact cells
+            d = (hi - lo) / (size - 1)
+            suspects = np.concatenate([xs, lo + d * np.nonzero(exact)[0], lo + d * (np.nonzero(exact)[0] + 1)])
         if chosen is None:
             return None, {"size": 0, "tolerance": float(tolerance),
                                 "exact_cells_at_largest_size": int(exact.sum()),
