@@ -93,22 +93,27 @@ def test_methods_lists_every_spec_with_models_and_options(capsys):
 
 def test_render_import_path_skips_matplotlib_and_pyvista(tmp_path):
     """`warpvol render` builds its parser without Warp, and renders and writes its PNG without importing
-    matplotlib, pyvista, scipy or scikit-image (start-up time; a correctness check of the import
-    path, not a timing). The PNG holds the same 8-bit pixels matplotlib's imsave wrote: RGBA, alpha 255."""
+    matplotlib, pyvista, scipy, scikit-image or numpy.ma (start-up time; a correctness check of the import
+    path, not a timing), with Warp's per-process precompiled header off (it costs more than it saves in a
+    process that compiles one module). The PNG holds the same 8-bit pixels matplotlib's imsave wrote:
+    RGBA, alpha 255."""
     out = tmp_path / "small.png"
     code = ("import sys\n"
             "from warpvol import cli\n"
             "cli.build_parser()\n"
             "print('parser', 'warp' in sys.modules)\n"
             f"assert cli.main(['render', '--size', '16', '--no-shading', '-o', {str(out)!r}]) == 0\n"
-            "print('heavy', sorted(m for m in ('matplotlib', 'pyvista', 'vtk', 'scipy', 'skimage') if m in sys.modules))\n"
-            "print('warp', 'warp' in sys.modules)\n")
+            "print('heavy', sorted(m for m in ('matplotlib', 'pyvista', 'vtk', 'scipy', 'skimage', 'numpy.ma')\n"
+            "                      if m in sys.modules))\n"
+            "print('warp', 'warp' in sys.modules)\n"
+            "print('pch', sys.modules['warp'].config.use_precompiled_headers)\n")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     lines = res.stdout.splitlines()
     assert "parser False" in lines  # the parser is built without Warp
     assert "heavy []" in lines
     assert "warp True" in lines  # the render itself ran (Warp loaded for it)
+    assert "pch False" in lines
     png = matplotlib.image.imread(out)
     assert png.shape == (16, 16, 4) and np.all(png[..., 3] == 1.0)  # RGBA, opaque over the background
 

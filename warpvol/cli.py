@@ -16,7 +16,7 @@ import argparse
 import json
 import sys
 
-from . import _deprecate, _validate, assets
+from . import _deprecate, _device, _validate, assets
 from .scene.transfer import TransferFunction
 
 # Start-up: building the parser imports neither Warp nor matplotlib. The render path imports the
@@ -167,6 +167,9 @@ def _run_render(args):
         options["level"] = level if level is not None else 0.5 * (lo + hi)
     elif level is not None:
         raise SystemExit("--level only applies to --model isosurface")
+    # A one-off process compiles one kernel module (the default render) or a few: Warp's precompiled
+    # header, built once per process, costs more than it saves (docs/conventions.md, "CLI start-up")
+    _device.warp().config.use_precompiled_headers = False
     img = render(vol, tf, cam, method=args.method, **options)
     dark = args.model in ("mip", "minip", "average", "emission")
     background = _triple("--background", args.background) if args.background else ((0.0,) * 3 if dark else (1.0,) * 3)

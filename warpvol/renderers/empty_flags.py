@@ -60,7 +60,7 @@ def tf_max_opacity_on(tf, lo, hi):
     k = np.zeros(count.shape, dtype=np.int64)
     k[has] = np.floor(np.log2(count[has])).astype(np.int64)
     inner = np.zeros(count.shape)
-    for level in np.unique(k[has]):
+    for level in np.flatnonzero(np.bincount(k[has])):  # the levels present (np.unique imports numpy.ma)
         sel = has & (k == level)
         table = levels[level]
         inner[sel] = np.maximum(table[first[sel]], table[stop[sel] - 2 ** level])

@@ -298,7 +298,8 @@ def _unfit_somewhere(tf, step, lo, hi, size, tolerance, suspects):
     ``(found, unfit)``: the unfit cells' ``(start, end)`` scalars among those tried."""
     delta = (hi - lo) / (size - 1)
     c = np.clip(((np.asarray(suspects, dtype=np.float64) - lo) / delta).astype(np.int64), 0, size - 2)
-    tried = np.unique(np.clip(np.concatenate([c - 1, c, c + 1]), 0, size - 2))
+    tried = np.sort(np.clip(np.concatenate([c - 1, c, c + 1]), 0, size - 2))
+    tried = tried[np.concatenate([[True], tried[1:] != tried[:-1]])]  # distinct (np.unique imports numpy.ma)
     _, err = step_table_error(tf, step, lo, hi, size, only=tried)
     bad = tried[err > tolerance]
     return bad.size > 0, np.concatenate([lo + delta * bad, lo + delta * (bad + 1)])
