@@ -51,7 +51,8 @@ def resolve(device):
 
 
 def load_module(module, device):
-    """Compile (or fetch from the kernel cache) a kernel module before tiles launch in parallel.
+    """Compile (or fetch from the kernel cache, or load a shipped object: :mod:`warpvol.kernel_store`)
+    a kernel module before tiles launch in parallel.
 
     Parameters
     ----------
@@ -62,6 +63,10 @@ def load_module(module, device):
     """
     wp = warp()
     with _lock:
+        if device == "cpu":
+            from . import kernel_store
+
+            kernel_store.load_shipped(wp, module)  # a shipped object, where one matches (no compile)
         wp.load_module(module, device=device)
 
 
