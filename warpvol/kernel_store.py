@@ -51,8 +51,25 @@ def _cpu_object_path(wp, module, root):
     return Path(root) / wp.config.version / ident / name(wp.get_device("cpu"), block_dim=1)
 
 
+def shipped_object(wp, module, root=None):
+    """The shipped CPU object of ``module`` that matches this Warp, module hash and host, or ``None``.
+
+    Parameters
+    ----------
+    wp : module
+        The initialised ``warp`` module.
+    module : warp Module
+        A kernel's ``.module``.
+    root : str or Path, optional
+        The directory searched (default :func:`shipped_dir`).
+    """
+    root = shipped_dir() if root is None else Path(root)
+    path = None if root is None else _cpu_object_path(wp, module, root)
+    return path if path is not None and path.is_file() else None
+
+
 def load_shipped(wp, module):
-    """Load ``module``'s shipped CPU object, if one matches this Warp, module hash and host.
+    """Load ``module``'s shipped CPU object (:func:`shipped_object`) unless it is loaded already.
 
     Parameters
     ----------
@@ -67,11 +84,10 @@ def load_shipped(wp, module):
         ``True`` when the shipped object was loaded (no compilation); ``False``: the module
         compiles (or comes from Warp's kernel cache) as usual.
     """
-    root = shipped_dir()
-    if root is None or any(ctx is None for ctx, _ in getattr(module, "execs", {})):
-        return False  # none shipped, or already loaded on the CPU
-    path = _cpu_object_path(wp, module, root)
-    if path is None or not path.is_file():
+    if any(ctx is None for ctx, _ in getattr(module, "execs", {})):
+        return False  # already loaded on the CPU
+    path = shipped_object(wp, module)
+    if path is None:
         return False
     meta = path.parent / f"{path.parent.name}.meta"
     module.load(wp.get_device("cpu"), block_dim=1, binary_path=str(path), meta_path=str(meta))
@@ -79,9 +95,10 @@ def load_shipped(wp, module):
 
 
 def kernel_modules():
-    """The names of warpvol's Python modules that define Warp kernels (read, not imported)."""
+    """The names of warpvol's Python modules that define Warp kernels at module scope (read, not imported)."""
     import importlib.util
     import pkgutil
+    import re
 
     import warpvol
 
@@ -91,7 +108,7 @@ def kernel_modules():
             continue
         spec = importlib.util.find_spec(info.name)
         if spec and spec.origin and spec.origin.endswith(".py"):
-            if "@wp.kernel" in Path(spec.origin).read_text(encoding="utf-8"):
+            if re.search(r"^@wp\.kernel", Path(spec.origin).read_text(encoding="utf-8"), re.M):  # module scope
                 names.append(info.name)
     return names
 
