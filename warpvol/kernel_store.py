@@ -100,10 +100,8 @@ def kernel_modules():
     import pkgutil
     import re
 
-    import warpvol
-
     names = []
-    for info in pkgutil.walk_packages(warpvol.__path__, "warpvol."):
+    for info in pkgutil.walk_packages([str(Path(__file__).resolve().parent)], f"{__package__}."):
         if info.ispkg:
             continue
         spec = importlib.util.find_spec(info.name)
