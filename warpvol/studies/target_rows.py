@@ -140,7 +140,8 @@ def cli_render_seconds(repeats, *, args=(), env=None, variants=None):
     repeats : int
         Runs of each.
     args : sequence of str
-        Extra ``warpvol render`` arguments.
+        Extra ``warpvol render`` arguments (paths absolute: the runs start in a temporary directory,
+        since ``python -m`` puts the current directory ahead of ``PYTHONPATH``).
     env : dict, optional
         The environment (default this process's; ``PYTHONPATH`` is passed on).
     variants : dict, optional
@@ -165,7 +166,9 @@ def cli_render_seconds(repeats, *, args=(), env=None, variants=None):
 
         def run(cmd, e):
             t0 = time.perf_counter()
-            res = subprocess.run(cmd, env=e, capture_output=True, text=True)
+            # in the temporary directory: `python -m` puts the current directory first on sys.path,
+            # where a checkout would shadow the variant's PYTHONPATH
+            res = subprocess.run(cmd, env=e, capture_output=True, text=True, cwd=tmp)
             dt = time.perf_counter() - t0
             if res.returncode != 0:
                 raise RuntimeError(f"warpvol render failed ({res.returncode}): {res.stderr.strip()[-400:]}")
