@@ -64,7 +64,7 @@ def shipped_object(wp, module, root=None):
         The directory searched (default :func:`shipped_dir`).
     """
     root = shipped_dir() if root is None else Path(root)
-    path = None if root is None else _cpu_object_path(wp, module, root)
+    path = None if root is None or not root.is_dir() else _cpu_object_path(wp, module, root)
     return path if path is not None and path.is_file() else None
 
 
