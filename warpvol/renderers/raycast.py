@@ -607,6 +607,7 @@ def jitter_offsets(seed, height, width):
     width = _validate.integer("width", width, low=1)
     wp = _device.warp()
     out = wp.empty(height * width, dtype=float, device="cpu")
+    _device.load_module(_kernel_module.jitter_offsets_kernel.module, "cpu")
     wp.launch(_kernel_module.jitter_offsets_kernel, dim=height * width, inputs=[seed, width, out], device="cpu")
     return out.numpy().reshape(height, width)
 
@@ -759,6 +760,7 @@ def pixel_order(wp, width, rows, device):
     if order is None:
         count = (key[3] - key[2]) * key[1]
         order = wp.empty(count, dtype=int, device=device)
+        _device.load_module(_composite_module.pixel_order_kernel.module, device)  # a shipped object, if one matches
         wp.launch(_composite_module.pixel_order_kernel, dim=count, inputs=[key[2], key[3] - key[2], key[1], key[4],
                                                                           order], device=device)
         while len(_PIXEL_ORDER) >= 4:
