@@ -22,7 +22,12 @@ Measured projections are never exactly a voxel grid's: the minimiser fits their 
 error against the true extinction is smallest after a few iterations (semi-convergence, as SART's
 after one or two passes): on the 64^3 Shepp-Logan phantom's exact projections (32 or 64 views,
 ``warpvol.studies.reconstruction``) after about 10 L-BFGS-B iterations, 0.19 / 0.18 relative L2,
-rising to 0.28 / 0.35 after 20 / 30. ``max_iterations`` is then the regulariser.
+rising to 0.28 / 0.35 after 20 / 30. ``max_iterations`` is then the regulariser. An explicit one
+(``regularization``, :mod:`warpvol.inverse.regularize`) makes the minimiser itself the answer: with
+first-order Tikhonov at weight 0.03, 64 views of the 64^3 phantom converge (L-BFGS-B stops by itself
+after 38 iterations) to 0.188, still below SART's best 0.199, and stay there; at 0.1 the
+smoothing dominates (0.318). On 32^3 / 32 views Tikhonov 0.03 converges to 0.250 against the
+unregularised minimum of 0.275 (iteration 6) and smoothed TV's 0.285 (weight 0.01).
 """
 
 from __future__ import annotations
