@@ -107,7 +107,7 @@ def _projection(target, cam, i):
 
 def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0.0), init=None,
                        max_iterations=10, tolerance=1e-12, regularization=0.0, regularizer="tv",
-                       tv_epsilon=1e-3, progress=True, callback=None, **render_options):
+                       tv_epsilon=1e-2, progress=True, callback=None, **render_options):
     """Reconstruct an absorption-only volume from projections (X-ray CT) by L-BFGS-B on the ray caster's gradients.
 
     Minimises ``L = mean_rays (tau - p)^2`` over the voxel scalars, ``tau = -ln(1 - A)`` the optical
@@ -152,7 +152,8 @@ def reconstruct_volume(targets, cams, shape, spacing, tf, *, origin=(0.0, 0.0, 0
     regularizer : {"tv", "tikhonov"}
         Smoothed total variation (edges kept) or first-order Tikhonov (everything smoothed).
     tv_epsilon : float
-        The total variation's smoothing, in units of the TF's scalar range (> 0).
+        The total variation's smoothing, in units of the TF's scalar range (> 0; default 0.01, the
+        best of the studies below: 1e-3 converged to a worse result on 32^3).
     progress : bool
         Show a tqdm progress bar with the loss (default True).
     callback : callable, optional

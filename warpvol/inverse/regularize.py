@@ -46,7 +46,7 @@ def _adjoint_differences(g):
     return out
 
 
-def penalty(u, regularizer="tv", epsilon=1e-3):
+def penalty(u, regularizer="tv", epsilon=1e-2):
     """The regulariser's value and its gradient with respect to ``u`` (see the module docstring).
 
     Parameters
