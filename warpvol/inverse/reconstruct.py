@@ -23,11 +23,12 @@ error against the true extinction is smallest after a few iterations (semi-conve
 after one or two passes): on the 64^3 Shepp-Logan phantom's exact projections (32 or 64 views,
 ``warpvol.studies.reconstruction``) after about 10 L-BFGS-B iterations, 0.19 / 0.18 relative L2,
 rising to 0.28 / 0.35 after 20 / 30. ``max_iterations`` is then the regulariser. An explicit one
-(``regularization``, :mod:`warpvol.inverse.regularize`) makes the minimiser itself the answer: with
-first-order Tikhonov at weight 0.03, 64 views of the 64^3 phantom converge (L-BFGS-B stops by itself
-after 38 iterations) to 0.188, still below SART's best 0.199, and stay there; at 0.1 the
-smoothing dominates (0.318). On 32^3 / 32 views Tikhonov 0.03 converges to 0.250 against the
-unregularised minimum of 0.275 (iteration 6) and smoothed TV's 0.285 (weight 0.01).
+(``regularization``, :mod:`warpvol.inverse.regularize`) makes the minimiser itself the answer. On 64
+views of the 64^3 phantom, smoothed total variation at weight 0.01 (``tv_epsilon`` 0.01) converges
+to 0.157 (L-BFGS-B stops by itself after 69 iterations; the error is 0.157 from iteration 41 on),
+against SART's best 0.199; first-order Tikhonov at 0.03 converges to 0.188, and at 0.1 the smoothing
+dominates (0.318). On 32^3 / 32 views Tikhonov 0.03 gives 0.250 against the unregularised minimum
+of 0.275 (iteration 6), and TV with ``tv_epsilon`` 1e-3 only 0.285.
 """
 
 from __future__ import annotations
