@@ -205,6 +205,13 @@ def test_explore_page(server, browser):
         ms, render_ms = latency(".wv-opt-model", model)
         print(f"model -> {model}: new image after {ms:.0f} ms in the page, render {render_ms:.0f} ms, "
               f"latency beyond the render {ms - render_ms:.0f} ms")
+    # ... and of a method change, which also rebuilds the option controls (reported only)
+    for method in ("shearwarp", "slicing2d"):
+        ms, render_ms = latency(".wv-method", method)
+        print(f"method -> {method}: new image after {ms:.0f} ms in the page, render {render_ms:.0f} ms, "
+              f"latency beyond the render {ms - render_ms:.0f} ms, server overhead "
+              f"{float(find('.wv-overhead', 'text')[0]):.0f} ms")
+    _wait("the slicing2d options again", lambda: find(".wv-opt-opacity_correction") and not find(".wv-opt-shading"))
 
     # two tabs are two sessions: a new tab starts at raycast, the first keeps slicing2d
     first = d.current_window_handle
