@@ -206,8 +206,13 @@ def test_explore_page(server, browser):
         print(f"model -> {model}: new image after {ms:.0f} ms in the page, render {render_ms:.0f} ms, "
               f"latency beyond the render {ms - render_ms:.0f} ms")
     # ... and of a method change, which also rebuilds the option controls (reported only)
+    from warpvol.explorer.controller import option_fields
+
     for method in ("shearwarp", "slicing2d"):
         ms, render_ms = latency(".wv-method", method)
+        # its controls follow the image: wait for them, so the next change is not queued behind them
+        names = [f.name for f in option_fields(method)]
+        _wait(f"the {method} options", lambda: all(find(f".wv-opt-{n}") for n in names))
         print(f"method -> {method}: new image after {ms:.0f} ms in the page, render {render_ms:.0f} ms, "
               f"latency beyond the render {ms - render_ms:.0f} ms, server overhead "
               f"{float(find('.wv-overhead', 'text')[0]):.0f} ms")

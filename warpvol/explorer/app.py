@@ -232,6 +232,8 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
 
     # --- requests -----------------------------------------------------------------------------------------
     def read_options():
+        if state.get("pending_options"):  # a method change's controls are not built yet: their defaults
+            return default_options(w_method.value)
         opts = {}
         for field, widget in opt_fields:
             v = widget.value
@@ -249,12 +251,20 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
                 opts[field.name] = v
         return opts
 
+    def default_options(method):
+        # What read_options gives for a method's fresh controls (every value its default)
+        if any(f.kind == "shading" and f.default is not None for f in option_fields(method)):
+            from ..scene.lighting import Phong
+
+            return {"shading": Phong()}
+        return {}
+
     def request(draft=False, method_name=None):
         try:
             opts = read_options()
         except (ValueError, TypeError) as exc:
             show_error(str(exc))
-            return
+            return None
         full = w_size.value
         n = max(32, full // 2) if draft else full
         kw = dict(model=w_model.value, azimuth=w_az.value, elevation=w_el.value, zoom=w_zoom.value, size=n,
@@ -272,6 +282,7 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
                 mine.update(work)
             model = w_model.value if w_model.value in spec.models else spec.models[0]
             ctrl2.submit(Request(other, tf, options=mine, **dict(kw, model=model)))
+        return t
 
     def show_error(text):
         import html
@@ -279,13 +290,16 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
         state["render_error"] = False
         w_msg.object = f"<div class='wv-error' style='color:#b00020'>{html.escape(text)}</div>"
 
-    def rebuild_options(*_):
-        spec = registry.get(w_method.value)
-        models = list(spec.models)
-        if w_model.value not in models:
-            w_model.param.update(options=models, value=models[0])
+    def sync_models():
+        models = list(registry.get(w_method.value).models)
+        if w_model.value not in models:  # quietly: the caller requests the frame
+            quietly(lambda: w_model.param.update(options=models, value=models[0]))
         else:
             w_model.options = models
+
+    def rebuild_options(*_):
+        state["pending_options"] = False
+        sync_models()
         items, fields = [], []
         for f in option_fields(w_method.value):
             if f.kind == "shading":
@@ -343,6 +357,9 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
                     update_diff()
             finally:
                 sent.set()
+                if state.get("pending_options") is True:  # a method change's controls, once, after its image
+                    state["pending_options"] = "scheduled"
+                    on_loop(rebuild_options)
 
         on_loop(show)
         if frame.image is None or frame.request.draft:
@@ -516,8 +533,12 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
         request()
 
     def on_method(_):
-        rebuild_options()
-        request()
+        # The frame first, with the method's default options; its controls are built once the image
+        # is on its way (show's finally): building them first held the image up by ~0.12 s
+        sync_models()
+        state["pending_options"] = True
+        if request() is None:
+            rebuild_options()
 
     def on_press(e):
         if e.new:
@@ -561,7 +582,7 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
     prompt(w_method, w_model, w_az, w_el, w_zoom, w_size, w_compare, w_preset, w_cmap, w_workmap, w_load, w_remove,
            w_upload)
     w_method.param.watch(on_method, "value")
-    w_model.param.watch(lambda e: request(), "value")
+    w_model.param.watch(lambda e: None if state["quiet"] else request(), "value")
     for w in (w_az, w_el, w_zoom):
         w.param.watch(on_slider(True), "value")
         w.param.watch(on_slider(False), "value_throttled")
