@@ -63,6 +63,27 @@ TF_GRADIENT_TABLE = wp.constant(2)
 
 
 @wp.func
+def tf_segment(tf: TFParams, s: float) -> int:
+    """The segment ``i`` with ``s_i <= s < s_{i+1}`` (the last one for ``s = s_{n-1}``): a uniform bucket
+    gives the first candidate, a short forward scan the segment (``tf_eval``'s search; the adjoint
+    searches once per sample for the value and the scatter).
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function.
+    s : float
+        The scalar, in ``[tf.lo, tf.hi]``.
+    """
+    b = wp.min(int((s - tf.lo) * tf.inv_bucket_width), tf.buckets - 1)
+    i = tf.bucket_first[b]
+    # Scan to the segment [s_i, s_{i+1}) that holds s
+    while i < tf.count - 2 and s >= tf.scalars[i + 1]:
+        i += 1
+    return i
+
+
+@wp.func
 def tf_eval(tf: TFParams, s: float) -> wp.vec4:
     """RGB (as the TF gives it) and opacity ``a`` at scalar ``s``: linear between control points, clamped outside.
 
@@ -82,11 +103,7 @@ def tf_eval(tf: TFParams, s: float) -> wp.vec4:
         return tf.rgba[0]
     if s >= tf.hi:
         return tf.rgba[tf.count - 1]
-    b = wp.min(int((s - tf.lo) * tf.inv_bucket_width), tf.buckets - 1)
-    i = tf.bucket_first[b]
-    # Scan to the segment [s_i, s_{i+1}) that holds s
-    while i < tf.count - 2 and s >= tf.scalars[i + 1]:
-        i += 1
+    i = tf_segment(tf, s)
     # s_i <= s < s_{i+1} here: the slope form needs no division
     return tf.rgba[i] + (s - tf.scalars[i]) * tf.slopes[i]
 

@@ -43,7 +43,7 @@ thread count.
 
 import warp as wp
 
-from ..kernels.classification import TFParams, extinction, opacity
+from ..kernels.classification import TFParams, extinction, opacity, tf_segment
 from ..kernels.constants import GRADIENT_CENTRAL, INFINITE_DISTANCE, INTERP_NEAREST, MODEL_ABSORPTION, MODEL_EMISSION
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.optical_models import composite_model
@@ -75,28 +75,8 @@ def extinction_derivative(a: float, inv_unit_distance: float) -> float:
 
 
 @wp.func
-def tf_segment(tf: TFParams, s: float) -> int:
-    """The segment ``i`` with ``s_i <= s < s_{i+1}`` (the last one for ``s = s_{n-1}``), found as
-    ``classification.tf_eval`` finds it: searched once per sample for both ``tf_value`` and
-    ``tf_scatter``.
-
-    Parameters
-    ----------
-    tf : TFParams
-        The transfer function.
-    s : float
-        The sample's scalar, in ``[tf.lo, tf.hi]``.
-    """
-    b = wp.min(int((s - tf.lo) * tf.inv_bucket_width), tf.buckets - 1)
-    i = tf.bucket_first[b]
-    while i < tf.count - 2 and s >= tf.scalars[i + 1]:
-        i += 1
-    return i
-
-
-@wp.func
 def tf_value(tf: TFParams, s: float, i: int) -> wp.vec4:
-    """``classification.tf_eval(tf, s)`` bit for bit, given ``i = tf_segment(tf, s)`` where
+    """``classification.tf_eval(tf, s)`` bit for bit, given ``i = classification.tf_segment(tf, s)`` where
     ``tf.lo <= s <= tf.hi`` (``i`` is unused outside).
 
     Parameters
