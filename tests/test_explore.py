@@ -333,3 +333,14 @@ def test_tf_editor_reuses_its_tf(vol):
     assert ed.transfer_function() is tf  # a drag's requests share one TF (and its caches)
     ed.set_points([0.2, 0.9], [0.1, 0.7])
     assert ed.transfer_function() is not tf
+
+
+def test_background_score_gives_way_to_a_requested_frame(ctrl, tf):
+    # a frame request (``_busy``) stops the reference between tiles: no RMSE, no reference kept
+    frame = ctrl.render(Request("slicing2d", tf, size=N))
+    ctrl._busy = True
+    assert ctrl.score_in_background(frame) is None and frame.rmse is None
+    assert ctrl._ref_cache == {}
+    ctrl._busy = False
+    expect = ctrl.score(ctrl.render(Request("slicing2d", tf, size=N)))
+    assert ctrl.score_in_background(frame) == expect > 0.0  # the same job, undisturbed: the same RMSE

@@ -280,3 +280,28 @@ def test_two_threads_at_once_equal_one_after_the_other(method):
     for a, b in zip(seq, results):
         assert np.array_equal(a.rgba, b.rgba)
     assert np.array_equal(wv.render(fresh, tf, cam, **options[0]).rgba, seq[0].rgba)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_abort_when_stops_between_tiles_and_leaves_no_broken_state(threads):
+    # check() is asked before every tile; once True, no tile starts and Superseded is raised. A later
+    # render equals one that was never interrupted, bit for bit (0 tolerance: the same arithmetic).
+    from warpvol import _parallel
+
+    data = np.random.default_rng(3).random((16, 16, 16))
+    vol = wv.Volume(data)
+    tf = wv.TransferFunction.from_colormap("viridis", opacity=((0.0, 0.0), (1.0, 0.8)), range=(0.0, 1.0))
+    cam = wv.Camera.orbit(vol, width=48, height=48)
+    expect = wv.render(vol, tf, cam, threads=threads).rgba
+    asked = []
+
+    def check():
+        asked.append(1)
+        return len(asked) > 1  # the first tile runs, the next ones do not
+
+    with _parallel.abort_when(check), pytest.raises(_parallel.Superseded):
+        wv.render(wv.Volume(data), tf, cam, threads=threads)
+    assert len(asked) >= 2
+    with _parallel.abort_when(lambda: False):
+        np.testing.assert_array_equal(wv.render(vol, tf, cam, threads=threads).rgba, expect)
+    np.testing.assert_array_equal(wv.render(vol, tf, cam, threads=threads).rgba, expect)

@@ -3,10 +3,14 @@
 A Warp CPU launch runs on one thread and releases the GIL, so tiles launched from a pool run
 concurrently. Every pixel is computed by exactly one thread with the same arithmetic whatever the
 tiling, so the image is bit-identical for any thread count.
+
+A caller may make its renders abandon their remaining tiles (:func:`abort_when`): the explorer's
+background reference gives way at once when the page asks for a frame.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import threading
@@ -14,6 +18,34 @@ from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 
 #: seconds between looks at a deferred Ctrl-C while the main thread waits for tiles
 _SIGNAL_POLL = 0.05
+
+
+_local = threading.local()
+
+
+class Superseded(Exception):
+    """A launch abandoned between tiles because its :func:`abort_when` check said so."""
+
+
+@contextlib.contextmanager
+def abort_when(check):
+    """Within the block, every :func:`launch_tiles` of this thread calls ``check()`` before each tile
+    and, once it returns True, launches no more tiles and raises :class:`Superseded`.
+
+    Tiles already running finish. Like Ctrl-C, an abandoned render leaves no half-built state: its
+    outputs are fresh arrays and caches are filled only after their launches return.
+
+    Parameters
+    ----------
+    check : callable
+        ``check() -> bool``, called from the pool's threads too (keep it cheap and thread-safe).
+    """
+    previous = getattr(_local, "check", None)
+    _local.check = check
+    try:
+        yield
+    finally:
+        _local.check = previous
 
 
 def default_threads():
@@ -61,8 +93,11 @@ def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096):
         wp.launch(kernel, dim=shape, inputs=make_inputs(0), device=device)
         return 1
     offsets = list(range(0, count, tile))
+    check = getattr(_local, "check", None)
 
     def run(offset):
+        if check is not None and check():
+            raise Superseded(f"{kernel.key}: abandoned before the tile at {offset}")
         dim = (min(tile, count - offset),) + rest
         wp.launch(kernel, dim=dim if rest else dim[0], inputs=make_inputs(offset), device=device)
 

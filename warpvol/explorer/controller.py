@@ -606,7 +606,7 @@ class Controller:
             if frame.ticket != self._ticket:
                 continue  # superseded before it started
             try:
-                if self.score(frame, give_up=lambda f=frame: self._pause(f)) is None:
+                if self.score_in_background(frame) is None:
                     continue  # a newer request came while the reference rendered
             except Exception as exc:  # noqa: BLE001 - a reference that fails leaves the RMSE unknown
                 frame.error = f"reference failed: {type(exc).__name__}: {exc}"
@@ -614,6 +614,32 @@ class Controller:
             self.history.append((frame.request.method, frame.seconds, frame.rmse))
             if frame.ticket == self._ticket:
                 self._call(self.on_rmse, frame)
+
+    def score_in_background(self, frame):
+        """:meth:`score` as the background worker runs it: it gives way to the page's frames.
+
+        A frame requested while the reference or the re-render runs stops them between two tiles
+        (:func:`warpvol._parallel.abort_when`), so the new frame never shares the cores with a
+        reference; between the two renders the worker waits while frames are requested.
+
+        Parameters
+        ----------
+        frame : Frame
+            A frame with an image.
+
+        Returns
+        -------
+        float or None
+            The RMSE, or None when a frame request stopped the job (it is dropped: the newer
+            frame brings its own job).
+        """
+        from .. import _parallel
+
+        try:
+            with _parallel.abort_when(lambda: self._busy):
+                return self.score(frame, give_up=lambda: self._pause(frame))
+        except _parallel.Superseded:
+            return None
 
     def _pause(self, frame):
         """The reference worker's pause: wait while frames are requested; True if ``frame`` is superseded."""
