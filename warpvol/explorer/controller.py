@@ -30,10 +30,10 @@ its own options, so the RMSE compares two images of the same camera and size:
 
 over the premultiplied RGBA (:func:`warpvol.analysis.metrics.rmse`). The RMSE is ``None``
 ("pending") until that job is done. The background worker waits while frames are requested
-(dragging), and a new view supersedes a reference job not yet finished: between the reference
-render and the re-render of the frame's method it waits again while frames are requested and
-gives the job up when a newer request arrived, so a drag that starts while a reference runs
-shares the cores with it for at most one render.
+(dragging), and a frame request stops a reference job in progress between two of its tiles
+(:func:`warpvol._parallel.abort_when`, :meth:`Controller.score_in_background`; a ray-cast tile is a
+band of about 1/8 of the image per thread), so a new frame shares the cores with a reference for
+at most one tile. The stopped job is dropped: the new frame brings its own.
 """
 
 from __future__ import annotations
