@@ -275,21 +275,54 @@ def partial_count(voxels):
 
 def _camera_gradient(cam, g_origin, g_dir, g_light, shading):
     """``dL/d`` eye position from per-pixel ``dL/d`` ray origin and direction (and ``dL/d`` light
-    vector, which a headlight ties to the camera), through the Jacobians of :meth:`Camera.rays` and
-    :meth:`Phong.light_vector` by float64 central differences (focal point fixed)."""
+    vector, which a headlight ties to the camera), through the Jacobian of :meth:`Camera.rays` (focal
+    point fixed).
+
+    A pixel's ray is built from the view basis ``(r, up, f)`` and its screen offsets ``(U, V)``:
+    perspective ``o = P``, ``d = D / |D|`` with ``D = f + U r + V up``; orthographic
+    ``o = P + U r + V up``, ``d = f``. So ``dL/dP_k = sum g_o . do/dP_k + sum g_d . dd/dP_k`` needs only
+    the basis' derivatives ``dr/dP_k``, ``dup/dP_k``, ``df/dP_k`` (float64 central differences of
+    :class:`Camera`'s basis, error about 1e-9) and three per-image sums: with
+    ``G = (g_d - d (d . g_d)) / |D|``, ``sum G . dD/dP_k = S_0 . df_k + S_U . dr_k + S_V . dup_k``
+    (``S_0 = sum G``, ``S_U = sum U G``, ``S_V = sum V G``); one pass over the pixels instead of six
+    ray images. The light vector's Jacobian (:meth:`Phong.light_vector`) by central differences."""
     position = np.asarray(cam.position, dtype=np.float64)
+    H, W = cam.height, cam.width
     h = 1e-6 * max(1.0, cam.distance)
+    u = 2.0 * (np.arange(W) + 0.5) / W - 1.0
+    v = 1.0 - 2.0 * (np.arange(H) + 0.5) / H
+    r, up, f = cam._right, cam._up, cam._forward
+    if cam.parallel_projection:
+        g_o, g_d = g_origin.reshape(H, W, 3), g_dir.reshape(H, W, 3)
+        su, sv = u * (cam.parallel_scale * cam.aspect), v * cam.parallel_scale
+        # o = P + U r + V up, d = f
+        sums = (g_o.sum(axis=(0, 1)), np.einsum("w,hwk->k", su, g_o), np.einsum("h,hwk->k", sv, g_o),
+                g_d.sum(axis=(0, 1)))
+    else:
+        t = cam.tan_half_angle
+        su, sv = u * (t * cam.aspect), v * t
+        # Per pixel (flattened) U, V, |D| and D . g_d from the basis (D = f + U r + V up)
+        uu = np.broadcast_to(su[None, :], (H, W)).reshape(-1)
+        vv = np.broadcast_to(sv[:, None], (H, W)).reshape(-1)
+        basis = np.stack([f, r, up])  # rows f, r, up
+        gram = basis @ basis.T
+        coef = np.stack([np.ones_like(uu), uu, vv], axis=1)  # D = coef @ basis
+        inv_n = 1.0 / np.sqrt(((coef @ gram) * coef).sum(axis=1))
+        gd = np.ascontiguousarray(g_dir.reshape(-1, 3))
+        b = ((gd @ np.ascontiguousarray(basis.T)) * coef).sum(axis=1) * inv_n ** 3  # (D . g_d) / |D|^3
+        # G = g_d / |D| - D (D . g_d) / |D|^3; S_0, S_U, S_V = sum (1, U, V) G
+        weights = coef * inv_n[:, None]
+        s_f, s_u, s_v = weights.T @ gd - (coef * b[:, None]).T @ coef @ basis
+        sums = (g_origin.reshape(-1, 3).sum(axis=0), s_u, s_v, s_f)
+    s_o, s_u, s_v, s_f = sums
     out = np.zeros(3)
     for k in range(3):
         e = np.zeros(3)
         e[k] = h
-        o_p, d_p = cam.replace(position=position + e).rays()
-        o_m, d_m = cam.replace(position=position - e).rays()
-        do = ((o_p - o_m) / (2.0 * h)).reshape(-1, 3)
-        dd = ((d_p - d_m) / (2.0 * h)).reshape(-1, 3)
-        out[k] = float(np.sum(g_origin * do) + np.sum(g_dir * dd))
+        cp, cm = cam.replace(position=position + e), cam.replace(position=position - e)
+        dr, dup, df = ((a - b) / (2.0 * h) for a, b in zip(cp.basis, cm.basis))
+        out[k] = float(s_o[k] + np.dot(s_u, dr) + np.dot(s_v, dup) + np.dot(s_f, df))
         if shading is not None:
-            dl = (shading.light_vector(cam.replace(position=position + e))
-                  - shading.light_vector(cam.replace(position=position - e))) / (2.0 * h)
+            dl = (shading.light_vector(cp) - shading.light_vector(cm)) / (2.0 * h)
             out[k] += float(np.dot(g_light, dl))
     return out

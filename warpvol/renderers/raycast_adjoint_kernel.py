@@ -47,7 +47,7 @@ from ..kernels.classification import TFParams, extinction, opacity, tf_segment
 from ..kernels.constants import GRADIENT_CENTRAL, INFINITE_DISTANCE, INTERP_NEAREST, MODEL_ABSORPTION, MODEL_EMISSION
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.optical_models import composite_model
-from ..kernels.sampling import (VolumeParams, gradient, index_on_ray, sample_corner, sample_scalar, sample_world,
+from ..kernels.sampling import (VolumeParams, blend, gradient, index_on_ray, sample_corner, sample_scalar, sample_world,
                                 world_to_index)
 from ..kernels.shading import ShadingParams, shade
 from .raycast_kernel import RayParams, ray_interval
@@ -178,9 +178,9 @@ def voxel_adjoint(vol: VolumeParams, p: wp.vec3, interpolation: int, g_s: float,
     if scatter == 0 and derivative == 0:
         return dn, dm
     corner = sample_corner(vol, p, interpolation)
-    dj = vol.row_stride
-    dk = vol.slice_stride
-    b = corner[2] * dk + corner[1] * dj + corner[0]
+    dj = wp.max(vol.row_stride, 1)  # the max()es are no-ops that drop Warp's negative-index wrap (sample_scalar)
+    dk = wp.max(vol.slice_stride, 1)
+    b = wp.max(corner[2] * dk + corner[1] * dj + corner[0], 0)
     if interpolation == INTERP_NEAREST:
         if scatter != 0:
             g_vol[b] = g_vol[b] + g_s
@@ -189,6 +189,35 @@ def voxel_adjoint(vol: VolumeParams, p: wp.vec3, interpolation: int, g_s: float,
     fy = p[1] - float(corner[1])
     fz = p[2] - float(corner[2])
     scale = g_s / m
+    if vol.has_invalid == 0:
+        # Every voxel valid (m = 1): the same scatter without the validity loads, and ds/dp from the
+        # interpolant's own derivative on the eight corners (blends of the edge differences)
+        gx = 1.0 - fx
+        gy = 1.0 - fy
+        gz = 1.0 - fz
+        if scatter != 0:
+            g_vol[b] = g_vol[b] + scale * (gx * gy * gz)
+            g_vol[b + 1] = g_vol[b + 1] + scale * (fx * gy * gz)
+            g_vol[b + dj] = g_vol[b + dj] + scale * (gx * fy * gz)
+            g_vol[b + dj + 1] = g_vol[b + dj + 1] + scale * (fx * fy * gz)
+            g_vol[b + dk] = g_vol[b + dk] + scale * (gx * gy * fz)
+            g_vol[b + dk + 1] = g_vol[b + dk + 1] + scale * (fx * gy * fz)
+            g_vol[b + dk + dj] = g_vol[b + dk + dj] + scale * (gx * fy * fz)
+            g_vol[b + dk + dj + 1] = g_vol[b + dk + dj + 1] + scale * (fx * fy * fz)
+        if derivative != 0:
+            f = vol.field_flat
+            f000 = f[b]
+            f100 = f[b + 1]
+            f010 = f[b + dj]
+            f110 = f[b + dj + 1]
+            f001 = f[b + dk]
+            f101 = f[b + dk + 1]
+            f011 = f[b + dk + dj]
+            f111 = f[b + dk + dj + 1]
+            dn = wp.vec3(blend(blend(f100 - f000, f110 - f010, fy), blend(f101 - f001, f111 - f011, fy), fz),
+                         blend(blend(f010 - f000, f110 - f100, fx), blend(f011 - f001, f111 - f101, fx), fz),
+                         blend(blend(f001 - f000, f101 - f100, fx), blend(f011 - f010, f111 - f110, fx), fy))
+        return dn, dm
     for c in range(8):
         ci = c & 1
         cj = (c >> 1) & 1
@@ -458,8 +487,7 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
     # what lies behind segment j is the forward image less what is in front, R = final - acc_{j+1}
     final = image[tid]
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    tau_front = wp.float64(0.0)  # optical depth in front of the segment: T = exp(-tau_front)
-    t_front = float(1.0)
+    t_front = float(1.0)  # transmittance in front of the segment: T_{j+1} = T_j (1 - alpha_j)
     g_o = wp.vec3(0.0, 0.0, 0.0)
     g_d = wp.vec3(0.0, 0.0, 0.0)
     g_tin = float(0.0)
@@ -491,6 +519,16 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
                 if shaded:
                     gx = gradient(vol, x, rp.interpolation, rp.gradient)
                     color = shade(sh, tf_color, gx, -d)
+                # A transparent sample (opacity 0 and, inside the TF's range, a flat opacity: dL/ds = 0)
+                # passes only dL/d opacity to its control points; the rest of its adjoint is zeros
+                if rgba[3] == 0.0 and (s < tf.lo or s > tf.hi or tf.slopes[seg][3] == 0.0):
+                    g_clear = wp.dot(w_rgb, color)
+                    if model != MODEL_EMISSION:
+                        g_clear = t_front * (g_clear + w[3]) - wp.dot(w, final - acc)
+                    g_clear = g_clear * m * length * extinction_derivative(0.0, inv_u)
+                    tf_scatter(tf, s, seg, wp.vec4(0.0, 0.0, 0.0, g_clear), g_tf, g_pos)
+                    j += 1
+                    continue
                 kappa = extinction(rgba[3], inv_u)
                 tau = m * kappa * length
                 g_c = wp.vec3(0.0, 0.0, 0.0)
@@ -501,9 +539,8 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
                     g_tau = wp.dot(w_rgb, color)
                 else:
                     t_before = t_front
-                    if tau != 0.0:  # else exp(-tau_front) is unchanged: no exp in transparent space
-                        tau_front += wp.float64(tau)
-                        t_front = float(wp.exp(-tau_front))
+                    if tau != 0.0:  # else T is unchanged
+                        t_front = t_front * (1.0 - alpha)
                     t_after = t_front
                     if rgba[3] > 0.0:
                         acc = composite_model(acc, color, alpha, model, 1)  # the forward pass's arithmetic
