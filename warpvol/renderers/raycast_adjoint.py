@@ -219,14 +219,17 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     camera_grad = int(camera and opt["interpolation"] == "trilinear")
     w = wp.array(np.ascontiguousarray(weights.reshape(-1, 4)), dtype=wp.vec4, device=device)
     image = wp.array(np.ascontiguousarray(rgba.reshape(-1, 4), dtype=np.float32), dtype=wp.vec4, device=device)
-    g_origin = wp.zeros(H * W, dtype=wp.vec3, device=device)
-    g_dir = wp.zeros(H * W, dtype=wp.vec3, device=device)
-    g_light = wp.zeros(H * W, dtype=wp.vec3, device=device)
+    g_origin = wp.empty(H * W, dtype=wp.vec3, device=device)  # the kernel writes every pixel
+    g_dir = wp.empty(H * W, dtype=wp.vec3, device=device)
+    g_light = wp.empty(H * W, dtype=wp.vec3, device=device)
     tile = block * W
     offsets = list(range(0, H * W, tile))
     count = min(partial_count(vol.data.size), len(offsets))
+    # The volume partials are numpy zeros (calloc: the OS maps zero pages, a page costs only when a
+    # ray first adds to it) that the kernel writes in place, not Warp's allocate-and-memset
+    vol_parts = [np.zeros(vol.data.size if volume else 1, dtype=np.float32) for _ in range(count)]
     parts = [(wp.zeros(n_tf, dtype=wp.vec4, device=device), wp.zeros(n_tf, dtype=float, device=device),
-              wp.zeros(vol.data.size if volume else 1, dtype=float, device=device)) for _ in range(count)]
+              wp.array(g, dtype=float, device=device, copy=False)) for g in vol_parts]
     _device.load_module(_k.raycast_adjoint_kernel.module, device)
 
     def run(b):
@@ -244,13 +247,14 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     wp.synchronize_device(device)
 
     # Fixed-order reduction of the partials
-    g_vol = parts[0][2].numpy()
+    g_vol = vol_parts[0]
     g_tf = parts[0][0].numpy().astype(np.float64)
     g_pos = parts[0][1].numpy().astype(np.float64)
-    for g_tf_b, g_pos_b, g_vol_b in parts[1:]:
-        g_vol += g_vol_b.numpy()
+    for (g_tf_b, g_pos_b, _), g_vol_b in zip(parts[1:], vol_parts[1:]):
+        g_vol += g_vol_b
         g_tf += g_tf_b.numpy()
         g_pos += g_pos_b.numpy()
+    del parts, vol_parts  # only g_vol (the first partial) stays
     n_points = len(tf.points)
     if n_points < n_tf:  # a single point was padded with a copy (scene_params.tf_points)
         g_tf, g_pos = g_tf[:1] + g_tf[1:].sum(axis=0), g_pos[:1] + g_pos[1:].sum()
