@@ -96,15 +96,21 @@ def tf_value(tf: TFParams, s: float, i: int) -> wp.vec4:
 
 
 @wp.func
-def tf_scatter(tf: TFParams, s: float, i: int, g: wp.vec4, g_tf: wp.array(dtype=wp.vec4),
-               g_pos: wp.array(dtype=float)) -> float:
-    """Add ``g = dL/d(r, g, b, a)`` at scalar ``s`` to the control points; return ``dL/ds``.
+def tf_scatter(tf: TFParams, s: float, i: int, g: wp.vec4, k: int, lo: wp.vec4, hi: wp.vec4, p_lo: float,
+               p_hi: float, g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float)):
+    """Add ``g = dL/d(r, g, b, a)`` at scalar ``s`` to the control points; return ``dL/ds`` and the
+    updated cache.
 
     Inside ``[s_i, s_{i+1})`` (``i = tf_segment(tf, s)``) the value is ``(1 - f) P_i + f P_{i+1}``
     with ``f = (s - s_i) / (s_{i+1} - s_i)``: ``dP_i = 1 - f``, ``dP_{i+1} = f``, ``d/ds = slope``,
     ``d/ds_i = slope (f - 1)``, ``d/ds_{i+1} = -slope f``. Outside the TF's range the end point's value
     is taken whole; at the range's ends ``s = s_0`` and ``s = s_{n-1}`` the inward one-sided
     derivative (so a scalar held at a bound of ``reconstruct_volume``'s box can move inward).
+
+    The sums of the two control points ``k, k + 1`` last added to are held in registers (``lo``,
+    ``hi``, ``p_lo``, ``p_hi``; consecutive samples mostly share a segment) and written back when a
+    sample needs another pair (``tf_flush`` at the ray's end): the same additions in the same
+    order as adding to ``g_tf`` and ``g_pos`` directly, so the same bits.
 
     Parameters
     ----------
@@ -116,27 +122,75 @@ def tf_scatter(tf: TFParams, s: float, i: int, g: wp.vec4, g_tf: wp.array(dtype=
         Its segment where ``tf.lo <= s <= tf.hi`` (unused outside).
     g : wp.vec4
         ``dL/d(r, g, b, a)`` of the sample.
+    k : int
+        The cached pair's first point (-1: none).
+    lo, hi : wp.vec4
+        The cached ``g_tf[k]``, ``g_tf[k + 1]``.
+    p_lo, p_hi : float
+        The cached ``g_pos[k]``, ``g_pos[k + 1]``.
     g_tf : wp.array(dtype=wp.vec4)
         Per control point ``dL/d(r, g, b, a)`` (added to).
     g_pos : wp.array(dtype=float)
         Per control point ``dL/d position`` (added to).
+
+    Returns
+    -------
+    tuple
+        ``(dL/ds, k, lo, hi, p_lo, p_hi)``.
     """
+    pair = i
     if s < tf.lo:
-        g_tf[0] = g_tf[0] + g
-        return 0.0
+        pair = 0
     if s > tf.hi:
-        g_tf[tf.count - 1] = g_tf[tf.count - 1] + g
-        return 0.0
-    width = tf.scalars[i + 1] - tf.scalars[i]
-    f = float(0.0)
-    if width > 0.0:
-        f = (s - tf.scalars[i]) / width
-    g_tf[i] = g_tf[i] + (1.0 - f) * g
-    g_tf[i + 1] = g_tf[i + 1] + f * g
-    gs = wp.dot(g, tf.slopes[i])
-    g_pos[i] = g_pos[i] + gs * (f - 1.0)
-    g_pos[i + 1] = g_pos[i + 1] - gs * f
-    return gs
+        pair = tf.count - 2
+    if pair != k:
+        tf_flush(k, lo, hi, p_lo, p_hi, g_tf, g_pos)
+        k = pair
+        lo = g_tf[k]
+        hi = g_tf[k + 1]
+        p_lo = g_pos[k]
+        p_hi = g_pos[k + 1]
+    gs = float(0.0)
+    if s < tf.lo:
+        lo = lo + g
+    elif s > tf.hi:
+        hi = hi + g
+    else:
+        width = tf.scalars[i + 1] - tf.scalars[i]
+        f = float(0.0)
+        if width > 0.0:
+            f = (s - tf.scalars[i]) / width
+        lo = lo + (1.0 - f) * g
+        hi = hi + f * g
+        gs = wp.dot(g, tf.slopes[i])
+        p_lo = p_lo + gs * (f - 1.0)
+        p_hi = p_hi - gs * f
+    return gs, k, lo, hi, p_lo, p_hi
+
+
+@wp.func
+def tf_flush(k: int, lo: wp.vec4, hi: wp.vec4, p_lo: float, p_hi: float, g_tf: wp.array(dtype=wp.vec4),
+             g_pos: wp.array(dtype=float)):
+    """Write ``tf_scatter``'s cached pair back (nothing for ``k < 0``).
+
+    Parameters
+    ----------
+    k : int
+        The pair's first point, or -1.
+    lo, hi : wp.vec4
+        ``g_tf[k]``, ``g_tf[k + 1]``.
+    p_lo, p_hi : float
+        ``g_pos[k]``, ``g_pos[k + 1]``.
+    g_tf : wp.array(dtype=wp.vec4)
+        Per control point ``dL/d(r, g, b, a)``.
+    g_pos : wp.array(dtype=float)
+        Per control point ``dL/d position``.
+    """
+    if k >= 0:
+        g_tf[k] = lo
+        g_tf[k + 1] = hi
+        g_pos[k] = p_lo
+        g_pos[k + 1] = p_hi
 
 
 @wp.func
@@ -494,15 +548,28 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
     g_tout = float(0.0)
     g_l_light = wp.vec3(0.0, 0.0, 0.0)
     shaded = sh.enabled != 0 and model != MODEL_ABSORPTION
+    # tf_scatter's register cache of one pair of control points' sums
+    c_k = int(-1)
+    c_lo = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    c_hi = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    c_plo = float(0.0)
+    c_phi = float(0.0)
     j = j_first
+    # Software pipelining: the next segment's sample is read before this one is worked on, so its
+    # loads overlap this segment's adjoint (a segment of length 0 is read and not used)
+    sm_next = sample_scalar(vol, index_on_ray(vol, p0, dp, 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))),
+                            rp.interpolation)
     while j <= j_last:
         a = wp.max(float(j) * h, t_in)
         e = wp.min(float(j + 1) * h, t_out)
         length = e - a
+        sm = sm_next
+        if j < j_last:
+            tm_next = 0.5 * (wp.max(float(j + 1) * h, t_in) + wp.min(float(j + 2) * h, t_out))
+            sm_next = sample_scalar(vol, index_on_ray(vol, p0, dp, tm_next), rp.interpolation)
         if length > 0.0:
             tm = 0.5 * (a + e)
             p = index_on_ray(vol, p0, dp, tm)
-            sm = sample_scalar(vol, p, rp.interpolation)
             s = sm[0]
             m = sm[1]
             if m > 0.0:
@@ -526,7 +593,8 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
                     if model != MODEL_EMISSION:
                         g_clear = t_front * (g_clear + w[3]) - wp.dot(w, final - acc)
                     g_clear = g_clear * m * length * extinction_derivative(0.0, inv_u)
-                    tf_scatter(tf, s, seg, wp.vec4(0.0, 0.0, 0.0, g_clear), g_tf, g_pos)
+                    g_clear, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
+                        tf, s, seg, wp.vec4(0.0, 0.0, 0.0, g_clear), c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
                     j += 1
                     continue
                 kappa = extinction(rgba[3], inv_u)
@@ -560,7 +628,8 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
                                                        volume_grad, g_vol)
                     g_d = g_d - adj[2]  # to_eye = -d
                     g_l_light = g_l_light + adj[3]
-                g_s = tf_scatter(tf, s, seg, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), g_tf, g_pos)
+                g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
+                    tf, s, seg, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
                 # The voxels and the sample point get dL/ds = g_s and dL/dm = g_tau kappa length: where
                 # both are 0 (a sample where the TF's opacity and its slope are 0) that adds only zeros
                 g_m = g_tau * kappa * length
@@ -586,6 +655,7 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
         if acc[3] >= rp.termination:
             break
         j += 1
+    tf_flush(c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
 
     if camera_grad != 0:
         # t_in = max(entry, 0), t_out = exit at a face of axis k: t = (face - o_k) / d_k, so
