@@ -15,9 +15,11 @@ kernel's segment grid, sampling and classification ``@wp.func``s, so memory is O
 Pixels are cast in tiles of ``RAY_BLOCK`` rows; tile ``t`` adds into partial buffer ``t % P``
 (``P`` from :func:`partial_count`: 4, down to 2 above 12.6 M voxels; 3 for 256^3),
 whose tiles one thread runs in order, and the buffers are reduced in a fixed order: the gradients
-are bit-identical for any ``threads``. The camera's share is per pixel ``dL/d`` ray origin and
-direction, chained to the eye by the Jacobian of :meth:`Camera.rays` (a closed form, differentiated
-by float64 central differences, error about 1e-9).
+are bit-identical for any ``threads`` (the volume buffers are calloc'd numpy arrays the kernel adds
+to in place: no memset pass, untouched pages cost nothing). The camera's share is per pixel ``dL/d``
+ray origin and direction, chained to the eye by the Jacobian of :meth:`Camera.rays`: three sums over
+the pixels and the view basis' derivatives (float64 central differences, error about 1e-10;
+:func:`_camera_gradient`).
 
 Options
 -------

@@ -17,12 +17,21 @@ TVCG 2021 (VIS), reconstruct the state from the final pixel instead of taping it
 the ray once, front to back as the forward kernel did (the same sampling, classification, shading and
 compositing ``@wp.func``s in the same order, so it stops at the same segment under early termination),
 with ``T_{j+1} B_j = (C, A) - acc_{j+1}``, the forward image less what lies in front, and
-``T_j = exp(-sum tau)`` from float64 sums of the optical depths: no division by ``1 - alpha``
-(which an opaque segment would make 0/0). Memory is O(pixels + parameters). A transparent sample
-(``tau = 0``) leaves ``T`` as it is (no ``exp``), and where ``dL/ds`` and ``dL/dm`` are 0 (the TF's opacity
-and its slope both 0 there) the scatters to the voxels and the sample point, which would add only
-zeros, are skipped: the same gradients, cheaper in empty space (the TF's own gradient still visits
-every sample: raising a transparent piece's opacity changes the image).
+``T_{j+1} = T_j (1 - alpha_j)``, a float32 product of the forward pass's own ``alpha`` (no ``exp``,
+no division by ``1 - alpha``, which an opaque segment would make 0/0; float32 against the float64
+``exp(-sum tau)`` of before moved the TF and voxel gradients by at most 1.8e-6 relative L2 on nine
+scenes, the camera's by 9e-6 with its corner derivative, against the tests' bounds of 1e-2 and
+3e-2). Memory is O(pixels + parameters).
+
+A transparent sample (TF opacity 0 and, inside the TF's range, a flat opacity, so ``tau = 0`` and
+``dL/ds = dL/dm = 0``) passes only ``dL/d opacity`` to its two control points; the rest of its
+adjoint (compositing, the ``alpha`` and colour terms, the scatters to the voxels and the sample
+point) would add only zeros and is skipped: the same gradients, cheaper in empty space (the TF's
+own gradient still visits every sample: raising a transparent piece's opacity changes the image).
+The scatters of zero gradients are skipped likewise. The TF scatter keeps the sums of the pair of
+control points it last added to in registers (written back when a sample needs another pair:
+the same additions in the same order), and the next segment's sample is read before this one's
+adjoint is worked on (software pipelining, so its loads overlap): both change no bit.
 
 With ``shading`` the composited colour is ``shade(c, grad f, -d)`` (Blinn-Phong): its adjoint
 (``shade_adjoint``) chains to the TF colour, to the light vector and the view direction, and to the
@@ -32,7 +41,8 @@ move with the sample point (``gradient_scatter``).
 ``tau = m kappa(a) l`` chains to the TF's opacity (``dkappa/da``), the material fraction and the
 segment length; the piecewise-linear TF chains ``(r, g, b, a)`` to its two control points and their
 scalar positions (``tf_scatter``), and to the sample's scalar, which chains to the voxels through the
-trilinear (or nearest) weights (``voxel_adjoint``) and, for trilinear, to the sample position,
+trilinear (or nearest) weights (``voxel_adjoint``) and, for trilinear, to the sample position
+(``ds/dp`` the interpolant's own derivative on its eight corners),
 whose dependence on the ray origin and direction (midpoint ``t`` and length of the partial first and
 last segments included, through the box entry and exit) gives per-pixel ``dL/do`` and ``dL/dd``; ``raycast_adjoint`` chains those to the camera position.
 
