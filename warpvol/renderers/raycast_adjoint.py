@@ -262,8 +262,8 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
         g_tf, g_pos = g_tf[:1] + g_tf[1:].sum(axis=0), g_pos[:1] + g_pos[1:].sum()
     camera = None
     if camera_grad:
-        camera = _camera_gradient(cam, g_origin.numpy().astype(np.float64), g_dir.numpy().astype(np.float64),
-                                  g_light.numpy().astype(np.float64).sum(axis=0), opt["shading"])
+        camera = _camera_gradient(cam, g_origin.numpy(), g_dir.numpy(), g_light.numpy().sum(axis=0, dtype=np.float64),
+                                  opt["shading"])
     return Gradients(g_tf, g_pos, g_vol.reshape(vol.data.shape) if volume else None, camera)
 
 
@@ -284,43 +284,46 @@ def _camera_gradient(cam, g_origin, g_dir, g_light, shading):
     vector, which a headlight ties to the camera), through the Jacobian of :meth:`Camera.rays` (focal
     point fixed).
 
-    A pixel's ray is built from the view basis ``(r, up, f)`` and its screen offsets ``(U, V)``:
-    perspective ``o = P``, ``d = D / |D|`` with ``D = f + U r + V up``; orthographic
-    ``o = P + U r + V up``, ``d = f``. So ``dL/dP_k = sum g_o . do/dP_k + sum g_d . dd/dP_k`` needs only
-    the basis' derivatives ``dr/dP_k``, ``dup/dP_k``, ``df/dP_k`` (float64 central differences of
-    :class:`Camera`'s basis, error about 1e-9) and three per-image sums: with
-    ``G = (g_d - d (d . g_d)) / |D|``, ``sum G . dD/dP_k = S_0 . df_k + S_U . dr_k + S_V . dup_k``
-    (``S_0 = sum G``, ``S_U = sum U G``, ``S_V = sum V G``); one pass over the pixels instead of six
-    ray images. The light vector's Jacobian (:meth:`Phong.light_vector`) by central differences."""
+    A pixel's ray is built from the view basis ``(r, up, f)`` and its screen offsets ``(U, V)``
+    (``U`` by column, ``V`` by row): perspective ``o = P``, ``d = D / |D|`` with ``D = f + U r + V up``;
+    orthographic ``o = P + U r + V up``, ``d = f``. So ``dL/dP_k = sum g_o . do/dP_k + sum g_d . dd/dP_k``
+    needs only the basis' derivatives ``dr/dP_k``, ``dup/dP_k``, ``df/dP_k`` (float64 central
+    differences of :class:`Camera`'s basis, error about 1e-10) and per-image sums: in perspective,
+    with ``G = (g_d - d (d . g_d)) / |D|`` (which the kernel writes in place of ``g_d``),
+    ``sum G . dD/dP_k = S_0 . df_k + S_U . dr_k + S_V . dup_k`` (``S_0 = sum G``, ``S_U = sum U G``,
+    ``S_V = sum V G``: column and row sums of the image of ``G``); orthographic the same sums of ``g_o``
+    and ``sum g_d . df_k``. The light vector's Jacobian (:meth:`Phong.light_vector`) by central
+    differences.
+
+    Parameters
+    ----------
+    cam : Camera
+        The camera.
+    g_origin : ndarray, shape (H * W, 3), float32
+        Per pixel ``dL/d`` ray origin.
+    g_dir : ndarray, shape (H * W, 3), float32
+        Per pixel ``G`` (perspective) or ``dL/d`` direction (orthographic).
+    g_light : ndarray, shape (3,)
+        ``dL/d`` the unit light vector, summed over the pixels.
+    shading : Phong or None
+        The forward pass's shading.
+    """
     position = np.asarray(cam.position, dtype=np.float64)
     H, W = cam.height, cam.width
     h = 1e-6 * max(1.0, cam.distance)
     u = 2.0 * (np.arange(W) + 0.5) / W - 1.0
     v = 1.0 - 2.0 * (np.arange(H) + 0.5) / H
-    r, up, f = cam._right, cam._up, cam._forward
+    scale = cam.parallel_scale if cam.parallel_projection else cam.tan_half_angle
+    su, sv = u * (scale * cam.aspect), v * scale
+    # sum (1, U, V) x over the pixels from the image's column and row sums (float64)
+    weighted = g_origin if cam.parallel_projection else g_dir
+    cols = weighted.reshape(H, W, 3).sum(axis=0, dtype=np.float64)
+    rows = weighted.reshape(H, W, 3).sum(axis=1, dtype=np.float64)
+    s_u, s_v = su @ cols, sv @ rows
     if cam.parallel_projection:
-        g_o, g_d = g_origin.reshape(H, W, 3), g_dir.reshape(H, W, 3)
-        su, sv = u * (cam.parallel_scale * cam.aspect), v * cam.parallel_scale
-        # o = P + U r + V up, d = f
-        sums = (g_o.sum(axis=(0, 1)), np.einsum("w,hwk->k", su, g_o), np.einsum("h,hwk->k", sv, g_o),
-                g_d.sum(axis=(0, 1)))
+        s_o, s_f = cols.sum(axis=0), g_dir.sum(axis=0, dtype=np.float64)
     else:
-        t = cam.tan_half_angle
-        su, sv = u * (t * cam.aspect), v * t
-        # Per pixel (flattened) U, V, |D| and D . g_d from the basis (D = f + U r + V up)
-        uu = np.broadcast_to(su[None, :], (H, W)).reshape(-1)
-        vv = np.broadcast_to(sv[:, None], (H, W)).reshape(-1)
-        basis = np.stack([f, r, up])  # rows f, r, up
-        gram = basis @ basis.T
-        coef = np.stack([np.ones_like(uu), uu, vv], axis=1)  # D = coef @ basis
-        inv_n = 1.0 / np.sqrt(((coef @ gram) * coef).sum(axis=1))
-        gd = np.ascontiguousarray(g_dir.reshape(-1, 3))
-        b = ((gd @ np.ascontiguousarray(basis.T)) * coef).sum(axis=1) * inv_n ** 3  # (D . g_d) / |D|^3
-        # G = g_d / |D| - D (D . g_d) / |D|^3; S_0, S_U, S_V = sum (1, U, V) G
-        weights = coef * inv_n[:, None]
-        s_f, s_u, s_v = weights.T @ gd - (coef * b[:, None]).T @ coef @ basis
-        sums = (g_origin.reshape(-1, 3).sum(axis=0), s_u, s_v, s_f)
-    s_o, s_u, s_v, s_f = sums
+        s_o, s_f = g_origin.sum(axis=0, dtype=np.float64), cols.sum(axis=0)
     out = np.zeros(3)
     for k in range(3):
         e = np.zeros(3)

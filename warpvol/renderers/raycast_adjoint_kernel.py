@@ -522,7 +522,8 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
     g_vol : wp.array(dtype=float)
         This tile's partial volume gradient, flat (added to).
     g_origin, g_dir : wp.array(dtype=wp.vec3)
-        Per pixel ``dL/d`` ray origin and unit direction (written).
+        Per pixel ``dL/d`` ray origin and unit direction ``g_d`` (written); in perspective ``g_dir`` holds
+        ``(g_d - d (d . g_d)) / |D|`` instead (``D`` the unnormalised direction).
     g_light : wp.array(dtype=wp.vec3)
         Per pixel ``dL/d`` the unit vector toward the light (written; shaded, ``camera_grad`` only).
     """
@@ -679,6 +680,13 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
             k = axes[1]
             g_o[k] = g_o[k] - g_tout / d[k]
             g_d[k] = g_d[k] - g_tout * t_out / d[k]
+        if cam.parallel == 0:
+            # Perspective d = D / |D|, D = f + U r + V up: write dL/dd's projection (g_d - d (d . g_d)) / |D|,
+            # the per-pixel factor of raycast_adjoint._camera_gradient's sums
+            u = 2.0 * (float(col) + 0.5) / float(cam.width) - 1.0
+            v = 1.0 - 2.0 * (float(row) + 0.5) / float(cam.height)
+            big_d = cam.forward + (u * cam.half_width) * cam.right + (v * cam.half_height) * cam.up
+            g_d = (g_d - d * wp.dot(d, g_d)) / wp.length(big_d)
         g_origin[tid] = g_o
         g_dir[tid] = g_d
         g_light[tid] = g_l_light
