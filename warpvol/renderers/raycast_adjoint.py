@@ -53,6 +53,8 @@ MODELS = ("emission_absorption", "absorption", "emission")
 PARTIALS = 4
 #: ... and no more than fit this many bytes of float32 volume partials (at least 2).
 PARTIAL_BYTES = 192 * 2**20
+#: Voxels per band of the volume partials' reduction (bands run on the thread pool).
+REDUCE_BAND = 2**20
 SUPPORTED = ("models " + ", ".join(MODELS) + "; classification='post'; interpolation 'trilinear' or 'nearest' "
              "of a scalar volume; shading None or wv.Phong (gradient 'central' or 'forward'); no clip_planes, "
              "crop, geometry or jitter; device='cpu'; a TransferFunction without gradient terms; "
@@ -252,10 +254,21 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     g_vol = vol_parts[0]
     g_tf = parts[0][0].numpy().astype(np.float64)
     g_pos = parts[0][1].numpy().astype(np.float64)
-    for (g_tf_b, g_pos_b, _), g_vol_b in zip(parts[1:], vol_parts[1:]):
-        g_vol += g_vol_b
+    for g_tf_b, g_pos_b, _ in parts[1:]:
         g_tf += g_tf_b.numpy()
         g_pos += g_pos_b.numpy()
+
+    def add(lo):  # every voxel sums its partials in buffer order, whatever the band or thread
+        band = slice(lo, min(lo + REDUCE_BAND, g_vol.size))
+        for g_vol_b in vol_parts[1:]:
+            np.add(g_vol[band], g_vol_b[band], out=g_vol[band])
+
+    bands = list(range(0, g_vol.size, REDUCE_BAND)) if len(vol_parts) > 1 else []
+    if threads <= 1 or len(bands) <= 1:
+        for lo in bands:
+            add(lo)
+    else:
+        _parallel._run_on_pool(add, bands, min(threads, len(bands)))
     del parts, vol_parts  # only g_vol (the first partial) stays
     n_points = len(tf.points)
     if n_points < n_tf:  # a single point was padded with a copy (scene_params.tf_points)
