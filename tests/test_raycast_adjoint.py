@@ -162,6 +162,66 @@ def test_slab_closed_form():
     assert np.abs(g.camera).max() < 1e-4  # every ray stays inside the slab's footprint
 
 
+def test_transparent_piece_gradients_match_finite_differences(monkeypatch):
+    """A TF whose first piece is transparent (opacity 0 at both of its points, so flat): its samples
+    take the adjoint's shortcut, passing only ``dL/d`` opacity to the two points (raising it there
+    changes the image), and nothing to the voxels or the camera. Every gradient against central
+    differences of the float64 reference with the issue's tolerances; then the volume partials
+    reduced in bands of 97 voxels (``REDUCE_BAND``, 2^20 by default) on 1 and 2 threads: the same bits
+    as one band (tolerance 0: every voxel sums its partials in buffer order)."""
+    from warpvol.renderers import raycast_adjoint
+
+    data, points, spacing, origin = _scene()
+    points = points.copy()
+    points[:2, 4] = 0.0  # the piece [0, 0.33] is transparent
+    assert np.mean(data < points[1, 0]) > 0.3  # a third of the voxels lie in it
+    vol = wv.Volume(data, spacing=spacing, origin=origin)
+    cam = wv.Camera.orbit(vol, azimuth=35, elevation=25, width=9, height=8)
+    options = {"early_termination": None}
+    weights = np.random.default_rng(11).standard_normal((8, 9, 4))
+    g = wv.render(vol, wv.TransferFunction(points), cam, requires_grad=True, **options).backward(weights)
+    loss = lambda **kw: _render_loss(kw.get("data", data), kw.get("points", points), spacing, origin,  # noqa: E731
+                                     kw.get("cam", cam), weights, options)
+    tf_loss = lambda c: loss(points=np.column_stack([points[:, :1], c]))  # noqa: E731
+    c0 = points[:, 1:]
+    fd_tf = np.zeros(c0.shape)
+    for idx in np.ndindex(c0.shape):
+        e = np.zeros(c0.shape)
+        e[idx] = EPS
+        if c0[idx] < EPS:  # an opacity held at 0: forward difference (O(EPS) truncation, ~1e-5 relative)
+            fd_tf[idx] = (tf_loss(c0 + e) - tf_loss(c0)) / EPS
+        else:
+            fd_tf[idx] = (tf_loss(c0 + e) - tf_loss(c0 - e)) / (2 * EPS)
+    assert np.abs(fd_tf[:2, 3]).min() > 1e-3  # the transparent points' opacity matters
+    assert _rel(g.tf, fd_tf) < TOL_PARAM, _rel(g.tf, fd_tf)  # measured 1.5e-5 (the forward differences)
+    fd_pos = _central(lambda s: loss(points=np.column_stack([s, points[:, 1:]])), points[:, 0])
+    assert _rel(g.tf_positions, fd_pos) < TOL_PARAM, _rel(g.tf_positions, fd_pos)  # measured 1.1e-6
+    voxels = np.random.default_rng(2).choice(data.size, VOXEL_SUBSET, replace=False)
+
+    def vox(v):
+        d = data.copy().ravel()
+        d[voxels] = v
+        return loss(data=d.reshape(data.shape))
+
+    fd_vol = _central(vox, data.ravel()[voxels])
+    assert _rel(g.volume.ravel()[voxels], fd_vol) < TOL_VOXEL, _rel(g.volume.ravel()[voxels], fd_vol)  # 2.4e-6
+    fd_cam = _central(lambda p: loss(cam=cam.replace(position=p)), np.asarray(cam.position, dtype=np.float64))
+    assert _rel(g.camera, fd_cam) < TOL_PARAM, _rel(g.camera, fd_cam)  # measured 5.3e-6
+
+    tall = cam.replace(width=10, height=24)  # three tiles of 8 rows: three partials to reduce
+    w_tall = np.random.default_rng(12).standard_normal((24, 10, 4))
+
+    def grads(threads):
+        return wv.render(vol, wv.TransferFunction(points), tall, requires_grad=True, threads=threads,
+                         **options).backward(w_tall)
+
+    one_band = grads(2)
+    monkeypatch.setattr(raycast_adjoint, "REDUCE_BAND", 97)
+    for threads in (1, 2):
+        for a, b in zip(grads(threads), one_band):
+            assert np.array_equal(a, b)
+
+
 def test_threads_give_bit_identical_gradients():
     data, points, spacing, origin = _scene(nan=True)
     vol = wv.Volume(data, spacing=spacing, origin=origin)

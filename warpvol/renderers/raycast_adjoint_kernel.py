@@ -568,8 +568,8 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
     j = j_first
     # Software pipelining: the next segment's sample is read before this one is worked on, so its
     # loads overlap this segment's adjoint (a segment of length 0 is read and not used)
-    sm_next = sample_scalar(vol, index_on_ray(vol, p0, dp, 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))),
-                            rp.interpolation)
+    tm_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
+    sm_next = sample_scalar(vol, index_on_ray(vol, p0, dp, tm_first), rp.interpolation)
     while j <= j_last:
         a = wp.max(float(j) * h, t_in)
         e = wp.min(float(j + 1) * h, t_out)
