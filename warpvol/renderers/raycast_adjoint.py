@@ -15,9 +15,11 @@ kernel's segment grid, sampling and classification ``@wp.func``s, so memory is O
 Pixels are cast in tiles of ``RAY_BLOCK`` rows; tile ``t`` adds into partial buffer ``t % P``
 (``P`` from :func:`partial_count`: 4, down to 2 above 12.6 M voxels; 3 for 256^3),
 whose tiles one thread runs in order, and the buffers are reduced in a fixed order: the gradients
-are bit-identical for any ``threads``. The camera's share is per pixel ``dL/d`` ray origin and
-direction, chained to the eye by the Jacobian of :meth:`Camera.rays` (a closed form, differentiated
-by float64 central differences, error about 1e-9).
+are bit-identical for any ``threads`` (the volume buffers are calloc'd numpy arrays the kernel adds
+to in place: no memset pass, untouched pages cost nothing). The camera's share is per pixel ``dL/d``
+ray origin and direction, chained to the eye by the Jacobian of :meth:`Camera.rays`: three sums over
+the pixels and the view basis' derivatives (float64 central differences, error about 1e-10;
+:func:`_camera_gradient`).
 
 Options
 -------
@@ -51,6 +53,8 @@ MODELS = ("emission_absorption", "absorption", "emission")
 PARTIALS = 4
 #: ... and no more than fit this many bytes of float32 volume partials (at least 2).
 PARTIAL_BYTES = 192 * 2**20
+#: Voxels per band of the volume partials' reduction (bands run on the thread pool).
+REDUCE_BAND = 2**20
 SUPPORTED = ("models " + ", ".join(MODELS) + "; classification='post'; interpolation 'trilinear' or 'nearest' "
              "of a scalar volume; shading None or wv.Phong (gradient 'central' or 'forward'); no clip_planes, "
              "crop, geometry or jitter; device='cpu'; a TransferFunction without gradient terms; "
@@ -219,14 +223,17 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     camera_grad = int(camera and opt["interpolation"] == "trilinear")
     w = wp.array(np.ascontiguousarray(weights.reshape(-1, 4)), dtype=wp.vec4, device=device)
     image = wp.array(np.ascontiguousarray(rgba.reshape(-1, 4), dtype=np.float32), dtype=wp.vec4, device=device)
-    g_origin = wp.zeros(H * W, dtype=wp.vec3, device=device)
-    g_dir = wp.zeros(H * W, dtype=wp.vec3, device=device)
-    g_light = wp.zeros(H * W, dtype=wp.vec3, device=device)
+    g_origin = wp.empty(H * W, dtype=wp.vec3, device=device)  # the kernel writes every pixel
+    g_dir = wp.empty(H * W, dtype=wp.vec3, device=device)
+    g_light = wp.empty(H * W, dtype=wp.vec3, device=device)
     tile = block * W
     offsets = list(range(0, H * W, tile))
     count = min(partial_count(vol.data.size), len(offsets))
+    # The volume partials are numpy zeros (calloc: the OS maps zero pages, a page costs only when a
+    # ray first adds to it) that the kernel writes in place, not Warp's allocate-and-memset
+    vol_parts = [np.zeros(vol.data.size if volume else 1, dtype=np.float32) for _ in range(count)]
     parts = [(wp.zeros(n_tf, dtype=wp.vec4, device=device), wp.zeros(n_tf, dtype=float, device=device),
-              wp.zeros(vol.data.size if volume else 1, dtype=float, device=device)) for _ in range(count)]
+              wp.array(g, dtype=float, device=device, copy=False)) for g in vol_parts]
     _device.load_module(_k.raycast_adjoint_kernel.module, device)
 
     def run(b):
@@ -244,20 +251,32 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     wp.synchronize_device(device)
 
     # Fixed-order reduction of the partials
-    g_vol = parts[0][2].numpy()
+    g_vol = vol_parts[0]
     g_tf = parts[0][0].numpy().astype(np.float64)
     g_pos = parts[0][1].numpy().astype(np.float64)
-    for g_tf_b, g_pos_b, g_vol_b in parts[1:]:
-        g_vol += g_vol_b.numpy()
+    for g_tf_b, g_pos_b, _ in parts[1:]:
         g_tf += g_tf_b.numpy()
         g_pos += g_pos_b.numpy()
+
+    def add(lo):  # every voxel sums its partials in buffer order, whatever the band or thread
+        band = slice(lo, min(lo + REDUCE_BAND, g_vol.size))
+        for g_vol_b in vol_parts[1:]:
+            np.add(g_vol[band], g_vol_b[band], out=g_vol[band])
+
+    bands = list(range(0, g_vol.size, REDUCE_BAND)) if len(vol_parts) > 1 else []
+    if threads <= 1 or len(bands) <= 1:
+        for lo in bands:
+            add(lo)
+    else:
+        _parallel._run_on_pool(add, bands, min(threads, len(bands)))
+    del parts, vol_parts  # only g_vol (the first partial) stays
     n_points = len(tf.points)
     if n_points < n_tf:  # a single point was padded with a copy (scene_params.tf_points)
         g_tf, g_pos = g_tf[:1] + g_tf[1:].sum(axis=0), g_pos[:1] + g_pos[1:].sum()
     camera = None
     if camera_grad:
-        camera = _camera_gradient(cam, g_origin.numpy().astype(np.float64), g_dir.numpy().astype(np.float64),
-                                  g_light.numpy().astype(np.float64).sum(axis=0), opt["shading"])
+        camera = _camera_gradient(cam, g_origin.numpy(), g_dir.numpy(), g_light.numpy().sum(axis=0, dtype=np.float64),
+                                  opt["shading"])
     return Gradients(g_tf, g_pos, g_vol.reshape(vol.data.shape) if volume else None, camera)
 
 
@@ -275,21 +294,57 @@ def partial_count(voxels):
 
 def _camera_gradient(cam, g_origin, g_dir, g_light, shading):
     """``dL/d`` eye position from per-pixel ``dL/d`` ray origin and direction (and ``dL/d`` light
-    vector, which a headlight ties to the camera), through the Jacobians of :meth:`Camera.rays` and
-    :meth:`Phong.light_vector` by float64 central differences (focal point fixed)."""
+    vector, which a headlight ties to the camera), through the Jacobian of :meth:`Camera.rays` (focal
+    point fixed).
+
+    A pixel's ray is built from the view basis ``(r, up, f)`` and its screen offsets ``(U, V)``
+    (``U`` by column, ``V`` by row): perspective ``o = P``, ``d = D / |D|`` with ``D = f + U r + V up``;
+    orthographic ``o = P + U r + V up``, ``d = f``. So ``dL/dP_k = sum g_o . do/dP_k + sum g_d . dd/dP_k``
+    needs only the basis' derivatives ``dr/dP_k``, ``dup/dP_k``, ``df/dP_k`` (float64 central
+    differences of :class:`Camera`'s basis, error about 1e-10) and per-image sums: in perspective,
+    with ``G = (g_d - d (d . g_d)) / |D|`` (which the kernel writes in place of ``g_d``),
+    ``sum G . dD/dP_k = S_0 . df_k + S_U . dr_k + S_V . dup_k`` (``S_0 = sum G``, ``S_U = sum U G``,
+    ``S_V = sum V G``: column and row sums of the image of ``G``); orthographic the same sums of ``g_o``
+    and ``sum g_d . df_k``. The light vector's Jacobian (:meth:`Phong.light_vector`) by central
+    differences.
+
+    Parameters
+    ----------
+    cam : Camera
+        The camera.
+    g_origin : ndarray, shape (H * W, 3), float32
+        Per pixel ``dL/d`` ray origin.
+    g_dir : ndarray, shape (H * W, 3), float32
+        Per pixel ``G`` (perspective) or ``dL/d`` direction (orthographic).
+    g_light : ndarray, shape (3,)
+        ``dL/d`` the unit light vector, summed over the pixels.
+    shading : Phong or None
+        The forward pass's shading.
+    """
     position = np.asarray(cam.position, dtype=np.float64)
+    H, W = cam.height, cam.width
     h = 1e-6 * max(1.0, cam.distance)
+    u = 2.0 * (np.arange(W) + 0.5) / W - 1.0
+    v = 1.0 - 2.0 * (np.arange(H) + 0.5) / H
+    scale = cam.parallel_scale if cam.parallel_projection else cam.tan_half_angle
+    su, sv = u * (scale * cam.aspect), v * scale
+    # sum (1, U, V) x over the pixels from the image's column and row sums (float64)
+    weighted = g_origin if cam.parallel_projection else g_dir
+    cols = weighted.reshape(H, W, 3).sum(axis=0, dtype=np.float64)
+    rows = weighted.reshape(H, W, 3).sum(axis=1, dtype=np.float64)
+    s_u, s_v = su @ cols, sv @ rows
+    if cam.parallel_projection:
+        s_o, s_f = cols.sum(axis=0), g_dir.sum(axis=0, dtype=np.float64)
+    else:
+        s_o, s_f = g_origin.sum(axis=0, dtype=np.float64), cols.sum(axis=0)
     out = np.zeros(3)
     for k in range(3):
         e = np.zeros(3)
         e[k] = h
-        o_p, d_p = cam.replace(position=position + e).rays()
-        o_m, d_m = cam.replace(position=position - e).rays()
-        do = ((o_p - o_m) / (2.0 * h)).reshape(-1, 3)
-        dd = ((d_p - d_m) / (2.0 * h)).reshape(-1, 3)
-        out[k] = float(np.sum(g_origin * do) + np.sum(g_dir * dd))
+        cp, cm = cam.replace(position=position + e), cam.replace(position=position - e)
+        dr, dup, df = ((a - b) / (2.0 * h) for a, b in zip(cp.basis, cm.basis))
+        out[k] = float(s_o[k] + np.dot(s_u, dr) + np.dot(s_v, dup) + np.dot(s_f, df))
         if shading is not None:
-            dl = (shading.light_vector(cam.replace(position=position + e))
-                  - shading.light_vector(cam.replace(position=position - e))) / (2.0 * h)
+            dl = (shading.light_vector(cp) - shading.light_vector(cm)) / (2.0 * h)
             out[k] += float(np.dot(g_light, dl))
     return out
