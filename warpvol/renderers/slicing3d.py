@@ -119,6 +119,8 @@ _MAX_VERTS = 6
 #: no edge shorter than ``SHORT_EDGE`` of their diameter
 COVERAGE_MARGIN = 3.0e-4
 SHORT_EDGE = 0.02
+#: Pixels are visited in squares of this many pixels a side (``geometry.pixel_in_blocks``)
+PIXEL_BLOCK = 8
 
 # The 12 box edges as pairs of corner indices (corner bit a set = upper end along axis a)
 _EDGES = [(c, c | (1 << a)) for a in range(3) for c in range(8) if not c & (1 << a)]
@@ -583,6 +585,7 @@ def render_slicing3d(vol, tf, cam, **opt):
     sp.compositing = constants.COMPOSITINGS[opt["compositing"]]
     sp.termination = _options.kernel_termination(opt["early_termination"])
     sp.clip = scene_params.clip_params(wp, opt["clip_planes"], opt["crop"], vol.origin, device)
+    sp.block = PIXEL_BLOCK
     cp = scene_params.camera_params(wp, cam, vol)
     vp = scene_params.volume_params(wp, vol, device)
     # The |grad f| texture only for a TF with gradient terms (the kernel reads it only then)

@@ -41,8 +41,10 @@ from ..kernels.classification import StepTableParams, TFParams, step_table_looku
 from ..kernels.compositing import composite_premultiplied
 from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_ABSORPTION
 from ..kernels.optical_models import visit_graded_sample, visit_sample, write_pixel
-from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps, ray_box
-from ..kernels.macrocells import MacroCellParams, cell_index, cell_of
+from ..kernels.finite_math import min_finite
+from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps, pixel_in_blocks, ray_box
+from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
+                                  cell_walk_step, inverse_direction)
 from ..kernels.sampling import VolumeParams, sample_scalar, sample_world, world_to_index
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -77,6 +79,7 @@ class Slice3DParams:
     termination: float  # front to back: stop at alpha >= this; > 1 disables
     skip: int  # nonzero: samples in macro cells flagged empty are not reconstructed
     clip: ClipParams  # clipping planes and crop box: a slice sample outside them contributes nothing
+    block: int  # pixels are visited in block x block squares (geometry.pixel_in_blocks)
 
 
 @wp.func
@@ -162,9 +165,10 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
     out_samples : wp.array(dtype=int)
         ``H * W`` slice samples taken per pixel.
     """
-    tid = wp.tid() + pixel_offset
-    row = tid // cam.width
-    col = tid - row * cam.width
+    pixel = pixel_in_blocks(wp.tid() + pixel_offset, 0, cam.height, cam.width, sp.block)
+    row = pixel[0]
+    col = pixel[1]
+    tid = row * cam.width + col
     o, d = camera_ray(cam, row, col)
     out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
     out_scalar[tid] = wp.nan
@@ -206,6 +210,20 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
         tj = wp.min(int(xr), st.lengths - 2)
         tfr = xr - float(tj)
 
+    # The macro cells along the ray in marching order (macrocells.cell_walk_step): the walk runs on
+    # p0 + u w in index space, u = t front to back and -t back to front (w = -dp), so it always walks forward
+    sgn = float(-1.0)
+    if front_to_back:
+        sgn = 1.0
+    p0 = wp.cw_mul(o - vol.origin, vol.inv_spacing)
+    inv_w = inverse_direction(wp.cw_mul(d, vol.inv_spacing) * sgn)
+    step_cell = cell_walk_direction(inv_w)
+    walking = int(0)
+    c = wp.vec3i(0, 0, 0)
+    exits = wp.vec3(0.0, 0.0, 0.0)
+    u_exit = float(0.0)
+    cell_empty = bool(False)
+
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
     best = float(0.0)
     found = int(0)
@@ -226,7 +244,16 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
                 p = world_to_index(vol, x)
                 live = True
                 if sp.skip != 0:
-                    if mc.empty_flat[cell_index(mc, cell_of(mc, p))] != wp.uint8(0):
+                    u = t * sgn
+                    if walking == 0:
+                        c = cell_of(mc, p)
+                        exits = cell_walk_exits(mc, vol, c, p0, inv_w)
+                        u_exit = min_finite(exits[0], min_finite(exits[1], exits[2]))
+                        cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
+                        walking = 1
+                    while u >= u_exit:
+                        c, exits, u_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_w)
+                    if cell_empty:
                         live = False
                         skipped += 1
                 if live:
