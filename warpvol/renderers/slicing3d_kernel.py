@@ -128,6 +128,136 @@ def inside_inner_box(vs: ViewSlices, x: wp.vec3) -> bool:
             and x[2] >= vs.inner_lo[2] and x[2] <= vs.inner_hi[2])
 
 
+@wp.func
+def slice_point(cam: CameraParams, vs: ViewSlices, sp: Slice3DParams, o: wp.vec3, d: wp.vec3, z_origin: float,
+                inv_cos: float, k: int):
+    """Where the pixel ray ``o + t d`` crosses plane ``k``: ``(t, x, covered)``, covered when ``t >= 0``, the
+    polygon covers ``x`` (the inner-box shortcut or the edge tests) and the clipping keeps it.
+
+    Parameters
+    ----------
+    cam : CameraParams
+        The camera.
+    vs : ViewSlices
+        The proxy polygons.
+    sp : Slice3DParams
+        The clipping planes and crop box.
+    o, d : wp.vec3
+        The pixel ray.
+    z_origin : float
+        The depth of ``o`` along the forward axis.
+    inv_cos : float
+        ``1 / cos phi`` of the ray.
+    k : int
+        The plane.
+    """
+    t = (vs.depth[k] - z_origin) * inv_cos
+    x = o + t * d
+    covered = False
+    if t >= 0.0:
+        covered = vs.robust[k] != 0 and inside_inner_box(vs, x)
+        if not covered:
+            q = x - cam.position
+            covered = polygon_covers(vs, k, wp.vec2(wp.dot(q, cam.right), wp.dot(q, cam.up)))
+        if covered and (sp.clip.count > 0 or sp.clip.cropped != 0):
+            covered = clip_keeps(sp.clip, x)
+    return t, x, covered
+
+
+@wp.func
+def walk_to(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, exits: wp.vec3, u_exit: float, cell_empty: bool,
+            walking: int, step_cell: wp.vec3i, p0: wp.vec3, inv_w: wp.vec3, u: float, p: wp.vec3):
+    """The macro-cell walk moved on to the sample at walk parameter ``u`` (index ``p``): ``(c, exits,
+    u_exit, cell_empty, walking)``. The first sample (``walking == 0``) looks its cell up (``cell_of``),
+    later ones cross faces (``cell_walk_step``) while ``u`` is past the cell's exit; a sample a rounding
+    error past a face may get either cell, whose one-voxel apron holds the voxels it reads either way.
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro cells.
+    vol : VolumeParams
+        The volume.
+    c : wp.vec3i
+        The walk's cell.
+    exits : wp.vec3
+        Its per-axis exits.
+    u_exit : float
+        Its exit.
+    cell_empty : bool
+        Its empty flag.
+    walking : int
+        0 before the first sample.
+    step_cell : wp.vec3i
+        ``cell_walk_direction`` of the walk.
+    p0 : wp.vec3
+        The walk's origin, index space.
+    inv_w : wp.vec3
+        ``inverse_direction`` of its direction.
+    u : float
+        The sample's walk parameter (never less than an earlier sample's).
+    p : wp.vec3
+        The sample's voxel index.
+    """
+    if walking == 0:
+        c = cell_of(mc, p)
+        exits = cell_walk_exits(mc, vol, c, p0, inv_w)
+        u_exit = min_finite(exits[0], min_finite(exits[1], exits[2]))
+        cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
+    while u >= u_exit:
+        c, exits, u_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_w)
+    return c, exits, u_exit, cell_empty, int(1)
+
+
+@wp.func
+def classify_composite(tf: TFParams, st: StepTableParams, vs: ViewSlices, acc: wp.vec4, best: float, found: int,
+                       sm: wp.vec2, k: int, tj: int, tfr: float, inv_cos: float, model: int, ftb: int):
+    """Classify the sample ``sm = (s, m)`` of plane ``k`` (TF without gradient terms) and blend it:
+    ``(acc, best, found)``. Solid material on a full slab takes the step table where it has the cell
+    (``tj``, ``tfr``: the pixel's place between its length nodes), else ``visit_sample``.
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function.
+    st : StepTableParams
+        The step table (``size == 0``: none).
+    vs : ViewSlices
+        The slabs.
+    acc : wp.vec4
+        The pixel so far.
+    best : float
+        The projected scalar so far (``mip`` / ``minip``).
+    found : int
+        Whether ``best`` holds one.
+    sm : wp.vec2
+        The sample's scalar and material fraction.
+    k : int
+        The plane.
+    tj : int
+        The pixel's length node.
+    tfr : float
+        Its fraction to the next.
+    inv_cos : float
+        ``1 / cos phi`` of the ray.
+    model : int
+        The optical model.
+    ftb : int
+        Nonzero: front to back.
+    """
+    if st.size > 0 and sm[1] == 1.0 and k < vs.full_count:
+        seg = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        if st.lengths > 1:
+            seg = step_table_lookup_stretched(st, sm[0], tj, tfr)
+        else:
+            seg = step_table_lookup(st, sm[0])
+        if seg[3] >= 0.0:  # else a cell marked for exact classification
+            if model == MODEL_ABSORPTION:
+                seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
+            return composite_premultiplied(acc, seg, ftb), best, found
+    return visit_sample(tf, acc, best, found, sm[0], sm[1], vs.thickness[k] * inv_cos, model, ftb)
+
+
 @wp.kernel
 def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, tf: TFParams, st: StepTableParams,
                      vs: ViewSlices, sp: Slice3DParams, mc: MacroCellParams, out_skipped: wp.array(dtype=int), pixel_offset: int,
@@ -229,57 +359,56 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
     found = int(0)
     samples = int(0)
     skipped = int(0)
+    ftb = int(front_to_back)
     while k >= k_lo and k <= k_hi:
-        t = (vs.depth[k] - z_origin) * inv_cos
-        if t >= 0.0:
-            x = o + t * d
-            covered = vs.robust[k] != 0 and inside_inner_box(vs, x)
-            if not covered:
-                q = x - cam.position
-                covered = polygon_covers(vs, k, wp.vec2(wp.dot(q, cam.right), wp.dot(q, cam.up)))
-            if covered and (sp.clip.count > 0 or sp.clip.cropped != 0):
-                covered = clip_keeps(sp.clip, x)
-            if covered:
-                samples += 1
-                p = world_to_index(vol, x)
-                live = True
-                if sp.skip != 0:
-                    u = t * sgn
-                    if walking == 0:
-                        c = cell_of(mc, p)
-                        exits = cell_walk_exits(mc, vol, c, p0, inv_w)
-                        u_exit = min_finite(exits[0], min_finite(exits[1], exits[2]))
-                        cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
-                        walking = 1
-                    while u >= u_exit:
-                        c, exits, u_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_w)
-                    if cell_empty:
-                        live = False
-                        skipped += 1
-                if live:
+        t, x, covered = slice_point(cam, vs, sp, o, d, z_origin, inv_cos, k)
+        if covered:
+            samples += 1
+            p = world_to_index(vol, x)
+            live = True
+            if sp.skip != 0:
+                c, exits, u_exit, cell_empty, walking = walk_to(mc, vol, c, exits, u_exit, cell_empty, walking,
+                                                                step_cell, p0, inv_w, t * sgn, p)
+                if cell_empty:
+                    live = False
+                    skipped += 1
+            if live:
+                if tf.gradient_mode != 0:
                     sm = sample_scalar(vol, p, sp.interpolation)  # sample_world(vol, x, ...)
-                    if tf.gradient_mode != 0:
-                        gm = sample_world(grad, x, sp.interpolation)  # the scalar's trilinear weights
-                        acc = visit_graded_sample(tf, acc, sm[0], gm[0], sm[1], vs.thickness[k] * inv_cos, model,
-                                                  int(front_to_back))
-                    else:
-                        tabled = False
-                        if st.size > 0 and sm[1] == 1.0 and k < vs.full_count:
-                            seg = wp.vec4(0.0, 0.0, 0.0, 0.0)
-                            if st.lengths > 1:
-                                seg = step_table_lookup_stretched(st, sm[0], tj, tfr)
-                            else:
-                                seg = step_table_lookup(st, sm[0])
-                            if seg[3] >= 0.0:  # else a cell marked for exact classification
-                                if model == MODEL_ABSORPTION:
-                                    seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
-                                acc = composite_premultiplied(acc, seg, int(front_to_back))
-                                tabled = True
-                        if not tabled:
-                            acc, best, found = visit_sample(tf, acc, best, found, sm[0], sm[1],
-                                                            vs.thickness[k] * inv_cos, model, int(front_to_back))
-                    if acc[3] >= sp.termination:
-                        break
+                    gm = sample_world(grad, x, sp.interpolation)  # the scalar's trilinear weights
+                    acc = visit_graded_sample(tf, acc, sm[0], gm[0], sm[1], vs.thickness[k] * inv_cos, model, ftb)
+                else:
+                    # The next slice too when it is live: both are sampled before either is composited
+                    k2 = k + inc
+                    if k2 >= k_lo and k2 <= k_hi:
+                        t2, x2, covered2 = slice_point(cam, vs, sp, o, d, z_origin, inv_cos, k2)
+                        if covered2:
+                            p2 = world_to_index(vol, x2)
+                            live2 = True
+                            if sp.skip != 0:
+                                # The walk only moves on: the next iteration would walk to k2 alike
+                                c, exits, u_exit, cell_empty, walking = walk_to(
+                                    mc, vol, c, exits, u_exit, cell_empty, walking, step_cell, p0, inv_w, t2 * sgn, p2)
+                                live2 = not cell_empty
+                            if live2:
+                                sm1 = sample_scalar(vol, p, sp.interpolation)
+                                sm2 = sample_scalar(vol, p2, sp.interpolation)
+                                acc, best, found = classify_composite(tf, st, vs, acc, best, found, sm1, k, tj, tfr,
+                                                                      inv_cos, model, ftb)
+                                if acc[3] >= sp.termination:
+                                    break
+                                samples += 1
+                                acc, best, found = classify_composite(tf, st, vs, acc, best, found, sm2, k2, tj, tfr,
+                                                                      inv_cos, model, ftb)
+                                if acc[3] >= sp.termination:
+                                    break
+                                k = k2 + inc
+                                continue
+                    sm = sample_scalar(vol, p, sp.interpolation)
+                    acc, best, found = classify_composite(tf, st, vs, acc, best, found, sm, k, tj, tfr, inv_cos,
+                                                          model, ftb)
+                if acc[3] >= sp.termination:
+                    break
         k += inc
 
     write_pixel(tf, acc, best, found, model, tid, out_rgba, out_scalar)
