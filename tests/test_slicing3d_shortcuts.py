@@ -8,7 +8,11 @@
 - Empty-space skipping (macro-cell flags): the image, the projected scalar and the sample count equal
   those with ``empty_space_skipping=False`` (tolerance 0), and samples are in fact skipped (counts
   derived from the scene).
-- The new kernel path is the same for any thread count (tolerance 0).
+- The macro-cell walk along each pixel's slices (``slicing3d_kernel.walk_to``), also with rays parallel to
+  the cell faces and in both marching orders, and two slices sampled together: per pixel the image and
+  the sample count equal those without skipping (tolerance 0).
+- The new kernel path is the same for any thread count (tolerance 0), also with tiles that split the
+  8 x 8 pixel squares.
 Volumes <= 24^3, images <= 24^2.
 """
 
@@ -122,6 +126,22 @@ def test_empty_space_skipping_changes_no_pixel(kw):
             assert 0.1 * on.info["samples"] < on.info["skipped_samples"] < 0.9 * on.info["samples"]
 
 
+@pytest.mark.parametrize("order", [{}, {"compositing": "front_to_back", "early_termination": 0.6}])
+def test_cell_walk_changes_no_pixel(order):
+    """The walk crosses many cells (``macrocell_size=2``) in the four cameras and an axis-aligned
+    orthographic one (two of the ray's index directions 0: those faces are never crossed).
+    Reference ``empty_space_skipping=False``; tolerance 0 per pixel for the image and the samples."""
+    vol = blob()
+    axis = wv.Camera.orbit(vol, azimuth=0.0, elevation=0.0, width=20, height=18, parallel_projection=True)
+    for cam in cameras(vol) + [axis]:
+        on = wv.render(vol, RAMP, cam, method="slicing3d", macrocell_size=2, trace=True, **order)
+        off = wv.render(vol, RAMP, cam, method="slicing3d", macrocell_size=2, trace=True, empty_space_skipping=False,
+                        **order)
+        assert np.array_equal(on.rgba, off.rgba)
+        assert np.array_equal(on.info["samples_per_pixel"], off.info["samples_per_pixel"])
+        assert on.info["skipped_samples"] > 0
+
+
 def test_skipping_with_gradient_terms_and_invalid_cells():
     """Gradient-opacity TF (factor <= 1) and a NaN slab (cells without a valid voxel, skipped for MIP too):
     reference ``empty_space_skipping=False``, tolerance 0."""
@@ -145,9 +165,10 @@ def test_threads_give_the_same_image():
     vol = blob()
     cam = cameras(vol)[0]
     one = wv.render(vol, RAMP, cam, method="slicing3d", threads=1)
-    two = wv.render(vol, RAMP, cam, method="slicing3d", threads=2)
-    assert np.array_equal(one.rgba, two.rgba)
-    assert one.info["skipped_samples"] == two.info["skipped_samples"] > 0
+    for threads in (2, 3):  # 22 rows: the tiles split the 8 x 8 squares
+        two = wv.render(vol, RAMP, cam, method="slicing3d", threads=threads)
+        assert np.array_equal(one.rgba, two.rgba)
+        assert one.info["skipped_samples"] == two.info["skipped_samples"] > 0
 
 
 def test_bad_skipping_options_raise():
