@@ -22,11 +22,19 @@ Two shortcuts leave every pixel bit for bit as the plain loop computes it:
 - *Coverage.* A sample inside the box shrunk by the coverage margin (``vs.inner_lo ... vs.inner_hi``)
   on a polygon flagged ``vs.robust`` is covered without the edge tests (``polygon_covers`` would accept it: see
   ``slicing3d.coverage_margin``); the other samples take the edge tests.
-- *Empty space.* A covered sample whose macro cell (``mc``, at the sample's own voxel index, the
-  cell's one-voxel apron covering its trilinear or nearest read) is flagged empty is not
-  reconstructed: the flags promise that ``visit_sample`` / ``visit_graded_sample`` would return the
-  pixel unchanged (opacity 0 or no material). It still counts in ``out_samples``; ``out_skipped``
-  counts it again.
+- *Empty space.* A covered sample whose macro cell (``mc``) is flagged empty is not reconstructed:
+  the flags promise that ``visit_sample`` / ``visit_graded_sample`` would return the pixel unchanged
+  (opacity 0 or no material). It still counts in ``out_samples``; ``out_skipped`` counts it again.
+  The planes are parallel, so a pixel's samples lie on its ray in order: the cell comes from a walk
+  along the ray (``walk_to``: ``macrocells.cell_walk_step``, Amanatides & Woo 1987, a comparison per
+  sample and a face time per crossing) instead of a lookup per sample. Back to front it walks the
+  reversed ray. A sample within a rounding error of a face may get either neighbour; the cell's
+  one-voxel apron holds the voxels it reads either way, so the test is exact.
+
+Two more changes of order leave the pixels alone: pixels are visited in 8 x 8 squares
+(``geometry.pixel_in_blocks``, ``Slice3DParams.block``), so neighbouring rays find their voxels in
+cache, and two consecutive live slices (TF without gradient terms) are sampled before either is
+classified and blended, in the same order (``classify_composite``), so the two chains of loads overlap.
 
 *Step table* (``st.size > 0``: emission-absorption or absorption, a TF without gradient terms): a
 sample of solid material (``m == 1``) on a full slab takes its premultiplied colour and opacity from
@@ -287,7 +295,7 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
     out_skipped : wp.array(dtype=int)
         ``H * W`` covered samples left out as empty (``sp.skip``).
     pixel_offset : int
-        The tile's first pixel (flat index ``row * W + col``; one thread per pixel).
+        The tile's first pixel in visiting order (``geometry.pixel_in_blocks``; one thread per pixel).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels.
     out_scalar : wp.array(dtype=float)
