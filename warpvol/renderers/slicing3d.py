@@ -88,10 +88,12 @@ is not reconstructed (:func:`empty_cells`, with the step table's own cells teste
 pixel's ray, not looked up per sample. Every
 pixel marches its own slices in one kernel thread and composites in registers, so there is no
 per-slice launch or framebuffer pass; pixels go in :data:`PIXEL_BLOCK` squares, and two live slices
-are sampled before either is blended (``slicing3d_kernel``'s docstring). Bench scene 128^3 -> 256^2,
-one thread, kernel CPU time: 0.33 -> 0.23 s (walk and squares), then 0.83x for the pairs; a run of
-empty cells crossed in one step (the slices counted without their coverage test) gained nothing
-measurable and was dropped. Back to front (the default) has no early termination: it is
+are sampled before either is blended (``slicing3d_kernel``'s docstring). Bench scene, kernel CPU time
+on one thread, 128^3 -> 256^2: 0.33-0.39 s before, 0.24-0.30 s with the walk and the squares (the
+squares alone 0.93-0.98x), then 0.77-0.99x (median 0.85) with the pairs; at 256^3 -> 512^2 against
+VTK ``fixed_point`` in one process (2 threads, loaded machine) 1.95-2.11 -> 1.45-1.52. Crossing a
+run of empty cells in one step (its slices counted without their coverage test) gained nothing
+measurable: a skipped slice costs a few ns. Back to front (the default) has no early termination: it is
 front to back only, as documented above.
 """
 
