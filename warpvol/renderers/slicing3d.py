@@ -84,9 +84,16 @@ polygon without short edges (:func:`robust_polygons`) is covered without the edg
 accept it; and a sample in a macro cell whose flags (``scene_params.macrocell_params``, the exact tests
 of ``empty_flags``: opacity 0 on the cell's range, or one value where it is 0) promise it adds nothing
 is not reconstructed (:func:`empty_cells`, with the step table's own cells tested as for ``raycast``;
-``mip`` / ``minip``: cells without a valid voxel). Every
+``mip`` / ``minip``: cells without a valid voxel), its cell found by walking the cells along the
+pixel's ray, not looked up per sample. Every
 pixel marches its own slices in one kernel thread and composites in registers, so there is no
-per-slice launch or framebuffer pass. Back to front (the default) has no early termination: it is
+per-slice launch or framebuffer pass; pixels go in :data:`PIXEL_BLOCK` squares, and two live slices
+are sampled before either is blended (``slicing3d_kernel``'s docstring). Bench scene, kernel CPU time
+on one thread, 128^3 -> 256^2: 0.33-0.39 s before, 0.24-0.30 s with the walk and the squares (the
+squares alone 0.93-0.98x), then 0.77-0.99x (median 0.85) with the pairs; at 256^3 -> 512^2 against
+VTK ``fixed_point`` in one process (2 threads, loaded machine) 1.95-2.11 -> 1.45-1.52. Crossing a
+run of empty cells in one step (its slices counted without their coverage test) gained nothing
+measurable: a skipped slice costs a few ns. Back to front (the default) has no early termination: it is
 front to back only, as documented above.
 """
 
@@ -119,6 +126,8 @@ _MAX_VERTS = 6
 #: no edge shorter than ``SHORT_EDGE`` of their diameter
 COVERAGE_MARGIN = 3.0e-4
 SHORT_EDGE = 0.02
+#: Pixels are visited in squares of this many pixels a side (``geometry.pixel_in_blocks``)
+PIXEL_BLOCK = 8
 
 # The 12 box edges as pairs of corner indices (corner bit a set = upper end along axis a)
 _EDGES = [(c, c | (1 << a)) for a in range(3) for c in range(8) if not c & (1 << a)]
@@ -583,6 +592,7 @@ def render_slicing3d(vol, tf, cam, **opt):
     sp.compositing = constants.COMPOSITINGS[opt["compositing"]]
     sp.termination = _options.kernel_termination(opt["early_termination"])
     sp.clip = scene_params.clip_params(wp, opt["clip_planes"], opt["crop"], vol.origin, device)
+    sp.block = PIXEL_BLOCK
     cp = scene_params.camera_params(wp, cam, vol)
     vp = scene_params.volume_params(wp, vol, device)
     # The |grad f| texture only for a TF with gradient terms (the kernel reads it only then)

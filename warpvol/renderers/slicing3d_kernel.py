@@ -22,11 +22,19 @@ Two shortcuts leave every pixel bit for bit as the plain loop computes it:
 - *Coverage.* A sample inside the box shrunk by the coverage margin (``vs.inner_lo ... vs.inner_hi``)
   on a polygon flagged ``vs.robust`` is covered without the edge tests (``polygon_covers`` would accept it: see
   ``slicing3d.coverage_margin``); the other samples take the edge tests.
-- *Empty space.* A covered sample whose macro cell (``mc``, at the sample's own voxel index, the
-  cell's one-voxel apron covering its trilinear or nearest read) is flagged empty is not
-  reconstructed: the flags promise that ``visit_sample`` / ``visit_graded_sample`` would return the
-  pixel unchanged (opacity 0 or no material). It still counts in ``out_samples``; ``out_skipped``
-  counts it again.
+- *Empty space.* A covered sample whose macro cell (``mc``) is flagged empty is not reconstructed:
+  the flags promise that ``visit_sample`` / ``visit_graded_sample`` would return the pixel unchanged
+  (opacity 0 or no material). It still counts in ``out_samples``; ``out_skipped`` counts it again.
+  The planes are parallel, so a pixel's samples lie on its ray in order: the cell comes from a walk
+  along the ray (``walk_to``: ``macrocells.cell_walk_step``, Amanatides & Woo 1987, a comparison per
+  sample and a face time per crossing) instead of a lookup per sample. Back to front it walks the
+  reversed ray. A sample within a rounding error of a face may get either neighbour; the cell's
+  one-voxel apron holds the voxels it reads either way, so the test is exact.
+
+Two more changes of order leave the pixels alone: pixels are visited in 8 x 8 squares
+(``geometry.pixel_in_blocks``, ``Slice3DParams.block``), so neighbouring rays find their voxels in
+cache, and two consecutive live slices (TF without gradient terms) are sampled before either is
+classified and blended, in the same order (``classify_composite``), so the two chains of loads overlap.
 
 *Step table* (``st.size > 0``: emission-absorption or absorption, a TF without gradient terms): a
 sample of solid material (``m == 1``) on a full slab takes its premultiplied colour and opacity from
@@ -41,8 +49,10 @@ from ..kernels.classification import StepTableParams, TFParams, step_table_looku
 from ..kernels.compositing import composite_premultiplied
 from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_ABSORPTION
 from ..kernels.optical_models import visit_graded_sample, visit_sample, write_pixel
-from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps, ray_box
-from ..kernels.macrocells import MacroCellParams, cell_index, cell_of
+from ..kernels.finite_math import min_finite
+from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps, pixel_in_blocks, ray_box
+from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
+                                  cell_walk_step, inverse_direction)
 from ..kernels.sampling import VolumeParams, sample_scalar, sample_world, world_to_index
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -77,6 +87,7 @@ class Slice3DParams:
     termination: float  # front to back: stop at alpha >= this; > 1 disables
     skip: int  # nonzero: samples in macro cells flagged empty are not reconstructed
     clip: ClipParams  # clipping planes and crop box: a slice sample outside them contributes nothing
+    block: int  # pixels are visited in block x block squares (geometry.pixel_in_blocks)
 
 
 @wp.func
@@ -125,6 +136,136 @@ def inside_inner_box(vs: ViewSlices, x: wp.vec3) -> bool:
             and x[2] >= vs.inner_lo[2] and x[2] <= vs.inner_hi[2])
 
 
+@wp.func
+def slice_point(cam: CameraParams, vs: ViewSlices, sp: Slice3DParams, o: wp.vec3, d: wp.vec3, z_origin: float,
+                inv_cos: float, k: int):
+    """Where the pixel ray ``o + t d`` crosses plane ``k``: ``(t, x, covered)``, covered when ``t >= 0``, the
+    polygon covers ``x`` (the inner-box shortcut or the edge tests) and the clipping keeps it.
+
+    Parameters
+    ----------
+    cam : CameraParams
+        The camera.
+    vs : ViewSlices
+        The proxy polygons.
+    sp : Slice3DParams
+        The clipping planes and crop box.
+    o, d : wp.vec3
+        The pixel ray.
+    z_origin : float
+        The depth of ``o`` along the forward axis.
+    inv_cos : float
+        ``1 / cos phi`` of the ray.
+    k : int
+        The plane.
+    """
+    t = (vs.depth[k] - z_origin) * inv_cos
+    x = o + t * d
+    covered = False
+    if t >= 0.0:
+        covered = vs.robust[k] != 0 and inside_inner_box(vs, x)
+        if not covered:
+            q = x - cam.position
+            covered = polygon_covers(vs, k, wp.vec2(wp.dot(q, cam.right), wp.dot(q, cam.up)))
+        if covered and (sp.clip.count > 0 or sp.clip.cropped != 0):
+            covered = clip_keeps(sp.clip, x)
+    return t, x, covered
+
+
+@wp.func
+def walk_to(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, exits: wp.vec3, u_exit: float, cell_empty: bool,
+            walking: int, step_cell: wp.vec3i, p0: wp.vec3, inv_w: wp.vec3, u: float, p: wp.vec3):
+    """The macro-cell walk moved on to the sample at walk parameter ``u`` (index ``p``): ``(c, exits,
+    u_exit, cell_empty, walking)``. The first sample (``walking == 0``) looks its cell up (``cell_of``),
+    later ones cross faces (``cell_walk_step``) while ``u`` is past the cell's exit; a sample a rounding
+    error past a face may get either cell, whose one-voxel apron holds the voxels it reads either way.
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro cells.
+    vol : VolumeParams
+        The volume.
+    c : wp.vec3i
+        The walk's cell.
+    exits : wp.vec3
+        Its per-axis exits.
+    u_exit : float
+        Its exit.
+    cell_empty : bool
+        Its empty flag.
+    walking : int
+        0 before the first sample.
+    step_cell : wp.vec3i
+        ``cell_walk_direction`` of the walk.
+    p0 : wp.vec3
+        The walk's origin, index space.
+    inv_w : wp.vec3
+        ``inverse_direction`` of its direction.
+    u : float
+        The sample's walk parameter (never less than an earlier sample's).
+    p : wp.vec3
+        The sample's voxel index.
+    """
+    if walking == 0:
+        c = cell_of(mc, p)
+        exits = cell_walk_exits(mc, vol, c, p0, inv_w)
+        u_exit = min_finite(exits[0], min_finite(exits[1], exits[2]))
+        cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
+    while u >= u_exit:
+        c, exits, u_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_w)
+    return c, exits, u_exit, cell_empty, int(1)
+
+
+@wp.func
+def classify_composite(tf: TFParams, st: StepTableParams, vs: ViewSlices, acc: wp.vec4, best: float, found: int,
+                       sm: wp.vec2, k: int, tj: int, tfr: float, inv_cos: float, model: int, ftb: int):
+    """Classify the sample ``sm = (s, m)`` of plane ``k`` (TF without gradient terms) and blend it:
+    ``(acc, best, found)``. Solid material on a full slab takes the step table where it has the cell
+    (``tj``, ``tfr``: the pixel's place between its length nodes), else ``visit_sample``.
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function.
+    st : StepTableParams
+        The step table (``size == 0``: none).
+    vs : ViewSlices
+        The slabs.
+    acc : wp.vec4
+        The pixel so far.
+    best : float
+        The projected scalar so far (``mip`` / ``minip``).
+    found : int
+        Whether ``best`` holds one.
+    sm : wp.vec2
+        The sample's scalar and material fraction.
+    k : int
+        The plane.
+    tj : int
+        The pixel's length node.
+    tfr : float
+        Its fraction to the next.
+    inv_cos : float
+        ``1 / cos phi`` of the ray.
+    model : int
+        The optical model.
+    ftb : int
+        Nonzero: front to back.
+    """
+    if st.size > 0 and sm[1] == 1.0 and k < vs.full_count:
+        seg = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        if st.lengths > 1:
+            seg = step_table_lookup_stretched(st, sm[0], tj, tfr)
+        else:
+            seg = step_table_lookup(st, sm[0])
+        if seg[3] >= 0.0:  # else a cell marked for exact classification
+            if model == MODEL_ABSORPTION:
+                seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
+            return composite_premultiplied(acc, seg, ftb), best, found
+    return visit_sample(tf, acc, best, found, sm[0], sm[1], vs.thickness[k] * inv_cos, model, ftb)
+
+
 @wp.kernel
 def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, tf: TFParams, st: StepTableParams,
                      vs: ViewSlices, sp: Slice3DParams, mc: MacroCellParams, out_skipped: wp.array(dtype=int), pixel_offset: int,
@@ -154,7 +295,7 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
     out_skipped : wp.array(dtype=int)
         ``H * W`` covered samples left out as empty (``sp.skip``).
     pixel_offset : int
-        The tile's first pixel (flat index ``row * W + col``; one thread per pixel).
+        The tile's first pixel in visiting order (``geometry.pixel_in_blocks``; one thread per pixel).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels.
     out_scalar : wp.array(dtype=float)
@@ -162,9 +303,10 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
     out_samples : wp.array(dtype=int)
         ``H * W`` slice samples taken per pixel.
     """
-    tid = wp.tid() + pixel_offset
-    row = tid // cam.width
-    col = tid - row * cam.width
+    pixel = pixel_in_blocks(wp.tid() + pixel_offset, 0, cam.height, cam.width, sp.block)
+    row = pixel[0]
+    col = pixel[1]
+    tid = row * cam.width + col
     o, d = camera_ray(cam, row, col)
     out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
     out_scalar[tid] = wp.nan
@@ -206,53 +348,75 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
         tj = wp.min(int(xr), st.lengths - 2)
         tfr = xr - float(tj)
 
+    # The macro cells along the ray in marching order (macrocells.cell_walk_step): the walk runs on
+    # p0 + u w in index space, u = t front to back and -t back to front (w = -dp), so it always walks forward
+    sgn = float(-1.0)
+    if front_to_back:
+        sgn = 1.0
+    p0 = wp.cw_mul(o - vol.origin, vol.inv_spacing)
+    inv_w = inverse_direction(wp.cw_mul(d, vol.inv_spacing) * sgn)
+    step_cell = cell_walk_direction(inv_w)
+    walking = int(0)
+    c = wp.vec3i(0, 0, 0)
+    exits = wp.vec3(0.0, 0.0, 0.0)
+    u_exit = float(0.0)
+    cell_empty = bool(False)
+
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
     best = float(0.0)
     found = int(0)
     samples = int(0)
     skipped = int(0)
+    ftb = int(front_to_back)
     while k >= k_lo and k <= k_hi:
-        t = (vs.depth[k] - z_origin) * inv_cos
-        if t >= 0.0:
-            x = o + t * d
-            covered = vs.robust[k] != 0 and inside_inner_box(vs, x)
-            if not covered:
-                q = x - cam.position
-                covered = polygon_covers(vs, k, wp.vec2(wp.dot(q, cam.right), wp.dot(q, cam.up)))
-            if covered and (sp.clip.count > 0 or sp.clip.cropped != 0):
-                covered = clip_keeps(sp.clip, x)
-            if covered:
-                samples += 1
-                p = world_to_index(vol, x)
-                live = True
-                if sp.skip != 0:
-                    if mc.empty_flat[cell_index(mc, cell_of(mc, p))] != wp.uint8(0):
-                        live = False
-                        skipped += 1
-                if live:
+        t, x, covered = slice_point(cam, vs, sp, o, d, z_origin, inv_cos, k)
+        if covered:
+            samples += 1
+            p = world_to_index(vol, x)
+            live = True
+            if sp.skip != 0:
+                c, exits, u_exit, cell_empty, walking = walk_to(mc, vol, c, exits, u_exit, cell_empty, walking,
+                                                                step_cell, p0, inv_w, t * sgn, p)
+                if cell_empty:
+                    live = False
+                    skipped += 1
+            if live:
+                if tf.gradient_mode != 0:
                     sm = sample_scalar(vol, p, sp.interpolation)  # sample_world(vol, x, ...)
-                    if tf.gradient_mode != 0:
-                        gm = sample_world(grad, x, sp.interpolation)  # the scalar's trilinear weights
-                        acc = visit_graded_sample(tf, acc, sm[0], gm[0], sm[1], vs.thickness[k] * inv_cos, model,
-                                                  int(front_to_back))
-                    else:
-                        tabled = False
-                        if st.size > 0 and sm[1] == 1.0 and k < vs.full_count:
-                            seg = wp.vec4(0.0, 0.0, 0.0, 0.0)
-                            if st.lengths > 1:
-                                seg = step_table_lookup_stretched(st, sm[0], tj, tfr)
-                            else:
-                                seg = step_table_lookup(st, sm[0])
-                            if seg[3] >= 0.0:  # else a cell marked for exact classification
-                                if model == MODEL_ABSORPTION:
-                                    seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
-                                acc = composite_premultiplied(acc, seg, int(front_to_back))
-                                tabled = True
-                        if not tabled:
-                            acc, best, found = visit_sample(tf, acc, best, found, sm[0], sm[1],
-                                                            vs.thickness[k] * inv_cos, model, int(front_to_back))
-                    if acc[3] >= sp.termination:
-                        break
+                    gm = sample_world(grad, x, sp.interpolation)  # the scalar's trilinear weights
+                    acc = visit_graded_sample(tf, acc, sm[0], gm[0], sm[1], vs.thickness[k] * inv_cos, model, ftb)
+                else:
+                    # The next slice too when it is live: both are sampled before either is composited
+                    k2 = k + inc
+                    if k2 >= k_lo and k2 <= k_hi:
+                        t2, x2, covered2 = slice_point(cam, vs, sp, o, d, z_origin, inv_cos, k2)
+                        if covered2:
+                            p2 = world_to_index(vol, x2)
+                            live2 = True
+                            if sp.skip != 0:
+                                # The walk only moves on: the next iteration would walk to k2 alike
+                                c, exits, u_exit, cell_empty, walking = walk_to(
+                                    mc, vol, c, exits, u_exit, cell_empty, walking, step_cell, p0, inv_w, t2 * sgn, p2)
+                                live2 = not cell_empty
+                            if live2:
+                                sm1 = sample_scalar(vol, p, sp.interpolation)
+                                sm2 = sample_scalar(vol, p2, sp.interpolation)
+                                acc, best, found = classify_composite(tf, st, vs, acc, best, found, sm1, k, tj, tfr,
+                                                                      inv_cos, model, ftb)
+                                if acc[3] >= sp.termination:
+                                    break
+                                samples += 1
+                                acc, best, found = classify_composite(tf, st, vs, acc, best, found, sm2, k2, tj, tfr,
+                                                                      inv_cos, model, ftb)
+                                if acc[3] >= sp.termination:
+                                    break
+                                k = k2 + inc
+                                continue
+                    sm = sample_scalar(vol, p, sp.interpolation)
+                    acc, best, found = classify_composite(tf, st, vs, acc, best, found, sm, k, tj, tfr, inv_cos,
+                                                          model, ftb)
+                if acc[3] >= sp.termination:
+                    break
         k += inc
 
     write_pixel(tf, acc, best, found, model, tid, out_rgba, out_scalar)
