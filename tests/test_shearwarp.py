@@ -295,6 +295,7 @@ def test_pre_kernel_matches_general_kernel_bit_for_bit(monkeypatch, parallel):
     cases = [dict(model="emission_absorption", threads=1), dict(model="absorption", threads=3),
              dict(interpolation="nearest", threads=3), dict(early_termination=None, threads=1)]
     for kw in cases:
+        kw = dict(kw, opacity_tolerance=None)  # the exact exp (the table: test_opacity_table_*)
         fast = wv.render(vol, tf, cam, method="shearwarp", **kw)
         with monkeypatch.context() as m:
             m.setattr(sw, "_pre_composite", lambda *args: False)
@@ -305,3 +306,68 @@ def test_pre_kernel_matches_general_kernel_bit_for_bit(monkeypatch, parallel):
         assert fast.info["samples"] == general.info["samples"] > 0, kw
     for kw in (dict(classification="post"), dict(model="mip"), dict(clip_planes=[((0.0, 0.0, 4.0), (0.0, 0.0, 1.0))])):
         assert wv.render(vol, tf, cam, method="shearwarp", **kw).info["kernel"] == "composite_kernel", kw
+
+
+def test_opacity_table_interpolation_bound():
+    """Closed form: the table's linear interpolation error of ``alpha = tau G(tau)``,
+    ``G = (1 - exp(-tau)) / tau``, is at most ``h^2 / 8 max tau |G''| = 0.170 h^2 / 8``; measured here
+    at 1001 points per interval with ``1 - exp`` in float64 (independent of ``weight``), it stays within
+    the recorded bound, and the bound within the tolerance."""
+    from warpvol.renderers import opacity_table as ot
+
+    for tol in (1e-6, 1e-4, 1e-2):
+        t = ot.build(tol)
+        assert t["bound"] <= tol and t["tau_max"] <= np.log(1 / (2 * tol)) + 1e-6
+        nodes = t["nodes"].astype(np.float64)
+        f = np.linspace(0.0, 1.0, 1001)[None, :]
+        tau = (np.arange(len(nodes) - 1)[:, None] + f) * t["h"]
+        approx = tau * (nodes[:-1, None] + f * (nodes[1:, None] - nodes[:-1, None]))
+        err = np.abs(approx - (1.0 - np.exp(-tau))).max()
+        # float32 nodes add <= 2^-24 relative to the float64 interpolation error
+        assert err <= t["interpolation_error"] + 2.0 ** -24, tol
+        assert err <= 0.170 * t["h"] ** 2 / 8 * 1.01 + 2.0 ** -24, tol
+
+
+@pytest.mark.parametrize("parallel", [True, False])
+def test_opacity_table_within_bound_of_exact(parallel):
+    """Reference: the exact kernel (``opacity_tolerance=None``). Each sample's opacity and colour
+    weight differ by <= ``opacity_error_bound`` (the table plus float32 rounding), and compositing
+    ``N`` samples moves a pixel by <= ``N`` times that to first order (each ``d pixel / d alpha_i``
+    lies in [-1, 1] for colours <= 1); tolerance ``2 N bound`` (N = slices, the warp's bilinear
+    weights sum to <= 1). Both integrating models and a TF whose optical depth passes the table's end
+    (the exact tail); without early termination, and with it ``+ (1 - 0.99)`` (either image stops
+    within that of the full one)."""
+    vol, tf = blob((14, 12, 10), k=3.0)
+    dense = wv.TransferFunction([(0.0, 0.2, 0.6, 1.0, 0.0), (0.5, 1.0, 0.5, 0.2, 0.9999), (1.0, 1.0, 1.0, 1.0, 0.9999)],
+                                unit_distance=0.05)
+    cam = wv.Camera.orbit(vol, azimuth=33.0, elevation=-25.0, width=20, height=18, parallel_projection=parallel)
+    n = max(vol.dimensions)
+    for t in (tf, dense):
+        for kw in (dict(model="emission_absorption", early_termination=None), dict(model="absorption"),
+                   dict(model="emission_absorption")):
+            exact = wv.render(vol, t, cam, method="shearwarp", opacity_tolerance=None, **kw)
+            fast = wv.render(vol, t, cam, method="shearwarp", **kw)
+            bound = fast.info["opacity_error_bound"]
+            assert fast.info["opacity_table"]["bound"] == bound <= 1e-6 and exact.info["opacity_table"] is None
+            tol = 2 * n * bound + (0.0 if kw.get("early_termination", 0.99) is None else 1 - 0.99)
+            d = np.abs(fast.rgba.astype(np.float64) - exact.rgba).max()
+            assert d <= tol, (kw, d, tol)
+            assert not np.array_equal(fast.rgba, exact.rgba) or t is dense
+    assert wv.render(vol, dense, cam, method="shearwarp").alpha.max() > 0.99  # the tail is exercised
+
+
+def test_opacity_tolerance_checks():
+    vol, tf = blob((6, 6, 6))
+    cam = wv.Camera.orbit(vol, azimuth=10.0, elevation=10.0, width=8, height=8, parallel_projection=True)
+    with pytest.raises(ValueError, match="opacity_tolerance must be >= 1e-06"):
+        wv.render(vol, tf, cam, method="shearwarp", opacity_tolerance=1e-9)
+    with pytest.raises(ValueError, match="opacity_tolerance must be <= 0.01"):
+        wv.render(vol, tf, cam, method="shearwarp", opacity_tolerance=0.5)
+    with pytest.raises(TypeError, match="opacity_tolerance must be a real number"):
+        wv.render(vol, tf, cam, method="shearwarp", opacity_tolerance="1e-6")
+    with pytest.raises(ValueError, match="'opacity_tolerance' applies to models emission_absorption, absorption"):
+        wv.render(vol, tf, cam, method="shearwarp", model="mip", opacity_tolerance=1e-5)
+    post = wv.render(vol, tf, cam, method="shearwarp", classification="post")
+    assert post.info["opacity_table"] is None and "opacity_error_bound" not in post.info  # exact there
+    coarse = wv.render(vol, tf, cam, method="shearwarp", opacity_tolerance=1e-3)
+    assert coarse.info["opacity_table"]["size"] < 100 and coarse.info["opacity_error_bound"] <= 1e-3

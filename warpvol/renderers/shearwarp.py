@@ -109,11 +109,16 @@ from .registry import MethodSpec, register_method
 from . import options as _options
 from . import shearwarp_kernel as _kernel_module
 from . import shearwarp_setup_kernel as _setup
+from . import opacity_table as _opacity_table
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
 CLASSIFICATIONS = ("post", "pre")
 OPTIONS = _options.table(
     "interpolation", "early_termination", "clip_planes", "crop", "threads", "device",
+    opacity_tolerance=_options.Option(
+        _opacity_table.DEFAULT_OPACITY_TOLERANCE, check=_opacity_table.check_tolerance,
+        doc="pre-classified composite: largest per-sample opacity error of the opacity-weight table "
+            "(1e-6 to 1e-2); None: the exact exp per sample"),
     classification={"default": _options.AUTO, "choices": CLASSIFICATIONS,
                     "doc": "'pre' (the default, as Lacroute & Levoy resample the classified volume) or 'post'; "
                            "projections classify their result"})
@@ -154,6 +159,10 @@ def resolve_options(vol, cam, options):
             raise ValueError(f"option 'early_termination' applies to models emission_absorption, absorption, "
                              f"not to model {model!r}")
         opt["early_termination"] = None
+        if "opacity_tolerance" in explicit and opt["opacity_tolerance"] is not None:
+            raise ValueError(f"option 'opacity_tolerance' applies to models emission_absorption, absorption, "
+                             f"not to model {model!r}")
+        opt["opacity_tolerance"] = None
     elif opt["early_termination"] is _options.AUTO:
         opt["early_termination"] = _options.DEFAULT_TERMINATION
     if opt["classification"] not in CLASSIFICATIONS:
@@ -510,6 +519,19 @@ def transparent_runs(wp, vol, tf, c, use_tf, device, threads):
 
 # --- the method ------------------------------------------------------------------------------------
 
+def _weight_table(wp, tolerance, device):
+    """The opacity-weight table of ``tolerance`` on ``device`` (a 2-entry dummy for ``None``), cached."""
+    key = (tolerance, device)
+    with _lock:
+        if key not in _tables:
+            nodes = np.ones(2, np.float32) if tolerance is None else _opacity_table.build(tolerance)["nodes"]
+            _tables[key] = wp.array(nodes, dtype=float, device=device)
+        return _tables[key]
+
+
+_tables = {}
+
+
 def _pre_composite(sp, pre, projection):
     """Whether ``composite_pre_kernel`` composites this frame: pre-classified, an integrating model
     and no clipping (else the general ``composite_kernel``; both give the same pixels)."""
@@ -590,6 +612,9 @@ def render_shearwarp(vol, tf, cam, **opt):
     Hb, Wb = sp.height, sp.width
     inter = wp.empty((Hb, Wb), dtype=wp.vec4, device=device)
     fast = _pre_composite(sp, pre, projection)
+    tol = opt["opacity_tolerance"] if fast else None
+    otab = None if tol is None else _opacity_table.build(tol)
+    w_table = _weight_table(wp, tol, device)
     flat = (1, 1) if fast else (Hb, Wb)  # the pre-classified kernel writes no scalar planes
     inter_s = wp.empty(flat, dtype=float, device=device)
     inter_m = wp.empty(flat, dtype=float, device=device)
@@ -603,7 +628,8 @@ def render_shearwarp(vol, tf, cam, **opt):
         kernel = _kernel_module.composite_pre_kernel
         tiles = _parallel.launch_tiles(
             wp, kernel, bands,
-            lambda off: [classified, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, bands, off, inter, samples],
+            lambda off: [classified, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, w_table,
+                         0.0 if otab is None else otab["inv_h"], int(otab is not None), bands, off, inter, samples],
             device=device, threads=threads, tile=1)
     else:
         kernel = _kernel_module.composite_kernel
@@ -658,6 +684,9 @@ def render_shearwarp(vol, tf, cam, **opt):
         info["intermediate_scalar"] = np.where(inter_m.numpy() > 0, inter_s.numpy(), np.nan).astype(np.float32)
     if opt["early_termination"] is not None:
         info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
+    info["opacity_table"] = None if otab is None else {k: otab[k] for k in ("size", "h", "tau_max", "bound")}
+    if otab is not None:
+        info["opacity_error_bound"] = otab["bound"]
     return Image(rgba.numpy().reshape(shape + (4,)),
                  scalar=scalar.numpy().reshape(shape) if projection else None, info=info)
 

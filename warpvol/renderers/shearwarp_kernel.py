@@ -27,7 +27,8 @@ import warp as wp
 from ..kernels.classification import TFParams, opacity, tf_eval
 from ..kernels.sampling import bilinear_vec4, bilinear_weighted
 from ..kernels.optical_models import composite_classified, composite_model, fold_extreme, projection_rgba
-from ..kernels.constants import MODEL_MINIP, MODEL_MIP
+from ..kernels.compositing import composite_extinction_table
+from ..kernels.constants import MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
 from ..kernels.geometry import ClipParams, clip_keeps
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -425,22 +426,27 @@ def perspective_pixels(lam: float, base_u0: float, offset: float, ni: int, u_fir
 @wp.func
 def pre_row_orthographic(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpParams, shift: wp.array2d(dtype=int),
                          frac: wp.array2d(dtype=float), urange: wp.array2d(dtype=int),
-                         vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), v: int,
-                         inter: wp.array2d(dtype=wp.vec4)) -> int:
+                         vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=float),
+                         inv_h: float, use_table: int, v: int, inter: wp.array2d(dtype=wp.vec4)) -> int:
     """Base-plane row ``v`` of an orthographic pre-classified composite; returns the samples taken.
 
     The arithmetic and the visited pixels of ``composite_kernel`` (``sp.pre``, no clipping), with
-    the per-slice shift, weights and path length hoisted out of the pixel loop.
+    the per-slice shift, weights and path length hoisted out of the pixel loop; with ``use_table``
+    the opacity-weight table (``composite_extinction_table``) replaces the ``exp`` and divisions.
 
     Parameters
     ----------
     classified, sp, shift, frac, urange, vrange, runs, inter
         As for ``composite_kernel``.
+    table, inv_h, use_table
+        As for ``composite_pre_kernel``.
     v : int
         The base-plane row.
     """
     term = sp.termination
     model = sp.model
+    absorption = int(model == MODEL_ABSORPTION)
+    last = float(table.shape[0] - 1)
     ni1 = sp.ni - 1
     count = int(0)
     opaque = int(0)
@@ -470,7 +476,11 @@ def pre_row_orthographic(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPar
             cls = bilinear_vec4(classified, k, i0, j0, wp.min(i0 + 1, ni1), j1, fx, fy)
             if cls[3] <= 0.0:
                 continue
-            acc = composite_model(acc, wp.vec3(cls[0], cls[1], cls[2]) / cls[3], opacity(cls[3] * length), model, 1)
+            if use_table != 0:
+                acc = composite_extinction_table(acc, cls, length, table, inv_h, last, absorption)
+            else:
+                acc = composite_model(acc, wp.vec3(cls[0], cls[1], cls[2]) / cls[3], opacity(cls[3] * length),
+                                      model, 1)
             inter[v, u] = acc
             if acc[3] >= term:
                 opaque += 1
@@ -479,24 +489,29 @@ def pre_row_orthographic(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPar
 
 @wp.func
 def pre_row_perspective(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpParams, urange: wp.array2d(dtype=int),
-                        vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), v: int,
-                        inter: wp.array2d(dtype=wp.vec4)) -> int:
+                        vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=float),
+                        inv_h: float, use_table: int, v: int, inter: wp.array2d(dtype=wp.vec4)) -> int:
     """Base-plane row ``v`` of a perspective pre-classified composite; returns the samples taken.
 
     The arithmetic and the visited pixels of ``composite_kernel`` (``sp.pre``, no clipping): per
     slice the scale, the row's weight and its part of the ray length are computed once, the pixels
     whose cell column lies in the visible run are found by bisection (``perspective_pixels``), and
-    the ray length is computed only for a sample with ``kappa > 0``.
+    the ray length is computed only for a sample with ``kappa > 0``; with ``use_table`` the
+    opacity-weight table (``composite_extinction_table``) replaces the ``exp`` and divisions.
 
     Parameters
     ----------
     classified, sp, urange, vrange, runs, inter
         As for ``composite_kernel``.
+    table, inv_h, use_table
+        As for ``composite_pre_kernel``.
     v : int
         The base-plane row.
     """
     term = sp.termination
     model = sp.model
+    absorption = int(model == MODEL_ABSORPTION)
+    last = float(table.shape[0] - 1)
     ni = sp.ni
     e0 = sp.eye[0]
     e1 = sp.eye[1]
@@ -544,7 +559,10 @@ def pre_row_perspective(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPara
             seg = wp.sqrt(di * di + djj + dkk) / adk * s2
             if half:
                 seg = 0.5 * seg
-            acc = composite_model(acc, wp.vec3(cls[0], cls[1], cls[2]) / cls[3], opacity(cls[3] * seg), model, 1)
+            if use_table != 0:
+                acc = composite_extinction_table(acc, cls, seg, table, inv_h, last, absorption)
+            else:
+                acc = composite_model(acc, wp.vec3(cls[0], cls[1], cls[2]) / cls[3], opacity(cls[3] * seg), model, 1)
             inter[v, u] = acc
             if acc[3] >= term:
                 opaque += 1
@@ -554,8 +572,8 @@ def pre_row_perspective(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPara
 @wp.kernel
 def composite_pre_kernel(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpParams, shift: wp.array2d(dtype=int),
                          frac: wp.array2d(dtype=float), urange: wp.array2d(dtype=int), vrange: wp.array2d(dtype=int),
-                         runs: wp.array3d(dtype=int), bands: int, band_offset: int,
-                         inter: wp.array2d(dtype=wp.vec4), samples: wp.array(dtype=int)):
+                         runs: wp.array3d(dtype=int), table: wp.array(dtype=float), inv_h: float, use_table: int,
+                         bands: int, band_offset: int, inter: wp.array2d(dtype=wp.vec4), samples: wp.array(dtype=int)):
     """The pre-classified composite (``emission_absorption`` / ``absorption``, no clipping): one
     thread per band of base-plane rows ``v = band, band + bands, ...``, each composited over every
     slice as ``composite_kernel`` does, bit for bit.
@@ -568,6 +586,12 @@ def composite_pre_kernel(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPar
         The per-render settings and geometry.
     shift, frac, urange, vrange, runs
         As for ``composite_kernel``.
+    table : wp.array(dtype=float)
+        The opacity-weight table ``G(i / inv_h)`` (``renderers/opacity_table.py``; a dummy unless ``use_table``).
+    inv_h : float
+        One over its node spacing in optical depth.
+    use_table : int
+        Nonzero: composite by the table (``opacity_tolerance``); 0: the exact ``exp`` per sample.
     bands : int
         The number of bands (rows ``v`` with ``v % bands == band`` form a band).
     band_offset : int
@@ -582,6 +606,8 @@ def composite_pre_kernel(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPar
         for u in range(sp.width):
             inter[v, u] = wp.vec4(0.0, 0.0, 0.0, 0.0)
         if sp.perspective == 0:
-            samples[v] = pre_row_orthographic(classified, sp, shift, frac, urange, vrange, runs, v, inter)
+            samples[v] = pre_row_orthographic(classified, sp, shift, frac, urange, vrange, runs, table, inv_h,
+                                              use_table, v, inter)
         else:
-            samples[v] = pre_row_perspective(classified, sp, urange, vrange, runs, v, inter)
+            samples[v] = pre_row_perspective(classified, sp, urange, vrange, runs, table, inv_h, use_table, v,
+                                             inter)
