@@ -703,3 +703,21 @@ def bilinear_vec4(tex: wp.array3d(dtype=wp.vec4), s: int, i0: int, j0: int, i1: 
     c0 = wp.lerp(tex[s, j0, i0], tex[s, j0, i1], fx)
     c1 = wp.lerp(tex[s, j1, i0], tex[s, j1, i1], fx)
     return wp.lerp(c0, c1, fy)
+
+
+
+@wp.func
+def bilinear_vec4_texels(a0: wp.vec4, b0: wp.vec4, a1: wp.vec4, b1: wp.vec4, fx: float, fy: float) -> wp.vec4:
+    """``bilinear_vec4`` of four loaded texels (bit for bit: the same lerps), for kernels that reuse
+    the texels of one sample in the next.
+
+    Parameters
+    ----------
+    a0, b0 : wp.vec4
+        Row ``j0``'s texels at columns ``i0`` and ``i1``.
+    a1, b1 : wp.vec4
+        Row ``j1``'s texels at columns ``i0`` and ``i1``.
+    fx, fy : float
+        The weights of ``i1`` and of row ``j1``, in [0, 1].
+    """
+    return wp.lerp(wp.lerp(a0, b0, fx), wp.lerp(a1, b1, fx), fy)

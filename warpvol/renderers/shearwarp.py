@@ -24,7 +24,9 @@ the final image (lecture, Kapitel 11.4):
    validity only. The common frame (pre-classified, an integrating model, no clipping) runs a
    specialised kernel, ``composite_pre_kernel``: the same arithmetic on the same pixels (bit-identical,
    ``info["kernel"]`` names the kernel), with the per-slice terms hoisted, a perspective slice's
-   visible pixels found by bisection and one launch per band of interleaved rows (2 per thread).
+   visible pixels found by bisection, the texels of one sample reused by the next and one launch
+   per band of interleaved rows (2 per thread); by default it takes the opacity from a table
+   (``opacity_tolerance``, a stated bound), with ``opacity_tolerance=None`` bit for bit.
    Opacity is corrected to the sheared path: each slice stands for
    the world length between two slice planes, ``l = spacing_k' / |cos theta|`` (``theta`` the
    angle between the ray and the principal axis), half of it for the first and last slice, whose
@@ -73,6 +75,14 @@ interpolation : {"trilinear", "nearest"}
     colours (``ValueError`` naming raycast, slicing2d, slicing3d).
 early_termination : float or None
     Default 0.99 for emission_absorption / absorption (alpha error bound ``1 - 0.99``); None = off.
+opacity_tolerance : float or None
+    Default ``1e-6`` (``1e-6`` to ``1e-2``): the pre-classified composite (``composite_pre_kernel``)
+    takes each sample's opacity weight ``l G(tau)``, ``G(tau) = (1 - exp(-tau)) / tau``, from a
+    linearly interpolated table (``opacity_table.py``) instead of an ``exp`` and three divisions by
+    ``kappa``; per sample the opacity, and the premultiplied colour per unit colour, are within
+    ``info["opacity_error_bound"]`` (<= the tolerance) of the exact kernel's, so a pixel of ``N``
+    samples within about ``N`` times that. ``None``: the exact ``exp`` (bit-identical to the
+    general kernel). Frames on the general kernel (``post``, clipping) are exact.
 clip_planes : sequence of (point, normal) or None
     Keep ``(x - point) . normal >= 0`` (world; at most 8 planes), applied at the slice sample
     positions: a resampled sample outside contributes nothing, so a cut is resolved to one slice
@@ -87,7 +97,9 @@ device : str
 ``img.info`` holds ``intermediate`` (the base-plane premultiplied RGBA, numpy (Hb, Wb, 4), row ``v``
 along ``j'``, column ``u`` along ``i'``), ``warp_matrix`` (3x3, final pixel ``(col + 0.5, row + 0.5, 1)``
 to homogeneous base-plane pixel ``(u, v, 1)``), ``principal_axis`` (0, 1, 2 for x, y, z), ``shear``,
-``slice_length``, ``voxels`` (slice samples taken), ``kernel`` (the compositing kernel) and the
+``slice_length``, ``voxels`` (slice samples taken), ``kernel`` (the compositing kernel),
+``opacity_table`` (``size``, ``h``, ``tau_max``, ``bound`` of the table used, else None) with
+``opacity_error_bound`` (when a table was used) and the
 timings (``setup_seconds``: from the call to the compositing launch, the per-TF set-up included when
 it ran).
 """
@@ -626,10 +638,12 @@ def render_shearwarp(vol, tf, cam, **opt):
         # interleaved bands balance the threads with a few launches (CUDA: one thread per row)
         bands = Hb if device != "cpu" else (1 if threads <= 1 else min(Hb, 2 * threads))
         kernel = _kernel_module.composite_pre_kernel
+        flat_cls, flat_inter = classified.flatten(), inter.flatten()  # views: one index per texel / pixel
         tiles = _parallel.launch_tiles(
             wp, kernel, bands,
-            lambda off: [classified, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, w_table,
-                         0.0 if otab is None else otab["inv_h"], int(otab is not None), bands, off, inter, samples],
+            lambda off: [flat_cls, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, w_table,
+                         0.0 if otab is None else otab["inv_h"], int(otab is not None), bands, off, flat_inter,
+                         samples],
             device=device, threads=threads, tile=1)
     else:
         kernel = _kernel_module.composite_kernel

@@ -13,9 +13,12 @@ without clipping, bit for bit, one thread per band of interleaved rows (``v % ba
 per-slice shift, weights, scale and ray-length terms are hoisted out of the pixel loop, a
 perspective slice's pixels whose cell column lies in the visible run are found by bisection
 (``perspective_pixels``; the column is non-decreasing in ``u``) instead of tested one by one, and
-the perspective ray length is computed only where ``kappa > 0``. The per-sample work left is the
-exact arithmetic of the images: four ``vec4`` loads and three lerps, the ray length (a square root
-and a division), ``kappa c / kappa`` and ``exp`` (about a third of a sample's time).
+the perspective ray length is computed only where ``kappa > 0``, the stack and base plane are
+indexed flat and a sample reuses the previous sample's right texels as its left ones (two ``vec4``
+loads instead of four for consecutive pixels; the same values). The per-sample work left: the
+loads and three lerps, the ray length (a square root and a division), and either the exact
+``kappa c / kappa`` and ``exp`` (``use_table = 0``, bit for bit the general kernel) or the
+opacity-weight table (``kernels.compositing.composite_extinction_table``: ``opacity_tolerance``).
 ``warp_kernel``: one thread per final pixel, mapping it to the base plane with a 3x3 matrix (affine
 for orthographic, a homography for perspective) and sampling the intermediate image bilinearly.
 The shared ``@wp.func``s of ``warpvol.kernels`` do the classification and compositing. Clipping
@@ -25,7 +28,7 @@ planes and the crop box act at the slice sample positions (a sample outside cont
 import warp as wp
 
 from ..kernels.classification import TFParams, opacity, tf_eval
-from ..kernels.sampling import bilinear_vec4, bilinear_weighted
+from ..kernels.sampling import bilinear_vec4, bilinear_vec4_texels, bilinear_weighted
 from ..kernels.optical_models import composite_classified, composite_model, fold_extreme, projection_rgba
 from ..kernels.compositing import composite_extinction_table
 from ..kernels.constants import MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
@@ -424,10 +427,10 @@ def perspective_pixels(lam: float, base_u0: float, offset: float, ni: int, u_fir
 
 
 @wp.func
-def pre_row_orthographic(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpParams, shift: wp.array2d(dtype=int),
+def pre_row_orthographic(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, shift: wp.array2d(dtype=int),
                          frac: wp.array2d(dtype=float), urange: wp.array2d(dtype=int),
                          vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=float),
-                         inv_h: float, use_table: int, v: int, inter: wp.array2d(dtype=wp.vec4)) -> int:
+                         inv_h: float, use_table: int, v: int, inter: wp.array(dtype=wp.vec4)) -> int:
     """Base-plane row ``v`` of an orthographic pre-classified composite; returns the samples taken.
 
     The arithmetic and the visited pixels of ``composite_kernel`` (``sp.pre``, no clipping), with
@@ -436,7 +439,9 @@ def pre_row_orthographic(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPar
 
     Parameters
     ----------
-    classified, sp, shift, frac, urange, vrange, runs, inter
+    classified : wp.array(dtype=wp.vec4)
+        The permuted ``(kappa c, kappa)`` voxels, flat (``(k' nj' + j') ni' + i'``).
+    sp, shift, frac, urange, vrange, runs
         As for ``composite_kernel``.
     table, inv_h, use_table
         As for ``composite_pre_kernel``.
@@ -447,6 +452,7 @@ def pre_row_orthographic(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPar
     model = sp.model
     absorption = int(model == MODEL_ABSORPTION)
     last = float(table.shape[0] - 1)
+    pix = v * sp.width
     ni1 = sp.ni - 1
     count = int(0)
     opaque = int(0)
@@ -467,13 +473,29 @@ def pre_row_orthographic(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPar
             continue
         fx = frac[k, 0]
         sh = shift[k, 0]
+        row0 = (k * sp.nj + j0) * sp.ni
+        row1 = (k * sp.nj + j1) * sp.ni
+        # the texels of column `cached` (the previous sample's right column): reused when the next
+        # sample's left column is that one (consecutive pixels), so most samples load two texels
+        cached = int(-2)
+        c0 = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        c1 = wp.vec4(0.0, 0.0, 0.0, 0.0)
         for u in range(wp.max(urange[k, 0], run[0] - sh), wp.min(urange[k, 1], run[1] + 1 - sh) + 1):
-            acc = inter[v, u]
+            acc = inter[pix + u]
             if acc[3] >= term:
                 continue
             i0 = u + sh
+            i1 = wp.min(i0 + 1, ni1)
             count += 1
-            cls = bilinear_vec4(classified, k, i0, j0, wp.min(i0 + 1, ni1), j1, fx, fy)
+            a0 = c0
+            a1 = c1
+            if i0 != cached:
+                a0 = classified[row0 + i0]
+                a1 = classified[row1 + i0]
+            c0 = classified[row0 + i1]
+            c1 = classified[row1 + i1]
+            cached = i1
+            cls = bilinear_vec4_texels(a0, c0, a1, c1, fx, fy)
             if cls[3] <= 0.0:
                 continue
             if use_table != 0:
@@ -481,16 +503,16 @@ def pre_row_orthographic(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPar
             else:
                 acc = composite_model(acc, wp.vec3(cls[0], cls[1], cls[2]) / cls[3], opacity(cls[3] * length),
                                       model, 1)
-            inter[v, u] = acc
+            inter[pix + u] = acc
             if acc[3] >= term:
                 opaque += 1
     return count
 
 
 @wp.func
-def pre_row_perspective(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpParams, urange: wp.array2d(dtype=int),
+def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, urange: wp.array2d(dtype=int),
                         vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=float),
-                        inv_h: float, use_table: int, v: int, inter: wp.array2d(dtype=wp.vec4)) -> int:
+                        inv_h: float, use_table: int, v: int, inter: wp.array(dtype=wp.vec4)) -> int:
     """Base-plane row ``v`` of a perspective pre-classified composite; returns the samples taken.
 
     The arithmetic and the visited pixels of ``composite_kernel`` (``sp.pre``, no clipping): per
@@ -501,7 +523,9 @@ def pre_row_perspective(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPara
 
     Parameters
     ----------
-    classified, sp, urange, vrange, runs, inter
+    classified : wp.array(dtype=wp.vec4)
+        The permuted ``(kappa c, kappa)`` voxels, flat (``(k' nj' + j') ni' + i'``).
+    sp, urange, vrange, runs
         As for ``composite_kernel``.
     table, inv_h, use_table
         As for ``composite_pre_kernel``.
@@ -512,6 +536,7 @@ def pre_row_perspective(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPara
     model = sp.model
     absorption = int(model == MODEL_ABSORPTION)
     last = float(table.shape[0] - 1)
+    pix = v * sp.width
     ni = sp.ni
     e0 = sp.eye[0]
     e1 = sp.eye[1]
@@ -543,15 +568,28 @@ def pre_row_perspective(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPara
         half = k == 0 or k == sp.nk - 1
         off = (1.0 - lam) * e0
         cols = perspective_pixels(lam, bu0, off, ni, urange[k, 0], urange[k, 1], run)
+        row0 = (k * sp.nj + j0) * ni
+        row1 = row0 + ni
+        cached = int(-2)  # as in pre_row_orthographic: the right texels of the previous sample
+        c0 = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        c1 = wp.vec4(0.0, 0.0, 0.0, 0.0)
         for u in range(cols[0], cols[1] + 1):
-            acc = inter[v, u]
+            acc = inter[pix + u]
             if acc[3] >= term:
                 continue
             pi = lam * (float(u) + bu0) + off
             i0 = wp.clamp(int(wp.floor(pi)), 0, ni - 2)
             fx = wp.clamp(pi - float(i0), 0.0, 1.0)
             count += 1
-            cls = bilinear_vec4(classified, k, i0, j0, i0 + 1, j1, fx, fy)
+            a0 = c0
+            a1 = c1
+            if i0 != cached:
+                a0 = classified[row0 + i0]
+                a1 = classified[row1 + i0]
+            c0 = classified[row0 + i0 + 1]
+            c1 = classified[row1 + i0 + 1]
+            cached = i0 + 1
+            cls = bilinear_vec4_texels(a0, c0, a1, c1, fx, fy)
             if cls[3] <= 0.0:
                 continue
             # World length of this ray between two slice planes: spacing_k / |cos|
@@ -563,25 +601,25 @@ def pre_row_perspective(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPara
                 acc = composite_extinction_table(acc, cls, seg, table, inv_h, last, absorption)
             else:
                 acc = composite_model(acc, wp.vec3(cls[0], cls[1], cls[2]) / cls[3], opacity(cls[3] * seg), model, 1)
-            inter[v, u] = acc
+            inter[pix + u] = acc
             if acc[3] >= term:
                 opaque += 1
     return count
 
 
 @wp.kernel
-def composite_pre_kernel(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpParams, shift: wp.array2d(dtype=int),
+def composite_pre_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, shift: wp.array2d(dtype=int),
                          frac: wp.array2d(dtype=float), urange: wp.array2d(dtype=int), vrange: wp.array2d(dtype=int),
                          runs: wp.array3d(dtype=int), table: wp.array(dtype=float), inv_h: float, use_table: int,
-                         bands: int, band_offset: int, inter: wp.array2d(dtype=wp.vec4), samples: wp.array(dtype=int)):
+                         bands: int, band_offset: int, inter: wp.array(dtype=wp.vec4), samples: wp.array(dtype=int)):
     """The pre-classified composite (``emission_absorption`` / ``absorption``, no clipping): one
     thread per band of base-plane rows ``v = band, band + bands, ...``, each composited over every
     slice as ``composite_kernel`` does, bit for bit.
 
     Parameters
     ----------
-    classified : wp.array3d(dtype=wp.vec4)
-        The permuted ``(kappa c, kappa)`` voxels.
+    classified : wp.array(dtype=wp.vec4)
+        The permuted ``(kappa c, kappa)`` voxels, flat (``(k' nj' + j') ni' + i'``: one index per texel).
     sp : ShearWarpParams
         The per-render settings and geometry.
     shift, frac, urange, vrange, runs
@@ -596,15 +634,15 @@ def composite_pre_kernel(classified: wp.array3d(dtype=wp.vec4), sp: ShearWarpPar
         The number of bands (rows ``v`` with ``v % bands == band`` form a band).
     band_offset : int
         The launch's first band.
-    inter : wp.array2d(dtype=wp.vec4)
-        ``(Hb, Wb)`` base-plane premultiplied pixels (written).
+    inter : wp.array(dtype=wp.vec4)
+        ``Hb Wb`` base-plane premultiplied pixels, flat ``v Wb + u`` (written).
     samples : wp.array(dtype=int)
         ``(Hb,)`` slice samples taken per row.
     """
     band = wp.tid() + band_offset
     for v in range(band, sp.height, bands):
         for u in range(sp.width):
-            inter[v, u] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+            inter[v * sp.width + u] = wp.vec4(0.0, 0.0, 0.0, 0.0)
         if sp.perspective == 0:
             samples[v] = pre_row_orthographic(classified, sp, shift, frac, urange, vrange, runs, table, inv_h,
                                               use_table, v, inter)
