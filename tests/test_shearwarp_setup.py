@@ -151,3 +151,35 @@ def test_only_the_principal_axis_stack_is_kept():
     assert vol._derived[key][1] is unheld()  # no one holds it: rebuilt in place
     assert [k for k in vol._derived if isinstance(k, tuple) and k[0] == "shearwarp_classified"] == [
         ("shearwarp_classified", c, "cpu")]
+
+
+def test_classify_blocks_equal_rows():
+    """Reference: ``classify_rows_kernel`` (one thread per row). For principal axis y the stack is built
+    by ``classify_blocks_kernel`` (blocks of 16 rows neighbouring in x); x = 37 gives two full blocks
+    and a partial one. Stack, first and last columns are identical (tolerance 0: the same per-voxel
+    classification), with NaN voxels, for 1 and 3 threads."""
+    from warpvol.renderers import shearwarp_setup_kernel as setup
+
+    wp = _device.warp()
+    vol = nan_blob((9, 11, 37))
+    field, mask, vshape = sw._source_arrays(wp, vol, "cpu")
+    _, _, order = sw._permutation(1)
+    nk, nj, ni = (vol.shape[a] for a in order)
+    tfp = scene_params.tf_params(wp, TF_STEP, "cpu")
+    ends, closed, count = sw._positive_set(wp, TF_STEP, "cpu")
+    gm = wp.zeros((1, 1, 1), dtype=float)
+    ref = [wp.empty((nk, nj, ni), dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
+    wp.launch(setup.classify_rows_kernel, dim=nk * nj, inputs=[field, mask, vshape, 1, gm, tfp, ends, closed, count, 1,
+                                                             nj, 0], outputs=ref, device="cpu")
+    f, l_ = ref[1].numpy(), ref[2].numpy()
+    assert (f > 0).any() and (l_ < ni - 1).any() and (l_ < 0).any()  # rows with transparent ends, empty rows
+    blocks = -(-nj // setup.CLASSIFY_BLOCK) * nk
+    for tile in (blocks, 2):
+        got = [wp.empty((nk, nj, ni), dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
+        for off in range(0, blocks, tile):
+            wp.launch(setup.classify_blocks_kernel, dim=min(tile, blocks - off),
+                      inputs=[field, mask, vshape, 1, gm, tfp, ends, closed, count, 1, off], outputs=got, device="cpu")
+        for a, b in zip(got, ref):
+            np.testing.assert_array_equal(a.numpy(), b.numpy())
+    stack, _ = sw._permuted_classified(wp, vol, TF_STEP, 1, "cpu", 3)
+    np.testing.assert_array_equal(stack.numpy(), ref[0].numpy())

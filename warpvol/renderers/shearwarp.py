@@ -136,6 +136,7 @@ OPTIONS = _options.table(
                            "projections classify their result"})
 _PROJECTIONS = _models.projections(MODELS)
 _EPS = 1e-9
+_BLOCK = 16  # shearwarp_setup_kernel.CLASSIFY_BLOCK
 _lock = threading.RLock()
 
 
@@ -364,7 +365,8 @@ def _permuted_arrays(wp, vol, c, device, threads):
 def _permuted_classified(wp, vol, tf, c, device, threads):
     """Pre-classified ``(kappa c, kappa)`` voxels in ``[k', j', i']`` order and their visible runs.
 
-    Built by ``classify_rows_kernel`` straight from the volume (no unpermuted or numpy copy), for
+    Built by ``classify_rows_kernel`` (``classify_blocks_kernel`` for ``c = 1``) straight from the
+    volume (no unpermuted or numpy copy), for
     the principal axis the view needs; the most recent TF per axis is kept. The runs ``(nk', nj' - 1,
     2)`` are the first and last 2x2 cell of each cell row holding a voxel with ``kappa > 0``.
     """
@@ -396,11 +398,19 @@ def _permuted_classified(wp, vol, tf, c, device, threads):
     w_ends, w_closed, count = _positive_set(wp, tf, device)
     if graded:
         count = -1  # the gradient terms may be a table: classify every voxel
-    _parallel.launch_tiles(
-        wp, _setup.classify_rows_kernel, nk * nj,
-        lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, w_ends, w_closed, count, c, nj, off, out,
-                     first, last],
-        device=device, threads=threads, tile=_row_tile(nk * nj, threads))
+    if c != 1:  # c = 2: i' is the volume's x; c = 0: a row's voxels lie nx apart and the tile's rows follow in x
+        _parallel.launch_tiles(
+            wp, _setup.classify_rows_kernel, nk * nj,
+            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, w_ends, w_closed, count, c, nj, off,
+                         out, first, last],
+            device=device, threads=threads, tile=_row_tile(nk * nj, threads))
+    else:  # c = 1: a row's voxels lie a z plane apart; blocks of rows that are neighbours in x
+        blocks = -(-nj // _BLOCK) * nk
+        _parallel.launch_tiles(
+            wp, _setup.classify_blocks_kernel, blocks,
+            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, w_ends, w_closed, count, c, off,
+                         out, first, last],
+            device=device, threads=threads, tile=_row_tile(blocks, threads))
     # cell p covers columns p, p + 1: the first visible cell holds column f - 1 or f, the last column l or l - 1
     f, l_ = first.numpy(), last.numpy()
     f = np.minimum(f[:, :-1], f[:, 1:])

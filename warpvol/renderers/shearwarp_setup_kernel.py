@@ -5,7 +5,10 @@ axis with its transparent runs marked. These kernels build that state straight f
 its own ``(z, y, x)`` order, one thread per voxel row ``(k', j')`` of the permuted stack, so that no
 permuted copy is made in numpy and only the stack the view needs is built:
 
-- ``classify_rows_kernel``: the pre-classified stack ``(kappa c, kappa)[k', j', i']`` and per voxel
+- ``classify_rows_kernel`` (``classify_blocks_kernel`` for principal axis y, whose rows run along z:
+  blocks of 16 rows that are neighbours in x, so that each cache line read serves 16 rows and each
+  page 16 voxels; for principal axis x, where a row's voxels lie only ``nx`` apart, blocks were
+  slower than rows): the pre-classified stack ``(kappa c, kappa)[k', j', i']`` and per voxel
   row the first and last column with ``kappa > 0`` (a bilinear or nearest sample of a cell whose four
   voxels all have ``kappa = 0`` is exactly 0 and composites to nothing, so cell runs built from these
   columns skip only samples that change nothing);
@@ -179,6 +182,80 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
             hi = i
     first[k, j] = lo
     last[k, j] = hi
+
+
+
+#: Rows per block of ``classify_blocks_kernel``: 16 float32 voxels fill a 64-byte cache line.
+CLASSIFY_BLOCK = wp.constant(16)
+
+
+@wp.kernel
+def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
+                           has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams,
+                           ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, c: int,
+                           block_offset: int, out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int),
+                           last: wp.array2d(dtype=int)):
+    """``classify_rows_kernel`` for principal axes ``c = 0, 1`` (where ``i'`` is not the volume's
+    contiguous x axis), one thread per block of up to ``CLASSIFY_BLOCK`` rows that are neighbours in x:
+    rows ``(k', j' .. j' + 15)`` for ``c = 1`` (``j' = x``), ``(k' .. k' + 15, j')`` for ``c = 0``
+    (``k' = x``). The block walks ``i'`` once and reads, per step, the rows' voxels from one cache
+    line (a row alone reads one voxel per line). Each voxel is classified as there (bit for bit);
+    ``first`` / ``last`` are kept in their arrays.
+
+    Parameters
+    ----------
+    field, mask, shape, has_invalid, gmag, tf, ends, closed, count, out, first, last
+        As for ``classify_rows_kernel``.
+    c : int
+        The principal axis, 0 or 1.
+    block_offset : int
+        The tile's first block: ``b = q nk' + k'`` (``c = 1``: ``j' = 16 q``) or ``b = q nj' + j'``
+        (``c = 0``: ``k' = 16 q``).
+    """
+    b = wp.tid() + block_offset
+    nk = out.shape[0]
+    nj = out.shape[1]
+    ni = out.shape[2]
+    k = int(0)
+    j = int(0)
+    dk = int(0)
+    dj = int(0)
+    rows = int(0)
+    if c == 1:
+        q = b // nk
+        k = b - q * nk
+        j = q * CLASSIFY_BLOCK
+        dj = 1
+        rows = wp.min(CLASSIFY_BLOCK, nj - j)
+    else:
+        q = b // nj
+        j = b - q * nj
+        k = q * CLASSIFY_BLOCK
+        dk = 1
+        rows = wp.min(CLASSIFY_BLOCK, nk - k)
+    row = source_row(c, k, j, shape)  # voxel (k', j', 0); the block's rows follow at +1 in x
+    for g in range(rows):
+        first[k + g * dk, j + g * dj] = ni
+        last[k + g * dk, j + g * dj] = -1
+    for i in range(ni):
+        base = row[0] + i * row[1]
+        for g in range(rows):
+            n = base + g
+            kk = k + g * dk
+            jj = j + g * dj
+            value = wp.vec4(0.0, 0.0, 0.0, 0.0)
+            if has_invalid == 0 or mask[n] != wp.uint8(0):
+                x = field[n]
+                if count < 0:
+                    s = source_index(c, kk, jj, i)
+                    value = classify_extinction_voxel(tf, x, gmag, s[0], s[1], s[2])
+                elif tf_positive_on(ends, closed, count, x, x) != 0:
+                    value = classify_extinction_voxel(tf, x, gmag, 0, 0, 0)
+            out[kk, jj, i] = value
+            if value[3] > 0.0:
+                if first[kk, jj] == ni:
+                    first[kk, jj] = i
+                last[kk, jj] = i
 
 
 @wp.kernel
