@@ -447,6 +447,8 @@ def pre_row_orthographic(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParam
         As for ``composite_pre_kernel``.
     v : int
         The base-plane row.
+    inter : wp.array(dtype=wp.vec4)
+        The base-plane pixels, flat ``v Wb + u``.
     """
     term = sp.termination
     model = sp.model
@@ -531,6 +533,8 @@ def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams
         As for ``composite_pre_kernel``.
     v : int
         The base-plane row.
+    inter : wp.array(dtype=wp.vec4)
+        The base-plane pixels, flat ``v Wb + u``.
     """
     term = sp.termination
     model = sp.model
