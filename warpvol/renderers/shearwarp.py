@@ -24,7 +24,9 @@ the final image (lecture, Kapitel 11.4):
    validity only. The common frame (pre-classified, an integrating model, no clipping) runs a
    specialised kernel, ``composite_pre_kernel``: the same arithmetic on the same pixels (bit-identical,
    ``info["kernel"]`` names the kernel), with the per-slice terms hoisted, a perspective slice's
-   visible pixels found by bisection and one launch per band of interleaved rows (2 per thread).
+   visible pixels found by bisection, the texels of one sample reused by the next and one launch
+   per band of interleaved rows (2 per thread); by default it takes the opacity from a table
+   (``opacity_tolerance``, a stated bound), with ``opacity_tolerance=None`` bit for bit.
    Opacity is corrected to the sheared path: each slice stands for
    the world length between two slice planes, ``l = spacing_k' / |cos theta|`` (``theta`` the
    angle between the ray and the principal axis), half of it for the first and last slice, whose
@@ -73,6 +75,14 @@ interpolation : {"trilinear", "nearest"}
     colours (``ValueError`` naming raycast, slicing2d, slicing3d).
 early_termination : float or None
     Default 0.99 for emission_absorption / absorption (alpha error bound ``1 - 0.99``); None = off.
+opacity_tolerance : float or None
+    Default ``1e-6`` (``1e-6`` to ``1e-2``): the pre-classified composite (``composite_pre_kernel``)
+    takes each sample's opacity weight ``l G(tau)``, ``G(tau) = (1 - exp(-tau)) / tau``, from a
+    linearly interpolated table (``opacity_table.py``) instead of an ``exp`` and three divisions by
+    ``kappa``; per sample the opacity, and the premultiplied colour per unit colour, are within
+    ``info["opacity_error_bound"]`` (<= the tolerance) of the exact kernel's, so a pixel of ``N``
+    samples within about ``N`` times that. ``None``: the exact ``exp`` (bit-identical to the
+    general kernel). Frames on the general kernel (``post``, clipping) are exact.
 clip_planes : sequence of (point, normal) or None
     Keep ``(x - point) . normal >= 0`` (world; at most 8 planes), applied at the slice sample
     positions: a resampled sample outside contributes nothing, so a cut is resolved to one slice
@@ -87,7 +97,9 @@ device : str
 ``img.info`` holds ``intermediate`` (the base-plane premultiplied RGBA, numpy (Hb, Wb, 4), row ``v``
 along ``j'``, column ``u`` along ``i'``), ``warp_matrix`` (3x3, final pixel ``(col + 0.5, row + 0.5, 1)``
 to homogeneous base-plane pixel ``(u, v, 1)``), ``principal_axis`` (0, 1, 2 for x, y, z), ``shear``,
-``slice_length``, ``voxels`` (slice samples taken), ``kernel`` (the compositing kernel) and the
+``slice_length``, ``voxels`` (slice samples taken), ``kernel`` (the compositing kernel),
+``opacity_table`` (``size``, ``h``, ``tau_max``, ``bound`` of the table used, else None) with
+``opacity_error_bound`` (when a table was used) and the
 timings (``setup_seconds``: from the call to the compositing launch, the per-TF set-up included when
 it ran).
 """
@@ -109,16 +121,22 @@ from .registry import MethodSpec, register_method
 from . import options as _options
 from . import shearwarp_kernel as _kernel_module
 from . import shearwarp_setup_kernel as _setup
+from . import opacity_table as _opacity_table
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
 CLASSIFICATIONS = ("post", "pre")
 OPTIONS = _options.table(
     "interpolation", "early_termination", "clip_planes", "crop", "threads", "device",
+    opacity_tolerance=_options.Option(
+        _opacity_table.DEFAULT_OPACITY_TOLERANCE, check=_opacity_table.check_tolerance,
+        doc="pre-classified composite: largest per-sample opacity error of the opacity-weight table "
+            "(1e-6 to 1e-2); None: the exact exp per sample"),
     classification={"default": _options.AUTO, "choices": CLASSIFICATIONS,
                     "doc": "'pre' (the default, as Lacroute & Levoy resample the classified volume) or 'post'; "
                            "projections classify their result"})
 _PROJECTIONS = _models.projections(MODELS)
 _EPS = 1e-9
+_BLOCK = 16  # shearwarp_setup_kernel.CLASSIFY_BLOCK
 _lock = threading.RLock()
 
 
@@ -154,6 +172,10 @@ def resolve_options(vol, cam, options):
             raise ValueError(f"option 'early_termination' applies to models emission_absorption, absorption, "
                              f"not to model {model!r}")
         opt["early_termination"] = None
+        if "opacity_tolerance" in explicit and opt["opacity_tolerance"] is not None:
+            raise ValueError(f"option 'opacity_tolerance' applies to models emission_absorption, absorption, "
+                             f"not to model {model!r}")
+        opt["opacity_tolerance"] = None
     elif opt["early_termination"] is _options.AUTO:
         opt["early_termination"] = _options.DEFAULT_TERMINATION
     if opt["classification"] not in CLASSIFICATIONS:
@@ -343,7 +365,8 @@ def _permuted_arrays(wp, vol, c, device, threads):
 def _permuted_classified(wp, vol, tf, c, device, threads):
     """Pre-classified ``(kappa c, kappa)`` voxels in ``[k', j', i']`` order and their visible runs.
 
-    Built by ``classify_rows_kernel`` straight from the volume (no unpermuted or numpy copy), for
+    Built by ``classify_rows_kernel`` (``classify_blocks_kernel`` for ``c = 1``) straight from the
+    volume (no unpermuted or numpy copy), for
     the principal axis the view needs; the most recent TF per axis is kept. The runs ``(nk', nj' - 1,
     2)`` are the first and last 2x2 cell of each cell row holding a voxel with ``kappa > 0``.
     """
@@ -375,11 +398,19 @@ def _permuted_classified(wp, vol, tf, c, device, threads):
     w_ends, w_closed, count = _positive_set(wp, tf, device)
     if graded:
         count = -1  # the gradient terms may be a table: classify every voxel
-    _parallel.launch_tiles(
-        wp, _setup.classify_rows_kernel, nk * nj,
-        lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, w_ends, w_closed, count, c, nj, off, out,
-                     first, last],
-        device=device, threads=threads, tile=_row_tile(nk * nj, threads))
+    if c != 1:  # c = 2: i' is the volume's x; c = 0: a row's voxels lie nx apart and the tile's rows follow in x
+        _parallel.launch_tiles(
+            wp, _setup.classify_rows_kernel, nk * nj,
+            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, w_ends, w_closed, count, c, nj, off,
+                         out, first, last],
+            device=device, threads=threads, tile=_row_tile(nk * nj, threads))
+    else:  # c = 1: a row's voxels lie a z plane apart; blocks of rows that are neighbours in x
+        blocks = -(-nj // _BLOCK) * nk
+        _parallel.launch_tiles(
+            wp, _setup.classify_blocks_kernel, blocks,
+            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, w_ends, w_closed, count, c, off,
+                         out, first, last],
+            device=device, threads=threads, tile=_row_tile(blocks, threads))
     # cell p covers columns p, p + 1: the first visible cell holds column f - 1 or f, the last column l or l - 1
     f, l_ = first.numpy(), last.numpy()
     f = np.minimum(f[:, :-1], f[:, 1:])
@@ -510,6 +541,19 @@ def transparent_runs(wp, vol, tf, c, use_tf, device, threads):
 
 # --- the method ------------------------------------------------------------------------------------
 
+def _weight_table(wp, tolerance, device):
+    """The opacity-weight table of ``tolerance`` on ``device`` (a 2-entry dummy for ``None``), cached."""
+    key = (tolerance, device)
+    with _lock:
+        if key not in _tables:
+            nodes = np.ones(2, np.float32) if tolerance is None else _opacity_table.build(tolerance)["nodes"]
+            _tables[key] = wp.array(nodes, dtype=float, device=device)
+        return _tables[key]
+
+
+_tables = {}
+
+
 def _pre_composite(sp, pre, projection):
     """Whether ``composite_pre_kernel`` composites this frame: pre-classified, an integrating model
     and no clipping (else the general ``composite_kernel``; both give the same pixels)."""
@@ -590,6 +634,9 @@ def render_shearwarp(vol, tf, cam, **opt):
     Hb, Wb = sp.height, sp.width
     inter = wp.empty((Hb, Wb), dtype=wp.vec4, device=device)
     fast = _pre_composite(sp, pre, projection)
+    tol = opt["opacity_tolerance"] if fast else None
+    otab = None if tol is None else _opacity_table.build(tol)
+    w_table = _weight_table(wp, tol, device)
     flat = (1, 1) if fast else (Hb, Wb)  # the pre-classified kernel writes no scalar planes
     inter_s = wp.empty(flat, dtype=float, device=device)
     inter_m = wp.empty(flat, dtype=float, device=device)
@@ -601,9 +648,12 @@ def render_shearwarp(vol, tf, cam, **opt):
         # interleaved bands balance the threads with a few launches (CUDA: one thread per row)
         bands = Hb if device != "cpu" else (1 if threads <= 1 else min(Hb, 2 * threads))
         kernel = _kernel_module.composite_pre_kernel
+        flat_cls, flat_inter = classified.flatten(), inter.flatten()  # views: one index per texel / pixel
         tiles = _parallel.launch_tiles(
             wp, kernel, bands,
-            lambda off: [classified, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, bands, off, inter, samples],
+            lambda off: [flat_cls, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, w_table,
+                         0.0 if otab is None else otab["inv_h"], int(otab is not None), bands, off, flat_inter,
+                         samples],
             device=device, threads=threads, tile=1)
     else:
         kernel = _kernel_module.composite_kernel
@@ -658,6 +708,9 @@ def render_shearwarp(vol, tf, cam, **opt):
         info["intermediate_scalar"] = np.where(inter_m.numpy() > 0, inter_s.numpy(), np.nan).astype(np.float32)
     if opt["early_termination"] is not None:
         info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
+    info["opacity_table"] = None if otab is None else {k: otab[k] for k in ("size", "h", "tau_max", "bound")}
+    if otab is not None:
+        info["opacity_error_bound"] = otab["bound"]
     return Image(rgba.numpy().reshape(shape + (4,)),
                  scalar=scalar.numpy().reshape(shape) if projection else None, info=info)
 
