@@ -402,12 +402,29 @@ def step_table_lookup(st: StepTableParams, s: float) -> wp.vec4:
         ``(r alpha, g alpha, b alpha, alpha)`` of a full step, or the node with ``alpha = -1`` of a
         cell marked for exact classification.
     """
+    return step_table_lookup_in(st, st.cells, s)
+
+
+@wp.func
+def step_table_lookup_in(st: StepTableParams, cells: wp.array(dtype=wp.vec4), s: float) -> wp.vec4:
+    """``step_table_lookup`` reading the nodes from ``cells``, the array ``st.cells`` (the same value
+    bit for bit; a kernel argument has a compile-time stride, see ``sampling.sample_scalar_in``).
+
+    Parameters
+    ----------
+    st : StepTableParams
+        The step table (``size >= 2``).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells``.
+    s : float
+        The scalar (not NaN).
+    """
     x = clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
     i = wp.max(wp.min(int(x), st.size - 2), 0)  # max: no negative-index wrap on the loads
-    node = st.cells[2 * i]
+    node = cells[2 * i]
     if st.has_exact != 0 and node[3] < 0.0:
         return node
-    return node + (x - float(i)) * st.cells[2 * i + 1]
+    return node + (x - float(i)) * cells[2 * i + 1]
 
 
 @wp.func

@@ -15,8 +15,8 @@ decided here:
 
 import warp as wp
 
-from .classification import (StepTableParams, TFParams, extinction, opacity, step_table_lookup, tf_eval,
-                             tf_eval_gradient)
+from .classification import (StepTableParams, TFParams, extinction, opacity, step_table_lookup, step_table_lookup_in,
+                             tf_eval, tf_eval_gradient)
 from .compositing import composite_back_to_front, composite_front_to_back, composite_premultiplied
 from .constants import MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
 
@@ -104,10 +104,46 @@ def composite_post_sample(acc: wp.vec4, tf: TFParams, st: StepTableParams, s: fl
     front_to_back : int
         Nonzero: samples arrive front to back (behind ``acc``); 0: back to front.
     """
+    return composite_post_sample_in(acc, tf, st, st.cells, s, m, length, full, model, front_to_back)
+
+
+@wp.func
+def composite_post_sample_in(acc: wp.vec4, tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.vec4), s: float,
+                             m: float, length: float, full: int, model: int, front_to_back: int) -> wp.vec4:
+    """``composite_post_sample`` with the step table's nodes read from ``cells`` (``st.cells``, a
+    kernel argument: ``classification.step_table_lookup_in``); the same value bit for bit.
+
+    A full segment (``full``: length exactly the step) of solid material (``m == 1``) takes its
+    premultiplied colour and opacity from the step table when there is one and its cell is not
+    marked exact; every other sample classifies exactly (``composite_classified``).
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The pixel's premultiplied colour and opacity so far.
+    tf : TFParams
+        The transfer function (``warpvol.renderers.scene_params.tf_params``).
+    st : StepTableParams
+        The step table for the method's step (``size == 0``: none).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells``.
+    s : float
+        The reconstructed scalar.
+    m : float
+        The material fraction, in [0, 1]; ``m <= 0`` leaves ``acc`` unchanged.
+    length : float
+        The path length the sample stands for, in world units.
+    full : int
+        Nonzero when ``length`` is exactly the step the table was built for.
+    model : int
+        ``MODEL_EMISSION_ABSORPTION`` or ``MODEL_ABSORPTION``.
+    front_to_back : int
+        Nonzero: samples arrive front to back (behind ``acc``); 0: back to front.
+    """
     if m == 1.0 and st.size > 0 and full != 0:
         # No test for a transparent entry: compositing zeros leaves acc exactly as it is, and the
         # branch would be mispredicted at every material boundary
-        seg = step_table_lookup(st, s)
+        seg = step_table_lookup_in(st, cells, s)
         if seg[3] >= 0.0:  # else a cell marked for exact classification
             if model == MODEL_ABSORPTION:
                 seg = wp.vec4(0.0, 0.0, 0.0, seg[3])

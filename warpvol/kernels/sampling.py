@@ -158,6 +158,32 @@ def sample_scalar(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec2:
     wp.vec2
         ``(s, m)``; ``(0, 0)`` where every voxel of the cell is invalid.
     """
+    return sample_scalar_in(vol, vol.field_flat, p, interpolation)
+
+
+@wp.func
+def sample_scalar_in(vol: VolumeParams, f: wp.array(dtype=float), p: wp.vec3, interpolation: int) -> wp.vec2:
+    """``sample_scalar`` reading the trilinear corners from ``f``, the memory of ``vol.field_flat``
+    (the same value bit for bit). A kernel that takes the field as an array argument of its own
+    passes it here: Warp specialises a launch whose array arguments are contiguous to a compile-time
+    element stride, where a struct's array keeps its stride in memory (a multiply per load).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field and its placement (``warpvol.renderers.scene_params.volume_params``).
+    f : wp.array(dtype=float)
+        ``vol.field_flat`` (the same array).
+    p : wp.vec3
+        Continuous voxel index ``(i, j, k)``, clamped to the grid (``world_to_index``).
+    interpolation : int
+        ``INTERP_TRILINEAR`` or ``INTERP_NEAREST`` (``warpvol.kernels.constants``).
+
+    Returns
+    -------
+    wp.vec2
+        ``(s, m)``; ``(0, 0)`` where every voxel of the cell is invalid.
+    """
     corner = sample_corner(vol, p, interpolation)
     i0 = corner[0]
     j0 = corner[1]
@@ -177,7 +203,6 @@ def sample_scalar(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec2:
     dj = wp.max(vol.row_stride, 1)
     dk = wp.max(vol.slice_stride, 1)
     b = wp.max(k0 * dk + j0 * dj + i0, 0)
-    f = vol.field_flat
     if vol.has_invalid == 0:
         c00 = blend(f[b], f[b + 1], fx)
         c10 = blend(f[b + dj], f[b + dj + 1], fx)

@@ -466,8 +466,8 @@ def render_brick(vol, tf, cam, opt, brick):
         kernel = _composite_module.raycast_composite_kernel
         lookup = cell_lookup(vol, float(opt["step"]), int(opt["macrocell_size"]))
         march = ("lookup" if lookup else "walk") if mode == constants.SKIP_EMPTY_FLAGS else "none"
-        pixels = pixel_order(wp, cam.width, rows, device)
-        inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, rgba, samples]
+        pixels = pixel_order(wp, cam.width, rows, device, _tile_size(cam, threads) if device == "cpu" else None)
+        inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, vp.field_flat, st.cells, rgba, samples]
     elif _shaded_only(opt, brick, vol) and not graded:
         kernel = _shaded_kernel_module.raycast_shaded_kernel
         inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, rgba, samples]
@@ -733,11 +733,17 @@ PIXEL_ORDER_MAX = 65535
 _PIXEL_ORDER = {}
 
 
-def pixel_order(wp, width, rows, device):
+def pixel_order(wp, width, rows, device, tile=None):
     """The visiting order of ``raycast_composite_kernel``, ``row * 65536 + col`` per ray
     (``geometry.pixel_in_blocks`` squares of :data:`RAY_BLOCK`), built by ``pixel_order_kernel`` once per
-    image width, rows, block and device (the last four kept: 4 bytes per pixel). Computed per ray, its four
+    image width, rows, block, tile and device (the last four kept: 4 bytes per pixel). Computed per ray, its four
     integer divisions took half of the kernel's ray set-up (111 -> 60 ns a ray).
+
+    With ``tile`` (rays per tile of ``launch_tiles``, whole bands of ``RAY_BLOCK`` rows) the bands are
+    interleaved: tile ``t`` of ``T`` casts bands ``t, t + T, t + 2T, ...``, spread over the image, so the
+    tiles cost about the same and the threads finish a frame together (in band order the tiles of the
+    rows that miss the volume cost nearly nothing and those through its middle the most, and the thread
+    that draws the last heavy one ends the frame alone). The image does not depend on the order.
 
     Parameters
     ----------
@@ -749,20 +755,28 @@ def pixel_order(wp, width, rows, device):
         The rows ``[r0, r1)`` cast.
     device : str
         The Warp device.
+    tile : int, optional
+        Rays per tile (a multiple of ``RAY_BLOCK * width``); default: bands in order.
 
     Returns
     -------
     warp.array(dtype=int)
         ``(r1 - r0) * width`` packed pixels.
     """
-    key = (device, int(width), int(rows[0]), int(rows[1]), int(RAY_BLOCK))
+    band = int(RAY_BLOCK) * int(width)
+    count = (int(rows[1]) - int(rows[0])) * int(width)
+    tiles = 1 if tile is None or tile % band != 0 else -(-count // int(tile))
+    key = (device, int(width), int(rows[0]), int(rows[1]), int(RAY_BLOCK), tiles)
     order = _PIXEL_ORDER.get(key)
     if order is None:
-        count = (key[3] - key[2]) * key[1]
         order = wp.empty(count, dtype=int, device=device)
         _device.load_module(_composite_module.pixel_order_kernel.module, device)  # a shipped object, if one matches
         wp.launch(_composite_module.pixel_order_kernel, dim=count, inputs=[key[2], key[3] - key[2], key[1], key[4],
                                                                           order], device=device)
+        if tiles > 1:
+            bands = np.split(order.numpy(), np.arange(band, count, band))  # the last one may be shorter
+            order = wp.array(np.concatenate([bands[b] for t in range(tiles) for b in range(t, len(bands), tiles)]),
+                             dtype=int, device=device)
         while len(_PIXEL_ORDER) >= 4:
             _PIXEL_ORDER.pop(next(iter(_PIXEL_ORDER)))
         _PIXEL_ORDER[key] = order

@@ -15,8 +15,8 @@ from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_containing, cell_index, cell_of,
                                   cell_walk_direction, cell_walk_exits, cell_walk_step)
-from ..kernels.optical_models import composite_post_sample
-from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar
+from ..kernels.optical_models import composite_post_sample_in
+from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in
 from .raycast_kernel import RayParams, ray_interval
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -26,7 +26,8 @@ wp.set_module_options({"enable_backward": False})
 @wp.kernel
 def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, pixels: wp.array(dtype=int),
-                             lookup: int, out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
+                             lookup: int, field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4),
+                             out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
 
@@ -76,6 +77,12 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         integer divisions took half of the ray set-up).
     lookup : int
         Nonzero: each segment looks its macro cell up (``cell_containing``); 0: the walk.
+    field : wp.array(dtype=float)
+        ``vol.field_flat``, and ``cells`` ``st.cells``, as arguments of their own: Warp gives a
+        launch whose array arguments are contiguous a compile-time element stride, where an array
+        in a struct keeps its stride in memory (one multiply per load: eight per trilinear sample).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells``.
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
@@ -177,22 +184,22 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                 exits = exits2
                 t_exit = t_exit2
                 cell_empty = empty2
-                sm1 = sample_scalar(vol, p, rp.interpolation)
-                sm2 = sample_scalar(vol, p2, rp.interpolation)
+                sm1 = sample_scalar_in(vol, field, p, rp.interpolation)
+                sm2 = sample_scalar_in(vol, field, p2, rp.interpolation)
                 samples += 1
-                acc = composite_post_sample(acc, tf, st, sm1[0], sm1[1], length, 1, model, 1)
+                acc = composite_post_sample_in(acc, tf, st, cells, sm1[0], sm1[1], length, 1, model, 1)
                 if acc[3] >= rp.termination:
                     break
                 samples += 1
-                acc = composite_post_sample(acc, tf, st, sm2[0], sm2[1], end2 - start2, 1, model, 1)
+                acc = composite_post_sample_in(acc, tf, st, cells, sm2[0], sm2[1], end2 - start2, 1, model, 1)
                 if acc[3] >= rp.termination:
                     break
                 j += 2
                 continue
-        sm = sample_scalar(vol, p, rp.interpolation)
+        sm = sample_scalar_in(vol, field, p, rp.interpolation)
         samples += 1
         full = int(start >= t_in and end <= t_out)
-        acc = composite_post_sample(acc, tf, st, sm[0], sm[1], length, full, model, 1)
+        acc = composite_post_sample_in(acc, tf, st, cells, sm[0], sm[1], length, full, model, 1)
         if acc[3] >= rp.termination:
             break
         j += 1
