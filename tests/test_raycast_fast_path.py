@@ -237,6 +237,25 @@ def test_pixel_order_visits_each_pixel_once_in_squares(width, height, block, mon
     assert np.all(rows[:b * width] < b)  # the first band holds the first block rows
 
 
+@pytest.mark.parametrize("width, height, tile_bands", [(37, 48, 2), (20, 45, 1), (16, 8, 1)])
+def test_pixel_order_interleaves_bands_over_tiles(width, height, tile_bands):
+    # With a tile (launch_tiles' rays per tile, whole bands of RAY_BLOCK rows) tile t of T casts bands
+    # t, t + T, ... (closed form), each band's rays in the order of the band order; still a bijection
+    from warpvol import _device
+    wp, block = _device.warp(), raycast.RAY_BLOCK
+    band = block * width
+    plain = raycast.pixel_order(wp, width, (0, height), "cpu").numpy()
+    packed = raycast.pixel_order(wp, width, (0, height), "cpu", tile_bands * band).numpy()
+    assert np.array_equal(np.sort(packed), np.sort(plain))  # each pixel once
+    bands = [plain[b * band:(b + 1) * band] for b in range(-(-height // block))]
+    tiles = -(-len(bands) // tile_bands)
+    expected = np.concatenate([bands[b] for t in range(tiles) for b in range(t, len(bands), tiles)])
+    assert np.array_equal(packed, expected)
+    sizes = [len(b) for b in bands]
+    order = [b for t in range(tiles) for b in range(t, len(bands), tiles)]
+    assert np.array_equal((packed >> 16) // block, np.repeat(order, [sizes[b] for b in order]))  # rows by band
+
+
 @pytest.mark.parametrize("voxels", [0.5, 1.0, 2.0, 3.0, 6.0])
 def test_runs_of_empty_cells_are_crossed_exactly(voxels, monkeypatch):
     # Small blobs far apart in 4-voxel cells: rays cross long runs of empty cells (crossed face by

@@ -121,7 +121,64 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
         t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
         cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
-    while j <= j_last:
+    done = bool(False)
+    while j <= j_last and not done:
+        if not looking and not cell_empty:
+            # The hot path: full segments in cells that are not empty, walking on across faces. A
+            # segment is composited exactly when the general iteration below would composite it (its
+            # midpoint's cell by the same walk, not empty) and in the same order, so the image is the
+            # same; four in one cell are sampled before the first is composited (more loads in flight).
+            # Partial segments, empty cells and the runs beyond them go to the general iteration
+            while True:
+                start = float(j) * h
+                end = float(j + 1) * h
+                if start < t_in or end > t_out:
+                    break
+                tm = 0.5 * (start + end)
+                while tm >= t_exit:
+                    c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+                if cell_empty:
+                    break
+                end2 = float(j + 2) * h
+                end3 = float(j + 3) * h
+                end4 = float(j + 4) * h
+                tm4 = 0.5 * (end3 + end4)
+                if end4 <= t_out and tm4 < t_exit:
+                    q1 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+                    q2 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end + end2)), rp.interpolation)
+                    q3 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end2 + end3)), rp.interpolation)
+                    q4 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm4), rp.interpolation)
+                    samples += 1
+                    acc = composite_post_sample_in(acc, tf, st, cells, q1[0], q1[1], end - start, 1, model, 1)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_post_sample_in(acc, tf, st, cells, q2[0], q2[1], end2 - end, 1, model, 1)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_post_sample_in(acc, tf, st, cells, q3[0], q3[1], end3 - end2, 1, model, 1)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_post_sample_in(acc, tf, st, cells, q4[0], q4[1], end4 - end3, 1, model, 1)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    j += 4
+                    continue
+                q = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+                samples += 1
+                acc = composite_post_sample_in(acc, tf, st, cells, q[0], q[1], end - start, 1, model, 1)
+                if acc[3] >= rp.termination:
+                    done = True
+                    break
+                j += 1
+            if done or j > j_last:
+                break
         start = float(j) * h
         end = float(j + 1) * h
         a = max_finite(start, t_in)
