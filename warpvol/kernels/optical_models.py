@@ -17,7 +17,8 @@ import warp as wp
 
 from .classification import (StepTableParams, TFParams, extinction, opacity, step_table_lookup, step_table_lookup_in,
                              tf_eval, tf_eval_gradient)
-from .compositing import composite_back_to_front, composite_front_to_back, composite_premultiplied
+from .compositing import (composite_back_to_front, composite_front_to_back, composite_premultiplied,
+                          composite_premultiplied_front_to_back)
 from .constants import MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
 
 
@@ -154,6 +155,40 @@ def composite_post_sample_in(acc: wp.vec4, tf: TFParams, st: StepTableParams, ce
     if rgba[3] <= 0.0:
         return acc
     return composite_classified(acc, rgba, m, length, tf.inv_unit_distance, model, front_to_back)
+
+
+@wp.func
+def composite_table_sample(acc: wp.vec4, tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.vec4),
+                           s: float, length: float, model: int) -> wp.vec4:
+    """``composite_post_sample_in(acc, tf, st, cells, s, 1.0, length, 1, model, 1)`` bit for bit, for a
+    full segment of solid material (``m == 1``) with a step table (``st.size > 0``), front to back:
+    the table's colour and opacity, and the exact classification only where the lookup's ``alpha`` is
+    negative (a cell marked exact, or a rounding below 0), without the per-sample tests of ``m``,
+    ``full`` and ``st.size`` (a kernel tests them once per ray).
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The pixel's premultiplied colour and opacity so far.
+    tf : TFParams
+        The transfer function.
+    st : StepTableParams
+        The step table (``size > 0``).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells``.
+    s : float
+        The reconstructed scalar.
+    length : float
+        The segment's length (the step), for the exact classification.
+    model : int
+        ``MODEL_EMISSION_ABSORPTION`` or ``MODEL_ABSORPTION``.
+    """
+    seg = step_table_lookup_in(st, cells, s)
+    if seg[3] >= 0.0:
+        if model == MODEL_ABSORPTION:
+            seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
+        return composite_premultiplied_front_to_back(acc, seg)
+    return composite_post_sample_in(acc, tf, st, cells, s, 1.0, length, 1, model, 1)
 
 
 @wp.func

@@ -204,11 +204,7 @@ def sample_scalar_in(vol: VolumeParams, f: wp.array(dtype=float), p: wp.vec3, in
     dk = wp.max(vol.slice_stride, 1)
     b = wp.max(k0 * dk + j0 * dj + i0, 0)
     if vol.has_invalid == 0:
-        c00 = blend(f[b], f[b + 1], fx)
-        c10 = blend(f[b + dj], f[b + dj + 1], fx)
-        c01 = blend(f[b + dk], f[b + dk + 1], fx)
-        c11 = blend(f[b + dk + dj], f[b + dk + dj + 1], fx)
-        return wp.vec2(blend(blend(c00, c10, fy), blend(c01, c11, fy), fz), 1.0)
+        return wp.vec2(trilinear_at(f, b, dj, dk, fx, fy, fz), 1.0)
     # Drop invalid voxels and renormalise by the material fraction
     v = vol.valid_flat
     gx = 1.0 - fx
@@ -228,6 +224,53 @@ def sample_scalar_in(vol: VolumeParams, f: wp.array(dtype=float), p: wp.vec3, in
     if m > 0.0:
         return wp.vec2(s / m, m)
     return wp.vec2(0.0, 0.0)
+
+
+@wp.func
+def trilinear_at(f: wp.array(dtype=float), b: int, dj: int, dk: int, fx: float, fy: float, fz: float) -> float:
+    """Trilinear blend of the cell with lower corner at flat index ``b`` of ``f`` (``dj``, ``dk``: the
+    flat steps of +1 in j and k), at fractions ``(fx, fy)``, ``fz``: x, then y, then z.
+
+    Parameters
+    ----------
+    f : wp.array(dtype=float)
+        The field, C order.
+    b : int
+        Flat index of the cell's lower corner (>= 0).
+    dj, dk : int
+        Flat-index steps of +1 in j and in k (>= 1).
+    fx, fy, fz : float
+        The sample's fractions in the cell, in [0, 1].
+    """
+    c00 = blend(f[b], f[b + 1], fx)
+    c10 = blend(f[b + dj], f[b + dj + 1], fx)
+    c01 = blend(f[b + dk], f[b + dk + 1], fx)
+    c11 = blend(f[b + dk + dj], f[b + dk + dj + 1], fx)
+    return blend(blend(c00, c10, fy), blend(c01, c11, fy), fz)
+
+
+@wp.func
+def sample_solid(vol: VolumeParams, f: wp.array(dtype=float), p: wp.vec3) -> float:
+    """``sample_scalar_in(vol, f, p, INTERP_TRILINEAR)[0]`` of a volume without invalid voxels
+    (``vol.has_invalid == 0``, where ``m`` is exactly 1), bit for bit, without the branches on the
+    interpolation and the validity (a kernel tests them once per ray).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field and its placement; ``has_invalid == 0``.
+    f : wp.array(dtype=float)
+        ``vol.field_flat``.
+    p : wp.vec3
+        Continuous voxel index ``(i, j, k)``, clamped to the grid.
+    """
+    i0 = lower_corner(p[0], vol.max_index[0])
+    j0 = lower_corner(p[1], vol.max_index[1])
+    k0 = lower_corner(p[2], vol.max_index[2])
+    dj = wp.max(vol.row_stride, 1)
+    dk = wp.max(vol.slice_stride, 1)
+    return trilinear_at(f, wp.max(k0 * dk + j0 * dj + i0, 0), dj, dk, p[0] - float(i0), p[1] - float(j0),
+                        p[2] - float(k0))
 
 
 @wp.func

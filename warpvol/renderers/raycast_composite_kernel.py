@@ -10,13 +10,13 @@ with every model, classification and shading branch, takes most of the ray caste
 import warp as wp
 
 from ..kernels.classification import StepTableParams, TFParams
-from ..kernels.constants import INFINITE_DISTANCE, SKIP_EMPTY_FLAGS
+from ..kernels.constants import INFINITE_DISTANCE, INTERP_TRILINEAR, SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_containing, cell_index, cell_of,
                                   cell_walk_direction, cell_walk_exits, cell_walk_step)
-from ..kernels.optical_models import composite_post_sample_in
-from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in
+from ..kernels.optical_models import composite_post_sample_in, composite_table_sample
+from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in, sample_solid
 from .raycast_kernel import RayParams, ray_interval
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -122,8 +122,62 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
         cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
     done = bool(False)
+    # Solid material, trilinear, a step table: the hot loop without the per-sample tests of m and the table
+    solid = vol.has_invalid == 0 and rp.interpolation == INTERP_TRILINEAR and st.size > 0
     while j <= j_last and not done:
-        if not looking and not cell_empty:
+        if solid and not looking and not cell_empty:
+            # The hot loop below (same segments, same order), its sample and compositing specialised
+            while True:
+                start = float(j) * h
+                end = float(j + 1) * h
+                if start < t_in or end > t_out:
+                    break
+                tm = 0.5 * (start + end)
+                while tm >= t_exit:
+                    c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+                if cell_empty:
+                    break
+                end2 = float(j + 2) * h
+                end3 = float(j + 3) * h
+                end4 = float(j + 4) * h
+                tm4 = 0.5 * (end3 + end4)
+                if end4 <= t_out and tm4 < t_exit:
+                    s1 = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm))
+                    s2 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end + end2)))
+                    s3 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end2 + end3)))
+                    s4 = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm4))
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s2, end2 - end, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s3, end3 - end2, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s4, end4 - end3, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    j += 4
+                    continue
+                samples += 1
+                acc = composite_table_sample(acc, tf, st, cells, sample_solid(vol, field, index_on_ray(vol, p0, dp, tm)),
+                                             end - start, model)
+                if acc[3] >= rp.termination:
+                    done = True
+                    break
+                j += 1
+            if done or j > j_last:
+                break
+        elif not looking and not cell_empty:
             # The hot path: full segments in cells that are not empty, walking on across faces. A
             # segment is composited exactly when the general iteration below would composite it (its
             # midpoint's cell by the same walk, not empty) and in the same order, so the image is the
