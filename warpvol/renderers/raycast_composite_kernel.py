@@ -5,6 +5,12 @@ Unshaded emission-absorption or absorption, post-classified, front to back: the 
 Warp module of its own so that a render compiles only the kernel it launches: Warp compiles a
 module's kernels together on its first launch, and with an empty kernel cache the general kernel,
 with every model, classification and shading branch, takes most of the ray caster's compile time.
+
+Full segments in cells that are not empty run in a hot loop of their own (four samples in flight,
+the walk inline; specialised for solid material with a step table), the field and the step table
+come as array arguments (compile-time strides), and the launcher's visiting order interleaves the
+bands over the tiles (``raycast.pixel_order``): all of it the same image bit for bit (the kernel's
+docstring).
 """
 
 import warp as wp
@@ -54,6 +60,21 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     stays in the run's last empty cell, so walking skips the same segments as before. Rays take
     their pixel from a table built once per image size (``pixel_order_kernel``) instead of four
     integer divisions each (ray set-up, pixel to clipped ray, 111 -> 60 ns a ray on one thread).
+
+    The hot loop (walking, session 8): full segments whose midpoints lie in cells that are not
+    empty run in an inner loop of their own, which walks on across faces inline, samples four
+    segments of one cell before compositing the first (more loads in flight) and leaves partial
+    segments, empty cells and the runs beyond them to the general iteration; a segment is composited
+    exactly when, and in the order, the general iteration composites it (the same walk state decides
+    its cell), so the image and ``samples`` are unchanged. On the 128^3 -> 256^2 bench scene the
+    general iteration took 36 % of the samples before (its pair straddling each face) and 3 % now.
+    For solid material (no invalid voxels, so ``m`` is exactly 1), trilinear, with a step table, the
+    loop calls ``sampling.sample_solid`` and ``optical_models.composite_table_sample``: the same
+    arithmetic without the per-sample tests of the interpolation, the validity, ``m``, ``full`` and
+    the table size. The field and the step table's nodes come as array arguments of their own
+    (``field``, ``cells``): Warp specialises a launch with contiguous array arguments to a
+    compile-time element stride, where an array in a struct keeps its stride in memory (a multiply
+    per load, eight per trilinear sample).
 
     Parameters
     ----------
