@@ -734,16 +734,10 @@ _PIXEL_ORDER = {}
 
 
 def pixel_order(wp, width, rows, device, tile=None):
-    """The visiting order of ``raycast_composite_kernel``, ``row * 65536 + col`` per ray
-    (``geometry.pixel_in_blocks`` squares of :data:`RAY_BLOCK`), built by ``pixel_order_kernel`` once per
-    image width, rows, block, tile and device (the last four kept: 4 bytes per pixel). Computed per ray, its four
-    integer divisions took half of the kernel's ray set-up (111 -> 60 ns a ray).
-
-    With ``tile`` (rays per tile of ``launch_tiles``, whole bands of ``RAY_BLOCK`` rows) the bands are
-    interleaved: tile ``t`` of ``T`` casts bands ``t, t + T, t + 2T, ...``, spread over the image, so the
-    tiles cost about the same and the threads finish a frame together (in band order the tiles of the
-    rows that miss the volume cost nearly nothing and those through its middle the most, and the thread
-    that draws the last heavy one ends the frame alone). The image does not depend on the order.
+    """The visiting order of ``raycast_composite_kernel``, ``row * 65536 + col`` per ray (``pixel_in_blocks``
+    squares of :data:`RAY_BLOCK`; per ray, its divisions took half the ray set-up), built once per width, rows,
+    block, tiles and device (the last four kept). With ``tile`` (rays per tile, whole bands of ``RAY_BLOCK``
+    rows) tile ``t`` of ``T`` casts bands ``t, t + T, ...``: tiles cost about the same, threads end together.
 
     Parameters
     ----------
@@ -757,11 +751,6 @@ def pixel_order(wp, width, rows, device, tile=None):
         The Warp device.
     tile : int, optional
         Rays per tile (a multiple of ``RAY_BLOCK * width``); default: bands in order.
-
-    Returns
-    -------
-    warp.array(dtype=int)
-        ``(r1 - r0) * width`` packed pixels.
     """
     band = int(RAY_BLOCK) * int(width)
     count = (int(rows[1]) - int(rows[0])) * int(width)
