@@ -10,7 +10,10 @@ Full segments in cells that are not empty run in a hot loop of their own (four s
 the walk inline; specialised for solid material with a step table), the field and the step table
 come as array arguments (compile-time strides), and the launcher's visiting order interleaves the
 bands over the tiles (``raycast.pixel_order``): all of it the same image bit for bit (the kernel's
-docstring).
+docstring). Measured in session 8 on the shared 2-core machine at load 4-14 (single-thread CPU time
+of a 256^3 -> 512^2 render, new / old, min of interleaved processes): bench 0.73 and 0.92 in two
+runs, zero_min 0.92 and 0.97; at 128^3 -> 256^2 0.98-1.0. The tiles' CPU times at 2 threads went
+from 2-228 ms (band order) to 48-96 ms (interleaved).
 """
 
 import warp as wp
