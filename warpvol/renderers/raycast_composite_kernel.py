@@ -5,18 +5,27 @@ Unshaded emission-absorption or absorption, post-classified, front to back: the 
 Warp module of its own so that a render compiles only the kernel it launches: Warp compiles a
 module's kernels together on its first launch, and with an empty kernel cache the general kernel,
 with every model, classification and shading branch, takes most of the ray caster's compile time.
+
+Full segments in cells that are not empty run in a hot loop of their own (four samples in flight,
+the walk inline; specialised for solid material with a step table), the field and the step table
+come as array arguments (compile-time strides), and the launcher's visiting order interleaves the
+bands over the tiles (``raycast.pixel_order``): all of it the same image bit for bit (the kernel's
+docstring). Measured in session 8 on the shared 2-core machine at load 4-14 (single-thread CPU time
+of a 256^3 -> 512^2 render, new / old, min of interleaved processes): bench 0.73 and 0.92 in two
+runs, zero_min 0.92 and 0.97; at 128^3 -> 256^2 0.98-1.0. The tiles' CPU times at 2 threads went
+from 2-228 ms (band order) to 48-96 ms (interleaved).
 """
 
 import warp as wp
 
 from ..kernels.classification import StepTableParams, TFParams
-from ..kernels.constants import INFINITE_DISTANCE, SKIP_EMPTY_FLAGS
+from ..kernels.constants import INFINITE_DISTANCE, INTERP_TRILINEAR, SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_containing, cell_index, cell_of,
                                   cell_walk_direction, cell_walk_exits, cell_walk_step)
-from ..kernels.optical_models import composite_post_sample
-from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar
+from ..kernels.optical_models import composite_post_sample_in, composite_table_sample
+from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in, sample_solid
 from .raycast_kernel import RayParams, ray_interval
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -26,7 +35,8 @@ wp.set_module_options({"enable_backward": False})
 @wp.kernel
 def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, pixels: wp.array(dtype=int),
-                             lookup: int, out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
+                             lookup: int, field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4),
+                             out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
 
@@ -54,6 +64,21 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     their pixel from a table built once per image size (``pixel_order_kernel``) instead of four
     integer divisions each (ray set-up, pixel to clipped ray, 111 -> 60 ns a ray on one thread).
 
+    The hot loop (walking, session 8): full segments whose midpoints lie in cells that are not
+    empty run in an inner loop of their own, which walks on across faces inline, samples four
+    segments of one cell before compositing the first (more loads in flight) and leaves partial
+    segments, empty cells and the runs beyond them to the general iteration; a segment is composited
+    exactly when, and in the order, the general iteration composites it (the same walk state decides
+    its cell), so the image and ``samples`` are unchanged. On the 128^3 -> 256^2 bench scene the
+    general iteration took 36 % of the samples before (its pair straddling each face) and 3 % now.
+    For solid material (no invalid voxels, so ``m`` is exactly 1), trilinear, with a step table, the
+    loop calls ``sampling.sample_solid`` and ``optical_models.composite_table_sample``: the same
+    arithmetic without the per-sample tests of the interpolation, the validity, ``m``, ``full`` and
+    the table size. The field and the step table's nodes come as array arguments of their own
+    (``field``, ``cells``): Warp specialises a launch with contiguous array arguments to a
+    compile-time element stride, where an array in a struct keeps its stride in memory (a multiply
+    per load, eight per trilinear sample).
+
     Parameters
     ----------
     cam : CameraParams
@@ -76,6 +101,12 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         integer divisions took half of the ray set-up).
     lookup : int
         Nonzero: each segment looks its macro cell up (``cell_containing``); 0: the walk.
+    field : wp.array(dtype=float)
+        ``vol.field_flat``, and ``cells`` ``st.cells``, as arguments of their own: Warp gives a
+        launch whose array arguments are contiguous a compile-time element stride, where an array
+        in a struct keeps its stride in memory (one multiply per load: eight per trilinear sample).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells``.
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
@@ -114,7 +145,118 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
         t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
         cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
-    while j <= j_last:
+    done = bool(False)
+    # Solid material, trilinear, a step table: the hot loop without the per-sample tests of m and the table
+    solid = vol.has_invalid == 0 and rp.interpolation == INTERP_TRILINEAR and st.size > 0
+    while j <= j_last and not done:
+        if solid and not looking and not cell_empty:
+            # The hot loop below (same segments, same order), its sample and compositing specialised
+            while True:
+                start = float(j) * h
+                end = float(j + 1) * h
+                if start < t_in or end > t_out:
+                    break
+                tm = 0.5 * (start + end)
+                while tm >= t_exit:
+                    c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+                if cell_empty:
+                    break
+                end2 = float(j + 2) * h
+                end3 = float(j + 3) * h
+                end4 = float(j + 4) * h
+                tm4 = 0.5 * (end3 + end4)
+                if end4 <= t_out and tm4 < t_exit:
+                    s1 = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm))
+                    s2 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end + end2)))
+                    s3 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end2 + end3)))
+                    s4 = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm4))
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s2, end2 - end, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s3, end3 - end2, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s4, end4 - end3, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    j += 4
+                    continue
+                samples += 1
+                acc = composite_table_sample(acc, tf, st, cells, sample_solid(vol, field, index_on_ray(vol, p0, dp, tm)),
+                                             end - start, model)
+                if acc[3] >= rp.termination:
+                    done = True
+                    break
+                j += 1
+            if done or j > j_last:
+                break
+        elif not looking and not cell_empty:
+            # The hot path: full segments in cells that are not empty, walking on across faces. A
+            # segment is composited exactly when the general iteration below would composite it (its
+            # midpoint's cell by the same walk, not empty) and in the same order, so the image is the
+            # same; four in one cell are sampled before the first is composited (more loads in flight).
+            # Partial segments, empty cells and the runs beyond them go to the general iteration
+            while True:
+                start = float(j) * h
+                end = float(j + 1) * h
+                if start < t_in or end > t_out:
+                    break
+                tm = 0.5 * (start + end)
+                while tm >= t_exit:
+                    c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+                if cell_empty:
+                    break
+                end2 = float(j + 2) * h
+                end3 = float(j + 3) * h
+                end4 = float(j + 4) * h
+                tm4 = 0.5 * (end3 + end4)
+                if end4 <= t_out and tm4 < t_exit:
+                    q1 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+                    q2 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end + end2)), rp.interpolation)
+                    q3 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end2 + end3)), rp.interpolation)
+                    q4 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm4), rp.interpolation)
+                    samples += 1
+                    acc = composite_post_sample_in(acc, tf, st, cells, q1[0], q1[1], end - start, 1, model, 1)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_post_sample_in(acc, tf, st, cells, q2[0], q2[1], end2 - end, 1, model, 1)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_post_sample_in(acc, tf, st, cells, q3[0], q3[1], end3 - end2, 1, model, 1)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_post_sample_in(acc, tf, st, cells, q4[0], q4[1], end4 - end3, 1, model, 1)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    j += 4
+                    continue
+                q = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+                samples += 1
+                acc = composite_post_sample_in(acc, tf, st, cells, q[0], q[1], end - start, 1, model, 1)
+                if acc[3] >= rp.termination:
+                    done = True
+                    break
+                j += 1
+            if done or j > j_last:
+                break
         start = float(j) * h
         end = float(j + 1) * h
         a = max_finite(start, t_in)
@@ -177,22 +319,22 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                 exits = exits2
                 t_exit = t_exit2
                 cell_empty = empty2
-                sm1 = sample_scalar(vol, p, rp.interpolation)
-                sm2 = sample_scalar(vol, p2, rp.interpolation)
+                sm1 = sample_scalar_in(vol, field, p, rp.interpolation)
+                sm2 = sample_scalar_in(vol, field, p2, rp.interpolation)
                 samples += 1
-                acc = composite_post_sample(acc, tf, st, sm1[0], sm1[1], length, 1, model, 1)
+                acc = composite_post_sample_in(acc, tf, st, cells, sm1[0], sm1[1], length, 1, model, 1)
                 if acc[3] >= rp.termination:
                     break
                 samples += 1
-                acc = composite_post_sample(acc, tf, st, sm2[0], sm2[1], end2 - start2, 1, model, 1)
+                acc = composite_post_sample_in(acc, tf, st, cells, sm2[0], sm2[1], end2 - start2, 1, model, 1)
                 if acc[3] >= rp.termination:
                     break
                 j += 2
                 continue
-        sm = sample_scalar(vol, p, rp.interpolation)
+        sm = sample_scalar_in(vol, field, p, rp.interpolation)
         samples += 1
         full = int(start >= t_in and end <= t_out)
-        acc = composite_post_sample(acc, tf, st, sm[0], sm[1], length, full, model, 1)
+        acc = composite_post_sample_in(acc, tf, st, cells, sm[0], sm[1], length, full, model, 1)
         if acc[3] >= rp.termination:
             break
         j += 1
