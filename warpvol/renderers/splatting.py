@@ -116,6 +116,7 @@ from .registry import MethodSpec, Option, register_method
 from . import options as _options
 from . import splatting_footprint as _footprint
 from . import splatting_kernel as _kernel_module
+from . import splatting_sum_kernel as _sum_kernel
 from .splatting_footprint import kernel_normalisation  # noqa: F401  (splatting.kernel_normalisation, as before)
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
@@ -141,6 +142,7 @@ EXACT_SPANS = True  # evaluate each footprint row on its span of the conic (Fals
 SPAN_MIN_WIDTH = 16  # ... for footprints at least this wide (pixels): a narrower one costs more in spans than it saves
 SPAN_WIDENING = 2.0 ** -7  # relative widening of the kernel sphere that bounds the spans
 SPAN_ROUNDING = 4.0e-6  # and its absolute widening per index unit of the scene's extent (float32 rounding)
+LEAN_SUM = True  # the default sheet sum runs splatting_sum_kernel (False: the general splat_kernel; tests)
 _lock = threading.RLock()
 _TABLES = {}
 _BOUNDS = {}
@@ -182,6 +184,17 @@ def footprint_table(wp, radius, size, device, threads=1):
             while len(_TABLES) > 8:
                 _TABLES.pop(next(iter(_TABLES)))
         return _TABLES[key]
+
+
+def _radial_pairs(wp, radius, radial, device):
+    """:func:`.splatting_sum_kernel.radial_pairs` of the radial table (cached with it)."""
+    key = ("pairs", float(radius), device)
+    with _lock:
+        if key not in _TABLES or _TABLES[key][0] is not radial:
+            _TABLES[key] = (radial, _sum_kernel.radial_pairs(wp, radial, device))
+            while len(_TABLES) > 16:
+                _TABLES.pop(next(iter(_TABLES)))
+        return _TABLES[key][1]
 
 
 def footprint_error_bound(radius, footprint):
@@ -522,12 +535,21 @@ def render_splatting(vol, tf, cam, **opt):
     footprints = wp.empty(bands, dtype=int, device=device)
     evaluations = wp.empty(bands, dtype=int, device=device)
     t_kernel = time.perf_counter()
-    tiles = _parallel.launch_tiles(
-        wp, _kernel_module.splat_kernel, bands,
-        lambda off: [sp, tfp, packed, run_start, arrays["field"], arrays["valid"], table, radial, runs, frame1, frame2,
-                     scales, ray_scales, off,
-                     sheet, touched, rgba, scalar, best, splats, footprints, evaluations],
-        device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
+    lean = LEAN_SUM and not projection and sp.sheet_buffer != 0 and sp.termination > 1.0 and sp.footprint == 0
+    if lean:
+        pairs = _radial_pairs(wp, radius, radial, device)
+        tiles = _parallel.launch_tiles(
+            wp, _sum_kernel.splat_sum_kernel, bands,
+            lambda off: [sp, packed, run_start, pairs, runs, ray_scales, off, sheet, touched, rgba,
+                         splats, footprints, evaluations],
+            device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
+    else:
+        tiles = _parallel.launch_tiles(
+            wp, _kernel_module.splat_kernel, bands,
+            lambda off: [sp, tfp, packed, run_start, arrays["field"], arrays["valid"], table, radial, runs, frame1,
+                         frame2, scales, ray_scales, off,
+                         sheet, touched, rgba, scalar, best, splats, footprints, evaluations],
+            device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     wp.synchronize_device(device)
     t_end = time.perf_counter()
 
@@ -545,6 +567,7 @@ def render_splatting(vol, tf, cam, **opt):
         "footprints": int(footprints.numpy().astype(np.int64).sum()),
         "threads": threads if device == "cpu" else 1,
         "tiles": tiles,
+        "kernel": "splat_sum_kernel" if lean else "splat_kernel",
         "device": device,
         "principal_axis": c,
         "principal_axis_name": "xyz"[c],

@@ -1,0 +1,218 @@
+"""Splatting's default loop in a kernel of its own: the plain sheet sum with the radial footprint table.
+
+The default render (an integrating model, ``splat_mode="sheet_buffer"``, no early termination,
+``footprint="table"``) needs none of the general ``splatting_kernel.splat_kernel``'s per-pixel mode
+switches, pixel frames or projection buffers. In that kernel the compiler kept the loop's invariants
+on the stack (register pressure of the whole kernel); here the same arithmetic, in the same order,
+runs with fewer live values:
+
+- the same per-voxel set-up (projection, footprint bounds, the vectors ``m0, ap, bp`` of
+  ``splatting_footprint.footprint_vectors``, the row spans of wide footprints);
+- per pixel ``u = |m0 + ap dx + bp dy|^2 / |n|^2``, and where ``u < R^2`` the radial table's linear
+  lookup ``g = g_i (1 - f) + g_{i+1} f`` (Warp's ``lerp``, term by term) read as one pair
+  ``(g_i, g_{i+1})`` (:func:`radial_pairs`: one load instead of two), added to the sheet as
+  ``sheet += (g / |q|) (w kappa c, w kappa)``;
+- ``while`` loops over the footprint's rows and columns (Warp's ``range`` also tests the step's sign
+  on every iteration).
+
+The image is bit-identical to ``splat_kernel``'s (``tests/test_splatting.py`` renders both,
+``splatting.LEAN_SUM``), for any thread count; the per-voxel set-up is repeated from there (a shared
+``@wp.func`` would put the general kernel's switches back into this loop).
+"""
+
+import numpy as np
+import warp as wp
+
+from ..kernels.classification import opacity
+from ..kernels.geometry import clip_keeps
+from ..kernels.optical_models import composite_model
+from .splatting_footprint import footprint_vectors
+from .splatting_kernel import SplatParams, column_range, face_weight, voxel_index
+from .splatting_spans import span_columns, span_conic, span_rows
+
+# Rendering needs no adjoints: skip generating them (halves the compile time)
+wp.set_module_options({"enable_backward": False})
+
+
+def radial_pairs(wp_module, radial, device):
+    """The radial table as ``(g_i, g_{i+1})`` pairs, one per cell (the same float32 values).
+
+    Parameters
+    ----------
+    wp_module : module
+        The ``warp`` module.
+    radial : warp.array
+        ``splatting_footprint.radial_table``, ``n`` nodes.
+    device : str
+        The Warp device.
+
+    Returns
+    -------
+    warp.array
+        ``vec2`` ``(n - 1,)``.
+    """
+    nodes = radial.numpy()
+    return wp_module.array(np.stack([nodes[:-1], nodes[1:]], axis=1), dtype=wp_module.vec2, device=device)
+
+
+@wp.kernel
+def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start: wp.array2d(dtype=int),
+                     pairs: wp.array(dtype=wp.vec2), runs: wp.array2d(dtype=wp.vec2i),
+                     ray_scales: wp.array(dtype=wp.vec2), band_offset: int, sheet: wp.array(dtype=wp.vec4),
+                     touched: wp.array(dtype=wp.vec2i), out_rgba: wp.array(dtype=wp.vec4),
+                     splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int)):
+    """One thread per band of image rows, as ``splat_kernel``, for the default sheet sum only.
+
+    Parameters
+    ----------
+    sp : SplatParams
+        The per-render settings and geometry (an integrating model, sheet buffers, no termination).
+    packed : wp.array(dtype=wp.vec4)
+        The classified runs (``pack_kernel``).
+    run_start : wp.array2d(dtype=int)
+        Their offsets per sheet row.
+    pairs : wp.array(dtype=wp.vec2)
+        :func:`radial_pairs` of the radial footprint table.
+    runs : wp.array2d(dtype=wp.vec2i)
+        Visible column runs per sheet row (``runs_kernel``).
+    ray_scales : wp.array(dtype=wp.vec2)
+        Per pixel ``(1 / |n|^2, 1 / |q|)`` (``pixel_rays_kernel``).
+    band_offset : int
+        The tile's first band (``sp.band`` rows each).
+    sheet : wp.array(dtype=wp.vec4)
+        ``H * W`` sheet-buffer scratch.
+    touched : wp.array(dtype=wp.vec2i)
+        ``H`` scratch: per image row the columns the current sheet's footprints reached.
+    out_rgba : wp.array(dtype=wp.vec4)
+        ``H * W`` premultiplied pixels.
+    splats, footprints, evaluations : wp.array(dtype=int)
+        Per band: voxels thrown (each counted in the band of its centre row), footprint pieces, and
+        footprint evaluations at pixels.
+    """
+    band = wp.tid() + band_offset
+    r0 = band * sp.band
+    r1 = wp.min(r0 + sp.band, sp.height) - 1
+    W = sp.width
+    for pix in range(r0 * W, (r1 + 1) * W):
+        out_rgba[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        sheet[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    for row in range(r0, r1 + 1):
+        touched[row] = wp.vec2i(W, -1)
+    count = int(0)  # footprints thrown onto this band
+    thrown = int(0)  # voxels, each counted in one band only
+    clipping = sp.clip.count > 0 or sp.clip.cropped != 0
+    evals = int(0)
+    radius = sp.radius
+    r2 = radius * radius
+    radial_scale = sp.radial_scale
+    radial_last = pairs.shape[0] - 1
+    proj_x = wp.vec3(sp.proj_x[0], sp.proj_x[1], sp.proj_x[2])
+    proj_y = wp.vec3(sp.proj_y[0], sp.proj_y[1], sp.proj_y[2])
+    proj_w = wp.vec3(sp.proj_w[0], sp.proj_w[1], sp.proj_w[2])
+    for n in range(sp.n_sheet):
+        s = sp.sheet_first + n * sp.sheet_step
+        w_sheet = face_weight(s, sp.n_sheet)
+        for rr in range(sp.n_row):
+            r = sp.row_first + rr * sp.row_step
+            run = runs[s, r]
+            if run[0] > run[1]:
+                continue  # transparent row: skipped
+            base_i = voxel_index(sp, s, r, 0)
+            base = wp.vec3(float(base_i[0]), float(base_i[1]), float(base_i[2]))
+            cols = column_range(sp, base, float(r0) + 0.5 - sp.extent[1], float(r1) + 0.5 + sp.extent[1])
+            q_lo = wp.max(cols[0], run[0])
+            q_hi = wp.min(cols[1], run[1])
+            if q_lo > q_hi:
+                continue
+            start = run_start[s, r] - run[0]
+            w_row = face_weight(r, sp.n_row)
+            for t in range(q_hi - q_lo + 1):
+                q = q_lo + t
+                if sp.col_step < 0:
+                    q = q_hi - t
+                mat = packed[start + q]
+                if mat[3] <= 0.0:
+                    continue
+                idx = voxel_index(sp, s, r, q)
+                p = wp.vec3(float(idx[0]), float(idx[1]), float(idx[2]))
+                if clipping:
+                    if not clip_keeps(sp.clip, p):
+                        continue
+                # The set-up of splat_kernel, term by term
+                xh = wp.dot(proj_x, p) + sp.proj_x[3]
+                yh = wp.dot(proj_y, p) + sp.proj_y[3]
+                wh = wp.dot(proj_w, p) + sp.proj_w[3]
+                px = xh / wh
+                py = yh / wh
+                ex = sp.extent[0]
+                ey = sp.extent[1]
+                if sp.perspective != 0:
+                    ex = sp.rho * (sp.focal + wp.abs(px - sp.center[0])) / (wh - sp.rho)
+                    ey = sp.rho * (sp.focal + wp.abs(py - sp.center[1])) / (wh - sp.rho)
+                ra = wp.max(r0, int(wp.ceil(py - ey - 0.5)))
+                rb = wp.min(r1, int(wp.floor(py + ey - 0.5)))
+                ca = wp.max(0, int(wp.ceil(px - ex - 0.5)))
+                cb = wp.min(W - 1, int(wp.floor(px + ex - 0.5)))
+                if ra > rb or ca > cb:
+                    continue
+                centre_row = wp.clamp(int(wp.floor(py)), 0, sp.height - 1)
+                if centre_row >= r0 and centre_row <= r1:
+                    thrown += 1
+                weight = w_sheet * w_row * face_weight(q, sp.n_col)
+                count += 1
+                c1 = wp.vec3(0.0, 0.0, 0.0)
+                c2 = wp.vec3(0.0, 0.0, 0.0)
+                spans = sp.spans != 0 and cb - ca + 1 >= sp.span_min_width
+                if spans:
+                    c1, c2 = span_conic(sp.perspective, sp.ray_o, sp.ray_a, sp.ray_b, sp.ray_c, sp.span_r2, p, px, py)
+                    rows = span_rows(c1, c2, py, ra, rb)
+                    ra = rows[0]
+                    rb = rows[1]
+                m0, ap, bp = footprint_vectors(sp.perspective, sp.ray_o, sp.ray_a, sp.ray_b, sp.ray_c, p, px, py)
+                weighted = weight * mat  # (w kappa c, w kappa)
+                x0 = 0.5 - px
+                row = ra
+                while row <= rb:
+                    c_lo = ca
+                    c_hi = cb
+                    if spans:
+                        span = span_columns(c1, c2, px, float(row) + 0.5 - py, ca, cb)
+                        c_lo = span[0]
+                        c_hi = span[1]
+                    if c_lo <= c_hi:
+                        reach = touched[row]
+                        touched[row] = wp.vec2i(wp.min(reach[0], c_lo), wp.max(reach[1], c_hi))
+                        row_pix = row * W
+                        v_row = m0 + bp * (float(row) + 0.5 - py)
+                        evals += c_hi - c_lo + 1
+                        col = c_lo
+                        while col <= c_hi:
+                            pix = row_pix + col
+                            v = v_row + ap * (float(col) + x0)
+                            rs = ray_scales[pix]
+                            u = wp.dot(v, v) * rs[0]
+                            if u < r2:
+                                x = u * radial_scale
+                                i = wp.min(int(x), radial_last)
+                                pair = pairs[i]
+                                f = wp.min(x - float(i), 1.0)
+                                length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
+                                sheet[pix] = sheet[pix] + length * weighted
+                            col += 1
+                    row += 1
+        # Composite the sheet buffer of this band
+        for row in range(r0, r1 + 1):
+            reach = touched[row]
+            if reach[0] > reach[1]:
+                continue
+            touched[row] = wp.vec2i(W, -1)
+            for col in range(reach[0], reach[1] + 1):
+                pix = row * W + col
+                buf = sheet[pix]
+                if buf[3] > 0.0:
+                    color = wp.vec3(buf[0], buf[1], buf[2]) / buf[3]
+                    out_rgba[pix] = composite_model(out_rgba[pix], color, opacity(buf[3]), sp.model, sp.front_to_back)
+                sheet[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    splats[band] = thrown
+    footprints[band] = count
+    evaluations[band] = evals
