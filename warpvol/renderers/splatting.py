@@ -186,15 +186,18 @@ def footprint_table(wp, radius, size, device, threads=1):
         return _TABLES[key]
 
 
-def _radial_pairs(wp, radius, radial, device):
-    """:func:`.splatting_sum_kernel.radial_pairs` of the radial table (cached with it)."""
-    key = ("pairs", float(radius), device)
+def _radial_pairs(wp, radius, radial_scale, radial, device):
+    """:func:`.splatting_sum_kernel.radial_pairs` of the radial table and its
+    :func:`~.splatting_sum_kernel.lookup_limit` (cached with the table)."""
+    key = ("pairs", float(radius), float(radial_scale), device)
     with _lock:
         if key not in _TABLES or _TABLES[key][0] is not radial:
-            _TABLES[key] = (radial, _sum_kernel.radial_pairs(wp, radial, device))
+            nodes = radial.numpy()
+            _TABLES[key] = (radial, _sum_kernel.radial_pairs(wp, radial, device),
+                            _sum_kernel.lookup_limit(radius, radial_scale, nodes))
             while len(_TABLES) > 16:
                 _TABLES.pop(next(iter(_TABLES)))
-        return _TABLES[key][1]
+        return _TABLES[key][1:]
 
 
 def footprint_error_bound(radius, footprint):
@@ -537,10 +540,12 @@ def render_splatting(vol, tf, cam, **opt):
     t_kernel = time.perf_counter()
     lean = LEAN_SUM and not projection and sp.sheet_buffer != 0 and sp.termination > 1.0 and sp.footprint == 0
     if lean:
-        pairs = _radial_pairs(wp, radius, radial, device)
+        pairs, u_max = _radial_pairs(wp, radius, sp.radial_scale, radial, device)
+        lean = u_max is not None
+    if lean:
         tiles = _parallel.launch_tiles(
             wp, _sum_kernel.splat_sum_kernel, bands,
-            lambda off: [sp, packed, run_start, pairs, runs, ray_scales, off, sheet, touched, rgba,
+            lambda off: [sp, packed, run_start, pairs, runs, ray_scales, u_max, off, sheet, touched, rgba,
                          splats, footprints, evaluations],
             device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     else:

@@ -55,10 +55,42 @@ def radial_pairs(wp_module, radial, device):
     return wp_module.array(np.stack([nodes[:-1], nodes[1:]], axis=1), dtype=wp_module.vec2, device=device)
 
 
+def lookup_limit(radius, radial_scale, nodes):
+    """The ``u_max`` of :func:`splat_sum_kernel`: ``min(R^2, t)`` in float32, ``t`` the least float32
+    ``u`` whose cell coordinate ``x = fl(u * radial_scale)`` reaches the last node ``n - 1``; None
+    when the last node is not 0 (then the clamps of ``footprint_radial`` matter).
+
+    For ``u < u_max`` the cell index ``int(x)`` is at most ``n - 2`` and ``x - i < 1``, so the clamps
+    ``min(int(x), n - 2)`` and ``min(x - i, 1)`` of ``splatting_footprint.footprint_radial`` change
+    nothing; for ``t <= u < R^2`` that lookup gives ``g_{n-1} = g(R^2) = 0`` exactly, so skipping
+    those pixels leaves every sheet sum unchanged (adding 0 is exact; the sums are never -0).
+
+    Parameters
+    ----------
+    radius : float
+        The kernel radius ``R`` (``SplatParams.radius``).
+    radial_scale : float
+        ``SplatParams.radial_scale``, ``(n - 1) / R^2``.
+    nodes : numpy.ndarray
+        The radial table's ``n`` float32 nodes.
+    """
+    r2 = np.float32(radius) * np.float32(radius)
+    scale = np.float32(radial_scale)
+    last = np.float32(len(nodes) - 1)
+    t = np.float32(last / scale)
+    while t > 0 and np.float32(t * scale) >= last:
+        t = np.nextafter(t, np.float32(0.0))
+    while np.float32(t * scale) < last:
+        t = np.nextafter(t, np.float32(np.inf))
+    if t < r2 and nodes[-1] != 0.0:
+        return None
+    return float(min(r2, t))
+
+
 @wp.kernel
 def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start: wp.array2d(dtype=int),
                      pairs: wp.array(dtype=wp.vec2), runs: wp.array2d(dtype=wp.vec2i),
-                     ray_scales: wp.array(dtype=wp.vec2), band_offset: int, sheet: wp.array(dtype=wp.vec4),
+                     ray_scales: wp.array(dtype=wp.vec2), u_max: float, band_offset: int, sheet: wp.array(dtype=wp.vec4),
                      touched: wp.array(dtype=wp.vec2i), out_rgba: wp.array(dtype=wp.vec4),
                      splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int)):
     """One thread per band of image rows, as ``splat_kernel``, for the default sheet sum only.
@@ -77,6 +109,8 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
         Visible column runs per sheet row (``runs_kernel``).
     ray_scales : wp.array(dtype=wp.vec2)
         Per pixel ``(1 / |n|^2, 1 / |q|)`` (``pixel_rays_kernel``).
+    u_max : float
+        :func:`lookup_limit`: the pixels with ``u < u_max`` take a footprint, read without clamps.
     band_offset : int
         The tile's first band (``sp.band`` rows each).
     sheet : wp.array(dtype=wp.vec4)
@@ -102,10 +136,7 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
     thrown = int(0)  # voxels, each counted in one band only
     clipping = sp.clip.count > 0 or sp.clip.cropped != 0
     evals = int(0)
-    radius = sp.radius
-    r2 = radius * radius
     radial_scale = sp.radial_scale
-    radial_last = pairs.shape[0] - 1
     proj_x = wp.vec3(sp.proj_x[0], sp.proj_x[1], sp.proj_x[2])
     proj_y = wp.vec3(sp.proj_y[0], sp.proj_y[1], sp.proj_y[2])
     proj_w = wp.vec3(sp.proj_w[0], sp.proj_w[1], sp.proj_w[2])
@@ -185,20 +216,22 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                         row_pix = row * W
                         v_row = m0 + bp * (float(row) + 0.5 - py)
                         evals += c_hi - c_lo + 1
-                        col = c_lo
-                        while col <= c_hi:
-                            pix = row_pix + col
-                            v = v_row + ap * (float(col) + x0)
+                        pix = row_pix + c_lo
+                        pix_end = row_pix + c_hi
+                        fcol = float(c_lo)  # float(col), exact
+                        while pix <= pix_end:
+                            v = v_row + ap * (fcol + x0)
                             rs = ray_scales[pix]
                             u = wp.dot(v, v) * rs[0]
-                            if u < r2:
+                            if u < u_max:
                                 x = u * radial_scale
-                                i = wp.min(int(x), radial_last)
+                                i = int(x)
                                 pair = pairs[i]
-                                f = wp.min(x - float(i), 1.0)
+                                f = x - float(i)
                                 length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
                                 sheet[pix] = sheet[pix] + length * weighted
-                            col += 1
+                            pix += 1
+                            fcol += 1.0
                     row += 1
         # Composite the sheet buffer of this band
         for row in range(r0, r1 + 1):
