@@ -555,3 +555,84 @@ def test_packed_runs_equal_the_dense_classification(gradient_tf):
             np.testing.assert_array_equal(packed[start[s, r]:start[s, r] + last - first + 1], row[first:last + 1])
             visible += last - first + 1
     assert visible == len(packed) < dense.shape[0] * dense.shape[1] * dense.shape[2]
+
+
+# --- the default sheet sum's own kernel (splatting_sum_kernel) -------------------------------------
+
+def _lean_cases():
+    vol, tf = _anisotropic_blob()
+    data = vol.data.copy()
+    data[4, 5, 6] = np.nan  # no material
+    holed = wv.Volume(data, spacing=vol.spacing, origin=vol.origin)
+    small, small_tf = blob((12, 12, 12))
+    graded = wv.TransferFunction(tf.points, unit_distance=tf.unit_distance, gradient_opacity=[(0.0, 0.2), (0.05, 1.0)])
+    return {
+        "perspective": (vol, tf, dict(azimuth=37.0, elevation=23.0, width=24, height=21), {}),
+        "orthographic, NaN voxel, clip plane": (
+            holed, tf, dict(azimuth=-60.0, elevation=-15.0, width=21, height=24, parallel_projection=True),
+            {"clip_planes": [((7.0, 6.0, 5.0), (1.0, 0.3, 0.0))]}),
+        "wide footprints (spans), front to back, absorption": (
+            small, small_tf, dict(azimuth=20.0, elevation=35.0, width=36, height=36),
+            {"kernel_radius": 6.0, "compositing": "front_to_back", "model": "absorption"}),
+        "gradient TF, radius 1.3": (vol, graded, dict(azimuth=120.0, elevation=40.0, width=23, height=22),
+                                    {"kernel_radius": 1.3}),
+    }
+
+
+@pytest.mark.parametrize("case", list(_lean_cases()))
+def test_default_sheet_sum_kernel_bit_identical_to_the_general_kernel(monkeypatch, case):
+    """Reference: the general ``splat_kernel`` (``LEAN_SUM = False``), whose default sheet-sum loop
+    ``splat_sum_kernel`` repeats term by term (per-voxel set-up, ``u``, the radial lookup without its
+    clamps below ``lookup_limit``, the sheet sums). Image, ``samples``, ``footprints`` and ``splats``
+    must be equal (tolerance 0), also at 2 threads."""
+    vol, tf, view, opts = _lean_cases()[case]
+    cam = wv.Camera.orbit(vol, **view)
+    lean = wv.render(vol, tf, cam, method="splatting", threads=1, **opts)
+    lean2 = wv.render(vol, tf, cam, method="splatting", threads=2, **opts)
+    monkeypatch.setattr(splatting, "LEAN_SUM", False)
+    general = wv.render(vol, tf, cam, method="splatting", threads=1, **opts)
+    assert lean.info["kernel"] == "splat_sum_kernel" and general.info["kernel"] == "splat_kernel"
+    assert general.alpha.max() > 0.05  # a visible image
+    assert np.array_equal(lean.rgba, general.rgba) and np.array_equal(lean2.rgba, general.rgba)
+    for key in ("samples", "footprints", "splats"):
+        assert lean.info[key] == general.info[key] > 0
+    if case.startswith("wide"):
+        assert max(lean.info["footprint_extent"]) >= splatting.SPAN_MIN_WIDTH / 2  # the spans path ran
+
+
+def test_other_footprint_modes_keep_the_general_kernel():
+    """The lean kernel serves only the default sheet sum: ``per_splat``, early termination,
+    ``footprint="exact"`` / ``"bilinear"`` and the projections run ``splat_kernel``."""
+    vol, tf = blob((8, 8, 8))
+    cam = wv.Camera.orbit(vol, azimuth=30.0, elevation=20.0, width=12, height=12)
+    for opts in ({"splat_mode": "per_splat"}, {"compositing": "front_to_back", "early_termination": 0.9},
+                 {"footprint": "exact"}, {"footprint": "bilinear"}, {"model": "mip"}):
+        assert wv.render(vol, tf, cam, method="splatting", **opts).info["kernel"] == "splat_kernel"
+    assert wv.render(vol, tf, cam, method="splatting").info["kernel"] == "splat_sum_kernel"
+
+
+@pytest.mark.parametrize("radius", [0.5, 1.3, 2.0, 7.3])
+def test_lookup_limit_makes_the_clamps_no_ops(radius):
+    """Closed form of the float32 rounding: below ``u_max`` the cell coordinate ``fl(u * scale)`` stays
+    under the last node ``n - 1`` (so ``int(x) <= n - 2`` and ``x - i < 1``: the clamps of
+    ``footprint_radial`` change nothing), checked at ``u_max``'s float32 predecessor; ``u_max <= R^2``;
+    a table whose scale reaches the last node before ``R^2`` gets the limit ``t`` where that happens
+    when its last node is 0, and None (the general kernel) when it is not. The pairs are the nodes."""
+    from warpvol.renderers import splatting_sum_kernel as sk
+
+    n = fp.RADIAL_TABLE_SIZE
+    nodes = fp.line_integral(np.arange(n) * (radius * radius / (n - 1)), radius).astype(np.float32)
+    assert nodes[-1] == 0.0
+    r2 = np.float32(radius) * np.float32(radius)
+    scale = (n - 1) / (radius * radius)
+    u_max = np.float32(sk.lookup_limit(radius, scale, nodes))
+    assert u_max <= r2
+    below = np.nextafter(u_max, np.float32(0.0))
+    assert np.float32(below * np.float32(scale)) < np.float32(n - 1)
+    steep = float(np.nextafter(np.nextafter(np.float32(scale), np.float32(np.inf)), np.float32(np.inf)))
+    t = np.float32(sk.lookup_limit(radius, steep, nodes))
+    assert t < r2 and np.float32(t * np.float32(steep)) >= n - 1
+    assert np.float32(np.nextafter(t, np.float32(0.0)) * np.float32(steep)) < n - 1
+    assert sk.lookup_limit(radius, steep, np.append(nodes[:-1], np.float32(1e-9))) is None
+    pairs = sk.radial_pairs(wp, wp.array(nodes, dtype=float, device="cpu"), "cpu").numpy()
+    assert np.array_equal(pairs[:, 0], nodes[:-1]) and np.array_equal(pairs[:, 1], nodes[1:])
