@@ -498,7 +498,7 @@ def test_wide_footprints_take_spans_by_default(monkeypatch):
 
 @pytest.mark.parametrize("band", [1, 3, 40])
 def test_band_height_does_not_change_the_image(monkeypatch, band):
-    """Reference: the default 16-row bands. Each pixel takes the footprints of a sheet in the fixed
+    """Reference: the default 32-row bands. Each pixel takes the footprints of a sheet in the fixed
     voxel order whatever band holds it, so any band height is bit-identical (tolerance 0)."""
     vol, tf = _anisotropic_blob()
     cam = wv.Camera.orbit(vol, azimuth=-50.0, elevation=30.0, width=22, height=23)

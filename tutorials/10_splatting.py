@@ -12,7 +12,11 @@
 # then weighted with the voxel's TF colour and opacity and blended. warpvol's kernel is a Gaussian
 # truncated at radius `R` voxels, `h(r) ∝ e^{−r²/2σ²} − e^{−R²/2σ²}` with `σ = R/3`, normalised to unit
 # volume; seen through a camera and an anisotropic grid the footprint is an ellipse (EWA, Zwicker et
-# al. 2001). `img.info` exposes `footprint_table`, `kernel_sigma`, `splats` (footprints thrown),
+# al. 2001). Since `T` depends only on `u = a² + b²`, warpvol's default lookup (`footprint="table"`)
+# is the *radial* table `g(u)` (1024 nodes over `[0, R²]`, `img.info["footprint_radial"]`, within
+# `img.info["footprint_error_bound"]` of the closed form); the 2-D table `T(a, b)` studied below is
+# Westover's form, the lookup of `footprint="bilinear"`, and is kept in `img.info["footprint_table"]`
+# for this study. `img.info` also exposes `kernel_sigma`, `splats` (footprints thrown),
 # `samples` (footprint evaluations), `principal_axis`, `sheets`, and with `trace=True` the projected
 # voxel centres `splat_centers`.
 #
@@ -32,8 +36,9 @@ N = run.size
 # %% [markdown]
 # ## The footprint table
 #
-# Render anything with `kernel_radius=R` and read back the table: `footprint_table_size` nodes per
-# axis over `[−R, R]²`. We check it against our own numerical line integral of the kernel, and check
+# Render anything with `kernel_radius=R` and read back the 2-D table (`footprint="bilinear"`'s
+# lookup; the default radial table holds the same integral along `u = a² + b²`):
+# `footprint_table_size` nodes per axis over `[−R, R]²`. We check it against our own numerical line integral of the kernel, and check
 # the property a reconstruction kernel needs: the footprints of a whole lattice of voxels must sum
 # to 1 everywhere (**partition of unity**), or a homogeneous region shows a ripple.
 

@@ -41,7 +41,14 @@ radius ``R (1 + 2^-7) + 4e-6 L`` of the voxel, ``L`` the scene's extent in voxel
 ``splatting_spans.span_conic``), a superset of the pixels that pass the kernel's own test, so images
 are bit-identical to evaluating the whole bounding box (a fifth to a third fewer evaluations; narrower
 footprints keep the box, where the span set-up would cost more than it saves); one thread owns a
-band of 16 image rows, and any band height gives the same image.
+band of 32 image rows (16 before: a voxel's set-up is repeated in every band its footprint meets,
+1.24 times per voxel at 16 rows and 1.12 at 32 on the bench scene), and any band height gives the same image.
+
+The default sheet sum (an integrating model, ``sheet_buffer``, no early termination,
+``footprint="table"``) runs in a kernel of its own, :mod:`.splatting_sum_kernel`
+(``img.info["kernel"]`` = ``"splat_sum_kernel"``; every other setting ``"splat_kernel"``): the same
+arithmetic term by term without the general kernel's mode switches, so the image is bit-identical
+(``tests/test_splatting.py``). Single-thread CPU time on the 128^3 bench scene at 256^2: SUMMARY_128.
 
 Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
 between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two
@@ -94,6 +101,7 @@ threads, device
 
 ``img.info`` also reports ``principal_axis``, ``sheets``, ``kernel_sigma``, ``footprint``,
 ``footprint_error_bound`` (relative to ``g(0)``), ``footprint_radial`` (the radial table), ``footprint_table``,
+``kernel`` (``"splat_sum_kernel"`` or ``"splat_kernel"``),
 ``footprint_extent`` (half extent in pixels of the largest footprint's bounding box), ``splats``
 (voxels thrown onto the image), ``footprints`` (footprint pieces, one per voxel and row band it
 meets), ``samples`` (footprint evaluations at pixels: the pixels of the footprints' row spans) and
@@ -137,7 +145,7 @@ OPTIONS = _options.table(
     splat_mode=Option("sheet_buffer", choices=SPLAT_MODES, doc="sum a sheet's footprints, or composite each",
                       check=lambda v, ctx: _validate.choice("splat_mode", v, SPLAT_MODES)),
     trace=Option(False, check=lambda v, ctx: _validate.boolean("trace", v), doc="splat centres in img.info"))
-BAND_ROWS = 16  # image rows per thread (any fixed band gives the same image: the voxel order per pixel is fixed)
+BAND_ROWS = 32  # image rows per thread (any fixed band gives the same image: the voxel order per pixel is fixed)
 EXACT_SPANS = True  # evaluate each footprint row on its span of the conic (False: its bounding box; tests)
 SPAN_MIN_WIDTH = 16  # ... for footprints at least this wide (pixels): a narrower one costs more in spans than it saves
 SPAN_WIDENING = 2.0 ** -7  # relative widening of the kernel sphere that bounds the spans
