@@ -48,7 +48,10 @@ The default sheet sum (an integrating model, ``sheet_buffer``, no early terminat
 ``footprint="table"``) runs in a kernel of its own, :mod:`.splatting_sum_kernel`
 (``img.info["kernel"]`` = ``"splat_sum_kernel"``; every other setting ``"splat_kernel"``): the same
 arithmetic term by term without the general kernel's mode switches, so the image is bit-identical
-(``tests/test_splatting.py``). Single-thread CPU time on the 128^3 bench scene at 256^2: SUMMARY_128.
+(``tests/test_splatting.py``). Splatting / VTK ``fixed_point``, both on one thread, CPU seconds
+interleaved in one process (median of 5, load 9-13 on 2 cores), this kernel and the 32-row bands
+together: 256^3 -> 512^2 2.29 -> 1.83 (of the minima 2.35 -> 1.81; splatting 7.25 -> 5.85 s),
+128^3 -> 256^2 2.04 / 1.88 -> 1.59 / 1.71 (two runs each).
 
 Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
 between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two

@@ -15,6 +15,13 @@ runs with fewer live values:
 - ``while`` loops over the footprint's rows and columns (Warp's ``range`` also tests the step's sign
   on every iteration).
 
+Where the time goes (single thread, 128^3 bench scene at 256^2, 25.2 M footprint evaluations of
+which 75 % fall inside the kernel, 1.22 M footprint pieces): the per-voxel set-up and traversal
+about a fifth, the sheet compositing under a tenth, the rest the pixel loop, where the lookup and
+the sheet update of an inside pixel cost about as much as ``u``. Tried without a measurable gain:
+four pixels per step in ``vec4`` lanes (LLVM scalarised them again), a branch-free loop (the outside
+pixels then pay the lookup), exact row spans for narrow footprints (``splatting.SPAN_MIN_WIDTH``).
+
 The image is bit-identical to ``splat_kernel``'s (``tests/test_splatting.py`` renders both,
 ``splatting.LEAN_SUM``), for any thread count; the per-voxel set-up is repeated from there (a shared
 ``@wp.func`` would put the general kernel's switches back into this loop).
