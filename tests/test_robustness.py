@@ -195,7 +195,7 @@ _INTERRUPT_SCRIPT = textwrap.dedent("""
 
 
 @pytest.mark.parametrize("method, kernels", [("raycast", "raycast_kernel,raycast_composite_kernel"),
-                                             ("splatting", "splat_kernel")])
+                                             ("splatting", "splat_kernel,splat_sum_kernel")])
 def test_ctrl_c_interrupts_a_long_render_and_leaves_no_broken_state(tmp_path, method, kernels):
     """SIGINT while the render's tiles run (the child reports "started" from a tile of the method's
     main kernel, which then waits for the signal, so no sleep and no race with the machine's speed):
