@@ -41,7 +41,17 @@ radius ``R (1 + 2^-7) + 4e-6 L`` of the voxel, ``L`` the scene's extent in voxel
 ``splatting_spans.span_conic``), a superset of the pixels that pass the kernel's own test, so images
 are bit-identical to evaluating the whole bounding box (a fifth to a third fewer evaluations; narrower
 footprints keep the box, where the span set-up would cost more than it saves); one thread owns a
-band of 16 image rows, and any band height gives the same image.
+band of 32 image rows (16 before: a voxel's set-up is repeated in every band its footprint meets,
+1.24 times per voxel at 16 rows and 1.12 at 32 on the bench scene), and any band height gives the same image.
+
+The default sheet sum (an integrating model, ``sheet_buffer``, no early termination,
+``footprint="table"``) runs in a kernel of its own, :mod:`.splatting_sum_kernel`
+(``img.info["kernel"]`` = ``"splat_sum_kernel"``; every other setting ``"splat_kernel"``): the same
+arithmetic term by term without the general kernel's mode switches, so the image is bit-identical
+(``tests/test_splatting.py``). Splatting / VTK ``fixed_point``, both on one thread, CPU seconds
+interleaved in one process (median of 5, load 9-13 on 2 cores), this kernel and the 32-row bands
+together: 256^3 -> 512^2 2.29 -> 1.83 (of the minima 2.35 -> 1.81; splatting 7.25 -> 5.85 s),
+128^3 -> 256^2 2.04 / 1.88 -> 1.59 / 1.71 (two runs each).
 
 Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
 between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two
@@ -94,6 +104,7 @@ threads, device
 
 ``img.info`` also reports ``principal_axis``, ``sheets``, ``kernel_sigma``, ``footprint``,
 ``footprint_error_bound`` (relative to ``g(0)``), ``footprint_radial`` (the radial table), ``footprint_table``,
+``kernel`` (``"splat_sum_kernel"`` or ``"splat_kernel"``),
 ``footprint_extent`` (half extent in pixels of the largest footprint's bounding box), ``splats``
 (voxels thrown onto the image), ``footprints`` (footprint pieces, one per voxel and row band it
 meets), ``samples`` (footprint evaluations at pixels: the pixels of the footprints' row spans) and
@@ -116,6 +127,7 @@ from .registry import MethodSpec, Option, register_method
 from . import options as _options
 from . import splatting_footprint as _footprint
 from . import splatting_kernel as _kernel_module
+from . import splatting_sum_kernel as _sum_kernel
 from .splatting_footprint import kernel_normalisation  # noqa: F401  (splatting.kernel_normalisation, as before)
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
@@ -136,11 +148,12 @@ OPTIONS = _options.table(
     splat_mode=Option("sheet_buffer", choices=SPLAT_MODES, doc="sum a sheet's footprints, or composite each",
                       check=lambda v, ctx: _validate.choice("splat_mode", v, SPLAT_MODES)),
     trace=Option(False, check=lambda v, ctx: _validate.boolean("trace", v), doc="splat centres in img.info"))
-BAND_ROWS = 16  # image rows per thread (any fixed band gives the same image: the voxel order per pixel is fixed)
+BAND_ROWS = 32  # image rows per thread (any fixed band gives the same image: the voxel order per pixel is fixed)
 EXACT_SPANS = True  # evaluate each footprint row on its span of the conic (False: its bounding box; tests)
 SPAN_MIN_WIDTH = 16  # ... for footprints at least this wide (pixels): a narrower one costs more in spans than it saves
 SPAN_WIDENING = 2.0 ** -7  # relative widening of the kernel sphere that bounds the spans
 SPAN_ROUNDING = 4.0e-6  # and its absolute widening per index unit of the scene's extent (float32 rounding)
+LEAN_SUM = True  # the default sheet sum runs splatting_sum_kernel (False: the general splat_kernel; tests)
 _lock = threading.RLock()
 _TABLES = {}
 _BOUNDS = {}
@@ -182,6 +195,20 @@ def footprint_table(wp, radius, size, device, threads=1):
             while len(_TABLES) > 8:
                 _TABLES.pop(next(iter(_TABLES)))
         return _TABLES[key]
+
+
+def _radial_pairs(wp, radius, radial_scale, radial, device):
+    """:func:`.splatting_sum_kernel.radial_pairs` of the radial table and its
+    :func:`~.splatting_sum_kernel.lookup_limit` (cached with the table)."""
+    key = ("pairs", float(radius), float(radial_scale), device)
+    with _lock:
+        if key not in _TABLES or _TABLES[key][0] is not radial:
+            nodes = radial.numpy()
+            _TABLES[key] = (radial, _sum_kernel.radial_pairs(wp, radial, device),
+                            _sum_kernel.lookup_limit(radius, radial_scale, nodes))
+            while len(_TABLES) > 16:
+                _TABLES.pop(next(iter(_TABLES)))
+        return _TABLES[key][1:]
 
 
 def footprint_error_bound(radius, footprint):
@@ -522,12 +549,23 @@ def render_splatting(vol, tf, cam, **opt):
     footprints = wp.empty(bands, dtype=int, device=device)
     evaluations = wp.empty(bands, dtype=int, device=device)
     t_kernel = time.perf_counter()
-    tiles = _parallel.launch_tiles(
-        wp, _kernel_module.splat_kernel, bands,
-        lambda off: [sp, tfp, packed, run_start, arrays["field"], arrays["valid"], table, radial, runs, frame1, frame2,
-                     scales, ray_scales, off,
-                     sheet, touched, rgba, scalar, best, splats, footprints, evaluations],
-        device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
+    lean = LEAN_SUM and not projection and sp.sheet_buffer != 0 and sp.termination > 1.0 and sp.footprint == 0
+    if lean:
+        pairs, u_max = _radial_pairs(wp, radius, sp.radial_scale, radial, device)
+        lean = u_max is not None
+    if lean:
+        tiles = _parallel.launch_tiles(
+            wp, _sum_kernel.splat_sum_kernel, bands,
+            lambda off: [sp, packed, run_start, pairs, runs, ray_scales, u_max, off, sheet, touched, rgba,
+                         splats, footprints, evaluations],
+            device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
+    else:
+        tiles = _parallel.launch_tiles(
+            wp, _kernel_module.splat_kernel, bands,
+            lambda off: [sp, tfp, packed, run_start, arrays["field"], arrays["valid"], table, radial, runs, frame1,
+                         frame2, scales, ray_scales, off,
+                         sheet, touched, rgba, scalar, best, splats, footprints, evaluations],
+            device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     wp.synchronize_device(device)
     t_end = time.perf_counter()
 
@@ -545,6 +583,7 @@ def render_splatting(vol, tf, cam, **opt):
         "footprints": int(footprints.numpy().astype(np.int64).sum()),
         "threads": threads if device == "cpu" else 1,
         "tiles": tiles,
+        "kernel": "splat_sum_kernel" if lean else "splat_kernel",
         "device": device,
         "principal_axis": c,
         "principal_axis_name": "xyz"[c],
