@@ -86,3 +86,63 @@ def test_kernel_modules_lists_the_render_modules():
     names = kernel_store.kernel_modules()
     assert MODULE in names and "warpvol.renderers.raycast_shaded_kernel" in names
     assert "warpvol.kernel_store" not in names and "warpvol.cli" not in names
+
+
+WARP_FLAGS = ("-march=native -mllvm=-inline-threshold=9000 -mllvm=-inline-cold-callsite-threshold=3000"
+              " -mllvm=-slp-recursion-max-depth=4 -mllvm=-undef-reg-clearance=4294967295")  # Warp 1.20's x86 default
+
+
+def test_portable_flags_replace_only_march_native_on_a_v3_host():
+    v3 = kernel_store.PORTABLE_FEATURES | {"avx512f", "aes"}  # extra features change nothing
+    expected = WARP_FLAGS.replace("-march=native", "-target-cpu x86-64-v3")
+    assert kernel_store.portable_flags(WARP_FLAGS, v3, "x86_64") == expected  # every other flag kept, in order
+    assert kernel_store.portable_flags(None, v3, "AMD64") == "-target-cpu x86-64-v3"  # Warp's None: -march=native
+    assert kernel_store.portable_flags(WARP_FLAGS, v3 - {"avx2"}, "x86_64") is None  # a pre-Haswell CPU: native
+    assert kernel_store.portable_flags(WARP_FLAGS, v3 - {"movbe"}, "x86_64") is None
+    assert kernel_store.portable_flags(WARP_FLAGS, v3, "aarch64") is None  # another architecture
+    assert kernel_store.portable_flags("", v3, "x86_64") is None  # the user's generic target stays
+    assert kernel_store.portable_flags("-target-cpu znver4", v3, "x86_64") is None
+    assert kernel_store.portable_flags(expected, v3, "x86_64") is None  # already portable: idempotent
+
+
+def test_portable_object_name_does_not_depend_on_the_host_cpu(monkeypatch):
+    """The portable object's file name (what :func:`kernel_store.shipped_object` looks for) is the same
+    for any host features; the native one's changes with them. So objects built on one x86-64-v3 host
+    are found on every other."""
+    from warp._src import context
+
+    _device.warp()
+    portable = kernel_store.portable_flags(WARP_FLAGS, kernel_store.PORTABLE_FEATURES, "x86_64")
+    names = []
+    for features in (kernel_store.PORTABLE_FEATURES, kernel_store.PORTABLE_FEATURES | {"avx512f", "avx512bw"}):
+        monkeypatch.setattr(context, "_cpu_feature_set_cache", frozenset(features))
+        names.append((context._get_cpu_target_hash(portable), context._get_cpu_target_hash(WARP_FLAGS)))
+    assert names[0][0] == names[1][0] and names[0][1] != names[1][1], names
+
+
+def test_prepare_retargets_a_fresh_module_once(monkeypatch):
+    from warp._src.context import Module
+
+    wp = _device.warp()
+    features = kernel_store.host_features(wp)
+    m = Module("warpvol_test_prepare_module", None)
+    assert m.options["cpu_compiler_flags"] is None
+    monkeypatch.setenv("WARPVOL_CPU_TARGET", "native")
+    assert kernel_store.prepare(wp, m) is False and m.options["cpu_compiler_flags"] is None
+    monkeypatch.delenv("WARPVOL_CPU_TARGET")
+    expected = kernel_store.portable_flags(wp.config.cpu_compiler_flags, features)
+    assert kernel_store.prepare(wp, m) is (expected is not None)
+    assert m.options["cpu_compiler_flags"] == expected  # None on a host without x86-64-v3: Warp's flags
+    assert kernel_store.prepare(wp, m) is (expected is not None) and m.options["cpu_compiler_flags"] == expected
+
+
+def test_render_modules_compile_for_the_portable_target_here():
+    """A render's module is retargeted before its first launch where this host has x86-64-v3."""
+    wp = _device.warp()
+    vol, tf, cam = _scene()
+    wv.render(vol, tf, cam)
+    flags = raycast_composite_kernel.raycast_composite_kernel.module.options["cpu_compiler_flags"]
+    if (os.environ.get("WARPVOL_CPU_TARGET") == "native"
+            or kernel_store.portable_flags(wp.config.cpu_compiler_flags, kernel_store.host_features(wp)) is None):
+        pytest.skip("this host has no x86-64-v3 (or WARPVOL_CPU_TARGET=native): Warp's own flags")
+    assert flags is not None and "-target-cpu x86-64-v3" in flags and "-march=native" not in flags

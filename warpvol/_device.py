@@ -66,6 +66,7 @@ def load_module(module, device):
         if device == "cpu":
             from . import kernel_store
 
+            kernel_store.prepare(wp, module)  # x86-64-v3 where the host has it (one object for all such hosts)
             kernel_store.load_shipped(wp, module)  # a shipped object, where one matches (no compile)
         wp.load_module(module, device=device)
 

@@ -12,22 +12,122 @@ the setting enters the module hash). At run time :func:`load_shipped` (called by
 ``_device.load_module`` before a module's first CPU launch) loads the shipped object when one has
 exactly the name Warp would give the object it compiles here: the same Warp version, module
 identifier (the content hash of its kernels, functions and options) and CPU suffix (a hash of the
-LLVM version, the target triple and, under Warp's default ``-march=native``, the host CPU's
-features). Anything else (an edited kernel, another Warp, another CPU) finds no file and compiles as
-usual. The objects are those Warp's own cache would hold, so images are the compiled ones bit for
-bit. Because of ``-march=native`` an object serves only hosts with the build host's CPU features:
-build on the machine class you deploy to. The objects are build outputs, never committed
+LLVM version and the target triple). Anything else (an edited kernel, another Warp, another OS or
+architecture) finds no file and compiles as usual. The objects are those Warp's own cache would
+hold, so images are the compiled ones bit for bit.
+
+Portable CPU target. Warp's default CPU flags compile for ``-march=native``, which puts the host's
+CPU features into the object's name and code. On an x86-64 host whose CPU has every feature of
+:data:`PORTABLE_CPU` (``x86-64-v3``: AVX2, FMA, BMI1/2, F16C, LZCNT, MOVBE, XSAVE on top of
+SSE4.2 and POPCNT; Intel Haswell, AMD Excavator / Zen and later), :func:`prepare` has warpvol's
+modules compile for that target instead (the module option ``cpu_compiler_flags``: Warp's flags
+with ``-march=native`` replaced by ``-target-cpu x86-64-v3``), so one object serves every such
+host, and shipped objects built on one serve all. The host's features come from LLVM (Warp's own
+detection, which also checks that the OS enables AVX state); a host without them, another
+architecture, flags without ``-march=native`` (the user's choice) or ``WARPVOL_CPU_TARGET=native``
+keep Warp's flags. Images are unchanged by the target: the objects hold no fused multiply-adds
+under either target here (LLVM contracts none of Warp's separate float operations), and the
+168-image hash check gives 0 differences. The objects are build outputs, never committed
 (``.gitignore``). ``WARPVOL_KERNELS`` names another directory (``off``: none).
 """
 
 from __future__ import annotations
 
 import os
+import platform
 import sys
 from pathlib import Path
 
 #: The package-data directory of shipped objects (``DIR`` of the build step).
 DEFAULT_DIR = Path(__file__).resolve().parent / "data" / "kernels"
+
+#: The portable x86-64 CPU target warpvol's modules compile for where the host has its features.
+PORTABLE_CPU = "x86-64-v3"
+#: LLVM's names of the features :data:`PORTABLE_CPU` requires (the x86-64 baseline, v2: CX16,
+#: LAHF/SAHF, POPCNT, SSE3, SSSE3, SSE4.1, SSE4.2; v3: AVX, AVX2, BMI1, BMI2, F16C, FMA, LZCNT,
+#: MOVBE, XSAVE).
+PORTABLE_FEATURES = frozenset({
+    "64bit", "cmov", "cx8", "fxsr", "mmx", "sse", "sse2",
+    "cx16", "sahf", "popcnt", "sse3", "ssse3", "sse4.1", "sse4.2",
+    "avx", "avx2", "bmi", "bmi2", "f16c", "fma", "lzcnt", "movbe", "xsave"})
+
+
+def portable_flags(flags, features, machine=None):
+    """Warp CPU compiler ``flags`` retargeted to :data:`PORTABLE_CPU`, or ``None`` to keep them.
+
+    ``None`` unless ``machine`` is x86-64, the flags hold ``-march=native`` (Warp's default) and
+    ``features`` hold every one of :data:`PORTABLE_FEATURES`; otherwise ``-march=native`` is
+    replaced by ``-target-cpu x86-64-v3`` (Warp's CPU compiler is clang's ``cc1``) and every other
+    flag kept in order.
+
+    Parameters
+    ----------
+    flags : str or None
+        The resolved CPU compiler flags (``None``: Warp's fallback, ``-march=native``).
+    features : iterable of str
+        The host CPU's enabled features, LLVM's names (``"avx2"``, ``"fma"``, ...).
+    machine : str, optional
+        ``platform.machine()`` (default this host's).
+    """
+    machine = (platform.machine() if machine is None else machine).lower()
+    words = ("-march=native" if flags is None else flags).split()
+    if machine not in ("x86_64", "amd64") or "-march=native" not in words:
+        return None
+    if not PORTABLE_FEATURES <= frozenset(features):
+        return None
+    out = []
+    for w in words:
+        out += ["-target-cpu", PORTABLE_CPU] if w == "-march=native" else [w]
+    return " ".join(out)
+
+
+def host_features(wp):
+    """The host CPU's enabled features as LLVM reports them to Warp (empty where unavailable).
+
+    Parameters
+    ----------
+    wp : module
+        The initialised ``warp`` module.
+    """
+    try:
+        from warp._src.context import _get_cpu_feature_set  # Warp 1.20; no public getter
+
+        return frozenset(_get_cpu_feature_set())
+    except Exception:  # noqa: BLE001 - another Warp: no portable target, Warp's flags stay
+        return frozenset()
+
+
+def prepare(wp, module):
+    """Have a warpvol kernel module compile for :data:`PORTABLE_CPU` where this host allows it.
+
+    Sets the module's ``cpu_compiler_flags`` option to :func:`portable_flags` of its resolved flags
+    before the module is first loaded (the option enters its hash); a module already loaded on some
+    device, ``WARPVOL_CPU_TARGET=native`` or a host without the features leave it as it is.
+    Idempotent: retargeted flags hold no ``-march=native``.
+
+    Parameters
+    ----------
+    wp : module
+        The initialised ``warp`` module.
+    module : warp Module
+        A kernel's ``.module``.
+
+    Returns
+    -------
+    bool
+        Whether the module compiles for :data:`PORTABLE_CPU`.
+    """
+    opts = module.options
+    current = opts.get("cpu_compiler_flags")
+    if current is not None and f"-target-cpu {PORTABLE_CPU}" in current:
+        return True
+    if os.environ.get("WARPVOL_CPU_TARGET") == "native" or getattr(module, "execs", None):
+        return False
+    flags = portable_flags(current if current is not None else wp.config.cpu_compiler_flags, host_features(wp))
+    if flags is None:
+        return False
+    wp.set_module_options({"cpu_compiler_flags": flags}, module)  # clears the module's hash
+    return True
 
 
 def shipped_dir():
@@ -86,6 +186,7 @@ def load_shipped(wp, module):
     """
     if any(ctx is None for ctx, _ in getattr(module, "execs", {})):
         return False  # already loaded on the CPU
+    prepare(wp, module)
     path = shipped_object(wp, module)
     if path is None:
         return False
@@ -111,11 +212,16 @@ def kernel_modules():
     return names
 
 
-def build(dest=None, modules=None, precompiled_headers=(True, False)):
-    """Compile warpvol's kernel modules for this host's CPU into ``dest`` (the release build step).
+def build(dest=None, modules=None, precompiled_headers=(True, False), fresh=False):
+    """Compile warpvol's kernel modules into ``dest`` (the release build step): for
+    :data:`PORTABLE_CPU` where this host has its features (then the objects serve every such
+    host), else for this host's CPU.
 
-    Each setting of ``use_precompiled_headers`` is built in its own subprocess with an empty
-    kernel cache, whose objects are then moved to ``dest/<Warp version>/``.
+    Each setting of ``use_precompiled_headers`` is loaded in its own subprocess, which compiles what
+    its kernel cache lacks (the inherited ``WARP_CACHE_PATH`` or Warp's default; an empty one with
+    ``fresh``) and lists each module's object and ``.meta``; they are copied to
+    ``dest/<Warp version>/<module identifier>/``. Objects already in the cache are reused: Warp
+    names them by the same content hash and target, as it does when it loads them.
 
     Parameters
     ----------
@@ -125,11 +231,13 @@ def build(dest=None, modules=None, precompiled_headers=(True, False)):
         Python module names (default :func:`kernel_modules`).
     precompiled_headers : sequence of bool
         The ``wp.config.use_precompiled_headers`` settings to build for.
+    fresh : bool
+        Compile every module in an empty kernel cache.
 
     Returns
     -------
     list of Path
-        The objects written.
+        The files written.
     """
     import shutil
     import subprocess
@@ -139,37 +247,50 @@ def build(dest=None, modules=None, precompiled_headers=(True, False)):
     modules = list(modules) if modules is not None else kernel_modules()
     written = []
     for pch in precompiled_headers:
-        with tempfile.TemporaryDirectory(prefix="warpvol-kernels-") as cache:
-            env = dict(os.environ, WARP_CACHE_PATH=cache, WARPVOL_KERNELS="off")
-            cmd = [sys.executable, "-m", "warpvol.kernel_store", "_compile", "--pch", str(int(pch)), *modules]
+        with tempfile.TemporaryDirectory(prefix="warpvol-kernels-") as tmp:
+            env = dict(os.environ, WARPVOL_KERNELS="off")  # compiled (or cached), never loaded from dest
+            if fresh:
+                env["WARP_CACHE_PATH"] = tmp
+            listing = Path(tmp) / "objects.txt"
+            cmd = [sys.executable, "-m", "warpvol.kernel_store", "_compile", "--pch", str(int(pch)),
+                   "--list", str(listing), *modules]
             subprocess.run(cmd, env=env, check=True)
-            for version in Path(cache).iterdir():
-                for mod_dir in version.glob("wp_warpvol.*"):
-                    target = dest / version.name / mod_dir.name
-                    target.mkdir(parents=True, exist_ok=True)
-                    for f in list(mod_dir.glob("*.o")) + list(mod_dir.glob("*.meta")):
-                        shutil.copy2(f, target / f.name)
-                        written.append(target / f.name)
+            for line in listing.read_text(encoding="utf-8").splitlines():
+                version, ident, *files = line.split("\t")
+                target = dest / version / ident
+                target.mkdir(parents=True, exist_ok=True)
+                for f in map(Path, files):
+                    shutil.copy2(f, target / f.name)
+                    written.append(target / f.name)
     return written
 
 
-def _compile(modules, pch):
-    """Load (compile) every kernel module of ``modules`` on the CPU in this process's kernel cache."""
+def _compile(modules, pch, listing):
+    """Load (compile what the kernel cache lacks) every kernel module of ``modules`` on the CPU and
+    write ``version, identifier, object, meta`` of each, tab-separated, to ``listing``."""
     import importlib
 
     from . import _device
 
     wp = _device.warp()
     wp.config.use_precompiled_headers = bool(pch)
+    cpu = wp.get_device("cpu")
+    lines = []
     for name in modules:
         mod = importlib.import_module(name)
         for m in {id(k.module): k.module for k in vars(mod).values() if isinstance(k, wp.Kernel)}.values():
             if m.name == name:  # kernels imported from elsewhere are built with their own module
+                prepare(wp, m)  # the portable target, as at run time
                 wp.load_module(m, device="cpu")
+                ident = m.get_module_identifier(1)  # CPU launches use block_dim 1
+                folder = Path(wp.config.kernel_cache_dir) / ident
+                obj = folder / m._get_compile_output_name(cpu, block_dim=1)
+                lines.append("\t".join([wp.config.version, ident, str(obj), str(folder / f"{ident}.meta")]))
+    Path(listing).write_text("".join(f"{line}\n" for line in lines), encoding="utf-8")
 
 
 def main(argv=None):
-    """``python -m warpvol.kernel_store build [DIR] [--module NAME ...]``.
+    """``python -m warpvol.kernel_store build [DIR] [--module NAME ...] [--fresh]``.
 
     Parameters
     ----------
@@ -183,14 +304,16 @@ def main(argv=None):
     b = sub.add_parser("build", help="compile every warpvol kernel module for this CPU into DIR")
     b.add_argument("dir", nargs="?", default=None, help=f"target directory (default {DEFAULT_DIR})")
     b.add_argument("--module", action="append", default=None, help="only this Python module (repeatable)")
+    b.add_argument("--fresh", action="store_true", help="compile everything in an empty kernel cache")
     c = sub.add_parser("_compile")
     c.add_argument("--pch", type=int, required=True)
+    c.add_argument("--list", required=True)
     c.add_argument("modules", nargs="+")
     args = p.parse_args(argv)
     if args.command == "_compile":
-        _compile(args.modules, args.pch)
+        _compile(args.modules, args.pch, args.list)
         return 0
-    written = build(args.dir, args.module)
+    written = build(args.dir, args.module, fresh=args.fresh)
     print(f"{len(written)} files in {Path(args.dir) if args.dir else DEFAULT_DIR}")
     return 0
 
