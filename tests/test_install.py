@@ -23,6 +23,7 @@ import pytest
 import warpvol as wv
 
 ROOT = Path(__file__).resolve().parents[1]
+CLI_MODULE = "warpvol.renderers.raycast_shaded_kernel"  # the only module the default `warpvol render` compiles
 HANG_GUARD = 300  # seconds per command; a cold start of the slowest one takes about 20 s on 2 cores
 
 
@@ -43,8 +44,13 @@ def installed(tmp_path_factory):
     src.mkdir()
     for name in ("pyproject.toml", "README.md", *(p.name for p in ROOT.glob("LICENSE*"))):
         shutil.copy2(ROOT / name, src / name)
-    shutil.copytree(ROOT / "warpvol", src / "warpvol",
-                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info"))
+    skip = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
+    shipped = ROOT / "warpvol" / "data"  # the checkout's own shipped objects (if built) stay out
+
+    def ignore(folder, names):
+        return set(skip(folder, names)) | ({"kernels"} if Path(folder) == shipped else set())
+
+    shutil.copytree(ROOT / "warpvol", src / "warpvol", ignore=ignore)
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "WARPVOL_ASSETS", "PYTHONHOME")}
     env["MPLBACKEND"] = "Agg"  # WARP_CACHE_PATH, when set, is inherited: kernels compiled once serve both
     try:
@@ -52,6 +58,13 @@ def installed(tmp_path_factory):
     except ImportError:
         pytest.fail("building a wheel without build isolation needs the `wheel` package: "
                     "install the test extras, python3 -m pip install -e \".[test]\"")
+    # the release step, from the copied sources: the CLI's module (precompiled header off, as the CLI
+    # renders; from this environment's kernel cache where it holds the object already)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("PYTHONPATH", str(src))
+        from warpvol import kernel_store
+
+        kernel_store.build(src / "warpvol" / "data" / "kernels", [CLI_MODULE], precompiled_headers=(False,))
     dist = tmp / "dist"
     _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index", "-q",
           "-w", dist, src], tmp, env)
@@ -132,3 +145,24 @@ def test_installed_cli_render_and_compare_from_a_temporary_directory(installed, 
     numbers = json.loads((tmp_path / "c.json").read_text())
     assert numbers["scene"]["volume"] == "ct_head_headsq" and numbers["scene"]["image_size"] == [24, 24]
     assert numbers["methods"] and all(n["ok"] for n in numbers["methods"].values()), numbers["methods"]
+
+
+def test_installed_wheel_renders_cold_without_compiling(installed, tmp_path):
+    """The wheel carries the CLI module's shipped object (x86-64-v3 on such a host: any such host finds
+    it), and a default `warpvol render` with an empty kernel cache loads it: no object or source is
+    compiled into the cache, and the image is the head."""
+    import matplotlib.image
+
+    _, bindir, whl, env = installed
+    objects = [n for n in zipfile.ZipFile(whl).namelist() if n.startswith("warpvol/data/kernels/")]
+    assert any(n.endswith(".o") and CLI_MODULE in n for n in objects), objects
+    assert any(n.endswith(".meta") for n in objects)
+    cache = tmp_path / "empty-cache"
+    cache.mkdir()
+    out = _run([bindir / "warpvol", "render", "--size", "32", "-o", "x.png"], tmp_path,
+               dict(env, WARP_CACHE_PATH=str(cache)))
+    assert "ct_head_headsq" in out
+    compiled = [p.name for p in cache.rglob("*") if p.suffix in (".o", ".cpp")]
+    assert compiled == [], compiled  # nothing compiled: the shipped object was loaded
+    img = matplotlib.image.imread(tmp_path / "x.png")
+    assert img.shape[:2] == (32, 32) and np.mean(img[10:22, 10:22, :3]) < 0.97  # the head, not blank white
