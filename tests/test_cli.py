@@ -93,8 +93,8 @@ def test_methods_lists_every_spec_with_models_and_options(capsys):
 
 def test_render_import_path_skips_matplotlib_and_pyvista(tmp_path):
     """`warpvol render` builds its parser without Warp, and renders and writes its PNG without importing
-    matplotlib, pyvista, scipy, scikit-image or numpy.ma (start-up time; a correctness check of the import
-    path, not a timing), with Warp's per-process precompiled header off (it costs more than it saves in a
+    matplotlib, pyvista, scipy, scikit-image, numpy.ma or PIL's other format plugins (start-up time; a
+    correctness check of the import path, not a timing), with Warp's per-process precompiled header off (it costs more than it saves in a
     process that compiles one module). The PNG holds the same 8-bit pixels matplotlib's imsave wrote:
     RGBA, alpha 255."""
     out = tmp_path / "small.png"
@@ -103,7 +103,8 @@ def test_render_import_path_skips_matplotlib_and_pyvista(tmp_path):
             "cli.build_parser()\n"
             "print('parser', 'warp' in sys.modules)\n"
             f"assert cli.main(['render', '--size', '16', '--no-shading', '-o', {str(out)!r}]) == 0\n"
-            "print('heavy', sorted(m for m in ('matplotlib', 'pyvista', 'vtk', 'scipy', 'skimage', 'numpy.ma')\n"
+            "print('heavy', sorted(m for m in ('matplotlib', 'pyvista', 'vtk', 'scipy', 'skimage', 'numpy.ma',\n"
+            "                                 'PIL.JpegImagePlugin')\n"
             "                      if m in sys.modules))\n"
             "print('warp', 'warp' in sys.modules)\n"
             "print('pch', sys.modules['warp'].config.use_precompiled_headers)\n")

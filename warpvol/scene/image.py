@@ -223,4 +223,5 @@ def _write_png(path, pixels):
         pixels = np.concatenate([pixels, np.full(pixels.shape[:-1] + (1,), 255, np.uint8)], axis=-1)
     info = PngImagePlugin.PngInfo()
     info.add_text("Software", "warpvol")
-    _PIL.fromarray(np.ascontiguousarray(pixels)).save(path, format="png", pnginfo=info, dpi=(100, 100))
+    # the format from the .png suffix: PIL then loads only its PNG plugin (format= would load five)
+    _PIL.fromarray(np.ascontiguousarray(pixels)).save(path, pnginfo=info, dpi=(100, 100))
