@@ -60,11 +60,9 @@ def installed(tmp_path_factory):
                     "install the test extras, python3 -m pip install -e \".[test]\"")
     # the release step, from the copied sources: the CLI's module (precompiled header off, as the CLI
     # renders; from this environment's kernel cache where it holds the object already)
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("PYTHONPATH", str(src))
-        from warpvol import kernel_store
-
-        kernel_store.build(src / "warpvol" / "data" / "kernels", [CLI_MODULE], precompiled_headers=(False,))
+    build = (f"from warpvol import kernel_store; kernel_store.build({str(src / 'warpvol' / 'data' / 'kernels')!r}, "
+             f"[{CLI_MODULE!r}], precompiled_headers=(False,))")
+    _run([sys.executable, "-c", build], tmp, dict(env, PYTHONPATH=str(src)))
     dist = tmp / "dist"
     _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index", "-q",
           "-w", dist, src], tmp, env)

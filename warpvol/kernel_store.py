@@ -249,6 +249,9 @@ def build(dest=None, modules=None, precompiled_headers=(True, False), fresh=Fals
     for pch in precompiled_headers:
         with tempfile.TemporaryDirectory(prefix="warpvol-kernels-") as tmp:
             env = dict(os.environ, WARPVOL_KERNELS="off")  # compiled (or cached), never loaded from dest
+            # the subprocess imports this very warpvol (these sources' module hashes)
+            env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[1]),
+                                                 *filter(None, [os.environ.get("PYTHONPATH")])])
             if fresh:
                 env["WARP_CACHE_PATH"] = tmp
             listing = Path(tmp) / "objects.txt"
