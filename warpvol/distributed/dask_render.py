@@ -403,6 +403,7 @@ def _composite_task(parts, tf, cam, model, device):
 
     wp = _device.warp()
     device = _device.resolve(device)
+    _device.load_module(k.over_kernel.module, device)  # the portable target / a shipped object, as renders
     H, W = cam.height, cam.width
     parts = [p for p in parts if p["rgba"] is not None]
     scalar = None
