@@ -114,14 +114,14 @@ def test_shaded_renders_match_central_and_thread_counts(kw):
     # Phong of a normal that differs by ~1e-5 degrees, colours <= 1: the pixels by < 1e-5
     assert np.abs(two.rgba - central.rgba).max() < 1e-5
     assert two.info["gradient_cache"] == {"route": "cell_neighbours", "bytes": 0}
-    assert cached.info["gradient_cache"] == {"route": "gradient_volume", "bytes": 12 * vol.data.size}
+    assert cached.info["gradient_cache"] == {"route": "gradient_volume", "bytes": 16 * vol.data.size}
 
 
 def test_cell_route_when_memory_is_short(monkeypatch):
     vol, tf, cam = shaded_scene()
     stored = wv.render(vol, tf, cam, shading=wv.Phong(), gradient="cached")
     fresh, _ = sphere(n=24, radius=7.0, spacing=(1.0, 0.9, 1.1))
-    monkeypatch.setattr(raycast, "_gradient_volume_room", lambda: 12 * fresh.data.size)  # half: too little
+    monkeypatch.setattr(raycast, "_gradient_volume_room", lambda: 16 * fresh.data.size)  # half: too little
     cell = wv.render(fresh, tf, cam, shading=wv.Phong(), gradient="cached")
     assert cell.info["gradient_cache"] == {"route": "cell_neighbours", "bytes": 0}
     assert np.array_equal(stored.rgba, cell.rgba)

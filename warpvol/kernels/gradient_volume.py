@@ -1,12 +1,27 @@
 """The per-voxel gradient volume of ``gradient="cached"`` (the VTK route: gradients once per volume).
 
 ``D_a[v] = (f[v + e_a] - f[v - e_a]) / (2 d_a)`` at every voxel ``v`` (as ``(f+ - f-) (0.5 / d_a)``),
-neighbours clamped to the grid, stored as one ``vec3`` (12 bytes) per voxel in C order; ``sampling.gradient_interpolated``
-interpolates it at the samples, which equals the central differences of the trilinear
-reconstruction in exact arithmetic (its docstring has the argument).
+neighbours clamped to the grid, stored with the voxel's own value as one ``vec4`` ``(f, D_x, D_y, D_z)``
+(16 bytes) per voxel in C order; ``sampling.gradient_interpolated`` interpolates ``D`` at the samples,
+which equals the central differences of the trilinear reconstruction in exact arithmetic (its
+docstring has the argument). The value beside it lets the shaded kernel reconstruct the sample and
+its gradient from the same 8 loads, four lanes at once (:func:`sample_packed`).
+
+``gradient="compact"`` stores the same ``D`` rounded, 8 bytes per voxel with the value
+(``sampling.CompactVoxel``): three signed 8-bit mantissas ``q_a`` and a shared exponent ``e``,
+``D_a ~= q_a u 2^e`` with ``u = B 2^-30 / 127`` for a per-volume bound ``B >= max |D_a|``, ``e`` the
+smallest in ``[0, 30]`` with ``max_a |D_a| <= 127 u 2^e`` (:func:`compact_gradient_kernel`). For
+``e > 0``, ``max_a |D_a| > 63.5 u 2^e``, so each component is off by at most
+``u 2^e / 2 < max_a |D_a| / 127``: ``|dD| <= sqrt(3) |D| / 127``, a relative error of at most 1.37 %
+and a normal at most ``asin(sqrt(3) / 127) = 0.78`` degrees off per voxel (finer than VTK's encoded
+normals); for ``e = 0`` the error is at most ``u / 2 = B 2^-31 / 127`` per component. Trilinear
+interpolation of the rounded ``D`` keeps the bound ``|dg| <= sqrt(3) sum_i w_i |D_i| / 127``.
 """
 
 import warp as wp
+
+from .constants import INTERP_TRILINEAR
+from .sampling import CompactVoxel, VolumeParams, compact_lanes, gradient_compact, gradient_interpolated, lerp_lanes, lower_corner, sample_scalar
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -14,8 +29,9 @@ wp.set_module_options({"enable_backward": False})
 
 @wp.kernel
 def voxel_central_gradient_kernel(field: wp.array3d(dtype=float), inv_spacing: wp.vec3, k_offset: int,
-                                  out: wp.array(dtype=wp.vec3)):
-    """``out[(k ny + j) nx + i] = D[k, j, i]``: central differences of one voxel, clamped at the border.
+                                  out: wp.array(dtype=wp.vec4)):
+    """``out[(k ny + j) nx + i] = (f, D)[k, j, i]``: the voxel's value and its central differences,
+    clamped at the border.
 
     Parameters
     ----------
@@ -25,8 +41,9 @@ def voxel_central_gradient_kernel(field: wp.array3d(dtype=float), inv_spacing: w
         ``1 / d`` in world ``(x, y, z)`` order (float32, as ``VolumeParams.inv_spacing``).
     k_offset : int
         The first slice ``k`` of this launch (tiles of slices, ``_parallel.launch_tiles``).
-    out : wp.array(dtype=wp.vec3)
-        ``nz ny nx`` gradients in scalar units per world unit, world ``(x, y, z)`` order.
+    out : wp.array(dtype=wp.vec4)
+        ``nz ny nx`` ``(f, D_x, D_y, D_z)``: the value, then the gradient in scalar units per world unit,
+        world ``(x, y, z)`` order.
     """
     k, j, i = wp.tid()
     k = k + k_offset
@@ -37,4 +54,119 @@ def voxel_central_gradient_kernel(field: wp.array3d(dtype=float), inv_spacing: w
     gx = (field[k, j, wp.min(i + 1, nx - 1)] - field[k, j, wp.max(i - 1, 0)]) * (0.5 * inv_spacing[0])
     gy = (field[k, wp.min(j + 1, ny - 1), i] - field[k, wp.max(j - 1, 0), i]) * (0.5 * inv_spacing[1])
     gz = (field[wp.min(k + 1, nz - 1), j, i] - field[wp.max(k - 1, 0), j, i]) * (0.5 * inv_spacing[2])
-    out[(k * ny + j) * nx + i] = wp.vec3(gx, gy, gz)
+    out[(k * ny + j) * nx + i] = wp.vec4(field[k, j, i], gx, gy, gz)
+
+
+@wp.kernel
+def compact_gradient_kernel(field: wp.array3d(dtype=float), inv_spacing: wp.vec3, unit: float, k_offset: int,
+                            out: wp.array(dtype=CompactVoxel)):
+    """``out[(k ny + j) nx + i]``: the voxel's value and its central differences ``D`` (the operations
+    of :func:`voxel_central_gradient_kernel`) rounded to ``q u 2^e`` (the module docstring).
+
+    Parameters
+    ----------
+    field : wp.array3d(dtype=float)
+        The scalar field, ``(nz, ny, nx)``, all voxels valid.
+    inv_spacing : wp.vec3
+        ``1 / d`` in world ``(x, y, z)`` order (float32, as ``VolumeParams.inv_spacing``).
+    unit : float
+        ``u = B 2^-30 / 127``, ``B >= max |D_a|`` (``VolumeParams.compact_unit``).
+    k_offset : int
+        The first slice ``k`` of this launch.
+    out : wp.array(dtype=CompactVoxel)
+        ``nz ny nx`` voxels, C order.
+    """
+    k, j, i = wp.tid()
+    k = k + k_offset
+    nz = field.shape[0]
+    ny = field.shape[1]
+    nx = field.shape[2]
+    gx = (field[k, j, wp.min(i + 1, nx - 1)] - field[k, j, wp.max(i - 1, 0)]) * (0.5 * inv_spacing[0])
+    gy = (field[k, wp.min(j + 1, ny - 1), i] - field[k, wp.max(j - 1, 0), i]) * (0.5 * inv_spacing[1])
+    gz = (field[wp.min(k + 1, nz - 1), j, i] - field[wp.max(k - 1, 0), j, i]) * (0.5 * inv_spacing[2])
+    m = wp.max(wp.abs(gx), wp.max(wp.abs(gy), wp.abs(gz)))
+    e = int(0)
+    if m > 127.0 * unit:
+        e = wp.clamp(int(wp.ceil(wp.log2(m / (127.0 * unit)))), 0, 30)
+        # log2 may round across a power of two: settle on the smallest e with m <= 127 u 2^e
+        if e < 30 and m > 127.0 * unit * float(1 << e):
+            e += 1
+        if e > 0 and m <= 127.0 * unit * float(1 << (e - 1)):
+            e -= 1
+    u = unit * float(1 << e)
+    v = CompactVoxel()
+    v.f = field[k, j, i]
+    v.q = wp.vec4b(wp.int8(wp.clamp(int(wp.round(gx / u)), -127, 127)),
+                   wp.int8(wp.clamp(int(wp.round(gy / u)), -127, 127)),
+                   wp.int8(wp.clamp(int(wp.round(gz / u)), -127, 127)), wp.int8(e))
+    out[(k * ny + j) * nx + i] = v
+
+
+@wp.func
+def sample_compact(vol: VolumeParams, p: wp.vec3, q: wp.vec3) -> wp.vec4:
+    """``(s, grad f)`` of ``gradient="compact"``: the trilinear sample at index ``p`` and the rounded
+    differences interpolated at index ``q`` (``sampling.gradient_compact``), from one set of 8 loads of
+    ``vol.compact`` where both lie in one cell (else from those two functions: the same bits).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field (no invalid voxels) with ``vol.compact`` (not the dummy).
+    p, q : wp.vec3
+        Continuous voxel indices, clamped to the grid: the sample's and the gradient's.
+    """
+    i0 = lower_corner(p[0], vol.max_index[0])
+    j0 = lower_corner(p[1], vol.max_index[1])
+    k0 = lower_corner(p[2], vol.max_index[2])
+    if i0 != lower_corner(q[0], vol.max_index[0]) or j0 != lower_corner(q[1], vol.max_index[1]) \
+            or k0 != lower_corner(q[2], vol.max_index[2]):
+        d = gradient_compact(vol, q, INTERP_TRILINEAR)
+        return wp.vec4(sample_scalar(vol, p, INTERP_TRILINEAR)[0], d[0], d[1], d[2])
+    c = wp.vec3(float(i0), float(j0), float(k0))
+    return compact_lanes(vol, i0, j0, k0, p - c, q - c)
+
+
+@wp.func
+def sample_packed(vol: VolumeParams, p: wp.vec3, q: wp.vec3) -> wp.vec4:
+    """``(s, grad f)``: the trilinear sample at index ``p`` and the interpolated central differences at
+    index ``q``, from one set of 8 loads of the gradient volume's ``(f, D)`` where both lie in one cell.
+
+    ``p`` is the sample's index on the ray and ``q`` the index of its world point (they differ by
+    rounding); lane 0 blends ``f`` with ``p``'s weights, lanes 1-3 blend ``D`` with ``q``'s, in the
+    operations of ``sampling.sample_scalar`` and ``sampling.gradient_interpolated`` (``a + w (b - a)``, x, then y,
+    then z): the same bits as those two, which run instead where the cells differ.
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field (no invalid voxels) with its gradient volume ``vol.gradients`` (not the dummy).
+    p, q : wp.vec3
+        Continuous voxel indices, clamped to the grid: the sample's and the gradient's.
+
+    Returns
+    -------
+    wp.vec4
+        ``(s, g_x, g_y, g_z)``.
+    """
+    i0 = lower_corner(p[0], vol.max_index[0])
+    j0 = lower_corner(p[1], vol.max_index[1])
+    k0 = lower_corner(p[2], vol.max_index[2])
+    if i0 != lower_corner(q[0], vol.max_index[0]) or j0 != lower_corner(q[1], vol.max_index[1]) \
+            or k0 != lower_corner(q[2], vol.max_index[2]):
+        d = gradient_interpolated(vol, q, INTERP_TRILINEAR)
+        return wp.vec4(sample_scalar(vol, p, INTERP_TRILINEAR)[0], d[0], d[1], d[2])
+    fi = float(i0)
+    fj = float(j0)
+    fk = float(k0)
+    wx = wp.vec4(p[0] - fi, q[0] - fi, q[0] - fi, q[0] - fi)
+    wy = wp.vec4(p[1] - fj, q[1] - fj, q[1] - fj, q[1] - fj)
+    wz = wp.vec4(p[2] - fk, q[2] - fk, q[2] - fk, q[2] - fk)
+    dj = wp.max(vol.row_stride, 1)
+    dk = wp.max(vol.slice_stride, 1)
+    b = wp.max(k0 * dk + j0 * dj + i0, 0)
+    g = vol.gradients
+    c00 = lerp_lanes(g[b], g[b + 1], wx)
+    c10 = lerp_lanes(g[b + dj], g[b + dj + 1], wx)
+    c01 = lerp_lanes(g[b + dk], g[b + dk + 1], wx)
+    c11 = lerp_lanes(g[b + dk + dj], g[b + dk + dj + 1], wx)
+    return lerp_lanes(lerp_lanes(c00, c10, wy), lerp_lanes(c01, c11, wy), wz)

@@ -53,7 +53,7 @@ early_termination : float or None
     bound ``1 - 0.99`` in alpha, reported in ``info``), off for back to front.
 shading : warpvol.Phong or None
     Blinn-Phong with gradient normals. The isosurface model is always shaded (default ``Phong()``).
-gradient : {"central", "forward", "interpolated", "cached"}
+gradient : {"central", "forward", "interpolated", "cached", "compact"}
     Finite differences for the normals (with ``shading`` or ``isosurface``) and for ``|grad f|`` of
     a TF with gradient terms. ``"interpolated"``: the central differences at the 8 voxels of the
     sample's cell, interpolated trilinearly (``sampling.gradient_interpolated``): in exact
@@ -62,7 +62,9 @@ gradient : {"central", "forward", "interpolated", "cached"}
     ``"cached"``: the same bits, the per-voxel differences read from a gradient volume built once
     per volume (a tiled Warp kernel, 12 bytes per voxel kept with the volume; the VTK route; where
     it would take over half the free memory, the ``"interpolated"`` route). ``info["gradient_cache"]``
-    reports the route and bytes. Volumes with invalid voxels and trilinear labels take ``"central"``.
+    reports the route and bytes. ``"compact"``: those differences rounded (8 bytes per voxel with the value,
+    each voxel's normal within 0.78 degrees: :mod:`warpvol.renderers.compact_gradients`, bounds in
+    ``info["gradient_cache"]``). Volumes with invalid voxels and trilinear labels take ``"central"``.
 
 Transfer functions with gradient terms (``TransferFunction(gradient_opacity=...)``,
 ``TransferFunction2D``), integrating models only: ``post`` classifies each sample by its scalar and
@@ -155,6 +157,7 @@ from ..scene.lighting import Phong, default_light_direction
 from .. import models as _models
 from . import scene_params
 from .registry import MethodSpec, register_method
+from . import compact_gradients as _compact
 from . import gradient_tf
 from . import options as _options
 from . import raycast_kernel as _kernel_module
@@ -179,9 +182,9 @@ _TERMINATING = _models.terminating()
 _SKIP_MODE = {"mip": constants.SKIP_MIP, "minip": constants.SKIP_MINIP, "average": constants.SKIP_NONE,
               "attenuated_mip": constants.SKIP_NONE, "mida": constants.SKIP_NONE}
 #: Gradients interpolated from per-voxel central differences (``sampling.gradient_interpolated``)
-PER_VOXEL_GRADIENTS = ("interpolated", "cached")
-#: ``gradient="cached"``: one float32 vec3 per voxel (``gradient_volume``)
-GRADIENT_VOLUME_BYTES_PER_VOXEL = 12
+PER_VOXEL_GRADIENTS = ("interpolated", "cached", "compact")
+#: ``gradient="cached"``: one float32 vec4 ``(f, D)`` per voxel (``gradient_volume``)
+GRADIENT_VOLUME_BYTES_PER_VOXEL = 16
 #: Models a ``geometry=`` mesh can be composited behind (the pixel is front-to-back "over").
 GEOMETRY_MODELS = ("emission_absorption", "absorption")
 
@@ -368,7 +371,8 @@ def render_brick(vol, tf, cam, opt, brick):
                   if cls == "pre" else None)
     interpolated = per_voxel and _interpolates_gradients(opt, vol, tf)
     gradients = gradient_volume(wp, vol, device, threads) if interpolated and opt["gradient"] == "cached" else None
-    vp = scene_params.volume_params(wp, vol, device, classified, gradients)
+    compact = _compact.compact_volume(wp, vol, device, threads) if interpolated and opt["gradient"] == "compact" else None
+    vp = scene_params.volume_params(wp, vol, device, classified, gradients, compact)
     tfp = scene_params.tf_params(wp, tf, device)
     if cls == "preintegrated":
         pre = scene_params.preint_params(wp, vol, tf, 0.5 * opt["step"], opt["preintegration_table_size"], device,
@@ -519,6 +523,8 @@ def render_brick(vol, tf, cam, opt, brick):
         route = "none" if not interpolated else "gradient_volume" if gradients is not None else "cell_neighbours"
         info["gradient_cache"] = {"route": route, "bytes": 0 if gradients is None else
                                   GRADIENT_VOLUME_BYTES_PER_VOXEL * int(vol.data.size)}
+        if opt["gradient"] == "compact":
+            info["gradient_cache"] = _compact.info(vol, route if compact is None else "compact_volume")
     img = Image(
         out_rgba,
         scalar=scalar.numpy()[band].reshape(shape) if model in _models.projections() + ("additive",) else None,
@@ -548,7 +554,7 @@ def gradient_volume(wp, vol, device, threads):
     """The per-voxel central differences read by ``gradient="cached"``, built once per volume and device.
 
     A tiled Warp kernel (``kernels.gradient_volume.voxel_central_gradient_kernel``) writes one
-    ``vec3`` float32 per voxel: 12 bytes per voxel, three times the float32 field (201 MB at
+    ``vec4`` float32 ``(f, D)`` per voxel: 16 bytes per voxel, four times the float32 field (268 MB at
     256^3), kept with the volume's other derived arrays until the volume is dropped.
 
     Parameters
@@ -565,7 +571,7 @@ def gradient_volume(wp, vol, device, threads):
     Returns
     -------
     warp.array or None
-        ``nz ny nx`` ``vec3`` gradients in C order, world ``(x, y, z)`` components; ``None`` where
+        ``nz ny nx`` ``vec4`` ``(f, D_x, D_y, D_z)`` in C order, world ``(x, y, z)`` components; ``None`` where
         they would take more than half the available memory (the kernel then computes the same
         differences from the sample's cell and its neighbours, bit for bit).
     """
@@ -577,7 +583,7 @@ def gradient_volume(wp, vol, device, threads):
                 return None  # no room: the cell's 32 neighbours give the same bits
             vp = scene_params.volume_params(wp, vol, device)  # the kernels' field and float32 1 / d
             field, inv_spacing = vp.field, vp.inv_spacing
-            out = wp.empty(int(np.prod(vol.shape)), dtype=wp.vec3, device=device)
+            out = wp.empty(int(np.prod(vol.shape)), dtype=wp.vec4, device=device)
             _parallel.launch_tiles(wp, _gradient_kernels.voxel_central_gradient_kernel, vol.shape,
                                    lambda off: [field, inv_spacing, off, out],
                                    device=device, threads=threads,

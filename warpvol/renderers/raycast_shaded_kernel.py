@@ -15,13 +15,15 @@ import warp as wp
 
 from ..kernels.classification import StepTableParams, TFParams, extinction, opacity, step_table_lookup, tf_eval
 from ..kernels.compositing import composite_premultiplied_front_to_back
-from ..kernels.constants import INFINITE_DISTANCE, MODEL_EMISSION_ABSORPTION, SKIP_EMPTY_FLAGS
+from ..kernels.constants import (GRADIENT_CACHED, GRADIENT_COMPACT, INFINITE_DISTANCE, INTERP_TRILINEAR, MODEL_EMISSION_ABSORPTION,
+                                 SKIP_EMPTY_FLAGS)
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
                                   cell_walk_step)
 from ..kernels.optical_models import composite_model
-from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar, shading_gradient
+from ..kernels.gradient_volume import sample_compact, sample_packed
+from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar, shading_gradient, world_to_index
 from ..kernels.shading import ShadingParams, half_vector, shade_half
 from .raycast_kernel import RayParams, ray_interval
 
@@ -32,7 +34,7 @@ wp.set_module_options({"enable_backward": False})
 @wp.func
 def composite_shaded_sample(acc: wp.vec4, vol: VolumeParams, tf: TFParams, st: StepTableParams, sh: ShadingParams,
                             rp: RayParams, s: float, m: float, length: float, full: int, x: wp.vec3,
-                            half: wp.vec4) -> wp.vec4:
+                            half: wp.vec4, g: wp.vec3, packed: int) -> wp.vec4:
     """Composite one shaded, post-classified emission-absorption sample behind ``acc``.
 
     As the general kernel: a full segment of solid material takes ``(c alpha, alpha)`` from the step
@@ -64,11 +66,15 @@ def composite_shaded_sample(acc: wp.vec4, vol: VolumeParams, tf: TFParams, st: S
         The sample's world point (kernel frame).
     half : wp.vec4
         The ray's ``half_vector``.
+    g : wp.vec3
+        The gradient at ``x`` where ``packed`` (read with the sample, ``sample_packed``).
+    packed : int
+        Nonzero: ``g`` is the gradient; 0: take it here where it is needed.
     """
     seg = wp.vec4(0.0, 0.0, 0.0, -1.0)
     if full != 0:
         seg = table_segment(st, s, m)
-    return composite_shaded_segment(acc, vol, tf, sh, rp, seg, s, m, length, x, half)
+    return composite_shaded_segment(acc, vol, tf, sh, rp, seg, s, m, length, x, half, g, packed)
 
 
 @wp.func
@@ -90,7 +96,8 @@ def table_segment(st: StepTableParams, s: float, m: float) -> wp.vec4:
 
 @wp.func
 def composite_shaded_segment(acc: wp.vec4, vol: VolumeParams, tf: TFParams, sh: ShadingParams, rp: RayParams,
-                             seg: wp.vec4, s: float, m: float, length: float, x: wp.vec3, half: wp.vec4) -> wp.vec4:
+                             seg: wp.vec4, s: float, m: float, length: float, x: wp.vec3, half: wp.vec4, g: wp.vec3,
+                             packed: int) -> wp.vec4:
     """:func:`composite_shaded_sample` once the table is read: ``seg`` the table's entry, or alpha
     ``-1`` to classify exactly.
 
@@ -114,19 +121,93 @@ def composite_shaded_segment(acc: wp.vec4, vol: VolumeParams, tf: TFParams, sh: 
         The sample's world point.
     half : wp.vec4
         The ray's ``half_vector``.
+    g : wp.vec3
+        The gradient at ``x`` where ``packed``.
+    packed : int
+        Nonzero: ``g`` is the gradient; 0: take it here where it is needed.
     """
     if seg[3] > 0.0:
-        lit = shade_half(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3],
-                         shading_gradient(vol, x, rp.interpolation, rp.gradient), half) * seg[3]
+        lit = shade_half(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3], sample_gradient(vol, rp, x, g, packed),
+                         half) * seg[3]
         return composite_premultiplied_front_to_back(acc, wp.vec4(lit[0], lit[1], lit[2], seg[3]))
     if seg[3] < 0.0 and m > 0.0:
         rgba = tf_eval(tf, s)
         if rgba[3] > 0.0:
             alpha = opacity(m * extinction(rgba[3], tf.inv_unit_distance) * length)
-            color = shade_half(sh, wp.vec3(rgba[0], rgba[1], rgba[2]),
-                               shading_gradient(vol, x, rp.interpolation, rp.gradient), half)
+            color = shade_half(sh, wp.vec3(rgba[0], rgba[1], rgba[2]), sample_gradient(vol, rp, x, g, packed), half)
             return composite_model(acc, color, alpha, MODEL_EMISSION_ABSORPTION, 1)
     return acc
+
+
+@wp.func
+def sample_gradient(vol: VolumeParams, rp: RayParams, x: wp.vec3, g: wp.vec3, packed: int) -> wp.vec3:
+    """The shading gradient at the world point ``x``: ``g`` where it came with the sample (``packed``),
+    else ``shading_gradient`` (computed only here, where the sample is visible).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field.
+    rp : RayParams
+        ``rp.interpolation`` and ``rp.gradient``.
+    x : wp.vec3
+        The sample's world point.
+    g : wp.vec3
+        The gradient read with the sample (``packed`` nonzero).
+    packed : int
+        Nonzero where ``g`` is the gradient.
+    """
+    if packed != 0:
+        return g
+    return shading_gradient(vol, x, rp.interpolation, rp.gradient)
+
+
+@wp.func
+def sample_with_gradient(vol: VolumeParams, p0: wp.vec3, dp: wp.vec3, o: wp.vec3, d: wp.vec3, t: float,
+                         rp: RayParams, packed: int) -> wp.vec4:
+    """``(s, m, ...)`` at ray parameter ``t``: ``packed``: ``(s, g_x, g_y, g_z)`` (``m = 1``) from the gradient
+    volume's ``(f, D)`` (1: ``gradient_volume.sample_packed``, the bits of ``sample_scalar`` and of
+    ``gradient="cached"``; 2: ``sample_compact``, ``gradient="compact"``); else ``(s, m, 0, 0)`` from
+    ``sample_scalar``.
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field.
+    p0, dp : wp.vec3
+        The ray in index space.
+    o, d : wp.vec3
+        The ray in the kernel frame (the gradient's world point ``o + t d``).
+    t : float
+        The ray parameter.
+    rp : RayParams
+        ``rp.interpolation``.
+    packed : int
+        1: read the gradient volume; 2: the compact one; 0: neither.
+    """
+    p = index_on_ray(vol, p0, dp, t)
+    if packed == 2:
+        return sample_compact(vol, p, world_to_index(vol, o + t * d))
+    if packed != 0:
+        return sample_packed(vol, p, world_to_index(vol, o + t * d))
+    sm = sample_scalar(vol, p, rp.interpolation)
+    return wp.vec4(sm[0], sm[1], 0.0, 0.0)
+
+
+@wp.func
+def packed_s_m(sg: wp.vec4, packed: int) -> wp.vec2:
+    """``(s, m)`` of :func:`sample_with_gradient`'s result.
+
+    Parameters
+    ----------
+    sg : wp.vec4
+        Its result.
+    packed : int
+        As passed to it.
+    """
+    if packed != 0:
+        return wp.vec2(sg[0], 1.0)
+    return wp.vec2(sg[0], sg[1])
 
 
 @wp.kernel
@@ -180,6 +261,13 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
     j_last = int(wp.ceil(t_out / h)) - 1
     half = half_vector(sh, -d)
     skipping = mc.mode == SKIP_EMPTY_FLAGS
+    # gradient="cached" (trilinear): each sample's value and gradient from one set of 8 loads
+    packed = int(0)
+    if rp.interpolation == INTERP_TRILINEAR and vol.has_invalid == 0:
+        if rp.gradient == GRADIENT_CACHED and vol.gradients.shape[0] > 1:
+            packed = 1
+        if rp.gradient == GRADIENT_COMPACT and vol.compact.shape[0] > 1:
+            packed = 2
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
     samples = int(0)
     # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint
@@ -225,14 +313,19 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
                 exits = exits2
                 t_exit = t_exit2
                 cell_empty = empty2
-                sm1 = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
-                sm2 = sample_scalar(vol, index_on_ray(vol, p0, dp, tm2), rp.interpolation)
+                sg1 = sample_with_gradient(vol, p0, dp, o, d, tm, rp, packed)
+                sg2 = sample_with_gradient(vol, p0, dp, o, d, tm2, rp, packed)
+                sm1 = packed_s_m(sg1, packed)
+                sm2 = packed_s_m(sg2, packed)
+                g1 = wp.vec3(sg1[1], sg1[2], sg1[3])
+                g2 = wp.vec3(sg2[1], sg2[2], sg2[3])
                 seg1 = table_segment(st, sm1[0], sm1[1])
                 seg2 = table_segment(st, sm2[0], sm2[1])
                 samples += 1
                 if seg1[3] > 0.0 and seg2[3] > 0.0:
-                    g1 = shading_gradient(vol, o + tm * d, rp.interpolation, rp.gradient)
-                    g2 = shading_gradient(vol, o + tm2 * d, rp.interpolation, rp.gradient)
+                    if packed == 0:
+                        g1 = shading_gradient(vol, o + tm * d, rp.interpolation, rp.gradient)
+                        g2 = shading_gradient(vol, o + tm2 * d, rp.interpolation, rp.gradient)
                     lit1 = shade_half(sh, wp.vec3(seg1[0], seg1[1], seg1[2]) / seg1[3], g1, half) * seg1[3]
                     lit2 = shade_half(sh, wp.vec3(seg2[0], seg2[1], seg2[2]) / seg2[3], g2, half) * seg2[3]
                     acc = composite_premultiplied_front_to_back(acc, wp.vec4(lit1[0], lit1[1], lit1[2], seg1[3]))
@@ -242,20 +335,22 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
                     acc = composite_premultiplied_front_to_back(acc, wp.vec4(lit2[0], lit2[1], lit2[2], seg2[3]))
                 else:
                     acc = composite_shaded_segment(acc, vol, tf, sh, rp, seg1, sm1[0], sm1[1], length,
-                                                   o + tm * d, half)
+                                                   o + tm * d, half, g1, packed)
                     if acc[3] >= rp.termination:
                         break
                     samples += 1
                     acc = composite_shaded_segment(acc, vol, tf, sh, rp, seg2, sm2[0], sm2[1], end2 - start2,
-                                                   o + tm2 * d, half)
+                                                   o + tm2 * d, half, g2, packed)
                 if acc[3] >= rp.termination:
                     break
                 j += 2
                 continue
-        sm = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+        sg = sample_with_gradient(vol, p0, dp, o, d, tm, rp, packed)
+        sm = packed_s_m(sg, packed)
         samples += 1
         full = int(start >= t_in and end <= t_out)
-        acc = composite_shaded_sample(acc, vol, tf, st, sh, rp, sm[0], sm[1], length, full, o + tm * d, half)
+        acc = composite_shaded_sample(acc, vol, tf, st, sh, rp, sm[0], sm[1], length, full, o + tm * d, half,
+                                      wp.vec3(sg[1], sg[2], sg[3]), packed)
         if acc[3] >= rp.termination:
             break
         j += 1
