@@ -41,10 +41,8 @@ GRADIENT_FORWARD = wp.constant(1)
 GRADIENT_INTERPOLATED = wp.constant(2)
 #: the same, read from a per-voxel gradient volume built once (kernels.gradient_volume)
 GRADIENT_CACHED = wp.constant(3)
-#: the same differences rounded to 8-bit mantissas with a shared exponent, 8 bytes per voxel with the value
-GRADIENT_COMPACT = wp.constant(4)
 GRADIENTS = {"central": GRADIENT_CENTRAL, "forward": GRADIENT_FORWARD, "interpolated": GRADIENT_INTERPOLATED,
-             "cached": GRADIENT_CACHED, "compact": GRADIENT_COMPACT}
+             "cached": GRADIENT_CACHED}
 
 # Empty-space skipping tests
 SKIP_NONE = wp.constant(0)

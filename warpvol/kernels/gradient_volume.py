@@ -6,22 +6,12 @@ neighbours clamped to the grid, stored with the voxel's own value as one ``vec4`
 which equals the central differences of the trilinear reconstruction in exact arithmetic (its
 docstring has the argument). The value beside it lets the shaded kernel reconstruct the sample and
 its gradient from the same 8 loads, four lanes at once (:func:`sample_packed`).
-
-``gradient="compact"`` stores the same ``D`` rounded, 8 bytes per voxel with the value
-(``sampling.CompactVoxel``): three signed 8-bit mantissas ``q_a`` and a shared exponent ``e``,
-``D_a ~= q_a u 2^e`` with ``u = B 2^-30 / 127`` for a per-volume bound ``B >= max |D_a|``, ``e`` the
-smallest in ``[0, 30]`` with ``max_a |D_a| <= 127 u 2^e`` (:func:`compact_gradient_kernel`). For
-``e > 0``, ``max_a |D_a| > 63.5 u 2^e``, so each component is off by at most
-``u 2^e / 2 < max_a |D_a| / 127``: ``|dD| <= sqrt(3) |D| / 127``, a relative error of at most 1.37 %
-and a normal at most ``asin(sqrt(3) / 127) = 0.78`` degrees off per voxel (finer than VTK's encoded
-normals); for ``e = 0`` the error is at most ``u / 2 = B 2^-31 / 127`` per component. Trilinear
-interpolation of the rounded ``D`` keeps the bound ``|dg| <= sqrt(3) sum_i w_i |D_i| / 127``.
 """
 
 import warp as wp
 
 from .constants import INTERP_TRILINEAR
-from .sampling import CompactVoxel, VolumeParams, compact_lanes, gradient_compact, gradient_interpolated, lerp_lanes, lower_corner, sample_scalar
+from .sampling import VolumeParams, gradient_interpolated, lerp_lanes, lower_corner, sample_scalar
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -55,75 +45,6 @@ def voxel_central_gradient_kernel(field: wp.array3d(dtype=float), inv_spacing: w
     gy = (field[k, wp.min(j + 1, ny - 1), i] - field[k, wp.max(j - 1, 0), i]) * (0.5 * inv_spacing[1])
     gz = (field[wp.min(k + 1, nz - 1), j, i] - field[wp.max(k - 1, 0), j, i]) * (0.5 * inv_spacing[2])
     out[(k * ny + j) * nx + i] = wp.vec4(field[k, j, i], gx, gy, gz)
-
-
-@wp.kernel
-def compact_gradient_kernel(field: wp.array3d(dtype=float), inv_spacing: wp.vec3, unit: float, k_offset: int,
-                            out: wp.array(dtype=CompactVoxel)):
-    """``out[(k ny + j) nx + i]``: the voxel's value and its central differences ``D`` (the operations
-    of :func:`voxel_central_gradient_kernel`) rounded to ``q u 2^e`` (the module docstring).
-
-    Parameters
-    ----------
-    field : wp.array3d(dtype=float)
-        The scalar field, ``(nz, ny, nx)``, all voxels valid.
-    inv_spacing : wp.vec3
-        ``1 / d`` in world ``(x, y, z)`` order (float32, as ``VolumeParams.inv_spacing``).
-    unit : float
-        ``u = B 2^-30 / 127``, ``B >= max |D_a|`` (``VolumeParams.compact_unit``).
-    k_offset : int
-        The first slice ``k`` of this launch.
-    out : wp.array(dtype=CompactVoxel)
-        ``nz ny nx`` voxels, C order.
-    """
-    k, j, i = wp.tid()
-    k = k + k_offset
-    nz = field.shape[0]
-    ny = field.shape[1]
-    nx = field.shape[2]
-    gx = (field[k, j, wp.min(i + 1, nx - 1)] - field[k, j, wp.max(i - 1, 0)]) * (0.5 * inv_spacing[0])
-    gy = (field[k, wp.min(j + 1, ny - 1), i] - field[k, wp.max(j - 1, 0), i]) * (0.5 * inv_spacing[1])
-    gz = (field[wp.min(k + 1, nz - 1), j, i] - field[wp.max(k - 1, 0), j, i]) * (0.5 * inv_spacing[2])
-    m = wp.max(wp.abs(gx), wp.max(wp.abs(gy), wp.abs(gz)))
-    e = int(0)
-    if m > 127.0 * unit:
-        e = wp.clamp(int(wp.ceil(wp.log2(m / (127.0 * unit)))), 0, 30)
-        # log2 may round across a power of two: settle on the smallest e with m <= 127 u 2^e
-        if e < 30 and m > 127.0 * unit * float(1 << e):
-            e += 1
-        if e > 0 and m <= 127.0 * unit * float(1 << (e - 1)):
-            e -= 1
-    u = unit * float(1 << e)
-    v = CompactVoxel()
-    v.f = field[k, j, i]
-    v.q = wp.vec4b(wp.int8(wp.clamp(int(wp.round(gx / u)), -127, 127)),
-                   wp.int8(wp.clamp(int(wp.round(gy / u)), -127, 127)),
-                   wp.int8(wp.clamp(int(wp.round(gz / u)), -127, 127)), wp.int8(e))
-    out[(k * ny + j) * nx + i] = v
-
-
-@wp.func
-def sample_compact(vol: VolumeParams, p: wp.vec3, q: wp.vec3) -> wp.vec4:
-    """``(s, grad f)`` of ``gradient="compact"``: the trilinear sample at index ``p`` and the rounded
-    differences interpolated at index ``q`` (``sampling.gradient_compact``), from one set of 8 loads of
-    ``vol.compact`` where both lie in one cell (else from those two functions: the same bits).
-
-    Parameters
-    ----------
-    vol : VolumeParams
-        The field (no invalid voxels) with ``vol.compact`` (not the dummy).
-    p, q : wp.vec3
-        Continuous voxel indices, clamped to the grid: the sample's and the gradient's.
-    """
-    i0 = lower_corner(p[0], vol.max_index[0])
-    j0 = lower_corner(p[1], vol.max_index[1])
-    k0 = lower_corner(p[2], vol.max_index[2])
-    if i0 != lower_corner(q[0], vol.max_index[0]) or j0 != lower_corner(q[1], vol.max_index[1]) \
-            or k0 != lower_corner(q[2], vol.max_index[2]):
-        d = gradient_compact(vol, q, INTERP_TRILINEAR)
-        return wp.vec4(sample_scalar(vol, p, INTERP_TRILINEAR)[0], d[0], d[1], d[2])
-    c = wp.vec3(float(i0), float(j0), float(k0))
-    return compact_lanes(vol, i0, j0, k0, p - c, q - c)
 
 
 @wp.func

@@ -9,17 +9,8 @@ never produce a NaN pixel. Positions are continuous voxel indices ``p = (i, j, k
 
 import warp as wp
 
-from .constants import (GRADIENT_CACHED, GRADIENT_CENTRAL, GRADIENT_COMPACT, GRADIENT_FORWARD, GRADIENT_INTERPOLATED,
-                        INTERP_LABELS, INTERP_NEAREST, INTERP_TRILINEAR)
+from .constants import GRADIENT_CACHED, GRADIENT_CENTRAL, GRADIENT_FORWARD, GRADIENT_INTERPOLATED, INTERP_LABELS, INTERP_NEAREST, INTERP_TRILINEAR
 from .finite_math import clamp_finite
-
-
-@wp.struct
-class CompactVoxel:
-    """One voxel of ``gradient="compact"`` (8 bytes): its value and ``D ~= q * unit * 2^e``."""
-
-    f: float  # the voxel's value, exactly
-    q: wp.vec4b  # (q_x, q_y, q_z, e): mantissas in [-127, 127] and the exponent e in [0, 30]
 
 
 @wp.struct
@@ -34,8 +25,6 @@ class VolumeParams:
     slice_stride: int  # nx * ny: flat-index step of +1 in k
     classified: wp.array3d(dtype=wp.vec4)  # pre-classified (r a, g a, b a, a), or a 1x1x1 dummy
     gradients: wp.array(dtype=wp.vec4)  # per-voxel (f, central differences), C order (gradient="cached"), or a dummy
-    compact: wp.array(dtype=CompactVoxel)  # gradient="compact" (kernels.gradient_volume), or a dummy
-    compact_unit: float  # D = q * compact_unit * 2^e
     has_invalid: int
     origin: wp.vec3
     spacing: wp.vec3
@@ -388,50 +377,6 @@ def stored_gradient(g: wp.array(dtype=wp.vec4), b: int) -> wp.vec3:
 
 
 @wp.func
-def compact_voxel(vol: VolumeParams, b: int) -> wp.vec4:
-    """``(f, D)`` of voxel ``b`` decoded from ``vol.compact``: ``D_a = q_a * unit * 2^e``
-    (``kernels.gradient_volume.compact_gradient_kernel`` rounds it; the bound is there).
-
-    Parameters
-    ----------
-    vol : VolumeParams
-        ``vol.compact`` and ``vol.compact_unit``.
-    b : int
-        The voxel's flat index.
-    """
-    v = vol.compact[b]
-    u = vol.compact_unit * float(1 << int(v.q[3]))
-    return wp.vec4(v.f, float(v.q[0]) * u, float(v.q[1]) * u, float(v.q[2]) * u)
-
-
-@wp.func
-def compact_lanes(vol: VolumeParams, i0: int, j0: int, k0: int, w: wp.vec3, v: wp.vec3) -> wp.vec4:
-    """``(f, D)`` of ``vol.compact`` blended trilinearly over the cell at ``(i0, j0, k0)``: lane 0 with
-    the weights ``w``, lanes 1-3 with ``v`` (``a + w (b - a)`` per lane, x, then y, then z).
-
-    Parameters
-    ----------
-    vol : VolumeParams
-        ``vol.compact``.
-    i0, j0, k0 : int
-        The cell's lower corner.
-    w, v : wp.vec3
-        The weights of lane 0 and of lanes 1-3.
-    """
-    dj = wp.max(vol.row_stride, 1)
-    dk = wp.max(vol.slice_stride, 1)
-    b = wp.max(k0 * dk + j0 * dj + i0, 0)
-    wx = wp.vec4(w[0], v[0], v[0], v[0])
-    wy = wp.vec4(w[1], v[1], v[1], v[1])
-    wz = wp.vec4(w[2], v[2], v[2], v[2])
-    c00 = lerp_lanes(compact_voxel(vol, b), compact_voxel(vol, b + 1), wx)
-    c10 = lerp_lanes(compact_voxel(vol, b + dj), compact_voxel(vol, b + dj + 1), wx)
-    c01 = lerp_lanes(compact_voxel(vol, b + dk), compact_voxel(vol, b + dk + 1), wx)
-    c11 = lerp_lanes(compact_voxel(vol, b + dk + dj), compact_voxel(vol, b + dk + dj + 1), wx)
-    return lerp_lanes(lerp_lanes(c00, c10, wy), lerp_lanes(c01, c11, wy), wz)
-
-
-@wp.func
 def lerp_lanes(a: wp.vec4, b: wp.vec4, w: wp.vec4) -> wp.vec4:
     """``a + w (b - a)`` lane by lane: :func:`blend` on four lanes with their own weights.
 
@@ -443,29 +388,6 @@ def lerp_lanes(a: wp.vec4, b: wp.vec4, w: wp.vec4) -> wp.vec4:
         The weight of ``b`` per lane.
     """
     return a + wp.cw_mul(w, b - a)
-
-
-@wp.func
-def gradient_compact(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec3:
-    """``gradient="compact"``: the rounded per-voxel central differences of ``vol.compact``,
-    interpolated trilinearly at index ``p`` (nearest: the nearest voxel's).
-
-    Parameters
-    ----------
-    vol : VolumeParams
-        The field (no invalid voxels) with ``vol.compact`` (not the dummy).
-    p : wp.vec3
-        Continuous voxel index, clamped to the grid.
-    interpolation : int
-        ``INTERP_TRILINEAR`` or ``INTERP_NEAREST``.
-    """
-    c = sample_corner(vol, p, interpolation)
-    if interpolation != INTERP_TRILINEAR:
-        v = compact_voxel(vol, wp.max(c[2] * vol.slice_stride + c[1] * vol.row_stride + c[0], 0))
-        return wp.vec3(v[1], v[2], v[3])
-    w = p - wp.vec3(float(c[0]), float(c[1]), float(c[2]))
-    r = compact_lanes(vol, c[0], c[1], c[2], w, w)
-    return wp.vec3(r[1], r[2], r[3])
 
 
 @wp.func
@@ -603,11 +525,8 @@ def gradient(vol: VolumeParams, x: wp.vec3, interpolation: int, scheme: int) -> 
     wp.vec3
         The gradient in scalar units per world unit, world ``(x, y, z)`` order.
     """
-    if scheme == GRADIENT_COMPACT and vol.compact.shape[0] > 1 and vol.has_invalid == 0 \
+    if (scheme == GRADIENT_CACHED or scheme == GRADIENT_INTERPOLATED) and vol.has_invalid == 0 \
             and interpolation != INTERP_LABELS:
-        return gradient_compact(vol, world_to_index(vol, x), interpolation)
-    if (scheme == GRADIENT_CACHED or scheme == GRADIENT_INTERPOLATED or scheme == GRADIENT_COMPACT) \
-            and vol.has_invalid == 0 and interpolation != INTERP_LABELS:
         return gradient_interpolated(vol, world_to_index(vol, x), interpolation)
     g = wp.vec3(0.0, 0.0, 0.0)
     f0 = float(0.0)

@@ -27,7 +27,7 @@ METHODS = {"raycast": ("post", "pre"), "shearwarp": ("pre",), "splatting": ("pre
            "slicing3d": ("post",), "auto": ("post",)}  # auto: its candidates are the methods above
 #: Optical models whose samples are classified at a position (the integrating ones).
 MODELS = ("emission_absorption", "absorption", "emission", "scattering")
-GRADIENTS = ("central", "forward", "interpolated", "cached", "compact")  # raycast: the last three: "central" per voxel
+GRADIENTS = ("central", "forward", "interpolated", "cached")  # raycast: the last two are "central" per voxel
 
 
 def _methods_text():

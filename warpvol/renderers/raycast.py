@@ -53,7 +53,7 @@ early_termination : float or None
     bound ``1 - 0.99`` in alpha, reported in ``info``), off for back to front.
 shading : warpvol.Phong or None
     Blinn-Phong with gradient normals. The isosurface model is always shaded (default ``Phong()``).
-gradient : {"central", "forward", "interpolated", "cached", "compact"}
+gradient : {"central", "forward", "interpolated", "cached"}
     Finite differences for the normals (with ``shading`` or ``isosurface``) and for ``|grad f|`` of
     a TF with gradient terms. ``"interpolated"``: the central differences at the 8 voxels of the
     sample's cell, interpolated trilinearly (``sampling.gradient_interpolated``): in exact
@@ -62,9 +62,7 @@ gradient : {"central", "forward", "interpolated", "cached", "compact"}
     ``"cached"``: the same bits, the per-voxel differences read from a gradient volume built once
     per volume (a tiled Warp kernel, 12 bytes per voxel kept with the volume; the VTK route; where
     it would take over half the free memory, the ``"interpolated"`` route). ``info["gradient_cache"]``
-    reports the route and bytes. ``"compact"``: those differences rounded (8 bytes per voxel with the value,
-    each voxel's normal within 0.78 degrees: :mod:`warpvol.renderers.compact_gradients`, bounds in
-    ``info["gradient_cache"]``). Volumes with invalid voxels and trilinear labels take ``"central"``.
+    reports the route and bytes. Volumes with invalid voxels and trilinear labels take ``"central"``.
 
 Transfer functions with gradient terms (``TransferFunction(gradient_opacity=...)``,
 ``TransferFunction2D``), integrating models only: ``post`` classifies each sample by its scalar and
@@ -157,7 +155,6 @@ from ..scene.lighting import Phong, default_light_direction
 from .. import models as _models
 from . import scene_params
 from .registry import MethodSpec, register_method
-from . import compact_gradients as _compact
 from . import gradient_tf
 from . import options as _options
 from . import raycast_kernel as _kernel_module
@@ -182,7 +179,7 @@ _TERMINATING = _models.terminating()
 _SKIP_MODE = {"mip": constants.SKIP_MIP, "minip": constants.SKIP_MINIP, "average": constants.SKIP_NONE,
               "attenuated_mip": constants.SKIP_NONE, "mida": constants.SKIP_NONE}
 #: Gradients interpolated from per-voxel central differences (``sampling.gradient_interpolated``)
-PER_VOXEL_GRADIENTS = ("interpolated", "cached", "compact")
+PER_VOXEL_GRADIENTS = ("interpolated", "cached")
 #: ``gradient="cached"``: one float32 vec4 ``(f, D)`` per voxel (``gradient_volume``)
 GRADIENT_VOLUME_BYTES_PER_VOXEL = 16
 #: Models a ``geometry=`` mesh can be composited behind (the pixel is front-to-back "over").
@@ -371,8 +368,7 @@ def render_brick(vol, tf, cam, opt, brick):
                   if cls == "pre" else None)
     interpolated = per_voxel and _interpolates_gradients(opt, vol, tf)
     gradients = gradient_volume(wp, vol, device, threads) if interpolated and opt["gradient"] == "cached" else None
-    compact = _compact.compact_volume(wp, vol, device, threads) if interpolated and opt["gradient"] == "compact" else None
-    vp = scene_params.volume_params(wp, vol, device, classified, gradients, compact)
+    vp = scene_params.volume_params(wp, vol, device, classified, gradients)
     tfp = scene_params.tf_params(wp, tf, device)
     if cls == "preintegrated":
         pre = scene_params.preint_params(wp, vol, tf, 0.5 * opt["step"], opt["preintegration_table_size"], device,
@@ -523,8 +519,6 @@ def render_brick(vol, tf, cam, opt, brick):
         route = "none" if not interpolated else "gradient_volume" if gradients is not None else "cell_neighbours"
         info["gradient_cache"] = {"route": route, "bytes": 0 if gradients is None else
                                   GRADIENT_VOLUME_BYTES_PER_VOXEL * int(vol.data.size)}
-        if opt["gradient"] == "compact":
-            info["gradient_cache"] = _compact.info(vol, route if compact is None else "compact_volume")
     img = Image(
         out_rgba,
         scalar=scalar.numpy()[band].reshape(shape) if model in _models.projections() + ("additive",) else None,

@@ -15,14 +15,14 @@ import warp as wp
 
 from ..kernels.classification import StepTableParams, TFParams, extinction, opacity, step_table_lookup, tf_eval
 from ..kernels.compositing import composite_premultiplied_front_to_back
-from ..kernels.constants import (GRADIENT_CACHED, GRADIENT_COMPACT, INFINITE_DISTANCE, INTERP_TRILINEAR, MODEL_EMISSION_ABSORPTION,
+from ..kernels.constants import (GRADIENT_CACHED, INFINITE_DISTANCE, INTERP_TRILINEAR, MODEL_EMISSION_ABSORPTION,
                                  SKIP_EMPTY_FLAGS)
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
                                   cell_walk_step)
 from ..kernels.optical_models import composite_model
-from ..kernels.gradient_volume import sample_compact, sample_packed
+from ..kernels.gradient_volume import sample_packed
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar, shading_gradient, world_to_index
 from ..kernels.shading import ShadingParams, half_vector, shade_half
 from .raycast_kernel import RayParams, ray_interval
@@ -166,9 +166,8 @@ def sample_gradient(vol: VolumeParams, rp: RayParams, x: wp.vec3, g: wp.vec3, pa
 def sample_with_gradient(vol: VolumeParams, p0: wp.vec3, dp: wp.vec3, o: wp.vec3, d: wp.vec3, t: float,
                          rp: RayParams, packed: int) -> wp.vec4:
     """``(s, m, ...)`` at ray parameter ``t``: ``packed``: ``(s, g_x, g_y, g_z)`` (``m = 1``) from the gradient
-    volume's ``(f, D)`` (1: ``gradient_volume.sample_packed``, the bits of ``sample_scalar`` and of
-    ``gradient="cached"``; 2: ``sample_compact``, ``gradient="compact"``); else ``(s, m, 0, 0)`` from
-    ``sample_scalar``.
+    volume's ``(f, D)`` (``gradient_volume.sample_packed``, the bits of ``sample_scalar`` and of
+    ``gradient="cached"``); else ``(s, m, 0, 0)`` from ``sample_scalar``.
 
     Parameters
     ----------
@@ -183,11 +182,9 @@ def sample_with_gradient(vol: VolumeParams, p0: wp.vec3, dp: wp.vec3, o: wp.vec3
     rp : RayParams
         ``rp.interpolation``.
     packed : int
-        1: read the gradient volume; 2: the compact one; 0: neither.
+        Nonzero: read the gradient volume.
     """
     p = index_on_ray(vol, p0, dp, t)
-    if packed == 2:
-        return sample_compact(vol, p, world_to_index(vol, o + t * d))
     if packed != 0:
         return sample_packed(vol, p, world_to_index(vol, o + t * d))
     sm = sample_scalar(vol, p, rp.interpolation)
@@ -262,12 +259,8 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
     half = half_vector(sh, -d)
     skipping = mc.mode == SKIP_EMPTY_FLAGS
     # gradient="cached" (trilinear): each sample's value and gradient from one set of 8 loads
-    packed = int(0)
-    if rp.interpolation == INTERP_TRILINEAR and vol.has_invalid == 0:
-        if rp.gradient == GRADIENT_CACHED and vol.gradients.shape[0] > 1:
-            packed = 1
-        if rp.gradient == GRADIENT_COMPACT and vol.compact.shape[0] > 1:
-            packed = 2
+    packed = int(rp.gradient == GRADIENT_CACHED and rp.interpolation == INTERP_TRILINEAR
+                 and vol.gradients.shape[0] > 1 and vol.has_invalid == 0)
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
     samples = int(0)
     # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint

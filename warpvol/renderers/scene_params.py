@@ -62,12 +62,11 @@ def _volume_arrays(wp, vol, device):
             vol._derived[key] = {"field": field, "valid": valid,
                                  "field_flat": field.reshape((-1,)), "valid_flat": valid.reshape((-1,)),
                                  "classified_dummy": _dummy3d(wp, wp.vec4, device),
-                                 "gradients_dummy": wp.zeros(1, dtype=wp.vec4, device=device),
-                                 "compact_dummy": wp.zeros(1, dtype=sampling.CompactVoxel, device=device)}
+                                 "gradients_dummy": wp.zeros(1, dtype=wp.vec4, device=device)}
         return vol._derived[key]
 
 
-def volume_params(wp, vol, device, classified=None, gradients=None, compact=None):
+def volume_params(wp, vol, device, classified=None, gradients=None):
     """``VolumeParams`` in volume-local coordinates (origin at 0).
 
     Parameters
@@ -83,8 +82,6 @@ def volume_params(wp, vol, device, classified=None, gradients=None, compact=None
         1x1x1 dummy.
     gradients : warp.array, optional
         The per-voxel ``(f, D)`` of ``gradient="cached"`` (``raycast.gradient_volume``); default a dummy.
-    compact : tuple, optional
-        ``(voxels, unit)`` of ``gradient="compact"`` (``compact_gradients.compact_volume``); default a dummy.
 
     Returns
     -------
@@ -101,7 +98,6 @@ def volume_params(wp, vol, device, classified=None, gradients=None, compact=None
     p.slice_stride = int(nx * ny)
     p.classified = classified if classified is not None else arrays["classified_dummy"]
     p.gradients = gradients if gradients is not None else arrays["gradients_dummy"]
-    p.compact, p.compact_unit = compact if compact is not None else (arrays["compact_dummy"], 0.0)
     p.has_invalid = int(vol.has_invalid)
     extent = vol.bounds[1] - vol.bounds[0]
     p.origin = wp.vec3(0.0, 0.0, 0.0)
