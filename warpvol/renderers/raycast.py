@@ -27,7 +27,8 @@ one go) and gives the general kernel's image bit for bit; rays are cast in 8 x 8
 neighbouring rays find their voxels in cache (the order is a cached table, :func:`pixel_order`). The same scene shaded
 (``shading=wv.Phong(...)``, emission-absorption) runs ``raycast_shaded_kernel``, also bit for bit
 (:mod:`warpvol.renderers.raycast_shaded_kernel`: gradients only where the opacity is above 0, two
-segments' gradients side by side, the highlight's ``pow`` skipped where it rounds away).
+segments' gradients side by side, the highlight's ``pow`` skipped where it rounds away; with
+``gradient="cached"`` a sample's value and gradient come from one set of 8 loads of ``(f, D)``).
 
 Options
 -------
@@ -60,7 +61,7 @@ gradient : {"central", "forward", "interpolated", "cached"}
     arithmetic the same gradient as ``"central"``, from the cell and its 24 neighbours (32 loads
     instead of 48, no memory); images differ from ``"central"`` by float32 rounding only.
     ``"cached"``: the same bits, the per-voxel differences read from a gradient volume built once
-    per volume (a tiled Warp kernel, 12 bytes per voxel kept with the volume; the VTK route; where
+    per volume (a tiled Warp kernel, 16 bytes ``(f, D)`` per voxel kept with the volume; the VTK route; where
     it would take over half the free memory, the ``"interpolated"`` route). ``info["gradient_cache"]``
     reports the route and bytes. Volumes with invalid voxels and trilinear labels take ``"central"``.
 

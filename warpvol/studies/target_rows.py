@@ -4,7 +4,9 @@
 measured value and ``passed``. How each kind of row is measured:
 
 - **Ratios to VTK** (``vtk_fixed_point``, :func:`warpvol.indirect.peers.render_vtk`, same volume, TF,
-  camera and sample distance; VTK's own gradient shading for the shaded rows): the configurations of a
+  camera and sample distance; VTK's own gradient shading for the shaded rows, which are measured with
+  ``gradient="central"`` (the default) and ``"cached"`` (VTK's route: a per-voxel gradient volume,
+  16 B/voxel, built once per volume in the warm-up call)): the configurations of a
   scene are interleaved, ``repeats`` rounds of one render each (the order reversed every other round,
   each configuration rendered once before as a warm-up); a row's ``value`` is the ratio of the medians,
   ``ratio_of_mins`` that of the minima, ``spread`` the range of the per-round ratios.
@@ -61,6 +63,10 @@ TARGETS = {
                                 "<=", 0.7),
     "shaded raycast / vtk shaded, bench": ("shaded raycast (Phong, central) / VTK fixed_point shaded, bench", "<=", 1.0),
     "shaded raycast / vtk shaded, zero_min": ("shaded raycast / VTK fixed_point shaded, zero_min", "<=", 1.0),
+    "shaded raycast (cached) / vtk shaded, bench": ("the same with gradient='cached' (the central differences "
+                                                    "per voxel, 16 B/voxel, built once) / VTK shaded, bench",
+                                                    "<=", 1.0),
+    "shaded raycast (cached) / vtk shaded, zero_min": ("the same with gradient='cached', zero_min", "<=", 1.0),
     "raycast step 4 / step 1": ("raycast time at step 4 voxels / at step 1 (bench)", "<=", 0.35),
     "shearwarp / vtk, bench": ("shear-warp / VTK, bench scene", "<=", 0.3),
     "shearwarp / vtk, zero_min": ("shear-warp / VTK, zero_min scene", "<=", 0.3),
@@ -284,6 +290,7 @@ def run_targets(size=256, image=512, first_size=512, repeats=5, cli_repeats=5, t
     step = step_voxels * float(np.min(vol.spacing))
     ray = dict(step=step, early_termination=_peers.FIXED_POINT_TERMINATION, threads=n)
     shaded = dict(ray, shading=Phong(), gradient="central")
+    cached = dict(shaded, gradient="cached")  # VTK's route: gradients once per volume (its build: a warm-up)
     rows, images = {}, {}
 
     def wv(key, v, t, method, **opt):
@@ -304,6 +311,7 @@ def run_targets(size=256, image=512, first_size=512, repeats=5, cli_repeats=5, t
     configs = {f"raycast {s:g}": wv(f"raycast {s:g}", vol, tf, "raycast", **dict(ray, step=s * step))
                for s in PARETO_STEPS}
     configs["raycast shaded"] = wv("raycast shaded", vol, tf, "raycast", **shaded)
+    configs["raycast cached"] = wv("raycast cached", vol, tf, "raycast", **cached)
     for m in ("shearwarp", "slicing2d", "splatting"):
         configs[m] = wv(m, vol, tf, m, threads=n)
     configs["slicing3d"] = wv("slicing3d", vol, tf, "slicing3d", step=step, threads=n)
@@ -311,6 +319,7 @@ def run_targets(size=256, image=512, first_size=512, repeats=5, cli_repeats=5, t
     bench_runs = _interleaved(configs, repeats)
     rows["raycast / vtk, bench"] = _ratio_row(bench_runs, "raycast 1", "vtk")
     rows["shaded raycast / vtk shaded, bench"] = _ratio_row(bench_runs, "raycast shaded", "vtk shaded")
+    rows["shaded raycast (cached) / vtk shaded, bench"] = _ratio_row(bench_runs, "raycast cached", "vtk shaded")
     rows["raycast step 4 / step 1"] = _ratio_row(bench_runs, "raycast 4", "raycast 1")
     rows["shearwarp / vtk, bench"] = _ratio_row(bench_runs, "shearwarp", "vtk")
     rows["splatting / vtk"] = _ratio_row(bench_runs, "splatting", "vtk")
@@ -322,11 +331,13 @@ def run_targets(size=256, image=512, first_size=512, repeats=5, cli_repeats=5, t
     zvol, ztf = zero_min_scene(vol)
     zconfigs = {"raycast": wv("raycast", zvol, ztf, "raycast", **ray),
                 "raycast shaded": wv("raycast shaded", zvol, ztf, "raycast", **shaded),
+                "raycast cached": wv("raycast cached", zvol, ztf, "raycast", **cached),
                 "shearwarp": wv("shearwarp", zvol, ztf, "shearwarp", threads=n),
                 "vtk": vtk("vtk", zvol, ztf), "vtk shaded": vtk("vtk shaded", zvol, ztf, True)}
     zruns = _interleaved(zconfigs, repeats)
     rows["raycast / vtk, zero_min"] = _ratio_row(zruns, "raycast", "vtk")
     rows["shaded raycast / vtk shaded, zero_min"] = _ratio_row(zruns, "raycast shaded", "vtk shaded")
+    rows["shaded raycast (cached) / vtk shaded, zero_min"] = _ratio_row(zruns, "raycast cached", "vtk shaded")
     rows["shearwarp / vtk, zero_min"] = _ratio_row(zruns, "shearwarp", "vtk")
     del zvol, zconfigs, images
 
