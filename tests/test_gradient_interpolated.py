@@ -12,7 +12,7 @@ import pytest
 import warp as wp
 
 import warpvol as wv
-from warpvol.kernels import constants, sampling
+from warpvol.kernels import constants, gradient_volume, sampling
 from warpvol.renderers import raycast, scene_params
 
 wp.set_module_options({"enable_backward": False})
@@ -23,6 +23,15 @@ def probe_gradient_kernel(vol: sampling.VolumeParams, xs: wp.array(dtype=wp.vec3
                           out: wp.array(dtype=wp.vec3)):
     q = wp.tid()
     out[q] = sampling.gradient(vol, xs[q], interpolation, scheme)
+
+
+@wp.kernel
+def probe_packed_kernel(vol: sampling.VolumeParams, ps: wp.array(dtype=wp.vec3), qs: wp.array(dtype=wp.vec3),
+                        out: wp.array(dtype=wp.vec4), out_apart: wp.array(dtype=wp.vec4)):
+    n = wp.tid()
+    out[n] = gradient_volume.sample_packed(vol, ps[n], qs[n])
+    g = sampling.gradient_interpolated(vol, qs[n], constants.INTERP_TRILINEAR)
+    out_apart[n] = wp.vec4(sampling.sample_scalar(vol, ps[n], constants.INTERP_TRILINEAR)[0], g[0], g[1], g[2])
 
 
 def probe(vol, xs, scheme, interpolation="trilinear"):
@@ -155,3 +164,32 @@ def test_unknown_gradient_lists_the_valid_ones():
     vol, tf, cam = shaded_scene()
     with pytest.raises(ValueError, match="valid: cached, central, forward, interpolated"):
         wv.render(vol, tf, cam, shading=wv.Phong(), gradient="sobel")
+
+
+def test_packed_sample_is_the_sample_and_the_cached_gradient_bit_for_bit():
+    # The shaded kernel's gradient="cached" route reads (f, D) once for the sample at p and the
+    # gradient at q (the sample's world point: p up to rounding); it claims the bits of sample_scalar(p)
+    # and gradient_interpolated(q). Pairs in one cell (the 4-lane blend), q across a cell face (the
+    # two-function fallback) and border cells; tolerance 0
+    vol = wv.Volume(np.random.default_rng(2).random((6, 8, 10)).astype(np.float32) * 7.0, spacing=(0.5, 1.0, 2.0))
+    top = np.array(vol.dimensions, float) - 1.0
+    rng = np.random.default_rng(4)
+    p = rng.uniform(0.0, 1.0, (3000, 3)) * top
+    q = np.clip(p + rng.normal(scale=1e-6, size=p.shape), 0.0, top)  # rounding-sized offsets
+    faces = np.floor(p[:500]) + 1.0  # q just below a face, p on it: different cells
+    p2 = np.clip(faces, 0.0, top)
+    q2 = np.clip(faces - 1e-5, 0.0, top)
+    border = np.array([[0, 0, 0], top, [top[0], 0, top[2]], [0, top[1], 0]], float)
+    ps = np.concatenate([p, p2, border]).astype(np.float32)
+    qs = np.concatenate([q, q2, border]).astype(np.float32)
+    grads = raycast.gradient_volume(wp, vol, "cpu", 2)
+    vp = scene_params.volume_params(wp, vol, "cpu", None, grads)
+    out, apart = (wp.empty(len(ps), dtype=wp.vec4, device="cpu") for _ in range(2))
+    wp.launch(probe_packed_kernel, dim=len(ps), device="cpu",
+              inputs=[vp, wp.array(ps, dtype=wp.vec3), wp.array(qs, dtype=wp.vec3), out, apart])
+    assert np.array_equal(out.numpy(), apart.numpy())
+    cells = lambda x: np.minimum(np.floor(x), top - 1.0)
+    assert (cells(ps) != cells(qs)).any(axis=1).sum() > 100  # the fallback was exercised
+    # and the stored value lane is the field: (f, D)[v] = (f[v], D[v]) at voxel centres
+    stored = grads.numpy()
+    assert np.array_equal(stored[:, 0], vol.data.astype(np.float32).reshape(-1))
