@@ -4,7 +4,8 @@ A render needs its images (a few arrays per pixel) and, per method, derived copi
 (float32 field, validity mask, classified or permuted copies). ``estimate_render_bytes`` adds them
 up conservatively; ``require`` compares a byte count with what the machine (or its cgroup) still has
 and raises ``InsufficientMemoryError`` naming the request, so a script gets a clear error instead
-of an out-of-memory kill half-way through.
+of an out-of-memory kill half-way through. ``host_array`` allocates a volume-sized Warp array in
+numpy memory, so it gets transparent huge pages like the field.
 """
 
 from __future__ import annotations
@@ -117,3 +118,34 @@ def estimate_render_bytes(spec, vol, cam, options):
     if options.get("classification") == "pre":
         per_voxel += _CLASSIFIED_BYTES_PER_VOXEL
     return int(total + voxels * per_voxel)
+
+
+def host_array(wp, count, dtype, item_bytes, device):
+    """An uninitialised 1-D Warp array of ``count`` items; on the CPU it views a numpy buffer.
+
+    numpy asks the kernel for transparent huge pages for large buffers (``madvise``), as it does for
+    a volume's own field; Warp's allocator does not. A ray caster reading a volume-sized array of
+    4 KiB pages misses the TLB often: the shaded ``gradient="cached"`` frame at 256^3 -> 512^2 took
+    0.96x the CPU time with this (spread 0.93-0.98).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    count : int
+        Items.
+    dtype : type
+        The Warp item type.
+    item_bytes : int
+        Its size in bytes.
+    device : str
+        The Warp device (other than the CPU: ``wp.empty``).
+    """
+    if device != "cpu":
+        return wp.empty(count, dtype=dtype, device=device)
+    import numpy as np
+
+    buf = np.empty(count * item_bytes, dtype=np.uint8)
+    arr = wp.array(ptr=buf.ctypes.data, dtype=dtype, shape=(count,), device="cpu")
+    arr._host_buffer = buf  # the array does not own its memory: keep the buffer alive with it
+    return arr

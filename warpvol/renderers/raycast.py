@@ -578,7 +578,7 @@ def gradient_volume(wp, vol, device, threads):
                 return None  # no room: the cell's 32 neighbours give the same bits
             vp = scene_params.volume_params(wp, vol, device)  # the kernels' field and float32 1 / d
             field, inv_spacing = vp.field, vp.inv_spacing
-            out = wp.empty(int(np.prod(vol.shape)), dtype=wp.vec4, device=device)
+            out = _memory.host_array(wp, int(np.prod(vol.shape)), wp.vec4, 16, device)  # huge pages
             _parallel.launch_tiles(wp, _gradient_kernels.voxel_central_gradient_kernel, vol.shape,
                                    lambda off: [field, inv_spacing, off, out],
                                    device=device, threads=threads,
