@@ -9,6 +9,9 @@ highlight is normalised once per ray (``shading.half_vector``: ``to_eye`` is the
 the gradient is taken only where the sample's opacity is above 0 (a sample of zero opacity adds
 exactly nothing), and central differences convert each coordinate once per sign
 (``sampling.gradient_central``: 12 index conversions instead of 18, no branches on the scheme).
+With ``gradient="cached"`` (trilinear) each sample reads its value and its gradient from the same 8
+loads of the gradient volume's ``(f, D)`` (``gradient_volume.sample_packed``, the same bits as the
+scalar sample and the interpolated differences taken apart).
 """
 
 import warp as wp
