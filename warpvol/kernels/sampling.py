@@ -24,7 +24,7 @@ class VolumeParams:
     row_stride: int  # nx: flat-index step of +1 in j
     slice_stride: int  # nx * ny: flat-index step of +1 in k
     classified: wp.array3d(dtype=wp.vec4)  # pre-classified (r a, g a, b a, a), or a 1x1x1 dummy
-    gradients: wp.array(dtype=wp.vec3)  # per-voxel central differences, C order (gradient="cached"), or a dummy
+    gradients: wp.array(dtype=wp.vec4)  # per-voxel (f, central differences), C order (gradient="cached"), or a dummy
     has_invalid: int
     origin: wp.vec3
     spacing: wp.vec3
@@ -430,6 +430,35 @@ def cell_differences(f: wp.array(dtype=float), b: int, step: int, down: int, up:
 
 
 @wp.func
+def stored_gradient(g: wp.array(dtype=wp.vec4), b: int) -> wp.vec3:
+    """``D`` of voxel ``b`` of the gradient volume (the last three lanes of its ``(f, D)``).
+
+    Parameters
+    ----------
+    g : wp.array(dtype=wp.vec4)
+        The gradient volume (``kernels.gradient_volume``).
+    b : int
+        The voxel's flat index.
+    """
+    v = g[b]
+    return wp.vec3(v[1], v[2], v[3])
+
+
+@wp.func
+def lerp_lanes(a: wp.vec4, b: wp.vec4, w: wp.vec4) -> wp.vec4:
+    """``a + w (b - a)`` lane by lane: :func:`blend` on four lanes with their own weights.
+
+    Parameters
+    ----------
+    a, b : wp.vec4
+        The values at weight 0 and 1.
+    w : wp.vec4
+        The weight of ``b`` per lane.
+    """
+    return a + wp.cw_mul(w, b - a)
+
+
+@wp.func
 def gradient_interpolated(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec3:
     """Central differences of the reconstructed field, interpolated from per-voxel differences.
 
@@ -469,7 +498,7 @@ def gradient_interpolated(vol: VolumeParams, p: wp.vec3, interpolation: int) -> 
     stored = g.shape[0] > 1
     if interpolation != INTERP_TRILINEAR:
         if stored:
-            return g[b]
+            return stored_gradient(g, b)
         f0 = vol.field_flat
         xn = (f0[wp.max(b + wp.min(int(vol.max_index[0]) - i0, 1), 0)] - f0[wp.max(b - wp.min(i0, 1), 0)])
         yn = (f0[wp.max(b + wp.min(int(vol.max_index[1]) - j0, 1) * dj, 0)] - f0[wp.max(b - wp.min(j0, 1) * dj, 0)])
@@ -485,14 +514,14 @@ def gradient_interpolated(vol: VolumeParams, p: wp.vec3, interpolation: int) -> 
     g011 = wp.vec3()
     g111 = wp.vec3()
     if stored:
-        g000 = g[b]
-        g100 = g[b + 1]
-        g010 = g[b + dj]
-        g110 = g[b + dj + 1]
-        g001 = g[b + dk]
-        g101 = g[b + dk + 1]
-        g011 = g[b + dk + dj]
-        g111 = g[b + dk + dj + 1]
+        g000 = stored_gradient(g, b)
+        g100 = stored_gradient(g, b + 1)
+        g010 = stored_gradient(g, b + dj)
+        g110 = stored_gradient(g, b + dj + 1)
+        g001 = stored_gradient(g, b + dk)
+        g101 = stored_gradient(g, b + dk + 1)
+        g011 = stored_gradient(g, b + dk + dj)
+        g111 = stored_gradient(g, b + dk + dj + 1)
     else:
         # The cell's 8 corners plus their 24 outer neighbours, 2 per corner row along each axis
         f = vol.field_flat

@@ -27,7 +27,8 @@ one go) and gives the general kernel's image bit for bit; rays are cast in 8 x 8
 neighbouring rays find their voxels in cache (the order is a cached table, :func:`pixel_order`). The same scene shaded
 (``shading=wv.Phong(...)``, emission-absorption) runs ``raycast_shaded_kernel``, also bit for bit
 (:mod:`warpvol.renderers.raycast_shaded_kernel`: gradients only where the opacity is above 0, two
-segments' gradients side by side, the highlight's ``pow`` skipped where it rounds away).
+segments' gradients side by side, the highlight's ``pow`` skipped where it rounds away; with
+``gradient="cached"`` a sample's value and gradient come from one set of 8 loads of ``(f, D)``).
 
 Options
 -------
@@ -60,7 +61,7 @@ gradient : {"central", "forward", "interpolated", "cached"}
     arithmetic the same gradient as ``"central"``, from the cell and its 24 neighbours (32 loads
     instead of 48, no memory); images differ from ``"central"`` by float32 rounding only.
     ``"cached"``: the same bits, the per-voxel differences read from a gradient volume built once
-    per volume (a tiled Warp kernel, 12 bytes per voxel kept with the volume; the VTK route; where
+    per volume (a tiled Warp kernel, 16 bytes ``(f, D)`` per voxel kept with the volume; the VTK route; where
     it would take over half the free memory, the ``"interpolated"`` route). ``info["gradient_cache"]``
     reports the route and bytes. Volumes with invalid voxels and trilinear labels take ``"central"``.
 
@@ -180,8 +181,8 @@ _SKIP_MODE = {"mip": constants.SKIP_MIP, "minip": constants.SKIP_MINIP, "average
               "attenuated_mip": constants.SKIP_NONE, "mida": constants.SKIP_NONE}
 #: Gradients interpolated from per-voxel central differences (``sampling.gradient_interpolated``)
 PER_VOXEL_GRADIENTS = ("interpolated", "cached")
-#: ``gradient="cached"``: one float32 vec3 per voxel (``gradient_volume``)
-GRADIENT_VOLUME_BYTES_PER_VOXEL = 12
+#: ``gradient="cached"``: one float32 vec4 ``(f, D)`` per voxel (``gradient_volume``)
+GRADIENT_VOLUME_BYTES_PER_VOXEL = 16
 #: Models a ``geometry=`` mesh can be composited behind (the pixel is front-to-back "over").
 GEOMETRY_MODELS = ("emission_absorption", "absorption")
 
@@ -548,7 +549,7 @@ def gradient_volume(wp, vol, device, threads):
     """The per-voxel central differences read by ``gradient="cached"``, built once per volume and device.
 
     A tiled Warp kernel (``kernels.gradient_volume.voxel_central_gradient_kernel``) writes one
-    ``vec3`` float32 per voxel: 12 bytes per voxel, three times the float32 field (201 MB at
+    ``vec4`` float32 ``(f, D)`` per voxel: 16 bytes per voxel, four times the float32 field (268 MB at
     256^3), kept with the volume's other derived arrays until the volume is dropped.
 
     Parameters
@@ -565,7 +566,7 @@ def gradient_volume(wp, vol, device, threads):
     Returns
     -------
     warp.array or None
-        ``nz ny nx`` ``vec3`` gradients in C order, world ``(x, y, z)`` components; ``None`` where
+        ``nz ny nx`` ``vec4`` ``(f, D_x, D_y, D_z)`` in C order, world ``(x, y, z)`` components; ``None`` where
         they would take more than half the available memory (the kernel then computes the same
         differences from the sample's cell and its neighbours, bit for bit).
     """
@@ -577,7 +578,7 @@ def gradient_volume(wp, vol, device, threads):
                 return None  # no room: the cell's 32 neighbours give the same bits
             vp = scene_params.volume_params(wp, vol, device)  # the kernels' field and float32 1 / d
             field, inv_spacing = vp.field, vp.inv_spacing
-            out = wp.empty(int(np.prod(vol.shape)), dtype=wp.vec3, device=device)
+            out = _memory.host_array(wp, int(np.prod(vol.shape)), wp.vec4, 16, device)  # huge pages
             _parallel.launch_tiles(wp, _gradient_kernels.voxel_central_gradient_kernel, vol.shape,
                                    lambda off: [field, inv_spacing, off, out],
                                    device=device, threads=threads,

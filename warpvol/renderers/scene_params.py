@@ -62,7 +62,7 @@ def _volume_arrays(wp, vol, device):
             vol._derived[key] = {"field": field, "valid": valid,
                                  "field_flat": field.reshape((-1,)), "valid_flat": valid.reshape((-1,)),
                                  "classified_dummy": _dummy3d(wp, wp.vec4, device),
-                                 "gradients_dummy": wp.zeros(1, dtype=wp.vec3, device=device)}
+                                 "gradients_dummy": wp.zeros(1, dtype=wp.vec4, device=device)}
         return vol._derived[key]
 
 
@@ -81,7 +81,7 @@ def volume_params(wp, vol, device, classified=None, gradients=None):
         A pre-classified ``(nz, ny, nx)`` ``vec4`` volume (:func:`classified_volume`); default a
         1x1x1 dummy.
     gradients : warp.array, optional
-        The per-voxel gradients of ``gradient="cached"`` (``raycast.gradient_volume``); default a dummy.
+        The per-voxel ``(f, D)`` of ``gradient="cached"`` (``raycast.gradient_volume``); default a dummy.
 
     Returns
     -------
