@@ -27,7 +27,7 @@ from ..kernels.classification import TFParams
 from ..kernels.constants import COMPOSITE_FRONT_TO_BACK
 from ..kernels.optical_models import visit_graded_sample, visit_sample, write_pixel
 from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps, ray_box
-from ..kernels.sampling import sample_bilinear
+from ..kernels.slice_sampling import sample_bilinear
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
