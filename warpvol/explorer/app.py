@@ -20,6 +20,8 @@ the full size when it is released. A volume is loaded from a path on the server 
 Panel holds each change that comes from the browser for 50 ms (``Syncable._debounce``) to merge
 it with the next; the page's own controls take it at once (:func:`prompt`), since a request
 replaces the one still waiting anyway: that was most of the latency beyond the render.
+The page imports every registered method when it is built (once per process): a method's first
+import, where Warp parses its kernels, held up its first switch by 40-90 ms.
 All widget changes of one frame are sent to the browser as one message (``pn.io.hold``), and the
 image goes as a PNG ``data:`` URL set on one ``<img>`` attribute, not as a re-rendered HTML pane.
 """
@@ -148,6 +150,10 @@ def build(vol, tf=None, *, view_up=None, size=256, method="raycast", preset="gra
     names = registry.names()
     if method not in names:
         raise ValueError(f"unknown method {method!r}; valid: {', '.join(names)}")
+    for name in names:
+        # import every method's module now (once per process, about 1 s): a method's first import
+        # (Warp parses its kernels) cost its first switch 40-90 ms before the request went out
+        registry.get(name)
     doc = pn.state.curdoc
     editor = TFEditor(vol, preset)
     if tf is not None:
