@@ -121,10 +121,7 @@ def bilinear_vec4(tex: wp.array3d(dtype=wp.vec4), s: int, i0: int, j0: int, i1: 
     fx, fy : float
         The weights of ``i1`` and ``j1``, in [0, 1].
     """
-    c0 = wp.lerp(tex[s, j0, i0], tex[s, j0, i1], fx)
-    c1 = wp.lerp(tex[s, j1, i0], tex[s, j1, i1], fx)
-    return wp.lerp(c0, c1, fy)
-
+    return bilinear_vec4_texels(tex[s, j0, i0], tex[s, j0, i1], tex[s, j1, i0], tex[s, j1, i1], fx, fy)
 
 
 @wp.func
