@@ -128,3 +128,46 @@ def test_fit_calibration_on_hand_made_points(tmp_path):
     data = json.loads(path.read_text())
     assert data["calibrated_on"] == ["a"] and "slicing2d" in data["costs"]
     assert auto.calibration(path)["slicing2d"]["points"] == 3
+
+
+def test_fit_calibration_recovers_a_line_and_never_goes_negative():
+    """``fit_calibration`` is non-negative least squares on ``(1, samples)``.
+
+    Exact points on ``t = 2e-3 + 1e-8 n`` give back both numbers (to float64 rounding of the scaled
+    fit, 1e-9 relative here). Points whose unconstrained line has a negative intercept
+    (``t = 1e-8 n - 1e-3``) get overhead 0 and the least-squares slope through the origin,
+    ``sum(n t) / sum(n^2)`` (the constrained optimum, closed form).
+    """
+    n = np.array([1e4, 4e4, 1.6e5, 6.4e5])
+    rows = [{"method": "raycast", "classification": None, "samples": x, "seconds": 2e-3 + 1e-8 * x} for x in n]
+    fit = auto.fit_calibration(rows)["raycast/post"]
+    assert fit["points"] == 4
+    assert abs(fit["overhead_seconds"] - 2e-3) <= 1e-9 * 2e-3 + 1e-15
+    assert abs(fit["seconds_per_sample"] - 1e-8) <= 1e-9 * 1e-8
+    t = 1e-8 * n - 1e-3
+    t[0] = 1e-5  # keep every time positive; the line still wants a negative intercept
+    rows = [{"method": "shearwarp", "samples": x, "seconds": y} for x, y in zip(n, t)]
+    fit = auto.fit_calibration(rows)["shearwarp"]
+    assert fit["overhead_seconds"] == 0.0
+    assert abs(fit["seconds_per_sample"] - float(n @ t / (n @ n))) <= 1e-9 * fit["seconds_per_sample"]
+
+
+def test_calibration_points_time_every_cost_key_at_three_sizes():
+    """``calibration_points`` gives one row per (scene, cost key, image size), each with the render's
+    sample count growing with the image where the method samples per pixel (ray casting: 4x the pixels,
+    at least 2x the samples on this blob), the same where it samples per voxel (shear-warp), and the
+    fastest time <= the median time."""
+    from warpvol.studies.calibration import COST_SETTINGS, calibration_points
+
+    vol, tf = bench.bench_volume(16), bench.bench_transfer_function()
+    rows = calibration_points({"blob": {"volume": vol, "tf": tf}}, methods={"raycast", "shearwarp"}, repeats=1,
+                              image_sizes=(16, 32), progress=False)
+    keys = [(m, o.get("classification")) for m, o in COST_SETTINGS if m in ("raycast", "shearwarp")]
+    assert [(r["method"], r["classification"]) for r in rows] == [k for k in keys for _ in (16, 32)]
+    for small, large in zip(rows[::2], rows[1::2]):
+        assert (small["image"], large["image"]) == (16, 32)
+        factor = 2 if small["method"] == "raycast" else 1
+        assert large["samples"] >= factor * small["samples"] > 0
+    assert all(0 < r["seconds"] <= r["seconds_median"] for r in rows)
+    fit = auto.fit_calibration(rows)
+    assert set(fit) == {"raycast/post", "raycast/preintegrated", "shearwarp"}

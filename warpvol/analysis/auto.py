@@ -34,8 +34,11 @@ adds, ``docs/integrator.md``), clipped to [0.9, 1 - 1e-7].
 Calibration
 -----------
 ``auto_calibration.json`` (next to this module) holds per method (and ray-casting classification)
-the least-squares fit of median warm seconds against samples over the points of a benchmark sweep,
-on the sweep's scenes (Gaussian blob, sphere, neghip; the CT head in the full run). Regenerate it on the
+the non-negative least-squares fit of warm seconds against samples
+(:func:`fit_calibration`) over the timing points of :func:`warpvol.studies.calibration.calibration_points`:
+every cost key on the sweep's scenes (Gaussian blob, sphere, neghip; the CT head in the full run) at image
+sizes 16x apart in pixels, each the fastest of repeated warm renders. (The sweep's own 48² points do not
+pin the slope down: overhead and noise outweigh the sample term there.) Regenerate it on a quiet
 target machine with::
 
     warpvol bench --quick --calibrate warpvol/analysis/auto_calibration.json
@@ -198,19 +201,26 @@ def estimate_seconds(spec, vol, cam, options, samples, costs):
 
 
 def fit_calibration(points):
-    """Fit ``seconds = overhead + seconds_per_sample * samples`` per cost key by least squares.
+    """Fit ``seconds = overhead + seconds_per_sample * samples`` per cost key by non-negative least squares.
+
+    ``scipy.optimize.nnls`` on the columns ``(1, samples)``: the least-squares line whose intercept
+    and slope are both >= 0 (an unconstrained fit of noisy points can turn either negative). A key
+    whose points leave the slope at 0 (all at one sample count, or times falling with samples) falls
+    back to the median of ``seconds / samples`` with zero overhead.
 
     Parameters
     ----------
     points : sequence of dict
-        Benchmark sweep rows (``method``, ``classification``, ``seconds``, ``samples``).
+        Timing rows (``method``, ``classification``, ``seconds``, ``samples``): those of
+        :func:`warpvol.studies.calibration.calibration_points`, or any benchmark rows.
 
     Returns
     -------
     dict
-        key -> ``{"overhead_seconds", "seconds_per_sample", "points"}``. A fit with a negative slope
-        or intercept falls back to the median of ``seconds / samples`` with zero overhead.
+        key -> ``{"overhead_seconds", "seconds_per_sample", "points"}``.
     """
+    from scipy.optimize import nnls
+
     groups = {}
     for r in points:
         if "seconds" not in r or not r.get("samples") or r["method"].startswith("vtk_"):
@@ -221,16 +231,18 @@ def fit_calibration(points):
     out = {}
     for key, xy in groups.items():
         x, y = np.array(xy).T
-        a, b = math.nan, math.nan
-        if len(xy) >= 3 and np.ptp(x) > 0:
-            b, a = np.polyfit(x, y, 1)
-        if not (a >= 0.0 and b > 0.0):
+        a, b = 0.0, 0.0
+        if len(xy) >= 2 and np.ptp(x) > 0:
+            scale = float(np.max(x))  # columns of like size keep nnls well conditioned
+            (a, b), _ = nnls(np.column_stack([np.ones_like(x), x / scale]), y)
+            b /= scale
+        if not b > 0.0:
             a, b = 0.0, float(np.median(y / x))
         out[key] = {"overhead_seconds": float(a), "seconds_per_sample": float(b), "points": len(xy)}
     return out
 
 
-def write_calibration(sweep, path=None):
+def write_calibration(sweep, path=None, points=None):
     """Write the cost table fitted to a :func:`warpvol.studies.bench.run_sweep` result as JSON; returns the path.
 
     Parameters
@@ -239,21 +251,29 @@ def write_calibration(sweep, path=None):
         The sweep result (``points``, ``scenes``, ``config``, ``environment``).
     path : str or os.PathLike, optional
         Where to write (default ``CALIBRATION_FILE``); parent directories are created.
+    points : sequence of dict, optional
+        The timing rows to fit (:func:`warpvol.studies.calibration.calibration_points`, and what
+        ``--calibrate`` passes); default the sweep's own points.
 
     Returns
     -------
     pathlib.Path
     """
     path = Path(CALIBRATION_FILE if path is None else path)
+    points = sweep.get("points", []) if points is None else list(points)
+    images = sorted({int(r["image"]) for r in points if "image" in r})
     data = {
         "description": "Cost table of method='auto' (warpvol.analysis.auto): seconds = overhead_seconds + "
-                       "seconds_per_sample * samples, fitted to a benchmark sweep. Regenerate with "
+                       "seconds_per_sample * samples, fitted (non-negative least squares) to the fastest of "
+                       "repeated warm renders at image sizes 16x apart in pixels. Regenerate with "
                        "`warpvol bench --quick --calibrate warpvol/analysis/auto_calibration.json`.",
         "calibrated_on": sorted(sweep.get("scenes", {})),
-        "image": sweep.get("config", {}).get("image"),
+        "image": images or sweep.get("config", {}).get("image"),
         "threads": sweep.get("config", {}).get("threads"),
         "machine": {k: sweep.get("environment", {}).get(k) for k in ("platform", "machine", "cpu_count", "warp")},
-        "costs": fit_calibration(sweep.get("points", [])),
+        "costs": fit_calibration(points),
+        "timings": [{k: r[k] for k in ("scene", "method", "classification", "image", "samples", "seconds")
+                     if k in r} for r in points if r.get("samples")],
     }
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(data, indent=2) + "\n")

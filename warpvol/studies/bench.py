@@ -77,8 +77,9 @@ def add_arguments(parser):
     parser.add_argument("--methods", default=argparse.SUPPRESS,
                         help="sweep: comma-separated methods (default: every registered method with sweep knobs)")
     parser.add_argument("--calibrate", default=argparse.SUPPRESS, metavar="PATH",
-                        help="sweep: also write the cost table of method='auto' to PATH "
-                             "(the shipped one is warpvol/analysis/auto_calibration.json)")
+                        help="sweep: also time every method on the sweep's scenes at 48^2, 96^2 and 192^2 and "
+                             "write the fitted cost table of method='auto' to PATH (the shipped one is "
+                             "warpvol/analysis/auto_calibration.json; run it on a quiet machine)")
     parser.add_argument("--quick", action="store_true",
                         help=f"small and fast: targets {QUICK_SIZE}^3 voxels, {QUICK_IMAGE}^2 pixels; sweep the "
                              "--quick knob values on 3 scenes at 48^2 (under 2 minutes on 2 cores)")

@@ -367,7 +367,8 @@ def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None
     chart : bool
         Write ``sweep.png``.
     calibrate : str or Path, optional
-        Also fit and write the cost table of ``method="auto"`` there (see :mod:`warpvol.analysis.auto`).
+        Also time the cost points of :mod:`warpvol.studies.calibration` on the same scenes and write the
+        fitted cost table of ``method="auto"`` there (see :mod:`warpvol.analysis.auto`).
 
     Returns
     -------
@@ -489,8 +490,10 @@ def run_sweep(out_dir="warpvol-bench", *, quick=False, scenes=None, methods=None
         files["chart"] = str(out / "sweep.png")
     if calibrate is not None:
         from ..analysis import auto
+        from .calibration import calibration_points
 
-        auto.write_calibration(result, calibrate)
+        points = calibration_points(built, methods=methods, repeats=repeats, threads=threads, progress=progress)
+        auto.write_calibration(result, calibrate, points=points)
         files["calibration"] = str(calibrate)
     result["files"] = files
     write_json(result, out / "sweep.json")
