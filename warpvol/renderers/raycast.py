@@ -462,13 +462,15 @@ def render_brick(vol, tf, cam, opt, brick):
     depth = wp.empty(n, dtype=float, device=device)
     samples = wp.empty(n, dtype=int, device=device)
     t_kernel = time.perf_counter()
-    march = None  # the composite kernel's way through the macro cells
+    march, per = None, 1  # the composite kernel's way through the macro cells; rays per kernel thread
     if _composite_only(opt, brick, vol, cam) and not graded:
         kernel = _composite_module.raycast_composite_kernel
         lookup = cell_lookup(vol, float(opt["step"]), int(opt["macrocell_size"]))
         march = ("lookup" if lookup else "walk") if mode == constants.SKIP_EMPTY_FLAGS else "none"
         pixels = pixel_order(wp, cam.width, rows, device, _tile_size(cam, threads) if device == "cpu" else None)
-        inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, vp.field_flat, st.cells, rgba, samples]
+        per = _composite_module.rays_per_thread(device)  # one argument copy per thread, for `per` rays
+        inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, vp.field_flat, st.cells, per, count,
+                              rgba, samples]
     elif _shaded_only(opt, brick, vol) and not graded:
         kernel = _shaded_kernel_module.raycast_shaded_kernel
         inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, rgba, samples]
@@ -477,8 +479,8 @@ def render_brick(vol, tf, cam, opt, brick):
         pre = pre if pre is not None else scene_params.dummy_preint_params(wp, device)
         inputs = lambda off: [cp, vp, tfp, st, pre, mc, sp, rp, seg_range, t_stop, off, rows[0], rows[1] - rows[0],
                               RAY_BLOCK, rgba, scalar, depth, samples]
-    tiles = _parallel.launch_tiles(wp, kernel, count, inputs, device=device, threads=threads,
-                                   tile=_tile_size(cam, threads))
+    tiles = _parallel.launch_tiles(wp, kernel, -(-count // per), inputs, device=device, threads=threads,
+                                   tile=max(1, _tile_size(cam, threads) // per))  # tiles of whole bands
     wp.synchronize_device(device)
     kernel_seconds = time.perf_counter() - t_kernel
 

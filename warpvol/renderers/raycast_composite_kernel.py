@@ -36,6 +36,7 @@ wp.set_module_options({"enable_backward": False})
 def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, pixels: wp.array(dtype=int),
                              lookup: int, field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4),
+                             rays: int, ray_count: int,
                              out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
@@ -94,7 +95,8 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     rp : RayParams
         The per-render settings (``model``, ``interpolation``, ``step``, ``termination``).
     ray_offset : int
-        The tile's first ray: thread ``q`` casts ray ``q + ray_offset`` of the visiting order.
+        The tile's first thread: thread ``q`` casts rays ``(q + ray_offset) rays ...`` of the visiting
+        order, ``rays`` of them (fewer at ``ray_count``).
     pixels : wp.array(dtype=int)
         The visiting order, ``row * 65536 + col`` per ray (``pixel_order_kernel``: squares of
         ``geometry.pixel_in_blocks``), built once per image size (computed per ray, its four
@@ -107,239 +109,321 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         in a struct keeps its stride in memory (one multiply per load: eight per trilinear sample).
     cells : wp.array(dtype=wp.vec4)
         ``st.cells``.
+    rays : int
+        Rays cast one after the other by each thread (``raycast.RAYS_PER_THREAD`` on the CPU, 1 on a
+        GPU): Warp's CPU loop copies the kernel's arguments (about 1.7 KB of structs) for each thread,
+        so a thread casting several rays copies them once for all.
+    ray_count : int
+        The rays in ``pixels``: a thread's last rays stop there.
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
         Samples taken per pixel.
     """
-    packed = pixels[wp.tid() + ray_offset]
-    row = packed >> 16
-    col = packed & 65535
-    tid = row * cam.width + col
-    o0, d = camera_ray(cam, row, col)
-    o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, row, col)
-    out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    out_samples[tid] = 0
-    if t_out <= t_in:
-        return
+    ray_first = (wp.tid() + ray_offset) * rays
+    for ray in range(ray_first, wp.min(ray_first + rays, ray_count)):
+        packed = pixels[ray]
+        row = packed >> 16
+        col = packed & 65535
+        tid = row * cam.width + col
+        o0, d = camera_ray(cam, row, col)
+        o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, row, col)
+        if t_out <= t_in:
+            out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+            out_samples[tid] = 0
+            continue
 
-    h = rp.step
-    inv_h = 1.0 / h
-    j = int(wp.floor(t_in / h))
-    j_last = int(wp.ceil(t_out / h)) - 1
-    model = rp.model
-    skipping = mc.mode == SKIP_EMPTY_FLAGS
-    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    samples = int(0)
-    looking = skipping and lookup != 0  # coarse steps: each midpoint looks its cell up, no walk
-    c = wp.vec3i(0, 0, 0)
-    exits = wp.vec3(INFINITE_DISTANCE, INFINITE_DISTANCE, INFINITE_DISTANCE)
-    t_exit = float(INFINITE_DISTANCE)
-    cell_empty = False
-    step_cell = cell_walk_direction(inv_dp)
-    t_last = 0.5 * (wp.max(float(j_last) * h, t_in) + t_out)  # a run of empty cells past it skips nothing
-    if skipping and not looking:
-        # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint
-        t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
-        c = cell_of(mc, index_on_ray(vol, p0, dp, t_first))
-        exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
-        t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
-        cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
-    done = bool(False)
-    # Solid material, trilinear, a step table: the hot loop without the per-sample tests of m and the table
-    solid = vol.has_invalid == 0 and rp.interpolation == INTERP_TRILINEAR and st.size > 0
-    while j <= j_last and not done:
-        if solid and not looking and not cell_empty:
-            # The hot loop below (same segments, same order), its sample and compositing specialised
-            while True:
-                start = float(j) * h
-                end = float(j + 1) * h
-                if start < t_in or end > t_out:
-                    break
-                tm = 0.5 * (start + end)
-                while tm >= t_exit:
-                    c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
-                if cell_empty:
-                    break
-                end2 = float(j + 2) * h
-                end3 = float(j + 3) * h
-                end4 = float(j + 4) * h
-                tm4 = 0.5 * (end3 + end4)
-                if end4 <= t_out and tm4 < t_exit:
-                    s1 = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm))
-                    s2 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end + end2)))
-                    s3 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end2 + end3)))
-                    s4 = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm4))
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, s2, end2 - end, model)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, s3, end3 - end2, model)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, s4, end4 - end3, model)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    j += 4
-                    continue
-                samples += 1
-                acc = composite_table_sample(acc, tf, st, cells, sample_solid(vol, field, index_on_ray(vol, p0, dp, tm)),
-                                             end - start, model)
-                if acc[3] >= rp.termination:
-                    done = True
-                    break
-                j += 1
-            if done or j > j_last:
-                break
-        elif not looking and not cell_empty:
-            # The hot path: full segments in cells that are not empty, walking on across faces. A
-            # segment is composited exactly when the general iteration below would composite it (its
-            # midpoint's cell by the same walk, not empty) and in the same order, so the image is the
-            # same; four in one cell are sampled before the first is composited (more loads in flight).
-            # Partial segments, empty cells and the runs beyond them go to the general iteration
-            while True:
-                start = float(j) * h
-                end = float(j + 1) * h
-                if start < t_in or end > t_out:
-                    break
-                tm = 0.5 * (start + end)
-                while tm >= t_exit:
-                    c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
-                if cell_empty:
-                    break
-                end2 = float(j + 2) * h
-                end3 = float(j + 3) * h
-                end4 = float(j + 4) * h
-                tm4 = 0.5 * (end3 + end4)
-                if end4 <= t_out and tm4 < t_exit:
-                    q1 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm), rp.interpolation)
-                    q2 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end + end2)), rp.interpolation)
-                    q3 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end2 + end3)), rp.interpolation)
-                    q4 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm4), rp.interpolation)
-                    samples += 1
-                    acc = composite_post_sample_in(acc, tf, st, cells, q1[0], q1[1], end - start, 1, model, 1)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    samples += 1
-                    acc = composite_post_sample_in(acc, tf, st, cells, q2[0], q2[1], end2 - end, 1, model, 1)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    samples += 1
-                    acc = composite_post_sample_in(acc, tf, st, cells, q3[0], q3[1], end3 - end2, 1, model, 1)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    samples += 1
-                    acc = composite_post_sample_in(acc, tf, st, cells, q4[0], q4[1], end4 - end3, 1, model, 1)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    j += 4
-                    continue
-                q = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm), rp.interpolation)
-                samples += 1
-                acc = composite_post_sample_in(acc, tf, st, cells, q[0], q[1], end - start, 1, model, 1)
-                if acc[3] >= rp.termination:
-                    done = True
-                    break
-                j += 1
-            if done or j > j_last:
-                break
-        start = float(j) * h
-        end = float(j + 1) * h
-        a = max_finite(start, t_in)
-        e = min_finite(end, t_out)
-        length = e - a
-        if length <= 0.0:
-            j += 1
-            continue
-        tm = 0.5 * (a + e)
-        p = index_on_ray(vol, p0, dp, tm)
-        # Walk on to the cell holding this midpoint (or look it up); an empty cell is jumped over whole
-        while tm >= t_exit:
-            c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
-        if looking:
-            c = cell_containing(mc, p)
+        h = rp.step
+        inv_h = 1.0 / h
+        j = int(wp.floor(t_in / h))
+        j_last = int(wp.ceil(t_out / h)) - 1
+        model = rp.model
+        skipping = mc.mode == SKIP_EMPTY_FLAGS
+        acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        samples = int(0)
+        looking = skipping and lookup != 0  # coarse steps: each midpoint looks its cell up, no walk
+        c = wp.vec3i(0, 0, 0)
+        exits = wp.vec3(INFINITE_DISTANCE, INFINITE_DISTANCE, INFINITE_DISTANCE)
+        t_exit = float(INFINITE_DISTANCE)
+        cell_empty = False
+        step_cell = cell_walk_direction(inv_dp)
+        t_last = 0.5 * (wp.max(float(j_last) * h, t_in) + t_out)  # a run of empty cells past it skips nothing
+        if skipping and not looking:
+            # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint
+            t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
+            c = cell_of(mc, index_on_ray(vol, p0, dp, t_first))
+            exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
+            t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
             cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
-        if cell_empty:
-            # Cross the run of empty cells ahead one face at a time (cell_walk_step) up to the first
-            # cell that is not empty (or past the last segment's midpoint), then on to the first
-            # segment whose midpoint may lie past the run. The walk stays in the run's last empty cell
-            # (the next segment steps on from there as before)
-            run_c = c
-            run_exits = exits
-            t_skip = t_exit
-            if looking:
-                run_exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
-                t_skip = min_finite(run_exits[0], min_finite(run_exits[1], run_exits[2]))  # cell_bound
-            while t_skip < t_last:
-                next_c, next_exits, next_t, next_empty = cell_walk_step(mc, vol, run_c, run_exits, step_cell, p0,
-                                                                        inv_dp)
-                if not next_empty:
+        done = bool(False)
+        # Solid material, trilinear, a step table: the hot loop without the per-sample tests of m and the table
+        solid = vol.has_invalid == 0 and rp.interpolation == INTERP_TRILINEAR and st.size > 0
+        while j <= j_last and not done:
+            if solid and looking:
+                # Coarse steps (each midpoint looks its cell up): full segments in cells that are not empty
+                # in a loop of their own, four looked up and sampled before the first is composited; the
+                # first segment in an empty cell (or a partial one) goes to the general iteration below,
+                # which looks the same cell up and crosses the run. Same segments, same order, same bits
+                while True:
+                    start = float(j) * h
+                    end = float(j + 1) * h
+                    if start < t_in or end > t_out:
+                        break
+                    p1 = index_on_ray(vol, p0, dp, 0.5 * (start + end))
+                    if mc.empty_flat[cell_index(mc, cell_containing(mc, p1))] != wp.uint8(0):
+                        break
+                    end2 = float(j + 2) * h
+                    end3 = float(j + 3) * h
+                    end4 = float(j + 4) * h
+                    if end4 <= t_out:
+                        p2 = index_on_ray(vol, p0, dp, 0.5 * (end + end2))
+                        p3 = index_on_ray(vol, p0, dp, 0.5 * (end2 + end3))
+                        p4 = index_on_ray(vol, p0, dp, 0.5 * (end3 + end4))
+                        e2 = mc.empty_flat[cell_index(mc, cell_containing(mc, p2))]
+                        e3 = mc.empty_flat[cell_index(mc, cell_containing(mc, p3))]
+                        e4 = mc.empty_flat[cell_index(mc, cell_containing(mc, p4))]
+                        if (e2 | e3 | e4) == wp.uint8(0):
+                            s1 = sample_solid(vol, field, p1)
+                            s2 = sample_solid(vol, field, p2)
+                            s3 = sample_solid(vol, field, p3)
+                            s4 = sample_solid(vol, field, p4)
+                            samples += 1
+                            acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
+                            if acc[3] >= rp.termination:
+                                done = True
+                                break
+                            samples += 1
+                            acc = composite_table_sample(acc, tf, st, cells, s2, end2 - end, model)
+                            if acc[3] >= rp.termination:
+                                done = True
+                                break
+                            samples += 1
+                            acc = composite_table_sample(acc, tf, st, cells, s3, end3 - end2, model)
+                            if acc[3] >= rp.termination:
+                                done = True
+                                break
+                            samples += 1
+                            acc = composite_table_sample(acc, tf, st, cells, s4, end4 - end3, model)
+                            if acc[3] >= rp.termination:
+                                done = True
+                                break
+                            j += 4
+                            continue
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, sample_solid(vol, field, p1), end - start, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    j += 1
+                if done or j > j_last:
                     break
-                run_c = next_c
-                run_exits = next_exits
-                t_skip = next_t
-            if not looking:
-                c = run_c
-                exits = run_exits
-                t_exit = t_skip
-            j = wp.max(j + 1, int(wp.floor(t_skip * inv_h - 0.5)) + 1)
-            continue
-        # Two full segments in non-empty cells: sample both before compositing either, so their
-        # independent sampling and classification chains overlap. The second one's midpoint may lie
-        # in a later cell (coarse steps): walk on to it first, as the next iteration would.
-        start2 = end
-        end2 = float(j + 2) * h
-        tm2 = 0.5 * (start2 + end2)
-        if start >= t_in and end2 <= t_out:
-            c2 = c
-            exits2 = exits
-            t_exit2 = t_exit
-            empty2 = cell_empty
-            while tm2 >= t_exit2:
-                c2, exits2, t_exit2, empty2 = cell_walk_step(mc, vol, c2, exits2, step_cell, p0, inv_dp)
-            p2 = index_on_ray(vol, p0, dp, tm2)
-            if looking:
-                empty2 = mc.empty_flat[cell_index(mc, cell_containing(mc, p2))] != wp.uint8(0)
-            if not empty2:
-                c = c2
-                exits = exits2
-                t_exit = t_exit2
-                cell_empty = empty2
-                sm1 = sample_scalar_in(vol, field, p, rp.interpolation)
-                sm2 = sample_scalar_in(vol, field, p2, rp.interpolation)
-                samples += 1
-                acc = composite_post_sample_in(acc, tf, st, cells, sm1[0], sm1[1], length, 1, model, 1)
-                if acc[3] >= rp.termination:
+            elif solid and not looking and not cell_empty:
+                # The hot loop below (same segments, same order), its sample and compositing specialised
+                while True:
+                    start = float(j) * h
+                    end = float(j + 1) * h
+                    if start < t_in or end > t_out:
+                        break
+                    tm = 0.5 * (start + end)
+                    while tm >= t_exit:
+                        c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+                    if cell_empty:
+                        break
+                    end2 = float(j + 2) * h
+                    end3 = float(j + 3) * h
+                    end4 = float(j + 4) * h
+                    tm4 = 0.5 * (end3 + end4)
+                    if end4 <= t_out and tm4 < t_exit:
+                        s1 = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm))
+                        s2 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end + end2)))
+                        s3 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end2 + end3)))
+                        s4 = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm4))
+                        samples += 1
+                        acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
+                        if acc[3] >= rp.termination:
+                            done = True
+                            break
+                        samples += 1
+                        acc = composite_table_sample(acc, tf, st, cells, s2, end2 - end, model)
+                        if acc[3] >= rp.termination:
+                            done = True
+                            break
+                        samples += 1
+                        acc = composite_table_sample(acc, tf, st, cells, s3, end3 - end2, model)
+                        if acc[3] >= rp.termination:
+                            done = True
+                            break
+                        samples += 1
+                        acc = composite_table_sample(acc, tf, st, cells, s4, end4 - end3, model)
+                        if acc[3] >= rp.termination:
+                            done = True
+                            break
+                        j += 4
+                        continue
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, sample_solid(vol, field, index_on_ray(vol, p0, dp, tm)),
+                                                 end - start, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    j += 1
+                if done or j > j_last:
                     break
-                samples += 1
-                acc = composite_post_sample_in(acc, tf, st, cells, sm2[0], sm2[1], end2 - start2, 1, model, 1)
-                if acc[3] >= rp.termination:
+            elif not looking and not cell_empty:
+                # The hot path: full segments in cells that are not empty, walking on across faces. A
+                # segment is composited exactly when the general iteration below would composite it (its
+                # midpoint's cell by the same walk, not empty) and in the same order, so the image is the
+                # same; four in one cell are sampled before the first is composited (more loads in flight).
+                # Partial segments, empty cells and the runs beyond them go to the general iteration
+                while True:
+                    start = float(j) * h
+                    end = float(j + 1) * h
+                    if start < t_in or end > t_out:
+                        break
+                    tm = 0.5 * (start + end)
+                    while tm >= t_exit:
+                        c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+                    if cell_empty:
+                        break
+                    end2 = float(j + 2) * h
+                    end3 = float(j + 3) * h
+                    end4 = float(j + 4) * h
+                    tm4 = 0.5 * (end3 + end4)
+                    if end4 <= t_out and tm4 < t_exit:
+                        q1 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+                        q2 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end + end2)), rp.interpolation)
+                        q3 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end2 + end3)), rp.interpolation)
+                        q4 = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm4), rp.interpolation)
+                        samples += 1
+                        acc = composite_post_sample_in(acc, tf, st, cells, q1[0], q1[1], end - start, 1, model, 1)
+                        if acc[3] >= rp.termination:
+                            done = True
+                            break
+                        samples += 1
+                        acc = composite_post_sample_in(acc, tf, st, cells, q2[0], q2[1], end2 - end, 1, model, 1)
+                        if acc[3] >= rp.termination:
+                            done = True
+                            break
+                        samples += 1
+                        acc = composite_post_sample_in(acc, tf, st, cells, q3[0], q3[1], end3 - end2, 1, model, 1)
+                        if acc[3] >= rp.termination:
+                            done = True
+                            break
+                        samples += 1
+                        acc = composite_post_sample_in(acc, tf, st, cells, q4[0], q4[1], end4 - end3, 1, model, 1)
+                        if acc[3] >= rp.termination:
+                            done = True
+                            break
+                        j += 4
+                        continue
+                    q = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+                    samples += 1
+                    acc = composite_post_sample_in(acc, tf, st, cells, q[0], q[1], end - start, 1, model, 1)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    j += 1
+                if done or j > j_last:
                     break
-                j += 2
+            start = float(j) * h
+            end = float(j + 1) * h
+            a = max_finite(start, t_in)
+            e = min_finite(end, t_out)
+            length = e - a
+            if length <= 0.0:
+                j += 1
                 continue
-        sm = sample_scalar_in(vol, field, p, rp.interpolation)
-        samples += 1
-        full = int(start >= t_in and end <= t_out)
-        acc = composite_post_sample_in(acc, tf, st, cells, sm[0], sm[1], length, full, model, 1)
-        if acc[3] >= rp.termination:
-            break
-        j += 1
-    out_rgba[tid] = acc
-    out_samples[tid] = samples
+            tm = 0.5 * (a + e)
+            p = index_on_ray(vol, p0, dp, tm)
+            # Walk on to the cell holding this midpoint (or look it up); an empty cell is jumped over whole
+            while tm >= t_exit:
+                c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+            if looking:
+                c = cell_containing(mc, p)
+                cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
+            if cell_empty:
+                # Cross the run of empty cells ahead one face at a time (cell_walk_step) up to the first
+                # cell that is not empty (or past the last segment's midpoint), then on to the first
+                # segment whose midpoint may lie past the run. The walk stays in the run's last empty cell
+                # (the next segment steps on from there as before)
+                run_c = c
+                run_exits = exits
+                t_skip = t_exit
+                if looking:
+                    run_exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
+                    t_skip = min_finite(run_exits[0], min_finite(run_exits[1], run_exits[2]))  # cell_bound
+                while t_skip < t_last:
+                    next_c, next_exits, next_t, next_empty = cell_walk_step(mc, vol, run_c, run_exits, step_cell, p0,
+                                                                            inv_dp)
+                    if not next_empty:
+                        break
+                    run_c = next_c
+                    run_exits = next_exits
+                    t_skip = next_t
+                if not looking:
+                    c = run_c
+                    exits = run_exits
+                    t_exit = t_skip
+                j = wp.max(j + 1, int(wp.floor(t_skip * inv_h - 0.5)) + 1)
+                continue
+            # Two full segments in non-empty cells: sample both before compositing either, so their
+            # independent sampling and classification chains overlap. The second one's midpoint may lie
+            # in a later cell (coarse steps): walk on to it first, as the next iteration would.
+            start2 = end
+            end2 = float(j + 2) * h
+            tm2 = 0.5 * (start2 + end2)
+            if start >= t_in and end2 <= t_out:
+                c2 = c
+                exits2 = exits
+                t_exit2 = t_exit
+                empty2 = cell_empty
+                while tm2 >= t_exit2:
+                    c2, exits2, t_exit2, empty2 = cell_walk_step(mc, vol, c2, exits2, step_cell, p0, inv_dp)
+                p2 = index_on_ray(vol, p0, dp, tm2)
+                if looking:
+                    empty2 = mc.empty_flat[cell_index(mc, cell_containing(mc, p2))] != wp.uint8(0)
+                if not empty2:
+                    c = c2
+                    exits = exits2
+                    t_exit = t_exit2
+                    cell_empty = empty2
+                    sm1 = sample_scalar_in(vol, field, p, rp.interpolation)
+                    sm2 = sample_scalar_in(vol, field, p2, rp.interpolation)
+                    samples += 1
+                    acc = composite_post_sample_in(acc, tf, st, cells, sm1[0], sm1[1], length, 1, model, 1)
+                    if acc[3] >= rp.termination:
+                        break
+                    samples += 1
+                    acc = composite_post_sample_in(acc, tf, st, cells, sm2[0], sm2[1], end2 - start2, 1, model, 1)
+                    if acc[3] >= rp.termination:
+                        break
+                    j += 2
+                    continue
+            sm = sample_scalar_in(vol, field, p, rp.interpolation)
+            samples += 1
+            full = int(start >= t_in and end <= t_out)
+            acc = composite_post_sample_in(acc, tf, st, cells, sm[0], sm[1], length, full, model, 1)
+            if acc[3] >= rp.termination:
+                break
+            j += 1
+        out_rgba[tid] = acc
+        out_samples[tid] = samples
+
+
+#: Rays each ``raycast_composite_kernel`` thread casts on the CPU (a divisor of ``raycast.RAY_BLOCK``,
+#: so a tile of whole bands is whole threads).
+RAYS_PER_THREAD = 8
+
+
+def rays_per_thread(device):
+    """The kernel's ``rays`` argument on ``device``: :data:`RAYS_PER_THREAD` on the CPU, 1 on a GPU.
+
+    Parameters
+    ----------
+    device : str
+        The Warp device.
+    """
+    return RAYS_PER_THREAD if device == "cpu" else 1
 
 
 @wp.kernel
