@@ -14,6 +14,21 @@ docstring). Measured in session 8 on the shared 2-core machine at load 4-14 (sin
 of a 256^3 -> 512^2 render, new / old, min of interleaved processes): bench 0.73 and 0.92 in two
 runs, zero_min 0.92 and 0.97; at 128^3 -> 256^2 0.98-1.0. The tiles' CPU times at 2 threads went
 from 2-228 ms (band order) to 48-96 ms (interleaved).
+
+Session 9, also bit for bit: at coarse steps (the cell lookup) full segments of solid material with
+a step table get a hot loop of their own (four midpoints looked up, then sampled, then composited in
+order); and each CPU thread casts ``rays`` (``RAYS_PER_THREAD``, 8) consecutive rays of the visiting
+order, because Warp's CPU loop copies the kernel's arguments (about 1.7 KB of structs) for every
+thread. Single-thread CPU time in one process, rays per thread 8 against 1, 128^3 -> 256^2, min of 8
+alternating rounds: step 4 voxels 49.5 / 55.3 ms (median per-round ratio 0.89), step 1 111.6 / 114.7
+ms (0.97); 64 rays per thread are no faster than 8. A ray that misses the volume costs about 90 ns
+(115 before). What the timings on the shared machine are made of: VTK leaves no thread running after
+a frame (``vtkFixedPointVolumeRayCastMapper`` spawns and joins its ``vtkMultiThreader`` threads per
+frame, ``vtkSMPTools`` runs ``Sequential``; 0.1 ms of process CPU during 1 s idle after a VTK frame, 2
+threads before and after), and the field is in transparent huge pages (62 of its 64 MiB at 256^3,
+numpy's ``madvise``; in every process tried). The spread comes from the machine: one and the same
+single-thread render takes 0.77-1.16 s of thread CPU time in different processes at load 9-11
+(caches and memory shared with other processes), so only interleaved in-process ratios mean anything.
 """
 
 import warp as wp
@@ -79,6 +94,12 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     (``field``, ``cells``): Warp specialises a launch with contiguous array arguments to a
     compile-time element stride, where an array in a struct keeps its stride in memory (a multiply
     per load, eight per trilinear sample).
+
+    Looking up (coarse steps), solid material with a step table has a hot loop too: full segments
+    whose midpoints' cells are not empty, four looked up and sampled before the first is composited;
+    the first segment in an empty cell or a partial one goes to the general iteration, which looks
+    the same cell up. Each thread casts ``rays`` consecutive rays of ``pixels``, one after the other
+    (one copy of the arguments for all of them): the same rays, so the same image.
 
     Parameters
     ----------
