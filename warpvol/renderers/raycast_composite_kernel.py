@@ -22,7 +22,10 @@ order, because Warp's CPU loop copies the kernel's arguments (about 1.7 KB of st
 thread. Single-thread CPU time in one process, rays per thread 8 against 1, 128^3 -> 256^2, min of 8
 alternating rounds: step 4 voxels 49.5 / 55.3 ms (median per-round ratio 0.89), step 1 111.6 / 114.7
 ms (0.97); 64 rays per thread are no faster than 8. A ray that misses the volume costs about 90 ns
-(115 before). What the timings on the shared machine are made of: VTK leaves no thread running after
+(115 before). Both changes against the session-8 kernel in one process (its source loaded beside
+this one, 5 alternating rounds, 256^3 -> 512^2, thread CPU time, load 13, the same images and
+samples): bench step 1 752 / 762 ms min (55.5 / 56.2 ns a sample; median per-round ratio 0.94),
+step 4 273 / 294 ms (0.98), zero_min 664 / 672 ms (1.02); step 4 / step 1 0.364 against 0.385. What the timings on the shared machine are made of: VTK leaves no thread running after
 a frame (``vtkFixedPointVolumeRayCastMapper`` spawns and joins its ``vtkMultiThreader`` threads per
 frame, ``vtkSMPTools`` runs ``Sequential``; 0.1 ms of process CPU during 1 s idle after a VTK frame, 2
 threads before and after), and the field is in transparent huge pages (62 of its 64 MiB at 256^3,
