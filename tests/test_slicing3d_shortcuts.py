@@ -13,6 +13,10 @@
   the sample count equal those without skipping (tolerance 0).
 - The new kernel path is the same for any thread count (tolerance 0), also with tiles that split the
   8 x 8 pixel squares.
+- The solid loop (``slicing3d_kernel.march_solid``: no invalid voxels, trilinear, step table, up to four
+  live samples in flight): per pixel the image, the sample and skipped counts equal the general loop's
+  (``slicing3d.SOLID_LOOP = False``), also where early termination stops a pixel inside a batch
+  (tolerance 0), and for any thread count.
 Volumes <= 24^3, images <= 24^2.
 """
 
@@ -169,6 +173,31 @@ def test_threads_give_the_same_image():
         two = wv.render(vol, RAMP, cam, method="slicing3d", threads=threads)
         assert np.array_equal(one.rgba, two.rgba)
         assert one.info["skipped_samples"] == two.info["skipped_samples"] > 0
+
+
+@pytest.mark.parametrize("kw", [{}, {"compositing": "front_to_back", "early_termination": 0.6}, {"model": "absorption"},
+                                {"crop": ((3.0, -1.0, 2.0), (20.0, 12.0, 30.0)), "macrocell_size": 2}])
+def test_solid_loop_changes_no_pixel(monkeypatch, kw):
+    """Reference: the general loop (``SOLID_LOOP = False``) of the same scene; tolerance 0 for the image and
+    per pixel for the samples, and the skipped total (the same walk, the same order of compositing)."""
+    vol = blob(nan=False)
+    for cam in cameras(vol)[:3]:
+        solid = wv.render(vol, RAMP, cam, method="slicing3d", trace=True, **kw)
+        monkeypatch.setattr(slicing3d, "SOLID_LOOP", False)
+        general = wv.render(vol, RAMP, cam, method="slicing3d", trace=True, **kw)
+        monkeypatch.undo()
+        assert solid.info["loop"] == "solid" and general.info["loop"] == "general"
+        assert np.array_equal(solid.rgba, general.rgba)
+        assert np.array_equal(solid.info["samples_per_pixel"], general.info["samples_per_pixel"])
+        assert solid.info["skipped_samples"] == general.info["skipped_samples"] > 0
+        if "early_termination" in kw:  # some pixels stop early: fewer samples than without termination
+            full = wv.render(vol, RAMP, cam, method="slicing3d", compositing="front_to_back")
+            assert solid.info["samples"] < full.info["samples"]
+    threads = [wv.render(vol, RAMP, cameras(vol)[0], method="slicing3d", threads=n, **kw) for n in (1, 2, 3)]
+    assert all(np.array_equal(threads[0].rgba, t.rgba) for t in threads[1:])
+    # NaN voxels, nearest and a projection take the general loop
+    for v, extra in ((blob(), {}), (vol, {"interpolation": "nearest"}), (vol, {"model": "mip"})):
+        assert wv.render(v, RAMP, cameras(vol)[0], method="slicing3d", **extra).info["loop"] == "general"
 
 
 def test_bad_skipping_options_raise():

@@ -451,19 +451,41 @@ def step_table_lookup_stretched(st: StepTableParams, s: float, j: int, fr: float
     wp.vec4
         ``(r alpha, g alpha, b alpha, alpha)``, or the marker with ``alpha = -1``.
     """
+    return step_table_lookup_stretched_in(st, st.cells, s, j, fr)
+
+
+@wp.func
+def step_table_lookup_stretched_in(st: StepTableParams, cells: wp.array(dtype=wp.vec4), s: float, j: int,
+                                   fr: float) -> wp.vec4:
+    """``step_table_lookup_stretched`` reading the nodes from ``cells``, the array ``st.cells`` (the
+    same value bit for bit; a kernel argument has a compile-time stride, see ``step_table_lookup_in``).
+
+    Parameters
+    ----------
+    st : StepTableParams
+        The step table (``size >= 2``, ``lengths >= 2``).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells``.
+    s : float
+        The scalar (not NaN).
+    j : int
+        The length node below the segment's length, ``0 <= j <= lengths - 2``.
+    fr : float
+        The fraction between length nodes ``j`` and ``j + 1``, in [0, 1].
+    """
     x = clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
     i = wp.max(wp.min(int(x), st.size - 2), 0)
     row = st.lengths + st.has_exact
     base = i * row
     if st.has_exact != 0:
-        marker = st.cells[base + st.lengths]
+        marker = cells[base + st.lengths]
         if marker[3] < 0.0:
             return marker
     f = x - float(i)
-    n0 = st.cells[base + j]
-    n1 = st.cells[base + j + 1]
-    a = n0 + f * (st.cells[base + row + j] - n0)
-    b = n1 + f * (st.cells[base + row + j + 1] - n1)
+    n0 = cells[base + j]
+    n1 = cells[base + j + 1]
+    a = n0 + f * (cells[base + row + j] - n0)
+    b = n1 + f * (cells[base + row + j + 1] - n1)
     return a + fr * (b - a)
 
 

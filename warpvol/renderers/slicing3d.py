@@ -128,6 +128,9 @@ COVERAGE_MARGIN = 3.0e-4
 SHORT_EDGE = 0.02
 #: Pixels are visited in squares of this many pixels a side (``geometry.pixel_in_blocks``)
 PIXEL_BLOCK = 8
+#: Whether a scene the solid loop covers takes it (``slicing3d_kernel.march_solid``; ``info["loop"]``);
+#: False: the general loop, the same image bit for bit (the tests' reference)
+SOLID_LOOP = True
 
 # The 12 box edges as pairs of corner indices (corner bit a set = upper end along axis a)
 _EDGES = [(c, c | (1 << a)) for a in range(3) for c in range(8) if not c & (1 << a)]
@@ -601,11 +604,14 @@ def render_slicing3d(vol, tf, cam, **opt):
     st, table_info = step_table(wp, tf, opt, cp, device)
     mc, empty_fraction = empty_cells(wp, vol, tf, opt, device, threads, st)
     sp.skip = int(empty_fraction > 0.0)
+    solid = bool(SOLID_LOOP and st.size > 0 and vp.has_invalid == 0 and opt["interpolation"] == "trilinear"
+                 and not gradient_tf.needs_gradient(tf))
+    sp.solid = int(solid)
     skipped = wp.empty(cam.width * cam.height, dtype=int, device=device)
 
     rgba, scalar, samples, tiles, kernel_seconds = launch.launch_pixels(
-        wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, gp, tfp, st, vs, sp, mc, skipped], device=device,
-        threads=threads)
+        wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, gp, tfp, st, vs, sp, mc, skipped, vp.field_flat, st.cells],
+        device=device, threads=threads)
 
     info = {
         "options": dict(opt),
@@ -618,6 +624,7 @@ def render_slicing3d(vol, tf, cam, **opt):
         "empty_cell_fraction": empty_fraction,
         "skipped_samples": int(skipped.numpy().astype(np.int64).sum()),
         "tf_table": table_info,
+        "loop": "solid" if solid else "general",
     }
     if opt["trace"]:
         order = list(range(count - 1, -1, -1)) if opt["compositing"] == "back_to_front" else list(range(count))

@@ -45,7 +45,8 @@ marked for exact classification; a perspective view's table spans the lengths of
 
 import warp as wp
 
-from ..kernels.classification import StepTableParams, TFParams, step_table_lookup, step_table_lookup_stretched
+from ..kernels.classification import (StepTableParams, TFParams, step_table_lookup_in,
+                                      step_table_lookup_stretched_in)
 from ..kernels.compositing import composite_premultiplied
 from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_ABSORPTION
 from ..kernels.optical_models import visit_graded_sample, visit_sample, write_pixel
@@ -53,7 +54,7 @@ from ..kernels.finite_math import min_finite
 from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps, pixel_in_blocks, ray_box
 from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
                                   cell_walk_step, inverse_direction)
-from ..kernels.sampling import VolumeParams, sample_scalar, sample_world, world_to_index
+from ..kernels.sampling import VolumeParams, sample_scalar_in, sample_solid, sample_world, world_to_index
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -88,6 +89,7 @@ class Slice3DParams:
     skip: int  # nonzero: samples in macro cells flagged empty are not reconstructed
     clip: ClipParams  # clipping planes and crop box: a slice sample outside them contributes nothing
     block: int  # pixels are visited in block x block squares (geometry.pixel_in_blocks)
+    solid: int  # nonzero: march_solid (no invalid voxels, trilinear, step table, TF without gradient terms)
 
 
 @wp.func
@@ -218,8 +220,9 @@ def walk_to(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, exits: wp.vec3,
 
 
 @wp.func
-def classify_composite(tf: TFParams, st: StepTableParams, vs: ViewSlices, acc: wp.vec4, best: float, found: int,
-                       sm: wp.vec2, k: int, tj: int, tfr: float, inv_cos: float, model: int, ftb: int):
+def classify_composite(tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.vec4), vs: ViewSlices,
+                       acc: wp.vec4, best: float, found: int, sm: wp.vec2, k: int, tj: int, tfr: float,
+                       inv_cos: float, model: int, ftb: int):
     """Classify the sample ``sm = (s, m)`` of plane ``k`` (TF without gradient terms) and blend it:
     ``(acc, best, found)``. Solid material on a full slab takes the step table where it has the cell
     (``tj``, ``tfr``: the pixel's place between its length nodes), else ``visit_sample``.
@@ -230,6 +233,8 @@ def classify_composite(tf: TFParams, st: StepTableParams, vs: ViewSlices, acc: w
         The transfer function.
     st : StepTableParams
         The step table (``size == 0``: none).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells`` (a kernel argument: compile-time stride).
     vs : ViewSlices
         The slabs.
     acc : wp.vec4
@@ -256,9 +261,9 @@ def classify_composite(tf: TFParams, st: StepTableParams, vs: ViewSlices, acc: w
     if st.size > 0 and sm[1] == 1.0 and k < vs.full_count:
         seg = wp.vec4(0.0, 0.0, 0.0, 0.0)
         if st.lengths > 1:
-            seg = step_table_lookup_stretched(st, sm[0], tj, tfr)
+            seg = step_table_lookup_stretched_in(st, cells, sm[0], tj, tfr)
         else:
-            seg = step_table_lookup(st, sm[0])
+            seg = step_table_lookup_in(st, cells, sm[0])
         if seg[3] >= 0.0:  # else a cell marked for exact classification
             if model == MODEL_ABSORPTION:
                 seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
@@ -266,9 +271,202 @@ def classify_composite(tf: TFParams, st: StepTableParams, vs: ViewSlices, acc: w
     return visit_sample(tf, acc, best, found, sm[0], sm[1], vs.thickness[k] * inv_cos, model, ftb)
 
 
+@wp.func
+def composite_solid(tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.vec4), vs: ViewSlices,
+                    acc: wp.vec4, s: float, k: int, tj: int, tfr: float, inv_cos: float, model: int,
+                    ftb: int) -> wp.vec4:
+    """``classify_composite`` of a sample of solid material (``m == 1``) with a step table
+    (``st.size > 0``), an integrating model and a TF without gradient terms: the same value bit for
+    bit, without the tests ``march_solid`` makes once per pixel.
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function.
+    st : StepTableParams
+        The step table (``size > 0``).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells``.
+    vs : ViewSlices
+        The slabs.
+    acc : wp.vec4
+        The pixel so far.
+    s : float
+        The sample's scalar.
+    k : int
+        The plane.
+    tj : int
+        The pixel's length node.
+    tfr : float
+        Its fraction to the next.
+    inv_cos : float
+        ``1 / cos phi`` of the ray.
+    model : int
+        ``MODEL_EMISSION_ABSORPTION`` or ``MODEL_ABSORPTION``.
+    ftb : int
+        Nonzero: front to back.
+    """
+    if k < vs.full_count:
+        seg = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        if st.lengths > 1:
+            seg = step_table_lookup_stretched_in(st, cells, s, tj, tfr)
+        else:
+            seg = step_table_lookup_in(st, cells, s)
+        if seg[3] >= 0.0:  # else a cell marked for exact classification
+            if model == MODEL_ABSORPTION:
+                seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
+            return composite_premultiplied(acc, seg, ftb)
+    acc, best, found = visit_sample(tf, acc, 0.0, 0, s, 1.0, vs.thickness[k] * inv_cos, model, ftb)
+    return acc
+
+
+@wp.func
+def march_solid(cam: CameraParams, vol: VolumeParams, field: wp.array(dtype=float), tf: TFParams,
+                st: StepTableParams, cells: wp.array(dtype=wp.vec4), vs: ViewSlices, sp: Slice3DParams,
+                mc: MacroCellParams, o: wp.vec3, d: wp.vec3, z_origin: float, inv_cos: float, k: int, k_lo: int,
+                k_hi: int, inc: int, sgn: float, tj: int, tfr: float, model: int, ftb: int):
+    """The kernel's slice loop for the common scene, ``(acc, samples, skipped)`` bit for bit as the
+    general loop gives them: a volume without invalid voxels sampled trilinearly (``sample_solid``),
+    a TF without gradient terms, an integrating model with a step table (``composite_solid``). Up to
+    four live samples are found (coverage, macro-cell walk) and reconstructed before any is
+    composited, in the same order, so their loads overlap; a terminated pixel counts the samples up
+    to the one that terminated it, as the general loop does.
+
+    Parameters
+    ----------
+    cam : CameraParams
+        The camera.
+    vol : VolumeParams
+        The volume (``has_invalid == 0``).
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    tf : TFParams
+        The transfer function (``gradient_mode == 0``).
+    st : StepTableParams
+        The step table (``size > 0``).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells``.
+    vs : ViewSlices
+        The proxy polygons.
+    sp : Slice3DParams
+        Clipping, termination and skipping.
+    mc : MacroCellParams
+        The macro cells (read when ``sp.skip``).
+    o, d : wp.vec3
+        The pixel ray.
+    z_origin : float
+        The depth of ``o`` along the forward axis.
+    inv_cos : float
+        ``1 / cos phi`` of the ray.
+    k, k_lo, k_hi, inc : int
+        The first plane, the planes' range and the marching direction (+1 front to back).
+    sgn : float
+        +1 front to back, -1 back to front (the walk parameter is ``sgn t``).
+    tj : int
+        The pixel's length node.
+    tfr : float
+        Its fraction to the next.
+    model : int
+        The optical model.
+    ftb : int
+        Nonzero: front to back.
+    """
+    p0 = wp.cw_mul(o - vol.origin, vol.inv_spacing)
+    inv_w = inverse_direction(wp.cw_mul(d, vol.inv_spacing) * sgn)
+    step_cell = cell_walk_direction(inv_w)
+    walking = int(0)
+    c = wp.vec3i(0, 0, 0)
+    exits = wp.vec3(0.0, 0.0, 0.0)
+    u_exit = float(0.0)
+    cell_empty = bool(False)
+    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    samples = int(0)
+    skipped = int(0)
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    while k >= k_lo and k <= k_hi:
+        # Up to four live samples: their planes, positions and the counts up to each
+        n = int(0)
+        pa = zero
+        pb = zero
+        pc = zero
+        pd = zero
+        ka = int(0)
+        kb = int(0)
+        kc = int(0)
+        kd = int(0)
+        na = int(0)
+        nb = int(0)
+        nc = int(0)
+        ea = int(0)
+        eb = int(0)
+        ec = int(0)
+        while n < 4 and k >= k_lo and k <= k_hi:
+            t, x, covered = slice_point(cam, vs, sp, o, d, z_origin, inv_cos, k)
+            if covered:
+                samples += 1
+                p = world_to_index(vol, x)
+                live = True
+                if sp.skip != 0:
+                    c, exits, u_exit, cell_empty, walking = walk_to(mc, vol, c, exits, u_exit, cell_empty, walking,
+                                                                    step_cell, p0, inv_w, t * sgn, p)
+                    if cell_empty:
+                        live = False
+                        skipped += 1
+                if live:
+                    if n == 0:
+                        pa = p
+                        ka = k
+                        na = samples
+                        ea = skipped
+                    elif n == 1:
+                        pb = p
+                        kb = k
+                        nb = samples
+                        eb = skipped
+                    elif n == 2:
+                        pc = p
+                        kc = k
+                        nc = samples
+                        ec = skipped
+                    else:
+                        pd = p
+                        kd = k
+                    n += 1
+            k += inc
+        if n == 0:
+            break
+        sa = sample_solid(vol, field, pa)
+        sb = float(0.0)
+        sc = float(0.0)
+        sd = float(0.0)
+        if n > 1:
+            sb = sample_solid(vol, field, pb)
+        if n > 2:
+            sc = sample_solid(vol, field, pc)
+        if n > 3:
+            sd = sample_solid(vol, field, pd)
+        acc = composite_solid(tf, st, cells, vs, acc, sa, ka, tj, tfr, inv_cos, model, ftb)
+        if acc[3] >= sp.termination:
+            return acc, na, ea
+        if n > 1:
+            acc = composite_solid(tf, st, cells, vs, acc, sb, kb, tj, tfr, inv_cos, model, ftb)
+            if acc[3] >= sp.termination:
+                return acc, nb, eb
+        if n > 2:
+            acc = composite_solid(tf, st, cells, vs, acc, sc, kc, tj, tfr, inv_cos, model, ftb)
+            if acc[3] >= sp.termination:
+                return acc, nc, ec
+        if n > 3:
+            acc = composite_solid(tf, st, cells, vs, acc, sd, kd, tj, tfr, inv_cos, model, ftb)
+            if acc[3] >= sp.termination:
+                return acc, samples, skipped
+    return acc, samples, skipped
+
+
 @wp.kernel
 def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, tf: TFParams, st: StepTableParams,
-                     vs: ViewSlices, sp: Slice3DParams, mc: MacroCellParams, out_skipped: wp.array(dtype=int), pixel_offset: int,
+                     vs: ViewSlices, sp: Slice3DParams, mc: MacroCellParams, out_skipped: wp.array(dtype=int),
+                     field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4), pixel_offset: int,
                      out_rgba: wp.array(dtype=wp.vec4),
                      out_scalar: wp.array(dtype=float), out_samples: wp.array(dtype=int)):
     """One thread per pixel: blend the proxy polygons that cover it, in compositing order.
@@ -294,6 +492,10 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
         The macro cells and their empty flags (read only when ``sp.skip``).
     out_skipped : wp.array(dtype=int)
         ``H * W`` covered samples left out as empty (``sp.skip``).
+    field : wp.array(dtype=float)
+        ``vol.field_flat`` (kernel arguments have a compile-time stride, ``sampling.sample_scalar_in``).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells``, likewise.
     pixel_offset : int
         The tile's first pixel in visiting order (``geometry.pixel_in_blocks``; one thread per pixel).
     out_rgba : wp.array(dtype=wp.vec4)
@@ -368,7 +570,11 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
     samples = int(0)
     skipped = int(0)
     ftb = int(front_to_back)
-    while k >= k_lo and k <= k_hi:
+    solid = sp.solid != 0
+    if solid:
+        acc, samples, skipped = march_solid(cam, vol, field, tf, st, cells, vs, sp, mc, o, d, z_origin, inv_cos, k,
+                                            k_lo, k_hi, inc, sgn, tj, tfr, model, ftb)
+    while (not solid) and k >= k_lo and k <= k_hi:
         t, x, covered = slice_point(cam, vs, sp, o, d, z_origin, inv_cos, k)
         if covered:
             samples += 1
@@ -382,7 +588,7 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
                     skipped += 1
             if live:
                 if tf.gradient_mode != 0:
-                    sm = sample_scalar(vol, p, sp.interpolation)  # sample_world(vol, x, ...)
+                    sm = sample_scalar_in(vol, field, p, sp.interpolation)  # sample_world(vol, x, ...)
                     gm = sample_world(grad, x, sp.interpolation)  # the scalar's trilinear weights
                     acc = visit_graded_sample(tf, acc, sm[0], gm[0], sm[1], vs.thickness[k] * inv_cos, model, ftb)
                 else:
@@ -399,21 +605,21 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
                                     mc, vol, c, exits, u_exit, cell_empty, walking, step_cell, p0, inv_w, t2 * sgn, p2)
                                 live2 = not cell_empty
                             if live2:
-                                sm1 = sample_scalar(vol, p, sp.interpolation)
-                                sm2 = sample_scalar(vol, p2, sp.interpolation)
-                                acc, best, found = classify_composite(tf, st, vs, acc, best, found, sm1, k, tj, tfr,
+                                sm1 = sample_scalar_in(vol, field, p, sp.interpolation)
+                                sm2 = sample_scalar_in(vol, field, p2, sp.interpolation)
+                                acc, best, found = classify_composite(tf, st, cells, vs, acc, best, found, sm1, k, tj, tfr,
                                                                       inv_cos, model, ftb)
                                 if acc[3] >= sp.termination:
                                     break
                                 samples += 1
-                                acc, best, found = classify_composite(tf, st, vs, acc, best, found, sm2, k2, tj, tfr,
+                                acc, best, found = classify_composite(tf, st, cells, vs, acc, best, found, sm2, k2, tj, tfr,
                                                                       inv_cos, model, ftb)
                                 if acc[3] >= sp.termination:
                                     break
                                 k = k2 + inc
                                 continue
-                    sm = sample_scalar(vol, p, sp.interpolation)
-                    acc, best, found = classify_composite(tf, st, vs, acc, best, found, sm, k, tj, tfr, inv_cos,
+                    sm = sample_scalar_in(vol, field, p, sp.interpolation)
+                    acc, best, found = classify_composite(tf, st, cells, vs, acc, best, found, sm, k, tj, tfr, inv_cos,
                                                           model, ftb)
                 if acc[3] >= sp.termination:
                     break
