@@ -71,8 +71,8 @@ threads, device
     As for ``raycast``; the image is bit-identical for any thread count.
 
 ``img.info`` always reports ``slices`` (the number of planes), ``step``, ``samples`` (the slice samples
-covering the pixels, skipped ones included), ``skipped_samples``, ``empty_cell_fraction``, ``tf_table``
-and the timings.
+covering the pixels, skipped ones included), ``skipped_samples``, ``empty_cell_fraction``, ``tf_table``,
+``loop`` (``"solid"`` or ``"general"``, see "Speed") and the timings.
 
 Speed
 -----
@@ -88,7 +88,10 @@ is not reconstructed (:func:`empty_cells`, with the step table's own cells teste
 pixel's ray, not looked up per sample. Every
 pixel marches its own slices in one kernel thread and composites in registers, so there is no
 per-slice launch or framebuffer pass; pixels go in :data:`PIXEL_BLOCK` squares, and two live slices
-are sampled before either is blended (``slicing3d_kernel``'s docstring). Bench scene, kernel CPU time
+are sampled before either is blended (``slicing3d_kernel``'s docstring); the common scene (no invalid
+voxels, trilinear, step table, a TF without gradient terms) takes the solid loop (:data:`SOLID_LOOP`,
+``info["loop"]``: ``"solid"`` or ``"general"``; four live samples in flight, the field and table as
+kernel arguments), the same image bit for bit. Bench scene, kernel CPU time
 on one thread, 128^3 -> 256^2: 0.33-0.39 s before, 0.24-0.30 s with the walk and the squares (the
 squares alone 0.93-0.98x), then 0.77-0.99x (median 0.85) with the pairs; at 256^3 -> 512^2 against
 VTK ``fixed_point`` in one process (2 threads, loaded machine) 1.95-2.11 -> 1.45-1.52. Crossing a

@@ -36,6 +36,15 @@ Two more changes of order leave the pixels alone: pixels are visited in 8 x 8 sq
 cache, and two consecutive live slices (TF without gradient terms) are sampled before either is
 classified and blended, in the same order (``classify_composite``), so the two chains of loads overlap.
 
+*Solid loop* (``sp.solid``, ``march_solid``): the common scene, a volume without invalid voxels
+sampled trilinearly, a TF without gradient terms and an integrating model with a step table, runs a
+loop of its own, tested once per pixel: the field and the table nodes come as kernel arguments
+(``field``, ``cells``: a compile-time stride, no multiply per load), the corners through
+``sampling.sample_solid`` (no branches on the interpolation and validity), the table through
+``composite_solid`` (no tests of ``m`` and ``st.size``), and up to four live samples are found and
+reconstructed before the first is composited. The same values in the same order: the image and the
+sample counts are those of the general loop bit for bit (``tests/test_slicing3d_shortcuts.py``).
+
 *Step table* (``st.size > 0``: emission-absorption or absorption, a TF without gradient terms): a
 sample of solid material (``m == 1``) on a full slab takes its premultiplied colour and opacity from
 the table (``scene_params.step_table_params``) for its length ``step / cos phi``, unless its cell is
