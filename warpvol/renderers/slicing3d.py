@@ -97,7 +97,15 @@ squares alone 0.93-0.98x), then 0.77-0.99x (median 0.85) with the pairs; at 256^
 VTK ``fixed_point`` in one process (2 threads, loaded machine) 1.95-2.11 -> 1.45-1.52. Crossing a
 run of empty cells in one step (its slices counted without their coverage test) gained nothing
 measurable: a skipped slice costs a few ns. Back to front (the default) has no early termination: it is
-front to back only, as documented above.
+front to back only, as documented above. The solid loop, 256^3 -> 512^2 against VTK in one process
+(2 threads, load 9-15, five processes each, alternating): 1.51-1.70 (median 1.57) before, 1.40-1.66
+(median 1.47) after. Where its time goes (one thread, 128^3 -> 256^2, parts left out in turn):
+finding the samples (plane crossing, coverage, the walk) about 45 %, the step table about 30 %, the
+corners and the blending the rest; a one-length lookup in place of the bilinear one measured no
+cheaper, and a per-pixel table row interpolated once in length would cost one blend per scalar node
+(4096 here) per pixel against ~200 samples, so the lookup stays bilinear. The live samples equal ray
+casting's at the same distance (13.5 M at 256^3 -> 512^2); the empty ones (7.8 M more) only cost the
+crossing and the walk.
 """
 
 from __future__ import annotations
