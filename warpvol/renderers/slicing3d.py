@@ -71,8 +71,8 @@ threads, device
     As for ``raycast``; the image is bit-identical for any thread count.
 
 ``img.info`` always reports ``slices`` (the number of planes), ``step``, ``samples`` (the slice samples
-covering the pixels, skipped ones included), ``skipped_samples``, ``empty_cell_fraction``, ``tf_table``
-and the timings.
+covering the pixels, skipped ones included), ``skipped_samples``, ``empty_cell_fraction``, ``tf_table``,
+``loop`` (``"solid"`` or ``"general"``, see "Speed") and the timings.
 
 Speed
 -----
@@ -88,13 +88,24 @@ is not reconstructed (:func:`empty_cells`, with the step table's own cells teste
 pixel's ray, not looked up per sample. Every
 pixel marches its own slices in one kernel thread and composites in registers, so there is no
 per-slice launch or framebuffer pass; pixels go in :data:`PIXEL_BLOCK` squares, and two live slices
-are sampled before either is blended (``slicing3d_kernel``'s docstring). Bench scene, kernel CPU time
+are sampled before either is blended (``slicing3d_kernel``'s docstring); the common scene (no invalid
+voxels, trilinear, step table, a TF without gradient terms) takes the solid loop (:data:`SOLID_LOOP`,
+``info["loop"]``: ``"solid"`` or ``"general"``; four live samples in flight, the field and table as
+kernel arguments), the same image bit for bit. Bench scene, kernel CPU time
 on one thread, 128^3 -> 256^2: 0.33-0.39 s before, 0.24-0.30 s with the walk and the squares (the
 squares alone 0.93-0.98x), then 0.77-0.99x (median 0.85) with the pairs; at 256^3 -> 512^2 against
 VTK ``fixed_point`` in one process (2 threads, loaded machine) 1.95-2.11 -> 1.45-1.52. Crossing a
 run of empty cells in one step (its slices counted without their coverage test) gained nothing
 measurable: a skipped slice costs a few ns. Back to front (the default) has no early termination: it is
-front to back only, as documented above.
+front to back only, as documented above. The solid loop, 256^3 -> 512^2 against VTK in one process
+(2 threads, load 9-15, five processes each, alternating): 1.51-1.70 (median 1.57) before, 1.40-1.66
+(median 1.47) after. Where its time goes (one thread, 128^3 -> 256^2, parts left out in turn):
+finding the samples (plane crossing, coverage, the walk) about 45 %, the step table about 30 %, the
+corners and the blending the rest; a one-length lookup in place of the bilinear one measured no
+cheaper, and a per-pixel table row interpolated once in length would cost one blend per scalar node
+(4096 here) per pixel against ~200 samples, so the lookup stays bilinear. The live samples equal ray
+casting's at the same distance (13.5 M at 256^3 -> 512^2); the empty ones (7.8 M more) only cost the
+crossing and the walk.
 """
 
 from __future__ import annotations
@@ -128,6 +139,9 @@ COVERAGE_MARGIN = 3.0e-4
 SHORT_EDGE = 0.02
 #: Pixels are visited in squares of this many pixels a side (``geometry.pixel_in_blocks``)
 PIXEL_BLOCK = 8
+#: Whether a scene the solid loop covers takes it (``slicing3d_kernel.march_solid``; ``info["loop"]``);
+#: False: the general loop, the same image bit for bit (the tests' reference)
+SOLID_LOOP = True
 
 # The 12 box edges as pairs of corner indices (corner bit a set = upper end along axis a)
 _EDGES = [(c, c | (1 << a)) for a in range(3) for c in range(8) if not c & (1 << a)]
@@ -601,11 +615,14 @@ def render_slicing3d(vol, tf, cam, **opt):
     st, table_info = step_table(wp, tf, opt, cp, device)
     mc, empty_fraction = empty_cells(wp, vol, tf, opt, device, threads, st)
     sp.skip = int(empty_fraction > 0.0)
+    solid = bool(SOLID_LOOP and st.size > 0 and vp.has_invalid == 0 and opt["interpolation"] == "trilinear"
+                 and not gradient_tf.needs_gradient(tf))
+    sp.solid = int(solid)
     skipped = wp.empty(cam.width * cam.height, dtype=int, device=device)
 
     rgba, scalar, samples, tiles, kernel_seconds = launch.launch_pixels(
-        wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, gp, tfp, st, vs, sp, mc, skipped], device=device,
-        threads=threads)
+        wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, gp, tfp, st, vs, sp, mc, skipped, vp.field_flat, st.cells],
+        device=device, threads=threads)
 
     info = {
         "options": dict(opt),
@@ -618,6 +635,7 @@ def render_slicing3d(vol, tf, cam, **opt):
         "empty_cell_fraction": empty_fraction,
         "skipped_samples": int(skipped.numpy().astype(np.int64).sum()),
         "tf_table": table_info,
+        "loop": "solid" if solid else "general",
     }
     if opt["trace"]:
         order = list(range(count - 1, -1, -1)) if opt["compositing"] == "back_to_front" else list(range(count))
