@@ -13,7 +13,7 @@ import warp as wp
 
 import warpvol as wv
 from warpvol.kernels import constants, gradient_volume, sampling
-from warpvol.renderers import raycast, scene_params
+from warpvol.renderers import gradient_cache, raycast, scene_params
 
 wp.set_module_options({"enable_backward": False})
 
@@ -112,10 +112,12 @@ def shaded_scene():
 
 @pytest.mark.parametrize("kw", [dict(), dict(model="isosurface", level=0.0), dict(compositing="back_to_front"),
                                 dict(classification="pre")])
-def test_shaded_renders_match_central_and_thread_counts(kw):
+def test_shaded_renders_match_central_and_thread_counts(kw, monkeypatch):
     vol, tf, cam = shaded_scene()
     extra = {} if kw.get("model") == "isosurface" else {"shading": wv.Phong()}
+    monkeypatch.setattr(gradient_cache, "CENTRAL_CACHE_BYTES", 0)  # "central" evaluated directly
     central = wv.render(vol, tf, cam, gradient="central", **extra, **kw)
+    assert central.info["gradient_evaluation"] == "direct"
     one = wv.render(vol, tf, cam, gradient="interpolated", threads=1, **extra, **kw)
     two = wv.render(vol, tf, cam, gradient="interpolated", threads=2, **extra, **kw)
     cached = wv.render(vol, tf, cam, gradient="cached", threads=2, **extra, **kw)
@@ -130,7 +132,7 @@ def test_cell_route_when_memory_is_short(monkeypatch):
     vol, tf, cam = shaded_scene()
     stored = wv.render(vol, tf, cam, shading=wv.Phong(), gradient="cached")
     fresh, _ = sphere(n=24, radius=7.0, spacing=(1.0, 0.9, 1.1))
-    monkeypatch.setattr(raycast, "_gradient_volume_room", lambda: 16 * fresh.data.size)  # half: too little
+    monkeypatch.setattr(gradient_cache, "_gradient_volume_room", lambda: 16 * fresh.data.size)  # half: too little
     cell = wv.render(fresh, tf, cam, shading=wv.Phong(), gradient="cached")
     assert cell.info["gradient_cache"] == {"route": "cell_neighbours", "bytes": 0}
     assert np.array_equal(stored.rgba, cell.rgba)

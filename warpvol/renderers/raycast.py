@@ -64,6 +64,11 @@ gradient : {"central", "forward", "interpolated", "cached"}
     per volume (a tiled Warp kernel, 16 bytes ``(f, D)`` per voxel kept with the volume; the VTK route; where
     it would take over half the free memory, the ``"interpolated"`` route). ``info["gradient_cache"]``
     reports the route and bytes. Volumes with invalid voxels and trilinear labels take ``"central"``.
+    The default ``"central"`` (trilinear, ``requires_grad=False``) is evaluated through that gradient
+    volume where it takes at most ``gradient_cache.CENTRAL_CACHE_BYTES`` (512 MiB: 256^3 fits, 512^3
+    does not): the image of ``"cached"``, within a stated float32 rounding bound of the six direct
+    samples (:mod:`warpvol.renderers.gradient_cache`); ``info["gradient_evaluation"]`` says
+    ``"cached"`` or ``"direct"``.
 
 Transfer functions with gradient terms (``TransferFunction(gradient_opacity=...)``,
 ``TransferFunction2D``), integrating models only: ``post`` classifies each sample by its scalar and
@@ -151,12 +156,12 @@ import numpy as np
 from .. import _device, _memory, _parallel, _validate
 from ..scene.image import Image
 from ..kernels import constants
-from ..kernels import gradient_volume as _gradient_kernels
 from ..scene.lighting import Phong, default_light_direction
 from .. import models as _models
 from . import scene_params
 from .registry import MethodSpec, register_method
 from . import gradient_tf
+from .gradient_cache import gradient_volume, route as _gradient_route
 from . import options as _options
 from . import raycast_kernel as _kernel_module
 from . import raycast_composite_kernel as _composite_module
@@ -181,8 +186,6 @@ _SKIP_MODE = {"mip": constants.SKIP_MIP, "minip": constants.SKIP_MINIP, "average
               "attenuated_mip": constants.SKIP_NONE, "mida": constants.SKIP_NONE}
 #: Gradients interpolated from per-voxel central differences (``sampling.gradient_interpolated``)
 PER_VOXEL_GRADIENTS = ("interpolated", "cached")
-#: ``gradient="cached"``: one float32 vec4 ``(f, D)`` per voxel (``gradient_volume``)
-GRADIENT_VOLUME_BYTES_PER_VOXEL = 16
 #: Models a ``geometry=`` mesh can be composited behind (the pixel is front-to-back "over").
 GEOMETRY_MODELS = ("emission_absorption", "absorption")
 
@@ -367,8 +370,8 @@ def render_brick(vol, tf, cam, opt, brick):
     classified = (scene_params.classified_volume(wp, vol, tf, device, threads,
                                                  gradient="central" if per_voxel else opt["gradient"])
                   if cls == "pre" else None)
-    interpolated = per_voxel and _interpolates_gradients(opt, vol, tf)
-    gradients = gradient_volume(wp, vol, device, threads) if interpolated and opt["gradient"] == "cached" else None
+    scheme, gradients, gradient_info = _gradient_route(wp, vol, tf, opt, interpolation_code(vol, opt["interpolation"]),
+                                                       device, threads)  # gradient_cache: "central" cached
     vp = scene_params.volume_params(wp, vol, device, classified, gradients)
     tfp = scene_params.tf_params(wp, tf, device)
     if cls == "preintegrated":
@@ -422,7 +425,7 @@ def render_brick(vol, tf, cam, opt, brick):
     rp.interpolation = interpolation_code(vol, opt["interpolation"])
     rp.classification = constants.CLASSIFICATIONS[cls]
     rp.compositing = constants.COMPOSITINGS[opt["compositing"]]
-    rp.gradient = constants.GRADIENTS[opt["gradient"]]
+    rp.gradient = scheme
     rp.step = float(opt["step"])
     rp.termination = _options.kernel_termination(opt["early_termination"])
     rp.iso_value = 0.0 if opt["level"] is None else float(opt["level"])
@@ -515,11 +518,7 @@ def render_brick(vol, tf, cam, opt, brick):
         info["samples_per_pixel"] = samples.numpy()[band].reshape(shape).copy()
     if opt["early_termination"] is not None:
         info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
-    if per_voxel:
-        # Where D_a came from (the same bits either way) and what it holds in memory
-        route = "none" if not interpolated else "gradient_volume" if gradients is not None else "cell_neighbours"
-        info["gradient_cache"] = {"route": route, "bytes": 0 if gradients is None else
-                                  GRADIENT_VOLUME_BYTES_PER_VOXEL * int(vol.data.size)}
+    info.update(gradient_info)
     img = Image(
         out_rgba,
         scalar=scalar.numpy()[band].reshape(shape) if model in _models.projections() + ("additive",) else None,
@@ -529,62 +528,6 @@ def render_brick(vol, tf, cam, opt, brick):
     if opt.get("requires_grad"):
         img._backward = _adjoint.Backward(vol, tf, cam, opt, rp, RAY_BLOCK, img.rgba.copy())
     return img
-
-
-def _interpolates_gradients(opt, vol, tf):
-    """Whether ``gradient="interpolated"`` / ``"cached"`` interpolate per-voxel differences here: the
-    render takes gradients at the samples (shading, an isosurface, post-classified gradient terms) of
-    a volume without invalid voxels, not a trilinear labels volume (those take ``"central"``)."""
-    sampled = opt["shading"] is not None or (gradient_tf.needs_gradient(tf) and opt["classification"] == "post")
-    labels = _options.is_labels(vol) and opt["interpolation"] == "trilinear"
-    return sampled and not vol.has_invalid and not labels
-
-
-def _gradient_volume_room():
-    """Bytes free for a gradient volume (``_memory.available_bytes``; ``None``: cannot tell)."""
-    return _memory.available_bytes()
-
-
-def gradient_volume(wp, vol, device, threads):
-    """The per-voxel central differences read by ``gradient="cached"``, built once per volume and device.
-
-    A tiled Warp kernel (``kernels.gradient_volume.voxel_central_gradient_kernel``) writes one
-    ``vec4`` float32 ``(f, D)`` per voxel: 16 bytes per voxel, four times the float32 field (268 MB at
-    256^3), kept with the volume's other derived arrays until the volume is dropped.
-
-    Parameters
-    ----------
-    wp : module
-        The ``warp`` module (imported by the caller).
-    vol : Volume
-        The volume (all voxels valid).
-    device : str
-        The Warp device.
-    threads : int
-        CPU threads launching the kernel (the result is the same for any count).
-
-    Returns
-    -------
-    warp.array or None
-        ``nz ny nx`` ``vec4`` ``(f, D_x, D_y, D_z)`` in C order, world ``(x, y, z)`` components; ``None`` where
-        they would take more than half the available memory (the kernel then computes the same
-        differences from the sample's cell and its neighbours, bit for bit).
-    """
-    key = ("gradient_volume", device)
-    with scene_params._lock:
-        if key not in vol._derived:
-            avail = _gradient_volume_room() if device == "cpu" else None
-            if avail is not None and GRADIENT_VOLUME_BYTES_PER_VOXEL * vol.data.size > avail // 2:
-                return None  # no room: the cell's 32 neighbours give the same bits
-            vp = scene_params.volume_params(wp, vol, device)  # the kernels' field and float32 1 / d
-            field, inv_spacing = vp.field, vp.inv_spacing
-            out = _memory.host_array(wp, int(np.prod(vol.shape)), wp.vec4, 16, device)  # huge pages
-            _parallel.launch_tiles(wp, _gradient_kernels.voxel_central_gradient_kernel, vol.shape,
-                                   lambda off: [field, inv_spacing, off, out],
-                                   device=device, threads=threads,
-                                   tile=max(1, vol.shape[0] // (2 * max(threads, 1))))
-            vol._derived[key] = out
-        return vol._derived[key]
 
 
 def jitter_offsets(seed, height, width):
