@@ -12,7 +12,7 @@ import warp as wp
 
 import warpvol as wv
 from warpvol.kernels import constants, sampling, shading
-from warpvol.renderers import raycast, scene_params
+from warpvol.renderers import gradient_cache, raycast, scene_params
 
 from test_raycast_fast_path import blob_scene
 
@@ -66,6 +66,16 @@ def test_shaded_kernel_matches_general_kernel_bit_for_bit(kw):
         assert np.array_equal(fast.rgba, general.rgba), kw  # tolerance 0: same arithmetic, same order
         assert fast.info["samples"] == general.info["samples"], kw  # the same segments are skipped
         assert fast.alpha.max() > 0.3  # the scene is really shaded material, not an empty image
+
+
+@pytest.mark.parametrize("kw", [{}, {"tf_table_tolerance": None}])
+def test_shaded_kernel_matches_general_kernel_with_central_evaluated_directly(kw, monkeypatch):
+    # Over gradient_cache.CENTRAL_CACHE_BYTES "central" takes its six samples (gradient_central)
+    monkeypatch.setattr(gradient_cache, "CENTRAL_CACHE_BYTES", 0)
+    vol, tf = blob_scene()
+    fast, general = render_both(vol, tf, wv.Camera.orbit(vol, **CAMERAS[0]), **kw)
+    assert fast.info["gradient_evaluation"] == general.info["gradient_evaluation"] == "direct"
+    assert np.array_equal(fast.rgba, general.rgba)  # tolerance 0
 
 
 def test_shaded_kernel_matches_general_kernel_with_nan_voxels_exact_cells_clip_crop_and_jitter():

@@ -11,7 +11,8 @@ exactly nothing), and central differences convert each coordinate once per sign
 (``sampling.gradient_central``: 12 index conversions instead of 18, no branches on the scheme).
 With ``gradient="cached"`` (trilinear) each sample reads its value and its gradient from the same 8
 loads of the gradient volume's ``(f, D)`` (``gradient_volume.sample_packed``, the same bits as the
-scalar sample and the interpolated differences taken apart).
+scalar sample and the interpolated differences taken apart); so does the default ``"central"``
+where it is evaluated through the gradient volume (``renderers.gradient_cache``, which chooses).
 """
 
 import warp as wp
