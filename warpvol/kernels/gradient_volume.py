@@ -69,6 +69,25 @@ def sample_packed(vol: VolumeParams, p: wp.vec3, q: wp.vec3) -> wp.vec4:
     wp.vec4
         ``(s, g_x, g_y, g_z)``.
     """
+    return sample_packed_in(vol, vol.gradients, p, q)
+
+
+@wp.func
+def sample_packed_in(vol: VolumeParams, g: wp.array(dtype=wp.vec4), p: wp.vec3, q: wp.vec3) -> wp.vec4:
+    """:func:`sample_packed` reading ``g``, the memory of ``vol.gradients`` (the same bits): a kernel
+    that takes the gradient volume as an array argument of its own passes it here, so its loads get
+    Warp's compile-time element stride (a struct's array keeps its stride in memory, a multiply per
+    load; as ``sampling.sample_scalar_in``).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field (no invalid voxels) with its gradient volume.
+    g : wp.array(dtype=wp.vec4)
+        ``vol.gradients`` (the same array).
+    p, q : wp.vec3
+        Continuous voxel indices, clamped to the grid: the sample's and the gradient's.
+    """
     i0 = lower_corner(p[0], vol.max_index[0])
     j0 = lower_corner(p[1], vol.max_index[1])
     k0 = lower_corner(p[2], vol.max_index[2])
@@ -85,7 +104,6 @@ def sample_packed(vol: VolumeParams, p: wp.vec3, q: wp.vec3) -> wp.vec4:
     dj = wp.max(vol.row_stride, 1)
     dk = wp.max(vol.slice_stride, 1)
     b = wp.max(k0 * dk + j0 * dj + i0, 0)
-    g = vol.gradients
     c00 = lerp_lanes(g[b], g[b + 1], wx)
     c10 = lerp_lanes(g[b + dj], g[b + dj + 1], wx)
     c01 = lerp_lanes(g[b + dk], g[b + dk + 1], wx)

@@ -474,7 +474,8 @@ def render_brick(vol, tf, cam, opt, brick):
         inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, vp.field_flat, st.cells, rgba, samples]
     elif _shaded_only(opt, brick, vol) and not graded:
         kernel = _shaded_kernel_module.raycast_shaded_kernel
-        inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, rgba, samples]
+        inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, vp.gradients,
+                              rgba, samples]
     else:
         kernel = _kernel_module.raycast_kernel
         pre = pre if pre is not None else scene_params.dummy_preint_params(wp, device)

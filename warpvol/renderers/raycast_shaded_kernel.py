@@ -26,7 +26,7 @@ from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
                                   cell_walk_step)
 from ..kernels.optical_models import composite_model
-from ..kernels.gradient_volume import sample_packed
+from ..kernels.gradient_volume import sample_packed_in
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar, shading_gradient, world_to_index
 from ..kernels.shading import ShadingParams, half_vector, shade_half
 from .raycast_kernel import RayParams, ray_interval
@@ -167,8 +167,8 @@ def sample_gradient(vol: VolumeParams, rp: RayParams, x: wp.vec3, g: wp.vec3, pa
 
 
 @wp.func
-def sample_with_gradient(vol: VolumeParams, p0: wp.vec3, dp: wp.vec3, o: wp.vec3, d: wp.vec3, t: float,
-                         rp: RayParams, packed: int) -> wp.vec4:
+def sample_with_gradient(vol: VolumeParams, gvol: wp.array(dtype=wp.vec4), p0: wp.vec3, dp: wp.vec3, o: wp.vec3,
+                         d: wp.vec3, t: float, rp: RayParams, packed: int) -> wp.vec4:
     """``(s, m, ...)`` at ray parameter ``t``: ``packed``: ``(s, g_x, g_y, g_z)`` (``m = 1``) from the gradient
     volume's ``(f, D)`` (``gradient_volume.sample_packed``, the bits of ``sample_scalar`` and of
     ``gradient="cached"``); else ``(s, m, 0, 0)`` from ``sample_scalar``.
@@ -177,6 +177,8 @@ def sample_with_gradient(vol: VolumeParams, p0: wp.vec3, dp: wp.vec3, o: wp.vec3
     ----------
     vol : VolumeParams
         The field.
+    gvol : wp.array(dtype=wp.vec4)
+        ``vol.gradients`` as a kernel argument (``gradient_volume.sample_packed_in``).
     p0, dp : wp.vec3
         The ray in index space.
     o, d : wp.vec3
@@ -190,7 +192,7 @@ def sample_with_gradient(vol: VolumeParams, p0: wp.vec3, dp: wp.vec3, o: wp.vec3
     """
     p = index_on_ray(vol, p0, dp, t)
     if packed != 0:
-        return sample_packed(vol, p, world_to_index(vol, o + t * d))
+        return sample_packed_in(vol, gvol, p, world_to_index(vol, o + t * d))
     sm = sample_scalar(vol, p, rp.interpolation)
     return wp.vec4(sm[0], sm[1], 0.0, 0.0)
 
@@ -214,7 +216,7 @@ def packed_s_m(sg: wp.vec4, packed: int) -> wp.vec2:
 @wp.kernel
 def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                           mc: MacroCellParams, sh: ShadingParams, rp: RayParams, ray_offset: int, row_first: int,
-                          row_count: int, block: int, out_rgba: wp.array(dtype=wp.vec4),
+                          row_count: int, block: int, gvol: wp.array(dtype=wp.vec4), out_rgba: wp.array(dtype=wp.vec4),
                           out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to shaded emission-absorption: post-classified, front to back,
     empty cells flagged (or no skipping), a volume or a labels volume sampled nearest.
@@ -242,6 +244,8 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
         The image rows cast.
     block : int
         Rays are cast in ``block`` x ``block`` squares of pixels (``geometry.pixel_in_blocks``).
+    gvol : wp.array(dtype=wp.vec4)
+        ``vol.gradients`` (a kernel argument: a compile-time element stride for its loads).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
@@ -310,8 +314,8 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
                 exits = exits2
                 t_exit = t_exit2
                 cell_empty = empty2
-                sg1 = sample_with_gradient(vol, p0, dp, o, d, tm, rp, packed)
-                sg2 = sample_with_gradient(vol, p0, dp, o, d, tm2, rp, packed)
+                sg1 = sample_with_gradient(vol, gvol, p0, dp, o, d, tm, rp, packed)
+                sg2 = sample_with_gradient(vol, gvol, p0, dp, o, d, tm2, rp, packed)
                 sm1 = packed_s_m(sg1, packed)
                 sm2 = packed_s_m(sg2, packed)
                 g1 = wp.vec3(sg1[1], sg1[2], sg1[3])
@@ -342,7 +346,7 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
                     break
                 j += 2
                 continue
-        sg = sample_with_gradient(vol, p0, dp, o, d, tm, rp, packed)
+        sg = sample_with_gradient(vol, gvol, p0, dp, o, d, tm, rp, packed)
         sm = packed_s_m(sg, packed)
         samples += 1
         full = int(start >= t_in and end <= t_out)
