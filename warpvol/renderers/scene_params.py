@@ -81,7 +81,7 @@ def volume_params(wp, vol, device, classified=None, gradients=None):
         A pre-classified ``(nz, ny, nx)`` ``vec4`` volume (:func:`classified_volume`); default a
         1x1x1 dummy.
     gradients : warp.array, optional
-        The per-voxel ``(f, D)`` of ``gradient="cached"`` (``raycast.gradient_volume``); default a dummy.
+        The per-voxel ``(f, D)`` of ``gradient="cached"`` (``gradient_cache.gradient_volume``); default a dummy.
 
     Returns
     -------
