@@ -11,7 +11,9 @@ exactly nothing), and central differences convert each coordinate once per sign
 (``sampling.gradient_central``: 12 index conversions instead of 18, no branches on the scheme).
 With ``gradient="cached"`` (trilinear) each sample reads its value and its gradient from the same 8
 loads of the gradient volume's ``(f, D)`` (``gradient_volume.sample_packed``, the same bits as the
-scalar sample and the interpolated differences taken apart).
+scalar sample and the interpolated differences taken apart); so does the default ``"central"``
+where it is evaluated through the gradient volume (``renderers.gradient_cache``, which chooses; the
+volume's builder, ``voxel_central_gradient_kernel``, lives in this module for that reason).
 """
 
 import warp as wp
@@ -25,13 +27,44 @@ from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
                                   cell_walk_step)
 from ..kernels.optical_models import composite_model
-from ..kernels.gradient_volume import sample_packed
+from ..kernels.gradient_volume import sample_packed_in
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar, shading_gradient, world_to_index
 from ..kernels.shading import ShadingParams, half_vector, shade_half
 from .raycast_kernel import RayParams, ray_interval
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def voxel_central_gradient_kernel(field: wp.array3d(dtype=float), inv_spacing: wp.vec3, k_offset: int,
+                                  out: wp.array(dtype=wp.vec4)):
+    """``out[(k ny + j) nx + i] = (f, D)[k, j, i]``: the voxel's value and its central differences,
+    clamped at the border (``kernels.gradient_volume``; built here, so a default shaded render
+    loads one module).
+
+    Parameters
+    ----------
+    field : wp.array3d(dtype=float)
+        The scalar field, ``(nz, ny, nx)``, all voxels valid.
+    inv_spacing : wp.vec3
+        ``1 / d`` in world ``(x, y, z)`` order (float32, as ``VolumeParams.inv_spacing``).
+    k_offset : int
+        The first slice ``k`` of this launch (tiles of slices, ``_parallel.launch_tiles``).
+    out : wp.array(dtype=wp.vec4)
+        ``nz ny nx`` ``(f, D_x, D_y, D_z)``: the value, then the gradient in scalar units per world unit,
+        world ``(x, y, z)`` order.
+    """
+    k, j, i = wp.tid()
+    k = k + k_offset
+    nz = field.shape[0]
+    ny = field.shape[1]
+    nx = field.shape[2]
+    # (f+ - f-) (0.5 / d): the operations of sampling.cell_differences, so both routes give the same bits
+    gx = (field[k, j, wp.min(i + 1, nx - 1)] - field[k, j, wp.max(i - 1, 0)]) * (0.5 * inv_spacing[0])
+    gy = (field[k, wp.min(j + 1, ny - 1), i] - field[k, wp.max(j - 1, 0), i]) * (0.5 * inv_spacing[1])
+    gz = (field[wp.min(k + 1, nz - 1), j, i] - field[wp.max(k - 1, 0), j, i]) * (0.5 * inv_spacing[2])
+    out[(k * ny + j) * nx + i] = wp.vec4(field[k, j, i], gx, gy, gz)
 
 
 @wp.func
@@ -166,8 +199,8 @@ def sample_gradient(vol: VolumeParams, rp: RayParams, x: wp.vec3, g: wp.vec3, pa
 
 
 @wp.func
-def sample_with_gradient(vol: VolumeParams, p0: wp.vec3, dp: wp.vec3, o: wp.vec3, d: wp.vec3, t: float,
-                         rp: RayParams, packed: int) -> wp.vec4:
+def sample_with_gradient(vol: VolumeParams, gvol: wp.array(dtype=wp.vec4), p0: wp.vec3, dp: wp.vec3, o: wp.vec3,
+                         d: wp.vec3, t: float, rp: RayParams, packed: int) -> wp.vec4:
     """``(s, m, ...)`` at ray parameter ``t``: ``packed``: ``(s, g_x, g_y, g_z)`` (``m = 1``) from the gradient
     volume's ``(f, D)`` (``gradient_volume.sample_packed``, the bits of ``sample_scalar`` and of
     ``gradient="cached"``); else ``(s, m, 0, 0)`` from ``sample_scalar``.
@@ -176,6 +209,8 @@ def sample_with_gradient(vol: VolumeParams, p0: wp.vec3, dp: wp.vec3, o: wp.vec3
     ----------
     vol : VolumeParams
         The field.
+    gvol : wp.array(dtype=wp.vec4)
+        ``vol.gradients`` as a kernel argument (``gradient_volume.sample_packed_in``).
     p0, dp : wp.vec3
         The ray in index space.
     o, d : wp.vec3
@@ -189,7 +224,7 @@ def sample_with_gradient(vol: VolumeParams, p0: wp.vec3, dp: wp.vec3, o: wp.vec3
     """
     p = index_on_ray(vol, p0, dp, t)
     if packed != 0:
-        return sample_packed(vol, p, world_to_index(vol, o + t * d))
+        return sample_packed_in(vol, gvol, p, world_to_index(vol, o + t * d))
     sm = sample_scalar(vol, p, rp.interpolation)
     return wp.vec4(sm[0], sm[1], 0.0, 0.0)
 
@@ -213,7 +248,7 @@ def packed_s_m(sg: wp.vec4, packed: int) -> wp.vec2:
 @wp.kernel
 def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                           mc: MacroCellParams, sh: ShadingParams, rp: RayParams, ray_offset: int, row_first: int,
-                          row_count: int, block: int, out_rgba: wp.array(dtype=wp.vec4),
+                          row_count: int, block: int, gvol: wp.array(dtype=wp.vec4), out_rgba: wp.array(dtype=wp.vec4),
                           out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to shaded emission-absorption: post-classified, front to back,
     empty cells flagged (or no skipping), a volume or a labels volume sampled nearest.
@@ -241,6 +276,8 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
         The image rows cast.
     block : int
         Rays are cast in ``block`` x ``block`` squares of pixels (``geometry.pixel_in_blocks``).
+    gvol : wp.array(dtype=wp.vec4)
+        ``vol.gradients`` (a kernel argument: a compile-time element stride for its loads).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
@@ -309,8 +346,8 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
                 exits = exits2
                 t_exit = t_exit2
                 cell_empty = empty2
-                sg1 = sample_with_gradient(vol, p0, dp, o, d, tm, rp, packed)
-                sg2 = sample_with_gradient(vol, p0, dp, o, d, tm2, rp, packed)
+                sg1 = sample_with_gradient(vol, gvol, p0, dp, o, d, tm, rp, packed)
+                sg2 = sample_with_gradient(vol, gvol, p0, dp, o, d, tm2, rp, packed)
                 sm1 = packed_s_m(sg1, packed)
                 sm2 = packed_s_m(sg2, packed)
                 g1 = wp.vec3(sg1[1], sg1[2], sg1[3])
@@ -341,7 +378,7 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
                     break
                 j += 2
                 continue
-        sg = sample_with_gradient(vol, p0, dp, o, d, tm, rp, packed)
+        sg = sample_with_gradient(vol, gvol, p0, dp, o, d, tm, rp, packed)
         sm = packed_s_m(sg, packed)
         samples += 1
         full = int(start >= t_in and end <= t_out)
