@@ -179,7 +179,8 @@ def _ray_coverage(vol, cam, radius):
 @pytest.mark.parametrize("parallel, mode", [(True, "sheet_buffer"), (False, "sheet_buffer"), (False, "per_splat")])
 def test_table_footprint_within_its_bound_of_the_exact_one(parallel, mode):
     """Reference: footprint="exact" (the closed form per pixel) of the same scene. Every footprint
-    differs by at most delta g(0) (delta = img.info["footprint_error_bound"]) at the same float32 u,
+    differs by at most delta g(0) (delta = img.info["footprint_error_bound"] at the same float32 u,
+    plus "footprint_difference_bound" for the forward-difference u of the sheet-sum kernel),
     so with one extinction kappa and one colour the optical depth of a pixel, and so its alpha and
     premultiplied colour (1 - exp is 1-Lipschitz; colour = c alpha), differ by at most
     delta g(0) kappa sum_v w_v / |q| over the voxels near the ray (_ray_coverage), plus 2e-6 of
@@ -193,7 +194,7 @@ def test_table_footprint_within_its_bound_of_the_exact_one(parallel, mode):
     table = wv.render(vol, tf, cam, method="splatting", splat_mode=mode, threads=2)
     exact = wv.render(vol, tf, cam, method="splatting", splat_mode=mode, footprint="exact", threads=2)
     assert exact.info["footprint"] == "exact" and exact.alpha.max() > 0.5
-    delta = table.info["footprint_error_bound"]
+    delta = table.info["footprint_error_bound"] + (table.info["footprint_difference_bound"] or 0.0)  # None: per pixel
     bound = delta * float(fp.line_integral(0.0, 2.0)) * kappa * _ray_coverage(vol, cam, 2.0) + 2e-6
     diff = np.abs(table.rgba.astype(np.float64) - exact.rgba)
     assert np.all(diff <= bound[..., None])
@@ -582,13 +583,16 @@ def _lean_cases():
 @pytest.mark.parametrize("case", list(_lean_cases()))
 def test_default_sheet_sum_kernel_bit_identical_to_the_general_kernel(monkeypatch, case):
     """Reference: the general ``splat_kernel`` (``LEAN_SUM = False``), whose default sheet-sum loop
-    ``splat_sum_kernel`` repeats term by term (per-voxel set-up, ``u``, the radial lookup without its
-    clamps below ``lookup_limit``, the sheet sums). Image, ``samples``, ``footprints`` and ``splats``
-    must be equal (tolerance 0), also at 2 threads."""
+    ``splat_sum_kernel`` with per-pixel ``u`` (``FORWARD_DIFFERENCES = False``) repeats term by term
+    (per-voxel set-up, ``u``, the radial lookup without its clamps below ``lookup_limit``, the sheet
+    sums). Image, ``samples``, ``footprints`` and ``splats`` must be equal (tolerance 0), also at 2
+    threads."""
     vol, tf, view, opts = _lean_cases()[case]
     cam = wv.Camera.orbit(vol, **view)
+    monkeypatch.setattr(splatting, "FORWARD_DIFFERENCES", False)  # per-pixel u, as splat_kernel
     lean = wv.render(vol, tf, cam, method="splatting", threads=1, **opts)
     lean2 = wv.render(vol, tf, cam, method="splatting", threads=2, **opts)
+    assert lean.info["u_difference_bound"] is None
     monkeypatch.setattr(splatting, "LEAN_SUM", False)
     general = wv.render(vol, tf, cam, method="splatting", threads=1, **opts)
     assert lean.info["kernel"] == "splat_sum_kernel" and general.info["kernel"] == "splat_kernel"
@@ -636,3 +640,98 @@ def test_lookup_limit_makes_the_clamps_no_ops(radius):
     assert sk.lookup_limit(radius, steep, np.append(nodes[:-1], np.float32(1e-9))) is None
     pairs = sk.radial_pairs(wp, wp.array(nodes, dtype=float, device="cpu"), "cpu").numpy()
     assert np.array_equal(pairs[:, 0], nodes[:-1]) and np.array_equal(pairs[:, 1], nodes[1:])
+
+
+# --- forward differences for u along a footprint row (splatting_sum_kernel) ---------------------------
+
+def test_forward_difference_recurrence_within_its_bound():
+    """Reference: ``u* = |v_0 + k a|^2 r_k`` in float64 from the float32 ``v_0``, ``a`` and ``r_k``.
+    The kernel's float32 recurrence (emulated in numpy float32 in its order: ``D += d``, ``d += 2|a|^2``,
+    ``u = D r``) stays within ``difference_error_bound`` (the module docstring's derivation) on 20000
+    rows of 1 to 15 pixels, among them rows that pass near the centre (``|v_0 + k a|`` near 0,
+    cancellation) and rows of nearly constant ``v``; the bound is not vacuous: the largest error
+    reaches over 1 % of it (0.079 measured; the derivation's worst case adds every rounding with one
+    sign)."""
+    from warpvol.renderers import splatting_sum_kernel as sk
+
+    f32 = np.float32
+    rng = np.random.default_rng(11)
+    rows = 20000
+    n = rng.integers(1, 16, rows)
+    a = rng.normal(size=(rows, 3)) * rng.choice([1e-3, 0.3, 1.0, 3.0], (rows, 1))
+    centre = rng.normal(size=(rows, 3)) * rng.choice([1e-4, 0.5, 2.0], (rows, 1))
+    v0 = (centre - a * rng.uniform(0, n)[:, None]).astype(f32)  # the row passes near `centre`
+    a = a.astype(f32)
+    r = (rng.uniform(0.5, 2.0, (rows, 1)) * (1.0 + 1e-3 * rng.normal(size=(rows, 16)))).astype(f32)
+
+    def dot(x, y):
+        return (x[:, 0] * y[:, 0] + x[:, 1] * y[:, 1]) + x[:, 2] * y[:, 2]  # float32, left to right
+
+    aa2 = f32(2.0) * dot(a, a)
+    dsq = dot(v0, v0)
+    dsq0 = dsq.copy()
+    d1 = f32(2.0) * dot(v0, a) + dot(a, a)
+    u = np.zeros((rows, 15))
+    dsq_end = np.zeros(rows, f32)
+    for k in range(16):
+        dsq_end[n == k] = dsq[n == k]  # one step past the row's last pixel
+        if k < 15:
+            u[:, k] = dsq * r[:, k]
+            dsq = dsq + d1
+            d1 = d1 + aa2
+    assert dsq.dtype == d1.dtype == np.float32
+    k = np.arange(15)
+    exact = np.sum((v0.astype(np.float64)[:, None, :] + k[None, :, None] * a.astype(np.float64)[:, None, :]) ** 2,
+                   axis=2) * r[:, :15]
+    inside = k[None, :] < n[:, None]
+    r_high = np.where(inside, r[:, :15], 0).max(axis=1)
+    bound = np.array([sk.difference_error_bound(int(m), float(b), float(e), float(h))
+                      for m, b, e, h in zip(n, dsq0, dsq_end, r_high)])
+    err = np.where(inside, np.abs(u - exact), 0.0).max(axis=1)
+    assert np.all(err <= bound)
+    worst = float((err / bound).max())
+    largest = float(err.max())
+    assert largest > 0 and worst > 0.01  # measured 0.079
+
+
+@pytest.mark.parametrize("parallel", [True, False])
+def test_forward_differences_within_their_bound_of_the_per_pixel_u(monkeypatch, parallel):
+    """Reference: the same kernel with the per-pixel ``u`` (``FORWARD_DIFFERENCES = False``; bit for
+    bit ``splat_kernel``'s). Each footprint moves by at most ``delta g(0)``, ``delta`` =
+    ``img.info["footprint_difference_bound"]`` (``|g'| <= |g'(0)|`` times the recorded bound on ``u``),
+    so with one extinction ``kappa`` a pixel's alpha and premultiplied colour move by at most
+    ``delta g(0) kappa sum_v w_v / |q|`` (as in the table test) plus 2e-6 of float32 rounding (the two
+    renders, the per-pixel path's own rounding of ``u``). The bound is recorded, finite and small, the
+    images differ (the two paths round differently), and 1 and 2 threads are bit-identical."""
+    data = np.random.default_rng(4).uniform(0.0, 2.0, (11, 10, 12)).astype(np.float32)
+    data[:3, :, :4] = np.nan
+    vol = wv.Volume(data, spacing=(1.1, 0.9, 1.25), origin=(-1.0, 0.5, 2.0))
+    tf = flat_tf(0.3)
+    kappa = -math.log(0.7)
+    cam = wv.Camera.orbit(vol, azimuth=-28.0, elevation=31.0, width=24, height=22, parallel_projection=parallel)
+    stepped = wv.render(vol, tf, cam, method="splatting", threads=1)
+    assert np.array_equal(stepped.rgba, wv.render(vol, tf, cam, method="splatting", threads=2).rgba)
+    monkeypatch.setattr(splatting, "FORWARD_DIFFERENCES", False)
+    per_pixel = wv.render(vol, tf, cam, method="splatting", threads=1)
+    assert stepped.info["kernel"] == per_pixel.info["kernel"] == "splat_sum_kernel"
+    delta = stepped.info["footprint_difference_bound"]
+    assert delta == pytest.approx(stepped.info["u_difference_bound"] * fp.slope_bound(2.0), rel=1e-12)
+    assert 0.0 < delta < 1e-3 and per_pixel.alpha.max() > 0.5
+    bound = delta * float(fp.line_integral(0.0, 2.0)) * kappa * _ray_coverage(vol, cam, 2.0) + 2e-6
+    diff = np.abs(stepped.rgba.astype(np.float64) - per_pixel.rgba)
+    assert np.all(diff <= bound[..., None])
+    assert diff.max() > 0
+
+
+def test_footprint_slope_bound():
+    """Reference: the largest ``|g'(u)| / g(0)`` by central differences of the float64 closed form on
+    20001 points of ``[0, R^2)`` (rel 1e-4: the difference quotient's error); it is at ``u = 0``
+    and scales as ``1 / R^2`` (rel 1e-12)."""
+    for radius in (0.7, 2.0, 5.0):
+        u = np.linspace(0.0, radius ** 2, 20001)[:-1]
+        h = 1e-6 * radius ** 2
+        slope = np.abs(fp.line_integral(u + h, radius) - fp.line_integral(np.maximum(u - h, 0.0), radius))
+        slope /= (u + h) - np.maximum(u - h, 0.0)
+        measured = slope.max() / float(fp.line_integral(0.0, radius))
+        assert fp.slope_bound(radius) == pytest.approx(measured, rel=1e-4)
+        assert fp.slope_bound(radius) * radius ** 2 == pytest.approx(fp.slope_bound(2.0) * 4.0, rel=1e-12)

@@ -48,7 +48,11 @@ The default sheet sum (an integrating model, ``sheet_buffer``, no early terminat
 ``footprint="table"``) runs in a kernel of its own, :mod:`.splatting_sum_kernel`
 (``img.info["kernel"]`` = ``"splat_sum_kernel"``; every other setting ``"splat_kernel"``): the same
 arithmetic term by term without the general kernel's mode switches, so the image is bit-identical
-(``tests/test_splatting.py``). Splatting / VTK ``fixed_point``, both on one thread, CPU seconds
+(``tests/test_splatting.py``) with ``FORWARD_DIFFERENCES = False``; by default the rows of footprints
+narrower than ``SPAN_MIN_WIDTH`` take ``|v|^2`` by forward differences, within the bound recorded in
+``img.info["footprint_difference_bound"]`` (0.93 x the kernel's CPU time on the 128^3 bench scene at
+256^2, median of 9 interleaved in one process, per round 0.75-1.24 at load 9). Splatting / VTK
+``fixed_point``, both on one thread, CPU seconds
 interleaved in one process (median of 5, load 9-13 on 2 cores), this kernel and the 32-row bands
 together: 256^3 -> 512^2 2.29 -> 1.83 (of the minima 2.35 -> 1.81; splatting 7.25 -> 5.85 s),
 128^3 -> 256^2 2.04 / 1.88 -> 1.59 / 1.71 (two runs each).
@@ -103,7 +107,10 @@ threads, device
     thread count.
 
 ``img.info`` also reports ``principal_axis``, ``sheets``, ``kernel_sigma``, ``footprint``,
-``footprint_error_bound`` (relative to ``g(0)``), ``footprint_radial`` (the radial table), ``footprint_table``,
+``footprint_error_bound`` (relative to ``g(0)``), ``u_difference_bound`` and ``footprint_difference_bound``
+(the default sheet sum's forward differences for ``u`` along narrow footprint rows: a bound on ``|u - u*|``
+in index units^2 and its footprint effect relative to ``g(0)``, :mod:`.splatting_sum_kernel`; None where
+every ``u`` is per pixel), ``footprint_radial`` (the radial table), ``footprint_table``,
 ``kernel`` (``"splat_sum_kernel"`` or ``"splat_kernel"``),
 ``footprint_extent`` (half extent in pixels of the largest footprint's bounding box), ``splats``
 (voxels thrown onto the image), ``footprints`` (footprint pieces, one per voxel and row band it
@@ -154,6 +161,7 @@ SPAN_MIN_WIDTH = 16  # ... for footprints at least this wide (pixels): a narrowe
 SPAN_WIDENING = 2.0 ** -7  # relative widening of the kernel sphere that bounds the spans
 SPAN_ROUNDING = 4.0e-6  # and its absolute widening per index unit of the scene's extent (float32 rounding)
 LEAN_SUM = True  # the default sheet sum runs splatting_sum_kernel (False: the general splat_kernel; tests)
+FORWARD_DIFFERENCES = True  # ... where narrow footprint rows take |v|^2 by forward differences (False: per pixel)
 _lock = threading.RLock()
 _TABLES = {}
 _BOUNDS = {}
@@ -548,16 +556,18 @@ def render_splatting(vol, tf, cam, **opt):
     splats = wp.empty(bands, dtype=int, device=device)
     footprints = wp.empty(bands, dtype=int, device=device)
     evaluations = wp.empty(bands, dtype=int, device=device)
+    u_bounds = wp.empty(bands, dtype=float, device=device)
     t_kernel = time.perf_counter()
     lean = LEAN_SUM and not projection and sp.sheet_buffer != 0 and sp.termination > 1.0 and sp.footprint == 0
     if lean:
         pairs, u_max = _radial_pairs(wp, radius, sp.radial_scale, radial, device)
+        rs_max = float(ray_scales.numpy()[:, 0].max())  # for the forward differences' bound
         lean = u_max is not None
     if lean:
         tiles = _parallel.launch_tiles(
             wp, _sum_kernel.splat_sum_kernel, bands,
-            lambda off: [sp, packed, run_start, pairs, runs, ray_scales, u_max, off, sheet, touched, rgba,
-                         splats, footprints, evaluations],
+            lambda off: [sp, packed, run_start, pairs, runs, ray_scales, u_max, int(FORWARD_DIFFERENCES), rs_max, off,
+                         sheet, touched, rgba, splats, footprints, evaluations, u_bounds],
             device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     else:
         tiles = _parallel.launch_tiles(
@@ -570,6 +580,7 @@ def render_splatting(vol, tf, cam, **opt):
     t_end = time.perf_counter()
 
     samples = int(evaluations.numpy().astype(np.int64).sum())
+    u_bound = float(u_bounds.numpy().max()) if lean and FORWARD_DIFFERENCES else None
     kernel_seconds = t_end - t_kernel
     info = {
         "method": "splatting",
@@ -593,6 +604,8 @@ def render_splatting(vol, tf, cam, **opt):
         "kernel_sigma": radius / 3.0,
         "footprint": opt["footprint"],
         "footprint_error_bound": footprint_error_bound(radius, opt["footprint"]),
+        "u_difference_bound": u_bound,
+        "footprint_difference_bound": None if u_bound is None else u_bound * _footprint.slope_bound(radius),
         "footprint_table": table.numpy(),
         "footprint_radial": radial.numpy(),
         "footprint_extent": tuple(float(e) for e in extent),

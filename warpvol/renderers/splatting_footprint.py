@@ -126,6 +126,20 @@ def table_error_bound(radius, size):
     return float(cells.max() / line_integral(0.0, radius))
 
 
+def slope_bound(radius):
+    """``|g'(0)| / g(0)`` per unit of ``u``: the largest slope of the footprint relative to its peak
+    (``|g'(u)| = k N sqrt(pi / k) exp(-k u) erf(c sqrt(k))`` falls with ``u``), so a footprint at ``u``
+    off by ``delta`` moves by at most this times ``delta`` of its peak.
+
+    Parameters
+    ----------
+    radius : float
+        The kernel radius ``R`` in voxels.
+    """
+    k, norm, _ = constants(radius)
+    return float(k * norm * math.sqrt(math.pi / k) * math.erf(radius * math.sqrt(k)) / line_integral(0.0, radius))
+
+
 def radial_table(wp_module, radius, device, size=RADIAL_TABLE_SIZE):
     """The radial footprint table ``g(u_i)``, ``u_i = i R^2 / (size - 1)``, as float32 (cached).
 

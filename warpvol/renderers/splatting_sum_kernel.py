@@ -22,9 +22,31 @@ the sheet update of an inside pixel cost about as much as ``u``. Tried without a
 four pixels per step in ``vec4`` lanes (LLVM scalarised them again), a branch-free loop (the outside
 pixels then pay the lookup), exact row spans for narrow footprints (``splatting.SPAN_MIN_WIDTH``).
 
-The image is bit-identical to ``splat_kernel``'s (``tests/test_splatting.py`` renders both,
-``splatting.LEAN_SUM``), for any thread count; the per-voxel set-up is repeated from there (a shared
-``@wp.func`` would put the general kernel's switches back into this loop).
+Forward differences (``splatting.FORWARD_DIFFERENCES``, on by default). Along a footprint row the
+vector ``v_k = v_0 + k a`` (``a = ap``, one pixel) is affine in the column, so ``D_k = |v_k|^2`` is a
+quadratic: ``D_{k+1} = D_k + d_k``, ``d_{k+1} = d_k + 2 |a|^2``, ``d_0 = 2 v_0 . a + |a|^2``: two
+additions per pixel instead of three multiply-adds and a dot product (``u = D_k / |n_k|^2`` keeps its
+per-pixel ``1 / |n|^2``). Rows of footprints narrower than ``splatting.SPAN_MIN_WIDTH`` take it (the
+wide ones, on their spans, keep the per-pixel ``u``). Error, with ``eps = 2^-24``, ``n`` the row's
+pixels, ``M = max_{k <= n} D_k = max(D_0, D_n)`` (``D`` is convex in ``k``) and so ``|v_0|^2 <= M``,
+``n |a| <= 2 sqrt(M)``, ``|a|^2 <= 4 M / n^2``, ``|d_k| <= 12 M / n``: the dot products err by
+``gamma_3`` of ``|v_0| |a|``, ``|a|^2``, ``|v_0|^2`` (Cauchy-Schwarz), so ``d_0`` by ``36 eps M / n``,
+every step of ``d`` adds ``36 eps M / n`` (``2 gamma_3 |a|^2`` and one rounding), and every step of
+``D`` ``|d_k - d_k*| + eps M``; summed, ``|D_k - D_k*| <= eps M (3 + k + 18 k (k + 1) / n) <= (19 n
++ 21) eps M`` for ``k <= n``, and the product with ``1 / |n_k|^2`` one rounding more:
+``|u_k - u_k*| <= (19 n + 22) eps M max_k 1 / |n_k|^2`` (:func:`difference_error_bound`; ``eps``
+widened by ``2^-10`` for the second-order terms). The kernel takes the largest over its rows, with
+the image's largest ``1 / |n|^2`` (``img.info["u_difference_bound"]``, index units^2), and since
+``|g'| <= |g'(0)|`` the footprint moves by at most ``|g'(0)| / g(0)`` times that relative to its
+peak (``img.info["footprint_difference_bound"]``, next to the table's ``footprint_error_bound``;
+1.4e-4 on the 128^3 bench scene at 256^2, where the image moved by at most 3e-7).
+``tests/test_splatting.py`` checks the recurrence against ``u*`` in float64 and the image against the
+per-pixel ``u`` within that bound.
+
+With ``FORWARD_DIFFERENCES = False`` the image is bit-identical to ``splat_kernel``'s
+(``tests/test_splatting.py`` renders both, ``splatting.LEAN_SUM``); either way it is bit-identical for
+any thread count. The per-voxel set-up is repeated from there (a shared ``@wp.func`` would put the
+general kernel's switches back into this loop).
 """
 
 import numpy as np
@@ -39,6 +61,27 @@ from .splatting_spans import span_columns, span_conic, span_rows
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
+
+#: the float32 unit roundoff 2^-24, widened by 2^-10 for the second-order terms of the bound
+DIFFERENCE_EPS = wp.constant(2.0 ** -24 * (1.0 + 2.0 ** -10))
+
+
+def difference_error_bound(n, dsq_first, dsq_end, rs_high):
+    """The bound the kernel records for one forward-difference row: ``|u - u*| <=
+    (19 n + 22) eps max(|v_0|^2, |v_n|^2) max_k 1 / |n_k|^2`` (module docstring), ``u*`` the value of
+    ``|v_0 + k a|^2 / |n_k|^2`` in real arithmetic from the row's float32 ``v_0`` and ``a``.
+
+    Parameters
+    ----------
+    n : int
+        Pixels in the row.
+    dsq_first, dsq_end : float
+        ``|v_0|^2`` and the recurrence's ``|v_n|^2`` (one step past the last pixel).
+    rs_high : float
+        The row's largest ``1 / |n_k|^2`` (the kernel takes the image's).
+    """
+    eps = 2.0 ** -24 * (1.0 + 2.0 ** -10)
+    return (19.0 * n + 22.0) * eps * max(dsq_first, dsq_end) * rs_high
 
 
 def radial_pairs(wp_module, radial, device):
@@ -97,9 +140,12 @@ def lookup_limit(radius, radial_scale, nodes):
 @wp.kernel
 def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start: wp.array2d(dtype=int),
                      pairs: wp.array(dtype=wp.vec2), runs: wp.array2d(dtype=wp.vec2i),
-                     ray_scales: wp.array(dtype=wp.vec2), u_max: float, band_offset: int, sheet: wp.array(dtype=wp.vec4),
-                     touched: wp.array(dtype=wp.vec2i), out_rgba: wp.array(dtype=wp.vec4),
-                     splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int)):
+                     ray_scales: wp.array(dtype=wp.vec2), u_max: float, differences: int, rs_max: float,
+                     band_offset: int,
+                     sheet: wp.array(dtype=wp.vec4), touched: wp.array(dtype=wp.vec2i),
+                     out_rgba: wp.array(dtype=wp.vec4),
+                     splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int),
+                     u_bounds: wp.array(dtype=float)):
     """One thread per band of image rows, as ``splat_kernel``, for the default sheet sum only.
 
     Parameters
@@ -118,6 +164,11 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
         Per pixel ``(1 / |n|^2, 1 / |q|)`` (``pixel_rays_kernel``).
     u_max : float
         :func:`lookup_limit`: the pixels with ``u < u_max`` take a footprint, read without clamps.
+    differences : int
+        Nonzero: the rows of footprints narrower than ``sp.span_min_width`` take ``|v|^2`` by forward
+        differences (:func:`difference_error_bound`); 0: every pixel its own ``|v|^2``.
+    rs_max : float
+        The largest ``1 / |n|^2`` of the image (``ray_scales``), for the bound.
     band_offset : int
         The tile's first band (``sp.band`` rows each).
     sheet : wp.array(dtype=wp.vec4)
@@ -129,6 +180,8 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
     splats, footprints, evaluations : wp.array(dtype=int)
         Per band: voxels thrown (each counted in the band of its centre row), footprint pieces, and
         footprint evaluations at pixels.
+    u_bounds : wp.array(dtype=float)
+        Per band: the largest bound on ``|u - u*|`` over its forward-difference rows (0 when none).
     """
     band = wp.tid() + band_offset
     r0 = band * sp.band
@@ -143,6 +196,7 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
     thrown = int(0)  # voxels, each counted in one band only
     clipping = sp.clip.count > 0 or sp.clip.cropped != 0
     evals = int(0)
+    u_bound = float(0.0)
     radial_scale = sp.radial_scale
     proj_x = wp.vec3(sp.proj_x[0], sp.proj_x[1], sp.proj_x[2])
     proj_y = wp.vec3(sp.proj_y[0], sp.proj_y[1], sp.proj_y[2])
@@ -208,6 +262,9 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                     rb = rows[1]
                 m0, ap, bp = footprint_vectors(sp.perspective, sp.ray_o, sp.ray_a, sp.ray_b, sp.ray_c, p, px, py)
                 weighted = weight * mat  # (w kappa c, w kappa)
+                stepped = differences != 0 and cb - ca + 1 < sp.span_min_width
+                aa = wp.dot(ap, ap)
+                aa2 = 2.0 * aa
                 x0 = 0.5 - px
                 row = ra
                 while row <= rb:
@@ -226,19 +283,41 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                         pix = row_pix + c_lo
                         pix_end = row_pix + c_hi
                         fcol = float(c_lo)  # float(col), exact
-                        while pix <= pix_end:
-                            v = v_row + ap * (fcol + x0)
-                            rs = ray_scales[pix]
-                            u = wp.dot(v, v) * rs[0]
-                            if u < u_max:
-                                x = u * radial_scale
-                                i = int(x)
-                                pair = pairs[i]
-                                f = x - float(i)
-                                length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
-                                sheet[pix] = sheet[pix] + length * weighted
-                            pix += 1
-                            fcol += 1.0
+                        if stepped:
+                            # |v|^2 by forward differences along the row (a quadratic in the column)
+                            v0 = v_row + ap * (fcol + x0)
+                            dsq = wp.dot(v0, v0)
+                            dsq0 = dsq
+                            d1 = 2.0 * wp.dot(v0, ap) + aa
+                            while pix <= pix_end:
+                                rs = ray_scales[pix]
+                                u = dsq * rs[0]
+                                if u < u_max:
+                                    x = u * radial_scale
+                                    i = int(x)
+                                    pair = pairs[i]
+                                    f = x - float(i)
+                                    length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
+                                    sheet[pix] = sheet[pix] + length * weighted
+                                dsq = dsq + d1
+                                d1 = d1 + aa2
+                                pix += 1
+                            # difference_error_bound over eps max 1/|n|^2: (19 n + 22) max(|v_0|^2, |v_n|^2)
+                            u_bound = wp.max(u_bound, (19.0 * float(c_hi - c_lo + 1) + 22.0) * wp.max(dsq0, dsq))
+                        else:
+                            while pix <= pix_end:
+                                v = v_row + ap * (fcol + x0)
+                                rs = ray_scales[pix]
+                                u = wp.dot(v, v) * rs[0]
+                                if u < u_max:
+                                    x = u * radial_scale
+                                    i = int(x)
+                                    pair = pairs[i]
+                                    f = x - float(i)
+                                    length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
+                                    sheet[pix] = sheet[pix] + length * weighted
+                                pix += 1
+                                fcol += 1.0
                     row += 1
         # Composite the sheet buffer of this band
         for row in range(r0, r1 + 1):
@@ -256,3 +335,4 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
     splats[band] = thrown
     footprints[band] = count
     evaluations[band] = evals
+    u_bounds[band] = u_bound * DIFFERENCE_EPS * rs_max
