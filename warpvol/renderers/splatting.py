@@ -50,9 +50,9 @@ The default sheet sum (an integrating model, ``sheet_buffer``, no early terminat
 arithmetic term by term without the general kernel's mode switches, so the image is bit-identical
 (``tests/test_splatting.py``) with ``FORWARD_DIFFERENCES = False``; by default the rows of footprints
 narrower than ``SPAN_MIN_WIDTH`` take ``|v|^2`` by forward differences, within the bound recorded in
-``img.info["footprint_difference_bound"]`` (0.82 / 0.92 x the single-thread CPU time of the per-pixel
-``u`` on the bench scene at 128^3 -> 256^2 / 64^3 -> 128^2, medians of 9 / 25 alternating in one
-process, per round 0.72-1.19, load 12-13 on 2 cores). Splatting / VTK
+``img.info["footprint_difference_bound"]`` (single-thread CPU time over the per-pixel ``u``, the bench
+scene, alternating in one process at load 9-13 on 2 cores: 0.96 at 256^3 -> 512^2, median of 5, per
+round 0.87-1.00; 0.82 at 128^3 -> 256^2, of 9, 0.72-1.19; 0.92 at 64^3 -> 128^2, of 25). Splatting / VTK
 ``fixed_point``, both on one thread, CPU seconds
 interleaved in one process (median of 5, load 9-13 on 2 cores), this kernel and the 32-row bands
 together: 256^3 -> 512^2 2.29 -> 1.83 (of the minima 2.35 -> 1.81; splatting 7.25 -> 5.85 s),
