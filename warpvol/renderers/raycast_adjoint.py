@@ -240,8 +240,8 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
         g_tf, g_pos, g_vol = parts[b]
         for off in offsets[b::count]:
             wp.launch(_k.raycast_adjoint_kernel, dim=min(tile, H * W - off),
-                      inputs=[cp, vp, tfp, sp, rp, off, H, block, image, w, camera_grad, int(volume), g_tf, g_pos,
-                              g_vol, g_origin, g_dir, g_light], device=device)
+                      inputs=[cp, vp, tfp, sp, rp, off, H, block, vp.field_flat, image, w, camera_grad, int(volume),
+                              g_tf, g_pos, g_vol, g_origin, g_dir, g_light], device=device)
 
     if threads <= 1 or count == 1:
         for b in range(count):

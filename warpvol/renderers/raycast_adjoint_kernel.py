@@ -57,8 +57,8 @@ from ..kernels.classification import TFParams, extinction, opacity, tf_segment
 from ..kernels.constants import GRADIENT_CENTRAL, INFINITE_DISTANCE, INTERP_NEAREST, MODEL_ABSORPTION, MODEL_EMISSION
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.optical_models import composite_model
-from ..kernels.sampling import (VolumeParams, blend, gradient, index_on_ray, sample_corner, sample_scalar, sample_world,
-                                world_to_index)
+from ..kernels.sampling import (VolumeParams, blend, gradient, index_on_ray, sample_corner, sample_scalar_in,
+                                sample_world, world_to_index)
 from ..kernels.shading import ShadingParams, shade
 from .raycast_kernel import RayParams, ray_interval
 
@@ -204,8 +204,8 @@ def tf_flush(k: int, lo: wp.vec4, hi: wp.vec4, p_lo: float, p_hi: float, g_tf: w
 
 
 @wp.func
-def voxel_adjoint(vol: VolumeParams, p: wp.vec3, interpolation: int, g_s: float, s: float, m: float,
-                  derivative: int, scatter: int, g_vol: wp.array(dtype=float)):
+def voxel_adjoint(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3, interpolation: int, g_s: float,
+                  s: float, m: float, derivative: int, scatter: int, g_vol: wp.array(dtype=float)):
     """Add ``dL/ds`` of a sample at index ``p`` to its voxels and, for trilinear with ``derivative``,
     return ``(ds/dp, dm/dp)``.
 
@@ -217,6 +217,8 @@ def voxel_adjoint(vol: VolumeParams, p: wp.vec3, interpolation: int, g_s: float,
     ----------
     vol : VolumeParams
         The volume.
+    field : wp.array(dtype=float)
+        ``vol.field_flat`` (a kernel argument of its own: a compile-time stride, ``sampling.sample_scalar_in``).
     p : wp.vec3
         The clamped continuous index of the sample.
     interpolation : int
@@ -252,10 +254,10 @@ def voxel_adjoint(vol: VolumeParams, p: wp.vec3, interpolation: int, g_s: float,
     fx = p[0] - float(corner[0])
     fy = p[1] - float(corner[1])
     fz = p[2] - float(corner[2])
-    scale = g_s / m
     if vol.has_invalid == 0:
-        # Every voxel valid (m = 1): the same scatter without the validity loads, and ds/dp from the
-        # interpolant's own derivative on the eight corners (blends of the edge differences)
+        # Every voxel valid (m = 1 exactly, so g_s / m = g_s): the same scatter without the validity
+        # loads, and ds/dp from the interpolant's own derivative on the eight corners (edge blends)
+        scale = g_s
         gx = 1.0 - fx
         gy = 1.0 - fy
         gz = 1.0 - fz
@@ -269,7 +271,7 @@ def voxel_adjoint(vol: VolumeParams, p: wp.vec3, interpolation: int, g_s: float,
             g_vol[b + dk + dj] = g_vol[b + dk + dj] + scale * (gx * fy * fz)
             g_vol[b + dk + dj + 1] = g_vol[b + dk + dj + 1] + scale * (fx * fy * fz)
         if derivative != 0:
-            f = vol.field_flat
+            f = field
             f000 = f[b]
             f100 = f[b + 1]
             f010 = f[b + dj]
@@ -282,6 +284,7 @@ def voxel_adjoint(vol: VolumeParams, p: wp.vec3, interpolation: int, g_s: float,
                          blend(blend(f010 - f000, f110 - f100, fx), blend(f011 - f001, f111 - f101, fx), fz),
                          blend(blend(f001 - f000, f101 - f100, fx), blend(f011 - f010, f111 - f110, fx), fy))
         return dn, dm
+    scale = g_s / m
     for c in range(8):
         ci = c & 1
         cj = (c >> 1) & 1
@@ -309,7 +312,7 @@ def voxel_adjoint(vol: VolumeParams, p: wp.vec3, interpolation: int, g_s: float,
             g_vol[q] = g_vol[q] + scale * (wx * wy * wz * v)
         if derivative != 0:
             dw = wp.vec3(sx * wy * wz, wx * sy * wz, wx * wy * sz) * v
-            dn = dn + dw * vol.field_flat[q]
+            dn = dn + dw * field[q]
             dm = dm + dw
     if derivative != 0:
         return (dn - s * dm) / m, dm
@@ -399,7 +402,7 @@ def offset_scatter(vol: VolumeParams, x: wp.vec3, interpolation: int, g_s: float
     g_x = wp.vec3(0.0, 0.0, 0.0)
     if sm[1] <= 0.0:
         return g_x
-    dsm = voxel_adjoint(vol, p, interpolation, g_s, sm[0], sm[1], camera_grad, volume_grad, g_vol)
+    dsm = voxel_adjoint(vol, vol.field_flat, p, interpolation, g_s, sm[0], sm[1], camera_grad, volume_grad, g_vol)
     if camera_grad != 0:
         g_p = dsm[0] * g_s
         q = wp.cw_mul(x - vol.origin, vol.inv_spacing)
@@ -485,7 +488,8 @@ def box_face_axes(o: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2i:
 
 @wp.kernel
 def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, sh: ShadingParams, rp: RayParams, ray_offset: int, row_count: int, block: int,
-                           image: wp.array(dtype=wp.vec4), weights: wp.array(dtype=wp.vec4), camera_grad: int,
+                           field: wp.array(dtype=float), image: wp.array(dtype=wp.vec4),
+                           weights: wp.array(dtype=wp.vec4), camera_grad: int,
                            volume_grad: int, g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float),
                            g_vol: wp.array(dtype=float), g_origin: wp.array(dtype=wp.vec3),
                            g_dir: wp.array(dtype=wp.vec3), g_light: wp.array(dtype=wp.vec3)):
@@ -509,6 +513,9 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
         The image height.
     block : int
         The forward pass's block size.
+    field : wp.array(dtype=float)
+        ``vol.field_flat`` as an argument of its own (a compile-time stride for the eight loads of a
+        sample, as in ``raycast_composite_kernel``; the same values).
     image : wp.array(dtype=wp.vec4)
         The forward pass's pixels (``row * W + col``).
     weights : wp.array(dtype=wp.vec4)
@@ -569,7 +576,7 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
     # Software pipelining: the next segment's sample is read before this one is worked on, so its
     # loads overlap this segment's adjoint (a segment of length 0 is read and not used)
     tm_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
-    sm_next = sample_scalar(vol, index_on_ray(vol, p0, dp, tm_first), rp.interpolation)
+    sm_next = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm_first), rp.interpolation)
     while j <= j_last:
         a = wp.max(float(j) * h, t_in)
         e = wp.min(float(j + 1) * h, t_out)
@@ -577,7 +584,7 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
         sm = sm_next
         if j < j_last:
             tm_next = 0.5 * (wp.max(float(j + 1) * h, t_in) + wp.min(float(j + 2) * h, t_out))
-            sm_next = sample_scalar(vol, index_on_ray(vol, p0, dp, tm_next), rp.interpolation)
+            sm_next = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm_next), rp.interpolation)
         if length > 0.0:
             tm = 0.5 * (a + e)
             p = index_on_ray(vol, p0, dp, tm)
@@ -644,8 +651,8 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
                 # The voxels and the sample point get dL/ds = g_s and dL/dm = g_tau kappa length: where
                 # both are 0 (a sample where the TF's opacity and its slope are 0) that adds only zeros
                 g_m = g_tau * kappa * length
-                dsm = voxel_adjoint(vol, p, rp.interpolation, g_s, s, m, camera_grad * int(g_s != 0.0 or g_m != 0.0),
-                                    volume_grad * int(g_s != 0.0), g_vol)
+                dsm = voxel_adjoint(vol, field, p, rp.interpolation, g_s, s, m,
+                                    camera_grad * int(g_s != 0.0 or g_m != 0.0), volume_grad * int(g_s != 0.0), g_vol)
                 if camera_grad != 0:
                     g_p = dsm[0] * g_s + dsm[1] * g_m
                     # A coordinate clamped to the grid does not move with the ray
