@@ -49,6 +49,12 @@ last segments included, through the box entry and exit) gives per-pixel ``dL/do`
 Sums over pixels go into one of a fixed number of partial buffers per tile of pixels (assigned by
 tile index, not by thread), each buffer filled by one thread in a fixed order: bit-identical for any
 thread count.
+
+The field comes as a kernel argument of its own (``field``, ``vol.field_flat``): Warp gives a
+contiguous array argument a compile-time element stride, where an array in a struct keeps its stride
+in memory (a multiply per load: eight per sample and eight per corner derivative). A solid volume's
+scatter takes ``g_s / m = g_s`` (``m`` is exactly 1), and ``voxel_adjoint`` returns the sample's
+``dL/dp`` as one vector from one return point. None of it changes a bit.
 """
 
 import warp as wp
@@ -205,13 +211,15 @@ def tf_flush(k: int, lo: wp.vec4, hi: wp.vec4, p_lo: float, p_hi: float, g_tf: w
 
 @wp.func
 def voxel_adjoint(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3, interpolation: int, g_s: float,
-                  s: float, m: float, derivative: int, scatter: int, g_vol: wp.array(dtype=float)):
+                  g_m: float, s: float, m: float, derivative: int, scatter: int, g_vol: wp.array(dtype=float)):
     """Add ``dL/ds`` of a sample at index ``p`` to its voxels and, for trilinear with ``derivative``,
-    return ``(ds/dp, dm/dp)``.
+    return its ``dL/dp = (ds/dp) g_s + (dm/dp) g_m``.
 
     With the weights ``w_c`` and validities ``v_c`` of ``sampling.sample_scalar``, ``s = N / M``,
     ``m = M``, ``N = sum w_c v_c f_c``, ``M = sum w_c v_c``: ``dL/df_c += g_s w_c v_c / m`` and
-    ``ds/dp = (dN/dp - s dM/dp) / M`` (one pass over the eight corners for both).
+    ``ds/dp = (dN/dp - s dM/dp) / M`` (one pass over the eight corners for both). One ``wp.vec3``
+    and one return point: a tuple of two, returned from several branches, went through the stack
+    (two 4-byte stores, an 8-byte load: a failed store forwarding per sample).
 
     Parameters
     ----------
@@ -223,12 +231,12 @@ def voxel_adjoint(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3, i
         The clamped continuous index of the sample.
     interpolation : int
         ``INTERP_TRILINEAR`` or ``INTERP_NEAREST``.
-    g_s : float
-        ``dL/ds`` of the sample.
+    g_s, g_m : float
+        ``dL/ds`` and ``dL/dm`` of the sample.
     s, m : float
         The sample (``sample_scalar``), ``m > 0``.
     derivative : int
-        Nonzero: compute the derivatives (else two zero vectors).
+        Nonzero: compute ``dL/dp`` (else the zero vector).
     scatter : int
         Nonzero: add to ``g_vol`` (zero: ``img.backward(volume=False)``, ``g_vol`` unused).
     g_vol : wp.array(dtype=float)
@@ -236,87 +244,82 @@ def voxel_adjoint(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3, i
 
     Returns
     -------
-    tuple
-        Two ``wp.vec3``.
+    wp.vec3
+        ``dL/dp`` (zero for nearest or without ``derivative``).
     """
     dn = wp.vec3(0.0, 0.0, 0.0)
     dm = wp.vec3(0.0, 0.0, 0.0)
-    if scatter == 0 and derivative == 0:
-        return dn, dm
-    corner = sample_corner(vol, p, interpolation)
-    dj = wp.max(vol.row_stride, 1)  # the max()es are no-ops that drop Warp's negative-index wrap (sample_scalar)
-    dk = wp.max(vol.slice_stride, 1)
-    b = wp.max(corner[2] * dk + corner[1] * dj + corner[0], 0)
-    if interpolation == INTERP_NEAREST:
-        if scatter != 0:
-            g_vol[b] = g_vol[b] + g_s
-        return dn, dm
-    fx = p[0] - float(corner[0])
-    fy = p[1] - float(corner[1])
-    fz = p[2] - float(corner[2])
-    if vol.has_invalid == 0:
-        # Every voxel valid (m = 1 exactly, so g_s / m = g_s): the same scatter without the validity
-        # loads, and ds/dp from the interpolant's own derivative on the eight corners (edge blends)
-        scale = g_s
-        gx = 1.0 - fx
-        gy = 1.0 - fy
-        gz = 1.0 - fz
-        if scatter != 0:
-            g_vol[b] = g_vol[b] + scale * (gx * gy * gz)
-            g_vol[b + 1] = g_vol[b + 1] + scale * (fx * gy * gz)
-            g_vol[b + dj] = g_vol[b + dj] + scale * (gx * fy * gz)
-            g_vol[b + dj + 1] = g_vol[b + dj + 1] + scale * (fx * fy * gz)
-            g_vol[b + dk] = g_vol[b + dk] + scale * (gx * gy * fz)
-            g_vol[b + dk + 1] = g_vol[b + dk + 1] + scale * (fx * gy * fz)
-            g_vol[b + dk + dj] = g_vol[b + dk + dj] + scale * (gx * fy * fz)
-            g_vol[b + dk + dj + 1] = g_vol[b + dk + dj + 1] + scale * (fx * fy * fz)
-        if derivative != 0:
-            f = field
-            f000 = f[b]
-            f100 = f[b + 1]
-            f010 = f[b + dj]
-            f110 = f[b + dj + 1]
-            f001 = f[b + dk]
-            f101 = f[b + dk + 1]
-            f011 = f[b + dk + dj]
-            f111 = f[b + dk + dj + 1]
-            dn = wp.vec3(blend(blend(f100 - f000, f110 - f010, fy), blend(f101 - f001, f111 - f011, fy), fz),
-                         blend(blend(f010 - f000, f110 - f100, fx), blend(f011 - f001, f111 - f101, fx), fz),
-                         blend(blend(f001 - f000, f101 - f100, fx), blend(f011 - f010, f111 - f110, fx), fy))
-        return dn, dm
-    scale = g_s / m
-    for c in range(8):
-        ci = c & 1
-        cj = (c >> 1) & 1
-        ck = (c >> 2) & 1
-        wx = 1.0 - fx
-        sx = -1.0
-        if ci == 1:
-            wx = fx
-            sx = 1.0
-        wy = 1.0 - fy
-        sy = -1.0
-        if cj == 1:
-            wy = fy
-            sy = 1.0
-        wz = 1.0 - fz
-        sz = -1.0
-        if ck == 1:
-            wz = fz
-            sz = 1.0
-        q = b + ck * dk + cj * dj + ci
-        v = float(1.0)
-        if vol.has_invalid != 0:
-            v = vol.valid_flat[q]
-        if scatter != 0:
-            g_vol[q] = g_vol[q] + scale * (wx * wy * wz * v)
-        if derivative != 0:
-            dw = wp.vec3(sx * wy * wz, wx * sy * wz, wx * wy * sz) * v
-            dn = dn + dw * field[q]
-            dm = dm + dw
-    if derivative != 0:
-        return (dn - s * dm) / m, dm
-    return dn, dm
+    if scatter != 0 or derivative != 0:
+        corner = sample_corner(vol, p, interpolation)
+        dj = wp.max(vol.row_stride, 1)  # the max()es are no-ops that drop Warp's negative-index wrap
+        dk = wp.max(vol.slice_stride, 1)
+        b = wp.max(corner[2] * dk + corner[1] * dj + corner[0], 0)
+        fx = p[0] - float(corner[0])
+        fy = p[1] - float(corner[1])
+        fz = p[2] - float(corner[2])
+        if interpolation == INTERP_NEAREST:
+            if scatter != 0:
+                g_vol[b] = g_vol[b] + g_s
+        elif vol.has_invalid == 0:
+            # Every voxel valid (m = 1 exactly, so g_s / m = g_s): the same scatter without the validity
+            # loads, and ds/dp from the interpolant's own derivative on the eight corners (edge blends)
+            gx = 1.0 - fx
+            gy = 1.0 - fy
+            gz = 1.0 - fz
+            if scatter != 0:
+                g_vol[b] = g_vol[b] + g_s * (gx * gy * gz)
+                g_vol[b + 1] = g_vol[b + 1] + g_s * (fx * gy * gz)
+                g_vol[b + dj] = g_vol[b + dj] + g_s * (gx * fy * gz)
+                g_vol[b + dj + 1] = g_vol[b + dj + 1] + g_s * (fx * fy * gz)
+                g_vol[b + dk] = g_vol[b + dk] + g_s * (gx * gy * fz)
+                g_vol[b + dk + 1] = g_vol[b + dk + 1] + g_s * (fx * gy * fz)
+                g_vol[b + dk + dj] = g_vol[b + dk + dj] + g_s * (gx * fy * fz)
+                g_vol[b + dk + dj + 1] = g_vol[b + dk + dj + 1] + g_s * (fx * fy * fz)
+            if derivative != 0:
+                f = field
+                f000 = f[b]
+                f100 = f[b + 1]
+                f010 = f[b + dj]
+                f110 = f[b + dj + 1]
+                f001 = f[b + dk]
+                f101 = f[b + dk + 1]
+                f011 = f[b + dk + dj]
+                f111 = f[b + dk + dj + 1]
+                dn = wp.vec3(blend(blend(f100 - f000, f110 - f010, fy), blend(f101 - f001, f111 - f011, fy), fz),
+                             blend(blend(f010 - f000, f110 - f100, fx), blend(f011 - f001, f111 - f101, fx), fz),
+                             blend(blend(f001 - f000, f101 - f100, fx), blend(f011 - f010, f111 - f110, fx), fy))
+        else:
+            scale = g_s / m
+            for c in range(8):
+                ci = c & 1
+                cj = (c >> 1) & 1
+                ck = (c >> 2) & 1
+                wx = 1.0 - fx
+                sx = -1.0
+                if ci == 1:
+                    wx = fx
+                    sx = 1.0
+                wy = 1.0 - fy
+                sy = -1.0
+                if cj == 1:
+                    wy = fy
+                    sy = 1.0
+                wz = 1.0 - fz
+                sz = -1.0
+                if ck == 1:
+                    wz = fz
+                    sz = 1.0
+                q = b + ck * dk + cj * dj + ci
+                v = vol.valid_flat[q]
+                if scatter != 0:
+                    g_vol[q] = g_vol[q] + scale * (wx * wy * wz * v)
+                if derivative != 0:
+                    dw = wp.vec3(sx * wy * wz, wx * sy * wz, wx * wy * sz) * v
+                    dn = dn + dw * field[q]
+                    dm = dm + dw
+            if derivative != 0:
+                dn = (dn - s * dm) / m
+    return dn * g_s + dm * g_m
 
 
 @wp.func
@@ -402,9 +405,9 @@ def offset_scatter(vol: VolumeParams, x: wp.vec3, interpolation: int, g_s: float
     g_x = wp.vec3(0.0, 0.0, 0.0)
     if sm[1] <= 0.0:
         return g_x
-    dsm = voxel_adjoint(vol, vol.field_flat, p, interpolation, g_s, sm[0], sm[1], camera_grad, volume_grad, g_vol)
+    g_p = voxel_adjoint(vol, vol.field_flat, p, interpolation, g_s, 0.0, sm[0], sm[1], camera_grad, volume_grad,
+                        g_vol)
     if camera_grad != 0:
-        g_p = dsm[0] * g_s
         q = wp.cw_mul(x - vol.origin, vol.inv_spacing)
         for k in range(3):
             if q[k] < 0.0 or q[k] > vol.max_index[k]:
@@ -651,10 +654,9 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
                 # The voxels and the sample point get dL/ds = g_s and dL/dm = g_tau kappa length: where
                 # both are 0 (a sample where the TF's opacity and its slope are 0) that adds only zeros
                 g_m = g_tau * kappa * length
-                dsm = voxel_adjoint(vol, field, p, rp.interpolation, g_s, s, m,
+                g_p = voxel_adjoint(vol, field, p, rp.interpolation, g_s, g_m, s, m,
                                     camera_grad * int(g_s != 0.0 or g_m != 0.0), volume_grad * int(g_s != 0.0), g_vol)
                 if camera_grad != 0:
-                    g_p = dsm[0] * g_s + dsm[1] * g_m
                     # A coordinate clamped to the grid does not move with the ray
                     q = p0 + tm * dp
                     for k in range(3):
