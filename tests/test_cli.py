@@ -1,5 +1,6 @@
 """The command line: help texts, a render of the bundled volume, and clear errors."""
 
+import gc
 import json
 import subprocess
 import sys
@@ -117,6 +118,34 @@ def test_render_import_path_skips_matplotlib_and_pyvista(tmp_path):
     assert "pch False" in lines
     png = matplotlib.image.imread(out)
     assert png.shape == (16, 16, 4) and np.all(png[..., 3] == 1.0)  # RGBA, opaque over the background
+
+
+def test_render_pauses_the_garbage_collector_for_the_command_only(tmp_path, monkeypatch):
+    """`warpvol render` runs with Python's cyclic collector paused (start-up: Warp's import and the
+    kernels' decorators build ~10^5 objects) and restores it after, also when the command fails.
+    Counted: the one render sees the collector off (1 of 1 calls), the process has it on after each
+    command; a caller that paused it keeps it paused."""
+    from warpvol import rendering
+
+    seen = []
+    real = rendering.render
+
+    def spy(*args, **kwargs):
+        seen.append(gc.isenabled())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(rendering, "render", spy)
+    assert gc.isenabled()
+    assert cli.main(["render", "--size", "16", "--no-shading", "-o", str(tmp_path / "a.png")]) == 0
+    assert seen == [False] and gc.isenabled()
+    assert cli.main(["render", str(tmp_path / "missing.nrrd"), "-o", str(tmp_path / "b.png")]) == 2
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        assert cli.main(["render", "--size", "16", "--no-shading", "-o", str(tmp_path / "c.png")]) == 0
+        assert seen == [False, False] and not gc.isenabled()
+    finally:
+        gc.enable()
 
 
 @pytest.mark.parametrize("background", [(1.0, 1.0, 1.0), None])

@@ -13,6 +13,8 @@ Examples
 from __future__ import annotations
 
 import argparse
+import contextlib
+import gc
 import json
 import sys
 
@@ -22,7 +24,8 @@ from .scene.transfer import TransferFunction
 # Start-up: building the parser imports neither Warp nor matplotlib. The render path imports the
 # renderer it uses (and with it Warp) when it runs, the study commands their modules only when named
 # (_LazyParser), option choices that live next to the kernels resolve when checked or shown
-# (_LazyChoices), and Image.save writes PNGs with PIL.
+# (_LazyChoices), and Image.save writes PNGs with PIL. `render` runs with Python's cyclic garbage
+# collector paused (_collector_paused): Warp's import and the kernels' decorators build ~10^5 objects.
 
 DEFAULT_ASSET = "ct_head_headsq.nrrd"
 DEFAULT_PRESET = "ct_skin"
@@ -128,7 +131,32 @@ def _add_render(sub):
     p.set_defaults(func=_run_render)
 
 
+@contextlib.contextmanager
+def _collector_paused():
+    """Pause Python's cyclic garbage collector for a one-off command, restoring its state after.
+
+    ``import warp`` registers ~3500 builtins and the kernel modules parse their functions' sources
+    (~10^5 objects kept for the process's life), so the collector ran ~200 times during a warm
+    ``warpvol render``, each young collection and every tenth older one traversing what those
+    imports built: 0.1-0.4 s of its CPU time (docs/conventions.md, "Start-up"). Reference counting
+    still frees every acyclic object (the arrays); the cycles made in one render are few and bounded,
+    and are collected when the collector is back on (at the end of the command).
+    """
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def _run_render(args):
+    with _collector_paused():
+        return _render_command(args)
+
+
+def _render_command(args):
     import numpy as np
 
     from .io import load
