@@ -135,12 +135,12 @@ def _add_render(sub):
 def _collector_paused():
     """Pause Python's cyclic garbage collector for a one-off command, restoring its state after.
 
-    ``import warp`` registers ~3500 builtins and the kernel modules parse their functions' sources
-    (~10^5 objects kept for the process's life), so the collector ran ~200 times during a warm
-    ``warpvol render``, each young collection and every tenth older one traversing what those
-    imports built: 0.1-0.4 s of its CPU time (docs/conventions.md, "Start-up"). Reference counting
-    still frees every acyclic object (the arrays); the cycles made in one render are few and bounded,
-    and are collected when the collector is back on (at the end of the command).
+    ``import warp`` registers ~3500 builtins (~1.2e5 objects that live as long as the process) and
+    the kernel modules' decorators parse their functions' sources; the collector ran ~180 times in
+    ``import warp`` alone, traversing what was built so far: 0.1-0.4 s of a warm render's CPU time
+    (docs/conventions.md, "Start-up"). Reference counting still frees every acyclic object (the
+    arrays); peak memory is unchanged, and the few cycles one render makes are collected once the
+    collector is back on.
     """
     was = gc.isenabled()
     gc.disable()
