@@ -148,6 +148,23 @@ def test_render_pauses_the_garbage_collector_for_the_command_only(tmp_path, monk
         gc.enable()
 
 
+def test_module_run_render_exits_fast_with_everything_written(tmp_path):
+    """`python -m warpvol.cli render` ends with os._exit after flushing (no interpreter teardown):
+    its exit status, the whole --json text on stdout, the PNG and an error's message on stderr must
+    all arrive. Checked: status 0 and 2, the JSON whole to its closing brace, the PNG's 16 x 16 RGBA
+    pixels, and the error line naming the missing file."""
+    out = tmp_path / "fast.png"
+    res = subprocess.run([sys.executable, "-m", "warpvol.cli", "render", "--size", "16", "--no-shading", "--json",
+                          "-o", str(out)], capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    info = json.loads(res.stdout[res.stdout.index("{"):])
+    assert res.stdout.rstrip().endswith("}") and info["method"] == "raycast" and info["samples"] > 0
+    assert matplotlib.image.imread(out).shape == (16, 16, 4)
+    res = subprocess.run([sys.executable, "-m", "warpvol.cli", "render", str(tmp_path / "missing.nrrd"),
+                          "-o", str(tmp_path / "x.png")], capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 2 and "missing.nrrd" in res.stderr
+
+
 @pytest.mark.parametrize("background", [(1.0, 1.0, 1.0), None])
 def test_save_png_matches_matplotlib_imsave(tmp_path, background):
     """Image.save writes PNGs with PIL; the decoded pixels equal matplotlib.image.imsave's of the same

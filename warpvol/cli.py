@@ -495,5 +495,29 @@ def main(argv=None):
         return 2
 
 
+def console(argv=None):
+    """The ``warpvol`` console script and ``python -m warpvol.cli``: :func:`main`, then exit.
+
+    After ``render`` the process ends with ``os._exit`` once stdout and stderr are flushed (the PNG
+    is written and closed by then): Python's normal shutdown frees every object Warp's import and
+    the kernel modules built and runs the interpreter's teardown, 0.3-0.5 s of a warm render
+    (docs/conventions.md, "Start-up"). Other commands exit normally.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        As for :func:`main`.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    rc = main(argv)
+    if argv[:1] == ["render"]:
+        import os
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc if isinstance(rc, int) else 1)
+    return rc
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(console())
