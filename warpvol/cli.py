@@ -25,7 +25,8 @@ from .scene.transfer import TransferFunction
 # renderer it uses (and with it Warp) when it runs, the study commands their modules only when named
 # (_LazyParser), option choices that live next to the kernels resolve when checked or shown
 # (_LazyChoices), and Image.save writes PNGs with PIL. `render` runs with Python's cyclic garbage
-# collector paused (_collector_paused): Warp's import and the kernels' decorators build ~10^5 objects.
+# collector paused (_collector_paused): Warp's import and the kernels' decorators build ~10^5 objects;
+# run as a script (console) it ends with os._exit, skipping the interpreter's teardown of them.
 
 DEFAULT_ASSET = "ct_head_headsq.nrrd"
 DEFAULT_PRESET = "ct_skin"
