@@ -1,5 +1,6 @@
 """The command line: help texts, a render of the bundled volume, and clear errors."""
 
+import gc
 import json
 import subprocess
 import sys
@@ -117,6 +118,51 @@ def test_render_import_path_skips_matplotlib_and_pyvista(tmp_path):
     assert "pch False" in lines
     png = matplotlib.image.imread(out)
     assert png.shape == (16, 16, 4) and np.all(png[..., 3] == 1.0)  # RGBA, opaque over the background
+
+
+def test_render_pauses_the_garbage_collector_for_the_command_only(tmp_path, monkeypatch):
+    """`warpvol render` runs with Python's cyclic collector paused (start-up: Warp's import and the
+    kernels' decorators build ~10^5 objects) and restores it after, also when the command fails.
+    Counted: the one render sees the collector off (1 of 1 calls), the process has it on after each
+    command; a caller that paused it keeps it paused."""
+    from warpvol import rendering
+
+    seen = []
+    real = rendering.render
+
+    def spy(*args, **kwargs):
+        seen.append(gc.isenabled())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(rendering, "render", spy)
+    assert gc.isenabled()
+    assert cli.main(["render", "--size", "16", "--no-shading", "-o", str(tmp_path / "a.png")]) == 0
+    assert seen == [False] and gc.isenabled()
+    assert cli.main(["render", str(tmp_path / "missing.nrrd"), "-o", str(tmp_path / "b.png")]) == 2
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        assert cli.main(["render", "--size", "16", "--no-shading", "-o", str(tmp_path / "c.png")]) == 0
+        assert seen == [False, False] and not gc.isenabled()
+    finally:
+        gc.enable()
+
+
+def test_module_run_render_exits_fast_with_everything_written(tmp_path):
+    """`python -m warpvol.cli render` ends with os._exit after flushing (no interpreter teardown):
+    its exit status, the whole --json text on stdout, the PNG and an error's message on stderr must
+    all arrive. Checked: status 0 and 2, the JSON whole to its closing brace, the PNG's 16 x 16 RGBA
+    pixels, and the error line naming the missing file."""
+    out = tmp_path / "fast.png"
+    res = subprocess.run([sys.executable, "-m", "warpvol.cli", "render", "--size", "16", "--no-shading", "--json",
+                          "-o", str(out)], capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    info = json.loads(res.stdout[res.stdout.index("{"):])
+    assert res.stdout.rstrip().endswith("}") and info["method"] == "raycast" and info["samples"] > 0
+    assert matplotlib.image.imread(out).shape == (16, 16, 4)
+    res = subprocess.run([sys.executable, "-m", "warpvol.cli", "render", str(tmp_path / "missing.nrrd"),
+                          "-o", str(tmp_path / "x.png")], capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 2 and "missing.nrrd" in res.stderr
 
 
 @pytest.mark.parametrize("background", [(1.0, 1.0, 1.0), None])

@@ -13,6 +13,8 @@ Examples
 from __future__ import annotations
 
 import argparse
+import contextlib
+import gc
 import json
 import sys
 
@@ -22,7 +24,9 @@ from .scene.transfer import TransferFunction
 # Start-up: building the parser imports neither Warp nor matplotlib. The render path imports the
 # renderer it uses (and with it Warp) when it runs, the study commands their modules only when named
 # (_LazyParser), option choices that live next to the kernels resolve when checked or shown
-# (_LazyChoices), and Image.save writes PNGs with PIL.
+# (_LazyChoices), and Image.save writes PNGs with PIL. `render` runs with Python's cyclic garbage
+# collector paused (_collector_paused): Warp's import and the kernels' decorators build ~10^5 objects;
+# run as a script (console) it ends with os._exit, skipping the interpreter's teardown of them.
 
 DEFAULT_ASSET = "ct_head_headsq.nrrd"
 DEFAULT_PRESET = "ct_skin"
@@ -128,7 +132,32 @@ def _add_render(sub):
     p.set_defaults(func=_run_render)
 
 
+@contextlib.contextmanager
+def _collector_paused():
+    """Pause Python's cyclic garbage collector for a one-off command, restoring its state after.
+
+    ``import warp`` registers ~3500 builtins (~1.2e5 objects that live as long as the process) and
+    the kernel modules' decorators parse their functions' sources; the collector ran ~180 times in
+    ``import warp`` alone, traversing what was built so far: 0.1-0.4 s of a warm render's CPU time
+    (docs/conventions.md, "Start-up"). Reference counting still frees every acyclic object (the
+    arrays); peak memory is unchanged, and the few cycles one render makes are collected once the
+    collector is back on.
+    """
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def _run_render(args):
+    with _collector_paused():
+        return _render_command(args)
+
+
+def _render_command(args):
     import numpy as np
 
     from .io import load
@@ -467,5 +496,29 @@ def main(argv=None):
         return 2
 
 
+def console(argv=None):
+    """The ``warpvol`` console script and ``python -m warpvol.cli``: :func:`main`, then exit.
+
+    After ``render`` the process ends with ``os._exit`` once stdout and stderr are flushed (the PNG
+    is written and closed by then): Python's normal shutdown frees every object Warp's import and
+    the kernel modules built and runs the interpreter's teardown, 0.3-0.5 s of a warm render
+    (docs/conventions.md, "Start-up"). Other commands exit normally.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        As for :func:`main`.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    rc = main(argv)
+    if argv[:1] == ["render"]:
+        import os
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc if isinstance(rc, int) else 1)
+    return rc
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(console())
