@@ -153,6 +153,28 @@ def test_one_read_minmax_equals_the_two_reductions(shape, size):
             assert mm.flags.c_contiguous and np.array_equal(mm, ref)  # tolerance 0: min / max are exact
 
 
+@pytest.mark.parametrize("shape, size", [((19, 10, 27), 8), ((9, 20, 13), 4), ((1, 5, 30), 3)])
+def test_minmax_grid_equals_np_min_max_per_cell(shape, size):
+    """Reference: ``np.min`` / ``np.max`` over each cell's voxels ``K B - 1 ... (K+1) B + 1`` per axis
+    (the kernel's apron), sizes that are no multiple of the cell, NaN voxels (a corner, the last voxel,
+    inside) and infinities; bands of one row and of 1 MiB on 1 and 2 threads: exact, NaN in the
+    same cells."""
+    rng = np.random.default_rng(11)
+    field = rng.standard_normal(shape).astype(np.float32)
+    field[0, 0, 0] = field[-1, -1, -1] = field[shape[0] // 2, 3, 5] = np.nan
+    field[-1, 1, 2], field[0, -1, 1] = np.inf, -np.inf
+    cells = tuple(max(1, -(-(n - 1) // size)) for n in shape)
+    ref = np.empty(cells + (2,), dtype=np.float32)
+    for k in np.ndindex(cells):
+        block = field[tuple(slice(max(0, c * size - 1), c * size + size + 2) for c in k)]
+        ref[k] = np.min(block), np.max(block)
+    assert np.isnan(ref).any() and np.isfinite(ref).any()
+    for band in (1, 1 << 20):
+        for threads in (1, 2):
+            mm = cell_grid.block_minmax(field, size, cells, threads, band_bytes=band)
+            assert np.array_equal(mm, ref, equal_nan=True)  # tolerance 0: min / max are exact, NaN propagates
+
+
 @pytest.mark.parametrize("where, value", [(None, 0.0), ((0, 0, 0), np.nan), ((16, 8, 32), np.nan),
                                           ((5, 3, 17), np.inf), ((9, 0, 8), -np.inf)])
 def test_grid_of_a_new_volume_is_its_invalid_scan(where, value):

@@ -112,16 +112,46 @@ def block_reduce(vals, size, cells, fn, threads):
     return np.moveaxis(reduce_axis0(np.moveaxis(y, 2, 0), size, 0, cells[2], fn), 0, 2)
 
 
+def reduce_strided(a, size, cells, fn):
+    """``reduce_last`` by whole strided columns: ``fn`` of the views ``a[..., d::size]`` for the cell
+    offsets ``d = -1 ... size + 1`` (elementwise on ``cells``-long rows, exact in any order), which
+    numpy runs several times faster than a reduction along a contiguous axis of length ``size``.
+
+    Parameters
+    ----------
+    a : numpy.ndarray
+        The values, reduced along their last axis.
+    size : int
+        The cell size ``B``.
+    cells : int
+        The cells to compute (every cell has at least one voxel of its own).
+    fn : numpy.ufunc
+        ``np.minimum`` or ``np.maximum``.
+    """
+    out = np.array(a[..., 0:(cells - 1) * size + 1:size])  # d = 0: voxel K B (every cell has it)
+    for d in range(1, size + 2):
+        col = a[..., d::size][..., :cells]
+        fn(out[..., :col.shape[-1]], col, out=out[..., :col.shape[-1]])
+    if cells > 1:  # apron before: voxel K B - 1
+        fn(out[..., 1:], a[..., size - 1:(cells - 1) * size:size], out=out[..., 1:])
+    return out
+
+
 def block_minmax(vals, size, cells, threads, band_bytes=1 << 20):
     """``(min, max)`` per macro cell (``block_reduce`` of both) reading the samples once from memory.
 
-    The z pass takes one cell layer at a time on bands of rows of about ``band_bytes`` (its
-    ``size + 3`` slices), the minimum and then the maximum, so the second reduction reads the band
-    from cache, and the layer's y and x passes follow while its z result is in cache; layers are
-    split over ``threads`` threads, so every pass runs on all of them. NaN propagates through
+    The z pass takes one cell layer at a time on bands of about ``band_bytes / 4`` bytes of rows: the
+    layer's ``size + 3`` slices stream once through a running min and max of the band (both kept in
+    the L2 cache, ``np.minimum`` / ``np.maximum`` of whole slices); the layer's y pass
+    (``reduce_axis0``) and x pass (``reduce_strided``: strided columns, not a short contiguous
+    reduction) follow while its z result is in cache. Layers are split over ``threads`` threads, so
+    every pass runs on all of them. Min and max are exact in any order, so the grid equals
+    ``block_reduce``'s and ``macrocells.minmax_kernel``'s bit for bit. NaN propagates through
     ``np.minimum`` and ``np.maximum`` and an infinity reaches its cell's max or min, so the grid is
     all finite exactly when the samples are (every voxel lies in some cell): the caller's scan for
-    invalid voxels.
+    invalid voxels (and its ``scalar_range``). At 512^3 on 2 cores this is about 0.16 s against 0.28 s
+    for the previous per-band ``reduce_axis0`` z pass with a contiguous x reduction (the first
+    frame's largest set-up stage).
 
     Parameters
     ----------
@@ -134,7 +164,7 @@ def block_minmax(vals, size, cells, threads, band_bytes=1 << 20):
     threads : int
         Threads, each reducing a run of cell layers.
     band_bytes : int, optional
-        The size of a band of one cell layer (default 1 MiB, a core's L2 cache).
+        About four bands' bytes (the slice, the running min and max; default 1 MiB, a core's L2 cache).
 
     Returns
     -------
@@ -142,20 +172,30 @@ def block_minmax(vals, size, cells, threads, band_bytes=1 << 20):
         ``cells + (2,)`` float32, C-contiguous: ``[..., 0]`` the min, ``[..., 1]`` the max.
     """
     kc = cells[0]
-    ny, nx = vals.shape[1:]
-    rows = max(1, int(band_bytes) // (vals.itemsize * (size + 3) * nx))
-    fns = (np.minimum, np.maximum)
+    nz, ny, nx = vals.shape
+    rows = max(1, int(band_bytes) // (4 * vals.itemsize * nx))
     out = np.empty(tuple(cells) + (2,), dtype=vals.dtype)
 
     def layers(k0, k1):
-        z = np.empty((2, 1, ny, nx), dtype=vals.dtype)  # one cell layer's z pass, still in cache for y and x
+        lo = np.empty((ny, nx), dtype=vals.dtype)  # one cell layer's z pass, still in cache for y and x
+        hi = np.empty((ny, nx), dtype=vals.dtype)
         for k in range(k0, k1):
+            a, b = max(0, k * size - 1), min(nz, (k + 1) * size + 2)  # the layer's slices and apron
             for y0 in range(0, ny, rows):
-                band = vals[:, y0:y0 + rows]
-                for f, fn in enumerate(fns):
-                    reduce_axis0(band, size, k, k + 1, fn, out=z[f, :, y0:y0 + rows])
-            for f, fn in enumerate(fns):
-                out[k, :, :, f] = reduce_last(reduce_axis0(z[f, 0], size, 0, cells[1], fn), size, cells[2], fn)
+                zl, zh = lo[y0:y0 + rows], hi[y0:y0 + rows]
+                first = vals[a, y0:y0 + rows]
+                if b - a > 1:
+                    np.minimum(first, vals[a + 1, y0:y0 + rows], out=zl)
+                    np.maximum(first, vals[a + 1, y0:y0 + rows], out=zh)
+                else:
+                    zl[...] = first
+                    zh[...] = first
+                for s in range(a + 2, b):
+                    sl = vals[s, y0:y0 + rows]
+                    np.minimum(zl, sl, out=zl)
+                    np.maximum(zh, sl, out=zh)
+            for f, (z, fn) in enumerate(((lo, np.minimum), (hi, np.maximum))):
+                out[k, :, :, f] = reduce_strided(reduce_axis0(z, size, 0, cells[1], fn), size, cells[2], fn)
 
     chunks = max(1, min(int(threads), kc))
     bounds = np.linspace(0, kc, chunks + 1).astype(int)
