@@ -203,6 +203,73 @@ def tf_zero_at(tfp, st, v, table_zero=None):
     return ok
 
 
+def empty_cells(mm, tf, *, skip, level=None, widen=0.0, table=None, table_zero=None, tfp=None, threads=1):
+    """The empty flags of ``scene_params.macrocell_params`` per cell of the min / max grid ``mm``.
+
+    A cell without material (``min > max``) is empty; with ``skip`` (``SKIP_EMPTY_FLAGS``) also one
+    whose range misses ``level``, or without a level one where the TF's opacity is 0 on its range
+    widened by ``widen`` plus 1e-6 relative (:func:`tf_max_opacity_on`), with a step table where
+    besides every table cell it may read is zero (:func:`table_zero_on`), and with ``tfp`` a cell of
+    one value where :func:`tf_zero_at` holds. Every test is elementwise per cell, so runs of cell
+    layers on ``threads`` threads (numpy releases the GIL) give the same flags as one pass: a first
+    512^3 frame's 64^3 cells take 0.13 s on one thread, about 0.07 s on two.
+
+    Parameters
+    ----------
+    mm : numpy.ndarray
+        The float32 ``cells + (2,)`` min / max grid.
+    tf : TransferFunction
+        The transfer function.
+    skip : bool
+        Flag cells by the TF (or ``level``), not only cells without material.
+    level : float, optional
+        The iso level (default ``None``: the TF).
+    widen : float, optional
+        Scalar margin added to each range without a table (default 0).
+    table : StepTableParams, optional
+        The step table whose cells are tested (default none).
+    table_zero : tuple, optional
+        ``table_zero_cells(table)``.
+    tfp : TFParams, optional
+        The TF's parameters: apply the single-value test (default ``None``: not).
+    threads : int, optional
+        Threads over runs of cell layers (default 1).
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        ``cells``-shaped.
+    """
+    def flags_of(m):
+        lo, hi = m[..., 0].astype(np.float64), m[..., 1].astype(np.float64)
+        no_material = lo > hi
+        if skip and level is not None:
+            return no_material | (hi < level) | (lo > level)
+        if not skip:
+            return no_material
+        safe_lo, safe_hi = np.where(no_material, 0.0, lo), np.where(no_material, 0.0, hi)
+        margin = 1.0e-6 * np.maximum(np.abs(safe_lo), np.abs(safe_hi))
+        if table is None:
+            margin = margin + float(widen)
+        clear = tf_max_opacity_on(tf, safe_lo - margin, safe_hi + margin) <= 0.0
+        if table is not None:
+            clear &= table_zero_on(table, table_zero[0], safe_lo - margin, safe_hi + margin)
+        if tfp is not None:
+            single = ~no_material & (m[..., 0] == m[..., 1])
+            clear[single] |= tf_zero_at(tfp, table if table is not None else no_table(), m[..., 0][single],
+                                        table_zero)
+        return no_material | clear
+
+    chunks = max(1, min(int(threads), mm.shape[0], mm[..., 0].size // 32768))
+    if chunks == 1:
+        return flags_of(mm)
+    from concurrent.futures import ThreadPoolExecutor
+
+    bounds = np.linspace(0, mm.shape[0], chunks + 1).astype(int)
+    with ThreadPoolExecutor(max_workers=chunks) as pool:
+        return np.concatenate(list(pool.map(lambda c: flags_of(mm[bounds[c]:bounds[c + 1]]), range(chunks))), axis=0)
+
+
 def no_table():
     """A stand-in ``StepTableParams`` with ``size`` 0 (no table) for :func:`tf_zero_at`."""
     p = classification.StepTableParams()

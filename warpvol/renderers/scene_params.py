@@ -636,25 +636,9 @@ def macrocell_params(wp, vol, tf, *, mode, size, device, threads, level=None, wi
     table_zero = empty_flags.table_zero_cells(table) if table is not None else None
 
     def build():
-        lo, hi = mm[..., 0].astype(np.float64), mm[..., 1].astype(np.float64)
-        no_material = lo > hi
-        if mode == constants.SKIP_EMPTY_FLAGS and level is not None:
-            empty = no_material | (hi < level) | (lo > level)
-        elif mode == constants.SKIP_EMPTY_FLAGS:
-            safe_lo, safe_hi = np.where(no_material, 0.0, lo), np.where(no_material, 0.0, hi)
-            margin = 1.0e-6 * np.maximum(np.abs(safe_lo), np.abs(safe_hi))
-            if table is None:
-                margin = margin + float(widen)
-            clear = tf_max_opacity_on(tf, safe_lo - margin, safe_hi + margin) <= 0.0
-            if table is not None:
-                clear &= empty_flags.table_zero_on(table, table_zero[0], safe_lo - margin, safe_hi + margin)
-            if points:
-                single = ~no_material & (mm[..., 0] == mm[..., 1])
-                st = table if table is not None else empty_flags.no_table()
-                clear[single] |= empty_flags.tf_zero_at(tf_params(wp, tf, device), st, mm[..., 0][single], table_zero)
-            empty = no_material | clear
-        else:
-            empty = no_material
+        tfp = tf_params(wp, tf, device) if points else None
+        empty = empty_flags.empty_cells(mm, tf, skip=mode == constants.SKIP_EMPTY_FLAGS, level=level, widen=widen,
+                                        table=table, table_zero=table_zero, tfp=tfp, threads=threads)
         flags = wp.array(empty.astype(np.uint8), dtype=wp.uint8, device=device)
         return flags, flags.reshape((-1,)), float(empty.mean())
 
