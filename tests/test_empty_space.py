@@ -175,6 +175,32 @@ def test_minmax_grid_equals_np_min_max_per_cell(shape, size):
             assert np.array_equal(mm, ref, equal_nan=True)  # tolerance 0: min / max are exact, NaN propagates
 
 
+def test_tf_zero_on_and_threaded_flags_equal_the_max_test():
+    """Closed forms on a TF that is 0 on [0, 0.31] and [0.6, 0.8]: inside a zero run True, across a
+    positive point False; reference ``tf_max_opacity_on(...) <= 0`` (the earlier flag test) on random
+    intervals, ends on control points too: equal. ``empty_cells`` on 1 and 2 threads (a 64 x 33^2 grid,
+    two runs of layers; with and without the single-value test): the same flags."""
+    tf = wv.TransferFunction.from_colormap("viridis", opacity=[(0.0, 0.0), (0.3, 0.0), (0.31, 0.0), (0.5, 0.7),
+                                                               (0.6, 0.0), (0.8, 0.0), (1.0, 0.6)],
+                                           range=(0.0, 1.0), unit_distance=4.0)
+    got = empty_flags.tf_zero_on(tf, [0.05, 0.6, 0.29, 0.61, -1.0], [0.31, 0.8, 0.32, 0.81, 0.0])
+    assert got.tolist() == [True, True, False, False, True]  # closed form: [0.31, 0.32] and [0.8, 0.81] rise
+    rng = np.random.default_rng(2)
+    lo = rng.uniform(-0.2, 1.2, 20000)
+    lo[::5] = rng.choice(np.asarray(tf.points)[:, 0], lo[::5].size)
+    hi = lo + rng.exponential(0.05, lo.size) * rng.integers(0, 2, lo.size)
+    assert np.array_equal(empty_flags.tf_zero_on(tf, lo, hi), empty_flags.tf_max_opacity_on(tf, lo, hi) <= 0.0)
+    mm = np.sort(rng.uniform(-0.1, 1.1, (64, 33, 33, 2)).astype(np.float32), axis=-1)
+    mm[::4, ..., 1] = mm[::4, ..., 0]  # single values
+    mm[1, 2, 3] = (1.0, 0.0)  # no material
+    mm[5, :, :, :] = 0.3  # single values on a zero control point
+    tfp = _scene.tf_params(_device.warp(), tf, "cpu")
+    for points in (None, tfp):
+        one = empty_flags.empty_cells(mm, tf, skip=True, tfp=points, threads=1)
+        two = empty_flags.empty_cells(mm, tf, skip=True, tfp=points, threads=2)
+        assert 0.0 < one.mean() < 1.0 and np.array_equal(two, one)  # tolerance 0: elementwise per cell
+
+
 @pytest.mark.parametrize("where, value", [(None, 0.0), ((0, 0, 0), np.nan), ((16, 8, 32), np.nan),
                                           ((5, 3, 17), np.inf), ((9, 0, 8), -np.inf)])
 def test_grid_of_a_new_volume_is_its_invalid_scan(where, value):

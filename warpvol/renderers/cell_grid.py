@@ -4,8 +4,10 @@ Cell ``K`` along an axis covers voxels ``K B - 1 ... (K+1) B + 1`` (``macrocells
 apron). The reduction runs along z on slabs of cells on a thread pool (numpy releases the GIL), then
 along y and x on the 1/B and 1/B^2 smaller results; min and max are exact in any order, so the grid
 equals the kernel's bit for bit, several times faster (vectorised, no per-voxel index arithmetic).
-``block_minmax`` (what the renderers use) takes min and max from one read of the samples, a cell
-layer at a time in cache-sized bands; ``block_reduce`` is the plain one-function form.
+``block_minmax`` (what the renderers use, and a new float32 volume's first-frame NaN scan) takes min
+and max from one read of the samples, a cell layer at a time in L2-sized bands: a running min and max
+over whole slices, then the y pass and an x pass by strided columns (``reduce_strided``), since numpy
+reduces a short contiguous axis several times slower; ``block_reduce`` is the plain one-function form.
 """
 
 import numpy as np
@@ -42,36 +44,6 @@ def reduce_axis0(a, size, k0, k1, fn, out=None):
     for d in (0, 1):  # apron after: voxels (K+1) B and (K+1) B + 1
         nxt = a[(k0 + 1) * size + d::size][:k1 - k0]
         fn(out[:len(nxt)], nxt, out=out[:len(nxt)])
-    return out
-
-
-def reduce_last(a, size, cells, fn):
-    """``reduce_axis0`` of all ``cells`` along the last axis, where the samples are contiguous.
-
-    Parameters
-    ----------
-    a : numpy.ndarray
-        The values, reduced along their last axis (C-contiguous).
-    size : int
-        The cell size ``B``.
-    cells : int
-        The cells to compute (every cell has at least one voxel of its own).
-    fn : numpy.ufunc
-        ``np.minimum`` or ``np.maximum``.
-    """
-    n = a.shape[-1]
-    lead = a.shape[:-1]
-    out = np.empty(lead + (cells,), dtype=a.dtype)
-    full = min(cells, n // size)
-    if full:
-        fn.reduce(a[..., :full * size].reshape(lead + (full, size)), axis=-1, out=out[..., :full])
-    for k in range(full, cells):
-        fn.reduce(a[..., k * size:(k + 1) * size], axis=-1, out=out[..., k])
-    if cells > 1:  # apron before: voxel K B - 1
-        fn(out[..., 1:], a[..., size - 1:(cells - 1) * size:size], out=out[..., 1:])
-    for d in (0, 1):  # apron after: voxels (K+1) B and (K+1) B + 1
-        nxt = a[..., size + d::size][..., :cells]
-        fn(out[..., :nxt.shape[-1]], nxt, out=out[..., :nxt.shape[-1]])
     return out
 
 
@@ -113,9 +85,10 @@ def block_reduce(vals, size, cells, fn, threads):
 
 
 def reduce_strided(a, size, cells, fn):
-    """``reduce_last`` by whole strided columns: ``fn`` of the views ``a[..., d::size]`` for the cell
-    offsets ``d = -1 ... size + 1`` (elementwise on ``cells``-long rows, exact in any order), which
-    numpy runs several times faster than a reduction along a contiguous axis of length ``size``.
+    """``reduce_axis0`` along the last axis by whole strided columns: ``fn`` of the views
+    ``a[..., d::size]`` for the cell offsets ``d = -1 ... size + 1`` (elementwise on ``cells``-long
+    rows, exact in any order), which numpy runs several times faster than a reduction along a
+    contiguous axis of length ``size``.
 
     Parameters
     ----------

@@ -11,6 +11,9 @@ each exact (no margin beyond float32 rounding):
 - :func:`tf_zero_at`: a cell whose range is one value ``v`` (a plateau) where ``tf_eval`` and
   ``step_table_lookup``, emulated in float32, are exactly 0: the TF's opacity may be 0 at that
   point only (a ramp that rises from 0 at the scalar minimum).
+
+:func:`empty_cells` applies them to a min / max grid, elementwise per cell, on runs of cell layers
+over threads (a first frame's set-up: 0.13 s at 512^3 on one thread).
 """
 
 import threading
@@ -65,6 +68,35 @@ def tf_max_opacity_on(tf, lo, hi):
         table = levels[level]
         inner[sel] = np.maximum(table[first[sel]], table[stop[sel] - 2 ** level])
     return np.maximum(best, inner)
+
+
+def tf_zero_on(tf, lo, hi):
+    """Whether the TF's opacity is 0 on each scalar interval ``[lo, hi]``: ``tf_max_opacity_on(tf, lo,
+    hi) <= 0`` exactly, for the empty flags without the max itself (both ends' ``np.interp`` at most 0
+    and no control point of positive opacity inside, counted by a prefix sum instead of the sparse
+    range-max table).
+
+    Parameters
+    ----------
+    tf : TransferFunction
+        The transfer function.
+    lo, hi : array_like
+        The intervals' ends, broadcast together, ``lo <= hi``.
+
+    Returns
+    -------
+    numpy.ndarray of bool
+    """
+    from .scene_params import tf_points  # scene_params imports this module
+
+    xs, rgba = tf_points(tf)
+    a = rgba[:, 3]
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    zero = np.interp(lo, xs, a) <= 0.0
+    zero &= np.interp(hi, xs, a) <= 0.0
+    positive = np.concatenate([[0], np.cumsum(a > 0.0)])
+    zero &= positive[np.searchsorted(xs, hi, side="right")] - positive[np.searchsorted(xs, lo, side="left")] <= 0
+    return zero
 
 
 def table_zero_cells(st):
@@ -208,7 +240,7 @@ def empty_cells(mm, tf, *, skip, level=None, widen=0.0, table=None, table_zero=N
 
     A cell without material (``min > max``) is empty; with ``skip`` (``SKIP_EMPTY_FLAGS``) also one
     whose range misses ``level``, or without a level one where the TF's opacity is 0 on its range
-    widened by ``widen`` plus 1e-6 relative (:func:`tf_max_opacity_on`), with a step table where
+    widened by ``widen`` plus 1e-6 relative (:func:`tf_zero_on`), with a step table where
     besides every table cell it may read is zero (:func:`table_zero_on`), and with ``tfp`` a cell of
     one value where :func:`tf_zero_at` holds. Every test is elementwise per cell, so runs of cell
     layers on ``threads`` threads (numpy releases the GIL) give the same flags as one pass: a first
@@ -251,7 +283,7 @@ def empty_cells(mm, tf, *, skip, level=None, widen=0.0, table=None, table_zero=N
         margin = 1.0e-6 * np.maximum(np.abs(safe_lo), np.abs(safe_hi))
         if table is None:
             margin = margin + float(widen)
-        clear = tf_max_opacity_on(tf, safe_lo - margin, safe_hi + margin) <= 0.0
+        clear = tf_zero_on(tf, safe_lo - margin, safe_hi + margin)
         if table is not None:
             clear &= table_zero_on(table, table_zero[0], safe_lo - margin, safe_hi + margin)
         if tfp is not None:
