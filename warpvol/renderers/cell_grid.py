@@ -122,9 +122,9 @@ def block_minmax(vals, size, cells, threads, band_bytes=1 << 20):
     ``block_reduce``'s and ``macrocells.minmax_kernel``'s bit for bit. NaN propagates through
     ``np.minimum`` and ``np.maximum`` and an infinity reaches its cell's max or min, so the grid is
     all finite exactly when the samples are (every voxel lies in some cell): the caller's scan for
-    invalid voxels (and its ``scalar_range``). At 512^3 on 2 cores this is about 0.16 s against 0.28 s
-    for the previous per-band ``reduce_axis0`` z pass with a contiguous x reduction (the first
-    frame's largest set-up stage).
+    invalid voxels (and its ``scalar_range``). At 512^3 on 2 cores this is 0.16-0.19 s against
+    0.27-0.30 s for the previous per-band ``reduce_axis0`` z pass with a contiguous x reduction (the
+    first frame's largest set-up stage).
 
     Parameters
     ----------

@@ -13,7 +13,7 @@ each exact (no margin beyond float32 rounding):
   point only (a ramp that rises from 0 at the scalar minimum).
 
 :func:`empty_cells` applies them to a min / max grid, elementwise per cell, on runs of cell layers
-over threads (a first frame's set-up: 0.13 s at 512^3 on one thread).
+over threads (part of a first frame's set-up: 0.06 s at 512^3 on two threads).
 """
 
 import threading
@@ -244,7 +244,7 @@ def empty_cells(mm, tf, *, skip, level=None, widen=0.0, table=None, table_zero=N
     besides every table cell it may read is zero (:func:`table_zero_on`), and with ``tfp`` a cell of
     one value where :func:`tf_zero_at` holds. Every test is elementwise per cell, so runs of cell
     layers on ``threads`` threads (numpy releases the GIL) give the same flags as one pass: a first
-    512^3 frame's 64^3 cells take 0.13 s on one thread, about 0.07 s on two.
+    512^3 frame's 64^3 cells (with a step table) took 0.11-0.14 s, now about 0.06 s on two threads.
 
     Parameters
     ----------
