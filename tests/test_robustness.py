@@ -305,3 +305,27 @@ def test_abort_when_stops_between_tiles_and_leaves_no_broken_state(threads):
     with _parallel.abort_when(lambda: False):
         np.testing.assert_array_equal(wv.render(vol, tf, cam, threads=threads).rgba, expect)
     np.testing.assert_array_equal(wv.render(vol, tf, cam, threads=threads).rgba, expect)
+
+
+@pytest.mark.parametrize("n, parts", [(0, 2), (1, 4), (7, 1), (7, 3), (64, 2), (5, 9)])
+def test_run_ranges_covers_every_index_once(n, parts):
+    """``_parallel.run_ranges`` splits ``range(n)`` into at most ``min(parts, n)`` contiguous runs
+    that cover every index exactly once (counted, tolerance 0): the numpy set-up passes built on it
+    (the macro-cell grid, the empty flags) then write every cell once, whatever the thread count."""
+    import threading
+
+    from warpvol import _parallel
+
+    seen = np.zeros(n, dtype=int)
+    runs = []
+    lock = threading.Lock()
+
+    def run(lo, hi):
+        with lock:
+            runs.append((lo, hi))
+            seen[lo:hi] += 1
+
+    _parallel.run_ranges(run, n, parts)
+    assert np.all(seen == 1)
+    assert len(runs) == (0 if n == 0 else max(1, min(parts, n)))
+    assert all(lo < hi for lo, hi in runs)

@@ -109,6 +109,33 @@ def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096):
     return len(offsets)
 
 
+def run_ranges(run, n, parts):
+    """``run(lo, hi)`` for ``parts`` contiguous runs ``[lo, hi)`` that cover ``range(n)``, on a thread pool.
+
+    For numpy set-up work split along one axis (numpy releases the GIL in its loops), with Ctrl-C
+    handled as for kernel tiles (:func:`_run_on_pool`). Each ``run`` writes its own disjoint part of
+    the output, so the result is the same for any ``parts``.
+
+    Parameters
+    ----------
+    run : callable
+        ``run(lo, hi)``.
+    n : int
+        The length split (``n <= 0``: nothing runs).
+    parts : int
+        Runs (and worker threads), at most ``n``; at most 1 runs ``run(0, n)`` on this thread.
+    """
+    n = int(n)
+    parts = max(1, min(int(parts), n))
+    if n <= 0:
+        return
+    if parts == 1:
+        run(0, n)
+        return
+    bounds = [c * n // parts for c in range(parts + 1)]
+    _run_on_pool(lambda c: run(bounds[c], bounds[c + 1]), list(range(parts)), parts)
+
+
 def _run_on_pool(run, offsets, workers):
     """``run(offset)`` for every offset on a thread pool; Ctrl-C drops the tiles not yet started.
 

@@ -12,6 +12,8 @@ reduces a short contiguous axis several times slower; ``block_reduce`` is the pl
 
 import numpy as np
 
+from .. import _parallel
+
 
 def reduce_axis0(a, size, k0, k1, fn, out=None):
     """``fn``-reduction of ``a`` along axis 0 over the voxels ``K B - 1 ... (K+1) B + 1`` of cells
@@ -70,16 +72,8 @@ def block_reduce(vals, size, cells, fn, threads):
         ``cells``-shaped float32.
     """
     kc = cells[0]
-    chunks = max(1, min(int(threads), kc))
-    bounds = np.linspace(0, kc, chunks + 1).astype(int)
-    if chunks == 1:
-        z = reduce_axis0(vals, size, 0, kc, fn)
-    else:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(max_workers=chunks) as pool:
-            z = np.concatenate(list(pool.map(lambda c: reduce_axis0(vals, size, bounds[c], bounds[c + 1], fn),
-                                             range(chunks))), axis=0)
+    z = np.empty((kc,) + vals.shape[1:], dtype=vals.dtype)
+    _parallel.run_ranges(lambda k0, k1: reduce_axis0(vals, size, k0, k1, fn, out=z[k0:k1]), kc, threads)
     y = np.moveaxis(reduce_axis0(np.moveaxis(z, 1, 0), size, 0, cells[1], fn), 0, 1)
     return np.moveaxis(reduce_axis0(np.moveaxis(y, 2, 0), size, 0, cells[2], fn), 0, 2)
 
@@ -170,13 +164,5 @@ def block_minmax(vals, size, cells, threads, band_bytes=1 << 20):
             for f, (z, fn) in enumerate(((lo, np.minimum), (hi, np.maximum))):
                 out[k, :, :, f] = reduce_strided(reduce_axis0(z, size, 0, cells[1], fn), size, cells[2], fn)
 
-    chunks = max(1, min(int(threads), kc))
-    bounds = np.linspace(0, kc, chunks + 1).astype(int)
-    if chunks == 1:
-        layers(0, kc)
-    else:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(max_workers=chunks) as pool:
-            list(pool.map(lambda c: layers(bounds[c], bounds[c + 1]), range(chunks)))
+    _parallel.run_ranges(layers, kc, threads)
     return out

@@ -21,6 +21,7 @@ from collections import OrderedDict
 
 import numpy as np
 
+from .. import _parallel
 from ..kernels import classification
 
 # table_zero_cells per step-table array: the tables are cached and never written after their build,
@@ -292,14 +293,13 @@ def empty_cells(mm, tf, *, skip, level=None, widen=0.0, table=None, table_zero=N
                                         table_zero)
         return no_material | clear
 
-    chunks = max(1, min(int(threads), mm.shape[0], mm[..., 0].size // 32768))
-    if chunks == 1:
-        return flags_of(mm)
-    from concurrent.futures import ThreadPoolExecutor
+    empty = np.empty(mm.shape[:-1], dtype=bool)
 
-    bounds = np.linspace(0, mm.shape[0], chunks + 1).astype(int)
-    with ThreadPoolExecutor(max_workers=chunks) as pool:
-        return np.concatenate(list(pool.map(lambda c: flags_of(mm[bounds[c]:bounds[c + 1]]), range(chunks))), axis=0)
+    def fill(k0, k1):
+        empty[k0:k1] = flags_of(mm[k0:k1])
+
+    _parallel.run_ranges(fill, mm.shape[0], min(int(threads), mm[..., 0].size // 32768))
+    return empty
 
 
 def no_table():
