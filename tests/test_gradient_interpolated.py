@@ -13,7 +13,7 @@ import warp as wp
 
 import warpvol as wv
 from warpvol.kernels import constants, gradient_volume, sampling
-from warpvol.renderers import gradient_cache, raycast, scene_params
+from warpvol.renderers import gradient_cache, scene_params
 
 wp.set_module_options({"enable_backward": False})
 
@@ -36,7 +36,7 @@ def probe_packed_kernel(vol: sampling.VolumeParams, ps: wp.array(dtype=wp.vec3),
 
 def probe(vol, xs, scheme, interpolation="trilinear"):
     """``sampling.gradient`` at the volume-local world points ``xs`` (n, 3)."""
-    grads = raycast.gradient_volume(wp, vol, "cpu", 2) if scheme == "cached" else None
+    grads = gradient_cache.gradient_volume(wp, vol, "cpu", 2) if scheme == "cached" else None
     vp = scene_params.volume_params(wp, vol, "cpu", None, grads)
     x = wp.array(np.asarray(xs, np.float32), dtype=wp.vec3, device="cpu")
     out = wp.empty(len(xs), dtype=wp.vec3, device="cpu")
@@ -184,7 +184,7 @@ def test_packed_sample_is_the_sample_and_the_cached_gradient_bit_for_bit():
     border = np.array([[0, 0, 0], top, [top[0], 0, top[2]], [0, top[1], 0]], float)
     ps = np.concatenate([p, p2, border]).astype(np.float32)
     qs = np.concatenate([q, q2, border]).astype(np.float32)
-    grads = raycast.gradient_volume(wp, vol, "cpu", 2)
+    grads = gradient_cache.gradient_volume(wp, vol, "cpu", 2)
     vp = scene_params.volume_params(wp, vol, "cpu", None, grads)
     out, apart = (wp.empty(len(ps), dtype=wp.vec4, device="cpu") for _ in range(2))
     wp.launch(probe_packed_kernel, dim=len(ps), device="cpu",

@@ -153,7 +153,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import _device, _memory, _parallel, _validate
+from .. import _device, _parallel, _validate
 from ..scene.image import Image
 from ..kernels import constants
 from ..scene.lighting import Phong, default_light_direction
@@ -161,7 +161,7 @@ from .. import models as _models
 from . import scene_params
 from .registry import MethodSpec, register_method
 from . import gradient_tf
-from .gradient_cache import gradient_volume, route as _gradient_route
+from .gradient_cache import route as _gradient_route
 from . import options as _options
 from . import raycast_kernel as _kernel_module
 from . import raycast_composite_kernel as _composite_module
