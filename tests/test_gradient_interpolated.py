@@ -29,7 +29,7 @@ def probe_gradient_kernel(vol: sampling.VolumeParams, xs: wp.array(dtype=wp.vec3
 def probe_packed_kernel(vol: sampling.VolumeParams, ps: wp.array(dtype=wp.vec3), qs: wp.array(dtype=wp.vec3),
                         out: wp.array(dtype=wp.vec4), out_apart: wp.array(dtype=wp.vec4)):
     n = wp.tid()
-    out[n] = gradient_volume.sample_packed(vol, ps[n], qs[n])
+    out[n] = gradient_volume.sample_packed(vol, vol.gradients, ps[n], qs[n])
     g = sampling.gradient_interpolated(vol, qs[n], constants.INTERP_TRILINEAR)
     out_apart[n] = wp.vec4(sampling.sample_scalar(vol, ps[n], constants.INTERP_TRILINEAR)[0], g[0], g[1], g[2])
 

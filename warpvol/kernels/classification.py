@@ -428,37 +428,15 @@ def step_table_lookup_in(st: StepTableParams, cells: wp.array(dtype=wp.vec4), s:
 
 
 @wp.func
-def step_table_lookup_stretched(st: StepTableParams, s: float, j: int, fr: float) -> wp.vec4:
+def step_table_lookup_stretched(st: StepTableParams, cells: wp.array(dtype=wp.vec4), s: float, j: int,
+                                fr: float) -> wp.vec4:
     """``step_table_lookup`` of a table over lengths (``st.lengths >= 2``): the segment of length
     ``step (1 + (j + fr) / st.length_scale)``, linear in the scalar between scalar nodes and in the
     length between length nodes ``j`` and ``j + 1``. The table holds node values only
     (``stretched_table.pack``): row ``i`` (``lengths`` entries, one more with ``has_exact``, whose
-    ``alpha < 0`` marks cell ``i`` for exact classification) for scalar node ``i``.
-
-    Parameters
-    ----------
-    st : StepTableParams
-        The step table (``size >= 2``, ``lengths >= 2``).
-    s : float
-        The scalar (not NaN).
-    j : int
-        The length node below the segment's length, ``0 <= j <= lengths - 2``.
-    fr : float
-        The fraction between length nodes ``j`` and ``j + 1``, in [0, 1].
-
-    Returns
-    -------
-    wp.vec4
-        ``(r alpha, g alpha, b alpha, alpha)``, or the marker with ``alpha = -1``.
-    """
-    return step_table_lookup_stretched_in(st, st.cells, s, j, fr)
-
-
-@wp.func
-def step_table_lookup_stretched_in(st: StepTableParams, cells: wp.array(dtype=wp.vec4), s: float, j: int,
-                                   fr: float) -> wp.vec4:
-    """``step_table_lookup_stretched`` reading the nodes from ``cells``, the array ``st.cells`` (the
-    same value bit for bit; a kernel argument has a compile-time stride, see ``step_table_lookup_in``).
+    ``alpha < 0`` marks cell ``i`` for exact classification) for scalar node ``i``. The nodes are read
+    from ``cells``, the array ``st.cells`` passed as a kernel argument of its own (a compile-time
+    stride, as ``step_table_lookup_in``).
 
     Parameters
     ----------
@@ -472,6 +450,11 @@ def step_table_lookup_stretched_in(st: StepTableParams, cells: wp.array(dtype=wp
         The length node below the segment's length, ``0 <= j <= lengths - 2``.
     fr : float
         The fraction between length nodes ``j`` and ``j + 1``, in [0, 1].
+
+    Returns
+    -------
+    wp.vec4
+        ``(r alpha, g alpha, b alpha, alpha)``, or the marker with ``alpha = -1``.
     """
     x = clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
     i = wp.max(wp.min(int(x), st.size - 2), 0)

@@ -21,19 +21,24 @@ wp.set_module_options({"enable_backward": False})
 
 
 @wp.func
-def sample_packed(vol: VolumeParams, p: wp.vec3, q: wp.vec3) -> wp.vec4:
+def sample_packed(vol: VolumeParams, g: wp.array(dtype=wp.vec4), p: wp.vec3, q: wp.vec3) -> wp.vec4:
     """``(s, grad f)``: the trilinear sample at index ``p`` and the interpolated central differences at
     index ``q``, from one set of 8 loads of the gradient volume's ``(f, D)`` where both lie in one cell.
 
     ``p`` is the sample's index on the ray and ``q`` the index of its world point (they differ by
     rounding); lane 0 blends ``f`` with ``p``'s weights, lanes 1-3 blend ``D`` with ``q``'s, in the
     operations of ``sampling.sample_scalar`` and ``sampling.gradient_interpolated`` (``a + w (b - a)``, x, then y,
-    then z): the same bits as those two, which run instead where the cells differ.
+    then z): the same bits as those two, which run instead where the cells differ. ``g`` is
+    ``vol.gradients`` passed as a kernel argument of its own, so its loads get Warp's compile-time
+    element stride (a struct's array keeps its stride in memory, a multiply per load; as
+    ``sampling.sample_scalar_in``).
 
     Parameters
     ----------
     vol : VolumeParams
         The field (no invalid voxels) with its gradient volume ``vol.gradients`` (not the dummy).
+    g : wp.array(dtype=wp.vec4)
+        ``vol.gradients`` (the same array).
     p, q : wp.vec3
         Continuous voxel indices, clamped to the grid: the sample's and the gradient's.
 
@@ -41,25 +46,6 @@ def sample_packed(vol: VolumeParams, p: wp.vec3, q: wp.vec3) -> wp.vec4:
     -------
     wp.vec4
         ``(s, g_x, g_y, g_z)``.
-    """
-    return sample_packed_in(vol, vol.gradients, p, q)
-
-
-@wp.func
-def sample_packed_in(vol: VolumeParams, g: wp.array(dtype=wp.vec4), p: wp.vec3, q: wp.vec3) -> wp.vec4:
-    """:func:`sample_packed` reading ``g``, the memory of ``vol.gradients`` (the same bits): a kernel
-    that takes the gradient volume as an array argument of its own passes it here, so its loads get
-    Warp's compile-time element stride (a struct's array keeps its stride in memory, a multiply per
-    load; as ``sampling.sample_scalar_in``).
-
-    Parameters
-    ----------
-    vol : VolumeParams
-        The field (no invalid voxels) with its gradient volume.
-    g : wp.array(dtype=wp.vec4)
-        ``vol.gradients`` (the same array).
-    p, q : wp.vec3
-        Continuous voxel indices, clamped to the grid: the sample's and the gradient's.
     """
     i0 = lower_corner(p[0], vol.max_index[0])
     j0 = lower_corner(p[1], vol.max_index[1])

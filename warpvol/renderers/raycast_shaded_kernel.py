@@ -27,7 +27,7 @@ from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
                                   cell_walk_step)
 from ..kernels.optical_models import composite_model
-from ..kernels.gradient_volume import sample_packed_in
+from ..kernels.gradient_volume import sample_packed
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar, shading_gradient, world_to_index
 from ..kernels.shading import ShadingParams, half_vector, shade_half
 from .raycast_kernel import RayParams, ray_interval
@@ -210,7 +210,7 @@ def sample_with_gradient(vol: VolumeParams, gvol: wp.array(dtype=wp.vec4), p0: w
     vol : VolumeParams
         The field.
     gvol : wp.array(dtype=wp.vec4)
-        ``vol.gradients`` as a kernel argument (``gradient_volume.sample_packed_in``).
+        ``vol.gradients`` as a kernel argument (``gradient_volume.sample_packed``).
     p0, dp : wp.vec3
         The ray in index space.
     o, d : wp.vec3
@@ -224,7 +224,7 @@ def sample_with_gradient(vol: VolumeParams, gvol: wp.array(dtype=wp.vec4), p0: w
     """
     p = index_on_ray(vol, p0, dp, t)
     if packed != 0:
-        return sample_packed_in(vol, gvol, p, world_to_index(vol, o + t * d))
+        return sample_packed(vol, gvol, p, world_to_index(vol, o + t * d))
     sm = sample_scalar(vol, p, rp.interpolation)
     return wp.vec4(sm[0], sm[1], 0.0, 0.0)
 

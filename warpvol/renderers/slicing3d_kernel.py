@@ -55,7 +55,7 @@ marked for exact classification; a perspective view's table spans the lengths of
 import warp as wp
 
 from ..kernels.classification import (StepTableParams, TFParams, step_table_lookup_in,
-                                      step_table_lookup_stretched_in)
+                                      step_table_lookup_stretched)
 from ..kernels.compositing import composite_premultiplied
 from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_ABSORPTION
 from ..kernels.optical_models import visit_graded_sample, visit_sample, write_pixel
@@ -270,7 +270,7 @@ def classify_composite(tf: TFParams, st: StepTableParams, cells: wp.array(dtype=
     if st.size > 0 and sm[1] == 1.0 and k < vs.full_count:
         seg = wp.vec4(0.0, 0.0, 0.0, 0.0)
         if st.lengths > 1:
-            seg = step_table_lookup_stretched_in(st, cells, sm[0], tj, tfr)
+            seg = step_table_lookup_stretched(st, cells, sm[0], tj, tfr)
         else:
             seg = step_table_lookup_in(st, cells, sm[0])
         if seg[3] >= 0.0:  # else a cell marked for exact classification
@@ -318,7 +318,7 @@ def composite_solid(tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.
     if k < vs.full_count:
         seg = wp.vec4(0.0, 0.0, 0.0, 0.0)
         if st.lengths > 1:
-            seg = step_table_lookup_stretched_in(st, cells, s, tj, tfr)
+            seg = step_table_lookup_stretched(st, cells, s, tj, tfr)
         else:
             seg = step_table_lookup_in(st, cells, s)
         if seg[3] >= 0.0:  # else a cell marked for exact classification
