@@ -15,8 +15,9 @@ measured value and ``passed``. How each kind of row is measured:
   rises linearly from 0 at that minimum (to 0.6 at the maximum, viridis, per 0.05 world units), so
   half the cube is empty only because the TF is 0 there.
 - **First frames** (``first_size^3``, default 512): a process whose kernels are loaded renders a
-  volume it has not seen (a new :class:`~warpvol.Volume`, so no per-volume set-up is cached); the
-  ratio is that frame's time over the median of ``repeats`` warm frames of the same volume.
+  volume it has not seen (a new :class:`~warpvol.Volume`, so no per-volume set-up is cached), then
+  renders it once more warm; ``repeats`` such rounds, each with a new volume, and the ratio is the
+  median first frame over the median warm frame.
 - **TF change** (shear-warp): a frame with a transfer function not seen before (the bench TF with its
   opacity scaled by ``1 - 0.02 k``), over the median warm frame; ``repeats`` changes.
 - **Peak memory**: :func:`warpvol.studies.sweep.peak_memory` (tracemalloc's peak plus Warp's native
@@ -33,6 +34,7 @@ measured value and ``passed``. How each kind of row is measured:
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import statistics
@@ -195,12 +197,26 @@ def cli_render_seconds(repeats, *, args=(), env=None, variants=None):
 
 
 def _first_frame(vol, tf, cam, method, repeats, options):
-    """First-frame seconds of a new volume in a process whose kernels are loaded, over the warm median."""
-    fresh = Volume(vol.data, spacing=vol.spacing, origin=vol.origin, name=vol.name)  # nothing cached for it
-    first = float(render(fresh, tf, cam, method=method, **options).info["seconds"])
-    warm = [float(render(fresh, tf, cam, method=method, **options).info["seconds"]) for _ in range(repeats)]
-    return {"value": first / statistics.median(warm), "ratio_of_mins": first / min(warm),
-            "spread": [first / max(warm), first / min(warm)], "first_seconds": first, "warm": _stats(warm)}
+    """First-frame seconds of new volumes in a process whose kernels are loaded, over the warm median.
+
+    ``repeats`` rounds, each with a :class:`~warpvol.Volume` the process has not seen (nothing cached
+    for it): its first frame, then one warm frame of it. One first frame against a warm median moved
+    the ratio by +-0.3 on the shared machine (warm 512^3 frames ranged 0.86-1.34 s in one process), so
+    the row is the median first frame over the median warm frame; ``spread`` is the per-round range.
+    """
+    firsts, warm, per_round = [], [], []
+    for _ in range(max(1, repeats)):
+        fresh = Volume(vol.data, spacing=vol.spacing, origin=vol.origin, name=vol.name)  # nothing cached for it
+        first = float(render(fresh, tf, cam, method=method, **options).info["seconds"])
+        again = float(render(fresh, tf, cam, method=method, **options).info["seconds"])
+        del fresh  # its per-volume set-up (grids, classified stacks) goes before the next round's
+        gc.collect()
+        firsts.append(first)
+        warm.append(again)
+        per_round.append(first / again)
+    return {"value": statistics.median(firsts) / statistics.median(warm),
+            "ratio_of_mins": min(firsts) / min(warm), "spread": [min(per_round), max(per_round)],
+            "first_seconds": statistics.median(firsts), "first": _stats(firsts), "warm": _stats(warm)}
 
 
 def _peak_ratio(vol, tf, cam, method, options):
