@@ -54,13 +54,19 @@ The field comes as a kernel argument of its own (``field``, ``vol.field_flat``):
 contiguous array argument a compile-time element stride, where an array in a struct keeps its stride
 in memory (a multiply per load: eight per sample and eight per corner derivative). A solid volume's
 scatter takes ``g_s / m = g_s`` (``m`` is exactly 1), and ``voxel_adjoint`` returns the sample's
-``dL/dp`` as one vector from one return point. None of it changes a bit.
+``dL/dp`` as one vector from one return point. A solid trilinear volume with the camera's gradient
+reads each sample with ``sample_derivative.sample_solid_derivative``: the value and ``ds/dp`` from
+one load of the eight corners, read a segment ahead (``voxel_adjoint`` then only scatters), where
+the derivative used to load the eight corners a second time, after the scatter's stores. None of it
+changes a bit.
 """
 
 import warp as wp
 
 from ..kernels.classification import TFParams, extinction, opacity, tf_segment
-from ..kernels.constants import GRADIENT_CENTRAL, INFINITE_DISTANCE, INTERP_NEAREST, MODEL_ABSORPTION, MODEL_EMISSION
+from ..kernels.constants import (GRADIENT_CENTRAL, INFINITE_DISTANCE, INTERP_NEAREST, INTERP_TRILINEAR, MODEL_ABSORPTION,
+                                 MODEL_EMISSION)
+from ..kernels.sample_derivative import sample_solid_derivative
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.optical_models import composite_model
 from ..kernels.sampling import (VolumeParams, blend, gradient, index_on_ray, sample_corner, sample_scalar_in,
@@ -579,15 +585,31 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
     # Software pipelining: the next segment's sample is read before this one is worked on, so its
     # loads overlap this segment's adjoint (a segment of length 0 is read and not used)
     tm_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
-    sm_next = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm_first), rp.interpolation)
+    # Solid trilinear with the camera's gradient: the sample's derivative from the eight corners the
+    # sample reads (sample_derivative), not from a second load of them in voxel_adjoint
+    solid_derivative = camera_grad != 0 and rp.interpolation == INTERP_TRILINEAR and vol.has_invalid == 0
+    sm_next = wp.vec2(0.0, 0.0)
+    ds_next = wp.vec3(0.0, 0.0, 0.0)
+    if solid_derivative:
+        q_next = sample_solid_derivative(vol, field, index_on_ray(vol, p0, dp, tm_first))
+        sm_next = wp.vec2(q_next[0], 1.0)
+        ds_next = wp.vec3(q_next[1], q_next[2], q_next[3])
+    else:
+        sm_next = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm_first), rp.interpolation)
     while j <= j_last:
         a = wp.max(float(j) * h, t_in)
         e = wp.min(float(j + 1) * h, t_out)
         length = e - a
         sm = sm_next
+        ds = ds_next
         if j < j_last:
             tm_next = 0.5 * (wp.max(float(j + 1) * h, t_in) + wp.min(float(j + 2) * h, t_out))
-            sm_next = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm_next), rp.interpolation)
+            if solid_derivative:
+                q_next = sample_solid_derivative(vol, field, index_on_ray(vol, p0, dp, tm_next))
+                sm_next = wp.vec2(q_next[0], 1.0)
+                ds_next = wp.vec3(q_next[1], q_next[2], q_next[3])
+            else:
+                sm_next = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm_next), rp.interpolation)
         if length > 0.0:
             tm = 0.5 * (a + e)
             p = index_on_ray(vol, p0, dp, tm)
@@ -654,8 +676,16 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
                 # The voxels and the sample point get dL/ds = g_s and dL/dm = g_tau kappa length: where
                 # both are 0 (a sample where the TF's opacity and its slope are 0) that adds only zeros
                 g_m = g_tau * kappa * length
-                g_p = voxel_adjoint(vol, field, p, rp.interpolation, g_s, g_m, s, m,
-                                    camera_grad * int(g_s != 0.0 or g_m != 0.0), volume_grad * int(g_s != 0.0), g_vol)
+                g_p = wp.vec3(0.0, 0.0, 0.0)
+                if solid_derivative:
+                    # m = 1 exactly: dL/dp = (ds/dp) g_s, dm/dp = 0 (voxel_adjoint's solid branch)
+                    voxel_adjoint(vol, field, p, rp.interpolation, g_s, g_m, s, m, 0, volume_grad * int(g_s != 0.0),
+                                  g_vol)
+                    g_p = ds * g_s
+                else:
+                    g_p = voxel_adjoint(vol, field, p, rp.interpolation, g_s, g_m, s, m,
+                                        camera_grad * int(g_s != 0.0 or g_m != 0.0), volume_grad * int(g_s != 0.0),
+                                        g_vol)
                 if camera_grad != 0:
                     # A coordinate clamped to the grid does not move with the ray
                     q = p0 + tm * dp

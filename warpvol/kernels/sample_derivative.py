@@ -1,0 +1,66 @@
+"""A trilinear sample and its spatial derivative from one load of the cell's eight corners.
+
+With the corner values ``f_abc`` (``a, b, c`` the +1 steps in ``i, j, k``) and the fractions
+``(fx, fy, fz)`` of the sample in its cell, the trilinear interpolant is
+
+.. math:: s = \\mathrm{blend}(\\mathrm{blend}(c_{00}, c_{10}, f_y), \\mathrm{blend}(c_{01}, c_{11}, f_y), f_z),
+          \\quad c_{bc} = \\mathrm{blend}(f_{0bc}, f_{1bc}, f_x),
+
+and its derivative along ``i`` is the same blend in ``y`` and ``z`` of the four edge differences
+``f_{1bc} - f_{0bc}`` (likewise for ``j`` and ``k``). The adjoint of the ray caster needs both at
+every sample (the value to re-march the ray, the derivative to move the sample with the camera):
+reading the eight corners once for both saves the second load of eight, and lets the derivative
+be worked out while the sample is read ahead of its adjoint. The value is ``sampling.sample_solid``
+bit for bit, the derivative ``raycast_adjoint_kernel.voxel_adjoint``'s edge blends bit for bit.
+"""
+
+import warp as wp
+
+from .sampling import VolumeParams, blend, lower_corner
+
+
+@wp.func
+def sample_solid_derivative(vol: VolumeParams, f: wp.array(dtype=float), p: wp.vec3) -> wp.vec4:
+    """``(s, ds/di, ds/dj, ds/dk)`` of the trilinear sample at index ``p`` of a volume without invalid
+    voxels (``vol.has_invalid == 0``): ``s`` is ``sampling.sample_solid(vol, f, p)`` bit for bit.
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field and its placement; ``has_invalid == 0``.
+    f : wp.array(dtype=float)
+        ``vol.field_flat`` (a kernel argument of its own: a compile-time stride).
+    p : wp.vec3
+        Continuous voxel index ``(i, j, k)``, clamped to the grid.
+
+    Returns
+    -------
+    wp.vec4
+        The value and its derivative per voxel index (scalar units per voxel).
+    """
+    i0 = lower_corner(p[0], vol.max_index[0])
+    j0 = lower_corner(p[1], vol.max_index[1])
+    k0 = lower_corner(p[2], vol.max_index[2])
+    dj = wp.max(vol.row_stride, 1)  # the max()es are no-ops that drop Warp's negative-index wrap
+    dk = wp.max(vol.slice_stride, 1)
+    b = wp.max(k0 * dk + j0 * dj + i0, 0)
+    fx = p[0] - float(i0)
+    fy = p[1] - float(j0)
+    fz = p[2] - float(k0)
+    f000 = f[b]
+    f100 = f[b + 1]
+    f010 = f[b + dj]
+    f110 = f[b + dj + 1]
+    f001 = f[b + dk]
+    f101 = f[b + dk + 1]
+    f011 = f[b + dk + dj]
+    f111 = f[b + dk + dj + 1]
+    c00 = blend(f000, f100, fx)
+    c10 = blend(f010, f110, fx)
+    c01 = blend(f001, f101, fx)
+    c11 = blend(f011, f111, fx)
+    s = blend(blend(c00, c10, fy), blend(c01, c11, fy), fz)
+    return wp.vec4(s,
+                   blend(blend(f100 - f000, f110 - f010, fy), blend(f101 - f001, f111 - f011, fy), fz),
+                   blend(blend(f010 - f000, f110 - f100, fx), blend(f011 - f001, f111 - f101, fx), fz),
+                   blend(blend(f001 - f000, f101 - f100, fx), blend(f011 - f010, f111 - f110, fx), fy))
