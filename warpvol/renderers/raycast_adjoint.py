@@ -14,7 +14,7 @@ The adjoint kernel (``raycast_adjoint_kernel``, the formulas there; Weiss & West
 kernel's segment grid, sampling and classification ``@wp.func``s, so memory is O(pixels + parameters).
 Pixels are cast in tiles of ``RAY_BLOCK`` rows; tile ``t`` adds into partial buffer ``t % P``
 (``P`` from :func:`partial_count`: 4, down to 2 above 12.6 M voxels; 3 for 256^3),
-whose tiles one thread runs in order, and the buffers are reduced in a fixed order: the gradients
+whose tiles one launch casts in order, and the buffers are reduced in a fixed order: the gradients
 are bit-identical for any ``threads`` (the volume buffers are calloc'd numpy arrays the kernel adds
 to in place: no memset pass, untouched pages cost nothing). The camera's share is per pixel ``dL/d``
 ray origin and direction, chained to the eye by the Jacobian of :meth:`Camera.rays`: three sums over
@@ -236,12 +236,11 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
               wp.array(g, dtype=float, device=device, copy=False)) for g in vol_parts]
     _device.load_module(_k.raycast_adjoint_kernel.module, device)
 
-    def run(b):
+    def run(b):  # one launch casts buffer b's bands in turn (a CPU launch runs its threads in order)
         g_tf, g_pos, g_vol = parts[b]
-        for off in offsets[b::count]:
-            wp.launch(_k.raycast_adjoint_kernel, dim=min(tile, H * W - off),
-                      inputs=[cp, vp, tfp, sp, rp, off, H, block, vp.field_flat, image, w, camera_grad, int(volume),
-                              g_tf, g_pos, g_vol, g_origin, g_dir, g_light], device=device)
+        wp.launch(_k.raycast_adjoint_kernel, dim=sum(min(tile, H * W - off) for off in offsets[b::count]),
+                  inputs=[cp, vp, tfp, sp, rp, b, count, H, block, vp.field_flat, image, w, camera_grad, int(volume),
+                          g_tf, g_pos, g_vol, g_origin, g_dir, g_light], device=device)
 
     if threads <= 1 or count == 1:
         for b in range(count):

@@ -496,7 +496,7 @@ def box_face_axes(o: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2i:
 
 
 @wp.kernel
-def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, sh: ShadingParams, rp: RayParams, ray_offset: int, row_count: int, block: int,
+def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, sh: ShadingParams, rp: RayParams, band_first: int, band_stride: int, row_count: int, block: int,
                            field: wp.array(dtype=float), image: wp.array(dtype=wp.vec4),
                            weights: wp.array(dtype=wp.vec4), camera_grad: int,
                            volume_grad: int, g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float),
@@ -516,8 +516,10 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
         Blinn-Phong shading (``sh.enabled``), as in the forward pass.
     rp : RayParams
         The forward pass's settings (``model``, ``interpolation``, ``step``, ``termination``).
-    ray_offset : int
-        The tile's first ray in the visiting order (``geometry.pixel_in_blocks``).
+    band_first, band_stride : int
+        The launch's bands of ``block`` rows: thread ``t`` casts ray ``t mod (block W)`` of band
+        ``band_first + band_stride floor(t / (block W))`` in the visiting order
+        (``geometry.pixel_in_blocks``): one launch casts a partial buffer's bands in turn.
     row_count : int
         The image height.
     block : int
@@ -543,7 +545,10 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
     g_light : wp.array(dtype=wp.vec3)
         Per pixel ``dL/d`` the unit vector toward the light (written; shaded, ``camera_grad`` only).
     """
-    pixel = pixel_in_blocks(wp.tid() + ray_offset, 0, row_count, cam.width, block)
+    band_rays = block * cam.width
+    k = wp.tid() // band_rays
+    pixel = pixel_in_blocks((band_first + band_stride * k) * band_rays + wp.tid() - k * band_rays, 0, row_count,
+                            cam.width, block)
     row = pixel[0]
     col = pixel[1]
     tid = row * cam.width + col
@@ -590,29 +595,32 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
     solid_derivative = camera_grad != 0 and rp.interpolation == INTERP_TRILINEAR and vol.has_invalid == 0
     sm_next = wp.vec2(0.0, 0.0)
     ds_next = wp.vec3(0.0, 0.0, 0.0)
+    tm_next = tm_first
+    p_next = index_on_ray(vol, p0, dp, tm_first)  # kept with the sample for its scatter
     if solid_derivative:
-        q_next = sample_solid_derivative(vol, field, index_on_ray(vol, p0, dp, tm_first))
+        q_next = sample_solid_derivative(vol, field, p_next)
         sm_next = wp.vec2(q_next[0], 1.0)
         ds_next = wp.vec3(q_next[1], q_next[2], q_next[3])
     else:
-        sm_next = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm_first), rp.interpolation)
+        sm_next = sample_scalar_in(vol, field, p_next, rp.interpolation)
     while j <= j_last:
         a = wp.max(float(j) * h, t_in)
         e = wp.min(float(j + 1) * h, t_out)
         length = e - a
         sm = sm_next
         ds = ds_next
+        tm = tm_next  # 0.5 (a + e), as the sample was read
+        p = p_next
         if j < j_last:
             tm_next = 0.5 * (wp.max(float(j + 1) * h, t_in) + wp.min(float(j + 2) * h, t_out))
+            p_next = index_on_ray(vol, p0, dp, tm_next)
             if solid_derivative:
-                q_next = sample_solid_derivative(vol, field, index_on_ray(vol, p0, dp, tm_next))
+                q_next = sample_solid_derivative(vol, field, p_next)
                 sm_next = wp.vec2(q_next[0], 1.0)
                 ds_next = wp.vec3(q_next[1], q_next[2], q_next[3])
             else:
-                sm_next = sample_scalar_in(vol, field, index_on_ray(vol, p0, dp, tm_next), rp.interpolation)
+                sm_next = sample_scalar_in(vol, field, p_next, rp.interpolation)
         if length > 0.0:
-            tm = 0.5 * (a + e)
-            p = index_on_ray(vol, p0, dp, tm)
             s = sm[0]
             m = sm[1]
             if m > 0.0:
