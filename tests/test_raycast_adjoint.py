@@ -222,8 +222,9 @@ def test_transparent_piece_gradients_match_finite_differences(monkeypatch):
             assert np.array_equal(a, b)
 
 
-def test_threads_give_bit_identical_gradients():
-    data, points, spacing, origin = _scene(nan=True)
+@pytest.mark.parametrize("nan", [True, False])  # solid: the sample's derivative from its own eight corners
+def test_threads_give_bit_identical_gradients(nan):
+    data, points, spacing, origin = _scene(nan=nan)
     vol = wv.Volume(data, spacing=spacing, origin=origin)
     tf = wv.TransferFunction(points)
     cam = wv.Camera.orbit(vol, azimuth=20, elevation=40, width=24, height=20)  # three tiles of 8 rows
