@@ -267,7 +267,45 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                 aa2 = 2.0 * aa
                 x0 = 0.5 - px
                 row = ra
-                while row <= rb:
+                if stepped:
+                    # A narrow footprint (no spans): every row spans [ca, cb], |v|^2 by forward differences
+                    # along it (a quadratic in the column). The next row's start values are computed before
+                    # this row's pixels: the same arithmetic, but not behind the pixel loop's exit branch.
+                    n_px = cb - ca + 1
+                    evals += n_px * (rb - ra + 1)
+                    off = ap * (float(ca) + x0)
+                    v0 = (m0 + bp * (float(row) + 0.5 - py)) + off
+                    dsq_next = wp.dot(v0, v0)
+                    d1_next = 2.0 * wp.dot(v0, ap) + aa
+                    n_bound = 19.0 * float(n_px) + 22.0
+                    while row <= rb:
+                        reach = touched[row]
+                        touched[row] = wp.vec2i(wp.min(reach[0], ca), wp.max(reach[1], cb))
+                        dsq = dsq_next
+                        d1 = d1_next
+                        dsq0 = dsq
+                        v0 = (m0 + bp * (float(row + 1) + 0.5 - py)) + off
+                        dsq_next = wp.dot(v0, v0)
+                        d1_next = 2.0 * wp.dot(v0, ap) + aa
+                        pix = wp.max(row * W + ca, 0)  # >= 0 anyway; lets the compiler drop the index wrap
+                        pix_end = pix + n_px
+                        while pix < pix_end:
+                            rs = ray_scales[pix]
+                            u = dsq * rs[0]
+                            if u < u_max:
+                                x = u * radial_scale
+                                i = wp.max(int(x), 0)  # as pix
+                                pair = pairs[i]
+                                f = x - float(i)
+                                length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
+                                sheet[pix] = sheet[pix] + length * weighted
+                            dsq = dsq + d1
+                            d1 = d1 + aa2
+                            pix += 1
+                        # difference_error_bound over eps max 1/|n|^2: (19 n + 22) max(|v_0|^2, |v_n|^2)
+                        u_bound = wp.max(u_bound, n_bound * wp.max(dsq0, dsq))
+                        row += 1
+                while row <= rb:  # the per-pixel u (wide footprints on their spans, or differences off)
                     c_lo = ca
                     c_hi = cb
                     if spans:
@@ -280,44 +318,22 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                         row_pix = row * W
                         v_row = m0 + bp * (float(row) + 0.5 - py)
                         evals += c_hi - c_lo + 1
-                        pix = row_pix + c_lo
+                        pix = wp.max(row_pix + c_lo, 0)  # as above
                         pix_end = row_pix + c_hi
                         fcol = float(c_lo)  # float(col), exact
-                        if stepped:
-                            # |v|^2 by forward differences along the row (a quadratic in the column)
-                            v0 = v_row + ap * (fcol + x0)
-                            dsq = wp.dot(v0, v0)
-                            dsq0 = dsq
-                            d1 = 2.0 * wp.dot(v0, ap) + aa
-                            while pix <= pix_end:
-                                rs = ray_scales[pix]
-                                u = dsq * rs[0]
-                                if u < u_max:
-                                    x = u * radial_scale
-                                    i = int(x)
-                                    pair = pairs[i]
-                                    f = x - float(i)
-                                    length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
-                                    sheet[pix] = sheet[pix] + length * weighted
-                                dsq = dsq + d1
-                                d1 = d1 + aa2
-                                pix += 1
-                            # difference_error_bound over eps max 1/|n|^2: (19 n + 22) max(|v_0|^2, |v_n|^2)
-                            u_bound = wp.max(u_bound, (19.0 * float(c_hi - c_lo + 1) + 22.0) * wp.max(dsq0, dsq))
-                        else:
-                            while pix <= pix_end:
-                                v = v_row + ap * (fcol + x0)
-                                rs = ray_scales[pix]
-                                u = wp.dot(v, v) * rs[0]
-                                if u < u_max:
-                                    x = u * radial_scale
-                                    i = int(x)
-                                    pair = pairs[i]
-                                    f = x - float(i)
-                                    length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
-                                    sheet[pix] = sheet[pix] + length * weighted
-                                pix += 1
-                                fcol += 1.0
+                        while pix <= pix_end:
+                            v = v_row + ap * (fcol + x0)
+                            rs = ray_scales[pix]
+                            u = wp.dot(v, v) * rs[0]
+                            if u < u_max:
+                                x = u * radial_scale
+                                i = wp.max(int(x), 0)
+                                pair = pairs[i]
+                                f = x - float(i)
+                                length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
+                                sheet[pix] = sheet[pix] + length * weighted
+                            pix += 1
+                            fcol += 1.0
                     row += 1
         # Composite the sheet buffer of this band
         for row in range(r0, r1 + 1):
