@@ -568,7 +568,7 @@ def render_splatting(vol, tf, cam, **opt):
         tiles = _parallel.launch_tiles(
             wp, _sum_kernel.splat_sum_kernel, bands,
             lambda off: [sp, packed, run_start, pairs, runs, ray_scales, u_max, int(FORWARD_DIFFERENCES), rs_max, off,
-                         sheet, touched, rgba, splats, footprints, evaluations, u_bounds],
+                         sheet, rgba, splats, footprints, evaluations, u_bounds],
             device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     else:
         tiles = _parallel.launch_tiles(

@@ -142,7 +142,7 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                      pairs: wp.array(dtype=wp.vec2), runs: wp.array2d(dtype=wp.vec2i),
                      ray_scales: wp.array(dtype=wp.vec2), u_max: float, differences: int, rs_max: float,
                      band_offset: int,
-                     sheet: wp.array(dtype=wp.vec4), touched: wp.array(dtype=wp.vec2i),
+                     sheet: wp.array(dtype=wp.vec4),
                      out_rgba: wp.array(dtype=wp.vec4),
                      splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int),
                      u_bounds: wp.array(dtype=float)):
@@ -173,8 +173,6 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
         The tile's first band (``sp.band`` rows each).
     sheet : wp.array(dtype=wp.vec4)
         ``H * W`` sheet-buffer scratch.
-    touched : wp.array(dtype=wp.vec2i)
-        ``H`` scratch: per image row the columns the current sheet's footprints reached.
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels.
     splats, footprints, evaluations : wp.array(dtype=int)
@@ -190,8 +188,7 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
     for pix in range(r0 * W, (r1 + 1) * W):
         out_rgba[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
         sheet[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    for row in range(r0, r1 + 1):
-        touched[row] = wp.vec2i(W, -1)
+    box = wp.vec4i(sp.height, -1, W, -1)  # the current sheet's footprints: first, last row and column
     count = int(0)  # footprints thrown onto this band
     thrown = int(0)  # voxels, each counted in one band only
     clipping = sp.clip.count > 0 or sp.clip.cropped != 0
@@ -278,9 +275,8 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                     dsq_next = wp.dot(v0, v0)
                     d1_next = 2.0 * wp.dot(v0, ap) + aa
                     n_bound = 19.0 * float(n_px) + 22.0
+                    box = wp.vec4i(wp.min(box[0], ra), wp.max(box[1], rb), wp.min(box[2], ca), wp.max(box[3], cb))
                     while row <= rb:
-                        reach = touched[row]
-                        touched[row] = wp.vec2i(wp.min(reach[0], ca), wp.max(reach[1], cb))
                         dsq = dsq_next
                         d1 = d1_next
                         dsq0 = dsq
@@ -313,8 +309,8 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                         c_lo = span[0]
                         c_hi = span[1]
                     if c_lo <= c_hi:
-                        reach = touched[row]
-                        touched[row] = wp.vec2i(wp.min(reach[0], c_lo), wp.max(reach[1], c_hi))
+                        box = wp.vec4i(wp.min(box[0], row), wp.max(box[1], row), wp.min(box[2], c_lo),
+                                       wp.max(box[3], c_hi))
                         row_pix = row * W
                         v_row = m0 + bp * (float(row) + 0.5 - py)
                         evals += c_hi - c_lo + 1
@@ -335,19 +331,16 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                             pix += 1
                             fcol += 1.0
                     row += 1
-        # Composite the sheet buffer of this band
-        for row in range(r0, r1 + 1):
-            reach = touched[row]
-            if reach[0] > reach[1]:
-                continue
-            touched[row] = wp.vec2i(W, -1)
-            for col in range(reach[0], reach[1] + 1):
+        # Composite the sheet buffer of this band over the box its footprints reached (rows, columns)
+        for row in range(box[0], box[1] + 1):
+            for col in range(box[2], box[3] + 1):
                 pix = row * W + col
                 buf = sheet[pix]
                 if buf[3] > 0.0:
                     color = wp.vec3(buf[0], buf[1], buf[2]) / buf[3]
                     out_rgba[pix] = composite_model(out_rgba[pix], color, opacity(buf[3]), sp.model, sp.front_to_back)
                 sheet[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        box = wp.vec4i(sp.height, -1, W, -1)
     splats[band] = thrown
     footprints[band] = count
     evaluations[band] = evals
