@@ -57,6 +57,9 @@ round 0.87-1.00; 0.82 at 128^3 -> 256^2, of 9, 0.72-1.19; 0.92 at 64^3 -> 128^2,
 interleaved in one process (median of 5, load 9-13 on 2 cores), this kernel and the 32-row bands
 together: 256^3 -> 512^2 2.29 -> 1.83 (of the minima 2.35 -> 1.81; splatting 7.25 -> 5.85 s),
 128^3 -> 256^2 2.04 / 1.88 -> 1.59 / 1.71 (two runs each).
+Same bits, fewer instructions since (:mod:`.splatting_sum_kernel`: index clamps that drop Warp's
+negative-index wrap, a row loop of its own for narrow footprints, the sheet composited over its
+footprints' box): single-thread CPU new / old 0.79 at 256^3 -> 512^2 (median of 5, minima 0.88).
 
 Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
 between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two

@@ -13,14 +13,29 @@ runs with fewer live values:
   ``(g_i, g_{i+1})`` (:func:`radial_pairs`: one load instead of two), added to the sheet as
   ``sheet += (g / |q|) (w kappa c, w kappa)``;
 - ``while`` loops over the footprint's rows and columns (Warp's ``range`` also tests the step's sign
-  on every iteration).
+  on every iteration);
+- pixel and table indices taken as ``max(i, 0)`` (they are never negative): Warp's ``a[i]`` wraps a
+  negative ``i`` (``i += shape``, four instructions a load); with the ``max`` the compiler drops the
+  wrap and walks a footprint row by pointer increments instead of an index multiply;
+- narrow footprints (the forward-difference rows below) in a loop of their own: every row spans the
+  box's columns, and the next row's start values ``(|v_0|^2, d_0)`` are computed before this row's
+  pixels (the same arithmetic, so the same bits), off the path that a mispredicted exit of the pixel
+  loop throws away;
+- the sheet composited over the box (first and last row and column) that the band's footprints
+  reached in this sheet, not over per-row ranges updated on every footprint row (a pixel no footprint
+  reached holds 0 and composites nothing).
 
-Where the time goes (single thread, 128^3 bench scene at 256^2, 25.2 M footprint evaluations of
-which 75 % fall inside the kernel, 1.22 M footprint pieces): the per-voxel set-up and traversal
-about a fifth, the sheet compositing under a tenth, the rest the pixel loop, where the lookup and
-the sheet update of an inside pixel cost about as much as ``u``. Tried without a measurable gain:
+Where the time goes (single thread, 128^3 bench scene at 256^2: 25.2 M footprint evaluations, 70 %
+inside the kernel; 1.22 M footprint pieces of 4.3 rows of 4.8 pixels; 1.39 M voxel visits, 4 %
+transparent, 8 % culled by the band), measured before the three changes above by removing parts:
+about half the pixel loop (18 cycles an evaluation), a quarter the rows' set-up (44 cycles a row), a
+fifth the voxel traversal, projection and box, under 5 % the compositing. Single-thread CPU time
+new / old, interleaved in one process at load 7-9 on 2 cores: 0.88 at 128^3 -> 256^2 (median of 13,
+minima 0.86), 0.79 at 256^3 -> 512^2 (median of 5, minima 0.88). Tried without a measurable gain:
 four pixels per step in ``vec4`` lanes (LLVM scalarised them again), a branch-free loop (the outside
-pixels then pay the lookup), exact row spans for narrow footprints (``splatting.SPAN_MIN_WIDTH``).
+pixels then pay the lookup; with the changes above 1.15 x slower), exact row spans for narrow
+footprints (``splatting.SPAN_MIN_WIDTH``), the next voxel's projection and box computed before the
+current footprint, 64-row bands (``splatting.BAND_ROWS``: 1.06 pieces a voxel instead of 1.12).
 
 Forward differences (``splatting.FORWARD_DIFFERENCES``, on by default). Along a footprint row the
 vector ``v_k = v_0 + k a`` (``a = ap``, one pixel) is affine in the column, so ``D_k = |v_k|^2`` is a
