@@ -59,7 +59,10 @@ together: 256^3 -> 512^2 2.29 -> 1.83 (of the minima 2.35 -> 1.81; splatting 7.2
 128^3 -> 256^2 2.04 / 1.88 -> 1.59 / 1.71 (two runs each).
 Same bits, fewer instructions since (:mod:`.splatting_sum_kernel`: index clamps that drop Warp's
 negative-index wrap, a row loop of its own for narrow footprints, the sheet composited over its
-footprints' box): single-thread CPU new / old 0.79 at 256^3 -> 512^2 (median of 5, minima 0.88).
+footprints' box): single-thread CPU new / old 0.79 at 256^3 -> 512^2 (median of 5, minima 0.88);
+splatting / VTK ``fixed_point`` at 2 threads, wall seconds, old and new kernel and VTK interleaved in
+one process (median of 7, load 8-15 on 2 cores) 4.38 -> 3.47 (of the minima 4.77 -> 3.84; new / old
+0.79, per round 0.71-0.83).
 
 Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
 between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two

@@ -31,7 +31,8 @@ transparent, 8 % culled by the band), measured before the three changes above by
 about half the pixel loop (18 cycles an evaluation), a quarter the rows' set-up (44 cycles a row), a
 fifth the voxel traversal, projection and box, under 5 % the compositing. Single-thread CPU time
 new / old, interleaved in one process at load 7-9 on 2 cores: 0.88 at 128^3 -> 256^2 (median of 13,
-minima 0.86), 0.79 at 256^3 -> 512^2 (median of 5, minima 0.88). Tried without a measurable gain:
+minima 0.86), 0.79 at 256^3 -> 512^2 (median of 5, minima 0.88); at 2 threads, wall, 0.79 at 256^3 ->
+512^2 (median of 7, per round 0.71-0.83; ``splatting`` module docstring). Tried without a measurable gain:
 four pixels per step in ``vec4`` lanes (LLVM scalarised them again), a branch-free loop (the outside
 pixels then pay the lookup; with the changes above 1.15 x slower), exact row spans for narrow
 footprints (``splatting.SPAN_MIN_WIDTH``), the next voxel's projection and box computed before the
