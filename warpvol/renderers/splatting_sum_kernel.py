@@ -13,14 +13,30 @@ runs with fewer live values:
   ``(g_i, g_{i+1})`` (:func:`radial_pairs`: one load instead of two), added to the sheet as
   ``sheet += (g / |q|) (w kappa c, w kappa)``;
 - ``while`` loops over the footprint's rows and columns (Warp's ``range`` also tests the step's sign
-  on every iteration).
+  on every iteration);
+- pixel and table indices taken as ``max(i, 0)`` (they are never negative): Warp's ``a[i]`` wraps a
+  negative ``i`` (``i += shape``, four instructions a load); with the ``max`` the compiler drops the
+  wrap and walks a footprint row by pointer increments instead of an index multiply;
+- narrow footprints (the forward-difference rows below) in a loop of their own: every row spans the
+  box's columns, and the next row's start values ``(|v_0|^2, d_0)`` are computed before this row's
+  pixels (the same arithmetic, so the same bits), off the path that a mispredicted exit of the pixel
+  loop throws away;
+- the sheet composited over the box (first and last row and column) that the band's footprints
+  reached in this sheet, not over per-row ranges updated on every footprint row (a pixel no footprint
+  reached holds 0 and composites nothing).
 
-Where the time goes (single thread, 128^3 bench scene at 256^2, 25.2 M footprint evaluations of
-which 75 % fall inside the kernel, 1.22 M footprint pieces): the per-voxel set-up and traversal
-about a fifth, the sheet compositing under a tenth, the rest the pixel loop, where the lookup and
-the sheet update of an inside pixel cost about as much as ``u``. Tried without a measurable gain:
+Where the time goes (single thread, 128^3 bench scene at 256^2: 25.2 M footprint evaluations, 70 %
+inside the kernel; 1.22 M footprint pieces of 4.3 rows of 4.8 pixels; 1.39 M voxel visits, 4 %
+transparent, 8 % culled by the band), measured before the three changes above by removing parts:
+about half the pixel loop (18 cycles an evaluation), a quarter the rows' set-up (44 cycles a row), a
+fifth the voxel traversal, projection and box, under 5 % the compositing. Single-thread CPU time
+new / old, interleaved in one process at load 7-9 on 2 cores: 0.88 at 128^3 -> 256^2 (median of 13,
+minima 0.86), 0.79 at 256^3 -> 512^2 (median of 5, minima 0.88); at 2 threads, wall, 0.79 at 256^3 ->
+512^2 (median of 7, per round 0.71-0.83; ``splatting`` module docstring). Tried without a measurable gain:
 four pixels per step in ``vec4`` lanes (LLVM scalarised them again), a branch-free loop (the outside
-pixels then pay the lookup), exact row spans for narrow footprints (``splatting.SPAN_MIN_WIDTH``).
+pixels then pay the lookup; with the changes above 1.15 x slower), exact row spans for narrow
+footprints (``splatting.SPAN_MIN_WIDTH``), the next voxel's projection and box computed before the
+current footprint, 64-row bands (``splatting.BAND_ROWS``: 1.06 pieces a voxel instead of 1.12).
 
 Forward differences (``splatting.FORWARD_DIFFERENCES``, on by default). Along a footprint row the
 vector ``v_k = v_0 + k a`` (``a = ap``, one pixel) is affine in the column, so ``D_k = |v_k|^2`` is a
@@ -142,7 +158,7 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                      pairs: wp.array(dtype=wp.vec2), runs: wp.array2d(dtype=wp.vec2i),
                      ray_scales: wp.array(dtype=wp.vec2), u_max: float, differences: int, rs_max: float,
                      band_offset: int,
-                     sheet: wp.array(dtype=wp.vec4), touched: wp.array(dtype=wp.vec2i),
+                     sheet: wp.array(dtype=wp.vec4),
                      out_rgba: wp.array(dtype=wp.vec4),
                      splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int),
                      u_bounds: wp.array(dtype=float)):
@@ -173,8 +189,6 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
         The tile's first band (``sp.band`` rows each).
     sheet : wp.array(dtype=wp.vec4)
         ``H * W`` sheet-buffer scratch.
-    touched : wp.array(dtype=wp.vec2i)
-        ``H`` scratch: per image row the columns the current sheet's footprints reached.
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels.
     splats, footprints, evaluations : wp.array(dtype=int)
@@ -190,8 +204,7 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
     for pix in range(r0 * W, (r1 + 1) * W):
         out_rgba[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
         sheet[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    for row in range(r0, r1 + 1):
-        touched[row] = wp.vec2i(W, -1)
+    box = wp.vec4i(sp.height, -1, W, -1)  # the current sheet's footprints: first, last row and column
     count = int(0)  # footprints thrown onto this band
     thrown = int(0)  # voxels, each counted in one band only
     clipping = sp.clip.count > 0 or sp.clip.cropped != 0
@@ -267,7 +280,44 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                 aa2 = 2.0 * aa
                 x0 = 0.5 - px
                 row = ra
-                while row <= rb:
+                if stepped:
+                    # A narrow footprint (no spans): every row spans [ca, cb], |v|^2 by forward differences
+                    # along it (a quadratic in the column). The next row's start values are computed before
+                    # this row's pixels: the same arithmetic, but not behind the pixel loop's exit branch.
+                    n_px = cb - ca + 1
+                    evals += n_px * (rb - ra + 1)
+                    off = ap * (float(ca) + x0)
+                    v0 = (m0 + bp * (float(row) + 0.5 - py)) + off
+                    dsq_next = wp.dot(v0, v0)
+                    d1_next = 2.0 * wp.dot(v0, ap) + aa
+                    n_bound = 19.0 * float(n_px) + 22.0
+                    box = wp.vec4i(wp.min(box[0], ra), wp.max(box[1], rb), wp.min(box[2], ca), wp.max(box[3], cb))
+                    while row <= rb:
+                        dsq = dsq_next
+                        d1 = d1_next
+                        dsq0 = dsq
+                        v0 = (m0 + bp * (float(row + 1) + 0.5 - py)) + off
+                        dsq_next = wp.dot(v0, v0)
+                        d1_next = 2.0 * wp.dot(v0, ap) + aa
+                        pix = wp.max(row * W + ca, 0)  # >= 0 anyway; lets the compiler drop the index wrap
+                        pix_end = pix + n_px
+                        while pix < pix_end:
+                            rs = ray_scales[pix]
+                            u = dsq * rs[0]
+                            if u < u_max:
+                                x = u * radial_scale
+                                i = wp.max(int(x), 0)  # as pix
+                                pair = pairs[i]
+                                f = x - float(i)
+                                length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
+                                sheet[pix] = sheet[pix] + length * weighted
+                            dsq = dsq + d1
+                            d1 = d1 + aa2
+                            pix += 1
+                        # difference_error_bound over eps max 1/|n|^2: (19 n + 22) max(|v_0|^2, |v_n|^2)
+                        u_bound = wp.max(u_bound, n_bound * wp.max(dsq0, dsq))
+                        row += 1
+                while row <= rb:  # the per-pixel u (wide footprints on their spans, or differences off)
                     c_lo = ca
                     c_hi = cb
                     if spans:
@@ -275,63 +325,38 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                         c_lo = span[0]
                         c_hi = span[1]
                     if c_lo <= c_hi:
-                        reach = touched[row]
-                        touched[row] = wp.vec2i(wp.min(reach[0], c_lo), wp.max(reach[1], c_hi))
+                        box = wp.vec4i(wp.min(box[0], row), wp.max(box[1], row), wp.min(box[2], c_lo),
+                                       wp.max(box[3], c_hi))
                         row_pix = row * W
                         v_row = m0 + bp * (float(row) + 0.5 - py)
                         evals += c_hi - c_lo + 1
-                        pix = row_pix + c_lo
+                        pix = wp.max(row_pix + c_lo, 0)  # as above
                         pix_end = row_pix + c_hi
                         fcol = float(c_lo)  # float(col), exact
-                        if stepped:
-                            # |v|^2 by forward differences along the row (a quadratic in the column)
-                            v0 = v_row + ap * (fcol + x0)
-                            dsq = wp.dot(v0, v0)
-                            dsq0 = dsq
-                            d1 = 2.0 * wp.dot(v0, ap) + aa
-                            while pix <= pix_end:
-                                rs = ray_scales[pix]
-                                u = dsq * rs[0]
-                                if u < u_max:
-                                    x = u * radial_scale
-                                    i = int(x)
-                                    pair = pairs[i]
-                                    f = x - float(i)
-                                    length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
-                                    sheet[pix] = sheet[pix] + length * weighted
-                                dsq = dsq + d1
-                                d1 = d1 + aa2
-                                pix += 1
-                            # difference_error_bound over eps max 1/|n|^2: (19 n + 22) max(|v_0|^2, |v_n|^2)
-                            u_bound = wp.max(u_bound, (19.0 * float(c_hi - c_lo + 1) + 22.0) * wp.max(dsq0, dsq))
-                        else:
-                            while pix <= pix_end:
-                                v = v_row + ap * (fcol + x0)
-                                rs = ray_scales[pix]
-                                u = wp.dot(v, v) * rs[0]
-                                if u < u_max:
-                                    x = u * radial_scale
-                                    i = int(x)
-                                    pair = pairs[i]
-                                    f = x - float(i)
-                                    length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
-                                    sheet[pix] = sheet[pix] + length * weighted
-                                pix += 1
-                                fcol += 1.0
+                        while pix <= pix_end:
+                            v = v_row + ap * (fcol + x0)
+                            rs = ray_scales[pix]
+                            u = wp.dot(v, v) * rs[0]
+                            if u < u_max:
+                                x = u * radial_scale
+                                i = wp.max(int(x), 0)
+                                pair = pairs[i]
+                                f = x - float(i)
+                                length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
+                                sheet[pix] = sheet[pix] + length * weighted
+                            pix += 1
+                            fcol += 1.0
                     row += 1
-        # Composite the sheet buffer of this band
-        for row in range(r0, r1 + 1):
-            reach = touched[row]
-            if reach[0] > reach[1]:
-                continue
-            touched[row] = wp.vec2i(W, -1)
-            for col in range(reach[0], reach[1] + 1):
+        # Composite the sheet buffer of this band over the box its footprints reached (rows, columns)
+        for row in range(box[0], box[1] + 1):
+            for col in range(box[2], box[3] + 1):
                 pix = row * W + col
                 buf = sheet[pix]
                 if buf[3] > 0.0:
                     color = wp.vec3(buf[0], buf[1], buf[2]) / buf[3]
                     out_rgba[pix] = composite_model(out_rgba[pix], color, opacity(buf[3]), sp.model, sp.front_to_back)
                 sheet[pix] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        box = wp.vec4i(sp.height, -1, W, -1)
     splats[band] = thrown
     footprints[band] = count
     evaluations[band] = evals
