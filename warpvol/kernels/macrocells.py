@@ -340,3 +340,102 @@ def cell_walk_step(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, exits: w
                     wp.where(x_first, inv_direction[0], wp.where(y_first, inv_direction[1], inv_direction[2])), 1)
     e = wp.vec3(wp.where(x_first, t, exits[0]), wp.where(y_first, t, exits[1]), wp.where(z_first, t, exits[2]))
     return n, e, min_finite(e[0], min_finite(e[1], e[2])), mc.empty_flat[cell_index(mc, n)] != wp.uint8(0)
+
+
+@wp.func
+def cube_axis_cell(mc: MacroCellParams, vol_max_index: float, c: int, q: int, step: int, origin: float,
+                   direction: float, inv_direction: float, t: float, crossed_ties: int) -> int:
+    """Along one axis, the cell a forward walk from cell ``c`` is in when it crosses a face at ``t``
+    of another axis: the first of ``c, c + step, ..., q`` whose exit (``cell_face_t``) is past ``t``
+    (``>= t``; ``> t`` with ``crossed_ties``, an axis the walk crosses first on a tie). A guess from
+    the ray point at ``t``, corrected by the exits themselves, so the cell is the walk's bit for bit.
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid.
+    vol_max_index : float
+        The last voxel index along this axis.
+    c, q : int
+        The walk's cell along this axis and the last one it can reach (``step`` apart a whole number
+        of times; the exit of ``q`` is not before ``t``).
+    step : int
+        The walk's step along this axis (+1 or -1; 0: parallel, ``c`` is returned).
+    origin, direction, inv_direction : float
+        The ray's origin, direction and ``inverse_direction`` along this axis, in voxel-index space.
+    t : float
+        The crossing.
+    crossed_ties : int
+        Nonzero: an exit equal to ``t`` counts as crossed.
+    """
+    if step == 0:
+        return c
+    lo = wp.min(c, q)
+    hi = wp.max(c, q)
+    x = wp.max(origin + t * direction, 0.0)
+    g = wp.min(wp.max(int(float(int(x)) * mc.inv_size), lo), hi)  # a guess: the walk's cell is within one of it
+    while g != q:
+        e = cell_face_t(mc, g, vol_max_index, origin, inv_direction, 1)
+        if e > t or (e == t and crossed_ties == 0):
+            break
+        g += step
+    while g != c:
+        e = cell_face_t(mc, g - step, vol_max_index, origin, inv_direction, 1)
+        if e < t or (e == t and crossed_ties != 0):
+            break
+        g -= step
+    return g
+
+
+@wp.func
+def cell_cube_last(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, radius: int, step: wp.vec3i,
+                   origin: wp.vec3, direction: wp.vec3, inv_direction: wp.vec3):
+    """Jump a forward walk across the cube of cells within ``radius`` of cell ``c`` (Chebyshev distance,
+    clipped to the grid): ``(cell, its exits, its exit t)`` of the last cube cell the walk visits, the
+    state ``cell_walk_step`` would reach there one face at a time (its next step leaves the cube).
+
+    The cube's exit ``t`` is the nearest of its three far faces (``cell_face_t`` of the far cell per
+    axis, the walk's own face times bit for bit); the axis that reaches it first (x before y before
+    z on a tie, as ``cell_walk_step``) keeps its far cell, the other two take the cell the walk is in
+    at that ``t`` (``cube_axis_cell``). A distance map (``renderers.empty_distance``) gives the largest
+    ``radius`` whose cube is all empty (Cohen & Sheffer 1994, "Proximity clouds"; Sramek & Kaufman 2000).
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid.
+    vol : VolumeParams
+        The volume (its ``max_index``).
+    c : wp.vec3i
+        The walk's cell.
+    radius : int
+        The cube's half-width in cells (>= 0).
+    step : wp.vec3i
+        ``cell_walk_direction`` of the ray.
+    origin, direction : wp.vec3
+        The ray's origin and direction in voxel-index space.
+    inv_direction : wp.vec3
+        ``inverse_direction`` of ``direction``.
+    """
+    q = wp.vec3i(wp.min(wp.max(c[0] + step[0] * radius, 0), mc.empty.shape[2] - 1),
+                 wp.min(wp.max(c[1] + step[1] * radius, 0), mc.empty.shape[1] - 1),
+                 wp.min(wp.max(c[2] + step[2] * radius, 0), mc.empty.shape[0] - 1))
+    f = cell_walk_exits(mc, vol, q, origin, inv_direction)
+    x_first = f[0] <= f[1] and f[0] <= f[2]
+    y_first = (not x_first) and f[1] <= f[2]
+    t = min_finite(f[0], min_finite(f[1], f[2]))
+    # Axes before the crossing one cross a face at t first (a tie), the ones after it do not
+    cx = q[0]
+    if not x_first:
+        cx = cube_axis_cell(mc, vol.max_index[0], c[0], q[0], step[0], origin[0], direction[0], inv_direction[0],
+                            t, 1)
+    cy = q[1]
+    if not y_first:
+        cy = cube_axis_cell(mc, vol.max_index[1], c[1], q[1], step[1], origin[1], direction[1], inv_direction[1],
+                            t, int(not x_first))
+    cz = q[2]
+    if x_first or y_first:
+        cz = cube_axis_cell(mc, vol.max_index[2], c[2], q[2], step[2], origin[2], direction[2], inv_direction[2],
+                            t, 0)
+    n = wp.vec3i(cx, cy, cz)
+    return n, cell_walk_exits(mc, vol, n, origin, inv_direction), t

@@ -40,7 +40,7 @@ from ..kernels.classification import StepTableParams, TFParams
 from ..kernels.constants import INFINITE_DISTANCE, INTERP_TRILINEAR, SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
-from ..kernels.macrocells import (MacroCellParams, cell_containing, cell_index, cell_of,
+from ..kernels.macrocells import (MacroCellParams, cell_containing, cell_cube_last, cell_index, cell_of,
                                   cell_walk_direction, cell_walk_exits, cell_walk_step)
 from ..kernels.optical_models import composite_post_sample_in, composite_table_sample
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in, sample_solid
@@ -54,7 +54,7 @@ wp.set_module_options({"enable_backward": False})
 def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, pixels: wp.array(dtype=int),
                              lookup: int, field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4),
-                             rays: int, ray_count: int,
+                             distance: wp.array(dtype=wp.uint8), jump: int, rays: int, ray_count: int,
                              out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
@@ -377,6 +377,12 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                     run_exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
                     t_skip = min_finite(run_exits[0], min_finite(run_exits[1], run_exits[2]))  # cell_bound
                 while t_skip < t_last:
+                    # Inside an empty cube of cells (the distance map) jump to its last cell along the ray
+                    radius = int(distance[cell_index(mc, run_c)]) - 1
+                    if radius >= jump:
+                        run_c, run_exits, t_skip = cell_cube_last(mc, vol, run_c, radius, step_cell, p0, dp, inv_dp)
+                        if t_skip >= t_last:
+                            break
                     next_c, next_exits, next_t, next_empty = cell_walk_step(mc, vol, run_c, run_exits, step_cell, p0,
                                                                             inv_dp)
                     if not next_empty:

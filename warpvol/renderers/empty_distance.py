@@ -1,0 +1,99 @@
+"""Distance map of the empty macro cells: empty space crossed a cube of cells at a time.
+
+For each macro cell flagged empty (``scene_params.macrocell_params``), :func:`chebyshev_distance`
+holds ``d``, the Chebyshev distance in cells to the nearest cell that is not empty (0 for those),
+
+.. math:: d(c) = \\min_{e \\text{ not empty}} \\max_a |c_a - e_a|,
+
+so every cell within ``d - 1`` of ``c`` on every axis is empty (cells outside the grid count as empty:
+a ray leaves the grid there). This is the chessboard distance transform of the flags
+(``scipy.ndimage.distance_transform_cdt``), the "proximity clouds" of Cohen & Sheffer 1994 and
+Sramek & Kaufman 2000 on the macro-cell grid. ``raycast_composite_kernel`` uses it where a ray
+crosses a run of empty cells: from a cell with ``d - 1 >= JUMP_RADIUS`` it jumps to the last cell of
+that cube the walk would visit (``macrocells.cell_cube_last``, the walk's own face times and
+tie order), instead of crossing up to ``3 (d - 1)`` faces one at a time. The walk's state after the
+jump is the one the face-by-face walk reaches, so the skipped segments, the image and
+``info["samples"]`` are unchanged.
+
+One byte per cell (32 KiB for 256^3 at the default 8-voxel cells), built once per flags array
+(per volume, TF, skip rule and step table, as the flags are cached) and kept while the flags are.
+"""
+
+import threading
+import weakref
+
+import numpy as np
+
+#: Jump across the empty cube around a cell from this half-width (cells) on; below it the walk
+#: crosses the faces one by one (a jump costs about as much as three face crossings).
+JUMP_RADIUS = 2
+#: Distances are stored in one byte (larger ones are clamped: a shorter jump, the same result).
+DISTANCE_MAX = 255
+
+_CACHE = weakref.WeakKeyDictionary()
+_DUMMY = {}
+_lock = threading.Lock()
+
+
+def chebyshev_distance(empty):
+    """Per cell the Chebyshev distance (in cells) to the nearest cell that is not empty; 0 there.
+
+    Parameters
+    ----------
+    empty : array_like of bool, shape (K, J, I)
+        The empty flags.
+
+    Returns
+    -------
+    numpy.ndarray of uint8, shape (K, J, I)
+        The distance, clamped to :data:`DISTANCE_MAX` (which is also given where no cell is non-empty).
+    """
+    empty = np.asarray(empty, dtype=bool)
+    if not empty.any():
+        return np.zeros(empty.shape, dtype=np.uint8)
+    if empty.all():
+        return np.full(empty.shape, DISTANCE_MAX, dtype=np.uint8)
+    from scipy import ndimage
+
+    d = ndimage.distance_transform_cdt(empty, metric="chessboard")
+    return np.minimum(d, DISTANCE_MAX).astype(np.uint8)
+
+
+def distance_array(wp, mc, device):
+    """The distance map of ``mc``'s flags as a flat Warp ``uint8`` array (``macrocells.cell_index``
+    order), cached per flags array.
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    mc : MacroCellParams
+        The macro-cell grid (``scene_params.macrocell_params``).
+    device : str
+        The Warp device.
+    """
+    flags = mc.empty
+    with _lock:
+        out = _CACHE.get(flags)
+    if out is None:
+        d = chebyshev_distance(flags.numpy() != 0)
+        out = wp.array(d.reshape(-1), dtype=wp.uint8, device=device)
+        with _lock:
+            _CACHE[flags] = out
+    return out
+
+
+def no_distance(wp, device):
+    """A one-cell map of distance 0 (no jumps) for renders without empty flags (cached per device).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    device : str
+        The Warp device.
+    """
+    with _lock:
+        if device not in _DUMMY:
+            _DUMMY[device] = wp.zeros(1, dtype=wp.uint8, device=device)
+        return _DUMMY[device]
