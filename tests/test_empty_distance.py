@@ -94,3 +94,37 @@ def test_half_empty_scene_has_cubes_to_jump():
     assert 0.3 < fraction < 0.6 and d.max() >= 4  # about half the cells (less the apron, the blob); cubes of radius 3
     assert empty_distance.distance_array(wp, mc, "cpu") is empty_distance.distance_array(wp, mc, "cpu")  # cached
     assert raycast.COARSE_STEP_CELLS * 4 < 2.0  # 2 voxels look up, 0.5 walk (the parametrisation above)
+
+
+def test_pixel_rectangle_holds_every_ray_that_meets_the_box():
+    # Rays outside ray_bounds.pixel_rectangle are written as misses without being cast: every pixel
+    # whose ray meets the box (a sample taken by the general kernel, no skipping, opaque everywhere)
+    # must lie inside it, and the fast kernel's image and samples must be the general kernel's
+    import warp as wp
+
+    from warpvol.renderers import ray_bounds, scene_params
+
+    vol, _ = half_empty_scene(24)
+    tf = wv.TransferFunction([(0.0, 1, 1, 1, 0.2), (2.0, 1, 1, 1, 0.2)])
+    c = 11.5
+    cams = [wv.Camera.orbit(vol, azimuth=30, elevation=20, width=32, height=30, zoom=0.6),
+            wv.Camera.orbit(vol, azimuth=-75, elevation=-40, width=30, height=32, zoom=0.7, parallel_projection=True),
+            wv.Camera([c + 3.0, c - 2.0, 40.0], [c + 9.0, c, c], view_up=(0, 1, 0), width=31, height=29),  # box cut
+            wv.Camera([c, c, c], [c, c, 0.0], view_up=(0, 1, 0), width=16, height=16)]  # eye inside: whole image
+    rects = []
+    for cam in cams:
+        raycast.COMPOSITE_FAST_PATH = False
+        try:
+            general = wv.render(vol, tf, cam, empty_space_skipping=False, step=1.0)
+        finally:
+            raycast.COMPOSITE_FAST_PATH = True
+        fast = wv.render(vol, tf, cam, empty_space_skipping=False, step=1.0)
+        assert fast.info["kernel"] == "raycast_composite_kernel"
+        assert np.array_equal(fast.rgba, general.rgba) and fast.info["samples"] == general.info["samples"]
+        cp = scene_params.camera_params(wp, cam, vol)
+        vp = scene_params.volume_params(wp, vol, "cpu", None, None)
+        r0, r1, c0, c1 = ray_bounds.pixel_rectangle(cp, vp.box_lo, vp.box_hi)
+        rows, cols = np.nonzero(general.alpha > 0)
+        assert rows.size > 0 and rows.min() >= r0 and rows.max() <= r1 and cols.min() >= c0 and cols.max() <= c1
+        rects.append((r1 - r0 + 1) * (c1 - c0 + 1) / (cam.width * cam.height))
+    assert max(rects[:2]) < 0.6 and rects[3] == 1.0, rects  # the rectangle leaves pixels out, but not with the eye inside

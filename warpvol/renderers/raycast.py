@@ -162,6 +162,7 @@ from . import scene_params
 from .registry import MethodSpec, register_method
 from . import gradient_tf
 from . import empty_distance as _empty_distance
+from . import ray_bounds as _ray_bounds
 from .gradient_cache import route as _gradient_route
 from . import options as _options
 from . import raycast_kernel as _kernel_module
@@ -475,8 +476,9 @@ def render_brick(vol, tf, cam, opt, brick):
         per = _composite_module.rays_per_thread(device)  # one argument copy per thread, for `per` rays
         dist = (_empty_distance.distance_array(wp, mc, device) if march != "none"
                 else _empty_distance.no_distance(wp, device))  # empty cubes crossed in one jump
+        bounds = wp.vec4i(*_ray_bounds.pixel_rectangle(cp, vp.box_lo, vp.box_hi))  # rays beyond it miss
         inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, vp.field_flat, st.cells, dist,
-                              _empty_distance.JUMP_RADIUS, per, count, rgba, samples]
+                              _empty_distance.JUMP_RADIUS, per, count, bounds, rgba, samples]
     elif _shaded_only(opt, brick, vol) and not graded:
         kernel = _shaded_kernel_module.raycast_shaded_kernel
         inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, vp.gradients,

@@ -55,6 +55,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, pixels: wp.array(dtype=int),
                              lookup: int, field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4),
                              distance: wp.array(dtype=wp.uint8), jump: int, rays: int, ray_count: int,
+                             bounds: wp.vec4i,
                              out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
@@ -133,12 +134,22 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         in a struct keeps its stride in memory (one multiply per load: eight per trilinear sample).
     cells : wp.array(dtype=wp.vec4)
         ``st.cells``.
+    distance : wp.array(dtype=wp.uint8)
+        Per macro cell (``cell_index`` order) the Chebyshev distance in cells to the nearest cell that
+        is not empty (``renderers.empty_distance``; a one-element dummy without skipping): a run of
+        empty cells jumps across the empty cube around a cell (``macrocells.cell_cube_last``).
+    jump : int
+        The smallest cube half-width (cells) jumped (``empty_distance.JUMP_RADIUS``); smaller cubes
+        are crossed face by face.
     rays : int
         Rays cast one after the other by each thread (``raycast.RAYS_PER_THREAD`` on the CPU, 1 on a
         GPU): Warp's CPU loop copies the kernel's arguments (about 1.7 KB of structs) for each thread,
         so a thread casting several rays copies them once for all.
     ray_count : int
         The rays in ``pixels``: a thread's last rays stop there.
+    bounds : wp.vec4i
+        ``(row_first, row_last, col_first, col_last)``: a pixel outside it is a miss, written without
+        casting its ray (``renderers.ray_bounds.pixel_rectangle``, which bounds the box's image).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
@@ -150,6 +161,10 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         row = packed >> 16
         col = packed & 65535
         tid = row * cam.width + col
+        if row < bounds[0] or row > bounds[1] or col < bounds[2] or col > bounds[3]:
+            out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)  # outside the box's image: the ray misses
+            out_samples[tid] = 0
+            continue
         o0, d = camera_ray(cam, row, col)
         o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, row, col)
         if t_out <= t_in:
@@ -257,7 +272,18 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                     end3 = float(j + 3) * h
                     end4 = float(j + 4) * h
                     tm4 = 0.5 * (end3 + end4)
-                    if end4 <= t_out and tm4 < t_exit:
+                    # Walk on to the fourth midpoint's cell: if no cell on the way is empty, the second and
+                    # third midpoints' cells (passed on the way) are not either, and all four are composited
+                    c4 = c
+                    exits4 = exits
+                    t_exit4 = t_exit
+                    empty4 = bool(False)
+                    while tm4 >= t_exit4 and not empty4:
+                        c4, exits4, t_exit4, empty4 = cell_walk_step(mc, vol, c4, exits4, step_cell, p0, inv_dp)
+                    if end4 <= t_out and not empty4:
+                        c = c4
+                        exits = exits4
+                        t_exit = t_exit4
                         s1 = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm))
                         s2 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end + end2)))
                         s3 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end2 + end3)))
