@@ -17,6 +17,11 @@ jump is the one the face-by-face walk reaches, so the skipped segments, the imag
 
 One byte per cell (32 KiB for 256^3 at the default 8-voxel cells), built once per flags array
 (per volume, TF, skip rule and step table, as the flags are cached) and kept while the flags are.
+
+Measured: 256^3 -> 512^2, single thread, jumps against none (``JUMP_RADIUS`` 1000) in one process, 5
+alternating rounds, load about 10. zero_min (half the cube empty, cubes up to 16 cells wide) had a
+median per-round ratio of 0.92 at ``JUMP_RADIUS`` 2 (0.96 at 1, 0.94 at 3). The bench scene at step
+4 (37 % of the cells empty, cubes of radius at most 5) showed no gain (1.02-1.08, within the spread).
 """
 
 import threading

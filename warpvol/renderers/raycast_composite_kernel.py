@@ -32,6 +32,29 @@ threads before and after), and the field is in transparent huge pages (62 of its
 numpy's ``madvise``; in every process tried). The spread comes from the machine: one and the same
 single-thread render takes 0.77-1.16 s of thread CPU time in different processes at load 9-11
 (caches and memory shared with other processes), so only interleaved in-process ratios mean anything.
+
+Session 10, bit for bit and the same samples. Three changes: (1) A run of empty cells jumps across
+the empty cube around a cell. ``distance`` is the Chebyshev distance map of the flags
+(``renderers.empty_distance``), and ``macrocells.cell_cube_last`` puts the walk in the last cube cell
+on the ray, the state the face-by-face walk reaches. (2) The walking solid hot loop composites
+four segments together also across cell faces, when no cell on the way to the fourth midpoint is
+empty. Before, a block had to lie in one cell, and the single-segment iterations took 25 % of a
+step-1 frame. (3) A pixel outside ``bounds``, the rectangle of the clip box's projected corners
+(``renderers.ray_bounds``), is written as a miss without its ray.
+
+Is the sample memory-bound? No. Single thread, 512^2, the bench scene at 64^3 (1 MiB, in L2),
+128^3 and 256^3 (64 MiB, past the 35.8 MiB L3), at load 1: 61.8, 60.1 and 59.4 ns a sample at step 1.
+The extra cost of a sample (step 1 to 0.5) is 47, 42 and 37 ns. The VM has no hardware cache
+counters (``perf stat``: not supported). Rays already go in 8 x 8 squares, so no packet order or
+bricked layout was built.
+
+Against the session-9 kernel in one process (its source loaded beside this one, 5 alternating
+rounds, 256^3 -> 512^2, thread CPU time, load 9-11, the same images and samples):
+
+- bench step 1: 764 -> 692 ms min, 56.5 -> 51.2 ns a sample; median per-round ratio 0.91
+  (0.85-1.20);
+- step 4: 298 -> 271 ms, 0.87 (0.82-1.13);
+- zero_min: 667 -> 616 ms, 0.92 (0.87-1.03).
 """
 
 import warp as wp
