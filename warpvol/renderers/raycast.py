@@ -23,7 +23,9 @@ macro cells that cannot change the result are skipped, and front-to-back rays st
 post-classified, front to back) runs a specialised kernel, ``raycast_composite_kernel``, that walks
 the macro cells along each ray (at steps over a voxel it looks each segment's cell up instead:
 ``cell_lookup``, ``info["cell_march"]``; either way a run of empty cells is crossed face by face in
-one go) and gives the general kernel's image bit for bit; rays are cast in 8 x 8 pixel squares, so
+one go, jumping across the empty cube around a cell where a distance map allows:
+:mod:`warpvol.renderers.empty_distance`; pixels outside the clip box's image are misses without a ray,
+:mod:`warpvol.renderers.ray_bounds`) and gives the general kernel's image bit for bit; rays are cast in 8 x 8 pixel squares, so
 neighbouring rays find their voxels in cache (the order is a cached table, :func:`pixel_order`). The same scene shaded
 (``shading=wv.Phong(...)``, emission-absorption) runs ``raycast_shaded_kernel``, also bit for bit
 (:mod:`warpvol.renderers.raycast_shaded_kernel`: gradients only where the opacity is above 0, two
