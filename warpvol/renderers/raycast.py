@@ -23,7 +23,9 @@ macro cells that cannot change the result are skipped, and front-to-back rays st
 post-classified, front to back) runs a specialised kernel, ``raycast_composite_kernel``, that walks
 the macro cells along each ray (at steps over a voxel it looks each segment's cell up instead:
 ``cell_lookup``, ``info["cell_march"]``; either way a run of empty cells is crossed face by face in
-one go) and gives the general kernel's image bit for bit; rays are cast in 8 x 8 pixel squares, so
+one go, jumping across the empty cube around a cell where a distance map allows:
+:mod:`warpvol.renderers.empty_distance`; pixels outside the clip box's image are misses without a ray,
+:mod:`warpvol.renderers.ray_bounds`) and gives the general kernel's image bit for bit; rays are cast in 8 x 8 pixel squares, so
 neighbouring rays find their voxels in cache (the order is a cached table, :func:`pixel_order`). The same scene shaded
 (``shading=wv.Phong(...)``, emission-absorption) runs ``raycast_shaded_kernel``, also bit for bit
 (:mod:`warpvol.renderers.raycast_shaded_kernel`: gradients only where the opacity is above 0, two
@@ -161,6 +163,8 @@ from .. import models as _models
 from . import scene_params
 from .registry import MethodSpec, register_method
 from . import gradient_tf
+from . import empty_distance as _empty_distance
+from . import ray_bounds as _ray_bounds
 from .gradient_cache import route as _gradient_route
 from . import options as _options
 from . import raycast_kernel as _kernel_module
@@ -472,8 +476,11 @@ def render_brick(vol, tf, cam, opt, brick):
         march = ("lookup" if lookup else "walk") if mode == constants.SKIP_EMPTY_FLAGS else "none"
         pixels = pixel_order(wp, cam.width, rows, device, _tile_size(cam, threads) if device == "cpu" else None)
         per = _composite_module.rays_per_thread(device)  # one argument copy per thread, for `per` rays
-        inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, vp.field_flat, st.cells, per, count,
-                              rgba, samples]
+        dist = (_empty_distance.distance_array(wp, mc, device) if march != "none"
+                else _empty_distance.no_distance(wp, device))  # empty cubes crossed in one jump
+        bounds = wp.vec4i(*_ray_bounds.pixel_rectangle(cp, vp.box_lo, vp.box_hi))  # rays beyond it miss
+        inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, vp.field_flat, st.cells, dist,
+                              _empty_distance.JUMP_RADIUS, per, count, bounds, rgba, samples]
     elif _shaded_only(opt, brick, vol) and not graded:
         kernel = _shaded_kernel_module.raycast_shaded_kernel
         inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, vp.gradients,

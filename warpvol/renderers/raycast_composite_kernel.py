@@ -32,6 +32,29 @@ threads before and after), and the field is in transparent huge pages (62 of its
 numpy's ``madvise``; in every process tried). The spread comes from the machine: one and the same
 single-thread render takes 0.77-1.16 s of thread CPU time in different processes at load 9-11
 (caches and memory shared with other processes), so only interleaved in-process ratios mean anything.
+
+Session 10, bit for bit and the same samples. Three changes: (1) A run of empty cells jumps across
+the empty cube around a cell. ``distance`` is the Chebyshev distance map of the flags
+(``renderers.empty_distance``), and ``macrocells.cell_cube_last`` puts the walk in the last cube cell
+on the ray, the state the face-by-face walk reaches. (2) The walking solid hot loop composites
+four segments together also across cell faces, when no cell on the way to the fourth midpoint is
+empty. Before, a block had to lie in one cell, and the single-segment iterations took 25 % of a
+step-1 frame. (3) A pixel outside ``bounds``, the rectangle of the clip box's projected corners
+(``renderers.ray_bounds``), is written as a miss without its ray.
+
+Is the sample memory-bound? No. Single thread, 512^2, the bench scene at 64^3 (1 MiB, in L2),
+128^3 and 256^3 (64 MiB, past the 35.8 MiB L3), at load 1: 61.8, 60.1 and 59.4 ns a sample at step 1.
+The extra cost of a sample (step 1 to 0.5) is 47, 42 and 37 ns. The VM has no hardware cache
+counters (``perf stat``: not supported). Rays already go in 8 x 8 squares, so no packet order or
+bricked layout was built.
+
+Against the session-9 kernel in one process (its source loaded beside this one, 5 alternating
+rounds, 256^3 -> 512^2, thread CPU time, load 9-11, the same images and samples):
+
+- bench step 1: 764 -> 692 ms min, 56.5 -> 51.2 ns a sample; median per-round ratio 0.91
+  (0.85-1.20);
+- step 4: 298 -> 271 ms, 0.87 (0.82-1.13);
+- zero_min: 667 -> 616 ms, 0.92 (0.87-1.03).
 """
 
 import warp as wp
@@ -40,7 +63,7 @@ from ..kernels.classification import StepTableParams, TFParams
 from ..kernels.constants import INFINITE_DISTANCE, INTERP_TRILINEAR, SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
-from ..kernels.macrocells import (MacroCellParams, cell_containing, cell_index, cell_of,
+from ..kernels.macrocells import (MacroCellParams, cell_containing, cell_cube_last, cell_index, cell_of,
                                   cell_walk_direction, cell_walk_exits, cell_walk_step)
 from ..kernels.optical_models import composite_post_sample_in, composite_table_sample
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in, sample_solid
@@ -54,7 +77,8 @@ wp.set_module_options({"enable_backward": False})
 def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, pixels: wp.array(dtype=int),
                              lookup: int, field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4),
-                             rays: int, ray_count: int,
+                             distance: wp.array(dtype=wp.uint8), jump: int, rays: int, ray_count: int,
+                             bounds: wp.vec4i,
                              out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
@@ -133,12 +157,22 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         in a struct keeps its stride in memory (one multiply per load: eight per trilinear sample).
     cells : wp.array(dtype=wp.vec4)
         ``st.cells``.
+    distance : wp.array(dtype=wp.uint8)
+        Per macro cell (``cell_index`` order) the Chebyshev distance in cells to the nearest cell that
+        is not empty (``renderers.empty_distance``; a one-element dummy without skipping): a run of
+        empty cells jumps across the empty cube around a cell (``macrocells.cell_cube_last``).
+    jump : int
+        The smallest cube half-width (cells) jumped (``empty_distance.JUMP_RADIUS``); smaller cubes
+        are crossed face by face.
     rays : int
         Rays cast one after the other by each thread (``raycast.RAYS_PER_THREAD`` on the CPU, 1 on a
         GPU): Warp's CPU loop copies the kernel's arguments (about 1.7 KB of structs) for each thread,
         so a thread casting several rays copies them once for all.
     ray_count : int
         The rays in ``pixels``: a thread's last rays stop there.
+    bounds : wp.vec4i
+        ``(row_first, row_last, col_first, col_last)``: a pixel outside it is a miss, written without
+        casting its ray (``renderers.ray_bounds.pixel_rectangle``, which bounds the box's image).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
@@ -150,6 +184,10 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         row = packed >> 16
         col = packed & 65535
         tid = row * cam.width + col
+        if row < bounds[0] or row > bounds[1] or col < bounds[2] or col > bounds[3]:
+            out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)  # outside the box's image: the ray misses
+            out_samples[tid] = 0
+            continue
         o0, d = camera_ray(cam, row, col)
         o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, row, col)
         if t_out <= t_in:
@@ -257,7 +295,18 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                     end3 = float(j + 3) * h
                     end4 = float(j + 4) * h
                     tm4 = 0.5 * (end3 + end4)
-                    if end4 <= t_out and tm4 < t_exit:
+                    # Walk on to the fourth midpoint's cell: if no cell on the way is empty, the second and
+                    # third midpoints' cells (passed on the way) are not either, and all four are composited
+                    c4 = c
+                    exits4 = exits
+                    t_exit4 = t_exit
+                    empty4 = bool(False)
+                    while tm4 >= t_exit4 and not empty4:
+                        c4, exits4, t_exit4, empty4 = cell_walk_step(mc, vol, c4, exits4, step_cell, p0, inv_dp)
+                    if end4 <= t_out and not empty4:
+                        c = c4
+                        exits = exits4
+                        t_exit = t_exit4
                         s1 = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm))
                         s2 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end + end2)))
                         s3 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end2 + end3)))
@@ -377,6 +426,12 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                     run_exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
                     t_skip = min_finite(run_exits[0], min_finite(run_exits[1], run_exits[2]))  # cell_bound
                 while t_skip < t_last:
+                    # Inside an empty cube of cells (the distance map) jump to its last cell along the ray
+                    radius = int(distance[cell_index(mc, run_c)]) - 1
+                    if radius >= jump:
+                        run_c, run_exits, t_skip = cell_cube_last(mc, vol, run_c, radius, step_cell, p0, dp, inv_dp)
+                        if t_skip >= t_last:
+                            break
                     next_c, next_exits, next_t, next_empty = cell_walk_step(mc, vol, run_c, run_exits, step_cell, p0,
                                                                             inv_dp)
                     if not next_empty:
