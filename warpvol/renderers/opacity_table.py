@@ -121,3 +121,22 @@ def build(tolerance):
         h *= 0.95
     return {"nodes": nodes, "h": h_used, "inv_h": inv_h, "tau_max": float(np.float32((n - 1) * h_used)),
             "bound": err + ROUNDING, "interpolation_error": err, "size": n}
+
+
+def node_pairs(nodes):
+    """The table as the kernel reads it: ``(G_i, G_{i+1} - G_i)`` per node, float32 ``(n, 2)``.
+
+    The difference is the float32 subtraction of the float32 nodes (numpy rounds it as the kernel
+    did when it loaded both nodes), the last one 0 (never read: the kernel interpolates below the
+    last node), so the interpolation is bit for bit the same as from the nodes; one load a sample.
+
+    Parameters
+    ----------
+    nodes : numpy.ndarray
+        float32 ``G(i h)``, ``i = 0 .. n - 1`` (``build(...)["nodes"]``).
+    """
+    nodes = np.asarray(nodes, dtype=np.float32)
+    pairs = np.zeros((len(nodes), 2), np.float32)
+    pairs[:, 0] = nodes
+    pairs[:-1, 1] = nodes[1:] - nodes[:-1]
+    return pairs

@@ -542,12 +542,13 @@ def transparent_runs(wp, vol, tf, c, use_tf, device, threads):
 # --- the method ------------------------------------------------------------------------------------
 
 def _weight_table(wp, tolerance, device):
-    """The opacity-weight table of ``tolerance`` on ``device`` (a 2-entry dummy for ``None``), cached."""
+    """The opacity-weight table of ``tolerance`` on ``device`` as ``(G_i, G_{i+1} - G_i)`` pairs
+    (``opacity_table.node_pairs``; a 2-entry dummy for ``None``), cached."""
     key = (tolerance, device)
     with _lock:
         if key not in _tables:
             nodes = np.ones(2, np.float32) if tolerance is None else _opacity_table.build(tolerance)["nodes"]
-            _tables[key] = wp.array(nodes, dtype=float, device=device)
+            _tables[key] = wp.array(_opacity_table.node_pairs(nodes), dtype=wp.vec2, device=device)
         return _tables[key]
 
 

@@ -28,9 +28,9 @@ planes and the crop box act at the slice sample positions (a sample outside cont
 import warp as wp
 
 from ..kernels.classification import TFParams, opacity, tf_eval
-from ..kernels.slice_sampling import bilinear_vec4, bilinear_vec4_texels, bilinear_weighted
+from ..kernels.slice_sampling import bilinear_vec4, bilinear_weighted
 from ..kernels.optical_models import composite_classified, composite_model, fold_extreme, projection_rgba
-from ..kernels.compositing import composite_extinction_table
+from ..kernels.compositing import extinction_table_weight
 from ..kernels.constants import MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
 from ..kernels.geometry import ClipParams, clip_keeps
 
@@ -429,7 +429,7 @@ def perspective_pixels(lam: float, base_u0: float, offset: float, ni: int, u_fir
 @wp.func
 def pre_row_orthographic(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, shift: wp.array2d(dtype=int),
                          frac: wp.array2d(dtype=float), urange: wp.array2d(dtype=int),
-                         vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=float),
+                         vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=wp.vec2),
                          inv_h: float, use_table: int, v: int, inter: wp.array(dtype=wp.vec4)) -> int:
     """Base-plane row ``v`` of an orthographic pre-classified composite; returns the samples taken.
 
@@ -477,43 +477,93 @@ def pre_row_orthographic(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParam
         sh = shift[k, 0]
         row0 = (k * sp.nj + j0) * sp.ni
         row1 = (k * sp.nj + j1) * sp.ni
-        # the texels of column `cached` (the previous sample's right column): reused when the next
-        # sample's left column is that one (consecutive pixels), so most samples load two texels
+        # the texels of column `cached` (the previous sample's right column), as scalars: reused when
+        # the next sample's left column is that one (consecutive pixels), so most samples load two texels
         cached = int(-2)
-        c0 = wp.vec4(0.0, 0.0, 0.0, 0.0)
-        c1 = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        r0 = float(0.0)
+        g0 = float(0.0)
+        b0 = float(0.0)
+        k0 = float(0.0)
+        r1 = float(0.0)
+        g1 = float(0.0)
+        b1 = float(0.0)
+        k1 = float(0.0)
+        gx = 1.0 - fx
+        gy = 1.0 - fy
         for u in range(wp.max(urange[k, 0], run[0] - sh), wp.min(urange[k, 1], run[1] + 1 - sh) + 1):
-            acc = inter[pix + u]
+            p = pix + u
+            acc = inter[p]
             if acc[3] >= term:
                 continue
             i0 = u + sh
             i1 = wp.min(i0 + 1, ni1)
             count += 1
-            a0 = c0
-            a1 = c1
+            # the left texels (row j0: *L0, row j1: *L1)
+            rL0 = r0
+            gL0 = g0
+            bL0 = b0
+            kL0 = k0
+            rL1 = r1
+            gL1 = g1
+            bL1 = b1
+            kL1 = k1
             if i0 != cached:
-                a0 = classified[row0 + i0]
-                a1 = classified[row1 + i0]
-            c0 = classified[row0 + i1]
-            c1 = classified[row1 + i1]
+                tl0 = classified[row0 + i0]
+                rL0 = tl0[0]
+                gL0 = tl0[1]
+                bL0 = tl0[2]
+                kL0 = tl0[3]
+                tl1 = classified[row1 + i0]
+                rL1 = tl1[0]
+                gL1 = tl1[1]
+                bL1 = tl1[2]
+                kL1 = tl1[3]
+            tr0 = classified[row0 + i1]
+            r0 = tr0[0]
+            g0 = tr0[1]
+            b0 = tr0[2]
+            k0 = tr0[3]
+            tr1 = classified[row1 + i1]
+            r1 = tr1[0]
+            g1 = tr1[1]
+            b1 = tr1[2]
+            k1 = tr1[3]
             cached = i1
-            cls = bilinear_vec4_texels(a0, c0, a1, c1, fx, fy)
-            if cls[3] <= 0.0:
+            # bilinear_vec4_texels channel by channel (the same lerps: a (1 - t) + b t)
+            kappa = (kL0 * gx + k0 * fx) * gy + (kL1 * gx + k1 * fx) * fy
+            if kappa <= 0.0:
                 continue
+            cr = (rL0 * gx + r0 * fx) * gy + (rL1 * gx + r1 * fx) * fy
+            cg = (gL0 * gx + g0 * fx) * gy + (gL1 * gx + g1 * fx) * fy
+            cb = (bL0 * gx + b0 * fx) * gy + (bL1 * gx + b1 * fx) * fy
+            # the pixel as scalars too: Warp merges values assigned in branches with `where`, which
+            # keeps a vec4 in memory
+            ar = acc[0]
+            ag = acc[1]
+            ab = acc[2]
+            aa = acc[3]
             if use_table != 0:
-                acc = composite_extinction_table(acc, cls, length, table, inv_h, last, absorption)
+                w = (1.0 - aa) * extinction_table_weight(kappa, length, table, inv_h, last)
+                if absorption == 0:
+                    ar = ar + w * cr
+                    ag = ag + w * cg
+                    ab = ab + w * cb
+                aa = aa + w * kappa
             else:
-                acc = composite_model(acc, wp.vec3(cls[0], cls[1], cls[2]) / cls[3], opacity(cls[3] * length),
-                                      model, 1)
-            inter[pix + u] = acc
-            if acc[3] >= term:
+                exact = composite_model(acc, wp.vec3(cr, cg, cb) / kappa, opacity(kappa * length), model, 1)
+                ar = exact[0]
+                ag = exact[1]
+                ab = exact[2]
+                aa = exact[3]
+            inter[p] = wp.vec4(ar, ag, ab, aa)
+            if aa >= term:
                 opaque += 1
     return count
 
 
 @wp.func
 def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, urange: wp.array2d(dtype=int),
-                        vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=float),
+                        vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=wp.vec2),
                         inv_h: float, use_table: int, v: int, inter: wp.array(dtype=wp.vec4)) -> int:
     """Base-plane row ``v`` of a perspective pre-classified composite; returns the samples taken.
 
@@ -574,39 +624,88 @@ def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams
         cols = perspective_pixels(lam, bu0, off, ni, urange[k, 0], urange[k, 1], run)
         row0 = (k * sp.nj + j0) * ni
         row1 = row0 + ni
-        cached = int(-2)  # as in pre_row_orthographic: the right texels of the previous sample
-        c0 = wp.vec4(0.0, 0.0, 0.0, 0.0)
-        c1 = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        gy = 1.0 - fy
+        cached = int(-2)  # as in pre_row_orthographic: the right texels of the previous sample, scalars
+        r0 = float(0.0)
+        g0 = float(0.0)
+        b0 = float(0.0)
+        k0 = float(0.0)
+        r1 = float(0.0)
+        g1 = float(0.0)
+        b1 = float(0.0)
+        k1 = float(0.0)
         for u in range(cols[0], cols[1] + 1):
-            acc = inter[pix + u]
+            p = pix + u
+            acc = inter[p]
             if acc[3] >= term:
                 continue
             pi = lam * (float(u) + bu0) + off
             i0 = wp.clamp(int(wp.floor(pi)), 0, ni - 2)
             fx = wp.clamp(pi - float(i0), 0.0, 1.0)
             count += 1
-            a0 = c0
-            a1 = c1
+            rL0 = r0
+            gL0 = g0
+            bL0 = b0
+            kL0 = k0
+            rL1 = r1
+            gL1 = g1
+            bL1 = b1
+            kL1 = k1
             if i0 != cached:
-                a0 = classified[row0 + i0]
-                a1 = classified[row1 + i0]
-            c0 = classified[row0 + i0 + 1]
-            c1 = classified[row1 + i0 + 1]
+                tl0 = classified[row0 + i0]
+                rL0 = tl0[0]
+                gL0 = tl0[1]
+                bL0 = tl0[2]
+                kL0 = tl0[3]
+                tl1 = classified[row1 + i0]
+                rL1 = tl1[0]
+                gL1 = tl1[1]
+                bL1 = tl1[2]
+                kL1 = tl1[3]
+            tr0 = classified[row0 + i0 + 1]
+            r0 = tr0[0]
+            g0 = tr0[1]
+            b0 = tr0[2]
+            k0 = tr0[3]
+            tr1 = classified[row1 + i0 + 1]
+            r1 = tr1[0]
+            g1 = tr1[1]
+            b1 = tr1[2]
+            k1 = tr1[3]
             cached = i0 + 1
-            cls = bilinear_vec4_texels(a0, c0, a1, c1, fx, fy)
-            if cls[3] <= 0.0:
+            gx = 1.0 - fx
+            kappa = (kL0 * gx + k0 * fx) * gy + (kL1 * gx + k1 * fx) * fy
+            if kappa <= 0.0:
                 continue
+            cr = (rL0 * gx + r0 * fx) * gy + (rL1 * gx + r1 * fx) * fy
+            cg = (gL0 * gx + g0 * fx) * gy + (gL1 * gx + g1 * fx) * fy
+            cb = (bL0 * gx + b0 * fx) * gy + (bL1 * gx + b1 * fx) * fy
             # World length of this ray between two slice planes: spacing_k / |cos|
             di = (pi - e0) * s0
             seg = wp.sqrt(di * di + djj + dkk) / adk * s2
             if half:
                 seg = 0.5 * seg
+            # the pixel as scalars too: Warp merges values assigned in branches with `where`, which
+            # keeps a vec4 in memory
+            ar = acc[0]
+            ag = acc[1]
+            ab = acc[2]
+            aa = acc[3]
             if use_table != 0:
-                acc = composite_extinction_table(acc, cls, seg, table, inv_h, last, absorption)
+                w = (1.0 - aa) * extinction_table_weight(kappa, seg, table, inv_h, last)
+                if absorption == 0:
+                    ar = ar + w * cr
+                    ag = ag + w * cg
+                    ab = ab + w * cb
+                aa = aa + w * kappa
             else:
-                acc = composite_model(acc, wp.vec3(cls[0], cls[1], cls[2]) / cls[3], opacity(cls[3] * seg), model, 1)
-            inter[pix + u] = acc
-            if acc[3] >= term:
+                exact = composite_model(acc, wp.vec3(cr, cg, cb) / kappa, opacity(kappa * seg), model, 1)
+                ar = exact[0]
+                ag = exact[1]
+                ab = exact[2]
+                aa = exact[3]
+            inter[p] = wp.vec4(ar, ag, ab, aa)
+            if aa >= term:
                 opaque += 1
     return count
 
@@ -614,7 +713,7 @@ def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams
 @wp.kernel
 def composite_pre_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, shift: wp.array2d(dtype=int),
                          frac: wp.array2d(dtype=float), urange: wp.array2d(dtype=int), vrange: wp.array2d(dtype=int),
-                         runs: wp.array3d(dtype=int), table: wp.array(dtype=float), inv_h: float, use_table: int,
+                         runs: wp.array3d(dtype=int), table: wp.array(dtype=wp.vec2), inv_h: float, use_table: int,
                          bands: int, band_offset: int, inter: wp.array(dtype=wp.vec4), samples: wp.array(dtype=int)):
     """The pre-classified composite (``emission_absorption`` / ``absorption``, no clipping): one
     thread per band of base-plane rows ``v = band, band + bands, ...``, each composited over every
