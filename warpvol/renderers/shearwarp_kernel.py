@@ -14,11 +14,20 @@ per-slice shift, weights, scale and ray-length terms are hoisted out of the pixe
 perspective slice's pixels whose cell column lies in the visible run are found by bisection
 (``perspective_pixels``; the column is non-decreasing in ``u``) instead of tested one by one, and
 the perspective ray length is computed only where ``kappa > 0``, the stack and base plane are
-indexed flat and a sample reuses the previous sample's right texels as its left ones (two ``vec4``
-loads instead of four for consecutive pixels; the same values). The per-sample work left: the
-loads and three lerps, the ray length (a square root and a division), and either the exact
-``kappa c / kappa`` and ``exp`` (``use_table = 0``, bit for bit the general kernel) or the
-opacity-weight table (``kernels.compositing.composite_extinction_table``: ``opacity_tolerance``).
+indexed flat, an orthographic sample reuses the previous sample's right texels as its left ones
+(two ``vec4`` loads instead of four for consecutive pixels; the same values) and a perspective
+sample loads its four (its slice's scale ``lam > 1`` skips columns, and carried texels were
+spilled to the stack). The texels and the pixel are carried as scalar floats (the lerps
+``a (1 - t) + b t`` channel by channel, the order of ``bilinear_vec4_texels``; a ``vec4`` that
+Warp merges across branches with ``where`` stays in memory) and the opacity table is read as
+``(G_i, G_{i+1} - G_i)`` pairs, one load a sample. The per-sample work left: the loads and three
+lerps, the ray length (a square root and a division), and either the exact ``kappa c / kappa``
+and ``exp`` (``use_table = 0``, bit for bit the general kernel) or the opacity-weight table
+(``kernels.compositing.extinction_table_weight``: ``opacity_tolerance``). Counted in the compiled
+object (``objdump -d`` of the module's ``.o``), a visible perspective sample on the table took 212
+instructions (228 where a column was skipped), 73 of them stack accesses, and takes 202, 59: LLVM
+already split the ``vec4`` temporaries into scalars, and the stack traffic is the loop's ~40 live
+values (invariants, pointers and strides, the carried texels) spilled.
 ``warp_kernel``: one thread per final pixel, mapping it to the base plane with a 3x3 matrix (affine
 for orthographic, a homography for perspective) and sampling the intermediate image bilinearly.
 The shared ``@wp.func``s of ``warpvol.kernels`` do the classification and compositing. Clipping
@@ -434,8 +443,9 @@ def pre_row_orthographic(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParam
     """Base-plane row ``v`` of an orthographic pre-classified composite; returns the samples taken.
 
     The arithmetic and the visited pixels of ``composite_kernel`` (``sp.pre``, no clipping), with
-    the per-slice shift, weights and path length hoisted out of the pixel loop; with ``use_table``
-    the opacity-weight table (``composite_extinction_table``) replaces the ``exp`` and divisions.
+    the per-slice shift, weights and path length hoisted out of the pixel loop and a sample's right
+    texels (scalars) reused as the next one's left; with ``use_table`` the opacity-weight table
+    (``extinction_table_weight``) replaces the ``exp`` and divisions.
 
     Parameters
     ----------
@@ -569,9 +579,10 @@ def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams
 
     The arithmetic and the visited pixels of ``composite_kernel`` (``sp.pre``, no clipping): per
     slice the scale, the row's weight and its part of the ray length are computed once, the pixels
-    whose cell column lies in the visible run are found by bisection (``perspective_pixels``), and
-    the ray length is computed only for a sample with ``kappa > 0``; with ``use_table`` the
-    opacity-weight table (``composite_extinction_table``) replaces the ``exp`` and divisions.
+    whose cell column lies in the visible run are found by bisection (``perspective_pixels``), each
+    sample loads its four texels as scalars, and the ray length is computed only for a sample with
+    ``kappa > 0``; with ``use_table`` the opacity-weight table (``extinction_table_weight``)
+    replaces the ``exp`` and divisions.
 
     Parameters
     ----------
@@ -710,8 +721,9 @@ def composite_pre_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParam
         The per-render settings and geometry.
     shift, frac, urange, vrange, runs
         As for ``composite_kernel``.
-    table : wp.array(dtype=float)
-        The opacity-weight table ``G(i / inv_h)`` (``renderers/opacity_table.py``; a dummy unless ``use_table``).
+    table : wp.array(dtype=wp.vec2)
+        The opacity-weight table, ``(G_i, G_{i+1} - G_i)`` at ``tau_i = i / inv_h``
+        (``opacity_table.node_pairs``; a dummy unless ``use_table``).
     inv_h : float
         One over its node spacing in optical depth.
     use_table : int

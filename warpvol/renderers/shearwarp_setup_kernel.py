@@ -19,6 +19,13 @@ permuted copy is made in numpy and only the stack the view needs is built:
   float64: exact), or that holds a valid voxel.
 
 Every thread writes only its own row, so the stacks are bit-identical for any tiling.
+
+Cost (session 10, 256^3, one thread, thread CPU time on the shared machine): a voxel takes 58-74 ns
+into a fresh stack and 40-56 ns rewriting one in place; the same loop storing the raw scalar takes
+27 ns in place, so the exact classification (bucket search, interpolation, logarithm) is about
+20-25 ns and the fresh pages 10-20 ns. The value itself cannot come exactly from a table with
+interpolation (``kappa = -ln(1 - a(s)) / u`` is not piecewise linear in ``s``); flat indexing,
+per-branch stores and dropping the positive-set test gave no gain (``docs/conventions.md``).
 """
 
 import warp as wp
