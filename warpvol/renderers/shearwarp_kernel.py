@@ -14,10 +14,9 @@ per-slice shift, weights, scale and ray-length terms are hoisted out of the pixe
 perspective slice's pixels whose cell column lies in the visible run are found by bisection
 (``perspective_pixels``; the column is non-decreasing in ``u``) instead of tested one by one, and
 the perspective ray length is computed only where ``kappa > 0``, the stack and base plane are
-indexed flat, an orthographic sample reuses the previous sample's right texels as its left ones
-(two ``vec4`` loads instead of four for consecutive pixels; the same values) and a perspective
-sample loads its four (its slice's scale ``lam > 1`` skips columns, and carried texels were
-spilled to the stack). The texels and the pixel are carried as scalar floats (the lerps
+indexed flat and a sample reuses the previous sample's right texels as its left ones (two
+``vec4`` loads instead of four for consecutive pixels; the same values). The texels and the pixel
+are carried as scalar floats (the lerps
 ``a (1 - t) + b t`` channel by channel, the order of ``bilinear_vec4_texels``; a ``vec4`` that
 Warp merges across branches with ``where`` stays in memory) and the opacity table is read as
 ``(G_i, G_{i+1} - G_i)`` pairs, one load a sample. The per-sample work left: the loads and three
@@ -25,9 +24,11 @@ lerps, the ray length (a square root and a division), and either the exact ``kap
 and ``exp`` (``use_table = 0``, bit for bit the general kernel) or the opacity-weight table
 (``kernels.compositing.extinction_table_weight``: ``opacity_tolerance``). Counted in the compiled
 object (``objdump -d`` of the module's ``.o``), a visible perspective sample on the table took 212
-instructions (228 where a column was skipped), 73 of them stack accesses, and takes 202, 59: LLVM
-already split the ``vec4`` temporaries into scalars, and the stack traffic is the loop's ~40 live
-values (invariants, pointers and strides, the carried texels) spilled.
+instructions (228 where its left texels were not the previous sample's), 73 of them stack
+accesses, and takes 209 (225), 73: LLVM had already split the ``vec4`` temporaries into scalars
+(the saving is the table's second load), and the stack traffic is the loop's ~40 live values
+(invariants, pointers and strides, the carried texels) spilled. Loading all four texels instead of
+reusing two counted 202 instructions, 59 on the stack, but measured 15-20 % slower per sample.
 ``warp_kernel``: one thread per final pixel, mapping it to the base plane with a 3x3 matrix (affine
 for orthographic, a homography for perspective) and sampling the intermediate image bilinearly.
 The shared ``@wp.func``s of ``warpvol.kernels`` do the classification and compositing. Clipping
@@ -579,9 +580,9 @@ def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams
 
     The arithmetic and the visited pixels of ``composite_kernel`` (``sp.pre``, no clipping): per
     slice the scale, the row's weight and its part of the ray length are computed once, the pixels
-    whose cell column lies in the visible run are found by bisection (``perspective_pixels``), each
-    sample loads its four texels as scalars, and the ray length is computed only for a sample with
-    ``kappa > 0``; with ``use_table`` the opacity-weight table (``extinction_table_weight``)
+    whose cell column lies in the visible run are found by bisection (``perspective_pixels``), the
+    texels (scalars) of one sample are reused by the next where its left column is their column, and
+    the ray length is computed only for a sample with ``kappa > 0``; with ``use_table`` the opacity-weight table (``extinction_table_weight``)
     replaces the ``exp`` and divisions.
 
     Parameters
@@ -636,6 +637,15 @@ def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams
         row0 = (k * sp.nj + j0) * ni
         row1 = row0 + ni
         gy = 1.0 - fy
+        cached = int(-2)  # as in pre_row_orthographic: the right texels of the previous sample, scalars
+        r0 = float(0.0)
+        g0 = float(0.0)
+        b0 = float(0.0)
+        k0 = float(0.0)
+        r1 = float(0.0)
+        g1 = float(0.0)
+        b1 = float(0.0)
+        k1 = float(0.0)
         for u in range(cols[0], cols[1] + 1):
             p = pix + u
             acc = inter[p]
@@ -645,28 +655,36 @@ def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams
             i0 = wp.clamp(int(wp.floor(pi)), 0, ni - 2)
             fx = wp.clamp(pi - float(i0), 0.0, 1.0)
             count += 1
-            # the four texels, loaded as scalars (no reuse: lam > 1 skips columns, and the reused
-            # texels were spilled to the stack)
-            tl0 = classified[row0 + i0]
-            tl1 = classified[row1 + i0]
+            rL0 = r0
+            gL0 = g0
+            bL0 = b0
+            kL0 = k0
+            rL1 = r1
+            gL1 = g1
+            bL1 = b1
+            kL1 = k1
+            if i0 != cached:
+                tl0 = classified[row0 + i0]
+                rL0 = tl0[0]
+                gL0 = tl0[1]
+                bL0 = tl0[2]
+                kL0 = tl0[3]
+                tl1 = classified[row1 + i0]
+                rL1 = tl1[0]
+                gL1 = tl1[1]
+                bL1 = tl1[2]
+                kL1 = tl1[3]
             tr0 = classified[row0 + i0 + 1]
-            tr1 = classified[row1 + i0 + 1]
-            rL0 = tl0[0]
-            gL0 = tl0[1]
-            bL0 = tl0[2]
-            kL0 = tl0[3]
-            rL1 = tl1[0]
-            gL1 = tl1[1]
-            bL1 = tl1[2]
-            kL1 = tl1[3]
             r0 = tr0[0]
             g0 = tr0[1]
             b0 = tr0[2]
             k0 = tr0[3]
+            tr1 = classified[row1 + i0 + 1]
             r1 = tr1[0]
             g1 = tr1[1]
             b1 = tr1[2]
             k1 = tr1[3]
+            cached = i0 + 1
             gx = 1.0 - fx
             kappa = (kL0 * gx + k0 * fx) * gy + (kL1 * gx + k1 * fx) * fy
             if kappa <= 0.0:
