@@ -24,8 +24,8 @@ the final image (lecture, Kapitel 11.4):
    validity only. The common frame (pre-classified, an integrating model, no clipping) runs a
    specialised kernel, ``composite_pre_kernel``: the same arithmetic on the same pixels (bit-identical,
    ``info["kernel"]`` names the kernel), with the per-slice terms hoisted, a perspective slice's
-   visible pixels found by bisection, an orthographic sample's texels reused by the next, texels
-   and pixel carried as scalars, the opacity table read as node pairs, and one launch
+   visible pixels found by bisection, the texels of one sample reused by the next, texels and
+   pixel carried as scalars, the opacity table read as node pairs, and one launch
    per band of interleaved rows (2 per thread); by default it takes the opacity from a table
    (``opacity_tolerance``, a stated bound), with ``opacity_tolerance=None`` bit for bit.
    Opacity is corrected to the sheared path: each slice stands for
