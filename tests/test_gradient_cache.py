@@ -61,7 +61,7 @@ def test_default_central_is_the_cached_image_within_the_budget(monkeypatch):
     one = wv.render(vol, tf, cam, shading=wv.Phong(), threads=1)
     two = wv.render(vol, tf, cam, shading=wv.Phong(), threads=2)
     cached = wv.render(vol, tf, cam, shading=wv.Phong(), gradient="cached")
-    assert one.info["gradient_evaluation"] == "cached" and one.info["kernel"] == "raycast_shaded_kernel"
+    assert one.info["gradient_evaluation"] == "cached" and one.info["kernel"] == "raycast_shaded_packed_kernel"
     assert one.info["gradient_cache"]["bytes"] == 16 * vol.data.size
     assert one.info["gradient_cache"]["rounding_bound"] == gradient_cache.rounding_bound(vol)
     assert np.array_equal(one.rgba, two.rgba) and np.array_equal(one.rgba, cached.rgba)  # tolerance 0

@@ -23,7 +23,7 @@ import pytest
 import warpvol as wv
 
 ROOT = Path(__file__).resolve().parents[1]
-CLI_MODULE = "warpvol.renderers.raycast_shaded_kernel"  # the only module the default `warpvol render` compiles
+CLI_MODULE = "warpvol.renderers.raycast_shaded_packed_kernel"  # the only module the default `warpvol render` compiles
 HANG_GUARD = 300  # seconds per command; a cold start of the slowest one takes about 20 s on 2 cores
 
 

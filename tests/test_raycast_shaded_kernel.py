@@ -38,7 +38,11 @@ def probe_shade_kernel(sh: shading.ShadingParams, colors: wp.array(dtype=wp.vec3
 
 def render_both(vol, tf, cam, **kw):
     kw.setdefault("shading", wv.Phong())
-    fast = wv.render(vol, tf, cam, method="raycast", **kw)
+    raycast.PACKED_FAST_PATH = False  # this kernel, also where raycast_shaded_packed_kernel would run
+    try:
+        fast = wv.render(vol, tf, cam, method="raycast", **kw)
+    finally:
+        raycast.PACKED_FAST_PATH = True
     raycast.SHADED_FAST_PATH = False
     try:
         general = wv.render(vol, tf, cam, method="raycast", **kw)
@@ -98,7 +102,8 @@ def test_shaded_kernel_matches_general_kernel_with_nan_voxels_exact_cells_clip_c
     # effect, as raycast_composite_kernel does (7869 against 7870 there); the pixels are the same)
 
 
-def test_shaded_kernel_same_image_for_any_thread_count():
+def test_shaded_kernel_same_image_for_any_thread_count(monkeypatch):
+    monkeypatch.setattr(raycast, "PACKED_FAST_PATH", False)
     vol, tf = blob_scene()
     cam = wv.Camera.orbit(vol, azimuth=35, elevation=20, width=40, height=40)  # 5 x 5 ray blocks of 8
     one = wv.render(vol, tf, cam, shading=wv.Phong(), threads=1)

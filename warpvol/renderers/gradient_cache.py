@@ -39,7 +39,7 @@ import numpy as np
 from .. import _memory, _parallel
 from ..kernels import constants
 from . import gradient_tf, options as _options, scene_params
-from . import raycast_shaded_kernel as _shaded_kernel_module
+from . import raycast_shaded_packed_kernel as _packed_kernel_module
 
 #: ``gradient="cached"``: one float32 vec4 ``(f, D)`` per voxel (``kernels.gradient_volume``)
 GRADIENT_VOLUME_BYTES_PER_VOXEL = 16
@@ -56,7 +56,7 @@ def _gradient_volume_room():
 def gradient_volume(wp, vol, device, threads):
     """The per-voxel central differences read by ``gradient="cached"``, built once per volume and device.
 
-    A tiled Warp kernel (``raycast_shaded_kernel.voxel_central_gradient_kernel``) writes one
+    A tiled Warp kernel (``raycast_shaded_packed_kernel.voxel_central_gradient_kernel``) writes one
     ``vec4`` float32 ``(f, D)`` per voxel: 16 bytes per voxel, four times the float32 field (268 MB at
     256^3), kept with the volume's other derived arrays until the volume is dropped.
 
@@ -87,7 +87,7 @@ def gradient_volume(wp, vol, device, threads):
             vp = scene_params.volume_params(wp, vol, device)  # the kernels' field and float32 1 / d
             field, inv_spacing = vp.field, vp.inv_spacing
             out = _memory.host_array(wp, int(np.prod(vol.shape)), wp.vec4, 16, device)  # huge pages
-            _parallel.launch_tiles(wp, _shaded_kernel_module.voxel_central_gradient_kernel, vol.shape,
+            _parallel.launch_tiles(wp, _packed_kernel_module.voxel_central_gradient_kernel, vol.shape,
                                    lambda off: [field, inv_spacing, off, out],
                                    device=device, threads=threads,
                                    tile=max(1, vol.shape[0] // (2 * max(threads, 1))))

@@ -166,6 +166,7 @@ from . import options as _options
 from . import raycast_kernel as _kernel_module
 from . import raycast_composite_kernel as _composite_module
 from . import raycast_shaded_kernel as _shaded_kernel_module
+from . import raycast_shaded_packed_kernel as _packed_kernel_module
 from . import raycast_adjoint as _adjoint
 
 #: Every optical model of :mod:`warpvol.models`.
@@ -476,6 +477,8 @@ def render_brick(vol, tf, cam, opt, brick):
                               rgba, samples]
     elif _shaded_only(opt, brick, vol) and not graded:
         kernel = _shaded_kernel_module.raycast_shaded_kernel
+        if _packed(rp, gradients, vol):  # the default render's module: the same image (module docstring)
+            kernel = _packed_kernel_module.raycast_shaded_packed_kernel
         inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, vp.gradients,
                               rgba, samples]
     else:
@@ -565,6 +568,10 @@ COMPOSITE_FAST_PATH = True
 #: Use ``raycast_shaded_kernel`` for shaded emission-absorption (with ``COMPOSITE_FAST_PATH``).
 SHADED_FAST_PATH = True
 
+#: Use ``raycast_shaded_packed_kernel`` where every shaded sample reads the gradient volume (with
+#: ``SHADED_FAST_PATH``; tests switch it off to compare it with ``raycast_shaded_kernel``).
+PACKED_FAST_PATH = True
+
 #: ``raycast_composite_kernel`` looks each segment's macro cell up, instead of walking the cells,
 #: for steps over this fraction of a cell edge (in the smallest spacing); tests move it.
 COARSE_STEP_CELLS = 0.125
@@ -624,6 +631,14 @@ def _shaded_only(opt, brick, vol):
     return (COMPOSITE_FAST_PATH and SHADED_FAST_PATH and brick is None and opt["model"] == "emission_absorption"
             and opt["classification"] == "post" and opt["compositing"] == "front_to_back"
             and opt["shading"] is not None and opt.get("geometry") is None and not opt.get("requires_grad"))
+
+
+def _packed(rp, gradients, vol):
+    """Whether every sample of ``raycast_shaded_kernel`` reads the gradient volume (its ``packed``):
+    then ``raycast_shaded_packed_kernel`` renders the scene, from the smaller module."""
+    return (PACKED_FAST_PATH and gradients is not None and gradients.shape[0] > 1
+            and rp.gradient == constants.GRADIENT_CACHED
+            and rp.interpolation == constants.INTERP_TRILINEAR and not vol.has_invalid)
 
 
 def _geometry(geometry, cam):

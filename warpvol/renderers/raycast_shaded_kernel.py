@@ -12,8 +12,9 @@ exactly nothing), and central differences convert each coordinate once per sign
 With ``gradient="cached"`` (trilinear) each sample reads its value and its gradient from the same 8
 loads of the gradient volume's ``(f, D)`` (``gradient_volume.sample_packed``, the same bits as the
 scalar sample and the interpolated differences taken apart); so does the default ``"central"``
-where it is evaluated through the gradient volume (``renderers.gradient_cache``, which chooses; the
-volume's builder, ``voxel_central_gradient_kernel``, lives in this module for that reason).
+where it is evaluated through the gradient volume (``renderers.gradient_cache``, which chooses).
+That case, the default render's, runs ``raycast_shaded_packed_kernel`` instead, the same image from
+a module of its own with the gradient volume's builder (``renderers.raycast_shaded_packed_kernel``).
 """
 
 import warp as wp
@@ -34,37 +35,6 @@ from .raycast_kernel import RayParams, ray_interval
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
-
-
-@wp.kernel
-def voxel_central_gradient_kernel(field: wp.array3d(dtype=float), inv_spacing: wp.vec3, k_offset: int,
-                                  out: wp.array(dtype=wp.vec4)):
-    """``out[(k ny + j) nx + i] = (f, D)[k, j, i]``: the voxel's value and its central differences,
-    clamped at the border (``kernels.gradient_volume``; built here, so a default shaded render
-    loads one module).
-
-    Parameters
-    ----------
-    field : wp.array3d(dtype=float)
-        The scalar field, ``(nz, ny, nx)``, all voxels valid.
-    inv_spacing : wp.vec3
-        ``1 / d`` in world ``(x, y, z)`` order (float32, as ``VolumeParams.inv_spacing``).
-    k_offset : int
-        The first slice ``k`` of this launch (tiles of slices, ``_parallel.launch_tiles``).
-    out : wp.array(dtype=wp.vec4)
-        ``nz ny nx`` ``(f, D_x, D_y, D_z)``: the value, then the gradient in scalar units per world unit,
-        world ``(x, y, z)`` order.
-    """
-    k, j, i = wp.tid()
-    k = k + k_offset
-    nz = field.shape[0]
-    ny = field.shape[1]
-    nx = field.shape[2]
-    # (f+ - f-) (0.5 / d): the operations of sampling.cell_differences, so both routes give the same bits
-    gx = (field[k, j, wp.min(i + 1, nx - 1)] - field[k, j, wp.max(i - 1, 0)]) * (0.5 * inv_spacing[0])
-    gy = (field[k, wp.min(j + 1, ny - 1), i] - field[k, wp.max(j - 1, 0), i]) * (0.5 * inv_spacing[1])
-    gz = (field[wp.min(k + 1, nz - 1), j, i] - field[wp.max(k - 1, 0), j, i]) * (0.5 * inv_spacing[2])
-    out[(k * ny + j) * nx + i] = wp.vec4(field[k, j, i], gx, gy, gz)
 
 
 @wp.func

@@ -1,0 +1,82 @@
+"""``raycast_shaded_packed_kernel``: the default shaded render's kernel, in a Warp module of its own.
+
+It claims ``raycast_shaded_kernel``'s image with ``packed`` set (every sample's value and gradient
+from the gradient volume) and through it the general ``raycast_kernel``'s: every check is bit for
+bit (tolerance 0) and names the kernel that ran, so an equality cannot pass on a silent fallback.
+"""
+
+import numpy as np
+import pytest
+
+import warpvol as wv
+from warpvol.renderers import gradient_cache, raycast
+
+from test_raycast_fast_path import blob_scene
+
+PACKED, SHADED, GENERAL = "raycast_shaded_packed_kernel", "raycast_shaded_kernel", "raycast_kernel"
+
+
+def render_three(vol, tf, cam, monkeypatch, **kw):
+    kw.setdefault("shading", wv.Phong())
+    packed = wv.render(vol, tf, cam, **kw)
+    with monkeypatch.context() as m:
+        m.setattr(raycast, "PACKED_FAST_PATH", False)
+        shaded = wv.render(vol, tf, cam, **kw)
+        m.setattr(raycast, "SHADED_FAST_PATH", False)
+        general = wv.render(vol, tf, cam, **kw)
+    assert (packed.info["kernel"], shaded.info["kernel"], general.info["kernel"]) == (PACKED, SHADED, GENERAL), kw
+    return packed, shaded, general
+
+
+CAMERAS = (dict(azimuth=35, elevation=20, width=29, height=23),
+           dict(azimuth=0, elevation=0, width=24, height=24, parallel_projection=True))
+
+
+@pytest.mark.parametrize("kw", [{}, {"gradient": "cached"}, {"empty_space_skipping": False},
+                                {"tf_table_tolerance": None}, {"early_termination": 0.5}, {"step": 0.37},
+                                {"step": 3.1}, {"shading": wv.Phong(light_direction=(1, 2, 3), specular=0.0)}])
+def test_packed_kernel_matches_shaded_and_general_kernels_bit_for_bit(kw, monkeypatch):
+    vol, tf = blob_scene()
+    for c in CAMERAS:
+        packed, shaded, general = render_three(vol, tf, wv.Camera.orbit(vol, **c), monkeypatch, **dict(kw))
+        assert np.array_equal(packed.rgba, shaded.rgba), kw  # tolerance 0: the same calls in the same order
+        assert np.array_equal(packed.rgba, general.rgba), kw  # tolerance 0 (as the shaded kernel's test)
+        assert packed.info["samples"] == shaded.info["samples"], kw  # the same loop: the same segments
+        assert packed.alpha.max() > 0.3  # really shaded material, not an empty image
+
+
+def test_packed_kernel_with_exact_cells_clip_crop_and_jitter(monkeypatch):
+    vol, _ = blob_scene()
+    # a jump in the TF: step-table cells classified exactly (the tf_eval branch of the kernel)
+    tf = wv.TransferFunction([(0.0, 0.1, 0.2, 0.9, 0.0), (0.5, 0.1, 0.2, 0.9, 0.05), (0.5, 1.0, 0.5, 0.1, 0.6),
+                              (1.6, 1.0, 0.9, 0.1, 0.8)], unit_distance=2.0)
+    cam = wv.Camera.orbit(vol, azimuth=50, elevation=-10, width=26, height=26)
+    lo, hi = vol.bounds
+    for kw in ({}, {"clip_planes": [((lo + hi) / 2, (1.0, 0.3, 0.0))], "crop": (lo + 3.0, hi - 2.0), "jitter": 5}):
+        packed, shaded, general = render_three(vol, tf, cam, monkeypatch, **kw)
+        assert packed.info["tf_table"]["exact_cells"] > 0
+        assert np.array_equal(packed.rgba, shaded.rgba) and np.array_equal(packed.rgba, general.rgba)  # tol. 0
+        assert packed.info["samples"] == shaded.info["samples"]
+
+
+def test_packed_kernel_same_image_for_any_thread_count():
+    vol, tf = blob_scene()
+    cam = wv.Camera.orbit(vol, azimuth=35, elevation=20, width=40, height=40)  # 5 x 5 ray blocks of 8
+    one = wv.render(vol, tf, cam, shading=wv.Phong(), threads=1)
+    two = wv.render(vol, tf, cam, shading=wv.Phong(), threads=2)
+    assert one.info["kernel"] == two.info["kernel"] == PACKED and two.info["tiles"] > 1
+    assert np.array_equal(one.rgba, two.rgba)  # tolerance 0
+
+
+def test_scenes_without_the_gradient_volume_stay_on_the_shaded_kernel(monkeypatch):
+    vol, tf = blob_scene()
+    cam = wv.Camera.orbit(vol, azimuth=35, elevation=20, width=12, height=12)
+    for kw in ({"gradient": "interpolated"}, {"gradient": "forward"}, {"interpolation": "nearest"}):
+        assert wv.render(vol, tf, cam, shading=wv.Phong(), **kw).info["kernel"] == SHADED, kw
+    data = vol.data.copy()
+    data[10:18, 5:30, 12:20] = np.nan  # invalid voxels: no gradient volume
+    holed = wv.Volume(data, spacing=vol.spacing)
+    assert wv.render(holed, tf, cam, shading=wv.Phong()).info["kernel"] == SHADED
+    monkeypatch.setattr(gradient_cache, "CENTRAL_CACHE_BYTES", 0)  # "central" over the budget: direct
+    direct = wv.render(vol, tf, cam, shading=wv.Phong())
+    assert direct.info["gradient_evaluation"] == "direct" and direct.info["kernel"] == SHADED

@@ -1,0 +1,258 @@
+"""The shaded kernel for the default render, a Warp module of its own: ``raycast_shaded_packed_kernel``.
+
+Shaded emission-absorption whose every sample reads its value and gradient from the gradient
+volume's ``(f, D)`` (``gradient_volume.sample_packed``): the default ``gradient="central"`` where
+``renderers.gradient_cache`` evaluates it through the gradient volume, and ``gradient="cached"``,
+trilinear, on a volume without invalid voxels (``raycast_shaded_kernel``'s ``packed`` case). It is
+``raycast_shaded_kernel`` with ``packed = 1`` fixed: the same loop, the same calls in the same order
+on the same values, so the image and the sample counts are the same bit for bit (tested against
+it); what goes is the code of every other case: the direct and interpolated differences at the
+sample (``sampling.shading_gradient``), the scalar sample beside the packed one and the optical
+models' switch (``composite_model`` is ``composite_front_to_back`` for emission-absorption, front to
+back).
+
+Why a module of its own: Warp compiles a module's kernels together, on the first launch of any of
+them where neither the kernel cache nor a shipped object (``kernel_store``) has it, and the compile
+grows with the module's generated C++. The default ``warpvol render`` (the CT head, shaded,
+``"central"`` cached) launches this kernel and the gradient volume's builder,
+``voxel_central_gradient_kernel``, which lives here for that reason: one module of about half the
+C++ of ``raycast_shaded_kernel``'s (docs/conventions.md, "CLI start-up").
+"""
+
+import warp as wp
+
+from ..kernels.classification import StepTableParams, TFParams, extinction, opacity, tf_eval
+from ..kernels.compositing import composite_front_to_back, composite_premultiplied_front_to_back
+from ..kernels.constants import INFINITE_DISTANCE, SKIP_EMPTY_FLAGS
+from ..kernels.finite_math import max_finite, min_finite
+from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
+from ..kernels.gradient_volume import sample_packed
+from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
+                                  cell_walk_step)
+from ..kernels.sampling import VolumeParams, index_on_ray, world_to_index
+from ..kernels.shading import ShadingParams, half_vector, shade_half
+from .raycast_kernel import RayParams, ray_interval
+from .raycast_shaded_kernel import table_segment
+
+# Rendering needs no adjoints: skip generating them (halves the compile time)
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def voxel_central_gradient_kernel(field: wp.array3d(dtype=float), inv_spacing: wp.vec3, k_offset: int,
+                                  out: wp.array(dtype=wp.vec4)):
+    """``out[(k ny + j) nx + i] = (f, D)[k, j, i]``: the voxel's value and its central differences,
+    clamped at the border (``kernels.gradient_volume``; built here, so a default shaded render
+    loads one module).
+
+    Parameters
+    ----------
+    field : wp.array3d(dtype=float)
+        The scalar field, ``(nz, ny, nx)``, all voxels valid.
+    inv_spacing : wp.vec3
+        ``1 / d`` in world ``(x, y, z)`` order (float32, as ``VolumeParams.inv_spacing``).
+    k_offset : int
+        The first slice ``k`` of this launch (tiles of slices, ``_parallel.launch_tiles``).
+    out : wp.array(dtype=wp.vec4)
+        ``nz ny nx`` ``(f, D_x, D_y, D_z)``: the value, then the gradient in scalar units per world unit,
+        world ``(x, y, z)`` order.
+    """
+    k, j, i = wp.tid()
+    k = k + k_offset
+    nz = field.shape[0]
+    ny = field.shape[1]
+    nx = field.shape[2]
+    # (f+ - f-) (0.5 / d): the operations of sampling.cell_differences, so both routes give the same bits
+    gx = (field[k, j, wp.min(i + 1, nx - 1)] - field[k, j, wp.max(i - 1, 0)]) * (0.5 * inv_spacing[0])
+    gy = (field[k, wp.min(j + 1, ny - 1), i] - field[k, wp.max(j - 1, 0), i]) * (0.5 * inv_spacing[1])
+    gz = (field[wp.min(k + 1, nz - 1), j, i] - field[wp.max(k - 1, 0), j, i]) * (0.5 * inv_spacing[2])
+    out[(k * ny + j) * nx + i] = wp.vec4(field[k, j, i], gx, gy, gz)
+
+
+@wp.func
+def packed_sample(vol: VolumeParams, gvol: wp.array(dtype=wp.vec4), p0: wp.vec3, dp: wp.vec3, o: wp.vec3,
+                  d: wp.vec3, t: float) -> wp.vec4:
+    """``(s, g_x, g_y, g_z)`` at ray parameter ``t`` (``m = 1``): ``raycast_shaded_kernel.sample_with_gradient``
+    with ``packed`` set.
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field (no invalid voxels).
+    gvol : wp.array(dtype=wp.vec4)
+        ``vol.gradients`` as a kernel argument.
+    p0, dp : wp.vec3
+        The ray in index space.
+    o, d : wp.vec3
+        The ray in the kernel frame (the gradient's world point ``o + t d``).
+    t : float
+        The ray parameter.
+    """
+    return sample_packed(vol, gvol, index_on_ray(vol, p0, dp, t), world_to_index(vol, o + t * d))
+
+
+@wp.func
+def composite_packed_segment(acc: wp.vec4, tf: TFParams, sh: ShadingParams, seg: wp.vec4, s: float, m: float,
+                             length: float, half: wp.vec4, g: wp.vec3) -> wp.vec4:
+    """``raycast_shaded_kernel.composite_shaded_segment`` with the gradient ``g`` read with the sample.
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The premultiplied colour and opacity in front of the sample.
+    tf : TFParams
+        The transfer function.
+    sh : ShadingParams
+        Blinn-Phong.
+    seg : wp.vec4
+        ``table_segment`` (or alpha ``-1``: classify exactly).
+    s, m, length : float
+        The scalar, the material fraction (1) and the segment's length.
+    half : wp.vec4
+        The ray's ``half_vector``.
+    g : wp.vec3
+        The gradient at the sample.
+    """
+    if seg[3] > 0.0:
+        lit = shade_half(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3], g, half) * seg[3]
+        return composite_premultiplied_front_to_back(acc, wp.vec4(lit[0], lit[1], lit[2], seg[3]))
+    if seg[3] < 0.0 and m > 0.0:
+        rgba = tf_eval(tf, s)
+        if rgba[3] > 0.0:
+            alpha = opacity(m * extinction(rgba[3], tf.inv_unit_distance) * length)
+            color = shade_half(sh, wp.vec3(rgba[0], rgba[1], rgba[2]), g, half)
+            return composite_front_to_back(acc, color, alpha)  # composite_model, emission-absorption
+    return acc
+
+
+@wp.kernel
+def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
+                                 mc: MacroCellParams, sh: ShadingParams, rp: RayParams, ray_offset: int,
+                                 row_first: int, row_count: int, block: int, gvol: wp.array(dtype=wp.vec4),
+                                 out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
+    """``raycast_shaded_kernel`` where every sample is read from the gradient volume (``packed``).
+
+    Parameters
+    ----------
+    cam : CameraParams
+        The camera in the kernel frame (``scene_params.camera_params``).
+    vol : VolumeParams
+        The volume, no invalid voxels, with its gradient volume; rays are clipped to ``vol.box_lo ... vol.box_hi``.
+    tf : TFParams
+        The transfer function (no gradient terms).
+    st : StepTableParams
+        The step table (``size == 0``: none).
+    mc : MacroCellParams
+        The macro-cell grid (``SKIP_EMPTY_FLAGS``, or any other mode for no skipping).
+    sh : ShadingParams
+        Blinn-Phong.
+    rp : RayParams
+        The per-render settings (``step``, ``termination``, clipping, jitter; trilinear and
+        ``GRADIENT_CACHED`` implied).
+    ray_offset : int
+        The tile's first ray: thread ``q`` casts ray ``q + ray_offset`` of the visiting order.
+    row_first, row_count : int
+        The image rows cast.
+    block : int
+        Rays are cast in ``block`` x ``block`` squares of pixels (``geometry.pixel_in_blocks``).
+    gvol : wp.array(dtype=wp.vec4)
+        ``vol.gradients`` (the gradient volume, not the dummy).
+    out_rgba : wp.array(dtype=wp.vec4)
+        ``H * W`` premultiplied pixels, indexed ``row * W + col``.
+    out_samples : wp.array(dtype=int)
+        Samples taken per pixel.
+    """
+    pixel = pixel_in_blocks(wp.tid() + ray_offset, row_first, row_count, cam.width, block)
+    tid = pixel[0] * cam.width + pixel[1]
+    o0, d = camera_ray(cam, pixel[0], pixel[1])
+    o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, pixel[0], pixel[1])
+    out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    out_samples[tid] = 0
+    if t_out <= t_in:
+        return
+
+    h = rp.step
+    inv_h = 1.0 / h
+    j = int(wp.floor(t_in / h))
+    j_last = int(wp.ceil(t_out / h)) - 1
+    half = half_vector(sh, -d)
+    skipping = mc.mode == SKIP_EMPTY_FLAGS
+    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    samples = int(0)
+    # The cell walk of raycast_shaded_kernel, from the cell of the first segment's midpoint
+    t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
+    c = cell_of(mc, index_on_ray(vol, p0, dp, t_first))
+    exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
+    t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
+    cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
+    step_cell = cell_walk_direction(inv_dp)
+    if not skipping:
+        t_exit = float(INFINITE_DISTANCE)
+        cell_empty = False
+    while j <= j_last:
+        start = float(j) * h
+        end = float(j + 1) * h
+        a = max_finite(start, t_in)
+        e = min_finite(end, t_out)
+        length = e - a
+        if length <= 0.0:
+            j += 1
+            continue
+        tm = 0.5 * (a + e)
+        while tm >= t_exit:
+            c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+        if cell_empty:
+            j = wp.max(j + 1, int(wp.floor(t_exit * inv_h - 0.5)) + 1)
+            continue
+        # Two full segments in non-empty cells, shaded side by side, composited in order
+        start2 = end
+        end2 = float(j + 2) * h
+        tm2 = 0.5 * (start2 + end2)
+        if start >= t_in and end2 <= t_out:
+            c2 = c
+            exits2 = exits
+            t_exit2 = t_exit
+            empty2 = cell_empty
+            while tm2 >= t_exit2:
+                c2, exits2, t_exit2, empty2 = cell_walk_step(mc, vol, c2, exits2, step_cell, p0, inv_dp)
+            if not empty2:
+                c = c2
+                exits = exits2
+                t_exit = t_exit2
+                cell_empty = empty2
+                sg1 = packed_sample(vol, gvol, p0, dp, o, d, tm)
+                sg2 = packed_sample(vol, gvol, p0, dp, o, d, tm2)
+                g1 = wp.vec3(sg1[1], sg1[2], sg1[3])
+                g2 = wp.vec3(sg2[1], sg2[2], sg2[3])
+                seg1 = table_segment(st, sg1[0], 1.0)
+                seg2 = table_segment(st, sg2[0], 1.0)
+                samples += 1
+                if seg1[3] > 0.0 and seg2[3] > 0.0:
+                    lit1 = shade_half(sh, wp.vec3(seg1[0], seg1[1], seg1[2]) / seg1[3], g1, half) * seg1[3]
+                    lit2 = shade_half(sh, wp.vec3(seg2[0], seg2[1], seg2[2]) / seg2[3], g2, half) * seg2[3]
+                    acc = composite_premultiplied_front_to_back(acc, wp.vec4(lit1[0], lit1[1], lit1[2], seg1[3]))
+                    if acc[3] >= rp.termination:
+                        break
+                    samples += 1
+                    acc = composite_premultiplied_front_to_back(acc, wp.vec4(lit2[0], lit2[1], lit2[2], seg2[3]))
+                else:
+                    acc = composite_packed_segment(acc, tf, sh, seg1, sg1[0], 1.0, length, half, g1)
+                    if acc[3] >= rp.termination:
+                        break
+                    samples += 1
+                    acc = composite_packed_segment(acc, tf, sh, seg2, sg2[0], 1.0, end2 - start2, half, g2)
+                if acc[3] >= rp.termination:
+                    break
+                j += 2
+                continue
+        sg = packed_sample(vol, gvol, p0, dp, o, d, tm)
+        samples += 1
+        seg = wp.vec4(0.0, 0.0, 0.0, -1.0)  # raycast_shaded_kernel.composite_shaded_sample
+        if start >= t_in and end <= t_out:
+            seg = table_segment(st, sg[0], 1.0)
+        acc = composite_packed_segment(acc, tf, sh, seg, sg[0], 1.0, length, half, wp.vec3(sg[1], sg[2], sg[3]))
+        if acc[3] >= rp.termination:
+            break
+        j += 1
+    out_rgba[tid] = acc
+    out_samples[tid] = samples
