@@ -167,7 +167,7 @@ def test_module_run_render_exits_fast_with_everything_written(tmp_path):
 
 @pytest.mark.parametrize("background", [(1.0, 1.0, 1.0), None])
 def test_save_png_matches_matplotlib_imsave(tmp_path, background):
-    """Image.save writes PNGs with PIL; the decoded pixels equal matplotlib.image.imsave's of the same
+    """Image.save writes PNGs with zlib; the decoded pixels equal matplotlib.image.imsave's of the same
     to_uint8 array exactly (both 8-bit RGBA: tolerance 0), with and without a background."""
     rng = np.random.default_rng(3)
     rgba = rng.uniform(0.0, 1.0, (9, 7, 4)).astype(np.float32)
@@ -177,3 +177,52 @@ def test_save_png_matches_matplotlib_imsave(tmp_path, background):
     matplotlib.image.imsave(tmp_path / "mpl.png", img.to_uint8(background))
     np.testing.assert_array_equal(ours, matplotlib.image.imread(tmp_path / "mpl.png"))
     assert ours.shape == (9, 7, 4)
+
+
+def test_rendered_png_is_the_api_image_bit_for_bit(tmp_path, capsys):
+    """`warpvol render FILE` against the API render of the same scene (the CLI's defaults: grayscale
+    over the data range, orbit 30 / 20 degrees, perspective 30 degrees, Phong, over white): the PNG
+    decoded by PIL is to_uint8's array exactly (tolerance 0: the filter is undone exactly), alpha
+    255, with the 100 dpi and Software chunks."""
+    from PIL import Image as PILImage
+
+    g = np.arange(20, dtype=np.float32)
+    z, y, x = np.meshgrid(g, g * 1.2, g * 0.9, indexing="ij")
+    data = np.exp(-((x - 9.0) ** 2 + (y - 11.0) ** 2 + (z - 8.0) ** 2) / 30.0).astype(np.float32)
+    src = tmp_path / "blob.npy"
+    np.save(src, data)
+    out = tmp_path / "blob.png"
+    assert cli.main(["render", str(src), "--size", "24", "-o", str(out)]) == 0
+    vol = wv.load(src)
+    tf = wv.TransferFunction.preset("grayscale", range=cli._data_range(vol))
+    cam = wv.Camera.orbit(vol, azimuth=30.0, elevation=20.0, width=24, height=24, view_angle=30.0)
+    img = wv.render(vol, tf, cam, method="raycast", shading=wv.Phong())
+    assert img.info["kernel"] == "raycast_shaded_packed_kernel"
+    expected = img.to_uint8((1.0, 1.0, 1.0))
+    with PILImage.open(out) as png:
+        assert png.mode == "RGBA" and png.info["Software"] == "warpvol"
+        assert [round(v) for v in png.info["dpi"]] == [100, 100]
+        pixels = np.asarray(png)
+    np.testing.assert_array_equal(pixels[..., :3], expected)  # tolerance 0
+    assert (pixels[..., 3] == 255).all() and expected.std() > 1.0  # a real image, not a flat one
+    np.testing.assert_array_equal(matplotlib.image.imread(out)[..., :3] * 255.0, expected)  # tolerance 0
+
+
+def test_default_render_loads_its_kernel_module_on_a_thread(tmp_path):
+    """The packed shaded module is loaded ahead on a thread exactly where the render will run it,
+    and nowhere else (the scenes that take another kernel start no thread)."""
+    from warpvol import _device
+    from warpvol.renderers import raycast_shaded_packed_kernel as packed
+
+    vol = wv.assets.load_asset(cli.DEFAULT_ASSET)
+    args = cli.build_parser().parse_args(["render"])
+    thread = cli._load_default_module(args, vol)
+    assert thread is not None
+    thread.join(timeout=600)
+    assert not thread.is_alive() and _device.module_loaded(packed.raycast_shaded_packed_kernel)
+    for extra in (["--model", "mip"], ["--no-shading"], ["--interpolation", "nearest"], ["--method", "shearwarp"],
+                  ["--classification", "pre"], ["--compositing", "back_to_front"], ["--device", "cuda:0"]):
+        assert cli._load_default_module(cli.build_parser().parse_args(["render", *extra]), vol) is None, extra
+    holed = vol.data.astype(np.float32).copy()
+    holed[0, 0, 0] = np.nan  # invalid voxels: no gradient volume, the general shaded kernel
+    assert cli._load_default_module(args, wv.Volume(holed)) is None

@@ -161,9 +161,6 @@ def _render_command(args):
     import numpy as np
 
     from .io import load
-    from .rendering import render
-    from .scene.camera import Camera
-    from .scene.lighting import Phong
 
     view_up = _triple("--view-up", args.view_up) if args.view_up else None
     if args.file is None:
@@ -174,6 +171,14 @@ def _render_command(args):
         vol = load(args.file)
         preset = args.tf or "grayscale"
     tf = TransferFunction.preset(preset, range=_data_range(vol), unit_distance=args.unit_distance)
+    # A one-off process compiles one kernel module (the default render) or a few: Warp's precompiled
+    # header, built once per process, costs more than it saves (docs/conventions.md, "CLI start-up")
+    _device.warp().config.use_precompiled_headers = False
+    _load_default_module(args, vol)  # on a thread, while the renderers import and the scene is set up
+    from .rendering import render
+    from .scene.camera import Camera
+    from .scene.lighting import Phong
+
     camera_kw = {"parallel_projection": args.parallel, "view_angle": args.view_angle}
     if view_up is not None:
         camera_kw["view_up"] = view_up
@@ -196,9 +201,6 @@ def _render_command(args):
         options["level"] = level if level is not None else 0.5 * (lo + hi)
     elif level is not None:
         raise SystemExit("--level only applies to --model isosurface")
-    # A one-off process compiles one kernel module (the default render) or a few: Warp's precompiled
-    # header, built once per process, costs more than it saves (docs/conventions.md, "CLI start-up")
-    _device.warp().config.use_precompiled_headers = False
     img = render(vol, tf, cam, method=args.method, **options)
     dark = args.model in ("mip", "minip", "average", "emission")
     background = _triple("--background", args.background) if args.background else ((0.0,) * 3 if dark else (1.0,) * 3)
@@ -209,6 +211,44 @@ def _render_command(args):
     if args.json:
         print(json.dumps(img.info, indent=2, default=_validate.jsonable))
     return 0 if np.all(np.isfinite(img.rgba)) else 1
+
+
+def _load_default_module(args, vol):
+    """Start loading the kernel module of a default-like render on a thread; returns it, or ``None``.
+
+    Where the render will run ``raycast_shaded_packed_kernel`` (shaded emission-absorption, post,
+    front to back, trilinear, on the CPU, a scalar volume without invalid voxels whose gradient
+    volume fits ``gradient_cache.CENTRAL_CACHE_BYTES``: the default ``"central"`` then reads it),
+    its module is compiled (or read from the kernel cache, or loaded from a shipped object) by
+    ``_device.load_module`` on a daemon thread while the main thread imports the other renderers and
+    builds the scene; the render's own ``load_module`` waits for it under the same lock. Warp's CPU
+    compile runs in ``warp-clang`` through ``ctypes``, which releases the GIL, so the two overlap on
+    two cores; the module, its options and the image are those of the render alone. A scene that
+    turns out otherwise only loads a module it does not use.
+    """
+    shading = args.shading if args.shading is not None else args.model == "emission_absorption"
+    if not (args.method == "raycast" and args.model == "emission_absorption" and shading
+            and args.interpolation == "trilinear" and args.classification == "post"
+            and args.compositing == "front_to_back" and args.device == "cpu"
+            and getattr(vol, "kind", "scalar") != "labels" and not vol.has_invalid):
+        return None
+    from .renderers import gradient_cache, raycast_shaded_packed_kernel
+
+    if gradient_cache.GRADIENT_VOLUME_BYTES_PER_VOXEL * int(vol.data.size) > gradient_cache.CENTRAL_CACHE_BYTES:
+        return None
+    import threading
+
+    module = raycast_shaded_packed_kernel.raycast_shaded_packed_kernel.module
+
+    def load():
+        try:
+            _device.load_module(module, "cpu")
+        except Exception:  # noqa: BLE001 - the render's own load_module raises it again, on the main thread
+            pass
+
+    thread = threading.Thread(target=load, name="warpvol-kernel-load", daemon=True)
+    thread.start()
+    return thread
 
 
 def default_size(vol):

@@ -167,9 +167,10 @@ class Image:
     def save(self, path, background=(1.0, 1.0, 1.0), srgb=None):
         """Write a PNG (or any format matplotlib's ``imsave`` knows) of :meth:`to_uint8`.
 
-        A ``.png`` is written with PIL (no matplotlib import: ``warpvol render`` starts faster) as
-        8-bit RGBA, alpha 255 where a background was given: the pixels, mode, 100 dpi and compression
-        matplotlib's ``imsave`` wrote before; other extensions go through ``imsave``. ``srgb`` is
+        A ``.png`` is written with the standard library's ``zlib`` (no PIL or matplotlib import:
+        ``warpvol render`` starts faster) as 8-bit RGBA, alpha 255 where a background was given: the
+        pixels, mode and 100 dpi matplotlib's ``imsave`` wrote before; other extensions go through
+        ``imsave``. ``srgb`` is
         deprecated as in :meth:`to_uint8`. Returns the ``Path`` written.
 
         Parameters
@@ -214,14 +215,33 @@ class Image:
 
 
 def _write_png(path, pixels):
-    """``pixels`` (H, W, 3 or 4) uint8 as an RGBA PNG with PIL, as ``matplotlib.image.imsave`` writes it
-    (RGB gets alpha 255; 100 dpi; PIL's default compression), without importing matplotlib."""
-    from PIL import Image as _PIL
-    from PIL import PngImagePlugin
+    """``pixels`` (H, W, 3 or 4) uint8 as an 8-bit RGBA PNG (RGB gets alpha 255), 100 dpi, with the
+    standard library's ``zlib`` (no PIL or matplotlib import: ``warpvol render`` starts faster).
+
+    The chunks are those PIL and ``matplotlib.image.imsave`` wrote: ``IHDR`` (colour type 6, no
+    interlace), ``pHYs`` (3937 pixels per metre), ``tEXt`` ``Software``, one ``IDAT`` (zlib level 6) and
+    ``IEND``. Every row carries PNG filter 2 ("Up": the byte minus the one above, modulo 256; the first
+    row's "above" is zeros), which a decoder undoes exactly, so the pixels read back are ``pixels``.
+    """
+    import struct
+    import zlib
 
     if pixels.shape[-1] == 3:
         pixels = np.concatenate([pixels, np.full(pixels.shape[:-1] + (1,), 255, np.uint8)], axis=-1)
-    info = PngImagePlugin.PngInfo()
-    info.add_text("Software", "warpvol")
-    # the format from the .png suffix: PIL then loads only its PNG plugin (format= would load five)
-    _PIL.fromarray(np.ascontiguousarray(pixels)).save(path, pnginfo=info, dpi=(100, 100))
+    h, w = pixels.shape[:2]
+    rows = np.ascontiguousarray(pixels, dtype=np.uint8).reshape(h, 4 * w)
+    filtered = np.empty((h, 4 * w + 1), np.uint8)
+    filtered[:, 0] = 2  # "Up"
+    filtered[:, 1:] = rows
+    filtered[1:, 1:] -= rows[:-1]  # uint8 arithmetic wraps modulo 256, as the filter is defined
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    png = b"".join([b"\x89PNG\r\n\x1a\n",
+                    chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 6, 0, 0, 0)),
+                    chunk(b"pHYs", struct.pack(">IIB", 3937, 3937, 1)),  # 100 dpi, as PIL writes it
+                    chunk(b"tEXt", b"Software\x00warpvol"),
+                    chunk(b"IDAT", zlib.compress(filtered.tobytes(), 6)),
+                    chunk(b"IEND", b"")])
+    Path(path).write_bytes(png)
