@@ -26,6 +26,28 @@ def warp():
     return wp
 
 
+class lazy_module:
+    """A stand-in for a kernel module, imported on its first attribute read.
+
+    Decorating a module's Warp kernels and functions (Warp parses each one's source) takes tens of
+    milliseconds; a renderer that reaches a kernel module only on some paths holds it this way, so
+    a render that takes another kernel (the default shaded ``warpvol render``) never imports it.
+
+    Parameters
+    ----------
+    name : str
+        The module's absolute dotted name.
+    """
+
+    def __init__(self, name):
+        self._name = name
+
+    def __getattr__(self, attr):
+        import importlib
+
+        return getattr(importlib.import_module(self._name), attr)
+
+
 def resolve(device):
     """Validate a device name ("cpu", "cuda", "cuda:N") and return Warp's canonical alias.
 

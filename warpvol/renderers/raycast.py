@@ -164,7 +164,7 @@ from . import gradient_tf
 from .gradient_cache import route as _gradient_route
 from . import options as _options
 from . import raycast_kernel as _kernel_module
-from . import raycast_composite_kernel as _composite_module
+_composite_module = _device.lazy_module(__package__ + ".raycast_composite_kernel")  # not for shaded renders
 from . import raycast_shaded_kernel as _shaded_kernel_module
 from . import raycast_shaded_packed_kernel as _packed_kernel_module
 from . import raycast_adjoint as _adjoint
