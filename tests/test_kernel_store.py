@@ -85,6 +85,7 @@ def test_no_shipped_objects_when_off(monkeypatch):
 def test_kernel_modules_lists_the_render_modules():
     names = kernel_store.kernel_modules()
     assert MODULE in names and "warpvol.renderers.raycast_shaded_kernel" in names
+    assert "warpvol.renderers.raycast_shaded_packed_kernel" in names  # the default `warpvol render`'s module
     assert "warpvol.kernel_store" not in names and "warpvol.cli" not in names
 
 

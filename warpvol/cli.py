@@ -24,7 +24,8 @@ from .scene.transfer import TransferFunction
 # Start-up: building the parser imports neither Warp nor matplotlib. The render path imports the
 # renderer it uses (and with it Warp) when it runs, the study commands their modules only when named
 # (_LazyParser), option choices that live next to the kernels resolve when checked or shown
-# (_LazyChoices), and Image.save writes PNGs with PIL. `render` runs with Python's cyclic garbage
+# (_LazyChoices), and Image.save writes PNGs with zlib. A default-like render's kernel module loads
+# on a thread while the renderers import (_load_default_module). `render` runs with Python's cyclic garbage
 # collector paused (_collector_paused): Warp's import and the kernels' decorators build ~10^5 objects;
 # run as a script (console) it ends with os._exit, skipping the interpreter's teardown of them.
 

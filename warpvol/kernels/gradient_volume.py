@@ -6,9 +6,10 @@ neighbours clamped to the grid, stored with the voxel's own value as one ``vec4`
 which equals the central differences of the trilinear reconstruction in exact arithmetic (its
 docstring has the argument). The value beside it lets the shaded kernel reconstruct the sample and
 its gradient from the same 8 loads, four lanes at once (:func:`sample_packed`). The kernel that
-builds the volume, ``voxel_central_gradient_kernel``, is compiled with the shaded kernel
-(``renderers.raycast_shaded_kernel``): the default shaded render, whose ``"central"`` reads the
-volume (``renderers.gradient_cache``), then loads one module (the command line's shipped object).
+builds the volume, ``voxel_central_gradient_kernel``, is compiled with the kernel that reads it
+in every sample (``renderers.raycast_shaded_packed_kernel``): the default shaded render, whose
+``"central"`` reads the volume (``renderers.gradient_cache``), then loads one module (the command
+line's shipped object).
 """
 
 import warp as wp

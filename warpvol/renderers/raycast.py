@@ -25,7 +25,8 @@ the macro cells along each ray (at steps over a voxel it looks each segment's ce
 ``cell_lookup``, ``info["cell_march"]``; either way a run of empty cells is crossed face by face in
 one go) and gives the general kernel's image bit for bit; rays are cast in 8 x 8 pixel squares, so
 neighbouring rays find their voxels in cache (the order is a cached table, :func:`pixel_order`). The same scene shaded
-(``shading=wv.Phong(...)``, emission-absorption) runs ``raycast_shaded_kernel``, also bit for bit
+(``shading=wv.Phong(...)``, emission-absorption) runs ``raycast_shaded_kernel`` (``raycast_shaded_packed_kernel``,
+a module of its own, where every sample reads the gradient volume: the default render), also bit for bit
 (:mod:`warpvol.renderers.raycast_shaded_kernel`: gradients only where the opacity is above 0, two
 segments' gradients side by side, the highlight's ``pow`` skipped where it rounds away; with
 ``gradient="cached"`` a sample's value and gradient come from one set of 8 loads of ``(f, D)``).
