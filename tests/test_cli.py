@@ -94,18 +94,20 @@ def test_methods_lists_every_spec_with_models_and_options(capsys):
 
 def test_render_import_path_skips_matplotlib_and_pyvista(tmp_path):
     """`warpvol render` builds its parser without Warp, and renders and writes its PNG without importing
-    matplotlib, pyvista, scipy, scikit-image, numpy.ma or PIL's other format plugins (start-up time; a
+    matplotlib, pyvista, scipy, scikit-image, numpy.ma or PIL (start-up time; a
     correctness check of the import path, not a timing), with Warp's per-process precompiled header off (it costs more than it saves in a
-    process that compiles one module). The PNG holds the same 8-bit pixels matplotlib's imsave wrote:
-    RGBA, alpha 255."""
+    process that compiles one module); the default shaded render does not import raycast_composite_kernel.
+    The PNG holds the same 8-bit pixels matplotlib's imsave wrote: RGBA, alpha 255."""
     out = tmp_path / "small.png"
     code = ("import sys\n"
             "from warpvol import cli\n"
             "cli.build_parser()\n"
             "print('parser', 'warp' in sys.modules)\n"
+            f"assert cli.main(['render', '--size', '16', '-o', {str(out)!r}]) == 0\n"
+            "print('composite', 'warpvol.renderers.raycast_composite_kernel' in sys.modules)\n"
             f"assert cli.main(['render', '--size', '16', '--no-shading', '-o', {str(out)!r}]) == 0\n"
             "print('heavy', sorted(m for m in ('matplotlib', 'pyvista', 'vtk', 'scipy', 'skimage', 'numpy.ma',\n"
-            "                                 'PIL.JpegImagePlugin')\n"
+            "                                 'PIL')\n"
             "                      if m in sys.modules))\n"
             "print('warp', 'warp' in sys.modules)\n"
             "print('pch', sys.modules['warp'].config.use_precompiled_headers)\n")
@@ -113,6 +115,7 @@ def test_render_import_path_skips_matplotlib_and_pyvista(tmp_path):
     assert res.returncode == 0, res.stderr
     lines = res.stdout.splitlines()
     assert "parser False" in lines  # the parser is built without Warp
+    assert "composite False" in lines  # the default (shaded) render does not import the unshaded kernel
     assert "heavy []" in lines
     assert "warp True" in lines  # the render itself ran (Warp loaded for it)
     assert "pch False" in lines
