@@ -7,11 +7,44 @@ bit (tolerance 0) and names the kernel that ran, so an equality cannot pass on a
 
 import numpy as np
 import pytest
+import warp as wp
 
 import warpvol as wv
-from warpvol.renderers import gradient_cache, raycast
+from warpvol import _device
+from warpvol.kernels import constants, gradient_volume, sampling
+from warpvol.renderers import gradient_cache, raycast, scene_params
 
 from test_raycast_fast_path import blob_scene
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def probe_split_kernel(vol: sampling.VolumeParams, g: wp.array(dtype=wp.vec4), ps: wp.array(dtype=wp.vec3),
+                       qs: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec4), out_split: wp.array(dtype=wp.vec4)):
+    n = wp.tid()
+    d = sampling.gradient_interpolated(vol, qs[n], constants.INTERP_TRILINEAR)
+    out[n] = wp.vec4(sampling.sample_scalar(vol, ps[n], constants.INTERP_TRILINEAR)[0], d[0], d[1], d[2])
+    out_split[n] = gradient_volume.sample_packed_split(vol, g, ps[n], qs[n])
+
+
+def test_sample_packed_split_gives_the_bits_of_sample_scalar_and_gradient_interpolated():
+    # p and q anywhere in the grid (cells apart, on the last cell's far faces, at the clamp), a skewed
+    # anisotropic field with its gradient volume: equal bit for bit (tolerance 0)
+    wp_ = _device.warp()
+    rng = np.random.default_rng(5)
+    vol = wv.Volume(rng.uniform(-2.0, 3.0, size=(9, 11, 13)).astype(np.float32), spacing=(0.7, 1.3, 1.1))
+    grads = gradient_cache.gradient_volume(wp_, vol, "cpu", 1)
+    vp = scene_params.volume_params(wp_, vol, "cpu", None, grads)
+    top = np.array(vol.dimensions, dtype=np.float64) - 1.0
+    ps = np.concatenate([rng.uniform(0.0, 1.0, (4000, 3)) * top, [top, [0.0, 0.0, 0.0]]]).astype(np.float32)
+    qs = np.concatenate([rng.uniform(0.0, 1.0, (4000, 3)) * top, [[0.0, 0.0, 0.0], top]]).astype(np.float32)
+    arrays = [wp_.array(a, dtype=wp_.vec3, device="cpu") for a in (ps, qs)]
+    out, split = (wp_.empty(len(ps), dtype=wp_.vec4, device="cpu") for _ in range(2))
+    _device.load_module(probe_split_kernel.module, "cpu")
+    wp_.launch(probe_split_kernel, dim=len(ps), inputs=[vp, grads, *arrays, out, split], device="cpu")
+    assert np.array_equal(out.numpy(), split.numpy())  # tolerance 0: the same operations
+    assert np.abs(out.numpy()[:, 1:]).max() > 0.1  # real gradients, not the dummy's zeros
 
 PACKED, SHADED, GENERAL = "raycast_shaded_packed_kernel", "raycast_shaded_kernel", "raycast_kernel"
 

@@ -14,8 +14,7 @@ line's shipped object).
 
 import warp as wp
 
-from .constants import INTERP_TRILINEAR
-from .sampling import VolumeParams, gradient_interpolated, lerp_lanes, lower_corner, sample_scalar
+from .sampling import VolumeParams, lerp_lanes, lower_corner, stored_gradient, trilinear_at
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -29,7 +28,8 @@ def sample_packed(vol: VolumeParams, g: wp.array(dtype=wp.vec4), p: wp.vec3, q: 
     ``p`` is the sample's index on the ray and ``q`` the index of its world point (they differ by
     rounding); lane 0 blends ``f`` with ``p``'s weights, lanes 1-3 blend ``D`` with ``q``'s, in the
     operations of ``sampling.sample_scalar`` and ``sampling.gradient_interpolated`` (``a + w (b - a)``, x, then y,
-    then z): the same bits as those two, which run instead where the cells differ. ``g`` is
+    then z): the same bits as those two, whose cases for this volume run instead where the cells
+    differ (:func:`sample_packed_split`). ``g`` is
     ``vol.gradients`` passed as a kernel argument of its own, so its loads get Warp's compile-time
     element stride (a struct's array keeps its stride in memory, a multiply per load; as
     ``sampling.sample_scalar_in``).
@@ -53,8 +53,7 @@ def sample_packed(vol: VolumeParams, g: wp.array(dtype=wp.vec4), p: wp.vec3, q: 
     k0 = lower_corner(p[2], vol.max_index[2])
     if i0 != lower_corner(q[0], vol.max_index[0]) or j0 != lower_corner(q[1], vol.max_index[1]) \
             or k0 != lower_corner(q[2], vol.max_index[2]):
-        d = gradient_interpolated(vol, q, INTERP_TRILINEAR)
-        return wp.vec4(sample_scalar(vol, p, INTERP_TRILINEAR)[0], d[0], d[1], d[2])
+        return sample_packed_split(vol, g, p, q)
     fi = float(i0)
     fj = float(j0)
     fk = float(k0)
@@ -69,3 +68,58 @@ def sample_packed(vol: VolumeParams, g: wp.array(dtype=wp.vec4), p: wp.vec3, q: 
     c01 = lerp_lanes(g[b + dk], g[b + dk + 1], wx)
     c11 = lerp_lanes(g[b + dk + dj], g[b + dk + dj + 1], wx)
     return lerp_lanes(lerp_lanes(c00, c10, wy), lerp_lanes(c01, c11, wy), wz)
+
+
+@wp.func
+def sample_packed_split(vol: VolumeParams, g: wp.array(dtype=wp.vec4), p: wp.vec3, q: wp.vec3) -> wp.vec4:
+    """:func:`sample_packed` where ``p`` and ``q`` lie in different cells: the trilinear sample at
+    ``p`` (``sampling.sample_scalar``) and the interpolated stored ``D`` at ``q``
+    (``sampling.gradient_interpolated``), as those two evaluate them on a volume without invalid
+    voxels that has its gradient volume: the same operations in the same order, their other cases
+    (nearest, invalid voxels, no gradient volume) left out, so a kernel module that samples only
+    through the gradient volume compiles neither general function (``renderers.raycast_shaded_packed_kernel``).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The field (no invalid voxels) with its gradient volume.
+    g : wp.array(dtype=wp.vec4)
+        ``vol.gradients`` (the same array).
+    p, q : wp.vec3
+        Continuous voxel indices, clamped to the grid: the sample's and the gradient's.
+
+    Returns
+    -------
+    wp.vec4
+        ``(s, g_x, g_y, g_z)``.
+    """
+    dj = wp.max(vol.row_stride, 1)
+    dk = wp.max(vol.slice_stride, 1)
+    i0 = lower_corner(p[0], vol.max_index[0])
+    j0 = lower_corner(p[1], vol.max_index[1])
+    k0 = lower_corner(p[2], vol.max_index[2])
+    s = trilinear_at(vol.field_flat, wp.max(k0 * dk + j0 * dj + i0, 0), dj, dk, p[0] - float(i0), p[1] - float(j0),
+                     p[2] - float(k0))
+    i1 = lower_corner(q[0], vol.max_index[0])
+    j1 = lower_corner(q[1], vol.max_index[1])
+    k1 = lower_corner(q[2], vol.max_index[2])
+    b = wp.max(k1 * dk + j1 * dj + i1, 0)
+    g000 = stored_gradient(g, b)
+    g100 = stored_gradient(g, b + 1)
+    g010 = stored_gradient(g, b + dj)
+    g110 = stored_gradient(g, b + dj + 1)
+    g001 = stored_gradient(g, b + dk)
+    g101 = stored_gradient(g, b + dk + 1)
+    g011 = stored_gradient(g, b + dk + dj)
+    g111 = stored_gradient(g, b + dk + dj + 1)
+    fx = q[0] - float(i1)
+    fy = q[1] - float(j1)
+    fz = q[2] - float(k1)
+    c00 = g000 + fx * (g100 - g000)
+    c10 = g010 + fx * (g110 - g010)
+    c01 = g001 + fx * (g101 - g001)
+    c11 = g011 + fx * (g111 - g011)
+    c0 = c00 + fy * (c10 - c00)
+    c1 = c01 + fy * (c11 - c01)
+    d = c0 + fz * (c1 - c0)
+    return wp.vec4(s, d[0], d[1], d[2])
