@@ -15,10 +15,12 @@ Why a module of its own: Warp compiles a module's kernels together, on the first
 them where neither the kernel cache nor a shipped object (``kernel_store``) has it, and the compile
 grows with the module's generated C++. The default ``warpvol render`` (the CT head, shaded,
 ``"central"`` cached) launches this kernel and the gradient volume's builder,
-``voxel_central_gradient_kernel``, which lives here for that reason: one module, 281 KB of C++
-against 317-326 KB for ``raycast_shaded_kernel``'s, 7.8-9.5 s of compile CPU against 10.4-13.4 s
-on the shared 2-core machine (docs/conventions.md, "Start-up"). The frame is no slower (128^3 ->
-512^2, one thread, 9 alternating rounds: per-round ratio 0.93, 0.89-1.00).
+``voxel_central_gradient_kernel``, which lives here for that reason: one module, 235 KB of C++
+against 326 KB for ``raycast_shaded_kernel``'s before session 10, 6.5-7.9 s of compile CPU against
+10.5-13.0 s on the shared 2-core machine (``gradient_volume.sample_packed_split`` keeps the general
+``sampling.gradient_interpolated`` and ``sample_scalar`` out of it; docs/conventions.md,
+"Start-up"). The frame is no slower: 128^3 -> 512^2, one thread, against ``raycast_shaded_kernel``
+in one process, per-round ratio 0.88 (0.78-1.02, 7 alternating rounds).
 """
 
 import warp as wp
