@@ -495,6 +495,42 @@ def step_table(wp, tf, opt, cp, device):
     return st, info
 
 
+def zero_cells(st):
+    """The step table's leading and trailing runs of cells whose nodes are all exactly 0:
+    ``(zero_lo, zero_hi)``, cells ``i < zero_lo`` and ``i >= zero_hi`` (the solid loop skips the
+    lookup and the compositing of a sample there, ``slicing3d_kernel.composite_solid``: its value
+    would be 0, which changes no pixel). A cell is zero when both its nodes (every length node, the
+    node and slope of a one-length table) are 0 in all four channels and it is not marked for exact
+    classification; ``(0, size - 1)`` (none) without a table.
+
+    Parameters
+    ----------
+    st : StepTableParams
+        The step table (:func:`step_table`).
+
+    Returns
+    -------
+    tuple of int
+    """
+    size = int(st.size)
+    if size < 2:
+        return 0, max(size - 1, 0)
+    cells = st.cells.numpy().reshape(-1, 4)
+    lengths, exact = int(st.lengths), int(st.has_exact)
+    if lengths > 1:
+        rows = cells[: size * (lengths + exact)].reshape(size, lengths + exact, 4)
+        node_zero = np.all(rows[:, :lengths] == 0.0, axis=(1, 2))
+        zero = node_zero[:-1] & node_zero[1:]
+        if exact:
+            zero &= ~(rows[:-1, lengths, 3] < 0.0)
+    else:
+        pairs = cells[: 2 * (size - 1)].reshape(size - 1, 2, 4)
+        zero = np.all(pairs == 0.0, axis=(1, 2))  # the node (no marker: alpha 0) and the slope
+    lo = int(np.argmin(zero)) if not zero.all() else size - 1
+    hi = size - 1 - (int(np.argmin(zero[::-1])) if not zero.all() else size - 1)
+    return lo, max(hi, lo)
+
+
 def empty_cells(wp, vol, tf, opt, device, threads, st=None):
     """The macro cells whose samples the kernel may leave out, and the fraction flagged.
 
@@ -598,6 +634,8 @@ def render_slicing3d(vol, tf, cam, **opt):
     extent = vol.bounds[1] - vol.bounds[0]
     vs.inner_lo = wp.vec3(*(float(margin) for _ in range(3)))
     vs.inner_hi = wp.vec3(*(float(v - margin) for v in extent))
+    vs.sure_lo = wp.vec3(*(float(2.0 * margin) for _ in range(3)))
+    vs.sure_hi = wp.vec3(*(float(v - 2.0 * margin) for v in extent))
     vs.full_count = sl["full"]
 
     sp = _kernel_module.Slice3DParams()
@@ -618,10 +656,11 @@ def render_slicing3d(vol, tf, cam, **opt):
     solid = bool(SOLID_LOOP and st.size > 0 and vp.has_invalid == 0 and opt["interpolation"] == "trilinear"
                  and not gradient_tf.needs_gradient(tf))
     sp.solid = int(solid)
+    sp.zero_lo, sp.zero_hi = zero_cells(st) if solid else (0, max(int(st.size) - 1, 0))
     skipped = wp.empty(cam.width * cam.height, dtype=int, device=device)
 
     rgba, scalar, samples, tiles, kernel_seconds = launch.launch_pixels(
-        wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, gp, tfp, st, vs, sp, mc, skipped, vp.field_flat, st.cells],
+        wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, gp, tfp, st, vs, sp, mc, skipped, vp.field_flat, st.cells, vs.depth, vs.robust],
         device=device, threads=threads)
 
     info = {

@@ -59,7 +59,7 @@ from ..kernels.classification import (StepTableParams, TFParams, step_table_look
 from ..kernels.compositing import composite_premultiplied
 from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_ABSORPTION
 from ..kernels.optical_models import visit_graded_sample, visit_sample, write_pixel
-from ..kernels.finite_math import min_finite
+from ..kernels.finite_math import clamp_finite, min_finite
 from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps, pixel_in_blocks, ray_box
 from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
                                   cell_walk_step, inverse_direction)
@@ -86,6 +86,8 @@ class ViewSlices:
     robust: wp.array(dtype=int)  # 1: no edge shorter than slicing3d.SHORT_EDGE of the polygon's diameter
     inner_lo: wp.vec3  # the box shrunk by the coverage margin: a sample inside it on a robust polygon
     inner_hi: wp.vec3  # is covered (polygon_covers would accept it)
+    sure_lo: wp.vec3  # the inner box shrunk by the margin once more: a sample whose t lies in the ray's
+    sure_hi: wp.vec3  # interval in it is inside the inner box (sure_span)
     full_count: int  # planes 0 ... full_count - 1 stand for slabs of the full thickness ``step``
 
 
@@ -99,6 +101,8 @@ class Slice3DParams:
     clip: ClipParams  # clipping planes and crop box: a slice sample outside them contributes nothing
     block: int  # pixels are visited in block x block squares (geometry.pixel_in_blocks)
     solid: int  # nonzero: march_solid (no invalid voxels, trilinear, step table, TF without gradient terms)
+    zero_lo: int  # step-table cells i < zero_lo and i >= zero_hi have every node exactly 0 (slicing3d.zero_cells):
+    zero_hi: int  # march_solid's samples there composite nothing and are not looked up
 
 
 @wp.func
@@ -181,6 +185,31 @@ def slice_point(cam: CameraParams, vs: ViewSlices, sp: Slice3DParams, o: wp.vec3
         if covered and (sp.clip.count > 0 or sp.clip.cropped != 0):
             covered = clip_keeps(sp.clip, x)
     return t, x, covered
+
+
+@wp.func
+def sure_span(vs: ViewSlices, sp: Slice3DParams, o: wp.vec3, d: wp.vec3) -> wp.vec2:
+    """``(t_lo, t_hi)``: the pixel ray's interval in the sure box (``vs.sure_lo ... vs.sure_hi``, the
+    inner box shrunk by the coverage margin once more), from ``t = 0`` on; empty (``t_lo > t_hi``)
+    with clipping planes or a crop box, or where the box is too thin to shrink. A sample whose float32 ``t`` lies in it has its float32
+    position ``o + t d`` in the inner box (``slicing3d.sure_box``), so on a robust polygon
+    ``slice_point`` would find it covered.
+
+    Parameters
+    ----------
+    vs : ViewSlices
+        The proxy polygons and the sure box.
+    sp : Slice3DParams
+        The clipping (any: no sure interval).
+    o, d : wp.vec3
+        The pixel ray.
+    """
+    lo = vs.sure_lo
+    hi = vs.sure_hi
+    if sp.clip.count > 0 or sp.clip.cropped != 0 or lo[0] > hi[0] or lo[1] > hi[1] or lo[2] > hi[2]:
+        return wp.vec2(1.0, 0.0)
+    span = ray_box(o, d, lo, hi)
+    return wp.vec2(wp.max(span[0], 0.0), span[1])
 
 
 @wp.func
@@ -283,10 +312,13 @@ def classify_composite(tf: TFParams, st: StepTableParams, cells: wp.array(dtype=
 @wp.func
 def composite_solid(tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.vec4), vs: ViewSlices,
                     acc: wp.vec4, s: float, k: int, tj: int, tfr: float, inv_cos: float, model: int,
-                    ftb: int) -> wp.vec4:
+                    ftb: int, zero_lo: int, zero_hi: int) -> wp.vec4:
     """``classify_composite`` of a sample of solid material (``m == 1``) with a step table
     (``st.size > 0``), an integrating model and a TF without gradient terms: the same value bit for
-    bit, without the tests ``march_solid`` makes once per pixel.
+    bit, without the tests ``march_solid`` makes once per pixel. A sample in a table cell whose
+    nodes are all exactly 0 (``zero_lo``, ``zero_hi``) is not looked up: its ``seg`` would be 0,
+    and compositing 0 leaves every channel of ``acc`` as it is (``0 + 1 * a`` behind, ``a + w * 0``
+    in front; ``acc`` is never ``-0``).
 
     Parameters
     ----------
@@ -314,8 +346,14 @@ def composite_solid(tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.
         ``MODEL_EMISSION_ABSORPTION`` or ``MODEL_ABSORPTION``.
     ftb : int
         Nonzero: front to back.
+    zero_lo, zero_hi : int
+        Table cells ``i < zero_lo`` and ``i >= zero_hi`` have every node 0 (``slicing3d.zero_cells``).
     """
     if k < vs.full_count:
+        # The lookups' cell: one whose nodes are all 0 gives seg = 0, which leaves acc as it is
+        i = wp.max(wp.min(int(clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))), st.size - 2), 0)
+        if i < zero_lo or i >= zero_hi:
+            return acc
         seg = wp.vec4(0.0, 0.0, 0.0, 0.0)
         if st.lengths > 1:
             seg = step_table_lookup_stretched(st, cells, s, tj, tfr)
@@ -331,7 +369,8 @@ def composite_solid(tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.
 
 @wp.func
 def march_solid(cam: CameraParams, vol: VolumeParams, field: wp.array(dtype=float), tf: TFParams,
-                st: StepTableParams, cells: wp.array(dtype=wp.vec4), vs: ViewSlices, sp: Slice3DParams,
+                st: StepTableParams, cells: wp.array(dtype=wp.vec4), vs: ViewSlices, depth: wp.array(dtype=float),
+                robust: wp.array(dtype=int), sp: Slice3DParams,
                 mc: MacroCellParams, o: wp.vec3, d: wp.vec3, z_origin: float, inv_cos: float, k: int, k_lo: int,
                 k_hi: int, inc: int, sgn: float, tj: int, tfr: float, model: int, ftb: int):
     """The kernel's slice loop for the common scene, ``(acc, samples, skipped)`` bit for bit as the
@@ -357,6 +396,8 @@ def march_solid(cam: CameraParams, vol: VolumeParams, field: wp.array(dtype=floa
         ``st.cells``.
     vs : ViewSlices
         The proxy polygons.
+    depth, robust : wp.array
+        ``vs.depth`` and ``vs.robust`` (kernel arguments: a compile-time stride).
     sp : Slice3DParams
         Clipping, termination and skipping.
     mc : MacroCellParams
@@ -392,6 +433,11 @@ def march_solid(cam: CameraParams, vol: VolumeParams, field: wp.array(dtype=floa
     samples = int(0)
     skipped = int(0)
     zero = wp.vec3(0.0, 0.0, 0.0)
+    zlo = sp.zero_lo
+    zhi = sp.zero_hi
+    sure = sure_span(vs, sp, o, d)
+    t_sure_lo = sure[0]
+    t_sure_hi = sure[1]
     while k >= k_lo and k <= k_hi:
         # Up to four live samples: their planes, positions and the counts up to each
         n = int(0)
@@ -410,18 +456,37 @@ def march_solid(cam: CameraParams, vol: VolumeParams, field: wp.array(dtype=floa
         eb = int(0)
         ec = int(0)
         while n < 4 and k >= k_lo and k <= k_hi:
-            t, x, covered = slice_point(cam, vs, sp, o, d, z_origin, inv_cos, k)
+            # Inside the sure interval on a robust polygon: covered, no box or edge test (``sure_span``)
+            t = (depth[k] - z_origin) * inv_cos
+            x = zero
+            have_x = False
+            covered = True
+            if not (t >= t_sure_lo and t <= t_sure_hi and robust[k] != 0):
+                t, x, covered = slice_point(cam, vs, sp, o, d, z_origin, inv_cos, k)
+                have_x = True
             if covered:
                 samples += 1
-                p = world_to_index(vol, x)
                 live = True
                 if sp.skip != 0:
+                    pw = zero  # walk_to reads the index only for the first sample
+                    if walking == 0:
+                        if not have_x:
+                            x = o + t * d
+                            have_x = True
+                        pw = world_to_index(vol, x)
                     c, exits, u_exit, cell_empty, walking = walk_to(mc, vol, c, exits, u_exit, cell_empty, walking,
-                                                                    step_cell, p0, inv_w, t * sgn, p)
+                                                                    step_cell, p0, inv_w, t * sgn, pw)
                     if cell_empty:
                         live = False
                         skipped += 1
                 if live:
+                    p = zero
+                    if have_x:
+                        p = world_to_index(vol, x)
+                    else:
+                        # In the grid: world_to_index's clamp is the identity there
+                        x = o + t * d
+                        p = wp.cw_mul(x - vol.origin, vol.inv_spacing)
                     if n == 0:
                         pa = p
                         ka = k
@@ -454,19 +519,19 @@ def march_solid(cam: CameraParams, vol: VolumeParams, field: wp.array(dtype=floa
             sc = sample_solid(vol, field, pc)
         if n > 3:
             sd = sample_solid(vol, field, pd)
-        acc = composite_solid(tf, st, cells, vs, acc, sa, ka, tj, tfr, inv_cos, model, ftb)
+        acc = composite_solid(tf, st, cells, vs, acc, sa, ka, tj, tfr, inv_cos, model, ftb, zlo, zhi)
         if acc[3] >= sp.termination:
             return acc, na, ea
         if n > 1:
-            acc = composite_solid(tf, st, cells, vs, acc, sb, kb, tj, tfr, inv_cos, model, ftb)
+            acc = composite_solid(tf, st, cells, vs, acc, sb, kb, tj, tfr, inv_cos, model, ftb, zlo, zhi)
             if acc[3] >= sp.termination:
                 return acc, nb, eb
         if n > 2:
-            acc = composite_solid(tf, st, cells, vs, acc, sc, kc, tj, tfr, inv_cos, model, ftb)
+            acc = composite_solid(tf, st, cells, vs, acc, sc, kc, tj, tfr, inv_cos, model, ftb, zlo, zhi)
             if acc[3] >= sp.termination:
                 return acc, nc, ec
         if n > 3:
-            acc = composite_solid(tf, st, cells, vs, acc, sd, kd, tj, tfr, inv_cos, model, ftb)
+            acc = composite_solid(tf, st, cells, vs, acc, sd, kd, tj, tfr, inv_cos, model, ftb, zlo, zhi)
             if acc[3] >= sp.termination:
                 return acc, samples, skipped
     return acc, samples, skipped
@@ -475,7 +540,8 @@ def march_solid(cam: CameraParams, vol: VolumeParams, field: wp.array(dtype=floa
 @wp.kernel
 def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, tf: TFParams, st: StepTableParams,
                      vs: ViewSlices, sp: Slice3DParams, mc: MacroCellParams, out_skipped: wp.array(dtype=int),
-                     field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4), pixel_offset: int,
+                     field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4), depth: wp.array(dtype=float),
+                     robust: wp.array(dtype=int), pixel_offset: int,
                      out_rgba: wp.array(dtype=wp.vec4),
                      out_scalar: wp.array(dtype=float), out_samples: wp.array(dtype=int)):
     """One thread per pixel: blend the proxy polygons that cover it, in compositing order.
@@ -505,6 +571,8 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
         ``vol.field_flat`` (kernel arguments have a compile-time stride, ``sampling.sample_scalar_in``).
     cells : wp.array(dtype=wp.vec4)
         ``st.cells``, likewise.
+    depth, robust : wp.array
+        ``vs.depth`` and ``vs.robust``, likewise (read by ``march_solid``).
     pixel_offset : int
         The tile's first pixel in visiting order (``geometry.pixel_in_blocks``; one thread per pixel).
     out_rgba : wp.array(dtype=wp.vec4)
@@ -581,7 +649,7 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
     ftb = int(front_to_back)
     solid = sp.solid != 0
     if solid:
-        acc, samples, skipped = march_solid(cam, vol, field, tf, st, cells, vs, sp, mc, o, d, z_origin, inv_cos, k,
+        acc, samples, skipped = march_solid(cam, vol, field, tf, st, cells, vs, depth, robust, sp, mc, o, d, z_origin, inv_cos, k,
                                             k_lo, k_hi, inc, sgn, tj, tfr, model, ftb)
     while (not solid) and k >= k_lo and k <= k_hi:
         t, x, covered = slice_point(cam, vs, sp, o, d, z_origin, inv_cos, k)
