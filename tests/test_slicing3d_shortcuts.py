@@ -21,6 +21,7 @@ Volumes <= 24^3, images <= 24^2.
 """
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -30,6 +31,8 @@ from warpvol.renderers import slicing3d
 
 RAMP = wv.TransferFunction([(0.0, 0.2, 0.4, 1.0, 0.0), (0.3, 0.2, 0.4, 1.0, 0.0), (0.6, 1.0, 0.6, 0.1, 0.5),
                             (1.2, 1.0, 1.0, 0.8, 0.9)], unit_distance=3.0)  # opacity 0 below 0.3
+CAP = wv.TransferFunction([(0.0, 0.2, 0.4, 1.0, 0.0), (0.3, 0.2, 0.4, 1.0, 0.0), (0.55, 1.0, 0.6, 0.1, 0.7),
+                           (0.8, 1.0, 1.0, 0.8, 0.0), (1.2, 1.0, 1.0, 0.8, 0.0)], unit_distance=3.0)  # and above 0.8
 
 
 def blob(shape=(20, 22, 24), spacing=(1.0, 0.8, 1.2), nan=True):
@@ -198,6 +201,52 @@ def test_solid_loop_changes_no_pixel(monkeypatch, kw):
     # NaN voxels, nearest and a projection take the general loop
     for v, extra in ((blob(), {}), (vol, {"interpolation": "nearest"}), (vol, {"model": "mip"})):
         assert wv.render(v, RAMP, cameras(vol)[0], method="slicing3d", **extra).info["loop"] == "general"
+
+
+def test_zero_cells_match_the_transfer_function():
+    """``slicing3d.zero_cells``: the table cells whose nodes are all 0 are those wholly inside the
+    TF's zero-opacity ranges. Closed form: ``RAMP`` has opacity 0 exactly on ``s <= 0.3``, so cell
+    ``i`` (nodes ``lo + i delta``, ``lo + (i + 1) delta``) is zero iff ``lo + (i + 1) delta <= 0.3``:
+    ``zero_lo = floor((0.3 - lo) / delta)``, within 1 (the float64 node at 0.3 may round either side);
+    ``CAP`` has opacity 0 on ``s >= 0.8`` too, so ``zero_hi = ceil((0.8 - lo) / delta)`` within 1.
+    Without a table (``tf_table_tolerance=None``) nothing: ``(0, 0)``."""
+    vol = blob(nan=False)
+    cam = cameras(vol)[0]
+    wp = slicing3d._device.warp()
+    cp = slicing3d.scene_params.camera_params(wp, cam, vol)
+    for tf, top in ((RAMP, None), (CAP, 0.8)):
+        opt = slicing3d.resolve_options(vol, cam, {})
+        st, _ = slicing3d.step_table(wp, tf, opt, cp, "cpu")
+        lo, hi = slicing3d.zero_cells(st)
+        delta = 1.0 / st.inv_delta
+        assert abs(lo - math.floor((0.3 - st.lo) / delta)) <= 1 and lo > 0
+        if top is None:
+            assert hi == st.size - 1
+        else:
+            assert abs(hi - math.ceil((top - st.lo) / delta)) <= 1 and hi < st.size - 1
+    st, _ = slicing3d.step_table(wp, RAMP, dict(opt, tf_table_tolerance=None), cp, "cpu")
+    assert slicing3d.zero_cells(st) == (0, 0)
+
+
+def test_solid_loop_sure_interval_and_zero_cells_change_no_pixel(monkeypatch):
+    """The solid loop's sure interval (no box test and no clamp inside the box shrunk twice by the
+    coverage margin) and its zero cells (no lookup, no compositing): reference the general loop,
+    tolerance 0 for the image, the samples per pixel and the skipped total, with the eye inside the
+    volume (the interval starts at ``t = 0``), zero opacity at both ends of the TF, and a volume too
+    thin for the sure box (every sample takes the tests)."""
+    vol = blob(nan=False)
+    thin = wv.Volume(np.asarray(vol.data)[8:10], spacing=(1.0, 0.8, 0.02))  # thinner than 4 coverage margins
+    inside = wv.Camera(vol.center + np.array([0.5, 0.3, -2.0]), vol.center + np.array([3.0, 1.0, 8.0]),
+                       width=20, height=18)
+    for v, cam, tf in ((vol, inside, RAMP), (vol, cameras(vol)[0], CAP), (thin, cameras(thin)[1], RAMP)):
+        solid = wv.render(v, tf, cam, method="slicing3d", trace=True)
+        monkeypatch.setattr(slicing3d, "SOLID_LOOP", False)
+        general = wv.render(v, tf, cam, method="slicing3d", trace=True)
+        monkeypatch.undo()
+        assert solid.info["loop"] == "solid" and general.info["loop"] == "general"
+        assert np.array_equal(solid.rgba, general.rgba) and solid.rgba[..., 3].max() > 0.01  # something drawn
+        assert np.array_equal(solid.info["samples_per_pixel"], general.info["samples_per_pixel"])
+        assert solid.info["skipped_samples"] == general.info["skipped_samples"]
 
 
 def test_bad_skipping_options_raise():

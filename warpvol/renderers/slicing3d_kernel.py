@@ -44,6 +44,14 @@ loop of its own, tested once per pixel: the field and the table nodes come as ke
 ``composite_solid`` (no tests of ``m`` and ``st.size``), and up to four live samples are found and
 reconstructed before the first is composited. The same values in the same order: the image and the
 sample counts are those of the general loop bit for bit (``tests/test_slicing3d_shortcuts.py``).
+Two shortcuts of its own, also bit for bit: a sample whose float32 ``t`` lies in the ray's interval
+through the *sure box* (``sure_span``: the inner box shrunk by the coverage margin once more, so the
+float32 position is inside the inner box, a few ulps of ``D`` being far below the margin) on a robust
+polygon is covered without ``slice_point``'s tests, its position and index computed only when needed
+and without ``world_to_index``'s clamp (the identity inside the box); and a sample in a step-table
+cell whose nodes are all 0 (``sp.zero_lo``, ``sp.zero_hi``) is not looked up or composited
+(``composite_solid``). The plane depths and polygon flags come as kernel arguments (``depth``,
+``robust``).
 
 *Step table* (``st.size > 0``: emission-absorption or absorption, a TF without gradient terms): a
 sample of solid material (``m == 1``) on a full slab takes its premultiplied colour and opacity from
