@@ -105,7 +105,16 @@ corners and the blending the rest; a one-length lookup in place of the bilinear 
 cheaper, and a per-pixel table row interpolated once in length would cost one blend per scalar node
 (4096 here) per pixel against ~200 samples, so the lookup stays bilinear. The live samples equal ray
 casting's at the same distance (13.5 M at 256^3 -> 512^2); the empty ones (7.8 M more) only cost the
-crossing and the walk.
+crossing and the walk. Session 10, also bit for bit (the solid loop against the general one): a sample
+in the ray's interval through the box shrunk twice by the coverage margin on a robust polygon is
+covered without the box test and indexed without the clamp, and one in a step-table cell whose nodes
+are all 0 (:func:`zero_cells`; 29 % of the bench's live samples) is not looked up or blended. Single
+thread, 256^3 -> 512^2, one process, 7 alternating rounds: 93.7 -> 79.3 ns per sample (148 -> 125 ns
+per live one; median per-round ratio 0.835, 0.81-0.90); slicing3d / VTK in alternating processes
+(2 threads, load 8-16): 1.59-1.69 (median 1.67) before, 1.31-1.50 (median 1.31) after. The time
+left is the live samples' trilinear reconstruction and bilinear table lookup, about 30 % each (one
+thread, 128^3 -> 256^2, parts left out in turn; a one-length lookup would be 20 % faster, but the
+perspective table needs both lengths), and the geometry, walk and blending.
 """
 
 from __future__ import annotations
