@@ -669,7 +669,8 @@ def render_slicing3d(vol, tf, cam, **opt):
     skipped = wp.empty(cam.width * cam.height, dtype=int, device=device)
 
     rgba, scalar, samples, tiles, kernel_seconds = launch.launch_pixels(
-        wp, _kernel_module.slicing3d_kernel, cam, [cp, vp, gp, tfp, st, vs, sp, mc, skipped, vp.field_flat, st.cells, vs.depth, vs.robust],
+        wp, _kernel_module.slicing3d_kernel, cam,
+        [cp, vp, gp, tfp, st, vs, sp, mc, skipped, vp.field_flat, st.cells, vs.depth, vs.robust],
         device=device, threads=threads)
 
     info = {

@@ -198,10 +198,12 @@ def slice_point(cam: CameraParams, vs: ViewSlices, sp: Slice3DParams, o: wp.vec3
 @wp.func
 def sure_span(vs: ViewSlices, sp: Slice3DParams, o: wp.vec3, d: wp.vec3) -> wp.vec2:
     """``(t_lo, t_hi)``: the pixel ray's interval in the sure box (``vs.sure_lo ... vs.sure_hi``, the
-    inner box shrunk by the coverage margin once more), from ``t = 0`` on; empty (``t_lo > t_hi``)
-    with clipping planes or a crop box, or where the box is too thin to shrink. A sample whose float32 ``t`` lies in it has its float32
-    position ``o + t d`` in the inner box (``slicing3d.sure_box``), so on a robust polygon
-    ``slice_point`` would find it covered.
+    inner box shrunk by the coverage margin ``m`` once more), from ``t = 0`` on; empty (``t_lo >
+    t_hi``) with clipping planes or a crop box, or where the box is too thin to shrink. The slab
+    ``t`` values are off by a few ulps of ``t`` and the float32 ``o + t d`` by a few ulps of ``D``
+    (``slicing3d.coverage_margin``), far below ``m``: a sample whose float32 ``t`` lies in the
+    interval has its float32 position in the inner box, so on a robust polygon ``slice_point``
+    would find it covered, and its voxel index inside the grid.
 
     Parameters
     ----------
@@ -657,8 +659,8 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
     ftb = int(front_to_back)
     solid = sp.solid != 0
     if solid:
-        acc, samples, skipped = march_solid(cam, vol, field, tf, st, cells, vs, depth, robust, sp, mc, o, d, z_origin, inv_cos, k,
-                                            k_lo, k_hi, inc, sgn, tj, tfr, model, ftb)
+        acc, samples, skipped = march_solid(cam, vol, field, tf, st, cells, vs, depth, robust, sp, mc, o, d, z_origin,
+                                            inv_cos, k, k_lo, k_hi, inc, sgn, tj, tfr, model, ftb)
     while (not solid) and k >= k_lo and k <= k_hi:
         t, x, covered = slice_point(cam, vs, sp, o, d, z_origin, inv_cos, k)
         if covered:
