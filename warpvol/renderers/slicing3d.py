@@ -110,8 +110,9 @@ in the ray's interval through the box shrunk twice by the coverage margin on a r
 covered without the box test and indexed without the clamp, and one in a step-table cell whose nodes
 are all 0 (:func:`zero_cells`; 29 % of the bench's live samples) is not looked up or blended. Single
 thread, 256^3 -> 512^2, one process, 7 alternating rounds: 93.7 -> 79.3 ns per sample (148 -> 125 ns
-per live one; median per-round ratio 0.835, 0.81-0.90); slicing3d / VTK in alternating processes
-(2 threads, load 8-16): 1.59-1.69 (median 1.67) before, 1.31-1.50 (median 1.31) after. The time
+per live one; median per-round ratio 0.835, 0.81-0.90); slicing3d / VTK in 8 alternating pairs of
+processes (2 threads, load 2-16): 1.39-1.72 (median 1.65) before, 1.31-1.83 (median 1.43) after, at
+load 2-4 (the last three pairs) 1.39-1.72 and 1.32-1.48. The time
 left is the live samples' trilinear reconstruction and bilinear table lookup, about 30 % each (one
 thread, 128^3 -> 256^2, parts left out in turn; a one-length lookup would be 20 % faster, but the
 perspective table needs both lengths), and the geometry, walk and blending.
