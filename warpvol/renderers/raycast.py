@@ -476,8 +476,9 @@ def render_brick(vol, tf, cam, opt, brick):
                               rgba, samples]
     elif _shaded_only(opt, brick, vol) and not graded:
         kernel = _shaded_kernel_module.raycast_shaded_kernel
-        inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, vp.gradients,
-                              rgba, samples]
+        per = _composite_module.rays_per_thread(device)  # as there: one argument copy for `per` rays
+        inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, per, count,
+                              vp.gradients, st.cells, rgba, samples]
     else:
         kernel = _kernel_module.raycast_kernel
         pre = pre if pre is not None else scene_params.dummy_preint_params(wp, device)
