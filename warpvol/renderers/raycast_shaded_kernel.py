@@ -14,6 +14,19 @@ loads of the gradient volume's ``(f, D)`` (``gradient_volume.sample_packed``, th
 scalar sample and the interpolated differences taken apart); so does the default ``"central"``
 where it is evaluated through the gradient volume (``renderers.gradient_cache``, which chooses; the
 volume's builder, ``voxel_central_gradient_kernel``, lives in this module for that reason).
+
+Session 10, also bit for bit: where samples are packed and a step table is used (the default shaded
+render), full segments in cells that are not empty run in a hot loop of their own, ported from
+``raycast_composite_kernel``: four segments of one cell are sampled (``sample_packed``) and looked up
+(``step_table_lookup_in``, the table's nodes as the array argument ``cells``) before the first is
+composited (:func:`composite_shaded_solid`, the arithmetic of :func:`composite_shaded_segment` at
+``m = 1``), the walk inline; and each CPU thread casts ``rays`` (``RAYS_PER_THREAD``, 8) consecutive
+rays. Tried in the hot loop and dropped (single-thread CPU, both kernels in one process, 128^3 ->
+256^2 bench, ratio to the kept loop): the value first from lane 0 and the gradient lanes only for
+visible samples (18 % of the samples have opacity 0) 1.07-1.09; the blends in scalar form instead of
+``vec4`` lanes 1.07 (the same bits either way). The highlight's ``pow`` (a call into ``powf`` for
+about half the visible samples at the default ``shininess`` 32) costs 10-13 % of the frame (measured by
+dropping it); an exact replacement is not known (squaring rounds differently).
 """
 
 import warp as wp
