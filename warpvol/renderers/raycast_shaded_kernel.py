@@ -25,8 +25,10 @@ rays. Tried in the hot loop and dropped (single-thread CPU, both kernels in one 
 256^2 bench, ratio to the kept loop): the value first from lane 0 and the gradient lanes only for
 visible samples (18 % of the samples have opacity 0) 1.07-1.09; the blends in scalar form instead of
 ``vec4`` lanes 1.07 (the same bits either way). The highlight's ``pow`` (a call into ``powf`` for
-about half the visible samples at the default ``shininess`` 32) costs 10-13 % of the frame (measured by
-dropping it); an exact replacement is not known (squaring rounds differently).
+every visible sample with ``|n.h| >= y_0``, 0.466 at the default ``k_s`` 0.3 and ``shininess`` 32) costs
+10-13 % of the frame (measured by dropping it); squaring for an integer ``shininess`` saved about as
+much (median per-round ratio 0.88, ratio of minima 0.98) but rounds differently from ``powf``, so it
+would need a stated, recorded and tested bound: not done.
 """
 
 import warp as wp
