@@ -487,8 +487,9 @@ def render_brick(vol, tf, cam, opt, brick):
         kernel = _shaded_kernel_module.raycast_shaded_kernel
         if _packed(rp, gradients, vol):  # the default render's module: the same image (module docstring)
             kernel = _packed_kernel_module.raycast_shaded_packed_kernel
-        inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, vp.gradients,
-                              rgba, samples]
+        per = _shaded_kernel_module.RAYS_PER_THREAD if device == "cpu" else 1  # one argument copy for `per` rays
+        inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, per, count,
+                              vp.gradients, st.cells, rgba, samples]
     else:
         kernel = _kernel_module.raycast_kernel
         pre = pre if pre is not None else scene_params.dummy_preint_params(wp, device)

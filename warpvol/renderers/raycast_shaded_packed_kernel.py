@@ -9,7 +9,9 @@ on the same values, so the image and the sample counts are the same bit for bit 
 it); what goes is the code of every other case: the direct and interpolated differences at the
 sample (``sampling.shading_gradient``), the scalar sample beside the packed one and the optical
 models' switch (``composite_model`` is ``composite_front_to_back`` for emission-absorption, front to
-back).
+back). It carries ``raycast_shaded_kernel``'s hot loop for a step table (four segments of one cell
+sampled and looked up before the first is composited) and its rays per thread, both from session
+10, in the same way.
 
 Why a module of its own: Warp compiles a module's kernels together, on the first launch of any of
 them where neither the kernel cache nor a shipped object (``kernel_store``) has it, and the compile
@@ -25,7 +27,7 @@ in one process, per-round ratio 0.88 (0.78-1.02, 7 alternating rounds).
 
 import warp as wp
 
-from ..kernels.classification import StepTableParams, TFParams, extinction, opacity, tf_eval
+from ..kernels.classification import StepTableParams, TFParams, extinction, opacity, step_table_lookup_in, tf_eval
 from ..kernels.compositing import composite_front_to_back, composite_premultiplied_front_to_back
 from ..kernels.constants import INFINITE_DISTANCE, SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
@@ -132,9 +134,15 @@ def composite_packed_segment(acc: wp.vec4, tf: TFParams, sh: ShadingParams, seg:
 @wp.kernel
 def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                                  mc: MacroCellParams, sh: ShadingParams, rp: RayParams, ray_offset: int,
-                                 row_first: int, row_count: int, block: int, gvol: wp.array(dtype=wp.vec4),
+                                 row_first: int, row_count: int, block: int, rays: int, ray_count: int,
+                                 gvol: wp.array(dtype=wp.vec4), cells: wp.array(dtype=wp.vec4),
                                  out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_shaded_kernel`` where every sample is read from the gradient volume (``packed``).
+
+    Its hot loop too (with a step table: full segments in cells that are not empty, four of one
+    cell sampled and looked up before the first is composited; :func:`composite_packed_segment` at
+    ``m = 1`` is ``composite_shaded_solid``'s arithmetic, ``1 * x`` being ``x``) and its ``rays``
+    rays a thread; the same arguments.
 
     Parameters
     ----------
@@ -154,109 +162,183 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
         The per-render settings (``step``, ``termination``, clipping, jitter; trilinear and
         ``GRADIENT_CACHED`` implied).
     ray_offset : int
-        The tile's first ray: thread ``q`` casts ray ``q + ray_offset`` of the visiting order.
+        The tile's first thread: thread ``q`` casts rays ``(q + ray_offset) rays ...`` of the visiting
+        order, ``rays`` of them (fewer at ``ray_count``).
     row_first, row_count : int
         The image rows cast.
     block : int
         Rays are cast in ``block`` x ``block`` squares of pixels (``geometry.pixel_in_blocks``).
+    rays : int
+        Rays cast one after the other by each thread (``raycast_shaded_kernel.RAYS_PER_THREAD``).
+    ray_count : int
+        The rays cast (``row_count`` times the width): a thread's last rays stop there.
     gvol : wp.array(dtype=wp.vec4)
         ``vol.gradients`` (the gradient volume, not the dummy).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells`` (a kernel argument: a compile-time element stride for its loads).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
         Samples taken per pixel.
     """
-    pixel = pixel_in_blocks(wp.tid() + ray_offset, row_first, row_count, cam.width, block)
-    tid = pixel[0] * cam.width + pixel[1]
-    o0, d = camera_ray(cam, pixel[0], pixel[1])
-    o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, pixel[0], pixel[1])
-    out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    out_samples[tid] = 0
-    if t_out <= t_in:
-        return
-
+    hot = st.size > 0  # raycast_shaded_kernel's hot loop: packed samples and a step table
+    skipping = mc.mode == SKIP_EMPTY_FLAGS
     h = rp.step
     inv_h = 1.0 / h
-    j = int(wp.floor(t_in / h))
-    j_last = int(wp.ceil(t_out / h)) - 1
-    half = half_vector(sh, -d)
-    skipping = mc.mode == SKIP_EMPTY_FLAGS
-    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    samples = int(0)
-    # The cell walk of raycast_shaded_kernel, from the cell of the first segment's midpoint
-    t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
-    c = cell_of(mc, index_on_ray(vol, p0, dp, t_first))
-    exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
-    t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
-    cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
-    step_cell = cell_walk_direction(inv_dp)
-    if not skipping:
-        t_exit = float(INFINITE_DISTANCE)
-        cell_empty = False
-    while j <= j_last:
-        start = float(j) * h
-        end = float(j + 1) * h
-        a = max_finite(start, t_in)
-        e = min_finite(end, t_out)
-        length = e - a
-        if length <= 0.0:
-            j += 1
+    ray_first = (wp.tid() + ray_offset) * rays
+    for ray in range(ray_first, wp.min(ray_first + rays, ray_count)):
+        pixel = pixel_in_blocks(ray, row_first, row_count, cam.width, block)
+        tid = pixel[0] * cam.width + pixel[1]
+        o0, d = camera_ray(cam, pixel[0], pixel[1])
+        o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, pixel[0], pixel[1])
+        if t_out <= t_in:
+            out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+            out_samples[tid] = 0
             continue
-        tm = 0.5 * (a + e)
-        while tm >= t_exit:
-            c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
-        if cell_empty:
-            j = wp.max(j + 1, int(wp.floor(t_exit * inv_h - 0.5)) + 1)
-            continue
-        # Two full segments in non-empty cells, shaded side by side, composited in order
-        start2 = end
-        end2 = float(j + 2) * h
-        tm2 = 0.5 * (start2 + end2)
-        if start >= t_in and end2 <= t_out:
-            c2 = c
-            exits2 = exits
-            t_exit2 = t_exit
-            empty2 = cell_empty
-            while tm2 >= t_exit2:
-                c2, exits2, t_exit2, empty2 = cell_walk_step(mc, vol, c2, exits2, step_cell, p0, inv_dp)
-            if not empty2:
-                c = c2
-                exits = exits2
-                t_exit = t_exit2
-                cell_empty = empty2
-                sg1 = packed_sample(vol, gvol, p0, dp, o, d, tm)
-                sg2 = packed_sample(vol, gvol, p0, dp, o, d, tm2)
-                g1 = wp.vec3(sg1[1], sg1[2], sg1[3])
-                g2 = wp.vec3(sg2[1], sg2[2], sg2[3])
-                seg1 = table_segment(st, sg1[0], 1.0)
-                seg2 = table_segment(st, sg2[0], 1.0)
-                samples += 1
-                if seg1[3] > 0.0 and seg2[3] > 0.0:
-                    lit1 = shade_half(sh, wp.vec3(seg1[0], seg1[1], seg1[2]) / seg1[3], g1, half) * seg1[3]
-                    lit2 = shade_half(sh, wp.vec3(seg2[0], seg2[1], seg2[2]) / seg2[3], g2, half) * seg2[3]
-                    acc = composite_premultiplied_front_to_back(acc, wp.vec4(lit1[0], lit1[1], lit1[2], seg1[3]))
-                    if acc[3] >= rp.termination:
+
+        j = int(wp.floor(t_in / h))
+        j_last = int(wp.ceil(t_out / h)) - 1
+        half = half_vector(sh, -d)
+        acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        samples = int(0)
+        # The cell walk of raycast_shaded_kernel, from the cell of the first segment's midpoint
+        t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
+        c = cell_of(mc, index_on_ray(vol, p0, dp, t_first))
+        exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
+        t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
+        cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
+        step_cell = cell_walk_direction(inv_dp)
+        if not skipping:
+            t_exit = float(INFINITE_DISTANCE)
+            cell_empty = False
+        done = bool(False)
+        while j <= j_last and not done:
+            if hot and not cell_empty:
+                # raycast_shaded_kernel's hot loop: full segments in cells that are not empty
+                while True:
+                    start = float(j) * h
+                    end = float(j + 1) * h
+                    if start < t_in or end > t_out:
                         break
-                    samples += 1
-                    acc = composite_premultiplied_front_to_back(acc, wp.vec4(lit2[0], lit2[1], lit2[2], seg2[3]))
-                else:
-                    acc = composite_packed_segment(acc, tf, sh, seg1, sg1[0], 1.0, length, half, g1)
-                    if acc[3] >= rp.termination:
+                    tm = 0.5 * (start + end)
+                    while tm >= t_exit:
+                        c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+                    if cell_empty:
                         break
+                    end2 = float(j + 2) * h
+                    end3 = float(j + 3) * h
+                    end4 = float(j + 4) * h
+                    tm4 = 0.5 * (end3 + end4)
+                    if end4 <= t_out and tm4 < t_exit:
+                        tm2 = 0.5 * (end + end2)
+                        tm3 = 0.5 * (end2 + end3)
+                        q1 = packed_sample(vol, gvol, p0, dp, o, d, tm)
+                        q2 = packed_sample(vol, gvol, p0, dp, o, d, tm2)
+                        q3 = packed_sample(vol, gvol, p0, dp, o, d, tm3)
+                        q4 = packed_sample(vol, gvol, p0, dp, o, d, tm4)
+                        seg1 = step_table_lookup_in(st, cells, q1[0])
+                        seg2 = step_table_lookup_in(st, cells, q2[0])
+                        seg3 = step_table_lookup_in(st, cells, q3[0])
+                        seg4 = step_table_lookup_in(st, cells, q4[0])
+                        samples += 1
+                        acc = composite_packed_segment(acc, tf, sh, seg1, q1[0], 1.0, end - start, half,
+                                                       wp.vec3(q1[1], q1[2], q1[3]))
+                        if acc[3] >= rp.termination:
+                            done = True
+                            break
+                        samples += 1
+                        acc = composite_packed_segment(acc, tf, sh, seg2, q2[0], 1.0, end2 - end, half,
+                                                       wp.vec3(q2[1], q2[2], q2[3]))
+                        if acc[3] >= rp.termination:
+                            done = True
+                            break
+                        samples += 1
+                        acc = composite_packed_segment(acc, tf, sh, seg3, q3[0], 1.0, end3 - end2, half,
+                                                       wp.vec3(q3[1], q3[2], q3[3]))
+                        if acc[3] >= rp.termination:
+                            done = True
+                            break
+                        samples += 1
+                        acc = composite_packed_segment(acc, tf, sh, seg4, q4[0], 1.0, end4 - end3, half,
+                                                       wp.vec3(q4[1], q4[2], q4[3]))
+                        if acc[3] >= rp.termination:
+                            done = True
+                            break
+                        j += 4
+                        continue
+                    q = packed_sample(vol, gvol, p0, dp, o, d, tm)
                     samples += 1
-                    acc = composite_packed_segment(acc, tf, sh, seg2, sg2[0], 1.0, end2 - start2, half, g2)
-                if acc[3] >= rp.termination:
+                    acc = composite_packed_segment(acc, tf, sh, step_table_lookup_in(st, cells, q[0]), q[0], 1.0,
+                                                   end - start, half, wp.vec3(q[1], q[2], q[3]))
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    j += 1
+                if done or j > j_last:
                     break
-                j += 2
+            start = float(j) * h
+            end = float(j + 1) * h
+            a = max_finite(start, t_in)
+            e = min_finite(end, t_out)
+            length = e - a
+            if length <= 0.0:
+                j += 1
                 continue
-        sg = packed_sample(vol, gvol, p0, dp, o, d, tm)
-        samples += 1
-        seg = wp.vec4(0.0, 0.0, 0.0, -1.0)  # raycast_shaded_kernel.composite_shaded_sample
-        if start >= t_in and end <= t_out:
-            seg = table_segment(st, sg[0], 1.0)
-        acc = composite_packed_segment(acc, tf, sh, seg, sg[0], 1.0, length, half, wp.vec3(sg[1], sg[2], sg[3]))
-        if acc[3] >= rp.termination:
-            break
-        j += 1
-    out_rgba[tid] = acc
-    out_samples[tid] = samples
+            tm = 0.5 * (a + e)
+            while tm >= t_exit:
+                c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+            if cell_empty:
+                j = wp.max(j + 1, int(wp.floor(t_exit * inv_h - 0.5)) + 1)
+                continue
+            # Two full segments in non-empty cells, shaded side by side, composited in order
+            start2 = end
+            end2 = float(j + 2) * h
+            tm2 = 0.5 * (start2 + end2)
+            if start >= t_in and end2 <= t_out:
+                c2 = c
+                exits2 = exits
+                t_exit2 = t_exit
+                empty2 = cell_empty
+                while tm2 >= t_exit2:
+                    c2, exits2, t_exit2, empty2 = cell_walk_step(mc, vol, c2, exits2, step_cell, p0, inv_dp)
+                if not empty2:
+                    c = c2
+                    exits = exits2
+                    t_exit = t_exit2
+                    cell_empty = empty2
+                    sg1 = packed_sample(vol, gvol, p0, dp, o, d, tm)
+                    sg2 = packed_sample(vol, gvol, p0, dp, o, d, tm2)
+                    g1 = wp.vec3(sg1[1], sg1[2], sg1[3])
+                    g2 = wp.vec3(sg2[1], sg2[2], sg2[3])
+                    seg1 = table_segment(st, sg1[0], 1.0)
+                    seg2 = table_segment(st, sg2[0], 1.0)
+                    samples += 1
+                    if seg1[3] > 0.0 and seg2[3] > 0.0:
+                        lit1 = shade_half(sh, wp.vec3(seg1[0], seg1[1], seg1[2]) / seg1[3], g1, half) * seg1[3]
+                        lit2 = shade_half(sh, wp.vec3(seg2[0], seg2[1], seg2[2]) / seg2[3], g2, half) * seg2[3]
+                        acc = composite_premultiplied_front_to_back(acc, wp.vec4(lit1[0], lit1[1], lit1[2], seg1[3]))
+                        if acc[3] >= rp.termination:
+                            break
+                        samples += 1
+                        acc = composite_premultiplied_front_to_back(acc, wp.vec4(lit2[0], lit2[1], lit2[2], seg2[3]))
+                    else:
+                        acc = composite_packed_segment(acc, tf, sh, seg1, sg1[0], 1.0, length, half, g1)
+                        if acc[3] >= rp.termination:
+                            break
+                        samples += 1
+                        acc = composite_packed_segment(acc, tf, sh, seg2, sg2[0], 1.0, end2 - start2, half, g2)
+                    if acc[3] >= rp.termination:
+                        break
+                    j += 2
+                    continue
+            sg = packed_sample(vol, gvol, p0, dp, o, d, tm)
+            samples += 1
+            seg = wp.vec4(0.0, 0.0, 0.0, -1.0)  # raycast_shaded_kernel.composite_shaded_sample
+            if start >= t_in and end <= t_out:
+                seg = table_segment(st, sg[0], 1.0)
+            acc = composite_packed_segment(acc, tf, sh, seg, sg[0], 1.0, length, half, wp.vec3(sg[1], sg[2], sg[3]))
+            if acc[3] >= rp.termination:
+                break
+            j += 1
+        out_rgba[tid] = acc
+        out_samples[tid] = samples
