@@ -7,7 +7,7 @@ holds ``d``, the Chebyshev distance in cells to the nearest cell that is not emp
 
 so every cell within ``d - 1`` of ``c`` on every axis is empty (cells outside the grid count as empty:
 a ray leaves the grid there). This is the chessboard distance transform of the flags
-(``scipy.ndimage.distance_transform_cdt``), the "proximity clouds" of Cohen & Sheffer 1994 and
+(as ``scipy.ndimage.distance_transform_cdt`` with the chessboard metric gives it), the "proximity clouds" of Cohen & Sheffer 1994 and
 Sramek & Kaufman 2000 on the macro-cell grid. ``raycast_composite_kernel`` uses it where a ray
 crosses a run of empty cells: from a cell with ``d - 1 >= JUMP_RADIUS`` it jumps to the last cell of
 that cube the walk would visit (``macrocells.cell_cube_last``, the walk's own face times and
@@ -58,10 +58,25 @@ def chebyshev_distance(empty):
         return np.zeros(empty.shape, dtype=np.uint8)
     if empty.all():
         return np.full(empty.shape, DISTANCE_MAX, dtype=np.uint8)
-    from scipy import ndimage
-
-    d = ndimage.distance_transform_cdt(empty, metric="chessboard")
-    return np.minimum(d, DISTANCE_MAX).astype(np.uint8)
+    # Grow the non-empty set by one cell on every axis at a time (a 3^3 cube's dilation, separable
+    # into three 1-D ones): a cell first reached in round k is at Chebyshev distance k. numpy only,
+    # so an unshaded render imports no scipy (ndimage.distance_transform_cdt gives the same map).
+    d = np.zeros(empty.shape, dtype=np.uint8)
+    reached = ~empty
+    for k in range(1, DISTANCE_MAX):
+        grown = reached
+        for axis in range(3):
+            src, grown = grown, grown.copy()
+            lo = (slice(None),) * axis + (slice(1, None),)
+            hi = (slice(None),) * axis + (slice(None, -1),)
+            grown[lo] |= src[hi]  # the cell before, then the cell after, along this axis
+            grown[hi] |= src[lo]
+        d[grown & ~reached] = k
+        reached = grown
+        if reached.all():
+            return d
+    d[~reached] = DISTANCE_MAX
+    return d
 
 
 def distance_array(wp, mc, device):
