@@ -36,20 +36,20 @@ def probe_shade_kernel(sh: shading.ShadingParams, colors: wp.array(dtype=wp.vec3
     out_half[q] = shading.shade_half(sh, colors[q], grads[q], shading.half_vector(sh, to_eye[q]))
 
 
-def render_both(vol, tf, cam, **kw):
+SHADED, PACKED = "raycast_shaded_kernel", "raycast_shaded_packed_kernel"
+
+
+def render_both(vol, tf, cam, kernel=SHADED, **kw):
+    """The fast path's image and the general kernel's. ``"central"`` is evaluated directly
+    (``CENTRAL_CACHE_BYTES`` 0), so it runs this kernel; ``"cached"`` is ``kernel=PACKED``'s."""
     kw.setdefault("shading", wv.Phong())
-    raycast.PACKED_FAST_PATH = False  # this kernel, also where raycast_shaded_packed_kernel would run
-    try:
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(gradient_cache, "CENTRAL_CACHE_BYTES", 0)
         fast = wv.render(vol, tf, cam, method="raycast", **kw)
-    finally:
-        raycast.PACKED_FAST_PATH = True
-    raycast.SHADED_FAST_PATH = False
-    try:
+        m.setattr(raycast, "SHADED_FAST_PATH", False)
         general = wv.render(vol, tf, cam, method="raycast", **kw)
-    finally:
-        raycast.SHADED_FAST_PATH = True
     # Each image names the kernel that ran, so the equality below cannot pass on a silent fallback
-    assert fast.info["kernel"] == "raycast_shaded_kernel", kw
+    assert fast.info["kernel"] == kernel, kw
     assert general.info["kernel"] == "raycast_kernel", kw
     return fast, general
 
@@ -65,8 +65,9 @@ CAMERAS = (dict(azimuth=35, elevation=20, width=29, height=23),
                                 {"step": 3.1}, {"shading": wv.Phong(specular=0.9, shininess=3.0)}])
 def test_shaded_kernel_matches_general_kernel_bit_for_bit(kw):
     vol, tf = blob_scene()
+    kernel = PACKED if kw.get("gradient") == "cached" else SHADED  # "cached": every sample reads (f, D)
     for c in CAMERAS:
-        fast, general = render_both(vol, tf, wv.Camera.orbit(vol, **c), **kw)
+        fast, general = render_both(vol, tf, wv.Camera.orbit(vol, **c), kernel, **kw)
         assert np.array_equal(fast.rgba, general.rgba), kw  # tolerance 0: same arithmetic, same order
         assert fast.info["samples"] == general.info["samples"], kw  # the same segments are skipped
         assert fast.alpha.max() > 0.3  # the scene is really shaded material, not an empty image
@@ -103,7 +104,7 @@ def test_shaded_kernel_matches_general_kernel_with_nan_voxels_exact_cells_clip_c
 
 
 def test_shaded_kernel_same_image_for_any_thread_count(monkeypatch):
-    monkeypatch.setattr(raycast, "PACKED_FAST_PATH", False)
+    monkeypatch.setattr(gradient_cache, "CENTRAL_CACHE_BYTES", 0)  # "central" direct: this kernel
     vol, tf = blob_scene()
     cam = wv.Camera.orbit(vol, azimuth=35, elevation=20, width=40, height=40)  # 5 x 5 ray blocks of 8
     one = wv.render(vol, tf, cam, shading=wv.Phong(), threads=1)

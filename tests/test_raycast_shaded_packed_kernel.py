@@ -1,8 +1,8 @@
 """``raycast_shaded_packed_kernel``: the default shaded render's kernel, in a Warp module of its own.
 
-It claims ``raycast_shaded_kernel``'s image with ``packed`` set (every sample's value and gradient
-from the gradient volume) and through it the general ``raycast_kernel``'s: every check is bit for
-bit (tolerance 0) and names the kernel that ran, so an equality cannot pass on a silent fallback.
+Every shaded scene whose samples all read the gradient volume runs it. It claims the general
+``raycast_kernel``'s image: every check is bit for bit (tolerance 0) and names the kernel that ran,
+so an equality cannot pass on a silent fallback.
 """
 
 import numpy as np
@@ -49,16 +49,14 @@ def test_sample_packed_split_gives_the_bits_of_sample_scalar_and_gradient_interp
 PACKED, SHADED, GENERAL = "raycast_shaded_packed_kernel", "raycast_shaded_kernel", "raycast_kernel"
 
 
-def render_three(vol, tf, cam, monkeypatch, **kw):
+def render_two(vol, tf, cam, monkeypatch, **kw):
     kw.setdefault("shading", wv.Phong())
     packed = wv.render(vol, tf, cam, **kw)
     with monkeypatch.context() as m:
-        m.setattr(raycast, "PACKED_FAST_PATH", False)
-        shaded = wv.render(vol, tf, cam, **kw)
         m.setattr(raycast, "SHADED_FAST_PATH", False)
         general = wv.render(vol, tf, cam, **kw)
-    assert (packed.info["kernel"], shaded.info["kernel"], general.info["kernel"]) == (PACKED, SHADED, GENERAL), kw
-    return packed, shaded, general
+    assert (packed.info["kernel"], general.info["kernel"]) == (PACKED, GENERAL), kw
+    return packed, general
 
 
 CAMERAS = (dict(azimuth=35, elevation=20, width=29, height=23),
@@ -68,13 +66,12 @@ CAMERAS = (dict(azimuth=35, elevation=20, width=29, height=23),
 @pytest.mark.parametrize("kw", [{}, {"gradient": "cached"}, {"empty_space_skipping": False},
                                 {"tf_table_tolerance": None}, {"early_termination": 0.5}, {"step": 0.37},
                                 {"step": 3.1}, {"shading": wv.Phong(light_direction=(1, 2, 3), specular=0.0)}])
-def test_packed_kernel_matches_shaded_and_general_kernels_bit_for_bit(kw, monkeypatch):
+def test_packed_kernel_matches_general_kernel_bit_for_bit(kw, monkeypatch):
     vol, tf = blob_scene()
     for c in CAMERAS:
-        packed, shaded, general = render_three(vol, tf, wv.Camera.orbit(vol, **c), monkeypatch, **dict(kw))
-        assert np.array_equal(packed.rgba, shaded.rgba), kw  # tolerance 0: the same calls in the same order
-        assert np.array_equal(packed.rgba, general.rgba), kw  # tolerance 0 (as the shaded kernel's test)
-        assert packed.info["samples"] == shaded.info["samples"], kw  # the same loop: the same segments
+        packed, general = render_two(vol, tf, wv.Camera.orbit(vol, **c), monkeypatch, **dict(kw))
+        assert np.array_equal(packed.rgba, general.rgba), kw  # tolerance 0: the same arithmetic, same order
+        assert packed.info["samples"] == general.info["samples"], kw  # the same segments are skipped
         assert packed.alpha.max() > 0.3  # really shaded material, not an empty image
 
 
@@ -86,10 +83,9 @@ def test_packed_kernel_with_exact_cells_clip_crop_and_jitter(monkeypatch):
     cam = wv.Camera.orbit(vol, azimuth=50, elevation=-10, width=26, height=26)
     lo, hi = vol.bounds
     for kw in ({}, {"clip_planes": [((lo + hi) / 2, (1.0, 0.3, 0.0))], "crop": (lo + 3.0, hi - 2.0), "jitter": 5}):
-        packed, shaded, general = render_three(vol, tf, cam, monkeypatch, **kw)
+        packed, general = render_two(vol, tf, cam, monkeypatch, **kw)
         assert packed.info["tf_table"]["exact_cells"] > 0
-        assert np.array_equal(packed.rgba, shaded.rgba) and np.array_equal(packed.rgba, general.rgba)  # tol. 0
-        assert packed.info["samples"] == shaded.info["samples"]
+        assert np.array_equal(packed.rgba, general.rgba)  # tolerance 0
 
 
 def test_packed_kernel_same_image_for_any_thread_count():

@@ -27,11 +27,12 @@ one go, jumping across the empty cube around a cell where a distance map allows:
 :mod:`warpvol.renderers.empty_distance`; pixels outside the clip box's image are misses without a ray,
 :mod:`warpvol.renderers.ray_bounds`) and gives the general kernel's image bit for bit; rays are cast in 8 x 8 pixel squares, so
 neighbouring rays find their voxels in cache (the order is a cached table, :func:`pixel_order`). The same scene shaded
-(``shading=wv.Phong(...)``, emission-absorption) runs ``raycast_shaded_kernel`` (``raycast_shaded_packed_kernel``,
-a module of its own, where every sample reads the gradient volume: the default render), also bit for bit
-(:mod:`warpvol.renderers.raycast_shaded_kernel`: gradients only where the opacity is above 0, two
-segments' gradients side by side, the highlight's ``pow`` skipped where it rounds away; with
-``gradient="cached"`` a sample's value and gradient come from one set of 8 loads of ``(f, D)``).
+(``shading=wv.Phong(...)``, emission-absorption) runs ``raycast_shaded_packed_kernel`` where every sample
+reads the gradient volume (``gradient="cached"`` and the cached default ``"central"``: the default render; a
+sample's value and gradient from one set of 8 loads of ``(f, D)``) and ``raycast_shaded_kernel`` where the
+gradient is evaluated directly, both bit for bit (:mod:`warpvol.renderers.raycast_shaded_kernel`: gradients
+only where the opacity is above 0, two segments' gradients side by side, the highlight's ``pow`` skipped where
+it rounds away).
 
 Options
 -------
@@ -484,12 +485,15 @@ def render_brick(vol, tf, cam, opt, brick):
         inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, vp.field_flat, st.cells, dist,
                               _empty_distance.JUMP_RADIUS, per, count, bounds, rgba, samples]
     elif _shaded_only(opt, brick, vol) and not graded:
-        kernel = _shaded_kernel_module.raycast_shaded_kernel
-        if _packed(rp, gradients, vol):  # the default render's module: the same image (module docstring)
-            kernel = _packed_kernel_module.raycast_shaded_packed_kernel
         per = _shaded_kernel_module.RAYS_PER_THREAD if device == "cpu" else 1  # one argument copy for `per` rays
-        inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, per, count,
-                              vp.gradients, st.cells, rgba, samples]
+        if _packed(rp, gradients, vol):  # every sample reads the gradient volume: the default render's module
+            kernel = _packed_kernel_module.raycast_shaded_packed_kernel
+            inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, per,
+                                  count, vp.gradients, st.cells, rgba, samples]
+        else:  # gradients evaluated directly
+            kernel = _shaded_kernel_module.raycast_shaded_kernel
+            inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, per,
+                                  count, rgba, samples]
     else:
         kernel = _kernel_module.raycast_kernel
         pre = pre if pre is not None else scene_params.dummy_preint_params(wp, device)
@@ -577,10 +581,6 @@ COMPOSITE_FAST_PATH = True
 #: Use ``raycast_shaded_kernel`` for shaded emission-absorption (with ``COMPOSITE_FAST_PATH``).
 SHADED_FAST_PATH = True
 
-#: Use ``raycast_shaded_packed_kernel`` where every shaded sample reads the gradient volume (with
-#: ``SHADED_FAST_PATH``; tests switch it off to compare it with ``raycast_shaded_kernel``).
-PACKED_FAST_PATH = True
-
 #: ``raycast_composite_kernel`` looks each segment's macro cell up, instead of walking the cells,
 #: for steps over this fraction of a cell edge (in the smallest spacing); tests move it.
 COARSE_STEP_CELLS = 0.125
@@ -643,9 +643,10 @@ def _shaded_only(opt, brick, vol):
 
 
 def _packed(rp, gradients, vol):
-    """Whether every sample of ``raycast_shaded_kernel`` reads the gradient volume (its ``packed``):
-    then ``raycast_shaded_packed_kernel`` renders the scene, from the smaller module."""
-    return (PACKED_FAST_PATH and gradients is not None and gradients.shape[0] > 1
+    """Whether every shaded sample reads the gradient volume (``gradient="cached"`` or a cached
+    ``"central"``, trilinear, no invalid voxels): then ``raycast_shaded_packed_kernel`` renders the
+    scene (with ``SHADED_FAST_PATH``), else ``raycast_shaded_kernel``."""
+    return (gradients is not None and gradients.shape[0] > 1
             and rp.gradient == constants.GRADIENT_CACHED
             and rp.interpolation == constants.INTERP_TRILINEAR and not vol.has_invalid)
 

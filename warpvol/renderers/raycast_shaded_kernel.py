@@ -9,26 +9,17 @@ highlight is normalised once per ray (``shading.half_vector``: ``to_eye`` is the
 the gradient is taken only where the sample's opacity is above 0 (a sample of zero opacity adds
 exactly nothing), and central differences convert each coordinate once per sign
 (``sampling.gradient_central``: 12 index conversions instead of 18, no branches on the scheme).
-With ``gradient="cached"`` (trilinear) each sample reads its value and its gradient from the same 8
-loads of the gradient volume's ``(f, D)`` (``gradient_volume.sample_packed``, the same bits as the
-scalar sample and the interpolated differences taken apart); so does the default ``"central"``
-where it is evaluated through the gradient volume (``renderers.gradient_cache``, which chooses).
-That case, the default render's, runs ``raycast_shaded_packed_kernel`` instead, the same image from
-a module of its own with the gradient volume's builder (``renderers.raycast_shaded_packed_kernel``).
+Scenes whose every sample reads the gradient volume (``gradient="cached"``, trilinear, no invalid
+voxels, and the default ``"central"`` where it is evaluated through the gradient volume:
+``renderers.gradient_cache`` chooses) run ``raycast_shaded_packed_kernel`` instead, the default
+render's kernel in a module of its own (each sample's value and gradient from one set of 8 loads of
+``(f, D)``, and a hot loop for a step table); this kernel renders the rest: gradients evaluated
+directly (``"central"`` over ``gradient_cache.CENTRAL_CACHE_BYTES``, ``"forward"``,
+``"interpolated"``), nearest reconstruction and volumes with invalid voxels. Each CPU thread casts
+``rays`` (``RAYS_PER_THREAD``, 8) consecutive rays (Warp's CPU loop copies the kernel's arguments
+once per thread).
 
-Session 10, also bit for bit: where samples are packed and a step table is used
-(``gradient="cached"`` and the default ``"central"`` where it is cached; the default render itself
-runs the same loop in ``raycast_shaded_packed_kernel``), full segments in cells that are not empty
-run in a hot loop of their own, ported from ``raycast_composite_kernel``: four segments of one cell
-are sampled (``sample_packed``) and looked up (``step_table_lookup_in``, the table's nodes as the
-array argument ``cells``) before the first is composited (:func:`composite_shaded_solid`, the
-arithmetic of :func:`composite_shaded_segment` at ``m = 1``), the walk inline; and each CPU thread
-casts ``rays`` (``RAYS_PER_THREAD``, 8) consecutive rays. Tried in the hot loop and dropped
-(single-thread CPU, both kernels in one process, 128^3 -> 256^2 bench, ratio to the kept loop): the
-value first from lane 0 and the gradient lanes only for visible samples (18 % of the samples have
-opacity 0) 1.07-1.09; the blends in scalar form instead of ``vec4`` lanes 1.07 (the same bits either
-way). The highlight's ``pow`` (a call into ``powf`` for every visible sample with ``|n.h| >= y_0``,
-0.466 at the default ``k_s`` 0.3 and ``shininess`` 32) costs 10-13 % of the frame (measured by
+The highlight's ``pow`` (a call into ``powf`` for every visible sample with ``|n.h| >= y_0``, 0.466 at the default ``k_s`` 0.3 and ``shininess`` 32) costs 10-13 % of the frame (measured by
 dropping it); squaring for an integer ``shininess`` saved about as much (median per-round ratio
 0.88, ratio of minima 0.98) but rounds differently from ``powf``, so it would need a stated,
 recorded and tested bound: not done.
@@ -36,18 +27,15 @@ recorded and tested bound: not done.
 
 import warp as wp
 
-from ..kernels.classification import (StepTableParams, TFParams, extinction, opacity, step_table_lookup,
-                                      step_table_lookup_in, tf_eval)
+from ..kernels.classification import StepTableParams, TFParams, extinction, opacity, step_table_lookup, tf_eval
 from ..kernels.compositing import composite_premultiplied_front_to_back
-from ..kernels.constants import (GRADIENT_CACHED, INFINITE_DISTANCE, INTERP_TRILINEAR, MODEL_EMISSION_ABSORPTION,
-                                 SKIP_EMPTY_FLAGS)
+from ..kernels.constants import INFINITE_DISTANCE, MODEL_EMISSION_ABSORPTION, SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
                                   cell_walk_step)
 from ..kernels.optical_models import composite_model
-from ..kernels.gradient_volume import sample_packed
-from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar, shading_gradient, world_to_index
+from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar, shading_gradient
 from ..kernels.shading import ShadingParams, half_vector, shade_half
 from .raycast_kernel import RayParams, ray_interval
 
@@ -63,7 +51,7 @@ RAYS_PER_THREAD = 8
 @wp.func
 def composite_shaded_sample(acc: wp.vec4, vol: VolumeParams, tf: TFParams, st: StepTableParams, sh: ShadingParams,
                             rp: RayParams, s: float, m: float, length: float, full: int, x: wp.vec3,
-                            half: wp.vec4, g: wp.vec3, packed: int) -> wp.vec4:
+                            half: wp.vec4) -> wp.vec4:
     """Composite one shaded, post-classified emission-absorption sample behind ``acc``.
 
     As the general kernel: a full segment of solid material takes ``(c alpha, alpha)`` from the step
@@ -95,15 +83,11 @@ def composite_shaded_sample(acc: wp.vec4, vol: VolumeParams, tf: TFParams, st: S
         The sample's world point (kernel frame).
     half : wp.vec4
         The ray's ``half_vector``.
-    g : wp.vec3
-        The gradient at ``x`` where ``packed`` (read with the sample, ``sample_packed``).
-    packed : int
-        Nonzero: ``g`` is the gradient; 0: take it here where it is needed.
     """
     seg = wp.vec4(0.0, 0.0, 0.0, -1.0)
     if full != 0:
         seg = table_segment(st, s, m)
-    return composite_shaded_segment(acc, vol, tf, sh, rp, seg, s, m, length, x, half, g, packed)
+    return composite_shaded_segment(acc, vol, tf, sh, rp, seg, s, m, length, x, half)
 
 
 @wp.func
@@ -125,8 +109,7 @@ def table_segment(st: StepTableParams, s: float, m: float) -> wp.vec4:
 
 @wp.func
 def composite_shaded_segment(acc: wp.vec4, vol: VolumeParams, tf: TFParams, sh: ShadingParams, rp: RayParams,
-                             seg: wp.vec4, s: float, m: float, length: float, x: wp.vec3, half: wp.vec4, g: wp.vec3,
-                             packed: int) -> wp.vec4:
+                             seg: wp.vec4, s: float, m: float, length: float, x: wp.vec3, half: wp.vec4) -> wp.vec4:
     """:func:`composite_shaded_sample` once the table is read: ``seg`` the table's entry, or alpha
     ``-1`` to classify exactly.
 
@@ -147,151 +130,35 @@ def composite_shaded_segment(acc: wp.vec4, vol: VolumeParams, tf: TFParams, sh: 
     s, m, length : float
         The scalar, the material fraction and the segment's length.
     x : wp.vec3
-        The sample's world point.
+        The sample's world point (the gradient is taken there, only where the sample is visible).
     half : wp.vec4
         The ray's ``half_vector``.
-    g : wp.vec3
-        The gradient at ``x`` where ``packed``.
-    packed : int
-        Nonzero: ``g`` is the gradient; 0: take it here where it is needed.
     """
     if seg[3] > 0.0:
-        lit = shade_half(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3], sample_gradient(vol, rp, x, g, packed),
-                         half) * seg[3]
+        lit = shade_half(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3],
+                         shading_gradient(vol, x, rp.interpolation, rp.gradient), half) * seg[3]
         return composite_premultiplied_front_to_back(acc, wp.vec4(lit[0], lit[1], lit[2], seg[3]))
     if seg[3] < 0.0 and m > 0.0:
         rgba = tf_eval(tf, s)
         if rgba[3] > 0.0:
             alpha = opacity(m * extinction(rgba[3], tf.inv_unit_distance) * length)
-            color = shade_half(sh, wp.vec3(rgba[0], rgba[1], rgba[2]), sample_gradient(vol, rp, x, g, packed), half)
+            color = shade_half(sh, wp.vec3(rgba[0], rgba[1], rgba[2]),
+                               shading_gradient(vol, x, rp.interpolation, rp.gradient), half)
             return composite_model(acc, color, alpha, MODEL_EMISSION_ABSORPTION, 1)
     return acc
-
-
-@wp.func
-def composite_shaded_solid(acc: wp.vec4, tf: TFParams, sh: ShadingParams, seg: wp.vec4, s: float, length: float,
-                           g: wp.vec3, half: wp.vec4) -> wp.vec4:
-    """:func:`composite_shaded_segment` of a full segment of solid material (``m == 1``) whose gradient
-    ``g`` came with the sample (``packed``): the same arithmetic without the tests of ``m`` and
-    ``packed`` (the hot loop tests them once per ray).
-
-    Parameters
-    ----------
-    acc : wp.vec4
-        The premultiplied colour and opacity in front of the sample.
-    tf : TFParams
-        The transfer function.
-    sh : ShadingParams
-        Blinn-Phong.
-    seg : wp.vec4
-        The step table's ``(c alpha, alpha)`` (alpha ``-1``: classify exactly).
-    s, length : float
-        The scalar and the segment's length.
-    g : wp.vec3
-        The gradient at the sample.
-    half : wp.vec4
-        The ray's ``half_vector``.
-    """
-    if seg[3] > 0.0:
-        lit = shade_half(sh, wp.vec3(seg[0], seg[1], seg[2]) / seg[3], g, half) * seg[3]
-        return composite_premultiplied_front_to_back(acc, wp.vec4(lit[0], lit[1], lit[2], seg[3]))
-    if seg[3] < 0.0:
-        rgba = tf_eval(tf, s)
-        if rgba[3] > 0.0:
-            alpha = opacity(extinction(rgba[3], tf.inv_unit_distance) * length)  # m = 1: 1 * x is x
-            color = shade_half(sh, wp.vec3(rgba[0], rgba[1], rgba[2]), g, half)
-            return composite_model(acc, color, alpha, MODEL_EMISSION_ABSORPTION, 1)
-    return acc
-
-
-@wp.func
-def sample_gradient(vol: VolumeParams, rp: RayParams, x: wp.vec3, g: wp.vec3, packed: int) -> wp.vec3:
-    """The shading gradient at the world point ``x``: ``g`` where it came with the sample (``packed``),
-    else ``shading_gradient`` (computed only here, where the sample is visible).
-
-    Parameters
-    ----------
-    vol : VolumeParams
-        The field.
-    rp : RayParams
-        ``rp.interpolation`` and ``rp.gradient``.
-    x : wp.vec3
-        The sample's world point.
-    g : wp.vec3
-        The gradient read with the sample (``packed`` nonzero).
-    packed : int
-        Nonzero where ``g`` is the gradient.
-    """
-    if packed != 0:
-        return g
-    return shading_gradient(vol, x, rp.interpolation, rp.gradient)
-
-
-@wp.func
-def sample_with_gradient(vol: VolumeParams, gvol: wp.array(dtype=wp.vec4), p0: wp.vec3, dp: wp.vec3, o: wp.vec3,
-                         d: wp.vec3, t: float, rp: RayParams, packed: int) -> wp.vec4:
-    """``(s, m, ...)`` at ray parameter ``t``: ``packed``: ``(s, g_x, g_y, g_z)`` (``m = 1``) from the gradient
-    volume's ``(f, D)`` (``gradient_volume.sample_packed``, the bits of ``sample_scalar`` and of
-    ``gradient="cached"``); else ``(s, m, 0, 0)`` from ``sample_scalar``.
-
-    Parameters
-    ----------
-    vol : VolumeParams
-        The field.
-    gvol : wp.array(dtype=wp.vec4)
-        ``vol.gradients`` as a kernel argument (``gradient_volume.sample_packed``).
-    p0, dp : wp.vec3
-        The ray in index space.
-    o, d : wp.vec3
-        The ray in the kernel frame (the gradient's world point ``o + t d``).
-    t : float
-        The ray parameter.
-    rp : RayParams
-        ``rp.interpolation``.
-    packed : int
-        Nonzero: read the gradient volume.
-    """
-    p = index_on_ray(vol, p0, dp, t)
-    if packed != 0:
-        return sample_packed(vol, gvol, p, world_to_index(vol, o + t * d))
-    sm = sample_scalar(vol, p, rp.interpolation)
-    return wp.vec4(sm[0], sm[1], 0.0, 0.0)
-
-
-@wp.func
-def packed_s_m(sg: wp.vec4, packed: int) -> wp.vec2:
-    """``(s, m)`` of :func:`sample_with_gradient`'s result.
-
-    Parameters
-    ----------
-    sg : wp.vec4
-        Its result.
-    packed : int
-        As passed to it.
-    """
-    if packed != 0:
-        return wp.vec2(sg[0], 1.0)
-    return wp.vec2(sg[0], sg[1])
 
 
 @wp.kernel
 def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                           mc: MacroCellParams, sh: ShadingParams, rp: RayParams, ray_offset: int, row_first: int,
-                          row_count: int, block: int, rays: int, ray_count: int, gvol: wp.array(dtype=wp.vec4),
-                          cells: wp.array(dtype=wp.vec4), out_rgba: wp.array(dtype=wp.vec4),
+                          row_count: int, block: int, rays: int, ray_count: int, out_rgba: wp.array(dtype=wp.vec4),
                           out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to shaded emission-absorption: post-classified, front to back,
     empty cells flagged (or no skipping), a volume or a labels volume sampled nearest.
 
-    The hot loop (``gradient_volume.sample_packed`` with a step table): full segments whose
-    midpoints lie in cells that are not empty run in an inner loop of their own, as in
-    ``raycast_composite_kernel``: it walks on across faces inline, samples and looks up four
-    segments of one cell before compositing the first (four chains of loads in flight) and leaves
-    partial segments, empty cells and the runs beyond them to the general iteration. A segment is
-    composited exactly when, and in the order, the general iteration composites it (the same walk
-    state decides its cell), with the same ``@wp.func``s (:func:`composite_shaded_solid` is
-    :func:`composite_shaded_segment` at ``m = 1``), so the image and ``samples`` are unchanged. Each
-    thread casts ``rays`` consecutive rays (one copy of the kernel's arguments for all of them).
+    The gradient is computed directly (``shading_gradient``) where a sample is visible; scenes whose
+    samples all read the gradient volume run ``raycast_shaded_packed_kernel`` instead. Each thread
+    casts ``rays`` consecutive rays (one copy of the kernel's arguments for all of them).
 
     Parameters
     ----------
@@ -321,19 +188,11 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
         Rays cast one after the other by each thread (:data:`RAYS_PER_THREAD` on the CPU, 1 on a GPU).
     ray_count : int
         The rays cast (``row_count`` times the width): a thread's last rays stop there.
-    gvol : wp.array(dtype=wp.vec4)
-        ``vol.gradients`` (a kernel argument: a compile-time element stride for its loads).
-    cells : wp.array(dtype=wp.vec4)
-        ``st.cells`` (a kernel argument, likewise).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
         Samples taken per pixel (gradient lookups not counted).
     """
-    # gradient="cached" (trilinear): each sample's value and gradient from one set of 8 loads
-    packed = int(rp.gradient == GRADIENT_CACHED and rp.interpolation == INTERP_TRILINEAR
-                 and vol.gradients.shape[0] > 1 and vol.has_invalid == 0)
-    hot = packed != 0 and st.size > 0  # the hot loop: solid material, packed samples, a step table
     skipping = mc.mode == SKIP_EMPTY_FLAGS
     h = rp.step
     inv_h = 1.0 / h
@@ -363,72 +222,7 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
         if not skipping:
             t_exit = float(INFINITE_DISTANCE)
             cell_empty = False
-        done = bool(False)
-        while j <= j_last and not done:
-            if hot and not cell_empty:
-                # Full segments in cells that are not empty, four of one cell sampled and looked up
-                # before the first is composited; the rest goes to the general iteration below
-                while True:
-                    start = float(j) * h
-                    end = float(j + 1) * h
-                    if start < t_in or end > t_out:
-                        break
-                    tm = 0.5 * (start + end)
-                    while tm >= t_exit:
-                        c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
-                    if cell_empty:
-                        break
-                    end2 = float(j + 2) * h
-                    end3 = float(j + 3) * h
-                    end4 = float(j + 4) * h
-                    tm4 = 0.5 * (end3 + end4)
-                    if end4 <= t_out and tm4 < t_exit:
-                        tm2 = 0.5 * (end + end2)
-                        tm3 = 0.5 * (end2 + end3)
-                        q1 = sample_packed(vol, gvol, index_on_ray(vol, p0, dp, tm), world_to_index(vol, o + tm * d))
-                        q2 = sample_packed(vol, gvol, index_on_ray(vol, p0, dp, tm2), world_to_index(vol, o + tm2 * d))
-                        q3 = sample_packed(vol, gvol, index_on_ray(vol, p0, dp, tm3), world_to_index(vol, o + tm3 * d))
-                        q4 = sample_packed(vol, gvol, index_on_ray(vol, p0, dp, tm4), world_to_index(vol, o + tm4 * d))
-                        seg1 = step_table_lookup_in(st, cells, q1[0])
-                        seg2 = step_table_lookup_in(st, cells, q2[0])
-                        seg3 = step_table_lookup_in(st, cells, q3[0])
-                        seg4 = step_table_lookup_in(st, cells, q4[0])
-                        samples += 1
-                        acc = composite_shaded_solid(acc, tf, sh, seg1, q1[0], end - start, wp.vec3(q1[1], q1[2], q1[3]),
-                                                     half)
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        samples += 1
-                        acc = composite_shaded_solid(acc, tf, sh, seg2, q2[0], end2 - end, wp.vec3(q2[1], q2[2], q2[3]),
-                                                     half)
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        samples += 1
-                        acc = composite_shaded_solid(acc, tf, sh, seg3, q3[0], end3 - end2,
-                                                     wp.vec3(q3[1], q3[2], q3[3]), half)
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        samples += 1
-                        acc = composite_shaded_solid(acc, tf, sh, seg4, q4[0], end4 - end3,
-                                                     wp.vec3(q4[1], q4[2], q4[3]), half)
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        j += 4
-                        continue
-                    q = sample_packed(vol, gvol, index_on_ray(vol, p0, dp, tm), world_to_index(vol, o + tm * d))
-                    samples += 1
-                    acc = composite_shaded_solid(acc, tf, sh, step_table_lookup_in(st, cells, q[0]), q[0], end - start,
-                                                 wp.vec3(q[1], q[2], q[3]), half)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    j += 1
-                if done or j > j_last:
-                    break
+        while j <= j_last:
             start = float(j) * h
             end = float(j + 1) * h
             a = max_finite(start, t_in)
@@ -461,19 +255,14 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
                     exits = exits2
                     t_exit = t_exit2
                     cell_empty = empty2
-                    sg1 = sample_with_gradient(vol, gvol, p0, dp, o, d, tm, rp, packed)
-                    sg2 = sample_with_gradient(vol, gvol, p0, dp, o, d, tm2, rp, packed)
-                    sm1 = packed_s_m(sg1, packed)
-                    sm2 = packed_s_m(sg2, packed)
-                    g1 = wp.vec3(sg1[1], sg1[2], sg1[3])
-                    g2 = wp.vec3(sg2[1], sg2[2], sg2[3])
+                    sm1 = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+                    sm2 = sample_scalar(vol, index_on_ray(vol, p0, dp, tm2), rp.interpolation)
                     seg1 = table_segment(st, sm1[0], sm1[1])
                     seg2 = table_segment(st, sm2[0], sm2[1])
                     samples += 1
                     if seg1[3] > 0.0 and seg2[3] > 0.0:
-                        if packed == 0:
-                            g1 = shading_gradient(vol, o + tm * d, rp.interpolation, rp.gradient)
-                            g2 = shading_gradient(vol, o + tm2 * d, rp.interpolation, rp.gradient)
+                        g1 = shading_gradient(vol, o + tm * d, rp.interpolation, rp.gradient)
+                        g2 = shading_gradient(vol, o + tm2 * d, rp.interpolation, rp.gradient)
                         lit1 = shade_half(sh, wp.vec3(seg1[0], seg1[1], seg1[2]) / seg1[3], g1, half) * seg1[3]
                         lit2 = shade_half(sh, wp.vec3(seg2[0], seg2[1], seg2[2]) / seg2[3], g2, half) * seg2[3]
                         acc = composite_premultiplied_front_to_back(acc, wp.vec4(lit1[0], lit1[1], lit1[2], seg1[3]))
@@ -483,22 +272,20 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
                         acc = composite_premultiplied_front_to_back(acc, wp.vec4(lit2[0], lit2[1], lit2[2], seg2[3]))
                     else:
                         acc = composite_shaded_segment(acc, vol, tf, sh, rp, seg1, sm1[0], sm1[1], length,
-                                                       o + tm * d, half, g1, packed)
+                                                       o + tm * d, half)
                         if acc[3] >= rp.termination:
                             break
                         samples += 1
                         acc = composite_shaded_segment(acc, vol, tf, sh, rp, seg2, sm2[0], sm2[1], end2 - start2,
-                                                       o + tm2 * d, half, g2, packed)
+                                                       o + tm2 * d, half)
                     if acc[3] >= rp.termination:
                         break
                     j += 2
                     continue
-            sg = sample_with_gradient(vol, gvol, p0, dp, o, d, tm, rp, packed)
-            sm = packed_s_m(sg, packed)
+            sm = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
             samples += 1
             full = int(start >= t_in and end <= t_out)
-            acc = composite_shaded_sample(acc, vol, tf, st, sh, rp, sm[0], sm[1], length, full, o + tm * d, half,
-                                          wp.vec3(sg[1], sg[2], sg[3]), packed)
+            acc = composite_shaded_sample(acc, vol, tf, st, sh, rp, sm[0], sm[1], length, full, o + tm * d, half)
             if acc[3] >= rp.termination:
                 break
             j += 1

@@ -3,15 +3,21 @@
 Shaded emission-absorption whose every sample reads its value and gradient from the gradient
 volume's ``(f, D)`` (``gradient_volume.sample_packed``): the default ``gradient="central"`` where
 ``renderers.gradient_cache`` evaluates it through the gradient volume, and ``gradient="cached"``,
-trilinear, on a volume without invalid voxels (``raycast_shaded_kernel``'s ``packed`` case). It is
-``raycast_shaded_kernel`` with ``packed = 1`` fixed: the same loop, the same calls in the same order
-on the same values, so the image and the sample counts are the same bit for bit (tested against
-it); what goes is the code of every other case: the direct and interpolated differences at the
-sample (``sampling.shading_gradient``), the scalar sample beside the packed one and the optical
-models' switch (``composite_model`` is ``composite_front_to_back`` for emission-absorption, front to
-back). It carries ``raycast_shaded_kernel``'s hot loop for a step table (four segments of one cell
-sampled and looked up before the first is composited) and its rays per thread, both from session
-10, in the same way.
+trilinear, on a volume without invalid voxels. Every such scene runs this kernel (renderers/raycast.py,
+``_packed``); ``raycast_shaded_kernel`` renders the other shaded scenes (gradients evaluated directly)
+and no longer has a packed case (removed in session 10: it duplicated this module). The image and
+the sample counts are the general ``raycast_kernel``'s bit for bit (tested against it). Kept out of
+this module: the direct and interpolated differences at the sample (``sampling.shading_gradient``),
+the scalar sample and the optical models' switch (``composite_model`` is ``composite_front_to_back``
+for emission-absorption, front to back). Full segments in cells that are not empty run in a hot
+loop for a step table, ported from ``raycast_composite_kernel``: four segments of one cell are
+sampled (``sample_packed``) and looked up (``step_table_lookup_in``, the table's nodes as the array
+argument ``cells``) before the first is composited; each CPU thread casts ``rays``
+(``raycast_shaded_kernel.RAYS_PER_THREAD``, 8) consecutive rays. Tried in the hot loop and dropped
+(single-thread CPU, 128^3 -> 256^2 bench, ratio to the kept loop; measured in session 10 on the
+then-packed case of ``raycast_shaded_kernel``, the same loop): the value first from lane 0 and the
+gradient lanes only for visible samples (18 % of the samples have opacity 0) 1.07-1.09; the blends
+in scalar form instead of ``vec4`` lanes 1.07 (the same bits either way).
 
 Why a module of its own: Warp compiles a module's kernels together, on the first launch of any of
 them where neither the kernel cache nor a shipped object (``kernel_store``) has it, and the compile
@@ -78,8 +84,8 @@ def voxel_central_gradient_kernel(field: wp.array3d(dtype=float), inv_spacing: w
 @wp.func
 def packed_sample(vol: VolumeParams, gvol: wp.array(dtype=wp.vec4), p0: wp.vec3, dp: wp.vec3, o: wp.vec3,
                   d: wp.vec3, t: float) -> wp.vec4:
-    """``(s, g_x, g_y, g_z)`` at ray parameter ``t`` (``m = 1``): ``raycast_shaded_kernel.sample_with_gradient``
-    with ``packed`` set.
+    """``(s, g_x, g_y, g_z)`` at ray parameter ``t`` (``m = 1``) from the gradient volume's ``(f, D)``
+    (the bits of ``sample_scalar`` and of ``gradient="cached"``).
 
     Parameters
     ----------
@@ -100,7 +106,8 @@ def packed_sample(vol: VolumeParams, gvol: wp.array(dtype=wp.vec4), p0: wp.vec3,
 @wp.func
 def composite_packed_segment(acc: wp.vec4, tf: TFParams, sh: ShadingParams, seg: wp.vec4, s: float, m: float,
                              length: float, half: wp.vec4, g: wp.vec3) -> wp.vec4:
-    """``raycast_shaded_kernel.composite_shaded_segment`` with the gradient ``g`` read with the sample.
+    """``raycast_shaded_kernel.composite_shaded_segment`` with the gradient ``g`` read with the sample
+    (not computed where it is needed).
 
     Parameters
     ----------
@@ -137,12 +144,12 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
                                  row_first: int, row_count: int, block: int, rays: int, ray_count: int,
                                  gvol: wp.array(dtype=wp.vec4), cells: wp.array(dtype=wp.vec4),
                                  out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
-    """``raycast_shaded_kernel`` where every sample is read from the gradient volume (``packed``).
+    """``raycast_shaded_kernel``'s loop where every sample is read from the gradient volume.
 
-    Its hot loop too (with a step table: full segments in cells that are not empty, four of one
-    cell sampled and looked up before the first is composited; :func:`composite_packed_segment` at
-    ``m = 1`` is ``composite_shaded_solid``'s arithmetic, ``1 * x`` being ``x``) and its ``rays``
-    rays a thread; the same arguments.
+    With a hot loop (with a step table: full segments in cells that are not empty, four of one
+    cell sampled and looked up before the first is composited, with :func:`composite_packed_segment`
+    at ``m = 1``, ``1 * x`` being ``x``) and ``rays`` rays a thread; ``raycast_shaded_kernel``'s
+    arguments and ``gvol``, ``cells``.
 
     Parameters
     ----------
@@ -181,7 +188,7 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
     out_samples : wp.array(dtype=int)
         Samples taken per pixel.
     """
-    hot = st.size > 0  # raycast_shaded_kernel's hot loop: packed samples and a step table
+    hot = st.size > 0  # the hot loop: packed samples and a step table
     skipping = mc.mode == SKIP_EMPTY_FLAGS
     h = rp.step
     inv_h = 1.0 / h
@@ -214,7 +221,7 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
         done = bool(False)
         while j <= j_last and not done:
             if hot and not cell_empty:
-                # raycast_shaded_kernel's hot loop: full segments in cells that are not empty
+                # The hot loop: full segments in cells that are not empty
                 while True:
                     start = float(j) * h
                     end = float(j + 1) * h
