@@ -328,28 +328,6 @@ def test_opacity_table_interpolation_bound():
         assert err <= 0.170 * t["h"] ** 2 / 8 * 1.01 + 2.0 ** -24, tol
 
 
-def test_opacity_table_node_pairs_interpolate_bit_for_bit():
-    """Reference: the two-node interpolation the kernel did before it read ``(G_i, G_{i+1} - G_i)``
-    pairs, ``a + f (b - a)`` in float32. From the pairs, ``G_i + f d_i`` is the same float32 number
-    (tolerance 0: ``d_i`` is that very float32 subtraction), at 2,000 points per table; the last
-    difference, never read, is 0."""
-    from warpvol.renderers import opacity_table as ot
-
-    rng = np.random.default_rng(5)
-    for tol in (1e-6, 1e-3):
-        nodes = ot.build(tol)["nodes"]
-        pairs = ot.node_pairs(nodes)
-        assert pairs.dtype == np.float32 and pairs.shape == (len(nodes), 2) and pairs[-1, 1] == 0.0
-        assert np.array_equal(pairs[:, 0], nodes)
-        x = rng.uniform(0.0, len(nodes) - 1, 2000).astype(np.float32)
-        i = x.astype(np.int32)
-        f = x - i.astype(np.float32)
-        a, b = nodes[i], nodes[i + 1]
-        two = a + f * (b - a)
-        one = pairs[i, 0] + f * pairs[i, 1]
-        assert two.dtype == one.dtype == np.float32 and np.array_equal(two, one), tol
-
-
 @pytest.mark.parametrize("parallel", [True, False])
 def test_opacity_table_within_bound_of_exact(parallel):
     """Reference: the exact kernel (``opacity_tolerance=None``). Each sample's opacity and colour

@@ -118,36 +118,42 @@ def composite_premultiplied(acc: wp.vec4, sample: wp.vec4, front_to_back: int) -
 
 
 @wp.func
-def extinction_table_weight(kappa: float, length: float, table: wp.array(dtype=wp.vec2), inv_h: float,
-                            last: float) -> float:
-    """The opacity weight ``g = length G(tau)`` of a pre-classified sample of extinction ``kappa`` and path
-    ``length`` by the opacity-weight table (``renderers/opacity_table.py``): ``tau = kappa length``,
-    ``G(tau) = (1 - exp(-tau)) / tau`` interpolated linearly at nodes ``i / inv_h``; beyond the table
-    (``tau inv_h >= last``) ``g = (1 - exp(-tau)) / kappa``. Front to back, with ``w = (1 - A) g``:
-    ``C += w (kappa c)``, ``A += w kappa`` (``alpha c = g (kappa c)``, ``alpha = g kappa``), without the
-    ``exp`` and the divisions by ``kappa``.
-
-    The table holds ``(G_i, G_{i+1} - G_i)`` per node (the difference rounded to float32 as a
-    float32 subtraction would), so one load gives both and ``G_i + f (G_{i+1} - G_i)`` is the
-    interpolation of two loaded nodes, bit for bit.
+def composite_extinction_table(acc: wp.vec4, cls: wp.vec4, length: float, table: wp.array(dtype=float),
+                               inv_h: float, last: float, absorption: int) -> wp.vec4:
+    """Front-to-back ``over`` of a pre-classified sample ``(kappa c, kappa)`` of path ``length`` by the
+    opacity-weight table (``renderers/opacity_table.py``): ``g = length G(tau)``, ``tau = kappa length``,
+    ``G(tau) = (1 - exp(-tau)) / tau`` interpolated linearly at nodes ``i / inv_h``; then
+    ``alpha c = g (kappa c)`` and ``alpha = g kappa``, without the ``exp`` and the divisions by ``kappa``.
+    Beyond the table (``tau inv_h >= last``) ``g = (1 - exp(-tau)) / kappa``.
 
     Parameters
     ----------
-    kappa : float
-        The resampled extinction, ``> 0``.
+    acc : wp.vec4
+        The pixel's premultiplied colour and opacity so far.
+    cls : wp.vec4
+        The resampled ``(kappa r, kappa g, kappa b, kappa)``, ``kappa > 0``.
     length : float
         The world path length the sample stands for.
-    table : wp.array(dtype=wp.vec2)
-        ``(G_i, G_{i+1} - G_i)`` at the nodes (the last difference 0).
+    table : wp.array(dtype=float)
+        ``G`` at the nodes.
     inv_h : float
         One over the node spacing in ``tau``.
     last : float
         The last node's index, ``len(table) - 1``.
+    absorption : int
+        Nonzero: composite black (``MODEL_ABSORPTION``).
     """
-    tau = kappa * length
+    tau = cls[3] * length
     x = tau * inv_h
+    g = float(0.0)
     if x < last:
         i = int(x)
-        node = table[i]
-        return (node[0] + (x - float(i)) * node[1]) * length
-    return (1.0 - wp.exp(-tau)) / kappa
+        f = x - float(i)
+        a = table[i]
+        g = (a + f * (table[i + 1] - a)) * length
+    else:
+        g = (1.0 - wp.exp(-tau)) / cls[3]
+    w = (1.0 - acc[3]) * g
+    if absorption != 0:
+        return wp.vec4(acc[0], acc[1], acc[2], acc[3] + w * cls[3])
+    return wp.vec4(acc[0] + w * cls[0], acc[1] + w * cls[1], acc[2] + w * cls[2], acc[3] + w * cls[3])

@@ -9,7 +9,7 @@ and opacity ``alpha = 1 - exp(-tau)``; the exact kernel composites the straight 
 
 the table composite needs one weight ``g = l G(tau)`` per sample: ``C += (1 - A) g (kappa c)``,
 ``A += (1 - A) g kappa``. ``G`` is tabulated in float64 at uniform nodes ``tau_i = i h`` on
-``[0, tau_max]`` and interpolated linearly (``kernels.compositing.extinction_table_weight``);
+``[0, tau_max]`` and interpolated linearly (``kernels.compositing.composite_extinction_table``);
 samples with ``tau >= tau_max`` take the exact ``opacity(tau) / kappa``.
 
 The error bound (``info["opacity_error_bound"]``, per sample, on ``alpha`` and on ``alpha c`` per
@@ -20,8 +20,6 @@ kernels (12 roundings of quantities <= 1: the products ``kappa l``, ``tau / h``,
 the interpolation, ``g l`` and ``g kappa`` here; ``exp``, ``1 - e``, the division and the products
 there). ``h`` is chosen so that the bound is within the tolerance. ``tau_max = min(16, ln(1 / (2
 tol)))`` keeps every table opacity below 1: ``alpha <= 1 - 2 tol`` there, so ``alpha~ < 1``.
-The kernel reads the nodes as ``(G_i, G_{i+1} - G_i)`` pairs (:func:`node_pairs`, the float32
-difference it computed from two loads before), one load a sample, bit for bit.
 """
 
 from __future__ import annotations
@@ -123,22 +121,3 @@ def build(tolerance):
         h *= 0.95
     return {"nodes": nodes, "h": h_used, "inv_h": inv_h, "tau_max": float(np.float32((n - 1) * h_used)),
             "bound": err + ROUNDING, "interpolation_error": err, "size": n}
-
-
-def node_pairs(nodes):
-    """The table as the kernel reads it: ``(G_i, G_{i+1} - G_i)`` per node, float32 ``(n, 2)``.
-
-    The difference is the float32 subtraction of the float32 nodes (numpy rounds it as the kernel
-    did when it loaded both nodes), the last one 0 (never read: the kernel interpolates below the
-    last node), so the interpolation is bit for bit the same as from the nodes; one load a sample.
-
-    Parameters
-    ----------
-    nodes : numpy.ndarray
-        float32 ``G(i h)``, ``i = 0 .. n - 1`` (``build(...)["nodes"]``).
-    """
-    nodes = np.asarray(nodes, dtype=np.float32)
-    pairs = np.zeros((len(nodes), 2), np.float32)
-    pairs[:, 0] = nodes
-    pairs[:-1, 1] = nodes[1:] - nodes[:-1]
-    return pairs

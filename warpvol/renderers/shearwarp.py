@@ -24,8 +24,7 @@ the final image (lecture, Kapitel 11.4):
    validity only. The common frame (pre-classified, an integrating model, no clipping) runs a
    specialised kernel, ``composite_pre_kernel``: the same arithmetic on the same pixels (bit-identical,
    ``info["kernel"]`` names the kernel), with the per-slice terms hoisted, a perspective slice's
-   visible pixels found by bisection, the texels of one sample reused by the next, texels and
-   pixel carried as scalars, the opacity table read as node pairs, and one launch
+   visible pixels found by bisection, the texels of one sample reused by the next and one launch
    per band of interleaved rows (2 per thread); by default it takes the opacity from a table
    (``opacity_tolerance``, a stated bound), with ``opacity_tolerance=None`` bit for bit.
    Opacity is corrected to the sheared path: each slice stands for
@@ -543,13 +542,12 @@ def transparent_runs(wp, vol, tf, c, use_tf, device, threads):
 # --- the method ------------------------------------------------------------------------------------
 
 def _weight_table(wp, tolerance, device):
-    """The opacity-weight table of ``tolerance`` on ``device`` as ``(G_i, G_{i+1} - G_i)`` pairs
-    (``opacity_table.node_pairs``; a 2-entry dummy for ``None``), cached."""
+    """The opacity-weight table of ``tolerance`` on ``device`` (a 2-entry dummy for ``None``), cached."""
     key = (tolerance, device)
     with _lock:
         if key not in _tables:
             nodes = np.ones(2, np.float32) if tolerance is None else _opacity_table.build(tolerance)["nodes"]
-            _tables[key] = wp.array(_opacity_table.node_pairs(nodes), dtype=wp.vec2, device=device)
+            _tables[key] = wp.array(nodes, dtype=float, device=device)
         return _tables[key]
 
 

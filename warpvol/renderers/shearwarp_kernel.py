@@ -14,21 +14,11 @@ per-slice shift, weights, scale and ray-length terms are hoisted out of the pixe
 perspective slice's pixels whose cell column lies in the visible run are found by bisection
 (``perspective_pixels``; the column is non-decreasing in ``u``) instead of tested one by one, and
 the perspective ray length is computed only where ``kappa > 0``, the stack and base plane are
-indexed flat and a sample reuses the previous sample's right texels as its left ones (two
-``vec4`` loads instead of four for consecutive pixels; the same values). The texels and the pixel
-are carried as scalar floats (the lerps
-``a (1 - t) + b t`` channel by channel, the order of ``bilinear_vec4_texels``; a ``vec4`` that
-Warp merges across branches with ``where`` stays in memory) and the opacity table is read as
-``(G_i, G_{i+1} - G_i)`` pairs, one load a sample. The per-sample work left: the loads and three
-lerps, the ray length (a square root and a division), and either the exact ``kappa c / kappa``
-and ``exp`` (``use_table = 0``, bit for bit the general kernel) or the opacity-weight table
-(``kernels.compositing.extinction_table_weight``: ``opacity_tolerance``). Counted in the compiled
-object (``objdump -d`` of the module's ``.o``), a visible perspective sample on the table took 212
-instructions (228 where its left texels were not the previous sample's), 73 of them stack
-accesses, and takes 209 (225), 73: LLVM had already split the ``vec4`` temporaries into scalars
-(the saving is the table's second load), and the stack traffic is the loop's ~40 live values
-(invariants, pointers and strides, the carried texels) spilled. Loading all four texels instead of
-reusing two counted 202 instructions, 59 on the stack, but measured 15-20 % slower per sample.
+indexed flat and a sample reuses the previous sample's right texels as its left ones (two ``vec4``
+loads instead of four for consecutive pixels; the same values). The per-sample work left: the
+loads and three lerps, the ray length (a square root and a division), and either the exact
+``kappa c / kappa`` and ``exp`` (``use_table = 0``, bit for bit the general kernel) or the
+opacity-weight table (``kernels.compositing.composite_extinction_table``: ``opacity_tolerance``).
 ``warp_kernel``: one thread per final pixel, mapping it to the base plane with a 3x3 matrix (affine
 for orthographic, a homography for perspective) and sampling the intermediate image bilinearly.
 The shared ``@wp.func``s of ``warpvol.kernels`` do the classification and compositing. Clipping
@@ -38,9 +28,9 @@ planes and the crop box act at the slice sample positions (a sample outside cont
 import warp as wp
 
 from ..kernels.classification import TFParams, opacity, tf_eval
-from ..kernels.slice_sampling import bilinear_vec4, bilinear_weighted
+from ..kernels.slice_sampling import bilinear_vec4, bilinear_vec4_texels, bilinear_weighted
 from ..kernels.optical_models import composite_classified, composite_model, fold_extreme, projection_rgba
-from ..kernels.compositing import extinction_table_weight
+from ..kernels.compositing import composite_extinction_table
 from ..kernels.constants import MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
 from ..kernels.geometry import ClipParams, clip_keeps
 
@@ -439,14 +429,13 @@ def perspective_pixels(lam: float, base_u0: float, offset: float, ni: int, u_fir
 @wp.func
 def pre_row_orthographic(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, shift: wp.array2d(dtype=int),
                          frac: wp.array2d(dtype=float), urange: wp.array2d(dtype=int),
-                         vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=wp.vec2),
+                         vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=float),
                          inv_h: float, use_table: int, v: int, inter: wp.array(dtype=wp.vec4)) -> int:
     """Base-plane row ``v`` of an orthographic pre-classified composite; returns the samples taken.
 
     The arithmetic and the visited pixels of ``composite_kernel`` (``sp.pre``, no clipping), with
-    the per-slice shift, weights and path length hoisted out of the pixel loop and a sample's right
-    texels (scalars) reused as the next one's left; with ``use_table`` the opacity-weight table
-    (``extinction_table_weight``) replaces the ``exp`` and divisions.
+    the per-slice shift, weights and path length hoisted out of the pixel loop; with ``use_table``
+    the opacity-weight table (``composite_extinction_table``) replaces the ``exp`` and divisions.
 
     Parameters
     ----------
@@ -488,102 +477,51 @@ def pre_row_orthographic(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParam
         sh = shift[k, 0]
         row0 = (k * sp.nj + j0) * sp.ni
         row1 = (k * sp.nj + j1) * sp.ni
-        # the texels of column `cached` (the previous sample's right column), as scalars: reused when
-        # the next sample's left column is that one (consecutive pixels), so most samples load two texels
+        # the texels of column `cached` (the previous sample's right column): reused when the next
+        # sample's left column is that one (consecutive pixels), so most samples load two texels
         cached = int(-2)
-        r0 = float(0.0)
-        g0 = float(0.0)
-        b0 = float(0.0)
-        k0 = float(0.0)
-        r1 = float(0.0)
-        g1 = float(0.0)
-        b1 = float(0.0)
-        k1 = float(0.0)
-        gx = 1.0 - fx
-        gy = 1.0 - fy
+        c0 = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        c1 = wp.vec4(0.0, 0.0, 0.0, 0.0)
         for u in range(wp.max(urange[k, 0], run[0] - sh), wp.min(urange[k, 1], run[1] + 1 - sh) + 1):
-            p = pix + u
-            acc = inter[p]
+            acc = inter[pix + u]
             if acc[3] >= term:
                 continue
             i0 = u + sh
             i1 = wp.min(i0 + 1, ni1)
             count += 1
-            # the left texels (row j0: *L0, row j1: *L1)
-            rL0 = r0
-            gL0 = g0
-            bL0 = b0
-            kL0 = k0
-            rL1 = r1
-            gL1 = g1
-            bL1 = b1
-            kL1 = k1
+            a0 = c0
+            a1 = c1
             if i0 != cached:
-                tl0 = classified[row0 + i0]
-                rL0 = tl0[0]
-                gL0 = tl0[1]
-                bL0 = tl0[2]
-                kL0 = tl0[3]
-                tl1 = classified[row1 + i0]
-                rL1 = tl1[0]
-                gL1 = tl1[1]
-                bL1 = tl1[2]
-                kL1 = tl1[3]
-            tr0 = classified[row0 + i1]
-            r0 = tr0[0]
-            g0 = tr0[1]
-            b0 = tr0[2]
-            k0 = tr0[3]
-            tr1 = classified[row1 + i1]
-            r1 = tr1[0]
-            g1 = tr1[1]
-            b1 = tr1[2]
-            k1 = tr1[3]
+                a0 = classified[row0 + i0]
+                a1 = classified[row1 + i0]
+            c0 = classified[row0 + i1]
+            c1 = classified[row1 + i1]
             cached = i1
-            # bilinear_vec4_texels channel by channel (the same lerps: a (1 - t) + b t)
-            kappa = (kL0 * gx + k0 * fx) * gy + (kL1 * gx + k1 * fx) * fy
-            if kappa <= 0.0:
+            cls = bilinear_vec4_texels(a0, c0, a1, c1, fx, fy)
+            if cls[3] <= 0.0:
                 continue
-            cr = (rL0 * gx + r0 * fx) * gy + (rL1 * gx + r1 * fx) * fy
-            cg = (gL0 * gx + g0 * fx) * gy + (gL1 * gx + g1 * fx) * fy
-            cb = (bL0 * gx + b0 * fx) * gy + (bL1 * gx + b1 * fx) * fy
-            # the pixel as scalars too: Warp merges values assigned in branches with `where`, which
-            # keeps a vec4 in memory
-            ar = acc[0]
-            ag = acc[1]
-            ab = acc[2]
-            aa = acc[3]
             if use_table != 0:
-                w = (1.0 - aa) * extinction_table_weight(kappa, length, table, inv_h, last)
-                if absorption == 0:
-                    ar = ar + w * cr
-                    ag = ag + w * cg
-                    ab = ab + w * cb
-                aa = aa + w * kappa
+                acc = composite_extinction_table(acc, cls, length, table, inv_h, last, absorption)
             else:
-                exact = composite_model(acc, wp.vec3(cr, cg, cb) / kappa, opacity(kappa * length), model, 1)
-                ar = exact[0]
-                ag = exact[1]
-                ab = exact[2]
-                aa = exact[3]
-            inter[p] = wp.vec4(ar, ag, ab, aa)
-            if aa >= term:
+                acc = composite_model(acc, wp.vec3(cls[0], cls[1], cls[2]) / cls[3], opacity(cls[3] * length),
+                                      model, 1)
+            inter[pix + u] = acc
+            if acc[3] >= term:
                 opaque += 1
     return count
 
 
 @wp.func
 def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, urange: wp.array2d(dtype=int),
-                        vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=wp.vec2),
+                        vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=float),
                         inv_h: float, use_table: int, v: int, inter: wp.array(dtype=wp.vec4)) -> int:
     """Base-plane row ``v`` of a perspective pre-classified composite; returns the samples taken.
 
     The arithmetic and the visited pixels of ``composite_kernel`` (``sp.pre``, no clipping): per
     slice the scale, the row's weight and its part of the ray length are computed once, the pixels
-    whose cell column lies in the visible run are found by bisection (``perspective_pixels``), the
-    texels (scalars) of one sample are reused by the next where its left column is their column, and
-    the ray length is computed only for a sample with ``kappa > 0``; with ``use_table`` the opacity-weight table (``extinction_table_weight``)
-    replaces the ``exp`` and divisions.
+    whose cell column lies in the visible run are found by bisection (``perspective_pixels``), and
+    the ray length is computed only for a sample with ``kappa > 0``; with ``use_table`` the
+    opacity-weight table (``composite_extinction_table``) replaces the ``exp`` and divisions.
 
     Parameters
     ----------
@@ -636,88 +574,39 @@ def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams
         cols = perspective_pixels(lam, bu0, off, ni, urange[k, 0], urange[k, 1], run)
         row0 = (k * sp.nj + j0) * ni
         row1 = row0 + ni
-        gy = 1.0 - fy
-        cached = int(-2)  # as in pre_row_orthographic: the right texels of the previous sample, scalars
-        r0 = float(0.0)
-        g0 = float(0.0)
-        b0 = float(0.0)
-        k0 = float(0.0)
-        r1 = float(0.0)
-        g1 = float(0.0)
-        b1 = float(0.0)
-        k1 = float(0.0)
+        cached = int(-2)  # as in pre_row_orthographic: the right texels of the previous sample
+        c0 = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        c1 = wp.vec4(0.0, 0.0, 0.0, 0.0)
         for u in range(cols[0], cols[1] + 1):
-            p = pix + u
-            acc = inter[p]
+            acc = inter[pix + u]
             if acc[3] >= term:
                 continue
             pi = lam * (float(u) + bu0) + off
             i0 = wp.clamp(int(wp.floor(pi)), 0, ni - 2)
             fx = wp.clamp(pi - float(i0), 0.0, 1.0)
             count += 1
-            rL0 = r0
-            gL0 = g0
-            bL0 = b0
-            kL0 = k0
-            rL1 = r1
-            gL1 = g1
-            bL1 = b1
-            kL1 = k1
+            a0 = c0
+            a1 = c1
             if i0 != cached:
-                tl0 = classified[row0 + i0]
-                rL0 = tl0[0]
-                gL0 = tl0[1]
-                bL0 = tl0[2]
-                kL0 = tl0[3]
-                tl1 = classified[row1 + i0]
-                rL1 = tl1[0]
-                gL1 = tl1[1]
-                bL1 = tl1[2]
-                kL1 = tl1[3]
-            tr0 = classified[row0 + i0 + 1]
-            r0 = tr0[0]
-            g0 = tr0[1]
-            b0 = tr0[2]
-            k0 = tr0[3]
-            tr1 = classified[row1 + i0 + 1]
-            r1 = tr1[0]
-            g1 = tr1[1]
-            b1 = tr1[2]
-            k1 = tr1[3]
+                a0 = classified[row0 + i0]
+                a1 = classified[row1 + i0]
+            c0 = classified[row0 + i0 + 1]
+            c1 = classified[row1 + i0 + 1]
             cached = i0 + 1
-            gx = 1.0 - fx
-            kappa = (kL0 * gx + k0 * fx) * gy + (kL1 * gx + k1 * fx) * fy
-            if kappa <= 0.0:
+            cls = bilinear_vec4_texels(a0, c0, a1, c1, fx, fy)
+            if cls[3] <= 0.0:
                 continue
-            cr = (rL0 * gx + r0 * fx) * gy + (rL1 * gx + r1 * fx) * fy
-            cg = (gL0 * gx + g0 * fx) * gy + (gL1 * gx + g1 * fx) * fy
-            cb = (bL0 * gx + b0 * fx) * gy + (bL1 * gx + b1 * fx) * fy
             # World length of this ray between two slice planes: spacing_k / |cos|
             di = (pi - e0) * s0
             seg = wp.sqrt(di * di + djj + dkk) / adk * s2
             if half:
                 seg = 0.5 * seg
-            # the pixel as scalars too: Warp merges values assigned in branches with `where`, which
-            # keeps a vec4 in memory
-            ar = acc[0]
-            ag = acc[1]
-            ab = acc[2]
-            aa = acc[3]
             if use_table != 0:
-                w = (1.0 - aa) * extinction_table_weight(kappa, seg, table, inv_h, last)
-                if absorption == 0:
-                    ar = ar + w * cr
-                    ag = ag + w * cg
-                    ab = ab + w * cb
-                aa = aa + w * kappa
+                acc = composite_extinction_table(acc, cls, seg, table, inv_h, last, absorption)
             else:
-                exact = composite_model(acc, wp.vec3(cr, cg, cb) / kappa, opacity(kappa * seg), model, 1)
-                ar = exact[0]
-                ag = exact[1]
-                ab = exact[2]
-                aa = exact[3]
-            inter[p] = wp.vec4(ar, ag, ab, aa)
-            if aa >= term:
+                acc = composite_model(acc, wp.vec3(cls[0], cls[1], cls[2]) / cls[3], opacity(cls[3] * seg), model, 1)
+            inter[pix + u] = acc
+            if acc[3] >= term:
                 opaque += 1
     return count
 
@@ -725,7 +614,7 @@ def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams
 @wp.kernel
 def composite_pre_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, shift: wp.array2d(dtype=int),
                          frac: wp.array2d(dtype=float), urange: wp.array2d(dtype=int), vrange: wp.array2d(dtype=int),
-                         runs: wp.array3d(dtype=int), table: wp.array(dtype=wp.vec2), inv_h: float, use_table: int,
+                         runs: wp.array3d(dtype=int), table: wp.array(dtype=float), inv_h: float, use_table: int,
                          bands: int, band_offset: int, inter: wp.array(dtype=wp.vec4), samples: wp.array(dtype=int)):
     """The pre-classified composite (``emission_absorption`` / ``absorption``, no clipping): one
     thread per band of base-plane rows ``v = band, band + bands, ...``, each composited over every
@@ -739,9 +628,8 @@ def composite_pre_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParam
         The per-render settings and geometry.
     shift, frac, urange, vrange, runs
         As for ``composite_kernel``.
-    table : wp.array(dtype=wp.vec2)
-        The opacity-weight table, ``(G_i, G_{i+1} - G_i)`` at ``tau_i = i / inv_h``
-        (``opacity_table.node_pairs``; a dummy unless ``use_table``).
+    table : wp.array(dtype=float)
+        The opacity-weight table ``G(i / inv_h)`` (``renderers/opacity_table.py``; a dummy unless ``use_table``).
     inv_h : float
         One over its node spacing in optical depth.
     use_table : int
