@@ -11,7 +11,8 @@ and its derivative along ``i`` is the same blend in ``y`` and ``z`` of the four 
 every sample (the value to re-march the ray, the derivative to move the sample with the camera):
 reading the eight corners once for both saves the second load of eight, and lets the derivative
 be worked out while the sample is read ahead of its adjoint. The value is ``sampling.sample_solid``
-bit for bit, the derivative ``raycast_adjoint_kernel.voxel_adjoint``'s edge blends bit for bit.
+bit for bit; ``raycast_adjoint_kernel.voxel_adjoint`` takes its edge blends from
+:func:`corners_value_derivative` too.
 """
 
 import warp as wp
@@ -44,9 +45,27 @@ def sample_solid_derivative(vol: VolumeParams, f: wp.array(dtype=float), p: wp.v
     dj = wp.max(vol.row_stride, 1)  # the max()es are no-ops that drop Warp's negative-index wrap
     dk = wp.max(vol.slice_stride, 1)
     b = wp.max(k0 * dk + j0 * dj + i0, 0)
-    fx = p[0] - float(i0)
-    fy = p[1] - float(j0)
-    fz = p[2] - float(k0)
+    return corners_value_derivative(f, b, dj, dk, p[0] - float(i0), p[1] - float(j0), p[2] - float(k0))
+
+
+@wp.func
+def corners_value_derivative(f: wp.array(dtype=float), b: int, dj: int, dk: int, fx: float, fy: float,
+                             fz: float) -> wp.vec4:
+    """``(s, ds/di, ds/dj, ds/dk)`` of the cell with lower corner at flat index ``b`` of ``f``, at
+    fractions ``(fx, fy, fz)``: one load of the eight corners, the value as ``sampling.trilinear_at``,
+    the derivative as the edge blends of the module docstring.
+
+    Parameters
+    ----------
+    f : wp.array(dtype=float)
+        The field, C order.
+    b : int
+        Flat index of the cell's lower corner (>= 0).
+    dj, dk : int
+        Flat-index steps of +1 in j and in k (>= 1).
+    fx, fy, fz : float
+        The sample's fractions in the cell, in [0, 1].
+    """
     f000 = f[b]
     f100 = f[b + 1]
     f010 = f[b + dj]

@@ -66,10 +66,10 @@ import warp as wp
 from ..kernels.classification import TFParams, extinction, opacity, tf_segment
 from ..kernels.constants import (GRADIENT_CENTRAL, INFINITE_DISTANCE, INTERP_NEAREST, INTERP_TRILINEAR, MODEL_ABSORPTION,
                                  MODEL_EMISSION)
-from ..kernels.sample_derivative import sample_solid_derivative
+from ..kernels.sample_derivative import corners_value_derivative, sample_solid_derivative
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.optical_models import composite_model
-from ..kernels.sampling import (VolumeParams, blend, gradient, index_on_ray, sample_corner, sample_scalar_in,
+from ..kernels.sampling import (VolumeParams, gradient, index_on_ray, sample_corner, sample_scalar_in,
                                 sample_world, world_to_index)
 from ..kernels.shading import ShadingParams, shade
 from .raycast_kernel import RayParams, ray_interval
@@ -282,18 +282,8 @@ def voxel_adjoint(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3, i
                 g_vol[b + dk + dj] = g_vol[b + dk + dj] + g_s * (gx * fy * fz)
                 g_vol[b + dk + dj + 1] = g_vol[b + dk + dj + 1] + g_s * (fx * fy * fz)
             if derivative != 0:
-                f = field
-                f000 = f[b]
-                f100 = f[b + 1]
-                f010 = f[b + dj]
-                f110 = f[b + dj + 1]
-                f001 = f[b + dk]
-                f101 = f[b + dk + 1]
-                f011 = f[b + dk + dj]
-                f111 = f[b + dk + dj + 1]
-                dn = wp.vec3(blend(blend(f100 - f000, f110 - f010, fy), blend(f101 - f001, f111 - f011, fy), fz),
-                             blend(blend(f010 - f000, f110 - f100, fx), blend(f011 - f001, f111 - f101, fx), fz),
-                             blend(blend(f001 - f000, f101 - f100, fx), blend(f011 - f010, f111 - f110, fx), fy))
+                sd = corners_value_derivative(field, b, dj, dk, fx, fy, fz)  # the value is not used
+                dn = wp.vec3(sd[1], sd[2], sd[3])
         else:
             scale = g_s / m
             for c in range(8):
