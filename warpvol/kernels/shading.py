@@ -1,6 +1,117 @@
-"""Blinn-Phong shading of a volume sample (Phong 1975; Blinn 1977), normal = normalised gradient."""
+"""Blinn-Phong shading of a volume sample (Phong 1975; Blinn 1977), normal = normalised gradient.
+
+The highlight ``y^p`` (``y = |n.h|``, ``p`` the shininess) is :func:`highlight`: for an integer
+``1 <= p <= SQUARING_MAX`` (``ShadingParams.power``, set by :func:`highlight_power`) exponentiation by
+squaring in float64, rounded once to float32; any other ``p`` calls ``powf``. Bound (Higham, *Accuracy
+and Stability of Numerical Algorithms*, 2002, sec. 3.1: a product of ``p`` factors formed by any
+chain of ``p - 1`` multiplications carries a relative error of at most ``gamma_{p-1}``): with
+``u_d = 2^-53`` the float64 chain is within ``(p - 1) u_d / (1 - (p - 1) u_d) < 2^-36`` of ``y^p``
+relative for ``p <= 2^16``, under an eighth of a float32 ulp (an ulp is more than ``2^-24 y^p``), so the
+one rounding to float32 lands on one of the two floats around ``y^p``: within 1 ulp, the accuracy
+class of glibc's ``powf`` (0.82 ulp, its stated bound); results below float64's normal range are far
+below float32's smallest subnormal and round to 0 either way. So ``P_squaring - P_powf`` is at most
+2 float32 ulps of ``y^p`` (``<= 4 u y^p``, ``u = 2^-24``; ``+ 2^-148`` for a subnormal ``y^p``).
+
+Per sample, through ``s = fl(k_s P)`` and ``fl(v_i + s)`` (each rounding that sees a changed input
+may round to the other neighbour: at most one ulp of its result, ``<= 2 u |result|``)::
+
+    |lit_squaring - lit_powf| <= u (6 k_s + 2 L),   L = (k_a + k_d) c_max + k_s (the largest lit channel)
+
+and per pixel of emission-absorption (front or back to front, any classification) and of the
+isosurface, where the compositing weights sum to at most 1, with ``n`` samples on the ray (each
+compositing step that sees a changed input rounds its ``<= 3`` products and its sum)::
+
+    |pixel_squaring - pixel_powf| <= u (7 (k_s + L) + 2 (L + 1) (n + 1))
+
+(:func:`highlight_bound`; ``raycast`` records ``info["highlight"]`` = ``"squaring"`` or ``"pow"`` and
+this bound with ``n`` the most samples of any ray as ``info["highlight_bound"]``; ``None`` for the
+emission and scattering models, whose weights are not bounded by 1: there it scales with their
+emission weights). ``HIGHLIGHT = "pow"`` (module switch, read when the parameters are built) forces
+``powf`` everywhere, the images before session 11.
+"""
+
+import math
 
 import warp as wp
+
+#: ``"squaring"`` (default): an integer shininess up to ``SQUARING_MAX`` by :func:`highlight`'s squaring;
+#: ``"pow"``: always ``powf`` (for tests and comparisons; read by :func:`highlight_power`)
+HIGHLIGHT = "squaring"
+#: The largest shininess raised by squaring (2^16: at most 16 squarings and 16 products; the bound holds)
+SQUARING_MAX = 65536
+#: float32's unit roundoff ``u`` (half an ulp of 1)
+UNIT_ROUNDOFF = 2.0 ** -24
+
+
+def highlight_power(shininess):
+    """``ShadingParams.power``: the integer shininess raised by squaring, or 0 for ``powf``.
+
+    Parameters
+    ----------
+    shininess : float
+        The Phong exponent ``p`` (``Phong.shininess``, at least 1).
+
+    Returns
+    -------
+    int
+        ``p`` where ``HIGHLIGHT == "squaring"`` and ``p`` is an integer in ``[1, SQUARING_MAX]``; else 0.
+    """
+    if HIGHLIGHT not in ("squaring", "pow"):
+        raise ValueError(f"shading.HIGHLIGHT must be 'squaring' or 'pow', got {HIGHLIGHT!r}")
+    p = float(shininess)
+    if HIGHLIGHT == "squaring" and math.isfinite(p) and p == math.floor(p) and 1.0 <= p <= SQUARING_MAX:
+        return int(p)
+    return 0
+
+
+def highlight_bound(ambient, diffuse, specular, color_max, samples):
+    """The per-pixel bound of the module docstring between the squared and the ``powf`` highlight.
+
+    Parameters
+    ----------
+    ambient, diffuse, specular : float
+        ``k_a``, ``k_d``, ``k_s``.
+    color_max : float
+        The largest TF colour channel ``c_max``.
+    samples : int
+        The most samples ``n`` of any ray.
+
+    Returns
+    -------
+    float
+        ``u (7 (k_s + L) + 2 (L + 1) (n + 1))`` with ``L = (k_a + k_d) c_max + k_s``, ``u = 2^-24``.
+    """
+    lit = (abs(ambient) + abs(diffuse)) * abs(color_max) + abs(specular)
+    return UNIT_ROUNDOFF * (7.0 * (abs(specular) + lit) + 2.0 * (lit + 1.0) * (int(samples) + 1))
+
+
+
+def highlight_info(phong, model, samples):
+    """``info["highlight"]`` and ``info["highlight_bound"]`` of a shaded ray-cast image.
+
+    Parameters
+    ----------
+    phong : Phong
+        The ``shading`` option.
+    model : str
+        The optical model.
+    samples : int
+        The most samples of any ray.
+
+    Returns
+    -------
+    dict
+        ``"highlight"``: ``"squaring"`` or ``"pow"``; ``"highlight_bound"``: the largest pixel difference
+        from the ``powf`` image (:func:`highlight_bound`, TF colours in [0, 1]); 0 where ``powf`` runs or
+        the model is absorption (black), ``None`` for emission and scattering.
+    """
+    squaring = highlight_power(phong.shininess) > 0
+    bound = None
+    if not squaring or model == "absorption":
+        bound = 0.0
+    elif model in ("emission_absorption", "isosurface"):
+        bound = highlight_bound(phong.ambient, phong.diffuse, phong.specular, 1.0, samples)
+    return {"highlight": "squaring" if squaring else "pow", "highlight_bound": bound}
 
 
 @wp.struct
@@ -12,6 +123,34 @@ class ShadingParams:
     shininess: float
     light: wp.vec3  # unit vector toward the light (a headlight is -view direction, see Phong.light_vector)
     flat_threshold: float  # |g| at or below this is "flat": no normal
+    power: int  # highlight_power(shininess): > 0 raises |n.h| by squaring, 0 calls powf
+
+
+@wp.func
+def highlight(y: float, shininess: float, power: int) -> float:
+    """``y^p``: by squaring in float64 for ``power = p > 0`` (rounded once to float32: within 1 ulp,
+    module docstring), else ``powf(y, shininess)``.
+
+    Parameters
+    ----------
+    y : float
+        The base ``|n.h|`` (``>= 0``).
+    shininess : float
+        ``p`` as a float (the ``powf`` route).
+    power : int
+        ``ShadingParams.power``: ``p`` as an integer, or 0.
+    """
+    if power > 0:
+        b = wp.float64(y)
+        r = wp.float64(1.0)
+        e = power
+        while e > 1:
+            if (e & 1) != 0:
+                r = r * b
+            b = b * b
+            e = e >> 1
+        return wp.float32(r * b)
+    return wp.pow(y, shininess)
 
 
 @wp.func
@@ -45,7 +184,7 @@ def shade(sh: ShadingParams, color: wp.vec3, g: wp.vec3, to_eye: wp.vec3) -> wp.
     hlen = wp.length(h)
     spec = float(0.0)
     if hlen > 1.0e-12 and sh.specular > 0.0:
-        spec = sh.specular * wp.pow(wp.abs(wp.dot(n, h / hlen)), sh.shininess)
+        spec = sh.specular * highlight(wp.abs(wp.dot(n, h / hlen)), sh.shininess, sh.power)
     return color * (sh.ambient + sh.diffuse * ndl) + wp.vec3(spec, spec, spec)
 
 
@@ -111,6 +250,6 @@ def shade_half(sh: ShadingParams, color: wp.vec3, g: wp.vec3, half: wp.vec4) -> 
     if sh.specular > 0.0:
         y = wp.abs(wp.dot(n, wp.vec3(half[0], half[1], half[2])))
         if y >= half[3] or wp.min(v[0], wp.min(v[1], v[2])) < SPECULAR_FLOOR:
-            spec = sh.specular * wp.pow(y, sh.shininess)
+            spec = sh.specular * highlight(y, sh.shininess, sh.power)
             return v + wp.vec3(spec, spec, spec)
     return v

@@ -160,6 +160,7 @@ import numpy as np
 from .. import _device, _parallel, _validate
 from ..scene.image import Image
 from ..kernels import constants
+from ..kernels.shading import highlight_info as _highlight_info
 from ..scene.lighting import Phong, default_light_direction
 from .. import models as _models
 from . import scene_params
@@ -538,6 +539,8 @@ def render_brick(vol, tf, cam, opt, brick):
     if opt["early_termination"] is not None:
         info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
     info.update(gradient_info)
+    if opt["shading"] is not None:
+        info.update(_highlight_info(opt["shading"], model, int(samples.numpy()[band].max(initial=0))))
     img = Image(
         out_rgba,
         scalar=scalar.numpy()[band].reshape(shape) if model in _models.projections() + ("additive",) else None,

@@ -721,6 +721,7 @@ def shading_params(wp, phong, cam, vol):
         p.ambient, p.diffuse, p.specular = phong.ambient, phong.diffuse, phong.specular
         p.shininess = phong.shininess
         p.light = _vec3(wp, phong.light_vector(cam))
+    p.power = shading.highlight_power(p.shininess)  # the highlight by squaring (integer shininess) or powf
     # Below this |gradient| the field is flat up to float32 rounding of the reconstruction
     lo, hi = vol.scalar_range
     p.flat_threshold = float(1e-5 * max(abs(lo), abs(hi), hi - lo, 1e-30) / float(np.min(vol.spacing)))
