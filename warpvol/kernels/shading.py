@@ -73,16 +73,16 @@ def highlight_bound(ambient, diffuse, specular, color_max, samples):
         ``k_a``, ``k_d``, ``k_s``.
     color_max : float
         The largest TF colour channel ``c_max``.
-    samples : int
-        The most samples ``n`` of any ray.
+    samples : int or numpy.ndarray
+        The samples ``n`` of a ray (the most of any ray, or one per pixel).
 
     Returns
     -------
-    float
+    float or numpy.ndarray
         ``u (7 (k_s + L) + 2 (L + 1) (n + 1))`` with ``L = (k_a + k_d) c_max + k_s``, ``u = 2^-24``.
     """
     lit = (abs(ambient) + abs(diffuse)) * abs(color_max) + abs(specular)
-    return UNIT_ROUNDOFF * (7.0 * (abs(specular) + lit) + 2.0 * (lit + 1.0) * (int(samples) + 1))
+    return UNIT_ROUNDOFF * (7.0 * (abs(specular) + lit) + 2.0 * (lit + 1.0) * (samples + 1))
 
 
 
