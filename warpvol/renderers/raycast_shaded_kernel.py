@@ -19,10 +19,10 @@ directly (``"central"`` over ``gradient_cache.CENTRAL_CACHE_BYTES``, ``"forward"
 ``rays`` (``RAYS_PER_THREAD``, 8) consecutive rays (Warp's CPU loop copies the kernel's arguments
 once per thread).
 
-The highlight's ``pow`` (a call into ``powf`` for every visible sample with ``|n.h| >= y_0``, 0.466 at the default ``k_s`` 0.3 and ``shininess`` 32) costs 10-13 % of the frame (measured by
-dropping it); squaring for an integer ``shininess`` saved about as much (median per-round ratio
-0.88, ratio of minima 0.98) but rounds differently from ``powf``, so it would need a stated,
-recorded and tested bound: not done.
+The highlight (``shading.highlight``) raises ``|n.h|`` to an integer ``shininess`` by squaring in
+float64 (session 11): within 1 float32 ulp of ``y^p`` where ``powf`` took 10-13 % of the frame
+(measured by dropping it); its bound against ``powf`` is in ``kernels.shading`` and
+``img.info["highlight_bound"]``. A non-integer ``shininess`` keeps ``powf``.
 """
 
 import warp as wp
