@@ -6,7 +6,7 @@ squaring in float64, rounded once to float32; any other ``p`` calls ``powf``. Bo
 and Stability of Numerical Algorithms*, 2002, sec. 3.1: a product of ``p`` factors formed by any
 chain of ``p - 1`` multiplications carries a relative error of at most ``gamma_{p-1}``): with
 ``u_d = 2^-53`` the float64 chain is within ``(p - 1) u_d / (1 - (p - 1) u_d) < 2^-36`` of ``y^p``
-relative for ``p <= 2^16``, under an eighth of a float32 ulp (an ulp is more than ``2^-24 y^p``), so the
+relative for ``p <= 2^16``, under ``2^-12`` of a float32 ulp (an ulp is more than ``2^-24 y^p``), so the
 one rounding to float32 lands on one of the two floats around ``y^p``: within 1 ulp, the accuracy
 class of glibc's ``powf`` (0.82 ulp, its stated bound); results below float64's normal range are far
 below float32's smallest subnormal and round to 0 either way. So ``P_squaring - P_powf`` is at most
@@ -83,7 +83,6 @@ def highlight_bound(ambient, diffuse, specular, color_max, samples):
     """
     lit = (abs(ambient) + abs(diffuse)) * abs(color_max) + abs(specular)
     return UNIT_ROUNDOFF * (7.0 * (abs(specular) + lit) + 2.0 * (lit + 1.0) * (samples + 1))
-
 
 
 def highlight_info(phong, model, samples):
