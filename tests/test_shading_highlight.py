@@ -74,8 +74,11 @@ def test_highlight_bound_closed_form():
 CAMERAS = (dict(azimuth=35, elevation=20, width=29, height=23),
            dict(azimuth=-70, elevation=50, width=24, height=24, parallel_projection=True))
 SHINY = wv.Phong(specular=0.9, shininess=3.0)
+GLOSS = wv.Phong(ambient=0.0, diffuse=0.0, specular=1.0, shininess=8.0)  # lit = k_s y^p: every highlight shows
 KERNELS = [  # (options, the kernel that must run)
     ({}, "raycast_shaded_packed_kernel"),
+    ({"shading": GLOSS}, "raycast_shaded_packed_kernel"),
+    ({"shading": GLOSS, "compositing": "back_to_front", "early_termination": None}, "raycast_kernel"),
     ({"shading": SHINY, "tf_table_tolerance": None}, "raycast_shaded_packed_kernel"),
     ({"shading": wv.Phong(specular=0.9, shininess=100.0), "gradient": "forward"}, "raycast_shaded_kernel"),
     ({"compositing": "back_to_front", "early_termination": None}, "raycast_kernel"),
@@ -103,7 +106,7 @@ def test_squared_highlight_within_its_bound_of_powf(kw, kernel):
         assert (sq.info["highlight"], pw.info["highlight"], pw.info["highlight_bound"]) == ("squaring", "pow", 0.0)
         assert np.array_equal(sq.alpha, pw.alpha)  # opacity never reads the highlight: tolerance 0
         # Per pixel: u (7 (k_s + L) + 2 (L + 1) (n + 1)) with the pixel's n samples (shading module docstring);
-        # measured 0 to 1.5e-8 against bounds of 2-4e-5
+        # measured 0 in 15 of 16 renders, 1.2e-7 in one pixel of GLOSS (0.004 of its bound); bounds 9e-7 to 4e-5
         n = sq.info["samples_per_pixel"]
         bound = shading.highlight_bound(phong.ambient, phong.diffuse, phong.specular, 1.0, n)
         diff = np.abs(sq.rgba.astype(np.float64) - pw.rgba).max(axis=-1)
