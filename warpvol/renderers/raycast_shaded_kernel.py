@@ -22,7 +22,9 @@ once per thread).
 The highlight (``shading.highlight``) raises ``|n.h|`` to an integer ``shininess`` by squaring in
 float64 (session 11): within 1 float32 ulp of ``y^p`` where ``powf`` took 10-13 % of the frame
 (measured by dropping it); its bound against ``powf`` is in ``kernels.shading`` and
-``img.info["highlight_bound"]``. A non-integer ``shininess`` keeps ``powf``.
+``img.info["highlight_bound"]``. A non-integer ``shininess`` keeps ``powf``. It saves about half
+the ``powf`` (5 of 10.4 ns a call): frame ratios 0.95-0.98 (one thread, 128^3 -> 256^2, medians of 11
+alternated frames; docs/conventions.md).
 """
 
 import warp as wp
