@@ -132,6 +132,7 @@ from . import gradient_tf, launch, scene_params
 from .registry import MethodSpec, Option, register_method
 from . import options as _options
 from . import slicing3d_kernel as _kernel_module
+from . import slicing3d_solid_kernel as _solid_kernel_module
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
 OPTIONS = _options.table(
@@ -665,14 +666,20 @@ def render_slicing3d(vol, tf, cam, **opt):
     sp.skip = int(empty_fraction > 0.0)
     solid = bool(SOLID_LOOP and st.size > 0 and vp.has_invalid == 0 and opt["interpolation"] == "trilinear"
                  and not gradient_tf.needs_gradient(tf))
-    sp.solid = int(solid)
     sp.zero_lo, sp.zero_hi = zero_cells(st) if solid else (0, max(int(st.size) - 1, 0))
     skipped = wp.empty(cam.width * cam.height, dtype=int, device=device)
 
-    rgba, scalar, samples, tiles, kernel_seconds = launch.launch_pixels(
-        wp, _kernel_module.slicing3d_kernel, cam,
-        [cp, vp, gp, tfp, st, vs, sp, mc, skipped, vp.field_flat, st.cells, vs.depth, vs.robust],
-        device=device, threads=threads)
+    if solid:
+        kernel = _solid_kernel_module.slicing3d_solid_kernel
+        if not (vp.field_flat.is_contiguous and st.cells.is_contiguous):
+            raise RuntimeError("slicing3d: the solid loop reads the field and the step table as contiguous arrays")
+        inputs = [cp, vp, tfp, st, vs, sp, mc, skipped, vp.field_flat, st.cells, vs.depth, vs.robust,
+                  vp.field_flat.ptr, st.cells.ptr]
+    else:
+        kernel = _kernel_module.slicing3d_kernel
+        inputs = [cp, vp, gp, tfp, st, vs, sp, mc, skipped, vp.field_flat, st.cells]
+    rgba, scalar, samples, tiles, kernel_seconds = launch.launch_pixels(wp, kernel, cam, inputs, device=device,
+                                                                        threads=threads)
 
     info = {
         "options": dict(opt),

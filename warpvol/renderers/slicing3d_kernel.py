@@ -67,11 +67,11 @@ from ..kernels.classification import (StepTableParams, TFParams, step_table_look
 from ..kernels.compositing import composite_premultiplied
 from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_ABSORPTION
 from ..kernels.optical_models import visit_graded_sample, visit_sample, write_pixel
-from ..kernels.finite_math import clamp_finite, min_finite
+from ..kernels.finite_math import min_finite
 from ..kernels.geometry import CameraParams, ClipParams, camera_ray, clip_keeps, pixel_in_blocks, ray_box
 from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
                                   cell_walk_step, inverse_direction)
-from ..kernels.sampling import VolumeParams, sample_scalar_in, sample_solid, sample_world, world_to_index
+from ..kernels.sampling import VolumeParams, sample_scalar_in, sample_world, world_to_index
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -108,7 +108,6 @@ class Slice3DParams:
     skip: int  # nonzero: samples in macro cells flagged empty are not reconstructed
     clip: ClipParams  # clipping planes and crop box: a slice sample outside them contributes nothing
     block: int  # pixels are visited in block x block squares (geometry.pixel_in_blocks)
-    solid: int  # nonzero: march_solid (no invalid voxels, trilinear, step table, TF without gradient terms)
     zero_lo: int  # step-table cells i < zero_lo and i >= zero_hi have every node exactly 0 (slicing3d.zero_cells):
     zero_hi: int  # march_solid's samples there composite nothing and are not looked up
 
@@ -320,238 +319,52 @@ def classify_composite(tf: TFParams, st: StepTableParams, cells: wp.array(dtype=
 
 
 @wp.func
-def composite_solid(tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.vec4), vs: ViewSlices,
-                    acc: wp.vec4, s: float, k: int, tj: int, tfr: float, inv_cos: float, model: int,
-                    ftb: int, zero_lo: int, zero_hi: int) -> wp.vec4:
-    """``classify_composite`` of a sample of solid material (``m == 1``) with a step table
-    (``st.size > 0``), an integrating model and a TF without gradient terms: the same value bit for
-    bit, without the tests ``march_solid`` makes once per pixel. A sample in a table cell whose
-    nodes are all exactly 0 (``zero_lo``, ``zero_hi``) is not looked up: its ``seg`` would be 0,
-    and compositing 0 leaves every channel of ``acc`` as it is (``0 + 1 * a`` behind, ``a + w * 0``
-    in front; ``acc`` is never ``-0``).
-
-    Parameters
-    ----------
-    tf : TFParams
-        The transfer function.
-    st : StepTableParams
-        The step table (``size > 0``).
-    cells : wp.array(dtype=wp.vec4)
-        ``st.cells``.
-    vs : ViewSlices
-        The slabs.
-    acc : wp.vec4
-        The pixel so far.
-    s : float
-        The sample's scalar.
-    k : int
-        The plane.
-    tj : int
-        The pixel's length node.
-    tfr : float
-        Its fraction to the next.
-    inv_cos : float
-        ``1 / cos phi`` of the ray.
-    model : int
-        ``MODEL_EMISSION_ABSORPTION`` or ``MODEL_ABSORPTION``.
-    ftb : int
-        Nonzero: front to back.
-    zero_lo, zero_hi : int
-        Table cells ``i < zero_lo`` and ``i >= zero_hi`` have every node 0 (``slicing3d.zero_cells``).
-    """
-    if k < vs.full_count:
-        # The lookups' cell: one whose nodes are all 0 gives seg = 0, which leaves acc as it is
-        i = wp.max(wp.min(int(clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))), st.size - 2), 0)
-        if i < zero_lo or i >= zero_hi:
-            return acc
-        seg = wp.vec4(0.0, 0.0, 0.0, 0.0)
-        if st.lengths > 1:
-            seg = step_table_lookup_stretched(st, cells, s, tj, tfr)
-        else:
-            seg = step_table_lookup_in(st, cells, s)
-        if seg[3] >= 0.0:  # else a cell marked for exact classification
-            if model == MODEL_ABSORPTION:
-                seg = wp.vec4(0.0, 0.0, 0.0, seg[3])
-            return composite_premultiplied(acc, seg, ftb)
-    acc, best, found = visit_sample(tf, acc, 0.0, 0, s, 1.0, vs.thickness[k] * inv_cos, model, ftb)
-    return acc
-
-
-@wp.func
-def march_solid(cam: CameraParams, vol: VolumeParams, field: wp.array(dtype=float), tf: TFParams,
-                st: StepTableParams, cells: wp.array(dtype=wp.vec4), vs: ViewSlices, depth: wp.array(dtype=float),
-                robust: wp.array(dtype=int), sp: Slice3DParams,
-                mc: MacroCellParams, o: wp.vec3, d: wp.vec3, z_origin: float, inv_cos: float, k: int, k_lo: int,
-                k_hi: int, inc: int, sgn: float, tj: int, tfr: float, model: int, ftb: int):
-    """The kernel's slice loop for the common scene, ``(acc, samples, skipped)`` bit for bit as the
-    general loop gives them: a volume without invalid voxels sampled trilinearly (``sample_solid``),
-    a TF without gradient terms, an integrating model with a step table (``composite_solid``). Up to
-    four live samples are found (coverage, macro-cell walk) and reconstructed before any is
-    composited, in the same order, so their loads overlap; a terminated pixel counts the samples up
-    to the one that terminated it, as the general loop does.
+def pixel_planes(cam: CameraParams, vol: VolumeParams, st: StepTableParams, vs: ViewSlices, o: wp.vec3, d: wp.vec3):
+    """The planes that can cover the pixel ray ``o + t d`` and its constants: ``(k_lo, k_hi, z_origin,
+    inv_cos, tj, tfr)``, the planes crossed inside the box plus one either side (none: ``k_hi < k_lo``),
+    the depth of ``o`` along the forward axis, ``1 / cos phi`` and the pixel's place between the step
+    table's length nodes (one per pixel: every full slab is as long).
 
     Parameters
     ----------
     cam : CameraParams
         The camera.
     vol : VolumeParams
-        The volume (``has_invalid == 0``).
-    field : wp.array(dtype=float)
-        ``vol.field_flat``.
-    tf : TFParams
-        The transfer function (``gradient_mode == 0``).
+        The volume (its box).
     st : StepTableParams
-        The step table (``size > 0``).
-    cells : wp.array(dtype=wp.vec4)
-        ``st.cells``.
+        The step table (its length nodes).
     vs : ViewSlices
-        The proxy polygons.
-    depth, robust : wp.array
-        ``vs.depth`` and ``vs.robust`` (kernel arguments: a compile-time stride).
-    sp : Slice3DParams
-        Clipping, termination and skipping.
-    mc : MacroCellParams
-        The macro cells (read when ``sp.skip``).
+        The planes.
     o, d : wp.vec3
         The pixel ray.
-    z_origin : float
-        The depth of ``o`` along the forward axis.
-    inv_cos : float
-        ``1 / cos phi`` of the ray.
-    k, k_lo, k_hi, inc : int
-        The first plane, the planes' range and the marching direction (+1 front to back).
-    sgn : float
-        +1 front to back, -1 back to front (the walk parameter is ``sgn t``).
-    tj : int
-        The pixel's length node.
-    tfr : float
-        Its fraction to the next.
-    model : int
-        The optical model.
-    ftb : int
-        Nonzero: front to back.
     """
-    p0 = wp.cw_mul(o - vol.origin, vol.inv_spacing)
-    inv_w = inverse_direction(wp.cw_mul(d, vol.inv_spacing) * sgn)
-    step_cell = cell_walk_direction(inv_w)
-    walking = int(0)
-    c = wp.vec3i(0, 0, 0)
-    exits = wp.vec3(0.0, 0.0, 0.0)
-    u_exit = float(0.0)
-    cell_empty = bool(False)
-    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    samples = int(0)
-    skipped = int(0)
-    zero = wp.vec3(0.0, 0.0, 0.0)
-    zlo = sp.zero_lo
-    zhi = sp.zero_hi
-    sure = sure_span(vs, sp, o, d)
-    t_sure_lo = sure[0]
-    t_sure_hi = sure[1]
-    while k >= k_lo and k <= k_hi:
-        # Up to four live samples: their planes, positions and the counts up to each
-        n = int(0)
-        pa = zero
-        pb = zero
-        pc = zero
-        pd = zero
-        ka = int(0)
-        kb = int(0)
-        kc = int(0)
-        kd = int(0)
-        na = int(0)
-        nb = int(0)
-        nc = int(0)
-        ea = int(0)
-        eb = int(0)
-        ec = int(0)
-        while n < 4 and k >= k_lo and k <= k_hi:
-            # Inside the sure interval on a robust polygon: covered, no box or edge test (``sure_span``)
-            t = (depth[k] - z_origin) * inv_cos
-            x = zero
-            have_x = False
-            covered = True
-            if not (t >= t_sure_lo and t <= t_sure_hi and robust[k] != 0):
-                t, x, covered = slice_point(cam, vs, sp, o, d, z_origin, inv_cos, k)
-                have_x = True
-            if covered:
-                samples += 1
-                live = True
-                if sp.skip != 0:
-                    pw = zero  # walk_to reads the index only for the first sample
-                    if walking == 0:
-                        if not have_x:
-                            x = o + t * d
-                            have_x = True
-                        pw = world_to_index(vol, x)
-                    c, exits, u_exit, cell_empty, walking = walk_to(mc, vol, c, exits, u_exit, cell_empty, walking,
-                                                                    step_cell, p0, inv_w, t * sgn, pw)
-                    if cell_empty:
-                        live = False
-                        skipped += 1
-                if live:
-                    p = zero
-                    if have_x:
-                        p = world_to_index(vol, x)
-                    else:
-                        # In the grid: world_to_index's clamp is the identity there
-                        x = o + t * d
-                        p = wp.cw_mul(x - vol.origin, vol.inv_spacing)
-                    if n == 0:
-                        pa = p
-                        ka = k
-                        na = samples
-                        ea = skipped
-                    elif n == 1:
-                        pb = p
-                        kb = k
-                        nb = samples
-                        eb = skipped
-                    elif n == 2:
-                        pc = p
-                        kc = k
-                        nc = samples
-                        ec = skipped
-                    else:
-                        pd = p
-                        kd = k
-                    n += 1
-            k += inc
-        if n == 0:
-            break
-        sa = sample_solid(vol, field, pa)
-        sb = float(0.0)
-        sc = float(0.0)
-        sd = float(0.0)
-        if n > 1:
-            sb = sample_solid(vol, field, pb)
-        if n > 2:
-            sc = sample_solid(vol, field, pc)
-        if n > 3:
-            sd = sample_solid(vol, field, pd)
-        acc = composite_solid(tf, st, cells, vs, acc, sa, ka, tj, tfr, inv_cos, model, ftb, zlo, zhi)
-        if acc[3] >= sp.termination:
-            return acc, na, ea
-        if n > 1:
-            acc = composite_solid(tf, st, cells, vs, acc, sb, kb, tj, tfr, inv_cos, model, ftb, zlo, zhi)
-            if acc[3] >= sp.termination:
-                return acc, nb, eb
-        if n > 2:
-            acc = composite_solid(tf, st, cells, vs, acc, sc, kc, tj, tfr, inv_cos, model, ftb, zlo, zhi)
-            if acc[3] >= sp.termination:
-                return acc, nc, ec
-        if n > 3:
-            acc = composite_solid(tf, st, cells, vs, acc, sd, kd, tj, tfr, inv_cos, model, ftb, zlo, zhi)
-            if acc[3] >= sp.termination:
-                return acc, samples, skipped
-    return acc, samples, skipped
+    cos_phi = wp.dot(d, cam.forward)  # > 0 for every pixel ray
+    rel = o - cam.position
+    z_origin = wp.dot(rel, cam.forward)  # 0 for both projections, kept for generality
+    span = ray_box(o, d, vol.box_lo, vol.box_hi)
+    t_in = wp.max(span[0], 0.0)
+    t_out = span[1]
+    k_lo = int(0)
+    k_hi = int(-1)
+    if not (t_out < t_in):
+        z_in = z_origin + t_in * cos_phi
+        z_out = z_origin + t_out * cos_phi
+        k_lo = wp.max(int(wp.floor((z_in - vs.first_depth) / vs.step)) - 1, 0)
+        k_hi = wp.min(int(wp.floor((z_out - vs.first_depth) / vs.step)) + 1, vs.count - 1)
+    inv_cos = 1.0 / cos_phi
+    tj = int(0)
+    tfr = float(0.0)
+    if st.lengths > 1:
+        xr = wp.min(wp.max((inv_cos - 1.0) * st.length_scale, 0.0), float(st.lengths - 1))
+        tj = wp.min(int(xr), st.lengths - 2)
+        tfr = xr - float(tj)
+    return k_lo, k_hi, z_origin, inv_cos, tj, tfr
 
 
 @wp.kernel
 def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, tf: TFParams, st: StepTableParams,
                      vs: ViewSlices, sp: Slice3DParams, mc: MacroCellParams, out_skipped: wp.array(dtype=int),
-                     field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4), depth: wp.array(dtype=float),
-                     robust: wp.array(dtype=int), pixel_offset: int,
+                     field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4), pixel_offset: int,
                      out_rgba: wp.array(dtype=wp.vec4),
                      out_scalar: wp.array(dtype=float), out_samples: wp.array(dtype=int)):
     """One thread per pixel: blend the proxy polygons that cover it, in compositing order.
@@ -581,8 +394,6 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
         ``vol.field_flat`` (kernel arguments have a compile-time stride, ``sampling.sample_scalar_in``).
     cells : wp.array(dtype=wp.vec4)
         ``st.cells``, likewise.
-    depth, robust : wp.array
-        ``vs.depth`` and ``vs.robust``, likewise (read by ``march_solid``).
     pixel_offset : int
         The tile's first pixel in visiting order (``geometry.pixel_in_blocks``; one thread per pixel).
     out_rgba : wp.array(dtype=wp.vec4)
@@ -604,38 +415,16 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
     if vs.count <= 0:
         return
 
-    cos_phi = wp.dot(d, cam.forward)  # > 0 for every pixel ray
-    rel = o - cam.position
-    z_origin = wp.dot(rel, cam.forward)  # 0 for both projections, kept for generality
-
-    # Polygons that can cover this pixel: the planes crossed inside the box, plus one either side
-    span = ray_box(o, d, vol.box_lo, vol.box_hi)
-    t_in = wp.max(span[0], 0.0)
-    t_out = span[1]
-    if t_out < t_in:
-        return
-    z_in = z_origin + t_in * cos_phi
-    z_out = z_origin + t_out * cos_phi
-    k_lo = wp.max(int(wp.floor((z_in - vs.first_depth) / vs.step)) - 1, 0)
-    k_hi = wp.min(int(wp.floor((z_out - vs.first_depth) / vs.step)) + 1, vs.count - 1)
+    k_lo, k_hi, z_origin, inv_cos, tj, tfr = pixel_planes(cam, vol, st, vs, o, d)
     if k_hi < k_lo:
         return
-
     front_to_back = sp.compositing == COMPOSITE_FRONT_TO_BACK
     k = k_hi
     inc = int(-1)
     if front_to_back:
         k = k_lo
         inc = 1
-    inv_cos = 1.0 / cos_phi
     model = sp.model
-    # The pixel's place between the table's length nodes (one per pixel: every full slab is as long)
-    tj = int(0)
-    tfr = float(0.0)
-    if st.lengths > 1:
-        xr = wp.min(wp.max((inv_cos - 1.0) * st.length_scale, 0.0), float(st.lengths - 1))
-        tj = wp.min(int(xr), st.lengths - 2)
-        tfr = xr - float(tj)
 
     # The macro cells along the ray in marching order (macrocells.cell_walk_step): the walk runs on
     # p0 + u w in index space, u = t front to back and -t back to front (w = -dp), so it always walks forward
@@ -657,11 +446,7 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
     samples = int(0)
     skipped = int(0)
     ftb = int(front_to_back)
-    solid = sp.solid != 0
-    if solid:
-        acc, samples, skipped = march_solid(cam, vol, field, tf, st, cells, vs, depth, robust, sp, mc, o, d, z_origin,
-                                            inv_cos, k, k_lo, k_hi, inc, sgn, tj, tfr, model, ftb)
-    while (not solid) and k >= k_lo and k <= k_hi:
+    while k >= k_lo and k <= k_hi:
         t, x, covered = slice_point(cam, vs, sp, o, d, z_origin, inv_cos, k)
         if covered:
             samples += 1
