@@ -364,19 +364,23 @@ def march_solid(cam: CameraParams, vol: VolumeParams, field: wp.array(dtype=floa
             sc = sample_solid(vol, fc, pc)
         if n > 3:
             sd = sample_solid(vol, fc, pd)
-        acc = composite_solid(tf, st, tc, vs, acc, sa, ka, tj, tfr, inv_cos, model, ftb, zlo, zhi)
+        acc = composite_run(tf, st, tc, vs, acc, sa, ka, tj, tfr, inv_cos, model, ftb, zlo, zhi,
+                            stretched and ka < vs.full_count)
         if acc[3] >= sp.termination:
             return acc, na, ea
         if n > 1:
-            acc = composite_solid(tf, st, tc, vs, acc, sb, kb, tj, tfr, inv_cos, model, ftb, zlo, zhi)
+            acc = composite_run(tf, st, tc, vs, acc, sb, kb, tj, tfr, inv_cos, model, ftb, zlo, zhi,
+                                stretched and kb < vs.full_count)
             if acc[3] >= sp.termination:
                 return acc, nb, eb
         if n > 2:
-            acc = composite_solid(tf, st, tc, vs, acc, sc, kc, tj, tfr, inv_cos, model, ftb, zlo, zhi)
+            acc = composite_run(tf, st, tc, vs, acc, sc, kc, tj, tfr, inv_cos, model, ftb, zlo, zhi,
+                                stretched and kc < vs.full_count)
             if acc[3] >= sp.termination:
                 return acc, nc, ec
         if n > 3:
-            acc = composite_solid(tf, st, tc, vs, acc, sd, kd, tj, tfr, inv_cos, model, ftb, zlo, zhi)
+            acc = composite_run(tf, st, tc, vs, acc, sd, kd, tj, tfr, inv_cos, model, ftb, zlo, zhi,
+                                stretched and kd < vs.full_count)
             if acc[3] >= sp.termination:
                 return acc, samples, skipped
     return acc, samples, skipped
