@@ -13,10 +13,11 @@
   the sample count equal those without skipping (tolerance 0).
 - The new kernel path is the same for any thread count (tolerance 0), also with tiles that split the
   8 x 8 pixel squares.
-- The solid loop (``slicing3d_kernel.march_solid``: no invalid voxels, trilinear, step table, up to four
-  live samples in flight): per pixel the image, the sample and skipped counts equal the general loop's
-  (``slicing3d.SOLID_LOOP = False``), also where early termination stops a pixel inside a batch
-  (tolerance 0), and for any thread count.
+- The solid loop (``slicing3d_solid_kernel.march_solid``: no invalid voxels, trilinear, step table, up
+  to four live samples in flight, runs of four planes, the inline stretched-table composite): per pixel
+  the image, the sample and skipped counts equal the general loop's (``slicing3d.SOLID_LOOP = False``),
+  also where early termination stops a pixel inside a batch or a run (tolerance 0), and for any thread
+  count.
 Volumes <= 24^3, images <= 24^2.
 """
 
@@ -247,6 +248,32 @@ def test_solid_loop_sure_interval_and_zero_cells_change_no_pixel(monkeypatch):
         assert np.array_equal(solid.rgba, general.rgba) and solid.rgba[..., 3].max() > 0.01  # something drawn
         assert np.array_equal(solid.info["samples_per_pixel"], general.info["samples_per_pixel"])
         assert solid.info["skipped_samples"] == general.info["skipped_samples"]
+
+
+@pytest.mark.parametrize("kw", [{}, {"empty_space_skipping": False}, {"compositing": "front_to_back", "early_termination": 0.5},
+                                {"model": "absorption"}])
+def test_solid_runs_of_four_and_inline_table_change_no_pixel(monkeypatch, kw):
+    """The solid kernel's runs of four planes (sure, robust, no empty cell on the walk; also without
+    skipping, where there is no walk) and its inline stretched-table composite (a table over lengths
+    without exact cells: ``tf_table_tolerance=1e-4`` gives 3 length nodes and no exact cell here, the
+    default 1e-5 two exact cells, which take ``composite_solid``). Reference: the general loop;
+    tolerance 0 for the image, the samples per pixel and the skipped total, for a perspective and a
+    parallel view, and threads 1 and 2 alike."""
+    vol = blob(nan=False)
+    for cam in cameras(vol)[:2]:
+        solid = wv.render(vol, CAP, cam, method="slicing3d", tf_table_tolerance=1e-4, trace=True, **kw)
+        monkeypatch.setattr(slicing3d, "SOLID_LOOP", False)
+        general = wv.render(vol, CAP, cam, method="slicing3d", tf_table_tolerance=1e-4, trace=True, **kw)
+        monkeypatch.undo()
+        table = solid.info["tf_table"]
+        assert solid.info["loop"] == "solid" and general.info["loop"] == "general" and table["exact_cells"] == 0
+        assert cam.parallel_projection or table["lengths"] == 3
+        assert np.array_equal(solid.rgba, general.rgba) and solid.rgba[..., 3].max() > 0.01  # something drawn
+        assert np.array_equal(solid.info["samples_per_pixel"], general.info["samples_per_pixel"])
+        assert solid.info["skipped_samples"] == general.info["skipped_samples"]
+        assert (solid.info["skipped_samples"] > 0) == kw.get("empty_space_skipping", True)
+        two = wv.render(vol, CAP, cam, method="slicing3d", tf_table_tolerance=1e-4, threads=2, **kw)
+        assert np.array_equal(solid.rgba, two.rgba)
 
 
 def test_bad_skipping_options_raise():
