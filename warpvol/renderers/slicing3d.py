@@ -115,7 +115,12 @@ processes (2 threads, load 2-16): 1.39-1.72 (median 1.65) before, 1.31-1.83 (med
 load 2-4 (the last three pairs) 1.39-1.72 and 1.32-1.48. The time
 left is the live samples' trilinear reconstruction and bilinear table lookup, about 30 % each (one
 thread, 128^3 -> 256^2, parts left out in turn; a one-length lookup would be 20 % faster, but the
-perspective table needs both lengths), and the geometry, walk and blending.
+perspective table needs both lengths), and the geometry, walk and blending. Session 11, bit for bit
+(``slicing3d_solid_kernel``'s docstring): the solid loop is a kernel of its own. It reads the field and
+the table with strides the compiler knows, takes runs of four sure, robust, live planes without
+per-sample tests, and blends full slabs through an inline stretched-table lookup. One thread, 256^3 ->
+512^2, against the session-10 loop in one process: 78.4 -> 68.8 ns a sample (ratio of minima 0.878,
+median per-round 0.943).
 """
 
 from __future__ import annotations

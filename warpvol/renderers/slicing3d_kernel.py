@@ -36,10 +36,11 @@ Two more changes of order leave the pixels alone: pixels are visited in 8 x 8 sq
 cache, and two consecutive live slices (TF without gradient terms) are sampled before either is
 classified and blended, in the same order (``classify_composite``), so the two chains of loads overlap.
 
-*Solid loop* (``sp.solid``, ``march_solid``): the common scene, a volume without invalid voxels
-sampled trilinearly, a TF without gradient terms and an integrating model with a step table, runs a
-loop of its own, tested once per pixel: the field and the table nodes come as kernel arguments
-(``field``, ``cells``: a compile-time stride, no multiply per load), the corners through
+*Solid loop* (``march_solid``, in ``renderers.slicing3d_solid_kernel``, a kernel of its own since
+session 11: ``slicing3d_solid_kernel``, launched instead of this one): the common scene, a volume
+without invalid voxels sampled trilinearly, a TF without gradient terms and an integrating model with
+a step table, runs a loop of its own: the field and the table nodes are read through arrays built in
+the kernel on their addresses (the element size as stride, known to the compiler), the corners through
 ``sampling.sample_solid`` (no branches on the interpolation and validity), the table through
 ``composite_solid`` (no tests of ``m`` and ``st.size``), and up to four live samples are found and
 reconstructed before the first is composited. The same values in the same order: the image and the

@@ -3,18 +3,39 @@
 A volume without invalid voxels sampled trilinearly, a TF without gradient terms and an integrating
 model with a step table: ``slicing3d_kernel`` (``renderers.slicing3d_kernel``, the general loop) gives
 the same image and sample counts bit for bit (``tests/test_slicing3d_shortcuts.py``). The loop
-(``march_solid``) is described in that module's docstring ("Solid loop"); it is a kernel of its own
-(session 11) because the general loop's code in the same function cost it registers: the solid loop
-alone is 0.94 of its time inside the general kernel (one thread, 128^3 -> 256^2, median of 7
-alternating rounds, 0.83-0.99).
+(``march_solid``) is described in that module's docstring ("Solid loop"). Session 11 made it a kernel
+of its own and added three changes, all bit for bit:
 
-*Runs of four* (session 11): before a batch, four consecutive planes ``k ... k + 3 inc`` are taken
-at once when the first and the fourth lie in the ray's sure interval (``t`` is monotone in ``k``,
-so the two between do too), all four polygons are robust, and the walk on to the fourth sample's
-cell meets no empty cell (the cells of the second and third lie on that walk): all four are covered
-and live, which the batch would find one by one, and the walk ends in the same state. No slot
-bookkeeping, coverage or walk test per sample; positions as the batch computes them
-(``cw_mul((o + t d) - origin, inv_spacing)``, the sure samples' formula).
+- *A kernel of its own* (a Warp module of its own too: a render compiles only the kernel it
+  launches). Inside the general kernel the solid loop shared one function with the general loop
+  (19.7 k instructions against 9.8 k now).
+- *Known strides.* ``field`` and ``cells`` are read through arrays built in ``march_solid`` on their
+  addresses (``field_ptr``, ``cells_ptr``; the launcher checks that both are contiguous). Their stride
+  is the element size, known to the compiler. A kernel's array argument has a run-time stride: a
+  multiply per load, 8 a trilinear sample in objdump (251 ``imul`` in the module before, 131 after).
+- *Runs of four.* Before a batch, four consecutive planes ``k ... k + 3 inc`` are taken at once when
+  the first and the fourth lie in the ray's sure interval (``t`` is monotone in ``k``, so the two
+  between do too), all four polygons are robust, and the walk on to the fourth sample's cell meets no
+  empty cell (the cells of the second and third lie on that walk). Then all four are covered and live,
+  which the batch would find one by one, and the walk ends in the same state. Without skipping
+  (``sp.skip == 0``) there is no walk. There is no slot bookkeeping, coverage or walk test per sample.
+  The positions are the batch's (``cw_mul((o + t d) - origin, inv_spacing)``, the sure samples'
+  formula). On the bench scene at 128^3 -> 256^2, 378 k runs take 1.51 M of the 1.92 M live samples.
+- *Inline stretched table* (``composite_stretched``, through ``composite_run``): an emission-absorption
+  sample on a full slab with a table over lengths and no exact cells (``st.has_exact == 0``) is blended
+  with ``step_table_lookup_stretched``'s arithmetic inline, without its tests and without computing the
+  cell twice. Other samples take ``composite_solid``.
+
+Measured on one thread, in one process, against the session-10 loop (its source loaded beside this
+one, alternating rounds, thread CPU time, the same images and samples, load 5-10):
+
+- 256^3 -> 512^2: 78.4 -> 68.8 ns a sample (124 -> 108 ns a live one), minima over 7 rounds; ratio of
+  minima 0.878, median per-round ratio 0.943 (0.84-1.02);
+- 128^3 -> 256^2: ratio of minima 0.891 over 21 rounds.
+
+Parts left out in turn (128^3 -> 256^2): the table is now about 18 % and the trilinear
+reconstruction 15-22 %. The walk is about 11 % (with ``empty_space_skipping=False`` and neither part).
+The rest is the geometry, the blending, the loop and the per-pixel set-up.
 """
 
 import warp as wp
@@ -183,7 +204,7 @@ def march_solid(cam: CameraParams, vol: VolumeParams, field: wp.array(dtype=floa
     vs : ViewSlices
         The proxy polygons.
     depth, robust : wp.array
-        ``vs.depth`` and ``vs.robust`` (kernel arguments: a compile-time stride).
+        ``vs.depth`` and ``vs.robust``.
     field_ptr, cells_ptr : wp.uint64
         The addresses of ``field`` and ``cells`` (both contiguous): the arrays built on them here have
         their element size as stride, known to the compiler (an array argument's stride is not).
@@ -416,7 +437,7 @@ def slicing3d_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
     out_skipped : wp.array(dtype=int)
         ``H * W`` covered samples left out as empty.
     field : wp.array(dtype=float)
-        ``vol.field_flat`` (kernel arguments have a compile-time stride).
+        ``vol.field_flat`` (its address is ``field_ptr``).
     cells : wp.array(dtype=wp.vec4)
         ``st.cells``, likewise.
     depth, robust : wp.array
