@@ -33,6 +33,12 @@ one, alternating rounds, thread CPU time, the same images and samples, load 5-10
   minima 0.878, median per-round ratio 0.943 (0.84-1.02);
 - 128^3 -> 256^2: ratio of minima 0.891 over 21 rounds.
 
+With VTK ``fixed_point`` at 256^3 -> 512^2, 2 threads, old loop, new loop and VTK interleaved in one
+process (7 rounds each, load 4-7), the medians gave slicing3d / VTK 1.656 -> 1.367 in one run
+(new / old per round 0.85, 0.82-1.04) and 1.414 -> 1.361 in another (0.97, 0.88-1.17). Alternating
+processes of the two commits (``target_rows``' way, 8 pairs, load 4-11) gave medians of 1.56 before
+and 1.48 after, with single rows from 1.11 to 1.69. At this load the row is not reliably <= 1.5.
+
 Parts left out in turn (128^3 -> 256^2): the table is now about 18 % and the trilinear
 reconstruction 15-22 %. The walk is about 11 % (with ``empty_space_skipping=False`` and neither part).
 The rest is the geometry, the blending, the loop and the per-pixel set-up.
