@@ -115,7 +115,12 @@ processes (2 threads, load 2-16): 1.39-1.72 (median 1.65) before, 1.31-1.83 (med
 load 2-4 (the last three pairs) 1.39-1.72 and 1.32-1.48. The time
 left is the live samples' trilinear reconstruction and bilinear table lookup, about 30 % each (one
 thread, 128^3 -> 256^2, parts left out in turn; a one-length lookup would be 20 % faster, but the
-perspective table needs both lengths), and the geometry, walk and blending.
+perspective table needs both lengths), and the geometry, walk and blending. Session 11, bit for bit
+(``slicing3d_solid_kernel``'s docstring): the solid loop is a kernel of its own. It reads the field and
+the table with strides the compiler knows, takes runs of four sure, robust, live planes without
+per-sample tests, and blends full slabs through an inline stretched-table lookup. One thread, 256^3 ->
+512^2, against the session-10 loop in one process: 78.4 -> 68.8 ns a sample (ratio of minima 0.878,
+median per-round 0.943).
 """
 
 from __future__ import annotations
@@ -132,6 +137,7 @@ from . import gradient_tf, launch, scene_params
 from .registry import MethodSpec, Option, register_method
 from . import options as _options
 from . import slicing3d_kernel as _kernel_module
+from . import slicing3d_solid_kernel as _solid_kernel_module
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
 OPTIONS = _options.table(
@@ -665,14 +671,20 @@ def render_slicing3d(vol, tf, cam, **opt):
     sp.skip = int(empty_fraction > 0.0)
     solid = bool(SOLID_LOOP and st.size > 0 and vp.has_invalid == 0 and opt["interpolation"] == "trilinear"
                  and not gradient_tf.needs_gradient(tf))
-    sp.solid = int(solid)
     sp.zero_lo, sp.zero_hi = zero_cells(st) if solid else (0, max(int(st.size) - 1, 0))
     skipped = wp.empty(cam.width * cam.height, dtype=int, device=device)
 
-    rgba, scalar, samples, tiles, kernel_seconds = launch.launch_pixels(
-        wp, _kernel_module.slicing3d_kernel, cam,
-        [cp, vp, gp, tfp, st, vs, sp, mc, skipped, vp.field_flat, st.cells, vs.depth, vs.robust],
-        device=device, threads=threads)
+    if solid:
+        kernel = _solid_kernel_module.slicing3d_solid_kernel
+        if not (vp.field_flat.is_contiguous and st.cells.is_contiguous):
+            raise RuntimeError("slicing3d: the solid loop reads the field and the step table as contiguous arrays")
+        inputs = [cp, vp, tfp, st, vs, sp, mc, skipped, vp.field_flat, st.cells, vs.depth, vs.robust,
+                  vp.field_flat.ptr, st.cells.ptr]
+    else:
+        kernel = _kernel_module.slicing3d_kernel
+        inputs = [cp, vp, gp, tfp, st, vs, sp, mc, skipped, vp.field_flat, st.cells]
+    rgba, scalar, samples, tiles, kernel_seconds = launch.launch_pixels(wp, kernel, cam, inputs, device=device,
+                                                                        threads=threads)
 
     info = {
         "options": dict(opt),
