@@ -67,6 +67,7 @@ from ..kernels.macrocells import (MacroCellParams, cell_containing, cell_cube_la
                                   cell_walk_direction, cell_walk_exits, cell_walk_step)
 from ..kernels.optical_models import composite_post_sample_in, composite_table_sample
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in, sample_solid
+from ..kernels.sampling_interior import ray_interior, ray_point, sample_interior
 from .raycast_kernel import RayParams, ray_interval
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -179,6 +180,8 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         Samples taken per pixel.
     """
     ray_first = (wp.tid() + ray_offset) * rays
+    dj = wp.max(vol.row_stride, 1)  # flat-index steps of the interior sampler (sampling.sample_solid's)
+    dk = wp.max(vol.slice_stride, 1)
     for ray in range(ray_first, wp.min(ray_first + rays, ray_count)):
         packed = pixels[ray]
         row = packed >> 16
@@ -220,8 +223,215 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         done = bool(False)
         # Solid material, trilinear, a step table: the hot loop without the per-sample tests of m and the table
         solid = vol.has_invalid == 0 and rp.interpolation == INTERP_TRILINEAR and st.size > 0
+        # Interior: every full segment's midpoint (j_a ... j_b) inside the grid, so the solid loops may
+        # sample without clamps (sampling_interior.ray_interior; the same bits)
+        j_a = j + int(float(j) * h < t_in)
+        j_b = j_last - int(float(j_last + 1) * h > t_out)
+        interior = solid and j_a <= j_b and ray_interior(vol, p0, dp, 0.5 * (float(j_a) * h + float(j_a + 1) * h),
+                                                         0.5 * (float(j_b) * h + float(j_b + 1) * h))
         while j <= j_last and not done:
-            if solid and looking:
+            if interior and looking:
+                # The loop below for a ray whose full segments' samples are all inside the grid
+                # (sampling_interior: the same points and samples without the clamps, bit for bit),
+                # software-pipelined: a block of four is looked up and sampled one block ahead, before
+                # the block before it is composited (its loads in flight during that compositing). A block
+                # sampled ahead is used exactly when the loop below would sample that block (the same
+                # tests, the same points), so the image and samples are the same
+                ready = bool(False)
+                s1 = float(0.0)
+                s2 = float(0.0)
+                s3 = float(0.0)
+                s4 = float(0.0)
+                while True:
+                    start = float(j) * h
+                    end = float(j + 1) * h
+                    if start < t_in or end > t_out:
+                        break
+                    end2 = float(j + 2) * h
+                    end3 = float(j + 3) * h
+                    end4 = float(j + 4) * h
+                    if not ready:
+                        p1 = ray_point(p0, dp, 0.5 * (start + end))
+                        if mc.empty_flat[cell_index(mc, cell_containing(mc, p1))] != wp.uint8(0):
+                            break
+                        if end4 <= t_out:
+                            p2 = ray_point(p0, dp, 0.5 * (end + end2))
+                            p3 = ray_point(p0, dp, 0.5 * (end2 + end3))
+                            p4 = ray_point(p0, dp, 0.5 * (end3 + end4))
+                            e2 = mc.empty_flat[cell_index(mc, cell_containing(mc, p2))]
+                            e3 = mc.empty_flat[cell_index(mc, cell_containing(mc, p3))]
+                            e4 = mc.empty_flat[cell_index(mc, cell_containing(mc, p4))]
+                            if (e2 | e3 | e4) == wp.uint8(0):
+                                s1 = sample_interior(field, p1, dj, dk)
+                                s2 = sample_interior(field, p2, dj, dk)
+                                s3 = sample_interior(field, p3, dj, dk)
+                                s4 = sample_interior(field, p4, dj, dk)
+                                ready = True
+                        if not ready:
+                            samples += 1
+                            acc = composite_table_sample(acc, tf, st, cells, sample_interior(field, p1, dj, dk),
+                                                         end - start, model)
+                            if acc[3] >= rp.termination:
+                                done = True
+                                break
+                            j += 1
+                            continue
+                    # Block j is sampled: the next block, where the loop would take it whole, ahead of compositing
+                    ready = False
+                    n1 = float(0.0)
+                    n2 = float(0.0)
+                    n3 = float(0.0)
+                    n4 = float(0.0)
+                    end8 = float(j + 8) * h
+                    if end8 <= t_out:
+                        end5 = float(j + 5) * h
+                        end6 = float(j + 6) * h
+                        end7 = float(j + 7) * h
+                        pa1 = ray_point(p0, dp, 0.5 * (end4 + end5))
+                        pa2 = ray_point(p0, dp, 0.5 * (end5 + end6))
+                        pa3 = ray_point(p0, dp, 0.5 * (end6 + end7))
+                        pa4 = ray_point(p0, dp, 0.5 * (end7 + end8))
+                        f1 = mc.empty_flat[cell_index(mc, cell_containing(mc, pa1))]
+                        f2 = mc.empty_flat[cell_index(mc, cell_containing(mc, pa2))]
+                        f3 = mc.empty_flat[cell_index(mc, cell_containing(mc, pa3))]
+                        f4 = mc.empty_flat[cell_index(mc, cell_containing(mc, pa4))]
+                        if (f1 | f2 | f3 | f4) == wp.uint8(0):
+                            n1 = sample_interior(field, pa1, dj, dk)
+                            n2 = sample_interior(field, pa2, dj, dk)
+                            n3 = sample_interior(field, pa3, dj, dk)
+                            n4 = sample_interior(field, pa4, dj, dk)
+                            ready = True
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s2, end2 - end, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s3, end3 - end2, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s4, end4 - end3, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    j += 4
+                    s1 = n1
+                    s2 = n2
+                    s3 = n3
+                    s4 = n4
+                if done or j > j_last:
+                    break
+            elif interior and not looking and not cell_empty:
+                # The walking loop below for a ray inside the grid (sampling_interior: the same bits),
+                # software-pipelined as the loop above: the walk goes on to the next block's fourth midpoint
+                # and, if it passes no empty cell (then the loop below would take that block whole, in the
+                # same walk state), the block is sampled before this one is composited
+                ready = bool(False)
+                s1 = float(0.0)
+                s2 = float(0.0)
+                s3 = float(0.0)
+                s4 = float(0.0)
+                while True:
+                    start = float(j) * h
+                    end = float(j + 1) * h
+                    if start < t_in or end > t_out:
+                        break
+                    end2 = float(j + 2) * h
+                    end3 = float(j + 3) * h
+                    end4 = float(j + 4) * h
+                    if not ready:
+                        tm = 0.5 * (start + end)
+                        while tm >= t_exit:
+                            c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
+                        if cell_empty:
+                            break
+                        tm4 = 0.5 * (end3 + end4)
+                        c4 = c
+                        exits4 = exits
+                        t_exit4 = t_exit
+                        empty4 = bool(False)
+                        while tm4 >= t_exit4 and not empty4:
+                            c4, exits4, t_exit4, empty4 = cell_walk_step(mc, vol, c4, exits4, step_cell, p0, inv_dp)
+                        if end4 <= t_out and not empty4:
+                            c = c4
+                            exits = exits4
+                            t_exit = t_exit4
+                            s1 = sample_interior(field, ray_point(p0, dp, tm), dj, dk)
+                            s2 = sample_interior(field, ray_point(p0, dp, 0.5 * (end + end2)), dj, dk)
+                            s3 = sample_interior(field, ray_point(p0, dp, 0.5 * (end2 + end3)), dj, dk)
+                            s4 = sample_interior(field, ray_point(p0, dp, tm4), dj, dk)
+                            ready = True
+                        if not ready:
+                            samples += 1
+                            acc = composite_table_sample(acc, tf, st, cells, sample_interior(field, ray_point(p0, dp, tm), dj, dk),
+                                                         end - start, model)
+                            if acc[3] >= rp.termination:
+                                done = True
+                                break
+                            j += 1
+                            continue
+                    # Block j is sampled: walk on to the next block's fourth midpoint, ahead of compositing
+                    ready = False
+                    n1 = float(0.0)
+                    n2 = float(0.0)
+                    n3 = float(0.0)
+                    n4 = float(0.0)
+                    end8 = float(j + 8) * h
+                    if end8 <= t_out:
+                        end5 = float(j + 5) * h
+                        end6 = float(j + 6) * h
+                        end7 = float(j + 7) * h
+                        tm8 = 0.5 * (end7 + end8)
+                        c8 = c
+                        exits8 = exits
+                        t_exit8 = t_exit
+                        empty8 = bool(False)
+                        while tm8 >= t_exit8 and not empty8:
+                            c8, exits8, t_exit8, empty8 = cell_walk_step(mc, vol, c8, exits8, step_cell, p0, inv_dp)
+                        if not empty8:
+                            c = c8
+                            exits = exits8
+                            t_exit = t_exit8
+                            n1 = sample_interior(field, ray_point(p0, dp, 0.5 * (end4 + end5)), dj, dk)
+                            n2 = sample_interior(field, ray_point(p0, dp, 0.5 * (end5 + end6)), dj, dk)
+                            n3 = sample_interior(field, ray_point(p0, dp, 0.5 * (end6 + end7)), dj, dk)
+                            n4 = sample_interior(field, ray_point(p0, dp, tm8), dj, dk)
+                            ready = True
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s2, end2 - end, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s3, end3 - end2, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    samples += 1
+                    acc = composite_table_sample(acc, tf, st, cells, s4, end4 - end3, model)
+                    if acc[3] >= rp.termination:
+                        done = True
+                        break
+                    j += 4
+                    s1 = n1
+                    s2 = n2
+                    s3 = n3
+                    s4 = n4
+                if done or j > j_last:
+                    break
+            elif solid and looking:
                 # Coarse steps (each midpoint looks its cell up): full segments in cells that are not empty
                 # in a loop of their own, four looked up and sampled before the first is composited; the
                 # first segment in an empty cell (or a partial one) goes to the general iteration below,
