@@ -1,20 +1,23 @@
 """Clamp-free trilinear samples for rays whose samples all lie inside the grid (``sample_interior``).
 
-``sampling.sample_solid`` at voxel index ``p = index_on_ray(vol, p0, dp, t)`` clamps four times: ``p``
-to ``[0, n - 1]`` per axis (``index_on_ray``), the lower corner to ``n - 2`` (``lower_corner``) and the
-flat index to 0. For a sample with ``0 <= p_a`` and ``int(p_a) <= n_a - 2`` on every axis each clamp
-returns its argument, so ``sample_interior(f, ray_point(p0, dp, t), dj, dk)`` is the same float bit for
-bit, with ten of the eleven clamps gone (the flat index keeps its ``max(., 0)``: it costs one
-instruction and lets the compiler drop Warp's negative-index wrap from the eight loads).
+``sampling.sample_solid`` at voxel index ``p = index_on_ray(vol, p0, dp, t)`` clamps four times:
+``p`` to ``[0, n - 1]`` per axis (``index_on_ray``), the lower corner to ``n - 2``
+(``lower_corner``) and the flat index to 0. For a sample with ``0 < p_a`` and
+``int(p_a) <= n_a - 2`` on every axis each clamp returns its argument (strictly above 0: the clamp
+turns ``-0.0`` into ``+0.0``, and a zero voxel could carry that into the sign of a zero), so
+``sample_interior(f, ray_point(p0, dp, t), dj, dk)`` is the same float bit for bit. Ten of the
+eleven clamps go; the flat index keeps its ``max(., 0)``: one instruction, and it tells the compiler
+that the index is not negative, which drops Warp's negative-index wrap (``if (i < 0) i += n``: a
+compare and a select) from each of the eight loads. Without it the sampler was 5 % slower.
 
 Which samples qualify is decided once per ray (``ray_interior``): a component of the computed point
 ``fl(p0_a + fl(t dp_a))`` is monotone in ``t`` (a product with a fixed factor and a sum with a fixed
 term, each rounded to nearest, never reverse an order), and so is ``int``. If the points at two
-parameters ``t_a <= t_b`` both satisfy the test, every point computed between them does, for any
-``t`` in ``[t_a, t_b]``. The ray caster passes its first and last full segments' midpoints; the
-midpoint ``0.5 (fl(j h) + fl((j + 1) h))`` is monotone in ``j`` for the same reason, so every full
-segment's midpoint lies between them. A ray that grazes a face (a component within a rounding of
-``0`` or ``n - 1``) fails the test and keeps the clamped sampler.
+parameters ``t_a <= t_b`` both pass the test, every point computed between them does. The ray
+caster passes its first and last full segments' midpoints; the midpoint
+``0.5 (fl(j h) + fl((j + 1) h))`` is monotone in ``j`` for the same reason, so every full segment's
+midpoint lies between them. A ray that grazes a face (a component within a rounding of ``0`` or
+``n - 1``) fails the test and keeps the clamped sampler.
 """
 
 import warp as wp
@@ -40,7 +43,7 @@ def ray_point(index_origin: wp.vec3, index_direction: wp.vec3, t: float) -> wp.v
 
 @wp.func
 def point_interior(vol: VolumeParams, p: wp.vec3) -> bool:
-    """Whether every clamp of ``sample_solid`` at ``p`` returns its argument: ``0 <= p_a`` and
+    """Whether every clamp of ``sample_solid`` at ``p`` returns its argument: ``0 < p_a`` and
     ``int(p_a) <= int(n_a - 1) - 1`` on each axis (False for NaN).
 
     Parameters
@@ -52,7 +55,7 @@ def point_interior(vol: VolumeParams, p: wp.vec3) -> bool:
     """
     inside = True
     for a in range(3):
-        if not (p[a] >= 0.0):
+        if not (p[a] > 0.0):
             inside = False
         elif int(p[a]) > int(vol.max_index[a]) - 1:
             inside = False

@@ -79,7 +79,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, pixels: wp.array(dtype=int),
                              lookup: int, field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4),
                              distance: wp.array(dtype=wp.uint8), jump: int, rays: int, ray_count: int,
-                             bounds: wp.vec4i,
+                             bounds: wp.vec4i, interior_path: int,
                              out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
@@ -174,6 +174,9 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     bounds : wp.vec4i
         ``(row_first, row_last, col_first, col_last)``: a pixel outside it is a miss, written without
         casting its ray (``renderers.ray_bounds.pixel_rectangle``, which bounds the box's image).
+    interior_path : int
+        Nonzero: a ray whose full segments' midpoints all lie inside the grid (``ray_interior``) takes
+        the clamp-free, software-pipelined solid loops (:data:`INTERIOR_PATH`; the same image).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
@@ -227,8 +230,10 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         # sample without clamps (sampling_interior.ray_interior; the same bits)
         j_a = j + int(float(j) * h < t_in)
         j_b = j_last - int(float(j_last + 1) * h > t_out)
-        interior = solid and j_a <= j_b and ray_interior(vol, p0, dp, 0.5 * (float(j_a) * h + float(j_a + 1) * h),
-                                                         0.5 * (float(j_b) * h + float(j_b + 1) * h))
+        interior = solid and interior_path != 0 and j_a <= j_b
+        if interior:
+            interior = ray_interior(vol, p0, dp, 0.5 * (float(j_a) * h + float(j_a + 1) * h),
+                                    0.5 * (float(j_b) * h + float(j_b + 1) * h))
         while j <= j_last and not done:
             if interior and looking:
                 # The loop below for a ray whose full segments' samples are all inside the grid
@@ -370,8 +375,8 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                             ready = True
                         if not ready:
                             samples += 1
-                            acc = composite_table_sample(acc, tf, st, cells, sample_interior(field, ray_point(p0, dp, tm), dj, dk),
-                                                         end - start, model)
+                            s1 = sample_interior(field, ray_point(p0, dp, tm), dj, dk)
+                            acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
                             if acc[3] >= rp.termination:
                                 done = True
                                 break
@@ -698,6 +703,10 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         out_rgba[tid] = acc
         out_samples[tid] = samples
 
+
+#: Interior rays take the clamp-free, software-pipelined solid loops (the kernel's ``interior_path``;
+#: tests switch it off to compare: the same images and samples).
+INTERIOR_PATH = True
 
 #: Rays each ``raycast_composite_kernel`` thread casts on the CPU (a divisor of ``raycast.RAY_BLOCK``,
 #: so a tile of whole bands is whole threads).
