@@ -55,6 +55,31 @@ rounds, 256^3 -> 512^2, thread CPU time, load 9-11, the same images and samples)
   (0.85-1.20);
 - step 4: 298 -> 271 ms, 0.87 (0.82-1.13);
 - zero_min: 667 -> 616 ms, 0.92 (0.87-1.03).
+
+Session 11, bit for bit and the same samples: interior rays. A ray whose first and last full
+segments' midpoints lie inside the grid (``sampling_interior.ray_interior``, once per ray) has every
+full segment's midpoint inside (the computed point is monotone in ``t``), so its two solid loops
+(walking and looking up) sample with ``sampling_interior.sample_interior``: no clamps of the point,
+the corner or the index. Alone that bought nothing measurable (single thread, 128^3 -> 256^2, 7
+rounds: median per-round ratio 1.00 at step 1, 1.00 at step 4): a sample is bound by its dependent
+chain (point, corner, eight loads, seven blends, the table index, the table load, the composite),
+not by its instruction count. Removing the flat index's ``max(., 0)`` as well made it 5 % slower:
+Warp wraps a negative array index (``if (i < 0) i += n``), and only that ``max`` lets the compiler
+drop the wrap's compare and select from each of the eight loads. What helps is software
+pipelining: in both interior loops a block of four full segments is looked up (or walked to) and
+sampled one block ahead, before the block before it is composited, so its loads are in flight
+while the compositing chain runs; the block is used exactly when the loop would take it whole (the
+same tests on the same points, the walk's same states), else the loop goes on as before. How the
+time splits (``perf record -e cpu-clock`` on the JIT code, the module's ``.o`` in the kernel cache
+at the mapping's page base): the hottest instructions follow the step table's load and the field's
+loads, each at the end of a dependent chain. A frame of rays that all miss the material (every
+cell empty) costs 43 ms at 256^3 -> 512^2 (single thread; 5 ms of it per frame, about 145 ns a
+pixel): about 17 % of a step-4 frame, 6 % of a step-1 frame.
+
+Against the session-10 kernel in one process (its source loaded beside this one, alternating per
+round, single thread, thread CPU time, load 5-6; the same images and samples):
+
+MEASURED_TABLE
 """
 
 import warp as wp
@@ -122,6 +147,12 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     (``field``, ``cells``): Warp specialises a launch with contiguous array arguments to a
     compile-time element stride, where an array in a struct keeps its stride in memory (a multiply
     per load, eight per trilinear sample).
+
+    A ray whose full segments' midpoints all lie inside the grid (``interior_path``,
+    ``sampling_interior.ray_interior``) takes copies of the two solid loops that sample without
+    clamps (``sampling_interior.sample_interior``) and are software-pipelined: the next block of four
+    is looked up (or walked to) and sampled before the current one is composited, and used exactly
+    when the loop would take that block whole.
 
     Looking up (coarse steps), solid material with a step table has a hot loop too: full segments
     whose midpoints' cells are not empty, four looked up and sampled before the first is composited;
