@@ -72,14 +72,22 @@ while the compositing chain runs; the block is used exactly when the loop would 
 same tests on the same points, the walk's same states), else the loop goes on as before. How the
 time splits (``perf record -e cpu-clock`` on the JIT code, the module's ``.o`` in the kernel cache
 at the mapping's page base): the hottest instructions follow the step table's load and the field's
-loads, each at the end of a dependent chain. A frame of rays that all miss the material (every
-cell empty) costs 43 ms at 256^3 -> 512^2 (single thread; 5 ms of it per frame, about 145 ns a
-pixel): about 17 % of a step-4 frame, 6 % of a step-1 frame.
+loads, each at the end of a dependent chain. Step 4 against step 1: a frame whose cells are all
+empty (the bench field, a TF of opacity 0) costs 43 ms at 256^3 -> 512^2 (single thread, min of 5;
+5 ms of it per frame, about 145 ns a pixel for the rays). Net of it a sample costs about 61 ns at
+step 4 and 54 ns at step 1 (frames of 250 and 781 ms); so the ~80 ns a sample at step 4 is mostly
+per-ray work (17 % of the frame, 6 % at step 1), not cache misses: at step 4 a sample cost 83 ns
+at 64^3 (in L2) and 90 ns at 256^3, -> 512^2 (process CPU time, one run each, load 1).
 
 Against the session-10 kernel in one process (its source loaded beside this one, alternating per
 round, single thread, thread CPU time, load 5-6; the same images and samples):
 
-MEASURED_TABLE
+- 256^3 -> 512^2, two runs: bench step 1 median per-round ratio 0.973 (0.76-1.10) and 0.886
+  (0.72-1.13), min 748 -> 729 and 830 -> 765 ms (55.2 -> 53.8, 61.3 -> 56.5 ns a sample); step 4
+  0.953 (0.925-0.961), 277 -> 264 ms (81.3 -> 77.5 ns); zero_min 1.011 (0.84-1.16) and 0.958
+  (0.80-1.14), 681 -> 714 and 762 -> 702 ms;
+- 128^3 -> 256^2 (9 rounds): step 1 0.917 (0.76-1.23), 118 -> 92 ms; step 4 0.950 (0.76-1.01),
+  48.8 -> 44.7 ms; zero_min 0.913 (0.77-1.21), 93.9 -> 79.3 ms.
 """
 
 import warp as wp
