@@ -88,6 +88,13 @@ round, single thread, thread CPU time, load 5-6; the same images and samples):
   (0.80-1.14), 681 -> 714 and 762 -> 702 ms;
 - 128^3 -> 256^2 (9 rounds): step 1 0.917 (0.76-1.23), 118 -> 92 ms; step 4 0.950 (0.76-1.01),
   48.8 -> 44.7 ms; zero_min 0.913 (0.77-1.21), 93.9 -> 79.3 ms.
+
+The issue's rows, VTK interleaved in one process (``target_rows``' ``_interleaved``, 2 threads, 5
+rounds, 256^3 -> 512^2, both kernels in the process; load 8-10, where VTK took 4 s, not 0.5), two
+runs, old -> new, median (per-round spread of new): bench 0.876 -> 0.856 (0.74-1.08) and 0.840 ->
+0.742 (0.61-0.92); zero_min 0.808 -> 0.782 (0.71-0.80) and 0.774 -> 0.620 (0.59-1.19); step 4 /
+step 1 0.407 -> 0.369 (0.35-0.40) and 0.389 -> 0.353 (0.27-0.40). New / old in the same rounds:
+step 1 0.977 and 0.883, step 4 0.885 and 0.800, zero_min 0.968 and 0.801.
 """
 
 import warp as wp
