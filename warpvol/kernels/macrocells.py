@@ -343,6 +343,44 @@ def cell_walk_step(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, exits: w
 
 
 @wp.func
+def cell_walk_until(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, exits: wp.vec3, t_exit: float,
+                    step: wp.vec3i, origin: wp.vec3, inv_direction: wp.vec3, t: float):
+    """Walk on from cell ``c`` (exit ``t_exit``) with ``cell_walk_step`` to the cell holding ``t``,
+    stopping early in the first empty cell: ``(cell, its exits, its exit t, stopped in an empty cell?)``.
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid.
+    vol : VolumeParams
+        The volume (for ``vol.max_index``).
+    c : wp.vec3i
+        The current cell (taken as not empty).
+    exits : wp.vec3
+        Its per-axis exit ``t``.
+    t_exit : float
+        Its exit ``t``.
+    step : wp.vec3i
+        ``cell_walk_direction`` of the ray.
+    origin : wp.vec3
+        The ray's origin in voxel-index space.
+    inv_direction : wp.vec3
+        ``inverse_direction`` of its index-space direction.
+    t : float
+        The ray parameter to walk to.
+
+    Returns
+    -------
+    tuple
+        The cell (``wp.vec3i``), its exits (``wp.vec3``), its exit ``t`` (float) and whether it is empty.
+    """
+    empty = bool(False)
+    while t >= t_exit and not empty:
+        c, exits, t_exit, empty = cell_walk_step(mc, vol, c, exits, step, origin, inv_direction)
+    return c, exits, t_exit, empty
+
+
+@wp.func
 def cube_axis_cell(mc: MacroCellParams, vol_max_index: float, c: int, q: int, step: int, origin: float,
                    direction: float, inv_direction: float, t: float, crossed_ties: int) -> int:
     """Along one axis, the cell a forward walk from cell ``c`` is in when it crosses a face at ``t``

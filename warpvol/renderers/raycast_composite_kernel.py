@@ -104,10 +104,11 @@ from ..kernels.constants import INFINITE_DISTANCE, INTERP_TRILINEAR, SKIP_EMPTY_
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_containing, cell_cube_last, cell_index, cell_of,
-                                  cell_walk_direction, cell_walk_exits, cell_walk_step)
+                                  cell_walk_direction, cell_walk_exits, cell_walk_step, cell_walk_until)
 from ..kernels.optical_models import composite_post_sample_in, composite_table_sample
-from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in, sample_solid
-from ..kernels.sampling_interior import ray_interior, ray_point, sample_interior
+from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in
+from ..kernels.sampling_interior import ray_interior
+from ..kernels.solid_blocks import composite_four, point_cell_flag, solid_point, solid_sample, solid_samples4
 from .raycast_kernel import RayParams, ray_interval
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -281,13 +282,14 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
             interior = ray_interior(vol, p0, dp, 0.5 * (float(j_a) * h + float(j_a + 1) * h),
                                     0.5 * (float(j_b) * h + float(j_b + 1) * h))
         while j <= j_last and not done:
-            if interior and looking:
-                # The loop below for a ray whose full segments' samples are all inside the grid
-                # (sampling_interior: the same points and samples without the clamps, bit for bit),
-                # software-pipelined: a block of four is looked up and sampled one block ahead, before
-                # the block before it is composited (its loads in flight during that compositing). A block
-                # sampled ahead is used exactly when the loop below would sample that block (the same
-                # tests, the same points), so the image and samples are the same
+            if solid and looking:
+                # Coarse steps (each midpoint looks its cell up): full segments in cells that are not empty
+                # in a loop of their own, a block of four looked up and sampled before the first is
+                # composited; the first segment in an empty cell (or a partial one) goes to the general
+                # iteration below, which looks the same cell up and crosses the run. Software-pipelined: the
+                # next block is looked up and sampled before this one is composited (its loads in flight
+                # meanwhile), and used exactly when the loop would take that block whole (the same tests
+                # on the same points). Same segments, same order, same bits
                 ready = bool(False)
                 s1 = float(0.0)
                 s2 = float(0.0)
@@ -302,25 +304,19 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                     end3 = float(j + 3) * h
                     end4 = float(j + 4) * h
                     if not ready:
-                        p1 = ray_point(p0, dp, 0.5 * (start + end))
-                        if mc.empty_flat[cell_index(mc, cell_containing(mc, p1))] != wp.uint8(0):
+                        p1 = solid_point(vol, p0, dp, 0.5 * (start + end), interior)
+                        if point_cell_flag(mc, p1) != wp.uint8(0):
                             break
                         if end4 <= t_out:
-                            p2 = ray_point(p0, dp, 0.5 * (end + end2))
-                            p3 = ray_point(p0, dp, 0.5 * (end2 + end3))
-                            p4 = ray_point(p0, dp, 0.5 * (end3 + end4))
-                            e2 = mc.empty_flat[cell_index(mc, cell_containing(mc, p2))]
-                            e3 = mc.empty_flat[cell_index(mc, cell_containing(mc, p3))]
-                            e4 = mc.empty_flat[cell_index(mc, cell_containing(mc, p4))]
-                            if (e2 | e3 | e4) == wp.uint8(0):
-                                s1 = sample_interior(field, p1, dj, dk)
-                                s2 = sample_interior(field, p2, dj, dk)
-                                s3 = sample_interior(field, p3, dj, dk)
-                                s4 = sample_interior(field, p4, dj, dk)
+                            p2 = solid_point(vol, p0, dp, 0.5 * (end + end2), interior)
+                            p3 = solid_point(vol, p0, dp, 0.5 * (end2 + end3), interior)
+                            p4 = solid_point(vol, p0, dp, 0.5 * (end3 + end4), interior)
+                            if (point_cell_flag(mc, p2) | point_cell_flag(mc, p3) | point_cell_flag(mc, p4)) == wp.uint8(0):
+                                s1, s2, s3, s4 = solid_samples4(vol, field, p1, p2, p3, p4, interior, dj, dk)
                                 ready = True
                         if not ready:
                             samples += 1
-                            acc = composite_table_sample(acc, tf, st, cells, sample_interior(field, p1, dj, dk),
+                            acc = composite_table_sample(acc, tf, st, cells, solid_sample(vol, field, p1, interior, dj, dk),
                                                          end - start, model)
                             if acc[3] >= rp.termination:
                                 done = True
@@ -338,37 +334,17 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                         end5 = float(j + 5) * h
                         end6 = float(j + 6) * h
                         end7 = float(j + 7) * h
-                        pa1 = ray_point(p0, dp, 0.5 * (end4 + end5))
-                        pa2 = ray_point(p0, dp, 0.5 * (end5 + end6))
-                        pa3 = ray_point(p0, dp, 0.5 * (end6 + end7))
-                        pa4 = ray_point(p0, dp, 0.5 * (end7 + end8))
-                        f1 = mc.empty_flat[cell_index(mc, cell_containing(mc, pa1))]
-                        f2 = mc.empty_flat[cell_index(mc, cell_containing(mc, pa2))]
-                        f3 = mc.empty_flat[cell_index(mc, cell_containing(mc, pa3))]
-                        f4 = mc.empty_flat[cell_index(mc, cell_containing(mc, pa4))]
-                        if (f1 | f2 | f3 | f4) == wp.uint8(0):
-                            n1 = sample_interior(field, pa1, dj, dk)
-                            n2 = sample_interior(field, pa2, dj, dk)
-                            n3 = sample_interior(field, pa3, dj, dk)
-                            n4 = sample_interior(field, pa4, dj, dk)
+                        pa1 = solid_point(vol, p0, dp, 0.5 * (end4 + end5), interior)
+                        pa2 = solid_point(vol, p0, dp, 0.5 * (end5 + end6), interior)
+                        pa3 = solid_point(vol, p0, dp, 0.5 * (end6 + end7), interior)
+                        pa4 = solid_point(vol, p0, dp, 0.5 * (end7 + end8), interior)
+                        if (point_cell_flag(mc, pa1) | point_cell_flag(mc, pa2) | point_cell_flag(mc, pa3)
+                                | point_cell_flag(mc, pa4)) == wp.uint8(0):
+                            n1, n2, n3, n4 = solid_samples4(vol, field, pa1, pa2, pa3, pa4, interior, dj, dk)
                             ready = True
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, s2, end2 - end, model)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, s3, end3 - end2, model)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, s4, end4 - end3, model)
+                    acc, taken = composite_four(acc, tf, st, cells, s1, s2, s3, s4, end - start, end2 - end, end3 - end2,
+                                                end4 - end3, model, rp.termination)
+                    samples += taken
                     if acc[3] >= rp.termination:
                         done = True
                         break
@@ -379,11 +355,13 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                     s4 = n4
                 if done or j > j_last:
                     break
-            elif interior and not looking and not cell_empty:
-                # The walking loop below for a ray inside the grid (sampling_interior: the same bits),
-                # software-pipelined as the loop above: the walk goes on to the next block's fourth midpoint
-                # and, if it passes no empty cell (then the loop below would take that block whole, in the
-                # same walk state), the block is sampled before this one is composited
+            elif solid and not looking and not cell_empty:
+                # The hot loop below (same segments, same order), its sample and compositing specialised,
+                # software-pipelined as the loop above: a block of four is taken whole when the walk on to
+                # its fourth midpoint passes no empty cell (then the second and third midpoints' cells,
+                # passed on the way, are not empty either); the walk goes on to the next block's fourth
+                # midpoint and, if it passes no empty cell (the loop would take that block whole, in the
+                # same walk state), samples that block before this one is composited
                 ready = bool(False)
                 s1 = float(0.0)
                 s2 = float(0.0)
@@ -404,24 +382,20 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                         if cell_empty:
                             break
                         tm4 = 0.5 * (end3 + end4)
-                        c4 = c
-                        exits4 = exits
-                        t_exit4 = t_exit
-                        empty4 = bool(False)
-                        while tm4 >= t_exit4 and not empty4:
-                            c4, exits4, t_exit4, empty4 = cell_walk_step(mc, vol, c4, exits4, step_cell, p0, inv_dp)
+                        c4, exits4, t_exit4, empty4 = cell_walk_until(mc, vol, c, exits, t_exit, step_cell, p0, inv_dp,
+                                                                      tm4)
                         if end4 <= t_out and not empty4:
                             c = c4
                             exits = exits4
                             t_exit = t_exit4
-                            s1 = sample_interior(field, ray_point(p0, dp, tm), dj, dk)
-                            s2 = sample_interior(field, ray_point(p0, dp, 0.5 * (end + end2)), dj, dk)
-                            s3 = sample_interior(field, ray_point(p0, dp, 0.5 * (end2 + end3)), dj, dk)
-                            s4 = sample_interior(field, ray_point(p0, dp, tm4), dj, dk)
+                            s1, s2, s3, s4 = solid_samples4(vol, field, solid_point(vol, p0, dp, tm, interior),
+                                                            solid_point(vol, p0, dp, 0.5 * (end + end2), interior),
+                                                            solid_point(vol, p0, dp, 0.5 * (end2 + end3), interior),
+                                                            solid_point(vol, p0, dp, tm4, interior), interior, dj, dk)
                             ready = True
                         if not ready:
                             samples += 1
-                            s1 = sample_interior(field, ray_point(p0, dp, tm), dj, dk)
+                            s1 = solid_sample(vol, field, solid_point(vol, p0, dp, tm, interior), interior, dj, dk)
                             acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
                             if acc[3] >= rp.termination:
                                 done = True
@@ -440,38 +414,20 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                         end6 = float(j + 6) * h
                         end7 = float(j + 7) * h
                         tm8 = 0.5 * (end7 + end8)
-                        c8 = c
-                        exits8 = exits
-                        t_exit8 = t_exit
-                        empty8 = bool(False)
-                        while tm8 >= t_exit8 and not empty8:
-                            c8, exits8, t_exit8, empty8 = cell_walk_step(mc, vol, c8, exits8, step_cell, p0, inv_dp)
+                        c8, exits8, t_exit8, empty8 = cell_walk_until(mc, vol, c, exits, t_exit, step_cell, p0, inv_dp,
+                                                                      tm8)
                         if not empty8:
                             c = c8
                             exits = exits8
                             t_exit = t_exit8
-                            n1 = sample_interior(field, ray_point(p0, dp, 0.5 * (end4 + end5)), dj, dk)
-                            n2 = sample_interior(field, ray_point(p0, dp, 0.5 * (end5 + end6)), dj, dk)
-                            n3 = sample_interior(field, ray_point(p0, dp, 0.5 * (end6 + end7)), dj, dk)
-                            n4 = sample_interior(field, ray_point(p0, dp, tm8), dj, dk)
+                            n1, n2, n3, n4 = solid_samples4(vol, field, solid_point(vol, p0, dp, 0.5 * (end4 + end5), interior),
+                                                            solid_point(vol, p0, dp, 0.5 * (end5 + end6), interior),
+                                                            solid_point(vol, p0, dp, 0.5 * (end6 + end7), interior),
+                                                            solid_point(vol, p0, dp, tm8, interior), interior, dj, dk)
                             ready = True
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, s2, end2 - end, model)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, s3, end3 - end2, model)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, s4, end4 - end3, model)
+                    acc, taken = composite_four(acc, tf, st, cells, s1, s2, s3, s4, end - start, end2 - end, end3 - end2,
+                                                end4 - end3, model, rp.termination)
+                    samples += taken
                     if acc[3] >= rp.termination:
                         done = True
                         break
@@ -480,127 +436,6 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                     s2 = n2
                     s3 = n3
                     s4 = n4
-                if done or j > j_last:
-                    break
-            elif solid and looking:
-                # Coarse steps (each midpoint looks its cell up): full segments in cells that are not empty
-                # in a loop of their own, four looked up and sampled before the first is composited; the
-                # first segment in an empty cell (or a partial one) goes to the general iteration below,
-                # which looks the same cell up and crosses the run. Same segments, same order, same bits
-                while True:
-                    start = float(j) * h
-                    end = float(j + 1) * h
-                    if start < t_in or end > t_out:
-                        break
-                    p1 = index_on_ray(vol, p0, dp, 0.5 * (start + end))
-                    if mc.empty_flat[cell_index(mc, cell_containing(mc, p1))] != wp.uint8(0):
-                        break
-                    end2 = float(j + 2) * h
-                    end3 = float(j + 3) * h
-                    end4 = float(j + 4) * h
-                    if end4 <= t_out:
-                        p2 = index_on_ray(vol, p0, dp, 0.5 * (end + end2))
-                        p3 = index_on_ray(vol, p0, dp, 0.5 * (end2 + end3))
-                        p4 = index_on_ray(vol, p0, dp, 0.5 * (end3 + end4))
-                        e2 = mc.empty_flat[cell_index(mc, cell_containing(mc, p2))]
-                        e3 = mc.empty_flat[cell_index(mc, cell_containing(mc, p3))]
-                        e4 = mc.empty_flat[cell_index(mc, cell_containing(mc, p4))]
-                        if (e2 | e3 | e4) == wp.uint8(0):
-                            s1 = sample_solid(vol, field, p1)
-                            s2 = sample_solid(vol, field, p2)
-                            s3 = sample_solid(vol, field, p3)
-                            s4 = sample_solid(vol, field, p4)
-                            samples += 1
-                            acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
-                            if acc[3] >= rp.termination:
-                                done = True
-                                break
-                            samples += 1
-                            acc = composite_table_sample(acc, tf, st, cells, s2, end2 - end, model)
-                            if acc[3] >= rp.termination:
-                                done = True
-                                break
-                            samples += 1
-                            acc = composite_table_sample(acc, tf, st, cells, s3, end3 - end2, model)
-                            if acc[3] >= rp.termination:
-                                done = True
-                                break
-                            samples += 1
-                            acc = composite_table_sample(acc, tf, st, cells, s4, end4 - end3, model)
-                            if acc[3] >= rp.termination:
-                                done = True
-                                break
-                            j += 4
-                            continue
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, sample_solid(vol, field, p1), end - start, model)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    j += 1
-                if done or j > j_last:
-                    break
-            elif solid and not looking and not cell_empty:
-                # The hot loop below (same segments, same order), its sample and compositing specialised
-                while True:
-                    start = float(j) * h
-                    end = float(j + 1) * h
-                    if start < t_in or end > t_out:
-                        break
-                    tm = 0.5 * (start + end)
-                    while tm >= t_exit:
-                        c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
-                    if cell_empty:
-                        break
-                    end2 = float(j + 2) * h
-                    end3 = float(j + 3) * h
-                    end4 = float(j + 4) * h
-                    tm4 = 0.5 * (end3 + end4)
-                    # Walk on to the fourth midpoint's cell: if no cell on the way is empty, the second and
-                    # third midpoints' cells (passed on the way) are not either, and all four are composited
-                    c4 = c
-                    exits4 = exits
-                    t_exit4 = t_exit
-                    empty4 = bool(False)
-                    while tm4 >= t_exit4 and not empty4:
-                        c4, exits4, t_exit4, empty4 = cell_walk_step(mc, vol, c4, exits4, step_cell, p0, inv_dp)
-                    if end4 <= t_out and not empty4:
-                        c = c4
-                        exits = exits4
-                        t_exit = t_exit4
-                        s1 = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm))
-                        s2 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end + end2)))
-                        s3 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end2 + end3)))
-                        s4 = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm4))
-                        samples += 1
-                        acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        samples += 1
-                        acc = composite_table_sample(acc, tf, st, cells, s2, end2 - end, model)
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        samples += 1
-                        acc = composite_table_sample(acc, tf, st, cells, s3, end3 - end2, model)
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        samples += 1
-                        acc = composite_table_sample(acc, tf, st, cells, s4, end4 - end3, model)
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        j += 4
-                        continue
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, sample_solid(vol, field, index_on_ray(vol, p0, dp, tm)),
-                                                 end - start, model)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    j += 1
                 if done or j > j_last:
                     break
             elif not looking and not cell_empty:
