@@ -1,8 +1,9 @@
 """Blocks of four full segments of solid material along a ray: the composite kernel's hot loops
 (``renderers.raycast_composite_kernel``) sample, look up and composite four segments at a time.
 
-One sampler for both kinds of ray, chosen by ``interior`` (a per-ray constant, so the branch is
-predicted): an interior ray (``sampling_interior.ray_interior``) takes the unclamped point
+One sampler for both kinds of ray, chosen at compile time by the sampler argument's type
+(``InteriorSampler`` or ``ClampedSampler``: the loops are generic functions, specialised once per
+type, so neither copy tests the kind per sample): an interior ray (``sampling_interior.ray_interior``) takes the unclamped point
 ``sampling_interior.ray_point`` and the clamp-free ``sampling_interior.sample_interior``, any other
 ray ``sampling.index_on_ray`` and ``sampling.sample_solid``; where ``ray_interior`` holds the two
 give the same floats bit for bit (``sampling_interior``'s docstring), so a loop written once over
@@ -10,10 +11,12 @@ these functions gives the same image either way. ``composite_four`` composites a
 stops at the first segment that reaches the termination opacity, as four single steps would.
 """
 
+from typing import Any
+
 import warp as wp
 
 from .classification import StepTableParams, TFParams
-from .macrocells import MacroCellParams, cell_containing, cell_index
+from .macrocells import MacroCellParams, cell_containing, cell_index, cell_walk_step, cell_walk_until
 from .optical_models import composite_table_sample
 from .sampling import VolumeParams, index_on_ray, sample_solid
 from .sampling_interior import ray_point, sample_interior
@@ -21,10 +24,44 @@ from .sampling_interior import ray_point, sample_interior
 wp.set_module_options({"enable_backward": False})
 
 
+@wp.struct
+class InteriorSampler:
+    """The sampler of an interior ray (``ray_point``, ``sample_interior``): its flat-index strides."""
+
+    dj: int
+    dk: int
+
+
+@wp.struct
+class ClampedSampler:
+    """The sampler of any other ray (``index_on_ray``, ``sample_solid``); no state."""
+
+    unused: int
+
+
 @wp.func
 def solid_point(vol: VolumeParams, index_origin: wp.vec3, index_direction: wp.vec3, t: float,
-                interior: bool) -> wp.vec3:
-    """The sample point at ``t``: ``ray_point`` on an interior ray, else the clamped ``index_on_ray``.
+                sampler: InteriorSampler) -> wp.vec3:
+    """The sample point at ``t`` of an interior ray: ``ray_point`` (unclamped).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The volume.
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : float
+        The ray parameter.
+    sampler : InteriorSampler
+        Selects this overload.
+    """
+    return ray_point(index_origin, index_direction, t)
+
+
+@wp.func
+def solid_point(vol: VolumeParams, index_origin: wp.vec3, index_direction: wp.vec3, t: float,  # noqa: F811
+                sampler: ClampedSampler) -> wp.vec3:
+    """The sample point at ``t`` of any ray: ``index_on_ray`` (clamped to the grid).
 
     Parameters
     ----------
@@ -34,18 +71,15 @@ def solid_point(vol: VolumeParams, index_origin: wp.vec3, index_direction: wp.ve
         The ray in voxel-index space.
     t : float
         The ray parameter.
-    interior : bool
-        ``ray_interior`` holds for the ray's full segments.
+    sampler : ClampedSampler
+        Selects this overload.
     """
-    if interior:
-        return ray_point(index_origin, index_direction, t)
     return index_on_ray(vol, index_origin, index_direction, t)
 
 
 @wp.func
-def solid_sample(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3, interior: bool, dj: int,
-                 dk: int) -> float:
-    """The trilinear sample at ``p`` (``solid_point``): ``sample_interior`` or ``sample_solid``.
+def solid_sample(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3, sampler: InteriorSampler) -> float:
+    """``sample_interior`` at ``p`` (``solid_point`` of an interior ray).
 
     Parameters
     ----------
@@ -54,21 +88,17 @@ def solid_sample(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3, in
     field : wp.array(dtype=float)
         ``vol.field_flat``.
     p : wp.vec3
-        The point, from ``solid_point`` with the same ``interior``.
-    interior : bool
-        The ray is interior.
-    dj, dk : int
-        ``max(vol.row_stride, 1)`` and ``max(vol.slice_stride, 1)``.
+        The point.
+    sampler : InteriorSampler
+        The strides ``max(vol.row_stride, 1)``, ``max(vol.slice_stride, 1)``.
     """
-    if interior:
-        return sample_interior(field, p, dj, dk)
-    return sample_solid(vol, field, p)
+    return sample_interior(field, p, sampler.dj, sampler.dk)
 
 
 @wp.func
-def solid_samples4(vol: VolumeParams, field: wp.array(dtype=float), p1: wp.vec3, p2: wp.vec3, p3: wp.vec3,
-                   p4: wp.vec3, interior: bool, dj: int, dk: int):
-    """``solid_sample`` at four points, one branch for all four (their loads issued together).
+def solid_sample(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3,  # noqa: F811
+                 sampler: ClampedSampler) -> float:
+    """``sample_solid`` at ``p`` (``solid_point`` of any ray).
 
     Parameters
     ----------
@@ -76,23 +106,12 @@ def solid_samples4(vol: VolumeParams, field: wp.array(dtype=float), p1: wp.vec3,
         The volume, no invalid voxels.
     field : wp.array(dtype=float)
         ``vol.field_flat``.
-    p1, p2, p3, p4 : wp.vec3
-        The points (``solid_point``).
-    interior : bool
-        The ray is interior.
-    dj, dk : int
-        ``max(vol.row_stride, 1)`` and ``max(vol.slice_stride, 1)``.
-
-    Returns
-    -------
-    tuple
-        The four samples (float).
+    p : wp.vec3
+        The point, clamped to the grid.
+    sampler : ClampedSampler
+        Selects this overload.
     """
-    if interior:
-        return (sample_interior(field, p1, dj, dk), sample_interior(field, p2, dj, dk),
-                sample_interior(field, p3, dj, dk), sample_interior(field, p4, dj, dk))
-    return sample_solid(vol, field, p1), sample_solid(vol, field, p2), sample_solid(vol, field, p3), sample_solid(
-        vol, field, p4)
+    return sample_solid(vol, field, p)
 
 
 @wp.func
@@ -150,3 +169,269 @@ def composite_four(acc: wp.vec4, tf: TFParams, st: StepTableParams, cells: wp.ar
     if a[3] >= termination:
         return a, 3
     return composite_table_sample(a, tf, st, cells, s4, l4, model), 4
+
+
+@wp.func
+def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, field: wp.array(dtype=float),
+                     mc: MacroCellParams, tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.vec4),
+                     p0: wp.vec3, dp: wp.vec3, t_in: float, t_out: float, h: float, model: int, termination: float,
+                     sampler: Any):
+    """Coarse steps (each midpoint looks its cell up): composite full segments ``j, j + 1, ...`` of
+    solid material while their midpoints' cells are not empty, four at a time where the next four
+    are full and none of their cells is empty, else one: ``(acc, samples, j, terminated?)``, ``j`` the
+    first segment left (partial, or in an empty cell) for the kernel's general iteration.
+
+    Software-pipelined: while block ``j`` is composited, block ``j + 4`` is already looked up and
+    sampled (its loads in flight during the compositing chain); it is used exactly when the loop
+    would take it whole (the same tests on the same points), so the segments, their order and the
+    bits are those of one segment at a time.
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The pixel so far.
+    samples : int
+        Samples taken so far.
+    j : int
+        The first segment.
+    vol : VolumeParams
+        The volume, no invalid voxels.
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    mc : MacroCellParams
+        The macro-cell grid (``SKIP_EMPTY_FLAGS``).
+    tf : TFParams
+        The transfer function.
+    st : StepTableParams
+        The step table (``size > 0``).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells``.
+    p0, dp : wp.vec3
+        The ray in voxel-index space.
+    t_in, t_out : float
+        The ray's interval.
+    h : float
+        The step (segment ``j`` is ``[j h, (j + 1) h]``).
+    model : int
+        ``MODEL_EMISSION_ABSORPTION`` or ``MODEL_ABSORPTION``.
+    termination : float
+        The early-termination opacity.
+    sampler : InteriorSampler or ClampedSampler
+        The ray's sampler (``InteriorSampler`` only where ``ray_interior`` holds).
+    """
+    a = acc
+    n = samples
+    k = j
+    done = bool(False)
+    ready = bool(False)
+    s1 = float(0.0)
+    s2 = float(0.0)
+    s3 = float(0.0)
+    s4 = float(0.0)
+    while True:
+        start = float(k) * h
+        end = float(k + 1) * h
+        if start < t_in or end > t_out:
+            break
+        end2 = float(k + 2) * h
+        end3 = float(k + 3) * h
+        end4 = float(k + 4) * h
+        if not ready:
+            p1 = solid_point(vol, p0, dp, 0.5 * (start + end), sampler)
+            if point_cell_flag(mc, p1) != wp.uint8(0):
+                break
+            if end4 <= t_out:
+                p2 = solid_point(vol, p0, dp, 0.5 * (end + end2), sampler)
+                p3 = solid_point(vol, p0, dp, 0.5 * (end2 + end3), sampler)
+                p4 = solid_point(vol, p0, dp, 0.5 * (end3 + end4), sampler)
+                if (point_cell_flag(mc, p2) | point_cell_flag(mc, p3) | point_cell_flag(mc, p4)) == wp.uint8(0):
+                    s1 = solid_sample(vol, field, p1, sampler)
+                    s2 = solid_sample(vol, field, p2, sampler)
+                    s3 = solid_sample(vol, field, p3, sampler)
+                    s4 = solid_sample(vol, field, p4, sampler)
+                    ready = True
+            if not ready:
+                n += 1
+                a = composite_table_sample(a, tf, st, cells, solid_sample(vol, field, p1, sampler), end - start, model)
+                if a[3] >= termination:
+                    done = True
+                    break
+                k += 1
+                continue
+        # Block k is sampled: the next block, where the loop would take it whole, ahead of compositing
+        ready = False
+        n1 = float(0.0)
+        n2 = float(0.0)
+        n3 = float(0.0)
+        n4 = float(0.0)
+        end8 = float(k + 8) * h
+        if end8 <= t_out:
+            end5 = float(k + 5) * h
+            end6 = float(k + 6) * h
+            end7 = float(k + 7) * h
+            q1 = solid_point(vol, p0, dp, 0.5 * (end4 + end5), sampler)
+            q2 = solid_point(vol, p0, dp, 0.5 * (end5 + end6), sampler)
+            q3 = solid_point(vol, p0, dp, 0.5 * (end6 + end7), sampler)
+            q4 = solid_point(vol, p0, dp, 0.5 * (end7 + end8), sampler)
+            if (point_cell_flag(mc, q1) | point_cell_flag(mc, q2) | point_cell_flag(mc, q3)
+                    | point_cell_flag(mc, q4)) == wp.uint8(0):
+                n1 = solid_sample(vol, field, q1, sampler)
+                n2 = solid_sample(vol, field, q2, sampler)
+                n3 = solid_sample(vol, field, q3, sampler)
+                n4 = solid_sample(vol, field, q4, sampler)
+                ready = True
+        a, taken = composite_four(a, tf, st, cells, s1, s2, s3, s4, end - start, end2 - end, end3 - end2, end4 - end3,
+                                  model, termination)
+        n += taken
+        if a[3] >= termination:
+            done = True
+            break
+        k += 4
+        s1 = n1
+        s2 = n2
+        s3 = n3
+        s4 = n4
+    return a, n, k, done
+
+
+@wp.func
+def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.vec3, t_exit: float, cell_empty: bool,
+                   vol: VolumeParams, field: wp.array(dtype=float), mc: MacroCellParams, tf: TFParams,
+                   st: StepTableParams, cells: wp.array(dtype=wp.vec4), p0: wp.vec3, dp: wp.vec3, inv_dp: wp.vec3,
+                   step_cell: wp.vec3i, t_in: float, t_out: float, h: float, model: int, termination: float,
+                   sampler: Any):
+    """Walking the cells (``macrocells.cell_walk_step``): composite full segments ``j, j + 1, ...``
+    of solid material while the walk finds their midpoints' cells not empty, four at a time where the
+    walk on to the fourth midpoint passes no empty cell (then the second and third midpoints' cells,
+    passed on the way, are not empty either), else one: ``(acc, samples, j, terminated?, c, exits,
+    t_exit, cell_empty)``, the walk's state where it stopped.
+
+    Software-pipelined as ``solid_lookup_run``: the walk goes on to the next block's fourth midpoint
+    and, where it passes no empty cell (the loop would take that block whole, in the same walk
+    state), samples that block before this one is composited. The same segments, walk states,
+    order and bits as one segment at a time.
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The pixel so far.
+    samples : int
+        Samples taken so far.
+    j : int
+        The first segment.
+    c : wp.vec3i
+        The walk's cell.
+    exits : wp.vec3
+        Its per-axis exits.
+    t_exit : float
+        Its exit ``t``.
+    cell_empty : bool
+        Whether it is empty.
+    vol : VolumeParams
+        The volume, no invalid voxels.
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    mc : MacroCellParams
+        The macro-cell grid (``SKIP_EMPTY_FLAGS``).
+    tf : TFParams
+        The transfer function.
+    st : StepTableParams
+        The step table (``size > 0``).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells``.
+    p0, dp, inv_dp : wp.vec3
+        The ray in voxel-index space and ``inverse_direction(dp)``.
+    step_cell : wp.vec3i
+        ``cell_walk_direction`` of the ray.
+    t_in, t_out : float
+        The ray's interval.
+    h : float
+        The step.
+    model : int
+        ``MODEL_EMISSION_ABSORPTION`` or ``MODEL_ABSORPTION``.
+    termination : float
+        The early-termination opacity.
+    sampler : InteriorSampler or ClampedSampler
+        The ray's sampler.
+    """
+    a = acc
+    n = samples
+    k = j
+    wc = c
+    we = exits
+    wt = t_exit
+    empty = cell_empty
+    done = bool(False)
+    ready = bool(False)
+    s1 = float(0.0)
+    s2 = float(0.0)
+    s3 = float(0.0)
+    s4 = float(0.0)
+    while True:
+        start = float(k) * h
+        end = float(k + 1) * h
+        if start < t_in or end > t_out:
+            break
+        end2 = float(k + 2) * h
+        end3 = float(k + 3) * h
+        end4 = float(k + 4) * h
+        if not ready:
+            tm = 0.5 * (start + end)
+            while tm >= wt:
+                wc, we, wt, empty = cell_walk_step(mc, vol, wc, we, step_cell, p0, inv_dp)
+            if empty:
+                break
+            tm4 = 0.5 * (end3 + end4)
+            c4, e4, t4, empty4 = cell_walk_until(mc, vol, wc, we, wt, step_cell, p0, inv_dp, tm4)
+            if end4 <= t_out and not empty4:
+                wc = c4
+                we = e4
+                wt = t4
+                s1 = solid_sample(vol, field, solid_point(vol, p0, dp, tm, sampler), sampler)
+                s2 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end + end2), sampler), sampler)
+                s3 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end2 + end3), sampler), sampler)
+                s4 = solid_sample(vol, field, solid_point(vol, p0, dp, tm4, sampler), sampler)
+                ready = True
+            if not ready:
+                n += 1
+                s1 = solid_sample(vol, field, solid_point(vol, p0, dp, tm, sampler), sampler)
+                a = composite_table_sample(a, tf, st, cells, s1, end - start, model)
+                if a[3] >= termination:
+                    done = True
+                    break
+                k += 1
+                continue
+        # Block k is sampled: walk on to the next block's fourth midpoint, ahead of compositing
+        ready = False
+        n1 = float(0.0)
+        n2 = float(0.0)
+        n3 = float(0.0)
+        n4 = float(0.0)
+        end8 = float(k + 8) * h
+        if end8 <= t_out:
+            end5 = float(k + 5) * h
+            end6 = float(k + 6) * h
+            end7 = float(k + 7) * h
+            tm8 = 0.5 * (end7 + end8)
+            c8, e8, t8, empty8 = cell_walk_until(mc, vol, wc, we, wt, step_cell, p0, inv_dp, tm8)
+            if not empty8:
+                wc = c8
+                we = e8
+                wt = t8
+                n1 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end4 + end5), sampler), sampler)
+                n2 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end5 + end6), sampler), sampler)
+                n3 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end6 + end7), sampler), sampler)
+                n4 = solid_sample(vol, field, solid_point(vol, p0, dp, tm8, sampler), sampler)
+                ready = True
+        a, taken = composite_four(a, tf, st, cells, s1, s2, s3, s4, end - start, end2 - end, end3 - end2, end4 - end3,
+                                  model, termination)
+        n += taken
+        if a[3] >= termination:
+            done = True
+            break
+        k += 4
+        s1 = n1
+        s2 = n2
+        s3 = n3
+        s4 = n4
+    return a, n, k, done, wc, we, wt, empty

@@ -104,11 +104,11 @@ from ..kernels.constants import INFINITE_DISTANCE, INTERP_TRILINEAR, SKIP_EMPTY_
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_containing, cell_cube_last, cell_index, cell_of,
-                                  cell_walk_direction, cell_walk_exits, cell_walk_step, cell_walk_until)
-from ..kernels.optical_models import composite_post_sample_in, composite_table_sample
+                                  cell_walk_direction, cell_walk_exits, cell_walk_step)
+from ..kernels.optical_models import composite_post_sample_in
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in
 from ..kernels.sampling_interior import ray_interior
-from ..kernels.solid_blocks import composite_four, point_cell_flag, solid_point, solid_sample, solid_samples4
+from ..kernels.solid_blocks import ClampedSampler, InteriorSampler, solid_lookup_run, solid_walk_run
 from .raycast_kernel import RayParams, ray_interval
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -230,8 +230,10 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         Samples taken per pixel.
     """
     ray_first = (wp.tid() + ray_offset) * rays
-    dj = wp.max(vol.row_stride, 1)  # flat-index steps of the interior sampler (sampling.sample_solid's)
-    dk = wp.max(vol.slice_stride, 1)
+    inside = InteriorSampler()  # interior rays' sampler: sampling.sample_solid's flat-index steps
+    inside.dj = wp.max(vol.row_stride, 1)
+    inside.dk = wp.max(vol.slice_stride, 1)
+    clamped = ClampedSampler()
     for ray in range(ray_first, wp.min(ray_first + rays, ray_count)):
         packed = pixels[ray]
         row = packed >> 16
@@ -283,159 +285,27 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                                     0.5 * (float(j_b) * h + float(j_b + 1) * h))
         while j <= j_last and not done:
             if solid and looking:
-                # Coarse steps (each midpoint looks its cell up): full segments in cells that are not empty
-                # in a loop of their own, a block of four looked up and sampled before the first is
-                # composited; the first segment in an empty cell (or a partial one) goes to the general
-                # iteration below, which looks the same cell up and crosses the run. Software-pipelined: the
-                # next block is looked up and sampled before this one is composited (its loads in flight
-                # meanwhile), and used exactly when the loop would take that block whole (the same tests
-                # on the same points). Same segments, same order, same bits
-                ready = bool(False)
-                s1 = float(0.0)
-                s2 = float(0.0)
-                s3 = float(0.0)
-                s4 = float(0.0)
-                while True:
-                    start = float(j) * h
-                    end = float(j + 1) * h
-                    if start < t_in or end > t_out:
-                        break
-                    end2 = float(j + 2) * h
-                    end3 = float(j + 3) * h
-                    end4 = float(j + 4) * h
-                    if not ready:
-                        p1 = solid_point(vol, p0, dp, 0.5 * (start + end), interior)
-                        if point_cell_flag(mc, p1) != wp.uint8(0):
-                            break
-                        if end4 <= t_out:
-                            p2 = solid_point(vol, p0, dp, 0.5 * (end + end2), interior)
-                            p3 = solid_point(vol, p0, dp, 0.5 * (end2 + end3), interior)
-                            p4 = solid_point(vol, p0, dp, 0.5 * (end3 + end4), interior)
-                            if (point_cell_flag(mc, p2) | point_cell_flag(mc, p3) | point_cell_flag(mc, p4)) == wp.uint8(0):
-                                s1, s2, s3, s4 = solid_samples4(vol, field, p1, p2, p3, p4, interior, dj, dk)
-                                ready = True
-                        if not ready:
-                            samples += 1
-                            acc = composite_table_sample(acc, tf, st, cells, solid_sample(vol, field, p1, interior, dj, dk),
-                                                         end - start, model)
-                            if acc[3] >= rp.termination:
-                                done = True
-                                break
-                            j += 1
-                            continue
-                    # Block j is sampled: the next block, where the loop would take it whole, ahead of compositing
-                    ready = False
-                    n1 = float(0.0)
-                    n2 = float(0.0)
-                    n3 = float(0.0)
-                    n4 = float(0.0)
-                    end8 = float(j + 8) * h
-                    if end8 <= t_out:
-                        end5 = float(j + 5) * h
-                        end6 = float(j + 6) * h
-                        end7 = float(j + 7) * h
-                        pa1 = solid_point(vol, p0, dp, 0.5 * (end4 + end5), interior)
-                        pa2 = solid_point(vol, p0, dp, 0.5 * (end5 + end6), interior)
-                        pa3 = solid_point(vol, p0, dp, 0.5 * (end6 + end7), interior)
-                        pa4 = solid_point(vol, p0, dp, 0.5 * (end7 + end8), interior)
-                        if (point_cell_flag(mc, pa1) | point_cell_flag(mc, pa2) | point_cell_flag(mc, pa3)
-                                | point_cell_flag(mc, pa4)) == wp.uint8(0):
-                            n1, n2, n3, n4 = solid_samples4(vol, field, pa1, pa2, pa3, pa4, interior, dj, dk)
-                            ready = True
-                    acc, taken = composite_four(acc, tf, st, cells, s1, s2, s3, s4, end - start, end2 - end, end3 - end2,
-                                                end4 - end3, model, rp.termination)
-                    samples += taken
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    j += 4
-                    s1 = n1
-                    s2 = n2
-                    s3 = n3
-                    s4 = n4
+                # Coarse steps: full segments of solid material in cells that are not empty, four at a time,
+                # software-pipelined (solid_blocks.solid_lookup_run); the first segment in an empty cell (or a
+                # partial one) goes to the general iteration below. Same segments, same order, same bits
+                if interior:
+                    acc, samples, j, done = solid_lookup_run(acc, samples, j, vol, field, mc, tf, st, cells, p0, dp, t_in,
+                                                             t_out, h, model, rp.termination, inside)
+                else:
+                    acc, samples, j, done = solid_lookup_run(acc, samples, j, vol, field, mc, tf, st, cells, p0, dp, t_in,
+                                                             t_out, h, model, rp.termination, clamped)
                 if done or j > j_last:
                     break
             elif solid and not looking and not cell_empty:
-                # The hot loop below (same segments, same order), its sample and compositing specialised,
-                # software-pipelined as the loop above: a block of four is taken whole when the walk on to
-                # its fourth midpoint passes no empty cell (then the second and third midpoints' cells,
-                # passed on the way, are not empty either); the walk goes on to the next block's fourth
-                # midpoint and, if it passes no empty cell (the loop would take that block whole, in the
-                # same walk state), samples that block before this one is composited
-                ready = bool(False)
-                s1 = float(0.0)
-                s2 = float(0.0)
-                s3 = float(0.0)
-                s4 = float(0.0)
-                while True:
-                    start = float(j) * h
-                    end = float(j + 1) * h
-                    if start < t_in or end > t_out:
-                        break
-                    end2 = float(j + 2) * h
-                    end3 = float(j + 3) * h
-                    end4 = float(j + 4) * h
-                    if not ready:
-                        tm = 0.5 * (start + end)
-                        while tm >= t_exit:
-                            c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
-                        if cell_empty:
-                            break
-                        tm4 = 0.5 * (end3 + end4)
-                        c4, exits4, t_exit4, empty4 = cell_walk_until(mc, vol, c, exits, t_exit, step_cell, p0, inv_dp,
-                                                                      tm4)
-                        if end4 <= t_out and not empty4:
-                            c = c4
-                            exits = exits4
-                            t_exit = t_exit4
-                            s1, s2, s3, s4 = solid_samples4(vol, field, solid_point(vol, p0, dp, tm, interior),
-                                                            solid_point(vol, p0, dp, 0.5 * (end + end2), interior),
-                                                            solid_point(vol, p0, dp, 0.5 * (end2 + end3), interior),
-                                                            solid_point(vol, p0, dp, tm4, interior), interior, dj, dk)
-                            ready = True
-                        if not ready:
-                            samples += 1
-                            s1 = solid_sample(vol, field, solid_point(vol, p0, dp, tm, interior), interior, dj, dk)
-                            acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
-                            if acc[3] >= rp.termination:
-                                done = True
-                                break
-                            j += 1
-                            continue
-                    # Block j is sampled: walk on to the next block's fourth midpoint, ahead of compositing
-                    ready = False
-                    n1 = float(0.0)
-                    n2 = float(0.0)
-                    n3 = float(0.0)
-                    n4 = float(0.0)
-                    end8 = float(j + 8) * h
-                    if end8 <= t_out:
-                        end5 = float(j + 5) * h
-                        end6 = float(j + 6) * h
-                        end7 = float(j + 7) * h
-                        tm8 = 0.5 * (end7 + end8)
-                        c8, exits8, t_exit8, empty8 = cell_walk_until(mc, vol, c, exits, t_exit, step_cell, p0, inv_dp,
-                                                                      tm8)
-                        if not empty8:
-                            c = c8
-                            exits = exits8
-                            t_exit = t_exit8
-                            n1, n2, n3, n4 = solid_samples4(vol, field, solid_point(vol, p0, dp, 0.5 * (end4 + end5), interior),
-                                                            solid_point(vol, p0, dp, 0.5 * (end5 + end6), interior),
-                                                            solid_point(vol, p0, dp, 0.5 * (end6 + end7), interior),
-                                                            solid_point(vol, p0, dp, tm8, interior), interior, dj, dk)
-                            ready = True
-                    acc, taken = composite_four(acc, tf, st, cells, s1, s2, s3, s4, end - start, end2 - end, end3 - end2,
-                                                end4 - end3, model, rp.termination)
-                    samples += taken
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    j += 4
-                    s1 = n1
-                    s2 = n2
-                    s3 = n3
-                    s4 = n4
+                # Walking: the same for the walk's cells (solid_blocks.solid_walk_run), the walk state carried on
+                if interior:
+                    acc, samples, j, done, c, exits, t_exit, cell_empty = solid_walk_run(
+                        acc, samples, j, c, exits, t_exit, cell_empty, vol, field, mc, tf, st, cells, p0, dp, inv_dp,
+                        step_cell, t_in, t_out, h, model, rp.termination, inside)
+                else:
+                    acc, samples, j, done, c, exits, t_exit, cell_empty = solid_walk_run(
+                        acc, samples, j, c, exits, t_exit, cell_empty, vol, field, mc, tf, st, cells, p0, dp, inv_dp,
+                        step_cell, t_in, t_out, h, model, rp.termination, clamped)
                 if done or j > j_last:
                     break
             elif not looking and not cell_empty:
