@@ -9,9 +9,10 @@ interior path (clamp-free, software-pipelined solid loops).
   full segment's midpoint (the monotonicity argument of the module docstring), checked in the same
   compiled float32 arithmetic for random rays, grazing ones included: no exception (count 0).
 - The interior path changes nothing: images and ``info["samples"]`` equal those with it switched off
-  (``INTERIOR_PATH``) and those of the general kernel, tolerance 0, walking and looking up, for
-  oblique rays, rays along cell faces and the diagonal, a solid scene and a half-empty one, threads
-  1 and 2.
+  (``INTERIOR_PATH``; both run the pipelined loops of ``kernels.solid_blocks``) and those of the
+  general kernel (one segment at a time) for every scene and camera, tolerance 0, walking and
+  looking up, for oblique rays, rays along cell faces and the diagonal, a solid scene and a
+  half-empty one, threads 1 and 2.
 """
 
 import numpy as np
@@ -166,10 +167,13 @@ def test_interior_path_changes_nothing(voxels, monkeypatch):
                 img = wv.render(vol, tf, cam, threads=threads, **kw)
                 assert np.array_equal(img.rgba, off.rgba), (scene.__name__, voxels, threads)  # tolerance 0
                 assert img.info["samples"] == off.info["samples"], (scene.__name__, voxels, threads)
-    monkeypatch.setattr(raycast, "COMPOSITE_FAST_PATH", False)
-    general = wv.render(vol, tf, cam, threads=1, **kw)
-    assert general.info["kernel"] == "raycast_kernel"
-    assert np.array_equal(general.rgba, img.rgba) and general.info["samples"] == img.info["samples"]
+            # Both samplers run the pipelined solid loops: the general kernel (one segment at a time) is
+            # the reference, tolerance 0
+            monkeypatch.setattr(raycast, "COMPOSITE_FAST_PATH", False)
+            general = wv.render(vol, tf, cam, threads=1, **kw)
+            monkeypatch.setattr(raycast, "COMPOSITE_FAST_PATH", True)
+            assert general.info["kernel"] == "raycast_kernel"
+            assert np.array_equal(general.rgba, img.rgba) and general.info["samples"] == img.info["samples"]
 
 
 def test_early_termination_inside_a_pipelined_block_changes_nothing(monkeypatch):
@@ -183,5 +187,9 @@ def test_early_termination_inside_a_pipelined_block_changes_nothing(monkeypatch)
         off = wv.render(vol, tf, cam, threads=1, step=voxels, macrocell_size=4, early_termination=0.95)
         monkeypatch.setattr(raycast_composite_kernel, "INTERIOR_PATH", True)
         img = wv.render(vol, tf, cam, threads=1, step=voxels, macrocell_size=4, early_termination=0.95)
+        monkeypatch.setattr(raycast, "COMPOSITE_FAST_PATH", False)
+        general = wv.render(vol, tf, cam, threads=1, step=voxels, macrocell_size=4, early_termination=0.95)
+        monkeypatch.setattr(raycast, "COMPOSITE_FAST_PATH", True)
         assert off.alpha.max() >= 0.95  # rays terminate
         assert np.array_equal(img.rgba, off.rgba) and img.info["samples"] == off.info["samples"], voxels
+        assert np.array_equal(general.rgba, off.rgba) and general.info["samples"] == off.info["samples"], voxels

@@ -3,12 +3,15 @@
 
 One sampler for both kinds of ray, chosen at compile time by the sampler argument's type
 (``InteriorSampler`` or ``ClampedSampler``: the loops are generic functions, specialised once per
-type, so neither copy tests the kind per sample): an interior ray (``sampling_interior.ray_interior``) takes the unclamped point
-``sampling_interior.ray_point`` and the clamp-free ``sampling_interior.sample_interior``, any other
-ray ``sampling.index_on_ray`` and ``sampling.sample_solid``; where ``ray_interior`` holds the two
-give the same floats bit for bit (``sampling_interior``'s docstring), so a loop written once over
-these functions gives the same image either way. ``composite_four`` composites a block in order and
-stops at the first segment that reaches the termination opacity, as four single steps would.
+type, so neither copy tests the kind per sample): an interior ray
+(``sampling_interior.ray_interior``) takes the unclamped point ``sampling_interior.ray_point`` and
+the clamp-free ``sampling_interior.sample_interior``, any other ray ``sampling.index_on_ray`` and
+``sampling.sample_solid``; where ``ray_interior`` holds the two give the same floats bit for bit
+(``sampling_interior``'s docstring), so a loop written once over these functions gives the same
+image either way. A first version chose the sampler with a per-ray ``bool`` tested at each point
+and sample: 8-20 % slower than two copies (single thread, 128^3 -> 256^2, 7 rounds).
+``composite_four`` composites a block in order and stops at the first segment that reaches the
+termination opacity, as four single steps would.
 """
 
 from typing import Any

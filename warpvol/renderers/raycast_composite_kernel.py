@@ -164,11 +164,13 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     compile-time element stride, where an array in a struct keeps its stride in memory (a multiply
     per load, eight per trilinear sample).
 
-    A ray whose full segments' midpoints all lie inside the grid (``interior_path``,
-    ``sampling_interior.ray_interior``) takes copies of the two solid loops that sample without
-    clamps (``sampling_interior.sample_interior``) and are software-pipelined: the next block of four
-    is looked up (or walked to) and sampled before the current one is composited, and used exactly
-    when the loop would take that block whole.
+    The two solid loops (walking and looking up) are ``kernels.solid_blocks.solid_walk_run`` and
+    ``solid_lookup_run``, software-pipelined (the next block of four is walked to or looked up and
+    sampled before the current one is composited, and used exactly when the loop would take that
+    block whole) and generic over the sampler: a ray whose full segments' midpoints all lie inside
+    the grid (``interior_path``, ``sampling_interior.ray_interior``) passes ``InteriorSampler``
+    (no clamps, ``sampling_interior.sample_interior``), any other ``ClampedSampler``; each is
+    compiled once per sampler type, so neither copy tests the kind per sample.
 
     Looking up (coarse steps), solid material with a step table has a hot loop too: full segments
     whose midpoints' cells are not empty, four looked up and sampled before the first is composited;
@@ -222,8 +224,8 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         ``(row_first, row_last, col_first, col_last)``: a pixel outside it is a miss, written without
         casting its ray (``renderers.ray_bounds.pixel_rectangle``, which bounds the box's image).
     interior_path : int
-        Nonzero: a ray whose full segments' midpoints all lie inside the grid (``ray_interior``) takes
-        the clamp-free, software-pipelined solid loops (:data:`INTERIOR_PATH`; the same image).
+        Nonzero: a ray whose full segments' midpoints all lie inside the grid (``ray_interior``)
+        samples without clamps in the solid loops (:data:`INTERIOR_PATH`; the same image).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
@@ -289,11 +291,11 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                 # software-pipelined (solid_blocks.solid_lookup_run); the first segment in an empty cell (or a
                 # partial one) goes to the general iteration below. Same segments, same order, same bits
                 if interior:
-                    acc, samples, j, done = solid_lookup_run(acc, samples, j, vol, field, mc, tf, st, cells, p0, dp, t_in,
-                                                             t_out, h, model, rp.termination, inside)
+                    acc, samples, j, done = solid_lookup_run(acc, samples, j, vol, field, mc, tf, st, cells, p0, dp,
+                                                             t_in, t_out, h, model, rp.termination, inside)
                 else:
-                    acc, samples, j, done = solid_lookup_run(acc, samples, j, vol, field, mc, tf, st, cells, p0, dp, t_in,
-                                                             t_out, h, model, rp.termination, clamped)
+                    acc, samples, j, done = solid_lookup_run(acc, samples, j, vol, field, mc, tf, st, cells, p0, dp,
+                                                             t_in, t_out, h, model, rp.termination, clamped)
                 if done or j > j_last:
                     break
             elif solid and not looking and not cell_empty:
@@ -455,8 +457,8 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         out_samples[tid] = samples
 
 
-#: Interior rays take the clamp-free, software-pipelined solid loops (the kernel's ``interior_path``;
-#: tests switch it off to compare: the same images and samples).
+#: Interior rays sample without clamps in the solid loops (the kernel's ``interior_path``; tests
+#: switch it off to compare: the same images and samples).
 INTERIOR_PATH = True
 
 #: Rays each ``raycast_composite_kernel`` thread casts on the CPU (a divisor of ``raycast.RAY_BLOCK``,
