@@ -95,6 +95,21 @@ runs, old -> new, median (per-round spread of new): bench 0.876 -> 0.856 (0.74-1
 0.742 (0.61-0.92); zero_min 0.808 -> 0.782 (0.71-0.80) and 0.774 -> 0.620 (0.59-1.19); step 4 /
 step 1 0.407 -> 0.369 (0.35-0.40) and 0.389 -> 0.353 (0.27-0.40). New / old in the same rounds:
 step 1 0.977 and 0.883, step 4 0.885 and 0.800, zero_min 0.968 and 0.801.
+
+Session 11, second round, bit for bit: the interior loops had been copies of the solid loops (about
+200 lines). Now each solid loop is written once, as a generic function of ``kernels.solid_blocks``
+(``solid_walk_run``, ``solid_lookup_run``) whose sampler argument's type (``InteriorSampler``,
+``ClampedSampler``) picks the point and the sample; the kernel calls it with either, so Warp
+compiles two specialisations and neither tests the kind per sample (a per-ray ``bool`` tested at each
+point was 8-20 % slower, 128^3 -> 256^2). Rays that are not interior are now software-pipelined
+too. Single thread, 256^3 -> 512^2, the session-10 kernel, the first round's and this one in one
+process, rotating order, 5 rounds, two runs (load 4-8), median per-round ratio (spread), this
+round / session 10: step 1 0.834 (0.71-0.96) and 0.887 (0.77-0.94), step 4 1.026 (0.64-1.15) and
+1.036 (0.91-1.13), zero_min 0.839 (0.67-1.03) and 0.918 (0.85-1.09); this round / the first:
+0.943 and 0.936, 0.982 and 0.990, 0.971 and 0.960 (min 629 and 864 ms at step 1, 46.5 and 63.8 ns
+a sample). Also tried: one loop for both marches (the walk's state in a struct, the cell test an
+overload per march type): the same bits, but 1.022 / 1.017 / 1.079 the time of the two loops
+(single thread, 256^3, 5 rounds, in one process); not kept.
 """
 
 import warp as wp
