@@ -109,7 +109,11 @@ round / session 10: step 1 0.834 (0.71-0.96) and 0.887 (0.77-0.94), step 4 1.026
 0.943 and 0.936, 0.982 and 0.990, 0.971 and 0.960 (min 629 and 864 ms at step 1, 46.5 and 63.8 ns
 a sample). Also tried: one loop for both marches (the walk's state in a struct, the cell test an
 overload per march type): the same bits, but 1.022 / 1.017 / 1.079 the time of the two loops
-(single thread, 256^3, 5 rounds, in one process); not kept.
+(single thread, 256^3, 5 rounds, in one process); not kept. The issue's rows, VTK interleaved in
+one process (2 threads, 5 rounds, 256^3 -> 512^2, load 4-8), two runs, session 10 / first round /
+this round, median: bench 0.966 / 0.820 / 0.774 and 0.816 / 0.733 / 0.735; zero_min 1.023 / 0.747 /
+0.863 and 0.850 / 0.763 / 0.735; step 4 / step 1 0.354 / 0.354 / 0.375 and 0.353 / 0.322 / 0.336
+(per-round spreads of this round's rows 0.29-1.76 and 0.28-1.25: two threads on the shared machine).
 """
 
 import warp as wp
