@@ -55,6 +55,65 @@ rounds, 256^3 -> 512^2, thread CPU time, load 9-11, the same images and samples)
   (0.85-1.20);
 - step 4: 298 -> 271 ms, 0.87 (0.82-1.13);
 - zero_min: 667 -> 616 ms, 0.92 (0.87-1.03).
+
+Session 11, bit for bit and the same samples: interior rays. A ray whose first and last full
+segments' midpoints lie inside the grid (``sampling_interior.ray_interior``, once per ray) has every
+full segment's midpoint inside (the computed point is monotone in ``t``), so its two solid loops
+(walking and looking up) sample with ``sampling_interior.sample_interior``: no clamps of the point,
+the corner or the index. Alone that bought nothing measurable (single thread, 128^3 -> 256^2, 7
+rounds: median per-round ratio 1.00 at step 1, 1.00 at step 4): a sample is bound by its dependent
+chain (point, corner, eight loads, seven blends, the table index, the table load, the composite),
+not by its instruction count. Removing the flat index's ``max(., 0)`` as well made it 5 % slower:
+Warp wraps a negative array index (``if (i < 0) i += n``), and only that ``max`` lets the compiler
+drop the wrap's compare and select from each of the eight loads. What helps is software
+pipelining: in both interior loops a block of four full segments is looked up (or walked to) and
+sampled one block ahead, before the block before it is composited, so its loads are in flight
+while the compositing chain runs; the block is used exactly when the loop would take it whole (the
+same tests on the same points, the walk's same states), else the loop goes on as before. How the
+time splits (``perf record -e cpu-clock`` on the JIT code, the module's ``.o`` in the kernel cache
+at the mapping's page base): the hottest instructions follow the step table's load and the field's
+loads, each at the end of a dependent chain. Step 4 against step 1: a frame whose cells are all
+empty (the bench field, a TF of opacity 0) costs 43 ms at 256^3 -> 512^2 (single thread, min of 5;
+5 ms of it per frame, about 145 ns a pixel for the rays). Net of it a sample costs about 61 ns at
+step 4 and 54 ns at step 1 (frames of 250 and 781 ms); so the ~80 ns a sample at step 4 is mostly
+per-ray work (17 % of the frame, 6 % at step 1), not cache misses: at step 4 a sample cost 83 ns
+at 64^3 (in L2) and 90 ns at 256^3, -> 512^2 (process CPU time, one run each, load 1).
+
+Against the session-10 kernel in one process (its source loaded beside this one, alternating per
+round, single thread, thread CPU time, load 5-6; the same images and samples):
+
+- 256^3 -> 512^2, two runs: bench step 1 median per-round ratio 0.973 (0.76-1.10) and 0.886
+  (0.72-1.13), min 748 -> 729 and 830 -> 765 ms (55.2 -> 53.8, 61.3 -> 56.5 ns a sample); step 4
+  0.953 (0.925-0.961), 277 -> 264 ms (81.3 -> 77.5 ns); zero_min 1.011 (0.84-1.16) and 0.958
+  (0.80-1.14), 681 -> 714 and 762 -> 702 ms;
+- 128^3 -> 256^2 (9 rounds): step 1 0.917 (0.76-1.23), 118 -> 92 ms; step 4 0.950 (0.76-1.01),
+  48.8 -> 44.7 ms; zero_min 0.913 (0.77-1.21), 93.9 -> 79.3 ms.
+
+The issue's rows, VTK interleaved in one process (``target_rows``' ``_interleaved``, 2 threads, 5
+rounds, 256^3 -> 512^2, both kernels in the process; load 8-10, where VTK took 4 s, not 0.5), two
+runs, old -> new, median (per-round spread of new): bench 0.876 -> 0.856 (0.74-1.08) and 0.840 ->
+0.742 (0.61-0.92); zero_min 0.808 -> 0.782 (0.71-0.80) and 0.774 -> 0.620 (0.59-1.19); step 4 /
+step 1 0.407 -> 0.369 (0.35-0.40) and 0.389 -> 0.353 (0.27-0.40). New / old in the same rounds:
+step 1 0.977 and 0.883, step 4 0.885 and 0.800, zero_min 0.968 and 0.801.
+
+Session 11, second round, bit for bit: the interior loops had been copies of the solid loops (about
+200 lines). Now each solid loop is written once, as a generic function of ``kernels.solid_blocks``
+(``solid_walk_run``, ``solid_lookup_run``) whose sampler argument's type (``InteriorSampler``,
+``ClampedSampler``) picks the point and the sample; the kernel calls it with either, so Warp
+compiles two specialisations and neither tests the kind per sample (a per-ray ``bool`` tested at each
+point was 8-20 % slower, 128^3 -> 256^2). Rays that are not interior are now software-pipelined
+too. Single thread, 256^3 -> 512^2, the session-10 kernel, the first round's and this one in one
+process, rotating order, 5 rounds, two runs (load 4-8), median per-round ratio (spread), this
+round / session 10: step 1 0.834 (0.71-0.96) and 0.887 (0.77-0.94), step 4 1.026 (0.64-1.15) and
+1.036 (0.91-1.13), zero_min 0.839 (0.67-1.03) and 0.918 (0.85-1.09); this round / the first:
+0.943 and 0.936, 0.982 and 0.990, 0.971 and 0.960 (min 629 and 864 ms at step 1, 46.5 and 63.8 ns
+a sample). Also tried: one loop for both marches (the walk's state in a struct, the cell test an
+overload per march type): the same bits, but 1.022 / 1.017 / 1.079 the time of the two loops
+(single thread, 256^3, 5 rounds, in one process); not kept. The issue's rows, VTK interleaved in
+one process (2 threads, 5 rounds, 256^3 -> 512^2, load 4-8), two runs, session 10 / first round /
+this round, median: bench 0.966 / 0.820 / 0.774 and 0.816 / 0.733 / 0.735; zero_min 1.023 / 0.747 /
+0.863 and 0.850 / 0.763 / 0.735; step 4 / step 1 0.354 / 0.354 / 0.375 and 0.353 / 0.322 / 0.336
+(per-round spreads of this round's rows 0.29-1.76 and 0.28-1.25: two threads on the shared machine).
 """
 
 import warp as wp
@@ -65,8 +124,10 @@ from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_containing, cell_cube_last, cell_index, cell_of,
                                   cell_walk_direction, cell_walk_exits, cell_walk_step)
-from ..kernels.optical_models import composite_post_sample_in, composite_table_sample
-from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in, sample_solid
+from ..kernels.optical_models import composite_post_sample_in
+from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in
+from ..kernels.sampling_interior import ray_interior
+from ..kernels.solid_blocks import ClampedSampler, InteriorSampler, solid_lookup_run, solid_walk_run
 from .raycast_kernel import RayParams, ray_interval
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -78,7 +139,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, pixels: wp.array(dtype=int),
                              lookup: int, field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4),
                              distance: wp.array(dtype=wp.uint8), jump: int, rays: int, ray_count: int,
-                             bounds: wp.vec4i,
+                             bounds: wp.vec4i, interior_path: int,
                              out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
@@ -121,6 +182,14 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     (``field``, ``cells``): Warp specialises a launch with contiguous array arguments to a
     compile-time element stride, where an array in a struct keeps its stride in memory (a multiply
     per load, eight per trilinear sample).
+
+    The two solid loops (walking and looking up) are ``kernels.solid_blocks.solid_walk_run`` and
+    ``solid_lookup_run``, software-pipelined (the next block of four is walked to or looked up and
+    sampled before the current one is composited, and used exactly when the loop would take that
+    block whole) and generic over the sampler: a ray whose full segments' midpoints all lie inside
+    the grid (``interior_path``, ``sampling_interior.ray_interior``) passes ``InteriorSampler``
+    (no clamps, ``sampling_interior.sample_interior``), any other ``ClampedSampler``; each is
+    compiled once per sampler type, so neither copy tests the kind per sample.
 
     Looking up (coarse steps), solid material with a step table has a hot loop too: full segments
     whose midpoints' cells are not empty, four looked up and sampled before the first is composited;
@@ -173,12 +242,19 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     bounds : wp.vec4i
         ``(row_first, row_last, col_first, col_last)``: a pixel outside it is a miss, written without
         casting its ray (``renderers.ray_bounds.pixel_rectangle``, which bounds the box's image).
+    interior_path : int
+        Nonzero: a ray whose full segments' midpoints all lie inside the grid (``ray_interior``)
+        samples without clamps in the solid loops (:data:`INTERIOR_PATH`; the same image).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
         Samples taken per pixel.
     """
     ray_first = (wp.tid() + ray_offset) * rays
+    inside = InteriorSampler()  # interior rays' sampler: sampling.sample_solid's flat-index steps
+    inside.dj = wp.max(vol.row_stride, 1)
+    inside.dk = wp.max(vol.slice_stride, 1)
+    clamped = ClampedSampler()
     for ray in range(ray_first, wp.min(ray_first + rays, ray_count)):
         packed = pixels[ray]
         row = packed >> 16
@@ -220,126 +296,37 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         done = bool(False)
         # Solid material, trilinear, a step table: the hot loop without the per-sample tests of m and the table
         solid = vol.has_invalid == 0 and rp.interpolation == INTERP_TRILINEAR and st.size > 0
+        # Interior: every full segment's midpoint (j_a ... j_b) inside the grid, so the solid loops may
+        # sample without clamps (sampling_interior.ray_interior; the same bits)
+        j_a = j + int(float(j) * h < t_in)
+        j_b = j_last - int(float(j_last + 1) * h > t_out)
+        interior = solid and interior_path != 0 and j_a <= j_b
+        if interior:
+            interior = ray_interior(vol, p0, dp, 0.5 * (float(j_a) * h + float(j_a + 1) * h),
+                                    0.5 * (float(j_b) * h + float(j_b + 1) * h))
         while j <= j_last and not done:
             if solid and looking:
-                # Coarse steps (each midpoint looks its cell up): full segments in cells that are not empty
-                # in a loop of their own, four looked up and sampled before the first is composited; the
-                # first segment in an empty cell (or a partial one) goes to the general iteration below,
-                # which looks the same cell up and crosses the run. Same segments, same order, same bits
-                while True:
-                    start = float(j) * h
-                    end = float(j + 1) * h
-                    if start < t_in or end > t_out:
-                        break
-                    p1 = index_on_ray(vol, p0, dp, 0.5 * (start + end))
-                    if mc.empty_flat[cell_index(mc, cell_containing(mc, p1))] != wp.uint8(0):
-                        break
-                    end2 = float(j + 2) * h
-                    end3 = float(j + 3) * h
-                    end4 = float(j + 4) * h
-                    if end4 <= t_out:
-                        p2 = index_on_ray(vol, p0, dp, 0.5 * (end + end2))
-                        p3 = index_on_ray(vol, p0, dp, 0.5 * (end2 + end3))
-                        p4 = index_on_ray(vol, p0, dp, 0.5 * (end3 + end4))
-                        e2 = mc.empty_flat[cell_index(mc, cell_containing(mc, p2))]
-                        e3 = mc.empty_flat[cell_index(mc, cell_containing(mc, p3))]
-                        e4 = mc.empty_flat[cell_index(mc, cell_containing(mc, p4))]
-                        if (e2 | e3 | e4) == wp.uint8(0):
-                            s1 = sample_solid(vol, field, p1)
-                            s2 = sample_solid(vol, field, p2)
-                            s3 = sample_solid(vol, field, p3)
-                            s4 = sample_solid(vol, field, p4)
-                            samples += 1
-                            acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
-                            if acc[3] >= rp.termination:
-                                done = True
-                                break
-                            samples += 1
-                            acc = composite_table_sample(acc, tf, st, cells, s2, end2 - end, model)
-                            if acc[3] >= rp.termination:
-                                done = True
-                                break
-                            samples += 1
-                            acc = composite_table_sample(acc, tf, st, cells, s3, end3 - end2, model)
-                            if acc[3] >= rp.termination:
-                                done = True
-                                break
-                            samples += 1
-                            acc = composite_table_sample(acc, tf, st, cells, s4, end4 - end3, model)
-                            if acc[3] >= rp.termination:
-                                done = True
-                                break
-                            j += 4
-                            continue
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, sample_solid(vol, field, p1), end - start, model)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    j += 1
+                # Coarse steps: full segments of solid material in cells that are not empty, four at a time,
+                # software-pipelined (solid_blocks.solid_lookup_run); the first segment in an empty cell (or a
+                # partial one) goes to the general iteration below. Same segments, same order, same bits
+                if interior:
+                    acc, samples, j, done = solid_lookup_run(acc, samples, j, vol, field, mc, tf, st, cells, p0, dp,
+                                                             t_in, t_out, h, model, rp.termination, inside)
+                else:
+                    acc, samples, j, done = solid_lookup_run(acc, samples, j, vol, field, mc, tf, st, cells, p0, dp,
+                                                             t_in, t_out, h, model, rp.termination, clamped)
                 if done or j > j_last:
                     break
             elif solid and not looking and not cell_empty:
-                # The hot loop below (same segments, same order), its sample and compositing specialised
-                while True:
-                    start = float(j) * h
-                    end = float(j + 1) * h
-                    if start < t_in or end > t_out:
-                        break
-                    tm = 0.5 * (start + end)
-                    while tm >= t_exit:
-                        c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
-                    if cell_empty:
-                        break
-                    end2 = float(j + 2) * h
-                    end3 = float(j + 3) * h
-                    end4 = float(j + 4) * h
-                    tm4 = 0.5 * (end3 + end4)
-                    # Walk on to the fourth midpoint's cell: if no cell on the way is empty, the second and
-                    # third midpoints' cells (passed on the way) are not either, and all four are composited
-                    c4 = c
-                    exits4 = exits
-                    t_exit4 = t_exit
-                    empty4 = bool(False)
-                    while tm4 >= t_exit4 and not empty4:
-                        c4, exits4, t_exit4, empty4 = cell_walk_step(mc, vol, c4, exits4, step_cell, p0, inv_dp)
-                    if end4 <= t_out and not empty4:
-                        c = c4
-                        exits = exits4
-                        t_exit = t_exit4
-                        s1 = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm))
-                        s2 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end + end2)))
-                        s3 = sample_solid(vol, field, index_on_ray(vol, p0, dp, 0.5 * (end2 + end3)))
-                        s4 = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm4))
-                        samples += 1
-                        acc = composite_table_sample(acc, tf, st, cells, s1, end - start, model)
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        samples += 1
-                        acc = composite_table_sample(acc, tf, st, cells, s2, end2 - end, model)
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        samples += 1
-                        acc = composite_table_sample(acc, tf, st, cells, s3, end3 - end2, model)
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        samples += 1
-                        acc = composite_table_sample(acc, tf, st, cells, s4, end4 - end3, model)
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        j += 4
-                        continue
-                    samples += 1
-                    acc = composite_table_sample(acc, tf, st, cells, sample_solid(vol, field, index_on_ray(vol, p0, dp, tm)),
-                                                 end - start, model)
-                    if acc[3] >= rp.termination:
-                        done = True
-                        break
-                    j += 1
+                # Walking: the same for the walk's cells (solid_blocks.solid_walk_run), the walk state carried on
+                if interior:
+                    acc, samples, j, done, c, exits, t_exit, cell_empty = solid_walk_run(
+                        acc, samples, j, c, exits, t_exit, cell_empty, vol, field, mc, tf, st, cells, p0, dp, inv_dp,
+                        step_cell, t_in, t_out, h, model, rp.termination, inside)
+                else:
+                    acc, samples, j, done, c, exits, t_exit, cell_empty = solid_walk_run(
+                        acc, samples, j, c, exits, t_exit, cell_empty, vol, field, mc, tf, st, cells, p0, dp, inv_dp,
+                        step_cell, t_in, t_out, h, model, rp.termination, clamped)
                 if done or j > j_last:
                     break
             elif not looking and not cell_empty:
@@ -488,6 +475,10 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         out_rgba[tid] = acc
         out_samples[tid] = samples
 
+
+#: Interior rays sample without clamps in the solid loops (the kernel's ``interior_path``; tests
+#: switch it off to compare: the same images and samples).
+INTERIOR_PATH = True
 
 #: Rays each ``raycast_composite_kernel`` thread casts on the CPU (a divisor of ``raycast.RAY_BLOCK``,
 #: so a tile of whole bands is whole threads).
