@@ -42,6 +42,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import _device, _parallel
+from ..kernels import constants
 from ..scene.transfer import TransferFunction
 from . import gradient_tf
 from . import scene_params
@@ -211,6 +212,7 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     Gradients
     """
     from . import raycast_adjoint_kernel as _k
+    from . import raycast_adjoint_solid_kernel as _solid
 
     wp = _device.warp()
     device, threads = "cpu", opt["threads"]
@@ -234,13 +236,19 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     vol_parts = [np.zeros(vol.data.size if volume else 1, dtype=np.float32) for _ in range(count)]
     parts = [(wp.zeros(n_tf, dtype=wp.vec4, device=device), wp.zeros(n_tf, dtype=float, device=device),
               wp.array(g, dtype=float, device=device, copy=False)) for g in vol_parts]
-    _device.load_module(_k.raycast_adjoint_kernel.module, device)
+    # Unshaded, trilinear, no invalid voxel: the kernel without those branches (the same bits)
+    solid = ((sp.enabled == 0 or rp.model == constants.MODEL_ABSORPTION)
+             and rp.interpolation == constants.INTERP_TRILINEAR
+             and vp.has_invalid == 0)
+    kernel = _solid.raycast_adjoint_solid_kernel if solid else _k.raycast_adjoint_kernel
+    _device.load_module(kernel.module, device)
 
     def run(b):  # one launch casts buffer b's bands in turn (a CPU launch runs its threads in order)
         g_tf, g_pos, g_vol = parts[b]
-        wp.launch(_k.raycast_adjoint_kernel, dim=sum(min(tile, H * W - off) for off in offsets[b::count]),
-                  inputs=[cp, vp, tfp, sp, rp, b, count, H, block, vp.field_flat, image, w, camera_grad, int(volume),
-                          g_tf, g_pos, g_vol, g_origin, g_dir, g_light], device=device)
+        head = [cp, vp, tfp, rp] if solid else [cp, vp, tfp, sp, rp]
+        wp.launch(kernel, dim=sum(min(tile, H * W - off) for off in offsets[b::count]),
+                  inputs=head + [b, count, H, block, vp.field_flat, image, w, camera_grad, int(volume),
+                                 g_tf, g_pos, g_vol, g_origin, g_dir, g_light], device=device)
 
     if threads <= 1 or count == 1:
         for b in range(count):
