@@ -240,15 +240,18 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     solid = ((sp.enabled == 0 or rp.model == constants.MODEL_ABSORPTION)
              and rp.interpolation == constants.INTERP_TRILINEAR
              and vp.has_invalid == 0)
-    kernel = _solid.raycast_adjoint_solid_kernel if solid else _k.raycast_adjoint_kernel
+    # ... and of that, the TF's gradients alone (no voxel or camera terms)
+    tf_only = solid and not camera_grad and not volume
+    kernel = (_solid.raycast_adjoint_tf_kernel if tf_only else _solid.raycast_adjoint_solid_kernel if solid
+              else _k.raycast_adjoint_kernel)
     _device.load_module(kernel.module, device)
 
     def run(b):  # one launch casts buffer b's bands in turn (a CPU launch runs its threads in order)
         g_tf, g_pos, g_vol = parts[b]
         head = [cp, vp, tfp, rp] if solid else [cp, vp, tfp, sp, rp]
+        tail = [g_tf, g_pos] if tf_only else [camera_grad, int(volume), g_tf, g_pos, g_vol, g_origin, g_dir, g_light]
         wp.launch(kernel, dim=sum(min(tile, H * W - off) for off in offsets[b::count]),
-                  inputs=head + [b, count, H, block, vp.field_flat, image, w, camera_grad, int(volume),
-                                 g_tf, g_pos, g_vol, g_origin, g_dir, g_light], device=device)
+                  inputs=head + [b, count, H, block, vp.field_flat, image, w] + tail, device=device)
 
     if threads <= 1 or count == 1:
         for b in range(count):

@@ -210,3 +210,111 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
             g_d = (g_d - d * wp.dot(d, g_d)) / wp.length(big_d)
         g_origin[tid] = g_o
         g_dir[tid] = g_d
+
+
+@wp.kernel
+def raycast_adjoint_tf_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, rp: RayParams, band_first: int,
+                              band_stride: int, row_count: int, block: int, field: wp.array(dtype=float),
+                              image: wp.array(dtype=wp.vec4), weights: wp.array(dtype=wp.vec4),
+                              g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float)):
+    """``raycast_adjoint_solid_kernel`` for the TF's gradients alone (``img.backward(w, camera=False,
+    volume=False)``, what a TF fit needs): the same march and TF scatter, no voxel or camera terms.
+
+    Parameters
+    ----------
+    cam, vol, tf, rp : CameraParams, VolumeParams, TFParams, RayParams
+        As for ``raycast_adjoint_solid_kernel``.
+    band_first, band_stride, row_count, block : int
+        The launch's bands of ``block`` rows.
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    image, weights : wp.array(dtype=wp.vec4)
+        The forward pass's pixels and ``dL/d rgba``.
+    g_tf, g_pos : wp.array
+        The launch's partial TF gradients (added to).
+    """
+    band_rays = block * cam.width
+    k = wp.tid() // band_rays
+    pixel = pixel_in_blocks((band_first + band_stride * k) * band_rays + wp.tid() - k * band_rays, 0, row_count,
+                            cam.width, block)
+    row = pixel[0]
+    col = pixel[1]
+    tid = row * cam.width + col
+    o0, d = camera_ray(cam, row, col)
+    o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, row, col)
+    if t_out <= t_in:
+        return
+    w = weights[tid]
+    if w[0] == 0.0 and w[1] == 0.0 and w[2] == 0.0 and w[3] == 0.0:
+        return
+    w_rgb = wp.vec3(w[0], w[1], w[2])
+    h = rp.step
+    j_first = int(wp.floor(t_in / h))
+    j_last = int(wp.ceil(t_out / h)) - 1
+    model = rp.model
+    inv_u = tf.inv_unit_distance
+    clear_slope = extinction_derivative(0.0, inv_u)
+
+    final = image[tid]
+    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    behind = wp.dot(w, final - acc)
+    t_front = float(1.0)
+    c_k = int(-1)
+    c_lo = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    c_hi = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    c_plo = float(0.0)
+    c_phi = float(0.0)
+    j = j_first
+    tm_next = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
+    s_next = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm_next))
+    while j <= j_last:
+        a = wp.max(float(j) * h, t_in)
+        e = wp.min(float(j + 1) * h, t_out)
+        length = e - a
+        s = s_next
+        if j < j_last:
+            tm_next = 0.5 * (wp.max(float(j + 1) * h, t_in) + wp.min(float(j + 2) * h, t_out))
+            s_next = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm_next))
+        if length > 0.0:
+            seg = int(0)
+            if s >= tf.lo and s <= tf.hi:
+                seg = tf_segment(tf, s)
+            rgba = tf_value(tf, s, seg)
+            color = wp.vec3(rgba[0], rgba[1], rgba[2])
+            if model == MODEL_ABSORPTION:
+                color = wp.vec3(0.0, 0.0, 0.0)
+            if rgba[3] == 0.0 and (s < tf.lo or s > tf.hi or tf.slopes[seg][3] == 0.0):
+                g_clear = wp.dot(w_rgb, color)
+                if model != MODEL_EMISSION:
+                    g_clear = t_front * (g_clear + w[3]) - behind
+                g_clear = g_clear * length * clear_slope
+                g_clear, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
+                    tf, s, seg, wp.vec4(0.0, 0.0, 0.0, g_clear), c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+                j += 1
+                continue
+            kappa = extinction(rgba[3], inv_u)
+            tau = kappa * length
+            g_c = wp.vec3(0.0, 0.0, 0.0)
+            g_tau = float(0.0)
+            alpha = opacity(tau)
+            if model == MODEL_EMISSION:
+                g_c = w_rgb * tau
+                g_tau = wp.dot(w_rgb, color)
+            else:
+                t_before = t_front
+                if tau != 0.0:
+                    t_front = t_front * (1.0 - alpha)
+                t_after = t_front
+                if rgba[3] > 0.0:
+                    acc = composite_model(acc, color, alpha, model, 1)
+                if model != MODEL_ABSORPTION:
+                    g_c = w_rgb * (t_before * alpha)
+                behind = wp.dot(w, final - acc)
+                g_tau = t_after * (wp.dot(w_rgb, color) + w[3]) - behind
+            g_a = g_tau * length * extinction_derivative(rgba[3], inv_u)
+            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
+                tf, s, seg, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+        if acc[3] >= rp.termination:
+            break
+        j += 1
+    tf_flush(c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
