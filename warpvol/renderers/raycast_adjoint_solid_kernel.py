@@ -10,9 +10,11 @@ sees is the general kernel's with those branches gone, and its gradients are the
 What the case allows, each exact:
 
 - ``m = 1`` exactly, so every product with ``m`` is dropped (``x * 1 = x`` in IEEE arithmetic) and a
-  sample is one read of its cell's eight corners (``sampling.sample_solid``; with the camera's
-  gradient ``sample_derivative.sample_solid_derivative``, the value and ``ds/dp`` from one load),
-  read a segment ahead as in the general kernel;
+  sample is one read of its cell's eight corners (``sampling.sample_solid``), read a segment ahead
+  as in the general kernel;
+- ``ds/dp`` (the camera's gradient) only where it is used, at a sample that is not transparent
+  (``sample_derivative.sample_solid_derivative`` on the corners read a segment before, in cache),
+  not at every sample as the general kernel's read-ahead does;
 - ``dL/d opacity`` of a transparent sample (TF opacity 0 and, inside the TF's range, a flat
   opacity) is ``(T (w_rgb . c + w_a) - w . (C_final - acc)) l dkappa/da(0)``; in a run of such
   samples ``T`` and ``acc`` do not change, so ``w . (C_final - acc)`` (the same expression, the same
@@ -107,31 +109,18 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
     j = j_first
     tm_next = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
     p_next = index_on_ray(vol, p0, dp, tm_next)
-    s_next = float(0.0)
-    ds_next = wp.vec3(0.0, 0.0, 0.0)
-    if camera_grad != 0:
-        q_next = sample_solid_derivative(vol, field, p_next)
-        s_next = q_next[0]
-        ds_next = wp.vec3(q_next[1], q_next[2], q_next[3])
-    else:
-        s_next = sample_solid(vol, field, p_next)
+    s_next = sample_solid(vol, field, p_next)
     while j <= j_last:
         a = wp.max(float(j) * h, t_in)
         e = wp.min(float(j + 1) * h, t_out)
         length = e - a
         s = s_next
-        ds = ds_next
         tm = tm_next
         p = p_next
         if j < j_last:
             tm_next = 0.5 * (wp.max(float(j + 1) * h, t_in) + wp.min(float(j + 2) * h, t_out))
             p_next = index_on_ray(vol, p0, dp, tm_next)
-            if camera_grad != 0:
-                q_next = sample_solid_derivative(vol, field, p_next)
-                s_next = q_next[0]
-                ds_next = wp.vec3(q_next[1], q_next[2], q_next[3])
-            else:
-                s_next = sample_solid(vol, field, p_next)
+            s_next = sample_solid(vol, field, p_next)
         if length > 0.0:
             seg = int(0)
             if s >= tf.lo and s <= tf.hi:
@@ -171,6 +160,10 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
             g_a = g_tau * length * extinction_derivative(rgba[3], inv_u)
             g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
                 tf, s, seg, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+            ds = wp.vec3(0.0, 0.0, 0.0)
+            if camera_grad != 0:  # ds/dp where it is used (the eight corners again, loaded a segment ago)
+                sd = sample_solid_derivative(vol, field, p)
+                ds = wp.vec3(sd[1], sd[2], sd[3])
             if volume_grad != 0 and g_s != 0.0:
                 voxel_adjoint(vol, field, p, INTERP_TRILINEAR, g_s, 0.0, s, 1.0, 0, 1, g_vol)
             if camera_grad != 0:
