@@ -264,6 +264,47 @@ def test_backward_without_volume_or_camera_is_bit_identical(options):
         wv.render(vol, tf, cam, requires_grad=True).backward(weights, volume="no")
 
 
+@pytest.mark.parametrize("options, parallel", [(dict(), False), (dict(model="absorption", early_termination=0.9), True),
+                                               (dict(model="emission", early_termination=None), False)])
+def test_solid_kernels_equal_the_general_kernel(monkeypatch, options, parallel):
+    """``raycast_adjoint_solid_kernel`` and ``raycast_adjoint_tf_kernel`` (unshaded, trilinear, no NaN)
+    against the general ``raycast_adjoint_kernel`` at tolerance 0: the same formulas in the same
+    order (products with ``m = 1`` dropped, which IEEE keeps exact), every flag pair, threads 1 and 2;
+    an eye inside the volume covers a ray starting at ``t_in = 0``."""
+    from warpvol.renderers import raycast_adjoint, raycast_adjoint_kernel, raycast_adjoint_solid_kernel as solid
+    from warpvol.renderers import scene_params
+
+    data, points, spacing, origin = _scene()
+    vol = wv.Volume(data, spacing=spacing, origin=origin)
+    tf = wv.TransferFunction(points)
+    weights = np.random.default_rng(3).standard_normal((20, 24, 4))
+    for cam in (wv.Camera.orbit(vol, azimuth=20, elevation=40, width=24, height=20, parallel_projection=parallel),
+                wv.Camera(position=(5.0, 2.0, 4.0), focal_point=(9.0, 6.0, 8.0), width=24, height=20)):
+        def grads(threads, **flags):
+            return wv.render(vol, tf, cam, requires_grad=True, threads=threads, **options).backward(weights, **flags)
+
+        flag_sets = (dict(), dict(volume=False), dict(camera=False), dict(camera=False, volume=False))
+        fast = [(grads(1, **f), grads(2, **f)) for f in flag_sets]
+        monkeypatch.setattr(raycast_adjoint, "SOLID_KERNELS", False)
+        general = [grads(2, **f) for f in flag_sets]
+        monkeypatch.setattr(raycast_adjoint, "SOLID_KERNELS", True)
+        for (one, two), ref in zip(fast, general):
+            for a, b, c in zip(one, two, ref):
+                assert (a is None and c is None) or (np.array_equal(a, c) and np.array_equal(b, c))
+        assert np.abs(general[0].volume).max() > 0 and np.abs(general[0].camera).max() > 0
+    import warp as wp
+    from warpvol.kernels import constants
+
+    sp = scene_params.shading_params(wp, None, cam, vol)
+    vp = scene_params.volume_params(wp, vol, "cpu")
+    rp = raycast_adjoint_kernel.RayParams()
+    rp.interpolation, rp.model = constants.INTERP_TRILINEAR, constants.MODEL_EMISSION_ABSORPTION
+    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, 1, True) is solid.raycast_adjoint_solid_kernel
+    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, 0, False) is solid.raycast_adjoint_tf_kernel
+    rp.interpolation = constants.INTERP_NEAREST
+    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, 0, False) is raycast_adjoint_kernel.raycast_adjoint_kernel
+
+
 def test_requires_grad_changes_nothing_else():
     data, points, spacing, origin = _scene()
     vol = wv.Volume(data, spacing=spacing, origin=origin)

@@ -56,6 +56,8 @@ PARTIALS = 4
 PARTIAL_BYTES = 192 * 2**20
 #: Voxels per band of the volume partials' reduction (bands run on the thread pool).
 REDUCE_BAND = 2**20
+#: The specialised kernels (:func:`adjoint_kernel`) where they apply; False: the general one always.
+SOLID_KERNELS = True
 SUPPORTED = ("models " + ", ".join(MODELS) + "; classification='post'; interpolation 'trilinear' or 'nearest' "
              "of a scalar volume; shading None or wv.Phong (gradient 'central' or 'forward'); no clip_planes, "
              "crop, geometry or jitter; device='cpu'; a TransferFunction without gradient terms; "
@@ -236,14 +238,8 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     vol_parts = [np.zeros(vol.data.size if volume else 1, dtype=np.float32) for _ in range(count)]
     parts = [(wp.zeros(n_tf, dtype=wp.vec4, device=device), wp.zeros(n_tf, dtype=float, device=device),
               wp.array(g, dtype=float, device=device, copy=False)) for g in vol_parts]
-    # Unshaded, trilinear, no invalid voxel: the kernel without those branches (the same bits)
-    solid = ((sp.enabled == 0 or rp.model == constants.MODEL_ABSORPTION)
-             and rp.interpolation == constants.INTERP_TRILINEAR
-             and vp.has_invalid == 0)
-    # ... and of that, the TF's gradients alone (no voxel or camera terms)
-    tf_only = solid and not camera_grad and not volume
-    kernel = (_solid.raycast_adjoint_tf_kernel if tf_only else _solid.raycast_adjoint_solid_kernel if solid
-              else _k.raycast_adjoint_kernel)
+    kernel = adjoint_kernel(sp, rp, vp, camera_grad, volume)
+    solid, tf_only = kernel is not _k.raycast_adjoint_kernel, kernel is _solid.raycast_adjoint_tf_kernel
     _device.load_module(kernel.module, device)
 
     def run(b):  # one launch casts buffer b's bands in turn (a CPU launch runs its threads in order)
@@ -288,6 +284,32 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
         camera = _camera_gradient(cam, g_origin.numpy(), g_dir.numpy(), g_light.numpy().sum(axis=0, dtype=np.float64),
                                   opt["shading"])
     return Gradients(g_tf, g_pos, g_vol.reshape(vol.data.shape) if volume else None, camera)
+
+
+def adjoint_kernel(sp, rp, vp, camera_grad, volume):
+    """The adjoint kernel for a backward pass: ``raycast_adjoint_solid_kernel`` where nothing is shaded
+    (or the model is absorption), the interpolation is trilinear and no voxel is invalid (the
+    general kernel without those branches, the same bits), ``raycast_adjoint_tf_kernel`` for its TF
+    gradients alone, else ``raycast_adjoint_kernel`` (the general one; every kernel with
+    ``SOLID_KERNELS`` False).
+
+    Parameters
+    ----------
+    sp, rp, vp : ShadingParams, RayParams, VolumeParams
+        The forward pass's shading, settings and volume.
+    camera_grad : int
+        Nonzero: the camera's gradient is wanted.
+    volume : bool
+        The voxels' gradient is wanted.
+    """
+    from . import raycast_adjoint_kernel as _k
+    from . import raycast_adjoint_solid_kernel as _solid
+
+    solid = (SOLID_KERNELS and (sp.enabled == 0 or rp.model == constants.MODEL_ABSORPTION)
+             and rp.interpolation == constants.INTERP_TRILINEAR and vp.has_invalid == 0)
+    if not solid:
+        return _k.raycast_adjoint_kernel
+    return _solid.raycast_adjoint_tf_kernel if not camera_grad and not volume else _solid.raycast_adjoint_solid_kernel
 
 
 def partial_count(voxels):
