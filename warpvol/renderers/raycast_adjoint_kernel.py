@@ -1,4 +1,5 @@
-"""The adjoint of the ray caster: one backward kernel, written by hand (``raycast_adjoint`` launches it).
+"""The adjoint of the ray caster: one backward kernel, written by hand (``raycast_adjoint`` launches it;
+unshaded trilinear solid volumes take ``raycast_adjoint_solid_kernel``, this kernel without those branches).
 
 A ray of the forward pass composites its segments ``j`` front to back,
 
