@@ -270,13 +270,16 @@ def test_solid_kernels_equal_the_general_kernel(monkeypatch, options, parallel):
     """``raycast_adjoint_solid_kernel`` and ``raycast_adjoint_tf_kernel`` (unshaded, trilinear, no NaN)
     against the general ``raycast_adjoint_kernel`` at tolerance 0: the same formulas in the same
     order (products with ``m = 1`` dropped, which IEEE keeps exact), every flag pair, threads 1 and 2;
-    an eye inside the volume covers a ray starting at ``t_in = 0``."""
+    an eye inside the volume covers a ray starting at ``t_in = 0``; the TF is transparent below 0.33
+    (the transparent runs) and its unit distance is not 1 (``dkappa/da`` is not a no-op factor)."""
     from warpvol.renderers import raycast_adjoint, raycast_adjoint_kernel, raycast_adjoint_solid_kernel as solid
     from warpvol.renderers import scene_params
 
     data, points, spacing, origin = _scene()
     vol = wv.Volume(data, spacing=spacing, origin=origin)
-    tf = wv.TransferFunction(points)
+    points = points.copy()
+    points[:2, 4] = 0.0  # opacity 0 on [0, 0.33]
+    tf = wv.TransferFunction(points, unit_distance=0.7)
     weights = np.random.default_rng(3).standard_normal((20, 24, 4))
     for cam in (wv.Camera.orbit(vol, azimuth=20, elevation=40, width=24, height=20, parallel_projection=parallel),
                 wv.Camera(position=(5.0, 2.0, 4.0), focal_point=(9.0, 6.0, 8.0), width=24, height=20)):
