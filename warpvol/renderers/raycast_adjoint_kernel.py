@@ -65,7 +65,7 @@ changes a bit.
 import warp as wp
 
 from ..kernels.classification import TFParams, extinction, opacity, tf_segment
-from ..kernels.constants import (GRADIENT_CENTRAL, INFINITE_DISTANCE, INTERP_NEAREST, INTERP_TRILINEAR, MODEL_ABSORPTION,
+from ..kernels.constants import (GRADIENT_CENTRAL, INTERP_NEAREST, INTERP_TRILINEAR, MODEL_ABSORPTION,
                                  MODEL_EMISSION)
 from ..kernels.sample_derivative import corners_value_derivative, sample_solid_derivative
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
@@ -73,6 +73,7 @@ from ..kernels.optical_models import composite_model
 from ..kernels.sampling import (VolumeParams, gradient, index_on_ray, sample_corner, sample_scalar_in,
                                 sample_world, world_to_index)
 from ..kernels.shading import ShadingParams, shade
+from .raycast_adjoint_ray import box_face_axes
 from .raycast_kernel import RayParams, ray_interval
 
 # The adjoint is written by hand: Warp need not generate one
@@ -454,36 +455,6 @@ def gradient_scatter(vol: VolumeParams, x: wp.vec3, interpolation: int, scheme: 
     if scheme != GRADIENT_CENTRAL:
         g_x = g_x + offset_scatter(vol, x, interpolation, g_0, camera_grad, volume_grad, g_vol)
     return g_x
-
-
-@wp.func
-def box_face_axes(o: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2i:
-    """The axes of the faces where the ray enters and leaves the box (``geometry.ray_box``'s slabs);
-    -1 where no face bounds it.
-
-    Parameters
-    ----------
-    o, d : wp.vec3
-        The ray.
-    lo, hi : wp.vec3
-        The box.
-    """
-    t0 = float(-INFINITE_DISTANCE)
-    t1 = float(INFINITE_DISTANCE)
-    a0 = int(-1)
-    a1 = int(-1)
-    for a in range(3):
-        if wp.abs(d[a]) >= 1.0e-30:
-            inv = 1.0 / d[a]
-            ta = (lo[a] - o[a]) * inv
-            tb = (hi[a] - o[a]) * inv
-            if wp.min(ta, tb) > t0:
-                t0 = wp.min(ta, tb)
-                a0 = a
-            if wp.max(ta, tb) < t1:
-                t1 = wp.max(ta, tb)
-                a1 = a
-    return wp.vec2i(a0, a1)
 
 
 @wp.kernel

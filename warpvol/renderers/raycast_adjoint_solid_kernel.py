@@ -30,15 +30,113 @@ import warp as wp
 
 from ..kernels.classification import TFParams, extinction, opacity, tf_segment
 from ..kernels.constants import MODEL_ABSORPTION, MODEL_EMISSION, INTERP_TRILINEAR
-from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
+from ..kernels.geometry import CameraParams
 from ..kernels.optical_models import composite_model
 from ..kernels.sample_derivative import sample_solid_derivative
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_solid
-from .raycast_adjoint_kernel import box_face_axes, extinction_derivative, tf_flush, tf_scatter, tf_value, voxel_adjoint
-from .raycast_kernel import RayParams, ray_interval
+from .raycast_adjoint_kernel import extinction_derivative, tf_flush, tf_scatter, tf_value, voxel_adjoint
+from .raycast_adjoint_ray import adjoint_ray, interval_adjoint
+from .raycast_kernel import RayParams
 
 # The adjoint is written by hand: Warp need not generate one
 wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def solid_sample_point(vol: VolumeParams, field: wp.array(dtype=float), p0: wp.vec3, dp: wp.vec3, h: float,
+                       t_in: float, t_out: float, j: int):
+    """Segment ``j``'s midpoint ``tm``, its index-space point and its sample (``sampling.sample_solid``).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The volume (no invalid voxels).
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    p0, dp : wp.vec3
+        The ray in index space (``ray_interval``).
+    h, t_in, t_out : float
+        The sample distance and the ray's interval.
+    j : int
+        The segment, ``[max(j h, t_in), min((j + 1) h, t_out)]``.
+
+    Returns
+    -------
+    tuple
+        ``tm, p, s``.
+    """
+    tm = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
+    p = index_on_ray(vol, p0, dp, tm)
+    return tm, p, sample_solid(vol, field, p)
+
+
+@wp.func
+def solid_sample_adjoint(tf: TFParams, model: int, s: float, length: float, w: wp.vec4, final: wp.vec4,
+                         t_front: float, acc: wp.vec4, behind: float, clear_slope: float):
+    """One sample's classification and compositing adjoint (``raycast_adjoint_kernel``'s formulas, ``m = 1``).
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function.
+    model : int
+        The optical model (``constants.MODEL_*``).
+    s, length : float
+        The sample and its segment's length (> 0).
+    w, final : wp.vec4
+        The pixel's weights and forward colour.
+    t_front : float
+        The transmittance in front of the segment.
+    acc : wp.vec4
+        What is composited in front of it.
+    behind : float
+        ``w . (final - acc)`` (the same bits; it changes only where ``acc`` does).
+    clear_slope : float
+        ``dkappa/da`` at ``a = 0``.
+
+    Returns
+    -------
+    tuple
+        ``clear, seg, g, t_front, acc, behind, g_tau, kappa``: 1 for a transparent sample (TF opacity 0
+        and, inside the TF's range, a flat opacity; only ``g[3]``, its ``dL/d opacity``, is nonzero and
+        the state is unchanged), the TF segment of ``s``, ``dL/d rgba`` of the TF value, the state
+        behind the segment, ``dL/dtau`` and the extinction.
+    """
+    w_rgb = wp.vec3(w[0], w[1], w[2])
+    seg = int(0)
+    if s >= tf.lo and s <= tf.hi:
+        seg = tf_segment(tf, s)
+    rgba = tf_value(tf, s, seg)
+    color = wp.vec3(rgba[0], rgba[1], rgba[2])
+    if model == MODEL_ABSORPTION:
+        color = wp.vec3(0.0, 0.0, 0.0)
+    if rgba[3] == 0.0 and (s < tf.lo or s > tf.hi or tf.slopes[seg][3] == 0.0):
+        g_clear = wp.dot(w_rgb, color)
+        if model != MODEL_EMISSION:
+            g_clear = t_front * (g_clear + w[3]) - behind
+        g_clear = g_clear * length * clear_slope
+        return 1, seg, wp.vec4(0.0, 0.0, 0.0, g_clear), t_front, acc, behind, 0.0, 0.0
+    kappa = extinction(rgba[3], tf.inv_unit_distance)
+    tau = kappa * length
+    g_c = wp.vec3(0.0, 0.0, 0.0)
+    g_tau = float(0.0)
+    alpha = opacity(tau)
+    if model == MODEL_EMISSION:
+        g_c = w_rgb * tau
+        g_tau = wp.dot(w_rgb, color)
+    else:
+        t_before = t_front
+        if tau != 0.0:
+            t_front = t_front * (1.0 - alpha)
+        t_after = t_front
+        if rgba[3] > 0.0:
+            acc = composite_model(acc, color, alpha, model, 1)
+        if model != MODEL_ABSORPTION:
+            g_c = w_rgb * (t_before * alpha)
+        behind = wp.dot(w, final - acc)
+        g_tau = t_after * (wp.dot(w_rgb, color) + w[3]) - behind
+    g_a = g_tau * length * extinction_derivative(rgba[3], tf.inv_unit_distance)
+    return 0, seg, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), t_front, acc, behind, g_tau, kappa
 
 
 @wp.kernel
@@ -68,30 +166,18 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
     g_origin, g_dir, g_light : wp.array(dtype=wp.vec3)
         Per pixel, as for ``raycast_adjoint_kernel`` (``g_light`` is written 0: nothing is shaded).
     """
-    band_rays = block * cam.width
-    k = wp.tid() // band_rays
-    pixel = pixel_in_blocks((band_first + band_stride * k) * band_rays + wp.tid() - k * band_rays, 0, row_count,
-                            cam.width, block)
-    row = pixel[0]
-    col = pixel[1]
-    tid = row * cam.width + col
-    o0, d = camera_ray(cam, row, col)
-    o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, row, col)
+    row, col, tid, o, d, p0, dp, t_in, t_out, w, live = adjoint_ray(wp.tid(), cam, vol, rp, band_first, band_stride,
+                                                                    row_count, block, weights)
     g_origin[tid] = wp.vec3(0.0, 0.0, 0.0)
     g_dir[tid] = wp.vec3(0.0, 0.0, 0.0)
     g_light[tid] = wp.vec3(0.0, 0.0, 0.0)
-    if t_out <= t_in:
-        return
-    w = weights[tid]
-    if w[0] == 0.0 and w[1] == 0.0 and w[2] == 0.0 and w[3] == 0.0:
-        return  # the pixel is not in the loss
-    w_rgb = wp.vec3(w[0], w[1], w[2])
+    if live == 0:
+        return  # no ray, or the pixel is not in the loss
     h = rp.step
     j_first = int(wp.floor(t_in / h))
     j_last = int(wp.ceil(t_out / h)) - 1
     model = rp.model
-    inv_u = tf.inv_unit_distance
-    clear_slope = extinction_derivative(0.0, inv_u)  # dkappa/da at a = 0
+    clear_slope = extinction_derivative(0.0, tf.inv_unit_distance)  # dkappa/da at a = 0
 
     final = image[tid]
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
@@ -107,59 +193,21 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
     c_plo = float(0.0)
     c_phi = float(0.0)
     j = j_first
-    tm_next = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
-    p_next = index_on_ray(vol, p0, dp, tm_next)
-    s_next = sample_solid(vol, field, p_next)
+    tm_next, p_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j)
     while j <= j_last:
-        a = wp.max(float(j) * h, t_in)
-        e = wp.min(float(j + 1) * h, t_out)
-        length = e - a
+        length = wp.min(float(j + 1) * h, t_out) - wp.max(float(j) * h, t_in)
         s = s_next
         tm = tm_next
         p = p_next
         if j < j_last:
-            tm_next = 0.5 * (wp.max(float(j + 1) * h, t_in) + wp.min(float(j + 2) * h, t_out))
-            p_next = index_on_ray(vol, p0, dp, tm_next)
-            s_next = sample_solid(vol, field, p_next)
+            tm_next, p_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
         if length > 0.0:
-            seg = int(0)
-            if s >= tf.lo and s <= tf.hi:
-                seg = tf_segment(tf, s)
-            rgba = tf_value(tf, s, seg)
-            color = wp.vec3(rgba[0], rgba[1], rgba[2])
-            if model == MODEL_ABSORPTION:
-                color = wp.vec3(0.0, 0.0, 0.0)
-            if rgba[3] == 0.0 and (s < tf.lo or s > tf.hi or tf.slopes[seg][3] == 0.0):
-                g_clear = wp.dot(w_rgb, color)
-                if model != MODEL_EMISSION:
-                    g_clear = t_front * (g_clear + w[3]) - behind
-                g_clear = g_clear * length * clear_slope
-                g_clear, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
-                    tf, s, seg, wp.vec4(0.0, 0.0, 0.0, g_clear), c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+            clear, seg, g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(
+                tf, model, s, length, w, final, t_front, acc, behind, clear_slope)
+            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(tf, s, seg, g, c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+            if clear != 0:
                 j += 1
                 continue
-            kappa = extinction(rgba[3], inv_u)
-            tau = kappa * length
-            g_c = wp.vec3(0.0, 0.0, 0.0)
-            g_tau = float(0.0)
-            alpha = opacity(tau)
-            if model == MODEL_EMISSION:
-                g_c = w_rgb * tau
-                g_tau = wp.dot(w_rgb, color)
-            else:
-                t_before = t_front
-                if tau != 0.0:
-                    t_front = t_front * (1.0 - alpha)
-                t_after = t_front
-                if rgba[3] > 0.0:
-                    acc = composite_model(acc, color, alpha, model, 1)
-                if model != MODEL_ABSORPTION:
-                    g_c = w_rgb * (t_before * alpha)
-                behind = wp.dot(w, final - acc)
-                g_tau = t_after * (wp.dot(w_rgb, color) + w[3]) - behind
-            g_a = g_tau * length * extinction_derivative(rgba[3], inv_u)
-            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
-                tf, s, seg, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
             ds = wp.vec3(0.0, 0.0, 0.0)
             if camera_grad != 0:  # ds/dp where it is used (the eight corners again, loaded a segment ago)
                 sd = sample_solid_derivative(vol, field, p)
@@ -185,22 +233,8 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
             break
         j += 1
     tf_flush(c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
-
     if camera_grad != 0:
-        axes = box_face_axes(o, d, vol.box_lo, vol.box_hi)
-        if axes[0] >= 0 and t_in > 0.0:
-            k = axes[0]
-            g_o[k] = g_o[k] - g_tin / d[k]
-            g_d[k] = g_d[k] - g_tin * t_in / d[k]
-        if axes[1] >= 0:
-            k = axes[1]
-            g_o[k] = g_o[k] - g_tout / d[k]
-            g_d[k] = g_d[k] - g_tout * t_out / d[k]
-        if cam.parallel == 0:
-            u = 2.0 * (float(col) + 0.5) / float(cam.width) - 1.0
-            v = 1.0 - 2.0 * (float(row) + 0.5) / float(cam.height)
-            big_d = cam.forward + (u * cam.half_width) * cam.right + (v * cam.half_height) * cam.up
-            g_d = (g_d - d * wp.dot(d, g_d)) / wp.length(big_d)
+        g_o, g_d = interval_adjoint(cam, vol, row, col, o, d, t_in, t_out, g_tin, g_tout, g_o, g_d)
         g_origin[tid] = g_o
         g_dir[tid] = g_d
 
@@ -226,27 +260,15 @@ def raycast_adjoint_tf_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams
     g_tf, g_pos : wp.array
         The launch's partial TF gradients (added to).
     """
-    band_rays = block * cam.width
-    k = wp.tid() // band_rays
-    pixel = pixel_in_blocks((band_first + band_stride * k) * band_rays + wp.tid() - k * band_rays, 0, row_count,
-                            cam.width, block)
-    row = pixel[0]
-    col = pixel[1]
-    tid = row * cam.width + col
-    o0, d = camera_ray(cam, row, col)
-    o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, row, col)
-    if t_out <= t_in:
+    row, col, tid, o, d, p0, dp, t_in, t_out, w, live = adjoint_ray(wp.tid(), cam, vol, rp, band_first, band_stride,
+                                                                    row_count, block, weights)
+    if live == 0:
         return
-    w = weights[tid]
-    if w[0] == 0.0 and w[1] == 0.0 and w[2] == 0.0 and w[3] == 0.0:
-        return
-    w_rgb = wp.vec3(w[0], w[1], w[2])
     h = rp.step
     j_first = int(wp.floor(t_in / h))
     j_last = int(wp.ceil(t_out / h)) - 1
     model = rp.model
-    inv_u = tf.inv_unit_distance
-    clear_slope = extinction_derivative(0.0, inv_u)
+    clear_slope = extinction_derivative(0.0, tf.inv_unit_distance)
 
     final = image[tid]
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
@@ -258,55 +280,19 @@ def raycast_adjoint_tf_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams
     c_plo = float(0.0)
     c_phi = float(0.0)
     j = j_first
-    tm_next = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
-    s_next = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm_next))
+    tm_next, p_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j)
     while j <= j_last:
-        a = wp.max(float(j) * h, t_in)
-        e = wp.min(float(j + 1) * h, t_out)
-        length = e - a
+        length = wp.min(float(j + 1) * h, t_out) - wp.max(float(j) * h, t_in)
         s = s_next
         if j < j_last:
-            tm_next = 0.5 * (wp.max(float(j + 1) * h, t_in) + wp.min(float(j + 2) * h, t_out))
-            s_next = sample_solid(vol, field, index_on_ray(vol, p0, dp, tm_next))
+            tm_next, p_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
         if length > 0.0:
-            seg = int(0)
-            if s >= tf.lo and s <= tf.hi:
-                seg = tf_segment(tf, s)
-            rgba = tf_value(tf, s, seg)
-            color = wp.vec3(rgba[0], rgba[1], rgba[2])
-            if model == MODEL_ABSORPTION:
-                color = wp.vec3(0.0, 0.0, 0.0)
-            if rgba[3] == 0.0 and (s < tf.lo or s > tf.hi or tf.slopes[seg][3] == 0.0):
-                g_clear = wp.dot(w_rgb, color)
-                if model != MODEL_EMISSION:
-                    g_clear = t_front * (g_clear + w[3]) - behind
-                g_clear = g_clear * length * clear_slope
-                g_clear, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
-                    tf, s, seg, wp.vec4(0.0, 0.0, 0.0, g_clear), c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+            clear, seg, g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(
+                tf, model, s, length, w, final, t_front, acc, behind, clear_slope)
+            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(tf, s, seg, g, c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+            if clear != 0:
                 j += 1
                 continue
-            kappa = extinction(rgba[3], inv_u)
-            tau = kappa * length
-            g_c = wp.vec3(0.0, 0.0, 0.0)
-            g_tau = float(0.0)
-            alpha = opacity(tau)
-            if model == MODEL_EMISSION:
-                g_c = w_rgb * tau
-                g_tau = wp.dot(w_rgb, color)
-            else:
-                t_before = t_front
-                if tau != 0.0:
-                    t_front = t_front * (1.0 - alpha)
-                t_after = t_front
-                if rgba[3] > 0.0:
-                    acc = composite_model(acc, color, alpha, model, 1)
-                if model != MODEL_ABSORPTION:
-                    g_c = w_rgb * (t_before * alpha)
-                behind = wp.dot(w, final - acc)
-                g_tau = t_after * (wp.dot(w_rgb, color) + w[3]) - behind
-            g_a = g_tau * length * extinction_derivative(rgba[3], inv_u)
-            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
-                tf, s, seg, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
         if acc[3] >= rp.termination:
             break
         j += 1
