@@ -139,6 +139,100 @@ def solid_sample_adjoint(tf: TFParams, model: int, s: float, length: float, w: w
     return 0, seg, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), t_front, acc, behind, g_tau, kappa
 
 
+@wp.func
+def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(dtype=float), p0: wp.vec3,
+                dp: wp.vec3, d: wp.vec3, t_in: float, t_out: float, w: wp.vec4, final: wp.vec4, camera_grad: int,
+                volume_grad: int, g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float),
+                g_vol: wp.array(dtype=float)):
+    """The adjoint march of one ray front to back: the TF's gradients added to ``g_tf``, ``g_pos``, the
+    voxels' to ``g_vol`` (``volume_grad``), the samples' ``dL/do``, ``dL/dd``, ``dL/dt_in``, ``dL/dt_out``
+    returned (``camera_grad``; zeros else).
+
+    Parameters
+    ----------
+    vol, tf, rp : VolumeParams, TFParams, RayParams
+        The forward pass's volume, transfer function and settings.
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    p0, dp, d : wp.vec3
+        The ray (``ray_interval``'s index-space start and step, the unit direction).
+    t_in, t_out : float
+        Its interval.
+    w, final : wp.vec4
+        The pixel's weights and forward colour.
+    camera_grad, volume_grad : int
+        Nonzero: the camera's terms; the voxels' scatter.
+    g_tf, g_pos, g_vol : wp.array
+        The launch's partial gradients (added to; ``g_vol`` unused without ``volume_grad``).
+
+    Returns
+    -------
+    tuple
+        ``g_o, g_d, g_tin, g_tout``.
+    """
+    h = rp.step
+    j_first = int(wp.floor(t_in / h))
+    j_last = int(wp.ceil(t_out / h)) - 1
+    model = rp.model
+    clear_slope = extinction_derivative(0.0, tf.inv_unit_distance)  # dkappa/da at a = 0
+    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    behind = wp.dot(w, final - acc)  # w . (C_final - acc): changes only where acc does
+    t_front = float(1.0)
+    g_o = wp.vec3(0.0, 0.0, 0.0)
+    g_d = wp.vec3(0.0, 0.0, 0.0)
+    g_tin = float(0.0)
+    g_tout = float(0.0)
+    c_k = int(-1)
+    c_lo = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    c_hi = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    c_plo = float(0.0)
+    c_phi = float(0.0)
+    j = j_first
+    tm_next, p_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j)
+    while j <= j_last:
+        length = wp.min(float(j + 1) * h, t_out) - wp.max(float(j) * h, t_in)
+        s = s_next
+        tm = tm_next
+        p = p_next
+        if j < j_last:
+            tm_next, p_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
+        if length > 0.0:
+            clear, seg, g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(
+                tf, model, s, length, w, final, t_front, acc, behind, clear_slope)
+            if clear != 0:  # only dL/d opacity (a call of its own: the compiler drops the zeros)
+                g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
+                    tf, s, seg, wp.vec4(0.0, 0.0, 0.0, g[3]), c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+                j += 1
+                continue
+            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(tf, s, seg, g, c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+            ds = wp.vec3(0.0, 0.0, 0.0)
+            if camera_grad != 0:  # ds/dp where it is used (the eight corners again, loaded a segment ago)
+                sd = sample_solid_derivative(vol, field, p)
+                ds = wp.vec3(sd[1], sd[2], sd[3])
+            if volume_grad != 0 and g_s != 0.0:
+                voxel_adjoint(vol, field, p, INTERP_TRILINEAR, g_s, 0.0, s, 1.0, 0, 1, g_vol)
+            if camera_grad != 0:
+                g_p = ds * g_s
+                q = p0 + tm * dp
+                for k in range(3):
+                    if q[k] < 0.0 or q[k] > vol.max_index[k]:
+                        g_p[k] = 0.0
+                g_x = wp.cw_mul(g_p, vol.inv_spacing) + wp.vec3(0.0, 0.0, 0.0)
+                g_o = g_o + g_x
+                g_d = g_d + tm * g_x
+                g_tm = wp.dot(g_x, d)
+                g_l = g_tau * kappa
+                if float(j) * h < t_in:
+                    g_tin += 0.5 * g_tm - g_l
+                if float(j + 1) * h > t_out:
+                    g_tout += 0.5 * g_tm + g_l
+        if acc[3] >= rp.termination:
+            break
+        j += 1
+    tf_flush(c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+    return g_o, g_d, g_tin, g_tout
+
+
 @wp.kernel
 def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, rp: RayParams, band_first: int,
                                  band_stride: int, row_count: int, block: int, field: wp.array(dtype=float),
@@ -173,66 +267,9 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
     g_light[tid] = wp.vec3(0.0, 0.0, 0.0)
     if live == 0:
         return  # no ray, or the pixel is not in the loss
-    h = rp.step
-    j_first = int(wp.floor(t_in / h))
-    j_last = int(wp.ceil(t_out / h)) - 1
-    model = rp.model
-    clear_slope = extinction_derivative(0.0, tf.inv_unit_distance)  # dkappa/da at a = 0
-
     final = image[tid]
-    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    behind = wp.dot(w, final - acc)  # w . (C_final - acc): changes only where acc does
-    t_front = float(1.0)
-    g_o = wp.vec3(0.0, 0.0, 0.0)
-    g_d = wp.vec3(0.0, 0.0, 0.0)
-    g_tin = float(0.0)
-    g_tout = float(0.0)
-    c_k = int(-1)
-    c_lo = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    c_hi = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    c_plo = float(0.0)
-    c_phi = float(0.0)
-    j = j_first
-    tm_next, p_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j)
-    while j <= j_last:
-        length = wp.min(float(j + 1) * h, t_out) - wp.max(float(j) * h, t_in)
-        s = s_next
-        tm = tm_next
-        p = p_next
-        if j < j_last:
-            tm_next, p_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
-        if length > 0.0:
-            clear, seg, g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(
-                tf, model, s, length, w, final, t_front, acc, behind, clear_slope)
-            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(tf, s, seg, g, c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
-            if clear != 0:
-                j += 1
-                continue
-            ds = wp.vec3(0.0, 0.0, 0.0)
-            if camera_grad != 0:  # ds/dp where it is used (the eight corners again, loaded a segment ago)
-                sd = sample_solid_derivative(vol, field, p)
-                ds = wp.vec3(sd[1], sd[2], sd[3])
-            if volume_grad != 0 and g_s != 0.0:
-                voxel_adjoint(vol, field, p, INTERP_TRILINEAR, g_s, 0.0, s, 1.0, 0, 1, g_vol)
-            if camera_grad != 0:
-                g_p = ds * g_s
-                q = p0 + tm * dp
-                for k in range(3):
-                    if q[k] < 0.0 or q[k] > vol.max_index[k]:
-                        g_p[k] = 0.0
-                g_x = wp.cw_mul(g_p, vol.inv_spacing) + wp.vec3(0.0, 0.0, 0.0)
-                g_o = g_o + g_x
-                g_d = g_d + tm * g_x
-                g_tm = wp.dot(g_x, d)
-                g_l = g_tau * kappa
-                if float(j) * h < t_in:
-                    g_tin += 0.5 * g_tm - g_l
-                if float(j + 1) * h > t_out:
-                    g_tout += 0.5 * g_tm + g_l
-        if acc[3] >= rp.termination:
-            break
-        j += 1
-    tf_flush(c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+    g_o, g_d, g_tin, g_tout = solid_march(vol, tf, rp, field, p0, dp, d, t_in, t_out, w, final, camera_grad,
+                                          volume_grad, g_tf, g_pos, g_vol)
     if camera_grad != 0:
         g_o, g_d = interval_adjoint(cam, vol, row, col, o, d, t_in, t_out, g_tin, g_tout, g_o, g_d)
         g_origin[tid] = g_o
@@ -264,36 +301,5 @@ def raycast_adjoint_tf_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams
                                                                     row_count, block, weights)
     if live == 0:
         return
-    h = rp.step
-    j_first = int(wp.floor(t_in / h))
-    j_last = int(wp.ceil(t_out / h)) - 1
-    model = rp.model
-    clear_slope = extinction_derivative(0.0, tf.inv_unit_distance)
-
-    final = image[tid]
-    acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    behind = wp.dot(w, final - acc)
-    t_front = float(1.0)
-    c_k = int(-1)
-    c_lo = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    c_hi = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    c_plo = float(0.0)
-    c_phi = float(0.0)
-    j = j_first
-    tm_next, p_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j)
-    while j <= j_last:
-        length = wp.min(float(j + 1) * h, t_out) - wp.max(float(j) * h, t_in)
-        s = s_next
-        if j < j_last:
-            tm_next, p_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
-        if length > 0.0:
-            clear, seg, g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(
-                tf, model, s, length, w, final, t_front, acc, behind, clear_slope)
-            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(tf, s, seg, g, c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
-            if clear != 0:
-                j += 1
-                continue
-        if acc[3] >= rp.termination:
-            break
-        j += 1
-    tf_flush(c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+    g_o, g_d, g_tin, g_tout = solid_march(vol, tf, rp, field, p0, dp, d, t_in, t_out, w, image[tid], 0, 0, g_tf,
+                                          g_pos, g_pos)
