@@ -68,13 +68,13 @@ from ..kernels.classification import TFParams, extinction, opacity, tf_segment
 from ..kernels.constants import (GRADIENT_CENTRAL, INTERP_NEAREST, INTERP_TRILINEAR, MODEL_ABSORPTION,
                                  MODEL_EMISSION)
 from ..kernels.sample_derivative import corners_value_derivative, sample_solid_derivative
-from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
+from ..kernels.geometry import CameraParams
 from ..kernels.optical_models import composite_model
 from ..kernels.sampling import (VolumeParams, gradient, index_on_ray, sample_corner, sample_scalar_in,
                                 sample_world, world_to_index)
 from ..kernels.shading import ShadingParams, shade
-from .raycast_adjoint_ray import box_face_axes
-from .raycast_kernel import RayParams, ray_interval
+from .raycast_adjoint_ray import adjoint_ray, interval_adjoint
+from .raycast_kernel import RayParams
 
 # The adjoint is written by hand: Warp need not generate one
 wp.set_module_options({"enable_backward": False})
@@ -507,23 +507,13 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
     g_light : wp.array(dtype=wp.vec3)
         Per pixel ``dL/d`` the unit vector toward the light (written; shaded, ``camera_grad`` only).
     """
-    band_rays = block * cam.width
-    k = wp.tid() // band_rays
-    pixel = pixel_in_blocks((band_first + band_stride * k) * band_rays + wp.tid() - k * band_rays, 0, row_count,
-                            cam.width, block)
-    row = pixel[0]
-    col = pixel[1]
-    tid = row * cam.width + col
-    o0, d = camera_ray(cam, row, col)
-    o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, row, col)
+    row, col, tid, o, d, p0, dp, t_in, t_out, w, live = adjoint_ray(wp.tid(), cam, vol, rp, band_first, band_stride,
+                                                                    row_count, block, weights)
     g_origin[tid] = wp.vec3(0.0, 0.0, 0.0)
     g_dir[tid] = wp.vec3(0.0, 0.0, 0.0)
     g_light[tid] = wp.vec3(0.0, 0.0, 0.0)
-    if t_out <= t_in:
-        return
-    w = weights[tid]
-    if w[0] == 0.0 and w[1] == 0.0 and w[2] == 0.0 and w[3] == 0.0:
-        return  # the pixel is not in the loss
+    if live == 0:
+        return  # no ray, or the pixel is not in the loss
     w_rgb = wp.vec3(w[0], w[1], w[2])
     h = rp.step
     j_first = int(wp.floor(t_in / h))
@@ -678,24 +668,7 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
     tf_flush(c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
 
     if camera_grad != 0:
-        # t_in = max(entry, 0), t_out = exit at a face of axis k: t = (face - o_k) / d_k, so
-        # dt/do_k = -1 / d_k and dt/dd_k = -t / d_k
-        axes = box_face_axes(o, d, vol.box_lo, vol.box_hi)
-        if axes[0] >= 0 and t_in > 0.0:
-            k = axes[0]
-            g_o[k] = g_o[k] - g_tin / d[k]
-            g_d[k] = g_d[k] - g_tin * t_in / d[k]
-        if axes[1] >= 0:
-            k = axes[1]
-            g_o[k] = g_o[k] - g_tout / d[k]
-            g_d[k] = g_d[k] - g_tout * t_out / d[k]
-        if cam.parallel == 0:
-            # Perspective d = D / |D|, D = f + U r + V up: write dL/dd's projection (g_d - d (d . g_d)) / |D|,
-            # the per-pixel factor of raycast_adjoint._camera_gradient's sums
-            u = 2.0 * (float(col) + 0.5) / float(cam.width) - 1.0
-            v = 1.0 - 2.0 * (float(row) + 0.5) / float(cam.height)
-            big_d = cam.forward + (u * cam.half_width) * cam.right + (v * cam.half_height) * cam.up
-            g_d = (g_d - d * wp.dot(d, g_d)) / wp.length(big_d)
+        g_o, g_d = interval_adjoint(cam, vol, row, col, o, d, t_in, t_out, g_tin, g_tout, g_o, g_d)
         g_origin[tid] = g_o
         g_dir[tid] = g_d
         g_light[tid] = g_l_light
