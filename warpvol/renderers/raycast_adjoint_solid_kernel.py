@@ -20,6 +20,12 @@ What the case allows, each exact:
   samples ``T`` and ``acc`` do not change, so ``w . (C_final - acc)`` (the same expression, the same
   bits) is kept from the last sample that changed ``acc``, and ``dkappa/da(0)`` once per ray.
 
+Both kernels march with one ``@wp.func``, ``solid_march`` (a sample by ``solid_sample_point``, its
+classification and compositing adjoint by ``solid_sample_adjoint``); the TF kernel passes literal
+zeros for the camera and voxel flags, so the compiler drops those terms from its copy (a runtime 0,
+the solid kernel's, costs about 8 % of the TF-only backward). The ray's set-up and interval terms
+are ``raycast_adjoint_ray``'s, shared with the general kernel.
+
 Options
 -------
 Those of ``raycast_adjoint`` (``shading=None``, ``interpolation="trilinear"``, a volume without NaN
