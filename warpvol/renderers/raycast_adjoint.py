@@ -12,6 +12,9 @@ gradient of ``L = sum(weights * img.rgba)`` (the image the forward pass made) wi
 The adjoint kernel (``raycast_adjoint_kernel``, the formulas there; Weiss & Westermann,
 "Differentiable direct volume rendering", IEEE TVCG 2021) re-marches every ray with the forward
 kernel's segment grid, sampling and classification ``@wp.func``s, so memory is O(pixels + parameters).
+Unshaded trilinear renders of volumes without NaN voxels take ``raycast_adjoint_solid_kernel`` (the
+TF's gradients alone ``raycast_adjoint_tf_kernel``): the general kernel without those branches, the
+same gradients bit for bit (:func:`adjoint_kernel`).
 Pixels are cast in tiles of ``RAY_BLOCK`` rows; tile ``t`` adds into partial buffer ``t % P``
 (``P`` from :func:`partial_count`: 4, down to 2 above 12.6 M voxels; 3 for 256^3),
 whose tiles one launch casts in order, and the buffers are reduced in a fixed order: the gradients
@@ -42,6 +45,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import _device, _parallel
+from ..kernels import constants
 from ..scene.transfer import TransferFunction
 from . import gradient_tf
 from . import scene_params
@@ -55,6 +59,8 @@ PARTIALS = 4
 PARTIAL_BYTES = 192 * 2**20
 #: Voxels per band of the volume partials' reduction (bands run on the thread pool).
 REDUCE_BAND = 2**20
+#: The specialised kernels (:func:`adjoint_kernel`) where they apply; False: the general one always.
+SOLID_KERNELS = True
 SUPPORTED = ("models " + ", ".join(MODELS) + "; classification='post'; interpolation 'trilinear' or 'nearest' "
              "of a scalar volume; shading None or wv.Phong (gradient 'central' or 'forward'); no clip_planes, "
              "crop, geometry or jitter; device='cpu'; a TransferFunction without gradient terms; "
@@ -211,6 +217,7 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     Gradients
     """
     from . import raycast_adjoint_kernel as _k
+    from . import raycast_adjoint_solid_kernel as _solid
 
     wp = _device.warp()
     device, threads = "cpu", opt["threads"]
@@ -234,13 +241,16 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     vol_parts = [np.zeros(vol.data.size if volume else 1, dtype=np.float32) for _ in range(count)]
     parts = [(wp.zeros(n_tf, dtype=wp.vec4, device=device), wp.zeros(n_tf, dtype=float, device=device),
               wp.array(g, dtype=float, device=device, copy=False)) for g in vol_parts]
-    _device.load_module(_k.raycast_adjoint_kernel.module, device)
+    kernel = adjoint_kernel(sp, rp, vp, camera_grad, volume)
+    solid, tf_only = kernel is not _k.raycast_adjoint_kernel, kernel is _solid.raycast_adjoint_tf_kernel
+    _device.load_module(kernel.module, device)
 
     def run(b):  # one launch casts buffer b's bands in turn (a CPU launch runs its threads in order)
         g_tf, g_pos, g_vol = parts[b]
-        wp.launch(_k.raycast_adjoint_kernel, dim=sum(min(tile, H * W - off) for off in offsets[b::count]),
-                  inputs=[cp, vp, tfp, sp, rp, b, count, H, block, vp.field_flat, image, w, camera_grad, int(volume),
-                          g_tf, g_pos, g_vol, g_origin, g_dir, g_light], device=device)
+        head = [cp, vp, tfp, rp] if solid else [cp, vp, tfp, sp, rp]
+        tail = [g_tf, g_pos] if tf_only else [camera_grad, int(volume), g_tf, g_pos, g_vol, g_origin, g_dir, g_light]
+        wp.launch(kernel, dim=sum(min(tile, H * W - off) for off in offsets[b::count]),
+                  inputs=head + [b, count, H, block, vp.field_flat, image, w] + tail, device=device)
 
     if threads <= 1 or count == 1:
         for b in range(count):
@@ -277,6 +287,32 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
         camera = _camera_gradient(cam, g_origin.numpy(), g_dir.numpy(), g_light.numpy().sum(axis=0, dtype=np.float64),
                                   opt["shading"])
     return Gradients(g_tf, g_pos, g_vol.reshape(vol.data.shape) if volume else None, camera)
+
+
+def adjoint_kernel(sp, rp, vp, camera_grad, volume):
+    """The adjoint kernel for a backward pass: ``raycast_adjoint_solid_kernel`` where nothing is shaded
+    (or the model is absorption), the interpolation is trilinear and no voxel is invalid (the
+    general kernel without those branches, the same bits), ``raycast_adjoint_tf_kernel`` for its TF
+    gradients alone, else ``raycast_adjoint_kernel`` (the general one; every kernel with
+    ``SOLID_KERNELS`` False).
+
+    Parameters
+    ----------
+    sp, rp, vp : ShadingParams, RayParams, VolumeParams
+        The forward pass's shading, settings and volume.
+    camera_grad : int
+        Nonzero: the camera's gradient is wanted.
+    volume : bool
+        The voxels' gradient is wanted.
+    """
+    from . import raycast_adjoint_kernel as _k
+    from . import raycast_adjoint_solid_kernel as _solid
+
+    solid = (SOLID_KERNELS and (sp.enabled == 0 or rp.model == constants.MODEL_ABSORPTION)
+             and rp.interpolation == constants.INTERP_TRILINEAR and vp.has_invalid == 0)
+    if not solid:
+        return _k.raycast_adjoint_kernel
+    return _solid.raycast_adjoint_tf_kernel if not camera_grad and not volume else _solid.raycast_adjoint_solid_kernel
 
 
 def partial_count(voxels):
