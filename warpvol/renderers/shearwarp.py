@@ -122,6 +122,7 @@ from . import options as _options
 from . import shearwarp_kernel as _kernel_module
 from . import shearwarp_setup_kernel as _setup
 from . import opacity_table as _opacity_table
+from . import extinction_table as _extinction_table_module
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
 CLASSIFICATIONS = ("post", "pre")
@@ -131,6 +132,8 @@ OPTIONS = _options.table(
         _opacity_table.DEFAULT_OPACITY_TOLERANCE, check=_opacity_table.check_tolerance,
         doc="pre-classified composite: largest per-sample opacity error of the opacity-weight table "
             "(1e-6 to 1e-2); None: the exact exp per sample"),
+    tf_table_tolerance={"doc": "pre-classified stack: largest per-voxel error u |v~ - v| of the classification "
+                               "table (extinction_table.py); None: the exact TF and logarithm per voxel"},
     classification={"default": _options.AUTO, "choices": CLASSIFICATIONS,
                     "doc": "'pre' (the default, as Lacroute & Levoy resample the classified volume) or 'post'; "
                            "projections classify their result"})
@@ -184,6 +187,11 @@ def resolve_options(vol, cam, options):
     if opt["classification"] == "pre" and model in _PROJECTIONS:
         raise ValueError(f"option 'classification' applies to models emission_absorption, absorption, "
                          f"not to model {model!r}")
+    if opt["classification"] == "post":
+        if "tf_table_tolerance" in explicit and opt["tf_table_tolerance"] is not None:
+            raise ValueError("option 'tf_table_tolerance' of method 'shearwarp' applies to classification='pre' "
+                             "(the classified stack), not to classification='post' (the exact TF per sample)")
+        opt["tf_table_tolerance"] = None
     return opt
 
 
@@ -311,6 +319,20 @@ def _perspective_setup(vol, cam, c):
                 base0=(float(base0[0]), float(base0[1])))
 
 
+def _max_length(g, vol):
+    """The longest world path a slice sample stands for: ``slice_length`` (orthographic), else the
+    largest ``spacing_k' |v| / |v_k'|`` over the rays from the eye to the corners of the box of voxel
+    centres (``|v| / |v_k'|`` grows with the lateral offset and shrinks with the depth: a corner)."""
+    c = g["c"]
+    sp = np.array([vol.spacing[(c + 1) % 3], vol.spacing[(c + 2) % 3], vol.spacing[c]])
+    if not np.isnan(g["length"]):
+        return float(g["length"])
+    corners = np.array([[i, j, k] for i in (0, g["ni"] - 1) for j in (0, g["nj"] - 1) for k in (0, g["nk"] - 1)],
+                       dtype=np.float64)
+    v = (corners - g["eye"][None, :]) * sp[None, :]
+    return float(np.max(sp[2] * np.linalg.norm(v, axis=1) / np.abs(v[:, 2])))
+
+
 # --- derived arrays (cached on the volume) --------------------------------------------------------
 
 def _source_arrays(wp, vol, device):
@@ -362,19 +384,49 @@ def _permuted_arrays(wp, vol, c, device, threads):
         return vol._derived[key]
 
 
-def _permuted_classified(wp, vol, tf, c, device, threads):
+def _extinction_table(wp, tf, tolerance, device):
+    """The ``ExtinctionTable`` kernel argument of ``tf`` for ``tf_table_tolerance`` and its
+    ``img.info["tf_table"]`` (``use = 0`` and ``size`` 0 without a table: ``None``, a TF with gradient
+    terms or a constant TF)."""
+    tab = _setup.ExtinctionTable()
+    table, info = None, {"size": 0, "reason": "off"}
+    if tolerance is not None:
+        if getattr(tf, "needs_gradient", False):
+            info = {"size": 0, "reason": "gradient terms: classified exactly"}
+        else:
+            table, info = _extinction_table_module.build(tf, tolerance)
+    key = ("extinction", tf.key, tolerance, device)
+    with _lock:
+        arrays = _tables.get(key)
+        if arrays is None:
+            cells = table["cells"] if table else np.zeros((2, 4), np.float32)
+            ends = table["ends"] if table else np.zeros((2, 4), np.float32)
+            arrays = (wp.array(cells, dtype=wp.vec4, device=device), wp.array(ends, dtype=wp.vec4, device=device))
+            _tables[key] = arrays
+            for old in [k for k in _tables if k[0] == "extinction"][:-8]:  # a few TFs
+                del _tables[old]
+    tab.use = int(table is not None)
+    tab.cells, tab.ends = arrays
+    tab.lo, tab.hi, tab.inv_h = (table["lo"], table["hi"], table["inv_h"]) if table else (0.0, 0.0, 0.0)
+    tab.last = table["size"] - 2 if table else 0
+    return tab, info
+
+
+def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     """Pre-classified ``(kappa c, kappa)`` voxels in ``[k', j', i']`` order and their visible runs.
 
     Built by ``classify_rows_kernel`` (``classify_blocks_kernel`` for ``c = 1``) straight from the
     volume (no unpermuted or numpy copy), for
     the principal axis the view needs; the most recent TF per axis is kept. The runs ``(nk', nj' - 1,
     2)`` are the first and last 2x2 cell of each cell row holding a voxel with ``kappa > 0``.
+    ``tolerance`` is ``tf_table_tolerance`` (``extinction_table``; ``None``: every voxel exactly).
     """
     graded = bool(getattr(tf, "needs_gradient", False))
     key = ("shearwarp_classified", c, device)
+    stamp = (tf.key, tolerance)
     with _lock:
         cached = vol._derived.get(key)
-        if cached is not None and cached[0] == tf.key:
+        if cached is not None and cached[0] == stamp:
             return cached[1], cached[2]
         old = vol._derived.pop(key, None)
     # A TF change overwrites the previous TF's stack when no render holds it any more (the
@@ -395,21 +447,22 @@ def _permuted_classified(wp, vol, tf, c, device, threads):
     first = wp.empty((nk, nj), dtype=int, device=device)
     last = wp.empty((nk, nj), dtype=int, device=device)
     tfp = scene_params.tf_params(wp, tf, device)
+    tab, _ = _extinction_table(wp, tf, tolerance, device)
     w_ends, w_closed, count = _positive_set(wp, tf, device)
     if graded:
         count = -1  # the gradient terms may be a table: classify every voxel
     if c != 1:  # c = 2: i' is the volume's x; c = 0: a row's voxels lie nx apart and the tile's rows follow in x
         _parallel.launch_tiles(
             wp, _setup.classify_rows_kernel, nk * nj,
-            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, w_ends, w_closed, count, c, nj, off,
-                         out, first, last],
+            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count, c, nj,
+                         off, out, first, last],
             device=device, threads=threads, tile=_row_tile(nk * nj, threads))
     else:  # c = 1: a row's voxels lie a z plane apart; blocks of rows that are neighbours in x
         blocks = -(-nj // _BLOCK) * nk
         _parallel.launch_tiles(
             wp, _setup.classify_blocks_kernel, blocks,
-            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, w_ends, w_closed, count, c, off,
-                         out, first, last],
+            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count, c,
+                         off, out, first, last],
             device=device, threads=threads, tile=_row_tile(blocks, threads))
     # cell p covers columns p, p + 1: the first visible cell holds column f - 1 or f, the last column l or l - 1
     f, l_ = first.numpy(), last.numpy()
@@ -420,7 +473,7 @@ def _permuted_classified(wp, vol, tf, c, device, threads):
     runs[..., 1] = np.where(l_ >= 0, np.minimum(l_, ni - 2), -1)
     runs[runs[..., 0] > runs[..., 1]] = (ni, -1)
     with _lock:
-        vol._derived[key] = (tf.key, out, runs)
+        vol._derived[key] = (stamp, out, runs)
     return out, runs
 
 
@@ -595,7 +648,7 @@ def render_shearwarp(vol, tf, cam, **opt):
     pre = opt["classification"] == "pre"
     if pre:
         # the pre-classified composite reads neither the field nor its validity
-        classified, runs = _permuted_classified(wp, vol, tf, c, device, threads)
+        classified, runs = _permuted_classified(wp, vol, tf, c, device, threads, opt["tf_table_tolerance"])
         field = valid = wp.zeros((1, 1, 1), dtype=float, device=device)
     else:
         field, valid = _permuted_arrays(wp, vol, c, device, threads)
@@ -708,6 +761,10 @@ def render_shearwarp(vol, tf, cam, **opt):
         info["intermediate_scalar"] = np.where(inter_m.numpy() > 0, inter_s.numpy(), np.nan).astype(np.float32)
     if opt["early_termination"] is not None:
         info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
+    if pre:
+        info["tf_table"] = _extinction_table(wp, tf, opt["tf_table_tolerance"], device)[1]
+        if info["tf_table"]["size"]:
+            info["tf_table"]["sample_error_bound"] = info["tf_table"]["max_error"] * _max_length(g, vol) / tf.unit_distance
     info["opacity_table"] = None if otab is None else {k: otab[k] for k in ("size", "h", "tau_max", "bound")}
     if otab is not None:
         info["opacity_error_bound"] = otab["bound"]

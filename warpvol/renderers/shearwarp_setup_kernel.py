@@ -128,9 +128,76 @@ def tf_positive_on(ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int)
     return 0
 
 
+@wp.struct
+class ExtinctionTable:
+    """The classification table of ``extinction_table.build`` (``use = 0``: classify exactly)."""
+
+    use: int
+    cells: wp.array(dtype=wp.vec4)  # per cell i: nodes v_i, v_{i+1}; v_i's kappa -1 marks an exact cell
+    ends: wp.array(dtype=wp.vec4)  # v at and beyond the TF's first / last control point
+    lo: float
+    hi: float
+    inv_h: float
+    last: int  # the last cell, size - 2
+
+
+@wp.func
+def table_extinction(tab: ExtinctionTable, x: float) -> wp.vec4:
+    """``(kappa c, kappa)`` of scalar ``x`` from the table (``extinction_table``): the constant end
+    values at or beyond the end points (the exact ``tf_eval``'s clamp), else ``v_i + f (v_{i+1} - v_i)``,
+    or the marker ``v_i`` (``kappa = -1``) of an exact cell.
+
+    Parameters
+    ----------
+    tab : ExtinctionTable
+        The table.
+    x : float
+        The voxel's scalar (valid).
+    """
+    if x <= tab.lo:
+        return tab.ends[0]
+    if x >= tab.hi:
+        return tab.ends[1]
+    t = (x - tab.lo) * tab.inv_h
+    i = wp.min(int(t), tab.last)
+    lower = tab.cells[2 * i]
+    if lower[3] < 0.0:
+        return lower
+    f = t - float(i)
+    return lower + f * (tab.cells[2 * i + 1] - lower)
+
+
+@wp.func
+def classify_scalar_voxel(tf: TFParams, tab: ExtinctionTable, ends: wp.array(dtype=wp.float64),
+                          closed: wp.array(dtype=int), count: int, gmag: wp.array3d(dtype=float), x: float) -> wp.vec4:
+    """A valid voxel of a TF without gradient terms: from the table where it has one and the cell is
+    not exact, else exactly (0 outside the positive-opacity set without evaluating the TF).
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function.
+    tab : ExtinctionTable
+        Its table (``use = 0``: none).
+    ends, closed, count : see ``tf_positive_on``
+        The positive-opacity set.
+    gmag : wp.array3d(dtype=float)
+        A dummy (no gradient terms).
+    x : float
+        The voxel's scalar.
+    """
+    if tab.use != 0:
+        value = table_extinction(tab, x)
+        if value[3] >= 0.0:
+            return value
+    if tf_positive_on(ends, closed, count, x, x) != 0:
+        return classify_extinction_voxel(tf, x, gmag, 0, 0, 0)
+    return wp.vec4(0.0, 0.0, 0.0, 0.0)
+
+
 @wp.kernel
 def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
-                         has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams,
+                         has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
                          ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, c: int, nj: int, row_offset: int,
                          out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int),
                          last: wp.array2d(dtype=int)):
@@ -150,6 +217,8 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
         Per-voxel ``|grad f|`` in ``(z, y, x)`` order for a TF with gradient terms, else a dummy.
     tf : TFParams
         The transfer function.
+    tab : ExtinctionTable
+        Its classification table (``classify_scalar_voxel``; ``use = 0``: exact).
     ends, closed : see ``tf_positive_on``
         The set where the TF opacity is positive: a voxel outside it classifies to exactly 0
         without evaluating the TF (``tf_eval`` is 0 there, see ``shearwarp.tf_positive_intervals``).
@@ -181,8 +250,8 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
             if count < 0:
                 s = source_index(c, k, j, i)  # the gradient magnitudes are indexed (z, y, x)
                 value = classify_extinction_voxel(tf, x, gmag, s[0], s[1], s[2])
-            elif tf_positive_on(ends, closed, count, x, x) != 0:
-                value = classify_extinction_voxel(tf, x, gmag, 0, 0, 0)
+            else:
+                value = classify_scalar_voxel(tf, tab, ends, closed, count, gmag, x)
         out[k, j, i] = value
         if value[3] > 0.0:
             lo = wp.min(lo, i)
@@ -198,7 +267,7 @@ CLASSIFY_BLOCK = wp.constant(16)
 
 @wp.kernel
 def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
-                           has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams,
+                           has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
                            ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, c: int,
                            block_offset: int, out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int),
                            last: wp.array2d(dtype=int)):
@@ -211,7 +280,7 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
 
     Parameters
     ----------
-    field, mask, shape, has_invalid, gmag, tf, ends, closed, count, out, first, last
+    field, mask, shape, has_invalid, gmag, tf, tab, ends, closed, count, out, first, last
         As for ``classify_rows_kernel``.
     c : int
         The principal axis, 0 or 1.
@@ -256,8 +325,8 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
                 if count < 0:
                     s = source_index(c, kk, jj, i)
                     value = classify_extinction_voxel(tf, x, gmag, s[0], s[1], s[2])
-                elif tf_positive_on(ends, closed, count, x, x) != 0:
-                    value = classify_extinction_voxel(tf, x, gmag, 0, 0, 0)
+                else:
+                    value = classify_scalar_voxel(tf, tab, ends, closed, count, gmag, x)
             out[kk, jj, i] = value
             if value[3] > 0.0:
                 if first[kk, jj] == ni:
