@@ -153,11 +153,12 @@ def test_only_the_principal_axis_stack_is_kept():
         ("shearwarp_classified", c, "cpu")]
 
 
-def test_classify_blocks_equal_rows():
+@pytest.mark.parametrize("tolerance", [None, 1e-5])
+def test_classify_blocks_equal_rows(tolerance):
     """Reference: ``classify_rows_kernel`` (one thread per row). For principal axis y the stack is built
     by ``classify_blocks_kernel`` (blocks of 16 rows neighbouring in x); x = 37 gives two full blocks
     and a partial one. Stack, first and last columns are identical (tolerance 0: the same per-voxel
-    classification), with NaN voxels, for 1 and 3 threads."""
+    classification, exact or from the classification table), with NaN voxels, for 1 and 3 threads."""
     from warpvol.renderers import shearwarp_setup_kernel as setup
 
     wp = _device.warp()
@@ -168,9 +169,10 @@ def test_classify_blocks_equal_rows():
     tfp = scene_params.tf_params(wp, TF_STEP, "cpu")
     ends, closed, count = sw._positive_set(wp, TF_STEP, "cpu")
     gm = wp.zeros((1, 1, 1), dtype=float)
+    tab = sw._extinction_table(wp, TF_STEP, tolerance, "cpu")[0]  # None: every voxel exactly
     ref = [wp.empty((nk, nj, ni), dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
-    wp.launch(setup.classify_rows_kernel, dim=nk * nj, inputs=[field, mask, vshape, 1, gm, tfp, ends, closed, count, 1,
-                                                             nj, 0], outputs=ref, device="cpu")
+    wp.launch(setup.classify_rows_kernel, dim=nk * nj, inputs=[field, mask, vshape, 1, gm, tfp, tab, ends, closed, count,
+                                                             1, nj, 0], outputs=ref, device="cpu")
     f, l_ = ref[1].numpy(), ref[2].numpy()
     assert (f > 0).any() and (l_ < ni - 1).any() and (l_ < 0).any()  # rows with transparent ends, empty rows
     blocks = -(-nj // setup.CLASSIFY_BLOCK) * nk
@@ -178,8 +180,8 @@ def test_classify_blocks_equal_rows():
         got = [wp.empty((nk, nj, ni), dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
         for off in range(0, blocks, tile):
             wp.launch(setup.classify_blocks_kernel, dim=min(tile, blocks - off),
-                      inputs=[field, mask, vshape, 1, gm, tfp, ends, closed, count, 1, off], outputs=got, device="cpu")
+                      inputs=[field, mask, vshape, 1, gm, tfp, tab, ends, closed, count, 1, off], outputs=got, device="cpu")
         for a, b in zip(got, ref):
             np.testing.assert_array_equal(a.numpy(), b.numpy())
-    stack, _ = sw._permuted_classified(wp, vol, TF_STEP, 1, "cpu", 3)
+    stack, _ = sw._permuted_classified(wp, vol, TF_STEP, 1, "cpu", 3, tolerance)
     np.testing.assert_array_equal(stack.numpy(), ref[0].numpy())

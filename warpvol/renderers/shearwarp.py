@@ -412,6 +412,19 @@ def _extinction_table(wp, tf, tolerance, device):
     return tab, info
 
 
+#: Allocate the classified stack in numpy memory on the CPU (transparent huge pages, see ``_stack``).
+HUGE_PAGES = True
+
+
+def _stack(wp, shape, device):
+    """An uninitialised ``vec4`` stack of ``shape``; on the CPU in a numpy buffer, which numpy
+    ``madvise``s for transparent huge pages (Warp's allocator does not): a new stack's first touch
+    then faults in 2 MiB pages, not 4 KiB ones."""
+    if device != "cpu" or not HUGE_PAGES:
+        return wp.empty(shape, dtype=wp.vec4, device=device)
+    return wp.array(np.empty(tuple(shape) + (4,), np.float32), dtype=wp.vec4, device=device, copy=False)
+
+
 def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     """Pre-classified ``(kappa c, kappa)`` voxels in ``[k', j', i']`` order and their visible runs.
 
@@ -443,7 +456,7 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     _, _, order = _permutation(c)
     nk, nj, ni = (vol.shape[a] for a in order)
     if out is None:
-        out = wp.empty((nk, nj, ni), dtype=wp.vec4, device=device)
+        out = _stack(wp, (nk, nj, ni), device)
     first = wp.empty((nk, nj), dtype=int, device=device)
     last = wp.empty((nk, nj), dtype=int, device=device)
     tfp = scene_params.tf_params(wp, tf, device)
