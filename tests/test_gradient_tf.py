@@ -228,11 +228,13 @@ def test_object_order_methods_classify_voxels_by_their_gradient(method):
     assert float(np.sqrt(np.mean((img.rgba - plain.rgba) ** 2))) > 10 * OBJECT_ORDER_RMSE_TOL
     np.testing.assert_array_equal(img.rgba, wv.render(vol, tf, cam, method=method, early_termination=None,
                                                       threads=2).rgba)
-    # A 2-D TF constant in g is the 1-D TF, to float32 rounding of the bilinear lookup (1 ulp of 1)
+    # A 2-D TF constant in g is the 1-D TF, to float32 rounding of the bilinear lookup (1 ulp of 1);
+    # both classified exactly (shear-warp's classification table is for 1-D TFs only)
     s = np.linspace(0.0, 1.0, 6)
     tf2 = wv.TransferFunction2D(np.repeat(blob_tf()(s)[:, None, :], 3, axis=1), (0.0, 1.0), (0.0, 0.3))
+    exact = {"tf_table_tolerance": None} if method == "shearwarp" else {}
     np.testing.assert_allclose(wv.render(vol, tf2, cam, method=method).rgba,
-                               wv.render(vol, blob_tf(), cam, method=method).rgba, atol=1e-6)
+                               wv.render(vol, blob_tf(), cam, method=method, **exact).rgba, atol=1e-6)
 
 
 def rmse(a, b):

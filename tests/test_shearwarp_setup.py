@@ -15,6 +15,7 @@ from warpvol import _device
 from warpvol.analysis import scenes
 from warpvol.kernels import classification
 from warpvol.renderers import scene_params
+from warpvol.renderers import extinction_table
 from warpvol.renderers import shearwarp as sw
 from warpvol.renderers.empty_flags import tf_max_opacity_on
 
@@ -169,7 +170,7 @@ def test_classify_blocks_equal_rows(tolerance):
     tfp = scene_params.tf_params(wp, TF_STEP, "cpu")
     ends, closed, count = sw._positive_set(wp, TF_STEP, "cpu")
     gm = wp.zeros((1, 1, 1), dtype=float)
-    tab = sw._extinction_table(wp, TF_STEP, tolerance, "cpu")[0]  # None: every voxel exactly
+    tab = extinction_table.params(wp, TF_STEP, tolerance, "cpu")[0]  # None: every voxel exactly
     ref = [wp.empty((nk, nj, ni), dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
     wp.launch(setup.classify_rows_kernel, dim=nk * nj, inputs=[field, mask, vshape, 1, gm, tfp, tab, ends, closed, count,
                                                              1, nj, 0], outputs=ref, device="cpu")

@@ -167,4 +167,47 @@ def closed_form(tf, s):
 
 
 _cache = {}
+_device_tables = {}
 _lock = threading.Lock()
+
+
+def params(wp, tf, tolerance, device):
+    """The ``shearwarp_setup_kernel.ExtinctionTable`` kernel argument of ``tf`` and its
+    ``img.info["tf_table"]`` (``use = 0`` and ``size`` 0 without a table: ``tolerance`` None, a TF
+    with gradient terms or a constant TF); the device arrays are cached for a few TFs.
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    tf : TransferFunction
+        The transfer function.
+    tolerance : float or None
+        ``tf_table_tolerance``.
+    device : str
+        The Warp device.
+    """
+    from .shearwarp_setup_kernel import ExtinctionTable
+
+    tab = ExtinctionTable()
+    table, info = None, {"size": 0, "reason": "off"}
+    if tolerance is not None:
+        if getattr(tf, "needs_gradient", False):
+            info = {"size": 0, "reason": "gradient terms: classified exactly"}
+        else:
+            table, info = build(tf, tolerance)
+    key = ("extinction", tf.key, tolerance, device)
+    with _lock:
+        arrays = _device_tables.get(key)
+        if arrays is None:
+            cells = table["cells"] if table else np.zeros((2, 4), np.float32)
+            ends = table["ends"] if table else np.zeros((2, 4), np.float32)
+            arrays = (wp.array(cells, dtype=wp.vec4, device=device), wp.array(ends, dtype=wp.vec4, device=device))
+            _device_tables[key] = arrays
+            for old in list(_device_tables)[:-8]:  # a few TFs
+                del _device_tables[old]
+    tab.use = int(table is not None)
+    tab.cells, tab.ends = arrays
+    tab.lo, tab.hi, tab.inv_h = (table["lo"], table["hi"], table["inv_h"]) if table else (0.0, 0.0, 0.0)
+    tab.last = table["size"] - 2 if table else 0
+    return tab, info

@@ -43,12 +43,15 @@ and writes, for ``classification="pre"``, the classified stack ``(kappa c, kappa
 voxel, the only per-voxel array kept) and each row's first and last voxel with ``kappa > 0``; the
 runs are the cells touching those (a cell whose four voxels all have ``kappa = 0`` resamples to
 exactly 0, so skipping it changes nothing). A voxel outside the set where the TF opacity is positive
-(``tf_positive_intervals``, compared in float64) is written as 0 without evaluating the TF.
+(``tf_positive_intervals``, compared in float64) is written as 0 without evaluating the TF. By
+default the classified value comes from a classification table within a stated bound
+(``tf_table_tolerance``, ``extinction_table.py``).
 ``"post"`` and the projections permute the scalar (and its validity, with invalid voxels) by a
 kernel and build the runs from each 2x2 cell's scalar range (``scalar_runs_kernel``). The most
 recent TF per axis is kept; a TF change rebuilds that axis's stack in place (a new one only while
 a render still holds the old).
-Images are bit-identical to the earlier numpy set-up and for any ``threads``.
+Images are bit-identical for any ``threads``, and with ``tf_table_tolerance=None`` to the earlier
+numpy set-up.
 
 The known weaknesses: resampling twice (2-D in each slice, then the warp) blurs at every angle,
 and the slices are sampled once each, so the sample distance along a ray is ``spacing / cos theta``:
@@ -83,6 +86,15 @@ opacity_tolerance : float or None
     ``info["opacity_error_bound"]`` (<= the tolerance) of the exact kernel's, so a pixel of ``N``
     samples within about ``N`` times that. ``None``: the exact ``exp`` (bit-identical to the
     general kernel). Frames on the general kernel (``post``, clipping) are exact.
+tf_table_tolerance : float or None
+    Default ``1e-5`` (``classification="pre"`` only): the classified stack takes ``v = (kappa c,
+    kappa)`` per voxel from a table of uniform scalar nodes, interpolated linearly, instead of the
+    exact TF and logarithm (``extinction_table.py``: a closed-form bound per cell, ``h^2 / 8`` times
+    the largest second derivative of ``u v`` on the cell's TF piece, plus float32 rounding; cells at
+    TF breakpoints are classified exactly). Per voxel ``u |v~ - v| <= info["tf_table"]["max_error"]
+    <= tf_table_tolerance`` (``u`` the TF's ``unit_distance``), so a sample of length ``l`` has its
+    opacity within ``l / u`` times that (``info["tf_table"]["sample_error_bound"]``). ``None``: the
+    exact TF per voxel. TFs with gradient terms are classified exactly.
 clip_planes : sequence of (point, normal) or None
     Keep ``(x - point) . normal >= 0`` (world; at most 8 planes), applied at the slice sample
     positions: a resampled sample outside contributes nothing, so a cut is resolved to one slice
@@ -98,6 +110,8 @@ device : str
 along ``j'``, column ``u`` along ``i'``), ``warp_matrix`` (3x3, final pixel ``(col + 0.5, row + 0.5, 1)``
 to homogeneous base-plane pixel ``(u, v, 1)``), ``principal_axis`` (0, 1, 2 for x, y, z), ``shear``,
 ``slice_length``, ``voxels`` (slice samples taken), ``kernel`` (the compositing kernel),
+``tf_table`` (pre-classified: the classification table's ``size`` (0: none, with a ``reason``),
+``max_error``, ``exact_cells``, ``exact_fraction``, ``tolerance``, ``h``, ``sample_error_bound``),
 ``opacity_table`` (``size``, ``h``, ``tau_max``, ``bound`` of the table used, else None) with
 ``opacity_error_bound`` (when a table was used) and the
 timings (``setup_seconds``: from the call to the compositing launch, the per-TF set-up included when
@@ -384,34 +398,6 @@ def _permuted_arrays(wp, vol, c, device, threads):
         return vol._derived[key]
 
 
-def _extinction_table(wp, tf, tolerance, device):
-    """The ``ExtinctionTable`` kernel argument of ``tf`` for ``tf_table_tolerance`` and its
-    ``img.info["tf_table"]`` (``use = 0`` and ``size`` 0 without a table: ``None``, a TF with gradient
-    terms or a constant TF)."""
-    tab = _setup.ExtinctionTable()
-    table, info = None, {"size": 0, "reason": "off"}
-    if tolerance is not None:
-        if getattr(tf, "needs_gradient", False):
-            info = {"size": 0, "reason": "gradient terms: classified exactly"}
-        else:
-            table, info = _extinction_table_module.build(tf, tolerance)
-    key = ("extinction", tf.key, tolerance, device)
-    with _lock:
-        arrays = _tables.get(key)
-        if arrays is None:
-            cells = table["cells"] if table else np.zeros((2, 4), np.float32)
-            ends = table["ends"] if table else np.zeros((2, 4), np.float32)
-            arrays = (wp.array(cells, dtype=wp.vec4, device=device), wp.array(ends, dtype=wp.vec4, device=device))
-            _tables[key] = arrays
-            for old in [k for k in _tables if k[0] == "extinction"][:-8]:  # a few TFs
-                del _tables[old]
-    tab.use = int(table is not None)
-    tab.cells, tab.ends = arrays
-    tab.lo, tab.hi, tab.inv_h = (table["lo"], table["hi"], table["inv_h"]) if table else (0.0, 0.0, 0.0)
-    tab.last = table["size"] - 2 if table else 0
-    return tab, info
-
-
 #: Allocate the classified stack in numpy memory on the CPU (transparent huge pages, see ``_stack``).
 HUGE_PAGES = True
 
@@ -460,7 +446,7 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     first = wp.empty((nk, nj), dtype=int, device=device)
     last = wp.empty((nk, nj), dtype=int, device=device)
     tfp = scene_params.tf_params(wp, tf, device)
-    tab, _ = _extinction_table(wp, tf, tolerance, device)
+    tab, _ = _extinction_table_module.params(wp, tf, tolerance, device)
     w_ends, w_closed, count = _positive_set(wp, tf, device)
     if graded:
         count = -1  # the gradient terms may be a table: classify every voxel
@@ -775,7 +761,7 @@ def render_shearwarp(vol, tf, cam, **opt):
     if opt["early_termination"] is not None:
         info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
     if pre:
-        info["tf_table"] = _extinction_table(wp, tf, opt["tf_table_tolerance"], device)[1]
+        info["tf_table"] = _extinction_table_module.params(wp, tf, opt["tf_table_tolerance"], device)[1]
         if info["tf_table"]["size"]:
             info["tf_table"]["sample_error_bound"] = info["tf_table"]["max_error"] * _max_length(g, vol) / tf.unit_distance
     info["opacity_table"] = None if otab is None else {k: otab[k] for k in ("size", "h", "tau_max", "bound")}

@@ -18,7 +18,10 @@ permuted copy is made in numpy and only the stack the view needs is built:
   where the piecewise-linear TF opacity is positive (given as sorted disjoint intervals, compared in
   float64: exact), or that holds a valid voxel.
 
-Every thread writes only its own row, so the stacks are bit-identical for any tiling.
+Every thread writes only its own row, so the stacks are bit-identical for any tiling. With a
+classification table (``ExtinctionTable``, ``tf_table_tolerance``) a voxel's value is
+``table_extinction``'s interpolation, within the table's stated bound, or, in a cell marked exact,
+the exact classification (``classify_scalar_voxel``).
 
 Cost (session 10, 256^3, one thread, thread CPU time on the shared machine): a voxel takes 58-74 ns
 into a fresh stack and 40-56 ns rewriting one in place; the same loop storing the raw scalar takes
@@ -26,6 +29,8 @@ into a fresh stack and 40-56 ns rewriting one in place; the same loop storing th
 20-25 ns and the fresh pages 10-20 ns. The value itself cannot come exactly from a table with
 interpolation (``kappa = -ln(1 - a(s)) / u`` is not piecewise linear in ``s``); flat indexing,
 per-branch stores and dropping the positive-set test gave no gain (``docs/conventions.md``).
+Session 11: the bounded table (``extinction_table.py``) and the stack in huge pages
+(``shearwarp._stack``) take the fresh-stack voxel to SESSION11_NUMBERS.
 """
 
 import warp as wp
