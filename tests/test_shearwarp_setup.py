@@ -157,13 +157,13 @@ def test_only_the_principal_axis_stack_is_kept():
 @pytest.mark.parametrize("tolerance", [None, 1e-5])
 def test_classify_blocks_equal_rows(tolerance):
     """Reference: ``classify_rows_kernel`` (one thread per row). For principal axis y the stack is built
-    by ``classify_blocks_kernel`` (blocks of 16 rows neighbouring in x); x = 37 gives two full blocks
+    by ``classify_blocks_kernel`` (blocks of 64 rows neighbouring in x); x = 133 gives two full blocks
     and a partial one. Stack, first and last columns are identical (tolerance 0: the same per-voxel
     classification, exact or from the classification table), with NaN voxels, for 1 and 3 threads."""
     from warpvol.renderers import shearwarp_setup_kernel as setup
 
     wp = _device.warp()
-    vol = nan_blob((9, 11, 37))
+    vol = nan_blob((9, 11, 133))
     field, mask, vshape = sw._source_arrays(wp, vol, "cpu")
     _, _, order = sw._permutation(1)
     nk, nj, ni = (vol.shape[a] for a in order)

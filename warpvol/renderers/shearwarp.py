@@ -153,7 +153,7 @@ OPTIONS = _options.table(
                            "projections classify their result"})
 _PROJECTIONS = _models.projections(MODELS)
 _EPS = 1e-9
-_BLOCK = 16  # shearwarp_setup_kernel.CLASSIFY_BLOCK
+_BLOCK = 64  # shearwarp_setup_kernel.CLASSIFY_BLOCK
 _lock = threading.RLock()
 
 

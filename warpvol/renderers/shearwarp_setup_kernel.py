@@ -6,8 +6,8 @@ its own ``(z, y, x)`` order, one thread per voxel row ``(k', j')`` of the permut
 permuted copy is made in numpy and only the stack the view needs is built:
 
 - ``classify_rows_kernel`` (``classify_blocks_kernel`` for principal axis y, whose rows run along z:
-  blocks of 16 rows that are neighbours in x, so that each cache line read serves 16 rows and each
-  page 16 voxels; for principal axis x, where a row's voxels lie only ``nx`` apart, blocks were
+  blocks of 64 rows that are neighbours in x, so that each step reads 4 whole cache lines (256
+  bytes) that serve 64 rows; for principal axis x, where a row's voxels lie only ``nx`` apart, blocks were
   slower than rows): the pre-classified stack ``(kappa c, kappa)[k', j', i']`` and per voxel
   row the first and last column with ``kappa > 0`` (a bilinear or nearest sample of a cell whose four
   voxels all have ``kappa = 0`` is exactly 0 and composites to nothing, so cell runs built from these
@@ -266,8 +266,9 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
 
 
 
-#: Rows per block of ``classify_blocks_kernel``: 16 float32 voxels fill a 64-byte cache line.
-CLASSIFY_BLOCK = wp.constant(16)
+#: Rows per block of ``classify_blocks_kernel``: 64 float32 voxels, 4 cache lines a step (16, one line,
+#: measured 10-25 % more CPU time a voxel in session 11).
+CLASSIFY_BLOCK = wp.constant(64)
 
 
 @wp.kernel
@@ -278,9 +279,9 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
                            last: wp.array2d(dtype=int)):
     """``classify_rows_kernel`` for principal axes ``c = 0, 1`` (where ``i'`` is not the volume's
     contiguous x axis), one thread per block of up to ``CLASSIFY_BLOCK`` rows that are neighbours in x:
-    rows ``(k', j' .. j' + 15)`` for ``c = 1`` (``j' = x``), ``(k' .. k' + 15, j')`` for ``c = 0``
-    (``k' = x``). The block walks ``i'`` once and reads, per step, the rows' voxels from one cache
-    line (a row alone reads one voxel per line). Each voxel is classified as there (bit for bit);
+    rows ``(k', j' .. j' + 63)`` for ``c = 1`` (``j' = x``), ``(k' .. k' + 63, j')`` for ``c = 0``
+    (``k' = x``). The block walks ``i'`` once and reads, per step, the rows' voxels from 4 cache
+    lines (a row alone reads one voxel per line). Each voxel is classified as there (bit for bit);
     ``first`` / ``last`` are kept in their arrays.
 
     Parameters
@@ -290,7 +291,7 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
     c : int
         The principal axis, 0 or 1.
     block_offset : int
-        The tile's first block: ``b = q nk' + k'`` (``c = 1``: ``j' = 16 q``) or ``b = q nj' + j'``
+        The tile's first block: ``b = q nk' + k'`` (``c = 1``: ``j' = 64 q``) or ``b = q nj' + j'``
         (``c = 0``: ``k' = 16 q``).
     """
     b = wp.tid() + block_offset
