@@ -16,9 +16,11 @@ on the cell (and, since ``|(x - x0)(x - x1)| / 2 <= h^2 / 8`` there, also within
 Cells are marked **exact** (classified by the exact kernel instead) where a TF breakpoint (a scalar
 control point, in float64 or rounded to float32) lies within ``h / 64`` of the cell, where ``A + |a'|
 h / 64 >= 1``, or where the bound exceeds the tolerance. The bound recorded per cell adds the float32
-arithmetic: :data:`ROUNDING` times the cell's largest ``|w|`` (the node values' rounding, the
-interpolation ``n_i + f (n_{i+1} - n_i)``) and ``3 * 2^-24 * size`` (the index ``(s - lo) inv_h``'s
-error in cells, ``<= 1 / 64`` for the sizes used) times the cell's largest ``|w_{i+1} - w_i|``.
+arithmetic: :data:`ROUNDING` times the cell's largest ``|w|`` (the node values' rounding and the
+final sum of ``n_i + f (n_{i+1} - n_i)``, one unit each, doubled for the float64 evaluation of the
+nodes) and ``3 * 2^-24 * size`` times the cell's largest ``|w_{i+1} - w_i|``: the index ``t = (s -
+lo) inv_h`` errs by at most ``2 * 2^-24 t`` cells (``<= 1 / 64`` for the sizes used; ``f = t - i`` is
+exact), which also covers the rounding of the difference and the product (two units of the rise).
 
 ``info["max_error"]`` (``img.info["tf_table"]``) is the largest bound over the table's cells: per
 voxel ``|u (v~ - v)| <=`` it for every channel, against the float64 ``v``; a sample of path length

@@ -29,8 +29,10 @@ into a fresh stack and 40-56 ns rewriting one in place; the same loop storing th
 20-25 ns and the fresh pages 10-20 ns. The value itself cannot come exactly from a table with
 interpolation (``kappa = -ln(1 - a(s)) / u`` is not piecewise linear in ``s``); flat indexing,
 per-branch stores and dropping the positive-set test gave no gain (``docs/conventions.md``).
-Session 11: the bounded table (``extinction_table.py``) and the stack in huge pages
-(``shearwarp._stack``) take the fresh-stack voxel to SESSION11_NUMBERS.
+Session 11 (thread CPU time, fresh stacks, the same process alternating; load 3-10): the bounded
+classification table (``extinction_table.py``) and the stack in huge pages (``shearwarp._stack``)
+took a voxel at 256^3 on one thread from 69 ns (59-76) to 44 ns (35-50); blocks of 64 rows instead
+of 16 took 512^3 on two threads from 48-57 to 35-45 ns (``docs/conventions.md``).
 """
 
 import warp as wp
