@@ -43,12 +43,15 @@ and writes, for ``classification="pre"``, the classified stack ``(kappa c, kappa
 voxel, the only per-voxel array kept) and each row's first and last voxel with ``kappa > 0``; the
 runs are the cells touching those (a cell whose four voxels all have ``kappa = 0`` resamples to
 exactly 0, so skipping it changes nothing). A voxel outside the set where the TF opacity is positive
-(``tf_positive_intervals``, compared in float64) is written as 0 without evaluating the TF.
+(``tf_positive_intervals``, compared in float64) is written as 0 without evaluating the TF. By
+default the classified value comes from a classification table within a stated bound
+(``tf_table_tolerance``, ``extinction_table.py``).
 ``"post"`` and the projections permute the scalar (and its validity, with invalid voxels) by a
 kernel and build the runs from each 2x2 cell's scalar range (``scalar_runs_kernel``). The most
 recent TF per axis is kept; a TF change rebuilds that axis's stack in place (a new one only while
 a render still holds the old).
-Images are bit-identical to the earlier numpy set-up and for any ``threads``.
+Images are bit-identical for any ``threads``, and with ``tf_table_tolerance=None`` to the earlier
+numpy set-up.
 
 The known weaknesses: resampling twice (2-D in each slice, then the warp) blurs at every angle,
 and the slices are sampled once each, so the sample distance along a ray is ``spacing / cos theta``:
@@ -83,6 +86,15 @@ opacity_tolerance : float or None
     ``info["opacity_error_bound"]`` (<= the tolerance) of the exact kernel's, so a pixel of ``N``
     samples within about ``N`` times that. ``None``: the exact ``exp`` (bit-identical to the
     general kernel). Frames on the general kernel (``post``, clipping) are exact.
+tf_table_tolerance : float or None
+    Default ``1e-5`` (``classification="pre"`` only): the classified stack takes ``v = (kappa c,
+    kappa)`` per voxel from a table of uniform scalar nodes, interpolated linearly, instead of the
+    exact TF and logarithm (``extinction_table.py``: a closed-form bound per cell, ``h^2 / 8`` times
+    the largest second derivative of ``u v`` on the cell's TF piece, plus float32 rounding; cells at
+    TF breakpoints are classified exactly). Per voxel ``u |v~ - v| <= info["tf_table"]["max_error"]
+    <= tf_table_tolerance`` (``u`` the TF's ``unit_distance``), so a sample of length ``l`` has its
+    opacity within ``l / u`` times that (``info["tf_table"]["sample_error_bound"]``). ``None``: the
+    exact TF per voxel. TFs with gradient terms are classified exactly.
 clip_planes : sequence of (point, normal) or None
     Keep ``(x - point) . normal >= 0`` (world; at most 8 planes), applied at the slice sample
     positions: a resampled sample outside contributes nothing, so a cut is resolved to one slice
@@ -98,6 +110,8 @@ device : str
 along ``j'``, column ``u`` along ``i'``), ``warp_matrix`` (3x3, final pixel ``(col + 0.5, row + 0.5, 1)``
 to homogeneous base-plane pixel ``(u, v, 1)``), ``principal_axis`` (0, 1, 2 for x, y, z), ``shear``,
 ``slice_length``, ``voxels`` (slice samples taken), ``kernel`` (the compositing kernel),
+``tf_table`` (pre-classified: the classification table's ``size`` (0: none, with a ``reason``),
+``max_error``, ``exact_cells``, ``exact_fraction``, ``tolerance``, ``h``, ``sample_error_bound``),
 ``opacity_table`` (``size``, ``h``, ``tau_max``, ``bound`` of the table used, else None) with
 ``opacity_error_bound`` (when a table was used) and the
 timings (``setup_seconds``: from the call to the compositing launch, the per-TF set-up included when
@@ -122,6 +136,7 @@ from . import options as _options
 from . import shearwarp_kernel as _kernel_module
 from . import shearwarp_setup_kernel as _setup
 from . import opacity_table as _opacity_table
+from . import extinction_table as _extinction_table_module
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
 CLASSIFICATIONS = ("post", "pre")
@@ -131,12 +146,14 @@ OPTIONS = _options.table(
         _opacity_table.DEFAULT_OPACITY_TOLERANCE, check=_opacity_table.check_tolerance,
         doc="pre-classified composite: largest per-sample opacity error of the opacity-weight table "
             "(1e-6 to 1e-2); None: the exact exp per sample"),
+    tf_table_tolerance={"doc": "pre-classified stack: largest per-voxel error u |v~ - v| of the classification "
+                               "table (extinction_table.py); None: the exact TF and logarithm per voxel"},
     classification={"default": _options.AUTO, "choices": CLASSIFICATIONS,
                     "doc": "'pre' (the default, as Lacroute & Levoy resample the classified volume) or 'post'; "
                            "projections classify their result"})
 _PROJECTIONS = _models.projections(MODELS)
 _EPS = 1e-9
-_BLOCK = 16  # shearwarp_setup_kernel.CLASSIFY_BLOCK
+_BLOCK = 64  # shearwarp_setup_kernel.CLASSIFY_BLOCK
 _lock = threading.RLock()
 
 
@@ -184,6 +201,11 @@ def resolve_options(vol, cam, options):
     if opt["classification"] == "pre" and model in _PROJECTIONS:
         raise ValueError(f"option 'classification' applies to models emission_absorption, absorption, "
                          f"not to model {model!r}")
+    if opt["classification"] == "post":
+        if "tf_table_tolerance" in explicit and opt["tf_table_tolerance"] is not None:
+            raise ValueError("option 'tf_table_tolerance' of method 'shearwarp' applies to classification='pre' "
+                             "(the classified stack), not to classification='post' (the exact TF per sample)")
+        opt["tf_table_tolerance"] = None
     return opt
 
 
@@ -311,6 +333,20 @@ def _perspective_setup(vol, cam, c):
                 base0=(float(base0[0]), float(base0[1])))
 
 
+def _max_length(g, vol):
+    """The longest world path a slice sample stands for: ``slice_length`` (orthographic), else the
+    largest ``spacing_k' |v| / |v_k'|`` over the rays from the eye to the corners of the box of voxel
+    centres (``|v| / |v_k'|`` grows with the lateral offset and shrinks with the depth: a corner)."""
+    c = g["c"]
+    sp = np.array([vol.spacing[(c + 1) % 3], vol.spacing[(c + 2) % 3], vol.spacing[c]])
+    if not np.isnan(g["length"]):
+        return float(g["length"])
+    corners = np.array([[i, j, k] for i in (0, g["ni"] - 1) for j in (0, g["nj"] - 1) for k in (0, g["nk"] - 1)],
+                       dtype=np.float64)
+    v = (corners - g["eye"][None, :]) * sp[None, :]
+    return float(np.max(sp[2] * np.linalg.norm(v, axis=1) / np.abs(v[:, 2])))
+
+
 # --- derived arrays (cached on the volume) --------------------------------------------------------
 
 def _source_arrays(wp, vol, device):
@@ -362,19 +398,34 @@ def _permuted_arrays(wp, vol, c, device, threads):
         return vol._derived[key]
 
 
-def _permuted_classified(wp, vol, tf, c, device, threads):
+#: Allocate the classified stack in numpy memory on the CPU (transparent huge pages, see ``_stack``).
+HUGE_PAGES = True
+
+
+def _stack(wp, shape, device):
+    """An uninitialised ``vec4`` stack of ``shape``; on the CPU in a numpy buffer, which numpy
+    ``madvise``s for transparent huge pages (Warp's allocator does not): a new stack's first touch
+    then faults in 2 MiB pages, not 4 KiB ones."""
+    if device != "cpu" or not HUGE_PAGES:
+        return wp.empty(shape, dtype=wp.vec4, device=device)
+    return wp.array(np.empty(tuple(shape) + (4,), np.float32), dtype=wp.vec4, device=device, copy=False)
+
+
+def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     """Pre-classified ``(kappa c, kappa)`` voxels in ``[k', j', i']`` order and their visible runs.
 
     Built by ``classify_rows_kernel`` (``classify_blocks_kernel`` for ``c = 1``) straight from the
     volume (no unpermuted or numpy copy), for
     the principal axis the view needs; the most recent TF per axis is kept. The runs ``(nk', nj' - 1,
     2)`` are the first and last 2x2 cell of each cell row holding a voxel with ``kappa > 0``.
+    ``tolerance`` is ``tf_table_tolerance`` (``extinction_table``; ``None``: every voxel exactly).
     """
     graded = bool(getattr(tf, "needs_gradient", False))
     key = ("shearwarp_classified", c, device)
+    stamp = (tf.key, tolerance)
     with _lock:
         cached = vol._derived.get(key)
-        if cached is not None and cached[0] == tf.key:
+        if cached is not None and cached[0] == stamp:
             return cached[1], cached[2]
         old = vol._derived.pop(key, None)
     # A TF change overwrites the previous TF's stack when no render holds it any more (the
@@ -391,25 +442,26 @@ def _permuted_classified(wp, vol, tf, c, device, threads):
     _, _, order = _permutation(c)
     nk, nj, ni = (vol.shape[a] for a in order)
     if out is None:
-        out = wp.empty((nk, nj, ni), dtype=wp.vec4, device=device)
+        out = _stack(wp, (nk, nj, ni), device)
     first = wp.empty((nk, nj), dtype=int, device=device)
     last = wp.empty((nk, nj), dtype=int, device=device)
     tfp = scene_params.tf_params(wp, tf, device)
+    tab, _ = _extinction_table_module.params(wp, tf, tolerance, device)
     w_ends, w_closed, count = _positive_set(wp, tf, device)
     if graded:
         count = -1  # the gradient terms may be a table: classify every voxel
     if c != 1:  # c = 2: i' is the volume's x; c = 0: a row's voxels lie nx apart and the tile's rows follow in x
         _parallel.launch_tiles(
             wp, _setup.classify_rows_kernel, nk * nj,
-            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, w_ends, w_closed, count, c, nj, off,
-                         out, first, last],
+            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count, c, nj,
+                         off, out, first, last],
             device=device, threads=threads, tile=_row_tile(nk * nj, threads))
     else:  # c = 1: a row's voxels lie a z plane apart; blocks of rows that are neighbours in x
         blocks = -(-nj // _BLOCK) * nk
         _parallel.launch_tiles(
             wp, _setup.classify_blocks_kernel, blocks,
-            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, w_ends, w_closed, count, c, off,
-                         out, first, last],
+            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count, c,
+                         off, out, first, last],
             device=device, threads=threads, tile=_row_tile(blocks, threads))
     # cell p covers columns p, p + 1: the first visible cell holds column f - 1 or f, the last column l or l - 1
     f, l_ = first.numpy(), last.numpy()
@@ -420,7 +472,7 @@ def _permuted_classified(wp, vol, tf, c, device, threads):
     runs[..., 1] = np.where(l_ >= 0, np.minimum(l_, ni - 2), -1)
     runs[runs[..., 0] > runs[..., 1]] = (ni, -1)
     with _lock:
-        vol._derived[key] = (tf.key, out, runs)
+        vol._derived[key] = (stamp, out, runs)
     return out, runs
 
 
@@ -595,7 +647,7 @@ def render_shearwarp(vol, tf, cam, **opt):
     pre = opt["classification"] == "pre"
     if pre:
         # the pre-classified composite reads neither the field nor its validity
-        classified, runs = _permuted_classified(wp, vol, tf, c, device, threads)
+        classified, runs = _permuted_classified(wp, vol, tf, c, device, threads, opt["tf_table_tolerance"])
         field = valid = wp.zeros((1, 1, 1), dtype=float, device=device)
     else:
         field, valid = _permuted_arrays(wp, vol, c, device, threads)
@@ -708,6 +760,10 @@ def render_shearwarp(vol, tf, cam, **opt):
         info["intermediate_scalar"] = np.where(inter_m.numpy() > 0, inter_s.numpy(), np.nan).astype(np.float32)
     if opt["early_termination"] is not None:
         info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
+    if pre:
+        info["tf_table"] = _extinction_table_module.params(wp, tf, opt["tf_table_tolerance"], device)[1]
+        if info["tf_table"]["size"]:
+            info["tf_table"]["sample_error_bound"] = info["tf_table"]["max_error"] * _max_length(g, vol) / tf.unit_distance
     info["opacity_table"] = None if otab is None else {k: otab[k] for k in ("size", "h", "tau_max", "bound")}
     if otab is not None:
         info["opacity_error_bound"] = otab["bound"]

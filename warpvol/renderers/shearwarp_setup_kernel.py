@@ -6,8 +6,8 @@ its own ``(z, y, x)`` order, one thread per voxel row ``(k', j')`` of the permut
 permuted copy is made in numpy and only the stack the view needs is built:
 
 - ``classify_rows_kernel`` (``classify_blocks_kernel`` for principal axis y, whose rows run along z:
-  blocks of 16 rows that are neighbours in x, so that each cache line read serves 16 rows and each
-  page 16 voxels; for principal axis x, where a row's voxels lie only ``nx`` apart, blocks were
+  blocks of 64 rows that are neighbours in x, so that each step reads 4 whole cache lines (256
+  bytes) that serve 64 rows; for principal axis x, where a row's voxels lie only ``nx`` apart, blocks were
   slower than rows): the pre-classified stack ``(kappa c, kappa)[k', j', i']`` and per voxel
   row the first and last column with ``kappa > 0`` (a bilinear or nearest sample of a cell whose four
   voxels all have ``kappa = 0`` is exactly 0 and composites to nothing, so cell runs built from these
@@ -18,7 +18,10 @@ permuted copy is made in numpy and only the stack the view needs is built:
   where the piecewise-linear TF opacity is positive (given as sorted disjoint intervals, compared in
   float64: exact), or that holds a valid voxel.
 
-Every thread writes only its own row, so the stacks are bit-identical for any tiling.
+Every thread writes only its own row, so the stacks are bit-identical for any tiling. With a
+classification table (``ExtinctionTable``, ``tf_table_tolerance``) a voxel's value is
+``table_extinction``'s interpolation, within the table's stated bound, or, in a cell marked exact,
+the exact classification (``classify_scalar_voxel``).
 
 Cost (session 10, 256^3, one thread, thread CPU time on the shared machine): a voxel takes 58-74 ns
 into a fresh stack and 40-56 ns rewriting one in place; the same loop storing the raw scalar takes
@@ -26,6 +29,10 @@ into a fresh stack and 40-56 ns rewriting one in place; the same loop storing th
 20-25 ns and the fresh pages 10-20 ns. The value itself cannot come exactly from a table with
 interpolation (``kappa = -ln(1 - a(s)) / u`` is not piecewise linear in ``s``); flat indexing,
 per-branch stores and dropping the positive-set test gave no gain (``docs/conventions.md``).
+Session 11 (thread CPU time, fresh stacks, the same process alternating; load 3-10): the bounded
+classification table (``extinction_table.py``) and the stack in huge pages (``shearwarp._stack``)
+took a voxel at 256^3 on one thread from 69 ns (59-76) to 44 ns (35-50); blocks of 64 rows instead
+of 16 took 512^3 on two threads from 48-57 to 35-45 ns (``docs/conventions.md``).
 """
 
 import warp as wp
@@ -128,9 +135,76 @@ def tf_positive_on(ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int)
     return 0
 
 
+@wp.struct
+class ExtinctionTable:
+    """The classification table of ``extinction_table.build`` (``use = 0``: classify exactly)."""
+
+    use: int
+    cells: wp.array(dtype=wp.vec4)  # per cell i: nodes v_i, v_{i+1}; v_i's kappa -1 marks an exact cell
+    ends: wp.array(dtype=wp.vec4)  # v at and beyond the TF's first / last control point
+    lo: float
+    hi: float
+    inv_h: float
+    last: int  # the last cell, size - 2
+
+
+@wp.func
+def table_extinction(tab: ExtinctionTable, x: float) -> wp.vec4:
+    """``(kappa c, kappa)`` of scalar ``x`` from the table (``extinction_table``): the constant end
+    values at or beyond the end points (the exact ``tf_eval``'s clamp), else ``v_i + f (v_{i+1} - v_i)``,
+    or the marker ``v_i`` (``kappa = -1``) of an exact cell.
+
+    Parameters
+    ----------
+    tab : ExtinctionTable
+        The table.
+    x : float
+        The voxel's scalar (valid).
+    """
+    if x <= tab.lo:
+        return tab.ends[0]
+    if x >= tab.hi:
+        return tab.ends[1]
+    t = (x - tab.lo) * tab.inv_h
+    i = wp.min(int(t), tab.last)
+    lower = tab.cells[2 * i]
+    if lower[3] < 0.0:
+        return lower
+    f = t - float(i)
+    return lower + f * (tab.cells[2 * i + 1] - lower)
+
+
+@wp.func
+def classify_scalar_voxel(tf: TFParams, tab: ExtinctionTable, ends: wp.array(dtype=wp.float64),
+                          closed: wp.array(dtype=int), count: int, gmag: wp.array3d(dtype=float), x: float) -> wp.vec4:
+    """A valid voxel of a TF without gradient terms: from the table where it has one and the cell is
+    not exact, else exactly (0 outside the positive-opacity set without evaluating the TF).
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function.
+    tab : ExtinctionTable
+        Its table (``use = 0``: none).
+    ends, closed, count : see ``tf_positive_on``
+        The positive-opacity set.
+    gmag : wp.array3d(dtype=float)
+        A dummy (no gradient terms).
+    x : float
+        The voxel's scalar.
+    """
+    if tab.use != 0:
+        value = table_extinction(tab, x)
+        if value[3] >= 0.0:
+            return value
+    if tf_positive_on(ends, closed, count, x, x) != 0:
+        return classify_extinction_voxel(tf, x, gmag, 0, 0, 0)
+    return wp.vec4(0.0, 0.0, 0.0, 0.0)
+
+
 @wp.kernel
 def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
-                         has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams,
+                         has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
                          ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, c: int, nj: int, row_offset: int,
                          out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int),
                          last: wp.array2d(dtype=int)):
@@ -150,6 +224,8 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
         Per-voxel ``|grad f|`` in ``(z, y, x)`` order for a TF with gradient terms, else a dummy.
     tf : TFParams
         The transfer function.
+    tab : ExtinctionTable
+        Its classification table (``classify_scalar_voxel``; ``use = 0``: exact).
     ends, closed : see ``tf_positive_on``
         The set where the TF opacity is positive: a voxel outside it classifies to exactly 0
         without evaluating the TF (``tf_eval`` is 0 there, see ``shearwarp.tf_positive_intervals``).
@@ -181,8 +257,8 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
             if count < 0:
                 s = source_index(c, k, j, i)  # the gradient magnitudes are indexed (z, y, x)
                 value = classify_extinction_voxel(tf, x, gmag, s[0], s[1], s[2])
-            elif tf_positive_on(ends, closed, count, x, x) != 0:
-                value = classify_extinction_voxel(tf, x, gmag, 0, 0, 0)
+            else:
+                value = classify_scalar_voxel(tf, tab, ends, closed, count, gmag, x)
         out[k, j, i] = value
         if value[3] > 0.0:
             lo = wp.min(lo, i)
@@ -192,31 +268,32 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
 
 
 
-#: Rows per block of ``classify_blocks_kernel``: 16 float32 voxels fill a 64-byte cache line.
-CLASSIFY_BLOCK = wp.constant(16)
+#: Rows per block of ``classify_blocks_kernel``: 64 float32 voxels, 4 cache lines a step (16, one line,
+#: measured 10-25 % more CPU time a voxel in session 11).
+CLASSIFY_BLOCK = wp.constant(64)
 
 
 @wp.kernel
 def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
-                           has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams,
+                           has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
                            ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, c: int,
                            block_offset: int, out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int),
                            last: wp.array2d(dtype=int)):
     """``classify_rows_kernel`` for principal axes ``c = 0, 1`` (where ``i'`` is not the volume's
     contiguous x axis), one thread per block of up to ``CLASSIFY_BLOCK`` rows that are neighbours in x:
-    rows ``(k', j' .. j' + 15)`` for ``c = 1`` (``j' = x``), ``(k' .. k' + 15, j')`` for ``c = 0``
-    (``k' = x``). The block walks ``i'`` once and reads, per step, the rows' voxels from one cache
-    line (a row alone reads one voxel per line). Each voxel is classified as there (bit for bit);
+    rows ``(k', j' .. j' + 63)`` for ``c = 1`` (``j' = x``), ``(k' .. k' + 63, j')`` for ``c = 0``
+    (``k' = x``). The block walks ``i'`` once and reads, per step, the rows' voxels from 4 cache
+    lines (a row alone reads one voxel per line). Each voxel is classified as there (bit for bit);
     ``first`` / ``last`` are kept in their arrays.
 
     Parameters
     ----------
-    field, mask, shape, has_invalid, gmag, tf, ends, closed, count, out, first, last
+    field, mask, shape, has_invalid, gmag, tf, tab, ends, closed, count, out, first, last
         As for ``classify_rows_kernel``.
     c : int
         The principal axis, 0 or 1.
     block_offset : int
-        The tile's first block: ``b = q nk' + k'`` (``c = 1``: ``j' = 16 q``) or ``b = q nj' + j'``
+        The tile's first block: ``b = q nk' + k'`` (``c = 1``: ``j' = 64 q``) or ``b = q nj' + j'``
         (``c = 0``: ``k' = 16 q``).
     """
     b = wp.tid() + block_offset
@@ -256,8 +333,8 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
                 if count < 0:
                     s = source_index(c, kk, jj, i)
                     value = classify_extinction_voxel(tf, x, gmag, s[0], s[1], s[2])
-                elif tf_positive_on(ends, closed, count, x, x) != 0:
-                    value = classify_extinction_voxel(tf, x, gmag, 0, 0, 0)
+                else:
+                    value = classify_scalar_voxel(tf, tab, ends, closed, count, gmag, x)
             out[kk, jj, i] = value
             if value[3] > 0.0:
                 if first[kk, jj] == ni:
