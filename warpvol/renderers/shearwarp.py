@@ -128,7 +128,6 @@ import numpy as np
 
 from .. import _device, _parallel
 from ..scene.image import Image
-from ..kernels import classification, constants
 from .. import models as _models
 from . import scene_params
 from .registry import MethodSpec, register_method

@@ -560,7 +560,6 @@ def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams
         pj = lam * (float(v) + sp.base_v0) + (1.0 - lam) * e1
         j0 = wp.clamp(int(wp.floor(pj)), 0, sp.nj - 2)
         fy = wp.clamp(pj - float(j0), 0.0, 1.0)
-        j1 = j0 + 1
         run = run_bounds(runs, k, j0, 1.0, sp.nj)
         if run[0] > run[1]:
             continue
