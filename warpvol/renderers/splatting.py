@@ -213,14 +213,17 @@ def footprint_table(wp, radius, size, device, threads=1):
 
 
 def _radial_pairs(wp, radius, radial_scale, radial, device):
-    """:func:`.splatting_sum_kernel.radial_pairs` of the radial table and its
-    :func:`~.splatting_sum_kernel.lookup_limit` (cached with the table)."""
+    """:func:`.splatting_sum_kernel.radial_pairs` and :func:`~.splatting_sum_kernel.radial_lines` of the
+    radial table, its :func:`~.splatting_sum_kernel.lookup_limit` and
+    :func:`~.splatting_sum_kernel.lookup_error_bound` (cached with the table)."""
     key = ("pairs", float(radius), float(radial_scale), device)
     with _lock:
         if key not in _TABLES or _TABLES[key][0] is not radial:
             nodes = radial.numpy()
             _TABLES[key] = (radial, _sum_kernel.radial_pairs(wp, radial, device),
-                            _sum_kernel.lookup_limit(radius, radial_scale, nodes))
+                            _sum_kernel.radial_lines(wp, radial, device),
+                            _sum_kernel.lookup_limit(radius, radial_scale, nodes),
+                            _sum_kernel.lookup_error_bound(nodes))
             while len(_TABLES) > 16:
                 _TABLES.pop(next(iter(_TABLES)))
         return _TABLES[key][1:]
@@ -567,14 +570,14 @@ def render_splatting(vol, tf, cam, **opt):
     t_kernel = time.perf_counter()
     lean = LEAN_SUM and not projection and sp.sheet_buffer != 0 and sp.termination > 1.0 and sp.footprint == 0
     if lean:
-        pairs, u_max = _radial_pairs(wp, radius, sp.radial_scale, radial, device)
+        pairs, lines, u_max, lookup_bound = _radial_pairs(wp, radius, sp.radial_scale, radial, device)
         rs_max = float(ray_scales.numpy()[:, 0].max())  # for the forward differences' bound
         lean = u_max is not None
     if lean:
         tiles = _parallel.launch_tiles(
             wp, _sum_kernel.splat_sum_kernel, bands,
-            lambda off: [sp, packed, run_start, pairs, runs, ray_scales, u_max, int(FORWARD_DIFFERENCES), rs_max, off,
-                         sheet, rgba, splats, footprints, evaluations, u_bounds],
+            lambda off: [sp, packed, run_start, pairs, lines, runs, ray_scales, u_max, int(FORWARD_DIFFERENCES), rs_max,
+                         off, sheet, rgba, splats, footprints, evaluations, u_bounds],
             device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     else:
         tiles = _parallel.launch_tiles(
@@ -612,7 +615,8 @@ def render_splatting(vol, tf, cam, **opt):
         "footprint": opt["footprint"],
         "footprint_error_bound": footprint_error_bound(radius, opt["footprint"]),
         "u_difference_bound": u_bound,
-        "footprint_difference_bound": None if u_bound is None else u_bound * _footprint.slope_bound(radius),
+        "footprint_difference_bound": (None if u_bound is None
+                                       else u_bound * _footprint.slope_bound(radius) + lookup_bound),
         "footprint_table": table.numpy(),
         "footprint_radial": radial.numpy(),
         "footprint_extent": tuple(float(e) for e in extent),

@@ -82,22 +82,71 @@ wp.set_module_options({"enable_backward": False})
 DIFFERENCE_EPS = wp.constant(2.0 ** -24 * (1.0 + 2.0 ** -10))
 
 
-def difference_error_bound(n, dsq_first, dsq_end, rs_high):
-    """The bound the kernel records for one forward-difference row: ``|u - u*| <=
-    (19 n + 22) eps max(|v_0|^2, |v_n|^2) max_k 1 / |n_k|^2`` (module docstring), ``u*`` the value of
-    ``|v_0 + k a|^2 / |n_k|^2`` in real arithmetic from the row's float32 ``v_0`` and ``a``.
+def difference_error_bound(n, dsq_first, dsq_end, rs_high, rows=1):
+    """The bound the kernel records for one forward-difference row: ``|u - u*| <= c eps
+    max(|v_0|^2, |v_n|^2) max_k 1 / |n_k|^2`` with ``c = 19 n + 22`` for a footprint of one row and
+    ``c = 19 n + 31 m + 33`` for one of ``m >= 2`` rows (module docstring), ``u*`` the value of
+    ``|v_0 + j b + k a|^2 / |n_k|^2`` in real arithmetic from the footprint's float32 ``v_0``, ``a``, ``b``.
 
     Parameters
     ----------
     n : int
         Pixels in the row.
     dsq_first, dsq_end : float
-        ``|v_0|^2`` and the recurrence's ``|v_n|^2`` (one step past the last pixel).
+        ``|v_0|^2`` and the recurrence's ``|v_n|^2`` (one step past the last pixel); with ``m`` rows the
+        largest of them over the footprint's rows.
     rs_high : float
         The row's largest ``1 / |n_k|^2`` (the kernel takes the image's).
+    rows : int, optional
+        ``m``, the footprint's rows (default 1).
     """
     eps = 2.0 ** -24 * (1.0 + 2.0 ** -10)
-    return (19.0 * n + 22.0) * eps * max(dsq_first, dsq_end) * rs_high
+    c = 19.0 * n + 22.0 if rows <= 1 else 19.0 * n + 31.0 * rows + 33.0
+    return c * eps * max(dsq_first, dsq_end) * rs_high
+
+
+def radial_lines(wp_module, radial, device):
+    """The radial table's cells as lines ``(a_i, b_i)``, ``g = a_i + b_i x`` on ``i <= x < i + 1``
+    (``x = u (n - 1) / R^2``): ``b_i = g_{i+1} - g_i``, ``a_i = g_i - i b_i`` in float64 from the float32
+    nodes, stored in float32 (:func:`lookup_error_bound`).
+
+    Parameters
+    ----------
+    wp_module : module
+        The ``warp`` module.
+    radial : warp.array
+        ``splatting_footprint.radial_table``, ``n`` nodes.
+    device : str
+        The Warp device.
+
+    Returns
+    -------
+    warp.array
+        ``vec2`` ``(n - 1,)``.
+    """
+    nodes = radial.numpy().astype(np.float64)
+    slope = nodes[1:] - nodes[:-1]
+    lines = np.stack([nodes[:-1] - np.arange(len(slope)) * slope, slope], axis=1)
+    return wp_module.array(lines.astype(np.float32), dtype=wp_module.vec2, device=device)
+
+
+def lookup_error_bound(nodes):
+    """Largest distance of the float32 line lookup ``fl(a_i + fl(b_i x))`` (:func:`radial_lines`) from
+    the real linear interpolant of the float32 nodes on ``[i, i + 1)``, relative to the peak ``g_0``:
+    ``max_i eps (|a_i| + 2 (i + 1) |b_i| + max(g_i, g_{i+1})) / g_0`` (the stored ``a_i``, ``b_i`` and
+    the product err by ``eps`` of ``|a_i|``, ``|b_i| x`` and ``|b_i| x``, the sum by ``eps`` of the
+    value; ``eps = 2^-24`` widened by ``2^-10``). About 3e-7 for the default table.
+
+    Parameters
+    ----------
+    nodes : numpy.ndarray
+        The radial table's ``n`` float32 nodes.
+    """
+    g = np.asarray(nodes, dtype=np.float64)
+    slope = g[1:] - g[:-1]
+    i = np.arange(len(slope))
+    cells = np.abs(g[:-1] - i * slope) + 2.0 * (i + 1) * np.abs(slope) + np.maximum(g[:-1], g[1:])
+    return float(2.0 ** -24 * (1.0 + 2.0 ** -10) * cells.max() / g[0])
 
 
 def radial_pairs(wp_module, radial, device):
@@ -155,7 +204,7 @@ def lookup_limit(radius, radial_scale, nodes):
 
 @wp.kernel
 def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start: wp.array2d(dtype=int),
-                     pairs: wp.array(dtype=wp.vec2), runs: wp.array2d(dtype=wp.vec2i),
+                     pairs: wp.array(dtype=wp.vec2), lines: wp.array(dtype=wp.vec2), runs: wp.array2d(dtype=wp.vec2i),
                      ray_scales: wp.array(dtype=wp.vec2), u_max: float, differences: int, rs_max: float,
                      band_offset: int,
                      sheet: wp.array(dtype=wp.vec4),
@@ -173,7 +222,9 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
     run_start : wp.array2d(dtype=int)
         Their offsets per sheet row.
     pairs : wp.array(dtype=wp.vec2)
-        :func:`radial_pairs` of the radial footprint table.
+        :func:`radial_pairs` of the radial footprint table (the per-pixel ``u``).
+    lines : wp.array(dtype=wp.vec2)
+        :func:`radial_lines` of the same table (the forward-difference rows).
     runs : wp.array2d(dtype=wp.vec2i)
         Visible column runs per sheet row (``runs_kernel``).
     ray_scales : wp.array(dtype=wp.vec2)
@@ -286,19 +337,26 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                     # this row's pixels: the same arithmetic, but not behind the pixel loop's exit branch.
                     n_px = cb - ca + 1
                     evals += n_px * (rb - ra + 1)
-                    off = ap * (float(ca) + x0)
-                    v0 = (m0 + bp * (float(row) + 0.5 - py)) + off
+                    v0 = (m0 + bp * (float(row) + 0.5 - py)) + ap * (float(ca) + x0)
                     dsq_next = wp.dot(v0, v0)
                     d1_next = 2.0 * wp.dot(v0, ap) + aa
-                    n_bound = 19.0 * float(n_px) + 22.0
+                    # The rows' start values by forward differences down the box's first column:
+                    # |v_0 + j b|^2 (a quadratic in j) and 2 (v_0 + j b) . a + |a|^2 (linear)
+                    bb = wp.dot(bp, bp)
+                    e1_next = 2.0 * wp.dot(v0, bp) + bb
+                    bb2 = 2.0 * bb
+                    ab2 = 2.0 * wp.dot(ap, bp)
+                    n_bound = 19.0 * float(n_px) + 22.0  # difference_error_bound's c
+                    if rb > ra:
+                        n_bound = 19.0 * float(n_px) + 31.0 * float(rb - ra + 1) + 33.0
                     box = wp.vec4i(wp.min(box[0], ra), wp.max(box[1], rb), wp.min(box[2], ca), wp.max(box[3], cb))
                     while row <= rb:
                         dsq = dsq_next
                         d1 = d1_next
                         dsq0 = dsq
-                        v0 = (m0 + bp * (float(row + 1) + 0.5 - py)) + off
-                        dsq_next = wp.dot(v0, v0)
-                        d1_next = 2.0 * wp.dot(v0, ap) + aa
+                        dsq_next = dsq + e1_next
+                        e1_next = e1_next + bb2
+                        d1_next = d1 + ab2
                         pix = wp.max(row * W + ca, 0)  # >= 0 anyway; lets the compiler drop the index wrap
                         pix_end = pix + n_px
                         while pix < pix_end:
@@ -306,15 +364,13 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                             u = dsq * rs[0]
                             if u < u_max:
                                 x = u * radial_scale
-                                i = wp.max(int(x), 0)  # as pix
-                                pair = pairs[i]
-                                f = x - float(i)
-                                length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
+                                line = lines[wp.max(int(x), 0)]  # as pix
+                                length = (line[0] + line[1] * x) * rs[1]
                                 sheet[pix] = sheet[pix] + length * weighted
                             dsq = dsq + d1
                             d1 = d1 + aa2
                             pix += 1
-                        # difference_error_bound over eps max 1/|n|^2: (19 n + 22) max(|v_0|^2, |v_n|^2)
+                        # difference_error_bound over eps max 1/|n|^2: c max(|v_0|^2, |v_n|^2)
                         u_bound = wp.max(u_bound, n_bound * wp.max(dsq0, dsq))
                         row += 1
                 while row <= rb:  # the per-pixel u (wide footprints on their spans, or differences off)
