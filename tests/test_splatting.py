@@ -694,11 +694,102 @@ def test_forward_difference_recurrence_within_its_bound():
     assert largest > 0 and worst > 0.01  # measured 0.079
 
 
+def test_footprint_recurrence_down_the_rows_within_its_bound():
+    """Reference: ``u* = |v_0 + j b + k a|^2 r_jk`` in float64 from the float32 ``v_0``, ``a``, ``b``
+    and ``r``. The kernel's float32 recurrences (emulated in numpy float32 in its order: each row's
+    start ``D_j`` and column slope ``d_j`` down the box, ``D += E``, ``E += 2|b|^2``, ``d_j += 2 a.b``,
+    then along the row as in the test above) stay within ``difference_error_bound(n, M, M, r, rows=m)``
+    (``M`` the largest row start or end of the recurrence; the module docstring's derivation) on 8000
+    footprints of 1 to 15 columns and 1 to 20 rows, among them footprints over the centre
+    (cancellation) and of nearly constant ``v``; the bound is not vacuous (the largest error reaches
+    over 1 % of it)."""
+    from warpvol.renderers import splatting_sum_kernel as sk
+
+    f32 = np.float32
+    rng = np.random.default_rng(12)
+    count = 8000
+    n = rng.integers(1, 16, count)
+    m = rng.integers(1, 21, count)
+    a = rng.normal(size=(count, 3)) * rng.choice([1e-3, 0.3, 1.0, 3.0], (count, 1))
+    b = rng.normal(size=(count, 3)) * rng.choice([1e-3, 0.3, 1.0, 3.0], (count, 1))
+    centre = rng.normal(size=(count, 3)) * rng.choice([1e-4, 0.5, 2.0], (count, 1))
+    v0 = (centre - a * rng.uniform(0, n)[:, None] - b * rng.uniform(0, m)[:, None]).astype(f32)
+    a, b = a.astype(f32), b.astype(f32)
+    r = (rng.uniform(0.5, 2.0, (count, 1, 1)) * (1.0 + 1e-3 * rng.normal(size=(count, 20, 15)))).astype(f32)
+
+    def dot(x, y):
+        return (x[:, 0] * y[:, 0] + x[:, 1] * y[:, 1]) + x[:, 2] * y[:, 2]  # float32, left to right
+
+    aa = dot(a, a)
+    aa2, bb2, ab2 = f32(2.0) * aa, f32(2.0) * dot(b, b), f32(2.0) * dot(a, b)
+    start = dot(v0, v0)
+    slope = f32(2.0) * dot(v0, a) + aa
+    step = f32(2.0) * dot(v0, b) + dot(b, b)
+    u = np.zeros((count, 20, 15))
+    big = np.zeros(count, f32)
+    for j in range(20):
+        live = j < m
+        dsq, d1 = start.copy(), slope.copy()
+        end = dsq.copy()
+        for k in range(15):
+            end[n == k] = dsq[n == k]  # one step past the row's last pixel
+            u[:, j, k] = dsq * r[:, j, k]
+            dsq = dsq + d1
+            d1 = d1 + aa2
+        end[n == 15] = dsq[n == 15]
+        big = np.where(live, np.maximum(big, np.maximum(start, end)), big)
+        start = start + step
+        step = step + bb2
+        slope = slope + ab2
+    assert start.dtype == slope.dtype == np.float32
+    j, k = np.arange(20)[:, None], np.arange(15)[None, :]
+    v = (v0.astype(np.float64)[:, None, None, :] + j[None, :, :, None] * b.astype(np.float64)[:, None, None, :]
+         + k[None, :, :, None] * a.astype(np.float64)[:, None, None, :])
+    exact = np.sum(v * v, axis=3) * r
+    inside = (j[None] < m[:, None, None]) & (k[None] < n[:, None, None])
+    r_high = np.where(inside, r, 0).max(axis=(1, 2))
+    bound = np.array([sk.difference_error_bound(int(c), float(x), float(x), float(h), rows=int(w))
+                      for c, w, x, h in zip(n, m, big, r_high)])
+    err = np.where(inside, np.abs(u - exact), 0.0).max(axis=(1, 2))
+    assert np.all(err <= bound)
+    assert float((err / bound).max()) > 0.01  # measured 0.060
+
+
+def test_line_lookup_within_its_bound():
+    """Reference: the linear interpolant ``g_i + (g_{i+1} - g_i) (x - i)`` of the float32 radial nodes
+    in float64. The kernel's float32 line lookup ``fl(a_i + fl(b_i x))`` (:func:`radial_lines`)
+    stays within ``lookup_error_bound`` of the peak (the module docstring's derivation) at 200000
+    points (uniform, at cell ends, in the last cells where ``a_i`` cancels), for radii 0.7, 2 and 5;
+    the bound is small (< 1e-6, below the table's own interpolation bound 2.5e-6) and not vacuous
+    (the largest error reaches over 1 % of it)."""
+    from warpvol.renderers import splatting_sum_kernel as sk
+
+    rng = np.random.default_rng(13)
+    for radius in (0.7, 2.0, 5.0):
+        radial = fp.radial_table(wp, radius, "cpu")
+        nodes = radial.numpy()
+        lines = sk.radial_lines(wp, radial, "cpu").numpy()
+        assert lines.dtype == np.float32 and lines.shape == (len(nodes) - 1, 2)
+        last = len(nodes) - 1
+        x = np.concatenate([rng.uniform(0, last, 100000), rng.integers(0, last, 50000) + 0.999999,
+                            rng.uniform(last - 8, last, 50000)]).astype(np.float32)
+        x = np.minimum(x, np.nextafter(np.float32(last), np.float32(0)))
+        i = x.astype(np.int64)
+        value = lines[i, 0] + lines[i, 1] * x  # float32 in the kernel's order
+        g = nodes.astype(np.float64)
+        reference = g[i] + (g[i + 1] - g[i]) * (x.astype(np.float64) - i)
+        err = float(np.abs(value - reference).max() / g[0])
+        bound = sk.lookup_error_bound(nodes)
+        assert err <= bound < 1e-6  # bound 1.3e-7 for every radius
+        assert err > 0.01 * bound  # measured 0.52 of it at R = 2
+
+
 @pytest.mark.parametrize("parallel", [True, False])
 def test_forward_differences_within_their_bound_of_the_per_pixel_u(monkeypatch, parallel):
     """Reference: the same kernel with the per-pixel ``u`` (``FORWARD_DIFFERENCES = False``; bit for
     bit ``splat_kernel``'s). Each footprint moves by at most ``delta g(0)``, ``delta`` =
-    ``img.info["footprint_difference_bound"]`` (``|g'| <= |g'(0)|`` times the recorded bound on ``u``),
+    ``img.info["footprint_difference_bound"]`` (``|g'| <= |g'(0)|`` times the recorded bound on ``u``,
+    plus the line lookup's ``lookup_error_bound``),
     so with one extinction ``kappa`` a pixel's alpha and premultiplied colour move by at most
     ``delta g(0) kappa sum_v w_v / |q|`` (as in the table test) plus 2e-6 of float32 rounding (the two
     renders, the per-pixel path's own rounding of ``u``). The bound is recorded, finite and small, the
@@ -715,7 +806,8 @@ def test_forward_differences_within_their_bound_of_the_per_pixel_u(monkeypatch, 
     per_pixel = wv.render(vol, tf, cam, method="splatting", threads=1)
     assert stepped.info["kernel"] == per_pixel.info["kernel"] == "splat_sum_kernel"
     delta = stepped.info["footprint_difference_bound"]
-    assert delta == pytest.approx(stepped.info["u_difference_bound"] * fp.slope_bound(2.0), rel=1e-12)
+    lookup = splatting._sum_kernel.lookup_error_bound(stepped.info["footprint_radial"])
+    assert delta == pytest.approx(stepped.info["u_difference_bound"] * fp.slope_bound(2.0) + lookup, rel=1e-12)
     assert 0.0 < delta < 1e-3 and per_pixel.alpha.max() > 0.5
     bound = delta * float(fp.line_integral(0.0, 2.0)) * kappa * _ray_coverage(vol, cam, 2.0) + 2e-6
     diff = np.abs(stepped.rgba.astype(np.float64) - per_pixel.rgba)

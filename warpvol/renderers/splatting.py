@@ -63,6 +63,9 @@ footprints' box): single-thread CPU new / old 0.79 at 256^3 -> 512^2 (median of 
 splatting / VTK ``fixed_point`` at 2 threads, wall seconds, old and new kernel and VTK interleaved in
 one process (median of 7, load 8-15 on 2 cores) 4.38 -> 3.47 (of the minima 4.77 -> 3.84; new / old
 0.79, per round 0.71-0.83).
+Session 11 (:mod:`.splatting_sum_kernel`, within the recorded bound): the rows' start values of narrow
+footprints by forward differences down the box, and the radial lookup as one line ``a_i + b_i x``
+per cell; single-thread CPU new / old 0.88 at 96^3 -> 192^2 (median of 15 rounds, 0.79-0.97).
 
 Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
 between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two
@@ -115,9 +118,9 @@ threads, device
 
 ``img.info`` also reports ``principal_axis``, ``sheets``, ``kernel_sigma``, ``footprint``,
 ``footprint_error_bound`` (relative to ``g(0)``), ``u_difference_bound`` and ``footprint_difference_bound``
-(the default sheet sum's forward differences for ``u`` along narrow footprint rows: a bound on ``|u - u*|``
-in index units^2 and its footprint effect relative to ``g(0)``, :mod:`.splatting_sum_kernel`; None where
-every ``u`` is per pixel), ``footprint_radial`` (the radial table), ``footprint_table``,
+(the default sheet sum's forward differences for ``u`` along and down narrow footprints: a bound on
+``|u - u*|`` in index units^2, and its footprint effect plus the line lookup's rounding relative to ``g(0)``,
+:mod:`.splatting_sum_kernel`; None where every ``u`` is per pixel), ``footprint_radial`` (the radial table), ``footprint_table``,
 ``kernel`` (``"splat_sum_kernel"`` or ``"splat_kernel"``),
 ``footprint_extent`` (half extent in pixels of the largest footprint's bounding box), ``splats``
 (voxels thrown onto the image), ``footprints`` (footprint pieces, one per voxel and row band it

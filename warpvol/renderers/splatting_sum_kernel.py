@@ -59,9 +59,35 @@ peak (``img.info["footprint_difference_bound"]``, next to the table's ``footprin
 ``tests/test_splatting.py`` checks the recurrence against ``u*`` in float64 and the image against the
 per-pixel ``u`` within that bound.
 
-With ``FORWARD_DIFFERENCES = False`` the image is bit-identical to ``splat_kernel``'s
-(``tests/test_splatting.py`` renders both, ``splatting.LEAN_SUM``); either way it is bit-identical for
-any thread count. The per-voxel set-up is repeated from there (a shared ``@wp.func`` would put the
+Down the rows and the line lookup (session 11, within the bound below). A narrow footprint's box
+starts every row at its first column ``ca``, so the row starts ``v_j = v_0 + j b`` (``b = bp``, one
+row) are affine in the row too: ``D_j = |v_j|^2`` by ``D_{j+1} = D_j + E_j``, ``E_{j+1} = E_j + 2 |b|^2``,
+``E_0 = 2 v_0 . b + |b|^2``, and the column slope ``d_{j+1} = d_j + 2 a . b`` (three additions a row
+instead of a vector multiply-add and two dot products). The error analysis above, run down the
+first column with ``M`` now the largest ``|v|^2`` over the footprint's box (``|v|^2`` is convex, so
+``m |b| <= 2 sqrt(M)`` for ``m`` rows), gives ``|D_j - D_j*| <= eps M (3 + j + 18 j (j + 1) / (m - 1))``
+and ``|d_j - d_j*| <= (60 + 12 j) eps M / n`` (``2 a . b`` errs by ``24 eps M / (n (m - 1))``, each step's
+rounding by ``12 eps M / n``), and along the row ``|D_jk - D_jk*| <= |D_j - D_j*| + k |d_j - d_j*| + eps M
+(k + 18 k (k - 1) / n)``; summed over ``j < m``, ``k <= n``: ``(19 n + 31 m + 32) eps M``, and ``u`` one
+rounding more, ``(19 n + 31 m + 33) eps M max 1 / |n|^2`` (``(19 n + 22)`` for a footprint of one row;
+:func:`difference_error_bound`, ``u*`` now from the footprint's float32 ``v_0``, ``a``, ``b``). The
+pixels of those rows read the table as lines (:func:`radial_lines`): ``g = a_i + b_i x`` with
+``x = u (n - 1) / R^2``, one load, a multiply and an add instead of the lerp's ``f = x - i``, ``1 - f``
+and two products; within :func:`lookup_error_bound` (1.3e-7 of the peak) of the real linear
+interpolant of the nodes, added to ``img.info["footprint_difference_bound"]`` (3.4e-4 on the 128^3
+bench scene at 256^2; the image moves by at most 3e-7 against the per-pixel ``u``). Tested: both
+recurrences against float64 (``tests/test_splatting.py``: the largest error 0.060 of the bound on
+8000 footprints), the line lookup against float64 (0.52 of its bound), the image against the
+per-pixel ``u`` within the recorded bound. Single-thread CPU time new / old, the bench scene, the
+old and new ``splatting`` modules alternating in one process at load 5-7 on 2 cores: 0.88 at 96^3 ->
+192^2 (median of 15 rounds, per round 0.79-0.97). Tried without a measurable gain: the row spans of
+the bounding conic for narrow footprints too (30 % fewer evaluations, but the outside pixels cost
+little and the per-row span more: 1.37-1.55 x slower), a branch-free pixel loop over a padded
+table, the bound from the box's four corners instead of every row, row offsets by increments.
+
+With ``FORWARD_DIFFERENCES = False`` (every ``u`` per pixel, the pairs' lerp) the image is bit-identical
+to ``splat_kernel``'s (``tests/test_splatting.py`` renders both, ``splatting.LEAN_SUM``); either way it
+is bit-identical for any thread count. The per-voxel set-up is repeated from there (a shared ``@wp.func`` would put the
 general kernel's switches back into this loop).
 """
 
@@ -135,7 +161,7 @@ def lookup_error_bound(nodes):
     the real linear interpolant of the float32 nodes on ``[i, i + 1)``, relative to the peak ``g_0``:
     ``max_i eps (|a_i| + 2 (i + 1) |b_i| + max(g_i, g_{i+1})) / g_0`` (the stored ``a_i``, ``b_i`` and
     the product err by ``eps`` of ``|a_i|``, ``|b_i| x`` and ``|b_i| x``, the sum by ``eps`` of the
-    value; ``eps = 2^-24`` widened by ``2^-10``). About 3e-7 for the default table.
+    value; ``eps = 2^-24`` widened by ``2^-10``): 1.3e-7 for the default table at any radius.
 
     Parameters
     ----------
@@ -337,19 +363,31 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                     # this row's pixels: the same arithmetic, but not behind the pixel loop's exit branch.
                     n_px = cb - ca + 1
                     evals += n_px * (rb - ra + 1)
-                    v0 = (m0 + bp * (float(row) + 0.5 - py)) + ap * (float(ca) + x0)
+                    # The rows' start values by forward differences down the box's first column from the
+                    # footprint's first image row (not the band's, so any band height gives the same bits):
+                    # |v_0 + j b|^2 (a quadratic in j) and 2 (v_0 + j b) . a + |a|^2 (linear)
+                    row0 = wp.max(0, int(wp.ceil(py - ey - 0.5)))
+                    v0 = (m0 + bp * (float(row0) + 0.5 - py)) + ap * (float(ca) + x0)
                     dsq_next = wp.dot(v0, v0)
                     d1_next = 2.0 * wp.dot(v0, ap) + aa
-                    # The rows' start values by forward differences down the box's first column:
-                    # |v_0 + j b|^2 (a quadratic in j) and 2 (v_0 + j b) . a + |a|^2 (linear)
                     bb = wp.dot(bp, bp)
                     e1_next = 2.0 * wp.dot(v0, bp) + bb
                     bb2 = 2.0 * bb
                     ab2 = 2.0 * wp.dot(ap, bp)
                     n_bound = 19.0 * float(n_px) + 22.0  # difference_error_bound's c
-                    if rb > ra:
-                        n_bound = 19.0 * float(n_px) + 31.0 * float(rb - ra + 1) + 33.0
+                    if rb > row0:
+                        n_bound = 19.0 * float(n_px) + 31.0 * float(rb - row0 + 1) + 33.0
+                    # |v|^2 is convex: its largest value over the box is at a corner (the first row's two,
+                    # its end n d_0 + n (n - 1) |a|^2 past its start; the last row's after the loop)
+                    corner = wp.max(dsq_next, dsq_next + float(n_px) * (d1_next + float(n_px - 1) * aa))
+                    while row0 < ra:  # rows above the band
+                        dsq_next = dsq_next + e1_next
+                        e1_next = e1_next + bb2
+                        d1_next = d1_next + ab2
+                        row0 += 1
                     box = wp.vec4i(wp.min(box[0], ra), wp.max(box[1], rb), wp.min(box[2], ca), wp.max(box[3], cb))
+                    dsq0 = dsq_next
+                    dsq = dsq_next
                     while row <= rb:
                         dsq = dsq_next
                         d1 = d1_next
@@ -370,9 +408,9 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                             dsq = dsq + d1
                             d1 = d1 + aa2
                             pix += 1
-                        # difference_error_bound over eps max 1/|n|^2: c max(|v_0|^2, |v_n|^2)
-                        u_bound = wp.max(u_bound, n_bound * wp.max(dsq0, dsq))
                         row += 1
+                    # difference_error_bound over eps max 1/|n|^2: c max |v|^2 (the box's four corners)
+                    u_bound = wp.max(u_bound, n_bound * wp.max(corner, wp.max(dsq0, dsq)))
                 while row <= rb:  # the per-pixel u (wide footprints on their spans, or differences off)
                     c_lo = ca
                     c_hi = cb
