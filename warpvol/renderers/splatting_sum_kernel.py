@@ -83,7 +83,7 @@ old and new ``splatting`` modules alternating in one process at load 5-7 on 2 co
 192^2 (median of 15 rounds, per round 0.79-0.97). Tried without a measurable gain: the row spans of
 the bounding conic for narrow footprints too (30 % fewer evaluations, but the outside pixels cost
 little and the per-row span more: 1.37-1.55 x slower), a branch-free pixel loop over a padded
-table, the bound from the box's four corners instead of every row, row offsets by increments.
+table, row offsets by increments, two rows per pixel loop (the same bits; 0.94 per round, minima 1.01).
 
 With ``FORWARD_DIFFERENCES = False`` (every ``u`` per pixel, the pairs' lerp) the image is bit-identical
 to ``splat_kernel``'s (``tests/test_splatting.py`` renders both, ``splatting.LEAN_SUM``); either way it
