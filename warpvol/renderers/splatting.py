@@ -120,8 +120,8 @@ threads, device
 ``footprint_error_bound`` (relative to ``g(0)``), ``u_difference_bound`` and ``footprint_difference_bound``
 (the default sheet sum's forward differences for ``u`` along and down narrow footprints: a bound on
 ``|u - u*|`` in index units^2, and its footprint effect plus the line lookup's rounding relative to ``g(0)``,
-:mod:`.splatting_sum_kernel`; None where every ``u`` is per pixel), ``footprint_radial`` (the radial table), ``footprint_table``,
-``kernel`` (``"splat_sum_kernel"`` or ``"splat_kernel"``),
+:mod:`.splatting_sum_kernel`; None where every ``u`` is per pixel), ``footprint_radial`` (the radial
+table), ``footprint_table``, ``kernel`` (``"splat_sum_kernel"`` or ``"splat_kernel"``),
 ``footprint_extent`` (half extent in pixels of the largest footprint's bounding box), ``splats``
 (voxels thrown onto the image), ``footprints`` (footprint pieces, one per voxel and row band it
 meets), ``samples`` (footprint evaluations at pixels: the pixels of the footprints' row spans) and

@@ -71,6 +71,10 @@ rounding by ``12 eps M / n``), and along the row ``|D_jk - D_jk*| <= |D_j - D_j*
 (k + 18 k (k - 1) / n)``; summed over ``j < m``, ``k <= n``: ``(19 n + 31 m + 32) eps M``, and ``u`` one
 rounding more, ``(19 n + 31 m + 33) eps M max 1 / |n|^2`` (``(19 n + 22)`` for a footprint of one row;
 :func:`difference_error_bound`, ``u*`` now from the footprint's float32 ``v_0``, ``a``, ``b``). The
+recurrence starts at the footprint's first image row, not its band's (rows above the band are
+stepped without pixels), so any band height gives the same bits, and the kernel takes ``M`` as the
+largest of the box's four corners (the first row's end from ``n d_0 + n (n - 1) |a|^2``; the float32
+values are within ``eps`` times the bound's ``c`` of the real ones, far inside the widening). The
 pixels of those rows read the table as lines (:func:`radial_lines`): ``g = a_i + b_i x`` with
 ``x = u (n - 1) / R^2``, one load, a multiply and an add instead of the lerp's ``f = x - i``, ``1 - f``
 and two products; within :func:`lookup_error_bound` (1.3e-7 of the peak) of the real linear
@@ -87,8 +91,8 @@ table, row offsets by increments, two rows per pixel loop (the same bits; 0.94 p
 
 With ``FORWARD_DIFFERENCES = False`` (every ``u`` per pixel, the pairs' lerp) the image is bit-identical
 to ``splat_kernel``'s (``tests/test_splatting.py`` renders both, ``splatting.LEAN_SUM``); either way it
-is bit-identical for any thread count. The per-voxel set-up is repeated from there (a shared ``@wp.func`` would put the
-general kernel's switches back into this loop).
+is bit-identical for any thread count. The per-voxel set-up is repeated from there (a shared
+``@wp.func`` would put the general kernel's switches back into this loop).
 """
 
 import numpy as np
@@ -230,7 +234,8 @@ def lookup_limit(radius, radial_scale, nodes):
 
 @wp.kernel
 def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start: wp.array2d(dtype=int),
-                     pairs: wp.array(dtype=wp.vec2), lines: wp.array(dtype=wp.vec2), runs: wp.array2d(dtype=wp.vec2i),
+                     pairs: wp.array(dtype=wp.vec2), lines: wp.array(dtype=wp.vec2),
+                     runs: wp.array2d(dtype=wp.vec2i),
                      ray_scales: wp.array(dtype=wp.vec2), u_max: float, differences: int, rs_max: float,
                      band_offset: int,
                      sheet: wp.array(dtype=wp.vec4),
