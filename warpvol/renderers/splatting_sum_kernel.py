@@ -79,7 +79,7 @@ pixels of those rows read the table as lines (:func:`radial_lines`): ``g = a_i +
 ``x = u (n - 1) / R^2``, one load, a multiply and an add instead of the lerp's ``f = x - i``, ``1 - f``
 and two products; within :func:`lookup_error_bound` (1.3e-7 of the peak) of the real linear
 interpolant of the nodes, added to ``img.info["footprint_difference_bound"]`` (3.4e-4 on the 128^3
-bench scene at 256^2; the image moves by at most 3e-7 against the per-pixel ``u``). Tested: both
+bench scene at 256^2; the image moves by at most 3.6e-7 against the per-pixel ``u``). Tested: both
 recurrences against float64 (``tests/test_splatting.py``: the largest error 0.060 of the bound on
 8000 footprints), the line lookup against float64 (0.52 of its bound), the image against the
 per-pixel ``u`` within the recorded bound. Single-thread CPU time new / old, the bench scene, the
