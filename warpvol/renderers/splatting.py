@@ -65,7 +65,12 @@ one process (median of 7, load 8-15 on 2 cores) 4.38 -> 3.47 (of the minima 4.77
 0.79, per round 0.71-0.83).
 Session 11 (:mod:`.splatting_sum_kernel`, within the recorded bound): the rows' start values of narrow
 footprints by forward differences down the box, and the radial lookup as one line ``a_i + b_i x``
-per cell; single-thread CPU new / old 0.88 at 96^3 -> 192^2 (median of 15 rounds, 0.79-0.97).
+per cell. CPU time new / old, old and new modules alternating in one process at load 4-11 on 2 cores
+(other jobs): one thread 0.88 at 96^3 -> 192^2 (median of 15 rounds, 0.79-0.97), 0.84 at 256^3 ->
+512^2 (of 5, 0.63-1.07; of the minima 0.75); two threads 0.94 at 128^3 -> 256^2 (of 11, 0.85-1.13).
+Wall seconds at two threads, 256^3 -> 512^2, interleaved with VTK ``fixed_point`` (two runs of 5
+rounds): new / old 1.04 and 1.08 (per round 0.94-1.15, 0.85-1.37), splatting / VTK 3.00 -> 3.12 and
+3.43 -> 3.71: at that load the gain is not resolved.
 
 Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
 between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two

@@ -83,8 +83,9 @@ bench scene at 256^2; the image moves by at most 3.6e-7 against the per-pixel ``
 recurrences against float64 (``tests/test_splatting.py``: the largest error 0.060 of the bound on
 8000 footprints), the line lookup against float64 (0.52 of its bound), the image against the
 per-pixel ``u`` within the recorded bound. Single-thread CPU time new / old, the bench scene, the
-old and new ``splatting`` modules alternating in one process at load 5-7 on 2 cores: 0.88 at 96^3 ->
-192^2 (median of 15 rounds, per round 0.79-0.97). Tried without a measurable gain: the row spans of
+old and new ``splatting`` modules alternating in one process at load 5-11 on 2 cores: 0.88 at 96^3 ->
+192^2 (median of 15 rounds, per round 0.79-0.97), 0.84 at 256^3 -> 512^2 (of 5, 0.63-1.07; the
+``splatting`` module docstring has the two-thread numbers). Tried without a measurable gain: the row spans of
 the bounding conic for narrow footprints too (30 % fewer evaluations, but the outside pixels cost
 little and the per-row span more: 1.37-1.55 x slower), a branch-free pixel loop over a padded
 table, row offsets by increments, two rows per pixel loop (the same bits; 0.94 per round, minima 1.01).
