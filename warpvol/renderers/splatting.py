@@ -582,10 +582,13 @@ def render_splatting(vol, tf, cam, **opt):
         rs_max = float(ray_scales.numpy()[:, 0].max())  # for the forward differences' bound
         lean = u_max is not None
     if lean:
+        local = (packed, run_start, pairs, lines, runs, ray_scales, sheet)  # read through their addresses
+        if not all(a.is_contiguous for a in local):
+            raise RuntimeError("splatting: the sum kernel reads its runs, tables and sheet as contiguous arrays")
         tiles = _parallel.launch_tiles(
             wp, _sum_kernel.splat_sum_kernel, bands,
             lambda off: [sp, packed, run_start, pairs, lines, runs, ray_scales, u_max, int(FORWARD_DIFFERENCES), rs_max,
-                         off, sheet, rgba, splats, footprints, evaluations, u_bounds],
+                         off, sheet, rgba, splats, footprints, evaluations, u_bounds, *(a.ptr for a in local)],
             device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     else:
         tiles = _parallel.launch_tiles(

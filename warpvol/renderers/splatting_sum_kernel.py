@@ -242,7 +242,9 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                      sheet: wp.array(dtype=wp.vec4),
                      out_rgba: wp.array(dtype=wp.vec4),
                      splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int),
-                     u_bounds: wp.array(dtype=float)):
+                     u_bounds: wp.array(dtype=float),
+                     packed_ptr: wp.uint64, run_start_ptr: wp.uint64, pairs_ptr: wp.uint64, lines_ptr: wp.uint64,
+                     runs_ptr: wp.uint64, ray_scales_ptr: wp.uint64, sheet_ptr: wp.uint64):
     """One thread per band of image rows, as ``splat_kernel``, for the default sheet sum only.
 
     Parameters
@@ -279,7 +281,17 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
         footprint evaluations at pixels.
     u_bounds : wp.array(dtype=float)
         Per band: the largest bound on ``|u - u*|`` over its forward-difference rows (0 when none).
+    packed_ptr, run_start_ptr, pairs_ptr, lines_ptr, runs_ptr, ray_scales_ptr, sheet_ptr : wp.uint64
+        The addresses of those arrays (all contiguous): the arrays built on them here have their element
+        size as (last) stride, known to the compiler (an array argument's stride is not).
     """
+    packed = wp.array(ptr=packed_ptr, shape=(packed.shape[0],), dtype=wp.vec4)
+    run_start = wp.array(ptr=run_start_ptr, shape=(run_start.shape[0], run_start.shape[1]), dtype=int)
+    pairs = wp.array(ptr=pairs_ptr, shape=(pairs.shape[0],), dtype=wp.vec2)
+    lines = wp.array(ptr=lines_ptr, shape=(lines.shape[0],), dtype=wp.vec2)
+    runs = wp.array(ptr=runs_ptr, shape=(runs.shape[0], runs.shape[1]), dtype=wp.vec2i)
+    ray_scales = wp.array(ptr=ray_scales_ptr, shape=(ray_scales.shape[0],), dtype=wp.vec2)
+    sheet = wp.array(ptr=sheet_ptr, shape=(sheet.shape[0],), dtype=wp.vec4)
     band = wp.tid() + band_offset
     r0 = band * sp.band
     r1 = wp.min(r0 + sp.band, sp.height) - 1
