@@ -90,6 +90,15 @@ the bounding conic for narrow footprints too (30 % fewer evaluations, but the ou
 little and the per-row span more: 1.37-1.55 x slower), a branch-free pixel loop over a padded
 table, row offsets by increments, two rows per pixel loop (the same bits; 0.94 per round, minima 1.01).
 
+Compile-time strides (session 11, bit for bit). A ``wp.array`` kernel argument is read with its runtime
+stride (a multiply per load); the kernel reads ``packed``, ``run_start``, ``pairs``, ``lines``, ``runs``,
+``ray_scales`` and ``sheet`` through local arrays built from their addresses (``wp.array(ptr=..., shape=...,
+dtype=...)``, the launcher passes ``a.ptr`` and checks ``a.is_contiguous``), whose element stride the compiler
+knows: ``imul`` in the module's object code 31 -> 20. Single-thread CPU time new / old, the whole render, the
+two ``splatting`` modules alternating in one process at load 2-6 on 2 cores: 0.90 at 128^3 -> 256^2 (median
+of 11 rounds, per round 0.71-0.94, every round faster; of 15 more, 0.89, 0.56-1.13), 0.91 at 256^3 -> 512^2
+(of 11, 0.69-1.20; an earlier 5 rounds gave 1.02, 0.87-1.18).
+
 With ``FORWARD_DIFFERENCES = False`` (every ``u`` per pixel, the pairs' lerp) the image is bit-identical
 to ``splat_kernel``'s (``tests/test_splatting.py`` renders both, ``splatting.LEAN_SUM``); either way it
 is bit-identical for any thread count. The per-voxel set-up is repeated from there (a shared
