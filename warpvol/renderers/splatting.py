@@ -63,6 +63,14 @@ footprints' box): single-thread CPU new / old 0.79 at 256^3 -> 512^2 (median of 
 splatting / VTK ``fixed_point`` at 2 threads, wall seconds, old and new kernel and VTK interleaved in
 one process (median of 7, load 8-15 on 2 cores) 4.38 -> 3.47 (of the minima 4.77 -> 3.84; new / old
 0.79, per round 0.71-0.83).
+Session 11 (:mod:`.splatting_sum_kernel`, within the recorded bound): the rows' start values of narrow
+footprints by forward differences down the box, and the radial lookup as one line ``a_i + b_i x``
+per cell. CPU time new / old, old and new modules alternating in one process at load 4-11 on 2 cores
+(other jobs): one thread 0.88 at 96^3 -> 192^2 (median of 15 rounds, 0.79-0.97), 0.84 at 256^3 ->
+512^2 (of 5, 0.63-1.07; of the minima 0.75); two threads 0.94 at 128^3 -> 256^2 (of 11, 0.85-1.13).
+Wall seconds at two threads, 256^3 -> 512^2, interleaved with VTK ``fixed_point`` (two runs of 5
+rounds): new / old 1.04 and 1.08 (per round 0.94-1.15, 0.85-1.37), splatting / VTK 3.00 -> 3.12 and
+3.43 -> 3.71: at that load the gain is not resolved.
 
 Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
 between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two
@@ -115,10 +123,10 @@ threads, device
 
 ``img.info`` also reports ``principal_axis``, ``sheets``, ``kernel_sigma``, ``footprint``,
 ``footprint_error_bound`` (relative to ``g(0)``), ``u_difference_bound`` and ``footprint_difference_bound``
-(the default sheet sum's forward differences for ``u`` along narrow footprint rows: a bound on ``|u - u*|``
-in index units^2 and its footprint effect relative to ``g(0)``, :mod:`.splatting_sum_kernel`; None where
-every ``u`` is per pixel), ``footprint_radial`` (the radial table), ``footprint_table``,
-``kernel`` (``"splat_sum_kernel"`` or ``"splat_kernel"``),
+(the default sheet sum's forward differences for ``u`` along and down narrow footprints: a bound on
+``|u - u*|`` in index units^2, and its footprint effect plus the line lookup's rounding relative to ``g(0)``,
+:mod:`.splatting_sum_kernel`; None where every ``u`` is per pixel), ``footprint_radial`` (the radial
+table), ``footprint_table``, ``kernel`` (``"splat_sum_kernel"`` or ``"splat_kernel"``),
 ``footprint_extent`` (half extent in pixels of the largest footprint's bounding box), ``splats``
 (voxels thrown onto the image), ``footprints`` (footprint pieces, one per voxel and row band it
 meets), ``samples`` (footprint evaluations at pixels: the pixels of the footprints' row spans) and
@@ -213,14 +221,17 @@ def footprint_table(wp, radius, size, device, threads=1):
 
 
 def _radial_pairs(wp, radius, radial_scale, radial, device):
-    """:func:`.splatting_sum_kernel.radial_pairs` of the radial table and its
-    :func:`~.splatting_sum_kernel.lookup_limit` (cached with the table)."""
+    """:func:`.splatting_sum_kernel.radial_pairs` and :func:`~.splatting_sum_kernel.radial_lines` of the
+    radial table, its :func:`~.splatting_sum_kernel.lookup_limit` and
+    :func:`~.splatting_sum_kernel.lookup_error_bound` (cached with the table)."""
     key = ("pairs", float(radius), float(radial_scale), device)
     with _lock:
         if key not in _TABLES or _TABLES[key][0] is not radial:
             nodes = radial.numpy()
             _TABLES[key] = (radial, _sum_kernel.radial_pairs(wp, radial, device),
-                            _sum_kernel.lookup_limit(radius, radial_scale, nodes))
+                            _sum_kernel.radial_lines(wp, radial, device),
+                            _sum_kernel.lookup_limit(radius, radial_scale, nodes),
+                            _sum_kernel.lookup_error_bound(nodes))
             while len(_TABLES) > 16:
                 _TABLES.pop(next(iter(_TABLES)))
         return _TABLES[key][1:]
@@ -567,14 +578,17 @@ def render_splatting(vol, tf, cam, **opt):
     t_kernel = time.perf_counter()
     lean = LEAN_SUM and not projection and sp.sheet_buffer != 0 and sp.termination > 1.0 and sp.footprint == 0
     if lean:
-        pairs, u_max = _radial_pairs(wp, radius, sp.radial_scale, radial, device)
+        pairs, lines, u_max, lookup_bound = _radial_pairs(wp, radius, sp.radial_scale, radial, device)
         rs_max = float(ray_scales.numpy()[:, 0].max())  # for the forward differences' bound
         lean = u_max is not None
     if lean:
+        local = (packed, run_start, pairs, lines, runs, ray_scales, sheet)  # read through their addresses
+        if not all(a.is_contiguous for a in local):
+            raise RuntimeError("splatting: the sum kernel reads its runs, tables and sheet as contiguous arrays")
         tiles = _parallel.launch_tiles(
             wp, _sum_kernel.splat_sum_kernel, bands,
-            lambda off: [sp, packed, run_start, pairs, runs, ray_scales, u_max, int(FORWARD_DIFFERENCES), rs_max, off,
-                         sheet, rgba, splats, footprints, evaluations, u_bounds],
+            lambda off: [sp, packed, run_start, pairs, lines, runs, ray_scales, u_max, int(FORWARD_DIFFERENCES), rs_max,
+                         off, sheet, rgba, splats, footprints, evaluations, u_bounds, *(a.ptr for a in local)],
             device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
     else:
         tiles = _parallel.launch_tiles(
@@ -612,7 +626,8 @@ def render_splatting(vol, tf, cam, **opt):
         "footprint": opt["footprint"],
         "footprint_error_bound": footprint_error_bound(radius, opt["footprint"]),
         "u_difference_bound": u_bound,
-        "footprint_difference_bound": None if u_bound is None else u_bound * _footprint.slope_bound(radius),
+        "footprint_difference_bound": (None if u_bound is None
+                                       else u_bound * _footprint.slope_bound(radius) + lookup_bound),
         "footprint_table": table.numpy(),
         "footprint_radial": radial.numpy(),
         "footprint_extent": tuple(float(e) for e in extent),

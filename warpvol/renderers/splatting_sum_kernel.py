@@ -59,10 +59,50 @@ peak (``img.info["footprint_difference_bound"]``, next to the table's ``footprin
 ``tests/test_splatting.py`` checks the recurrence against ``u*`` in float64 and the image against the
 per-pixel ``u`` within that bound.
 
-With ``FORWARD_DIFFERENCES = False`` the image is bit-identical to ``splat_kernel``'s
-(``tests/test_splatting.py`` renders both, ``splatting.LEAN_SUM``); either way it is bit-identical for
-any thread count. The per-voxel set-up is repeated from there (a shared ``@wp.func`` would put the
-general kernel's switches back into this loop).
+Down the rows and the line lookup (session 11, within the bound below). A narrow footprint's box
+starts every row at its first column ``ca``, so the row starts ``v_j = v_0 + j b`` (``b = bp``, one
+row) are affine in the row too: ``D_j = |v_j|^2`` by ``D_{j+1} = D_j + E_j``, ``E_{j+1} = E_j + 2 |b|^2``,
+``E_0 = 2 v_0 . b + |b|^2``, and the column slope ``d_{j+1} = d_j + 2 a . b`` (three additions a row
+instead of a vector multiply-add and two dot products). The error analysis above, run down the
+first column with ``M`` now the largest ``|v|^2`` over the footprint's box (``|v|^2`` is convex, so
+``m |b| <= 2 sqrt(M)`` for ``m`` rows), gives ``|D_j - D_j*| <= eps M (3 + j + 18 j (j + 1) / (m - 1))``
+and ``|d_j - d_j*| <= (60 + 12 j) eps M / n`` (``2 a . b`` errs by ``24 eps M / (n (m - 1))``, each step's
+rounding by ``12 eps M / n``), and along the row ``|D_jk - D_jk*| <= |D_j - D_j*| + k |d_j - d_j*| + eps M
+(k + 18 k (k - 1) / n)``; summed over ``j < m``, ``k <= n``: ``(19 n + 31 m + 32) eps M``, and ``u`` one
+rounding more, ``(19 n + 31 m + 33) eps M max 1 / |n|^2`` (``(19 n + 22)`` for a footprint of one row;
+:func:`difference_error_bound`, ``u*`` now from the footprint's float32 ``v_0``, ``a``, ``b``). The
+recurrence starts at the footprint's first image row, not its band's (rows above the band are
+stepped without pixels), so any band height gives the same bits, and the kernel takes ``M`` as the
+largest of the box's four corners (the first row's end from ``n d_0 + n (n - 1) |a|^2``; the float32
+values are within ``eps`` times the bound's ``c`` of the real ones, far inside the widening). The
+pixels of those rows read the table as lines (:func:`radial_lines`): ``g = a_i + b_i x`` with
+``x = u (n - 1) / R^2``, one load, a multiply and an add instead of the lerp's ``f = x - i``, ``1 - f``
+and two products; within :func:`lookup_error_bound` (1.3e-7 of the peak) of the real linear
+interpolant of the nodes, added to ``img.info["footprint_difference_bound"]`` (3.4e-4 on the 128^3
+bench scene at 256^2; the image moves by at most 3.6e-7 against the per-pixel ``u``). Tested: both
+recurrences against float64 (``tests/test_splatting.py``: the largest error 0.060 of the bound on
+8000 footprints), the line lookup against float64 (0.52 of its bound), the image against the
+per-pixel ``u`` within the recorded bound. Single-thread CPU time new / old, the bench scene, the
+old and new ``splatting`` modules alternating in one process at load 5-11 on 2 cores: 0.88 at 96^3 ->
+192^2 (median of 15 rounds, per round 0.79-0.97), 0.84 at 256^3 -> 512^2 (of 5, 0.63-1.07; the
+``splatting`` module docstring has the two-thread numbers). Tried without a measurable gain: the row spans of
+the bounding conic for narrow footprints too (30 % fewer evaluations, but the outside pixels cost
+little and the per-row span more: 1.37-1.55 x slower), a branch-free pixel loop over a padded
+table, row offsets by increments, two rows per pixel loop (the same bits; 0.94 per round, minima 1.01).
+
+Compile-time strides (session 11, bit for bit). A ``wp.array`` kernel argument is read with its runtime
+stride (a multiply per load); the kernel reads ``packed``, ``run_start``, ``pairs``, ``lines``, ``runs``,
+``ray_scales`` and ``sheet`` through local arrays built from their addresses (``wp.array(ptr=..., shape=...,
+dtype=...)``, the launcher passes ``a.ptr`` and checks ``a.is_contiguous``), whose element stride the compiler
+knows: ``imul`` in the module's object code 31 -> 20. Single-thread CPU time new / old, the whole render, the
+two ``splatting`` modules alternating in one process at load 2-6 on 2 cores: 0.90 at 128^3 -> 256^2 (median
+of 11 rounds, per round 0.71-0.94, every round faster; of 15 more, 0.89, 0.56-1.13), 0.91 at 256^3 -> 512^2
+(of 11, 0.69-1.20; an earlier 5 rounds gave 1.02, 0.87-1.18).
+
+With ``FORWARD_DIFFERENCES = False`` (every ``u`` per pixel, the pairs' lerp) the image is bit-identical
+to ``splat_kernel``'s (``tests/test_splatting.py`` renders both, ``splatting.LEAN_SUM``); either way it
+is bit-identical for any thread count. The per-voxel set-up is repeated from there (a shared
+``@wp.func`` would put the general kernel's switches back into this loop).
 """
 
 import numpy as np
@@ -82,22 +122,71 @@ wp.set_module_options({"enable_backward": False})
 DIFFERENCE_EPS = wp.constant(2.0 ** -24 * (1.0 + 2.0 ** -10))
 
 
-def difference_error_bound(n, dsq_first, dsq_end, rs_high):
-    """The bound the kernel records for one forward-difference row: ``|u - u*| <=
-    (19 n + 22) eps max(|v_0|^2, |v_n|^2) max_k 1 / |n_k|^2`` (module docstring), ``u*`` the value of
-    ``|v_0 + k a|^2 / |n_k|^2`` in real arithmetic from the row's float32 ``v_0`` and ``a``.
+def difference_error_bound(n, dsq_first, dsq_end, rs_high, rows=1):
+    """The bound the kernel records for one forward-difference row: ``|u - u*| <= c eps
+    max(|v_0|^2, |v_n|^2) max_k 1 / |n_k|^2`` with ``c = 19 n + 22`` for a footprint of one row and
+    ``c = 19 n + 31 m + 33`` for one of ``m >= 2`` rows (module docstring), ``u*`` the value of
+    ``|v_0 + j b + k a|^2 / |n_k|^2`` in real arithmetic from the footprint's float32 ``v_0``, ``a``, ``b``.
 
     Parameters
     ----------
     n : int
         Pixels in the row.
     dsq_first, dsq_end : float
-        ``|v_0|^2`` and the recurrence's ``|v_n|^2`` (one step past the last pixel).
+        ``|v_0|^2`` and the recurrence's ``|v_n|^2`` (one step past the last pixel); with ``m`` rows the
+        largest of them over the footprint's rows.
     rs_high : float
         The row's largest ``1 / |n_k|^2`` (the kernel takes the image's).
+    rows : int, optional
+        ``m``, the footprint's rows (default 1).
     """
     eps = 2.0 ** -24 * (1.0 + 2.0 ** -10)
-    return (19.0 * n + 22.0) * eps * max(dsq_first, dsq_end) * rs_high
+    c = 19.0 * n + 22.0 if rows <= 1 else 19.0 * n + 31.0 * rows + 33.0
+    return c * eps * max(dsq_first, dsq_end) * rs_high
+
+
+def radial_lines(wp_module, radial, device):
+    """The radial table's cells as lines ``(a_i, b_i)``, ``g = a_i + b_i x`` on ``i <= x < i + 1``
+    (``x = u (n - 1) / R^2``): ``b_i = g_{i+1} - g_i``, ``a_i = g_i - i b_i`` in float64 from the float32
+    nodes, stored in float32 (:func:`lookup_error_bound`).
+
+    Parameters
+    ----------
+    wp_module : module
+        The ``warp`` module.
+    radial : warp.array
+        ``splatting_footprint.radial_table``, ``n`` nodes.
+    device : str
+        The Warp device.
+
+    Returns
+    -------
+    warp.array
+        ``vec2`` ``(n - 1,)``.
+    """
+    nodes = radial.numpy().astype(np.float64)
+    slope = nodes[1:] - nodes[:-1]
+    lines = np.stack([nodes[:-1] - np.arange(len(slope)) * slope, slope], axis=1)
+    return wp_module.array(lines.astype(np.float32), dtype=wp_module.vec2, device=device)
+
+
+def lookup_error_bound(nodes):
+    """Largest distance of the float32 line lookup ``fl(a_i + fl(b_i x))`` (:func:`radial_lines`) from
+    the real linear interpolant of the float32 nodes on ``[i, i + 1)``, relative to the peak ``g_0``:
+    ``max_i eps (|a_i| + 2 (i + 1) |b_i| + max(g_i, g_{i+1})) / g_0`` (the stored ``a_i``, ``b_i`` and
+    the product err by ``eps`` of ``|a_i|``, ``|b_i| x`` and ``|b_i| x``, the sum by ``eps`` of the
+    value; ``eps = 2^-24`` widened by ``2^-10``): 1.3e-7 for the default table at any radius.
+
+    Parameters
+    ----------
+    nodes : numpy.ndarray
+        The radial table's ``n`` float32 nodes.
+    """
+    g = np.asarray(nodes, dtype=np.float64)
+    slope = g[1:] - g[:-1]
+    i = np.arange(len(slope))
+    cells = np.abs(g[:-1] - i * slope) + 2.0 * (i + 1) * np.abs(slope) + np.maximum(g[:-1], g[1:])
+    return float(2.0 ** -24 * (1.0 + 2.0 ** -10) * cells.max() / g[0])
 
 
 def radial_pairs(wp_module, radial, device):
@@ -155,13 +244,16 @@ def lookup_limit(radius, radial_scale, nodes):
 
 @wp.kernel
 def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start: wp.array2d(dtype=int),
-                     pairs: wp.array(dtype=wp.vec2), runs: wp.array2d(dtype=wp.vec2i),
+                     pairs: wp.array(dtype=wp.vec2), lines: wp.array(dtype=wp.vec2),
+                     runs: wp.array2d(dtype=wp.vec2i),
                      ray_scales: wp.array(dtype=wp.vec2), u_max: float, differences: int, rs_max: float,
                      band_offset: int,
                      sheet: wp.array(dtype=wp.vec4),
                      out_rgba: wp.array(dtype=wp.vec4),
                      splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int),
-                     u_bounds: wp.array(dtype=float)):
+                     u_bounds: wp.array(dtype=float),
+                     packed_ptr: wp.uint64, run_start_ptr: wp.uint64, pairs_ptr: wp.uint64, lines_ptr: wp.uint64,
+                     runs_ptr: wp.uint64, ray_scales_ptr: wp.uint64, sheet_ptr: wp.uint64):
     """One thread per band of image rows, as ``splat_kernel``, for the default sheet sum only.
 
     Parameters
@@ -173,7 +265,9 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
     run_start : wp.array2d(dtype=int)
         Their offsets per sheet row.
     pairs : wp.array(dtype=wp.vec2)
-        :func:`radial_pairs` of the radial footprint table.
+        :func:`radial_pairs` of the radial footprint table (the per-pixel ``u``).
+    lines : wp.array(dtype=wp.vec2)
+        :func:`radial_lines` of the same table (the forward-difference rows).
     runs : wp.array2d(dtype=wp.vec2i)
         Visible column runs per sheet row (``runs_kernel``).
     ray_scales : wp.array(dtype=wp.vec2)
@@ -196,7 +290,17 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
         footprint evaluations at pixels.
     u_bounds : wp.array(dtype=float)
         Per band: the largest bound on ``|u - u*|`` over its forward-difference rows (0 when none).
+    packed_ptr, run_start_ptr, pairs_ptr, lines_ptr, runs_ptr, ray_scales_ptr, sheet_ptr : wp.uint64
+        The addresses of those arrays (all contiguous): the arrays built on them here have their element
+        size as (last) stride, known to the compiler (an array argument's stride is not).
     """
+    packed = wp.array(ptr=packed_ptr, shape=(packed.shape[0],), dtype=wp.vec4)
+    run_start = wp.array(ptr=run_start_ptr, shape=(run_start.shape[0], run_start.shape[1]), dtype=int)
+    pairs = wp.array(ptr=pairs_ptr, shape=(pairs.shape[0],), dtype=wp.vec2)
+    lines = wp.array(ptr=lines_ptr, shape=(lines.shape[0],), dtype=wp.vec2)
+    runs = wp.array(ptr=runs_ptr, shape=(runs.shape[0], runs.shape[1]), dtype=wp.vec2i)
+    ray_scales = wp.array(ptr=ray_scales_ptr, shape=(ray_scales.shape[0],), dtype=wp.vec2)
+    sheet = wp.array(ptr=sheet_ptr, shape=(sheet.shape[0],), dtype=wp.vec4)
     band = wp.tid() + band_offset
     r0 = band * sp.band
     r1 = wp.min(r0 + sp.band, sp.height) - 1
@@ -286,19 +390,38 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                     # this row's pixels: the same arithmetic, but not behind the pixel loop's exit branch.
                     n_px = cb - ca + 1
                     evals += n_px * (rb - ra + 1)
-                    off = ap * (float(ca) + x0)
-                    v0 = (m0 + bp * (float(row) + 0.5 - py)) + off
+                    # The rows' start values by forward differences down the box's first column from the
+                    # footprint's first image row (not the band's, so any band height gives the same bits):
+                    # |v_0 + j b|^2 (a quadratic in j) and 2 (v_0 + j b) . a + |a|^2 (linear)
+                    row0 = wp.max(0, int(wp.ceil(py - ey - 0.5)))
+                    v0 = (m0 + bp * (float(row0) + 0.5 - py)) + ap * (float(ca) + x0)
                     dsq_next = wp.dot(v0, v0)
                     d1_next = 2.0 * wp.dot(v0, ap) + aa
-                    n_bound = 19.0 * float(n_px) + 22.0
+                    bb = wp.dot(bp, bp)
+                    e1_next = 2.0 * wp.dot(v0, bp) + bb
+                    bb2 = 2.0 * bb
+                    ab2 = 2.0 * wp.dot(ap, bp)
+                    n_bound = 19.0 * float(n_px) + 22.0  # difference_error_bound's c
+                    if rb > row0:
+                        n_bound = 19.0 * float(n_px) + 31.0 * float(rb - row0 + 1) + 33.0
+                    # |v|^2 is convex: its largest value over the box is at a corner (the first row's two,
+                    # its end n d_0 + n (n - 1) |a|^2 past its start; the last row's after the loop)
+                    corner = wp.max(dsq_next, dsq_next + float(n_px) * (d1_next + float(n_px - 1) * aa))
+                    while row0 < ra:  # rows above the band
+                        dsq_next = dsq_next + e1_next
+                        e1_next = e1_next + bb2
+                        d1_next = d1_next + ab2
+                        row0 += 1
                     box = wp.vec4i(wp.min(box[0], ra), wp.max(box[1], rb), wp.min(box[2], ca), wp.max(box[3], cb))
+                    dsq0 = dsq_next
+                    dsq = dsq_next
                     while row <= rb:
                         dsq = dsq_next
                         d1 = d1_next
                         dsq0 = dsq
-                        v0 = (m0 + bp * (float(row + 1) + 0.5 - py)) + off
-                        dsq_next = wp.dot(v0, v0)
-                        d1_next = 2.0 * wp.dot(v0, ap) + aa
+                        dsq_next = dsq + e1_next
+                        e1_next = e1_next + bb2
+                        d1_next = d1 + ab2
                         pix = wp.max(row * W + ca, 0)  # >= 0 anyway; lets the compiler drop the index wrap
                         pix_end = pix + n_px
                         while pix < pix_end:
@@ -306,17 +429,15 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                             u = dsq * rs[0]
                             if u < u_max:
                                 x = u * radial_scale
-                                i = wp.max(int(x), 0)  # as pix
-                                pair = pairs[i]
-                                f = x - float(i)
-                                length = (pair[0] * (1.0 - f) + pair[1] * f) * rs[1]
+                                line = lines[wp.max(int(x), 0)]  # as pix
+                                length = (line[0] + line[1] * x) * rs[1]
                                 sheet[pix] = sheet[pix] + length * weighted
                             dsq = dsq + d1
                             d1 = d1 + aa2
                             pix += 1
-                        # difference_error_bound over eps max 1/|n|^2: (19 n + 22) max(|v_0|^2, |v_n|^2)
-                        u_bound = wp.max(u_bound, n_bound * wp.max(dsq0, dsq))
                         row += 1
+                    # difference_error_bound over eps max 1/|n|^2: c max |v|^2 (the box's four corners)
+                    u_bound = wp.max(u_bound, n_bound * wp.max(corner, wp.max(dsq0, dsq)))
                 while row <= rb:  # the per-pixel u (wide footprints on their spans, or differences off)
                     c_lo = ca
                     c_hi = cb
