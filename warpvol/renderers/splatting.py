@@ -142,7 +142,6 @@ import numpy as np
 
 from .. import _device, _parallel, _validate
 from ..scene.image import Image
-from ..kernels import classification, constants
 from .. import models as _models
 from . import launch, scene_params
 from .registry import MethodSpec, Option, register_method
