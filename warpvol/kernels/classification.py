@@ -408,7 +408,7 @@ def step_table_lookup(st: StepTableParams, s: float) -> wp.vec4:
 @wp.func
 def step_table_lookup_in(st: StepTableParams, cells: wp.array(dtype=wp.vec4), s: float) -> wp.vec4:
     """``step_table_lookup`` reading the nodes from ``cells``, the array ``st.cells`` (the same value
-    bit for bit; a kernel argument has a compile-time stride, see ``sampling.sample_scalar_in``).
+    bit for bit; see ``sampling.sample_scalar_in`` on strides).
 
     Parameters
     ----------

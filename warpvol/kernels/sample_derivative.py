@@ -30,7 +30,7 @@ def sample_solid_derivative(vol: VolumeParams, f: wp.array(dtype=float), p: wp.v
     vol : VolumeParams
         The field and its placement; ``has_invalid == 0``.
     f : wp.array(dtype=float)
-        ``vol.field_flat`` (a kernel argument of its own: a compile-time stride).
+        ``vol.field_flat`` (a kernel argument of its own).
     p : wp.vec3
         Continuous voxel index ``(i, j, k)``, clamped to the grid.
 

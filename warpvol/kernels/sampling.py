@@ -165,8 +165,9 @@ def sample_scalar(vol: VolumeParams, p: wp.vec3, interpolation: int) -> wp.vec2:
 def sample_scalar_in(vol: VolumeParams, f: wp.array(dtype=float), p: wp.vec3, interpolation: int) -> wp.vec2:
     """``sample_scalar`` reading the trilinear corners from ``f``, the memory of ``vol.field_flat``
     (the same value bit for bit). A kernel that takes the field as an array argument of its own
-    passes it here: Warp specialises a launch whose array arguments are contiguous to a compile-time
-    element stride, where a struct's array keeps its stride in memory (a multiply per load).
+    passes it here. Warp's CPU code multiplies each index by the array's stride, read at run time,
+    for an argument as for a struct member (objdump, session 11); an array built in the kernel on the
+    address (``slicing3d_solid_kernel``) has a stride the compiler knows.
 
     Parameters
     ----------

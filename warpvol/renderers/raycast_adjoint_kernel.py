@@ -234,7 +234,7 @@ def voxel_adjoint(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3, i
     vol : VolumeParams
         The volume.
     field : wp.array(dtype=float)
-        ``vol.field_flat`` (a kernel argument of its own: a compile-time stride, ``sampling.sample_scalar_in``).
+        ``vol.field_flat`` (a kernel argument of its own, ``sampling.sample_scalar_in``).
     p : wp.vec3
         The clamped continuous index of the sample.
     interpolation : int
@@ -487,8 +487,8 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
     block : int
         The forward pass's block size.
     field : wp.array(dtype=float)
-        ``vol.field_flat`` as an argument of its own (a compile-time stride for the eight loads of a
-        sample, as in ``raycast_composite_kernel``; the same values).
+        ``vol.field_flat`` as an argument of its own (as in ``raycast_composite_kernel``; the same
+        values).
     image : wp.array(dtype=wp.vec4)
         The forward pass's pixels (``row * W + col``).
     weights : wp.array(dtype=wp.vec4)

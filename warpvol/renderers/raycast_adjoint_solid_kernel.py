@@ -256,7 +256,7 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
     band_first, band_stride, row_count, block : int
         As for ``raycast_adjoint_kernel``: the launch's bands of ``block`` rows.
     field : wp.array(dtype=float)
-        ``vol.field_flat`` (a compile-time stride).
+        ``vol.field_flat``.
     image, weights : wp.array(dtype=wp.vec4)
         The forward pass's pixels and ``dL/d rgba``.
     camera_grad, volume_grad : int

@@ -8,7 +8,7 @@ with every model, classification and shading branch, takes most of the ray caste
 
 Full segments in cells that are not empty run in a hot loop of their own (four samples in flight,
 the walk inline; specialised for solid material with a step table), the field and the step table
-come as array arguments (compile-time strides), and the launcher's visiting order interleaves the
+come as array arguments, and the launcher's visiting order interleaves the
 bands over the tiles (``raycast.pixel_order``): all of it the same image bit for bit (the kernel's
 docstring). Measured in session 8 on the shared 2-core machine at load 4-14 (single-thread CPU time
 of a 256^3 -> 512^2 render, new / old, min of interleaved processes): bench 0.73 and 0.92 in two

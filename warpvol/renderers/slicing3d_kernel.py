@@ -282,7 +282,7 @@ def classify_composite(tf: TFParams, st: StepTableParams, cells: wp.array(dtype=
     st : StepTableParams
         The step table (``size == 0``: none).
     cells : wp.array(dtype=wp.vec4)
-        ``st.cells`` (a kernel argument: compile-time stride).
+        ``st.cells`` (a kernel argument).
     vs : ViewSlices
         The slabs.
     acc : wp.vec4
@@ -392,7 +392,7 @@ def slicing3d_kernel(cam: CameraParams, vol: VolumeParams, grad: VolumeParams, t
     out_skipped : wp.array(dtype=int)
         ``H * W`` covered samples left out as empty (``sp.skip``).
     field : wp.array(dtype=float)
-        ``vol.field_flat`` (kernel arguments have a compile-time stride, ``sampling.sample_scalar_in``).
+        ``vol.field_flat`` (``sampling.sample_scalar_in``).
     cells : wp.array(dtype=wp.vec4)
         ``st.cells``, likewise.
     pixel_offset : int
