@@ -513,7 +513,8 @@ def render_brick(vol, tf, cam, opt, brick):
         # The mesh behind the volume in front of it: C = C_front + T_front C_mesh (premultiplied)
         front = out_rgba
         out_rgba = front + (1.0 - front[..., 3:4]) * np.asarray(mesh.rgba, dtype=np.float32)
-    total_samples = int(samples.numpy()[band].astype(np.int64).sum())
+    band_samples = samples.numpy()[band]  # one device-to-host copy (on CUDA) for every use below
+    total_samples = int(band_samples.astype(np.int64).sum())
     info = {
         "method": "raycast",
         "model": model,
@@ -536,12 +537,12 @@ def render_brick(vol, tf, cam, opt, brick):
     if opt.get("jitter") is not None:
         info["jitter_seed"] = int(opt["jitter"])
     if opt.get("trace"):
-        info["samples_per_pixel"] = samples.numpy()[band].reshape(shape).copy()
+        info["samples_per_pixel"] = band_samples.reshape(shape).copy()
     if opt["early_termination"] is not None:
         info["early_termination_alpha_bound"] = 1.0 - float(opt["early_termination"])
     info.update(gradient_info)
     if opt["shading"] is not None:
-        info.update(_highlight_info(opt["shading"], model, int(samples.numpy()[band].max(initial=0))))
+        info.update(_highlight_info(opt["shading"], model, int(band_samples.max(initial=0))))
     img = Image(
         out_rgba,
         scalar=scalar.numpy()[band].reshape(shape) if model in _models.projections() + ("additive",) else None,

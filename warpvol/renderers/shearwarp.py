@@ -152,7 +152,6 @@ OPTIONS = _options.table(
                            "projections classify their result"})
 _PROJECTIONS = _models.projections(MODELS)
 _EPS = 1e-9
-_BLOCK = 64  # shearwarp_setup_kernel.CLASSIFY_BLOCK
 _lock = threading.RLock()
 
 
@@ -456,7 +455,7 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
                          off, out, first, last],
             device=device, threads=threads, tile=_row_tile(nk * nj, threads))
     else:  # c = 1: a row's voxels lie a z plane apart; blocks of rows that are neighbours in x
-        blocks = -(-nj // _BLOCK) * nk
+        blocks = -(-nj // _setup.CLASSIFY_BLOCK) * nk
         _parallel.launch_tiles(
             wp, _setup.classify_blocks_kernel, blocks,
             lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count, c,
