@@ -228,8 +228,10 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     H, W = cam.height, cam.width
     n_tf = tfp.count
     camera_grad = int(camera and opt["interpolation"] == "trilinear")
-    w = wp.array(np.ascontiguousarray(weights.reshape(-1, 4)), dtype=wp.vec4, device=device)
-    image = wp.array(np.ascontiguousarray(rgba.reshape(-1, 4), dtype=np.float32), dtype=wp.vec4, device=device)
+    # Views of the (float32, contiguous) numpy arrays, not copies: the kernels only read them
+    w = wp.array(np.ascontiguousarray(weights.reshape(-1, 4)), dtype=wp.vec4, device=device, copy=False)
+    image = wp.array(np.ascontiguousarray(rgba.reshape(-1, 4), dtype=np.float32), dtype=wp.vec4, device=device,
+                     copy=False)
     g_origin = wp.empty(H * W, dtype=wp.vec3, device=device)  # the kernel writes every pixel
     g_dir = wp.empty(H * W, dtype=wp.vec3, device=device)
     g_light = wp.empty(H * W, dtype=wp.vec3, device=device)
@@ -284,8 +286,9 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
         g_tf, g_pos = g_tf[:1] + g_tf[1:].sum(axis=0), g_pos[:1] + g_pos[1:].sum()
     camera = None
     if camera_grad:
-        camera = _camera_gradient(cam, g_origin.numpy(), g_dir.numpy(), g_light.numpy().sum(axis=0, dtype=np.float64),
-                                  opt["shading"])
+        light = opt["shading"] is not None  # unshaded, no light term (the kernels write g_light 0)
+        camera = _camera_gradient(cam, g_origin.numpy(), g_dir.numpy(),
+                                  g_light.numpy().sum(axis=0, dtype=np.float64) if light else None, opt["shading"])
     return Gradients(g_tf, g_pos, g_vol.reshape(vol.data.shape) if volume else None, camera)
 
 
@@ -352,7 +355,7 @@ def _camera_gradient(cam, g_origin, g_dir, g_light, shading):
     g_dir : ndarray, shape (H * W, 3), float32
         Per pixel ``G`` (perspective) or ``dL/d`` direction (orthographic).
     g_light : ndarray, shape (3,)
-        ``dL/d`` the unit light vector, summed over the pixels.
+        ``dL/d`` the unit light vector, summed over the pixels (``None`` unshaded: unused).
     shading : Phong or None
         The forward pass's shading.
     """
@@ -376,10 +379,31 @@ def _camera_gradient(cam, g_origin, g_dir, g_light, shading):
     for k in range(3):
         e = np.zeros(3)
         e[k] = h
-        cp, cm = cam.replace(position=position + e), cam.replace(position=position - e)
-        dr, dup, df = ((a - b) / (2.0 * h) for a, b in zip(cp.basis, cm.basis))
+        plus, minus = position + e, position - e
+        dr, dup, df = ((a - b) / (2.0 * h) for a, b in zip(_basis(plus, cam.focal_point, cam.view_up),
+                                                           _basis(minus, cam.focal_point, cam.view_up)))
         out[k] = float(s_o[k] + np.dot(s_u, dr) + np.dot(s_v, dup) + np.dot(s_f, df))
         if shading is not None:
+            cp, cm = cam.replace(position=plus), cam.replace(position=minus)
             dl = (shading.light_vector(cp) - shading.light_vector(cm)) / (2.0 * h)
             out[k] += float(np.dot(g_light, dl))
     return out
+
+
+def _basis(position, focal_point, view_up):
+    """``Camera(position, focal_point, view_up).basis`` (``right, up, forward``) by the constructor's
+    arithmetic, bit for bit, without building a camera (its checks and copies cost ~1.5 ms, six a
+    backward pass).
+
+    Parameters
+    ----------
+    position, focal_point, view_up : ndarray, shape (3,), float64
+        A valid camera's eye, focal point and view-up.
+    """
+    forward = focal_point - position
+    forward = forward / np.linalg.norm(forward)
+    up = view_up - forward * np.dot(view_up, forward)
+    up = up / np.linalg.norm(up)
+    right = np.array([forward[1] * up[2] - forward[2] * up[1], forward[2] * up[0] - forward[0] * up[2],
+                      forward[0] * up[1] - forward[1] * up[0]])  # np.cross's products and differences
+    return right, up, forward
