@@ -235,6 +235,56 @@ def test_threads_give_bit_identical_gradients(nan):
         assert np.array_equal(a, b)
 
 
+def test_pieces_on_any_thread_count_give_bit_identical_gradients(monkeypatch):
+    # a buffer's bands cast one band a launch (PIECE_BANDS 1), its launches on whichever thread is
+    # free (run_chains): each buffer still sums its rays in one order, so tolerance 0 for 1, 2, 3 threads
+    from warpvol.renderers import raycast_adjoint
+    monkeypatch.setattr(raycast_adjoint, "PIECE_BANDS", 1)
+    data, points, spacing, origin = _scene()
+    vol = wv.Volume(data, spacing=spacing, origin=origin)
+    tf = wv.TransferFunction(points)
+    cam = wv.Camera.orbit(vol, azimuth=20, elevation=40, width=20, height=48)  # six bands, four buffers
+    weights = np.random.default_rng(2).standard_normal((48, 20, 4))
+    g1 = wv.render(vol, tf, cam, requires_grad=True, threads=1).backward(weights)
+    for threads in (2, 3):
+        for a, b in zip(g1, wv.render(vol, tf, cam, requires_grad=True, threads=threads).backward(weights)):
+            assert np.array_equal(a, b)
+
+
+def test_run_chains_keeps_each_chains_order():
+    # every piece once, each chain's pieces in order and never two of one chain at once, any workers
+    import threading
+    import time
+    from warpvol import _parallel
+    for workers in (1, 2, 3, 5):
+        seen, running, lock = [], set(), threading.Lock()
+
+        def run(c, q):
+            with lock:
+                assert c not in running
+                running.add(c)
+                seen.append((c, q))
+            time.sleep(0.001 * ((c + q) % 3))
+            with lock:
+                running.discard(c)
+
+        _parallel.run_chains(run, [3, 1, 4, 0], workers)
+        assert sorted(seen) == [(0, 0), (0, 1), (0, 2), (1, 0), (2, 0), (2, 1), (2, 2), (2, 3)]
+        for c in range(3):
+            assert [q for cc, q in seen if cc == c] == sorted(q for cc, q in seen if cc == c)
+
+
+def test_camera_chain_basis_is_the_cameras_bit_for_bit():
+    # _camera_gradient's central differences take the view basis from _basis, not from Camera: the
+    # same float64 operations, so tolerance 0 (a reordered product or np.cross's rounding would show)
+    from warpvol.renderers.raycast_adjoint import _basis
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        cam = wv.Camera(rng.normal(size=3) * rng.uniform(0.1, 100.0), rng.normal(size=3), rng.normal(size=3))
+        for a, b in zip(_basis(cam.position, cam.focal_point, cam.view_up), cam.basis):
+            assert np.array_equal(a, b)
+
+
 @pytest.mark.parametrize("options", [dict(), dict(shading=wv.Phong(), gradient="central"),
                                      dict(interpolation="nearest")])
 def test_backward_without_volume_or_camera_is_bit_identical(options):

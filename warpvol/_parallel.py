@@ -178,3 +178,55 @@ def _run_on_pool(run, offsets, workers):
             signal.signal(signal.SIGINT, previous)
     if caught:  # Ctrl-C after the last tile: still honoured
         previous(*caught.pop(0))
+
+
+def run_chains(run, lengths, workers):
+    """``run(c, q)`` for every piece ``q < lengths[c]`` of every chain ``c`` on a thread pool: each
+    chain's pieces in order and one at a time, the chains side by side.
+
+    For work whose pieces must follow each other (the adjoint's partial buffers: every piece of a
+    chain adds to the same buffer, in a fixed order) but that should spread over the threads by
+    piece rather than by chain (three chains on two threads would leave one thread idle a third of
+    the time). A free thread takes the next piece of the free chain with the most pieces left
+    (ties: the lowest chain), so the order within a chain, and with it the result, is the same for
+    any ``workers``. Ctrl-C and failures as for :func:`launch_tiles` (:func:`_run_on_pool`).
+
+    Parameters
+    ----------
+    run : callable
+        ``run(c, q)``.
+    lengths : sequence of int
+        Pieces per chain.
+    workers : int
+        Worker threads (at most the chain count is useful); at most 1 runs every chain in turn on
+        this thread.
+    """
+    lengths = [int(n) for n in lengths]
+    if workers <= 1 or len(lengths) <= 1:
+        for c, n in enumerate(lengths):
+            for q in range(n):
+                run(c, q)
+        return
+    cond = threading.Condition()
+    taken = [0] * len(lengths)
+    busy = [False] * len(lengths)
+
+    def piece(_):
+        with cond:
+            while True:
+                free = [c for c, n in enumerate(lengths) if not busy[c] and taken[c] < n]
+                if free:
+                    break
+                cond.wait()  # every piece left belongs to a chain another thread is running
+            c = max(free, key=lambda c: (lengths[c] - taken[c], -c))
+            q = taken[c]
+            taken[c] += 1
+            busy[c] = True
+        try:
+            run(c, q)
+        finally:
+            with cond:
+                busy[c] = False
+                cond.notify_all()
+
+    _run_on_pool(piece, list(range(sum(lengths))), min(int(workers), len(lengths)))

@@ -59,6 +59,9 @@ PARTIALS = 4
 PARTIAL_BYTES = 192 * 2**20
 #: Voxels per band of the volume partials' reduction (bands run on the thread pool).
 REDUCE_BAND = 2**20
+#: Bands of ``RAY_BLOCK`` rows a launch casts with ``threads > 1`` (a buffer's launches follow each
+#: other; the threads take them by piece, not by buffer: three buffers spread over two threads).
+PIECE_BANDS = 2
 #: The specialised kernels (:func:`adjoint_kernel`) where they apply; False: the general one always.
 SOLID_KERNELS = True
 SUPPORTED = ("models " + ", ".join(MODELS) + "; classification='post'; interpolation 'trilinear' or 'nearest' "
@@ -247,19 +250,31 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     solid, tf_only = kernel is not _k.raycast_adjoint_kernel, kernel is _solid.raycast_adjoint_tf_kernel
     _device.load_module(kernel.module, device)
 
-    def run(b):  # one launch casts buffer b's bands in turn (a CPU launch runs its threads in order)
-        g_tf, g_pos, g_vol = parts[b]
-        head = [cp, vp, tfp, rp] if solid else [cp, vp, tfp, sp, rp]
-        tail = [g_tf, g_pos] if tf_only else [camera_grad, int(volume), g_tf, g_pos, g_vol, g_origin, g_dir, g_light]
-        wp.launch(kernel, dim=sum(min(tile, H * W - off) for off in offsets[b::count]),
-                  inputs=head + [b, count, H, block, vp.field_flat, image, w] + tail, device=device)
+    # Buffer b's bands are b, b + count, ...: a launch casts PIECE_BANDS of them in turn (a CPU launch
+    # runs its threads in order), the launches of one buffer follow each other (run_chains), so each
+    # buffer sums its rays in one order whatever the thread count; one launch a buffer on one thread
+    pieces = [[offsets[b::count][i:i + PIECE_BANDS] for i in range(0, len(offsets[b::count]), PIECE_BANDS)]
+              if threads > 1 else [offsets[b::count]] for b in range(count)]
+    commands = [None] * count
 
-    if threads <= 1 or count == 1:
-        for b in range(count):
-            run(b)
-    else:
-        _parallel._run_on_pool(run, list(range(count)), min(threads, count))
+    def run(b, q):
+        rays = sum(min(tile, H * W - off) for off in pieces[b][q])
+        first = b + count * PIECE_BANDS * q if threads > 1 else b
+        if commands[b] is None:  # recorded once a buffer, then only the first band and the size change
+            g_tf, g_pos, g_vol = parts[b]
+            head = [cp, vp, tfp, rp] if solid else [cp, vp, tfp, sp, rp]
+            tail = [g_tf, g_pos] if tf_only else [camera_grad, int(volume), g_tf, g_pos, g_vol, g_origin, g_dir,
+                                                  g_light]
+            commands[b] = wp.launch(kernel, dim=rays, inputs=head + [first, count, H, block, vp.field_flat, image, w]
+                                    + tail, device=device, record_cmd=True)
+        else:
+            commands[b].set_dim(rays)
+            commands[b].set_param_by_name("band_first", first)
+        commands[b].launch()
+
+    _parallel.run_chains(run, [len(p) for p in pieces], threads)
     wp.synchronize_device(device)
+    del commands
 
     # Fixed-order reduction of the partials
     g_vol = vol_parts[0]
