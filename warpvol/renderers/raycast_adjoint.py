@@ -17,9 +17,11 @@ TF's gradients alone ``raycast_adjoint_tf_kernel``): the general kernel without 
 same gradients bit for bit (:func:`adjoint_kernel`).
 Pixels are cast in tiles of ``RAY_BLOCK`` rows; tile ``t`` adds into partial buffer ``t % P``
 (``P`` from :func:`partial_count`: 4, down to 2 above 12.6 M voxels; 3 for 256^3),
-whose tiles one launch casts in order, and the buffers are reduced in a fixed order: the gradients
-are bit-identical for any ``threads`` (the volume buffers are calloc'd numpy arrays the kernel adds
-to in place: no memset pass, untouched pages cost nothing). The camera's share is per pixel ``dL/d``
+whose tiles are cast in order (one launch a buffer on one thread; with ``threads > 1``
+``PIECE_BANDS`` tiles a launch, a buffer's launches one after the other on whichever thread is free,
+``_parallel.run_chains``, so 3 buffers spread over 2 threads), and the buffers are reduced in a
+fixed order: the gradients are bit-identical for any ``threads`` (the volume buffers are calloc'd
+numpy arrays the kernel adds to in place: no memset pass, untouched pages cost nothing). The camera's share is per pixel ``dL/d``
 ray origin and direction, chained to the eye by the Jacobian of :meth:`Camera.rays`: three sums over
 the pixels and the view basis' derivatives (float64 central differences, error about 1e-10;
 :func:`_camera_gradient`).
@@ -289,22 +291,25 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
         for g_vol_b in vol_parts[1:]:
             np.add(g_vol[band], g_vol_b[band], out=g_vol[band])
 
-    bands = list(range(0, g_vol.size, REDUCE_BAND)) if len(vol_parts) > 1 else []
-    if threads <= 1 or len(bands) <= 1:
-        for lo in bands:
-            add(lo)
+    camera = [None]
+
+    def chain():  # the camera's sums and chain rule (numpy, float64), beside the reduction's bands
+        light = opt["shading"] is not None  # unshaded, no light term (the kernels write g_light 0)
+        camera[0] = _camera_gradient(cam, g_origin.numpy(), g_dir.numpy(),
+                                     g_light.numpy().sum(axis=0, dtype=np.float64) if light else None, opt["shading"])
+
+    jobs = ([chain] if camera_grad else []) + [
+        (lambda lo=lo: add(lo)) for lo in (range(0, g_vol.size, REDUCE_BAND) if len(vol_parts) > 1 else ())]
+    if threads <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            job()
     else:
-        _parallel._run_on_pool(add, bands, min(threads, len(bands)))
+        _parallel._run_on_pool(lambda job: job(), jobs, min(threads, len(jobs)))
     del parts, vol_parts  # only g_vol (the first partial) stays
     n_points = len(tf.points)
     if n_points < n_tf:  # a single point was padded with a copy (scene_params.tf_points)
         g_tf, g_pos = g_tf[:1] + g_tf[1:].sum(axis=0), g_pos[:1] + g_pos[1:].sum()
-    camera = None
-    if camera_grad:
-        light = opt["shading"] is not None  # unshaded, no light term (the kernels write g_light 0)
-        camera = _camera_gradient(cam, g_origin.numpy(), g_dir.numpy(),
-                                  g_light.numpy().sum(axis=0, dtype=np.float64) if light else None, opt["shading"])
-    return Gradients(g_tf, g_pos, g_vol.reshape(vol.data.shape) if volume else None, camera)
+    return Gradients(g_tf, g_pos, g_vol.reshape(vol.data.shape) if volume else None, camera[0])
 
 
 def adjoint_kernel(sp, rp, vp, camera_grad, volume):
