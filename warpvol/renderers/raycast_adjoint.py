@@ -276,7 +276,6 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
 
     _parallel.run_chains(run, [len(p) for p in pieces], threads)
     wp.synchronize_device(device)
-    del commands
 
     # Fixed-order reduction of the partials
     g_vol = vol_parts[0]
