@@ -274,8 +274,9 @@ def _cut_planes(corners, eye, forward, right, up, depth, tol):
     slots = np.flatnonzero(valid.any(axis=0))
     for n, i in enumerate(slots):
         ok = valid[:, i].copy()
-        for j in slots[:n]:  # a point within tol of an earlier kept one is merged into it
-            ok &= ~(keep[:, j] & ~(np.max(np.abs(cand[:, i] - cand[:, j]), axis=-1) > tol))
+        if n:  # a point within tol of an earlier kept one is merged into it (all earlier slots at once)
+            far = np.max(np.abs(cand[:, i, None] - cand[:, slots[:n]]), axis=-1) > tol
+            ok &= ~np.any(keep[:, slots[:n]] & ~far, axis=1)
         keep[:, i] = ok
     counts = keep.sum(axis=1)
     counts[counts < 3] = 0
