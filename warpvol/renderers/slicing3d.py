@@ -121,6 +121,18 @@ the table with strides the compiler knows, takes runs of four sure, robust, live
 per-sample tests, and blends full slabs through an inline stretched-table lookup. One thread, 256^3 ->
 512^2, against the session-10 loop in one process: 78.4 -> 68.8 ns a sample (ratio of minima 0.878,
 median per-round 0.943).
+
+Session 12, two threads (256^3 -> 512^2). The 16 tiles of 32 rows are balanced: scheduled greedily on
+two threads by their sample counts, as the pool takes them, they end within 0.1 % of half the total
+(64, 8 or 2 tiles: 0.01-4.3 %). The second core's memory traffic costs little: one thread with a
+streaming or a random-access process (24 or 512 MB) on the other core took 0.99-1.07x its CPU time.
+Kernel thread CPU time summed over the tiles (``time.thread_time`` around each launch), two threads
+against one, slicing3d and ``raycast`` alternating in one process at load 7-8: 1.17 (1.01-1.29) for
+slicing3d, 1.19 (1.05-1.34) for ray casting, 1.13 with two tiles of 256 rows; at load 4-6 per tile
+0.86-0.91. Pixel squares of 4, 16 or 32 and tiles of 8 or 256 rows moved it within that noise. So
+the extra CPU of two threads is the machine's and ray casting's too, not the tiling's; the tiling
+stays. The plane cutting (:func:`view_slices`) merges each candidate vertex against every earlier
+one in one numpy step (the same booleans): 16-31 -> 10-12 ms at 410 planes.
 """
 
 from __future__ import annotations
