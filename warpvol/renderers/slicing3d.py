@@ -127,9 +127,9 @@ two threads by their sample counts, as the pool takes them, they end within 0.1 
 (64, 8 or 2 tiles: 0.01-4.3 %). The second core's memory traffic costs little: one thread with a
 streaming or a random-access process (24 or 512 MB) on the other core took 0.99-1.07x its CPU time.
 Kernel thread CPU time summed over the tiles (``time.thread_time`` around each launch), two threads
-against one, slicing3d and ``raycast`` alternating in one process at load 7-8: 1.17 (1.01-1.29) for
-slicing3d, 1.19 (1.05-1.34) for ray casting, 1.13 with two tiles of 256 rows; at load 4-6 per tile
-0.86-0.91. Pixel squares of 4, 16 or 32 and tiles of 8 or 256 rows moved it within that noise. So
+against one, slicing3d and ``raycast`` alternating in one process at load 7-9, medians of two runs of
+5 rounds: 1.17 and 0.97 (per round 0.87-1.29) for slicing3d, 1.19 and 0.95 (0.71-1.34) for ray
+casting, 1.13 and 0.92 with two tiles of 256 rows; at load 4-6 per tile 0.86-0.91. Pixel squares of 4, 16 or 32 and tiles of 8 or 256 rows moved it within that noise. So
 the extra CPU of two threads is the machine's and ray casting's too, not the tiling's; the tiling
 stays. The plane cutting (:func:`view_slices`) merges each candidate vertex against every earlier
 one in one numpy step (the same booleans): 16-31 -> 10-12 ms at 410 planes.
