@@ -274,17 +274,6 @@ def test_run_chains_keeps_each_chains_order():
             assert [q for cc, q in seen if cc == c] == sorted(q for cc, q in seen if cc == c)
 
 
-def test_camera_chain_basis_is_the_cameras_bit_for_bit():
-    # _camera_gradient's central differences take the view basis from _basis, not from Camera: the
-    # same float64 operations, so tolerance 0 (a reordered product or np.cross's rounding would show)
-    from warpvol.renderers.raycast_adjoint import _basis
-    rng = np.random.default_rng(3)
-    for _ in range(200):
-        cam = wv.Camera(rng.normal(size=3) * rng.uniform(0.1, 100.0), rng.normal(size=3), rng.normal(size=3))
-        for a, b in zip(_basis(cam.position, cam.focal_point, cam.view_up), cam.basis):
-            assert np.array_equal(a, b)
-
-
 @pytest.mark.parametrize("options", [dict(), dict(shading=wv.Phong(), gradient="central"),
                                      dict(interpolation="nearest")])
 def test_backward_without_volume_or_camera_is_bit_identical(options):

@@ -48,6 +48,7 @@ import numpy as np
 
 from .. import _device, _parallel
 from ..kernels import constants
+from ..scene.camera import view_basis
 from ..scene.transfer import TransferFunction
 from . import gradient_tf
 from . import scene_params
@@ -399,8 +400,8 @@ def _camera_gradient(cam, g_origin, g_dir, g_light, shading):
         e = np.zeros(3)
         e[k] = h
         plus, minus = position + e, position - e
-        dr, dup, df = ((a - b) / (2.0 * h) for a, b in zip(_basis(plus, cam.focal_point, cam.view_up),
-                                                           _basis(minus, cam.focal_point, cam.view_up)))
+        dr, dup, df = ((a - b) / (2.0 * h) for a, b in zip(view_basis(plus, cam.focal_point, cam.view_up),
+                                                           view_basis(minus, cam.focal_point, cam.view_up)))
         out[k] = float(s_o[k] + np.dot(s_u, dr) + np.dot(s_v, dup) + np.dot(s_f, df))
         if shading is not None:
             cp, cm = cam.replace(position=plus), cam.replace(position=minus)
@@ -408,21 +409,3 @@ def _camera_gradient(cam, g_origin, g_dir, g_light, shading):
             out[k] += float(np.dot(g_light, dl))
     return out
 
-
-def _basis(position, focal_point, view_up):
-    """``Camera(position, focal_point, view_up).basis`` (``right, up, forward``) by the constructor's
-    arithmetic, bit for bit, without building a camera (its checks and copies cost ~1.5 ms, six a
-    backward pass).
-
-    Parameters
-    ----------
-    position, focal_point, view_up : ndarray, shape (3,), float64
-        A valid camera's eye, focal point and view-up.
-    """
-    forward = focal_point - position
-    forward = forward / np.linalg.norm(forward)
-    up = view_up - forward * np.dot(view_up, forward)
-    up = up / np.linalg.norm(up)
-    right = np.array([forward[1] * up[2] - forward[2] * up[1], forward[2] * up[0] - forward[0] * up[2],
-                      forward[0] * up[1] - forward[1] * up[0]])  # np.cross's products and differences
-    return right, up, forward

@@ -26,6 +26,24 @@ __all__ = ["Camera"]
 _MAX_PIXELS = 1 << 26  # 64 Mpixel: 8192 x 8192
 
 
+def view_basis(position, focal_point, view_up):
+    """``(right, up, forward)`` unit vectors of a camera at ``position`` looking at ``focal_point``:
+    ``forward`` normalised, ``up`` the view-up with its ``forward`` part removed (Gram-Schmidt),
+    ``right = forward x up``. :class:`Camera` takes its basis from here, and the adjoint's camera
+    chain its central differences (``raycast_adjoint._camera_gradient``) without building cameras.
+
+    Parameters
+    ----------
+    position, focal_point, view_up : numpy.ndarray
+        float64 ``(3,)``; a valid camera's (no checks here: :class:`Camera` makes them).
+    """
+    forward = focal_point - position
+    forward = forward / np.linalg.norm(forward)
+    up = view_up - forward * np.dot(view_up, forward)
+    up = up / np.linalg.norm(up)
+    return np.cross(forward, up), up, forward
+
+
 class Camera:
     """A pinhole (perspective) or orthographic camera.
 
@@ -70,9 +88,7 @@ class Camera:
         self.height = _validate.integer("height", height, low=1, high=8192)
         if self.width * self.height > _MAX_PIXELS:
             raise ValueError(f"width * height must be <= {_MAX_PIXELS}, got {self.width * self.height}")
-        self._forward = forward
-        self._up = up / np.linalg.norm(up)
-        self._right = np.cross(forward, self._up)
+        self._right, self._up, self._forward = view_basis(self.position, self.focal_point, view_up)
 
     # --- frame ----------------------------------------------------------------------------
     @property
