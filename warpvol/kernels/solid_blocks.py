@@ -438,3 +438,208 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
         s3 = n3
         s4 = n4
     return a, n, k, done, wc, we, wt, empty
+
+
+@wp.func
+def walk_block_step(a: wp.vec4, n: int, k: int, wc: wp.vec3i, we: wp.vec3, wt: float, empty: bool, ready: bool,
+                    sb: wp.vec4, vol: VolumeParams, field: wp.array(dtype=float), mc: MacroCellParams, tf: TFParams,
+                    st: StepTableParams, cells: wp.array(dtype=wp.vec4), p0: wp.vec3, dp: wp.vec3, inv_dp: wp.vec3,
+                    step_cell: wp.vec3i, t_in: float, t_out: float, h: float, model: int, termination: float,
+                    sampler: Any):
+    """One iteration of ``solid_walk_run``'s loop, its state in and out, so that two rays can run
+    their loops in lockstep (``renderers.raycast_pairs``): ``(a, n, k, wc, we, wt, empty, ready, sb,
+    go, done)``; ``ready`` and ``sb`` are the pipelined block's flag and samples, ``go`` false where
+    the loop would leave (``ready`` is then false), ``done`` where it leaves terminated. The same
+    statements as the loop's body, so any sequence of these steps gives the loop's bits.
+
+    Parameters
+    ----------
+    a : wp.vec4
+        The pixel so far.
+    n : int
+        Samples taken so far.
+    k : int
+        The next segment.
+    wc : wp.vec3i
+        The walk's cell.
+    we : wp.vec3
+        Its per-axis exits.
+    wt : float
+        Its exit ``t``.
+    empty : bool
+        Whether it is empty.
+    ready : bool
+        Block ``k`` is sampled, in ``sb`` (false on entry to the loop).
+    sb : wp.vec4
+        Its four samples.
+    vol : VolumeParams
+        The volume, no invalid voxels.
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    mc : MacroCellParams
+        The macro-cell grid (``SKIP_EMPTY_FLAGS``).
+    tf : TFParams
+        The transfer function.
+    st : StepTableParams
+        The step table (``size > 0``).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells``.
+    p0, dp, inv_dp : wp.vec3
+        The ray in voxel-index space and ``inverse_direction(dp)``.
+    step_cell : wp.vec3i
+        ``cell_walk_direction`` of the ray.
+    t_in, t_out : float
+        The ray's interval.
+    h : float
+        The step.
+    model : int
+        ``MODEL_EMISSION_ABSORPTION`` or ``MODEL_ABSORPTION``.
+    termination : float
+        The early-termination opacity.
+    sampler : InteriorSampler or ClampedSampler
+        The ray's sampler.
+    """
+    start = float(k) * h
+    end = float(k + 1) * h
+    if start < t_in or end > t_out:
+        return a, n, k, wc, we, wt, empty, False, sb, False, False
+    end2 = float(k + 2) * h
+    end3 = float(k + 3) * h
+    end4 = float(k + 4) * h
+    s = sb
+    if not ready:
+        tm = 0.5 * (start + end)
+        while tm >= wt:
+            wc, we, wt, empty = cell_walk_step(mc, vol, wc, we, step_cell, p0, inv_dp)
+        if empty:
+            return a, n, k, wc, we, wt, empty, False, sb, False, False
+        tm4 = 0.5 * (end3 + end4)
+        c4, e4, t4, empty4 = cell_walk_until(mc, vol, wc, we, wt, step_cell, p0, inv_dp, tm4)
+        if end4 > t_out or empty4:
+            a1 = composite_table_sample(a, tf, st, cells, solid_sample(vol, field, solid_point(vol, p0, dp, tm, sampler),
+                                                                       sampler), end - start, model)
+            return a1, n + 1, k + 1, wc, we, wt, empty, False, sb, a1[3] < termination, a1[3] >= termination
+        wc = c4
+        we = e4
+        wt = t4
+        s = wp.vec4(solid_sample(vol, field, solid_point(vol, p0, dp, tm, sampler), sampler),
+                    solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end + end2), sampler), sampler),
+                    solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end2 + end3), sampler), sampler),
+                    solid_sample(vol, field, solid_point(vol, p0, dp, tm4, sampler), sampler))
+    # Block k is sampled: walk on to the next block's fourth midpoint, ahead of compositing
+    nb = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    next_ready = bool(False)
+    end8 = float(k + 8) * h
+    if end8 <= t_out:
+        end5 = float(k + 5) * h
+        end6 = float(k + 6) * h
+        end7 = float(k + 7) * h
+        tm8 = 0.5 * (end7 + end8)
+        c8, e8, t8, empty8 = cell_walk_until(mc, vol, wc, we, wt, step_cell, p0, inv_dp, tm8)
+        if not empty8:
+            wc = c8
+            we = e8
+            wt = t8
+            nb = wp.vec4(solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end4 + end5), sampler), sampler),
+                         solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end5 + end6), sampler), sampler),
+                         solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end6 + end7), sampler), sampler),
+                         solid_sample(vol, field, solid_point(vol, p0, dp, tm8, sampler), sampler))
+            next_ready = True
+    a4, taken = composite_four(a, tf, st, cells, s[0], s[1], s[2], s[3], end - start, end2 - end, end3 - end2,
+                               end4 - end3, model, termination)
+    if a4[3] >= termination:
+        return a4, n + taken, k, wc, we, wt, empty, False, sb, False, True
+    return a4, n + taken, k + 4, wc, we, wt, empty, next_ready, nb, True, False
+
+
+@wp.func
+def lookup_block_step(a: wp.vec4, n: int, k: int, ready: bool, sb: wp.vec4, vol: VolumeParams,
+                      field: wp.array(dtype=float), mc: MacroCellParams, tf: TFParams, st: StepTableParams,
+                      cells: wp.array(dtype=wp.vec4), p0: wp.vec3, dp: wp.vec3, t_in: float, t_out: float, h: float,
+                      model: int, termination: float, sampler: Any):
+    """One iteration of ``solid_lookup_run``'s loop, its state in and out (``walk_block_step``'s
+    counterpart for coarse steps): ``(a, n, k, ready, sb, go, done)``.
+
+    Parameters
+    ----------
+    a : wp.vec4
+        The pixel so far.
+    n : int
+        Samples taken so far.
+    k : int
+        The next segment.
+    ready : bool
+        Block ``k`` is sampled, in ``sb`` (false on entry to the loop).
+    sb : wp.vec4
+        Its four samples.
+    vol : VolumeParams
+        The volume, no invalid voxels.
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    mc : MacroCellParams
+        The macro-cell grid (``SKIP_EMPTY_FLAGS``).
+    tf : TFParams
+        The transfer function.
+    st : StepTableParams
+        The step table (``size > 0``).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells``.
+    p0, dp : wp.vec3
+        The ray in voxel-index space.
+    t_in, t_out : float
+        The ray's interval.
+    h : float
+        The step.
+    model : int
+        ``MODEL_EMISSION_ABSORPTION`` or ``MODEL_ABSORPTION``.
+    termination : float
+        The early-termination opacity.
+    sampler : InteriorSampler or ClampedSampler
+        The ray's sampler.
+    """
+    start = float(k) * h
+    end = float(k + 1) * h
+    if start < t_in or end > t_out:
+        return a, n, k, False, sb, False, False
+    end2 = float(k + 2) * h
+    end3 = float(k + 3) * h
+    end4 = float(k + 4) * h
+    s = sb
+    if not ready:
+        p1 = solid_point(vol, p0, dp, 0.5 * (start + end), sampler)
+        if point_cell_flag(mc, p1) != wp.uint8(0):
+            return a, n, k, False, sb, False, False
+        whole = bool(False)
+        if end4 <= t_out:
+            p2 = solid_point(vol, p0, dp, 0.5 * (end + end2), sampler)
+            p3 = solid_point(vol, p0, dp, 0.5 * (end2 + end3), sampler)
+            p4 = solid_point(vol, p0, dp, 0.5 * (end3 + end4), sampler)
+            if (point_cell_flag(mc, p2) | point_cell_flag(mc, p3) | point_cell_flag(mc, p4)) == wp.uint8(0):
+                s = wp.vec4(solid_sample(vol, field, p1, sampler), solid_sample(vol, field, p2, sampler),
+                            solid_sample(vol, field, p3, sampler), solid_sample(vol, field, p4, sampler))
+                whole = True
+        if not whole:
+            a1 = composite_table_sample(a, tf, st, cells, solid_sample(vol, field, p1, sampler), end - start, model)
+            return a1, n + 1, k + 1, False, sb, a1[3] < termination, a1[3] >= termination
+    # Block k is sampled: the next block, where the loop would take it whole, ahead of compositing
+    nb = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    next_ready = bool(False)
+    end8 = float(k + 8) * h
+    if end8 <= t_out:
+        end5 = float(k + 5) * h
+        end6 = float(k + 6) * h
+        end7 = float(k + 7) * h
+        q1 = solid_point(vol, p0, dp, 0.5 * (end4 + end5), sampler)
+        q2 = solid_point(vol, p0, dp, 0.5 * (end5 + end6), sampler)
+        q3 = solid_point(vol, p0, dp, 0.5 * (end6 + end7), sampler)
+        q4 = solid_point(vol, p0, dp, 0.5 * (end7 + end8), sampler)
+        if (point_cell_flag(mc, q1) | point_cell_flag(mc, q2) | point_cell_flag(mc, q3)
+                | point_cell_flag(mc, q4)) == wp.uint8(0):
+            nb = wp.vec4(solid_sample(vol, field, q1, sampler), solid_sample(vol, field, q2, sampler),
+                         solid_sample(vol, field, q3, sampler), solid_sample(vol, field, q4, sampler))
+            next_ready = True
+    a4, taken = composite_four(a, tf, st, cells, s[0], s[1], s[2], s[3], end - start, end2 - end, end3 - end2,
+                               end4 - end3, model, termination)
+    if a4[3] >= termination:
+        return a4, n + taken, k, False, sb, False, True
+    return a4, n + taken, k + 4, next_ready, nb, True, False
