@@ -440,7 +440,7 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
     return a, n, k, done, wc, we, wt, empty
 
 
-@wp.func
+@wp.func(inline=True)
 def walk_block_step(a: wp.vec4, n: int, k: int, wc: wp.vec3i, we: wp.vec3, wt: float, empty: bool, ready: bool,
                     sb: wp.vec4, vol: VolumeParams, field: wp.array(dtype=float), mc: MacroCellParams, tf: TFParams,
                     st: StepTableParams, cells: wp.array(dtype=wp.vec4), p0: wp.vec3, dp: wp.vec3, inv_dp: wp.vec3,
@@ -552,7 +552,7 @@ def walk_block_step(a: wp.vec4, n: int, k: int, wc: wp.vec3i, we: wp.vec3, wt: f
     return a4, n + taken, k + 4, wc, we, wt, empty, next_ready, nb, True, False
 
 
-@wp.func
+@wp.func(inline=True)
 def lookup_block_step(a: wp.vec4, n: int, k: int, ready: bool, sb: wp.vec4, vol: VolumeParams,
                       field: wp.array(dtype=float), mc: MacroCellParams, tf: TFParams, st: StepTableParams,
                       cells: wp.array(dtype=wp.vec4), p0: wp.vec3, dp: wp.vec3, t_in: float, t_out: float, h: float,

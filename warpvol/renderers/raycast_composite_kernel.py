@@ -261,6 +261,11 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     clamped = ClampedSampler()
     ray_end = wp.min(ray_first + rays, ray_count)
     if pair_rays != 0 and vol.has_invalid == 0 and rp.interpolation == INTERP_TRILINEAR and st.size > 0:
+        if pair_rays == 2:
+            for ray in range(ray_first, ray_end):
+                cast_pair(ray, -1, cam, vol, tf, st, mc, rp, pixels, lookup, field, cells, distance, jump, bounds,
+                          interior_path, out_rgba, out_samples)
+            return
         for ray in range(ray_first, ray_end, 2):  # two rays in lockstep (raycast_pairs): the same bits
             ray2 = ray + 1
             if ray2 >= ray_end:

@@ -33,7 +33,7 @@ from .raycast_kernel import RayParams, ray_interval
 wp.set_module_options({"enable_backward": False})
 
 
-@wp.func
+@wp.func(inline=True)
 def ray_start(ray: int, cam: CameraParams, vol: VolumeParams, rp: RayParams, mc: MacroCellParams,
               pixels: wp.array(dtype=int), lookup: int, bounds: wp.vec4i, interior_path: int,
               out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
@@ -109,7 +109,7 @@ def ray_start(ray: int, cam: CameraParams, vol: VolumeParams, rp: RayParams, mc:
             interior)
 
 
-@wp.func
+@wp.func(inline=True)
 def general_segment(acc_in: wp.vec4, samples_in: int, j_in: int, c_in: wp.vec3i, exits_in: wp.vec3, t_exit_in: float,
                     cell_empty_in: bool,
                     vol: VolumeParams, field: wp.array(dtype=float), mc: MacroCellParams, tf: TFParams,
@@ -270,7 +270,7 @@ def general_segment(acc_in: wp.vec4, samples_in: int, j_in: int, c_in: wp.vec3i,
     return acc, samples, j, c, exits, t_exit, cell_empty, False
 
 
-@wp.func
+@wp.func(inline=True)
 def walk_pair(a_in: wp.vec4, n_in: int, k_in: int, wc_in: wp.vec3i, we_in: wp.vec3, wt_in: float, em_in: bool,
               rd_in: bool, sb_in: wp.vec4, p0: wp.vec3, dp: wp.vec3, inv_dp: wp.vec3, step_cell: wp.vec3i,
               t_in: float, t_out: float, a2_in: wp.vec4, n2_in: int, k2_in: int, wc2_in: wp.vec3i, we2_in: wp.vec3,
@@ -353,7 +353,7 @@ def walk_pair(a_in: wp.vec4, n_in: int, k_in: int, wc_in: wp.vec3i, we_in: wp.ve
     return a, n, k, wc, we, wt, em, rd, sb, go, dn, a2, n2, k2, wc2, we2, wt2, em2, rd2, sb2, go2, dn2
 
 
-@wp.func
+@wp.func(inline=True)
 def walk_alone(a_in: wp.vec4, n_in: int, k_in: int, wc_in: wp.vec3i, we_in: wp.vec3, wt_in: float, em_in: bool,
                rd_in: bool, sb_in: wp.vec4, p0: wp.vec3, dp: wp.vec3, inv_dp: wp.vec3, step_cell: wp.vec3i,
                t_in: float, t_out: float, vol: VolumeParams, field: wp.array(dtype=float), mc: MacroCellParams,
@@ -411,7 +411,7 @@ def walk_alone(a_in: wp.vec4, n_in: int, k_in: int, wc_in: wp.vec3i, we_in: wp.v
     return a, n, k, wc, we, wt, em, dn
 
 
-@wp.func
+@wp.func(inline=True)
 def lookup_pair(a_in: wp.vec4, n_in: int, k_in: int, rd_in: bool, sb_in: wp.vec4, p0: wp.vec3, dp: wp.vec3,
                 t_in: float, t_out: float, a2_in: wp.vec4, n2_in: int, k2_in: int, rd2_in: bool, sb2_in: wp.vec4,
                 p02: wp.vec3, dp2: wp.vec3, t_in2: float, t_out2: float, vol: VolumeParams,
@@ -477,7 +477,7 @@ def lookup_pair(a_in: wp.vec4, n_in: int, k_in: int, rd_in: bool, sb_in: wp.vec4
     return a, n, k, rd, sb, go, dn, a2, n2, k2, rd2, sb2, go2, dn2
 
 
-@wp.func
+@wp.func(inline=True)
 def lookup_alone(a_in: wp.vec4, n_in: int, k_in: int, rd_in: bool, sb_in: wp.vec4, p0: wp.vec3, dp: wp.vec3,
                  t_in: float, t_out: float, vol: VolumeParams, field: wp.array(dtype=float), mc: MacroCellParams,
                  tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.vec4), h: float, model: int,
@@ -526,7 +526,7 @@ def lookup_alone(a_in: wp.vec4, n_in: int, k_in: int, rd_in: bool, sb_in: wp.vec
     return a, n, k, dn
 
 
-@wp.func
+@wp.func(inline=True)
 def solid_alone(looking: bool, sampler_interior: bool, inside: InteriorSampler, a: wp.vec4, n: int, k: int,
                 wc: wp.vec3i, we: wp.vec3, wt: float, em: bool, rd: bool, sb: wp.vec4, p0: wp.vec3, dp: wp.vec3,
                 inv_dp: wp.vec3, step_cell: wp.vec3i, t_in: float, t_out: float, vol: VolumeParams,
@@ -585,7 +585,7 @@ def solid_alone(looking: bool, sampler_interior: bool, inside: InteriorSampler, 
                       cells, h, model, termination, ClampedSampler())
 
 
-@wp.func
+@wp.func(inline=True)
 def next_phase(j: int, j_last: int, done: bool, looking: bool, cell_empty: bool) -> int:
     """A ray's phase at the top of the composite kernel's loop: 0 finished, 2 its solid loop (looking
     up, or walking in a cell that is not empty), 3 a general iteration.
@@ -608,7 +608,7 @@ def next_phase(j: int, j_last: int, done: bool, looking: bool, cell_empty: bool)
     return 3
 
 
-@wp.func
+@wp.func(inline=True)
 def cast_pair(ray: int, ray2: int, cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
               mc: MacroCellParams, rp: RayParams, pixels: wp.array(dtype=int), lookup: int,
               field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4), distance: wp.array(dtype=wp.uint8),
