@@ -485,7 +485,7 @@ def render_brick(vol, tf, cam, opt, brick):
         bounds = wp.vec4i(*_ray_bounds.pixel_rectangle(cp, vp.box_lo, vp.box_hi))  # rays beyond it miss
         inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, vp.field_flat, st.cells, dist,
                               _empty_distance.JUMP_RADIUS, per, count, bounds, int(_composite_module.INTERIOR_PATH),
-                              int(_composite_module.PAIR_RAYS), rgba, samples]
+                              rgba, samples]
     elif _shaded_only(opt, brick, vol) and not graded:
         per = _shaded_kernel_module.RAYS_PER_THREAD if device == "cpu" else 1  # one argument copy for `per` rays
         if _packed(rp, gradients, vol):  # every sample reads the gradient volume: the default render's module

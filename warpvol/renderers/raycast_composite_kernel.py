@@ -129,7 +129,6 @@ from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in
 from ..kernels.sampling_interior import ray_interior
 from ..kernels.solid_blocks import ClampedSampler, InteriorSampler, solid_lookup_run, solid_walk_run
 from .raycast_kernel import RayParams, ray_interval
-from .raycast_pairs import cast_pair
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -140,7 +139,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, pixels: wp.array(dtype=int),
                              lookup: int, field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4),
                              distance: wp.array(dtype=wp.uint8), jump: int, rays: int, ray_count: int,
-                             bounds: wp.vec4i, interior_path: int, pair_rays: int,
+                             bounds: wp.vec4i, interior_path: int,
                              out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
@@ -246,9 +245,6 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     interior_path : int
         Nonzero: a ray whose full segments' midpoints all lie inside the grid (``ray_interior``)
         samples without clamps in the solid loops (:data:`INTERIOR_PATH`; the same image).
-    pair_rays : int
-        Nonzero: for solid material, trilinear, with a step table, the thread casts its rays two at
-        a time in lockstep (``raycast_pairs.cast_pair``, :data:`PAIR_RAYS`; the same image).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
@@ -259,21 +255,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     inside.dj = wp.max(vol.row_stride, 1)
     inside.dk = wp.max(vol.slice_stride, 1)
     clamped = ClampedSampler()
-    ray_end = wp.min(ray_first + rays, ray_count)
-    if pair_rays != 0 and vol.has_invalid == 0 and rp.interpolation == INTERP_TRILINEAR and st.size > 0:
-        if pair_rays == 2:
-            for ray in range(ray_first, ray_end):
-                cast_pair(ray, -1, cam, vol, tf, st, mc, rp, pixels, lookup, field, cells, distance, jump, bounds,
-                          interior_path, out_rgba, out_samples)
-            return
-        for ray in range(ray_first, ray_end, 2):  # two rays in lockstep (raycast_pairs): the same bits
-            ray2 = ray + 1
-            if ray2 >= ray_end:
-                ray2 = -1
-            cast_pair(ray, ray2, cam, vol, tf, st, mc, rp, pixels, lookup, field, cells, distance, jump, bounds,
-                      interior_path, out_rgba, out_samples)
-        return
-    for ray in range(ray_first, ray_end):
+    for ray in range(ray_first, wp.min(ray_first + rays, ray_count)):
         packed = pixels[ray]
         row = packed >> 16
         col = packed & 65535
@@ -497,10 +479,6 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
 #: Interior rays sample without clamps in the solid loops (the kernel's ``interior_path``; tests
 #: switch it off to compare: the same images and samples).
 INTERIOR_PATH = True
-
-#: Solid renders cast two rays a thread in lockstep (the kernel's ``pair_rays``; tests switch it off
-#: to compare: the same images and samples).
-PAIR_RAYS = True
 
 #: Rays each ``raycast_composite_kernel`` thread casts on the CPU (a divisor of ``raycast.RAY_BLOCK``,
 #: so a tile of whole bands is whole threads).
