@@ -114,6 +114,34 @@ one process (2 threads, 5 rounds, 256^3 -> 512^2, load 4-8), two runs, session 1
 this round, median: bench 0.966 / 0.820 / 0.774 and 0.816 / 0.733 / 0.735; zero_min 1.023 / 0.747 /
 0.863 and 0.850 / 0.763 / 0.735; step 4 / step 1 0.354 / 0.354 / 0.375 and 0.353 / 0.322 / 0.336
 (per-round spreads of this round's rows 0.29-1.76 and 0.28-1.25: two threads on the shared machine).
+
+Session 12, measured and not kept (this code is session 11's; the attempts are on branch feat-ray12,
+23236a5 and 65f9b98). Single thread, 256^3 -> 512^2 unless said, in one process (a launch switch, the
+same module), median per-round ratio new / old (spread), load 5-10:
+
+- Two rays a thread in lockstep (``raycast_pairs.cast_pair``): each ray's march as phases (its solid
+  loop, one general iteration), and while both rays are in their solid loops, one block step of
+  each in turn (the loop bodies with their pipelined block as state in and out); the same images
+  and samples. Slower: 1.10 (0.92-1.12) step 1, 1.25 (1.05-1.41) step 4, 1.11 (0.77-1.27)
+  zero_min (1.21 / 1.27 / 1.35 at 128^3 -> 256^2), where one ray alone through the same phase
+  machine was 0.96 / 1.03 / 1.03 and 0.93 / 1.11 / 1.18 in two runs. Without ``wp.func(inline=True)``
+  clang kept the pair function out of line and copied the ~1.7 KB of structs per call (1.24 / 1.44
+  at 128^3). Inlined, the module has 160k instructions against 35k (a quarter stack accesses in
+  both). A block step is several hundred instructions, about the out-of-order window of this
+  Skylake-SP class Xeon (224 entries), so the second ray's chain starts only as the first's
+  retires, and its state costs registers: the core already overlaps what one ray's pipelined
+  block offers. Overlapping two rays would take their sample chains written together, sample by
+  sample.
+- Step 4's per-ray work is not the partial segments: the 81,883 rays that sample (of 262,144
+  pixels) take 0.54 partial samples each, 43,857 of the frame's 3.4 M (1.3 %; the same count at step
+  1). A tail block at coarse steps (a ray's last two or three full segments looked up and sampled
+  together before any is composited; the same bits): 0.986 (0.88-1.19) at 128^3 -> 256^2, 12
+  rounds, with the walking rows as controls at 1.001, and 1.012 (0.93-1.21) at 256^3; not kept.
+- zero_min against bench (128^3 -> 256^2, ``trace=True``): 66.9 samples a sampling ray against 82.8
+  (0.83), empty cells 0.44 against 0.28, no ray terminated against 1 %. At 256^3 -> 512^2 it takes
+  12.18 M samples against 13.54 M (0.90) in 0.70-0.78 of bench's time, 45-47 ns a sample against
+  52-59 (the three runs above): its empty half costs nothing measurable beyond its rays' set-up, so
+  its row moves with the cost of a sample (and with VTK's time on it).
 """
 
 import warp as wp
