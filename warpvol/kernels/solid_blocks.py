@@ -247,39 +247,12 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
                 p2 = solid_point(vol, p0, dp, 0.5 * (end + end2), sampler)
                 p3 = solid_point(vol, p0, dp, 0.5 * (end2 + end3), sampler)
                 p4 = solid_point(vol, p0, dp, 0.5 * (end3 + end4), sampler)
-                f2 = point_cell_flag(mc, p2)
-                f3 = point_cell_flag(mc, p3)
-                if (f2 | f3 | point_cell_flag(mc, p4)) == wp.uint8(0):
+                if (point_cell_flag(mc, p2) | point_cell_flag(mc, p3) | point_cell_flag(mc, p4)) == wp.uint8(0):
                     s1 = solid_sample(vol, field, p1, sampler)
                     s2 = solid_sample(vol, field, p2, sampler)
                     s3 = solid_sample(vol, field, p3, sampler)
                     s4 = solid_sample(vol, field, p4, sampler)
                     ready = True
-                elif f2 == wp.uint8(0):
-                    # The run's tail: its last 2 or 3 segments before an empty cell, sampled before the
-                    # first is composited (the one-at-a-time loop's segments, order and bits)
-                    u1 = solid_sample(vol, field, p1, sampler)
-                    u2 = solid_sample(vol, field, p2, sampler)
-                    u3 = solid_sample(vol, field, p3, sampler)
-                    n += 1
-                    a = composite_table_sample(a, tf, st, cells, u1, end - start, model)
-                    if a[3] >= termination:
-                        done = True
-                        break
-                    n += 1
-                    a = composite_table_sample(a, tf, st, cells, u2, end2 - end, model)
-                    if a[3] >= termination:
-                        done = True
-                        break
-                    k += 2
-                    if f3 == wp.uint8(0):
-                        n += 1
-                        a = composite_table_sample(a, tf, st, cells, u3, end3 - end2, model)
-                        if a[3] >= termination:
-                            done = True
-                            break
-                        k += 1
-                    continue
             if not ready:
                 n += 1
                 a = composite_table_sample(a, tf, st, cells, solid_sample(vol, field, p1, sampler), end - start, model)

@@ -142,6 +142,34 @@ same module), median per-round ratio new / old (spread), load 5-10:
   12.18 M samples against 13.54 M (0.90) in 0.70-0.78 of bench's time, 45-47 ns a sample against
   52-59 (the three runs above): its empty half costs nothing measurable beyond its rays' set-up, so
   its row moves with the cost of a sample (and with VTK's time on it).
+
+Where a step-4 frame's time goes (session 12; bench scene, 256^3 -> 512^2, single thread,
+``early_termination`` as ``target_rows``; a probe copy of this kernel with launch switches, the same
+rays and bits, on branch feat-ray12 at 8530fa7, ``docs/measurements/ray12``; one process, 5-7 rounds,
+load 4-8). Of 262,144 pixels 134,586 cast a ray (the rest miss the bounds or the box) and 81,883
+sample: 3,402,376 samples in 309,481 solid runs (3.8 a sampling ray, 11 samples a run), 308,492
+general iterations, 914,516 face steps and 118,143 cube jumps across empty runs (941,181 and
+120,353 at step 1: the crossing does not depend on the step). Of a frame of about 300 ms:
+
+- Python before the first launch and after the last: 2-3 ms (``seconds - kernel_seconds``; the
+  scene structs, step table, flags and distance map of a warm frame are cached: 1.3 ms all told).
+- Launch, pixel table and misses 10 ms; camera ray and box clip 15 ms (110 ns a cast ray);
+  segment range and ``ray_interior`` 7 ms: the ray set-up is 33 ms (0.09-0.11 of the frame).
+- The empty runs: about 40 ms (0.10; the crossing done twice against once, per-round spread
+  large); 90 ms at step 1 (0.10).
+- The rest, 0.75-0.8, is the samples: 100 ns each against 67 ns at step 1 in the same process
+  (412 and 983 ms frames). A step-4 sample's corners are 4 voxels from the last one's (new cache
+  lines for every sample, where step-1 samples share theirs), each segment looks its cell up, and
+  each of a ray's 3.8 runs fills the pipeline afresh. With step 1's cost a sample the row would be
+  (73 + 228) / 983 = 0.31 (0.42 in that run); halving the fixed part (set-up and crossing, 73 ms,
+  at both steps) gives 0.40, removing it 0.37: the row is the cost of a sample. Without sampling (set-up, crossing and one lookup a segment, no loads of the
+  field) the frame takes 0.41 of its time.
+
+Tried and not kept: the run's tail before an empty cell (its last 2 or 3 segments sampled before
+the first is composited; the one-at-a-time loop's bits and samples) 0.985 (0.70-1.42) wall and
+1.005 (0.87-1.04) CPU, 12 alternating process pairs against 1.023 / 1.011 for the unchanged step
+1; skipping the empty cube around each empty midpoint's cell without walking (the lookup's own
+"proximity clouds": one far-face exit a cube) 1.05 (0.82-1.25), and ``samples`` moves by 2.
 """
 
 import warp as wp
