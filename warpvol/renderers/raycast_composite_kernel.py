@@ -145,25 +145,29 @@ same module), median per-round ratio new / old (spread), load 5-10:
 
 Where a step-4 frame's time goes (session 12; bench scene, 256^3 -> 512^2, single thread,
 ``early_termination`` as ``target_rows``; a probe copy of this kernel with launch switches, the same
-rays and bits, on branch feat-ray12 at 8530fa7, ``docs/measurements/ray12``; one process, 5-7 rounds,
-load 4-8). Of 262,144 pixels 134,586 cast a ray (the rest miss the bounds or the box) and 81,883
+rays and bits, on branch feat-ray12 at 8530fa7, ``docs/measurements/ray12``; one process, 7 rounds,
+load 3). Of 262,144 pixels 134,586 cast a ray (the rest miss the bounds or the box) and 81,883
 sample: 3,402,376 samples in 309,481 solid runs (3.8 a sampling ray, 11 samples a run), 308,492
 general iterations, 914,516 face steps and 118,143 cube jumps across empty runs (941,181 and
-120,353 at step 1: the crossing does not depend on the step). Of a frame of about 300 ms:
+120,353 at step 1: the crossing does not depend on the step). Frames of 250 ms (step 4) and 683 ms
+(step 1), medians; fractions of the probe copy's frame (306 ms, the copy 3-20 % slower):
 
 - Python before the first launch and after the last: 2-3 ms (``seconds - kernel_seconds``; the
   scene structs, step table, flags and distance map of a warm frame are cached: 1.3 ms all told).
-- Launch, pixel table and misses 10 ms; camera ray and box clip 15 ms (110 ns a cast ray);
-  segment range and ``ray_interior`` 7 ms: the ray set-up is 33 ms (0.09-0.11 of the frame).
-- The empty runs: about 40 ms (0.10; the crossing done twice against once, per-round spread
-  large); 90 ms at step 1 (0.10).
-- The rest, 0.75-0.8, is the samples: 100 ns each against 67 ns at step 1 in the same process
-  (412 and 983 ms frames). A step-4 sample's corners are 4 voxels from the last one's (new cache
-  lines for every sample, where step-1 samples share theirs), each segment looks its cell up, and
-  each of a ray's 3.8 runs fills the pipeline afresh. With step 1's cost a sample the row would be
-  (73 + 228) / 983 = 0.31 (0.42 in that run); halving the fixed part (set-up and crossing, 73 ms,
-  at both steps) gives 0.40, removing it 0.37: the row is the cost of a sample. Without sampling (set-up, crossing and one lookup a segment, no loads of the
-  field) the frame takes 0.41 of its time.
+- Launch, pixel table and misses 14 ms (0.045); camera ray and box clip 13 ms (0.044, 100 ns a
+  cast ray); segment range and ``ray_interior`` 8 ms: the ray set-up is 34 ms (0.108; 45 ms at
+  step 1).
+- The empty runs: 28 ms (the crossing done twice against once, per-round -21 to 50 ms), 28 ms at
+  step 1 as well.
+- Without sampling (set-up, crossing, a lookup a segment, no field loads) 112 ms (0.38).
+- The samples: (250 - 34 - 28) / 3.40 M = 55 ns each against (683 - 45 - 28) / 13.54 M = 45 ns at
+  step 1. A step-4 sample's corners are 4 voxels from the last one's (new cache lines each time,
+  where step-1 samples share theirs), each segment looks its cell up, and each of a ray's 3.8 runs
+  fills the pipeline afresh. The row (0.397 median per round here; 0.366 of the medians) is
+  0.25 + 0.07 for the step-independent 62 ms of set-up and crossing + 0.05 for the dearer
+  samples: neither alone reaches 0.35 (halving the crossing gives 0.35 of the medians).
+  Earlier runs at load 6-8 gave set-up 0.08-0.11 and crossing 0.10 of the frame, 100 against 67 ns
+  a sample.
 
 Tried and not kept: the run's tail before an empty cell (its last 2 or 3 segments sampled before
 the first is composited; the one-at-a-time loop's bits and samples) 0.985 (0.70-1.42) wall and
