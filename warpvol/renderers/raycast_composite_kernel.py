@@ -115,65 +115,12 @@ this round, median: bench 0.966 / 0.820 / 0.774 and 0.816 / 0.733 / 0.735; zero_
 0.863 and 0.850 / 0.763 / 0.735; step 4 / step 1 0.354 / 0.354 / 0.375 and 0.353 / 0.322 / 0.336
 (per-round spreads of this round's rows 0.29-1.76 and 0.28-1.25: two threads on the shared machine).
 
-Session 12, measured and not kept (this code is session 11's; the attempts are on branch feat-ray12,
-23236a5 and 65f9b98). Single thread, 256^3 -> 512^2 unless said, in one process (a launch switch, the
-same module), median per-round ratio new / old (spread), load 5-10:
-
-- Two rays a thread in lockstep (``raycast_pairs.cast_pair``): each ray's march as phases (its solid
-  loop, one general iteration), and while both rays are in their solid loops, one block step of
-  each in turn (the loop bodies with their pipelined block as state in and out); the same images
-  and samples. Slower: 1.10 (0.92-1.12) step 1, 1.25 (1.05-1.41) step 4, 1.11 (0.77-1.27)
-  zero_min (1.21 / 1.27 / 1.35 at 128^3 -> 256^2), where one ray alone through the same phase
-  machine was 0.96 / 1.03 / 1.03 and 0.93 / 1.11 / 1.18 in two runs. Without ``wp.func(inline=True)``
-  clang kept the pair function out of line and copied the ~1.7 KB of structs per call (1.24 / 1.44
-  at 128^3). Inlined, the module has 160k instructions against 35k (a quarter stack accesses in
-  both). A block step is several hundred instructions, about the out-of-order window of this
-  Skylake-SP class Xeon (224 entries), so the second ray's chain starts only as the first's
-  retires, and its state costs registers: the core already overlaps what one ray's pipelined
-  block offers. Overlapping two rays would take their sample chains written together, sample by
-  sample.
-- Step 4's per-ray work is not the partial segments: the 81,883 rays that sample (of 262,144
-  pixels) take 0.54 partial samples each, 43,857 of the frame's 3.4 M (1.3 %; the same count at step
-  1). A tail block at coarse steps (a ray's last two or three full segments looked up and sampled
-  together before any is composited; the same bits): 0.986 (0.88-1.19) at 128^3 -> 256^2, 12
-  rounds, with the walking rows as controls at 1.001, and 1.012 (0.93-1.21) at 256^3; not kept.
-- zero_min against bench (128^3 -> 256^2, ``trace=True``): 66.9 samples a sampling ray against 82.8
-  (0.83), empty cells 0.44 against 0.28, no ray terminated against 1 %. At 256^3 -> 512^2 it takes
-  12.18 M samples against 13.54 M (0.90) in 0.70-0.78 of bench's time, 45-47 ns a sample against
-  52-59 (the three runs above): its empty half costs nothing measurable beyond its rays' set-up, so
-  its row moves with the cost of a sample (and with VTK's time on it).
-
-Where a step-4 frame's time goes (session 12; bench scene, 256^3 -> 512^2, single thread,
-``early_termination`` as ``target_rows``; a probe copy of this kernel with launch switches, the same
-rays and bits, on branch feat-ray12 at 8530fa7, ``docs/measurements/ray12``; one process, 7 rounds,
-load 3). Of 262,144 pixels 134,586 cast a ray (the rest miss the bounds or the box) and 81,883
-sample: 3,402,376 samples in 309,481 solid runs (3.8 a sampling ray, 11 samples a run), 308,492
-general iterations, 914,516 face steps and 118,143 cube jumps across empty runs (941,181 and
-120,353 at step 1: the crossing does not depend on the step). Frames of 250 ms (step 4) and 683 ms
-(step 1), medians; fractions of the probe copy's frame (306 ms, the copy 3-20 % slower):
-
-- Python before the first launch and after the last: 2-3 ms (``seconds - kernel_seconds``; the
-  scene structs, step table, flags and distance map of a warm frame are cached: 1.3 ms all told).
-- Launch, pixel table and misses 14 ms (0.045); camera ray and box clip 13 ms (0.044, 100 ns a
-  cast ray); segment range and ``ray_interior`` 8 ms: the ray set-up is 34 ms (0.108; 45 ms at
-  step 1).
-- The empty runs: 28 ms (the crossing done twice against once, per-round -21 to 50 ms), 28 ms at
-  step 1 as well.
-- Without sampling (set-up, crossing, a lookup a segment, no field loads) 112 ms (0.38).
-- The samples: (250 - 34 - 28) / 3.40 M = 55 ns each against (683 - 45 - 28) / 13.54 M = 45 ns at
-  step 1. A step-4 sample's corners are 4 voxels from the last one's (new cache lines each time,
-  where step-1 samples share theirs), each segment looks its cell up, and each of a ray's 3.8 runs
-  fills the pipeline afresh. The row (0.397 median per round here; 0.366 of the medians) is
-  0.25 + 0.07 for the step-independent 62 ms of set-up and crossing + 0.05 for the dearer
-  samples: neither alone reaches 0.35 (halving the crossing gives 0.35 of the medians).
-  Earlier runs at load 6-8 gave set-up 0.08-0.11 and crossing 0.10 of the frame, 100 against 67 ns
-  a sample.
-
-Tried and not kept: the run's tail before an empty cell (its last 2 or 3 segments sampled before
-the first is composited; the one-at-a-time loop's bits and samples) 0.985 (0.70-1.42) wall and
-1.005 (0.87-1.04) CPU, 12 alternating process pairs against 1.023 / 1.011 for the unchanged step
-1; skipping the empty cube around each empty midpoint's cell without walking (the lookup's own
-"proximity clouds": one far-face exit a cube) 1.05 (0.82-1.25), and ``samples`` moves by 2.
+Session 12 measured and dropped two rays a thread in lockstep (1.10 the time at step 1, 1.25 at step
+4: one ray's pipelined block already fills the out-of-order window) and a tail block at coarse
+steps (1.01). A step-4 frame (single thread, 256^3 -> 512^2) is about 11 % ray set-up, 11 % crossing
+empty runs (the same 28 ms as at step 1) and samples at 55 ns against step 1's 45 ns (new cache
+lines a sample, a lookup a segment): ``docs/conventions.md``, "Empty space", has
+the breakdown.
 """
 
 import warp as wp
