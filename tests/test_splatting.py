@@ -510,6 +510,47 @@ def test_band_height_does_not_change_the_image(monkeypatch, band):
     assert other.info["splats"] == ref.info["splats"]
 
 
+@pytest.mark.parametrize("schedule", ["estimate", "reversed"])
+def test_band_schedule_does_not_change_the_image(monkeypatch, schedule):
+    """Reference: the 1-thread image (bands in image order, four a launch). At 2 threads every band is
+    one tile, submitted heaviest first by ``splatting_bands.band_costs`` or, here, in any other order:
+    a pixel's footprints are summed by its band's thread in the fixed voxel order, so the image is
+    bit-identical (tolerance 0)."""
+    from warpvol.renderers import splatting_bands
+    vol, tf = _anisotropic_blob()
+    cam = wv.Camera.orbit(vol, azimuth=-50.0, elevation=30.0, width=22, height=23)
+    monkeypatch.setattr(splatting, "BAND_ROWS", 3)  # 8 bands
+    one = wv.render(vol, tf, cam, method="splatting", threads=1)
+    if schedule == "reversed":
+        monkeypatch.setattr(splatting_bands, "band_order", lambda costs: np.arange(len(costs))[::-1].astype(np.int32))
+    two = wv.render(vol, tf, cam, method="splatting", threads=2)
+    assert two.info["tiles"] == 8
+    assert np.array_equal(one.rgba, two.rgba)
+    assert two.info["splats"] == one.info["splats"]
+
+
+def test_band_cost_estimate_spreads_every_visible_voxel():
+    """Reference: the visible voxels, counted in numpy. The estimate spreads each sheet row's run
+    over the image rows its segment (widened by the footprint extent) covers, so with the whole
+    volume inside the image the bands' estimates sum to the count (tolerance 1e-9 relative, float64
+    sums); the order is a permutation with the heaviest band first."""
+    from warpvol.renderers import splatting_bands
+    vol, tf = _anisotropic_blob()
+    cam = wv.Camera.orbit(vol, azimuth=-50.0, elevation=30.0, width=22, height=23, zoom=0.5)  # all inside
+    img = wv.render(vol, tf, cam, method="splatting", threads=1)
+    c = img.info["principal_axis"]
+    col_axis, row_axis = [a for a in range(3) if a != c]
+    runs = [v for k, v in vol._derived.items() if isinstance(k, tuple) and k[0] == "splat_runs"][-1][0].numpy()
+    _, py, pw, _ = splatting._projection(vol, cam)
+    ext = img.info["footprint_extent"][1]
+    costs = splatting_bands.band_costs(runs, (c, row_axis, col_axis), py, pw, 3, cam.height, ext)
+    visible = int(np.maximum(runs[..., 1] - runs[..., 0] + 1, 0).sum())
+    assert visible == img.info["splats"] > 0
+    assert costs.shape == (8,) and abs(costs.sum() - visible) <= 1e-9 * visible
+    order = splatting_bands.band_order(costs)
+    assert sorted(order) == list(range(8)) and costs[order[0]] == costs.max()
+
+
 @pytest.mark.parametrize("gradient_tf", [False, True])
 def test_packed_runs_equal_the_dense_classification(gradient_tf):
     """Reference: ``classification.classify_extinction_kernel`` over the whole volume (the dense

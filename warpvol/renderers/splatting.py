@@ -146,6 +146,7 @@ from .. import models as _models
 from . import launch, scene_params
 from .registry import MethodSpec, Option, register_method
 from . import options as _options
+from . import splatting_bands as _bands
 from . import splatting_footprint as _footprint
 from . import splatting_kernel as _kernel_module
 from . import splatting_sum_kernel as _sum_kernel
@@ -176,6 +177,7 @@ SPAN_WIDENING = 2.0 ** -7  # relative widening of the kernel sphere that bounds 
 SPAN_ROUNDING = 4.0e-6  # and its absolute widening per index unit of the scene's extent (float32 rounding)
 LEAN_SUM = True  # the default sheet sum runs splatting_sum_kernel (False: the general splat_kernel; tests)
 FORWARD_DIFFERENCES = True  # ... where narrow footprint rows take |v|^2 by forward differences (False: per pixel)
+SCHEDULE_BANDS = True  # ... at threads > 1 one band a tile, heaviest first (splatting_bands; False: image order)
 _lock = threading.RLock()
 _TABLES = {}
 _BOUNDS = {}
@@ -584,11 +586,18 @@ def render_splatting(vol, tf, cam, **opt):
         local = (packed, run_start, pairs, lines, runs, ray_scales, sheet)  # read through their addresses
         if not all(a.is_contiguous for a in local):
             raise RuntimeError("splatting: the sum kernel reads its runs, tables and sheet as contiguous arrays")
+        order, band_tile = np.arange(bands, dtype=np.int32), max(1, bands // max(1, 4 * threads))
+        if device == "cpu" and threads > 1 and SCHEDULE_BANDS:  # one band a tile, heaviest first
+            costs = _bands.band_costs(runs.numpy(), (c, row_axis, col_axis), py, pw, BAND_ROWS, cam.height,
+                                      float(extent[1]))
+            order, band_tile = _bands.band_order(costs), 1
+        band_order = wp.array(order, dtype=int, device=device)
         tiles = _parallel.launch_tiles(
             wp, _sum_kernel.splat_sum_kernel, bands,
             lambda off: [sp, packed, run_start, pairs, lines, runs, ray_scales, u_max, int(FORWARD_DIFFERENCES), rs_max,
-                         off, sheet, rgba, splats, footprints, evaluations, u_bounds, *(a.ptr for a in local)],
-            device=device, threads=threads, tile=max(1, bands // max(1, 4 * threads)))
+                         band_order, off, sheet, rgba, splats, footprints, evaluations, u_bounds,
+                         *(a.ptr for a in local)],
+            device=device, threads=threads, tile=band_tile)
     else:
         tiles = _parallel.launch_tiles(
             wp, _kernel_module.splat_kernel, bands,

@@ -247,7 +247,7 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                      pairs: wp.array(dtype=wp.vec2), lines: wp.array(dtype=wp.vec2),
                      runs: wp.array2d(dtype=wp.vec2i),
                      ray_scales: wp.array(dtype=wp.vec2), u_max: float, differences: int, rs_max: float,
-                     band_offset: int,
+                     band_order: wp.array(dtype=int), band_offset: int,
                      sheet: wp.array(dtype=wp.vec4),
                      out_rgba: wp.array(dtype=wp.vec4),
                      splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int),
@@ -279,8 +279,11 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
         differences (:func:`difference_error_bound`); 0: every pixel its own ``|v|^2``.
     rs_max : float
         The largest ``1 / |n|^2`` of the image (``ray_scales``), for the bound.
+    band_order : wp.array(dtype=int)
+        The bands in launch order (``splatting_bands.band_order``); thread ``i`` renders band
+        ``band_order[i]`` (any permutation gives the same image).
     band_offset : int
-        The tile's first band (``sp.band`` rows each).
+        The tile's first entry of ``band_order`` (bands of ``sp.band`` rows each).
     sheet : wp.array(dtype=wp.vec4)
         ``H * W`` sheet-buffer scratch.
     out_rgba : wp.array(dtype=wp.vec4)
@@ -301,7 +304,7 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
     runs = wp.array(ptr=runs_ptr, shape=(runs.shape[0], runs.shape[1]), dtype=wp.vec2i)
     ray_scales = wp.array(ptr=ray_scales_ptr, shape=(ray_scales.shape[0],), dtype=wp.vec2)
     sheet = wp.array(ptr=sheet_ptr, shape=(sheet.shape[0],), dtype=wp.vec4)
-    band = wp.tid() + band_offset
+    band = band_order[wp.tid() + band_offset]
     r0 = band * sp.band
     r1 = wp.min(r0 + sp.band, sp.height) - 1
     W = sp.width
