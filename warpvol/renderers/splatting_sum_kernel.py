@@ -321,6 +321,8 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
     proj_x = wp.vec3(sp.proj_x[0], sp.proj_x[1], sp.proj_x[2])
     proj_y = wp.vec3(sp.proj_y[0], sp.proj_y[1], sp.proj_y[2])
     proj_w = wp.vec3(sp.proj_w[0], sp.proj_w[1], sp.proj_w[2])
+    e_col = wp.vec3(0.0, 0.0, 0.0)  # the column axis: p = base + q e_col, the voxel_index values exactly
+    e_col[sp.axis_col] = 1.0
     for n in range(sp.n_sheet):
         s = sp.sheet_first + n * sp.sheet_step
         w_sheet = face_weight(s, sp.n_sheet)
@@ -342,11 +344,12 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                 q = q_lo + t
                 if sp.col_step < 0:
                     q = q_hi - t
-                mat = packed[start + q]
+                mat = packed[wp.max(start + q, 0)]  # >= 0 anyway; lets the compiler drop the index wrap
                 if mat[3] <= 0.0:
                     continue
-                idx = voxel_index(sp, s, r, q)
-                p = wp.vec3(float(idx[0]), float(idx[1]), float(idx[2]))
+                # integers times 0 or 1 plus integers: the same floats as voxel_index, without its
+                # run-time-axis stores and reloads (a store-forwarding stall a voxel)
+                p = base + e_col * float(q)
                 if clipping:
                     if not clip_keeps(sp.clip, p):
                         continue
