@@ -112,7 +112,7 @@ from ..kernels.classification import opacity
 from ..kernels.geometry import clip_keeps
 from ..kernels.optical_models import composite_model
 from .splatting_footprint import footprint_vectors
-from .splatting_kernel import SplatParams, column_range, face_weight, voxel_index
+from .splatting_kernel import SplatParams, column_range, face_weight
 from .splatting_spans import span_columns, span_conic, span_rows
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -323,6 +323,10 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
     proj_w = wp.vec3(sp.proj_w[0], sp.proj_w[1], sp.proj_w[2])
     e_col = wp.vec3(0.0, 0.0, 0.0)  # the column axis: p = base + q e_col, the voxel_index values exactly
     e_col[sp.axis_col] = 1.0
+    e_sheet = wp.vec3(0.0, 0.0, 0.0)  # ... and base = s e_sheet + r e_row
+    e_sheet[sp.axis_sheet] = 1.0
+    e_row = wp.vec3(0.0, 0.0, 0.0)
+    e_row[sp.axis_row] = 1.0
     for n in range(sp.n_sheet):
         s = sp.sheet_first + n * sp.sheet_step
         w_sheet = face_weight(s, sp.n_sheet)
@@ -331,8 +335,7 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
             run = runs[s, r]
             if run[0] > run[1]:
                 continue  # transparent row: skipped
-            base_i = voxel_index(sp, s, r, 0)
-            base = wp.vec3(float(base_i[0]), float(base_i[1]), float(base_i[2]))
+            base = e_sheet * float(s) + e_row * float(r)
             cols = column_range(sp, base, float(r0) + 0.5 - sp.extent[1], float(r1) + 0.5 + sp.extent[1])
             q_lo = wp.max(cols[0], run[0])
             q_hi = wp.min(cols[1], run[1])
