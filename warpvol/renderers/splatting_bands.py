@@ -12,6 +12,8 @@ cheap bands.
 
 import numpy as np
 
+_CHUNK = 8192  # sheet rows per numpy pass of band_costs
+
 
 def band_costs(ends, axes, proj_y, proj_w, band_rows, height, extent_y):
     """Estimated cost of each band: the visible voxels whose footprints meet it.
@@ -42,22 +44,26 @@ def band_costs(ends, axes, proj_y, proj_w, band_rows, height, extent_y):
         float64, one estimate per band (``ceil(height / band_rows)``).
     """
     bands = -(-int(height) // int(band_rows))
-    s, r = np.nonzero(ends[..., 0] <= ends[..., 1])
-    if s.size == 0:
-        return np.zeros(bands)
-    q0 = ends[s, r, 0].astype(np.float64)
-    q1 = ends[s, r, 1].astype(np.float64)
-    base = np.zeros((s.size, 3))
-    base[:, axes[0]] = s
-    base[:, axes[1]] = r
-    y_b, w_b = base @ proj_y[:3] + proj_y[3], base @ proj_w[:3] + proj_w[3]
+    edges = np.minimum(np.arange(bands + 1, dtype=np.float64) * band_rows, height)
+    below = np.zeros(bands + 1)  # the voxels above each band edge
     c = axes[2]
-    y0, y1 = (y_b + q0 * proj_y[c]) / (w_b + q0 * proj_w[c]), (y_b + q1 * proj_y[c]) / (w_b + q1 * proj_w[c])
-    lo = np.minimum(y0, y1) - extent_y
-    hi = np.maximum(y0, y1) + extent_y
-    count, span = q1 - q0 + 1.0, np.maximum(hi - lo, 1e-9)
-    # the voxels above each band edge, one edge at a time (no segments x bands temporary)
-    below = [float(count @ np.clip((min(b * band_rows, height) - lo) / span, 0.0, 1.0)) for b in range(bands + 1)]
+    n_row = ends.shape[1]
+    flat = ends.reshape(-1, 2)
+    for first in range(0, flat.shape[0], _CHUNK):  # in chunks: a few temporaries of _CHUNK floats each
+        part = flat[first:first + _CHUNK]
+        k = np.nonzero(part[:, 0] <= part[:, 1])[0]
+        if k.size == 0:
+            continue
+        q0, q1 = part[k, 0].astype(np.float64), part[k, 1].astype(np.float64)
+        s, r = np.divmod(k + first, n_row)
+        y_b = proj_y[axes[0]] * s + proj_y[axes[1]] * r + proj_y[3]
+        w_b = proj_w[axes[0]] * s + proj_w[axes[1]] * r + proj_w[3]
+        y0, y1 = (y_b + q0 * proj_y[c]) / (w_b + q0 * proj_w[c]), (y_b + q1 * proj_y[c]) / (w_b + q1 * proj_w[c])
+        lo = np.minimum(y0, y1) - extent_y
+        span = np.maximum(np.abs(y1 - y0) + 2.0 * extent_y, 1e-9)
+        count = q1 - q0 + 1.0
+        for b in range(bands + 1):
+            below[b] += count @ np.clip((edges[b] - lo) / span, 0.0, 1.0)
     return np.diff(below)
 
 
