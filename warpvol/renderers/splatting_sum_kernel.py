@@ -99,6 +99,17 @@ two ``splatting`` modules alternating in one process at load 2-6 on 2 cores: 0.9
 of 11 rounds, per round 0.71-0.94, every round faster; of 15 more, 0.89, 0.56-1.13), 0.91 at 256^3 -> 512^2
 (of 11, 0.69-1.20; an earlier 5 rounds gave 1.02, 0.87-1.18).
 
+Voxel indices by additions (session 12, bit for bit). ``voxel_index`` writes ``s, r, q`` into a
+``vec3i`` at run-time axes: three 4-byte stack stores read back as one 8-byte load, a failed store
+forward for every voxel and every sheet row. The kernel now forms a row's base as ``s e_sheet + r e_row``
+and a voxel as ``base + q e_col`` (unit vectors built once; integers times 0 or 1 plus integers, the
+same floats), and reads ``packed`` at ``max(i, 0)`` like the other indices. Single-thread kernel CPU
+new / old, the bench scene at 64^3 -> 128^2, the two versions alternating in separate processes at
+load 5-10 on 2 cores, each process's minimum of 30 renders: 0.955 for the voxel (median of 8 processes
+each), 0.94 more for the row (of 6-7; every new minimum below every old one). The pixel loop is
+unchanged (objdump: 35 instructions a pixel inside the footprint, 12 outside, five of them reloads
+of spilled loop invariants from the stack).
+
 With ``FORWARD_DIFFERENCES = False`` (every ``u`` per pixel, the pairs' lerp) the image is bit-identical
 to ``splat_kernel``'s (``tests/test_splatting.py`` renders both, ``splatting.LEAN_SUM``); either way it
 is bit-identical for any thread count. The per-voxel set-up is repeated from there (a shared
