@@ -76,7 +76,9 @@ order of a cost estimate from the visible runs (:mod:`.splatting_bands`, longest
 first; before: tiles of two bands in image order). A band's kernel CPU at 256^3 -> 512^2 ranges from
 3 ms at the edges to 0.64 s; one frame's measured per-band CPU replayed through the pool's greedy
 assignment gives a makespan of 2.16 s for the old tiles and 2.10 s, half the total, for the new order
-(0.97; at 128^3 -> 256^2 the largest of 8 bands bounds both). The sum kernel's voxel indices come by
+(0.97; at 128^3 -> 256^2 the largest of 8 bands bounds both). Measured, the two schedules alternating
+in one process (``SCHEDULE_BANDS``), two-thread wall new / old per round: 0.995 at 256^3 -> 512^2
+(median of 8, 0.85-1.16), 0.99 and 1.01 at 128^3 -> 256^2 (of 30 twice): not resolved. The sum kernel's voxel indices come by
 additions (:mod:`.splatting_sum_kernel`, single-thread kernel CPU 0.955 x 0.94). Thread efficiency:
 the kernel's CPU at two threads equals that at one (its launches' thread CPU summed, alternating:
 0.95 at 256^3 -> 512^2, median of 4, per round 0.88-1.03; 1.005 at 128^3 -> 256^2, of 8, 0.96-1.19);
