@@ -99,6 +99,17 @@ two ``splatting`` modules alternating in one process at load 2-6 on 2 cores: 0.9
 of 11 rounds, per round 0.71-0.94, every round faster; of 15 more, 0.89, 0.56-1.13), 0.91 at 256^3 -> 512^2
 (of 11, 0.69-1.20; an earlier 5 rounds gave 1.02, 0.87-1.18).
 
+Voxel indices by additions (session 12, bit for bit). ``voxel_index`` writes ``s, r, q`` into a
+``vec3i`` at run-time axes: three 4-byte stack stores read back as one 8-byte load, a failed store
+forward for every voxel and every sheet row. The kernel now forms a row's base as ``s e_sheet + r e_row``
+and a voxel as ``base + q e_col`` (unit vectors built once; integers times 0 or 1 plus integers, the
+same floats), and reads ``packed`` at ``max(i, 0)`` like the other indices. Single-thread kernel CPU
+new / old, the bench scene at 64^3 -> 128^2, the two versions alternating in separate processes at
+load 5-10 on 2 cores, each process's minimum of 30 renders: 0.955 for the voxel (median of 8 processes
+each), 0.94 more for the row (of 6-7; every new minimum below every old one). The pixel loop is
+unchanged (objdump: 35 instructions a pixel inside the footprint, 12 outside, five of them reloads
+of spilled loop invariants from the stack).
+
 With ``FORWARD_DIFFERENCES = False`` (every ``u`` per pixel, the pairs' lerp) the image is bit-identical
 to ``splat_kernel``'s (``tests/test_splatting.py`` renders both, ``splatting.LEAN_SUM``); either way it
 is bit-identical for any thread count. The per-voxel set-up is repeated from there (a shared
@@ -112,7 +123,7 @@ from ..kernels.classification import opacity
 from ..kernels.geometry import clip_keeps
 from ..kernels.optical_models import composite_model
 from .splatting_footprint import footprint_vectors
-from .splatting_kernel import SplatParams, column_range, face_weight, voxel_index
+from .splatting_kernel import SplatParams, column_range, face_weight
 from .splatting_spans import span_columns, span_conic, span_rows
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -247,7 +258,7 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                      pairs: wp.array(dtype=wp.vec2), lines: wp.array(dtype=wp.vec2),
                      runs: wp.array2d(dtype=wp.vec2i),
                      ray_scales: wp.array(dtype=wp.vec2), u_max: float, differences: int, rs_max: float,
-                     band_offset: int,
+                     band_order: wp.array(dtype=int), band_offset: int,
                      sheet: wp.array(dtype=wp.vec4),
                      out_rgba: wp.array(dtype=wp.vec4),
                      splats: wp.array(dtype=int), footprints: wp.array(dtype=int), evaluations: wp.array(dtype=int),
@@ -279,8 +290,11 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
         differences (:func:`difference_error_bound`); 0: every pixel its own ``|v|^2``.
     rs_max : float
         The largest ``1 / |n|^2`` of the image (``ray_scales``), for the bound.
+    band_order : wp.array(dtype=int)
+        The bands in launch order (``splatting_bands.band_order``); thread ``i`` renders band
+        ``band_order[i]`` (any permutation gives the same image).
     band_offset : int
-        The tile's first band (``sp.band`` rows each).
+        The tile's first entry of ``band_order`` (bands of ``sp.band`` rows each).
     sheet : wp.array(dtype=wp.vec4)
         ``H * W`` sheet-buffer scratch.
     out_rgba : wp.array(dtype=wp.vec4)
@@ -301,7 +315,7 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
     runs = wp.array(ptr=runs_ptr, shape=(runs.shape[0], runs.shape[1]), dtype=wp.vec2i)
     ray_scales = wp.array(ptr=ray_scales_ptr, shape=(ray_scales.shape[0],), dtype=wp.vec2)
     sheet = wp.array(ptr=sheet_ptr, shape=(sheet.shape[0],), dtype=wp.vec4)
-    band = wp.tid() + band_offset
+    band = band_order[wp.tid() + band_offset]
     r0 = band * sp.band
     r1 = wp.min(r0 + sp.band, sp.height) - 1
     W = sp.width
@@ -318,6 +332,12 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
     proj_x = wp.vec3(sp.proj_x[0], sp.proj_x[1], sp.proj_x[2])
     proj_y = wp.vec3(sp.proj_y[0], sp.proj_y[1], sp.proj_y[2])
     proj_w = wp.vec3(sp.proj_w[0], sp.proj_w[1], sp.proj_w[2])
+    e_col = wp.vec3(0.0, 0.0, 0.0)  # the column axis: p = base + q e_col, the voxel_index values exactly
+    e_col[sp.axis_col] = 1.0
+    e_sheet = wp.vec3(0.0, 0.0, 0.0)  # ... and base = s e_sheet + r e_row
+    e_sheet[sp.axis_sheet] = 1.0
+    e_row = wp.vec3(0.0, 0.0, 0.0)
+    e_row[sp.axis_row] = 1.0
     for n in range(sp.n_sheet):
         s = sp.sheet_first + n * sp.sheet_step
         w_sheet = face_weight(s, sp.n_sheet)
@@ -326,8 +346,7 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
             run = runs[s, r]
             if run[0] > run[1]:
                 continue  # transparent row: skipped
-            base_i = voxel_index(sp, s, r, 0)
-            base = wp.vec3(float(base_i[0]), float(base_i[1]), float(base_i[2]))
+            base = e_sheet * float(s) + e_row * float(r)
             cols = column_range(sp, base, float(r0) + 0.5 - sp.extent[1], float(r1) + 0.5 + sp.extent[1])
             q_lo = wp.max(cols[0], run[0])
             q_hi = wp.min(cols[1], run[1])
@@ -339,11 +358,12 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                 q = q_lo + t
                 if sp.col_step < 0:
                     q = q_hi - t
-                mat = packed[start + q]
+                mat = packed[wp.max(start + q, 0)]  # >= 0 anyway; lets the compiler drop the index wrap
                 if mat[3] <= 0.0:
                     continue
-                idx = voxel_index(sp, s, r, q)
-                p = wp.vec3(float(idx[0]), float(idx[1]), float(idx[2]))
+                # integers times 0 or 1 plus integers: the same floats as voxel_index, without its
+                # run-time-axis stores and reloads (a store-forwarding stall a voxel)
+                p = base + e_col * float(q)
                 if clipping:
                     if not clip_keeps(sp.clip, p):
                         continue
