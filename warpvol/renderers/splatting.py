@@ -71,32 +71,12 @@ per cell. CPU time new / old, old and new modules alternating in one process at 
 Wall seconds at two threads, 256^3 -> 512^2, interleaved with VTK ``fixed_point`` (two runs of 5
 rounds): new / old 1.04 and 1.08 (per round 0.94-1.15, 0.85-1.37), splatting / VTK 3.00 -> 3.12 and
 3.43 -> 3.71: at that load the gain is not resolved.
-Session 12 (same bits). At ``threads`` > 1 every band is a tile of its own, submitted in decreasing
-order of a cost estimate from the visible runs (:mod:`.splatting_bands`, longest processing time
-first; before: tiles of two bands in image order). A band's kernel CPU at 256^3 -> 512^2 ranges from
-3 ms at the edges to 0.64 s; one frame's measured per-band CPU replayed through the pool's greedy
-assignment gives a makespan of 2.16 s for the old tiles and 2.10 s, half the total, for the new order
-(0.97; at 128^3 -> 256^2 the largest of 8 bands bounds both). Measured, the two schedules alternating
-in one process (``SCHEDULE_BANDS``), two-thread wall new / old per round: 0.995 at 256^3 -> 512^2
-(median of 8, 0.85-1.16), 0.99 and 1.01 at 128^3 -> 256^2 (of 30 twice): not resolved. The sum kernel's voxel indices come by
-additions (:mod:`.splatting_sum_kernel`, single-thread kernel CPU 0.955 x 0.94). Thread efficiency:
-the kernel's CPU at two threads equals that at one (its launches' thread CPU summed, alternating:
-0.95 at 256^3 -> 512^2, median of 4, per round 0.88-1.03; 1.005 at 128^3 -> 256^2, of 8, 0.96-1.19);
-no buffer line is written by both threads (a band is whole image rows, its counters are written once),
-a frame takes one launch and one pool, and work outside the kernel is 30-60 ms of a 2.5 s frame. The
-extra CPU seen at two threads (4.19 s against 3.43 s alone on a quiet machine, session 12's start) is
-shared by separate processes: two single-thread processes side by side took 0.51 s of CPU per 128^3
-render each against 0.42-0.48 s alone (minima of 12), while a register-only FMA loop was not slowed,
-so it comes from the cores' shared cache or memory, not from the tiling.
-Before / after (old: e0e9ea1), the bench scene, the two versions in alternating processes at load 7-10
-on 2 cores (other jobs), each process's minimum of 12 renders, median of 4 processes each: 128^3 ->
-256^2 single-thread kernel CPU 0.307 -> 0.282 s (0.92; every new minimum below every old one),
-two-thread process CPU 0.323 -> 0.296 s (0.92), two-thread wall 0.645 -> 0.488 s (0.76; per process
-0.30-0.56 against 0.50-0.86, load-dominated). Splatting / VTK ``fixed_point`` at 256^3 -> 512^2
-interleaved in one process (3 rounds a process, 5 processes each, alternating), per round: threads=2
-old 3.21 (2.17-6.96), new 2.87 (1.95-4.68), per process 2.51-4.88 and 1.98-4.16 (medians 3.21 and
-3.22); threads=1 3.25 (2.11-4.71) and 3.15 (2.03-4.71): not resolved at load 2-10. Peak memory /
-volume bytes at 256^3: 2.533 both (after a warm render; 2.543 both from cold).
+Session 12 (same bits). At ``threads`` > 1 every band is a tile of its own, submitted heaviest
+first by an estimate from the visible runs (:mod:`.splatting_bands`); the sum kernel's voxel indices
+come by additions (:mod:`.splatting_sum_kernel`): single-thread kernel CPU 0.92 at 128^3 -> 256^2.
+Two threads take no more kernel CPU than one (0.95-1.005); the extra CPU seen at two threads on this
+machine shows between two separate single-thread processes too (shared cache or memory, not the
+tiling). ``docs/conventions.md`` ("Splatting's packed runs, ...") has the measurements.
 
 Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
 between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two
