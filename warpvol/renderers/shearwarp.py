@@ -134,6 +134,7 @@ from .registry import MethodSpec, register_method
 from . import options as _options
 from . import shearwarp_kernel as _kernel_module
 from . import shearwarp_setup_kernel as _setup
+from . import shearwarp_tiles_kernel as _tiles
 from . import opacity_table as _opacity_table
 from . import extinction_table as _extinction_table_module
 
@@ -699,12 +700,18 @@ def render_shearwarp(vol, tf, cam, **opt):
         bands = Hb if device != "cpu" else (1 if threads <= 1 else min(Hb, 2 * threads))
         kernel = _kernel_module.composite_pre_kernel
         flat_cls, flat_inter = classified.flatten(), inter.flatten()  # views: one index per texel / pixel
-        tiles = _parallel.launch_tiles(
-            wp, kernel, bands,
-            lambda off: [flat_cls, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, w_table,
-                         0.0 if otab is None else otab["inv_h"], int(otab is not None), bands, off, flat_inter,
-                         samples],
-            device=device, threads=threads, tile=1)
+        if sp.perspective and device == "cpu":  # tiles of rows, slice by slice (shearwarp_tiles_kernel.py)
+            kernel = _tiles.composite_tiles_kernel
+            tiles = _tiles.composite_tiles(wp, _parallel, flat_cls, sp, w_urange, w_vrange, w_runs, w_table,
+                                           0.0 if otab is None else otab["inv_h"], int(otab is not None),
+                                           flat_inter, samples, device, threads)
+        else:
+            tiles = _parallel.launch_tiles(
+                wp, kernel, bands,
+                lambda off: [flat_cls, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, w_table,
+                             0.0 if otab is None else otab["inv_h"], int(otab is not None), bands, off, flat_inter,
+                             samples],
+                device=device, threads=threads, tile=1)
     else:
         kernel = _kernel_module.composite_kernel
         tiles = _parallel.launch_tiles(  # rows differ in cost: fine tiles balance

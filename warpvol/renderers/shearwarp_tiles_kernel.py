@@ -1,0 +1,271 @@
+"""Shear-warp's pre-classified composite in tiles of base-plane rows, slice by slice (Lacroute & Levoy's order).
+
+``composite_pre_kernel`` (``shearwarp_kernel.py``) composites one base-plane row over every slice
+before the next row: each row visits two voxel rows of each of the ``nk`` slices, a new 4 KiB
+stretch of the classified stack per slice, and the next row of its band reads the next two, so
+every voxel row is fetched from memory again for each row that reads it. Lacroute & Levoy
+traverse the volume in storage order instead, slice by slice, each slice's voxel rows in turn.
+``composite_tiles_kernel`` does that per tile of ``rows`` consecutive base-plane rows: for each
+slice front to back, the tile's rows in order, so a slice's voxel rows are read as one stream,
+each of them once per tile (a row shared by two base-plane rows comes from the cache the second
+time), while the tile's part of the base plane (``rows Wb`` pixels) stays in the cache.
+
+Every pixel still composites the same slices in the same front-to-back order with the same
+arithmetic as ``composite_kernel`` (the expressions are the ones of ``pre_row_perspective`` and
+``pre_row_orthographic``), so the image is bit-identical; the per-row state of the row loop (the
+samples taken and the pixels that reached the termination threshold, which stop a row once all are
+opaque) is kept per row in two small arrays.
+"""
+
+import warp as wp
+
+from ..kernels.slice_sampling import bilinear_vec4_texels
+from ..kernels.optical_models import composite_model
+from ..kernels.classification import opacity
+from ..kernels.compositing import composite_extinction_table
+from ..kernels.constants import MODEL_ABSORPTION
+from .shearwarp_kernel import ShearWarpParams, perspective_pixels, run_bounds
+
+# Rendering needs no adjoints: skip generating them (halves the compile time)
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def fill_columns(columns: wp.array(dtype=wp.vec4), base: int, u_lo: int, u_hi: int, lam: float, bu0: float,
+                 off: float, ni: int, e0: float, s0: float):
+    """``columns[base + u]`` for ``u`` in ``[u_lo, u_hi]``: a perspective slice's per-column terms
+    ``(i0, 1 - fx, fx, di^2)``, the expressions of ``pre_row_perspective`` (they depend on the slice
+    and the column, not on the row).
+
+    Parameters
+    ----------
+    columns : wp.array(dtype=wp.vec4)
+        The band's scratch row (written).
+    base : int
+        Its first index.
+    u_lo, u_hi : int
+        The base-plane columns.
+    lam, bu0, off, ni
+        As for ``perspective_column``.
+    e0, s0 : float
+        The eye's ``i'`` and the spacing along ``i'``.
+    """
+    for u in range(u_lo, u_hi + 1):
+        pi = lam * (float(u) + bu0) + off
+        i0 = wp.clamp(int(wp.floor(pi)), 0, ni - 2)
+        fx = wp.clamp(pi - float(i0), 0.0, 1.0)
+        di = (pi - e0) * s0
+        columns[base + u] = wp.vec4(float(i0), 1.0 - fx, fx, di * di)
+
+
+@wp.func
+def tile_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, urange: wp.array2d(dtype=int),
+                     vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=float),
+                     inv_h: float, use_table: int, v_lo: int, v_hi: int, inter: wp.array(dtype=wp.vec4),
+                     samples: wp.array(dtype=int), opaque: wp.array(dtype=int), columns: wp.array(dtype=wp.vec4),
+                     base: int):
+    """Base-plane rows ``[v_lo, v_hi)`` of a perspective pre-classified composite, slice by slice.
+
+    Per slice and row the arithmetic and the visited pixels of ``pre_row_perspective``; the
+    samples taken are added to ``samples[v]`` and the opaque pixels to ``opaque[v]``.
+
+    Parameters
+    ----------
+    classified : wp.array(dtype=wp.vec4)
+        The permuted ``(kappa c, kappa)`` voxels, flat (``(k' nj' + j') ni' + i'``).
+    sp, urange, vrange, runs
+        As for ``composite_kernel``.
+    table, inv_h, use_table
+        As for ``composite_pre_kernel``.
+    v_lo, v_hi : int
+        The tile's rows.
+    inter : wp.array(dtype=wp.vec4)
+        The base-plane pixels, flat ``v Wb + u``.
+    samples, opaque : wp.array(dtype=int)
+        ``(Hb,)`` per row the samples taken and the pixels at the termination threshold (zeroed here).
+    columns : wp.array(dtype=wp.vec4)
+        Scratch, ``Wb`` entries from ``base`` (``fill_columns``).
+    base : int
+        The band's first entry in ``columns``.
+    """
+    term = sp.termination
+    model = sp.model
+    absorption = int(model == MODEL_ABSORPTION)
+    last = float(table.shape[0] - 1)
+    ni = wp.max(sp.ni, 0)  # >= 0 (as are the indices below): the compiler drops Warp's negative-index wrap
+    e0 = sp.eye[0]
+    e1 = sp.eye[1]
+    e2 = sp.eye[2]
+    s0 = sp.spacing[0]
+    s2 = sp.spacing[2]
+    bu0 = sp.base_u0
+    for v in range(v_lo, v_hi):
+        samples[v] = 0
+        opaque[v] = 0
+    for n in range(sp.nk):
+        k = sp.k_first + n * sp.k_step
+        lam = (float(k) - e2) / (sp.k_base - e2)
+        dk = (float(k) - e2) * s2
+        dkk = dk * dk
+        adk = wp.abs(dk)
+        half = k == 0 or k == sp.nk - 1
+        off = (1.0 - lam) * e0
+        filled_lo = int(0)  # the columns of `columns` filled for this slice: [filled_lo, filled_hi]
+        filled_hi = int(-1)
+        for v in range(wp.max(v_lo, vrange[k, 0]), wp.min(v_hi, vrange[k, 1] + 1)):
+            row_opaque = opaque[v]
+            if row_opaque >= sp.width:
+                continue  # the whole row is opaque
+            pj = lam * (float(v) + sp.base_v0) + (1.0 - lam) * e1
+            j0 = wp.clamp(int(wp.floor(pj)), 0, sp.nj - 2)
+            fy = wp.clamp(pj - float(j0), 0.0, 1.0)
+            run = run_bounds(runs, k, j0, 1.0, sp.nj)
+            if run[0] > run[1]:
+                continue
+            cols = perspective_pixels(lam, bu0, off, ni, urange[k, 0], urange[k, 1], run)
+            if cols[0] > cols[1]:
+                continue
+            if filled_hi < filled_lo:
+                fill_columns(columns, base, cols[0], cols[1], lam, bu0, off, ni, e0, s0)
+                filled_lo = cols[0]
+                filled_hi = cols[1]
+            else:
+                if cols[0] < filled_lo:
+                    fill_columns(columns, base, cols[0], filled_lo - 1, lam, bu0, off, ni, e0, s0)
+                    filled_lo = cols[0]
+                if cols[1] > filled_hi:
+                    fill_columns(columns, base, filled_hi + 1, cols[1], lam, bu0, off, ni, e0, s0)
+                    filled_hi = cols[1]
+            dj = (pj - e1) * sp.spacing[1]
+            djj = dj * dj
+            gy = 1.0 - fy
+            pix = v * sp.width
+            row0 = (k * sp.nj + j0) * ni
+            count = int(0)
+            cached = int(-2)  # as in pre_row_perspective: the right texels of the previous sample
+            c0 = wp.vec4(0.0, 0.0, 0.0, 0.0)
+            c1 = wp.vec4(0.0, 0.0, 0.0, 0.0)
+            for u in range(cols[0], cols[1] + 1):
+                p = wp.max(pix + u, 0)  # max(., 0): lets the compiler drop Warp's negative-index wrap
+                acc = inter[p]
+                if acc[3] >= term:
+                    continue
+                col = columns[wp.max(base + u, 0)]
+                # World length of this ray between two slice planes: spacing_k / |cos| (before the
+                # texels: it does not depend on them)
+                seg = wp.sqrt(col[3] + djj + dkk) / adk * s2
+                if half:
+                    seg = 0.5 * seg
+                if seg < 0.0:
+                    continue  # never (seg >= 0): keeps the compiler from moving seg behind the texels
+                i0 = int(col[0])
+                q = wp.max(row0 + i0, 0)
+                count += 1
+                a0 = c0
+                a1 = c1
+                if i0 != cached:
+                    a0 = classified[q]
+                    a1 = classified[q + ni]
+                c0 = classified[q + 1]
+                c1 = classified[q + ni + 1]
+                cached = i0 + 1
+                # bilinear_vec4_texels with the weights 1 - fx, fx, 1 - fy, fy (wp.lerp's products)
+                cls = (a0 * col[1] + c0 * col[2]) * gy + (a1 * col[1] + c1 * col[2]) * fy
+                if cls[3] <= 0.0:
+                    continue
+                if use_table != 0:
+                    acc = composite_extinction_table(acc, cls, seg, table, inv_h, last, absorption)
+                else:
+                    acc = composite_model(acc, wp.vec3(cls[0], cls[1], cls[2]) / cls[3], opacity(cls[3] * seg),
+                                          model, 1)
+                inter[p] = acc
+                if acc[3] >= term:
+                    row_opaque += 1
+            samples[v] = samples[v] + count
+            opaque[v] = row_opaque
+
+
+@wp.kernel
+def composite_tiles_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, urange: wp.array2d(dtype=int),
+                           vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=float),
+                           inv_h: float, use_table: int, rows: int, tile_offset: int, inter: wp.array(dtype=wp.vec4),
+                           samples: wp.array(dtype=int), opaque: wp.array(dtype=int),
+                           columns: wp.array(dtype=wp.vec4)):
+    """The perspective pre-classified composite in tiles of ``rows`` base-plane rows: one thread per
+    tile (rows ``[t rows, (t + 1) rows)``), composited slice by slice, bit for bit
+    ``composite_kernel``'s pixels.
+
+    Parameters
+    ----------
+    classified : wp.array(dtype=wp.vec4)
+        The permuted ``(kappa c, kappa)`` voxels, flat.
+    sp : ShearWarpParams
+        The per-render settings and geometry (``sp.perspective`` set).
+    urange, vrange, runs
+        As for ``composite_kernel``.
+    table, inv_h, use_table
+        As for ``composite_pre_kernel``.
+    rows : int
+        Base-plane rows per tile.
+    tile_offset : int
+        The launch's first tile.
+    inter : wp.array(dtype=wp.vec4)
+        ``Hb Wb`` base-plane premultiplied pixels, flat ``v Wb + u`` (written).
+    samples : wp.array(dtype=int)
+        ``(Hb,)`` slice samples taken per row.
+    opaque : wp.array(dtype=int)
+        ``(Hb,)`` scratch: per row the pixels at the termination threshold.
+    columns : wp.array(dtype=wp.vec4)
+        ``tiles Wb`` scratch: per tile a slice's per-column terms (``fill_columns``).
+    """
+    t = wp.tid() + tile_offset
+    v_lo = t * rows
+    v_hi = wp.min(v_lo + rows, sp.height)
+    for p in range(v_lo * sp.width, v_hi * sp.width):
+        inter[p] = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    tile_perspective(classified, sp, urange, vrange, runs, table, inv_h, use_table, v_lo, v_hi, inter, samples,
+                     opaque, columns, t * sp.width)
+
+
+#: Base-plane rows per tile of ``composite_tiles_kernel``: the tile's part of the base plane (about
+#: 80 KiB at 16 rows of 300 pixels) stays in the core's cache while the slices stream past it; on
+#: the bench scene (base plane 340 rows) 8 to 64 rows measured alike, 16 to 32 best.
+TILE_ROWS = 16
+
+
+def composite_tiles(wp, parallel, classified, sp, urange, vrange, runs, table, inv_h, use_table, inter, samples,
+                    device, threads):
+    """Launch ``composite_tiles_kernel`` over the base plane: one tile per launch from the thread
+    pool when ``threads > 1`` (the tiles differ in cost: the pool hands the next tile to the first
+    free thread), one launch of every tile otherwise.
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    parallel : module
+        ``warpvol._parallel``.
+    classified, sp, urange, vrange, runs, table, inv_h, use_table
+        The kernel's inputs (``classified`` flat).
+    inter : wp.array(dtype=wp.vec4)
+        The flat base plane (written).
+    samples : wp.array(dtype=int)
+        Samples per row (written).
+    device : str
+        ``"cpu"``.
+    threads : int
+        CPU threads.
+
+    Returns
+    -------
+    int
+        The launches made.
+    """
+    tiles = -(-sp.height // TILE_ROWS)
+    opaque = wp.empty(sp.height, dtype=int, device=device)
+    columns = wp.empty(tiles * sp.width, dtype=wp.vec4, device=device)
+    return parallel.launch_tiles(
+        wp, composite_tiles_kernel, tiles,
+        lambda off: [classified, sp, urange, vrange, runs, table, inv_h, use_table, TILE_ROWS, off, inter, samples,
+                     opaque, columns],
+        device=device, threads=threads, tile=1 if threads > 1 else tiles)
