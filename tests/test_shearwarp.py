@@ -300,7 +300,9 @@ def test_pre_kernel_matches_general_kernel_bit_for_bit(monkeypatch, parallel):
         with monkeypatch.context() as m:
             m.setattr(sw, "_pre_composite", lambda *args: False)
             general = wv.render(vol, tf, cam, method="shearwarp", **kw)
-        assert fast.info["kernel"] == "composite_pre_kernel" and general.info["kernel"] == "composite_kernel"
+        # perspective frames on the CPU composite in tiles of rows (tests/test_shearwarp_tiles.py)
+        assert fast.info["kernel"] == ("composite_pre_kernel" if parallel else "composite_tiles_kernel")
+        assert general.info["kernel"] == "composite_kernel"
         assert np.array_equal(fast.rgba, general.rgba), kw
         assert np.array_equal(fast.info["intermediate"], general.info["intermediate"]), kw
         assert fast.info["samples"] == general.info["samples"] > 0, kw

@@ -700,7 +700,7 @@ def render_shearwarp(vol, tf, cam, **opt):
         bands = Hb if device != "cpu" else (1 if threads <= 1 else min(Hb, 2 * threads))
         kernel = _kernel_module.composite_pre_kernel
         flat_cls, flat_inter = classified.flatten(), inter.flatten()  # views: one index per texel / pixel
-        if sp.perspective and device == "cpu":  # tiles of rows, slice by slice (shearwarp_tiles_kernel.py)
+        if sp.perspective and device == "cpu" and _tiles.TILE_ROWS:  # tiles of rows, slice by slice
             kernel = _tiles.composite_tiles_kernel
             tiles = _tiles.composite_tiles(wp, _parallel, flat_cls, sp, w_urange, w_vrange, w_runs, w_table,
                                            0.0 if otab is None else otab["inv_h"], int(otab is not None),

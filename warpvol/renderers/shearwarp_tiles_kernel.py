@@ -229,7 +229,8 @@ def composite_tiles_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpPar
 
 #: Base-plane rows per tile of ``composite_tiles_kernel``: the tile's part of the base plane (about
 #: 80 KiB at 16 rows of 300 pixels) stays in the core's cache while the slices stream past it; on
-#: the bench scene (base plane 340 rows) 8 to 64 rows measured alike, 16 to 32 best.
+#: the bench scene (base plane 340 rows) 8 to 64 rows measured alike, 16 to 32 best. 0: perspective
+#: frames take ``composite_pre_kernel`` (the row order; the same pixels).
 TILE_ROWS = 16
 
 
