@@ -17,17 +17,47 @@ samples taken and the pixels that reached the termination threshold, which stop 
 opaque) is kept per row in two small arrays.
 """
 
+import numpy as np
 import warp as wp
 
 from ..kernels.slice_sampling import bilinear_vec4_texels
 from ..kernels.optical_models import composite_model
 from ..kernels.classification import opacity
-from ..kernels.compositing import composite_extinction_table
 from ..kernels.constants import MODEL_ABSORPTION
 from .shearwarp_kernel import ShearWarpParams, perspective_pixels, run_bounds
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def composite_table_pairs(acc: wp.vec4, cls: wp.vec4, length: float, pairs: wp.array(dtype=wp.vec2),
+                          inv_h: float, last: float, absorption: int) -> wp.vec4:
+    """``kernels.compositing.composite_extinction_table`` with the table read as one pair per node,
+    ``(G_i, G_{i+1} - G_i)`` (the difference rounded to float32 as that function computes it): one
+    load instead of two, the same bits.
+
+    Parameters
+    ----------
+    acc, cls, length, inv_h, last, absorption
+        As for ``composite_extinction_table``.
+    pairs : wp.array(dtype=wp.vec2)
+        ``(G_i, G_{i+1} - G_i)`` at the nodes (:func:`table_pairs`).
+    """
+    tau = cls[3] * length
+    x = tau * inv_h
+    g = float(0.0)
+    if x < last:
+        i = wp.max(int(x), 0)  # x >= 0: max(., 0) lets the compiler drop Warp's negative-index wrap
+        f = x - float(i)
+        pair = pairs[i]
+        g = (pair[0] + f * pair[1]) * length
+    else:
+        g = (1.0 - wp.exp(-tau)) / cls[3]
+    w = (1.0 - acc[3]) * g
+    if absorption != 0:
+        return wp.vec4(acc[0], acc[1], acc[2], acc[3] + w * cls[3])
+    return wp.vec4(acc[0] + w * cls[0], acc[1] + w * cls[1], acc[2] + w * cls[2], acc[3] + w * cls[3])
 
 
 @wp.func
@@ -60,7 +90,7 @@ def fill_columns(columns: wp.array(dtype=wp.vec4), base: int, u_lo: int, u_hi: i
 
 @wp.func
 def tile_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, urange: wp.array2d(dtype=int),
-                     vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=float),
+                     vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=wp.vec2),
                      inv_h: float, use_table: int, v_lo: int, v_hi: int, inter: wp.array(dtype=wp.vec4),
                      samples: wp.array(dtype=int), opaque: wp.array(dtype=int), columns: wp.array(dtype=wp.vec4),
                      base: int):
@@ -174,7 +204,7 @@ def tile_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, u
                 if cls[3] <= 0.0:
                     continue
                 if use_table != 0:
-                    acc = composite_extinction_table(acc, cls, seg, table, inv_h, last, absorption)
+                    acc = composite_table_pairs(acc, cls, seg, table, inv_h, last, absorption)
                 else:
                     acc = composite_model(acc, wp.vec3(cls[0], cls[1], cls[2]) / cls[3], opacity(cls[3] * seg),
                                           model, 1)
@@ -187,7 +217,7 @@ def tile_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, u
 
 @wp.kernel
 def composite_tiles_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, urange: wp.array2d(dtype=int),
-                           vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=float),
+                           vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=wp.vec2),
                            inv_h: float, use_table: int, rows: int, tile_offset: int, inter: wp.array(dtype=wp.vec4),
                            samples: wp.array(dtype=int), opaque: wp.array(dtype=int),
                            columns: wp.array(dtype=wp.vec4)):
@@ -234,6 +264,30 @@ def composite_tiles_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpPar
 TILE_ROWS = 16
 
 
+_pairs = {}
+
+
+def table_pairs(wp, table, device):
+    """The opacity-weight table as ``(G_i, G_{i+1} - G_i)`` pairs (``composite_table_pairs``), cached
+    per table (the tables themselves are cached for good by ``shearwarp._weight_table``).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    table : wp.array(dtype=float)
+        The nodes ``G_i``.
+    device : str
+        The Warp device.
+    """
+    key = id(table)
+    if key not in _pairs:
+        nodes = table.numpy().astype(np.float32)
+        diff = np.append(nodes[1:] - nodes[:-1], np.float32(0.0))  # float32, as the kernel subtracts
+        _pairs[key] = (table, wp.array(np.stack([nodes, diff], axis=1), dtype=wp.vec2, device=device))
+    return _pairs[key][1]
+
+
 def composite_tiles(wp, parallel, classified, sp, urange, vrange, runs, table, inv_h, use_table, inter, samples,
                     device, threads):
     """Launch ``composite_tiles_kernel`` over the base plane: one tile per launch from the thread
@@ -263,10 +317,11 @@ def composite_tiles(wp, parallel, classified, sp, urange, vrange, runs, table, i
         The launches made.
     """
     tiles = -(-sp.height // TILE_ROWS)
+    pairs = table_pairs(wp, table, device)
     opaque = wp.empty(sp.height, dtype=int, device=device)
     columns = wp.empty(tiles * sp.width, dtype=wp.vec4, device=device)
     return parallel.launch_tiles(
         wp, composite_tiles_kernel, tiles,
-        lambda off: [classified, sp, urange, vrange, runs, table, inv_h, use_table, TILE_ROWS, off, inter, samples,
+        lambda off: [classified, sp, urange, vrange, runs, pairs, inv_h, use_table, TILE_ROWS, off, inter, samples,
                      opaque, columns],
         device=device, threads=threads, tile=1 if threads > 1 else tiles)
