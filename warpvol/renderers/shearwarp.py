@@ -26,7 +26,9 @@ the final image (lecture, Kapitel 11.4):
    ``info["kernel"]`` names the kernel), with the per-slice terms hoisted, a perspective slice's
    visible pixels found by bisection, the texels of one sample reused by the next and one launch
    per band of interleaved rows (2 per thread); by default it takes the opacity from a table
-   (``opacity_tolerance``, a stated bound), with ``opacity_tolerance=None`` bit for bit.
+   (``opacity_tolerance``, a stated bound), with ``opacity_tolerance=None`` bit for bit. Perspective
+   frames on the CPU take ``composite_tiles_kernel`` instead (``shearwarp_tiles_kernel.py``): tiles
+   of 16 rows composited slice by slice, as Lacroute & Levoy traverse the volume, the same pixels.
    Opacity is corrected to the sheared path: each slice stands for
    the world length between two slice planes, ``l = spacing_k' / |cos theta|`` (``theta`` the
    angle between the ray and the principal axis), half of it for the first and last slice, whose

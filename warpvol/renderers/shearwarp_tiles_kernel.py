@@ -1,26 +1,30 @@
-"""Shear-warp's pre-classified composite in tiles of base-plane rows, slice by slice (Lacroute & Levoy's order).
+"""Shear-warp's perspective pre-classified composite in tiles of base-plane rows, slice by slice.
 
 ``composite_pre_kernel`` (``shearwarp_kernel.py``) composites one base-plane row over every slice
-before the next row: each row visits two voxel rows of each of the ``nk`` slices, a new 4 KiB
-stretch of the classified stack per slice, and the next row of its band reads the next two, so
-every voxel row is fetched from memory again for each row that reads it. Lacroute & Levoy
-traverse the volume in storage order instead, slice by slice, each slice's voxel rows in turn.
-``composite_tiles_kernel`` does that per tile of ``rows`` consecutive base-plane rows: for each
-slice front to back, the tile's rows in order, so a slice's voxel rows are read as one stream,
-each of them once per tile (a row shared by two base-plane rows comes from the cache the second
-time), while the tile's part of the base plane (``rows Wb`` pixels) stays in the cache.
+before the next row: each row reads two voxel rows (one 4 KiB page each at 256 voxels) of each of
+the ``nk`` slices, and the next row of its band the next two, so every voxel row is fetched from
+memory again for each row that reads it, one page at a time. Lacroute & Levoy traverse the volume
+in storage order instead, slice by slice. ``composite_tiles_kernel`` does that per tile of
+:data:`TILE_ROWS` consecutive base-plane rows (one kernel thread per tile, one tile per launch from
+the thread pool): for each slice front to back the tile's rows in order, so a slice's voxel rows
+are read as one stream, each once per tile, while the tile's part of the base plane stays in the
+core's cache. Per slice, the terms that depend on the column alone (``i0``, ``1 - fx``, ``fx`` and
+``di^2`` of the ray length) are computed once per tile (``fill_columns``) instead of once per row.
+The ray length of a sample is computed before its texels arrive (it does not depend on them), the
+indices are clamped at 0 so that the compiler drops Warp's negative-index wrap, and the
+opacity-weight table is read as ``(G_i, G_{i+1} - G_i)`` pairs (``composite_table_pairs``).
 
-Every pixel still composites the same slices in the same front-to-back order with the same
-arithmetic as ``composite_kernel`` (the expressions are the ones of ``pre_row_perspective`` and
-``pre_row_orthographic``), so the image is bit-identical; the per-row state of the row loop (the
-samples taken and the pixels that reached the termination threshold, which stop a row once all are
-opaque) is kept per row in two small arrays.
+Every pixel still composites the same slices in the same front-to-back order with the same float32
+operations as ``composite_kernel`` (the expressions of ``pre_row_perspective``; ``wp.lerp(a, b, t)``
+is ``a (1 - t) + b t``, written out with the stored weights), so images, intermediate images and
+``samples`` are bit-identical (``tests/test_shearwarp_tiles.py``), for any tile height and thread
+count. The row loop's per-row state (the samples taken; the pixels at the termination threshold,
+which stop a row once all of them are) is kept per row in two small arrays.
 """
 
 import numpy as np
 import warp as wp
 
-from ..kernels.slice_sampling import bilinear_vec4_texels
 from ..kernels.optical_models import composite_model
 from ..kernels.classification import opacity
 from ..kernels.constants import MODEL_ABSORPTION
