@@ -154,26 +154,67 @@ def test_only_the_principal_axis_stack_is_kept():
         ("shearwarp_classified", c, "cpu")]
 
 
+#: Opacity 0 at and above 0.6 (and at 0): the zero shortcut's upper bound
+TF_HILL = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.3, 1, 0.5, 0, 0.5), (0.6, 1, 0, 0, 0.0), (1.0, 1, 0, 0, 0.0)])
+
+
+@pytest.mark.parametrize("points", [
+    [(0.0, 1, 1, 1, 0.0), (0.3, 1, 1, 1, 0.0), (0.6, 1, 0.5, 0, 0.4), (1.0, 1, 0, 0, 0.8)],
+    [(0.0, 1, 1, 1, 0.2), (0.25, 1, 1, 1, 0.0), (0.5, 1, 1, 1, 0.0), (0.5, 1, 1, 1, 0.5), (0.75, 1, 1, 1, 0.0)],
+    [(0.2, 1, 1, 1, 0.0), (0.4, 1, 1, 1, 0.3), (0.4, 1, 1, 1, 0.0), (0.6, 1, 1, 1, 0.0), (0.8, 1, 1, 1, 0.0)],
+    [(0.1, 1, 1, 1, 0.0), (0.1, 1, 1, 1, 0.5), (0.7, 1, 1, 1, 0.5), (0.7, 1, 1, 1, 0.0)],  # closed ends
+    [(0.5, 1, 1, 1, 0.3)], [(0.0, 1, 1, 1, 0.0), (1.0, 1, 1, 1, 0.0)],
+])
+def test_zero_bounds_lie_outside_the_positive_set(points):
+    """Reference: the positive-opacity intervals (exact, float64). Every float32 ``x <= zero_lo`` or
+    ``>= zero_hi`` among the control points, their float32 neighbours and random scalars lies in no
+    interval, and one float32 step inward from each bound is not below / above the set's ends."""
+    tf = wv.TransferFunction(points)
+    ends, closed = sw.tf_positive_intervals(tf)
+    lo, hi = extinction_table.zero_bounds(ends, closed)
+    xs = np.asarray(tf.points)[:, 0].astype(np.float32)
+    rng = np.random.default_rng(5)
+    cand = np.concatenate([xs, np.nextafter(xs, np.float32(-9)), np.nextafter(xs, np.float32(9)),
+                           rng.uniform(-0.5, 1.5, 200).astype(np.float32), np.float32([lo, hi])])
+    cand = cand[np.isfinite(cand)].astype(np.float64)
+    inside = ((cand[:, None] > ends[:, 0]) | ((cand[:, None] == ends[:, 0]) & (closed & 1 != 0))) & (
+        (cand[:, None] < ends[:, 1]) | ((cand[:, None] == ends[:, 1]) & (closed & 2 != 0)))
+    assert not np.any(inside.any(axis=1) & ((cand <= lo) | (cand >= hi)))
+    if len(closed) == 0:
+        assert lo == hi == np.inf  # every voxel 0
+        return
+    step_in = float(np.nextafter(np.float32(lo), np.float32(np.inf)))
+    assert lo == -np.inf or step_in > ends[0, 0] or (step_in == ends[0, 0] and closed[0] & 1)
+    step_in = float(np.nextafter(np.float32(hi), np.float32(-np.inf)))
+    assert hi == np.inf or step_in < ends[-1, 1] or (step_in == ends[-1, 1] and closed[-1] & 2)
+
+
 @pytest.mark.parametrize("tolerance", [None, 1e-5])
-def test_classify_blocks_equal_rows(tolerance):
-    """Reference: ``classify_rows_kernel`` (one thread per row). For principal axis y the stack is built
-    by ``classify_blocks_kernel`` (blocks of 64 rows neighbouring in x); x = 133 gives two full blocks
-    and a partial one. Stack, first and last columns are identical (tolerance 0: the same per-voxel
-    classification, exact or from the classification table), with NaN voxels, for 1 and 3 threads."""
+@pytest.mark.parametrize("tf", [TF_STEP, TF_HILL])
+def test_classify_blocks_equal_rows(tolerance, tf):
+    """Reference: ``classify_rows_kernel`` (one thread per row) with the zero shortcut off (``zero_lo =
+    -inf``, ``zero_hi = inf``: every voxel through ``classify_scalar_voxel``). For principal axis y the
+    stack is built by ``classify_blocks_kernel`` (blocks of 64 rows neighbouring in x, chunks of 16
+    voxels along z); x = 133 gives two full blocks and a partial one, z = 37 two full chunks and a
+    partial one. Stack, first and last columns are identical (tolerance 0: the same per-voxel
+    classification, exact or from the classification table, and the shortcut's 0 below / above the
+    positive set is the one it replaces), with NaN voxels, for 1 and 3 threads."""
     from warpvol.renderers import shearwarp_setup_kernel as setup
 
     wp = _device.warp()
-    vol = nan_blob((9, 11, 133))
+    vol = nan_blob((37, 11, 133))
     field, mask, vshape = sw._source_arrays(wp, vol, "cpu")
     _, _, order = sw._permutation(1)
     nk, nj, ni = (vol.shape[a] for a in order)
-    tfp = scene_params.tf_params(wp, TF_STEP, "cpu")
-    ends, closed, count = sw._positive_set(wp, TF_STEP, "cpu")
+    tfp = scene_params.tf_params(wp, tf, "cpu")
+    ends, closed, count = sw._positive_set(wp, tf, "cpu")
     gm = wp.zeros((1, 1, 1), dtype=float)
-    tab = extinction_table.params(wp, TF_STEP, tolerance, "cpu")[0]  # None: every voxel exactly
+    tab = extinction_table.params(wp, tf, tolerance, "cpu")[0]  # None: every voxel exactly
     ref = [wp.empty((nk, nj, ni), dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
     wp.launch(setup.classify_rows_kernel, dim=nk * nj, inputs=[field, mask, vshape, 1, gm, tfp, tab, ends, closed, count,
-                                                             1, nj, 0], outputs=ref, device="cpu")
+                                                             -np.inf, np.inf, 1, nj, 0], outputs=ref, device="cpu")
+    zero = extinction_table.zero_bounds(*sw.tf_positive_intervals(tf))
+    assert np.isfinite(zero).any()  # the shortcut applies
     f, l_ = ref[1].numpy(), ref[2].numpy()
     assert (f > 0).any() and (l_ < ni - 1).any() and (l_ < 0).any()  # rows with transparent ends, empty rows
     blocks = -(-nj // setup.CLASSIFY_BLOCK) * nk
@@ -181,8 +222,9 @@ def test_classify_blocks_equal_rows(tolerance):
         got = [wp.empty((nk, nj, ni), dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
         for off in range(0, blocks, tile):
             wp.launch(setup.classify_blocks_kernel, dim=min(tile, blocks - off),
-                      inputs=[field, mask, vshape, 1, gm, tfp, tab, ends, closed, count, 1, off], outputs=got, device="cpu")
+                      inputs=[field, mask, vshape, 1, gm, tfp, tab, ends, closed, count, *zero, 1, off], outputs=got,
+                      device="cpu")
         for a, b in zip(got, ref):
             np.testing.assert_array_equal(a.numpy(), b.numpy())
-    stack, _ = sw._permuted_classified(wp, vol, TF_STEP, 1, "cpu", 3, tolerance)
+    stack, _ = sw._permuted_classified(wp, vol, tf, 1, "cpu", 3, tolerance)
     np.testing.assert_array_equal(stack.numpy(), ref[0].numpy())

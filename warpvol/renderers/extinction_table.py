@@ -213,3 +213,33 @@ def params(wp, tf, tolerance, device):
     tab.lo, tab.hi, tab.inv_h = (table["lo"], table["hi"], table["inv_h"]) if table else (0.0, 0.0, 0.0)
     tab.last = table["size"] - 2 if table else 0
     return tab, info
+
+
+def zero_bounds(ends, closed):
+    """float32 scalars ``(zero_lo, zero_hi)``: a float32 ``x <= zero_lo`` lies below, ``x >= zero_hi``
+    above every interval of the set where the TF opacity is positive, so it classifies to exactly 0
+    (``classify_scalar_voxel`` returns 0 there: outside the set the exact path's ``tf_positive_on``
+    is 0, and a table cell holding no breakpoint below or above the set has zero nodes).
+
+    Parameters
+    ----------
+    ends : numpy.ndarray
+        float64 ``(m, 2)`` interval ends, sorted (``shearwarp.tf_positive_intervals``).
+    closed : numpy.ndarray
+        int32 ``(m,)``: bit 0 for a closed left end, bit 1 for a closed right end.
+
+    Returns
+    -------
+    tuple of float
+        ``(+inf, +inf)`` for an empty set (every voxel 0); ``-inf`` / ``+inf`` for unbounded ends.
+    """
+    if len(closed) == 0:
+        return np.inf, np.inf
+    left, right = float(ends[0, 0]), float(ends[-1, 1])
+    lo = np.float32(left)  # the largest float32 <= left (< left when left belongs to the set)
+    if float(lo) > left or (float(lo) == left and closed[0] & 1):
+        lo = np.nextafter(lo, np.float32(-np.inf))
+    hi = np.float32(right)  # the smallest float32 >= right (> right when right belongs to the set)
+    if float(hi) < right or (float(hi) == right and closed[-1] & 2):
+        hi = np.nextafter(hi, np.float32(np.inf))
+    return float(lo), float(hi)

@@ -449,20 +449,21 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     tfp = scene_params.tf_params(wp, tf, device)
     tab, _ = _extinction_table_module.params(wp, tf, tolerance, device)
     w_ends, w_closed, count = _positive_set(wp, tf, device)
+    zero = _extinction_table_module.zero_bounds(*tf_positive_intervals(tf))  # below / above: exactly 0
     if graded:
         count = -1  # the gradient terms may be a table: classify every voxel
     if c != 1:  # c = 2: i' is the volume's x; c = 0: a row's voxels lie nx apart and the tile's rows follow in x
         _parallel.launch_tiles(
             wp, _setup.classify_rows_kernel, nk * nj,
-            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count, c, nj,
-                         off, out, first, last],
+            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count, *zero,
+                         c, nj, off, out, first, last],
             device=device, threads=threads, tile=_row_tile(nk * nj, threads))
     else:  # c = 1: a row's voxels lie a z plane apart; blocks of rows that are neighbours in x
         blocks = -(-nj // _setup.CLASSIFY_BLOCK) * nk
         _parallel.launch_tiles(
             wp, _setup.classify_blocks_kernel, blocks,
-            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count, c,
-                         off, out, first, last],
+            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count,
+                         *zero, c, off, out, first, last],
             device=device, threads=threads, tile=_row_tile(blocks, threads))
     # cell p covers columns p, p + 1: the first visible cell holds column f - 1 or f, the last column l or l - 1
     f, l_ = first.numpy(), last.numpy()

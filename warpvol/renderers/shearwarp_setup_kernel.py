@@ -205,7 +205,8 @@ def classify_scalar_voxel(tf: TFParams, tab: ExtinctionTable, ends: wp.array(dty
 @wp.kernel
 def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
                          has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
-                         ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, c: int, nj: int, row_offset: int,
+                         ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, zero_lo: float,
+                         zero_hi: float, c: int, nj: int, row_offset: int,
                          out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int),
                          last: wp.array2d(dtype=int)):
     """One thread per permuted voxel row ``(k', j')``: classify it (``classify_extinction_voxel``).
@@ -231,6 +232,10 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
         without evaluating the TF (``tf_eval`` is 0 there, see ``shearwarp.tf_positive_intervals``).
     count : int
         The number of intervals, or -1 to evaluate every voxel (TFs with gradient terms).
+    zero_lo, zero_hi : float
+        A scalar ``x <= zero_lo`` or ``x >= zero_hi`` lies below or above every interval: it is
+        written as 0 without the table or the interval search (``extinction_table.zero_bounds``; the
+        same 0 that ``classify_scalar_voxel`` returns there, bit for bit).
     c : int
         The principal axis (``source_index``).
     nj : int
@@ -257,7 +262,7 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
             if count < 0:
                 s = source_index(c, k, j, i)  # the gradient magnitudes are indexed (z, y, x)
                 value = classify_extinction_voxel(tf, x, gmag, s[0], s[1], s[2])
-            else:
+            elif x > zero_lo and x < zero_hi:  # else below / above the positive set: exactly 0
                 value = classify_scalar_voxel(tf, tab, ends, closed, count, gmag, x)
         out[k, j, i] = value
         if value[3] > 0.0:
@@ -271,24 +276,28 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
 #: Rows per block of ``classify_blocks_kernel``: 64 float32 voxels, 4 cache lines a step (16, one line,
 #: measured 10-25 % more CPU time a voxel in session 11).
 CLASSIFY_BLOCK = wp.constant(64)
+#: Voxels along ``i'`` per row and step of ``classify_blocks_kernel``: 16 ``vec4``, 4 cache lines.
+CLASSIFY_CHUNK = wp.constant(16)
 
 
 @wp.kernel
 def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
                            has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
-                           ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, c: int,
-                           block_offset: int, out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int),
+                           ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, zero_lo: float,
+                           zero_hi: float, c: int, block_offset: int, out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int),
                            last: wp.array2d(dtype=int)):
     """``classify_rows_kernel`` for principal axes ``c = 0, 1`` (where ``i'`` is not the volume's
     contiguous x axis), one thread per block of up to ``CLASSIFY_BLOCK`` rows that are neighbours in x:
     rows ``(k', j' .. j' + 63)`` for ``c = 1`` (``j' = x``), ``(k' .. k' + 63, j')`` for ``c = 0``
-    (``k' = x``). The block walks ``i'`` once and reads, per step, the rows' voxels from 4 cache
-    lines (a row alone reads one voxel per line). Each voxel is classified as there (bit for bit);
-    ``first`` / ``last`` are kept in their arrays.
+    (``k' = x``). The block walks ``i'`` in chunks of ``CLASSIFY_CHUNK`` voxels, row by row: a chunk
+    reads 4 cache lines per step of ``i'`` (a row alone reads one voxel per line) and writes each row's
+    chunk as one whole 64-byte line (stepping ``i'`` across all 64 rows wrote 64 lines 4 KiB apart
+    at 256^3, which share one L1 set). Each voxel is classified as there (bit for bit); ``first`` /
+    ``last`` are kept in their arrays, updated once per row and chunk.
 
     Parameters
     ----------
-    field, mask, shape, has_invalid, gmag, tf, tab, ends, closed, count, out, first, last
+    field, mask, shape, has_invalid, gmag, tf, tab, ends, closed, count, zero_lo, zero_hi, out, first, last
         As for ``classify_rows_kernel``.
     c : int
         The principal axis, 0 or 1.
@@ -321,25 +330,29 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
     for g in range(rows):
         first[k + g * dk, j + g * dj] = ni
         last[k + g * dk, j + g * dj] = -1
-    for i in range(ni):
-        base = row[0] + i * row[1]
+    for i0 in range(0, ni, CLASSIFY_CHUNK):
+        i1 = wp.min(i0 + CLASSIFY_CHUNK, ni)
         for g in range(rows):
-            n = base + g
             kk = k + g * dk
             jj = j + g * dj
-            value = wp.vec4(0.0, 0.0, 0.0, 0.0)
-            if has_invalid == 0 or mask[n] != wp.uint8(0):
-                x = field[n]
-                if count < 0:
-                    s = source_index(c, kk, jj, i)
-                    value = classify_extinction_voxel(tf, x, gmag, s[0], s[1], s[2])
-                else:
-                    value = classify_scalar_voxel(tf, tab, ends, closed, count, gmag, x)
-            out[kk, jj, i] = value
-            if value[3] > 0.0:
-                if first[kk, jj] == ni:
-                    first[kk, jj] = i
-                last[kk, jj] = i
+            lo = first[kk, jj]
+            hi = last[kk, jj]
+            for i in range(i0, i1):
+                n = row[0] + i * row[1] + g
+                value = wp.vec4(0.0, 0.0, 0.0, 0.0)
+                if has_invalid == 0 or mask[n] != wp.uint8(0):
+                    x = field[n]
+                    if count < 0:
+                        s = source_index(c, kk, jj, i)
+                        value = classify_extinction_voxel(tf, x, gmag, s[0], s[1], s[2])
+                    elif x > zero_lo and x < zero_hi:  # else exactly 0 (see classify_rows_kernel)
+                        value = classify_scalar_voxel(tf, tab, ends, closed, count, gmag, x)
+                out[kk, jj, i] = value
+                if value[3] > 0.0:
+                    lo = wp.min(lo, i)
+                    hi = i
+            first[kk, jj] = lo
+            last[kk, jj] = hi
 
 
 @wp.kernel
