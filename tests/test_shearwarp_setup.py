@@ -212,7 +212,8 @@ def test_classify_blocks_equal_rows(tolerance, tf):
     tab = extinction_table.params(wp, tf, tolerance, "cpu")[0]  # None: every voxel exactly
     ref = [wp.empty((nk, nj, ni), dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
     wp.launch(setup.classify_rows_kernel, dim=nk * nj, inputs=[field, mask, vshape, 1, gm, tfp, tab, ends, closed, count,
-                                                             -np.inf, np.inf, 1, nj, 0], outputs=ref, device="cpu")
+                                                             -np.inf, np.inf, -np.inf, np.inf, 0, 1, nj, 0], outputs=ref,
+              device="cpu")
     zero = extinction_table.zero_bounds(*sw.tf_positive_intervals(tf))
     assert np.isfinite(zero).any()  # the shortcut applies
     f, l_ = ref[1].numpy(), ref[2].numpy()
@@ -222,9 +223,42 @@ def test_classify_blocks_equal_rows(tolerance, tf):
         got = [wp.empty((nk, nj, ni), dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
         for off in range(0, blocks, tile):
             wp.launch(setup.classify_blocks_kernel, dim=min(tile, blocks - off),
-                      inputs=[field, mask, vshape, 1, gm, tfp, tab, ends, closed, count, *zero, 1, off], outputs=got,
+                      inputs=[field, mask, vshape, 1, gm, tfp, tab, ends, closed, count, *zero, -np.inf, np.inf, 0, 1,
+                              off], outputs=got,
                       device="cpu")
         for a, b in zip(got, ref):
             np.testing.assert_array_equal(a.numpy(), b.numpy())
     stack, _ = sw._permuted_classified(wp, vol, tf, 1, "cpu", 3, tolerance)
     np.testing.assert_array_equal(stack.numpy(), ref[0].numpy())
+
+
+@pytest.mark.parametrize("c", [0, 1, 2])
+@pytest.mark.parametrize("tolerance", [None, 1e-5])
+def test_tf_change_in_place_equals_a_fresh_stack(c, tolerance):
+    """Reference: the stack and runs built into a fresh buffer (every voxel stored). A TF change
+    rebuilds the stack in place and leaves voxels that are 0 under both TFs (invalid ones, scalars
+    outside both TFs' zero bounds) unstored: TF_STEP (0 below 0.3), the same with 0.9 times its
+    opacity, TF_HILL (0 at 0 and from 0.6), its 0.9 variant, a graded TF (every voxel classified),
+    TF_STEP give, at every step, the fresh stack bit for bit (tolerance 0), in the same buffer;
+    with NaN voxels, on 2 threads. Some steps leave over 10 % of the voxels unstored."""
+    wp = _device.warp()
+
+    def scaled(tf):
+        return wv.TransferFunction([tuple(p[:4]) + (0.9 * p[4],) for p in tf.points])
+
+    graded = wv.TransferFunction([tuple(p) for p in TF_HILL.points], gradient_opacity=[(0.0, 0.0), (0.1, 1.0)])
+    vol = nan_blob((19, 17, 21))
+    buffer, prev, both = None, None, 0.0
+    for tf in (TF_STEP, scaled(TF_STEP), TF_HILL, scaled(TF_HILL), graded, TF_STEP):
+        stack, runs = sw._permuted_classified(wp, vol, tf, c, "cpu", 2, tolerance)
+        assert buffer is None or stack.ptr == buffer  # rebuilt in place
+        buffer = stack.ptr
+        got = stack.numpy().copy()
+        del stack
+        fresh, fresh_runs = sw._permuted_classified(wp, nan_blob((19, 17, 21)), tf, c, "cpu", 2, tolerance)
+        np.testing.assert_array_equal(got, fresh.numpy())
+        np.testing.assert_array_equal(runs, fresh_runs)
+        if prev is not None:
+            both = max(both, float(((got[..., 3] == 0) & (prev[..., 3] == 0)).mean()))
+        prev = got
+    assert both > 0.1

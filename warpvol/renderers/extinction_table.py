@@ -202,7 +202,9 @@ def params(wp, tf, tolerance, device):
     with _lock:
         arrays = _device_tables.get(key)
         if arrays is None:
-            cells = table["cells"] if table else np.zeros((2, 4), np.float32)
+            cells = table["cells"].reshape(-1, 2, 4).copy() if table else np.zeros((1, 2, 4), np.float32)
+            cells[:, 1] -= cells[:, 0]  # (v_i, v_{i+1} - v_i) in float32: table_extinction's operands
+            cells = cells.reshape(-1, 4)
             ends = table["ends"] if table else np.zeros((2, 4), np.float32)
             arrays = (wp.array(cells, dtype=wp.vec4, device=device), wp.array(ends, dtype=wp.vec4, device=device))
             _device_tables[key] = arrays

@@ -431,10 +431,10 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
         old = vol._derived.pop(key, None)
     # A TF change overwrites the previous TF's stack when no render holds it any more (the
     # reference count: this name and getrefcount's argument): no new pages to fault in
-    out = None if old is None else old[1]
+    out, old_zero = (None, None) if old is None else old[1:4:2]  # old[3]: where that stack is 0
     del old, cached
     if out is not None and sys.getrefcount(out) > 2:
-        out = None
+        out = old_zero = None  # a fresh stack: every voxel is written
     field, mask, vshape = _source_arrays(wp, vol, device)
     if graded:
         gmag = scene_params.voxel_gradient(wp, vol, "central", device, threads)
@@ -449,21 +449,22 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     tfp = scene_params.tf_params(wp, tf, device)
     tab, _ = _extinction_table_module.params(wp, tf, tolerance, device)
     w_ends, w_closed, count = _positive_set(wp, tf, device)
-    zero = _extinction_table_module.zero_bounds(*tf_positive_intervals(tf))  # below / above: exactly 0
+    zero = (-np.inf, np.inf) if graded else _extinction_table_module.zero_bounds(*tf_positive_intervals(tf))
+    skip = (-np.inf, np.inf, 0) if old_zero is None else (min(zero[0], old_zero[0]), max(zero[1], old_zero[1]), 1)
     if graded:
         count = -1  # the gradient terms may be a table: classify every voxel
     if c != 1:  # c = 2: i' is the volume's x; c = 0: a row's voxels lie nx apart and the tile's rows follow in x
         _parallel.launch_tiles(
             wp, _setup.classify_rows_kernel, nk * nj,
             lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count, *zero,
-                         c, nj, off, out, first, last],
+                         *skip, c, nj, off, out, first, last],
             device=device, threads=threads, tile=_row_tile(nk * nj, threads))
     else:  # c = 1: a row's voxels lie a z plane apart; blocks of rows that are neighbours in x
         blocks = -(-nj // _setup.CLASSIFY_BLOCK) * nk
         _parallel.launch_tiles(
             wp, _setup.classify_blocks_kernel, blocks,
             lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count,
-                         *zero, c, off, out, first, last],
+                         *zero, *skip, c, off, out, first, last],
             device=device, threads=threads, tile=_row_tile(blocks, threads))
     # cell p covers columns p, p + 1: the first visible cell holds column f - 1 or f, the last column l or l - 1
     f, l_ = first.numpy(), last.numpy()
@@ -474,7 +475,7 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     runs[..., 1] = np.where(l_ >= 0, np.minimum(l_, ni - 2), -1)
     runs[runs[..., 0] > runs[..., 1]] = (ni, -1)
     with _lock:
-        vol._derived[key] = (stamp, out, runs)
+        vol._derived[key] = (stamp, out, runs, zero)
     return out, runs
 
 

@@ -140,7 +140,7 @@ class ExtinctionTable:
     """The classification table of ``extinction_table.build`` (``use = 0``: classify exactly)."""
 
     use: int
-    cells: wp.array(dtype=wp.vec4)  # per cell i: nodes v_i, v_{i+1}; v_i's kappa -1 marks an exact cell
+    cells: wp.array(dtype=wp.vec4)  # per cell i: node v_i and the float32 v_{i+1} - v_i; v_i's kappa -1: exact
     ends: wp.array(dtype=wp.vec4)  # v at and beyond the TF's first / last control point
     lo: float
     hi: float
@@ -151,8 +151,9 @@ class ExtinctionTable:
 @wp.func
 def table_extinction(tab: ExtinctionTable, x: float) -> wp.vec4:
     """``(kappa c, kappa)`` of scalar ``x`` from the table (``extinction_table``): the constant end
-    values at or beyond the end points (the exact ``tf_eval``'s clamp), else ``v_i + f (v_{i+1} - v_i)``,
-    or the marker ``v_i`` (``kappa = -1``) of an exact cell.
+    values at or beyond the end points (the exact ``tf_eval``'s clamp), else ``v_i + f (v_{i+1} - v_i)``
+    (the difference stored, rounded to float32 as the kernel computed it until session 12: the same
+    bits, one subtraction fewer a voxel), or the marker ``v_i`` (``kappa = -1``) of an exact cell.
 
     Parameters
     ----------
@@ -171,7 +172,7 @@ def table_extinction(tab: ExtinctionTable, x: float) -> wp.vec4:
     if lower[3] < 0.0:
         return lower
     f = t - float(i)
-    return lower + f * (tab.cells[2 * i + 1] - lower)
+    return lower + f * tab.cells[2 * i + 1]
 
 
 @wp.func
@@ -206,7 +207,7 @@ def classify_scalar_voxel(tf: TFParams, tab: ExtinctionTable, ends: wp.array(dty
 def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
                          has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
                          ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, zero_lo: float,
-                         zero_hi: float, c: int, nj: int, row_offset: int,
+                         zero_hi: float, skip_lo: float, skip_hi: float, reuse: int, c: int, nj: int, row_offset: int,
                          out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int),
                          last: wp.array2d(dtype=int)):
     """One thread per permuted voxel row ``(k', j')``: classify it (``classify_extinction_voxel``).
@@ -236,6 +237,11 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
         A scalar ``x <= zero_lo`` or ``x >= zero_hi`` lies below or above every interval: it is
         written as 0 without the table or the interval search (``extinction_table.zero_bounds``; the
         same 0 that ``classify_scalar_voxel`` returns there, bit for bit).
+    skip_lo, skip_hi, reuse : float, float, int
+        ``reuse = 1``: ``out`` holds this volume's stack of an earlier TF (a TF change, rebuilt in
+        place), which is 0 at invalid voxels and at ``x <= skip_lo`` or ``x >= skip_hi`` (the earlier
+        TF's zero bounds met with these): those voxels would be rewritten with the same 0, so they
+        are not stored (no cache line written where a whole line stays 0). ``reuse = 0``: every voxel.
     c : int
         The principal axis (``source_index``).
     nj : int
@@ -257,14 +263,20 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
     for i in range(ni):
         n = row[0] + i * row[1]
         value = wp.vec4(0.0, 0.0, 0.0, 0.0)
+        store = reuse == 0
         if has_invalid == 0 or mask[n] != wp.uint8(0):
             x = field[n]
             if count < 0:
                 s = source_index(c, k, j, i)  # the gradient magnitudes are indexed (z, y, x)
                 value = classify_extinction_voxel(tf, x, gmag, s[0], s[1], s[2])
+                store = True
             elif x > zero_lo and x < zero_hi:  # else below / above the positive set: exactly 0
                 value = classify_scalar_voxel(tf, tab, ends, closed, count, gmag, x)
-        out[k, j, i] = value
+                store = True
+            elif x > skip_lo and x < skip_hi:  # 0, but the reused stack may hold another value
+                store = True
+        if store:
+            out[k, j, i] = value
         if value[3] > 0.0:
             lo = wp.min(lo, i)
             hi = i
@@ -284,7 +296,7 @@ CLASSIFY_CHUNK = wp.constant(16)
 def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
                            has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
                            ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, zero_lo: float,
-                           zero_hi: float, c: int, block_offset: int, out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int),
+                           zero_hi: float, skip_lo: float, skip_hi: float, reuse: int, c: int, block_offset: int, out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int),
                            last: wp.array2d(dtype=int)):
     """``classify_rows_kernel`` for principal axes ``c = 0, 1`` (where ``i'`` is not the volume's
     contiguous x axis), one thread per block of up to ``CLASSIFY_BLOCK`` rows that are neighbours in x:
@@ -297,8 +309,8 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
 
     Parameters
     ----------
-    field, mask, shape, has_invalid, gmag, tf, tab, ends, closed, count, zero_lo, zero_hi, out, first, last
-        As for ``classify_rows_kernel``.
+    field, mask, shape, has_invalid, gmag, tf, tab, ends, closed, count, zero_lo, zero_hi, skip_lo, skip_hi, reuse
+        As for ``classify_rows_kernel``; so are ``out``, ``first``, ``last``.
     c : int
         The principal axis, 0 or 1.
     block_offset : int
@@ -340,14 +352,20 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
             for i in range(i0, i1):
                 n = row[0] + i * row[1] + g
                 value = wp.vec4(0.0, 0.0, 0.0, 0.0)
+                store = reuse == 0
                 if has_invalid == 0 or mask[n] != wp.uint8(0):
                     x = field[n]
                     if count < 0:
                         s = source_index(c, kk, jj, i)
                         value = classify_extinction_voxel(tf, x, gmag, s[0], s[1], s[2])
+                        store = True
                     elif x > zero_lo and x < zero_hi:  # else exactly 0 (see classify_rows_kernel)
                         value = classify_scalar_voxel(tf, tab, ends, closed, count, gmag, x)
-                out[kk, jj, i] = value
+                        store = True
+                    elif x > skip_lo and x < skip_hi:
+                        store = True
+                if store:
+                    out[kk, jj, i] = value
                 if value[3] > 0.0:
                     lo = wp.min(lo, i)
                     hi = i
