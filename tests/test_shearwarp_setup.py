@@ -234,8 +234,9 @@ def test_classify_blocks_equal_rows(tolerance, tf):
 
 @pytest.mark.parametrize("c", [0, 1, 2])
 @pytest.mark.parametrize("tolerance", [None, 1e-5])
-def test_tf_change_in_place_equals_a_fresh_stack(c, tolerance):
-    """Reference: the stack and runs built into a fresh buffer (every voxel stored). A TF change
+def test_tf_change_in_place_equals_a_fresh_stack(c, tolerance, monkeypatch):
+    """Reference: the stack and runs built into a fresh uninitialised buffer (``HUGE_PAGES = False``:
+    Warp's allocator, every voxel stored). A TF change
     rebuilds the stack in place and leaves voxels that are 0 under both TFs (invalid ones, scalars
     outside both TFs' zero bounds) unstored: TF_STEP (0 below 0.3), the same with 0.9 times its
     opacity, TF_HILL (0 at 0 and from 0.6), its 0.9 variant, a graded TF (every voxel classified),
@@ -255,8 +256,12 @@ def test_tf_change_in_place_equals_a_fresh_stack(c, tolerance):
         buffer = stack.ptr
         got = stack.numpy().copy()
         del stack
+        monkeypatch.setattr(sw, "HUGE_PAGES", False)
         fresh, fresh_runs = sw._permuted_classified(wp, nan_blob((19, 17, 21)), tf, c, "cpu", 2, tolerance)
+        monkeypatch.setattr(sw, "HUGE_PAGES", True)  # the zeroed numpy stack, zero voxels unstored
         np.testing.assert_array_equal(got, fresh.numpy())
+        zeroed = sw._permuted_classified(wp, nan_blob((19, 17, 21)), tf, c, "cpu", 2, tolerance)[0]
+        np.testing.assert_array_equal(zeroed.numpy(), fresh.numpy())
         np.testing.assert_array_equal(runs, fresh_runs)
         if prev is not None:
             both = max(both, float(((got[..., 3] == 0) & (prev[..., 3] == 0)).mean()))

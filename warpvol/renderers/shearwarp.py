@@ -404,12 +404,13 @@ HUGE_PAGES = True
 
 
 def _stack(wp, shape, device):
-    """An uninitialised ``vec4`` stack of ``shape``; on the CPU in a numpy buffer, which numpy
-    ``madvise``s for transparent huge pages (Warp's allocator does not): a new stack's first touch
-    then faults in 2 MiB pages, not 4 KiB ones."""
+    """A ``vec4`` stack of ``shape``: on the CPU a zeroed numpy buffer (``calloc``: untouched pages
+    read as 0 and cost nothing until written), which numpy ``madvise``s for transparent huge pages
+    (Warp's allocator does not): its first touch faults in 2 MiB pages, not 4 KiB ones; elsewhere
+    uninitialised."""
     if device != "cpu" or not HUGE_PAGES:
         return wp.empty(shape, dtype=wp.vec4, device=device)
-    return wp.array(np.empty(tuple(shape) + (4,), np.float32), dtype=wp.vec4, device=device, copy=False)
+    return wp.array(np.zeros(tuple(shape) + (4,), np.float32), dtype=wp.vec4, device=device, copy=False)
 
 
 def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
@@ -444,6 +445,7 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     nk, nj, ni = (vol.shape[a] for a in order)
     if out is None:
         out = _stack(wp, (nk, nj, ni), device)
+        old_zero = (np.inf, -np.inf) if device == "cpu" and HUGE_PAGES else None  # zeroed: 0 voxels unstored
     first = wp.empty((nk, nj), dtype=int, device=device)
     last = wp.empty((nk, nj), dtype=int, device=device)
     tfp = scene_params.tf_params(wp, tf, device)

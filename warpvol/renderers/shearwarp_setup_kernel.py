@@ -238,10 +238,11 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
         written as 0 without the table or the interval search (``extinction_table.zero_bounds``; the
         same 0 that ``classify_scalar_voxel`` returns there, bit for bit).
     skip_lo, skip_hi, reuse : float, float, int
-        ``reuse = 1``: ``out`` holds this volume's stack of an earlier TF (a TF change, rebuilt in
-        place), which is 0 at invalid voxels and at ``x <= skip_lo`` or ``x >= skip_hi`` (the earlier
-        TF's zero bounds met with these): those voxels would be rewritten with the same 0, so they
-        are not stored (no cache line written where a whole line stays 0). ``reuse = 0``: every voxel.
+        ``reuse = 1``: ``out`` is a zeroed buffer or holds this volume's stack of an earlier TF (a TF
+        change, rebuilt in place), which is 0 at invalid voxels and at ``x <= skip_lo`` or ``x >=
+        skip_hi`` (the earlier TF's zero bounds met with these): those voxels would be rewritten with
+        the same 0, so they are not stored (no cache line written, no page touched where all stay 0).
+        ``reuse = 0``: every voxel is stored.
     c : int
         The principal axis (``source_index``).
     nj : int
