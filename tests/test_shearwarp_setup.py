@@ -211,9 +211,9 @@ def test_classify_blocks_equal_rows(tolerance, tf):
     gm = wp.zeros((1, 1, 1), dtype=float)
     tab = extinction_table.params(wp, tf, tolerance, "cpu")[0]  # None: every voxel exactly
     ref = [wp.empty((nk, nj, ni), dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
-    wp.launch(setup.classify_rows_kernel, dim=nk * nj, inputs=[field, mask, vshape, 1, gm, tfp, tab, ends, closed, count,
-                                                             -np.inf, np.inf, -np.inf, np.inf, 0, 1, nj, 0], outputs=ref,
-              device="cpu")
+    no_skip = [-np.inf, np.inf, -np.inf, np.inf, 0]  # zero shortcut off, every voxel stored
+    inputs = [field, mask, vshape, 1, gm, tfp, tab, ends, closed, count, *no_skip, 1, nj, 0]
+    wp.launch(setup.classify_rows_kernel, dim=nk * nj, inputs=inputs, outputs=ref, device="cpu")
     zero = extinction_table.zero_bounds(*sw.tf_positive_intervals(tf))
     assert np.isfinite(zero).any()  # the shortcut applies
     f, l_ = ref[1].numpy(), ref[2].numpy()

@@ -33,6 +33,9 @@ Session 11 (thread CPU time, fresh stacks, the same process alternating; load 3-
 classification table (``extinction_table.py``) and the stack in huge pages (``shearwarp._stack``)
 took a voxel at 256^3 on one thread from 69 ns (59-76) to 44 ns (35-50); blocks of 64 rows instead
 of 16 took 512^3 on two threads from 48-57 to 35-45 ns (``docs/conventions.md``).
+Session 12: chunks of 16 voxels along ``i'`` per row in the blocks kernel, the zero bounds, the
+stored table differences and the unstored 0 voxels (``reuse``, into a zeroed or an earlier stack)
+took a TF change at 256^3 on two threads from 0.28-0.40 s of set-up to 0.20-0.27 s.
 """
 
 import warp as wp
@@ -297,21 +300,23 @@ CLASSIFY_CHUNK = wp.constant(16)
 def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
                            has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
                            ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, zero_lo: float,
-                           zero_hi: float, skip_lo: float, skip_hi: float, reuse: int, c: int, block_offset: int, out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int),
-                           last: wp.array2d(dtype=int)):
+                           zero_hi: float, skip_lo: float, skip_hi: float, reuse: int, c: int, block_offset: int,
+                           out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int), last: wp.array2d(dtype=int)):
     """``classify_rows_kernel`` for principal axes ``c = 0, 1`` (where ``i'`` is not the volume's
     contiguous x axis), one thread per block of up to ``CLASSIFY_BLOCK`` rows that are neighbours in x:
     rows ``(k', j' .. j' + 63)`` for ``c = 1`` (``j' = x``), ``(k' .. k' + 63, j')`` for ``c = 0``
     (``k' = x``). The block walks ``i'`` in chunks of ``CLASSIFY_CHUNK`` voxels, row by row: a chunk
     reads 4 cache lines per step of ``i'`` (a row alone reads one voxel per line) and writes each row's
-    chunk as one whole 64-byte line (stepping ``i'`` across all 64 rows wrote 64 lines 4 KiB apart
-    at 256^3, which share one L1 set). Each voxel is classified as there (bit for bit); ``first`` /
+    chunk as 4 whole 64-byte lines (stepping ``i'`` across all 64 rows wrote 64 lines 4 KiB apart at
+    256^3; chunks of 4 and 64 measured slower than 16). Each voxel is classified as there (bit for bit); ``first`` /
     ``last`` are kept in their arrays, updated once per row and chunk.
 
     Parameters
     ----------
-    field, mask, shape, has_invalid, gmag, tf, tab, ends, closed, count, zero_lo, zero_hi, skip_lo, skip_hi, reuse
-        As for ``classify_rows_kernel``; so are ``out``, ``first``, ``last``.
+    field, mask, shape, has_invalid, gmag, tf, tab, ends, closed, count, zero_lo, zero_hi, skip_lo, skip_hi
+        As for ``classify_rows_kernel``.
+    reuse, out, first, last
+        As for ``classify_rows_kernel``.
     c : int
         The principal axis, 0 or 1.
     block_offset : int
