@@ -26,7 +26,9 @@ the final image (lecture, Kapitel 11.4):
    ``info["kernel"]`` names the kernel), with the per-slice terms hoisted, a perspective slice's
    visible pixels found by bisection, the texels of one sample reused by the next and one launch
    per band of interleaved rows (2 per thread); by default it takes the opacity from a table
-   (``opacity_tolerance``, a stated bound), with ``opacity_tolerance=None`` bit for bit.
+   (``opacity_tolerance``, a stated bound), with ``opacity_tolerance=None`` bit for bit. Perspective
+   frames on the CPU take ``composite_tiles_kernel`` instead (``shearwarp_tiles_kernel.py``): tiles
+   of 16 rows composited slice by slice, as Lacroute & Levoy traverse the volume, the same pixels.
    Opacity is corrected to the sheared path: each slice stands for
    the world length between two slice planes, ``l = spacing_k' / |cos theta|`` (``theta`` the
    angle between the ray and the principal axis), half of it for the first and last slice, whose
@@ -134,6 +136,7 @@ from .registry import MethodSpec, register_method
 from . import options as _options
 from . import shearwarp_kernel as _kernel_module
 from . import shearwarp_setup_kernel as _setup
+from . import shearwarp_tiles_kernel as _tiles
 from . import opacity_table as _opacity_table
 from . import extinction_table as _extinction_table_module
 
@@ -401,12 +404,13 @@ HUGE_PAGES = True
 
 
 def _stack(wp, shape, device):
-    """An uninitialised ``vec4`` stack of ``shape``; on the CPU in a numpy buffer, which numpy
-    ``madvise``s for transparent huge pages (Warp's allocator does not): a new stack's first touch
-    then faults in 2 MiB pages, not 4 KiB ones."""
+    """A ``vec4`` stack of ``shape``: on the CPU a zeroed numpy buffer (``calloc``: untouched pages
+    read as 0 and cost nothing until written), which numpy ``madvise``s for transparent huge pages
+    (Warp's allocator does not): its first touch faults in 2 MiB pages, not 4 KiB ones; elsewhere
+    uninitialised."""
     if device != "cpu" or not HUGE_PAGES:
         return wp.empty(shape, dtype=wp.vec4, device=device)
-    return wp.array(np.empty(tuple(shape) + (4,), np.float32), dtype=wp.vec4, device=device, copy=False)
+    return wp.array(np.zeros(tuple(shape) + (4,), np.float32), dtype=wp.vec4, device=device, copy=False)
 
 
 def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
@@ -428,10 +432,10 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
         old = vol._derived.pop(key, None)
     # A TF change overwrites the previous TF's stack when no render holds it any more (the
     # reference count: this name and getrefcount's argument): no new pages to fault in
-    out = None if old is None else old[1]
+    out, old_zero = (None, None) if old is None else old[1:4:2]  # old[3]: where that stack is 0
     del old, cached
     if out is not None and sys.getrefcount(out) > 2:
-        out = None
+        out = old_zero = None  # a fresh stack: every voxel is written
     field, mask, vshape = _source_arrays(wp, vol, device)
     if graded:
         gmag = scene_params.voxel_gradient(wp, vol, "central", device, threads)
@@ -441,25 +445,28 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     nk, nj, ni = (vol.shape[a] for a in order)
     if out is None:
         out = _stack(wp, (nk, nj, ni), device)
+        old_zero = (np.inf, -np.inf) if device == "cpu" and HUGE_PAGES else None  # zeroed: 0 voxels unstored
     first = wp.empty((nk, nj), dtype=int, device=device)
     last = wp.empty((nk, nj), dtype=int, device=device)
     tfp = scene_params.tf_params(wp, tf, device)
     tab, _ = _extinction_table_module.params(wp, tf, tolerance, device)
     w_ends, w_closed, count = _positive_set(wp, tf, device)
+    zero = (-np.inf, np.inf) if graded else _extinction_table_module.zero_bounds(*tf_positive_intervals(tf))
+    skip = (-np.inf, np.inf, 0) if old_zero is None else (min(zero[0], old_zero[0]), max(zero[1], old_zero[1]), 1)
     if graded:
         count = -1  # the gradient terms may be a table: classify every voxel
     if c != 1:  # c = 2: i' is the volume's x; c = 0: a row's voxels lie nx apart and the tile's rows follow in x
         _parallel.launch_tiles(
             wp, _setup.classify_rows_kernel, nk * nj,
-            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count, c, nj,
-                         off, out, first, last],
+            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count, *zero,
+                         *skip, c, nj, off, out, first, last],
             device=device, threads=threads, tile=_row_tile(nk * nj, threads))
     else:  # c = 1: a row's voxels lie a z plane apart; blocks of rows that are neighbours in x
         blocks = -(-nj // _setup.CLASSIFY_BLOCK) * nk
         _parallel.launch_tiles(
             wp, _setup.classify_blocks_kernel, blocks,
-            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count, c,
-                         off, out, first, last],
+            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count,
+                         *zero, *skip, c, off, out, first, last],
             device=device, threads=threads, tile=_row_tile(blocks, threads))
     # cell p covers columns p, p + 1: the first visible cell holds column f - 1 or f, the last column l or l - 1
     f, l_ = first.numpy(), last.numpy()
@@ -470,7 +477,7 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     runs[..., 1] = np.where(l_ >= 0, np.minimum(l_, ni - 2), -1)
     runs[runs[..., 0] > runs[..., 1]] = (ni, -1)
     with _lock:
-        vol._derived[key] = (stamp, out, runs)
+        vol._derived[key] = (stamp, out, runs, zero)
     return out, runs
 
 
@@ -699,12 +706,18 @@ def render_shearwarp(vol, tf, cam, **opt):
         bands = Hb if device != "cpu" else (1 if threads <= 1 else min(Hb, 2 * threads))
         kernel = _kernel_module.composite_pre_kernel
         flat_cls, flat_inter = classified.flatten(), inter.flatten()  # views: one index per texel / pixel
-        tiles = _parallel.launch_tiles(
-            wp, kernel, bands,
-            lambda off: [flat_cls, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, w_table,
-                         0.0 if otab is None else otab["inv_h"], int(otab is not None), bands, off, flat_inter,
-                         samples],
-            device=device, threads=threads, tile=1)
+        if sp.perspective and device == "cpu" and _tiles.TILE_ROWS:  # tiles of rows, slice by slice
+            kernel = _tiles.composite_tiles_kernel
+            tiles = _tiles.composite_tiles(wp, _parallel, flat_cls, sp, w_urange, w_vrange, w_runs, w_table,
+                                           0.0 if otab is None else otab["inv_h"], int(otab is not None),
+                                           flat_inter, samples, device, threads)
+        else:
+            tiles = _parallel.launch_tiles(
+                wp, kernel, bands,
+                lambda off: [flat_cls, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, w_table,
+                             0.0 if otab is None else otab["inv_h"], int(otab is not None), bands, off, flat_inter,
+                             samples],
+                device=device, threads=threads, tile=1)
     else:
         kernel = _kernel_module.composite_kernel
         tiles = _parallel.launch_tiles(  # rows differ in cost: fine tiles balance
