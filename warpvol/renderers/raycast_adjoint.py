@@ -305,7 +305,8 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
             job()
     else:
         _parallel._run_on_pool(lambda job: job(), jobs, min(threads, len(jobs)))
-    del parts, vol_parts  # only g_vol (the first partial) stays
+    parts.clear()  # only g_vol (the first partial) stays
+    vol_parts.clear()
     n_points = len(tf.points)
     if n_points < n_tf:  # a single point was padded with a copy (scene_params.tf_points)
         g_tf, g_pos = g_tf[:1] + g_tf[1:].sum(axis=0), g_pos[:1] + g_pos[1:].sum()
