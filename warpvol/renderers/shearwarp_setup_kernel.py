@@ -206,6 +206,41 @@ def classify_scalar_voxel(tf: TFParams, tab: ExtinctionTable, ends: wp.array(dty
     return wp.vec4(0.0, 0.0, 0.0, 0.0)
 
 
+@wp.func
+def classify_source_voxel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), has_invalid: int, n: int,
+                          tf: TFParams, tab: ExtinctionTable, ends: wp.array(dtype=wp.float64),
+                          closed: wp.array(dtype=int), count: int, gmag: wp.array3d(dtype=float), zero_lo: float,
+                          zero_hi: float, skip_lo: float, skip_hi: float, reuse: int, c: int, k: int, j: int, i: int):
+    """Source voxel ``n`` (permuted ``(k', j', i')``) of the classification kernels: its ``(kappa c,
+    kappa)`` and whether it must be stored, as ``classify_rows_kernel``'s parameters describe: an
+    invalid voxel and a scalar outside ``(zero_lo, zero_hi)`` are exactly 0 without the TF, and a 0
+    is stored unless ``reuse`` and it lies outside ``(skip_lo, skip_hi)`` (the buffer holds 0 there).
+
+    Parameters
+    ----------
+    field, mask, has_invalid, tf, tab, ends, closed, count, gmag, zero_lo, zero_hi, skip_lo, skip_hi, reuse, c
+        As for ``classify_rows_kernel``.
+    n : int
+        The flat source index.
+    k, j, i : int
+        The permuted index (for the gradient magnitudes, indexed ``(z, y, x)``).
+    """
+    value = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    store = reuse == 0
+    if has_invalid == 0 or mask[n] != wp.uint8(0):
+        x = field[n]
+        if count < 0:
+            s = source_index(c, k, j, i)
+            value = classify_extinction_voxel(tf, x, gmag, s[0], s[1], s[2])
+            store = True
+        elif x > zero_lo and x < zero_hi:  # else below / above the positive set: exactly 0
+            value = classify_scalar_voxel(tf, tab, ends, closed, count, gmag, x)
+            store = True
+        elif x > skip_lo and x < skip_hi:  # 0, but the reused stack may hold another value
+            store = True
+    return value, store
+
+
 @wp.kernel
 def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
                          has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
@@ -265,20 +300,8 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
     lo = ni
     hi = int(-1)
     for i in range(ni):
-        n = row[0] + i * row[1]
-        value = wp.vec4(0.0, 0.0, 0.0, 0.0)
-        store = reuse == 0
-        if has_invalid == 0 or mask[n] != wp.uint8(0):
-            x = field[n]
-            if count < 0:
-                s = source_index(c, k, j, i)  # the gradient magnitudes are indexed (z, y, x)
-                value = classify_extinction_voxel(tf, x, gmag, s[0], s[1], s[2])
-                store = True
-            elif x > zero_lo and x < zero_hi:  # else below / above the positive set: exactly 0
-                value = classify_scalar_voxel(tf, tab, ends, closed, count, gmag, x)
-                store = True
-            elif x > skip_lo and x < skip_hi:  # 0, but the reused stack may hold another value
-                store = True
+        value, store = classify_source_voxel(field, mask, has_invalid, row[0] + i * row[1], tf, tab, ends, closed,
+                                             count, gmag, zero_lo, zero_hi, skip_lo, skip_hi, reuse, c, k, j, i)
         if store:
             out[k, j, i] = value
         if value[3] > 0.0:
@@ -356,20 +379,9 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
             lo = first[kk, jj]
             hi = last[kk, jj]
             for i in range(i0, i1):
-                n = row[0] + i * row[1] + g
-                value = wp.vec4(0.0, 0.0, 0.0, 0.0)
-                store = reuse == 0
-                if has_invalid == 0 or mask[n] != wp.uint8(0):
-                    x = field[n]
-                    if count < 0:
-                        s = source_index(c, kk, jj, i)
-                        value = classify_extinction_voxel(tf, x, gmag, s[0], s[1], s[2])
-                        store = True
-                    elif x > zero_lo and x < zero_hi:  # else exactly 0 (see classify_rows_kernel)
-                        value = classify_scalar_voxel(tf, tab, ends, closed, count, gmag, x)
-                        store = True
-                    elif x > skip_lo and x < skip_hi:
-                        store = True
+                value, store = classify_source_voxel(field, mask, has_invalid, row[0] + i * row[1] + g, tf, tab, ends,
+                                                     closed, count, gmag, zero_lo, zero_hi, skip_lo, skip_hi, reuse,
+                                                     c, kk, jj, i)
                 if store:
                     out[kk, jj, i] = value
                 if value[3] > 0.0:
