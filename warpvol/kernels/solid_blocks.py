@@ -21,25 +21,25 @@ import warp as wp
 from .classification import StepTableParams, TFParams
 from .macrocells import MacroCellParams, cell_containing, cell_index, cell_walk_step, cell_walk_until
 from .optical_models import composite_table_sample
-from .sampling import VolumeParams, index_on_ray, sample_solid
-from .sampling_interior import ray_point, sample_interior
+from .brick_fetch import BrickParams, sample_interior_bricked, sample_solid_bricked
+from .sampling import VolumeParams, index_on_ray
+from .sampling_interior import ray_point
 
 wp.set_module_options({"enable_backward": False})
 
 
 @wp.struct
 class InteriorSampler:
-    """The sampler of an interior ray (``ray_point``, ``sample_interior``): its flat-index strides."""
+    """The sampler of an interior ray (``ray_point``, ``sample_interior`` from the bricked field)."""
 
-    dj: int
-    dk: int
+    bp: BrickParams
 
 
 @wp.struct
 class ClampedSampler:
-    """The sampler of any other ray (``index_on_ray``, ``sample_solid``); no state."""
+    """The sampler of any other ray (``index_on_ray``, ``sample_solid`` from the bricked field)."""
 
-    unused: int
+    bp: BrickParams
 
 
 @wp.func
@@ -82,39 +82,39 @@ def solid_point(vol: VolumeParams, index_origin: wp.vec3, index_direction: wp.ve
 
 @wp.func
 def solid_sample(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3, sampler: InteriorSampler) -> float:
-    """``sample_interior`` at ``p`` (``solid_point`` of an interior ray).
+    """``sample_interior`` at ``p`` (``solid_point`` of an interior ray), from the bricked field.
 
     Parameters
     ----------
     vol : VolumeParams
         The volume, no invalid voxels.
     field : wp.array(dtype=float)
-        ``vol.field_flat``.
+        The bricked field (``renderers.field_bricks``).
     p : wp.vec3
         The point.
     sampler : InteriorSampler
-        The strides ``max(vol.row_stride, 1)``, ``max(vol.slice_stride, 1)``.
+        The bricks' strides.
     """
-    return sample_interior(field, p, sampler.dj, sampler.dk)
+    return sample_interior_bricked(field, sampler.bp, p)
 
 
 @wp.func
 def solid_sample(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3,  # noqa: F811
                  sampler: ClampedSampler) -> float:
-    """``sample_solid`` at ``p`` (``solid_point`` of any ray).
+    """``sample_solid`` at ``p`` (``solid_point`` of any ray), from the bricked field.
 
     Parameters
     ----------
     vol : VolumeParams
         The volume, no invalid voxels.
     field : wp.array(dtype=float)
-        ``vol.field_flat``.
+        The bricked field (``renderers.field_bricks``).
     p : wp.vec3
         The point, clamped to the grid.
     sampler : ClampedSampler
-        Selects this overload.
+        The bricks' strides.
     """
-    return sample_solid(vol, field, p)
+    return sample_solid_bricked(vol, field, sampler.bp, p)
 
 
 @wp.func
@@ -200,7 +200,7 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
     vol : VolumeParams
         The volume, no invalid voxels.
     field : wp.array(dtype=float)
-        ``vol.field_flat``.
+        The bricked field (``renderers.field_bricks``).
     mc : MacroCellParams
         The macro-cell grid (``SKIP_EMPTY_FLAGS``).
     tf : TFParams
@@ -333,7 +333,7 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
     vol : VolumeParams
         The volume, no invalid voxels.
     field : wp.array(dtype=float)
-        ``vol.field_flat``.
+        The bricked field (``renderers.field_bricks``).
     mc : MacroCellParams
         The macro-cell grid (``SKIP_EMPTY_FLAGS``).
     tf : TFParams
