@@ -11,7 +11,10 @@ the clamp-free ``sampling_interior.sample_interior``, any other ray ``sampling.i
 image either way. A first version chose the sampler with a per-ray ``bool`` tested at each point
 and sample: 8-20 % slower than two copies (single thread, 128^3 -> 256^2, 7 rounds).
 ``composite_four`` composites a block in order and stops at the first segment that reaches the
-termination opacity, as four single steps would.
+termination opacity, as four single steps would. The samplers read the C-order field: a bricked
+copy (8^3 cells, one-voxel apron, the same bits) was measured in session 13 and dropped (no gain at
+step 1, 0.95-0.99 at step 4 at 256^3, 1.02-1.05 with the field in cache; ``docs/conventions.md``,
+"Empty space").
 """
 
 from typing import Any
@@ -21,25 +24,25 @@ import warp as wp
 from .classification import StepTableParams, TFParams
 from .macrocells import MacroCellParams, cell_containing, cell_index, cell_walk_step, cell_walk_until
 from .optical_models import composite_table_sample
-from .brick_fetch import BrickParams, sample_interior_bricked, sample_solid_bricked
-from .sampling import VolumeParams, index_on_ray
-from .sampling_interior import ray_point
+from .sampling import VolumeParams, index_on_ray, sample_solid
+from .sampling_interior import ray_point, sample_interior
 
 wp.set_module_options({"enable_backward": False})
 
 
 @wp.struct
 class InteriorSampler:
-    """The sampler of an interior ray (``ray_point``, ``sample_interior`` from the bricked field)."""
+    """The sampler of an interior ray (``ray_point``, ``sample_interior``): its flat-index strides."""
 
-    bp: BrickParams
+    dj: int
+    dk: int
 
 
 @wp.struct
 class ClampedSampler:
-    """The sampler of any other ray (``index_on_ray``, ``sample_solid`` from the bricked field)."""
+    """The sampler of any other ray (``index_on_ray``, ``sample_solid``); no state."""
 
-    bp: BrickParams
+    unused: int
 
 
 @wp.func
@@ -82,39 +85,39 @@ def solid_point(vol: VolumeParams, index_origin: wp.vec3, index_direction: wp.ve
 
 @wp.func
 def solid_sample(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3, sampler: InteriorSampler) -> float:
-    """``sample_interior`` at ``p`` (``solid_point`` of an interior ray), from the bricked field.
+    """``sample_interior`` at ``p`` (``solid_point`` of an interior ray).
 
     Parameters
     ----------
     vol : VolumeParams
         The volume, no invalid voxels.
     field : wp.array(dtype=float)
-        The bricked field (``renderers.field_bricks``).
+        ``vol.field_flat``.
     p : wp.vec3
         The point.
     sampler : InteriorSampler
-        The bricks' strides.
+        The strides ``max(vol.row_stride, 1)``, ``max(vol.slice_stride, 1)``.
     """
-    return sample_interior_bricked(field, sampler.bp, p)
+    return sample_interior(field, p, sampler.dj, sampler.dk)
 
 
 @wp.func
 def solid_sample(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3,  # noqa: F811
                  sampler: ClampedSampler) -> float:
-    """``sample_solid`` at ``p`` (``solid_point`` of any ray), from the bricked field.
+    """``sample_solid`` at ``p`` (``solid_point`` of any ray).
 
     Parameters
     ----------
     vol : VolumeParams
         The volume, no invalid voxels.
     field : wp.array(dtype=float)
-        The bricked field (``renderers.field_bricks``).
+        ``vol.field_flat``.
     p : wp.vec3
         The point, clamped to the grid.
     sampler : ClampedSampler
-        The bricks' strides.
+        Selects this overload.
     """
-    return sample_solid_bricked(vol, field, sampler.bp, p)
+    return sample_solid(vol, field, p)
 
 
 @wp.func
@@ -200,7 +203,7 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
     vol : VolumeParams
         The volume, no invalid voxels.
     field : wp.array(dtype=float)
-        The bricked field (``renderers.field_bricks``).
+        ``vol.field_flat``.
     mc : MacroCellParams
         The macro-cell grid (``SKIP_EMPTY_FLAGS``).
     tf : TFParams
@@ -333,7 +336,7 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
     vol : VolumeParams
         The volume, no invalid voxels.
     field : wp.array(dtype=float)
-        The bricked field (``renderers.field_bricks``).
+        ``vol.field_flat``.
     mc : MacroCellParams
         The macro-cell grid (``SKIP_EMPTY_FLAGS``).
     tf : TFParams

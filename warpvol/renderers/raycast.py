@@ -167,7 +167,6 @@ from . import scene_params
 from .registry import MethodSpec, register_method
 from . import gradient_tf
 from . import empty_distance as _empty_distance
-from . import field_bricks as _field_bricks
 from . import ray_bounds as _ray_bounds
 from .gradient_cache import route as _gradient_route
 from . import options as _options
@@ -484,12 +483,9 @@ def render_brick(vol, tf, cam, opt, brick):
         dist = (_empty_distance.distance_array(wp, mc, device) if march != "none"
                 else _empty_distance.no_distance(wp, device))  # empty cubes crossed in one jump
         bounds = wp.vec4i(*_ray_bounds.pixel_rectangle(cp, vp.box_lo, vp.box_hi))  # rays beyond it miss
-        solid = not vol.has_invalid and rp.interpolation == constants.INTERP_TRILINEAR and st.size > 0
-        bricks, layout = (_field_bricks.bricked_field(wp, vol, device, threads) if solid
-                          else _field_bricks.no_bricks(wp, device))  # the solid loops' field (the same values)
         inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, vp.field_flat, st.cells, dist,
                               _empty_distance.JUMP_RADIUS, per, count, bounds, int(_composite_module.INTERIOR_PATH),
-                              bricks, layout, rgba, samples]
+                              rgba, samples]
     elif _shaded_only(opt, brick, vol) and not graded:
         per = _shaded_kernel_module.RAYS_PER_THREAD if device == "cpu" else 1  # one argument copy for `per` rays
         if _packed(rp, gradients, vol):  # every sample reads the gradient volume: the default render's module

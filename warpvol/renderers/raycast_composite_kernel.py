@@ -125,7 +125,6 @@ the breakdown.
 
 import warp as wp
 
-from ..kernels.brick_fetch import BrickParams
 from ..kernels.classification import StepTableParams, TFParams
 from ..kernels.constants import INFINITE_DISTANCE, INTERP_TRILINEAR, SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
@@ -147,7 +146,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, pixels: wp.array(dtype=int),
                              lookup: int, field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4),
                              distance: wp.array(dtype=wp.uint8), jump: int, rays: int, ray_count: int,
-                             bounds: wp.vec4i, interior_path: int, bricks: wp.array(dtype=float), layout: BrickParams,
+                             bounds: wp.vec4i, interior_path: int,
                              out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
@@ -253,20 +252,16 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     interior_path : int
         Nonzero: a ray whose full segments' midpoints all lie inside the grid (``ray_interior``)
         samples without clamps in the solid loops (:data:`INTERIOR_PATH`; the same image).
-    bricks : wp.array(dtype=float)
-        The bricked field the solid loops sample (``renderers.field_bricks``; the same values).
-    layout : BrickParams
-        Its strides; ``by == 0`` (no bricks) turns the solid loops off (the same image, slower).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
         Samples taken per pixel.
     """
     ray_first = (wp.tid() + ray_offset) * rays
-    inside = InteriorSampler()  # the solid loops' samplers read the bricked field (kernels.brick_fetch)
-    inside.bp = layout
+    inside = InteriorSampler()  # interior rays' sampler: sampling.sample_solid's flat-index steps
+    inside.dj = wp.max(vol.row_stride, 1)
+    inside.dk = wp.max(vol.slice_stride, 1)
     clamped = ClampedSampler()
-    clamped.bp = layout
     for ray in range(ray_first, wp.min(ray_first + rays, ray_count)):
         packed = pixels[ray]
         row = packed >> 16
@@ -307,7 +302,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
             cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
         done = bool(False)
         # Solid material, trilinear, a step table: the hot loop without the per-sample tests of m and the table
-        solid = vol.has_invalid == 0 and rp.interpolation == INTERP_TRILINEAR and st.size > 0 and layout.by > 0
+        solid = vol.has_invalid == 0 and rp.interpolation == INTERP_TRILINEAR and st.size > 0
         # Interior: every full segment's midpoint (j_a ... j_b) inside the grid, so the solid loops may
         # sample without clamps (sampling_interior.ray_interior; the same bits)
         j_a = j + int(float(j) * h < t_in)
@@ -322,10 +317,10 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                 # software-pipelined (solid_blocks.solid_lookup_run); the first segment in an empty cell (or a
                 # partial one) goes to the general iteration below. Same segments, same order, same bits
                 if interior:
-                    acc, samples, j, done = solid_lookup_run(acc, samples, j, vol, bricks, mc, tf, st, cells, p0, dp,
+                    acc, samples, j, done = solid_lookup_run(acc, samples, j, vol, field, mc, tf, st, cells, p0, dp,
                                                              t_in, t_out, h, model, rp.termination, inside)
                 else:
-                    acc, samples, j, done = solid_lookup_run(acc, samples, j, vol, bricks, mc, tf, st, cells, p0, dp,
+                    acc, samples, j, done = solid_lookup_run(acc, samples, j, vol, field, mc, tf, st, cells, p0, dp,
                                                              t_in, t_out, h, model, rp.termination, clamped)
                 if done or j > j_last:
                     break
@@ -333,11 +328,11 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
                 # Walking: the same for the walk's cells (solid_blocks.solid_walk_run), the walk state carried on
                 if interior:
                     acc, samples, j, done, c, exits, t_exit, cell_empty = solid_walk_run(
-                        acc, samples, j, c, exits, t_exit, cell_empty, vol, bricks, mc, tf, st, cells, p0, dp, inv_dp,
+                        acc, samples, j, c, exits, t_exit, cell_empty, vol, field, mc, tf, st, cells, p0, dp, inv_dp,
                         step_cell, t_in, t_out, h, model, rp.termination, inside)
                 else:
                     acc, samples, j, done, c, exits, t_exit, cell_empty = solid_walk_run(
-                        acc, samples, j, c, exits, t_exit, cell_empty, vol, bricks, mc, tf, st, cells, p0, dp, inv_dp,
+                        acc, samples, j, c, exits, t_exit, cell_empty, vol, field, mc, tf, st, cells, p0, dp, inv_dp,
                         step_cell, t_in, t_out, h, model, rp.termination, clamped)
                 if done or j > j_last:
                     break
