@@ -58,3 +58,74 @@ def pixel_rectangle(cp, box_lo, box_hi):
     c0, c1 = int(np.floor(cols.min())) - MARGIN, int(np.ceil(cols.max())) + MARGIN
     r0, r1 = int(np.floor(rows.min())) - MARGIN, int(np.ceil(rows.max())) + MARGIN
     return (max(r0, 0), min(r1, height - 1), max(c0, 0), min(c1, width - 1))
+
+
+#: World distance, in voxels, by which ``tile_spans`` grows each non-empty cell (the rays' rounding
+#: in index space is about 1e-3 of a voxel).
+SPAN_EXPAND_VOXELS = 0.5
+
+
+def tile_spans(wp, kernel, cp, vp, mc, jitter_step, device):
+    """Per 8 x 8 pixel tile the ``t`` range in which its rays may meet a non-empty macro cell.
+
+    ``kernel`` is ``raycast_composite_kernel.ray_span_tiles_kernel`` (one launch, one thread per
+    cell). A tile whose range is empty (``t_hi < t_lo``) meets no such cell, so every ray in it
+    samples nothing; the composite kernel looking up cells writes those pixels as misses without
+    their rays and starts and ends the others' segments at the tile's range (the same segments
+    sampled, the same image and samples).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    kernel : warp.Kernel
+        ``ray_span_tiles_kernel``.
+    cp : CameraParams
+        The camera in the kernel frame.
+    vp : VolumeParams
+        The volume (``box_lo``, ``box_hi``, ``inv_spacing``).
+    mc : MacroCellParams
+        The empty flags (``SKIP_EMPTY_FLAGS``).
+    jitter_step : float
+        The jitter's largest shift of a ray's ``t`` (the step), or 0 without jitter.
+    device : str
+        The Warp device.
+
+    Returns
+    -------
+    tuple
+        ``(spans, span_width)``: a Warp ``vec2`` array of ``span_width * span_height`` tiles, row-major.
+    """
+    tile = 1 << int(SPAN_TILE)
+    width, height = -(-int(cp.width) // tile), -(-int(cp.height) // tile)
+    spacing = 1.0 / np.asarray(list(vp.inv_spacing), dtype=np.float64)
+    init = np.empty((width * height, 2), dtype=np.float32)
+    init[:, 0], init[:, 1] = 1e30, -1e30
+    spans = wp.array(init, dtype=wp.vec2, device=device)
+    size = int(mc.size)
+    wp.launch(kernel, dim=int(mc.empty_flat.shape[0]), device=device,
+              inputs=[cp, mc, wp.vec3(*(float(v) for v in size * spacing)), vp.box_lo, vp.box_hi,
+                      wp.vec3(*(float(v) for v in SPAN_EXPAND_VOXELS * spacing)), float(MARGIN),
+                      float(jitter_step), width, height, spans])
+    return spans, width
+
+
+#: Tiles of ``tile_spans`` are ``2^SPAN_TILE`` pixels square (``raycast_composite_kernel.SPAN_TILE_SHIFT``).
+SPAN_TILE = 3
+
+_NO_SPANS = {}
+
+
+def no_spans(wp, device):
+    """A one-tile dummy for ``tile_spans``' array where the kernel does not read it (cached per device).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    device : str
+        The Warp device.
+    """
+    if device not in _NO_SPANS:
+        _NO_SPANS[device] = wp.zeros(1, dtype=wp.vec2, device=device)
+    return _NO_SPANS[device]

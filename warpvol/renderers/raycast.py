@@ -483,9 +483,14 @@ def render_brick(vol, tf, cam, opt, brick):
         dist = (_empty_distance.distance_array(wp, mc, device) if march != "none"
                 else _empty_distance.no_distance(wp, device))  # empty cubes crossed in one jump
         bounds = wp.vec4i(*_ray_bounds.pixel_rectangle(cp, vp.box_lo, vp.box_hi))  # rays beyond it miss
+        if march == "lookup" and TILE_SPANS:  # per 8 x 8 tile the t range of the non-empty cells
+            spans, span_width = _ray_bounds.tile_spans(wp, _composite_module.ray_span_tiles_kernel, cp, vp, mc,
+                                                       rp.step if rp.jitter else 0.0, device)
+        else:
+            spans, span_width = _ray_bounds.no_spans(wp, device), 0
         inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, vp.field_flat, st.cells, dist,
                               _empty_distance.JUMP_RADIUS, per, count, bounds, int(_composite_module.INTERIOR_PATH),
-                              rgba, samples]
+                              spans, span_width, rgba, samples]
     elif _shaded_only(opt, brick, vol) and not graded:
         per = _shaded_kernel_module.RAYS_PER_THREAD if device == "cpu" else 1  # one argument copy for `per` rays
         if _packed(rp, gradients, vol):  # every sample reads the gradient volume: the default render's module
@@ -585,6 +590,11 @@ def jitter_offsets(seed, height, width):
 COMPOSITE_FAST_PATH = True
 #: Use ``raycast_shaded_kernel`` for shaded emission-absorption (with ``COMPOSITE_FAST_PATH``).
 SHADED_FAST_PATH = True
+
+#: Looking up cells, ``raycast_composite_kernel`` skips the 8 x 8 tiles whose rays meet no non-empty
+#: cell and starts and ends the other rays at their tile's ``t`` range (``ray_bounds.tile_spans``;
+#: the same image and samples; tests switch it off to compare).
+TILE_SPANS = True
 
 #: ``raycast_composite_kernel`` looks each segment's macro cell up, instead of walking the cells,
 #: for steps over this fraction of a cell edge (in the smallest spacing); tests move it.

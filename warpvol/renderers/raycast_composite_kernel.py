@@ -140,13 +140,16 @@ from .raycast_kernel import RayParams, ray_interval
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
 
+#: ``spans`` holds one ``(t_lo, t_hi)`` per tile of ``2^SPAN_TILE_SHIFT`` pixels square (8 x 8).
+SPAN_TILE_SHIFT = wp.constant(3)
+
 
 @wp.kernel
 def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, pixels: wp.array(dtype=int),
                              lookup: int, field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4),
                              distance: wp.array(dtype=wp.uint8), jump: int, rays: int, ray_count: int,
-                             bounds: wp.vec4i, interior_path: int,
+                             bounds: wp.vec4i, interior_path: int, spans: wp.array(dtype=wp.vec2), span_width: int,
                              out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
@@ -252,6 +255,14 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     interior_path : int
         Nonzero: a ray whose full segments' midpoints all lie inside the grid (``ray_interior``)
         samples without clamps in the solid loops (:data:`INTERIOR_PATH`; the same image).
+    spans : wp.array(dtype=wp.vec2)
+        Looking up cells: per 8 x 8 pixel tile the ``t`` range in which its rays may meet a non-empty
+        cell (``ray_span_tiles_kernel``, ``renderers.ray_bounds.tile_spans``). A pixel of a tile with
+        an empty range is a miss without its ray; the others start at the last segment ending before
+        ``t_lo`` and stop at the first starting after ``t_hi`` (every segment outside holds an empty
+        midpoint: the same segments sampled, the same image and samples).
+    span_width : int
+        Tiles per image row; 0: ``spans`` is a dummy, not read (walking, or no skipping).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
@@ -271,6 +282,14 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
             out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)  # outside the box's image: the ray misses
             out_samples[tid] = 0
             continue
+        span = wp.vec2(0.0, float(INFINITE_DISTANCE))
+        if span_width > 0:
+            # Looking up: the t range of the non-empty cells this pixel's 8 x 8 tile may meet (ray_span_tiles_kernel)
+            span = spans[(row >> SPAN_TILE_SHIFT) * span_width + (col >> SPAN_TILE_SHIFT)]
+            if span[1] < span[0]:
+                out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)  # every midpoint in an empty cell: no sample
+                out_samples[tid] = 0
+                continue
         o0, d = camera_ray(cam, row, col)
         o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, row, col)
         if t_out <= t_in:
@@ -311,6 +330,12 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         if interior:
             interior = ray_interior(vol, p0, dp, 0.5 * (float(j_a) * h + float(j_a + 1) * h),
                                     0.5 * (float(j_b) * h + float(j_b + 1) * h))
+        if span_width > 0:
+            # Segments wholly before the tile's first non-empty cell or after its last hold only empty
+            # midpoints (skipped, no sample): start and stop there (the same segments sampled)
+            j = wp.max(j, int(wp.floor(span[0] * inv_h)) - 1)
+            j_last = wp.min(j_last, int(wp.floor(span[1] * inv_h)) + 1)
+            t_last = wp.min(t_last, span[1])
         while j <= j_last and not done:
             if solid and looking:
                 # Coarse steps: full segments of solid material in cells that are not empty, four at a time,
@@ -522,3 +547,97 @@ def pixel_order_kernel(row_first: int, row_count: int, width: int, block: int, o
     q = wp.tid()
     pixel = pixel_in_blocks(q, row_first, row_count, width, block)
     out[q] = (pixel[0] << 16) | pixel[1]
+
+
+@wp.kernel
+def ray_span_tiles_kernel(cam: CameraParams, mc: MacroCellParams, cell_world: wp.vec3, box_lo: wp.vec3,
+                          box_hi: wp.vec3, expand: wp.vec3, margin: float, slack: float, span_width: int,
+                          span_height: int, out: wp.array(dtype=wp.vec2)):
+    """Per 8 x 8 pixel tile the ``t`` range ``(t_lo, t_hi)`` in which its rays may meet a non-empty
+    macro cell (``renderers.ray_bounds.tile_spans``); one thread per cell, run in one launch (the
+    updates are ``atomic_min`` / ``atomic_max``; ``out`` starts at ``(1e30, -1e30)``).
+
+    A non-empty cell's box (index ``[I B, (I+1) B]`` per axis in world units), grown by ``expand``
+    and cut to the clip box grown by ``expand``, is projected: its eight corners' pixel rectangle
+    (``ray_bounds``' projection), widened by ``margin`` pixels, bounds the pixels whose rays meet it
+    (the box is convex); a corner not in front of the eye gives every tile. Along such a ray a point
+    of the box lies at ``t`` between the box's distance from the eye and its farthest corner's
+    (perspective; orthographic: the corners' depths), less ``slack`` (the jitter's shift) at the near end.
+
+    Parameters
+    ----------
+    cam : CameraParams
+        The camera in the kernel frame.
+    mc : MacroCellParams
+        The empty flags.
+    cell_world : wp.vec3
+        A cell's edge in world units per axis (``B * spacing``).
+    box_lo, box_hi : wp.vec3
+        The clip box.
+    expand : wp.vec3
+        World distance each box is grown by per axis (half a voxel: far above the rays' rounding).
+    margin : float
+        Pixels added on every side of a rectangle.
+    slack : float
+        Subtracted from ``t_lo`` (the jitter's largest shift, or 0).
+    span_width, span_height : int
+        Tiles per image row and column.
+    out : wp.array(dtype=wp.vec2)
+        ``span_width * span_height`` ranges, row-major.
+    """
+    q = wp.tid()
+    if mc.empty_flat[q] != wp.uint8(0):
+        return
+    ni = mc.empty.shape[2]
+    nj = mc.empty.shape[1]
+    cell = wp.vec3(float(q % ni), float((q // ni) % nj), float(q // (ni * nj)))
+    lo = wp.max(wp.cw_mul(cell, cell_world), box_lo) - expand
+    hi = wp.min(wp.cw_mul(cell + wp.vec3(1.0, 1.0, 1.0), cell_world), box_hi) + expand
+    if lo[0] > hi[0] or lo[1] > hi[1] or lo[2] > hi[2]:
+        return  # outside the clip box: no ray samples in it
+    c0 = float(INFINITE_DISTANCE)
+    c1 = float(-INFINITE_DISTANCE)
+    r0 = float(INFINITE_DISTANCE)
+    r1 = float(-INFINITE_DISTANCE)
+    t_far = float(-INFINITE_DISTANCE)
+    t_near = float(INFINITE_DISTANCE)
+    whole = False
+    for corner in range(8):
+        x = wp.vec3(wp.where((corner & 1) != 0, hi[0], lo[0]), wp.where((corner & 2) != 0, hi[1], lo[1]),
+                    wp.where((corner & 4) != 0, hi[2], lo[2]))
+        r = x - cam.position
+        depth = wp.dot(r, cam.forward)
+        u = wp.dot(r, cam.right)
+        v = wp.dot(r, cam.up)
+        if cam.parallel == 0:
+            t_far = wp.max(t_far, wp.length(r))
+            if depth > 1.0e-6 * wp.length(r):
+                u = u / depth
+                v = v / depth
+            else:
+                whole = True
+        else:
+            t_far = wp.max(t_far, depth)
+            t_near = wp.min(t_near, depth)
+        col = (u / cam.half_width + 1.0) * (0.5 * float(cam.width)) - 0.5
+        row = (1.0 - v / cam.half_height) * (0.5 * float(cam.height)) - 0.5
+        c0 = wp.min(c0, col)
+        c1 = wp.max(c1, col)
+        r0 = wp.min(r0, row)
+        r1 = wp.max(r1, row)
+    if cam.parallel == 0:
+        t_near = wp.length(wp.max(wp.max(lo - cam.position, cam.position - hi), wp.vec3(0.0, 0.0, 0.0)))
+    tile = float(1 << SPAN_TILE_SHIFT)
+    a0 = 0
+    a1 = span_width - 1
+    b0 = 0
+    b1 = span_height - 1
+    if not whole:
+        a0 = int(wp.floor(wp.max(c0 - margin, 0.0) / tile))
+        a1 = int(wp.floor(wp.min(c1 + margin, float(cam.width - 1)) / tile))
+        b0 = int(wp.floor(wp.max(r0 - margin, 0.0) / tile))
+        b1 = int(wp.floor(wp.min(r1 + margin, float(cam.height - 1)) / tile))
+    for b in range(b0, b1 + 1):
+        for a in range(a0, a1 + 1):
+            wp.atomic_min(out, b * span_width + a, wp.vec2(t_near - slack, float(INFINITE_DISTANCE)))
+            wp.atomic_max(out, b * span_width + a, wp.vec2(float(-INFINITE_DISTANCE), t_far))
