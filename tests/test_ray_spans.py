@@ -52,8 +52,9 @@ def spans_of(vol, tf, cam, jitter_step=0.0):
     vp = _scene.volume_params(wp, vol, "cpu", None, None)
     mc, _ = _scene.macrocell_params(wp, vol, tf, mode=1, size=8, device="cpu", threads=1)
     cp = _scene.camera_params(wp, cam, vol)
-    spans, width = ray_bounds.tile_spans(wp, kernel, cp, vp, mc, jitter_step, "cpu")
-    return spans.numpy().reshape(-1, width, 2), mc.empty.numpy() != 0
+    spans, width = ray_bounds.tile_spans(wp, kernel, cp, vp, mc, jitter_step, True, "cpu")
+    spans = spans.numpy().reshape(-1, width, 2) * np.array([1.0, -1.0])  # stored as (t_lo, -t_hi)
+    return spans, mc.empty.numpy() != 0
 
 
 @pytest.mark.parametrize("name", ["orbit", "partly outside", "corner", "eye inside", "orthographic"])

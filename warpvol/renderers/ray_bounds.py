@@ -15,6 +15,9 @@ Projection (``geometry.camera_ray``): pixel ``(row, col)`` has ``u = 2 (col + 1/
 division by ``r . forward``), ``w, h`` the half width and height of the image plane.
 """
 
+import threading
+import weakref
+
 import numpy as np
 
 #: Pixels added on every side of the corners' bounding rectangle.
@@ -64,15 +67,55 @@ def pixel_rectangle(cp, box_lo, box_hi):
 #: in index space is about 1e-3 of a voxel).
 SPAN_EXPAND_VOXELS = 0.5
 
+_CELLS = weakref.WeakKeyDictionary()
+_lock = threading.Lock()
 
-def tile_spans(wp, kernel, cp, vp, mc, jitter_step, device):
+
+def span_cells(wp, mc, device):
+    """``(non_empty, boundary)``: flat indices of the non-empty cells, and of those with an empty (or
+    outside) cell among their 26 neighbours; cached per flags array.
+
+    A ray that starts outside every non-empty cell meets a boundary cell first among them (it enters
+    its first non-empty cell from an empty neighbour or from outside the grid) and last (it leaves its
+    last one the same way), so the boundary cells alone bound its ``t`` range and its pixel.
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module.
+    mc : MacroCellParams
+        The empty flags.
+    device : str
+        The Warp device.
+    """
+    flags = mc.empty
+    with _lock:
+        out = _CELLS.get(flags)
+    if out is None:
+        solid = flags.numpy() == 0
+        inner = np.pad(solid, 1, constant_values=False)
+        for axis in range(3):  # a 3^3 erosion, separable
+            a = np.moveaxis(inner, axis, 0)
+            a = np.concatenate([a[:1], a[:-2] & a[1:-1] & a[2:], a[-1:]])
+            inner = np.moveaxis(a, 0, axis)
+        inner = inner[1:-1, 1:-1, 1:-1]
+        out = tuple(wp.array(np.flatnonzero(m).astype(np.int32), dtype=int, device=device)
+                    for m in (solid, solid & ~inner))
+        with _lock:
+            _CELLS[flags] = out
+    return out
+
+
+def tile_spans(wp, kernel, cp, vp, mc, jitter_step, whole_box, device):
     """Per 8 x 8 pixel tile the ``t`` range in which its rays may meet a non-empty macro cell.
 
     ``kernel`` is ``raycast_composite_kernel.ray_span_tiles_kernel`` (one launch, one thread per
     cell). A tile whose range is empty (``t_hi < t_lo``) meets no such cell, so every ray in it
     samples nothing; the composite kernel looking up cells writes those pixels as misses without
     their rays and starts and ends the others' segments at the tile's range (the same segments
-    sampled, the same image and samples).
+    sampled, the same image and samples). Where every ray starts outside the non-empty cells (the
+    clip box is the whole volume's, no clipping planes, the eye or the image plane outside the box)
+    only the boundary cells of :func:`span_cells` are projected.
 
     Parameters
     ----------
@@ -88,27 +131,45 @@ def tile_spans(wp, kernel, cp, vp, mc, jitter_step, device):
         The empty flags (``SKIP_EMPTY_FLAGS``).
     jitter_step : float
         The jitter's largest shift of a ray's ``t`` (the step), or 0 without jitter.
+    whole_box : bool
+        The rays are clipped to the whole volume's box (no crop, no clipping planes).
     device : str
         The Warp device.
 
     Returns
     -------
     tuple
-        ``(spans, span_width)``: a Warp ``vec2`` array of ``span_width * span_height`` tiles, row-major.
+        ``(spans, span_width)``: a Warp ``vec2`` array, ``(t_lo, -t_hi)`` for ``span_width * span_height``
+        tiles, row-major.
     """
     tile = 1 << int(SPAN_TILE)
     width, height = -(-int(cp.width) // tile), -(-int(cp.height) // tile)
     spacing = 1.0 / np.asarray(list(vp.inv_spacing), dtype=np.float64)
+    expand = SPAN_EXPAND_VOXELS * spacing
+    lo, hi = (np.asarray(list(b), dtype=np.float64) for b in (vp.box_lo, vp.box_hi))
+    eye, fwd = (np.asarray(list(v), dtype=np.float64) for v in (cp.position, cp.forward))
+    if int(cp.parallel) == 0:
+        outside = bool(np.any(eye < lo - 2 * expand) or np.any(eye > hi + 2 * expand))
+    else:
+        corners = np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]] for i in (0, 1) for j in (0, 1)
+                            for k in (0, 1)])
+        outside = bool(np.min((corners - eye) @ fwd) > 2 * float(np.max(expand)))
+    non_empty, boundary = span_cells(wp, mc, device)
+    cells = boundary if whole_box and outside else non_empty
     init = np.empty((width * height, 2), dtype=np.float32)
-    init[:, 0], init[:, 1] = 1e30, -1e30
+    init[:] = 1e30  # (t_lo, -t_hi): nothing met
     spans = wp.array(init, dtype=wp.vec2, device=device)
-    size = int(mc.size)
-    wp.launch(kernel, dim=int(mc.empty_flat.shape[0]), device=device,
-              inputs=[cp, mc, wp.vec3(*(float(v) for v in size * spacing)), vp.box_lo, vp.box_hi,
-                      wp.vec3(*(float(v) for v in SPAN_EXPAND_VOXELS * spacing)), float(MARGIN),
-                      float(jitter_step), width, height, spans])
+    if cells.shape[0] > 0:
+        wp.launch(kernel, dim=int(cells.shape[0]), device=device,
+                  inputs=[cp, mc, cells, wp.vec3(*(float(v) for v in int(mc.size) * spacing)), vp.box_lo, vp.box_hi,
+                          wp.vec3(*(float(v) for v in expand)), float(SPAN_MARGIN), float(jitter_step), width, height,
+                          spans])
     return spans, width
 
+
+#: Pixels added on every side of a cell's rectangle in ``tile_spans`` (its corners' float32
+#: projection is within 1e-4 of a pixel of the rays').
+SPAN_MARGIN = 1
 
 #: Tiles of ``tile_spans`` are ``2^SPAN_TILE`` pixels square (``raycast_composite_kernel.SPAN_TILE_SHIFT``).
 SPAN_TILE = 3

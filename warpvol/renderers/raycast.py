@@ -485,7 +485,8 @@ def render_brick(vol, tf, cam, opt, brick):
         bounds = wp.vec4i(*_ray_bounds.pixel_rectangle(cp, vp.box_lo, vp.box_hi))  # rays beyond it miss
         if march == "lookup" and TILE_SPANS:  # per 8 x 8 tile the t range of the non-empty cells
             spans, span_width = _ray_bounds.tile_spans(wp, _composite_module.ray_span_tiles_kernel, cp, vp, mc,
-                                                       rp.step if rp.jitter else 0.0, device)
+                                                       rp.step if rp.jitter else 0.0,
+                                                       crop is None and rp.clip.count == 0, device)
         else:
             spans, span_width = _ray_bounds.no_spans(wp, device), 0
         inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, vp.field_flat, st.cells, dist,

@@ -257,7 +257,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         samples without clamps in the solid loops (:data:`INTERIOR_PATH`; the same image).
     spans : wp.array(dtype=wp.vec2)
         Looking up cells: per 8 x 8 pixel tile the ``t`` range in which its rays may meet a non-empty
-        cell (``ray_span_tiles_kernel``, ``renderers.ray_bounds.tile_spans``). A pixel of a tile with
+        cell, as ``(t_lo, -t_hi)`` (``ray_span_tiles_kernel``, ``renderers.ray_bounds.tile_spans``). A pixel of a tile with
         an empty range is a miss without its ray; the others start at the last segment ending before
         ``t_lo`` and stop at the first starting after ``t_hi`` (every segment outside holds an empty
         midpoint: the same segments sampled, the same image and samples).
@@ -286,6 +286,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         if span_width > 0:
             # Looking up: the t range of the non-empty cells this pixel's 8 x 8 tile may meet (ray_span_tiles_kernel)
             span = spans[(row >> SPAN_TILE_SHIFT) * span_width + (col >> SPAN_TILE_SHIFT)]
+            span = wp.vec2(span[0], -span[1])  # stored as (t_lo, -t_hi)
             if span[1] < span[0]:
                 out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)  # every midpoint in an empty cell: no sample
                 out_samples[tid] = 0
@@ -550,15 +551,15 @@ def pixel_order_kernel(row_first: int, row_count: int, width: int, block: int, o
 
 
 @wp.kernel
-def ray_span_tiles_kernel(cam: CameraParams, mc: MacroCellParams, cell_world: wp.vec3, box_lo: wp.vec3,
-                          box_hi: wp.vec3, expand: wp.vec3, margin: float, slack: float, span_width: int,
-                          span_height: int, out: wp.array(dtype=wp.vec2)):
+def ray_span_tiles_kernel(cam: CameraParams, mc: MacroCellParams, cell_list: wp.array(dtype=int), cell_world: wp.vec3,
+                          box_lo: wp.vec3, box_hi: wp.vec3, expand: wp.vec3, margin: float, slack: float,
+                          span_width: int, span_height: int, out: wp.array(dtype=wp.vec2)):
     """Per 8 x 8 pixel tile the ``t`` range ``(t_lo, t_hi)`` in which its rays may meet a non-empty
-    macro cell (``renderers.ray_bounds.tile_spans``); one thread per cell, run in one launch (the
-    updates are ``atomic_min`` / ``atomic_max``; ``out`` starts at ``(1e30, -1e30)``).
+    macro cell (``renderers.ray_bounds.tile_spans``); one thread per listed cell, run in one launch
+    (``atomic_min`` of ``(t_lo, -t_hi)``, which starts at ``(1e30, 1e30)``).
 
-    A non-empty cell's box (index ``[I B, (I+1) B]`` per axis in world units), grown by ``expand``
-    and cut to the clip box grown by ``expand``, is projected: its eight corners' pixel rectangle
+    A listed cell's box (index ``[I B, (I+1) B]`` per axis in world units), grown by ``expand`` and
+    cut to the clip box grown by ``expand``, is projected: its eight corners' pixel rectangle
     (``ray_bounds``' projection), widened by ``margin`` pixels, bounds the pixels whose rays meet it
     (the box is convex); a corner not in front of the eye gives every tile. Along such a ray a point
     of the box lies at ``t`` between the box's distance from the eye and its farthest corner's
@@ -569,7 +570,9 @@ def ray_span_tiles_kernel(cam: CameraParams, mc: MacroCellParams, cell_world: wp
     cam : CameraParams
         The camera in the kernel frame.
     mc : MacroCellParams
-        The empty flags.
+        The grid (its shape).
+    cell_list : wp.array(dtype=int)
+        Flat indices (``macrocells.cell_index``) of the cells to project (``ray_bounds.span_cells``).
     cell_world : wp.vec3
         A cell's edge in world units per axis (``B * spacing``).
     box_lo, box_hi : wp.vec3
@@ -583,11 +586,9 @@ def ray_span_tiles_kernel(cam: CameraParams, mc: MacroCellParams, cell_world: wp
     span_width, span_height : int
         Tiles per image row and column.
     out : wp.array(dtype=wp.vec2)
-        ``span_width * span_height`` ranges, row-major.
+        ``(t_lo, -t_hi)`` per tile, ``span_width * span_height`` of them, row-major.
     """
-    q = wp.tid()
-    if mc.empty_flat[q] != wp.uint8(0):
-        return
+    q = cell_list[wp.tid()]
     ni = mc.empty.shape[2]
     nj = mc.empty.shape[1]
     cell = wp.vec3(float(q % ni), float((q // ni) % nj), float(q // (ni * nj)))
@@ -595,49 +596,51 @@ def ray_span_tiles_kernel(cam: CameraParams, mc: MacroCellParams, cell_world: wp
     hi = wp.min(wp.cw_mul(cell + wp.vec3(1.0, 1.0, 1.0), cell_world), box_hi) + expand
     if lo[0] > hi[0] or lo[1] > hi[1] or lo[2] > hi[2]:
         return  # outside the clip box: no ray samples in it
+    r_lo = lo - cam.position
+    r_hi = hi - cam.position
     c0 = float(INFINITE_DISTANCE)
     c1 = float(-INFINITE_DISTANCE)
     r0 = float(INFINITE_DISTANCE)
     r1 = float(-INFINITE_DISTANCE)
-    t_far = float(-INFINITE_DISTANCE)
-    t_near = float(INFINITE_DISTANCE)
+    d0 = float(INFINITE_DISTANCE)
+    d1 = float(-INFINITE_DISTANCE)
     whole = False
     for corner in range(8):
-        x = wp.vec3(wp.where((corner & 1) != 0, hi[0], lo[0]), wp.where((corner & 2) != 0, hi[1], lo[1]),
-                    wp.where((corner & 4) != 0, hi[2], lo[2]))
-        r = x - cam.position
+        r = wp.vec3(wp.where((corner & 1) != 0, r_hi[0], r_lo[0]), wp.where((corner & 2) != 0, r_hi[1], r_lo[1]),
+                    wp.where((corner & 4) != 0, r_hi[2], r_lo[2]))
         depth = wp.dot(r, cam.forward)
         u = wp.dot(r, cam.right)
         v = wp.dot(r, cam.up)
+        d0 = wp.min(d0, depth)
+        d1 = wp.max(d1, depth)
         if cam.parallel == 0:
-            t_far = wp.max(t_far, wp.length(r))
             if depth > 1.0e-6 * wp.length(r):
-                u = u / depth
-                v = v / depth
+                inv = 1.0 / depth
+                u = u * inv
+                v = v * inv
             else:
                 whole = True
-        else:
-            t_far = wp.max(t_far, depth)
-            t_near = wp.min(t_near, depth)
-        col = (u / cam.half_width + 1.0) * (0.5 * float(cam.width)) - 0.5
-        row = (1.0 - v / cam.half_height) * (0.5 * float(cam.height)) - 0.5
-        c0 = wp.min(c0, col)
-        c1 = wp.max(c1, col)
-        r0 = wp.min(r0, row)
-        r1 = wp.max(r1, row)
+        c0 = wp.min(c0, u)
+        c1 = wp.max(c1, u)
+        r0 = wp.min(r0, v)
+        r1 = wp.max(r1, v)
+    t_near = d0
+    t_far = d1
     if cam.parallel == 0:
-        t_near = wp.length(wp.max(wp.max(lo - cam.position, cam.position - hi), wp.vec3(0.0, 0.0, 0.0)))
+        t_near = wp.length(wp.max(wp.max(r_lo, -r_hi), wp.vec3(0.0, 0.0, 0.0)))
+        t_far = wp.length(wp.max(wp.abs(r_lo), wp.abs(r_hi)))
     tile = float(1 << SPAN_TILE_SHIFT)
     a0 = 0
     a1 = span_width - 1
     b0 = 0
     b1 = span_height - 1
     if not whole:
-        a0 = int(wp.floor(wp.max(c0 - margin, 0.0) / tile))
-        a1 = int(wp.floor(wp.min(c1 + margin, float(cam.width - 1)) / tile))
-        b0 = int(wp.floor(wp.max(r0 - margin, 0.0) / tile))
-        b1 = int(wp.floor(wp.min(r1 + margin, float(cam.height - 1)) / tile))
+        sx = 0.5 * float(cam.width) / cam.half_width  # col = (u / half_width + 1) W / 2 - 1/2, increasing in u
+        sy = 0.5 * float(cam.height) / cam.half_height  # row = (1 - v / half_height) H / 2 - 1/2, decreasing in v
+        a0 = int(wp.floor(wp.max(c0 * sx + (0.5 * float(cam.width) - 0.5) - margin, 0.0) / tile))
+        a1 = int(wp.floor(wp.min(c1 * sx + (0.5 * float(cam.width) - 0.5) + margin, float(cam.width - 1)) / tile))
+        b0 = int(wp.floor(wp.max((0.5 * float(cam.height) - 0.5) - r1 * sy - margin, 0.0) / tile))
+        b1 = int(wp.floor(wp.min((0.5 * float(cam.height) - 0.5) - r0 * sy + margin, float(cam.height - 1)) / tile))
     for b in range(b0, b1 + 1):
         for a in range(a0, a1 + 1):
-            wp.atomic_min(out, b * span_width + a, wp.vec2(t_near - slack, float(INFINITE_DISTANCE)))
-            wp.atomic_max(out, b * span_width + a, wp.vec2(float(-INFINITE_DISTANCE), t_far))
+            wp.atomic_min(out, b * span_width + a, wp.vec2(t_near - slack, -t_far))
