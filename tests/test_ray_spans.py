@@ -1,5 +1,5 @@
 """Tile spans of the composite ray caster (``ray_bounds.tile_spans``), looking up cells (steps over a
-cell's ``COARSE_STEP_CELLS``).
+cell's ``COARSE_STEP_CELLS``) and walking them.
 
 - Every point of a pixel's ray (float64 numpy, ``Camera.rays``) that lies in a non-empty macro cell
   lies within its 8 x 8 tile's ``(t_lo, t_hi)``; a tile with an empty range holds no such point.
@@ -43,6 +43,7 @@ def cameras(vol):
 
 
 STEP = 2.5  # world units, over COARSE_STEP_CELLS * 8 voxels: the cells are looked up
+WALK_STEP = 0.8  # below it: the cells are walked
 
 
 def spans_of(vol, tf, cam, jitter_step=0.0):
@@ -87,8 +88,8 @@ def test_tile_spans_hold_every_point_in_a_non_empty_cell(name):
     assert not empty_tiles.all(), name
 
 
-def render_three(vol, tf, cam, **kw):
-    kw = dict(dict(method="raycast", step=STEP, trace=True), **kw)
+def render_three(vol, tf, cam, step, **kw):
+    kw = dict(dict(method="raycast", step=step, trace=True), **kw)
     try:
         fast = wv.render(vol, tf, cam, **kw)
         raycast.TILE_SPANS = False
@@ -99,7 +100,7 @@ def render_three(vol, tf, cam, **kw):
         raycast.TILE_SPANS = True
         raycast.COMPOSITE_FAST_PATH = True
     assert fast.info["kernel"] == plain.info["kernel"] == "raycast_composite_kernel"
-    assert fast.info["cell_march"] == "lookup"
+    assert fast.info["cell_march"] == ("lookup" if step == STEP else "walk")
     assert general.info["kernel"] == "raycast_kernel"
     return fast, plain, general
 
@@ -107,20 +108,22 @@ def render_three(vol, tf, cam, **kw):
 @pytest.mark.parametrize("kw", [{}, {"jitter": 7}, {"model": "absorption", "early_termination": None},
                                 {"crop": ((4.0, -1.0, 3.0), (30.0, 30.0, 28.0))},
                                 {"clip_planes": [((20.0, 10.0, 15.0), (1.0, 0.3, -0.2))]}])
-def test_tile_spans_keep_images_and_samples(kw):
+@pytest.mark.parametrize("step", [STEP, WALK_STEP])
+def test_tile_spans_keep_images_and_samples(kw, step):
     vol, tf = blob_scene()
     for name, cam in cameras(vol).items():
-        fast, plain, general = render_three(vol, tf, cam, **kw)
+        fast, plain, general = render_three(vol, tf, cam, step, **kw)
         for other in (plain, general):  # tolerance 0: the same segments sampled in the same order
             assert np.array_equal(fast.rgba.view(np.uint32), other.rgba.view(np.uint32)), (name, kw)
             assert np.array_equal(fast.info["samples_per_pixel"], other.info["samples_per_pixel"]), (name, kw)
         assert fast.info["samples"] > 0, (name, kw)
 
 
-def test_tile_spans_threads_agree():
+@pytest.mark.parametrize("step", [STEP, WALK_STEP])
+def test_tile_spans_threads_agree(step):
     vol, tf = blob_scene()
     cam = cameras(vol)["partly outside"]
-    one = wv.render(vol, tf, cam, method="raycast", step=STEP, threads=1, trace=True)
-    two = wv.render(vol, tf, cam, method="raycast", step=STEP, threads=2, trace=True)
+    one = wv.render(vol, tf, cam, method="raycast", step=step, threads=1, trace=True)
+    two = wv.render(vol, tf, cam, method="raycast", step=step, threads=2, trace=True)
     assert np.array_equal(one.rgba.view(np.uint32), two.rgba.view(np.uint32))  # tolerance 0
     assert np.array_equal(one.info["samples_per_pixel"], two.info["samples_per_pixel"])

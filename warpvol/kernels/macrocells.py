@@ -295,6 +295,41 @@ def cell_walk_direction(inv_direction: wp.vec3) -> wp.vec3i:
 
 
 @wp.func
+def cell_walk_grid_exit(mc: MacroCellParams, vol: VolumeParams, origin: wp.vec3, inv_direction: wp.vec3,
+                        step: wp.vec3i) -> float:
+    """The earliest ``t`` at which a forward walk can step past the grid: per axis walked the exit
+    face of its last cell (``cell_face_t``, the same bits as the walk's), the smallest of them.
+
+    A walk whose midpoints all lie before it never leaves the grid (``cell_walk_step``'s "past the
+    grid, not empty" is not reached).
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid.
+    vol : VolumeParams
+        The volume (``vol.max_index``).
+    origin : wp.vec3
+        The ray's origin in voxel-index space.
+    inv_direction : wp.vec3
+        ``inverse_direction`` of its index-space direction.
+    step : wp.vec3i
+        ``cell_walk_direction`` of the ray.
+    """
+    t = float(INFINITE_DISTANCE)
+    if step[0] != 0:
+        t = wp.min(t, cell_face_t(mc, wp.where(step[0] > 0, mc.empty.shape[2] - 1, 0), vol.max_index[0], origin[0],
+                                  inv_direction[0], 1))
+    if step[1] != 0:
+        t = wp.min(t, cell_face_t(mc, wp.where(step[1] > 0, mc.empty.shape[1] - 1, 0), vol.max_index[1], origin[1],
+                                  inv_direction[1], 1))
+    if step[2] != 0:
+        t = wp.min(t, cell_face_t(mc, wp.where(step[2] > 0, mc.empty.shape[0] - 1, 0), vol.max_index[2], origin[2],
+                                  inv_direction[2], 1))
+    return t
+
+
+@wp.func
 def cell_walk_step(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, exits: wp.vec3, step: wp.vec3i,
                    origin: wp.vec3, inv_direction: wp.vec3):
     """Cross the nearest face of cell ``c``: ``(next cell, its exits, its exit t, empty?)``.

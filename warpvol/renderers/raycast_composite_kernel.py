@@ -130,7 +130,7 @@ from ..kernels.constants import INFINITE_DISTANCE, INTERP_TRILINEAR, SKIP_EMPTY_
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_containing, cell_cube_last, cell_index, cell_of,
-                                  cell_walk_direction, cell_walk_exits, cell_walk_step)
+                                  cell_walk_direction, cell_walk_exits, cell_walk_grid_exit, cell_walk_step)
 from ..kernels.optical_models import composite_post_sample_in
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in
 from ..kernels.sampling_interior import ray_interior
@@ -283,11 +283,12 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
             out_samples[tid] = 0
             continue
         span = wp.vec2(0.0, float(INFINITE_DISTANCE))
-        if span_width > 0:
-            # Looking up: the t range of the non-empty cells this pixel's 8 x 8 tile may meet (ray_span_tiles_kernel)
+        use_span = span_width > 0
+        if use_span:
+            # The t range of the non-empty cells this pixel's 8 x 8 tile may meet (ray_span_tiles_kernel)
             span = spans[(row >> SPAN_TILE_SHIFT) * span_width + (col >> SPAN_TILE_SHIFT)]
             span = wp.vec2(span[0], -span[1])  # stored as (t_lo, -t_hi)
-            if span[1] < span[0]:
+            if lookup != 0 and span[1] < span[0]:
                 out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)  # every midpoint in an empty cell: no sample
                 out_samples[tid] = 0
                 continue
@@ -313,6 +314,13 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         cell_empty = False
         step_cell = cell_walk_direction(inv_dp)
         t_last = 0.5 * (wp.max(float(j_last) * h, t_in) + t_out)  # a run of empty cells past it skips nothing
+        if use_span and not looking:
+            # Walking: only where no midpoint lies past the walk's grid exit (cell_walk_step samples there)
+            use_span = t_last < cell_walk_grid_exit(mc, vol, p0, inv_dp, step_cell)
+            if use_span and span[1] < span[0]:
+                out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)  # every midpoint's walked cell empty: no sample
+                out_samples[tid] = 0
+                continue
         if skipping and not looking:
             # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint
             t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
@@ -331,10 +339,11 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         if interior:
             interior = ray_interior(vol, p0, dp, 0.5 * (float(j_a) * h + float(j_a + 1) * h),
                                     0.5 * (float(j_b) * h + float(j_b + 1) * h))
-        if span_width > 0:
+        if use_span:
             # Segments wholly before the tile's first non-empty cell or after its last hold only empty
-            # midpoints (skipped, no sample): start and stop there (the same segments sampled)
-            j = wp.max(j, int(wp.floor(span[0] * inv_h)) - 1)
+            # midpoints (skipped, no sample): start (looking up) and stop there (the same segments sampled)
+            if looking:
+                j = wp.max(j, int(wp.floor(span[0] * inv_h)) - 1)
             j_last = wp.min(j_last, int(wp.floor(span[1] * inv_h)) + 1)
             t_last = wp.min(t_last, span[1])
         while j <= j_last and not done:
