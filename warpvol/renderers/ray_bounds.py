@@ -13,6 +13,10 @@ Projection (``geometry.camera_ray``): pixel ``(row, col)`` has ``u = 2 (col + 1/
 ``v = 1 - 2 (row + 1/2) / H``; a point ``x`` with ``r = x - eye`` projects to ``u = (r . right) /
 ((r . forward) w)``, ``v = (r . up) / ((r . forward) h)`` (perspective; orthographic without the
 division by ``r . forward``), ``w, h`` the half width and height of the image plane.
+
+:func:`tile_spans` does the same per non-empty macro cell (session 13): per 8 x 8 pixel tile the
+``t`` range in which its rays may meet material, so that ``raycast_composite_kernel`` casts no ray
+in a tile that meets none and starts and ends the others' segments there (the same image and samples).
 """
 
 import threading

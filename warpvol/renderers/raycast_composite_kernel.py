@@ -121,6 +121,15 @@ steps (1.01). A step-4 frame (single thread, 256^3 -> 512^2) is about 11 % ray s
 empty runs (the same 28 ms as at step 1) and samples at 55 ns against step 1's 45 ns (new cache
 lines a sample, a lookup a segment): ``docs/conventions.md``, "Empty space", has
 the breakdown.
+
+Session 13, bit for bit and the same samples: tile spans. Per frame ``ray_span_tiles_kernel``
+projects the non-empty cells (only those on the boundary of the non-empty set where every ray starts
+outside it) and gives each 8 x 8 pixel tile the ``t`` range ``[t_lo, t_hi]`` its rays may meet them
+in (``renderers.ray_bounds.tile_spans``; cells grown by half a voxel, rectangles by a pixel). Looking
+up cells, a pixel of an empty tile is a miss before its camera ray, and a ray starts at the last
+segment ending before ``t_lo`` and stops after ``t_hi``; walking, where no midpoint lies past the
+walk's grid exit (``macrocells.cell_walk_grid_exit``), an empty tile's ray is a miss after its set-up
+and a ray stops after ``t_hi`` (its start keeps the walk's state). Timings: ``docs/conventions.md``.
 """
 
 import warp as wp
