@@ -77,7 +77,8 @@ def test_tile_spans_hold_every_point_in_a_non_empty_cell(name):
     cell = np.minimum((np.clip(p, 0.0, None) // 8).astype(int), np.array(empty.shape[::-1]) - 1)
     solid = ~empty[cell[..., 2], cell[..., 1], cell[..., 0]] & (t1 > t0)[..., None]
     rows, cols = np.indices(t0.shape)
-    span = spans[rows // 8, cols // 8]
+    tile = 1 << ray_bounds.SPAN_TILE
+    span = spans[rows // tile, cols // tile]
     lo, hi = span[..., :1], span[..., 1:]
     outside = solid & ((t < lo) | (t > hi))
     assert int(outside.sum()) == 0, name  # tolerance 0: the bound is conservative by half a voxel
