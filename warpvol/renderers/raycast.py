@@ -592,9 +592,9 @@ COMPOSITE_FAST_PATH = True
 #: Use ``raycast_shaded_kernel`` for shaded emission-absorption (with ``COMPOSITE_FAST_PATH``).
 SHADED_FAST_PATH = True
 
-#: Looking up cells, ``raycast_composite_kernel`` skips the 8 x 8 tiles whose rays meet no non-empty
-#: cell and starts and ends the other rays at their tile's ``t`` range (``ray_bounds.tile_spans``;
-#: the same image and samples; tests switch it off to compare).
+#: ``raycast_composite_kernel`` casts no ray in an 8 x 8 tile whose rays meet no non-empty cell (walking:
+#: no crossing) and starts (looking up) and ends the other rays at their tile's ``t`` range
+#: (``ray_bounds.tile_spans``; the same image and samples; tests switch it off to compare).
 TILE_SPANS = True
 
 #: ``raycast_composite_kernel`` looks each segment's macro cell up, instead of walking the cells,
