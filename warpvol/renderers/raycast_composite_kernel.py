@@ -121,6 +121,15 @@ steps (1.01). A step-4 frame (single thread, 256^3 -> 512^2) is about 11 % ray s
 empty runs (the same 28 ms as at step 1) and samples at 55 ns against step 1's 45 ns (new cache
 lines a sample, a lookup a segment): ``docs/conventions.md``, "Empty space", has
 the breakdown.
+
+Session 13, bit for bit and the same samples: tile spans. Per frame ``ray_span_tiles_kernel``
+projects the non-empty cells (only those on the boundary of the non-empty set where every ray starts
+outside it) and gives each 8 x 8 pixel tile the ``t`` range ``[t_lo, t_hi]`` its rays may meet them
+in (``renderers.ray_bounds.tile_spans``; cells grown by half a voxel, rectangles by a pixel). Looking
+up cells, a pixel of an empty tile is a miss before its camera ray, and a ray starts at the last
+segment ending before ``t_lo`` and stops after ``t_hi``; walking, where no midpoint lies past the
+walk's grid exit (``macrocells.cell_walk_grid_exit``), an empty tile's ray is a miss after its set-up
+and a ray stops after ``t_hi`` (its start keeps the walk's state). Timings: ``docs/conventions.md``.
 """
 
 import warp as wp
@@ -130,7 +139,7 @@ from ..kernels.constants import INFINITE_DISTANCE, INTERP_TRILINEAR, SKIP_EMPTY_
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.macrocells import (MacroCellParams, cell_containing, cell_cube_last, cell_index, cell_of,
-                                  cell_walk_direction, cell_walk_exits, cell_walk_step)
+                                  cell_walk_direction, cell_walk_exits, cell_walk_grid_exit, cell_walk_step)
 from ..kernels.optical_models import composite_post_sample_in
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in
 from ..kernels.sampling_interior import ray_interior
@@ -140,13 +149,16 @@ from .raycast_kernel import RayParams, ray_interval
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
 
+#: ``spans`` holds one ``(t_lo, t_hi)`` per tile of ``2^SPAN_TILE_SHIFT`` pixels square (8 x 8).
+SPAN_TILE_SHIFT = wp.constant(3)
+
 
 @wp.kernel
 def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                              mc: MacroCellParams, rp: RayParams, ray_offset: int, pixels: wp.array(dtype=int),
                              lookup: int, field: wp.array(dtype=float), cells: wp.array(dtype=wp.vec4),
                              distance: wp.array(dtype=wp.uint8), jump: int, rays: int, ray_count: int,
-                             bounds: wp.vec4i, interior_path: int,
+                             bounds: wp.vec4i, interior_path: int, spans: wp.array(dtype=wp.vec2), span_width: int,
                              out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_kernel`` specialised to the most common scene: unshaded emission-absorption or
     absorption, post-classified, front to back, empty cells flagged (or no skipping).
@@ -252,6 +264,14 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     interior_path : int
         Nonzero: a ray whose full segments' midpoints all lie inside the grid (``ray_interior``)
         samples without clamps in the solid loops (:data:`INTERIOR_PATH`; the same image).
+    spans : wp.array(dtype=wp.vec2)
+        Looking up cells: per 8 x 8 pixel tile the ``t`` range in which its rays may meet a non-empty
+        cell, as ``(t_lo, -t_hi)`` (``ray_span_tiles_kernel``, ``renderers.ray_bounds.tile_spans``). A pixel of a tile with
+        an empty range is a miss without its ray; the others start at the last segment ending before
+        ``t_lo`` and stop at the first starting after ``t_hi`` (every segment outside holds an empty
+        midpoint: the same segments sampled, the same image and samples).
+    span_width : int
+        Tiles per image row; 0: ``spans`` is a dummy, not read (walking, or no skipping).
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels, indexed ``row * W + col``.
     out_samples : wp.array(dtype=int)
@@ -271,6 +291,16 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
             out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)  # outside the box's image: the ray misses
             out_samples[tid] = 0
             continue
+        span = wp.vec2(0.0, float(INFINITE_DISTANCE))
+        use_span = span_width > 0
+        if use_span:
+            # The t range of the non-empty cells this pixel's 8 x 8 tile may meet (ray_span_tiles_kernel)
+            span = spans[(row >> SPAN_TILE_SHIFT) * span_width + (col >> SPAN_TILE_SHIFT)]
+            span = wp.vec2(span[0], -span[1])  # stored as (t_lo, -t_hi)
+            if lookup != 0 and span[1] < span[0]:
+                out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)  # every midpoint in an empty cell: no sample
+                out_samples[tid] = 0
+                continue
         o0, d = camera_ray(cam, row, col)
         o, p0, dp, inv_dp, t_in, t_out, shift = ray_interval(vol, rp, o0, d, row, col)
         if t_out <= t_in:
@@ -293,6 +323,13 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         cell_empty = False
         step_cell = cell_walk_direction(inv_dp)
         t_last = 0.5 * (wp.max(float(j_last) * h, t_in) + t_out)  # a run of empty cells past it skips nothing
+        if use_span and not looking:
+            # Walking: only where no midpoint lies past the walk's grid exit (cell_walk_step samples there)
+            use_span = t_last < cell_walk_grid_exit(mc, vol, p0, inv_dp, step_cell)
+            if use_span and span[1] < span[0]:
+                out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)  # every midpoint's walked cell empty: no sample
+                out_samples[tid] = 0
+                continue
         if skipping and not looking:
             # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint
             t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
@@ -311,6 +348,13 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         if interior:
             interior = ray_interior(vol, p0, dp, 0.5 * (float(j_a) * h + float(j_a + 1) * h),
                                     0.5 * (float(j_b) * h + float(j_b + 1) * h))
+        if use_span:
+            # Segments wholly before the tile's first non-empty cell or after its last hold only empty
+            # midpoints (skipped, no sample): start (looking up) and stop there (the same segments sampled)
+            if looking:
+                j = wp.max(j, int(wp.floor(span[0] * inv_h)) - 1)
+            j_last = wp.min(j_last, int(wp.floor(span[1] * inv_h)) + 1)
+            t_last = wp.min(t_last, span[1])
         while j <= j_last and not done:
             if solid and looking:
                 # Coarse steps: full segments of solid material in cells that are not empty, four at a time,
@@ -522,3 +566,99 @@ def pixel_order_kernel(row_first: int, row_count: int, width: int, block: int, o
     q = wp.tid()
     pixel = pixel_in_blocks(q, row_first, row_count, width, block)
     out[q] = (pixel[0] << 16) | pixel[1]
+
+
+@wp.kernel
+def ray_span_tiles_kernel(cam: CameraParams, mc: MacroCellParams, cell_list: wp.array(dtype=int), cell_world: wp.vec3,
+                          box_lo: wp.vec3, box_hi: wp.vec3, expand: wp.vec3, margin: float, slack: float,
+                          span_width: int, span_height: int, out: wp.array(dtype=wp.vec2)):
+    """Per 8 x 8 pixel tile the ``t`` range ``(t_lo, t_hi)`` in which its rays may meet a non-empty
+    macro cell (``renderers.ray_bounds.tile_spans``); one thread per listed cell, run in one launch
+    (``atomic_min`` of ``(t_lo, -t_hi)``, which starts at ``(1e30, 1e30)``).
+
+    A listed cell's box (index ``[I B, (I+1) B]`` per axis in world units), grown by ``expand`` and
+    cut to the clip box grown by ``expand``, is projected: its eight corners' pixel rectangle
+    (``ray_bounds``' projection), widened by ``margin`` pixels, bounds the pixels whose rays meet it
+    (the box is convex); a corner not in front of the eye gives every tile. Along such a ray a point
+    of the box lies at ``t`` between the box's distance from the eye and its farthest corner's
+    (perspective; orthographic: the corners' depths), less ``slack`` (the jitter's shift) at the near end.
+
+    Parameters
+    ----------
+    cam : CameraParams
+        The camera in the kernel frame.
+    mc : MacroCellParams
+        The grid (its shape).
+    cell_list : wp.array(dtype=int)
+        Flat indices (``macrocells.cell_index``) of the cells to project (``ray_bounds.span_cells``).
+    cell_world : wp.vec3
+        A cell's edge in world units per axis (``B * spacing``).
+    box_lo, box_hi : wp.vec3
+        The clip box.
+    expand : wp.vec3
+        World distance each box is grown by per axis (half a voxel: far above the rays' rounding).
+    margin : float
+        Pixels added on every side of a rectangle.
+    slack : float
+        Subtracted from ``t_lo`` (the jitter's largest shift, or 0).
+    span_width, span_height : int
+        Tiles per image row and column.
+    out : wp.array(dtype=wp.vec2)
+        ``(t_lo, -t_hi)`` per tile, ``span_width * span_height`` of them, row-major.
+    """
+    q = cell_list[wp.tid()]
+    ni = mc.empty.shape[2]
+    nj = mc.empty.shape[1]
+    cell = wp.vec3(float(q % ni), float((q // ni) % nj), float(q // (ni * nj)))
+    lo = wp.max(wp.cw_mul(cell, cell_world), box_lo) - expand
+    hi = wp.min(wp.cw_mul(cell + wp.vec3(1.0, 1.0, 1.0), cell_world), box_hi) + expand
+    if lo[0] > hi[0] or lo[1] > hi[1] or lo[2] > hi[2]:
+        return  # outside the clip box: no ray samples in it
+    r_lo = lo - cam.position
+    r_hi = hi - cam.position
+    c0 = float(INFINITE_DISTANCE)
+    c1 = float(-INFINITE_DISTANCE)
+    r0 = float(INFINITE_DISTANCE)
+    r1 = float(-INFINITE_DISTANCE)
+    d0 = float(INFINITE_DISTANCE)
+    d1 = float(-INFINITE_DISTANCE)
+    whole = False
+    for corner in range(8):
+        r = wp.vec3(wp.where((corner & 1) != 0, r_hi[0], r_lo[0]), wp.where((corner & 2) != 0, r_hi[1], r_lo[1]),
+                    wp.where((corner & 4) != 0, r_hi[2], r_lo[2]))
+        depth = wp.dot(r, cam.forward)
+        u = wp.dot(r, cam.right)
+        v = wp.dot(r, cam.up)
+        d0 = wp.min(d0, depth)
+        d1 = wp.max(d1, depth)
+        if cam.parallel == 0:
+            if depth > 1.0e-6 * wp.length(r):
+                inv = 1.0 / depth
+                u = u * inv
+                v = v * inv
+            else:
+                whole = True
+        c0 = wp.min(c0, u)
+        c1 = wp.max(c1, u)
+        r0 = wp.min(r0, v)
+        r1 = wp.max(r1, v)
+    t_near = d0
+    t_far = d1
+    if cam.parallel == 0:
+        t_near = wp.length(wp.max(wp.max(r_lo, -r_hi), wp.vec3(0.0, 0.0, 0.0)))
+        t_far = wp.length(wp.max(wp.abs(r_lo), wp.abs(r_hi)))
+    tile = float(1 << SPAN_TILE_SHIFT)
+    a0 = 0
+    a1 = span_width - 1
+    b0 = 0
+    b1 = span_height - 1
+    if not whole:
+        sx = 0.5 * float(cam.width) / cam.half_width  # col = (u / half_width + 1) W / 2 - 1/2, increasing in u
+        sy = 0.5 * float(cam.height) / cam.half_height  # row = (1 - v / half_height) H / 2 - 1/2, decreasing in v
+        a0 = int(wp.floor(wp.max(c0 * sx + (0.5 * float(cam.width) - 0.5) - margin, 0.0) / tile))
+        a1 = int(wp.floor(wp.min(c1 * sx + (0.5 * float(cam.width) - 0.5) + margin, float(cam.width - 1)) / tile))
+        b0 = int(wp.floor(wp.max((0.5 * float(cam.height) - 0.5) - r1 * sy - margin, 0.0) / tile))
+        b1 = int(wp.floor(wp.min((0.5 * float(cam.height) - 0.5) - r0 * sy + margin, float(cam.height - 1)) / tile))
+    for b in range(b0, b1 + 1):
+        for a in range(a0, a1 + 1):
+            wp.atomic_min(out, b * span_width + a, wp.vec2(t_near - slack, -t_far))
