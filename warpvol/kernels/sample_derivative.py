@@ -83,3 +83,41 @@ def corners_value_derivative(f: wp.array(dtype=float), b: int, dj: int, dk: int,
                    blend(blend(f100 - f000, f110 - f010, fy), blend(f101 - f001, f111 - f011, fy), fz),
                    blend(blend(f010 - f000, f110 - f100, fx), blend(f011 - f001, f111 - f101, fx), fz),
                    blend(blend(f001 - f000, f101 - f100, fx), blend(f011 - f010, f111 - f110, fx), fy))
+
+
+@wp.func
+def corners_scatter(g: wp.array(dtype=float), b: int, di: int, dj: int, dk: int, fx: float, fy: float, fz: float,
+                    g_s: float):
+    """Add ``g_s`` times the trilinear weights of the cell with lower corner ``b`` at fractions
+    ``(fx, fy, fz)`` to its eight corners in ``g`` (``raycast_adjoint_kernel.voxel_adjoint``'s scatter
+    of a volume without invalid voxels, the same products and order).
+
+    ``di`` is the flat step of +1 in ``i``, 1: passed at run time (``wp.min(vol.row_stride, 1)``)
+    so that the compiler does not merge the two corners ``b`` and ``b + 1`` into one 8-byte
+    load and store, which cannot take its data from the previous sample's 4-byte stores to the
+    same voxels (a failed store forwarding whenever the ray moves to a neighbouring cell).
+
+    Parameters
+    ----------
+    g : wp.array(dtype=float)
+        The flat (C order) volume gradient (added to).
+    b : int
+        Flat index of the cell's lower corner (>= 0).
+    di, dj, dk : int
+        Flat-index steps of +1 in i (1), j and k.
+    fx, fy, fz : float
+        The sample's fractions in the cell, in [0, 1].
+    g_s : float
+        ``dL/ds`` of the sample.
+    """
+    gx = 1.0 - fx
+    gy = 1.0 - fy
+    gz = 1.0 - fz
+    g[b] = g[b] + g_s * (gx * gy * gz)
+    g[b + di] = g[b + di] + g_s * (fx * gy * gz)
+    g[b + dj] = g[b + dj] + g_s * (gx * fy * gz)
+    g[b + dj + di] = g[b + dj + di] + g_s * (fx * fy * gz)
+    g[b + dk] = g[b + dk] + g_s * (gx * gy * fz)
+    g[b + dk + di] = g[b + dk + di] + g_s * (fx * gy * fz)
+    g[b + dk + dj] = g[b + dk + dj] + g_s * (gx * fy * fz)
+    g[b + dk + dj + di] = g[b + dk + dj + di] + g_s * (fx * fy * fz)

@@ -35,12 +35,12 @@ voxels); the general kernel does everything else.
 import warp as wp
 
 from ..kernels.classification import TFParams, extinction, opacity, tf_segment
-from ..kernels.constants import MODEL_ABSORPTION, MODEL_EMISSION, INTERP_TRILINEAR
+from ..kernels.constants import MODEL_ABSORPTION, MODEL_EMISSION
 from ..kernels.geometry import CameraParams
 from ..kernels.optical_models import composite_model
-from ..kernels.sample_derivative import sample_solid_derivative
-from ..kernels.sampling import VolumeParams, index_on_ray, sample_solid
-from .raycast_adjoint_kernel import extinction_derivative, tf_flush, tf_scatter, tf_value, voxel_adjoint
+from ..kernels.sample_derivative import corners_scatter, corners_value_derivative
+from ..kernels.sampling import VolumeParams, index_on_ray, lower_corner, trilinear_at
+from .raycast_adjoint_kernel import extinction_derivative, tf_flush, tf_scatter, tf_value
 from .raycast_adjoint_ray import adjoint_ray, interval_adjoint
 from .raycast_kernel import RayParams
 
@@ -73,7 +73,14 @@ def solid_sample_point(vol: VolumeParams, field: wp.array(dtype=float), p0: wp.v
     """
     tm = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
     p = index_on_ray(vol, p0, dp, tm)
-    return tm, p, sample_solid(vol, field, p)
+    i0 = lower_corner(p[0], vol.max_index[0])
+    j0 = lower_corner(p[1], vol.max_index[1])
+    k0 = lower_corner(p[2], vol.max_index[2])
+    dj = wp.max(vol.row_stride, 1)
+    dk = wp.max(vol.slice_stride, 1)
+    b = wp.max(k0 * dk + j0 * dj + i0, 0)
+    f = wp.vec3(p[0] - float(i0), p[1] - float(j0), p[2] - float(k0))
+    return tm, b, f, trilinear_at(field, b, dj, dk, f[0], f[1], f[2])
 
 
 @wp.func
@@ -194,14 +201,17 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
     c_plo = float(0.0)
     c_phi = float(0.0)
     j = j_first
-    tm_next, p_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j)
+    dj = wp.max(vol.row_stride, 1)
+    dk = wp.max(vol.slice_stride, 1)
+    tm_next, b_next, f_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j)
     while j <= j_last:
         length = wp.min(float(j + 1) * h, t_out) - wp.max(float(j) * h, t_in)
         s = s_next
         tm = tm_next
-        p = p_next
+        b = b_next
+        f = f_next
         if j < j_last:
-            tm_next, p_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
+            tm_next, b_next, f_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
         if length > 0.0:
             clear, seg, g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(
                 tf, model, s, length, w, final, t_front, acc, behind, clear_slope)
@@ -211,14 +221,11 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
                 j += 1
                 continue
             g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(tf, s, seg, g, c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
-            ds = wp.vec3(0.0, 0.0, 0.0)
-            if camera_grad != 0:  # ds/dp where it is used (the eight corners again, loaded a segment ago)
-                sd = sample_solid_derivative(vol, field, p)
-                ds = wp.vec3(sd[1], sd[2], sd[3])
             if volume_grad != 0 and g_s != 0.0:
-                voxel_adjoint(vol, field, p, INTERP_TRILINEAR, g_s, 0.0, s, 1.0, 0, 1, g_vol)
-            if camera_grad != 0:
-                g_p = ds * g_s
+                corners_scatter(g_vol, b, wp.min(vol.row_stride, 1), dj, dk, f[0], f[1], f[2], g_s)
+            if camera_grad != 0:  # ds/dp where it is used (the eight corners again, loaded a segment ago)
+                sd = corners_value_derivative(field, b, dj, dk, f[0], f[1], f[2])
+                g_p = wp.vec3(sd[1], sd[2], sd[3]) * g_s
                 q = p0 + tm * dp
                 for k in range(3):
                     if q[k] < 0.0 or q[k] > vol.max_index[k]:
