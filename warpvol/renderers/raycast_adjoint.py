@@ -268,8 +268,9 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
             head = [cp, vp, tfp, rp] if solid else [cp, vp, tfp, sp, rp]
             tail = [g_tf, g_pos] if tf_only else [camera_grad, int(volume), g_tf, g_pos, g_vol, g_origin, g_dir,
                                                   g_light]
-            commands[b] = wp.launch(kernel, dim=rays, inputs=head + [first, count, H, block, vp.field_flat, image, w]
-                                    + tail, device=device, record_cmd=True)
+            tf_arrays = [tfp.bucket_first, tfp.scalars, tfp.rgba, tfp.slopes] if solid else []
+            commands[b] = wp.launch(kernel, dim=rays, inputs=head + [first, count, H, block, vp.field_flat] + tf_arrays
+                                    + [image, w] + tail, device=device, record_cmd=True)
         else:
             commands[b].set_dim(rays)
             commands[b].set_param_by_name("band_first", first)

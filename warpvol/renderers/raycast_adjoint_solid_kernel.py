@@ -34,18 +34,122 @@ voxels); the general kernel does everything else.
 
 import warp as wp
 
-from ..kernels.classification import TFParams, extinction, opacity, tf_segment
+from ..kernels.classification import TFParams, extinction, opacity
 from ..kernels.constants import MODEL_ABSORPTION, MODEL_EMISSION
 from ..kernels.geometry import CameraParams
 from ..kernels.optical_models import composite_model
 from ..kernels.sample_derivative import corners_scatter, corners_value_derivative
 from ..kernels.sampling import VolumeParams, index_on_ray, lower_corner, trilinear_at
-from .raycast_adjoint_kernel import extinction_derivative, tf_flush, tf_scatter, tf_value
+from .raycast_adjoint_kernel import extinction_derivative, tf_flush
 from .raycast_adjoint_ray import adjoint_ray, interval_adjoint
 from .raycast_kernel import RayParams
 
 # The adjoint is written by hand: Warp need not generate one
 wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def tf_segment_in(tf: TFParams, first: wp.array(dtype=int), xs: wp.array(dtype=float), s: float) -> int:
+    """``classification.tf_segment`` on the TF's arrays passed as kernel arguments (``tf.bucket_first``,
+    ``tf.scalars``): the same scan, so the same segment.
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function (its scalars: ``lo``, ``inv_bucket_width``, ``buckets``, ``count``).
+    first, xs : wp.array
+        ``tf.bucket_first`` and ``tf.scalars``.
+    s : float
+        The scalar, in ``[tf.lo, tf.hi]``.
+    """
+    b = wp.max(wp.min(int((s - tf.lo) * tf.inv_bucket_width), tf.buckets - 1), 0)  # max: a no-op (s >= lo)
+    i = wp.max(first[b], 0)  # a no-op that drops Warp's negative-index wrap from the loads below
+    while i < tf.count - 2 and s >= xs[i + 1]:
+        i += 1
+    return i
+
+
+@wp.func
+def tf_value_in(tf: TFParams, rgba: wp.array(dtype=wp.vec4), slopes: wp.array(dtype=wp.vec4),
+                xs: wp.array(dtype=float), s: float, i: int) -> wp.vec4:
+    """``raycast_adjoint_kernel.tf_value`` on the TF's arrays passed as kernel arguments (the same bits).
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function (``lo``, ``hi``, ``count``).
+    rgba, slopes, xs : wp.array
+        ``tf.rgba``, ``tf.slopes``, ``tf.scalars``.
+    s : float
+        The scalar (not NaN).
+    i : int
+        Its segment where ``tf.lo <= s <= tf.hi`` (``tf_segment_in``; >= 0).
+    """
+    if s <= tf.lo:
+        return rgba[0]
+    if s >= tf.hi:
+        return rgba[wp.max(tf.count - 1, 0)]
+    return rgba[i] + (s - xs[i]) * slopes[i]
+
+
+@wp.func
+def tf_scatter_in(tf: TFParams, xs: wp.array(dtype=float), slopes: wp.array(dtype=wp.vec4), s: float, i: int,
+                  g: wp.vec4, k: int, lo: wp.vec4, hi: wp.vec4, p_lo: float, p_hi: float,
+                  g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float)):
+    """``raycast_adjoint_kernel.tf_scatter`` on the TF's arrays passed as kernel arguments: the same
+    additions in the same order (the same bits).
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function (``lo``, ``hi``, ``count``).
+    xs, slopes : wp.array
+        ``tf.scalars``, ``tf.slopes``.
+    s : float
+        The sample's scalar.
+    i : int
+        Its segment where ``tf.lo <= s <= tf.hi`` (>= 0).
+    g : wp.vec4
+        ``dL/d(r, g, b, a)`` of the sample.
+    k, lo, hi, p_lo, p_hi : int, wp.vec4, wp.vec4, float, float
+        The cached pair (``tf_scatter``).
+    g_tf, g_pos : wp.array
+        Per control point ``dL/d(r, g, b, a)`` and ``dL/d position`` (added to).
+
+    Returns
+    -------
+    tuple
+        ``(dL/ds, k, lo, hi, p_lo, p_hi)``.
+    """
+    x_lo = xs[i]  # read before the pair's write-back, which the compiler must assume could change them
+    width = xs[i + 1] - x_lo
+    pair = i
+    if s < tf.lo:
+        pair = 0
+    if s > tf.hi:
+        pair = wp.max(tf.count - 2, 0)
+    if pair != k:
+        tf_flush(k, lo, hi, p_lo, p_hi, g_tf, g_pos)
+        k = pair
+        lo = g_tf[k]
+        hi = g_tf[k + 1]
+        p_lo = g_pos[k]
+        p_hi = g_pos[k + 1]
+    gs = float(0.0)
+    if s < tf.lo:
+        lo = lo + g
+    elif s > tf.hi:
+        hi = hi + g
+    else:
+        f = float(0.0)
+        if width > 0.0:
+            f = (s - x_lo) / width
+        lo = lo + (1.0 - f) * g
+        hi = hi + f * g
+        gs = wp.dot(g, slopes[i])
+        p_lo = p_lo + gs * (f - 1.0)
+        p_hi = p_hi - gs * f
+    return gs, k, lo, hi, p_lo, p_hi
 
 
 @wp.func
@@ -84,14 +188,19 @@ def solid_sample_point(vol: VolumeParams, field: wp.array(dtype=float), p0: wp.v
 
 
 @wp.func
-def solid_sample_adjoint(tf: TFParams, model: int, s: float, length: float, w: wp.vec4, final: wp.vec4,
-                         t_front: float, acc: wp.vec4, behind: float, clear_slope: float):
+def solid_sample_adjoint(tf: TFParams, tf_first: wp.array(dtype=int), tf_x: wp.array(dtype=float),
+                         tf_rgba: wp.array(dtype=wp.vec4), tf_slope: wp.array(dtype=wp.vec4), model: int, s: float,
+                         length: float, w: wp.vec4, final: wp.vec4, t_front: float, acc: wp.vec4, behind: float,
+                         clear_slope: float):
     """One sample's classification and compositing adjoint (``raycast_adjoint_kernel``'s formulas, ``m = 1``).
 
     Parameters
     ----------
     tf : TFParams
         The transfer function.
+    tf_first, tf_x, tf_rgba, tf_slope : wp.array
+        ``tf.bucket_first``, ``tf.scalars``, ``tf.rgba``, ``tf.slopes`` as kernel arguments (a
+        compile-time element stride, where an array in a struct keeps its stride in memory).
     model : int
         The optical model (``constants.MODEL_*``).
     s, length : float
@@ -118,12 +227,12 @@ def solid_sample_adjoint(tf: TFParams, model: int, s: float, length: float, w: w
     w_rgb = wp.vec3(w[0], w[1], w[2])
     seg = int(0)
     if s >= tf.lo and s <= tf.hi:
-        seg = tf_segment(tf, s)
-    rgba = tf_value(tf, s, seg)
+        seg = tf_segment_in(tf, tf_first, tf_x, s)
+    rgba = tf_value_in(tf, tf_rgba, tf_slope, tf_x, s, seg)
     color = wp.vec3(rgba[0], rgba[1], rgba[2])
     if model == MODEL_ABSORPTION:
         color = wp.vec3(0.0, 0.0, 0.0)
-    if rgba[3] == 0.0 and (s < tf.lo or s > tf.hi or tf.slopes[seg][3] == 0.0):
+    if rgba[3] == 0.0 and (s < tf.lo or s > tf.hi or tf_slope[seg][3] == 0.0):
         g_clear = wp.dot(w_rgb, color)
         if model != MODEL_EMISSION:
             g_clear = t_front * (g_clear + w[3]) - behind
@@ -153,7 +262,9 @@ def solid_sample_adjoint(tf: TFParams, model: int, s: float, length: float, w: w
 
 
 @wp.func
-def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(dtype=float), p0: wp.vec3,
+def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(dtype=float),
+                tf_first: wp.array(dtype=int), tf_x: wp.array(dtype=float), tf_rgba: wp.array(dtype=wp.vec4),
+                tf_slope: wp.array(dtype=wp.vec4), p0: wp.vec3,
                 dp: wp.vec3, d: wp.vec3, t_in: float, t_out: float, w: wp.vec4, final: wp.vec4, camera_grad: int,
                 volume_grad: int, g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float),
                 g_vol: wp.array(dtype=float)):
@@ -167,6 +278,8 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
         The forward pass's volume, transfer function and settings.
     field : wp.array(dtype=float)
         ``vol.field_flat``.
+    tf_first, tf_x, tf_rgba, tf_slope : wp.array
+        ``tf.bucket_first``, ``tf.scalars``, ``tf.rgba``, ``tf.slopes``.
     p0, dp, d : wp.vec3
         The ray (``ray_interval``'s index-space start and step, the unit direction).
     t_in, t_out : float
@@ -214,15 +327,17 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
             tm_next, b_next, f_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
         if length > 0.0:
             clear, seg, g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(
-                tf, model, s, length, w, final, t_front, acc, behind, clear_slope)
+                tf, tf_first, tf_x, tf_rgba, tf_slope, model, s, length, w, final, t_front, acc, behind, clear_slope)
             if clear != 0:  # only dL/d opacity (a call of its own: the compiler drops the zeros)
-                g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
-                    tf, s, seg, wp.vec4(0.0, 0.0, 0.0, g[3]), c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+                g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter_in(
+                    tf, tf_x, tf_slope, s, seg, wp.vec4(0.0, 0.0, 0.0, g[3]), c_k, c_lo, c_hi, c_plo, c_phi, g_tf,
+                    g_pos)
                 j += 1
                 continue
-            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(tf, s, seg, g, c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter_in(tf, tf_x, tf_slope, s, seg, g, c_k, c_lo, c_hi, c_plo,
+                                                               c_phi, g_tf, g_pos)
             if volume_grad != 0 and g_s != 0.0:
-                corners_scatter(g_vol, b, wp.min(vol.row_stride, 1), dj, dk, f[0], f[1], f[2], g_s)
+                corners_scatter(g_vol, b, wp.max(wp.min(vol.row_stride, 1), 0), dj, dk, f[0], f[1], f[2], g_s)
             if camera_grad != 0:  # ds/dp where it is used (the eight corners again, loaded a segment ago)
                 sd = corners_value_derivative(field, b, dj, dk, f[0], f[1], f[2])
                 g_p = wp.vec3(sd[1], sd[2], sd[3]) * g_s
@@ -249,6 +364,8 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
 @wp.kernel
 def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, rp: RayParams, band_first: int,
                                  band_stride: int, row_count: int, block: int, field: wp.array(dtype=float),
+                                 tf_first: wp.array(dtype=int), tf_x: wp.array(dtype=float),
+                                 tf_rgba: wp.array(dtype=wp.vec4), tf_slope: wp.array(dtype=wp.vec4),
                                  image: wp.array(dtype=wp.vec4), weights: wp.array(dtype=wp.vec4), camera_grad: int,
                                  volume_grad: int, g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float),
                                  g_vol: wp.array(dtype=float), g_origin: wp.array(dtype=wp.vec3),
@@ -264,6 +381,8 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
         As for ``raycast_adjoint_kernel``: the launch's bands of ``block`` rows.
     field : wp.array(dtype=float)
         ``vol.field_flat``.
+    tf_first, tf_x, tf_rgba, tf_slope : wp.array
+        ``tf.bucket_first``, ``tf.scalars``, ``tf.rgba``, ``tf.slopes`` (``raycast_adjoint.backward`` passes them).
     image, weights : wp.array(dtype=wp.vec4)
         The forward pass's pixels and ``dL/d rgba``.
     camera_grad, volume_grad : int
@@ -281,8 +400,8 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
     if live == 0:
         return  # no ray, or the pixel is not in the loss
     final = image[tid]
-    g_o, g_d, g_tin, g_tout = solid_march(vol, tf, rp, field, p0, dp, d, t_in, t_out, w, final, camera_grad,
-                                          volume_grad, g_tf, g_pos, g_vol)
+    g_o, g_d, g_tin, g_tout = solid_march(vol, tf, rp, field, tf_first, tf_x, tf_rgba, tf_slope, p0, dp, d, t_in,
+                                          t_out, w, final, camera_grad, volume_grad, g_tf, g_pos, g_vol)
     if camera_grad != 0:
         g_o, g_d = interval_adjoint(cam, vol, row, col, o, d, t_in, t_out, g_tin, g_tout, g_o, g_d)
         g_origin[tid] = g_o
@@ -292,6 +411,8 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
 @wp.kernel
 def raycast_adjoint_tf_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, rp: RayParams, band_first: int,
                               band_stride: int, row_count: int, block: int, field: wp.array(dtype=float),
+                              tf_first: wp.array(dtype=int), tf_x: wp.array(dtype=float),
+                              tf_rgba: wp.array(dtype=wp.vec4), tf_slope: wp.array(dtype=wp.vec4),
                               image: wp.array(dtype=wp.vec4), weights: wp.array(dtype=wp.vec4),
                               g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float)):
     """``raycast_adjoint_solid_kernel`` for the TF's gradients alone (``img.backward(w, camera=False,
@@ -305,6 +426,8 @@ def raycast_adjoint_tf_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams
         The launch's bands of ``block`` rows.
     field : wp.array(dtype=float)
         ``vol.field_flat``.
+    tf_first, tf_x, tf_rgba, tf_slope : wp.array
+        ``tf.bucket_first``, ``tf.scalars``, ``tf.rgba``, ``tf.slopes`` (``raycast_adjoint.backward`` passes them).
     image, weights : wp.array(dtype=wp.vec4)
         The forward pass's pixels and ``dL/d rgba``.
     g_tf, g_pos : wp.array
@@ -314,5 +437,5 @@ def raycast_adjoint_tf_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams
                                                                     row_count, block, weights)
     if live == 0:
         return
-    g_o, g_d, g_tin, g_tout = solid_march(vol, tf, rp, field, p0, dp, d, t_in, t_out, w, image[tid], 0, 0, g_tf,
-                                          g_pos, g_pos)
+    g_o, g_d, g_tin, g_tout = solid_march(vol, tf, rp, field, tf_first, tf_x, tf_rgba, tf_slope, p0, dp, d, t_in,
+                                          t_out, w, image[tid], 0, 0, g_tf, g_pos, g_pos)
