@@ -347,6 +347,40 @@ def test_solid_kernels_equal_the_general_kernel(monkeypatch, options, parallel):
     assert raycast_adjoint.adjoint_kernel(sp, rp, vp, 0, False) is raycast_adjoint_kernel.raycast_adjoint_kernel
 
 
+
+def test_solid_kernels_tf_search_edges(monkeypatch):
+    """The solid kernels' own TF search and scatter (``tf_segment_in``, ``tf_value_in``,
+    ``tf_scatter_in`` on the TF's arrays as kernel arguments) against the general kernel's at
+    tolerance 0 where they branch: scalars below and above the TF's range (the data span about
+    0.1 to 1.1, the TF 0.25 to 0.9), three points in one of the 1024 buckets (6e-4 wide here; the
+    scan takes more than one step) and a zero-width segment (a step at 0.7); threads 1 and 2, every
+    flag pair."""
+    from warpvol.renderers import raycast_adjoint
+
+    data, _, spacing, origin = _scene()
+    vol = wv.Volume(data, spacing=spacing, origin=origin)
+    points = np.array([(0.25, 0.1, 0.2, 0.9, 0.1), (0.5, 0.9, 0.3, 0.1, 0.3), (0.5002, 0.2, 0.8, 0.3, 0.5),
+                       (0.5004, 0.4, 0.4, 0.6, 0.2), (0.7, 0.3, 0.9, 0.2, 0.4), (0.7, 0.8, 0.1, 0.5, 0.7),
+                       (0.9, 0.95, 0.9, 0.85, 0.9)])
+    tf = wv.TransferFunction(points, unit_distance=0.7)
+    values = data.astype(np.float32)
+    assert values.min() < 0.25 and values.max() > 0.9  # both sides of the range are sampled
+    weights = np.random.default_rng(5).standard_normal((20, 24, 4))
+    cam = wv.Camera.orbit(vol, azimuth=35, elevation=25, width=24, height=20)
+
+    def grads(threads, **flags):
+        return wv.render(vol, tf, cam, requires_grad=True, threads=threads).backward(weights, **flags)
+
+    flag_sets = (dict(), dict(volume=False), dict(camera=False), dict(camera=False, volume=False))
+    fast = [(grads(1, **f), grads(2, **f)) for f in flag_sets]
+    monkeypatch.setattr(raycast_adjoint, "SOLID_KERNELS", False)
+    general = [grads(1, **f) for f in flag_sets]
+    for (one, two), ref in zip(fast, general):
+        for a, b, c in zip(one, two, ref):
+            assert (a is None and c is None) or (np.array_equal(a, c) and np.array_equal(b, c))
+    g = general[0]
+    assert np.abs(g.tf[1:4]).max() > 0 and np.abs(g.volume).max() > 0 and np.abs(g.camera).max() > 0
+
 def test_requires_grad_changes_nothing_else():
     data, points, spacing, origin = _scene()
     vol = wv.Volume(data, spacing=spacing, origin=origin)

@@ -13,12 +13,25 @@ What the case allows, each exact:
   sample is one read of its cell's eight corners (``sampling.sample_solid``), read a segment ahead
   as in the general kernel;
 - ``ds/dp`` (the camera's gradient) only where it is used, at a sample that is not transparent
-  (``sample_derivative.sample_solid_derivative`` on the corners read a segment before, in cache),
+  (``sample_derivative.corners_value_derivative`` on the corners read a segment before, in cache),
   not at every sample as the general kernel's read-ahead does;
 - ``dL/d opacity`` of a transparent sample (TF opacity 0 and, inside the TF's range, a flat
   opacity) is ``(T (w_rgb . c + w_a) - w . (C_final - acc)) l dkappa/da(0)``; in a run of such
   samples ``T`` and ``acc`` do not change, so ``w . (C_final - acc)`` (the same expression, the same
   bits) is kept from the last sample that changed ``acc``, and ``dkappa/da(0)`` once per ray.
+
+How the loop is written (session 13, the same bits; objdump and perf of the module): the read-ahead
+keeps the sample's cell (lower-corner index and fractions), so the voxel scatter
+(``sample_derivative.corners_scatter``) and ``ds/dp`` take it instead of finding the corner twice
+more; ``ds/dp`` is worked out inside the camera's branch (a vector defined in a branch and used
+after it went through the stack: two 4-byte stores, an 8-byte load, a failed store forwarding a
+sample); the scatter's step in ``i`` is 1 at run time, so the compiler does not merge two corners
+into one 8-byte read-modify-write that the previous sample's 4-byte stores cannot forward to; the
+TF's arrays (``bucket_first``, ``scalars``, ``rgba``, ``slopes``) are kernel arguments of their
+own (``tf_segment_in``, ``tf_value_in``, ``tf_scatter_in``: ``classification.tf_segment``,
+``raycast_adjoint_kernel.tf_value`` and ``tf_scatter`` with the same arithmetic), as the field is:
+an array in a struct keeps its element stride in memory (a stack load and a multiply a load, about
+ten TF loads a sample), and no-op ``max(., 0)``es on their indices drop Warp's negative-index wrap.
 
 Both kernels march with one ``@wp.func``, ``solid_march`` (a sample by ``solid_sample_point``, its
 classification and compositing adjoint by ``solid_sample_adjoint``); the TF kernel passes literal
@@ -155,7 +168,7 @@ def tf_scatter_in(tf: TFParams, xs: wp.array(dtype=float), slopes: wp.array(dtyp
 @wp.func
 def solid_sample_point(vol: VolumeParams, field: wp.array(dtype=float), p0: wp.vec3, dp: wp.vec3, h: float,
                        t_in: float, t_out: float, j: int):
-    """Segment ``j``'s midpoint ``tm``, its index-space point and its sample (``sampling.sample_solid``).
+    """Segment ``j``'s midpoint ``tm``, its trilinear cell and its sample (``sampling.sample_solid``).
 
     Parameters
     ----------
@@ -173,7 +186,8 @@ def solid_sample_point(vol: VolumeParams, field: wp.array(dtype=float), p0: wp.v
     Returns
     -------
     tuple
-        ``tm, p, s``.
+        ``tm, b, f, s``: the midpoint, the flat index of the sample's cell's lower corner, the
+        sample's fractions in the cell and the sample (``sampling.sample_solid`` bit for bit).
     """
     tm = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
     p = index_on_ray(vol, p0, dp, tm)
