@@ -12,7 +12,9 @@ every sample (the value to re-march the ray, the derivative to move the sample w
 reading the eight corners once for both saves the second load of eight, and lets the derivative
 be worked out while the sample is read ahead of its adjoint. The value is ``sampling.sample_solid``
 bit for bit; ``raycast_adjoint_kernel.voxel_adjoint`` takes its edge blends from
-:func:`corners_value_derivative` too.
+:func:`corners_value_derivative` too. :func:`corners_scatter` is the transpose of the value: it
+adds ``dL/ds`` times the eight trilinear weights to the corners (the solid adjoint kernel's voxel
+scatter, on the cell its read-ahead found).
 """
 
 import warp as wp
