@@ -349,8 +349,8 @@ def test_solid_kernels_equal_the_general_kernel(monkeypatch, options, parallel):
 
 
 def test_solid_kernels_tf_search_edges(monkeypatch):
-    """The solid kernels' own TF search and scatter (``tf_segment_in``, ``tf_value_in``,
-    ``tf_scatter_in`` on the TF's arrays as kernel arguments) against the general kernel's at
+    """The solid kernels' TF search, value and scatter (``tf_segment_in``, ``tf_value``, ``tf_scatter``
+    on the TF's arrays as kernel arguments) against the general kernel's (the struct's arrays) at
     tolerance 0 where they branch: scalars below and above the TF's range (the data span about
     0.1 to 1.1, the TF 0.25 to 0.9), three points in one of the 1024 buckets (6e-4 wide here; the
     scan takes more than one step) and a zero-width segment (a step at 0.7); threads 1 and 2, every

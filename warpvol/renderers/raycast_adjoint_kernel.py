@@ -99,29 +99,34 @@ def extinction_derivative(a: float, inv_unit_distance: float) -> float:
 
 
 @wp.func
-def tf_value(tf: TFParams, s: float, i: int) -> wp.vec4:
+def tf_value(tf: TFParams, rgba: wp.array(dtype=wp.vec4), slopes: wp.array(dtype=wp.vec4), xs: wp.array(dtype=float),
+             s: float, i: int) -> wp.vec4:
     """``classification.tf_eval(tf, s)`` bit for bit, given ``i = classification.tf_segment(tf, s)`` where
     ``tf.lo <= s <= tf.hi`` (``i`` is unused outside).
 
     Parameters
     ----------
     tf : TFParams
-        The transfer function.
+        The transfer function (``lo``, ``hi``, ``count``).
+    rgba, slopes, xs : wp.array
+        ``tf.rgba``, ``tf.slopes``, ``tf.scalars``: the struct's, or the same arrays as kernel arguments
+        of their own (``raycast_adjoint_solid_kernel``: a compile-time element stride).
     s : float
         The scalar (not NaN).
     i : int
-        Its segment.
+        Its segment (>= 0).
     """
     if s <= tf.lo:
-        return tf.rgba[0]
+        return rgba[0]
     if s >= tf.hi:
-        return tf.rgba[tf.count - 1]
-    return tf.rgba[i] + (s - tf.scalars[i]) * tf.slopes[i]
+        return rgba[wp.max(tf.count - 1, 0)]
+    return rgba[i] + (s - xs[i]) * slopes[i]
 
 
 @wp.func
-def tf_scatter(tf: TFParams, s: float, i: int, g: wp.vec4, k: int, lo: wp.vec4, hi: wp.vec4, p_lo: float,
-               p_hi: float, g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float)):
+def tf_scatter(tf: TFParams, xs: wp.array(dtype=float), slopes: wp.array(dtype=wp.vec4), s: float, i: int,
+               g: wp.vec4, k: int, lo: wp.vec4, hi: wp.vec4, p_lo: float, p_hi: float, g_tf: wp.array(dtype=wp.vec4),
+               g_pos: wp.array(dtype=float)):
     """Add ``g = dL/d(r, g, b, a)`` at scalar ``s`` to the control points; return ``dL/ds`` and the
     updated cache.
 
@@ -139,11 +144,13 @@ def tf_scatter(tf: TFParams, s: float, i: int, g: wp.vec4, k: int, lo: wp.vec4, 
     Parameters
     ----------
     tf : TFParams
-        The transfer function.
+        The transfer function (``lo``, ``hi``, ``count``).
+    xs, slopes : wp.array
+        ``tf.scalars``, ``tf.slopes`` (as for :func:`tf_value`).
     s : float
         The sample's scalar.
     i : int
-        Its segment where ``tf.lo <= s <= tf.hi`` (unused outside).
+        Its segment where ``tf.lo <= s <= tf.hi`` (>= 0; read, unused, outside).
     g : wp.vec4
         ``dL/d(r, g, b, a)`` of the sample.
     k : int
@@ -162,11 +169,13 @@ def tf_scatter(tf: TFParams, s: float, i: int, g: wp.vec4, k: int, lo: wp.vec4, 
     tuple
         ``(dL/ds, k, lo, hi, p_lo, p_hi)``.
     """
+    x_lo = xs[i]  # read before the pair's write-back, which the compiler must assume could change them
+    width = xs[i + 1] - x_lo
     pair = i
     if s < tf.lo:
         pair = 0
     if s > tf.hi:
-        pair = tf.count - 2
+        pair = wp.max(tf.count - 2, 0)
     if pair != k:
         tf_flush(k, lo, hi, p_lo, p_hi, g_tf, g_pos)
         k = pair
@@ -180,13 +189,12 @@ def tf_scatter(tf: TFParams, s: float, i: int, g: wp.vec4, k: int, lo: wp.vec4, 
     elif s > tf.hi:
         hi = hi + g
     else:
-        width = tf.scalars[i + 1] - tf.scalars[i]
         f = float(0.0)
         if width > 0.0:
-            f = (s - tf.scalars[i]) / width
+            f = (s - x_lo) / width
         lo = lo + (1.0 - f) * g
         hi = hi + f * g
-        gs = wp.dot(g, tf.slopes[i])
+        gs = wp.dot(g, slopes[i])
         p_lo = p_lo + gs * (f - 1.0)
         p_hi = p_hi - gs * f
     return gs, k, lo, hi, p_lo, p_hi
@@ -579,7 +587,7 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
                 seg = int(0)
                 if s >= tf.lo and s <= tf.hi:
                     seg = tf_segment(tf, s)
-                rgba = tf_value(tf, s, seg)
+                rgba = tf_value(tf, tf.rgba, tf.slopes, tf.scalars, s, seg)
                 color = wp.vec3(rgba[0], rgba[1], rgba[2])
                 if model == MODEL_ABSORPTION:
                     color = wp.vec3(0.0, 0.0, 0.0)
@@ -597,7 +605,8 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
                         g_clear = t_front * (g_clear + w[3]) - wp.dot(w, final - acc)
                     g_clear = g_clear * m * length * extinction_derivative(0.0, inv_u)
                     g_clear, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
-                        tf, s, seg, wp.vec4(0.0, 0.0, 0.0, g_clear), c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+                        tf, tf.scalars, tf.slopes, s, seg, wp.vec4(0.0, 0.0, 0.0, g_clear), c_k, c_lo, c_hi, c_plo,
+                        c_phi, g_tf, g_pos)
                     j += 1
                     continue
                 kappa = extinction(rgba[3], inv_u)
@@ -632,7 +641,8 @@ def raycast_adjoint_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, s
                     g_d = g_d - adj[2]  # to_eye = -d
                     g_l_light = g_l_light + adj[3]
                 g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
-                    tf, s, seg, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+                    tf, tf.scalars, tf.slopes, s, seg, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), c_k, c_lo, c_hi, c_plo,
+                    c_phi, g_tf, g_pos)
                 # The voxels and the sample point get dL/ds = g_s and dL/dm = g_tau kappa length: where
                 # both are 0 (a sample where the TF's opacity and its slope are 0) that adds only zeros
                 g_m = g_tau * kappa * length

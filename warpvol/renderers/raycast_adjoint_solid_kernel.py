@@ -28,8 +28,8 @@ after it went through the stack: two 4-byte stores, an 8-byte load, a failed sto
 sample); the scatter's step in ``i`` is 1 at run time, so the compiler does not merge two corners
 into one 8-byte read-modify-write that the previous sample's 4-byte stores cannot forward to; the
 TF's arrays (``bucket_first``, ``scalars``, ``rgba``, ``slopes``) are kernel arguments of their
-own (``tf_segment_in``, ``tf_value_in``, ``tf_scatter_in``: ``classification.tf_segment``,
-``raycast_adjoint_kernel.tf_value`` and ``tf_scatter`` with the same arithmetic), as the field is:
+own (``tf_segment_in``, ``classification.tf_segment`` with the same arithmetic, and
+``raycast_adjoint_kernel.tf_value`` and ``tf_scatter``, which take the arrays), as the field is:
 an array in a struct keeps its element stride in memory (a stack load and a multiply a load, about
 ten TF loads a sample), and no-op ``max(., 0)``es on their indices drop Warp's negative-index wrap.
 
@@ -53,7 +53,7 @@ from ..kernels.geometry import CameraParams
 from ..kernels.optical_models import composite_model
 from ..kernels.sample_derivative import corners_scatter, corners_value_derivative
 from ..kernels.sampling import VolumeParams, index_on_ray, lower_corner, trilinear_at
-from .raycast_adjoint_kernel import extinction_derivative, tf_flush
+from .raycast_adjoint_kernel import extinction_derivative, tf_flush, tf_scatter, tf_value
 from .raycast_adjoint_ray import adjoint_ray, interval_adjoint
 from .raycast_kernel import RayParams
 
@@ -80,89 +80,6 @@ def tf_segment_in(tf: TFParams, first: wp.array(dtype=int), xs: wp.array(dtype=f
     while i < tf.count - 2 and s >= xs[i + 1]:
         i += 1
     return i
-
-
-@wp.func
-def tf_value_in(tf: TFParams, rgba: wp.array(dtype=wp.vec4), slopes: wp.array(dtype=wp.vec4),
-                xs: wp.array(dtype=float), s: float, i: int) -> wp.vec4:
-    """``raycast_adjoint_kernel.tf_value`` on the TF's arrays passed as kernel arguments (the same bits).
-
-    Parameters
-    ----------
-    tf : TFParams
-        The transfer function (``lo``, ``hi``, ``count``).
-    rgba, slopes, xs : wp.array
-        ``tf.rgba``, ``tf.slopes``, ``tf.scalars``.
-    s : float
-        The scalar (not NaN).
-    i : int
-        Its segment where ``tf.lo <= s <= tf.hi`` (``tf_segment_in``; >= 0).
-    """
-    if s <= tf.lo:
-        return rgba[0]
-    if s >= tf.hi:
-        return rgba[wp.max(tf.count - 1, 0)]
-    return rgba[i] + (s - xs[i]) * slopes[i]
-
-
-@wp.func
-def tf_scatter_in(tf: TFParams, xs: wp.array(dtype=float), slopes: wp.array(dtype=wp.vec4), s: float, i: int,
-                  g: wp.vec4, k: int, lo: wp.vec4, hi: wp.vec4, p_lo: float, p_hi: float,
-                  g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float)):
-    """``raycast_adjoint_kernel.tf_scatter`` on the TF's arrays passed as kernel arguments: the same
-    additions in the same order (the same bits).
-
-    Parameters
-    ----------
-    tf : TFParams
-        The transfer function (``lo``, ``hi``, ``count``).
-    xs, slopes : wp.array
-        ``tf.scalars``, ``tf.slopes``.
-    s : float
-        The sample's scalar.
-    i : int
-        Its segment where ``tf.lo <= s <= tf.hi`` (>= 0).
-    g : wp.vec4
-        ``dL/d(r, g, b, a)`` of the sample.
-    k, lo, hi, p_lo, p_hi : int, wp.vec4, wp.vec4, float, float
-        The cached pair (``tf_scatter``).
-    g_tf, g_pos : wp.array
-        Per control point ``dL/d(r, g, b, a)`` and ``dL/d position`` (added to).
-
-    Returns
-    -------
-    tuple
-        ``(dL/ds, k, lo, hi, p_lo, p_hi)``.
-    """
-    x_lo = xs[i]  # read before the pair's write-back, which the compiler must assume could change them
-    width = xs[i + 1] - x_lo
-    pair = i
-    if s < tf.lo:
-        pair = 0
-    if s > tf.hi:
-        pair = wp.max(tf.count - 2, 0)
-    if pair != k:
-        tf_flush(k, lo, hi, p_lo, p_hi, g_tf, g_pos)
-        k = pair
-        lo = g_tf[k]
-        hi = g_tf[k + 1]
-        p_lo = g_pos[k]
-        p_hi = g_pos[k + 1]
-    gs = float(0.0)
-    if s < tf.lo:
-        lo = lo + g
-    elif s > tf.hi:
-        hi = hi + g
-    else:
-        f = float(0.0)
-        if width > 0.0:
-            f = (s - x_lo) / width
-        lo = lo + (1.0 - f) * g
-        hi = hi + f * g
-        gs = wp.dot(g, slopes[i])
-        p_lo = p_lo + gs * (f - 1.0)
-        p_hi = p_hi - gs * f
-    return gs, k, lo, hi, p_lo, p_hi
 
 
 @wp.func
@@ -242,7 +159,7 @@ def solid_sample_adjoint(tf: TFParams, tf_first: wp.array(dtype=int), tf_x: wp.a
     seg = int(0)
     if s >= tf.lo and s <= tf.hi:
         seg = tf_segment_in(tf, tf_first, tf_x, s)
-    rgba = tf_value_in(tf, tf_rgba, tf_slope, tf_x, s, seg)
+    rgba = tf_value(tf, tf_rgba, tf_slope, tf_x, s, seg)
     color = wp.vec3(rgba[0], rgba[1], rgba[2])
     if model == MODEL_ABSORPTION:
         color = wp.vec3(0.0, 0.0, 0.0)
@@ -343,13 +260,13 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
             clear, seg, g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(
                 tf, tf_first, tf_x, tf_rgba, tf_slope, model, s, length, w, final, t_front, acc, behind, clear_slope)
             if clear != 0:  # only dL/d opacity (a call of its own: the compiler drops the zeros)
-                g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter_in(
+                g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
                     tf, tf_x, tf_slope, s, seg, wp.vec4(0.0, 0.0, 0.0, g[3]), c_k, c_lo, c_hi, c_plo, c_phi, g_tf,
                     g_pos)
                 j += 1
                 continue
-            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter_in(tf, tf_x, tf_slope, s, seg, g, c_k, c_lo, c_hi, c_plo,
-                                                               c_phi, g_tf, g_pos)
+            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(tf, tf_x, tf_slope, s, seg, g, c_k, c_lo, c_hi, c_plo,
+                                                            c_phi, g_tf, g_pos)
             if volume_grad != 0 and g_s != 0.0:
                 corners_scatter(g_vol, b, wp.max(wp.min(vol.row_stride, 1), 0), dj, dk, f[0], f[1], f[2], g_s)
             if camera_grad != 0:  # ds/dp where it is used (the eight corners again, loaded a segment ago)
