@@ -13,12 +13,25 @@ What the case allows, each exact:
   sample is one read of its cell's eight corners (``sampling.sample_solid``), read a segment ahead
   as in the general kernel;
 - ``ds/dp`` (the camera's gradient) only where it is used, at a sample that is not transparent
-  (``sample_derivative.sample_solid_derivative`` on the corners read a segment before, in cache),
+  (``sample_derivative.corners_value_derivative`` on the corners read a segment before, in cache),
   not at every sample as the general kernel's read-ahead does;
 - ``dL/d opacity`` of a transparent sample (TF opacity 0 and, inside the TF's range, a flat
   opacity) is ``(T (w_rgb . c + w_a) - w . (C_final - acc)) l dkappa/da(0)``; in a run of such
   samples ``T`` and ``acc`` do not change, so ``w . (C_final - acc)`` (the same expression, the same
   bits) is kept from the last sample that changed ``acc``, and ``dkappa/da(0)`` once per ray.
+
+How the loop is written (session 13, the same bits; objdump and perf of the module): the read-ahead
+keeps the sample's cell (lower-corner index and fractions), so the voxel scatter
+(``sample_derivative.corners_scatter``) and ``ds/dp`` take it instead of finding the corner twice
+more; ``ds/dp`` is worked out inside the camera's branch (a vector defined in a branch and used
+after it went through the stack: two 4-byte stores, an 8-byte load, a failed store forwarding a
+sample); the scatter's step in ``i`` is 1 at run time, so the compiler does not merge two corners
+into one 8-byte read-modify-write that the previous sample's 4-byte stores cannot forward to; the
+TF's arrays (``bucket_first``, ``scalars``, ``rgba``, ``slopes``) are kernel arguments of their
+own (``tf_segment_in``, ``classification.tf_segment`` with the same arithmetic, and
+``raycast_adjoint_kernel.tf_value`` and ``tf_scatter``, which take the arrays), as the field is:
+an array in a struct keeps its element stride in memory (a stack load and a multiply a load, about
+ten TF loads a sample), and no-op ``max(., 0)``es on their indices drop Warp's negative-index wrap.
 
 Both kernels march with one ``@wp.func``, ``solid_march`` (a sample by ``solid_sample_point``, its
 classification and compositing adjoint by ``solid_sample_adjoint``); the TF kernel passes literal
@@ -34,13 +47,13 @@ voxels); the general kernel does everything else.
 
 import warp as wp
 
-from ..kernels.classification import TFParams, extinction, opacity, tf_segment
-from ..kernels.constants import MODEL_ABSORPTION, MODEL_EMISSION, INTERP_TRILINEAR
+from ..kernels.classification import TFParams, extinction, opacity
+from ..kernels.constants import MODEL_ABSORPTION, MODEL_EMISSION
 from ..kernels.geometry import CameraParams
 from ..kernels.optical_models import composite_model
-from ..kernels.sample_derivative import sample_solid_derivative
-from ..kernels.sampling import VolumeParams, index_on_ray, sample_solid
-from .raycast_adjoint_kernel import extinction_derivative, tf_flush, tf_scatter, tf_value, voxel_adjoint
+from ..kernels.sample_derivative import corners_scatter, corners_value_derivative
+from ..kernels.sampling import VolumeParams, index_on_ray, lower_corner, trilinear_at
+from .raycast_adjoint_kernel import extinction_derivative, tf_flush, tf_scatter, tf_value
 from .raycast_adjoint_ray import adjoint_ray, interval_adjoint
 from .raycast_kernel import RayParams
 
@@ -49,9 +62,30 @@ wp.set_module_options({"enable_backward": False})
 
 
 @wp.func
+def tf_segment_in(tf: TFParams, first: wp.array(dtype=int), xs: wp.array(dtype=float), s: float) -> int:
+    """``classification.tf_segment`` on the TF's arrays passed as kernel arguments (``tf.bucket_first``,
+    ``tf.scalars``): the same scan, so the same segment.
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function (its scalars: ``lo``, ``inv_bucket_width``, ``buckets``, ``count``).
+    first, xs : wp.array
+        ``tf.bucket_first`` and ``tf.scalars``.
+    s : float
+        The scalar, in ``[tf.lo, tf.hi]``.
+    """
+    b = wp.max(wp.min(int((s - tf.lo) * tf.inv_bucket_width), tf.buckets - 1), 0)  # max: a no-op (s >= lo)
+    i = wp.max(first[b], 0)  # a no-op that drops Warp's negative-index wrap from the loads below
+    while i < tf.count - 2 and s >= xs[i + 1]:
+        i += 1
+    return i
+
+
+@wp.func
 def solid_sample_point(vol: VolumeParams, field: wp.array(dtype=float), p0: wp.vec3, dp: wp.vec3, h: float,
                        t_in: float, t_out: float, j: int):
-    """Segment ``j``'s midpoint ``tm``, its index-space point and its sample (``sampling.sample_solid``).
+    """Segment ``j``'s midpoint ``tm``, its trilinear cell and its sample (``sampling.sample_solid``).
 
     Parameters
     ----------
@@ -69,22 +103,35 @@ def solid_sample_point(vol: VolumeParams, field: wp.array(dtype=float), p0: wp.v
     Returns
     -------
     tuple
-        ``tm, p, s``.
+        ``tm, b, f, s``: the midpoint, the flat index of the sample's cell's lower corner, the
+        sample's fractions in the cell and the sample (``sampling.sample_solid`` bit for bit).
     """
     tm = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
     p = index_on_ray(vol, p0, dp, tm)
-    return tm, p, sample_solid(vol, field, p)
+    i0 = lower_corner(p[0], vol.max_index[0])
+    j0 = lower_corner(p[1], vol.max_index[1])
+    k0 = lower_corner(p[2], vol.max_index[2])
+    dj = wp.max(vol.row_stride, 1)
+    dk = wp.max(vol.slice_stride, 1)
+    b = wp.max(k0 * dk + j0 * dj + i0, 0)
+    f = wp.vec3(p[0] - float(i0), p[1] - float(j0), p[2] - float(k0))
+    return tm, b, f, trilinear_at(field, b, dj, dk, f[0], f[1], f[2])
 
 
 @wp.func
-def solid_sample_adjoint(tf: TFParams, model: int, s: float, length: float, w: wp.vec4, final: wp.vec4,
-                         t_front: float, acc: wp.vec4, behind: float, clear_slope: float):
+def solid_sample_adjoint(tf: TFParams, tf_first: wp.array(dtype=int), tf_x: wp.array(dtype=float),
+                         tf_rgba: wp.array(dtype=wp.vec4), tf_slope: wp.array(dtype=wp.vec4), model: int, s: float,
+                         length: float, w: wp.vec4, final: wp.vec4, t_front: float, acc: wp.vec4, behind: float,
+                         clear_slope: float):
     """One sample's classification and compositing adjoint (``raycast_adjoint_kernel``'s formulas, ``m = 1``).
 
     Parameters
     ----------
     tf : TFParams
         The transfer function.
+    tf_first, tf_x, tf_rgba, tf_slope : wp.array
+        ``tf.bucket_first``, ``tf.scalars``, ``tf.rgba``, ``tf.slopes`` as kernel arguments (a
+        compile-time element stride, where an array in a struct keeps its stride in memory).
     model : int
         The optical model (``constants.MODEL_*``).
     s, length : float
@@ -111,12 +158,12 @@ def solid_sample_adjoint(tf: TFParams, model: int, s: float, length: float, w: w
     w_rgb = wp.vec3(w[0], w[1], w[2])
     seg = int(0)
     if s >= tf.lo and s <= tf.hi:
-        seg = tf_segment(tf, s)
-    rgba = tf_value(tf, s, seg)
+        seg = tf_segment_in(tf, tf_first, tf_x, s)
+    rgba = tf_value(tf, tf_rgba, tf_slope, tf_x, s, seg)
     color = wp.vec3(rgba[0], rgba[1], rgba[2])
     if model == MODEL_ABSORPTION:
         color = wp.vec3(0.0, 0.0, 0.0)
-    if rgba[3] == 0.0 and (s < tf.lo or s > tf.hi or tf.slopes[seg][3] == 0.0):
+    if rgba[3] == 0.0 and (s < tf.lo or s > tf.hi or tf_slope[seg][3] == 0.0):
         g_clear = wp.dot(w_rgb, color)
         if model != MODEL_EMISSION:
             g_clear = t_front * (g_clear + w[3]) - behind
@@ -146,7 +193,9 @@ def solid_sample_adjoint(tf: TFParams, model: int, s: float, length: float, w: w
 
 
 @wp.func
-def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(dtype=float), p0: wp.vec3,
+def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(dtype=float),
+                tf_first: wp.array(dtype=int), tf_x: wp.array(dtype=float), tf_rgba: wp.array(dtype=wp.vec4),
+                tf_slope: wp.array(dtype=wp.vec4), p0: wp.vec3,
                 dp: wp.vec3, d: wp.vec3, t_in: float, t_out: float, w: wp.vec4, final: wp.vec4, camera_grad: int,
                 volume_grad: int, g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float),
                 g_vol: wp.array(dtype=float)):
@@ -160,6 +209,8 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
         The forward pass's volume, transfer function and settings.
     field : wp.array(dtype=float)
         ``vol.field_flat``.
+    tf_first, tf_x, tf_rgba, tf_slope : wp.array
+        ``tf.bucket_first``, ``tf.scalars``, ``tf.rgba``, ``tf.slopes``.
     p0, dp, d : wp.vec3
         The ray (``ray_interval``'s index-space start and step, the unit direction).
     t_in, t_out : float
@@ -194,31 +245,33 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
     c_plo = float(0.0)
     c_phi = float(0.0)
     j = j_first
-    tm_next, p_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j)
+    dj = wp.max(vol.row_stride, 1)
+    dk = wp.max(vol.slice_stride, 1)
+    tm_next, b_next, f_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j)
     while j <= j_last:
         length = wp.min(float(j + 1) * h, t_out) - wp.max(float(j) * h, t_in)
         s = s_next
         tm = tm_next
-        p = p_next
+        b = b_next
+        f = f_next
         if j < j_last:
-            tm_next, p_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
+            tm_next, b_next, f_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
         if length > 0.0:
             clear, seg, g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(
-                tf, model, s, length, w, final, t_front, acc, behind, clear_slope)
+                tf, tf_first, tf_x, tf_rgba, tf_slope, model, s, length, w, final, t_front, acc, behind, clear_slope)
             if clear != 0:  # only dL/d opacity (a call of its own: the compiler drops the zeros)
                 g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
-                    tf, s, seg, wp.vec4(0.0, 0.0, 0.0, g[3]), c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
+                    tf, tf_x, tf_slope, s, seg, wp.vec4(0.0, 0.0, 0.0, g[3]), c_k, c_lo, c_hi, c_plo, c_phi, g_tf,
+                    g_pos)
                 j += 1
                 continue
-            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(tf, s, seg, g, c_k, c_lo, c_hi, c_plo, c_phi, g_tf, g_pos)
-            ds = wp.vec3(0.0, 0.0, 0.0)
-            if camera_grad != 0:  # ds/dp where it is used (the eight corners again, loaded a segment ago)
-                sd = sample_solid_derivative(vol, field, p)
-                ds = wp.vec3(sd[1], sd[2], sd[3])
+            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(tf, tf_x, tf_slope, s, seg, g, c_k, c_lo, c_hi, c_plo,
+                                                            c_phi, g_tf, g_pos)
             if volume_grad != 0 and g_s != 0.0:
-                voxel_adjoint(vol, field, p, INTERP_TRILINEAR, g_s, 0.0, s, 1.0, 0, 1, g_vol)
-            if camera_grad != 0:
-                g_p = ds * g_s
+                corners_scatter(g_vol, b, wp.max(wp.min(vol.row_stride, 1), 0), dj, dk, f[0], f[1], f[2], g_s)
+            if camera_grad != 0:  # ds/dp where it is used (the eight corners again, loaded a segment ago)
+                sd = corners_value_derivative(field, b, dj, dk, f[0], f[1], f[2])
+                g_p = wp.vec3(sd[1], sd[2], sd[3]) * g_s
                 q = p0 + tm * dp
                 for k in range(3):
                     if q[k] < 0.0 or q[k] > vol.max_index[k]:
@@ -242,6 +295,8 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
 @wp.kernel
 def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, rp: RayParams, band_first: int,
                                  band_stride: int, row_count: int, block: int, field: wp.array(dtype=float),
+                                 tf_first: wp.array(dtype=int), tf_x: wp.array(dtype=float),
+                                 tf_rgba: wp.array(dtype=wp.vec4), tf_slope: wp.array(dtype=wp.vec4),
                                  image: wp.array(dtype=wp.vec4), weights: wp.array(dtype=wp.vec4), camera_grad: int,
                                  volume_grad: int, g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float),
                                  g_vol: wp.array(dtype=float), g_origin: wp.array(dtype=wp.vec3),
@@ -257,6 +312,8 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
         As for ``raycast_adjoint_kernel``: the launch's bands of ``block`` rows.
     field : wp.array(dtype=float)
         ``vol.field_flat``.
+    tf_first, tf_x, tf_rgba, tf_slope : wp.array
+        ``tf.bucket_first``, ``tf.scalars``, ``tf.rgba``, ``tf.slopes`` (``raycast_adjoint.backward`` passes them).
     image, weights : wp.array(dtype=wp.vec4)
         The forward pass's pixels and ``dL/d rgba``.
     camera_grad, volume_grad : int
@@ -274,8 +331,8 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
     if live == 0:
         return  # no ray, or the pixel is not in the loss
     final = image[tid]
-    g_o, g_d, g_tin, g_tout = solid_march(vol, tf, rp, field, p0, dp, d, t_in, t_out, w, final, camera_grad,
-                                          volume_grad, g_tf, g_pos, g_vol)
+    g_o, g_d, g_tin, g_tout = solid_march(vol, tf, rp, field, tf_first, tf_x, tf_rgba, tf_slope, p0, dp, d, t_in,
+                                          t_out, w, final, camera_grad, volume_grad, g_tf, g_pos, g_vol)
     if camera_grad != 0:
         g_o, g_d = interval_adjoint(cam, vol, row, col, o, d, t_in, t_out, g_tin, g_tout, g_o, g_d)
         g_origin[tid] = g_o
@@ -285,6 +342,8 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
 @wp.kernel
 def raycast_adjoint_tf_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, rp: RayParams, band_first: int,
                               band_stride: int, row_count: int, block: int, field: wp.array(dtype=float),
+                              tf_first: wp.array(dtype=int), tf_x: wp.array(dtype=float),
+                              tf_rgba: wp.array(dtype=wp.vec4), tf_slope: wp.array(dtype=wp.vec4),
                               image: wp.array(dtype=wp.vec4), weights: wp.array(dtype=wp.vec4),
                               g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float)):
     """``raycast_adjoint_solid_kernel`` for the TF's gradients alone (``img.backward(w, camera=False,
@@ -298,6 +357,8 @@ def raycast_adjoint_tf_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams
         The launch's bands of ``block`` rows.
     field : wp.array(dtype=float)
         ``vol.field_flat``.
+    tf_first, tf_x, tf_rgba, tf_slope : wp.array
+        ``tf.bucket_first``, ``tf.scalars``, ``tf.rgba``, ``tf.slopes`` (``raycast_adjoint.backward`` passes them).
     image, weights : wp.array(dtype=wp.vec4)
         The forward pass's pixels and ``dL/d rgba``.
     g_tf, g_pos : wp.array
@@ -307,5 +368,5 @@ def raycast_adjoint_tf_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams
                                                                     row_count, block, weights)
     if live == 0:
         return
-    g_o, g_d, g_tin, g_tout = solid_march(vol, tf, rp, field, p0, dp, d, t_in, t_out, w, image[tid], 0, 0, g_tf,
-                                          g_pos, g_pos)
+    g_o, g_d, g_tin, g_tout = solid_march(vol, tf, rp, field, tf_first, tf_x, tf_rgba, tf_slope, p0, dp, d, t_in,
+                                          t_out, w, image[tid], 0, 0, g_tf, g_pos, g_pos)
