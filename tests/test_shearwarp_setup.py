@@ -267,3 +267,45 @@ def test_tf_change_in_place_equals_a_fresh_stack(c, tolerance, monkeypatch):
             both = max(both, float(((got[..., 3] == 0) & (prev[..., 3] == 0)).mean()))
         prev = got
     assert both > 0.1
+
+
+TF_ENDS = wv.TransferFunction([(0.0, 1, 1, 1, 0.2), (0.4, 1, 0.5, 0, 0.0), (0.7, 1, 0, 0, 0.0), (1.0, 0, 0, 1, 0.6)])
+
+
+@pytest.mark.parametrize("c", [0, 1, 2])
+def test_raw_float32_source_equals_the_masked_field(c, monkeypatch):
+    """Reference: the stack and runs classified from the zeroed float32 copy and its validity mask
+    (``RAW_SOURCE = False``). Classifying the stored float32 voxels as they are (NaN, +inf and -inf
+    included, no mask) gives them bit for bit (tolerance 0), fresh and after a TF change in place, for
+    TFs whose zero bounds are finite and infinite (``TF_ENDS``: positive opacity at both ends), with
+    the table and exactly; a pre-classified render takes that path without the min/max scan
+    (``has_invalid`` not computed) and gives the same image on 1 and 2 threads."""
+    wp = _device.warp()
+
+    def volume():
+        vol = nan_blob((13, 11, 15))
+        data = vol.data.astype(np.float32)  # the blob is float64
+        data[7, 3:6, 2:9] = np.inf
+        data[1:3, 8, 4:12] = -np.inf
+        return wv.Volume(data, spacing=vol.spacing)
+
+    for tolerance in (None, 1e-5):
+        raw, masked = volume(), volume()
+        for tf in (TF_STEP, TF_ENDS, TF_HILL):
+            monkeypatch.setattr(sw, "RAW_SOURCE", True)
+            got, got_runs = sw._permuted_classified(wp, raw, tf, c, "cpu", 2, tolerance)
+            assert "has_invalid" not in raw._derived
+            monkeypatch.setattr(sw, "RAW_SOURCE", False)
+            ref, ref_runs = sw._permuted_classified(wp, masked, tf, c, "cpu", 2, tolerance)
+            assert masked.has_invalid
+            np.testing.assert_array_equal(got.numpy().view(np.uint32), ref.numpy().view(np.uint32))
+            np.testing.assert_array_equal(got_runs, ref_runs)
+            del got, ref
+    monkeypatch.setattr(sw, "RAW_SOURCE", True)
+    cam = wv.Camera.orbit(volume(), azimuth=(75.0, 30.0, 20.0)[c], elevation=(10.0, 10.0, 75.0)[c], width=24, height=22)
+    one, fresh = wv.render(volume(), TF_ENDS, cam, method="shearwarp", threads=1), volume()
+    two = wv.render(fresh, TF_ENDS, cam, method="shearwarp", threads=2)
+    assert two.info["principal_axis"] == c and "has_invalid" not in fresh._derived
+    assert one.alpha.max() > 0.2 and np.array_equal(one.rgba, two.rgba)
+    monkeypatch.setattr(sw, "RAW_SOURCE", False)
+    np.testing.assert_array_equal(wv.render(volume(), TF_ENDS, cam, method="shearwarp", threads=2).rgba, two.rgba)

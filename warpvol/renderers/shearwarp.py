@@ -139,6 +139,8 @@ from . import shearwarp_setup_kernel as _setup
 from . import shearwarp_tiles_kernel as _tiles
 from . import opacity_table as _opacity_table
 from . import extinction_table as _extinction_table_module
+from .shearwarp_geometry import (  # noqa: F401 - the view geometry, in its own module (its tests use these names)
+    _max_length, _orthographic_setup, _permutation, _perspective_axis, _perspective_setup, principal_axis)
 
 MODELS = ("emission_absorption", "absorption", "mip", "minip")
 CLASSIFICATIONS = ("post", "pre")
@@ -154,7 +156,6 @@ OPTIONS = _options.table(
                     "doc": "'pre' (the default, as Lacroute & Levoy resample the classified volume) or 'post'; "
                            "projections classify their result"})
 _PROJECTIONS = _models.projections(MODELS)
-_EPS = 1e-9
 _lock = threading.RLock()
 
 
@@ -210,144 +211,6 @@ def resolve_options(vol, cam, options):
     return opt
 
 
-# --- geometry -------------------------------------------------------------------------------------
-
-def _permutation(c):
-    """World axes ``(i', j', k')`` for principal axis ``c`` and the numpy transpose to ``[k', j', i']``."""
-    ia, ja = (c + 1) % 3, (c + 2) % 3
-    # data axes are (z, y, x) = world 2, 1, 0
-    return ia, ja, (2 - c, 2 - ja, 2 - ia)
-
-
-def principal_axis(vol, cam):
-    """Principal axis: largest ``|d / spacing|`` of the view direction (ties: the lowest axis).
-
-    Parameters
-    ----------
-    vol : Volume
-        The volume (its spacing).
-    cam : Camera
-        The camera (its view direction ``d``).
-
-    Returns
-    -------
-    int
-        0, 1 or 2 for world x, y, z.
-    """
-    dv = cam.direction / vol.spacing
-    return int(np.argmax(np.abs(dv)))
-
-
-def _perspective_axis(vol, cam):
-    """Principal axis for perspective: by the central direction, the eye must lie outside its slab."""
-    dv = cam.direction / vol.spacing
-    eye = vol.world_to_index(cam.position)
-    n = np.array(vol.dimensions, dtype=np.float64)
-    for c in np.argsort(-np.abs(dv), kind="stable"):
-        if eye[c] < -_EPS or eye[c] > n[c] - 1 + _EPS:
-            return int(c)
-    raise ValueError("perspective shear-warp needs the eye outside the volume's box of voxel centres "
-                     "(every slice must lie in front of it); move the camera back or use method='raycast'")
-
-
-def _orthographic_setup(vol, cam, c):
-    sp = vol.spacing
-    d = cam.direction
-    dv = d / sp
-    ia, ja, _ = _permutation(c)
-    dims = vol.dimensions
-    ni, nj, nk = dims[ia], dims[ja], dims[c]
-    s_i, s_j = -dv[ia] / dv[c], -dv[ja] / dv[c]
-    off_u, off_v = max(0.0, -s_i * (nk - 1)), max(0.0, -s_j * (nk - 1))
-    width = int(np.floor(ni - 1 + abs(s_i) * (nk - 1) + _EPS)) + 1
-    height = int(np.floor(nj - 1 + abs(s_j) * (nk - 1) + _EPS)) + 1
-    k = np.arange(nk, dtype=np.float64)
-    # Slice k: voxel i' = u - A_u[k] (A = translation in base-plane pixels)
-    trans = np.stack([off_u + s_i * k, off_v + s_j * k], axis=1)
-    lengths = np.array([ni, nj], dtype=np.float64)
-    lo = np.ceil(trans - _EPS)
-    hi = np.floor(trans + lengths - 1 + _EPS)
-    rng_u = np.stack([np.maximum(lo[:, 0], 0), np.minimum(hi[:, 0], width - 1)], axis=1)
-    rng_v = np.stack([np.maximum(lo[:, 1], 0), np.minimum(hi[:, 1], height - 1)], axis=1)
-    # Per-slice integer shift and bilinear weight: i0 = u + shift, fx (same for every voxel of the slice)
-    fl = np.floor(trans)
-    t = trans - fl
-    on_grid_lo = t <= _EPS
-    on_grid_hi = t >= 1.0 - _EPS
-    shift = np.where(on_grid_lo, -fl, -fl - 1.0)
-    frac = np.where(on_grid_lo | on_grid_hi, 0.0, 1.0 - t)
-    nearest_shift = np.floor(0.5 - trans)
-    # Warp: final pixel (x, y) -> ray origin -> base plane k' = 0 (affine)
-    right, up, fwd = cam.basis
-    hh = cam.parallel_scale
-    hw = hh * cam.aspect
-    W, H = cam.width, cam.height
-    pos = cam.position - vol.origin
-    G = np.column_stack([2.0 * hw / W * right, -2.0 * hh / H * up, pos - hw * right + hh * up]) / sp[:, None]
-    M = np.array([G[ia] - dv[ia] / dv[c] * G[c] + np.array([0.0, 0.0, off_u]),
-                  G[ja] - dv[ja] / dv[c] * G[c] + np.array([0.0, 0.0, off_v]),
-                  [0.0, 0.0, 1.0]])
-    length = float(sp[c] / abs(d[c]))
-    return dict(c=c, ni=ni, nj=nj, nk=nk, width=width, height=height, shear=(float(s_i), float(s_j)),
-                urange=rng_u, vrange=rng_v, shift=shift, frac=frac, nearest_shift=nearest_shift, warp=M,
-                length=length, k_first=0 if dv[c] > 0 else nk - 1, eye=np.zeros(3), k_base=0.0,
-                base0=(0.0, 0.0))
-
-
-def _perspective_setup(vol, cam, c):
-    sp = vol.spacing
-    ia, ja, _ = _permutation(c)
-    dims = vol.dimensions
-    ni, nj, nk = dims[ia], dims[ja], dims[c]
-    e_world = vol.world_to_index(cam.position)
-    eye = np.array([e_world[ia], e_world[ja], e_world[c]])
-    k_base = 0.0 if eye[2] < 0 else float(nk - 1)
-    k = np.arange(nk, dtype=np.float64)
-    lam = (k - eye[2]) / (k_base - eye[2])  # >= 1 behind the base plane
-    # Slice k covers i' in [0, ni-1]: base coordinate U = (i' - (1 - lam) e_i) / lam
-    ext = np.array([ni - 1.0, nj - 1.0])
-    lo_b = (0.0 - (1.0 - lam)[:, None] * eye[None, :2]) / lam[:, None]
-    hi_b = (ext[None, :] - (1.0 - lam)[:, None] * eye[None, :2]) / lam[:, None]
-    base0 = np.floor(lo_b.min(axis=0) + _EPS)
-    size = np.floor(hi_b.max(axis=0) - base0 + _EPS).astype(int) + 1
-    width, height = int(size[0]), int(size[1])
-    if width * height > 64 * ni * nj + 4096:
-        raise ValueError("perspective shear-warp: the eye is so far off the principal axis that the base "
-                         "plane would be huge; use method='raycast' for this view")
-    lo = np.ceil(lo_b - base0 - _EPS)
-    hi = np.floor(hi_b - base0 + _EPS)
-    rng_u = np.stack([np.maximum(lo[:, 0], 0), np.minimum(hi[:, 0], width - 1)], axis=1)
-    rng_v = np.stack([np.maximum(lo[:, 1], 0), np.minimum(hi[:, 1], height - 1)], axis=1)
-    # Warp: ray from the eye through final pixel (x, y) meets the base plane: a homography
-    right, up, fwd = cam.basis
-    th = cam.tan_half_angle
-    tw = th * cam.aspect
-    W, H = cam.width, cam.height
-    G = np.column_stack([2.0 * tw / W * right, -2.0 * th / H * up, fwd - tw * right + th * up]) / sp[:, None]
-    Gi, Gj, Gk = G[ia], G[ja], G[c]
-    dk = k_base - eye[2]
-    M = np.array([Gi + (eye[0] - base0[0]) / dk * Gk, Gj + (eye[1] - base0[1]) / dk * Gk, Gk / dk])
-    zeros = np.zeros((nk, 2))
-    return dict(c=c, ni=ni, nj=nj, nk=nk, width=width, height=height, shear=(float("nan"), float("nan")),
-                urange=rng_u, vrange=rng_v, shift=zeros, frac=zeros, nearest_shift=zeros, warp=M,
-                length=float("nan"), k_first=0 if k_base == 0.0 else nk - 1, eye=eye, k_base=k_base,
-                base0=(float(base0[0]), float(base0[1])))
-
-
-def _max_length(g, vol):
-    """The longest world path a slice sample stands for: ``slice_length`` (orthographic), else the
-    largest ``spacing_k' |v| / |v_k'|`` over the rays from the eye to the corners of the box of voxel
-    centres (``|v| / |v_k'|`` grows with the lateral offset and shrinks with the depth: a corner)."""
-    c = g["c"]
-    sp = np.array([vol.spacing[(c + 1) % 3], vol.spacing[(c + 2) % 3], vol.spacing[c]])
-    if not np.isnan(g["length"]):
-        return float(g["length"])
-    corners = np.array([[i, j, k] for i in (0, g["ni"] - 1) for j in (0, g["nj"] - 1) for k in (0, g["nk"] - 1)],
-                       dtype=np.float64)
-    v = (corners - g["eye"][None, :]) * sp[None, :]
-    return float(np.max(sp[2] * np.linalg.norm(v, axis=1) / np.abs(v[:, 2])))
-
-
 # --- derived arrays (cached on the volume) --------------------------------------------------------
 
 def _source_arrays(wp, vol, device):
@@ -357,9 +220,7 @@ def _source_arrays(wp, vol, device):
     copying; elsewhere they are copied once per device.
     """
     key = ("shearwarp_source", device)
-    if vol.data.size >= 2**31:
-        raise ValueError(f"method 'shearwarp' indexes voxels with 32-bit integers: at most 2**31 - 1 voxels, "
-                         f"got {vol.data.size}; use method='raycast' or a smaller volume")
+    _check_size(vol)
     with _lock:
         if key not in vol._derived:
             field = vol.as_float32()
@@ -369,6 +230,43 @@ def _source_arrays(wp, vol, device):
                                  wp.array(mask.reshape(-1), dtype=wp.uint8, device=device, copy=copy),
                                  wp.vec3i(*(int(n) for n in vol.shape)), field, mask)
         return vol._derived[key][:3]
+
+
+#: Classify a float32 volume on the CPU as it is stored (``_classification_source``).
+RAW_SOURCE = True
+
+
+def _classification_source(wp, vol, device, graded):
+    """The classification kernels' ``(field, mask, shape, has_invalid)``.
+
+    A C-contiguous float32 volume on the CPU, classified by a TF without gradient terms, is read as
+    it is stored, NaN and +-Inf included: no validity mask, no zeroed copy and no min/max scan of the
+    volume (``Volume.has_invalid``, two passes; 0.12 s of a 512^3 first frame). Such a voxel fails
+    the kernels' ``zero_lo < x < zero_hi`` (every comparison with NaN is false, and the bounds are
+    float32, so no ``+-inf`` lies strictly between them) and ``skip_lo < x < skip_hi``, so it gets the
+    0 (stored or not) of an invalid voxel, bit for bit, and never reaches the table or the TF.
+    Otherwise :func:`_source_arrays` (invalid voxels 0 and the mask read where there are some).
+    """
+    data = vol.data
+    if not (RAW_SOURCE and device == "cpu" and not graded and data.dtype == np.float32
+            and data.flags.c_contiguous):
+        field, mask, vshape = _source_arrays(wp, vol, device)
+        return field, mask, vshape, int(vol.has_invalid)
+    key = ("shearwarp_raw_source", device)
+    with _lock:
+        if key not in vol._derived:
+            _check_size(vol)
+            flat = data.reshape(-1)  # a view
+            vol._derived[key] = (wp.array(flat, dtype=float, device=device, copy=False),
+                                 wp.zeros(1, dtype=wp.uint8, device=device),
+                                 wp.vec3i(*(int(n) for n in vol.shape)), flat)
+        return (*vol._derived[key][:3], 0)
+
+
+def _check_size(vol):
+    if vol.data.size >= 2**31:
+        raise ValueError(f"method 'shearwarp' indexes voxels with 32-bit integers: at most 2**31 - 1 voxels, "
+                         f"got {vol.data.size}; use method='raycast' or a smaller volume")
 
 
 def _row_tile(rows, threads):
@@ -436,7 +334,7 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     del old, cached
     if out is not None and sys.getrefcount(out) > 2:
         out = old_zero = None  # a fresh stack: every voxel is written
-    field, mask, vshape = _source_arrays(wp, vol, device)
+    field, mask, vshape, has_invalid = _classification_source(wp, vol, device, graded)
     if graded:
         gmag = scene_params.voxel_gradient(wp, vol, "central", device, threads)
     else:
@@ -458,14 +356,14 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     if c != 1:  # c = 2: i' is the volume's x; c = 0: a row's voxels lie nx apart and the tile's rows follow in x
         _parallel.launch_tiles(
             wp, _setup.classify_rows_kernel, nk * nj,
-            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count, *zero,
+            lambda off: [field, mask, vshape, has_invalid, gmag, tfp, tab, w_ends, w_closed, count, *zero,
                          *skip, c, nj, off, out, first, last],
             device=device, threads=threads, tile=_row_tile(nk * nj, threads))
     else:  # c = 1: a row's voxels lie a z plane apart; blocks of rows that are neighbours in x
         blocks = -(-nj // _setup.CLASSIFY_BLOCK) * nk
         _parallel.launch_tiles(
             wp, _setup.classify_blocks_kernel, blocks,
-            lambda off: [field, mask, vshape, int(vol.has_invalid), gmag, tfp, tab, w_ends, w_closed, count,
+            lambda off: [field, mask, vshape, has_invalid, gmag, tfp, tab, w_ends, w_closed, count,
                          *zero, *skip, c, off, out, first, last],
             device=device, threads=threads, tile=_row_tile(blocks, threads))
     # cell p covers columns p, p + 1: the first visible cell holds column f - 1 or f, the last column l or l - 1
@@ -666,7 +564,7 @@ def render_shearwarp(vol, tf, cam, **opt):
     sp.k_first = int(g["k_first"])
     sp.k_step = 1 if g["k_first"] == 0 else -1
     sp.width, sp.height = int(g["width"]), int(g["height"])
-    sp.has_invalid = int(vol.has_invalid)
+    sp.has_invalid = 0 if pre else int(vol.has_invalid)  # read by the post-classified composite only
     sp.pre = int(pre)
     sp.termination = _options.kernel_termination(opt["early_termination"])
     sp.perspective = int(not cam.parallel_projection)
