@@ -224,7 +224,7 @@ def test_classify_blocks_equal_rows(tolerance, tf):
         for off in range(0, blocks, tile):
             wp.launch(setup.classify_blocks_kernel, dim=min(tile, blocks - off),
                       inputs=[field, mask, vshape, 1, gm, tfp, tab, ends, closed, count, *zero, -np.inf, np.inf, 0, 1,
-                              off], outputs=got,
+                              off, wp.vec3i(nk, nj, ni)], outputs=[a.flatten() for a in got],
                       device="cpu")
         for a, b in zip(got, ref):
             np.testing.assert_array_equal(a.numpy(), b.numpy())

@@ -361,10 +361,11 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
             device=device, threads=threads, tile=_row_tile(nk * nj, threads))
     else:  # c = 1: a row's voxels lie a z plane apart; blocks of rows that are neighbours in x
         blocks = -(-nj // _setup.CLASSIFY_BLOCK) * nk
+        flat_out, flat_first, flat_last = out.flatten(), first.flatten(), last.flatten()  # views
         _parallel.launch_tiles(
             wp, _setup.classify_blocks_kernel, blocks,
             lambda off: [field, mask, vshape, has_invalid, gmag, tfp, tab, w_ends, w_closed, count,
-                         *zero, *skip, c, off, out, first, last],
+                         *zero, *skip, c, off, wp.vec3i(nk, nj, ni), flat_out, flat_first, flat_last],
             device=device, threads=threads, tile=_row_tile(blocks, threads))
     # cell p covers columns p, p + 1: the first visible cell holds column f - 1 or f, the last column l or l - 1
     f, l_ = first.numpy(), last.numpy()

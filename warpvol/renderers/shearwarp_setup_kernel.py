@@ -324,7 +324,8 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
                            has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
                            ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, zero_lo: float,
                            zero_hi: float, skip_lo: float, skip_hi: float, reuse: int, c: int, block_offset: int,
-                           out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int), last: wp.array2d(dtype=int)):
+                           dims: wp.vec3i, out: wp.array(dtype=wp.vec4), first: wp.array(dtype=int),
+                           last: wp.array(dtype=int)):
     """``classify_rows_kernel`` for principal axes ``c = 0, 1`` (where ``i'`` is not the volume's
     contiguous x axis), one thread per block of up to ``CLASSIFY_BLOCK`` rows that are neighbours in x:
     rows ``(k', j' .. j' + 63)`` for ``c = 1`` (``j' = x``), ``(k' .. k' + 63, j')`` for ``c = 0``
@@ -332,24 +333,32 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
     reads 4 cache lines per step of ``i'`` (a row alone reads one voxel per line) and writes each row's
     chunk as 4 whole 64-byte lines (stepping ``i'`` across all 64 rows wrote 64 lines 4 KiB apart at
     256^3; chunks of 4 and 64 measured slower than 16). Each voxel is classified as there (bit for bit); ``first`` /
-    ``last`` are kept in their arrays, updated once per row and chunk.
+    ``last`` are kept in their arrays, updated once per row and chunk. The stack and the columns are
+    flat arrays indexed by running offsets (session 13: 3-D indexing per voxel cost about 10 % of the
+    in-place classification's CPU time at 512^3).
 
     Parameters
     ----------
     field, mask, shape, has_invalid, gmag, tf, tab, ends, closed, count, zero_lo, zero_hi, skip_lo, skip_hi
         As for ``classify_rows_kernel``.
-    reuse, out, first, last
+    reuse
         As for ``classify_rows_kernel``.
     c : int
         The principal axis, 0 or 1.
     block_offset : int
         The tile's first block: ``b = q nk' + k'`` (``c = 1``: ``j' = 64 q``) or ``b = q nj' + j'``
-        (``c = 0``: ``k' = 16 q``).
+        (``c = 0``: ``k' = 64 q``).
+    dims : wp.vec3i
+        The stack's ``(nk', nj', ni')``.
+    out : wp.array(dtype=wp.vec4)
+        The ``(nk', nj', ni')`` classified stack, flat (C order).
+    first, last : wp.array(dtype=int)
+        The ``(nk', nj')`` columns of ``classify_rows_kernel``, flat.
     """
     b = wp.tid() + block_offset
-    nk = out.shape[0]
-    nj = out.shape[1]
-    ni = out.shape[2]
+    nk = dims[0]
+    nj = dims[1]
+    ni = dims[2]
     k = int(0)
     j = int(0)
     dk = int(0)
@@ -368,27 +377,36 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
         dk = 1
         rows = wp.min(CLASSIFY_BLOCK, nk - k)
     row = source_row(c, k, j, shape)  # voxel (k', j', 0); the block's rows follow at +1 in x
+    step = dk * nj + dj  # flat distance between the block's rows (k' nj' + j')
+    r0 = k * nj + j
     for g in range(rows):
-        first[k + g * dk, j + g * dj] = ni
-        last[k + g * dk, j + g * dj] = -1
-    for i0 in range(0, ni, CLASSIFY_CHUNK):
+        first[r0 + g * step] = ni
+        last[r0 + g * step] = -1
+    i0 = int(0)
+    while i0 < ni:
         i1 = wp.min(i0 + CLASSIFY_CHUNK, ni)
         for g in range(rows):
             kk = k + g * dk
             jj = j + g * dj
-            lo = first[kk, jj]
-            hi = last[kk, jj]
-            for i in range(i0, i1):
-                value, store = classify_source_voxel(field, mask, has_invalid, row[0] + i * row[1] + g, tf, tab, ends,
-                                                     closed, count, gmag, zero_lo, zero_hi, skip_lo, skip_hi, reuse,
-                                                     c, kk, jj, i)
+            r = r0 + g * step
+            lo = first[r]
+            hi = last[r]
+            o = r * ni  # voxel (kk, jj, 0) of the stack
+            n = row[0] + i0 * row[1] + g  # its source voxel at i' = i0
+            i = i0
+            while i < i1:
+                value, store = classify_source_voxel(field, mask, has_invalid, n, tf, tab, ends, closed, count, gmag,
+                                                     zero_lo, zero_hi, skip_lo, skip_hi, reuse, c, kk, jj, i)
                 if store:
-                    out[kk, jj, i] = value
+                    out[o + i] = value
                 if value[3] > 0.0:
                     lo = wp.min(lo, i)
                     hi = i
-            first[kk, jj] = lo
-            last[kk, jj] = hi
+                n += row[1]
+                i += 1
+            first[r] = lo
+            last[r] = hi
+        i0 += CLASSIFY_CHUNK
 
 
 @wp.kernel
