@@ -48,6 +48,9 @@ exactly 0, so skipping it changes nothing). A voxel outside the set where the TF
 (``tf_positive_intervals``, compared in float64) is written as 0 without evaluating the TF. By
 default the classified value comes from a classification table within a stated bound
 (``tf_table_tolerance``, ``extinction_table.py``).
+A float32 volume on the CPU (TF without gradient terms) is classified as stored, NaN and +-Inf
+included: they fail the zero-bound test and get the invalid voxel's 0, so neither the validity mask
+nor the volume's min/max scan is needed (``_classification_source``, bit for bit).
 ``"post"`` and the projections permute the scalar (and its validity, with invalid voxels) by a
 kernel and build the runs from each 2x2 cell's scalar range (``scalar_runs_kernel``). The most
 recent TF per axis is kept; a TF change rebuilds that axis's stack in place (a new one only while

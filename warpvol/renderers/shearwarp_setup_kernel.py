@@ -36,6 +36,8 @@ of 16 took 512^3 on two threads from 48-57 to 35-45 ns (``docs/conventions.md``)
 Session 12: chunks of 16 voxels along ``i'`` per row in the blocks kernel, the zero bounds, the
 stored table differences and the unstored 0 voxels (``reuse``, into a zeroed or an earlier stack)
 took a TF change at 256^3 on two threads from 0.28-0.40 s of set-up to 0.20-0.27 s.
+Session 13: ``classify_blocks_kernel`` on flat arrays with running offsets took the in-place
+classification at 512^3 on one thread to 0.71-0.93 of its CPU time (6 alternating runs).
 """
 
 import warp as wp
