@@ -229,3 +229,120 @@ def test_default_render_loads_its_kernel_module_on_a_thread(tmp_path):
     holed = vol.data.astype(np.float32).copy()
     holed[0, 0, 0] = np.nan  # invalid voxels: no gradient volume, the general shaded kernel
     assert cli._load_default_module(args, wv.Volume(holed)) is None
+
+
+_RENDER_CONFIGS = ([], ["--no-shading"], ["--model", "mip"], ["--model", "isosurface"], ["--classification", "pre"],
+                   ["--model", "absorption"])
+
+
+@pytest.mark.parametrize("extra", _RENDER_CONFIGS, ids=lambda e: " ".join(e) or "default")
+def test_render_modules_are_the_modules_the_render_loads(tmp_path, monkeypatch, extra):
+    """`warpvol render` preloads, all at once, exactly the Warp modules its render then loads (the
+    set of module names compared, tolerance: equal sets): one for the default, unshaded and MIP
+    renders, two for an isosurface (gradient volume + general kernel), three pre-classified."""
+    from warpvol import _device
+
+    predicted, loaded = [], set()
+    real_load, real_preload = _device.load_module, _device.preload
+
+    def load(module, device):
+        loaded.add(module.name)
+        return real_load(module, device)
+
+    def preload(modules, device="cpu"):
+        modules = list(modules)
+        predicted.extend(m.name for m in modules)
+        return real_preload(modules, device)
+
+    monkeypatch.setattr(_device, "load_module", load)
+    monkeypatch.setattr(_device, "preload", preload)
+    assert cli.main(["render", "--size", "16", "-o", str(tmp_path / "a.png"), *extra]) == 0
+    assert len(predicted) == len(set(predicted)) >= 1
+    assert set(predicted) == loaded, (predicted, loaded)
+
+
+def test_render_modules_of_other_methods_and_devices_are_empty():
+    """Only CPU ray casts are preloaded: another method, or a device other than the CPU, gets []."""
+    vol = wv.assets.load_asset(cli.DEFAULT_ASSET)
+    tf = wv.TransferFunction.preset("ct_skin", range=cli._data_range(vol))
+    cam = wv.Camera.orbit(vol, width=16, height=16)
+    assert cli.render_modules(vol, tf, cam, "shearwarp", {"model": "emission_absorption"}) == []
+    assert cli.render_modules(vol, tf, cam, "raycast", {"model": "emission_absorption", "device": "cuda:0"}) == []
+    assert len(cli.render_modules(vol, tf, cam, "raycast", {"model": "emission_absorption"})) == 1
+
+
+def test_render_options_of_methods_without_shading_or_step(tmp_path, monkeypatch):
+    """The defaults `warpvol render` adds (shading for emission-absorption, step / threads / device left
+    at their defaults) go only to a method that has the option: shear-warp gets neither shading nor
+    step, and its options pass the registry's check; an explicit --step is still its error."""
+    from warpvol import rendering
+    from warpvol.renderers import registry
+
+    seen = []
+    monkeypatch.setattr(rendering, "render", lambda vol, tf, cam, method, **o: seen.append((method, o)) or 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        cli.main(["render", "--method", "shearwarp", "--size", "16", "-o", str(tmp_path / "a.png")])
+    method, options = seen[0]
+    assert method == "shearwarp" and "shading" not in options and "step" not in options
+    assert registry.get("shearwarp").check_given(options) == "emission_absorption"
+    monkeypatch.undo()  # the real render: an explicit step is shear-warp's ValueError (exit status 2)
+    assert cli.main(["render", "--method", "shearwarp", "--step", "0.5", "-o", str(tmp_path / "b.png")]) == 2
+
+
+def test_import_warpvol_loads_no_renderer_warp_or_matplotlib():
+    """`import warpvol` imports neither Warp nor matplotlib nor any renderer or kernel module (asserted
+    on sys.modules in a fresh interpreter)."""
+    code = ("import sys, warpvol\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('warp', 'matplotlib', 'pyvista', 'PIL')\n"
+            "             or m.startswith(('warpvol.kernels', 'warpvol.renderers.raycast', 'warpvol.renderers.shear',\n"
+            "                              'warpvol.renderers.splat', 'warpvol.renderers.slicing'))))\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "[]"
+
+
+_PRELOAD_CODE = """
+import json, sys, time
+from warp._src import build
+from warpvol import _device
+from warpvol.kernels import classification, macrocells
+wp = _device.warp()
+wp.config.use_precompiled_headers = False
+spans, real = {}, build.build_cpu
+def timed(obj_path, *a, **k):
+    t0 = time.perf_counter(); real(obj_path, *a, **k); spans[obj_path] = (t0, time.perf_counter())
+build.build_cpu = timed
+mods = [classification.classify_kernel.module, macrocells.minmax_kernel.module]
+if sys.argv[1] == "concurrent":
+    for t in _device.preload(mods):
+        t.join()
+else:
+    for m in mods:
+        _device.load_module(m, "cpu")
+assert _device.module_loaded(classification.classify_kernel) and _device.module_loaded(macrocells.minmax_kernel)
+print(json.dumps(sorted(spans.values())))
+"""
+
+
+def test_preload_compiles_modules_side_by_side_into_the_same_objects(tmp_path):
+    """`_device.preload` compiles two modules at once (their native compiles overlap in time: an order
+    check, not a timing) into the same object files, byte for byte, as loading them one after the
+    other, each in an empty kernel cache: so the images are the sequential path's bit for bit."""
+    import os
+    from pathlib import Path
+
+    objects = {}
+    for mode in ("concurrent", "sequential"):
+        cache = tmp_path / mode
+        env = dict(os.environ, WARP_CACHE_PATH=str(cache), WARPVOL_KERNELS="off")
+        res = subprocess.run([sys.executable, "-c", _PRELOAD_CODE, mode], capture_output=True, text=True, env=env)
+        assert res.returncode == 0, res.stderr
+        spans = json.loads(res.stdout.strip().splitlines()[-1])
+        assert len(spans) == 2  # both modules compiled, nothing came from a cache
+        if mode == "concurrent":
+            assert spans[1][0] < spans[0][1]  # the second compile started before the first one ended
+        else:
+            assert spans[1][0] >= spans[0][1]
+        objects[mode] = {str(p.relative_to(cache)): p.read_bytes() for p in Path(cache).rglob("*.o")}
+    assert sorted(objects["concurrent"]) == sorted(objects["sequential"]) and len(objects["concurrent"]) == 2
+    assert objects["concurrent"] == objects["sequential"]

@@ -72,9 +72,23 @@ def resolve(device):
     return name
 
 
+_module_locks = {}  # (Warp module name, device) -> lock held while that module loads
+
+
+def _module_lock(module, device):
+    with _lock:
+        return _module_locks.setdefault((module.name, device), threading.Lock())
+
+
 def load_module(module, device):
     """Compile (or fetch from the kernel cache, or load a shipped object: :mod:`warpvol.kernel_store`)
     a kernel module before tiles launch in parallel.
+
+    One lock per module and device: a second caller of the same module waits for the first one's
+    load (and then finds it loaded), while distinct modules load at once (:func:`preload`). Warp
+    1.20 runs each module's Python code generation under its own ``_codegen_lock`` and the native
+    compile (``warp-clang`` through ``ctypes``, which releases the GIL) outside it, as its own
+    ``force_load(max_workers=...)`` does.
 
     Parameters
     ----------
@@ -84,13 +98,49 @@ def load_module(module, device):
         The Warp device to load it for.
     """
     wp = warp()
-    with _lock:
+    with _module_lock(module, device):
         if device == "cpu":
             from . import kernel_store
 
             kernel_store.prepare(wp, module)  # x86-64-v3 where the host has it (one object for all such hosts)
             kernel_store.load_shipped(wp, module)  # a shipped object, where one matches (no compile)
         wp.load_module(module, device=device)
+
+
+def preload(modules, device="cpu"):
+    """Start loading kernel modules concurrently, one daemon thread each; returns the threads.
+
+    Each thread runs :func:`load_module`, so a module compiles once however many threads and
+    launches ask for it, and a launch of a module still loading waits for it. A failure is left to
+    the launch, whose own :func:`load_module` raises it on the caller's thread. The objects, their
+    options and so the images are those of sequential loading (tests/test_cli.py).
+
+    Parameters
+    ----------
+    modules : iterable of warp Module
+        Kernels' ``.module`` (duplicates load once).
+    device : str
+        The Warp device.
+
+    Returns
+    -------
+    list of threading.Thread
+    """
+    def load(module):
+        try:
+            load_module(module, device)
+        except Exception:  # noqa: BLE001 - raised again by the launch's own load_module
+            pass
+
+    threads, seen = [], set()
+    for module in modules:
+        if module.name in seen:
+            continue
+        seen.add(module.name)
+        t = threading.Thread(target=load, args=(module,), name=f"warpvol-load-{module.name}", daemon=True)
+        t.start()
+        threads.append(t)
+    return threads
 
 
 def module_loaded(kernel):

@@ -193,7 +193,14 @@ def _render_command(args):
         options["classification"] = args.classification
     if args.compositing != "front_to_back":
         options["compositing"] = args.compositing
-    shading = args.shading if args.shading is not None else args.model == "emission_absorption"
+    from .renderers import registry
+
+    accepted = registry.get(args.method).options
+    for name, default in (("step", None), ("threads", None), ("device", "cpu")):
+        if name not in accepted and options[name] == default:
+            del options[name]  # a method without the option renders without it; a given value is its error
+    shading = args.shading if args.shading is not None else (args.model == "emission_absorption"
+                                                             and "shading" in accepted)
     if shading:
         options["shading"] = Phong()
     level = _level(args)
@@ -202,6 +209,8 @@ def _render_command(args):
         options["level"] = level if level is not None else 0.5 * (lo + hi)
     elif level is not None:
         raise SystemExit("--level only applies to --model isosurface")
+    if args.device == "cpu":
+        _device.preload(render_modules(vol, tf, cam, args.method, options))  # at once, not one after another
     img = render(vol, tf, cam, method=args.method, **options)
     dark = args.model in ("mip", "minip", "average", "emission")
     background = _triple("--background", args.background) if args.background else ((0.0,) * 3 if dark else (1.0,) * 3)
@@ -250,6 +259,82 @@ def _load_default_module(args, vol):
     thread = threading.Thread(target=load, name="warpvol-kernel-load", daemon=True)
     thread.start()
     return thread
+
+
+def render_modules(vol, tf, cam, method, options):
+    """The Warp kernel modules a CPU ray cast of this scene launches, in launch order; ``[]`` for
+    another method (or a scene the options reject: the render raises it).
+
+    ``warpvol render`` loads them all at once (:func:`warpvol._device.preload`) before it renders,
+    so a cold render that needs several (an isosurface: the gradient volume's module and the general
+    kernel's; pre-classification: the classification module's too) compiles them side by side, not
+    one after another. It follows ``renderers.raycast``'s choice of kernel (``_composite_only``,
+    ``_shaded_only``, ``_packed``) and ``gradient_cache.route``'s of the gradient volume; a scene
+    it misjudges only loads a module it does not use, and still renders the same image
+    (tests/test_cli.py checks the list against the modules a render loads).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    tf : TransferFunction
+        The transfer function.
+    cam : Camera
+        The camera.
+    method : str
+        The rendering method.
+    options : dict
+        The render options (``model``, ``shading``, ...), as passed to ``render``.
+
+    Returns
+    -------
+    list of warp Module
+    """
+    if method != "raycast":
+        return []
+    from .kernels import classification, macrocells
+    from .kernels import constants
+    from .renderers import gradient_cache, gradient_tf, options as _options, raycast
+    from .renderers import raycast_kernel, raycast_shaded_kernel, raycast_shaded_packed_kernel as packed
+
+    try:
+        opt = raycast.resolve_options(vol, cam, {k: v for k, v in options.items() if v is not None})
+    except (ValueError, TypeError):
+        return []
+    if opt["device"] != "cpu" or opt.get("requires_grad") or opt.get("geometry") is not None:
+        return []
+    interpolation = raycast.interpolation_code(vol, opt["interpolation"])
+    graded = gradient_tf.needs_gradient(tf)
+    mods = []
+    if vol.has_invalid:
+        mods.append(macrocells.minmax_kernel.module)  # the macro-cell grid of a volume with invalid voxels
+    if opt["classification"] == "pre" or graded:
+        mods.append(classification.classify_kernel.module)  # classified voxels / |grad f| per voxel
+    if opt["classification"] == "preintegrated":
+        mods.append(classification.preintegration_kernel.module)
+    sampled = opt["shading"] is not None or (graded and opt["classification"] == "post")
+    labels = _options.is_labels(vol) and opt["interpolation"] == "trilinear"
+    interpolates = sampled and not vol.has_invalid and not labels
+    fits = gradient_cache.GRADIENT_VOLUME_BYTES_PER_VOXEL * int(vol.data.size) <= gradient_cache.CENTRAL_CACHE_BYTES
+    cached = interpolates and (opt["gradient"] == "cached" or (
+        opt["gradient"] == "central" and interpolation == constants.INTERP_TRILINEAR and fits))
+    if cached:
+        mods.append(packed.voxel_central_gradient_kernel.module)  # the gradient volume
+    if raycast._composite_only(opt, None, vol, cam) and not graded:
+        mods.append(raycast._composite_module.raycast_composite_kernel.module)
+    elif raycast._shaded_only(opt, None, vol) and not graded:
+        packed_path = (cached and interpolation == constants.INTERP_TRILINEAR and not vol.has_invalid
+                       and raycast.SHADED_FAST_PATH)
+        mods.append((packed.raycast_shaded_packed_kernel if packed_path
+                     else raycast_shaded_kernel.raycast_shaded_kernel).module)
+    else:
+        mods.append(raycast_kernel.raycast_kernel.module)
+    out, seen = [], set()
+    for m in mods:
+        if m.name not in seen:
+            seen.add(m.name)
+            out.append(m)
+    return out
 
 
 def default_size(vol):
