@@ -110,7 +110,8 @@ def load_module(module, device):
 def preload(modules, device="cpu"):
     """Start loading kernel modules concurrently, one daemon thread each; returns the threads.
 
-    Each thread runs :func:`load_module`, so a module compiles once however many threads and
+    A module already loaded on the CPU starts no thread. Each thread runs :func:`load_module`, so
+    a module compiles once however many threads and
     launches ask for it, and a launch of a module still loading waits for it. A failure is left to
     the launch, whose own :func:`load_module` raises it on the caller's thread. The objects, their
     options and so the images are those of sequential loading (tests/test_cli.py).
@@ -134,8 +135,8 @@ def preload(modules, device="cpu"):
 
     threads, seen = [], set()
     for module in modules:
-        if module.name in seen:
-            continue
+        if module.name in seen or (device == "cpu" and any(ctx is None for ctx, _ in getattr(module, "execs", {}))):
+            continue  # listed twice, or loaded on the CPU already
         seen.add(module.name)
         t = threading.Thread(target=load, args=(module,), name=f"warpvol-load-{module.name}", daemon=True)
         t.start()

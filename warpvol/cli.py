@@ -25,9 +25,12 @@ from .scene.transfer import TransferFunction
 # renderer it uses (and with it Warp) when it runs, the study commands their modules only when named
 # (_LazyParser), option choices that live next to the kernels resolve when checked or shown
 # (_LazyChoices), and Image.save writes PNGs with zlib. A default-like render's kernel module loads
-# on a thread while the renderers import (_load_default_module). `render` runs with Python's cyclic garbage
+# on a thread while the renderers import (_load_default_module), and every module a CPU ray cast
+# launches is loaded at once, one thread each, before it renders (render_modules, _device.preload:
+# distinct modules compile side by side). `render` runs with Python's cyclic garbage
 # collector paused (_collector_paused): Warp's import and the kernels' decorators build ~10^5 objects;
 # run as a script (console) it ends with os._exit, skipping the interpreter's teardown of them.
+# Defaults the command adds (shading, step, threads, device) go only to methods that have the option.
 
 DEFAULT_ASSET = "ct_head_headsq.nrrd"
 DEFAULT_PRESET = "ct_skin"
