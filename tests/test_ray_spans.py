@@ -2,7 +2,7 @@
 cell's ``COARSE_STEP_CELLS``) and walking them.
 
 - Every point of a pixel's ray (float64 numpy, ``Camera.rays``) that lies in a non-empty macro cell
-  lies within its 8 x 8 tile's ``(t_lo, t_hi)``; a tile with an empty range holds no such point.
+  lies within its 4 x 4 tile's ``(t_lo, t_hi)``; a tile with an empty range holds no such point.
 - Rendering with the spans gives the image and the samples per pixel of the render without them and
   of the general ``raycast_kernel`` bit for bit, for cameras with the box partly outside the view, the
   eye inside the box, orthographic, jitter, crop and clipping planes; threads 1 and 2 agree.
@@ -85,8 +85,15 @@ def test_tile_spans_hold_every_point_in_a_non_empty_cell(name):
     # Not vacuous: points in non-empty cells, and tiles that are empty (skipped without a ray)
     assert solid.sum() > 1000, name
     empty_tiles = spans[..., 1] < spans[..., 0]
-    assert empty_tiles.any() or name in ("partly outside", "eye inside"), name  # 5 x 5 tiles there
+    assert empty_tiles.any() or name in ("partly outside", "eye inside"), name  # the material fills their view
     assert not empty_tiles.all(), name
+
+
+def test_span_tile_size_agrees():
+    # The launcher sizes the spans array with ray_bounds.SPAN_TILE, the kernels index it with SPAN_TILE_SHIFT;
+    # tolerance 0: a mismatch would read another tile's range (4 x 4 tiles since session 13's step4b)
+    kernel = _device.lazy_module("warpvol.renderers.raycast_composite_kernel")
+    assert int(kernel.SPAN_TILE_SHIFT) == ray_bounds.SPAN_TILE == 2
 
 
 def render_three(vol, tf, cam, step, **kw):

@@ -14,7 +14,7 @@ Projection (``geometry.camera_ray``): pixel ``(row, col)`` has ``u = 2 (col + 1/
 ((r . forward) w)``, ``v = (r . up) / ((r . forward) h)`` (perspective; orthographic without the
 division by ``r . forward``), ``w, h`` the half width and height of the image plane.
 
-:func:`tile_spans` does the same per non-empty macro cell (session 13): per 8 x 8 pixel tile the
+:func:`tile_spans` does the same per non-empty macro cell (session 13): per 4 x 4 pixel tile the
 ``t`` range in which its rays may meet material, so that ``raycast_composite_kernel`` casts no ray
 in a tile that meets none and starts and ends the others' segments there (the same image and samples).
 """
@@ -111,7 +111,7 @@ def span_cells(wp, mc, device):
 
 
 def tile_spans(wp, kernel, cp, vp, mc, jitter_step, whole_box, device):
-    """Per 8 x 8 pixel tile the ``t`` range in which its rays may meet a non-empty macro cell.
+    """Per 4 x 4 pixel tile the ``t`` range in which its rays may meet a non-empty macro cell.
 
     ``kernel`` is ``raycast_composite_kernel.ray_span_tiles_kernel`` (one launch, one thread per
     cell). A tile whose range is empty (``t_hi < t_lo``) meets no such cell, so every ray in it
@@ -176,7 +176,7 @@ def tile_spans(wp, kernel, cp, vp, mc, jitter_step, whole_box, device):
 SPAN_MARGIN = 1
 
 #: Tiles of ``tile_spans`` are ``2^SPAN_TILE`` pixels square (``raycast_composite_kernel.SPAN_TILE_SHIFT``).
-SPAN_TILE = 3
+SPAN_TILE = 2
 
 _NO_SPANS = {}
 

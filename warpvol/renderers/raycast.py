@@ -483,7 +483,7 @@ def render_brick(vol, tf, cam, opt, brick):
         dist = (_empty_distance.distance_array(wp, mc, device) if march != "none"
                 else _empty_distance.no_distance(wp, device))  # empty cubes crossed in one jump
         bounds = wp.vec4i(*_ray_bounds.pixel_rectangle(cp, vp.box_lo, vp.box_hi))  # rays beyond it miss
-        if march != "none" and TILE_SPANS:  # per 8 x 8 tile the t range of the non-empty cells
+        if march != "none" and TILE_SPANS:  # per 4 x 4 tile the t range of the non-empty cells
             spans, span_width = _ray_bounds.tile_spans(wp, _composite_module.ray_span_tiles_kernel, cp, vp, mc,
                                                        rp.step if rp.jitter else 0.0,
                                                        crop is None and rp.clip.count == 0, device)
@@ -592,7 +592,7 @@ COMPOSITE_FAST_PATH = True
 #: Use ``raycast_shaded_kernel`` for shaded emission-absorption (with ``COMPOSITE_FAST_PATH``).
 SHADED_FAST_PATH = True
 
-#: ``raycast_composite_kernel`` casts no ray in an 8 x 8 tile whose rays meet no non-empty cell (walking:
+#: ``raycast_composite_kernel`` casts no ray in a 4 x 4 tile whose rays meet no non-empty cell (walking:
 #: no crossing) and starts (looking up) and ends the other rays at their tile's ``t`` range
 #: (``ray_bounds.tile_spans``; the same image and samples; tests switch it off to compare).
 TILE_SPANS = True

@@ -124,7 +124,7 @@ the breakdown.
 
 Session 13, bit for bit and the same samples: tile spans. Per frame ``ray_span_tiles_kernel``
 projects the non-empty cells (only those on the boundary of the non-empty set where every ray starts
-outside it) and gives each 8 x 8 pixel tile the ``t`` range ``[t_lo, t_hi]`` its rays may meet them
+outside it) and gives each 4 x 4 pixel tile the ``t`` range ``[t_lo, t_hi]`` its rays may meet them
 in (``renderers.ray_bounds.tile_spans``; cells grown by half a voxel, rectangles by a pixel). Looking
 up cells, a pixel of an empty tile is a miss before its camera ray, and a ray starts at the last
 segment ending before ``t_lo`` and stops after ``t_hi``; walking, where no midpoint lies past the
@@ -149,8 +149,8 @@ from .raycast_kernel import RayParams, ray_interval
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
 
-#: ``spans`` holds one ``(t_lo, t_hi)`` per tile of ``2^SPAN_TILE_SHIFT`` pixels square (8 x 8).
-SPAN_TILE_SHIFT = wp.constant(3)
+#: ``spans`` holds one ``(t_lo, t_hi)`` per tile of ``2^SPAN_TILE_SHIFT`` pixels square (4 x 4).
+SPAN_TILE_SHIFT = wp.constant(2)
 
 
 @wp.kernel
@@ -265,7 +265,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         Nonzero: a ray whose full segments' midpoints all lie inside the grid (``ray_interior``)
         samples without clamps in the solid loops (:data:`INTERIOR_PATH`; the same image).
     spans : wp.array(dtype=wp.vec2)
-        Looking up cells: per 8 x 8 pixel tile the ``t`` range in which its rays may meet a non-empty
+        Looking up cells: per 4 x 4 pixel tile the ``t`` range in which its rays may meet a non-empty
         cell, as ``(t_lo, -t_hi)`` (``ray_span_tiles_kernel``, ``renderers.ray_bounds.tile_spans``). A pixel of a tile with
         an empty range is a miss without its ray; the others start at the last segment ending before
         ``t_lo`` and stop at the first starting after ``t_hi`` (every segment outside holds an empty
@@ -294,7 +294,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
         span = wp.vec2(0.0, float(INFINITE_DISTANCE))
         use_span = span_width > 0
         if use_span:
-            # The t range of the non-empty cells this pixel's 8 x 8 tile may meet (ray_span_tiles_kernel)
+            # The t range of the non-empty cells this pixel's 4 x 4 tile may meet (ray_span_tiles_kernel)
             span = spans[(row >> SPAN_TILE_SHIFT) * span_width + (col >> SPAN_TILE_SHIFT)]
             span = wp.vec2(span[0], -span[1])  # stored as (t_lo, -t_hi)
             if lookup != 0 and span[1] < span[0]:
@@ -572,7 +572,7 @@ def pixel_order_kernel(row_first: int, row_count: int, width: int, block: int, o
 def ray_span_tiles_kernel(cam: CameraParams, mc: MacroCellParams, cell_list: wp.array(dtype=int), cell_world: wp.vec3,
                           box_lo: wp.vec3, box_hi: wp.vec3, expand: wp.vec3, margin: float, slack: float,
                           span_width: int, span_height: int, out: wp.array(dtype=wp.vec2)):
-    """Per 8 x 8 pixel tile the ``t`` range ``(t_lo, t_hi)`` in which its rays may meet a non-empty
+    """Per 4 x 4 pixel tile the ``t`` range ``(t_lo, t_hi)`` in which its rays may meet a non-empty
     macro cell (``renderers.ray_bounds.tile_spans``); one thread per listed cell, run in one launch
     (``atomic_min`` of ``(t_lo, -t_hi)``, which starts at ``(1e30, 1e30)``).
 
