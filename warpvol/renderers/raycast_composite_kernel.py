@@ -282,6 +282,14 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     inside.dj = wp.max(vol.row_stride, 1)
     inside.dk = wp.max(vol.slice_stride, 1)
     clamped = ClampedSampler()
+    # Per launch, not per ray (the struct loads and the division sit beside the rays' stores)
+    h = rp.step
+    inv_h = 1.0 / h
+    model = rp.model
+    skipping = mc.mode == SKIP_EMPTY_FLAGS
+    looking = skipping and lookup != 0  # coarse steps: each midpoint looks its cell up, no walk
+    # Solid material, trilinear, a step table: the hot loop without the per-sample tests of m and the table
+    solid = vol.has_invalid == 0 and rp.interpolation == INTERP_TRILINEAR and st.size > 0
     for ray in range(ray_first, wp.min(ray_first + rays, ray_count)):
         packed = pixels[ray]
         row = packed >> 16
@@ -308,15 +316,10 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
             out_samples[tid] = 0
             continue
 
-        h = rp.step
-        inv_h = 1.0 / h
         j = int(wp.floor(t_in / h))
         j_last = int(wp.ceil(t_out / h)) - 1
-        model = rp.model
-        skipping = mc.mode == SKIP_EMPTY_FLAGS
         acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
         samples = int(0)
-        looking = skipping and lookup != 0  # coarse steps: each midpoint looks its cell up, no walk
         c = wp.vec3i(0, 0, 0)
         exits = wp.vec3(INFINITE_DISTANCE, INFINITE_DISTANCE, INFINITE_DISTANCE)
         t_exit = float(INFINITE_DISTANCE)
@@ -338,8 +341,6 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
             t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
             cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
         done = bool(False)
-        # Solid material, trilinear, a step table: the hot loop without the per-sample tests of m and the table
-        solid = vol.has_invalid == 0 and rp.interpolation == INTERP_TRILINEAR and st.size > 0
         # Interior: every full segment's midpoint (j_a ... j_b) inside the grid, so the solid loops may
         # sample without clamps (sampling_interior.ray_interior; the same bits)
         j_a = j + int(float(j) * h < t_in)
