@@ -47,10 +47,9 @@ voxels); the general kernel does everything else.
 
 import warp as wp
 
-from ..kernels.classification import TFParams, extinction
+from ..kernels.classification import TFParams, extinction, opacity
 from ..kernels.constants import MODEL_ABSORPTION, MODEL_EMISSION
 from ..kernels.geometry import CameraParams
-from ..kernels.libm_inline import opacity_inline
 from ..kernels.optical_models import composite_model
 from ..kernels.sample_derivative import corners_scatter, corners_value_derivative
 from ..kernels.sampling import VolumeParams, index_on_ray, lower_corner, trilinear_at
@@ -174,7 +173,7 @@ def solid_sample_adjoint(tf: TFParams, tf_first: wp.array(dtype=int), tf_x: wp.a
     tau = kappa * length
     g_c = wp.vec3(0.0, 0.0, 0.0)
     g_tau = float(0.0)
-    alpha = opacity_inline(tau)
+    alpha = opacity(tau)
     if model == MODEL_EMISSION:
         g_c = w_rgb * tau
         g_tau = wp.dot(w_rgb, color)
