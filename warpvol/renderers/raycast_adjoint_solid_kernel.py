@@ -32,10 +32,6 @@ own (``tf_segment_in``, ``classification.tf_segment`` with the same arithmetic, 
 ``raycast_adjoint_kernel.tf_value`` and ``tf_scatter``, which take the arrays), as the field is:
 an array in a struct keeps its element stride in memory (a stack load and a multiply a load, about
 ten TF loads a sample), and no-op ``max(., 0)``es on their indices drop Warp's negative-index wrap.
-The solid kernel takes a sample's extinction and opacity from one out-of-line call
-(``extinction_opacity``: the same operations and library calls, so the same bits) instead of two
-library calls, each of which saves and reloads the loop's live registers (every gradient 0.93–0.97
-of the backward in three interleaved runs); the TF kernel keeps the two (1.03–1.05 with one).
 
 Both kernels march with one ``@wp.func``, ``solid_march`` (a sample by ``solid_sample_point``, its
 classification and compositing adjoint by ``solid_sample_adjoint``); the TF kernel passes literal
@@ -53,7 +49,6 @@ import warp as wp
 
 from ..kernels.classification import TFParams, extinction, opacity
 from ..kernels.constants import MODEL_ABSORPTION, MODEL_EMISSION
-from ..kernels.extinction_opacity import extinction_opacity
 from ..kernels.geometry import CameraParams
 from ..kernels.optical_models import composite_model
 from ..kernels.sample_derivative import corners_scatter, corners_value_derivative
@@ -127,7 +122,7 @@ def solid_sample_point(vol: VolumeParams, field: wp.array(dtype=float), p0: wp.v
 def solid_sample_adjoint(tf: TFParams, tf_first: wp.array(dtype=int), tf_x: wp.array(dtype=float),
                          tf_rgba: wp.array(dtype=wp.vec4), tf_slope: wp.array(dtype=wp.vec4), model: int, s: float,
                          length: float, w: wp.vec4, final: wp.vec4, t_front: float, acc: wp.vec4, behind: float,
-                         clear_slope: float, joined: int):
+                         clear_slope: float):
     """One sample's classification and compositing adjoint (``raycast_adjoint_kernel``'s formulas, ``m = 1``).
 
     Parameters
@@ -151,9 +146,6 @@ def solid_sample_adjoint(tf: TFParams, tf_first: wp.array(dtype=int), tf_x: wp.a
         ``w . (final - acc)`` (the same bits; it changes only where ``acc`` does).
     clear_slope : float
         ``dkappa/da`` at ``a = 0``.
-    joined : int
-        Nonzero (a literal): the extinction and opacity from one out-of-line call
-        (``extinction_opacity``, the same bits), else ``extinction`` and ``opacity``'s two calls.
 
     Returns
     -------
@@ -177,18 +169,11 @@ def solid_sample_adjoint(tf: TFParams, tf_first: wp.array(dtype=int), tf_x: wp.a
             g_clear = t_front * (g_clear + w[3]) - behind
         g_clear = g_clear * length * clear_slope
         return 1, seg, wp.vec4(0.0, 0.0, 0.0, g_clear), t_front, acc, behind, 0.0, 0.0
-    kappa = float(0.0)
-    alpha = float(0.0)
-    if joined != 0:
-        ka = extinction_opacity(rgba[3], tf.inv_unit_distance, length)
-        kappa = ka[0]
-        alpha = ka[1]
-    else:
-        kappa = extinction(rgba[3], tf.inv_unit_distance)
-        alpha = opacity(kappa * length)
+    kappa = extinction(rgba[3], tf.inv_unit_distance)
     tau = kappa * length
     g_c = wp.vec3(0.0, 0.0, 0.0)
     g_tau = float(0.0)
+    alpha = opacity(tau)
     if model == MODEL_EMISSION:
         g_c = w_rgb * tau
         g_tau = wp.dot(w_rgb, color)
@@ -213,7 +198,7 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
                 tf_slope: wp.array(dtype=wp.vec4), p0: wp.vec3,
                 dp: wp.vec3, d: wp.vec3, t_in: float, t_out: float, w: wp.vec4, final: wp.vec4, camera_grad: int,
                 volume_grad: int, g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float),
-                g_vol: wp.array(dtype=float), joined: int):
+                g_vol: wp.array(dtype=float)):
     """The adjoint march of one ray front to back: the TF's gradients added to ``g_tf``, ``g_pos``, the
     voxels' to ``g_vol`` (``volume_grad``), the samples' ``dL/do``, ``dL/dd``, ``dL/dt_in``, ``dL/dt_out``
     returned (``camera_grad``; zeros else).
@@ -236,9 +221,6 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
         Nonzero: the camera's terms; the voxels' scatter.
     g_tf, g_pos, g_vol : wp.array
         The launch's partial gradients (added to; ``g_vol`` unused without ``volume_grad``).
-    joined : int
-        A literal: 1 for one out-of-line call a sample for the extinction and opacity
-        (``solid_sample_adjoint``), 0 for the two library calls.
 
     Returns
     -------
@@ -276,8 +258,7 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
             tm_next, b_next, f_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
         if length > 0.0:
             clear, seg, g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(
-                tf, tf_first, tf_x, tf_rgba, tf_slope, model, s, length, w, final, t_front, acc, behind, clear_slope,
-                joined)
+                tf, tf_first, tf_x, tf_rgba, tf_slope, model, s, length, w, final, t_front, acc, behind, clear_slope)
             if clear != 0:  # only dL/d opacity (a call of its own: the compiler drops the zeros)
                 g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
                     tf, tf_x, tf_slope, s, seg, wp.vec4(0.0, 0.0, 0.0, g[3]), c_k, c_lo, c_hi, c_plo, c_phi, g_tf,
@@ -351,7 +332,7 @@ def raycast_adjoint_solid_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
         return  # no ray, or the pixel is not in the loss
     final = image[tid]
     g_o, g_d, g_tin, g_tout = solid_march(vol, tf, rp, field, tf_first, tf_x, tf_rgba, tf_slope, p0, dp, d, t_in,
-                                          t_out, w, final, camera_grad, volume_grad, g_tf, g_pos, g_vol, 1)
+                                          t_out, w, final, camera_grad, volume_grad, g_tf, g_pos, g_vol)
     if camera_grad != 0:
         g_o, g_d = interval_adjoint(cam, vol, row, col, o, d, t_in, t_out, g_tin, g_tout, g_o, g_d)
         g_origin[tid] = g_o
@@ -388,4 +369,4 @@ def raycast_adjoint_tf_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams
     if live == 0:
         return
     g_o, g_d, g_tin, g_tout = solid_march(vol, tf, rp, field, tf_first, tf_x, tf_rgba, tf_slope, p0, dp, d, t_in,
-                                          t_out, w, image[tid], 0, 0, g_tf, g_pos, g_pos, 0)
+                                          t_out, w, image[tid], 0, 0, g_tf, g_pos, g_pos)
