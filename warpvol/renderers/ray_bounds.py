@@ -175,7 +175,8 @@ def tile_spans(wp, kernel, cp, vp, mc, jitter_step, whole_box, device):
 #: projection is within 1e-4 of a pixel of the rays').
 SPAN_MARGIN = 1
 
-#: Tiles of ``tile_spans`` are ``2^SPAN_TILE`` pixels square (``raycast_composite_kernel.SPAN_TILE_SHIFT``).
+#: Tiles of ``tile_spans`` are ``2^SPAN_TILE`` pixels square (``raycast_composite_kernel.SPAN_TILE_SHIFT`` is
+#: defined from it).
 SPAN_TILE = 2
 
 _NO_SPANS = {}

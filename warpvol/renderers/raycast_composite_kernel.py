@@ -146,13 +146,14 @@ from ..kernels.optical_models import composite_post_sample_in
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in
 from ..kernels.sampling_interior import ray_interior
 from ..kernels.solid_blocks import ClampedSampler, InteriorSampler, solid_lookup_run, solid_walk_run
+from .ray_bounds import SPAN_TILE
 from .raycast_kernel import RayParams, ray_interval
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
 
 #: ``spans`` holds one ``(t_lo, t_hi)`` per tile of ``2^SPAN_TILE_SHIFT`` pixels square (4 x 4).
-SPAN_TILE_SHIFT = wp.constant(2)
+SPAN_TILE_SHIFT = wp.constant(SPAN_TILE)  # the launcher's tile size (ray_bounds.tile_spans), one definition
 
 
 @wp.kernel
