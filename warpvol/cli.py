@@ -164,6 +164,30 @@ def _run_render(args):
 def _render_command(args):
     import numpy as np
 
+    vol, tf, view_up = _volume_and_tf(args)
+    # A one-off process compiles one kernel module (the default render) or a few: Warp's precompiled
+    # header, built once per process, costs more than it saves (docs/conventions.md, "CLI start-up")
+    _device.warp().config.use_precompiled_headers = False
+    _load_default_module(args, vol)  # on a thread, while the renderers import and the scene is set up
+    from .rendering import render
+
+    cam, options = _camera_and_options(args, vol, view_up)
+    if args.device == "cpu":
+        _device.preload(render_modules(vol, tf, cam, args.method, options))  # at once, not one after another
+    img = render(vol, tf, cam, method=args.method, **options)
+    dark = args.model in ("mip", "minip", "average", "emission")
+    background = _triple("--background", args.background) if args.background else ((0.0,) * 3 if dark else (1.0,) * 3)
+    img.save(args.output, background=background)
+    msg = (f"{args.output}: {vol.name or 'volume'} {vol.shape[::-1]} voxels, {args.method}/{args.model}, "
+           f"{img.info.get('seconds', float('nan')):.3f} s, {img.info.get('samples', 0):,} samples")
+    print(msg)
+    if args.json:
+        print(json.dumps(img.info, indent=2, default=_validate.jsonable))
+    return 0 if np.all(np.isfinite(img.rgba)) else 1
+
+
+def _volume_and_tf(args):
+    """``(volume, transfer function, view-up or None)`` of a parsed ``render`` command line."""
     from .io import load
 
     view_up = _triple("--view-up", args.view_up) if args.view_up else None
@@ -175,11 +199,12 @@ def _render_command(args):
         vol = load(args.file)
         preset = args.tf or "grayscale"
     tf = TransferFunction.preset(preset, range=_data_range(vol), unit_distance=args.unit_distance)
-    # A one-off process compiles one kernel module (the default render) or a few: Warp's precompiled
-    # header, built once per process, costs more than it saves (docs/conventions.md, "CLI start-up")
-    _device.warp().config.use_precompiled_headers = False
-    _load_default_module(args, vol)  # on a thread, while the renderers import and the scene is set up
-    from .rendering import render
+    return vol, tf, view_up
+
+
+def _camera_and_options(args, vol, view_up):
+    """``(camera, render options)`` of a parsed ``render`` command line: the defaults the command
+    adds (shading, step, threads, device) only for a method that has the option."""
     from .scene.camera import Camera
     from .scene.lighting import Phong
 
@@ -188,7 +213,7 @@ def _render_command(args):
         camera_kw["view_up"] = view_up
     size = default_size(vol) if args.size is None else args.size
     cam = Camera.orbit(vol, azimuth=args.azimuth, elevation=args.elevation, width=size, height=size,
-                          zoom=args.zoom, **camera_kw)
+                       zoom=args.zoom, **camera_kw)
     options = {"model": args.model, "step": args.step, "threads": args.threads, "device": args.device}
     if args.interpolation != "trilinear":
         options["interpolation"] = args.interpolation
@@ -212,18 +237,29 @@ def _render_command(args):
         options["level"] = level if level is not None else 0.5 * (lo + hi)
     elif level is not None:
         raise SystemExit("--level only applies to --model isosurface")
-    if args.device == "cpu":
-        _device.preload(render_modules(vol, tf, cam, args.method, options))  # at once, not one after another
-    img = render(vol, tf, cam, method=args.method, **options)
-    dark = args.model in ("mip", "minip", "average", "emission")
-    background = _triple("--background", args.background) if args.background else ((0.0,) * 3 if dark else (1.0,) * 3)
-    img.save(args.output, background=background)
-    msg = (f"{args.output}: {vol.name or 'volume'} {vol.shape[::-1]} voxels, {args.method}/{args.model}, "
-           f"{img.info.get('seconds', float('nan')):.3f} s, {img.info.get('samples', 0):,} samples")
-    print(msg)
-    if args.json:
-        print(json.dumps(img.info, indent=2, default=_validate.jsonable))
-    return 0 if np.all(np.isfinite(img.rgba)) else 1
+    return cam, options
+
+
+def command_modules(argv=()):
+    """The names of the Warp kernel modules ``warpvol render ARGV`` loads on the CPU (what it
+    preloads: :func:`render_modules` of its scene), e.g. to build just their shipped objects
+    (``kernel_store.build(modules=...)``; a Warp module is named after its Python module).
+
+    Parameters
+    ----------
+    argv : sequence of str
+        The arguments after ``warpvol render`` (``()``: the default render, the bundled CT head).
+
+    Returns
+    -------
+    list of str
+    """
+    args = build_parser().parse_args(["render", *argv])
+    vol, tf, view_up = _volume_and_tf(args)
+    cam, options = _camera_and_options(args, vol, view_up)
+    if args.device != "cpu":
+        return []
+    return [m.name for m in render_modules(vol, tf, cam, args.method, options)]
 
 
 def _load_default_module(args, vol):
@@ -271,9 +307,9 @@ def render_modules(vol, tf, cam, method, options):
     ``warpvol render`` loads them all at once (:func:`warpvol._device.preload`) before it renders,
     so a cold render that needs several (an isosurface: the gradient volume's module and the general
     kernel's; pre-classification: the classification module's too) compiles them side by side, not
-    one after another. It follows ``renderers.raycast``'s choice of kernel (``_composite_only``,
-    ``_shaded_only``, ``_packed``) and ``gradient_cache.route``'s of the gradient volume; a scene
-    it misjudges only loads a module it does not use, and still renders the same image
+    one after another. The list is ``renderers.raycast.kernel_modules``, which takes the render's
+    own choice of kernel (``raycast._kernel_route``) and of the gradient volume
+    (``gradient_cache.builds_gradient_volume``), and imports only the kernel modules listed
     (tests/test_cli.py checks the list against the modules a render loads).
 
     Parameters
@@ -295,49 +331,12 @@ def render_modules(vol, tf, cam, method, options):
     """
     if method != "raycast":
         return []
-    from .kernels import classification, macrocells
-    from .kernels import constants
-    from .renderers import gradient_cache, gradient_tf, options as _options, raycast
-    from .renderers import raycast_kernel, raycast_shaded_kernel, raycast_shaded_packed_kernel as packed
+    from .renderers import raycast
 
     try:
-        opt = raycast.resolve_options(vol, cam, {k: v for k, v in options.items() if v is not None})
+        return raycast.kernel_modules(vol, tf, cam, options)
     except (ValueError, TypeError):
-        return []
-    if opt["device"] != "cpu" or opt.get("requires_grad") or opt.get("geometry") is not None:
-        return []
-    interpolation = raycast.interpolation_code(vol, opt["interpolation"])
-    graded = gradient_tf.needs_gradient(tf)
-    mods = []
-    if vol.has_invalid:
-        mods.append(macrocells.minmax_kernel.module)  # the macro-cell grid of a volume with invalid voxels
-    if opt["classification"] == "pre" or graded:
-        mods.append(classification.classify_kernel.module)  # classified voxels / |grad f| per voxel
-    if opt["classification"] == "preintegrated":
-        mods.append(classification.preintegration_kernel.module)
-    sampled = opt["shading"] is not None or (graded and opt["classification"] == "post")
-    labels = _options.is_labels(vol) and opt["interpolation"] == "trilinear"
-    interpolates = sampled and not vol.has_invalid and not labels
-    fits = gradient_cache.GRADIENT_VOLUME_BYTES_PER_VOXEL * int(vol.data.size) <= gradient_cache.CENTRAL_CACHE_BYTES
-    cached = interpolates and (opt["gradient"] == "cached" or (
-        opt["gradient"] == "central" and interpolation == constants.INTERP_TRILINEAR and fits))
-    if cached:
-        mods.append(packed.voxel_central_gradient_kernel.module)  # the gradient volume
-    if raycast._composite_only(opt, None, vol, cam) and not graded:
-        mods.append(raycast._composite_module.raycast_composite_kernel.module)
-    elif raycast._shaded_only(opt, None, vol) and not graded:
-        packed_path = (cached and interpolation == constants.INTERP_TRILINEAR and not vol.has_invalid
-                       and raycast.SHADED_FAST_PATH)
-        mods.append((packed.raycast_shaded_packed_kernel if packed_path
-                     else raycast_shaded_kernel.raycast_shaded_kernel).module)
-    else:
-        mods.append(raycast_kernel.raycast_kernel.module)
-    out, seen = [], set()
-    for m in mods:
-        if m.name not in seen:
-            seen.add(m.name)
-            out.append(m)
-    return out
+        return []  # the render raises it
 
 
 def default_size(vol):

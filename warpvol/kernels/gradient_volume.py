@@ -14,7 +14,7 @@ line's shipped object).
 
 import warp as wp
 
-from .sampling import VolumeParams, lerp_lanes, lower_corner, stored_gradient, trilinear_at
+from .volume_index import VolumeParams, lerp_lanes, lower_corner, stored_gradient, trilinear_at
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})

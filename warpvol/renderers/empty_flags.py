@@ -22,7 +22,7 @@ from collections import OrderedDict
 import numpy as np
 
 from .. import _parallel
-from ..kernels import classification
+from ..kernels import tf_lookup
 
 # table_zero_cells per step-table array: the tables are cached and never written after their build,
 # and every render's empty-flag cache key needs the result (4 ms a frame at 64k nodes, recomputed)
@@ -304,7 +304,7 @@ def empty_cells(mm, tf, *, skip, level=None, widen=0.0, table=None, table_zero=N
 
 def no_table():
     """A stand-in ``StepTableParams`` with ``size`` 0 (no table) for :func:`tf_zero_at`."""
-    p = classification.StepTableParams()
+    p = tf_lookup.StepTableParams()
     p.size = 0
     return p
 

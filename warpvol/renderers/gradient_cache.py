@@ -123,18 +123,8 @@ def route(wp, vol, tf, opt, interpolation, device, threads):
         ``gradient_evaluation`` for ``"central"`` where gradients are taken at the samples).
     """
     name = opt["gradient"]
-    # Gradients at the samples (shading, an isosurface, post-classified gradient terms); per-voxel
-    # differences serve a volume without invalid voxels that is not a trilinear labels volume
-    sampled = opt["shading"] is not None or (gradient_tf.needs_gradient(tf) and opt["classification"] == "post")
-    labels = _options.is_labels(vol) and opt["interpolation"] == "trilinear"
-    interpolates = sampled and not vol.has_invalid and not labels
-    grads = None
-    if interpolates and name == "cached":
-        grads = gradient_volume(wp, vol, device, threads)
-    elif (interpolates and name == "central" and interpolation == constants.INTERP_TRILINEAR
-          and not opt.get("requires_grad")
-          and GRADIENT_VOLUME_BYTES_PER_VOXEL * int(vol.data.size) <= CENTRAL_CACHE_BYTES):
-        grads = gradient_volume(wp, vol, device, threads)
+    sampled, interpolates, cached = _choice(vol, tf, opt, interpolation)
+    grads = gradient_volume(wp, vol, device, threads) if cached else None
     info = {}
     if name in ("interpolated", "cached") or grads is not None:
         # Where D_a came from (the same bits either way) and what it holds in memory
@@ -148,6 +138,32 @@ def route(wp, vol, tf, opt, interpolation, device, threads):
             scheme = constants.GRADIENT_CACHED
             info["gradient_cache"]["rounding_bound"] = rounding_bound(vol)
     return scheme, grads, info
+
+
+def builds_gradient_volume(vol, tf, opt, interpolation):
+    """Whether :func:`route` builds (or takes from its cache) the gradient volume for this render:
+    then the kernels read every sample's gradient from it (and the scheme is ``GRADIENT_CACHED``).
+
+    Parameters
+    ----------
+    vol, tf, opt, interpolation
+        As :func:`route`.
+    """
+    return _choice(vol, tf, opt, interpolation)[2]
+
+
+def _choice(vol, tf, opt, interpolation):
+    """``(sampled, interpolates, cached)``: gradients taken at the samples (shading, an isosurface,
+    post-classified gradient terms); per-voxel differences serve them (a volume without invalid
+    voxels that is not a trilinear labels volume); the gradient volume holds them."""
+    name = opt["gradient"]
+    sampled = opt["shading"] is not None or (gradient_tf.needs_gradient(tf) and opt["classification"] == "post")
+    labels = _options.is_labels(vol) and opt["interpolation"] == "trilinear"
+    interpolates = sampled and not vol.has_invalid and not labels
+    cached = interpolates and (name == "cached" or (
+        name == "central" and interpolation == constants.INTERP_TRILINEAR and not opt.get("requires_grad")
+        and GRADIENT_VOLUME_BYTES_PER_VOXEL * int(vol.data.size) <= CENTRAL_CACHE_BYTES))
+    return sampled, interpolates, cached
 
 
 def rounding_bound(vol):

@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import _parallel
-from ..kernels import classification
+from .. import _device, _parallel
+
+classification = _device.lazy_module(__package__.rpartition(".")[0] + ".kernels.classification")  # where a table is built
 
 
 def preint_nodes(tf, lo, hi, size):

@@ -170,10 +170,13 @@ from . import empty_distance as _empty_distance
 from . import ray_bounds as _ray_bounds
 from .gradient_cache import route as _gradient_route
 from . import options as _options
-from . import raycast_kernel as _kernel_module
-_composite_module = _device.lazy_module(__package__ + ".raycast_composite_kernel")  # not for shaded renders
-from . import raycast_shaded_kernel as _shaded_kernel_module
-from . import raycast_shaded_packed_kernel as _packed_kernel_module
+from .ray_interval import RayParams
+# Each kernel module is imported on first use (its functions' decoration costs tens of ms): the
+# default shaded render imports only the packed one (docs/conventions.md, "Start-up")
+_kernel_module = _device.lazy_module(__package__ + ".raycast_kernel")
+_composite_module = _device.lazy_module(__package__ + ".raycast_composite_kernel")
+_shaded_kernel_module = _device.lazy_module(__package__ + ".raycast_shaded_kernel")
+_packed_kernel_module = _device.lazy_module(__package__ + ".raycast_shaded_packed_kernel")
 from . import raycast_adjoint as _adjoint
 
 #: Every optical model of :mod:`warpvol.models`.
@@ -428,7 +431,7 @@ def render_brick(vol, tf, cam, opt, brick):
     clip = _clip_nothing(wp, device) if misses else \
         scene_params.clip_params(wp, opt.get("clip_planes"), None, vol.origin, device)
 
-    rp = _kernel_module.RayParams()
+    rp = RayParams()
     rp.model = _models.code(model)
     rp.interpolation = interpolation_code(vol, opt["interpolation"])
     rp.classification = constants.CLASSIFICATIONS[cls]
@@ -474,7 +477,9 @@ def render_brick(vol, tf, cam, opt, brick):
     samples = wp.empty(n, dtype=int, device=device)
     t_kernel = time.perf_counter()
     march, per = None, 1  # the composite kernel's way through the macro cells; rays per kernel thread
-    if _composite_only(opt, brick, vol, cam) and not graded:
+    n_gradients = 0 if gradients is None else int(gradients.shape[0])
+    route = _kernel_route(opt, brick, vol, cam, graded, _packed(rp.gradient, rp.interpolation, n_gradients, vol))
+    if route == "composite":
         kernel = _composite_module.raycast_composite_kernel
         lookup = cell_lookup(vol, float(opt["step"]), int(opt["macrocell_size"]))
         march = ("lookup" if lookup else "walk") if mode == constants.SKIP_EMPTY_FLAGS else "none"
@@ -492,9 +497,10 @@ def render_brick(vol, tf, cam, opt, brick):
         inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, vp.field_flat, st.cells, dist,
                               _empty_distance.JUMP_RADIUS, per, count, bounds, int(_composite_module.INTERIOR_PATH),
                               spans, span_width, rgba, samples]
-    elif _shaded_only(opt, brick, vol) and not graded:
-        per = _shaded_kernel_module.RAYS_PER_THREAD if device == "cpu" else 1  # one argument copy for `per` rays
-        if _packed(rp, gradients, vol):  # every sample reads the gradient volume: the default render's module
+    elif route in ("packed", "shaded"):
+        module = _packed_kernel_module if route == "packed" else _shaded_kernel_module
+        per = module.RAYS_PER_THREAD if device == "cpu" else 1  # one argument copy for `per` rays
+        if route == "packed":  # every sample reads the gradient volume: the default render's module
             kernel = _packed_kernel_module.raycast_shaded_packed_kernel
             inputs = lambda off: [cp, vp, tfp, st, mc, sp, rp, off, rows[0], rows[1] - rows[0], RAY_BLOCK, per,
                                   count, vp.gradients, st.cells, rgba, samples]
@@ -658,13 +664,94 @@ def _shaded_only(opt, brick, vol):
             and opt["shading"] is not None and opt.get("geometry") is None and not opt.get("requires_grad"))
 
 
-def _packed(rp, gradients, vol):
+def _packed(scheme, interpolation, n_gradients, vol):
     """Whether every shaded sample reads the gradient volume (``gradient="cached"`` or a cached
-    ``"central"``, trilinear, no invalid voxels): then ``raycast_shaded_packed_kernel`` renders the
-    scene (with ``SHADED_FAST_PATH``), else ``raycast_shaded_kernel``."""
-    return (gradients is not None and gradients.shape[0] > 1
-            and rp.gradient == constants.GRADIENT_CACHED
-            and rp.interpolation == constants.INTERP_TRILINEAR and not vol.has_invalid)
+    ``"central"``: the kernels' ``scheme`` is ``GRADIENT_CACHED`` and the gradient volume holds
+    ``n_gradients`` > 1 voxels; trilinear, no invalid voxels): then ``raycast_shaded_packed_kernel``
+    renders the scene (with ``SHADED_FAST_PATH``), else ``raycast_shaded_kernel``."""
+    return (n_gradients > 1 and scheme == constants.GRADIENT_CACHED
+            and interpolation == constants.INTERP_TRILINEAR and not vol.has_invalid)
+
+
+def _kernel_route(opt, brick, vol, cam, graded, packed):
+    """The kernel that renders the scene, written once for :func:`render_brick` and
+    :func:`kernel_modules`: ``"composite"`` (``raycast_composite_kernel``), ``"packed"``
+    (``raycast_shaded_packed_kernel``), ``"shaded"`` (``raycast_shaded_kernel``) or ``"general"``
+    (``raycast_kernel``). ``graded``: the TF has gradient terms; ``packed``: :func:`_packed`."""
+    if _composite_only(opt, brick, vol, cam) and not graded:
+        return "composite"
+    if _shaded_only(opt, brick, vol) and not graded:
+        return "packed" if packed else "shaded"
+    return "general"
+
+
+def kernel_modules(vol, tf, cam, options):
+    """The Warp kernel modules a CPU ray cast of this scene launches, in launch order; ``[]`` for
+    another device, ``requires_grad`` or ``geometry`` (never preloaded).
+
+    The kernel is :func:`_kernel_route`'s, the render's own choice; the gradient volume
+    (``gradient_cache.builds_gradient_volume``) is built by ``raycast_shaded_packed_kernel``'s
+    module; a volume with invalid voxels first builds its macro-cell grid
+    (``macrocells.minmax_kernel``), pre-classification and TFs with gradient terms classify the
+    voxels (``classification.classify_kernel``), pre-integration builds its table. Only the modules
+    listed are imported (``warpvol render`` loads them all at once, :func:`warpvol._device.preload`;
+    tests/test_cli.py checks the list against the modules a render loads).
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    tf : TransferFunction
+        The transfer function.
+    cam : Camera
+        The camera.
+    options : dict
+        The render options as passed to ``render(..., method="raycast")`` (``None`` values are left
+        to their defaults).
+
+    Returns
+    -------
+    list of warp Module
+
+    Raises
+    ------
+    ValueError, TypeError
+        Options :func:`resolve_options` rejects (the render raises the same).
+    """
+    from . import gradient_cache
+
+    opt = resolve_options(vol, cam, {k: v for k, v in options.items() if v is not None})
+    if opt["device"] != "cpu" or opt.get("requires_grad") or opt.get("geometry") is not None:
+        return []
+    interpolation = interpolation_code(vol, opt["interpolation"])
+    graded = gradient_tf.needs_gradient(tf)
+    cached = gradient_cache.builds_gradient_volume(vol, tf, opt, interpolation)
+    scheme = constants.GRADIENT_CACHED if cached else constants.GRADIENTS[opt["gradient"]]
+    route = _kernel_route(opt, None, vol, cam, graded,
+                          _packed(scheme, interpolation, int(vol.data.size) if cached else 0, vol))
+    mods = []
+    classification = _device.lazy_module(__package__.rpartition(".")[0] + ".kernels.classification")
+    if vol.has_invalid:
+        from ..kernels import macrocells
+
+        mods.append(macrocells.minmax_kernel.module)  # the macro-cell grid of a volume with invalid voxels
+    if opt["classification"] == "pre" or graded:
+        mods.append(classification.classify_kernel.module)  # classified voxels / |grad f| per voxel
+    if opt["classification"] == "preintegrated":
+        mods.append(classification.preintegration_kernel.module)
+    if cached:
+        mods.append(_packed_kernel_module.voxel_central_gradient_kernel.module)  # the gradient volume
+    kernel = {"composite": lambda: _composite_module.raycast_composite_kernel,
+              "packed": lambda: _packed_kernel_module.raycast_shaded_packed_kernel,
+              "shaded": lambda: _shaded_kernel_module.raycast_shaded_kernel,
+              "general": lambda: _kernel_module.raycast_kernel}[route]()
+    mods.append(kernel.module)
+    out, seen = [], set()
+    for m in mods:
+        if m.name not in seen:
+            seen.add(m.name)
+            out.append(m)
+    return out
 
 
 def _geometry(geometry, cam):

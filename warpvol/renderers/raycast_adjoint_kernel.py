@@ -74,7 +74,7 @@ from ..kernels.sampling import (VolumeParams, gradient, index_on_ray, sample_cor
                                 sample_world, world_to_index)
 from ..kernels.shading import ShadingParams, shade
 from .raycast_adjoint_ray import adjoint_ray, interval_adjoint
-from .raycast_kernel import RayParams
+from .ray_interval import RayParams
 
 # The adjoint is written by hand: Warp need not generate one
 wp.set_module_options({"enable_backward": False})

@@ -18,7 +18,7 @@ import warp as wp
 from ..kernels.constants import INFINITE_DISTANCE
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.sampling import VolumeParams
-from .raycast_kernel import RayParams, ray_interval
+from .ray_interval import RayParams, ray_interval
 
 # The adjoint is written by hand: Warp need not generate one
 wp.set_module_options({"enable_backward": False})

@@ -55,7 +55,7 @@ from ..kernels.sample_derivative import corners_scatter, corners_value_derivativ
 from ..kernels.sampling import VolumeParams, index_on_ray, lower_corner, trilinear_at
 from .raycast_adjoint_kernel import extinction_derivative, tf_flush, tf_scatter, tf_value
 from .raycast_adjoint_ray import adjoint_ray, interval_adjoint
-from .raycast_kernel import RayParams
+from .ray_interval import RayParams
 
 # The adjoint is written by hand: Warp need not generate one
 wp.set_module_options({"enable_backward": False})

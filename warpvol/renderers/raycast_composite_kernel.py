@@ -147,7 +147,7 @@ from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar_in
 from ..kernels.sampling_interior import ray_interior
 from ..kernels.solid_blocks import ClampedSampler, InteriorSampler, solid_lookup_run, solid_walk_run
 from .ray_bounds import SPAN_TILE
-from .raycast_kernel import RayParams, ray_interval
+from .ray_interval import RayParams, ray_interval
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})

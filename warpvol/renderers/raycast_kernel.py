@@ -26,41 +26,17 @@ from ..kernels.constants import (CLASS_PRE, CLASS_PREINTEGRATED, COMPOSITE_BACK_
                                  MODEL_AVERAGE, MODEL_EMISSION, MODEL_EMISSION_ABSORPTION, MODEL_ISOSURFACE,
                                  MODEL_MINIP, MODEL_MIP, MODEL_SCATTERING, MODEL_ADDITIVE, MODEL_ATTENUATED_MIP, MODEL_MIDA,
                                  SKIP_EMPTY_FLAGS, SKIP_MINIP, SKIP_MIP, SKIP_NONE, BISECTION_STEPS, SHADOW_DEPTH_CUTOFF, SKIP_MARGIN)
-from ..kernels.geometry import (CameraParams, ClipParams, camera_ray, clip_span, pixel_in_blocks, pixel_jitter,
-                                ray_box)
+from ..kernels.geometry import CameraParams, camera_ray, clip_span, pixel_in_blocks, pixel_jitter, ray_box
 from ..kernels.optical_models import (composite_mida, composite_model, composite_post_sample, fold_extreme,
                                      mida_beta, normalized_scalar, projection_rgba)
-from ..kernels.macrocells import MacroCellParams, cell_bound, cell_of, inverse_direction
+from ..kernels.macrocells import MacroCellParams, cell_bound, cell_of
 from ..kernels.sampling import (VolumeParams, gradient, index_on_ray, sample_classified, sample_field, sample_scalar,
                                 sample_world, shading_gradient)
 from ..kernels.shading import ShadingParams, half_vector, shade_half
+from .ray_interval import RayParams, ray_in_volume, ray_interval  # noqa: F401 (ray_in_volume: its old home)
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
-
-
-@wp.struct
-class RayParams:
-    """Per-render settings of the ray caster (``*_`` mode ints from ``kernels.constants``)."""
-
-    model: int
-    interpolation: int
-    classification: int
-    compositing: int
-    gradient: int
-    step: float
-    termination: float  # stop once alpha >= this; > 1 disables
-    iso_value: float
-    light: wp.vec3  # scattering: unit vector toward the light
-    ambient: float  # scattering: light reaching every sample regardless of shadow
-    shadow_step: float
-    segment_range: int  # 1: march only the segment indices seg_range[pixel] (sort-last bricks)
-    attenuation: float  # attenuated_mip: exp(-attenuation * int s_n dt / unit_distance)
-    gamma: float  # mida: -1 (DVR) ... 1 (MIP)
-    geometry: int  # 1: each ray ends at t_stop[pixel] (an opaque mesh)
-    clip: ClipParams  # clipping planes (the crop box is folded into vol.box_lo ... box_hi)
-    jitter: int  # 1: shift each ray's segment grid by pixel_jitter(seed, row, col) * step
-    seed: int
 
 
 @wp.func
@@ -104,78 +80,6 @@ def shadow_transmittance(vol: VolumeParams, tf: TFParams, rp: RayParams, x: wp.v
             tau += sm[1] * extinction(a_unit, tf.inv_unit_distance) * (e - a)
         i += 1
     return wp.exp(-tau)
-
-
-@wp.func
-def ray_in_volume(vol: VolumeParams, o: wp.vec3, d: wp.vec3):
-    """The ray ``o + t d`` in voxel-index space, ``p0 + t dp`` (samples and macro-cell tests need
-    no per-sample conversion), ``1 / dp`` for division-free slab tests, and its clip ``[t_in,
-    t_out]`` to the box of voxel centres (empty when ``t_out <= t_in``).
-
-    Parameters
-    ----------
-    vol : VolumeParams
-        The volume in the kernel frame (``box_lo ... box_hi`` is the clip box).
-    o : wp.vec3
-        The ray origin in the kernel frame.
-    d : wp.vec3
-        The unit ray direction (so ``t`` is in world units).
-
-    Returns
-    -------
-    tuple
-        ``(p0, dp, inv_dp, t_in, t_out)``: three ``wp.vec3`` and two floats, ``t_in >= 0``.
-    """
-    p0 = wp.cw_mul(o - vol.origin, vol.inv_spacing)
-    dp = wp.cw_mul(d, vol.inv_spacing)
-    span = ray_box(o, d, vol.box_lo, vol.box_hi)
-    return p0, dp, inverse_direction(dp), wp.max(span[0], 0.0), span[1]
-
-
-@wp.func
-def ray_interval(vol: VolumeParams, rp: RayParams, o: wp.vec3, d: wp.vec3, row: int, col: int):
-    """:func:`ray_in_volume` narrowed to the clipping planes and shifted by the pixel's jitter.
-
-    Clipping cuts ``[t_in, t_out]`` exactly at the planes; the segment grid stays global, so the
-    partial segments at the cuts keep their true length. With jitter the origin moves forward by
-    ``shift = u step`` (``u = pixel_jitter(seed, row, col)``) and ``t`` is counted from there, so
-    the grid ``j step`` of the kernels is ``(j + u) step`` along the original ray. Without planes
-    and jitter every value is that of :func:`ray_in_volume`.
-
-    Parameters
-    ----------
-    vol : VolumeParams
-        The volume in the kernel frame.
-    rp : RayParams
-        ``rp.clip``, ``rp.jitter``, ``rp.seed`` and ``rp.step``.
-    o : wp.vec3
-        The ray origin in the kernel frame.
-    d : wp.vec3
-        The unit ray direction.
-    row, col : int
-        The pixel (the jitter hash).
-
-    Returns
-    -------
-    tuple
-        ``(o, p0, dp, inv_dp, t_in, t_out, shift)``: the (shifted) origin, the ray in index space as
-        :func:`ray_in_volume`, the interval in the shifted ``t`` and the shift (add it to a ``t`` for
-        the distance from the original origin).
-    """
-    p0, dp, inv_dp, t_in, t_out = ray_in_volume(vol, o, d)
-    if rp.clip.count > 0:
-        span = clip_span(rp.clip, o, d, t_in, t_out)
-        t_in = span[0]
-        t_out = span[1]
-    shift = float(0.0)
-    o2 = o
-    if rp.jitter != 0:
-        shift = pixel_jitter(rp.seed, row, col) * rp.step
-        o2 = o + shift * d
-        p0 = wp.cw_mul(o2 - vol.origin, vol.inv_spacing)
-        t_in = t_in - shift
-        t_out = t_out - shift
-    return o2, p0, dp, inv_dp, t_in, t_out, shift
 
 
 @wp.func

@@ -29,7 +29,7 @@ alternated frames; docs/conventions.md).
 
 import warp as wp
 
-from ..kernels.classification import StepTableParams, TFParams, extinction, opacity, step_table_lookup, tf_eval
+from ..kernels.classification import StepTableParams, TFParams, extinction, opacity, table_segment, tf_eval
 from ..kernels.compositing import composite_premultiplied_front_to_back
 from ..kernels.constants import INFINITE_DISTANCE, MODEL_EMISSION_ABSORPTION, SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
@@ -39,7 +39,7 @@ from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_wal
 from ..kernels.optical_models import composite_model
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar, shading_gradient
 from ..kernels.shading import ShadingParams, half_vector, shade_half
-from .raycast_kernel import RayParams, ray_interval
+from .ray_interval import RayParams, ray_interval
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -90,23 +90,6 @@ def composite_shaded_sample(acc: wp.vec4, vol: VolumeParams, tf: TFParams, st: S
     if full != 0:
         seg = table_segment(st, s, m)
     return composite_shaded_segment(acc, vol, tf, sh, rp, seg, s, m, length, x, half)
-
-
-@wp.func
-def table_segment(st: StepTableParams, s: float, m: float) -> wp.vec4:
-    """A full segment's ``(c alpha, alpha)`` from the step table; alpha ``-1``: classify exactly
-    (no table, a cell marked exact, or ``m < 1``).
-
-    Parameters
-    ----------
-    st : StepTableParams
-        The step table (``size == 0``: none).
-    s, m : float
-        The scalar and material fraction.
-    """
-    if m == 1.0 and st.size > 0:
-        return step_table_lookup(st, s)
-    return wp.vec4(0.0, 0.0, 0.0, -1.0)
 
 
 @wp.func

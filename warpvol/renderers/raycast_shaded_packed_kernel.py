@@ -13,7 +13,7 @@ for emission-absorption, front to back). Full segments in cells that are not emp
 loop for a step table, ported from ``raycast_composite_kernel``: four segments of one cell are
 sampled (``sample_packed``) and looked up (``step_table_lookup_in``, the table's nodes as the array
 argument ``cells``) before the first is composited; each CPU thread casts ``rays``
-(``raycast_shaded_kernel.RAYS_PER_THREAD``, 8) consecutive rays. Tried in the hot loop and dropped
+(``RAYS_PER_THREAD``, 8) consecutive rays. Tried in the hot loop and dropped
 (single-thread CPU, 128^3 -> 256^2 bench, ratio to the kept loop; measured in session 10 on the
 then-packed case of ``raycast_shaded_kernel``, the same loop): the value first from lane 0 and the
 gradient lanes only for visible samples (18 % of the samples have opacity 0) 1.07-1.09; the blends
@@ -33,21 +33,26 @@ in one process, per-round ratio 0.88 (0.78-1.02, 7 alternating rounds).
 
 import warp as wp
 
-from ..kernels.classification import StepTableParams, TFParams, extinction, opacity, step_table_lookup_in, tf_eval
 from ..kernels.compositing import composite_front_to_back, composite_premultiplied_front_to_back
 from ..kernels.constants import INFINITE_DISTANCE, SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.gradient_volume import sample_packed
-from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
-                                  cell_walk_step)
-from ..kernels.sampling import VolumeParams, index_on_ray, world_to_index
 from ..kernels.shading import ShadingParams, half_vector, shade_half
-from .raycast_kernel import RayParams, ray_interval
-from .raycast_shaded_kernel import table_segment
+from ..kernels.cell_walk import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
+                                 cell_walk_step)
+from ..kernels.tf_lookup import (StepTableParams, TFParams, extinction, opacity, step_table_lookup_in, table_segment,
+                                 tf_eval)
+from ..kernels.volume_index import VolumeParams, index_on_ray, world_to_index
+from .ray_interval import RayParams, ray_interval
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
+
+#: Rays each CPU thread casts in turn (the ``rays`` argument; 1 on a GPU), as
+#: ``raycast_shaded_kernel.RAYS_PER_THREAD``: its own constant, so the default render does not
+#: import the general shaded module (``raycast_composite_kernel`` keeps its own likewise).
+RAYS_PER_THREAD = 8
 
 
 @wp.kernel
@@ -176,7 +181,7 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
     block : int
         Rays are cast in ``block`` x ``block`` squares of pixels (``geometry.pixel_in_blocks``).
     rays : int
-        Rays cast one after the other by each thread (``raycast_shaded_kernel.RAYS_PER_THREAD``).
+        Rays cast one after the other by each thread (:data:`RAYS_PER_THREAD` on the CPU).
     ray_count : int
         The rays cast (``row_count`` times the width): a thread's last rays stop there.
     gvol : wp.array(dtype=wp.vec4)

@@ -15,8 +15,13 @@ from collections import OrderedDict
 
 import numpy as np
 
-from .. import _parallel
-from ..kernels import classification, constants, geometry, macrocells, sampling, shading
+from .. import _device, _parallel
+from ..kernels import cell_walk, constants, geometry, shading, tf_lookup, volume_index
+
+# The kernel modules of per-volume set-up passes, imported where one runs (their decoration costs
+# tens of ms; the default render needs neither: docs/conventions.md, "Start-up")
+classification = _device.lazy_module(__package__.rpartition(".")[0] + ".kernels.classification")
+macrocells = _device.lazy_module(__package__.rpartition(".")[0] + ".kernels.macrocells")
 from . import cell_grid, empty_flags
 from .empty_flags import tf_max_opacity_on  # noqa: F401  (its old home)
 from .preint_table import dummy_preint_params, preint_params  # noqa: F401 (re-exported)
@@ -88,7 +93,7 @@ def volume_params(wp, vol, device, classified=None, gradients=None):
     VolumeParams
     """
     arrays = _volume_arrays(wp, vol, device)
-    p = sampling.VolumeParams()
+    p = volume_index.VolumeParams()
     p.field = arrays["field"]
     p.valid = arrays["valid"]
     p.field_flat = arrays["field_flat"]
@@ -167,7 +172,7 @@ def tf_params(wp, tf, device):
         return arrays
 
     arrays = _cache_get(_TF_CACHE, (tf.key, device), build)
-    p = classification.TFParams()
+    p = tf_lookup.TFParams()
     p.scalars = arrays["scalars"]
     p.rgba = arrays["rgba"]
     p.slopes = arrays["slopes"]
@@ -189,15 +194,15 @@ def _gradient_terms(wp, tf, device):
     """The ``TFParams`` arrays of a TF's gradient terms (1-element dummies where it has none)."""
     go = getattr(tf, "gradient_opacity", None)
     table = tf.table if getattr(tf, "gradient_range", None) is not None else None  # TF.table() is a method
-    mode = classification.TF_GRADIENT_NONE
+    mode = tf_lookup.TF_GRADIENT_NONE
     g, factor, t2, t2_scales = np.zeros(1), np.ones(1), np.zeros((1, 1, 4)), (0.0, 1.0, 0.0, 1.0)
     if table is not None:  # TransferFunction2D
-        mode = classification.TF_GRADIENT_TABLE
+        mode = tf_lookup.TF_GRADIENT_TABLE
         t2 = table
         (s0, s1), (g0, g1) = tf.scalar_range, tf.gradient_range
         t2_scales = (s0, (table.shape[0] - 1) / (s1 - s0), g0, (table.shape[1] - 1) / (g1 - g0))
     elif go is not None:
-        mode = classification.TF_GRADIENT_OPACITY
+        mode = tf_lookup.TF_GRADIENT_OPACITY
         g, factor = go[:, 0], go[:, 1]
     return {"gradient_mode": int(mode),
             "go_g": wp.array(g.astype(np.float32), dtype=float, device=device),
@@ -361,7 +366,7 @@ def step_table_params(wp, tf, step, tolerance, device, stretch=1.0):
         ``size`` (0: no table) and, as they apply, ``max_error``, ``exact_cells``, ``tolerance``,
         ``reason`` and (``stretch > 1``) ``lengths`` and ``stretch``; a copy, for ``img.info``.
     """
-    p = classification.StepTableParams()
+    p = tf_lookup.StepTableParams()
     from .stretched_table import stretch_lengths
 
     stretch = float(stretch)
@@ -651,7 +656,7 @@ def macrocell_params(wp, vol, tf, *, mode, size, device, threads, level=None, wi
     key = (tf.key if mode == constants.SKIP_EMPTY_FLAGS and level is None else None, size, mode,
            None if level is None else float(level), float(widen), table_key, points)
     flags, flags_flat, fraction = _cache_get(cache, key, build)
-    p = macrocells.MacroCellParams()
+    p = cell_walk.MacroCellParams()
     p.empty = flags
     p.empty_flat = flags_flat
     p.minmax = grid

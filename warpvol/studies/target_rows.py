@@ -22,9 +22,12 @@ measured value and ``passed``. How each kind of row is measured:
   opacity scaled by ``1 - 0.02 k``), over the median warm frame; ``repeats`` changes.
 - **Peak memory**: :func:`warpvol.studies.sweep.peak_memory` (tracemalloc's peak plus Warp's native
   peak, :func:`warpvol._device.peak_tracker`) of one render of a new volume, over the volume's bytes.
-- **Command line**: wall time of ``python -m warpvol.cli render -o FILE`` (the bundled CT head, 512^2,
-  shaded) in a subprocess, ``cli_repeats`` runs of each, cold (a fresh, empty ``WARP_CACHE_PATH``) and
-  warm alternating; seconds, median, min and max.
+- **Command line** (:func:`cli_rows`): wall time of ``python -m warpvol.cli render -o FILE`` (the
+  bundled CT head, 256^2, shaded) in a subprocess, ``cli_repeats`` runs of each, interleaved: cold (a
+  fresh, empty ``WARP_CACHE_PATH``) without shipped objects (``WARPVOL_KERNELS=off``: a source
+  checkout), cold with the shipped CPU objects of the modules the render loads (built first into a
+  temporary directory, ``kernel_store.build``: what a wheel user meets) and warm; seconds, median,
+  min and max.
 - **Pareto headline** (``result["pareto"]``): the time at equal error on the bench scene: each candidate
   (ray casting at 1 to 16 voxels, shear-warp, 2-D and 3-D slicing, splatting) is scored by its RMSE
   against a converged ray cast (1/8 of the step, exact TF at every sample, the same early
@@ -56,7 +59,7 @@ from ..scene.volume import Volume
 from .sweep import peak_memory
 from .targets import _OPACITY, _UNIT_DISTANCE, bench_transfer_function, bench_volume
 
-__all__ = ["TARGETS", "run_targets", "format_targets", "cli_render_seconds", "zero_min_scene"]
+__all__ = ["TARGETS", "run_targets", "format_targets", "cli_render_seconds", "cli_rows", "zero_min_scene"]
 
 #: row key -> (description, comparison, target). Ratios are warpvol / VTK fixed_point unless said.
 TARGETS = {
@@ -86,7 +89,11 @@ TARGETS = {
     "raycast fwd+bwd / fwd, tf only": ("the same with img.backward(w, camera=False, volume=False), the gradients a "
                                        "TF fit uses", "<=", 3.0),
     "raycast backward peak (MiB)": ("extra peak memory of img.backward, bench at size^3 -> image^2, MiB", "<=", 300.0),
-    "warpvol render cold (s)": ("`warpvol render` with an empty kernel cache, seconds", "<", 5.0),
+    "warpvol render cold (s)": ("`warpvol render` with an empty kernel cache, no shipped objects (a source "
+                                "checkout), seconds", "<", 5.0),
+    "warpvol render cold, shipped objects (s)": ("`warpvol render` with an empty kernel cache and the shipped "
+                                                 "CPU objects of its modules (what a wheel user meets), seconds",
+                                                 "<", 5.0),
     "warpvol render warm (s)": ("`warpvol render` warm, seconds", "<", 1.0),
 }
 PARETO_AIM = 0.25
@@ -160,11 +167,14 @@ def cli_render_seconds(repeats, *, args=(), env=None, variants=None):
         ``args``): time every variant, interleaved (each round runs every variant cold, then warm,
         in reversed order every other round), for a before / after comparison in one run (e.g. two
         ``PYTHONPATH`` checkouts). Then the result is ``{label: {"cold": runs, "warm": runs}}``.
+
+    Each result also holds ``"cold_objects"``: per cold run, the CPU objects (``.o``) Warp compiled
+    into its kernel cache (0: every module came from a shipped object).
     """
     env = dict(os.environ if env is None else env)
     single = variants is None
     variants = {"": {}} if single else dict(variants)
-    out = {label: {"cold": [], "warm": []} for label in variants}
+    out = {label: {"cold": [], "warm": [], "cold_objects": []} for label in variants}
     with tempfile.TemporaryDirectory(prefix="warpvol-cli-") as tmp:
         png = os.path.join(tmp, "render.png")
 
@@ -191,9 +201,62 @@ def cli_render_seconds(repeats, *, args=(), env=None, variants=None):
         for i in range(repeats):
             for label in (labels if i % 2 == 0 else labels[::-1]):
                 n = labels.index(label)
-                out[label]["cold"].append(run(*spec(f"cold-{n}-{i}", label)))
+                cmd, e = spec(f"cold-{n}-{i}", label)
+                out[label]["cold"].append(run(cmd, e))
+                out[label]["cold_objects"].append(_compiled_objects(e["WARP_CACHE_PATH"]))
                 out[label]["warm"].append(run(*spec(f"warm-{n}", label)))
     return out[""] if single else out
+
+
+def _compiled_objects(cache):
+    """The number of compiled CPU objects (``.o`` files) in a Warp kernel cache directory."""
+    return sum(name.endswith(".o") for _, _, names in os.walk(cache) for name in names)
+
+
+def cli_rows(repeats, *, args=(), env=None):
+    """The ``warpvol render`` rows of :data:`TARGETS`: cold without shipped objects, cold with them, warm.
+
+    First builds, into a temporary directory, the shipped CPU objects (``kernel_store.build``, the
+    CLI's precompiled-header setting, an empty kernel cache) of just the modules the render loads
+    (:func:`warpvol.cli.command_modules`); then :func:`cli_render_seconds` times the variants
+    ``"none"`` (``WARPVOL_KERNELS=off``) and ``"shipped"`` (``WARPVOL_KERNELS`` that directory),
+    interleaved. The warm row is the ``"none"`` variant's warm runs (a filled kernel cache).
+
+    Parameters
+    ----------
+    repeats : int
+        Runs of each variant, cold and warm.
+    args : sequence of str
+        Extra ``warpvol render`` arguments (as :func:`cli_render_seconds`).
+    env : dict, optional
+        The environment (default this process's).
+
+    Returns
+    -------
+    dict
+        Row key -> row (``value`` the median seconds, ``spread`` min and max, the runs); the cold
+        rows also give ``cold_objects`` per run, the shipped row ``modules`` (the Warp modules
+        shipped) and ``warm`` (its warm runs: the shipped objects loaded again).
+    """
+    from .. import cli, kernel_store
+
+    env = dict(os.environ if env is None else env)
+    modules = cli.command_modules(args)
+    with tempfile.TemporaryDirectory(prefix="warpvol-shipped-") as shipped:
+        kernel_store.build(shipped, modules=modules, precompiled_headers=(False,), fresh=True)
+        runs = cli_render_seconds(repeats, args=args, variants={
+            "none": {"env": dict(env, WARPVOL_KERNELS="off")},
+            "shipped": {"env": dict(env, WARPVOL_KERNELS=shipped)}})
+
+    def row(values, **extra):
+        s = _stats(values)
+        return {"value": s["median"], "spread": [s["min"], s["max"]], **s, **extra}
+
+    return {"warpvol render cold (s)": row(runs["none"]["cold"], cold_objects=runs["none"]["cold_objects"]),
+            "warpvol render cold, shipped objects (s)": row(
+                runs["shipped"]["cold"], cold_objects=runs["shipped"]["cold_objects"], modules=modules,
+                warm=_stats(runs["shipped"]["warm"])),
+            "warpvol render warm (s)": row(runs["none"]["warm"])}
 
 
 def _first_frame(vol, tf, cam, method, repeats, options):
@@ -278,7 +341,8 @@ def run_targets(size=256, image=512, first_size=512, repeats=5, cli_repeats=5, t
     repeats : int
         Interleaved rounds (>= 1); the first-frame and TF-change rows use as many warm frames.
     cli_repeats : int
-        Cold and warm ``warpvol render`` runs each; 0 leaves the two rows unmeasured (``passed`` None).
+        Runs of each ``warpvol render`` variant (:func:`cli_rows`), cold and warm; 0 leaves the three rows
+        unmeasured (``passed`` None).
     threads : int, optional
         Threads of every render (default all cores).
     step_voxels : float
@@ -404,14 +468,12 @@ def run_targets(size=256, image=512, first_size=512, repeats=5, cli_repeats=5, t
 
     # The command line in subprocesses
     if cli_repeats > 0:
-        say(f"warpvol render x{cli_repeats}, cold and warm")
-        cli = cli_render_seconds(cli_repeats)
-        for mode in ("cold", "warm"):
-            s = _stats(cli[mode])
-            rows[f"warpvol render {mode} (s)"] = {"value": s["median"], "spread": [s["min"], s["max"]], **s}
+        say(f"warpvol render x{cli_repeats}, cold (no shipped objects, shipped objects) and warm")
+        rows.update(cli_rows(cli_repeats))
     else:
-        for mode in ("cold", "warm"):
-            rows[f"warpvol render {mode} (s)"] = {"value": None, "note": "not measured (cli_repeats=0)"}
+        for key in TARGETS:
+            if key.startswith("warpvol render"):
+                rows[key] = {"value": None, "note": "not measured (cli_repeats=0)"}
 
     result = {"rows": [_finish(k, rows[k]) for k in TARGETS], "pareto": pareto,
               "scene": {"size": size, "image": image, "first_size": first_size, "repeats": repeats,
