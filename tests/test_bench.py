@@ -263,3 +263,34 @@ def test_sweep_cli_and_bad_arguments(tmp_path, capsys):
         bench.run_sweep(tmp_path, scenes=["moon"], methods=["slicing2d"], peers=(), progress=False)
     with pytest.raises(ValueError, match="method"):
         bench.run_sweep(tmp_path, methods=["raytrace"], progress=False)
+
+
+def test_cli_rows_time_shipped_objects_that_compile_nothing():
+    """The `warpvol render` rows (one round, the bundled CT head at 16^2): the shipped objects are built
+    for exactly the modules the render loads, so the shipped cold run compiles no object into its
+    empty kernel cache, while the run without them compiles at least one; every row has its runs
+    (timings are not asserted)."""
+    from warpvol import cli
+    from warpvol.studies import target_rows
+
+    rows = target_rows.cli_rows(1, args=["--size", "16"])
+    keys = [k for k in target_rows.TARGETS if k.startswith("warpvol render")]
+    assert sorted(rows) == sorted(keys) and len(keys) == 3
+    for r in rows.values():
+        assert len(r["runs"]) == 1 and _positive_finite(r["value"]) and r["spread"] == [r["value"], r["value"]]
+    shipped = rows["warpvol render cold, shipped objects (s)"]
+    assert shipped["modules"] == cli.command_modules(["--size", "16"]) and len(shipped["modules"]) >= 1
+    assert shipped["cold_objects"] == [0]  # every module loaded from a shipped object
+    assert rows["warpvol render cold (s)"]["cold_objects"][0] >= 1  # WARPVOL_KERNELS=off: compiled
+    assert _positive_finite(shipped["warm"]["median"])
+
+
+def test_command_modules_are_the_render_modules_of_the_command_line():
+    """`cli.command_modules(argv)` names the modules `warpvol render ARGV` preloads: the packed shaded
+    module alone for the default render (it also builds the gradient volume), the composite module
+    unshaded, none for another method."""
+    from warpvol import cli
+
+    assert cli.command_modules() == ["warpvol.renderers.raycast_shaded_packed_kernel"]
+    assert cli.command_modules(["--no-shading"]) == ["warpvol.renderers.raycast_composite_kernel"]
+    assert cli.command_modules(["--method", "shearwarp"]) == []
