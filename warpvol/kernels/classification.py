@@ -18,6 +18,10 @@ Pre-integration follows Engel, Kraus & Ertl, "High-quality pre-integrated volume
 hardware-accelerated pixel shading", Graphics Hardware 2001: the colour of a ray segment of length
 ``h`` whose scalar varies linearly from ``s_f`` to ``s_b`` is tabulated once per TF and step (nodes at
 the TF's control scalars); its opacity is integrated exactly per segment (``mean_extinction``).
+
+The TF's evaluation at a sample, extinction and opacity, and the step table's lookups live in
+``kernels.tf_lookup`` (exported here too); this module keeps the per-voxel classification kernels,
+the gradient-dependent TF terms, the stretched table and pre-integration.
 """
 
 import warp as wp

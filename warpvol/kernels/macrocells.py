@@ -10,7 +10,9 @@ empty.
 
 The walk visits the cells a ray crosses in order (Amanatides & Woo, "A fast voxel traversal
 algorithm for ray tracing", Eurographics 1987): per axis the ``t`` of the next face, and crossing a
-cell costs a comparison, an increment and one face time.
+cell costs a comparison, an increment and one face time. ``MacroCellParams`` and the walk's
+functions live in ``kernels.cell_walk`` (exported here too); this module keeps the grid's reduction
+kernel and the bounds used by the other kernels.
 """
 
 import warp as wp

@@ -4,7 +4,8 @@ With validity ``v_i`` (1 for a finite voxel, 0 for NaN / Inf) and filter weights
 carries the material fraction ``m = sum w_i v_i`` and the value ``s = sum w_i v_i s_i / m``
 (``docs/integrator.md``). Extinction is later scaled by ``m``, so NaN regions fade out smoothly and
 never produce a NaN pixel. Positions are continuous voxel indices ``p = (i, j, k)`` clamped to
-``[0, n-1]``; arrays are indexed ``[k, j, i]`` (docs/conventions.md, "Axes").
+``[0, n-1]``; arrays are indexed ``[k, j, i]`` (docs/conventions.md, "Axes"). ``VolumeParams`` and
+the index arithmetic every sampler shares live in ``kernels.volume_index`` (exported here too).
 """
 
 import warp as wp
