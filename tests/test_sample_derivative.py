@@ -28,6 +28,19 @@ def probe_derivative_kernel(vol: sampling.VolumeParams, ps: wp.array(dtype=wp.ve
     plain[n] = sampling.sample_solid(vol, vol.field_flat, ps[n])
 
 
+@wp.kernel
+def prefetch_scatter_kernel(g: wp.array(dtype=float), field: wp.array(dtype=float), cells: wp.array(dtype=int),
+                            guesses: wp.array(dtype=int), fs: wp.array(dtype=wp.vec3), g_s: wp.array(dtype=float),
+                            dj: int, dk: int, prefetch: int):
+    # one thread scatters every sample in order (so the sums have one order), prefetching a guessed cell first
+    for n in range(cells.shape[0]):
+        if prefetch != 0:
+            sample_derivative.corners_prefetch(field, guesses[n], dj, dk)
+            sample_derivative.corners_prefetch(g, guesses[n], dj, dk)
+        f = fs[n]
+        sample_derivative.corners_scatter(g, cells[n], 1, dj, dk, f[0], f[1], f[2], g_s[n])
+
+
 def probe(data, ps):
     """``(value, derivative)`` float64 and ``sample_solid`` at the continuous indices ``ps`` (n, 3)."""
     vol = wv.Volume(np.asarray(data, np.float32))
@@ -91,3 +104,30 @@ def test_random_field_against_float64_interpolant(seed):
     assert np.array_equal(s, plain)  # tolerance 0
     err = np.abs(ds - ref).max() / np.abs(f).max()
     assert err < 1e-5, err  # measured 1.3e-7 and 1.2e-7 (seeds 0, 1)
+
+
+def test_corners_prefetch_changes_nothing():
+    """``corners_prefetch`` is a cache hint: with it before every ``corners_scatter`` the scattered sums
+    equal those without it at tolerance 0, also where the guessed cell lies far off the array
+    (negative, past the end by 2^30 voxels, the int extremes: no fault, nothing written)."""
+    nz, ny, nx = 5, 6, 7
+    dj, dk = nx, nx * ny
+    rng = np.random.default_rng(4)
+    n = 400
+    i, j, k = rng.integers(0, nx - 1, n), rng.integers(0, ny - 1, n), rng.integers(0, nz - 1, n)
+    cells = (k * dk + j * dj + i).astype(np.int32)
+    guesses = cells + rng.integers(-3 * dk, 3 * dk, n).astype(np.int32)
+    guesses[:6] = [-1, -dk - dj - 1, nx * ny * nz, nx * ny * nz + 2**30, -2**31 + 1, 2**31 - 1 - dk - dj]
+    fs = rng.random((n, 3)).astype(np.float32)
+    g_s = rng.standard_normal(n).astype(np.float32)
+    field = wp.array(rng.random(nx * ny * nz).astype(np.float32), dtype=float, device="cpu")
+    out = []
+    for prefetch in (0, 1):
+        g = wp.zeros(nx * ny * nz, dtype=float, device="cpu")
+        wp.launch(prefetch_scatter_kernel, dim=1, device="cpu",
+                  inputs=[g, field, wp.array(cells, dtype=int, device="cpu"), wp.array(guesses, dtype=int, device="cpu"),
+                          wp.array(fs, dtype=wp.vec3, device="cpu"), wp.array(g_s, dtype=float, device="cpu"), dj, dk,
+                          prefetch])
+        out.append(g.numpy())
+    assert np.abs(out[0]).max() > 0
+    assert np.array_equal(out[0], out[1])

@@ -14,7 +14,8 @@ be worked out while the sample is read ahead of its adjoint. The value is ``samp
 bit for bit; ``raycast_adjoint_kernel.voxel_adjoint`` takes its edge blends from
 :func:`corners_value_derivative` too. :func:`corners_scatter` is the transpose of the value: it
 adds ``dL/ds`` times the eight trilinear weights to the corners (the solid adjoint kernel's voxel
-scatter, on the cell its read-ahead found).
+scatter, on the cell its read-ahead found). :func:`corners_prefetch` asks the cache for a cell's
+corners (of the field or of a gradient buffer) a few samples early (a hint: no value changes).
 """
 
 import warp as wp
@@ -123,3 +124,32 @@ def corners_scatter(g: wp.array(dtype=float), b: int, di: int, dj: int, dk: int,
     g[b + dk + di] = g[b + dk + di] + g_s * (fx * gy * fz)
     g[b + dk + dj] = g[b + dk + dj] + g_s * (gx * fy * fz)
     g[b + dk + dj + di] = g[b + dk + dj + di] + g_s * (fx * fy * fz)
+
+
+
+@wp.func_native("""
+typedef unsigned long long address;  // integer arithmetic: a guessed b may point off the array
+const address base = (address)a.data;
+__builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)b));
+__builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(b + dj)));
+__builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(b + dk)));
+__builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(b + dj + dk)));
+""")
+def corners_prefetch(a: wp.array(dtype=float), b: int, dj: int, dk: int):
+    """Prefetch the four cache lines of the cell with lower corner ``b`` of ``a`` (rows ``b``,
+    ``b + dj``, ``b + dk``, ``b + dj + dk``; a ``+1`` corner shares its row's line but at a line's
+    end): the field a sample will read, or a gradient buffer :func:`corners_scatter` will add to.
+
+    A hint only (x86 ``prefetcht0``): nothing is read into a value or written, and an address off
+    the array (a guessed ``b``) neither faults nor changes anything, so results are the same bits.
+
+    Parameters
+    ----------
+    a : wp.array(dtype=float)
+        A flat (C order) volume-sized array.
+    b : int
+        Flat index of the cell's lower corner (any value).
+    dj, dk : int
+        Flat-index steps of +1 in j and k.
+    """
+    ...

@@ -51,7 +51,7 @@ from ..kernels.classification import TFParams, extinction, opacity
 from ..kernels.constants import MODEL_ABSORPTION, MODEL_EMISSION
 from ..kernels.geometry import CameraParams
 from ..kernels.optical_models import composite_model
-from ..kernels.sample_derivative import corners_scatter, corners_value_derivative
+from ..kernels.sample_derivative import corners_prefetch, corners_scatter, corners_value_derivative
 from ..kernels.sampling import VolumeParams, index_on_ray, lower_corner, trilinear_at
 from .raycast_adjoint_kernel import extinction_derivative, tf_flush, tf_scatter, tf_value
 from .raycast_adjoint_ray import adjoint_ray, interval_adjoint
@@ -59,6 +59,11 @@ from .raycast_kernel import RayParams
 
 # The adjoint is written by hand: Warp need not generate one
 wp.set_module_options({"enable_backward": False})
+
+#: With the voxels' gradient, the cells of the field and of the partial buffer prefetched this many
+#: samples past the read-ahead (a guess from the ray's last step in flat index, ``b_next + d (b_next - b)``).
+FIELD_PREFETCH = wp.constant(8)
+SCATTER_PREFETCH = wp.constant(3)
 
 
 @wp.func
@@ -256,6 +261,9 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
         f = f_next
         if j < j_last:
             tm_next, b_next, f_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
+            if volume_grad != 0:  # the field's and the partial buffer's lines a few samples on (hints)
+                corners_prefetch(field, b_next + FIELD_PREFETCH * (b_next - b), dj, dk)
+                corners_prefetch(g_vol, b_next + SCATTER_PREFETCH * (b_next - b), dj, dk)
         if length > 0.0:
             clear, seg, g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(
                 tf, tf_first, tf_x, tf_rgba, tf_slope, model, s, length, w, final, t_front, acc, behind, clear_slope)
