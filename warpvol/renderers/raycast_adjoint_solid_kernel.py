@@ -33,6 +33,14 @@ own (``tf_segment_in``, ``classification.tf_segment`` with the same arithmetic, 
 an array in a struct keeps its element stride in memory (a stack load and a multiply a load, about
 ten TF loads a sample), and no-op ``max(., 0)``es on their indices drop Warp's negative-index wrap.
 
+With the voxels' gradient the loop also prefetches (session 14, the same bits): after the read-ahead
+it asks the cache for the four lines of the field's cell ``FIELD_PREFETCH`` samples on and of the
+partial buffer's cell ``SCATTER_PREFETCH`` samples on (``sample_derivative.corners_prefetch``, a
+hint that reads and writes nothing; the cell guessed from the ray's last step in flat index). A ray
+touches some 150 cells' lines in each array, more than the L1 holds, and the scatter's
+read-modify-writes of a partial buffer (four of them take turns by tile) wait on lines that are not
+there; the TF kernel, with no scatter, does not prefetch (there the hints cost more than they gain).
+
 Both kernels march with one ``@wp.func``, ``solid_march`` (a sample by ``solid_sample_point``, its
 classification and compositing adjoint by ``solid_sample_adjoint``); the TF kernel passes literal
 zeros for the camera and voxel flags, so the compiler drops those terms from its copy (a runtime 0,
