@@ -126,7 +126,6 @@ def corners_scatter(g: wp.array(dtype=float), b: int, di: int, dj: int, dk: int,
     g[b + dk + dj + di] = g[b + dk + dj + di] + g_s * (fx * fy * fz)
 
 
-
 @wp.func_native("""
 typedef unsigned long long address;  // integer arithmetic: a guessed b may point off the array
 const address base = (address)a.data;
@@ -140,7 +139,7 @@ def corners_prefetch(a: wp.array(dtype=float), b: int, dj: int, dk: int):
     ``b + dj``, ``b + dk``, ``b + dj + dk``; a ``+1`` corner shares its row's line but at a line's
     end): the field a sample will read, or a gradient buffer :func:`corners_scatter` will add to.
 
-    A hint only (x86 ``prefetcht0``): nothing is read into a value or written, and an address off
+    A hint only (``prefetcht0`` on x86): nothing is read into a value or written, and an address off
     the array (a guessed ``b``) neither faults nor changes anything, so results are the same bits.
 
     Parameters
