@@ -33,6 +33,14 @@ own (``tf_segment_in``, ``classification.tf_segment`` with the same arithmetic, 
 an array in a struct keeps its element stride in memory (a stack load and a multiply a load, about
 ten TF loads a sample), and no-op ``max(., 0)``es on their indices drop Warp's negative-index wrap.
 
+With the voxels' gradient the loop also prefetches (session 14, the same bits): after the read-ahead
+it asks the cache for the four lines of the field's cell ``FIELD_PREFETCH`` samples on and of the
+partial buffer's cell ``SCATTER_PREFETCH`` samples on (``sample_derivative.corners_prefetch``, a
+hint that reads and writes nothing; the cell guessed from the ray's last step in flat index). A ray
+touches some 150 cells' lines in each array, more than the L1 holds, and the scatter's
+read-modify-writes of a partial buffer (four of them take turns by tile) wait on lines that are not
+there; the TF kernel, with no scatter, does not prefetch (there the hints cost more than they gain).
+
 Both kernels march with one ``@wp.func``, ``solid_march`` (a sample by ``solid_sample_point``, its
 classification and compositing adjoint by ``solid_sample_adjoint``); the TF kernel passes literal
 zeros for the camera and voxel flags, so the compiler drops those terms from its copy (a runtime 0,
@@ -51,7 +59,7 @@ from ..kernels.classification import TFParams, extinction, opacity
 from ..kernels.constants import MODEL_ABSORPTION, MODEL_EMISSION
 from ..kernels.geometry import CameraParams
 from ..kernels.optical_models import composite_model
-from ..kernels.sample_derivative import corners_scatter, corners_value_derivative
+from ..kernels.sample_derivative import corners_prefetch, corners_scatter, corners_value_derivative
 from ..kernels.sampling import VolumeParams, index_on_ray, lower_corner, trilinear_at
 from .raycast_adjoint_kernel import extinction_derivative, tf_flush, tf_scatter, tf_value
 from .raycast_adjoint_ray import adjoint_ray, interval_adjoint
@@ -59,6 +67,11 @@ from .ray_interval import RayParams
 
 # The adjoint is written by hand: Warp need not generate one
 wp.set_module_options({"enable_backward": False})
+
+#: With the voxels' gradient, the cells of the field and of the partial buffer prefetched this many
+#: samples past the read-ahead (a guess from the ray's last step in flat index, ``b_next + d (b_next - b)``).
+FIELD_PREFETCH = wp.constant(8)
+SCATTER_PREFETCH = wp.constant(3)
 
 
 @wp.func
@@ -256,6 +269,9 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
         f = f_next
         if j < j_last:
             tm_next, b_next, f_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
+            if volume_grad != 0:  # the field's and the partial buffer's lines a few samples on (hints)
+                corners_prefetch(field, b_next + FIELD_PREFETCH * (b_next - b), dj, dk)
+                corners_prefetch(g_vol, b_next + SCATTER_PREFETCH * (b_next - b), dj, dk)
         if length > 0.0:
             clear, seg, g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(
                 tf, tf_first, tf_x, tf_rgba, tf_slope, model, s, length, w, final, t_front, acc, behind, clear_slope)
