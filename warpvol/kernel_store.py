@@ -29,6 +29,9 @@ keep Warp's flags. Images are unchanged by the target: the objects hold no fused
 under either target here (LLVM contracts none of Warp's separate float operations), and the
 168-image hash check gives 0 differences. The objects are build outputs, never committed
 (``.gitignore``). ``WARPVOL_KERNELS`` names another directory (``off``: none).
+
+``python -m warpvol.kernel_store cuda-check`` compiles every module for CUDA instead (NVRTC, to PTX,
+no GPU needed: :func:`cuda_compile`), a check that the GPU code compiles; nothing is kept.
 """
 
 from __future__ import annotations
@@ -292,8 +295,77 @@ def _compile(modules, pch, listing):
     Path(listing).write_text("".join(f"{line}\n" for line in lines), encoding="utf-8")
 
 
+def cuda_compile(modules=None, arch=86, dest=None, progress=True):
+    """Compile warpvol's kernel modules for CUDA with NVRTC, to PTX, without a GPU: a check that
+    the CUDA code generation and every native snippet compile (CI has no GPU; nothing is run).
+
+    Warp ships NVRTC inside its library, so this works on a CPU-only host where
+    ``wp.get_cuda_supported_archs()`` lists ``arch``. The PTX and its ``.meta`` land in ``dest``
+    (a temporary directory by default, removed after), never in the kernel cache.
+
+    Parameters
+    ----------
+    modules : sequence of str, optional
+        Python module names (default :func:`kernel_modules`).
+    arch : int
+        The CUDA compute capability (86: ``sm_86``), one of ``wp.get_cuda_supported_archs()``.
+    dest : str or Path, optional
+        Where the PTX goes (kept).
+    progress : bool
+        A tqdm progress bar over the modules.
+
+    Returns
+    -------
+    dict
+        Python module name -> seconds its compile took.
+
+    Raises
+    ------
+    ValueError
+        If NVRTC cannot compile for ``arch`` here (the message lists the archs it can).
+    RuntimeError
+        If a module fails to compile (the message names it and holds Warp's error).
+    """
+    import importlib
+    import tempfile
+    import time
+
+    from . import _device
+
+    wp = _device.warp()
+    archs = wp.get_cuda_supported_archs()
+    if int(arch) not in archs:
+        raise ValueError(f"arch must be one of the CUDA architectures NVRTC compiles for here, {archs}; got {arch!r}")
+    names = list(modules) if modules is not None else kernel_modules()
+    with tempfile.TemporaryDirectory(prefix="warpvol-cuda-") as tmp:
+        out = Path(dest) if dest is not None else Path(tmp)
+        seconds = {}
+        bar = _progress(names, progress)
+        for name in bar:
+            mod = importlib.import_module(name)
+            own = [k for k in vars(mod).values() if isinstance(k, wp.Kernel) and k.module.name == name]
+            if not own:  # only kernels imported from elsewhere: they compile with their own module
+                continue
+            t0 = time.perf_counter()
+            try:
+                wp.compile_aot_module(name, arch=int(arch), module_dir=out, use_ptx=True)
+            except Exception as exc:  # Warp raises its own error types; name the module
+                raise RuntimeError(f"{name} does not compile for CUDA sm_{arch}: {exc}") from exc
+            seconds[name] = time.perf_counter() - t0
+    return seconds
+
+
+def _progress(items, enabled):
+    if not enabled:
+        return items
+    from tqdm.auto import tqdm
+
+    return tqdm(items, desc="CUDA compile", unit="module")
+
+
 def main(argv=None):
-    """``python -m warpvol.kernel_store build [DIR] [--module NAME ...] [--fresh]``.
+    """``python -m warpvol.kernel_store build [DIR] [--module NAME ...] [--fresh]`` or
+    ``python -m warpvol.kernel_store cuda-check [--arch N] [--module NAME ...]``.
 
     Parameters
     ----------
@@ -308,6 +380,10 @@ def main(argv=None):
     b.add_argument("dir", nargs="?", default=None, help=f"target directory (default {DEFAULT_DIR})")
     b.add_argument("--module", action="append", default=None, help="only this Python module (repeatable)")
     b.add_argument("--fresh", action="store_true", help="compile everything in an empty kernel cache")
+    k = sub.add_parser("cuda-check", help="compile every warpvol kernel module for CUDA with NVRTC (to PTX; "
+                       "no GPU needed, nothing runs): proves the CUDA code compiles")
+    k.add_argument("--arch", type=int, default=86, help="CUDA compute capability (default 86, sm_86)")
+    k.add_argument("--module", action="append", default=None, help="only this Python module (repeatable)")
     c = sub.add_parser("_compile")
     c.add_argument("--pch", type=int, required=True)
     c.add_argument("--list", required=True)
@@ -315,6 +391,12 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args.command == "_compile":
         _compile(args.modules, args.pch, args.list)
+        return 0
+    if args.command == "cuda-check":
+        seconds = cuda_compile(args.module, arch=args.arch)
+        for name, t in seconds.items():
+            print(f"{name}: compiled for sm_{args.arch} in {t:.1f} s")
+        print(f"{len(seconds)} modules compile for CUDA sm_{args.arch}")
         return 0
     written = build(args.dir, args.module, fresh=args.fresh)
     print(f"{len(written)} files in {Path(args.dir) if args.dir else DEFAULT_DIR}")

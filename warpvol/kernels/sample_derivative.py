@@ -127,12 +127,14 @@ def corners_scatter(g: wp.array(dtype=float), b: int, di: int, dj: int, dk: int,
 
 
 @wp.func_native("""
+#if !defined(__CUDA_ARCH__)  // a CPU cache hint; on CUDA the function does nothing
 typedef unsigned long long address;  // integer arithmetic: a guessed b may point off the array
 const address base = (address)a.data;
 __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)b));
 __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(b + dj)));
 __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(b + dk)));
 __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(b + dj + dk)));
+#endif
 """)
 def corners_prefetch(a: wp.array(dtype=float), b: int, dj: int, dk: int):
     """Prefetch the four cache lines of the cell with lower corner ``b`` of ``a`` (rows ``b``,
@@ -141,6 +143,7 @@ def corners_prefetch(a: wp.array(dtype=float), b: int, dj: int, dk: int):
 
     A hint only (``prefetcht0`` on x86): nothing is read into a value or written, and an address off
     the array (a guessed ``b``) neither faults nor changes anything, so results are the same bits.
+    Compiled for CUDA (``__CUDA_ARCH__``) the body is empty: GPU caches are not steered this way.
 
     Parameters
     ----------

@@ -1,0 +1,84 @@
+"""The CUDA code compiles, without a GPU: Warp's NVRTC turns kernel modules into PTX on a CPU-only host.
+
+CI has no GPU, so nothing here runs on one; what it proves is that Warp's CUDA code generation and
+warpvol's native snippets (``wp.func_native``, written for the CPU's compiler) compile for CUDA too,
+which a GPU user would otherwise find out at their first launch.
+
+- A probe module whose kernel calls every warpvol native snippet compiles for ``sm_86`` (and so does
+  the CPU: the probe's launch is also run on the CPU, where each snippet must act as documented).
+- A few small warpvol modules compile through ``kernel_store.cuda_compile`` (the check the release
+  runs over every module: ``python -m warpvol.kernel_store cuda-check``, about 6 minutes of NVRTC on
+  this machine, too long for the suite).
+- A wrong ``arch`` is a ``ValueError`` naming the valid ones.
+
+Skipped where Warp finds no NVRTC (``wp.get_cuda_supported_archs()`` empty).
+"""
+
+import sys
+
+import numpy as np
+import pytest
+import warp as wp
+
+from warpvol import kernel_store
+from warpvol.kernels import sample_derivative
+
+wp.set_module_options({"enable_backward": False})
+
+ARCH = 86
+
+
+def _archs():
+    wp.config.quiet = True
+    return wp.get_cuda_supported_archs()
+
+
+needs_nvrtc = pytest.mark.skipif(not _archs() or ARCH not in _archs(), reason="Warp has no NVRTC for sm_86 here")
+
+
+@wp.kernel
+def native_snippets_kernel(field: wp.array(dtype=float), g: wp.array(dtype=float), cells: wp.array(dtype=int),
+                           dj: int, dk: int, out: wp.array(dtype=float)):
+    n = wp.tid()
+    sample_derivative.corners_prefetch(field, cells[n], dj, dk)  # a CPU cache hint, empty on CUDA
+    sample_derivative.corners_prefetch(g, cells[n] + 1000000, dj, dk)  # off the array: no fault
+    out[n] = field[cells[n]]
+
+
+@needs_nvrtc
+def test_native_snippets_compile_for_cuda(tmp_path):
+    paths = wp.compile_aot_module(sys.modules[__name__], arch=ARCH, module_dir=tmp_path, use_ptx=True)
+    ptx = [p for p in map(str, paths) if p.endswith(".ptx")]
+    assert len(ptx) == 1, paths
+    text = open(ptx[0], encoding="utf-8").read()
+    assert "native_snippets_kernel" in text and ".entry" in text  # the kernel's entry point is in the PTX
+
+
+def test_native_snippets_run_on_the_cpu():
+    """The same kernel on the CPU: the prefetches read nothing into a value, so ``out`` is the field
+    at the cells exactly (tolerance 0)."""
+    rng = np.random.default_rng(1)
+    field_np = rng.random(5 * 6 * 7).astype(np.float32)
+    cells_np = rng.integers(0, field_np.size - 1 - 7 - 42, 50).astype(np.int32)
+    field = wp.array(field_np, dtype=float, device="cpu")
+    g = wp.zeros(field_np.size, dtype=float, device="cpu")
+    out = wp.zeros(50, dtype=float, device="cpu")
+    wp.launch(native_snippets_kernel, dim=50, device="cpu",
+              inputs=[field, g, wp.array(cells_np, dtype=int, device="cpu"), 7, 42, out])
+    np.testing.assert_array_equal(out.numpy(), field_np[cells_np])
+    assert not g.numpy().any()
+
+
+@needs_nvrtc
+def test_small_modules_compile_for_cuda(tmp_path):
+    names = ["warpvol.kernels.macrocells", "warpvol.renderers.shearwarp_tiles_kernel",
+             "warpvol.renderers.splatting_sum_kernel"]
+    seconds = kernel_store.cuda_compile(names, arch=ARCH, dest=tmp_path, progress=False)
+    assert sorted(seconds) == sorted(names)
+    assert len(list(tmp_path.rglob("*.ptx"))) == len(names)
+
+
+@needs_nvrtc
+def test_cuda_compile_rejects_an_unknown_arch():
+    with pytest.raises(ValueError, match="arch must be one of"):
+        kernel_store.cuda_compile(["warpvol.kernels.macrocells"], arch=1, progress=False)
