@@ -18,6 +18,15 @@ caster passes its first and last full segments' midpoints; the midpoint
 ``0.5 (fl(j h) + fl((j + 1) h))`` is monotone in ``j`` for the same reason, so every full segment's
 midpoint lies between them. A ray that grazes a face (a component within a rounding of ``0`` or
 ``n - 1``) fails the test and keeps the clamped sampler.
+
+``sample_interior_four`` takes four such samples at once, one per SIMD lane (the solid loops'
+blocks of four segments): a native snippet in clang's vector extensions, because Warp's ``vec4``
+arithmetic on lanes gathered from scalars is not vectorised by LLVM in the composite kernel (its SLP
+cost model keeps it scalar). Each lane does ``ray_point``'s and ``sample_interior``'s IEEE
+operations in the same order (``t dp``, ``+ p0``; ``int`` truncation; ``p - float(i)``; the seven
+blends ``a + f (b - a)``, x, then y, then z), each product and sum a statement of its own so that
+nothing is contracted into a fused multiply-add: every lane is the scalar sample bit for bit. Only
+the eight loads are per lane.
 """
 
 import warp as wp
@@ -102,3 +111,71 @@ def sample_interior(f: wp.array(dtype=float), p: wp.vec3, dj: int, dk: int) -> f
     # wrap (a compare and a select) from each of the eight loads
     return trilinear_at(f, wp.max(k0 * dk + j0 * dj + i0, 0), dj, dk, p[0] - float(i0), p[1] - float(j0),
                         p[2] - float(k0))
+
+
+_SAMPLE_INTERIOR_FOUR = r"""
+typedef float v4f __attribute__((vector_size(16)));
+typedef int v4i __attribute__((vector_size(16)));
+// ray_point per lane: t dp, then + p0 (one operation a statement: nothing is contracted)
+v4f T = {t[0], t[1], t[2], t[3]};
+v4f X = T * index_direction[0];
+v4f Y = T * index_direction[1];
+v4f Z = T * index_direction[2];
+X = X + index_origin[0];
+Y = Y + index_origin[1];
+Z = Z + index_origin[2];
+// The corner (truncation, as int()) and the fractions p - float(i)
+v4i I = __builtin_convertvector(X, v4i);
+v4i J = __builtin_convertvector(Y, v4i);
+v4i K = __builtin_convertvector(Z, v4i);
+v4f FX = X - __builtin_convertvector(I, v4f);
+v4f FY = Y - __builtin_convertvector(J, v4f);
+v4f FZ = Z - __builtin_convertvector(K, v4f);
+v4i B = K * dk + J * dj + I;
+const float* f = field.data;
+const float* q0 = f + B[0];
+const float* q1 = f + B[1];
+const float* q2 = f + B[2];
+const float* q3 = f + B[3];
+const int dkj = dk + dj;
+v4f a000 = {q0[0], q1[0], q2[0], q3[0]};
+v4f a100 = {q0[1], q1[1], q2[1], q3[1]};
+v4f a010 = {q0[dj], q1[dj], q2[dj], q3[dj]};
+v4f a110 = {q0[dj + 1], q1[dj + 1], q2[dj + 1], q3[dj + 1]};
+v4f a001 = {q0[dk], q1[dk], q2[dk], q3[dk]};
+v4f a101 = {q0[dk + 1], q1[dk + 1], q2[dk + 1], q3[dk + 1]};
+v4f a011 = {q0[dkj], q1[dkj], q2[dkj], q3[dkj]};
+v4f a111 = {q0[dkj + 1], q1[dkj + 1], q2[dkj + 1], q3[dkj + 1]};
+// trilinear_at's blends a + f (b - a): x, then y, then z
+v4f d;
+v4f m;
+d = a100 - a000; m = FX * d; v4f c00 = a000 + m;
+d = a110 - a010; m = FX * d; v4f c10 = a010 + m;
+d = a101 - a001; m = FX * d; v4f c01 = a001 + m;
+d = a111 - a011; m = FX * d; v4f c11 = a011 + m;
+d = c10 - c00; m = FY * d; v4f c0 = c00 + m;
+d = c11 - c01; m = FY * d; v4f c1 = c01 + m;
+d = c1 - c0; m = FZ * d; v4f r = c0 + m;
+return wp::vec4(r[0], r[1], r[2], r[3]);
+"""
+
+
+@wp.func_native(_SAMPLE_INTERIOR_FOUR)
+def sample_interior_four(field: wp.array(dtype=float), index_origin: wp.vec3, index_direction: wp.vec3, t: wp.vec4,
+                         dj: int, dk: int) -> wp.vec4:
+    """``sample_interior(field, ray_point(index_origin, index_direction, t_l), dj, dk)`` for the four
+    parameters ``t_l`` of ``t``, one per lane, bit for bit (the module docstring), for points that
+    ``point_interior`` accepts (``ray_interior`` holds over the four).
+
+    Parameters
+    ----------
+    field : wp.array(dtype=float)
+        ``vol.field_flat`` (contiguous, no invalid voxels).
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters.
+    dj, dk : int
+        ``max(vol.row_stride, 1)`` and ``max(vol.slice_stride, 1)``.
+    """
+    ...

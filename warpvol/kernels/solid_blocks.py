@@ -25,7 +25,7 @@ from .classification import StepTableParams, TFParams
 from .macrocells import MacroCellParams, cell_containing, cell_index, cell_walk_step, cell_walk_until
 from .optical_models import composite_table_sample
 from .sampling import VolumeParams, index_on_ray, sample_solid
-from .sampling_interior import ray_point, sample_interior
+from .sampling_interior import ray_point, sample_interior, sample_interior_four
 
 wp.set_module_options({"enable_backward": False})
 
@@ -118,6 +118,52 @@ def solid_sample(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3,  #
         Selects this overload.
     """
     return sample_solid(vol, field, p)
+
+
+@wp.func
+def solid_sample_four(vol: VolumeParams, field: wp.array(dtype=float), index_origin: wp.vec3,
+                      index_direction: wp.vec3, t: wp.vec4, sampler: InteriorSampler) -> wp.vec4:
+    """The samples at four parameters of an interior ray, one per lane: ``sample_interior_four``
+    (lane ``l`` is ``solid_sample`` at ``solid_point(t_l)`` bit for bit, in SIMD lanes).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The volume, no invalid voxels.
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters.
+    sampler : InteriorSampler
+        The strides ``max(vol.row_stride, 1)``, ``max(vol.slice_stride, 1)``.
+    """
+    return sample_interior_four(field, index_origin, index_direction, t, sampler.dj, sampler.dk)
+
+
+@wp.func
+def solid_sample_four(vol: VolumeParams, field: wp.array(dtype=float), index_origin: wp.vec3,  # noqa: F811
+                      index_direction: wp.vec3, t: wp.vec4, sampler: ClampedSampler) -> wp.vec4:
+    """The samples at four parameters of any ray: ``sample_solid`` at ``index_on_ray`` per lane.
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The volume, no invalid voxels.
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters.
+    sampler : ClampedSampler
+        Selects this overload.
+    """
+    return wp.vec4(sample_solid(vol, field, index_on_ray(vol, index_origin, index_direction, t[0])),
+                   sample_solid(vol, field, index_on_ray(vol, index_origin, index_direction, t[1])),
+                   sample_solid(vol, field, index_on_ray(vol, index_origin, index_direction, t[2])),
+                   sample_solid(vol, field, index_on_ray(vol, index_origin, index_direction, t[3])))
 
 
 @wp.func
@@ -230,10 +276,7 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
     k = j
     done = bool(False)
     ready = bool(False)
-    s1 = float(0.0)
-    s2 = float(0.0)
-    s3 = float(0.0)
-    s4 = float(0.0)
+    s = wp.vec4(0.0, 0.0, 0.0, 0.0)
     while True:
         start = float(k) * h
         end = float(k + 1) * h
@@ -247,14 +290,12 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
             if point_cell_flag(mc, p1) != wp.uint8(0):
                 break
             if end4 <= t_out:
-                p2 = solid_point(vol, p0, dp, 0.5 * (end + end2), sampler)
-                p3 = solid_point(vol, p0, dp, 0.5 * (end2 + end3), sampler)
-                p4 = solid_point(vol, p0, dp, 0.5 * (end3 + end4), sampler)
+                tb = wp.vec4(0.5 * (start + end), 0.5 * (end + end2), 0.5 * (end2 + end3), 0.5 * (end3 + end4))
+                p2 = solid_point(vol, p0, dp, tb[1], sampler)
+                p3 = solid_point(vol, p0, dp, tb[2], sampler)
+                p4 = solid_point(vol, p0, dp, tb[3], sampler)
                 if (point_cell_flag(mc, p2) | point_cell_flag(mc, p3) | point_cell_flag(mc, p4)) == wp.uint8(0):
-                    s1 = solid_sample(vol, field, p1, sampler)
-                    s2 = solid_sample(vol, field, p2, sampler)
-                    s3 = solid_sample(vol, field, p3, sampler)
-                    s4 = solid_sample(vol, field, p4, sampler)
+                    s = solid_sample_four(vol, field, p0, dp, tb, sampler)
                     ready = True
             if not ready:
                 n += 1
@@ -266,37 +307,29 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
                 continue
         # Block k is sampled: the next block, where the loop would take it whole, ahead of compositing
         ready = False
-        n1 = float(0.0)
-        n2 = float(0.0)
-        n3 = float(0.0)
-        n4 = float(0.0)
+        s_next = wp.vec4(0.0, 0.0, 0.0, 0.0)
         end8 = float(k + 8) * h
         if end8 <= t_out:
             end5 = float(k + 5) * h
             end6 = float(k + 6) * h
             end7 = float(k + 7) * h
-            q1 = solid_point(vol, p0, dp, 0.5 * (end4 + end5), sampler)
-            q2 = solid_point(vol, p0, dp, 0.5 * (end5 + end6), sampler)
-            q3 = solid_point(vol, p0, dp, 0.5 * (end6 + end7), sampler)
-            q4 = solid_point(vol, p0, dp, 0.5 * (end7 + end8), sampler)
+            t_next = wp.vec4(0.5 * (end4 + end5), 0.5 * (end5 + end6), 0.5 * (end6 + end7), 0.5 * (end7 + end8))
+            q1 = solid_point(vol, p0, dp, t_next[0], sampler)
+            q2 = solid_point(vol, p0, dp, t_next[1], sampler)
+            q3 = solid_point(vol, p0, dp, t_next[2], sampler)
+            q4 = solid_point(vol, p0, dp, t_next[3], sampler)
             if (point_cell_flag(mc, q1) | point_cell_flag(mc, q2) | point_cell_flag(mc, q3)
                     | point_cell_flag(mc, q4)) == wp.uint8(0):
-                n1 = solid_sample(vol, field, q1, sampler)
-                n2 = solid_sample(vol, field, q2, sampler)
-                n3 = solid_sample(vol, field, q3, sampler)
-                n4 = solid_sample(vol, field, q4, sampler)
+                s_next = solid_sample_four(vol, field, p0, dp, t_next, sampler)
                 ready = True
-        a, taken = composite_four(a, tf, st, cells, s1, s2, s3, s4, end - start, end2 - end, end3 - end2, end4 - end3,
-                                  model, termination)
+        a, taken = composite_four(a, tf, st, cells, s[0], s[1], s[2], s[3], end - start, end2 - end, end3 - end2,
+                                  end4 - end3, model, termination)
         n += taken
         if a[3] >= termination:
             done = True
             break
         k += 4
-        s1 = n1
-        s2 = n2
-        s3 = n3
-        s4 = n4
+        s = s_next
     return a, n, k, done
 
 
@@ -369,10 +402,7 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
     empty = cell_empty
     done = bool(False)
     ready = bool(False)
-    s1 = float(0.0)
-    s2 = float(0.0)
-    s3 = float(0.0)
-    s4 = float(0.0)
+    s = wp.vec4(0.0, 0.0, 0.0, 0.0)
     while True:
         start = float(k) * h
         end = float(k + 1) * h
@@ -393,10 +423,8 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
                 wc = c4
                 we = e4
                 wt = t4
-                s1 = solid_sample(vol, field, solid_point(vol, p0, dp, tm, sampler), sampler)
-                s2 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end + end2), sampler), sampler)
-                s3 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end2 + end3), sampler), sampler)
-                s4 = solid_sample(vol, field, solid_point(vol, p0, dp, tm4, sampler), sampler)
+                s = solid_sample_four(vol, field, p0, dp, wp.vec4(tm, 0.5 * (end + end2), 0.5 * (end2 + end3), tm4),
+                                      sampler)
                 ready = True
             if not ready:
                 n += 1
@@ -409,10 +437,7 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
                 continue
         # Block k is sampled: walk on to the next block's fourth midpoint, ahead of compositing
         ready = False
-        n1 = float(0.0)
-        n2 = float(0.0)
-        n3 = float(0.0)
-        n4 = float(0.0)
+        s_next = wp.vec4(0.0, 0.0, 0.0, 0.0)
         end8 = float(k + 8) * h
         if end8 <= t_out:
             end5 = float(k + 5) * h
@@ -424,20 +449,15 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
                 wc = c8
                 we = e8
                 wt = t8
-                n1 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end4 + end5), sampler), sampler)
-                n2 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end5 + end6), sampler), sampler)
-                n3 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end6 + end7), sampler), sampler)
-                n4 = solid_sample(vol, field, solid_point(vol, p0, dp, tm8, sampler), sampler)
+                s_next = solid_sample_four(vol, field, p0, dp, wp.vec4(0.5 * (end4 + end5), 0.5 * (end5 + end6),
+                                                                       0.5 * (end6 + end7), tm8), sampler)
                 ready = True
-        a, taken = composite_four(a, tf, st, cells, s1, s2, s3, s4, end - start, end2 - end, end3 - end2, end4 - end3,
-                                  model, termination)
+        a, taken = composite_four(a, tf, st, cells, s[0], s[1], s[2], s[3], end - start, end2 - end, end3 - end2,
+                                  end4 - end3, model, termination)
         n += taken
         if a[3] >= termination:
             done = True
             break
         k += 4
-        s1 = n1
-        s2 = n2
-        s3 = n3
-        s4 = n4
+        s = s_next
     return a, n, k, done, wc, we, wt, empty
