@@ -180,6 +180,113 @@ def point_cell_flag(mc: MacroCellParams, p: wp.vec3) -> wp.uint8:
     return mc.empty_flat[cell_index(mc, cell_containing(mc, p))]
 
 
+_INTERIOR_FOUR_FLAGS = r"""
+typedef float v4f __attribute__((vector_size(16)));
+typedef int v4i __attribute__((vector_size(16)));
+// sampling_interior.ray_point per lane (t dp, then + p0), as sample_interior_four
+v4f T = {t[0], t[1], t[2], t[3]};
+v4f X = T * index_direction[0];
+v4f Y = T * index_direction[1];
+v4f Z = T * index_direction[2];
+X = X + index_origin[0];
+Y = Y + index_origin[1];
+Z = Z + index_origin[2];
+// macrocells.cell_containing: int(p / size) by the product with inv_size, min(., cells - 1)
+X = X * inv_size;
+Y = Y * inv_size;
+Z = Z * inv_size;
+v4i CX = __builtin_convertvector(X, v4i);
+v4i CY = __builtin_convertvector(Y, v4i);
+v4i CZ = __builtin_convertvector(Z, v4i);
+const v4i LX = {nx - 1, nx - 1, nx - 1, nx - 1};
+const v4i LY = {ny - 1, ny - 1, ny - 1, ny - 1};
+const v4i LZ = {nz - 1, nz - 1, nz - 1, nz - 1};
+v4i mx = CX < LX;
+v4i my = CY < LY;
+v4i mz = CZ < LZ;
+CX = (CX & mx) | (LX & ~mx);
+CY = (CY & my) | (LY & ~my);
+CZ = (CZ & mz) | (LZ & ~mz);
+// macrocells.cell_index (C order)
+v4i Q = (CZ * ny + CY) * nx + CX;
+const unsigned char* e = (const unsigned char*)flags.data;
+const int any = e[Q[0]] | e[Q[1]] | e[Q[2]] | e[Q[3]];
+return any;
+"""
+
+
+@wp.func_native(_INTERIOR_FOUR_FLAGS)
+def interior_four_flags(flags: wp.array(dtype=wp.uint8), index_origin: wp.vec3, index_direction: wp.vec3, t: wp.vec4,
+                        inv_size: float, nx: int, ny: int, nz: int) -> int:
+    """The empty flags of the macro cells holding an interior ray's points at the four parameters of
+    ``t``, or-ed: nonzero when any is empty. Per lane ``point_cell_flag(mc, ray_point(p0, dp, t_l))``
+    (the same product, truncation and clamp, in SIMD lanes; a native snippet as
+    ``sampling_interior.sample_interior_four``).
+
+    Parameters
+    ----------
+    flags : wp.array(dtype=wp.uint8)
+        ``mc.empty_flat`` (contiguous, ``macrocells.cell_index`` order).
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters (their points inside the grid: ``sampling_interior.ray_interior``).
+    inv_size : float
+        ``mc.inv_size``.
+    nx, ny, nz : int
+        Cells per axis (``mc.empty.shape[2]``, ``[1]``, ``[0]``).
+    """
+    ...
+
+
+@wp.func
+def solid_flags_four(mc: MacroCellParams, vol: VolumeParams, index_origin: wp.vec3, index_direction: wp.vec3,
+                     t: wp.vec4, sampler: InteriorSampler) -> int:
+    """Nonzero when any of the four points of an interior ray at ``t`` lies in an empty cell
+    (``interior_four_flags``).
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid.
+    vol : VolumeParams
+        The volume.
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters.
+    sampler : InteriorSampler
+        Selects this overload.
+    """
+    return interior_four_flags(mc.empty_flat, index_origin, index_direction, t, mc.inv_size, mc.empty.shape[2],
+                               mc.empty.shape[1], mc.empty.shape[0])
+
+
+@wp.func
+def solid_flags_four(mc: MacroCellParams, vol: VolumeParams, index_origin: wp.vec3,  # noqa: F811
+                     index_direction: wp.vec3, t: wp.vec4, sampler: ClampedSampler) -> int:
+    """Nonzero when any of the four points ``solid_point`` at ``t`` (clamped) lies in an empty cell.
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid.
+    vol : VolumeParams
+        The volume (its grid, for the clamp).
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters.
+    sampler : ClampedSampler
+        Selects this overload.
+    """
+    return int(point_cell_flag(mc, solid_point(vol, index_origin, index_direction, t[0], sampler))
+               | point_cell_flag(mc, solid_point(vol, index_origin, index_direction, t[1], sampler))
+               | point_cell_flag(mc, solid_point(vol, index_origin, index_direction, t[2], sampler))
+               | point_cell_flag(mc, solid_point(vol, index_origin, index_direction, t[3], sampler)))
+
+
+
 @wp.func
 def composite_four(acc: wp.vec4, tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.vec4), s1: float,
                    s2: float, s3: float, s4: float, l1: float, l2: float, l3: float, l4: float, model: int,
@@ -314,12 +421,7 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
             end6 = float(k + 6) * h
             end7 = float(k + 7) * h
             t_next = wp.vec4(0.5 * (end4 + end5), 0.5 * (end5 + end6), 0.5 * (end6 + end7), 0.5 * (end7 + end8))
-            q1 = solid_point(vol, p0, dp, t_next[0], sampler)
-            q2 = solid_point(vol, p0, dp, t_next[1], sampler)
-            q3 = solid_point(vol, p0, dp, t_next[2], sampler)
-            q4 = solid_point(vol, p0, dp, t_next[3], sampler)
-            if (point_cell_flag(mc, q1) | point_cell_flag(mc, q2) | point_cell_flag(mc, q3)
-                    | point_cell_flag(mc, q4)) == wp.uint8(0):
+            if solid_flags_four(mc, vol, p0, dp, t_next, sampler) == 0:
                 s_next = solid_sample_four(vol, field, p0, dp, t_next, sampler)
                 ready = True
         a, taken = composite_four(a, tf, st, cells, s[0], s[1], s[2], s[3], end - start, end2 - end, end3 - end2,
