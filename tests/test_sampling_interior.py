@@ -8,6 +8,10 @@ interior path (clamp-free, software-pipelined solid loops).
 - ``ray_interior`` at the first and last full segments' midpoints implies ``point_interior`` at every
   full segment's midpoint (the monotonicity argument of the module docstring), checked in the same
   compiled float32 arithmetic for random rays, grazing ones included: no exception (count 0).
+- ``sample_interior_four`` (four samples in SIMD lanes, a native snippet) is ``sample_interior`` at
+  ``ray_point`` lane by lane, and ``solid_blocks.interior_four_flags`` the or of the four
+  ``point_cell_flag``s, at random interior points of fields with values of very different
+  magnitudes and signed zeros: tolerance 0 (bit for bit), no point differs.
 - The interior path changes nothing: images and ``info["samples"]`` equal those with it switched off
   (``INTERIOR_PATH``; both run the pipelined loops of ``kernels.solid_blocks``) and those of the
   general kernel (one segment at a time) for every scene and camera, tolerance 0, walking and
@@ -21,7 +25,10 @@ import warp as wp
 
 import warpvol as wv
 from warpvol.kernels.sampling import VolumeParams, index_on_ray, sample_solid
-from warpvol.kernels.sampling_interior import point_interior, ray_interior, ray_point, sample_interior
+from warpvol.kernels.macrocells import MacroCellParams
+from warpvol.kernels.sampling_interior import (point_interior, ray_interior, ray_point, sample_interior,
+                                               sample_interior_four)
+from warpvol.kernels.solid_blocks import interior_four_flags, point_cell_flag
 from warpvol.renderers import raycast, raycast_composite_kernel, scene_params
 
 from test_empty_distance import cameras, half_empty_scene
@@ -71,6 +78,66 @@ def _rays_kernel(vol: VolumeParams, origins: wp.array(dtype=wp.vec3), directions
                 if not point_interior(vol, ray_point(p0, dp, 0.5 * (start + end))):
                     bad += 1
     violations[r] = bad
+
+
+@wp.kernel
+def _four_kernel(vol: VolumeParams, field: wp.array(dtype=float), mc: MacroCellParams, origins: wp.array(dtype=wp.vec3),
+                 directions: wp.array(dtype=wp.vec3), ts: wp.array(dtype=wp.vec4), lanes: wp.array(dtype=float),
+                 scalar: wp.array(dtype=float), flags: wp.array(dtype=int), flags_scalar: wp.array(dtype=int)):
+    r = wp.tid()
+    p0 = origins[r]
+    dp = directions[r]
+    t = ts[r]
+    dj = wp.max(vol.row_stride, 1)
+    dk = wp.max(vol.slice_stride, 1)
+    four = sample_interior_four(field, p0, dp, t, dj, dk)
+    any_empty = int(0)
+    for lane in range(4):
+        lanes[4 * r + lane] = four[lane]
+        scalar[4 * r + lane] = sample_interior(field, ray_point(p0, dp, t[lane]), dj, dk)
+        any_empty = any_empty | int(point_cell_flag(mc, ray_point(p0, dp, t[lane])))
+    flags[r] = interior_four_flags(mc.empty_flat, p0, dp, t, mc.inv_size, mc.empty.shape[2], mc.empty.shape[1],
+                                   mc.empty.shape[0])
+    flags_scalar[r] = any_empty
+
+
+def test_four_lanes_are_the_scalar_samples_and_flags():
+    shape = (19, 23, 29)
+    rng = np.random.default_rng(13)
+    data = (rng.normal(size=shape) * rng.choice([1e-6, 1.0, 1e6], size=shape)).astype(np.float32)
+    data[rng.random(shape) < 0.05] = -0.0
+    data[rng.random(shape) < 0.05] = 0.0
+    vol = wv.Volume(data)
+    vp = scene_params.volume_params(wp, vol, "cpu", None, None)
+    cells = (np.array(shape) + 3) // 4  # macro cells of 4 voxels, (K, J, I)
+    empty = (rng.random(cells) < 0.4).astype(np.uint8)
+    mc = MacroCellParams()
+    mc.empty = wp.array(empty, dtype=wp.uint8, device="cpu")
+    mc.empty_flat = mc.empty.reshape((-1,))
+    mc.minmax = wp.zeros((1, 1, 1), dtype=wp.vec2, device="cpu")
+    mc.size = 4
+    mc.inv_size = 0.25
+    mc.mode = 0
+    top = np.array(shape[::-1], dtype=np.float32) - 1  # (nx, ny, nz) - 1
+    m = 4000
+    # Four points of a ray inside the grid: the ray through two interior points a, b at t = 0 and 1
+    a = rng.uniform(1e-3, 1.0, size=(m, 3)).astype(np.float32) * (top - 1)
+    b = rng.uniform(1e-3, 1.0, size=(m, 3)).astype(np.float32) * (top - 1)
+    ts = rng.uniform(0.0, 1.0, size=(m, 4)).astype(np.float32)
+    lanes = wp.zeros(4 * m, dtype=float, device="cpu")
+    scalar = wp.zeros(4 * m, dtype=float, device="cpu")
+    flags = wp.zeros(m, dtype=int, device="cpu")
+    flags_scalar = wp.zeros(m, dtype=int, device="cpu")
+    wp.launch(_four_kernel, dim=m, inputs=[vp, vp.field_flat, mc, wp.array(a, dtype=wp.vec3, device="cpu"),
+                                           wp.array(b - a, dtype=wp.vec3, device="cpu"),
+                                           wp.array(ts, dtype=wp.vec4, device="cpu"), lanes, scalar, flags,
+                                           flags_scalar], device="cpu")
+    got, want = lanes.numpy(), scalar.numpy()
+    assert np.array_equal(got.view(np.uint32), want.view(np.uint32))  # tolerance 0, signs of zero included
+    assert np.count_nonzero(want) > 0.9 * want.size
+    f, g = flags.numpy(), flags_scalar.numpy()
+    assert np.array_equal(f != 0, g != 0)
+    assert 0.1 * m < np.count_nonzero(g) < 0.99 * m  # both outcomes occur
 
 
 def _volume_params(shape=(9, 12, 17)):
