@@ -26,7 +26,8 @@ cost model keeps it scalar). Each lane does ``ray_point``'s and ``sample_interio
 operations in the same order (``t dp``, ``+ p0``; ``int`` truncation; ``p - float(i)``; the seven
 blends ``a + f (b - a)``, x, then y, then z), each product and sum a statement of its own so that
 nothing is contracted into a fused multiply-add: every lane is the scalar sample bit for bit. Only
-the eight loads are per lane.
+the eight loads are per lane. Compiled for a GPU (``__CUDA_ARCH__``) the snippet is the scalar
+sample per lane, the same operations in the same order.
 """
 
 import warp as wp
@@ -114,6 +115,33 @@ def sample_interior(f: wp.array(dtype=float), p: wp.vec3, dj: int, dk: int) -> f
 
 
 _SAMPLE_INTERIOR_FOUR = r"""
+#if defined(__CUDA_ARCH__)
+// A GPU thread: the scalar sample per lane, sample_interior's operations one by one
+float r[4];
+for (int l = 0; l < 4; ++l) {
+    float px = t[l] * index_direction[0];
+    float py = t[l] * index_direction[1];
+    float pz = t[l] * index_direction[2];
+    px = px + index_origin[0];
+    py = py + index_origin[1];
+    pz = pz + index_origin[2];
+    const int i0 = static_cast<int>(px);
+    const int j0 = static_cast<int>(py);
+    const int k0 = static_cast<int>(pz);
+    const float fx = px - static_cast<float>(i0);
+    const float fy = py - static_cast<float>(j0);
+    const float fz = pz - static_cast<float>(k0);
+    const float* q = field.data + (k0 * dk + j0 * dj + i0);
+    float c00 = q[1] - q[0]; c00 = fx * c00; c00 = q[0] + c00;
+    float c10 = q[dj + 1] - q[dj]; c10 = fx * c10; c10 = q[dj] + c10;
+    float c01 = q[dk + 1] - q[dk]; c01 = fx * c01; c01 = q[dk] + c01;
+    float c11 = q[dk + dj + 1] - q[dk + dj]; c11 = fx * c11; c11 = q[dk + dj] + c11;
+    float c0 = c10 - c00; c0 = fy * c0; c0 = c00 + c0;
+    float c1 = c11 - c01; c1 = fy * c1; c1 = c01 + c1;
+    float v = c1 - c0; v = fz * v; r[l] = c0 + v;
+}
+return wp::vec4(r[0], r[1], r[2], r[3]);
+#else
 typedef float v4f __attribute__((vector_size(16)));
 typedef int v4i __attribute__((vector_size(16)));
 // ray_point per lane: t dp, then + p0 (one operation a statement: nothing is contracted)
@@ -157,6 +185,7 @@ d = c10 - c00; m = FY * d; v4f c0 = c00 + m;
 d = c11 - c01; m = FY * d; v4f c1 = c01 + m;
 d = c1 - c0; m = FZ * d; v4f r = c0 + m;
 return wp::vec4(r[0], r[1], r[2], r[3]);
+#endif
 """
 
 

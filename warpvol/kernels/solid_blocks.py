@@ -181,6 +181,29 @@ def point_cell_flag(mc: MacroCellParams, p: wp.vec3) -> wp.uint8:
 
 
 _INTERIOR_FOUR_FLAGS = r"""
+#if defined(__CUDA_ARCH__)
+// A GPU thread: point_cell_flag per lane, the same operations one by one
+int any = 0;
+for (int l = 0; l < 4; ++l) {
+    float px = t[l] * index_direction[0];
+    float py = t[l] * index_direction[1];
+    float pz = t[l] * index_direction[2];
+    px = px + index_origin[0];
+    py = py + index_origin[1];
+    pz = pz + index_origin[2];
+    px = px * inv_size;
+    py = py * inv_size;
+    pz = pz * inv_size;
+    int cx = static_cast<int>(px);
+    int cy = static_cast<int>(py);
+    int cz = static_cast<int>(pz);
+    cx = cx < nx - 1 ? cx : nx - 1;
+    cy = cy < ny - 1 ? cy : ny - 1;
+    cz = cz < nz - 1 ? cz : nz - 1;
+    any = any | static_cast<int>(((const unsigned char*)flags.data)[(cz * ny + cy) * nx + cx]);
+}
+return any;
+#else
 typedef float v4f __attribute__((vector_size(16)));
 typedef int v4i __attribute__((vector_size(16)));
 // sampling_interior.ray_point per lane (t dp, then + p0), as sample_interior_four
@@ -212,6 +235,7 @@ v4i Q = (CZ * ny + CY) * nx + CX;
 const unsigned char* e = (const unsigned char*)flags.data;
 const int any = e[Q[0]] | e[Q[1]] | e[Q[2]] | e[Q[3]];
 return any;
+#endif
 """
 
 
