@@ -10,6 +10,10 @@ the clamp-free ``sampling_interior.sample_interior``, any other ray ``sampling.i
 (``sampling_interior``'s docstring), so a loop written once over these functions gives the same
 image either way. A first version chose the sampler with a per-ray ``bool`` tested at each point
 and sample: 8-20 % slower than two copies (single thread, 128^3 -> 256^2, 7 rounds).
+``solid_sample_four`` samples a block's four segments together: for an interior ray in SIMD lanes
+(``sampling_interior.sample_interior_four``), for any other four scalar samples; looking up,
+``solid_flags_four`` tests the next block's four cells together (``interior_four_flags`` in lanes
+for an interior ray). Each lane is the scalar function's float bit for bit.
 ``composite_four`` composites a block in order and stops at the first segment that reaches the
 termination opacity, as four single steps would. The samplers read the C-order field: a bricked
 copy (8^3 cells, one-voxel apron, the same bits) was measured in session 13 and dropped (no gain at

@@ -29,6 +29,8 @@ import weakref
 
 import numpy as np
 
+from .unread_arrays import unread_array
+
 #: Jump across the empty cube around a cell from this half-width (cells) on; below it the walk
 #: crosses the faces one by one (a jump costs about as much as three face crossings).
 JUMP_RADIUS = 2
@@ -36,7 +38,6 @@ JUMP_RADIUS = 2
 DISTANCE_MAX = 255
 
 _CACHE = weakref.WeakKeyDictionary()
-_DUMMY = {}
 _lock = threading.Lock()
 
 
@@ -113,7 +114,4 @@ def no_distance(wp, device):
     device : str
         The Warp device.
     """
-    with _lock:
-        if device not in _DUMMY:
-            _DUMMY[device] = wp.zeros(1, dtype=wp.uint8, device=device)
-        return _DUMMY[device]
+    return unread_array(wp, wp.uint8, device)

@@ -24,6 +24,8 @@ import weakref
 
 import numpy as np
 
+from .unread_arrays import unread_array
+
 #: Pixels added on every side of the corners' bounding rectangle.
 MARGIN = 2
 
@@ -179,7 +181,6 @@ SPAN_MARGIN = 1
 #: defined from it).
 SPAN_TILE = 2
 
-_NO_SPANS = {}
 
 
 def no_spans(wp, device):
@@ -192,6 +193,4 @@ def no_spans(wp, device):
     device : str
         The Warp device.
     """
-    if device not in _NO_SPANS:
-        _NO_SPANS[device] = wp.zeros(1, dtype=wp.vec2, device=device)
-    return _NO_SPANS[device]
+    return unread_array(wp, wp.vec2, device)

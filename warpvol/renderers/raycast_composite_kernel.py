@@ -132,6 +132,12 @@ walk's grid exit (``macrocells.cell_walk_grid_exit``), an empty tile's ray is a 
 and a ray stops after ``t_hi`` (its start keeps the walk's state). 4 x 4 tiles cast 2.7 % fewer rays
 than 8 x 8 on the bench; the step, its inverse and the flags are read once per launch, not per ray.
 Timings: ``docs/conventions.md``.
+
+Session 14, bit for bit and the same samples: an interior ray's block of four segments is sampled
+in SIMD lanes (``sampling_interior.sample_interior_four``) and, looking up, the next block's four
+cell flags are found in lanes (``solid_blocks.interior_four_flags``): native snippets doing the
+scalar code's operations per lane. Single thread, 256^3 -> 512^2, six alternating process pairs
+against session 13: step 1 0.91, step 4 0.90, zero_min 0.90 the CPU time (``docs/conventions.md``).
 """
 
 import warp as wp
