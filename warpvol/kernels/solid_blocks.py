@@ -10,6 +10,10 @@ the clamp-free ``sampling_interior.sample_interior``, any other ray ``sampling.i
 (``sampling_interior``'s docstring), so a loop written once over these functions gives the same
 image either way. A first version chose the sampler with a per-ray ``bool`` tested at each point
 and sample: 8-20 % slower than two copies (single thread, 128^3 -> 256^2, 7 rounds).
+``solid_sample_four`` samples a block's four segments together: for an interior ray in SIMD lanes
+(``sampling_interior.sample_interior_four``), for any other four scalar samples; looking up,
+``solid_flags_four`` tests the next block's four cells together (``interior_four_flags`` in lanes
+for an interior ray). Each lane is the scalar function's float bit for bit.
 ``composite_four`` composites a block in order and stops at the first segment that reaches the
 termination opacity, as four single steps would. The samplers read the C-order field: a bricked
 copy (8^3 cells, one-voxel apron, the same bits) was measured in session 13 and dropped (no gain at
@@ -25,7 +29,7 @@ from .classification import StepTableParams, TFParams
 from .macrocells import MacroCellParams, cell_containing, cell_index, cell_walk_step, cell_walk_until
 from .optical_models import composite_table_sample
 from .sampling import VolumeParams, index_on_ray, sample_solid
-from .sampling_interior import ray_point, sample_interior
+from .sampling_interior import ray_point, sample_interior, sample_interior_four
 
 wp.set_module_options({"enable_backward": False})
 
@@ -121,6 +125,52 @@ def solid_sample(vol: VolumeParams, field: wp.array(dtype=float), p: wp.vec3,  #
 
 
 @wp.func
+def solid_sample_four(vol: VolumeParams, field: wp.array(dtype=float), index_origin: wp.vec3,
+                      index_direction: wp.vec3, t: wp.vec4, sampler: InteriorSampler) -> wp.vec4:
+    """The samples at four parameters of an interior ray, one per lane: ``sample_interior_four``
+    (lane ``l`` is ``solid_sample`` at ``solid_point(t_l)`` bit for bit, in SIMD lanes).
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The volume, no invalid voxels.
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters.
+    sampler : InteriorSampler
+        The strides ``max(vol.row_stride, 1)``, ``max(vol.slice_stride, 1)``.
+    """
+    return sample_interior_four(field, index_origin, index_direction, t, sampler.dj, sampler.dk)
+
+
+@wp.func
+def solid_sample_four(vol: VolumeParams, field: wp.array(dtype=float), index_origin: wp.vec3,  # noqa: F811
+                      index_direction: wp.vec3, t: wp.vec4, sampler: ClampedSampler) -> wp.vec4:
+    """The samples at four parameters of any ray: ``sample_solid`` at ``index_on_ray`` per lane.
+
+    Parameters
+    ----------
+    vol : VolumeParams
+        The volume, no invalid voxels.
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters.
+    sampler : ClampedSampler
+        Selects this overload.
+    """
+    return wp.vec4(sample_solid(vol, field, index_on_ray(vol, index_origin, index_direction, t[0])),
+                   sample_solid(vol, field, index_on_ray(vol, index_origin, index_direction, t[1])),
+                   sample_solid(vol, field, index_on_ray(vol, index_origin, index_direction, t[2])),
+                   sample_solid(vol, field, index_on_ray(vol, index_origin, index_direction, t[3])))
+
+
+@wp.func
 def point_cell_flag(mc: MacroCellParams, p: wp.vec3) -> wp.uint8:
     """The empty flag of the macro cell holding ``p`` (``cell_containing``; nonzero: empty).
 
@@ -132,6 +182,137 @@ def point_cell_flag(mc: MacroCellParams, p: wp.vec3) -> wp.uint8:
         Continuous voxel index.
     """
     return mc.empty_flat[cell_index(mc, cell_containing(mc, p))]
+
+
+_INTERIOR_FOUR_FLAGS = r"""
+#if defined(__CUDA_ARCH__)
+// A GPU thread: point_cell_flag per lane, the same operations one by one
+int any = 0;
+for (int l = 0; l < 4; ++l) {
+    float px = t[l] * index_direction[0];
+    float py = t[l] * index_direction[1];
+    float pz = t[l] * index_direction[2];
+    px = px + index_origin[0];
+    py = py + index_origin[1];
+    pz = pz + index_origin[2];
+    px = px * inv_size;
+    py = py * inv_size;
+    pz = pz * inv_size;
+    int cx = static_cast<int>(px);
+    int cy = static_cast<int>(py);
+    int cz = static_cast<int>(pz);
+    cx = cx < nx - 1 ? cx : nx - 1;
+    cy = cy < ny - 1 ? cy : ny - 1;
+    cz = cz < nz - 1 ? cz : nz - 1;
+    any = any | static_cast<int>(((const unsigned char*)flags.data)[(cz * ny + cy) * nx + cx]);
+}
+return any;
+#else
+typedef float v4f __attribute__((vector_size(16)));
+typedef int v4i __attribute__((vector_size(16)));
+// sampling_interior.ray_point per lane (t dp, then + p0), as sample_interior_four
+v4f T = {t[0], t[1], t[2], t[3]};
+v4f X = T * index_direction[0];
+v4f Y = T * index_direction[1];
+v4f Z = T * index_direction[2];
+X = X + index_origin[0];
+Y = Y + index_origin[1];
+Z = Z + index_origin[2];
+// macrocells.cell_containing: int(p / size) by the product with inv_size, min(., cells - 1)
+X = X * inv_size;
+Y = Y * inv_size;
+Z = Z * inv_size;
+v4i CX = __builtin_convertvector(X, v4i);
+v4i CY = __builtin_convertvector(Y, v4i);
+v4i CZ = __builtin_convertvector(Z, v4i);
+const v4i LX = {nx - 1, nx - 1, nx - 1, nx - 1};
+const v4i LY = {ny - 1, ny - 1, ny - 1, ny - 1};
+const v4i LZ = {nz - 1, nz - 1, nz - 1, nz - 1};
+v4i mx = CX < LX;
+v4i my = CY < LY;
+v4i mz = CZ < LZ;
+CX = (CX & mx) | (LX & ~mx);
+CY = (CY & my) | (LY & ~my);
+CZ = (CZ & mz) | (LZ & ~mz);
+// macrocells.cell_index (C order)
+v4i Q = (CZ * ny + CY) * nx + CX;
+const unsigned char* e = (const unsigned char*)flags.data;
+const int any = e[Q[0]] | e[Q[1]] | e[Q[2]] | e[Q[3]];
+return any;
+#endif
+"""
+
+
+@wp.func_native(_INTERIOR_FOUR_FLAGS)
+def interior_four_flags(flags: wp.array(dtype=wp.uint8), index_origin: wp.vec3, index_direction: wp.vec3, t: wp.vec4,
+                        inv_size: float, nx: int, ny: int, nz: int) -> int:
+    """The empty flags of the macro cells holding an interior ray's points at the four parameters of
+    ``t``, or-ed: nonzero when any is empty. Per lane ``point_cell_flag(mc, ray_point(p0, dp, t_l))``
+    (the same product, truncation and clamp, in SIMD lanes; a native snippet as
+    ``sampling_interior.sample_interior_four``).
+
+    Parameters
+    ----------
+    flags : wp.array(dtype=wp.uint8)
+        ``mc.empty_flat`` (contiguous, ``macrocells.cell_index`` order).
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters (their points inside the grid: ``sampling_interior.ray_interior``).
+    inv_size : float
+        ``mc.inv_size``.
+    nx, ny, nz : int
+        Cells per axis (``mc.empty.shape[2]``, ``[1]``, ``[0]``).
+    """
+    ...
+
+
+@wp.func
+def solid_flags_four(mc: MacroCellParams, vol: VolumeParams, index_origin: wp.vec3, index_direction: wp.vec3,
+                     t: wp.vec4, sampler: InteriorSampler) -> int:
+    """Nonzero when any of the four points of an interior ray at ``t`` lies in an empty cell
+    (``interior_four_flags``).
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid.
+    vol : VolumeParams
+        The volume.
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters.
+    sampler : InteriorSampler
+        Selects this overload.
+    """
+    return interior_four_flags(mc.empty_flat, index_origin, index_direction, t, mc.inv_size, mc.empty.shape[2],
+                               mc.empty.shape[1], mc.empty.shape[0])
+
+
+@wp.func
+def solid_flags_four(mc: MacroCellParams, vol: VolumeParams, index_origin: wp.vec3,  # noqa: F811
+                     index_direction: wp.vec3, t: wp.vec4, sampler: ClampedSampler) -> int:
+    """Nonzero when any of the four points ``solid_point`` at ``t`` (clamped) lies in an empty cell.
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid.
+    vol : VolumeParams
+        The volume (its grid, for the clamp).
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters.
+    sampler : ClampedSampler
+        Selects this overload.
+    """
+    return int(point_cell_flag(mc, solid_point(vol, index_origin, index_direction, t[0], sampler))
+               | point_cell_flag(mc, solid_point(vol, index_origin, index_direction, t[1], sampler))
+               | point_cell_flag(mc, solid_point(vol, index_origin, index_direction, t[2], sampler))
+               | point_cell_flag(mc, solid_point(vol, index_origin, index_direction, t[3], sampler)))
+
 
 
 @wp.func
@@ -230,10 +411,7 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
     k = j
     done = bool(False)
     ready = bool(False)
-    s1 = float(0.0)
-    s2 = float(0.0)
-    s3 = float(0.0)
-    s4 = float(0.0)
+    s = wp.vec4(0.0, 0.0, 0.0, 0.0)
     while True:
         start = float(k) * h
         end = float(k + 1) * h
@@ -247,14 +425,12 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
             if point_cell_flag(mc, p1) != wp.uint8(0):
                 break
             if end4 <= t_out:
-                p2 = solid_point(vol, p0, dp, 0.5 * (end + end2), sampler)
-                p3 = solid_point(vol, p0, dp, 0.5 * (end2 + end3), sampler)
-                p4 = solid_point(vol, p0, dp, 0.5 * (end3 + end4), sampler)
+                tb = wp.vec4(0.5 * (start + end), 0.5 * (end + end2), 0.5 * (end2 + end3), 0.5 * (end3 + end4))
+                p2 = solid_point(vol, p0, dp, tb[1], sampler)
+                p3 = solid_point(vol, p0, dp, tb[2], sampler)
+                p4 = solid_point(vol, p0, dp, tb[3], sampler)
                 if (point_cell_flag(mc, p2) | point_cell_flag(mc, p3) | point_cell_flag(mc, p4)) == wp.uint8(0):
-                    s1 = solid_sample(vol, field, p1, sampler)
-                    s2 = solid_sample(vol, field, p2, sampler)
-                    s3 = solid_sample(vol, field, p3, sampler)
-                    s4 = solid_sample(vol, field, p4, sampler)
+                    s = solid_sample_four(vol, field, p0, dp, tb, sampler)
                     ready = True
             if not ready:
                 n += 1
@@ -266,37 +442,24 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
                 continue
         # Block k is sampled: the next block, where the loop would take it whole, ahead of compositing
         ready = False
-        n1 = float(0.0)
-        n2 = float(0.0)
-        n3 = float(0.0)
-        n4 = float(0.0)
+        s_next = wp.vec4(0.0, 0.0, 0.0, 0.0)
         end8 = float(k + 8) * h
         if end8 <= t_out:
             end5 = float(k + 5) * h
             end6 = float(k + 6) * h
             end7 = float(k + 7) * h
-            q1 = solid_point(vol, p0, dp, 0.5 * (end4 + end5), sampler)
-            q2 = solid_point(vol, p0, dp, 0.5 * (end5 + end6), sampler)
-            q3 = solid_point(vol, p0, dp, 0.5 * (end6 + end7), sampler)
-            q4 = solid_point(vol, p0, dp, 0.5 * (end7 + end8), sampler)
-            if (point_cell_flag(mc, q1) | point_cell_flag(mc, q2) | point_cell_flag(mc, q3)
-                    | point_cell_flag(mc, q4)) == wp.uint8(0):
-                n1 = solid_sample(vol, field, q1, sampler)
-                n2 = solid_sample(vol, field, q2, sampler)
-                n3 = solid_sample(vol, field, q3, sampler)
-                n4 = solid_sample(vol, field, q4, sampler)
+            t_next = wp.vec4(0.5 * (end4 + end5), 0.5 * (end5 + end6), 0.5 * (end6 + end7), 0.5 * (end7 + end8))
+            if solid_flags_four(mc, vol, p0, dp, t_next, sampler) == 0:
+                s_next = solid_sample_four(vol, field, p0, dp, t_next, sampler)
                 ready = True
-        a, taken = composite_four(a, tf, st, cells, s1, s2, s3, s4, end - start, end2 - end, end3 - end2, end4 - end3,
-                                  model, termination)
+        a, taken = composite_four(a, tf, st, cells, s[0], s[1], s[2], s[3], end - start, end2 - end, end3 - end2,
+                                  end4 - end3, model, termination)
         n += taken
         if a[3] >= termination:
             done = True
             break
         k += 4
-        s1 = n1
-        s2 = n2
-        s3 = n3
-        s4 = n4
+        s = s_next
     return a, n, k, done
 
 
@@ -369,10 +532,7 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
     empty = cell_empty
     done = bool(False)
     ready = bool(False)
-    s1 = float(0.0)
-    s2 = float(0.0)
-    s3 = float(0.0)
-    s4 = float(0.0)
+    s = wp.vec4(0.0, 0.0, 0.0, 0.0)
     while True:
         start = float(k) * h
         end = float(k + 1) * h
@@ -393,10 +553,8 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
                 wc = c4
                 we = e4
                 wt = t4
-                s1 = solid_sample(vol, field, solid_point(vol, p0, dp, tm, sampler), sampler)
-                s2 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end + end2), sampler), sampler)
-                s3 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end2 + end3), sampler), sampler)
-                s4 = solid_sample(vol, field, solid_point(vol, p0, dp, tm4, sampler), sampler)
+                s = solid_sample_four(vol, field, p0, dp, wp.vec4(tm, 0.5 * (end + end2), 0.5 * (end2 + end3), tm4),
+                                      sampler)
                 ready = True
             if not ready:
                 n += 1
@@ -409,10 +567,7 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
                 continue
         # Block k is sampled: walk on to the next block's fourth midpoint, ahead of compositing
         ready = False
-        n1 = float(0.0)
-        n2 = float(0.0)
-        n3 = float(0.0)
-        n4 = float(0.0)
+        s_next = wp.vec4(0.0, 0.0, 0.0, 0.0)
         end8 = float(k + 8) * h
         if end8 <= t_out:
             end5 = float(k + 5) * h
@@ -424,20 +579,15 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
                 wc = c8
                 we = e8
                 wt = t8
-                n1 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end4 + end5), sampler), sampler)
-                n2 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end5 + end6), sampler), sampler)
-                n3 = solid_sample(vol, field, solid_point(vol, p0, dp, 0.5 * (end6 + end7), sampler), sampler)
-                n4 = solid_sample(vol, field, solid_point(vol, p0, dp, tm8, sampler), sampler)
+                s_next = solid_sample_four(vol, field, p0, dp, wp.vec4(0.5 * (end4 + end5), 0.5 * (end5 + end6),
+                                                                       0.5 * (end6 + end7), tm8), sampler)
                 ready = True
-        a, taken = composite_four(a, tf, st, cells, s1, s2, s3, s4, end - start, end2 - end, end3 - end2, end4 - end3,
-                                  model, termination)
+        a, taken = composite_four(a, tf, st, cells, s[0], s[1], s[2], s[3], end - start, end2 - end, end3 - end2,
+                                  end4 - end3, model, termination)
         n += taken
         if a[3] >= termination:
             done = True
             break
         k += 4
-        s1 = n1
-        s2 = n2
-        s3 = n3
-        s4 = n4
+        s = s_next
     return a, n, k, done, wc, we, wt, empty
