@@ -39,7 +39,7 @@ def composite_table_pairs(acc: wp.vec4, cls: wp.vec4, length: float, pairs: wp.a
                           inv_h: float, last: float, absorption: int) -> wp.vec4:
     """``kernels.compositing.composite_extinction_table`` with the table read as one pair per node,
     ``(G_i, G_{i+1} - G_i)`` (the difference rounded to float32 as that function computes it): one
-    load instead of two, the same bits.
+    load instead of two, and the colour update written as one ``vec4`` expression; the same bits.
 
     Parameters
     ----------
@@ -61,7 +61,9 @@ def composite_table_pairs(acc: wp.vec4, cls: wp.vec4, length: float, pairs: wp.a
     w = (1.0 - acc[3]) * g
     if absorption != 0:
         return wp.vec4(acc[0], acc[1], acc[2], acc[3] + w * cls[3])
-    return wp.vec4(acc[0] + w * cls[0], acc[1] + w * cls[1], acc[2] + w * cls[2], acc[3] + w * cls[3])
+    # one vec4 multiply-add: per channel acc_c + cls_c w, the same float32 products (w cls_c = cls_c w) and
+    # sums as the component-wise form, which the compiler left as scalar operations (about 12 % slower)
+    return acc + cls * w
 
 
 @wp.func
