@@ -632,7 +632,7 @@ def render_shearwarp(vol, tf, cam, **opt):
 
     n = cam.width * cam.height
     rgba = wp.empty(n, dtype=wp.vec4, device=device)
-    scalar = wp.empty(n, dtype=float, device=device)
+    scalar = wp.empty(n if projection else 1, dtype=float, device=device)  # the warp writes it for projections only
     M = g["warp"]
     wm = wp.mat33(*(float(v) for v in M.ravel()))
     # pixels cost about the same: a few tiles per thread (each launch packs the arguments anew)

@@ -322,14 +322,15 @@ def warp_kernel(inter: wp.array2d(dtype=wp.vec4), inter_s: wp.array2d(dtype=floa
     out_rgba : wp.array(dtype=wp.vec4)
         ``H * W`` premultiplied pixels.
     out_scalar : wp.array(dtype=float)
-        ``H * W`` projected scalars, NaN where none.
+        ``H * W`` projected scalars, NaN where none (written for the projections only).
     """
     tid = wp.tid() + pixel_offset
     row = tid // width
     col = tid - row * width
     h = warp * wp.vec3(float(col) + 0.5, float(row) + 0.5, 1.0)
     out_rgba[tid] = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    out_scalar[tid] = wp.nan
+    if projection != 0:
+        out_scalar[tid] = wp.nan
     if h[2] <= 0.0:
         return
     u = h[0] / h[2]
