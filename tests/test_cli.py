@@ -350,13 +350,13 @@ def test_preload_compiles_modules_side_by_side_into_the_same_objects(tmp_path):
 
 @pytest.mark.parametrize("scene", ["forward", "holed", "nearest"])
 def test_raycast_kernel_modules_are_the_modules_a_render_loads(monkeypatch, scene):
-    """`raycast.kernel_modules` (the list `warpvol render` preloads, from the render's own routing,
-    `raycast._kernel_route`) names exactly the Warp modules `wv.render` then loads, for scenes the
+    """`raycast_route.kernel_modules` (the list `warpvol render` preloads, from the render's own routing,
+    `raycast_route.kernel_route`) names exactly the Warp modules `wv.render` then loads, for scenes the
     command-line test does not reach: direct forward differences (the general shaded kernel), a
     volume with invalid voxels (its macro-cell grid first), nearest reconstruction unshaded
     (tolerance: equal sets of module names)."""
     from warpvol import _device
-    from warpvol.renderers import raycast
+    from warpvol.renderers import raycast_route
 
     data = np.asarray(wv.assets.load_asset(cli.DEFAULT_ASSET).data, dtype=np.float32)[::4, ::4, ::4].copy()
     options = {"shading": wv.Phong(), "gradient": "forward"}
@@ -368,7 +368,7 @@ def test_raycast_kernel_modules_are_the_modules_a_render_loads(monkeypatch, scen
     vol = wv.Volume(data)
     tf = wv.TransferFunction.preset("ct_skin", range=cli._data_range(vol))
     cam = wv.Camera.orbit(vol, width=8, height=8)
-    predicted = {m.name for m in raycast.kernel_modules(vol, tf, cam, options)}
+    predicted = {m.name for m in raycast_route.kernel_modules(vol, tf, cam, options)}
     loaded, real_load = set(), _device.load_module
 
     def load(module, device):

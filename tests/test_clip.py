@@ -69,8 +69,8 @@ def test_oblique_plane_and_crop_closed_form_any_step(step, parallel):
 @pytest.fixture
 def general_kernel(monkeypatch):
     """Route every render to the general ``raycast_kernel``."""
-    from warpvol.renderers import raycast
-    monkeypatch.setattr(raycast, "COMPOSITE_FAST_PATH", False)
+    from warpvol.renderers import raycast_route
+    monkeypatch.setattr(raycast_route, "COMPOSITE_FAST_PATH", False)
 
 
 @pytest.mark.parametrize("seed", [None, 0, 12345])

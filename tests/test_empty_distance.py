@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol.renderers import empty_distance, raycast
+from warpvol.renderers import empty_distance, raycast, raycast_route
 
 
 def brute_force_distance(empty):
@@ -113,11 +113,11 @@ def test_pixel_rectangle_holds_every_ray_that_meets_the_box():
             wv.Camera([c, c, c], [c, c, 0.0], view_up=(0, 1, 0), width=16, height=16)]  # eye inside: whole image
     rects = []
     for cam in cams:
-        raycast.COMPOSITE_FAST_PATH = False
+        raycast_route.COMPOSITE_FAST_PATH = False
         try:
             general = wv.render(vol, tf, cam, empty_space_skipping=False, step=1.0)
         finally:
-            raycast.COMPOSITE_FAST_PATH = True
+            raycast_route.COMPOSITE_FAST_PATH = True
         fast = wv.render(vol, tf, cam, empty_space_skipping=False, step=1.0)
         assert fast.info["kernel"] == "raycast_composite_kernel"
         assert np.array_equal(fast.rgba, general.rgba) and fast.info["samples"] == general.info["samples"]

@@ -16,7 +16,7 @@ import pytest
 import warpvol as wv
 from warpvol import _device
 from warpvol.kernels import macrocells
-from warpvol.renderers import cell_grid, empty_flags, raycast, scene_params as _scene
+from warpvol.renderers import cell_grid, empty_flags, raycast_route, scene_params as _scene
 
 RAMP = wv.TransferFunction.from_colormap("viridis", opacity=[(0.25, 0.0), (1.25, 0.8)], range=(0.25, 1.25),
                                          unit_distance=4.0)  # opacity 0 only at the minimum 0.25
@@ -48,11 +48,11 @@ def test_plateau_cells_are_flagged_empty_and_skipping_them_is_exact():
     # Both kernels agree (also at coarse steps, where the fast kernel pairs segments across cells),
     # and any thread count gives the same image
     for step in (0.5, 3.1, 4.0):
-        raycast.COMPOSITE_FAST_PATH = False
+        raycast_route.COMPOSITE_FAST_PATH = False
         try:
             general = wv.render(vol, RAMP, cam, step=step)
         finally:
-            raycast.COMPOSITE_FAST_PATH = True
+            raycast_route.COMPOSITE_FAST_PATH = True
         fast1, fast2 = wv.render(vol, RAMP, cam, step=step, threads=1), wv.render(vol, RAMP, cam, step=step, threads=2)
         assert general.info["kernel"] == "raycast_kernel" and fast1.info["kernel"] == "raycast_composite_kernel"
         assert np.array_equal(general.rgba, fast1.rgba), step  # tolerance 0: same arithmetic, same order

@@ -13,7 +13,7 @@ import pytest
 
 import warpvol as wv
 from warpvol import _device
-from warpvol.renderers import ray_bounds, raycast, scene_params as _scene
+from warpvol.renderers import ray_bounds, raycast, raycast_route, scene_params as _scene
 
 
 def blob_scene(n=40):
@@ -102,11 +102,11 @@ def render_three(vol, tf, cam, step, **kw):
         fast = wv.render(vol, tf, cam, **kw)
         raycast.TILE_SPANS = False
         plain = wv.render(vol, tf, cam, **kw)
-        raycast.COMPOSITE_FAST_PATH = False
+        raycast_route.COMPOSITE_FAST_PATH = False
         general = wv.render(vol, tf, cam, **kw)
     finally:
         raycast.TILE_SPANS = True
-        raycast.COMPOSITE_FAST_PATH = True
+        raycast_route.COMPOSITE_FAST_PATH = True
     assert fast.info["kernel"] == plain.info["kernel"] == "raycast_composite_kernel"
     assert fast.info["cell_march"] == ("lookup" if step == STEP else "walk")
     assert general.info["kernel"] == "raycast_kernel"

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import warpvol as wv
-from warpvol.renderers import raycast, scene_params as _scene
+from warpvol.renderers import raycast, raycast_route, scene_params as _scene
 
 
 def blob_scene(n=40):
@@ -31,13 +31,13 @@ def blob_scene(n=40):
 
 
 def render_both(vol, tf, cam, **kw):
-    raycast.COMPOSITE_FAST_PATH = True
+    raycast_route.COMPOSITE_FAST_PATH = True
     try:
         fast = wv.render(vol, tf, cam, method="raycast", **kw)
-        raycast.COMPOSITE_FAST_PATH = False
+        raycast_route.COMPOSITE_FAST_PATH = False
         general = wv.render(vol, tf, cam, method="raycast", **kw)
     finally:
-        raycast.COMPOSITE_FAST_PATH = True
+        raycast_route.COMPOSITE_FAST_PATH = True
     # Each image names the kernel that ran, so the equality below cannot pass on a silent fallback
     assert fast.info["kernel"] == "raycast_composite_kernel", kw
     assert general.info["kernel"] == "raycast_kernel", kw

@@ -12,7 +12,7 @@ import warp as wp
 
 import warpvol as wv
 from warpvol.kernels import constants, sampling, shading
-from warpvol.renderers import gradient_cache, raycast, scene_params
+from warpvol.renderers import gradient_cache, raycast_route, scene_params
 
 from test_raycast_fast_path import blob_scene
 
@@ -46,7 +46,7 @@ def render_both(vol, tf, cam, kernel=SHADED, **kw):
     with pytest.MonkeyPatch.context() as m:
         m.setattr(gradient_cache, "CENTRAL_CACHE_BYTES", 0)
         fast = wv.render(vol, tf, cam, method="raycast", **kw)
-        m.setattr(raycast, "SHADED_FAST_PATH", False)
+        m.setattr(raycast_route, "SHADED_FAST_PATH", False)
         general = wv.render(vol, tf, cam, method="raycast", **kw)
     # Each image names the kernel that ran, so the equality below cannot pass on a silent fallback
     assert fast.info["kernel"] == kernel, kw

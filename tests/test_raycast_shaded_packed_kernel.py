@@ -12,7 +12,7 @@ import warp as wp
 import warpvol as wv
 from warpvol import _device
 from warpvol.kernels import constants, gradient_volume, sampling
-from warpvol.renderers import gradient_cache, raycast, scene_params
+from warpvol.renderers import gradient_cache, raycast_route, scene_params
 
 from test_raycast_fast_path import blob_scene
 
@@ -53,7 +53,7 @@ def render_two(vol, tf, cam, monkeypatch, **kw):
     kw.setdefault("shading", wv.Phong())
     packed = wv.render(vol, tf, cam, **kw)
     with monkeypatch.context() as m:
-        m.setattr(raycast, "SHADED_FAST_PATH", False)
+        m.setattr(raycast_route, "SHADED_FAST_PATH", False)
         general = wv.render(vol, tf, cam, **kw)
     assert (packed.info["kernel"], general.info["kernel"]) == (PACKED, GENERAL), kw
     return packed, general

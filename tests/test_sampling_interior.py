@@ -29,7 +29,7 @@ from warpvol.kernels.macrocells import MacroCellParams
 from warpvol.kernels.sampling_interior import (point_interior, ray_interior, ray_point, sample_interior,
                                                sample_interior_four)
 from warpvol.kernels.solid_blocks import interior_four_flags, point_cell_flag
-from warpvol.renderers import raycast, raycast_composite_kernel, scene_params
+from warpvol.renderers import raycast_composite_kernel, raycast_route, scene_params
 
 from test_empty_distance import cameras, half_empty_scene
 
@@ -236,9 +236,9 @@ def test_interior_path_changes_nothing(voxels, monkeypatch):
                 assert img.info["samples"] == off.info["samples"], (scene.__name__, voxels, threads)
             # Both samplers run the pipelined solid loops: the general kernel (one segment at a time) is
             # the reference, tolerance 0
-            monkeypatch.setattr(raycast, "COMPOSITE_FAST_PATH", False)
+            monkeypatch.setattr(raycast_route, "COMPOSITE_FAST_PATH", False)
             general = wv.render(vol, tf, cam, threads=1, **kw)
-            monkeypatch.setattr(raycast, "COMPOSITE_FAST_PATH", True)
+            monkeypatch.setattr(raycast_route, "COMPOSITE_FAST_PATH", True)
             assert general.info["kernel"] == "raycast_kernel"
             assert np.array_equal(general.rgba, img.rgba) and general.info["samples"] == img.info["samples"]
 
@@ -254,9 +254,9 @@ def test_early_termination_inside_a_pipelined_block_changes_nothing(monkeypatch)
         off = wv.render(vol, tf, cam, threads=1, step=voxels, macrocell_size=4, early_termination=0.95)
         monkeypatch.setattr(raycast_composite_kernel, "INTERIOR_PATH", True)
         img = wv.render(vol, tf, cam, threads=1, step=voxels, macrocell_size=4, early_termination=0.95)
-        monkeypatch.setattr(raycast, "COMPOSITE_FAST_PATH", False)
+        monkeypatch.setattr(raycast_route, "COMPOSITE_FAST_PATH", False)
         general = wv.render(vol, tf, cam, threads=1, step=voxels, macrocell_size=4, early_termination=0.95)
-        monkeypatch.setattr(raycast, "COMPOSITE_FAST_PATH", True)
+        monkeypatch.setattr(raycast_route, "COMPOSITE_FAST_PATH", True)
         assert off.alpha.max() >= 0.95  # rays terminate
         assert np.array_equal(img.rgba, off.rgba) and img.info["samples"] == off.info["samples"], voxels
         assert np.array_equal(general.rgba, off.rgba) and general.info["samples"] == off.info["samples"], voxels

@@ -307,8 +307,8 @@ def render_modules(vol, tf, cam, method, options):
     ``warpvol render`` loads them all at once (:func:`warpvol._device.preload`) before it renders,
     so a cold render that needs several (an isosurface: the gradient volume's module and the general
     kernel's; pre-classification: the classification module's too) compiles them side by side, not
-    one after another. The list is ``renderers.raycast.kernel_modules``, which takes the render's
-    own choice of kernel (``raycast._kernel_route``) and of the gradient volume
+    one after another. The list is ``renderers.raycast_route.kernel_modules``, which takes the render's
+    own choice of kernel (``raycast_route.kernel_route``) and of the gradient volume
     (``gradient_cache.builds_gradient_volume``), and imports only the kernel modules listed
     (tests/test_cli.py checks the list against the modules a render loads).
 
@@ -331,10 +331,10 @@ def render_modules(vol, tf, cam, method, options):
     """
     if method != "raycast":
         return []
-    from .renderers import raycast
+    from .renderers import raycast_route
 
     try:
-        return raycast.kernel_modules(vol, tf, cam, options)
+        return raycast_route.kernel_modules(vol, tf, cam, options)
     except (ValueError, TypeError):
         return []  # the render raises it
 

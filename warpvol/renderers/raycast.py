@@ -171,6 +171,8 @@ from . import ray_bounds as _ray_bounds
 from .gradient_cache import route as _gradient_route
 from . import options as _options
 from .ray_interval import RayParams
+from . import raycast_route as _route
+from .raycast_route import PIXEL_ORDER_MAX, interpolation_code, kernel_modules  # noqa: F401 - re-exported
 # Each kernel module is imported on first use (its functions' decoration costs tens of ms): the
 # default shaded render imports only the packed one (docs/conventions.md, "Start-up")
 _kernel_module = _device.lazy_module(__package__ + ".raycast_kernel")
@@ -478,7 +480,8 @@ def render_brick(vol, tf, cam, opt, brick):
     t_kernel = time.perf_counter()
     march, per = None, 1  # the composite kernel's way through the macro cells; rays per kernel thread
     n_gradients = 0 if gradients is None else int(gradients.shape[0])
-    route = _kernel_route(opt, brick, vol, cam, graded, _packed(rp.gradient, rp.interpolation, n_gradients, vol))
+    route = _route.kernel_route(opt, brick, vol, cam, graded,
+                                _route.packed(rp.gradient, rp.interpolation, n_gradients, vol))
     if route == "composite":
         kernel = _composite_module.raycast_composite_kernel
         lookup = cell_lookup(vol, float(opt["step"]), int(opt["macrocell_size"]))
@@ -592,12 +595,6 @@ def jitter_offsets(seed, height, width):
     return out.numpy().reshape(height, width)
 
 
-#: Use ``raycast_composite_kernel`` (and ``raycast_shaded_kernel``) where it applies (tests switch it
-#: off to compare them with the general kernel).
-COMPOSITE_FAST_PATH = True
-#: Use ``raycast_shaded_kernel`` for shaded emission-absorption (with ``COMPOSITE_FAST_PATH``).
-SHADED_FAST_PATH = True
-
 #: ``raycast_composite_kernel`` casts no ray in a 4 x 4 tile whose rays meet no non-empty cell (walking:
 #: no crossing) and starts (looking up) and ends the other rays at their tile's ``t`` range
 #: (``ray_bounds.tile_spans``; the same image and samples; tests switch it off to compare).
@@ -626,132 +623,6 @@ def cell_lookup(vol, step, macrocell_size):
         Voxels per macro-cell edge.
     """
     return int(step > COARSE_STEP_CELLS * macrocell_size * float(np.min(vol.spacing)))
-
-
-def interpolation_code(vol, interpolation):
-    """The kernels' code of ``interpolation`` for ``vol``: ``INTERP_LABELS`` for trilinear on labels.
-
-    Parameters
-    ----------
-    vol : Volume
-        The volume (its ``kind``).
-    interpolation : str
-        ``"trilinear"`` or ``"nearest"``.
-    """
-    if interpolation == "trilinear" and _options.is_labels(vol):
-        return constants.INTERP_LABELS
-    return constants.INTERPOLATIONS[interpolation]
-
-
-def _composite_only(opt, brick, vol=None, cam=None):
-    """Whether the specialised kernel renders this scene (the same image as the general one)."""
-    if vol is not None and interpolation_code(vol, opt["interpolation"]) == constants.INTERP_LABELS:
-        return False  # the label-indicator sample is the general kernel's
-    if cam is not None and max(cam.width, cam.height) > PIXEL_ORDER_MAX:
-        return False  # beyond the packed visiting order (pixel_order)
-    return (COMPOSITE_FAST_PATH and brick is None and opt["model"] in ("emission_absorption", "absorption")
-            and opt["classification"] == "post" and opt["compositing"] == "front_to_back"
-            and opt["shading"] is None and opt.get("geometry") is None)
-
-
-def _shaded_only(opt, brick, vol):
-    """Whether ``raycast_shaded_kernel`` renders this scene (the same image as the general kernel):
-    Phong-shaded emission-absorption, post-classified, front to back, a whole image without geometry."""
-    if interpolation_code(vol, opt["interpolation"]) == constants.INTERP_LABELS:
-        return False
-    return (COMPOSITE_FAST_PATH and SHADED_FAST_PATH and brick is None and opt["model"] == "emission_absorption"
-            and opt["classification"] == "post" and opt["compositing"] == "front_to_back"
-            and opt["shading"] is not None and opt.get("geometry") is None and not opt.get("requires_grad"))
-
-
-def _packed(scheme, interpolation, n_gradients, vol):
-    """Whether every shaded sample reads the gradient volume (``gradient="cached"`` or a cached
-    ``"central"``: the kernels' ``scheme`` is ``GRADIENT_CACHED`` and the gradient volume holds
-    ``n_gradients`` > 1 voxels; trilinear, no invalid voxels): then ``raycast_shaded_packed_kernel``
-    renders the scene (with ``SHADED_FAST_PATH``), else ``raycast_shaded_kernel``."""
-    return (n_gradients > 1 and scheme == constants.GRADIENT_CACHED
-            and interpolation == constants.INTERP_TRILINEAR and not vol.has_invalid)
-
-
-def _kernel_route(opt, brick, vol, cam, graded, packed):
-    """The kernel that renders the scene, written once for :func:`render_brick` and
-    :func:`kernel_modules`: ``"composite"`` (``raycast_composite_kernel``), ``"packed"``
-    (``raycast_shaded_packed_kernel``), ``"shaded"`` (``raycast_shaded_kernel``) or ``"general"``
-    (``raycast_kernel``). ``graded``: the TF has gradient terms; ``packed``: :func:`_packed`."""
-    if _composite_only(opt, brick, vol, cam) and not graded:
-        return "composite"
-    if _shaded_only(opt, brick, vol) and not graded:
-        return "packed" if packed else "shaded"
-    return "general"
-
-
-def kernel_modules(vol, tf, cam, options):
-    """The Warp kernel modules a CPU ray cast of this scene launches, in launch order; ``[]`` for
-    another device, ``requires_grad`` or ``geometry`` (never preloaded).
-
-    The kernel is :func:`_kernel_route`'s, the render's own choice; the gradient volume
-    (``gradient_cache.builds_gradient_volume``) is built by ``raycast_shaded_packed_kernel``'s
-    module; a volume with invalid voxels first builds its macro-cell grid
-    (``macrocells.minmax_kernel``), pre-classification and TFs with gradient terms classify the
-    voxels (``classification.classify_kernel``), pre-integration builds its table. Only the modules
-    listed are imported (``warpvol render`` loads them all at once, :func:`warpvol._device.preload`;
-    tests/test_cli.py checks the list against the modules a render loads).
-
-    Parameters
-    ----------
-    vol : Volume
-        The volume.
-    tf : TransferFunction
-        The transfer function.
-    cam : Camera
-        The camera.
-    options : dict
-        The render options as passed to ``render(..., method="raycast")`` (``None`` values are left
-        to their defaults).
-
-    Returns
-    -------
-    list of warp Module
-
-    Raises
-    ------
-    ValueError, TypeError
-        Options :func:`resolve_options` rejects (the render raises the same).
-    """
-    from . import gradient_cache
-
-    opt = resolve_options(vol, cam, {k: v for k, v in options.items() if v is not None})
-    if opt["device"] != "cpu" or opt.get("requires_grad") or opt.get("geometry") is not None:
-        return []
-    interpolation = interpolation_code(vol, opt["interpolation"])
-    graded = gradient_tf.needs_gradient(tf)
-    cached = gradient_cache.builds_gradient_volume(vol, tf, opt, interpolation)
-    scheme = constants.GRADIENT_CACHED if cached else constants.GRADIENTS[opt["gradient"]]
-    route = _kernel_route(opt, None, vol, cam, graded,
-                          _packed(scheme, interpolation, int(vol.data.size) if cached else 0, vol))
-    mods = []
-    classification = _device.lazy_module(__package__.rpartition(".")[0] + ".kernels.classification")
-    if vol.has_invalid:
-        from ..kernels import macrocells
-
-        mods.append(macrocells.minmax_kernel.module)  # the macro-cell grid of a volume with invalid voxels
-    if opt["classification"] == "pre" or graded:
-        mods.append(classification.classify_kernel.module)  # classified voxels / |grad f| per voxel
-    if opt["classification"] == "preintegrated":
-        mods.append(classification.preintegration_kernel.module)
-    if cached:
-        mods.append(_packed_kernel_module.voxel_central_gradient_kernel.module)  # the gradient volume
-    kernel = {"composite": lambda: _composite_module.raycast_composite_kernel,
-              "packed": lambda: _packed_kernel_module.raycast_shaded_packed_kernel,
-              "shaded": lambda: _shaded_kernel_module.raycast_shaded_kernel,
-              "general": lambda: _kernel_module.raycast_kernel}[route]()
-    mods.append(kernel.module)
-    out, seen = [], set()
-    for m in mods:
-        if m.name not in seen:
-            seen.add(m.name)
-            out.append(m)
-    return out
 
 
 def _geometry(geometry, cam):
@@ -802,9 +673,6 @@ def _no_segment_range(wp, device):
 RAY_BLOCK = 8
 
 
-#: ``raycast_composite_kernel`` packs a pixel as ``row * 65536 + col``: wider or taller images take
-#: the general kernel (the same image).
-PIXEL_ORDER_MAX = 65535
 _PIXEL_ORDER = {}
 
 

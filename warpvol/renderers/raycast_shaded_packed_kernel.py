@@ -3,8 +3,8 @@
 Shaded emission-absorption whose every sample reads its value and gradient from the gradient
 volume's ``(f, D)`` (``gradient_volume.sample_packed``): the default ``gradient="central"`` where
 ``renderers.gradient_cache`` evaluates it through the gradient volume, and ``gradient="cached"``,
-trilinear, on a volume without invalid voxels. Every such scene runs this kernel (renderers/raycast.py,
-``_packed``); ``raycast_shaded_kernel`` renders the other shaded scenes (gradients evaluated directly)
+trilinear, on a volume without invalid voxels. Every such scene runs this kernel
+(renderers/raycast_route.py, ``packed``); ``raycast_shaded_kernel`` renders the other shaded scenes (gradients evaluated directly)
 and no longer has a packed case (removed in session 10: it duplicated this module). The image and
 the sample counts are the general ``raycast_kernel``'s bit for bit (tested against it). Kept out of
 this module: the direct and interpolated differences at the sample (``sampling.shading_gradient``),
