@@ -172,7 +172,7 @@ def table_extinction(tab: ExtinctionTable, x: float) -> wp.vec4:
     if x >= tab.hi:
         return tab.ends[1]
     t = (x - tab.lo) * tab.inv_h
-    i = wp.min(int(t), tab.last)
+    i = wp.max(wp.min(int(t), tab.last), 0)  # >= 0 anyway (x > lo); lets the compiler drop the index wrap
     lower = tab.cells[2 * i]
     if lower[3] < 0.0:
         return lower
@@ -229,8 +229,8 @@ def classify_source_voxel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.
     """
     value = wp.vec4(0.0, 0.0, 0.0, 0.0)
     store = reuse == 0
-    if has_invalid == 0 or mask[n] != wp.uint8(0):
-        x = field[n]
+    if has_invalid == 0 or mask[wp.max(n, 0)] != wp.uint8(0):
+        x = field[wp.max(n, 0)]  # n >= 0: max lets the compiler drop Warp's negative-index wrap
         if count < 0:
             s = source_index(c, k, j, i)
             value = classify_extinction_voxel(tf, x, gmag, s[0], s[1], s[2])
@@ -400,7 +400,7 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
                 value, store = classify_source_voxel(field, mask, has_invalid, n, tf, tab, ends, closed, count, gmag,
                                                      zero_lo, zero_hi, skip_lo, skip_hi, reuse, c, kk, jj, i)
                 if store:
-                    out[o + i] = value
+                    out[wp.max(o + i, 0)] = value  # as field's index
                 if value[3] > 0.0:
                     lo = wp.min(lo, i)
                     hi = i
