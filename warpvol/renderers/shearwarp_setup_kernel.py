@@ -38,6 +38,8 @@ stored table differences and the unstored 0 voxels (``reuse``, into a zeroed or 
 took a TF change at 256^3 on two threads from 0.28-0.40 s of set-up to 0.20-0.27 s.
 Session 13: ``classify_blocks_kernel`` on flat arrays with running offsets took the in-place
 classification at 512^3 on one thread to 0.71-0.93 of its CPU time (6 alternating runs).
+Session 14: indices clamped at 0 (``wp.max(n, 0)``: no negative-index wrap) took it to 0.95
+(0.90-1.03, 9 alternating runs); what a first frame's classification costs is in ``docs/conventions.md``.
 """
 
 import warp as wp
