@@ -29,7 +29,7 @@ from .classification import StepTableParams, TFParams
 from .macrocells import MacroCellParams, cell_containing, cell_index, cell_walk_step, cell_walk_until
 from .optical_models import composite_table_sample
 from .sampling import VolumeParams, index_on_ray, sample_solid
-from .sampling_interior import ray_point, sample_interior, sample_interior_four
+from .sampling_interior import prefetch_interior_four, ray_point, sample_interior, sample_interior_four
 
 wp.set_module_options({"enable_backward": False})
 
@@ -168,6 +168,45 @@ def solid_sample_four(vol: VolumeParams, field: wp.array(dtype=float), index_ori
                    sample_solid(vol, field, index_on_ray(vol, index_origin, index_direction, t[1])),
                    sample_solid(vol, field, index_on_ray(vol, index_origin, index_direction, t[2])),
                    sample_solid(vol, field, index_on_ray(vol, index_origin, index_direction, t[3])))
+
+
+@wp.func
+def solid_prefetch_four(field: wp.array(dtype=float), index_origin: wp.vec3, index_direction: wp.vec3, t: wp.vec4,
+                        sampler: InteriorSampler) -> int:
+    """Prefetch the corner rows of an interior ray's samples at ``t`` (``prefetch_interior_four``;
+    a cache hint, no value changes); returns 0.
+
+    Parameters
+    ----------
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters (points inside the grid).
+    sampler : InteriorSampler
+        The strides.
+    """
+    return prefetch_interior_four(field, index_origin, index_direction, t, sampler.dj, sampler.dk)
+
+
+@wp.func
+def solid_prefetch_four(field: wp.array(dtype=float), index_origin: wp.vec3, index_direction: wp.vec3,  # noqa: F811
+                        t: wp.vec4, sampler: ClampedSampler) -> int:
+    """Any other ray: no prefetch (its points may need the clamp); returns 0.
+
+    Parameters
+    ----------
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters.
+    sampler : ClampedSampler
+        Selects this overload.
+    """
+    return 0
 
 
 @wp.func
@@ -449,6 +488,12 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
             end6 = float(k + 6) * h
             end7 = float(k + 7) * h
             t_next = wp.vec4(0.5 * (end4 + end5), 0.5 * (end5 + end6), 0.5 * (end6 + end7), 0.5 * (end7 + end8))
+            end12 = float(k + 12) * h
+            if end12 <= t_out:
+                # Two blocks ahead: ask the caches for the block after the next one's corner rows (a
+                # hint; at coarse steps each sample reads new lines)
+                solid_prefetch_four(field, p0, dp, wp.vec4(t_next[0] + 4.0 * h, t_next[1] + 4.0 * h,
+                                                           t_next[2] + 4.0 * h, t_next[3] + 4.0 * h), sampler)
             if solid_flags_four(mc, vol, p0, dp, t_next, sampler) == 0:
                 s_next = solid_sample_four(vol, field, p0, dp, t_next, sampler)
                 ready = True
