@@ -211,12 +211,10 @@ def sample_interior_four(field: wp.array(dtype=float), index_origin: wp.vec3, in
 
 
 _PREFETCH_INTERIOR_FOUR = r"""
-#if defined(__CUDA_ARCH__)
-// A GPU thread: no prefetch (the hint is a CPU cache's; NVRTC has no __builtin_prefetch)
-return 0;
-#else
+#if !defined(__CUDA_ARCH__)  // a CPU cache hint; on CUDA the function does nothing
 typedef float v4f __attribute__((vector_size(16)));
 typedef int v4i __attribute__((vector_size(16)));
+typedef unsigned long long address;  // integer arithmetic: a hint may point off the array
 // sample_interior_four's corner indices (ray_point per lane, truncation, the flat index)
 v4f T = {t[0], t[1], t[2], t[3]};
 v4f X = T * index_direction[0];
@@ -226,26 +224,25 @@ X = X + index_origin[0];
 Y = Y + index_origin[1];
 Z = Z + index_origin[2];
 v4i B = __builtin_convertvector(Z, v4i) * dk + __builtin_convertvector(Y, v4i) * dj + __builtin_convertvector(X, v4i);
-const float* f = field.data;
-const int dkj = dk + dj;
+const address base = (address)field.data;
 for (int l = 0; l < 4; ++l) {
-    const float* q = f + B[l];
-    // The four rows of the corner cube (a row's two voxels share a line but at a line's end)
-    __builtin_prefetch(q, 0, 3);
-    __builtin_prefetch(q + dj, 0, 3);
-    __builtin_prefetch(q + dk, 0, 3);
-    __builtin_prefetch(q + dkj, 0, 3);
+    // The four rows of the corner cube (a row's +1 voxel shares its line but at a line's end)
+    __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)B[l]));
+    __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(B[l] + dj)));
+    __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(B[l] + dk)));
+    __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(B[l] + dj + dk)));
 }
-return 0;
 #endif
 """
 
 
 @wp.func_native(_PREFETCH_INTERIOR_FOUR)
 def prefetch_interior_four(field: wp.array(dtype=float), index_origin: wp.vec3, index_direction: wp.vec3, t: wp.vec4,
-                           dj: int, dk: int) -> int:
+                           dj: int, dk: int):
     """Ask the CPU's caches for the corner rows ``sample_interior_four`` will read at the four
-    parameters of ``t`` (a hint: no load, no value changes; returns 0; on a GPU it does nothing).
+    parameters of ``t``: ``prefetcht0`` of each point's four rows (``sample_derivative.corners_prefetch``
+    per lane). A hint only: nothing is read into a value, an address off the array neither faults nor
+    changes anything, so results are the same bits. Compiled for CUDA the body is empty.
 
     Parameters
     ----------
@@ -254,8 +251,7 @@ def prefetch_interior_four(field: wp.array(dtype=float), index_origin: wp.vec3, 
     index_origin, index_direction : wp.vec3
         The ray in voxel-index space.
     t : wp.vec4
-        The four ray parameters (a prefetch of an address outside the field is harmless, but the
-        callers pass points that ``point_interior`` accepts).
+        The four ray parameters (any; the callers pass points near ones ``point_interior`` accepts).
     dj, dk : int
         ``max(vol.row_stride, 1)`` and ``max(vol.slice_stride, 1)``.
     """

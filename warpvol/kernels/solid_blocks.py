@@ -172,9 +172,9 @@ def solid_sample_four(vol: VolumeParams, field: wp.array(dtype=float), index_ori
 
 @wp.func
 def solid_prefetch_four(field: wp.array(dtype=float), index_origin: wp.vec3, index_direction: wp.vec3, t: wp.vec4,
-                        sampler: InteriorSampler) -> int:
+                        sampler: InteriorSampler):
     """Prefetch the corner rows of an interior ray's samples at ``t`` (``prefetch_interior_four``;
-    a cache hint, no value changes); returns 0.
+    a cache hint, no value changes).
 
     Parameters
     ----------
@@ -187,13 +187,13 @@ def solid_prefetch_four(field: wp.array(dtype=float), index_origin: wp.vec3, ind
     sampler : InteriorSampler
         The strides.
     """
-    return prefetch_interior_four(field, index_origin, index_direction, t, sampler.dj, sampler.dk)
+    prefetch_interior_four(field, index_origin, index_direction, t, sampler.dj, sampler.dk)
 
 
 @wp.func
 def solid_prefetch_four(field: wp.array(dtype=float), index_origin: wp.vec3, index_direction: wp.vec3,  # noqa: F811
-                        t: wp.vec4, sampler: ClampedSampler) -> int:
-    """Any other ray: no prefetch (its points may need the clamp); returns 0.
+                        t: wp.vec4, sampler: ClampedSampler):
+    """Any other ray: no prefetch (it keeps the scalar samplers).
 
     Parameters
     ----------
@@ -206,7 +206,7 @@ def solid_prefetch_four(field: wp.array(dtype=float), index_origin: wp.vec3, ind
     sampler : ClampedSampler
         Selects this overload.
     """
-    return 0
+    return
 
 
 @wp.func
