@@ -47,6 +47,8 @@ def native_snippets_kernel(field: wp.array(dtype=float), g: wp.array(dtype=float
     t = wp.vec4(float(n), float(n) + 0.25, float(n) + 0.5, float(n) + 0.75) * 0.05
     four[n] = sampling_interior.sample_interior_four(field, p0, dp, t, dj, dk)  # SIMD lanes on the CPU
     any_empty[n] = solid_blocks.interior_four_flags(flags, p0, dp, t, 0.5, 3, 3, 2)
+    sampling_interior.prefetch_interior_four(field, p0, dp, t, dj, dk)  # a CPU cache hint, empty on CUDA
+    sampling_interior.prefetch_interior_four(g, p0, dp, t * 50.0, dj, dk)  # off the array: no fault
 
 
 @needs_nvrtc
@@ -59,8 +61,9 @@ def test_native_snippets_compile_for_cuda(tmp_path):
 
 
 def test_native_snippets_run_on_the_cpu():
-    """The same kernel on the CPU: the prefetches read nothing into a value, so ``out`` is the field
-    at the cells exactly; the four-lane sample and flags are those of the scalar functions
+    """The same kernel on the CPU: the prefetches (``corners_prefetch``, ``prefetch_interior_four``,
+    also at addresses far off the array) read nothing into a value, so ``out`` is the field at the
+    cells exactly and ``g`` stays 0; the four-lane sample and flags are those of the scalar functions
     (tests/test_sampling_interior.py holds the bit-for-bit comparison), here non-trivial: finite
     samples inside the field's range, and an empty flag found where one cell is empty (tolerance 0)."""
     rng = np.random.default_rng(1)
