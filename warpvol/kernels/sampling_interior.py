@@ -28,6 +28,9 @@ blends ``a + f (b - a)``, x, then y, then z), each product and sum a statement o
 nothing is contracted into a fused multiply-add: every lane is the scalar sample bit for bit. Only
 the eight loads are per lane. Compiled for a GPU (``__CUDA_ARCH__``) the snippet is the scalar
 sample per lane, the same operations in the same order.
+``prefetch_interior_four`` computes the same four corner indices and prefetches each corner cube's
+four rows (a cache hint, no value; empty on a GPU): the coarse-step solid loop asks for a block two
+blocks ahead of the one it composites.
 """
 
 import warp as wp

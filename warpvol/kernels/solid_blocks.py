@@ -14,6 +14,8 @@ and sample: 8-20 % slower than two copies (single thread, 128^3 -> 256^2, 7 roun
 (``sampling_interior.sample_interior_four``), for any other four scalar samples; looking up,
 ``solid_flags_four`` tests the next block's four cells together (``interior_four_flags`` in lanes
 for an interior ray). Each lane is the scalar function's float bit for bit.
+``solid_prefetch_four`` asks the caches for an interior ray's block two blocks ahead of the one
+composited (``sampling_interior.prefetch_interior_four``; no value changes).
 ``composite_four`` composites a block in order and stops at the first segment that reaches the
 termination opacity, as four single steps would. The samplers read the C-order field: a bricked
 copy (8^3 cells, one-voxel apron, the same bits) was measured in session 13 and dropped (no gain at
@@ -410,7 +412,9 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
     Software-pipelined: while block ``j`` is composited, block ``j + 4`` is already looked up and
     sampled (its loads in flight during the compositing chain); it is used exactly when the loop
     would take it whole (the same tests on the same points), so the segments, their order and the
-    bits are those of one segment at a time.
+    bits are those of one segment at a time. An interior ray also prefetches the corner rows of
+    block ``j + 8`` (``solid_prefetch_four``, a cache hint: at coarse steps each sample reads new
+    lines, and one block ahead does not hide their latency); the values are unchanged.
 
     Parameters
     ----------
