@@ -527,7 +527,8 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
     Software-pipelined as ``solid_lookup_run``: the walk goes on to the next block's fourth midpoint
     and, where it passes no empty cell (the loop would take that block whole, in the same walk
     state), samples that block before this one is composited. The same segments, walk states,
-    order and bits as one segment at a time.
+    order and bits as one segment at a time. An interior ray prefetches block ``j + 8``'s corner
+    rows as the lookup does (a cache hint).
 
     Parameters
     ----------
@@ -623,6 +624,12 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
             end6 = float(k + 6) * h
             end7 = float(k + 7) * h
             tm8 = 0.5 * (end7 + end8)
+            end12 = float(k + 12) * h
+            if end12 <= t_out:
+                # Two blocks ahead: the block after the next one's corner rows (a cache hint)
+                h4 = 4.0 * h
+                solid_prefetch_four(field, p0, dp, wp.vec4(0.5 * (end4 + end5) + h4, 0.5 * (end5 + end6) + h4,
+                                                           0.5 * (end6 + end7) + h4, tm8 + h4), sampler)
             c8, e8, t8, empty8 = cell_walk_until(mc, vol, wc, we, wt, step_cell, p0, inv_dp, tm8)
             if not empty8:
                 wc = c8
