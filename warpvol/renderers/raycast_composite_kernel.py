@@ -138,6 +138,9 @@ in SIMD lanes (``sampling_interior.sample_interior_four``) and, looking up, the 
 cell flags are found in lanes (``solid_blocks.interior_four_flags``): native snippets doing the
 scalar code's operations per lane. Single thread, 256^3 -> 512^2, six alternating process pairs
 against session 13: step 1 0.91, step 4 0.90, zero_min 0.90 the CPU time (``docs/conventions.md``).
+Then (step4, the same bits and samples) both solid loops prefetch an interior ray's corner rows two
+blocks ahead (``solid_blocks.solid_prefetch_four``): single thread, both packages in one process,
+step 4 0.96, step 1 0.97, zero_min 0.98-0.995 the CPU time (``docs/conventions.md``).
 """
 
 import warp as wp
