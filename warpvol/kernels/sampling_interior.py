@@ -28,6 +28,9 @@ blends ``a + f (b - a)``, x, then y, then z), each product and sum a statement o
 nothing is contracted into a fused multiply-add: every lane is the scalar sample bit for bit. Only
 the eight loads are per lane. Compiled for a GPU (``__CUDA_ARCH__``) the snippet is the scalar
 sample per lane, the same operations in the same order.
+``prefetch_interior_four`` computes the same four corner indices and prefetches each corner cube's
+four rows (a cache hint, no value; empty on a GPU): the coarse-step solid loop asks for a block two
+blocks ahead of the one it composites.
 """
 
 import warp as wp
@@ -204,6 +207,54 @@ def sample_interior_four(field: wp.array(dtype=float), index_origin: wp.vec3, in
         The ray in voxel-index space.
     t : wp.vec4
         The four ray parameters.
+    dj, dk : int
+        ``max(vol.row_stride, 1)`` and ``max(vol.slice_stride, 1)``.
+    """
+    ...
+
+
+_PREFETCH_INTERIOR_FOUR = r"""
+#if !defined(__CUDA_ARCH__)  // a CPU cache hint; on CUDA the function does nothing
+typedef float v4f __attribute__((vector_size(16)));
+typedef int v4i __attribute__((vector_size(16)));
+typedef unsigned long long address;  // integer arithmetic: a hint may point off the array
+// sample_interior_four's corner indices (ray_point per lane, truncation, the flat index)
+v4f T = {t[0], t[1], t[2], t[3]};
+v4f X = T * index_direction[0];
+v4f Y = T * index_direction[1];
+v4f Z = T * index_direction[2];
+X = X + index_origin[0];
+Y = Y + index_origin[1];
+Z = Z + index_origin[2];
+v4i B = __builtin_convertvector(Z, v4i) * dk + __builtin_convertvector(Y, v4i) * dj + __builtin_convertvector(X, v4i);
+const address base = (address)field.data;
+for (int l = 0; l < 4; ++l) {
+    // The four rows of the corner cube (a row's +1 voxel shares its line but at a line's end)
+    __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)B[l]));
+    __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(B[l] + dj)));
+    __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(B[l] + dk)));
+    __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(B[l] + dj + dk)));
+}
+#endif
+"""
+
+
+@wp.func_native(_PREFETCH_INTERIOR_FOUR)
+def prefetch_interior_four(field: wp.array(dtype=float), index_origin: wp.vec3, index_direction: wp.vec3, t: wp.vec4,
+                           dj: int, dk: int):
+    """Ask the CPU's caches for the corner rows ``sample_interior_four`` will read at the four
+    parameters of ``t``: ``prefetcht0`` of each point's four rows (``sample_derivative.corners_prefetch``
+    per lane). A hint only: nothing is read into a value, an address off the array neither faults nor
+    changes anything, so results are the same bits. Compiled for CUDA the body is empty.
+
+    Parameters
+    ----------
+    field : wp.array(dtype=float)
+        ``vol.field_flat`` (contiguous).
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters (any; the callers pass points near ones ``point_interior`` accepts).
     dj, dk : int
         ``max(vol.row_stride, 1)`` and ``max(vol.slice_stride, 1)``.
     """

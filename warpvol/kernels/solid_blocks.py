@@ -14,6 +14,8 @@ and sample: 8-20 % slower than two copies (single thread, 128^3 -> 256^2, 7 roun
 (``sampling_interior.sample_interior_four``), for any other four scalar samples; looking up,
 ``solid_flags_four`` tests the next block's four cells together (``interior_four_flags`` in lanes
 for an interior ray). Each lane is the scalar function's float bit for bit.
+``solid_prefetch_four`` asks the caches for an interior ray's block two blocks ahead of the one
+composited (``sampling_interior.prefetch_interior_four``; no value changes).
 ``composite_four`` composites a block in order and stops at the first segment that reaches the
 termination opacity, as four single steps would. The samplers read the C-order field: a bricked
 copy (8^3 cells, one-voxel apron, the same bits) was measured in session 13 and dropped (no gain at
@@ -29,7 +31,7 @@ from .classification import StepTableParams, TFParams
 from .macrocells import MacroCellParams, cell_containing, cell_index, cell_walk_step, cell_walk_until
 from .optical_models import composite_table_sample
 from .sampling import VolumeParams, index_on_ray, sample_solid
-from .sampling_interior import ray_point, sample_interior, sample_interior_four
+from .sampling_interior import prefetch_interior_four, ray_point, sample_interior, sample_interior_four
 
 wp.set_module_options({"enable_backward": False})
 
@@ -168,6 +170,45 @@ def solid_sample_four(vol: VolumeParams, field: wp.array(dtype=float), index_ori
                    sample_solid(vol, field, index_on_ray(vol, index_origin, index_direction, t[1])),
                    sample_solid(vol, field, index_on_ray(vol, index_origin, index_direction, t[2])),
                    sample_solid(vol, field, index_on_ray(vol, index_origin, index_direction, t[3])))
+
+
+@wp.func
+def solid_prefetch_four(field: wp.array(dtype=float), index_origin: wp.vec3, index_direction: wp.vec3, t: wp.vec4,
+                        sampler: InteriorSampler):
+    """Prefetch the corner rows of an interior ray's samples at ``t`` (``prefetch_interior_four``;
+    a cache hint, no value changes).
+
+    Parameters
+    ----------
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters (points inside the grid).
+    sampler : InteriorSampler
+        The strides.
+    """
+    prefetch_interior_four(field, index_origin, index_direction, t, sampler.dj, sampler.dk)
+
+
+@wp.func
+def solid_prefetch_four(field: wp.array(dtype=float), index_origin: wp.vec3, index_direction: wp.vec3,  # noqa: F811
+                        t: wp.vec4, sampler: ClampedSampler):
+    """Any other ray: no prefetch (it keeps the scalar samplers).
+
+    Parameters
+    ----------
+    field : wp.array(dtype=float)
+        ``vol.field_flat``.
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters.
+    sampler : ClampedSampler
+        Selects this overload.
+    """
+    return
 
 
 @wp.func
@@ -371,7 +412,9 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
     Software-pipelined: while block ``j`` is composited, block ``j + 4`` is already looked up and
     sampled (its loads in flight during the compositing chain); it is used exactly when the loop
     would take it whole (the same tests on the same points), so the segments, their order and the
-    bits are those of one segment at a time.
+    bits are those of one segment at a time. An interior ray also prefetches the corner rows of
+    block ``j + 8`` (``solid_prefetch_four``, a cache hint: at coarse steps each sample reads new
+    lines, and one block ahead does not hide their latency); the values are unchanged.
 
     Parameters
     ----------
@@ -449,6 +492,12 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
             end6 = float(k + 6) * h
             end7 = float(k + 7) * h
             t_next = wp.vec4(0.5 * (end4 + end5), 0.5 * (end5 + end6), 0.5 * (end6 + end7), 0.5 * (end7 + end8))
+            end12 = float(k + 12) * h
+            if end12 <= t_out:
+                # Two blocks ahead: ask the caches for the block after the next one's corner rows (a
+                # hint; at coarse steps each sample reads new lines)
+                solid_prefetch_four(field, p0, dp, wp.vec4(t_next[0] + 4.0 * h, t_next[1] + 4.0 * h,
+                                                           t_next[2] + 4.0 * h, t_next[3] + 4.0 * h), sampler)
             if solid_flags_four(mc, vol, p0, dp, t_next, sampler) == 0:
                 s_next = solid_sample_four(vol, field, p0, dp, t_next, sampler)
                 ready = True
@@ -478,7 +527,8 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
     Software-pipelined as ``solid_lookup_run``: the walk goes on to the next block's fourth midpoint
     and, where it passes no empty cell (the loop would take that block whole, in the same walk
     state), samples that block before this one is composited. The same segments, walk states,
-    order and bits as one segment at a time.
+    order and bits as one segment at a time. An interior ray prefetches block ``j + 8``'s corner
+    rows as the lookup does (a cache hint).
 
     Parameters
     ----------
@@ -574,6 +624,12 @@ def solid_walk_run(acc: wp.vec4, samples: int, j: int, c: wp.vec3i, exits: wp.ve
             end6 = float(k + 6) * h
             end7 = float(k + 7) * h
             tm8 = 0.5 * (end7 + end8)
+            end12 = float(k + 12) * h
+            if end12 <= t_out:
+                # Two blocks ahead: the block after the next one's corner rows (a cache hint)
+                h4 = 4.0 * h
+                solid_prefetch_four(field, p0, dp, wp.vec4(0.5 * (end4 + end5) + h4, 0.5 * (end5 + end6) + h4,
+                                                           0.5 * (end6 + end7) + h4, tm8 + h4), sampler)
             c8, e8, t8, empty8 = cell_walk_until(mc, vol, wc, we, wt, step_cell, p0, inv_dp, tm8)
             if not empty8:
                 wc = c8
