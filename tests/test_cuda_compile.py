@@ -21,7 +21,7 @@ import pytest
 import warp as wp
 
 from warpvol import kernel_store
-from warpvol.kernels import sample_derivative, sampling_interior, solid_blocks
+from warpvol.kernels import gradient_volume, sample_derivative, sampling_interior, solid_blocks
 
 wp.set_module_options({"enable_backward": False})
 
@@ -39,7 +39,8 @@ needs_nvrtc = pytest.mark.skipif(not _archs() or ARCH not in _archs(), reason="W
 @wp.kernel
 def native_snippets_kernel(field: wp.array(dtype=float), g: wp.array(dtype=float), cells: wp.array(dtype=int),
                            dj: int, dk: int, out: wp.array(dtype=float), flags: wp.array(dtype=wp.uint8),
-                           p0: wp.vec3, dp: wp.vec3, four: wp.array(dtype=wp.vec4), any_empty: wp.array(dtype=int)):
+                           p0: wp.vec3, dp: wp.vec3, four: wp.array(dtype=wp.vec4), any_empty: wp.array(dtype=int),
+                           packed: wp.array(dtype=wp.vec4)):
     n = wp.tid()
     sample_derivative.corners_prefetch(field, cells[n], dj, dk)  # a CPU cache hint, empty on CUDA
     sample_derivative.corners_prefetch(g, cells[n] + 1000000, dj, dk)  # off the array: no fault
@@ -49,6 +50,8 @@ def native_snippets_kernel(field: wp.array(dtype=float), g: wp.array(dtype=float
     any_empty[n] = solid_blocks.interior_four_flags(flags, p0, dp, t, 0.5, 3, 3, 2)
     sampling_interior.prefetch_interior_four(field, p0, dp, t, dj, dk)  # a CPU cache hint, empty on CUDA
     sampling_interior.prefetch_interior_four(g, p0, dp, t * 50.0, dj, dk)  # off the array: no fault
+    gradient_volume.prefetch_packed_four(packed, p0, dp, t, dj, dk)  # a CPU cache hint, empty on CUDA
+    gradient_volume.prefetch_packed_four(packed, p0, dp, t * 50.0, dj, dk)  # off the array: no fault
 
 
 @needs_nvrtc
@@ -62,8 +65,8 @@ def test_native_snippets_compile_for_cuda(tmp_path):
 
 def test_native_snippets_run_on_the_cpu():
     """The same kernel on the CPU: the prefetches (``corners_prefetch``, ``prefetch_interior_four``,
-    also at addresses far off the array) read nothing into a value, so ``out`` is the field at the
-    cells exactly and ``g`` stays 0; the four-lane sample and flags are those of the scalar functions
+    ``prefetch_packed_four``, also at addresses far off the array) read nothing into a value, so
+    ``out`` is the field at the cells exactly and ``g`` and ``packed`` stay 0; the four-lane sample and flags are those of the scalar functions
     (tests/test_sampling_interior.py holds the bit-for-bit comparison), here non-trivial: finite
     samples inside the field's range, and an empty flag found where one cell is empty (tolerance 0)."""
     rng = np.random.default_rng(1)
@@ -75,13 +78,14 @@ def test_native_snippets_run_on_the_cpu():
     flags_np = np.zeros(3 * 3 * 2, np.uint8)
     flags_np[0] = 1  # cell (0, 0, 0): the points near the ray's start
     four = wp.zeros(50, dtype=wp.vec4, device="cpu")
+    packed = wp.zeros(field_np.size, dtype=wp.vec4, device="cpu")
     any_empty = wp.zeros(50, dtype=int, device="cpu")
     p0, dp = wp.vec3(0.5, 0.5, 0.5), wp.vec3(0.8, 0.7, 0.5)  # inside the 7 x 6 x 5 grid for t in [0, 2.5]
     wp.launch(native_snippets_kernel, dim=50, device="cpu",
               inputs=[field, g, wp.array(cells_np, dtype=int, device="cpu"), 7, 42, out,
-                      wp.array(flags_np, dtype=wp.uint8, device="cpu"), p0, dp, four, any_empty])
+                      wp.array(flags_np, dtype=wp.uint8, device="cpu"), p0, dp, four, any_empty, packed])
     np.testing.assert_array_equal(out.numpy(), field_np[cells_np])
-    assert not g.numpy().any()
+    assert not g.numpy().any() and not packed.numpy().any()
     f4 = four.numpy()
     assert np.all(np.isfinite(f4)) and f4.min() >= field_np.min() and f4.max() <= field_np.max()
     assert any_empty.numpy()[0] != 0  # t = 0: the point (0.5, 0.5, 0.5) lies in the empty cell

@@ -10,6 +10,8 @@ builds the volume, ``voxel_central_gradient_kernel``, is compiled with the kerne
 in every sample (``renderers.raycast_shaded_packed_kernel``): the default shaded render, whose
 ``"central"`` reads the volume (``renderers.gradient_cache``), then loads one module (the command
 line's shipped object).
+:func:`prefetch_packed_four` asks the CPU's caches for the corner rows of four samples a few samples
+ahead (a hint: no value changes).
 """
 
 import warp as wp
@@ -123,3 +125,53 @@ def sample_packed_split(vol: VolumeParams, g: wp.array(dtype=wp.vec4), p: wp.vec
     c1 = c01 + fy * (c11 - c01)
     d = c0 + fz * (c1 - c0)
     return wp.vec4(s, d[0], d[1], d[2])
+
+
+_PREFETCH_PACKED_FOUR = r"""
+#if !defined(__CUDA_ARCH__)  // a CPU cache hint; on CUDA the function does nothing
+typedef float v4f __attribute__((vector_size(16)));
+typedef int v4i __attribute__((vector_size(16)));
+typedef unsigned long long address;  // integer arithmetic: a hint may point off the array
+// sample_packed's lower corners (the ray point per lane, truncation, the flat index)
+v4f T = {t[0], t[1], t[2], t[3]};
+v4f X = T * index_direction[0];
+v4f Y = T * index_direction[1];
+v4f Z = T * index_direction[2];
+X = X + index_origin[0];
+Y = Y + index_origin[1];
+Z = Z + index_origin[2];
+v4i B = __builtin_convertvector(Z, v4i) * dk + __builtin_convertvector(Y, v4i) * dj + __builtin_convertvector(X, v4i);
+const address base = (address)g.data;
+for (int l = 0; l < 4; ++l) {
+    // The four rows of the cell: (f, D) of the row's two voxels, 32 bytes from the lower corner
+    const address r = base + 16ull * (address)(long long)B[l];
+    __builtin_prefetch((const void*)r);
+    __builtin_prefetch((const void*)(r + 16ull * (address)(long long)dj));
+    __builtin_prefetch((const void*)(r + 16ull * (address)(long long)dk));
+    __builtin_prefetch((const void*)(r + 16ull * (address)(long long)(dj + dk)));
+}
+#endif
+"""
+
+
+@wp.func_native(_PREFETCH_PACKED_FOUR)
+def prefetch_packed_four(g: wp.array(dtype=wp.vec4), index_origin: wp.vec3, index_direction: wp.vec3, t: wp.vec4,
+                         dj: int, dk: int):
+    """Ask the CPU's caches for the corner rows :func:`sample_packed` will read at the four ray
+    parameters of ``t``: ``prefetcht0`` of each point's four rows of ``(f, D)``
+    (``sampling_interior.prefetch_interior_four`` for the gradient volume). A hint only: nothing is
+    read into a value, an address off the array neither faults nor changes anything, so results are
+    the same bits. Compiled for CUDA the body is empty.
+
+    Parameters
+    ----------
+    g : wp.array(dtype=wp.vec4)
+        ``vol.gradients`` (contiguous, C order).
+    index_origin, index_direction : wp.vec3
+        The ray in voxel-index space.
+    t : wp.vec4
+        The four ray parameters (any: a guess ahead of the samples taken).
+    dj, dk : int
+        ``max(vol.row_stride, 1)`` and ``max(vol.slice_stride, 1)``.
+    """
+    ...

@@ -18,6 +18,10 @@ argument ``cells``) before the first is composited; each CPU thread casts ``rays
 then-packed case of ``raycast_shaded_kernel``, the same loop): the value first from lane 0 and the
 gradient lanes only for visible samples (18 % of the samples have opacity 0) 1.07-1.09; the blends
 in scalar form instead of ``vec4`` lanes 1.07 (the same bits either way).
+Before the four samples the hot loop prefetches the gradient volume's corner rows of the four
+samples :data:`PACKED_PREFETCH` samples on (session 14, ``gradient_volume.prefetch_packed_four``, a
+cache hint: the same bits): single thread, 256^3 -> 512^2, per-round B/A medians 0.93 (bench) and
+0.90 (zero_min) (docs/conventions.md, "Shaded emission-absorption").
 
 Why a module of its own: Warp compiles a module's kernels together, on the first launch of any of
 them where neither the kernel cache nor a shipped object (``kernel_store``) has it, and the compile
@@ -37,7 +41,7 @@ from ..kernels.compositing import composite_front_to_back, composite_premultipli
 from ..kernels.constants import INFINITE_DISTANCE, SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
-from ..kernels.gradient_volume import sample_packed
+from ..kernels.gradient_volume import prefetch_packed_four, sample_packed
 from ..kernels.shading import ShadingParams, half_vector, shade_half
 from ..kernels.cell_walk import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
                                  cell_walk_step)
@@ -53,6 +57,10 @@ wp.set_module_options({"enable_backward": False})
 #: ``raycast_shaded_kernel.RAYS_PER_THREAD``: its own constant, so the default render does not
 #: import the general shaded module (``raycast_composite_kernel`` keeps its own likewise).
 RAYS_PER_THREAD = 8
+
+#: The hot loop prefetches the gradient volume's corner rows of the four samples this many samples
+#: after the four it takes (``gradient_volume.prefetch_packed_four``).
+PACKED_PREFETCH = wp.constant(4)
 
 
 @wp.kernel
@@ -244,6 +252,9 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
                     if end4 <= t_out and tm4 < t_exit:
                         tm2 = 0.5 * (end + end2)
                         tm3 = 0.5 * (end2 + end3)
+                        ahead = float(PACKED_PREFETCH) * h
+                        prefetch_packed_four(gvol, p0, dp, wp.vec4(tm + ahead, tm2 + ahead, tm3 + ahead, tm4 + ahead),
+                                             wp.max(vol.row_stride, 1), wp.max(vol.slice_stride, 1))
                         q1 = packed_sample(vol, gvol, p0, dp, o, d, tm)
                         q2 = packed_sample(vol, gvol, p0, dp, o, d, tm2)
                         q3 = packed_sample(vol, gvol, p0, dp, o, d, tm3)
