@@ -20,8 +20,8 @@ gradient lanes only for visible samples (18 % of the samples have opacity 0) 1.0
 in scalar form instead of ``vec4`` lanes 1.07 (the same bits either way).
 Before the four samples the hot loop prefetches the gradient volume's corner rows of the four
 samples :data:`PACKED_PREFETCH` samples on (session 14, ``gradient_volume.prefetch_packed_four``, a
-cache hint: the same bits): single thread, 256^3 -> 512^2, per-round B/A medians 0.93 (bench) and
-0.90 (zero_min) (docs/conventions.md, "Shaded emission-absorption").
+cache hint: the same bits): single thread, 256^3 -> 512^2, per-round B/A medians 0.925 (bench) and
+0.90 (zero_min), 8 rounds (docs/conventions.md, "Shaded emission-absorption": the distances tried).
 
 Why a module of its own: Warp compiles a module's kernels together, on the first launch of any of
 them where neither the kernel cache nor a shipped object (``kernel_store``) has it, and the compile
