@@ -7,8 +7,8 @@ which a GPU user would otherwise find out at their first launch.
 - A probe module whose kernel calls every warpvol native snippet compiles for ``sm_86`` (and so does
   the CPU: the probe's launch is also run on the CPU, where each snippet must act as documented).
 - A few small warpvol modules compile through ``kernel_store.cuda_compile`` (the check the release
-  runs over every module: ``python -m warpvol.kernel_store cuda-check``, about 6 minutes of NVRTC on
-  this machine, too long for the suite).
+  runs over every module: ``python -m warpvol.kernel_store cuda-check``, 2-6 minutes of NVRTC on
+  the 2-core machine, too long for the suite).
 - A wrong ``arch`` is a ``ValueError`` naming the valid ones.
 
 Skipped where Warp finds no NVRTC (``wp.get_cuda_supported_archs()`` empty).
