@@ -16,6 +16,7 @@ ahead (a hint: no value changes).
 
 import warp as wp
 
+from .prefetch_snippets import prefetch_four_snippet
 from .volume_index import VolumeParams, lerp_lanes, lower_corner, stored_gradient, trilinear_at
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -127,34 +128,7 @@ def sample_packed_split(vol: VolumeParams, g: wp.array(dtype=wp.vec4), p: wp.vec
     return wp.vec4(s, d[0], d[1], d[2])
 
 
-_PREFETCH_PACKED_FOUR = r"""
-#if !defined(__CUDA_ARCH__)  // a CPU cache hint; on CUDA the function does nothing
-typedef float v4f __attribute__((vector_size(16)));
-typedef int v4i __attribute__((vector_size(16)));
-typedef unsigned long long address;  // integer arithmetic: a hint may point off the array
-// sample_packed's lower corners (the ray point per lane, truncation, the flat index)
-v4f T = {t[0], t[1], t[2], t[3]};
-v4f X = T * index_direction[0];
-v4f Y = T * index_direction[1];
-v4f Z = T * index_direction[2];
-X = X + index_origin[0];
-Y = Y + index_origin[1];
-Z = Z + index_origin[2];
-v4i B = __builtin_convertvector(Z, v4i) * dk + __builtin_convertvector(Y, v4i) * dj + __builtin_convertvector(X, v4i);
-const address base = (address)g.data;
-for (int l = 0; l < 4; ++l) {
-    // The four rows of the cell: (f, D) of the row's two voxels, 32 bytes from the lower corner
-    const address r = base + 16ull * (address)(long long)B[l];
-    __builtin_prefetch((const void*)r);
-    __builtin_prefetch((const void*)(r + 16ull * (address)(long long)dj));
-    __builtin_prefetch((const void*)(r + 16ull * (address)(long long)dk));
-    __builtin_prefetch((const void*)(r + 16ull * (address)(long long)(dj + dk)));
-}
-#endif
-"""
-
-
-@wp.func_native(_PREFETCH_PACKED_FOUR)
+@wp.func_native(prefetch_four_snippet("g", 16))  # (f, D): 16 bytes a voxel
 def prefetch_packed_four(g: wp.array(dtype=wp.vec4), index_origin: wp.vec3, index_direction: wp.vec3, t: wp.vec4,
                          dj: int, dk: int):
     """Ask the CPU's caches for the corner rows :func:`sample_packed` will read at the four ray

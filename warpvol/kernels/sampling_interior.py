@@ -35,6 +35,7 @@ blocks ahead of the one it composites.
 
 import warp as wp
 
+from .prefetch_snippets import prefetch_four_snippet
 from .sampling import VolumeParams, trilinear_at
 
 wp.set_module_options({"enable_backward": False})
@@ -213,33 +214,7 @@ def sample_interior_four(field: wp.array(dtype=float), index_origin: wp.vec3, in
     ...
 
 
-_PREFETCH_INTERIOR_FOUR = r"""
-#if !defined(__CUDA_ARCH__)  // a CPU cache hint; on CUDA the function does nothing
-typedef float v4f __attribute__((vector_size(16)));
-typedef int v4i __attribute__((vector_size(16)));
-typedef unsigned long long address;  // integer arithmetic: a hint may point off the array
-// sample_interior_four's corner indices (ray_point per lane, truncation, the flat index)
-v4f T = {t[0], t[1], t[2], t[3]};
-v4f X = T * index_direction[0];
-v4f Y = T * index_direction[1];
-v4f Z = T * index_direction[2];
-X = X + index_origin[0];
-Y = Y + index_origin[1];
-Z = Z + index_origin[2];
-v4i B = __builtin_convertvector(Z, v4i) * dk + __builtin_convertvector(Y, v4i) * dj + __builtin_convertvector(X, v4i);
-const address base = (address)field.data;
-for (int l = 0; l < 4; ++l) {
-    // The four rows of the corner cube (a row's +1 voxel shares its line but at a line's end)
-    __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)B[l]));
-    __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(B[l] + dj)));
-    __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(B[l] + dk)));
-    __builtin_prefetch((const void*)(base + sizeof(float) * (address)(long long)(B[l] + dj + dk)));
-}
-#endif
-"""
-
-
-@wp.func_native(_PREFETCH_INTERIOR_FOUR)
+@wp.func_native(prefetch_four_snippet("field", 4))
 def prefetch_interior_four(field: wp.array(dtype=float), index_origin: wp.vec3, index_direction: wp.vec3, t: wp.vec4,
                            dj: int, dk: int):
     """Ask the CPU's caches for the corner rows ``sample_interior_four`` will read at the four
