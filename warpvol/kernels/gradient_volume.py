@@ -16,7 +16,7 @@ ahead (a hint: no value changes).
 
 import warp as wp
 
-from .prefetch_snippets import prefetch_four_snippet
+from .lane_snippets import prefetch_four_snippet
 from .volume_index import VolumeParams, lerp_lanes, lower_corner, stored_gradient, trilinear_at
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)

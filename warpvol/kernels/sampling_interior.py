@@ -35,7 +35,7 @@ blocks ahead of the one it composites.
 
 import warp as wp
 
-from .prefetch_snippets import prefetch_four_snippet
+from .lane_snippets import LANE_RAY_POINTS, prefetch_four_snippet
 from .sampling import VolumeParams, trilinear_at
 
 wp.set_module_options({"enable_backward": False})
@@ -146,17 +146,7 @@ for (int l = 0; l < 4; ++l) {
 }
 return wp::vec4(r[0], r[1], r[2], r[3]);
 #else
-typedef float v4f __attribute__((vector_size(16)));
-typedef int v4i __attribute__((vector_size(16)));
-// ray_point per lane: t dp, then + p0 (one operation a statement: nothing is contracted)
-v4f T = {t[0], t[1], t[2], t[3]};
-v4f X = T * index_direction[0];
-v4f Y = T * index_direction[1];
-v4f Z = T * index_direction[2];
-X = X + index_origin[0];
-Y = Y + index_origin[1];
-Z = Z + index_origin[2];
-// The corner (truncation, as int()) and the fractions p - float(i)
+""" + LANE_RAY_POINTS + r"""// The corner (truncation, as int()) and the fractions p - float(i)
 v4i I = __builtin_convertvector(X, v4i);
 v4i J = __builtin_convertvector(Y, v4i);
 v4i K = __builtin_convertvector(Z, v4i);

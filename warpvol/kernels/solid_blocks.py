@@ -28,6 +28,7 @@ from typing import Any
 import warp as wp
 
 from .classification import StepTableParams, TFParams
+from .lane_snippets import LANE_RAY_POINTS
 from .macrocells import MacroCellParams, cell_containing, cell_index, cell_walk_step, cell_walk_until
 from .optical_models import composite_table_sample
 from .sampling import VolumeParams, index_on_ray, sample_solid
@@ -249,17 +250,7 @@ for (int l = 0; l < 4; ++l) {
 }
 return any;
 #else
-typedef float v4f __attribute__((vector_size(16)));
-typedef int v4i __attribute__((vector_size(16)));
-// sampling_interior.ray_point per lane (t dp, then + p0), as sample_interior_four
-v4f T = {t[0], t[1], t[2], t[3]};
-v4f X = T * index_direction[0];
-v4f Y = T * index_direction[1];
-v4f Z = T * index_direction[2];
-X = X + index_origin[0];
-Y = Y + index_origin[1];
-Z = Z + index_origin[2];
-// macrocells.cell_containing: int(p / size) by the product with inv_size, min(., cells - 1)
+""" + LANE_RAY_POINTS + r"""// macrocells.cell_containing: int(p / size) by the product with inv_size, min(., cells - 1)
 X = X * inv_size;
 Y = Y * inv_size;
 Z = Z * inv_size;

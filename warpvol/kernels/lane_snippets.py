@@ -1,19 +1,23 @@
-"""The native body of a software prefetch, for ``wp.func_native`` cache hints written once.
+"""Pieces of ``wp.func_native`` bodies that work on four points of a ray in SIMD lanes, written once.
 
-A ray-casting loop whose samples wait on their corner loads asks the CPU's caches for the corner
-rows of samples a few steps ahead (``prefetcht0``): a hint only, which reads nothing into a value,
-so images are the same bits, and which cannot fault, even for an address off the array (the address
-is integer arithmetic). Compiled for CUDA (``__CUDA_ARCH__``) the body is empty.
+- :data:`LANE_RAY_POINTS`: the CPU's vector types and the four points ``index_origin + t_l
+  index_direction`` (``sampling_interior.ray_point`` per lane, one operation a statement, so
+  nothing is contracted into a multiply-add): the start of ``sampling_interior.sample_interior_four``,
+  ``solid_blocks.interior_four_flags`` and every :func:`prefetch_four_snippet`.
+- :func:`prefetch_four_snippet`: a software prefetch. A ray-casting loop whose samples wait on their
+  corner loads asks the CPU's caches for the corner rows of samples a few steps ahead
+  (``prefetcht0``): a hint only, which reads nothing into a value, so images are the same bits, and
+  which cannot fault, even for an address off the array (the address is integer arithmetic).
+  Compiled for CUDA (``__CUDA_ARCH__``) the body is empty.
 """
 
 import string
 
-_PREFETCH_FOUR = string.Template(r"""
-#if !defined(__CUDA_ARCH__)  // a CPU cache hint; on CUDA the function does nothing
-typedef float v4f __attribute__((vector_size(16)));
+#: CPU only (clang vector extensions): ``v4f``, ``v4i`` and the lanes ``X``, ``Y``, ``Z`` of the
+#: four points of ``t`` (a ``wp.vec4``) on the ray ``index_origin``, ``index_direction``.
+LANE_RAY_POINTS = r"""typedef float v4f __attribute__((vector_size(16)));
 typedef int v4i __attribute__((vector_size(16)));
-typedef unsigned long long address;  // integer arithmetic: a hint may point off the array
-// The samples' lower corners (ray_point per lane, truncation, the flat index)
+// ray_point per lane: t dp, then + p0 (one operation a statement: nothing is contracted)
 v4f T = {t[0], t[1], t[2], t[3]};
 v4f X = T * index_direction[0];
 v4f Y = T * index_direction[1];
@@ -21,6 +25,12 @@ v4f Z = T * index_direction[2];
 X = X + index_origin[0];
 Y = Y + index_origin[1];
 Z = Z + index_origin[2];
+"""
+
+_PREFETCH_FOUR = string.Template(r"""
+#if !defined(__CUDA_ARCH__)  // a CPU cache hint; on CUDA the function does nothing
+${lane_ray_points}typedef unsigned long long address;  // integer arithmetic: a hint may point off the array
+// The samples' lower corners (truncation, the flat index)
 v4i B = __builtin_convertvector(Z, v4i) * dk + __builtin_convertvector(Y, v4i) * dj + __builtin_convertvector(X, v4i);
 const address base = (address)${array}.data;
 for (int l = 0; l < 4; ++l) {
@@ -50,4 +60,4 @@ def prefetch_four_snippet(array, element_bytes):
     element_bytes : int
         Bytes per element.
     """
-    return _PREFETCH_FOUR.substitute(array=array, element_bytes=int(element_bytes))
+    return _PREFETCH_FOUR.substitute(lane_ray_points=LANE_RAY_POINTS, array=array, element_bytes=int(element_bytes))
