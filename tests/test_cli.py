@@ -378,3 +378,22 @@ def test_raycast_kernel_modules_are_the_modules_a_render_loads(monkeypatch, scen
     monkeypatch.setattr(_device, "load_module", load)
     wv.render(vol, tf, cam, **options)
     assert predicted == loaded and predicted, (predicted, loaded)
+
+
+def test_default_render_kernel_compiles_as_one_copy():
+    """Warp 1.20 compiles a 1-D CPU kernel whose arrays are all 1-D twice, the second copy with
+    compile-time array strides (``wp_linear_contiguous``). The default render's kernel is launched
+    2-D, ``(threads, 1)``, and loads through ``flat_loads.vec4_at``, so it compiles once: 0.70-0.76 of
+    the two copies' compile CPU, the frame unchanged (docs/conventions.md, "Start-up"). Exact: the
+    predicate Warp applies must say no copy (skipped on a Warp without that predicate)."""
+    from warp._src import codegen
+
+    from warpvol import _device
+    from warpvol.renderers import raycast_shaded_packed_kernel as packed
+
+    candidate = getattr(codegen, "cpu_linear_contiguous_specialization_candidate", None)
+    if candidate is None:
+        pytest.skip("this Warp makes no contiguous-stride copy of a kernel")
+    kernel = packed.raycast_shaded_packed_kernel
+    _device.load_module(kernel.module, "cpu")  # builds the kernel's adjoint record (its tid and arrays)
+    assert kernel.adj.kernel_dim == 2 and not candidate(kernel.adj, 1)

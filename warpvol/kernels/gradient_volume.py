@@ -16,6 +16,7 @@ ahead (a hint: no value changes).
 
 import warp as wp
 
+from .flat_loads import vec4_at
 from .lane_snippets import prefetch_four_snippet
 from .volume_index import VolumeParams, lerp_lanes, lower_corner, stored_gradient, trilinear_at
 
@@ -66,10 +67,10 @@ def sample_packed(vol: VolumeParams, g: wp.array(dtype=wp.vec4), p: wp.vec3, q: 
     dj = wp.max(vol.row_stride, 1)
     dk = wp.max(vol.slice_stride, 1)
     b = wp.max(k0 * dk + j0 * dj + i0, 0)
-    c00 = lerp_lanes(g[b], g[b + 1], wx)
-    c10 = lerp_lanes(g[b + dj], g[b + dj + 1], wx)
-    c01 = lerp_lanes(g[b + dk], g[b + dk + 1], wx)
-    c11 = lerp_lanes(g[b + dk + dj], g[b + dk + dj + 1], wx)
+    c00 = lerp_lanes(vec4_at(g, b), vec4_at(g, b + 1), wx)
+    c10 = lerp_lanes(vec4_at(g, b + dj), vec4_at(g, b + dj + 1), wx)
+    c01 = lerp_lanes(vec4_at(g, b + dk), vec4_at(g, b + dk + 1), wx)
+    c11 = lerp_lanes(vec4_at(g, b + dk + dj), vec4_at(g, b + dk + dj + 1), wx)
     return lerp_lanes(lerp_lanes(c00, c10, wy), lerp_lanes(c01, c11, wy), wz)
 
 

@@ -15,6 +15,7 @@ import warp as wp
 
 from .constants import OPAQUE_OPTICAL_DEPTH
 from .finite_math import clamp_finite
+from .flat_loads import vec4_at
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -199,10 +200,10 @@ def step_table_lookup_in(st: StepTableParams, cells: wp.array(dtype=wp.vec4), s:
     """
     x = clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
     i = wp.max(wp.min(int(x), st.size - 2), 0)  # max: no negative-index wrap on the loads
-    node = cells[2 * i]
+    node = vec4_at(cells, 2 * i)
     if st.has_exact != 0 and node[3] < 0.0:
         return node
-    return node + (x - float(i)) * cells[2 * i + 1]
+    return node + (x - float(i)) * vec4_at(cells, 2 * i + 1)
 
 
 @wp.func

@@ -12,6 +12,7 @@ arrays are indexed ``[k, j, i]`` (docs/conventions.md, "Axes").
 import warp as wp
 
 from .finite_math import clamp_finite
+from .flat_loads import vec4_at
 
 
 @wp.struct
@@ -148,7 +149,7 @@ def stored_gradient(g: wp.array(dtype=wp.vec4), b: int) -> wp.vec3:
     b : int
         The voxel's flat index.
     """
-    v = g[b]
+    v = vec4_at(g, b)
     return wp.vec3(v[1], v[2], v[3])
 
 

@@ -516,7 +516,9 @@ def render_brick(vol, tf, cam, opt, brick):
         pre = pre if pre is not None else scene_params.dummy_preint_params(wp, device)
         inputs = lambda off: [cp, vp, tfp, st, pre, mc, sp, rp, seg_range, t_stop, off, rows[0], rows[1] - rows[0],
                               RAY_BLOCK, rgba, scalar, depth, samples]
-    tiles = _parallel.launch_tiles(wp, kernel, -(-count // per), inputs, device=device, threads=threads,
+    grid = -(-count // per)
+    grid = (grid, 1) if route == "packed" else grid  # raycast_shaded_packed_kernel's 2-D launch: one compiled copy
+    tiles = _parallel.launch_tiles(wp, kernel, grid, inputs, device=device, threads=threads,
                                    tile=max(1, _tile_size(cam, threads) // per))  # tiles of whole bands
     wp.synchronize_device(device)
     kernel_seconds = time.perf_counter() - t_kernel

@@ -205,7 +205,10 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
     skipping = mc.mode == SKIP_EMPTY_FLAGS
     h = rp.step
     inv_h = 1.0 / h
-    ray_first = (wp.tid() + ray_offset) * rays
+    # A 2-D launch (threads, 1): Warp then compiles one copy of the kernel, not also a second one with
+    # compile-time array strides, which its loads (flat_loads.vec4_at) do not need
+    thread, _column = wp.tid()
+    ray_first = (thread + ray_offset) * rays
     for ray in range(ray_first, wp.min(ray_first + rays, ray_count)):
         pixel = pixel_in_blocks(ray, row_first, row_count, cam.width, block)
         tid = pixel[0] * cam.width + pixel[1]
