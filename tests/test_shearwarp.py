@@ -205,8 +205,11 @@ def test_info_and_nearest():
 @pytest.mark.parametrize("interpolation", ["trilinear", "nearest"])
 def test_transparent_run_skipping_is_exact(monkeypatch, interpolation):
     """Reference: the same render with every (slice, row) run visited; bit-identical, with fewer samples
-    (pre-classified runs: cells with a voxel of kappa > 0; post: cells whose range has TF opacity)."""
+    (pre-classified runs: cells with a voxel of kappa > 0; post: cells whose range has TF opacity).
+    Visiting every run reads every column, so the reference's stack is the dense one
+    (``shearwarp_stack.COMPACT = False``, a fresh volume)."""
     from warpvol.renderers import shearwarp as sw
+    from warpvol.renderers import shearwarp_stack
 
     vol, _ = blob((14, 12, 10))
     tf = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.3, 1, 1, 1, 0.0), (0.6, 1, 0.5, 0, 0.4), (1.0, 1, 0, 0, 0.8)])
@@ -230,7 +233,8 @@ def test_transparent_run_skipping_is_exact(monkeypatch, interpolation):
         with monkeypatch.context() as m:
             m.setattr(sw, "transparent_runs", every_run)
             m.setattr(sw, "_permuted_classified", every_run_pre)
-            full = wv.render(vol, tf, cam, method="shearwarp", interpolation=interpolation,
+            m.setattr(shearwarp_stack, "COMPACT", False)
+            full = wv.render(blob((14, 12, 10))[0], tf, cam, method="shearwarp", interpolation=interpolation,
                              classification=classification)
         assert np.array_equal(fast.rgba, full.rgba)
         assert fast.info["samples"] < 0.8 * full.info["samples"]

@@ -17,6 +17,7 @@ from warpvol.kernels import classification
 from warpvol.renderers import scene_params
 from warpvol.renderers import extinction_table
 from warpvol.renderers import shearwarp as sw
+from warpvol.renderers import shearwarp_stack
 from warpvol.renderers.empty_flags import tf_max_opacity_on
 
 TF_STEP = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.3, 1, 1, 1, 0.0), (0.6, 1, 0.5, 0, 0.4), (1.0, 1, 0, 0, 0.8)])
@@ -132,7 +133,7 @@ def test_setup_threads_and_tf_change_bit_identical(parallel):
 def test_only_the_principal_axis_stack_is_kept():
     """Reference: the view's principal axis. A pre-classified render builds its permuted classified
     stack only (no unpermuted classified volume, no permuted scalar copy); a TF change rebuilds it
-    in place, unless something still holds it (then it is left as it was)."""
+    in its buffer (the new spans fit it), unless something still holds it (then it is left as it was)."""
     vol = nan_blob()
     cam = wv.Camera.orbit(vol, azimuth=10.0, elevation=5.0, width=16, height=16, parallel_projection=True)
     img = wv.render(vol, TF_STEP, cam, method="shearwarp")
@@ -146,10 +147,11 @@ def test_only_the_principal_axis_stack_is_kept():
     before = held.numpy().copy()
     wv.render(vol, scenes.gaussian_blob(shape=(4, 4, 4)).tf, cam, method="shearwarp")
     assert vol._derived[key][1] is not held and np.array_equal(held.numpy(), before)  # held: not overwritten
-    unheld = weakref.ref(vol._derived[key][1])
+    assert vol._derived[key][1].values.shape[0] >= held.total  # the new spans fit the buffer
+    unheld = weakref.ref(vol._derived[key][1].values)
     del held
     wv.render(vol, TF_STEP, cam, method="shearwarp")
-    assert vol._derived[key][1] is unheld()  # no one holds it: rebuilt in place
+    assert vol._derived[key][1].values is unheld()  # no one holds it: rebuilt in place
     assert [k for k in vol._derived if isinstance(k, tuple) and k[0] == "shearwarp_classified"] == [
         ("shearwarp_classified", c, "cpu")]
 
@@ -198,7 +200,8 @@ def test_classify_blocks_equal_rows(tolerance, tf):
     voxels along z); x = 133 gives two full blocks and a partial one, z = 37 two full chunks and a
     partial one. Stack, first and last columns are identical (tolerance 0: the same per-voxel
     classification, exact or from the classification table, and the shortcut's 0 below / above the
-    positive set is the one it replaces), with NaN voxels, for 1 and 3 threads."""
+    positive set is the one it replaces), with NaN voxels, for 1 and 3 threads, into the dense layout
+    (every row over all its columns) and into the compact stack's spans (``shearwarp_stack``)."""
     from warpvol.renderers import shearwarp_setup_kernel as setup
 
     wp = _device.warp()
@@ -210,26 +213,35 @@ def test_classify_blocks_equal_rows(tolerance, tf):
     ends, closed, count = sw._positive_set(wp, tf, "cpu")
     gm = wp.zeros((1, 1, 1), dtype=float)
     tab = extinction_table.params(wp, tf, tolerance, "cpu")[0]  # None: every voxel exactly
-    ref = [wp.empty((nk, nj, ni), dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
+    dims = wp.vec3i(nk, nj, ni)
+    dense = [wp.array(a.ravel(), dtype=int) for a in shearwarp_stack.row_spans(
+        np.zeros((nk, nj), np.int32), np.zeros((nk, nj), np.int32), ni, compact=False)[:3]]
+    ref = [wp.empty(nk * nj * ni, dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
     no_skip = [-np.inf, np.inf, -np.inf, np.inf, 0]  # zero shortcut off, every voxel stored
-    inputs = [field, mask, vshape, 1, gm, tfp, tab, ends, closed, count, *no_skip, 1, nj, 0]
+    inputs = [field, mask, vshape, 1, gm, tfp, tab, ends, closed, count, *no_skip, 1, 0, dims, *dense]
     wp.launch(setup.classify_rows_kernel, dim=nk * nj, inputs=inputs, outputs=ref, device="cpu")
     zero = extinction_table.zero_bounds(*sw.tf_positive_intervals(tf))
     assert np.isfinite(zero).any()  # the shortcut applies
     f, l_ = ref[1].numpy(), ref[2].numpy()
     assert (f > 0).any() and (l_ < ni - 1).any() and (l_ < 0).any()  # rows with transparent ends, empty rows
     blocks = -(-nj // setup.CLASSIFY_BLOCK) * nk
-    for tile in (blocks, 2):
-        got = [wp.empty((nk, nj, ni), dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
-        for off in range(0, blocks, tile):
-            wp.launch(setup.classify_blocks_kernel, dim=min(tile, blocks - off),
-                      inputs=[field, mask, vshape, 1, gm, tfp, tab, ends, closed, count, *zero, -np.inf, np.inf, 0, 1,
-                              off, wp.vec3i(nk, nj, ni)], outputs=[a.flatten() for a in got],
-                      device="cpu")
-        for a, b in zip(got, ref):
-            np.testing.assert_array_equal(a.numpy(), b.numpy())
     stack, _ = sw._permuted_classified(wp, vol, tf, 1, "cpu", 3, tolerance)
-    np.testing.assert_array_equal(stack.numpy(), ref[0].numpy())
+    np.testing.assert_array_equal(stack.numpy(), ref[0].numpy().reshape(nk, nj, ni, 4))
+    compact = [wp.array(a.ravel(), dtype=int) for a in (stack.lo, stack.hi)] + [stack.base]
+    assert stack.total < 0.9 * nk * nj * ni  # the spans leave columns out
+    for layout, size in ((dense, nk * nj * ni), (compact, stack.total)):
+        for tile in (blocks, 2):
+            got = [wp.zeros(size, dtype=wp.vec4), wp.empty(nk * nj, dtype=int), wp.empty(nk * nj, dtype=int)]
+            for off in range(0, blocks, tile):
+                wp.launch(setup.classify_blocks_kernel, dim=min(tile, blocks - off),
+                          inputs=[field, mask, vshape, 1, gm, tfp, tab, ends, closed, count, *zero, -np.inf, np.inf,
+                                  0, 1, off, dims, *layout], outputs=got, device="cpu")
+            for a, b in zip(got[1:], ref[1:]):
+                np.testing.assert_array_equal(a.numpy().reshape(nk, nj), b.numpy())
+            values = got[0] if layout is dense else shearwarp_stack.ClassifiedStack(
+                got[0], stack.base, stack.lo, stack.hi, stack.total, (nk, nj, ni))
+            np.testing.assert_array_equal(values.numpy().reshape(nk, nj, ni, 4),
+                                          ref[0].numpy().reshape(nk, nj, ni, 4))
 
 
 @pytest.mark.parametrize("c", [0, 1, 2])
@@ -240,8 +252,9 @@ def test_tf_change_in_place_equals_a_fresh_stack(c, tolerance, monkeypatch):
     rebuilds the stack in place and leaves voxels that are 0 under both TFs (invalid ones, scalars
     outside both TFs' zero bounds) unstored: TF_STEP (0 below 0.3), the same with 0.9 times its
     opacity, TF_HILL (0 at 0 and from 0.6), its 0.9 variant, a graded TF (every voxel classified),
-    TF_STEP give, at every step, the fresh stack bit for bit (tolerance 0), in the same buffer;
-    with NaN voxels, on 2 threads. Some steps leave over 10 % of the voxels unstored."""
+    TF_STEP give, at every step, the fresh stack bit for bit (tolerance 0), in the same buffer
+    whenever the new spans fit it (the compact stack, ``shearwarp_stack``: TFs of other zero bounds
+    store other spans); with NaN voxels, on 2 threads. Some steps leave over 10 % of the voxels unstored."""
     wp = _device.warp()
 
     def scaled(tf):
@@ -249,11 +262,13 @@ def test_tf_change_in_place_equals_a_fresh_stack(c, tolerance, monkeypatch):
 
     graded = wv.TransferFunction([tuple(p) for p in TF_HILL.points], gradient_opacity=[(0.0, 0.0), (0.1, 1.0)])
     vol = nan_blob((19, 17, 21))
-    buffer, prev, both = None, None, 0.0
+    buffer, capacity, prev, both, in_place = None, 0, None, 0.0, 0
     for tf in (TF_STEP, scaled(TF_STEP), TF_HILL, scaled(TF_HILL), graded, TF_STEP):
         stack, runs = sw._permuted_classified(wp, vol, tf, c, "cpu", 2, tolerance)
-        assert buffer is None or stack.ptr == buffer  # rebuilt in place
-        buffer = stack.ptr
+        if buffer is not None and stack.total <= capacity:
+            assert stack.ptr == buffer  # rebuilt in place
+            in_place += 1
+        buffer, capacity = stack.ptr, stack.values.shape[0]
         got = stack.numpy().copy()
         del stack
         monkeypatch.setattr(sw, "HUGE_PAGES", False)
@@ -266,7 +281,7 @@ def test_tf_change_in_place_equals_a_fresh_stack(c, tolerance, monkeypatch):
         if prev is not None:
             both = max(both, float(((got[..., 3] == 0) & (prev[..., 3] == 0)).mean()))
         prev = got
-    assert both > 0.1
+    assert both > 0.1 and in_place >= 3
 
 
 TF_ENDS = wv.TransferFunction([(0.0, 1, 1, 1, 0.2), (0.4, 1, 0.5, 0, 0.0), (0.7, 1, 0, 0, 0.0), (1.0, 0, 0, 1, 0.6)])

@@ -140,6 +140,7 @@ from . import options as _options
 from . import shearwarp_kernel as _kernel_module
 from . import shearwarp_setup_kernel as _setup
 from . import shearwarp_tiles_kernel as _tiles
+from . import shearwarp_stack as _stack_module
 from . import opacity_table as _opacity_table
 from . import extinction_table as _extinction_table_module
 from .shearwarp_geometry import (  # noqa: F401 - the view geometry, in its own module (its tests use these names)
@@ -304,24 +305,58 @@ def _permuted_arrays(wp, vol, c, device, threads):
 HUGE_PAGES = True
 
 
-def _stack(wp, shape, device):
-    """A ``vec4`` stack of ``shape``: on the CPU a zeroed numpy buffer (``calloc``: untouched pages
+def _stack(wp, count, device):
+    """``count`` ``vec4`` voxels: on the CPU a zeroed numpy buffer (``calloc``: untouched pages
     read as 0 and cost nothing until written), which numpy ``madvise``s for transparent huge pages
     (Warp's allocator does not): its first touch faults in 2 MiB pages, not 4 KiB ones; elsewhere
     uninitialised."""
+    count = max(int(count), 1)
     if device != "cpu" or not HUGE_PAGES:
-        return wp.empty(shape, dtype=wp.vec4, device=device)
-    return wp.array(np.zeros(tuple(shape) + (4,), np.float32), dtype=wp.vec4, device=device, copy=False)
+        return wp.empty(count, dtype=wp.vec4, device=device)
+    return wp.array(np.zeros((count, 4), np.float32), dtype=wp.vec4, device=device, copy=False)
+
+
+def _stack_layout(wp, vol, c, zero, field, mask, vshape, has_invalid, device, threads):
+    """The compact stack's spans for zero bounds ``zero`` (``span_rows_kernel``, then
+    ``shearwarp_stack.row_spans``): ``(zero, lo, hi, total, w_lo, w_hi, w_base)``."""
+    _, _, order = _permutation(c)
+    nk, nj, ni = (vol.shape[a] for a in order)
+    first = wp.empty(nk * nj, dtype=int, device=device)
+    last = wp.empty(nk * nj, dtype=int, device=device)
+    planes = vol.shape[1] if c == 1 else vol.shape[0]  # c = 2, 0: z planes; c = 1: y planes
+    dims = wp.vec3i(nk, nj, ni)
+    _parallel.launch_tiles(
+        wp, _setup.span_rows_kernel, planes,
+        lambda off: [field, mask, vshape, has_invalid, *zero, c, off, dims, first, last],
+        device=device, threads=threads, tile=_row_tile(planes, threads))
+    lo, hi, base, total = _stack_module.row_spans(first.numpy().reshape(nk, nj), last.numpy().reshape(nk, nj), ni,
+                                                  _stack_module.COMPACT)
+
+    def flat(a):
+        return wp.array(a.ravel(), dtype=int, device=device)
+
+    return zero, lo, hi, total, flat(lo), flat(hi), flat(base)
 
 
 def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
-    """Pre-classified ``(kappa c, kappa)`` voxels in ``[k', j', i']`` order and their visible runs.
+    """Pre-classified ``(kappa c, kappa)`` voxels in ``[k', j', i']`` order, compact, and their visible runs.
 
     Built by ``classify_rows_kernel`` (``classify_blocks_kernel`` for ``c = 1``) straight from the
-    volume (no unpermuted or numpy copy), for
-    the principal axis the view needs; the most recent TF per axis is kept. The runs ``(nk', nj' - 1,
-    2)`` are the first and last 2x2 cell of each cell row holding a voxel with ``kappa > 0``.
+    volume (no unpermuted or numpy copy), for the principal axis the view needs, each voxel row over
+    its span only (``shearwarp_stack``: the spans from ``span_rows_kernel``, a pass over the volume
+    with the TF's zero bounds, shared by TFs with the same bounds); the most recent TF per axis is
+    kept. A TF change rebuilds the stack in place when no render holds it: over the same buffer
+    positions when the spans are unchanged (0 voxels under both TFs unstored), else every stored
+    voxel written into the old buffer if it is large enough, else into a fresh one. The runs ``(nk',
+    nj' - 1, 2)`` are the first and last 2x2 cell of each cell row holding a voxel with ``kappa > 0``.
     ``tolerance`` is ``tf_table_tolerance`` (``extinction_table``; ``None``: every voxel exactly).
+
+    Returns
+    -------
+    stack : shearwarp_stack.ClassifiedStack
+        The stored voxels and their layout.
+    runs : numpy.ndarray
+        int32 ``(nk', nj' - 1, 2)``.
     """
     graded = bool(getattr(tf, "needs_gradient", False))
     key = ("shearwarp_classified", c, device)
@@ -333,10 +368,8 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
         old = vol._derived.pop(key, None)
     # A TF change overwrites the previous TF's stack when no render holds it any more (the
     # reference count: this name and getrefcount's argument): no new pages to fault in
-    out, old_zero = (None, None) if old is None else old[1:4:2]  # old[3]: where that stack is 0
+    prev, old_zero = (None, None) if old is None else old[1:4:2]  # old[3]: where that stack is 0
     del old, cached
-    if out is not None and sys.getrefcount(out) > 2:
-        out = old_zero = None  # a fresh stack: every voxel is written
     field, mask, vshape, has_invalid = _classification_source(wp, vol, device, graded)
     if graded:
         gmag = scene_params.voxel_gradient(wp, vol, "central", device, threads)
@@ -344,31 +377,46 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
         gmag = wp.zeros((1, 1, 1), dtype=float, device=device)
     _, _, order = _permutation(c)
     nk, nj, ni = (vol.shape[a] for a in order)
-    if out is None:
-        out = _stack(wp, (nk, nj, ni), device)
+    zero = (-np.inf, np.inf) if graded else _extinction_table_module.zero_bounds(*tf_positive_intervals(tf))
+    zero = tuple(float(z) for z in zero)
+    if prev is not None and prev.layout[0] == zero and prev.layout[2].shape == (nk, nj):
+        layout = prev.layout  # the spans depend on the zero bounds alone
+    else:
+        layout = _stack_layout(wp, vol, c, zero, field, mask, vshape, has_invalid, device, threads)
+    total = layout[3]
+    values = None
+    if prev is not None and sys.getrefcount(prev) <= 2:
+        if prev.layout is layout:
+            values = prev.values  # the same positions: voxels 0 under both TFs unstored
+        elif prev.values.shape[0] >= total:
+            values, old_zero = prev.values, None  # another layout: every stored voxel written
+    del prev
+    if values is None:
+        values = _stack(wp, total, device)
         old_zero = (np.inf, -np.inf) if device == "cpu" and HUGE_PAGES else None  # zeroed: 0 voxels unstored
+    w_lo, w_hi, w_base = layout[4:7]
     first = wp.empty((nk, nj), dtype=int, device=device)
     last = wp.empty((nk, nj), dtype=int, device=device)
     tfp = scene_params.tf_params(wp, tf, device)
     tab, _ = _extinction_table_module.params(wp, tf, tolerance, device)
     w_ends, w_closed, count = _positive_set(wp, tf, device)
-    zero = (-np.inf, np.inf) if graded else _extinction_table_module.zero_bounds(*tf_positive_intervals(tf))
     skip = (-np.inf, np.inf, 0) if old_zero is None else (min(zero[0], old_zero[0]), max(zero[1], old_zero[1]), 1)
     if graded:
         count = -1  # the gradient terms may be a table: classify every voxel
+    dims = wp.vec3i(nk, nj, ni)
     if c != 1:  # c = 2: i' is the volume's x; c = 0: a row's voxels lie nx apart and the tile's rows follow in x
         _parallel.launch_tiles(
             wp, _setup.classify_rows_kernel, nk * nj,
             lambda off: [field, mask, vshape, has_invalid, gmag, tfp, tab, w_ends, w_closed, count, *zero,
-                         *skip, c, nj, off, out, first, last],
+                         *skip, c, off, dims, w_lo, w_hi, w_base, values, first, last],
             device=device, threads=threads, tile=_row_tile(nk * nj, threads))
     else:  # c = 1: a row's voxels lie a z plane apart; blocks of rows that are neighbours in x
         blocks = -(-nj // _setup.CLASSIFY_BLOCK) * nk
-        flat_out, flat_first, flat_last = out.flatten(), first.flatten(), last.flatten()  # views
+        flat_first, flat_last = first.flatten(), last.flatten()  # views
         _parallel.launch_tiles(
             wp, _setup.classify_blocks_kernel, blocks,
             lambda off: [field, mask, vshape, has_invalid, gmag, tfp, tab, w_ends, w_closed, count,
-                         *zero, *skip, c, off, wp.vec3i(nk, nj, ni), flat_out, flat_first, flat_last],
+                         *zero, *skip, c, off, dims, w_lo, w_hi, w_base, values, flat_first, flat_last],
             device=device, threads=threads, tile=_row_tile(blocks, threads))
     # cell p covers columns p, p + 1: the first visible cell holds column f - 1 or f, the last column l or l - 1
     f, l_ = first.numpy(), last.numpy()
@@ -378,9 +426,11 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     runs[..., 0] = np.where(f < ni, np.maximum(f - 1, 0), ni)
     runs[..., 1] = np.where(l_ >= 0, np.minimum(l_, ni - 2), -1)
     runs[runs[..., 0] > runs[..., 1]] = (ni, -1)
+    stack = _stack_module.ClassifiedStack(values, w_base, layout[1], layout[2], total, (nk, nj, ni))
+    stack.layout = layout
     with _lock:
-        vol._derived[key] = (stamp, out, runs, zero)
-    return out, runs
+        vol._derived[key] = (stamp, stack, runs, zero)
+    return stack, runs
 
 
 def tf_positive_intervals(tf):
@@ -554,12 +604,14 @@ def render_shearwarp(vol, tf, cam, **opt):
     pre = opt["classification"] == "pre"
     if pre:
         # the pre-classified composite reads neither the field nor its validity
-        classified, runs = _permuted_classified(wp, vol, tf, c, device, threads, opt["tf_table_tolerance"])
+        stack, runs = _permuted_classified(wp, vol, tf, c, device, threads, opt["tf_table_tolerance"])
+        classified, row_base = stack.values, stack.base  # the compact stack (shearwarp_stack)
         field = valid = wp.zeros((1, 1, 1), dtype=float, device=device)
     else:
         field, valid = _permuted_arrays(wp, vol, c, device, threads)
         runs = transparent_runs(wp, vol, tf, c, not projection, device, threads)
-        classified = wp.zeros((1, 1, 1), dtype=wp.vec4, device=device)
+        classified = wp.zeros(1, dtype=wp.vec4, device=device)
+        row_base = wp.zeros(1, dtype=int, device=device)
     tfp = scene_params.tf_params(wp, tf, device)
 
     sp = _kernel_module.ShearWarpParams()
@@ -607,16 +659,16 @@ def render_shearwarp(vol, tf, cam, **opt):
         # interleaved bands balance the threads with a few launches (CUDA: one thread per row)
         bands = Hb if device != "cpu" else (1 if threads <= 1 else min(Hb, 2 * threads))
         kernel = _kernel_module.composite_pre_kernel
-        flat_cls, flat_inter = classified.flatten(), inter.flatten()  # views: one index per texel / pixel
+        flat_inter = inter.flatten()  # a view: one index per pixel
         if sp.perspective and device == "cpu" and _tiles.TILE_ROWS:  # tiles of rows, slice by slice
             kernel = _tiles.composite_tiles_kernel
-            tiles = _tiles.composite_tiles(wp, _parallel, flat_cls, sp, w_urange, w_vrange, w_runs, w_table,
+            tiles = _tiles.composite_tiles(wp, _parallel, classified, row_base, sp, w_urange, w_vrange, w_runs, w_table,
                                            0.0 if otab is None else otab["inv_h"], int(otab is not None),
                                            flat_inter, samples, device, threads)
         else:
             tiles = _parallel.launch_tiles(
                 wp, kernel, bands,
-                lambda off: [flat_cls, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, w_table,
+                lambda off: [classified, row_base, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, w_table,
                              0.0 if otab is None else otab["inv_h"], int(otab is not None), bands, off, flat_inter,
                              samples],
                 device=device, threads=threads, tile=1)
@@ -624,7 +676,7 @@ def render_shearwarp(vol, tf, cam, **opt):
         kernel = _kernel_module.composite_kernel
         tiles = _parallel.launch_tiles(  # rows differ in cost: fine tiles balance
             wp, kernel, Hb,
-            lambda off: [field, valid, classified, tfp, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, off,
+            lambda off: [field, valid, classified, row_base, tfp, sp, w_shift, w_frac, w_urange, w_vrange, w_runs, off,
                          inter, inter_s, inter_m, samples],
             device=device, threads=threads, tile=max(1, Hb // max(1, 16 * threads)))
     wp.synchronize_device(device)

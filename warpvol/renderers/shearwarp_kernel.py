@@ -146,9 +146,30 @@ def accumulate_pre(sp: ShearWarpParams, acc: wp.vec4, cls: wp.vec4, length: floa
     return composite_model(acc, color, opacity(cls[3] * length), sp.model, 1)
 
 
+@wp.func
+def stack_bilinear(classified: wp.array(dtype=wp.vec4), row_base: wp.array(dtype=int), k: int, nj: int, i0: int,
+                   j0: int, i1: int, j1: int, fx: float, fy: float) -> wp.vec4:
+    """``bilinear_vec4`` of slice ``k`` of the compact stack (``shearwarp_stack``): the same texels and
+    lerps (bit for bit), each read at ``row_base[k nj + j] + i``.
+
+    Parameters
+    ----------
+    classified, row_base
+        As for ``composite_kernel``.
+    k, nj : int
+        The slice and the voxel rows per slice.
+    i0, j0, i1, j1, fx, fy
+        As for ``bilinear_vec4``.
+    """
+    b0 = row_base[k * nj + j0]
+    b1 = row_base[k * nj + j1]
+    return bilinear_vec4_texels(classified[b0 + i0], classified[b0 + i1], classified[b1 + i0], classified[b1 + i1],
+                                fx, fy)
+
+
 @wp.kernel
 def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
-                     classified: wp.array3d(dtype=wp.vec4), tf: TFParams,
+                     classified: wp.array(dtype=wp.vec4), row_base: wp.array(dtype=int), tf: TFParams,
                      sp: ShearWarpParams, shift: wp.array2d(dtype=int), frac: wp.array2d(dtype=float),
                      urange: wp.array2d(dtype=int), vrange: wp.array2d(dtype=int),
                      runs: wp.array3d(dtype=int), row_offset: int,
@@ -162,8 +183,11 @@ def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=flo
         The scalar field permuted to ``[k', j', i']``.
     valid : wp.array3d(dtype=float)
         Its 0/1 validity, same order (a dummy without invalid voxels).
-    classified : wp.array3d(dtype=wp.vec4)
-        The permuted ``(kappa c, kappa)`` voxels when ``sp.pre``, else a dummy.
+    classified : wp.array(dtype=wp.vec4)
+        The compact permuted ``(kappa c, kappa)`` voxels when ``sp.pre``, else a dummy
+        (``shearwarp_stack``: voxel ``(k', j', i')`` at ``row_base[k' nj' + j'] + i'``).
+    row_base : wp.array(dtype=int)
+        Per voxel row the flat index of its column 0 in ``classified`` (a dummy unless ``sp.pre``).
     tf : TFParams
         The transfer function.
     sp : ShearWarpParams
@@ -226,7 +250,8 @@ def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=flo
                     continue
                 count += 1
                 if sp.pre != 0:
-                    acc = accumulate_pre(sp, acc, bilinear_vec4(classified, k, i0, j0, i1, j1, fx, fy), length)
+                    acc = accumulate_pre(sp, acc, stack_bilinear(classified, row_base, k, sp.nj, i0, j0, i1, j1, fx, fy),
+                                         length)
                     inter[v, u] = acc
                     if acc[3] >= sp.termination:
                         opaque += 1
@@ -283,7 +308,8 @@ def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=flo
                     if k == 0 or k == sp.nk - 1:
                         seg = 0.5 * seg
                     if sp.pre != 0:
-                        acc = accumulate_pre(sp, acc, bilinear_vec4(classified, k, i0, j0, i0 + 1, j1, fx, fy), seg)
+                        acc = accumulate_pre(sp, acc, stack_bilinear(classified, row_base, k, sp.nj, i0, j0, i0 + 1, j1,
+                                                                     fx, fy), seg)
                     else:
                         acc = accumulate(sp, tf, acc, sm[0], sm[1], seg)
                     inter[v, u] = acc
@@ -428,7 +454,8 @@ def perspective_pixels(lam: float, base_u0: float, offset: float, ni: int, u_fir
 
 
 @wp.func
-def pre_row_orthographic(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, shift: wp.array2d(dtype=int),
+def pre_row_orthographic(classified: wp.array(dtype=wp.vec4), row_base: wp.array(dtype=int), sp: ShearWarpParams,
+                         shift: wp.array2d(dtype=int),
                          frac: wp.array2d(dtype=float), urange: wp.array2d(dtype=int),
                          vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=float),
                          inv_h: float, use_table: int, v: int, inter: wp.array(dtype=wp.vec4)) -> int:
@@ -440,8 +467,8 @@ def pre_row_orthographic(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParam
 
     Parameters
     ----------
-    classified : wp.array(dtype=wp.vec4)
-        The permuted ``(kappa c, kappa)`` voxels, flat (``(k' nj' + j') ni' + i'``).
+    classified, row_base : wp.array(dtype=wp.vec4), wp.array(dtype=int)
+        The compact permuted ``(kappa c, kappa)`` voxels and their rows (as for ``composite_kernel``).
     sp, shift, frac, urange, vrange, runs
         As for ``composite_kernel``.
     table, inv_h, use_table
@@ -476,8 +503,8 @@ def pre_row_orthographic(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParam
             continue
         fx = frac[k, 0]
         sh = shift[k, 0]
-        row0 = (k * sp.nj + j0) * sp.ni
-        row1 = (k * sp.nj + j1) * sp.ni
+        row0 = row_base[k * sp.nj + j0]  # the compact stack's rows (shearwarp_stack)
+        row1 = row_base[k * sp.nj + j1]
         # the texels of column `cached` (the previous sample's right column): reused when the next
         # sample's left column is that one (consecutive pixels), so most samples load two texels
         cached = int(-2)
@@ -513,7 +540,8 @@ def pre_row_orthographic(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParam
 
 
 @wp.func
-def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, urange: wp.array2d(dtype=int),
+def pre_row_perspective(classified: wp.array(dtype=wp.vec4), row_base: wp.array(dtype=int), sp: ShearWarpParams,
+                        urange: wp.array2d(dtype=int),
                         vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=float),
                         inv_h: float, use_table: int, v: int, inter: wp.array(dtype=wp.vec4)) -> int:
     """Base-plane row ``v`` of a perspective pre-classified composite; returns the samples taken.
@@ -526,8 +554,8 @@ def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams
 
     Parameters
     ----------
-    classified : wp.array(dtype=wp.vec4)
-        The permuted ``(kappa c, kappa)`` voxels, flat (``(k' nj' + j') ni' + i'``).
+    classified, row_base : wp.array(dtype=wp.vec4), wp.array(dtype=int)
+        The compact permuted ``(kappa c, kappa)`` voxels and their rows (as for ``composite_kernel``).
     sp, urange, vrange, runs
         As for ``composite_kernel``.
     table, inv_h, use_table
@@ -572,8 +600,8 @@ def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams
         half = k == 0 or k == sp.nk - 1
         off = (1.0 - lam) * e0
         cols = perspective_pixels(lam, bu0, off, ni, urange[k, 0], urange[k, 1], run)
-        row0 = (k * sp.nj + j0) * ni
-        row1 = row0 + ni
+        row0 = row_base[k * sp.nj + j0]  # the compact stack's rows (shearwarp_stack)
+        row1 = row_base[k * sp.nj + j0 + 1]
         cached = int(-2)  # as in pre_row_orthographic: the right texels of the previous sample
         c0 = wp.vec4(0.0, 0.0, 0.0, 0.0)
         c1 = wp.vec4(0.0, 0.0, 0.0, 0.0)
@@ -612,7 +640,8 @@ def pre_row_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams
 
 
 @wp.kernel
-def composite_pre_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, shift: wp.array2d(dtype=int),
+def composite_pre_kernel(classified: wp.array(dtype=wp.vec4), row_base: wp.array(dtype=int), sp: ShearWarpParams,
+                         shift: wp.array2d(dtype=int),
                          frac: wp.array2d(dtype=float), urange: wp.array2d(dtype=int), vrange: wp.array2d(dtype=int),
                          runs: wp.array3d(dtype=int), table: wp.array(dtype=float), inv_h: float, use_table: int,
                          bands: int, band_offset: int, inter: wp.array(dtype=wp.vec4), samples: wp.array(dtype=int)):
@@ -623,7 +652,9 @@ def composite_pre_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParam
     Parameters
     ----------
     classified : wp.array(dtype=wp.vec4)
-        The permuted ``(kappa c, kappa)`` voxels, flat (``(k' nj' + j') ni' + i'``: one index per texel).
+        The compact permuted ``(kappa c, kappa)`` voxels (as for ``composite_kernel``: one index per texel).
+    row_base : wp.array(dtype=int)
+        Per voxel row the flat index of its column 0 in ``classified``.
     sp : ShearWarpParams
         The per-render settings and geometry.
     shift, frac, urange, vrange, runs
@@ -648,8 +679,8 @@ def composite_pre_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParam
         for u in range(sp.width):
             inter[v * sp.width + u] = wp.vec4(0.0, 0.0, 0.0, 0.0)
         if sp.perspective == 0:
-            samples[v] = pre_row_orthographic(classified, sp, shift, frac, urange, vrange, runs, table, inv_h,
+            samples[v] = pre_row_orthographic(classified, row_base, sp, shift, frac, urange, vrange, runs, table, inv_h,
                                               use_table, v, inter)
         else:
-            samples[v] = pre_row_perspective(classified, sp, urange, vrange, runs, table, inv_h, use_table, v,
+            samples[v] = pre_row_perspective(classified, row_base, sp, urange, vrange, runs, table, inv_h, use_table, v,
                                              inter)

@@ -249,8 +249,9 @@ def classify_source_voxel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.
 def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
                          has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
                          ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, zero_lo: float,
-                         zero_hi: float, skip_lo: float, skip_hi: float, reuse: int, c: int, nj: int, row_offset: int,
-                         out: wp.array3d(dtype=wp.vec4), first: wp.array2d(dtype=int),
+                         zero_hi: float, skip_lo: float, skip_hi: float, reuse: int, c: int, row_offset: int,
+                         dims: wp.vec3i, span_lo: wp.array(dtype=int), span_hi: wp.array(dtype=int),
+                         base: wp.array(dtype=int), out: wp.array(dtype=wp.vec4), first: wp.array2d(dtype=int),
                          last: wp.array2d(dtype=int)):
     """One thread per permuted voxel row ``(k', j')``: classify it (``classify_extinction_voxel``).
 
@@ -287,27 +288,33 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
         ``reuse = 0``: every voxel is stored.
     c : int
         The principal axis (``source_index``).
-    nj : int
-        Rows ``j'`` per slice.
     row_offset : int
         The tile's first launch index (``row_of``).
-    out : wp.array3d(dtype=wp.vec4)
-        ``(nk', nj', ni')`` classified stack, written at the tile's rows.
+    dims : wp.vec3i
+        The stack's ``(nk', nj', ni')``.
+    span_lo, span_hi : wp.array(dtype=int)
+        Per row ``r = k' nj' + j'`` the stored columns ``[span_lo, span_hi]`` (``shearwarp_stack``;
+        every voxel with ``kappa > 0`` lies in them, so the columns outside are 0 and not visited).
+    base : wp.array(dtype=int)
+        Per row the flat index of its column 0 in ``out``: voxel ``(k', j', i')`` is ``out[base[r] + i']``.
+    out : wp.array(dtype=wp.vec4)
+        The compact classified stack, written at the tile's rows' spans.
     first, last : wp.array2d(dtype=int)
         ``(nk', nj')``: the row's first and last column with ``kappa > 0`` (``ni'`` and -1 when none).
     """
-    kj = row_of(c, wp.tid() + row_offset, out.shape[0], nj)
+    kj = row_of(c, wp.tid() + row_offset, dims[0], dims[1])
     k = kj[0]
     j = kj[1]
-    ni = out.shape[2]
+    r = k * dims[1] + j
     row = source_row(c, k, j, shape)
-    lo = ni
+    lo = dims[2]
     hi = int(-1)
-    for i in range(ni):
+    o = base[r]
+    for i in range(span_lo[r], span_hi[r] + 1):
         value, store = classify_source_voxel(field, mask, has_invalid, row[0] + i * row[1], tf, tab, ends, closed,
                                              count, gmag, zero_lo, zero_hi, skip_lo, skip_hi, reuse, c, k, j, i)
         if store:
-            out[k, j, i] = value
+            out[wp.max(o + i, 0)] = value  # >= 0: the span's columns
         if value[3] > 0.0:
             lo = wp.min(lo, i)
             hi = i
@@ -328,7 +335,8 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
                            has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
                            ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, zero_lo: float,
                            zero_hi: float, skip_lo: float, skip_hi: float, reuse: int, c: int, block_offset: int,
-                           dims: wp.vec3i, out: wp.array(dtype=wp.vec4), first: wp.array(dtype=int),
+                           dims: wp.vec3i, span_lo: wp.array(dtype=int), span_hi: wp.array(dtype=int),
+                           base: wp.array(dtype=int), out: wp.array(dtype=wp.vec4), first: wp.array(dtype=int),
                            last: wp.array(dtype=int)):
     """``classify_rows_kernel`` for principal axes ``c = 0, 1`` (where ``i'`` is not the volume's
     contiguous x axis), one thread per block of up to ``CLASSIFY_BLOCK`` rows that are neighbours in x:
@@ -354,8 +362,8 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
         (``c = 0``: ``k' = 64 q``).
     dims : wp.vec3i
         The stack's ``(nk', nj', ni')``.
-    out : wp.array(dtype=wp.vec4)
-        The ``(nk', nj', ni')`` classified stack, flat (C order).
+    span_lo, span_hi, base, out
+        As for ``classify_rows_kernel`` (the block walks the union of its rows' spans).
     first, last : wp.array(dtype=int)
         The ``(nk', nj')`` columns of ``classify_rows_kernel``, flat.
     """
@@ -383,22 +391,28 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
     row = source_row(c, k, j, shape)  # voxel (k', j', 0); the block's rows follow at +1 in x
     step = dk * nj + dj  # flat distance between the block's rows (k' nj' + j')
     r0 = k * nj + j
+    i0 = ni  # the union of the block's spans: [i0, i_end)
+    i_end = int(0)
     for g in range(rows):
-        first[r0 + g * step] = ni
-        last[r0 + g * step] = -1
-    i0 = int(0)
-    while i0 < ni:
-        i1 = wp.min(i0 + CLASSIFY_CHUNK, ni)
+        r = r0 + g * step
+        first[r] = ni
+        last[r] = -1
+        if span_lo[r] <= span_hi[r]:
+            i0 = wp.min(i0, span_lo[r])
+            i_end = wp.max(i_end, span_hi[r] + 1)
+    while i0 < i_end:
+        i1 = wp.min(i0 + CLASSIFY_CHUNK, i_end)
         for g in range(rows):
             kk = k + g * dk
             jj = j + g * dj
             r = r0 + g * step
             lo = first[r]
             hi = last[r]
-            o = r * ni  # voxel (kk, jj, 0) of the stack
-            n = row[0] + i0 * row[1] + g  # its source voxel at i' = i0
-            i = i0
-            while i < i1:
+            o = base[r]  # voxel (kk, jj, 0) of the stack
+            i = wp.max(i0, span_lo[r])
+            i_hi = wp.min(i1, span_hi[r] + 1)
+            n = row[0] + i * row[1] + g  # its source voxel at i'
+            while i < i_hi:
                 value, store = classify_source_voxel(field, mask, has_invalid, n, tf, tab, ends, closed, count, gmag,
                                                      zero_lo, zero_hi, skip_lo, skip_hi, reuse, c, kk, jj, i)
                 if store:
@@ -411,6 +425,86 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
             first[r] = lo
             last[r] = hi
         i0 += CLASSIFY_CHUNK
+
+
+@wp.func
+def may_be_visible(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), has_invalid: int, n: int,
+                   zero_lo: float, zero_hi: float) -> int:
+    """1 when source voxel ``n`` is valid and ``zero_lo < x < zero_hi``, else 0: a voxel that fails it
+    classifies to exactly 0 (``classify_source_voxel``; NaN fails every comparison)."""
+    m = wp.max(n, 0)  # n >= 0: lets the compiler drop Warp's negative-index wrap
+    if has_invalid != 0 and mask[m] == wp.uint8(0):
+        return 0
+    x = field[m]
+    return int(x > zero_lo and x < zero_hi)
+
+
+@wp.kernel
+def span_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
+                     has_invalid: int, zero_lo: float, zero_hi: float, c: int, plane_offset: int, dims: wp.vec3i,
+                     first: wp.array(dtype=int), last: wp.array(dtype=int)):
+    """Per permuted voxel row ``r = k' nj' + j'`` the first and last column ``i'`` whose voxel
+    ``may_be_visible`` (``ni'`` and -1 when none): a superset of the columns with ``kappa > 0``,
+    known before the classification (``shearwarp_stack.row_spans`` pads them into the stored spans).
+
+    One thread per plane of the volume, read in its own C order (whole x rows), each thread writing
+    only its own permuted rows: ``c = 2`` one z plane (``k' = z``; rows ``(z, y)`` along x), ``c = 1``
+    one y plane (``k' = y``; ``i' = z``, ``j' = x``), ``c = 0`` one z plane (``j' = z``; ``k' = x``,
+    ``i' = y``). Bit-identical for any tiling.
+
+    Parameters
+    ----------
+    field, mask, shape, has_invalid
+        As for ``classify_rows_kernel``.
+    zero_lo, zero_hi : float
+        The zero bounds (``extinction_table.zero_bounds``; ``-inf, inf`` for a TF with gradient terms).
+    c : int
+        The principal axis.
+    plane_offset : int
+        The tile's first plane.
+    dims : wp.vec3i
+        The stack's ``(nk', nj', ni')``.
+    first, last : wp.array(dtype=int)
+        ``nk' nj'`` columns (written).
+    """
+    t = wp.tid() + plane_offset
+    ny = shape[1]
+    nx = shape[2]
+    nj = dims[1]
+    ni = dims[2]
+    if c == 2:
+        for y in range(ny):
+            lo = ni
+            hi = int(-1)
+            n = (t * ny + y) * nx
+            for x in range(nx):
+                if may_be_visible(field, mask, has_invalid, n + x, zero_lo, zero_hi) != 0:
+                    lo = wp.min(lo, x)
+                    hi = x
+            first[wp.max(t * nj + y, 0)] = lo
+            last[wp.max(t * nj + y, 0)] = hi
+    else:
+        r0 = int(0)  # row (k', j') = r0 + x rs: c = 1 (y, x): t nj + x; c = 0 (x, z): x nj + t
+        rs = int(1)
+        planes = shape[0]  # the planes i' walks: c = 1 z, c = 0 y
+        if c == 1:
+            r0 = t * nj
+        else:
+            r0 = t
+            rs = nj
+            planes = ny
+        for x in range(nx):
+            first[wp.max(r0 + x * rs, 0)] = ni
+            last[wp.max(r0 + x * rs, 0)] = -1
+        for i in range(planes):
+            n = (i * ny + t) * nx  # c = 1: voxel (z = i, y = t, 0)
+            if c == 0:
+                n = (t * ny + i) * nx  # voxel (z = t, y = i, 0)
+            for x in range(nx):
+                if may_be_visible(field, mask, has_invalid, n + x, zero_lo, zero_hi) != 0:
+                    r = wp.max(r0 + x * rs, 0)
+                    first[r] = wp.min(first[r], i)
+                    last[r] = i
 
 
 @wp.kernel

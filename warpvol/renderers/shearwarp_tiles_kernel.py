@@ -96,7 +96,8 @@ def fill_columns(columns: wp.array(dtype=wp.vec4), base: int, u_lo: int, u_hi: i
 
 
 @wp.func
-def tile_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, urange: wp.array2d(dtype=int),
+def tile_perspective(classified: wp.array(dtype=wp.vec4), row_base: wp.array(dtype=int), sp: ShearWarpParams,
+                     urange: wp.array2d(dtype=int),
                      vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=wp.vec2),
                      inv_h: float, use_table: int, v_lo: int, v_hi: int, inter: wp.array(dtype=wp.vec4),
                      samples: wp.array(dtype=int), opaque: wp.array(dtype=int), columns: wp.array(dtype=wp.vec4),
@@ -109,7 +110,9 @@ def tile_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, u
     Parameters
     ----------
     classified : wp.array(dtype=wp.vec4)
-        The permuted ``(kappa c, kappa)`` voxels, flat (``(k' nj' + j') ni' + i'``).
+        The compact permuted ``(kappa c, kappa)`` voxels (``shearwarp_stack``).
+    row_base : wp.array(dtype=int)
+        Per voxel row ``k' nj' + j'`` the flat index of its column 0 in ``classified``.
     sp, urange, vrange, runs
         As for ``composite_kernel``.
     table, inv_h, use_table
@@ -177,7 +180,9 @@ def tile_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, u
             djj = dj * dj
             gy = 1.0 - fy
             pix = v * sp.width
-            row0 = (k * sp.nj + j0) * ni
+            r = k * sp.nj + j0
+            row0 = row_base[wp.max(r, 0)]  # the compact stack's voxel rows j0 and j0 + 1 (shearwarp_stack)
+            row1 = row_base[wp.max(r + 1, 0)]
             count = int(0)
             cached = int(-2)  # as in pre_row_perspective: the right texels of the previous sample
             c0 = wp.vec4(0.0, 0.0, 0.0, 0.0)
@@ -197,14 +202,15 @@ def tile_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, u
                     continue  # never (seg >= 0): keeps the compiler from moving seg behind the texels
                 i0 = int(col[0])
                 q = wp.max(row0 + i0, 0)
+                q1 = wp.max(row1 + i0, 0)
                 count += 1
                 a0 = c0
                 a1 = c1
                 if i0 != cached:
                     a0 = classified[q]
-                    a1 = classified[q + ni]
+                    a1 = classified[q1]
                 c0 = classified[q + 1]
-                c1 = classified[q + ni + 1]
+                c1 = classified[q1 + 1]
                 cached = i0 + 1
                 # bilinear_vec4_texels with the weights 1 - fx, fx, 1 - fy, fy (wp.lerp's products)
                 cls = (a0 * col[1] + c0 * col[2]) * gy + (a1 * col[1] + c1 * col[2]) * fy
@@ -223,7 +229,8 @@ def tile_perspective(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, u
 
 
 @wp.kernel
-def composite_tiles_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpParams, urange: wp.array2d(dtype=int),
+def composite_tiles_kernel(classified: wp.array(dtype=wp.vec4), row_base: wp.array(dtype=int), sp: ShearWarpParams,
+                           urange: wp.array2d(dtype=int),
                            vrange: wp.array2d(dtype=int), runs: wp.array3d(dtype=int), table: wp.array(dtype=wp.vec2),
                            inv_h: float, use_table: int, rows: int, tile_offset: int, inter: wp.array(dtype=wp.vec4),
                            samples: wp.array(dtype=int), opaque: wp.array(dtype=int),
@@ -234,8 +241,8 @@ def composite_tiles_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpPar
 
     Parameters
     ----------
-    classified : wp.array(dtype=wp.vec4)
-        The permuted ``(kappa c, kappa)`` voxels, flat.
+    classified, row_base
+        As for ``tile_perspective``.
     sp : ShearWarpParams
         The per-render settings and geometry (``sp.perspective`` set).
     urange, vrange, runs
@@ -260,7 +267,7 @@ def composite_tiles_kernel(classified: wp.array(dtype=wp.vec4), sp: ShearWarpPar
     v_hi = wp.min(v_lo + rows, sp.height)
     for p in range(v_lo * sp.width, v_hi * sp.width):
         inter[p] = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    tile_perspective(classified, sp, urange, vrange, runs, table, inv_h, use_table, v_lo, v_hi, inter, samples,
+    tile_perspective(classified, row_base, sp, urange, vrange, runs, table, inv_h, use_table, v_lo, v_hi, inter, samples,
                      opaque, columns, t * sp.width)
 
 
@@ -295,7 +302,7 @@ def table_pairs(wp, table, device):
     return _pairs[key][1]
 
 
-def composite_tiles(wp, parallel, classified, sp, urange, vrange, runs, table, inv_h, use_table, inter, samples,
+def composite_tiles(wp, parallel, classified, row_base, sp, urange, vrange, runs, table, inv_h, use_table, inter, samples,
                     device, threads):
     """Launch ``composite_tiles_kernel`` over the base plane: one tile per launch from the thread
     pool when ``threads > 1`` (the tiles differ in cost: the pool hands the next tile to the first
@@ -307,8 +314,8 @@ def composite_tiles(wp, parallel, classified, sp, urange, vrange, runs, table, i
         The ``warp`` module.
     parallel : module
         ``warpvol._parallel``.
-    classified, sp, urange, vrange, runs, table, inv_h, use_table
-        The kernel's inputs (``classified`` flat).
+    classified, row_base, sp, urange, vrange, runs, table, inv_h, use_table
+        The kernel's inputs (the compact stack and its rows).
     inter : wp.array(dtype=wp.vec4)
         The flat base plane (written).
     samples : wp.array(dtype=int)
@@ -329,6 +336,6 @@ def composite_tiles(wp, parallel, classified, sp, urange, vrange, runs, table, i
     columns = wp.empty(tiles * sp.width, dtype=wp.vec4, device=device)
     return parallel.launch_tiles(
         wp, composite_tiles_kernel, tiles,
-        lambda off: [classified, sp, urange, vrange, runs, pairs, inv_h, use_table, TILE_ROWS, off, inter, samples,
+        lambda off: [classified, row_base, sp, urange, vrange, runs, pairs, inv_h, use_table, TILE_ROWS, off, inter, samples,
                      opaque, columns],
         device=device, threads=threads, tile=1 if threads > 1 else tiles)
