@@ -22,6 +22,7 @@ import warp as wp
 
 from warpvol import kernel_store
 from warpvol.kernels import gradient_volume, sample_derivative, sampling_interior, solid_blocks
+from warpvol.renderers import shearwarp_setup_kernel
 
 wp.set_module_options({"enable_backward": False})
 
@@ -40,8 +41,11 @@ needs_nvrtc = pytest.mark.skipif(not _archs() or ARCH not in _archs(), reason="W
 def native_snippets_kernel(field: wp.array(dtype=float), g: wp.array(dtype=float), cells: wp.array(dtype=int),
                            dj: int, dk: int, out: wp.array(dtype=float), flags: wp.array(dtype=wp.uint8),
                            p0: wp.vec3, dp: wp.vec3, four: wp.array(dtype=wp.vec4), any_empty: wp.array(dtype=int),
-                           packed: wp.array(dtype=wp.vec4)):
+                           packed: wp.array(dtype=wp.vec4), span_first: wp.array(dtype=int),
+                           span_last: wp.array(dtype=int)):
     n = wp.tid()
+    # row n: the first and last of field[n : n + 7] inside (0.2, 0.8) (a vectorised loop on the CPU)
+    shearwarp_setup_kernel.span_plane_row(field, flags, 0, n, 7, 0.2, 0.8, 0, 0, 7, span_first, span_last, n)
     sample_derivative.corners_prefetch(field, cells[n], dj, dk)  # a CPU cache hint, empty on CUDA
     sample_derivative.corners_prefetch(g, cells[n] + 1000000, dj, dk)  # off the array: no fault
     out[n] = field[cells[n]]
@@ -66,7 +70,8 @@ def test_native_snippets_compile_for_cuda(tmp_path):
 def test_native_snippets_run_on_the_cpu():
     """The same kernel on the CPU: the prefetches (``corners_prefetch``, ``prefetch_interior_four``,
     ``prefetch_packed_four``, also at addresses far off the array) read nothing into a value, so
-    ``out`` is the field at the cells exactly and ``g`` and ``packed`` stay 0; the four-lane sample and flags are those of the scalar functions
+    ``out`` is the field at the cells exactly and ``g`` and ``packed`` stay 0; ``span_plane_row``'s
+    first and last columns are numpy's (exact); the four-lane sample and flags are those of the scalar functions
     (tests/test_sampling_interior.py holds the bit-for-bit comparison), here non-trivial: finite
     samples inside the field's range, and an empty flag found where one cell is empty (tolerance 0)."""
     rng = np.random.default_rng(1)
@@ -80,15 +85,22 @@ def test_native_snippets_run_on_the_cpu():
     four = wp.zeros(50, dtype=wp.vec4, device="cpu")
     packed = wp.zeros(field_np.size, dtype=wp.vec4, device="cpu")
     any_empty = wp.zeros(50, dtype=int, device="cpu")
+    span_first, span_last = wp.zeros(50, dtype=int, device="cpu"), wp.zeros(50, dtype=int, device="cpu")
     p0, dp = wp.vec3(0.5, 0.5, 0.5), wp.vec3(0.8, 0.7, 0.5)  # inside the 7 x 6 x 5 grid for t in [0, 2.5]
     wp.launch(native_snippets_kernel, dim=50, device="cpu",
               inputs=[field, g, wp.array(cells_np, dtype=int, device="cpu"), 7, 42, out,
-                      wp.array(flags_np, dtype=wp.uint8, device="cpu"), p0, dp, four, any_empty, packed])
+                      wp.array(flags_np, dtype=wp.uint8, device="cpu"), p0, dp, four, any_empty, packed,
+                      span_first, span_last])
     np.testing.assert_array_equal(out.numpy(), field_np[cells_np])
     assert not g.numpy().any() and not packed.numpy().any()
     f4 = four.numpy()
     assert np.all(np.isfinite(f4)) and f4.min() >= field_np.min() and f4.max() <= field_np.max()
     assert any_empty.numpy()[0] != 0  # t = 0: the point (0.5, 0.5, 0.5) lies in the empty cell
+    rows = np.lib.stride_tricks.sliding_window_view(field_np, 7)[:50]
+    inside = (rows > np.float32(0.2)) & (rows < np.float32(0.8))
+    assert inside.any(axis=1).all() and not inside.all()
+    np.testing.assert_array_equal(span_first.numpy(), np.argmax(inside, axis=1))  # the shear-warp span pass
+    np.testing.assert_array_equal(span_last.numpy(), 6 - np.argmax(inside[:, ::-1], axis=1))
 
 
 @needs_nvrtc

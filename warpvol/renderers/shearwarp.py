@@ -329,8 +329,10 @@ def _stack_layout(wp, vol, c, zero, field, mask, vshape, has_invalid, device, th
         wp, _setup.span_rows_kernel, planes,
         lambda off: [field, mask, vshape, has_invalid, *zero, c, off, dims, first, last],
         device=device, threads=threads, tile=_row_tile(planes, threads))
-    lo, hi, base, total = _stack_module.row_spans(first.numpy().reshape(nk, nj), last.numpy().reshape(nk, nj), ni,
-                                                  _stack_module.COMPACT)
+    f, l_ = first.numpy(), last.numpy()
+    if c == 0:  # written in (j', k') order
+        f, l_ = f.reshape(nj, nk).T, l_.reshape(nj, nk).T
+    lo, hi, base, total = _stack_module.row_spans(f.reshape(nk, nj), l_.reshape(nk, nj), ni, _stack_module.COMPACT)
 
     def flat(a):
         return wp.array(a.ravel(), dtype=int, device=device)
