@@ -101,7 +101,8 @@ def numpy_spans(vol, tf, c):
 @pytest.mark.parametrize("c", [0, 1, 2])
 def test_stored_spans_and_bytes(c):
     """Reference: :func:`numpy_spans` (exact) and the dense stack. The stored spans are those, the
-    stack holds their voxels only (16 bytes each, back to back in row order), every voxel with
+    stack holds their voxels (16 bytes each, in row order, none overlapping, gaps under 2 %, and
+    ``base`` non-decreasing between two stored rows of a slice), every voxel with
     ``kappa > 0`` lies in its row's span, and every column a run's samples read (cell columns
     ``run_0 .. run_1 + 1`` of voxel rows ``q .. q + 2``, ``shearwarp_stack``) lies in that row's span."""
     wp = _device.warp()
@@ -111,9 +112,14 @@ def test_stored_spans_and_bytes(c):
     np.testing.assert_array_equal(stack.lo, lo)
     np.testing.assert_array_equal(stack.hi, hi)
     length = np.maximum(hi - lo + 1, 0)
-    assert stack.total == length.sum() and stack.nbytes == 16 * length.sum() < 0.8 * 16 * np.prod(stack.shape)
-    offset = np.concatenate([[0], np.cumsum(length.ravel())[:-1]]).reshape(lo.shape)
-    np.testing.assert_array_equal(stack.base.numpy().reshape(lo.shape), offset - lo)
+    assert stack.nbytes == 16 * stack.total and length.sum() <= stack.total < 0.8 * np.prod(stack.shape)
+    base = stack.base.numpy().reshape(lo.shape)
+    start, stored = (base + lo).ravel(), length.ravel() > 0  # rows in order, none overlapping the next
+    assert start[0] == 0 and np.all(start[1:] >= start[:-1] + length.ravel()[:-1])
+    assert start[stored][-1] + length.ravel()[stored][-1] <= stack.total
+    both = (length[:, :-1] > 0) & (length[:, 1:] > 0)  # the tiled kernel's q + (base_{j+1} - base_j)
+    assert np.all(base[:, 1:][both] >= base[:, :-1][both])
+    assert stack.total - length.sum() < 0.02 * stack.total  # few gaps
     values = stack.numpy()
     kappa = values[..., 3] > 0
     col = np.arange(stack.shape[2])

@@ -42,7 +42,9 @@ Set-up (per volume, TF and principal axis; ``shearwarp_setup_kernel``): Lacroute
 once and keep the classified stack in the principal axis's order. Here one kernel thread per
 permuted voxel row reads the volume in its own ``(z, y, x)`` order (on the CPU without copying it)
 and writes, for ``classification="pre"``, the classified stack ``(kappa c, kappa)`` (16 bytes per
-voxel, the only per-voxel array kept) and each row's first and last voxel with ``kappa > 0``; the
+stored voxel, the only per-voxel array kept; compact, as Lacroute & Levoy run-length encode it:
+each voxel row over the span of columns the composite can read from it, found first by a pass
+with the TF's zero bounds, ``shearwarp_stack.py``) and each row's first and last voxel with ``kappa > 0``; the
 runs are the cells touching those (a cell whose four voxels all have ``kappa = 0`` resamples to
 exactly 0, so skipping it changes nothing). A voxel outside the set where the TF opacity is positive
 (``tf_positive_intervals``, compared in float64) is written as 0 without evaluating the TF. By
@@ -72,7 +74,7 @@ model : {"emission_absorption", "absorption", "mip", "minip"}
 classification : {"pre", "post"}
     ``"pre"`` (default for the integrating models, as in Lacroute & Levoy): voxels are classified
     once into extinction and extinction-weighted colour ``(kappa c, kappa)`` (a permuted stack for
-    the principal axis of the view, 16 bytes per voxel), which are resampled bilinearly, so a sample costs no TF
+    the principal axis of the view, 16 bytes per voxel of the rows' visible spans), which are resampled bilinearly, so a sample costs no TF
     evaluation and no logarithm; ``"post"``: the scalar is resampled and classified per sample
     (exact TF, about twice the time). A TF with gradient terms (``gradient_opacity``,
     ``TransferFunction2D``) classifies each voxel by ``|grad f|`` at its centre (central
@@ -740,7 +742,7 @@ def render_shearwarp(vol, tf, cam, **opt):
 
 register_method(MethodSpec(
     "shearwarp", render_shearwarp, MODELS, OPTIONS, resolve=resolve_options,
-    bytes_per_voxel=16,  # the principal axis's classified stack ("post": permuted field and validity, 8)
+    bytes_per_voxel=16,  # at most: the principal axis's compact classified stack ("post": permuted field and validity, 8)
     sweep={"image_scale": (1.0, 0.5, 0.25), "classification": ("pre", "post"),
            "interpolation": ("trilinear", "nearest")},
     sweep_quick={"image_scale": (1.0, 0.5), "classification": ("pre", "post"),

@@ -5,6 +5,8 @@ axis with its transparent runs marked. These kernels build that state straight f
 its own ``(z, y, x)`` order, one thread per voxel row ``(k', j')`` of the permuted stack, so that no
 permuted copy is made in numpy and only the stack the view needs is built:
 
+- ``span_rows_kernel``: per voxel row the first and last column whose voxel is valid and inside
+  the TF's zero bounds, the compact stack's spans (``shearwarp_stack.row_spans``);
 - ``classify_rows_kernel`` (``classify_blocks_kernel`` for principal axis y, whose rows run along z:
   blocks of 64 rows that are neighbours in x, so that each step reads 4 whole cache lines (256
   bytes) that serve 64 rows; for principal axis x, where a row's voxels lie only ``nx`` apart, blocks were
@@ -40,6 +42,9 @@ Session 13: ``classify_blocks_kernel`` on flat arrays with running offsets took 
 classification at 512^3 on one thread to 0.71-0.93 of its CPU time (6 alternating runs).
 Session 14: indices clamped at 0 (``wp.max(n, 0)``: no negative-index wrap) took it to 0.95
 (0.90-1.03, 9 alternating runs); what a first frame's classification costs is in ``docs/conventions.md``.
+Session 15: the stack is compact (``shearwarp_stack.py``): ``span_rows_kernel`` first finds each row's
+columns that may be visible (a vectorised native loop, ``span_plane_row``), and the classification
+kernels visit and store each row's span only (``span_lo``, ``span_hi``, ``base``).
 """
 
 import warp as wp

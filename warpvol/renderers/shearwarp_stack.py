@@ -2,8 +2,9 @@
 
 Lacroute & Levoy keep the classified volume run-length encoded. Here the pre-classified stack
 ``(kappa c, kappa)[k', j', i']`` stores each voxel row ``r = k' nj' + j'`` only over one span of
-columns ``[lo_r, hi_r]``, back to back in one flat ``vec4`` array: voxel ``(k', j', i')`` with ``lo_r <=
-i' <= hi_r`` is ``values[base_r + i']``, ``base_r = offset_r - lo_r``. Every column outside its row's
+columns ``[lo_r, hi_r]``, in row order in one flat ``vec4`` array: voxel ``(k', j', i')`` with ``lo_r <=
+i' <= hi_r`` is ``values[base_r + i']``, ``base_r = offset_r - lo_r`` (``row_spans``: the spans back to
+back, but for the gaps that keep ``base_{r+1} >= base_r`` between stored rows of a slice). Every column outside its row's
 span holds exactly 0 in the dense stack, and no sample of the compositing kernels reads it, so their
 loads stay unconditional and the images are those of the dense stack, bit for bit.
 
@@ -46,7 +47,7 @@ def row_spans(first, last, ni, compact=True):
     base : numpy.ndarray
         int32 ``(nk', nj')``: ``offset - lo``, the flat index of the row's column 0.
     total : int
-        The stored voxels.
+        The stored voxels (the spans and the few gaps between them).
     """
     nk, nj = first.shape
     if not compact:
@@ -67,10 +68,19 @@ def row_spans(first, last, ni, compact=True):
     empty = wl < 0
     lo = np.where(empty, 0, np.maximum(wf - 1, 0))
     hi = np.where(empty, -1, np.minimum(wl + 2, ni - 1))
-    length = (hi - lo + 1).ravel()
+    length = hi - lo + 1
+    # Row j + 1 of a slice starts no less far from row j's base than it lies to the right of row j's
+    # first column, so that base_{j+1} - base_j >= 0 when both rows are stored (only then are they
+    # read together): the tiled kernel takes row j + 1's texel as q + (base_{j+1} - base_j) with a
+    # provably non-negative index (no wrap test). Gaps appear only where a row's span begins beyond
+    # the previous row's end.
+    step = length.copy()
+    both = (length[:, :-1] > 0) & (length[:, 1:] > 0)
+    step[:, :-1] = np.where(both, np.maximum(length[:, :-1], lo[:, 1:] - lo[:, :-1]), length[:, :-1])
+    step = step.ravel()
     offset = np.zeros(nk * nj, np.int64)
-    np.cumsum(length[:-1], out=offset[1:])
-    total = int(length.sum())
+    np.cumsum(step[:-1], out=offset[1:])
+    total = int(step.sum())
     base = offset.reshape(nk, nj) - lo
     return lo.astype(np.int32), hi.astype(np.int32), base.astype(np.int32), total
 

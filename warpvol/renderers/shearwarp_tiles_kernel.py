@@ -182,7 +182,9 @@ def tile_perspective(classified: wp.array(dtype=wp.vec4), row_base: wp.array(dty
             pix = v * sp.width
             r = k * sp.nj + j0
             row0 = row_base[wp.max(r, 0)]  # the compact stack's voxel rows j0 and j0 + 1 (shearwarp_stack)
-            row1 = row_base[wp.max(r + 1, 0)]
+            # row j0 + 1's texel at column i0 is q + drow; drow >= 0 for two stored rows
+            # (shearwarp_stack.row_spans), and the clamp, which changes nothing, tells the compiler
+            drow = wp.max(row_base[wp.max(r + 1, 0)] - row0, 0)
             count = int(0)
             cached = int(-2)  # as in pre_row_perspective: the right texels of the previous sample
             c0 = wp.vec4(0.0, 0.0, 0.0, 0.0)
@@ -202,7 +204,7 @@ def tile_perspective(classified: wp.array(dtype=wp.vec4), row_base: wp.array(dty
                     continue  # never (seg >= 0): keeps the compiler from moving seg behind the texels
                 i0 = int(col[0])
                 q = wp.max(row0 + i0, 0)
-                q1 = wp.max(row1 + i0, 0)
+                q1 = q + drow  # >= 0: the compiler drops the index wrap (a wp.max here cost 1-2 %)
                 count += 1
                 a0 = c0
                 a1 = c1
