@@ -238,8 +238,7 @@ def test_classify_blocks_equal_rows(tolerance, tf):
                                   0, 1, off, dims, *layout], outputs=got, device="cpu")
             for a, b in zip(got[1:], ref[1:]):
                 np.testing.assert_array_equal(a.numpy().reshape(nk, nj), b.numpy())
-            values = got[0] if layout is dense else shearwarp_stack.ClassifiedStack(
-                got[0], stack.base, stack.lo, stack.hi, stack.total, (nk, nj, ni))
+            values = got[0] if layout is dense else shearwarp_stack.ClassifiedStack(got[0], stack.layout, (nk, nj, ni))
             np.testing.assert_array_equal(values.numpy().reshape(nk, nj, ni, 4),
                                           ref[0].numpy().reshape(nk, nj, ni, 4))
 

@@ -74,7 +74,8 @@ model : {"emission_absorption", "absorption", "mip", "minip"}
 classification : {"pre", "post"}
     ``"pre"`` (default for the integrating models, as in Lacroute & Levoy): voxels are classified
     once into extinction and extinction-weighted colour ``(kappa c, kappa)`` (a permuted stack for
-    the principal axis of the view, 16 bytes per voxel of the rows' visible spans), which are resampled bilinearly, so a sample costs no TF
+    the principal axis of the view, 16 bytes per voxel of the rows' visible spans), which are
+    resampled bilinearly, so a sample costs no TF
     evaluation and no logarithm; ``"post"``: the scalar is resampled and classified per sample
     (exact TF, about twice the time). A TF with gradient terms (``gradient_opacity``,
     ``TransferFunction2D``) classifies each voxel by ``|grad f|`` at its centre (central
@@ -320,7 +321,7 @@ def _stack(wp, count, device):
 
 def _stack_layout(wp, vol, c, zero, field, mask, vshape, has_invalid, device, threads):
     """The compact stack's spans for zero bounds ``zero`` (``span_rows_kernel``, then
-    ``shearwarp_stack.row_spans``): ``(zero, lo, hi, total, w_lo, w_hi, w_base)``."""
+    ``shearwarp_stack.row_spans``): a ``shearwarp_stack.StackLayout``."""
     _, _, order = _permutation(c)
     nk, nj, ni = (vol.shape[a] for a in order)
     first = wp.empty(nk * nj, dtype=int, device=device)
@@ -339,7 +340,7 @@ def _stack_layout(wp, vol, c, zero, field, mask, vshape, has_invalid, device, th
     def flat(a):
         return wp.array(a.ravel(), dtype=int, device=device)
 
-    return zero, lo, hi, total, flat(lo), flat(hi), flat(base)
+    return _stack_module.StackLayout(zero, lo, hi, total, flat(lo), flat(hi), flat(base))
 
 
 def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
@@ -383,11 +384,11 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     nk, nj, ni = (vol.shape[a] for a in order)
     zero = (-np.inf, np.inf) if graded else _extinction_table_module.zero_bounds(*tf_positive_intervals(tf))
     zero = tuple(float(z) for z in zero)
-    if prev is not None and prev.layout[0] == zero and prev.layout[2].shape == (nk, nj):
+    if prev is not None and prev.layout.zero == zero and prev.layout.hi.shape == (nk, nj):
         layout = prev.layout  # the spans depend on the zero bounds alone
     else:
         layout = _stack_layout(wp, vol, c, zero, field, mask, vshape, has_invalid, device, threads)
-    total = layout[3]
+    total = layout.total
     values = None
     if prev is not None and sys.getrefcount(prev) <= 2:
         if prev.layout is layout:
@@ -398,7 +399,7 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     if values is None:
         values = _stack(wp, total, device)
         old_zero = (np.inf, -np.inf) if device == "cpu" and HUGE_PAGES else None  # zeroed: 0 voxels unstored
-    w_lo, w_hi, w_base = layout[4:7]
+    w_lo, w_hi, w_base = layout.w_lo, layout.w_hi, layout.w_base
     first = wp.empty((nk, nj), dtype=int, device=device)
     last = wp.empty((nk, nj), dtype=int, device=device)
     tfp = scene_params.tf_params(wp, tf, device)
@@ -430,8 +431,7 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     runs[..., 0] = np.where(f < ni, np.maximum(f - 1, 0), ni)
     runs[..., 1] = np.where(l_ >= 0, np.minimum(l_, ni - 2), -1)
     runs[runs[..., 0] > runs[..., 1]] = (ni, -1)
-    stack = _stack_module.ClassifiedStack(values, w_base, layout[1], layout[2], total, (nk, nj, ni))
-    stack.layout = layout
+    stack = _stack_module.ClassifiedStack(values, layout, (nk, nj, ni))
     with _lock:
         vol._derived[key] = (stamp, stack, runs, zero)
     return stack, runs
@@ -742,7 +742,7 @@ def render_shearwarp(vol, tf, cam, **opt):
 
 register_method(MethodSpec(
     "shearwarp", render_shearwarp, MODELS, OPTIONS, resolve=resolve_options,
-    bytes_per_voxel=16,  # at most: the principal axis's compact classified stack ("post": permuted field and validity, 8)
+    bytes_per_voxel=16,  # at most: the axis's compact classified stack ("post": permuted field and validity, 8)
     sweep={"image_scale": (1.0, 0.5, 0.25), "classification": ("pre", "post"),
            "interpolation": ("trilinear", "nearest")},
     sweep_quick={"image_scale": (1.0, 0.5), "classification": ("pre", "post"),

@@ -250,8 +250,8 @@ def composite_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=flo
                     continue
                 count += 1
                 if sp.pre != 0:
-                    acc = accumulate_pre(sp, acc, stack_bilinear(classified, row_base, k, sp.nj, i0, j0, i1, j1, fx, fy),
-                                         length)
+                    cls = stack_bilinear(classified, row_base, k, sp.nj, i0, j0, i1, j1, fx, fy)
+                    acc = accumulate_pre(sp, acc, cls, length)
                     inter[v, u] = acc
                     if acc[3] >= sp.termination:
                         opaque += 1

@@ -4,9 +4,10 @@ Lacroute & Levoy keep the classified volume run-length encoded. Here the pre-cla
 ``(kappa c, kappa)[k', j', i']`` stores each voxel row ``r = k' nj' + j'`` only over one span of
 columns ``[lo_r, hi_r]``, in row order in one flat ``vec4`` array: voxel ``(k', j', i')`` with ``lo_r <=
 i' <= hi_r`` is ``values[base_r + i']``, ``base_r = offset_r - lo_r`` (``row_spans``: the spans back to
-back, but for the gaps that keep ``base_{r+1} >= base_r`` between stored rows of a slice). Every column outside its row's
-span holds exactly 0 in the dense stack, and no sample of the compositing kernels reads it, so their
-loads stay unconditional and the images are those of the dense stack, bit for bit.
+back, but for the gaps that keep ``base_{r+1} >= base_r`` between stored rows of a slice). Every
+column outside its row's span holds exactly 0 in the dense stack, and no sample of the compositing
+kernels reads it, so their loads stay unconditional and the images are those of the dense stack,
+bit for bit.
 
 The spans come before the classification (``shearwarp_setup_kernel.span_rows_kernel``): per row the
 first and last column ``F_r, L_r`` whose voxel is valid and inside the TF's zero bounds (a superset
@@ -18,6 +19,8 @@ row ``j`` is read at most over ``[min F - 1, max L + 2]`` taken over the rows ``
 slice; the span is that over ``j - 2 .. j + 2``, clipped to ``[0, ni' - 1]``, and empty (``lo = 0, hi =
 -1``) where none of those rows has such a voxel.
 """
+
+from collections import namedtuple
 
 import numpy as np
 
@@ -85,6 +88,12 @@ def row_spans(first, last, ni, compact=True):
     return lo.astype(np.int32), hi.astype(np.int32), base.astype(np.int32), total
 
 
+#: The spans of one volume, principal axis and pair of zero bounds (shared by TFs with those bounds):
+#: ``zero`` the bounds, ``lo``, ``hi`` int32 ``(nk', nj')`` numpy, ``total`` the stored voxels, and
+#: ``w_lo``, ``w_hi``, ``w_base`` the flat ``(nk' nj',)`` Warp arrays of ``lo``, ``hi`` and ``base``.
+StackLayout = namedtuple("StackLayout", "zero lo hi total w_lo w_hi w_base")
+
+
 class ClassifiedStack:
     """The compact pre-classified stack of one volume, principal axis and TF.
 
@@ -92,6 +101,8 @@ class ClassifiedStack:
     ----------
     values : wp.array(dtype=wp.vec4)
         The stored voxels, flat (its capacity may exceed ``total``: a buffer reused for a TF change).
+    layout : StackLayout
+        The spans.
     base : wp.array(dtype=int)
         ``nk' nj'`` per row the flat index of its column 0 (``values[base[r] + i']``).
     lo, hi : numpy.ndarray
@@ -102,8 +113,9 @@ class ClassifiedStack:
         The dense stack's ``(nk', nj', ni')``.
     """
 
-    def __init__(self, values, base, lo, hi, total, shape):
-        self.values, self.base, self.lo, self.hi, self.total = values, base, lo, hi, total
+    def __init__(self, values, layout, shape):
+        self.values, self.layout = values, layout
+        self.base, self.lo, self.hi, self.total = layout.w_base, layout.lo, layout.hi, layout.total
         self.shape = tuple(shape)
 
     @property

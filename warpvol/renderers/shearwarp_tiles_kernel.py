@@ -269,8 +269,8 @@ def composite_tiles_kernel(classified: wp.array(dtype=wp.vec4), row_base: wp.arr
     v_hi = wp.min(v_lo + rows, sp.height)
     for p in range(v_lo * sp.width, v_hi * sp.width):
         inter[p] = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    tile_perspective(classified, row_base, sp, urange, vrange, runs, table, inv_h, use_table, v_lo, v_hi, inter, samples,
-                     opaque, columns, t * sp.width)
+    tile_perspective(classified, row_base, sp, urange, vrange, runs, table, inv_h, use_table, v_lo, v_hi, inter,
+                     samples, opaque, columns, t * sp.width)
 
 
 #: Base-plane rows per tile of ``composite_tiles_kernel``: the tile's part of the base plane (about
@@ -304,8 +304,8 @@ def table_pairs(wp, table, device):
     return _pairs[key][1]
 
 
-def composite_tiles(wp, parallel, classified, row_base, sp, urange, vrange, runs, table, inv_h, use_table, inter, samples,
-                    device, threads):
+def composite_tiles(wp, parallel, classified, row_base, sp, urange, vrange, runs, table, inv_h, use_table, inter,
+                    samples, device, threads):
     """Launch ``composite_tiles_kernel`` over the base plane: one tile per launch from the thread
     pool when ``threads > 1`` (the tiles differ in cost: the pool hands the next tile to the first
     free thread), one launch of every tile otherwise.
@@ -338,6 +338,6 @@ def composite_tiles(wp, parallel, classified, row_base, sp, urange, vrange, runs
     columns = wp.empty(tiles * sp.width, dtype=wp.vec4, device=device)
     return parallel.launch_tiles(
         wp, composite_tiles_kernel, tiles,
-        lambda off: [classified, row_base, sp, urange, vrange, runs, pairs, inv_h, use_table, TILE_ROWS, off, inter, samples,
-                     opaque, columns],
+        lambda off: [classified, row_base, sp, urange, vrange, runs, pairs, inv_h, use_table, TILE_ROWS, off, inter,
+                     samples, opaque, columns],
         device=device, threads=threads, tile=1 if threads > 1 else tiles)
