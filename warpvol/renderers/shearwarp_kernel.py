@@ -28,7 +28,7 @@ planes and the crop box act at the slice sample positions (a sample outside cont
 import warp as wp
 
 from ..kernels.classification import TFParams, opacity, tf_eval
-from ..kernels.slice_sampling import bilinear_vec4, bilinear_vec4_texels, bilinear_weighted
+from ..kernels.slice_sampling import bilinear_vec4_texels, bilinear_weighted
 from ..kernels.optical_models import composite_classified, composite_model, fold_extreme, projection_rgba
 from ..kernels.compositing import composite_extinction_table
 from ..kernels.constants import MODEL_ABSORPTION, MODEL_MINIP, MODEL_MIP
