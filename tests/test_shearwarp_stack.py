@@ -154,3 +154,23 @@ def test_tf_change_keeps_or_replaces_the_spans():
     np.testing.assert_array_equal(other.lo, lo)
     np.testing.assert_array_equal(other.hi, hi)
     np.testing.assert_array_equal(other.numpy(), sw._permuted_classified(wp, volume(), wide, 1, "cpu", 2)[0].numpy())
+
+
+@pytest.mark.parametrize("name", ["empty", "full", "tiny", "one_voxel"])
+def test_edge_volumes_equal_the_dense_stack(name, monkeypatch):
+    """Reference: the dense stack, tolerance 0. A volume with nothing visible (no voxel stored), one
+    visible everywhere (every row whole), a 2^3 volume and a single visible voxel, for the three
+    principal axes, orthographic and perspective, on 2 threads."""
+    data = {"empty": np.zeros((9, 8, 7), np.float32), "full": np.full((9, 8, 7), 0.8, np.float32),
+            "tiny": np.array([[[0.9, 0.1], [0.5, 0.7]], [[0.2, 0.95], [0.6, 0.4]]], np.float32),
+            "one_voxel": np.pad(np.ones((1, 1, 1), np.float32), ((4, 4), (3, 3), (5, 5)))}[name]
+    for parallel in (False, True):
+        for view in CAMERAS:
+            images = []
+            for compact in (True, False):
+                monkeypatch.setattr(shearwarp_stack, "COMPACT", compact)
+                vol = wv.Volume(data)
+                cam = wv.Camera.orbit(vol, width=12, height=11, parallel_projection=parallel, **view)
+                images.append(wv.render(vol, TF, cam, method="shearwarp", threads=2).rgba)
+            assert np.array_equal(images[0], images[1])
+            assert (images[0][..., 3].max() > 0.3) == (name != "empty")
