@@ -433,8 +433,8 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
 
 
 #: ``span_plane_row``'s body: one loop per case (validity read or not) that clang vectorizes (the
-#: selects and min/max have no branches; about 0.1 ns a voxel against 2.3 ns for the same loop in
-#: Warp's code, 512^3 in 0.31 s).
+#: selects and min/max have no branches): 512^3 on one thread in 0.12-0.20 s (about the time to
+#: stream the volume once) against 0.31 s for the same test in Warp's code (2.3 ns a voxel).
 _SPAN_PLANE_ROW = r"""
 const float* v = (const float*)field.data + n;
 const unsigned char* m = (const unsigned char*)mask.data + n;
