@@ -382,7 +382,7 @@ def test_cell_lookup_is_exact_for_rays_along_cell_faces():
 @pytest.mark.parametrize("voxels", [0.5, 1.0, 4.0])
 def test_rays_per_thread_and_threads_change_nothing(voxels, monkeypatch):
     # Each composite-kernel thread casts RAYS_PER_THREAD rays (one copy of the kernel's arguments for
-    # all of them); 29 x 23 = 667 rays is no multiple of 3 or 8, so the last thread of a tile casts
+    # all of them); 29 x 23 = 667 rays is no multiple of 3, 8 or 32, so the last thread of a tile casts
     # fewer. Walking (0.5 voxels: the solid hot loop) and looking up (1, 4 voxels: its own hot loop):
     # every ray is cast once, alone, so the image is the same for any grouping and thread count.
     from warpvol.renderers import raycast_composite_kernel as composite
@@ -394,7 +394,7 @@ def test_rays_per_thread_and_threads_change_nothing(voxels, monkeypatch):
     assert base.info["kernel"] == "raycast_composite_kernel"
     assert base.info["cell_march"] == ("walk" if voxels <= 0.5 else "lookup")
     assert base.alpha.max() > 0.3  # the blobs are seen
-    for per in (3, 8):
+    for per in (3, 8, 32):
         monkeypatch.setattr(composite, "RAYS_PER_THREAD", per)
         for threads in (1, 2):
             img = wv.render(vol, tf, cam, threads=threads, **kw)

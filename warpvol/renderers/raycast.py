@@ -486,7 +486,10 @@ def render_brick(vol, tf, cam, opt, brick):
         kernel = _composite_module.raycast_composite_kernel
         lookup = cell_lookup(vol, float(opt["step"]), int(opt["macrocell_size"]))
         march = ("lookup" if lookup else "walk") if mode == constants.SKIP_EMPTY_FLAGS else "none"
-        pixels = pixel_order(wp, cam.width, rows, device, _tile_size(cam, threads) if device == "cpu" else None)
+        # Bands interleaved over the tiles where several threads share them (balance); on one thread in
+        # order (each band finds much of what it reads in the caches from the band before)
+        pixels = pixel_order(wp, cam.width, rows, device,
+                             _tile_size(cam, threads) if device == "cpu" and threads > 1 else None)
         per = _composite_module.rays_per_thread(device)  # one argument copy per thread, for `per` rays
         dist = (_empty_distance.distance_array(wp, mc, device) if march != "none"
                 else _empty_distance.no_distance(wp, device))  # empty cubes crossed in one jump
@@ -681,6 +684,11 @@ def pixel_order(wp, width, rows, device, tile=None):
     squares of :data:`RAY_BLOCK`; per ray, its divisions took half the ray set-up), built once per width, rows,
     block, tiles and device (the last four kept). With ``tile`` (rays per tile, whole bands of ``RAY_BLOCK``
     rows) tile ``t`` of ``T`` casts bands ``t, t + T, ...``: tiles cost about the same, threads end together.
+    The composite kernel passes ``tile`` only for two threads or more: on one thread the bands go in
+    order, and a band reads much of its field from the caches where the band before it left it (the
+    two threads of an interleaved frame cast neighbouring bands at the same time, so they share the
+    lines the same way). Session 15, one thread, 256^3 -> 512^2: bands in order take 0.92-0.94 the CPU
+    time at step 4 voxels, 0.955-0.97 at step 1 (``docs/conventions.md``, "Empty space").
 
     Parameters
     ----------

@@ -17,7 +17,7 @@ from 2-228 ms (band order) to 48-96 ms (interleaved).
 
 Session 9, also bit for bit: at coarse steps (the cell lookup) full segments of solid material with
 a step table get a hot loop of their own (four midpoints looked up, then sampled, then composited in
-order); and each CPU thread casts ``rays`` (``RAYS_PER_THREAD``, 8) consecutive rays of the visiting
+order); and each CPU thread casts ``rays`` (``RAYS_PER_THREAD``, 8; 32 since session 15) consecutive rays of the visiting
 order, because Warp's CPU loop copies the kernel's arguments (about 1.7 KB of structs) for every
 thread. Single-thread CPU time in one process, rays per thread 8 against 1, 128^3 -> 256^2, min of 8
 alternating rounds: step 4 voxels 49.5 / 55.3 ms (median per-round ratio 0.89), step 1 111.6 / 114.7
@@ -544,9 +544,12 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
 #: switch it off to compare: the same images and samples).
 INTERIOR_PATH = True
 
-#: Rays each ``raycast_composite_kernel`` thread casts on the CPU (a divisor of ``raycast.RAY_BLOCK``,
-#: so a tile of whole bands is whole threads).
-RAYS_PER_THREAD = 8
+#: Rays each ``raycast_composite_kernel`` thread casts on the CPU. Warp's CPU loop copies the kernel's
+#: arguments (about 1.7 KB of structs) once per thread: with 8 rays a thread the copy was 2.2 % of a
+#: step-4 frame's profile (session 15); 32 rays take 0.98 its CPU time at step 4 and the same at step 1.
+#: Any count gives the same image (each ray is cast alone); a tile of whole bands is whole threads
+#: where ``RAY_BLOCK * width`` is a multiple of it, else a tile's last thread casts into the next band.
+RAYS_PER_THREAD = 32
 
 
 def rays_per_thread(device):
