@@ -256,6 +256,36 @@ def test_pixel_order_interleaves_bands_over_tiles(width, height, tile_bands):
     assert np.array_equal((packed >> 16) // block, np.repeat(order, [sizes[b] for b in order]))  # rows by band
 
 
+@pytest.mark.parametrize("voxels", [0.5, 1.0, 4.0])
+def test_band_order_on_one_thread_changes_nothing(voxels, monkeypatch):
+    # One thread casts the bands in order, two or more interleave them over the tiles (264 rows: two
+    # bands a tile at 2 threads, 17 tiles, tile t casting bands t and t + 17). Every ray is cast
+    # alone, so the image and the samples are the same bit for bit (tolerance 0) for either order, any
+    # thread count, and against the interleaved order forced onto one thread.
+    from warpvol import _device
+    vol, tf = blob_scene(32)
+    cam = wv.Camera.orbit(vol, azimuth=35, elevation=20, width=24, height=264)
+    kw = dict(step=voxels * min(vol.spacing), macrocell_size=4, early_termination=0.6)
+    one = wv.render(vol, tf, cam, threads=1, **kw)
+    assert one.info["kernel"] == "raycast_composite_kernel"
+    assert one.alpha.max() > 0.3  # the blobs are seen
+    wp, band = _device.warp(), raycast.RAY_BLOCK * cam.width
+    assert raycast._tile_size(cam, 2) == 2 * band  # the 2-thread frame interleaves two bands a tile
+    interleaved = raycast.pixel_order(wp, cam.width, (0, cam.height), "cpu", raycast._tile_size(cam, 2)).numpy()
+    plain = raycast.pixel_order(wp, cam.width, (0, cam.height), "cpu").numpy()
+    assert not np.array_equal(interleaved, plain)  # the two orders differ here
+    for threads in (2, 3):
+        img = wv.render(vol, tf, cam, threads=threads, **kw)
+        assert np.array_equal(img.rgba, one.rgba), threads
+        assert img.info["samples"] == one.info["samples"], threads
+    original = raycast.pixel_order
+    monkeypatch.setattr(raycast, "pixel_order", lambda wp, width, rows, device, tile=None: original(
+        wp, width, rows, device, raycast._tile_size(cam, 2)))  # the interleaved order on one thread
+    forced = wv.render(vol, tf, cam, threads=1, **kw)
+    assert np.array_equal(forced.rgba, one.rgba)
+    assert forced.info["samples"] == one.info["samples"]
+
+
 @pytest.mark.parametrize("voxels", [0.5, 1.0, 2.0, 3.0, 6.0])
 def test_runs_of_empty_cells_are_crossed_exactly(voxels, monkeypatch):
     # Small blobs far apart in 4-voxel cells: rays cross long runs of empty cells (crossed face by
