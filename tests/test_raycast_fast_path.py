@@ -366,6 +366,27 @@ def test_cell_lookup_matches_general_kernel_bit_for_bit(kw):
         assert abs(fast.info["samples"] - general.info["samples"]) <= 4, (kw, voxels)
 
 
+@pytest.mark.parametrize("interior", [True, False])
+@pytest.mark.parametrize("termination", [0.3, 0.8, None])
+def test_lookup_run_ends_match_general_kernel_bit_for_bit(interior, termination, monkeypatch):
+    # At coarse steps a run of solid segments that ends within four segments (the next midpoint's cell
+    # empty, or the ray's exit) takes its last two or three segments together (solid_blocks.
+    # solid_lookup_run: sampled in lanes, composited in order with each step's termination test).
+    # Small macro cells and steps of 1.5 to 6 voxels make many such ends; early termination at 0.3 and
+    # 0.8 stops rays inside them. Interior rays (lanes) and clamped ones (INTERIOR_PATH off)
+    from warpvol.renderers import raycast_composite_kernel as composite
+    monkeypatch.setattr(composite, "INTERIOR_PATH", interior)
+    vol, tf = blob_scene(36)
+    cam = wv.Camera.orbit(vol, azimuth=40, elevation=25, width=31, height=27)
+    for voxels in (1.5, 2.0, 3.0, 4.0, 6.0):
+        fast, general = render_both(vol, tf, cam, step=voxels * min(vol.spacing), macrocell_size=4,
+                                    early_termination=termination)
+        assert fast.info["cell_march"] == "lookup", voxels
+        assert np.array_equal(fast.rgba, general.rgba), voxels  # tolerance 0: same segments, arithmetic, order
+        assert abs(fast.info["samples"] - general.info["samples"]) <= 4, voxels  # midpoints on a face
+        assert fast.alpha.max() > 0.25, voxels
+
+
 def test_cell_lookup_and_walk_give_the_same_image(monkeypatch):
     vol, tf = blob_scene(32)
     data = vol.data.astype(np.float32).copy()

@@ -17,7 +17,8 @@ for an interior ray). Each lane is the scalar function's float bit for bit.
 ``solid_prefetch_four`` asks the caches for an interior ray's block two blocks ahead of the one
 composited (``sampling_interior.prefetch_interior_four``; no value changes).
 ``composite_four`` composites a block in order and stops at the first segment that reaches the
-termination opacity, as four single steps would. The samplers read the C-order field: a bricked
+termination opacity, as four single steps would; ``composite_prefix`` the same for the first two or
+three segments of a block (a run's end at coarse steps). The samplers read the C-order field: a bricked
 copy (8^3 cells, one-voxel apron, the same bits) was measured in session 13 and dropped (no gain at
 step 1, 0.95-0.99 at step 4 at 256^3, 1.02-1.05 with the field in cache; ``docs/conventions.md``,
 "Empty space").
@@ -391,6 +392,49 @@ def composite_four(acc: wp.vec4, tf: TFParams, st: StepTableParams, cells: wp.ar
 
 
 @wp.func
+def composite_prefix(acc: wp.vec4, tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.vec4), s1: float,
+                     s2: float, s3: float, l1: float, l2: float, l3: float, count: int, model: int,
+                     termination: float):
+    """``composite_table_sample`` of the first ``count`` (2 or 3) of three samples in order, stopping
+    after the first one that takes the opacity to ``termination``: ``(acc, segments composited)``,
+    as ``count`` single steps would (``composite_four`` of a block's first segments).
+
+    Parameters
+    ----------
+    acc : wp.vec4
+        The pixel so far (its opacity below ``termination``).
+    tf : TFParams
+        The transfer function.
+    st : StepTableParams
+        The step table (``size > 0``).
+    cells : wp.array(dtype=wp.vec4)
+        ``st.cells``.
+    s1, s2, s3 : float
+        The samples, front to back (``s3`` unused for ``count`` 2).
+    l1, l2, l3 : float
+        Their segments' lengths.
+    count : int
+        The samples composited at most: 2 or 3.
+    model : int
+        ``MODEL_EMISSION_ABSORPTION`` or ``MODEL_ABSORPTION``.
+    termination : float
+        The early-termination opacity.
+
+    Returns
+    -------
+    tuple
+        The pixel (``wp.vec4``) and the segments composited (int).
+    """
+    a = composite_table_sample(acc, tf, st, cells, s1, l1, model)
+    if a[3] >= termination:
+        return a, 1
+    a = composite_table_sample(a, tf, st, cells, s2, l2, model)
+    if a[3] >= termination or count == 2:
+        return a, 2
+    return composite_table_sample(a, tf, st, cells, s3, l3, model), 3
+
+
+@wp.func
 def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, field: wp.array(dtype=float),
                      mc: MacroCellParams, tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.vec4),
                      p0: wp.vec3, dp: wp.vec3, t_in: float, t_out: float, h: float, model: int, termination: float,
@@ -405,7 +449,14 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
     would take it whole (the same tests on the same points), so the segments, their order and the
     bits are those of one segment at a time. An interior ray also prefetches the corner rows of
     block ``j + 8`` (``solid_prefetch_four``, a cache hint: at coarse steps each sample reads new
-    lines, and one block ahead does not hide their latency); the values are unchanged.
+    lines, and one block ahead does not hide their latency); the values are unchanged. Where the
+    run ends within the next four segments (a midpoint's cell empty, or a segment not full), the two
+    or three segments before the end, which the loop would take one at a time, are sampled together
+    (``solid_sample_four``, the unused lanes at the first point) and composited in order
+    (``composite_prefix``, each step's termination test kept): the same segments, order and bits
+    (session 15: of a 256^3 -> 512^2 step-4 frame's 3.4e6 samples 163,000 were single steps, each
+    waiting on its loads alone, 122,000 at a run's end and 41,500 at the ray's; a single segment
+    before an empty cell stays a single step).
 
     Parameters
     ----------
@@ -458,14 +509,37 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
             p1 = solid_point(vol, p0, dp, 0.5 * (start + end), sampler)
             if point_cell_flag(mc, p1) != wp.uint8(0):
                 break
-            if end4 <= t_out:
-                tb = wp.vec4(0.5 * (start + end), 0.5 * (end + end2), 0.5 * (end2 + end3), 0.5 * (end3 + end4))
-                p2 = solid_point(vol, p0, dp, tb[1], sampler)
-                p3 = solid_point(vol, p0, dp, tb[2], sampler)
-                p4 = solid_point(vol, p0, dp, tb[3], sampler)
-                if (point_cell_flag(mc, p2) | point_cell_flag(mc, p3) | point_cell_flag(mc, p4)) == wp.uint8(0):
-                    s = solid_sample_four(vol, field, p0, dp, tb, sampler)
-                    ready = True
+            # How many of segments k .. k + 3 the single steps would take: the full ones before the first
+            # one in an empty cell (1 to 4; a segment that is not full has its flag read at the first
+            # midpoint instead, which is not empty, and counts as a stop)
+            tb = wp.vec4(0.5 * (start + end), 0.5 * (end + end2), 0.5 * (end2 + end3), 0.5 * (end3 + end4))
+            full2 = end2 <= t_out
+            full3 = end3 <= t_out
+            full4 = end4 <= t_out
+            f2 = point_cell_flag(mc, solid_point(vol, p0, dp, wp.where(full2, tb[1], tb[0]), sampler))
+            f3 = point_cell_flag(mc, solid_point(vol, p0, dp, wp.where(full3, tb[2], tb[0]), sampler))
+            f4 = point_cell_flag(mc, solid_point(vol, p0, dp, wp.where(full4, tb[3], tb[0]), sampler))
+            ok2 = int(full2) * int(f2 == wp.uint8(0))
+            ok3 = ok2 * int(full3) * int(f3 == wp.uint8(0))
+            m = 1 + ok2 + ok3 + ok3 * int(full4) * int(f4 == wp.uint8(0))
+            if m == 4:
+                s = solid_sample_four(vol, field, p0, dp, tb, sampler)
+                ready = True
+            elif m > 1:
+                # Two or three single steps (a run's end, or the ray's): their samples taken together (the
+                # unused lanes repeat the first point) and composited in order, each step's termination
+                # test kept
+                s = solid_sample_four(vol, field, p0, dp, wp.vec4(tb[0], tb[1], wp.where(m == 3, tb[2], tb[0]), tb[0]),
+                                      sampler)
+                a, taken = composite_prefix(a, tf, st, cells, s[0], s[1], s[2], end - start, end2 - end,
+                                            end3 - end2, m, model, termination)
+                n += taken
+                if a[3] >= termination:
+                    done = True
+                    k += taken - 1
+                    break
+                k += m
+                continue
             if not ready:
                 n += 1
                 a = composite_table_sample(a, tf, st, cells, solid_sample(vol, field, p1, sampler), end - start, model)
