@@ -141,6 +141,13 @@ against session 13: step 1 0.91, step 4 0.90, zero_min 0.90 the CPU time (``docs
 Then (step4, the same bits and samples) both solid loops prefetch an interior ray's corner rows two
 blocks ahead (``solid_blocks.solid_prefetch_four``): single thread, both packages in one process,
 step 4 0.96, step 1 0.97, zero_min 0.98-0.995 the CPU time (``docs/conventions.md``).
+
+Session 15, bit for bit and the same samples: on one thread the launcher casts the bands in order
+(interleaved over the tiles only for two threads or more), each thread casts 32 rays
+(``RAYS_PER_THREAD``), and at coarse steps a solid run's last two or three segments are sampled
+together (``solid_blocks.composite_prefix``). Single thread, 256^3 -> 512^2, against session 14 in 8
+alternating process pairs: step 4 0.90, step 1 0.93, zero_min 0.94 the CPU time
+(``docs/conventions.md``, "Empty space").
 """
 
 import warp as wp
