@@ -256,6 +256,36 @@ def test_pixel_order_interleaves_bands_over_tiles(width, height, tile_bands):
     assert np.array_equal((packed >> 16) // block, np.repeat(order, [sizes[b] for b in order]))  # rows by band
 
 
+@pytest.mark.parametrize("voxels", [0.5, 1.0, 4.0])
+def test_band_order_on_one_thread_changes_nothing(voxels, monkeypatch):
+    # One thread casts the bands in order, two or more interleave them over the tiles (264 rows: two
+    # bands a tile at 2 threads, 17 tiles, tile t casting bands t and t + 17). Every ray is cast
+    # alone, so the image and the samples are the same bit for bit (tolerance 0) for either order, any
+    # thread count, and against the interleaved order forced onto one thread.
+    from warpvol import _device
+    vol, tf = blob_scene(32)
+    cam = wv.Camera.orbit(vol, azimuth=35, elevation=20, width=24, height=264)
+    kw = dict(step=voxels * min(vol.spacing), macrocell_size=4, early_termination=0.6)
+    one = wv.render(vol, tf, cam, threads=1, **kw)
+    assert one.info["kernel"] == "raycast_composite_kernel"
+    assert one.alpha.max() > 0.3  # the blobs are seen
+    wp, band = _device.warp(), raycast.RAY_BLOCK * cam.width
+    assert raycast._tile_size(cam, 2) == 2 * band  # the 2-thread frame interleaves two bands a tile
+    interleaved = raycast.pixel_order(wp, cam.width, (0, cam.height), "cpu", raycast._tile_size(cam, 2)).numpy()
+    plain = raycast.pixel_order(wp, cam.width, (0, cam.height), "cpu").numpy()
+    assert not np.array_equal(interleaved, plain)  # the two orders differ here
+    for threads in (2, 3):
+        img = wv.render(vol, tf, cam, threads=threads, **kw)
+        assert np.array_equal(img.rgba, one.rgba), threads
+        assert img.info["samples"] == one.info["samples"], threads
+    original = raycast.pixel_order
+    monkeypatch.setattr(raycast, "pixel_order", lambda wp, width, rows, device, tile=None: original(
+        wp, width, rows, device, raycast._tile_size(cam, 2)))  # the interleaved order on one thread
+    forced = wv.render(vol, tf, cam, threads=1, **kw)
+    assert np.array_equal(forced.rgba, one.rgba)
+    assert forced.info["samples"] == one.info["samples"]
+
+
 @pytest.mark.parametrize("voxels", [0.5, 1.0, 2.0, 3.0, 6.0])
 def test_runs_of_empty_cells_are_crossed_exactly(voxels, monkeypatch):
     # Small blobs far apart in 4-voxel cells: rays cross long runs of empty cells (crossed face by
@@ -336,6 +366,27 @@ def test_cell_lookup_matches_general_kernel_bit_for_bit(kw):
         assert abs(fast.info["samples"] - general.info["samples"]) <= 4, (kw, voxels)
 
 
+@pytest.mark.parametrize("interior", [True, False])
+@pytest.mark.parametrize("termination", [0.3, 0.8, None])
+def test_lookup_run_ends_match_general_kernel_bit_for_bit(interior, termination, monkeypatch):
+    # At coarse steps a run of solid segments that ends within four segments (the next midpoint's cell
+    # empty, or the ray's exit) takes its last two or three segments together (solid_blocks.
+    # solid_lookup_run: sampled in lanes, composited in order with each step's termination test).
+    # Small macro cells and steps of 1.5 to 6 voxels make many such ends; early termination at 0.3 and
+    # 0.8 stops rays inside them. Interior rays (lanes) and clamped ones (INTERIOR_PATH off)
+    from warpvol.renderers import raycast_composite_kernel as composite
+    monkeypatch.setattr(composite, "INTERIOR_PATH", interior)
+    vol, tf = blob_scene(36)
+    cam = wv.Camera.orbit(vol, azimuth=40, elevation=25, width=31, height=27)
+    for voxels in (1.5, 2.0, 3.0, 4.0, 6.0):
+        fast, general = render_both(vol, tf, cam, step=voxels * min(vol.spacing), macrocell_size=4,
+                                    early_termination=termination)
+        assert fast.info["cell_march"] == "lookup", voxels
+        assert np.array_equal(fast.rgba, general.rgba), voxels  # tolerance 0: same segments, arithmetic, order
+        assert abs(fast.info["samples"] - general.info["samples"]) <= 4, voxels  # midpoints on a face
+        assert fast.alpha.max() > 0.25, voxels
+
+
 def test_cell_lookup_and_walk_give_the_same_image(monkeypatch):
     vol, tf = blob_scene(32)
     data = vol.data.astype(np.float32).copy()
@@ -382,7 +433,7 @@ def test_cell_lookup_is_exact_for_rays_along_cell_faces():
 @pytest.mark.parametrize("voxels", [0.5, 1.0, 4.0])
 def test_rays_per_thread_and_threads_change_nothing(voxels, monkeypatch):
     # Each composite-kernel thread casts RAYS_PER_THREAD rays (one copy of the kernel's arguments for
-    # all of them); 29 x 23 = 667 rays is no multiple of 3 or 8, so the last thread of a tile casts
+    # all of them); 29 x 23 = 667 rays is no multiple of 3, 8 or 32, so the last thread of a tile casts
     # fewer. Walking (0.5 voxels: the solid hot loop) and looking up (1, 4 voxels: its own hot loop):
     # every ray is cast once, alone, so the image is the same for any grouping and thread count.
     from warpvol.renderers import raycast_composite_kernel as composite
@@ -394,7 +445,7 @@ def test_rays_per_thread_and_threads_change_nothing(voxels, monkeypatch):
     assert base.info["kernel"] == "raycast_composite_kernel"
     assert base.info["cell_march"] == ("walk" if voxels <= 0.5 else "lookup")
     assert base.alpha.max() > 0.3  # the blobs are seen
-    for per in (3, 8):
+    for per in (3, 8, 32):
         monkeypatch.setattr(composite, "RAYS_PER_THREAD", per)
         for threads in (1, 2):
             img = wv.render(vol, tf, cam, threads=threads, **kw)

@@ -17,7 +17,7 @@ from 2-228 ms (band order) to 48-96 ms (interleaved).
 
 Session 9, also bit for bit: at coarse steps (the cell lookup) full segments of solid material with
 a step table get a hot loop of their own (four midpoints looked up, then sampled, then composited in
-order); and each CPU thread casts ``rays`` (``RAYS_PER_THREAD``, 8) consecutive rays of the visiting
+order); and each CPU thread casts ``rays`` (``RAYS_PER_THREAD``, 8; 32 since session 15) consecutive rays of the visiting
 order, because Warp's CPU loop copies the kernel's arguments (about 1.7 KB of structs) for every
 thread. Single-thread CPU time in one process, rays per thread 8 against 1, 128^3 -> 256^2, min of 8
 alternating rounds: step 4 voxels 49.5 / 55.3 ms (median per-round ratio 0.89), step 1 111.6 / 114.7
@@ -141,6 +141,13 @@ against session 13: step 1 0.91, step 4 0.90, zero_min 0.90 the CPU time (``docs
 Then (step4, the same bits and samples) both solid loops prefetch an interior ray's corner rows two
 blocks ahead (``solid_blocks.solid_prefetch_four``): single thread, both packages in one process,
 step 4 0.96, step 1 0.97, zero_min 0.98-0.995 the CPU time (``docs/conventions.md``).
+
+Session 15, bit for bit and the same samples: on one thread the launcher casts the bands in order
+(interleaved over the tiles only for two threads or more), each thread casts 32 rays
+(``RAYS_PER_THREAD``), and at coarse steps a solid run's last two or three segments are sampled
+together (``solid_blocks.composite_prefix``). Single thread, 256^3 -> 512^2, against session 14 in 8
+alternating process pairs: step 4 0.90, step 1 0.93, zero_min 0.94 the CPU time
+(``docs/conventions.md``, "Empty space").
 """
 
 import warp as wp
@@ -544,9 +551,12 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
 #: switch it off to compare: the same images and samples).
 INTERIOR_PATH = True
 
-#: Rays each ``raycast_composite_kernel`` thread casts on the CPU (a divisor of ``raycast.RAY_BLOCK``,
-#: so a tile of whole bands is whole threads).
-RAYS_PER_THREAD = 8
+#: Rays each ``raycast_composite_kernel`` thread casts on the CPU. Warp's CPU loop copies the kernel's
+#: arguments (about 1.7 KB of structs) once per thread: with 8 rays a thread the copy was 2.2 % of a
+#: step-4 frame's profile (session 15); 32 rays take 0.98 its CPU time at step 4 and the same at step 1.
+#: Any count gives the same image (each ray is cast alone); a tile of whole bands is whole threads
+#: where ``RAY_BLOCK * width`` is a multiple of it, else a tile's last thread casts into the next band.
+RAYS_PER_THREAD = 32
 
 
 def rays_per_thread(device):
