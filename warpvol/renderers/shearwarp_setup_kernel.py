@@ -485,7 +485,31 @@ def span_plane_row(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8),
     zero_hi`` (NaN fails). ``rows = 1``: voxel ``x`` belongs to permuted row ``r + x`` at column
     ``i``: ``first[r + x] = min(first[r + x], i)`` and ``last[r + x] = i`` where it passes (columns
     visited in increasing order); ``rows = 0``: the voxels are row ``r``'s columns, whose first and
-    last passing column (``ni`` and -1: none) are written to ``first[r]``, ``last[r]``."""
+    last passing column (``ni`` and -1: none) are written to ``first[r]``, ``last[r]``.
+
+    Parameters
+    ----------
+    field, mask : wp.array
+        The flat source volume and its validity (``classify_rows_kernel``'s).
+    has_invalid : int
+        1: read ``mask``.
+    n : int
+        The flat index of the first voxel.
+    count : int
+        Voxels tested (an x row).
+    zero_lo, zero_hi : float
+        The TF's zero bounds: a voxel passes where ``zero_lo < x < zero_hi``.
+    rows : int
+        1: voxel ``x`` is a column of row ``r + x``; 0: the voxels are row ``r``'s columns.
+    i : int
+        The column (``rows = 1``).
+    ni : int
+        Columns per row (the "none" value of ``first``).
+    first, last : wp.array(dtype=int)
+        Per permuted row the first and last passing column (updated).
+    r : int
+        The first (or only) permuted row written.
+    """
     ...
 
 

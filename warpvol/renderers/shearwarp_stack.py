@@ -97,6 +97,15 @@ StackLayout = namedtuple("StackLayout", "zero lo hi total w_lo w_hi w_base")
 class ClassifiedStack:
     """The compact pre-classified stack of one volume, principal axis and TF.
 
+    Parameters
+    ----------
+    values : wp.array(dtype=wp.vec4)
+        The stored voxels.
+    layout : StackLayout
+        Their spans.
+    shape : tuple of int
+        The dense stack's ``(nk', nj', ni')``.
+
     Attributes
     ----------
     values : wp.array(dtype=wp.vec4)
