@@ -67,6 +67,229 @@ def composite_table_pairs(acc: wp.vec4, cls: wp.vec4, length: float, pairs: wp.a
     return acc + cls * w
 
 
+_COMPOSITE_FOUR = r"""
+#if defined(__CUDA_ARCH__)
+// A GPU thread: the scalar sample loop of tile_perspective per pixel, its operations one by one
+int count = 0;
+int opaque_new = 0;
+for (int l = 0; l < 4; ++l) {
+    wp::vec4 acc = inter.data[p + l];
+    if (acc[3] >= term)
+        continue;
+    const wp::vec4 col = columns.data[c + l];
+    float seg = col[3] + djj;
+    seg = seg + dkk;
+    seg = wp::sqrt(seg);
+    seg = seg / adk;
+    seg = seg * s2;
+    if (half)
+        seg = 0.5f * seg;
+    const int i0 = static_cast<int>(col[0]);
+    int q = row0 + i0;
+    q = q > 0 ? q : 0;
+    const int q1 = q + drow;
+    count += 1;
+    wp::vec4 cls;
+    for (int ch = 0; ch < 4; ++ch) {
+        float t0 = classified.data[q][ch] * col[1];
+        float t1 = classified.data[q + 1][ch] * col[2];
+        t0 = t0 + t1;
+        t0 = t0 * gy;
+        float t2 = classified.data[q1][ch] * col[1];
+        float t3 = classified.data[q1 + 1][ch] * col[2];
+        t2 = t2 + t3;
+        t2 = t2 * fy;
+        cls[ch] = t0 + t2;
+    }
+    if (cls[3] <= 0.0f)
+        continue;
+    const float tau = cls[3] * seg;
+    const float x = tau * inv_h;
+    float g;
+    if (x < last) {
+        int i = static_cast<int>(x);
+        i = i > 0 ? i : 0;
+        const float f = x - static_cast<float>(i);
+        g = f * pairs.data[i][1];
+        g = pairs.data[i][0] + g;
+        g = g * seg;
+    } else {
+        g = wp::exp(-tau);
+        g = 1.0f - g;
+        g = g / cls[3];
+    }
+    float w = 1.0f - acc[3];
+    w = w * g;
+    if (absorption != 0) {
+        const float m = w * cls[3];
+        acc[3] = acc[3] + m;
+    } else {
+        for (int ch = 0; ch < 4; ++ch) {
+            const float m = cls[ch] * w;
+            acc[ch] = acc[ch] + m;
+        }
+    }
+    inter.data[p + l] = acc;
+    if (acc[3] >= term)
+        opaque_new += 1;
+}
+return wp::vec2i(count, opaque_new);
+#else
+typedef float v4f __attribute__((vector_size(16)));
+typedef int v4i __attribute__((vector_size(16)));
+wp::vec4* px = inter.data + p;
+const wp::vec4* cl = columns.data + c;
+const wp::vec4* texels = classified.data;
+// Pixel lanes: alpha, the column terms (i0, 1 - fx, fx, di^2)
+const v4f A3 = {px[0][3], px[1][3], px[2][3], px[3][3]};
+const v4i live = ~(A3 >= term);  // the acc[3] >= term skip as a mask (NaN alpha is live, as in the scalar test)
+if (!(live[0] | live[1] | live[2] | live[3]))
+    return wp::vec2i(0, 0);
+const int count = -(live[0] + live[1] + live[2] + live[3]);
+const v4f C0 = {cl[0][0], cl[1][0], cl[2][0], cl[3][0]};
+const v4f C1 = {cl[0][1], cl[1][1], cl[2][1], cl[3][1]};
+const v4f C2 = {cl[0][2], cl[1][2], cl[2][2], cl[3][2]};
+const v4f C3 = {cl[0][3], cl[1][3], cl[2][3], cl[3][3]};
+// The ray length sqrt(di^2 + dj^2 + dk^2) / |dk| * s2 (halved on the end slices), one operation a statement
+v4f S = C3 + djj;
+S = S + dkk;
+S = __builtin_elementwise_sqrt(S);
+S = S / adk;
+S = S * s2;
+if (half)
+    S = 0.5f * S;
+// The texel index: int() truncation, max(., 0)
+v4i Q = __builtin_convertvector(C0, v4i);
+Q = row0 + Q;
+Q = Q & (Q > 0);
+// Channel lanes per pixel: bilinear_vec4_texels with the weights 1 - fx, fx, 1 - gy, fy (as the scalar code)
+v4f A[4];
+v4f CLS[4];
+for (int l = 0; l < 4; ++l) {
+    const int q = Q[l];
+    const int q1 = q + drow;
+    v4f a0, c0, a1, c1;
+    __builtin_memcpy(&A[l], px + l, 16);
+    __builtin_memcpy(&a0, texels + q, 16);
+    __builtin_memcpy(&c0, texels + q + 1, 16);
+    __builtin_memcpy(&a1, texels + q1, 16);
+    __builtin_memcpy(&c1, texels + q1 + 1, 16);
+    v4f t0 = a0 * C1[l];
+    const v4f t1 = c0 * C2[l];
+    t0 = t0 + t1;
+    t0 = t0 * gy;
+    v4f t2 = a1 * C1[l];
+    const v4f t3 = c1 * C2[l];
+    t2 = t2 + t3;
+    t2 = t2 * fy;
+    CLS[l] = t0 + t2;
+}
+const v4f K = {CLS[0][3], CLS[1][3], CLS[2][3], CLS[3][3]};
+const v4i on = live & ~(K <= 0.0f);  // the cls[3] <= 0 skip as a mask
+if (!(on[0] | on[1] | on[2] | on[3]))
+    return wp::vec2i(count, 0);
+// composite_table_pairs per lane: tau, x = tau / h, the table pair at int(x), or the exact exp beyond it
+const v4f tau = K * S;
+const v4f x = tau * inv_h;
+const v4i inside = x < last;
+const v4f xs = (v4f)((v4i)x & inside);  // 0 where x is beyond the table: a valid index, no overflowing conversion
+v4i I = __builtin_convertvector(xs, v4i);
+I = I & (I > 0);
+const v4f F = xs - __builtin_convertvector(I, v4f);
+const wp::vec2* pr = pairs.data;
+const v4f P0 = {pr[I[0]][0], pr[I[1]][0], pr[I[2]][0], pr[I[3]][0]};
+const v4f P1 = {pr[I[0]][1], pr[I[1]][1], pr[I[2]][1], pr[I[3]][1]};
+v4f G = F * P1;
+G = P0 + G;
+G = G * S;
+const v4i exact = on & ~inside;
+if (exact[0] | exact[1] | exact[2] | exact[3]) {
+    for (int l = 0; l < 4; ++l) {
+        if (exact[l]) {
+            float e = wp::exp(-tau[l]);  // the function wp.exp calls
+            e = 1.0f - e;
+            G[l] = e / K[l];
+        }
+    }
+}
+v4f W = 1.0f - A3;
+W = W * G;
+int opaque_new = 0;
+if (absorption != 0) {
+    const v4f M = W * K;
+    const v4f A3n = A3 + M;
+    for (int l = 0; l < 4; ++l) {
+        if (on[l]) {
+            px[l][3] = A3n[l];
+            opaque_new += A3n[l] >= term;
+        }
+    }
+} else {
+    for (int l = 0; l < 4; ++l) {
+        if (on[l]) {
+            const v4f M = CLS[l] * W[l];
+            const v4f An = A[l] + M;
+            __builtin_memcpy(px + l, &An, 16);
+            opaque_new += An[3] >= term;
+        }
+    }
+}
+return wp::vec2i(count, opaque_new);
+#endif
+"""
+
+
+@wp.func_native(_COMPOSITE_FOUR)
+def composite_four(inter: wp.array(dtype=wp.vec4), p: int, columns: wp.array(dtype=wp.vec4), c: int,
+                   classified: wp.array(dtype=wp.vec4), row0: int, drow: int, djj: float, dkk: float, adk: float,
+                   s2: float, half: bool, gy: float, fy: float, pairs: wp.array(dtype=wp.vec2), inv_h: float,
+                   last: float, absorption: int, term: float) -> wp.vec2i:
+    """Four consecutive pixels ``p .. p + 3`` of a perspective row of ``tile_perspective`` on the
+    table (``use_table``): the scalar loop's samples, one pixel per SIMD lane, bit for bit.
+
+    Each lane does the scalar code's float32 operations in the same order, one a statement (nothing
+    is contracted into a multiply-add): the ray length ``sqrt(di^2 + dj^2 + dk^2) / |dk| s2``
+    (halved on the end slices), the texel index ``max(row0 + int(i0), 0)``, the bilinear blend
+    ``(a0 (1 - fx) + c0 fx) (1 - fy) + (a1 (1 - fx) + c1 fx) fy`` (channels in lanes, per pixel),
+    then ``composite_table_pairs``: ``tau = kappa l``, ``x = tau / h``, ``g = (G_i + f dG_i) l`` at
+    ``i = max(int(x), 0)``, or ``(1 - exp(-tau)) / kappa`` (Warp's ``wp::exp``) where ``x >= last``;
+    ``w = (1 - A) g`` and ``acc + cls w`` (``absorption``: alpha only). The skips are lane masks: a
+    pixel at ``acc[3] >= term`` takes no sample and is not counted, one with ``kappa <= 0`` is counted
+    and left as it is. Compiled for CUDA the body is the scalar loop per pixel.
+
+    Parameters
+    ----------
+    inter : wp.array(dtype=wp.vec4)
+        The flat base plane (pixels ``p .. p + 3`` read and written).
+    p : int
+        The first pixel's flat index.
+    columns : wp.array(dtype=wp.vec4)
+        The slice's column terms (``fill_columns``); ``c .. c + 3`` are the four pixels'.
+    c : int
+        The first pixel's entry in ``columns``.
+    classified : wp.array(dtype=wp.vec4)
+        The compact stack.
+    row0, drow : int
+        The voxel row ``j0``'s first index and the offset to row ``j0 + 1``.
+    djj, dkk, adk, s2 : float
+        ``dj^2``, ``dk^2``, ``|dk|`` and the spacing along ``k'``.
+    half : bool
+        An end slice (the length halved).
+    gy, fy : float
+        ``1 - fy`` and ``fy``.
+    pairs, inv_h, last, absorption
+        As for ``composite_table_pairs``.
+    term : float
+        The termination threshold.
+
+    Returns
+    -------
+    wp.vec2i
+        The samples taken and the pixels that reached ``term``.
+    """
+    ...
+
+
 @wp.func
 def fill_columns(columns: wp.array(dtype=wp.vec4), base: int, u_lo: int, u_hi: int, lam: float, bu0: float,
                  off: float, ni: int, e0: float, s0: float):
@@ -186,10 +409,22 @@ def tile_perspective(classified: wp.array(dtype=wp.vec4), row_base: wp.array(dty
             # (shearwarp_stack.row_spans), and the clamp, which changes nothing, tells the compiler
             drow = wp.max(row_base[wp.max(r + 1, 0)] - row0, 0)
             count = int(0)
+            u_scalar = cols[0]
+            if use_table != 0:
+                # four pixels at a time in SIMD lanes (composite_four, the same bits); the rest scalar
+                fours = (cols[1] - cols[0] + 1) // 4
+                for b in range(fours):
+                    u4 = cols[0] + 4 * b
+                    done = composite_four(inter, wp.max(pix + u4, 0), columns, wp.max(base + u4, 0), classified,
+                                          row0, drow, djj, dkk, adk, s2, half, gy, fy, table, inv_h, last,
+                                          absorption, term)
+                    count += done[0]
+                    row_opaque += done[1]
+                u_scalar = cols[0] + 4 * fours
             cached = int(-2)  # as in pre_row_perspective: the right texels of the previous sample
             c0 = wp.vec4(0.0, 0.0, 0.0, 0.0)
             c1 = wp.vec4(0.0, 0.0, 0.0, 0.0)
-            for u in range(cols[0], cols[1] + 1):
+            for u in range(u_scalar, cols[1] + 1):
                 p = wp.max(pix + u, 0)  # max(., 0): lets the compiler drop Warp's negative-index wrap
                 acc = inter[p]
                 if acc[3] >= term:
