@@ -22,7 +22,7 @@ import warp as wp
 
 from warpvol import kernel_store
 from warpvol.kernels import flat_loads, gradient_volume, sample_derivative, sampling_interior, solid_blocks
-from warpvol.renderers import shearwarp_setup_kernel
+from warpvol.renderers import opacity_table, shearwarp_setup_kernel, shearwarp_tiles_kernel
 
 wp.set_module_options({"enable_backward": False})
 
@@ -43,8 +43,14 @@ def native_snippets_kernel(field: wp.array(dtype=float), g: wp.array(dtype=float
                            p0: wp.vec3, dp: wp.vec3, four: wp.array(dtype=wp.vec4), any_empty: wp.array(dtype=int),
                            packed: wp.array(dtype=wp.vec4), span_first: wp.array(dtype=int),
                            span_last: wp.array(dtype=int), source: wp.array(dtype=wp.vec4),
-                           loaded: wp.array(dtype=wp.vec4)):
+                           loaded: wp.array(dtype=wp.vec4), sw_inter: wp.array(dtype=wp.vec4),
+                           sw_columns: wp.array(dtype=wp.vec4), sw_texels: wp.array(dtype=wp.vec4),
+                           sw_pairs: wp.array(dtype=wp.vec2), sw_done: wp.array(dtype=wp.vec2i)):
     n = wp.tid()
+    # shear-warp's four base-plane pixels 4n .. 4n + 3 (SIMD lanes on the CPU, the scalar loop on CUDA)
+    sw_done[n] = shearwarp_tiles_kernel.composite_four(sw_inter, 4 * n, sw_columns, 4 * n, sw_texels, 0, 2, 1.0, 1.0,
+                                                       1.0, 0.05, n % 2 == 0, 0.5, 0.5, sw_pairs, 100.0,
+                                                       float(sw_pairs.shape[0] - 1), 0, 0.99)
     loaded[n] = flat_loads.vec4_at(source, 49 - n)  # a load by element index, no stride
     # row n: the first and last of field[n : n + 7] inside (0.2, 0.8) (a vectorised loop on the CPU)
     shearwarp_setup_kernel.span_plane_row(field, flags, 0, n, 7, 0.2, 0.8, 0, 0, 7, span_first, span_last, n)
@@ -76,7 +82,9 @@ def test_native_snippets_run_on_the_cpu():
     element it names (reversed order, tolerance 0); ``span_plane_row``'s
     first and last columns are numpy's (exact); the four-lane sample and flags are those of the scalar functions
     (tests/test_sampling_interior.py holds the bit-for-bit comparison), here non-trivial: finite
-    samples inside the field's range, and an empty flag found where one cell is empty (tolerance 0)."""
+    samples inside the field's range, and an empty flag found where one cell is empty (tolerance 0); shear-warp's
+    ``composite_four`` composites four transparent pixels (counts exact; tests/test_shearwarp_tiles.py holds its
+    bit-for-bit comparison)."""
     rng = np.random.default_rng(1)
     field_np = rng.random(5 * 6 * 7).astype(np.float32)
     cells_np = rng.integers(0, field_np.size - 1 - 7 - 42, 50).astype(np.int32)
@@ -92,10 +100,22 @@ def test_native_snippets_run_on_the_cpu():
     loaded = wp.zeros(50, dtype=wp.vec4, device="cpu")
     span_first, span_last = wp.zeros(50, dtype=int, device="cpu"), wp.zeros(50, dtype=int, device="cpu")
     p0, dp = wp.vec3(0.5, 0.5, 0.5), wp.vec3(0.8, 0.7, 0.5)  # inside the 7 x 6 x 5 grid for t in [0, 2.5]
+    sw_inter = wp.zeros(200, dtype=wp.vec4, device="cpu")
+    sw_columns_np = np.tile(np.float32([3.0, 0.75, 0.25, 0.5]), (200, 1))
+    sw_texels_np = (rng.random((8, 4)) * 20.0 + 1.0).astype(np.float32)
+    nodes = wp.array(opacity_table.build(opacity_table.DEFAULT_OPACITY_TOLERANCE)["nodes"], dtype=float, device="cpu")
+    sw_done = wp.zeros(50, dtype=wp.vec2i, device="cpu")
     wp.launch(native_snippets_kernel, dim=50, device="cpu",
               inputs=[field, g, wp.array(cells_np, dtype=int, device="cpu"), 7, 42, out,
                       wp.array(flags_np, dtype=wp.uint8, device="cpu"), p0, dp, four, any_empty, packed,
-                      span_first, span_last, wp.array(source_np, dtype=wp.vec4, device="cpu"), loaded])
+                      span_first, span_last, wp.array(source_np, dtype=wp.vec4, device="cpu"), loaded, sw_inter,
+                      wp.array(sw_columns_np, dtype=wp.vec4, device="cpu"),
+                      wp.array(sw_texels_np, dtype=wp.vec4, device="cpu"),
+                      shearwarp_tiles_kernel.table_pairs(wp, nodes, "cpu"), sw_done])
+    # composite_four: every pixel (alpha 0) takes its sample (kappa > 0) and is composited, none opaque
+    np.testing.assert_array_equal(sw_done.numpy(), np.tile([4, 0], (50, 1)))
+    composited = sw_inter.numpy()
+    assert np.all(np.isfinite(composited)) and np.all(composited > 0) and np.all(composited[:, 3] < 0.99)
     np.testing.assert_array_equal(loaded.numpy(), source_np[::-1])
     np.testing.assert_array_equal(out.numpy(), field_np[cells_np])
     assert not g.numpy().any() and not packed.numpy().any()

@@ -107,3 +107,143 @@ def test_table_pairs_composite_bit_for_bit():
                           absorption, *outs])
         a, b = (o.numpy() for o in outs)
         assert np.array_equal(a.view(np.uint32), b.view(np.uint32)), absorption
+
+
+@wp.kernel
+def _four_pixels_both(inter_scalar: wp.array(dtype=wp.vec4), inter_lanes: wp.array(dtype=wp.vec4),
+                      columns: wp.array(dtype=wp.vec4), classified: wp.array(dtype=wp.vec4),
+                      ints: wp.array2d(dtype=int), floats: wp.array2d(dtype=float), pairs: wp.array(dtype=wp.vec2),
+                      inv_h: float, last: float, absorption: int, term: float, done_scalar: wp.array(dtype=wp.vec2i),
+                      done_lanes: wp.array(dtype=wp.vec2i)):
+    g = wp.tid()
+    row0 = ints[g, 0]
+    drow = ints[g, 1]
+    half = ints[g, 2] != 0
+    djj = floats[g, 0]
+    dkk = floats[g, 1]
+    adk = floats[g, 2]
+    s2 = floats[g, 3]
+    gy = floats[g, 4]
+    fy = floats[g, 5]
+    # the scalar reference: tile_perspective's sample loop body (no texel reuse) for pixels 4g .. 4g + 3
+    count = int(0)
+    opaque = int(0)
+    for l in range(4):
+        p = 4 * g + l
+        acc = inter_scalar[p]
+        if acc[3] >= term:
+            continue
+        col = columns[p]
+        seg = wp.sqrt(col[3] + djj + dkk) / adk * s2
+        if half:
+            seg = 0.5 * seg
+        i0 = int(col[0])
+        q = wp.max(row0 + i0, 0)
+        q1 = q + drow
+        count += 1
+        a0 = classified[q]
+        a1 = classified[q1]
+        c0 = classified[q + 1]
+        c1 = classified[q1 + 1]
+        cls = (a0 * col[1] + c0 * col[2]) * gy + (a1 * col[1] + c1 * col[2]) * fy
+        if cls[3] <= 0.0:
+            continue
+        acc = tiles.composite_table_pairs(acc, cls, seg, pairs, inv_h, last, absorption)
+        inter_scalar[p] = acc
+        if acc[3] >= term:
+            opaque += 1
+    done_scalar[g] = wp.vec2i(count, opaque)
+    done_lanes[g] = tiles.composite_four(inter_lanes, 4 * g, columns, 4 * g, classified, row0, drow, djj, dkk, adk,
+                                         s2, half, gy, fy, pairs, inv_h, last, absorption, term)
+
+
+def test_composite_four_lanes_bit_for_bit():
+    """``composite_four`` (four pixels in SIMD lanes) against the scalar sample loop of
+    ``tile_perspective`` (written out in the test kernel, ``composite_table_pairs`` per pixel),
+    tolerance 0 on the pixels' bits and on the samples and opaque counts: 30000 random groups of four
+    pixels, ``tau`` inside the table and beyond it (the exact ``exp``), ``kappa <= 0`` samples
+    (``+0``, ``-0``, negative), pixels at and above the termination threshold, signed zeros in the
+    pixels and texels, end slices (half length), negative ``row0 + i0`` (the ``max(., 0)``), both
+    models, termination on and off."""
+    rng = np.random.default_rng(15)
+    groups, texels = 30000, 3000
+    tab = opacity_table.build(opacity_table.DEFAULT_OPACITY_TOLERANCE)
+    pairs = tiles.table_pairs(wp, wp.array(tab["nodes"], dtype=float, device="cpu"), "cpu")
+    cls = (rng.random((texels, 4), dtype=np.float32) * np.float32(40.0)).astype(np.float32)
+    cls[::9, 3] *= np.float32(200.0)  # tau beyond the table
+    cls[1::11, 3] = np.float32(0.0)
+    cls[2::11, 3] = np.float32(-0.0)
+    cls[3::13, 3] = np.float32(-1.0)
+    cls[4::17, :3] = np.float32(-0.0)
+    # kappa <= 0 after the blend needs all four texels so: runs of zero texels
+    cls[100:160, 3] = np.float32(0.0)
+    cls[200:260, 3] = np.float32(-0.0)
+    n = 4 * groups
+    fx = rng.random(n, dtype=np.float32)
+    fx[::23] = np.float32(0.0)
+    fx[1::23] = np.float32(1.0)
+    i0 = rng.integers(0, 1400, n)
+    i0[:4000] = rng.integers(95, 165, 4000)  # columns in the zero runs
+    i0[4000:8000] = rng.integers(195, 265, 4000)
+    columns = np.stack([i0.astype(np.float32), np.float32(1.0) - fx, fx,
+                        (rng.random(n, dtype=np.float32) * np.float32(50.0)).astype(np.float32)], axis=1)
+    ints = np.stack([rng.integers(-30, 100, groups), rng.integers(0, 1400, groups), rng.integers(0, 2, groups)],
+                    axis=1).astype(np.int32)
+    ints[:2000, 1] = 0  # rows j0 and j0 + 1 the same (the zero runs stay zero)
+    fy = rng.random(groups, dtype=np.float32)
+    dkk = (rng.random(groups, dtype=np.float32) * np.float32(30.0) + np.float32(0.5)).astype(np.float32)
+    floats = np.stack([(rng.random(groups, dtype=np.float32) * np.float32(30.0)).astype(np.float32), dkk,
+                       np.sqrt(dkk), (rng.random(groups, dtype=np.float32) * np.float32(0.05)).astype(np.float32),
+                       np.float32(1.0) - fy, fy], axis=1).astype(np.float32)
+    acc = (rng.random((n, 4), dtype=np.float32) * np.float32(0.6)).astype(np.float32)
+    acc[::5, 3] = (rng.random(acc[::5].shape[0], dtype=np.float32) * np.float32(0.2) + np.float32(0.9))
+    acc[1::19, 3] = np.float32(0.99)  # exactly at the threshold
+    acc[2::19, :] = np.float32(-0.0)
+    acc[3::19, :] = np.float32(0.0)
+    last = float(len(tab["nodes"]) - 1)
+    # the cases the inputs reach, in numpy float32 (the same operations): kappa <= 0, tau beyond the table
+    g_of = np.repeat(np.arange(groups), 4)
+    q = np.maximum(ints[g_of, 0] + i0, 0)
+    q1 = q + ints[g_of, 1]
+    kappa = ((cls[q, 3] * columns[:, 1] + cls[q + 1, 3] * columns[:, 2]) * floats[g_of, 4]
+             + (cls[q1, 3] * columns[:, 1] + cls[q1 + 1, 3] * columns[:, 2]) * floats[g_of, 5])
+    seg = np.sqrt(columns[:, 3] + floats[g_of, 0] + floats[g_of, 1]) / floats[g_of, 2] * floats[g_of, 3]
+    seg = np.where(ints[g_of, 2] != 0, np.float32(0.5) * seg, seg)
+    beyond = (kappa > 0) & (kappa * seg * np.float32(tab["inv_h"]) >= np.float32(last))
+    seen = {"exact": 0, "dead": 0, "zero": 0, "opaque": 0}
+    for absorption in (0, 1):
+        for term in (0.99, 2.0):
+            a_in = [wp.array(acc, dtype=wp.vec4, device="cpu") for _ in range(2)]
+            done = [wp.zeros(groups, dtype=wp.vec2i, device="cpu") for _ in range(2)]
+            wp.launch(_four_pixels_both, dim=groups, device="cpu",
+                      inputs=[*a_in, wp.array(columns, dtype=wp.vec4, device="cpu"),
+                              wp.array(cls, dtype=wp.vec4, device="cpu"), wp.array(ints, dtype=int, device="cpu"),
+                              wp.array(floats, dtype=float, device="cpu"), pairs, float(tab["inv_h"]), last,
+                              absorption, term, *done])
+            s, lanes = (a.numpy() for a in a_in)
+            assert np.array_equal(s.view(np.uint32), lanes.view(np.uint32)), (absorption, term)
+            ds, dl = (d.numpy() for d in done)
+            np.testing.assert_array_equal(ds, dl)
+            live = ~(acc[:, 3] >= np.float32(term))
+            seen["dead"] += int((~live).sum())
+            seen["zero"] += int((live & (kappa <= 0)).sum())
+            seen["exact"] += int((live & beyond).sum())
+            assert np.array_equal(s[live & (kappa <= 0)].view(np.uint32), acc[live & (kappa <= 0)].view(np.uint32))
+            seen["opaque"] += int(ds[:, 1].sum())
+            assert ds[:, 0].sum() == live.sum()
+    assert all(v > 100 for v in seen.values()), seen
+
+
+def test_tiles_threads_equal_on_a_larger_frame(monkeypatch):
+    """A 96 x 80 frame (rows of many groups of four pixels plus a remainder): 1, 2 and 3 threads give
+    the same bits (tolerance 0) as ``composite_pre_kernel``, both models."""
+    vol, tf = _volume()
+    cam = wv.Camera.orbit(vol, azimuth=30.0, elevation=20.0, width=96, height=80)
+    for kw in (dict(), dict(model="absorption")):
+        with monkeypatch.context() as m:
+            m.setattr(tiles, "TILE_ROWS", 0)
+            ref = wv.render(vol, tf, cam, method="shearwarp", threads=1, **kw)
+        for threads in (1, 2, 3):
+            img = wv.render(vol, tf, cam, method="shearwarp", threads=threads, **kw)
+            assert img.info["kernel"] == "composite_tiles_kernel"
+            _same(img, ref, dict(kw, threads=threads))
