@@ -13,7 +13,10 @@ core's cache. Per slice, the terms that depend on the column alone (``i0``, ``1 
 The ray length of a sample is computed before its texels arrive (it does not depend on them), the
 indices are clamped at 0 so that the compiler drops Warp's negative-index wrap, and the
 opacity-weight table is read as ``(G_i, G_{i+1} - G_i)`` pairs (``composite_table_pairs``, which also
-writes the colour update as one ``vec4`` multiply-add: packed instructions, the same bits).
+writes the colour update as one ``vec4`` multiply-add: packed instructions, the same bits). On the
+table path a row's pixels go four at a time through ``composite_four`` (a native snippet: one pixel
+per SIMD lane, the scalar operations in the same order, the skips as lane masks; the same bits), the
+remainder of fewer than four through the scalar loop.
 
 Every pixel still composites the same slices in the same front-to-back order with the same float32
 operations as ``composite_kernel`` (the expressions of ``pre_row_perspective``; ``wp.lerp(a, b, t)``
