@@ -328,6 +328,202 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
 
 
 
+#: ``classify_four``'s body: four rows' voxels at one column per SIMD step (CPU), the scalar loop on CUDA.
+_CLASSIFY_FOUR = r"""
+#if defined(__CUDA_ARCH__)
+// A GPU thread: the scalar loop of classify_blocks_kernel per row, its operations one by one
+unsigned int pend[2] = {0u, 0u};
+for (int l = 0; l < 4; ++l) {
+    const int rr = r + l * step;
+    const int a = i0 > span_lo.data[rr] ? i0 : span_lo.data[rr];
+    const int b = span_hi.data[rr] + 1 < i1 ? span_hi.data[rr] + 1 : i1;
+    const int o = base.data[rr];
+    int lo = first.data[rr];
+    int hi = last.data[rr];
+    for (int i = a; i < b; ++i) {
+        const int s = n + i * stride + l;
+        wp::vec4 value(0.0f);
+        bool store = reuse == 0;
+        if (has_invalid == 0 || mask.data[s] != 0) {
+            const float x = field.data[s];
+            if (x > zero_lo && x < zero_hi) {
+                store = true;
+                if (x <= tab_lo) {
+                    value = ends.data[0];
+                } else if (x >= tab_hi) {
+                    value = ends.data[1];
+                } else {
+                    float t = x - tab_lo;
+                    t = t * inv_h;
+                    int ci = static_cast<int>(t);
+                    ci = ci < tab_last ? ci : tab_last;
+                    ci = ci > 0 ? ci : 0;
+                    const wp::vec4 lower = cells.data[2 * ci];
+                    if (lower[3] < 0.0f) {
+                        pend[l >> 1] |= 1u << ((l & 1) * 16 + (i - i0));
+                        continue;
+                    }
+                    const wp::vec4 diff = cells.data[2 * ci + 1];
+                    const float f = t - static_cast<float>(ci);
+                    for (int ch = 0; ch < 4; ++ch) {
+                        const float m = f * diff[ch];
+                        value[ch] = lower[ch] + m;
+                    }
+                }
+            } else if (x > skip_lo && x < skip_hi) {
+                store = true;
+            }
+        }
+        if (store)
+            out.data[o + i] = value;
+        if (value[3] > 0.0f) {
+            lo = i < lo ? i : lo;
+            hi = i > hi ? i : hi;
+        }
+    }
+    first.data[rr] = lo;
+    last.data[rr] = hi;
+}
+return wp::vec2i(static_cast<int>(pend[0]), static_cast<int>(pend[1]));
+#else
+typedef float v4f __attribute__((vector_size(16)));
+typedef int v4i __attribute__((vector_size(16)));
+int a[4], b[4], o[4], lo[4], hi[4];
+int ia = i1;
+int ib = i0;
+for (int l = 0; l < 4; ++l) {
+    const int rr = r + l * step;
+    a[l] = i0 > span_lo.data[rr] ? i0 : span_lo.data[rr];
+    b[l] = span_hi.data[rr] + 1 < i1 ? span_hi.data[rr] + 1 : i1;
+    o[l] = base.data[rr];
+    lo[l] = first.data[rr];
+    hi[l] = last.data[rr];
+    if (a[l] < b[l]) {
+        ia = a[l] < ia ? a[l] : ia;
+        ib = b[l] > ib ? b[l] : ib;
+    }
+}
+const v4i A = {a[0], a[1], a[2], a[3]};
+const v4i B = {b[0], b[1], b[2], b[3]};
+const v4i keep = {-(reuse == 0), -(reuse == 0), -(reuse == 0), -(reuse == 0)};  // reuse = 0: every 0 stored
+const v4f LO = {tab_lo, tab_lo, tab_lo, tab_lo};
+const v4i LAST = {tab_last, tab_last, tab_last, tab_last};
+const float* v = field.data;
+const unsigned char* m = mask.data;
+const wp::vec4* cl = cells.data;
+wp::vec4* dst = out.data;
+unsigned int pend[2] = {0u, 0u};
+for (int i = ia; i < ib; ++i) {
+    const int s = n + i * stride;
+    v4f x;
+    __builtin_memcpy(&x, v + s, 16);  // the four rows' voxels: neighbours in x
+    const v4i span = (A <= i) & (B > i);
+    v4i valid = span;
+    if (has_invalid != 0) {
+        const v4i mv = {m[s], m[s + 1], m[s + 2], m[s + 3]};
+        valid = valid & (mv != 0);
+    }
+    // classify_source_voxel's tests as lane masks (NaN fails every comparison, as there)
+    const v4i inz = valid & (x > zero_lo) & (x < zero_hi);
+    const v4i zero = span & ~inz & (keep | (valid & (x > skip_lo) & (x < skip_hi)));  // a 0 that is stored
+    if (!((inz[0] | inz[1] | inz[2] | inz[3]) | (zero[0] | zero[1] | zero[2] | zero[3])))
+        continue;
+    // table_extinction's index and fraction: t = (x - lo) / h, i = max(min(int(t), last), 0), f = t - i
+    const v4i below = x <= tab_lo;
+    const v4i above = x >= tab_hi;
+    const v4i mid = inz & ~below & ~above;
+    const v4f xs = (v4f)(((v4i)x & mid) | ((v4i)LO & ~mid));  // lo where unused: a valid index, no overflow
+    v4f t = xs - tab_lo;
+    t = t * inv_h;
+    v4i ci = __builtin_convertvector(t, v4i);
+    const v4i under = ci < LAST;
+    ci = (ci & under) | (LAST & ~under);
+    ci = ci & (ci > 0);
+    const v4f F = t - __builtin_convertvector(ci, v4f);
+    for (int l = 0; l < 4; ++l) {
+        if (inz[l]) {
+            v4f value;
+            if (below[l]) {
+                __builtin_memcpy(&value, ends.data, 16);
+            } else if (above[l]) {
+                __builtin_memcpy(&value, ends.data + 1, 16);
+            } else {
+                v4f lower, diff;
+                __builtin_memcpy(&lower, cl + 2 * ci[l], 16);
+                if (lower[3] < 0.0f) {  // an exact cell: left to the caller
+                    pend[l >> 1] |= 1u << ((l & 1) * 16 + (i - i0));
+                    continue;
+                }
+                __builtin_memcpy(&diff, cl + 2 * ci[l] + 1, 16);
+                const v4f prod = F[l] * diff;  // channels in lanes: v_i + f (v_{i+1} - v_i)
+                value = lower + prod;
+            }
+            __builtin_memcpy(dst + o[l] + i, &value, 16);
+            if (value[3] > 0.0f) {
+                lo[l] = i < lo[l] ? i : lo[l];
+                hi[l] = i > hi[l] ? i : hi[l];
+            }
+        } else if (zero[l]) {
+            const v4f value = {0.0f, 0.0f, 0.0f, 0.0f};
+            __builtin_memcpy(dst + o[l] + i, &value, 16);
+        }
+    }
+}
+for (int l = 0; l < 4; ++l) {
+    first.data[r + l * step] = lo[l];
+    last.data[r + l * step] = hi[l];
+}
+return wp::vec2i(static_cast<int>(pend[0]), static_cast<int>(pend[1]));
+#endif
+"""
+
+
+@wp.func_native(_CLASSIFY_FOUR)
+def classify_four(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), has_invalid: int, n: int,
+                  stride: int, i0: int, i1: int, r: int, step: int, span_lo: wp.array(dtype=int),
+                  span_hi: wp.array(dtype=int), base: wp.array(dtype=int), out: wp.array(dtype=wp.vec4),
+                  first: wp.array(dtype=int), last: wp.array(dtype=int), cells: wp.array(dtype=wp.vec4),
+                  ends: wp.array(dtype=wp.vec4), tab_lo: float, tab_hi: float, inv_h: float, tab_last: int,
+                  zero_lo: float, zero_hi: float, skip_lo: float, skip_hi: float, reuse: int) -> wp.vec2i:
+    """Columns ``[i0, i1)`` (at most 16) of four permuted rows ``r + l step`` (``l = 0 .. 3``) whose
+    source voxels at column ``i`` are ``n + i stride + l`` (neighbours in x), classified from the
+    table as ``classify_blocks_kernel``'s scalar loop does, bit for bit, one row per SIMD lane on
+    the CPU (a 16-byte load of the four voxels a column; compiled for CUDA the scalar loop).
+
+    Per row only the span's columns ``[span_lo, span_hi]`` are visited. ``classify_source_voxel``'s
+    tests are lane masks: an invalid voxel (``mask``, read when ``has_invalid``) or one outside
+    ``zero_lo < x < zero_hi`` (NaN included) is 0, stored when ``reuse = 0`` or ``skip_lo < x <
+    skip_hi``; a voxel inside is ``table_extinction``'s value: the end values at ``x <= tab_lo`` /
+    ``x >= tab_hi``, else ``t = (x - lo) inv_h``, ``i = max(min(int(t), last), 0)``, ``f = t - i``
+    and ``v_i + f dv_i`` (each lane the scalar code's float32 operations in the same order, one a
+    statement: nothing contracted into a multiply-add), stored at ``out[base[r] + i]``, and
+    ``first[r]`` / ``last[r]`` take the smallest / largest column with ``kappa > 0``. A voxel of an
+    exact cell (``v_i``'s ``kappa < 0``) is neither stored nor counted: its bit ``16 l + (i - i0)``
+    (lanes 0, 1 in the first int, 2, 3 in the second) is set in the result for the caller's exact
+    classification.
+
+    Parameters
+    ----------
+    field, mask, has_invalid
+        As for ``classify_rows_kernel``.
+    n : int
+        The flat source index of row ``r``'s column 0.
+    stride : int
+        The flat source distance of one column ``i'``.
+    i0, i1 : int
+        The chunk's columns, ``i1 - i0 <= 16``.
+    r, step : int
+        The first row ``k' nj' + j'`` and the distance of the next.
+    span_lo, span_hi, base, out, first, last
+        As for ``classify_blocks_kernel`` (``first``, ``last`` updated).
+    cells, ends, tab_lo, tab_hi, inv_h, tab_last
+        The ``ExtinctionTable``'s fields (``use = 1``).
+    zero_lo, zero_hi, skip_lo, skip_hi, reuse
+        As for ``classify_rows_kernel``.
+    """
+    ...
+
+
 #: Rows per block of ``classify_blocks_kernel``: 64 float32 voxels, 4 cache lines a step (16, one line,
 #: measured 10-25 % more CPU time a voxel in session 11).
 CLASSIFY_BLOCK = wp.constant(64)
@@ -405,9 +601,33 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
         if span_lo[r] <= span_hi[r]:
             i0 = wp.min(i0, span_lo[r])
             i_end = wp.max(i_end, span_hi[r] + 1)
+    lanes = int(0)  # rows classified four at a time (classify_four): from the table, no gradient terms
+    if tab.use != 0 and count >= 0:
+        lanes = rows - rows % 4
     while i0 < i_end:
         i1 = wp.min(i0 + CLASSIFY_CHUNK, i_end)
-        for g in range(rows):
+        for g4 in range(lanes // 4):
+            g = 4 * g4
+            pend = classify_four(field, mask, has_invalid, row[0] + g, row[1], i0, i1, r0 + g * step, step, span_lo,
+                                 span_hi, base, out, first, last, tab.cells, tab.ends, tab.lo, tab.hi, tab.inv_h,
+                                 tab.last, zero_lo, zero_hi, skip_lo, skip_hi, reuse)
+            if pend[0] != 0 or pend[1] != 0:  # voxels of exact cells: the scalar classification
+                for l in range(4):
+                    word = pend[l // 2]
+                    for d in range(CLASSIFY_CHUNK):
+                        if (word >> ((l % 2) * 16 + d)) & 1 != 0:
+                            i = i0 + d
+                            r = r0 + (g + l) * step
+                            value, store = classify_source_voxel(
+                                field, mask, has_invalid, row[0] + i * row[1] + g + l, tf, tab, ends, closed, count,
+                                gmag, zero_lo, zero_hi, skip_lo, skip_hi, reuse, c, k + (g + l) * dk, j + (g + l) * dj,
+                                i)
+                            if store:
+                                out[wp.max(base[r] + i, 0)] = value
+                            if value[3] > 0.0:
+                                first[r] = wp.min(first[r], i)
+                                last[r] = wp.max(last[r], i)
+        for g in range(lanes, rows):
             kk = k + g * dk
             jj = j + g * dj
             r = r0 + g * step
