@@ -332,7 +332,7 @@ def classify_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.u
 _CLASSIFY_FOUR = r"""
 #if defined(__CUDA_ARCH__)
 // A GPU thread: the scalar loop of classify_blocks_kernel per row, its operations one by one
-unsigned int pend[2] = {0u, 0u};
+int pend[4] = {0, 0, 0, 0};
 for (int l = 0; l < 4; ++l) {
     const int rr = r + l * step;
     const int a = i0 > span_lo.data[rr] ? i0 : span_lo.data[rr];
@@ -360,7 +360,7 @@ for (int l = 0; l < 4; ++l) {
                     ci = ci > 0 ? ci : 0;
                     const wp::vec4 lower = cells.data[2 * ci];
                     if (lower[3] < 0.0f) {
-                        pend[l >> 1] |= 1u << ((l & 1) * 16 + (i - i0));
+                        pend[l] |= 1 << (i - i0);
                         continue;
                     }
                     const wp::vec4 diff = cells.data[2 * ci + 1];
@@ -384,7 +384,7 @@ for (int l = 0; l < 4; ++l) {
     first.data[rr] = lo;
     last.data[rr] = hi;
 }
-return wp::vec2i(static_cast<int>(pend[0]), static_cast<int>(pend[1]));
+return wp::vec4i(pend[0], pend[1], pend[2], pend[3]);
 #else
 typedef float v4f __attribute__((vector_size(16)));
 typedef int v4i __attribute__((vector_size(16)));
@@ -412,7 +412,7 @@ const float* v = field.data;
 const unsigned char* m = mask.data;
 const wp::vec4* cl = cells.data;
 wp::vec4* dst = out.data;
-unsigned int pend[2] = {0u, 0u};
+int pend[4] = {0, 0, 0, 0};
 for (int i = ia; i < ib; ++i) {
     const int s = n + i * stride;
     v4f x;
@@ -451,7 +451,7 @@ for (int i = ia; i < ib; ++i) {
                 v4f lower, diff;
                 __builtin_memcpy(&lower, cl + 2 * ci[l], 16);
                 if (lower[3] < 0.0f) {  // an exact cell: left to the caller
-                    pend[l >> 1] |= 1u << ((l & 1) * 16 + (i - i0));
+                    pend[l] |= 1 << (i - i0);
                     continue;
                 }
                 __builtin_memcpy(&diff, cl + 2 * ci[l] + 1, 16);
@@ -473,7 +473,7 @@ for (int l = 0; l < 4; ++l) {
     first.data[r + l * step] = lo[l];
     last.data[r + l * step] = hi[l];
 }
-return wp::vec2i(static_cast<int>(pend[0]), static_cast<int>(pend[1]));
+return wp::vec4i(pend[0], pend[1], pend[2], pend[3]);
 #endif
 """
 
@@ -484,7 +484,7 @@ def classify_four(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), 
                   span_hi: wp.array(dtype=int), base: wp.array(dtype=int), out: wp.array(dtype=wp.vec4),
                   first: wp.array(dtype=int), last: wp.array(dtype=int), cells: wp.array(dtype=wp.vec4),
                   ends: wp.array(dtype=wp.vec4), tab_lo: float, tab_hi: float, inv_h: float, tab_last: int,
-                  zero_lo: float, zero_hi: float, skip_lo: float, skip_hi: float, reuse: int) -> wp.vec2i:
+                  zero_lo: float, zero_hi: float, skip_lo: float, skip_hi: float, reuse: int) -> wp.vec4i:
     """Columns ``[i0, i1)`` (at most 16) of four permuted rows ``r + l step`` (``l = 0 .. 3``) whose
     source voxels at column ``i`` are ``n + i stride + l`` (neighbours in x), classified from the
     table as ``classify_blocks_kernel``'s scalar loop does, bit for bit, one row per SIMD lane on
@@ -498,9 +498,8 @@ def classify_four(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), 
     and ``v_i + f dv_i`` (each lane the scalar code's float32 operations in the same order, one a
     statement: nothing contracted into a multiply-add), stored at ``out[base[r] + i]``, and
     ``first[r]`` / ``last[r]`` take the smallest / largest column with ``kappa > 0``. A voxel of an
-    exact cell (``v_i``'s ``kappa < 0``) is neither stored nor counted: its bit ``16 l + (i - i0)``
-    (lanes 0, 1 in the first int, 2, 3 in the second) is set in the result for the caller's exact
-    classification.
+    exact cell (``v_i``'s ``kappa < 0``) is neither stored nor counted: its bit ``i - i0`` is set in
+    the result's component ``l`` for the caller's exact classification (``lowest_bit``).
 
     Parameters
     ----------
@@ -520,6 +519,24 @@ def classify_four(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), 
         The ``ExtinctionTable``'s fields (``use = 1``).
     zero_lo, zero_hi, skip_lo, skip_hi, reuse
         As for ``classify_rows_kernel``.
+    """
+    ...
+
+
+@wp.func_native("""
+#if defined(__CUDA_ARCH__)
+return __ffs(word) - 1;
+#else
+return __builtin_ctz(static_cast<unsigned int>(word));
+#endif
+""")
+def lowest_bit(word: int) -> int:
+    """The index of the lowest set bit of ``word`` (nonzero).
+
+    Parameters
+    ----------
+    word : int
+        A nonzero bit mask.
     """
     ...
 
@@ -611,22 +628,20 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
             pend = classify_four(field, mask, has_invalid, row[0] + g, row[1], i0, i1, r0 + g * step, step, span_lo,
                                  span_hi, base, out, first, last, tab.cells, tab.ends, tab.lo, tab.hi, tab.inv_h,
                                  tab.last, zero_lo, zero_hi, skip_lo, skip_hi, reuse)
-            if pend[0] != 0 or pend[1] != 0:  # voxels of exact cells: the scalar classification
-                for l in range(4):
-                    word = pend[l // 2]
-                    for d in range(CLASSIFY_CHUNK):
-                        if (word >> ((l % 2) * 16 + d)) & 1 != 0:
-                            i = i0 + d
-                            r = r0 + (g + l) * step
-                            value, store = classify_source_voxel(
-                                field, mask, has_invalid, row[0] + i * row[1] + g + l, tf, tab, ends, closed, count,
-                                gmag, zero_lo, zero_hi, skip_lo, skip_hi, reuse, c, k + (g + l) * dk, j + (g + l) * dj,
-                                i)
-                            if store:
-                                out[wp.max(base[r] + i, 0)] = value
-                            if value[3] > 0.0:
-                                first[r] = wp.min(first[r], i)
-                                last[r] = wp.max(last[r], i)
+            for l in range(4):  # voxels of exact cells: the scalar classification
+                word = pend[l]
+                r = r0 + (g + l) * step
+                while word != 0:
+                    i = i0 + lowest_bit(word)
+                    word = word & (word - 1)
+                    value, store = classify_source_voxel(
+                        field, mask, has_invalid, row[0] + i * row[1] + g + l, tf, tab, ends, closed, count, gmag,
+                        zero_lo, zero_hi, skip_lo, skip_hi, reuse, c, k + (g + l) * dk, j + (g + l) * dj, i)
+                    if store:
+                        out[wp.max(base[r] + i, 0)] = value
+                    if value[3] > 0.0:
+                        first[r] = wp.min(first[r], i)
+                        last[r] = wp.max(last[r], i)
         for g in range(lanes, rows):
             kk = k + g * dk
             jj = j + g * dj
