@@ -45,8 +45,16 @@ def native_snippets_kernel(field: wp.array(dtype=float), g: wp.array(dtype=float
                            span_last: wp.array(dtype=int), source: wp.array(dtype=wp.vec4),
                            loaded: wp.array(dtype=wp.vec4), sw_inter: wp.array(dtype=wp.vec4),
                            sw_columns: wp.array(dtype=wp.vec4), sw_texels: wp.array(dtype=wp.vec4),
-                           sw_pairs: wp.array(dtype=wp.vec2), sw_done: wp.array(dtype=wp.vec2i)):
+                           sw_pairs: wp.array(dtype=wp.vec2), sw_done: wp.array(dtype=wp.vec2i),
+                           cf_spans: wp.array(dtype=int), cf_base: wp.array(dtype=int), cf_out: wp.array(dtype=wp.vec4),
+                           cf_first: wp.array(dtype=int), cf_last: wp.array(dtype=int), cf_cells: wp.array(dtype=wp.vec4),
+                           cf_ends: wp.array(dtype=wp.vec4), cf_pend: wp.array(dtype=wp.vec4i)):
     n = wp.tid()
+    # shear-warp's classification of rows 4n .. 4n + 3 (voxels 4n .. 4n + 3, columns 0 and 1) from a 2-cell
+    # table whose second cell is exact (SIMD lanes on the CPU, the scalar loop on CUDA)
+    cf_pend[n] = shearwarp_setup_kernel.classify_four(field, flags, 0, 4 * n, 0, 0, 2, 4 * n, 1, cf_spans, cf_spans,
+                                                      cf_base, cf_out, cf_first, cf_last, cf_cells, cf_ends, 0.0, 1.0,
+                                                      2.0, 1, 0.2, 0.9, -wp.inf, wp.inf, 0)
     # shear-warp's four base-plane pixels 4n .. 4n + 3 (SIMD lanes on the CPU, the scalar loop on CUDA)
     sw_done[n] = shearwarp_tiles_kernel.composite_four(sw_inter, 4 * n, sw_columns, 4 * n, sw_texels, 0, 2, 1.0, 1.0,
                                                        1.0, 0.05, n % 2 == 0, 0.5, 0.5, sw_pairs, 100.0,
@@ -84,7 +92,8 @@ def test_native_snippets_run_on_the_cpu():
     (tests/test_sampling_interior.py holds the bit-for-bit comparison), here non-trivial: finite
     samples inside the field's range, and an empty flag found where one cell is empty (tolerance 0); shear-warp's
     ``composite_four`` composites four transparent pixels (counts exact; tests/test_shearwarp_tiles.py holds its
-    bit-for-bit comparison)."""
+    bit-for-bit comparison); ``classify_four`` classifies from a 2-cell table as numpy's float32 does
+    (tolerance 0; tests/test_shearwarp_setup.py holds the comparison with the scalar kernel)."""
     rng = np.random.default_rng(1)
     field_np = rng.random(5 * 6 * 7).astype(np.float32)
     cells_np = rng.integers(0, field_np.size - 1 - 7 - 42, 50).astype(np.int32)
@@ -105,13 +114,35 @@ def test_native_snippets_run_on_the_cpu():
     sw_texels_np = (rng.random((8, 4)) * 20.0 + 1.0).astype(np.float32)
     nodes = wp.array(opacity_table.build(opacity_table.DEFAULT_OPACITY_TOLERANCE)["nodes"], dtype=float, device="cpu")
     sw_done = wp.zeros(50, dtype=wp.vec2i, device="cpu")
+    cf_cells_np = np.float32([[0.5, 1.0, 1.5, 2.0], [0.25, 0.5, 0.75, 1.0], [0, 0, 0, -1], [0, 0, 0, 0]])
+    cf_out = wp.array(np.full((400, 4), 7.0, np.float32), dtype=wp.vec4, device="cpu")
+    cf_first, cf_last = wp.full(200, 2, dtype=int, device="cpu"), wp.full(200, -1, dtype=int, device="cpu")
+    cf_pend = wp.zeros(50, dtype=wp.vec4i, device="cpu")
     wp.launch(native_snippets_kernel, dim=50, device="cpu",
               inputs=[field, g, wp.array(cells_np, dtype=int, device="cpu"), 7, 42, out,
                       wp.array(flags_np, dtype=wp.uint8, device="cpu"), p0, dp, four, any_empty, packed,
                       span_first, span_last, wp.array(source_np, dtype=wp.vec4, device="cpu"), loaded, sw_inter,
                       wp.array(sw_columns_np, dtype=wp.vec4, device="cpu"),
                       wp.array(sw_texels_np, dtype=wp.vec4, device="cpu"),
-                      shearwarp_tiles_kernel.table_pairs(wp, nodes, "cpu"), sw_done])
+                      shearwarp_tiles_kernel.table_pairs(wp, nodes, "cpu"), sw_done,
+                      wp.array(np.zeros(200, np.int32), dtype=int, device="cpu"),  # spans [0, 0]: column 0 of 2
+                      wp.array(np.arange(200, dtype=np.int32) * 2, dtype=int, device="cpu"), cf_out, cf_first,
+                      cf_last, wp.array(cf_cells_np, dtype=wp.vec4, device="cpu"),
+                      wp.array(np.zeros((2, 4), np.float32), dtype=wp.vec4, device="cpu"), cf_pend])
+    # classify_four: x in (0.2, 0.5) from cell 0 (v_0 + f dv_0, f = 2 x, float32), in [0.5, 0.9) handed back
+    # (bit 0: column 0), else a stored 0; column 1 lies outside the span (unstored); exact
+    x = field_np[:200]
+    t = (x - np.float32(0.0)) * np.float32(2.0)
+    table = (x > np.float32(0.2)) & (t < np.float32(1.0))
+    pending = (x > np.float32(0.2)) & (x < np.float32(0.9)) & ~table
+    want = np.where(table[:, None], cf_cells_np[0] + t[:, None] * cf_cells_np[1], np.float32(0.0))
+    got = cf_out.numpy().reshape(200, 2, 4)
+    np.testing.assert_array_equal(got[~pending, 0], want[~pending])
+    assert (got[pending, 0] == 7.0).all() and (got[:, 1] == 7.0).all()
+    np.testing.assert_array_equal(cf_pend.numpy().ravel(), pending.astype(np.int32))
+    np.testing.assert_array_equal(cf_first.numpy(), np.where(table, 0, 2))
+    np.testing.assert_array_equal(cf_last.numpy(), np.where(table, 0, -1))
+    assert table.any() and pending.any() and (~table & ~pending).any()
     # composite_four: every pixel (alpha 0) takes its sample (kappa > 0) and is composited, none opaque
     np.testing.assert_array_equal(sw_done.numpy(), np.tile([4, 0], (50, 1)))
     composited = sw_inter.numpy()

@@ -323,3 +323,80 @@ def test_raw_float32_source_equals_the_masked_field(c, monkeypatch):
     assert one.alpha.max() > 0.2 and np.array_equal(one.rgba, two.rgba)
     monkeypatch.setattr(sw, "RAW_SOURCE", False)
     np.testing.assert_array_equal(wv.render(volume(), TF_ENDS, cam, method="shearwarp", threads=2).rgba, two.rgba)
+
+
+def _adversarial_voxels(rng, tab_info, tab, zero, size):
+    """Scalars that probe every branch of the classification: NaN, +-inf, the zero bounds and the
+    table's ends and their float32 neighbours, every table node (cell edges: the index's rounding),
+    nodes of exact cells, and uniform values over and beyond the TF's range."""
+    f32 = np.float32
+    edges = [f32(z) for z in zero if np.isfinite(z)] + [f32(tab.lo), f32(tab.hi)]
+    near = [np.nextafter(e, d) for e in edges for d in (f32(-np.inf), f32(np.inf))]
+    nodes = (f32(tab.lo) + np.arange(tab.last + 2, dtype=np.float64) / float(tab.inv_h)).astype(np.float32)
+    cells = tab.cells.numpy()[0::2]
+    exact_nodes = nodes[:-1][cells[:, 3] < 0]
+    assert tab_info["exact_cells"] > 0 and len(exact_nodes) > 0  # the lanes hand voxels back
+    pool = np.concatenate([f32([np.nan, np.inf, -np.inf, 0.0, -0.0]), edges, near, nodes,
+                           exact_nodes + f32(0.25) / f32(tab.inv_h)]).astype(np.float32)
+    values = rng.uniform(-0.3, 1.3, size).astype(np.float32)
+    pick = rng.random(size) < 0.5
+    values[pick] = rng.choice(pool, int(pick.sum()))
+    return values
+
+
+@pytest.mark.parametrize("tf", [TF_STEP, TF_HILL])
+def test_classify_four_lanes_equal_the_scalar_rows(tf):
+    """``classify_four`` (four rows of ``classify_blocks_kernel`` per SIMD step, from the table)
+    against ``classify_rows_kernel``'s scalar loop (one thread per row, ``classify_source_voxel``)
+    on 40 x 3 x 70 random voxels (principal axis y: 17 groups of four rows and 2 rows left over)
+    drawn half from NaN, +-inf, +-0, the zero bounds, the table's ends, their float32 neighbours,
+    every table node and points of exact cells: the stack (every ``vec4`` bit for bit, the unstored
+    entries left as the sentinel), first and last columns equal (tolerance 0), with the raw NaN /
+    inf scalars read (``has_invalid = 0``) and with a random validity mask, for ``reuse`` 0 and 1
+    (the skip bounds), random spans (some empty), and 1 block per launch vs all blocks."""
+    from warpvol.renderers import shearwarp_setup_kernel as setup
+
+    wp = _device.warp()
+    rng = np.random.default_rng(16)
+    shape = (40, 3, 70)  # (nz, ny, nx); c = 1: k' = y, j' = x, i' = z
+    nk, nj, ni = shape[1], shape[2], shape[0]
+    tab, tab_info = extinction_table.params(wp, tf, 1e-5, "cpu")
+    assert tab.use == 1
+    zero = [float(z) for z in extinction_table.zero_bounds(*sw.tf_positive_intervals(tf))]
+    data = _adversarial_voxels(rng, tab_info, tab, zero, int(np.prod(shape)))
+    field = wp.array(data, dtype=float)
+    vshape = wp.vec3i(*shape)
+    tfp = scene_params.tf_params(wp, tf, "cpu")
+    ends, closed, count = sw._positive_set(wp, tf, "cpu")
+    gm = wp.zeros((1, 1, 1), dtype=float)
+    dims = wp.vec3i(nk, nj, ni)
+    lo = rng.integers(0, ni, nk * nj)
+    hi = np.minimum(lo + rng.integers(-3, ni, nk * nj), ni - 1)  # lo > hi: an empty span
+    lo[:5], hi[:5] = 0, ni - 1
+    spans = [wp.array(lo.astype(np.int32), dtype=int), wp.array(hi.astype(np.int32), dtype=int),
+             wp.array((np.arange(nk * nj) * ni).astype(np.int32), dtype=int)]
+    blocks = -(-nj // setup.CLASSIFY_BLOCK) * nk
+    sentinel = np.full((nk * nj * ni, 4), 7.0, np.float32)
+    valid_mask = (rng.random(data.size) < 0.8).astype(np.uint8)
+    lanes_used = 0
+    for has_invalid, mask in ((0, np.ones(1, np.uint8)), (1, valid_mask)):
+        mask_wp = wp.array(mask, dtype=wp.uint8)
+        for skip in ([-np.inf, np.inf, 0], [zero[0] - 0.1, zero[1] + 0.1 if np.isfinite(zero[1]) else np.inf, 1]):
+            common = [field, mask_wp, vshape, has_invalid, gm, tfp, tab, ends, closed, count, *zero, *skip, 1]
+            ref = [wp.array(sentinel, dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
+            wp.launch(setup.classify_rows_kernel, dim=nk * nj, inputs=common + [0, dims, *spans], outputs=ref,
+                      device="cpu")
+            for tile in (blocks, 1):
+                got = [wp.array(sentinel, dtype=wp.vec4), wp.empty(nk * nj, dtype=int), wp.empty(nk * nj, dtype=int)]
+                for off in range(0, blocks, tile):
+                    wp.launch(setup.classify_blocks_kernel, dim=min(tile, blocks - off),
+                              inputs=common + [off, dims, *spans], outputs=got, device="cpu")
+                np.testing.assert_array_equal(got[0].numpy().view(np.uint32), ref[0].numpy().view(np.uint32))
+                np.testing.assert_array_equal(got[1].numpy().reshape(nk, nj), ref[1].numpy())
+                np.testing.assert_array_equal(got[2].numpy().reshape(nk, nj), ref[2].numpy())
+            values = ref[0].numpy()
+            lanes_used += int((values[:, 3] > 0).sum())
+            assert (values == 7.0).all(axis=1).any()  # some entries left unstored (outside the spans)
+            if skip[2] == 0:
+                assert ((values == 0.0).all(axis=1)).any()  # stored zeros
+    assert lanes_used > 1000
