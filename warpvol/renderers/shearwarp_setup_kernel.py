@@ -45,6 +45,9 @@ Session 14: indices clamped at 0 (``wp.max(n, 0)``: no negative-index wrap) took
 Session 15: the stack is compact (``shearwarp_stack.py``): ``span_rows_kernel`` first finds each row's
 columns that may be visible (a vectorised native loop, ``span_plane_row``), and the classification
 kernels visit and store each row's span only (``span_lo``, ``span_hi``, ``base``).
+Session 15: on the table path ``classify_blocks_kernel`` classifies four rows a step in SIMD lanes
+(``classify_four``, bit for bit; exact cells handed back): the axis-y classification at 512^3 on one
+thread 0.88 of its CPU time (``docs/conventions.md``).
 """
 
 import warp as wp
