@@ -1,0 +1,313 @@
+"""Shear-warp set-up's native loops in SIMD lanes (``wp.func_native``), for ``shearwarp_setup_kernel``.
+
+- :func:`classify_four`: ``classify_blocks_kernel``'s table classification of four permuted rows a
+  step, one row per lane (principal axis y; bit for bit the scalar loop), with :func:`lowest_bit`
+  walking the voxels it hands back (those in table cells marked exact);
+- :func:`span_plane_row`: ``span_rows_kernel``'s test of one x row of the volume, a loop clang
+  vectorises.
+
+Each lane makes the scalar code's IEEE float32 operations in the same order, one a statement (the
+module's object holds no fused multiply-add); compiled for CUDA (``__CUDA_ARCH__``) each body is
+the scalar loop. Moved out of ``shearwarp_setup_kernel`` (which re-exports them) to keep one module
+per concept within the layout's size limit; the kernels that call them compile them in their own
+module as before.
+"""
+
+import warp as wp
+
+# Rendering needs no adjoints: skip generating them (halves the compile time)
+wp.set_module_options({"enable_backward": False})
+
+
+#: ``classify_four``'s body: four rows' voxels at one column per SIMD step (CPU), the scalar loop on CUDA.
+_CLASSIFY_FOUR = r"""
+#if defined(__CUDA_ARCH__)
+// A GPU thread: the scalar loop of classify_blocks_kernel per row, its operations one by one
+int pend[4] = {0, 0, 0, 0};
+for (int l = 0; l < 4; ++l) {
+    const int rr = r + l * step;
+    const int a = i0 > span_lo.data[rr] ? i0 : span_lo.data[rr];
+    const int b = span_hi.data[rr] + 1 < i1 ? span_hi.data[rr] + 1 : i1;
+    const int o = base.data[rr];
+    int lo = first.data[rr];
+    int hi = last.data[rr];
+    for (int i = a; i < b; ++i) {
+        const int s = n + i * stride + l;
+        wp::vec4 value(0.0f);
+        bool store = reuse == 0;
+        if (has_invalid == 0 || mask.data[s] != 0) {
+            const float x = field.data[s];
+            if (x > zero_lo && x < zero_hi) {
+                store = true;
+                if (x <= tab_lo) {
+                    value = ends.data[0];
+                } else if (x >= tab_hi) {
+                    value = ends.data[1];
+                } else {
+                    float t = x - tab_lo;
+                    t = t * inv_h;
+                    int ci = static_cast<int>(t);
+                    ci = ci < tab_last ? ci : tab_last;
+                    ci = ci > 0 ? ci : 0;
+                    const wp::vec4 lower = cells.data[2 * ci];
+                    if (lower[3] < 0.0f) {
+                        pend[l] |= 1 << (i - i0);
+                        continue;
+                    }
+                    const wp::vec4 diff = cells.data[2 * ci + 1];
+                    const float f = t - static_cast<float>(ci);
+                    for (int ch = 0; ch < 4; ++ch) {
+                        const float m = f * diff[ch];
+                        value[ch] = lower[ch] + m;
+                    }
+                }
+            } else if (x > skip_lo && x < skip_hi) {
+                store = true;
+            }
+        }
+        if (store)
+            out.data[o + i] = value;
+        if (value[3] > 0.0f) {
+            lo = i < lo ? i : lo;
+            hi = i > hi ? i : hi;
+        }
+    }
+    first.data[rr] = lo;
+    last.data[rr] = hi;
+}
+return wp::vec4i(pend[0], pend[1], pend[2], pend[3]);
+#else
+typedef float v4f __attribute__((vector_size(16)));
+typedef int v4i __attribute__((vector_size(16)));
+int a[4], b[4], o[4], lo[4], hi[4];
+int ia = i1;
+int ib = i0;
+for (int l = 0; l < 4; ++l) {
+    const int rr = r + l * step;
+    a[l] = i0 > span_lo.data[rr] ? i0 : span_lo.data[rr];
+    b[l] = span_hi.data[rr] + 1 < i1 ? span_hi.data[rr] + 1 : i1;
+    o[l] = base.data[rr];
+    lo[l] = first.data[rr];
+    hi[l] = last.data[rr];
+    if (a[l] < b[l]) {
+        ia = a[l] < ia ? a[l] : ia;
+        ib = b[l] > ib ? b[l] : ib;
+    }
+}
+const v4i A = {a[0], a[1], a[2], a[3]};
+const v4i B = {b[0], b[1], b[2], b[3]};
+const v4i keep = {-(reuse == 0), -(reuse == 0), -(reuse == 0), -(reuse == 0)};  // reuse = 0: every 0 stored
+const v4f LO = {tab_lo, tab_lo, tab_lo, tab_lo};
+const v4i LAST = {tab_last, tab_last, tab_last, tab_last};
+const float* v = field.data;
+const unsigned char* m = mask.data;
+const wp::vec4* cl = cells.data;
+wp::vec4* dst = out.data;
+int pend[4] = {0, 0, 0, 0};
+for (int i = ia; i < ib; ++i) {
+    const int s = n + i * stride;
+    v4f x;
+    __builtin_memcpy(&x, v + s, 16);  // the four rows' voxels: neighbours in x
+    const v4i span = (A <= i) & (B > i);
+    v4i valid = span;
+    if (has_invalid != 0) {
+        const v4i mv = {m[s], m[s + 1], m[s + 2], m[s + 3]};
+        valid = valid & (mv != 0);
+    }
+    // classify_source_voxel's tests as lane masks (NaN fails every comparison, as there)
+    const v4i inz = valid & (x > zero_lo) & (x < zero_hi);
+    const v4i zero = span & ~inz & (keep | (valid & (x > skip_lo) & (x < skip_hi)));  // a 0 that is stored
+    if (!((inz[0] | inz[1] | inz[2] | inz[3]) | (zero[0] | zero[1] | zero[2] | zero[3])))
+        continue;
+    // table_extinction's index and fraction: t = (x - lo) / h, i = max(min(int(t), last), 0), f = t - i
+    const v4i below = x <= tab_lo;
+    const v4i above = x >= tab_hi;
+    const v4i mid = inz & ~below & ~above;
+    const v4f xs = (v4f)(((v4i)x & mid) | ((v4i)LO & ~mid));  // lo where unused: a valid index, no overflow
+    v4f t = xs - tab_lo;
+    t = t * inv_h;
+    v4i ci = __builtin_convertvector(t, v4i);
+    const v4i under = ci < LAST;
+    ci = (ci & under) | (LAST & ~under);
+    ci = ci & (ci > 0);
+    const v4f F = t - __builtin_convertvector(ci, v4f);
+    for (int l = 0; l < 4; ++l) {
+        if (inz[l]) {
+            v4f value;
+            if (below[l]) {
+                __builtin_memcpy(&value, ends.data, 16);
+            } else if (above[l]) {
+                __builtin_memcpy(&value, ends.data + 1, 16);
+            } else {
+                v4f lower, diff;
+                __builtin_memcpy(&lower, cl + 2 * ci[l], 16);
+                if (lower[3] < 0.0f) {  // an exact cell: left to the caller
+                    pend[l] |= 1 << (i - i0);
+                    continue;
+                }
+                __builtin_memcpy(&diff, cl + 2 * ci[l] + 1, 16);
+                const v4f prod = F[l] * diff;  // channels in lanes: v_i + f (v_{i+1} - v_i)
+                value = lower + prod;
+            }
+            __builtin_memcpy(dst + o[l] + i, &value, 16);
+            if (value[3] > 0.0f) {
+                lo[l] = i < lo[l] ? i : lo[l];
+                hi[l] = i > hi[l] ? i : hi[l];
+            }
+        } else if (zero[l]) {
+            const v4f value = {0.0f, 0.0f, 0.0f, 0.0f};
+            __builtin_memcpy(dst + o[l] + i, &value, 16);
+        }
+    }
+}
+for (int l = 0; l < 4; ++l) {
+    first.data[r + l * step] = lo[l];
+    last.data[r + l * step] = hi[l];
+}
+return wp::vec4i(pend[0], pend[1], pend[2], pend[3]);
+#endif
+"""
+
+
+@wp.func_native(_CLASSIFY_FOUR)
+def classify_four(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), has_invalid: int, n: int,
+                  stride: int, i0: int, i1: int, r: int, step: int, span_lo: wp.array(dtype=int),
+                  span_hi: wp.array(dtype=int), base: wp.array(dtype=int), out: wp.array(dtype=wp.vec4),
+                  first: wp.array(dtype=int), last: wp.array(dtype=int), cells: wp.array(dtype=wp.vec4),
+                  ends: wp.array(dtype=wp.vec4), tab_lo: float, tab_hi: float, inv_h: float, tab_last: int,
+                  zero_lo: float, zero_hi: float, skip_lo: float, skip_hi: float, reuse: int) -> wp.vec4i:
+    """Columns ``[i0, i1)`` (at most 16) of four permuted rows ``r + l step`` (``l = 0 .. 3``) whose
+    source voxels at column ``i`` are ``n + i stride + l`` (neighbours in x), classified from the
+    table as ``classify_blocks_kernel``'s scalar loop does, bit for bit, one row per SIMD lane on
+    the CPU (a 16-byte load of the four voxels a column; compiled for CUDA the scalar loop).
+
+    Per row only the span's columns ``[span_lo, span_hi]`` are visited. ``classify_source_voxel``'s
+    tests are lane masks: an invalid voxel (``mask``, read when ``has_invalid``) or one outside
+    ``zero_lo < x < zero_hi`` (NaN included) is 0, stored when ``reuse = 0`` or ``skip_lo < x <
+    skip_hi``; a voxel inside is ``table_extinction``'s value: the end values at ``x <= tab_lo`` /
+    ``x >= tab_hi``, else ``t = (x - lo) inv_h``, ``i = max(min(int(t), last), 0)``, ``f = t - i``
+    and ``v_i + f dv_i`` (each lane the scalar code's float32 operations in the same order, one a
+    statement: nothing contracted into a multiply-add), stored at ``out[base[r] + i]``, and
+    ``first[r]`` / ``last[r]`` take the smallest / largest column with ``kappa > 0``. A voxel of an
+    exact cell (``v_i``'s ``kappa < 0``) is neither stored nor counted: its bit ``i - i0`` is set in
+    the result's component ``l`` for the caller's exact classification (``lowest_bit``).
+
+    Parameters
+    ----------
+    field, mask, has_invalid
+        As for ``classify_rows_kernel``.
+    n : int
+        The flat source index of row ``r``'s column 0.
+    stride : int
+        The flat source distance of one column ``i'``.
+    i0, i1 : int
+        The chunk's columns, ``i1 - i0 <= 16``.
+    r, step : int
+        The first row ``k' nj' + j'`` and the distance of the next.
+    span_lo, span_hi, base, out, first, last
+        As for ``classify_blocks_kernel`` (``first``, ``last`` updated).
+    cells, ends, tab_lo, tab_hi, inv_h, tab_last
+        The ``ExtinctionTable``'s fields (``use = 1``).
+    zero_lo, zero_hi, skip_lo, skip_hi, reuse
+        As for ``classify_rows_kernel``.
+    """
+    ...
+
+
+@wp.func_native("""
+#if defined(__CUDA_ARCH__)
+return __ffs(word) - 1;
+#else
+return __builtin_ctz(static_cast<unsigned int>(word));
+#endif
+""")
+def lowest_bit(word: int) -> int:
+    """The index of the lowest set bit of ``word`` (nonzero).
+
+    Parameters
+    ----------
+    word : int
+        A nonzero bit mask.
+    """
+    ...
+
+
+#: ``span_plane_row``'s body: one loop per case (validity read or not) that clang vectorizes (the
+#: selects and min/max have no branches): 512^3 on one thread in 0.12-0.20 s (about the time to
+#: stream the volume once) against 0.31 s for the same test in Warp's code (2.3 ns a voxel).
+_SPAN_PLANE_ROW = r"""
+const float* v = (const float*)field.data + n;
+const unsigned char* m = (const unsigned char*)mask.data + n;
+int* f = (int*)first.data + r;
+int* l = (int*)last.data + r;
+if (rows != 0) {  // voxel x is row r + x at column i: F = min(F, i), L = i where it may be visible
+    if (has_invalid != 0) {
+        for (int x = 0; x < count; ++x) {
+            const bool in = (m[x] != 0) & (v[x] > zero_lo) & (v[x] < zero_hi);
+            f[x] = (in & (i < f[x])) ? i : f[x];
+            l[x] = in ? i : l[x];
+        }
+    } else {
+        for (int x = 0; x < count; ++x) {
+            const bool in = (v[x] > zero_lo) & (v[x] < zero_hi);
+            f[x] = (in & (i < f[x])) ? i : f[x];
+            l[x] = in ? i : l[x];
+        }
+    }
+} else {  // the voxels are row r's columns 0 .. count - 1
+    int lo = ni;
+    int hi = -1;
+    if (has_invalid != 0) {
+        for (int x = 0; x < count; ++x) {
+            const bool in = (m[x] != 0) & (v[x] > zero_lo) & (v[x] < zero_hi);
+            lo = (in & (x < lo)) ? x : lo;
+            hi = in ? x : hi;
+        }
+    } else {
+        for (int x = 0; x < count; ++x) {
+            const bool in = (v[x] > zero_lo) & (v[x] < zero_hi);
+            lo = (in & (x < lo)) ? x : lo;
+            hi = in ? x : hi;
+        }
+    }
+    f[0] = lo;
+    l[0] = hi;
+}
+"""
+
+
+@wp.func_native(_SPAN_PLANE_ROW)
+def span_plane_row(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), has_invalid: int, n: int,
+                   count: int, zero_lo: float, zero_hi: float, rows: int, i: int, ni: int,
+                   first: wp.array(dtype=int), last: wp.array(dtype=int), r: int):
+    """The ``count`` source voxels from flat index ``n`` (one x row of the volume) tested as
+    ``span_rows_kernel`` describes: valid (``mask``, read when ``has_invalid``) and ``zero_lo < x <
+    zero_hi`` (NaN fails). ``rows = 1``: voxel ``x`` belongs to permuted row ``r + x`` at column
+    ``i``: ``first[r + x] = min(first[r + x], i)`` and ``last[r + x] = i`` where it passes (columns
+    visited in increasing order); ``rows = 0``: the voxels are row ``r``'s columns, whose first and
+    last passing column (``ni`` and -1: none) are written to ``first[r]``, ``last[r]``.
+
+    Parameters
+    ----------
+    field, mask : wp.array
+        The flat source volume and its validity (``classify_rows_kernel``'s).
+    has_invalid : int
+        1: read ``mask``.
+    n : int
+        The flat index of the first voxel.
+    count : int
+        Voxels tested (an x row).
+    zero_lo, zero_hi : float
+        The TF's zero bounds: a voxel passes where ``zero_lo < x < zero_hi``.
+    rows : int
+        1: voxel ``x`` is a column of row ``r + x``; 0: the voxels are row ``r``'s columns.
+    i : int
+        The column (``rows = 1``).
+    ni : int
+        Columns per row (the "none" value of ``first``).
+    first, last : wp.array(dtype=int)
+        Per permuted row the first and last passing column (updated).
+    r : int
+        The first (or only) permuted row written.
+    """
+    ...
