@@ -58,10 +58,34 @@ TF_GRADIENT_TABLE = wp.constant(2)
 
 
 @wp.func
+def tf_segment_in(tf: TFParams, first: wp.array(dtype=int), xs: wp.array(dtype=float), s: float) -> int:
+    """The segment ``i`` with ``s_i <= s < s_{i+1}`` (the last one for ``s = s_{n-1}``), the TF's arrays
+    ``tf.bucket_first`` and ``tf.scalars`` passed as ``first``, ``xs``: a uniform bucket gives the first
+    candidate, a short forward scan the segment (``tf_eval``'s search; the adjoint searches once per
+    sample for the value and the scatter). The adjoint's solid kernels pass the arrays as kernel
+    arguments of their own (an array in a struct keeps its element stride in memory), every other
+    caller :func:`tf_segment`.
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function (its scalars: ``lo``, ``inv_bucket_width``, ``buckets``, ``count``).
+    first, xs : wp.array
+        ``tf.bucket_first`` and ``tf.scalars``.
+    s : float
+        The scalar, in ``[tf.lo, tf.hi]``.
+    """
+    b = wp.max(wp.min(int((s - tf.lo) * tf.inv_bucket_width), tf.buckets - 1), 0)  # max: a no-op (s >= lo)
+    i = wp.max(first[b], 0)  # a no-op that drops Warp's negative-index wrap from the loads below
+    # Scan to the segment [s_i, s_{i+1}) that holds s
+    while i < tf.count - 2 and s >= xs[i + 1]:
+        i += 1
+    return i
+
+
+@wp.func
 def tf_segment(tf: TFParams, s: float) -> int:
-    """The segment ``i`` with ``s_i <= s < s_{i+1}`` (the last one for ``s = s_{n-1}``): a uniform bucket
-    gives the first candidate, a short forward scan the segment (``tf_eval``'s search; the adjoint
-    searches once per sample for the value and the scatter).
+    """:func:`tf_segment_in` on the TF's own arrays.
 
     Parameters
     ----------
@@ -70,12 +94,7 @@ def tf_segment(tf: TFParams, s: float) -> int:
     s : float
         The scalar, in ``[tf.lo, tf.hi]``.
     """
-    b = wp.min(int((s - tf.lo) * tf.inv_bucket_width), tf.buckets - 1)
-    i = tf.bucket_first[b]
-    # Scan to the segment [s_i, s_{i+1}) that holds s
-    while i < tf.count - 2 and s >= tf.scalars[i + 1]:
-        i += 1
-    return i
+    return tf_segment_in(tf, tf.bucket_first, tf.scalars, s)
 
 
 @wp.func

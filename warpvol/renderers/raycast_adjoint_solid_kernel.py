@@ -28,7 +28,7 @@ after it went through the stack: two 4-byte stores, an 8-byte load, a failed sto
 sample); the scatter's step in ``i`` is 1 at run time, so the compiler does not merge two corners
 into one 8-byte read-modify-write that the previous sample's 4-byte stores cannot forward to; the
 TF's arrays (``bucket_first``, ``scalars``, ``rgba``, ``slopes``) are kernel arguments of their
-own (``tf_segment_in``, ``classification.tf_segment`` with the same arithmetic, and
+own (``tf_lookup.tf_segment_in``, which ``classification.tf_segment`` calls with the struct's arrays, and
 ``raycast_adjoint_kernel.tf_value`` and ``tf_scatter``, which take the arrays), as the field is:
 an array in a struct keeps its element stride in memory (a stack load and a multiply a load, about
 ten TF loads a sample), and no-op ``max(., 0)``es on their indices drop Warp's negative-index wrap.
@@ -61,6 +61,7 @@ from ..kernels.geometry import CameraParams
 from ..kernels.optical_models import composite_model
 from ..kernels.sample_derivative import corners_prefetch, corners_scatter, corners_value_derivative
 from ..kernels.sampling import VolumeParams, index_on_ray, lower_corner, trilinear_at
+from ..kernels.tf_lookup import tf_segment_in
 from .raycast_adjoint_kernel import extinction_derivative, tf_flush, tf_scatter, tf_value
 from .raycast_adjoint_ray import adjoint_ray, interval_adjoint
 from .ray_interval import RayParams
@@ -72,27 +73,6 @@ wp.set_module_options({"enable_backward": False})
 #: samples past the read-ahead (a guess from the ray's last step in flat index, ``b_next + d (b_next - b)``).
 FIELD_PREFETCH = wp.constant(8)
 SCATTER_PREFETCH = wp.constant(3)
-
-
-@wp.func
-def tf_segment_in(tf: TFParams, first: wp.array(dtype=int), xs: wp.array(dtype=float), s: float) -> int:
-    """``classification.tf_segment`` on the TF's arrays passed as kernel arguments (``tf.bucket_first``,
-    ``tf.scalars``): the same scan, so the same segment.
-
-    Parameters
-    ----------
-    tf : TFParams
-        The transfer function (its scalars: ``lo``, ``inv_bucket_width``, ``buckets``, ``count``).
-    first, xs : wp.array
-        ``tf.bucket_first`` and ``tf.scalars``.
-    s : float
-        The scalar, in ``[tf.lo, tf.hi]``.
-    """
-    b = wp.max(wp.min(int((s - tf.lo) * tf.inv_bucket_width), tf.buckets - 1), 0)  # max: a no-op (s >= lo)
-    i = wp.max(first[b], 0)  # a no-op that drops Warp's negative-index wrap from the loads below
-    while i < tf.count - 2 and s >= xs[i + 1]:
-        i += 1
-    return i
 
 
 @wp.func
