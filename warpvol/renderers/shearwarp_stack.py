@@ -124,8 +124,27 @@ class ClassifiedStack:
 
     def __init__(self, values, layout, shape):
         self.values, self.layout = values, layout
-        self.base, self.lo, self.hi, self.total = layout.w_base, layout.lo, layout.hi, layout.total
         self.shape = tuple(shape)
+
+    @property
+    def base(self):
+        """``layout.w_base``: per row the flat index of its column 0."""
+        return self.layout.w_base
+
+    @property
+    def lo(self):
+        """``layout.lo``: the first stored column per row."""
+        return self.layout.lo
+
+    @property
+    def hi(self):
+        """``layout.hi``: the last stored column per row."""
+        return self.layout.hi
+
+    @property
+    def total(self):
+        """``layout.total``: the stored voxels."""
+        return self.layout.total
 
     @property
     def ptr(self):
