@@ -4,6 +4,8 @@
   index_direction`` (``sampling_interior.ray_point`` per lane, one operation a statement, so
   nothing is contracted into a multiply-add): the start of ``sampling_interior.sample_interior_four``,
   ``solid_blocks.interior_four_flags`` and every :func:`prefetch_four_snippet`.
+- :data:`LANE_RAY_POINT`: the same point for lane ``l`` alone, in scalar code (``px``, ``py``, ``pz``):
+  the start of the snippets' per-lane loops under ``__CUDA_ARCH__``.
 - :func:`prefetch_four_snippet`: a software prefetch. A ray-casting loop whose samples wait on their
   corner loads asks the CPU's caches for the corner rows of samples a few steps ahead
   (``prefetcht0``): a hint only, which reads nothing into a value, so images are the same bits, and
@@ -25,6 +27,16 @@ v4f Z = T * index_direction[2];
 X = X + index_origin[0];
 Y = Y + index_origin[1];
 Z = Z + index_origin[2];
+"""
+
+#: Scalar (CUDA): the point of lane ``l`` of ``t`` on the ray, ``px``, ``py``, ``pz``, in the operations of
+#: :data:`LANE_RAY_POINTS` (inside a loop over ``l``).
+LANE_RAY_POINT = r"""    float px = t[l] * index_direction[0];
+    float py = t[l] * index_direction[1];
+    float pz = t[l] * index_direction[2];
+    px = px + index_origin[0];
+    py = py + index_origin[1];
+    pz = pz + index_origin[2];
 """
 
 _PREFETCH_FOUR = string.Template(r"""

@@ -35,7 +35,7 @@ blocks ahead of the one it composites.
 
 import warp as wp
 
-from .lane_snippets import LANE_RAY_POINTS, prefetch_four_snippet
+from .lane_snippets import LANE_RAY_POINT, LANE_RAY_POINTS, prefetch_four_snippet
 from .sampling import VolumeParams, trilinear_at
 
 wp.set_module_options({"enable_backward": False})
@@ -123,13 +123,7 @@ _SAMPLE_INTERIOR_FOUR = r"""
 // A GPU thread: the scalar sample per lane, sample_interior's operations one by one
 float r[4];
 for (int l = 0; l < 4; ++l) {
-    float px = t[l] * index_direction[0];
-    float py = t[l] * index_direction[1];
-    float pz = t[l] * index_direction[2];
-    px = px + index_origin[0];
-    py = py + index_origin[1];
-    pz = pz + index_origin[2];
-    const int i0 = static_cast<int>(px);
+""" + LANE_RAY_POINT + r"""    const int i0 = static_cast<int>(px);
     const int j0 = static_cast<int>(py);
     const int k0 = static_cast<int>(pz);
     const float fx = px - static_cast<float>(i0);

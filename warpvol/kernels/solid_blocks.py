@@ -29,7 +29,7 @@ from typing import Any
 import warp as wp
 
 from .classification import StepTableParams, TFParams
-from .lane_snippets import LANE_RAY_POINTS
+from .lane_snippets import LANE_RAY_POINT, LANE_RAY_POINTS
 from .macrocells import MacroCellParams, cell_containing, cell_index, cell_walk_step, cell_walk_until
 from .optical_models import composite_table_sample
 from .sampling import VolumeParams, index_on_ray, sample_solid
@@ -232,13 +232,7 @@ _INTERIOR_FOUR_FLAGS = r"""
 // A GPU thread: point_cell_flag per lane, the same operations one by one
 int any = 0;
 for (int l = 0; l < 4; ++l) {
-    float px = t[l] * index_direction[0];
-    float py = t[l] * index_direction[1];
-    float pz = t[l] * index_direction[2];
-    px = px + index_origin[0];
-    py = py + index_origin[1];
-    pz = pz + index_origin[2];
-    px = px * inv_size;
+""" + LANE_RAY_POINT + r"""    px = px * inv_size;
     py = py * inv_size;
     pz = pz * inv_size;
     int cx = static_cast<int>(px);
