@@ -114,7 +114,8 @@ def test_native_snippets_run_on_the_cpu():
     sw_texels_np = (rng.random((8, 4)) * 20.0 + 1.0).astype(np.float32)
     nodes = wp.array(opacity_table.build(opacity_table.DEFAULT_OPACITY_TOLERANCE)["nodes"], dtype=float, device="cpu")
     sw_done = wp.zeros(50, dtype=wp.vec2i, device="cpu")
-    cf_cells_np = np.float32([[0.5, 1.0, 1.5, 2.0], [0.25, 0.5, 0.75, 1.0], [0, 0, 0, -1], [0, 0, 0, 0]])
+    cf_cells_np = np.float32([[0.5, 1.0, 1.5, 2.0], [0.25, 0.5, 0.75, 1.0], [0, 0, 0, -1], [0, 0, 0, 0]]
+                             + [[0, 0, 0, 0]] * 6)  # the guard cells: ends (here 0) and 0
     cf_out = wp.array(np.full((400, 4), 7.0, np.float32), dtype=wp.vec4, device="cpu")
     cf_first, cf_last = wp.full(200, 2, dtype=int, device="cpu"), wp.full(200, -1, dtype=int, device="cpu")
     cf_pend = wp.zeros(50, dtype=wp.vec4i, device="cpu")

@@ -333,7 +333,7 @@ def _adversarial_voxels(rng, tab_info, tab, zero, size):
     edges = [f32(z) for z in zero if np.isfinite(z)] + [f32(tab.lo), f32(tab.hi)]
     near = [np.nextafter(e, d) for e in edges for d in (f32(-np.inf), f32(np.inf))]
     nodes = (f32(tab.lo) + np.arange(tab.last + 2, dtype=np.float64) / float(tab.inv_h)).astype(np.float32)
-    cells = tab.cells.numpy()[0::2]
+    cells = tab.cells.numpy()[0::2][: tab.last + 1]  # without the guard cells
     exact_nodes = nodes[:-1][cells[:, 3] < 0]
     assert tab_info["exact_cells"] > 0 and len(exact_nodes) > 0  # the lanes hand voxels back
     pool = np.concatenate([f32([np.nan, np.inf, -np.inf, 0.0, -0.0]), edges, near, nodes,

@@ -204,8 +204,12 @@ def params(wp, tf, tolerance, device):
         if arrays is None:
             cells = table["cells"].reshape(-1, 2, 4).copy() if table else np.zeros((1, 2, 4), np.float32)
             cells[:, 1] -= cells[:, 0]  # (v_i, v_{i+1} - v_i) in float32: table_extinction's operands
-            cells = cells.reshape(-1, 4)
+            cells[cells[:, 0, 3] < 0, 1] = 0.0  # an exact cell's (unread): its kappa -1 + f 0 stays < 0
             ends = table["ends"] if table else np.zeros((2, 4), np.float32)
+            # guard cells after the last, (ends[0], 0), (ends[1], 0), (0, 0): classify_four's lanes
+            guard = np.zeros((3, 2, 4), np.float32)
+            guard[:2, 0] = ends
+            cells = np.concatenate([cells, guard]).reshape(-1, 4)
             arrays = (wp.array(cells, dtype=wp.vec4, device=device), wp.array(ends, dtype=wp.vec4, device=device))
             _device_tables[key] = arrays
             for old in list(_device_tables)[:-8]:  # a few TFs

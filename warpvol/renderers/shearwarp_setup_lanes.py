@@ -99,11 +99,22 @@ const v4i B = {b[0], b[1], b[2], b[3]};
 const v4i keep = {-(reuse == 0), -(reuse == 0), -(reuse == 0), -(reuse == 0)};  // reuse = 0: every 0 stored
 const v4f LO = {tab_lo, tab_lo, tab_lo, tab_lo};
 const v4i LAST = {tab_last, tab_last, tab_last, tab_last};
+const v4i ZERO_I = {0, 0, 0, 0};
+const v4i ONE = {1, 1, 1, 1};
+const v4i G_BELOW = LAST + 1;  // the guard cells after the last: ends[0], ends[1], 0
+const v4i G_ABOVE = LAST + 2;
+const v4i G_ZERO = LAST + 3;
+const v4f NEG0 = {-0.0f, -0.0f, -0.0f, -0.0f};
 const float* v = field.data;
 const unsigned char* m = mask.data;
 const wp::vec4* cl = cells.data;
-wp::vec4* dst = out.data;
-int pend[4] = {0, 0, 0, 0};
+wp::vec4* dst0 = out.data + o[0];
+wp::vec4* dst1 = out.data + o[1];
+wp::vec4* dst2 = out.data + o[2];
+wp::vec4* dst3 = out.data + o[3];
+v4i LOW = {lo[0], lo[1], lo[2], lo[3]};
+v4i HIGH = {hi[0], hi[1], hi[2], hi[3]};
+v4i PEND = ZERO_I;
 for (int i = ia; i < ib; ++i) {
     const int s = n + i * stride;
     v4f x;
@@ -117,7 +128,8 @@ for (int i = ia; i < ib; ++i) {
     // classify_source_voxel's tests as lane masks (NaN fails every comparison, as there)
     const v4i inz = valid & (x > zero_lo) & (x < zero_hi);
     const v4i zero = span & ~inz & (keep | (valid & (x > skip_lo) & (x < skip_hi)));  // a 0 that is stored
-    if (!((inz[0] | inz[1] | inz[2] | inz[3]) | (zero[0] | zero[1] | zero[2] | zero[3])))
+    const v4i put = inz | zero;
+    if (!(put[0] | put[1] | put[2] | put[3]))
         continue;
     // table_extinction's index and fraction: t = (x - lo) / h, i = max(min(int(t), last), 0), f = t - i
     const v4i below = x <= tab_lo;
@@ -130,41 +142,69 @@ for (int i = ia; i < ib; ++i) {
     const v4i under = ci < LAST;
     ci = (ci & under) | (LAST & ~under);
     ci = ci & (ci > 0);
-    const v4f F = t - __builtin_convertvector(ci, v4f);
-    for (int l = 0; l < 4; ++l) {
-        if (inz[l]) {
-            v4f value;
-            if (below[l]) {
-                __builtin_memcpy(&value, ends.data, 16);
-            } else if (above[l]) {
-                __builtin_memcpy(&value, ends.data + 1, 16);
-            } else {
-                v4f lower, diff;
-                __builtin_memcpy(&lower, cl + 2 * ci[l], 16);
-                if (lower[3] < 0.0f) {  // an exact cell: left to the caller
-                    pend[l] |= 1 << (i - i0);
-                    continue;
-                }
-                __builtin_memcpy(&diff, cl + 2 * ci[l] + 1, 16);
-                const v4f prod = F[l] * diff;  // channels in lanes: v_i + f (v_{i+1} - v_i)
-                value = lower + prod;
-            }
-            __builtin_memcpy(dst + o[l] + i, &value, 16);
-            if (value[3] > 0.0f) {
-                lo[l] = i < lo[l] ? i : lo[l];
-                hi[l] = i > hi[l] ? i : hi[l];
-            }
-        } else if (zero[l]) {
-            const v4f value = {0.0f, 0.0f, 0.0f, 0.0f};
-            __builtin_memcpy(dst + o[l] + i, &value, 16);
-        }
+    const v4f Fm = t - __builtin_convertvector(ci, v4f);
+    // the other lanes read the table's guard cells (v, 0) at f = -0 (v + -0 * 0 is v, bit for bit):
+    // the end values below / above, 0 outside the zero bounds or invalid; no branch per lane
+    const v4i guard = (((G_BELOW & below) | (G_ABOVE & ~below)) & inz) | (G_ZERO & ~inz);
+    ci = (ci & mid) | (guard & ~mid);
+    const v4f F = (v4f)(((v4i)Fm & mid) | ((v4i)NEG0 & ~mid));
+    v4f lower0, lower1, lower2, lower3, diff0, diff1, diff2, diff3;
+    __builtin_memcpy(&lower0, cl + 2 * ci[0], 16);
+    __builtin_memcpy(&lower1, cl + 2 * ci[1], 16);
+    __builtin_memcpy(&lower2, cl + 2 * ci[2], 16);
+    __builtin_memcpy(&lower3, cl + 2 * ci[3], 16);
+    __builtin_memcpy(&diff0, cl + 2 * ci[0] + 1, 16);
+    __builtin_memcpy(&diff1, cl + 2 * ci[1] + 1, 16);
+    __builtin_memcpy(&diff2, cl + 2 * ci[2] + 1, 16);
+    __builtin_memcpy(&diff3, cl + 2 * ci[3] + 1, 16);
+    const v4f F0 = {F[0], F[0], F[0], F[0]};
+    const v4f F1 = {F[1], F[1], F[1], F[1]};
+    const v4f F2 = {F[2], F[2], F[2], F[2]};
+    const v4f F3 = {F[3], F[3], F[3], F[3]};
+    const v4f prod0 = F0 * diff0;  // channels in lanes: v_i + f (v_{i+1} - v_i)
+    const v4f prod1 = F1 * diff1;
+    const v4f prod2 = F2 * diff2;
+    const v4f prod3 = F3 * diff3;
+    const v4f value0 = lower0 + prod0;
+    const v4f value1 = lower1 + prod1;
+    const v4f value2 = lower2 + prod2;
+    const v4f value3 = lower3 + prod3;
+    // kappa of the four voxels, one a lane: < 0 only in an exact cell (its node's kappa -1, its
+    // difference stored as 0): left to the caller, unstored
+    const v4f k01 = __builtin_shufflevector(value0, value1, 3, 7, 3, 7);
+    const v4f k23 = __builtin_shufflevector(value2, value3, 3, 7, 3, 7);
+    const v4f kappa = __builtin_shufflevector(k01, k23, 0, 1, 4, 5);
+    const v4i exact = mid & (kappa < 0.0f);
+    const v4i seen = kappa > 0.0f;
+    const v4i I = {i, i, i, i};
+    HIGH = (HIGH & ~seen) | (I & seen);  // the columns come in increasing order
+    const v4i cand = (I & seen) | (LOW & ~seen);
+    const v4i less = cand < LOW;
+    LOW = (LOW & ~less) | (cand & less);
+    const v4i store = put & ~exact;
+    if (exact[0] | exact[1] | exact[2] | exact[3])
+        PEND = PEND | ((exact & ONE) << (i - i0));
+    if (store[0] & store[1] & store[2] & store[3]) {
+        __builtin_memcpy(dst0 + i, &value0, 16);
+        __builtin_memcpy(dst1 + i, &value1, 16);
+        __builtin_memcpy(dst2 + i, &value2, 16);
+        __builtin_memcpy(dst3 + i, &value3, 16);
+        continue;
     }
+    if (store[0])
+        __builtin_memcpy(dst0 + i, &value0, 16);
+    if (store[1])
+        __builtin_memcpy(dst1 + i, &value1, 16);
+    if (store[2])
+        __builtin_memcpy(dst2 + i, &value2, 16);
+    if (store[3])
+        __builtin_memcpy(dst3 + i, &value3, 16);
 }
 for (int l = 0; l < 4; ++l) {
-    first.data[r + l * step] = lo[l];
-    last.data[r + l * step] = hi[l];
+    first.data[r + l * step] = LOW[l];
+    last.data[r + l * step] = HIGH[l];
 }
-return wp::vec4i(pend[0], pend[1], pend[2], pend[3]);
+return wp::vec4i(PEND[0], PEND[1], PEND[2], PEND[3]);
 #endif
 """
 
