@@ -61,7 +61,7 @@ def native_snippets_kernel(field: wp.array(dtype=float), g: wp.array(dtype=float
                                                        float(sw_pairs.shape[0] - 1), 0, 0.99)
     loaded[n] = flat_loads.vec4_at(source, 49 - n)  # a load by element index, no stride
     # row n: the first and last of field[n : n + 7] inside (0.2, 0.8) (a vectorised loop on the CPU)
-    shearwarp_setup_kernel.span_plane_row(field, flags, 0, n, 7, 0.2, 0.8, 0, 0, 7, span_first, span_last, n)
+    shearwarp_setup_kernel.span_plane_row(field, flags, 0, n, 7, 0.2, 0.8, 0, 0, 7, span_first, span_last, n, 7)
     sample_derivative.corners_prefetch(field, cells[n], dj, dk)  # a CPU cache hint, empty on CUDA
     sample_derivative.corners_prefetch(g, cells[n] + 1000000, dj, dk)  # off the array: no fault
     out[n] = field[cells[n]]

@@ -458,6 +458,10 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
         i0 += CLASSIFY_CHUNK
 
 
+#: Planes ahead whose row ``span_rows_kernel`` prefetches for ``c = 1`` (its rows lie a z plane apart).
+SPAN_AHEAD = wp.constant(2)
+
+
 @wp.kernel
 def span_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
                      has_invalid: int, zero_lo: float, zero_hi: float, c: int, plane_offset: int, dims: wp.vec3i,
@@ -495,7 +499,7 @@ def span_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8
     if c == 2:
         for y in range(ny):
             span_plane_row(field, mask, has_invalid, (t * ny + y) * nx, nx, zero_lo, zero_hi, 0, 0, ni, first, last,
-                           t * dims[1] + y)
+                           t * dims[1] + y, 0)
     else:
         r0 = t * nx  # c = 1: rows (k' = t, j' = x); c = 0: (j' = t, k' = x), transposed
         for x in range(nx):
@@ -508,7 +512,10 @@ def span_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8
             n = (i * ny + t) * nx  # c = 1: voxel (z = i, y = t, 0)
             if c == 0:
                 n = (t * ny + i) * nx  # voxel (z = t, y = i, 0)
-            span_plane_row(field, mask, has_invalid, n, nx, zero_lo, zero_hi, 1, i, ni, first, last, r0)
+            ahead = int(0)  # c = 1: the row SPAN_AHEAD z planes on, requested now (c = 0 reads its plane in order)
+            if c == 1 and i + SPAN_AHEAD < planes:
+                ahead = SPAN_AHEAD * ny * nx
+            span_plane_row(field, mask, has_invalid, n, nx, zero_lo, zero_hi, 1, i, ni, first, last, r0, ahead)
 
 
 @wp.kernel

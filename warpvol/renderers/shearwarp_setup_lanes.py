@@ -275,23 +275,36 @@ def lowest_bit(word: int) -> int:
 #: ``span_plane_row``'s body: one loop per case (validity read or not) that clang vectorizes (the
 #: selects and min/max have no branches): 512^3 on one thread in 0.12-0.20 s (about the time to
 #: stream the volume once) against 0.31 s for the same test in Warp's code (2.3 ns a voxel).
+#: Session 16: the row case as min / max with ``i`` or its "none" value (the selects were
+#: compiled to AVX masked loads and stores, slow on this CPU) and, for axis y, the row two z
+#: planes on prefetched: 0.13-0.15 s -> 0.07 s (axis y, one thread, in place).
 _SPAN_PLANE_ROW = r"""
 const float* v = (const float*)field.data + n;
 const unsigned char* m = (const unsigned char*)mask.data + n;
 int* f = (int*)first.data + r;
 int* l = (int*)last.data + r;
+#if !defined(__CUDA_ARCH__)
+if (ahead != 0) {  // the row read next, a plane on: its lines requested while this one is tested
+    for (int x = 0; x < count; x += 16)
+        __builtin_prefetch(v + ahead + x);
+}
+#endif
 if (rows != 0) {  // voxel x is row r + x at column i: F = min(F, i), L = i where it may be visible
     if (has_invalid != 0) {
         for (int x = 0; x < count; ++x) {
-            const bool in = (m[x] != 0) & (v[x] > zero_lo) & (v[x] < zero_hi);
-            f[x] = (in & (i < f[x])) ? i : f[x];
-            l[x] = in ? i : l[x];
+            const int on = -static_cast<int>((m[x] != 0) & (v[x] > zero_lo) & (v[x] < zero_hi));
+            const int fi = i | (~on & 0x7fffffff);  // i where it passes, else INT_MAX: min leaves F
+            const int li = i | ~on;  // i, else -1: max leaves L (columns come in increasing order)
+            f[x] = f[x] < fi ? f[x] : fi;
+            l[x] = l[x] > li ? l[x] : li;
         }
     } else {
         for (int x = 0; x < count; ++x) {
-            const bool in = (v[x] > zero_lo) & (v[x] < zero_hi);
-            f[x] = (in & (i < f[x])) ? i : f[x];
-            l[x] = in ? i : l[x];
+            const int on = -static_cast<int>((v[x] > zero_lo) & (v[x] < zero_hi));
+            const int fi = i | (~on & 0x7fffffff);  // i where it passes, else INT_MAX: min leaves F
+            const int li = i | ~on;  // i, else -1: max leaves L (columns come in increasing order)
+            f[x] = f[x] < fi ? f[x] : fi;
+            l[x] = l[x] > li ? l[x] : li;
         }
     }
 } else {  // the voxels are row r's columns 0 .. count - 1
@@ -319,7 +332,7 @@ if (rows != 0) {  // voxel x is row r + x at column i: F = min(F, i), L = i wher
 @wp.func_native(_SPAN_PLANE_ROW)
 def span_plane_row(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), has_invalid: int, n: int,
                    count: int, zero_lo: float, zero_hi: float, rows: int, i: int, ni: int,
-                   first: wp.array(dtype=int), last: wp.array(dtype=int), r: int):
+                   first: wp.array(dtype=int), last: wp.array(dtype=int), r: int, ahead: int):
     """The ``count`` source voxels from flat index ``n`` (one x row of the volume) tested as
     ``span_rows_kernel`` describes: valid (``mask``, read when ``has_invalid``) and ``zero_lo < x <
     zero_hi`` (NaN fails). ``rows = 1``: voxel ``x`` belongs to permuted row ``r + x`` at column
@@ -349,5 +362,7 @@ def span_plane_row(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8),
         Per permuted row the first and last passing column (updated).
     r : int
         The first (or only) permuted row written.
+    ahead : int
+        Nonzero: the flat distance from ``n`` of a row read later, prefetched here (CPU).
     """
     ...
