@@ -344,7 +344,27 @@ def _adversarial_voxels(rng, tab_info, tab, zero, size):
     return values
 
 
-@pytest.mark.parametrize("tf", [TF_STEP, TF_HILL])
+@pytest.mark.parametrize("tf", [TF_STEP, TF_HILL, TF_ENDS])
+def test_extinction_table_cells_hold_the_guard_cells(tf):
+    """``extinction_table.params``' cells (what ``classify_four`` reads): per cell ``i <= last`` the
+    node ``v_i`` and the float32 ``v_{i+1} - v_i`` of ``build``'s table (0 for an exact cell, whose
+    difference no kernel reads), then the three guard cells ``(ends[0], 0)``, ``(ends[1], 0)`` and
+    ``(0, 0)``: every value bit for bit (tolerance 0)."""
+    wp = _device.warp()
+    tab = extinction_table.params(wp, tf, 1e-5, "cpu")[0]
+    table = extinction_table.build(tf, 1e-5)[0]
+    pairs = table["cells"].reshape(-1, 2, 4)
+    diff = pairs[:, 1] - pairs[:, 0]
+    exact = pairs[:, 0, 3] < 0
+    diff[exact] = 0.0
+    want = np.concatenate([np.stack([pairs[:, 0], diff], axis=1),
+                           [[table["ends"][0], np.zeros(4)], [table["ends"][1], np.zeros(4)], np.zeros((2, 4))]])
+    got = tab.cells.numpy().reshape(-1, 2, 4)
+    assert got.shape[0] == tab.last + 4 and exact.any()
+    np.testing.assert_array_equal(got.view(np.uint32), want.astype(np.float32).view(np.uint32))
+
+
+@pytest.mark.parametrize("tf", [TF_STEP, TF_HILL, TF_ENDS])  # TF_ENDS: both end values (guard cells) reached
 def test_classify_four_lanes_equal_the_scalar_rows(tf):
     """``classify_four`` (four rows of ``classify_blocks_kernel`` per SIMD step, from the table)
     against ``classify_rows_kernel``'s scalar loop (one thread per row, ``classify_source_voxel``)
@@ -353,7 +373,8 @@ def test_classify_four_lanes_equal_the_scalar_rows(tf):
     every table node and points of exact cells: the stack (every ``vec4`` bit for bit, the unstored
     entries left as the sentinel), first and last columns equal (tolerance 0), with the raw NaN /
     inf scalars read (``has_invalid = 0``) and with a random validity mask, for ``reuse`` 0 and 1
-    (the skip bounds), random spans (some empty), and 1 block per launch vs all blocks."""
+    (the skip bounds), random spans (some empty), and 1 block per launch vs all blocks; ``TF_ENDS``
+    reaches both end values inside the zero bounds (the lanes' guard cells)."""
     from warpvol.renderers import shearwarp_setup_kernel as setup
 
     wp = _device.warp()
@@ -364,6 +385,9 @@ def test_classify_four_lanes_equal_the_scalar_rows(tf):
     assert tab.use == 1
     zero = [float(z) for z in extinction_table.zero_bounds(*sw.tf_positive_intervals(tf))]
     data = _adversarial_voxels(rng, tab_info, tab, zero, int(np.prod(shape)))
+    inside = (data > np.float32(zero[0])) & (data < np.float32(zero[1]))
+    if tf is TF_ENDS:  # the lanes' guard cells: both end values inside the zero bounds
+        assert (inside & (data <= np.float32(tab.lo))).sum() > 10 and (inside & (data >= np.float32(tab.hi))).sum() > 10
     field = wp.array(data, dtype=float)
     vshape = wp.vec3i(*shape)
     tfp = scene_params.tf_params(wp, tf, "cpu")

@@ -178,6 +178,12 @@ def params(wp, tf, tolerance, device):
     ``img.info["tf_table"]`` (``use = 0`` and ``size`` 0 without a table: ``tolerance`` None, a TF
     with gradient terms or a constant TF); the device arrays are cached for a few TFs.
 
+    ``cells`` holds per cell ``i <= last`` the node ``v_i`` and the float32 ``v_{i+1} - v_i`` (0 for
+    an exact cell: never read there, and it keeps the marker's ``kappa`` -1 under interpolation),
+    then three guard cells, ``(ends[0], 0)``, ``(ends[1], 0)`` and ``(0, 0)``: cells ``last + 1 ..
+    last + 3``, which ``shearwarp_setup_lanes.classify_four``'s lanes read at ``f = -0`` for the
+    voxels at or beyond the ends and those outside the zero bounds.
+
     Parameters
     ----------
     wp : module
@@ -204,7 +210,7 @@ def params(wp, tf, tolerance, device):
         if arrays is None:
             cells = table["cells"].reshape(-1, 2, 4).copy() if table else np.zeros((1, 2, 4), np.float32)
             cells[:, 1] -= cells[:, 0]  # (v_i, v_{i+1} - v_i) in float32: table_extinction's operands
-            cells[cells[:, 0, 3] < 0, 1] = 0.0  # an exact cell's (unread): its kappa -1 + f 0 stays < 0
+            cells[cells[:, 0, 3] < 0, 1] = 0.0  # an exact cell's (never read): kappa -1 + f 0 stays -1
             ends = table["ends"] if table else np.zeros((2, 4), np.float32)
             # guard cells after the last, (ends[0], 0), (ends[1], 0), (0, 0): classify_four's lanes
             guard = np.zeros((3, 2, 4), np.float32)

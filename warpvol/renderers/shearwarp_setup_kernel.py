@@ -48,6 +48,9 @@ kernels visit and store each row's span only (``span_lo``, ``span_hi``, ``base``
 Session 15: on the table path ``classify_blocks_kernel`` classifies four rows a step in SIMD lanes
 (``classify_four``, bit for bit; exact cells handed back): the axis-y classification at 512^3 on one
 thread 0.88 of its CPU time (``docs/conventions.md``).
+Session 16: ``classify_four``'s lanes without branches (the table's guard cells) and the span pass
+without AVX masked stores: the axis-y classification at 512^3 on one thread about 0.76 of its CPU
+time, the span pass about 0.5 (``docs/conventions.md``).
 """
 
 import warp as wp
@@ -157,6 +160,7 @@ class ExtinctionTable:
 
     use: int
     cells: wp.array(dtype=wp.vec4)  # per cell i: node v_i and the float32 v_{i+1} - v_i; v_i's kappa -1: exact
+    # (difference 0), then 3 guard cells (extinction_table.params)
     ends: wp.array(dtype=wp.vec4)  # v at and beyond the TF's first / last control point
     lo: float
     hi: float

@@ -1,8 +1,9 @@
 """Shear-warp set-up's native loops in SIMD lanes (``wp.func_native``), for ``shearwarp_setup_kernel``.
 
 - :func:`classify_four`: ``classify_blocks_kernel``'s table classification of four permuted rows a
-  step, one row per lane (principal axis y; bit for bit the scalar loop), with :func:`lowest_bit`
-  walking the voxels it hands back (those in table cells marked exact);
+  step, one row per lane (principal axis y; bit for bit the scalar loop; no branch per lane, the
+  end values and 0 read from the table's guard cells), with :func:`lowest_bit` walking the voxels
+  it hands back (those in table cells marked exact);
 - :func:`span_plane_row`: ``span_rows_kernel``'s test of one x row of the volume, a loop clang
   vectorises.
 
@@ -232,6 +233,16 @@ def classify_four(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), 
     exact cell (``v_i``'s ``kappa < 0``) is neither stored nor counted: its bit ``i - i0`` is set in
     the result's component ``l`` for the caller's exact classification (``lowest_bit``).
 
+    On the CPU the lanes have no branch each (session 16): every lane reads a table cell, its own
+    (the clamped index) where the voxel is inside the table, else one of the three guard cells that
+    ``extinction_table.params`` appends after cell ``last``, ``(ends[0], 0)``, ``(ends[1], 0)``,
+    ``(0, 0)``, at ``f = -0``: ``(-0) 0 = -0`` and ``v + (-0)`` is ``v`` bit for bit (``v = -0`` too),
+    so the end values and the 0 outside the zero bounds come out of the same two loads, one
+    multiply and one add as an interpolated voxel. An exact cell's stored difference is 0, so its
+    lane's ``kappa`` is its node's -1: the lanes hand back a voxel whose interpolated ``kappa < 0``
+    (only those; ``classify_scalar_voxel`` classifies exactly whatever the table gives a negative
+    ``kappa``), and one test stores all four voxels where all are stored.
+
     Parameters
     ----------
     field, mask, has_invalid
@@ -247,7 +258,7 @@ def classify_four(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), 
     span_lo, span_hi, base, out, first, last
         As for ``classify_blocks_kernel`` (``first``, ``last`` updated).
     cells, ends, tab_lo, tab_hi, inv_h, tab_last
-        The ``ExtinctionTable``'s fields (``use = 1``).
+        The ``ExtinctionTable``'s fields (``use = 1``; ``cells`` with its guard cells, read on the CPU).
     zero_lo, zero_hi, skip_lo, skip_hi, reuse
         As for ``classify_rows_kernel``.
     """
