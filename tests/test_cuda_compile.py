@@ -48,13 +48,18 @@ def native_snippets_kernel(field: wp.array(dtype=float), g: wp.array(dtype=float
                            sw_pairs: wp.array(dtype=wp.vec2), sw_done: wp.array(dtype=wp.vec2i),
                            cf_spans: wp.array(dtype=int), cf_base: wp.array(dtype=int), cf_out: wp.array(dtype=wp.vec4),
                            cf_first: wp.array(dtype=int), cf_last: wp.array(dtype=int), cf_cells: wp.array(dtype=wp.vec4),
-                           cf_ends: wp.array(dtype=wp.vec4), cf_pend: wp.array(dtype=wp.vec4i)):
+                           cf_ends: wp.array(dtype=wp.vec4), cf_pend: wp.array(dtype=wp.vec4i),
+                           cr_out: wp.array(dtype=wp.vec4), cr_res: wp.array(dtype=wp.vec3i)):
     n = wp.tid()
     # shear-warp's classification of rows 4n .. 4n + 3 (voxels 4n .. 4n + 3, columns 0 and 1) from a 2-cell
     # table whose second cell is exact (SIMD lanes on the CPU, the scalar loop on CUDA)
     cf_pend[n] = shearwarp_setup_kernel.classify_four(field, flags, 0, 4 * n, 0, 0, 2, 4 * n, 1, cf_spans, cf_spans,
                                                       cf_base, cf_out, cf_first, cf_last, cf_cells, cf_ends, 0.0, 1.0,
                                                       2.0, 1, 0.2, 0.9, -wp.inf, wp.inf, 0)
+    # shear-warp's classification of row n (voxels 2n, 2n + 1: columns 0 and 1, stride 1), the same table
+    # (four columns a SIMD step on the CPU, the scalar loop on CUDA)
+    cr_res[n] = shearwarp_setup_kernel.classify_run(field, flags, 0, 2 * n, 1, 0, 2, 2 * n, cr_out, 2, -1, cf_cells,
+                                                    cf_ends, 0.0, 1.0, 2.0, 1, 0.2, 0.9, -wp.inf, wp.inf, 0)
     # shear-warp's four base-plane pixels 4n .. 4n + 3 (SIMD lanes on the CPU, the scalar loop on CUDA)
     sw_done[n] = shearwarp_tiles_kernel.composite_four(sw_inter, 4 * n, sw_columns, 4 * n, sw_texels, 0, 2, 1.0, 1.0,
                                                        1.0, 0.05, n % 2 == 0, 0.5, 0.5, sw_pairs, 100.0,
@@ -119,6 +124,8 @@ def test_native_snippets_run_on_the_cpu():
     cf_out = wp.array(np.full((400, 4), 7.0, np.float32), dtype=wp.vec4, device="cpu")
     cf_first, cf_last = wp.full(200, 2, dtype=int, device="cpu"), wp.full(200, -1, dtype=int, device="cpu")
     cf_pend = wp.zeros(50, dtype=wp.vec4i, device="cpu")
+    cr_out = wp.array(np.full((100, 4), 7.0, np.float32), dtype=wp.vec4, device="cpu")
+    cr_res = wp.zeros(50, dtype=wp.vec3i, device="cpu")
     wp.launch(native_snippets_kernel, dim=50, device="cpu",
               inputs=[field, g, wp.array(cells_np, dtype=int, device="cpu"), 7, 42, out,
                       wp.array(flags_np, dtype=wp.uint8, device="cpu"), p0, dp, four, any_empty, packed,
@@ -129,7 +136,7 @@ def test_native_snippets_run_on_the_cpu():
                       wp.array(np.zeros(200, np.int32), dtype=int, device="cpu"),  # spans [0, 0]: column 0 of 2
                       wp.array(np.arange(200, dtype=np.int32) * 2, dtype=int, device="cpu"), cf_out, cf_first,
                       cf_last, wp.array(cf_cells_np, dtype=wp.vec4, device="cpu"),
-                      wp.array(np.zeros((2, 4), np.float32), dtype=wp.vec4, device="cpu"), cf_pend])
+                      wp.array(np.zeros((2, 4), np.float32), dtype=wp.vec4, device="cpu"), cf_pend, cr_out, cr_res])
     # classify_four: x in (0.2, 0.5) from cell 0 (v_0 + f dv_0, f = 2 x, float32), in [0.5, 0.9) handed back
     # (bit 0: column 0), else a stored 0; column 1 lies outside the span (unstored); exact
     x = field_np[:200]
@@ -144,6 +151,15 @@ def test_native_snippets_run_on_the_cpu():
     np.testing.assert_array_equal(cf_first.numpy(), np.where(table, 0, 2))
     np.testing.assert_array_equal(cf_last.numpy(), np.where(table, 0, -1))
     assert table.any() and pending.any() and (~table & ~pending).any()
+    # classify_run: row n's columns 0, 1 are voxels 2n, 2n + 1, both in the span, classified as above
+    got = cr_out.numpy()
+    np.testing.assert_array_equal(got[~pending[:100]], want[:100][~pending[:100]])
+    assert (got[pending[:100]] == 7.0).all()
+    res = cr_res.numpy()
+    tab2, pend2 = table[:100].reshape(50, 2), pending[:100].reshape(50, 2)
+    np.testing.assert_array_equal(res[:, 0], pend2[:, 0] * 1 + pend2[:, 1] * 2)
+    np.testing.assert_array_equal(res[:, 1], np.where(tab2[:, 0], 0, np.where(tab2[:, 1], 1, 2)))
+    np.testing.assert_array_equal(res[:, 2], np.where(tab2[:, 1], 1, np.where(tab2[:, 0], 0, -1)))
     # composite_four: every pixel (alpha 0) takes its sample (kappa > 0) and is composited, none opaque
     np.testing.assert_array_equal(sw_done.numpy(), np.tile([4, 0], (50, 1)))
     composited = sw_inter.numpy()

@@ -424,3 +424,71 @@ def test_classify_four_lanes_equal_the_scalar_rows(tf):
             if skip[2] == 0:
                 assert ((values == 0.0).all(axis=1)).any()  # stored zeros
     assert lanes_used > 1000
+
+
+@pytest.mark.parametrize("c", [0, 2])
+@pytest.mark.parametrize("tf", [TF_STEP, TF_HILL, TF_ENDS])
+def test_classify_runs_lanes_equal_the_scalar_rows(tf, c):
+    """``classify_runs_kernel`` (the table path of principal axes x and z: four neighbouring columns
+    of a row per SIMD step, ``classify_run``) against ``classify_rows_kernel``'s scalar loop on 37 x 6
+    x 41 voxels drawn as for ``test_classify_four_lanes_equal_the_scalar_rows`` (NaN, +-inf, +-0, the
+    zero bounds, the table's ends and nodes, exact cells): the stack (every ``vec4`` bit for bit, the
+    unstored entries left as the sentinel), first and last columns equal (tolerance 0), with and
+    without a validity mask, ``reuse`` 0 and 1, random spans (some empty, chunk tails of 1-3 columns),
+    one row per launch vs all, and the same stack on one and two threads through ``launch_tiles``."""
+    from warpvol import _parallel
+    from warpvol.renderers import shearwarp_setup_kernel as setup
+    from warpvol.renderers.shearwarp_geometry import _permutation
+
+    wp = _device.warp()
+    rng = np.random.default_rng(17 + c)
+    shape = (37, 6, 41)  # (nz, ny, nx)
+    nk, nj, ni = (shape[a] for a in _permutation(c)[2])  # the stack's (k', j', i')
+    tab, tab_info = extinction_table.params(wp, tf, 1e-5, "cpu")
+    zero = [float(z) for z in extinction_table.zero_bounds(*sw.tf_positive_intervals(tf))]
+    data = _adversarial_voxels(rng, tab_info, tab, zero, int(np.prod(shape)))
+    field = wp.array(data, dtype=float)
+    vshape = wp.vec3i(*shape)
+    tfp = scene_params.tf_params(wp, tf, "cpu")
+    ends, closed, count = sw._positive_set(wp, tf, "cpu")
+    gm = wp.zeros((1, 1, 1), dtype=float)
+    dims = wp.vec3i(nk, nj, ni)
+    lo = rng.integers(0, ni, nk * nj)
+    hi = np.minimum(lo + rng.integers(-3, ni, nk * nj), ni - 1)  # lo > hi: an empty span
+    lo[:5], hi[:5] = 0, ni - 1
+    spans = [wp.array(lo.astype(np.int32), dtype=int), wp.array(hi.astype(np.int32), dtype=int),
+             wp.array((np.arange(nk * nj) * ni).astype(np.int32), dtype=int)]
+    sentinel = np.full((nk * nj * ni, 4), 7.0, np.float32)
+    valid_mask = (rng.random(data.size) < 0.8).astype(np.uint8)
+    rows = nk * nj
+    seen = 0
+    for has_invalid, mask in ((0, np.ones(1, np.uint8)), (1, valid_mask)):
+        mask_wp = wp.array(mask, dtype=wp.uint8)
+        for skip in ([-np.inf, np.inf, 0], [zero[0] - 0.1, zero[1] + 0.1 if np.isfinite(zero[1]) else np.inf, 1]):
+            common = [field, mask_wp, vshape, has_invalid, gm, tfp, tab, ends, closed, count, *zero, *skip, c]
+
+            def fresh():
+                return [wp.array(sentinel, dtype=wp.vec4), wp.empty((nk, nj), dtype=int), wp.empty((nk, nj), dtype=int)]
+
+            ref = fresh()
+            wp.launch(setup.classify_rows_kernel, dim=rows, inputs=common + [0, dims, *spans], outputs=ref,
+                      device="cpu")
+            runs = []
+            for tile in (rows, 1):
+                got = fresh()
+                for off in range(0, rows, tile):
+                    wp.launch(setup.classify_runs_kernel, dim=min(tile, rows - off),
+                              inputs=common + [off, dims, *spans], outputs=got, device="cpu")
+                runs.append(got)
+            got = fresh()
+            _parallel.launch_tiles(wp, setup.classify_runs_kernel, rows,
+                                   lambda off: common + [off, dims, *spans] + got, device="cpu", threads=2, tile=7)
+            runs.append(got)
+            for got in runs:
+                np.testing.assert_array_equal(got[0].numpy().view(np.uint32), ref[0].numpy().view(np.uint32))
+                np.testing.assert_array_equal(got[1].numpy(), ref[1].numpy())
+                np.testing.assert_array_equal(got[2].numpy(), ref[2].numpy())
+            values = ref[0].numpy()
+            seen += int((values[:, 3] > 0).sum())
+            assert (values == 7.0).all(axis=1).any()  # some entries left unstored (outside the spans)
+    assert seen > 1000

@@ -410,8 +410,9 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
         count = -1  # the gradient terms may be a table: classify every voxel
     dims = wp.vec3i(nk, nj, ni)
     if c != 1:  # c = 2: i' is the volume's x; c = 0: a row's voxels lie nx apart and the tile's rows follow in x
+        rows_kernel = _setup.classify_runs_kernel if tab.use != 0 and count >= 0 else _setup.classify_rows_kernel
         _parallel.launch_tiles(
-            wp, _setup.classify_rows_kernel, nk * nj,
+            wp, rows_kernel, nk * nj,
             lambda off: [field, mask, vshape, has_invalid, gmag, tfp, tab, w_ends, w_closed, count, *zero,
                          *skip, c, off, dims, w_lo, w_hi, w_base, values, first, last],
             device=device, threads=threads, tile=_row_tile(nk * nj, threads))

@@ -56,7 +56,7 @@ time, the span pass about 0.5 (``docs/conventions.md``).
 import warp as wp
 
 from ..kernels.classification import TFParams, classify_extinction_voxel
-from .shearwarp_setup_lanes import classify_four, lowest_bit, span_plane_row  # noqa: F401 - native lane loops
+from .shearwarp_setup_lanes import classify_four, classify_run, lowest_bit, span_plane_row  # noqa: F401 - native lane loops
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -460,6 +460,59 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
             first[r] = lo
             last[r] = hi
         i0 += CLASSIFY_CHUNK
+
+
+@wp.kernel
+def classify_runs_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
+                         has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
+                         ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, zero_lo: float,
+                         zero_hi: float, skip_lo: float, skip_hi: float, reuse: int, c: int, row_offset: int,
+                         dims: wp.vec3i, span_lo: wp.array(dtype=int), span_hi: wp.array(dtype=int),
+                         base: wp.array(dtype=int), out: wp.array(dtype=wp.vec4), first: wp.array2d(dtype=int),
+                         last: wp.array2d(dtype=int)):
+    """``classify_rows_kernel`` on the table path (``tab.use``, ``count >= 0``): one thread per permuted
+    voxel row, its span in chunks of ``CLASSIFY_CHUNK`` columns classified four neighbouring columns a
+    SIMD step (``classify_run``, bit for bit the scalar loop), the voxels of exact cells it hands back
+    classified by ``classify_source_voxel`` (``lowest_bit``). For principal axes ``c = 2`` (a row's
+    voxels are neighbours in x: one 16-byte load a step) and ``c = 0`` (``nx`` apart).
+
+    Parameters
+    ----------
+    field, mask, shape, has_invalid, gmag, tf, tab, ends, closed, count, zero_lo, zero_hi, skip_lo, skip_hi
+        As for ``classify_rows_kernel`` (``tab.use = 1``, ``count >= 0``).
+    reuse, c, row_offset, dims, span_lo, span_hi, base, out, first, last
+        As for ``classify_rows_kernel``.
+    """
+    kj = row_of(c, wp.tid() + row_offset, dims[0], dims[1])
+    k = kj[0]
+    j = kj[1]
+    r = k * dims[1] + j
+    row = source_row(c, k, j, shape)
+    lo = dims[2]
+    hi = int(-1)
+    o = base[r]
+    i0 = span_lo[r]
+    i_end = span_hi[r] + 1
+    while i0 < i_end:
+        i1 = wp.min(i0 + CLASSIFY_CHUNK, i_end)
+        res = classify_run(field, mask, has_invalid, row[0], row[1], i0, i1, o, out, lo, hi, tab.cells, tab.ends,
+                           tab.lo, tab.hi, tab.inv_h, tab.last, zero_lo, zero_hi, skip_lo, skip_hi, reuse)
+        word = res[0]
+        lo = res[1]
+        hi = res[2]
+        while word != 0:  # voxels of exact cells: the scalar classification
+            i = i0 + lowest_bit(word)
+            word = word & (word - 1)
+            value, store = classify_source_voxel(field, mask, has_invalid, row[0] + i * row[1], tf, tab, ends, closed,
+                                                 count, gmag, zero_lo, zero_hi, skip_lo, skip_hi, reuse, c, k, j, i)
+            if store:
+                out[wp.max(o + i, 0)] = value
+            if value[3] > 0.0:
+                lo = wp.min(lo, i)
+                hi = wp.max(hi, i)
+        i0 += CLASSIFY_CHUNK
+    first[k, j] = lo
+    last[k, j] = hi
 
 
 #: Planes ahead whose row ``span_rows_kernel`` prefetches for ``c = 1`` (its rows lie a z plane apart).

@@ -265,6 +265,209 @@ def classify_four(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), 
     ...
 
 
+#: ``classify_run``'s body: four neighbouring columns of one row per SIMD step (CPU), the scalar loop on CUDA.
+_CLASSIFY_RUN = r"""
+int pend = 0;
+#if defined(__CUDA_ARCH__)
+for (int i = i0; i < i1; ++i) {
+    const int s = n + i * stride;
+    wp::vec4 value(0.0f);
+    bool store = reuse == 0;
+    if (has_invalid == 0 || mask.data[s] != 0) {
+        const float x = field.data[s];
+        if (x > zero_lo && x < zero_hi) {
+            store = true;
+            if (x <= tab_lo) {
+                value = ends.data[0];
+            } else if (x >= tab_hi) {
+                value = ends.data[1];
+            } else {
+                float t = x - tab_lo;
+                t = t * inv_h;
+                int ci = static_cast<int>(t);
+                ci = ci < tab_last ? ci : tab_last;
+                ci = ci > 0 ? ci : 0;
+                const wp::vec4 lower = cells.data[2 * ci];
+                if (lower[3] < 0.0f) {
+                    pend |= 1 << (i - i0);
+                    continue;
+                }
+                const wp::vec4 diff = cells.data[2 * ci + 1];
+                const float f = t - static_cast<float>(ci);
+                for (int ch = 0; ch < 4; ++ch) {
+                    const float m = f * diff[ch];
+                    value[ch] = lower[ch] + m;
+                }
+            }
+        } else if (x > skip_lo && x < skip_hi) {
+            store = true;
+        }
+    }
+    if (store)
+        out.data[o + i] = value;
+    if (value[3] > 0.0f) {
+        lo = i < lo ? i : lo;
+        hi = i > hi ? i : hi;
+    }
+}
+#else
+typedef float v4f __attribute__((vector_size(16)));
+typedef int v4i __attribute__((vector_size(16)));
+const v4i keep = {-(reuse == 0), -(reuse == 0), -(reuse == 0), -(reuse == 0)};  // reuse = 0: every 0 stored
+const v4f LO = {tab_lo, tab_lo, tab_lo, tab_lo};
+const v4i LAST = {tab_last, tab_last, tab_last, tab_last};
+const v4i ONE = {1, 1, 1, 1};
+const v4i LANE = {0, 1, 2, 3};
+const v4i G_BELOW = LAST + 1;  // the guard cells after the last: ends[0], ends[1], 0
+const v4i G_ABOVE = LAST + 2;
+const v4i G_ZERO = LAST + 3;
+const v4f NEG0 = {-0.0f, -0.0f, -0.0f, -0.0f};
+const float* v = field.data;
+const unsigned char* m = mask.data;
+const wp::vec4* cl = cells.data;
+wp::vec4* dst = out.data + o;
+v4i LOW = {lo, lo, lo, lo};
+v4i HIGH = {hi, hi, hi, hi};
+v4i PEND = ONE - ONE;
+for (int i = i0; i < i1; i += 4) {
+    const v4i col = i + LANE;
+    const v4i span = col < i1;
+    v4f x = {0.0f, 0.0f, 0.0f, 0.0f};
+    v4i valid = span;
+    const int s = n + i * stride;
+    if (i + 4 <= i1) {
+        if (stride == 1) {
+            __builtin_memcpy(&x, v + s, 16);  // four neighbours of the row in x
+        } else {
+            const v4f g = {v[s], v[s + stride], v[s + 2 * stride], v[s + 3 * stride]};
+            x = g;
+        }
+        if (has_invalid != 0) {
+            const v4i mv = {m[s], m[s + stride], m[s + 2 * stride], m[s + 3 * stride]};
+            valid = valid & (mv != 0);
+        }
+    } else {  // the chunk's last columns: lanes past i1 read nothing
+        for (int l = 0; l < 4; ++l) {
+            if (i + l < i1) {
+                x[l] = v[s + l * stride];
+                if (has_invalid != 0 && m[s + l * stride] == 0)
+                    valid[l] = 0;
+            }
+        }
+    }
+    // classify_source_voxel's tests as lane masks (NaN fails every comparison, as there)
+    const v4i inz = valid & (x > zero_lo) & (x < zero_hi);
+    const v4i zero = span & ~inz & (keep | (valid & (x > skip_lo) & (x < skip_hi)));  // a 0 that is stored
+    const v4i put = inz | zero;
+    if (!(put[0] | put[1] | put[2] | put[3]))
+        continue;
+    // table_extinction's index and fraction, then the guard cells as in classify_four
+    const v4i below = x <= tab_lo;
+    const v4i above = x >= tab_hi;
+    const v4i mid = inz & ~below & ~above;
+    const v4f xs = (v4f)(((v4i)x & mid) | ((v4i)LO & ~mid));  // lo where unused: a valid index, no overflow
+    v4f t = xs - tab_lo;
+    t = t * inv_h;
+    v4i ci = __builtin_convertvector(t, v4i);
+    const v4i under = ci < LAST;
+    ci = (ci & under) | (LAST & ~under);
+    ci = ci & (ci > 0);
+    const v4f Fm = t - __builtin_convertvector(ci, v4f);
+    const v4i guard = (((G_BELOW & below) | (G_ABOVE & ~below)) & inz) | (G_ZERO & ~inz);
+    ci = (ci & mid) | (guard & ~mid);
+    const v4f F = (v4f)(((v4i)Fm & mid) | ((v4i)NEG0 & ~mid));
+    v4f lower0, lower1, lower2, lower3, diff0, diff1, diff2, diff3;
+    __builtin_memcpy(&lower0, cl + 2 * ci[0], 16);
+    __builtin_memcpy(&lower1, cl + 2 * ci[1], 16);
+    __builtin_memcpy(&lower2, cl + 2 * ci[2], 16);
+    __builtin_memcpy(&lower3, cl + 2 * ci[3], 16);
+    __builtin_memcpy(&diff0, cl + 2 * ci[0] + 1, 16);
+    __builtin_memcpy(&diff1, cl + 2 * ci[1] + 1, 16);
+    __builtin_memcpy(&diff2, cl + 2 * ci[2] + 1, 16);
+    __builtin_memcpy(&diff3, cl + 2 * ci[3] + 1, 16);
+    const v4f F0 = {F[0], F[0], F[0], F[0]};
+    const v4f F1 = {F[1], F[1], F[1], F[1]};
+    const v4f F2 = {F[2], F[2], F[2], F[2]};
+    const v4f F3 = {F[3], F[3], F[3], F[3]};
+    const v4f prod0 = F0 * diff0;  // channels in lanes: v_i + f (v_{i+1} - v_i)
+    const v4f prod1 = F1 * diff1;
+    const v4f prod2 = F2 * diff2;
+    const v4f prod3 = F3 * diff3;
+    const v4f value0 = lower0 + prod0;
+    const v4f value1 = lower1 + prod1;
+    const v4f value2 = lower2 + prod2;
+    const v4f value3 = lower3 + prod3;
+    const v4f k01 = __builtin_shufflevector(value0, value1, 3, 7, 3, 7);
+    const v4f k23 = __builtin_shufflevector(value2, value3, 3, 7, 3, 7);
+    const v4f kappa = __builtin_shufflevector(k01, k23, 0, 1, 4, 5);
+    const v4i exact = mid & (kappa < 0.0f);  // an exact cell: left to the caller, unstored
+    const v4i seen = kappa > 0.0f;
+    HIGH = (HIGH & ~seen) | (col & seen);  // the lanes' columns come in increasing order
+    const v4i cand = (col & seen) | (LOW & ~seen);
+    const v4i less = cand < LOW;
+    LOW = (LOW & ~less) | (cand & less);
+    const v4i store = put & ~exact;
+    if (exact[0] | exact[1] | exact[2] | exact[3])
+        PEND = PEND | ((exact & ONE) << (col - i0));
+    if (store[0])
+        __builtin_memcpy(dst + i, &value0, 16);
+    if (store[1])
+        __builtin_memcpy(dst + i + 1, &value1, 16);
+    if (store[2])
+        __builtin_memcpy(dst + i + 2, &value2, 16);
+    if (store[3])
+        __builtin_memcpy(dst + i + 3, &value3, 16);
+}
+for (int l = 0; l < 4; ++l) {
+    lo = LOW[l] < lo ? LOW[l] : lo;
+    hi = HIGH[l] > hi ? HIGH[l] : hi;
+    pend |= PEND[l];
+}
+#endif
+return wp::vec3i(pend, lo, hi);
+"""
+
+
+@wp.func_native(_CLASSIFY_RUN)
+def classify_run(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), has_invalid: int, n: int,
+                 stride: int, i0: int, i1: int, o: int, out: wp.array(dtype=wp.vec4), lo: int, hi: int,
+                 cells: wp.array(dtype=wp.vec4), ends: wp.array(dtype=wp.vec4), tab_lo: float, tab_hi: float,
+                 inv_h: float, tab_last: int, zero_lo: float, zero_hi: float, skip_lo: float, skip_hi: float,
+                 reuse: int) -> wp.vec3i:
+    """Columns ``[i0, i1)`` (at most 16) of one permuted row whose source voxel at column ``i`` is
+    ``n + i stride``, classified from the table as ``classify_rows_kernel``'s scalar loop does, bit for
+    bit, four neighbouring columns per SIMD step on the CPU (``classify_four``'s lanes, a 16-byte
+    load where ``stride = 1``; compiled for CUDA the scalar loop).
+
+    Each stored voxel goes to ``out[o + i]``; the result is ``(pend, lo', hi')``: bit ``i - i0`` of
+    ``pend`` set for a voxel of an exact cell (neither stored nor counted, for the caller's exact
+    classification), ``lo'`` / ``hi'`` the smallest / largest of ``lo`` / ``hi`` and the columns with
+    ``kappa > 0``.
+
+    Parameters
+    ----------
+    field, mask, has_invalid
+        As for ``classify_rows_kernel``.
+    n : int
+        The flat source index of the row's column 0.
+    stride : int
+        The flat source distance of one column.
+    i0, i1 : int
+        The columns, ``i1 - i0 <= 16``.
+    o : int
+        The row's base in ``out`` (its column 0).
+    out : wp.array(dtype=wp.vec4)
+        The compact stack.
+    lo, hi : int
+        The row's first and last column with ``kappa > 0`` so far.
+    cells, ends, tab_lo, tab_hi, inv_h, tab_last
+        The ``ExtinctionTable``'s fields (``use = 1``; ``cells`` with its guard cells).
+    zero_lo, zero_hi, skip_lo, skip_hi, reuse
+        As for ``classify_rows_kernel``.
+    """
+    ...
+
+
 @wp.func_native("""
 #if defined(__CUDA_ARCH__)
 return __ffs(word) - 1;
