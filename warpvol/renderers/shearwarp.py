@@ -346,13 +346,14 @@ def _stack_layout(wp, vol, c, zero, field, mask, vshape, has_invalid, device, th
 def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     """Pre-classified ``(kappa c, kappa)`` voxels in ``[k', j', i']`` order, compact, and their visible runs.
 
-    Built by ``classify_rows_kernel`` (``classify_blocks_kernel`` for ``c = 1``) straight from the
-    volume (no unpermuted or numpy copy), for the principal axis the view needs, each voxel row over
-    its span only (``shearwarp_stack``: the spans from ``span_rows_kernel``, a pass over the volume
-    with the TF's zero bounds, shared by TFs with the same bounds); the most recent TF per axis is
-    kept. A TF change rebuilds the stack in place when no render holds it: over the same buffer
-    positions when the spans are unchanged (0 voxels under both TFs unstored), else every stored
-    voxel written into the old buffer if it is large enough, else into a fresh one. The runs ``(nk',
+    Built by ``classify_rows_kernel`` (``classify_runs_kernel`` on the table path;
+    ``classify_blocks_kernel`` for ``c = 1``) straight from the volume (no unpermuted or numpy
+    copy), for the principal axis the view needs, each voxel row over its span only
+    (``shearwarp_stack``: the spans from ``span_rows_kernel``, a pass over the volume with the TF's
+    zero bounds, shared by TFs with the same bounds); the most recent TF per axis is kept. A TF
+    change rebuilds the stack in place when no render holds it: over the same buffer positions when
+    the spans are unchanged (0 voxels under both TFs unstored), else every stored voxel written into
+    the old buffer if it is large enough, else into a fresh one. The runs ``(nk',
     nj' - 1, 2)`` are the first and last 2x2 cell of each cell row holding a voxel with ``kappa > 0``.
     ``tolerance`` is ``tf_table_tolerance`` (``extinction_table``; ``None``: every voxel exactly).
 

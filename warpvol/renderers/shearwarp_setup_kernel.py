@@ -14,6 +14,8 @@ permuted copy is made in numpy and only the stack the view needs is built:
   row the first and last column with ``kappa > 0`` (a bilinear or nearest sample of a cell whose four
   voxels all have ``kappa = 0`` is exactly 0 and composites to nothing, so cell runs built from these
   columns skip only samples that change nothing);
+- ``classify_runs_kernel``: ``classify_rows_kernel``'s table path for principal axes x and z, four
+  columns of a row per SIMD step (``classify_run``);
 - ``permute_rows_kernel``: the scalar field (and its 0/1 validity) in ``[k', j', i']`` order, for
   post-classification and the projections;
 - ``scalar_runs_kernel``: per 2x2 cell row the first and last cell whose scalar range meets the set
@@ -51,12 +53,15 @@ thread 0.88 of its CPU time (``docs/conventions.md``).
 Session 16: ``classify_four``'s lanes without branches (the table's guard cells) and the span pass
 without AVX masked stores: the axis-y classification at 512^3 on one thread about 0.76 of its CPU
 time, the span pass about 0.5 (``docs/conventions.md``).
+Session 16: ``classify_runs_kernel`` (axes x and z on the table path) classifies four neighbouring
+columns of a row a SIMD step (``classify_run``): their classification about 0.6 of its CPU time.
 """
 
 import warp as wp
 
 from ..kernels.classification import TFParams, classify_extinction_voxel
-from .shearwarp_setup_lanes import classify_four, classify_run, lowest_bit, span_plane_row  # noqa: F401 - native lane loops
+from .shearwarp_setup_lanes import (  # noqa: F401 - native lane loops
+    classify_four, classify_run, lowest_bit, span_plane_row)
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})

@@ -4,6 +4,8 @@
   step, one row per lane (principal axis y; bit for bit the scalar loop; no branch per lane, the
   end values and 0 read from the table's guard cells), with :func:`lowest_bit` walking the voxels
   it hands back (those in table cells marked exact);
+- :func:`classify_run`: ``classify_runs_kernel``'s table classification of one permuted row (axes x
+  and z), four neighbouring columns a step with :func:`classify_four`'s lanes;
 - :func:`span_plane_row`: ``span_rows_kernel``'s test of one x row of the volume, a loop clang
   vectorises.
 
