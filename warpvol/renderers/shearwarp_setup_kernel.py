@@ -14,6 +14,8 @@ permuted copy is made in numpy and only the stack the view needs is built:
   row the first and last column with ``kappa > 0`` (a bilinear or nearest sample of a cell whose four
   voxels all have ``kappa = 0`` is exactly 0 and composites to nothing, so cell runs built from these
   columns skip only samples that change nothing);
+- ``classify_runs_kernel``: ``classify_rows_kernel``'s table path for principal axes x and z, four
+  columns of a row per SIMD step (``classify_run``);
 - ``permute_rows_kernel``: the scalar field (and its 0/1 validity) in ``[k', j', i']`` order, for
   post-classification and the projections;
 - ``scalar_runs_kernel``: per 2x2 cell row the first and last cell whose scalar range meets the set
@@ -48,12 +50,18 @@ kernels visit and store each row's span only (``span_lo``, ``span_hi``, ``base``
 Session 15: on the table path ``classify_blocks_kernel`` classifies four rows a step in SIMD lanes
 (``classify_four``, bit for bit; exact cells handed back): the axis-y classification at 512^3 on one
 thread 0.88 of its CPU time (``docs/conventions.md``).
+Session 16: ``classify_four``'s lanes without branches (the table's guard cells) and the span pass
+without AVX masked stores: the axis-y classification at 512^3 on one thread about 0.76 of its CPU
+time, the span pass about 0.5 (``docs/conventions.md``).
+Session 16: ``classify_runs_kernel`` (axes x and z on the table path) classifies four neighbouring
+columns of a row a SIMD step (``classify_run``): their classification about 0.6 of its CPU time.
 """
 
 import warp as wp
 
 from ..kernels.classification import TFParams, classify_extinction_voxel
-from .shearwarp_setup_lanes import classify_four, lowest_bit, span_plane_row  # noqa: F401 - native lane loops
+from .shearwarp_setup_lanes import (  # noqa: F401 - native lane loops
+    classify_four, classify_run, lowest_bit, span_plane_row)
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -157,6 +165,7 @@ class ExtinctionTable:
 
     use: int
     cells: wp.array(dtype=wp.vec4)  # per cell i: node v_i and the float32 v_{i+1} - v_i; v_i's kappa -1: exact
+    # (difference 0), then 3 guard cells (extinction_table.params)
     ends: wp.array(dtype=wp.vec4)  # v at and beyond the TF's first / last control point
     lo: float
     hi: float
@@ -459,6 +468,63 @@ def classify_blocks_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp
 
 
 @wp.kernel
+def classify_runs_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
+                         has_invalid: int, gmag: wp.array3d(dtype=float), tf: TFParams, tab: ExtinctionTable,
+                         ends: wp.array(dtype=wp.float64), closed: wp.array(dtype=int), count: int, zero_lo: float,
+                         zero_hi: float, skip_lo: float, skip_hi: float, reuse: int, c: int, row_offset: int,
+                         dims: wp.vec3i, span_lo: wp.array(dtype=int), span_hi: wp.array(dtype=int),
+                         base: wp.array(dtype=int), out: wp.array(dtype=wp.vec4), first: wp.array2d(dtype=int),
+                         last: wp.array2d(dtype=int)):
+    """``classify_rows_kernel`` on the table path (``tab.use``, ``count >= 0``): one thread per permuted
+    voxel row, its span in chunks of ``CLASSIFY_CHUNK`` columns classified four neighbouring columns a
+    SIMD step (``classify_run``, bit for bit the scalar loop), the voxels of exact cells it hands back
+    classified by ``classify_source_voxel`` (``lowest_bit``). For principal axes ``c = 2`` (a row's
+    voxels are neighbours in x: one 16-byte load a step) and ``c = 0`` (``nx`` apart).
+
+    Parameters
+    ----------
+    field, mask, shape, has_invalid, gmag, tf, tab, ends, closed, count, zero_lo, zero_hi, skip_lo, skip_hi
+        As for ``classify_rows_kernel`` (``tab.use = 1``, ``count >= 0``).
+    reuse, c, row_offset, dims, span_lo, span_hi, base, out, first, last
+        As for ``classify_rows_kernel``.
+    """
+    kj = row_of(c, wp.tid() + row_offset, dims[0], dims[1])
+    k = kj[0]
+    j = kj[1]
+    r = k * dims[1] + j
+    row = source_row(c, k, j, shape)
+    lo = dims[2]
+    hi = int(-1)
+    o = base[r]
+    i0 = span_lo[r]
+    i_end = span_hi[r] + 1
+    while i0 < i_end:
+        i1 = wp.min(i0 + CLASSIFY_CHUNK, i_end)
+        res = classify_run(field, mask, has_invalid, row[0], row[1], i0, i1, o, out, lo, hi, tab.cells, tab.ends,
+                           tab.lo, tab.hi, tab.inv_h, tab.last, zero_lo, zero_hi, skip_lo, skip_hi, reuse)
+        word = res[0]
+        lo = res[1]
+        hi = res[2]
+        while word != 0:  # voxels of exact cells: the scalar classification
+            i = i0 + lowest_bit(word)
+            word = word & (word - 1)
+            value, store = classify_source_voxel(field, mask, has_invalid, row[0] + i * row[1], tf, tab, ends, closed,
+                                                 count, gmag, zero_lo, zero_hi, skip_lo, skip_hi, reuse, c, k, j, i)
+            if store:
+                out[wp.max(o + i, 0)] = value
+            if value[3] > 0.0:
+                lo = wp.min(lo, i)
+                hi = wp.max(hi, i)
+        i0 += CLASSIFY_CHUNK
+    first[k, j] = lo
+    last[k, j] = hi
+
+
+#: Planes ahead whose row ``span_rows_kernel`` prefetches for ``c = 1`` (its rows lie a z plane apart).
+SPAN_AHEAD = wp.constant(2)
+
+
+@wp.kernel
 def span_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8), shape: wp.vec3i,
                      has_invalid: int, zero_lo: float, zero_hi: float, c: int, plane_offset: int, dims: wp.vec3i,
                      first: wp.array(dtype=int), last: wp.array(dtype=int)):
@@ -495,7 +561,7 @@ def span_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8
     if c == 2:
         for y in range(ny):
             span_plane_row(field, mask, has_invalid, (t * ny + y) * nx, nx, zero_lo, zero_hi, 0, 0, ni, first, last,
-                           t * dims[1] + y)
+                           t * dims[1] + y, 0)
     else:
         r0 = t * nx  # c = 1: rows (k' = t, j' = x); c = 0: (j' = t, k' = x), transposed
         for x in range(nx):
@@ -508,7 +574,10 @@ def span_rows_kernel(field: wp.array(dtype=float), mask: wp.array(dtype=wp.uint8
             n = (i * ny + t) * nx  # c = 1: voxel (z = i, y = t, 0)
             if c == 0:
                 n = (t * ny + i) * nx  # voxel (z = t, y = i, 0)
-            span_plane_row(field, mask, has_invalid, n, nx, zero_lo, zero_hi, 1, i, ni, first, last, r0)
+            ahead = int(0)  # c = 1: the row SPAN_AHEAD z planes on, requested now (c = 0 reads its plane in order)
+            if c == 1 and i + SPAN_AHEAD < planes:
+                ahead = SPAN_AHEAD * ny * nx
+            span_plane_row(field, mask, has_invalid, n, nx, zero_lo, zero_hi, 1, i, ni, first, last, r0, ahead)
 
 
 @wp.kernel
