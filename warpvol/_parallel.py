@@ -22,6 +22,55 @@ _SIGNAL_POLL = 0.05
 
 _local = threading.local()
 
+# The pool a frame's tiles run on, kept between calls: starting and joining two worker threads per
+# launch cost about 0.5 ms of wall and 0.7 ms of CPU a call (16 tiles of 1 ms on 2 threads, min of
+# 200 calls). One caller at a time uses it (the lock); a nested or concurrent call takes a pool of its
+# own, as every call did before. A forked child starts without it (its threads are not copied).
+_shared = {"pool": None, "workers": 0}
+_shared_lock = threading.Lock()
+
+
+def _forget_shared_pool():
+    """In a forked child: the parent's worker threads do not exist here."""
+    global _shared_lock
+    _shared.update(pool=None, workers=0)
+    _shared_lock = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_shared_pool)
+
+
+def _take_pool(workers):
+    """``(pool, shared)``: the kept pool of exactly ``workers`` threads where no other call holds it
+    (then the caller holds ``_shared_lock`` until :func:`_give_pool`), else a new one of its own."""
+    if not _shared_lock.acquire(blocking=False):
+        return ThreadPoolExecutor(max_workers=workers), False
+    try:
+        if _shared["pool"] is None or _shared["workers"] != workers:
+            if _shared["pool"] is not None:
+                _shared["pool"].shutdown(wait=True)  # idle: its threads end
+            _shared.update(pool=None, workers=0)
+            _shared.update(pool=ThreadPoolExecutor(max_workers=workers, thread_name_prefix="warpvol-tiles"),
+                           workers=workers)
+    except BaseException:
+        _shared_lock.release()
+        raise
+    return _shared["pool"], True
+
+
+def _give_pool(pool, shared, futures):
+    """End a call's use of ``pool``: its tiles not started are cancelled, the running ones finish."""
+    if not shared:
+        pool.shutdown(wait=True, cancel_futures=True)
+        return
+    try:
+        for future in futures:
+            future.cancel()
+        wait(futures)  # what the call's own pool's shutdown(wait=True) waited for
+    finally:
+        _shared_lock.release()
+
 
 class Superseded(Exception):
     """A launch abandoned between tiles because its :func:`abort_when` check said so."""
@@ -56,6 +105,14 @@ def default_threads():
         return max(1, os.cpu_count() or 1)
 
 
+#: Where a thread runs several tiles of one :func:`launch_tiles`, its later tiles replay its first
+#: tile's recorded launch (``wp.launch(..., record_cmd=True)``, then ``Launch.launch``) with only the
+#: inputs that are not the same objects (the offset) packed again: the composite kernel's 21 inputs
+#: took 59-77 us of Python a tile, a replay 16 us (200 launches of one thread each, idle machine).
+#: The same kernel and arguments, so the same pixels.
+REPLAY_LAUNCHES = True
+
+
 def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096):
     """Launch ``kernel`` over a launch grid ``shape``, tiling its first axis in pieces of ``tile``.
 
@@ -69,7 +126,9 @@ def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096):
         Launch dimensions; only the first axis is split.
     make_inputs : callable
         ``make_inputs(offset) -> list`` of kernel inputs for the tile starting at index ``offset``
-        of the first axis (the kernel adds it to ``wp.tid()``).
+        of the first axis (the kernel adds it to ``wp.tid()``). An input that is the same object as
+        in the thread's tile before is not packed again (:data:`REPLAY_LAUNCHES`), so none may be
+        changed in place between tiles (a new list, with new values where they differ).
     device : str
         The Warp device; anything but ``"cpu"`` takes one launch of the whole grid.
     threads : int
@@ -94,12 +153,31 @@ def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096):
         return 1
     offsets = list(range(0, count, tile))
     check = getattr(_local, "check", None)
+    recorded = threading.local()  # per thread of this call: its recorded launch (REPLAY_LAUNCHES)
+    # Record only where some thread runs two tiles or more (recording costs about 10 us more)
+    replay = REPLAY_LAUNCHES and len(offsets) > max(1, int(threads))
 
     def run(offset):
         if check is not None and check():
             raise Superseded(f"{kernel.key}: abandoned before the tile at {offset}")
         dim = (min(tile, count - offset),) + rest
-        wp.launch(kernel, dim=dim if rest else dim[0], inputs=make_inputs(offset), device=device)
+        dim = dim if rest else dim[0]
+        inputs = make_inputs(offset)
+        cmd = getattr(recorded, "cmd", None)
+        if not replay:
+            wp.launch(kernel, dim=dim, inputs=inputs, device=device)
+        elif cmd is None:
+            recorded.cmd = wp.launch(kernel, dim=dim, inputs=inputs, device=device, record_cmd=True)
+            recorded.inputs, recorded.dim = list(inputs), dim
+            recorded.cmd.launch()
+        else:
+            for index, (value, before) in enumerate(zip(inputs, recorded.inputs)):
+                if value is not before:  # the tile's offset (and anything else not the same object)
+                    cmd.set_param_at_index(index, value)
+            if dim != recorded.dim:
+                cmd.set_dim(dim)
+            recorded.inputs, recorded.dim = list(inputs), dim
+            cmd.launch()
 
     if threads <= 1 or len(offsets) == 1:
         for off in offsets:
@@ -155,10 +233,11 @@ def _run_on_pool(run, offsets, workers):
             signal.signal(signal.SIGINT, lambda signum, frame: caught.append((signum, frame)))
         else:
             previous = None  # SIG_DFL / SIG_IGN / not set from Python: nothing to defer
-    pool = ThreadPoolExecutor(max_workers=workers)
+    pool, shared = _take_pool(workers)
     futures = []
     try:
-        futures = [pool.submit(run, off) for off in offsets]
+        for off in offsets:
+            futures.append(pool.submit(run, off))  # one by one: a failed submit leaves the rest known
         pending = set(futures)
         while pending:
             done, pending = wait(pending, timeout=_SIGNAL_POLL if previous else None,
@@ -173,7 +252,7 @@ def _run_on_pool(run, offsets, workers):
             future.cancel()
         raise
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        _give_pool(pool, shared, futures)
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
     if caught:  # Ctrl-C after the last tile: still honoured

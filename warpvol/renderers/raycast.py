@@ -534,7 +534,7 @@ def render_brick(vol, tf, cam, opt, brick):
         front = out_rgba
         out_rgba = front + (1.0 - front[..., 3:4]) * np.asarray(mesh.rgba, dtype=np.float32)
     band_samples = samples.numpy()[band]  # one device-to-host copy (on CUDA) for every use below
-    total_samples = int(band_samples.astype(np.int64).sum())
+    total_samples = int(band_samples.sum(dtype=np.int64))  # exact; no 2 MiB int64 copy to fault in
     info = {
         "method": "raycast",
         "model": model,
