@@ -143,3 +143,20 @@ def test_replayed_tiles_take_each_tiles_inputs(threads, replay, monkeypatch):
     index = np.arange(n)
     assert np.array_equal(seen.numpy(), np.ones(n, dtype=np.int32))
     assert np.array_equal(out.numpy(), (index * (1 + index // tile)).astype(np.float32))
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+@pytest.mark.parametrize("n, tile, tail", [(1000, 64, 4), (1000, 100, 3), (130, 64, 4), (64, 64, 4), (7, 2, 5)])
+def test_tail_pieces_cover_every_index_once(threads, n, tile, tail):
+    # The last round of tiles in pieces: every index written once with its own tile's inputs
+    # (tolerance 0), and the launch count is the whole tiles plus the pieces.
+    out = wp.zeros(n, dtype=float, device="cpu")
+    seen = wp.zeros(n, dtype=int, device="cpu")
+    launches = _parallel.launch_tiles(wp, _tile_probe_kernel, n, lambda off: [off, 2.0, out, seen],
+                                      device="cpu", threads=threads, tile=tile, tail=tail)
+    assert np.array_equal(seen.numpy(), np.ones(n, dtype=np.int32))
+    assert np.array_equal(out.numpy(), (np.arange(n) * 2.0).astype(np.float32))
+    whole = -(-n // tile)
+    last = list(range(0, n, tile))[-min(threads, whole):] if whole > 1 else []
+    pieces = sum(-(-min(tile, n - off) // -(-min(tile, n - off) // tail)) for off in last)
+    assert launches == whole - len(last) + pieces

@@ -113,7 +113,7 @@ def default_threads():
 REPLAY_LAUNCHES = True
 
 
-def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096):
+def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096, tail=1):
     """Launch ``kernel`` over a launch grid ``shape``, tiling its first axis in pieces of ``tile``.
 
     Parameters
@@ -135,11 +135,14 @@ def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096):
         Worker threads for CPU devices; CUDA devices take one launch.
     tile : int, optional
         Length of a tile along the first axis (default 4096).
+    tail : int, optional
+        With several threads, the last ``threads`` tiles (the last ones the pool hands out) are
+        launched in ``tail`` pieces each, so the threads end closer together (default 1: whole).
 
     Returns
     -------
     int
-        Number of tiles launched.
+        Number of launches (tiles and tail pieces).
     """
     from ._device import load_module
 
@@ -152,6 +155,13 @@ def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096):
         wp.launch(kernel, dim=shape, inputs=make_inputs(0), device=device)
         return 1
     offsets = list(range(0, count, tile))
+    workers = min(int(threads), len(offsets))
+    lengths = {off: min(tile, count - off) for off in offsets}
+    if workers > 1 and int(tail) > 1:
+        for off in offsets[-workers:]:  # the last round of tiles, in pieces
+            piece = -(-lengths.pop(off) // int(tail))
+            lengths.update((p, min(piece, off + tile - p, count - p)) for p in range(off, min(off + tile, count), piece))
+        offsets = sorted(lengths)
     check = getattr(_local, "check", None)
     recorded = threading.local()  # per thread of this call: its recorded launch (REPLAY_LAUNCHES)
     # Record only where some thread runs two tiles or more (recording costs about 10 us more)
@@ -160,7 +170,7 @@ def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096):
     def run(offset):
         if check is not None and check():
             raise Superseded(f"{kernel.key}: abandoned before the tile at {offset}")
-        dim = (min(tile, count - offset),) + rest
+        dim = (lengths[offset],) + rest
         dim = dim if rest else dim[0]
         inputs = make_inputs(offset)
         cmd = getattr(recorded, "cmd", None)
@@ -183,7 +193,7 @@ def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096):
         for off in offsets:
             run(off)  # Ctrl-C is seen between tiles
         return len(offsets)
-    _run_on_pool(run, offsets, min(threads, len(offsets)))
+    _run_on_pool(run, offsets, workers)
     return len(offsets)
 
 

@@ -522,7 +522,8 @@ def render_brick(vol, tf, cam, opt, brick):
     grid = -(-count // per)
     grid = (grid, 1) if route == "packed" else grid  # raycast_shaded_packed_kernel's 2-D launch: one compiled copy
     tiles = _parallel.launch_tiles(wp, kernel, grid, inputs, device=device, threads=threads,
-                                   tile=max(1, _tile_size(cam, threads) // per))  # tiles of whole bands
+                                   tile=max(1, _tile_size(cam, threads) // per),  # tiles of whole bands
+                                   tail=TAIL_PIECES)
     wp.synchronize_device(device)
     kernel_seconds = time.perf_counter() - t_kernel
 
@@ -723,6 +724,12 @@ def pixel_order(wp, width, rows, device, tile=None):
             _PIXEL_ORDER.pop(next(iter(_PIXEL_ORDER)))
         _PIXEL_ORDER[key] = order
     return order
+
+
+#: With two threads or more the last round of tiles is launched in this many pieces each
+#: (``_parallel.launch_tiles``' ``tail``; whole bands of ``RAY_BLOCK`` rows at 512^2), so the threads
+#: end a frame closer together; the same rays, so the same image.
+TAIL_PIECES = 4
 
 
 def _tile_size(cam, threads):
