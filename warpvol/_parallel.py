@@ -6,6 +6,11 @@ tiling, so the image is bit-identical for any thread count.
 
 A caller may make its renders abandon their remaining tiles (:func:`abort_when`): the explorer's
 background reference gives way at once when the page asks for a frame.
+
+Per frame the pool's threads are kept, not started and joined again (:func:`_take_pool`), a thread's
+later tiles replay its first tile's recorded launch (:data:`REPLAY_LAUNCHES`), and a caller may launch
+the last round of tiles in pieces (``launch_tiles(..., tail=)``): session 16, ``docs/conventions.md``
+("Session 16 (ray16)").
 """
 
 from __future__ import annotations
@@ -23,8 +28,8 @@ _SIGNAL_POLL = 0.05
 _local = threading.local()
 
 # The pool a frame's tiles run on, kept between calls: starting and joining two worker threads per
-# launch cost about 0.5 ms of wall and 0.7 ms of CPU a call (16 tiles of 1 ms on 2 threads, min of
-# 200 calls). One caller at a time uses it (the lock); a nested or concurrent call takes a pool of its
+# launch cost about 0.5 ms of wall and 0.7 ms of CPU a call (16 tiles of 1 ms on 2 threads, medians
+# of 200 calls). One caller at a time uses it (the lock); a nested or concurrent call takes a pool of its
 # own, as every call did before. A forked child starts without it (its threads are not copied).
 _shared = {"pool": None, "workers": 0}
 _shared_lock = threading.Lock()
@@ -160,7 +165,8 @@ def launch_tiles(wp, kernel, shape, make_inputs, *, device, threads, tile=4096, 
     if workers > 1 and int(tail) > 1:
         for off in offsets[-workers:]:  # the last round of tiles, in pieces
             piece = -(-lengths.pop(off) // int(tail))
-            lengths.update((p, min(piece, off + tile - p, count - p)) for p in range(off, min(off + tile, count), piece))
+            end = min(off + tile, count)
+            lengths.update((p, min(piece, end - p)) for p in range(off, end, piece))
         offsets = sorted(lengths)
     check = getattr(_local, "check", None)
     recorded = threading.local()  # per thread of this call: its recorded launch (REPLAY_LAUNCHES)
