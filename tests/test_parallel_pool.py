@@ -160,3 +160,26 @@ def test_tail_pieces_cover_every_index_once(threads, n, tile, tail):
     last = list(range(0, n, tile))[-min(threads, whole):] if whole > 1 else []
     pieces = sum(-(-min(tile, n - off) // -(-min(tile, n - off) // tail)) for off in last)
     assert launches == whole - len(last) + pieces
+
+
+def _pool_in_child(queue):
+    ran = []
+    _parallel._run_on_pool(lambda off: ran.append(off), list(range(16)), 2)
+    queue.put(sorted(ran))
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "register_at_fork"), reason="no os.register_at_fork")
+def test_forked_child_gets_a_pool_of_its_own():
+    # The parent's kept threads do not exist in a forked child: its calls must not wait for them.
+    import multiprocessing
+
+    _workers_of(2)  # the parent keeps a pool
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    child = ctx.Process(target=_pool_in_child, args=(queue,))
+    child.start()
+    child.join(timeout=60)
+    if child.is_alive():
+        child.kill()
+        pytest.fail("a forked child's _run_on_pool hung on the parent's pool")
+    assert child.exitcode == 0 and queue.get(timeout=5) == list(range(16))
