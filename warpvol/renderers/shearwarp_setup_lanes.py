@@ -22,6 +22,108 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 
+#: The CUDA branches' scalar voxel (``classify_four``, ``classify_run``): column ``i`` of source voxel ``s``
+#: classified as ``classify_source_voxel`` does from the table, stored and counted; a voxel of an exact
+#: cell sets its bit in ``EXACT_BIT`` (the caller's mask word) instead.
+_SCALAR_TABLE_VOXEL = r"""
+    wp::vec4 value(0.0f);
+    bool store = reuse == 0;
+    if (has_invalid == 0 || mask.data[s] != 0) {
+        const float x = field.data[s];
+        if (x > zero_lo && x < zero_hi) {
+            store = true;
+            if (x <= tab_lo) {
+                value = ends.data[0];
+            } else if (x >= tab_hi) {
+                value = ends.data[1];
+            } else {
+                float t = x - tab_lo;
+                t = t * inv_h;
+                int ci = static_cast<int>(t);
+                ci = ci < tab_last ? ci : tab_last;
+                ci = ci > 0 ? ci : 0;
+                const wp::vec4 lower = cells.data[2 * ci];
+                if (lower[3] < 0.0f) {
+                    EXACT_BIT |= 1 << (i - i0);
+                    continue;
+                }
+                const wp::vec4 diff = cells.data[2 * ci + 1];
+                const float f = t - static_cast<float>(ci);
+                for (int ch = 0; ch < 4; ++ch) {
+                    const float m = f * diff[ch];
+                    value[ch] = lower[ch] + m;
+                }
+            }
+        } else if (x > skip_lo && x < skip_hi) {
+            store = true;
+        }
+    }
+    if (store)
+        out.data[o + i] = value;
+    if (value[3] > 0.0f) {
+        lo = i < lo ? i : lo;
+        hi = i > hi ? i : hi;
+    }
+"""
+
+#: The lanes' shared step (``classify_four``, ``classify_run``): four voxels ``x`` of the mask ``span``
+#: (``valid`` after the validity test) tested as ``classify_source_voxel`` does, then their table values
+#: without a branch per lane (``value0`` .. ``value3``, the guard cells at ``f = -0`` where a lane is not
+#: inside the table) and the masks ``put`` (stored if not exact), ``exact`` and ``seen`` (``kappa > 0``).
+_LANE_TABLE_VALUES = r"""
+    // classify_source_voxel's tests as lane masks (NaN fails every comparison, as there)
+    const v4i inz = valid & (x > zero_lo) & (x < zero_hi);
+    const v4i zero = span & ~inz & (keep | (valid & (x > skip_lo) & (x < skip_hi)));  // a 0 that is stored
+    const v4i put = inz | zero;
+    if (!(put[0] | put[1] | put[2] | put[3]))
+        continue;
+    // table_extinction's index and fraction: t = (x - lo) / h, i = max(min(int(t), last), 0), f = t - i
+    const v4i below = x <= tab_lo;
+    const v4i above = x >= tab_hi;
+    const v4i mid = inz & ~below & ~above;
+    const v4f xs = (v4f)(((v4i)x & mid) | ((v4i)LO & ~mid));  // lo where unused: a valid index, no overflow
+    v4f t = xs - tab_lo;
+    t = t * inv_h;
+    v4i ci = __builtin_convertvector(t, v4i);
+    const v4i under = ci < LAST;
+    ci = (ci & under) | (LAST & ~under);
+    ci = ci & (ci > 0);
+    const v4f Fm = t - __builtin_convertvector(ci, v4f);
+    // the other lanes read the table's guard cells (v, 0) at f = -0 (v + -0 * 0 is v, bit for bit):
+    // the end values below / above, 0 outside the zero bounds or invalid; no branch per lane
+    const v4i guard = (((G_BELOW & below) | (G_ABOVE & ~below)) & inz) | (G_ZERO & ~inz);
+    ci = (ci & mid) | (guard & ~mid);
+    const v4f F = (v4f)(((v4i)Fm & mid) | ((v4i)NEG0 & ~mid));
+    v4f lower0, lower1, lower2, lower3, diff0, diff1, diff2, diff3;
+    __builtin_memcpy(&lower0, cl + 2 * ci[0], 16);
+    __builtin_memcpy(&lower1, cl + 2 * ci[1], 16);
+    __builtin_memcpy(&lower2, cl + 2 * ci[2], 16);
+    __builtin_memcpy(&lower3, cl + 2 * ci[3], 16);
+    __builtin_memcpy(&diff0, cl + 2 * ci[0] + 1, 16);
+    __builtin_memcpy(&diff1, cl + 2 * ci[1] + 1, 16);
+    __builtin_memcpy(&diff2, cl + 2 * ci[2] + 1, 16);
+    __builtin_memcpy(&diff3, cl + 2 * ci[3] + 1, 16);
+    const v4f F0 = {F[0], F[0], F[0], F[0]};
+    const v4f F1 = {F[1], F[1], F[1], F[1]};
+    const v4f F2 = {F[2], F[2], F[2], F[2]};
+    const v4f F3 = {F[3], F[3], F[3], F[3]};
+    const v4f prod0 = F0 * diff0;  // channels in lanes: v_i + f (v_{i+1} - v_i)
+    const v4f prod1 = F1 * diff1;
+    const v4f prod2 = F2 * diff2;
+    const v4f prod3 = F3 * diff3;
+    const v4f value0 = lower0 + prod0;
+    const v4f value1 = lower1 + prod1;
+    const v4f value2 = lower2 + prod2;
+    const v4f value3 = lower3 + prod3;
+    // kappa of the four voxels, one a lane: < 0 only in an exact cell (its node's kappa -1, its
+    // difference stored as 0): left to the caller, unstored
+    const v4f k01 = __builtin_shufflevector(value0, value1, 3, 7, 3, 7);
+    const v4f k23 = __builtin_shufflevector(value2, value3, 3, 7, 3, 7);
+    const v4f kappa = __builtin_shufflevector(k01, k23, 0, 1, 4, 5);
+    const v4i exact = mid & (kappa < 0.0f);
+    const v4i seen = kappa > 0.0f;
+"""
+
 #: ``classify_four``'s body: four rows' voxels at one column per SIMD step (CPU), the scalar loop on CUDA.
 _CLASSIFY_FOUR = r"""
 #if defined(__CUDA_ARCH__)
@@ -36,44 +138,7 @@ for (int l = 0; l < 4; ++l) {
     int hi = last.data[rr];
     for (int i = a; i < b; ++i) {
         const int s = n + i * stride + l;
-        wp::vec4 value(0.0f);
-        bool store = reuse == 0;
-        if (has_invalid == 0 || mask.data[s] != 0) {
-            const float x = field.data[s];
-            if (x > zero_lo && x < zero_hi) {
-                store = true;
-                if (x <= tab_lo) {
-                    value = ends.data[0];
-                } else if (x >= tab_hi) {
-                    value = ends.data[1];
-                } else {
-                    float t = x - tab_lo;
-                    t = t * inv_h;
-                    int ci = static_cast<int>(t);
-                    ci = ci < tab_last ? ci : tab_last;
-                    ci = ci > 0 ? ci : 0;
-                    const wp::vec4 lower = cells.data[2 * ci];
-                    if (lower[3] < 0.0f) {
-                        pend[l] |= 1 << (i - i0);
-                        continue;
-                    }
-                    const wp::vec4 diff = cells.data[2 * ci + 1];
-                    const float f = t - static_cast<float>(ci);
-                    for (int ch = 0; ch < 4; ++ch) {
-                        const float m = f * diff[ch];
-                        value[ch] = lower[ch] + m;
-                    }
-                }
-            } else if (x > skip_lo && x < skip_hi) {
-                store = true;
-            }
-        }
-        if (store)
-            out.data[o + i] = value;
-        if (value[3] > 0.0f) {
-            lo = i < lo ? i : lo;
-            hi = i > hi ? i : hi;
-        }
+""" + _SCALAR_TABLE_VOXEL.replace("EXACT_BIT", "pend[l]") + r"""
     }
     first.data[rr] = lo;
     last.data[rr] = hi;
@@ -128,57 +193,7 @@ for (int i = ia; i < ib; ++i) {
         const v4i mv = {m[s], m[s + 1], m[s + 2], m[s + 3]};
         valid = valid & (mv != 0);
     }
-    // classify_source_voxel's tests as lane masks (NaN fails every comparison, as there)
-    const v4i inz = valid & (x > zero_lo) & (x < zero_hi);
-    const v4i zero = span & ~inz & (keep | (valid & (x > skip_lo) & (x < skip_hi)));  // a 0 that is stored
-    const v4i put = inz | zero;
-    if (!(put[0] | put[1] | put[2] | put[3]))
-        continue;
-    // table_extinction's index and fraction: t = (x - lo) / h, i = max(min(int(t), last), 0), f = t - i
-    const v4i below = x <= tab_lo;
-    const v4i above = x >= tab_hi;
-    const v4i mid = inz & ~below & ~above;
-    const v4f xs = (v4f)(((v4i)x & mid) | ((v4i)LO & ~mid));  // lo where unused: a valid index, no overflow
-    v4f t = xs - tab_lo;
-    t = t * inv_h;
-    v4i ci = __builtin_convertvector(t, v4i);
-    const v4i under = ci < LAST;
-    ci = (ci & under) | (LAST & ~under);
-    ci = ci & (ci > 0);
-    const v4f Fm = t - __builtin_convertvector(ci, v4f);
-    // the other lanes read the table's guard cells (v, 0) at f = -0 (v + -0 * 0 is v, bit for bit):
-    // the end values below / above, 0 outside the zero bounds or invalid; no branch per lane
-    const v4i guard = (((G_BELOW & below) | (G_ABOVE & ~below)) & inz) | (G_ZERO & ~inz);
-    ci = (ci & mid) | (guard & ~mid);
-    const v4f F = (v4f)(((v4i)Fm & mid) | ((v4i)NEG0 & ~mid));
-    v4f lower0, lower1, lower2, lower3, diff0, diff1, diff2, diff3;
-    __builtin_memcpy(&lower0, cl + 2 * ci[0], 16);
-    __builtin_memcpy(&lower1, cl + 2 * ci[1], 16);
-    __builtin_memcpy(&lower2, cl + 2 * ci[2], 16);
-    __builtin_memcpy(&lower3, cl + 2 * ci[3], 16);
-    __builtin_memcpy(&diff0, cl + 2 * ci[0] + 1, 16);
-    __builtin_memcpy(&diff1, cl + 2 * ci[1] + 1, 16);
-    __builtin_memcpy(&diff2, cl + 2 * ci[2] + 1, 16);
-    __builtin_memcpy(&diff3, cl + 2 * ci[3] + 1, 16);
-    const v4f F0 = {F[0], F[0], F[0], F[0]};
-    const v4f F1 = {F[1], F[1], F[1], F[1]};
-    const v4f F2 = {F[2], F[2], F[2], F[2]};
-    const v4f F3 = {F[3], F[3], F[3], F[3]};
-    const v4f prod0 = F0 * diff0;  // channels in lanes: v_i + f (v_{i+1} - v_i)
-    const v4f prod1 = F1 * diff1;
-    const v4f prod2 = F2 * diff2;
-    const v4f prod3 = F3 * diff3;
-    const v4f value0 = lower0 + prod0;
-    const v4f value1 = lower1 + prod1;
-    const v4f value2 = lower2 + prod2;
-    const v4f value3 = lower3 + prod3;
-    // kappa of the four voxels, one a lane: < 0 only in an exact cell (its node's kappa -1, its
-    // difference stored as 0): left to the caller, unstored
-    const v4f k01 = __builtin_shufflevector(value0, value1, 3, 7, 3, 7);
-    const v4f k23 = __builtin_shufflevector(value2, value3, 3, 7, 3, 7);
-    const v4f kappa = __builtin_shufflevector(k01, k23, 0, 1, 4, 5);
-    const v4i exact = mid & (kappa < 0.0f);
-    const v4i seen = kappa > 0.0f;
+""" + _LANE_TABLE_VALUES + r"""
     const v4i I = {i, i, i, i};
     HIGH = (HIGH & ~seen) | (I & seen);  // the columns come in increasing order
     const v4i cand = (I & seen) | (LOW & ~seen);
@@ -273,44 +288,7 @@ int pend = 0;
 #if defined(__CUDA_ARCH__)
 for (int i = i0; i < i1; ++i) {
     const int s = n + i * stride;
-    wp::vec4 value(0.0f);
-    bool store = reuse == 0;
-    if (has_invalid == 0 || mask.data[s] != 0) {
-        const float x = field.data[s];
-        if (x > zero_lo && x < zero_hi) {
-            store = true;
-            if (x <= tab_lo) {
-                value = ends.data[0];
-            } else if (x >= tab_hi) {
-                value = ends.data[1];
-            } else {
-                float t = x - tab_lo;
-                t = t * inv_h;
-                int ci = static_cast<int>(t);
-                ci = ci < tab_last ? ci : tab_last;
-                ci = ci > 0 ? ci : 0;
-                const wp::vec4 lower = cells.data[2 * ci];
-                if (lower[3] < 0.0f) {
-                    pend |= 1 << (i - i0);
-                    continue;
-                }
-                const wp::vec4 diff = cells.data[2 * ci + 1];
-                const float f = t - static_cast<float>(ci);
-                for (int ch = 0; ch < 4; ++ch) {
-                    const float m = f * diff[ch];
-                    value[ch] = lower[ch] + m;
-                }
-            }
-        } else if (x > skip_lo && x < skip_hi) {
-            store = true;
-        }
-    }
-    if (store)
-        out.data[o + i] = value;
-    if (value[3] > 0.0f) {
-        lo = i < lo ? i : lo;
-        hi = i > hi ? i : hi;
-    }
+""" + _SCALAR_TABLE_VOXEL.replace("EXACT_BIT", "pend") + r"""
 }
 #else
 typedef float v4f __attribute__((vector_size(16)));
@@ -357,53 +335,7 @@ for (int i = i0; i < i1; i += 4) {
             }
         }
     }
-    // classify_source_voxel's tests as lane masks (NaN fails every comparison, as there)
-    const v4i inz = valid & (x > zero_lo) & (x < zero_hi);
-    const v4i zero = span & ~inz & (keep | (valid & (x > skip_lo) & (x < skip_hi)));  // a 0 that is stored
-    const v4i put = inz | zero;
-    if (!(put[0] | put[1] | put[2] | put[3]))
-        continue;
-    // table_extinction's index and fraction, then the guard cells as in classify_four
-    const v4i below = x <= tab_lo;
-    const v4i above = x >= tab_hi;
-    const v4i mid = inz & ~below & ~above;
-    const v4f xs = (v4f)(((v4i)x & mid) | ((v4i)LO & ~mid));  // lo where unused: a valid index, no overflow
-    v4f t = xs - tab_lo;
-    t = t * inv_h;
-    v4i ci = __builtin_convertvector(t, v4i);
-    const v4i under = ci < LAST;
-    ci = (ci & under) | (LAST & ~under);
-    ci = ci & (ci > 0);
-    const v4f Fm = t - __builtin_convertvector(ci, v4f);
-    const v4i guard = (((G_BELOW & below) | (G_ABOVE & ~below)) & inz) | (G_ZERO & ~inz);
-    ci = (ci & mid) | (guard & ~mid);
-    const v4f F = (v4f)(((v4i)Fm & mid) | ((v4i)NEG0 & ~mid));
-    v4f lower0, lower1, lower2, lower3, diff0, diff1, diff2, diff3;
-    __builtin_memcpy(&lower0, cl + 2 * ci[0], 16);
-    __builtin_memcpy(&lower1, cl + 2 * ci[1], 16);
-    __builtin_memcpy(&lower2, cl + 2 * ci[2], 16);
-    __builtin_memcpy(&lower3, cl + 2 * ci[3], 16);
-    __builtin_memcpy(&diff0, cl + 2 * ci[0] + 1, 16);
-    __builtin_memcpy(&diff1, cl + 2 * ci[1] + 1, 16);
-    __builtin_memcpy(&diff2, cl + 2 * ci[2] + 1, 16);
-    __builtin_memcpy(&diff3, cl + 2 * ci[3] + 1, 16);
-    const v4f F0 = {F[0], F[0], F[0], F[0]};
-    const v4f F1 = {F[1], F[1], F[1], F[1]};
-    const v4f F2 = {F[2], F[2], F[2], F[2]};
-    const v4f F3 = {F[3], F[3], F[3], F[3]};
-    const v4f prod0 = F0 * diff0;  // channels in lanes: v_i + f (v_{i+1} - v_i)
-    const v4f prod1 = F1 * diff1;
-    const v4f prod2 = F2 * diff2;
-    const v4f prod3 = F3 * diff3;
-    const v4f value0 = lower0 + prod0;
-    const v4f value1 = lower1 + prod1;
-    const v4f value2 = lower2 + prod2;
-    const v4f value3 = lower3 + prod3;
-    const v4f k01 = __builtin_shufflevector(value0, value1, 3, 7, 3, 7);
-    const v4f k23 = __builtin_shufflevector(value2, value3, 3, 7, 3, 7);
-    const v4f kappa = __builtin_shufflevector(k01, k23, 0, 1, 4, 5);
-    const v4i exact = mid & (kappa < 0.0f);  // an exact cell: left to the caller, unstored
-    const v4i seen = kappa > 0.0f;
+""" + _LANE_TABLE_VALUES + r"""
     HIGH = (HIGH & ~seen) | (col & seen);  // the lanes' columns come in increasing order
     const v4i cand = (col & seen) | (LOW & ~seen);
     const v4i less = cand < LOW;
