@@ -61,7 +61,7 @@ PARTIALS = 4
 #: ... and no more than fit this many bytes of float32 volume partials (at least 2).
 PARTIAL_BYTES = 192 * 2**20
 #: Voxels per band of the volume partials' reduction (bands run on the thread pool).
-REDUCE_BAND = 2**20
+REDUCE_BAND = 2**19
 #: Bands of ``RAY_BLOCK`` rows a launch casts with ``threads > 1`` (a buffer's launches follow each
 #: other; the threads take them by piece, not by buffer: three buffers spread over two threads).
 PIECE_BANDS = 2
@@ -391,7 +391,9 @@ def _camera_gradient(cam, g_origin, g_dir, g_light, shading):
     # sum (1, U, V) x over the pixels from the image's column and row sums (float64)
     weighted = g_origin if cam.parallel_projection else g_dir
     cols = weighted.reshape(H, W, 3).sum(axis=0, dtype=np.float64)
-    rows = weighted.reshape(H, W, 3).sum(axis=1, dtype=np.float64)
+    # Each row's sum in column order, as ``sum(axis=1)`` adds (the same bits), over a (W, H, 3) copy:
+    # numpy's reduction then runs along rows of H * 3 values, not of 3 (1.4 -> 0.3 ms at 256^2)
+    rows = np.ascontiguousarray(weighted.reshape(H, W, 3).transpose(1, 0, 2)).sum(axis=0, dtype=np.float64)
     s_u, s_v = su @ cols, sv @ rows
     if cam.parallel_projection:
         s_o, s_f = cols.sum(axis=0), g_dir.sum(axis=0, dtype=np.float64)
