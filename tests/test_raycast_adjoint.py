@@ -167,7 +167,7 @@ def test_transparent_piece_gradients_match_finite_differences(monkeypatch):
     take the adjoint's shortcut, passing only ``dL/d`` opacity to the two points (raising it there
     changes the image), and nothing to the voxels or the camera. Every gradient against central
     differences of the float64 reference with the issue's tolerances; then the volume partials
-    reduced in bands of 97 voxels (``REDUCE_BAND``, 2^20 by default) on 1 and 2 threads: the same bits
+    reduced in bands of 97 voxels (``REDUCE_BAND``, 2^19 by default) on 1 and 2 threads: the same bits
     as one band (tolerance 0: every voxel sums its partials in buffer order)."""
     from warpvol.renderers import raycast_adjoint
 
@@ -249,6 +249,22 @@ def test_pieces_on_any_thread_count_give_bit_identical_gradients(monkeypatch):
     for threads in (2, 3):
         for a, b in zip(g1, wv.render(vol, tf, cam, requires_grad=True, threads=threads).backward(weights)):
             assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("shape", [(256, 256), (97, 131), (1, 5), (7, 1)])
+def test_camera_row_sums_equal_numpys_axis_sum(shape):
+    """The camera chain's row sums (``raycast_adjoint._row_sums``, a transposed copy's sum) against
+    ``x.reshape(H, W, 3).sum(axis=1, dtype=float64)``: tolerance 0 (every float64 bit)."""
+    from warpvol.renderers import raycast_adjoint
+
+    H, W = shape
+    rng = np.random.default_rng(H * 1000 + W)
+    for _ in range(3):
+        x = (rng.standard_normal((H * W, 3)) * 10.0 ** rng.uniform(-6, 6, (H * W, 1))).astype(np.float32)
+        want = x.reshape(H, W, 3).sum(axis=1, dtype=np.float64)
+        got = raycast_adjoint._row_sums(x, H, W)
+        assert got.shape == (H, 3) and got.dtype == np.float64
+        assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
 
 
 def test_run_chains_keeps_each_chains_order():

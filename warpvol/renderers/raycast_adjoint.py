@@ -391,9 +391,7 @@ def _camera_gradient(cam, g_origin, g_dir, g_light, shading):
     # sum (1, U, V) x over the pixels from the image's column and row sums (float64)
     weighted = g_origin if cam.parallel_projection else g_dir
     cols = weighted.reshape(H, W, 3).sum(axis=0, dtype=np.float64)
-    # Each row's sum in column order, as ``sum(axis=1)`` adds (the same bits), over a (W, H, 3) copy:
-    # numpy's reduction then runs along rows of H * 3 values, not of 3 (1.4 -> 0.3 ms at 256^2)
-    rows = np.ascontiguousarray(weighted.reshape(H, W, 3).transpose(1, 0, 2)).sum(axis=0, dtype=np.float64)
+    rows = _row_sums(weighted, H, W)
     s_u, s_v = su @ cols, sv @ rows
     if cam.parallel_projection:
         s_o, s_f = cols.sum(axis=0), g_dir.sum(axis=0, dtype=np.float64)
@@ -413,3 +411,23 @@ def _camera_gradient(cam, g_origin, g_dir, g_light, shading):
             out[k] += float(np.dot(g_light, dl))
     return out
 
+
+def _row_sums(x, H, W):
+    """``x.reshape(H, W, 3).sum(axis=1, dtype=np.float64)``, the same bits, about twice as fast.
+
+    numpy adds a row's ``W`` pixels one after the other in column order either way; over a
+    ``(W, H, 3)`` copy its reduction loop runs along ``H * 3`` values at a time instead of 3
+    (256^2: 1.4 -> 0.7 ms, the copy included).
+
+    Parameters
+    ----------
+    x : ndarray, shape (H * W, 3), float32
+        Per pixel vectors, row-major.
+    H, W : int
+        The image's rows and columns.
+
+    Returns
+    -------
+    ndarray, shape (H, 3), float64
+    """
+    return np.ascontiguousarray(x.reshape(H, W, 3).transpose(1, 0, 2)).sum(axis=0, dtype=np.float64)
