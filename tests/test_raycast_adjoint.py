@@ -167,7 +167,7 @@ def test_transparent_piece_gradients_match_finite_differences(monkeypatch):
     take the adjoint's shortcut, passing only ``dL/d`` opacity to the two points (raising it there
     changes the image), and nothing to the voxels or the camera. Every gradient against central
     differences of the float64 reference with the issue's tolerances; then the volume partials
-    reduced in bands of 97 voxels (``REDUCE_BAND``, 2^19 by default) on 1 and 2 threads: the same bits
+    reduced in bands of 97 voxels (``REDUCE_BAND``, 2^20 by default) on 1 and 2 threads: the same bits
     as one band (tolerance 0: every voxel sums its partials in buffer order)."""
     from warpvol.renderers import raycast_adjoint
 

@@ -61,7 +61,7 @@ PARTIALS = 4
 #: ... and no more than fit this many bytes of float32 volume partials (at least 2).
 PARTIAL_BYTES = 192 * 2**20
 #: Voxels per band of the volume partials' reduction (bands run on the thread pool).
-REDUCE_BAND = 2**19
+REDUCE_BAND = 2**20
 #: Bands of ``RAY_BLOCK`` rows a launch casts with ``threads > 1`` (a buffer's launches follow each
 #: other; the threads take them by piece, not by buffer: three buffers spread over two threads).
 PIECE_BANDS = 2
