@@ -251,6 +251,22 @@ def test_pieces_on_any_thread_count_give_bit_identical_gradients(monkeypatch):
             assert np.array_equal(a, b)
 
 
+@pytest.mark.parametrize("shape", [(256, 256), (97, 131), (1, 5), (7, 1)])
+def test_camera_row_sums_equal_numpys_axis_sum(shape):
+    """The camera chain's row sums (``raycast_adjoint._row_sums``, a transposed copy's sum) against
+    ``x.reshape(H, W, 3).sum(axis=1, dtype=float64)``: tolerance 0 (every float64 bit)."""
+    from warpvol.renderers import raycast_adjoint
+
+    H, W = shape
+    rng = np.random.default_rng(H * 1000 + W)
+    for _ in range(3):
+        x = (rng.standard_normal((H * W, 3)) * 10.0 ** rng.uniform(-6, 6, (H * W, 1))).astype(np.float32)
+        want = x.reshape(H, W, 3).sum(axis=1, dtype=np.float64)
+        got = raycast_adjoint._row_sums(x, H, W)
+        assert got.shape == (H, 3) and got.dtype == np.float64
+        assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
+
+
 def test_run_chains_keeps_each_chains_order():
     # every piece once, each chain's pieces in order and never two of one chain at once, any workers
     import threading
