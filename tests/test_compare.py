@@ -165,3 +165,31 @@ def test_default_compare_figure_shows_the_anatomy_in_every_direct_panel():
         title = ax.get_title().splitlines()[0]
         assert np.abs(luma - bg_luma).mean() >= 0.3, title
         assert luma.std() >= 0.1, title
+
+
+def test_warm_up_builds_the_timed_renders_step_table(scene, monkeypatch):
+    # slicing3d's step table depends on the camera's ray spread: the warm-up must build the one the
+    # timed render uses, or the "warm" time includes the table's build (about 0.8 s on the CT head)
+    from warpvol.analysis import comparison
+    from warpvol.renderers import scene_params
+
+    sc, cam = scene
+    calls = []
+    original = scene_params.step_table_error
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(scene_params, "step_table_error", counted)
+    for n, warm_cam in enumerate((cam.replace(width=8, height=8), cam)):
+        # a TF no other test has tabulated (a unique control point), so nothing is cached for it yet
+        tf = wv.TransferFunction([(0.0, 0, 0, 0, 0), (0.3 + 0.01 * n + 1e-7, 1, 0.5, 0.2, 0.6),
+                                  (1.0, 1, 1, 1, 0.9)])
+        comparison._warm(sc.volume, tf, warm_cam, "slicing3d", {})
+        calls.clear()
+        wv.render(sc.volume, tf, cam, method="slicing3d")
+        if n == 0:
+            assert calls, "an 8 x 8 warm-up left the timed render's table to build (the test's premise)"
+        else:
+            assert not calls  # exact count: the timed render built no table

@@ -19,8 +19,10 @@ mesh is scored against the ray-cast isosurface, its direct counterpart (a DVR im
 image are different pictures): RMSE, silhouette IoU (pixels with alpha > 1/2) and the depth
 difference where both hit.
 
-Timings are warm: every method first renders the scene once at 8 x 8 pixels, which loads (or
-compiles) its Warp kernels and builds the volume's cached arrays; then the timed render runs.
+Timings are warm: every method first renders the same scene once, which loads (or compiles) its
+Warp kernels and builds the cached arrays of the volume, the TF and the camera (slicing3d's step
+table depends on the camera's spread of ray angles, so a smaller warm-up image built another
+table, and the timed render paid about 0.8 s for its own); then the timed render runs.
 """
 
 from __future__ import annotations
@@ -214,8 +216,9 @@ def compare(vol, tf, cam, *, methods=None, level=None, reference="raycast", opti
 
 # --- rendering ----------------------------------------------------------------------------------
 def _warm(vol, tf, cam, method, options):
-    """One 8 x 8 render: loads the kernels and the volume's caches so that the timed render is warm."""
-    render(vol, tf, cam.replace(width=8, height=8), method=method, **options)
+    """One render of the same scene: loads the kernels and builds the caches of the volume, the TF and
+    the camera, so that the timed render is warm."""
+    render(vol, tf, cam, method=method, **options)
 
 
 def _reference(vol, tf, cam, reference, options):
