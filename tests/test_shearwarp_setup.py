@@ -364,6 +364,27 @@ def test_extinction_table_cells_hold_the_guard_cells(tf):
     np.testing.assert_array_equal(got.view(np.uint32), want.astype(np.float32).view(np.uint32))
 
 
+def _lanes_case(wp, rng, tf, shape, stack_dims):
+    """The lanes tests' inputs: the TF's table and zero bounds, ``_adversarial_voxels`` of the volume
+    ``shape``, the kernels' TF and positive-set arguments, random spans over the stack ``(nk', nj',
+    ni')`` (the first 5 rows whole, some empty), a sentinel stack and a random validity mask (drawn
+    from ``rng`` in that order)."""
+    nk, nj, ni = stack_dims
+    tab, tab_info = extinction_table.params(wp, tf, 1e-5, "cpu")
+    zero = [float(z) for z in extinction_table.zero_bounds(*sw.tf_positive_intervals(tf))]
+    data = _adversarial_voxels(rng, tab_info, tab, zero, int(np.prod(shape)))
+    ends, closed, count = sw._positive_set(wp, tf, "cpu")
+    lo = rng.integers(0, ni, nk * nj)
+    hi = np.minimum(lo + rng.integers(-3, ni, nk * nj), ni - 1)  # lo > hi: an empty span
+    lo[:5], hi[:5] = 0, ni - 1
+    spans = [wp.array(lo.astype(np.int32), dtype=int), wp.array(hi.astype(np.int32), dtype=int),
+             wp.array((np.arange(nk * nj) * ni).astype(np.int32), dtype=int)]
+    sentinel = np.full((nk * nj * ni, 4), 7.0, np.float32)
+    valid_mask = (rng.random(data.size) < 0.8).astype(np.uint8)
+    return (tab, zero, data, wp.array(data, dtype=float), wp.vec3i(*shape), scene_params.tf_params(wp, tf, "cpu"),
+            ends, closed, count, wp.zeros((1, 1, 1), dtype=float), wp.vec3i(nk, nj, ni), spans, sentinel, valid_mask)
+
+
 @pytest.mark.parametrize("tf", [TF_STEP, TF_HILL, TF_ENDS])  # TF_ENDS: both end values (guard cells) reached
 def test_classify_four_lanes_equal_the_scalar_rows(tf):
     """``classify_four`` (four rows of ``classify_blocks_kernel`` per SIMD step, from the table)
@@ -381,27 +402,13 @@ def test_classify_four_lanes_equal_the_scalar_rows(tf):
     rng = np.random.default_rng(16)
     shape = (40, 3, 70)  # (nz, ny, nx); c = 1: k' = y, j' = x, i' = z
     nk, nj, ni = shape[1], shape[2], shape[0]
-    tab, tab_info = extinction_table.params(wp, tf, 1e-5, "cpu")
+    tab, zero, data, field, vshape, tfp, ends, closed, count, gm, dims, spans, sentinel, valid_mask = _lanes_case(
+        wp, rng, tf, shape, (nk, nj, ni))
     assert tab.use == 1
-    zero = [float(z) for z in extinction_table.zero_bounds(*sw.tf_positive_intervals(tf))]
-    data = _adversarial_voxels(rng, tab_info, tab, zero, int(np.prod(shape)))
     inside = (data > np.float32(zero[0])) & (data < np.float32(zero[1]))
     if tf is TF_ENDS:  # the lanes' guard cells: both end values inside the zero bounds
         assert (inside & (data <= np.float32(tab.lo))).sum() > 10 and (inside & (data >= np.float32(tab.hi))).sum() > 10
-    field = wp.array(data, dtype=float)
-    vshape = wp.vec3i(*shape)
-    tfp = scene_params.tf_params(wp, tf, "cpu")
-    ends, closed, count = sw._positive_set(wp, tf, "cpu")
-    gm = wp.zeros((1, 1, 1), dtype=float)
-    dims = wp.vec3i(nk, nj, ni)
-    lo = rng.integers(0, ni, nk * nj)
-    hi = np.minimum(lo + rng.integers(-3, ni, nk * nj), ni - 1)  # lo > hi: an empty span
-    lo[:5], hi[:5] = 0, ni - 1
-    spans = [wp.array(lo.astype(np.int32), dtype=int), wp.array(hi.astype(np.int32), dtype=int),
-             wp.array((np.arange(nk * nj) * ni).astype(np.int32), dtype=int)]
     blocks = -(-nj // setup.CLASSIFY_BLOCK) * nk
-    sentinel = np.full((nk * nj * ni, 4), 7.0, np.float32)
-    valid_mask = (rng.random(data.size) < 0.8).astype(np.uint8)
     lanes_used = 0
     for has_invalid, mask in ((0, np.ones(1, np.uint8)), (1, valid_mask)):
         mask_wp = wp.array(mask, dtype=wp.uint8)
@@ -444,22 +451,8 @@ def test_classify_runs_lanes_equal_the_scalar_rows(tf, c):
     rng = np.random.default_rng(17 + c)
     shape = (37, 6, 41)  # (nz, ny, nx)
     nk, nj, ni = (shape[a] for a in _permutation(c)[2])  # the stack's (k', j', i')
-    tab, tab_info = extinction_table.params(wp, tf, 1e-5, "cpu")
-    zero = [float(z) for z in extinction_table.zero_bounds(*sw.tf_positive_intervals(tf))]
-    data = _adversarial_voxels(rng, tab_info, tab, zero, int(np.prod(shape)))
-    field = wp.array(data, dtype=float)
-    vshape = wp.vec3i(*shape)
-    tfp = scene_params.tf_params(wp, tf, "cpu")
-    ends, closed, count = sw._positive_set(wp, tf, "cpu")
-    gm = wp.zeros((1, 1, 1), dtype=float)
-    dims = wp.vec3i(nk, nj, ni)
-    lo = rng.integers(0, ni, nk * nj)
-    hi = np.minimum(lo + rng.integers(-3, ni, nk * nj), ni - 1)  # lo > hi: an empty span
-    lo[:5], hi[:5] = 0, ni - 1
-    spans = [wp.array(lo.astype(np.int32), dtype=int), wp.array(hi.astype(np.int32), dtype=int),
-             wp.array((np.arange(nk * nj) * ni).astype(np.int32), dtype=int)]
-    sentinel = np.full((nk * nj * ni, 4), 7.0, np.float32)
-    valid_mask = (rng.random(data.size) < 0.8).astype(np.uint8)
+    tab, zero, data, field, vshape, tfp, ends, closed, count, gm, dims, spans, sentinel, valid_mask = _lanes_case(
+        wp, rng, tf, shape, (nk, nj, ni))
     rows = nk * nj
     seen = 0
     for has_invalid, mask in ((0, np.ones(1, np.uint8)), (1, valid_mask)):

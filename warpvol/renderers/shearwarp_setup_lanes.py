@@ -66,6 +66,21 @@ _SCALAR_TABLE_VOXEL = r"""
     }
 """
 
+#: What :data:`_LANE_TABLE_VALUES` reads, declared once (CPU branches; the v4f / v4i typedefs before it).
+_LANE_TABLE_CONSTANTS = r"""
+const v4i keep = {-(reuse == 0), -(reuse == 0), -(reuse == 0), -(reuse == 0)};  // reuse = 0: every 0 stored
+const v4f LO = {tab_lo, tab_lo, tab_lo, tab_lo};
+const v4i LAST = {tab_last, tab_last, tab_last, tab_last};
+const v4i ONE = {1, 1, 1, 1};
+const v4i G_BELOW = LAST + 1;  // the guard cells after the last: ends[0], ends[1], 0
+const v4i G_ABOVE = LAST + 2;
+const v4i G_ZERO = LAST + 3;
+const v4f NEG0 = {-0.0f, -0.0f, -0.0f, -0.0f};
+const float* v = field.data;
+const unsigned char* m = mask.data;
+const wp::vec4* cl = cells.data;
+"""
+
 #: The lanes' shared step (``classify_four``, ``classify_run``): four voxels ``x`` of the mask ``span``
 #: (``valid`` after the validity test) tested as ``classify_source_voxel`` does, then their table values
 #: without a branch per lane (``value0`` .. ``value3``, the guard cells at ``f = -0`` where a lane is not
@@ -164,18 +179,7 @@ for (int l = 0; l < 4; ++l) {
 }
 const v4i A = {a[0], a[1], a[2], a[3]};
 const v4i B = {b[0], b[1], b[2], b[3]};
-const v4i keep = {-(reuse == 0), -(reuse == 0), -(reuse == 0), -(reuse == 0)};  // reuse = 0: every 0 stored
-const v4f LO = {tab_lo, tab_lo, tab_lo, tab_lo};
-const v4i LAST = {tab_last, tab_last, tab_last, tab_last};
-const v4i ZERO_I = {0, 0, 0, 0};
-const v4i ONE = {1, 1, 1, 1};
-const v4i G_BELOW = LAST + 1;  // the guard cells after the last: ends[0], ends[1], 0
-const v4i G_ABOVE = LAST + 2;
-const v4i G_ZERO = LAST + 3;
-const v4f NEG0 = {-0.0f, -0.0f, -0.0f, -0.0f};
-const float* v = field.data;
-const unsigned char* m = mask.data;
-const wp::vec4* cl = cells.data;
+""" + _LANE_TABLE_CONSTANTS + r"""const v4i ZERO_I = {0, 0, 0, 0};
 wp::vec4* dst0 = out.data + o[0];
 wp::vec4* dst1 = out.data + o[1];
 wp::vec4* dst2 = out.data + o[2];
@@ -293,18 +297,7 @@ for (int i = i0; i < i1; ++i) {
 #else
 typedef float v4f __attribute__((vector_size(16)));
 typedef int v4i __attribute__((vector_size(16)));
-const v4i keep = {-(reuse == 0), -(reuse == 0), -(reuse == 0), -(reuse == 0)};  // reuse = 0: every 0 stored
-const v4f LO = {tab_lo, tab_lo, tab_lo, tab_lo};
-const v4i LAST = {tab_last, tab_last, tab_last, tab_last};
-const v4i ONE = {1, 1, 1, 1};
-const v4i LANE = {0, 1, 2, 3};
-const v4i G_BELOW = LAST + 1;  // the guard cells after the last: ends[0], ends[1], 0
-const v4i G_ABOVE = LAST + 2;
-const v4i G_ZERO = LAST + 3;
-const v4f NEG0 = {-0.0f, -0.0f, -0.0f, -0.0f};
-const float* v = field.data;
-const unsigned char* m = mask.data;
-const wp::vec4* cl = cells.data;
+""" + _LANE_TABLE_CONSTANTS + r"""const v4i LANE = {0, 1, 2, 3};
 wp::vec4* dst = out.data + o;
 v4i LOW = {lo, lo, lo, lo};
 v4i HIGH = {hi, hi, hi, hi};
