@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import gc
+import importlib
 import json
 import sys
 
@@ -384,52 +385,39 @@ def _data_range(vol):
     return (lo, hi) if hi > lo else (lo, lo + 1.0)
 
 
+def _add_study(sub, name, help, description):
+    """A sub-command run by ``warpvol.studies.<name>``: its ``add_arguments(parser)`` fills the parser on
+    first use (:class:`_LazyParser`) and its ``run_from_args(args)`` runs it, so neither is imported before."""
+
+    def fill(p):
+        importlib.import_module(f".studies.{name}", __package__).add_arguments(p)
+
+    def run(args):
+        return importlib.import_module(f".studies.{name}", __package__).run_from_args(args)
+
+    p = sub.add_parser(name, help=help, description=description,
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter, fill=fill)
+    p.set_defaults(func=run)
+
+
 def _add_bench(sub):
-    p = sub.add_parser(
-        "bench", help="speed against accuracy of every method (or --targets: raycast against VTK)",
+    _add_study(
+        sub, "bench", help="speed against accuracy of every method (or --targets: raycast against VTK)",
         description="Sweep every method's quality knobs on analytic and real scenes, scored against exact or "
                     "converged references, with VTK's mappers as points: sweep.csv, sweep.json and a log-log "
                     "chart of time against error with each method's Pareto front. With --targets: time the ray "
                     "caster on 1 and all threads against pyvista/VTK's fixed_point mapper on the same scene, "
-                    "transfer function, camera and sample distance (median of warm runs; compile time separate).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter, fill=_fill_bench)
-    p.set_defaults(func=_run_bench)
-
-
-def _fill_bench(p):
-    from .studies import bench
-
-    bench.add_arguments(p)
-
-
-def _run_bench(args):
-    from .studies import bench
-
-    return bench.run_from_args(args)
+                    "transfer function, camera and sample distance (median of warm runs; compile time separate).")
 
 
 def _add_stability(sub):
-    p = sub.add_parser(
-        "stability", help="error of every method against view angle, zoom, step and classification",
+    _add_study(
+        sub, "stability", help="error of every method against view angle, zoom, step and classification",
         description="Measure how each method's error against the float64 reference changes with the view angle "
                     "(0-90 degrees), across the principal-axis switch, with zoom, with the step (observed "
                     "convergence order) and with the classification, and check flat-region shading, early "
                     "termination against its bound and front-to-back against back-to-front. Writes "
-                    "stability.json and PNG charts.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter, fill=_fill_stability)
-    p.set_defaults(func=_run_stability)
-
-
-def _fill_stability(p):
-    from .studies import stability
-
-    stability.add_arguments(p)
-
-
-def _run_stability(args):
-    from .studies import stability
-
-    return stability.run_from_args(args)
+                    "stability.json and PNG charts.")
 
 
 def _add_compare(sub):
