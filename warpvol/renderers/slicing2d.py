@@ -239,6 +239,7 @@ def slice_polygons(vol, axis, order):
 #: ``MethodSpec.resolve``: the object-order rules of :func:`.launch.resolve_object_order_options`
 resolve_options = launch.object_order_resolver("slicing2d", OPTIONS, MODELS)
 
+
 def render_slicing2d(vol, tf, cam, **opt):
     """Render ``vol`` by 2-D texture slicing (options resolved by :func:`resolve_options`).
 
