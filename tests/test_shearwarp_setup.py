@@ -18,6 +18,7 @@ from warpvol.renderers import scene_params
 from warpvol.renderers import extinction_table
 from warpvol.renderers import shearwarp as sw
 from warpvol.renderers import shearwarp_stack
+from warpvol.renderers import spare_buffer
 from warpvol.renderers.empty_flags import tf_max_opacity_on
 
 TF_STEP = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.3, 1, 1, 1, 0.0), (0.6, 1, 0.5, 0, 0.4), (1.0, 1, 0, 0, 0.8)])
@@ -253,8 +254,12 @@ def test_tf_change_in_place_equals_a_fresh_stack(c, tolerance, monkeypatch):
     opacity, TF_HILL (0 at 0 and from 0.6), its 0.9 variant, a graded TF (every voxel classified),
     TF_STEP give, at every step, the fresh stack bit for bit (tolerance 0), in the same buffer
     whenever the new spans fit it (the compact stack, ``shearwarp_stack``: TFs of other zero bounds
-    store other spans); with NaN voxels, on 2 threads. Some steps leave over 10 % of the voxels unstored."""
+    store other spans); with NaN voxels, on 2 threads. Some steps leave over 10 % of the voxels unstored.
+    No spare buffer (``spare_buffer.KEEP_SPARE = False``): the zeroed stack is a fresh one
+    (``tests/test_spare_buffer.py`` covers stacks in the spare)."""
     wp = _device.warp()
+    monkeypatch.setattr(spare_buffer, "KEEP_SPARE", False)
+    spare_buffer.release()
 
     def scaled(tf):
         return wv.TransferFunction([tuple(p[:4]) + (0.9 * p[4],) for p in tf.points])

@@ -144,6 +144,7 @@ from . import shearwarp_kernel as _kernel_module
 from . import shearwarp_setup_kernel as _setup
 from . import shearwarp_tiles_kernel as _tiles
 from . import shearwarp_stack as _stack_module
+from . import spare_buffer as _spare_buffer
 from . import opacity_table as _opacity_table
 from . import extinction_table as _extinction_table_module
 from .shearwarp_geometry import (  # noqa: F401 - the view geometry, in its own module (its tests use these names)
@@ -309,14 +310,17 @@ HUGE_PAGES = True
 
 
 def _stack(wp, count, device):
-    """``count`` ``vec4`` voxels: on the CPU a zeroed numpy buffer (``calloc``: untouched pages
-    read as 0 and cost nothing until written), which numpy ``madvise``s for transparent huge pages
-    (Warp's allocator does not): its first touch faults in 2 MiB pages, not 4 KiB ones; elsewhere
-    uninitialised."""
+    """``count`` ``vec4`` voxels, and whether they read as 0.
+
+    On the CPU numpy memory (``spare_buffer.vec4_array``): numpy ``madvise``s it for transparent
+    huge pages (Warp's allocator does not), so a fresh buffer's first touch faults in 2 MiB pages,
+    not 4 KiB ones; a released stack's buffer of about that size is taken again (no faults, its
+    contents arbitrary: False), else a fresh zeroed one (``calloc``: True). Elsewhere uninitialised.
+    """
     count = max(int(count), 1)
     if device != "cpu" or not HUGE_PAGES:
-        return wp.empty(count, dtype=wp.vec4, device=device)
-    return wp.array(np.zeros((count, 4), np.float32), dtype=wp.vec4, device=device, copy=False)
+        return wp.empty(count, dtype=wp.vec4, device=device), False
+    return _spare_buffer.vec4_array(wp, count)
 
 
 def _stack_layout(wp, vol, c, zero, field, mask, vshape, has_invalid, device, threads):
@@ -398,8 +402,8 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
             values, old_zero = prev.values, None  # another layout: every stored voxel written
     del prev
     if values is None:
-        values = _stack(wp, total, device)
-        old_zero = (np.inf, -np.inf) if device == "cpu" and HUGE_PAGES else None  # zeroed: 0 voxels unstored
+        values, zeroed = _stack(wp, total, device)
+        old_zero = (np.inf, -np.inf) if zeroed else None  # zeroed: 0 voxels unstored
     w_lo, w_hi, w_base = layout.w_lo, layout.w_hi, layout.w_base
     first = wp.empty((nk, nj), dtype=int, device=device)
     last = wp.empty((nk, nj), dtype=int, device=device)
