@@ -357,7 +357,9 @@ def _permuted_classified(wp, vol, tf, c, device, threads, tolerance=None):
     zero bounds, shared by TFs with the same bounds); the most recent TF per axis is kept. A TF
     change rebuilds the stack in place when no render holds it: over the same buffer positions when
     the spans are unchanged (0 voxels under both TFs unstored), else every stored voxel written into
-    the old buffer if it is large enough, else into a fresh one. The runs ``(nk',
+    the old buffer if it is large enough, else into a new one: a released stack's buffer of about
+    that size (``spare_buffer``: another volume's, e.g. the previous one of a time series; every
+    stored voxel written) or a fresh zeroed one (0 voxels unstored). The runs ``(nk',
     nj' - 1, 2)`` are the first and last 2x2 cell of each cell row holding a voxel with ``kappa > 0``.
     ``tolerance`` is ``tf_table_tolerance`` (``extinction_table``; ``None``: every voxel exactly).
 

@@ -52,6 +52,7 @@ from .. import _parallel
 from ..analysis import metrics
 from ..indirect import peers as _peers
 from ..rendering import render
+from ..renderers import spare_buffer
 from ..scene.camera import Camera
 from ..scene.lighting import Phong
 from ..scene.transfer import TransferFunction
@@ -284,6 +285,7 @@ def _first_frame(vol, tf, cam, method, repeats, options):
 
 def _peak_ratio(vol, tf, cam, method, options):
     fresh = Volume(vol.data, spacing=vol.spacing, origin=vol.origin, name=vol.name)
+    spare_buffer.release()  # the render allocates its stack (not an earlier volume's released buffer)
     _, py_bytes, warp_bytes = peak_memory(lambda: render(fresh, tf, cam, method=method, **options))
     total = py_bytes + (warp_bytes or 0)
     return {"value": total / vol.data.nbytes, "peak_python_bytes": py_bytes, "peak_warp_bytes": warp_bytes,
