@@ -7,13 +7,14 @@ where the machine has to back the memory again, e.g. a process's first stack). A
 one volume after another of one size, and each new stack would pay that again.
 
 So a buffer from :func:`vec4_array` whose Warp array is garbage (nothing can read or write it any
-more) becomes the **spare**, one at a time (a newer one replaces it): its whole 2 MiB pages are
-marked ``MADV_FREE``, so the kernel takes them back whenever it needs memory (they count as
-available in ``MemAvailable``: other allocations, ours or the user's, get them) and until then keeps
-them mapped. The next :func:`vec4_array` of a size the spare holds (at least half of it) takes it,
-its contents arbitrary (a page the kernel took back reads 0): the caller writes every item it
-reads. Any other request frees the spare first. Nothing else is held: without ``madvise`` (not
-Linux, or the call fails) a released buffer is freed as before.
+more) becomes the **spare**, one at a time (a newer one replaces it): its whole 2 MiB pages (4 KiB
+ones for a buffer under 4 MiB) are marked ``MADV_FREE``, so the kernel takes them back whenever it
+needs memory (they count as available in ``MemAvailable``: other allocations, ours or the user's,
+get them) and until then keeps them mapped. The next :func:`vec4_array` of a size the spare holds
+(at least half of it) takes it, its contents arbitrary (a page the kernel took back reads 0): the
+caller writes every item it reads. Any other request frees the spare first. Nothing else is held:
+without ``madvise`` (not Linux, the call fails, or a buffer under one page) a released buffer is
+freed as before.
 """
 
 import ctypes
@@ -29,6 +30,7 @@ KEEP_SPARE = True
 SLACK = 1.0 / 32.0
 
 _HUGE_PAGE = 2 << 20
+_SMALL_PAGE = 4096
 _MADV_FREE = 8  # Linux >= 4.5
 #: The released numpy buffer (uint8), at most one: a list, whose ``append``, ``pop`` and ``clear``
 #: are atomic under the GIL (a finaliser may run in any thread, inside the garbage collector, so no lock)
@@ -37,21 +39,23 @@ _madvise = None
 
 
 def _madvise_free(buf):
-    """``madvise(MADV_FREE)`` on the whole 2 MiB pages inside ``buf``; False where it cannot."""
+    """``madvise(MADV_FREE)`` on the whole pages inside ``buf`` (2 MiB ones from 4 MiB on, as numpy
+    asks for them: no huge page split); False where it cannot (then ``buf`` is not kept)."""
     global _madvise
-    if not sys.platform.startswith("linux"):
-        return False
     try:
+        if not sys.platform.startswith("linux"):
+            return False
         if _madvise is None:
             libc = ctypes.CDLL(None, use_errno=True)
             libc.madvise.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
             libc.madvise.restype = ctypes.c_int
             _madvise = libc.madvise
+        page = _HUGE_PAGE if buf.nbytes >= 2 * _HUGE_PAGE else _SMALL_PAGE
         start = buf.ctypes.data
-        lo = -(-start // _HUGE_PAGE) * _HUGE_PAGE
-        hi = (start + buf.nbytes) // _HUGE_PAGE * _HUGE_PAGE
-        return hi <= lo or _madvise(lo, hi - lo, _MADV_FREE) == 0
-    except (OSError, AttributeError):
+        lo = -(-start // page) * page
+        hi = (start + buf.nbytes) // page * page
+        return hi > lo and _madvise(lo, hi - lo, _MADV_FREE) == 0
+    except (OSError, AttributeError, ValueError):
         return False
 
 
