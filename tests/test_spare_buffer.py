@@ -31,6 +31,39 @@ def keep(monkeypatch):
 
 
 @linux
+def test_memory_guard_subtracts_a_buffer_built_in_the_spare(keep, monkeypatch):
+    """MemAvailable keeps counting MADV_FREE'd pages written again, so while a buffer built in the
+    spare lives, ``_memory.available_bytes`` is MemAvailable less exactly its bytes (MemAvailable
+    itself pinned here), and the count is back to 0 once it is released; a fresh buffer adds nothing."""
+    from warpvol import _memory
+
+    wp = _device.warp()
+    pinned = 1 << 40
+    monkeypatch.setattr(_memory, "_read_int", lambda path: None)  # no cgroup cap
+    real_open = open
+
+    def meminfo(path, *args, **kwargs):
+        if path == "/proc/meminfo":
+            import io
+            return io.StringIO(f"MemTotal: {2 * pinned // 1024} kB\nMemAvailable: {pinned // 1024} kB\n")
+        return real_open(path, *args, **kwargs)
+
+    monkeypatch.setattr("builtins.open", meminfo)
+    before = _memory._reused_free_pages[0]
+    a, zeroed = spare_buffer.vec4_array(wp, 300_000)
+    assert zeroed and _memory._reused_free_pages[0] == before and _memory.available_bytes() == pinned - before
+    nbytes = a._host_buffer.nbytes
+    del a
+    gc.collect()
+    b, zeroed = spare_buffer.vec4_array(wp, 299_000)
+    assert not zeroed and _memory._reused_free_pages[0] == before + nbytes
+    assert _memory.available_bytes() == pinned - before - nbytes
+    del b
+    gc.collect()
+    assert _memory._reused_free_pages[0] == before and _memory.available_bytes() == pinned - before
+
+
+@linux
 def test_a_released_buffer_serves_the_next_request_of_its_size(keep):
     """A fresh buffer reads as 0 (True) and has SLACK to spare (whole 2 MiB pages); released, it is
     the spare (its bytes exactly), and a request it holds at most twice gets it (False, the same

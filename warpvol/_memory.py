@@ -32,8 +32,25 @@ def _read_int(path):
     return int(text) if text.isdigit() else None
 
 
+#: Bytes of live buffers built in pages that were ``madvise(MADV_FREE)``d and written again
+#: (``renderers.spare_buffer``): Linux counts such pages in ``MemAvailable`` until its reclaim next
+#: scans them, so :func:`available_bytes` subtracts them (a list of one int: updated under the GIL).
+_reused_free_pages = [0]
+
+
+def count_reused_free_pages(nbytes):
+    """Add ``nbytes`` (negative: remove them) to the buffers whose pages ``MemAvailable`` still counts
+    as free (:data:`_reused_free_pages`)."""
+    _reused_free_pages[0] += int(nbytes)
+
+
 def available_bytes():
-    """Memory this process can still allocate: ``MemAvailable``, capped by a cgroup v2/v1 limit."""
+    """Memory this process can still allocate: ``MemAvailable``, capped by a cgroup v2/v1 limit.
+
+    Less the bytes of live buffers written into ``MADV_FREE``d pages, which ``MemAvailable`` still
+    counts (:func:`count_reused_free_pages`): an over-count in the safe direction where the kernel
+    had already taken some of those pages back.
+    """
     avail = None
     try:
         with open("/proc/meminfo") as f:
@@ -54,7 +71,7 @@ def available_bytes():
         limit, usage = _read_int(limit_path), _read_int(usage_path)
         if limit is not None and usage is not None and limit < 1 << 60:
             avail = min(avail, max(0, limit - usage))
-    return avail
+    return max(0, avail - _reused_free_pages[0])
 
 
 def _fmt(n):

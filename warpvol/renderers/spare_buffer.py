@@ -10,8 +10,10 @@ So a buffer from :func:`vec4_array` whose Warp array is garbage (nothing can rea
 more) becomes the **spare**, one at a time (a newer one replaces it): its whole 2 MiB pages (4 KiB
 ones for a buffer under 4 MiB) are marked ``MADV_FREE``, so the kernel takes them back whenever it
 needs memory (they count as available in ``MemAvailable``: other allocations, ours or the user's,
-get them) and until then keeps them mapped. The next :func:`vec4_array` of a size the spare holds
-(at least half of it) takes it, its contents arbitrary (a page the kernel took back reads 0): the
+get them) and until then keeps them mapped. Linux keeps counting such pages in ``MemAvailable`` once
+they are written again, until its reclaim next scans them, so ``_memory.available_bytes`` subtracts
+the bytes of a live buffer built in the spare (``_memory.count_reused_free_pages``). The next
+:func:`vec4_array` of a size the spare holds (at least half of it) takes it, its contents arbitrary (a page the kernel took back reads 0): the
 caller writes every item it reads. Any other request frees the spare first. Nothing else is held:
 without ``madvise`` (not Linux, the call fails, or a buffer under one page) a released buffer is
 freed as before.
@@ -22,6 +24,8 @@ import sys
 import weakref
 
 import numpy as np
+
+from .. import _memory
 
 #: Keep a released buffer as the spare (False: every buffer is freed when released; for comparisons).
 KEEP_SPARE = True
@@ -59,8 +63,10 @@ def _madvise_free(buf):
         return False
 
 
-def _released(buf):
-    """The finaliser of a :func:`vec4_array`: ``buf`` becomes the spare, replacing the previous one."""
+def _released(buf, reused):
+    """The finaliser of a :func:`vec4_array`: ``buf`` becomes the spare, replacing the previous one;
+    ``reused`` bytes of it leave the memory guard's count (``_memory.count_reused_free_pages``)."""
+    _memory.count_reused_free_pages(-reused)
     if KEEP_SPARE and _madvise_free(buf):
         _spare.append(buf)
         del _spare[:-1]
@@ -115,5 +121,8 @@ def vec4_array(wp, count):
         buf = np.zeros(cap, np.uint8)
     arr = wp.array(ptr=buf.ctypes.data, dtype=wp.vec4, shape=(count,), device="cpu")
     arr._host_buffer = buf  # the array does not own its memory: keep the buffer alive with it
-    weakref.finalize(arr, _released, buf).atexit = False
+    reused = 0 if zeroed else int(buf.nbytes)
+    # MemAvailable still counts the spare's pages once written again: the memory guard subtracts them
+    _memory.count_reused_free_pages(reused)
+    weakref.finalize(arr, _released, buf, reused).atexit = False
     return arr, zeroed
