@@ -39,8 +39,14 @@ _reused_free_pages = [0]
 
 
 def count_reused_free_pages(nbytes):
-    """Add ``nbytes`` (negative: remove them) to the buffers whose pages ``MemAvailable`` still counts
-    as free (:data:`_reused_free_pages`)."""
+    """Add ``nbytes`` to the buffers whose pages ``MemAvailable`` still counts as free
+    (:data:`_reused_free_pages`).
+
+    Parameters
+    ----------
+    nbytes : int
+        Bytes of a buffer built in ``MADV_FREE``d pages; negative when it is released.
+    """
     _reused_free_pages[0] += int(nbytes)
 
 
