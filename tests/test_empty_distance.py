@@ -15,6 +15,10 @@ import pytest
 import warpvol as wv
 from warpvol.renderers import empty_distance, raycast, raycast_route
 
+#: The tests that run both marches set ``raycast.COARSE_STEP_CELLS`` to this (the split before session
+#: 17, which looks up at every step): steps up to 1/8 of a cell edge walk, coarser ones look up.
+WALK_SPLIT = 0.125
+
 
 def brute_force_distance(empty):
     """``min`` over non-empty cells ``e`` of ``max_a |c_a - e_a|``, per cell (0 on non-empty ones)."""
@@ -65,6 +69,7 @@ def cameras(vol):
 def test_jumps_across_empty_cubes_change_nothing(voxels, monkeypatch):
     vol, tf = half_empty_scene()
     kw = dict(step=voxels, macrocell_size=4)
+    monkeypatch.setattr(raycast, "COARSE_STEP_CELLS", WALK_SPLIT)  # 0.5 voxels walk, 2 look up
     for cam in cameras(vol):
         monkeypatch.setattr(empty_distance, "JUMP_RADIUS", 1000)  # never: face by face
         walk = wv.render(vol, tf, cam, threads=1, **kw)
@@ -93,7 +98,7 @@ def test_half_empty_scene_has_cubes_to_jump():
     d = empty_distance.distance_array(wp, mc, "cpu").numpy()
     assert 0.3 < fraction < 0.6 and d.max() >= 4  # about half the cells (less the apron, the blob); cubes of radius 3
     assert empty_distance.distance_array(wp, mc, "cpu") is empty_distance.distance_array(wp, mc, "cpu")  # cached
-    assert raycast.COARSE_STEP_CELLS * 4 < 2.0  # 2 voxels look up, 0.5 walk (the parametrisation above)
+    assert WALK_SPLIT * 4 < 2.0 and WALK_SPLIT * 4 >= 0.5  # 2 voxels look up, 0.5 walk (the parametrisation above)
 
 
 def test_pixel_rectangle_holds_every_ray_that_meets_the_box():

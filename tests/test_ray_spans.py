@@ -1,5 +1,5 @@
-"""Tile spans of the composite ray caster (``ray_bounds.tile_spans``), looking up cells (steps over a
-cell's ``COARSE_STEP_CELLS``) and walking them.
+"""Tile spans of the composite ray caster (``ray_bounds.tile_spans``), looking up cells (the default)
+and walking them (``raycast.COARSE_STEP_CELLS`` moved).
 
 - Every point of a pixel's ray (float64 numpy, ``Camera.rays``) that lies in a non-empty macro cell
   lies within its 4 x 4 tile's ``(t_lo, t_hi)``; a tile with an empty range holds no such point.
@@ -7,6 +7,8 @@ cell's ``COARSE_STEP_CELLS``) and walking them.
   of the general ``raycast_kernel`` bit for bit, for cameras with the box partly outside the view, the
   eye inside the box, orthographic, jitter, crop and clipping planes; threads 1 and 2 agree.
 """
+
+import contextlib
 
 import numpy as np
 import pytest
@@ -42,8 +44,8 @@ def cameras(vol):
     }
 
 
-STEP = 2.5  # world units, over COARSE_STEP_CELLS * 8 voxels: the cells are looked up
-WALK_STEP = 0.8  # below it: the cells are walked
+STEP = 2.5  # world units: the cells are looked up (the default at every step since session 17)
+WALK_STEP = 0.8  # the cells are walked (raycast.COARSE_STEP_CELLS moved: walk_at)
 
 
 def spans_of(vol, tf, cam, jitter_step=0.0):
@@ -96,12 +98,24 @@ def test_span_tile_size_agrees():
     assert int(kernel.SPAN_TILE_SHIFT) == ray_bounds.SPAN_TILE == 2
 
 
+@contextlib.contextmanager
+def walk_at(step):
+    """``raycast.COARSE_STEP_CELLS`` moved so that ``WALK_STEP`` walks (every step looks up by default)."""
+    saved = raycast.COARSE_STEP_CELLS
+    raycast.COARSE_STEP_CELLS = 1e9 if step == WALK_STEP else 0.0
+    try:
+        yield
+    finally:
+        raycast.COARSE_STEP_CELLS = saved
+
+
 def render_three(vol, tf, cam, step, **kw):
     kw = dict(dict(method="raycast", step=step, trace=True), **kw)
     try:
-        fast = wv.render(vol, tf, cam, **kw)
-        raycast.TILE_SPANS = False
-        plain = wv.render(vol, tf, cam, **kw)
+        with walk_at(step):
+            fast = wv.render(vol, tf, cam, **kw)
+            raycast.TILE_SPANS = False
+            plain = wv.render(vol, tf, cam, **kw)
         raycast_route.COMPOSITE_FAST_PATH = False
         general = wv.render(vol, tf, cam, **kw)
     finally:
@@ -131,7 +145,9 @@ def test_tile_spans_keep_images_and_samples(kw, step):
 def test_tile_spans_threads_agree(step):
     vol, tf = blob_scene()
     cam = cameras(vol)["partly outside"]
-    one = wv.render(vol, tf, cam, method="raycast", step=step, threads=1, trace=True)
-    two = wv.render(vol, tf, cam, method="raycast", step=step, threads=2, trace=True)
+    with walk_at(step):
+        one = wv.render(vol, tf, cam, method="raycast", step=step, threads=1, trace=True)
+        two = wv.render(vol, tf, cam, method="raycast", step=step, threads=2, trace=True)
+    assert one.info["cell_march"] == ("lookup" if step == STEP else "walk")
     assert np.array_equal(one.rgba.view(np.uint32), two.rgba.view(np.uint32))  # tolerance 0
     assert np.array_equal(one.info["samples_per_pixel"], two.info["samples_per_pixel"])

@@ -16,6 +16,8 @@ import pytest
 import warpvol as wv
 from warpvol.renderers import raycast, raycast_route, scene_params as _scene
 
+from test_empty_distance import WALK_SPLIT  # COARSE_STEP_CELLS where both marches run (1/8 of a cell)
+
 
 def blob_scene(n=40):
     g = np.arange(n, dtype=np.float64)
@@ -290,6 +292,7 @@ def test_band_order_on_one_thread_changes_nothing(voxels, monkeypatch):
 def test_runs_of_empty_cells_are_crossed_exactly(voxels, monkeypatch):
     # Small blobs far apart in 4-voxel cells: rays cross long runs of empty cells (crossed face by
     # face, cell_walk_step) between material, at steps that walk and that look cells up
+    monkeypatch.setattr(raycast, "COARSE_STEP_CELLS", WALK_SPLIT)
     n = 40
     g = np.arange(n, dtype=np.float64)
     z, y, x = np.meshgrid(g, g, g, indexing="ij")
@@ -317,9 +320,10 @@ def test_runs_of_empty_cells_are_crossed_exactly(voxels, monkeypatch):
     assert np.array_equal(other.rgba, fast.rgba) and np.array_equal(two.rgba, fast.rgba), voxels
 
 
-def test_cell_walk_is_exact_for_rays_along_cell_faces():
+def test_cell_walk_is_exact_for_rays_along_cell_faces(monkeypatch):
     # Orthographic rays down z through pixel centres on voxel columns that are multiples of the
     # cell size: midpoints sit on cell faces, where a walk's rounding could pick either cell.
+    monkeypatch.setattr(raycast, "COARSE_STEP_CELLS", 1e9)  # the walk (the default looks cells up)
     n = 33
     field = np.zeros((n, n, n), np.float32)
     field[:, :, 16] = 1.0  # an opaque sheet exactly on the face x = 16 between two cells
@@ -331,6 +335,7 @@ def test_cell_walk_is_exact_for_rays_along_cell_faces():
     for kw in ({}, {"macrocell_size": 4}, {"interpolation": "nearest"}):
         on = wv.render(vol, tf, cam, **kw)
         off = wv.render(vol, tf, cam, empty_space_skipping=False, **kw)
+        assert on.info["cell_march"] == "walk", kw
         assert np.array_equal(on.rgba, off.rgba), kw  # tolerance 0: skipped samples add exactly nothing
         assert on.info["samples"] < off.info["samples"], kw
         assert on.alpha.max() > 0.5, kw  # the sheets are seen
@@ -440,6 +445,7 @@ def test_rays_per_thread_and_threads_change_nothing(voxels, monkeypatch):
     vol, tf = blob_scene(32)
     cam = wv.Camera.orbit(vol, azimuth=35, elevation=20, width=29, height=23)
     kw = dict(step=voxels * min(vol.spacing), macrocell_size=4, early_termination=0.6)
+    monkeypatch.setattr(raycast, "COARSE_STEP_CELLS", WALK_SPLIT)
     monkeypatch.setattr(composite, "RAYS_PER_THREAD", 1)
     base = wv.render(vol, tf, cam, threads=1, **kw)
     assert base.info["kernel"] == "raycast_composite_kernel"

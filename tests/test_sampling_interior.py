@@ -29,9 +29,9 @@ from warpvol.kernels.macrocells import MacroCellParams
 from warpvol.kernels.sampling_interior import (point_interior, ray_interior, ray_point, sample_interior,
                                                sample_interior_four)
 from warpvol.kernels.solid_blocks import interior_four_flags, point_cell_flag
-from warpvol.renderers import raycast_composite_kernel, raycast_route, scene_params
+from warpvol.renderers import raycast, raycast_composite_kernel, raycast_route, scene_params
 
-from test_empty_distance import cameras, half_empty_scene
+from test_empty_distance import WALK_SPLIT, cameras, half_empty_scene
 
 wp.set_module_options({"enable_backward": False})
 
@@ -221,6 +221,7 @@ def solid_scene(n=28):
 @pytest.mark.parametrize("voxels", [0.5, 2.0])
 def test_interior_path_changes_nothing(voxels, monkeypatch):
     kw = dict(step=voxels, macrocell_size=4)
+    monkeypatch.setattr(raycast, "COARSE_STEP_CELLS", WALK_SPLIT)  # 0.5 voxels walk, 2 look up
     for scene in (half_empty_scene, solid_scene):
         vol, tf = scene()
         for cam in cameras(vol):

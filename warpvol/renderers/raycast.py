@@ -21,8 +21,8 @@ the sample is visible, absorption carries no colour, MIP / MinIP classify only t
 macro cells that cannot change the result are skipped, and front-to-back rays stop at
 ``early_termination``. The most common scene (unshaded emission-absorption or absorption,
 post-classified, front to back) runs a specialised kernel, ``raycast_composite_kernel``, that walks
-the macro cells along each ray (at steps over a voxel it looks each segment's cell up instead:
-``cell_lookup``, ``info["cell_march"]``; either way a run of empty cells is crossed face by face in
+the macro cells along each ray by looking each segment's cell up (walking them cell by cell is the
+other march, ``cell_lookup``, ``info["cell_march"]``: the same image; either way a run of empty cells is crossed face by face in
 one go, jumping across the empty cube around a cell where a distance map allows:
 :mod:`warpvol.renderers.empty_distance`; pixels outside the clip box's image are misses without a ray,
 :mod:`warpvol.renderers.ray_bounds`) and gives the general kernel's image bit for bit; rays are cast in 8 x 8 pixel squares, so
@@ -607,8 +607,9 @@ def jitter_offsets(seed, height, width):
 TILE_SPANS = True
 
 #: ``raycast_composite_kernel`` looks each segment's macro cell up, instead of walking the cells,
-#: for steps over this fraction of a cell edge (in the smallest spacing); tests move it.
-COARSE_STEP_CELLS = 0.125
+#: for steps over this fraction of a cell edge (in the smallest spacing): 0 since session 17, every
+#: step looks up (the walk was 1/8 of a cell and finer; tests move it to walk).
+COARSE_STEP_CELLS = 0.0
 
 
 def cell_lookup(vol, step, macrocell_size):
@@ -617,7 +618,13 @@ def cell_lookup(vol, step, macrocell_size):
     Walking costs a comparison per segment and a data-dependent crossing loop per face; a lookup a
     multiply per axis. Measured on the bench scene (128^3 to 256^2, threads=1, thread CPU time, min
     of 10 to 15 interleaved, a loaded machine): the lookup is 6 % faster at 2 voxels and 7 to 14 %
-    at 4; at 0.25 to 1 voxel it is no faster (0 to 5 % slower), so those steps walk.
+    at 4; at 0.25 to 1 voxel it is no faster (0 to 5 % slower), so those steps walked. Session 17
+    measured again, after the tile spans (which start only a looking-up ray at its tile's ``t_lo``),
+    the lanes' four flags and the pipelined lookup loop: looking up is faster at every step
+    (``COARSE_STEP_CELLS`` 0): single thread, in one process, lookup / walk per-round medians 0.88
+    at 1 voxel and 0.91 at 0.5 (256^3 -> 512^2), 0.88 and 0.89 (128^3 -> 256^2), 0.99 at 0.25 voxel;
+    ``docs/conventions.md``, "Session 17 (ray17)". The image is the same bit for bit either way
+    (``info["samples"]`` may differ by midpoints within a rounding error of a face).
 
     Parameters
     ----------
