@@ -622,7 +622,7 @@ def cell_lookup(vol, step, macrocell_size):
     measured again, after the tile spans (which start only a looking-up ray at its tile's ``t_lo``),
     the lanes' four flags and the pipelined lookup loop: looking up is faster at every step
     (``COARSE_STEP_CELLS`` 0): single thread, in one process, lookup / walk per-round medians 0.88
-    at 1 voxel and 0.91 at 0.5 (256^3 -> 512^2), 0.88 and 0.89 (128^3 -> 256^2), 0.99 at 0.25 voxel;
+    at 1 voxel and 0.90 at 0.5 (256^3 -> 512^2), 0.88 and 0.89 (128^3 -> 256^2), 0.99 at 0.25 voxel;
     ``docs/conventions.md``, "Session 17 (ray17)". The image is the same bit for bit either way
     (``info["samples"]`` may differ by midpoints within a rounding error of a face).
 

@@ -194,7 +194,7 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     second one's cell (at coarse steps it is often the next), as the next iteration would, and a
     crossing recomputes only the crossed axis' face. With ``lookup`` (the launcher sets it for steps
     over ``raycast.COARSE_STEP_CELLS`` of a cell edge, where most segments cross a face and
-    the walk's data-dependent crossing loop costs more) each midpoint looks its cell up instead
+    the walk's data-dependent crossing loop costs more; since session 17 at every step) each midpoint looks its cell up instead
     (``macrocells.cell_containing``, a multiply per axis): the same image bit for bit, the apron
     making a face's rounding exact either way (a midpoint within a rounding error of a face may be
     sampled or skipped differently: 3 of 3.4e6 samples of the 256^3 bench render at 4 voxels, each
