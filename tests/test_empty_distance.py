@@ -15,8 +15,8 @@ import pytest
 import warpvol as wv
 from warpvol.renderers import empty_distance, raycast, raycast_route
 
-#: The tests that run both marches set ``raycast.COARSE_STEP_CELLS`` to this (the split before session
-#: 17, which looks up at every step): steps up to 1/8 of a cell edge walk, coarser ones look up.
+#: The tests that run both marches set ``raycast.COARSE_STEP_CELLS`` to this, the split used until
+#: session 16 (since then every step looks up): steps up to 1/8 of a cell edge walk, coarser ones look up.
 WALK_SPLIT = 0.125
 
 

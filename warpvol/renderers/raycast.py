@@ -20,10 +20,10 @@ Work is limited to what the scene needs: the gradient is only evaluated when ``s
 the sample is visible, absorption carries no colour, MIP / MinIP classify only the final scalar,
 macro cells that cannot change the result are skipped, and front-to-back rays stop at
 ``early_termination``. The most common scene (unshaded emission-absorption or absorption,
-post-classified, front to back) runs a specialised kernel, ``raycast_composite_kernel``, that walks
-the macro cells along each ray by looking each segment's cell up (walking them cell by cell is the
-other march, ``cell_lookup``, ``info["cell_march"]``: the same image; either way a run of empty cells is crossed face by face in
-one go, jumping across the empty cube around a cell where a distance map allows:
+post-classified, front to back) runs a specialised kernel, ``raycast_composite_kernel``, that finds
+each segment's macro cell by looking it up (walking the cells along the ray, the other march, gives
+the same image: ``cell_lookup``, ``info["cell_march"]``; either way a run of empty cells is crossed
+face by face in one go, jumping across the empty cube around a cell where a distance map allows:
 :mod:`warpvol.renderers.empty_distance`; pixels outside the clip box's image are misses without a ray,
 :mod:`warpvol.renderers.ray_bounds`) and gives the general kernel's image bit for bit; rays are cast in 8 x 8 pixel squares, so
 neighbouring rays find their voxels in cache (the order is a cached table, :func:`pixel_order`). The same scene shaded

@@ -193,10 +193,10 @@ def raycast_composite_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams,
     lookup) overlap in the CPU instead of running one after the other; the walk looks ahead to the
     second one's cell (at coarse steps it is often the next), as the next iteration would, and a
     crossing recomputes only the crossed axis' face. With ``lookup`` (the launcher sets it for steps
-    over ``raycast.COARSE_STEP_CELLS`` of a cell edge, where most segments cross a face and
-    the walk's data-dependent crossing loop costs more; since session 17 at every step) each midpoint looks its cell up instead
-    (``macrocells.cell_containing``, a multiply per axis): the same image bit for bit, the apron
-    making a face's rounding exact either way (a midpoint within a rounding error of a face may be
+    over ``raycast.COARSE_STEP_CELLS`` of a cell edge, where most segments cross a face and the
+    walk's data-dependent crossing loop costs more; since session 17 at every step) each midpoint
+    looks its cell up instead (``macrocells.cell_containing``, a multiply per axis): the same image
+    bit for bit, the apron making a face's rounding exact either way (a midpoint within a rounding error of a face may be
     sampled or skipped differently: 3 of 3.4e6 samples of the 256^3 bench render at 4 voxels, each
     adding exactly nothing). In both modes a segment in an empty cell crosses the whole run of
     empty cells ahead face by face (``cell_walk_step``: one face time and one flag per cell, up to
