@@ -32,6 +32,9 @@ own (``tf_lookup.tf_segment_in``, which ``classification.tf_segment`` calls with
 ``raycast_adjoint_kernel.tf_value`` and ``tf_scatter``, which take the arrays), as the field is:
 an array in a struct keeps its element stride in memory (a stack load and a multiply a load, about
 ten TF loads a sample), and no-op ``max(., 0)``es on their indices drop Warp's negative-index wrap.
+Session 17: the segment ``tf_segment_in`` returns gets one too (``seg >= 0`` always; its forward
+scan hides that from the compiler), so the TF value's, the clear test's and the TF scatter's loads
+by ``seg`` take no wrap (a sign test, a stack load of the array's length and an add each).
 
 With the voxels' gradient the loop also prefetches (session 14, the same bits): after the read-ahead
 it asks the cache for the four lines of the field's cell ``FIELD_PREFETCH`` samples on and of the
@@ -151,7 +154,7 @@ def solid_sample_adjoint(tf: TFParams, tf_first: wp.array(dtype=int), tf_x: wp.a
     w_rgb = wp.vec3(w[0], w[1], w[2])
     seg = int(0)
     if s >= tf.lo and s <= tf.hi:
-        seg = tf_segment_in(tf, tf_first, tf_x, s)
+        seg = wp.max(tf_segment_in(tf, tf_first, tf_x, s), 0)  # a no-op max (>= 0): no index wraps below
     rgba = tf_value(tf, tf_rgba, tf_slope, tf_x, s, seg)
     color = wp.vec3(rgba[0], rgba[1], rgba[2])
     if model == MODEL_ABSORPTION:
