@@ -43,8 +43,8 @@ from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.gradient_volume import prefetch_packed_four, sample_packed
 from ..kernels.shading import ShadingParams, half_vector, shade_half
-from ..kernels.cell_walk import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
-                                 cell_walk_step)
+from ..kernels.cell_walk import MacroCellParams, cell_index, cell_walk_direction, cell_walk_exits, cell_walk_step
+from ..kernels.macrocells import cell_containing
 from ..kernels.tf_lookup import (StepTableParams, TFParams, extinction, opacity, step_table_lookup_in, table_segment,
                                  tf_eval)
 from ..kernels.volume_index import VolumeParams, index_on_ray, world_to_index
@@ -151,6 +151,12 @@ def composite_packed_segment(acc: wp.vec4, tf: TFParams, sh: ShadingParams, seg:
     return acc
 
 
+@wp.func
+def point_cell_empty(mc: MacroCellParams, p: wp.vec3) -> bool:
+    """Whether the macro cell holding ``p`` (``cell_containing``) is flagged empty."""
+    return mc.empty_flat[cell_index(mc, cell_containing(mc, p))] != wp.uint8(0)
+
+
 @wp.kernel
 def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                                  mc: MacroCellParams, sh: ShadingParams, rp: RayParams, ray_offset: int,
@@ -224,75 +230,76 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
         half = half_vector(sh, -d)
         acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
         samples = int(0)
-        # The cell walk of raycast_shaded_kernel, from the cell of the first segment's midpoint
-        t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
-        c = cell_of(mc, index_on_ray(vol, p0, dp, t_first))
-        exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
-        t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
-        cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
-        step_cell = cell_walk_direction(inv_dp)
-        if not skipping:
-            t_exit = float(INFINITE_DISTANCE)
-            cell_empty = False
+        step_cell = cell_walk_direction(inv_dp)  # crossing a run of empty cells face by face
+        t_last = 0.5 * (wp.max(float(j_last) * h, t_in) + t_out)  # a run of empty cells past it skips nothing
         done = bool(False)
         while j <= j_last and not done:
-            if hot and not cell_empty:
-                # The hot loop: full segments in cells that are not empty
+            if hot:
+                # The hot loop: full segments whose midpoints' cells (looked up) are not empty
                 while True:
                     start = float(j) * h
                     end = float(j + 1) * h
                     if start < t_in or end > t_out:
                         break
                     tm = 0.5 * (start + end)
-                    while tm >= t_exit:
-                        c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
-                    if cell_empty:
-                        break
+                    p1 = index_on_ray(vol, p0, dp, tm)
+                    if skipping:
+                        if point_cell_empty(mc, p1):
+                            break
                     end2 = float(j + 2) * h
                     end3 = float(j + 3) * h
                     end4 = float(j + 4) * h
-                    tm4 = 0.5 * (end3 + end4)
-                    if end4 <= t_out and tm4 < t_exit:
+                    if end4 <= t_out:
                         tm2 = 0.5 * (end + end2)
                         tm3 = 0.5 * (end2 + end3)
-                        ahead = float(PACKED_PREFETCH) * h
-                        prefetch_packed_four(gvol, p0, dp, wp.vec4(tm + ahead, tm2 + ahead, tm3 + ahead, tm4 + ahead),
-                                             wp.max(vol.row_stride, 1), wp.max(vol.slice_stride, 1))
-                        q1 = packed_sample(vol, gvol, p0, dp, o, d, tm)
-                        q2 = packed_sample(vol, gvol, p0, dp, o, d, tm2)
-                        q3 = packed_sample(vol, gvol, p0, dp, o, d, tm3)
-                        q4 = packed_sample(vol, gvol, p0, dp, o, d, tm4)
-                        seg1 = step_table_lookup_in(st, cells, q1[0])
-                        seg2 = step_table_lookup_in(st, cells, q2[0])
-                        seg3 = step_table_lookup_in(st, cells, q3[0])
-                        seg4 = step_table_lookup_in(st, cells, q4[0])
-                        samples += 1
-                        acc = composite_packed_segment(acc, tf, sh, seg1, q1[0], 1.0, end - start, half,
-                                                       wp.vec3(q1[1], q1[2], q1[3]))
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        samples += 1
-                        acc = composite_packed_segment(acc, tf, sh, seg2, q2[0], 1.0, end2 - end, half,
-                                                       wp.vec3(q2[1], q2[2], q2[3]))
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        samples += 1
-                        acc = composite_packed_segment(acc, tf, sh, seg3, q3[0], 1.0, end3 - end2, half,
-                                                       wp.vec3(q3[1], q3[2], q3[3]))
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        samples += 1
-                        acc = composite_packed_segment(acc, tf, sh, seg4, q4[0], 1.0, end4 - end3, half,
-                                                       wp.vec3(q4[1], q4[2], q4[3]))
-                        if acc[3] >= rp.termination:
-                            done = True
-                            break
-                        j += 4
-                        continue
-                    q = packed_sample(vol, gvol, p0, dp, o, d, tm)
+                        tm4 = 0.5 * (end3 + end4)
+                        p2 = index_on_ray(vol, p0, dp, tm2)
+                        p3 = index_on_ray(vol, p0, dp, tm3)
+                        p4 = index_on_ray(vol, p0, dp, tm4)
+                        whole = True
+                        if skipping:
+                            whole = not (point_cell_empty(mc, p2) or point_cell_empty(mc, p3)
+                                         or point_cell_empty(mc, p4))
+                        if whole:
+                            ahead = float(PACKED_PREFETCH) * h
+                            prefetch_packed_four(gvol, p0, dp,
+                                                 wp.vec4(tm + ahead, tm2 + ahead, tm3 + ahead, tm4 + ahead),
+                                                 wp.max(vol.row_stride, 1), wp.max(vol.slice_stride, 1))
+                            q1 = sample_packed(vol, gvol, p1, world_to_index(vol, o + tm * d))
+                            q2 = sample_packed(vol, gvol, p2, world_to_index(vol, o + tm2 * d))
+                            q3 = sample_packed(vol, gvol, p3, world_to_index(vol, o + tm3 * d))
+                            q4 = sample_packed(vol, gvol, p4, world_to_index(vol, o + tm4 * d))
+                            seg1 = step_table_lookup_in(st, cells, q1[0])
+                            seg2 = step_table_lookup_in(st, cells, q2[0])
+                            seg3 = step_table_lookup_in(st, cells, q3[0])
+                            seg4 = step_table_lookup_in(st, cells, q4[0])
+                            samples += 1
+                            acc = composite_packed_segment(acc, tf, sh, seg1, q1[0], 1.0, end - start, half,
+                                                           wp.vec3(q1[1], q1[2], q1[3]))
+                            if acc[3] >= rp.termination:
+                                done = True
+                                break
+                            samples += 1
+                            acc = composite_packed_segment(acc, tf, sh, seg2, q2[0], 1.0, end2 - end, half,
+                                                           wp.vec3(q2[1], q2[2], q2[3]))
+                            if acc[3] >= rp.termination:
+                                done = True
+                                break
+                            samples += 1
+                            acc = composite_packed_segment(acc, tf, sh, seg3, q3[0], 1.0, end3 - end2, half,
+                                                           wp.vec3(q3[1], q3[2], q3[3]))
+                            if acc[3] >= rp.termination:
+                                done = True
+                                break
+                            samples += 1
+                            acc = composite_packed_segment(acc, tf, sh, seg4, q4[0], 1.0, end4 - end3, half,
+                                                           wp.vec3(q4[1], q4[2], q4[3]))
+                            if acc[3] >= rp.termination:
+                                done = True
+                                break
+                            j += 4
+                            continue
+                    q = sample_packed(vol, gvol, p1, world_to_index(vol, o + tm * d))
                     samples += 1
                     acc = composite_packed_segment(acc, tf, sh, step_table_lookup_in(st, cells, q[0]), q[0], 1.0,
                                                    end - start, half, wp.vec3(q[1], q[2], q[3]))
@@ -311,29 +318,38 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
                 j += 1
                 continue
             tm = 0.5 * (a + e)
-            while tm >= t_exit:
-                c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
-            if cell_empty:
-                j = wp.max(j + 1, int(wp.floor(t_exit * inv_h - 0.5)) + 1)
-                continue
+            p = index_on_ray(vol, p0, dp, tm)
+            if skipping:
+                c = cell_containing(mc, p)
+                if mc.empty_flat[cell_index(mc, c)] != wp.uint8(0):
+                    # Cross the run of empty cells ahead face by face (cell_walk_step) up to the first cell
+                    # that is not empty (or past the last segment's midpoint), then skip to the first
+                    # segment whose midpoint may lie past the run
+                    run_c = c
+                    run_exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
+                    t_skip = min_finite(run_exits[0], min_finite(run_exits[1], run_exits[2]))
+                    while t_skip < t_last:
+                        next_c, next_exits, next_t, next_empty = cell_walk_step(mc, vol, run_c, run_exits, step_cell,
+                                                                                p0, inv_dp)
+                        if not next_empty:
+                            break
+                        run_c = next_c
+                        run_exits = next_exits
+                        t_skip = next_t
+                    j = wp.max(j + 1, int(wp.floor(t_skip * inv_h - 0.5)) + 1)
+                    continue
             # Two full segments in non-empty cells, shaded side by side, composited in order
             start2 = end
             end2 = float(j + 2) * h
             tm2 = 0.5 * (start2 + end2)
             if start >= t_in and end2 <= t_out:
-                c2 = c
-                exits2 = exits
-                t_exit2 = t_exit
-                empty2 = cell_empty
-                while tm2 >= t_exit2:
-                    c2, exits2, t_exit2, empty2 = cell_walk_step(mc, vol, c2, exits2, step_cell, p0, inv_dp)
+                p2 = index_on_ray(vol, p0, dp, tm2)
+                empty2 = False
+                if skipping:
+                    empty2 = point_cell_empty(mc, p2)
                 if not empty2:
-                    c = c2
-                    exits = exits2
-                    t_exit = t_exit2
-                    cell_empty = empty2
-                    sg1 = packed_sample(vol, gvol, p0, dp, o, d, tm)
-                    sg2 = packed_sample(vol, gvol, p0, dp, o, d, tm2)
+                    sg1 = sample_packed(vol, gvol, p, world_to_index(vol, o + tm * d))
+                    sg2 = sample_packed(vol, gvol, p2, world_to_index(vol, o + tm2 * d))
                     g1 = wp.vec3(sg1[1], sg1[2], sg1[3])
                     g2 = wp.vec3(sg2[1], sg2[2], sg2[3])
                     seg1 = table_segment(st, sg1[0], 1.0)
@@ -357,7 +373,7 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
                         break
                     j += 2
                     continue
-            sg = packed_sample(vol, gvol, p0, dp, o, d, tm)
+            sg = sample_packed(vol, gvol, p, world_to_index(vol, o + tm * d))
             samples += 1
             seg = wp.vec4(0.0, 0.0, 0.0, -1.0)  # raycast_shaded_kernel.composite_shaded_sample
             if start >= t_in and end <= t_out:
