@@ -109,3 +109,52 @@ def test_scenes_without_the_gradient_volume_stay_on_the_shaded_kernel(monkeypatc
     monkeypatch.setattr(gradient_cache, "CENTRAL_CACHE_BYTES", 0)  # "central" over the budget: direct
     direct = wv.render(vol, tf, cam, shading=wv.Phong())
     assert direct.info["gradient_evaluation"] == "direct" and direct.info["kernel"] == SHADED
+
+
+# Session 17: the packed kernel looks each midpoint's macro cell up (cell_walk.cell_containing) where the
+# general kernel walks; a midpoint within rounding of a face may find the neighbouring cell, exact by the
+# cells' apron. So the images are equal bit for bit, the sample counts up to such segments.
+@pytest.mark.parametrize("kw", [{"step": 1.0}, {"step": 1.25, "macrocell_size": 4}, {"step": 2.0, "macrocell_size": 4},
+                                {"step": 0.5, "gradient": "cached"}])
+def test_cell_lookup_is_exact_for_rays_along_cell_faces(kw, monkeypatch):
+    # Orthographic rays along z, a sheet on the cell face x = 16 and one on y = 8 (faces of 8- and
+    # 4-voxel cells), the rest transparent: every midpoint on a face may find either cell, and
+    # skipping must drop only samples that add exactly nothing. Tolerance 0 against the render
+    # without skipping and against the general kernel (which walks), for 1, 2 and 3 threads
+    n = 33
+    field = np.zeros((n, n, n), np.float32)
+    field[:, :, 16] = 1.0
+    field[:, 8, :] = 0.7
+    vol = wv.Volume(field)
+    tf = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.3, 1, 1, 1, 0.0), (1.0, 1, 0.5, 0.2, 0.8)])
+    cam = wv.Camera([16.0, 16.0, 60.0], [16.0, 16.0, 16.0], view_up=(0, 1, 0), parallel_projection=True,
+                    parallel_scale=16.5, width=33, height=33)
+    packed, general = render_two(vol, tf, cam, monkeypatch, **kw)
+    off = wv.render(vol, tf, cam, shading=wv.Phong(), empty_space_skipping=False, **kw)
+    assert off.info["kernel"] == PACKED
+    assert np.array_equal(packed.rgba, off.rgba), kw  # tolerance 0: skipped samples add exactly nothing
+    assert np.array_equal(packed.rgba, general.rgba), kw  # tolerance 0 against the walk
+    assert abs(packed.info["samples"] - general.info["samples"]) <= 4, kw  # midpoints on a face only
+    assert packed.info["samples"] < off.info["samples"], kw  # cells were skipped
+    assert packed.alpha.max() > 0.5, kw  # the sheets are seen, shaded
+    for threads in (1, 2, 3):
+        img = wv.render(vol, tf, cam, shading=wv.Phong(), threads=threads, **kw)
+        assert np.array_equal(img.rgba, packed.rgba), (kw, threads)  # tolerance 0
+        assert img.info["samples"] == packed.info["samples"], (kw, threads)
+
+
+def test_cell_lookup_runs_of_empty_cells_and_thread_counts(monkeypatch):
+    # Small cells (2 and 3 voxels) make long runs of empty cells between the blobs, crossed face by face
+    # from a looked-up cell; early termination stops rays in the hot loop's blocks. Perspective and
+    # orthographic cameras; tolerance 0 against the general kernel and across 1, 2 and 3 threads
+    vol, tf = blob_scene()
+    for c in CAMERAS:
+        cam = wv.Camera.orbit(vol, **c)
+        for kw in ({"macrocell_size": 2}, {"macrocell_size": 3, "early_termination": 0.6}, {"macrocell_size": 5}):
+            packed, general = render_two(vol, tf, cam, monkeypatch, **kw)
+            assert np.array_equal(packed.rgba, general.rgba), kw  # tolerance 0
+            assert abs(packed.info["samples"] - general.info["samples"]) <= 4, kw  # midpoints on a face only
+            assert packed.info["empty_cell_fraction"] > 0.3, kw  # long empty runs
+            for threads in (1, 2, 3):
+                img = wv.render(vol, tf, cam, shading=wv.Phong(), threads=threads, **kw)
+                assert np.array_equal(img.rgba, packed.rgba), (kw, threads)  # tolerance 0

@@ -3,7 +3,10 @@
 
 ``MacroCellParams``, a point's cell (``cell_of``, ``cell_index``) and the walk: per axis the ``t``
 of the next face (``cell_walk_exits``), the step direction (``cell_walk_direction``) and one
-crossing (``cell_walk_step``). Moved here from ``kernels.macrocells`` in session 14, unchanged
+crossing (``cell_walk_step``); and the lookup of a point's cell by a multiply per axis
+(``cell_containing``, ``point_cell_flag``: moved here from ``macrocells`` and ``solid_blocks`` in session
+17, unchanged and still exported there, for the default render's kernel, which looks its cells up).
+Moved here from ``kernels.macrocells`` in session 14, unchanged
 (``macrocells`` still exports them), so a kernel that needs only the walk (the default render's
 ``raycast_shaded_packed_kernel``) does not decorate the grid's reduction kernel and the other
 bounds at import (Warp parses each function's source; docs/conventions.md, "Start-up"). The grid
@@ -88,6 +91,46 @@ def cell_index(mc: MacroCellParams, c: wp.vec3i) -> int:
         The cell ``(I, J, K)``.
     """
     return wp.max((c[2] * mc.empty.shape[1] + c[1]) * mc.empty.shape[2] + c[0], 0)
+
+
+@wp.func
+def cell_containing(mc: MacroCellParams, p: wp.vec3) -> wp.vec3i:
+    """Macro cell of voxel index ``p >= 0`` by one multiply per axis: ``int(p / size)``, clamped.
+
+    Cheaper than ``cell_of`` (no integer correction), for a per-sample empty test. Within a
+    rounding error of a face the product may land in the neighbouring cell; that cell's one-voxel
+    apron still holds both voxels the sample reads along the axis (cell ``I`` covers voxels
+    ``I B - 1 ... (I+1) B + 1``), so an empty flag tested there stays exact.
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid (``warpvol.renderers.scene_params.macrocell_params``).
+    p : wp.vec3
+        Continuous voxel index ``(i, j, k)``, clamped to the grid.
+
+    Returns
+    -------
+    wp.vec3i
+        The cell ``(I, J, K)``.
+    """
+    return wp.vec3i(wp.min(int(p[0] * mc.inv_size), mc.empty.shape[2] - 1),
+                    wp.min(int(p[1] * mc.inv_size), mc.empty.shape[1] - 1),
+                    wp.min(int(p[2] * mc.inv_size), mc.empty.shape[0] - 1))
+
+
+@wp.func
+def point_cell_flag(mc: MacroCellParams, p: wp.vec3) -> wp.uint8:
+    """The empty flag of the macro cell holding ``p`` (``cell_containing``; nonzero: empty).
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid.
+    p : wp.vec3
+        Continuous voxel index.
+    """
+    return mc.empty_flat[cell_index(mc, cell_containing(mc, p))]
 
 
 @wp.func

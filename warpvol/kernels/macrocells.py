@@ -10,9 +10,9 @@ empty.
 
 The walk visits the cells a ray crosses in order (Amanatides & Woo, "A fast voxel traversal
 algorithm for ray tracing", Eurographics 1987): per axis the ``t`` of the next face, and crossing a
-cell costs a comparison, an increment and one face time. ``MacroCellParams`` and the walk's
-functions live in ``kernels.cell_walk`` (exported here too); this module keeps the grid's reduction
-kernel and the bounds used by the other kernels.
+cell costs a comparison, an increment and one face time. ``MacroCellParams``, the walk's
+functions and the cell lookup ``cell_containing`` live in ``kernels.cell_walk`` (exported here too);
+this module keeps the grid's reduction kernel and the bounds used by the other kernels.
 """
 
 import warp as wp
@@ -20,9 +20,9 @@ import warp as wp
 from .constants import INFINITE_DISTANCE
 from .finite_math import max_finite, min_finite
 from .volume_index import VolumeParams
-# re-exported: their home before session 14
-from .cell_walk import (MacroCellParams, cell_coordinate, cell_face_t, cell_index, cell_of,  # noqa: F401
-                        cell_walk_direction, cell_walk_exits, cell_walk_step, inverse_direction)  # noqa: F401
+# re-exported: their home before session 14 (cell_containing before session 17)
+from .cell_walk import (MacroCellParams, cell_containing, cell_coordinate, cell_face_t, cell_index,  # noqa: F401
+                        cell_of, cell_walk_direction, cell_walk_exits, cell_walk_step, inverse_direction)  # noqa: F401
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -66,32 +66,6 @@ def minmax_kernel(field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float)
                     lo = wp.min(lo, v)
                     hi = wp.max(hi, v)
     out[K, J, I] = wp.vec2(lo, hi)
-
-
-@wp.func
-def cell_containing(mc: MacroCellParams, p: wp.vec3) -> wp.vec3i:
-    """Macro cell of voxel index ``p >= 0`` by one multiply per axis: ``int(p / size)``, clamped.
-
-    Cheaper than ``cell_of`` (no integer correction), for a per-sample empty test. Within a
-    rounding error of a face the product may land in the neighbouring cell; that cell's one-voxel
-    apron still holds both voxels the sample reads along the axis (cell ``I`` covers voxels
-    ``I B - 1 ... (I+1) B + 1``), so an empty flag tested there stays exact.
-
-    Parameters
-    ----------
-    mc : MacroCellParams
-        The macro-cell grid (``warpvol.renderers.scene_params.macrocell_params``).
-    p : wp.vec3
-        Continuous voxel index ``(i, j, k)``, clamped to the grid.
-
-    Returns
-    -------
-    wp.vec3i
-        The cell ``(I, J, K)``.
-    """
-    return wp.vec3i(wp.min(int(p[0] * mc.inv_size), mc.empty.shape[2] - 1),
-                    wp.min(int(p[1] * mc.inv_size), mc.empty.shape[1] - 1),
-                    wp.min(int(p[2] * mc.inv_size), mc.empty.shape[0] - 1))
 
 
 @wp.func

@@ -30,7 +30,8 @@ import warp as wp
 
 from .classification import StepTableParams, TFParams
 from .lane_snippets import LANE_RAY_POINT, LANE_RAY_POINTS
-from .macrocells import MacroCellParams, cell_containing, cell_index, cell_walk_step, cell_walk_until
+from .cell_walk import point_cell_flag  # its home since session 17 (still exported here)
+from .macrocells import MacroCellParams, cell_walk_step, cell_walk_until
 from .optical_models import composite_table_sample
 from .sampling import VolumeParams, index_on_ray, sample_solid
 from .sampling_interior import prefetch_interior_four, ray_point, sample_interior, sample_interior_four
@@ -211,20 +212,6 @@ def solid_prefetch_four(field: wp.array(dtype=float), index_origin: wp.vec3, ind
         Selects this overload.
     """
     return
-
-
-@wp.func
-def point_cell_flag(mc: MacroCellParams, p: wp.vec3) -> wp.uint8:
-    """The empty flag of the macro cell holding ``p`` (``cell_containing``; nonzero: empty).
-
-    Parameters
-    ----------
-    mc : MacroCellParams
-        The macro-cell grid.
-    p : wp.vec3
-        Continuous voxel index.
-    """
-    return mc.empty_flat[cell_index(mc, cell_containing(mc, p))]
 
 
 _INTERIOR_FOUR_FLAGS = r"""

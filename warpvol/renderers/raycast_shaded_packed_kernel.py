@@ -5,14 +5,15 @@ volume's ``(f, D)`` (``gradient_volume.sample_packed``): the default ``gradient=
 ``renderers.gradient_cache`` evaluates it through the gradient volume, and ``gradient="cached"``,
 trilinear, on a volume without invalid voxels. Every such scene runs this kernel
 (renderers/raycast_route.py, ``packed``); ``raycast_shaded_kernel`` renders the other shaded scenes (gradients evaluated directly)
-and no longer has a packed case (removed in session 10: it duplicated this module). The image and
-the sample counts are the general ``raycast_kernel``'s bit for bit (tested against it). Kept out of
+and no longer has a packed case (removed in session 10: it duplicated this module). The image is
+the general ``raycast_kernel``'s bit for bit, the sample counts too up to midpoints on a cell face
+(session 17, below; tested against it). Kept out of
 this module: the direct and interpolated differences at the sample (``sampling.shading_gradient``),
 the scalar sample and the optical models' switch (``composite_model`` is ``composite_front_to_back``
 for emission-absorption, front to back). Full segments in cells that are not empty run in a hot
-loop for a step table, ported from ``raycast_composite_kernel``: four segments of one cell are
-sampled (``sample_packed``) and looked up (``step_table_lookup_in``, the table's nodes as the array
-argument ``cells``) before the first is composited; each CPU thread casts ``rays``
+loop for a step table, ported from ``raycast_composite_kernel``: four segments whose cells are not
+empty are sampled (``sample_packed``) and looked up (``step_table_lookup_in``, the table's nodes as
+the array argument ``cells``) before the first is composited; each CPU thread casts ``rays``
 (``RAYS_PER_THREAD``, 8) consecutive rays. Tried in the hot loop and dropped
 (single-thread CPU, 128^3 -> 256^2 bench, ratio to the kept loop; measured in session 10 on the
 then-packed case of ``raycast_shaded_kernel``, the same loop): the value first from lane 0 and the
@@ -22,6 +23,19 @@ Before the four samples the hot loop prefetches the gradient volume's corner row
 samples :data:`PACKED_PREFETCH` samples on (session 14, ``gradient_volume.prefetch_packed_four``, a
 cache hint: the same bits): single thread, 256^3 -> 512^2, per-round B/A medians 0.925 (bench) and
 0.90 (zero_min), 8 rounds (docs/conventions.md, "Shaded emission-absorption": the distances tried).
+
+Session 17 (shade17): each segment looks its midpoint's macro cell up (``cell_walk.cell_containing``,
+a multiply per axis; ``point_cell_flag``) instead of walking the cells along the ray (Amanatides &
+Woo, ``cell_walk_step``), as ``raycast_composite_kernel`` does since session 17: no per-ray walk
+set-up and no data-dependent face-crossing loop per segment. The image is the same bit for bit
+(the cells' one-voxel apron holds every voxel a midpoint within rounding of a face reads, whichever
+cell it finds); ``info["samples"]`` may differ by such midpoints, each adding exactly nothing (11 of
+1.35e7 on the 256^3 -> 512^2 bench frame, 0 on zero_min, 1 of 2.2e6 on the CT head). A segment in an
+empty cell crosses the run of empty cells ahead face by face (``cell_walk_exits`` of its cell, then
+``cell_walk_step`` up to the first cell that is not empty or past the last segment's midpoint) and
+skips to the first segment past the run. Single thread, alternating process pairs against the walk:
+256^3 -> 512^2 bench 0.85, zero_min 0.86, the CT head at 256^2 (``warpvol render``) 0.93 the CPU time
+(docs/conventions.md, "Shaded emission-absorption").
 
 Why a module of its own: Warp compiles a module's kernels together, on the first launch of any of
 them where neither the kernel cache nor a shipped object (``kernel_store``) has it, and the compile
@@ -38,13 +52,13 @@ in one process, per-round ratio 0.88 (0.78-1.02, 7 alternating rounds).
 import warp as wp
 
 from ..kernels.compositing import composite_front_to_back, composite_premultiplied_front_to_back
-from ..kernels.constants import INFINITE_DISTANCE, SKIP_EMPTY_FLAGS
+from ..kernels.constants import SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.gradient_volume import prefetch_packed_four, sample_packed
 from ..kernels.shading import ShadingParams, half_vector, shade_half
-from ..kernels.cell_walk import MacroCellParams, cell_index, cell_walk_direction, cell_walk_exits, cell_walk_step
-from ..kernels.macrocells import cell_containing
+from ..kernels.cell_walk import (MacroCellParams, cell_containing, cell_index, cell_walk_direction, cell_walk_exits,
+                                 cell_walk_step, point_cell_flag)
 from ..kernels.tf_lookup import (StepTableParams, TFParams, extinction, opacity, step_table_lookup_in, table_segment,
                                  tf_eval)
 from ..kernels.volume_index import VolumeParams, index_on_ray, world_to_index
@@ -95,28 +109,6 @@ def voxel_central_gradient_kernel(field: wp.array3d(dtype=float), inv_spacing: w
 
 
 @wp.func
-def packed_sample(vol: VolumeParams, gvol: wp.array(dtype=wp.vec4), p0: wp.vec3, dp: wp.vec3, o: wp.vec3,
-                  d: wp.vec3, t: float) -> wp.vec4:
-    """``(s, g_x, g_y, g_z)`` at ray parameter ``t`` (``m = 1``) from the gradient volume's ``(f, D)``
-    (the bits of ``sample_scalar`` and of ``gradient="cached"``).
-
-    Parameters
-    ----------
-    vol : VolumeParams
-        The field (no invalid voxels).
-    gvol : wp.array(dtype=wp.vec4)
-        ``vol.gradients`` as a kernel argument.
-    p0, dp : wp.vec3
-        The ray in index space.
-    o, d : wp.vec3
-        The ray in the kernel frame (the gradient's world point ``o + t d``).
-    t : float
-        The ray parameter.
-    """
-    return sample_packed(vol, gvol, index_on_ray(vol, p0, dp, t), world_to_index(vol, o + t * d))
-
-
-@wp.func
 def composite_packed_segment(acc: wp.vec4, tf: TFParams, sh: ShadingParams, seg: wp.vec4, s: float, m: float,
                              length: float, half: wp.vec4, g: wp.vec3) -> wp.vec4:
     """``raycast_shaded_kernel.composite_shaded_segment`` with the gradient ``g`` read with the sample
@@ -151,12 +143,6 @@ def composite_packed_segment(acc: wp.vec4, tf: TFParams, sh: ShadingParams, seg:
     return acc
 
 
-@wp.func
-def point_cell_empty(mc: MacroCellParams, p: wp.vec3) -> bool:
-    """Whether the macro cell holding ``p`` (``cell_containing``) is flagged empty."""
-    return mc.empty_flat[cell_index(mc, cell_containing(mc, p))] != wp.uint8(0)
-
-
 @wp.kernel
 def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st: StepTableParams,
                                  mc: MacroCellParams, sh: ShadingParams, rp: RayParams, ray_offset: int,
@@ -165,10 +151,16 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
                                  out_rgba: wp.array(dtype=wp.vec4), out_samples: wp.array(dtype=int)):
     """``raycast_shaded_kernel``'s loop where every sample is read from the gradient volume.
 
-    With a hot loop (with a step table: full segments in cells that are not empty, four of one
-    cell sampled and looked up before the first is composited, with :func:`composite_packed_segment`
-    at ``m = 1``, ``1 * x`` being ``x``) and ``rays`` rays a thread; ``raycast_shaded_kernel``'s
-    arguments and ``gvol``, ``cells``.
+    With a hot loop (with a step table: full segments in cells that are not empty, four whose
+    cells are not empty sampled and looked up before the first is composited, with
+    :func:`composite_packed_segment` at ``m = 1``, ``1 * x`` being ``x``) and ``rays`` rays a thread;
+    ``raycast_shaded_kernel``'s arguments and ``gvol``, ``cells``. Where ``raycast_shaded_kernel``
+    walks the macro cells along the ray, each segment here looks its midpoint's cell up
+    (``cell_containing``): a midpoint within rounding of a face may find the neighbouring cell, whose
+    apron holds the voxels it reads, so a segment is skipped only where it adds exactly nothing (the
+    same image bit for bit; the sample count may differ by such segments). A segment in an empty cell
+    crosses the run of empty cells ahead face by face (``cell_walk_step``, up to the last segment's
+    midpoint) and skips to the first segment whose midpoint may lie past it.
 
     Parameters
     ----------
@@ -244,7 +236,7 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
                     tm = 0.5 * (start + end)
                     p1 = index_on_ray(vol, p0, dp, tm)
                     if skipping:
-                        if point_cell_empty(mc, p1):
+                        if point_cell_flag(mc, p1) != wp.uint8(0):
                             break
                     end2 = float(j + 2) * h
                     end3 = float(j + 3) * h
@@ -258,8 +250,8 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
                         p4 = index_on_ray(vol, p0, dp, tm4)
                         whole = True
                         if skipping:
-                            whole = not (point_cell_empty(mc, p2) or point_cell_empty(mc, p3)
-                                         or point_cell_empty(mc, p4))
+                            whole = (point_cell_flag(mc, p2) | point_cell_flag(mc, p3)
+                                     | point_cell_flag(mc, p4)) == wp.uint8(0)
                         if whole:
                             ahead = float(PACKED_PREFETCH) * h
                             prefetch_packed_four(gvol, p0, dp,
@@ -346,7 +338,7 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
                 p2 = index_on_ray(vol, p0, dp, tm2)
                 empty2 = False
                 if skipping:
-                    empty2 = point_cell_empty(mc, p2)
+                    empty2 = point_cell_flag(mc, p2) != wp.uint8(0)
                 if not empty2:
                     sg1 = sample_packed(vol, gvol, p, world_to_index(vol, o + tm * d))
                     sg2 = sample_packed(vol, gvol, p2, world_to_index(vol, o + tm2 * d))
