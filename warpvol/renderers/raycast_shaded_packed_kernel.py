@@ -34,7 +34,7 @@ cell it finds); ``info["samples"]`` may differ by such midpoints, each adding ex
 empty cell crosses the run of empty cells ahead face by face (``cell_walk_exits`` of its cell, then
 ``cell_walk_step`` up to the first cell that is not empty or past the last segment's midpoint) and
 skips to the first segment past the run. Single thread, alternating process pairs against the walk:
-256^3 -> 512^2 bench 0.85, zero_min 0.86, the CT head at 256^2 (``warpvol render``) 0.93 the CPU time
+256^3 -> 512^2 bench 0.86, zero_min 0.86, the CT head at 256^2 (``warpvol render``) 0.94 the CPU time
 (docs/conventions.md, "Shaded emission-absorption").
 
 Why a module of its own: Warp compiles a module's kernels together, on the first launch of any of
