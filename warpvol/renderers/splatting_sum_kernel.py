@@ -253,6 +253,85 @@ def lookup_limit(radius, radial_scale, nodes):
     return float(min(r2, t))
 
 
+#: The rows' loop (the kernel's statements, one float32 operation a statement: nothing is contracted into a
+#: multiply-add); ``ADD`` adds ``length * weighted`` to pixel ``pix`` of ``shp``.
+_ROWS_LOOP = r"""
+    float dsq_next = dsq_start;
+    float d1_next = d1_start;
+    float e1_next = e1_start;
+    float dsq = dsq_next;
+    float dsq0 = dsq_next;
+    for (int row = ra; row <= rb; ++row) {
+        dsq = dsq_next;
+        float d1 = d1_next;
+        dsq0 = dsq;
+        dsq_next = dsq + e1_next;
+        e1_next = e1_next + bb2;
+        d1_next = d1 + ab2;
+        int pix = row * width + ca;
+        const int pix_end = pix + n_px;
+        for (; pix < pix_end; ++pix) {
+            const float u = dsq * rsp[pix][0];
+            if (u < u_max) {
+                const float x = u * radial_scale;
+                int i = (int)x;
+                i = i > 0 ? i : 0;
+                float length = lnp[i][1] * x;
+                length = lnp[i][0] + length;
+                length = length * rsp[pix][1];
+                ADD
+            }
+            dsq = dsq + d1;
+            d1 = d1 + aa2;
+        }
+    }
+    return wp::vec2(dsq0, dsq);
+"""
+
+_STEPPED_ROWS = (
+    "#if defined(__CUDA_ARCH__)\n"
+    "const wp::vec2* rsp = ray_scales.data;\nconst wp::vec2* lnp = lines.data;\nwp::vec4* shp = sheet.data;\n"
+    "{\n" + _ROWS_LOOP.replace("ADD", "shp[pix] = wp::add(shp[pix], wp::mul(length, weighted));") + "}\n"
+    "#else\n"
+    "// Out of line, with its own registers (inlined, the kernel's register pressure spilled the loop's\n"
+    "// invariants); the sheet's vec4 as one 16-byte load, lane-wise multiply and add, and store.\n"
+    "typedef float v4f __attribute__((vector_size(16)));\n"
+    "struct rows {\n"
+    "  static __attribute__((noinline)) wp::vec2 run(const wp::vec2* __restrict__ rsp, const wp::vec2* __restrict__ lnp,\n"
+    "      wp::vec4* __restrict__ shp, int width, int ra, int rb, int ca, int n_px, float dsq_start,\n"
+    "      float d1_start, float e1_start, float aa2, float bb2, float ab2, float u_max, float radial_scale,\n"
+    "      v4f w) {\n"
+    + _ROWS_LOOP.replace("ADD", "v4f acc;\n                __builtin_memcpy(&acc, shp + pix, 16);\n"
+                         "                const v4f add = length * w;\n                acc = acc + add;\n"
+                         "                __builtin_memcpy(shp + pix, &acc, 16);") +
+    "  }\n};\n"
+    "const v4f w = {weighted[0], weighted[1], weighted[2], weighted[3]};\n"
+    "return rows::run(ray_scales.data, lines.data, sheet.data, width, ra, rb, ca, n_px, dsq_start, d1_start,\n"
+    "                 e1_start, aa2, bb2, ab2, u_max, radial_scale, w);\n"
+    "#endif\n")
+
+
+@wp.func_native(_STEPPED_ROWS)
+def stepped_rows(sheet: wp.array(dtype=wp.vec4), ray_scales: wp.array(dtype=wp.vec2), lines: wp.array(dtype=wp.vec2),
+                 width: int, ra: int, rb: int, ca: int, n_px: int, dsq_start: float, d1_start: float,
+                 e1_start: float, aa2: float, bb2: float, ab2: float, u_max: float, radial_scale: float,
+                 weighted: wp.vec4) -> wp.vec2:
+    """The rows ``ra .. rb`` of a narrow footprint (columns ``ca .. ca + n_px - 1``) by forward differences:
+    :func:`splat_sum_kernel`'s loop, the same float32 operations in the same order (the same bits).
+
+    Row ``j`` starts at ``D = dsq_start + sum E``, ``E`` stepping by ``bb2`` from ``e1_start``, its column
+    slope ``d`` by ``ab2`` from ``d1_start``; along a row ``D += d``, ``d += aa2``; a pixel with
+    ``u = D / |n|^2 < u_max`` adds ``(a_i + b_i x) / |q| weighted`` (``x = u radial_scale``, the line
+    ``lines[i]``, ``i = max(int(x), 0)``) to ``sheet``. Plain C++: it compiles for CUDA as it is.
+
+    Returns
+    -------
+    wp.vec2
+        The last row's start ``D`` and the ``D`` one step past its last pixel (for the bound).
+    """
+    ...
+
+
 @wp.kernel
 def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start: wp.array2d(dtype=int),
                      pairs: wp.array(dtype=wp.vec2), lines: wp.array(dtype=wp.vec2),
@@ -433,29 +512,11 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                         d1_next = d1_next + ab2
                         row0 += 1
                     box = wp.vec4i(wp.min(box[0], ra), wp.max(box[1], rb), wp.min(box[2], ca), wp.max(box[3], cb))
-                    dsq0 = dsq_next
-                    dsq = dsq_next
-                    while row <= rb:
-                        dsq = dsq_next
-                        d1 = d1_next
-                        dsq0 = dsq
-                        dsq_next = dsq + e1_next
-                        e1_next = e1_next + bb2
-                        d1_next = d1 + ab2
-                        pix = wp.max(row * W + ca, 0)  # >= 0 anyway; lets the compiler drop the index wrap
-                        pix_end = pix + n_px
-                        while pix < pix_end:
-                            rs = ray_scales[pix]
-                            u = dsq * rs[0]
-                            if u < u_max:
-                                x = u * radial_scale
-                                line = lines[wp.max(int(x), 0)]  # as pix
-                                length = (line[0] + line[1] * x) * rs[1]
-                                sheet[pix] = sheet[pix] + length * weighted
-                            dsq = dsq + d1
-                            d1 = d1 + aa2
-                            pix += 1
-                        row += 1
+                    ends = stepped_rows(sheet, ray_scales, lines, W, ra, rb, ca, n_px, dsq_next, d1_next, e1_next,
+                                        aa2, bb2, ab2, u_max, radial_scale, weighted)
+                    dsq0 = ends[0]
+                    dsq = ends[1]
+                    row = rb + 1
                     # difference_error_bound over eps max 1/|n|^2: c max |v|^2 (the box's four corners)
                     u_bound = wp.max(u_bound, n_bound * wp.max(corner, wp.max(dsq0, dsq)))
                 while row <= rb:  # the per-pixel u (wide footprints on their spans, or differences off)
