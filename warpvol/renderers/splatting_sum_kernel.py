@@ -288,6 +288,76 @@ _ROWS_LOOP = r"""
     return wp::vec2(dsq0, dsq);
 """
 
+#: The CPU's loop: two rows side by side (rows ``j``, ``j + 1`` write different pixels, so the order of their
+#: sheet adds changes nothing), each with its own recurrence, so neither waits on the other's additions.
+_ROWS_PAIRS = r"""
+  static __attribute__((always_inline)) inline void pixel(const wp::vec2* __restrict__ rsp,
+      const wp::vec2* __restrict__ lnp, wp::vec4* __restrict__ shp, int pix, float dsq, float u_max,
+      float radial_scale, v4f w) {
+    const float u = dsq * rsp[pix][0];
+    if (u < u_max) {
+      const float x = u * radial_scale;
+      int i = (int)x;
+      i = i > 0 ? i : 0;
+      float length = lnp[i][1] * x;
+      length = lnp[i][0] + length;
+      length = length * rsp[pix][1];
+      v4f acc;
+      __builtin_memcpy(&acc, shp + pix, 16);
+      const v4f add = length * w;
+      acc = acc + add;
+      __builtin_memcpy(shp + pix, &acc, 16);
+    }
+  }
+  static __attribute__((noinline)) wp::vec2 run(const wp::vec2* __restrict__ rsp, const wp::vec2* __restrict__ lnp,
+      wp::vec4* __restrict__ shp, int width, int ra, int rb, int ca, int n_px, float dsq_start,
+      float d1_start, float e1_start, float aa2, float bb2, float ab2, float u_max, float radial_scale,
+      v4f w) {
+    float dsq_next = dsq_start;
+    float d1_next = d1_start;
+    float e1_next = e1_start;
+    float dsq = dsq_next;
+    float dsq0 = dsq_next;
+    int row = ra;
+    for (; row < rb; row += 2) {
+      float dsq_a = dsq_next;
+      float d1_a = d1_next;
+      dsq_next = dsq_a + e1_next;
+      e1_next = e1_next + bb2;
+      d1_next = d1_a + ab2;
+      float dsq_b = dsq_next;
+      float d1_b = d1_next;
+      dsq0 = dsq_b;
+      dsq_next = dsq_b + e1_next;
+      e1_next = e1_next + bb2;
+      d1_next = d1_b + ab2;
+      const int pix_a = row * width + ca;
+      const int pix_b = pix_a + width;
+      for (int k = 0; k < n_px; ++k) {
+        pixel(rsp, lnp, shp, pix_a + k, dsq_a, u_max, radial_scale, w);
+        pixel(rsp, lnp, shp, pix_b + k, dsq_b, u_max, radial_scale, w);
+        dsq_a = dsq_a + d1_a;
+        d1_a = d1_a + aa2;
+        dsq_b = dsq_b + d1_b;
+        d1_b = d1_b + aa2;
+      }
+      dsq = dsq_b;
+    }
+    if (row == rb) {
+      dsq = dsq_next;
+      float d1 = d1_next;
+      dsq0 = dsq;
+      const int pix = row * width + ca;
+      for (int k = 0; k < n_px; ++k) {
+        pixel(rsp, lnp, shp, pix + k, dsq, u_max, radial_scale, w);
+        dsq = dsq + d1;
+        d1 = d1 + aa2;
+      }
+    }
+    return wp::vec2(dsq0, dsq);
+  }
+"""
+
 _STEPPED_ROWS = (
     "#if defined(__CUDA_ARCH__)\n"
     "const wp::vec2* rsp = ray_scales.data;\nconst wp::vec2* lnp = lines.data;\nwp::vec4* shp = sheet.data;\n"
@@ -296,15 +366,7 @@ _STEPPED_ROWS = (
     "// Out of line, with its own registers (inlined, the kernel's register pressure spilled the loop's\n"
     "// invariants); the sheet's vec4 as one 16-byte load, lane-wise multiply and add, and store.\n"
     "typedef float v4f __attribute__((vector_size(16)));\n"
-    "struct rows {\n"
-    "  static __attribute__((noinline)) wp::vec2 run(const wp::vec2* __restrict__ rsp, const wp::vec2* __restrict__ lnp,\n"
-    "      wp::vec4* __restrict__ shp, int width, int ra, int rb, int ca, int n_px, float dsq_start,\n"
-    "      float d1_start, float e1_start, float aa2, float bb2, float ab2, float u_max, float radial_scale,\n"
-    "      v4f w) {\n"
-    + _ROWS_LOOP.replace("ADD", "v4f acc;\n                __builtin_memcpy(&acc, shp + pix, 16);\n"
-                         "                const v4f add = length * w;\n                acc = acc + add;\n"
-                         "                __builtin_memcpy(shp + pix, &acc, 16);") +
-    "  }\n};\n"
+    "struct rows {\n" + _ROWS_PAIRS + "};\n"
     "const v4f w = {weighted[0], weighted[1], weighted[2], weighted[3]};\n"
     "return rows::run(ray_scales.data, lines.data, sheet.data, width, ra, rb, ca, n_px, dsq_start, d1_start,\n"
     "                 e1_start, aa2, bb2, ab2, u_max, radial_scale, w);\n"
