@@ -394,6 +394,23 @@ def stepped_rows(sheet: wp.array(dtype=wp.vec4), ray_scales: wp.array(dtype=wp.v
     ...
 
 
+@wp.func
+def project_voxel(sp: SplatParams, proj_x: wp.vec3, proj_y: wp.vec3, proj_w: wp.vec3, p: wp.vec3) -> wp.vec4:
+    """The projected centre ``(px, py)`` of voxel ``p`` and its footprint's half extents ``(ex, ey)`` in
+    pixels: the set-up of ``splat_kernel``, term by term."""
+    xh = wp.dot(proj_x, p) + sp.proj_x[3]
+    yh = wp.dot(proj_y, p) + sp.proj_y[3]
+    wh = wp.dot(proj_w, p) + sp.proj_w[3]
+    px = xh / wh
+    py = yh / wh
+    ex = sp.extent[0]
+    ey = sp.extent[1]
+    if sp.perspective != 0:
+        ex = sp.rho * (sp.focal + wp.abs(px - sp.center[0])) / (wh - sp.rho)
+        ey = sp.rho * (sp.focal + wp.abs(py - sp.center[1])) / (wh - sp.rho)
+    return wp.vec4(px, py, ex, ey)
+
+
 @wp.kernel
 def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start: wp.array2d(dtype=int),
                      pairs: wp.array(dtype=wp.vec2), lines: wp.array(dtype=wp.vec2),
@@ -495,10 +512,19 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                 continue
             start = run_start[s, r] - run[0]
             w_row = face_weight(r, sp.n_row)
-            for t in range(q_hi - q_lo + 1):
-                q = q_lo + t
-                if sp.col_step < 0:
-                    q = q_hi - t
+            n_q = q_hi - q_lo + 1
+            q_step = int(1)
+            q_first = q_lo
+            if sp.col_step < 0:
+                q_step = -1
+                q_first = q_hi
+            # The projection one voxel ahead: its divisions' latency overlaps this voxel's footprint
+            ahead = project_voxel(sp, proj_x, proj_y, proj_w, base + e_col * float(q_first))
+            for t in range(n_q):
+                q = q_first + t * q_step
+                here = ahead
+                if t + 1 < n_q:
+                    ahead = project_voxel(sp, proj_x, proj_y, proj_w, base + e_col * float(q + q_step))
                 mat = packed[wp.max(start + q, 0)]  # >= 0 anyway; lets the compiler drop the index wrap
                 if mat[3] <= 0.0:
                     continue
@@ -508,17 +534,10 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                 if clipping:
                     if not clip_keeps(sp.clip, p):
                         continue
-                # The set-up of splat_kernel, term by term
-                xh = wp.dot(proj_x, p) + sp.proj_x[3]
-                yh = wp.dot(proj_y, p) + sp.proj_y[3]
-                wh = wp.dot(proj_w, p) + sp.proj_w[3]
-                px = xh / wh
-                py = yh / wh
-                ex = sp.extent[0]
-                ey = sp.extent[1]
-                if sp.perspective != 0:
-                    ex = sp.rho * (sp.focal + wp.abs(px - sp.center[0])) / (wh - sp.rho)
-                    ey = sp.rho * (sp.focal + wp.abs(py - sp.center[1])) / (wh - sp.rho)
+                px = here[0]
+                py = here[1]
+                ex = here[2]
+                ey = here[3]
                 ra = wp.max(r0, int(wp.ceil(py - ey - 0.5)))
                 rb = wp.min(r1, int(wp.floor(py + ey - 0.5)))
                 ca = wp.max(0, int(wp.ceil(px - ex - 0.5)))
