@@ -14,6 +14,7 @@ import warpvol as wv
 from warpvol.analysis import metrics, scenes
 from warpvol.renderers import splatting
 from warpvol.renderers import splatting_footprint as fp
+from warpvol.renderers import splatting_sum_kernel as sum_kernel
 
 COLOR = np.array([1.0, 0.5, 0.25])
 
@@ -794,6 +795,79 @@ def test_footprint_recurrence_down_the_rows_within_its_bound():
     err = np.where(inside, np.abs(u - exact), 0.0).max(axis=(1, 2))
     assert np.all(err <= bound)
     assert float((err / bound).max()) > 0.01  # measured 0.060
+
+
+@wp.kernel(enable_backward=False)
+def stepped_rows_probe(sheet: wp.array(dtype=wp.vec4), ray_scales: wp.array(dtype=wp.vec2),
+                       lines: wp.array(dtype=wp.vec2), width: int, ra: int, rb: int, ca: int, n_px: int,
+                       dsq: float, d1: float, e1: float, aa2: float, bb2: float, ab2: float, u_max: float,
+                       radial_scale: float, weighted: wp.vec4, ends: wp.array(dtype=wp.vec2)):
+    ends[0] = sum_kernel.stepped_rows(sheet, ray_scales, lines, width, ra, rb, ca, n_px, dsq, d1, e1, aa2, bb2,
+                                      ab2, u_max, radial_scale, weighted)
+
+
+def test_stepped_rows_equal_their_float32_statements():
+    """Reference: the sum kernel's forward-difference rows as they stood in the kernel before they moved
+    into ``splatting_sum_kernel.stepped_rows`` (a ``wp.func_native``: out of line, two rows side by side on
+    the CPU), emulated in numpy float32 in their order: each row's start ``D`` and slope ``d`` by ``E += 2|b|^2``,
+    ``d += 2 a.b`` down the rows, ``D += d``, ``d += 2|a|^2`` along a row, ``u = D r``, and where
+    ``u < u_max`` the line ``(a_i + b_i x) / |q|`` (``x = u radial_scale``) times the weights added to the
+    sheet. Tolerance 0 for the sheet and the returned ends, on 60 footprints of 1 to 15 columns and 1 to 9
+    rows (odd and even counts: the pair loop and its last single row), with pixels on both sides of
+    ``u_max``, over a sheet that already holds sums."""
+    sk = sum_kernel
+    f32 = np.float32
+    rng = np.random.default_rng(17)
+    radius = 2.0
+    radial = fp.radial_table(wp, radius, "cpu")
+    nodes = radial.numpy()
+    radial_scale = f32((fp.RADIAL_TABLE_SIZE - 1) / (radius * radius))
+    u_max = f32(sk.lookup_limit(radius, float(radial_scale), nodes))
+    lines = sk.radial_lines(wp, radial, "cpu")
+    table = lines.numpy()
+    width, height = 24, 12
+    rs = np.stack([rng.uniform(0.8, 1.25, width * height), rng.uniform(0.5, 2.0, width * height)], 1).astype(f32)
+    ray_scales = wp.array(rs, dtype=wp.vec2, device="cpu")
+    taken = skipped = 0
+    for case in range(60):
+        n_px, rows = int(rng.integers(1, 16)), int(rng.integers(1, 10))
+        ca, ra = int(rng.integers(0, width - n_px + 1)), int(rng.integers(0, height - rows + 1))
+        rb = ra + rows - 1
+        a = (rng.normal(size=3) * 0.5).astype(f32)
+        b = (rng.normal(size=3) * 0.5).astype(f32)
+        v0 = (rng.normal(size=3) * 1.5).astype(f32)
+        dot = lambda x, y: (x[0] * y[0] + x[1] * y[1]) + x[2] * y[2]  # noqa: E731  (float32, left to right)
+        aa, bb = dot(a, a), dot(b, b)
+        dsq, d1, e1 = dot(v0, v0), f32(2.0) * dot(v0, a) + aa, f32(2.0) * dot(v0, b) + bb
+        aa2, bb2, ab2 = f32(2.0) * aa, f32(2.0) * bb, f32(2.0) * dot(a, b)
+        weighted = rng.uniform(0.0, 3.0, 4).astype(f32)
+        start = rng.uniform(0.0, 1.0, (width * height, 4)).astype(f32)
+        sheet = wp.array(start, dtype=wp.vec4, device="cpu")
+        ends = wp.zeros(1, dtype=wp.vec2, device="cpu")
+        wp.launch(stepped_rows_probe, dim=1, device="cpu",
+                  inputs=[sheet, ray_scales, lines, width, ra, rb, ca, n_px, float(dsq), float(d1), float(e1),
+                          float(aa2), float(bb2), float(ab2), float(u_max), float(radial_scale),
+                          wp.vec4(*(float(w) for w in weighted)), ends])
+        want = start.copy()
+        dsq_next, d1_next, e1_next = dsq, d1, e1
+        for row in range(ra, rb + 1):
+            d, s = dsq_next, d1_next
+            last_start = d
+            dsq_next, e1_next, d1_next = d + e1_next, e1_next + bb2, s + ab2
+            for pix in range(row * width + ca, row * width + ca + n_px):
+                u = d * rs[pix, 0]
+                if u < u_max:
+                    x = u * radial_scale
+                    i = max(int(x), 0)
+                    length = (table[i, 0] + table[i, 1] * x) * rs[pix, 1]
+                    want[pix] = want[pix] + length * weighted
+                    taken += 1
+                else:
+                    skipped += 1
+                d, s = d + s, s + aa2
+        assert np.array_equal(sheet.numpy(), want), case
+        assert np.array_equal(ends.numpy()[0], np.array([last_start, d], f32)), case
+    assert 0 < taken < skipped  # pixels inside the footprints and more outside them (u >= u_max)
 
 
 def test_line_lookup_within_its_bound():
