@@ -511,6 +511,18 @@ def test_band_height_does_not_change_the_image(monkeypatch, band):
     assert other.info["splats"] == ref.info["splats"]
 
 
+def test_band_rows_keep_four_bands_a_thread():
+    """Reference: ``band_rows``' rule, by hand: 64 rows, halved down to 16 while the image has fewer
+    than 4 bands a thread (exact integers)."""
+    assert splatting.band_rows(512, 1) == 64  # 8 bands
+    assert splatting.band_rows(512, 2) == 64  # 8 bands, 4 a thread
+    assert splatting.band_rows(512, 3) == 32  # 16 bands
+    assert splatting.band_rows(256, 2) == 32  # 8 bands
+    assert splatting.band_rows(36, 2) == 16  # 3 bands: never below MIN_BAND_ROWS
+    assert splatting.band_rows(2000, 15) == 32  # 63 bands, 60 asked for
+    assert splatting.band_rows(2000, 16) == 16  # 125 bands
+
+
 @pytest.mark.parametrize("schedule", ["estimate", "reversed"])
 def test_band_schedule_does_not_change_the_image(monkeypatch, schedule):
     """Reference: the 1-thread image (bands in image order, four a launch). At 2 threads every band is

@@ -41,8 +41,10 @@ radius ``R (1 + 2^-7) + 4e-6 L`` of the voxel, ``L`` the scene's extent in voxel
 ``splatting_spans.span_conic``), a superset of the pixels that pass the kernel's own test, so images
 are bit-identical to evaluating the whole bounding box (a fifth to a third fewer evaluations; narrower
 footprints keep the box, where the span set-up would cost more than it saves); one thread owns a
-band of 32 image rows (16 before: a voxel's set-up is repeated in every band its footprint meets,
-1.24 times per voxel at 16 rows and 1.12 at 32 on the bench scene), and any band height gives the same image.
+band of 64 image rows (:func:`band_rows`: fewer where the image would have under 4 bands a thread;
+32 before session 17, 16 before that: a voxel's set-up is repeated in every band its footprint meets,
+1.24 times per voxel at 16 rows, 1.12 at 32, 1.06 at 64 on the bench scene), and any band height gives
+the same image.
 
 The default sheet sum (an integrating model, ``sheet_buffer``, no early termination,
 ``footprint="table"``) runs in a kernel of its own, :mod:`.splatting_sum_kernel`
@@ -176,7 +178,9 @@ OPTIONS = _options.table(
     splat_mode=Option("sheet_buffer", choices=SPLAT_MODES, doc="sum a sheet's footprints, or composite each",
                       check=lambda v, ctx: _validate.choice("splat_mode", v, SPLAT_MODES)),
     trace=Option(False, check=lambda v, ctx: _validate.boolean("trace", v), doc="splat centres in img.info"))
-BAND_ROWS = 32  # image rows per thread (any fixed band gives the same image: the voxel order per pixel is fixed)
+BAND_ROWS = 64  # image rows a band, at most (any band height gives the same image: the voxel order per pixel is fixed)
+MIN_BAND_ROWS = 16  # ... halved down to this while the image has fewer than BANDS_PER_THREAD bands a thread
+BANDS_PER_THREAD = 4
 EXACT_SPANS = True  # evaluate each footprint row on its span of the conic (False: its bounding box; tests)
 SPAN_MIN_WIDTH = 16  # ... for footprints at least this wide (pixels): a narrower one costs more in spans than it saves
 SPAN_WIDENING = 2.0 ** -7  # relative widening of the kernel sphere that bounds the spans
@@ -437,6 +441,26 @@ def classified_runs(wp, vol, tf, params, device, threads):
     return result
 
 
+def band_rows(height, threads):
+    """Image rows per band: ``BAND_ROWS``, halved (not below ``MIN_BAND_ROWS``) while an image of
+    ``height`` rows would have fewer than ``BANDS_PER_THREAD`` bands a thread (the bands are the tiles the
+    threads share). Any band height gives the same image (each pixel takes a sheet's footprints in the
+    fixed voxel order); a taller band repeats fewer voxels' set-ups (a footprint is set up once in every
+    band it meets: 1.06 times a voxel at 64 rows on the bench scene, 1.12 at 32).
+
+    Parameters
+    ----------
+    height : int
+        Image rows.
+    threads : int
+        CPU threads of the render.
+    """
+    rows = BAND_ROWS
+    while rows > MIN_BAND_ROWS and -(-height // rows) < BANDS_PER_THREAD * threads:
+        rows //= 2
+    return rows
+
+
 def _pixel_rays(vol, cam):
     """Index-space pixel rays, linear in the continuous pixel coordinates ``(x, y)`` (pixel centres
     at ``(col, row) + 1/2``, as ``geometry.camera_ray``): ``(o, a, b, c)`` with the direction
@@ -539,7 +563,8 @@ def render_splatting(vol, tf, cam, **opt):
     sp.radial_scale = float((_footprint.RADIAL_TABLE_SIZE - 1) / (radius * radius))
     sp.kernel_k, sp.kernel_norm, sp.kernel_floor = (float(v) for v in _footprint.constants(radius))
     sp.width, sp.height = cam.width, cam.height
-    sp.band = BAND_ROWS
+    rows_per_band = band_rows(cam.height, threads)
+    sp.band = rows_per_band
     sp.clip = scene_params.clip_params(wp, opt["clip_planes"], opt["crop"], vol.origin, device, scale=vol.spacing)
 
     o, ray_a, ray_b, ray_c = _pixel_rays(vol, cam)
@@ -572,7 +597,7 @@ def render_splatting(vol, tf, cam, **opt):
                      sp.ray_a, sp.ray_b, sp.ray_c, off, frame1, frame2, scales, ray_scales],
         device=device, threads=threads, tile=rows_per_tile * cam.width)
 
-    bands = -(-cam.height // BAND_ROWS)
+    bands = -(-cam.height // rows_per_band)
     sheet = wp.empty(n, dtype=wp.vec4, device=device)
     touched = wp.empty(cam.height, dtype=wp.vec2i, device=device)
     rgba = wp.empty(n, dtype=wp.vec4, device=device)
@@ -594,7 +619,7 @@ def render_splatting(vol, tf, cam, **opt):
             raise RuntimeError("splatting: the sum kernel reads its runs, tables and sheet as contiguous arrays")
         order, band_tile = np.arange(bands, dtype=np.int32), max(1, bands // max(1, 4 * threads))
         if device == "cpu" and threads > 1 and SCHEDULE_BANDS:  # one band a tile, heaviest first
-            costs = _bands.band_costs(runs.numpy(), (c, row_axis, col_axis), py, pw, BAND_ROWS, cam.height,
+            costs = _bands.band_costs(runs.numpy(), (c, row_axis, col_axis), py, pw, rows_per_band, cam.height,
                                       float(extent[1]))
             order, band_tile = _bands.band_order(costs), 1
         band_order = wp.array(order, dtype=int, device=device)
