@@ -80,6 +80,11 @@ Two threads take no more kernel CPU than one (0.95-1.005); the extra CPU seen at
 machine shows between two separate single-thread processes too (shared cache or memory, not the
 tiling). ``docs/conventions.md`` ("Splatting's packed runs, ...") has the measurements.
 
+Session 17 (same bits): the narrow footprints' rows out of line, two at a time
+(:func:`.splatting_sum_kernel.stepped_rows`), each voxel's projection one voxel ahead, and 64-row bands
+(:func:`band_rows`): single-thread CPU 0.754 of session 16's at 256^3 -> 512^2 (six alternating process
+pairs, 0.749-0.760); ``docs/conventions.md`` ("Splatting's packed runs, ...") has the measurements.
+
 Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
 between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two
 sheets are composited with the sheet they belong to (the sheet approximation), and ``per_splat``
@@ -585,16 +590,21 @@ def render_splatting(vol, tf, cam, **opt):
     cp = scene_params.camera_params(wp, cam, vol)
     q = cam.direction / vol.spacing
     _, _, helper = _frame(q / np.linalg.norm(q))
-    frame1 = wp.empty(n, dtype=wp.vec4, device=device)
-    frame2 = wp.empty(n, dtype=wp.vec4, device=device)
-    scales = wp.empty(n, dtype=wp.vec2, device=device)
+    lean = LEAN_SUM and not projection and sp.sheet_buffer != 0 and sp.termination > 1.0 and sp.footprint == 0
+    if lean:
+        pairs, lines, u_max, lookup_bound = _radial_pairs(wp, radius, sp.radial_scale, radial, device)
+        lean = u_max is not None
+    n_frames = 1 if lean else n  # the sum kernel reads ray_scales only: no frames written (or allocated)
+    frame1 = wp.empty(n_frames, dtype=wp.vec4, device=device)
+    frame2 = wp.empty(n_frames, dtype=wp.vec4, device=device)
+    scales = wp.empty(n_frames, dtype=wp.vec2, device=device)
     ray_scales = wp.empty(n, dtype=wp.vec2, device=device)
     rows_per_tile = max(1, cam.height // max(1, 8 * threads))
     inv_spacing = wp.vec3(*(float(v) for v in 1.0 / vol.spacing))
     _parallel.launch_tiles(
         wp, _kernel_module.pixel_rays_kernel, n,
         lambda off: [cp, inv_spacing, wp.vec3(*(float(v) for v in helper)), c, cam.width, sp.perspective,
-                     sp.ray_a, sp.ray_b, sp.ray_c, off, frame1, frame2, scales, ray_scales],
+                     sp.ray_a, sp.ray_b, sp.ray_c, int(not lean), off, frame1, frame2, scales, ray_scales],
         device=device, threads=threads, tile=rows_per_tile * cam.width)
 
     bands = -(-cam.height // rows_per_band)
@@ -608,12 +618,8 @@ def render_splatting(vol, tf, cam, **opt):
     evaluations = wp.empty(bands, dtype=int, device=device)
     u_bounds = wp.empty(bands, dtype=float, device=device)
     t_kernel = time.perf_counter()
-    lean = LEAN_SUM and not projection and sp.sheet_buffer != 0 and sp.termination > 1.0 and sp.footprint == 0
     if lean:
-        pairs, lines, u_max, lookup_bound = _radial_pairs(wp, radius, sp.radial_scale, radial, device)
         rs_max = float(ray_scales.numpy()[:, 0].max())  # for the forward differences' bound
-        lean = u_max is not None
-    if lean:
         local = (packed, run_start, pairs, lines, runs, ray_scales, sheet)  # read through their addresses
         if not all(a.is_contiguous for a in local):
             raise RuntimeError("splatting: the sum kernel reads its runs, tables and sheet as contiguous arrays")

@@ -305,7 +305,7 @@ def pack_kernel(sp: SplatParams, tf: TFParams, field: wp.array3d(dtype=float), v
 @wp.kernel
 def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, axis_sheet: int,
                       width: int, perspective: int, ray_a: wp.vec3, ray_b: wp.vec3, ray_c: wp.vec3,
-                      pixel_offset: int, frame1: wp.array(dtype=wp.vec4), frame2: wp.array(dtype=wp.vec4),
+                      frames: int, pixel_offset: int, frame1: wp.array(dtype=wp.vec4), frame2: wp.array(dtype=wp.vec4),
                       scales: wp.array(dtype=wp.vec2), ray_scales: wp.array(dtype=wp.vec2)):
     """Per pixel: the index-space footprint frame ``e1, e2`` perpendicular to the ray, as
     ``frame1 = (e1, o . e1)``, ``frame2 = (e2, o . e2)``, and ``scales = (1 / |q|, |q_c| / |q|)`` (``o``
@@ -328,12 +328,15 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
         Nonzero for a perspective camera.
     ray_a, ray_b, ray_c : wp.vec3
         The index-space pixel rays of ``SplatParams``.
+    frames : int
+        Nonzero: write ``frame1``, ``frame2`` and ``scales`` (the general kernel's); 0: ``ray_scales`` only
+        (the sum kernel's; the same values).
     pixel_offset : int
         The tile's first pixel (flat index ``row * width + col``).
     frame1, frame2 : wp.array(dtype=wp.vec4)
-        ``H * W`` frames, written.
+        ``H * W`` frames, written (``frames`` nonzero; else unread, any length).
     scales : wp.array(dtype=wp.vec2)
-        ``H * W`` values of ``scales``, written.
+        ``H * W`` values of ``scales``, written (``frames`` nonzero; else unread, any length).
     ray_scales : wp.array(dtype=wp.vec2)
         ``H * W`` values of ``(1 / |n|^2, 1 / |q|)``, ``n`` the ray direction of ``footprint_vectors``,
         written (one load per pixel for the radial footprints).
@@ -345,12 +348,13 @@ def pixel_rays_kernel(cam: CameraParams, inv_spacing: wp.vec3, helper: wp.vec3, 
     oi = wp.cw_mul(o, inv_spacing)
     q = wp.cw_mul(d, inv_spacing)
     speed = wp.length(q)
-    qh = q / speed
-    e1 = wp.normalize(wp.cross(qh, helper))
-    e2 = wp.cross(qh, e1)
-    frame1[tid] = wp.vec4(e1[0], e1[1], e1[2], wp.dot(oi, e1))
-    frame2[tid] = wp.vec4(e2[0], e2[1], e2[2], wp.dot(oi, e2))
-    scales[tid] = wp.vec2(1.0 / speed, wp.abs(qh[axis_sheet]))
+    if frames != 0:
+        qh = q / speed
+        e1 = wp.normalize(wp.cross(qh, helper))
+        e2 = wp.cross(qh, e1)
+        frame1[tid] = wp.vec4(e1[0], e1[1], e1[2], wp.dot(oi, e1))
+        frame2[tid] = wp.vec4(e2[0], e2[1], e2[2], wp.dot(oi, e2))
+        scales[tid] = wp.vec2(1.0 / speed, wp.abs(qh[axis_sheet]))
     n = ray_c
     if perspective != 0:
         n = ray_a * (float(col) + 0.5) + ray_b * (float(row) + 0.5) + ray_c

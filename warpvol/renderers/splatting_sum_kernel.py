@@ -36,7 +36,8 @@ minima 0.86), 0.79 at 256^3 -> 512^2 (median of 5, minima 0.88); at 2 threads, w
 four pixels per step in ``vec4`` lanes (LLVM scalarised them again), a branch-free loop (the outside
 pixels then pay the lookup; with the changes above 1.15 x slower), exact row spans for narrow
 footprints (``splatting.SPAN_MIN_WIDTH``), the next voxel's projection and box computed before the
-current footprint, 64-row bands (``splatting.BAND_ROWS``: 1.06 pieces a voxel instead of 1.12).
+current footprint, 64-row bands (``splatting.BAND_ROWS``: 1.06 pieces a voxel instead of 1.12;
+adopted in session 17, below).
 
 Forward differences (``splatting.FORWARD_DIFFERENCES``, on by default). Along a footprint row the
 vector ``v_k = v_0 + k a`` (``a = ap``, one pixel) is affine in the column, so ``D_k = |v_k|^2`` is a
@@ -88,7 +89,8 @@ old and new ``splatting`` modules alternating in one process at load 5-11 on 2 c
 ``splatting`` module docstring has the two-thread numbers). Tried without a measurable gain: the row spans of
 the bounding conic for narrow footprints too (30 % fewer evaluations, but the outside pixels cost
 little and the per-row span more: 1.37-1.55 x slower), a branch-free pixel loop over a padded
-table, row offsets by increments, two rows per pixel loop (the same bits; 0.94 per round, minima 1.01).
+table, row offsets by increments, two rows per pixel loop (the same bits; 0.94 per round, minima 1.01;
+out of line, session 17 below, it pays).
 
 Compile-time strides (session 11, bit for bit). A ``wp.array`` kernel argument is read with its runtime
 stride (a multiply per load); the kernel reads ``packed``, ``run_start``, ``pairs``, ``lines``, ``runs``,
@@ -109,6 +111,26 @@ load 5-10 on 2 cores, each process's minimum of 30 renders: 0.955 for the voxel 
 each), 0.94 more for the row (of 6-7; every new minimum below every old one). The pixel loop is
 unchanged (objdump: 35 instructions a pixel inside the footprint, 12 outside, five of them reloads
 of spilled loop invariants from the stack).
+
+Out of line, two rows side by side (session 17, bit for bit). A profile (``perf record -e cpu-clock``, one
+thread, the module built with line tables in a scratch ``WARP_CACHE_PATH``, JIT addresses mapped onto its
+object: 256^3 -> 512^2 bench scene) put 70 % of the kernel in the narrow footprints' pixel loop, whose
+invariants (the ``ray_scales``, ``lines`` and ``sheet`` bases, ``u_max``, ``radial_scale``) were reloaded from
+the stack at every pixel (the whole kernel's register pressure) and whose vec4 sheet add was two 8-byte
+loads and stores. Those rows now run in :func:`stepped_rows`, a ``wp.func_native`` whose CPU body is a
+``noinline`` static member of a local struct (its own registers; one call a footprint), the sheet's vec4
+one 16-byte load, lane-wise multiply and add, and store (the same float32 operations: lanes are
+independent), and two rows of the footprint side by side in one column loop, each with its own
+recurrence (rows ``j`` and ``j + 1`` write different pixels, so the order of their sheet adds changes
+nothing; one row waits on its own additions only). Compiled for CUDA the body is the single-row loop in
+scalar code. One float32 operation a statement: nothing is contracted into a multiply-add. And the
+voxel's projection and box extents (:func:`project_voxel`) are computed one voxel ahead, so their
+divisions' latency overlaps the current footprint. After them the rows take about half of the kernel,
+the projection (four divisions a voxel) about a sixth, the rest of a footprint's set-up a tenth, the
+sheet compositing 6 %. Tried and dropped (the same bits): a branch-free pixel (every pixel's lookup and
+add, masked: 1.72 s against 0.98 s a frame), the pixels with ``u < u_max`` listed first and then added in a
+second loop (1.16 s), four rows side by side (0.985 s against 0.98 s), a ``switch`` over the row's length
+instead of the column loop (1.03 s against 0.94 s).
 
 With ``FORWARD_DIFFERENCES = False`` (every ``u`` per pixel, the pairs' lerp) the image is bit-identical
 to ``splat_kernel``'s (``tests/test_splatting.py`` renders both, ``splatting.LEAN_SUM``); either way it
@@ -253,8 +275,8 @@ def lookup_limit(radius, radial_scale, nodes):
     return float(min(r2, t))
 
 
-#: The rows' loop (the kernel's statements, one float32 operation a statement: nothing is contracted into a
-#: multiply-add); ``ADD`` adds ``length * weighted`` to pixel ``pix`` of ``shp``.
+#: The rows' loop one row at a time, the kernel's former statements (one float32 operation a statement:
+#: nothing is contracted into a multiply-add), for CUDA; ``ADD`` adds ``length * weighted`` to pixel ``pix``.
 _ROWS_LOOP = r"""
     float dsq_next = dsq_start;
     float d1_next = d1_start;
@@ -288,8 +310,9 @@ _ROWS_LOOP = r"""
     return wp::vec2(dsq0, dsq);
 """
 
-#: The CPU's loop: two rows side by side (rows ``j``, ``j + 1`` write different pixels, so the order of their
-#: sheet adds changes nothing), each with its own recurrence, so neither waits on the other's additions.
+#: The CPU's loop, the same statements: two rows side by side (rows ``j``, ``j + 1`` write different pixels,
+#: so the order of their sheet adds changes nothing), each with its own recurrence, so neither waits on the
+#: other's additions; the vec4 add in one 16-byte load, lane-wise multiply and add, and store.
 _ROWS_PAIRS = r"""
   static __attribute__((always_inline)) inline void pixel(const wp::vec2* __restrict__ rsp,
       const wp::vec2* __restrict__ lnp, wp::vec4* __restrict__ shp, int pix, float dsq, float u_max,
@@ -384,7 +407,32 @@ def stepped_rows(sheet: wp.array(dtype=wp.vec4), ray_scales: wp.array(dtype=wp.v
     Row ``j`` starts at ``D = dsq_start + sum E``, ``E`` stepping by ``bb2`` from ``e1_start``, its column
     slope ``d`` by ``ab2`` from ``d1_start``; along a row ``D += d``, ``d += aa2``; a pixel with
     ``u = D / |n|^2 < u_max`` adds ``(a_i + b_i x) / |q| weighted`` (``x = u radial_scale``, the line
-    ``lines[i]``, ``i = max(int(x), 0)``) to ``sheet``. Plain C++: it compiles for CUDA as it is.
+    ``lines[i]``, ``i = max(int(x), 0)``) to ``sheet``. On the CPU out of line (a ``noinline`` static member
+    of a local struct, with registers of its own), two rows side by side, the sheet's vec4 added in one
+    16-byte load and store (module docstring, session 17); compiled for CUDA the single-row loop.
+
+    Parameters
+    ----------
+    sheet : wp.array(dtype=wp.vec4)
+        The band's sheet buffer, ``H * W`` (contiguous; read and written).
+    ray_scales : wp.array(dtype=wp.vec2)
+        Per pixel ``(1 / |n|^2, 1 / |q|)`` (contiguous).
+    lines : wp.array(dtype=wp.vec2)
+        :func:`radial_lines` (contiguous).
+    width : int
+        Image columns ``W``.
+    ra, rb : int
+        The first and last image row (``ra <= rb``).
+    ca, n_px : int
+        The first column and the columns of every row.
+    dsq_start, d1_start, e1_start : float
+        Row ``ra``'s ``|v_0|^2``, column slope ``2 v_0 . a + |a|^2`` and row slope ``2 v_0 . b + |b|^2``.
+    aa2, bb2, ab2 : float
+        ``2 |a|^2``, ``2 |b|^2``, ``2 a . b``.
+    u_max, radial_scale : float
+        :func:`lookup_limit` and ``SplatParams.radial_scale``.
+    weighted : wp.vec4
+        ``(w kappa c, w kappa)`` of the voxel.
 
     Returns
     -------
@@ -397,7 +445,22 @@ def stepped_rows(sheet: wp.array(dtype=wp.vec4), ray_scales: wp.array(dtype=wp.v
 @wp.func
 def project_voxel(sp: SplatParams, proj_x: wp.vec3, proj_y: wp.vec3, proj_w: wp.vec3, p: wp.vec3) -> wp.vec4:
     """The projected centre ``(px, py)`` of voxel ``p`` and its footprint's half extents ``(ex, ey)`` in
-    pixels: the set-up of ``splat_kernel``, term by term."""
+    pixels: the set-up of ``splat_kernel``, term by term (the kernel computes it one voxel ahead).
+
+    Parameters
+    ----------
+    sp : SplatParams
+        The projection rows' last entries, ``extent``, and the perspective terms ``rho``, ``focal``, ``center``.
+    proj_x, proj_y, proj_w : wp.vec3
+        The first three entries of ``sp.proj_x``, ``sp.proj_y``, ``sp.proj_w``.
+    p : wp.vec3
+        The voxel's index.
+
+    Returns
+    -------
+    wp.vec4
+        ``(px, py, ex, ey)``.
+    """
     xh = wp.dot(proj_x, p) + sp.proj_x[3]
     yh = wp.dot(proj_y, p) + sp.proj_y[3]
     wh = wp.dot(proj_w, p) + sp.proj_w[3]
