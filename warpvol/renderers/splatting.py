@@ -81,9 +81,10 @@ machine shows between two separate single-thread processes too (shared cache or 
 tiling). ``docs/conventions.md`` ("Splatting's packed runs, ...") has the measurements.
 
 Session 17 (same bits): the narrow footprints' rows out of line, two at a time
-(:func:`.splatting_sum_kernel.stepped_rows`), each voxel's projection one voxel ahead, and 64-row bands
-(:func:`band_rows`): single-thread CPU 0.754 of session 16's at 256^3 -> 512^2 (six alternating process
-pairs, 0.749-0.760); ``docs/conventions.md`` ("Splatting's packed runs, ...") has the measurements.
+(:func:`.splatting_sum_kernel.stepped_rows`), each voxel's projection one voxel ahead, 64-row bands
+(:func:`band_rows`), and for the sum kernel pixel rays without the general kernel's frames: single-thread
+CPU 0.748 of session 16's at 256^3 -> 512^2 (median of six alternating process pairs, 0.737-0.752);
+``docs/conventions.md`` ("Splatting's packed runs, ...") has the measurements.
 
 Known weaknesses: a kernel that is too small (``kernel_radius`` < about 1.5) no longer sums to 1
 between voxels, so a homogeneous slab shows a ripple; a large one blurs; kernels that straddle two
