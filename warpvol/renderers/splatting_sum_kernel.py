@@ -36,7 +36,8 @@ minima 0.86), 0.79 at 256^3 -> 512^2 (median of 5, minima 0.88); at 2 threads, w
 four pixels per step in ``vec4`` lanes (LLVM scalarised them again), a branch-free loop (the outside
 pixels then pay the lookup; with the changes above 1.15 x slower), exact row spans for narrow
 footprints (``splatting.SPAN_MIN_WIDTH``), the next voxel's projection and box computed before the
-current footprint, 64-row bands (``splatting.BAND_ROWS``: 1.06 pieces a voxel instead of 1.12).
+current footprint, 64-row bands (``splatting.BAND_ROWS``: 1.06 pieces a voxel instead of 1.12;
+adopted in session 17, below).
 
 Forward differences (``splatting.FORWARD_DIFFERENCES``, on by default). Along a footprint row the
 vector ``v_k = v_0 + k a`` (``a = ap``, one pixel) is affine in the column, so ``D_k = |v_k|^2`` is a
@@ -88,7 +89,8 @@ old and new ``splatting`` modules alternating in one process at load 5-11 on 2 c
 ``splatting`` module docstring has the two-thread numbers). Tried without a measurable gain: the row spans of
 the bounding conic for narrow footprints too (30 % fewer evaluations, but the outside pixels cost
 little and the per-row span more: 1.37-1.55 x slower), a branch-free pixel loop over a padded
-table, row offsets by increments, two rows per pixel loop (the same bits; 0.94 per round, minima 1.01).
+table, row offsets by increments, two rows per pixel loop (the same bits; 0.94 per round, minima 1.01;
+out of line, session 17 below, it pays).
 
 Compile-time strides (session 11, bit for bit). A ``wp.array`` kernel argument is read with its runtime
 stride (a multiply per load); the kernel reads ``packed``, ``run_start``, ``pairs``, ``lines``, ``runs``,
@@ -109,6 +111,26 @@ load 5-10 on 2 cores, each process's minimum of 30 renders: 0.955 for the voxel 
 each), 0.94 more for the row (of 6-7; every new minimum below every old one). The pixel loop is
 unchanged (objdump: 35 instructions a pixel inside the footprint, 12 outside, five of them reloads
 of spilled loop invariants from the stack).
+
+Out of line, two rows side by side (session 17, bit for bit). A profile (``perf record -e cpu-clock``, one
+thread, the module built with line tables in a scratch ``WARP_CACHE_PATH``, JIT addresses mapped onto its
+object: 256^3 -> 512^2 bench scene) put 70 % of the kernel in the narrow footprints' pixel loop, whose
+invariants (the ``ray_scales``, ``lines`` and ``sheet`` bases, ``u_max``, ``radial_scale``) were reloaded from
+the stack at every pixel (the whole kernel's register pressure) and whose vec4 sheet add was two 8-byte
+loads and stores. Those rows now run in :func:`stepped_rows`, a ``wp.func_native`` whose CPU body is a
+``noinline`` static member of a local struct (its own registers; one call a footprint), the sheet's vec4
+one 16-byte load, lane-wise multiply and add, and store (the same float32 operations: lanes are
+independent), and two rows of the footprint side by side in one column loop, each with its own
+recurrence (rows ``j`` and ``j + 1`` write different pixels, so the order of their sheet adds changes
+nothing; one row waits on its own additions only). Compiled for CUDA the body is the single-row loop in
+scalar code. One float32 operation a statement: nothing is contracted into a multiply-add. And the
+voxel's projection and box extents (:func:`project_voxel`) are computed one voxel ahead, so their
+divisions' latency overlaps the current footprint. After them the rows take about half of the kernel,
+the projection (four divisions a voxel) about a sixth, the rest of a footprint's set-up a tenth, the
+sheet compositing 6 %. Tried and dropped (the same bits): a branch-free pixel (every pixel's lookup and
+add, masked: 1.72 s against 0.98 s a frame), the pixels with ``u < u_max`` listed first and then added in a
+second loop (1.16 s), four rows side by side (0.985 s against 0.98 s), a ``switch`` over the row's length
+instead of the column loop (1.03 s against 0.94 s).
 
 With ``FORWARD_DIFFERENCES = False`` (every ``u`` per pixel, the pairs' lerp) the image is bit-identical
 to ``splat_kernel``'s (``tests/test_splatting.py`` renders both, ``splatting.LEAN_SUM``); either way it
@@ -253,6 +275,205 @@ def lookup_limit(radius, radial_scale, nodes):
     return float(min(r2, t))
 
 
+#: The rows' loop one row at a time, the kernel's former statements (one float32 operation a statement:
+#: nothing is contracted into a multiply-add), for CUDA; ``ADD`` adds ``length * weighted`` to pixel ``pix``.
+_ROWS_LOOP = r"""
+    float dsq_next = dsq_start;
+    float d1_next = d1_start;
+    float e1_next = e1_start;
+    float dsq = dsq_next;
+    float dsq0 = dsq_next;
+    for (int row = ra; row <= rb; ++row) {
+        dsq = dsq_next;
+        float d1 = d1_next;
+        dsq0 = dsq;
+        dsq_next = dsq + e1_next;
+        e1_next = e1_next + bb2;
+        d1_next = d1 + ab2;
+        int pix = row * width + ca;
+        const int pix_end = pix + n_px;
+        for (; pix < pix_end; ++pix) {
+            const float u = dsq * rsp[pix][0];
+            if (u < u_max) {
+                const float x = u * radial_scale;
+                int i = (int)x;
+                i = i > 0 ? i : 0;
+                float length = lnp[i][1] * x;
+                length = lnp[i][0] + length;
+                length = length * rsp[pix][1];
+                ADD
+            }
+            dsq = dsq + d1;
+            d1 = d1 + aa2;
+        }
+    }
+    return wp::vec2(dsq0, dsq);
+"""
+
+#: The CPU's loop, the same statements: two rows side by side (rows ``j``, ``j + 1`` write different pixels,
+#: so the order of their sheet adds changes nothing), each with its own recurrence, so neither waits on the
+#: other's additions; the vec4 add in one 16-byte load, lane-wise multiply and add, and store.
+_ROWS_PAIRS = r"""
+  static __attribute__((always_inline)) inline void pixel(const wp::vec2* __restrict__ rsp,
+      const wp::vec2* __restrict__ lnp, wp::vec4* __restrict__ shp, int pix, float dsq, float u_max,
+      float radial_scale, v4f w) {
+    const float u = dsq * rsp[pix][0];
+    if (u < u_max) {
+      const float x = u * radial_scale;
+      int i = (int)x;
+      i = i > 0 ? i : 0;
+      float length = lnp[i][1] * x;
+      length = lnp[i][0] + length;
+      length = length * rsp[pix][1];
+      v4f acc;
+      __builtin_memcpy(&acc, shp + pix, 16);
+      const v4f add = length * w;
+      acc = acc + add;
+      __builtin_memcpy(shp + pix, &acc, 16);
+    }
+  }
+  static __attribute__((noinline)) wp::vec2 run(const wp::vec2* __restrict__ rsp, const wp::vec2* __restrict__ lnp,
+      wp::vec4* __restrict__ shp, int width, int ra, int rb, int ca, int n_px, float dsq_start,
+      float d1_start, float e1_start, float aa2, float bb2, float ab2, float u_max, float radial_scale,
+      v4f w) {
+    float dsq_next = dsq_start;
+    float d1_next = d1_start;
+    float e1_next = e1_start;
+    float dsq = dsq_next;
+    float dsq0 = dsq_next;
+    int row = ra;
+    for (; row < rb; row += 2) {
+      float dsq_a = dsq_next;
+      float d1_a = d1_next;
+      dsq_next = dsq_a + e1_next;
+      e1_next = e1_next + bb2;
+      d1_next = d1_a + ab2;
+      float dsq_b = dsq_next;
+      float d1_b = d1_next;
+      dsq0 = dsq_b;
+      dsq_next = dsq_b + e1_next;
+      e1_next = e1_next + bb2;
+      d1_next = d1_b + ab2;
+      const int pix_a = row * width + ca;
+      const int pix_b = pix_a + width;
+      for (int k = 0; k < n_px; ++k) {
+        pixel(rsp, lnp, shp, pix_a + k, dsq_a, u_max, radial_scale, w);
+        pixel(rsp, lnp, shp, pix_b + k, dsq_b, u_max, radial_scale, w);
+        dsq_a = dsq_a + d1_a;
+        d1_a = d1_a + aa2;
+        dsq_b = dsq_b + d1_b;
+        d1_b = d1_b + aa2;
+      }
+      dsq = dsq_b;
+    }
+    if (row == rb) {
+      dsq = dsq_next;
+      float d1 = d1_next;
+      dsq0 = dsq;
+      const int pix = row * width + ca;
+      for (int k = 0; k < n_px; ++k) {
+        pixel(rsp, lnp, shp, pix + k, dsq, u_max, radial_scale, w);
+        dsq = dsq + d1;
+        d1 = d1 + aa2;
+      }
+    }
+    return wp::vec2(dsq0, dsq);
+  }
+"""
+
+_STEPPED_ROWS = (
+    "#if defined(__CUDA_ARCH__)\n"
+    "const wp::vec2* rsp = ray_scales.data;\nconst wp::vec2* lnp = lines.data;\nwp::vec4* shp = sheet.data;\n"
+    "{\n" + _ROWS_LOOP.replace("ADD", "shp[pix] = wp::add(shp[pix], wp::mul(length, weighted));") + "}\n"
+    "#else\n"
+    "// Out of line, with its own registers (inlined, the kernel's register pressure spilled the loop's\n"
+    "// invariants); the sheet's vec4 as one 16-byte load, lane-wise multiply and add, and store.\n"
+    "typedef float v4f __attribute__((vector_size(16)));\n"
+    "struct rows {\n" + _ROWS_PAIRS + "};\n"
+    "const v4f w = {weighted[0], weighted[1], weighted[2], weighted[3]};\n"
+    "return rows::run(ray_scales.data, lines.data, sheet.data, width, ra, rb, ca, n_px, dsq_start, d1_start,\n"
+    "                 e1_start, aa2, bb2, ab2, u_max, radial_scale, w);\n"
+    "#endif\n")
+
+
+@wp.func_native(_STEPPED_ROWS)
+def stepped_rows(sheet: wp.array(dtype=wp.vec4), ray_scales: wp.array(dtype=wp.vec2), lines: wp.array(dtype=wp.vec2),
+                 width: int, ra: int, rb: int, ca: int, n_px: int, dsq_start: float, d1_start: float,
+                 e1_start: float, aa2: float, bb2: float, ab2: float, u_max: float, radial_scale: float,
+                 weighted: wp.vec4) -> wp.vec2:
+    """The rows ``ra .. rb`` of a narrow footprint (columns ``ca .. ca + n_px - 1``) by forward differences:
+    :func:`splat_sum_kernel`'s loop, the same float32 operations in the same order (the same bits).
+
+    Row ``j`` starts at ``D = dsq_start + sum E``, ``E`` stepping by ``bb2`` from ``e1_start``, its column
+    slope ``d`` by ``ab2`` from ``d1_start``; along a row ``D += d``, ``d += aa2``; a pixel with
+    ``u = D / |n|^2 < u_max`` adds ``(a_i + b_i x) / |q| weighted`` (``x = u radial_scale``, the line
+    ``lines[i]``, ``i = max(int(x), 0)``) to ``sheet``. On the CPU out of line (a ``noinline`` static member
+    of a local struct, with registers of its own), two rows side by side, the sheet's vec4 added in one
+    16-byte load and store (module docstring, session 17); compiled for CUDA the single-row loop.
+
+    Parameters
+    ----------
+    sheet : wp.array(dtype=wp.vec4)
+        The band's sheet buffer, ``H * W`` (contiguous; read and written).
+    ray_scales : wp.array(dtype=wp.vec2)
+        Per pixel ``(1 / |n|^2, 1 / |q|)`` (contiguous).
+    lines : wp.array(dtype=wp.vec2)
+        :func:`radial_lines` (contiguous).
+    width : int
+        Image columns ``W``.
+    ra, rb : int
+        The first and last image row (``ra <= rb``).
+    ca, n_px : int
+        The first column and the columns of every row.
+    dsq_start, d1_start, e1_start : float
+        Row ``ra``'s ``|v_0|^2``, column slope ``2 v_0 . a + |a|^2`` and row slope ``2 v_0 . b + |b|^2``.
+    aa2, bb2, ab2 : float
+        ``2 |a|^2``, ``2 |b|^2``, ``2 a . b``.
+    u_max, radial_scale : float
+        :func:`lookup_limit` and ``SplatParams.radial_scale``.
+    weighted : wp.vec4
+        ``(w kappa c, w kappa)`` of the voxel.
+
+    Returns
+    -------
+    wp.vec2
+        The last row's start ``D`` and the ``D`` one step past its last pixel (for the bound).
+    """
+    ...
+
+
+@wp.func
+def project_voxel(sp: SplatParams, proj_x: wp.vec3, proj_y: wp.vec3, proj_w: wp.vec3, p: wp.vec3) -> wp.vec4:
+    """The projected centre ``(px, py)`` of voxel ``p`` and its footprint's half extents ``(ex, ey)`` in
+    pixels: the set-up of ``splat_kernel``, term by term (the kernel computes it one voxel ahead).
+
+    Parameters
+    ----------
+    sp : SplatParams
+        The projection rows' last entries, ``extent``, and the perspective terms ``rho``, ``focal``, ``center``.
+    proj_x, proj_y, proj_w : wp.vec3
+        The first three entries of ``sp.proj_x``, ``sp.proj_y``, ``sp.proj_w``.
+    p : wp.vec3
+        The voxel's index.
+
+    Returns
+    -------
+    wp.vec4
+        ``(px, py, ex, ey)``.
+    """
+    xh = wp.dot(proj_x, p) + sp.proj_x[3]
+    yh = wp.dot(proj_y, p) + sp.proj_y[3]
+    wh = wp.dot(proj_w, p) + sp.proj_w[3]
+    px = xh / wh
+    py = yh / wh
+    ex = sp.extent[0]
+    ey = sp.extent[1]
+    if sp.perspective != 0:
+        ex = sp.rho * (sp.focal + wp.abs(px - sp.center[0])) / (wh - sp.rho)
+        ey = sp.rho * (sp.focal + wp.abs(py - sp.center[1])) / (wh - sp.rho)
+    return wp.vec4(px, py, ex, ey)
+
+
 @wp.kernel
 def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start: wp.array2d(dtype=int),
                      pairs: wp.array(dtype=wp.vec2), lines: wp.array(dtype=wp.vec2),
@@ -354,10 +575,19 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                 continue
             start = run_start[s, r] - run[0]
             w_row = face_weight(r, sp.n_row)
-            for t in range(q_hi - q_lo + 1):
-                q = q_lo + t
-                if sp.col_step < 0:
-                    q = q_hi - t
+            n_q = q_hi - q_lo + 1
+            q_step = int(1)
+            q_first = q_lo
+            if sp.col_step < 0:
+                q_step = -1
+                q_first = q_hi
+            # The projection one voxel ahead: its divisions' latency overlaps this voxel's footprint
+            ahead = project_voxel(sp, proj_x, proj_y, proj_w, base + e_col * float(q_first))
+            for t in range(n_q):
+                q = q_first + t * q_step
+                here = ahead
+                if t + 1 < n_q:
+                    ahead = project_voxel(sp, proj_x, proj_y, proj_w, base + e_col * float(q + q_step))
                 mat = packed[wp.max(start + q, 0)]  # >= 0 anyway; lets the compiler drop the index wrap
                 if mat[3] <= 0.0:
                     continue
@@ -367,17 +597,10 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                 if clipping:
                     if not clip_keeps(sp.clip, p):
                         continue
-                # The set-up of splat_kernel, term by term
-                xh = wp.dot(proj_x, p) + sp.proj_x[3]
-                yh = wp.dot(proj_y, p) + sp.proj_y[3]
-                wh = wp.dot(proj_w, p) + sp.proj_w[3]
-                px = xh / wh
-                py = yh / wh
-                ex = sp.extent[0]
-                ey = sp.extent[1]
-                if sp.perspective != 0:
-                    ex = sp.rho * (sp.focal + wp.abs(px - sp.center[0])) / (wh - sp.rho)
-                    ey = sp.rho * (sp.focal + wp.abs(py - sp.center[1])) / (wh - sp.rho)
+                px = here[0]
+                py = here[1]
+                ex = here[2]
+                ey = here[3]
                 ra = wp.max(r0, int(wp.ceil(py - ey - 0.5)))
                 rb = wp.min(r1, int(wp.floor(py + ey - 0.5)))
                 ca = wp.max(0, int(wp.ceil(px - ex - 0.5)))
@@ -433,29 +656,11 @@ def splat_sum_kernel(sp: SplatParams, packed: wp.array(dtype=wp.vec4), run_start
                         d1_next = d1_next + ab2
                         row0 += 1
                     box = wp.vec4i(wp.min(box[0], ra), wp.max(box[1], rb), wp.min(box[2], ca), wp.max(box[3], cb))
-                    dsq0 = dsq_next
-                    dsq = dsq_next
-                    while row <= rb:
-                        dsq = dsq_next
-                        d1 = d1_next
-                        dsq0 = dsq
-                        dsq_next = dsq + e1_next
-                        e1_next = e1_next + bb2
-                        d1_next = d1 + ab2
-                        pix = wp.max(row * W + ca, 0)  # >= 0 anyway; lets the compiler drop the index wrap
-                        pix_end = pix + n_px
-                        while pix < pix_end:
-                            rs = ray_scales[pix]
-                            u = dsq * rs[0]
-                            if u < u_max:
-                                x = u * radial_scale
-                                line = lines[wp.max(int(x), 0)]  # as pix
-                                length = (line[0] + line[1] * x) * rs[1]
-                                sheet[pix] = sheet[pix] + length * weighted
-                            dsq = dsq + d1
-                            d1 = d1 + aa2
-                            pix += 1
-                        row += 1
+                    ends = stepped_rows(sheet, ray_scales, lines, W, ra, rb, ca, n_px, dsq_next, d1_next, e1_next,
+                                        aa2, bb2, ab2, u_max, radial_scale, weighted)
+                    dsq0 = ends[0]
+                    dsq = ends[1]
+                    row = rb + 1
                     # difference_error_bound over eps max 1/|n|^2: c max |v|^2 (the box's four corners)
                     u_bound = wp.max(u_bound, n_bound * wp.max(corner, wp.max(dsq0, dsq)))
                 while row <= rb:  # the per-pixel u (wide footprints on their spans, or differences off)
