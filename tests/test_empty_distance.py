@@ -2,7 +2,8 @@
 jumps across empty cubes of cells (``macrocells.cell_cube_last``).
 
 - The map is the Chebyshev distance to the nearest cell that is not empty: checked against the
-  definition evaluated by brute force (exact integers, tolerance 0).
+  definition evaluated by brute force (exact integers, tolerance 0; grids one cell thick along an
+  axis too), clamped at ``DISTANCE_MAX``.
 - A jump puts the walk where the face-by-face walk would be: the image and ``info["samples"]`` equal
   those of the walk without jumps (``JUMP_RADIUS`` out of reach), tolerance 0, for oblique rays, rays
   along cell faces and rays through cell corners (ties between axes), walking and looking up, and for
@@ -38,6 +39,15 @@ def test_distance_map_is_the_chebyshev_distance_to_material():
         assert np.array_equal(d, brute_force_distance(empty)), density  # exact integers
     assert (empty_distance.chebyshev_distance(np.ones((3, 4, 5), bool)) == empty_distance.DISTANCE_MAX).all()
     assert (empty_distance.chebyshev_distance(np.zeros((3, 4, 5), bool)) == 0).all()
+    # grids one cell thick along an axis, and distances past DISTANCE_MAX (clamped)
+    for shape in ((1, 6, 7), (5, 1, 4), (3, 8, 1), (1, 1, 9)):
+        empty = rng.random(shape) > 0.15
+        empty.flat[0] = False
+        assert np.array_equal(empty_distance.chebyshev_distance(empty), brute_force_distance(empty)), shape
+    line = np.ones((300, 1, 2), bool)
+    line[0] = False
+    expected = np.minimum(np.arange(300), empty_distance.DISTANCE_MAX)[:, None, None] * np.ones((1, 1, 2), int)
+    assert np.array_equal(empty_distance.chebyshev_distance(line), expected)
 
 
 def half_empty_scene(n=40):

@@ -201,6 +201,68 @@ def test_tf_zero_on_and_threaded_flags_equal_the_max_test():
         assert 0.0 < one.mean() < 1.0 and np.array_equal(two, one)  # tolerance 0: elementwise per cell
 
 
+def one_pass_flags(mm, tf, table=None, tfp=None, widen=0.0):
+    """The empty flags as ``empty_cells`` computed them before session 17: every test on the whole grid
+    at once (the TF test by ``tf_max_opacity_on <= 0``, the earlier form, above), nothing skipped."""
+    lo, hi = mm[..., 0].astype(np.float64), mm[..., 1].astype(np.float64)
+    no_material = lo > hi
+    safe_lo, safe_hi = np.where(no_material, 0.0, lo), np.where(no_material, 0.0, hi)
+    margin = 1.0e-6 * np.maximum(np.abs(safe_lo), np.abs(safe_hi)) + (float(widen) if table is None else 0.0)
+    clear = empty_flags.tf_max_opacity_on(tf, safe_lo - margin, safe_hi + margin) <= 0.0
+    if table is not None:
+        zero = empty_flags.table_zero_cells(table)
+        clear &= empty_flags.table_zero_on(table, zero[0], safe_lo - margin, safe_hi + margin)
+    if tfp is not None:
+        single = ~no_material & (mm[..., 0] == mm[..., 1])
+        clear[single] |= empty_flags.tf_zero_at(tfp, table if table is not None else empty_flags.no_table(),
+                                                mm[..., 0][single])
+    return no_material | clear
+
+
+@pytest.mark.parametrize("chunk", [1, 700, 10 ** 9])
+def test_chunked_flags_equal_the_one_pass_flags(chunk, monkeypatch):
+    """``empty_cells`` in chunks of cell layers (``FLAG_CHUNK_CELLS``: one layer, a few, the whole grid),
+    each chunk's TF searches only where its table test (or its count of positive points) leaves a cell,
+    on 1 to 3 threads: the flags of :func:`one_pass_flags`, tolerance 0 (every test is elementwise).
+    A TF with zero runs and a jump, a step table, no-material cells, single values (on a zero
+    control point too), with and without a ``widen`` margin."""
+    wp = _device.warp()
+    tf = wv.TransferFunction.from_colormap("viridis", opacity=[(0.0, 0.0), (0.3, 0.0), (0.31, 0.0), (0.5, 0.7),
+                                                               (0.6, 0.0), (0.8, 0.0), (0.8, 0.4), (1.0, 0.6)],
+                                           range=(0.0, 1.0), unit_distance=4.0)
+    rng = np.random.default_rng(11)
+    mm = np.sort(rng.uniform(-0.1, 1.1, (13, 17, 19, 2)).astype(np.float32), axis=-1)
+    mm[..., 1] = np.minimum(mm[..., 1], mm[..., 0] + rng.exponential(0.03, mm.shape[:3]).astype(np.float32))
+    mm[::3, ..., 1] = mm[::3, ..., 0]  # single values
+    mm[4, :, :, :] = 0.3  # single values on a zero control point
+    mm[7, 2:5, 3] = (1.0, 0.0)  # no material
+    mm[9, 1] = (0.8, 0.8)  # single values on the jump
+    tfp = _scene.tf_params(wp, tf, "cpu")
+    st, _ = _scene.step_table_params(wp, tf, 0.5, 1e-5, "cpu")
+    monkeypatch.setattr(empty_flags, "FLAG_CHUNK_CELLS", chunk)
+    for table, widen in ((None, 0.0), (None, 0.01), (st, 0.0)):
+        zero = empty_flags.table_zero_cells(table) if table is not None else None
+        for points in (None, tfp):
+            ref = one_pass_flags(mm, tf, table, points, widen)
+            assert 0.05 < ref.mean() < 0.95
+            for threads in (1, 2, 3):
+                got = empty_flags.empty_cells(mm, tf, skip=True, widen=widen, table=table, table_zero=zero,
+                                              tfp=points, threads=threads)
+                assert np.array_equal(got, ref), (widen, table is None, points is None, threads)  # tolerance 0
+
+
+def test_tf_zero_on_takes_scalars_and_broadcasts():
+    """``tf_zero_on`` of scalar ends is a scalar, of a scalar against an array the broadcast: the values
+    of ``tf_max_opacity_on <= 0``."""
+    tf = wv.TransferFunction.from_colormap("viridis", opacity=[(0.0, 0.0), (0.3, 0.0), (0.5, 0.7), (1.0, 0.0)],
+                                           range=(0.0, 1.0))
+    assert empty_flags.tf_zero_on(tf, 0.1, 0.2) == True and np.ndim(empty_flags.tf_zero_on(tf, 0.1, 0.2)) == 0  # noqa: E712
+    assert empty_flags.tf_zero_on(tf, 0.1, 0.4) == False  # noqa: E712
+    hi = np.array([0.2, 0.3, 0.31, 0.9])
+    ref = empty_flags.tf_max_opacity_on(tf, np.full(hi.shape, 0.05), hi) <= 0
+    assert empty_flags.tf_zero_on(tf, 0.05, hi).tolist() == ref.tolist() == [True, True, False, False]
+
+
 @pytest.mark.parametrize("where, value", [(None, 0.0), ((0, 0, 0), np.nan), ((16, 8, 32), np.nan),
                                           ((5, 3, 17), np.inf), ((9, 0, 8), -np.inf)])
 def test_grid_of_a_new_volume_is_its_invalid_scan(where, value):

@@ -60,24 +60,36 @@ def chebyshev_distance(empty):
     if empty.all():
         return np.full(empty.shape, DISTANCE_MAX, dtype=np.uint8)
     # Grow the non-empty set by one cell on every axis at a time (a 3^3 cube's dilation, separable
-    # into three 1-D ones): a cell first reached in round k is at Chebyshev distance k. numpy only,
-    # so an unshaded render imports no scipy (ndimage.distance_transform_cdt gives the same map).
+    # into three 1-D ones): a cell first reached in round k is at Chebyshev distance k, the number of
+    # rounds after which it was not yet reached (round 0: the non-empty cells). numpy only, so an
+    # unshaded render imports no scipy (ndimage.distance_transform_cdt gives the same map). The
+    # rounds run in place on four buffers: no copies and no masked stores.
     d = np.zeros(empty.shape, dtype=np.uint8)
-    reached = ~empty
-    for k in range(1, DISTANCE_MAX):
-        grown = reached
-        for axis in range(3):
-            src, grown = grown, grown.copy()
-            lo = (slice(None),) * axis + (slice(1, None),)
-            hi = (slice(None),) * axis + (slice(None, -1),)
-            grown[lo] |= src[hi]  # the cell before, then the cell after, along this axis
-            grown[hi] |= src[lo]
-        d[grown & ~reached] = k
-        reached = grown
-        if reached.all():
+    reached, along, across = ~empty, np.empty_like(empty), np.empty_like(empty)
+    unreached = empty.copy()
+    for _ in range(1, DISTANCE_MAX):
+        np.add(d, unreached.view(np.uint8), out=d)  # + 1 where not reached after the round before
+        _dilate(reached, along, 0)
+        _dilate(along, across, 1)
+        _dilate(across, reached, 2)
+        np.logical_not(reached, out=unreached)
+        if not unreached.any():
             return d
-    d[~reached] = DISTANCE_MAX
+    d[unreached] = DISTANCE_MAX
     return d
+
+
+def _dilate(src, dst, axis):
+    """``dst = src`` or'ed with ``src`` shifted by one cell either way along ``axis`` (``dst`` is not ``src``)."""
+    def cut(start, stop):
+        return (slice(None),) * axis + (slice(start, stop),)
+
+    if src.shape[axis] < 2:
+        dst[...] = src
+        return
+    np.logical_or(src[cut(1, None)], src[cut(None, -1)], out=dst[cut(1, None)])  # the cell before
+    dst[cut(0, 1)] = src[cut(0, 1)]
+    np.logical_or(dst[cut(None, -1)], src[cut(1, None)], out=dst[cut(None, -1)])  # the cell after
 
 
 def distance_array(wp, mc, device):

@@ -30,6 +30,10 @@ _ZERO_CELLS: OrderedDict = OrderedDict()
 _ZERO_CELLS_SIZE = 16
 _lock = threading.Lock()
 
+#: :func:`empty_cells` tests about this many cells at a time (whole cell layers), so that each
+#: elementwise step's float64 temporaries stay in a core's L2 cache (the same flags for any chunking).
+FLAG_CHUNK_CELLS = 32768
+
 
 def tf_max_opacity_on(tf, lo, hi):
     """Max TF opacity over each scalar interval ``[lo, hi]`` (arrays), exact for the linear curve.
@@ -92,12 +96,18 @@ def tf_zero_on(tf, lo, hi):
 
     xs, rgba = tf_points(tf)
     a = rgba[:, 3]
-    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
-    zero = np.interp(lo, xs, a) <= 0.0
-    zero &= np.interp(hi, xs, a) <= 0.0
+    lo, hi = np.broadcast_arrays(np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64))
     positive = np.concatenate([[0], np.cumsum(a > 0.0)])
-    zero &= positive[np.searchsorted(xs, hi, side="right")] - positive[np.searchsorted(xs, lo, side="left")] <= 0
-    return zero
+    zero = np.asarray(positive[np.searchsorted(xs, hi, side="right")] - positive[np.searchsorted(xs, lo, side="left")]
+                      <= 0)
+    # Both ends only where no positive point lies inside (each test is elementwise: the same result;
+    # the binary searches of np.interp are most of the cost)
+    inside = zero.copy()
+    if inside.any():
+        ends = np.interp(lo[inside], xs, a) <= 0.0
+        ends &= np.interp(hi[inside], xs, a) <= 0.0
+        zero[inside] = ends
+    return zero if zero.ndim else zero[()]
 
 
 def table_zero_cells(st):
@@ -280,23 +290,34 @@ def empty_cells(mm, tf, *, skip, level=None, widen=0.0, table=None, table_zero=N
             return no_material | (hi < level) | (lo > level)
         if not skip:
             return no_material
-        safe_lo, safe_hi = np.where(no_material, 0.0, lo), np.where(no_material, 0.0, hi)
-        margin = 1.0e-6 * np.maximum(np.abs(safe_lo), np.abs(safe_hi))
+        if no_material.any():  # ranges of 0 there (lo, hi are this call's own copies)
+            lo[no_material] = 0.0
+            hi[no_material] = 0.0
+        margin = 1.0e-6 * np.maximum(np.abs(lo), np.abs(hi))
         if table is None:
             margin = margin + float(widen)
-        clear = tf_zero_on(tf, safe_lo - margin, safe_hi + margin)
-        if table is not None:
-            clear &= table_zero_on(table, table_zero[0], safe_lo - margin, safe_hi + margin)
+        lo -= margin
+        hi += margin
+        if table is None:
+            clear = tf_zero_on(tf, lo, hi)
+        else:  # the TF's searches only for the cells the table test leaves (elementwise: the same flags)
+            clear = table_zero_on(table, table_zero[0], lo, hi)
+            rest = clear.copy()
+            clear[rest] = tf_zero_on(tf, lo[rest], hi[rest])
         if tfp is not None:
-            single = ~no_material & (m[..., 0] == m[..., 1])
-            clear[single] |= tf_zero_at(tfp, table if table is not None else no_table(), m[..., 0][single],
-                                        table_zero)
+            single = m[..., 0] == m[..., 1]
+            single &= ~no_material
+            if single.any():
+                clear[single] |= tf_zero_at(tfp, table if table is not None else no_table(), m[..., 0][single],
+                                            table_zero)
         return no_material | clear
 
     empty = np.empty(mm.shape[:-1], dtype=bool)
+    step = max(1, FLAG_CHUNK_CELLS // max(1, mm[0, ..., 0].size))  # cell layers a chunk
 
     def fill(k0, k1):
-        empty[k0:k1] = flags_of(mm[k0:k1])
+        for c in range(k0, k1, step):  # chunks whose float64 temporaries stay in the L2 cache
+            empty[c:min(c + step, k1)] = flags_of(mm[c:min(c + step, k1)])
 
     _parallel.run_ranges(fill, mm.shape[0], min(int(threads), mm[..., 0].size // 32768))
     return empty
