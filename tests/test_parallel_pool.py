@@ -183,3 +183,29 @@ def test_forked_child_gets_a_pool_of_its_own():
         child.kill()
         pytest.fail("a forked child's _run_on_pool hung on the parent's pool")
     assert child.exitcode == 0 and queue.get(timeout=5) == list(range(16))
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_run_together_returns_each_result_in_order(threads):
+    """``run_together``: every task runs once and its result comes back in its place; on two threads or
+    more the tasks run side by side (both wait at a barrier), a failure is raised to the caller."""
+    calls = []
+    barrier = threading.Barrier(2, timeout=30) if threads > 1 else None
+
+    def task(value):
+        def run():
+            calls.append(value)
+            if barrier is not None:
+                barrier.wait()  # only returns if the other task runs at the same time
+            return value * 10
+        return run
+
+    assert _parallel.run_together([task(1), task(2)], threads) == [10, 20]
+    assert sorted(calls) == [1, 2]
+    assert _parallel.run_together([lambda: 30], threads) == [30]  # one task: on this thread
+
+    def fails():
+        raise RuntimeError("task failed")
+
+    with pytest.raises(RuntimeError, match="task failed"):
+        _parallel.run_together([lambda: 0, fails], threads)

@@ -151,3 +151,30 @@ def test_tile_spans_threads_agree(step):
     assert one.info["cell_march"] == ("lookup" if step == STEP else "walk")
     assert np.array_equal(one.rgba.view(np.uint32), two.rgba.view(np.uint32))  # tolerance 0
     assert np.array_equal(one.info["samples_per_pixel"], two.info["samples_per_pixel"])
+
+
+def test_first_frame_with_the_distance_map_beside_the_spans_equals_one_thread():
+    """A new volume's first frame on 2 and 3 threads builds its distance map on a pool thread beside the
+    tile spans (``_parallel.run_together``); image and samples per pixel equal the one-thread first
+    frame's and the warm frame's, tolerance 0, and the map is ``chebyshev_distance`` of the flags."""
+    from warpvol.renderers import empty_distance
+
+    vol, tf = blob_scene()
+    cam = cameras(vol)["orbit"]
+    ref = wv.render(wv.Volume(vol.data, spacing=vol.spacing, origin=vol.origin), tf, cam, step=STEP, threads=1,
+                    trace=True)
+    assert ref.alpha.max() > 0.2
+    for threads in (2, 3):
+        fresh = wv.Volume(vol.data, spacing=vol.spacing, origin=vol.origin)  # nothing cached: the side-by-side path
+        for frame in ("first", "warm"):
+            img = wv.render(fresh, tf, cam, step=STEP, threads=threads, trace=True)
+            assert img.info["kernel"] == "raycast_composite_kernel" and img.info["cell_march"] == "lookup"
+            assert np.array_equal(img.rgba, ref.rgba), (threads, frame)  # tolerance 0
+            assert np.array_equal(img.info["samples_per_pixel"], ref.info["samples_per_pixel"]), (threads, frame)
+        wp = _device.warp()
+        mc, _ = _scene.macrocell_params(wp, fresh, tf, mode=1, size=8, device="cpu", threads=1,
+                                        step_table=_scene.step_table_params(wp, tf, STEP, 1e-5, "cpu")[0],
+                                        exact_points=True)
+        assert empty_distance.is_cached(mc)
+        assert np.array_equal(empty_distance.distance_array(wp, mc, "cpu").numpy(),
+                              empty_distance.chebyshev_distance(mc.empty.numpy() != 0).reshape(-1))

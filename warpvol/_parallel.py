@@ -230,6 +230,38 @@ def run_ranges(run, n, parts):
     _run_on_pool(lambda c: run(bounds[c], bounds[c + 1]), list(range(parts)), parts)
 
 
+def run_together(tasks, threads):
+    """Call each of ``tasks`` (independent work: numpy and Warp release the GIL) and return their results
+    in order: side by side on the thread pool where ``threads > 1``, else one after another here.
+
+    Failures and Ctrl-C as for :func:`launch_tiles` (:func:`_run_on_pool`).
+
+    Parameters
+    ----------
+    tasks : sequence of callable
+        Functions without arguments; none may depend on another's result.
+    threads : int
+        Worker threads (at most ``len(tasks)`` are used); at most 1 runs them in order on this thread.
+
+    Returns
+    -------
+    list
+        ``[task() for task in tasks]``.
+    """
+    results = [None] * len(tasks)
+
+    def run(index):
+        results[index] = tasks[index]()
+
+    workers = min(int(threads), len(tasks))
+    if workers <= 1:
+        for index in range(len(tasks)):
+            run(index)
+    else:
+        _run_on_pool(run, list(range(len(tasks))), workers)
+    return results
+
+
 def _run_on_pool(run, offsets, workers):
     """``run(offset)`` for every offset on a thread pool; Ctrl-C drops the tiles not yet started.
 

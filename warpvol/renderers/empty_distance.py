@@ -116,6 +116,18 @@ def distance_array(wp, mc, device):
     return out
 
 
+def is_cached(mc):
+    """Whether :func:`distance_array` of ``mc``'s flags is built already.
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid.
+    """
+    with _lock:
+        return mc.empty in _CACHE
+
+
 def no_distance(wp, device):
     """A one-cell map of distance 0 (no jumps) for renders without empty flags (cached per device).
 

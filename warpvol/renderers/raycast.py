@@ -491,15 +491,22 @@ def render_brick(vol, tf, cam, opt, brick):
         pixels = pixel_order(wp, cam.width, rows, device,
                              _tile_size(cam, threads) if device == "cpu" and threads > 1 else None)
         per = _composite_module.rays_per_thread(device)  # one argument copy per thread, for `per` rays
-        dist = (_empty_distance.distance_array(wp, mc, device) if march != "none"
-                else _empty_distance.no_distance(wp, device))  # empty cubes crossed in one jump
         bounds = wp.vec4i(*_ray_bounds.pixel_rectangle(cp, vp.box_lo, vp.box_hi))  # rays beyond it miss
-        if march != "none" and TILE_SPANS:  # per 4 x 4 tile the t range of the non-empty cells
-            spans, span_width = _ray_bounds.tile_spans(wp, _composite_module.ray_span_tiles_kernel, cp, vp, mc,
-                                                       rp.step if rp.jitter else 0.0,
-                                                       crop is None and rp.clip.count == 0, device)
-        else:
-            spans, span_width = _ray_bounds.no_spans(wp, device), 0
+
+        def distance_map():  # empty cubes crossed in one jump
+            return (_empty_distance.distance_array(wp, mc, device) if march != "none"
+                    else _empty_distance.no_distance(wp, device))
+
+        def span_ranges():  # per 4 x 4 tile the t range of the non-empty cells
+            if march != "none" and TILE_SPANS:
+                return _ray_bounds.tile_spans(wp, _composite_module.ray_span_tiles_kernel, cp, vp, mc,
+                                              rp.step if rp.jitter else 0.0, crop is None and rp.clip.count == 0,
+                                              device)
+            return _ray_bounds.no_spans(wp, device), 0
+
+        # A new flags array's distance map (serial numpy) is built beside the spans on a second thread
+        side_by_side = device == "cpu" and march != "none" and not _empty_distance.is_cached(mc)
+        dist, (spans, span_width) = _parallel.run_together((distance_map, span_ranges), threads if side_by_side else 1)
         inputs = lambda off: [cp, vp, tfp, st, mc, rp, off, pixels, lookup, vp.field_flat, st.cells, dist,
                               _empty_distance.JUMP_RADIUS, per, count, bounds, int(_composite_module.INTERIOR_PATH),
                               spans, span_width, rgba, samples]
