@@ -13,7 +13,9 @@ each exact (no margin beyond float32 rounding):
   point only (a ramp that rises from 0 at the scalar minimum).
 
 :func:`empty_cells` applies them to a min / max grid, elementwise per cell, on runs of cell layers
-over threads (part of a first frame's set-up: 0.06 s at 512^3 on two threads).
+over threads, in chunks whose temporaries stay in the L2 cache, the TF's binary searches only where
+the cheaper tests leave a cell (part of a first frame's set-up: at 512^3 about 0.009 s of CPU, 0.044 s
+before session 17).
 """
 
 import threading
@@ -79,7 +81,7 @@ def tf_zero_on(tf, lo, hi):
     """Whether the TF's opacity is 0 on each scalar interval ``[lo, hi]``: ``tf_max_opacity_on(tf, lo,
     hi) <= 0`` exactly, for the empty flags without the max itself (both ends' ``np.interp`` at most 0
     and no control point of positive opacity inside, counted by a prefix sum instead of the sparse
-    range-max table).
+    range-max table; the ends' ``np.interp`` only where the count is 0: elementwise, the same result).
 
     Parameters
     ----------
@@ -255,7 +257,12 @@ def empty_cells(mm, tf, *, skip, level=None, widen=0.0, table=None, table_zero=N
     besides every table cell it may read is zero (:func:`table_zero_on`), and with ``tfp`` a cell of
     one value where :func:`tf_zero_at` holds. Every test is elementwise per cell, so runs of cell
     layers on ``threads`` threads (numpy releases the GIL) give the same flags as one pass: a first
-    512^3 frame's 64^3 cells (with a step table) took 0.11-0.14 s, now about 0.06 s on two threads.
+    512^3 frame's 64^3 cells (with a step table) took 0.11-0.14 s, about 0.06 s on two threads after
+    session 10. Since session 17 each thread tests chunks of about :data:`FLAG_CHUNK_CELLS` cells (whole
+    layers), so every step's float64 temporaries stay in the L2 cache, and the TF test (two binary
+    searches for its positive points, two ``np.interp``) runs only on the cells the step table's test
+    leaves, its ``np.interp`` only where no positive point lies inside: 0.044 -> 0.009 s of CPU on
+    one thread for the bench scene (bit for bit the same flags, ``tests/test_empty_space.py``).
 
     Parameters
     ----------
