@@ -209,3 +209,7 @@ def test_run_together_returns_each_result_in_order(threads):
 
     with pytest.raises(RuntimeError, match="task failed"):
         _parallel.run_together([lambda: 0, fails], threads)
+    if threads > 1:  # on the kept pool of `threads` workers, as the frame's launches: not started again
+        before = _workers_of(threads)
+        _parallel.run_together([lambda: 1, lambda: 2], threads)
+        assert _workers_of(threads) == before

@@ -241,7 +241,8 @@ def run_together(tasks, threads):
     tasks : sequence of callable
         Functions without arguments; none may depend on another's result.
     threads : int
-        Worker threads (at most ``len(tasks)`` are used); at most 1 runs them in order on this thread.
+        The pool's worker threads (the kept pool of the frame's launches: a pool of another size would
+        be started and joined again); at most 1, or a single task, runs them in order on this thread.
 
     Returns
     -------
@@ -253,12 +254,11 @@ def run_together(tasks, threads):
     def run(index):
         results[index] = tasks[index]()
 
-    workers = min(int(threads), len(tasks))
-    if workers <= 1:
+    if int(threads) <= 1 or len(tasks) <= 1:
         for index in range(len(tasks)):
             run(index)
     else:
-        _run_on_pool(run, list(range(len(tasks))), workers)
+        _run_on_pool(run, list(range(len(tasks))), int(threads))
     return results
 
 
