@@ -51,7 +51,7 @@ from ..kernels.compositing import composite_premultiplied
 from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_ABSORPTION
 from ..kernels.finite_math import clamp_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
-from ..kernels.cell_walk import MacroCellParams, cell_containing, cell_index, point_cell_flag
+from ..kernels.cell_walk import MacroCellParams, point_cell_flag
 from ..kernels.optical_models import visit_sample, write_pixel
 from ..kernels.sampling import VolumeParams, sample_solid, world_to_index
 from .slicing3d_kernel import Slice3DParams, ViewSlices, pixel_planes, slice_point, sure_span
@@ -271,14 +271,8 @@ def march_solid(cam: CameraParams, vol: VolumeParams, field: wp.array(dtype=floa
                 p3 = wp.cw_mul((o + t3 * d) - vol.origin, vol.inv_spacing)
                 p4 = wp.cw_mul((o + t4 * d) - vol.origin, vol.inv_spacing)
                 if sp.skip != 0:
-                    # The lookup is monotone in t per axis: the first and fourth in one cell hold the two between
-                    c1 = cell_containing(mc, p1)
-                    c4 = cell_containing(mc, p4)
-                    run = mc.empty_flat[cell_index(mc, c1)] == wp.uint8(0)
-                    if run:
-                        if c1[0] != c4[0] or c1[1] != c4[1] or c1[2] != c4[2]:
-                            run = (mc.empty_flat[cell_index(mc, c4)] == wp.uint8(0)
-                                   and point_cell_flag(mc, p2) == wp.uint8(0) and point_cell_flag(mc, p3) == wp.uint8(0))
+                    run = (point_cell_flag(mc, p1) == wp.uint8(0) and point_cell_flag(mc, p2) == wp.uint8(0)
+                           and point_cell_flag(mc, p3) == wp.uint8(0) and point_cell_flag(mc, p4) == wp.uint8(0))
             if run:
                 s1 = sample_solid(vol, fc, p1)
                 s2 = sample_solid(vol, fc, p2)
