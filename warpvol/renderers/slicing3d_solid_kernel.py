@@ -51,10 +51,10 @@ from ..kernels.compositing import composite_premultiplied
 from ..kernels.constants import COMPOSITE_FRONT_TO_BACK, MODEL_ABSORPTION
 from ..kernels.finite_math import clamp_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
-from ..kernels.cell_walk import MacroCellParams, point_cell_flag
+from ..kernels.macrocells import MacroCellParams, cell_walk_direction, cell_walk_step, inverse_direction
 from ..kernels.optical_models import visit_sample, write_pixel
 from ..kernels.sampling import VolumeParams, sample_solid, world_to_index
-from .slicing3d_kernel import Slice3DParams, ViewSlices, pixel_planes, slice_point, sure_span
+from .slicing3d_kernel import Slice3DParams, ViewSlices, pixel_planes, slice_point, sure_span, walk_to
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
 wp.set_module_options({"enable_backward": False})
@@ -240,6 +240,14 @@ def march_solid(cam: CameraParams, vol: VolumeParams, field: wp.array(dtype=floa
     stretched = st.lengths > 1 and st.has_exact == 0 and model != MODEL_ABSORPTION
     fc = wp.array(ptr=field_ptr, shape=(field.shape[0],), dtype=float)
     tc = wp.array(ptr=cells_ptr, shape=(cells.shape[0],), dtype=wp.vec4)
+    p0 = wp.cw_mul(o - vol.origin, vol.inv_spacing)
+    inv_w = inverse_direction(wp.cw_mul(d, vol.inv_spacing) * sgn)
+    step_cell = cell_walk_direction(inv_w)
+    walking = int(0)
+    c = wp.vec3i(0, 0, 0)
+    exits = wp.vec3(0.0, 0.0, 0.0)
+    u_exit = float(0.0)
+    cell_empty = bool(False)
     acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
     samples = int(0)
     skipped = int(0)
@@ -254,30 +262,36 @@ def march_solid(cam: CameraParams, vol: VolumeParams, field: wp.array(dtype=floa
         # first and the last decide), robust, and no empty cell on the walk to the fourth: all four
         # are covered and live, as the batch below would find them, with the same walk state after
         k4 = k + 3 * inc
-        if k4 >= k_lo and k4 <= k_hi:
+        if (walking != 0 or sp.skip == 0) and k4 >= k_lo and k4 <= k_hi:
             t1 = (depth[k] - z_origin) * inv_cos
             t4 = (depth[k4] - z_origin) * inv_cos
             run = (t1 >= t_sure_lo and t1 <= t_sure_hi and t4 >= t_sure_lo and t4 <= t_sure_hi and robust[k] != 0
                    and robust[k + inc] != 0 and robust[k + 2 * inc] != 0 and robust[k4] != 0)
-            p1 = zero
-            p2 = zero
-            p3 = zero
-            p4 = zero
+            if run and sp.skip != 0:
+                u1 = t1 * sgn
+                while u1 >= u_exit:
+                    c, exits, u_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_w)
+                run = not cell_empty
+                if run:
+                    c4 = c
+                    exits4 = exits
+                    u_exit4 = u_exit
+                    empty4 = bool(False)
+                    u4 = t4 * sgn
+                    while u4 >= u_exit4 and not empty4:
+                        c4, exits4, u_exit4, empty4 = cell_walk_step(mc, vol, c4, exits4, step_cell, p0, inv_w)
+                    run = not empty4
+                    if run:
+                        c = c4
+                        exits = exits4
+                        u_exit = u_exit4
             if run:
                 t2 = (depth[k + inc] - z_origin) * inv_cos
                 t3 = (depth[k + 2 * inc] - z_origin) * inv_cos
-                p1 = wp.cw_mul((o + t1 * d) - vol.origin, vol.inv_spacing)
-                p2 = wp.cw_mul((o + t2 * d) - vol.origin, vol.inv_spacing)
-                p3 = wp.cw_mul((o + t3 * d) - vol.origin, vol.inv_spacing)
-                p4 = wp.cw_mul((o + t4 * d) - vol.origin, vol.inv_spacing)
-                if sp.skip != 0:
-                    run = (point_cell_flag(mc, p1) == wp.uint8(0) and point_cell_flag(mc, p2) == wp.uint8(0)
-                           and point_cell_flag(mc, p3) == wp.uint8(0) and point_cell_flag(mc, p4) == wp.uint8(0))
-            if run:
-                s1 = sample_solid(vol, fc, p1)
-                s2 = sample_solid(vol, fc, p2)
-                s3 = sample_solid(vol, fc, p3)
-                s4 = sample_solid(vol, fc, p4)
+                s1 = sample_solid(vol, fc, wp.cw_mul((o + t1 * d) - vol.origin, vol.inv_spacing))
+                s2 = sample_solid(vol, fc, wp.cw_mul((o + t2 * d) - vol.origin, vol.inv_spacing))
+                s3 = sample_solid(vol, fc, wp.cw_mul((o + t3 * d) - vol.origin, vol.inv_spacing))
+                s4 = sample_solid(vol, fc, wp.cw_mul((o + t4 * d) - vol.origin, vol.inv_spacing))
                 plain = stretched and wp.max(k, k4) < vs.full_count
                 samples += 1
                 acc = composite_run(tf, st, tc, vs, acc, s1, k, tj, tfr, inv_cos, model, ftb, zlo, zhi, plain)
@@ -324,19 +338,27 @@ def march_solid(cam: CameraParams, vol: VolumeParams, field: wp.array(dtype=floa
                 have_x = True
             if covered:
                 samples += 1
-                p = zero
-                if have_x:
-                    p = world_to_index(vol, x)
-                else:
-                    # In the grid: world_to_index's clamp is the identity there
-                    x = o + t * d
-                    p = wp.cw_mul(x - vol.origin, vol.inv_spacing)
                 live = True
                 if sp.skip != 0:
-                    if point_cell_flag(mc, p) != wp.uint8(0):
+                    pw = zero  # walk_to reads the index only for the first sample
+                    if walking == 0:
+                        if not have_x:
+                            x = o + t * d
+                            have_x = True
+                        pw = world_to_index(vol, x)
+                    c, exits, u_exit, cell_empty, walking = walk_to(mc, vol, c, exits, u_exit, cell_empty, walking,
+                                                                    step_cell, p0, inv_w, t * sgn, pw)
+                    if cell_empty:
                         live = False
                         skipped += 1
                 if live:
+                    p = zero
+                    if have_x:
+                        p = world_to_index(vol, x)
+                    else:
+                        # In the grid: world_to_index's clamp is the identity there
+                        x = o + t * d
+                        p = wp.cw_mul(x - vol.origin, vol.inv_spacing)
                     if n == 0:
                         pa = p
                         ka = k
