@@ -189,3 +189,62 @@ def test_shade_half_gives_the_bits_of_shade(ks, p):
         v = colors * (0.2 + 0.7 * np.abs(n @ light))[:, None]
         skipped = (np.abs(np.sum(n * h, axis=1)) < y0) & (v.min(axis=1) >= 2.0 ** -10)
         assert (0.1 < skipped.mean() < 0.9) if y0 > 0 else not skipped.any(), skipped.mean()
+
+
+# Session 17 (shade2): this kernel looks each midpoint's macro cell up (cell_walk.cell_containing) where the
+# general kernel walks; a midpoint within rounding of a face may find the neighbouring cell, exact by the
+# cells' one-voxel apron. So the images are equal bit for bit, the sample counts up to such segments.
+@pytest.mark.parametrize("kw", [{"step": 1.0}, {"step": 1.25, "macrocell_size": 4, "gradient": "forward"},
+                                {"step": 2.0, "macrocell_size": 4, "interpolation": "nearest"},
+                                {"step": 0.5, "gradient": "interpolated"}])
+def test_cell_lookup_is_exact_for_rays_along_cell_faces(kw):
+    # Orthographic rays along z, a sheet on the cell face x = 16 and one on y = 8 (faces of 8- and
+    # 4-voxel cells), the rest transparent: every midpoint on a face may find either cell, and
+    # skipping must drop only samples that add exactly nothing. Tolerance 0 against the render
+    # without skipping and against the general kernel (which walks), for 1, 2 and 3 threads
+    n = 33
+    field = np.zeros((n, n, n), np.float32)
+    field[:, :, 16] = 1.0
+    field[:, 8, :] = 0.7
+    vol = wv.Volume(field)
+    tf = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.3, 1, 1, 1, 0.0), (1.0, 1, 0.5, 0.2, 0.8)])
+    cam = wv.Camera([16.0, 16.0, 60.0], [16.0, 16.0, 16.0], view_up=(0, 1, 0), parallel_projection=True,
+                    parallel_scale=16.5, width=33, height=33)
+    fast, general = render_both(vol, tf, cam, **kw)
+    off, _ = render_both(vol, tf, cam, empty_space_skipping=False, **kw)
+    assert np.array_equal(fast.rgba, off.rgba), kw  # tolerance 0: skipped samples add exactly nothing
+    assert np.array_equal(fast.rgba, general.rgba), kw  # tolerance 0 against the walk
+    assert abs(fast.info["samples"] - general.info["samples"]) <= 4, kw  # midpoints on a face only
+    assert fast.info["samples"] < off.info["samples"], kw  # cells were skipped
+    assert fast.alpha.max() > 0.5, kw  # the sheets are seen, shaded
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(gradient_cache, "CENTRAL_CACHE_BYTES", 0)  # "central" direct: this kernel
+        for threads in (1, 2, 3):
+            img = wv.render(vol, tf, cam, shading=wv.Phong(), threads=threads, **kw)
+            assert img.info["kernel"] == SHADED
+            assert np.array_equal(img.rgba, fast.rgba), (kw, threads)  # tolerance 0
+            assert img.info["samples"] == fast.info["samples"], (kw, threads)
+
+
+def test_cell_lookup_runs_of_empty_cells_invalid_voxels_and_thread_counts():
+    # Small cells (2 and 3 voxels) make long runs of empty cells between the blobs, crossed face by face
+    # from a looked-up cell; invalid (NaN) voxels (their cells' material fractions) and early termination.
+    # Perspective and orthographic cameras; tolerance 0 against the general kernel and across 1, 2 and 3 threads
+    vol, tf = blob_scene()
+    data = vol.data.astype(np.float32).copy()
+    data[10:18, 5:30, 12:20] = np.nan
+    holed = wv.Volume(data, spacing=vol.spacing)
+    for v in (vol, holed):
+        for c in CAMERAS:
+            cam = wv.Camera.orbit(v, **c)
+            for kw in ({"macrocell_size": 2}, {"macrocell_size": 3, "early_termination": 0.6},
+                       {"macrocell_size": 5, "gradient": "forward"}):
+                fast, general = render_both(v, tf, cam, **kw)
+                assert np.array_equal(fast.rgba, general.rgba), kw  # tolerance 0
+                assert abs(fast.info["samples"] - general.info["samples"]) <= 4, kw  # midpoints on a face only
+                assert fast.info["empty_cell_fraction"] > 0.3, kw  # long empty runs
+                with pytest.MonkeyPatch.context() as m:
+                    m.setattr(gradient_cache, "CENTRAL_CACHE_BYTES", 0)
+                    for threads in (1, 2, 3):
+                        img = wv.render(v, tf, cam, shading=wv.Phong(), threads=threads, **kw)
+                        assert np.array_equal(img.rgba, fast.rgba), (kw, threads)  # tolerance 0

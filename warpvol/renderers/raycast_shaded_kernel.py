@@ -2,8 +2,11 @@
 
 ``raycast_shaded_kernel`` renders the general ``raycast_kernel``'s image bit for bit: the same
 sampling, classification (step table or exact), gradient, Blinn-Phong and compositing arithmetic in
-the same order; what changes is the work around it. Empty space is found by walking the macro cells
-along the ray (``macrocells.cell_walk_step``), as the unshaded ``raycast_composite_kernel`` does;
+the same order; what changes is the work around it. Empty space is found by looking each segment's
+macro cell up (``cell_walk.cell_containing``, a multiply per axis; its one-voxel apron makes a
+midpoint on a face exact in either cell) and crossing a run of empty cells face by face
+(``cell_walk_step``), as the unshaded ``raycast_composite_kernel`` and the packed kernel do (session
+17; the walk before it: the same images, ``info["samples"]`` fewer by midpoints on a face);
 the loop carries only this scene's state, so its values stay in registers; the half vector of the
 highlight is normalised once per ray (``shading.half_vector``: ``to_eye`` is the same along a ray);
 the gradient is taken only where the sample's opacity is above 0 (a sample of zero opacity adds
@@ -31,11 +34,11 @@ import warp as wp
 
 from ..kernels.classification import StepTableParams, TFParams, extinction, opacity, table_segment, tf_eval
 from ..kernels.compositing import composite_premultiplied_front_to_back
-from ..kernels.constants import INFINITE_DISTANCE, MODEL_EMISSION_ABSORPTION, SKIP_EMPTY_FLAGS
+from ..kernels.constants import MODEL_EMISSION_ABSORPTION, SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
-from ..kernels.macrocells import (MacroCellParams, cell_index, cell_of, cell_walk_direction, cell_walk_exits,
-                                  cell_walk_step)
+from ..kernels.cell_walk import (MacroCellParams, cell_containing, cell_index, cell_walk_direction, cell_walk_exits,
+                                 cell_walk_step, point_cell_flag)
 from ..kernels.optical_models import composite_model
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar, shading_gradient
 from ..kernels.shading import ShadingParams, half_vector, shade_half
@@ -197,16 +200,8 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
         half = half_vector(sh, -d)
         acc = wp.vec4(0.0, 0.0, 0.0, 0.0)
         samples = int(0)
-        # Walk the macro cells along the ray, starting in the cell of the first segment's midpoint
-        t_first = 0.5 * (wp.max(float(j) * h, t_in) + wp.min(float(j + 1) * h, t_out))
-        c = cell_of(mc, index_on_ray(vol, p0, dp, t_first))
-        exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
-        t_exit = wp.min(exits[0], wp.min(exits[1], exits[2]))
-        cell_empty = mc.empty_flat[cell_index(mc, c)] != wp.uint8(0)
-        step_cell = cell_walk_direction(inv_dp)
-        if not skipping:
-            t_exit = float(INFINITE_DISTANCE)
-            cell_empty = False
+        step_cell = cell_walk_direction(inv_dp)  # crossing a run of empty cells face by face
+        t_last = 0.5 * (wp.max(float(j_last) * h, t_in) + t_out)  # a run of empty cells past it skips nothing
         while j <= j_last:
             start = float(j) * h
             end = float(j + 1) * h
@@ -217,31 +212,39 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
                 j += 1
                 continue
             tm = 0.5 * (a + e)
-            # Walk on to the cell holding this midpoint; an empty cell is jumped over whole
-            while tm >= t_exit:
-                c, exits, t_exit, cell_empty = cell_walk_step(mc, vol, c, exits, step_cell, p0, inv_dp)
-            if cell_empty:
-                j = wp.max(j + 1, int(wp.floor(t_exit * inv_h - 0.5)) + 1)
-                continue
+            p = index_on_ray(vol, p0, dp, tm)
+            if skipping:
+                c = cell_containing(mc, p)  # the midpoint's cell looked up (its apron makes it exact)
+                if mc.empty_flat[cell_index(mc, c)] != wp.uint8(0):
+                    # Cross the run of empty cells ahead face by face (cell_walk_step) up to the first cell
+                    # that is not empty (or past the last segment's midpoint), then skip to the first
+                    # segment whose midpoint may lie past the run
+                    run_c = c
+                    run_exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
+                    t_skip = min_finite(run_exits[0], min_finite(run_exits[1], run_exits[2]))
+                    while t_skip < t_last:
+                        next_c, next_exits, next_t, next_empty = cell_walk_step(mc, vol, run_c, run_exits, step_cell,
+                                                                                p0, inv_dp)
+                        if not next_empty:
+                            break
+                        run_c = next_c
+                        run_exits = next_exits
+                        t_skip = next_t
+                    j = wp.max(j + 1, int(wp.floor(t_skip * inv_h - 0.5)) + 1)
+                    continue
             # Two full segments in non-empty cells, both visible: their gradients and shading are
             # computed side by side (two independent chains the CPU overlaps), then composited in order
             start2 = end
             end2 = float(j + 2) * h
             tm2 = 0.5 * (start2 + end2)
             if start >= t_in and end2 <= t_out:
-                c2 = c
-                exits2 = exits
-                t_exit2 = t_exit
-                empty2 = cell_empty
-                while tm2 >= t_exit2:
-                    c2, exits2, t_exit2, empty2 = cell_walk_step(mc, vol, c2, exits2, step_cell, p0, inv_dp)
+                p2 = index_on_ray(vol, p0, dp, tm2)
+                empty2 = False
+                if skipping:
+                    empty2 = point_cell_flag(mc, p2) != wp.uint8(0)
                 if not empty2:
-                    c = c2
-                    exits = exits2
-                    t_exit = t_exit2
-                    cell_empty = empty2
-                    sm1 = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
-                    sm2 = sample_scalar(vol, index_on_ray(vol, p0, dp, tm2), rp.interpolation)
+                    sm1 = sample_scalar(vol, p, rp.interpolation)
+                    sm2 = sample_scalar(vol, p2, rp.interpolation)
                     seg1 = table_segment(st, sm1[0], sm1[1])
                     seg2 = table_segment(st, sm2[0], sm2[1])
                     samples += 1
@@ -267,7 +270,7 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
                         break
                     j += 2
                     continue
-            sm = sample_scalar(vol, index_on_ray(vol, p0, dp, tm), rp.interpolation)
+            sm = sample_scalar(vol, p, rp.interpolation)
             samples += 1
             full = int(start >= t_in and end <= t_out)
             acc = composite_shaded_sample(acc, vol, tf, st, sh, rp, sm[0], sm[1], length, full, o + tm * d, half)
