@@ -269,3 +269,50 @@ def cell_walk_step(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, exits: w
                     wp.where(x_first, inv_direction[0], wp.where(y_first, inv_direction[1], inv_direction[2])), 1)
     e = wp.vec3(wp.where(x_first, t, exits[0]), wp.where(y_first, t, exits[1]), wp.where(z_first, t, exits[2]))
     return n, e, min_finite(e[0], min_finite(e[1], e[2])), mc.empty_flat[cell_index(mc, n)] != wp.uint8(0)
+
+
+@wp.func
+def empty_run_exit(mc: MacroCellParams, vol: VolumeParams, c: wp.vec3i, step: wp.vec3i, origin: wp.vec3,
+                   inv_direction: wp.vec3, t_last: float) -> float:
+    """The exit ``t`` of the run of empty cells that begins at the looked-up empty cell ``c``.
+
+    Crosses the run face by face (:func:`cell_walk_step`) up to the first cell that is not empty, or
+    until the exit passes ``t_last`` (the ray's last segment midpoint: a run past it skips nothing
+    more). A kernel that looks its cells up then skips to the first segment whose midpoint may lie
+    past the returned ``t``; the shaded kernels share this (the composite kernel's crossing also
+    jumps across empty cubes of the distance map).
+
+    Parameters
+    ----------
+    mc : MacroCellParams
+        The macro-cell grid.
+    vol : VolumeParams
+        The volume (for ``vol.max_index``).
+    c : wp.vec3i
+        The empty cell holding the segment's midpoint (``cell_containing``).
+    step : wp.vec3i
+        ``cell_walk_direction`` of the ray.
+    origin : wp.vec3
+        The ray's origin in voxel-index space.
+    inv_direction : wp.vec3
+        ``inverse_direction`` of its index-space direction.
+    t_last : float
+        Where the crossing may stop.
+
+    Returns
+    -------
+    float
+        The exit ``t`` of the run's last empty cell crossed.
+    """
+    run_c = c
+    run_exits = cell_walk_exits(mc, vol, c, origin, inv_direction)
+    t_skip = min_finite(run_exits[0], min_finite(run_exits[1], run_exits[2]))
+    while t_skip < t_last:
+        next_c, next_exits, next_t, next_empty = cell_walk_step(mc, vol, run_c, run_exits, step, origin,
+                                                                inv_direction)
+        if not next_empty:
+            break
+        run_c = next_c
+        run_exits = next_exits
+        t_skip = next_t
+    return t_skip

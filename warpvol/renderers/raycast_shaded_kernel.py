@@ -37,8 +37,8 @@ from ..kernels.compositing import composite_premultiplied_front_to_back
 from ..kernels.constants import MODEL_EMISSION_ABSORPTION, SKIP_EMPTY_FLAGS
 from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
-from ..kernels.cell_walk import (MacroCellParams, cell_containing, cell_index, cell_walk_direction, cell_walk_exits,
-                                 cell_walk_step, point_cell_flag)
+from ..kernels.cell_walk import (MacroCellParams, cell_containing, cell_index, cell_walk_direction, empty_run_exit,
+                                 point_cell_flag)
 from ..kernels.optical_models import composite_model
 from ..kernels.sampling import VolumeParams, index_on_ray, sample_scalar, shading_gradient
 from ..kernels.shading import ShadingParams, half_vector, shade_half
@@ -216,20 +216,9 @@ def raycast_shaded_kernel(cam: CameraParams, vol: VolumeParams, tf: TFParams, st
             if skipping:
                 c = cell_containing(mc, p)  # the midpoint's cell looked up (its apron makes it exact)
                 if mc.empty_flat[cell_index(mc, c)] != wp.uint8(0):
-                    # Cross the run of empty cells ahead face by face (cell_walk_step) up to the first cell
-                    # that is not empty (or past the last segment's midpoint), then skip to the first
-                    # segment whose midpoint may lie past the run
-                    run_c = c
-                    run_exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
-                    t_skip = min_finite(run_exits[0], min_finite(run_exits[1], run_exits[2]))
-                    while t_skip < t_last:
-                        next_c, next_exits, next_t, next_empty = cell_walk_step(mc, vol, run_c, run_exits, step_cell,
-                                                                                p0, inv_dp)
-                        if not next_empty:
-                            break
-                        run_c = next_c
-                        run_exits = next_exits
-                        t_skip = next_t
+                    # Cross the run of empty cells ahead, then skip to the first segment whose midpoint
+                    # may lie past it
+                    t_skip = empty_run_exit(mc, vol, c, step_cell, p0, inv_dp, t_last)
                     j = wp.max(j + 1, int(wp.floor(t_skip * inv_h - 0.5)) + 1)
                     continue
             # Two full segments in non-empty cells, both visible: their gradients and shading are

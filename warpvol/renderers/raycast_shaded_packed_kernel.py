@@ -31,9 +31,9 @@ set-up and no data-dependent face-crossing loop per segment. The image is the sa
 (the cells' one-voxel apron holds every voxel a midpoint within rounding of a face reads, whichever
 cell it finds); ``info["samples"]`` may differ by such midpoints, each adding exactly nothing (11 of
 1.35e7 on the 256^3 -> 512^2 bench frame, 0 on zero_min, 1 of 2.2e6 on the CT head). A segment in an
-empty cell crosses the run of empty cells ahead face by face (``cell_walk_exits`` of its cell, then
-``cell_walk_step`` up to the first cell that is not empty or past the last segment's midpoint) and
-skips to the first segment past the run. Single thread, alternating process pairs against the walk:
+empty cell crosses the run of empty cells ahead face by face (``cell_walk.empty_run_exit``, shared
+with ``raycast_shaded_kernel``: up to the first cell that is not empty or past the last segment's
+midpoint) and skips to the first segment past the run. Single thread, alternating process pairs against the walk:
 256^3 -> 512^2 bench 0.86, zero_min 0.86, the CT head at 256^2 (``warpvol render``) 0.94 the CPU time
 (docs/conventions.md, "Shaded emission-absorption").
 
@@ -57,8 +57,8 @@ from ..kernels.finite_math import max_finite, min_finite
 from ..kernels.geometry import CameraParams, camera_ray, pixel_in_blocks
 from ..kernels.gradient_volume import prefetch_packed_four, sample_packed
 from ..kernels.shading import ShadingParams, half_vector, shade_half
-from ..kernels.cell_walk import (MacroCellParams, cell_containing, cell_index, cell_walk_direction, cell_walk_exits,
-                                 cell_walk_step, point_cell_flag)
+from ..kernels.cell_walk import (MacroCellParams, cell_containing, cell_index, cell_walk_direction, empty_run_exit,
+                                 point_cell_flag)
 from ..kernels.tf_lookup import (StepTableParams, TFParams, extinction, opacity, step_table_lookup_in, table_segment,
                                  tf_eval)
 from ..kernels.volume_index import VolumeParams, index_on_ray, world_to_index
@@ -314,20 +314,9 @@ def raycast_shaded_packed_kernel(cam: CameraParams, vol: VolumeParams, tf: TFPar
             if skipping:
                 c = cell_containing(mc, p)
                 if mc.empty_flat[cell_index(mc, c)] != wp.uint8(0):
-                    # Cross the run of empty cells ahead face by face (cell_walk_step) up to the first cell
-                    # that is not empty (or past the last segment's midpoint), then skip to the first
-                    # segment whose midpoint may lie past the run
-                    run_c = c
-                    run_exits = cell_walk_exits(mc, vol, c, p0, inv_dp)
-                    t_skip = min_finite(run_exits[0], min_finite(run_exits[1], run_exits[2]))
-                    while t_skip < t_last:
-                        next_c, next_exits, next_t, next_empty = cell_walk_step(mc, vol, run_c, run_exits, step_cell,
-                                                                                p0, inv_dp)
-                        if not next_empty:
-                            break
-                        run_c = next_c
-                        run_exits = next_exits
-                        t_skip = next_t
+                    # Cross the run of empty cells ahead, then skip to the first segment whose midpoint
+                    # may lie past it
+                    t_skip = empty_run_exit(mc, vol, c, step_cell, p0, inv_dp, t_last)
                     j = wp.max(j + 1, int(wp.floor(t_skip * inv_h - 0.5)) + 1)
                     continue
             # Two full segments in non-empty cells, shaded side by side, composited in order
