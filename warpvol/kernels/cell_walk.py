@@ -3,13 +3,13 @@
 
 ``MacroCellParams``, a point's cell (``cell_of``, ``cell_index``) and the walk: per axis the ``t``
 of the next face (``cell_walk_exits``), the step direction (``cell_walk_direction``) and one
-crossing (``cell_walk_step``); and the lookup of a point's cell by a multiply per axis
+crossing (``cell_walk_step``); the lookup of a point's cell by a multiply per axis
 (``cell_containing``, ``point_cell_flag``: moved here from ``macrocells`` and ``solid_blocks`` in session
-17, unchanged and still exported there, for the default render's kernel, which looks its cells up).
-Moved here from ``kernels.macrocells`` in session 14, unchanged
-(``macrocells`` still exports them), so a kernel that needs only the walk (the default render's
-``raycast_shaded_packed_kernel``) does not decorate the grid's reduction kernel and the other
-bounds at import (Warp parses each function's source; docs/conventions.md, "Start-up"). The grid
+17, unchanged and still exported there); and the crossing of a run of empty cells from a looked-up
+cell (``empty_run_exit``, the shaded kernels'). The walk moved here from ``kernels.macrocells`` in
+session 14, unchanged (``macrocells`` still exports it), so a kernel that needs only these (the
+default render's ``raycast_shaded_packed_kernel``) does not decorate the grid's reduction kernel and
+the other bounds at import (Warp parses each function's source; docs/conventions.md, "Start-up"). The grid
 itself is described in ``macrocells``.
 """
 
