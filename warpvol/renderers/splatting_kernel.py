@@ -479,6 +479,39 @@ def column_range(sp: SplatParams, base: wp.vec3, lo: float, hi: float) -> wp.vec
     return wp.vec2i(int(wp.ceil(q_lo)), int(wp.floor(q_hi)))
 
 
+@wp.func
+def project_voxel(sp: SplatParams, proj_x: wp.vec3, proj_y: wp.vec3, proj_w: wp.vec3, p: wp.vec3) -> wp.vec4:
+    """The projected centre ``(px, py)`` of voxel ``p`` and its footprint's half extents ``(ex, ey)`` in
+    pixels: the set-up of ``splat_kernel`` (``splatting_sum_kernel.splat_sum_kernel`` computes it one
+    voxel ahead).
+
+    Parameters
+    ----------
+    sp : SplatParams
+        The projection rows' last entries, ``extent``, and the perspective terms ``rho``, ``focal``, ``center``.
+    proj_x, proj_y, proj_w : wp.vec3
+        The first three entries of ``sp.proj_x``, ``sp.proj_y``, ``sp.proj_w``.
+    p : wp.vec3
+        The voxel's index.
+
+    Returns
+    -------
+    wp.vec4
+        ``(px, py, ex, ey)``.
+    """
+    xh = wp.dot(proj_x, p) + sp.proj_x[3]
+    yh = wp.dot(proj_y, p) + sp.proj_y[3]
+    wh = wp.dot(proj_w, p) + sp.proj_w[3]
+    px = xh / wh
+    py = yh / wh
+    ex = sp.extent[0]
+    ey = sp.extent[1]
+    if sp.perspective != 0:  # the bound of the projected kernel sphere (radius rho at depth wh)
+        ex = sp.rho * (sp.focal + wp.abs(px - sp.center[0])) / (wh - sp.rho)
+        ey = sp.rho * (sp.focal + wp.abs(py - sp.center[1])) / (wh - sp.rho)
+    return wp.vec4(px, py, ex, ey)
+
+
 @wp.kernel
 def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                  run_start: wp.array2d(dtype=int), field: wp.array3d(dtype=float), valid: wp.array3d(dtype=float),
@@ -603,17 +636,11 @@ def splat_kernel(sp: SplatParams, tf: TFParams, packed: wp.array(dtype=wp.vec4),
                 if clipping:
                     if not clip_keeps(sp.clip, p):
                         continue
-                xh = wp.dot(proj_x, p) + sp.proj_x[3]
-                yh = wp.dot(proj_y, p) + sp.proj_y[3]
-                wh = wp.dot(proj_w, p) + sp.proj_w[3]
-                px = xh / wh
-                py = yh / wh
-                ex = sp.extent[0]
-                ey = sp.extent[1]
-                if sp.perspective != 0:
-                    # Bound of the projected kernel sphere (radius rho at depth wh)
-                    ex = sp.rho * (sp.focal + wp.abs(px - sp.center[0])) / (wh - sp.rho)
-                    ey = sp.rho * (sp.focal + wp.abs(py - sp.center[1])) / (wh - sp.rho)
+                projected = project_voxel(sp, proj_x, proj_y, proj_w, p)
+                px = projected[0]
+                py = projected[1]
+                ex = projected[2]
+                ey = projected[3]
                 ra = wp.max(r0, int(wp.ceil(py - ey - 0.5)))
                 rb = wp.min(r1, int(wp.floor(py + ey - 0.5)))
                 ca = wp.max(0, int(wp.ceil(px - ex - 0.5)))

@@ -145,7 +145,7 @@ from ..kernels.classification import opacity
 from ..kernels.geometry import clip_keeps
 from ..kernels.optical_models import composite_model
 from .splatting_footprint import footprint_vectors
-from .splatting_kernel import SplatParams, column_range, face_weight
+from .splatting_kernel import SplatParams, column_range, face_weight, project_voxel
 from .splatting_spans import span_columns, span_conic, span_rows
 
 # Rendering needs no adjoints: skip generating them (halves the compile time)
@@ -440,38 +440,6 @@ def stepped_rows(sheet: wp.array(dtype=wp.vec4), ray_scales: wp.array(dtype=wp.v
         The last row's start ``D`` and the ``D`` one step past its last pixel (for the bound).
     """
     ...
-
-
-@wp.func
-def project_voxel(sp: SplatParams, proj_x: wp.vec3, proj_y: wp.vec3, proj_w: wp.vec3, p: wp.vec3) -> wp.vec4:
-    """The projected centre ``(px, py)`` of voxel ``p`` and its footprint's half extents ``(ex, ey)`` in
-    pixels: the set-up of ``splat_kernel``, term by term (the kernel computes it one voxel ahead).
-
-    Parameters
-    ----------
-    sp : SplatParams
-        The projection rows' last entries, ``extent``, and the perspective terms ``rho``, ``focal``, ``center``.
-    proj_x, proj_y, proj_w : wp.vec3
-        The first three entries of ``sp.proj_x``, ``sp.proj_y``, ``sp.proj_w``.
-    p : wp.vec3
-        The voxel's index.
-
-    Returns
-    -------
-    wp.vec4
-        ``(px, py, ex, ey)``.
-    """
-    xh = wp.dot(proj_x, p) + sp.proj_x[3]
-    yh = wp.dot(proj_y, p) + sp.proj_y[3]
-    wh = wp.dot(proj_w, p) + sp.proj_w[3]
-    px = xh / wh
-    py = yh / wh
-    ex = sp.extent[0]
-    ey = sp.extent[1]
-    if sp.perspective != 0:
-        ex = sp.rho * (sp.focal + wp.abs(px - sp.center[0])) / (wh - sp.rho)
-        ey = sp.rho * (sp.focal + wp.abs(py - sp.center[1])) / (wh - sp.rho)
-    return wp.vec4(px, py, ex, ey)
 
 
 @wp.kernel
