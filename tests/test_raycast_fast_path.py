@@ -16,6 +16,7 @@ import pytest
 import warpvol as wv
 from warpvol.renderers import raycast, raycast_route, scene_params as _scene
 
+from cell_face_scene import cell_face_scene
 from test_empty_distance import WALK_SPLIT  # COARSE_STEP_CELLS where both marches run (1/8 of a cell)
 
 
@@ -324,14 +325,7 @@ def test_cell_walk_is_exact_for_rays_along_cell_faces(monkeypatch):
     # Orthographic rays down z through pixel centres on voxel columns that are multiples of the
     # cell size: midpoints sit on cell faces, where a walk's rounding could pick either cell.
     monkeypatch.setattr(raycast, "COARSE_STEP_CELLS", 1e9)  # the walk (the default looks cells up)
-    n = 33
-    field = np.zeros((n, n, n), np.float32)
-    field[:, :, 16] = 1.0  # an opaque sheet exactly on the face x = 16 between two cells
-    field[:, 8, :] = 0.7
-    vol = wv.Volume(field)
-    tf = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.3, 1, 1, 1, 0.0), (1.0, 1, 0.5, 0.2, 0.8)])
-    cam = wv.Camera([16.0, 16.0, 60.0], [16.0, 16.0, 16.0], view_up=(0, 1, 0), parallel_projection=True,
-                    parallel_scale=16.5, width=33, height=33)
+    vol, tf, cam = cell_face_scene()
     for kw in ({}, {"macrocell_size": 4}, {"interpolation": "nearest"}):
         on = wv.render(vol, tf, cam, **kw)
         off = wv.render(vol, tf, cam, empty_space_skipping=False, **kw)
@@ -417,14 +411,7 @@ def test_cell_lookup_and_walk_give_the_same_image(monkeypatch):
 def test_cell_lookup_is_exact_for_rays_along_cell_faces():
     # As test_cell_walk_is_exact_for_rays_along_cell_faces, at steps that take the lookup: midpoints on
     # the face x = 16 may find either cell; skipping must still drop only samples adding exactly nothing
-    n = 33
-    field = np.zeros((n, n, n), np.float32)
-    field[:, :, 16] = 1.0
-    field[:, 8, :] = 0.7
-    vol = wv.Volume(field)
-    tf = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.3, 1, 1, 1, 0.0), (1.0, 1, 0.5, 0.2, 0.8)])
-    cam = wv.Camera([16.0, 16.0, 60.0], [16.0, 16.0, 16.0], view_up=(0, 1, 0), parallel_projection=True,
-                    parallel_scale=16.5, width=33, height=33)
+    vol, tf, cam = cell_face_scene()
     for kw in ({"step": 1.25}, {"step": 2.0, "macrocell_size": 4}, {"step": 3.0, "interpolation": "nearest"}):
         on = wv.render(vol, tf, cam, **kw)
         off = wv.render(vol, tf, cam, empty_space_skipping=False, **kw)

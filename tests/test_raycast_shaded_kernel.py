@@ -14,6 +14,7 @@ import warpvol as wv
 from warpvol.kernels import constants, sampling, shading
 from warpvol.renderers import gradient_cache, raycast_route, scene_params
 
+from cell_face_scene import cell_face_scene
 from test_raycast_fast_path import blob_scene
 
 wp.set_module_options({"enable_backward": False})
@@ -202,14 +203,7 @@ def test_cell_lookup_is_exact_for_rays_along_cell_faces(kw):
     # 4-voxel cells), the rest transparent: every midpoint on a face may find either cell, and
     # skipping must drop only samples that add exactly nothing. Tolerance 0 against the render
     # without skipping and against the general kernel (which walks), for 1, 2 and 3 threads
-    n = 33
-    field = np.zeros((n, n, n), np.float32)
-    field[:, :, 16] = 1.0
-    field[:, 8, :] = 0.7
-    vol = wv.Volume(field)
-    tf = wv.TransferFunction([(0.0, 1, 1, 1, 0.0), (0.3, 1, 1, 1, 0.0), (1.0, 1, 0.5, 0.2, 0.8)])
-    cam = wv.Camera([16.0, 16.0, 60.0], [16.0, 16.0, 16.0], view_up=(0, 1, 0), parallel_projection=True,
-                    parallel_scale=16.5, width=33, height=33)
+    vol, tf, cam = cell_face_scene()
     fast, general = render_both(vol, tf, cam, **kw)
     off, _ = render_both(vol, tf, cam, empty_space_skipping=False, **kw)
     assert np.array_equal(fast.rgba, off.rgba), kw  # tolerance 0: skipped samples add exactly nothing
