@@ -49,18 +49,18 @@ def test_memory_guard_subtracts_a_buffer_built_in_the_spare(keep, monkeypatch):
         return real_open(path, *args, **kwargs)
 
     monkeypatch.setattr("builtins.open", meminfo)
-    before = _memory._reused_free_pages[0]
+    before = _memory.reused_free_page_bytes()
     a, zeroed = spare_buffer.vec4_array(wp, 300_000)
-    assert zeroed and _memory._reused_free_pages[0] == before and _memory.available_bytes() == pinned - before
+    assert zeroed and _memory.reused_free_page_bytes() == before and _memory.available_bytes() == pinned - before
     nbytes = a._host_buffer.nbytes
     del a
     gc.collect()
     b, zeroed = spare_buffer.vec4_array(wp, 299_000)
-    assert not zeroed and _memory._reused_free_pages[0] == before + nbytes
+    assert not zeroed and _memory.reused_free_page_bytes() == before + nbytes
     assert _memory.available_bytes() == pinned - before - nbytes
     del b
     gc.collect()
-    assert _memory._reused_free_pages[0] == before and _memory.available_bytes() == pinned - before
+    assert _memory.reused_free_page_bytes() == before and _memory.available_bytes() == pinned - before
 
 
 @linux

@@ -32,29 +32,48 @@ def _read_int(path):
     return int(text) if text.isdigit() else None
 
 
-#: Bytes of live buffers built in pages that were ``madvise(MADV_FREE)``d and written again
-#: (``renderers.spare_buffer``): Linux counts such pages in ``MemAvailable`` until its reclaim next
-#: scans them, so :func:`available_bytes` subtracts them (a list of one int: updated under the GIL).
-_reused_free_pages = [0]
+#: Live buffers built in pages that were ``madvise(MADV_FREE)``d and written again
+#: (``renderers.spare_buffer``), address -> bytes: Linux counts such pages in ``MemAvailable`` until its
+#: reclaim next scans them, so :func:`available_bytes` subtracts them. A dict, whose item assignment
+#: and ``pop`` are single operations under the GIL (a buffer's finaliser may run in any thread, inside
+#: the garbage collector, so no lock and no read-modify-write).
+_reused_free_pages = {}
 
 
-def count_reused_free_pages(nbytes):
-    """Add ``nbytes`` to the buffers whose pages ``MemAvailable`` still counts as free
-    (:data:`_reused_free_pages`).
+def mark_reused_free_pages(address, nbytes):
+    """Count a buffer whose pages ``MemAvailable`` still counts as free (:data:`_reused_free_pages`).
 
     Parameters
     ----------
+    address : int
+        The buffer's address (its key).
     nbytes : int
-        Bytes of a buffer built in ``MADV_FREE``d pages; negative when it is released.
+        Its bytes, built in ``MADV_FREE``d pages.
     """
-    _reused_free_pages[0] += int(nbytes)
+    _reused_free_pages[int(address)] = int(nbytes)
+
+
+def unmark_reused_free_pages(address):
+    """Stop counting the buffer at ``address`` (released; nothing if it was not counted).
+
+    Parameters
+    ----------
+    address : int
+        The buffer's address.
+    """
+    _reused_free_pages.pop(int(address), None)
+
+
+def reused_free_page_bytes():
+    """Bytes of the live buffers :func:`available_bytes` subtracts (:data:`_reused_free_pages`)."""
+    return sum(list(_reused_free_pages.values()))
 
 
 def available_bytes():
     """Memory this process can still allocate: ``MemAvailable``, capped by a cgroup v2/v1 limit.
 
     Less the bytes of live buffers written into ``MADV_FREE``d pages, which ``MemAvailable`` still
-    counts (:func:`count_reused_free_pages`): an over-count in the safe direction where the kernel
+    counts (:func:`mark_reused_free_pages`): an over-count in the safe direction where the kernel
     had already taken some of those pages back.
     """
     avail = None
@@ -77,7 +96,7 @@ def available_bytes():
         limit, usage = _read_int(limit_path), _read_int(usage_path)
         if limit is not None and usage is not None and limit < 1 << 60:
             avail = min(avail, max(0, limit - usage))
-    return max(0, avail - _reused_free_pages[0])
+    return max(0, avail - reused_free_page_bytes())
 
 
 def _fmt(n):

@@ -12,7 +12,7 @@ ones for a buffer under 4 MiB) are marked ``MADV_FREE``, so the kernel takes the
 needs memory (they count as available in ``MemAvailable``: other allocations, ours or the user's,
 get them) and until then keeps them mapped. Linux keeps counting such pages in ``MemAvailable`` once
 they are written again, until its reclaim next scans them, so ``_memory.available_bytes`` subtracts
-the bytes of a live buffer built in the spare (``_memory.count_reused_free_pages``). The next
+the bytes of a live buffer built in the spare (``_memory.mark_reused_free_pages``). The next
 :func:`vec4_array` of a size the spare holds (at least half of it) takes it, its contents arbitrary (a page the kernel took back reads 0): the
 caller writes every item it reads. Any other request frees the spare first. Nothing else is held:
 without ``madvise`` (not Linux, the call fails, or a buffer under one page) a released buffer is
@@ -63,10 +63,10 @@ def _madvise_free(buf):
         return False
 
 
-def _released(buf, reused):
-    """The finaliser of a :func:`vec4_array`: ``buf`` becomes the spare, replacing the previous one;
-    ``reused`` bytes of it leave the memory guard's count (``_memory.count_reused_free_pages``)."""
-    _memory.count_reused_free_pages(-reused)
+def _released(buf):
+    """The finaliser of a :func:`vec4_array`: ``buf`` leaves the memory guard's count
+    (``_memory.unmark_reused_free_pages``) and becomes the spare, replacing the previous one."""
+    _memory.unmark_reused_free_pages(buf.ctypes.data)
     if KEEP_SPARE and _madvise_free(buf):
         _spare.append(buf)
         del _spare[:-1]
@@ -121,8 +121,7 @@ def vec4_array(wp, count):
         buf = np.zeros(cap, np.uint8)
     arr = wp.array(ptr=buf.ctypes.data, dtype=wp.vec4, shape=(count,), device="cpu")
     arr._host_buffer = buf  # the array does not own its memory: keep the buffer alive with it
-    reused = 0 if zeroed else int(buf.nbytes)
-    # MemAvailable still counts the spare's pages once written again: the memory guard subtracts them
-    _memory.count_reused_free_pages(reused)
-    weakref.finalize(arr, _released, buf, reused).atexit = False
+    if not zeroed:  # MemAvailable still counts the spare's pages once written again: the guard subtracts them
+        _memory.mark_reused_free_pages(buf.ctypes.data, buf.nbytes)
+    weakref.finalize(arr, _released, buf).atexit = False
     return arr, zeroed
