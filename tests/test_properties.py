@@ -105,3 +105,38 @@ def test_mip_is_never_below_minip(method, scene):
     assert np.all(hi.scalar[both] >= lo.scalar[both] - 1e-6)
     # both see material on the same pixels (same rays, same samples)
     assert np.array_equal(np.isfinite(hi.scalar), np.isfinite(lo.scalar))
+
+
+GRAD_MODELS = ("emission_absorption", "absorption", "emission")
+
+
+@SETTINGS
+@given(scene=scenes(), model_index=st.integers(0, 2), shaded=st.booleans(), nearest=st.booleans(),
+       weight_seed=st.integers(0, 2**31 - 1))
+def test_random_scenes_give_finite_gradients_linear_in_the_weights(scene, model_index, shaded, nearest,
+                                                                   weight_seed):
+    """``img.backward`` on random scenes: every gradient finite, and exactly linear in the weights.
+
+    ``L = sum(w * rgba)`` is linear in ``w`` and the adjoint carries ``w`` through products and sums
+    only, so doubling ``w`` doubles every intermediate exactly (a power of two): the gradients of
+    ``2 w`` must equal twice those of ``w`` bit for bit (tolerance 0), and ``w = 0`` gives exactly 0.
+    """
+    vol, tf, cam, _ = scene
+    model = GRAD_MODELS[model_index]
+    options = dict(model=model, requires_grad=True, interpolation="nearest" if nearest else "trilinear")
+    if shaded and model == "emission_absorption":
+        options["shading"] = wv.Phong()
+    weights = np.random.default_rng(weight_seed).uniform(-1.0, 1.0, (cam.height, cam.width, 4)).astype(np.float32)
+    grads = []
+    for scale in (1.0, 2.0, 0.0):
+        img = wv.render(vol, tf, cam, method="raycast", **options)
+        grads.append(img.backward(np.float32(scale) * weights))
+    one, two, zero = grads
+    for name in ("tf", "tf_positions", "volume", "camera"):
+        a, b, z = getattr(one, name), getattr(two, name), getattr(zero, name)
+        if a is None:
+            assert b is None and z is None and name == "camera" and nearest  # dL/d eye needs trilinear
+            continue
+        assert np.all(np.isfinite(a)), name
+        np.testing.assert_array_equal(b, 2 * a, err_msg=name)  # tolerance 0
+        assert not np.any(z), name  # exactly 0
