@@ -148,6 +148,14 @@ Session 15, bit for bit and the same samples: on one thread the launcher casts t
 together (``solid_blocks.composite_prefix``). Single thread, 256^3 -> 512^2, against session 14 in 8
 alternating process pairs: step 4 0.90, step 1 0.93, zero_min 0.94 the CPU time
 (``docs/conventions.md``, "Empty space").
+
+Session 18 measured where the step-4 frame's fixed work goes and kept nothing: the general
+iteration's samples (all of them partial segments at a ray's ends, about 44,000 a frame) are 3 % of
+the step-4 kernel (15 % at step 64); the step-4 excess over step 1 is the block sample's loads (63
+against 27.5 ns a block of four), and with those loads confined to L1 (a diagnostic, not the image)
+step 4 / step 1 would still be about 0.37. A solid partial-segment path, prefetches of the partial
+segments and of the next band's ray, padded rows and larger squares measured 0.98-1.10
+(``docs/conventions.md``, "Session 18 (ray18)").
 """
 
 import warp as wp
