@@ -62,6 +62,11 @@ PARTIALS = 4
 PARTIAL_BYTES = 192 * 2**20
 #: Voxels per band of the volume partials' reduction (bands run on the thread pool).
 REDUCE_BAND = 2**20
+#: Volume partials 2, 3, ... of a backward pass whose bytes are at most this many are zeroed in the
+#: reduction and kept for the next backward pass of the same size (:func:`_take_partials`): fresh
+#: buffers cost their first-touch page faults inside the kernel, about 2,000 of them and 4-16 ms of
+#: system time a backward at 128^3 (24 MiB kept); 0 keeps none.
+SPARE_PARTIAL_BYTES = 32 * 2**20
 #: Bands of ``RAY_BLOCK`` rows a launch casts with ``threads > 1`` (a buffer's launches follow each
 #: other; the threads take them by piece, not by buffer: three buffers spread over two threads).
 PIECE_BANDS = 2
@@ -245,8 +250,14 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     offsets = list(range(0, H * W, tile))
     count = min(partial_count(vol.data.size), len(offsets))
     # The volume partials are numpy zeros (calloc: the OS maps zero pages, a page costs only when a
-    # ray first adds to it) that the kernel writes in place, not Warp's allocate-and-memset
-    vol_parts = [np.zeros(vol.data.size if volume else 1, dtype=np.float32) for _ in range(count)]
+    # ray first adds to it) that the kernel writes in place, not Warp's allocate-and-memset; the
+    # first becomes g.volume, the others may be the previous backward's, zeroed (_take_partials)
+    voxels = vol.data.size if volume else 1
+    keep = volume and 0 < (count - 1) * 4 * voxels <= SPARE_PARTIAL_BYTES
+    if volume and not keep:
+        release_partials()  # a set kept for another size would only add to this pass's peak
+    vol_parts = [np.zeros(voxels, dtype=np.float32)] + (
+        _take_partials(voxels, count - 1) if keep else [np.zeros(voxels, dtype=np.float32) for _ in range(count - 1)])
     parts = [(wp.zeros(n_tf, dtype=wp.vec4, device=device), wp.zeros(n_tf, dtype=float, device=device),
               wp.array(g, dtype=float, device=device, copy=False)) for g in vol_parts]
     kernel = adjoint_kernel(sp, rp, vp, camera_grad, volume)
@@ -291,6 +302,8 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
         band = slice(lo, min(lo + REDUCE_BAND, g_vol.size))
         for g_vol_b in vol_parts[1:]:
             np.add(g_vol[band], g_vol_b[band], out=g_vol[band])
+            if keep:
+                g_vol_b[band] = 0.0  # +0.0, as calloc's: in cache after the add
 
     camera = [None]
 
@@ -307,6 +320,8 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     else:
         _parallel._run_on_pool(lambda job: job(), jobs, min(threads, len(jobs)))
     parts.clear()  # only g_vol (the first partial) stays
+    if keep:
+        _keep_partials(voxels, vol_parts[1:])  # every band added and zeroed
     vol_parts.clear()
     n_points = len(tf.points)
     if n_points < n_tf:  # a single point was padded with a copy (scene_params.tf_points)
@@ -338,6 +353,56 @@ def adjoint_kernel(sp, rp, vp, camera_grad, volume):
     if not solid:
         return _k.raycast_adjoint_kernel
     return _solid.raycast_adjoint_tf_kernel if not camera_grad and not volume else _solid.raycast_adjoint_solid_kernel
+
+
+#: The kept volume partials, at most one set: ``[(voxels, [buffer, ...])]``; a list, whose ``pop``,
+#: ``append`` and ``del`` are atomic under the GIL (two backward passes in two threads never share one)
+_spare_partials = []
+
+
+def _take_partials(voxels, count):
+    """``count`` zeroed float32 buffers of ``voxels`` items: the kept set where it is of that size and
+    count (taken out: no other call gets it), else fresh ``np.zeros`` (and the kept set freed).
+
+    A kept buffer was zeroed band by band right after the reduction read it (``+0.0``, what calloc's
+    pages read), so it holds the same bits as a fresh one; it costs no page faults in the kernel
+    (at two threads the faults of both threads' buffers contend: about 7 % of the 2-thread backward
+    at 128^3 -> 256^2).
+
+    Parameters
+    ----------
+    voxels : int
+        Items per buffer.
+    count : int
+        Buffers (0 or more).
+    """
+    try:
+        kept_voxels, kept = _spare_partials.pop()
+    except IndexError:
+        kept_voxels, kept = 0, []
+    if kept_voxels == voxels and len(kept) == count:
+        return kept
+    return [np.zeros(voxels, dtype=np.float32) for _ in range(count)]
+
+
+def _keep_partials(voxels, buffers):
+    """Keep ``buffers`` (zeroed, ``voxels`` items each) for the next :func:`_take_partials`; a set kept
+    before is dropped (at most one set, at most :data:`SPARE_PARTIAL_BYTES`).
+
+    Parameters
+    ----------
+    voxels : int
+        Items per buffer.
+    buffers : list of ndarray
+        The zeroed buffers.
+    """
+    _spare_partials.append((voxels, list(buffers)))
+    del _spare_partials[:-1]
+
+
+def release_partials():
+    """Free the kept volume partials now (tests; a process that wants the memory back)."""
+    _spare_partials.clear()
 
 
 def partial_count(voxels):
