@@ -251,6 +251,67 @@ def test_pieces_on_any_thread_count_give_bit_identical_gradients(monkeypatch):
             assert np.array_equal(a, b)
 
 
+def _kept_set():
+    from warpvol.renderers import raycast_adjoint
+    return [(voxels, [id(b) for b in bufs]) for voxels, bufs in raycast_adjoint._spare_partials]
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_kept_partials_give_bit_identical_gradients(monkeypatch, threads):
+    # volume partials 2.. are zeroed in the reduction and kept for the next backward pass of the same
+    # size (SPARE_PARTIAL_BYTES): every gradient equal to fresh buffers' (0 kept), tolerance 0, over a
+    # repeat, a larger volume (over the cap: the set is freed) and back
+    from warpvol.renderers import raycast_adjoint
+    data, points, spacing, origin = _scene()
+    small = wv.Volume(data, spacing=spacing, origin=origin)  # 504 voxels: 3 kept partials, 6,048 bytes
+    big = wv.Volume(np.tile(data, (2, 2, 1)), spacing=spacing, origin=origin)  # 24,192 bytes
+    tf = wv.TransferFunction(points)
+    rng = np.random.default_rng(3)
+    runs = [(vol, wv.Camera.orbit(vol, azimuth=20, elevation=40, width=20, height=48),  # six bands, four buffers
+             rng.standard_normal((48, 20, 4))) for vol in (small, small, big, small)]
+
+    def grads(cap):
+        monkeypatch.setattr(raycast_adjoint, "SPARE_PARTIAL_BYTES", cap)
+        raycast_adjoint.release_partials()
+        out, kept = [], []
+        for vol, cam, w in runs:
+            out.append(wv.render(vol, tf, cam, requires_grad=True, threads=threads).backward(w))
+            kept.append(_kept_set())
+        return out, kept
+
+    fresh, none_kept = grads(0)
+    assert none_kept == [[], [], [], []]
+    reused, kept = grads(10_000)
+    assert kept[0] and kept[1] == kept[0]  # the second pass took the first's set and kept it again
+    assert kept[2] == [] and kept[3] and kept[3][0][0] == small.data.size
+    for bufs in (b for _, b in raycast_adjoint._spare_partials):
+        for buf in bufs:
+            assert np.all(buf == 0.0) and not np.any(np.signbit(buf))  # +0.0, as fresh zeros
+    for g_fresh, g_kept in zip(fresh, reused):
+        for a, b in zip(g_fresh, g_kept):
+            assert np.array_equal(a, b)
+    raycast_adjoint.release_partials()
+    assert raycast_adjoint._spare_partials == []
+
+
+def test_backward_without_volume_leaves_the_kept_partials():
+    # camera only / TF only passes (volume=False) neither take nor free the kept set
+    from warpvol.renderers import raycast_adjoint
+    data, points, spacing, origin = _scene()
+    vol = wv.Volume(data, spacing=spacing, origin=origin)
+    tf = wv.TransferFunction(points)
+    cam = wv.Camera.orbit(vol, azimuth=20, elevation=40, width=20, height=48)
+    w = np.random.default_rng(4).standard_normal((48, 20, 4))
+    raycast_adjoint.release_partials()
+    g = wv.render(vol, tf, cam, requires_grad=True).backward(w)
+    kept = _kept_set()
+    assert kept
+    for flags in (dict(volume=False), dict(camera=False, volume=False)):
+        h = wv.render(vol, tf, cam, requires_grad=True).backward(w, **flags)
+        assert _kept_set() == kept and h.volume is None and np.array_equal(h.tf, g.tf)
+    raycast_adjoint.release_partials()
+
+
 @pytest.mark.parametrize("shape", [(256, 256), (97, 131), (1, 5), (7, 1)])
 def test_camera_row_sums_equal_numpys_axis_sum(shape):
     """The camera chain's row sums (``raycast_adjoint._row_sums``, a transposed copy's sum) against

@@ -21,7 +21,9 @@ whose tiles are cast in order (one launch a buffer on one thread; with ``threads
 ``PIECE_BANDS`` tiles a launch, a buffer's launches one after the other on whichever thread is free,
 ``_parallel.run_chains``, so 3 buffers spread over 2 threads), and the buffers are reduced in a
 fixed order: the gradients are bit-identical for any ``threads`` (the volume buffers are calloc'd
-numpy arrays the kernel adds to in place: no memset pass, untouched pages cost nothing). The camera's share is per pixel ``dL/d``
+numpy arrays the kernel adds to in place: no memset pass; buffers 2, 3, ... of a pass up to
+``SPARE_PARTIAL_BYTES`` are zeroed by the reduction and kept for the next pass of the same size, so
+their pages do not fault again inside the kernel: :func:`_take_partials`). The camera's share is per pixel ``dL/d``
 ray origin and direction, chained to the eye by the Jacobian of :meth:`Camera.rays`: three sums over
 the pixels and the view basis' derivatives (float64 central differences, error about 1e-10;
 :func:`_camera_gradient`).
