@@ -140,3 +140,34 @@ def test_random_scenes_give_finite_gradients_linear_in_the_weights(scene, model_
         assert np.all(np.isfinite(a)), name
         np.testing.assert_array_equal(b, 2 * a, err_msg=name)  # tolerance 0
         assert not np.any(z), name  # exactly 0
+
+
+@pytest.mark.parametrize("method", METHODS)
+@SETTINGS
+@given(scene=scenes(), model_index=st.integers(0, 7), threads=st.integers(2, 4),
+       termination=st.sampled_from([None, 0.5, 0.95]), width=st.integers(24, 80))
+def test_random_scenes_are_bit_identical_for_any_thread_count(method, scene, model_index, threads, termination,
+                                                              width):
+    """One thread against 2 to 4 on random scenes, models and early termination: the same image bit
+    for bit (``rgba``, ``scalar``, ``depth``; tolerance 0) and the same ``samples``. Images of 24 to 80
+    pixels a side give every method several tiles (bands, slabs or rows) to split."""
+    vol, tf, cam, level = scene
+    cam = cam.replace(width=width, height=width + 7)
+    models = RAYCAST_MODELS if method == "raycast" else OTHER_MODELS
+    model = models[model_index % len(models)]
+    options = {"model": model}
+    if model == "isosurface":
+        options["level"] = level
+    if termination is not None and model in ("emission_absorption", "absorption", "scattering"):
+        options["early_termination"] = termination
+        if method in ("slicing2d", "slicing3d", "splatting"):  # their default blends back to front
+            options["compositing"] = "front_to_back"
+    one = render_or_documented(vol, tf, cam, method, threads=1, **options)
+    if one is None:
+        return
+    many = wv.render(vol, tf, cam, method=method, threads=threads, **options)
+    for name in ("rgba", "scalar", "depth"):
+        a, b = getattr(one, name, None), getattr(many, name, None)
+        if a is not None:
+            np.testing.assert_array_equal(a, b, err_msg=name)
+    assert one.info.get("samples") == many.info.get("samples")
