@@ -3,7 +3,9 @@
 Every ``tutorials/NN_name.py`` is run as a subprocess with ``--small --output TMP`` (the convention
 of ``tutorials/_tutorial.py``); it must exit 0 and write the PNG figures listed in ``FIGURES``, each
 a real image (not blank). A second test checks that jupytext reads each file as a notebook whose
-first cell is the markdown title. About 2-3 s per tutorial on 2 cores with a warm Warp kernel cache.
+first cell is the markdown title, and a third executes that notebook cell by cell in an IPython
+kernel (``nbclient``), as a student's Jupyter does. About 2-3 s per tutorial as a script and 4-6 s as
+a notebook, on 2 cores with a warm Warp kernel cache.
 """
 
 import os
@@ -79,3 +81,46 @@ def test_tutorial_is_a_notebook(script):
     title = nb.cells[0].source.lstrip()
     assert title.startswith(f"# {script.stem[:2]} "), f"{script.name}: title must start with '# {script.stem[:2]} '"
     assert kinds.count("code") >= 2 and kinds.count("markdown") >= 2
+
+
+def _png_outputs(nb):
+    """The ``image/png`` outputs of a notebook's executed cells, decoded."""
+    import base64
+
+    return [base64.b64decode(out["data"]["image/png"]) for cell in nb.cells if cell.cell_type == "code"
+            for out in cell.get("outputs", []) if "image/png" in out.get("data", {})]
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)
+def test_tutorial_runs_as_a_notebook_in_a_jupyter_kernel(script, tmp_path, monkeypatch):
+    """What a student meets: the tutorial as a jupytext notebook, executed cell by cell in an IPython
+    kernel (``nbclient``, the ``python3`` kernelspec of ``ipykernel``), small size through the
+    environment (``WARPVOL_TUTORIAL_SMALL``, ``WARPVOL_TUTORIAL_OUTPUT``: a kernel has no command line).
+    Every cell runs without error, each listed figure is shown inline (a PNG output, decoded to an
+    image of at least 100 pixels a side that is not blank) and written."""
+    jupytext = pytest.importorskip("jupytext")
+    nbclient = pytest.importorskip("nbclient")
+    pytest.importorskip("ipykernel")
+    import io
+
+    import matplotlib.image
+
+    nb = jupytext.read(script, fmt="py:percent")
+    for name, value in _env().items():
+        monkeypatch.setenv(name, value)
+    monkeypatch.delenv("MPLBACKEND")  # the kernel's own inline backend, as in Jupyter
+    monkeypatch.setenv("WARPVOL_TUTORIAL_SMALL", "1")
+    monkeypatch.setenv("WARPVOL_TUTORIAL_OUTPUT", str(tmp_path))
+    client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
+                                     resources={"metadata": {"path": str(TUTORIALS)}})
+    client.execute()  # raises CellExecutionError naming the failing cell
+    number = script.stem[:2]
+    for name in FIGURES[script.stem]:
+        assert (tmp_path / f"{number}_{name}.png").is_file(), f"{script.name} did not write {number}_{name}.png"
+    shown = _png_outputs(nb)
+    assert len(shown) == len(FIGURES[script.stem]), f"{script.name} showed {len(shown)} figures inline"
+    for png in shown:
+        img = matplotlib.image.imread(io.BytesIO(png), format="png")
+        assert img.ndim == 3 and min(img.shape[:2]) >= 100 and float(np.std(img[..., :3])) > 0.02
+    text = "".join(out.get("text", "") for cell in nb.cells if cell.cell_type == "code" for out in cell.get("outputs", []))
+    assert f"[done] tutorial {number}" in text

@@ -12,13 +12,16 @@ own arguments):
 ``--size N``      image size in pixels (default: the tutorial's own)
 ``--small``       the tutorial's small size and shortest sweeps (what ``tests/test_tutorials.py`` uses)
 
-Figures are written as ``DIR/NN_name.png``. Outside IPython matplotlib uses the Agg backend, so
+A notebook has no command line, so the environment gives the same choices: ``WARPVOL_TUTORIAL_OUTPUT``
+(the folder), ``WARPVOL_TUTORIAL_SIZE`` and ``WARPVOL_TUTORIAL_SMALL=1``; an option on the command line
+wins over its variable. Figures are written as ``DIR/NN_name.png``. Outside IPython matplotlib uses the Agg backend, so
 every tutorial runs headless.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -79,11 +82,21 @@ class Run:
 
 
 def setup(number, title=None, *, default_size=256, small_size=48):
-    """Parse ``--output``, ``--size``, ``--small``; returns a :class:`Run`."""
+    """Parse ``--output``, ``--size``, ``--small`` (defaults from ``WARPVOL_TUTORIAL_OUTPUT``,
+    ``WARPVOL_TUTORIAL_SIZE``, ``WARPVOL_TUTORIAL_SMALL``: a notebook's way to choose); returns a :class:`Run`."""
+    env_size = os.environ.get("WARPVOL_TUTORIAL_SIZE", "").strip()
+    small = os.environ.get("WARPVOL_TUTORIAL_SMALL", "").strip()
+    if small not in ("", "0", "1"):
+        raise ValueError(f"WARPVOL_TUTORIAL_SMALL must be 0 or 1, got {small!r}")
+    if env_size and not env_size.isdigit():
+        raise ValueError(f"WARPVOL_TUTORIAL_SIZE must be a positive integer, got {env_size!r}")
     p = argparse.ArgumentParser(description=title)
-    p.add_argument("--output", default=str(HERE / "figures"), help="folder for the PNG figures")
-    p.add_argument("--size", type=int, default=None, help=f"image size in pixels (default {default_size})")
-    p.add_argument("--small", action="store_true", help=f"small and fast: size {small_size}, short sweeps")
+    p.add_argument("--output", default=os.environ.get("WARPVOL_TUTORIAL_OUTPUT") or str(HERE / "figures"),
+                   help="folder for the PNG figures (default: $WARPVOL_TUTORIAL_OUTPUT or tutorials/figures)")
+    p.add_argument("--size", type=int, default=int(env_size) if env_size else None,
+                   help=f"image size in pixels (default: $WARPVOL_TUTORIAL_SIZE or {default_size})")
+    p.add_argument("--small", action="store_true", default=small == "1",
+                   help=f"small and fast: size {small_size}, short sweeps (default: $WARPVOL_TUTORIAL_SMALL=1)")
     args, _ = p.parse_known_args()
     if args.size is None:
         args.size = small_size if args.small else default_size
