@@ -88,7 +88,7 @@ def setup(number, title=None, *, default_size=256, small_size=48):
     small = os.environ.get("WARPVOL_TUTORIAL_SMALL", "").strip()
     if small not in ("", "0", "1"):
         raise ValueError(f"WARPVOL_TUTORIAL_SMALL must be 0 or 1, got {small!r}")
-    if env_size and not env_size.isdigit():
+    if env_size and (not env_size.isdigit() or int(env_size) < 1):
         raise ValueError(f"WARPVOL_TUTORIAL_SIZE must be a positive integer, got {env_size!r}")
     p = argparse.ArgumentParser(description=title)
     p.add_argument("--output", default=os.environ.get("WARPVOL_TUTORIAL_OUTPUT") or str(HERE / "figures"),
