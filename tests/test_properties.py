@@ -6,7 +6,9 @@ For every method and every model it supports, orthographic and perspective:
   never adds more colour than coverage);
 - MIP >= MinIP wherever both see material;
 - no exception other than the documented ``ValueError`` for a perspective eye the method cannot
-  handle (shear-warp and splatting need the eye outside the volume).
+  handle (shear-warp and splatting need the eye outside the volume);
+- one thread and 2 to 4 give the same image bit for bit, and the same ``samples``;
+- ``img.backward``'s gradients are finite and exactly linear in the weights.
 """
 
 import numpy as np
