@@ -88,7 +88,8 @@ def test_peer_fixed_point_tiny():
 
 def test_target_rows_tiny():
     """Every row of the issue-16 targets table is measured (at 16^3, 16^2, one round), beside its target,
-    with finite positive numbers; the Pareto choice is the cheapest candidate within VTK's RMSE."""
+    with finite positive numbers; the step row's per-sample diagnostic is its value over the sample-count
+    ratio (exact arithmetic, 1e-12); the Pareto choice is the cheapest candidate within VTK's RMSE."""
     from warpvol.studies import target_rows
 
     ok, why = peers.offscreen_available("fixed_point")
@@ -104,6 +105,11 @@ def test_target_rows_tiny():
         assert _positive_finite(r["value"]) and isinstance(r["passed"], bool), r
         if "spread" in r:
             assert r["spread"][0] <= r["value"] * (1 + 1e-12) and r["value"] <= r["spread"][1] * (1 + 1e-12), r
+    step = next(r for r in res["rows"] if r["row"] == "raycast step 4 / step 1")
+    n4, n1 = step["samples"]["numerator"], step["samples"]["denominator"]
+    assert 0 < n4 < n1  # a step 4 voxels long takes fewer samples on the same rays
+    assert math.isclose(step["time_per_sample_ratio"], step["value"] * n1 / n4, rel_tol=1e-12)
+    assert "time per sample" in target_rows.format_targets(res)
     p = res["pareto"]
     qualifying = {k: c for k, c in p["candidates"].items() if c["rmse"] <= p["vtk_rmse"]}
     assert p["choice"] in qualifying  # a 1-voxel ray cast is far closer to the converged one than VTK

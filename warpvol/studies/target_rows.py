@@ -9,7 +9,9 @@ measured value and ``passed``. How each kind of row is measured:
   16 B/voxel, built once per volume in the warm-up call)): the configurations of a
   scene are interleaved, ``repeats`` rounds of one render each (the order reversed every other round,
   each configuration rendered once before as a warm-up); a row's ``value`` is the ratio of the medians,
-  ``ratio_of_mins`` that of the minima, ``spread`` the range of the per-round ratios.
+  ``ratio_of_mins`` that of the minima, ``spread`` the range of the per-round ratios. The step row also
+  holds, as a diagnostic without a target, each step's ``samples`` (``info["samples"]``) and
+  ``time_per_sample_ratio``, its value over their ratio: what one sample costs at step 4 against step 1.
 - **Scenes**: ``bench`` is :func:`~warpvol.studies.targets.bench_volume` with its transfer function;
   ``zero_min`` the same field with the half ``x < 0.5`` set to the field's minimum and a TF whose opacity
   rises linearly from 0 at that minimum (to 0.6 at the maximum, viridis, per 0.05 world units), so
@@ -402,7 +404,11 @@ def run_targets(size=256, image=512, first_size=512, repeats=5, cli_repeats=5, t
     rows["raycast / vtk, bench"] = _ratio_row(bench_runs, "raycast 1", "vtk")
     rows["shaded raycast / vtk shaded, bench"] = _ratio_row(bench_runs, "raycast shaded", "vtk shaded")
     rows["shaded raycast (cached) / vtk shaded, bench"] = _ratio_row(bench_runs, "raycast cached", "vtk shaded")
-    rows["raycast step 4 / step 1"] = _ratio_row(bench_runs, "raycast 4", "raycast 1")
+    rows["raycast step 4 / step 1"] = step_row = _ratio_row(bench_runs, "raycast 4", "raycast 1")
+    # Beside the row, what a sample costs at each step: the time ratio over the sample-count ratio
+    n4, n1 = (int(images[k].info["samples"]) for k in ("raycast 4", "raycast 1"))
+    step_row["samples"] = {"numerator": n4, "denominator": n1}
+    step_row["time_per_sample_ratio"] = step_row["value"] * n1 / n4 if n4 else None
     rows["shearwarp / vtk, bench"] = _ratio_row(bench_runs, "shearwarp", "vtk")
     rows["splatting / vtk"] = _ratio_row(bench_runs, "splatting", "vtk")
     rows["slicing3d / vtk"] = _ratio_row(bench_runs, "slicing3d", "vtk")
@@ -504,6 +510,10 @@ def format_targets(result):
         mins = f"{r['ratio_of_mins']:9.3f}" if "ratio_of_mins" in r else f"{'':9}"
         spread = f"{r['spread'][0]:7.3f}-{r['spread'][1]:<8.3f}" if "spread" in r else f"{'':16}"
         lines.append(f"{r['row']:40}{v:9.3f}{mins}{spread}  {r['target']:9}{'pass' if r['passed'] else 'FAIL'}")
+        if r.get("time_per_sample_ratio") is not None:
+            n = r["samples"]
+            lines.append(f"  (samples {n['numerator']:,} / {n['denominator']:,} = {n['numerator'] / n['denominator']:.3f}; "
+                         f"time per sample {r['time_per_sample_ratio']:.2f}x; a diagnostic, no target)")
     p = result["pareto"]
     if p["choice"] is None:
         lines.append(f"Pareto: no candidate reaches VTK fixed_point's RMSE {p['vtk_rmse']:.2e}")
