@@ -166,3 +166,94 @@ def block_minmax(vals, size, cells, threads, band_bytes=1 << 20):
 
     _parallel.run_ranges(layers, kc, threads)
     return out
+
+
+#: Volumes of at least this many voxels build the grid with the Warp kernel
+#: (:func:`block_minmax_streamed`); below it numpy's :func:`block_minmax` (a few ms at most, less than
+#: a cold kernel cache would spend compiling the kernel's module).
+STREAMED_MIN_VOXELS = 1 << 24
+
+
+def streamed(vals, size):
+    """Whether :func:`minmax_cells` builds the grid of ``vals`` with the Warp kernel: C-contiguous
+    float32 samples of at least :data:`STREAMED_MIN_VOXELS` voxels, cells of at least 2 voxels."""
+    return (vals.dtype == np.float32 and vals.ndim == 3 and vals.flags.c_contiguous and int(size) >= 2
+            and vals.size >= STREAMED_MIN_VOXELS)
+
+
+def block_minmax_streamed(wp, vals, size, cells, threads):
+    """:func:`block_minmax` in one streaming read: ``cell_grid_kernel.block_minmax_kernel``, one
+    thread per cell layer (layers in tiles over ``threads`` CPU threads), the same grid bit for bit
+    (signed zeros, NaN and infinities included: the kernel module's docstring).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    vals : numpy.ndarray
+        ``(nz, ny, nx)`` C-contiguous float32 samples.
+    size : int
+        The cell size ``B`` (at least 2).
+    cells : tuple of int
+        Cells per axis, ``ceil((n - 1) / B)`` (at least 1).
+    threads : int
+        CPU threads.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``cells + (2,)`` float32, C-contiguous: ``[..., 0]`` the min, ``[..., 1]`` the max.
+
+    Raises
+    ------
+    TypeError
+        ``vals`` is not a C-contiguous 3-D float32 array.
+    ValueError
+        ``size`` is below 2 or ``cells`` is not ``ceil((n - 1) / size)`` (at least 1) per axis.
+    """
+    from . import cell_grid_kernel
+
+    if not (isinstance(vals, np.ndarray) and vals.dtype == np.float32 and vals.ndim == 3 and vals.flags.c_contiguous):
+        raise TypeError("vals must be a C-contiguous 3-D float32 numpy array")
+    size = int(size)
+    if size < 2:
+        raise ValueError(f"size must be at least 2, got {size}")
+    cells = tuple(int(c) for c in cells)
+    if cells != tuple(max(1, -(-(n - 1) // size)) for n in vals.shape):
+        raise ValueError(f"cells must be ceil((n - 1) / size) per axis for shape {vals.shape}, got {cells}")
+    out = np.empty(cells + (2,), dtype=np.float32)
+    scratch = np.empty((cells[0], 8 * vals.shape[2]), dtype=np.float32)
+    inputs = [wp.array(vals, dtype=float, device="cpu", copy=False), size, 0,
+              wp.array(scratch, dtype=float, device="cpu", copy=False),
+              wp.array(out, dtype=float, device="cpu", copy=False)]
+    _parallel.launch_tiles(wp, cell_grid_kernel.block_minmax_kernel, cells[0],
+                           lambda off: inputs[:2] + [off] + inputs[3:], device="cpu", threads=threads,
+                           tile=max(1, -(-cells[0] // (4 * max(1, int(threads))))))
+    return out
+
+
+def minmax_cells(wp, vals, size, cells, threads):
+    """The ``(min, max)`` grid of ``vals``: :func:`block_minmax_streamed` where :func:`streamed`
+    says so, else :func:`block_minmax` (the same grid bit for bit).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    vals : numpy.ndarray
+        ``(nz, ny, nx)`` float32 samples.
+    size : int
+        The cell size ``B``.
+    cells : tuple of int
+        Cells per axis, ``ceil((n - 1) / B)`` (at least 1).
+    threads : int
+        CPU threads.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``cells + (2,)`` float32, C-contiguous.
+    """
+    if streamed(vals, size):
+        return block_minmax_streamed(wp, vals, size, cells, threads)
+    return block_minmax(vals, size, cells, threads)
