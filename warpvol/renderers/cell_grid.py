@@ -176,15 +176,38 @@ STREAMED_MIN_VOXELS = 1 << 24
 
 def streamed(vals, size):
     """Whether :func:`minmax_cells` builds the grid of ``vals`` with the Warp kernel: C-contiguous
-    float32 samples of at least :data:`STREAMED_MIN_VOXELS` voxels, cells of at least 2 voxels."""
-    return (vals.dtype == np.float32 and vals.ndim == 3 and vals.flags.c_contiguous and int(size) >= 2
-            and vals.size >= STREAMED_MIN_VOXELS)
+    float32 samples of at least :data:`STREAMED_MIN_VOXELS` voxels, cells of at least 2 voxels, and
+    at least 2 voxels along x (with one, numpy reduces each cell's core rows as one contiguous run in
+    SIMD lanes, whose order can give a zero minimum or maximum the other sign).
+
+    Parameters
+    ----------
+    vals : numpy.ndarray
+        The samples.
+    size : int
+        The cell size ``B``.
+    """
+    return vals.dtype == np.float32 and vals.ndim == 3 and vals.flags.c_contiguous and streamed_shape(vals.shape, size)
+
+
+def streamed_shape(shape, size):
+    """:func:`streamed`'s test of the shape and cell size alone (for C-contiguous float32 samples).
+
+    Parameters
+    ----------
+    shape : tuple of int
+        ``(nz, ny, nx)``.
+    size : int
+        The cell size ``B``.
+    """
+    return len(shape) == 3 and int(size) >= 2 and shape[2] >= 2 and int(np.prod(shape)) >= STREAMED_MIN_VOXELS
 
 
 def block_minmax_streamed(wp, vals, size, cells, threads):
     """:func:`block_minmax` in one streaming read: ``cell_grid_kernel.block_minmax_kernel``, one
     thread per cell layer (layers in tiles over ``threads`` CPU threads), the same grid bit for bit
-    (signed zeros, NaN and infinities included: the kernel module's docstring).
+    (signed zeros, NaN and infinities included: the kernel module's docstring) where ``nx >= 2``;
+    for ``nx = 1`` the same values, the sign of a zero excepted (:func:`streamed`).
 
     Parameters
     ----------

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from .. import _device
 from ..kernels import constants
-from . import gradient_tf
+from . import cell_grid, gradient_tf
 from . import options as _options
 
 _kernel_module = _device.lazy_module(__package__ + ".raycast_kernel")
@@ -156,8 +156,10 @@ def kernel_modules(vol, tf, cam, options):
     The kernel is :func:`kernel_route`'s, the render's own choice; the gradient volume
     (``gradient_cache.builds_gradient_volume``) is built by ``raycast_shaded_packed_kernel``'s
     module; a volume with invalid voxels first builds its macro-cell grid
-    (``macrocells.minmax_kernel``), pre-classification and TFs with gradient terms classify the
-    voxels (``classification.classify_kernel``), pre-integration builds its table. Only the modules
+    (``macrocells.minmax_kernel``), a large one without (``cell_grid.streamed_shape``, its grid not
+    yet built) with ``cell_grid_kernel.block_minmax_kernel``; pre-classification and TFs with
+    gradient terms classify the voxels (``classification.classify_kernel``), pre-integration builds
+    its table. Only the modules
     listed are imported (``warpvol render`` loads them all at once, :func:`warpvol._device.preload`;
     tests/test_cli.py checks the list against the modules a render loads).
 
@@ -200,6 +202,11 @@ def kernel_modules(vol, tf, cam, options):
         from ..kernels import macrocells
 
         mods.append(macrocells.minmax_kernel.module)  # the macro-cell grid of a volume with invalid voxels
+    elif ("minmax", opt["macrocell_size"], opt["device"]) not in vol._derived \
+            and cell_grid.streamed_shape(vol.shape, opt["macrocell_size"]):
+        from . import cell_grid_kernel
+
+        mods.append(cell_grid_kernel.block_minmax_kernel.module)  # a large volume's grid (as_float32 samples)
     if opt["classification"] == "pre" or graded:
         mods.append(classification.classify_kernel.module)  # classified voxels / |grad f| per voxel
     if opt["classification"] == "preintegrated":

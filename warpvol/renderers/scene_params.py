@@ -569,7 +569,7 @@ def minmax_grid(wp, vol, size, device, threads):
             # scan (one read of the volume for both, see cell_grid.block_minmax)
             raw = vol.data.dtype == np.float32 and "has_invalid" not in vol._derived
             if raw or not vol.has_invalid:
-                mm = cell_grid.block_minmax(vol.data if raw else vol.as_float32(), size, cells, threads)
+                mm = cell_grid.minmax_cells(wp, vol.data if raw else vol.as_float32(), size, cells, threads)
                 if raw:
                     _record_scan(vol, mm)
             if vol.has_invalid:
