@@ -38,13 +38,18 @@ def _signed_zeros(rng, shape, others=(), fraction=0.2):
 
 
 SHAPES = [(1, 1, 2), (1, 9, 2), (9, 1, 10), (2, 2, 2), (3, 5, 7), (8, 8, 8), (9, 9, 9), (10, 10, 10),
-          (17, 9, 33), (16, 17, 18), (33, 40, 67), (25, 26, 27), (1, 30, 31), (31, 1, 30), (12, 70, 3)]
+          (17, 9, 33), (16, 17, 18), (33, 40, 67), (25, 26, 27), (1, 30, 31), (31, 1, 30), (12, 70, 3),
+          (70, 12, 9)]
 
 
 @pytest.mark.parametrize("size", [2, 3, 4, 8, 16])
-def test_streamed_grid_equals_numpy_bit_for_bit(size):
+@pytest.mark.parametrize("layers", [1, 2, 16])
+def test_streamed_grid_equals_numpy_bit_for_bit(monkeypatch, size, layers):
     """Random normal samples and signed-zero volumes (with ±1, ±Inf among them) on every shape of
-    ``SHAPES``, threads 1, 2 and 3: the same bits as ``block_minmax`` (tolerance 0)."""
+    ``SHAPES``, threads 1, 2 and 3, tiles of 1, 2 and 16 cell layers (``STREAMED_TILE_LAYERS``: the
+    slices shared between layers folded once or per layer): the same bits as ``block_minmax``
+    (tolerance 0)."""
+    monkeypatch.setattr(cell_grid, "STREAMED_TILE_LAYERS", layers)
     wp = _device.warp()
     rng = np.random.default_rng(size)
     for shape in SHAPES:

@@ -8,6 +8,9 @@ equals the kernel's bit for bit, several times faster (vectorised, no per-voxel 
 and max from one read of the samples, a cell layer at a time in L2-sized bands: a running min and max
 over whole slices, then the y pass and an x pass by strided columns (``reduce_strided``), since numpy
 reduces a short contiguous axis several times slower; ``block_reduce`` is the plain one-function form.
+A volume of at least ``STREAMED_MIN_VOXELS`` voxels takes ``block_minmax_streamed`` instead (through
+``minmax_cells``): the Warp kernel of ``cell_grid_kernel``, min and max from one load of each sample
+in SIMD lanes, the same grid bit for bit (signed zeros included), about half the CPU time at 512^3.
 """
 
 import numpy as np
@@ -173,6 +176,10 @@ def block_minmax(vals, size, cells, threads, band_bytes=1 << 20):
 #: a cold kernel cache would spend compiling the kernel's module).
 STREAMED_MIN_VOXELS = 1 << 24
 
+#: Cell layers a thread of :func:`block_minmax_streamed` takes in a row (a tile): each layer after
+#: the first reads the slices it shares with the one before from the first one's fold.
+STREAMED_TILE_LAYERS = 16
+
 
 def streamed(vals, size):
     """Whether :func:`minmax_cells` builds the grid of ``vals`` with the Warp kernel: C-contiguous
@@ -205,7 +212,8 @@ def streamed_shape(shape, size):
 
 def block_minmax_streamed(wp, vals, size, cells, threads):
     """:func:`block_minmax` in one streaming read: ``cell_grid_kernel.block_minmax_kernel``, one
-    thread per cell layer (layers in tiles over ``threads`` CPU threads), the same grid bit for bit
+    thread per tile of at most :data:`STREAMED_TILE_LAYERS` cell layers (at least one tile per CPU
+    thread, launched over ``threads`` threads), the same grid bit for bit for any tiles
     (signed zeros, NaN and infinities included: the kernel module's docstring) where ``nx >= 2``;
     for ``nx = 1`` the same values, the sign of a zero excepted (:func:`streamed`).
 
@@ -245,13 +253,17 @@ def block_minmax_streamed(wp, vals, size, cells, threads):
     if cells != tuple(max(1, -(-(n - 1) // size)) for n in vals.shape):
         raise ValueError(f"cells must be ceil((n - 1) / size) per axis for shape {vals.shape}, got {cells}")
     out = np.empty(cells + (2,), dtype=np.float32)
-    scratch = np.empty((cells[0], 8 * vals.shape[2]), dtype=np.float32)
-    inputs = [wp.array(vals, dtype=float, device="cpu", copy=False), size, 0,
+    layers = max(1, min(STREAMED_TILE_LAYERS, -(-cells[0] // max(1, int(threads)))))
+    tiles = -(-cells[0] // layers)
+    nz, ny, nx = vals.shape
+    scratch = np.empty((tiles, 8 * nx), dtype=np.float32)
+    shared = np.empty((tiles, 2 * ny * nx) if layers > 1 else (tiles, 1), dtype=np.float32)
+    inputs = [wp.array(vals, dtype=float, device="cpu", copy=False), size, 0, layers,
               wp.array(scratch, dtype=float, device="cpu", copy=False),
+              wp.array(shared, dtype=float, device="cpu", copy=False),
               wp.array(out, dtype=float, device="cpu", copy=False)]
-    _parallel.launch_tiles(wp, cell_grid_kernel.block_minmax_kernel, cells[0],
-                           lambda off: inputs[:2] + [off] + inputs[3:], device="cpu", threads=threads,
-                           tile=max(1, -(-cells[0] // (4 * max(1, int(threads))))))
+    _parallel.launch_tiles(wp, cell_grid_kernel.block_minmax_kernel, tiles,
+                           lambda off: inputs[:2] + [off] + inputs[3:], device="cpu", threads=threads, tile=1)
     return out
 
 
