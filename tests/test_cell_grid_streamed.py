@@ -157,3 +157,11 @@ def test_kernel_modules_list_the_streamed_grid_exactly_when_a_render_loads_it(mo
     wv.render(vol, tf, cam)
     assert grid_module in predicted and predicted == loaded, (predicted, loaded)
     assert grid_module not in {m.name for m in raycast_route.kernel_modules(vol, tf, cam, {})}
+
+
+def test_release_build_ships_the_grid_module():
+    """The release build's module list (``kernel_store.kernel_modules``, modules with a module-scope
+    ``@wp.kernel``) holds the grid kernel's module, so its CPU object is shipped with the others."""
+    from warpvol import kernel_store
+
+    assert "warpvol.renderers.cell_grid_kernel" in kernel_store.kernel_modules()
