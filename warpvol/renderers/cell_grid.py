@@ -172,8 +172,8 @@ def block_minmax(vals, size, cells, threads, band_bytes=1 << 20):
 
 
 #: Volumes of at least this many voxels build the grid with the Warp kernel
-#: (:func:`block_minmax_streamed`); below it numpy's :func:`block_minmax` (a few ms at most, less than
-#: a cold kernel cache would spend compiling the kernel's module).
+#: (:func:`block_minmax_streamed`); below it numpy's :func:`block_minmax` (about 0.01 s of CPU at
+#: most, less than a cold kernel cache would spend compiling the kernel's module: 1.7 s).
 STREAMED_MIN_VOXELS = 1 << 24
 
 #: Cell layers a thread of :func:`block_minmax_streamed` takes in a row (a tile): each layer after
@@ -255,7 +255,7 @@ def block_minmax_streamed(wp, vals, size, cells, threads):
     out = np.empty(cells + (2,), dtype=np.float32)
     layers = max(1, min(STREAMED_TILE_LAYERS, -(-cells[0] // max(1, int(threads)))))
     tiles = -(-cells[0] // layers)
-    nz, ny, nx = vals.shape
+    _, ny, nx = vals.shape
     scratch = np.empty((tiles, 8 * nx), dtype=np.float32)
     shared = np.empty((tiles, 2 * ny * nx) if layers > 1 else (tiles, 1), dtype=np.float32)
     inputs = [wp.array(vals, dtype=float, device="cpu", copy=False), size, 0, layers,

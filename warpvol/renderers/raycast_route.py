@@ -159,9 +159,9 @@ def kernel_modules(vol, tf, cam, options):
     (``macrocells.minmax_kernel``), a large one without (``cell_grid.streamed_shape``, its grid not
     yet built) with ``cell_grid_kernel.block_minmax_kernel``; pre-classification and TFs with
     gradient terms classify the voxels (``classification.classify_kernel``), pre-integration builds
-    its table. Only the modules
-    listed are imported (``warpvol render`` loads them all at once, :func:`warpvol._device.preload`;
-    tests/test_cli.py checks the list against the modules a render loads).
+    its table. Only the modules listed are imported (``warpvol render`` loads them all at once,
+    :func:`warpvol._device.preload`; tests/test_cli.py checks the list against the modules a render
+    loads).
 
     Parameters
     ----------

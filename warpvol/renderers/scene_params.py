@@ -531,11 +531,13 @@ def _record_scan(vol, mm):
 
 
 def minmax_grid(wp, vol, size, device, threads):
-    """Per-macro-cell (min, max) as a Warp array and its numpy copy (cached per volume).
+    """Per-macro-cell (min, max) as a Warp array and as numpy (cached per volume).
 
     Without invalid voxels a separable numpy block reduction (``cell_grid.block_minmax``: z layers on
     ``threads`` threads, both min and max from one read, then y and x) builds it, several times faster
     than ``macrocells.minmax_kernel`` at 512^3 and equal to it bit for bit (min and max are exact);
+    from 2^24 voxels the streamed Warp kernel instead (``cell_grid.minmax_cells``: the same grid bit
+    for bit, about half the CPU time; on the CPU the Warp grid views the read-only numpy one);
     with invalid voxels the kernel leaves them out. For float32 samples whose ``has_invalid`` is not
     yet known the reduction runs on the raw samples first and is that scan as well (``_record_scan``),
     so a new volume is read once for both; only a volume that turns out to hold invalid voxels pays
@@ -581,9 +583,10 @@ def minmax_grid(wp, vol, size, device, threads):
                     device=device, threads=threads, tile=max(1, cells[0] // (2 * max(threads, 1))))
                 mm = grid.numpy()
             else:
-                # Separable block reduction in numpy (vectorised, threads over layers): min and max are
-                # exact, so the grid equals the kernel's
-                grid = wp.array(mm, dtype=wp.vec2, device=device)
+                # Separable block reduction (numpy or the streamed kernel): min and max are exact, so the
+                # grid equals the kernel's. On the CPU the Warp array views the read-only grid (no copy)
+                mm.setflags(write=False)
+                grid = wp.array(mm, dtype=wp.vec2, device=device, copy=(device != "cpu"))
             vol._derived[key] = (grid, mm)
         return vol._derived[key]
 
