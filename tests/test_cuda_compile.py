@@ -180,7 +180,8 @@ def test_native_snippets_run_on_the_cpu():
 @needs_nvrtc
 def test_small_modules_compile_for_cuda(tmp_path):
     names = ["warpvol.kernels.macrocells", "warpvol.renderers.shearwarp_tiles_kernel",
-             "warpvol.renderers.splatting_sum_kernel"]
+             "warpvol.renderers.splatting_sum_kernel",
+             "warpvol.renderers.cell_grid_kernel"]  # a native loop with a scalar CUDA branch
     seconds = kernel_store.cuda_compile(names, arch=ARCH, dest=tmp_path, progress=False)
     assert sorted(seconds) == sorted(names)
     assert len(list(tmp_path.rglob("*.ptx"))) == len(names)

@@ -42,6 +42,11 @@ wp.set_module_options({"enable_backward": False})
 _BLOCK_MINMAX_LAYERS = r"""
 #define LO(a, x) ((((x) <= (a)) | ((x) != (x))) ? (x) : (a))
 #define HI(a, x) ((((x) >= (a)) | ((x) != (x))) ? (x) : (a))
+#if defined(__CUDA_ARCH__)
+#define COPY_VALUE(dst, src, bytes) (*(float*)(dst) = *(const float*)(src))  // one float a lane
+#else
+#define COPY_VALUE(dst, src, bytes) __builtin_memcpy(dst, src, bytes)  // unaligned vector loads / stores
+#endif
 const int nz = vals.shape[0], ny = vals.shape[1], nx = vals.shape[2];
 const int cz = out.shape[0], cy = out.shape[1], cx = out.shape[2];
 const int B = size;
@@ -80,8 +85,8 @@ for (int k = k0; k < k1; ++k) {
         float* sl = shared_lo + (long long)j * nx; float* sh = shared_hi + (long long)j * nx;
         auto step = [&](auto width, int i) {
             typedef decltype(width) T;
-            auto load = [](const float* p) { T v; __builtin_memcpy(&v, p, sizeof(T)); return v; };  // unaligned
-            auto store = [](float* p, T v) { __builtin_memcpy(p, &v, sizeof(T)); };
+            auto load = [](const float* p) { T v; COPY_VALUE(&v, p, sizeof(T)); return v; };
+            auto store = [](float* p, T v) { COPY_VALUE(p, &v, sizeof(T)); };
             // the z pass: the fold of slices a ... e - 1 in order (a repeated slice changes nothing)
             T lo, hi;
             if (from_shared) {
@@ -167,6 +172,7 @@ for (int k = k0; k < k1; ++k) {
 }
 #undef LO
 #undef HI
+#undef COPY_VALUE
 """
 
 
