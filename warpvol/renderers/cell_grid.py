@@ -8,6 +8,9 @@ equals the kernel's bit for bit, several times faster (vectorised, no per-voxel 
 and max from one read of the samples, a cell layer at a time in L2-sized bands: a running min and max
 over whole slices, then the y pass and an x pass by strided columns (``reduce_strided``), since numpy
 reduces a short contiguous axis several times slower; ``block_reduce`` is the plain one-function form.
+A volume of at least ``STREAMED_MIN_VOXELS`` voxels takes ``block_minmax_streamed`` instead (through
+``minmax_cells``): the Warp kernel of ``cell_grid_kernel``, min and max from one load of each sample
+in SIMD lanes, the same grid bit for bit (signed zeros included), about half the CPU time at 512^3.
 """
 
 import numpy as np
@@ -166,3 +169,126 @@ def block_minmax(vals, size, cells, threads, band_bytes=1 << 20):
 
     _parallel.run_ranges(layers, kc, threads)
     return out
+
+
+#: Volumes of at least this many voxels build the grid with the Warp kernel
+#: (:func:`block_minmax_streamed`); below it numpy's :func:`block_minmax` (about 0.01 s of CPU at
+#: most, less than a cold kernel cache would spend compiling the kernel's module: 1.7 s).
+STREAMED_MIN_VOXELS = 1 << 24
+
+#: Cell layers a thread of :func:`block_minmax_streamed` takes in a row (a tile): each layer after
+#: the first reads the slices it shares with the one before from the first one's fold.
+STREAMED_TILE_LAYERS = 16
+
+
+def streamed(vals, size):
+    """Whether :func:`minmax_cells` builds the grid of ``vals`` with the Warp kernel: C-contiguous
+    float32 samples of at least :data:`STREAMED_MIN_VOXELS` voxels, cells of at least 2 voxels, and
+    at least 2 voxels along x (with one, numpy reduces each cell's core rows as one contiguous run in
+    SIMD lanes, whose order can give a zero minimum or maximum the other sign).
+
+    Parameters
+    ----------
+    vals : numpy.ndarray
+        The samples.
+    size : int
+        The cell size ``B``.
+    """
+    return vals.dtype == np.float32 and vals.ndim == 3 and vals.flags.c_contiguous and streamed_shape(vals.shape, size)
+
+
+def streamed_shape(shape, size):
+    """:func:`streamed`'s test of the shape and cell size alone (for C-contiguous float32 samples).
+
+    Parameters
+    ----------
+    shape : tuple of int
+        ``(nz, ny, nx)``.
+    size : int
+        The cell size ``B``.
+    """
+    return len(shape) == 3 and int(size) >= 2 and shape[2] >= 2 and int(np.prod(shape)) >= STREAMED_MIN_VOXELS
+
+
+def block_minmax_streamed(wp, vals, size, cells, threads):
+    """:func:`block_minmax` in one streaming read: ``cell_grid_kernel.block_minmax_kernel``, one
+    thread per tile of at most :data:`STREAMED_TILE_LAYERS` cell layers (at least one tile per CPU
+    thread, launched over ``threads`` threads), the same grid bit for bit for any tiles
+    (signed zeros, NaN and infinities included: the kernel module's docstring) where ``nx >= 2``;
+    for ``nx = 1`` the same values, the sign of a zero excepted (:func:`streamed`).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    vals : numpy.ndarray
+        ``(nz, ny, nx)`` C-contiguous float32 samples.
+    size : int
+        The cell size ``B`` (at least 2).
+    cells : tuple of int
+        Cells per axis, ``ceil((n - 1) / B)`` (at least 1).
+    threads : int
+        CPU threads.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``cells + (2,)`` float32, C-contiguous: ``[..., 0]`` the min, ``[..., 1]`` the max.
+
+    Raises
+    ------
+    TypeError
+        ``vals`` is not a C-contiguous 3-D float32 array.
+    ValueError
+        ``size`` is below 2 or ``cells`` is not ``ceil((n - 1) / size)`` (at least 1) per axis.
+    """
+    from . import cell_grid_kernel
+
+    if not (isinstance(vals, np.ndarray) and vals.dtype == np.float32 and vals.ndim == 3 and vals.flags.c_contiguous):
+        raise TypeError("vals must be a C-contiguous 3-D float32 numpy array")
+    size = int(size)
+    if size < 2:
+        raise ValueError(f"size must be at least 2, got {size}")
+    cells = tuple(int(c) for c in cells)
+    if cells != tuple(max(1, -(-(n - 1) // size)) for n in vals.shape):
+        raise ValueError(f"cells must be ceil((n - 1) / size) per axis for shape {vals.shape}, got {cells}")
+    out = np.empty(cells + (2,), dtype=np.float32)
+    layers = max(1, min(STREAMED_TILE_LAYERS, -(-cells[0] // max(1, int(threads)))))
+    tiles = -(-cells[0] // layers)
+    _, ny, nx = vals.shape
+    scratch = np.empty((tiles, 8 * nx), dtype=np.float32)
+    shared = np.empty((tiles, 2 * ny * nx) if layers > 1 else (tiles, 1), dtype=np.float32)
+    inputs = [wp.array(vals, dtype=float, device="cpu", copy=False), size, 0, layers,
+              wp.array(scratch, dtype=float, device="cpu", copy=False),
+              wp.array(shared, dtype=float, device="cpu", copy=False),
+              wp.array(out, dtype=float, device="cpu", copy=False)]
+    _parallel.launch_tiles(wp, cell_grid_kernel.block_minmax_kernel, tiles,
+                           lambda off: inputs[:2] + [off] + inputs[3:], device="cpu", threads=threads, tile=1)
+    return out
+
+
+def minmax_cells(wp, vals, size, cells, threads):
+    """The ``(min, max)`` grid of ``vals``: :func:`block_minmax_streamed` where :func:`streamed`
+    says so, else :func:`block_minmax` (the same grid bit for bit).
+
+    Parameters
+    ----------
+    wp : module
+        The ``warp`` module (imported by the caller).
+    vals : numpy.ndarray
+        ``(nz, ny, nx)`` float32 samples.
+    size : int
+        The cell size ``B``.
+    cells : tuple of int
+        Cells per axis, ``ceil((n - 1) / B)`` (at least 1).
+    threads : int
+        CPU threads.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``cells + (2,)`` float32, C-contiguous.
+    """
+    if streamed(vals, size):
+        return block_minmax_streamed(wp, vals, size, cells, threads)
+    return block_minmax(vals, size, cells, threads)
