@@ -3,7 +3,8 @@ Warp kernel ``cell_grid_kernel.block_minmax_kernel``) against numpy's ``cell_gri
 
 Tolerance 0 everywhere, as bit patterns (``uint32``), so signed zeros count: random volumes, shapes
 that are no multiple of the cell and 1-voxel-thick z and y axes, cell sizes 2 to 16, threads 1 to
-3; volumes of ``-0.0`` and ``+0.0`` (the tie rule, numpy's: the second operand); NaN and ±Inf
+3; volumes of ``-0.0`` and ``+0.0`` (the tie rule, numpy's here: the second operand; where a numpy
+build picks the other zero, those are compared by value, ``_same``); NaN and ±Inf
 planted on the cell borders (NaN in the same cells, every other bit equal, so the first frame's
 scan for invalid voxels finds the same). For ``nx = 1`` (sent to numpy, ``cell_grid.streamed``)
 the values equal numpy's up to the sign of a zero. Through ``scene_params.minmax_grid`` a new
@@ -26,6 +27,27 @@ def _cells(shape, size):
 def _bits(mm):
     """The grid's bit patterns, every NaN as one pattern (its payload is not part of the result)."""
     return np.where(np.isnan(mm), np.float32(np.nan), mm).view(np.uint32)
+
+
+def _numpy_ties_take_second():
+    """Whether this numpy's ``np.minimum`` / ``np.maximum`` return the second operand on a tie of
+    signed zeros (the rule the kernel keeps), for vector bodies and scalar tails alike. Other builds
+    (another SIMD path) may pick the other zero; the grid's consumers compare values, so there the
+    signed-zero volumes are compared by value."""
+    for n in (1, 7, 8, 16, 67):
+        neg, pos = np.full(n, -0.0, np.float32), np.full(n, 0.0, np.float32)
+        for fn in (np.minimum, np.maximum):
+            if np.signbit(fn(neg, pos)).any() or not np.signbit(fn(pos, neg)).all():
+                return False
+    return True
+
+
+def _same(mm, ref):
+    """Tolerance 0: the same bit patterns (NaN payloads aside) where numpy keeps the kernel's tie rule,
+    else the same values and NaN cells (``-0.0 == +0.0``)."""
+    if _numpy_ties_take_second():
+        return np.array_equal(_bits(mm), _bits(ref))
+    return np.array_equal(np.isnan(mm), np.isnan(ref)) and np.array_equal(mm, ref, equal_nan=True)
 
 
 def _signed_zeros(rng, shape, others=(), fraction=0.2):
@@ -60,7 +82,7 @@ def test_streamed_grid_equals_numpy_bit_for_bit(monkeypatch, size, layers):
             for threads in (1, 2, 3):
                 mm = cell_grid.block_minmax_streamed(wp, vals, size, cells, threads)
                 assert mm.shape == cells + (2,) and mm.flags.c_contiguous
-                assert np.array_equal(mm.view(np.uint32), ref.view(np.uint32)), (shape, threads)
+                assert _same(mm, ref), (shape, threads)
 
 
 @pytest.mark.parametrize("shape, size", [((19, 21, 27), 8), ((9, 20, 13), 4), ((7, 8, 9), 3), ((12, 10, 17), 2)])
@@ -83,7 +105,7 @@ def test_nan_and_inf_on_cell_borders_give_numpys_cells(shape, size):
             ref = cell_grid.block_minmax(vals, size, cells, 2)
             for threads in (1, 2):
                 mm = cell_grid.block_minmax_streamed(wp, vals, size, cells, threads)
-                assert np.array_equal(np.isnan(mm), np.isnan(ref)) and np.array_equal(_bits(mm), _bits(ref))
+                assert np.array_equal(np.isnan(mm), np.isnan(ref)) and _same(mm, ref)
                 assert not np.isfinite(mm).all() and not np.isfinite(ref).all()  # the scan finds it
 
 
@@ -131,8 +153,9 @@ def test_minmax_grid_of_a_new_volume_takes_the_kernel_with_the_same_scan(monkeyp
         monkeypatch.setattr(cell_grid, "STREAMED_MIN_VOXELS", threshold)
         vol = wv.Volume(data.copy())
         _, mm = _scene.minmax_grid(wp, vol, 8, "cpu", 2)
-        results[threshold] = (_bits(mm).tobytes(), vol._derived["has_invalid"], vol._derived.get("scalar_range"))
-    assert results[0] == results[cell_grid.STREAMED_MIN_VOXELS]
+        results[threshold] = (mm.copy(), vol._derived["has_invalid"], vol._derived.get("scalar_range"))
+    assert _same(results[0][0], results[cell_grid.STREAMED_MIN_VOXELS][0])
+    assert results[0][1:] == results[cell_grid.STREAMED_MIN_VOXELS][1:]
     assert results[0][1] is invalid and (results[0][2] is None) is invalid
 
 
