@@ -284,9 +284,9 @@ def test_kept_partials_give_bit_identical_gradients(monkeypatch, threads):
     reused, kept = grads(10_000)
     assert kept[0] and kept[1] == kept[0]  # the second pass took the first's set and kept it again
     assert kept[2] == [] and kept[3] and kept[3][0][0] == small.data.size
-    for bufs in (b for _, b in raycast_adjoint._spare_partials):
-        for buf in bufs:
-            assert np.all(buf == 0.0) and not np.any(np.signbit(buf))  # +0.0, as fresh zeros
+    # the kept buffers hold the last pass's partial sums (the next pass zeroes them in its chains'
+    # first pieces), so the equality below is that of the zeroing too
+    assert any(np.any(buf != 0.0) for _, bufs in raycast_adjoint._spare_partials for buf in bufs)
     for g_fresh, g_kept in zip(fresh, reused):
         for a, b in zip(g_fresh, g_kept):
             assert np.array_equal(a, b)
@@ -326,6 +326,49 @@ def test_camera_row_sums_equal_numpys_axis_sum(shape):
         got = raycast_adjoint._row_sums(x, H, W)
         assert got.shape == (H, 3) and got.dtype == np.float64
         assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
+
+
+def _hard_sums_input(rng, n):
+    """(n, 3) float32 vectors whose float64 sums round (magnitudes 2^-30 .. 2^30, both signs, with
+    exact +-0 and whole zero columns), so an order other than numpy's gives other bits."""
+    x = (rng.choice([-1.0, 1.0], (n, 3)) * rng.uniform(1.0, 2.0, (n, 3))
+         * 2.0 ** rng.integers(-30, 31, (n, 3))).astype(np.float32)
+    x[rng.random((n, 3)) < 0.05] = 0.0
+    x[rng.random((n, 3)) < 0.05] = -0.0
+    return x
+
+
+@pytest.mark.parametrize("shape", [(256, 256), (97, 131), (1, 5), (7, 1)])
+@pytest.mark.parametrize("parallel", [False, True])
+@pytest.mark.parametrize("light", [False, True])
+def test_camera_pixel_sums_equal_numpys(shape, parallel, light):
+    """The camera chain's sums from one launch (``raycast_adjoint._pixel_sums``) against numpy's axis
+    sums (``_pixel_sums_numpy``, the chain before): tolerance 0 (every float64 bit), perspective and
+    orthographic, with and without the light's sum; an all ``-0.0`` column sums to ``+0.0`` in both."""
+    from warpvol import _device
+    from warpvol.renderers import raycast_adjoint
+
+    wp = _device.warp()
+    H, W = shape
+    cam = wv.Camera(position=(0.5, 0.4, 3.0), focal_point=(0.5, 0.5, 0.5), width=W, height=H,
+                    parallel_projection=parallel)
+    rng = np.random.default_rng(H * 1000 + W + 7 * parallel + 3 * light)
+    for trial in range(3):
+        g_origin, g_dir, g_light = (_hard_sums_input(rng, H * W) for _ in range(3))
+        if trial == 2:
+            g_origin[:, 1] = g_dir[:, 1] = g_light[:, 1] = -0.0
+        arrays = [wp.array(a, dtype=wp.vec3, device="cpu") for a in (g_origin, g_dir, g_light)]
+        got = raycast_adjoint._pixel_sums(wp, cam, arrays[0], arrays[1], arrays[2] if light else None)
+        want = raycast_adjoint._pixel_sums_numpy(cam, g_origin, g_dir, g_light if light else None)
+        for a, b in zip(got, want):
+            if b is None:
+                assert a is None
+                continue
+            assert a.shape == b.shape and a.dtype == np.float64
+            assert np.array_equal(a.view(np.uint64), b.view(np.uint64))
+    if H * W >= 1000:  # the input is hard: pairwise (numpy's contiguous-axis order) rounds otherwise
+        assert not np.array_equal(np.ascontiguousarray(g_origin.T).sum(axis=1, dtype=np.float64),
+                                  g_origin.sum(axis=0, dtype=np.float64))
 
 
 def test_run_chains_keeps_each_chains_order():
