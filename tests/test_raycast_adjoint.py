@@ -284,9 +284,9 @@ def test_kept_partials_give_bit_identical_gradients(monkeypatch, threads):
     reused, kept = grads(10_000)
     assert kept[0] and kept[1] == kept[0]  # the second pass took the first's set and kept it again
     assert kept[2] == [] and kept[3] and kept[3][0][0] == small.data.size
-    # the kept buffers hold the last pass's partial sums (the next pass zeroes them in its chains'
-    # first pieces), so the equality below is that of the zeroing too
-    assert any(np.any(buf != 0.0) for _, bufs in raycast_adjoint._spare_partials for buf in bufs)
+    for bufs in (b for _, b in raycast_adjoint._spare_partials):
+        for buf in bufs:
+            assert np.all(buf == 0.0) and not np.any(np.signbit(buf))  # +0.0, as fresh zeros
     for g_fresh, g_kept in zip(fresh, reused):
         for a, b in zip(g_fresh, g_kept):
             assert np.array_equal(a, b)

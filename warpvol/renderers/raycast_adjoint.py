@@ -21,10 +21,9 @@ whose tiles are cast in order (one launch a buffer on one thread; with ``threads
 ``PIECE_BANDS`` tiles a launch, a buffer's launches one after the other on whichever thread is free,
 ``_parallel.run_chains``, so 3 buffers spread over 2 threads), and the buffers are reduced in a
 fixed order: the gradients are bit-identical for any ``threads`` (the volume buffers are calloc'd
-numpy arrays the kernel adds to in place: no memset pass; in a pass up to ``SPARE_PARTIAL_BYTES``
-buffers 2, 3, ... are kept for the next pass of the same size, so their pages do not fault again
-inside the kernel, and every buffer is zeroed by its chain's first piece, on the pool beside the
-other thread's rays: :func:`_take_partials`). The camera's share is per pixel ``dL/d``
+numpy arrays the kernel adds to in place: no memset pass; buffers 2, 3, ... of a pass up to
+``SPARE_PARTIAL_BYTES`` are zeroed by the reduction and kept for the next pass of the same size, so
+their pages do not fault again inside the kernel: :func:`_take_partials`). The camera's share is per pixel ``dL/d``
 ray origin and direction, chained to the eye by the Jacobian of :meth:`Camera.rays`: three sums over
 the pixels (float64, in numpy's order, one launch of ``raycast_adjoint_sums.pixel_sums_kernel``:
 :func:`_pixel_sums`) and the view basis' derivatives (float64 central differences, error about 1e-10;
@@ -66,11 +65,10 @@ PARTIALS = 4
 PARTIAL_BYTES = 192 * 2**20
 #: Voxels per band of the volume partials' reduction (bands run on the thread pool).
 REDUCE_BAND = 2**20
-#: Volume partials 2, 3, ... of a backward pass whose bytes are at most this many are kept for the
-#: next backward pass of the same size (:func:`_take_partials`): fresh buffers cost their first-touch
-#: page faults inside the kernel, about 2,000 of them and 4-16 ms of system time a backward at 128^3
-#: (24 MiB kept); 0 keeps none. In such a pass every buffer (the first an ``np.empty``) is zeroed by
-#: its chain's first piece on the pool, not by a serial ``calloc`` memset and the reduction.
+#: Volume partials 2, 3, ... of a backward pass whose bytes are at most this many are zeroed in the
+#: reduction and kept for the next backward pass of the same size (:func:`_take_partials`): fresh
+#: buffers cost their first-touch page faults inside the kernel, about 2,000 of them and 4-16 ms of
+#: system time a backward at 128^3 (24 MiB kept); 0 keeps none.
 SPARE_PARTIAL_BYTES = 32 * 2**20
 #: Bands of ``RAY_BLOCK`` rows a launch casts with ``threads > 1`` (a buffer's launches follow each
 #: other; the threads take them by piece, not by buffer: three buffers spread over two threads).
@@ -257,14 +255,13 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     count = min(partial_count(vol.data.size), len(offsets))
     # The volume partials are numpy zeros (calloc: the OS maps zero pages, a page costs only when a
     # ray first adds to it) that the kernel writes in place, not Warp's allocate-and-memset; the
-    # first becomes g.volume. Where kept (keep), the others are the previous backward's and every
-    # buffer is zeroed by its chain's first piece, on the pool (_take_partials)
+    # first becomes g.volume, the others may be the previous backward's, zeroed (_take_partials)
     voxels = vol.data.size if volume else 1
     keep = volume and 0 < (count - 1) * 4 * voxels <= SPARE_PARTIAL_BYTES
     if volume and not keep:
         release_partials()  # a set kept for another size would only add to this pass's peak
-    vol_parts = ([np.empty(voxels, dtype=np.float32)] + _take_partials(voxels, count - 1) if keep
-                 else [np.zeros(voxels, dtype=np.float32) for _ in range(count)])
+    vol_parts = [np.zeros(voxels, dtype=np.float32)] + (
+        _take_partials(voxels, count - 1) if keep else [np.zeros(voxels, dtype=np.float32) for _ in range(count - 1)])
     parts = [(wp.zeros(n_tf, dtype=wp.vec4, device=device), wp.zeros(n_tf, dtype=float, device=device),
               wp.array(g, dtype=float, device=device, copy=False)) for g in vol_parts]
     kernel = adjoint_kernel(sp, rp, vp, camera_grad, volume)
@@ -281,8 +278,6 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     commands = [None] * count
 
     def run(b, q):
-        if keep and q == 0:
-            vol_parts[b][...] = 0.0  # +0.0, what calloc's pages read; beside the other thread's rays
         rays = sum(min(tile, H * W - off) for off in pieces[b][q])
         first = b + count * PIECE_BANDS * q if threads > 1 else b
         if commands[b] is None:  # recorded once a buffer, then only the first band and the size change
@@ -313,6 +308,8 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
         band = slice(lo, min(lo + REDUCE_BAND, g_vol.size))
         for g_vol_b in vol_parts[1:]:
             np.add(g_vol[band], g_vol_b[band], out=g_vol[band])
+            if keep:
+                g_vol_b[band] = 0.0  # +0.0, as calloc's: in cache after the add
 
     camera = [None]
 
@@ -330,7 +327,7 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
         _parallel._run_on_pool(lambda job: job(), jobs, min(threads, len(jobs)))
     parts.clear()  # only g_vol (the first partial) stays
     if keep:
-        _keep_partials(voxels, vol_parts[1:])  # every band added; the next pass zeroes them
+        _keep_partials(voxels, vol_parts[1:])  # every band added and zeroed
     vol_parts.clear()
     n_points = len(tf.points)
     if n_points < n_tf:  # a single point was padded with a copy (scene_params.tf_points)
@@ -370,15 +367,13 @@ _spare_partials = []
 
 
 def _take_partials(voxels, count):
-    """``count`` float32 buffers of ``voxels`` items for the caller to zero: the kept set where it is of
-    that size and count (taken out: no other call gets it; it holds the last pass's partial sums), else
-    fresh ``np.empty`` (and the kept set freed).
+    """``count`` zeroed float32 buffers of ``voxels`` items: the kept set where it is of that size and
+    count (taken out: no other call gets it), else fresh ``np.zeros`` (and the kept set freed).
 
-    The backward pass zeroes each buffer (``+0.0``, what calloc's pages read, so the same bits as a
-    fresh ``np.zeros``) in its chain's first piece, on the pool beside the other thread's rays, not
-    in the reduction's memory-bound bands; a kept buffer costs no page faults in the kernel (at two
-    threads the faults of both threads' buffers contend: about 7 % of the 2-thread backward at 128^3
-    -> 256^2).
+    A kept buffer was zeroed band by band right after the reduction read it (``+0.0``, what calloc's
+    pages read), so it holds the same bits as a fresh one; it costs no page faults in the kernel
+    (at two threads the faults of both threads' buffers contend: about 7 % of the 2-thread backward
+    at 128^3 -> 256^2).
 
     Parameters
     ----------
@@ -393,20 +388,19 @@ def _take_partials(voxels, count):
         kept_voxels, kept = 0, []
     if kept_voxels == voxels and len(kept) == count:
         return kept
-    return [np.empty(voxels, dtype=np.float32) for _ in range(count)]
+    return [np.zeros(voxels, dtype=np.float32) for _ in range(count)]
 
 
 def _keep_partials(voxels, buffers):
-    """Keep ``buffers`` (``voxels`` items each, not zeroed: the next pass zeroes them) for the next
-    :func:`_take_partials`; a set kept before is dropped (at most one set, at most
-    :data:`SPARE_PARTIAL_BYTES`).
+    """Keep ``buffers`` (zeroed, ``voxels`` items each) for the next :func:`_take_partials`; a set kept
+    before is dropped (at most one set, at most :data:`SPARE_PARTIAL_BYTES`).
 
     Parameters
     ----------
     voxels : int
         Items per buffer.
     buffers : list of ndarray
-        The buffers.
+        The zeroed buffers.
     """
     _spare_partials.append((voxels, list(buffers)))
     del _spare_partials[:-1]
