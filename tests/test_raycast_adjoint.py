@@ -328,49 +328,6 @@ def test_camera_row_sums_equal_numpys_axis_sum(shape):
         assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
 
 
-def _hard_sums_input(rng, n):
-    """(n, 3) float32 vectors whose float64 sums round (magnitudes 2^-30 .. 2^30, both signs, with
-    exact +-0 and whole zero columns), so an order other than numpy's gives other bits."""
-    x = (rng.choice([-1.0, 1.0], (n, 3)) * rng.uniform(1.0, 2.0, (n, 3))
-         * 2.0 ** rng.integers(-30, 31, (n, 3))).astype(np.float32)
-    x[rng.random((n, 3)) < 0.05] = 0.0
-    x[rng.random((n, 3)) < 0.05] = -0.0
-    return x
-
-
-@pytest.mark.parametrize("shape", [(256, 256), (97, 131), (1, 5), (7, 1)])
-@pytest.mark.parametrize("parallel", [False, True])
-@pytest.mark.parametrize("light", [False, True])
-def test_camera_pixel_sums_equal_numpys(shape, parallel, light):
-    """The camera chain's sums from one launch (``raycast_adjoint._pixel_sums``) against numpy's axis
-    sums (``_pixel_sums_numpy``, the chain before): tolerance 0 (every float64 bit), perspective and
-    orthographic, with and without the light's sum; an all ``-0.0`` column sums to ``+0.0`` in both."""
-    from warpvol import _device
-    from warpvol.renderers import raycast_adjoint
-
-    wp = _device.warp()
-    H, W = shape
-    cam = wv.Camera(position=(0.5, 0.4, 3.0), focal_point=(0.5, 0.5, 0.5), width=W, height=H,
-                    parallel_projection=parallel)
-    rng = np.random.default_rng(H * 1000 + W + 7 * parallel + 3 * light)
-    for trial in range(3):
-        g_origin, g_dir, g_light = (_hard_sums_input(rng, H * W) for _ in range(3))
-        if trial == 2:
-            g_origin[:, 1] = g_dir[:, 1] = g_light[:, 1] = -0.0
-        arrays = [wp.array(a, dtype=wp.vec3, device="cpu") for a in (g_origin, g_dir, g_light)]
-        got = raycast_adjoint._pixel_sums(wp, cam, arrays[0], arrays[1], arrays[2] if light else None)
-        want = raycast_adjoint._pixel_sums_numpy(cam, g_origin, g_dir, g_light if light else None)
-        for a, b in zip(got, want):
-            if b is None:
-                assert a is None
-                continue
-            assert a.shape == b.shape and a.dtype == np.float64
-            assert np.array_equal(a.view(np.uint64), b.view(np.uint64))
-    if H * W >= 1000:  # the input is hard: pairwise (numpy's contiguous-axis order) rounds otherwise
-        assert not np.array_equal(np.ascontiguousarray(g_origin.T).sum(axis=1, dtype=np.float64),
-                                  g_origin.sum(axis=0, dtype=np.float64))
-
-
 def test_run_chains_keeps_each_chains_order():
     # every piece once, each chain's pieces in order and never two of one chain at once, any workers
     import threading

@@ -25,8 +25,7 @@ numpy arrays the kernel adds to in place: no memset pass; buffers 2, 3, ... of a
 ``SPARE_PARTIAL_BYTES`` are zeroed by the reduction and kept for the next pass of the same size, so
 their pages do not fault again inside the kernel: :func:`_take_partials`). The camera's share is per pixel ``dL/d``
 ray origin and direction, chained to the eye by the Jacobian of :meth:`Camera.rays`: three sums over
-the pixels (float64, in numpy's order, one launch of ``raycast_adjoint_sums.pixel_sums_kernel``:
-:func:`_pixel_sums`) and the view basis' derivatives (float64 central differences, error about 1e-10;
+the pixels and the view basis' derivatives (float64 central differences, error about 1e-10;
 :func:`_camera_gradient`).
 
 Options
@@ -232,7 +231,6 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     """
     from . import raycast_adjoint_kernel as _k
     from . import raycast_adjoint_solid_kernel as _solid
-    from . import raycast_adjoint_sums as _sums
 
     wp = _device.warp()
     device, threads = "cpu", opt["threads"]
@@ -267,8 +265,6 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     kernel = adjoint_kernel(sp, rp, vp, camera_grad, volume)
     solid, tf_only = kernel is not _k.raycast_adjoint_kernel, kernel is _solid.raycast_adjoint_tf_kernel
     _device.load_module(kernel.module, device)
-    if camera_grad:
-        _device.load_module(_sums.pixel_sums_kernel.module, device)
 
     # Buffer b's bands are b, b + count, ...: a launch casts PIECE_BANDS of them in turn (a CPU launch
     # runs its threads in order), the launches of one buffer follow each other (run_chains), so each
@@ -313,10 +309,10 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
 
     camera = [None]
 
-    def chain():  # the camera's sums (float64, numpy's order) and chain rule, beside the reduction's bands
+    def chain():  # the camera's sums and chain rule (numpy, float64), beside the reduction's bands
         light = opt["shading"] is not None  # unshaded, no light term (the kernels write g_light 0)
-        cols, rows, total, light_total = _pixel_sums(wp, cam, g_origin, g_dir, g_light if light else None)
-        camera[0] = _camera_gradient(cam, cols, rows, total, light_total, opt["shading"])
+        camera[0] = _camera_gradient(cam, g_origin.numpy(), g_dir.numpy(),
+                                     g_light.numpy().sum(axis=0, dtype=np.float64) if light else None, opt["shading"])
 
     jobs = ([chain] if camera_grad else []) + [
         (lambda lo=lo: add(lo)) for lo in (range(0, g_vol.size, REDUCE_BAND) if len(vol_parts) > 1 else ())]
@@ -423,67 +419,10 @@ def partial_count(voxels):
     return int(min(PARTIALS, max(2, PARTIAL_BYTES // (4 * max(1, voxels)))))
 
 
-def _pixel_sums(wp, cam, g_origin, g_dir, g_light=None):
-    """The per-pixel sums :func:`_camera_gradient` chains, in float64 and in numpy's order (the same
-    bits as :func:`_pixel_sums_numpy`), from one launch of ``raycast_adjoint_sums.pixel_sums_kernel``.
-
-    Parameters
-    ----------
-    wp : module
-        The ``warp`` module.
-    cam : Camera
-        The camera (its size and projection).
-    g_origin, g_dir, g_light : wp.array(dtype=wp.vec3), shape (H * W,)
-        Per pixel ``dL/d`` ray origin, ``G`` (perspective) or ``dL/d`` direction (orthographic), and
-        ``dL/d`` light vector (``None``: no light sum).
-
-    Returns
-    -------
-    cols : ndarray, shape (W, 3), float64
-        Column sums (over the rows) of ``g_dir`` (perspective) or ``g_origin`` (orthographic).
-    rows : ndarray, shape (H, 3), float64
-        Their row sums (over the columns).
-    total : ndarray, shape (3,), float64
-        The whole image's sum of the other one (``g_origin`` in perspective, ``g_dir`` orthographic).
-    light_total : ndarray, shape (3,), float64, or None
-        That of ``g_light``.
-    """
-    from . import raycast_adjoint_sums as _sums
-
-    H, W = cam.height, cam.width
-    x, y = (g_origin, g_dir) if cam.parallel_projection else (g_dir, g_origin)
-    cols = np.empty((W, 3), dtype=np.float64)
-    rows = np.empty((H, 3), dtype=np.float64)
-    totals = np.empty((2, 3), dtype=np.float64)
-    count = 1 if g_light is None else 2
-    wp.launch(_sums.pixel_sums_kernel, dim=W + H + count, device="cpu",
-              inputs=[x, y, y if g_light is None else g_light, H, W, count,
-                      wp.array(cols, dtype=wp.vec3d, device="cpu", copy=False),
-                      wp.array(rows, dtype=wp.vec3d, device="cpu", copy=False),
-                      wp.array(totals, dtype=wp.vec3d, device="cpu", copy=False)])
-    return cols, rows, totals[0], (None if g_light is None else totals[1])
-
-
-def _pixel_sums_numpy(cam, g_origin, g_dir, g_light=None):
-    """:func:`_pixel_sums` by numpy's axis sums (what the chain used before; the tests' reference).
-
-    Parameters
-    ----------
-    cam : Camera
-        The camera.
-    g_origin, g_dir, g_light : ndarray, shape (H * W, 3), float32
-        As :func:`_pixel_sums` (``g_light`` may be ``None``).
-    """
-    H, W = cam.height, cam.width
-    x, y = (g_origin, g_dir) if cam.parallel_projection else (g_dir, g_origin)
-    return (x.reshape(H, W, 3).sum(axis=0, dtype=np.float64), _row_sums(x, H, W), y.sum(axis=0, dtype=np.float64),
-            None if g_light is None else g_light.sum(axis=0, dtype=np.float64))
-
-
-def _camera_gradient(cam, cols, rows, total, g_light, shading):
+def _camera_gradient(cam, g_origin, g_dir, g_light, shading):
     """``dL/d`` eye position from per-pixel ``dL/d`` ray origin and direction (and ``dL/d`` light
     vector, which a headlight ties to the camera), through the Jacobian of :meth:`Camera.rays` (focal
-    point fixed), given their pixel sums (:func:`_pixel_sums`).
+    point fixed).
 
     A pixel's ray is built from the view basis ``(r, up, f)`` and its screen offsets ``(U, V)``
     (``U`` by column, ``V`` by row): perspective ``o = P``, ``d = D / |D|`` with ``D = f + U r + V up``;
@@ -500,12 +439,10 @@ def _camera_gradient(cam, cols, rows, total, g_light, shading):
     ----------
     cam : Camera
         The camera.
-    cols : ndarray, shape (W, 3), float64
-        Column sums of per pixel ``G`` (perspective) or ``dL/d`` ray origin (orthographic).
-    rows : ndarray, shape (H, 3), float64
-        Their row sums.
-    total : ndarray, shape (3,), float64
-        The image's sum of per pixel ``dL/d`` ray origin (perspective) or direction (orthographic).
+    g_origin : ndarray, shape (H * W, 3), float32
+        Per pixel ``dL/d`` ray origin.
+    g_dir : ndarray, shape (H * W, 3), float32
+        Per pixel ``G`` (perspective) or ``dL/d`` direction (orthographic).
     g_light : ndarray, shape (3,)
         ``dL/d`` the unit light vector, summed over the pixels (``None`` unshaded: unused).
     shading : Phong or None
@@ -519,11 +456,14 @@ def _camera_gradient(cam, cols, rows, total, g_light, shading):
     scale = cam.parallel_scale if cam.parallel_projection else cam.tan_half_angle
     su, sv = u * (scale * cam.aspect), v * scale
     # sum (1, U, V) x over the pixels from the image's column and row sums (float64)
+    weighted = g_origin if cam.parallel_projection else g_dir
+    cols = weighted.reshape(H, W, 3).sum(axis=0, dtype=np.float64)
+    rows = _row_sums(weighted, H, W)
     s_u, s_v = su @ cols, sv @ rows
     if cam.parallel_projection:
-        s_o, s_f = cols.sum(axis=0), total
+        s_o, s_f = cols.sum(axis=0), g_dir.sum(axis=0, dtype=np.float64)
     else:
-        s_o, s_f = total, cols.sum(axis=0)
+        s_o, s_f = g_origin.sum(axis=0, dtype=np.float64), cols.sum(axis=0)
     out = np.zeros(3)
     for k in range(3):
         e = np.zeros(3)
