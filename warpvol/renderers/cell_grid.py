@@ -181,6 +181,20 @@ STREAMED_MIN_VOXELS = 1 << 24
 STREAMED_TILE_LAYERS = 16
 
 
+def cell_counts(shape, size):
+    """Macro cells per axis of a grid of cell size ``size`` over samples of ``shape``:
+    ``ceil((n - 1) / size)``, at least 1 (cells span the voxel intervals; a 1-voxel axis has one).
+
+    Parameters
+    ----------
+    shape : tuple of int
+        ``(nz, ny, nx)``.
+    size : int
+        The cell size ``B``.
+    """
+    return tuple(max(1, -(-(int(n) - 1) // int(size))) for n in shape)
+
+
 def streamed(vals, size):
     """Whether :func:`minmax_cells` builds the grid of ``vals`` with the Warp kernel: C-contiguous
     float32 samples of at least :data:`STREAMED_MIN_VOXELS` voxels, cells of at least 2 voxels, and
@@ -250,7 +264,7 @@ def block_minmax_streamed(wp, vals, size, cells, threads):
     if size < 2:
         raise ValueError(f"size must be at least 2, got {size}")
     cells = tuple(int(c) for c in cells)
-    if cells != tuple(max(1, -(-(n - 1) // size)) for n in vals.shape):
+    if cells != cell_counts(vals.shape, size):
         raise ValueError(f"cells must be ceil((n - 1) / size) per axis for shape {vals.shape}, got {cells}")
     out = np.empty(cells + (2,), dtype=np.float32)
     layers = max(1, min(STREAMED_TILE_LAYERS, -(-cells[0] // max(1, int(threads)))))

@@ -566,7 +566,7 @@ def minmax_grid(wp, vol, size, device, threads):
     key = ("minmax", size, device)
     with _lock:
         if key not in vol._derived:
-            cells = tuple(max(1, -(-(n - 1) // size)) for n in vol.shape)
+            cells = cell_grid.cell_counts(vol.shape, size)
             # float32 samples not yet scanned for invalid voxels: the grid of the raw samples is that
             # scan (one read of the volume for both, see cell_grid.block_minmax)
             raw = vol.data.dtype == np.float32 and "has_invalid" not in vol._derived
