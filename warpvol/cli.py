@@ -188,7 +188,8 @@ def _render_command(args):
 
 
 def _volume_and_tf(args):
-    """``(volume, transfer function, view-up or None)`` of a parsed ``render`` command line."""
+    """``(volume, transfer function, view-up or None)`` of a parsed ``render`` or ``compare``
+    command line (``compare`` has no ``--unit-distance``: the preset's own unit distance)."""
     from .io import load
 
     view_up = _triple("--view-up", args.view_up) if args.view_up else None
@@ -199,7 +200,8 @@ def _volume_and_tf(args):
     else:
         vol = load(args.file)
         preset = args.tf or "grayscale"
-    tf = TransferFunction.preset(preset, range=_data_range(vol), unit_distance=args.unit_distance)
+    unit_distance = getattr(args, "unit_distance", None)
+    tf = TransferFunction.preset(preset, range=_data_range(vol), unit_distance=unit_distance)
     return vol, tf, view_up
 
 
@@ -459,7 +461,6 @@ def _add_compare(sub):
 
 def _run_compare(args):
     from .analysis.comparison import compare
-    from .io import load
     from .scene.camera import Camera
 
     level = _level(args)
@@ -467,15 +468,7 @@ def _run_compare(args):
         raise ValueError("--level and --no-iso exclude each other")
     if args.dpi < 10:
         raise ValueError(f"--dpi must be >= 10, got {args.dpi}")
-    view_up = _triple("--view-up", args.view_up) if args.view_up else None
-    if args.file is None:
-        vol = assets.load_asset(DEFAULT_ASSET)
-        preset = args.tf or DEFAULT_PRESET
-        view_up = view_up if view_up is not None else DEFAULT_ASSET_VIEW_UP
-    else:
-        vol = load(args.file)
-        preset = args.tf or "grayscale"
-    tf = TransferFunction.preset(preset, range=_data_range(vol))
+    vol, tf, view_up = _volume_and_tf(args)
     camera_kw = {} if view_up is None else {"view_up": view_up}
     cam = Camera.orbit(vol, azimuth=args.azimuth, elevation=args.elevation, width=args.size, height=args.size,
                           **camera_kw)
