@@ -385,7 +385,12 @@ def render_brick(vol, tf, cam, opt, brick):
                   if cls == "pre" else None)
     scheme, gradients, gradient_info = _gradient_route(wp, vol, tf, opt, interpolation_code(vol, opt["interpolation"]),
                                                        device, threads)  # gradient_cache: "central" cached
-    vp = scene_params.volume_params(wp, vol, device, classified, gradients)
+    crop = opt.get("crop")
+    if brick is None and crop is None and classified is None and gradients is None:  # read only: shared
+        vp = scene_params.shared_params(vol, ("volume_params", device),
+                                        lambda: scene_params.volume_params(wp, vol, device))
+    else:  # its own: a brick's frame or a crop box goes into its fields (or it holds per-TF arrays)
+        vp = scene_params.volume_params(wp, vol, device, classified, gradients)
     tfp = scene_params.tf_params(wp, tf, device)
     if cls == "preintegrated":
         pre = scene_params.preint_params(wp, vol, tf, 0.5 * opt["step"], opt["preintegration_table_size"], device,
@@ -421,8 +426,11 @@ def render_brick(vol, tf, cam, opt, brick):
         vp.origin = wp.vec3(*(float(v) for v in vol.origin - brick.frame_origin))
         vp.box_hi = wp.vec3(*(float(v) for v in brick.frame_extent))
         cp.position = wp.vec3(*(float(v) for v in cam.position - brick.frame_origin))
-    sp = scene_params.shading_params(wp, opt["shading"], cam, vol)
-    crop, misses = opt.get("crop"), False
+    if opt["shading"] is None:  # off: the volume's flatness threshold alone
+        sp = scene_params.shared_params(vol, ("shading_off",), lambda: scene_params.shading_params(wp, None, cam, vol))
+    else:
+        sp = scene_params.shading_params(wp, opt["shading"], cam, vol)
+    misses = False
     if crop is not None:
         # The crop box narrows the clip box: exact cuts in both kernels at no per-sample cost
         lo = np.maximum(np.asarray(crop[0]) - vol.origin, 0.0)
@@ -430,8 +438,12 @@ def render_brick(vol, tf, cam, opt, brick):
         misses = not np.all(lo <= hi)
         if not misses:
             vp.box_lo, vp.box_hi = (wp.vec3(*(float(v) for v in b)) for b in (lo, hi))
-    clip = _clip_nothing(wp, device) if misses else \
-        scene_params.clip_params(wp, opt.get("clip_planes"), None, vol.origin, device)
+    if misses:
+        clip = _clip_nothing(wp, device)
+    elif not opt.get("clip_planes"):
+        clip = _no_clip(wp, device)
+    else:
+        clip = scene_params.clip_params(wp, opt.get("clip_planes"), None, vol.origin, device)
 
     rp = RayParams()
     rp.model = _models.code(model)
@@ -669,6 +681,16 @@ def _no_t_stop(wp, device):
     if device not in _NO_T_STOP:
         _NO_T_STOP[device] = wp.full(1, float("inf"), dtype=float, device=device)
     return _NO_T_STOP[device]
+
+
+_NO_CLIP = {}
+
+
+def _no_clip(wp, device):
+    """``ClipParams`` without planes (cached per device: no plane and no crop box, so no frame; read only)."""
+    if device not in _NO_CLIP:
+        _NO_CLIP[device] = scene_params.clip_params(wp, None, None, (0.0, 0.0, 0.0), device)
+    return _NO_CLIP[device]
 
 
 _NO_RANGE = {}

@@ -45,6 +45,33 @@ def _cache_get(cache, key, build):
         return value
 
 
+def shared_params(vol, key, build):
+    """``build()`` once per volume and ``key``, kept with the volume and shared by every later frame.
+
+    For a scene struct that depends only on the (immutable) volume and the values in ``key``, and
+    that its callers only read: a caller that changes a field (a brick's frame, a crop box, a
+    multi-volume's shift) builds its own. Filling a Warp struct costs a few microseconds a field;
+    session 20 measured 0.14 ms a frame for ``volume_params`` and 0.05 ms for ``shading_params``
+    (``docs/conventions.md``, "Session 20 (frame20)").
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume the struct belongs to (its ``_derived`` holds it).
+    key : tuple
+        Everything else the struct depends on (hashable values, never an array's identity).
+    build : callable
+        ``build() -> struct``.
+    """
+    key = ("shared_params",) + tuple(key)
+    with _lock:
+        value = vol._derived.get(key)
+        if value is None:
+            value = build()
+            vol._derived[key] = value
+        return value
+
+
 def _vec3(wp, v):
     return wp.vec3(float(v[0]), float(v[1]), float(v[2]))
 
@@ -151,6 +178,8 @@ def tf_params(wp, tf, device):
     Returns
     -------
     TFParams
+        Shared by every call with the same TF content and device (kept in the TF's cache entry
+        beside its arrays): read only.
     """
 
     def build():
@@ -171,7 +200,16 @@ def tf_params(wp, tf, device):
         arrays.update(_gradient_terms(wp, tf, device))
         return arrays
 
-    arrays = _cache_get(_TF_CACHE, (tf.key, device), build)
+    arrays = _cache_get(_TF_CACHE, (tf.key, device), build)  # the key holds unit_distance
+    with _lock:
+        p = arrays.get("params")
+        if p is None:
+            p = arrays["params"] = _tf_struct(arrays, tf)
+    return p
+
+
+def _tf_struct(arrays, tf):
+    """The ``TFParams`` of one entry of ``_TF_CACHE`` (its arrays) and ``tf``'s unit distance."""
     p = tf_lookup.TFParams()
     p.scalars = arrays["scalars"]
     p.rgba = arrays["rgba"]
