@@ -15,6 +15,7 @@ the last round of tiles in pieces (``launch_tiles(..., tail=)``): session 16, ``
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import os
 import signal
@@ -272,6 +273,12 @@ def _run_on_pool(run, offsets, workers):
     ``KeyboardInterrupt``), drops the tiles not started, lets the running ones finish and re-raises.
     Outputs are fresh arrays and caches are filled only after their launches return, so an
     interrupted render leaves no half-built state behind.
+
+    Each of at most ``workers`` pool threads takes the next offset from one shared queue until none
+    is left (the offsets start in order, each on the first free thread, as one future per offset
+    did): one ``submit`` per thread, so the waiting caller drops the GIL after two submits rather
+    than 22 and wakes once per thread rather than once per tile. Session 20, a two-thread step-4
+    frame: its first tile started 0.2 ms sooner (``docs/conventions.md``, "Session 20 (frame20)").
     """
     caught = []
     previous = None
@@ -283,9 +290,24 @@ def _run_on_pool(run, offsets, workers):
             previous = None  # SIG_DFL / SIG_IGN / not set from Python: nothing to defer
     pool, shared = _take_pool(workers)
     futures = []
+    queue = collections.deque(offsets)  # popleft is one operation under the GIL: each offset runs once
+    stop = []  # a failed or interrupted call: no thread starts another offset
+
+    def take_and_run():  # one per worker: the offsets in order, each to the first free thread
+        while not stop:
+            try:
+                offset = queue.popleft()
+            except IndexError:
+                return
+            try:
+                run(offset)
+            except BaseException:
+                stop.append(True)
+                raise
+
     try:
-        for off in offsets:
-            futures.append(pool.submit(run, off))  # one by one: a failed submit leaves the rest known
+        for _ in range(min(int(workers), len(offsets))):
+            futures.append(pool.submit(take_and_run))  # one by one: a failed submit leaves the rest known
         pending = set(futures)
         while pending:
             done, pending = wait(pending, timeout=_SIGNAL_POLL if previous else None,
@@ -296,6 +318,7 @@ def _run_on_pool(run, offsets, workers):
                 previous(*caught.pop(0))  # what Ctrl-C would have run: KeyboardInterrupt by default
     except BaseException:
         # Ctrl-C (or a failed tile): drop the tiles not started, let running ones finish, re-raise.
+        stop.append(True)
         for future in futures:
             future.cancel()
         raise
