@@ -234,6 +234,69 @@ def solid_sample_adjoint(tf: TFParams, model: int, rgba: wp.vec4, length: float,
 
 
 @wp.func
+def clear_scatter(tf: TFParams, xs: wp.array(dtype=float), s: float, i: int, g_a: float, k: int, lo: wp.vec4,
+                  hi: wp.vec4, p_lo: float, p_hi: float, g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float)):
+    """``raycast_adjoint_kernel.tf_scatter`` of a transparent sample's ``g = (0, 0, 0, g_a)``: only the
+    opacities' sums change.
+
+    The other sums are left as they are, which is what ``tf_scatter``'s additions give them, bit for
+    bit: a sum begun at ``+0.0`` is never ``-0.0`` (in round-to-nearest ``x + y`` is ``-0.0`` only when
+    both are), and ``v + (+-0.0) = v`` for any other ``v``; the colour lanes add ``(1 - f) 0`` and
+    ``f 0`` (``+-0.0``, ``f`` finite), the positions ``dL/ds (f - 1)`` and ``-dL/ds f`` with
+    ``dL/ds = g . slope = +-0.0`` (the segment's opacity slope is 0 where a sample inside the TF's
+    range is transparent, its colour slopes finite: ``raycast_adjoint.adjoint_kernel`` takes this
+    kernel only then), and outside the range ``dL/ds`` stays 0.
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function.
+    xs : wp.array(dtype=float)
+        ``tf.scalars``.
+    s : float
+        The sample's scalar.
+    i : int
+        Its segment where ``tf.lo <= s <= tf.hi`` (>= 0).
+    g_a : float
+        Its ``dL/d opacity``.
+    k, lo, hi, p_lo, p_hi : int, wp.vec4, wp.vec4, float, float
+        ``tf_scatter``'s cached pair.
+    g_tf, g_pos : wp.array
+        The launch's TF partial gradients.
+
+    Returns
+    -------
+    tuple
+        ``k, lo, hi, p_lo, p_hi``: the cache.
+    """
+    x_lo = xs[i]  # read before the pair's write-back, as tf_scatter does
+    width = xs[i + 1] - x_lo
+    pair = i
+    if s < tf.lo:
+        pair = 0
+    if s > tf.hi:
+        pair = wp.max(tf.count - 2, 0)
+    if pair != k:
+        tf_flush(k, lo, hi, p_lo, p_hi, g_tf, g_pos)
+        k = pair
+        lo = g_tf[k]
+        hi = g_tf[k + 1]
+        p_lo = g_pos[k]
+        p_hi = g_pos[k + 1]
+    if s < tf.lo:
+        lo[3] = lo[3] + g_a
+    elif s > tf.hi:
+        hi[3] = hi[3] + g_a
+    else:
+        f = float(0.0)
+        if width > 0.0:
+            f = (s - x_lo) / width
+        lo[3] = lo[3] + (1.0 - f) * g_a
+        hi[3] = hi[3] + f * g_a
+    return k, lo, hi, p_lo, p_hi
+
+
+@wp.func
 def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(dtype=float),
                 tf_first: wp.array(dtype=int), tf_x: wp.array(dtype=float), tf_rgba: wp.array(dtype=wp.vec4),
                 tf_slope: wp.array(dtype=wp.vec4), p0: wp.vec3,
@@ -316,9 +379,8 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
                     opaque = 1
                     break
                 g_a = clear_sample_adjoint(model, rgba, length, w, t_front, behind, clear_slope)
-                g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
-                    tf, tf_x, tf_slope, s, seg, wp.vec4(0.0, 0.0, 0.0, g_a), c_k, c_lo, c_hi, c_plo, c_phi, g_tf,
-                    g_pos)
+                c_k, c_lo, c_hi, c_plo, c_phi = clear_scatter(tf, tf_x, s, seg, g_a, c_k, c_lo, c_hi, c_plo, c_phi,
+                                                              g_tf, g_pos)
             elif acc[3] >= rp.termination:
                 break
             j += 1
