@@ -370,9 +370,8 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
             f = f_next
             if j < j_last:
                 tm_next, b_next, f_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
-                if volume_grad != 0:  # the field's and the partial buffer's lines a few samples on (hints)
+                if volume_grad != 0:  # the field's lines a few samples on (a hint)
                     corners_prefetch(field, b_next + FIELD_PREFETCH * (b_next - b), dj, dk)
-                    corners_prefetch(g_vol, b_next + SCATTER_PREFETCH * (b_next - b), dj, dk)
             if length > 0.0:
                 clear, seg, rgba = solid_sample_class(tf, tf_first, tf_x, tf_rgba, tf_slope, s)
                 if clear == 0:
@@ -387,6 +386,8 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
         if opaque == 0:
             break  # the ray's end, or terminated
         # sample j is not transparent (read, classified, the next one read ahead)
+        if volume_grad != 0:  # the partial buffer's lines a few samples on (a hint; none in transparent runs)
+            corners_prefetch(g_vol, b_next + SCATTER_PREFETCH * (b_next - b), dj, dk)
         g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(tf, model, rgba, length, w, final, t_front,
                                                                      acc, behind)
         g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(tf, tf_x, tf_slope, s, seg, g, c_k, c_lo, c_hi, c_plo,
