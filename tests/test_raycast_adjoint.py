@@ -418,11 +418,61 @@ def test_solid_kernels_equal_the_general_kernel(monkeypatch, options, parallel):
     vp = scene_params.volume_params(wp, vol, "cpu")
     rp = raycast_adjoint_kernel.RayParams()
     rp.interpolation, rp.model = constants.INTERP_TRILINEAR, constants.MODEL_EMISSION_ABSORPTION
-    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, 1, True) is solid.raycast_adjoint_solid_kernel
-    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, 0, False) is solid.raycast_adjoint_tf_kernel
+    tfp = scene_params.tf_params(wp, tf, "cpu")
+    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, tfp, 1, True) is solid.raycast_adjoint_solid_kernel
+    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, tfp, 0, False) is solid.raycast_adjoint_tf_kernel
     rp.interpolation = constants.INTERP_NEAREST
-    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, 0, False) is raycast_adjoint_kernel.raycast_adjoint_kernel
+    assert (raycast_adjoint.adjoint_kernel(sp, rp, vp, tfp, 0, False)
+            is raycast_adjoint_kernel.raycast_adjoint_kernel)
 
+
+
+@pytest.mark.parametrize("options", [dict(), dict(model="absorption", early_termination=0.9),
+                                     dict(model="emission", early_termination=None)])
+def test_solid_kernels_transparent_ends(monkeypatch, options):
+    """Transparent samples below, inside and above the TF's range (``clear_scatter``, which adds only
+    the opacity sums) against the general kernel's ``tf_scatter`` at tolerance 0: the TF is
+    transparent on ``[0.25, 0.4]`` (a zero-width step at 0.3 inside it) and from 0.8 on, the data span
+    about 0.1 to 1.1, so rays start, pause and end in transparent runs; threads 1 and 2, every flag
+    pair. A TF whose float32 slope overflows (points at 0 and 1e-40) takes the general kernel."""
+    import warp as wp
+    from warpvol.renderers import raycast_adjoint, raycast_adjoint_kernel, scene_params
+
+    data, _, spacing, origin = _scene()
+    vol = wv.Volume(data, spacing=spacing, origin=origin)
+    points = np.array([(0.25, 0.1, 0.2, 0.9, 0.0), (0.3, 0.9, 0.3, 0.1, 0.0), (0.3, 0.2, 0.8, 0.3, 0.0),
+                       (0.4, 0.4, 0.4, 0.6, 0.0), (0.55, 0.3, 0.9, 0.2, 0.6), (0.8, 0.8, 0.1, 0.5, 0.0),
+                       (0.9, 0.95, 0.9, 0.85, 0.0)])
+    tf = wv.TransferFunction(points, unit_distance=0.7)
+    values = data.astype(np.float32)
+    assert values.min() < 0.25 and values.max() > 0.9  # both sides of the range are sampled
+    weights = np.random.default_rng(11).standard_normal((20, 24, 4))
+    cam = wv.Camera.orbit(vol, azimuth=-30, elevation=15, width=24, height=20)
+
+    def grads(threads, **flags):
+        return wv.render(vol, tf, cam, requires_grad=True, threads=threads, **options).backward(weights, **flags)
+
+    flag_sets = (dict(), dict(volume=False), dict(camera=False), dict(camera=False, volume=False))
+    fast = [(grads(1, **f), grads(2, **f)) for f in flag_sets]
+    monkeypatch.setattr(raycast_adjoint, "SOLID_KERNELS", False)
+    general = [grads(1, **f) for f in flag_sets]
+    monkeypatch.setattr(raycast_adjoint, "SOLID_KERNELS", True)
+    for (one, two), ref in zip(fast, general):
+        for a, b, c in zip(one, two, ref):
+            assert (a is None and c is None) or (np.array_equal(a, c) and np.array_equal(b, c))
+    g = general[0]
+    assert np.abs(g.tf[:4, 3]).min() > 0 and np.abs(g.tf[5:, 3]).min() > 0  # transparent samples scattered
+    steep = points.copy()
+    steep[:2, 0] = 0.0, 1e-40  # a float64 width of 1e-40: the float32 colour slope overflows to inf
+    tfp = scene_params.tf_params(wp, wv.TransferFunction(steep), "cpu")
+    assert not np.isfinite(tfp.slopes.numpy()).all()
+    sp = scene_params.shading_params(wp, None, cam, vol)
+    vp = scene_params.volume_params(wp, vol, "cpu")
+    rp = raycast_adjoint_kernel.RayParams()
+    from warpvol.kernels import constants
+
+    rp.interpolation, rp.model = constants.INTERP_TRILINEAR, constants.MODEL_EMISSION_ABSORPTION
+    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, tfp, 1, True) is raycast_adjoint_kernel.raycast_adjoint_kernel
 
 
 def test_solid_kernels_tf_search_edges(monkeypatch):

@@ -18,7 +18,19 @@ What the case allows, each exact:
 - ``dL/d opacity`` of a transparent sample (TF opacity 0 and, inside the TF's range, a flat
   opacity) is ``(T (w_rgb . c + w_a) - w . (C_final - acc)) l dkappa/da(0)``; in a run of such
   samples ``T`` and ``acc`` do not change, so ``w . (C_final - acc)`` (the same expression, the same
-  bits) is kept from the last sample that changed ``acc``, and ``dkappa/da(0)`` once per ray.
+  bits) is kept from the last sample that changed ``acc``, and ``dkappa/da(0)`` once per ray;
+- a transparent sample's TF scatter (``clear_scatter``) adds to the opacity sums alone: the general
+  kernel's ``tf_scatter`` adds ``+-0.0`` to the colour and position sums there, which changes no sum
+  begun at ``+0.0`` (given finite slopes, which ``raycast_adjoint.adjoint_kernel`` checks);
+- nothing is scattered to the voxels in a transparent run, so the partial buffer is prefetched only
+  at samples that are not transparent.
+
+The march (session 20) is two nested loops: the inner one reads, classifies
+(``solid_sample_class``) and scatters samples while they are transparent, the outer one takes the
+first sample that is not (``solid_sample_adjoint``, the compositing, the voxels' and the camera's
+terms) and goes back in. A sample is classified once; the additions keep their order. Of the bench
+view's 2.69 M backward samples (128^3 -> 256^2) 48 % are transparent, 35 % before a ray's first
+sample that is not.
 
 How the loop is written (session 13, the same bits; objdump and perf of the module): the read-ahead
 keeps the sample's cell (lower-corner index and fractions), so the voxel scatter
@@ -37,15 +49,16 @@ scan hides that from the compiler), so the TF value's, the clear test's and the 
 by ``seg`` take no wrap (a sign test, a stack load of the array's length and an add each).
 
 With the voxels' gradient the loop also prefetches (session 14, the same bits): after the read-ahead
-it asks the cache for the four lines of the field's cell ``FIELD_PREFETCH`` samples on and of the
-partial buffer's cell ``SCATTER_PREFETCH`` samples on (``sample_derivative.corners_prefetch``, a
+it asks the cache for the four lines of the field's cell ``FIELD_PREFETCH`` samples on and (at a
+sample that is not transparent) of the partial buffer's cell ``SCATTER_PREFETCH`` samples on (``sample_derivative.corners_prefetch``, a
 hint that reads and writes nothing; the cell guessed from the ray's last step in flat index). A ray
 touches some 150 cells' lines in each array, more than the L1 holds, and the scatter's
 read-modify-writes of a partial buffer (four of them take turns by tile) wait on lines that are not
 there; the TF kernel, with no scatter, does not prefetch (there the hints cost more than they gain).
 
 Both kernels march with one ``@wp.func``, ``solid_march`` (a sample by ``solid_sample_point``, its
-classification and compositing adjoint by ``solid_sample_adjoint``); the TF kernel passes literal
+classification by ``solid_sample_class``, its compositing adjoint by ``clear_sample_adjoint`` or
+``solid_sample_adjoint``); the TF kernel passes literal
 zeros for the camera and voxel flags, so the compiler drops those terms from its copy (a runtime 0,
 the solid kernel's, costs about 8 % of the TF-only backward). The ray's set-up and interval terms
 are ``raycast_adjoint_ray``'s, shared with the general kernel.
