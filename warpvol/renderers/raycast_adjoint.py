@@ -13,8 +13,8 @@ The adjoint kernel (``raycast_adjoint_kernel``, the formulas there; Weiss & West
 "Differentiable direct volume rendering", IEEE TVCG 2021) re-marches every ray with the forward
 kernel's segment grid, sampling and classification ``@wp.func``s, so memory is O(pixels + parameters).
 Unshaded trilinear renders of volumes without NaN voxels (and a TF whose float32 slopes are finite)
-take ``raycast_adjoint_solid_kernel`` (the TF's gradients alone ``raycast_adjoint_tf_kernel``): the general kernel without those branches, the
-same gradients bit for bit (:func:`adjoint_kernel`).
+take ``raycast_adjoint_solid_kernel`` (the TF's gradients alone ``raycast_adjoint_tf_kernel``): the
+general kernel without those branches, the same gradients bit for bit (:func:`adjoint_kernel`).
 Pixels are cast in tiles of ``RAY_BLOCK`` rows; tile ``t`` adds into partial buffer ``t % P``
 (``P`` from :func:`partial_count`: 4, down to 2 above 12.6 M voxels; 3 for 256^3),
 whose tiles are cast in order (one launch a buffer on one thread; with ``threads > 1``

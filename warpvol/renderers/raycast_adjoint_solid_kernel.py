@@ -19,18 +19,11 @@ What the case allows, each exact:
   opacity) is ``(T (w_rgb . c + w_a) - w . (C_final - acc)) l dkappa/da(0)``; in a run of such
   samples ``T`` and ``acc`` do not change, so ``w . (C_final - acc)`` (the same expression, the same
   bits) is kept from the last sample that changed ``acc``, and ``dkappa/da(0)`` once per ray;
-- a transparent sample's TF scatter (``clear_scatter``) adds to the opacity sums alone: the general
-  kernel's ``tf_scatter`` adds ``+-0.0`` to the colour and position sums there, which changes no sum
-  begun at ``+0.0`` (given finite slopes, which ``raycast_adjoint.adjoint_kernel`` checks);
-- nothing is scattered to the voxels in a transparent run, so the partial buffer is prefetched only
-  at samples that are not transparent.
-
-The march (session 20) is two nested loops: the inner one reads, classifies
-(``solid_sample_class``) and scatters samples while they are transparent, the outer one takes the
-first sample that is not (``solid_sample_adjoint``, the compositing, the voxels' and the camera's
-terms) and goes back in. A sample is classified once; the additions keep their order. Of the bench
-view's 2.69 M backward samples (128^3 -> 256^2) 48 % are transparent, 35 % before a ray's first
-sample that is not.
+- a transparent sample's TF scatter (:func:`clear_scatter`, session 20) adds to the opacity sums
+  alone: the general kernel's ``tf_scatter`` adds ``+-0.0`` to the colour and position sums there,
+  which changes no sum begun at ``+0.0`` (given finite slopes, which
+  ``raycast_adjoint.adjoint_kernel`` checks). Of the bench view's 2.69 M backward samples (128^3 ->
+  256^2) 48 % are transparent, 35 % before a ray's first sample that is not.
 
 How the loop is written (session 13, the same bits; objdump and perf of the module): the read-ahead
 keeps the sample's cell (lower-corner index and fractions), so the voxel scatter
@@ -49,16 +42,16 @@ scan hides that from the compiler), so the TF value's, the clear test's and the 
 by ``seg`` take no wrap (a sign test, a stack load of the array's length and an add each).
 
 With the voxels' gradient the loop also prefetches (session 14, the same bits): after the read-ahead
-it asks the cache for the four lines of the field's cell ``FIELD_PREFETCH`` samples on and (at a
-sample that is not transparent) of the partial buffer's cell ``SCATTER_PREFETCH`` samples on (``sample_derivative.corners_prefetch``, a
+it asks the cache for the four lines of the field's cell ``FIELD_PREFETCH`` samples on and, at a
+sample that is not transparent (session 20: nothing is scattered in a transparent run), of the
+partial buffer's cell ``SCATTER_PREFETCH`` samples on (``sample_derivative.corners_prefetch``, a
 hint that reads and writes nothing; the cell guessed from the ray's last step in flat index). A ray
 touches some 150 cells' lines in each array, more than the L1 holds, and the scatter's
 read-modify-writes of a partial buffer (four of them take turns by tile) wait on lines that are not
 there; the TF kernel, with no scatter, does not prefetch (there the hints cost more than they gain).
 
 Both kernels march with one ``@wp.func``, ``solid_march`` (a sample by ``solid_sample_point``, its
-classification by ``solid_sample_class``, its compositing adjoint by ``clear_sample_adjoint`` or
-``solid_sample_adjoint``); the TF kernel passes literal
+classification and compositing adjoint by ``solid_sample_adjoint``); the TF kernel passes literal
 zeros for the camera and voxel flags, so the compiler drops those terms from its copy (a runtime 0,
 the solid kernel's, costs about 8 % of the TF-only backward). The ray's set-up and interval terms
 are ``raycast_adjoint_ray``'s, shared with the general kernel.
@@ -128,9 +121,11 @@ def solid_sample_point(vol: VolumeParams, field: wp.array(dtype=float), p0: wp.v
 
 
 @wp.func
-def solid_sample_class(tf: TFParams, tf_first: wp.array(dtype=int), tf_x: wp.array(dtype=float),
-                       tf_rgba: wp.array(dtype=wp.vec4), tf_slope: wp.array(dtype=wp.vec4), s: float):
-    """A sample's TF segment, its TF value and whether it is transparent.
+def solid_sample_adjoint(tf: TFParams, tf_first: wp.array(dtype=int), tf_x: wp.array(dtype=float),
+                         tf_rgba: wp.array(dtype=wp.vec4), tf_slope: wp.array(dtype=wp.vec4), model: int, s: float,
+                         length: float, w: wp.vec4, final: wp.vec4, t_front: float, acc: wp.vec4, behind: float,
+                         clear_slope: float):
+    """One sample's classification and compositing adjoint (``raycast_adjoint_kernel``'s formulas, ``m = 1``).
 
     Parameters
     ----------
@@ -139,71 +134,10 @@ def solid_sample_class(tf: TFParams, tf_first: wp.array(dtype=int), tf_x: wp.arr
     tf_first, tf_x, tf_rgba, tf_slope : wp.array
         ``tf.bucket_first``, ``tf.scalars``, ``tf.rgba``, ``tf.slopes`` as kernel arguments (a
         compile-time element stride, where an array in a struct keeps its stride in memory).
-    s : float
-        The sample.
-
-    Returns
-    -------
-    tuple
-        ``clear, seg, rgba``: 1 for a transparent sample (TF opacity 0 and, inside the TF's range, a
-        flat opacity: only its ``dL/d opacity`` is nonzero, :func:`clear_sample_adjoint`), the TF
-        segment of ``s`` and the TF value.
-    """
-    seg = int(0)
-    if s >= tf.lo and s <= tf.hi:
-        seg = wp.max(tf_segment_in(tf, tf_first, tf_x, s), 0)  # a no-op max (>= 0): no index wraps below
-    rgba = tf_value(tf, tf_rgba, tf_slope, tf_x, s, seg)
-    clear = int(0)
-    if rgba[3] == 0.0 and (s < tf.lo or s > tf.hi or tf_slope[seg][3] == 0.0):
-        clear = 1
-    return clear, seg, rgba
-
-
-@wp.func
-def clear_sample_adjoint(model: int, rgba: wp.vec4, length: float, w: wp.vec4, t_front: float, behind: float,
-                         clear_slope: float) -> float:
-    """``dL/d opacity`` of a transparent sample: ``(T (w_rgb . c + w_a) - w . (C_final - acc)) l dkappa/da(0)``.
-
-    Parameters
-    ----------
     model : int
         The optical model (``constants.MODEL_*``).
-    rgba : wp.vec4
-        The sample's TF value.
-    length : float
-        Its segment's length (> 0).
-    w : wp.vec4
-        The pixel's weights.
-    t_front, behind : float
-        The transmittance in front of the segment and ``w . (final - acc)``.
-    clear_slope : float
-        ``dkappa/da`` at ``a = 0``.
-    """
-    color = wp.vec3(rgba[0], rgba[1], rgba[2])
-    if model == MODEL_ABSORPTION:
-        color = wp.vec3(0.0, 0.0, 0.0)
-    g_clear = wp.dot(wp.vec3(w[0], w[1], w[2]), color)
-    if model != MODEL_EMISSION:
-        g_clear = t_front * (g_clear + w[3]) - behind
-    return g_clear * length * clear_slope
-
-
-@wp.func
-def solid_sample_adjoint(tf: TFParams, model: int, rgba: wp.vec4, length: float, w: wp.vec4, final: wp.vec4,
-                         t_front: float, acc: wp.vec4, behind: float):
-    """The classification and compositing adjoint of a sample that is not transparent
-    (``raycast_adjoint_kernel``'s formulas, ``m = 1``).
-
-    Parameters
-    ----------
-    tf : TFParams
-        The transfer function.
-    model : int
-        The optical model (``constants.MODEL_*``).
-    rgba : wp.vec4
-        The sample's TF value (:func:`solid_sample_class`).
-    length : float
-        Its segment's length (> 0).
+    s, length : float
+        The sample and its segment's length (> 0).
     w, final : wp.vec4
         The pixel's weights and forward colour.
     t_front : float
@@ -212,17 +146,31 @@ def solid_sample_adjoint(tf: TFParams, model: int, rgba: wp.vec4, length: float,
         What is composited in front of it.
     behind : float
         ``w . (final - acc)`` (the same bits; it changes only where ``acc`` does).
+    clear_slope : float
+        ``dkappa/da`` at ``a = 0``.
 
     Returns
     -------
     tuple
-        ``g, t_front, acc, behind, g_tau, kappa``: ``dL/d rgba`` of the TF value, the state behind
-        the segment, ``dL/dtau`` and the extinction.
+        ``clear, seg, g, t_front, acc, behind, g_tau, kappa``: 1 for a transparent sample (TF opacity 0
+        and, inside the TF's range, a flat opacity; only ``g[3]``, its ``dL/d opacity``, is nonzero and
+        the state is unchanged), the TF segment of ``s``, ``dL/d rgba`` of the TF value, the state
+        behind the segment, ``dL/dtau`` and the extinction.
     """
     w_rgb = wp.vec3(w[0], w[1], w[2])
+    seg = int(0)
+    if s >= tf.lo and s <= tf.hi:
+        seg = wp.max(tf_segment_in(tf, tf_first, tf_x, s), 0)  # a no-op max (>= 0): no index wraps below
+    rgba = tf_value(tf, tf_rgba, tf_slope, tf_x, s, seg)
     color = wp.vec3(rgba[0], rgba[1], rgba[2])
     if model == MODEL_ABSORPTION:
         color = wp.vec3(0.0, 0.0, 0.0)
+    if rgba[3] == 0.0 and (s < tf.lo or s > tf.hi or tf_slope[seg][3] == 0.0):
+        g_clear = wp.dot(w_rgb, color)
+        if model != MODEL_EMISSION:
+            g_clear = t_front * (g_clear + w[3]) - behind
+        g_clear = g_clear * length * clear_slope
+        return 1, seg, wp.vec4(0.0, 0.0, 0.0, g_clear), t_front, acc, behind, 0.0, 0.0
     kappa = extinction(rgba[3], tf.inv_unit_distance)
     tau = kappa * length
     g_c = wp.vec3(0.0, 0.0, 0.0)
@@ -243,7 +191,7 @@ def solid_sample_adjoint(tf: TFParams, model: int, rgba: wp.vec4, length: float,
         behind = wp.dot(w, final - acc)
         g_tau = t_after * (wp.dot(w_rgb, color) + w[3]) - behind
     g_a = g_tau * length * extinction_derivative(rgba[3], tf.inv_unit_distance)
-    return wp.vec4(g_c[0], g_c[1], g_c[2], g_a), t_front, acc, behind, g_tau, kappa
+    return 0, seg, wp.vec4(g_c[0], g_c[1], g_c[2], g_a), t_front, acc, behind, g_tau, kappa
 
 
 @wp.func
@@ -365,64 +313,46 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
     dj = wp.max(vol.row_stride, 1)
     dk = wp.max(vol.slice_stride, 1)
     tm_next, b_next, f_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j)
-    length = float(0.0)
-    s = float(0.0)
-    tm = float(0.0)
-    b = int(0)
-    f = wp.vec3(0.0, 0.0, 0.0)
-    seg = int(0)
-    rgba = wp.vec4(0.0, 0.0, 0.0, 0.0)
     while j <= j_last:
-        # a run of transparent samples (T, acc and behind fixed): each adds only its dL/d opacity
-        opaque = int(0)
-        while j <= j_last:
-            length = wp.min(float(j + 1) * h, t_out) - wp.max(float(j) * h, t_in)
-            s = s_next
-            tm = tm_next
-            b = b_next
-            f = f_next
-            if j < j_last:
-                tm_next, b_next, f_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
-                if volume_grad != 0:  # the field's lines a few samples on (a hint)
-                    corners_prefetch(field, b_next + FIELD_PREFETCH * (b_next - b), dj, dk)
-            if length > 0.0:
-                clear, seg, rgba = solid_sample_class(tf, tf_first, tf_x, tf_rgba, tf_slope, s)
-                if clear == 0:
-                    opaque = 1
-                    break
-                g_a = clear_sample_adjoint(model, rgba, length, w, t_front, behind, clear_slope)
-                c_k, c_lo, c_hi, c_plo, c_phi = clear_scatter(tf, tf_x, s, seg, g_a, c_k, c_lo, c_hi, c_plo, c_phi,
-                                                              g_tf, g_pos)
-            elif acc[3] >= rp.termination:
-                break
-            j += 1
-        if opaque == 0:
-            break  # the ray's end, or terminated
-        # sample j is not transparent (read, classified, the next one read ahead)
-        if volume_grad != 0:  # the partial buffer's lines a few samples on (a hint; none in transparent runs)
-            corners_prefetch(g_vol, b_next + SCATTER_PREFETCH * (b_next - b), dj, dk)
-        g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(tf, model, rgba, length, w, final, t_front,
-                                                                     acc, behind)
-        g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(tf, tf_x, tf_slope, s, seg, g, c_k, c_lo, c_hi, c_plo,
-                                                        c_phi, g_tf, g_pos)
-        if volume_grad != 0 and g_s != 0.0:
-            corners_scatter(g_vol, b, wp.max(wp.min(vol.row_stride, 1), 0), dj, dk, f[0], f[1], f[2], g_s)
-        if camera_grad != 0:  # ds/dp where it is used (the eight corners again, loaded a segment ago)
-            sd = corners_value_derivative(field, b, dj, dk, f[0], f[1], f[2])
-            g_p = wp.vec3(sd[1], sd[2], sd[3]) * g_s
-            q = p0 + tm * dp
-            for k in range(3):
-                if q[k] < 0.0 or q[k] > vol.max_index[k]:
-                    g_p[k] = 0.0
-            g_x = wp.cw_mul(g_p, vol.inv_spacing) + wp.vec3(0.0, 0.0, 0.0)
-            g_o = g_o + g_x
-            g_d = g_d + tm * g_x
-            g_tm = wp.dot(g_x, d)
-            g_l = g_tau * kappa
-            if float(j) * h < t_in:
-                g_tin += 0.5 * g_tm - g_l
-            if float(j + 1) * h > t_out:
-                g_tout += 0.5 * g_tm + g_l
+        length = wp.min(float(j + 1) * h, t_out) - wp.max(float(j) * h, t_in)
+        s = s_next
+        tm = tm_next
+        b = b_next
+        f = f_next
+        if j < j_last:
+            tm_next, b_next, f_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
+            if volume_grad != 0:  # the field's lines a few samples on (a hint)
+                corners_prefetch(field, b_next + FIELD_PREFETCH * (b_next - b), dj, dk)
+        if length > 0.0:
+            clear, seg, g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(
+                tf, tf_first, tf_x, tf_rgba, tf_slope, model, s, length, w, final, t_front, acc, behind, clear_slope)
+            if clear != 0:  # only dL/d opacity (a call of its own: the compiler drops the zeros)
+                c_k, c_lo, c_hi, c_plo, c_phi = clear_scatter(tf, tf_x, s, seg, g[3], c_k, c_lo, c_hi, c_plo, c_phi,
+                                                              g_tf, g_pos)  # the opacity sums alone
+                j += 1
+                continue
+            if volume_grad != 0:  # the partial buffer's lines a few samples on (a hint; not in transparent runs)
+                corners_prefetch(g_vol, b_next + SCATTER_PREFETCH * (b_next - b), dj, dk)
+            g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(tf, tf_x, tf_slope, s, seg, g, c_k, c_lo, c_hi, c_plo,
+                                                            c_phi, g_tf, g_pos)
+            if volume_grad != 0 and g_s != 0.0:
+                corners_scatter(g_vol, b, wp.max(wp.min(vol.row_stride, 1), 0), dj, dk, f[0], f[1], f[2], g_s)
+            if camera_grad != 0:  # ds/dp where it is used (the eight corners again, loaded a segment ago)
+                sd = corners_value_derivative(field, b, dj, dk, f[0], f[1], f[2])
+                g_p = wp.vec3(sd[1], sd[2], sd[3]) * g_s
+                q = p0 + tm * dp
+                for k in range(3):
+                    if q[k] < 0.0 or q[k] > vol.max_index[k]:
+                        g_p[k] = 0.0
+                g_x = wp.cw_mul(g_p, vol.inv_spacing) + wp.vec3(0.0, 0.0, 0.0)
+                g_o = g_o + g_x
+                g_d = g_d + tm * g_x
+                g_tm = wp.dot(g_x, d)
+                g_l = g_tau * kappa
+                if float(j) * h < t_in:
+                    g_tin += 0.5 * g_tm - g_l
+                if float(j + 1) * h > t_out:
+                    g_tout += 0.5 * g_tm + g_l
         if acc[3] >= rp.termination:
             break
         j += 1
