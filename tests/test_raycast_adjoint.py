@@ -426,7 +426,6 @@ def test_solid_kernels_equal_the_general_kernel(monkeypatch, options, parallel):
             is raycast_adjoint_kernel.raycast_adjoint_kernel)
 
 
-
 @pytest.mark.parametrize("options", [dict(), dict(model="absorption", early_termination=0.9),
                                      dict(model="emission", early_termination=None)])
 def test_solid_kernels_transparent_ends(monkeypatch, options):
@@ -436,6 +435,7 @@ def test_solid_kernels_transparent_ends(monkeypatch, options):
     about 0.1 to 1.1, so rays start, pause and end in transparent runs; threads 1 and 2, every flag
     pair. A TF whose float32 slope overflows (points at 0 and 1e-40) takes the general kernel."""
     import warp as wp
+    from warpvol.kernels import constants
     from warpvol.renderers import raycast_adjoint, raycast_adjoint_kernel, scene_params
 
     data, _, spacing, origin = _scene()
@@ -469,8 +469,6 @@ def test_solid_kernels_transparent_ends(monkeypatch, options):
     sp = scene_params.shading_params(wp, None, cam, vol)
     vp = scene_params.volume_params(wp, vol, "cpu")
     rp = raycast_adjoint_kernel.RayParams()
-    from warpvol.kernels import constants
-
     rp.interpolation, rp.model = constants.INTERP_TRILINEAR, constants.MODEL_EMISSION_ABSORPTION
     assert raycast_adjoint.adjoint_kernel(sp, rp, vp, tfp, 1, True) is raycast_adjoint_kernel.raycast_adjoint_kernel
 
