@@ -18,7 +18,12 @@ What the case allows, each exact:
 - ``dL/d opacity`` of a transparent sample (TF opacity 0 and, inside the TF's range, a flat
   opacity) is ``(T (w_rgb . c + w_a) - w . (C_final - acc)) l dkappa/da(0)``; in a run of such
   samples ``T`` and ``acc`` do not change, so ``w . (C_final - acc)`` (the same expression, the same
-  bits) is kept from the last sample that changed ``acc``, and ``dkappa/da(0)`` once per ray.
+  bits) is kept from the last sample that changed ``acc``, and ``dkappa/da(0)`` once per ray;
+- a transparent sample's TF scatter (:func:`clear_scatter`, session 20) adds to the opacity sums
+  alone: the general kernel's ``tf_scatter`` adds ``+-0.0`` to the colour and position sums there,
+  which changes no sum begun at ``+0.0`` (given finite slopes, which
+  ``raycast_adjoint.adjoint_kernel`` checks). Of the bench view's 2.69 M backward samples (128^3 ->
+  256^2) 48 % are transparent, 35 % before a ray's first sample that is not.
 
 How the loop is written (session 13, the same bits; objdump and perf of the module): the read-ahead
 keeps the sample's cell (lower-corner index and fractions), so the voxel scatter
@@ -37,7 +42,8 @@ scan hides that from the compiler), so the TF value's, the clear test's and the 
 by ``seg`` take no wrap (a sign test, a stack load of the array's length and an add each).
 
 With the voxels' gradient the loop also prefetches (session 14, the same bits): after the read-ahead
-it asks the cache for the four lines of the field's cell ``FIELD_PREFETCH`` samples on and of the
+it asks the cache for the four lines of the field's cell ``FIELD_PREFETCH`` samples on and, at a
+sample that is not transparent (session 20: nothing is scattered in a transparent run), of the
 partial buffer's cell ``SCATTER_PREFETCH`` samples on (``sample_derivative.corners_prefetch``, a
 hint that reads and writes nothing; the cell guessed from the ray's last step in flat index). A ray
 touches some 150 cells' lines in each array, more than the L1 holds, and the scatter's
@@ -189,6 +195,69 @@ def solid_sample_adjoint(tf: TFParams, tf_first: wp.array(dtype=int), tf_x: wp.a
 
 
 @wp.func
+def clear_scatter(tf: TFParams, xs: wp.array(dtype=float), s: float, i: int, g_a: float, k: int, lo: wp.vec4,
+                  hi: wp.vec4, p_lo: float, p_hi: float, g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float)):
+    """``raycast_adjoint_kernel.tf_scatter`` of a transparent sample's ``g = (0, 0, 0, g_a)``: only the
+    opacities' sums change.
+
+    The other sums are left as they are, which is what ``tf_scatter``'s additions give them, bit for
+    bit: a sum begun at ``+0.0`` is never ``-0.0`` (in round-to-nearest ``x + y`` is ``-0.0`` only when
+    both are), and ``v + (+-0.0) = v`` for any other ``v``; the colour lanes add ``(1 - f) 0`` and
+    ``f 0`` (``+-0.0``, ``f`` finite), the positions ``dL/ds (f - 1)`` and ``-dL/ds f`` with
+    ``dL/ds = g . slope = +-0.0`` (the segment's opacity slope is 0 where a sample inside the TF's
+    range is transparent, its colour slopes finite: ``raycast_adjoint.adjoint_kernel`` takes this
+    kernel only then), and outside the range ``dL/ds`` stays 0.
+
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function.
+    xs : wp.array(dtype=float)
+        ``tf.scalars``.
+    s : float
+        The sample's scalar.
+    i : int
+        Its segment where ``tf.lo <= s <= tf.hi`` (>= 0).
+    g_a : float
+        Its ``dL/d opacity``.
+    k, lo, hi, p_lo, p_hi : int, wp.vec4, wp.vec4, float, float
+        ``tf_scatter``'s cached pair.
+    g_tf, g_pos : wp.array
+        The launch's TF partial gradients.
+
+    Returns
+    -------
+    tuple
+        ``k, lo, hi, p_lo, p_hi``: the cache.
+    """
+    x_lo = xs[i]  # read before the pair's write-back, as tf_scatter does
+    width = xs[i + 1] - x_lo
+    pair = i
+    if s < tf.lo:
+        pair = 0
+    if s > tf.hi:
+        pair = wp.max(tf.count - 2, 0)
+    if pair != k:
+        tf_flush(k, lo, hi, p_lo, p_hi, g_tf, g_pos)
+        k = pair
+        lo = g_tf[k]
+        hi = g_tf[k + 1]
+        p_lo = g_pos[k]
+        p_hi = g_pos[k + 1]
+    if s < tf.lo:
+        lo[3] = lo[3] + g_a
+    elif s > tf.hi:
+        hi[3] = hi[3] + g_a
+    else:
+        f = float(0.0)
+        if width > 0.0:
+            f = (s - x_lo) / width
+        lo[3] = lo[3] + (1.0 - f) * g_a
+        hi[3] = hi[3] + f * g_a
+    return k, lo, hi, p_lo, p_hi
+
+
+@wp.func
 def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(dtype=float),
                 tf_first: wp.array(dtype=int), tf_x: wp.array(dtype=float), tf_rgba: wp.array(dtype=wp.vec4),
                 tf_slope: wp.array(dtype=wp.vec4), p0: wp.vec3,
@@ -252,18 +321,18 @@ def solid_march(vol: VolumeParams, tf: TFParams, rp: RayParams, field: wp.array(
         f = f_next
         if j < j_last:
             tm_next, b_next, f_next, s_next = solid_sample_point(vol, field, p0, dp, h, t_in, t_out, j + 1)
-            if volume_grad != 0:  # the field's and the partial buffer's lines a few samples on (hints)
+            if volume_grad != 0:  # the field's lines a few samples on (a hint)
                 corners_prefetch(field, b_next + FIELD_PREFETCH * (b_next - b), dj, dk)
-                corners_prefetch(g_vol, b_next + SCATTER_PREFETCH * (b_next - b), dj, dk)
         if length > 0.0:
             clear, seg, g, t_front, acc, behind, g_tau, kappa = solid_sample_adjoint(
                 tf, tf_first, tf_x, tf_rgba, tf_slope, model, s, length, w, final, t_front, acc, behind, clear_slope)
             if clear != 0:  # only dL/d opacity (a call of its own: the compiler drops the zeros)
-                g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(
-                    tf, tf_x, tf_slope, s, seg, wp.vec4(0.0, 0.0, 0.0, g[3]), c_k, c_lo, c_hi, c_plo, c_phi, g_tf,
-                    g_pos)
+                c_k, c_lo, c_hi, c_plo, c_phi = clear_scatter(tf, tf_x, s, seg, g[3], c_k, c_lo, c_hi, c_plo, c_phi,
+                                                              g_tf, g_pos)  # the opacity sums alone
                 j += 1
                 continue
+            if volume_grad != 0:  # the partial buffer's lines a few samples on (a hint; not in transparent runs)
+                corners_prefetch(g_vol, b_next + SCATTER_PREFETCH * (b_next - b), dj, dk)
             g_s, c_k, c_lo, c_hi, c_plo, c_phi = tf_scatter(tf, tf_x, tf_slope, s, seg, g, c_k, c_lo, c_hi, c_plo,
                                                             c_phi, g_tf, g_pos)
             if volume_grad != 0 and g_s != 0.0:
