@@ -418,12 +418,10 @@ def test_solid_kernels_equal_the_general_kernel(monkeypatch, options, parallel):
     vp = scene_params.volume_params(wp, vol, "cpu")
     rp = raycast_adjoint_kernel.RayParams()
     rp.interpolation, rp.model = constants.INTERP_TRILINEAR, constants.MODEL_EMISSION_ABSORPTION
-    tfp = scene_params.tf_params(wp, tf, "cpu")
-    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, tfp, 1, True) is solid.raycast_adjoint_solid_kernel
-    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, tfp, 0, False) is solid.raycast_adjoint_tf_kernel
+    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, 1, True) is solid.raycast_adjoint_solid_kernel
+    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, 0, False) is solid.raycast_adjoint_tf_kernel
     rp.interpolation = constants.INTERP_NEAREST
-    assert (raycast_adjoint.adjoint_kernel(sp, rp, vp, tfp, 0, False)
-            is raycast_adjoint_kernel.raycast_adjoint_kernel)
+    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, 0, False) is raycast_adjoint_kernel.raycast_adjoint_kernel
 
 
 @pytest.mark.parametrize("options", [dict(), dict(model="absorption", early_termination=0.9),
@@ -433,10 +431,9 @@ def test_solid_kernels_transparent_ends(monkeypatch, options):
     the opacity sums) against the general kernel's ``tf_scatter`` at tolerance 0: the TF is
     transparent on ``[0.25, 0.4]`` (a zero-width step at 0.3 inside it) and from 0.8 on, the data span
     about 0.1 to 1.1, so rays start, pause and end in transparent runs; threads 1 and 2, every flag
-    pair. A TF whose float32 slope overflows (points at 0 and 1e-40) takes the general kernel."""
-    import warp as wp
-    from warpvol.kernels import constants
-    from warpvol.renderers import raycast_adjoint, raycast_adjoint_kernel, scene_params
+    pair. The scatter's exactness needs finite float32 slopes: a TF whose slope would overflow
+    (points at 0 and 1e-40) is refused when it is made."""
+    from warpvol.renderers import raycast_adjoint
 
     data, _, spacing, origin = _scene()
     vol = wv.Volume(data, spacing=spacing, origin=origin)
@@ -463,14 +460,9 @@ def test_solid_kernels_transparent_ends(monkeypatch, options):
     g = general[0]
     assert np.abs(g.tf[:4, 3]).min() > 0 and np.abs(g.tf[5:, 3]).min() > 0  # transparent samples scattered
     steep = points.copy()
-    steep[:2, 0] = 0.0, 1e-40  # a float64 width of 1e-40: the float32 colour slope overflows to inf
-    tfp = scene_params.tf_params(wp, wv.TransferFunction(steep), "cpu")
-    assert not np.isfinite(tfp.slopes.numpy()).all()
-    sp = scene_params.shading_params(wp, None, cam, vol)
-    vp = scene_params.volume_params(wp, vol, "cpu")
-    rp = raycast_adjoint_kernel.RayParams()
-    rp.interpolation, rp.model = constants.INTERP_TRILINEAR, constants.MODEL_EMISSION_ABSORPTION
-    assert raycast_adjoint.adjoint_kernel(sp, rp, vp, tfp, 1, True) is raycast_adjoint_kernel.raycast_adjoint_kernel
+    steep[:2, 0] = 0.0, 1e-40  # a float64 width of 1e-40: the float32 colour slope would overflow to inf
+    with pytest.raises(ValueError, match="closer than 1e-30"):
+        wv.TransferFunction(steep)
 
 
 def test_solid_kernels_tf_search_edges(monkeypatch):

@@ -186,10 +186,36 @@ def test_angio_preset_on_carotid():
     ([(0, 0, 0, 0, np.nan)], ValueError, r"points must be finite"),
     ([(np.inf, 0, 0, 0, 0)], ValueError, r"points must be finite"),
     ([("a", 0, 0, 0, 0)], TypeError, r"points must be a sequence"),
+    ([(0, 0, 0, 0, 0), (1e39, 1, 1, 1, 1)], ValueError, r"every scalar must lie in \[-1e\+38, 1e\+38\]"),
+    ([(-3e38, 0, 0, 0, 0)], ValueError, r"every scalar must lie in"),
+    ([(0, 0, 0, 0, 0), (1e-40, 1, 1, 1, 1)], ValueError, r"scalars 0 and 1e-40 are closer than 1e-30"),
+    ([(1e-20, 0, 0, 0, 0), (1e-20, 1, 1, 1, 1), (1e-20 + 1e-31, 0, 0, 0, 0)], ValueError, r"closer than 1e-30"),
 ])
 def test_bad_points(points, exc, pattern):
     with pytest.raises(exc, match=pattern):
         wv.TransferFunction(points)
+
+
+@pytest.mark.parametrize("scale, gap", [(1e38 / 3, 1e37), (1e-30, 1e-30), (1e-20, 1e-30)])
+@pytest.mark.parametrize("method", ["raycast", "shearwarp", "slicing2d", "slicing3d", "splatting"])
+def test_float32_limits_of_the_scalars_render_finite(scale, gap, method):
+    """At the limits the constructor allows (scalars up to 1e38, distinct scalars 1e-30 apart), an
+    opacity step from 0 to 1 over the data renders a finite image in [0, 1] with no overflow
+    warning, by every method: the float32 slopes, bucket and table scales stay finite (the limits
+    are MAX_SCALAR and MIN_SCALAR_GAP; beyond them, e.g. a 1e-40 gap, slopes overflow to inf). The
+    third case's step is distinct in float64 but one float32 value."""
+    import warnings
+
+    data = (np.random.default_rng(3).random((12, 12, 12)) * 2.0 * scale).astype(np.float32)
+    pts = [(0.0, 0.1, 0.2, 0.3, 0.0), (scale, 0.1, 0.2, 0.3, 0.0), (scale + gap, 1.0, 0.8, 0.6, 1.0),
+           (2.0 * scale + 2.0 * gap, 1.0, 0.8, 0.6, 1.0)]
+    vol = wv.Volume(data)
+    cam = wv.Camera.orbit(vol, azimuth=20.0, elevation=10.0, width=16, height=16)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        img = wv.render(vol, wv.TransferFunction(pts), cam, method=method)
+    assert np.isfinite(img.rgba).all() and 0.0 <= img.rgba.min() and img.rgba.max() <= 1.0 + 1e-6
+    assert img.rgba[..., 3].max() > 0.5  # the opaque part is seen (tolerance: a step to a = 1)
 
 
 @pytest.mark.parametrize("u, exc", [(0.0, ValueError), (-1.0, ValueError), (np.nan, ValueError),

@@ -12,9 +12,9 @@ gradient of ``L = sum(weights * img.rgba)`` (the image the forward pass made) wi
 The adjoint kernel (``raycast_adjoint_kernel``, the formulas there; Weiss & Westermann,
 "Differentiable direct volume rendering", IEEE TVCG 2021) re-marches every ray with the forward
 kernel's segment grid, sampling and classification ``@wp.func``s, so memory is O(pixels + parameters).
-Unshaded trilinear renders of volumes without NaN voxels (and a TF whose float32 slopes are finite)
-take ``raycast_adjoint_solid_kernel`` (the TF's gradients alone ``raycast_adjoint_tf_kernel``): the
-general kernel without those branches, the same gradients bit for bit (:func:`adjoint_kernel`).
+Unshaded trilinear renders of volumes without NaN voxels take ``raycast_adjoint_solid_kernel`` (the
+TF's gradients alone ``raycast_adjoint_tf_kernel``): the general kernel without those branches, the
+same gradients bit for bit (:func:`adjoint_kernel`).
 Pixels are cast in tiles of ``RAY_BLOCK`` rows; tile ``t`` adds into partial buffer ``t % P``
 (``P`` from :func:`partial_count`: 4, down to 2 above 12.6 M voxels; 3 for 256^3),
 whose tiles are cast in order (one launch a buffer on one thread; with ``threads > 1``
@@ -262,7 +262,7 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
         _take_partials(voxels, count - 1) if keep else [np.zeros(voxels, dtype=np.float32) for _ in range(count - 1)])
     parts = [(wp.zeros(n_tf, dtype=wp.vec4, device=device), wp.zeros(n_tf, dtype=float, device=device),
               wp.array(g, dtype=float, device=device, copy=False)) for g in vol_parts]
-    kernel = adjoint_kernel(sp, rp, vp, tfp, camera_grad, volume)
+    kernel = adjoint_kernel(sp, rp, vp, camera_grad, volume)
     solid, tf_only = kernel is not _k.raycast_adjoint_kernel, kernel is _solid.raycast_adjoint_tf_kernel
     _device.load_module(kernel.module, device)
 
@@ -331,19 +331,19 @@ def backward(vol, tf, cam, opt, rp, block, rgba, weights, camera=True, volume=Tr
     return Gradients(g_tf, g_pos, g_vol.reshape(vol.data.shape) if volume else None, camera[0])
 
 
-def adjoint_kernel(sp, rp, vp, tfp, camera_grad, volume):
+def adjoint_kernel(sp, rp, vp, camera_grad, volume):
     """The adjoint kernel for a backward pass: ``raycast_adjoint_solid_kernel`` where nothing is shaded
-    (or the model is absorption), the interpolation is trilinear, no voxel is invalid and the TF's
-    float32 slopes are finite (the general kernel without those branches, the same bits; a
-    transparent sample's scatter, ``clear_scatter``, leaves the colour and position sums alone,
-    which holds bit for bit only when ``0 * slope`` is ``+-0``), ``raycast_adjoint_tf_kernel`` for
-    its TF gradients alone, else ``raycast_adjoint_kernel`` (the general one; every kernel with
-    ``SOLID_KERNELS`` False).
+    (or the model is absorption), the interpolation is trilinear and no voxel is invalid (the
+    general kernel without those branches, the same bits; a transparent sample's scatter,
+    ``clear_scatter``, leaves the colour and position sums alone, which holds bit for bit because
+    ``0 * slope`` is ``+-0``: ``TransferFunction`` keeps every float32 slope finite, its distinct
+    scalars ``MIN_SCALAR_GAP`` apart), ``raycast_adjoint_tf_kernel`` for its TF gradients alone,
+    else ``raycast_adjoint_kernel`` (the general one; every kernel with ``SOLID_KERNELS`` False).
 
     Parameters
     ----------
-    sp, rp, vp, tfp : ShadingParams, RayParams, VolumeParams, TFParams
-        The forward pass's shading, settings, volume and transfer function.
+    sp, rp, vp : ShadingParams, RayParams, VolumeParams
+        The forward pass's shading, settings and volume.
     camera_grad : int
         Nonzero: the camera's gradient is wanted.
     volume : bool
@@ -353,8 +353,7 @@ def adjoint_kernel(sp, rp, vp, tfp, camera_grad, volume):
     from . import raycast_adjoint_solid_kernel as _solid
 
     solid = (SOLID_KERNELS and (sp.enabled == 0 or rp.model == constants.MODEL_ABSORPTION)
-             and rp.interpolation == constants.INTERP_TRILINEAR and vp.has_invalid == 0
-             and bool(np.isfinite(tfp.slopes.numpy()).all()))  # a width under 1e-38 overflows a slope
+             and rp.interpolation == constants.INTERP_TRILINEAR and vp.has_invalid == 0)
     if not solid:
         return _k.raycast_adjoint_kernel
     return _solid.raycast_adjoint_tf_kernel if not camera_grad and not volume else _solid.raycast_adjoint_solid_kernel

@@ -21,8 +21,8 @@ What the case allows, each exact:
   bits) is kept from the last sample that changed ``acc``, and ``dkappa/da(0)`` once per ray;
 - a transparent sample's TF scatter (:func:`clear_scatter`, session 20) adds to the opacity sums
   alone: the general kernel's ``tf_scatter`` adds ``+-0.0`` to the colour and position sums there,
-  which changes no sum begun at ``+0.0`` (given finite slopes, which
-  ``raycast_adjoint.adjoint_kernel`` checks). Of the bench view's 2.69 M backward samples (128^3 ->
+  which changes no sum begun at ``+0.0`` (given finite slopes, which ``TransferFunction``'s
+  validation ensures: distinct scalars ``MIN_SCALAR_GAP`` apart). Of the bench view's 2.69 M backward samples (128^3 ->
   256^2) 48 % are transparent, 35 % before a ray's first sample that is not.
 
 How the loop is written (session 13, the same bits; objdump and perf of the module): the read-ahead
@@ -205,8 +205,8 @@ def clear_scatter(tf: TFParams, xs: wp.array(dtype=float), s: float, i: int, g_a
     both are), and ``v + (+-0.0) = v`` for any other ``v``; the colour lanes add ``(1 - f) 0`` and
     ``f 0`` (``+-0.0``, ``f`` finite), the positions ``dL/ds (f - 1)`` and ``-dL/ds f`` with
     ``dL/ds = g . slope = +-0.0`` (the segment's opacity slope is 0 where a sample inside the TF's
-    range is transparent, its colour slopes finite: ``raycast_adjoint.adjoint_kernel`` takes this
-    kernel only then), and outside the range ``dL/ds`` stays 0.
+    range is transparent, its colour slopes finite: ``TransferFunction`` keeps its distinct scalars
+    ``MIN_SCALAR_GAP`` apart), and outside the range ``dL/ds`` stays 0.
 
     Parameters
     ----------

@@ -36,6 +36,13 @@ __all__ = ["TransferFunction", "OPAQUE_OPTICAL_DEPTH", "srgb_to_linear", "linear
 #: Optical depth per unit distance used for ``a = 1`` (finite, so no inf/NaN ever reaches a kernel).
 OPAQUE_OPTICAL_DEPTH = 1.0e6
 
+#: Largest control-scalar (and gradient-magnitude) magnitude: the kernels work in float32, and the
+#: difference of two such scalars (3.4e38 at most) stays finite there.
+MAX_SCALAR = 1.0e38
+#: Smallest gap between two control scalars that are not equal (equal ones make a step): every
+#: float32 slope ``(rgba[i+1] - rgba[i]) / (s[i+1] - s[i])`` and the tables' ``1 / h`` stay finite.
+MIN_SCALAR_GAP = 1.0e-30
+
 #: Default number of entries of the baked lookup table read by the kernels.
 TABLE_SIZE = 4096
 
@@ -81,12 +88,14 @@ class TransferFunction:
     ----------
     points : array_like, shape (n, 5)
         Control points ``(scalar, r, g, b, a)`` with non-decreasing scalars (a repeated scalar makes
-        a step). ``r, g, b, a`` lie in [0, 1]; colours are RGB as displayed.
+        a step). ``r, g, b, a`` lie in [0, 1]; colours are RGB as displayed. The kernels work in
+        float32: scalars lie within ``+-MAX_SCALAR`` (1e38), and two that are not equal are at least
+        ``MIN_SCALAR_GAP`` (1e-30) apart (else ``ValueError``).
     unit_distance : float, optional
         World distance over which opacity ``a`` accumulates. Default 1.
     gradient_opacity : sequence of (g, factor), optional
-        Gradient-magnitude opacity: ``|grad f|`` in scalar units per world unit (``g >= 0``, strictly
-        increasing) and the factor in [0, 1] multiplying ``a`` there; linear between the points,
+        Gradient-magnitude opacity: ``|grad f|`` in scalar units per world unit (``0 <= g <= 1e38``,
+        strictly increasing) and the factor in [0, 1] multiplying ``a`` there; linear between the points,
         clamped outside (VTK's GradientOpacity). Default None: no gradient term (the gradient is
         never computed). Rendered with the integrating models by raycast (post / pre), shearwarp
         (pre), splatting, slicing2d / slicing3d (per-voxel ``|grad f|`` filtered like the scalar)
@@ -110,6 +119,15 @@ class TransferFunction:
             raise ValueError("points must be finite (no NaN or Inf)")
         if np.any(np.diff(pts[:, 0]) < 0):
             raise ValueError("points must be sorted by scalar (non-decreasing first column)")
+        if float(np.abs(pts[:, 0]).max()) > MAX_SCALAR:
+            raise ValueError(f"points: every scalar must lie in [-{MAX_SCALAR:g}, {MAX_SCALAR:g}] (the kernels "
+                             f"work in float32), got {float(np.abs(pts[:, 0]).max()):g}; rescale the scalars")
+        gaps = np.diff(pts[:, 0])
+        tight = (gaps > 0) & (gaps < MIN_SCALAR_GAP)
+        if np.any(tight):
+            i = int(np.argmax(tight))
+            raise ValueError(f"points: scalars {pts[i, 0]:g} and {pts[i + 1, 0]:g} are closer than {MIN_SCALAR_GAP:g} "
+                             f"(their float32 slope would overflow); make them equal (a step) or move them apart")
         rgba = pts[:, 1:]
         if np.any(rgba < 0) or np.any(rgba > 1):
             raise ValueError("r, g, b, a of every point must lie in [0, 1]")
@@ -385,8 +403,8 @@ def _gradient_points(gradient_opacity):
         raise ValueError(f"gradient_opacity must have shape (n, 2) with n >= 1: (g, factor); got shape {go.shape}")
     if not np.all(np.isfinite(go)):
         raise ValueError("gradient_opacity must be finite (no NaN or Inf)")
-    if np.any(go[:, 0] < 0):
-        raise ValueError("gradient_opacity: every gradient magnitude g must be >= 0")
+    if np.any(go[:, 0] < 0) or np.any(go[:, 0] > MAX_SCALAR):
+        raise ValueError(f"gradient_opacity: every gradient magnitude g must lie in [0, {MAX_SCALAR:g}] (float32)")
     if np.any(np.diff(go[:, 0]) <= 0):
         raise ValueError("gradient_opacity: the gradient magnitudes g must be strictly increasing")
     if np.any(go[:, 1] < 0) or np.any(go[:, 1] > 1):
