@@ -320,7 +320,11 @@ def test_bad_gradient_opacity_is_a_value_error_naming_it(go, match):
                                          ((np.full((2, 2, 4), 1.2), (0, 1), (0, 1)), "table"),
                                          ((np.zeros((2, 2, 4)), (1, 0), (0, 1)), "scalar_range"),
                                          ((np.zeros((2, 2, 4)), (0, 1), (-1, 1)), "gradient_range"),
-                                         ((np.zeros((2, 2, 4)), (0, 1), (2, 2)), "gradient_range")])
+                                         ((np.zeros((2, 2, 4)), (0, 1), (2, 2)), "gradient_range"),
+                                         ((np.zeros((2, 2, 4)), (0, 1e39), (0, 1)), r"scalar_range must lie in"),
+                                         ((np.zeros((2, 2, 4)), (0, 1), (0, 1e39)), r"gradient_range must lie in"),
+                                         ((np.zeros((3, 2, 4)), (0, 1e-30), (0, 1)), r"scalar_range .* closer than"),
+                                         ((np.zeros((2, 5, 4)), (0, 1), (0, 2e-30)), r"gradient_range .* closer than")])
 def test_bad_tf2d_is_a_value_error_naming_the_argument(args, match):
     with pytest.raises(ValueError, match=match):
         wv.TransferFunction2D(*args)

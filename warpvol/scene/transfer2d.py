@@ -23,6 +23,7 @@ import hashlib
 import numpy as np
 
 from .. import _validate
+from .transfer import MAX_SCALAR, MIN_SCALAR_GAP
 
 __all__ = ["TransferFunction2D"]
 
@@ -34,7 +35,17 @@ def _range(name, value):
         raise TypeError(f"{name} must be a pair (lo, hi) of real numbers, got {value!r}") from None
     if not (np.isfinite(lo) and np.isfinite(hi)) or hi <= lo:
         raise ValueError(f"{name} must be finite with {name}[0] < {name}[1], got {tuple(value)}")
+    if max(abs(lo), abs(hi)) > MAX_SCALAR:
+        raise ValueError(f"{name} must lie in [-{MAX_SCALAR:g}, {MAX_SCALAR:g}] (the kernels work in float32), "
+                         f"got {tuple(value)}")
     return lo, hi
+
+
+def _node_spacing(name, bounds, count):
+    """``bounds`` whose ``count`` nodes lie at least ``MIN_SCALAR_GAP`` apart (as a 1-D TF's scalars)."""
+    if (bounds[1] - bounds[0]) / (count - 1) < MIN_SCALAR_GAP:
+        raise ValueError(f"{name} {bounds} over {count} nodes puts them closer than {MIN_SCALAR_GAP:g} apart "
+                         f"(float32 slopes would overflow); widen it or rescale the scalars")
 
 
 class TransferFunction2D:
@@ -50,6 +61,8 @@ class TransferFunction2D:
         Scalars of the first and last node rows, ``lo < hi``.
     gradient_range : (float, float)
         ``|grad f|`` (scalar units per world unit) of the first and last node columns, ``0 <= lo < hi``.
+        Both ranges lie within ``+-1e38`` with their nodes at least ``1e-30`` apart, the float32
+        limits of ``TransferFunction``'s points (``transfer.MAX_SCALAR``, ``MIN_SCALAR_GAP``).
     unit_distance : float, optional
         World distance over which opacity ``a`` accumulates (default 1).
 
@@ -77,6 +90,8 @@ class TransferFunction2D:
         self.gradient_range = _range("gradient_range", gradient_range)
         if self.gradient_range[0] < 0:
             raise ValueError(f"gradient_range must have gradient_range[0] >= 0, got {tuple(gradient_range)}")
+        _node_spacing("scalar_range", self.scalar_range, t.shape[0])
+        _node_spacing("gradient_range", self.gradient_range, t.shape[1])
         self.unit_distance = _validate.real_number("unit_distance", unit_distance, low=0.0, low_open=True)
         # The 1-D envelope for what classifies by scalar alone (empty-space skipping): per scalar
         # node the largest opacity over g bounds the bilinear opacity between the nodes from above
