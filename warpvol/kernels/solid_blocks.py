@@ -35,6 +35,7 @@ from .macrocells import MacroCellParams, cell_walk_step, cell_walk_until
 from .optical_models import composite_table_sample
 from .sampling import VolumeParams, index_on_ray, sample_solid
 from .sampling_interior import prefetch_interior_four, ray_point, sample_interior, sample_interior_four
+from .tf_lookup import table_coordinate
 
 wp.set_module_options({"enable_backward": False})
 
@@ -360,6 +361,12 @@ def composite_four(acc: wp.vec4, tf: TFParams, st: StepTableParams, cells: wp.ar
     tuple
         The pixel (``wp.vec4``) and the segments composited (int).
     """
+    x_max = wp.max(wp.max(table_coordinate(st, s1), table_coordinate(st, s2)),
+                   wp.max(table_coordinate(st, s3), table_coordinate(st, s4)))
+    if x_max < st.zero_below and acc[3] < termination:
+        # Four transparent samples: each lookup reads a cell of node and slope 0, so each step adds
+        # w (+-0) to every channel, which leaves acc (begun at +0, never -0) as it is bit for bit
+        return acc, 4
     a = composite_table_sample(acc, tf, st, cells, s1, l1, model)
     if a[3] >= termination:
         return a, 1

@@ -370,6 +370,25 @@ def _unfit_somewhere(tf, step, lo, hi, size, tolerance, suspects):
 STEP_TABLE_MAX_EXACT_FRACTION = 1.0 / 64.0
 
 
+def leading_zero_cells(cells):
+    """How many of a step table's first cells have node and slope exactly 0 in all four channels
+    (``StepTableParams.zero_below``): a lookup at table coordinate ``x < zero_below`` reads one of
+    them (``min(int(x), size - 2) <= int(x) < zero_below``) and gives ``0 + f 0 = 0`` (``f >= 0``).
+
+    Parameters
+    ----------
+    cells : numpy.ndarray
+        The table's ``(size - 1, 2, 4)`` float32 cells (node, slope; exact cells ``alpha = -1``).
+
+    Returns
+    -------
+    float
+        The count (0 where the first cell is not zero).
+    """
+    zero = np.all(cells.reshape(len(cells), 8) == 0.0, axis=1)
+    return float(len(zero) if zero.all() else int(np.argmin(zero)))
+
+
 def step_table_params(wp, tf, step, tolerance, device, stretch=1.0):
     """``StepTableParams`` and a dict for ``info`` (cached): the smallest table in
     ``STEP_TABLE_SIZES`` whose interpolation error (:func:`step_table_error`) is at most
@@ -419,7 +438,7 @@ def step_table_params(wp, tf, step, tolerance, device, stretch=1.0):
 
     def build():
         if tolerance is None or not hi > lo:
-            return None, {"size": 0, "reason": "off" if tolerance is None else "constant transfer function"}
+            return None, {"size": 0, "reason": "off" if tolerance is None else "constant transfer function"}, 0.0
         chosen = None
         suspects = np.concatenate([[lo, hi], xs])
         for size in STEP_TABLE_SIZES:
@@ -442,7 +461,7 @@ def step_table_params(wp, tf, step, tolerance, device, stretch=1.0):
         if chosen is None:
             return None, {"size": 0, "tolerance": float(tolerance),
                                 "exact_cells_at_largest_size": int(exact.sum()),
-                                "reason": "no table size meets the tolerance; the TF is evaluated exactly"}
+                                "reason": "no table size meets the tolerance; the TF is evaluated exactly"}, 0.0
         size, cells, cell_error, exact = chosen
         info = {"size": size, "max_error": float(cell_error[~exact].max(initial=0.0)),
                 "exact_cells": int(exact.sum()), "tolerance": float(tolerance)}
@@ -450,14 +469,14 @@ def step_table_params(wp, tf, step, tolerance, device, stretch=1.0):
             from .stretched_table import pack
 
             info.update(lengths=lengths, stretch=stretch)
-            return wp.array(pack(cells, exact), dtype=wp.vec4, device=device), info
+            return wp.array(pack(cells, exact), dtype=wp.vec4, device=device), info, 0.0
         cells = cells.copy()
         cells[exact, 0, 3] = -1.0  # classify these cells exactly
-        return wp.array(cells.reshape(-1, 4), dtype=wp.vec4, device=device), info
+        return wp.array(cells.reshape(-1, 4), dtype=wp.vec4, device=device), info, leading_zero_cells(cells)
 
     key = (tf.key, float(step), tolerance, device) + ((stretch,) if lengths > 1 else ())
-    cells, info = _cache_get(_STEP_TABLE_CACHE, key, build)
-    p.lengths, p.length_scale = 1, 0.0
+    cells, info, zero_below = _cache_get(_STEP_TABLE_CACHE, key, build)
+    p.lengths, p.length_scale, p.zero_below = 1, 0.0, zero_below
     if cells is None:
         p.cells = wp.zeros(2, dtype=wp.vec4, device=device)
         p.lo, p.inv_delta, p.size, p.has_exact = 0.0, 1.0, 0, 0
