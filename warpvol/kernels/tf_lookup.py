@@ -179,7 +179,7 @@ class StepTableParams:
     has_exact: int  # 1 when some cell is marked for exact classification
     lengths: int  # length nodes per cell (step_table_lookup_stretched); 0 or 1: the one length ``step``
     length_scale: float  # (lengths - 1) / (stretch - 1): node index per unit of ``length / step - 1``
-    zero_below: float  # table coordinate below which every lookup is 0 (leading cells of node and slope 0; 0: none)
+    zero_below: float  # every scalar below it looks up a cell of node and slope 0 (scene_params.transparent_below)
 
 
 @wp.func
@@ -205,21 +205,6 @@ def step_table_lookup(st: StepTableParams, s: float) -> wp.vec4:
 
 
 @wp.func
-def table_coordinate(st: StepTableParams, s: float) -> float:
-    """The step table's coordinate of scalar ``s``: ``x = clamp((s - lo) inv_delta, 0, size - 1)``,
-    node ``i`` at ``x = i`` (``step_table_lookup_in`` reads cell ``min(int(x), size - 2)``).
-
-    Parameters
-    ----------
-    st : StepTableParams
-        The step table (``size >= 2``).
-    s : float
-        The scalar (not NaN).
-    """
-    return clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
-
-
-@wp.func
 def step_table_lookup_in(st: StepTableParams, cells: wp.array(dtype=wp.vec4), s: float) -> wp.vec4:
     """``step_table_lookup`` reading the nodes from ``cells``, the array ``st.cells`` (the same value
     bit for bit; see ``sampling.sample_scalar_in`` on strides).
@@ -233,7 +218,7 @@ def step_table_lookup_in(st: StepTableParams, cells: wp.array(dtype=wp.vec4), s:
     s : float
         The scalar (not NaN).
     """
-    x = table_coordinate(st, s)
+    x = clamp_finite((s - st.lo) * st.inv_delta, 0.0, float(st.size - 1))
     i = wp.max(wp.min(int(x), st.size - 2), 0)  # max: no negative-index wrap on the loads
     node = vec4_at(cells, 2 * i)
     if st.has_exact != 0 and node[3] < 0.0:
