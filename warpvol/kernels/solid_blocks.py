@@ -330,22 +330,6 @@ def solid_flags_four(mc: MacroCellParams, vol: VolumeParams, index_origin: wp.ve
 
 
 @wp.func
-def transparent_four(st: StepTableParams, s: wp.vec4) -> bool:
-    """Whether all four samples look up cells of node and slope 0 (``s < st.zero_below``,
-    ``scene_params.transparent_below``): their lookups are +-0 in every channel, so compositing
-    them adds ``w (+-0)``, which leaves a pixel begun at +0 (never -0) as it is bit for bit.
-
-    Parameters
-    ----------
-    st : StepTableParams
-        The step table.
-    s : wp.vec4
-        The samples (a NaN lane is not transparent).
-    """
-    return wp.max(wp.max(s[0], s[1]), wp.max(s[2], s[3])) < st.zero_below
-
-
-@wp.func
 def composite_four(acc: wp.vec4, tf: TFParams, st: StepTableParams, cells: wp.array(dtype=wp.vec4), s1: float,
                    s2: float, s3: float, s4: float, l1: float, l2: float, l3: float, l4: float, model: int,
                    termination: float):
@@ -493,7 +477,6 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
     k = j
     done = bool(False)
     ready = bool(False)
-    clear = bool(False)
     s = wp.vec4(0.0, 0.0, 0.0, 0.0)
     while True:
         start = float(k) * h
@@ -522,7 +505,6 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
             m = 1 + ok2 + ok3 + ok3 * int(full4) * int(f4 == wp.uint8(0))
             if m == 4:
                 s = solid_sample_four(vol, field, p0, dp, tb, sampler)
-                clear = transparent_four(st, s)
                 ready = True
             elif m > 1:
                 # Two or three single steps (a run's end, or the ray's): their samples taken together (the
@@ -550,7 +532,6 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
         # Block k is sampled: the next block, where the loop would take it whole, ahead of compositing
         ready = False
         s_next = wp.vec4(0.0, 0.0, 0.0, 0.0)
-        clear_next = bool(False)
         end8 = float(k + 8) * h
         if end8 <= t_out:
             end5 = float(k + 5) * h
@@ -565,21 +546,15 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
                                                            t_next[2] + 4.0 * h, t_next[3] + 4.0 * h), sampler)
             if solid_flags_four(mc, vol, p0, dp, t_next, sampler) == 0:
                 s_next = solid_sample_four(vol, field, p0, dp, t_next, sampler)
-                clear_next = transparent_four(st, s_next)
                 ready = True
-        if clear and a[3] < termination:
-            # Four transparent samples: compositing them would leave a as it is, bit for bit
-            n += 4
-        else:
-            a, taken = composite_four(a, tf, st, cells, s[0], s[1], s[2], s[3], end - start, end2 - end,
-                                      end3 - end2, end4 - end3, model, termination)
-            n += taken
-            if a[3] >= termination:
-                done = True
-                break
+        a, taken = composite_four(a, tf, st, cells, s[0], s[1], s[2], s[3], end - start, end2 - end, end3 - end2,
+                                  end4 - end3, model, termination)
+        n += taken
+        if a[3] >= termination:
+            done = True
+            break
         k += 4
         s = s_next
-        clear = clear_next
     return a, n, k, done
 
 

@@ -179,7 +179,6 @@ class StepTableParams:
     has_exact: int  # 1 when some cell is marked for exact classification
     lengths: int  # length nodes per cell (step_table_lookup_stretched); 0 or 1: the one length ``step``
     length_scale: float  # (lengths - 1) / (stretch - 1): node index per unit of ``length / step - 1``
-    zero_below: float  # every scalar below it looks up a cell of node and slope 0 (scene_params.transparent_below)
 
 
 @wp.func

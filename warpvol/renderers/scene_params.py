@@ -370,61 +370,6 @@ def _unfit_somewhere(tf, step, lo, hi, size, tolerance, suspects):
 STEP_TABLE_MAX_EXACT_FRACTION = 1.0 / 64.0
 
 
-def transparent_below(cells, lo, inv_delta):
-    """The scalar below which a step-table lookup is exactly 0 (``StepTableParams.zero_below``):
-    the least float32 ``s`` whose table coordinate ``x(s) = clamp((s - lo) inv_delta, 0, size - 1)``
-    (``tf_lookup.table_coordinate``, float32) reaches ``z``, the count of the table's first cells
-    with node and slope 0 in all four channels; ``-inf`` where the first cell is not zero.
-
-    ``x`` does not decrease with ``s``, so every ``s`` below the result has ``x < z``: its lookup reads
-    cell ``min(int(x), size - 2) < z`` and gives ``0 + f 0 = 0`` (``f >= 0``) in every channel.
-
-    Parameters
-    ----------
-    cells : numpy.ndarray
-        The table's ``(size - 1, 2, 4)`` float32 cells (node, slope; exact cells ``alpha = -1``).
-    lo, inv_delta : float
-        The table's ``StepTableParams.lo`` and ``inv_delta`` (rounded to float32 as the struct holds them).
-
-    Returns
-    -------
-    float
-        The threshold (a float32 value).
-    """
-    zero = np.all(cells.reshape(len(cells), 8) == 0.0, axis=1)
-    z = np.float32(len(zero) if zero.all() else int(np.argmin(zero)))
-    if z == 0:
-        return -np.inf
-    f32 = np.float32
-    lo32, inv32, top = f32(lo), f32(inv_delta), f32(len(cells))
-
-    def coordinate(s):
-        with np.errstate(over="ignore", invalid="ignore"):
-            return min(max(f32(f32(s - lo32) * inv32), f32(0.0)), top)
-
-    # Bisection over the float32 values in their order (an int key increasing with the value)
-    def key(s):
-        b = int(np.array(s, dtype=np.float32).view(np.int32))
-        return b if b >= 0 else -(b & 0x7FFFFFFF)
-
-    def value(k):
-        b = k if k >= 0 else (-k) | -0x80000000
-        return np.array(b, dtype=np.int32).view(np.float32)[()]
-
-    low, high = key(f32(-np.inf)), key(f32(np.inf))  # x(low) < z; x(high) >= z unless no float reaches z
-    if coordinate(value(high)) < z:
-        return np.inf
-    if coordinate(value(low)) >= z:
-        return -np.inf
-    while high - low > 1:
-        mid = (low + high) // 2
-        if coordinate(value(mid)) >= z:
-            high = mid
-        else:
-            low = mid
-    return float(value(high))
-
-
 def step_table_params(wp, tf, step, tolerance, device, stretch=1.0):
     """``StepTableParams`` and a dict for ``info`` (cached): the smallest table in
     ``STEP_TABLE_SIZES`` whose interpolation error (:func:`step_table_error`) is at most
@@ -474,7 +419,7 @@ def step_table_params(wp, tf, step, tolerance, device, stretch=1.0):
 
     def build():
         if tolerance is None or not hi > lo:
-            return None, {"size": 0, "reason": "off" if tolerance is None else "constant transfer function"}, -np.inf
+            return None, {"size": 0, "reason": "off" if tolerance is None else "constant transfer function"}
         chosen = None
         suspects = np.concatenate([[lo, hi], xs])
         for size in STEP_TABLE_SIZES:
@@ -497,7 +442,7 @@ def step_table_params(wp, tf, step, tolerance, device, stretch=1.0):
         if chosen is None:
             return None, {"size": 0, "tolerance": float(tolerance),
                                 "exact_cells_at_largest_size": int(exact.sum()),
-                                "reason": "no table size meets the tolerance; the TF is evaluated exactly"}, -np.inf
+                                "reason": "no table size meets the tolerance; the TF is evaluated exactly"}
         size, cells, cell_error, exact = chosen
         info = {"size": size, "max_error": float(cell_error[~exact].max(initial=0.0)),
                 "exact_cells": int(exact.sum()), "tolerance": float(tolerance)}
@@ -505,15 +450,14 @@ def step_table_params(wp, tf, step, tolerance, device, stretch=1.0):
             from .stretched_table import pack
 
             info.update(lengths=lengths, stretch=stretch)
-            return wp.array(pack(cells, exact), dtype=wp.vec4, device=device), info, -np.inf
+            return wp.array(pack(cells, exact), dtype=wp.vec4, device=device), info
         cells = cells.copy()
         cells[exact, 0, 3] = -1.0  # classify these cells exactly
-        return (wp.array(cells.reshape(-1, 4), dtype=wp.vec4, device=device), info,
-                transparent_below(cells, lo, (size - 1) / (hi - lo)))
+        return wp.array(cells.reshape(-1, 4), dtype=wp.vec4, device=device), info
 
     key = (tf.key, float(step), tolerance, device) + ((stretch,) if lengths > 1 else ())
-    cells, info, zero_below = _cache_get(_STEP_TABLE_CACHE, key, build)
-    p.lengths, p.length_scale, p.zero_below = 1, 0.0, zero_below
+    cells, info = _cache_get(_STEP_TABLE_CACHE, key, build)
+    p.lengths, p.length_scale = 1, 0.0
     if cells is None:
         p.cells = wp.zeros(2, dtype=wp.vec4, device=device)
         p.lo, p.inv_delta, p.size, p.has_exact = 0.0, 1.0, 0, 0
