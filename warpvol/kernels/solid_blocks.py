@@ -477,8 +477,6 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
     k = j
     done = bool(False)
     ready = bool(False)
-    after_known = bool(False)  # flags_after holds the flags of the next block (block k + 4)
-    flags_after = int(0)
     s = wp.vec4(0.0, 0.0, 0.0, 0.0)
     while True:
         start = float(k) * h
@@ -540,28 +538,15 @@ def solid_lookup_run(acc: wp.vec4, samples: int, j: int, vol: VolumeParams, fiel
             end6 = float(k + 6) * h
             end7 = float(k + 7) * h
             t_next = wp.vec4(0.5 * (end4 + end5), 0.5 * (end5 + end6), 0.5 * (end6 + end7), 0.5 * (end7 + end8))
-            flags_next = flags_after
-            if not after_known:
-                flags_next = solid_flags_four(mc, vol, p0, dp, t_next, sampler)
-            after_known = False
             end12 = float(k + 12) * h
             if end12 <= t_out:
-                # Two blocks ahead: its cells' flags (the next iteration's test of its next block, the
-                # same points), and where none is empty ask the caches for its corner rows (a hint)
-                end9 = float(k + 9) * h
-                end10 = float(k + 10) * h
-                end11 = float(k + 11) * h
-                t_after = wp.vec4(0.5 * (end8 + end9), 0.5 * (end9 + end10), 0.5 * (end10 + end11),
-                                  0.5 * (end11 + end12))
-                flags_after = solid_flags_four(mc, vol, p0, dp, t_after, sampler)
-                after_known = True
-                if flags_after == 0:
-                    solid_prefetch_four(field, p0, dp, t_after, sampler)
-            if flags_next == 0:
+                # Two blocks ahead: ask the caches for the block after the next one's corner rows (a
+                # hint; at coarse steps each sample reads new lines)
+                solid_prefetch_four(field, p0, dp, wp.vec4(t_next[0] + 4.0 * h, t_next[1] + 4.0 * h,
+                                                           t_next[2] + 4.0 * h, t_next[3] + 4.0 * h), sampler)
+            if solid_flags_four(mc, vol, p0, dp, t_next, sampler) == 0:
                 s_next = solid_sample_four(vol, field, p0, dp, t_next, sampler)
                 ready = True
-            else:
-                after_known = False
         a, taken = composite_four(a, tf, st, cells, s[0], s[1], s[2], s[3], end - start, end2 - end, end3 - end2,
                                   end4 - end3, model, termination)
         n += taken
