@@ -95,9 +95,11 @@ WARP_FLAGS = ("-march=native -mllvm=-inline-threshold=9000 -mllvm=-inline-cold-c
 
 def test_portable_flags_replace_only_march_native_on_a_v3_host():
     v3 = kernel_store.PORTABLE_FEATURES | {"avx512f", "aes"}  # extra features change nothing
-    expected = WARP_FLAGS.replace("-march=native", "-target-cpu x86-64-v3")
+    lazy = " -fdelayed-template-parsing"  # kernel_store.LAZY_TEMPLATES, appended
+    expected = WARP_FLAGS.replace("-march=native", "-target-cpu x86-64-v3") + lazy
     assert kernel_store.portable_flags(WARP_FLAGS, v3, "x86_64") == expected  # every other flag kept, in order
-    assert kernel_store.portable_flags(None, v3, "AMD64") == "-target-cpu x86-64-v3"  # Warp's None: -march=native
+    assert kernel_store.portable_flags(None, v3, "AMD64") == "-target-cpu x86-64-v3" + lazy  # Warp's None: -march=native
+    assert kernel_store.portable_flags(WARP_FLAGS + lazy, v3, "x86_64") == expected  # not appended twice
     assert kernel_store.portable_flags(WARP_FLAGS, v3 - {"avx2"}, "x86_64") is None  # a pre-Haswell CPU: native
     assert kernel_store.portable_flags(WARP_FLAGS, v3 - {"movbe"}, "x86_64") is None
     assert kernel_store.portable_flags(WARP_FLAGS, v3, "aarch64") is None  # another architecture

@@ -46,6 +46,10 @@ DEFAULT_DIR = Path(__file__).resolve().parent / "data" / "kernels"
 
 #: The portable x86-64 CPU target warpvol's modules compile for where the host has its features.
 PORTABLE_CPU = "x86-64-v3"
+#: Appended to the portable flags: clang parses a template's body only where it is instantiated,
+#: so each module's compile skips most of Warp's headers' (tiles, meshes, volumes, ...): 0.2 s of
+#: CPU per module, byte for byte the same object code (docs/conventions.md, "Start-up").
+LAZY_TEMPLATES = "-fdelayed-template-parsing"
 #: LLVM's names of the features :data:`PORTABLE_CPU` requires (the x86-64 baseline, v2: CX16,
 #: LAHF/SAHF, POPCNT, SSE3, SSSE3, SSE4.1, SSE4.2; v3: AVX, AVX2, BMI1, BMI2, F16C, FMA, LZCNT,
 #: MOVBE, XSAVE).
@@ -60,8 +64,8 @@ def portable_flags(flags, features, machine=None):
 
     ``None`` unless ``machine`` is x86-64, the flags hold ``-march=native`` (Warp's default) and
     ``features`` hold every one of :data:`PORTABLE_FEATURES`; otherwise ``-march=native`` is
-    replaced by ``-target-cpu x86-64-v3`` (Warp's CPU compiler is clang's ``cc1``) and every other
-    flag kept in order.
+    replaced by ``-target-cpu x86-64-v3`` (Warp's CPU compiler is clang's ``cc1``), every other
+    flag kept in order, and :data:`LAZY_TEMPLATES` appended (unless present).
 
     Parameters
     ----------
@@ -81,6 +85,8 @@ def portable_flags(flags, features, machine=None):
     out = []
     for w in words:
         out += ["-target-cpu", PORTABLE_CPU] if w == "-march=native" else [w]
+    if LAZY_TEMPLATES not in out:
+        out.append(LAZY_TEMPLATES)
     return " ".join(out)
 
 
