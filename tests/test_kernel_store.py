@@ -5,6 +5,7 @@ does not match the shipped object's compiles as usual."""
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -149,3 +150,50 @@ def test_render_modules_compile_for_the_portable_target_here():
             or kernel_store.portable_flags(wp.config.cpu_compiler_flags, kernel_store.host_features(wp)) is None):
         pytest.skip("this host has no x86-64-v3 (or WARPVOL_CPU_TARGET=native): Warp's own flags")
     assert flags is not None and "-target-cpu x86-64-v3" in flags and "-march=native" not in flags
+
+
+def _elf_sections(path):
+    """``{name: bytes}`` of an ELF64 little-endian object's sections that hold code or constants."""
+    import struct
+
+    data = Path(path).read_bytes()
+    shoff, = struct.unpack_from("<Q", data, 0x28)
+    shentsize, shnum, shstrndx = struct.unpack_from("<HHH", data, 0x3A)
+    headers = [struct.unpack_from("<IIQQQQIIQQ", data, shoff + i * shentsize) for i in range(shnum)]
+    names_off = headers[shstrndx][4]
+
+    def name(h):
+        start = names_off + h[0]
+        return data[start:data.index(b"\0", start)].decode()
+
+    return {name(h): data[h[4]:h[4] + h[5]] for h in headers
+            if name(h).startswith((".text", ".ltext", ".rodata", ".lrodata", ".data", ".ldata"))}
+
+
+def test_lazy_template_parsing_compiles_the_same_code(tmp_path):
+    """``kernel_store.LAZY_TEMPLATES`` changes only how fast clang parses Warp's headers: a module's
+    generated C++ compiled with the portable flags and with them less that flag gives the same code
+    and constants, byte for byte (tolerance 0; all 19 modules checked so in session 20)."""
+    from warp._src import build
+
+    from warpvol.kernels import macrocells
+
+    wp = _device.warp()
+    flags = kernel_store.portable_flags(wp.config.cpu_compiler_flags, kernel_store.host_features(wp))
+    if flags is None or sys.byteorder != "little":
+        pytest.skip("this host keeps Warp's own flags (no x86-64-v3)")
+    m = macrocells.minmax_kernel.module
+    _device.load_module(m, "cpu")
+    ident = m.get_module_identifier(1)
+    source = Path(wp.config.kernel_cache_dir) / ident / f"{ident}.cpp"
+    if not source.is_file():
+        pytest.skip("the module came from a shipped object: no generated source in the kernel cache")
+    plain = flags.replace(" " + kernel_store.LAZY_TEMPLATES, "")
+    assert plain != flags
+    sections = []
+    for i, f in enumerate((flags, plain)):
+        obj = tmp_path / f"m{i}.o"
+        build.build_cpu(str(obj), str(source), extra_flags=f, use_precompiled_headers=False)
+        sections.append(_elf_sections(obj))
+    assert any(k.endswith("text") and v for k, v in sections[0].items())
+    assert sections[0] == sections[1]
