@@ -46,10 +46,12 @@ DEFAULT_DIR = Path(__file__).resolve().parent / "data" / "kernels"
 
 #: The portable x86-64 CPU target warpvol's modules compile for where the host has its features.
 PORTABLE_CPU = "x86-64-v3"
-#: Appended to the portable flags: clang parses a template's body only where it is instantiated,
-#: so each module's compile skips most of Warp's headers' (tiles, meshes, volumes, ...): 0.2 s of
-#: CPU per module, byte for byte the same object code (docs/conventions.md, "Start-up").
-LAZY_TEMPLATES = "-fdelayed-template-parsing"
+#: Appended to the portable flags, for compile speed only: clang parses a template's body only where
+#: it is instantiated (most of Warp's headers' are not: tiles, meshes, volumes, ...), keeps no names
+#: of IR values and skips the IR verifier (the last two as clang's own driver does in a release
+#: build). About 0.25 s of CPU less per module, byte for byte the same object code
+#: (docs/conventions.md, "Start-up").
+FAST_COMPILE_FLAGS = ("-fdelayed-template-parsing", "-discard-value-names", "-disable-llvm-verifier")
 #: LLVM's names of the features :data:`PORTABLE_CPU` requires (the x86-64 baseline, v2: CX16,
 #: LAHF/SAHF, POPCNT, SSE3, SSSE3, SSE4.1, SSE4.2; v3: AVX, AVX2, BMI1, BMI2, F16C, FMA, LZCNT,
 #: MOVBE, XSAVE).
@@ -65,7 +67,7 @@ def portable_flags(flags, features, machine=None):
     ``None`` unless ``machine`` is x86-64, the flags hold ``-march=native`` (Warp's default) and
     ``features`` hold every one of :data:`PORTABLE_FEATURES`; otherwise ``-march=native`` is
     replaced by ``-target-cpu x86-64-v3`` (Warp's CPU compiler is clang's ``cc1``), every other
-    flag kept in order, and :data:`LAZY_TEMPLATES` appended (unless present).
+    flag kept in order, and :data:`FAST_COMPILE_FLAGS` appended (those not already present).
 
     Parameters
     ----------
@@ -85,8 +87,7 @@ def portable_flags(flags, features, machine=None):
     out = []
     for w in words:
         out += ["-target-cpu", PORTABLE_CPU] if w == "-march=native" else [w]
-    if LAZY_TEMPLATES not in out:
-        out.append(LAZY_TEMPLATES)
+    out += [f for f in FAST_COMPILE_FLAGS if f not in out]
     return " ".join(out)
 
 
