@@ -21,8 +21,9 @@ CPU features into the object's name and code. On an x86-64 host whose CPU has ev
 :data:`PORTABLE_CPU` (``x86-64-v3``: AVX2, FMA, BMI1/2, F16C, LZCNT, MOVBE, XSAVE on top of
 SSE4.2 and POPCNT; Intel Haswell, AMD Excavator / Zen and later), :func:`prepare` has warpvol's
 modules compile for that target instead (the module option ``cpu_compiler_flags``: Warp's flags
-with ``-march=native`` replaced by ``-target-cpu x86-64-v3``), so one object serves every such
-host, and shipped objects built on one serve all. The host's features come from LLVM (Warp's own
+with ``-march=native`` replaced by ``-target-cpu x86-64-v3``, and :data:`FAST_COMPILE_FLAGS`,
+which change the compile's speed, not its code), so one object serves every such host, and
+shipped objects built on one serve all. The host's features come from LLVM (Warp's own
 detection, which also checks that the OS enables AVX state); a host without them, another
 architecture, flags without ``-march=native`` (the user's choice) or ``WARPVOL_CPU_TARGET=native``
 keep Warp's flags. Images are unchanged by the target: the objects hold no fused multiply-adds
