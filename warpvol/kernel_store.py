@@ -47,11 +47,11 @@ DEFAULT_DIR = Path(__file__).resolve().parent / "data" / "kernels"
 
 #: The portable x86-64 CPU target warpvol's modules compile for where the host has its features.
 PORTABLE_CPU = "x86-64-v3"
-#: Appended to the portable flags, for compile speed only: clang parses a template's body only where
-#: it is instantiated (most of Warp's headers' are not: tiles, meshes, volumes, ...), keeps no names
-#: of IR values and skips the IR verifier (the last two as clang's own driver does in a release
-#: build). About 0.25 s of CPU less per module, byte for byte the same object code
-#: (docs/conventions.md, "Start-up").
+#: Appended to the portable flags, for compile speed only: clang parses a template's body only
+#: where it is instantiated (most templates in Warp's headers never are: tiles, meshes, volumes,
+#: ...), keeps no names of IR values and skips the IR verifier (the last two as clang's own driver
+#: does in a release build). About 0.25 s of CPU less per module, byte for byte the same object
+#: code (docs/conventions.md, "Start-up").
 FAST_COMPILE_FLAGS = ("-fdelayed-template-parsing", "-discard-value-names", "-disable-llvm-verifier")
 #: LLVM's names of the features :data:`PORTABLE_CPU` requires (the x86-64 baseline, v2: CX16,
 #: LAHF/SAHF, POPCNT, SSE3, SSSE3, SSE4.1, SSE4.2; v3: AVX, AVX2, BMI1, BMI2, F16C, FMA, LZCNT,
