@@ -5,6 +5,7 @@ does not match the shipped object's compiles as usual."""
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -95,9 +96,11 @@ WARP_FLAGS = ("-march=native -mllvm=-inline-threshold=9000 -mllvm=-inline-cold-c
 
 def test_portable_flags_replace_only_march_native_on_a_v3_host():
     v3 = kernel_store.PORTABLE_FEATURES | {"avx512f", "aes"}  # extra features change nothing
-    expected = WARP_FLAGS.replace("-march=native", "-target-cpu x86-64-v3")
+    lazy = " -fdelayed-template-parsing -discard-value-names -disable-llvm-verifier"  # FAST_COMPILE_FLAGS, appended
+    expected = WARP_FLAGS.replace("-march=native", "-target-cpu x86-64-v3") + lazy
     assert kernel_store.portable_flags(WARP_FLAGS, v3, "x86_64") == expected  # every other flag kept, in order
-    assert kernel_store.portable_flags(None, v3, "AMD64") == "-target-cpu x86-64-v3"  # Warp's None: -march=native
+    assert kernel_store.portable_flags(None, v3, "AMD64") == "-target-cpu x86-64-v3" + lazy  # Warp's None: -march=native
+    assert kernel_store.portable_flags(WARP_FLAGS + lazy, v3, "x86_64") == expected  # not appended twice
     assert kernel_store.portable_flags(WARP_FLAGS, v3 - {"avx2"}, "x86_64") is None  # a pre-Haswell CPU: native
     assert kernel_store.portable_flags(WARP_FLAGS, v3 - {"movbe"}, "x86_64") is None
     assert kernel_store.portable_flags(WARP_FLAGS, v3, "aarch64") is None  # another architecture
@@ -147,3 +150,50 @@ def test_render_modules_compile_for_the_portable_target_here():
             or kernel_store.portable_flags(wp.config.cpu_compiler_flags, kernel_store.host_features(wp)) is None):
         pytest.skip("this host has no x86-64-v3 (or WARPVOL_CPU_TARGET=native): Warp's own flags")
     assert flags is not None and "-target-cpu x86-64-v3" in flags and "-march=native" not in flags
+
+
+def _elf_sections(path):
+    """``{name: bytes}`` of an ELF64 little-endian object's sections that hold code or constants."""
+    import struct
+
+    data = Path(path).read_bytes()
+    shoff, = struct.unpack_from("<Q", data, 0x28)
+    shentsize, shnum, shstrndx = struct.unpack_from("<HHH", data, 0x3A)
+    headers = [struct.unpack_from("<IIQQQQIIQQ", data, shoff + i * shentsize) for i in range(shnum)]
+    names_off = headers[shstrndx][4]
+
+    def name(h):
+        start = names_off + h[0]
+        return data[start:data.index(b"\0", start)].decode()
+
+    return {name(h): data[h[4]:h[4] + h[5]] for h in headers
+            if name(h).startswith((".text", ".ltext", ".rodata", ".lrodata", ".data", ".ldata"))}
+
+
+def test_fast_compile_flags_compile_the_same_code(tmp_path):
+    """``kernel_store.FAST_COMPILE_FLAGS`` change only how fast clang compiles: a module's generated
+    C++ compiled with the portable flags and with them less those flags gives the same code and
+    constants, byte for byte (tolerance 0; all 19 modules checked so in session 20)."""
+    from warp._src import build
+
+    from warpvol.kernels import macrocells
+
+    wp = _device.warp()
+    flags = kernel_store.portable_flags(wp.config.cpu_compiler_flags, kernel_store.host_features(wp))
+    if flags is None or sys.byteorder != "little":
+        pytest.skip("this host keeps Warp's own flags (no x86-64-v3)")
+    m = macrocells.minmax_kernel.module
+    _device.load_module(m, "cpu")
+    ident = m.get_module_identifier(1)
+    source = Path(wp.config.kernel_cache_dir) / ident / f"{ident}.cpp"
+    if not source.is_file():
+        pytest.skip("the module came from a shipped object: no generated source in the kernel cache")
+    plain = " ".join(w for w in flags.split() if w not in kernel_store.FAST_COMPILE_FLAGS)
+    assert plain != flags
+    sections = []
+    for i, f in enumerate((flags, plain)):
+        obj = tmp_path / f"m{i}.o"
+        build.build_cpu(str(obj), str(source), extra_flags=f, use_precompiled_headers=False)
+        sections.append(_elf_sections(obj))
+    assert any(k.endswith("text") and v for k, v in sections[0].items())
+    assert sections[0] == sections[1]

@@ -21,8 +21,9 @@ CPU features into the object's name and code. On an x86-64 host whose CPU has ev
 :data:`PORTABLE_CPU` (``x86-64-v3``: AVX2, FMA, BMI1/2, F16C, LZCNT, MOVBE, XSAVE on top of
 SSE4.2 and POPCNT; Intel Haswell, AMD Excavator / Zen and later), :func:`prepare` has warpvol's
 modules compile for that target instead (the module option ``cpu_compiler_flags``: Warp's flags
-with ``-march=native`` replaced by ``-target-cpu x86-64-v3``), so one object serves every such
-host, and shipped objects built on one serve all. The host's features come from LLVM (Warp's own
+with ``-march=native`` replaced by ``-target-cpu x86-64-v3``, and :data:`FAST_COMPILE_FLAGS`,
+which change the compile's speed, not its code), so one object serves every such host, and
+shipped objects built on one serve all. The host's features come from LLVM (Warp's own
 detection, which also checks that the OS enables AVX state); a host without them, another
 architecture, flags without ``-march=native`` (the user's choice) or ``WARPVOL_CPU_TARGET=native``
 keep Warp's flags. Images are unchanged by the target: the objects hold no fused multiply-adds
@@ -46,6 +47,12 @@ DEFAULT_DIR = Path(__file__).resolve().parent / "data" / "kernels"
 
 #: The portable x86-64 CPU target warpvol's modules compile for where the host has its features.
 PORTABLE_CPU = "x86-64-v3"
+#: Appended to the portable flags, for compile speed only: clang parses a template's body only
+#: where it is instantiated (most templates in Warp's headers never are: tiles, meshes, volumes,
+#: ...), keeps no names of IR values and skips the IR verifier (the last two as clang's own driver
+#: does in a release build). About 0.25 s of CPU less per module, byte for byte the same object
+#: code (docs/conventions.md, "Start-up").
+FAST_COMPILE_FLAGS = ("-fdelayed-template-parsing", "-discard-value-names", "-disable-llvm-verifier")
 #: LLVM's names of the features :data:`PORTABLE_CPU` requires (the x86-64 baseline, v2: CX16,
 #: LAHF/SAHF, POPCNT, SSE3, SSSE3, SSE4.1, SSE4.2; v3: AVX, AVX2, BMI1, BMI2, F16C, FMA, LZCNT,
 #: MOVBE, XSAVE).
@@ -60,8 +67,8 @@ def portable_flags(flags, features, machine=None):
 
     ``None`` unless ``machine`` is x86-64, the flags hold ``-march=native`` (Warp's default) and
     ``features`` hold every one of :data:`PORTABLE_FEATURES`; otherwise ``-march=native`` is
-    replaced by ``-target-cpu x86-64-v3`` (Warp's CPU compiler is clang's ``cc1``) and every other
-    flag kept in order.
+    replaced by ``-target-cpu x86-64-v3`` (Warp's CPU compiler is clang's ``cc1``), every other
+    flag kept in order, and :data:`FAST_COMPILE_FLAGS` appended (those not already present).
 
     Parameters
     ----------
@@ -81,6 +88,7 @@ def portable_flags(flags, features, machine=None):
     out = []
     for w in words:
         out += ["-target-cpu", PORTABLE_CPU] if w == "-march=native" else [w]
+    out += [f for f in FAST_COMPILE_FLAGS if f not in out]
     return " ".join(out)
 
 
