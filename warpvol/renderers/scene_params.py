@@ -2,7 +2,8 @@
 
 Derived arrays are built once and reused: the float32 field and validity mask and macro-cell
 min / max grids per volume and device; control-point tables per transfer function; pre-integration
-tables per (TF, step, domain, size); the pre-classified volume per (volume, TF).
+tables per (TF, step, domain, size) (``preint_table``); the pre-classified volume per (volume, TF)
+and the per-voxel ``|grad f|`` (``voxel_derived``).
 
 All coordinates handed to kernels are *volume-local*: the volume origin is subtracted in float64
 here, so float32 kernels keep their precision for volumes far from the world origin.
@@ -18,13 +19,13 @@ import numpy as np
 from .. import _device, _parallel
 from ..kernels import cell_walk, constants, geometry, shading, tf_lookup, volume_index
 
-# The kernel modules of per-volume set-up passes, imported where one runs (their decoration costs
-# tens of ms; the default render needs neither: docs/conventions.md, "Start-up")
-classification = _device.lazy_module(__package__.rpartition(".")[0] + ".kernels.classification")
+# The kernel module of a per-volume set-up pass, imported where one runs (its decoration costs tens
+# of ms; the default render does not need it: docs/conventions.md, "Start-up")
 macrocells = _device.lazy_module(__package__.rpartition(".")[0] + ".kernels.macrocells")
 from . import cell_grid, empty_flags
 from .empty_flags import tf_max_opacity_on  # noqa: F401  (its old home)
 from .preint_table import dummy_preint_params, preint_params  # noqa: F401 (re-exported)
+from .voxel_derived import classified_volume, voxel_gradient  # noqa: F401 (re-exported: their old home)
 
 _lock = threading.RLock()
 _TF_CACHE: OrderedDict = OrderedDict()
@@ -470,91 +471,6 @@ def step_table_params(wp, tf, step, tolerance, device, stretch=1.0):
         p.inv_delta = (info["size"] - 1) / (hi - lo)
         p.size = info["size"]
     return p, dict(info)
-
-
-def voxel_gradient(wp, vol, scheme, device, threads):
-    """Per-voxel ``|grad f|`` (``classification.voxel_gradient_kernel``), cached per volume and scheme.
-
-    Parameters
-    ----------
-    wp : module
-        The ``warp`` module (imported by the caller).
-    vol : Volume
-        The volume.
-    scheme : str
-        ``"central"`` or ``"forward"``.
-    device : str
-        The Warp device.
-    threads : int
-        CPU threads launching the kernel.
-
-    Returns
-    -------
-    warp.array
-        ``(nz, ny, nx)`` float magnitudes in scalar units per world unit.
-    """
-    key = ("voxel_gradient", scheme, device)
-    with _lock:
-        if key not in vol._derived:
-            arrays = _volume_arrays(wp, vol, device)
-            out = wp.empty(vol.shape, dtype=float, device=device)
-            _parallel.launch_tiles(
-                wp, classification.voxel_gradient_kernel, vol.shape,
-                lambda off: [arrays["field"], _vec3(wp, 1.0 / vol.spacing), constants.GRADIENTS[scheme], off, out],
-                device=device, threads=threads, tile=max(1, vol.shape[0] // (2 * max(threads, 1))))
-            vol._derived[key] = out
-        return vol._derived[key]
-
-
-def classified_volume(wp, vol, tf, device, threads, kernel=None, name="classified", gradient="central"):
-    """Per-voxel ``vec4`` classification by ``kernel`` (default: premultiplied RGBA,
-    ``classification.classify_kernel``), cached under ``name`` for the most recent TF per volume.
-
-    ``kernel(field, valid, has_invalid, gmag, tf, k_offset, out)`` writes one voxel per thread; a TF
-    with gradient terms classifies each voxel by its ``|grad f|`` (:func:`voxel_gradient`).
-
-    Parameters
-    ----------
-    wp : module
-        The ``warp`` module (imported by the caller).
-    vol : Volume
-        The volume.
-    tf : TransferFunction
-        The transfer function.
-    device : str
-        The Warp device, e.g. ``"cpu"`` or ``"cuda:0"``.
-    threads : int
-        CPU threads launching the building kernel.
-    kernel : warp.Kernel, optional
-        The classification kernel (default ``classification.classify_kernel``).
-    name : str, optional
-        The cache key in ``vol``'s derived data (default ``"classified"``); one TF per name is kept.
-    gradient : str, optional
-        The per-voxel differences for a TF with gradient terms, ``"central"`` (default) or ``"forward"``.
-
-    Returns
-    -------
-    warp.array
-        ``(nz, ny, nx)`` ``vec4`` voxels.
-    """
-    kernel = classification.classify_kernel if kernel is None else kernel
-    key = (name, device)
-    with _lock:
-        graded = bool(getattr(tf, "needs_gradient", False))
-        tf_key = (tf.key, gradient) if graded else tf.key
-        cached = vol._derived.get(key)
-        if cached is not None and cached[0] == tf_key:
-            return cached[1]
-        arrays = _volume_arrays(wp, vol, device)
-        gmag = voxel_gradient(wp, vol, gradient, device, threads) if graded else _dummy3d(wp, float, device)
-        out = wp.empty(vol.shape, dtype=wp.vec4, device=device)
-        tfp = tf_params(wp, tf, device)
-        _parallel.launch_tiles(
-            wp, kernel, vol.shape,
-            lambda off: [arrays["field"], arrays["valid"], int(vol.has_invalid), gmag, tfp, off, out],
-            device=device, threads=threads, tile=max(1, vol.shape[0] // (2 * max(threads, 1))))
-        vol._derived[key] = (tf_key, out)
-        return out
 
 
 def _record_scan(vol, mm):
