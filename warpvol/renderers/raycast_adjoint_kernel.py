@@ -171,18 +171,7 @@ def tf_scatter(tf: TFParams, xs: wp.array(dtype=float), slopes: wp.array(dtype=w
     """
     x_lo = xs[i]  # read before the pair's write-back, which the compiler must assume could change them
     width = xs[i + 1] - x_lo
-    pair = i
-    if s < tf.lo:
-        pair = 0
-    if s > tf.hi:
-        pair = wp.max(tf.count - 2, 0)
-    if pair != k:
-        tf_flush(k, lo, hi, p_lo, p_hi, g_tf, g_pos)
-        k = pair
-        lo = g_tf[k]
-        hi = g_tf[k + 1]
-        p_lo = g_pos[k]
-        p_hi = g_pos[k + 1]
+    k, lo, hi, p_lo, p_hi = tf_pair_at(tf, s, i, k, lo, hi, p_lo, p_hi, g_tf, g_pos)
     gs = float(0.0)
     if s < tf.lo:
         lo = lo + g
@@ -198,6 +187,34 @@ def tf_scatter(tf: TFParams, xs: wp.array(dtype=float), slopes: wp.array(dtype=w
         p_lo = p_lo + gs * (f - 1.0)
         p_hi = p_hi - gs * f
     return gs, k, lo, hi, p_lo, p_hi
+
+
+@wp.func
+def tf_pair_at(tf: TFParams, s: float, i: int, k: int, lo: wp.vec4, hi: wp.vec4, p_lo: float, p_hi: float,
+               g_tf: wp.array(dtype=wp.vec4), g_pos: wp.array(dtype=float)):
+    """The cached pair of ``tf_scatter`` for a sample at ``s`` in segment ``i``: the pair ``(0, 1)``
+    below the TF's range, the last pair above it, else ``(i, i + 1)``; a new pair's sums are read
+    after the old one's are written back (:func:`tf_flush`). Its caller reads the segment's scalars
+    first (the write-back could change them, as far as the compiler knows).
+
+    Returns
+    -------
+    tuple
+        ``(k, lo, hi, p_lo, p_hi)``: the pair and its sums.
+    """
+    pair = i
+    if s < tf.lo:
+        pair = 0
+    if s > tf.hi:
+        pair = wp.max(tf.count - 2, 0)
+    if pair != k:
+        tf_flush(k, lo, hi, p_lo, p_hi, g_tf, g_pos)
+        k = pair
+        lo = g_tf[k]
+        hi = g_tf[k + 1]
+        p_lo = g_pos[k]
+        p_hi = g_pos[k + 1]
+    return k, lo, hi, p_lo, p_hi
 
 
 @wp.func

@@ -71,7 +71,7 @@ from ..kernels.optical_models import composite_model
 from ..kernels.sample_derivative import corners_prefetch, corners_scatter, corners_value_derivative
 from ..kernels.sampling import VolumeParams, index_on_ray, lower_corner, trilinear_at
 from ..kernels.tf_lookup import tf_segment_in
-from .raycast_adjoint_kernel import extinction_derivative, tf_flush, tf_scatter, tf_value
+from .raycast_adjoint_kernel import extinction_derivative, tf_flush, tf_pair_at, tf_scatter, tf_value
 from .raycast_adjoint_ray import adjoint_ray, interval_adjoint
 from .ray_interval import RayParams
 
@@ -232,18 +232,7 @@ def clear_scatter(tf: TFParams, xs: wp.array(dtype=float), s: float, i: int, g_a
     """
     x_lo = xs[i]  # read before the pair's write-back, as tf_scatter does
     width = xs[i + 1] - x_lo
-    pair = i
-    if s < tf.lo:
-        pair = 0
-    if s > tf.hi:
-        pair = wp.max(tf.count - 2, 0)
-    if pair != k:
-        tf_flush(k, lo, hi, p_lo, p_hi, g_tf, g_pos)
-        k = pair
-        lo = g_tf[k]
-        hi = g_tf[k + 1]
-        p_lo = g_pos[k]
-        p_hi = g_pos[k + 1]
+    k, lo, hi, p_lo, p_hi = tf_pair_at(tf, s, i, k, lo, hi, p_lo, p_hi, g_tf, g_pos)
     if s < tf.lo:
         lo[3] = lo[3] + g_a
     elif s > tf.hi:
