@@ -197,6 +197,20 @@ def tf_pair_at(tf: TFParams, s: float, i: int, k: int, lo: wp.vec4, hi: wp.vec4,
     after the old one's are written back (:func:`tf_flush`). Its caller reads the segment's scalars
     first (the write-back could change them, as far as the compiler knows).
 
+    Parameters
+    ----------
+    tf : TFParams
+        The transfer function (its range and point count).
+    s : float
+        The sample's scalar.
+    i : int
+        Its segment where ``tf.lo <= s <= tf.hi``.
+    k, lo, hi, p_lo, p_hi : int, wp.vec4, wp.vec4, float, float
+        The cached pair: its first point (-1: none yet) and the sums ``g_tf[k]``, ``g_tf[k + 1]``,
+        ``g_pos[k]``, ``g_pos[k + 1]``.
+    g_tf, g_pos : wp.array
+        The launch's TF partial gradients (a pair is written back to and read from them).
+
     Returns
     -------
     tuple
