@@ -302,8 +302,8 @@ def test_slicing_classifies_samples_by_the_filtered_gradient(method):
 
 @pytest.mark.parametrize("go, match", [([(0.0, 0.5), (0.0, 1.0)], "strictly increasing"),
                                        ([(0.2, 0.5), (0.1, 1.0)], "strictly increasing"),
-                                       ([(-0.1, 0.5)], r"g must lie in \[0, 1e\+38\]"),
-                                       ([(0.0, 0.5), (1e39, 1.0)], r"g must lie in \[0, 1e\+38\]"),
+                                       ([(-0.1, 0.5)], r"g must lie in \[0, 3.403e\+38\]"),
+                                       ([(0.0, 0.5), (1e39, 1.0)], r"g must lie in \[0, 3.403e\+38\]"),
                                        ([(0.0, 1.5)], r"factor must lie in \[0, 1\]"),
                                        ([(0.0, -0.1)], r"factor must lie in \[0, 1\]"),
                                        ([0.1, 0.2], "shape"),

@@ -186,8 +186,8 @@ def test_angio_preset_on_carotid():
     ([(0, 0, 0, 0, np.nan)], ValueError, r"points must be finite"),
     ([(np.inf, 0, 0, 0, 0)], ValueError, r"points must be finite"),
     ([("a", 0, 0, 0, 0)], TypeError, r"points must be a sequence"),
-    ([(0, 0, 0, 0, 0), (1e39, 1, 1, 1, 1)], ValueError, r"every scalar must lie in \[-1e\+38, 1e\+38\]"),
-    ([(-3e38, 0, 0, 0, 0)], ValueError, r"every scalar must lie in"),
+    ([(0, 0, 0, 0, 0), (1e39, 1, 1, 1, 1)], ValueError, r"every scalar must lie in \[-3.403e\+38, 3.403e\+38\]"),
+    ([(-1e39, 0, 0, 0, 0)], ValueError, r"every scalar must lie in"),
     ([(0, 0, 0, 0, 0), (1e-40, 1, 1, 1, 1)], ValueError, r"scalars 0 and 1e-40 are closer than 1e-30"),
     ([(1e-20, 0, 0, 0, 0), (1e-20, 1, 1, 1, 1), (1e-20 + 1e-31, 0, 0, 0, 0)], ValueError, r"closer than 1e-30"),
 ])
@@ -196,12 +196,12 @@ def test_bad_points(points, exc, pattern):
         wv.TransferFunction(points)
 
 
-@pytest.mark.parametrize("scale, gap", [(1e38 / 3, 1e37), (1e-30, 1e-30), (1e-20, 1e-30)])
+@pytest.mark.parametrize("scale, gap", [(1.5e38, 1e37), (1e-30, 1e-30), (1e-20, 1e-30)])
 @pytest.mark.parametrize("method", ["raycast", "shearwarp", "slicing2d", "slicing3d", "splatting"])
 def test_float32_limits_of_the_scalars_render_finite(scale, gap, method):
-    """At the limits the constructor allows (scalars up to 1e38, distinct scalars 1e-30 apart), an
-    opacity step from 0 to 1 over the data renders a finite image in [0, 1] with no overflow
-    warning, by every method: the float32 slopes, bucket and table scales stay finite (the limits
+    """At the limits the constructor allows (scalars up to 3.2e38 of float32's 3.4e38, distinct
+    scalars 1e-30 apart), an opacity step from 0 to 1 over the data renders a finite image in
+    [0, 1] with no overflow warning, by every method: the float32 slopes, bucket and table scales stay finite (the limits
     are MAX_SCALAR and MIN_SCALAR_GAP; beyond them, e.g. a 1e-40 gap, slopes overflow to inf). The
     third case's step is distinct in float64 but one float32 value."""
     import warnings

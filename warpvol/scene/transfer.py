@@ -36,9 +36,9 @@ __all__ = ["TransferFunction", "OPAQUE_OPTICAL_DEPTH", "srgb_to_linear", "linear
 #: Optical depth per unit distance used for ``a = 1`` (finite, so no inf/NaN ever reaches a kernel).
 OPAQUE_OPTICAL_DEPTH = 1.0e6
 
-#: Largest control-scalar (and gradient-magnitude) magnitude: the kernels work in float32, and the
-#: difference of two such scalars (3.4e38 at most) stays finite there.
-MAX_SCALAR = 1.0e38
+#: Largest control-scalar (and gradient-magnitude) magnitude: float32's largest number, as the
+#: kernels hold the scalars in float32.
+MAX_SCALAR = float(np.finfo(np.float32).max)
 #: Smallest gap between two control scalars that are not equal (equal ones make a step): every
 #: float32 slope ``(rgba[i+1] - rgba[i]) / (s[i+1] - s[i])`` and the tables' ``1 / h`` stay finite.
 MIN_SCALAR_GAP = 1.0e-30
@@ -89,8 +89,8 @@ class TransferFunction:
     points : array_like, shape (n, 5)
         Control points ``(scalar, r, g, b, a)`` with non-decreasing scalars (a repeated scalar makes
         a step). ``r, g, b, a`` lie in [0, 1]; colours are RGB as displayed. The kernels work in
-        float32: scalars lie within ``+-MAX_SCALAR`` (1e38), and two that are not equal are at least
-        ``MIN_SCALAR_GAP`` (1e-30) apart (else ``ValueError``).
+        float32: scalars lie within float32's range (``MAX_SCALAR``, 3.4e38), and two that are not
+        equal are at least ``MIN_SCALAR_GAP`` (1e-30) apart (else ``ValueError``).
     unit_distance : float, optional
         World distance over which opacity ``a`` accumulates. Default 1.
     gradient_opacity : sequence of (g, factor), optional
@@ -120,7 +120,7 @@ class TransferFunction:
         if np.any(np.diff(pts[:, 0]) < 0):
             raise ValueError("points must be sorted by scalar (non-decreasing first column)")
         if float(np.abs(pts[:, 0]).max()) > MAX_SCALAR:
-            raise ValueError(f"points: every scalar must lie in [-{MAX_SCALAR:g}, {MAX_SCALAR:g}] (the kernels "
+            raise ValueError(f"points: every scalar must lie in [-{MAX_SCALAR:.4g}, {MAX_SCALAR:.4g}] (the kernels "
                              f"work in float32), got {float(np.abs(pts[:, 0]).max()):g}; rescale the scalars")
         gaps = np.diff(pts[:, 0])
         tight = (gaps > 0) & (gaps < MIN_SCALAR_GAP)
@@ -404,7 +404,7 @@ def _gradient_points(gradient_opacity):
     if not np.all(np.isfinite(go)):
         raise ValueError("gradient_opacity must be finite (no NaN or Inf)")
     if np.any(go[:, 0] < 0) or np.any(go[:, 0] > MAX_SCALAR):
-        raise ValueError(f"gradient_opacity: every gradient magnitude g must lie in [0, {MAX_SCALAR:g}] (float32)")
+        raise ValueError(f"gradient_opacity: every gradient magnitude g must lie in [0, {MAX_SCALAR:.4g}] (float32)")
     if np.any(np.diff(go[:, 0]) <= 0):
         raise ValueError("gradient_opacity: the gradient magnitudes g must be strictly increasing")
     if np.any(go[:, 1] < 0) or np.any(go[:, 1] > 1):

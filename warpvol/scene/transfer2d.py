@@ -36,7 +36,7 @@ def _range(name, value):
     if not (np.isfinite(lo) and np.isfinite(hi)) or hi <= lo:
         raise ValueError(f"{name} must be finite with {name}[0] < {name}[1], got {tuple(value)}")
     if max(abs(lo), abs(hi)) > MAX_SCALAR:
-        raise ValueError(f"{name} must lie in [-{MAX_SCALAR:g}, {MAX_SCALAR:g}] (the kernels work in float32), "
+        raise ValueError(f"{name} must lie in [-{MAX_SCALAR:.4g}, {MAX_SCALAR:.4g}] (the kernels work in float32), "
                          f"got {tuple(value)}")
     return lo, hi
 
@@ -61,8 +61,8 @@ class TransferFunction2D:
         Scalars of the first and last node rows, ``lo < hi``.
     gradient_range : (float, float)
         ``|grad f|`` (scalar units per world unit) of the first and last node columns, ``0 <= lo < hi``.
-        Both ranges lie within ``+-1e38`` with their nodes at least ``1e-30`` apart, the float32
-        limits of ``TransferFunction``'s points (``transfer.MAX_SCALAR``, ``MIN_SCALAR_GAP``).
+        Both ranges lie within float32's range, with their nodes at least ``1e-30`` apart: the
+        float32 limits of ``TransferFunction``'s points (``transfer.MAX_SCALAR``, ``MIN_SCALAR_GAP``).
     unit_distance : float, optional
         World distance over which opacity ``a`` accumulates (default 1).
 
