@@ -184,7 +184,7 @@ def kernel_modules(vol, tf, cam, options):
     ValueError, TypeError
         Options ``raycast.resolve_options`` rejects (the render raises the same).
     """
-    from . import gradient_cache
+    from . import gradient_cache, scene_params
     from .raycast import resolve_options
 
     opt = resolve_options(vol, cam, {k: v for k, v in options.items() if v is not None})
@@ -202,8 +202,8 @@ def kernel_modules(vol, tf, cam, options):
         from ..kernels import macrocells
 
         mods.append(macrocells.minmax_kernel.module)  # the macro-cell grid of a volume with invalid voxels
-    elif ("minmax", opt["macrocell_size"], opt["device"]) not in vol._derived \
-            and cell_grid.streamed_shape(vol.shape, opt["macrocell_size"]):
+    elif (not scene_params.minmax_grid_built(vol, opt["macrocell_size"], opt["device"])
+          and cell_grid.streamed_shape(vol.shape, opt["macrocell_size"])):
         from . import cell_grid_kernel
 
         mods.append(cell_grid_kernel.block_minmax_kernel.module)  # a large volume's grid (as_float32 samples)

@@ -484,6 +484,26 @@ def _record_scan(vol, mm):
         vol._derived.setdefault("scalar_range", (float(mm[..., 0].min()), float(mm[..., 1].max())))
 
 
+def _minmax_key(size, device):
+    """The key of :func:`minmax_grid`'s grid in a volume's derived data."""
+    return ("minmax", size, device)
+
+
+def minmax_grid_built(vol, size, device):
+    """Whether ``vol`` holds :func:`minmax_grid`'s grid for ``size`` and ``device`` already.
+
+    Parameters
+    ----------
+    vol : Volume
+        The volume.
+    size : int
+        Voxels per macro-cell edge.
+    device : str
+        The Warp device.
+    """
+    return _minmax_key(size, device) in vol._derived
+
+
 def minmax_grid(wp, vol, size, device, threads):
     """Per-macro-cell (min, max) as a Warp array and as numpy (cached per volume).
 
@@ -517,7 +537,7 @@ def minmax_grid(wp, vol, size, device, threads):
     minmax : numpy.ndarray
         The same as float32 ``cells + (2,)``; ``min > max`` for a cell without valid voxels.
     """
-    key = ("minmax", size, device)
+    key = _minmax_key(size, device)
     with _lock:
         if key not in vol._derived:
             cells = cell_grid.cell_counts(vol.shape, size)
