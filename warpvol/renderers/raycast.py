@@ -673,27 +673,25 @@ def _geometry(geometry, cam):
     return mesh, {"given": given, "mesh_seconds": seconds, "pixels_covered": covered}
 
 
-_NO_T_STOP = {}
+_STAND_INS = {}
+
+
+def _stand_in(name, device, build):
+    """``build()`` once per ``name`` and device: a read-only stand-in for an input the frame lacks."""
+    key = (name, device)
+    if key not in _STAND_INS:
+        _STAND_INS[key] = build()
+    return _STAND_INS[key]
 
 
 def _no_t_stop(wp, device):
     """The 1-element stand-in for ``t_stop`` when no geometry is given (cached per device)."""
-    if device not in _NO_T_STOP:
-        _NO_T_STOP[device] = wp.full(1, float("inf"), dtype=float, device=device)
-    return _NO_T_STOP[device]
-
-
-_NO_CLIP = {}
+    return _stand_in("t_stop", device, lambda: wp.full(1, float("inf"), dtype=float, device=device))
 
 
 def _no_clip(wp, device):
     """``ClipParams`` without planes (cached per device: no plane and no crop box, so no frame; read only)."""
-    if device not in _NO_CLIP:
-        _NO_CLIP[device] = scene_params.clip_params(wp, None, None, (0.0, 0.0, 0.0), device)
-    return _NO_CLIP[device]
-
-
-_NO_RANGE = {}
+    return _stand_in("clip", device, lambda: scene_params.clip_params(wp, None, None, (0.0, 0.0, 0.0), device))
 
 
 def _clip_nothing(wp, device):
@@ -706,9 +704,7 @@ def _clip_nothing(wp, device):
 
 def _no_segment_range(wp, device):
     """The 1-element stand-in for ``seg_range`` when no brick is rendered (cached per device)."""
-    if device not in _NO_RANGE:
-        _NO_RANGE[device] = wp.zeros(1, dtype=wp.vec2i, device=device)
-    return _NO_RANGE[device]
+    return _stand_in("segment_range", device, lambda: wp.zeros(1, dtype=wp.vec2i, device=device))
 
 
 #: Rays are cast in squares of this many pixels a side (``geometry.pixel_in_blocks``).
